@@ -1,0 +1,82 @@
+"""The Python API: load a spec, derive, emit, compile, evaluate.
+
+    >>> import lagrange2c
+    >>> model = lagrange2c.load("examples/polytrope_2d.toml")
+    >>> out = model.evaluate(x, v, m, h)          # compiles once, cached on disk
+    >>> out["rho"], out["a"]
+"""
+
+from __future__ import annotations
+
+from functools import cached_property
+from pathlib import Path
+
+from .codegen import EmittedSource, emit
+from .jit import BuildOptions, build
+from .optimise import optimise
+from .runtime import CompiledModel
+from .spec import load_spec, loads_spec
+from .variation import Derivation, derive
+
+
+class Model:
+    """One model spec and everything derived from it (each stage computed once)."""
+
+    def __init__(self, spec, build_options=BuildOptions()):
+        self.spec = spec
+        self.build_options = build_options
+
+    @property
+    def name(self):
+        return self.spec.name
+
+    @property
+    def dimension(self):
+        return self.spec.dimension
+
+    @cached_property
+    def derivation(self) -> Derivation:
+        return derive(self.spec)
+
+    @cached_property
+    def equations(self):
+        """The optimised loop passes (after CSE and hoisting)."""
+        return optimise(self.derivation.equations)
+
+    @cached_property
+    def source(self) -> EmittedSource:
+        return emit(self.equations)
+
+    def write_c(self, directory):
+        """Write NAME.h and NAME.c into ``directory``; returns their paths."""
+        from .fileio import write_files_atomically
+
+        return write_files_atomically(Path(directory), self.source.files())
+
+    def derivation_markdown(self):
+        from .derivation_doc import markdown
+
+        return markdown(self)
+
+    @cached_property
+    def compiled(self) -> CompiledModel:
+        src = self.source
+        lib = build(self.name, src.files(), src.cdef, self.build_options, main=f"{self.name}.c")
+        return CompiledModel(self.equations, lib)
+
+    def compile(self):
+        return self.compiled
+
+    def evaluate(self, x, v, m, h, fields=None, threads=1):
+        """rho, drho_dt, a, h (+ pressure, du_dt, energy) for one particle state."""
+        return self.compiled.evaluate(x, v, m, h, fields=fields, threads=threads)
+
+
+def load(path, build_options=BuildOptions()) -> Model:
+    """Load a model spec file (TOML) as a :class:`Model`."""
+    return Model(load_spec(path), build_options)
+
+
+def loads(text, source="<string>", build_options=BuildOptions()) -> Model:
+    """Load a model spec from TOML text."""
+    return Model(loads_spec(text, source=source), build_options)

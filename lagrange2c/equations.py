@@ -1,0 +1,71 @@
+"""Frozen dataclasses for the back half of the pipeline: equations as loop passes.
+
+A :class:`Pass` is one loop over particles i.  It may contain a loop over the
+neighbours j of i, in which pair expressions are summed into accumulators.
+Symbols named ``<array>_i``/``<array>_j`` are loads from per-particle arrays;
+an assignment whose target is ``<array>_i`` stores to that array.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+
+@dataclass(frozen=True)
+class Assignment:
+    target: sp.Symbol
+    expr: sp.Expr
+
+
+@dataclass(frozen=True)
+class Array:
+    """A per-particle array: ``input`` (given), ``output`` (returned) or ``work`` (scratch)."""
+
+    name: str
+    role: str
+    description: str
+
+
+@dataclass(frozen=True)
+class Pass:
+    """for i: before; [for j in neighbours(i): pair; sums += ...]; after.
+
+    ``neighbours``: None (no pair loop), ``"gather"`` (r < support*h_i) or
+    ``"symmetric"`` (r < support*max(h_i, h_j), for terms that use both kernels).
+    """
+
+    name: str
+    doc: str
+    neighbours: str | None
+    before: tuple[Assignment, ...] = ()
+    pair: tuple[Assignment, ...] = ()
+    sums: tuple[Assignment, ...] = ()  # accumulator += expr (expr may use pair temporaries)
+    after: tuple[Assignment, ...] = ()
+    skip_self: bool = False  # exclude j == i from the pair loop
+
+
+@dataclass(frozen=True)
+class Equations:
+    """The derived equations of motion of one model, ready for printing."""
+
+    name: str
+    dimension: int
+    arrays: tuple[Array, ...]
+    passes: tuple[Pass, ...]
+    kernel_pieces: tuple[tuple[sp.Expr, sp.Expr], ...]  # f(q) as (expr, upper bound)
+    kernel_support: sp.Expr
+    periodic: tuple[bool, ...] = ()
+    box_lower: tuple[float, ...] = ()
+    box_size: tuple[float, ...] = ()
+    info: tuple[tuple[str, str], ...] = field(default=())  # provenance for the header
+
+    def array(self, name):
+        for a in self.arrays:
+            if a.name == name:
+                return a
+        raise KeyError(name)
+
+    def arrays_with_role(self, role):
+        return tuple(a for a in self.arrays if a.role == role)

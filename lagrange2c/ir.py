@@ -1,0 +1,95 @@
+"""Frozen dataclasses for the front half of the pipeline: what a spec says.
+
+The pipeline is a chain of small stages, each taking one of these and returning
+the next::
+
+    spec.load_spec  -> ModelSpec          (what the user wrote, parsed and checked)
+    recipe.discretise -> DiscreteLagrangian (Monaghan recipe: L as a sum over particles)
+    variation.derive  -> Equations          (Euler-Lagrange, lowered to loop passes)
+    optimise.optimise -> Equations          (CSE, hoisting)
+    codegen.emit      -> EmittedSource      (C text)
+    jit.build         -> compiled module    (cffi, cached)
+
+Anything that changes the emitted C is a field of one of these dataclasses or of
+:class:`lagrange2c.codegen.EmitOptions`, so hashing them gives a cache key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """W(r, h) = sigma * f(r/h) / h**dimension, zero for r/h >= support."""
+
+    name: str
+    f: sp.Expr  # shape function of symbols.Q, valid on 0 <= q < support
+    support: sp.Rational  # in units of h
+    dimension: int
+    sigma: sp.Expr  # normalisation, computed so that the integral of W is 1
+    description: str = ""
+
+
+@dataclass(frozen=True)
+class Smoothing:
+    """How h is obtained: given with the state ('fixed') or solved with rho ('adaptive')."""
+
+    mode: str = "fixed"
+    eta: sp.Rational | None = None
+    tolerance: float = 1e-10
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A model spec after parsing and validation (names resolved, no raw strings)."""
+
+    name: str
+    dimension: int
+    density: sp.Expr  # continuum Lagrangian density, in continuum + definition symbols
+    definitions: tuple[tuple[str, sp.Expr], ...]
+    parameters: tuple[tuple[str, sp.Rational], ...]
+    kernel: Kernel
+    smoothing: Smoothing = field(default_factory=Smoothing)
+    fields: tuple[str, ...] = ()  # per-particle fields the motion does not change
+    box: "Box | None" = None  # None: open boundaries
+    source: str = "<string>"  # file name shown in the generated header
+    source_sha256: str = ""
+
+    def parameter_values(self):
+        """Symbol -> exact value, for folding parameters into the expressions."""
+        from .symbols import parameter
+
+        return {parameter(n): v for n, v in self.parameters}
+
+    def expanded_density(self, fold_parameters=True):
+        """The density with definitions substituted (last first), parameters folded."""
+        expr = self.density
+        for name, value in reversed(self.definitions):
+            expr = expr.subs(sp.Symbol(name, real=True), value)
+        if fold_parameters:
+            expr = expr.subs(self.parameter_values())
+        return expr
+
+    def definition(self, name, fold_parameters=True):
+        """A definition (e.g. the internal energy ``u``) fully expanded, or None."""
+        names = [n for n, _ in self.definitions]
+        if name not in names:
+            return None
+        expr = sp.Symbol(name, real=True)
+        for n, value in reversed(self.definitions):
+            expr = expr.subs(sp.Symbol(n, real=True), value)
+        if fold_parameters:
+            expr = expr.subs(self.parameter_values())
+        return expr
+
+
+@dataclass(frozen=True)
+class Box:
+    """A rectangular domain [lower, lower + size) with per-axis periodicity."""
+
+    lower: tuple[float, ...]
+    size: tuple[float, ...]
+    periodic: tuple[bool, ...]

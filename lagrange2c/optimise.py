@@ -1,0 +1,216 @@
+"""Stage 3: algebraic optimisation of the passes before printing.
+
+* factor per-particle (i-only) multipliers out of each pair sum, so the pair loop
+  sums only what varies with j (sum_j c_i g_ij = c_i sum_j g_ij; products are
+  never expanded, which would cost accuracy);
+* common-subexpression elimination on every pass (SymPy ``cse``);
+* hoist temporaries that depend only on particle i out of the neighbour loop;
+* give temporaries names that say what they are (``inv_h_i``, ``dfdq_j``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import sympy as sp
+
+from .equations import Array, Assignment, Equations, Pass
+from .printer import fold_constants
+from .recipe import KernelD2F, KernelDF, KernelF, R, particle
+
+
+def _side(sym):
+    name = sym.name
+    return name[-1] if len(name) > 2 and name[-2] == "_" and name[-1] in "ij" else None
+
+
+def is_i_only(expr, locals_i=frozenset()):
+    """True if ``expr`` depends on particle i (or constants) only, not on the pair."""
+    return all(_side(s) == "i" or s in locals_i for s in expr.free_symbols)
+
+
+def _only(expr, side):
+    syms = expr.free_symbols
+    return bool(syms) and all(_side(s) == side for s in syms)
+
+
+def extract_side(expr, side, register):
+    """Replace maximal subexpressions that depend on one particle only by symbols.
+
+    ``register(subexpr) -> Symbol`` records each.  In a product the factors of
+    that particle are grouped (``dL_drho_j * h_j**-3``) so they become one value.
+    """
+    if expr.is_Atom:
+        return expr
+    if _only(expr, side):
+        return register(expr)
+    if expr.is_Mul or expr.is_Add:
+        mine = [a for a in expr.args if _only(a, side)]
+        rest = [extract_side(a, side, register) for a in expr.args if not _only(a, side)]
+        if len(mine) > 1 or (mine and not mine[0].is_Atom):
+            mine = [register(expr.func(*mine))]
+        return expr.func(*(mine + rest))
+    return expr.func(*[extract_side(a, side, register) for a in expr.args])
+
+
+def hoist_pair_factors(eqs: Equations) -> Equations:
+    """Take per-particle work out of the pair loops.
+
+    i-only pieces of a pair expression are computed once per particle i (before
+    the neighbour loop); j-only pieces once per particle, in the preceding
+    per-particle pass, into a work array read at j.
+    """
+    passes = list(eqs.passes)
+    arrays = list(eqs.arrays)
+    for k, ps in enumerate(passes):
+        if not ps.sums:
+            continue
+        before = list(ps.before)
+        hoisted_i = {}
+
+        def register_i(e):
+            if e not in hoisted_i:
+                taken = {a.target.name[:-2] for a in before}
+                hoisted_i[e] = particle(_array_name(e, "factor", taken, side="i"), "i")
+                before.append(Assignment(hoisted_i[e], e))
+            return hoisted_i[e]
+
+        previous = next((m for m in range(k - 1, -1, -1) if passes[m].neighbours is None), None)
+        pre_j = {}
+
+        def register_j(e):
+            if e not in pre_j:
+                name = _array_name(e, "pair_factor", {a.name for a in arrays}, side="j")
+                pre_j[e] = particle(name, "j")
+                arrays.append(Array(name, "work", f"per-particle factor {e.xreplace(_to_i(e))}"))
+            return pre_j[e]
+
+        sums = []
+        for a in ps.sums:
+            e = extract_side(a.expr, "i", register_i)
+            if previous is not None:
+                e = extract_side(e, "j", register_j)
+            sums.append(Assignment(a.target, e))
+        passes[k] = replace(ps, before=tuple(before), sums=tuple(sums))
+        if pre_j:
+            extra = tuple(Assignment(sym.xreplace(_to_i(sym)), e.xreplace(_to_i(e)))
+                          for e, sym in pre_j.items())
+            passes[previous] = replace(passes[previous], after=passes[previous].after + extra)
+    return replace(eqs, passes=tuple(passes), arrays=tuple(arrays))
+
+
+def _to_i(expr):
+    return {s: sp.Symbol(s.name[:-1] + "i", **s.assumptions0) for s in expr.free_symbols
+            if _side(s) == "j"}
+
+
+def _array_name(expr, stem, taken, side):
+    """inv_h for 1/h_j, else stem0, stem1 ... (names without the _i/_j suffix)."""
+    if expr.is_Pow and expr.exp == -1 and expr.base.is_Symbol and _side(expr.base) == side:
+        name = "inv_" + expr.base.name[:-2]
+        if name not in taken:
+            return name
+    k = 0
+    while f"{stem}{k}" in taken:
+        k += 1
+    return f"{stem}{k}"
+
+
+def factor_sums(p: Pass) -> Pass:
+    """Split each pair sum by its i-only multiplier into separate accumulators."""
+    if not p.sums:
+        return p
+    new_sums, replacements = [], {}
+    for acc in p.sums:
+        groups = {}
+        for term in sp.Add.make_args(acc.expr):
+            coeff, rest = sp.S.One, sp.S.One
+            for f in sp.Mul.make_args(term):
+                if is_i_only(f):
+                    coeff *= f
+                else:
+                    rest *= f
+            groups.setdefault(coeff, []).append(rest)
+        if len(groups) == 1 and sp.S.One in groups:
+            new_sums.append(acc)
+            continue
+        total = sp.S.Zero
+        for k, (coeff, rests) in enumerate(groups.items()):
+            part = sp.Symbol(f"{acc.target.name}_{k}", real=True)
+            new_sums.append(Assignment(part, sp.Add(*rests)))
+            total += coeff * part
+        replacements[acc.target] = total
+    after = tuple(Assignment(a.target, a.expr.xreplace(replacements)) for a in p.after)
+    return replace(p, sums=tuple(new_sums), after=after)
+
+
+def _name_temporaries(pairs, prefix, taken):
+    """Rename cse's x0, x1 ... to names that say what they are, where we can tell."""
+    mapping, out = {}, []
+    for sym, expr in pairs:
+        expr = expr.xreplace(mapping)
+        name = None
+        if isinstance(expr, (KernelF, KernelDF, KernelD2F)):
+            stem = {KernelF: "f", KernelDF: "dfdq", KernelD2F: "d2fdq2"}[type(expr)]
+            sides = {_side(s) for s in expr.free_symbols} - {None}
+            name = stem + ("_" + sides.pop() if len(sides) == 1 else "")
+        elif expr.is_Pow and expr.exp == -1 and expr.base.is_Symbol:
+            name = "inv_" + expr.base.name
+        elif expr.is_Pow and expr.base.is_Symbol and expr.exp.is_Integer:
+            name = f"{expr.base.name}_pow{expr.exp}".replace("-", "m")
+        elif (expr.is_Mul and len(expr.args) == 2 and R in expr.args
+              and any(a.is_Symbol and a.name.startswith("inv_h_") for a in expr.args)):
+            name = "q_" + [a for a in expr.args if a != R][0].name[-1]
+        if name is None or name in taken:
+            name = f"{prefix}{len(taken)}"
+            while name in taken:
+                name += "_"
+        taken.add(name)
+        new = sp.Symbol(name, real=True)
+        mapping[sym] = new
+        out.append((new, expr))
+    return out, mapping
+
+
+def _cse(assignments, prefix, taken):
+    if not assignments:
+        return [], list(assignments)
+    exprs = [a.expr for a in assignments]
+    temps, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("_cse"), order="none")
+    temps, mapping = _name_temporaries(temps, prefix, taken)
+    reduced = [Assignment(a.target, e.xreplace(mapping)) for a, e in zip(assignments, reduced)]
+    return [Assignment(s, e) for s, e in temps], reduced
+
+
+def optimise_pass(p: Pass) -> Pass:
+    accumulators = {a.target for a in p.sums}
+    p = replace(p, after=tuple(
+        Assignment(a.target, sp.expand_mul(a.expr) if a.expr.free_symbols & accumulators
+                   else a.expr) for a in p.after))
+    taken = set()
+    before_t, before = _cse(list(p.before), "t", taken)
+    pair_t, sums = _cse(list(p.sums), "t", taken)
+    hoisted, pair = [], []
+    hoisted_syms = set()
+    for a in pair_t:
+        if is_i_only(a.expr, frozenset(hoisted_syms)):
+            hoisted.append(a)
+            hoisted_syms.add(a.target)
+        else:
+            pair.append(a)
+    after_t, after = _cse(list(p.after), "t", taken)
+    return replace(p, before=tuple(before_t + before + hoisted), pair=tuple(pair),
+                   sums=tuple(sums), after=tuple(after_t + after))
+
+
+def _fold(p: Pass) -> Pass:
+    def fold(items):
+        return tuple(Assignment(a.target, fold_constants(a.expr)) for a in items)
+    return replace(p, before=fold(p.before), pair=fold(p.pair), sums=fold(p.sums),
+                   after=fold(p.after))
+
+
+def optimise(eqs: Equations) -> Equations:
+    eqs = replace(eqs, passes=tuple(_fold(factor_sums(p)) for p in eqs.passes))
+    eqs = hoist_pair_factors(eqs)
+    return replace(eqs, passes=tuple(optimise_pass(p) for p in eqs.passes))

@@ -1,0 +1,78 @@
+"""C99 printing of expressions: SymPy's C99CodePrinter with the choices SPH loops need.
+
+* integer powers as multiplications (``x*x*x``, ``1.0/(x*x)``), not ``pow``;
+* ``pi``/``E`` and other exact constants as 17-digit literals (``M_PI`` is not C99);
+* the kernel functions as calls of the model's own static inline functions.
+"""
+
+import sympy as sp
+from sympy.printing.c import C99CodePrinter
+from sympy.printing.precedence import precedence
+
+MAX_EXPANDED_POWER = 8
+
+
+def fold_constants(expr):
+    """Replace symbol-free irrational subexpressions (pi, exp(9), erf(3)...) by Floats.
+
+    Rationals stay exact (printed as ``3.0/4.0``), and exponents are left alone so
+    integer and half-integer powers are still recognised.
+    """
+    if expr.is_Atom:
+        return sp.Float(expr, 20) if expr.is_NumberSymbol else expr
+    if not expr.free_symbols and not expr.is_Rational and expr.is_number \
+            and not isinstance(expr, sp.logic.boolalg.Boolean):
+        value = sp.N(expr, 20)
+        if value.is_Float:
+            return value
+    if expr.is_Pow:
+        return sp.Pow(fold_constants(expr.base), expr.exp)
+    return expr.func(*[fold_constants(a) for a in expr.args])
+
+
+class SPHCodePrinter(C99CodePrinter):
+    """Prints one model's expressions; ``prefix`` names its kernel functions."""
+
+    def __init__(self, prefix, settings=None):
+        super().__init__(settings or {})
+        self.prefix = prefix
+
+    def _print_KernelF(self, expr):
+        return f"{self.prefix}_kernel_f({self._print(expr.args[0])})"
+
+    def _print_KernelDF(self, expr):
+        return f"{self.prefix}_kernel_dfdq({self._print(expr.args[0])})"
+
+    def _print_KernelD2F(self, expr):
+        return f"{self.prefix}_kernel_d2fdq2({self._print(expr.args[0])})"
+
+    def _print_NumberSymbol(self, expr):
+        return self._print(sp.Float(expr, 17))
+
+    def _print_Exp1(self, expr):
+        return self._print(sp.Float(sp.E, 17))
+
+    def _print_Pi(self, expr):
+        return self._print(sp.Float(sp.pi, 17))
+
+    def _print_Pow(self, expr):
+        base, exp = expr.base, expr.exp
+        prec = precedence(expr)
+        if exp.is_Integer and 1 < abs(exp) <= MAX_EXPANDED_POWER:
+            b = self.parenthesize(base, prec)
+            chain = "*".join([b] * int(abs(exp)))
+            return f"({chain})" if exp > 0 else f"(1.0/({chain}))"
+        if exp == sp.Rational(-1, 2):
+            return f"(1.0/sqrt({self._print(base)}))"
+        if exp.is_Rational and exp.q == 2 and abs(exp.p) <= 2 * MAX_EXPANDED_POWER + 1 \
+                and abs(exp) > 1:
+            # x**(5/2) = x*x*sqrt(x): one sqrt instead of a pow
+            whole = sp.Pow(base, sp.Integer(int(abs(exp)) * (1 if exp > 0 else -1)),
+                           evaluate=False)
+            half = sp.Pow(base, sp.Rational(1, 2) * (1 if exp > 0 else -1), evaluate=False)
+            return f"({self._print(whole)}*{self._print(half)})"
+        return super()._print_Pow(expr)
+
+
+def c_expression(expr, prefix):
+    return SPHCodePrinter(prefix).doprint(fold_constants(expr))

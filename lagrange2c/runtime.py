@@ -1,0 +1,125 @@
+"""Calling a compiled model from Python: numpy arrays in, numpy arrays out.
+
+The generated C takes structure-of-arrays; this module checks shapes and values
+(one clear error per problem), splits (N, d) arrays into columns and back.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import symbols as S
+from .equations import Equations
+from .errors import EvaluationError, StateError
+
+
+def _column(name, value, n, where):
+    a = np.asarray(value)
+    if a.dtype.kind not in "fiu":
+        raise StateError(f"{where}'{name}': expected float64 numbers, got dtype {a.dtype}")
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    if a.shape != (n,):
+        raise StateError(f"{where}'{name}': expected shape ({n},), got {a.shape}")
+    return a
+
+
+def check_finite(name, a, where=""):
+    bad = np.flatnonzero(~np.isfinite(a.reshape(len(a), -1)).all(axis=1)) if a.size else []
+    if len(bad):
+        raise StateError(f"{where}'{name}': non-finite value at particle {bad[0]}")
+
+
+def particle_state(eqs: Equations, x, v, m, h, fields=None, where=""):
+    """Validate a state and return {array name: contiguous float64 column}."""
+    d = eqs.dimension
+    cols = {}
+    x = np.asarray(x)
+    if x.ndim == 1 and d == 1:
+        x = x[:, None]
+    if x.ndim != 2 or x.shape[1] != d:
+        raise StateError(f"{where}'x': expected shape (N, {d}), got {x.shape}")
+    n = x.shape[0]
+    v = np.asarray(v)
+    if v.ndim == 1 and d == 1:
+        v = v[:, None]
+    if v.shape != (n, d):
+        raise StateError(f"{where}'v': expected shape ({n}, {d}), got {v.shape}")
+    for name, arr in (("x", x), ("v", v)):
+        if arr.dtype.kind not in "fiu":
+            raise StateError(f"{where}'{name}': expected float64 numbers, got dtype {arr.dtype}")
+        check_finite(name, arr.astype(np.float64), where)
+    for k, axis in enumerate(S.axes(d)):
+        cols[axis] = np.ascontiguousarray(x[:, k], dtype=np.float64)
+        cols["v" + axis] = np.ascontiguousarray(v[:, k], dtype=np.float64)
+    cols["m"] = _column("m", m, n, where)
+    cols["h"] = _column("h", h, n, where)
+    fields = dict(fields or {})
+    for a in eqs.arrays_with_role("input"):
+        if a.name in cols:
+            continue
+        if a.name not in fields:
+            raise StateError(f"{where}missing per-particle field '{a.name}' (shape ({n},))")
+        cols[a.name] = _column(a.name, fields.pop(a.name), n, where)
+    if fields:
+        raise StateError(f"{where}unknown field(s) {', '.join(sorted(fields))}: the model "
+                         "declares none of that name")
+    for name in ("m", "h") + tuple(a.name for a in eqs.arrays_with_role("input")):
+        check_finite(name, cols[name], where)
+    for name in ("m", "h"):
+        bad = np.flatnonzero(cols[name] <= 0)
+        if len(bad):
+            raise StateError(f"{where}'{name}': must be positive, got {cols[name][bad[0]]} "
+                             f"at particle {bad[0]}")
+    return cols
+
+
+class CompiledModel:
+    """A model's compiled C (a cffi library) with a numpy interface."""
+
+    def __init__(self, eqs: Equations, library):
+        self.equations = eqs
+        self.library = library
+        self.ffi, self.lib = library.ffi, library.lib
+        self.name = eqs.name
+        self._evaluate = getattr(self.lib, f"{eqs.name}_evaluate")
+        self._error_string = getattr(self.lib, f"{eqs.name}_error_string")
+
+    def error_message(self, code):
+        return self.ffi.string(self._error_string(code)).decode()
+
+    def evaluate_columns(self, cols, threads=1):
+        """Run the C on validated columns; returns {output name: array}."""
+        eqs, ffi = self.equations, self.ffi
+        n = len(cols["m"])
+        outputs = {a.name: np.empty(n) for a in eqs.arrays_with_role("output")}
+        p = ffi.new(f"{self.name}_particles *")
+        p.n = n
+        keep = []
+        for name, arr in list(cols.items()) + list(outputs.items()):
+            buf = ffi.from_buffer("double[]", arr)
+            keep.append(buf)
+            setattr(p, name, buf)
+        opt = ffi.new(f"{self.name}_options *")
+        opt.num_threads = int(threads)
+        bad = ffi.new("size_t *")
+        code = self._evaluate(p, opt, bad)
+        if code != 0:
+            raise EvaluationError(f"{self.name}_evaluate failed: {self.error_message(code)} "
+                                  f"(particle {bad[0]}, code {code})")
+        return outputs
+
+    def evaluate(self, x, v, m, h, fields=None, threads=1):
+        """Equations of motion for one state.
+
+        Returns a dict with ``rho``, ``drho_dt``, ``a`` (N, d), ``h`` and, where
+        the model has them, ``pressure``, ``du_dt``; ``energy`` per particle.
+        """
+        cols = particle_state(self.equations, x, v, m, h, fields)
+        return self.collect(cols, self.evaluate_columns(cols, threads))
+
+    def collect(self, cols, outputs):
+        axes = S.axes(self.equations.dimension)
+        result = {k: v for k, v in outputs.items() if not (k[0] == "a" and k[1:] in axes)}
+        result["a"] = np.stack([outputs["a" + ax] for ax in axes], axis=1)
+        result["h"] = cols["h"].copy()
+        return result
