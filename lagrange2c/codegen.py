@@ -19,7 +19,7 @@ import sympy as sp
 from . import __version__
 from . import symbols as S
 from .equations import Equations, Pass
-from .printer import SPHCodePrinter, fold_constants
+from .printer import SPHCodePrinter, fold_constants, power_bases_to_temporaries
 from .recipe import KernelD2F, KernelDF, KernelF, R, RINV
 from .symbols import Q
 
@@ -156,9 +156,14 @@ def _kernel_functions(eqs: Equations, printer: SPHCodePrinter):
             continue
         pieces = []
         for expr, bound in eqs.kernel_pieces:
-            e = sp.diff(expr, Q, order)
-            e = sp.horner(sp.expand(e), Q) if e.is_polynomial(Q) else e
-            pieces.append((_c_double(bound), printer.doprint(fold_constants(e))))
+            # Factored forms as written ((2 - q)**3, not its expansion): an expanded
+            # polynomial loses all its digits near the support edge, where f -> 0.
+            names = sp.numbered_symbols("s")
+            temps, (body,) = sp.cse(fold_constants(sp.diff(expr, Q, order)), symbols=names)
+            bases, (body,) = power_bases_to_temporaries([body], names)
+            temps += bases
+            lines = [f"const double {t} = {printer.doprint(e)};" for t, e in temps]
+            pieces.append((_c_double(bound), lines, printer.doprint(body)))
         out.append(dict(suffix=suffix, pieces=pieces))
     return out
 

@@ -76,3 +76,27 @@ class SPHCodePrinter(C99CodePrinter):
 
 def c_expression(expr, prefix):
     return SPHCodePrinter(prefix).doprint(fold_constants(expr))
+
+
+def power_bases_to_temporaries(exprs, symbols):
+    """Give every compound base of an expanded integer power its own temporary.
+
+    ``(1 - q/2)**6`` is printed as a product of six factors; naming the base first
+    keeps the C short and the arithmetic at one evaluation of the base.
+    Returns ([(symbol, base)], new expressions).
+    """
+    temps, seen = [], {}
+
+    def visit(e):
+        if e.is_Atom:
+            return e
+        args = [visit(a) for a in e.args]
+        e = e.func(*args) if args != list(e.args) else e
+        if (e.is_Pow and e.exp.is_Integer and 1 < abs(e.exp) <= MAX_EXPANDED_POWER
+                and not e.base.is_Atom):
+            if e.base not in seen:
+                seen[e.base] = next(symbols)
+                temps.append((seen[e.base], e.base))
+            return sp.Pow(seen[e.base], e.exp)
+        return e
+    return temps, [visit(e) for e in exprs]

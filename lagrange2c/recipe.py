@@ -26,6 +26,9 @@ class KernelF(sp.Function):
     def fdiff(self, argindex=1):
         return KernelDF(self.args[0])
 
+    def _latex(self, printer):
+        return rf"f\left({printer._print(self.args[0])}\right)"
+
 
 class KernelDF(sp.Function):
     nargs = 1
@@ -33,9 +36,15 @@ class KernelDF(sp.Function):
     def fdiff(self, argindex=1):
         return KernelD2F(self.args[0])
 
+    def _latex(self, printer):
+        return rf"f'\left({printer._print(self.args[0])}\right)"
+
 
 class KernelD2F(sp.Function):
     nargs = 1
+
+    def _latex(self, printer):
+        return rf"f''\left({printer._print(self.args[0])}\right)"
 
 
 class PairDistance(sp.Function):
@@ -45,6 +54,9 @@ class PairDistance(sp.Function):
 
     def fdiff(self, argindex=1):
         return self.args[argindex - 1] / self
+
+    def _latex(self, printer):
+        return r"\left|\mathbf{r}_i - \mathbf{r}_j\right|"
 
 
 POSITIVE = {"rho", "m", "h"}

@@ -73,6 +73,9 @@ def particle_state(eqs: Equations, x, v, m, h, fields=None, where=""):
     return cols
 
 
+NO_PARTICLE = 2**64 - 1  # error_index left untouched: the error is not about one particle
+
+
 class CompiledModel:
     """A model's compiled C (a cffi library) with a numpy interface."""
 
@@ -101,11 +104,12 @@ class CompiledModel:
             setattr(p, name, buf)
         opt = ffi.new(f"{self.name}_options *")
         opt.num_threads = int(threads)
-        bad = ffi.new("size_t *")
+        bad = ffi.new("size_t *", NO_PARTICLE)
         code = self._evaluate(p, opt, bad)
         if code != 0:
+            where = f"particle {bad[0]}, " if bad[0] != NO_PARTICLE else ""
             raise EvaluationError(f"{self.name}_evaluate failed: {self.error_message(code)} "
-                                  f"(particle {bad[0]}, code {code})")
+                                  f"({where}code {code})")
         return outputs
 
     def evaluate(self, x, v, m, h, fields=None, threads=1):

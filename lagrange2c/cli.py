@@ -1,0 +1,193 @@
+"""The ``lagrange2c`` command line.
+
+Every user error ends in one line ``lagrange2c: error: ...`` and exit code 2;
+``check`` exits 1 when the C disagrees with SymPy beyond the tolerance.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .errors import Lagrange2cError, StateError
+
+
+def _model(path):
+    from .api import load
+
+    return load(path)
+
+
+def load_state_file(path, model):
+    """Read IN.npz (x, v, m, h and declared fields) with one clear error per problem."""
+    from .runtime import particle_state
+
+    where = f"{path}: "
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise StateError(f"{path}: no such file") from None
+    except (OSError, ValueError, EOFError) as exc:
+        raise StateError(f"{path}: not a readable .npz file ({exc})") from None
+    missing = [k for k in ("x", "v", "m", "h") if k not in arrays]
+    if missing:
+        raise StateError(f"{where}missing array(s) {', '.join(missing)}")
+    fields = {k: arrays[k] for k in arrays if k not in ("x", "v", "m", "h")}
+    cols = particle_state(model.equations, arrays["x"], arrays["v"], arrays["m"],
+                          arrays["h"], fields, where=where)
+    return cols
+
+
+def save_npz_atomically(path, arrays):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npz")
+    os.close(fd)
+    try:
+        np.savez(tmp, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+
+
+def cmd_emit(args):
+    model = _model(args.spec)
+    for path in model.write_c(args.output):
+        print(path)
+    return 0
+
+
+def cmd_derive(args):
+    text = _model(args.spec).derivation_markdown()
+    if args.output:
+        from .fileio import write_files_atomically
+
+        out = Path(args.output)
+        write_files_atomically(out.parent if str(out.parent) else Path("."), {out.name: text})
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
+def cmd_eval(args):
+    model = _model(args.spec)
+    cols = load_state_file(args.state, model)
+    compiled = model.compiled
+    times, outputs = [], None
+    for _ in range(max(1, args.repeat)):
+        t0 = time.perf_counter()
+        outputs = compiled.evaluate_columns(cols, threads=args.threads)
+        times.append(time.perf_counter() - t0)
+    save_npz_atomically(args.out, compiled.collect(cols, outputs))
+    if args.repeat > 1 or args.timing:
+        print(json.dumps({"seconds_per_eval": statistics.median(times), "n": len(cols["m"]),
+                          "repeat": max(1, args.repeat), "threads": args.threads}))
+    return 0
+
+
+def cmd_check(args):
+    from .check import run_check
+
+    report = run_check(_model(args.spec), particles=args.particles, seed=args.seed,
+                       explicit_particles=args.explicit_particles)
+    worst = max(report.values())
+    for name, value in report.items():
+        print(f"{name:<40s} {value:.3e}")
+    ok = worst <= args.tolerance
+    print(f"largest relative difference {worst:.3e} "
+          f"({'within' if ok else 'ABOVE'} tolerance {args.tolerance:g})")
+    return 0 if ok else 1
+
+
+def cmd_cache(args):
+    from .jit import cache_dir, cache_entries, clear_cache
+
+    if args.action == "clear":
+        print(f"removed {clear_cache()} compiled module(s) from {cache_dir()}")
+        return 0
+    entries = cache_entries()
+    print(f"cache: {cache_dir()} ({len(entries)} module(s), "
+          f"{sum(e['size'] for e in entries) / 1e6:.1f} MB)")
+    for e in entries:
+        print(f"  {e['module']}  {e['size'] / 1e3:.0f} kB  "
+              f"{time.strftime('%Y-%m-%d %H:%M', time.localtime(e['mtime']))}")
+    return 0
+
+
+def cmd_demo(args):
+    from .demo import run_demo
+
+    return run_demo(args.out)
+
+
+def parser():
+    p = argparse.ArgumentParser(prog="lagrange2c", description=(
+        "Compile symbolic SPH Lagrangians to fast, standalone C."))
+    from . import __version__
+
+    p.add_argument("--version", action="version", version=f"lagrange2c {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+
+    s = sub.add_parser("emit", help="write NAME.h and NAME.c for a model spec")
+    s.add_argument("spec")
+    s.add_argument("-o", "--output", default=".", help="output directory (default: .)")
+    s.set_defaults(func=cmd_emit)
+
+    s = sub.add_parser("derive", help="print the derivation as Markdown with LaTeX")
+    s.add_argument("spec")
+    s.add_argument("-o", "--output", help="write to this file instead of stdout")
+    s.set_defaults(func=cmd_derive)
+
+    s = sub.add_parser("eval", help="compile (cached) and evaluate the equations of motion")
+    s.add_argument("spec")
+    s.add_argument("--state", required=True, help="IN.npz with x (N,d), v (N,d), m (N,), h (N,)")
+    s.add_argument("--out", required=True, help="OUT.npz: rho, a, h, drho_dt and more")
+    s.add_argument("--repeat", type=int, default=1, help="evaluate K times, print the median time")
+    s.add_argument("--threads", type=int, default=0, help="OpenMP threads (0: all cores)")
+    s.add_argument("--timing", action="store_true", help="print the timing line even for K=1")
+    s.set_defaults(func=cmd_eval)
+
+    s = sub.add_parser("check", help="cross-check the compiled C against SymPy")
+    s.add_argument("spec")
+    s.add_argument("--particles", type=int, default=40,
+                   help="particles of the random state for the SymPy pass evaluation")
+    s.add_argument("--explicit-particles", type=int, default=5,
+                   help="particles of the written-out N-particle Lagrangian (0: skip)")
+    s.add_argument("--seed", type=int, default=0)
+    s.add_argument("--tolerance", type=float, default=1e-12)
+    s.set_defaults(func=cmd_check)
+
+    s = sub.add_parser("cache", help="show or clear the cache of compiled models")
+    s.add_argument("action", nargs="?", choices=("show", "clear"), default="show")
+    s.set_defaults(func=cmd_cache)
+
+    s = sub.add_parser("demo", help="derive, compile, check and evaluate a built-in 2D model")
+    s.add_argument("--out", default="lagrange2c-demo", help="output directory")
+    s.set_defaults(func=cmd_demo)
+    return p
+
+
+def main(argv=None):
+    args = parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except Lagrange2cError as exc:
+        print(f"lagrange2c: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("lagrange2c: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,322 @@
+"""Load and validate a TOML model spec into an :class:`ir.ModelSpec`.
+
+The TOML layout is a contract shared with other tools (see examples/*.toml).
+Validation is strict -- unknown keys are errors, so typos do not pass silently --
+and every problem is a :class:`SpecError` naming the file and the key, e.g.
+``model.toml: [parameters] gamma: must be a number, got a string``.
+"""
+
+import difflib
+import functools
+import hashlib
+import math
+import os
+import re
+import tomllib
+from datetime import date, datetime, time
+
+import sympy as sp
+
+from . import symbols
+from .errors import SpecError
+from .exprparse import FUNCTIONS, parse_expression
+from .ir import Box, ModelSpec, Smoothing
+from .kernels import make_kernel
+
+_KEYS = {
+    None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
+           "particles", "box"),
+    "lagrangian": ("density", "definitions"),
+    "kernel": ("name", "expression", "support"),
+    "smoothing": ("mode", "eta", "tolerance"),
+    "particles": ("fields",),
+    "box": ("size", "lower", "periodic"),
+}
+_C_KEYWORDS = frozenset(
+    "auto break case char const continue default do double else enum extern float for goto "
+    "if inline int long register restrict return short signed sizeof static struct switch "
+    "typedef union unsigned void volatile while _Bool _Complex _Imaginary _Alignas _Alignof "
+    "_Atomic _Generic _Noreturn _Static_assert _Thread_local".split())
+_PY_KEYWORDS = frozenset(
+    "False None True and as assert async await break class continue def del elif else except "
+    "finally for from global if import in is lambda nonlocal not or pass raise return try "
+    "while with yield".split())
+_C_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+_USER_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
+
+
+def load_spec(path):
+    """Read and validate the spec file at ``path`` (source = the path as given)."""
+    source = os.fspath(path) if isinstance(path, os.PathLike) else str(path)
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except (OSError, ValueError) as e:
+        raise SpecError(f"cannot read spec: {getattr(e, 'strerror', None) or e}",
+                        file=source) from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise SpecError(f"invalid TOML: not UTF-8 text ({e.reason} at byte {e.start})",
+                        file=source) from None
+    return _load(text, source, hashlib.sha256(data).hexdigest())
+
+
+def loads_spec(text, source="<string>"):
+    """Validate spec ``text``; ``source`` names it in errors and generated headers."""
+    if not isinstance(text, str):
+        raise SpecError(f"spec must be text, got {type(text).__name__}", file=source)
+    data = text.encode("utf-8", "surrogatepass")
+    return _load(text, source, hashlib.sha256(data).hexdigest())
+
+
+def _kind(value):
+    """'a string', 'an integer'... for messages."""
+    for cls, word in ((bool, "a boolean"), (int, "an integer"), (float, "a float"),
+                      (str, "a string"), (list, "an array"), (dict, "a table"),
+                      ((datetime, date, time), "a date/time")):
+        if isinstance(value, cls):
+            return word
+    return type(value).__name__
+
+
+def _is_number(value):
+    return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+def _exact(value):
+    """An int or float from TOML as an exact SymPy number (1.4 -> 7/5)."""
+    return sp.Integer(value) if isinstance(value, int) else sp.Rational(repr(value))
+
+
+class _Loader:
+    def __init__(self, source):
+        self.source = source
+
+    def error(self, message, key=None):
+        return SpecError(message, file=self.source, key=key)
+
+    def table(self, doc, name, required=False):
+        """Sub-table ``name`` of the document, checked for unknown keys."""
+        if name not in doc:
+            if required:
+                raise self.error(f"missing table [{name}]")
+            return {}
+        t = doc[name]
+        if not isinstance(t, dict):
+            raise self.error(f"must be a table, got {_kind(t)}", key=name)
+        if name in _KEYS:  # [parameters] holds the user's own names
+            self.check_keys(t, name)
+        return t
+
+    def check_keys(self, t, name):
+        allowed = _KEYS[name]
+        for k in t:
+            if k not in allowed:
+                where = f"in [{name}]" if name else "at top level"
+                close = difflib.get_close_matches(k, allowed, n=1)
+                hint = f" (did you mean '{close[0]}'?)" if close else ""
+                raise self.error(f"unknown key '{k}' {where}{hint}")
+
+    def number(self, value, key, *, positive=False):
+        if not _is_number(value):
+            raise self.error(f"must be a number, got {_kind(value)}", key=key)
+        if not math.isfinite(value):
+            raise self.error(f"must be finite, got {value}", key=key)
+        if positive and not value > 0:
+            raise self.error(f"must be positive, got {value}", key=key)
+        return value
+
+    def user_name(self, name, key, taken):
+        """A parameter, definition or field name: an identifier free for the user."""
+        if not _USER_NAME.match(name):
+            raise self.error(f"'{name}' is not a valid name (letters, digits and '_', "
+                             "starting with a letter)", key=key)
+        if name in symbols.reserved_names():
+            raise self.error(f"'{name}' is a reserved name", key=key)
+        if name in FUNCTIONS:
+            raise self.error(f"'{name}' is the name of a function", key=key)
+        if name in _PY_KEYWORDS or name in _C_KEYWORDS:
+            raise self.error(f"'{name}' is a keyword and cannot be used as a name", key=key)
+        if len(name) > 64:
+            raise self.error(f"name '{name[:20]}...' is longer than 64 characters", key=key)
+        if name in taken:
+            raise self.error(f"'{name}' is already defined in {taken[name]}", key=key)
+
+    def expression(self, text, names, key, hints):
+        if not isinstance(text, str):
+            raise self.error(f"must be a formula in a string, got {_kind(text)}", key=key)
+        return parse_expression(text, names, file=self.source, key=key, hints=hints)
+
+
+def _axis_hints(dimension):
+    """'unknown name' hints for axes beyond the dimension ('y' in 1D ...)."""
+    have = symbols.axes(dimension)
+    hints = {}
+    for a in symbols.AXES[dimension:]:
+        hints[a] = f"(a {dimension}D model has only {', '.join(have)})"
+        hints["v" + a] = f"(a {dimension}D model has only {', '.join('v' + b for b in have)})"
+    return hints
+
+
+def _load(text, source, sha):
+    ld = _Loader(source)
+    try:
+        doc = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, ValueError, RecursionError) as e:
+        raise SpecError(f"invalid TOML: {e}", file=source) from None
+    ld.check_keys(doc, None)
+
+    name = doc.get("name")
+    if not isinstance(name, str):
+        raise ld.error("missing" if name is None else f"must be a string, got {_kind(name)}",
+                       key="name")
+    if not _C_IDENT.match(name) or len(name) > 64 or name in _C_KEYWORDS:
+        raise ld.error(f"'{name[:70]}' is not a C identifier of at most 64 characters",
+                       key="name")
+    dimension = doc.get("dimension")
+    if dimension is None:
+        raise ld.error("missing", key="dimension")
+    if type(dimension) is not int or dimension not in (1, 2, 3):
+        raise ld.error(f"must be 1, 2 or 3, got {dimension!r}"[:80], key="dimension")
+
+    lagrangian = ld.table(doc, "lagrangian", required=True)
+    params_t = ld.table(doc, "parameters")
+    particles = ld.table(doc, "particles")
+    taken = {}
+
+    parameters = []
+    for pname, value in params_t.items():
+        key = f"[parameters] {pname}"
+        ld.user_name(pname, key, taken)
+        parameters.append((pname, _exact(ld.number(value, key))))
+        taken[pname] = "[parameters]"
+
+    fields = particles.get("fields", [])
+    if not isinstance(fields, list):
+        raise ld.error(f"must be an array of names, got {_kind(fields)}",
+                       key="[particles] fields")
+    for f in fields:
+        if not isinstance(f, str):
+            raise ld.error(f"must be an array of names, got an item that is {_kind(f)}",
+                           key="[particles] fields")
+        ld.user_name(f, "[particles] fields", taken)
+        taken[f] = "[particles] fields"
+
+    names = dict(symbols.continuum_symbols(dimension))
+    names.update(symbols.CONSTANTS)
+    names.update({p: symbols.parameter(p) for p, _ in parameters})
+    names.update({f: symbols.particle_field(f) for f in fields})
+    hints = _axis_hints(dimension)
+
+    defs_t = lagrangian.get("definitions", {})
+    if not isinstance(defs_t, dict):
+        raise ld.error(f"must be a table, got {_kind(defs_t)}", key="[lagrangian.definitions]")
+    for dname in defs_t:  # a later definition, used too early, gets a precise hint
+        hints.setdefault(dname, "(defined later in [lagrangian.definitions]: "
+                                "a definition may use only earlier ones)")
+    definitions = []
+    for dname, formula in defs_t.items():
+        key = f"[lagrangian.definitions] {dname}"
+        ld.user_name(dname, key, taken)
+        hints[dname] = "(a definition cannot use itself)"
+        definitions.append((dname, ld.expression(formula, names, key, hints)))
+        names[dname] = symbols.definition(dname)
+        taken[dname] = "[lagrangian.definitions]"
+
+    if "density" not in lagrangian:
+        raise ld.error("missing", key="[lagrangian] density")
+    density = ld.expression(lagrangian["density"], names, "[lagrangian] density", hints)
+
+    return ModelSpec(name=name, dimension=dimension, density=density,
+                     definitions=tuple(definitions), parameters=tuple(parameters),
+                     kernel=_kernel(ld, ld.table(doc, "kernel", required=True), dimension),
+                     smoothing=_smoothing(ld, ld.table(doc, "smoothing")),
+                     fields=tuple(fields), box=_box(ld, doc, dimension),
+                     source=source, source_sha256=sha)
+
+
+@functools.lru_cache(maxsize=None)
+def _builtin_kernel(dimension, name):
+    """Built-in kernels are normalised by integration once per process, not per spec."""
+    return make_kernel(dimension, name=name)
+
+
+def _kernel(ld, t, dimension):
+    name, expression, support = t.get("name"), t.get("expression"), t.get("support")
+    if name is not None and not isinstance(name, str):
+        raise ld.error(f"must be a string, got {_kind(name)}", key="[kernel] name")
+    if name is not None and expression is None and support is not None:
+        raise ld.error("'support' applies only to a kernel 'expression'", key="[kernel] support")
+    if name is not None and expression is None:
+        try:
+            return _builtin_kernel(dimension, name)
+        except SpecError as e:
+            raise SpecError(e.problem, file=ld.source, key=e.key) from None
+    if expression is not None:
+        expression = ld.expression(expression, {"q": symbols.Q}, "[kernel] expression",
+                                   {"r": "(a kernel is a function of q = r/h only)",
+                                    "h": "(a kernel is a function of q = r/h only)"})
+        if expression.has(sp.Min, sp.Max, sp.Abs):  # SymPy's limit hangs on their derivatives
+            raise ld.error("a kernel expression may branch only with Piecewise, "
+                           "not Min/Max/Abs", key="[kernel] expression")
+    if support is not None:
+        support = _exact(ld.number(support, "[kernel] support", positive=True))
+    try:
+        return make_kernel(dimension, name=name, expression=expression, support=support,
+                           file=ld.source)
+    except SpecError:
+        raise
+    except (ArithmeticError, ValueError, TypeError, AttributeError, NotImplementedError,
+            RecursionError) as e:
+        raise ld.error(f"cannot normalise kernel: {type(e).__name__}: {e}"[:300],
+                       key="[kernel] expression") from None
+
+
+def _smoothing(ld, t):
+    mode = t.get("mode", "fixed")
+    if mode not in ("fixed", "adaptive"):
+        raise ld.error(f"must be \"fixed\" or \"adaptive\", got {mode!r}"[:100],
+                       key="[smoothing] mode")
+    if mode == "fixed":
+        for k in ("eta", "tolerance"):
+            if k in t:
+                raise ld.error("applies only to mode = \"adaptive\"", key=f"[smoothing] {k}")
+        return Smoothing(mode="fixed", eta=None)
+    eta = _exact(ld.number(t["eta"], "[smoothing] eta", positive=True)) if "eta" in t \
+        else sp.Rational(6, 5)
+    tolerance = 1e-10
+    if "tolerance" in t:
+        tolerance = float(ld.number(t["tolerance"], "[smoothing] tolerance", positive=True))
+        if tolerance > 0.01:
+            raise ld.error(f"must be in (0, 0.01], got {tolerance}", key="[smoothing] tolerance")
+    return Smoothing(mode="adaptive", eta=eta, tolerance=tolerance)
+
+
+def _box(ld, doc, dimension):
+    if "box" not in doc:
+        return None
+    t = ld.table(doc, "box")
+    if "size" not in t:
+        raise ld.error("missing", key="[box] size")
+
+    def vector(k, v, check):
+        if not isinstance(v, list) or len(v) != dimension:
+            got = _kind(v) + (f" of length {len(v)}" if isinstance(v, list) else "")
+            raise ld.error(f"must be an array of {dimension} values (one per axis), got {got}",
+                           key=f"[box] {k}")
+        return tuple(check(x) for x in v)
+
+    def boolean(x):
+        if not isinstance(x, bool):
+            raise ld.error(f"must be true/false, or one per axis, got {_kind(x)}",
+                           key="[box] periodic")
+        return x
+
+    periodic = t.get("periodic", True)
+    return Box(lower=vector("lower", t.get("lower", [0.0] * dimension),
+                            lambda x: float(ld.number(x, "[box] lower"))),
+               size=vector("size", t["size"],
+                           lambda x: float(ld.number(x, "[box] size", positive=True))),
+               periodic=(periodic,) * dimension if isinstance(periodic, bool)
+               else vector("periodic", periodic, boolean))

@@ -1,0 +1,30 @@
+import os
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _cache_dir(tmp_path_factory):
+    """Compile into a per-run cache unless the caller chose one (CI may keep one warm)."""
+    if "LAGRANGE2C_CACHE_DIR" not in os.environ:
+        os.environ["LAGRANGE2C_CACHE_DIR"] = str(tmp_path_factory.mktemp("l2c-cache"))
+    yield
+
+
+def example(name):
+    return EXAMPLES / f"{name}.toml"
+
+
+def run_cli(*args, cwd=None):
+    """Run the CLI in a subprocess: (exit code, stdout, stderr)."""
+    import subprocess
+
+    proc = subprocess.run([sys.executable, "-m", "lagrange2c.cli", *map(str, args)],
+                          capture_output=True, text=True, cwd=cwd or ROOT,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
+    return proc.returncode, proc.stdout, proc.stderr
