@@ -1,0 +1,154 @@
+"""The command line: each subcommand, and one clear line with exit code 2 for bad input."""
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from conftest import example, run_cli
+from lagrange2c.check import random_state
+from lagrange2c.spec import load_spec
+
+
+def _state(tmp_path, name="polytrope_2d", n=50, **override):
+    spec = load_spec(example(name))
+    st = random_state(spec, n, seed=1)
+    arrays = dict(x=st["x"], v=st["v"], m=st["m"], h=st["h"])
+    arrays.update(override)
+    path = tmp_path / "in.npz"
+    np.savez(path, **arrays)
+    return path, arrays
+
+
+def _one_error_line(err):
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("lagrange2c: error: "), err
+    return lines[0]
+
+
+def test_emit_writes_header_and_source(tmp_path):
+    code, out, err = run_cli("emit", example("polytrope_3d"), "-o", tmp_path / "c")
+    assert code == 0, err
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == ["polytrope_3d.c",
+                                                                   "polytrope_3d.h"]
+    assert "polytrope_3d.c" in out
+
+
+def test_derive_prints_the_steps_in_the_seeds_order():
+    code, out, err = run_cli("derive", example("polytrope_1d"))
+    assert code == 0, err
+    headings = [line for line in out.splitlines() if line.startswith("## ")]
+    assert [h.split(". ", 1)[1] for h in headings] == [
+        "Kernel", "Interpolation", "Discrete Lagrangian (Monaghan recipe)", "Variation",
+        "Euler-Lagrange equation per particle (seed eqs. 26-28)", "Loop formulas after CSE"]
+    assert "\\sigma_1 = \\frac{2}{3}" in out and "```c" in out
+
+
+def test_eval_contract_and_repeat(tmp_path):
+    state, arrays = _state(tmp_path)
+    out_path = tmp_path / "out.npz"
+    code, out, err = run_cli("eval", example("polytrope_2d"), "--state", state, "--out",
+                             out_path, "--repeat", "3", "--threads", "1")
+    assert code == 0, err
+    timing = json.loads(out.strip().splitlines()[-1])
+    assert timing["n"] == 50 and timing["seconds_per_eval"] > 0
+    with np.load(out_path) as res:
+        assert res["rho"].shape == (50,) and res["a"].shape == (50, 2)
+        assert res["drho_dt"].shape == (50,) and res["h"].shape == (50,)
+        np.testing.assert_array_equal(res["h"], arrays["h"])
+
+
+def test_check_passes_and_reports(tmp_path):
+    code, out, err = run_cli("check", example("polytrope_1d"), "--particles", "20",
+                             "--explicit-particles", "4")
+    assert code == 0, err
+    assert "largest relative difference" in out and "within tolerance" in out
+
+
+def test_check_fails_above_tolerance():
+    code, out, _ = run_cli("check", example("polytrope_1d"), "--particles", "10",
+                           "--explicit-particles", "0", "--tolerance", "1e-30")
+    assert code == 1 and "ABOVE" in out
+
+
+def test_cache_show_and_clear(tmp_path):
+    env_dir = tmp_path / "cache"
+    os.environ_backup = dict(os.environ)
+    try:
+        os.environ["LAGRANGE2C_CACHE_DIR"] = str(env_dir)
+        state, _ = _state(tmp_path)
+        for _ in range(2):  # the second run must reuse the module
+            assert run_cli("eval", example("polytrope_2d"), "--state", state, "--out",
+                           tmp_path / "o.npz")[0] == 0
+        code, out, _ = run_cli("cache")
+        assert code == 0 and "(1 module(s)" in out
+        code, out, _ = run_cli("cache", "clear")
+        assert code == 0 and "removed 1" in out
+        assert "(0 module(s)" in run_cli("cache")[1]
+    finally:
+        os.environ.clear()
+        os.environ.update(os.environ_backup)
+
+
+BAD_SPECS = {
+    "toml": ("name = 'x'\ndimension = [", "invalid TOML"),
+    "missing": ("name = 'x'\ndimension = 2\n[kernel]\nname = 'cubic_spline'\n", "lagrangian"),
+    "unknown_symbol": ("name='x'\ndimension=2\n[lagrangian]\ndensity='rho*v2/2 - foo'\n"
+                       "[kernel]\nname='cubic_spline'\n", "unknown name 'foo'"),
+    "injection": ("name='x'\ndimension=2\n[lagrangian]\n"
+                  "density='__import__(\"os\").system(\"touch PWNED\")'\n"
+                  "[kernel]\nname='cubic_spline'\n", "not allowed"),
+    "unknown_function": ("name='x'\ndimension=2\n[lagrangian]\ndensity='rho*v2/2 - erf(rho)'\n"
+                         "[kernel]\nname='cubic_spline'\n", "unknown function 'erf'"),
+    "bad_kernel": ("name='x'\ndimension=2\n[lagrangian]\ndensity='rho*v2/2'\n"
+                   "[kernel]\nexpression='exp(-q**2)'\n", "compact support"),
+    "zero_support": ("name='x'\ndimension=2\n[lagrangian]\ndensity='rho*v2/2'\n"
+                     "[kernel]\nexpression='(1-q)**2'\nsupport = 0\n", "support"),
+    "not_supported": ("name='x'\ndimension=2\n[lagrangian]\ndensity='rho*v2/2*(1+rho)'\n"
+                      "[kernel]\nname='cubic_spline'\n", "not supported yet"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SPECS))
+def test_bad_spec_gives_one_line_and_exit_2(case, tmp_path):
+    text, message = BAD_SPECS[case]
+    spec = tmp_path / "bad.toml"
+    spec.write_text(text)
+    code, out, err = run_cli("emit", spec, "-o", tmp_path / "out", cwd=tmp_path)
+    assert code == 2
+    line = _one_error_line(err)
+    assert str(spec) in line and message in line, line
+    assert not (tmp_path / "out").exists() and not (tmp_path / "PWNED").exists()
+
+
+@pytest.mark.parametrize("override, message", [
+    (dict(x=np.zeros((50, 3))), "'x': expected shape (N, 2)"),
+    (dict(m=np.ones(49)), "'m': expected shape (50,)"),
+    (dict(h=np.r_[np.ones(49), np.nan]), "'h': non-finite value at particle 49"),
+    (dict(m=np.r_[np.ones(49), -1.0]), "'m': must be positive"),
+    (dict(v=np.full((50, 2), np.inf)), "'v': non-finite value at particle 0"),
+])
+def test_bad_state_gives_one_line_and_exit_2(override, message, tmp_path):
+    state, _ = _state(tmp_path, **override)
+    out_path = tmp_path / "out.npz"
+    code, out, err = run_cli("eval", example("polytrope_2d"), "--state", state, "--out", out_path)
+    assert code == 2
+    line = _one_error_line(err)
+    assert str(state) in line and message in line, line
+    assert not out_path.exists()
+
+
+def test_missing_state_file_and_missing_key(tmp_path):
+    code, _, err = run_cli("eval", example("polytrope_2d"), "--state", tmp_path / "nope.npz",
+                           "--out", tmp_path / "o.npz")
+    assert code == 2 and "no such file" in _one_error_line(err)
+    np.savez(tmp_path / "partial.npz", x=np.zeros((3, 2)))
+    code, _, err = run_cli("eval", example("polytrope_2d"), "--state", tmp_path / "partial.npz",
+                           "--out", tmp_path / "o.npz")
+    assert code == 2 and "missing array(s) v, m, h" in _one_error_line(err)
+
+
+def test_missing_spec_file(tmp_path):
+    code, _, err = run_cli("derive", tmp_path / "nope.toml")
+    assert code == 2 and "cannot read spec" in _one_error_line(err)

@@ -1,0 +1,113 @@
+"""Emitted C: golden files, strict compilation, and only what the model needs."""
+
+import re
+import shutil
+import subprocess
+
+import pytest
+
+from conftest import ROOT, example
+from lagrange2c import __version__
+from lagrange2c.api import load, loads
+from lagrange2c.golden import example_specs, golden_files
+
+SPECS = example_specs(ROOT)
+
+
+@pytest.mark.parametrize("spec", SPECS, ids=lambda p: p.stem)
+def test_golden_files_are_up_to_date(spec):
+    """Re-emit each example; regenerate with `python -m lagrange2c.golden` and review the diff."""
+    for rel, text in golden_files(spec, ROOT).items():
+        path = ROOT / rel
+        assert path.exists(), f"{rel} missing: run python -m lagrange2c.golden"
+        assert path.read_text() == text, f"{rel} differs: run python -m lagrange2c.golden"
+
+
+COMPILERS = [c for c in ("gcc", "clang") if shutil.which(c)]
+
+
+def _has_openmp(cc):
+    proc = subprocess.run([cc, "-fopenmp", "-x", "c", "-fsyntax-only", "-"],
+                          input="#include <omp.h>\nint main(void) { return 0; }\n",
+                          capture_output=True, text=True)
+    return proc.returncode == 0
+
+
+@pytest.mark.parametrize("cc", COMPILERS)
+@pytest.mark.parametrize("openmp", [False, True])
+@pytest.mark.parametrize("spec", SPECS, ids=lambda p: p.stem)
+def test_emitted_c_compiles_warning_free(spec, cc, openmp, tmp_path):
+    if openmp and not _has_openmp(cc):
+        pytest.skip(f"{cc} has no OpenMP runtime here (omp.h)")
+    model = load(spec)
+    model.write_c(tmp_path)
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-c"]
+    flags += ["-fopenmp"] if openmp else []
+    proc = subprocess.run([cc, *flags, f"{model.name}.c", "-o", "model.o"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    if shutil.which("g++"):  # the header is usable from C++
+        (tmp_path / "use.cpp").write_text(f'#include "{model.name}.h"\nint main() {{ return 0; }}\n')
+        proc = subprocess.run(["g++", "-std=c++11", "-Wall", "-Wextra", "-Werror", "-pedantic",
+                               "-c", "use.cpp", "-o", "use.o"], cwd=tmp_path,
+                              capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+
+
+def test_header_comment_names_spec_and_version():
+    model = load(example("polytrope_2d"))
+    for text in model.source.files().values():
+        head = text.split("*/")[0]
+        assert f"lagrange2c {__version__}" in head and "polytrope_2d.toml" in head
+        assert model.spec.source_sha256[:16] in head
+
+
+def test_no_global_mutable_state():
+    src = load(example("polytrope_3d")).source.source
+    # file-scope declarations: only functions, typedefs and `static const` tables
+    depth, offenders = 0, []
+    for line in src.splitlines():
+        if depth == 0 and re.match(r"^(static\s+)?(double|int|long|size_t)\s+\w+\s*(\[|=|;)", line):
+            offenders.append(line)
+        depth += line.count("{") - line.count("}")
+    assert not offenders, offenders
+
+
+def _model_text(dimension, density, definitions="", extra=""):
+    return f"""
+name = "m{dimension}"
+dimension = {dimension}
+[lagrangian]
+density = "{density}"
+[lagrangian.definitions]
+{definitions}
+[kernel]
+name = "cubic_spline"
+{extra}"""
+
+
+def test_only_what_the_model_needs():
+    poly = 'u = "rho**(2/5)/(2/5)"'
+    one = loads(_model_text(1, "rho*v2/2 - rho*u", poly)).source
+    assert not re.search(r"\b(vy|vz|ay|az|dy|dz)\b", one.source + one.header)
+    three = loads(_model_text(3, "rho*v2/2 - rho*u", poly)).source
+    assert re.search(r"\baz\b", three.header)
+    # no internal energy defined: no pressure or du/dt outputs at all
+    bare = loads(_model_text(2, "rho*v2/2 - rho**2")).source
+    assert "pressure" not in bare.header and "du_dt" not in bare.header
+    # an external potential adds its term, and nothing else, to the force pass
+    plain = loads(_model_text(2, "rho*v2/2 - rho*u", poly)).source.source
+    grav = loads(_model_text(2, "rho*v2/2 - rho*u - 3*rho*y", poly)).source.source
+    def force_pass(src):
+        return src.split("_force_pass(const")[1].split("_error_string")[0]
+    assert force_pass(grav).count("- 3") == 1 and "- 3" not in force_pass(plain)
+    assert len(force_pass(grav).splitlines()) == len(force_pass(plain).splitlines())
+    # parameters are folded: no parameter names survive into the C
+    folded = loads(_model_text(2, "rho*v2/2 - rho*u", 'u = "K*rho**(g - 1)/(g - 1)"',
+                               "[parameters]\nK = 2.5\ng = 1.5")).source.source
+    assert not re.search(r"\b(K|g)\b", folded)
+    # open boundaries: no minimum-image code; a periodic axis gets it, only that axis
+    periodic = loads(_model_text(2, "rho*v2/2 - rho*u", poly,
+                                 "[box]\nsize = [1.0, 2.0]\nperiodic = [true, false]")).source.source
+    assert "floor(dx / 1.0 + 0.5)" in periodic and "floor(dy" not in periodic
+    assert "floor(dx /" not in plain
