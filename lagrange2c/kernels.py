@@ -62,17 +62,25 @@ BUILTIN_KERNELS = ("cubic_spline", "quintic_spline", "wendland_c2", "wendland_c4
                    "wendland_c6", "gaussian")
 
 
+def radial_moment(f, support, dimension):
+    """integral_0^support f(q) q^(d-1) dq: exact where SymPy finds a closed form,
+    else (an unevaluated integral, exp_polar branches...) to 30 digits by quadrature."""
+    moment = sp.integrate(f * Q ** (dimension - 1), (Q, 0, support))
+    if moment.has(sp.Integral, sp.exp_polar) or not moment.is_number or moment.is_real is not True:
+        moment = sp.Integral(f * Q ** (dimension - 1), (Q, 0, support)).evalf(30)
+    return moment
+
+
 def normalisation(f, support, dimension):
     """sigma_d such that the integral of sigma_d f(|r|/h)/h^d over R^d is 1."""
-    moment = sp.integrate(f * Q ** (dimension - 1), (Q, 0, support))
-    return sp.simplify(1 / (SPHERE_MEASURE[dimension] * moment))
+    return sp.simplify(1 / (SPHERE_MEASURE[dimension] * radial_moment(f, support, dimension)))
 
 
 def _validate(f, support, dimension, where):
     if not f.free_symbols <= {Q}:
         extra = ", ".join(sorted(str(s) for s in f.free_symbols - {Q}))
         raise SpecError(f"kernel may depend only on q, not on {extra}", **where)
-    moment = sp.integrate(f * Q ** (dimension - 1), (Q, 0, support))
+    moment = radial_moment(f, support, dimension)
     value = complex(sp.N(moment))
     if not (abs(value.imag) < 1e-300 and value.real > 0 and value.real < float("inf")):
         raise SpecError(f"kernel is not normalisable in {dimension}D: "
