@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import Lagrange2cError, StateError
+from .errors import Lagrange2cError, SpecError, StateError
 
 
 def _model(path):
@@ -61,8 +61,19 @@ def save_npz_atomically(path, arrays):
 
 
 def cmd_emit(args):
+    from .buildfiles import KINDS, build_files
+    from .fileio import write_files_atomically
+
     model = _model(args.spec)
-    for path in model.write_c(args.output):
+    files = dict(model.source.files())
+    if args.build:
+        kinds = [k.strip() for k in args.build.split(",") if k.strip()]
+        unknown = [k for k in kinds if k not in KINDS]
+        if unknown:
+            raise SpecError(f"--build: unknown kind(s) {', '.join(unknown)}; "
+                            f"choose from {', '.join(KINDS)}")
+        files.update(build_files(model.name, kinds))
+    for path in write_files_atomically(Path(args.output), files):
         print(path)
     return 0
 
@@ -141,6 +152,8 @@ def parser():
     s = sub.add_parser("emit", help="write NAME.h and NAME.c for a model spec")
     s.add_argument("spec")
     s.add_argument("-o", "--output", default=".", help="output directory (default: .)")
+    s.add_argument("--build", default="", metavar="KINDS",
+                   help="also write build files for a host: comma-separated cmake,make,pkgconfig")
     s.set_defaults(func=cmd_emit)
 
     s = sub.add_parser("derive", help="print the derivation as Markdown with LaTeX")

@@ -152,3 +152,15 @@ def test_missing_state_file_and_missing_key(tmp_path):
 def test_missing_spec_file(tmp_path):
     code, _, err = run_cli("derive", tmp_path / "nope.toml")
     assert code == 2 and "cannot read spec" in _one_error_line(err)
+
+
+def test_emit_with_build_files(tmp_path):
+    code, out, err = run_cli("emit", example("polytrope_1d"), "-o", tmp_path, "--build",
+                             "cmake,make,pkgconfig")
+    assert code == 0, err
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["CMakeLists.txt", "Makefile", "polytrope_1d.c", "polytrope_1d.h",
+                     "polytrope_1d.pc"]
+    code, _, err = run_cli("emit", example("polytrope_1d"), "-o", tmp_path / "x", "--build", "scons")
+    assert code == 2 and "unknown kind(s) scons" in _one_error_line(err)
+    assert not (tmp_path / "x").exists()
