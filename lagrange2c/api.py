@@ -67,9 +67,14 @@ class Model:
     def compile(self):
         return self.compiled
 
-    def evaluate(self, x, v, m, h, fields=None, threads=1):
-        """rho, drho_dt, a, h (+ pressure, du_dt, energy) for one particle state."""
-        return self.compiled.evaluate(x, v, m, h, fields=fields, threads=threads)
+    def evaluate(self, x, v, m, h, fields=None, threads=1, h_tolerance=None):
+        """rho, drho_dt, a, h (+ pressure, du_dt, energy...) for one particle state.
+
+        With adaptive smoothing, ``h`` is the initial guess and the result's ``h``
+        the converged one; ``h_tolerance`` overrides the spec's tolerance.
+        """
+        return self.compiled.evaluate(x, v, m, h, fields=fields, threads=threads,
+                                      h_tolerance=h_tolerance)
 
 
 def load(path, build_options=BuildOptions()) -> Model:

@@ -21,6 +21,7 @@ from .recipe import RINV, KernelD2F, KernelDF, KernelF, R, separation
 from .symbols import Q
 
 DIGITS = 30
+H_TOLERANCE = 1e-14  # adaptive h: converge the C's solve as far as doubles allow for the check
 
 
 def random_state(spec, n, seed=0, spread=0.2):
@@ -95,46 +96,72 @@ def sympy_reference(derivation, state):
         return {f"{name}_{side}": vals[idx] for name, vals in arrays.items()}
 
     for ps in eqs.passes:
-        compiled = {id(a): _compile(a.expr, funcs) for a in ps.before + ps.pair + ps.sums + ps.after}
+        inside = ps.iterate.inside if ps.iterate else ()
+        compiled = {id(a): _compile(a.expr, funcs)
+                    for a in ps.before + ps.pair + ps.sums + ps.after + inside}
 
         def run(items, env):
             for a in items:
                 c = compiled[id(a)]
                 env[a.target.name] = c.fn(*[env[s.name] for s in c.args])
 
-        results = {a.target.name[:-2]: [None] * n for a in ps.after if a.target.name.endswith("_i")}
+        def neighbour_sums(i, env):
+            for a in ps.sums:
+                env[a.target.name] = mpmath.mpf(0)
+            for j in range(n):
+                if ps.skip_self and j == i:
+                    continue
+                penv = dict(env)
+                penv.update(env_of(j, "j"))
+                r2 = mpmath.mpf(0)
+                for k, a in enumerate(axes):
+                    dxa = arrays[a][i] - arrays[a][j]
+                    if box is not None and box.periodic[k]:
+                        size = mpmath.mpf(box.size[k])
+                        dxa -= size * mpmath.floor(dxa / size + mpmath.mpf(0.5))
+                    penv[separation(a).name] = dxa
+                    r2 += dxa * dxa
+                r = mpmath.sqrt(r2)
+                if ps.neighbours == "radius" and not r < mpmath.mpf(sp.Float(ps.cutoff, DIGITS)):
+                    continue
+                penv[R.name], penv[RINV.name] = r, (1 / r if r > 0 else mpmath.mpf(0))
+                run(ps.pair, penv)
+                for a in ps.sums:
+                    c = compiled[id(a)]
+                    env[a.target.name] += c.fn(*[penv[s.name] for s in c.args])
+
+        targets = [a.target.name for a in ps.after + inside]
+        results = {t[:-2]: [None] * n for t in targets
+                   if t.endswith("_i") and t[:-2] in {a.name for a in eqs.arrays}}
+        if ps.iterate:
+            results[ps.iterate.unknown.name[:-2]] = [None] * n
         for i in range(n):
             env = env_of(i, "i")
-            run(ps.before, env)
-            if ps.neighbours:
-                for a in ps.sums:
-                    env[a.target.name] = mpmath.mpf(0)
-                for j in range(n):
-                    if ps.skip_self and j == i:
-                        continue
-                    penv = dict(env)
-                    penv.update(env_of(j, "j"))
-                    r2 = mpmath.mpf(0)
-                    for k, a in enumerate(axes):
-                        dxa = arrays[a][i] - arrays[a][j]
-                        if box is not None and box.periodic[k]:
-                            size = mpmath.mpf(box.size[k])
-                            dxa -= size * mpmath.floor(dxa / size + mpmath.mpf(0.5))
-                        penv[separation(a).name] = dxa
-                        r2 += dxa * dxa
-                    r = mpmath.sqrt(r2)
-                    penv[R.name], penv[RINV.name] = r, (1 / r if r > 0 else mpmath.mpf(0))
-                    run(ps.pair, penv)
-                    for a in ps.sums:
-                        c = compiled[id(a)]
-                        env[a.target.name] += c.fn(*[penv[s.name] for s in c.args])
+            if ps.iterate:  # plain Newton to 30 digits, from the state's h
+                it = ps.iterate
+                for _ in range(100):
+                    run(ps.before, env)
+                    neighbour_sums(i, env)
+                    run(inside, env)
+                    h = env[it.unknown.name]
+                    step = env[it.residual.name] / env[it.slope.name]
+                    env[it.unknown.name] = h - step if h - step > 0 else h / 2
+                    if abs(step) < mpmath.mpf(10) ** (-DIGITS + 3) * h:
+                        break
+                else:
+                    raise RuntimeError(f"reference h iteration did not converge at particle {i}")
+                env[it.unknown.name] = h  # the iterate the sums belong to
+            else:
+                run(ps.before, env)
+                if ps.neighbours:
+                    neighbour_sums(i, env)
             run(ps.after, env)
             for name in results:
                 results[name][i] = env[name + "_i"]
         for name, vals in results.items():
             arrays[name] = np.array(vals, dtype=object)
     return {a.name: np.array([float(v) for v in arrays[a.name]])
-            for a in eqs.arrays_with_role("output")}
+            for a in eqs.arrays_with_role("output") + eqs.arrays_with_role("inout")}
 
 
 def relative_difference(computed, reference):
@@ -157,13 +184,14 @@ def run_check(model, particles=40, seed=0, explicit_particles=5):
     state = random_state(spec, particles, seed=seed)
     cols = particle_state(model.equations, state["x"], state["v"], state["m"], state["h"],
                           state["fields"])
-    computed = model.compiled.evaluate_columns(cols, threads=1)
+    computed = model.compiled.evaluate_columns(cols, threads=1, h_tolerance=H_TOLERANCE)
     for name, value in relative_difference(computed, sympy_reference(model.derivation,
                                                                       state)).items():
         report[f"C vs SymPy passes ({particles} particles): {name}"] = value
     if explicit_particles:
         small = random_state(spec, explicit_particles, seed=seed + 1, spread=0.3)
-        out = model.evaluate(small["x"], small["v"], small["m"], small["h"], small["fields"])
+        out = model.evaluate(small["x"], small["v"], small["m"], small["h"], small["fields"],
+                             h_tolerance=H_TOLERANCE)
         ref = explicit_equations(spec, small["x"], small["v"], small["m"], small["h"],
                                  small["fields"])
         for name, value in relative_difference(out, ref).items():

@@ -33,6 +33,7 @@ ERRORS = (
     (5, "ERR_BAD_SMOOTHING_LENGTH", "a smoothing length is not positive"),
     (6, "ERR_NONFINITE_RESULT", "a result is not finite (NaN or infinity)"),
     (7, "ERR_BOX_TOO_SMALL", "a periodic box side is shorter than twice the kernel reach"),
+    (8, "ERR_H_NOT_CONVERGED", "the smoothing-length iteration did not converge"),
 )
 
 
@@ -104,28 +105,35 @@ class _PassPrinter:
 
     def __call__(self, ps: Pass):
         axes = S.axes(self.eqs.dimension)
+        inside = ps.iterate.inside if ps.iterate else ()
         used = set()
-        for a in ps.before + ps.pair + ps.sums + ps.after:
+        for a in ps.before + ps.pair + ps.sums + ps.after + inside:
             used |= a.expr.free_symbols
-        defined = {a.target for a in ps.before + ps.pair + ps.after}
+        defined = {a.target for a in ps.before + ps.pair + ps.after + inside}
+        if ps.iterate:
+            defined.add(ps.iterate.unknown)
         if ps.neighbours:
             used |= {sp.Symbol(f"{a}_i", real=True) for a in axes}
-        if ps.neighbours == "gather" or ps.neighbours == "symmetric":
+        if ps.neighbours in ("gather", "symmetric"):
             used.add(sp.Symbol("h_i", positive=True))
         support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
         ctx = dict(name=ps.name, doc=ps.doc, neighbours=ps.neighbours, skip_self=ps.skip_self)
         ctx["loads_i"] = self.loads(used, "i", defined)
         ctx["before"] = [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.before]
         ctx["accumulators"] = [a.target.name for a in ps.sums]
+        ctx["cutoff"], ctx["cutoff2"], ctx["radius"] = [], None, None
         pair = []
         if ps.neighbours:
             if ps.neighbours == "gather":
                 ctx["before"].append(f"const double radius_i = {support} * h_i;")
-                ctx["radius"], ctx["cutoff"], ctx["cutoff2"] = "radius_i", [], "radius_i * radius_i"
-            else:
+                ctx["radius"], ctx["cutoff2"] = "radius_i", "radius_i * radius_i"
+            elif ps.neighbours == "symmetric":
                 ctx["radius"] = "c->reach"
                 ctx["cutoff"] = [f"const double reach_ij = {support} * fmax(h_i, p->h[j]);"]
                 ctx["cutoff2"] = "reach_ij * reach_ij"
+            elif ps.neighbours == "radius":
+                ctx["radius"] = _c_double(ps.cutoff)
+                ctx["cutoff2"] = _c_double(ps.cutoff**2)
             if R in used or any(R in a.expr.free_symbols for a in ps.pair):
                 pair.append("const double r = sqrt(r2);")
             if RINV in used:
@@ -135,6 +143,18 @@ class _PassPrinter:
             pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
             pair += [f"{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
         ctx["pair"] = pair
+        if ps.iterate:
+            it = ps.iterate
+            array, _ = self.array_of(it.unknown)
+            ctx["iterate"] = dict(
+                unknown=it.unknown.name, array=array.name, residual=it.residual.name,
+                slope=it.slope.name, max_iterations=it.max_iterations,
+                declared=[a.target.name for a in inside],
+                inside=[f"{a.target.name} = {self.expr(a.expr)};" for a in inside],
+                stores=[f"{self.access(arr, 'i')} = {a.target.name};" for a in inside
+                        for arr, side in [self.array_of(a.target)] if arr is not None])
+        else:
+            ctx["iterate"] = None
         after = []
         for a in ps.after:
             after.append(f"const double {a.target.name} = {self.expr(a.expr)};")
@@ -148,7 +168,7 @@ class _PassPrinter:
 def _kernel_functions(eqs: Equations, printer: SPHCodePrinter):
     used = set()
     for ps in eqs.passes:
-        for a in ps.before + ps.pair + ps.sums + ps.after:
+        for a in ps.before + ps.pair + ps.sums + ps.after + (ps.iterate.inside if ps.iterate else ()):
             used |= {type(f) for f in a.expr.atoms(KernelF, KernelDF, KernelD2F)}
     out = []
     for cls, suffix, order in ((KernelF, "f", 0), (KernelDF, "dfdq", 1), (KernelD2F, "d2fdq2", 2)):
@@ -168,6 +188,13 @@ def _kernel_functions(eqs: Equations, printer: SPHCodePrinter):
     return out
 
 
+def _tolerance(eqs):
+    for ps in eqs.passes:
+        if ps.iterate:
+            return float(ps.iterate.tolerance)
+    return 0.0
+
+
 def render_context(eqs: Equations):
     printer = SPHCodePrinter(eqs.name)
     d = eqs.dimension
@@ -181,7 +208,8 @@ def render_context(eqs: Equations):
         axes=S.axes(d), spec=info.get("spec", "<unknown>"),
         spec_sha256=info.get("spec_sha256", "")[:16] or "n/a", kernel=info.get("kernel", ""),
         boundaries=boundaries, errors=ERRORS, arrays=eqs.arrays,
-        work_arrays=eqs.arrays_with_role("work"),
+        work_arrays=eqs.arrays_with_role("work"), adaptive=eqs.adaptive,
+        h_tolerance=repr(_tolerance(eqs)),
         support=_c_double(eqs.kernel_support),
         periodic=[1 if p else 0 for p in eqs.periodic],
         box_lower=[_c_double(v) for v in (eqs.box_lower or (0.0,) * d)],

@@ -29,11 +29,31 @@ class Array:
 
 
 @dataclass(frozen=True)
+class Iteration:
+    """Solve residual(unknown_i) = 0 per particle by safeguarded Newton.
+
+    Each iteration recomputes ``before``, the neighbour sums and ``inside``;
+    ``inside`` defines ``residual`` and its derivative ``slope`` in the unknown.
+    The residual must be negative below the root and positive above it, so a
+    bisection bracket can back up Newton's step.
+    """
+
+    unknown: sp.Symbol
+    inside: tuple[Assignment, ...]
+    residual: sp.Symbol
+    slope: sp.Symbol
+    tolerance: float  # relative, on the unknown; overridable at run time
+    max_iterations: int = 100
+
+
+@dataclass(frozen=True)
 class Pass:
     """for i: before; [for j in neighbours(i): pair; sums += ...]; after.
 
-    ``neighbours``: None (no pair loop), ``"gather"`` (r < support*h_i) or
-    ``"symmetric"`` (r < support*max(h_i, h_j), for terms that use both kernels).
+    ``neighbours``: None (no pair loop), ``"gather"`` (r < support*h_i),
+    ``"symmetric"`` (r < support*max(h_i, h_j), for terms that use both kernels),
+    ``"radius"`` (r < ``cutoff``, a constant) or ``"all"`` (every other particle).
+    With ``iterate``, before/pair/sums/inside repeat until the unknown converges.
     """
 
     name: str
@@ -44,6 +64,8 @@ class Pass:
     sums: tuple[Assignment, ...] = ()  # accumulator += expr (expr may use pair temporaries)
     after: tuple[Assignment, ...] = ()
     skip_self: bool = False  # exclude j == i from the pair loop
+    iterate: Iteration | None = None
+    cutoff: sp.Expr | None = None  # for neighbours == "radius"
 
 
 @dataclass(frozen=True)
@@ -56,6 +78,7 @@ class Equations:
     passes: tuple[Pass, ...]
     kernel_pieces: tuple[tuple[sp.Expr, sp.Expr], ...]  # f(q) as (expr, upper bound)
     kernel_support: sp.Expr
+    adaptive: bool = False  # h is solved with rho (role "inout")
     periodic: tuple[bool, ...] = ()
     box_lower: tuple[float, ...] = ()
     box_size: tuple[float, ...] = ()

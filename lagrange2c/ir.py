@@ -43,6 +43,19 @@ class Smoothing:
 
 
 @dataclass(frozen=True)
+class PairPotential:
+    """A discrete pair term: L -= sum over pairs i<j of potential(r_ij, m_i, m_j, ...).
+
+    ``cutoff`` None means unbounded range (an all-pairs loop, O(N^2)); a number
+    is an absolute radius beyond which the potential is zero (neighbour loop).
+    """
+
+    name: str
+    potential: sp.Expr  # in symbols recipe.R (distance), particle("m", "i"), ...
+    cutoff: sp.Rational | None
+
+
+@dataclass(frozen=True)
 class ModelSpec:
     """A model spec after parsing and validation (names resolved, no raw strings)."""
 
@@ -55,6 +68,7 @@ class ModelSpec:
     smoothing: Smoothing = field(default_factory=Smoothing)
     fields: tuple[str, ...] = ()  # per-particle fields the motion does not change
     box: "Box | None" = None  # None: open boundaries
+    pair_potentials: tuple[PairPotential, ...] = ()
     source: str = "<string>"  # file name shown in the generated header
     source_sha256: str = ""
 

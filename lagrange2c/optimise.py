@@ -121,6 +121,14 @@ def factor_sums(p: Pass) -> Pass:
     if not p.sums:
         return p
     new_sums, replacements = [], {}
+    by_expr = {}  # identical sums (e.g. sum m_j f in rho and in drho/dh) are summed once
+
+    def accumulator(name, expr):
+        if expr not in by_expr:
+            by_expr[expr] = sp.Symbol(name, real=True)
+            new_sums.append(Assignment(by_expr[expr], expr))
+        return by_expr[expr]
+
     for acc in p.sums:
         groups = {}
         for term in sp.Add.make_args(acc.expr):
@@ -131,17 +139,17 @@ def factor_sums(p: Pass) -> Pass:
                 else:
                     rest *= f
             groups.setdefault(coeff, []).append(rest)
-        if len(groups) == 1 and sp.S.One in groups:
-            new_sums.append(acc)
-            continue
         total = sp.S.Zero
         for k, (coeff, rests) in enumerate(groups.items()):
-            part = sp.Symbol(f"{acc.target.name}_{k}", real=True)
-            new_sums.append(Assignment(part, sp.Add(*rests)))
-            total += coeff * part
+            total += coeff * accumulator(f"{acc.target.name}_{k}", sp.Add(*rests))
         replacements[acc.target] = total
     after = tuple(Assignment(a.target, a.expr.xreplace(replacements)) for a in p.after)
-    return replace(p, sums=tuple(new_sums), after=after)
+    p = replace(p, sums=tuple(new_sums), after=after)
+    if p.iterate:
+        inside = tuple(Assignment(a.target, a.expr.xreplace(replacements))
+                       for a in p.iterate.inside)
+        p = replace(p, iterate=replace(p.iterate, inside=inside))
+    return p
 
 
 def _name_temporaries(pairs, prefix, taken):
@@ -188,6 +196,9 @@ def optimise_pass(p: Pass) -> Pass:
         Assignment(a.target, sp.expand_mul(a.expr) if a.expr.free_symbols & accumulators
                    else a.expr) for a in p.after))
     taken = set()
+    if p.iterate:
+        inside_t, inside = _cse(list(p.iterate.inside), "t", taken)
+        p = replace(p, iterate=replace(p.iterate, inside=tuple(inside_t + inside)))
     before_t, before = _cse(list(p.before), "t", taken)
     pair_t, sums = _cse(list(p.sums), "t", taken)
     hoisted, pair = [], []
@@ -206,8 +217,11 @@ def optimise_pass(p: Pass) -> Pass:
 def _fold(p: Pass) -> Pass:
     def fold(items):
         return tuple(Assignment(a.target, fold_constants(a.expr)) for a in items)
-    return replace(p, before=fold(p.before), pair=fold(p.pair), sums=fold(p.sums),
-                   after=fold(p.after))
+    p = replace(p, before=fold(p.before), pair=fold(p.pair), sums=fold(p.sums),
+                after=fold(p.after))
+    if p.iterate:
+        p = replace(p, iterate=replace(p.iterate, inside=fold(p.iterate.inside)))
+    return p
 
 
 def optimise(eqs: Equations) -> Equations:

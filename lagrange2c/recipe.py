@@ -91,15 +91,20 @@ class DiscreteLagrangian:
     def dimension(self):
         return self.spec.dimension
 
-    def swap(self, expr):
-        """Exchange the roles of particles i and j in an expression."""
-        names = {s.name.rsplit("_", 1)[0] for s in expr.free_symbols
-                 if s.name.endswith(("_i", "_j"))}
-        mapping = {}
-        for n in names:
-            mapping[particle(n, "i")] = particle(n, "j")
-            mapping[particle(n, "j")] = particle(n, "i")
-        return expr.xreplace(mapping)
+    @staticmethod
+    def swap(expr):
+        return swap_particles(expr)
+
+
+def swap_particles(expr):
+    """Exchange the roles of particles i and j in an expression."""
+    names = {s.name.rsplit("_", 1)[0] for s in expr.free_symbols
+             if s.name.endswith(("_i", "_j"))}
+    mapping = {}
+    for n in names:
+        mapping[particle(n, "i")] = particle(n, "j")
+        mapping[particle(n, "j")] = particle(n, "i")
+    return expr.xreplace(mapping)
 
 
 def kernel_w(spec, h):

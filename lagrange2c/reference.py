@@ -1,15 +1,17 @@
 """An independent reference: the N-particle Lagrangian written out in full.
 
-For a handful of particles, every rho_i is written as an explicit sum of kernel
-terms with the concrete (piecewise) kernel, L = sum_i m_i/rho_i * Lagr(...) is
-built with SymPy, and the Euler-Lagrange equations
+For a handful of particles, every rho_i is an explicit sum of kernel terms with
+the concrete (piecewise) kernel; with adaptive smoothing each h_i is re-solved
+from h_i = eta (m_i/rho_i)^(1/d) at every configuration (30-digit root finding).
+L(r, v) = sum_i m_i/rho_i Lagr(rho_i, v_i, r_i) - sum_{i<j} V(r_ij) is then one
+numeric function, and the Euler-Lagrange equations
 
-    M_k a_k = dL/dr_k - sum_j (d p_k / d r_j) . v_j,   p_k = dL/dv_k,  M_k = dp_k/dv_k
+    M_k a_k = dL/dr_k - d/dt(dL/dv_k)|_(a=0),   M_k = d2L/dv_k^2
 
-are formed by differentiating that one expression (momenta and mass matrix
-symbolically, position derivatives numerically at 30 digits with mpmath): no
-pair structure, no chain rule through rho, nothing shared with
-lagrange2c.variation.
+are formed from it: momenta and mass matrix symbolically in v, position and
+time derivatives numerically at 30 digits (mpmath.diff), the time derivative
+along the flow r + eps v.  No pair structure, no chain rule through rho, no
+Omega: nothing shared with lagrange2c.variation.
 """
 
 from __future__ import annotations
@@ -24,85 +26,137 @@ from .symbols import Q
 DIGITS = 30
 
 
-def _kernel(spec):
+def _shape(spec):
     k = spec.kernel
-    f = sp.Piecewise((k.f, Q < k.support), (0, True)) if not isinstance(k.f, sp.Piecewise) \
-        else sp.Piecewise(*[(e, c) for e, c in k.f.args[:-1]],
-                          (k.f.args[-1][0], Q < k.support), (0, True))
-    return lambda r, h: k.sigma * f.subs(Q, r / h) / h**spec.dimension
+    if isinstance(k.f, sp.Piecewise):
+        return sp.Piecewise(*[(e, c) for e, c in k.f.args[:-1]],
+                            (k.f.args[-1][0], Q < k.support), (0, True))
+    return sp.Piecewise((k.f, Q < k.support), (0, True))
+
+
+class _System:
+    """Numeric L, rho and momenta of one small particle set."""
+
+    def __init__(self, spec, m, fields, box_shift):
+        self.spec, self.d, self.n = spec, spec.dimension, len(m)
+        mpmath.mp.dps = DIGITS
+        self.m = [mpmath.mpf(repr(float(v))) for v in m]
+        self.box_shift = box_shift
+        f = sp.lambdify(Q, _shape(spec), "mpmath")
+        sigma = mpmath.mpf(str(sp.N(spec.kernel.sigma, DIGITS + 5)))
+        self.W = lambda r, h: sigma * f(r / h) / h ** self.d
+        # Lambda(rho, v, r) per particle, and its momentum / mass matrix in v
+        rho, axes = sp.Symbol("R", positive=True), S.axes(self.d)
+        V = [sp.Symbol(f"V{a}", real=True) for a in axes]
+        X = [sp.Symbol(f"X{a}", real=True) for a in axes]
+        M = sp.Symbol("M", positive=True)
+        F = [sp.Symbol(f"F_{f}", real=True) for f in spec.fields]
+        sub = {S.RHO: rho, S.V2: sum(c**2 for c in V)}
+        for k, a in enumerate(axes):
+            sub[S.coordinate(a)], sub[S.velocity(a)] = X[k], V[k]
+        sub.update({S.particle_field(f): s for f, s in zip(spec.fields, F)})
+        lam = M / rho * spec.expanded_density().xreplace(sub)
+        args = [rho, M] + V + X + F
+        self.lam = sp.lambdify(args, lam, "mpmath")
+        p = [sp.diff(lam, v) for v in V]
+        self.p = [sp.lambdify(args, e, "mpmath") for e in p]
+        self.mass = [[sp.lambdify(args, sp.diff(e, v), "mpmath") for v in V] for e in p]
+        self.fields = [[mpmath.mpf(repr(float(fields[f][i]))) for f in spec.fields]
+                       for i in range(self.n)]
+        r = sp.Symbol("r", positive=True)
+        mi, mj, hi, hj = sp.symbols("m_i m_j h_i h_j", positive=True)
+        self.potentials = []
+        from .recipe import R, particle
+        for pot in spec.pair_potentials:
+            e = pot.potential.subs(spec.parameter_values()).xreplace(
+                {R: r, particle("m", "i"): mi, particle("m", "j"): mj,
+                 particle("h", "i"): hi, particle("h", "j"): hj})
+            fn = sp.lambdify((r, mi, mj, hi, hj), e, "mpmath")
+            cut = None if pot.cutoff is None else mpmath.mpf(str(sp.N(pot.cutoff, DIGITS)))
+            self.potentials.append((fn, cut))
+
+    def distance(self, x, i, j):
+        return mpmath.sqrt(sum((x[i][k] - x[j][k] - self.box_shift[i][j][k]) ** 2
+                               for k in range(self.d)))
+
+    def density(self, x, h_guess):
+        """rho_i and h_i at positions x (h solved if the spec is adaptive)."""
+        rho, hs = [], []
+        for i in range(self.n):
+            dist = [self.distance(x, i, j) for j in range(self.n)]
+
+            def rho_at(h):
+                return sum(self.m[j] * self.W(dist[j], h) for j in range(self.n))
+
+            if self.spec.smoothing.mode == "adaptive":
+                eta = mpmath.mpf(str(sp.N(self.spec.smoothing.eta, DIGITS)))
+                wanted = lambda h: self.m[i] * (eta / h) ** self.d  # noqa: E731
+                h = mpmath.findroot(lambda h: rho_at(h) - wanted(h), h_guess[i])
+            else:
+                h = h_guess[i]
+            hs.append(h)
+            rho.append(rho_at(h))
+        return rho, hs
+
+    def lagrangian(self, x, v, h_guess):
+        rho, hs = self.density(x, h_guess)
+        total = sum(self.lam(rho[i], self.m[i], *v[i], *x[i], *self.fields[i])
+                    for i in range(self.n))
+        for fn, cut in self.potentials:
+            for i in range(self.n):
+                for j in range(i + 1, self.n):
+                    r = self.distance(x, i, j)
+                    if cut is None or r < cut:
+                        total -= (fn(r, self.m[i], self.m[j], hs[i], hs[j])
+                                  + fn(r, self.m[j], self.m[i], hs[j], hs[i])) / 2
+        return total
+
+    def momentum(self, x, v, h_guess, k):
+        rho, _ = self.density(x, h_guess)
+        return [p(rho[k], self.m[k], *v[k], *x[k], *self.fields[k]) for p in self.p]
 
 
 def explicit_equations(spec, x, v, m, h, fields=None):
-    """rho, drho_dt and a of every particle from the written-out Lagrangian (30 digits)."""
+    """rho, h, drho_dt and a of every particle from the written-out Lagrangian."""
     d, n = spec.dimension, len(m)
-    axes = S.axes(d)
     x = np.asarray(x, dtype=float).reshape(n, d)
     v = np.asarray(v, dtype=float).reshape(n, d)
-    X = [[sp.Symbol(f"X{i}{a}", real=True) for a in axes] for i in range(n)]
-    V = [[sp.Symbol(f"V{i}{a}", real=True) for a in axes] for i in range(n)]
-    W = _kernel(spec)
-    box = spec.box
-    mass = [sp.Float(mi, DIGITS) for mi in m]
-    hs = [sp.Float(hi, DIGITS) for hi in h]
+    shift = [[[0.0] * d for _ in range(n)] for _ in range(n)]
+    if spec.box is not None:  # minimum image, fixed at this configuration
+        for i in range(n):
+            for j in range(n):
+                for k in range(d):
+                    if spec.box.periodic[k]:
+                        L = spec.box.size[k]
+                        shift[i][j][k] = mpmath.mpf(repr(float(L * np.floor((x[i, k] - x[j, k]) / L + 0.5))))
+    sys = _System(spec, m, fields or {}, shift)
+    X = [[mpmath.mpf(repr(float(c))) for c in row] for row in x]
+    Vv = [[mpmath.mpf(repr(float(c))) for c in row] for row in v]
+    h0 = [mpmath.mpf(repr(float(c))) for c in h]
+    rho, hs = sys.density(X, h0)
+    h_solved = hs  # start each perturbed solve from the converged h
 
-    def separation(i, j, k):
-        shift = 0
-        if box is not None and box.periodic[k]:  # the minimum image, fixed at this configuration
-            L = box.size[k]
-            shift = L * np.floor((x[i, k] - x[j, k]) / L + 0.5)
-        return X[i][k] - X[j][k] - sp.Float(shift, DIGITS)
+    def moved(k, b, t):
+        Y = [list(row) for row in X]
+        Y[k][b] = t
+        return Y
 
-    rho = []
-    for i in range(n):
-        total = mass[i] * W(sp.Integer(0), hs[i])  # self term: no position dependence
-        for j in range(n):
-            if j != i:
-                r = sp.sqrt(sum(separation(i, j, k) ** 2 for k in range(d)))
-                total += mass[j] * W(r, hs[i])
-        rho.append(total)
-    density = spec.expanded_density()
-    L = 0
-    for i in range(n):
-        sub = {S.RHO: rho[i], S.V2: sum(c**2 for c in V[i])}
-        for k, a in enumerate(axes):
-            sub[S.coordinate(a)] = X[i][k]
-            sub[S.velocity(a)] = V[i][k]
-        for f, vals in (fields or {}).items():
-            sub[S.particle_field(f)] = sp.Float(vals[i], DIGITS)
-        L += mass[i] / rho[i] * density.xreplace(sub)
+    def along_flow(eps):
+        return [[X[i][b] + eps * Vv[i][b] for b in range(d)] for i in range(n)]
 
-    flat_x = [s for row in X for s in row]
-    flat_v = [s for row in V for s in row]
-    mpmath.mp.dps = DIGITS
-    args = flat_x + flat_v
-    point = [mpmath.mpf(repr(float(val))) for val in list(x.ravel()) + list(v.ravel())]
-    lagrangian = sp.lambdify(args, L, modules="mpmath")
-    # p_k = dL/dv_k and its Jacobian M_k are cheap symbolically (v enters polynomially);
-    # dL/dr_k and dp_k/dr_j are taken numerically at 30 digits (mpmath.diff).
-    momenta = [[sp.diff(L, s) for s in V[k]] for k in range(n)]
-
-    def partial(fn, index):
-        def at(t):
-            values = list(point)
-            values[index] = t
-            return fn(*values)
-        return mpmath.diff(at, point[index])
-
-    rho_fns = [sp.lambdify(args, r, modules="mpmath") for r in rho]
     a = np.zeros((n, d))
     drho = np.zeros(n)
-    rho_out = np.array([float(fn(*point)) for fn in rho_fns])
     for k in range(n):
-        force = mpmath.matrix([partial(lagrangian, k * d + b) for b in range(d)])
+        force = mpmath.matrix([mpmath.diff(lambda t: sys.lagrangian(moved(k, b, t), Vv, h_solved),
+                                           X[k][b]) for b in range(d)])
+        dpdt = [mpmath.diff(lambda e: sys.momentum(along_flow(e), Vv, h_solved, k)[b], 0)
+                for b in range(d)]
         M = mpmath.matrix(d, d)
         for b in range(d):
-            p_kb = momenta[k][b]
             for c in range(d):
-                M[b, c] = sp.lambdify(args, sp.diff(p_kb, V[k][c]), modules="mpmath")(*point)
-            if p_kb.free_symbols & set(flat_x):  # d p_k/dt at fixed acceleration
-                fn = sp.lambdify(args, p_kb, modules="mpmath")
-                force[b] -= sum(partial(fn, j) * point[n * d + j] for j in range(n * d))
-        acc = mpmath.lu_solve(M, force)
+                M[b, c] = sys.mass[b][c](rho[k], sys.m[k], *Vv[k], *X[k], *sys.fields[k])
+        acc = mpmath.lu_solve(M, force - mpmath.matrix(dpdt))
         a[k] = [float(acc[b]) for b in range(d)]
-        drho[k] = float(sum(partial(rho_fns[k], j) * point[n * d + j] for j in range(n * d)))
-    return dict(rho=rho_out, drho_dt=drho, a=a)
+        drho[k] = float(mpmath.diff(lambda e: sys.density(along_flow(e), h_solved)[0][k], 0))
+    return dict(rho=np.array([float(r) for r in rho]), h=np.array([float(c) for c in hs]),
+                drho_dt=drho, a=a)

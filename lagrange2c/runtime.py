@@ -54,7 +54,7 @@ def particle_state(eqs: Equations, x, v, m, h, fields=None, where=""):
     cols["m"] = _column("m", m, n, where)
     cols["h"] = _column("h", h, n, where)
     fields = dict(fields or {})
-    for a in eqs.arrays_with_role("input"):
+    for a in eqs.arrays_with_role("input") + eqs.arrays_with_role("inout"):
         if a.name in cols:
             continue
         if a.name not in fields:
@@ -90,20 +90,29 @@ class CompiledModel:
     def error_message(self, code):
         return self.ffi.string(self._error_string(code)).decode()
 
-    def evaluate_columns(self, cols, threads=1):
-        """Run the C on validated columns; returns {output name: array}."""
+    def evaluate_columns(self, cols, threads=1, h_tolerance=None):
+        """Run the C on validated columns; returns {output name: array}.
+
+        In/out arrays (h with adaptive smoothing) are copied first: the caller's
+        columns are never modified.  ``h_tolerance`` overrides the spec's.
+        """
         eqs, ffi = self.equations, self.ffi
         n = len(cols["m"])
         outputs = {a.name: np.empty(n) for a in eqs.arrays_with_role("output")}
+        outputs.update({a.name: cols[a.name].copy() for a in eqs.arrays_with_role("inout")})
         p = ffi.new(f"{self.name}_particles *")
         p.n = n
         keep = []
         for name, arr in list(cols.items()) + list(outputs.items()):
-            buf = ffi.from_buffer("double[]", arr)
+            if name in outputs and arr is cols.get(name):
+                continue
+            buf = ffi.from_buffer("double[]", outputs.get(name, arr))
             keep.append(buf)
             setattr(p, name, buf)
         opt = ffi.new(f"{self.name}_options *")
         opt.num_threads = int(threads)
+        if eqs.adaptive:
+            opt.h_tolerance = float(h_tolerance or 0.0)
         bad = ffi.new("size_t *", NO_PARTICLE)
         code = self._evaluate(p, opt, bad)
         if code != 0:
@@ -112,18 +121,18 @@ class CompiledModel:
                                   f"({where}code {code})")
         return outputs
 
-    def evaluate(self, x, v, m, h, fields=None, threads=1):
+    def evaluate(self, x, v, m, h, fields=None, threads=1, h_tolerance=None):
         """Equations of motion for one state.
 
         Returns a dict with ``rho``, ``drho_dt``, ``a`` (N, d), ``h`` and, where
         the model has them, ``pressure``, ``du_dt``; ``energy`` per particle.
         """
         cols = particle_state(self.equations, x, v, m, h, fields)
-        return self.collect(cols, self.evaluate_columns(cols, threads))
+        return self.collect(cols, self.evaluate_columns(cols, threads, h_tolerance))
 
     def collect(self, cols, outputs):
         axes = S.axes(self.equations.dimension)
         result = {k: v for k, v in outputs.items() if not (k[0] == "a" and k[1:] in axes)}
         result["a"] = np.stack([outputs["a" + ax] for ax in axes], axis=1)
-        result["h"] = cols["h"].copy()
+        result["h"] = outputs["h"] if "h" in outputs else cols["h"].copy()
         return result

@@ -20,12 +20,13 @@ import sympy as sp
 from . import symbols
 from .errors import SpecError
 from .exprparse import FUNCTIONS, parse_expression
-from .ir import Box, ModelSpec, Smoothing
+from .ir import Box, ModelSpec, PairPotential, Smoothing
 from .kernels import make_kernel
 
 _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
-           "particles", "box"),
+           "particles", "box", "pair_potentials"),
+    "pair_potentials": ("name", "potential", "range"),
     "lagrangian": ("density", "definitions"),
     "kernel": ("name", "expression", "support"),
     "smoothing": ("mode", "eta", "tolerance"),
@@ -233,6 +234,7 @@ def _load(text, source, sha):
                      kernel=_kernel(ld, ld.table(doc, "kernel", required=True), dimension),
                      smoothing=_smoothing(ld, ld.table(doc, "smoothing")),
                      fields=tuple(fields), box=_box(ld, doc, dimension),
+                     pair_potentials=_pair_potentials(ld, doc, names, fields, taken),
                      source=source, source_sha256=sha)
 
 
@@ -320,3 +322,41 @@ def _box(ld, doc, dimension):
                            lambda x: float(ld.number(x, "[box] size", positive=True))),
                periodic=(periodic,) * dimension if isinstance(periodic, bool)
                else vector("periodic", periodic, boolean))
+
+
+def _pair_potentials(ld, doc, names, fields, taken):
+    """[[pair_potentials]]: name, potential (a pair's potential energy), range."""
+    from .recipe import R, particle
+
+    entries = doc.get("pair_potentials", [])
+    if not isinstance(entries, list) or not all(isinstance(e, dict) for e in entries):
+        raise ld.error("must be an array of tables ([[pair_potentials]])", key="pair_potentials")
+    pair_names = {k: v for k, v in names.items()
+                  if k not in symbols.continuum_symbols(3) and k not in fields}
+    pair_names["r"] = R
+    for q in ["m", "h"] + list(fields):
+        for side in "ij":
+            pair_names[f"{q}_{side}"] = particle(q, side)
+    out = []
+    for k, entry in enumerate(entries):
+        where = f"[[pair_potentials]] #{k + 1}"
+        ld.check_keys(entry, "pair_potentials")
+        pname = entry.get("name", f"pair{k}")
+        if not isinstance(pname, str) or not _USER_NAME.match(pname) or len(pname) > 32:
+            raise ld.error(f"'{pname}' is not a short identifier", key=f"{where} name")
+        if any(pname == p.name for p in out):
+            raise ld.error(f"duplicate pair potential name '{pname}'", key=f"{where} name")
+        if "potential" not in entry:
+            raise ld.error("missing", key=f"{where} potential")
+        expr = ld.expression(entry["potential"], pair_names, f"{where} potential",
+                             {"x": "(a pair potential depends on r, m_i, m_j, h_i, h_j)"})
+        rng = entry.get("range", "unbounded")
+        if rng == "unbounded":
+            cutoff = None
+        elif _is_number(rng) and not isinstance(rng, bool):
+            cutoff = _exact(ld.number(rng, f"{where} range", positive=True))
+        else:
+            raise ld.error(f"must be \"unbounded\" or a positive cutoff radius, got {rng!r}"[:90],
+                           key=f"{where} range")
+        out.append(PairPotential(name=pname, potential=expr, cutoff=cutoff))
+    return tuple(out)

@@ -1,14 +1,16 @@
 """Stage 2: Euler-Lagrange equations of the discrete Lagrangian, lowered to loop passes.
 
-With L = sum_i Lambda_i(rho_i, v_i, r_i) and rho_i = sum_j S(i, j), the chain rule
-gives (seed eq. 18, 24, 27)
+With L = sum_i Lambda_i(rho_i, v_i, r_i) - sum_{i<j} V(r_ij) and rho_i = sum_j S(i, j),
+the chain rule gives (seed eq. 18, 24, 27)
 
-    dL/dr_k = sum_i dLambda_i/drho_i * drho_i/dr_k + dLambda_k/dr_k|explicit,
-    drho_i/dr_k = delta_ik sum_j dS(i,j)/dr_i + sum_j delta_jk dS(i,j)/dr_j,
+    dL/dr_k = sum_i dLambda_i/drho_i * drho_i/dr_k + dLambda_k/dr_k|explicit - dV/dr_k,
+    drho_i/dr_k = [delta_ik sum_j dS(i,j)/dr_i + sum_j delta_jk dS(i,j)/dr_j] / Omega_i,
 
-so the force on k gathers dLambda_k/drho_k dS(k,j)/dr_k + dLambda_j/drho_j dS(j,k)/dr_k
-over its neighbours j.  Every derivative here is taken by SymPy on the spec's own
-expressions; nothing below knows the SPH force formula.
+where Omega_i = 1 unless h_i is tied to rho_i by a constraint; then Omega_i comes
+from differentiating the constraint implicitly.  The Euler-Lagrange equation
+d/dt dL/dv_k = dL/dr_k is solved for a_k with the mass matrix d2 Lambda_k/dv_k^2.
+Every derivative here is taken by SymPy on the spec's own expressions; nothing
+below knows the SPH force formula or the grad-h term.
 """
 
 from __future__ import annotations
@@ -18,11 +20,11 @@ from dataclasses import dataclass
 import sympy as sp
 
 from . import symbols as S
-from .equations import Array, Assignment, Equations, Pass
+from .equations import Array, Assignment, Equations, Iteration, Pass
 from .errors import NotSupportedError
 from .kernels import pieces
 from .recipe import (RINV, DiscreteLagrangian, PairDistance, R, discretise, particle,
-                     particle_substitution, separation)
+                     particle_substitution, separation, swap_particles)
 
 
 @dataclass(frozen=True)
@@ -31,11 +33,26 @@ class Derivation:
 
     discrete: DiscreteLagrangian
     momentum: tuple[sp.Expr, ...]  # dLambda_i/dv_i
+    mass_matrix: sp.Matrix  # d2 Lambda_i / dv_i dv_i
     dlagr_drho: sp.Expr  # dLambda_i/drho_i
     explicit_force: tuple[sp.Expr, ...]  # dLambda_i/dr_i at fixed rho_i
     grad_own: tuple[sp.Expr, ...]  # dS(i,j)/dr_i, pair form
     grad_other: tuple[sp.Expr, ...]  # dS(j,i)/dr_i, pair form
+    omega: sp.Expr  # d(constraint)/drho_i: 1 for fixed h
+    h_constraint: sp.Expr | None  # h_i as a function of rho_i (adaptive h)
     equations: Equations
+
+
+class _GatheredDensity(sp.Function):
+    """sum_j S(i, j) as a function of h_i; its h-derivative is the symbol DRHO_DH."""
+
+    nargs = 1
+
+    def fdiff(self, argindex=1):
+        return DRHO_DH
+
+
+DRHO_DH = sp.Symbol("drho_dh_i", real=True)
 
 
 def to_pair_form(expr, dimension):
@@ -51,54 +68,139 @@ def to_pair_form(expr, dimension):
     return expr
 
 
-def _check_kinetic(spec, lagr_i):
-    """Issue-2 scope: the velocity dependence must be exactly m_i |v_i|^2 / 2."""
-    axes = S.axes(spec.dimension)
-    at_rest = lagr_i.subs({particle("v" + a, "i"): 0 for a in axes})
-    kinetic = sp.simplify(lagr_i - at_rest)
-    expected = particle("m", "i") * sum(particle("v" + a, "i") ** 2 for a in axes) / 2
-    extra = sp.simplify(kinetic - expected)
-    if extra != 0:
-        continuum = sp.simplify(extra * particle("rho", "i") / particle("m", "i"))
+def _mass_matrix(spec, momentum, vel):
+    """d2 Lambda/dv dv, with a clear error where it is singular."""
+    M = sp.Matrix([[sp.diff(p, v) for v in vel] for p in momentum])
+    det = sp.simplify(M.det())
+    if det == 0:
         raise NotSupportedError(
-            f"velocity-dependent term '{continuum}' is not supported yet: the kinetic part "
-            "must be exactly rho*v2/2", file=spec.source, key="[lagrangian] density")
-    return at_rest
+            "the mass matrix d2L/dv2 of this Lagrangian is singular (a velocity-free or "
+            "linear-in-velocity density cannot be solved for accelerations)",
+            file=spec.source, key="[lagrangian] density")
+    return M
 
 
-def _arrays(spec, has_u):
+def _arrays(spec, has_u, momentum_differs, adaptive):
     axes = S.axes(spec.dimension)
     arrays = [Array(a, "input", f"position, {a} component") for a in axes]
     arrays += [Array("v" + a, "input", f"velocity, {a} component") for a in axes]
-    arrays += [Array("m", "input", "particle mass"),
-               Array("h", "input", "smoothing length")]
+    arrays += [Array("m", "input", "particle mass")]
+    arrays += [Array("h", "inout", "smoothing length: initial guess in, converged value out")
+               if adaptive else Array("h", "input", "smoothing length")]
     arrays += [Array(f, "input", "per-particle field (spec [particles])") for f in spec.fields]
     arrays += [Array("rho", "output", "density, sum_j m_j W(r_ij, h_i)"),
-               Array("drho_dt", "output", "density rate, sum_j m_j v_ij . grad_i W(r_ij, h_i)")]
+               Array("drho_dt", "output", "density rate drho_i/dt")]
+    if adaptive:
+        arrays.append(Array("omega", "output", "grad-h factor d(rho_i - sum_j S_ij)/drho_i"))
     arrays += [Array("a" + a, "output", f"acceleration, {a} component") for a in axes]
     if has_u:
         arrays += [Array("pressure", "output", "pressure rho^2 du/drho"),
                    Array("du_dt", "output", "specific internal energy rate du/drho drho/dt")]
+    if momentum_differs:
+        arrays += [Array("p" + a, "output", f"canonical momentum dL/dv_{a}") for a in axes]
     arrays += [Array("energy", "output", "energy of the particle, p.v - Lambda_i "
-                                         "(sums to the conserved Hamiltonian)"),
-               Array("dL_drho", "work", "dLambda_i/drho_i, the pressure-like factor")]
+                                         "(sums, with any pair energies, to the Hamiltonian)"),
+               Array("dL_drho", "work", "dL/drho_i including 1/Omega_i")]
+    for pot in spec.pair_potentials:
+        arrays += [Array(f"{pot.name}_force_{a}", "work", f"force of pair potential {pot.name}")
+                   for a in axes]
+        arrays.append(Array(f"{pot.name}_energy", "output",
+                            f"half the pair potential energy {pot.name} of the particle's pairs"))
     return tuple(arrays)
 
 
-def derive(spec, fold_parameters=True) -> Derivation:
-    if spec.smoothing.mode != "fixed":
-        raise NotSupportedError(f"smoothing mode {spec.smoothing.mode!r} is not supported yet",
-                                file=spec.source, key="[smoothing] mode")
-    disc = discretise(spec, fold_parameters=fold_parameters)
+def _density_pass(spec, disc, grad_own, grad_at_j, constrained_h):
+    """The density pass; with adaptive h, a per-particle solve for h_i and Omega_i."""
+    d = spec.dimension
+    axes = S.axes(d)
+    rho_i, h_i, m_i = particle("rho", "i"), particle("h", "i"), particle("m", "i")
+    s_ij = disc.density_summand
+    rho_sum = sp.Symbol("rho_sum", real=True)
+    drho_dt_sum = sp.Symbol("drho_dt_sum", real=True)
+    drho_summand = sp.collect(sp.factor_terms(sum(
+        g_own * particle("v" + a, "i") + g_j * particle("v" + a, "j")
+        for a, g_own, g_j in zip(axes, grad_own, grad_at_j))), [separation(a) for a in axes])
+    sums = [Assignment(rho_sum, to_pair_form(s_ij, d)), Assignment(drho_dt_sum, drho_summand)]
+    if spec.smoothing.mode == "fixed":
+        return Pass(
+            name="density_pass",
+            doc="rho_i = sum_j S(i,j) and drho_i/dt = sum_j dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j",
+            neighbours="gather", sums=tuple(sums),
+            after=(Assignment(rho_i, rho_sum), Assignment(particle("drho_dt", "i"), drho_dt_sum))
+        ), sp.Integer(1), None
+
+    # h_i = eta (m_i/rho_i)^(1/d), solved together with rho_i = sum_j S(i, j; h_i)
+    constraint = spec.smoothing.eta * (m_i / rho_i) ** sp.Rational(1, d)
+    solutions = [s for s in sp.solve(sp.Eq(h_i, constraint), rho_i) if s.is_positive is not False]
+    if len(solutions) != 1:
+        raise NotSupportedError("cannot invert the smoothing-length constraint for rho",
+                                key="[smoothing]")
+    rho_of_h = solutions[0]
+    drho_dh_sum = sp.Symbol("drho_dh_sum", real=True)
+    sums.insert(1, Assignment(drho_dh_sum, to_pair_form(sp.diff(s_ij, h_i), d)))
+    # residual in h: (gathered density) - (density the constraint asks for); < 0 below the root
+    residual = _GatheredDensity(h_i) - rho_of_h
+    slope = sp.diff(residual, h_i)
+    # implicit differentiation of G(rho) = rho - sum_j S(i, j; h(rho)) gives Omega_i
+    omega = sp.diff(rho_i - _GatheredDensity(constraint), rho_i) if constrained_h else sp.Integer(1)
+    to_symbols = {_GatheredDensity(h_i): rho_i}
+    F, dF = sp.Symbol("h_residual", real=True), sp.Symbol("h_slope", real=True)
+    omega_i = particle("omega", "i")
+    iteration = Iteration(
+        unknown=h_i, tolerance=spec.smoothing.tolerance,
+        inside=(Assignment(rho_i, rho_sum), Assignment(DRHO_DH, drho_dh_sum),
+                Assignment(F, residual.xreplace(to_symbols)), Assignment(dF, slope.xreplace(to_symbols))),
+        residual=F, slope=dF)
+    after = (Assignment(omega_i, omega),
+             Assignment(particle("drho_dt", "i"), drho_dt_sum / omega_i))
+    return Pass(
+        name="density_pass",
+        doc=f"solve h_i = {constraint} with rho_i = sum_j S(i,j; h_i) (safeguarded Newton); "
+            "Omega_i and drho_i/dt = sum_j [dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j] / Omega_i",
+        neighbours="gather", sums=tuple(sums), iterate=iteration, after=after
+    ), omega, constraint
+
+
+def _pair_potential_pass(spec, pot):
+    """Forces and energies of one pair potential: -d/dr_i of the symmetrised V."""
+    d = spec.dimension
+    axes = S.axes(d)
+    values = spec.parameter_values()
+    distance = PairDistance(*[particle(a, "i") - particle(a, "j") for a in axes])
+    V = pot.potential.subs(values).xreplace({R: distance})
+    V_sym = (V + swap_particles(V)) / 2
+    sums, after = [], []
+    for a in axes:
+        acc = sp.Symbol(f"{pot.name}_force_{a}_sum", real=True)
+        sums.append(Assignment(acc, to_pair_form(-sp.diff(V_sym, particle(a, "i")), d)))
+        after.append(Assignment(particle(f"{pot.name}_force_{a}", "i"), acc))
+    energy = sp.Symbol(f"{pot.name}_energy_sum", real=True)
+    sums.append(Assignment(energy, to_pair_form(V_sym, d) / 2))
+    after.append(Assignment(particle(f"{pot.name}_energy", "i"), energy))
+    kind = "all" if pot.cutoff is None else "radius"
+    return Pass(name=f"{pot.name}_pass",
+                doc=f"pair potential {pot.name}: V = {pot.potential}, "
+                    + ("all pairs, O(N^2)" if pot.cutoff is None else f"r < {pot.cutoff}"),
+                neighbours=kind, cutoff=pot.cutoff, skip_self=True,
+                sums=tuple(sums), after=tuple(after))
+
+
+def derive(spec, constrained_h=True) -> Derivation:
+    """Euler-Lagrange equations of ``spec`` as loop passes.
+
+    ``constrained_h=False`` treats h as independent of rho in the variation (the
+    Omega = 1 variant): wrong for adaptive h, kept only as a negative control.
+    """
+    disc = discretise(spec)
     d = spec.dimension
     axes = S.axes(d)
     lagr_i = disc.particle_lagrangian
-    _check_kinetic(spec, lagr_i)
     rho_i, m_i = particle("rho", "i"), particle("m", "i")
     vel_i = [particle("v" + a, "i") for a in axes]
     pos_i = [particle(a, "i") for a in axes]
 
-    momentum = tuple(sp.diff(lagr_i, v) for v in vel_i)
+    momentum = tuple(sp.simplify(sp.diff(lagr_i, v)) for v in vel_i)
+    M = _mass_matrix(spec, momentum, vel_i)
     dlagr_drho = sp.simplify(sp.diff(lagr_i, rho_i))
     explicit = tuple(sp.simplify(sp.diff(lagr_i, x)) for x in pos_i)
 
@@ -107,54 +209,61 @@ def derive(spec, fold_parameters=True) -> Derivation:
     grad_own = tuple(to_pair_form(sp.diff(s_ij, x), d) for x in pos_i)
     grad_other = tuple(to_pair_form(sp.diff(s_ji, x), d) for x in pos_i)
     grad_at_j = tuple(to_pair_form(sp.diff(s_ij, particle(a, "j")), d) for a in axes)
+    density_pass, omega, constraint = _density_pass(spec, disc, grad_own, grad_at_j,
+                                                    constrained_h)
+    adaptive = constraint is not None
 
+    u = spec.definition("u")
+    drho_dt_i = particle("drho_dt", "i")
     A_i, A_j = particle("dL_drho", "i"), particle("dL_drho", "j")
-    rho_sum, drho_sum = sp.Symbol("rho_sum", real=True), sp.Symbol("drho_dt_sum", real=True)
-    drho_summand = sp.collect(sp.factor_terms(sum(
-        g_own * particle("v" + a, "i") + g_j * particle("v" + a, "j")
-        for a, g_own, g_j in zip(axes, grad_own, grad_at_j))), [separation(a) for a in axes])
-    density_pass = Pass(
-        name="density_pass",
-        doc="rho_i = sum_j S(i,j) and drho_i/dt = sum_j dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j",
-        neighbours="gather",
-        sums=(Assignment(rho_sum, to_pair_form(s_ij, d)), Assignment(drho_sum, drho_summand)),
-        after=(Assignment(rho_i, rho_sum), Assignment(particle("drho_dt", "i"), drho_sum)))
-
-    u = spec.definition("u", fold_parameters=fold_parameters)
-    particle_after = [Assignment(A_i, dlagr_drho)]
+    particle_after = [Assignment(A_i, dlagr_drho / particle("omega", "i")
+                                 if adaptive else dlagr_drho)]
     if u is not None:
         u_i = u.xreplace(particle_substitution(spec, "i"))
         du_drho = sp.simplify(sp.diff(u_i, rho_i))
         particle_after += [
             Assignment(particle("pressure", "i"), sp.simplify(rho_i**2 * du_drho)),
-            Assignment(particle("du_dt", "i"), du_drho * particle("drho_dt", "i"))]
+            Assignment(particle("du_dt", "i"), du_drho * drho_dt_i)]
+    plain_momentum = all(sp.simplify(p - m_i * v) == 0 for p, v in zip(momentum, vel_i))
+    if not plain_momentum:
+        particle_after += [Assignment(particle("p" + a, "i"), p) for a, p in zip(axes, momentum)]
     energy = sum(p * v for p, v in zip(momentum, vel_i)) - lagr_i
     particle_after.append(Assignment(particle("energy", "i"), sp.simplify(energy)))
     particle_pass = Pass(name="particle_pass",
                          doc="per-particle factors of the Euler-Lagrange equations",
                          neighbours=None, after=tuple(particle_after))
 
-    force_sums, force_after = [], []
-    for a, g_own, g_other, f_explicit in zip(axes, grad_own, grad_other, explicit):
+    # M a = dL/dr - dp/dt|_(a = 0),  dp/dt|_(a=0) = dp/drho drho/dt + dp/dr . v
+    force_sums, rhs = [], []
+    for k, (a, g_own, g_other, f_explicit) in enumerate(zip(axes, grad_own, grad_other, explicit)):
         acc = sp.Symbol(f"force_{a}_sum", real=True)
         force_sums.append(Assignment(acc, A_i * g_own + A_j * g_other))
-        force_after.append(Assignment(particle("a" + a, "i"), (acc + f_explicit) / m_i))
+        p = momentum[k]
+        transport = sp.diff(p, rho_i) * drho_dt_i + sum(sp.diff(p, x) * v
+                                                        for x, v in zip(pos_i, vel_i))
+        pair_forces = sum(particle(f"{pot.name}_force_{a}", "i") for pot in spec.pair_potentials)
+        rhs.append(acc + f_explicit + pair_forces - sp.simplify(transport))
+    accel = M.LUsolve(sp.Matrix(rhs))
+    force_after = [Assignment(particle("a" + a, "i"), accel[k]) for k, a in enumerate(axes)]
     force_pass = Pass(
         name="force_pass",
-        doc="m_i a_i = dL/dr_i = sum_j [dLambda_i/drho_i dS(i,j)/dr_i "
-            "+ dLambda_j/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i",
+        doc="dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; "
+            "solve M_i a_i = dL/dr_i - dp_i/dt|(a=0)",
         neighbours="symmetric", skip_self=True,
         sums=tuple(force_sums), after=tuple(force_after))
 
+    potential_passes = tuple(_pair_potential_pass(spec, pot) for pot in spec.pair_potentials)
     box = spec.box
     eqs = Equations(
-        name=spec.name, dimension=d, arrays=_arrays(spec, u is not None),
-        passes=(density_pass, particle_pass, force_pass),
+        name=spec.name, dimension=d,
+        arrays=_arrays(spec, u is not None, not plain_momentum, adaptive),
+        passes=(density_pass, particle_pass) + potential_passes + (force_pass,),
         kernel_pieces=tuple(pieces(spec.kernel)), kernel_support=spec.kernel.support,
+        adaptive=adaptive,
         periodic=box.periodic if box else (False,) * d,
         box_lower=box.lower if box else (), box_size=box.size if box else (),
         info=(("spec", spec.source), ("spec_sha256", spec.source_sha256),
               ("kernel", spec.kernel.description)))
-    return Derivation(discrete=disc, momentum=momentum, dlagr_drho=dlagr_drho,
+    return Derivation(discrete=disc, momentum=momentum, mass_matrix=M, dlagr_drho=dlagr_drho,
                       explicit_force=explicit, grad_own=grad_own, grad_other=grad_other,
-                      equations=eqs)
+                      omega=omega, h_constraint=constraint, equations=eqs)

@@ -105,8 +105,8 @@ BAD_SPECS = {
                    "[kernel]\nexpression='exp(-q**2)'\n", "compact support"),
     "zero_support": ("name='x'\ndimension=2\n[lagrangian]\ndensity='rho*v2/2'\n"
                      "[kernel]\nexpression='(1-q)**2'\nsupport = 0\n", "support"),
-    "not_supported": ("name='x'\ndimension=2\n[lagrangian]\ndensity='rho*v2/2*(1+rho)'\n"
-                      "[kernel]\nname='cubic_spline'\n", "not supported yet"),
+    "singular": ("name='x'\ndimension=2\n[lagrangian]\ndensity='rho*vx - rho**2'\n"
+                 "[kernel]\nname='cubic_spline'\n", "mass matrix"),
 }
 
 

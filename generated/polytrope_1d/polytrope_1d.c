@@ -172,12 +172,11 @@ static size_t polytrope_1d_cell_index(const polytrope_1d_cells *c, const long *o
 typedef struct {
     const polytrope_1d_particles *p;
     polytrope_1d_cells cells;
-    double *dL_drho; /* work: dLambda_i/drho_i, the pressure-like factor */
+    double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
     double *pair_factor0; /* work: per-particle factor dL_drho_i/h_i**2 */
     int num_threads;
 } polytrope_1d_context;
-
 /* density_pass: rho_i = sum_j S(i,j) and drho_i/dt = sum_j dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j */
 static void polytrope_1d_density_pass(const polytrope_1d_context *ctx)
 {
@@ -247,7 +246,7 @@ static void polytrope_1d_particle_pass(const polytrope_1d_context *ctx)
     }
 }
 
-/* force_pass: m_i a_i = dL/dr_i = sum_j [dLambda_i/drho_i dS(i,j)/dr_i + dLambda_j/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i */
+/* force_pass: dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; solve M_i a_i = dL/dr_i - dp_i/dt|(a=0) */
 static void polytrope_1d_force_pass(const polytrope_1d_context *ctx)
 {
     const polytrope_1d_particles *p = ctx->p;
@@ -301,6 +300,7 @@ const char *polytrope_1d_error_string(int code)
     case POLYTROPE_1D_ERR_BAD_SMOOTHING_LENGTH: return "a smoothing length is not positive";
     case POLYTROPE_1D_ERR_NONFINITE_RESULT: return "a result is not finite (NaN or infinity)";
     case POLYTROPE_1D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
+    case POLYTROPE_1D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     default: return "unknown error code";
     }
 }
@@ -311,6 +311,13 @@ static int polytrope_1d_fail(size_t *error_index, size_t i, int code)
     return code;
 }
 
+static double polytrope_1d_h_max(const polytrope_1d_particles *p)
+{
+    double h_max = 0.0;
+    for (size_t i = 0; i < p->n; ++i) h_max = fmax(h_max, p->h[i]);
+    return h_max;
+}
+
 int polytrope_1d_evaluate(const polytrope_1d_particles *p, const polytrope_1d_options *opt,
                          size_t *error_index)
 {
@@ -318,37 +325,34 @@ int polytrope_1d_evaluate(const polytrope_1d_particles *p, const polytrope_1d_op
     if (p->n == 0) return POLYTROPE_1D_OK;
     if (!p->x || !p->vx || !p->m || !p->h || !p->rho || !p->drho_dt || !p->ax || !p->pressure || !p->du_dt || !p->energy)
         return POLYTROPE_1D_ERR_NULL;
-    double h_max = 0.0;
     for (size_t i = 0; i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
             return polytrope_1d_fail(error_index, i, POLYTROPE_1D_ERR_NONFINITE_INPUT);
         if (!(p->m[i] > 0.0)) return polytrope_1d_fail(error_index, i, POLYTROPE_1D_ERR_BAD_MASS);
         if (!(p->h[i] > 0.0)) return polytrope_1d_fail(error_index, i, POLYTROPE_1D_ERR_BAD_SMOOTHING_LENGTH);
-        h_max = fmax(h_max, p->h[i]);
     }
     polytrope_1d_context ctx = { .p = p, .num_threads = 1 };
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#else
-    (void)opt;
 #endif
-    int status = polytrope_1d_cells_build(&ctx.cells, p, POLYTROPE_1D_KERNEL_SUPPORT * h_max);
+    (void)opt;
+    int status = polytrope_1d_cells_build(&ctx.cells, p, POLYTROPE_1D_KERNEL_SUPPORT * polytrope_1d_h_max(p));
+    size_t bad = 0;
     ctx.dL_drho = malloc(p->n * sizeof(double));
     if (status == POLYTROPE_1D_OK && !ctx.dL_drho) status = POLYTROPE_1D_ERR_NOMEM;
     ctx.inv_h = malloc(p->n * sizeof(double));
     if (status == POLYTROPE_1D_OK && !ctx.inv_h) status = POLYTROPE_1D_ERR_NOMEM;
     ctx.pair_factor0 = malloc(p->n * sizeof(double));
     if (status == POLYTROPE_1D_OK && !ctx.pair_factor0) status = POLYTROPE_1D_ERR_NOMEM;
-    if (status == POLYTROPE_1D_OK) {
-        polytrope_1d_density_pass(&ctx);
-        polytrope_1d_particle_pass(&ctx);
-        polytrope_1d_force_pass(&ctx);
-    }
+    if (status == POLYTROPE_1D_OK) polytrope_1d_density_pass(&ctx);
+    if (status == POLYTROPE_1D_OK) polytrope_1d_particle_pass(&ctx);
+    if (status == POLYTROPE_1D_OK) polytrope_1d_force_pass(&ctx);
     free(ctx.dL_drho);
     free(ctx.inv_h);
     free(ctx.pair_factor0);
     free(ctx.cells.start);
     free(ctx.cells.index);
+    if (status == POLYTROPE_1D_ERR_H_NOT_CONVERGED) return polytrope_1d_fail(error_index, bad, status);
     if (status != POLYTROPE_1D_OK) return status;
     for (size_t i = 0; i < p->n; ++i)
         if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->ax[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))

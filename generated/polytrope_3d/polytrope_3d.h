@@ -25,7 +25,8 @@ enum {
     POLYTROPE_3D_ERR_BAD_MASS = 4,
     POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH = 5,
     POLYTROPE_3D_ERR_NONFINITE_RESULT = 6,
-    POLYTROPE_3D_ERR_BOX_TOO_SMALL = 7
+    POLYTROPE_3D_ERR_BOX_TOO_SMALL = 7,
+    POLYTROPE_3D_ERR_H_NOT_CONVERGED = 8
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -40,13 +41,13 @@ typedef struct {
     const double *m; /* input: particle mass */
     const double *h; /* input: smoothing length */
     double *rho; /* output: density, sum_j m_j W(r_ij, h_i) */
-    double *drho_dt; /* output: density rate, sum_j m_j v_ij . grad_i W(r_ij, h_i) */
+    double *drho_dt; /* output: density rate drho_i/dt */
     double *ax; /* output: acceleration, x component */
     double *ay; /* output: acceleration, y component */
     double *az; /* output: acceleration, z component */
     double *pressure; /* output: pressure rho^2 du/drho */
     double *du_dt; /* output: specific internal energy rate du/drho drho/dt */
-    double *energy; /* output: energy of the particle, p.v - Lambda_i (sums to the conserved Hamiltonian) */
+    double *energy; /* output: energy of the particle, p.v - Lambda_i (sums, with any pair energies, to the Hamiltonian) */
 } polytrope_3d_particles;
 
 typedef struct {
