@@ -16,6 +16,7 @@ import numpy as np
 import sympy as sp
 
 from . import symbols as S
+from .errors import EvaluationError
 from .kernels import pieces
 from .recipe import RINV, KernelD2F, KernelDF, KernelF, R, separation
 from .symbols import Q
@@ -137,20 +138,27 @@ def sympy_reference(derivation, state):
             results[ps.iterate.unknown.name[:-2]] = [None] * n
         for i in range(n):
             env = env_of(i, "i")
-            if ps.iterate:  # plain Newton to 30 digits, from the state's h
+            if ps.iterate:  # bracketed Newton to 30 digits, from the state's h
                 it = ps.iterate
-                for _ in range(100):
+                lo, hi = mpmath.mpf(0), mpmath.inf
+                for _ in range(200):
                     run(ps.before, env)
                     neighbour_sums(i, env)
                     run(inside, env)
                     h = env[it.unknown.name]
+                    if env[it.residual.name] < 0:
+                        lo = h
+                    else:
+                        hi = h
                     step = env[it.residual.name] / env[it.slope.name]
-                    env[it.unknown.name] = h - step if h - step > 0 else h / 2
-                    if abs(step) < mpmath.mpf(10) ** (-DIGITS + 3) * h:
+                    nxt = h - step
+                    if not lo < nxt < hi:
+                        nxt = (lo + hi) / 2 if hi < mpmath.inf else 2 * h
+                    if abs(nxt - h) < mpmath.mpf(10) ** (-DIGITS + 3) * h:
                         break
+                    env[it.unknown.name] = nxt
                 else:
-                    raise RuntimeError(f"reference h iteration did not converge at particle {i}")
-                env[it.unknown.name] = h  # the iterate the sums belong to
+                    raise EvaluationError(f"reference h iteration did not converge at particle {i}")
             else:
                 run(ps.before, env)
                 if ps.neighbours:
@@ -174,6 +182,18 @@ def relative_difference(computed, reference):
     return out
 
 
+def minimum_particles(spec):
+    """Fewest particles for which h = eta (m/rho)^(1/d) has a solution at all.
+
+    For large h every neighbour contributes ~ m sigma f(0)/h^d to rho while the
+    constraint asks for m eta^d/h^d, so a root needs N sigma f(0) > eta^d.
+    """
+    if spec.smoothing.mode != "adaptive":
+        return 1
+    w0 = float(spec.kernel.sigma * pieces(spec.kernel)[0][0].subs(Q, 0))
+    return int(np.ceil(float(spec.smoothing.eta) ** spec.dimension / w0)) + 2
+
+
 def run_check(model, particles=40, seed=0, explicit_particles=5):
     """{comparison: largest relative difference} for the compiled C of ``model``."""
     from .reference import explicit_equations
@@ -189,6 +209,7 @@ def run_check(model, particles=40, seed=0, explicit_particles=5):
                                                                       state)).items():
         report[f"C vs SymPy passes ({particles} particles): {name}"] = value
     if explicit_particles:
+        explicit_particles = max(explicit_particles, minimum_particles(spec))
         small = random_state(spec, explicit_particles, seed=seed + 1, spread=0.3)
         out = model.evaluate(small["x"], small["v"], small["m"], small["h"], small["fields"],
                              h_tolerance=H_TOLERANCE)

@@ -13,7 +13,10 @@ from .symbols import Q
 
 
 def _names(dimension):
+    from .variation import DRHO_DH
+
     names = {RINV: r"r^{-1}", R: "r", particle("dL_drho", "i"): r"\Lambda'_i",
+             DRHO_DH: r"\frac{\partial\rho_i}{\partial h_i}",
              particle("dL_drho", "j"): r"\Lambda'_j"}
     for a in S.axes(dimension):
         names[separation(a)] = f"{a}_{{ij}}"
@@ -79,6 +82,8 @@ def markdown(model) -> str:
             "Explicit position dependence at fixed density: " + ", ".join(
                 f"$\\partial \\Lambda_i/\\partial {a}_i = {tex(e)}$"
                 for a, e in zip(S.axes(d), dv.explicit_force)) + ".", "",
+            *_constraint_section(dv, tex),
+            *_mass_matrix_section(dv, tex),
             "By the chain rule through $\\rho$ (seed eq. 24),", "",
             "$$\\frac{\\partial L}{\\partial \\mathbf r_i} = \\sum_j \\left[\\Lambda'_i "
             "\\frac{\\partial S_{ij}}{\\partial \\mathbf r_i} + \\Lambda'_j "
@@ -112,3 +117,34 @@ def markdown(model) -> str:
         lines += list(ctx["after"])
         out += [f"### `{ps.name}`", "", ps.doc, "", "```c"] + lines + ["```", ""]
     return "\n".join(out)
+
+
+def _constraint_section(dv, tex):
+    if dv.h_constraint is None:
+        return ["The smoothing length is fixed (given with the state), so "
+                "$\\partial\\rho_i/\\partial h_i$ plays no part.", ""]
+    i = particle("rho", "i")
+    return [
+        "**Smoothing-length constraint.** $h_i$ is tied to the density by "
+        f"$h_i = {tex(dv.h_constraint)}$ and solved together with "
+        "$\\rho_i = \\sum_j S_{ij}(h_i)$. Differentiating "
+        "$G(\\rho_i) = \\rho_i - \\sum_j S_{ij}(h_i(\\rho_i)) = 0$ implicitly gives "
+        "$\\partial\\rho_i/\\partial\\mathbf r_k = "
+        "(\\partial \\textstyle\\sum_j S_{ij}/\\partial\\mathbf r_k)/\\Omega_i$ with", "",
+        f"$$\\Omega_i = \\frac{{\\partial G}}{{\\partial {tex(i)}}} = {tex(dv.omega)}, \\qquad "
+        "\\frac{\\partial\\rho_i}{\\partial h_i}\\Big|_{\\rm sum} = "
+        "\\sum_j \\frac{\\partial S_{ij}}{\\partial h_i}$$", "",
+        "(SymPy's implicit differentiation, not a typed formula), so every "
+        "$\\Lambda'_i$ below is divided by $\\Omega_i$, and so is $d\\rho_i/dt$.", ""]
+
+
+def _mass_matrix_section(dv, tex):
+    M = dv.mass_matrix
+    m = particle("m", "i")
+    if M == m * sp.eye(M.shape[0]):
+        return ["Mass matrix $\\partial^2\\Lambda_i/\\partial\\mathbf v_i^2 = m_i I$.", ""]
+    return ["**Mass matrix** (solved per particle in the C):", "",
+            f"$$M_i = \\frac{{\\partial^2 \\Lambda_i}}{{\\partial \\mathbf v_i^2}} = {tex(M)}$$", "",
+            "and the Euler-Lagrange equation reads $M_i\\mathbf a_i = \\partial L/\\partial\\mathbf r_i"
+            " - \\partial\\mathbf p_i/\\partial\\rho_i\\,\\dot\\rho_i - "
+            "(\\partial\\mathbf p_i/\\partial\\mathbf r_i)\\,\\mathbf v_i$.", ""]

@@ -170,9 +170,10 @@ def _name_temporaries(pairs, prefix, taken):
               and any(a.is_Symbol and a.name.startswith("inv_h_") for a in expr.args)):
             name = "q_" + [a for a in expr.args if a != R][0].name[-1]
         if name is None or name in taken:
-            name = f"{prefix}{len(taken)}"
-            while name in taken:
-                name += "_"
+            k = 0
+            while f"{prefix}{k}" in taken:
+                k += 1
+            name = f"{prefix}{k}"
         taken.add(name)
         new = sp.Symbol(name, real=True)
         mapping[sym] = new
@@ -195,7 +196,9 @@ def optimise_pass(p: Pass) -> Pass:
     p = replace(p, after=tuple(
         Assignment(a.target, sp.expand_mul(a.expr) if a.expr.free_symbols & accumulators
                    else a.expr) for a in p.after))
-    taken = set()
+    # names already used in this pass: cse temporaries must not shadow them
+    taken = {a.target.name for a in p.before + p.pair + p.sums + p.after
+             + (p.iterate.inside if p.iterate else ())}
     if p.iterate:
         inside_t, inside = _cse(list(p.iterate.inside), "t", taken)
         p = replace(p, iterate=replace(p.iterate, inside=tuple(inside_t + inside)))

@@ -34,6 +34,16 @@ def _shape(spec):
     return sp.Piecewise((k.f, Q < k.support), (0, True))
 
 
+def _bracketed_root(f, guess):
+    """Root of f (negative below it, positive above) near guess: bracket, then Illinois."""
+    lo, hi = guess / mpmath.mpf("1.05"), guess * mpmath.mpf("1.05")
+    for _ in range(200):
+        if f(lo) < 0 < f(hi):
+            return mpmath.findroot(f, (lo, hi), solver="illinois", tol=mpmath.mpf(10) ** (-2 * DIGITS))
+        lo, hi = (lo / 2, hi) if f(lo) >= 0 else (lo, hi * 2)
+    raise ValueError("no smoothing length satisfies the constraint (too few neighbours?)")
+
+
 class _System:
     """Numeric L, rho and momenta of one small particle set."""
 
@@ -91,7 +101,7 @@ class _System:
             if self.spec.smoothing.mode == "adaptive":
                 eta = mpmath.mpf(str(sp.N(self.spec.smoothing.eta, DIGITS)))
                 wanted = lambda h: self.m[i] * (eta / h) ** self.d  # noqa: E731
-                h = mpmath.findroot(lambda h: rho_at(h) - wanted(h), h_guess[i])
+                h = _bracketed_root(lambda h: rho_at(h) - wanted(h), h_guess[i])
             else:
                 h = h_guess[i]
             hs.append(h)

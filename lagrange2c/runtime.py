@@ -135,4 +135,17 @@ class CompiledModel:
         result = {k: v for k, v in outputs.items() if not (k[0] == "a" and k[1:] in axes)}
         result["a"] = np.stack([outputs["a" + ax] for ax in axes], axis=1)
         result["h"] = outputs["h"] if "h" in outputs else cols["h"].copy()
+        result.update(totals(self.equations, cols, outputs))
         return result
+
+
+def totals(eqs: Equations, cols, outputs):
+    """Total energy (the Hamiltonian, pair energies included) and canonical momentum."""
+    axes = S.axes(eqs.dimension)
+    energy = outputs["energy"].sum() + sum(outputs[a.name].sum() for a in eqs.arrays
+                                           if a.name.endswith("_energy") and a.role == "output")
+    if all(f"p{a}" in outputs for a in axes):
+        momentum = [outputs[f"p{a}"].sum() for a in axes]
+    else:
+        momentum = [(cols["m"] * cols["v" + a]).sum() for a in axes]
+    return {"total_energy": np.array(energy), "total_momentum": np.array(momentum)}

@@ -46,7 +46,7 @@ def reserved_names():
     names = set(continuum_symbols(3)) | set(CONSTANTS) | {"q", "r", "h", "m"}
     # names of generated arrays and pair variables, which a field must not shadow
     names |= {"drho_dt", "pressure", "du_dt", "energy", "dL_drho", "rinv", "dx", "dy", "dz",
-              "ax", "ay", "az", "n", "p", "w", "i", "j", "k"}
+              "ax", "ay", "az", "px", "py", "pz", "omega", "n"}
     return names
 
 
