@@ -1,0 +1,231 @@
+#!/usr/bin/env python
+"""Evaluation speed: lagrange2c-generated C vs a hand-written C baseline vs NumPy.
+
+    python benchmarks/bench_eval.py --quick        # N up to 1e5, ~2 minutes on 2 cores
+    python benchmarks/bench_eval.py                # N up to 1e6
+    python benchmarks/bench_eval.py --pysph        # also run benchmarks/pysph/bench_pysph.py
+
+For each dimension (examples/polytrope_{1,2,3}d.toml, fixed h) and N, one
+particle state (perturbed lattice, shuffled, h = 1.3 dx) is evaluated by
+
+* gen:   model.compiled.evaluate_columns(cols, threads)  (the C call alone; columns pre-validated)
+* base:  benchmarks/baseline/sph_baseline.c via ctypes   (outputs pre-allocated)
+* numpy: common.numpy_evaluate (single-threaded; only up to --numpy-max)
+
+First the results are checked to agree (max|diff|/max|ref| <= 1e-10 for rho, a and the
+other outputs); then each is timed (1 warm-up call, then >= --repeat calls, median).
+Interactions = ordered pairs i != j with r_ij < 2 h_i (each evaluation visits them
+in the density pass and again in the force pass).
+
+Writes benchmarks/results/eval.json and, if matplotlib imports, eval.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+import common
+from common import Baseline, compare, make_state, numpy_evaluate
+
+TOL = 1e-10
+
+
+def timeit(fn, repeat, min_time=0.25, max_repeat=50):
+    fn()  # warm-up (page faults, OpenMP thread start)
+    t0 = time.perf_counter()
+    fn()
+    first = time.perf_counter() - t0
+    n = max(repeat, min(max_repeat, int(min_time / max(first, 1e-9))))
+    times = [first]
+    for _ in range(n - 1):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return {"median": statistics.median(times), "min": min(times), "max": max(times),
+            "repeat": len(times)}
+
+
+def run_pysph(args, sizes, gen_by_key):
+    py = common.HERE / ".venv-pysph" / "bin" / "python"
+    script = common.HERE / "pysph" / "bench_pysph.py"
+    if not py.exists():
+        print(f"\n--pysph: {py} not found; run `bash benchmarks/pysph/setup_pysph.sh` first "
+              "(see benchmarks/README.md)")
+        return {"error": "venv missing"}
+    dims = [d for d in args.dims if d in (1, 2, 3)]
+    cmd = [str(py), str(script), "--json", "--repeat", str(args.repeat),
+           "--dims", *map(str, dims), "--sizes", *map(str, [n for n in sizes if n <= args.pysph_max]),
+           "--threads", *map(str, args.threads)]
+    print("\n" + " ".join(cmd))
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    if proc.returncode != 0:
+        print(proc.stdout[-3000:], proc.stderr[-3000:])
+        return {"error": proc.stderr[-3000:]}
+    res = json.loads(proc.stdout.strip().splitlines()[-1])
+    print(f"\nPySPH {res.get('pysph_version')} (SPHEvaluator: SummationDensity + EOS + "
+          "Continuity + pressure-gradient momentum, same kernel/state; includes NNPS update)")
+    print(f"{'dim':>3} {'N':>8} {'thr':>3} {'pysph us/p':>11} {'gen us/p':>9} {'gen/pysph':>9} "
+          f"{'rho relerr':>10}")
+    for r in res["rows"]:
+        g = gen_by_key.get((r["dim"], r["n"], r["threads"]))
+        r["gen_over_pysph"] = g / r["us_per_particle"] if g else None
+        print(f"{r['dim']:>3} {r['n']:>8} {r['threads']:>3} {r['us_per_particle']:>11.3f} "
+              f"{(g or math.nan):>9.3f} {(r['gen_over_pysph'] or math.nan):>9.3f} "
+              f"{r.get('rho_relerr_vs_baseline', math.nan):>10.1e}")
+    return res
+
+
+def plot(rows, path):
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("matplotlib not importable: skipping the plot (pip install matplotlib)")
+        return None
+    dims = sorted({r["dim"] for r in rows})
+    fig, axes = plt.subplots(1, len(dims), figsize=(5 * len(dims), 4), squeeze=False)
+    styles = {"gen": "-o", "base": "--s", "numpy": ":^"}
+    for ax, d in zip(axes[0], dims):
+        for impl in ("gen", "base", "numpy"):
+            for thr in sorted({r["threads"] for r in rows}):
+                pts = sorted((r["n"], r["us_per_particle"]) for r in rows
+                             if r["dim"] == d and r["impl"] == impl and r["threads"] == thr)
+                if pts:
+                    ax.plot(*zip(*pts), styles[impl], label=f"{impl} {thr}t")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("N particles")
+        ax.set_ylabel("time per particle per evaluation [us]")
+        ax.set_title(f"{d}D ({common.KERNEL_OF_DIM[d]})")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    print(f"wrote {path}")
+    return str(path)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="stop at N = 1e5")
+    ap.add_argument("--dims", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--sizes", type=float, nargs="+", default=None,
+                    help="target N values (default 1e3 1e4 1e5 [1e6])")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--numpy-max", type=float, default=1e5)
+    ap.add_argument("--no-shuffle", action="store_true", help="keep lattice memory order")
+    ap.add_argument("--pysph", action="store_true", help="run benchmarks/pysph/bench_pysph.py in its venv")
+    ap.add_argument("--pysph-max", type=float, default=1e5)
+    ap.add_argument("--out", default=str(common.RESULTS_DIR / "eval.json"))
+    args = ap.parse_args(argv)
+    if args.repeat < 5:
+        ap.error("--repeat must be >= 5")
+    sizes = [int(s) for s in (args.sizes or ([1e3, 1e4, 1e5] + ([] if args.quick else [1e6])))]
+    args.repeat = max(args.repeat, 5)
+
+    from lagrange2c.api import load
+    from lagrange2c.runtime import particle_state
+
+    info = common.machine_info()
+    print(f"machine: {info['cpu']}, {info['cores']} cores; {info['cc']}; numpy {info['numpy']}")
+    rows, checks = [], []
+    ok = True
+    t_start = time.perf_counter()
+    hdr = (f"{'dim':>3} {'N':>8} {'thr':>3} {'impl':>5} {'median ms':>10} {'us/part':>8} "
+           f"{'Mint/s':>8} {'gen/base':>8} {'gen/numpy':>9}")
+    for d in args.dims:
+        kernel = common.kernel_of_spec(d)
+        model = load(str(common.SPECS[d]))
+        t0 = time.perf_counter()
+        model.compile()
+        compile_s = time.perf_counter() - t0
+        base = Baseline(d, kernel)
+        print(f"\n{d}D: {common.SPECS[d].name} kernel={kernel} (compile/cache load {compile_s:.2f}s)")
+        print(hdr)
+        for n_target in sizes:
+            x, v, m, h = make_state(d, n_target, seed=d, shuffle=not args.no_shuffle)
+            n = len(m)
+            pairs = base.count_pairs(x, h, threads=max(args.threads))
+            cols = particle_state(model.equations, x, v, m, h)
+            base_call = base.prepare(x, v, m, h)
+            # --- agreement first (so the comparison is of the same work)
+            ref = {k: a.copy() for k, a in base_call(1).items()}
+            gen_out = model.compiled.collect(cols, model.compiled.evaluate_columns(cols, threads=1))
+            err = compare(ref, gen_out)
+            err2 = compare(ref, model.compiled.collect(
+                cols, model.compiled.evaluate_columns(cols, threads=max(args.threads))))
+            chk = {"dim": d, "n": n, "gen_vs_base": err, "gen_vs_base_threads": err2}
+            run_numpy = n <= args.numpy_max
+            if run_numpy:
+                chk["numpy_vs_base"] = compare(ref, numpy_evaluate(x, v, m, h, kernel))
+            bad = {f"{k}/{f}": e for k in ("gen_vs_base", "gen_vs_base_threads", "numpy_vs_base")
+                   for f, e in chk.get(k, {}).items() if not e <= TOL}
+            chk["ok"] = not bad
+            checks.append(chk)
+            if bad:
+                ok = False
+                print(f"  !! {d}D N={n}: results disagree beyond {TOL}: {bad}")
+            # --- timing
+            res = {}
+            for thr in args.threads:
+                res[("gen", thr)] = timeit(lambda: model.compiled.evaluate_columns(cols, threads=thr),
+                                           args.repeat)
+                res[("base", thr)] = timeit(lambda: base_call(thr), args.repeat)
+            if run_numpy:
+                res[("numpy", 1)] = timeit(lambda: numpy_evaluate(x, v, m, h, kernel), args.repeat,
+                                           min_time=0.0)
+            for thr in args.threads:
+                for impl in ("gen", "base", "numpy"):
+                    if (impl, thr) not in res:
+                        continue
+                    t = res[(impl, thr)]
+                    row = {"dim": d, "kernel": kernel, "n": n, "threads": thr, "impl": impl,
+                           "pairs": pairs, "neighbours_per_particle": pairs / n,
+                           "median_s": t["median"], "min_s": t["min"], "max_s": t["max"],
+                           "repeat": t["repeat"], "us_per_particle": t["median"] / n * 1e6,
+                           "interactions_per_s": pairs / t["median"]}
+                    if impl == "gen":
+                        row["gen_over_base"] = t["median"] / res[("base", thr)]["median"]
+                        if ("numpy", 1) in res:
+                            row["gen_over_numpy"] = t["median"] / res[("numpy", 1)]["median"]
+                    rows.append(row)
+                    gb = f"{row['gen_over_base']:8.3f}" if "gen_over_base" in row else " " * 8
+                    gn = f"{row['gen_over_numpy']:9.4f}" if "gen_over_numpy" in row else " " * 9
+                    print(f"{d:>3} {n:>8} {thr:>3} {impl:>5} {t['median'] * 1e3:>10.3f} "
+                          f"{row['us_per_particle']:>8.3f} {row['interactions_per_s'] / 1e6:>8.1f} "
+                          f"{gb} {gn}", flush=True)
+            for thr in args.threads[1:]:
+                for impl in ("gen", "base"):
+                    s = res[(impl, args.threads[0])]["median"] / res[(impl, thr)]["median"]
+                    print(f"    speed-up {impl} {args.threads[0]}->{thr} threads: {s:.2f}x")
+    print(f"\nagreement (max|diff|/max|ref| <= {TOL}): {'OK' if ok else 'FAILED'}; "
+          f"total {time.perf_counter() - t_start:.0f}s")
+
+    out = {"machine": info, "args": vars(args), "tolerance": TOL, "checks": checks, "rows": rows,
+           "h_over_dx": common.H_OVER_DX, "shuffled": not args.no_shuffle,
+           "baseline_cflags": common.BASELINE_CFLAGS}
+    if args.pysph:
+        gen_by_key = {(r["dim"], r["n"], r["threads"]): r["us_per_particle"]
+                      for r in rows if r["impl"] == "gen"}
+        out["pysph"] = run_pysph(args, sizes, gen_by_key)
+    path = common.pathlib.Path(args.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out["plot"] = plot(rows, path.with_suffix(".png"))
+    path.write_text(json.dumps(out, indent=1))
+    print(f"wrote {path}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
