@@ -99,7 +99,7 @@ def sympy_reference(derivation, state):
     for ps in eqs.passes:
         inside = ps.iterate.inside if ps.iterate else ()
         compiled = {id(a): _compile(a.expr, funcs)
-                    for a in ps.before + ps.pair + ps.sums + ps.after + inside}
+                    for a in ps.before + ps.pair + ps.sums + ps.maxima + ps.after + inside}
 
         def run(items, env):
             for a in items:
@@ -107,7 +107,7 @@ def sympy_reference(derivation, state):
                 env[a.target.name] = c.fn(*[env[s.name] for s in c.args])
 
         def neighbour_sums(i, env):
-            for a in ps.sums:
+            for a in ps.sums + ps.maxima:
                 env[a.target.name] = mpmath.mpf(0)
             for j in range(n):
                 if ps.skip_self and j == i:
@@ -130,6 +130,10 @@ def sympy_reference(derivation, state):
                 for a in ps.sums:
                     c = compiled[id(a)]
                     env[a.target.name] += c.fn(*[penv[s.name] for s in c.args])
+                for a in ps.maxima:
+                    c = compiled[id(a)]
+                    env[a.target.name] = max(env[a.target.name],
+                                             c.fn(*[penv[s.name] for s in c.args]))
 
         targets = [a.target.name for a in ps.after + inside]
         results = {t[:-2]: [None] * n for t in targets

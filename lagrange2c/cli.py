@@ -135,6 +135,46 @@ def cmd_cache(args):
     return 0
 
 
+def cmd_run(args):
+    from .scenes import DEFAULT_SCENE, SCENES, get
+    from .simulate import load_scene_file, run_scene
+
+    target = args.scene or DEFAULT_SCENE
+    particles = args.particles
+    if target in SCENES:
+        scene = get(target)
+    elif target.endswith(".toml"):
+        scene, from_file = load_scene_file(target)
+        particles = particles or from_file
+    else:
+        scene = get(target)  # raises with the list of names
+    out = args.out or f"lagrange2c-run/{scene.name}"
+    summary = run_scene(scene, n=particles, out=out, threads=args.threads, t_end=args.t_end)
+    print(f"{scene.name}: N = {summary['n']}, {summary['steps']} steps to t = "
+          f"{summary['t_end']:.4g} in {summary['wall_seconds']:.2f} s "
+          f"({summary['particle_steps_per_second']:.3g} particle-steps/s)")
+    for k, v in summary["errors"].items():
+        print(f"  {k} = {v:.3e}")
+    print(f"  energy_rel_error = {summary['energy_rel_error']:.2e}, "
+          f"momentum_abs_error = {summary['momentum_abs_error']:.2e}")
+    if "failed" in summary:
+        print(f"lagrange2c: error: {summary['failed']}; last good snapshot "
+              f"{out}/{summary['last_good_snapshot']}", file=sys.stderr)
+        print(f"results in {out}/")
+        return 1
+    print(f"results in {out}/ (snapshots, summary.json, {scene.name}.png)")
+    return 0
+
+
+def cmd_scenes(args):
+    from .scenes import DEFAULT_SCENE, SCENES
+
+    for name, scene in SCENES.items():
+        mark = " (default)" if name == DEFAULT_SCENE else ""
+        print(f"{name:<20s} {scene.dimension}D  {scene.description}{mark}")
+    return 0
+
+
 def cmd_demo(args):
     from .demo import run_demo
 
@@ -183,6 +223,18 @@ def parser():
     s = sub.add_parser("cache", help="show or clear the cache of compiled models")
     s.add_argument("action", nargs="?", choices=("show", "clear"), default="show")
     s.set_defaults(func=cmd_cache)
+
+    s = sub.add_parser("run", help="run a scene (built-in name or scene TOML); "
+                                   "no argument: the default scene")
+    s.add_argument("scene", nargs="?", help="built-in scene name or SCENE.toml")
+    s.add_argument("--out", help="output directory (default: lagrange2c-run/<scene>)")
+    s.add_argument("--particles", type=int, help="resolution (the scene's default if absent)")
+    s.add_argument("--threads", type=int, default=0, help="OpenMP threads (0: all cores)")
+    s.add_argument("--t-end", type=float, help="stop at this time instead of the scene's")
+    s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("scenes", help="list the built-in scenes")
+    s.set_defaults(func=cmd_scenes)
 
     s = sub.add_parser("demo", help="derive, compile, check and evaluate a built-in 2D model")
     s.add_argument("--out", default="lagrange2c-demo", help="output directory")

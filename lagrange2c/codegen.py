@@ -34,6 +34,7 @@ ERRORS = (
     (6, "ERR_NONFINITE_RESULT", "a result is not finite (NaN or infinity)"),
     (7, "ERR_BOX_TOO_SMALL", "a periodic box side is shorter than twice the kernel reach"),
     (8, "ERR_H_NOT_CONVERGED", "the smoothing-length iteration did not converge"),
+    (9, "ERR_TIMESTEP_COLLAPSE", "the time step collapsed below dt_min"),
 )
 
 
@@ -107,7 +108,7 @@ class _PassPrinter:
         axes = S.axes(self.eqs.dimension)
         inside = ps.iterate.inside if ps.iterate else ()
         used = set()
-        for a in ps.before + ps.pair + ps.sums + ps.after + inside:
+        for a in ps.before + ps.pair + ps.sums + ps.maxima + ps.after + inside:
             used |= a.expr.free_symbols
         defined = {a.target for a in ps.before + ps.pair + ps.after + inside}
         if ps.iterate:
@@ -120,7 +121,7 @@ class _PassPrinter:
         ctx = dict(name=ps.name, doc=ps.doc, neighbours=ps.neighbours, skip_self=ps.skip_self)
         ctx["loads_i"] = self.loads(used, "i", defined)
         ctx["before"] = [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.before]
-        ctx["accumulators"] = [a.target.name for a in ps.sums]
+        ctx["accumulators"] = [a.target.name for a in ps.sums + ps.maxima]
         ctx["cutoff"], ctx["cutoff2"], ctx["radius"] = [], None, None
         pair = []
         if ps.neighbours:
@@ -142,6 +143,8 @@ class _PassPrinter:
             pair += self.loads(used, "j", defined)
             pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
             pair += [f"{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
+            pair += [f"{a.target.name} = fmax({a.target.name}, {self.expr(a.expr)});"
+                     for a in ps.maxima]
         ctx["pair"] = pair
         if ps.iterate:
             it = ps.iterate
@@ -195,6 +198,20 @@ def _tolerance(eqs):
     return 0.0
 
 
+def _simulation_context(eqs):
+    sim = eqs.simulation
+    if sim is None:
+        return dict(simulation=False, walls=False, dissipation=False, evolved=[],
+                    evolved_inputs=[])
+    names = {a.name for a in eqs.arrays}
+    evolved = [(f, f"d{f}_dt") for f in ([sim.heat_field] if sim.heat_field else [])]
+    if "alpha" in names:
+        evolved.append(("alpha", "dalpha_dt"))
+    inputs = [f for f, _ in evolved if eqs.array(f).role == "input"]
+    return dict(simulation=True, walls=sim.walls, dissipation=sim.dissipation is not None,
+                evolved=evolved, evolved_inputs=inputs)
+
+
 def render_context(eqs: Equations):
     printer = SPHCodePrinter(eqs.name)
     d = eqs.dimension
@@ -215,6 +232,7 @@ def render_context(eqs: Equations):
         box_lower=[_c_double(v) for v in (eqs.box_lower or (0.0,) * d)],
         box_size=[_c_double(v) for v in (eqs.box_size or (0.0,) * d)],
         kernel_functions=_kernel_functions(eqs, printer),
+        **_simulation_context(eqs),
         passes=[_PassPrinter(eqs, printer)(ps) for ps in eqs.passes])
 
 

@@ -62,6 +62,7 @@ class Pass:
     before: tuple[Assignment, ...] = ()
     pair: tuple[Assignment, ...] = ()
     sums: tuple[Assignment, ...] = ()  # accumulator += expr (expr may use pair temporaries)
+    maxima: tuple[Assignment, ...] = ()  # accumulator = max(accumulator, expr), from 0
     after: tuple[Assignment, ...] = ()
     skip_self: bool = False  # exclude j == i from the pair loop
     iterate: Iteration | None = None
@@ -79,6 +80,7 @@ class Equations:
     kernel_pieces: tuple[tuple[sp.Expr, sp.Expr], ...]  # f(q) as (expr, upper bound)
     kernel_support: sp.Expr
     adaptive: bool = False  # h is solved with rho (role "inout")
+    simulation: object = None  # ir.Simulation: emit the time integrator for a scene
     periodic: tuple[bool, ...] = ()
     box_lower: tuple[float, ...] = ()
     box_size: tuple[float, ...] = ()

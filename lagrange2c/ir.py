@@ -56,6 +56,33 @@ class PairPotential:
 
 
 @dataclass(frozen=True)
+class Dissipation:
+    """Artificial dissipation of a scene (None fields: that term is absent).
+
+    Viscosity is Monaghan's (1997) signal-velocity form, written as a Rayleigh
+    dissipation function that the tool differentiates; conductivity is Price's
+    (2008) pair flux of u with v_sig = sqrt(|P_i - P_j|/rho_ij); the switch is
+    Morris & Monaghan's (1997) per-particle alpha.
+    """
+
+    viscosity_alpha: sp.Rational | None = None
+    viscosity_beta: sp.Rational = sp.Integer(2)
+    conductivity_alpha: sp.Rational | None = None
+    switch_alpha_min: sp.Rational | None = None  # None: constant alpha
+    switch_alpha_max: sp.Rational = sp.Integer(1)
+    switch_decay: sp.Rational = sp.Rational(1, 10)  # tau = h / (decay * c)
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """What running a scene adds to the emitted C: the integrator and its needs."""
+
+    dissipation: Dissipation | None = None
+    walls: bool = False  # a per-particle 'fixed' mask (frozen boundary particles)
+    heat_field: str | None = None  # the field that absorbs dissipated heat (e.g. entropy A)
+
+
+@dataclass(frozen=True)
 class ModelSpec:
     """A model spec after parsing and validation (names resolved, no raw strings)."""
 
@@ -69,6 +96,7 @@ class ModelSpec:
     fields: tuple[str, ...] = ()  # per-particle fields the motion does not change
     box: "Box | None" = None  # None: open boundaries
     pair_potentials: tuple[PairPotential, ...] = ()
+    simulation: Simulation | None = None  # set by a scene: emit the time integrator
     source: str = "<string>"  # file name shown in the generated header
     source_sha256: str = ""
 

@@ -191,6 +191,21 @@ def _cse(assignments, prefix, taken):
     return [Assignment(s, e) for s, e in temps], reduced
 
 
+def _dependency_order(assignments):
+    """Order assignments so each comes after the ones whose targets it uses."""
+    pending, done, out = list(assignments), set(), []
+    targets = {a.target for a in assignments}
+    while pending:
+        for k, a in enumerate(pending):
+            if not (a.expr.free_symbols & targets) - done:
+                out.append(pending.pop(k))
+                done.add(a.target)
+                break
+        else:
+            raise ValueError("cyclic pair assignments")
+    return out
+
+
 def optimise_pass(p: Pass) -> Pass:
     accumulators = {a.target for a in p.sums}
     p = replace(p, after=tuple(
@@ -203,7 +218,10 @@ def optimise_pass(p: Pass) -> Pass:
         inside_t, inside = _cse(list(p.iterate.inside), "t", taken)
         p = replace(p, iterate=replace(p.iterate, inside=tuple(inside_t + inside)))
     before_t, before = _cse(list(p.before), "t", taken)
-    pair_t, sums = _cse(list(p.sums), "t", taken)
+    pair_t, reduced = _cse(list(p.pair) + list(p.sums) + list(p.maxima), "t", taken)
+    n_pair, n_sums = len(p.pair), len(p.sums)
+    pair_t = _dependency_order(pair_t + reduced[:n_pair])
+    sums, maxima = reduced[n_pair:n_pair + n_sums], reduced[n_pair + n_sums:]
     hoisted, pair = [], []
     hoisted_syms = set()
     for a in pair_t:
@@ -214,14 +232,14 @@ def optimise_pass(p: Pass) -> Pass:
             pair.append(a)
     after_t, after = _cse(list(p.after), "t", taken)
     return replace(p, before=tuple(before_t + before + hoisted), pair=tuple(pair),
-                   sums=tuple(sums), after=tuple(after_t + after))
+                   sums=tuple(sums), maxima=tuple(maxima), after=tuple(after_t + after))
 
 
 def _fold(p: Pass) -> Pass:
     def fold(items):
         return tuple(Assignment(a.target, fold_constants(a.expr)) for a in items)
     p = replace(p, before=fold(p.before), pair=fold(p.pair), sums=fold(p.sums),
-                after=fold(p.after))
+                maxima=fold(p.maxima), after=fold(p.after))
     if p.iterate:
         p = replace(p, iterate=replace(p.iterate, inside=fold(p.iterate.inside)))
     return p

@@ -46,6 +46,18 @@ class SPHCodePrinter(C99CodePrinter):
     def _print_KernelD2F(self, expr):
         return f"{self.prefix}_kernel_d2fdq2({self._print(expr.args[0])})"
 
+    def _print_Integer(self, expr):
+        # beyond 2^53 an integer is not exact in a double anyway, and beyond
+        # 2^63 it is not even a valid C literal
+        if abs(int(expr)) > 2**53:
+            return self._print(sp.Float(expr, 17))
+        return super()._print_Integer(expr)
+
+    def _print_Rational(self, expr):
+        if abs(expr.p) > 2**53 or expr.q > 2**53:
+            return self._print(sp.Float(expr, 17))
+        return super()._print_Rational(expr)
+
     def _print_NumberSymbol(self, expr):
         return self._print(sp.Float(expr, 17))
 

@@ -149,3 +149,65 @@ def totals(eqs: Equations, cols, outputs):
     else:
         momentum = [(cols["m"] * cols["v" + a]).sum() for a in axes]
     return {"total_energy": np.array(energy), "total_momentum": np.array(momentum)}
+
+
+class Integrator:
+    """A particle state owned by numpy arrays, advanced in time by the C.
+
+    The arrays live as long as this object (the C struct points into them), so
+    ``advance`` can be called repeatedly; Python runs once per call, not per step.
+    """
+
+    def __init__(self, compiled: CompiledModel, cols, threads=1, h_tolerance=None,
+                 courant=0.3, dt_fixed=0.0, dt_min=0.0):
+        eqs, ffi = compiled.equations, compiled.ffi
+        if eqs.simulation is None:
+            raise EvaluationError(f"model {eqs.name} was not emitted with an integrator")
+        self.compiled, self.eqs, self.ffi = compiled, eqs, ffi
+        n = len(cols["m"])
+        self.arrays = {k: np.array(v, dtype=np.float64, copy=True) for k, v in cols.items()}
+        for a in eqs.arrays_with_role("output"):
+            self.arrays[a.name] = np.zeros(n)
+        self.p = ffi.new(f"{eqs.name}_particles *")
+        self.p.n = n
+        self._keep = []
+        for a in eqs.arrays:
+            if a.role == "work":
+                continue
+            buf = ffi.from_buffer("double[]", self.arrays[a.name])
+            self._keep.append(buf)
+            setattr(self.p, a.name, buf)
+        self.opt = ffi.new(f"{eqs.name}_options *")
+        self.opt.num_threads = int(threads)
+        if eqs.adaptive:
+            self.opt.h_tolerance = float(h_tolerance or 0.0)
+        self.clock = ffi.new(f"{eqs.name}_clock *")
+        self.clock.courant, self.clock.dt_fixed, self.clock.dt_min = courant, dt_fixed, dt_min
+        self._advance = getattr(compiled.lib, f"{eqs.name}_advance")
+
+    @property
+    def t(self):
+        return self.clock.t
+
+    @property
+    def steps(self):
+        return self.clock.steps
+
+    def advance(self, t_stop, max_steps=2**62):
+        bad = self.ffi.new("size_t *", NO_PARTICLE)
+        code = self._advance(self.p, self.opt, self.clock, float(t_stop), int(max_steps), bad)
+        if code != 0:
+            where = f"particle {bad[0]}, " if bad[0] != NO_PARTICLE else ""
+            raise EvaluationError(f"{self.eqs.name}_advance failed at t = {self.clock.t:.6g}, "
+                                  f"step {self.clock.steps}: {self.compiled.error_message(code)} "
+                                  f"({where}code {code})")
+
+    def state(self):
+        """A copy of every array, with x, v and a as (N, d)."""
+        axes = S.axes(self.eqs.dimension)
+        out = {k: v.copy() for k, v in self.arrays.items()}
+        for stem in ("", "v", "a"):
+            out[stem or "x"] = np.stack([out.pop(stem + ax) for ax in axes], axis=1)
+        out.update(totals(self.eqs, self.arrays, self.arrays))
+        out["t"] = self.clock.t
+        return out

@@ -86,8 +86,17 @@ def _is_number(value):
 
 
 def _exact(value):
-    """An int or float from TOML as an exact SymPy number (1.4 -> 7/5)."""
-    return sp.Integer(value) if isinstance(value, int) else sp.Rational(repr(value))
+    """An int or float from TOML as an exact SymPy number: the simplest fraction
+    that rounds to the same double (1.4 -> 7/5, 1.6666666666666667 -> 5/3), else
+    the exact decimal the literal spells."""
+    if isinstance(value, int):
+        return sp.Integer(value)
+    from fractions import Fraction
+
+    simple = Fraction(value).limit_denominator(10**6)
+    if float(simple) == value:
+        return sp.Rational(simple.numerator, simple.denominator)
+    return sp.Rational(repr(value))
 
 
 class _Loader:

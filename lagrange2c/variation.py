@@ -22,6 +22,7 @@ import sympy as sp
 from . import symbols as S
 from .equations import Array, Assignment, Equations, Iteration, Pass
 from .errors import NotSupportedError
+from .dissipation import dissipation_pass, switch_rate
 from .kernels import pieces
 from .recipe import (RINV, DiscreteLagrangian, PairDistance, R, discretise, particle,
                      particle_substitution, separation, swap_particles)
@@ -101,6 +102,25 @@ def _arrays(spec, has_u, momentum_differs, adaptive):
     arrays += [Array("energy", "output", "energy of the particle, p.v - Lambda_i "
                                          "(sums, with any pair energies, to the Hamiltonian)"),
                Array("dL_drho", "work", "dL/drho_i including 1/Omega_i")]
+    sim = spec.simulation
+    if sim is not None:
+        diss = sim.dissipation
+        if sim.walls:
+            arrays.insert(2 * len(axes) + 2, Array("fixed", "input",
+                                                   "1 for a frozen wall particle, else 0"))
+        if diss is not None and diss.switch_alpha_min is not None:
+            arrays.insert(2 * len(axes) + 2, Array("alpha", "inout", "viscosity switch alpha"))
+            arrays.append(Array("dalpha_dt", "output", "Morris-Monaghan switch rate"))
+        arrays += [Array("sound_speed", "output", "adiabatic sound speed sqrt(dP/drho)"),
+                   Array("u", "output", "specific internal energy")]
+        if diss is not None:
+            arrays += [Array(f"viscosity_force_{a}", "work", "artificial viscosity force")
+                       for a in axes]
+            arrays += [Array("heating", "work", "dissipative heating rate per unit mass"),
+                       Array("vsig_max", "output", "largest pair signal speed")]
+        if sim.heat_field is not None:
+            arrays.append(Array(f"d{sim.heat_field}_dt", "output",
+                                f"rate of {sim.heat_field} from dissipative heating"))
     for pot in spec.pair_potentials:
         arrays += [Array(f"{pot.name}_force_{a}", "work", f"force of pair potential {pot.name}")
                    for a in axes]
@@ -214,6 +234,12 @@ def derive(spec, constrained_h=True) -> Derivation:
     adaptive = constraint is not None
 
     u = spec.definition("u")
+    sim = spec.simulation
+    diss = sim.dissipation if sim is not None else None
+    if sim is not None and u is None:
+        raise NotSupportedError("a scene needs an internal energy 'u' in [lagrangian.definitions] "
+                                "(for the sound speed and the time step)", file=spec.source,
+                                key="[lagrangian.definitions]")
     drho_dt_i = particle("drho_dt", "i")
     A_i, A_j = particle("dL_drho", "i"), particle("dL_drho", "j")
     particle_after = [Assignment(A_i, dlagr_drho / particle("omega", "i")
@@ -221,9 +247,14 @@ def derive(spec, constrained_h=True) -> Derivation:
     if u is not None:
         u_i = u.xreplace(particle_substitution(spec, "i"))
         du_drho = sp.simplify(sp.diff(u_i, rho_i))
-        particle_after += [
-            Assignment(particle("pressure", "i"), sp.simplify(rho_i**2 * du_drho)),
-            Assignment(particle("du_dt", "i"), du_drho * drho_dt_i)]
+        pressure = sp.simplify(rho_i**2 * du_drho)
+        particle_after.append(Assignment(particle("pressure", "i"), pressure))
+        if diss is None:
+            particle_after.append(Assignment(particle("du_dt", "i"), du_drho * drho_dt_i))
+        if sim is not None:
+            particle_after += [
+                Assignment(particle("sound_speed", "i"), sp.sqrt(sp.simplify(sp.diff(pressure, rho_i)))),
+                Assignment(particle("u", "i"), u_i)]
     plain_momentum = all(sp.simplify(p - m_i * v) == 0 for p, v in zip(momentum, vel_i))
     if not plain_momentum:
         particle_after += [Assignment(particle("p" + a, "i"), p) for a, p in zip(axes, momentum)]
@@ -242,9 +273,25 @@ def derive(spec, constrained_h=True) -> Derivation:
         transport = sp.diff(p, rho_i) * drho_dt_i + sum(sp.diff(p, x) * v
                                                         for x, v in zip(pos_i, vel_i))
         pair_forces = sum(particle(f"{pot.name}_force_{a}", "i") for pot in spec.pair_potentials)
+        if diss is not None and diss.viscosity_alpha is not None:
+            pair_forces += particle(f"viscosity_force_{a}", "i")
         rhs.append(acc + f_explicit + pair_forces - sp.simplify(transport))
     accel = M.LUsolve(sp.Matrix(rhs))
     force_after = [Assignment(particle("a" + a, "i"), accel[k]) for k, a in enumerate(axes)]
+    if diss is not None:  # total du/dt = adiabatic + dissipative heating
+        du_drho = sp.diff(u.xreplace(particle_substitution(spec, "i")), rho_i)
+        force_after.append(Assignment(particle("du_dt", "i"),
+                                      du_drho * drho_dt_i + particle("heating", "i")))
+        if sim.heat_field is not None:
+            du_dA = sp.diff(u.xreplace(particle_substitution(spec, "i")),
+                            particle(sim.heat_field, "i"))
+            if du_dA == 0:
+                raise NotSupportedError(f"u does not depend on the heat field "
+                                        f"'{sim.heat_field}'", key="[scene.dissipation]")
+            force_after.append(Assignment(particle(f"d{sim.heat_field}_dt", "i"),
+                                          particle("heating", "i") / du_dA))
+        if diss.switch_alpha_min is not None:
+            force_after.append(Assignment(particle("dalpha_dt", "i"), switch_rate(spec, diss)))
     force_pass = Pass(
         name="force_pass",
         doc="dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; "
@@ -253,13 +300,15 @@ def derive(spec, constrained_h=True) -> Derivation:
         sums=tuple(force_sums), after=tuple(force_after))
 
     potential_passes = tuple(_pair_potential_pass(spec, pot) for pot in spec.pair_potentials)
+    if diss is not None:
+        potential_passes += (dissipation_pass(spec, diss, to_pair_form),)
     box = spec.box
     eqs = Equations(
         name=spec.name, dimension=d,
         arrays=_arrays(spec, u is not None, not plain_momentum, adaptive),
         passes=(density_pass, particle_pass) + potential_passes + (force_pass,),
         kernel_pieces=tuple(pieces(spec.kernel)), kernel_support=spec.kernel.support,
-        adaptive=adaptive,
+        adaptive=adaptive, simulation=sim,
         periodic=box.periodic if box else (False,) * d,
         box_lower=box.lower if box else (), box_size=box.size if box else (),
         info=(("spec", spec.source), ("spec_sha256", spec.source_sha256),

@@ -282,15 +282,14 @@ static void adaptive_polytrope_3d_particle_pass(const adaptive_polytrope_3d_cont
         const double vx_i = p->vx[i];
         const double vy_i = p->vy[i];
         const double vz_i = p->vz[i];
-        const double t0 = pow(rho_i, -3333333333333333.0/10000000000000000.0);
-        const double t1 = pow(rho_i, 16666666666666667.0/10000000000000000.0);
+        const double t0 = pow(rho_i, -1.0/3.0);
         const double dL_drho_i = -m_i*t0/omega_i;
         ctx->dL_drho[i] = dL_drho_i;
-        const double pressure_i = t1;
+        const double pressure_i = pow(rho_i, 5.0/3.0);
         p->pressure[i] = pressure_i;
         const double du_dt_i = drho_dt_i*t0;
         p->du_dt[i] = du_dt_i;
-        const double energy_i = (1.0/13333333333333334.0)*m_i*(6666666666666667*rho_i*((vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i)) + 20000000000000000*t1)/rho_i;
+        const double energy_i = (1.0/2.0)*m_i*(3*pow(rho_i, 2.0/3.0) + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
         p->energy[i] = energy_i;
         const double inv_h_i = 1.0/h_i;
         ctx->inv_h[i] = inv_h_i;
@@ -377,6 +376,7 @@ const char *adaptive_polytrope_3d_error_string(int code)
     case ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_RESULT: return "a result is not finite (NaN or infinity)";
     case ADAPTIVE_POLYTROPE_3D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
+    case ADAPTIVE_POLYTROPE_3D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
     default: return "unknown error code";
     }
 }

@@ -301,6 +301,7 @@ const char *polytrope_1d_error_string(int code)
     case POLYTROPE_1D_ERR_NONFINITE_RESULT: return "a result is not finite (NaN or infinity)";
     case POLYTROPE_1D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case POLYTROPE_1D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
+    case POLYTROPE_1D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
     default: return "unknown error code";
     }
 }

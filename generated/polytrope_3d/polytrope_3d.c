@@ -334,6 +334,7 @@ const char *polytrope_3d_error_string(int code)
     case POLYTROPE_3D_ERR_NONFINITE_RESULT: return "a result is not finite (NaN or infinity)";
     case POLYTROPE_3D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case POLYTROPE_3D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
+    case POLYTROPE_3D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
     default: return "unknown error code";
     }
 }

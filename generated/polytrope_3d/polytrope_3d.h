@@ -26,7 +26,8 @@ enum {
     POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH = 5,
     POLYTROPE_3D_ERR_NONFINITE_RESULT = 6,
     POLYTROPE_3D_ERR_BOX_TOO_SMALL = 7,
-    POLYTROPE_3D_ERR_H_NOT_CONVERGED = 8
+    POLYTROPE_3D_ERR_H_NOT_CONVERGED = 8,
+    POLYTROPE_3D_ERR_TIMESTEP_COLLAPSE = 9
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */

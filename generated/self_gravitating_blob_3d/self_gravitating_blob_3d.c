@@ -421,6 +421,7 @@ const char *self_gravitating_blob_3d_error_string(int code)
     case SELF_GRAVITATING_BLOB_3D_ERR_NONFINITE_RESULT: return "a result is not finite (NaN or infinity)";
     case SELF_GRAVITATING_BLOB_3D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case SELF_GRAVITATING_BLOB_3D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
+    case SELF_GRAVITATING_BLOB_3D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
     default: return "unknown error code";
     }
 }
