@@ -35,6 +35,7 @@ ERRORS = (
     (7, "ERR_BOX_TOO_SMALL", "a periodic box side is shorter than twice the kernel reach"),
     (8, "ERR_H_NOT_CONVERGED", "the smoothing-length iteration did not converge"),
     (9, "ERR_TIMESTEP_COLLAPSE", "the time step collapsed below dt_min"),
+    (10, "ERR_BAD_NEIGHBOURS", "the neighbour lists are malformed (offsets or indices)"),
 )
 
 

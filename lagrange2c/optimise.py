@@ -206,11 +206,50 @@ def _dependency_order(assignments):
     return out
 
 
+def share_fractional_powers(assignments):
+    """x**(2/5), x**(-3/5), x**(7/5) -> one pow(x, 2/5) times integer powers of x.
+
+    Exponents with the same fractional part differ by integers, so one ``pow``
+    serves them all (``pow`` costs tens of cycles, a multiplication one).
+    """
+    roots, out = {}, []
+
+    def root(base, frac):
+        key = (base, frac)
+        if key not in roots:
+            name = f"{base}_pow{frac.p}_{frac.q}".replace("-", "m")
+            roots[key] = sp.Symbol(name, positive=True)
+        return roots[key]
+
+    def visit(e):
+        if e.is_Atom:
+            return e
+        args = [visit(a) for a in e.args]
+        e = e.func(*args) if args != list(e.args) else e
+        if (e.is_Pow and e.base.is_Symbol and e.exp.is_Rational and not e.exp.is_Integer
+                and e.exp.q != 2):  # sqrt is already cheap
+            whole = sp.floor(e.exp)
+            return root(e.base, e.exp - whole) * e.base**whole
+        return e
+
+    rewritten = [Assignment(a.target, visit(a.expr)) for a in assignments]
+    if not roots:
+        return list(assignments)
+    pending = {(b, f): sym for (b, f), sym in roots.items()}
+    for a in rewritten:  # each root just before its first use (its base is known by then)
+        for key, sym in list(pending.items()):
+            if sym in a.expr.free_symbols:
+                out.append(Assignment(sym, sp.Pow(key[0], key[1])))
+                del pending[key]
+        out.append(a)
+    return out
+
+
 def optimise_pass(p: Pass) -> Pass:
     accumulators = {a.target for a in p.sums}
-    p = replace(p, after=tuple(
+    p = replace(p, after=tuple(share_fractional_powers([
         Assignment(a.target, sp.expand_mul(a.expr) if a.expr.free_symbols & accumulators
-                   else a.expr) for a in p.after))
+                   else a.expr) for a in p.after])))
     # names already used in this pass: cse temporaries must not shadow them
     taken = {a.target.name for a in p.before + p.pair + p.sums + p.after
              + (p.iterate.inside if p.iterate else ())}
@@ -231,8 +270,9 @@ def optimise_pass(p: Pass) -> Pass:
         else:
             pair.append(a)
     after_t, after = _cse(list(p.after), "t", taken)
-    return replace(p, before=tuple(before_t + before + hoisted), pair=tuple(pair),
-                   sums=tuple(sums), maxima=tuple(maxima), after=tuple(after_t + after))
+    return replace(p, before=tuple(_dependency_order(before_t + before + hoisted)),
+                   pair=tuple(pair), sums=tuple(sums), maxima=tuple(maxima),
+                   after=tuple(_dependency_order(after_t + after)))
 
 
 def _fold(p: Pass) -> Pass:

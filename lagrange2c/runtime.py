@@ -90,7 +90,7 @@ class CompiledModel:
     def error_message(self, code):
         return self.ffi.string(self._error_string(code)).decode()
 
-    def evaluate_columns(self, cols, threads=1, h_tolerance=None):
+    def evaluate_columns(self, cols, threads=1, h_tolerance=None, neighbours=None):
         """Run the C on validated columns; returns {output name: array}.
 
         In/out arrays (h with adaptive smoothing) are copied first: the caller's
@@ -114,21 +114,32 @@ class CompiledModel:
         if eqs.adaptive:
             opt.h_tolerance = float(h_tolerance or 0.0)
         bad = ffi.new("size_t *", NO_PARTICLE)
-        code = self._evaluate(p, opt, bad)
+        if neighbours is None:
+            code = self._evaluate(p, opt, bad)
+        else:  # host neighbour lists (CSR), as an embedding host would pass them
+            offsets = np.ascontiguousarray(neighbours[0], dtype=np.uintp)
+            indices = np.ascontiguousarray(neighbours[1], dtype=np.uintp)
+            if offsets.shape != (n + 1,):
+                raise StateError(f"neighbour offsets: expected shape ({n + 1},), got {offsets.shape}")
+            nb = ffi.new(f"{self.name}_neighbours *")
+            nb.n = n
+            keep += [ffi.from_buffer("size_t[]", offsets), ffi.from_buffer("size_t[]", indices)]
+            nb.offsets, nb.indices = keep[-2], keep[-1]
+            code = getattr(self.lib, f"{self.name}_evaluate_neighbours")(p, nb, opt, bad)
         if code != 0:
             where = f"particle {bad[0]}, " if bad[0] != NO_PARTICLE else ""
             raise EvaluationError(f"{self.name}_evaluate failed: {self.error_message(code)} "
                                   f"({where}code {code})")
         return outputs
 
-    def evaluate(self, x, v, m, h, fields=None, threads=1, h_tolerance=None):
+    def evaluate(self, x, v, m, h, fields=None, threads=1, h_tolerance=None, neighbours=None):
         """Equations of motion for one state.
 
         Returns a dict with ``rho``, ``drho_dt``, ``a`` (N, d), ``h`` and, where
         the model has them, ``pressure``, ``du_dt``; ``energy`` per particle.
         """
         cols = particle_state(self.equations, x, v, m, h, fields)
-        return self.collect(cols, self.evaluate_columns(cols, threads, h_tolerance))
+        return self.collect(cols, self.evaluate_columns(cols, threads, h_tolerance, neighbours))
 
     def collect(self, cols, outputs):
         axes = S.axes(self.equations.dimension)

@@ -128,11 +128,12 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
     fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k not in ("x", "v", "m", "h")}
     compiled = model.compiled
     eqs = model.equations
+    if "alpha" in {a.name for a in eqs.arrays} and "alpha" not in fields:
+        # the switch starts at alpha_max: the first steps of a scene are often its roughest
+        fields["alpha"] = np.full(len(state["m"]), float(model.spec.simulation.dissipation
+                                                        .switch_alpha_max))
     cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"],
                           {k: v for k, v in fields.items() if k in {a.name for a in eqs.arrays}})
-    if "alpha" in {a.name for a in eqs.arrays}:
-        cols["alpha"] = np.full(len(state["m"]), float(model.spec.simulation.dissipation
-                                                      .switch_alpha_max))
     integ = Integrator(compiled, cols, threads=threads, courant=courant or scene.courant,
                        dt_fixed=dt_fixed, dt_min=1e-12 * t_end)
     out = Path(out or f"lagrange2c-run/{scene.name}")

@@ -154,23 +154,42 @@ static void adaptive_polytrope_3d_cell_range(const adaptive_polytrope_3d_cells *
     }
 }
 
-static size_t adaptive_polytrope_3d_cell_index(const adaptive_polytrope_3d_cells *c, const long *o)
+/* The particles of a row of cells along x (o[0] from first0 to last0, the other
+ * axes fixed by o): in cell order they are contiguous, so the row is one or, if
+ * it wraps around a periodic box, two ranges [seg[2s], seg[2s + 1]). */
+static int adaptive_polytrope_3d_row_segments(const adaptive_polytrope_3d_cells *c, const long *o, long first0, long last0,
+                                             size_t *seg)
 {
-    size_t cell = 0;
-    for (int a = 2; a >= 0; --a) {
+    size_t base = 0;
+    for (int a = 2; a >= 1; --a) {
         long k = o[a];
         if (adaptive_polytrope_3d_periodic[a]) {
             k %= c->n[a];
             if (k < 0) k += c->n[a];
         }
-        cell = cell * (size_t)c->n[a] + (size_t)k;
+        base = base * (size_t)c->n[a] + (size_t)k;
     }
-    return cell;
+    base *= (size_t)c->n[0];
+    long lo[2] = {first0, 0}, hi[2] = {last0, -1};
+    if (first0 < 0) { /* only on a periodic axis: wrap the low end */
+        lo[0] = 0; lo[1] = first0 + c->n[0]; hi[1] = c->n[0] - 1;
+    } else if (last0 >= c->n[0]) {
+        hi[0] = c->n[0] - 1; lo[1] = 0; hi[1] = last0 - c->n[0];
+    }
+    int count = 0;
+    for (int s = 0; s < 2; ++s) {
+        if (hi[s] < lo[s]) continue;
+        seg[2 * count] = c->start[base + (size_t)lo[s]];
+        seg[2 * count + 1] = c->start[base + (size_t)hi[s] + 1];
+        ++count;
+    }
+    return count;
 }
 
 /* Everything one evaluation shares between its passes. */
 typedef struct {
     const adaptive_polytrope_3d_particles *p;
+    const adaptive_polytrope_3d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
     adaptive_polytrope_3d_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -183,10 +202,8 @@ typedef struct {
 static void adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_context *ctx)
 {
     const adaptive_polytrope_3d_particles *p = ctx->p;
-    const adaptive_polytrope_3d_cells *c = &ctx->cells;
     ADAPTIVE_POLYTROPE_3D_PARALLEL_FOR
-    for (size_t ki = 0; ki < p->n; ++ki) {
-        const size_t i = c->index[ki];
+    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
         const double m_i = p->m[i];
         const double vx_i = p->vx[i];
         const double vy_i = p->vy[i];
@@ -213,16 +230,9 @@ static void adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_conte
             rho_sum_0 = 0.0;
             drho_dh_sum_1 = 0.0;
             drho_dt_sum_0 = 0.0;
-            const double pos_i[3] = { x_i, y_i, z_i };
-            long first[3], last[3], o[3];
-            adaptive_polytrope_3d_cell_range(c, pos_i, radius_i, first, last);
-            for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
-            for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-            for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
-            {
-                const size_t cell = adaptive_polytrope_3d_cell_index(c, o);
-                for (size_t kj = c->start[cell]; kj < c->start[cell + 1]; ++kj) {
-                    const size_t j = c->index[kj];
+            if (ctx->nb) { /* neighbour candidates given by the host */
+                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                    const size_t j = ctx->nb->indices[kj];
                     const double dx = x_i - p->x[j];
                     const double dy = y_i - p->y[j];
                     const double dz = z_i - p->z[j];
@@ -239,6 +249,37 @@ static void adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_conte
                     rho_sum_0 += m_j*adaptive_polytrope_3d_kernel_f(q_i);
                     drho_dh_sum_1 += r*t0;
                     drho_dt_sum_0 += rinv*t0*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j));
+                }
+            } else {
+                const adaptive_polytrope_3d_cells *c = &ctx->cells;
+                const double pos_i[3] = { x_i, y_i, z_i };
+                long first[3], last[3], o[3];
+                adaptive_polytrope_3d_cell_range(c, pos_i, radius_i, first, last);
+                o[0] = 0;
+                for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
+                for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
+                {
+                    size_t seg[4];
+                    const int nseg = adaptive_polytrope_3d_row_segments(c, o, first[0], last[0], seg);
+                    for (int s = 0; s < nseg; ++s)
+                    for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
+                        const double dx = x_i - p->x[j];
+                        const double dy = y_i - p->y[j];
+                        const double dz = z_i - p->z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        if (r2 >= radius_i * radius_i) continue;
+                        const double r = sqrt(r2);
+                        const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                        const double m_j = p->m[j];
+                        const double vx_j = p->vx[j];
+                        const double vy_j = p->vy[j];
+                        const double vz_j = p->vz[j];
+                        const double q_i = inv_h_i*r;
+                        const double t0 = m_j*adaptive_polytrope_3d_kernel_dfdq(q_i);
+                        rho_sum_0 += m_j*adaptive_polytrope_3d_kernel_f(q_i);
+                        drho_dh_sum_1 += r*t0;
+                        drho_dt_sum_0 += rinv*t0*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j));
+                    }
                 }
             }
             h_i_powm3 = (1.0/(h_i*h_i*h_i));
@@ -261,7 +302,9 @@ static void adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_conte
         ctx->unconverged[i] = (unsigned char)!converged;
         p->h[i] = h_i;
         p->rho[i] = rho_i;
-        const double omega_i = (2.0/5.0)*drho_dh_i*cbrt(m_i)/pow(rho_i, 4.0/3.0) + 1;
+        const double m_i_pow1_3 = cbrt(m_i);
+        const double rho_i_pow2_3 = pow(rho_i, 2.0/3.0);
+        const double omega_i = (2.0/5.0)*drho_dh_i*m_i_pow1_3*rho_i_pow2_3/(rho_i*rho_i) + 1;
         p->omega[i] = omega_i;
         const double drho_dt_i = 0.31830988618379067*drho_dt_sum_0/((h_i*h_i*h_i*h_i)*omega_i);
         p->drho_dt[i] = drho_dt_i;
@@ -282,14 +325,15 @@ static void adaptive_polytrope_3d_particle_pass(const adaptive_polytrope_3d_cont
         const double vx_i = p->vx[i];
         const double vy_i = p->vy[i];
         const double vz_i = p->vz[i];
-        const double t0 = pow(rho_i, -1.0/3.0);
+        const double rho_i_pow2_3 = pow(rho_i, 2.0/3.0);
+        const double t0 = rho_i_pow2_3/rho_i;
         const double dL_drho_i = -m_i*t0/omega_i;
         ctx->dL_drho[i] = dL_drho_i;
-        const double pressure_i = pow(rho_i, 5.0/3.0);
+        const double pressure_i = rho_i*rho_i_pow2_3;
         p->pressure[i] = pressure_i;
         const double du_dt_i = drho_dt_i*t0;
         p->du_dt[i] = du_dt_i;
-        const double energy_i = (1.0/2.0)*m_i*(3*pow(rho_i, 2.0/3.0) + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
+        const double energy_i = (1.0/2.0)*m_i*(3*rho_i_pow2_3 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
         p->energy[i] = energy_i;
         const double inv_h_i = 1.0/h_i;
         ctx->inv_h[i] = inv_h_i;
@@ -302,10 +346,8 @@ static void adaptive_polytrope_3d_particle_pass(const adaptive_polytrope_3d_cont
 static void adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_context *ctx)
 {
     const adaptive_polytrope_3d_particles *p = ctx->p;
-    const adaptive_polytrope_3d_cells *c = &ctx->cells;
     ADAPTIVE_POLYTROPE_3D_PARALLEL_FOR
-    for (size_t ki = 0; ki < p->n; ++ki) {
-        const size_t i = c->index[ki];
+    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
         const double dL_drho_i = ctx->dL_drho[i];
         const double h_i = p->h[i];
         const double m_i = p->m[i];
@@ -319,16 +361,9 @@ static void adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_context
         double force_y_sum_1 = 0.0;
         double force_z_sum_0 = 0.0;
         double force_z_sum_1 = 0.0;
-        const double pos_i[3] = { x_i, y_i, z_i };
-        long first[3], last[3], o[3];
-        adaptive_polytrope_3d_cell_range(c, pos_i, c->reach, first, last);
-        for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
-        for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-        for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
-        {
-            const size_t cell = adaptive_polytrope_3d_cell_index(c, o);
-            for (size_t kj = c->start[cell]; kj < c->start[cell + 1]; ++kj) {
-                const size_t j = c->index[kj];
+        if (ctx->nb) { /* neighbour candidates given by the host */
+            for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                const size_t j = ctx->nb->indices[kj];
                 if (j == i) continue;
                 const double dx = x_i - p->x[j];
                 const double dy = y_i - p->y[j];
@@ -352,6 +387,44 @@ static void adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_context
                 force_y_sum_1 += t2*t3;
                 force_z_sum_0 += t1*t4;
                 force_z_sum_1 += t2*t4;
+            }
+        } else {
+            const adaptive_polytrope_3d_cells *c = &ctx->cells;
+            const double pos_i[3] = { x_i, y_i, z_i };
+            long first[3], last[3], o[3];
+            adaptive_polytrope_3d_cell_range(c, pos_i, c->reach, first, last);
+            o[0] = 0;
+            for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
+            for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
+            {
+                size_t seg[4];
+                const int nseg = adaptive_polytrope_3d_row_segments(c, o, first[0], last[0], seg);
+                for (int s = 0; s < nseg; ++s)
+                for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
+                    if (j == i) continue;
+                    const double dx = x_i - p->x[j];
+                    const double dy = y_i - p->y[j];
+                    const double dz = z_i - p->z[j];
+                    const double r2 = dx * dx + dy * dy + dz * dz;
+                    const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * fmax(h_i, p->h[j]);
+                    if (r2 >= reach_ij * reach_ij) continue;
+                    const double r = sqrt(r2);
+                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                    const double inv_h_j = ctx->inv_h[j];
+                    const double m_j = p->m[j];
+                    const double pair_factor0_j = ctx->pair_factor0[j];
+                    const double t0 = dx*rinv;
+                    const double t1 = m_j*adaptive_polytrope_3d_kernel_dfdq(inv_h_i*r);
+                    const double t2 = pair_factor0_j*adaptive_polytrope_3d_kernel_dfdq(inv_h_j*r);
+                    const double t3 = dy*rinv;
+                    const double t4 = dz*rinv;
+                    force_x_sum_0 += t0*t1;
+                    force_x_sum_1 += t0*t2;
+                    force_y_sum_0 += t1*t3;
+                    force_y_sum_1 += t2*t3;
+                    force_z_sum_0 += t1*t4;
+                    force_z_sum_1 += t2*t4;
+                }
             }
         }
         const double t5 = 0.31830988618379067*dL_drho_i/((h_i*h_i*h_i*h_i)*m_i);
@@ -377,6 +450,7 @@ const char *adaptive_polytrope_3d_error_string(int code)
     case ADAPTIVE_POLYTROPE_3D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     case ADAPTIVE_POLYTROPE_3D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
+    case ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets or indices)";
     default: return "unknown error code";
     }
 }
@@ -394,8 +468,8 @@ static double adaptive_polytrope_3d_h_max(const adaptive_polytrope_3d_particles 
     return h_max;
 }
 
-int adaptive_polytrope_3d_evaluate(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_options *opt,
-                                  size_t *error_index)
+static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                              const adaptive_polytrope_3d_options *opt, size_t *error_index)
 {
     if (!p) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
     if (p->n == 0) return ADAPTIVE_POLYTROPE_3D_OK;
@@ -407,15 +481,70 @@ int adaptive_polytrope_3d_evaluate(const adaptive_polytrope_3d_particles *p, con
         if (!(p->m[i] > 0.0)) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_MASS);
         if (!(p->h[i] > 0.0)) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
     }
-    adaptive_polytrope_3d_context ctx = { .p = p, .num_threads = 1 };
+    adaptive_polytrope_3d_context ctx = { .p = NULL, .nb = nb, .num_threads = 1 };
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-12;
     ctx.unconverged = malloc(p->n);
     (void)opt;
-    int status = adaptive_polytrope_3d_cells_build(&ctx.cells, p, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * adaptive_polytrope_3d_h_max(p));
+    int status = nb ? ADAPTIVE_POLYTROPE_3D_OK
+                    : adaptive_polytrope_3d_cells_build(&ctx.cells, p, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * adaptive_polytrope_3d_h_max(p));
     size_t bad = 0;
+    /* Work on copies in cell order: the neighbours of a row of cells are then
+     * contiguous in memory. Results are scattered back at the end. */
+    adaptive_polytrope_3d_particles sorted = { .n = p->n };
+    double *block = NULL;
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb) {
+        block = malloc(17 * p->n * sizeof(double));
+        if (!block) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
+    }
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb) {
+        const size_t *order = ctx.cells.index;
+        double *sorted_x = block + 0 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_x[k] = p->x[order[k]];
+        sorted.x = sorted_x;
+        double *sorted_y = block + 1 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_y[k] = p->y[order[k]];
+        sorted.y = sorted_y;
+        double *sorted_z = block + 2 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_z[k] = p->z[order[k]];
+        sorted.z = sorted_z;
+        double *sorted_vx = block + 3 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_vx[k] = p->vx[order[k]];
+        sorted.vx = sorted_vx;
+        double *sorted_vy = block + 4 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_vy[k] = p->vy[order[k]];
+        sorted.vy = sorted_vy;
+        double *sorted_vz = block + 5 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_vz[k] = p->vz[order[k]];
+        sorted.vz = sorted_vz;
+        double *sorted_m = block + 6 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_m[k] = p->m[order[k]];
+        sorted.m = sorted_m;
+        double *sorted_h = block + 7 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
+        sorted.h = sorted_h;
+        double *sorted_rho = block + 8 * p->n;
+        sorted.rho = sorted_rho;
+        double *sorted_drho_dt = block + 9 * p->n;
+        sorted.drho_dt = sorted_drho_dt;
+        double *sorted_omega = block + 10 * p->n;
+        sorted.omega = sorted_omega;
+        double *sorted_ax = block + 11 * p->n;
+        sorted.ax = sorted_ax;
+        double *sorted_ay = block + 12 * p->n;
+        sorted.ay = sorted_ay;
+        double *sorted_az = block + 13 * p->n;
+        sorted.az = sorted_az;
+        double *sorted_pressure = block + 14 * p->n;
+        sorted.pressure = sorted_pressure;
+        double *sorted_du_dt = block + 15 * p->n;
+        sorted.du_dt = sorted_du_dt;
+        double *sorted_energy = block + 16 * p->n;
+        sorted.energy = sorted_energy;
+    }
+    ctx.p = nb ? p : &sorted;
     ctx.dL_drho = malloc(p->n * sizeof(double));
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.dL_drho) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     ctx.inv_h = malloc(p->n * sizeof(double));
@@ -424,18 +553,31 @@ int adaptive_polytrope_3d_evaluate(const adaptive_polytrope_3d_particles *p, con
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.pair_factor0) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.unconverged) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     if (status == ADAPTIVE_POLYTROPE_3D_OK) adaptive_polytrope_3d_density_pass(&ctx);
-    for (size_t i = 0; status == ADAPTIVE_POLYTROPE_3D_OK && i < p->n; ++i)
-        if (ctx.unconverged[i]) {
+    for (size_t k = 0; status == ADAPTIVE_POLYTROPE_3D_OK && k < p->n; ++k)
+        if (ctx.unconverged[k]) {
             status = ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED;
-            bad = i;
+            bad = nb ? k : ctx.cells.index[k];
         }
-    if (status == ADAPTIVE_POLYTROPE_3D_OK) { /* h has changed: cells for the new largest reach */
-        free(ctx.cells.start);
-        free(ctx.cells.index);
-        status = adaptive_polytrope_3d_cells_build(&ctx.cells, p, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * adaptive_polytrope_3d_h_max(p));
-    }
+    /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
+    if (status == ADAPTIVE_POLYTROPE_3D_OK) ctx.cells.reach = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * adaptive_polytrope_3d_h_max(ctx.p);
     if (status == ADAPTIVE_POLYTROPE_3D_OK) adaptive_polytrope_3d_particle_pass(&ctx);
     if (status == ADAPTIVE_POLYTROPE_3D_OK) adaptive_polytrope_3d_force_pass(&ctx);
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb) {
+        const size_t *order = ctx.cells.index;
+        for (size_t k = 0; k < p->n; ++k) {
+            p->h[order[k]] = sorted.h[k];
+            p->rho[order[k]] = sorted.rho[k];
+            p->drho_dt[order[k]] = sorted.drho_dt[k];
+            p->omega[order[k]] = sorted.omega[k];
+            p->ax[order[k]] = sorted.ax[k];
+            p->ay[order[k]] = sorted.ay[k];
+            p->az[order[k]] = sorted.az[k];
+            p->pressure[order[k]] = sorted.pressure[k];
+            p->du_dt[order[k]] = sorted.du_dt[k];
+            p->energy[order[k]] = sorted.energy[k];
+        }
+    }
+    free(block);
     free(ctx.dL_drho);
     free(ctx.inv_h);
     free(ctx.pair_factor0);
@@ -448,4 +590,24 @@ int adaptive_polytrope_3d_evaluate(const adaptive_polytrope_3d_particles *p, con
         if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i]) && isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->az[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
             return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_RESULT);
     return ADAPTIVE_POLYTROPE_3D_OK;
+}
+
+int adaptive_polytrope_3d_evaluate(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_options *opt,
+                                  size_t *error_index)
+{
+    return adaptive_polytrope_3d_evaluate_with(p, NULL, opt, error_index);
+}
+
+int adaptive_polytrope_3d_evaluate_neighbours(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                             const adaptive_polytrope_3d_options *opt, size_t *error_index)
+{
+    if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
+        return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
+    if (nb->n != p->n) return ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS;
+    for (size_t i = 0; i < p->n; ++i) {
+        if (nb->offsets[i + 1] < nb->offsets[i]) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS);
+        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
+            if (nb->indices[k] >= p->n) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS);
+    }
+    return adaptive_polytrope_3d_evaluate_with(p, nb, opt, error_index);
 }

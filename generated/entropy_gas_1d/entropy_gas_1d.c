@@ -174,23 +174,42 @@ static void entropy_gas_1d_cell_range(const entropy_gas_1d_cells *c, const doubl
     }
 }
 
-static size_t entropy_gas_1d_cell_index(const entropy_gas_1d_cells *c, const long *o)
+/* The particles of a row of cells along x (o[0] from first0 to last0, the other
+ * axes fixed by o): in cell order they are contiguous, so the row is one or, if
+ * it wraps around a periodic box, two ranges [seg[2s], seg[2s + 1]). */
+static int entropy_gas_1d_row_segments(const entropy_gas_1d_cells *c, const long *o, long first0, long last0,
+                                      size_t *seg)
 {
-    size_t cell = 0;
-    for (int a = 0; a >= 0; --a) {
+    size_t base = 0;
+    for (int a = 0; a >= 1; --a) {
         long k = o[a];
         if (entropy_gas_1d_periodic[a]) {
             k %= c->n[a];
             if (k < 0) k += c->n[a];
         }
-        cell = cell * (size_t)c->n[a] + (size_t)k;
+        base = base * (size_t)c->n[a] + (size_t)k;
     }
-    return cell;
+    base *= (size_t)c->n[0];
+    long lo[2] = {first0, 0}, hi[2] = {last0, -1};
+    if (first0 < 0) { /* only on a periodic axis: wrap the low end */
+        lo[0] = 0; lo[1] = first0 + c->n[0]; hi[1] = c->n[0] - 1;
+    } else if (last0 >= c->n[0]) {
+        hi[0] = c->n[0] - 1; lo[1] = 0; hi[1] = last0 - c->n[0];
+    }
+    int count = 0;
+    for (int s = 0; s < 2; ++s) {
+        if (hi[s] < lo[s]) continue;
+        seg[2 * count] = c->start[base + (size_t)lo[s]];
+        seg[2 * count + 1] = c->start[base + (size_t)hi[s] + 1];
+        ++count;
+    }
+    return count;
 }
 
 /* Everything one evaluation shares between its passes. */
 typedef struct {
     const entropy_gas_1d_particles *p;
+    const entropy_gas_1d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
     entropy_gas_1d_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -203,10 +222,8 @@ typedef struct {
 static void entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
 {
     const entropy_gas_1d_particles *p = ctx->p;
-    const entropy_gas_1d_cells *c = &ctx->cells;
     ENTROPY_GAS_1D_PARALLEL_FOR
-    for (size_t ki = 0; ki < p->n; ++ki) {
-        const size_t i = c->index[ki];
+    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
         const double m_i = p->m[i];
         const double vx_i = p->vx[i];
         const double x_i = p->x[i];
@@ -231,14 +248,9 @@ static void entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
             rho_sum_0 = 0.0;
             drho_dh_sum_1 = 0.0;
             drho_dt_sum_0 = 0.0;
-            const double pos_i[1] = { x_i };
-            long first[1], last[1], o[1];
-            entropy_gas_1d_cell_range(c, pos_i, radius_i, first, last);
-            for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
-            {
-                const size_t cell = entropy_gas_1d_cell_index(c, o);
-                for (size_t kj = c->start[cell]; kj < c->start[cell + 1]; ++kj) {
-                    const size_t j = c->index[kj];
+            if (ctx->nb) { /* neighbour candidates given by the host */
+                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                    const size_t j = ctx->nb->indices[kj];
                     const double dx = x_i - p->x[j];
                     const double r2 = dx * dx;
                     if (r2 >= radius_i * radius_i) continue;
@@ -251,6 +263,31 @@ static void entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
                     rho_sum_0 += m_j*entropy_gas_1d_kernel_f(q_i);
                     drho_dh_sum_1 += r*t3;
                     drho_dt_sum_0 += dx*rinv*t3*(vx_i - vx_j);
+                }
+            } else {
+                const entropy_gas_1d_cells *c = &ctx->cells;
+                const double pos_i[1] = { x_i };
+                long first[1], last[1], o[1];
+                entropy_gas_1d_cell_range(c, pos_i, radius_i, first, last);
+                o[0] = 0;
+                {
+                    size_t seg[4];
+                    const int nseg = entropy_gas_1d_row_segments(c, o, first[0], last[0], seg);
+                    for (int s = 0; s < nseg; ++s)
+                    for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
+                        const double dx = x_i - p->x[j];
+                        const double r2 = dx * dx;
+                        if (r2 >= radius_i * radius_i) continue;
+                        const double r = sqrt(r2);
+                        const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                        const double m_j = p->m[j];
+                        const double vx_j = p->vx[j];
+                        const double q_i = inv_h_i*r;
+                        const double t3 = m_j*entropy_gas_1d_kernel_dfdq(q_i);
+                        rho_sum_0 += m_j*entropy_gas_1d_kernel_f(q_i);
+                        drho_dh_sum_1 += r*t3;
+                        drho_dt_sum_0 += dx*rinv*t3*(vx_i - vx_j);
+                    }
                 }
             }
             t0 = 1.0/h_i;
@@ -295,14 +332,16 @@ static void entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
         const double omega_i = p->omega[i];
         const double rho_i = p->rho[i];
         const double vx_i = p->vx[i];
-        const double t0 = A_i/pow(rho_i, 3.0/5.0);
-        const double dL_drho_i = -m_i*t0/omega_i;
+        const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
+        const double t0 = A_i*rho_i_pow2_5;
+        const double t1 = t0/rho_i;
+        const double dL_drho_i = -m_i*t1/omega_i;
         ctx->dL_drho[i] = dL_drho_i;
-        const double pressure_i = A_i*pow(rho_i, 7.0/5.0);
+        const double pressure_i = rho_i*t0;
         p->pressure[i] = pressure_i;
-        const double du_dt_i = drho_dt_i*t0;
+        const double du_dt_i = drho_dt_i*t1;
         p->du_dt[i] = du_dt_i;
-        const double energy_i = (1.0/2.0)*m_i*(5*A_i*pow(rho_i, 2.0/5.0) + (vx_i*vx_i));
+        const double energy_i = (1.0/2.0)*m_i*(5*t0 + (vx_i*vx_i));
         p->energy[i] = energy_i;
         const double inv_h_i = 1.0/h_i;
         ctx->inv_h[i] = inv_h_i;
@@ -315,10 +354,8 @@ static void entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
 static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
 {
     const entropy_gas_1d_particles *p = ctx->p;
-    const entropy_gas_1d_cells *c = &ctx->cells;
     ENTROPY_GAS_1D_PARALLEL_FOR
-    for (size_t ki = 0; ki < p->n; ++ki) {
-        const size_t i = c->index[ki];
+    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
         const double dL_drho_i = ctx->dL_drho[i];
         const double h_i = p->h[i];
         const double m_i = p->m[i];
@@ -326,14 +363,9 @@ static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
         const double inv_h_i = 1.0/h_i;
         double force_x_sum_0 = 0.0;
         double force_x_sum_1 = 0.0;
-        const double pos_i[1] = { x_i };
-        long first[1], last[1], o[1];
-        entropy_gas_1d_cell_range(c, pos_i, c->reach, first, last);
-        for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
-        {
-            const size_t cell = entropy_gas_1d_cell_index(c, o);
-            for (size_t kj = c->start[cell]; kj < c->start[cell + 1]; ++kj) {
-                const size_t j = c->index[kj];
+        if (ctx->nb) { /* neighbour candidates given by the host */
+            for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                const size_t j = ctx->nb->indices[kj];
                 if (j == i) continue;
                 const double dx = x_i - p->x[j];
                 const double r2 = dx * dx;
@@ -347,6 +379,32 @@ static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                 const double t0 = dx*rinv;
                 force_x_sum_0 += m_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
                 force_x_sum_1 += pair_factor0_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
+            }
+        } else {
+            const entropy_gas_1d_cells *c = &ctx->cells;
+            const double pos_i[1] = { x_i };
+            long first[1], last[1], o[1];
+            entropy_gas_1d_cell_range(c, pos_i, c->reach, first, last);
+            o[0] = 0;
+            {
+                size_t seg[4];
+                const int nseg = entropy_gas_1d_row_segments(c, o, first[0], last[0], seg);
+                for (int s = 0; s < nseg; ++s)
+                for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
+                    if (j == i) continue;
+                    const double dx = x_i - p->x[j];
+                    const double r2 = dx * dx;
+                    const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * fmax(h_i, p->h[j]);
+                    if (r2 >= reach_ij * reach_ij) continue;
+                    const double r = sqrt(r2);
+                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                    const double inv_h_j = ctx->inv_h[j];
+                    const double m_j = p->m[j];
+                    const double pair_factor0_j = ctx->pair_factor0[j];
+                    const double t0 = dx*rinv;
+                    force_x_sum_0 += m_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
+                    force_x_sum_1 += pair_factor0_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
+                }
             }
         }
         const double ax_i = (1.0/120.0)*dL_drho_i*force_x_sum_0/((h_i*h_i)*m_i) + (1.0/120.0)*force_x_sum_1;
@@ -367,6 +425,7 @@ const char *entropy_gas_1d_error_string(int code)
     case ENTROPY_GAS_1D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     case ENTROPY_GAS_1D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
+    case ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets or indices)";
     default: return "unknown error code";
     }
 }
@@ -384,8 +443,8 @@ static double entropy_gas_1d_h_max(const entropy_gas_1d_particles *p)
     return h_max;
 }
 
-int entropy_gas_1d_evaluate(const entropy_gas_1d_particles *p, const entropy_gas_1d_options *opt,
-                           size_t *error_index)
+static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                                       const entropy_gas_1d_options *opt, size_t *error_index)
 {
     if (!p) return ENTROPY_GAS_1D_ERR_NULL;
     if (p->n == 0) return ENTROPY_GAS_1D_OK;
@@ -397,15 +456,57 @@ int entropy_gas_1d_evaluate(const entropy_gas_1d_particles *p, const entropy_gas
         if (!(p->m[i] > 0.0)) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_MASS);
         if (!(p->h[i] > 0.0)) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_SMOOTHING_LENGTH);
     }
-    entropy_gas_1d_context ctx = { .p = p, .num_threads = 1 };
+    entropy_gas_1d_context ctx = { .p = NULL, .nb = nb, .num_threads = 1 };
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-10;
     ctx.unconverged = malloc(p->n);
     (void)opt;
-    int status = entropy_gas_1d_cells_build(&ctx.cells, p, ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(p));
+    int status = nb ? ENTROPY_GAS_1D_OK
+                    : entropy_gas_1d_cells_build(&ctx.cells, p, ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(p));
     size_t bad = 0;
+    /* Work on copies in cell order: the neighbours of a row of cells are then
+     * contiguous in memory. Results are scattered back at the end. */
+    entropy_gas_1d_particles sorted = { .n = p->n };
+    double *block = NULL;
+    if (status == ENTROPY_GAS_1D_OK && !nb) {
+        block = malloc(12 * p->n * sizeof(double));
+        if (!block) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    }
+    if (status == ENTROPY_GAS_1D_OK && !nb) {
+        const size_t *order = ctx.cells.index;
+        double *sorted_x = block + 0 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_x[k] = p->x[order[k]];
+        sorted.x = sorted_x;
+        double *sorted_vx = block + 1 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_vx[k] = p->vx[order[k]];
+        sorted.vx = sorted_vx;
+        double *sorted_m = block + 2 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_m[k] = p->m[order[k]];
+        sorted.m = sorted_m;
+        double *sorted_h = block + 3 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
+        sorted.h = sorted_h;
+        double *sorted_A = block + 4 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_A[k] = p->A[order[k]];
+        sorted.A = sorted_A;
+        double *sorted_rho = block + 5 * p->n;
+        sorted.rho = sorted_rho;
+        double *sorted_drho_dt = block + 6 * p->n;
+        sorted.drho_dt = sorted_drho_dt;
+        double *sorted_omega = block + 7 * p->n;
+        sorted.omega = sorted_omega;
+        double *sorted_ax = block + 8 * p->n;
+        sorted.ax = sorted_ax;
+        double *sorted_pressure = block + 9 * p->n;
+        sorted.pressure = sorted_pressure;
+        double *sorted_du_dt = block + 10 * p->n;
+        sorted.du_dt = sorted_du_dt;
+        double *sorted_energy = block + 11 * p->n;
+        sorted.energy = sorted_energy;
+    }
+    ctx.p = nb ? p : &sorted;
     ctx.dL_drho = malloc(p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.dL_drho) status = ENTROPY_GAS_1D_ERR_NOMEM;
     ctx.inv_h = malloc(p->n * sizeof(double));
@@ -414,18 +515,29 @@ int entropy_gas_1d_evaluate(const entropy_gas_1d_particles *p, const entropy_gas
     if (status == ENTROPY_GAS_1D_OK && !ctx.pair_factor0) status = ENTROPY_GAS_1D_ERR_NOMEM;
     if (status == ENTROPY_GAS_1D_OK && !ctx.unconverged) status = ENTROPY_GAS_1D_ERR_NOMEM;
     if (status == ENTROPY_GAS_1D_OK) entropy_gas_1d_density_pass(&ctx);
-    for (size_t i = 0; status == ENTROPY_GAS_1D_OK && i < p->n; ++i)
-        if (ctx.unconverged[i]) {
+    for (size_t k = 0; status == ENTROPY_GAS_1D_OK && k < p->n; ++k)
+        if (ctx.unconverged[k]) {
             status = ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED;
-            bad = i;
+            bad = nb ? k : ctx.cells.index[k];
         }
-    if (status == ENTROPY_GAS_1D_OK) { /* h has changed: cells for the new largest reach */
-        free(ctx.cells.start);
-        free(ctx.cells.index);
-        status = entropy_gas_1d_cells_build(&ctx.cells, p, ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(p));
-    }
+    /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
+    if (status == ENTROPY_GAS_1D_OK) ctx.cells.reach = ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(ctx.p);
     if (status == ENTROPY_GAS_1D_OK) entropy_gas_1d_particle_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK) entropy_gas_1d_force_pass(&ctx);
+    if (status == ENTROPY_GAS_1D_OK && !nb) {
+        const size_t *order = ctx.cells.index;
+        for (size_t k = 0; k < p->n; ++k) {
+            p->h[order[k]] = sorted.h[k];
+            p->rho[order[k]] = sorted.rho[k];
+            p->drho_dt[order[k]] = sorted.drho_dt[k];
+            p->omega[order[k]] = sorted.omega[k];
+            p->ax[order[k]] = sorted.ax[k];
+            p->pressure[order[k]] = sorted.pressure[k];
+            p->du_dt[order[k]] = sorted.du_dt[k];
+            p->energy[order[k]] = sorted.energy[k];
+        }
+    }
+    free(block);
     free(ctx.dL_drho);
     free(ctx.inv_h);
     free(ctx.pair_factor0);
@@ -438,4 +550,24 @@ int entropy_gas_1d_evaluate(const entropy_gas_1d_particles *p, const entropy_gas
         if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i]) && isfinite(p->ax[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
             return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_RESULT);
     return ENTROPY_GAS_1D_OK;
+}
+
+int entropy_gas_1d_evaluate(const entropy_gas_1d_particles *p, const entropy_gas_1d_options *opt,
+                           size_t *error_index)
+{
+    return entropy_gas_1d_evaluate_with(p, NULL, opt, error_index);
+}
+
+int entropy_gas_1d_evaluate_neighbours(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                                      const entropy_gas_1d_options *opt, size_t *error_index)
+{
+    if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
+        return ENTROPY_GAS_1D_ERR_NULL;
+    if (nb->n != p->n) return ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS;
+    for (size_t i = 0; i < p->n; ++i) {
+        if (nb->offsets[i + 1] < nb->offsets[i]) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS);
+        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
+            if (nb->indices[k] >= p->n) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS);
+    }
+    return entropy_gas_1d_evaluate_with(p, nb, opt, error_index);
 }

@@ -152,23 +152,42 @@ static void polytrope_2d_cell_range(const polytrope_2d_cells *c, const double *p
     }
 }
 
-static size_t polytrope_2d_cell_index(const polytrope_2d_cells *c, const long *o)
+/* The particles of a row of cells along x (o[0] from first0 to last0, the other
+ * axes fixed by o): in cell order they are contiguous, so the row is one or, if
+ * it wraps around a periodic box, two ranges [seg[2s], seg[2s + 1]). */
+static int polytrope_2d_row_segments(const polytrope_2d_cells *c, const long *o, long first0, long last0,
+                                    size_t *seg)
 {
-    size_t cell = 0;
-    for (int a = 1; a >= 0; --a) {
+    size_t base = 0;
+    for (int a = 1; a >= 1; --a) {
         long k = o[a];
         if (polytrope_2d_periodic[a]) {
             k %= c->n[a];
             if (k < 0) k += c->n[a];
         }
-        cell = cell * (size_t)c->n[a] + (size_t)k;
+        base = base * (size_t)c->n[a] + (size_t)k;
     }
-    return cell;
+    base *= (size_t)c->n[0];
+    long lo[2] = {first0, 0}, hi[2] = {last0, -1};
+    if (first0 < 0) { /* only on a periodic axis: wrap the low end */
+        lo[0] = 0; lo[1] = first0 + c->n[0]; hi[1] = c->n[0] - 1;
+    } else if (last0 >= c->n[0]) {
+        hi[0] = c->n[0] - 1; lo[1] = 0; hi[1] = last0 - c->n[0];
+    }
+    int count = 0;
+    for (int s = 0; s < 2; ++s) {
+        if (hi[s] < lo[s]) continue;
+        seg[2 * count] = c->start[base + (size_t)lo[s]];
+        seg[2 * count + 1] = c->start[base + (size_t)hi[s] + 1];
+        ++count;
+    }
+    return count;
 }
 
 /* Everything one evaluation shares between its passes. */
 typedef struct {
     const polytrope_2d_particles *p;
+    const polytrope_2d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
     polytrope_2d_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -179,10 +198,8 @@ typedef struct {
 static void polytrope_2d_density_pass(const polytrope_2d_context *ctx)
 {
     const polytrope_2d_particles *p = ctx->p;
-    const polytrope_2d_cells *c = &ctx->cells;
     POLYTROPE_2D_PARALLEL_FOR
-    for (size_t ki = 0; ki < p->n; ++ki) {
-        const size_t i = c->index[ki];
+    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
         const double h_i = p->h[i];
         const double vx_i = p->vx[i];
         const double vy_i = p->vy[i];
@@ -192,15 +209,9 @@ static void polytrope_2d_density_pass(const polytrope_2d_context *ctx)
         const double radius_i = POLYTROPE_2D_KERNEL_SUPPORT * h_i;
         double rho_sum_0 = 0.0;
         double drho_dt_sum_0 = 0.0;
-        const double pos_i[2] = { x_i, y_i };
-        long first[2], last[2], o[2];
-        polytrope_2d_cell_range(c, pos_i, radius_i, first, last);
-        for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
-        for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-        {
-            const size_t cell = polytrope_2d_cell_index(c, o);
-            for (size_t kj = c->start[cell]; kj < c->start[cell + 1]; ++kj) {
-                const size_t j = c->index[kj];
+        if (ctx->nb) { /* neighbour candidates given by the host */
+            for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                const size_t j = ctx->nb->indices[kj];
                 const double dx = x_i - p->x[j];
                 const double dy = y_i - p->y[j];
                 const double r2 = dx * dx + dy * dy;
@@ -213,6 +224,32 @@ static void polytrope_2d_density_pass(const polytrope_2d_context *ctx)
                 const double q_i = inv_h_i*r;
                 rho_sum_0 += m_j*polytrope_2d_kernel_f(q_i);
                 drho_dt_sum_0 += m_j*rinv*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j))*polytrope_2d_kernel_dfdq(q_i);
+            }
+        } else {
+            const polytrope_2d_cells *c = &ctx->cells;
+            const double pos_i[2] = { x_i, y_i };
+            long first[2], last[2], o[2];
+            polytrope_2d_cell_range(c, pos_i, radius_i, first, last);
+            o[0] = 0;
+            for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
+            {
+                size_t seg[4];
+                const int nseg = polytrope_2d_row_segments(c, o, first[0], last[0], seg);
+                for (int s = 0; s < nseg; ++s)
+                for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
+                    const double dx = x_i - p->x[j];
+                    const double dy = y_i - p->y[j];
+                    const double r2 = dx * dx + dy * dy;
+                    if (r2 >= radius_i * radius_i) continue;
+                    const double r = sqrt(r2);
+                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                    const double m_j = p->m[j];
+                    const double vx_j = p->vx[j];
+                    const double vy_j = p->vy[j];
+                    const double q_i = inv_h_i*r;
+                    rho_sum_0 += m_j*polytrope_2d_kernel_f(q_i);
+                    drho_dt_sum_0 += m_j*rinv*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j))*polytrope_2d_kernel_dfdq(q_i);
+                }
             }
         }
         const double rho_i = 0.55704230082163367*rho_sum_0/(h_i*h_i);
@@ -234,14 +271,15 @@ static void polytrope_2d_particle_pass(const polytrope_2d_context *ctx)
         const double rho_i = p->rho[i];
         const double vx_i = p->vx[i];
         const double vy_i = p->vy[i];
-        const double t0 = pow(rho_i, -3.0/5.0);
+        const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
+        const double t0 = rho_i_pow2_5/rho_i;
         const double dL_drho_i = -m_i*t0;
         ctx->dL_drho[i] = dL_drho_i;
-        const double pressure_i = pow(rho_i, 7.0/5.0);
+        const double pressure_i = rho_i*rho_i_pow2_5;
         p->pressure[i] = pressure_i;
         const double du_dt_i = drho_dt_i*t0;
         p->du_dt[i] = du_dt_i;
-        const double energy_i = (1.0/2.0)*m_i*(5*pow(rho_i, 2.0/5.0) + (vx_i*vx_i) + (vy_i*vy_i));
+        const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i));
         p->energy[i] = energy_i;
         const double inv_h_i = 1.0/h_i;
         ctx->inv_h[i] = inv_h_i;
@@ -254,10 +292,8 @@ static void polytrope_2d_particle_pass(const polytrope_2d_context *ctx)
 static void polytrope_2d_force_pass(const polytrope_2d_context *ctx)
 {
     const polytrope_2d_particles *p = ctx->p;
-    const polytrope_2d_cells *c = &ctx->cells;
     POLYTROPE_2D_PARALLEL_FOR
-    for (size_t ki = 0; ki < p->n; ++ki) {
-        const size_t i = c->index[ki];
+    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
         const double dL_drho_i = ctx->dL_drho[i];
         const double h_i = p->h[i];
         const double m_i = p->m[i];
@@ -268,15 +304,9 @@ static void polytrope_2d_force_pass(const polytrope_2d_context *ctx)
         double force_x_sum_1 = 0.0;
         double force_y_sum_0 = 0.0;
         double force_y_sum_1 = 0.0;
-        const double pos_i[2] = { x_i, y_i };
-        long first[2], last[2], o[2];
-        polytrope_2d_cell_range(c, pos_i, c->reach, first, last);
-        for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
-        for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-        {
-            const size_t cell = polytrope_2d_cell_index(c, o);
-            for (size_t kj = c->start[cell]; kj < c->start[cell + 1]; ++kj) {
-                const size_t j = c->index[kj];
+        if (ctx->nb) { /* neighbour candidates given by the host */
+            for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                const size_t j = ctx->nb->indices[kj];
                 if (j == i) continue;
                 const double dx = x_i - p->x[j];
                 const double dy = y_i - p->y[j];
@@ -296,6 +326,39 @@ static void polytrope_2d_force_pass(const polytrope_2d_context *ctx)
                 force_x_sum_1 += t0*t2;
                 force_y_sum_0 += t1*t3;
                 force_y_sum_1 += t2*t3;
+            }
+        } else {
+            const polytrope_2d_cells *c = &ctx->cells;
+            const double pos_i[2] = { x_i, y_i };
+            long first[2], last[2], o[2];
+            polytrope_2d_cell_range(c, pos_i, c->reach, first, last);
+            o[0] = 0;
+            for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
+            {
+                size_t seg[4];
+                const int nseg = polytrope_2d_row_segments(c, o, first[0], last[0], seg);
+                for (int s = 0; s < nseg; ++s)
+                for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
+                    if (j == i) continue;
+                    const double dx = x_i - p->x[j];
+                    const double dy = y_i - p->y[j];
+                    const double r2 = dx * dx + dy * dy;
+                    const double reach_ij = POLYTROPE_2D_KERNEL_SUPPORT * fmax(h_i, p->h[j]);
+                    if (r2 >= reach_ij * reach_ij) continue;
+                    const double r = sqrt(r2);
+                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                    const double inv_h_j = ctx->inv_h[j];
+                    const double m_j = p->m[j];
+                    const double pair_factor0_j = ctx->pair_factor0[j];
+                    const double t0 = dx*rinv;
+                    const double t1 = m_j*polytrope_2d_kernel_dfdq(inv_h_i*r);
+                    const double t2 = pair_factor0_j*polytrope_2d_kernel_dfdq(inv_h_j*r);
+                    const double t3 = dy*rinv;
+                    force_x_sum_0 += t0*t1;
+                    force_x_sum_1 += t0*t2;
+                    force_y_sum_0 += t1*t3;
+                    force_y_sum_1 += t2*t3;
+                }
             }
         }
         const double t4 = 0.55704230082163367*dL_drho_i/((h_i*h_i*h_i)*m_i);
@@ -319,6 +382,7 @@ const char *polytrope_2d_error_string(int code)
     case POLYTROPE_2D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case POLYTROPE_2D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     case POLYTROPE_2D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
+    case POLYTROPE_2D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets or indices)";
     default: return "unknown error code";
     }
 }
@@ -336,8 +400,8 @@ static double polytrope_2d_h_max(const polytrope_2d_particles *p)
     return h_max;
 }
 
-int polytrope_2d_evaluate(const polytrope_2d_particles *p, const polytrope_2d_options *opt,
-                         size_t *error_index)
+static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                                     const polytrope_2d_options *opt, size_t *error_index)
 {
     if (!p) return POLYTROPE_2D_ERR_NULL;
     if (p->n == 0) return POLYTROPE_2D_OK;
@@ -349,13 +413,58 @@ int polytrope_2d_evaluate(const polytrope_2d_particles *p, const polytrope_2d_op
         if (!(p->m[i] > 0.0)) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_MASS);
         if (!(p->h[i] > 0.0)) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH);
     }
-    polytrope_2d_context ctx = { .p = p, .num_threads = 1 };
+    polytrope_2d_context ctx = { .p = NULL, .nb = nb, .num_threads = 1 };
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     (void)opt;
-    int status = polytrope_2d_cells_build(&ctx.cells, p, POLYTROPE_2D_KERNEL_SUPPORT * polytrope_2d_h_max(p));
+    int status = nb ? POLYTROPE_2D_OK
+                    : polytrope_2d_cells_build(&ctx.cells, p, POLYTROPE_2D_KERNEL_SUPPORT * polytrope_2d_h_max(p));
     size_t bad = 0;
+    /* Work on copies in cell order: the neighbours of a row of cells are then
+     * contiguous in memory. Results are scattered back at the end. */
+    polytrope_2d_particles sorted = { .n = p->n };
+    double *block = NULL;
+    if (status == POLYTROPE_2D_OK && !nb) {
+        block = malloc(13 * p->n * sizeof(double));
+        if (!block) status = POLYTROPE_2D_ERR_NOMEM;
+    }
+    if (status == POLYTROPE_2D_OK && !nb) {
+        const size_t *order = ctx.cells.index;
+        double *sorted_x = block + 0 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_x[k] = p->x[order[k]];
+        sorted.x = sorted_x;
+        double *sorted_y = block + 1 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_y[k] = p->y[order[k]];
+        sorted.y = sorted_y;
+        double *sorted_vx = block + 2 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_vx[k] = p->vx[order[k]];
+        sorted.vx = sorted_vx;
+        double *sorted_vy = block + 3 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_vy[k] = p->vy[order[k]];
+        sorted.vy = sorted_vy;
+        double *sorted_m = block + 4 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_m[k] = p->m[order[k]];
+        sorted.m = sorted_m;
+        double *sorted_h = block + 5 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
+        sorted.h = sorted_h;
+        double *sorted_rho = block + 6 * p->n;
+        sorted.rho = sorted_rho;
+        double *sorted_drho_dt = block + 7 * p->n;
+        sorted.drho_dt = sorted_drho_dt;
+        double *sorted_ax = block + 8 * p->n;
+        sorted.ax = sorted_ax;
+        double *sorted_ay = block + 9 * p->n;
+        sorted.ay = sorted_ay;
+        double *sorted_pressure = block + 10 * p->n;
+        sorted.pressure = sorted_pressure;
+        double *sorted_du_dt = block + 11 * p->n;
+        sorted.du_dt = sorted_du_dt;
+        double *sorted_energy = block + 12 * p->n;
+        sorted.energy = sorted_energy;
+    }
+    ctx.p = nb ? p : &sorted;
     ctx.dL_drho = malloc(p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.dL_drho) status = POLYTROPE_2D_ERR_NOMEM;
     ctx.inv_h = malloc(p->n * sizeof(double));
@@ -365,6 +474,19 @@ int polytrope_2d_evaluate(const polytrope_2d_particles *p, const polytrope_2d_op
     if (status == POLYTROPE_2D_OK) polytrope_2d_density_pass(&ctx);
     if (status == POLYTROPE_2D_OK) polytrope_2d_particle_pass(&ctx);
     if (status == POLYTROPE_2D_OK) polytrope_2d_force_pass(&ctx);
+    if (status == POLYTROPE_2D_OK && !nb) {
+        const size_t *order = ctx.cells.index;
+        for (size_t k = 0; k < p->n; ++k) {
+            p->rho[order[k]] = sorted.rho[k];
+            p->drho_dt[order[k]] = sorted.drho_dt[k];
+            p->ax[order[k]] = sorted.ax[k];
+            p->ay[order[k]] = sorted.ay[k];
+            p->pressure[order[k]] = sorted.pressure[k];
+            p->du_dt[order[k]] = sorted.du_dt[k];
+            p->energy[order[k]] = sorted.energy[k];
+        }
+    }
+    free(block);
     free(ctx.dL_drho);
     free(ctx.inv_h);
     free(ctx.pair_factor0);
@@ -376,4 +498,24 @@ int polytrope_2d_evaluate(const polytrope_2d_particles *p, const polytrope_2d_op
         if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
             return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_NONFINITE_RESULT);
     return POLYTROPE_2D_OK;
+}
+
+int polytrope_2d_evaluate(const polytrope_2d_particles *p, const polytrope_2d_options *opt,
+                         size_t *error_index)
+{
+    return polytrope_2d_evaluate_with(p, NULL, opt, error_index);
+}
+
+int polytrope_2d_evaluate_neighbours(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                                    const polytrope_2d_options *opt, size_t *error_index)
+{
+    if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
+        return POLYTROPE_2D_ERR_NULL;
+    if (nb->n != p->n) return POLYTROPE_2D_ERR_BAD_NEIGHBOURS;
+    for (size_t i = 0; i < p->n; ++i) {
+        if (nb->offsets[i + 1] < nb->offsets[i]) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_NEIGHBOURS);
+        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
+            if (nb->indices[k] >= p->n) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_NEIGHBOURS);
+    }
+    return polytrope_2d_evaluate_with(p, nb, opt, error_index);
 }

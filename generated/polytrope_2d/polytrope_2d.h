@@ -27,7 +27,8 @@ enum {
     POLYTROPE_2D_ERR_NONFINITE_RESULT = 6,
     POLYTROPE_2D_ERR_BOX_TOO_SMALL = 7,
     POLYTROPE_2D_ERR_H_NOT_CONVERGED = 8,
-    POLYTROPE_2D_ERR_TIMESTEP_COLLAPSE = 9
+    POLYTROPE_2D_ERR_TIMESTEP_COLLAPSE = 9,
+    POLYTROPE_2D_ERR_BAD_NEIGHBOURS = 10
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -57,6 +58,21 @@ typedef struct {
  * first offending particle. Reentrant: no global state. */
 int polytrope_2d_evaluate(const polytrope_2d_particles *p, const polytrope_2d_options *opt,
                         size_t *error_index);
+
+/* Neighbour candidates supplied by the host, compressed sparse rows: the
+ * candidates of particle i are indices[offsets[i] .. offsets[i + 1]). They must
+ * include every j within the kernel reach of i (support * max(h_i, h_j));
+ * extra candidates, and i itself, are harmless. n must equal the particles' n. */
+typedef struct {
+    size_t n;
+    const size_t *offsets; /* n + 1 entries */
+    const size_t *indices;
+} polytrope_2d_neighbours;
+
+/* polytrope_2d_evaluate with the host's neighbour lists instead of the built-in
+ * cell list (e.g. a tree, or a domain decomposition with halo particles). */
+int polytrope_2d_evaluate_neighbours(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                                   const polytrope_2d_options *opt, size_t *error_index);
 
 /* A static string naming a return code. */
 const char *polytrope_2d_error_string(int code);

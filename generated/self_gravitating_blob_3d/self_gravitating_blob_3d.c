@@ -152,23 +152,42 @@ static void self_gravitating_blob_3d_cell_range(const self_gravitating_blob_3d_c
     }
 }
 
-static size_t self_gravitating_blob_3d_cell_index(const self_gravitating_blob_3d_cells *c, const long *o)
+/* The particles of a row of cells along x (o[0] from first0 to last0, the other
+ * axes fixed by o): in cell order they are contiguous, so the row is one or, if
+ * it wraps around a periodic box, two ranges [seg[2s], seg[2s + 1]). */
+static int self_gravitating_blob_3d_row_segments(const self_gravitating_blob_3d_cells *c, const long *o, long first0, long last0,
+                                                size_t *seg)
 {
-    size_t cell = 0;
-    for (int a = 2; a >= 0; --a) {
+    size_t base = 0;
+    for (int a = 2; a >= 1; --a) {
         long k = o[a];
         if (self_gravitating_blob_3d_periodic[a]) {
             k %= c->n[a];
             if (k < 0) k += c->n[a];
         }
-        cell = cell * (size_t)c->n[a] + (size_t)k;
+        base = base * (size_t)c->n[a] + (size_t)k;
     }
-    return cell;
+    base *= (size_t)c->n[0];
+    long lo[2] = {first0, 0}, hi[2] = {last0, -1};
+    if (first0 < 0) { /* only on a periodic axis: wrap the low end */
+        lo[0] = 0; lo[1] = first0 + c->n[0]; hi[1] = c->n[0] - 1;
+    } else if (last0 >= c->n[0]) {
+        hi[0] = c->n[0] - 1; lo[1] = 0; hi[1] = last0 - c->n[0];
+    }
+    int count = 0;
+    for (int s = 0; s < 2; ++s) {
+        if (hi[s] < lo[s]) continue;
+        seg[2 * count] = c->start[base + (size_t)lo[s]];
+        seg[2 * count + 1] = c->start[base + (size_t)hi[s] + 1];
+        ++count;
+    }
+    return count;
 }
 
 /* Everything one evaluation shares between its passes. */
 typedef struct {
     const self_gravitating_blob_3d_particles *p;
+    const self_gravitating_blob_3d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
     self_gravitating_blob_3d_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *gravity_force_x; /* work: force of pair potential gravity */
@@ -184,10 +203,8 @@ typedef struct {
 static void self_gravitating_blob_3d_density_pass(const self_gravitating_blob_3d_context *ctx)
 {
     const self_gravitating_blob_3d_particles *p = ctx->p;
-    const self_gravitating_blob_3d_cells *c = &ctx->cells;
     SELF_GRAVITATING_BLOB_3D_PARALLEL_FOR
-    for (size_t ki = 0; ki < p->n; ++ki) {
-        const size_t i = c->index[ki];
+    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
         const double m_i = p->m[i];
         const double vx_i = p->vx[i];
         const double vy_i = p->vy[i];
@@ -214,16 +231,9 @@ static void self_gravitating_blob_3d_density_pass(const self_gravitating_blob_3d
             rho_sum_0 = 0.0;
             drho_dh_sum_1 = 0.0;
             drho_dt_sum_0 = 0.0;
-            const double pos_i[3] = { x_i, y_i, z_i };
-            long first[3], last[3], o[3];
-            self_gravitating_blob_3d_cell_range(c, pos_i, radius_i, first, last);
-            for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
-            for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-            for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
-            {
-                const size_t cell = self_gravitating_blob_3d_cell_index(c, o);
-                for (size_t kj = c->start[cell]; kj < c->start[cell + 1]; ++kj) {
-                    const size_t j = c->index[kj];
+            if (ctx->nb) { /* neighbour candidates given by the host */
+                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                    const size_t j = ctx->nb->indices[kj];
                     const double dx = x_i - p->x[j];
                     const double dy = y_i - p->y[j];
                     const double dz = z_i - p->z[j];
@@ -240,6 +250,37 @@ static void self_gravitating_blob_3d_density_pass(const self_gravitating_blob_3d
                     rho_sum_0 += m_j*self_gravitating_blob_3d_kernel_f(q_i);
                     drho_dh_sum_1 += r*t0;
                     drho_dt_sum_0 += rinv*t0*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j));
+                }
+            } else {
+                const self_gravitating_blob_3d_cells *c = &ctx->cells;
+                const double pos_i[3] = { x_i, y_i, z_i };
+                long first[3], last[3], o[3];
+                self_gravitating_blob_3d_cell_range(c, pos_i, radius_i, first, last);
+                o[0] = 0;
+                for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
+                for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
+                {
+                    size_t seg[4];
+                    const int nseg = self_gravitating_blob_3d_row_segments(c, o, first[0], last[0], seg);
+                    for (int s = 0; s < nseg; ++s)
+                    for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
+                        const double dx = x_i - p->x[j];
+                        const double dy = y_i - p->y[j];
+                        const double dz = z_i - p->z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        if (r2 >= radius_i * radius_i) continue;
+                        const double r = sqrt(r2);
+                        const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                        const double m_j = p->m[j];
+                        const double vx_j = p->vx[j];
+                        const double vy_j = p->vy[j];
+                        const double vz_j = p->vz[j];
+                        const double q_i = inv_h_i*r;
+                        const double t0 = m_j*self_gravitating_blob_3d_kernel_dfdq(q_i);
+                        rho_sum_0 += m_j*self_gravitating_blob_3d_kernel_f(q_i);
+                        drho_dh_sum_1 += r*t0;
+                        drho_dt_sum_0 += rinv*t0*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j));
+                    }
                 }
             }
             h_i_powm3 = (1.0/(h_i*h_i*h_i));
@@ -262,7 +303,9 @@ static void self_gravitating_blob_3d_density_pass(const self_gravitating_blob_3d
         ctx->unconverged[i] = (unsigned char)!converged;
         p->h[i] = h_i;
         p->rho[i] = rho_i;
-        const double omega_i = (13.0/30.0)*drho_dh_i*cbrt(m_i)/pow(rho_i, 4.0/3.0) + 1;
+        const double m_i_pow1_3 = cbrt(m_i);
+        const double rho_i_pow2_3 = pow(rho_i, 2.0/3.0);
+        const double omega_i = (13.0/30.0)*drho_dh_i*m_i_pow1_3*rho_i_pow2_3/(rho_i*rho_i) + 1;
         p->omega[i] = omega_i;
         const double drho_dt_i = 0.41778172561622526*drho_dt_sum_0/((h_i*h_i*h_i*h_i)*omega_i);
         p->drho_dt[i] = drho_dt_i;
@@ -283,14 +326,16 @@ static void self_gravitating_blob_3d_particle_pass(const self_gravitating_blob_3
         const double vx_i = p->vx[i];
         const double vy_i = p->vy[i];
         const double vz_i = p->vz[i];
-        const double t0 = (1.0/10.0)/pow(rho_i, 4.0/5.0);
-        const double dL_drho_i = -m_i*t0/omega_i;
+        const double rho_i_pow1_5 = pow(rho_i, 1.0/5.0);
+        const double t0 = (1.0/10.0)*rho_i_pow1_5;
+        const double t1 = t0/rho_i;
+        const double dL_drho_i = -m_i*t1/omega_i;
         ctx->dL_drho[i] = dL_drho_i;
-        const double pressure_i = (1.0/10.0)*pow(rho_i, 6.0/5.0);
+        const double pressure_i = rho_i*t0;
         p->pressure[i] = pressure_i;
-        const double du_dt_i = drho_dt_i*t0;
+        const double du_dt_i = drho_dt_i*t1;
         p->du_dt[i] = du_dt_i;
-        const double energy_i = (1.0/2.0)*m_i*(pow(rho_i, 1.0/5.0) + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
+        const double energy_i = (1.0/2.0)*m_i*(rho_i_pow1_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
         p->energy[i] = energy_i;
         const double inv_h_i = 1.0/h_i;
         ctx->inv_h[i] = inv_h_i;
@@ -343,10 +388,8 @@ static void self_gravitating_blob_3d_gravity_pass(const self_gravitating_blob_3d
 static void self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d_context *ctx)
 {
     const self_gravitating_blob_3d_particles *p = ctx->p;
-    const self_gravitating_blob_3d_cells *c = &ctx->cells;
     SELF_GRAVITATING_BLOB_3D_PARALLEL_FOR
-    for (size_t ki = 0; ki < p->n; ++ki) {
-        const size_t i = c->index[ki];
+    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
         const double dL_drho_i = ctx->dL_drho[i];
         const double gravity_force_x_i = ctx->gravity_force_x[i];
         const double gravity_force_y_i = ctx->gravity_force_y[i];
@@ -363,16 +406,9 @@ static void self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d_c
         double force_y_sum_1 = 0.0;
         double force_z_sum_0 = 0.0;
         double force_z_sum_1 = 0.0;
-        const double pos_i[3] = { x_i, y_i, z_i };
-        long first[3], last[3], o[3];
-        self_gravitating_blob_3d_cell_range(c, pos_i, c->reach, first, last);
-        for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
-        for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-        for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
-        {
-            const size_t cell = self_gravitating_blob_3d_cell_index(c, o);
-            for (size_t kj = c->start[cell]; kj < c->start[cell + 1]; ++kj) {
-                const size_t j = c->index[kj];
+        if (ctx->nb) { /* neighbour candidates given by the host */
+            for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                const size_t j = ctx->nb->indices[kj];
                 if (j == i) continue;
                 const double dx = x_i - p->x[j];
                 const double dy = y_i - p->y[j];
@@ -396,6 +432,44 @@ static void self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d_c
                 force_y_sum_1 += t2*t3;
                 force_z_sum_0 += t1*t4;
                 force_z_sum_1 += t2*t4;
+            }
+        } else {
+            const self_gravitating_blob_3d_cells *c = &ctx->cells;
+            const double pos_i[3] = { x_i, y_i, z_i };
+            long first[3], last[3], o[3];
+            self_gravitating_blob_3d_cell_range(c, pos_i, c->reach, first, last);
+            o[0] = 0;
+            for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
+            for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
+            {
+                size_t seg[4];
+                const int nseg = self_gravitating_blob_3d_row_segments(c, o, first[0], last[0], seg);
+                for (int s = 0; s < nseg; ++s)
+                for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
+                    if (j == i) continue;
+                    const double dx = x_i - p->x[j];
+                    const double dy = y_i - p->y[j];
+                    const double dz = z_i - p->z[j];
+                    const double r2 = dx * dx + dy * dy + dz * dz;
+                    const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * fmax(h_i, p->h[j]);
+                    if (r2 >= reach_ij * reach_ij) continue;
+                    const double r = sqrt(r2);
+                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                    const double inv_h_j = ctx->inv_h[j];
+                    const double m_j = p->m[j];
+                    const double pair_factor0_j = ctx->pair_factor0[j];
+                    const double t0 = dx*rinv;
+                    const double t1 = m_j*self_gravitating_blob_3d_kernel_dfdq(inv_h_i*r);
+                    const double t2 = pair_factor0_j*self_gravitating_blob_3d_kernel_dfdq(inv_h_j*r);
+                    const double t3 = dy*rinv;
+                    const double t4 = dz*rinv;
+                    force_x_sum_0 += t0*t1;
+                    force_x_sum_1 += t0*t2;
+                    force_y_sum_0 += t1*t3;
+                    force_y_sum_1 += t2*t3;
+                    force_z_sum_0 += t1*t4;
+                    force_z_sum_1 += t2*t4;
+                }
             }
         }
         const double inv_m_i = 1.0/m_i;
@@ -422,6 +496,7 @@ const char *self_gravitating_blob_3d_error_string(int code)
     case SELF_GRAVITATING_BLOB_3D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case SELF_GRAVITATING_BLOB_3D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     case SELF_GRAVITATING_BLOB_3D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
+    case SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets or indices)";
     default: return "unknown error code";
     }
 }
@@ -439,8 +514,8 @@ static double self_gravitating_blob_3d_h_max(const self_gravitating_blob_3d_part
     return h_max;
 }
 
-int self_gravitating_blob_3d_evaluate(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_options *opt,
-                                     size_t *error_index)
+static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                                 const self_gravitating_blob_3d_options *opt, size_t *error_index)
 {
     if (!p) return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
     if (p->n == 0) return SELF_GRAVITATING_BLOB_3D_OK;
@@ -452,15 +527,72 @@ int self_gravitating_blob_3d_evaluate(const self_gravitating_blob_3d_particles *
         if (!(p->m[i] > 0.0)) return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_BAD_MASS);
         if (!(p->h[i] > 0.0)) return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_BAD_SMOOTHING_LENGTH);
     }
-    self_gravitating_blob_3d_context ctx = { .p = p, .num_threads = 1 };
+    self_gravitating_blob_3d_context ctx = { .p = NULL, .nb = nb, .num_threads = 1 };
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-10;
     ctx.unconverged = malloc(p->n);
     (void)opt;
-    int status = self_gravitating_blob_3d_cells_build(&ctx.cells, p, SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * self_gravitating_blob_3d_h_max(p));
+    int status = nb ? SELF_GRAVITATING_BLOB_3D_OK
+                    : self_gravitating_blob_3d_cells_build(&ctx.cells, p, SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * self_gravitating_blob_3d_h_max(p));
     size_t bad = 0;
+    /* Work on copies in cell order: the neighbours of a row of cells are then
+     * contiguous in memory. Results are scattered back at the end. */
+    self_gravitating_blob_3d_particles sorted = { .n = p->n };
+    double *block = NULL;
+    if (status == SELF_GRAVITATING_BLOB_3D_OK && !nb) {
+        block = malloc(18 * p->n * sizeof(double));
+        if (!block) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
+    }
+    if (status == SELF_GRAVITATING_BLOB_3D_OK && !nb) {
+        const size_t *order = ctx.cells.index;
+        double *sorted_x = block + 0 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_x[k] = p->x[order[k]];
+        sorted.x = sorted_x;
+        double *sorted_y = block + 1 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_y[k] = p->y[order[k]];
+        sorted.y = sorted_y;
+        double *sorted_z = block + 2 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_z[k] = p->z[order[k]];
+        sorted.z = sorted_z;
+        double *sorted_vx = block + 3 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_vx[k] = p->vx[order[k]];
+        sorted.vx = sorted_vx;
+        double *sorted_vy = block + 4 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_vy[k] = p->vy[order[k]];
+        sorted.vy = sorted_vy;
+        double *sorted_vz = block + 5 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_vz[k] = p->vz[order[k]];
+        sorted.vz = sorted_vz;
+        double *sorted_m = block + 6 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_m[k] = p->m[order[k]];
+        sorted.m = sorted_m;
+        double *sorted_h = block + 7 * p->n;
+        for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
+        sorted.h = sorted_h;
+        double *sorted_rho = block + 8 * p->n;
+        sorted.rho = sorted_rho;
+        double *sorted_drho_dt = block + 9 * p->n;
+        sorted.drho_dt = sorted_drho_dt;
+        double *sorted_omega = block + 10 * p->n;
+        sorted.omega = sorted_omega;
+        double *sorted_ax = block + 11 * p->n;
+        sorted.ax = sorted_ax;
+        double *sorted_ay = block + 12 * p->n;
+        sorted.ay = sorted_ay;
+        double *sorted_az = block + 13 * p->n;
+        sorted.az = sorted_az;
+        double *sorted_pressure = block + 14 * p->n;
+        sorted.pressure = sorted_pressure;
+        double *sorted_du_dt = block + 15 * p->n;
+        sorted.du_dt = sorted_du_dt;
+        double *sorted_energy = block + 16 * p->n;
+        sorted.energy = sorted_energy;
+        double *sorted_gravity_energy = block + 17 * p->n;
+        sorted.gravity_energy = sorted_gravity_energy;
+    }
+    ctx.p = nb ? p : &sorted;
     ctx.dL_drho = malloc(p->n * sizeof(double));
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.dL_drho) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
     ctx.gravity_force_x = malloc(p->n * sizeof(double));
@@ -475,19 +607,33 @@ int self_gravitating_blob_3d_evaluate(const self_gravitating_blob_3d_particles *
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.pair_factor0) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.unconverged) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
     if (status == SELF_GRAVITATING_BLOB_3D_OK) self_gravitating_blob_3d_density_pass(&ctx);
-    for (size_t i = 0; status == SELF_GRAVITATING_BLOB_3D_OK && i < p->n; ++i)
-        if (ctx.unconverged[i]) {
+    for (size_t k = 0; status == SELF_GRAVITATING_BLOB_3D_OK && k < p->n; ++k)
+        if (ctx.unconverged[k]) {
             status = SELF_GRAVITATING_BLOB_3D_ERR_H_NOT_CONVERGED;
-            bad = i;
+            bad = nb ? k : ctx.cells.index[k];
         }
-    if (status == SELF_GRAVITATING_BLOB_3D_OK) { /* h has changed: cells for the new largest reach */
-        free(ctx.cells.start);
-        free(ctx.cells.index);
-        status = self_gravitating_blob_3d_cells_build(&ctx.cells, p, SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * self_gravitating_blob_3d_h_max(p));
-    }
+    /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
+    if (status == SELF_GRAVITATING_BLOB_3D_OK) ctx.cells.reach = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * self_gravitating_blob_3d_h_max(ctx.p);
     if (status == SELF_GRAVITATING_BLOB_3D_OK) self_gravitating_blob_3d_particle_pass(&ctx);
     if (status == SELF_GRAVITATING_BLOB_3D_OK) self_gravitating_blob_3d_gravity_pass(&ctx);
     if (status == SELF_GRAVITATING_BLOB_3D_OK) self_gravitating_blob_3d_force_pass(&ctx);
+    if (status == SELF_GRAVITATING_BLOB_3D_OK && !nb) {
+        const size_t *order = ctx.cells.index;
+        for (size_t k = 0; k < p->n; ++k) {
+            p->h[order[k]] = sorted.h[k];
+            p->rho[order[k]] = sorted.rho[k];
+            p->drho_dt[order[k]] = sorted.drho_dt[k];
+            p->omega[order[k]] = sorted.omega[k];
+            p->ax[order[k]] = sorted.ax[k];
+            p->ay[order[k]] = sorted.ay[k];
+            p->az[order[k]] = sorted.az[k];
+            p->pressure[order[k]] = sorted.pressure[k];
+            p->du_dt[order[k]] = sorted.du_dt[k];
+            p->energy[order[k]] = sorted.energy[k];
+            p->gravity_energy[order[k]] = sorted.gravity_energy[k];
+        }
+    }
+    free(block);
     free(ctx.dL_drho);
     free(ctx.gravity_force_x);
     free(ctx.gravity_force_y);
@@ -503,4 +649,24 @@ int self_gravitating_blob_3d_evaluate(const self_gravitating_blob_3d_particles *
         if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i]) && isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->az[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i]) && isfinite(p->gravity_energy[i])))
             return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_NONFINITE_RESULT);
     return SELF_GRAVITATING_BLOB_3D_OK;
+}
+
+int self_gravitating_blob_3d_evaluate(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_options *opt,
+                                     size_t *error_index)
+{
+    return self_gravitating_blob_3d_evaluate_with(p, NULL, opt, error_index);
+}
+
+int self_gravitating_blob_3d_evaluate_neighbours(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                                const self_gravitating_blob_3d_options *opt, size_t *error_index)
+{
+    if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
+        return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
+    if (nb->n != p->n) return SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS;
+    for (size_t i = 0; i < p->n; ++i) {
+        if (nb->offsets[i + 1] < nb->offsets[i]) return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS);
+        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
+            if (nb->indices[k] >= p->n) return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS);
+    }
+    return self_gravitating_blob_3d_evaluate_with(p, nb, opt, error_index);
 }

@@ -27,7 +27,8 @@ enum {
     SELF_GRAVITATING_BLOB_3D_ERR_NONFINITE_RESULT = 6,
     SELF_GRAVITATING_BLOB_3D_ERR_BOX_TOO_SMALL = 7,
     SELF_GRAVITATING_BLOB_3D_ERR_H_NOT_CONVERGED = 8,
-    SELF_GRAVITATING_BLOB_3D_ERR_TIMESTEP_COLLAPSE = 9
+    SELF_GRAVITATING_BLOB_3D_ERR_TIMESTEP_COLLAPSE = 9,
+    SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS = 10
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -63,6 +64,21 @@ typedef struct {
  * first offending particle. Reentrant: no global state. */
 int self_gravitating_blob_3d_evaluate(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_options *opt,
                         size_t *error_index);
+
+/* Neighbour candidates supplied by the host, compressed sparse rows: the
+ * candidates of particle i are indices[offsets[i] .. offsets[i + 1]). They must
+ * include every j within the kernel reach of i (support * max(h_i, h_j));
+ * extra candidates, and i itself, are harmless. n must equal the particles' n. */
+typedef struct {
+    size_t n;
+    const size_t *offsets; /* n + 1 entries */
+    const size_t *indices;
+} self_gravitating_blob_3d_neighbours;
+
+/* self_gravitating_blob_3d_evaluate with the host's neighbour lists instead of the built-in
+ * cell list (e.g. a tree, or a domain decomposition with halo particles). */
+int self_gravitating_blob_3d_evaluate_neighbours(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                   const self_gravitating_blob_3d_options *opt, size_t *error_index);
 
 /* A static string naming a return code. */
 const char *self_gravitating_blob_3d_error_string(int code);

@@ -1,0 +1,703 @@
+"""Seed section 5, "Beyond Monaghan": a Eulerian velocity v(x) and a multiplier lambda(x).
+
+The Lagrangian density of the seed (eq. 29) is
+
+    L = -eps(rho) rho + lam rho v_x + rho v^2/2 + (lam/h) sum_i (v(x) - rdot_i) W'((x - r_i)/h) nu_i
+
+with the interpolant rho(x) = sum_i nu_i W((x - r_i)/h) (eq. 16), rho_x = (1/h) sum W' nu
+(eq. 17) and rho_t = -(1/h) sum W' rdot nu (eq. 19), so the multiplier term is
+lam (rho_t + (rho v)_x).  This module
+
+* derives the field equations with SymPy (``field_equations``): delta v gives
+  rho (v - lam_x) = 0, delta lam gives continuity; the particle form and the
+  continuum form agree;
+* derives the particle equation delta r_i (``particle_equation``) by varying r_i
+  in the integrated action and integrating by parts (``weak_form``): the result is
+  int W((x - r_i)/h) d/dx [lam_t + v lam_x - v^2/2 + w(rho)] dx = 0, the
+  kernel-smoothed Euler equation; r_i-dot drops out of it exactly;
+* shows the Bateman form and derives the 2D/3D equations (``bateman_equations``);
+* builds a runnable 1D particle discretisation through the same pipeline as the
+  Monaghan models (``potential_flow_equations`` -> optimise -> emit -> build) and
+  integrates it (``PotentialFlow1D``), compared with the Monaghan scheme by
+  ``python -m lagrange2c.beyond --compare``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+from sympy.calculus.euler import euler_equations
+
+# ---------------------------------------------------------------------------------------
+# symbols of the continuum
+X, Y, Z = sp.symbols("x y z", real=True)
+T = sp.Symbol("t", real=True)
+H = sp.Symbol("h", positive=True)
+AXES = (X, Y, Z)
+EPS = sp.Function("epsilon")  # specific internal energy eps(rho)
+W = sp.Function("W")  # kernel shape (seed notation: W((x - r)/h))
+
+
+def _fields(dim):
+    xs = AXES[:dim]
+    lam = sp.Function("lambda")(*xs, T)
+    vel = [sp.Function(f"v_{a}")(*xs, T) for a in ("x", "y", "z")[:dim]] if dim > 1 \
+        else [sp.Function("v")(*xs, T)]
+    rho = sp.Function("rho")(*xs, T)
+    return xs, lam, vel, rho
+
+
+def enthalpy(rho):
+    """w(rho) = d(rho eps)/drho (specific enthalpy of a barotropic gas)."""
+    return sp.diff(rho * EPS(rho), rho)
+
+
+def _div(vel, xs):
+    return sum(sp.diff(v, x) for v, x in zip(vel, xs))
+
+
+def _dot(a, b):
+    return sum(p * q for p, q in zip(a, b))
+
+
+def _el(L, funcs, xs):
+    """Euler-Lagrange expressions, one per function (the lhs of euler_equations' Eq(expr, 0)).
+
+    euler_equations leaves out an equation that is identically 0 = 0; that is a 0 here.
+    """
+    out = []
+    for f in funcs:
+        eqs = euler_equations(L, [f], list(xs) + [T])
+        out.append(sp.S.Zero if not eqs else eqs[0].lhs - eqs[0].rhs)
+    return out
+
+
+# ---------------------------------------------------------------------------------------
+# the interpolant (seed eqs. 16-19) with n explicit particles
+def particles(n):
+    """(r_j(t), nu_j) for n explicit particles."""
+    r = [sp.Function(f"r_{j}")(T) for j in range(n)]
+    nu = sp.symbols(f"nu_0:{n}", positive=True)
+    return r, nu
+
+
+def interpolant(n):
+    """rho(x, t) = sum_j nu_j W((x - r_j(t))/h) (eq. 16)."""
+    r, nu = particles(n)
+    return sum(nu[j] * W((X - r[j]) / H) for j in range(n))
+
+
+def w_prime(arg):
+    """W'(arg) as SymPy writes it (a Subs of the derivative)."""
+    u = sp.Dummy("u")
+    return sp.Subs(sp.diff(W(u), u), u, arg)
+
+
+def seed_interpolant_derivatives(n=3):
+    """Eqs. 17 and 19 checked: rho_x - (1/h) sum W' nu and rho_t + (1/h) sum W' rdot nu."""
+    r, nu = particles(n)
+    rho = interpolant(n)
+    eq17 = sum(w_prime((X - r[j]) / H) * nu[j] for j in range(n)) / H
+    eq19 = -sum(w_prime((X - r[j]) / H) * sp.diff(r[j], T) * nu[j] for j in range(n)) / H
+    return sp.simplify((sp.diff(rho, X) - eq17).doit()), sp.simplify((sp.diff(rho, T) - eq19).doit())
+
+
+def lagrangian_particle_form(n):
+    """Seed eq. 29 with n explicit particles: (L, lam, v, rho)."""
+    r, nu = particles(n)
+    lam, v = sp.Function("lambda")(X, T), sp.Function("v")(X, T)
+    rho = interpolant(n)
+    term = lam / H * sum((v - sp.diff(r[j], T)) * w_prime((X - r[j]) / H) * nu[j]
+                         for j in range(n))
+    L = -EPS(rho) * rho + lam * rho * sp.diff(v, X) + rho * v**2 / 2 + term
+    return L, lam, v, rho
+
+
+def lagrangian_continuum_form(dim=1, rho=None):
+    """-eps rho + rho |v|^2/2 + lam (rho_t + div(rho v)), rho a field (or given)."""
+    xs, lam, vel, rho_f = _fields(dim)
+    rho = rho_f if rho is None else rho
+    L = (-EPS(rho) * rho + rho * _dot(vel, vel) / 2
+         + lam * (sp.diff(rho, T) + _div([rho * v for v in vel], xs)))
+    return L, lam, vel, rho
+
+
+def lagrangian_bateman(dim=1, rho=None):
+    """Bateman's potential-flow Lagrangian -rho (lam_t + v.grad lam - |v|^2/2 + eps)."""
+    xs, lam, vel, rho_f = _fields(dim)
+    rho = rho_f if rho is None else rho
+    grad = [sp.diff(lam, x) for x in xs]
+    return -rho * (sp.diff(lam, T) + _dot(vel, grad) - _dot(vel, vel) / 2 + EPS(rho)), lam, vel, rho
+
+
+@dataclass(frozen=True)
+class FieldEquations:
+    """delta v and delta lam of seed eq. 29, both forms, 1D, simplified."""
+
+    dv_particle: sp.Expr  # EL expression for v, particle form
+    dlam_particle: sp.Expr  # EL expression for lam, particle form
+    dv_continuum: sp.Expr
+    dlam_continuum: sp.Expr
+    dv_simplified: sp.Expr  # rho (v - lam_x)
+    dlam_simplified: sp.Expr  # rho_t + (rho v)_x
+    forms_agree: bool  # particle form == continuum form with rho = eq. 16
+    lagrangians_agree: bool  # the two Lagrangians themselves, with eqs. 17/19
+    eq17_residual: sp.Expr
+    eq19_residual: sp.Expr
+    n_particles: int
+    dlam_is_flux_divergence: bool  # dlam == d/dx (rho v - sum_j nu_j rdot_j W_j)
+
+
+def field_equations(n=3) -> FieldEquations:
+    """Vary v(x, t) and lam(x, t) (euler_equations) in both forms of the multiplier term."""
+    Lp, lam, v, rho = lagrangian_particle_form(n)
+    dv_p, dlam_p = _el(Lp, [v, lam], [X])
+    Lc, lam_c, (v_c,), rho_c = lagrangian_continuum_form(1)
+    dv_c, dlam_c = _el(Lc, [v_c, lam_c], [X])
+    # continuum results with the field rho replaced by the particle interpolant
+    sub = lambda e: e.subs(rho_c, rho).doit()  # noqa: E731
+    agree = all(sp.simplify((a - sub(b)).doit()) == 0 for a, b in ((dv_p, dv_c), (dlam_p, dlam_c)))
+    same_L = sp.simplify((Lp - sub(Lc)).doit()) == 0
+    dv_s = sp.factor(sp.expand(dv_c))
+    dlam_s = sp.expand(dlam_c)
+    r17, r19 = seed_interpolant_derivatives(n)
+    r, nu = particles(n)
+    j_sph = sum(nu[j] * sp.diff(r[j], T) * W((X - r[j]) / H) for j in range(n))
+    flux = sp.simplify((dlam_p - sp.diff(rho * v - j_sph, X)).doit()) == 0
+    return FieldEquations(dlam_is_flux_divergence=flux, dv_particle=dv_p, dlam_particle=dlam_p, dv_continuum=dv_c,
+                          dlam_continuum=dlam_c, dv_simplified=dv_s, dlam_simplified=dlam_s,
+                          forms_agree=agree, lagrangians_agree=same_L, eq17_residual=r17,
+                          eq19_residual=r19, n_particles=n)
+
+
+# ---------------------------------------------------------------------------------------
+# delta r_i: vary a particle position in the integrated action
+def weak_form(expr, K, xs):
+    """int expr dx = int K(x) G dx for expr linear in K(x) and its derivatives.
+
+    expr = sum_alpha c_alpha d^alpha K  ->  G = sum_alpha (-1)^|alpha| d^alpha c_alpha
+    (integration by parts; K has compact support, so no boundary terms).
+    """
+    Kx = K(*xs)
+    derivs = sorted(expr.atoms(sp.Derivative), key=lambda d: sp.default_sort_key(d))
+    derivs = [d for d in derivs if d.expr == Kx]
+    dummies = {d: sp.Dummy() for d in derivs}
+    dummies[Kx] = sp.Dummy()
+    e = expr.xreplace({d: s for d, s in dummies.items() if d != Kx})
+    e = e.xreplace({Kx: dummies[Kx]})
+    if any(s in sp.diff(e, s2).free_symbols for s in dummies.values() for s2 in dummies.values()):
+        raise ValueError("expression is not linear in the kernel")
+    G = sp.S.Zero
+    for obj, s in dummies.items():
+        c = sp.diff(e, s)
+        if c == 0:
+            continue
+        order = [] if obj == Kx else list(obj.variables)
+        term = c
+        for var in order:
+            term = -sp.diff(term, var)
+        G += term
+    rest = e.subs({s: 0 for s in dummies.values()})
+    if sp.simplify(rest) != 0:
+        raise ValueError("expression has a part without the kernel")
+    return G
+
+
+@dataclass(frozen=True)
+class ParticleEquation:
+    """delta r_i in dim dimensions: int K_i(x) G_a dx = 0, a = 1..dim."""
+
+    dim: int
+    pointwise: tuple[sp.Expr, ...]  # d/dt dL/d rdot_a - dL/dr_a, integrand (linear in K_i)
+    smoothed: tuple[sp.Expr, ...]  # G_a after integration by parts, simplified
+    bernoulli: sp.Expr  # B = lam_t + v.grad lam - |v|^2/2 + w(rho)
+    matches_grad_bernoulli: bool  # G_a == nu d_a B
+    rdot_free: bool  # no particle velocity left in G
+    rddot_free: bool
+    momentum: tuple[sp.Expr, ...]  # canonical momentum density: p_a = int K_i(x) (...) dx
+    bateman_agrees: bool  # the same G from Bateman's Lagrangian
+
+
+def _kernel_atoms(expr, K, xs):
+    Kx = K(*xs)
+    return [Kx] + [d for d in expr.atoms(sp.Derivative) if d.expr == Kx]
+
+
+def shift_derivative(expr, K, xs, axis):
+    """d/dr_i,a of an expression in which r_i enters only through K(x - r_i).
+
+    Written around the particle (K = K(x), r_i = 0): every kernel factor
+    d^alpha K(x - r_i) contributes -d_a d^alpha K (seed eq. 15).
+    """
+    atoms = _kernel_atoms(expr, K, xs)
+    dummies = {a: sp.Dummy() for a in atoms}
+    e = expr.xreplace({a: dummies[a] for a in atoms if a != K(*xs)}).xreplace(
+        {K(*xs): dummies[K(*xs)]})
+    out = sp.S.Zero
+    for a, d in dummies.items():
+        out -= sp.diff(e, d).xreplace({v: k for k, v in dummies.items()}) * sp.diff(a, xs[axis])
+    return out
+
+
+def particle_equation(dim=1, form="seed") -> ParticleEquation:
+    """Vary r_i in int L dx with rho = nu_i K(x - r_i) + R (R: the other particles).
+
+    K(x - r_i) = W((x - r_i)/h) is the kernel of particle i, written around the
+    particle; R(x, t) the density of every other particle (independent of r_i).  The
+    multiplier term of particle i is lam nu_i (v - rdot_i).grad K, that of the others
+    lam (R_t + v.grad R).  The Euler-Lagrange equation d/dt dL/d rdot_i = dL/dr_i with
+    L = int L dx is int E_a dx = 0; E_a is linear in K and its derivatives, and
+    integration by parts (``weak_form``) moves those off K.  Finally the density of the
+    others is written as R = rho - nu_i K, so the coefficients use the total density.
+    """
+    xs, lam, vel, rho_f = _fields(dim)
+    K = sp.Function("K")
+    R = sp.Function("R")(*xs, T)
+    nu = sp.Symbol("nu_i", positive=True)
+    sd = sp.symbols(f"rdot_1:{dim + 1}", real=True)  # rdot_i
+    sdd = sp.symbols(f"rddot_1:{dim + 1}", real=True)
+    Kx = K(*xs)
+    rho = nu * Kx + R
+    if form == "seed":
+        grad_K = [sp.diff(Kx, x) for x in xs]
+        multiplier = lam * (nu * sum((v - sdk) * g for v, sdk, g in zip(vel, sd, grad_K))
+                            + sp.diff(R, T) + sum(v * sp.diff(R, x) for v, x in zip(vel, xs)))
+        L = -EPS(rho) * rho + lam * rho * _div(vel, xs) + rho * _dot(vel, vel) / 2 + multiplier
+    elif form == "bateman":
+        L = lagrangian_bateman(dim, rho)[0]
+    else:
+        raise ValueError(form)
+
+    def total(e):
+        return e.subs(R, rho_f - nu * Kx).doit()
+
+    pointwise, smoothed, momentum = [], [], []
+    for k in range(dim):
+        p = sp.diff(L, sd[k])
+        # d/dt at the moving particle: explicit t, plus rdot . d/dr_i, plus rddot . d/d rdot
+        dpdt = (sp.diff(p, T) + sum(sd[b] * shift_derivative(p, K, xs, b) for b in range(dim))
+                + sum(sdd[b] * sp.diff(p, sd[b]) for b in range(dim)))
+        E = total(dpdt - shift_derivative(L, K, xs, k))
+        pointwise.append(sp.expand(E))
+        smoothed.append(sp.simplify(weak_form(sp.expand(E), K, xs)))
+        momentum.append(sp.simplify(weak_form(sp.expand(total(p)), K, xs)))
+    B = (sp.diff(lam, T) + _dot(vel, [sp.diff(lam, x) for x in xs]) - _dot(vel, vel) / 2
+         + enthalpy(rho_f))
+    matches = all(sp.simplify(sp.expand(g - nu * sp.diff(B, x)).doit()) == 0
+                  for g, x in zip(smoothed, xs))
+    free = set().union(*(g.free_symbols for g in smoothed))
+    bateman = None
+    if form == "seed":
+        other = particle_equation(dim, "bateman")
+        bateman = all(sp.simplify(a - b) == 0 for a, b in zip(smoothed, other.smoothed))
+    return ParticleEquation(dim=dim, pointwise=tuple(pointwise), smoothed=tuple(smoothed),
+                            bernoulli=B, matches_grad_bernoulli=matches,
+                            rdot_free=not (free & set(sd)), rddot_free=not (free & set(sdd)),
+                            momentum=tuple(momentum), bateman_agrees=bateman)
+
+
+# ---------------------------------------------------------------------------------------
+# Bateman form, 1D/2D/3D
+@dataclass(frozen=True)
+class BatemanEquations:
+    dim: int
+    total_derivative_el: tuple[sp.Expr, ...]  # EL of L_seed - L_Bateman (all zero)
+    dv: tuple[sp.Expr, ...]  # EL of v_a:  rho (v_a - d_a lam)
+    dlam: sp.Expr  # rho_t + div(rho v)
+    drho: sp.Expr  # -(lam_t + v.grad lam - v^2/2 + w)
+    bernoulli_on_shell: sp.Expr  # drho with v = grad lam: -(lam_t + |grad lam|^2/2 + w)
+    continuity_on_shell: sp.Expr  # rho_t + div(rho grad lam)
+    vorticity_on_shell: tuple[sp.Expr, ...]  # curl v with v = grad lam (all zero)
+    euler_from_bernoulli: tuple[sp.Expr, ...]  # grad of Bernoulli = v_t + (v.grad)v + grad w
+
+
+def bateman_equations(dim=1) -> BatemanEquations:
+    """Field equations with rho an independent field, in 1, 2 or 3 dimensions."""
+    xs, lam, vel, rho = _fields(dim)
+    Ls = lagrangian_continuum_form(dim)[0]
+    Lb = lagrangian_bateman(dim)[0]
+    funcs = vel + [lam, rho]
+    total = tuple(sp.simplify(e) for e in _el(sp.expand(Ls - Lb), funcs, xs))
+    el = _el(Lb, funcs, xs)
+    dv = tuple(sp.factor(e) for e in el[:dim])
+    dlam = sp.expand(el[dim])
+    drho = sp.simplify(el[dim + 1])
+    on_shell = {v: sp.diff(lam, x) for v, x in zip(vel, xs)}
+    bern = sp.expand(drho.subs(on_shell).doit())
+    cont = sp.expand(dlam.subs(on_shell).doit())
+    grad = [sp.diff(lam, x) for x in xs]
+    if dim == 1:
+        curl = ()
+    elif dim == 2:
+        curl = (sp.diff(grad[1], xs[0]) - sp.diff(grad[0], xs[1]),)
+    else:
+        curl = tuple(sp.diff(grad[(k + 2) % 3], xs[(k + 1) % 3])
+                     - sp.diff(grad[(k + 1) % 3], xs[(k + 2) % 3]) for k in range(3))
+    # -grad(Bernoulli) rewritten with v = grad lam: v_t + (v.grad) v + grad w
+    euler = []
+    inverse = {}
+    for v, x in zip(vel, xs):
+        inverse[sp.diff(lam, x)] = v
+    for a, x in enumerate(xs):
+        g = sp.expand(-sp.diff(bern, x))
+        target = (sp.diff(vel[a], T) + sum(vb * sp.diff(vel[a], xb) for vb, xb in zip(vel, xs))
+                  + sp.diff(enthalpy(rho), x))
+        euler.append(sp.simplify((g - target.subs(on_shell).doit())))
+    return BatemanEquations(dim=dim, total_derivative_el=total, dv=dv, dlam=dlam, drho=drho,
+                            bernoulli_on_shell=bern, continuity_on_shell=cont,
+                            vorticity_on_shell=tuple(sp.simplify(c) for c in curl),
+                            euler_from_bernoulli=tuple(euler))
+
+
+# ---------------------------------------------------------------------------------------
+# the runnable 1D particle discretisation, through the compiler's own back end
+def potential_flow_equations(name="potential_flow_1d", kernel="quintic_spline", gamma=5 / 3,
+                             K=3 / 5, rho_ref=1.0, box=(0.0, 1.0), corrected=True):
+    """Equations (loop passes) of the 1D potential-flow particle scheme.
+
+    density_pass:   rho_i = sum_j m_j W(|x_i - x_j|, h_i)                        (eq. 16)
+    gradient_pass:  v_i = sum_j (m_j/rho_j)(lam_j - lam_i) dW_ij/dx_i            (dv: v = lam_x)
+                    / sum_j (m_j/rho_j)(x_j - x_i) dW_ij/dx_i   (corrected: exact for linear lam)
+    bernoulli_pass: dlam_i/dt = v_i^2/2 - (w(rho_i) - w(rho_ref))                (Bernoulli along
+                    the particle, which moves with dx_i/dt = v_i: the dlam / dv constraints)
+
+    eps = K rho^(gamma-1)/(gamma-1) (P = K rho^gamma); w = d(rho eps)/drho is taken by SymPy.
+    The constant w(rho_ref) is a gauge choice (lam -> lam + f(t) changes nothing).
+    """
+    from .equations import Array, Assignment, Equations, Pass
+    from .kernels import make_kernel, pieces
+    from .recipe import RINV, KernelDF, KernelF, particle, separation
+    from .recipe import R as RPAIR
+
+    kern = make_kernel(1, name=kernel)
+    g, Kp = sp.nsimplify(gamma), sp.nsimplify(K)
+    rho_i = particle("rho", "i")
+    eps = Kp * rho_i ** (g - 1) / (g - 1)
+    w = sp.diff(rho_i * eps, rho_i)
+    pressure = sp.simplify(rho_i**2 * sp.diff(eps, rho_i))
+    c_s = sp.sqrt(sp.simplify(sp.diff(pressure, rho_i)))
+    h_i, m_j, rho_j = particle("h", "i"), particle("m", "j"), particle("rho", "j")
+    lam_i, lam_j = particle("lam", "i"), particle("lam", "j")
+    dx = separation("x")
+    w_ij = kern.sigma * KernelF(RPAIR / h_i) / h_i
+    dw_dxi = kern.sigma * KernelDF(RPAIR / h_i) / h_i**2 * dx * RINV
+    rho_sum, grad_sum, norm_sum = sp.symbols("rho_sum grad_sum norm_sum", real=True)
+    density = Pass(name="density_pass", doc="rho_i = sum_j m_j W(r_ij, h_i) (seed eq. 16)",
+                   neighbours="gather", sums=(Assignment(rho_sum, m_j * w_ij),),
+                   after=(Assignment(rho_i, rho_sum),))
+    sums = [Assignment(grad_sum, m_j / rho_j * (lam_j - lam_i) * dw_dxi)]
+    v_expr = grad_sum
+    if corrected:
+        sums.append(Assignment(norm_sum, -m_j / rho_j * dx * dw_dxi))
+        v_expr = grad_sum / norm_sum
+    gradient = Pass(name="gradient_pass",
+                    doc="v_i = SPH gradient of the potential lam (delta v: v = d lam/dx)"
+                        + (", normalised to be exact for linear lam" if corrected else ""),
+                    neighbours="gather", skip_self=True, sums=tuple(sums),
+                    after=(Assignment(particle("vpot", "i"), v_expr),))
+    v_i = particle("vpot", "i")
+    w_ref = w.subs(rho_i, sp.nsimplify(rho_ref))
+    bernoulli = Pass(name="bernoulli_pass",
+                     doc="dlam_i/dt = v_i^2/2 - (w(rho_i) - w(rho_ref)), Bernoulli along the particle",
+                     neighbours=None,
+                     after=(Assignment(particle("dlam_dt", "i"), v_i**2 / 2 - (w - w_ref)),
+                            Assignment(particle("pressure", "i"), pressure),
+                            Assignment(particle("sound_speed", "i"), c_s),
+                            Assignment(particle("u", "i"), eps)))
+    arrays = (Array("x", "input", "position"), Array("m", "input", "particle mass"),
+              Array("h", "input", "smoothing length"),
+              Array("lam", "input", "velocity potential lambda_i (the multiplier)"),
+              Array("rho", "output", "density, sum_j m_j W(r_ij, h_i)"),
+              Array("vpot", "output", "velocity v_i = d lambda/dx at particle i"),
+              Array("dlam_dt", "output", "Bernoulli rate d lambda_i/dt along the particle"),
+              Array("pressure", "output", "pressure K rho^gamma"),
+              Array("sound_speed", "output", "sqrt(dP/drho)"),
+              Array("u", "output", "specific internal energy eps(rho)"))
+    lower, upper = box
+    return Equations(name=name, dimension=1, arrays=arrays,
+                     passes=(density, gradient, bernoulli),
+                     kernel_pieces=tuple(pieces(kern)), kernel_support=kern.support,
+                     periodic=(True,), box_lower=(float(lower),),
+                     box_size=(float(upper - lower),),
+                     info=(("spec", "lagrange2c.beyond (seed section 5)"),
+                           ("kernel", kern.description)))
+
+
+@lru_cache(maxsize=None)
+def compile_potential_flow(**kw):
+    """optimise -> emit -> build (cached on disk like every model) -> CompiledModel."""
+    from .codegen import emit
+    from .jit import BuildOptions, build
+    from .optimise import optimise
+    from .runtime import CompiledModel
+
+    eqs = optimise(potential_flow_equations(**kw))
+    src = emit(eqs)
+    lib = build(eqs.name, src.files(), src.cdef, BuildOptions(), main=f"{eqs.name}.c")
+    return CompiledModel(eqs, lib)
+
+
+class PotentialFlow1D:
+    """Particles x_i with potentials lam_i: dx_i/dt = v_i, dlam_i/dt = v_i^2/2 - w(rho_i).
+
+    Classical RK4 in Python, one call of the compiled C per stage; dt = cfl h / (c + |v|).
+    ``eta``: if set, h_i = eta m_i / rho_i after each step (lagged adaptive smoothing).
+    """
+
+    def __init__(self, compiled, x, lam, m, h, eta=None, threads=1):
+        self.c = compiled
+        eqs = compiled.equations
+        self.lower, self.size = eqs.box_lower[0], eqs.box_size[0]
+        self.x = np.asarray(x, dtype=float).reshape(-1).copy()
+        self.lam = np.asarray(lam, dtype=float).copy()
+        self.m = np.asarray(m, dtype=float).copy()
+        self.h = np.asarray(h, dtype=float).copy()
+        self.eta, self.threads = eta, threads
+        self.t, self.steps, self.evaluations = 0.0, 0, 0
+        self.out = self.rates(self.x, self.lam)
+
+    def wrap(self, x):
+        return self.lower + np.mod(x - self.lower, self.size)
+
+    def rates(self, x, lam):
+        from .runtime import particle_state
+
+        cols = particle_state(self.c.equations, self.wrap(x)[:, None], np.zeros((len(x), 1)),
+                              self.m, self.h, {"lam": lam})
+        cols.pop("vx")  # the scheme has no particle velocity of its own: it is v_i = grad lam
+        self.evaluations += 1
+        return self.c.evaluate_columns(cols, threads=self.threads)
+
+    def step(self, dt):
+        x, lam = self.x, self.lam
+        k1 = self.out
+        k2 = self.rates(x + dt / 2 * k1["vpot"], lam + dt / 2 * k1["dlam_dt"])
+        k3 = self.rates(x + dt / 2 * k2["vpot"], lam + dt / 2 * k2["dlam_dt"])
+        k4 = self.rates(x + dt * k3["vpot"], lam + dt * k3["dlam_dt"])
+        self.x = self.wrap(x + dt / 6 * (k1["vpot"] + 2 * k2["vpot"] + 2 * k3["vpot"] + k4["vpot"]))
+        self.lam = lam + dt / 6 * (k1["dlam_dt"] + 2 * k2["dlam_dt"] + 2 * k3["dlam_dt"]
+                                   + k4["dlam_dt"])
+        self.t += dt
+        self.steps += 1
+        if self.eta is not None:
+            self.h = self.eta * self.m / k4["rho"]
+        self.out = self.rates(self.x, self.lam)
+
+    def timestep(self, cfl):
+        o = self.out
+        return cfl * float(np.min(self.h / (o["sound_speed"] + np.abs(o["vpot"]))))
+
+    def run(self, t_end, cfl=0.3, max_steps=10**7):
+        while self.t < t_end * (1 - 1e-12) and self.steps < max_steps:
+            dt = min(self.timestep(cfl), t_end - self.t)
+            self.step(dt)
+            if not np.all(np.isfinite(self.lam)):
+                raise FloatingPointError(f"potential-flow run blew up at t = {self.t:.4g}")
+        return self
+
+    def energy(self):
+        o = self.out
+        return float(np.sum(self.m * (o["vpot"] ** 2 / 2 + o["u"])))
+
+    def snapshot(self):
+        o = self.out
+        return {"x": self.x[:, None].copy(), "v": o["vpot"][:, None].copy(), "rho": o["rho"].copy(),
+                "pressure": o["pressure"].copy(), "m": self.m.copy(), "h": self.h.copy(),
+                "lam": self.lam.copy(), "t": self.t}
+
+
+# ---------------------------------------------------------------------------------------
+# test problems: the 1D sound wave and a shock tube, for both schemes
+GAMMA_WAVE, AMPLITUDE, WAVENUMBER = 5 / 3, 1e-4, 2 * math.pi
+
+SOUND_1D = """
+name = "beyond_wave_monaghan"
+dimension = 1
+[lagrangian]
+density = "rho*v2/2 - rho*u"
+[lagrangian.definitions]
+u = "rho**(gamma - 1)/(gamma*(gamma - 1))"
+[parameters]
+gamma = 1.6666666666666667
+[kernel]
+name = "quintic_spline"
+[box]
+size = [1.0]
+periodic = true
+"""
+
+
+def wave_initial(n):
+    """Lattice displaced by the eigenmode (rho = 1 + A sin kx to first order), h = dx."""
+    dx = 1.0 / n
+    x0 = (np.arange(n) + 0.5) * dx
+    x = np.mod(x0 + AMPLITUDE / WAVENUMBER * np.cos(WAVENUMBER * x0), 1.0)
+    return dict(x=x[:, None], v=(AMPLITUDE * np.sin(WAVENUMBER * x))[:, None],
+                m=np.full(n, dx), h=np.full(n, dx))
+
+
+def wave_exact(x, t):
+    from .exact.sound_wave import solution
+
+    return solution(np.asarray(x).reshape(-1), t, 1.0, 1.0 / GAMMA_WAVE, GAMMA_WAVE,
+                    AMPLITUDE, 2 * math.pi / WAVENUMBER)
+
+
+def phase_error(x, v, t):
+    """Relative phase error of a travelling wave: fit v = a sin kx + b cos kx."""
+    x = np.asarray(x).reshape(-1)
+    M = np.stack([np.sin(WAVENUMBER * x), np.cos(WAVENUMBER * x)], axis=1)
+    (a, b), *_ = np.linalg.lstsq(M, np.asarray(v).reshape(-1), rcond=None)
+    theta = math.atan2(-b, a)  # v = |A| sin(k x - theta)
+    expected = WAVENUMBER * 1.0 * t
+    delta = math.remainder(theta - expected, 2 * math.pi)
+    return delta / expected, math.hypot(a, b) / AMPLITUDE
+
+
+def wave_scene():
+    from .scenes.base import Scene
+
+    def exact(s):
+        e = wave_exact(s["x"][:, 0], s["t"])
+        return {"rho": e["rho"], "vx": e["v"]}
+
+    return Scene(name="beyond_wave_monaghan", description="1D sound wave, Monaghan recipe",
+                 model_toml=SOUND_1D, t_end=1.0, initial=wave_initial, default_n=64,
+                 dimension=1, exact=exact, n_outputs=1)
+
+
+def run_wave_potential(n, t_end=1.0, cfl=0.3, corrected=True):
+    s0 = wave_initial(n)
+    x = s0["x"][:, 0]
+    lam = -AMPLITUDE / WAVENUMBER * np.cos(WAVENUMBER * x)  # v = d lam/dx = A sin kx
+    comp = compile_potential_flow(name="beyond_wave_potential" + ("" if corrected else "_raw"),
+                                  gamma=GAMMA_WAVE, K=1 / GAMMA_WAVE, rho_ref=1.0,
+                                  box=(0.0, 1.0), corrected=corrected)
+    sim = PotentialFlow1D(comp, x, lam, s0["m"], s0["h"])
+    # the discrete gradient of the exact potential has amplitude A (1 - O(k^2 h^2)): scale lam
+    # so the initial velocity is the exact one, as the Monaghan run is given it
+    amp = np.dot(sim.out["vpot"], np.sin(WAVENUMBER * x)) / np.dot(np.sin(WAVENUMBER * x),
+                                                                   np.sin(WAVENUMBER * x))
+    sim = PotentialFlow1D(comp, x, lam * AMPLITUDE / amp, s0["m"], s0["h"])
+    e0 = sim.energy()
+    wall0 = time.perf_counter()
+    sim.run(t_end, cfl)
+    wall = time.perf_counter() - wall0
+    snap = sim.snapshot()
+    ex = wave_exact(snap["x"], t_end)
+    rel_phase, amp = phase_error(snap["x"], snap["v"], t_end)
+    return {"scheme": "potential", "n": n, "wall_seconds": wall, "steps": sim.steps,
+            "vx_l1": float(np.mean(np.abs(snap["v"][:, 0] - ex["v"]))),
+            "rho_l1": float(np.mean(np.abs(snap["rho"] - ex["rho"]))),
+            "phase_rel_error": rel_phase, "amplitude_ratio": amp,
+            "energy_rel_error": abs(sim.energy() - e0) / abs(e0), "_snap": snap}
+
+
+def run_wave_monaghan(n, t_end=1.0):
+    from .simulate import run_scene
+
+    s = run_scene(wave_scene(), n=n, write_files=False, t_end=t_end, threads=1)
+    snap = s["_snapshots"][-1]
+    rel_phase, amp = phase_error(snap["x"], snap["v"], t_end)
+    return {"scheme": "monaghan", "n": n, "wall_seconds": s["wall_seconds"], "steps": s["steps"],
+            "vx_l1": s["errors"]["vx_l1"], "rho_l1": s["errors"]["rho_l1"],
+            "phase_rel_error": rel_phase, "amplitude_ratio": amp,
+            "energy_rel_error": s["energy_rel_error"], "_snap": snap}
+
+
+# isentropic shock tube: Sod's densities, P = rho^1.4 on both sides (the potential scheme is
+# barotropic: it cannot hold Sod's entropy jump); exact solution: the ideal-gas Riemann solver
+GAMMA_SOD = 1.4
+SOD_LEFT = (1.0, 0.0, 1.0)
+SOD_RIGHT = (0.125, 0.0, 0.125**GAMMA_SOD)
+SOD_T, SOD_WINDOW = 0.2, 0.4
+
+
+def sod_initial(n):
+    """Periodic [-1, 1), dense [-1, 0), equal masses (spacing ratio 8), h = local dx."""
+    n = 4 * max(1, -(-n // 4))
+    dx_l = 0.5 / n
+    x = np.concatenate([-1.0 + (np.arange(2 * n) + 0.5) * dx_l,
+                        (np.arange(n // 4) + 0.5) * 8 * dx_l])
+    dense = x < 0
+    m = np.full(len(x), SOD_LEFT[0] * dx_l)
+    h = np.where(dense, dx_l, 8 * dx_l)
+    return dict(x=x[:, None], v=np.zeros((len(x), 1)), m=m, h=h)
+
+
+def sod_exact(x, t):
+    from .exact import riemann
+
+    x = np.asarray(x, dtype=float).reshape(-1)
+    inner = riemann.solve(SOD_LEFT, SOD_RIGHT, GAMMA_SOD, x, t, x0=0.0)
+    outer = riemann.solve(SOD_RIGHT, SOD_LEFT, GAMMA_SOD, np.where(x < 0, x + 2.0, x), t, x0=1.0)
+    mid = np.abs(x) <= 0.5
+    return {k: np.where(mid, inner[k], outer[k]) for k in ("rho", "u", "p")}
+
+
+def _sod_errors(snap):
+    x = np.asarray(snap["x"])[:, 0]
+    e = sod_exact(x, float(snap["t"]))
+    win = np.abs(x) <= SOD_WINDOW
+    v = np.asarray(snap["v"])[:, 0]
+    return {"rho_l1": float(np.mean(np.abs(snap["rho"][win] - e["rho"][win]))),
+            "vx_l1": float(np.mean(np.abs(v[win] - e["u"][win]))),
+            "pressure_l1": float(np.mean(np.abs(snap["pressure"][win] - e["p"][win])))}
+
+
+def sod_scene(viscosity=True):
+    from .scenes import _util as U
+    from .scenes.base import Scene
+
+    model = U.model_toml("beyond_sod_monaghan", 1, "rho*v2/2 - rho*u",
+                         {"u": "K*rho**(gamma - 1)/(gamma - 1)"}, {"K": 1.0, "gamma": GAMMA_SOD},
+                         "quintic_spline", smoothing="adaptive", eta=1.0,
+                         box=([-1.0], [2.0], True))
+    diss = {"viscosity": {"alpha": 1.0, "beta": 2.0}} if viscosity else {}
+    return Scene(name="beyond_sod_monaghan", description="isentropic Sod, Monaghan recipe",
+                 model_toml=model, t_end=SOD_T, initial=sod_initial, default_n=200,
+                 dimension=1, dissipation=diss, n_outputs=1)
+
+
+def run_sod_potential(n, cfl=0.3):
+    s0 = sod_initial(n)
+    comp = compile_potential_flow(name="beyond_sod_potential", gamma=GAMMA_SOD, K=1.0,
+                                  rho_ref=1.0, box=(-1.0, 1.0), corrected=True)
+    sim = PotentialFlow1D(comp, s0["x"][:, 0], np.zeros(len(s0["m"])), s0["m"], s0["h"], eta=1.0)
+    wall0 = time.perf_counter()
+    failed = None
+    try:
+        sim.run(SOD_T, cfl)
+    except FloatingPointError as exc:
+        failed = str(exc)
+    wall = time.perf_counter() - wall0
+    snap = sim.snapshot()
+    x = snap["x"][:, 0]
+    order = np.argsort(x)
+    crossings = int(np.sum(np.diff(np.argsort(order)) < 0))  # particle order changes
+    out = {"scheme": "potential", "n": n, "particles": len(x), "wall_seconds": wall,
+           "steps": sim.steps, **_sod_errors(snap), "_snap": snap,
+           "order_changes": crossings}
+    if failed:
+        out["failed"] = failed
+    return out
+
+
+def run_sod_monaghan(n, viscosity=True):
+    from .simulate import run_scene
+
+    s = run_scene(sod_scene(viscosity), n=n, write_files=False, threads=1)
+    snap = s["_snapshots"][-1]
+    out = {"scheme": "monaghan" + ("+AV" if viscosity else ""), "n": n,
+           "particles": len(snap["m"]), "wall_seconds": s["wall_seconds"], "steps": s["steps"],
+           **_sod_errors(snap), "_snap": snap}
+    if "failed" in s:
+        out["failed"] = s["failed"]
+    return out

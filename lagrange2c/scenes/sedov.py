@@ -1,0 +1,101 @@
+"""Sedov-Taylor blast wave in 2D/3D: a strong shock from a point explosion into
+cold gas; tests the viscosity, adaptive h over large density contrasts and the
+shock position, against the similarity solution."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..exact import sedov as S
+from . import _util as U
+from .base import Scene
+
+GAMMA = U.GAMMA_53
+E, RHO0, P_AMBIENT = 1.0, 1.0, 1e-6
+ETA = 1.2
+KERNEL = "wendland_c4"
+T_END = {2: 0.1, 3: 0.05}
+DEFAULT_N = {2: 64, 3: 24}
+
+
+def model_toml(d):
+    return U.model_toml(f"sedov_{d}d", d, "rho*v2/2 - rho*u",
+                        {"u": "A*rho**(gamma - 1)/(gamma - 1)"}, {"gamma": GAMMA}, KERNEL,
+                        smoothing="adaptive", eta=ETA, fields=["A"],
+                        box=([-0.5] * d, [1.0] * d, True))
+
+
+def initial(n, d, deposit="kernel"):
+    """Lattice x = -0.5 + i dx, so a particle sits at the origin (n even).
+    deposit="kernel": E spread with weights W(r_i, h) of the central particle's h
+    (the ~neighbours within 2h); "particle": all of E in the central particle."""
+    n += n % 2
+    dx = 1.0 / n
+    ax = -0.5 + np.arange(n) * dx
+    x = np.stack([g.ravel() for g in np.meshgrid(*([ax] * d), indexing="ij")], axis=1)
+    m, h = U.mass_and_h(np.full(len(x), RHO0), dx, d, KERNEL, eta=ETA)
+    r = np.sqrt((x**2).sum(axis=1))
+    if deposit == "kernel":
+        f, _, _ = U.kernel(KERNEL, d)
+        w = f(r / h[0])
+    elif deposit == "particle":
+        w = (r == r.min()).astype(float)
+    else:
+        raise ValueError(f"deposit must be 'kernel' or 'particle', got {deposit!r}")
+    u = P_AMBIENT / ((GAMMA - 1) * RHO0) + E * w / (w * m).sum()
+    return U.state(x, np.zeros_like(x), m, h, A=(GAMMA - 1) * u / RHO0 ** (GAMMA - 1))
+
+
+def exact(snap, d):
+    x = np.asarray(snap["x"])
+    t = float(snap["t"])
+    if t <= 0:
+        return {"rho": np.full(len(x), RHO0)}
+    return {"rho": S.profile(np.sqrt((x**2).sum(axis=1)), t, E, RHO0, GAMMA, d)["rho"]}
+
+
+def shock_radius(snap, nbins=None):
+    """Radius of the maximum of the radially binned density."""
+    x = np.asarray(snap["x"])
+    r = np.sqrt((x**2).sum(axis=1))
+    nb = nbins or max(20, int(round(len(x) ** (1 / x.shape[1]))) // 2)
+    c, mean = U.radial_bins(r, np.asarray(snap["rho"]), 0.5, nb)
+    return float(c[np.nanargmax(mean)])
+
+
+def diagnostics(snaps, d):
+    snap = snaps[-1]
+    t = float(snap["t"])
+    r_sph = shock_radius(snap)
+    r_ex = S.shock_radius(E, RHO0, t, GAMMA, d) if t > 0 else 0.0
+    return {"shock_radius": r_sph, "shock_radius_exact": r_ex,
+            "shock_radius_rel_error": (r_sph - r_ex) / r_ex if r_ex > 0 else float("nan"),
+            "rho_max": float(np.max(snap["rho"])),
+            "rho_max_exact": RHO0 * (GAMMA + 1) / (GAMMA - 1)}
+
+
+def plot(snap, path, d):
+    x = np.asarray(snap["x"])
+    r = np.sqrt((x**2).sum(axis=1))
+    t = float(snap["t"])
+    rl = np.linspace(0, 0.5, 400)
+    line = S.profile(rl, t, E, RHO0, GAMMA, d)["rho"] if t > 0 else np.full_like(rl, RHO0)
+    shown = dict(snap)
+    if d == 3:  # a slab |z| < dx through the centre
+        keep = np.abs(x[:, 2]) < 1.5 * np.min(snap["h"])
+        shown = {k: (np.asarray(a)[keep] if np.ndim(a) and len(a) == len(x) else a)
+                 for k, a in snap.items()}
+    U.plot_2d(f"sedov_{d}d", shown, path, color="rho", profile=(r, snap["rho"], rl, line, "rho"))
+
+
+def make(d):
+    return Scene(name=f"sedov_{d}d",
+                 description=f"{d}D Sedov-Taylor blast, E = 1 in cold gas (P = 1e-6)",
+                 model_toml=model_toml(d), t_end=T_END[d], initial=lambda n: initial(n, d),
+                 default_n=DEFAULT_N[d], dimension=d,
+                 dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0}},
+                 exact=lambda s: exact(s, d), plot=lambda s, p: plot(s, p, d),
+                 diagnostics=lambda ss: diagnostics(ss, d))
+
+
+SCENES = [make(2), make(3)]

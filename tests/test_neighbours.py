@@ -1,0 +1,41 @@
+"""Host-supplied neighbour lists (CSR) give the same results as the built-in cell list."""
+
+import numpy as np
+import pytest
+
+from conftest import example
+from lagrange2c.api import load
+from lagrange2c.check import random_state
+from lagrange2c.errors import EvaluationError
+
+
+def csr_within(x, radius):
+    """Brute-force candidate lists: every j within `radius` of i (i itself included)."""
+    d = np.sqrt(((x[:, None, :] - x[None, :, :]) ** 2).sum(-1))
+    rows = [np.flatnonzero(row < radius) for row in d]
+    offsets = np.concatenate([[0], np.cumsum([len(r) for r in rows])])
+    return offsets, np.concatenate(rows)
+
+
+@pytest.mark.parametrize("name", ["polytrope_2d", "adaptive_polytrope_3d", "rotating_frame_2d"])
+def test_csr_lists_match_the_cell_list(name):
+    model = load(example(name)).compiled
+    spec = load(example(name)).spec
+    st = random_state(spec, 400, seed=3)
+    cell = model.evaluate(st["x"], st["v"], st["m"], st["h"], h_tolerance=1e-14)
+    # generous candidates: the largest reach the adaptive h can grow to, plus a margin
+    reach = 2.5 * float(spec.kernel.support) * max(cell["h"].max(), st["h"].max())
+    host = model.evaluate(st["x"], st["v"], st["m"], st["h"], h_tolerance=1e-14,
+                          neighbours=csr_within(st["x"], reach))
+    for key in ("rho", "a", "drho_dt", "h"):
+        scale = np.abs(cell[key]).max()
+        assert np.abs(host[key] - cell[key]).max() <= 1e-12 * scale, key
+
+
+def test_malformed_lists_are_an_error_code():
+    model = load(example("polytrope_2d")).compiled
+    st = random_state(load(example("polytrope_2d")).spec, 10, seed=1)
+    offsets = np.arange(11)
+    indices = np.full(10, 99)  # out of range
+    with pytest.raises(EvaluationError, match=r"neighbour lists are malformed \(offsets or indices\) \(particle 0"):
+        model.evaluate(st["x"], st["v"], st["m"], st["h"], neighbours=(offsets, indices))
