@@ -175,6 +175,23 @@ def cmd_scenes(args):
     return 0
 
 
+def cmd_report(args):
+    from .report import run_report
+
+    path = run_report(args.out, quick=args.quick)
+    print(f"report: {path}")
+    return 0
+
+
+def cmd_stability(args):
+    from .stability import run_battery
+
+    rows = run_battery(args.out, quick=args.quick)
+    survived = sum(1 for r in rows if r.get("survived") in (True, "yes"))
+    print(f"{survived}/{len(rows)} cases survived; table in {args.out}/stability.md")
+    return 0
+
+
 def cmd_demo(args):
     from .demo import run_demo
 
@@ -235,6 +252,17 @@ def parser():
 
     s = sub.add_parser("scenes", help="list the built-in scenes")
     s.set_defaults(func=cmd_scenes)
+
+    s = sub.add_parser("report", help="error against run time: sweep scenes, kernels, "
+                                      "resolutions; writes report.md, figures, results.json")
+    s.add_argument("--quick", action="store_true", help="a few minutes on 2 cores")
+    s.add_argument("--out", default="lagrange2c-report")
+    s.set_defaults(func=cmd_report)
+
+    s = sub.add_parser("stability", help="run the battery of stiff and extreme cases")
+    s.add_argument("--quick", action="store_true")
+    s.add_argument("--out", default="lagrange2c-stability")
+    s.set_defaults(func=cmd_stability)
 
     s = sub.add_parser("demo", help="derive, compile, check and evaluate a built-in 2D model")
     s.add_argument("--out", default="lagrange2c-demo", help="output directory")

@@ -15,7 +15,10 @@ GAMMA = U.GAMMA_53
 RHO0, P0 = 1.0, 1.0 / GAMMA  # P = rho^gamma / gamma: c_s = 1 at rho0 = 1
 AMPLITUDE, WAVELENGTH = 1e-4, 1.0
 KERNEL = {1: "quintic_spline", 2: "wendland_c4", 3: "wendland_c4"}
-H_OVER_DX = {1: 1.2, 2: 1.3, 3: 1.3}
+# 1D: the M6 quintic with h = dx is the cardinal B-spline of the lattice, an exact
+# partition of unity; at h = 1.2 dx its lattice-sum error sets a floor (~1e-2 relative
+# phase error per period) that no resolution removes.
+H_OVER_DX = {1: 1.0, 2: 1.3, 3: 1.3}
 DEFAULT_N = {1: 128, 2: 32, 3: 16}
 
 

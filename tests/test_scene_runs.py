@@ -1,0 +1,74 @@
+"""Built-in scenes run end to end; errors shrink with resolution; files as promised."""
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import run_cli
+from lagrange2c.scenes import SCENES, get
+from lagrange2c.simulate import run_scene
+
+
+def test_sound_wave_error_decreases_with_resolution():
+    errs = [run_scene(get("sound_wave_1d"), n=n, write_files=False, threads=1)["errors"]["vx_l1"]
+            for n in (32, 64, 128)]
+    assert errs[0] > errs[1] > errs[2] and errs[0] / errs[2] > 8, errs
+
+
+def test_sod_error_decreases_with_resolution():
+    errs = [run_scene(get("sod"), n=n, write_files=False, threads=1)["errors"]["rho_l1"]
+            for n in (50, 100, 200)]
+    assert errs[0] > errs[1] > errs[2], errs
+    assert errs[2] < 1e-2
+
+
+def test_hydrostatic_column_stays_at_rest():
+    s = run_scene(get("hydrostatic"), write_files=False, threads=1)
+    assert "failed" not in s and s["errors"]["speed_l1"] < 1e-3
+
+
+def test_gresho_runs_briefly_and_conserves_momentum():
+    s = run_scene(get("gresho"), n=16, t_end=0.05, write_files=False, threads=1)
+    assert "failed" not in s and s["momentum_abs_error"] < 1e-13
+    assert s["errors"]["speed_l1"] < 0.1
+
+
+def test_run_cli_writes_snapshots_summary_and_plot(tmp_path):
+    code, out, err = run_cli("run", "sound_wave_1d", "--out", tmp_path, "--particles", "32")
+    assert code == 0, err
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    for key in ("scene", "n", "steps", "t_end", "wall_seconds", "errors", "energy_rel_error",
+                "momentum_abs_error"):
+        assert key in summary
+    assert summary["errors"]["vx_l1"] < 1e-5 and (tmp_path / "sound_wave_1d.png").stat().st_size
+    with h5py.File(tmp_path / "snapshot_0010.hdf5") as f:
+        assert f["Header"].attrs["Time"] == pytest.approx(1.0)
+        assert f["PartType0/Coordinates"].shape == (32, 1)
+        for name in ("Velocities", "Masses", "Density", "SmoothingLength", "InternalEnergy",
+                     "Pressure"):
+            assert name in f["PartType0"]
+        assert list(f["Header"].attrs["NumPart_ThisFile"])[0] == 32
+
+
+def test_scene_file_and_listing(tmp_path):
+    code, out, _ = run_cli("scenes")
+    assert code == 0 and all(name in out for name in SCENES)
+    scene = tmp_path / "short_sod.toml"
+    scene.write_text('[scene]\nbase = "sod"\nt_end = 0.02\nparticles = 50\nn_outputs = 2\n'
+                     '[scene.dissipation]\nviscosity = {alpha = 1.5, beta = 3.0}\n')
+    code, out, err = run_cli("run", scene, "--out", tmp_path / "o")
+    assert code == 0, err
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["t_end"] == pytest.approx(0.02)
+    scene.write_text('[scene]\nbase = "sod"\nt_edn = 0.02\n')
+    code, _, err = run_cli("run", scene)
+    assert code == 2 and "unknown key(s) t_edn" in err and str(scene) in err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(SCENES))
+def test_every_scene_runs_at_its_default_resolution(name, tmp_path):
+    s = run_scene(get(name), out=tmp_path)
+    assert "failed" not in s, s.get("failed")
+    assert np.isfinite(s["energy_rel_error"])
