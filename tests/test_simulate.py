@@ -198,3 +198,28 @@ def test_fixed_wall_particles_do_not_move():
     integ.advance(0.05)
     moved = np.abs(integ.state()["x"][:, 0] - x[:, 0])
     assert moved[fixed > 0].max() == 0 and moved[fixed == 0].min() > 0
+
+
+ADAPTIVE_WAVE = dataclasses.replace(WAVE, model_toml=SOUND_1D + """
+[smoothing]
+mode = "adaptive"
+eta = 1.0
+""", initial=lambda n: {**BLAST.initial(n)})
+
+
+def _reversal_error(tolerance):
+    state = ADAPTIVE_WAVE.initial(64)
+    model = scene_model(ADAPTIVE_WAVE, state)
+    cols = particle_state(model.equations, state["x"], state["v"], state["m"], state["h"])
+    integ = Integrator(model.compiled, cols, dt_fixed=1e-3, h_tolerance=tolerance)
+    x0 = integ.state()["x"].copy()
+    integ.advance(0.2)
+    integ.arrays["vx"] *= -1
+    integ.clock.initialised = 0
+    integ.advance(0.4)
+    return np.abs(integ.state()["x"] - x0).max()
+
+
+def test_h_tolerance_sets_the_reversibility_of_adaptive_runs():
+    loose, tight = _reversal_error(1e-4), _reversal_error(1e-14)
+    assert tight < 1e-12 and loose > 100 * tight, (loose, tight)
