@@ -79,7 +79,14 @@ def cmd_emit(args):
 
 
 def cmd_derive(args):
-    text = _model(args.spec).derivation_markdown()
+    if args.beyond:  # seed section 5: the multiplier-field Lagrangian
+        from .beyond_doc import markdown
+
+        text = markdown()
+    elif not args.spec:
+        raise SpecError("give a SPEC (or --beyond for seed section 5)")
+    else:
+        text = _model(args.spec).derivation_markdown()
     if args.output:
         from .fileio import write_files_atomically
 
@@ -214,7 +221,9 @@ def parser():
     s.set_defaults(func=cmd_emit)
 
     s = sub.add_parser("derive", help="print the derivation as Markdown with LaTeX")
-    s.add_argument("spec")
+    s.add_argument("spec", nargs="?")
+    s.add_argument("--beyond", action="store_true",
+                   help="derive seed section 5 (velocity and multiplier fields) instead")
     s.add_argument("-o", "--output", help="write to this file instead of stdout")
     s.set_defaults(func=cmd_derive)
 
