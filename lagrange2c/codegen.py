@@ -199,6 +199,14 @@ def _tolerance(eqs):
     return 0.0
 
 
+def _density_outputs(eqs):
+    """Arrays the first (density) pass writes: what the force stage reads back."""
+    first = eqs.passes[0]
+    targets = [a.target for a in first.after + (first.iterate.inside if first.iterate else ())]
+    names = {a.name for a in eqs.arrays}
+    return sorted({t.name[:-2] for t in targets if t.name.endswith("_i") and t.name[:-2] in names})
+
+
 def _simulation_context(eqs):
     sim = eqs.simulation
     if sim is None:
@@ -234,6 +242,7 @@ def render_context(eqs: Equations):
         box_size=[_c_double(v) for v in (eqs.box_size or (0.0,) * d)],
         kernel_functions=_kernel_functions(eqs, printer),
         **_simulation_context(eqs),
+        density_outputs=_density_outputs(eqs),
         passes=[_PassPrinter(eqs, printer)(ps) for ps in eqs.passes])
 
 

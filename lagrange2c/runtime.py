@@ -90,7 +90,8 @@ class CompiledModel:
     def error_message(self, code):
         return self.ffi.string(self._error_string(code)).decode()
 
-    def evaluate_columns(self, cols, threads=1, h_tolerance=None, neighbours=None):
+    def evaluate_columns(self, cols, threads=1, h_tolerance=None, neighbours=None, stage=None,
+                         outputs=None):
         """Run the C on validated columns; returns {output name: array}.
 
         In/out arrays (h with adaptive smoothing) are copied first: the caller's
@@ -98,8 +99,9 @@ class CompiledModel:
         """
         eqs, ffi = self.equations, self.ffi
         n = len(cols["m"])
-        outputs = {a.name: np.empty(n) for a in eqs.arrays_with_role("output")}
-        outputs.update({a.name: cols[a.name].copy() for a in eqs.arrays_with_role("inout")})
+        if outputs is None:  # (a host doing the stages itself passes them between calls)
+            outputs = {a.name: np.empty(n) for a in eqs.arrays_with_role("output")}
+            outputs.update({a.name: cols[a.name].copy() for a in eqs.arrays_with_role("inout")})
         p = ffi.new(f"{self.name}_particles *")
         p.n = n
         keep = []
@@ -114,7 +116,12 @@ class CompiledModel:
         if eqs.adaptive:
             opt.h_tolerance = float(h_tolerance or 0.0)
         bad = ffi.new("size_t *", NO_PARTICLE)
-        if neighbours is None:
+        if stage is not None:  # "density" or "forces": one stage, as a halo-exchanging host
+            nb = self.ffi.NULL
+            if neighbours is not None:
+                raise StateError("stage= with neighbours= is not wired in Python; use the C")
+            code = getattr(self.lib, f"{self.name}_{stage}")(p, nb, opt, bad)
+        elif neighbours is None:
             code = self._evaluate(p, opt, bad)
         else:  # host neighbour lists (CSR), as an embedding host would pass them
             offsets = np.ascontiguousarray(neighbours[0], dtype=np.uintp)

@@ -39,3 +39,22 @@ def test_malformed_lists_are_an_error_code():
     indices = np.full(10, 99)  # out of range
     with pytest.raises(EvaluationError, match=r"neighbour lists are malformed \(offsets or indices\) \(particle 0"):
         model.evaluate(st["x"], st["v"], st["m"], st["h"], neighbours=(offsets, indices))
+
+
+@pytest.mark.parametrize("name", ["polytrope_2d", "adaptive_polytrope_3d"])
+def test_density_and_force_stages_compose_to_evaluate(name):
+    from lagrange2c.runtime import particle_state
+
+    model = load(example(name))
+    st = random_state(model.spec, 300, seed=2)
+    cols = particle_state(model.equations, st["x"], st["v"], st["m"], st["h"])
+    whole = model.compiled.evaluate_columns(cols, h_tolerance=1e-14)
+    outs = model.compiled.evaluate_columns(cols, h_tolerance=1e-14, stage="density")
+    outs = model.compiled.evaluate_columns(cols, h_tolerance=1e-14, stage="forces", outputs=outs)
+    for key in whole:  # (adaptive: the force stage's cells follow the converged h: order differs)
+        np.testing.assert_allclose(outs[key], whole[key], rtol=1e-12,
+                                   atol=1e-12 * np.abs(whole[key]).max(), err_msg=key)
+    # the force stage reads rho from the arrays (as after a host's halo exchange)
+    outs["rho"] = outs["rho"] * 1.1
+    again = model.compiled.evaluate_columns(cols, h_tolerance=1e-14, stage="forces", outputs=outs)
+    assert not np.allclose(again["ax"], whole["ax"])

@@ -468,8 +468,12 @@ static double adaptive_polytrope_3d_h_max(const adaptive_polytrope_3d_particles 
     return h_max;
 }
 
+enum { ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY = 1, ADAPTIVE_POLYTROPE_3D_STAGE_FORCES = 2 };
+
+/* stages: the density stage (first pass: rho, drho_dt, h, omega), the force
+ * stage (every later pass; it reads the density stage's results from p). */
 static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
-                                              const adaptive_polytrope_3d_options *opt, size_t *error_index)
+                                              const adaptive_polytrope_3d_options *opt, int stages, size_t *error_index)
 {
     if (!p) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
     if (p->n == 0) return ADAPTIVE_POLYTROPE_3D_OK;
@@ -526,10 +530,16 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
         for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
         sorted.h = sorted_h;
         double *sorted_rho = block + 8 * p->n;
+        if (!(stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_rho[k] = p->rho[order[k]];
         sorted.rho = sorted_rho;
         double *sorted_drho_dt = block + 9 * p->n;
+        if (!(stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_drho_dt[k] = p->drho_dt[order[k]];
         sorted.drho_dt = sorted_drho_dt;
         double *sorted_omega = block + 10 * p->n;
+        if (!(stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_omega[k] = p->omega[order[k]];
         sorted.omega = sorted_omega;
         double *sorted_ax = block + 11 * p->n;
         sorted.ax = sorted_ax;
@@ -552,16 +562,19 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     ctx.pair_factor0 = malloc(p->n * sizeof(double));
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.pair_factor0) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.unconverged) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
-    if (status == ADAPTIVE_POLYTROPE_3D_OK) adaptive_polytrope_3d_density_pass(&ctx);
-    for (size_t k = 0; status == ADAPTIVE_POLYTROPE_3D_OK && k < p->n; ++k)
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY))
+        adaptive_polytrope_3d_density_pass(&ctx);
+    for (size_t k = 0; status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY) && k < p->n; ++k)
         if (ctx.unconverged[k]) {
             status = ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED;
             bad = nb ? k : ctx.cells.index[k];
         }
     /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
     if (status == ADAPTIVE_POLYTROPE_3D_OK) ctx.cells.reach = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * adaptive_polytrope_3d_h_max(ctx.p);
-    if (status == ADAPTIVE_POLYTROPE_3D_OK) adaptive_polytrope_3d_particle_pass(&ctx);
-    if (status == ADAPTIVE_POLYTROPE_3D_OK) adaptive_polytrope_3d_force_pass(&ctx);
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))
+        adaptive_polytrope_3d_particle_pass(&ctx);
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))
+        adaptive_polytrope_3d_force_pass(&ctx);
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb) {
         const size_t *order = ctx.cells.index;
         for (size_t k = 0; k < p->n; ++k) {
@@ -569,12 +582,12 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
             p->rho[order[k]] = sorted.rho[k];
             p->drho_dt[order[k]] = sorted.drho_dt[k];
             p->omega[order[k]] = sorted.omega[k];
-            p->ax[order[k]] = sorted.ax[k];
-            p->ay[order[k]] = sorted.ay[k];
-            p->az[order[k]] = sorted.az[k];
-            p->pressure[order[k]] = sorted.pressure[k];
-            p->du_dt[order[k]] = sorted.du_dt[k];
-            p->energy[order[k]] = sorted.energy[k];
+            if (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) p->ax[order[k]] = sorted.ax[k];
+            if (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) p->ay[order[k]] = sorted.ay[k];
+            if (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) p->az[order[k]] = sorted.az[k];
+            if (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) p->pressure[order[k]] = sorted.pressure[k];
+            if (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) p->du_dt[order[k]] = sorted.du_dt[k];
+            if (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) p->energy[order[k]] = sorted.energy[k];
         }
     }
     free(block);
@@ -586,20 +599,25 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     free(ctx.cells.index);
     if (status == ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED) return adaptive_polytrope_3d_fail(error_index, bad, status);
     if (status != ADAPTIVE_POLYTROPE_3D_OK) return status;
-    for (size_t i = 0; i < p->n; ++i)
-        if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i]) && isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->az[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i])))
             return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_RESULT);
+        if ((stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES)
+            && !(isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->az[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
+            return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_RESULT);
+    }
     return ADAPTIVE_POLYTROPE_3D_OK;
 }
 
 int adaptive_polytrope_3d_evaluate(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_options *opt,
                                   size_t *error_index)
 {
-    return adaptive_polytrope_3d_evaluate_with(p, NULL, opt, error_index);
+    return adaptive_polytrope_3d_evaluate_with(p, NULL, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES,
+                                                error_index);
 }
 
-int adaptive_polytrope_3d_evaluate_neighbours(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
-                                             const adaptive_polytrope_3d_options *opt, size_t *error_index)
+static int adaptive_polytrope_3d_check_neighbours(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                                size_t *error_index)
 {
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
@@ -609,5 +627,26 @@ int adaptive_polytrope_3d_evaluate_neighbours(const adaptive_polytrope_3d_partic
         for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
             if (nb->indices[k] >= p->n) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS);
     }
-    return adaptive_polytrope_3d_evaluate_with(p, nb, opt, error_index);
+    return ADAPTIVE_POLYTROPE_3D_OK;
+}
+
+int adaptive_polytrope_3d_density(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                 const adaptive_polytrope_3d_options *opt, size_t *error_index)
+{
+    const int status = nb ? adaptive_polytrope_3d_check_neighbours(p, nb, error_index) : ADAPTIVE_POLYTROPE_3D_OK;
+    return status ? status : adaptive_polytrope_3d_evaluate_with(p, nb, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY, error_index);
+}
+
+int adaptive_polytrope_3d_forces(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                const adaptive_polytrope_3d_options *opt, size_t *error_index)
+{
+    const int status = nb ? adaptive_polytrope_3d_check_neighbours(p, nb, error_index) : ADAPTIVE_POLYTROPE_3D_OK;
+    return status ? status : adaptive_polytrope_3d_evaluate_with(p, nb, opt, ADAPTIVE_POLYTROPE_3D_STAGE_FORCES, error_index);
+}
+
+int adaptive_polytrope_3d_evaluate_neighbours(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                             const adaptive_polytrope_3d_options *opt, size_t *error_index)
+{
+    const int status = adaptive_polytrope_3d_check_neighbours(p, nb, error_index);
+    return status ? status : adaptive_polytrope_3d_evaluate_with(p, nb, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES, error_index);
 }

@@ -443,8 +443,12 @@ static double entropy_gas_1d_h_max(const entropy_gas_1d_particles *p)
     return h_max;
 }
 
+enum { ENTROPY_GAS_1D_STAGE_DENSITY = 1, ENTROPY_GAS_1D_STAGE_FORCES = 2 };
+
+/* stages: the density stage (first pass: rho, drho_dt, h, omega), the force
+ * stage (every later pass; it reads the density stage's results from p). */
 static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
-                                       const entropy_gas_1d_options *opt, size_t *error_index)
+                                       const entropy_gas_1d_options *opt, int stages, size_t *error_index)
 {
     if (!p) return ENTROPY_GAS_1D_ERR_NULL;
     if (p->n == 0) return ENTROPY_GAS_1D_OK;
@@ -492,10 +496,16 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
         for (size_t k = 0; k < p->n; ++k) sorted_A[k] = p->A[order[k]];
         sorted.A = sorted_A;
         double *sorted_rho = block + 5 * p->n;
+        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_rho[k] = p->rho[order[k]];
         sorted.rho = sorted_rho;
         double *sorted_drho_dt = block + 6 * p->n;
+        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_drho_dt[k] = p->drho_dt[order[k]];
         sorted.drho_dt = sorted_drho_dt;
         double *sorted_omega = block + 7 * p->n;
+        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_omega[k] = p->omega[order[k]];
         sorted.omega = sorted_omega;
         double *sorted_ax = block + 8 * p->n;
         sorted.ax = sorted_ax;
@@ -514,16 +524,19 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     ctx.pair_factor0 = malloc(p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.pair_factor0) status = ENTROPY_GAS_1D_ERR_NOMEM;
     if (status == ENTROPY_GAS_1D_OK && !ctx.unconverged) status = ENTROPY_GAS_1D_ERR_NOMEM;
-    if (status == ENTROPY_GAS_1D_OK) entropy_gas_1d_density_pass(&ctx);
-    for (size_t k = 0; status == ENTROPY_GAS_1D_OK && k < p->n; ++k)
+    if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
+        entropy_gas_1d_density_pass(&ctx);
+    for (size_t k = 0; status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && k < p->n; ++k)
         if (ctx.unconverged[k]) {
             status = ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED;
             bad = nb ? k : ctx.cells.index[k];
         }
     /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
     if (status == ENTROPY_GAS_1D_OK) ctx.cells.reach = ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(ctx.p);
-    if (status == ENTROPY_GAS_1D_OK) entropy_gas_1d_particle_pass(&ctx);
-    if (status == ENTROPY_GAS_1D_OK) entropy_gas_1d_force_pass(&ctx);
+    if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
+        entropy_gas_1d_particle_pass(&ctx);
+    if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
+        entropy_gas_1d_force_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK && !nb) {
         const size_t *order = ctx.cells.index;
         for (size_t k = 0; k < p->n; ++k) {
@@ -531,10 +544,10 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
             p->rho[order[k]] = sorted.rho[k];
             p->drho_dt[order[k]] = sorted.drho_dt[k];
             p->omega[order[k]] = sorted.omega[k];
-            p->ax[order[k]] = sorted.ax[k];
-            p->pressure[order[k]] = sorted.pressure[k];
-            p->du_dt[order[k]] = sorted.du_dt[k];
-            p->energy[order[k]] = sorted.energy[k];
+            if (stages & ENTROPY_GAS_1D_STAGE_FORCES) p->ax[order[k]] = sorted.ax[k];
+            if (stages & ENTROPY_GAS_1D_STAGE_FORCES) p->pressure[order[k]] = sorted.pressure[k];
+            if (stages & ENTROPY_GAS_1D_STAGE_FORCES) p->du_dt[order[k]] = sorted.du_dt[k];
+            if (stages & ENTROPY_GAS_1D_STAGE_FORCES) p->energy[order[k]] = sorted.energy[k];
         }
     }
     free(block);
@@ -546,20 +559,25 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     free(ctx.cells.index);
     if (status == ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED) return entropy_gas_1d_fail(error_index, bad, status);
     if (status != ENTROPY_GAS_1D_OK) return status;
-    for (size_t i = 0; i < p->n; ++i)
-        if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i]) && isfinite(p->ax[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i])))
             return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_RESULT);
+        if ((stages & ENTROPY_GAS_1D_STAGE_FORCES)
+            && !(isfinite(p->ax[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
+            return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_RESULT);
+    }
     return ENTROPY_GAS_1D_OK;
 }
 
 int entropy_gas_1d_evaluate(const entropy_gas_1d_particles *p, const entropy_gas_1d_options *opt,
                            size_t *error_index)
 {
-    return entropy_gas_1d_evaluate_with(p, NULL, opt, error_index);
+    return entropy_gas_1d_evaluate_with(p, NULL, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES,
+                                         error_index);
 }
 
-int entropy_gas_1d_evaluate_neighbours(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
-                                      const entropy_gas_1d_options *opt, size_t *error_index)
+static int entropy_gas_1d_check_neighbours(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                                         size_t *error_index)
 {
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return ENTROPY_GAS_1D_ERR_NULL;
@@ -569,5 +587,26 @@ int entropy_gas_1d_evaluate_neighbours(const entropy_gas_1d_particles *p, const 
         for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
             if (nb->indices[k] >= p->n) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS);
     }
-    return entropy_gas_1d_evaluate_with(p, nb, opt, error_index);
+    return ENTROPY_GAS_1D_OK;
+}
+
+int entropy_gas_1d_density(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                          const entropy_gas_1d_options *opt, size_t *error_index)
+{
+    const int status = nb ? entropy_gas_1d_check_neighbours(p, nb, error_index) : ENTROPY_GAS_1D_OK;
+    return status ? status : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY, error_index);
+}
+
+int entropy_gas_1d_forces(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                         const entropy_gas_1d_options *opt, size_t *error_index)
+{
+    const int status = nb ? entropy_gas_1d_check_neighbours(p, nb, error_index) : ENTROPY_GAS_1D_OK;
+    return status ? status : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_FORCES, error_index);
+}
+
+int entropy_gas_1d_evaluate_neighbours(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                                      const entropy_gas_1d_options *opt, size_t *error_index)
+{
+    const int status = entropy_gas_1d_check_neighbours(p, nb, error_index);
+    return status ? status : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES, error_index);
 }

@@ -74,6 +74,16 @@ typedef struct {
 int entropy_gas_1d_evaluate_neighbours(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
                                    const entropy_gas_1d_options *opt, size_t *error_index);
 
+/* The two stages of an evaluation, for hosts that exchange halo data between
+ * them (nb may be NULL: the built-in cell list):
+ * density: rho, drho_dt, and h solved with rho, omega of every particle;
+ * forces: everything else, reading the density stage's arrays from p (so a host
+ * can update its halo particles' values in between). */
+int entropy_gas_1d_density(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                       const entropy_gas_1d_options *opt, size_t *error_index);
+int entropy_gas_1d_forces(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                      const entropy_gas_1d_options *opt, size_t *error_index);
+
 /* A static string naming a return code. */
 const char *entropy_gas_1d_error_string(int code);
 

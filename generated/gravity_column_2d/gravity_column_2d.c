@@ -403,8 +403,12 @@ static double gravity_column_2d_h_max(const gravity_column_2d_particles *p)
     return h_max;
 }
 
+enum { GRAVITY_COLUMN_2D_STAGE_DENSITY = 1, GRAVITY_COLUMN_2D_STAGE_FORCES = 2 };
+
+/* stages: the density stage (first pass: rho, drho_dt), the force
+ * stage (every later pass; it reads the density stage's results from p). */
 static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
-                                          const gravity_column_2d_options *opt, size_t *error_index)
+                                          const gravity_column_2d_options *opt, int stages, size_t *error_index)
 {
     if (!p) return GRAVITY_COLUMN_2D_ERR_NULL;
     if (p->n == 0) return GRAVITY_COLUMN_2D_OK;
@@ -453,8 +457,12 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
         for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
         sorted.h = sorted_h;
         double *sorted_rho = block + 6 * p->n;
+        if (!(stages & GRAVITY_COLUMN_2D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_rho[k] = p->rho[order[k]];
         sorted.rho = sorted_rho;
         double *sorted_drho_dt = block + 7 * p->n;
+        if (!(stages & GRAVITY_COLUMN_2D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_drho_dt[k] = p->drho_dt[order[k]];
         sorted.drho_dt = sorted_drho_dt;
         double *sorted_ax = block + 8 * p->n;
         sorted.ax = sorted_ax;
@@ -474,19 +482,22 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     if (status == GRAVITY_COLUMN_2D_OK && !ctx.inv_h) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
     ctx.pair_factor0 = malloc(p->n * sizeof(double));
     if (status == GRAVITY_COLUMN_2D_OK && !ctx.pair_factor0) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
-    if (status == GRAVITY_COLUMN_2D_OK) gravity_column_2d_density_pass(&ctx);
-    if (status == GRAVITY_COLUMN_2D_OK) gravity_column_2d_particle_pass(&ctx);
-    if (status == GRAVITY_COLUMN_2D_OK) gravity_column_2d_force_pass(&ctx);
+    if (status == GRAVITY_COLUMN_2D_OK && (stages & GRAVITY_COLUMN_2D_STAGE_DENSITY))
+        gravity_column_2d_density_pass(&ctx);
+    if (status == GRAVITY_COLUMN_2D_OK && (stages & GRAVITY_COLUMN_2D_STAGE_FORCES))
+        gravity_column_2d_particle_pass(&ctx);
+    if (status == GRAVITY_COLUMN_2D_OK && (stages & GRAVITY_COLUMN_2D_STAGE_FORCES))
+        gravity_column_2d_force_pass(&ctx);
     if (status == GRAVITY_COLUMN_2D_OK && !nb) {
         const size_t *order = ctx.cells.index;
         for (size_t k = 0; k < p->n; ++k) {
             p->rho[order[k]] = sorted.rho[k];
             p->drho_dt[order[k]] = sorted.drho_dt[k];
-            p->ax[order[k]] = sorted.ax[k];
-            p->ay[order[k]] = sorted.ay[k];
-            p->pressure[order[k]] = sorted.pressure[k];
-            p->du_dt[order[k]] = sorted.du_dt[k];
-            p->energy[order[k]] = sorted.energy[k];
+            if (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) p->ax[order[k]] = sorted.ax[k];
+            if (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) p->ay[order[k]] = sorted.ay[k];
+            if (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) p->pressure[order[k]] = sorted.pressure[k];
+            if (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) p->du_dt[order[k]] = sorted.du_dt[k];
+            if (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) p->energy[order[k]] = sorted.energy[k];
         }
     }
     free(block);
@@ -497,20 +508,25 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     free(ctx.cells.index);
     if (status == GRAVITY_COLUMN_2D_ERR_H_NOT_CONVERGED) return gravity_column_2d_fail(error_index, bad, status);
     if (status != GRAVITY_COLUMN_2D_OK) return status;
-    for (size_t i = 0; i < p->n; ++i)
-        if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i])))
             return gravity_column_2d_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_NONFINITE_RESULT);
+        if ((stages & GRAVITY_COLUMN_2D_STAGE_FORCES)
+            && !(isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
+            return gravity_column_2d_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_NONFINITE_RESULT);
+    }
     return GRAVITY_COLUMN_2D_OK;
 }
 
 int gravity_column_2d_evaluate(const gravity_column_2d_particles *p, const gravity_column_2d_options *opt,
                               size_t *error_index)
 {
-    return gravity_column_2d_evaluate_with(p, NULL, opt, error_index);
+    return gravity_column_2d_evaluate_with(p, NULL, opt, GRAVITY_COLUMN_2D_STAGE_DENSITY | GRAVITY_COLUMN_2D_STAGE_FORCES,
+                                            error_index);
 }
 
-int gravity_column_2d_evaluate_neighbours(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
-                                         const gravity_column_2d_options *opt, size_t *error_index)
+static int gravity_column_2d_check_neighbours(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                                            size_t *error_index)
 {
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return GRAVITY_COLUMN_2D_ERR_NULL;
@@ -520,5 +536,26 @@ int gravity_column_2d_evaluate_neighbours(const gravity_column_2d_particles *p, 
         for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
             if (nb->indices[k] >= p->n) return gravity_column_2d_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_BAD_NEIGHBOURS);
     }
-    return gravity_column_2d_evaluate_with(p, nb, opt, error_index);
+    return GRAVITY_COLUMN_2D_OK;
+}
+
+int gravity_column_2d_density(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                             const gravity_column_2d_options *opt, size_t *error_index)
+{
+    const int status = nb ? gravity_column_2d_check_neighbours(p, nb, error_index) : GRAVITY_COLUMN_2D_OK;
+    return status ? status : gravity_column_2d_evaluate_with(p, nb, opt, GRAVITY_COLUMN_2D_STAGE_DENSITY, error_index);
+}
+
+int gravity_column_2d_forces(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                            const gravity_column_2d_options *opt, size_t *error_index)
+{
+    const int status = nb ? gravity_column_2d_check_neighbours(p, nb, error_index) : GRAVITY_COLUMN_2D_OK;
+    return status ? status : gravity_column_2d_evaluate_with(p, nb, opt, GRAVITY_COLUMN_2D_STAGE_FORCES, error_index);
+}
+
+int gravity_column_2d_evaluate_neighbours(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                                         const gravity_column_2d_options *opt, size_t *error_index)
+{
+    const int status = gravity_column_2d_check_neighbours(p, nb, error_index);
+    return status ? status : gravity_column_2d_evaluate_with(p, nb, opt, GRAVITY_COLUMN_2D_STAGE_DENSITY | GRAVITY_COLUMN_2D_STAGE_FORCES, error_index);
 }

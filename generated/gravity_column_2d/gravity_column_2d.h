@@ -74,6 +74,16 @@ typedef struct {
 int gravity_column_2d_evaluate_neighbours(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
                                    const gravity_column_2d_options *opt, size_t *error_index);
 
+/* The two stages of an evaluation, for hosts that exchange halo data between
+ * them (nb may be NULL: the built-in cell list):
+ * density: rho, drho_dt of every particle;
+ * forces: everything else, reading the density stage's arrays from p (so a host
+ * can update its halo particles' values in between). */
+int gravity_column_2d_density(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                       const gravity_column_2d_options *opt, size_t *error_index);
+int gravity_column_2d_forces(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                      const gravity_column_2d_options *opt, size_t *error_index);
+
 /* A static string naming a return code. */
 const char *gravity_column_2d_error_string(int code);
 

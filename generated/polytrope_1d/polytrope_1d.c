@@ -375,8 +375,12 @@ static double polytrope_1d_h_max(const polytrope_1d_particles *p)
     return h_max;
 }
 
+enum { POLYTROPE_1D_STAGE_DENSITY = 1, POLYTROPE_1D_STAGE_FORCES = 2 };
+
+/* stages: the density stage (first pass: rho, drho_dt), the force
+ * stage (every later pass; it reads the density stage's results from p). */
 static int polytrope_1d_evaluate_with(const polytrope_1d_particles *p, const polytrope_1d_neighbours *nb,
-                                     const polytrope_1d_options *opt, size_t *error_index)
+                                     const polytrope_1d_options *opt, int stages, size_t *error_index)
 {
     if (!p) return POLYTROPE_1D_ERR_NULL;
     if (p->n == 0) return POLYTROPE_1D_OK;
@@ -419,8 +423,12 @@ static int polytrope_1d_evaluate_with(const polytrope_1d_particles *p, const pol
         for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
         sorted.h = sorted_h;
         double *sorted_rho = block + 4 * p->n;
+        if (!(stages & POLYTROPE_1D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_rho[k] = p->rho[order[k]];
         sorted.rho = sorted_rho;
         double *sorted_drho_dt = block + 5 * p->n;
+        if (!(stages & POLYTROPE_1D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_drho_dt[k] = p->drho_dt[order[k]];
         sorted.drho_dt = sorted_drho_dt;
         double *sorted_ax = block + 6 * p->n;
         sorted.ax = sorted_ax;
@@ -438,18 +446,21 @@ static int polytrope_1d_evaluate_with(const polytrope_1d_particles *p, const pol
     if (status == POLYTROPE_1D_OK && !ctx.inv_h) status = POLYTROPE_1D_ERR_NOMEM;
     ctx.pair_factor0 = malloc(p->n * sizeof(double));
     if (status == POLYTROPE_1D_OK && !ctx.pair_factor0) status = POLYTROPE_1D_ERR_NOMEM;
-    if (status == POLYTROPE_1D_OK) polytrope_1d_density_pass(&ctx);
-    if (status == POLYTROPE_1D_OK) polytrope_1d_particle_pass(&ctx);
-    if (status == POLYTROPE_1D_OK) polytrope_1d_force_pass(&ctx);
+    if (status == POLYTROPE_1D_OK && (stages & POLYTROPE_1D_STAGE_DENSITY))
+        polytrope_1d_density_pass(&ctx);
+    if (status == POLYTROPE_1D_OK && (stages & POLYTROPE_1D_STAGE_FORCES))
+        polytrope_1d_particle_pass(&ctx);
+    if (status == POLYTROPE_1D_OK && (stages & POLYTROPE_1D_STAGE_FORCES))
+        polytrope_1d_force_pass(&ctx);
     if (status == POLYTROPE_1D_OK && !nb) {
         const size_t *order = ctx.cells.index;
         for (size_t k = 0; k < p->n; ++k) {
             p->rho[order[k]] = sorted.rho[k];
             p->drho_dt[order[k]] = sorted.drho_dt[k];
-            p->ax[order[k]] = sorted.ax[k];
-            p->pressure[order[k]] = sorted.pressure[k];
-            p->du_dt[order[k]] = sorted.du_dt[k];
-            p->energy[order[k]] = sorted.energy[k];
+            if (stages & POLYTROPE_1D_STAGE_FORCES) p->ax[order[k]] = sorted.ax[k];
+            if (stages & POLYTROPE_1D_STAGE_FORCES) p->pressure[order[k]] = sorted.pressure[k];
+            if (stages & POLYTROPE_1D_STAGE_FORCES) p->du_dt[order[k]] = sorted.du_dt[k];
+            if (stages & POLYTROPE_1D_STAGE_FORCES) p->energy[order[k]] = sorted.energy[k];
         }
     }
     free(block);
@@ -460,20 +471,25 @@ static int polytrope_1d_evaluate_with(const polytrope_1d_particles *p, const pol
     free(ctx.cells.index);
     if (status == POLYTROPE_1D_ERR_H_NOT_CONVERGED) return polytrope_1d_fail(error_index, bad, status);
     if (status != POLYTROPE_1D_OK) return status;
-    for (size_t i = 0; i < p->n; ++i)
-        if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->ax[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i])))
             return polytrope_1d_fail(error_index, i, POLYTROPE_1D_ERR_NONFINITE_RESULT);
+        if ((stages & POLYTROPE_1D_STAGE_FORCES)
+            && !(isfinite(p->ax[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
+            return polytrope_1d_fail(error_index, i, POLYTROPE_1D_ERR_NONFINITE_RESULT);
+    }
     return POLYTROPE_1D_OK;
 }
 
 int polytrope_1d_evaluate(const polytrope_1d_particles *p, const polytrope_1d_options *opt,
                          size_t *error_index)
 {
-    return polytrope_1d_evaluate_with(p, NULL, opt, error_index);
+    return polytrope_1d_evaluate_with(p, NULL, opt, POLYTROPE_1D_STAGE_DENSITY | POLYTROPE_1D_STAGE_FORCES,
+                                       error_index);
 }
 
-int polytrope_1d_evaluate_neighbours(const polytrope_1d_particles *p, const polytrope_1d_neighbours *nb,
-                                    const polytrope_1d_options *opt, size_t *error_index)
+static int polytrope_1d_check_neighbours(const polytrope_1d_particles *p, const polytrope_1d_neighbours *nb,
+                                       size_t *error_index)
 {
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return POLYTROPE_1D_ERR_NULL;
@@ -483,5 +499,26 @@ int polytrope_1d_evaluate_neighbours(const polytrope_1d_particles *p, const poly
         for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
             if (nb->indices[k] >= p->n) return polytrope_1d_fail(error_index, i, POLYTROPE_1D_ERR_BAD_NEIGHBOURS);
     }
-    return polytrope_1d_evaluate_with(p, nb, opt, error_index);
+    return POLYTROPE_1D_OK;
+}
+
+int polytrope_1d_density(const polytrope_1d_particles *p, const polytrope_1d_neighbours *nb,
+                        const polytrope_1d_options *opt, size_t *error_index)
+{
+    const int status = nb ? polytrope_1d_check_neighbours(p, nb, error_index) : POLYTROPE_1D_OK;
+    return status ? status : polytrope_1d_evaluate_with(p, nb, opt, POLYTROPE_1D_STAGE_DENSITY, error_index);
+}
+
+int polytrope_1d_forces(const polytrope_1d_particles *p, const polytrope_1d_neighbours *nb,
+                       const polytrope_1d_options *opt, size_t *error_index)
+{
+    const int status = nb ? polytrope_1d_check_neighbours(p, nb, error_index) : POLYTROPE_1D_OK;
+    return status ? status : polytrope_1d_evaluate_with(p, nb, opt, POLYTROPE_1D_STAGE_FORCES, error_index);
+}
+
+int polytrope_1d_evaluate_neighbours(const polytrope_1d_particles *p, const polytrope_1d_neighbours *nb,
+                                    const polytrope_1d_options *opt, size_t *error_index)
+{
+    const int status = polytrope_1d_check_neighbours(p, nb, error_index);
+    return status ? status : polytrope_1d_evaluate_with(p, nb, opt, POLYTROPE_1D_STAGE_DENSITY | POLYTROPE_1D_STAGE_FORCES, error_index);
 }

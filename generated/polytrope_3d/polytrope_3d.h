@@ -77,6 +77,16 @@ typedef struct {
 int polytrope_3d_evaluate_neighbours(const polytrope_3d_particles *p, const polytrope_3d_neighbours *nb,
                                    const polytrope_3d_options *opt, size_t *error_index);
 
+/* The two stages of an evaluation, for hosts that exchange halo data between
+ * them (nb may be NULL: the built-in cell list):
+ * density: rho, drho_dt of every particle;
+ * forces: everything else, reading the density stage's arrays from p (so a host
+ * can update its halo particles' values in between). */
+int polytrope_3d_density(const polytrope_3d_particles *p, const polytrope_3d_neighbours *nb,
+                       const polytrope_3d_options *opt, size_t *error_index);
+int polytrope_3d_forces(const polytrope_3d_particles *p, const polytrope_3d_neighbours *nb,
+                      const polytrope_3d_options *opt, size_t *error_index);
+
 /* A static string naming a return code. */
 const char *polytrope_3d_error_string(int code);
 

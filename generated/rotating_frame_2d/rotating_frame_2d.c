@@ -409,8 +409,12 @@ static double rotating_frame_2d_h_max(const rotating_frame_2d_particles *p)
     return h_max;
 }
 
+enum { ROTATING_FRAME_2D_STAGE_DENSITY = 1, ROTATING_FRAME_2D_STAGE_FORCES = 2 };
+
+/* stages: the density stage (first pass: rho, drho_dt), the force
+ * stage (every later pass; it reads the density stage's results from p). */
 static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p, const rotating_frame_2d_neighbours *nb,
-                                          const rotating_frame_2d_options *opt, size_t *error_index)
+                                          const rotating_frame_2d_options *opt, int stages, size_t *error_index)
 {
     if (!p) return ROTATING_FRAME_2D_ERR_NULL;
     if (p->n == 0) return ROTATING_FRAME_2D_OK;
@@ -459,8 +463,12 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
         for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
         sorted.h = sorted_h;
         double *sorted_rho = block + 6 * p->n;
+        if (!(stages & ROTATING_FRAME_2D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_rho[k] = p->rho[order[k]];
         sorted.rho = sorted_rho;
         double *sorted_drho_dt = block + 7 * p->n;
+        if (!(stages & ROTATING_FRAME_2D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_drho_dt[k] = p->drho_dt[order[k]];
         sorted.drho_dt = sorted_drho_dt;
         double *sorted_ax = block + 8 * p->n;
         sorted.ax = sorted_ax;
@@ -484,21 +492,24 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
     if (status == ROTATING_FRAME_2D_OK && !ctx.inv_h) status = ROTATING_FRAME_2D_ERR_NOMEM;
     ctx.pair_factor0 = malloc(p->n * sizeof(double));
     if (status == ROTATING_FRAME_2D_OK && !ctx.pair_factor0) status = ROTATING_FRAME_2D_ERR_NOMEM;
-    if (status == ROTATING_FRAME_2D_OK) rotating_frame_2d_density_pass(&ctx);
-    if (status == ROTATING_FRAME_2D_OK) rotating_frame_2d_particle_pass(&ctx);
-    if (status == ROTATING_FRAME_2D_OK) rotating_frame_2d_force_pass(&ctx);
+    if (status == ROTATING_FRAME_2D_OK && (stages & ROTATING_FRAME_2D_STAGE_DENSITY))
+        rotating_frame_2d_density_pass(&ctx);
+    if (status == ROTATING_FRAME_2D_OK && (stages & ROTATING_FRAME_2D_STAGE_FORCES))
+        rotating_frame_2d_particle_pass(&ctx);
+    if (status == ROTATING_FRAME_2D_OK && (stages & ROTATING_FRAME_2D_STAGE_FORCES))
+        rotating_frame_2d_force_pass(&ctx);
     if (status == ROTATING_FRAME_2D_OK && !nb) {
         const size_t *order = ctx.cells.index;
         for (size_t k = 0; k < p->n; ++k) {
             p->rho[order[k]] = sorted.rho[k];
             p->drho_dt[order[k]] = sorted.drho_dt[k];
-            p->ax[order[k]] = sorted.ax[k];
-            p->ay[order[k]] = sorted.ay[k];
-            p->pressure[order[k]] = sorted.pressure[k];
-            p->du_dt[order[k]] = sorted.du_dt[k];
-            p->px[order[k]] = sorted.px[k];
-            p->py[order[k]] = sorted.py[k];
-            p->energy[order[k]] = sorted.energy[k];
+            if (stages & ROTATING_FRAME_2D_STAGE_FORCES) p->ax[order[k]] = sorted.ax[k];
+            if (stages & ROTATING_FRAME_2D_STAGE_FORCES) p->ay[order[k]] = sorted.ay[k];
+            if (stages & ROTATING_FRAME_2D_STAGE_FORCES) p->pressure[order[k]] = sorted.pressure[k];
+            if (stages & ROTATING_FRAME_2D_STAGE_FORCES) p->du_dt[order[k]] = sorted.du_dt[k];
+            if (stages & ROTATING_FRAME_2D_STAGE_FORCES) p->px[order[k]] = sorted.px[k];
+            if (stages & ROTATING_FRAME_2D_STAGE_FORCES) p->py[order[k]] = sorted.py[k];
+            if (stages & ROTATING_FRAME_2D_STAGE_FORCES) p->energy[order[k]] = sorted.energy[k];
         }
     }
     free(block);
@@ -509,20 +520,25 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
     free(ctx.cells.index);
     if (status == ROTATING_FRAME_2D_ERR_H_NOT_CONVERGED) return rotating_frame_2d_fail(error_index, bad, status);
     if (status != ROTATING_FRAME_2D_OK) return status;
-    for (size_t i = 0; i < p->n; ++i)
-        if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->px[i]) && isfinite(p->py[i]) && isfinite(p->energy[i])))
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i])))
             return rotating_frame_2d_fail(error_index, i, ROTATING_FRAME_2D_ERR_NONFINITE_RESULT);
+        if ((stages & ROTATING_FRAME_2D_STAGE_FORCES)
+            && !(isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->px[i]) && isfinite(p->py[i]) && isfinite(p->energy[i])))
+            return rotating_frame_2d_fail(error_index, i, ROTATING_FRAME_2D_ERR_NONFINITE_RESULT);
+    }
     return ROTATING_FRAME_2D_OK;
 }
 
 int rotating_frame_2d_evaluate(const rotating_frame_2d_particles *p, const rotating_frame_2d_options *opt,
                               size_t *error_index)
 {
-    return rotating_frame_2d_evaluate_with(p, NULL, opt, error_index);
+    return rotating_frame_2d_evaluate_with(p, NULL, opt, ROTATING_FRAME_2D_STAGE_DENSITY | ROTATING_FRAME_2D_STAGE_FORCES,
+                                            error_index);
 }
 
-int rotating_frame_2d_evaluate_neighbours(const rotating_frame_2d_particles *p, const rotating_frame_2d_neighbours *nb,
-                                         const rotating_frame_2d_options *opt, size_t *error_index)
+static int rotating_frame_2d_check_neighbours(const rotating_frame_2d_particles *p, const rotating_frame_2d_neighbours *nb,
+                                            size_t *error_index)
 {
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return ROTATING_FRAME_2D_ERR_NULL;
@@ -532,5 +548,26 @@ int rotating_frame_2d_evaluate_neighbours(const rotating_frame_2d_particles *p, 
         for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
             if (nb->indices[k] >= p->n) return rotating_frame_2d_fail(error_index, i, ROTATING_FRAME_2D_ERR_BAD_NEIGHBOURS);
     }
-    return rotating_frame_2d_evaluate_with(p, nb, opt, error_index);
+    return ROTATING_FRAME_2D_OK;
+}
+
+int rotating_frame_2d_density(const rotating_frame_2d_particles *p, const rotating_frame_2d_neighbours *nb,
+                             const rotating_frame_2d_options *opt, size_t *error_index)
+{
+    const int status = nb ? rotating_frame_2d_check_neighbours(p, nb, error_index) : ROTATING_FRAME_2D_OK;
+    return status ? status : rotating_frame_2d_evaluate_with(p, nb, opt, ROTATING_FRAME_2D_STAGE_DENSITY, error_index);
+}
+
+int rotating_frame_2d_forces(const rotating_frame_2d_particles *p, const rotating_frame_2d_neighbours *nb,
+                            const rotating_frame_2d_options *opt, size_t *error_index)
+{
+    const int status = nb ? rotating_frame_2d_check_neighbours(p, nb, error_index) : ROTATING_FRAME_2D_OK;
+    return status ? status : rotating_frame_2d_evaluate_with(p, nb, opt, ROTATING_FRAME_2D_STAGE_FORCES, error_index);
+}
+
+int rotating_frame_2d_evaluate_neighbours(const rotating_frame_2d_particles *p, const rotating_frame_2d_neighbours *nb,
+                                         const rotating_frame_2d_options *opt, size_t *error_index)
+{
+    const int status = rotating_frame_2d_check_neighbours(p, nb, error_index);
+    return status ? status : rotating_frame_2d_evaluate_with(p, nb, opt, ROTATING_FRAME_2D_STAGE_DENSITY | ROTATING_FRAME_2D_STAGE_FORCES, error_index);
 }

@@ -76,6 +76,16 @@ typedef struct {
 int rotating_frame_2d_evaluate_neighbours(const rotating_frame_2d_particles *p, const rotating_frame_2d_neighbours *nb,
                                    const rotating_frame_2d_options *opt, size_t *error_index);
 
+/* The two stages of an evaluation, for hosts that exchange halo data between
+ * them (nb may be NULL: the built-in cell list):
+ * density: rho, drho_dt of every particle;
+ * forces: everything else, reading the density stage's arrays from p (so a host
+ * can update its halo particles' values in between). */
+int rotating_frame_2d_density(const rotating_frame_2d_particles *p, const rotating_frame_2d_neighbours *nb,
+                       const rotating_frame_2d_options *opt, size_t *error_index);
+int rotating_frame_2d_forces(const rotating_frame_2d_particles *p, const rotating_frame_2d_neighbours *nb,
+                      const rotating_frame_2d_options *opt, size_t *error_index);
+
 /* A static string naming a return code. */
 const char *rotating_frame_2d_error_string(int code);
 

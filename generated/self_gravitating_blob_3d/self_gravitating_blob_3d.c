@@ -514,8 +514,12 @@ static double self_gravitating_blob_3d_h_max(const self_gravitating_blob_3d_part
     return h_max;
 }
 
+enum { SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY = 1, SELF_GRAVITATING_BLOB_3D_STAGE_FORCES = 2 };
+
+/* stages: the density stage (first pass: rho, drho_dt, h, omega), the force
+ * stage (every later pass; it reads the density stage's results from p). */
 static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
-                                                 const self_gravitating_blob_3d_options *opt, size_t *error_index)
+                                                 const self_gravitating_blob_3d_options *opt, int stages, size_t *error_index)
 {
     if (!p) return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
     if (p->n == 0) return SELF_GRAVITATING_BLOB_3D_OK;
@@ -572,10 +576,16 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
         for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
         sorted.h = sorted_h;
         double *sorted_rho = block + 8 * p->n;
+        if (!(stages & SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_rho[k] = p->rho[order[k]];
         sorted.rho = sorted_rho;
         double *sorted_drho_dt = block + 9 * p->n;
+        if (!(stages & SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_drho_dt[k] = p->drho_dt[order[k]];
         sorted.drho_dt = sorted_drho_dt;
         double *sorted_omega = block + 10 * p->n;
+        if (!(stages & SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY))
+            for (size_t k = 0; k < p->n; ++k) sorted_omega[k] = p->omega[order[k]];
         sorted.omega = sorted_omega;
         double *sorted_ax = block + 11 * p->n;
         sorted.ax = sorted_ax;
@@ -606,17 +616,21 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
     ctx.pair_factor0 = malloc(p->n * sizeof(double));
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.pair_factor0) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.unconverged) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
-    if (status == SELF_GRAVITATING_BLOB_3D_OK) self_gravitating_blob_3d_density_pass(&ctx);
-    for (size_t k = 0; status == SELF_GRAVITATING_BLOB_3D_OK && k < p->n; ++k)
+    if (status == SELF_GRAVITATING_BLOB_3D_OK && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY))
+        self_gravitating_blob_3d_density_pass(&ctx);
+    for (size_t k = 0; status == SELF_GRAVITATING_BLOB_3D_OK && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY) && k < p->n; ++k)
         if (ctx.unconverged[k]) {
             status = SELF_GRAVITATING_BLOB_3D_ERR_H_NOT_CONVERGED;
             bad = nb ? k : ctx.cells.index[k];
         }
     /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
     if (status == SELF_GRAVITATING_BLOB_3D_OK) ctx.cells.reach = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * self_gravitating_blob_3d_h_max(ctx.p);
-    if (status == SELF_GRAVITATING_BLOB_3D_OK) self_gravitating_blob_3d_particle_pass(&ctx);
-    if (status == SELF_GRAVITATING_BLOB_3D_OK) self_gravitating_blob_3d_gravity_pass(&ctx);
-    if (status == SELF_GRAVITATING_BLOB_3D_OK) self_gravitating_blob_3d_force_pass(&ctx);
+    if (status == SELF_GRAVITATING_BLOB_3D_OK && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES))
+        self_gravitating_blob_3d_particle_pass(&ctx);
+    if (status == SELF_GRAVITATING_BLOB_3D_OK && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES))
+        self_gravitating_blob_3d_gravity_pass(&ctx);
+    if (status == SELF_GRAVITATING_BLOB_3D_OK && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES))
+        self_gravitating_blob_3d_force_pass(&ctx);
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !nb) {
         const size_t *order = ctx.cells.index;
         for (size_t k = 0; k < p->n; ++k) {
@@ -624,13 +638,13 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
             p->rho[order[k]] = sorted.rho[k];
             p->drho_dt[order[k]] = sorted.drho_dt[k];
             p->omega[order[k]] = sorted.omega[k];
-            p->ax[order[k]] = sorted.ax[k];
-            p->ay[order[k]] = sorted.ay[k];
-            p->az[order[k]] = sorted.az[k];
-            p->pressure[order[k]] = sorted.pressure[k];
-            p->du_dt[order[k]] = sorted.du_dt[k];
-            p->energy[order[k]] = sorted.energy[k];
-            p->gravity_energy[order[k]] = sorted.gravity_energy[k];
+            if (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES) p->ax[order[k]] = sorted.ax[k];
+            if (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES) p->ay[order[k]] = sorted.ay[k];
+            if (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES) p->az[order[k]] = sorted.az[k];
+            if (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES) p->pressure[order[k]] = sorted.pressure[k];
+            if (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES) p->du_dt[order[k]] = sorted.du_dt[k];
+            if (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES) p->energy[order[k]] = sorted.energy[k];
+            if (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES) p->gravity_energy[order[k]] = sorted.gravity_energy[k];
         }
     }
     free(block);
@@ -645,20 +659,25 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
     free(ctx.cells.index);
     if (status == SELF_GRAVITATING_BLOB_3D_ERR_H_NOT_CONVERGED) return self_gravitating_blob_3d_fail(error_index, bad, status);
     if (status != SELF_GRAVITATING_BLOB_3D_OK) return status;
-    for (size_t i = 0; i < p->n; ++i)
-        if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i]) && isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->az[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i]) && isfinite(p->gravity_energy[i])))
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i])))
             return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_NONFINITE_RESULT);
+        if ((stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES)
+            && !(isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->az[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i]) && isfinite(p->gravity_energy[i])))
+            return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_NONFINITE_RESULT);
+    }
     return SELF_GRAVITATING_BLOB_3D_OK;
 }
 
 int self_gravitating_blob_3d_evaluate(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_options *opt,
                                      size_t *error_index)
 {
-    return self_gravitating_blob_3d_evaluate_with(p, NULL, opt, error_index);
+    return self_gravitating_blob_3d_evaluate_with(p, NULL, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY | SELF_GRAVITATING_BLOB_3D_STAGE_FORCES,
+                                                   error_index);
 }
 
-int self_gravitating_blob_3d_evaluate_neighbours(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
-                                                const self_gravitating_blob_3d_options *opt, size_t *error_index)
+static int self_gravitating_blob_3d_check_neighbours(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                                   size_t *error_index)
 {
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
@@ -668,5 +687,26 @@ int self_gravitating_blob_3d_evaluate_neighbours(const self_gravitating_blob_3d_
         for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
             if (nb->indices[k] >= p->n) return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS);
     }
-    return self_gravitating_blob_3d_evaluate_with(p, nb, opt, error_index);
+    return SELF_GRAVITATING_BLOB_3D_OK;
+}
+
+int self_gravitating_blob_3d_density(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                    const self_gravitating_blob_3d_options *opt, size_t *error_index)
+{
+    const int status = nb ? self_gravitating_blob_3d_check_neighbours(p, nb, error_index) : SELF_GRAVITATING_BLOB_3D_OK;
+    return status ? status : self_gravitating_blob_3d_evaluate_with(p, nb, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY, error_index);
+}
+
+int self_gravitating_blob_3d_forces(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                   const self_gravitating_blob_3d_options *opt, size_t *error_index)
+{
+    const int status = nb ? self_gravitating_blob_3d_check_neighbours(p, nb, error_index) : SELF_GRAVITATING_BLOB_3D_OK;
+    return status ? status : self_gravitating_blob_3d_evaluate_with(p, nb, opt, SELF_GRAVITATING_BLOB_3D_STAGE_FORCES, error_index);
+}
+
+int self_gravitating_blob_3d_evaluate_neighbours(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                                const self_gravitating_blob_3d_options *opt, size_t *error_index)
+{
+    const int status = self_gravitating_blob_3d_check_neighbours(p, nb, error_index);
+    return status ? status : self_gravitating_blob_3d_evaluate_with(p, nb, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY | SELF_GRAVITATING_BLOB_3D_STAGE_FORCES, error_index);
 }

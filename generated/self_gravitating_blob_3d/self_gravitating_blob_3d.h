@@ -80,6 +80,16 @@ typedef struct {
 int self_gravitating_blob_3d_evaluate_neighbours(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
                                    const self_gravitating_blob_3d_options *opt, size_t *error_index);
 
+/* The two stages of an evaluation, for hosts that exchange halo data between
+ * them (nb may be NULL: the built-in cell list):
+ * density: rho, drho_dt, and h solved with rho, omega of every particle;
+ * forces: everything else, reading the density stage's arrays from p (so a host
+ * can update its halo particles' values in between). */
+int self_gravitating_blob_3d_density(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                       const self_gravitating_blob_3d_options *opt, size_t *error_index);
+int self_gravitating_blob_3d_forces(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                      const self_gravitating_blob_3d_options *opt, size_t *error_index);
+
 /* A static string naming a return code. */
 const char *self_gravitating_blob_3d_error_string(int code);
 
