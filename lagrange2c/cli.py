@@ -65,6 +65,19 @@ def cmd_emit(args):
     from .fileio import write_files_atomically
 
     model = _model(args.spec)
+    if args.integrator:  # add the leapfrog integrator and time step for an embedding host
+        import dataclasses
+
+        from .api import Model
+        from .ir import Simulation
+        from .simulate import dissipation_from
+
+        try:
+            config = json.loads(args.dissipation) if args.dissipation else {}
+        except json.JSONDecodeError as exc:
+            raise SpecError(f"--dissipation: not JSON ({exc.msg})") from None
+        sim = Simulation(dissipation=dissipation_from(config, where="--dissipation"))
+        model = Model(dataclasses.replace(model.spec, simulation=sim))
     files = dict(model.source.files())
     if args.build:
         kinds = [k.strip() for k in args.build.split(",") if k.strip()]
@@ -216,6 +229,10 @@ def parser():
     s = sub.add_parser("emit", help="write NAME.h and NAME.c for a model spec")
     s.add_argument("spec")
     s.add_argument("-o", "--output", default=".", help="output directory (default: .)")
+    s.add_argument("--integrator", action="store_true",
+                   help="also emit NAME_advance (leapfrog) and NAME_stable_time_step")
+    s.add_argument("--dissipation", metavar="JSON",
+                   help='with --integrator: e.g. \'{"viscosity": {"alpha": 1, "beta": 2}}\'')
     s.add_argument("--build", default="", metavar="KINDS",
                    help="also write build files for a host: comma-separated cmake,make,pkgconfig")
     s.set_defaults(func=cmd_emit)

@@ -164,3 +164,20 @@ def test_emit_with_build_files(tmp_path):
     code, _, err = run_cli("emit", example("polytrope_1d"), "-o", tmp_path / "x", "--build", "scons")
     assert code == 2 and "unknown kind(s) scons" in _one_error_line(err)
     assert not (tmp_path / "x").exists()
+
+
+def test_emit_with_integrator_compiles_strictly(tmp_path):
+    import subprocess
+
+    code, _, err = run_cli("emit", example("polytrope_2d"), "-o", tmp_path, "--integrator",
+                           "--dissipation", '{"viscosity": {"alpha": 1, "beta": 2}}')
+    assert code == 0, err
+    src = (tmp_path / "polytrope_2d.c").read_text()
+    assert "polytrope_2d_advance" in src and "polytrope_2d_stable_time_step" in src
+    assert "viscosity" in src
+    proc = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-c",
+                           "polytrope_2d.c"], cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    code, _, err = run_cli("emit", example("polytrope_2d"), "-o", tmp_path / "x", "--integrator",
+                           "--dissipation", '{"visc": 1}')
+    assert code == 2 and "unknown dissipation term(s) visc" in _one_error_line(err)
