@@ -183,7 +183,11 @@ def _kernel_functions(eqs: Equations, printer: SPHCodePrinter):
             # Factored forms as written ((2 - q)**3, not its expansion): an expanded
             # polynomial loses all its digits near the support edge, where f -> 0.
             names = sp.numbered_symbols("s")
-            temps, (body,) = sp.cse(fold_constants(sp.diff(expr, Q, order)), symbols=names)
+            e = sp.diff(expr, Q, order)
+            if e.is_polynomial(Q):  # a product of factors is cheaper and as accurate near q -> support
+                factored = sp.factor(e)
+                e = factored if sp.count_ops(factored) < sp.count_ops(e) else e
+            temps, (body,) = sp.cse(fold_constants(e), symbols=names)
             bases, (body,) = power_bases_to_temporaries([body], names)
             temps += bases
             lines = [f"const double {t} = {printer.doprint(e)};" for t, e in temps]

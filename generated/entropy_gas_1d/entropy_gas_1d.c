@@ -49,12 +49,7 @@ static inline double entropy_gas_1d_kernel_f(double q)
 
 static inline double entropy_gas_1d_kernel_dfdq(double q)
 {
-    if (q < 1.0) {
-        const double s0 = 1 - q;
-        const double s1 = 3 - q;
-        const double s2 = 2 - q;
-        return -75*(s0*s0*s0*s0) - 5*(s1*s1*s1*s1) + 30*(s2*s2*s2*s2);
-    }
+    if (q < 1.0) return -10*q*(5*(q*q*q) - 12*(q*q) + 12);
     if (q < 2.0) {
         const double s0 = 3 - q;
         const double s1 = 2 - q;

@@ -39,8 +39,8 @@ static inline double polytrope_2d_kernel_f(double q)
 static inline double polytrope_2d_kernel_dfdq(double q)
 {
     if (q < 2.0) {
-        const double s0 = 1 - 1.0/2.0*q;
-        return 2*(s0*s0*s0*s0) - 2*(s0*s0*s0)*(2*q + 1);
+        const double s0 = q - 2;
+        return (5.0/8.0)*q*(s0*s0*s0);
     }
     return 0.0;
 }

@@ -30,8 +30,8 @@ static const double rotating_frame_2d_box_size[2] = { 0.0, 0.0 };
 static inline double rotating_frame_2d_kernel_f(double q)
 {
     if (q < 2.0) {
-        const double s0 = 1 - 1.0/2.0*q;
-        return (s0*s0*s0*s0*s0*s0)*((35.0/12.0)*(q*q) + 3*q + 1);
+        const double s0 = q - 2;
+        return (1.0/768.0)*(s0*s0*s0*s0*s0*s0)*(35*(q*q) + 36*q + 12);
     }
     return 0.0;
 }
@@ -39,8 +39,8 @@ static inline double rotating_frame_2d_kernel_f(double q)
 static inline double rotating_frame_2d_kernel_dfdq(double q)
 {
     if (q < 2.0) {
-        const double s0 = 1 - 1.0/2.0*q;
-        return (s0*s0*s0*s0*s0*s0)*((35.0/6.0)*q + 3) - 3*(s0*s0*s0*s0*s0)*((35.0/12.0)*(q*q) + 3*q + 1);
+        const double s0 = q - 2;
+        return (7.0/96.0)*q*(s0*s0*s0*s0*s0)*(5*q + 2);
     }
     return 0.0;
 }
