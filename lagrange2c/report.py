@@ -40,45 +40,8 @@ def log(msg):
     print(f"[report] {msg}", file=sys.stderr, flush=True)
 
 
-# ------------------------------------------------------------------ kernels (numpy)
-@functools.lru_cache(maxsize=None)
-def np_kernel(name, d):
-    """(f(q) vectorised, support, sigma) of a built-in kernel, from lagrange2c.kernels."""
-    import sympy as sp
-
-    from .kernels import make_kernel
-    from .symbols import Q
-
-    k = make_kernel(d, name=name)
-    f = sp.lambdify(Q, k.f, "numpy")
-    supp = float(k.support)
-
-    def fv(q):
-        q = np.asarray(q, dtype=float)
-        out = np.zeros_like(q)
-        inside = q < supp
-        out[inside] = np.broadcast_to(f(q[inside]), q[inside].shape)
-        return out
-    return fv, supp, float(k.sigma)
-
-
-def lattice_sum(name, d, q):
-    """S(q) = dx^d sum_k W(|k| dx, q dx) on a square/cubic lattice (self included)."""
-    f, supp, sigma = np_kernel(name, d)
-    K = int(math.ceil(supp * q)) + 1
-    k = np.arange(-K, K + 1, dtype=float)
-    r = np.sqrt(sum(g**2 for g in np.meshgrid(*([k] * d), indexing="ij")))
-    return float(sigma * f(r / q).sum() / q**d)
-
-
-def lattice_q(name, d, *, q=None, eta=None):
-    """h/dx: q (fixed h) or the self-consistent q = eta S(q)^(-1/d) (adaptive h)."""
-    if q is not None:
-        return q
-    q = eta
-    for _ in range(60):
-        q = eta * lattice_sum(name, d, q) ** (-1.0 / d)
-    return q
+# kernels and lattice sums: one implementation, shared with the scenes
+from .scenes._util import lattice_q, lattice_sum  # noqa: E402
 
 
 def _kernel_of(model_toml):

@@ -9,6 +9,7 @@ intended one on a lattice, with fixed or adaptive h alike.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -48,20 +49,26 @@ def model_toml(name, dimension, density, definitions, parameters, kernel, *,
 
 
 # ------------------------------------------------------------------------ kernels
+@functools.lru_cache(maxsize=None)
 def kernel(name, d):
-    """(f(q) numpy, support, sigma_d): W = sigma f(r/h)/h^d, as lagrange2c.kernels."""
-    if name == "quintic_spline":
-        def f(q):
-            q = np.asarray(q, dtype=float)
-            return (np.clip(3 - q, 0, None) ** 5 - 6 * np.clip(2 - q, 0, None) ** 5
-                    + 15 * np.clip(1 - q, 0, None) ** 5)
-        return f, 3.0, {1: 1 / 120, 2: 7 / (478 * math.pi), 3: 1 / (120 * math.pi)}[d]
-    if name == "wendland_c4" and d in (2, 3):
-        def f(q):
-            s = np.minimum(np.asarray(q, dtype=float) / 2, 1.0)
-            return (1 - s) ** 6 * (1 + 6 * s + 35 / 3 * s * s)
-        return f, 2.0, {2: 9 / (4 * math.pi), 3: 495 / (256 * math.pi)}[d]
-    raise KeyError(f"no numpy form of kernel {name!r} in {d}D")
+    """(f(q) vectorised, support, sigma_d) of a built-in kernel, derived from
+    lagrange2c.kernels (W = sigma f(r/h)/h^d), so no kernel formula is typed twice."""
+    import sympy as sp
+
+    from ..kernels import make_kernel
+    from ..symbols import Q
+
+    k = make_kernel(d, name=name)
+    f = sp.lambdify(Q, k.f, "numpy")
+    supp = float(k.support)
+
+    def fv(q):
+        q = np.asarray(q, dtype=float)
+        out = np.zeros_like(q)
+        inside = q < supp
+        out[inside] = np.broadcast_to(f(q[inside]), q[inside].shape)
+        return out
+    return fv, supp, float(k.sigma)
 
 
 def lattice_sum(name, d, q):
