@@ -131,7 +131,9 @@ class _PassPrinter:
                 ctx["radius"], ctx["cutoff2"] = "radius_i", "radius_i * radius_i"
             elif ps.neighbours == "symmetric":
                 ctx["radius"] = "c->reach"
-                ctx["cutoff"] = [f"const double reach_ij = {support} * fmax(h_i, p->h[j]);"]
+                # (a ternary, not fmax: fmax is a libm call in the innermost loop)
+                ctx["cutoff"] = ["const double h_j_cut = p->h[j];",
+                                 f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"]
                 ctx["cutoff2"] = "reach_ij * reach_ij"
             elif ps.neighbours == "radius":
                 ctx["radius"] = _c_double(ps.cutoff)
@@ -144,8 +146,10 @@ class _PassPrinter:
             pair += self.loads(used, "j", defined)
             pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
             pair += [f"{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
-            pair += [f"{a.target.name} = fmax({a.target.name}, {self.expr(a.expr)});"
-                     for a in ps.maxima]
+            for a in ps.maxima:
+                pair += [f"const double {a.target.name}_pair = {self.expr(a.expr)};",
+                         f"if ({a.target.name}_pair > {a.target.name}) {a.target.name} = "
+                         f"{a.target.name}_pair;"]
         ctx["pair"] = pair
         if ps.iterate:
             it = ps.iterate

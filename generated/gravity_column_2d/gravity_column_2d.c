@@ -82,8 +82,8 @@ static int gravity_column_2d_cells_build(gravity_column_2d_cells *c, const gravi
         } else {
             double lo = pos[a][0], hi = pos[a][0];
             for (size_t i = 1; i < p->n; ++i) {
-                lo = fmin(lo, pos[a][i]);
-                hi = fmax(hi, pos[a][i]);
+                lo = pos[a][i] < lo ? pos[a][i] : lo;
+                hi = pos[a][i] > hi ? pos[a][i] : hi;
             }
             c->lo[a] = lo;
             extent[a] = hi - lo;
@@ -314,7 +314,8 @@ static void gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
                 const double dx = x_i - p->x[j];
                 const double dy = y_i - p->y[j];
                 const double r2 = dx * dx + dy * dy;
-                const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * fmax(h_i, p->h[j]);
+                const double h_j_cut = p->h[j];
+                const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                 if (r2 >= reach_ij * reach_ij) continue;
                 const double r = sqrt(r2);
                 const double rinv = r > 0.0 ? 1.0 / r : 0.0;
@@ -346,7 +347,8 @@ static void gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
                     const double dx = x_i - p->x[j];
                     const double dy = y_i - p->y[j];
                     const double r2 = dx * dx + dy * dy;
-                    const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * fmax(h_i, p->h[j]);
+                    const double h_j_cut = p->h[j];
+                    const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                     if (r2 >= reach_ij * reach_ij) continue;
                     const double r = sqrt(r2);
                     const double rinv = r > 0.0 ? 1.0 / r : 0.0;
@@ -399,7 +401,7 @@ static int gravity_column_2d_fail(size_t *error_index, size_t i, int code)
 static double gravity_column_2d_h_max(const gravity_column_2d_particles *p)
 {
     double h_max = 0.0;
-    for (size_t i = 0; i < p->n; ++i) h_max = fmax(h_max, p->h[i]);
+    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
     return h_max;
 }
 

@@ -82,8 +82,8 @@ static int polytrope_1d_cells_build(polytrope_1d_cells *c, const polytrope_1d_pa
         } else {
             double lo = pos[a][0], hi = pos[a][0];
             for (size_t i = 1; i < p->n; ++i) {
-                lo = fmin(lo, pos[a][i]);
-                hi = fmax(hi, pos[a][i]);
+                lo = pos[a][i] < lo ? pos[a][i] : lo;
+                hi = pos[a][i] > hi ? pos[a][i] : hi;
             }
             c->lo[a] = lo;
             extent[a] = hi - lo;
@@ -301,7 +301,8 @@ static void polytrope_1d_force_pass(const polytrope_1d_context *ctx)
                 if (j == i) continue;
                 const double dx = x_i - p->x[j];
                 const double r2 = dx * dx;
-                const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * fmax(h_i, p->h[j]);
+                const double h_j_cut = p->h[j];
+                const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                 if (r2 >= reach_ij * reach_ij) continue;
                 const double r = sqrt(r2);
                 const double rinv = r > 0.0 ? 1.0 / r : 0.0;
@@ -326,7 +327,8 @@ static void polytrope_1d_force_pass(const polytrope_1d_context *ctx)
                     if (j == i) continue;
                     const double dx = x_i - p->x[j];
                     const double r2 = dx * dx;
-                    const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * fmax(h_i, p->h[j]);
+                    const double h_j_cut = p->h[j];
+                    const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                     if (r2 >= reach_ij * reach_ij) continue;
                     const double r = sqrt(r2);
                     const double rinv = r > 0.0 ? 1.0 / r : 0.0;
@@ -371,7 +373,7 @@ static int polytrope_1d_fail(size_t *error_index, size_t i, int code)
 static double polytrope_1d_h_max(const polytrope_1d_particles *p)
 {
     double h_max = 0.0;
-    for (size_t i = 0; i < p->n; ++i) h_max = fmax(h_max, p->h[i]);
+    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
     return h_max;
 }
 

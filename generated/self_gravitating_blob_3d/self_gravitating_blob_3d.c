@@ -80,8 +80,8 @@ static int self_gravitating_blob_3d_cells_build(self_gravitating_blob_3d_cells *
         } else {
             double lo = pos[a][0], hi = pos[a][0];
             for (size_t i = 1; i < p->n; ++i) {
-                lo = fmin(lo, pos[a][i]);
-                hi = fmax(hi, pos[a][i]);
+                lo = pos[a][i] < lo ? pos[a][i] : lo;
+                hi = pos[a][i] > hi ? pos[a][i] : hi;
             }
             c->lo[a] = lo;
             extent[a] = hi - lo;
@@ -414,7 +414,8 @@ static void self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d_c
                 const double dy = y_i - p->y[j];
                 const double dz = z_i - p->z[j];
                 const double r2 = dx * dx + dy * dy + dz * dz;
-                const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * fmax(h_i, p->h[j]);
+                const double h_j_cut = p->h[j];
+                const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                 if (r2 >= reach_ij * reach_ij) continue;
                 const double r = sqrt(r2);
                 const double rinv = r > 0.0 ? 1.0 / r : 0.0;
@@ -451,7 +452,8 @@ static void self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d_c
                     const double dy = y_i - p->y[j];
                     const double dz = z_i - p->z[j];
                     const double r2 = dx * dx + dy * dy + dz * dz;
-                    const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * fmax(h_i, p->h[j]);
+                    const double h_j_cut = p->h[j];
+                    const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                     if (r2 >= reach_ij * reach_ij) continue;
                     const double r = sqrt(r2);
                     const double rinv = r > 0.0 ? 1.0 / r : 0.0;
@@ -510,7 +512,7 @@ static int self_gravitating_blob_3d_fail(size_t *error_index, size_t i, int code
 static double self_gravitating_blob_3d_h_max(const self_gravitating_blob_3d_particles *p)
 {
     double h_max = 0.0;
-    for (size_t i = 0; i < p->n; ++i) h_max = fmax(h_max, p->h[i]);
+    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
     return h_max;
 }
 
