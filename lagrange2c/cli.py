@@ -177,6 +177,8 @@ def cmd_run(args):
         print(f"  {k} = {v:.3e}")
     print(f"  energy_rel_error = {summary['energy_rel_error']:.2e}, "
           f"momentum_abs_error = {summary['momentum_abs_error']:.2e}")
+    for warning in summary.get("warnings", []):
+        print(f"lagrange2c: warning: {warning}", file=sys.stderr)
     if "failed" in summary:
         print(f"lagrange2c: error: {summary['failed']}; last good snapshot "
               f"{out}/{summary['last_good_snapshot']}", file=sys.stderr)

@@ -118,6 +118,19 @@ def _l1(snap, exact):
     return errors
 
 
+def initial_warnings(state):
+    """Problems of an initial state that the equations will not fix by themselves."""
+    out = []
+    x = np.asarray(state["x"])
+    _, first, counts = np.unique(x, axis=0, return_index=True, return_counts=True)
+    if (counts > 1).any():
+        k = int(first[np.argmax(counts > 1)])
+        out.append(f"{int((counts > 1).sum())} position(s) hold more than one particle "
+                   f"(first: particle {k}): the pair force vanishes at r = 0, so such "
+                   "particles never separate")
+    return out
+
+
 def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, dt_fixed=0.0,
               t_end=None, write_files=True):
     """Run a scene; returns the summary dict (also written to out/summary.json)."""
@@ -181,6 +194,9 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
     }
     if scene.diagnostics:
         summary["diagnostics"] = scene.diagnostics(snaps)
+    warnings = initial_warnings(state)
+    if warnings:
+        summary["warnings"] = warnings
     if failure:
         summary["failed"] = failure
         summary["last_good_snapshot"] = f"snapshot_{len(snaps) - 1:04d}.hdf5"

@@ -223,3 +223,14 @@ def _reversal_error(tolerance):
 def test_h_tolerance_sets_the_reversibility_of_adaptive_runs():
     loose, tight = _reversal_error(1e-4), _reversal_error(1e-14)
     assert tight < 1e-12 and loose > 100 * tight, (loose, tight)
+
+
+def test_coincident_initial_particles_are_reported():
+    def initial(n):
+        st = wave_initial(n)
+        st["x"][5] = st["x"][4]
+        return st
+    s = run_scene(dataclasses.replace(WAVE, initial=initial, t_end=0.01), n=32,
+                  write_files=False)
+    assert "never separate" in s["warnings"][0] and "particle 4" in s["warnings"][0]
+    assert "warnings" not in run_scene(WAVE, n=32, t_end=0.01, write_files=False)
