@@ -142,7 +142,7 @@ def plan(mode):
     sw(1, "cubic h=dx", n1, kernel="cubic_spline", q=1.0)
     sw(1, "quintic adaptive eta=1.0", n1, kernel="quintic_spline", eta=1.0)
     if not quick:
-        sw(1, "quintic h=1.2dx (scene default)", n1, kernel="quintic_spline", q=1.2)
+        sw(1, "quintic h=1.2dx (lattice-error control)", n1, kernel="quintic_spline", q=1.2)
         sw(1, "wendland_c2 h=1.5dx", n1, kernel="wendland_c2", q=1.5)
         sw(1, "wendland_c4 h=1.5dx", n1, kernel="wendland_c4", q=1.5)
         sw(1, "wendland_c6 h=1.6dx", n1, kernel="wendland_c6", q=1.6)
