@@ -169,8 +169,8 @@ def main(argv=None):
                   + f" {summary['load_to_first_eval']:>10.3f} {summary['process_wall']:>8.2f}",
                   flush=True)
 
-    print(f"\npeak memory of one evaluation (1 thread), bytes per particle "
-          f"(input state itself: (2d+2)*8 bytes/particle, not counted)")
+    print("\npeak memory of one evaluation (1 thread), bytes per particle "
+          "(input state itself: (2d+2)*8 bytes/particle, not counted)")
     print(f"{'dim':>3} {'N':>8} {'impl':>5} {'rss peak B/p':>12} {'py B/p':>8}")
     for d in args.dims:
         for n in mem_sizes:

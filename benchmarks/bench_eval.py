@@ -30,7 +30,6 @@ import subprocess
 import sys
 import time
 
-import numpy as np
 
 import common
 from common import Baseline, compare, make_state, numpy_evaluate

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from conftest import example
-from lagrange2c.api import Model, load, loads
+from lagrange2c.api import load, loads
 from lagrange2c.check import minimum_particles, random_state, relative_difference
 from lagrange2c.codegen import emit
 from lagrange2c.errors import EvaluationError, StateError

@@ -163,7 +163,6 @@ def test_a_collapsing_time_step_is_an_error_code():
 def test_a_failing_run_keeps_the_last_good_snapshot(tmp_path, monkeypatch):
     """The C fails mid-run (here: the time step collapses after two outputs); the runner
     stops, says so in summary.json and keeps the snapshots it had."""
-    calls = {"n": 0}
     original = Integrator.advance
 
     def advance(self, t_stop, max_steps=2**62):
