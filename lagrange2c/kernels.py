@@ -71,9 +71,11 @@ def radial_moment(f, support, dimension):
     return moment
 
 
-def normalisation(f, support, dimension):
+def normalisation(f, support, dimension, moment=None):
     """sigma_d such that the integral of sigma_d f(|r|/h)/h^d over R^d is 1."""
-    return sp.simplify(1 / (SPHERE_MEASURE[dimension] * radial_moment(f, support, dimension)))
+    if moment is None:
+        moment = radial_moment(f, support, dimension)
+    return sp.simplify(1 / (SPHERE_MEASURE[dimension] * moment))
 
 
 def _validate(f, support, dimension, where):
@@ -111,6 +113,7 @@ def make_kernel(dimension, *, name=None, expression=None, support=None, file=Non
             raise SpecError(f"unknown kernel {name!r}; built-ins: {', '.join(BUILTIN_KERNELS)}",
                             file=file, key="[kernel] name") from None
         kname = name
+        moment = None
     else:
         where = dict(file=file, key="[kernel] expression")
         if support is None:
@@ -123,8 +126,8 @@ def make_kernel(dimension, *, name=None, expression=None, support=None, file=Non
         f = expression
         description = f"user kernel, support {supp}h"
         kname = "custom"
-        _validate(f, supp, dimension, where)
-    sigma = normalisation(f, supp, dimension)
+        moment = _validate(f, supp, dimension, where)  # computed once: integrals can be slow
+    sigma = normalisation(f, supp, dimension, moment)
     return Kernel(name=kname, f=f, support=sp.Integer(supp) if supp == int(supp) else supp,
                   dimension=dimension, sigma=sigma, description=description)
 
