@@ -20,10 +20,18 @@ import numpy as np
 from .errors import Lagrange2cError, SpecError, StateError
 
 
-def _model(path):
+def _build_options(args):
+    """Compiler flags from the command line (each distinct set is its own cache entry)."""
+    from .jit import BuildOptions
+
+    return BuildOptions(march_native=getattr(args, "march_native", False),
+                        opt_flags=tuple(getattr(args, "opt", None) or ("-O3",)))
+
+
+def _model(path, args=None):
     from .api import load
 
-    return load(path)
+    return load(path, _build_options(args)) if args is not None else load(path)
 
 
 def load_state_file(path, model):
@@ -111,7 +119,7 @@ def cmd_derive(args):
 
 
 def cmd_eval(args):
-    model = _model(args.spec)
+    model = _model(args.spec, args)
     cols = load_state_file(args.state, model)
     compiled = model.compiled
     times, outputs = [], None
@@ -169,7 +177,8 @@ def cmd_run(args):
     else:
         scene = get(target)  # raises with the list of names
     out = args.out or f"lagrange2c-run/{scene.name}"
-    summary = run_scene(scene, n=particles, out=out, threads=args.threads, t_end=args.t_end)
+    summary = run_scene(scene, n=particles, out=out, threads=args.threads, t_end=args.t_end,
+                        build_options=_build_options(args))
     print(f"{scene.name}: N = {summary['n']}, {summary['steps']} steps to t = "
           f"{summary['t_end']:.4g} in {summary['wall_seconds']:.2f} s "
           f"({summary['particle_steps_per_second']:.3g} particle-steps/s)")
@@ -220,6 +229,13 @@ def cmd_demo(args):
     return run_demo(args.out)
 
 
+def _compiler_flags(s):
+    s.add_argument("--march-native", action="store_true",
+                   help="compile with -march=native (off by default: portable cached modules)")
+    s.add_argument("--opt", action="append", metavar="FLAG",
+                   help="optimisation flag instead of -O3 (repeatable, e.g. --opt=-O2)")
+
+
 def parser():
     p = argparse.ArgumentParser(prog="lagrange2c", description=(
         "Compile symbolic SPH Lagrangians to fast, standalone C."))
@@ -253,6 +269,7 @@ def parser():
     s.add_argument("--repeat", type=int, default=1, help="evaluate K times, print the median time")
     s.add_argument("--threads", type=int, default=0, help="OpenMP threads (0: all cores)")
     s.add_argument("--timing", action="store_true", help="print the timing line even for K=1")
+    _compiler_flags(s)
     s.set_defaults(func=cmd_eval)
 
     s = sub.add_parser("check", help="cross-check the compiled C against SymPy")
@@ -276,6 +293,7 @@ def parser():
     s.add_argument("--particles", type=int, help="resolution (the scene's default if absent)")
     s.add_argument("--threads", type=int, default=0, help="OpenMP threads (0: all cores)")
     s.add_argument("--t-end", type=float, help="stop at this time instead of the scene's")
+    _compiler_flags(s)
     s.set_defaults(func=cmd_run)
 
     s = sub.add_parser("scenes", help="list the built-in scenes")

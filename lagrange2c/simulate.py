@@ -54,7 +54,7 @@ def dissipation_from(config, where="[scene.dissipation]"):
     return Dissipation(**kw)
 
 
-def scene_model(scene, state):
+def scene_model(scene, state, build_options=None):
     """The scene's model with what running it needs (integrator, dissipation, walls)."""
     spec = loads(scene.model_toml, source=f"<scene {scene.name}>").spec
     diss = dissipation_from(scene.dissipation)
@@ -64,7 +64,9 @@ def scene_model(scene, state):
         heat_fields = [f for f in spec.fields if u is not None and u.has(sp.Symbol(f, real=True))]
         heat = heat_fields[0] if len(heat_fields) == 1 else None
     sim = Simulation(dissipation=diss, walls="fixed" in state, heat_field=heat)
-    return Model(dataclasses.replace(spec, simulation=sim))
+    from .jit import BuildOptions
+
+    return Model(dataclasses.replace(spec, simulation=sim), build_options or BuildOptions())
 
 
 class Progress:
@@ -132,12 +134,12 @@ def initial_warnings(state):
 
 
 def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, dt_fixed=0.0,
-              t_end=None, write_files=True):
+              t_end=None, write_files=True, build_options=None):
     """Run a scene; returns the summary dict (also written to out/summary.json)."""
     n = n or scene.default_n
     t_end = scene.t_end if t_end is None else t_end
     state = scene.initial(n)
-    model = scene_model(scene, state)
+    model = scene_model(scene, state, build_options)
     fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k not in ("x", "v", "m", "h")}
     compiled = model.compiled
     eqs = model.equations

@@ -181,3 +181,15 @@ def test_emit_with_integrator_compiles_strictly(tmp_path):
     code, _, err = run_cli("emit", example("polytrope_2d"), "-o", tmp_path / "x", "--integrator",
                            "--dissipation", '{"visc": 1}')
     assert code == 2 and "unknown dissipation term(s) visc" in _one_error_line(err)
+
+
+def test_compiler_flags_are_a_separate_cache_entry(tmp_path):
+    state, _ = _state(tmp_path, n=30)
+    for extra in ([], ["--march-native", "--opt=-O2"]):
+        code, _, err = run_cli("eval", example("polytrope_2d"), "--state", state, "--out",
+                               tmp_path / "o.npz", *extra)
+        assert code == 0, err
+    from lagrange2c.jit import BuildOptions
+
+    assert "-march=native" in BuildOptions(march_native=True).compile_args()
+    assert "-march=native" not in BuildOptions().compile_args()
