@@ -14,7 +14,6 @@ summed density (see docs/scenes.md, "Masses from the kernel's lattice sum").
 from __future__ import annotations
 
 import dataclasses
-import functools
 import json
 import math
 import os
@@ -251,7 +250,12 @@ def run_peer(mode):
     cmd = [str(PEER_PYTHON), str(PEER), "--sound", *map(str, [32, 64, 128] if quick else
                                                         [32, 64, 128, 256, 512]),
            "--sound-kernels", "quintic_spline", "cubic_spline",
-           "--sod", *map(str, [50, 100, 200] if quick else [50, 100, 200, 400])]
+           "--sod", *map(str, [50, 100, 200] if quick else [50, 100, 200, 400]),
+           # the 2D scenes at the resolutions and end times of plan(mode)
+           "--gresho", *map(str, [12, 16, 24] if quick else [16, 24, 32, 48]),
+           "--gresho-t-end", str(0.25 if quick else 1.0),
+           "--sedov", *map(str, [16, 24, 32] if quick else [24, 32, 48, 64]),
+           "--sedov-t-end", str(0.05 if quick else 0.1)]
     log("PySPH: " + " ".join(cmd[1:]))
     env = dict(os.environ, OMP_NUM_THREADS="1")
     p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=None, text=True, env=env,
@@ -290,6 +294,13 @@ def _peer_curves(peer):
     for r in peer.get("sod", []):
         out.setdefault("sod", {}).setdefault("PySPH ADKE (Gaussian, example)", []).append(
             (0.5 / r["n"], r["errors"]["rho_l1_window"], r["wall_seconds"], r["n"]))
+    for r in peer.get("gresho", []):
+        out.setdefault("gresho", {}).setdefault("PySPH MPM GasDScheme (Gaussian)", []).append(
+            (1.0 / r["n"], r["errors"]["speed_l1"], r["wall_seconds"], r["n"]))
+    for r in peer.get("sedov_2d", []):
+        out.setdefault("sedov_2d", {}).setdefault("PySPH MPM (Gaussian, sedov example)",
+                                                  []).append(
+            (1.0 / r["n"], r["errors"]["rho_l1"], r["wall_seconds"], r["n"]))
     return out
 
 
@@ -384,7 +395,28 @@ def write_markdown(out, mode, rows, energy, peer, note, files, wall_total):
               "hdx 1.2, α 1, β 1, k 0.3, ε 0.5, g1 0.2, g2 0.4, constant mass, mirrored walls at "
               "±0.5, PEC integrator, fixed dt 1e-4), t = 0.2, errors over |x| ≤ 0.4 against the "
               "same exact Riemann solution. PySPH's Sod wall time is the whole `app.run()` "
-              "(2000 fixed steps, Python-driven), so it mostly measures per-step overhead.", ""]
+              "(2000 fixed steps, Python-driven), so it mostly measures per-step overhead.", "",
+              "**PySPH, 2D scenes** (same initial lattices, periodic boxes and error "
+              "definitions as lagrange2c's scenes; wall time = `solver.solve()` only, compile "
+              "excluded). *Sedov* (`sedov_2d`): PySPH's own example "
+              "`pysph.examples.gas_dynamics.sedov` (`SedovPointExplosion`), its default scheme "
+              "**mpm** = `GasDScheme` (Monaghan–Price–Morris: density–h iteration with "
+              "kernel_factor 1.2, alpha1 10, alpha2 1, beta 2, update_alpha1/2 on), Gaussian "
+              "kernel, PECIntegrator, fixed dt 1e-4 (the example's), t_final as the report. "
+              "Changed from the example: its fixed ndspmhd 104² particle file is replaced by "
+              "lagrange2c's setup (lattice x = −0.5 + i dx, n even, m = ρ0 dx², E = 1 spread "
+              "with lagrange2c's Wendland C4 weights W(r, h0) of the lattice h, ambient P = 1e-6), "
+              "the example's free edges by the periodic box [−0.5, 0.5)² (ghosts' p and c_s "
+              "updated: has_ghosts on). Error: mean |ρ − exact| over all particles, exact from "
+              "`lagrange2c.exact.sedov.profile` (E 1, ρ0 1, γ 5/3). *Gresho*: PySPH 1.0b2 ships "
+              "no Gresho–Chan example, so the PySPH run is a small app with PySPH's `GasDScheme` "
+              "configured as its `kelvin_helmholtz_instability` example's **mpm** choice (the "
+              "periodic 2D gas example there): kernel_factor 1.2, alpha1 1, alpha2 0.1, beta 2, "
+              "update_alpha1/2 on (Morris–Monaghan-type switches), Gaussian kernel, "
+              "PECIntegrator, adaptive dt (CFL, from 1e-3); setup = lagrange2c's (periodic "
+              "[0,1)², cell-centred n×n lattice, ρ 1, γ 5/3, v_φ and P from "
+              "`lagrange2c.exact.gresho`, m = dx²). Error: mean |speed − v_φ(r)| over all "
+              "particles.", ""]
     L += ["## Summary: fitted convergence order and cost", "",
           "| scene | scheme | resolutions | error at finest | order | wall at finest [s] | max energy rel. error |",
           "|---|---|---|---:|---:|---:|---:|"]
@@ -427,6 +459,12 @@ def write_markdown(out, mode, rows, energy, peer, note, files, wall_total):
         for r in peer.get("sod", []):
             L.append(f"| sod | PySPH ADKE | {r['n']} | {r['steps']} | "
                      f"{_g(r['errors']['rho_l1_window'])} | {_g(r['wall_seconds'])} |")
+        for r in peer.get("gresho", []):
+            L.append(f"| gresho | PySPH GasDScheme mpm | {r['n']} | {r['steps']} | "
+                     f"{_g(r['errors']['speed_l1'])} | {_g(r['wall_seconds'])} |")
+        for r in peer.get("sedov_2d", []):
+            L.append(f"| sedov_2d | PySPH sedov example (mpm) | {r['n']} | {r['steps']} | "
+                     f"{_g(r['errors']['rho_l1'])} | {_g(r['wall_seconds'])} |")
     L.append("")
     path = out / "report.md"
     path.write_text("\n".join(L))
