@@ -58,3 +58,24 @@ def test_density_and_force_stages_compose_to_evaluate(name):
     outs["rho"] = outs["rho"] * 1.1
     again = model.compiled.evaluate_columns(cols, h_tolerance=1e-14, stage="forces", outputs=outs)
     assert not np.allclose(again["ax"], whole["ax"])
+
+
+def test_strongly_varying_h_prunes_cells_and_stays_exact():
+    """A dense clump in a sparse gas: h varies 10x, so the symmetric passes skip cells
+    by their largest h; results must still equal brute-force candidate lists."""
+    model = load(example("adaptive_polytrope_3d")).compiled
+    rng = np.random.default_rng(5)
+    sparse = rng.uniform(0, 1, (300, 3))
+    dense = 0.5 + rng.normal(0, 0.02, (300, 3))
+    x = np.vstack([sparse, dense])
+    n = len(x)
+    m = np.full(n, 1.0 / n)
+    h0 = np.full(n, 0.1)
+    cell = model.evaluate(x, np.zeros((n, 3)), m, h0, h_tolerance=1e-14)
+    assert cell["h"].max() / cell["h"].min() > 8
+    reach = 2.0 * cell["h"].max() * 1.01
+    host = model.evaluate(x, np.zeros((n, 3)), m, h0, h_tolerance=1e-14,
+                          neighbours=csr_within(x, reach))
+    for key in ("rho", "a", "h"):
+        scale = np.abs(cell[key]).max()
+        assert np.abs(host[key] - cell[key]).max() <= 1e-12 * scale, key

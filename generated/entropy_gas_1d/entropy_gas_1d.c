@@ -68,6 +68,7 @@ typedef struct {
     double width[1]; /* cell width per axis */
     long n[1];       /* cells per axis */
     double reach;                 /* support * max(h): the symmetric search radius */
+    double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
     size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                /* particle indices sorted by cell */
 } entropy_gas_1d_cells;
@@ -83,7 +84,10 @@ static long entropy_gas_1d_cell_coord(const entropy_gas_1d_cells *c, int a, doub
     return s < 0.0 ? 0 : (s >= n ? c->n[a] - 1 : (long)s);
 }
 
-static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas_1d_particles *p, double reach)
+/* width: the smallest cell width (larger search radii span several cells);
+ * reach: the largest search radius. */
+static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas_1d_particles *p, double width,
+                                      double reach)
 {
     const double *pos[1] = { p->x };
     const double max_cells = 2.0 * (double)p->n + 16.0;
@@ -103,7 +107,7 @@ static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas
             c->lo[a] = lo;
             extent[a] = hi - lo;
         }
-        cells_wanted[a] = floor(extent[a] / reach);
+        cells_wanted[a] = floor(extent[a] / width);
         if (!entropy_gas_1d_periodic[a]) cells_wanted[a] += 1.0;
         if (cells_wanted[a] < 1.0) cells_wanted[a] = 1.0;
         total *= cells_wanted[a];
@@ -120,7 +124,7 @@ static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas
     for (int a = 0; a < 1; ++a) {
         c->n[a] = (long)cells_wanted[a];
         /* periodic: the cells tile the box; open: they cover [lo, lo + n width] */
-        c->width[a] = fmax(reach, extent[a] / (double)c->n[a]);
+        c->width[a] = fmax(width, extent[a] / (double)c->n[a]);
         ncells *= (size_t)c->n[a];
     }
     c->start = calloc(ncells + 1, sizeof(size_t));
@@ -199,6 +203,40 @@ static int entropy_gas_1d_row_segments(const entropy_gas_1d_cells *c, const long
         ++count;
     }
     return count;
+}
+
+/* The cell at (unwrapped) coordinates o, wrapped on periodic axes. */
+static size_t entropy_gas_1d_cell_at(const entropy_gas_1d_cells *c, const long *o)
+{
+    size_t cell = 0;
+    for (int a = 0; a >= 0; --a) {
+        long k = o[a];
+        if (entropy_gas_1d_periodic[a]) {
+            k %= c->n[a];
+            if (k < 0) k += c->n[a];
+        }
+        cell = cell * (size_t)c->n[a] + (size_t)k;
+    }
+    return cell;
+}
+
+/* Squared distance from x to cell o (o unwrapped; the outermost cells of an open
+ * axis reach to infinity), a lower bound of the distance to its particles. */
+static double entropy_gas_1d_cell_distance2(const entropy_gas_1d_cells *c, const double *x, const long *o)
+{
+    double d2 = 0.0;
+    for (int a = 0; a < 1; ++a) {
+        double xa = x[a];
+        if (entropy_gas_1d_periodic[a]) { /* the same image of x that cell_range centred on */
+            xa = c->lo[a] + fmod(xa - c->lo[a], entropy_gas_1d_box_size[a]);
+            if (xa < c->lo[a]) xa += entropy_gas_1d_box_size[a];
+        }
+        const double lo = entropy_gas_1d_periodic[a] || o[a] > 0 ? c->lo[a] + (double)o[a] * c->width[a] : -HUGE_VAL;
+        const double hi = entropy_gas_1d_periodic[a] || o[a] < c->n[a] - 1 ? c->lo[a] + (double)(o[a] + 1) * c->width[a] : HUGE_VAL;
+        const double d = xa < lo ? lo - xa : (xa > hi ? xa - hi : 0.0);
+        d2 += d * d;
+    }
+    return d2;
 }
 
 /* Everything one evaluation shares between its passes. */
@@ -381,6 +419,32 @@ static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
             const double pos_i[1] = { x_i };
             long first[1], last[1], o[1];
             entropy_gas_1d_cell_range(c, pos_i, c->reach, first, last);
+            if (c->hmax && c->reach > 2.0 * ENTROPY_GAS_1D_KERNEL_SUPPORT * h_i) {
+                /* h varies strongly: visit only cells that some kernel of the pair can reach */
+                for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
+                {
+                    const size_t cell = entropy_gas_1d_cell_at(c, o);
+                    const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
+                    const double reach_cell = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_cell;
+                    if (entropy_gas_1d_cell_distance2(c, pos_i, o) >= reach_cell * reach_cell) continue;
+                    for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
+                        if (j == i) continue;
+                        const double dx = x_i - p->x[j];
+                        const double r2 = dx * dx;
+                        const double h_j_cut = p->h[j];
+                        const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        if (r2 >= reach_ij * reach_ij) continue;
+                        const double r = sqrt(r2);
+                        const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                        const double inv_h_j = ctx->inv_h[j];
+                        const double m_j = p->m[j];
+                        const double pair_factor0_j = ctx->pair_factor0[j];
+                        const double t0 = dx*rinv;
+                        force_x_sum_0 += m_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
+                        force_x_sum_1 += pair_factor0_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
+                    }
+                }
+            } else {
             o[0] = 0;
             {
                 size_t seg[4];
@@ -402,6 +466,7 @@ static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                     force_x_sum_0 += m_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
                     force_x_sum_1 += pair_factor0_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
                 }
+            }
             }
         }
         const double ax_i = (1.0/120.0)*dL_drho_i*force_x_sum_0/((h_i*h_i)*m_i) + (1.0/120.0)*force_x_sum_1;
@@ -464,8 +529,14 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-10;
     ctx.unconverged = malloc(p->n);
     (void)opt;
+    /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
+     * largest h would hold far more than the typical particle's neighbours */
+    double h_mean = 0.0;
+    for (size_t i = 0; i < p->n; ++i) h_mean += p->h[i] / (double)p->n;
+    const double cell_width = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_mean;
     int status = nb ? ENTROPY_GAS_1D_OK
-                    : entropy_gas_1d_cells_build(&ctx.cells, p, ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(p));
+                    : entropy_gas_1d_cells_build(&ctx.cells, p, cell_width,
+                                             ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(p));
     size_t bad = 0;
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory. Results are scattered back at the end. */
@@ -530,6 +601,19 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
         }
     /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
     if (status == ENTROPY_GAS_1D_OK) ctx.cells.reach = ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(ctx.p);
+    /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
+    if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_FORCES)) {
+        size_t ncells = 1;
+        for (int a = 0; a < 1; ++a) ncells *= (size_t)ctx.cells.n[a];
+        ctx.cells.hmax = malloc(ncells * sizeof(double));
+        if (ctx.cells.hmax)
+            for (size_t cell = 0; cell < ncells; ++cell) {
+                double hm = 0.0;
+                for (size_t k = ctx.cells.start[cell]; k < ctx.cells.start[cell + 1]; ++k)
+                    hm = ctx.p->h[k] > hm ? ctx.p->h[k] : hm;
+                ctx.cells.hmax[cell] = hm;
+            }
+    }
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
         entropy_gas_1d_particle_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
@@ -554,6 +638,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     free(ctx.unconverged);
     free(ctx.cells.start);
     free(ctx.cells.index);
+    free(ctx.cells.hmax);
     if (status == ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED) return entropy_gas_1d_fail(error_index, bad, status);
     if (status != ENTROPY_GAS_1D_OK) return status;
     for (size_t i = 0; i < p->n; ++i) {

@@ -53,6 +53,7 @@ typedef struct {
     double width[2]; /* cell width per axis */
     long n[2];       /* cells per axis */
     double reach;                 /* support * max(h): the symmetric search radius */
+    double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
     size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                /* particle indices sorted by cell */
 } gravity_column_2d_cells;
@@ -68,7 +69,10 @@ static long gravity_column_2d_cell_coord(const gravity_column_2d_cells *c, int a
     return s < 0.0 ? 0 : (s >= n ? c->n[a] - 1 : (long)s);
 }
 
-static int gravity_column_2d_cells_build(gravity_column_2d_cells *c, const gravity_column_2d_particles *p, double reach)
+/* width: the smallest cell width (larger search radii span several cells);
+ * reach: the largest search radius. */
+static int gravity_column_2d_cells_build(gravity_column_2d_cells *c, const gravity_column_2d_particles *p, double width,
+                                         double reach)
 {
     const double *pos[2] = { p->x, p->y };
     const double max_cells = 2.0 * (double)p->n + 16.0;
@@ -88,7 +92,7 @@ static int gravity_column_2d_cells_build(gravity_column_2d_cells *c, const gravi
             c->lo[a] = lo;
             extent[a] = hi - lo;
         }
-        cells_wanted[a] = floor(extent[a] / reach);
+        cells_wanted[a] = floor(extent[a] / width);
         if (!gravity_column_2d_periodic[a]) cells_wanted[a] += 1.0;
         if (cells_wanted[a] < 1.0) cells_wanted[a] = 1.0;
         total *= cells_wanted[a];
@@ -105,7 +109,7 @@ static int gravity_column_2d_cells_build(gravity_column_2d_cells *c, const gravi
     for (int a = 0; a < 2; ++a) {
         c->n[a] = (long)cells_wanted[a];
         /* periodic: the cells tile the box; open: they cover [lo, lo + n width] */
-        c->width[a] = fmax(reach, extent[a] / (double)c->n[a]);
+        c->width[a] = fmax(width, extent[a] / (double)c->n[a]);
         ncells *= (size_t)c->n[a];
     }
     c->start = calloc(ncells + 1, sizeof(size_t));
@@ -427,8 +431,10 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     (void)opt;
+    const double cell_width = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * gravity_column_2d_h_max(p);
     int status = nb ? GRAVITY_COLUMN_2D_OK
-                    : gravity_column_2d_cells_build(&ctx.cells, p, GRAVITY_COLUMN_2D_KERNEL_SUPPORT * gravity_column_2d_h_max(p));
+                    : gravity_column_2d_cells_build(&ctx.cells, p, cell_width,
+                                             GRAVITY_COLUMN_2D_KERNEL_SUPPORT * gravity_column_2d_h_max(p));
     size_t bad = 0;
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory. Results are scattered back at the end. */
@@ -508,6 +514,7 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     free(ctx.pair_factor0);
     free(ctx.cells.start);
     free(ctx.cells.index);
+    free(ctx.cells.hmax);
     if (status == GRAVITY_COLUMN_2D_ERR_H_NOT_CONVERGED) return gravity_column_2d_fail(error_index, bad, status);
     if (status != GRAVITY_COLUMN_2D_OK) return status;
     for (size_t i = 0; i < p->n; ++i) {

@@ -51,6 +51,7 @@ typedef struct {
     double width[2]; /* cell width per axis */
     long n[2];       /* cells per axis */
     double reach;                 /* support * max(h): the symmetric search radius */
+    double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
     size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                /* particle indices sorted by cell */
 } polytrope_2d_cells;
@@ -66,7 +67,10 @@ static long polytrope_2d_cell_coord(const polytrope_2d_cells *c, int a, double x
     return s < 0.0 ? 0 : (s >= n ? c->n[a] - 1 : (long)s);
 }
 
-static int polytrope_2d_cells_build(polytrope_2d_cells *c, const polytrope_2d_particles *p, double reach)
+/* width: the smallest cell width (larger search radii span several cells);
+ * reach: the largest search radius. */
+static int polytrope_2d_cells_build(polytrope_2d_cells *c, const polytrope_2d_particles *p, double width,
+                                    double reach)
 {
     const double *pos[2] = { p->x, p->y };
     const double max_cells = 2.0 * (double)p->n + 16.0;
@@ -86,7 +90,7 @@ static int polytrope_2d_cells_build(polytrope_2d_cells *c, const polytrope_2d_pa
             c->lo[a] = lo;
             extent[a] = hi - lo;
         }
-        cells_wanted[a] = floor(extent[a] / reach);
+        cells_wanted[a] = floor(extent[a] / width);
         if (!polytrope_2d_periodic[a]) cells_wanted[a] += 1.0;
         if (cells_wanted[a] < 1.0) cells_wanted[a] = 1.0;
         total *= cells_wanted[a];
@@ -103,7 +107,7 @@ static int polytrope_2d_cells_build(polytrope_2d_cells *c, const polytrope_2d_pa
     for (int a = 0; a < 2; ++a) {
         c->n[a] = (long)cells_wanted[a];
         /* periodic: the cells tile the box; open: they cover [lo, lo + n width] */
-        c->width[a] = fmax(reach, extent[a] / (double)c->n[a]);
+        c->width[a] = fmax(width, extent[a] / (double)c->n[a]);
         ncells *= (size_t)c->n[a];
     }
     c->start = calloc(ncells + 1, sizeof(size_t));
@@ -424,8 +428,10 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     (void)opt;
+    const double cell_width = POLYTROPE_2D_KERNEL_SUPPORT * polytrope_2d_h_max(p);
     int status = nb ? POLYTROPE_2D_OK
-                    : polytrope_2d_cells_build(&ctx.cells, p, POLYTROPE_2D_KERNEL_SUPPORT * polytrope_2d_h_max(p));
+                    : polytrope_2d_cells_build(&ctx.cells, p, cell_width,
+                                             POLYTROPE_2D_KERNEL_SUPPORT * polytrope_2d_h_max(p));
     size_t bad = 0;
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory. Results are scattered back at the end. */
@@ -505,6 +511,7 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     free(ctx.pair_factor0);
     free(ctx.cells.start);
     free(ctx.cells.index);
+    free(ctx.cells.hmax);
     if (status == POLYTROPE_2D_ERR_H_NOT_CONVERGED) return polytrope_2d_fail(error_index, bad, status);
     if (status != POLYTROPE_2D_OK) return status;
     for (size_t i = 0; i < p->n; ++i) {

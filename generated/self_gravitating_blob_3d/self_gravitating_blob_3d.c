@@ -51,6 +51,7 @@ typedef struct {
     double width[3]; /* cell width per axis */
     long n[3];       /* cells per axis */
     double reach;                 /* support * max(h): the symmetric search radius */
+    double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
     size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                /* particle indices sorted by cell */
 } self_gravitating_blob_3d_cells;
@@ -66,7 +67,10 @@ static long self_gravitating_blob_3d_cell_coord(const self_gravitating_blob_3d_c
     return s < 0.0 ? 0 : (s >= n ? c->n[a] - 1 : (long)s);
 }
 
-static int self_gravitating_blob_3d_cells_build(self_gravitating_blob_3d_cells *c, const self_gravitating_blob_3d_particles *p, double reach)
+/* width: the smallest cell width (larger search radii span several cells);
+ * reach: the largest search radius. */
+static int self_gravitating_blob_3d_cells_build(self_gravitating_blob_3d_cells *c, const self_gravitating_blob_3d_particles *p, double width,
+                                                double reach)
 {
     const double *pos[3] = { p->x, p->y, p->z };
     const double max_cells = 2.0 * (double)p->n + 16.0;
@@ -86,7 +90,7 @@ static int self_gravitating_blob_3d_cells_build(self_gravitating_blob_3d_cells *
             c->lo[a] = lo;
             extent[a] = hi - lo;
         }
-        cells_wanted[a] = floor(extent[a] / reach);
+        cells_wanted[a] = floor(extent[a] / width);
         if (!self_gravitating_blob_3d_periodic[a]) cells_wanted[a] += 1.0;
         if (cells_wanted[a] < 1.0) cells_wanted[a] = 1.0;
         total *= cells_wanted[a];
@@ -103,7 +107,7 @@ static int self_gravitating_blob_3d_cells_build(self_gravitating_blob_3d_cells *
     for (int a = 0; a < 3; ++a) {
         c->n[a] = (long)cells_wanted[a];
         /* periodic: the cells tile the box; open: they cover [lo, lo + n width] */
-        c->width[a] = fmax(reach, extent[a] / (double)c->n[a]);
+        c->width[a] = fmax(width, extent[a] / (double)c->n[a]);
         ncells *= (size_t)c->n[a];
     }
     c->start = calloc(ncells + 1, sizeof(size_t));
@@ -182,6 +186,40 @@ static int self_gravitating_blob_3d_row_segments(const self_gravitating_blob_3d_
         ++count;
     }
     return count;
+}
+
+/* The cell at (unwrapped) coordinates o, wrapped on periodic axes. */
+static size_t self_gravitating_blob_3d_cell_at(const self_gravitating_blob_3d_cells *c, const long *o)
+{
+    size_t cell = 0;
+    for (int a = 2; a >= 0; --a) {
+        long k = o[a];
+        if (self_gravitating_blob_3d_periodic[a]) {
+            k %= c->n[a];
+            if (k < 0) k += c->n[a];
+        }
+        cell = cell * (size_t)c->n[a] + (size_t)k;
+    }
+    return cell;
+}
+
+/* Squared distance from x to cell o (o unwrapped; the outermost cells of an open
+ * axis reach to infinity), a lower bound of the distance to its particles. */
+static double self_gravitating_blob_3d_cell_distance2(const self_gravitating_blob_3d_cells *c, const double *x, const long *o)
+{
+    double d2 = 0.0;
+    for (int a = 0; a < 3; ++a) {
+        double xa = x[a];
+        if (self_gravitating_blob_3d_periodic[a]) { /* the same image of x that cell_range centred on */
+            xa = c->lo[a] + fmod(xa - c->lo[a], self_gravitating_blob_3d_box_size[a]);
+            if (xa < c->lo[a]) xa += self_gravitating_blob_3d_box_size[a];
+        }
+        const double lo = self_gravitating_blob_3d_periodic[a] || o[a] > 0 ? c->lo[a] + (double)o[a] * c->width[a] : -HUGE_VAL;
+        const double hi = self_gravitating_blob_3d_periodic[a] || o[a] < c->n[a] - 1 ? c->lo[a] + (double)(o[a] + 1) * c->width[a] : HUGE_VAL;
+        const double d = xa < lo ? lo - xa : (xa > hi ? xa - hi : 0.0);
+        d2 += d * d;
+    }
+    return d2;
 }
 
 /* Everything one evaluation shares between its passes. */
@@ -439,6 +477,44 @@ static void self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d_c
             const double pos_i[3] = { x_i, y_i, z_i };
             long first[3], last[3], o[3];
             self_gravitating_blob_3d_cell_range(c, pos_i, c->reach, first, last);
+            if (c->hmax && c->reach > 2.0 * SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_i) {
+                /* h varies strongly: visit only cells that some kernel of the pair can reach */
+                for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
+                for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
+                for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
+                {
+                    const size_t cell = self_gravitating_blob_3d_cell_at(c, o);
+                    const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
+                    const double reach_cell = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_cell;
+                    if (self_gravitating_blob_3d_cell_distance2(c, pos_i, o) >= reach_cell * reach_cell) continue;
+                    for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
+                        if (j == i) continue;
+                        const double dx = x_i - p->x[j];
+                        const double dy = y_i - p->y[j];
+                        const double dz = z_i - p->z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        const double h_j_cut = p->h[j];
+                        const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        if (r2 >= reach_ij * reach_ij) continue;
+                        const double r = sqrt(r2);
+                        const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                        const double inv_h_j = ctx->inv_h[j];
+                        const double m_j = p->m[j];
+                        const double pair_factor0_j = ctx->pair_factor0[j];
+                        const double t0 = dx*rinv;
+                        const double t1 = m_j*self_gravitating_blob_3d_kernel_dfdq(inv_h_i*r);
+                        const double t2 = pair_factor0_j*self_gravitating_blob_3d_kernel_dfdq(inv_h_j*r);
+                        const double t3 = dy*rinv;
+                        const double t4 = dz*rinv;
+                        force_x_sum_0 += t0*t1;
+                        force_x_sum_1 += t0*t2;
+                        force_y_sum_0 += t1*t3;
+                        force_y_sum_1 += t2*t3;
+                        force_z_sum_0 += t1*t4;
+                        force_z_sum_1 += t2*t4;
+                    }
+                }
+            } else {
             o[0] = 0;
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
             for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
@@ -472,6 +548,7 @@ static void self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d_c
                     force_z_sum_0 += t1*t4;
                     force_z_sum_1 += t2*t4;
                 }
+            }
             }
         }
         const double inv_m_i = 1.0/m_i;
@@ -540,8 +617,14 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-10;
     ctx.unconverged = malloc(p->n);
     (void)opt;
+    /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
+     * largest h would hold far more than the typical particle's neighbours */
+    double h_mean = 0.0;
+    for (size_t i = 0; i < p->n; ++i) h_mean += p->h[i] / (double)p->n;
+    const double cell_width = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_mean;
     int status = nb ? SELF_GRAVITATING_BLOB_3D_OK
-                    : self_gravitating_blob_3d_cells_build(&ctx.cells, p, SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * self_gravitating_blob_3d_h_max(p));
+                    : self_gravitating_blob_3d_cells_build(&ctx.cells, p, cell_width,
+                                             SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * self_gravitating_blob_3d_h_max(p));
     size_t bad = 0;
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory. Results are scattered back at the end. */
@@ -627,6 +710,19 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
         }
     /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
     if (status == SELF_GRAVITATING_BLOB_3D_OK) ctx.cells.reach = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * self_gravitating_blob_3d_h_max(ctx.p);
+    /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
+    if (status == SELF_GRAVITATING_BLOB_3D_OK && !nb && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES)) {
+        size_t ncells = 1;
+        for (int a = 0; a < 3; ++a) ncells *= (size_t)ctx.cells.n[a];
+        ctx.cells.hmax = malloc(ncells * sizeof(double));
+        if (ctx.cells.hmax)
+            for (size_t cell = 0; cell < ncells; ++cell) {
+                double hm = 0.0;
+                for (size_t k = ctx.cells.start[cell]; k < ctx.cells.start[cell + 1]; ++k)
+                    hm = ctx.p->h[k] > hm ? ctx.p->h[k] : hm;
+                ctx.cells.hmax[cell] = hm;
+            }
+    }
     if (status == SELF_GRAVITATING_BLOB_3D_OK && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES))
         self_gravitating_blob_3d_particle_pass(&ctx);
     if (status == SELF_GRAVITATING_BLOB_3D_OK && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES))
@@ -659,6 +755,7 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
     free(ctx.unconverged);
     free(ctx.cells.start);
     free(ctx.cells.index);
+    free(ctx.cells.hmax);
     if (status == SELF_GRAVITATING_BLOB_3D_ERR_H_NOT_CONVERGED) return self_gravitating_blob_3d_fail(error_index, bad, status);
     if (status != SELF_GRAVITATING_BLOB_3D_OK) return status;
     for (size_t i = 0; i < p->n; ++i) {
