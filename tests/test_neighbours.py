@@ -79,3 +79,44 @@ def test_strongly_varying_h_prunes_cells_and_stays_exact():
     for key in ("rho", "a", "h"):
         scale = np.abs(cell[key]).max()
         assert np.abs(host[key] - cell[key]).max() <= 1e-12 * scale, key
+
+
+PERIODIC_ADAPTIVE = """
+name = "periodic_adaptive_2d"
+dimension = 2
+[lagrangian]
+density = "rho*v2/2 - rho*u"
+[lagrangian.definitions]
+u = "rho**(2/3)/(2/3)"
+[kernel]
+name = "cubic_spline"
+[smoothing]
+mode = "adaptive"
+eta = 1.2
+tolerance = 1e-14
+[box]
+size = [1.0, 1.0]
+periodic = true
+"""
+
+
+def test_pruned_cells_across_a_periodic_boundary_conserve_momentum():
+    """A dense clump straddling the box corner in a sparse periodic gas: the cell
+    pruning must measure distances to the nearest image, as the pair loop does."""
+    from lagrange2c.api import loads
+
+    model = loads(PERIODIC_ADAPTIVE).compiled
+    rng = np.random.default_rng(2)
+    # few sparse particles: h so large that a clump particle scans every cell
+    x = np.vstack([rng.uniform(0, 1, (40, 2)), np.mod(rng.normal(0, 0.03, (40, 2)), 1.0)])
+    n = len(x)
+    v = rng.normal(0, 0.1, (n, 2))
+    m = np.full(n, 1.0 / n)
+    out = model.evaluate(x, v, m, np.full(n, 0.1))
+    assert out["h"].max() / out["h"].min() > 5
+    force = m[:, None] * out["a"]
+    assert np.abs(force.sum(axis=0)).max() < 1e-13 * np.abs(force).sum()
+    everyone = (np.arange(n + 1) * n, np.tile(np.arange(n), n))  # every pair a candidate
+    host = model.evaluate(x, v, m, np.full(n, 0.1), neighbours=everyone)
+    for key in ("rho", "a", "h"):
+        assert np.abs(host[key] - out[key]).max() <= 1e-12 * np.abs(out[key]).max(), key

@@ -220,20 +220,25 @@ static size_t entropy_gas_1d_cell_at(const entropy_gas_1d_cells *c, const long *
     return cell;
 }
 
-/* Squared distance from x to cell o (o unwrapped; the outermost cells of an open
- * axis reach to infinity), a lower bound of the distance to its particles. */
+/* Squared distance from x to cell o (periodic axes: to the nearest image of the
+ * cell, as the minimum-image pair distance sees it; the outermost cells of an open
+ * axis reach to infinity): a lower bound of the distance to the cell's particles. */
 static double entropy_gas_1d_cell_distance2(const entropy_gas_1d_cells *c, const double *x, const long *o)
 {
     double d2 = 0.0;
     for (int a = 0; a < 1; ++a) {
-        double xa = x[a];
-        if (entropy_gas_1d_periodic[a]) { /* the same image of x that cell_range centred on */
-            xa = c->lo[a] + fmod(xa - c->lo[a], entropy_gas_1d_box_size[a]);
-            if (xa < c->lo[a]) xa += entropy_gas_1d_box_size[a];
+        double d;
+        if (entropy_gas_1d_periodic[a]) {
+            const double size = entropy_gas_1d_box_size[a];
+            double delta = x[a] - (c->lo[a] + ((double)o[a] + 0.5) * c->width[a]);
+            delta -= size * floor(delta / size + 0.5);
+            d = fabs(delta) - 0.5 * c->width[a];
+            d = d > 0.0 ? d : 0.0;
+        } else {
+            const double lo = o[a] > 0 ? c->lo[a] + (double)o[a] * c->width[a] : -HUGE_VAL;
+            const double hi = o[a] < c->n[a] - 1 ? c->lo[a] + (double)(o[a] + 1) * c->width[a] : HUGE_VAL;
+            d = x[a] < lo ? lo - x[a] : (x[a] > hi ? x[a] - hi : 0.0);
         }
-        const double lo = entropy_gas_1d_periodic[a] || o[a] > 0 ? c->lo[a] + (double)o[a] * c->width[a] : -HUGE_VAL;
-        const double hi = entropy_gas_1d_periodic[a] || o[a] < c->n[a] - 1 ? c->lo[a] + (double)(o[a] + 1) * c->width[a] : HUGE_VAL;
-        const double d = xa < lo ? lo - xa : (xa > hi ? xa - hi : 0.0);
         d2 += d * d;
     }
     return d2;
@@ -601,6 +606,9 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
         }
     /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
     if (status == ENTROPY_GAS_1D_OK) ctx.cells.reach = ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(ctx.p);
+    for (int a = 0; status == ENTROPY_GAS_1D_OK && a < 1; ++a) /* minimum image still valid? */
+        if (entropy_gas_1d_periodic[a] && entropy_gas_1d_box_size[a] < 2.0 * ctx.cells.reach)
+            status = ENTROPY_GAS_1D_ERR_BOX_TOO_SMALL;
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_FORCES)) {
         size_t ncells = 1;

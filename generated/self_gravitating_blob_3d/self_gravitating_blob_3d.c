@@ -203,20 +203,25 @@ static size_t self_gravitating_blob_3d_cell_at(const self_gravitating_blob_3d_ce
     return cell;
 }
 
-/* Squared distance from x to cell o (o unwrapped; the outermost cells of an open
- * axis reach to infinity), a lower bound of the distance to its particles. */
+/* Squared distance from x to cell o (periodic axes: to the nearest image of the
+ * cell, as the minimum-image pair distance sees it; the outermost cells of an open
+ * axis reach to infinity): a lower bound of the distance to the cell's particles. */
 static double self_gravitating_blob_3d_cell_distance2(const self_gravitating_blob_3d_cells *c, const double *x, const long *o)
 {
     double d2 = 0.0;
     for (int a = 0; a < 3; ++a) {
-        double xa = x[a];
-        if (self_gravitating_blob_3d_periodic[a]) { /* the same image of x that cell_range centred on */
-            xa = c->lo[a] + fmod(xa - c->lo[a], self_gravitating_blob_3d_box_size[a]);
-            if (xa < c->lo[a]) xa += self_gravitating_blob_3d_box_size[a];
+        double d;
+        if (self_gravitating_blob_3d_periodic[a]) {
+            const double size = self_gravitating_blob_3d_box_size[a];
+            double delta = x[a] - (c->lo[a] + ((double)o[a] + 0.5) * c->width[a]);
+            delta -= size * floor(delta / size + 0.5);
+            d = fabs(delta) - 0.5 * c->width[a];
+            d = d > 0.0 ? d : 0.0;
+        } else {
+            const double lo = o[a] > 0 ? c->lo[a] + (double)o[a] * c->width[a] : -HUGE_VAL;
+            const double hi = o[a] < c->n[a] - 1 ? c->lo[a] + (double)(o[a] + 1) * c->width[a] : HUGE_VAL;
+            d = x[a] < lo ? lo - x[a] : (x[a] > hi ? x[a] - hi : 0.0);
         }
-        const double lo = self_gravitating_blob_3d_periodic[a] || o[a] > 0 ? c->lo[a] + (double)o[a] * c->width[a] : -HUGE_VAL;
-        const double hi = self_gravitating_blob_3d_periodic[a] || o[a] < c->n[a] - 1 ? c->lo[a] + (double)(o[a] + 1) * c->width[a] : HUGE_VAL;
-        const double d = xa < lo ? lo - xa : (xa > hi ? xa - hi : 0.0);
         d2 += d * d;
     }
     return d2;
@@ -710,6 +715,9 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
         }
     /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
     if (status == SELF_GRAVITATING_BLOB_3D_OK) ctx.cells.reach = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * self_gravitating_blob_3d_h_max(ctx.p);
+    for (int a = 0; status == SELF_GRAVITATING_BLOB_3D_OK && a < 3; ++a) /* minimum image still valid? */
+        if (self_gravitating_blob_3d_periodic[a] && self_gravitating_blob_3d_box_size[a] < 2.0 * ctx.cells.reach)
+            status = SELF_GRAVITATING_BLOB_3D_ERR_BOX_TOO_SMALL;
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !nb && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES)) {
         size_t ncells = 1;
