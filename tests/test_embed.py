@@ -143,3 +143,9 @@ def test_host_under_valgrind(case, compiler, lang, cc):
     proc = run_host(exe, tmp, wrap=["valgrind", "-q", "--error-exitcode=1", "--leak-check=full"])
     assert proc.returncode == 0, proc.stderr
     check_against_python(proc.stdout, d, reference)
+
+
+def test_error_code_table_in_the_docs_is_complete():
+    doc = (ROOT / "docs" / "embedding.md").read_text()
+    for code, label, text in ERRORS:
+        assert f"| {code} | `NAME_{label}` | {text} |" in doc, label
