@@ -87,6 +87,12 @@ class CompiledModel:
         self._evaluate = getattr(self.lib, f"{eqs.name}_evaluate")
         self._error_string = getattr(self.lib, f"{eqs.name}_error_string")
 
+    def raise_for(self, code, bad, what):
+        """EvaluationError for a non-zero return code; names the particle when the C did."""
+        if code != 0:
+            where = f"particle {bad[0]}, " if bad[0] != NO_PARTICLE else ""
+            raise EvaluationError(f"{what}: {self.error_message(code)} ({where}code {code})")
+
     def error_message(self, code):
         return self.ffi.string(self._error_string(code)).decode()
 
@@ -133,10 +139,7 @@ class CompiledModel:
             keep += [ffi.from_buffer("size_t[]", offsets), ffi.from_buffer("size_t[]", indices)]
             nb.offsets, nb.indices = keep[-2], keep[-1]
             code = getattr(self.lib, f"{self.name}_evaluate_neighbours")(p, nb, opt, bad)
-        if code != 0:
-            where = f"particle {bad[0]}, " if bad[0] != NO_PARTICLE else ""
-            raise EvaluationError(f"{self.name}_evaluate failed: {self.error_message(code)} "
-                                  f"({where}code {code})")
+        self.raise_for(code, bad, f"{self.name}_evaluate failed")
         return outputs
 
     def evaluate(self, x, v, m, h, fields=None, threads=1, h_tolerance=None, neighbours=None):
@@ -214,11 +217,8 @@ class Integrator:
     def advance(self, t_stop, max_steps=2**62):
         bad = self.ffi.new("size_t *", NO_PARTICLE)
         code = self._advance(self.p, self.opt, self.clock, float(t_stop), int(max_steps), bad)
-        if code != 0:
-            where = f"particle {bad[0]}, " if bad[0] != NO_PARTICLE else ""
-            raise EvaluationError(f"{self.eqs.name}_advance failed at t = {self.clock.t:.6g}, "
-                                  f"step {self.clock.steps}: {self.compiled.error_message(code)} "
-                                  f"({where}code {code})")
+        self.compiled.raise_for(code, bad, f"{self.eqs.name}_advance failed at "
+                                           f"t = {self.clock.t:.6g}, step {self.clock.steps}")
 
     def state(self):
         """A copy of every array, with x, v and a as (N, d)."""
