@@ -91,9 +91,6 @@ class DiscreteLagrangian:
     def dimension(self):
         return self.spec.dimension
 
-    @staticmethod
-    def swap(expr):
-        return swap_particles(expr)
 
 
 def swap_particles(expr):

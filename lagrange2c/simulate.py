@@ -93,7 +93,7 @@ class Progress:
             self.stream.write("\n")
 
 
-def _snapshot(integ, model):
+def _snapshot(integ):
     snap = integ.state()
     snap["fixed"] = snap.get("fixed", np.zeros(len(snap["m"]))) != 0
     return snap
@@ -163,7 +163,7 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
     except EvaluationError as exc:
         raise EvaluationError(f"scene {scene.name}: the initial state is not valid: {exc}") \
             from None
-    snaps = [_snapshot(integ, model)]
+    snaps = [_snapshot(integ)]
     e0, p0 = float(snaps[0]["total_energy"]), np.array(snaps[0]["total_momentum"])
     failure = None
     extra = tuple(f for f in model.spec.fields) + ("drho_dt",)
@@ -179,7 +179,7 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
             while integ.t < t_out:
                 integ.advance(t_out, CHUNK_STEPS)
                 bar.update(integ.t, integ.steps)
-            snaps.append(_snapshot(integ, model))
+            snaps.append(_snapshot(integ))
             save(snaps[-1], k)
     except EvaluationError as exc:
         failure = str(exc)

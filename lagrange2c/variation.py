@@ -225,7 +225,7 @@ def derive(spec, constrained_h=True) -> Derivation:
     explicit = tuple(sp.simplify(sp.diff(lagr_i, x)) for x in pos_i)
 
     s_ij = disc.density_summand
-    s_ji = disc.swap(s_ij)
+    s_ji = swap_particles(s_ij)
     grad_own = tuple(to_pair_form(sp.diff(s_ij, x), d) for x in pos_i)
     grad_other = tuple(to_pair_form(sp.diff(s_ji, x), d) for x in pos_i)
     grad_at_j = tuple(to_pair_form(sp.diff(s_ij, particle(a, "j")), d) for a in axes)
