@@ -8,7 +8,8 @@
 For each dimension (examples/polytrope_{1,2,3}d.toml, fixed h) and N, one
 particle state (perturbed lattice, shuffled, h = 1.3 dx) is evaluated by
 
-* gen:   model.compiled.evaluate_columns(cols, threads)  (the C call alone; columns pre-validated)
+* gen:   model.compiled.evaluate_columns(cols, threads, outputs)  (the C call alone; columns
+         pre-validated, outputs pre-allocated as for base)
 * base:  benchmarks/baseline/sph_baseline.c via ctypes   (outputs pre-allocated)
 * numpy: common.numpy_evaluate (single-threaded; only up to --numpy-max)
 
@@ -29,6 +30,8 @@ import statistics
 import subprocess
 import sys
 import time
+
+import numpy as np
 
 
 import common
@@ -175,11 +178,12 @@ def main(argv=None):
             if bad:
                 ok = False
                 print(f"  !! {d}D N={n}: results disagree beyond {TOL}: {bad}")
-            # --- timing
+            # --- timing (outputs allocated beforehand, as for base)
+            gen_outputs = {a.name: np.empty(n) for a in model.equations.arrays_with_role("output")}
             res = {}
             for thr in args.threads:
-                res[("gen", thr)] = timeit(lambda: model.compiled.evaluate_columns(cols, threads=thr),
-                                           args.repeat)
+                res[("gen", thr)] = timeit(lambda: model.compiled.evaluate_columns(
+                    cols, threads=thr, outputs=gen_outputs), args.repeat)
                 res[("base", thr)] = timeit(lambda: base_call(thr), args.repeat)
             if run_numpy:
                 res[("numpy", 1)] = timeit(lambda: numpy_evaluate(x, v, m, h, kernel), args.repeat,

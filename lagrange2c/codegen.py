@@ -9,6 +9,7 @@ arrays, kernel derivatives and loads are collected from the expressions.
 from __future__ import annotations
 
 import importlib.resources
+import re
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -83,6 +84,11 @@ class _PassPrinter:
         self.eqs = eqs
         self.printer = printer
         self.arrays = {a.name: a for a in eqs.arrays}
+        # arrays each pass reads (either side): an output later passes read is also
+        # kept in the cell-ordered copy; any other goes straight to the caller's array
+        self.reads = [{arr.name for arr, _ in map(self.array_of, self.used(ps, once=True))
+                       if arr is not None}
+                      for ps in eqs.passes]
 
     def expr(self, e):
         return self.printer.doprint(fold_constants(e))
@@ -93,9 +99,104 @@ class _PassPrinter:
             return self.arrays[name[:-2]], name[-1]
         return None, None
 
-    def access(self, array, index):
-        holder = "ctx" if array.role == "work" else "p"
-        return f"{holder}->{array.name}[{index}]"
+    def access(self, array, index, holder=None, store=False):
+        """array[index] through a local copy of the array's pointer (declared by
+        ``pointer_lines``): a struct member would be reloaded after every call the
+        compiler cannot see through, e.g. sqrt's errno path in the pair loop."""
+        holder = holder or ("ctx" if array.role == "work" else "p")
+        local = f"{holder}_{array.name}"
+        self.touched[local] = (holder, array, self.touched.get(local, (0, 0, False))[2] or store)
+        return f"{local}[{index}]"
+
+    @staticmethod
+    def pointer_lines(*touched):
+        merged = {}
+        for t in touched:
+            for local, (holder, array, stored) in t.items():
+                merged[local] = (holder, array, stored or merged.get(local, (0, 0, False))[2])
+        lines = []
+        for local, (holder, array, stored) in sorted(merged.items()):
+            member = "ctx->out" if holder == "out" else holder
+            lines.append(f"{'' if stored else 'const '}double *const {local} = {member}->{array.name};")
+        return lines
+
+    def used(self, ps: Pass, once=False):
+        inside = ps.iterate.inside if ps.iterate else ()
+        used = set()
+        for a in ps.before + ps.pair + ps.sums + (ps.sums_j if once else ()) + ps.maxima + ps.after + inside:
+            used |= a.expr.free_symbols
+        return used
+
+    def section(self, ps: Pass, exprs, defined, extra=()):
+        """The loads and ``before`` lines that ``exprs`` need (a pass visiting pairs
+        once has two loops over i, each declaring only what it uses)."""
+        needed = set(extra).union(*(e.free_symbols for e in exprs))
+        chosen = []
+        for a in reversed(ps.before):
+            if a.target in needed:
+                chosen.append(a)
+                needed |= a.expr.free_symbols
+        return (self.loads(needed, "i", defined),
+                [f"const double {a.target.name} = {self.expr(a.expr)};" for a in reversed(chosen)])
+
+    def once(self, ps: Pass, read_later):
+        """The lines of a symmetric pass that visits each pair once (``sums_j``):
+        one loop over pairs j > i adding to both particles, then one over i."""
+        axes = S.axes(self.eqs.dimension)
+        defined = {a.target for a in ps.before + ps.pair + ps.after}
+        cutoff = [sp.Symbol(f"{a}_i", real=True) for a in axes] + [sp.Symbol("h_i", positive=True)]
+        slot = {a.target: k for k, a in enumerate(ps.sums)}
+        to_j = [f"mine[{slot[a.target]} * n + j] += {self.expr(a.expr)};" for a in ps.sums_j]
+        loads_pair, before_pair = self.section(
+            ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j], defined, cutoff)
+        loads_final, before_final = self.section(ps, [a.expr for a in ps.after], defined)
+        return dict(nsums=len(ps.sums), accumulators=[a.target.name for a in ps.sums],
+                    loads_pair=loads_pair, before_pair=before_pair,
+                    loads_final=loads_final, before_final=before_final,
+                    pair=self.pair_lines(ps, self.used(ps, once=True), defined) + to_j,
+                    after=self.after_lines(ps, read_later))
+
+    def pair_lines(self, ps: Pass, used, defined):
+        pair = []
+        if R in used or any(R in a.expr.free_symbols for a in ps.pair):
+            pair.append("const double r = sqrt(r2);")
+        if RINV in used:
+            pair.append("const double rinv = r > 0.0 ? 1.0 / r : 0.0;"
+                        if R in used else "const double rinv = r2 > 0.0 ? 1.0 / sqrt(r2) : 0.0;")
+        pair += self.loads(used, "j", defined)
+        pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
+        pair += [f"{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
+        for a in ps.maxima:
+            pair += [f"const double {a.target.name}_pair = {self.expr(a.expr)};",
+                     f"if ({a.target.name}_pair > {a.target.name}) {a.target.name} = "
+                     f"{a.target.name}_pair;"]
+        return pair
+
+    def after_lines(self, ps: Pass, read_later):
+        after = []
+        for a in ps.after:
+            after.append(f"const double {a.target.name} = {self.expr(a.expr)};")
+            array, side = self.array_of(a.target)
+            if array is not None and side == "i":
+                after += self.store(array, a.target.name, read_later)
+        return after
+
+    def store(self, array, value, read_later):
+        """Lines storing particle i's value of an array.
+
+        Outputs go to the caller's array at the particle's input index (no scatter
+        pass afterwards) and into the finite-result check; those a later pass reads
+        also into the cell-ordered copy.  In/out arrays (h) stay in the copy until
+        the evaluation succeeds: on failure the caller's h is left as it was.
+        """
+        if array.role == "work":
+            return [f"{self.access(array, 'i', store=True)} = {value};"]
+        lines = [f"finite_check += {value} * 0.0;"]
+        if array.role == "inout" or array.name in read_later:
+            lines.append(f"{self.access(array, 'i', store=True)} = {value};")
+        if array.role == "output":
+            lines.append(f"{self.access(array, 'oi', holder='out', store=True)} = {value};")
+        return lines
 
     def loads(self, used, side, defined):
         lines = []
@@ -106,11 +207,28 @@ class _PassPrinter:
         return lines
 
     def __call__(self, ps: Pass):
+        """The template's view of a pass; one that visits pairs once also has its
+        gather variant printed (for host neighbour lists, which need not be symmetric)."""
+        self.touched = {}
+        if not ps.sums_j:
+            return self.print_pass(ps, ps)
+        ctx = self.print_pass(ps.gather_variant, ps)
+        k = self.eqs.passes.index(ps)
+        ctx["once"] = self.once(ps, set().union(*self.reads[k + 1:]))
+        ctx["once"].update({key: ctx[key] for key in ("name", "neighbours", "cutoff", "cutoff2",
+                                                       "radius")}, skip_self=False)
+        ctx["touched"] = self.touched
+        return ctx
+
+    def print_pass(self, ps: Pass, listed: Pass):
         axes = S.axes(self.eqs.dimension)
         inside = ps.iterate.inside if ps.iterate else ()
-        used = set()
-        for a in ps.before + ps.pair + ps.sums + ps.maxima + ps.after + inside:
-            used |= a.expr.free_symbols
+        used = self.used(ps)
+        if ps.neighbours:  # the pair loop reads positions (and h for the symmetric cutoff)
+            for a in axes + (("h",) if ps.neighbours == "symmetric" else ()):
+                self.access(self.arrays[a], "j")
+        k = self.eqs.passes.index(listed)
+        read_later = set().union(*self.reads[k + 1:])
         defined = {a.target for a in ps.before + ps.pair + ps.after + inside}
         if ps.iterate:
             defined.add(ps.iterate.unknown)
@@ -132,24 +250,13 @@ class _PassPrinter:
             elif ps.neighbours == "symmetric":
                 ctx["radius"] = "c->reach"
                 # (a ternary, not fmax: fmax is a libm call in the innermost loop)
-                ctx["cutoff"] = ["const double h_j_cut = p->h[j];",
+                ctx["cutoff"] = ["const double h_j_cut = p_h[j];",
                                  f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"]
                 ctx["cutoff2"] = "reach_ij * reach_ij"
             elif ps.neighbours == "radius":
                 ctx["radius"] = _c_double(ps.cutoff)
                 ctx["cutoff2"] = _c_double(ps.cutoff**2)
-            if R in used or any(R in a.expr.free_symbols for a in ps.pair):
-                pair.append("const double r = sqrt(r2);")
-            if RINV in used:
-                pair.append("const double rinv = r > 0.0 ? 1.0 / r : 0.0;"
-                            if R in used else "const double rinv = r2 > 0.0 ? 1.0 / sqrt(r2) : 0.0;")
-            pair += self.loads(used, "j", defined)
-            pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
-            pair += [f"{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
-            for a in ps.maxima:
-                pair += [f"const double {a.target.name}_pair = {self.expr(a.expr)};",
-                         f"if ({a.target.name}_pair > {a.target.name}) {a.target.name} = "
-                         f"{a.target.name}_pair;"]
+            pair = self.pair_lines(ps, used, defined)
         ctx["pair"] = pair
         if ps.iterate:
             it = ps.iterate
@@ -159,17 +266,17 @@ class _PassPrinter:
                 slope=it.slope.name, max_iterations=it.max_iterations,
                 declared=[a.target.name for a in inside],
                 inside=[f"{a.target.name} = {self.expr(a.expr)};" for a in inside],
-                stores=[f"{self.access(arr, 'i')} = {a.target.name};" for a in inside
-                        for arr, side in [self.array_of(a.target)] if arr is not None])
+                stores=[line for a in inside for arr, side in [self.array_of(a.target)]
+                        if arr is not None for line in self.store(arr, a.target.name, read_later)])
         else:
             ctx["iterate"] = None
-        after = []
-        for a in ps.after:
-            after.append(f"const double {a.target.name} = {self.expr(a.expr)};")
-            array, side = self.array_of(a.target)
-            if array is not None and side == "i":
-                after.append(f"{self.access(array, 'i')} = {a.target.name};")
+        after = self.after_lines(ps, read_later)
         ctx["after"] = after
+        ctx["touched"] = self.touched
+        ctx["fused"] = None
+        ctx["once"] = None
+        ctx["stores_out"] = any("[oi]" in line for line in
+                                after + (ctx["iterate"]["stores"] if ctx["iterate"] else []))
         return ctx
 
 
@@ -249,9 +356,81 @@ def render_context(eqs: Equations):
         box_lower=[_c_double(v) for v in (eqs.box_lower or (0.0,) * d)],
         box_size=[_c_double(v) for v in (eqs.box_size or (0.0,) * d)],
         kernel_functions=_kernel_functions(eqs, printer),
+        # 1D: a row of cells is one contiguous range however many cells it has, so
+        # cells half the reach wide cut the candidates from 3 to 2.5 reaches for free
+        cell_split=2 if d == 1 else 1,
         **_simulation_context(eqs),
         density_outputs=_density_outputs(eqs),
-        passes=[_PassPrinter(eqs, printer)(ps) for ps in eqs.passes])
+        passes=_fuse_passes(eqs, [_PassPrinter(eqs, printer)(ps) for ps in eqs.passes]))
+
+
+_DEFINED = re.compile(r"^(?:const )?double (\w+) = ")
+
+
+def _fuse_passes(eqs: Equations, printed):
+    """Run a pass without a pair loop inside the loop of the pass before it.
+
+    Allowed when the earlier pass's pair loop reads none of the arrays the later
+    one writes (the later pass reads only particle i, which the earlier pass has
+    finished).  The earlier pass's values of the later one's loads are already in
+    scope, so those loads are dropped.  Whether the fused part runs is a run-time
+    flag: the two may belong to different stages, called separately by a host.
+    """
+    out = []
+    k = 0
+    while k < len(printed):
+        ps, nxt = printed[k], printed[k + 1] if k + 1 < len(printed) else None
+        fusable = (nxt is not None and ps["neighbours"] not in (None, "all") and not ps["once"]
+                   and nxt["neighbours"] is None
+                   and not nxt["iterate"] and not ({v[1].name for v in nxt["touched"].values() if v[2]}
+                                                   & _pair_reads(eqs.passes[k])))
+        if fusable:
+            outer = {m.group(1) for line in ps["loads_i"] + ps["before"] + ps["after"]
+                     + (ps["iterate"]["declared"] + [ps["iterate"]["unknown"]] if ps["iterate"] else [])
+                     for m in [_DEFINED.match(line) or re.match(r"(\w+)$", line)] if m}
+            fused = dict(nxt, loads_i=[line for line in nxt["loads_i"]
+                                       if _DEFINED.match(line).group(1) not in outer])
+            ps = dict(ps, fused=fused, stores_out=ps["stores_out"] or nxt["stores_out"])
+            out += [ps, dict(nxt, fused_into=ps["name"])]
+            k += 2
+        else:
+            out.append(ps)
+            k += 1
+    return [_with_pointers(eqs, dict(ps, fused_into=ps.get("fused_into"))) for ps in out]
+
+
+def _with_pointers(eqs, ps):
+    """Declare, per pass function, the array pointers its lines use."""
+    fused = ps["fused"]
+    touched = [ps["touched"]] + ([fused["touched"]] if fused else [])
+    always = {f"p_{a}" for a in S.axes(eqs.dimension)} if ps["neighbours"] else set()
+    extra = _lines(fused) if fused else []
+
+    def pointers(lines):
+        text = "\n".join(lines)
+        return [line for line in _PassPrinter.pointer_lines(*touched)
+                if line.split()[-3] in always or re.search(rf"\b{line.split()[-3]}\[", text)]
+    ps["pointers"] = pointers(_lines(ps) + extra)
+    if ps["once"]:
+        once = ps["once"]
+        once["pointers"] = pointers(once["loads_pair"] + once["before_pair"] + ps["cutoff"]
+                                    + once["pair"] + once["loads_final"] + once["before_final"]
+                                    + once["after"] + extra)
+    return ps
+
+
+def _lines(ps):
+    it = ps["iterate"]
+    return (ps["loads_i"] + ps["before"] + ps["cutoff"] + ps["pair"] + ps["after"]
+            + (it["inside"] + it["stores"] if it else []))
+
+
+def _pair_reads(ps: Pass):
+    """Names of the arrays a pass's pair loop reads at j."""
+    used = set()
+    for a in ps.pair + ps.sums + ps.maxima:
+        used |= a.expr.free_symbols
+    return {s.name[:-2] for s in used if s.name.endswith("_j")} | {"h", *S.AXES}
 
 
 def emit(eqs: Equations) -> EmittedSource:

@@ -62,6 +62,10 @@ class Pass:
     before: tuple[Assignment, ...] = ()
     pair: tuple[Assignment, ...] = ()
     sums: tuple[Assignment, ...] = ()  # accumulator += expr (expr may use pair temporaries)
+    # pair_loop "once": what the same pair adds to particle j's accumulators (the
+    # sums with i and j exchanged); the pair loop then visits j > i only
+    sums_j: tuple[Assignment, ...] = ()
+    gather_variant: "Pass | None" = None  # with sums_j: the same pass as a gather loop
     maxima: tuple[Assignment, ...] = ()  # accumulator = max(accumulator, expr), from 0
     after: tuple[Assignment, ...] = ()
     skip_self: bool = False  # exclude j == i from the pair loop
@@ -80,6 +84,7 @@ class Equations:
     kernel_pieces: tuple[tuple[sp.Expr, sp.Expr], ...]  # f(q) as (expr, upper bound)
     kernel_support: sp.Expr
     adaptive: bool = False  # h is solved with rho (role "inout")
+    pair_loop: str = "gather"  # ModelSpec.pair_loop
     simulation: object = None  # ir.Simulation: emit the time integrator for a scene
     periodic: tuple[bool, ...] = ()
     box_lower: tuple[float, ...] = ()

@@ -33,6 +33,9 @@ class Kernel:
     description: str = ""
 
 
+PAIR_LOOPS = ("gather", "once")
+
+
 @dataclass(frozen=True)
 class Smoothing:
     """How h is obtained: given with the state ('fixed') or solved with rho ('adaptive')."""
@@ -96,6 +99,9 @@ class ModelSpec:
     fields: tuple[str, ...] = ()  # per-particle fields the motion does not change
     box: "Box | None" = None  # None: open boundaries
     pair_potentials: tuple[PairPotential, ...] = ()
+    # "gather": each particle sums over its neighbours (thread-count independent);
+    # "once": symmetric pair passes visit each pair once and add to both particles
+    pair_loop: str = "gather"
     simulation: Simulation | None = None  # set by a scene: emit the time integrator
     source: str = "<string>"  # file name shown in the generated header
     source_sha256: str = ""

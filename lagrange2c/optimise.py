@@ -16,7 +16,7 @@ import sympy as sp
 
 from .equations import Array, Assignment, Equations, Pass
 from .printer import fold_constants
-from .recipe import KernelD2F, KernelDF, KernelF, R, particle
+from .recipe import KernelD2F, KernelDF, KernelF, R, particle, separation, swap_particles
 
 
 def _side(sym):
@@ -246,6 +246,8 @@ def share_fractional_powers(assignments):
 
 
 def optimise_pass(p: Pass) -> Pass:
+    if p.gather_variant is not None:
+        p = replace(p, gather_variant=optimise_pass(p.gather_variant))
     accumulators = {a.target for a in p.sums}
     p = replace(p, after=tuple(share_fractional_powers([
         Assignment(a.target, sp.expand_mul(a.expr) if a.expr.free_symbols & accumulators
@@ -257,21 +259,25 @@ def optimise_pass(p: Pass) -> Pass:
         inside_t, inside = _cse(list(p.iterate.inside), "t", taken)
         p = replace(p, iterate=replace(p.iterate, inside=tuple(inside_t + inside)))
     before_t, before = _cse(list(p.before), "t", taken)
-    pair_t, reduced = _cse(list(p.pair) + list(p.sums) + list(p.maxima), "t", taken)
-    n_pair, n_sums = len(p.pair), len(p.sums)
+    # (one cse over both particles' sums: a pair visited once shares its kernel values)
+    pair_t, reduced = _cse(list(p.pair) + list(p.sums) + list(p.sums_j) + list(p.maxima), "t", taken)
+    n_pair, n_sums, n_j = len(p.pair), len(p.sums), len(p.sums_j)
     pair_t = _dependency_order(pair_t + reduced[:n_pair])
-    sums, maxima = reduced[n_pair:n_pair + n_sums], reduced[n_pair + n_sums:]
+    sums = reduced[n_pair:n_pair + n_sums]
+    sums_j = reduced[n_pair + n_sums:n_pair + n_sums + n_j]
+    maxima = reduced[n_pair + n_sums + n_j:]
     hoisted, pair = [], []
-    hoisted_syms = set()
-    for a in pair_t:
-        if is_i_only(a.expr, frozenset(hoisted_syms)):
+    hoisted_syms, pair_syms = set(), set()
+    for a in pair_t:  # (a pair temporary may be named like a load: dfdq_i = f'(r/h_i))
+        if is_i_only(a.expr, frozenset(hoisted_syms)) and not a.expr.free_symbols & pair_syms:
             hoisted.append(a)
             hoisted_syms.add(a.target)
         else:
             pair.append(a)
+            pair_syms.add(a.target)
     after_t, after = _cse(list(p.after), "t", taken)
     return replace(p, before=tuple(_dependency_order(before_t + before + hoisted)),
-                   pair=tuple(pair), sums=tuple(sums), maxima=tuple(maxima),
+                   pair=tuple(pair), sums=tuple(sums), sums_j=tuple(sums_j), maxima=tuple(maxima),
                    after=tuple(_dependency_order(after_t + after)))
 
 
@@ -285,7 +291,32 @@ def _fold(p: Pass) -> Pass:
     return p
 
 
+def visit_pairs_once(p: Pass) -> Pass:
+    """pair_loop = "once": a symmetric pass adds each pair to both particles.
+
+    What the pair (i, j) adds to j's accumulators is the sum with i and j
+    exchanged (the separation changes sign, the distance does not).  Passes that
+    take maxima or iterate keep the gather loop.
+    """
+    if p.neighbours != "symmetric" or p.iterate or p.maxima or not p.sums:
+        return p
+    pair = {a.target: a.expr for a in p.pair}
+
+    def inline(e):  # pair temporaries are written for (i, j): expand them before the swap
+        while e.free_symbols & pair.keys():
+            e = e.xreplace(pair)
+        return e
+
+    flip = {separation(a): -separation(a) for a in "xyz"}
+    sums_j = tuple(Assignment(a.target, swap_particles(inline(a.expr)).xreplace(flip))
+                   for a in p.sums)
+    return replace(p, sums=tuple(Assignment(a.target, inline(a.expr)) for a in p.sums),
+                   pair=(), sums_j=sums_j, gather_variant=p)
+
+
 def optimise(eqs: Equations) -> Equations:
     eqs = replace(eqs, passes=tuple(_fold(factor_sums(p)) for p in eqs.passes))
     eqs = hoist_pair_factors(eqs)
+    if eqs.pair_loop == "once":
+        eqs = replace(eqs, passes=tuple(visit_pairs_once(p) for p in eqs.passes))
     return replace(eqs, passes=tuple(optimise_pass(p) for p in eqs.passes))

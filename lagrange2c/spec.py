@@ -20,12 +20,13 @@ import sympy as sp
 from . import symbols
 from .errors import SpecError
 from .exprparse import FUNCTIONS, parse_expression
-from .ir import Box, ModelSpec, PairPotential, Smoothing
+from .ir import PAIR_LOOPS, Box, ModelSpec, PairPotential, Smoothing
 from .kernels import make_kernel
 
 _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
-           "particles", "box", "pair_potentials"),
+           "particles", "box", "pair_potentials", "codegen"),
+    "codegen": ("pair_loop",),
     "pair_potentials": ("name", "potential", "range"),
     "lagrangian": ("density", "definitions"),
     "kernel": ("name", "expression", "support"),
@@ -244,7 +245,16 @@ def _load(text, source, sha):
                      smoothing=_smoothing(ld, ld.table(doc, "smoothing")),
                      fields=tuple(fields), box=_box(ld, doc, dimension),
                      pair_potentials=_pair_potentials(ld, doc, names, fields, taken),
+                     pair_loop=_pair_loop(ld, ld.table(doc, "codegen")),
                      source=source, source_sha256=sha)
+
+
+def _pair_loop(ld, t):
+    value = t.get("pair_loop", "gather")
+    if value not in PAIR_LOOPS:
+        raise ld.error(f"must be one of {', '.join(map(repr, PAIR_LOOPS))}, got {value!r}"[:120],
+                       key="[codegen] pair_loop")
+    return value
 
 
 @functools.lru_cache(maxsize=None)

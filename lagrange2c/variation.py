@@ -308,7 +308,7 @@ def derive(spec, constrained_h=True) -> Derivation:
         arrays=_arrays(spec, u is not None, not plain_momentum, adaptive),
         passes=(density_pass, particle_pass) + potential_passes + (force_pass,),
         kernel_pieces=tuple(pieces(spec.kernel)), kernel_support=spec.kernel.support,
-        adaptive=adaptive, simulation=sim,
+        adaptive=adaptive, simulation=sim, pair_loop=spec.pair_loop,
         periodic=box.periodic if box else (False,) * d,
         box_lower=box.lower if box else (), box_size=box.size if box else (),
         info=(("spec", spec.source), ("spec_sha256", spec.source_sha256),

@@ -15,7 +15,7 @@
 #endif
 
 #ifdef _OPENMP
-#define ENTROPY_GAS_1D_PARALLEL_FOR _Pragma("omp parallel for schedule(static) num_threads(ctx->num_threads)")
+#define ENTROPY_GAS_1D_PARALLEL_FOR _Pragma("omp parallel for schedule(static) num_threads(ctx->num_threads) reduction(+:finite_check)")
 #else
 #define ENTROPY_GAS_1D_PARALLEL_FOR
 #endif
@@ -71,6 +71,7 @@ typedef struct {
     double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
     size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                /* particle indices sorted by cell */
+    size_t *cell;                 /* the cell of each particle, in cell order */
 } entropy_gas_1d_cells;
 
 static long entropy_gas_1d_cell_coord(const entropy_gas_1d_cells *c, int a, double x)
@@ -129,9 +130,10 @@ static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas
     }
     c->start = calloc(ncells + 1, sizeof(size_t));
     c->index = malloc(p->n * sizeof(size_t));
+    c->cell = malloc(p->n * sizeof(size_t));
     size_t *cell_of = malloc(p->n * sizeof(size_t));
     size_t *fill = malloc(ncells * sizeof(size_t));
-    if (!c->start || !c->index || !cell_of || !fill) {
+    if (!c->start || !c->index || !c->cell || !cell_of || !fill) {
         free(cell_of);
         free(fill);
         return ENTROPY_GAS_1D_ERR_NOMEM;
@@ -147,18 +149,26 @@ static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas
         c->start[k + 1] += c->start[k];
         fill[k] = c->start[k];
     }
-    for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
+    for (size_t i = 0; i < p->n; ++i) {
+        const size_t k = fill[cell_of[i]]++;
+        c->index[k] = i;
+        c->cell[k] = cell_of[i];
+    }
     free(cell_of);
     free(fill);
     return ENTROPY_GAS_1D_OK;
 }
 
-/* Cells within `radius` of pos_i, per axis: first[a] .. last[a] (may wrap if periodic). */
-static void entropy_gas_1d_cell_range(const entropy_gas_1d_cells *c, const double *pos_i, double radius,
+/* Cells within `radius` of particle k (in cell order), per axis: first[a] .. last[a]
+ * (may wrap if periodic).  The particle's cell coordinates come from its cell index,
+ * computed once when the cells were built. */
+static void entropy_gas_1d_cell_range(const entropy_gas_1d_cells *c, size_t k, double radius,
                                       long *first, long *last)
 {
+    size_t rest = c->cell[k];
     for (int a = 0; a < 1; ++a) {
-        const long ci = entropy_gas_1d_cell_coord(c, a, pos_i[a]);
+        const long ci = a == 0 ? (long)rest : (long)(rest % (size_t)c->n[a]);
+        rest /= a == 0 ? 1 : (size_t)c->n[a];
         const long span = (long)ceil(radius / c->width[a]);
         if (entropy_gas_1d_periodic[a] && 2 * span + 1 >= c->n[a]) {
             first[a] = 0;
@@ -176,7 +186,7 @@ static void entropy_gas_1d_cell_range(const entropy_gas_1d_cells *c, const doubl
 /* The particles of a row of cells along x (o[0] from first0 to last0, the other
  * axes fixed by o): in cell order they are contiguous, so the row is one or, if
  * it wraps around a periodic box, two ranges [seg[2s], seg[2s + 1]). */
-static int entropy_gas_1d_row_segments(const entropy_gas_1d_cells *c, const long *o, long first0, long last0,
+static inline int entropy_gas_1d_row_segments(const entropy_gas_1d_cells *c, const long *o, long first0, long last0,
                                       size_t *seg)
 {
     size_t base = 0;
@@ -248,23 +258,45 @@ static double entropy_gas_1d_cell_distance2(const entropy_gas_1d_cells *c, const
 typedef struct {
     const entropy_gas_1d_particles *p;
     const entropy_gas_1d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
+    const entropy_gas_1d_particles *out; /* the caller's arrays: outputs are stored there directly */
+    const size_t *order;            /* input index of each particle of p (NULL: the same order) */
     entropy_gas_1d_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
     double *pair_factor0; /* work: per-particle factor dL_drho_i/h_i**2 */
     unsigned char *unconverged; /* 1 where the smoothing-length solve failed */
     double h_tolerance;         /* relative tolerance on h */
+    int fuse_particle_pass; /* run particle_pass inside density_pass */
     int num_threads;
 } entropy_gas_1d_context;
-/* density_pass: solve h_i = 6*m_i/(5*rho_i) with rho_i = sum_j S(i,j; h_i) (safeguarded Newton); Omega_i and drho_i/dt = sum_j [dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j] / Omega_i */
-static void entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
+/* density_pass: solve h_i = 6*m_i/(5*rho_i) with rho_i = sum_j S(i,j; h_i) (safeguarded Newton); Omega_i and drho_i/dt = sum_j [dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j] / Omega_i
+ * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
+static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
 {
     const entropy_gas_1d_particles *p = ctx->p;
+    double *const ctx_dL_drho = ctx->dL_drho;
+    double *const ctx_inv_h = ctx->inv_h;
+    double *const ctx_pair_factor0 = ctx->pair_factor0;
+    double *const out_drho_dt = ctx->out->drho_dt;
+    double *const out_du_dt = ctx->out->du_dt;
+    double *const out_energy = ctx->out->energy;
+    double *const out_omega = ctx->out->omega;
+    double *const out_pressure = ctx->out->pressure;
+    double *const out_rho = ctx->out->rho;
+    const double *const p_A = p->A;
+    double *const p_drho_dt = p->drho_dt;
+    const double *const p_m = p->m;
+    double *const p_omega = p->omega;
+    double *const p_rho = p->rho;
+    const double *const p_vx = p->vx;
+    const double *const p_x = p->x;
+    double finite_check = 0.0;
     ENTROPY_GAS_1D_PARALLEL_FOR
     for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
-        const double m_i = p->m[i];
-        const double vx_i = p->vx[i];
-        const double x_i = p->x[i];
+        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const double m_i = p_m[i];
+        const double vx_i = p_vx[i];
+        const double x_i = p_x[i];
         /* safeguarded Newton on h_residual(h_i) = 0, bracketed by [lo, hi] */
         double h_i = p->h[i];
         double lo = 0.0, hi = HUGE_VAL;
@@ -289,13 +321,13 @@ static void entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
             if (ctx->nb) { /* neighbour candidates given by the host */
                 for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                     const size_t j = ctx->nb->indices[kj];
-                    const double dx = x_i - p->x[j];
+                    const double dx = x_i - p_x[j];
                     const double r2 = dx * dx;
                     if (r2 >= radius_i * radius_i) continue;
                     const double r = sqrt(r2);
                     const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                    const double m_j = p->m[j];
-                    const double vx_j = p->vx[j];
+                    const double m_j = p_m[j];
+                    const double vx_j = p_vx[j];
                     const double q_i = inv_h_i*r;
                     const double t3 = m_j*entropy_gas_1d_kernel_dfdq(q_i);
                     rho_sum_0 += m_j*entropy_gas_1d_kernel_f(q_i);
@@ -304,22 +336,21 @@ static void entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
                 }
             } else {
                 const entropy_gas_1d_cells *c = &ctx->cells;
-                const double pos_i[1] = { x_i };
                 long first[1], last[1], o[1];
-                entropy_gas_1d_cell_range(c, pos_i, radius_i, first, last);
+                entropy_gas_1d_cell_range(c, i, radius_i, first, last);
                 o[0] = 0;
                 {
                     size_t seg[4];
                     const int nseg = entropy_gas_1d_row_segments(c, o, first[0], last[0], seg);
                     for (int s = 0; s < nseg; ++s)
                     for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
-                        const double dx = x_i - p->x[j];
+                        const double dx = x_i - p_x[j];
                         const double r2 = dx * dx;
                         if (r2 >= radius_i * radius_i) continue;
                         const double r = sqrt(r2);
                         const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                        const double m_j = p->m[j];
-                        const double vx_j = p->vx[j];
+                        const double m_j = p_m[j];
+                        const double vx_j = p_vx[j];
                         const double q_i = inv_h_i*r;
                         const double t3 = m_j*entropy_gas_1d_kernel_dfdq(q_i);
                         rho_sum_0 += m_j*entropy_gas_1d_kernel_f(q_i);
@@ -349,55 +380,114 @@ static void entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
         }
         ctx->unconverged[i] = (unsigned char)!converged;
         p->h[i] = h_i;
-        p->rho[i] = rho_i;
+        finite_check += h_i * 0.0;
+        finite_check += rho_i * 0.0;
+        p_rho[i] = rho_i;
+        out_rho[oi] = rho_i;
         const double omega_i = (6.0/5.0)*drho_dh_i*m_i/(rho_i*rho_i) + 1;
-        p->omega[i] = omega_i;
+        finite_check += omega_i * 0.0;
+        p_omega[i] = omega_i;
+        out_omega[oi] = omega_i;
         const double drho_dt_i = (1.0/120.0)*drho_dt_sum_0/((h_i*h_i)*omega_i);
-        p->drho_dt[i] = drho_dt_i;
+        finite_check += drho_dt_i * 0.0;
+        p_drho_dt[i] = drho_dt_i;
+        out_drho_dt[oi] = drho_dt_i;
+        if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
+            const double A_i = p_A[i];
+            const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
+            const double t0 = A_i*rho_i_pow2_5;
+            const double t1 = t0/rho_i;
+            const double dL_drho_i = -m_i*t1/omega_i;
+            ctx_dL_drho[i] = dL_drho_i;
+            const double pressure_i = rho_i*t0;
+            finite_check += pressure_i * 0.0;
+            out_pressure[oi] = pressure_i;
+            const double du_dt_i = drho_dt_i*t1;
+            finite_check += du_dt_i * 0.0;
+            out_du_dt[oi] = du_dt_i;
+            const double energy_i = (1.0/2.0)*m_i*(5*t0 + (vx_i*vx_i));
+            finite_check += energy_i * 0.0;
+            out_energy[oi] = energy_i;
+            const double inv_h_i = 1.0/h_i;
+            ctx_inv_h[i] = inv_h_i;
+            const double pair_factor0_i = dL_drho_i/(h_i*h_i);
+            ctx_pair_factor0[i] = pair_factor0_i;
+        }
     }
+    return finite_check;
 }
 
-/* particle_pass: per-particle factors of the Euler-Lagrange equations */
-static void entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
+/* particle_pass: per-particle factors of the Euler-Lagrange equations
+ * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
+static double entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
 {
     const entropy_gas_1d_particles *p = ctx->p;
+    double *const ctx_dL_drho = ctx->dL_drho;
+    double *const ctx_inv_h = ctx->inv_h;
+    double *const ctx_pair_factor0 = ctx->pair_factor0;
+    double *const out_du_dt = ctx->out->du_dt;
+    double *const out_energy = ctx->out->energy;
+    double *const out_pressure = ctx->out->pressure;
+    const double *const p_A = p->A;
+    const double *const p_drho_dt = p->drho_dt;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    const double *const p_omega = p->omega;
+    const double *const p_rho = p->rho;
+    const double *const p_vx = p->vx;
+    double finite_check = 0.0;
     ENTROPY_GAS_1D_PARALLEL_FOR
     for (size_t i = 0; i < p->n; ++i) {
-        const double A_i = p->A[i];
-        const double drho_dt_i = p->drho_dt[i];
-        const double h_i = p->h[i];
-        const double m_i = p->m[i];
-        const double omega_i = p->omega[i];
-        const double rho_i = p->rho[i];
-        const double vx_i = p->vx[i];
+        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const double A_i = p_A[i];
+        const double drho_dt_i = p_drho_dt[i];
+        const double h_i = p_h[i];
+        const double m_i = p_m[i];
+        const double omega_i = p_omega[i];
+        const double rho_i = p_rho[i];
+        const double vx_i = p_vx[i];
         const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
         const double t0 = A_i*rho_i_pow2_5;
         const double t1 = t0/rho_i;
         const double dL_drho_i = -m_i*t1/omega_i;
-        ctx->dL_drho[i] = dL_drho_i;
+        ctx_dL_drho[i] = dL_drho_i;
         const double pressure_i = rho_i*t0;
-        p->pressure[i] = pressure_i;
+        finite_check += pressure_i * 0.0;
+        out_pressure[oi] = pressure_i;
         const double du_dt_i = drho_dt_i*t1;
-        p->du_dt[i] = du_dt_i;
+        finite_check += du_dt_i * 0.0;
+        out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*t0 + (vx_i*vx_i));
-        p->energy[i] = energy_i;
+        finite_check += energy_i * 0.0;
+        out_energy[oi] = energy_i;
         const double inv_h_i = 1.0/h_i;
-        ctx->inv_h[i] = inv_h_i;
+        ctx_inv_h[i] = inv_h_i;
         const double pair_factor0_i = dL_drho_i/(h_i*h_i);
-        ctx->pair_factor0[i] = pair_factor0_i;
+        ctx_pair_factor0[i] = pair_factor0_i;
     }
+    return finite_check;
 }
 
-/* force_pass: dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; solve M_i a_i = dL/dr_i - dp_i/dt|(a=0) */
-static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
+/* force_pass: dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; solve M_i a_i = dL/dr_i - dp_i/dt|(a=0)
+ * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
+static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
 {
     const entropy_gas_1d_particles *p = ctx->p;
+    const double *const ctx_dL_drho = ctx->dL_drho;
+    const double *const ctx_inv_h = ctx->inv_h;
+    const double *const ctx_pair_factor0 = ctx->pair_factor0;
+    double *const out_ax = ctx->out->ax;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    const double *const p_x = p->x;
+    double finite_check = 0.0;
     ENTROPY_GAS_1D_PARALLEL_FOR
     for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
-        const double dL_drho_i = ctx->dL_drho[i];
-        const double h_i = p->h[i];
-        const double m_i = p->m[i];
-        const double x_i = p->x[i];
+        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const double dL_drho_i = ctx_dL_drho[i];
+        const double h_i = p_h[i];
+        const double m_i = p_m[i];
+        const double x_i = p_x[i];
         const double inv_h_i = 1.0/h_i;
         double force_x_sum_0 = 0.0;
         double force_x_sum_1 = 0.0;
@@ -405,16 +495,16 @@ static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
                 if (j == i) continue;
-                const double dx = x_i - p->x[j];
+                const double dx = x_i - p_x[j];
                 const double r2 = dx * dx;
-                const double h_j_cut = p->h[j];
+                const double h_j_cut = p_h[j];
                 const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                 if (r2 >= reach_ij * reach_ij) continue;
                 const double r = sqrt(r2);
                 const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                const double inv_h_j = ctx->inv_h[j];
-                const double m_j = p->m[j];
-                const double pair_factor0_j = ctx->pair_factor0[j];
+                const double inv_h_j = ctx_inv_h[j];
+                const double m_j = p_m[j];
+                const double pair_factor0_j = ctx_pair_factor0[j];
                 const double t0 = dx*rinv;
                 force_x_sum_0 += m_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
                 force_x_sum_1 += pair_factor0_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
@@ -423,7 +513,7 @@ static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
             const entropy_gas_1d_cells *c = &ctx->cells;
             const double pos_i[1] = { x_i };
             long first[1], last[1], o[1];
-            entropy_gas_1d_cell_range(c, pos_i, c->reach, first, last);
+            entropy_gas_1d_cell_range(c, i, c->reach, first, last);
             if (c->hmax && c->reach > 2.0 * ENTROPY_GAS_1D_KERNEL_SUPPORT * h_i) {
                 /* h varies strongly: visit only cells that some kernel of the pair can reach */
                 for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
@@ -434,16 +524,16 @@ static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                     if (entropy_gas_1d_cell_distance2(c, pos_i, o) >= reach_cell * reach_cell) continue;
                     for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
                         if (j == i) continue;
-                        const double dx = x_i - p->x[j];
+                        const double dx = x_i - p_x[j];
                         const double r2 = dx * dx;
-                        const double h_j_cut = p->h[j];
+                        const double h_j_cut = p_h[j];
                         const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                         if (r2 >= reach_ij * reach_ij) continue;
                         const double r = sqrt(r2);
                         const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                        const double inv_h_j = ctx->inv_h[j];
-                        const double m_j = p->m[j];
-                        const double pair_factor0_j = ctx->pair_factor0[j];
+                        const double inv_h_j = ctx_inv_h[j];
+                        const double m_j = p_m[j];
+                        const double pair_factor0_j = ctx_pair_factor0[j];
                         const double t0 = dx*rinv;
                         force_x_sum_0 += m_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
                         force_x_sum_1 += pair_factor0_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
@@ -457,16 +547,16 @@ static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                 for (int s = 0; s < nseg; ++s)
                 for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
                     if (j == i) continue;
-                    const double dx = x_i - p->x[j];
+                    const double dx = x_i - p_x[j];
                     const double r2 = dx * dx;
-                    const double h_j_cut = p->h[j];
+                    const double h_j_cut = p_h[j];
                     const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                     if (r2 >= reach_ij * reach_ij) continue;
                     const double r = sqrt(r2);
                     const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                    const double inv_h_j = ctx->inv_h[j];
-                    const double m_j = p->m[j];
-                    const double pair_factor0_j = ctx->pair_factor0[j];
+                    const double inv_h_j = ctx_inv_h[j];
+                    const double m_j = p_m[j];
+                    const double pair_factor0_j = ctx_pair_factor0[j];
                     const double t0 = dx*rinv;
                     force_x_sum_0 += m_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
                     force_x_sum_1 += pair_factor0_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
@@ -475,8 +565,10 @@ static void entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
             }
         }
         const double ax_i = (1.0/120.0)*dL_drho_i*force_x_sum_0/((h_i*h_i)*m_i) + (1.0/120.0)*force_x_sum_1;
-        p->ax[i] = ax_i;
+        finite_check += ax_i * 0.0;
+        out_ax[oi] = ax_i;
     }
+    return finite_check;
 }
 
 const char *entropy_gas_1d_error_string(int code)
@@ -521,13 +613,16 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     if (p->n == 0) return ENTROPY_GAS_1D_OK;
     if (!p->x || !p->vx || !p->m || !p->h || !p->A || !p->rho || !p->drho_dt || !p->omega || !p->ax || !p->pressure || !p->du_dt || !p->energy)
         return ENTROPY_GAS_1D_ERR_NULL;
+    double h_max = 0.0, h_sum = 0.0;
     for (size_t i = 0; i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i]) && isfinite(p->A[i])))
             return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_INPUT);
         if (!(p->m[i] > 0.0)) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_MASS);
         if (!(p->h[i] > 0.0)) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_SMOOTHING_LENGTH);
+        h_max = p->h[i] > h_max ? p->h[i] : h_max;
+        h_sum += p->h[i];
     }
-    entropy_gas_1d_context ctx = { .p = NULL, .nb = nb, .num_threads = 1 };
+    entropy_gas_1d_context ctx = { .p = NULL, .nb = nb, .out = p, .order = NULL, .num_threads = 1 };
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
@@ -536,13 +631,11 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     (void)opt;
     /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
      * largest h would hold far more than the typical particle's neighbours */
-    double h_mean = 0.0;
-    for (size_t i = 0; i < p->n; ++i) h_mean += p->h[i] / (double)p->n;
-    const double cell_width = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_mean;
+    const double cell_width = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_sum / (double)p->n;
     int status = nb ? ENTROPY_GAS_1D_OK
-                    : entropy_gas_1d_cells_build(&ctx.cells, p, cell_width,
-                                             ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(p));
+                    : entropy_gas_1d_cells_build(&ctx.cells, p, cell_width, ENTROPY_GAS_1D_KERNEL_SUPPORT * h_max);
     size_t bad = 0;
+    double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory. Results are scattered back at the end. */
     entropy_gas_1d_particles sorted = { .n = p->n };
@@ -554,31 +647,20 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     if (status == ENTROPY_GAS_1D_OK && !nb) {
         const size_t *order = ctx.cells.index;
         double *sorted_x = block + 0 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_x[k] = p->x[order[k]];
         sorted.x = sorted_x;
         double *sorted_vx = block + 1 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_vx[k] = p->vx[order[k]];
         sorted.vx = sorted_vx;
         double *sorted_m = block + 2 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_m[k] = p->m[order[k]];
         sorted.m = sorted_m;
         double *sorted_h = block + 3 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
         sorted.h = sorted_h;
         double *sorted_A = block + 4 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_A[k] = p->A[order[k]];
         sorted.A = sorted_A;
         double *sorted_rho = block + 5 * p->n;
-        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY))
-            for (size_t k = 0; k < p->n; ++k) sorted_rho[k] = p->rho[order[k]];
         sorted.rho = sorted_rho;
         double *sorted_drho_dt = block + 6 * p->n;
-        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY))
-            for (size_t k = 0; k < p->n; ++k) sorted_drho_dt[k] = p->drho_dt[order[k]];
         sorted.drho_dt = sorted_drho_dt;
         double *sorted_omega = block + 7 * p->n;
-        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY))
-            for (size_t k = 0; k < p->n; ++k) sorted_omega[k] = p->omega[order[k]];
         sorted.omega = sorted_omega;
         double *sorted_ax = block + 8 * p->n;
         sorted.ax = sorted_ax;
@@ -588,8 +670,23 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
         sorted.du_dt = sorted_du_dt;
         double *sorted_energy = block + 11 * p->n;
         sorted.energy = sorted_energy;
+        for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
+            const size_t i = order[k];
+            sorted_x[k] = p->x[i];
+            sorted_vx[k] = p->vx[i];
+            sorted_m[k] = p->m[i];
+            sorted_h[k] = p->h[i];
+            sorted_A[k] = p->A[i];
+        }
+        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY)) /* the density stage's results, from the host */
+            for (size_t k = 0; k < p->n; ++k) {
+                sorted_rho[k] = p->rho[order[k]];
+                sorted_drho_dt[k] = p->drho_dt[order[k]];
+                sorted_omega[k] = p->omega[order[k]];
+            }
     }
     ctx.p = nb ? p : &sorted;
+    ctx.order = nb ? NULL : ctx.cells.index;
     ctx.dL_drho = malloc(p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.dL_drho) status = ENTROPY_GAS_1D_ERR_NOMEM;
     ctx.inv_h = malloc(p->n * sizeof(double));
@@ -597,8 +694,9 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     ctx.pair_factor0 = malloc(p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.pair_factor0) status = ENTROPY_GAS_1D_ERR_NOMEM;
     if (status == ENTROPY_GAS_1D_OK && !ctx.unconverged) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    ctx.fuse_particle_pass = (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && (stages & ENTROPY_GAS_1D_STAGE_FORCES);
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
-        entropy_gas_1d_density_pass(&ctx);
+        finite_check += entropy_gas_1d_density_pass(&ctx);
     for (size_t k = 0; status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && k < p->n; ++k)
         if (ctx.unconverged[k]) {
             status = ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED;
@@ -622,23 +720,12 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
                 ctx.cells.hmax[cell] = hm;
             }
     }
+    if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES) && !ctx.fuse_particle_pass)
+        finite_check += entropy_gas_1d_particle_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
-        entropy_gas_1d_particle_pass(&ctx);
-    if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
-        entropy_gas_1d_force_pass(&ctx);
-    if (status == ENTROPY_GAS_1D_OK && !nb) {
-        const size_t *order = ctx.cells.index;
-        for (size_t k = 0; k < p->n; ++k) {
-            p->h[order[k]] = sorted.h[k];
-            p->rho[order[k]] = sorted.rho[k];
-            p->drho_dt[order[k]] = sorted.drho_dt[k];
-            p->omega[order[k]] = sorted.omega[k];
-            if (stages & ENTROPY_GAS_1D_STAGE_FORCES) p->ax[order[k]] = sorted.ax[k];
-            if (stages & ENTROPY_GAS_1D_STAGE_FORCES) p->pressure[order[k]] = sorted.pressure[k];
-            if (stages & ENTROPY_GAS_1D_STAGE_FORCES) p->du_dt[order[k]] = sorted.du_dt[k];
-            if (stages & ENTROPY_GAS_1D_STAGE_FORCES) p->energy[order[k]] = sorted.energy[k];
-        }
-    }
+        finite_check += entropy_gas_1d_force_pass(&ctx);
+    if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
+        for (size_t k = 0; k < p->n; ++k) p->h[ctx.order[k]] = sorted.h[k];
     free(block);
     free(ctx.dL_drho);
     free(ctx.inv_h);
@@ -646,9 +733,14 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     free(ctx.unconverged);
     free(ctx.cells.start);
     free(ctx.cells.index);
+    free(ctx.cells.cell);
     free(ctx.cells.hmax);
     if (status == ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED) return entropy_gas_1d_fail(error_index, bad, status);
     if (status != ENTROPY_GAS_1D_OK) return status;
+    /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
+     * if one stage ran alone (the other stage's arrays came from the host) */
+    const int both = (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && (stages & ENTROPY_GAS_1D_STAGE_FORCES);
+    if (both && finite_check == 0.0) return ENTROPY_GAS_1D_OK;
     for (size_t i = 0; i < p->n; ++i) {
         if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i])))
             return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_RESULT);

@@ -15,7 +15,7 @@
 #endif
 
 #ifdef _OPENMP
-#define GRAVITY_COLUMN_2D_PARALLEL_FOR _Pragma("omp parallel for schedule(static) num_threads(ctx->num_threads)")
+#define GRAVITY_COLUMN_2D_PARALLEL_FOR _Pragma("omp parallel for schedule(static) num_threads(ctx->num_threads) reduction(+:finite_check)")
 #else
 #define GRAVITY_COLUMN_2D_PARALLEL_FOR
 #endif
@@ -56,6 +56,7 @@ typedef struct {
     double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
     size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                /* particle indices sorted by cell */
+    size_t *cell;                 /* the cell of each particle, in cell order */
 } gravity_column_2d_cells;
 
 static long gravity_column_2d_cell_coord(const gravity_column_2d_cells *c, int a, double x)
@@ -114,9 +115,10 @@ static int gravity_column_2d_cells_build(gravity_column_2d_cells *c, const gravi
     }
     c->start = calloc(ncells + 1, sizeof(size_t));
     c->index = malloc(p->n * sizeof(size_t));
+    c->cell = malloc(p->n * sizeof(size_t));
     size_t *cell_of = malloc(p->n * sizeof(size_t));
     size_t *fill = malloc(ncells * sizeof(size_t));
-    if (!c->start || !c->index || !cell_of || !fill) {
+    if (!c->start || !c->index || !c->cell || !cell_of || !fill) {
         free(cell_of);
         free(fill);
         return GRAVITY_COLUMN_2D_ERR_NOMEM;
@@ -132,18 +134,26 @@ static int gravity_column_2d_cells_build(gravity_column_2d_cells *c, const gravi
         c->start[k + 1] += c->start[k];
         fill[k] = c->start[k];
     }
-    for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
+    for (size_t i = 0; i < p->n; ++i) {
+        const size_t k = fill[cell_of[i]]++;
+        c->index[k] = i;
+        c->cell[k] = cell_of[i];
+    }
     free(cell_of);
     free(fill);
     return GRAVITY_COLUMN_2D_OK;
 }
 
-/* Cells within `radius` of pos_i, per axis: first[a] .. last[a] (may wrap if periodic). */
-static void gravity_column_2d_cell_range(const gravity_column_2d_cells *c, const double *pos_i, double radius,
+/* Cells within `radius` of particle k (in cell order), per axis: first[a] .. last[a]
+ * (may wrap if periodic).  The particle's cell coordinates come from its cell index,
+ * computed once when the cells were built. */
+static void gravity_column_2d_cell_range(const gravity_column_2d_cells *c, size_t k, double radius,
                                          long *first, long *last)
 {
+    size_t rest = c->cell[k];
     for (int a = 0; a < 2; ++a) {
-        const long ci = gravity_column_2d_cell_coord(c, a, pos_i[a]);
+        const long ci = a == 1 ? (long)rest : (long)(rest % (size_t)c->n[a]);
+        rest /= a == 1 ? 1 : (size_t)c->n[a];
         const long span = (long)ceil(radius / c->width[a]);
         if (gravity_column_2d_periodic[a] && 2 * span + 1 >= c->n[a]) {
             first[a] = 0;
@@ -161,7 +171,7 @@ static void gravity_column_2d_cell_range(const gravity_column_2d_cells *c, const
 /* The particles of a row of cells along x (o[0] from first0 to last0, the other
  * axes fixed by o): in cell order they are contiguous, so the row is one or, if
  * it wraps around a periodic box, two ranges [seg[2s], seg[2s + 1]). */
-static int gravity_column_2d_row_segments(const gravity_column_2d_cells *c, const long *o, long first0, long last0,
+static inline int gravity_column_2d_row_segments(const gravity_column_2d_cells *c, const long *o, long first0, long last0,
                                          size_t *seg)
 {
     size_t base = 0;
@@ -194,23 +204,45 @@ static int gravity_column_2d_row_segments(const gravity_column_2d_cells *c, cons
 typedef struct {
     const gravity_column_2d_particles *p;
     const gravity_column_2d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
+    const gravity_column_2d_particles *out; /* the caller's arrays: outputs are stored there directly */
+    const size_t *order;            /* input index of each particle of p (NULL: the same order) */
     gravity_column_2d_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
     double *pair_factor0; /* work: per-particle factor dL_drho_i/h_i**3 */
+    int fuse_particle_pass; /* run particle_pass inside density_pass */
     int num_threads;
 } gravity_column_2d_context;
-/* density_pass: rho_i = sum_j S(i,j) and drho_i/dt = sum_j dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j */
-static void gravity_column_2d_density_pass(const gravity_column_2d_context *ctx)
+/* density_pass: rho_i = sum_j S(i,j) and drho_i/dt = sum_j dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j
+ * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
+static double gravity_column_2d_density_pass(const gravity_column_2d_context *ctx)
 {
     const gravity_column_2d_particles *p = ctx->p;
+    double *const ctx_dL_drho = ctx->dL_drho;
+    double *const ctx_inv_h = ctx->inv_h;
+    double *const ctx_pair_factor0 = ctx->pair_factor0;
+    double *const out_drho_dt = ctx->out->drho_dt;
+    double *const out_du_dt = ctx->out->du_dt;
+    double *const out_energy = ctx->out->energy;
+    double *const out_pressure = ctx->out->pressure;
+    double *const out_rho = ctx->out->rho;
+    double *const p_drho_dt = p->drho_dt;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    double *const p_rho = p->rho;
+    const double *const p_vx = p->vx;
+    const double *const p_vy = p->vy;
+    const double *const p_x = p->x;
+    const double *const p_y = p->y;
+    double finite_check = 0.0;
     GRAVITY_COLUMN_2D_PARALLEL_FOR
     for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
-        const double h_i = p->h[i];
-        const double vx_i = p->vx[i];
-        const double vy_i = p->vy[i];
-        const double x_i = p->x[i];
-        const double y_i = p->y[i];
+        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const double h_i = p_h[i];
+        const double vx_i = p_vx[i];
+        const double vy_i = p_vy[i];
+        const double x_i = p_x[i];
+        const double y_i = p_y[i];
         const double inv_h_i = 1.0/h_i;
         const double radius_i = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_i;
         double rho_sum_0 = 0.0;
@@ -218,24 +250,23 @@ static void gravity_column_2d_density_pass(const gravity_column_2d_context *ctx)
         if (ctx->nb) { /* neighbour candidates given by the host */
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
-                const double dx = x_i - p->x[j];
-                const double dy = y_i - p->y[j];
+                const double dx = x_i - p_x[j];
+                const double dy = y_i - p_y[j];
                 const double r2 = dx * dx + dy * dy;
                 if (r2 >= radius_i * radius_i) continue;
                 const double r = sqrt(r2);
                 const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                const double m_j = p->m[j];
-                const double vx_j = p->vx[j];
-                const double vy_j = p->vy[j];
+                const double m_j = p_m[j];
+                const double vx_j = p_vx[j];
+                const double vy_j = p_vy[j];
                 const double q_i = inv_h_i*r;
                 rho_sum_0 += m_j*gravity_column_2d_kernel_f(q_i);
                 drho_dt_sum_0 += m_j*rinv*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j))*gravity_column_2d_kernel_dfdq(q_i);
             }
         } else {
             const gravity_column_2d_cells *c = &ctx->cells;
-            const double pos_i[2] = { x_i, y_i };
             long first[2], last[2], o[2];
-            gravity_column_2d_cell_range(c, pos_i, radius_i, first, last);
+            gravity_column_2d_cell_range(c, i, radius_i, first, last);
             o[0] = 0;
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
             {
@@ -243,15 +274,15 @@ static void gravity_column_2d_density_pass(const gravity_column_2d_context *ctx)
                 const int nseg = gravity_column_2d_row_segments(c, o, first[0], last[0], seg);
                 for (int s = 0; s < nseg; ++s)
                 for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
-                    const double dx = x_i - p->x[j];
-                    const double dy = y_i - p->y[j];
+                    const double dx = x_i - p_x[j];
+                    const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
                     if (r2 >= radius_i * radius_i) continue;
                     const double r = sqrt(r2);
                     const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                    const double m_j = p->m[j];
-                    const double vx_j = p->vx[j];
-                    const double vy_j = p->vy[j];
+                    const double m_j = p_m[j];
+                    const double vx_j = p_vx[j];
+                    const double vy_j = p_vy[j];
                     const double q_i = inv_h_i*r;
                     rho_sum_0 += m_j*gravity_column_2d_kernel_f(q_i);
                     drho_dt_sum_0 += m_j*rinv*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j))*gravity_column_2d_kernel_dfdq(q_i);
@@ -259,53 +290,110 @@ static void gravity_column_2d_density_pass(const gravity_column_2d_context *ctx)
             }
         }
         const double rho_i = 0.45472840883398667*rho_sum_0/(h_i*h_i);
-        p->rho[i] = rho_i;
+        finite_check += rho_i * 0.0;
+        p_rho[i] = rho_i;
+        out_rho[oi] = rho_i;
         const double drho_dt_i = 0.45472840883398667*drho_dt_sum_0/(h_i*h_i*h_i);
-        p->drho_dt[i] = drho_dt_i;
+        finite_check += drho_dt_i * 0.0;
+        p_drho_dt[i] = drho_dt_i;
+        out_drho_dt[oi] = drho_dt_i;
+        if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
+            const double m_i = p_m[i];
+            const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
+            const double t0 = rho_i_pow2_5/rho_i;
+            const double dL_drho_i = -m_i*t0;
+            ctx_dL_drho[i] = dL_drho_i;
+            const double pressure_i = rho_i*rho_i_pow2_5;
+            finite_check += pressure_i * 0.0;
+            out_pressure[oi] = pressure_i;
+            const double du_dt_i = drho_dt_i*t0;
+            finite_check += du_dt_i * 0.0;
+            out_du_dt[oi] = du_dt_i;
+            const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i) + 2*y_i);
+            finite_check += energy_i * 0.0;
+            out_energy[oi] = energy_i;
+            const double inv_h_i = 1.0/h_i;
+            ctx_inv_h[i] = inv_h_i;
+            const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i);
+            ctx_pair_factor0[i] = pair_factor0_i;
+        }
     }
+    return finite_check;
 }
 
-/* particle_pass: per-particle factors of the Euler-Lagrange equations */
-static void gravity_column_2d_particle_pass(const gravity_column_2d_context *ctx)
+/* particle_pass: per-particle factors of the Euler-Lagrange equations
+ * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
+static double gravity_column_2d_particle_pass(const gravity_column_2d_context *ctx)
 {
     const gravity_column_2d_particles *p = ctx->p;
+    double *const ctx_dL_drho = ctx->dL_drho;
+    double *const ctx_inv_h = ctx->inv_h;
+    double *const ctx_pair_factor0 = ctx->pair_factor0;
+    double *const out_du_dt = ctx->out->du_dt;
+    double *const out_energy = ctx->out->energy;
+    double *const out_pressure = ctx->out->pressure;
+    const double *const p_drho_dt = p->drho_dt;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    const double *const p_rho = p->rho;
+    const double *const p_vx = p->vx;
+    const double *const p_vy = p->vy;
+    const double *const p_y = p->y;
+    double finite_check = 0.0;
     GRAVITY_COLUMN_2D_PARALLEL_FOR
     for (size_t i = 0; i < p->n; ++i) {
-        const double drho_dt_i = p->drho_dt[i];
-        const double h_i = p->h[i];
-        const double m_i = p->m[i];
-        const double rho_i = p->rho[i];
-        const double vx_i = p->vx[i];
-        const double vy_i = p->vy[i];
-        const double y_i = p->y[i];
+        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const double drho_dt_i = p_drho_dt[i];
+        const double h_i = p_h[i];
+        const double m_i = p_m[i];
+        const double rho_i = p_rho[i];
+        const double vx_i = p_vx[i];
+        const double vy_i = p_vy[i];
+        const double y_i = p_y[i];
         const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
         const double t0 = rho_i_pow2_5/rho_i;
         const double dL_drho_i = -m_i*t0;
-        ctx->dL_drho[i] = dL_drho_i;
+        ctx_dL_drho[i] = dL_drho_i;
         const double pressure_i = rho_i*rho_i_pow2_5;
-        p->pressure[i] = pressure_i;
+        finite_check += pressure_i * 0.0;
+        out_pressure[oi] = pressure_i;
         const double du_dt_i = drho_dt_i*t0;
-        p->du_dt[i] = du_dt_i;
+        finite_check += du_dt_i * 0.0;
+        out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i) + 2*y_i);
-        p->energy[i] = energy_i;
+        finite_check += energy_i * 0.0;
+        out_energy[oi] = energy_i;
         const double inv_h_i = 1.0/h_i;
-        ctx->inv_h[i] = inv_h_i;
+        ctx_inv_h[i] = inv_h_i;
         const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i);
-        ctx->pair_factor0[i] = pair_factor0_i;
+        ctx_pair_factor0[i] = pair_factor0_i;
     }
+    return finite_check;
 }
 
-/* force_pass: dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; solve M_i a_i = dL/dr_i - dp_i/dt|(a=0) */
-static void gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
+/* force_pass: dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; solve M_i a_i = dL/dr_i - dp_i/dt|(a=0)
+ * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
+static double gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
 {
     const gravity_column_2d_particles *p = ctx->p;
+    const double *const ctx_dL_drho = ctx->dL_drho;
+    const double *const ctx_inv_h = ctx->inv_h;
+    const double *const ctx_pair_factor0 = ctx->pair_factor0;
+    double *const out_ax = ctx->out->ax;
+    double *const out_ay = ctx->out->ay;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    const double *const p_x = p->x;
+    const double *const p_y = p->y;
+    double finite_check = 0.0;
     GRAVITY_COLUMN_2D_PARALLEL_FOR
     for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
-        const double dL_drho_i = ctx->dL_drho[i];
-        const double h_i = p->h[i];
-        const double m_i = p->m[i];
-        const double x_i = p->x[i];
-        const double y_i = p->y[i];
+        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const double dL_drho_i = ctx_dL_drho[i];
+        const double h_i = p_h[i];
+        const double m_i = p_m[i];
+        const double x_i = p_x[i];
+        const double y_i = p_y[i];
         const double inv_h_i = 1.0/h_i;
         double force_x_sum_0 = 0.0;
         double force_x_sum_1 = 0.0;
@@ -315,17 +403,17 @@ static void gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
                 if (j == i) continue;
-                const double dx = x_i - p->x[j];
-                const double dy = y_i - p->y[j];
+                const double dx = x_i - p_x[j];
+                const double dy = y_i - p_y[j];
                 const double r2 = dx * dx + dy * dy;
-                const double h_j_cut = p->h[j];
+                const double h_j_cut = p_h[j];
                 const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                 if (r2 >= reach_ij * reach_ij) continue;
                 const double r = sqrt(r2);
                 const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                const double inv_h_j = ctx->inv_h[j];
-                const double m_j = p->m[j];
-                const double pair_factor0_j = ctx->pair_factor0[j];
+                const double inv_h_j = ctx_inv_h[j];
+                const double m_j = p_m[j];
+                const double pair_factor0_j = ctx_pair_factor0[j];
                 const double t0 = dx*rinv;
                 const double t1 = m_j*gravity_column_2d_kernel_dfdq(inv_h_i*r);
                 const double t2 = pair_factor0_j*gravity_column_2d_kernel_dfdq(inv_h_j*r);
@@ -337,9 +425,8 @@ static void gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
             }
         } else {
             const gravity_column_2d_cells *c = &ctx->cells;
-            const double pos_i[2] = { x_i, y_i };
             long first[2], last[2], o[2];
-            gravity_column_2d_cell_range(c, pos_i, c->reach, first, last);
+            gravity_column_2d_cell_range(c, i, c->reach, first, last);
             o[0] = 0;
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
             {
@@ -348,17 +435,17 @@ static void gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
                 for (int s = 0; s < nseg; ++s)
                 for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
                     if (j == i) continue;
-                    const double dx = x_i - p->x[j];
-                    const double dy = y_i - p->y[j];
+                    const double dx = x_i - p_x[j];
+                    const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
-                    const double h_j_cut = p->h[j];
+                    const double h_j_cut = p_h[j];
                     const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                     if (r2 >= reach_ij * reach_ij) continue;
                     const double r = sqrt(r2);
                     const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                    const double inv_h_j = ctx->inv_h[j];
-                    const double m_j = p->m[j];
-                    const double pair_factor0_j = ctx->pair_factor0[j];
+                    const double inv_h_j = ctx_inv_h[j];
+                    const double m_j = p_m[j];
+                    const double pair_factor0_j = ctx_pair_factor0[j];
                     const double t0 = dx*rinv;
                     const double t1 = m_j*gravity_column_2d_kernel_dfdq(inv_h_i*r);
                     const double t2 = pair_factor0_j*gravity_column_2d_kernel_dfdq(inv_h_j*r);
@@ -372,10 +459,13 @@ static void gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
         }
         const double t4 = 0.45472840883398667*dL_drho_i/((h_i*h_i*h_i)*m_i);
         const double ax_i = force_x_sum_0*t4 + 0.45472840883398667*force_x_sum_1;
-        p->ax[i] = ax_i;
+        finite_check += ax_i * 0.0;
+        out_ax[oi] = ax_i;
         const double ay_i = force_y_sum_0*t4 + 0.45472840883398667*force_y_sum_1 - 1;
-        p->ay[i] = ay_i;
+        finite_check += ay_i * 0.0;
+        out_ay[oi] = ay_i;
     }
+    return finite_check;
 }
 
 const char *gravity_column_2d_error_string(int code)
@@ -402,12 +492,6 @@ static int gravity_column_2d_fail(size_t *error_index, size_t i, int code)
     return code;
 }
 
-static double gravity_column_2d_h_max(const gravity_column_2d_particles *p)
-{
-    double h_max = 0.0;
-    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
-    return h_max;
-}
 
 enum { GRAVITY_COLUMN_2D_STAGE_DENSITY = 1, GRAVITY_COLUMN_2D_STAGE_FORCES = 2 };
 
@@ -420,22 +504,24 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     if (p->n == 0) return GRAVITY_COLUMN_2D_OK;
     if (!p->x || !p->y || !p->vx || !p->vy || !p->m || !p->h || !p->rho || !p->drho_dt || !p->ax || !p->ay || !p->pressure || !p->du_dt || !p->energy)
         return GRAVITY_COLUMN_2D_ERR_NULL;
+    double h_max = 0.0;
     for (size_t i = 0; i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
             return gravity_column_2d_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_NONFINITE_INPUT);
         if (!(p->m[i] > 0.0)) return gravity_column_2d_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_BAD_MASS);
         if (!(p->h[i] > 0.0)) return gravity_column_2d_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_BAD_SMOOTHING_LENGTH);
+        h_max = p->h[i] > h_max ? p->h[i] : h_max;
     }
-    gravity_column_2d_context ctx = { .p = NULL, .nb = nb, .num_threads = 1 };
+    gravity_column_2d_context ctx = { .p = NULL, .nb = nb, .out = p, .order = NULL, .num_threads = 1 };
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     (void)opt;
-    const double cell_width = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * gravity_column_2d_h_max(p);
+    const double cell_width = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_max;
     int status = nb ? GRAVITY_COLUMN_2D_OK
-                    : gravity_column_2d_cells_build(&ctx.cells, p, cell_width,
-                                             GRAVITY_COLUMN_2D_KERNEL_SUPPORT * gravity_column_2d_h_max(p));
+                    : gravity_column_2d_cells_build(&ctx.cells, p, cell_width, GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_max);
     size_t bad = 0;
+    double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory. Results are scattered back at the end. */
     gravity_column_2d_particles sorted = { .n = p->n };
@@ -447,30 +533,20 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     if (status == GRAVITY_COLUMN_2D_OK && !nb) {
         const size_t *order = ctx.cells.index;
         double *sorted_x = block + 0 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_x[k] = p->x[order[k]];
         sorted.x = sorted_x;
         double *sorted_y = block + 1 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_y[k] = p->y[order[k]];
         sorted.y = sorted_y;
         double *sorted_vx = block + 2 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_vx[k] = p->vx[order[k]];
         sorted.vx = sorted_vx;
         double *sorted_vy = block + 3 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_vy[k] = p->vy[order[k]];
         sorted.vy = sorted_vy;
         double *sorted_m = block + 4 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_m[k] = p->m[order[k]];
         sorted.m = sorted_m;
         double *sorted_h = block + 5 * p->n;
-        for (size_t k = 0; k < p->n; ++k) sorted_h[k] = p->h[order[k]];
         sorted.h = sorted_h;
         double *sorted_rho = block + 6 * p->n;
-        if (!(stages & GRAVITY_COLUMN_2D_STAGE_DENSITY))
-            for (size_t k = 0; k < p->n; ++k) sorted_rho[k] = p->rho[order[k]];
         sorted.rho = sorted_rho;
         double *sorted_drho_dt = block + 7 * p->n;
-        if (!(stages & GRAVITY_COLUMN_2D_STAGE_DENSITY))
-            for (size_t k = 0; k < p->n; ++k) sorted_drho_dt[k] = p->drho_dt[order[k]];
         sorted.drho_dt = sorted_drho_dt;
         double *sorted_ax = block + 8 * p->n;
         sorted.ax = sorted_ax;
@@ -482,41 +558,50 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
         sorted.du_dt = sorted_du_dt;
         double *sorted_energy = block + 12 * p->n;
         sorted.energy = sorted_energy;
+        for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
+            const size_t i = order[k];
+            sorted_x[k] = p->x[i];
+            sorted_y[k] = p->y[i];
+            sorted_vx[k] = p->vx[i];
+            sorted_vy[k] = p->vy[i];
+            sorted_m[k] = p->m[i];
+            sorted_h[k] = p->h[i];
+        }
+        if (!(stages & GRAVITY_COLUMN_2D_STAGE_DENSITY)) /* the density stage's results, from the host */
+            for (size_t k = 0; k < p->n; ++k) {
+                sorted_rho[k] = p->rho[order[k]];
+                sorted_drho_dt[k] = p->drho_dt[order[k]];
+            }
     }
     ctx.p = nb ? p : &sorted;
+    ctx.order = nb ? NULL : ctx.cells.index;
     ctx.dL_drho = malloc(p->n * sizeof(double));
     if (status == GRAVITY_COLUMN_2D_OK && !ctx.dL_drho) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
     ctx.inv_h = malloc(p->n * sizeof(double));
     if (status == GRAVITY_COLUMN_2D_OK && !ctx.inv_h) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
     ctx.pair_factor0 = malloc(p->n * sizeof(double));
     if (status == GRAVITY_COLUMN_2D_OK && !ctx.pair_factor0) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
+    ctx.fuse_particle_pass = (stages & GRAVITY_COLUMN_2D_STAGE_DENSITY) && (stages & GRAVITY_COLUMN_2D_STAGE_FORCES);
     if (status == GRAVITY_COLUMN_2D_OK && (stages & GRAVITY_COLUMN_2D_STAGE_DENSITY))
-        gravity_column_2d_density_pass(&ctx);
+        finite_check += gravity_column_2d_density_pass(&ctx);
+    if (status == GRAVITY_COLUMN_2D_OK && (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) && !ctx.fuse_particle_pass)
+        finite_check += gravity_column_2d_particle_pass(&ctx);
     if (status == GRAVITY_COLUMN_2D_OK && (stages & GRAVITY_COLUMN_2D_STAGE_FORCES))
-        gravity_column_2d_particle_pass(&ctx);
-    if (status == GRAVITY_COLUMN_2D_OK && (stages & GRAVITY_COLUMN_2D_STAGE_FORCES))
-        gravity_column_2d_force_pass(&ctx);
-    if (status == GRAVITY_COLUMN_2D_OK && !nb) {
-        const size_t *order = ctx.cells.index;
-        for (size_t k = 0; k < p->n; ++k) {
-            p->rho[order[k]] = sorted.rho[k];
-            p->drho_dt[order[k]] = sorted.drho_dt[k];
-            if (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) p->ax[order[k]] = sorted.ax[k];
-            if (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) p->ay[order[k]] = sorted.ay[k];
-            if (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) p->pressure[order[k]] = sorted.pressure[k];
-            if (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) p->du_dt[order[k]] = sorted.du_dt[k];
-            if (stages & GRAVITY_COLUMN_2D_STAGE_FORCES) p->energy[order[k]] = sorted.energy[k];
-        }
-    }
+        finite_check += gravity_column_2d_force_pass(&ctx);
     free(block);
     free(ctx.dL_drho);
     free(ctx.inv_h);
     free(ctx.pair_factor0);
     free(ctx.cells.start);
     free(ctx.cells.index);
+    free(ctx.cells.cell);
     free(ctx.cells.hmax);
     if (status == GRAVITY_COLUMN_2D_ERR_H_NOT_CONVERGED) return gravity_column_2d_fail(error_index, bad, status);
     if (status != GRAVITY_COLUMN_2D_OK) return status;
+    /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
+     * if one stage ran alone (the other stage's arrays came from the host) */
+    const int both = (stages & GRAVITY_COLUMN_2D_STAGE_DENSITY) && (stages & GRAVITY_COLUMN_2D_STAGE_FORCES);
+    if (both && finite_check == 0.0) return GRAVITY_COLUMN_2D_OK;
     for (size_t i = 0; i < p->n; ++i) {
         if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i])))
             return gravity_column_2d_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_NONFINITE_RESULT);
