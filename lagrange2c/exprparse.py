@@ -60,12 +60,17 @@ _INTERNAL_ERRORS = (ArithmeticError, ValueError, TypeError, RecursionError, Memo
 _NOT_FINITE = (sp.zoo, sp.nan, sp.oo, -sp.oo)
 
 
-def parse_expression(text, names, *, file=None, key=None, allow_boolean=False, hints=None):
+def parse_expression(text, names, *, file=None, key=None, allow_boolean=False, hints=None,
+                     functions=None):
     """Parse ``text`` into a SymPy expression using only ``names`` as symbols.
 
     ``hints`` (optional, name -> text) is appended to 'unknown name' errors, so a
-    caller can say e.g. ``(a 1D model has only x)``.  Returns a ``sympy.Expr``
-    (or a Boolean when ``allow_boolean``); raises :class:`SpecError` otherwise.
+    caller can say e.g. ``(a 1D model has only x)``.  ``functions`` (optional,
+    name -> (build, arity)) adds functions for one kind of formula only, such as
+    ``diff`` in a continuum density: ``build(args, fail)`` gets the parsed SymPy
+    arguments and ``fail(message)``, which makes the SpecError to raise; arity is
+    a number of arguments or None for 2 or more.  Returns a ``sympy.Expr`` (or a
+    Boolean when ``allow_boolean``); raises :class:`SpecError` otherwise.
     """
     def fail(message):
         return SpecError(message, file=file, key=key)
@@ -93,7 +98,7 @@ def parse_expression(text, names, *, file=None, key=None, allow_boolean=False, h
     except (ValueError, TypeError, OverflowError) as e:
         raise fail(f"invalid expression: {e}") from None
     try:
-        builder, top = _Builder(body, names, hints or {}, fail), tree.body
+        builder, top = _Builder(body, names, hints or {}, fail, functions or {}), tree.body
         boolean = isinstance(top, (ast.Compare, ast.BoolOp)) or (
             isinstance(top, ast.UnaryOp) and isinstance(top.op, ast.Not)) or (
             isinstance(top, ast.Constant) and isinstance(top.value, bool))
@@ -120,8 +125,9 @@ def parse_expression(text, names, *, file=None, key=None, allow_boolean=False, h
 class _Builder:
     """Walks an AST, building SymPy objects; value() and condition() recurse."""
 
-    def __init__(self, text, names, hints, fail):
+    def __init__(self, text, names, hints, fail, functions):
         self.text, self.names, self.hints, self.fail = text, names, hints, fail
+        self.functions = functions
 
     def _forbidden(self, node):
         for cls, message in _FORBIDDEN.items():
@@ -211,7 +217,7 @@ class _Builder:
     def _name(self, name):
         if name in self.names:
             return self.names[name]
-        if name in FUNCTIONS:
+        if name in FUNCTIONS or name in self.functions:
             raise self.fail(f"function '{name}' used without arguments: write {name}(...)")
         hint = self.hints.get(name)
         raise self.fail(f"unknown name '{name}'" + (f" {hint}" if hint else ""))
@@ -268,21 +274,24 @@ class _Builder:
         if not isinstance(func, ast.Name):
             raise self.fail("only the named functions can be called: " + ", ".join(FUNCTIONS))
         name = func.id
-        if name not in FUNCTIONS:
+        if name not in FUNCTIONS and name not in self.functions:
             raise self.fail(f"unknown function '{name}'")
         if node.keywords:
             raise self.fail("keyword arguments are not allowed")
         if any(isinstance(a, ast.Starred) for a in node.args):
             raise self.fail("'*' unpacking is not allowed")
-        cls, arity = FUNCTIONS[name]
+        cls, arity = self.functions[name] if name in self.functions else FUNCTIONS[name]
         n = len(node.args)
         if arity == "pieces":
             return self._piecewise(node.args, depth)
         if arity is None and n < 2:
             raise self.fail(f"{name} takes 2 or more arguments, got {n}")
         if arity is not None and n != arity:
-            raise self.fail(f"{name} takes {arity} argument, got {n}")
-        return cls(*[self.value(a, depth) for a in node.args])
+            raise self.fail(f"{name} takes {arity} argument{'s' if arity > 1 else ''}, got {n}")
+        args = [self.value(a, depth) for a in node.args]
+        if name in self.functions:
+            return cls(args, self.fail)
+        return cls(*args)
 
     def _piecewise(self, args, depth):
         if not args:

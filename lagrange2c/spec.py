@@ -18,14 +18,14 @@ from datetime import date, datetime, time
 import sympy as sp
 
 from . import symbols
-from .errors import SpecError
+from .errors import NotSupportedError, SpecError
 from .exprparse import FUNCTIONS, parse_expression
 from .ir import Box, ModelSpec, PairPotential, Smoothing
 from .kernels import make_kernel
 
 _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
-           "particles", "box", "pair_potentials"),
+           "particles", "box", "pair_potentials", "continuum"),
     "pair_potentials": ("name", "potential", "range"),
     "lagrangian": ("density", "definitions"),
     "kernel": ("name", "expression", "support"),
@@ -119,8 +119,8 @@ class _Loader:
             self.check_keys(t, name)
         return t
 
-    def check_keys(self, t, name):
-        allowed = _KEYS[name]
+    def check_keys(self, t, name, allowed=None):
+        allowed = _KEYS[name] if allowed is None else allowed
         for k in t:
             if k not in allowed:
                 where = f"in [{name}]" if name else "at top level"
@@ -137,15 +137,22 @@ class _Loader:
             raise self.error(f"must be positive, got {value}", key=key)
         return value
 
-    def user_name(self, name, key, taken):
-        """A parameter, definition or field name: an identifier free for the user."""
+    def user_name(self, name, key, taken, reserved=None, functions=()):
+        """A parameter, definition or field name: an identifier free for the user.
+
+        ``reserved`` replaces the particle model's reserved names (a continuum spec
+        has its own); ``functions`` are extra function names the formulas know.
+        """
         if not _USER_NAME.match(name):
             raise self.error(f"'{name}' is not a valid name (letters, digits and '_', "
                              "starting with a letter)", key=key)
-        if name in symbols.reserved_names():
+        if name in (symbols.reserved_names() if reserved is None else reserved):
             raise self.error(f"'{name}' is a reserved name", key=key)
-        if name in FUNCTIONS:
+        if name in FUNCTIONS or name in functions:
             raise self.error(f"'{name}' is the name of a function", key=key)
+        if name == "lambda":
+            raise self.error("'lambda' is a keyword and cannot be used as a name "
+                             "(write lamda, SymPy's spelling, printed as a Greek lambda)", key=key)
         if name in _PY_KEYWORDS or name in _C_KEYWORDS:
             raise self.error(f"'{name}' is a keyword and cannot be used as a name", key=key)
         if len(name) > 64:
@@ -169,14 +176,16 @@ def _axis_hints(dimension):
     return hints
 
 
-def _load(text, source, sha):
-    ld = _Loader(source)
+def read_toml(text, source):
+    """The TOML document of a spec, or a SpecError naming the file."""
     try:
-        doc = tomllib.loads(text)
+        return tomllib.loads(text)
     except (tomllib.TOMLDecodeError, ValueError, RecursionError) as e:
         raise SpecError(f"invalid TOML: {e}", file=source) from None
-    ld.check_keys(doc, None)
 
+
+def name_and_dimension(ld, doc):
+    """The top-level ``name`` (a C identifier) and ``dimension`` (1, 2 or 3)."""
     name = doc.get("name")
     if not isinstance(name, str):
         raise ld.error("missing" if name is None else f"must be a string, got {_kind(name)}",
@@ -189,18 +198,34 @@ def _load(text, source, sha):
         raise ld.error("missing", key="dimension")
     if type(dimension) is not int or dimension not in (1, 2, 3):
         raise ld.error(f"must be 1, 2 or 3, got {dimension!r}"[:80], key="dimension")
+    return name, dimension
 
-    lagrangian = ld.table(doc, "lagrangian", required=True)
-    params_t = ld.table(doc, "parameters")
-    particles = ld.table(doc, "particles")
-    taken = {}
 
+def parameters_of(ld, doc, taken, **name_rules):
+    """[parameters] as ((name, exact value), ...); ``taken`` records each name."""
     parameters = []
-    for pname, value in params_t.items():
+    for pname, value in ld.table(doc, "parameters").items():
         key = f"[parameters] {pname}"
-        ld.user_name(pname, key, taken)
+        ld.user_name(pname, key, taken, **name_rules)
         parameters.append((pname, _exact(ld.number(value, key))))
         taken[pname] = "[parameters]"
+    return parameters
+
+
+def _load(text, source, sha):
+    ld = _Loader(source)
+    doc = read_toml(text, source)
+    ld.check_keys(doc, None)
+    if "continuum" in doc:
+        raise NotSupportedError("a spec with a [continuum] section describes fields, not a "
+                                "particle model to compile: derive it with "
+                                f"'lagrange2c derive {source}'", file=source, key="[continuum]")
+    name, dimension = name_and_dimension(ld, doc)
+
+    lagrangian = ld.table(doc, "lagrangian", required=True)
+    particles = ld.table(doc, "particles")
+    taken = {}
+    parameters = parameters_of(ld, doc, taken)
 
     fields = particles.get("fields", [])
     if not isinstance(fields, list):
