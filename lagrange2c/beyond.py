@@ -1,24 +1,25 @@
 """Seed section 5, "Beyond Monaghan": a Eulerian velocity v(x) and a multiplier lambda(x).
 
-The Lagrangian density of the seed (eq. 29) is
+The Lagrangian density of the seed (eq. 29) is the spec examples/beyond_monaghan.toml:
 
     L = -eps(rho) rho + lam rho v_x + rho v^2/2 + (lam/h) sum_i (v(x) - rdot_i) W'((x - r_i)/h) nu_i
 
 with the interpolant rho(x) = sum_i nu_i W((x - r_i)/h) (eq. 16), rho_x = (1/h) sum W' nu
 (eq. 17) and rho_t = -(1/h) sum W' rdot nu (eq. 19), so the multiplier term is
-lam (rho_t + (rho v)_x).  This module
+lam (rho_t + (rho v)_x).  The variations are the generic ones of every continuum spec
+(``lagrange2c.field_variation``); this module adds what is particular to the seed:
 
-* derives the field equations with SymPy (``field_equations``): delta v gives
-  rho (v - lam_x) = 0, delta lam gives continuity; the particle form and the
-  continuum form agree;
-* derives the particle equation delta r_i (``particle_equation``) by varying r_i
-  in the integrated action and integrating by parts (``weak_form``): the result is
-  int W((x - r_i)/h) d/dx [lam_t + v lam_x - v^2/2 + w(rho)] dx = 0, the
-  kernel-smoothed Euler equation; r_i-dot drops out of it exactly;
-* shows the Bateman form and derives the 2D/3D equations (``bateman_equations``);
-* builds a runnable 1D particle discretisation through the same pipeline as the
-  Monaghan models (``potential_flow_equations`` -> optimise -> emit -> build) and
-  integrates it (``PotentialFlow1D``), compared with the Monaghan scheme by
+* ``field_equations``: delta v gives rho (v - lam_x) = 0, delta lam gives continuity;
+  the particle form and the continuum form agree, eqs. 17/19 are checked, and delta
+  lam in the particle form is d/dx (rho v - sum_j nu_j rdot_j W_j);
+* ``particle_equation``: delta r_i is int W((x - r_i)/h) d/dx [lam_t + v lam_x - v^2/2
+  + w(rho)] dx = 0, the kernel-smoothed Euler equation, also from Bateman's form;
+  r_i-dot drops out of it exactly (1D from the example spec; 2D/3D from
+  ``seed_spec(dim)``, the same density with the coupling written lam (rho_t + v.grad rho));
+* ``bateman_equations``: the Bateman form and the 2D/3D equations, rho a field;
+* a runnable 1D particle discretisation through the same pipeline as the Monaghan
+  models (``potential_flow_equations`` -> optimise -> emit -> build), integrated by
+  ``PotentialFlow1D`` and compared with the Monaghan scheme by
   ``python -m lagrange2c.beyond --compare``.
 """
 
@@ -32,71 +33,64 @@ from pathlib import Path
 
 import numpy as np
 import sympy as sp
-from sympy.calculus.euler import euler_equations
 
-# ---------------------------------------------------------------------------------------
-# symbols of the continuum
-X, Y, Z = sp.symbols("x y z", real=True)
-T = sp.Symbol("t", real=True)
-H = sp.Symbol("h", positive=True)
-AXES = (X, Y, Z)
-EPS = sp.Function("epsilon")  # specific internal energy eps(rho)
-W = sp.Function("W")  # kernel shape (seed notation: W((x - r)/h))
+from .continuum_spec import AXES, EPS, H, T, W, load_continuum_spec, loads_continuum_spec
+from .field_variation import (continuum_form, el_expressions, field_equations as _field_vars,
+                              interpolant, is_zero, particle_form, particles, w_prime,
+                              weak_form)
+from .field_variation import particle_equation as _particle_variation
+
+X, Y, Z = AXES
+SEED_SPEC = Path(__file__).resolve().parent.parent / "examples" / "beyond_monaghan.toml"
+_VELOCITIES = {1: ("v",), 2: ("v_x", "v_y"), 3: ("v_x", "v_y", "v_z")}
+
+
+def _spec_text(name, dim, density):
+    fields = ", ".join(f'"{f}"' for f in _VELOCITIES[dim] + ("lamda",))
+    return (f'name = "{name}"\ndimension = {dim}\n[continuum]\nfields = [{fields}]\n'
+            f'lagrangian_density = "{density}"\n')
+
+
+def _grad_terms(dim, f):
+    """'v_x*diff(f, x) + v_y*diff(f, y)' ..."""
+    return " + ".join(f"{v}*diff({f}, {x})" for v, x in zip(_VELOCITIES[dim], "xyz"))
+
+
+@lru_cache(maxsize=None)
+def seed_spec(dim=1):
+    """Seed eq. 29: the example spec in 1D; in 2D/3D the same density with the particle
+    coupling (lam/h) sum (v - rdot).grad W nu written through eqs. 17/19 as
+    lam (rho_t + v.grad rho)."""
+    if dim == 1:
+        return load_continuum_spec(SEED_SPEC)
+    vs = _VELOCITIES[dim]
+    div = " + ".join(f"diff({v}, {x})" for v, x in zip(vs, "xyz"))
+    v2 = " + ".join(f"{v}**2" for v in vs)
+    density = (f"-epsilon(rho)*rho + lamda*rho*({div}) + rho*({v2})/2"
+               f" + lamda*(diff(rho, t) + {_grad_terms(dim, 'rho')})")
+    return loads_continuum_spec(_spec_text(f"beyond_monaghan_{dim}d", dim, density),
+                                source=f"lagrange2c.beyond.seed_spec({dim})")
+
+
+@lru_cache(maxsize=None)
+def bateman_spec(dim=1):
+    """Bateman's potential-flow Lagrangian -rho (lam_t + v.grad lam - |v|^2/2 + eps)."""
+    v2 = " + ".join(f"{v}**2" for v in _VELOCITIES[dim])
+    density = f"-rho*(diff(lamda, t) + {_grad_terms(dim, 'lamda')} - ({v2})/2 + epsilon(rho))"
+    return loads_continuum_spec(_spec_text(f"bateman_{dim}d", dim, density),
+                                source=f"lagrange2c.beyond.bateman_spec({dim})")
 
 
 def _fields(dim):
-    xs = AXES[:dim]
-    lam = sp.Function("lambda")(*xs, T)
-    vel = [sp.Function(f"v_{a}")(*xs, T) for a in ("x", "y", "z")[:dim]] if dim > 1 \
-        else [sp.Function("v")(*xs, T)]
-    rho = sp.Function("rho")(*xs, T)
-    return xs, lam, vel, rho
+    """(axes, lam, velocity components, rho) of seed_spec(dim)."""
+    spec = seed_spec(dim)
+    fs = spec.field_functions
+    return spec.variables[:-1], fs[-1], list(fs[:-1]), spec.rho
 
 
 def enthalpy(rho):
     """w(rho) = d(rho eps)/drho (specific enthalpy of a barotropic gas)."""
     return sp.diff(rho * EPS(rho), rho)
-
-
-def _div(vel, xs):
-    return sum(sp.diff(v, x) for v, x in zip(vel, xs))
-
-
-def _dot(a, b):
-    return sum(p * q for p, q in zip(a, b))
-
-
-def _el(L, funcs, xs):
-    """Euler-Lagrange expressions, one per function (the lhs of euler_equations' Eq(expr, 0)).
-
-    euler_equations leaves out an equation that is identically 0 = 0; that is a 0 here.
-    """
-    out = []
-    for f in funcs:
-        eqs = euler_equations(L, [f], list(xs) + [T])
-        out.append(sp.S.Zero if not eqs else eqs[0].lhs - eqs[0].rhs)
-    return out
-
-
-# ---------------------------------------------------------------------------------------
-# the interpolant (seed eqs. 16-19) with n explicit particles
-def particles(n):
-    """(r_j(t), nu_j) for n explicit particles."""
-    r = [sp.Function(f"r_{j}")(T) for j in range(n)]
-    nu = sp.symbols(f"nu_0:{n}", positive=True)
-    return r, nu
-
-
-def interpolant(n):
-    """rho(x, t) = sum_j nu_j W((x - r_j(t))/h) (eq. 16)."""
-    r, nu = particles(n)
-    return sum(nu[j] * W((X - r[j]) / H) for j in range(n))
-
-
-def w_prime(arg):
-    """W'(arg) as SymPy writes it (a Subs of the derivative)."""
-    u = sp.Dummy("u")
-    return sp.Subs(sp.diff(W(u), u), u, arg)
 
 
 def seed_interpolant_derivatives(n=3):
@@ -110,30 +104,8 @@ def seed_interpolant_derivatives(n=3):
 
 def lagrangian_particle_form(n):
     """Seed eq. 29 with n explicit particles: (L, lam, v, rho)."""
-    r, nu = particles(n)
-    lam, v = sp.Function("lambda")(X, T), sp.Function("v")(X, T)
-    rho = interpolant(n)
-    term = lam / H * sum((v - sp.diff(r[j], T)) * w_prime((X - r[j]) / H) * nu[j]
-                         for j in range(n))
-    L = -EPS(rho) * rho + lam * rho * sp.diff(v, X) + rho * v**2 / 2 + term
-    return L, lam, v, rho
-
-
-def lagrangian_continuum_form(dim=1, rho=None):
-    """-eps rho + rho |v|^2/2 + lam (rho_t + div(rho v)), rho a field (or given)."""
-    xs, lam, vel, rho_f = _fields(dim)
-    rho = rho_f if rho is None else rho
-    L = (-EPS(rho) * rho + rho * _dot(vel, vel) / 2
-         + lam * (sp.diff(rho, T) + _div([rho * v for v in vel], xs)))
-    return L, lam, vel, rho
-
-
-def lagrangian_bateman(dim=1, rho=None):
-    """Bateman's potential-flow Lagrangian -rho (lam_t + v.grad lam - |v|^2/2 + eps)."""
-    xs, lam, vel, rho_f = _fields(dim)
-    rho = rho_f if rho is None else rho
-    grad = [sp.diff(lam, x) for x in xs]
-    return -rho * (sp.diff(lam, T) + _dot(vel, grad) - _dot(vel, vel) / 2 + EPS(rho)), lam, vel, rho
+    _, lam, (v,), _ = _fields(1)
+    return particle_form(seed_spec(1), n), lam, v, interpolant(n)
 
 
 @dataclass(frozen=True)
@@ -155,62 +127,27 @@ class FieldEquations:
 
 
 def field_equations(n=3) -> FieldEquations:
-    """Vary v(x, t) and lam(x, t) (euler_equations) in both forms of the multiplier term."""
-    Lp, lam, v, rho = lagrangian_particle_form(n)
-    dv_p, dlam_p = _el(Lp, [v, lam], [X])
-    Lc, lam_c, (v_c,), rho_c = lagrangian_continuum_form(1)
-    dv_c, dlam_c = _el(Lc, [v_c, lam_c], [X])
-    # continuum results with the field rho replaced by the particle interpolant
-    sub = lambda e: e.subs(rho_c, rho).doit()  # noqa: E731
-    agree = all(sp.simplify((a - sub(b)).doit()) == 0 for a, b in ((dv_p, dv_c), (dlam_p, dlam_c)))
-    same_L = sp.simplify((Lp - sub(Lc)).doit()) == 0
-    dv_s = sp.factor(sp.expand(dv_c))
-    dlam_s = sp.expand(dlam_c)
+    """Vary v(x, t) and lam(x, t) of the seed spec, in both forms of the multiplier term."""
+    fv = _field_vars(seed_spec(1), n)
+    dv, dlam = fv["v"], fv["lamda"]
     r17, r19 = seed_interpolant_derivatives(n)
     r, nu = particles(n)
+    _, _, (v,), _ = _fields(1)
     j_sph = sum(nu[j] * sp.diff(r[j], T) * W((X - r[j]) / H) for j in range(n))
-    flux = sp.simplify((dlam_p - sp.diff(rho * v - j_sph, X)).doit()) == 0
-    return FieldEquations(dlam_is_flux_divergence=flux, dv_particle=dv_p, dlam_particle=dlam_p, dv_continuum=dv_c,
-                          dlam_continuum=dlam_c, dv_simplified=dv_s, dlam_simplified=dlam_s,
-                          forms_agree=agree, lagrangians_agree=same_L, eq17_residual=r17,
+    flux = is_zero(dlam.particle - sp.diff(interpolant(n) * v - j_sph, X))
+    return FieldEquations(dlam_is_flux_divergence=flux, dv_particle=dv.particle,
+                          dlam_particle=dlam.particle, dv_continuum=dv.continuum,
+                          dlam_continuum=dlam.continuum, dv_simplified=sp.factor(dv.simplified),
+                          dlam_simplified=sp.expand(dlam.continuum),
+                          forms_agree=dv.forms_agree and dlam.forms_agree,
+                          lagrangians_agree=fv.lagrangians_agree, eq17_residual=r17,
                           eq19_residual=r19, n_particles=n)
 
 
 # ---------------------------------------------------------------------------------------
 # delta r_i: vary a particle position in the integrated action
-def weak_form(expr, K, xs):
-    """int expr dx = int K(x) G dx for expr linear in K(x) and its derivatives.
-
-    expr = sum_alpha c_alpha d^alpha K  ->  G = sum_alpha (-1)^|alpha| d^alpha c_alpha
-    (integration by parts; K has compact support, so no boundary terms).
-    """
-    Kx = K(*xs)
-    derivs = sorted(expr.atoms(sp.Derivative), key=lambda d: sp.default_sort_key(d))
-    derivs = [d for d in derivs if d.expr == Kx]
-    dummies = {d: sp.Dummy() for d in derivs}
-    dummies[Kx] = sp.Dummy()
-    e = expr.xreplace({d: s for d, s in dummies.items() if d != Kx})
-    e = e.xreplace({Kx: dummies[Kx]})
-    if any(s in sp.diff(e, s2).free_symbols for s in dummies.values() for s2 in dummies.values()):
-        raise ValueError("expression is not linear in the kernel")
-    G = sp.S.Zero
-    for obj, s in dummies.items():
-        c = sp.diff(e, s)
-        if c == 0:
-            continue
-        order = [] if obj == Kx else list(obj.variables)
-        term = c
-        for var in order:
-            term = -sp.diff(term, var)
-        G += term
-    rest = e.subs({s: 0 for s in dummies.values()})
-    if sp.simplify(rest) != 0:
-        raise ValueError("expression has a part without the kernel")
-    return G
-
-
 @dataclass(frozen=True)
-class ParticleEquation:
+class SeedParticleEquation:
     """delta r_i in dim dimensions: int K_i(x) G_a dx = 0, a = 1..dim."""
 
     dim: int
@@ -221,85 +158,27 @@ class ParticleEquation:
     rdot_free: bool  # no particle velocity left in G
     rddot_free: bool
     momentum: tuple[sp.Expr, ...]  # canonical momentum density: p_a = int K_i(x) (...) dx
-    bateman_agrees: bool  # the same G from Bateman's Lagrangian
+    bateman_agrees: bool | None  # the same G from Bateman's Lagrangian
 
 
-def _kernel_atoms(expr, K, xs):
-    Kx = K(*xs)
-    return [Kx] + [d for d in expr.atoms(sp.Derivative) if d.expr == Kx]
-
-
-def shift_derivative(expr, K, xs, axis):
-    """d/dr_i,a of an expression in which r_i enters only through K(x - r_i).
-
-    Written around the particle (K = K(x), r_i = 0): every kernel factor
-    d^alpha K(x - r_i) contributes -d_a d^alpha K (seed eq. 15).
-    """
-    atoms = _kernel_atoms(expr, K, xs)
-    dummies = {a: sp.Dummy() for a in atoms}
-    e = expr.xreplace({a: dummies[a] for a in atoms if a != K(*xs)}).xreplace(
-        {K(*xs): dummies[K(*xs)]})
-    out = sp.S.Zero
-    for a, d in dummies.items():
-        out -= sp.diff(e, d).xreplace({v: k for k, v in dummies.items()}) * sp.diff(a, xs[axis])
-    return out
-
-
-def particle_equation(dim=1, form="seed") -> ParticleEquation:
-    """Vary r_i in int L dx with rho = nu_i K(x - r_i) + R (R: the other particles).
-
-    K(x - r_i) = W((x - r_i)/h) is the kernel of particle i, written around the
-    particle; R(x, t) the density of every other particle (independent of r_i).  The
-    multiplier term of particle i is lam nu_i (v - rdot_i).grad K, that of the others
-    lam (R_t + v.grad R).  The Euler-Lagrange equation d/dt dL/d rdot_i = dL/dr_i with
-    L = int L dx is int E_a dx = 0; E_a is linear in K and its derivatives, and
-    integration by parts (``weak_form``) moves those off K.  Finally the density of the
-    others is written as R = rho - nu_i K, so the coefficients use the total density.
-    """
-    xs, lam, vel, rho_f = _fields(dim)
-    K = sp.Function("K")
-    R = sp.Function("R")(*xs, T)
+def particle_equation(dim=1, form="seed") -> SeedParticleEquation:
+    """Vary r_i in int L dx (``field_variation.particle_equation``) for the seed's density
+    (``form="seed"``) or Bateman's; check G_a = nu_i d_a B with the Bernoulli function B."""
+    spec = {"seed": seed_spec, "bateman": bateman_spec}[form](dim)
+    pe = _particle_variation(spec)
+    xs, lam, vel, rho = _fields(dim)
     nu = sp.Symbol("nu_i", positive=True)
-    sd = sp.symbols(f"rdot_1:{dim + 1}", real=True)  # rdot_i
-    sdd = sp.symbols(f"rddot_1:{dim + 1}", real=True)
-    Kx = K(*xs)
-    rho = nu * Kx + R
-    if form == "seed":
-        grad_K = [sp.diff(Kx, x) for x in xs]
-        multiplier = lam * (nu * sum((v - sdk) * g for v, sdk, g in zip(vel, sd, grad_K))
-                            + sp.diff(R, T) + sum(v * sp.diff(R, x) for v, x in zip(vel, xs)))
-        L = -EPS(rho) * rho + lam * rho * _div(vel, xs) + rho * _dot(vel, vel) / 2 + multiplier
-    elif form == "bateman":
-        L = lagrangian_bateman(dim, rho)[0]
-    else:
-        raise ValueError(form)
-
-    def total(e):
-        return e.subs(R, rho_f - nu * Kx).doit()
-
-    pointwise, smoothed, momentum = [], [], []
-    for k in range(dim):
-        p = sp.diff(L, sd[k])
-        # d/dt at the moving particle: explicit t, plus rdot . d/dr_i, plus rddot . d/d rdot
-        dpdt = (sp.diff(p, T) + sum(sd[b] * shift_derivative(p, K, xs, b) for b in range(dim))
-                + sum(sdd[b] * sp.diff(p, sd[b]) for b in range(dim)))
-        E = total(dpdt - shift_derivative(L, K, xs, k))
-        pointwise.append(sp.expand(E))
-        smoothed.append(sp.simplify(weak_form(sp.expand(E), K, xs)))
-        momentum.append(sp.simplify(weak_form(sp.expand(total(p)), K, xs)))
-    B = (sp.diff(lam, T) + _dot(vel, [sp.diff(lam, x) for x in xs]) - _dot(vel, vel) / 2
-         + enthalpy(rho_f))
-    matches = all(sp.simplify(sp.expand(g - nu * sp.diff(B, x)).doit()) == 0
-                  for g, x in zip(smoothed, xs))
-    free = set().union(*(g.free_symbols for g in smoothed))
+    B = (sp.diff(lam, T) + sum(v * sp.diff(lam, x) for v, x in zip(vel, xs))
+         - sum(v**2 for v in vel) / 2 + enthalpy(rho))
+    matches = all(is_zero(g - nu * sp.diff(B, x)) for g, x in zip(pe.smoothed, xs))
     bateman = None
     if form == "seed":
         other = particle_equation(dim, "bateman")
-        bateman = all(sp.simplify(a - b) == 0 for a, b in zip(smoothed, other.smoothed))
-    return ParticleEquation(dim=dim, pointwise=tuple(pointwise), smoothed=tuple(smoothed),
-                            bernoulli=B, matches_grad_bernoulli=matches,
-                            rdot_free=not (free & set(sd)), rddot_free=not (free & set(sdd)),
-                            momentum=tuple(momentum), bateman_agrees=bateman)
+        bateman = all(sp.simplify(a - b) == 0 for a, b in zip(pe.smoothed, other.smoothed))
+    return SeedParticleEquation(dim=dim, pointwise=pe.pointwise, smoothed=pe.smoothed,
+                                bernoulli=B, matches_grad_bernoulli=matches,
+                                rdot_free=pe.rdot_free, rddot_free=pe.rddot_free,
+                                momentum=pe.momentum, bateman_agrees=bateman)
 
 
 # ---------------------------------------------------------------------------------------
@@ -318,13 +197,14 @@ class BatemanEquations:
 
 
 def bateman_equations(dim=1) -> BatemanEquations:
-    """Field equations with rho an independent field, in 1, 2 or 3 dimensions."""
+    """Field equations with rho an independent field (varied too), in 1, 2 or 3 dimensions."""
     xs, lam, vel, rho = _fields(dim)
-    Ls = lagrangian_continuum_form(dim)[0]
-    Lb = lagrangian_bateman(dim)[0]
+    Ls = continuum_form(seed_spec(dim))
+    Lb = continuum_form(bateman_spec(dim))
     funcs = vel + [lam, rho]
-    total = tuple(sp.simplify(e) for e in _el(sp.expand(Ls - Lb), funcs, xs))
-    el = _el(Lb, funcs, xs)
+    allvars = list(xs) + [T]
+    total = tuple(sp.simplify(e) for e in el_expressions(sp.expand(Ls - Lb), funcs, allvars))
+    el = el_expressions(Lb, funcs, allvars)
     dv = tuple(sp.factor(e) for e in el[:dim])
     dlam = sp.expand(el[dim])
     drho = sp.simplify(el[dim + 1])

@@ -100,14 +100,24 @@ def cmd_emit(args):
 
 
 def cmd_derive(args):
-    if args.beyond:  # seed section 5: the multiplier-field Lagrangian
-        from .beyond_doc import markdown
+    from .continuum_spec import has_continuum_section
 
-        text = markdown()
-    elif not args.spec:
+    path = args.spec
+    if args.beyond:  # seed section 5: a shortcut for its example spec
+        from .beyond import SEED_SPEC
+
+        if path:
+            raise SpecError("give a SPEC or --beyond, not both")
+        path = SEED_SPEC
+    if not path:
         raise SpecError("give a SPEC (or --beyond for seed section 5)")
+    if has_continuum_section(path):  # fields besides the particles: field variations
+        from .continuum_doc import derive_continuum, markdown
+        from .continuum_spec import load_continuum_spec
+
+        text = markdown(derive_continuum(load_continuum_spec(path)))
     else:
-        text = _model(args.spec).derivation_markdown()
+        text = _model(path).derivation_markdown()
     if args.output:
         from .fileio import write_files_atomically
 
@@ -258,7 +268,8 @@ def parser():
     s = sub.add_parser("derive", help="print the derivation as Markdown with LaTeX")
     s.add_argument("spec", nargs="?")
     s.add_argument("--beyond", action="store_true",
-                   help="derive seed section 5 (velocity and multiplier fields) instead")
+                   help="derive seed section 5 (examples/beyond_monaghan.toml: velocity and "
+                        "multiplier fields) instead")
     s.add_argument("-o", "--output", help="write to this file instead of stdout")
     s.set_defaults(func=cmd_derive)
 

@@ -7,12 +7,13 @@ three ways, because each variation needs a different view of the particles:
   a0 rho + h a1 rho_x - h b1 rho_t (eqs. 16, 17, 19) -- for the field variations;
 * particle form: n explicit particles, rho = sum_j nu_j W((x - r_j(t))/h) and each
   sum written out -- to check that the continuum form is the same Lagrangian;
-* around particle i: rho = nu_i K(x - q(t)) + R(x, t) with R the other particles
-  (independent of q) -- to vary the position q = r_i.
+* around particle i: rho = nu_i K(x - r_i) + R(x, t) with R the other particles
+  (independent of r_i), written with the particle at the origin -- to vary r_i.
 
 Field variations are ``euler_equations`` in (x, ..., t).  The particle variation is
-the Euler-Lagrange equation of q in L = int L dx, taken pointwise under the integral,
-then integrated by parts (``weak_form``) so that no derivative acts on the kernel:
+the Euler-Lagrange equation of r_i in L = int L dx, taken pointwise under the
+integral (r_i enters only through K, eq. 15: d/dr_i K = -grad K), then integrated
+by parts (``weak_form``) so that no derivative acts on the kernel:
 int K(x - r_i) G dx = 0.
 """
 
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 import sympy as sp
 from sympy.calculus.euler import euler_equations
 
+from .errors import NotSupportedError
 from .continuum_spec import (AXES, H, NU_I, R_I, RDOT_I, SUM, T, W, WPRIME, ContinuumSpec,
                              sum_coefficients)
 
@@ -188,47 +190,84 @@ class ParticleEquation:
     rddot: tuple[sp.Symbol, ...]
 
 
-def around_particle(spec: ContinuumSpec, q):
-    """The density with rho = nu_i K(x - q(t)) + R(x, t); returns (L, R)."""
+def _kernel_atoms(expr, Kx):
+    return [Kx] + [d for d in expr.atoms(sp.Derivative) if d.expr == Kx]
+
+
+def shift_derivative(expr, Kx, xs, axis):
+    """d/dr_i,a of an expression in which r_i enters only through K(x - r_i).
+
+    Written around the particle (K = K(x), r_i = 0): every kernel factor
+    d^alpha K(x - r_i) contributes -d_a d^alpha K (seed eq. 15).
+    """
+    atoms = _kernel_atoms(expr, Kx)
+    dummies = {k: sp.Dummy() for k in atoms}
+    e = expr.xreplace({k: d for k, d in dummies.items() if k != Kx}).xreplace({Kx: dummies[Kx]})
+    back = {d: k for k, d in dummies.items()}
+    return -sum(sp.diff(e, d).xreplace(back) * sp.diff(k, xs[axis]) for k, d in dummies.items())
+
+
+def _density_around(spec, Kx, R, rdot):
+    """rho -> nu_i K + R, with each time derivative of rho through the moving kernel:
+    d^alpha d_t rho = -nu_i rdot . grad d^alpha K + d^alpha d_t R."""
+    xs, t = spec.variables[:-1], spec.variables[-1]
+    rho = spec.rho
+
+    def derivative(d):
+        wrt = [v for v, n in d.variable_count for _ in range(n)]
+        if wrt.count(t) > 1:
+            raise NotSupportedError("a second time derivative of rho would bring in the "
+                                    "particle acceleration; not supported", file=spec.source,
+                                    key="[continuum] lagrangian_density")
+        space = [v for v in wrt if v != t]
+        if t not in wrt:
+            return sp.diff(NU * Kx + R, *space)
+        return -NU * sum(s * sp.diff(Kx, x, *space) for s, x in zip(rdot, xs)) + sp.diff(R, *wrt)
+
+    return derivative, NU * Kx + R
+
+
+def around_particle(spec: ContinuumSpec, rdot):
+    """The density around particle i at the origin: rho = nu_i K(x) + R(x, t), R the
+    other particles (independent of r_i), rdot_i the particle's velocity; returns (L, K, R)."""
     xs = spec.variables[:-1]
     R = sp.Function("R")(*spec.variables)
-    Kq = K(*(x - qa for x, qa in zip(xs, q)))
+    Kx = K(*xs)
 
     def own_and_others(f):
-        own = f.replace(lambda e: isinstance(e, W), lambda e: Kq).replace(
-            lambda e: isinstance(e, WPRIME), lambda e: H * sp.diff(Kq, xs[0]))
-        own = own.xreplace({RDOT_I: sp.diff(q[0], T), NU_I: NU})
-        return own + _sum_as_density(f, R)
+        own = f.replace(lambda e: isinstance(e, W), lambda e: Kx).replace(
+            lambda e: isinstance(e, WPRIME), lambda e: H * sp.diff(Kx, xs[0]))
+        return own.xreplace({RDOT_I: rdot[0], NU_I: NU}) + _sum_as_density(f, R)
 
+    derivative, rho_i = _density_around(spec, Kx, R, rdot)
     L = _replace_sums(spec.density, own_and_others)
-    return L.subs(spec.rho, NU * Kq + R).doit(), R
+    L = L.xreplace({d: derivative(d) for d in L.atoms(sp.Derivative) if d.expr == spec.rho})
+    return L.xreplace({spec.rho: rho_i}), Kx, R
 
 
 def particle_equation(spec: ContinuumSpec) -> ParticleEquation:
-    """Vary r_i in int L dx (see the module docstring); result in the total density rho."""
+    """Vary r_i in int L dx (see the module docstring); result in the total density rho.
+
+    d/dt at the moving particle = explicit d/dt + rdot . d/dr_i + rddot . d/d rdot.
+    """
     dim = spec.dimension
     xs = spec.variables[:-1]
-    q = [sp.Function(f"q_{a}")(T) for a in range(dim)]
     rdot = sp.symbols(f"rdot_1:{dim + 1}", real=True)
     rddot = sp.symbols(f"rddot_1:{dim + 1}", real=True)
-    L, R = around_particle(spec, q)
+    L, Kx, R = around_particle(spec, rdot)
 
-    def at_particle(e):
-        """rdot, rddot for q', q''; then the particle at the origin (K(x - q) -> K(x)),
-        and R written as rho - nu_i K: the coefficients use the total density."""
-        e = e.xreplace({sp.diff(qa, T, 2): s for qa, s in zip(q, rddot)})
-        e = e.xreplace({sp.diff(qa, T): s for qa, s in zip(q, rdot)})
-        e = e.subs({qa: 0 for qa in q}).doit()
-        return sp.expand(e.subs(R, spec.rho - NU * K(*xs)).doit())
+    def total(e):  # R written as rho - nu_i K: the coefficients use the total density
+        return sp.expand(e.subs(R, spec.rho - NU * Kx).doit())
 
     pointwise, smoothed, momentum = [], [], []
     for a in range(dim):
-        p = sp.diff(L, sp.diff(q[a], T))
-        E = sp.diff(p, T) - sp.diff(L, q[a])  # d/dt dL/d rdot - dL/dr, pointwise in x
-        E = at_particle(E)
+        p = sp.diff(L, rdot[a])
+        dpdt = (sp.diff(p, T) + sum(rdot[b] * shift_derivative(p, Kx, xs, b) for b in range(dim))
+                + sum(rddot[b] * sp.diff(p, rdot[b]) for b in range(dim)))
+        E = total(dpdt - shift_derivative(L, Kx, xs, a))
         pointwise.append(E)
         smoothed.append(sp.simplify(weak_form(E, K, xs)))
-        momentum.append(sp.simplify(weak_form(at_particle(p), K, xs)))
+        momentum.append(sp.simplify(weak_form(total(p), K, xs)))
     free = set().union(*(g.free_symbols for g in smoothed))
     return ParticleEquation(dim=dim, pointwise=tuple(pointwise), smoothed=tuple(smoothed),
                             momentum=tuple(momentum), rdot_free=not (free & set(rdot)),

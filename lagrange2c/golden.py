@@ -20,7 +20,10 @@ ROOT = Path(__file__).resolve().parent.parent
 
 
 def example_specs(root=ROOT):
-    return sorted((root / "examples").glob("*.toml"))
+    """The particle-model examples (a [continuum] spec has no C to emit)."""
+    from .continuum_spec import has_continuum_section
+
+    return sorted(p for p in (root / "examples").glob("*.toml") if not has_continuum_section(p))
 
 
 def golden_files(spec_path, root=ROOT):
