@@ -36,8 +36,7 @@ import sympy as sp
 
 from .continuum_spec import AXES, EPS, H, T, W, load_continuum_spec, loads_continuum_spec
 from .field_variation import (continuum_form, el_expressions, field_equations as _field_vars,
-                              interpolant, is_zero, particle_form, particles, w_prime,
-                              weak_form)
+                              interpolant, is_zero, particle_form, particles, w_prime)
 from .field_variation import particle_equation as _particle_variation
 
 X, Y, Z = AXES
@@ -99,7 +98,8 @@ def seed_interpolant_derivatives(n=3):
     rho = interpolant(n)
     eq17 = sum(w_prime((X - r[j]) / H) * nu[j] for j in range(n)) / H
     eq19 = -sum(w_prime((X - r[j]) / H) * sp.diff(r[j], T) * nu[j] for j in range(n)) / H
-    return sp.simplify((sp.diff(rho, X) - eq17).doit()), sp.simplify((sp.diff(rho, T) - eq19).doit())
+    return (sp.simplify((sp.diff(rho, X) - eq17).doit()),
+            sp.simplify((sp.diff(rho, T) - eq19).doit()))
 
 
 def lagrangian_particle_form(n):

@@ -2,12 +2,16 @@
 
 Every displayed result is computed by :mod:`lagrange2c.beyond` with SymPy when
 ``markdown()`` runs; the prose states what each one means.
-``python -m lagrange2c.beyond_doc`` prints it.
+``python -m lagrange2c.beyond_doc`` prints it; ``--update docs/beyond_monaghan.md``
+rewrites the derivation part of that page and keeps its measurements (which
+``python -m lagrange2c.beyond --compare`` writes).
 """
 
 from __future__ import annotations
 
 import sympy as sp
+
+from pathlib import Path
 
 from . import beyond as B
 
@@ -32,6 +36,7 @@ def markdown() -> str:
     w("All results below are computed by `lagrange2c.beyond` with SymPy when this page is "
       "generated (`python -m lagrange2c.beyond_doc`); the checks quoted as *True* are "
       "evaluated, not asserted.\n")
+    w(spec_format())
     w("## The Lagrangian\n")
     w("The seed (eq. 29) adds a Eulerian velocity field $v(x,t)$ and a multiplier "
       "$\\lambda(x,t)$, with $\\rho$ the particle interpolant (eq. 16) "
@@ -183,8 +188,74 @@ def markdown() -> str:
     return "\n".join(out)
 
 
+def spec_format() -> str:
+    """The section that documents the [continuum] spec, with the seed's spec quoted."""
+    example = B.SEED_SPEC.read_text().strip()
+    return "\n".join([
+        "## The spec: fields besides the particles (`[continuum]`)\n",
+        "The Lagrangian of eq. 29 is not hard-coded: it is the spec "
+        "`examples/beyond_monaghan.toml`, and δv, δλ and δrᵢ below are derived from its text "
+        "by the same code as for any continuum spec (`lagrange2c.continuum_spec` parses it, "
+        "`lagrange2c.field_variation` varies it, `lagrange2c.field_meaning` recognises what "
+        "each equation means). `lagrange2c derive examples/beyond_monaghan.toml` (or "
+        "`lagrange2c derive --beyond`) prints the three equations, simplified, with their "
+        "meanings.\n",
+        "```toml", example, "```\n",
+        "* `name`, `dimension` (1, 2 or 3) and an optional `[parameters]` table of numbers, "
+        "as in a particle spec. A `[continuum]` spec has no `[lagrangian]` or `[kernel]`: it "
+        "is derived, not compiled (`emit` refuses it).",
+        "* `[continuum] fields`: the fields to vary (at least one), each a function of "
+        "$(x, \\dots, t)$. λ is spelled `lamda`, SymPy's spelling, which it prints as "
+        "$\\lambda$ (`lambda` is a Python keyword).",
+        "* `[continuum] lagrangian_density`: the density, in the fields, `rho` (the particle "
+        "interpolant, eq. 16: not varied itself; its derivatives follow from the particles), "
+        "the coordinates `x` (`y`, `z`) and `t`, the smoothing length `h`, parameters, "
+        "definitions, `pi`, `E`, and the functions of every formula (`sqrt`, `exp`, "
+        "`Piecewise` ...) plus `diff(expr, var, ...)` (var a coordinate or `t`), "
+        "`epsilon(rho)` (an unspecified internal energy per mass) and `sum_particles(f)` = "
+        "$\\sum_i f_i$, with `r`, `rdot`, `nu` the position, velocity and mass of particle "
+        "$i$ and `W(q)`, `Wprime(q)` the kernel and its derivative at `q = (x - r)/h`. A sum "
+        "must be linear in `nu` and in `W`, `Wprime`, with `rdot` multiplying only `Wprime`: "
+        "then it is $a\\rho + h b\\,\\partial_x\\rho - h c\\,\\partial_t\\rho$ by "
+        "eqs. 16, 17 and 19. Sums are 1D only; in 2D/3D the coupling is written with "
+        "`diff(rho, t)`, `diff(rho, x)` ... (`lagrange2c.beyond.seed_spec(2)` does so).",
+        "* `[continuum.definitions]` (optional): `name = \"formula\"`, each usable in the "
+        "later ones and in the density, e.g. an equation of state "
+        "`u = \"K*rho**(gamma - 1)/(gamma - 1)\"` used as `-u*rho`.\n",
+        "The formulas go through the whitelist parser (no `eval`). What is derived: for each "
+        "field the Euler–Lagrange equation (`euler_equations` in $x, \\dots, t$) of the "
+        "continuum form (the sums through ρ), and in 1D also of the density written out for "
+        "explicit particles, which must agree; for a particle the variation of $r_i$ with "
+        "$\\rho = \\nu_i K(x-r_i) + R$, integrated by parts to "
+        "$\\int K(x-r_i)\\,G\\,dx = 0$. Meanings are recognised by structure, each a "
+        "checked SymPy identity: continuity ($\\rho_t + \\nabla\\cdot(\\rho u) = 0$), an "
+        "algebraic constraint (a potential flow when it reads $v = \\partial_x\\lambda$), "
+        "the kernel-smoothed Euler equation (on shell, $G = \\nu_i\\nabla(\\phi_t + "
+        "|\\nabla\\phi|^2/2 + w)$); anything else is reported as *not recognised*. Bad input "
+        "is one line naming the file, the key and the expression, e.g. `c.toml: [continuum] "
+        "lagrangian_density: diff(v(x, t), K): 'K' is not a variable; differentiate with "
+        "respect to x, t` (a `SpecError`; exit code 2 from the CLI).\n"])
+
+
+def update(path="docs/beyond_monaghan.md"):
+    """Rewrite the derivation part of the page; keep the measurements from --compare."""
+    path = Path(path)
+    old = path.read_text() if path.exists() else ""
+    cut = old.find("\n## Measurements")
+    path.write_text(markdown() + "\n" + (old[cut:] if cut >= 0 else ""))
+    return path
+
+
 def main(argv=None):
-    print(markdown())
+    import argparse
+
+    ap = argparse.ArgumentParser(prog="python -m lagrange2c.beyond_doc", description=__doc__)
+    ap.add_argument("--update", metavar="PAGE", help="rewrite PAGE's derivation, keep the rest")
+    args = ap.parse_args(argv)
+    if args.update:
+        print(update(args.update))
+    else:
+        print(markdown())
     return 0
 
 

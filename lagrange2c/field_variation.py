@@ -211,7 +211,6 @@ def _density_around(spec, Kx, R, rdot):
     """rho -> nu_i K + R, with each time derivative of rho through the moving kernel:
     d^alpha d_t rho = -nu_i rdot . grad d^alpha K + d^alpha d_t R."""
     xs, t = spec.variables[:-1], spec.variables[-1]
-    rho = spec.rho
 
     def derivative(d):
         wrt = [v for v, n in d.variable_count for _ in range(n)]
