@@ -132,3 +132,11 @@ def test_potential_scheme_goes_through_the_pipeline():
     inner = (xs > 0.1) & (xs < 0.9)
     assert np.allclose(o["vpot"][inner], 0.3, atol=1e-12)
     assert np.allclose(o["dlam_dt"][inner], 0.3**2 / 2, atol=1e-12)
+
+
+def test_the_seed_lagrangian_is_the_example_spec():
+    spec = B.seed_spec(1)
+    assert B.SEED_SPEC.name == "beyond_monaghan.toml" and spec.source == str(B.SEED_SPEC)
+    assert spec.fields == ("v", "lamda") and "sum_particles" in spec.density_text
+    L, *_ = B.lagrangian_particle_form(2)
+    assert sp.simplify((L - B.particle_form(spec, 2)).doit()) == 0

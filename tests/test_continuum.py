@@ -300,3 +300,16 @@ def test_cli_errors_are_one_line_with_exit_code_2(tmp_path):
     assert code == 2 and "lagrange2c derive" in err and len(err.strip().splitlines()) == 1
     code, _, err = run_cli("derive", example("beyond_monaghan"), "--beyond")
     assert code == 2 and "not both" in err
+
+
+def test_3d_seed_density_particle_equation_by_the_chain_rule():
+    from lagrange2c.beyond import seed_spec
+
+    spec = seed_spec(3)
+    d = derive_continuum(spec)
+    z = sp.Symbol("z", real=True)
+    L = d.fields.continuum_density
+    for g, e in zip(d.particle.smoothed, smoothed_euler_by_chain_rule(L, (x, y, z))):
+        assert same(g, e)
+    assert [m.kind for m in d.field_meanings] == ["potential flow"] * 3 + ["continuity"]
+    assert d.particle_meaning.kind == "kernel-smoothed Euler equation"

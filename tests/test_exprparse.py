@@ -132,3 +132,24 @@ def test_hostile_input_is_refused_not_run(text):
 def test_import_is_an_unknown_function():
     with pytest.raises(SpecError, match="unknown function '__import__'"):
         parse('__import__("os")')
+
+
+def test_extra_functions_only_where_given():
+    """A caller may add functions for one kind of formula (diff in a continuum density)."""
+    x = sp.Symbol("x")
+
+    def twice(args, fail):
+        if args[0] == 0:
+            raise fail("twice(0) is refused")
+        return 2 * args[0]
+
+    extra = {"twice": (twice, 1)}
+    assert parse_expression("twice(x) + 1", {"x": x}, functions=extra) == 2 * x + 1
+    with pytest.raises(SpecError, match="f.toml: k: twice takes 1 argument, got 2"):
+        parse_expression("twice(x, x)", {"x": x}, functions=extra, file="f.toml", key="k")
+    with pytest.raises(SpecError, match="twice\\(0\\) is refused"):
+        parse_expression("twice(0)", {"x": x}, functions=extra)
+    with pytest.raises(SpecError, match="used without arguments"):
+        parse_expression("twice", {"x": x}, functions=extra)
+    with pytest.raises(SpecError, match="unknown function 'twice'"):
+        parse_expression("twice(x)", {"x": x})
