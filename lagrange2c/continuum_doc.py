@@ -65,6 +65,10 @@ def markdown(d: ContinuumDerivation) -> str:
       "derived with SymPy when this page is generated; every meaning is a checked match "
       "with a standard form, or says that none was found.\n")
     w("## The Lagrangian density\n")
+    if spec.parameters or spec.definitions:
+        given = [f"${_tex(sp.Symbol(p))} = {_tex(val)}$" for p, val in spec.parameters]
+        given += [f"${_tex(sp.Symbol(n))} = {_tex(e)}$" for n, e in spec.definitions]
+        w("With " + ", ".join(given) + " (substituted below; parameters stay symbols):\n")
     w(f"$$ \\mathcal{{L}} = {_tex(display_density(spec))} $$\n")
     if spec.density.has(SUM):
         w("With the particle sums written through the interpolant (eqs. 17 and 19: "

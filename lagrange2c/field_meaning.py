@@ -119,7 +119,7 @@ def particle_meaning(pe: ParticleEquation, spec, continuum_density, solutions) -
     on_shell = dict(solutions)
     G = [sp.expand(g.subs(on_shell).doit()) for g in pe.smoothed]
     if U is not None:
-        w = sp.diff(U, rho)
+        w = sp.simplify(sp.diff(U, rho))
         for phi in spec.field_functions:
             if phi in on_shell:
                 continue
