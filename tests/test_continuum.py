@@ -313,3 +313,19 @@ def test_3d_seed_density_particle_equation_by_the_chain_rule():
         assert same(g, e)
     assert [m.kind for m in d.field_meanings] == ["potential flow"] * 3 + ["continuity"]
     assert d.particle_meaning.kind == "kernel-smoothed Euler equation"
+
+
+def test_a_mixed_derivative_of_rho_and_no_recognisable_meaning():
+    """rho_xt couples the particle's velocity; delta r_i must still equal the chain rule."""
+    text = BASE.format(fields='["phi", "psi"]', density="diff(phi, t)**2/2 - K**2*diff(phi, x)**2/2"
+                       " + rho*psi**2 - psi*diff(rho, x, t)*phi")
+    d = derive_continuum(loads_continuum_spec(text, "c.toml"))
+    phi, psi = (sp.Function(n)(x, t) for n in ("phi", "psi"))
+    L = (phi.diff(t) ** 2 / 2 - K**2 * phi.diff(x) ** 2 / 2 + rho * psi**2
+         - psi * rho.diff(x, t) * phi)
+    assert same(d.fields["phi"].simplified, el(L, phi))
+    assert same(d.fields["psi"].simplified, el(L, psi))
+    assert same(d.particle.smoothed[0], smoothed_euler_by_chain_rule(L)[0])
+    assert d.particle.rdot_free and d.particle.rddot_free
+    assert [m.kind for m in d.field_meanings] == ["not recognised", "algebraic constraint"]
+    assert d.particle_meaning.kind == "not recognised"
