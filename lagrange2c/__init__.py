@@ -10,13 +10,13 @@ __version__ = "0.1.0"
 from .errors import (CompileError, EvaluationError, Lagrange2cError,  # noqa: E402
                      NotSupportedError, SpecError, StateError)
 
-__all__ = ["load", "loads", "Model", "Lagrange2cError", "SpecError", "NotSupportedError",
+__all__ = ["load", "loads", "Model", "derive_fields", "Lagrange2cError", "SpecError", "NotSupportedError",
            "StateError", "CompileError", "EvaluationError", "__version__"]
 
 
 def __getattr__(name):
     # the API pulls in SymPy; keep `import lagrange2c` (and the CLI's --help) light
-    if name in ("load", "loads", "Model"):
+    if name in ("load", "loads", "Model", "derive_fields"):
         from . import api
 
         return getattr(api, name)

@@ -85,3 +85,12 @@ def load(path, build_options=BuildOptions()) -> Model:
 def loads(text, source="<string>", build_options=BuildOptions()) -> Model:
     """Load a model spec from TOML text."""
     return Model(loads_spec(text, source=source), build_options)
+
+
+def derive_fields(path):
+    """Load a spec with a [continuum] section and derive the variation of each field and
+    of a particle position (a ``continuum_doc.ContinuumDerivation``; SpecError if bad)."""
+    from .continuum_doc import derive_continuum
+    from .continuum_spec import load_continuum_spec
+
+    return derive_continuum(load_continuum_spec(path))

@@ -112,10 +112,10 @@ def cmd_derive(args):
     if not path:
         raise SpecError("give a SPEC (or --beyond for seed section 5)")
     if has_continuum_section(path):  # fields besides the particles: field variations
-        from .continuum_doc import derive_continuum, markdown
-        from .continuum_spec import load_continuum_spec
+        from .api import derive_fields
+        from .continuum_doc import markdown
 
-        text = markdown(derive_continuum(load_continuum_spec(path)))
+        text = markdown(derive_fields(path))
     else:
         text = _model(path).derivation_markdown()
     if args.output:

@@ -181,6 +181,13 @@ def test_markdown_has_one_section_per_variation(seed):
     assert text.count("**Meaning:**") == 3
 
 
+def test_api_derive_fields(seed):
+    import lagrange2c
+
+    d = lagrange2c.derive_fields(example("beyond_monaghan"))
+    assert [m.kind for m in d.field_meanings] == [m.kind for m in seed.field_meanings]
+
+
 def test_cli_derive_and_the_beyond_shortcut():
     code, out, err = run_cli("derive", example("beyond_monaghan"))
     assert code == 0, err
