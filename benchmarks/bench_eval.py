@@ -11,6 +11,7 @@ particle state (perturbed lattice, shuffled, h = 1.3 dx) is evaluated by
 * gen:   model.compiled.evaluate_columns(cols, threads, outputs)  (the C call alone; columns
          pre-validated, outputs pre-allocated as for base)
 * base:  benchmarks/baseline/sph_baseline.c via ctypes   (outputs pre-allocated)
+* once:  the same spec with [codegen] pair_loop = "once" (each pair visited once)
 * numpy: common.numpy_evaluate (single-threaded; only up to --numpy-max)
 
 First the results are checked to agree (max|diff|/max|ref| <= 1e-10 for rho, a and the
@@ -96,9 +97,9 @@ def plot(rows, path):
         return None
     dims = sorted({r["dim"] for r in rows})
     fig, axes = plt.subplots(1, len(dims), figsize=(5 * len(dims), 4), squeeze=False)
-    styles = {"gen": "-o", "base": "--s", "numpy": ":^"}
+    styles = {"gen": "-o", "once": "-.d", "base": "--s", "numpy": ":^"}
     for ax, d in zip(axes[0], dims):
-        for impl in ("gen", "base", "numpy"):
+        for impl in ("gen", "once", "base", "numpy"):
             for thr in sorted({r["threads"] for r in rows}):
                 pts = sorted((r["n"], r["us_per_particle"]) for r in rows
                              if r["dim"] == d and r["impl"] == impl and r["threads"] == thr)
@@ -136,7 +137,7 @@ def main(argv=None):
     sizes = [int(s) for s in (args.sizes or ([1e3, 1e4, 1e5] + ([] if args.quick else [1e6])))]
     args.repeat = max(args.repeat, 5)
 
-    from lagrange2c.api import load
+    from lagrange2c.api import load, loads
     from lagrange2c.runtime import particle_state
 
     info = common.machine_info()
@@ -152,6 +153,9 @@ def main(argv=None):
         t0 = time.perf_counter()
         model.compile()
         compile_s = time.perf_counter() - t0
+        once = loads(common.SPECS[d].read_text() + '\n[codegen]\npair_loop = "once"\n',
+                     source=str(common.SPECS[d]))
+        once.compile()
         base = Baseline(d, kernel)
         print(f"\n{d}D: {common.SPECS[d].name} kernel={kernel} (compile/cache load {compile_s:.2f}s)")
         print(hdr)
@@ -167,11 +171,14 @@ def main(argv=None):
             err = compare(ref, gen_out)
             err2 = compare(ref, model.compiled.collect(
                 cols, model.compiled.evaluate_columns(cols, threads=max(args.threads))))
-            chk = {"dim": d, "n": n, "gen_vs_base": err, "gen_vs_base_threads": err2}
+            chk = {"dim": d, "n": n, "gen_vs_base": err, "gen_vs_base_threads": err2,
+                   "once_vs_base_threads": compare(ref, once.compiled.collect(
+                       cols, once.compiled.evaluate_columns(cols, threads=max(args.threads))))}
             run_numpy = n <= args.numpy_max
             if run_numpy:
                 chk["numpy_vs_base"] = compare(ref, numpy_evaluate(x, v, m, h, kernel))
-            bad = {f"{k}/{f}": e for k in ("gen_vs_base", "gen_vs_base_threads", "numpy_vs_base")
+            bad = {f"{k}/{f}": e for k in ("gen_vs_base", "gen_vs_base_threads",
+                                           "once_vs_base_threads", "numpy_vs_base")
                    for f, e in chk.get(k, {}).items() if not e <= TOL}
             chk["ok"] = not bad
             checks.append(chk)
@@ -184,12 +191,14 @@ def main(argv=None):
             for thr in args.threads:
                 res[("gen", thr)] = timeit(lambda: model.compiled.evaluate_columns(
                     cols, threads=thr, outputs=gen_outputs), args.repeat)
+                res[("once", thr)] = timeit(lambda: once.compiled.evaluate_columns(
+                    cols, threads=thr, outputs=gen_outputs), args.repeat)
                 res[("base", thr)] = timeit(lambda: base_call(thr), args.repeat)
             if run_numpy:
                 res[("numpy", 1)] = timeit(lambda: numpy_evaluate(x, v, m, h, kernel), args.repeat,
                                            min_time=0.0)
             for thr in args.threads:
-                for impl in ("gen", "base", "numpy"):
+                for impl in ("gen", "once", "base", "numpy"):
                     if (impl, thr) not in res:
                         continue
                     t = res[(impl, thr)]
@@ -198,7 +207,7 @@ def main(argv=None):
                            "median_s": t["median"], "min_s": t["min"], "max_s": t["max"],
                            "repeat": t["repeat"], "us_per_particle": t["median"] / n * 1e6,
                            "interactions_per_s": pairs / t["median"]}
-                    if impl == "gen":
+                    if impl in ("gen", "once"):
                         row["gen_over_base"] = t["median"] / res[("base", thr)]["median"]
                         if ("numpy", 1) in res:
                             row["gen_over_numpy"] = t["median"] / res[("numpy", 1)]["median"]
@@ -209,7 +218,7 @@ def main(argv=None):
                           f"{row['us_per_particle']:>8.3f} {row['interactions_per_s'] / 1e6:>8.1f} "
                           f"{gb} {gn}", flush=True)
             for thr in args.threads[1:]:
-                for impl in ("gen", "base"):
+                for impl in ("gen", "once", "base"):
                     s = res[(impl, args.threads[0])]["median"] / res[(impl, thr)]["median"]
                     print(f"    speed-up {impl} {args.threads[0]}->{thr} threads: {s:.2f}x")
     print(f"\nagreement (max|diff|/max|ref| <= {TOL}): {'OK' if ok else 'FAILED'}; "
