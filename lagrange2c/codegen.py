@@ -145,12 +145,21 @@ class _PassPrinter:
         axes = S.axes(self.eqs.dimension)
         defined = {a.target for a in ps.before + ps.pair + ps.after}
         cutoff = [sp.Symbol(f"{a}_i", real=True) for a in axes] + [sp.Symbol("h_i", positive=True)]
+        for a in axes + ("h",):  # positions and the symmetric cutoff's h_j
+            self.access(self.arrays[a], "j")
+        support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
         slot = {a.target: k for k, a in enumerate(ps.sums)}
         to_j = [f"mine[{slot[a.target]} * n + j] += {self.expr(a.expr)};" for a in ps.sums_j]
+        start = {a.target: self.expr(a.expr) for a in ps.sums_self}  # the j = i terms
         loads_pair, before_pair = self.section(
-            ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j], defined, cutoff)
+            ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j + ps.sums_self], defined, cutoff)
         loads_final, before_final = self.section(ps, [a.expr for a in ps.after], defined)
         return dict(nsums=len(ps.sums), accumulators=[a.target.name for a in ps.sums],
+                    start=[start.get(a.target, "0.0") for a in ps.sums],
+                    name=ps.name, neighbours="symmetric", skip_self=False, radius="c->reach",
+                    cutoff=["const double h_j_cut = p_h[j];",
+                            f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"],
+                    cutoff2="reach_ij * reach_ij",
                     loads_pair=loads_pair, before_pair=before_pair,
                     loads_final=loads_final, before_final=before_final,
                     pair=self.pair_lines(ps, self.used(ps, once=True), defined) + to_j,
@@ -215,8 +224,6 @@ class _PassPrinter:
         ctx = self.print_pass(ps.gather_variant, ps)
         k = self.eqs.passes.index(ps)
         ctx["once"] = self.once(ps, set().union(*self.reads[k + 1:]))
-        ctx["once"].update({key: ctx[key] for key in ("name", "neighbours", "cutoff", "cutoff2",
-                                                       "radius")}, skip_self=False)
         ctx["touched"] = self.touched
         return ctx
 
@@ -322,6 +329,14 @@ def _density_outputs(eqs):
     return sorted({t.name[:-2] for t in targets if t.name.endswith("_i") and t.name[:-2] in names})
 
 
+def _sorted_arrays(eqs):
+    """Arrays the passes read through the cell-ordered copies: the inputs, and the
+    outputs some pass reads back (rho in the force pass, say)."""
+    reads = set().union(*_PassPrinter(eqs, SPHCodePrinter(eqs.name)).reads)
+    return [a.name for a in eqs.arrays if a.role in ("input", "inout")
+            or (a.role == "output" and (a.name in reads or a.name in _density_outputs(eqs)))]
+
+
 def _simulation_context(eqs):
     sim = eqs.simulation
     if sim is None:
@@ -361,6 +376,7 @@ def render_context(eqs: Equations):
         cell_split=2 if d == 1 else 1,
         **_simulation_context(eqs),
         density_outputs=_density_outputs(eqs),
+        sorted_arrays=_sorted_arrays(eqs),
         passes=_fuse_passes(eqs, [_PassPrinter(eqs, printer)(ps) for ps in eqs.passes]))
 
 
@@ -380,7 +396,7 @@ def _fuse_passes(eqs: Equations, printed):
     k = 0
     while k < len(printed):
         ps, nxt = printed[k], printed[k + 1] if k + 1 < len(printed) else None
-        fusable = (nxt is not None and ps["neighbours"] not in (None, "all") and not ps["once"]
+        fusable = (nxt is not None and ps["neighbours"] not in (None, "all")
                    and nxt["neighbours"] is None
                    and not nxt["iterate"] and not ({v[1].name for v in nxt["touched"].values() if v[2]}
                                                    & _pair_reads(eqs.passes[k])))
@@ -390,6 +406,12 @@ def _fuse_passes(eqs: Equations, printed):
                      for m in [_DEFINED.match(line) or re.match(r"(\w+)$", line)] if m}
             fused = dict(nxt, loads_i=[line for line in nxt["loads_i"]
                                        if _DEFINED.match(line).group(1) not in outer])
+            if ps["once"]:  # there it runs in the loop after the pairs, with other values in scope
+                once = ps["once"]
+                outer = {m.group(1) for line in once["loads_final"] + once["before_final"] + once["after"]
+                         for m in [_DEFINED.match(line)] if m}
+                once["fused_loads"] = [line for line in nxt["loads_i"]
+                                       if _DEFINED.match(line).group(1) not in outer]
             ps = dict(ps, fused=fused, stores_out=ps["stores_out"] or nxt["stores_out"])
             out += [ps, dict(nxt, fused_into=ps["name"])]
             k += 2
@@ -413,9 +435,10 @@ def _with_pointers(eqs, ps):
     ps["pointers"] = pointers(_lines(ps) + extra)
     if ps["once"]:
         once = ps["once"]
-        once["pointers"] = pointers(once["loads_pair"] + once["before_pair"] + ps["cutoff"]
+        fused_lines = (once["fused_loads"] + fused["before"] + fused["after"]) if fused else []
+        once["pointers"] = pointers(once["loads_pair"] + once["before_pair"] + once["cutoff"]
                                     + once["pair"] + once["loads_final"] + once["before_final"]
-                                    + once["after"] + extra)
+                                    + once["after"] + fused_lines)
     return ps
 
 

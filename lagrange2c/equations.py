@@ -65,6 +65,7 @@ class Pass:
     # pair_loop "once": what the same pair adds to particle j's accumulators (the
     # sums with i and j exchanged); the pair loop then visits j > i only
     sums_j: tuple[Assignment, ...] = ()
+    sums_self: tuple[Assignment, ...] = ()  # with sums_j from a gather pass: the j = i terms
     gather_variant: "Pass | None" = None  # with sums_j: the same pass as a gather loop
     maxima: tuple[Assignment, ...] = ()  # accumulator = max(accumulator, expr), from 0
     after: tuple[Assignment, ...] = ()

@@ -16,7 +16,7 @@ import sympy as sp
 
 from .equations import Array, Assignment, Equations, Pass
 from .printer import fold_constants
-from .recipe import KernelD2F, KernelDF, KernelF, R, particle, separation, swap_particles
+from .recipe import RINV, KernelD2F, KernelDF, KernelF, R, particle, separation, swap_particles
 
 
 def _side(sym):
@@ -65,16 +65,6 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
     for k, ps in enumerate(passes):
         if not ps.sums:
             continue
-        before = list(ps.before)
-        hoisted_i = {}
-
-        def register_i(e):
-            if e not in hoisted_i:
-                taken = {a.target.name[:-2] for a in before}
-                hoisted_i[e] = particle(_array_name(e, "factor", taken, side="i"), "i")
-                before.append(Assignment(hoisted_i[e], e))
-            return hoisted_i[e]
-
         previous = next((m for m in range(k - 1, -1, -1) if passes[m].neighbours is None), None)
         pre_j = {}
 
@@ -85,13 +75,26 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
                 arrays.append(Array(name, "work", f"per-particle factor {e.xreplace(_to_i(e))}"))
             return pre_j[e]
 
-        sums = []
-        for a in ps.sums:
-            e = extract_side(a.expr, "i", register_i)
-            if previous is not None:
-                e = extract_side(e, "j", register_j)
-            sums.append(Assignment(a.target, e))
-        passes[k] = replace(ps, before=tuple(before), sums=tuple(sums))
+        def hoist(p):  # each variant of the pass its own i-side values, the work arrays shared
+            before = list(p.before)
+            hoisted_i = {}
+
+            def register_i(e):
+                if e not in hoisted_i:
+                    taken = {a.target.name[:-2] for a in before}
+                    hoisted_i[e] = particle(_array_name(e, "factor", taken, side="i"), "i")
+                    before.append(Assignment(hoisted_i[e], e))
+                return hoisted_i[e]
+
+            def lift(a):
+                e = extract_side(a.expr, "i", register_i)
+                return Assignment(a.target, e if previous is None else extract_side(e, "j", register_j))
+            sums, sums_j = tuple(map(lift, p.sums)), tuple(map(lift, p.sums_j))
+            return replace(p, before=tuple(before), sums=sums, sums_j=sums_j)
+
+        passes[k] = hoist(ps)
+        if ps.gather_variant is not None:
+            passes[k] = replace(passes[k], gather_variant=hoist(ps.gather_variant))
         if pre_j:
             extra = tuple(Assignment(sym.xreplace(_to_i(sym)), e.xreplace(_to_i(e)))
                           for e, sym in pre_j.items())
@@ -292,13 +295,16 @@ def _fold(p: Pass) -> Pass:
 
 
 def visit_pairs_once(p: Pass) -> Pass:
-    """pair_loop = "once": a symmetric pass adds each pair to both particles.
+    """pair_loop = "once": a pair pass adds each pair to both particles.
 
     What the pair (i, j) adds to j's accumulators is the sum with i and j
-    exchanged (the separation changes sign, the distance does not).  Passes that
-    take maxima or iterate keep the gather loop.
+    exchanged (the separation changes sign, the distance does not).  A gather
+    pass qualifies if every term carries a kernel of h_i (so it vanishes beyond
+    i's support, and the pair loop can use the symmetric cutoff); its j = i term
+    becomes the accumulator's starting value.  Passes that take maxima or iterate
+    keep the gather loop.  Runs before hoisting, on sums of plain loads.
     """
-    if p.neighbours != "symmetric" or p.iterate or p.maxima or not p.sums:
+    if p.iterate or p.maxima or not p.sums or p.neighbours not in ("gather", "symmetric"):
         return p
     pair = {a.target: a.expr for a in p.pair}
 
@@ -307,16 +313,36 @@ def visit_pairs_once(p: Pass) -> Pass:
             e = e.xreplace(pair)
         return e
 
+    sums = [Assignment(a.target, inline(a.expr)) for a in p.sums]
+    sums_self = ()
+    if p.neighbours == "gather":
+        if not all(_has_own_kernel(t) for a in sums for t in sp.Add.make_args(sp.expand(a.expr))):
+            return p
+        sums_self = tuple(Assignment(a.target, _self_term(a.expr)) for a in sums)
+        if any(a.expr.has(sp.zoo, sp.nan, sp.oo) for a in sums_self):
+            return p
     flip = {separation(a): -separation(a) for a in "xyz"}
-    sums_j = tuple(Assignment(a.target, swap_particles(inline(a.expr)).xreplace(flip))
-                   for a in p.sums)
-    return replace(p, sums=tuple(Assignment(a.target, inline(a.expr)) for a in p.sums),
-                   pair=(), sums_j=sums_j, gather_variant=p)
+    sums_j = tuple(Assignment(a.target, swap_particles(a.expr).xreplace(flip)) for a in sums)
+    return replace(p, neighbours="symmetric", skip_self=False, sums=tuple(sums), pair=(),
+                   sums_j=sums_j, sums_self=sums_self, gather_variant=p)
+
+
+def _has_own_kernel(term):
+    h_i, h_j = particle("h", "i"), particle("h", "j")
+    return any(h_i in f.args[0].free_symbols and h_j not in f.args[0].free_symbols
+               for f in term.atoms(KernelF, KernelDF, KernelD2F))
+
+
+def _self_term(expr):
+    """The j = i term as the C evaluates it: zero separation, r = 0, rinv = 0."""
+    same = {s: particle(s.name[:-2], "i") for s in expr.free_symbols if _side(s) == "j"}
+    zero = {separation(a): 0 for a in "xyz"} | {R: 0, RINV: 0}
+    return sp.simplify(expr.xreplace(same).xreplace(zero))
 
 
 def optimise(eqs: Equations) -> Equations:
     eqs = replace(eqs, passes=tuple(_fold(factor_sums(p)) for p in eqs.passes))
-    eqs = hoist_pair_factors(eqs)
     if eqs.pair_loop == "once":
         eqs = replace(eqs, passes=tuple(visit_pairs_once(p) for p in eqs.passes))
+    eqs = hoist_pair_factors(eqs)
     return replace(eqs, passes=tuple(optimise_pass(p) for p in eqs.passes))

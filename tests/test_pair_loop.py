@@ -41,6 +41,9 @@ def _evaluate(model, st, **kw):
 def test_pair_once_matches_the_gather_loop(name, extra):
     gather, once = _models(name, extra)
     assert "_force_pass_once(" in once.source.source  # the option really changed the loop
+    # a fixed-h density pass visits pairs once too (with its j = i term); an adaptive one
+    # iterates per particle and keeps the gather loop
+    assert ("_density_pass_once(" in once.source.source) == (not once.equations.adaptive)
     assert "_once(" not in gather.source.source
     st = random_state(gather.spec, 400, seed=5)
     ref = _evaluate(gather, st)

@@ -149,11 +149,9 @@ static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas
         c->start[k + 1] += c->start[k];
         fill[k] = c->start[k];
     }
-    for (size_t i = 0; i < p->n; ++i) {
-        const size_t k = fill[cell_of[i]]++;
-        c->index[k] = i;
-        c->cell[k] = cell_of[i];
-    }
+    for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
+    for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
+        for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
     free(cell_of);
     free(fill);
     return ENTROPY_GAS_1D_OK;
@@ -637,39 +635,29 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
-     * contiguous in memory. Results are scattered back at the end. */
+     * contiguous in memory.  Outputs no pass reads back go straight to p. */
     entropy_gas_1d_particles sorted = { .n = p->n };
-    double *block = NULL;
+    double *sorted_x = NULL;
+    double *sorted_vx = NULL;
+    double *sorted_m = NULL;
+    double *sorted_h = NULL;
+    double *sorted_A = NULL;
+    double *sorted_rho = NULL;
+    double *sorted_drho_dt = NULL;
+    double *sorted_omega = NULL;
     if (status == ENTROPY_GAS_1D_OK && !nb) {
-        block = malloc(12 * p->n * sizeof(double));
-        if (!block) status = ENTROPY_GAS_1D_ERR_NOMEM;
+        sorted.x = sorted_x = malloc(p->n * sizeof(double));
+        sorted.vx = sorted_vx = malloc(p->n * sizeof(double));
+        sorted.m = sorted_m = malloc(p->n * sizeof(double));
+        sorted.h = sorted_h = malloc(p->n * sizeof(double));
+        sorted.A = sorted_A = malloc(p->n * sizeof(double));
+        sorted.rho = sorted_rho = malloc(p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = malloc(p->n * sizeof(double));
+        sorted.omega = sorted_omega = malloc(p->n * sizeof(double));
+        if (!sorted_x || !sorted_vx || !sorted_m || !sorted_h || !sorted_A || !sorted_rho || !sorted_drho_dt || !sorted_omega) status = ENTROPY_GAS_1D_ERR_NOMEM;
     }
     if (status == ENTROPY_GAS_1D_OK && !nb) {
         const size_t *order = ctx.cells.index;
-        double *sorted_x = block + 0 * p->n;
-        sorted.x = sorted_x;
-        double *sorted_vx = block + 1 * p->n;
-        sorted.vx = sorted_vx;
-        double *sorted_m = block + 2 * p->n;
-        sorted.m = sorted_m;
-        double *sorted_h = block + 3 * p->n;
-        sorted.h = sorted_h;
-        double *sorted_A = block + 4 * p->n;
-        sorted.A = sorted_A;
-        double *sorted_rho = block + 5 * p->n;
-        sorted.rho = sorted_rho;
-        double *sorted_drho_dt = block + 6 * p->n;
-        sorted.drho_dt = sorted_drho_dt;
-        double *sorted_omega = block + 7 * p->n;
-        sorted.omega = sorted_omega;
-        double *sorted_ax = block + 8 * p->n;
-        sorted.ax = sorted_ax;
-        double *sorted_pressure = block + 9 * p->n;
-        sorted.pressure = sorted_pressure;
-        double *sorted_du_dt = block + 10 * p->n;
-        sorted.du_dt = sorted_du_dt;
-        double *sorted_energy = block + 11 * p->n;
-        sorted.energy = sorted_energy;
         for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
             const size_t i = order[k];
             sorted_x[k] = p->x[i];
@@ -726,7 +714,14 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
         finite_check += entropy_gas_1d_force_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
         for (size_t k = 0; k < p->n; ++k) p->h[ctx.order[k]] = sorted.h[k];
-    free(block);
+    free(sorted_x);
+    free(sorted_vx);
+    free(sorted_m);
+    free(sorted_h);
+    free(sorted_A);
+    free(sorted_rho);
+    free(sorted_drho_dt);
+    free(sorted_omega);
     free(ctx.dL_drho);
     free(ctx.inv_h);
     free(ctx.pair_factor0);

@@ -132,11 +132,9 @@ static int rotating_frame_2d_cells_build(rotating_frame_2d_cells *c, const rotat
         c->start[k + 1] += c->start[k];
         fill[k] = c->start[k];
     }
-    for (size_t i = 0; i < p->n; ++i) {
-        const size_t k = fill[cell_of[i]]++;
-        c->index[k] = i;
-        c->cell[k] = cell_of[i];
-    }
+    for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
+    for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
+        for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
     free(cell_of);
     free(fill);
     return ROTATING_FRAME_2D_OK;
@@ -545,45 +543,29 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
-     * contiguous in memory. Results are scattered back at the end. */
+     * contiguous in memory.  Outputs no pass reads back go straight to p. */
     rotating_frame_2d_particles sorted = { .n = p->n };
-    double *block = NULL;
+    double *sorted_x = NULL;
+    double *sorted_y = NULL;
+    double *sorted_vx = NULL;
+    double *sorted_vy = NULL;
+    double *sorted_m = NULL;
+    double *sorted_h = NULL;
+    double *sorted_rho = NULL;
+    double *sorted_drho_dt = NULL;
     if (status == ROTATING_FRAME_2D_OK && !nb) {
-        block = malloc(15 * p->n * sizeof(double));
-        if (!block) status = ROTATING_FRAME_2D_ERR_NOMEM;
+        sorted.x = sorted_x = malloc(p->n * sizeof(double));
+        sorted.y = sorted_y = malloc(p->n * sizeof(double));
+        sorted.vx = sorted_vx = malloc(p->n * sizeof(double));
+        sorted.vy = sorted_vy = malloc(p->n * sizeof(double));
+        sorted.m = sorted_m = malloc(p->n * sizeof(double));
+        sorted.h = sorted_h = malloc(p->n * sizeof(double));
+        sorted.rho = sorted_rho = malloc(p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = malloc(p->n * sizeof(double));
+        if (!sorted_x || !sorted_y || !sorted_vx || !sorted_vy || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = ROTATING_FRAME_2D_ERR_NOMEM;
     }
     if (status == ROTATING_FRAME_2D_OK && !nb) {
         const size_t *order = ctx.cells.index;
-        double *sorted_x = block + 0 * p->n;
-        sorted.x = sorted_x;
-        double *sorted_y = block + 1 * p->n;
-        sorted.y = sorted_y;
-        double *sorted_vx = block + 2 * p->n;
-        sorted.vx = sorted_vx;
-        double *sorted_vy = block + 3 * p->n;
-        sorted.vy = sorted_vy;
-        double *sorted_m = block + 4 * p->n;
-        sorted.m = sorted_m;
-        double *sorted_h = block + 5 * p->n;
-        sorted.h = sorted_h;
-        double *sorted_rho = block + 6 * p->n;
-        sorted.rho = sorted_rho;
-        double *sorted_drho_dt = block + 7 * p->n;
-        sorted.drho_dt = sorted_drho_dt;
-        double *sorted_ax = block + 8 * p->n;
-        sorted.ax = sorted_ax;
-        double *sorted_ay = block + 9 * p->n;
-        sorted.ay = sorted_ay;
-        double *sorted_pressure = block + 10 * p->n;
-        sorted.pressure = sorted_pressure;
-        double *sorted_du_dt = block + 11 * p->n;
-        sorted.du_dt = sorted_du_dt;
-        double *sorted_px = block + 12 * p->n;
-        sorted.px = sorted_px;
-        double *sorted_py = block + 13 * p->n;
-        sorted.py = sorted_py;
-        double *sorted_energy = block + 14 * p->n;
-        sorted.energy = sorted_energy;
         for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
             const size_t i = order[k];
             sorted_x[k] = p->x[i];
@@ -614,7 +596,14 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
         finite_check += rotating_frame_2d_particle_pass(&ctx);
     if (status == ROTATING_FRAME_2D_OK && (stages & ROTATING_FRAME_2D_STAGE_FORCES))
         finite_check += rotating_frame_2d_force_pass(&ctx);
-    free(block);
+    free(sorted_x);
+    free(sorted_y);
+    free(sorted_vx);
+    free(sorted_vy);
+    free(sorted_m);
+    free(sorted_h);
+    free(sorted_rho);
+    free(sorted_drho_dt);
     free(ctx.dL_drho);
     free(ctx.inv_h);
     free(ctx.pair_factor0);
