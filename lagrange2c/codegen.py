@@ -72,6 +72,15 @@ def environment():
     return env
 
 
+# Cells 1/k of the kernel reach wide: the candidates of a particle fill (2k + 1)^d
+# cells, closer to the sphere of radius reach than 3^d reach-wide cells (3D: 27 %
+# of the candidates are neighbours at k = 2, 15 % at k = 1), at the price of more rows
+# of cells per particle.  Measured (benchmarks/README.md, N = 1e5, one thread, time
+# against k = 1): 2D 0.80 at k = 2, 0.71 at k = 3; 3D 0.86 at k = 2, 0.98 at k = 3;
+# adaptive h 2D 0.63, 3D 0.70 at k = 2.  1D: no measurable change (one row anyway).
+CELL_SPLIT = {1: 2, 2: 3, 3: 2}
+
+
 def _c_double(value):
     text = repr(float(value))
     return text if any(ch in text for ch in ".en") else text + ".0"
@@ -371,9 +380,7 @@ def render_context(eqs: Equations):
         box_lower=[_c_double(v) for v in (eqs.box_lower or (0.0,) * d)],
         box_size=[_c_double(v) for v in (eqs.box_size or (0.0,) * d)],
         kernel_functions=_kernel_functions(eqs, printer),
-        # 1D: a row of cells is one contiguous range however many cells it has, so
-        # cells half the reach wide cut the candidates from 3 to 2.5 reaches for free
-        cell_split=2 if d == 1 else 1,
+        cell_split=CELL_SPLIT[d],
         **_simulation_context(eqs),
         density_outputs=_density_outputs(eqs),
         sorted_arrays=_sorted_arrays(eqs),

@@ -679,7 +679,7 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     (void)opt;
     /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
      * largest h would hold far more than the typical particle's neighbours */
-    const double cell_width = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_sum / (double)p->n;
+    const double cell_width = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
     int status = nb ? ADAPTIVE_POLYTROPE_3D_OK
                     : adaptive_polytrope_3d_cells_build(&ctx.cells, p, cell_width, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_max);
     size_t bad = 0;

@@ -629,7 +629,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     (void)opt;
     /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
      * largest h would hold far more than the typical particle's neighbours */
-    const double cell_width = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_sum / (double)p->n;
+    const double cell_width = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
     int status = nb ? ENTROPY_GAS_1D_OK
                     : entropy_gas_1d_cells_build(&ctx.cells, p, cell_width, ENTROPY_GAS_1D_KERNEL_SUPPORT * h_max);
     size_t bad = 0;

@@ -515,7 +515,7 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     (void)opt;
-    const double cell_width = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_max;
+    const double cell_width = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_max / 3;
     int status = nb ? GRAVITY_COLUMN_2D_OK
                     : gravity_column_2d_cells_build(&ctx.cells, p, cell_width, GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_max);
     size_t bad = 0;

@@ -511,7 +511,7 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     (void)opt;
-    const double cell_width = POLYTROPE_2D_KERNEL_SUPPORT * h_max;
+    const double cell_width = POLYTROPE_2D_KERNEL_SUPPORT * h_max / 3;
     int status = nb ? POLYTROPE_2D_OK
                     : polytrope_2d_cells_build(&ctx.cells, p, cell_width, POLYTROPE_2D_KERNEL_SUPPORT * h_max);
     size_t bad = 0;

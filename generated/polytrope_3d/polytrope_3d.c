@@ -539,7 +539,7 @@ static int polytrope_3d_evaluate_with(const polytrope_3d_particles *p, const pol
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     (void)opt;
-    const double cell_width = POLYTROPE_3D_KERNEL_SUPPORT * h_max;
+    const double cell_width = POLYTROPE_3D_KERNEL_SUPPORT * h_max / 2;
     int status = nb ? POLYTROPE_3D_OK
                     : polytrope_3d_cells_build(&ctx.cells, p, cell_width, POLYTROPE_3D_KERNEL_SUPPORT * h_max);
     size_t bad = 0;

@@ -537,7 +537,7 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     (void)opt;
-    const double cell_width = ROTATING_FRAME_2D_KERNEL_SUPPORT * h_max;
+    const double cell_width = ROTATING_FRAME_2D_KERNEL_SUPPORT * h_max / 3;
     int status = nb ? ROTATING_FRAME_2D_OK
                     : rotating_frame_2d_cells_build(&ctx.cells, p, cell_width, ROTATING_FRAME_2D_KERNEL_SUPPORT * h_max);
     size_t bad = 0;

@@ -742,7 +742,7 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
     (void)opt;
     /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
      * largest h would hold far more than the typical particle's neighbours */
-    const double cell_width = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_sum / (double)p->n;
+    const double cell_width = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
     int status = nb ? SELF_GRAVITATING_BLOB_3D_OK
                     : self_gravitating_blob_3d_cells_build(&ctx.cells, p, cell_width, SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_max);
     size_t bad = 0;
