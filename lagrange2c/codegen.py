@@ -158,7 +158,9 @@ class _PassPrinter:
             self.access(self.arrays[a], "j")
         support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
         slot = {a.target: k for k, a in enumerate(ps.sums)}
-        to_j = [f"mine[{slot[a.target]} * n + j] += {self.expr(a.expr)};" for a in ps.sums_j]
+        # (a particle's sums side by side: one cache line takes all of a pair's updates)
+        to_j = [f"mine[j * {len(ps.sums)} + {slot[a.target]}] += {self.expr(a.expr)};"
+                for a in ps.sums_j]
         start = {a.target: self.expr(a.expr) for a in ps.sums_self}  # the j = i terms
         loads_pair, before_pair = self.section(
             ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j + ps.sums_self], defined, cutoff)
