@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, example
-from lagrange2c.api import load
+from lagrange2c.api import load, loads
 from lagrange2c.codegen import ERRORS
 
 EMBED = ROOT / "examples" / "embed"
-MODELS = ("polytrope_1d", "polytrope_2d")
+MODELS = ("polytrope_1d", "polytrope_2d", "polytrope_2d:once")  # :once = [codegen] pair_loop
 DT, STEPS = 2e-3, 20
 STRICT = {"c": ["-std=c99"], "cpp": ["-std=c++11"], "f90": ["-std=f2008"]}
 WARN = ["-Wall", "-Wextra", "-Werror", "-pedantic"]
@@ -69,8 +69,11 @@ def parse(stdout, d):
 @pytest.fixture(scope="module", params=MODELS)
 def case(request, tmp_path_factory):
     """(name, directory with the emitted C and state files, Python reference result)."""
-    model = load(example(request.param))
-    tmp = tmp_path_factory.mktemp(request.param)
+    name, _, variant = request.param.partition(":")
+    model = load(example(name)) if not variant else loads(
+        example(name).read_text() + f'\n[codegen]\npair_loop = "{variant}"\n',
+        source=f"{name}.toml")
+    tmp = tmp_path_factory.mktemp(request.param.replace(":", "-"))
     model.write_c(tmp)
     state = lattice_state(model.dimension)
     write_state(tmp / "state.txt", *state)
