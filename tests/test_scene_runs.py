@@ -24,6 +24,21 @@ def test_sod_error_decreases_with_resolution():
     assert errs[2] < 1e-2
 
 
+def test_sedov_2d_error_decreases_with_resolution():
+    # glass start, kernel-weighted deposit (the defaults); ~20 s. On the square
+    # lattice the errors fall too, but jets run ahead along the lattice rows:
+    # front_radius_rel 1.21, 1.21, 1.24 at n = 16, 32, 64 (glass 1.21, 1.14, 1.08).
+    runs = [run_scene(get("sedov_2d"), n=n, write_files=False, threads=1) for n in (16, 32, 64)]
+    l1 = [s["errors"]["rho_l1"] for s in runs]
+    vol = [s["diagnostics"]["rho_l1_volume"] for s in runs]
+    front = [s["diagnostics"]["front_radius_rel"] for s in runs]
+    assert l1[0] > l1[1] > l1[2], l1
+    assert vol[1] < 0.8 * vol[0] and vol[2] < 0.8 * vol[1], vol
+    assert front[0] > front[1] > front[2] and front[2] < 1.12, front
+    for s in runs[1:]:
+        assert abs(s["diagnostics"]["shock_radius_rel_error"]) < 0.02, s["diagnostics"]
+
+
 def test_hydrostatic_column_stays_at_rest():
     s = run_scene(get("hydrostatic"), write_files=False, threads=1)
     assert "failed" not in s and s["errors"]["speed_l1"] < 1e-3

@@ -106,13 +106,32 @@ def test_sedov_energy_and_density(name):
     scene = scenes.get(name)
     st = scene.initial(SMALL[name])
     out = evaluate(scene, st)
-    assert np.allclose(out["rho"], 1.0, rtol=1e-10)
+    mod = module(scene)
+    if mod.LATTICE[scene.dimension] == "glass":  # uniform to the relaxation's tolerance
+        assert np.mean(out["rho"]) == pytest.approx(1.0, rel=1e-3)
+        assert np.std(out["rho"]) < 1e-2 and np.ptp(out["rho"]) < 0.06
+    else:
+        assert np.allclose(out["rho"], 1.0, rtol=1e-10)
     gamma = 5 / 3
     u = st["A"] * 1.0 ** (gamma - 1) / (gamma - 1)
     assert np.sum(st["m"] * u) == pytest.approx(1.0, rel=1e-3)  # E = 1 (+ ambient 1e-6)
-    mod = module(scene)
     one = mod.initial(SMALL[name], scene.dimension, deposit="particle")
     assert np.sum(one["A"] > 1e-5) == 1
+    sq = mod.initial(SMALL[name], scene.dimension, lattice="square")
+    assert np.allclose(evaluate(scene, sq)["rho"], 1.0, rtol=1e-10)
+
+
+def test_glass_is_uniform_and_not_a_lattice():
+    from lagrange2c.scenes import _util as U
+
+    x, h, rho = U.glass(16, 2, "wendland_c4", 1.5, lower=[-0.5, -0.5])
+    assert x.shape == (256, 2) and np.all((x >= -0.5) & (x < 0.5))
+    assert np.std(rho) / np.mean(rho) < 1e-2  # jittered start: ~0.1
+    # not the lattice it was jittered from: offsets from the cell centres are spread out
+    off = np.mod(x + 0.5, 1 / 16) * 16 - 0.5
+    assert np.std(off) > 0.15
+    x2, _, _ = U.glass(16, 2, "wendland_c4", 1.5, lower=[-0.5, -0.5])
+    assert np.array_equal(x, x2)  # seeded: the same glass every time
 
 
 @pytest.mark.parametrize("name", ["sound_wave_1d", "sound_wave_2d", "sound_wave_3d"])

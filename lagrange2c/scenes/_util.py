@@ -100,6 +100,50 @@ def mass_and_h(rho, dx, d, kname, *, q=None, eta=None):
     return rho * dx**d / s, np.full(rho.shape, q * dx)
 
 
+@functools.lru_cache(maxsize=8)
+def _glass(n, d, kname, eta, lower, iterations, jitter, seed):
+    from ..api import loads  # (scenes import the package lazily: no import cycle)
+
+    text = model_toml(f"glass_{d}d_{kname}", d, "rho*v2/2 - rho*u", {"u": "rho"}, {},
+                      kname, smoothing="adaptive", eta=eta, box=(list(lower), [1.0] * d, True))
+    compiled = loads(text, source="<glass relaxation>").compiled
+    dx = 1.0 / n
+    rng = np.random.default_rng(seed)
+    x = grid([n] * d, lower, [lo + 1.0 for lo in lower])
+    x += rng.uniform(-0.5, 0.5, x.shape) * jitter * dx
+    lo = np.asarray(lower, dtype=float)
+    m = np.full(len(x), dx**d)
+    h = np.full(len(x), lattice_q(kname, d, eta=eta) * dx)
+    zero = np.zeros_like(x)
+    for _ in range(iterations):
+        out = compiled.evaluate(x, zero, m, h)
+        h = out["h"]
+        # P = rho^2, c^2 = 2 rho: a step of 0.1 h^2 a / c^2 is stable (0.4 is not),
+        # capped at 0.2 dx for the first steps of a jittered set
+        step = 0.1 * h[:, None] ** 2 * out["a"] / (2 * out["rho"][:, None])
+        norm = np.sqrt((step**2).sum(axis=1))[:, None]
+        step *= np.minimum(1.0, 0.2 * dx / np.maximum(norm, 1e-300))
+        x = lo + np.mod(x + step - lo, 1.0)
+    out = compiled.evaluate(x, zero, m, h)
+    return x, out["h"], out["rho"]
+
+
+def glass(n, d, kname, eta, *, lower=None, iterations=200, jitter=1.0, seed=0):
+    """A glass-like set of n^d equal-mass particles filling the periodic unit box
+    [lower, lower + 1)^d: a lattice jittered by up to jitter/2 dx per axis, then
+    relaxed by steepest descent of the SPH energy of a gas with P = rho^2 (the
+    same derived equations as any model, compiled through lagrange2c; no damping
+    constants to tune): particles move along the pressure force until the summed
+    density is uniform (to ~2e-3 after 200 steps in 2D). Returns (x, h, rho) for
+    masses dx^d; kept in memory (lru_cache), nothing is written to disk.
+    Why: lattice rows through a point explosion channel it into jets along the
+    lattice axes (Sedov on a square lattice); a glass has no preferred direction."""
+    lower = tuple(float(v) for v in (lower if lower is not None else [0.0] * d))
+    x, h, rho = _glass(int(n), int(d), kname, float(eta), lower, int(iterations), float(jitter),
+                       int(seed))
+    return x.copy(), h.copy(), rho.copy()
+
+
 def grid(counts, lower, upper):
     """Cell-centred lattice points, (N, d) float64, x varying slowest."""
     axes = [lo + (np.arange(c) + 0.5) * (hi - lo) / c for c, lo, hi in zip(counts, lower, upper)]

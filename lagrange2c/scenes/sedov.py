@@ -12,8 +12,13 @@ from .base import Scene
 
 GAMMA = U.GAMMA_53
 E, RHO0, P_AMBIENT = 1.0, 1.0, 1e-6
-ETA = 1.2
+# 2D: eta 1.5 (~28 neighbours) halves the post-shock density scatter of eta 1.2
+# on a glass at the same cost per unit time (fewer, larger steps); 3D keeps 1.2
+ETA = {2: 1.5, 3: 1.2}
 KERNEL = "wendland_c4"
+# 2D starts from a glass (no lattice jets); a 3D glass of 24^3 takes ~2 min to
+# relax with the generic evaluate, so 3D keeps the square lattice for now
+LATTICE = {2: "glass", 3: "square"}
 T_END = {2: 0.1, 3: 0.05}
 DEFAULT_N = {2: 64, 3: 24}
 
@@ -21,23 +26,39 @@ DEFAULT_N = {2: 64, 3: 24}
 def model_toml(d):
     return U.model_toml(f"sedov_{d}d", d, "rho*v2/2 - rho*u",
                         {"u": "A*rho**(gamma - 1)/(gamma - 1)"}, {"gamma": GAMMA}, KERNEL,
-                        smoothing="adaptive", eta=ETA, fields=["A"],
+                        smoothing="adaptive", eta=ETA[d], fields=["A"],
                         box=([-0.5] * d, [1.0] * d, True))
 
 
-def initial(n, d, deposit="kernel"):
-    """Lattice x = -0.5 + i dx, so a particle sits at the origin (n even).
-    deposit="kernel": E spread with weights W(r_i, h) of the central particle's h
-    (the ~neighbours within 2h); "particle": all of E in the central particle."""
+def initial(n, d, deposit="kernel", lattice=None):
+    """n^d equal masses in the periodic box [-0.5, 0.5)^d.
+
+    lattice="glass" (the 2D default): a relaxed glass (`_util.glass`), no preferred
+    direction; "square" (the 3D default): the lattice x = -0.5 + i dx (n even, a particle at the
+    origin), whose rows through the origin carry the blast out along the axes
+    as jets (the reason for the glass; kept as the control).
+    deposit="kernel": E spread with weights W(r_i, h) of the lattice h (the
+    ~neighbours within 2h of the origin); "particle": all of E in the particle
+    nearest the origin."""
     n += n % 2
     dx = 1.0 / n
-    ax = -0.5 + np.arange(n) * dx
-    x = np.stack([g.ravel() for g in np.meshgrid(*([ax] * d), indexing="ij")], axis=1)
-    m, h = U.mass_and_h(np.full(len(x), RHO0), dx, d, KERNEL, eta=ETA)
+    eta = ETA[d]
+    lattice = lattice or LATTICE[d]
+    if lattice == "square":
+        ax = -0.5 + np.arange(n) * dx
+        x = np.stack([g.ravel() for g in np.meshgrid(*([ax] * d), indexing="ij")], axis=1)
+        m, h = U.mass_and_h(np.full(len(x), RHO0), dx, d, KERNEL, eta=eta)
+    elif lattice == "glass":
+        x, h, rho = U.glass(n, d, KERNEL, eta, lower=[-0.5] * d)
+        # equal masses scaled so the mean summed density is RHO0 (the glass is
+        # uniform to ~1e-2; h = eta (m/rho)^(1/d) is unchanged by the scaling)
+        m = np.full(len(x), dx**d * RHO0 / rho.mean())
+    else:
+        raise ValueError(f"lattice must be 'glass' or 'square', got {lattice!r}")
     r = np.sqrt((x**2).sum(axis=1))
     if deposit == "kernel":
         f, _, _ = U.kernel(KERNEL, d)
-        w = f(r / h[0])
+        w = f(r / (U.lattice_q(KERNEL, d, eta=eta) * dx))
     elif deposit == "particle":
         w = (r == r.min()).astype(float)
     else:
@@ -63,13 +84,35 @@ def shock_radius(snap, nbins=None):
     return float(c[np.nanargmax(mean)])
 
 
+def front_radius(snap, d):
+    """Largest radius of a particle moving faster than 10 % of the exact shock speed,
+    over the exact shock radius: tends to 1 as the shock's width (~2h) shrinks; the
+    jets along the rows of a square lattice keep it at ~1.2-1.25."""
+    t = float(snap["t"])
+    R = S.shock_radius(E, RHO0, t, GAMMA, d)
+    moving = U.speed(snap["v"]) > 0.1 * 2.0 / (d + 2.0) * R / t
+    r = np.sqrt((np.asarray(snap["x"]) ** 2).sum(axis=1))
+    return float(r[moving].max() / R) if moving.any() else 0.0
+
+
+def rho_l1_volume(snap, d):
+    """Volume-weighted L1 norm of the density error, sum V_i |rho_i - rho(r_i)| / sum V_i
+    with V_i = m_i/rho_i: the integral of |rho_SPH - rho| over the box (divided by its
+    volume), as for a grid code. The runner's rho_l1 (mean over particles) weights by
+    mass instead, i.e. mostly the shocked shell."""
+    rho = np.asarray(snap["rho"])
+    vol = np.asarray(snap["m"]) / rho
+    return float(np.sum(vol * np.abs(rho - exact(snap, d)["rho"])) / np.sum(vol))
+
+
 def diagnostics(snaps, d):
     snap = snaps[-1]
     t = float(snap["t"])
     r_sph = shock_radius(snap)
     r_ex = S.shock_radius(E, RHO0, t, GAMMA, d) if t > 0 else 0.0
-    return {"shock_radius": r_sph, "shock_radius_exact": r_ex,
+    return {"rho_l1_volume": rho_l1_volume(snap, d),"shock_radius": r_sph, "shock_radius_exact": r_ex,
             "shock_radius_rel_error": (r_sph - r_ex) / r_ex if r_ex > 0 else float("nan"),
+            "front_radius_rel": front_radius(snap, d) if t > 0 else 0.0,
             "rho_max": float(np.max(snap["rho"])),
             "rho_max_exact": RHO0 * (GAMMA + 1) / (GAMMA - 1)}
 
