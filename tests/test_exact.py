@@ -211,3 +211,28 @@ def test_sedov_errors():
         sedov.xi0(1.4, 4)
     with pytest.raises(ValueError):
         sedov.profile(np.zeros(2), 0.0, 1.0, 1.0, 1.4, 3)
+
+
+def test_kh_linear_rate_matches_michalke_tanh_layer():
+    # incompressible (P0 huge) homogeneous tanh layer U = (dU/2) tanh(y/d): the
+    # temporal maximum is 0.1897 dU/(2d) at k d = 0.4446 (Michalke 1964)
+    from lagrange2c.exact import kelvin_helmholtz as K
+
+    d = 0.02
+
+    def prof(y):
+        return np.ones_like(y), np.where(y < 0.5, 0.5 * np.tanh((y - 0.25) / d),
+                                         -0.5 * np.tanh((y - 0.75) / d))
+    s, _, _ = K.growth_rate(prof, 0.4446 / d, 1e4, 5 / 3, N=128)
+    assert s.real == pytest.approx(0.1897 * 0.5 / d, rel=3e-3)
+
+
+def test_kh_linear_rate_of_the_scene_profile():
+    from lagrange2c.exact import kelvin_helmholtz as K
+    from lagrange2c.scenes import kelvin_helmholtz as KH
+
+    s96 = K.growth_rate(KH.profile, 4 * np.pi, KH.P, 5 / 3, N=96)[0].real
+    s128 = KH.linear_growth_rate()
+    assert s128 == pytest.approx(2.83, abs=0.01) and abs(s96 - s128) < 0.01  # converged in N
+    # smoothing (L = 0.025, kL = 0.31) and compressibility lower the vortex-sheet rate
+    assert s128 < K.vortex_sheet_rate(4 * np.pi, 1.0, 1.0, 2.0) == pytest.approx(5.924, abs=1e-3)

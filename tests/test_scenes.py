@@ -31,7 +31,7 @@ def module(scene):
 
 
 def evaluate(scene, st):
-    fields = {k: a for k, a in st.items() if k not in ("x", "v", "m", "h", "fixed")}
+    fields = {k: a for k, a in st.items() if k not in ("x", "v", "m", "h", "fixed", "alpha")}
     return model(scene).evaluate(st["x"], st["v"], st["m"], st["h"], fields=fields)
 
 
@@ -72,7 +72,9 @@ def test_model_derives_and_initial_state(name):
     for k, a in st.items():
         assert np.all(np.isfinite(a)), k
         assert a.dtype == (bool if k == "fixed" else np.float64), k
-    assert set(st) - {"x", "v", "m", "h", "fixed"} == set(m.spec.fields)
+    # a scene with a switch may start alpha itself (else the runner starts it at alpha_max)
+    start_alpha = {"alpha"} if "switch" in scene.dissipation else set()
+    assert set(st) - {"x", "v", "m", "h", "fixed"} - start_alpha == set(m.spec.fields)
 
 
 @pytest.mark.parametrize("name", ["sod", "gresho", "square", "kelvin_helmholtz", "hydrostatic",
@@ -230,8 +232,32 @@ def test_diagnostics_run():
     snap = snapshot(kh, 16)
     d = kh.diagnostics([snap, snap])
     assert d["mode_amplitude"][0] == pytest.approx(0.01, rel=0.15)  # the seeded vy = 0.01 sin
+    t = np.linspace(0, 2, 21)  # transient dip, exponential growth at rate 3, saturation
+    amp = np.minimum(np.maximum(0.01 * np.exp(-t), 0.004 * np.exp(3 * (t - 0.5))), 0.1)
+    from lagrange2c.scenes import kelvin_helmholtz as KH
+    assert KH.growth_rate(t, amp) == pytest.approx(3.0, rel=1e-9)
+    assert KH.growth_rate(t, np.full_like(t, 0.01)) == pytest.approx(0.0, abs=1e-12)
     sq = scenes.get("square")
-    assert sq.diagnostics([snapshot(sq, 16)])["pressure_scatter"] == pytest.approx(0.0, abs=1e-12)
+    s0 = snapshot(sq, 16)
+    d = sq.diagnostics([s0])
+    assert d["pressure_scatter"] == pytest.approx(0.0, abs=1e-12)
+    assert d["misplaced"] == d["corner_shift"] == d["displacement"] == 0.0
+    # round the corners: dense particles beyond a radius 0.05 from each corner's
+    # inner point move onto it (inwards) -> all three measures grow
+    s1 = {**s0, "x": s0["x"].copy()}
+    dense = s0["A"] < 1.0
+    for cx in (0.3, 0.7):
+        for cy in (0.3, 0.7):
+            rel = s1["x"] - [cx, cy]
+            out = dense & (np.abs(rel) > 0).all(axis=1) & (np.sign(rel[:, 0]) == np.sign(cx - 0.5)) \
+                & (np.sign(rel[:, 1]) == np.sign(cy - 0.5))
+            r = np.hypot(rel[:, 0], rel[:, 1])
+            far = out & (r > 0.03)
+            s1["x"][far] = [cx, cy] + rel[far] * (0.03 / r[far])[:, None]
+    d = sq.diagnostics([s0, s1])
+    assert d["corner_shift"] > 0.5 and d["displacement"] > 0 and d["misplaced"] == 0
+    s1["x"][dense] += [0.05, 0]  # the square slides: dense particles outside it
+    assert sq.diagnostics([s0, s1])["misplaced"] > 0.1
     db = scenes.get("dam_break")
     d = db.diagnostics([snapshot(db, 8)])
     assert d["front"][0] == pytest.approx(1.0, abs=0.1) and d["front_ritter"][0] == 1.0

@@ -1,9 +1,10 @@
 """Exact / reference solutions used to measure SPH errors.
 
 riemann: exact 1D Euler Riemann solver (Toro ch. 4); sound_wave: linear
-acoustics; gresho: Gresho-Chan vortex; sedov: Sedov-Taylor blast wave.
+acoustics; gresho: Gresho-Chan vortex; sedov: Sedov-Taylor blast wave;
+kelvin_helmholtz: linear growth rate of a smoothed shear layer.
 """
 
-from . import gresho, riemann, sedov, sound_wave
+from . import gresho, kelvin_helmholtz, riemann, sedov, sound_wave
 
-__all__ = ["gresho", "riemann", "sedov", "sound_wave"]
+__all__ = ["gresho", "kelvin_helmholtz", "riemann", "sedov", "sound_wave"]

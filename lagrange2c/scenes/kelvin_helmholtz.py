@@ -5,16 +5,19 @@ the linear growth of the seeded mode (diagnostics), not a field."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 
+from ..exact import kelvin_helmholtz as linear
 from . import _util as U
 from .base import Scene
 from .gresho import ETA, KERNEL, MODEL  # the same 2D entropy-gas model
 
 GAMMA = U.GAMMA_53
 RHO1, RHO2, V1, V2, L, P, AMP = 1.0, 2.0, 0.5, -0.5, 0.025, 2.5, 0.01
+ALPHA_MIN, ALPHA_MAX = 0.05, 1.0
 
 
 def profile(y):
@@ -48,7 +51,11 @@ def initial(n):
     h = np.where(band, h_i[()], h_o[()])
     _, vx = profile(x[:, 1])
     v = np.stack([vx, AMP * np.sin(4 * math.pi * x[:, 0])], axis=1)
-    return U.state(x, v, m, h, A=P / np.where(band, RHO2, RHO1) ** GAMMA)
+    # the switch starts at alpha_min: there is no shock to catch, and starting at
+    # alpha_max (the runner's default) damps the seeded mode from 0.01 to 0.0035
+    # by t = 0.4 at n = 32 (0.006 from alpha_min) before it grows
+    return U.state(x, v, m, h, A=P / np.where(band, RHO2, RHO1) ** GAMMA,
+                   alpha=np.full(len(x), ALPHA_MIN))
 
 
 def intended(n):
@@ -69,8 +76,31 @@ def mode_amplitude(snap):
     return float(2 * math.hypot(s / e.sum(), c / e.sum()))
 
 
+@functools.lru_cache(maxsize=1)
+def linear_growth_rate():
+    """Re s of the fastest linear mode of this profile at k = 4 pi (`exact.kelvin_helmholtz`,
+    N = 128: 2.828; N = 192: 2.831); the sharp vortex sheet would give 5.92."""
+    return linear.growth_rate(profile, 4 * math.pi, P, GAMMA, N=128)[0].real
+
+
+def growth_rate(t, amp, window=0.3):
+    """Largest least-squares slope of ln(amplitude) over any window of `window` in t
+    (the linear phase, between the seed's transient and saturation)."""
+    t, la = np.asarray(t, float), np.log(np.asarray(amp, float))
+    best = float("nan")
+    for i in range(len(t)):
+        sel = (t >= t[i]) & (t <= t[i] + window + 1e-9)
+        if sel.sum() >= 3 and t[sel][-1] - t[i] >= window - 1e-9:
+            slope = np.polyfit(t[sel], la[sel], 1)[0]
+            best = slope if not np.isfinite(best) else max(best, slope)
+    return float(best)
+
+
 def diagnostics(snaps):
-    return {"t": [float(s["t"]) for s in snaps], "mode_amplitude": [mode_amplitude(s) for s in snaps]}
+    t = [float(s["t"]) for s in snaps]
+    amp = [mode_amplitude(s) for s in snaps]
+    return {"t": t, "mode_amplitude": amp, "growth_rate": growth_rate(t, amp),
+            "growth_rate_linear": linear_growth_rate(), "amplitude_max": float(max(amp))}
 
 
 def plot(snap, path):
@@ -79,8 +109,9 @@ def plot(snap, path):
 
 SCENES = [Scene(name="kelvin_helmholtz", description="KH instability (McNally et al. 2012)",
                 model_toml=MODEL, t_end=2.0, initial=initial, default_n=32, dimension=2,
+                n_outputs=20,  # every 0.1, to fit the growth rate
                 dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0},
-                             "switch": {"kind": "morris_monaghan", "alpha_min": 0.05,
-                                        "alpha_max": 1.0},
+                             "switch": {"kind": "morris_monaghan", "alpha_min": ALPHA_MIN,
+                                        "alpha_max": ALPHA_MAX},
                              "conductivity": {"alpha": 1.0}},
                 plot=plot, diagnostics=diagnostics)]

@@ -47,9 +47,45 @@ def exact(snap):
     return {"rho": density(x), "pressure": np.full(len(x), P)}
 
 
+def _dense(snap):
+    """The particles that started in the square (their entropy A is the inner one)."""
+    return np.asarray(snap["A"]) < 0.5 * (P / RHO_OUT**GAMMA + P / RHO_IN**GAMMA)
+
+
+def squareness(snap0, snap, n):
+    """How far the dense particles have left the square shape (0 at t = 0):
+
+    * ``misplaced``: fraction of the dense particles outside the initial square, plus
+      light ones inside it, over the number of dense ones (what rounding-off moves);
+    * ``corner_shift``: mean over the four corners of the growth of the distance from
+      the square's corner to its nearest dense particle, in units of the inner spacing
+      dx/2 (rounded corners recede);
+    * ``displacement``: mean |x(t) - x(0)| over all particles, in units of dx (exact: 0).
+    """
+    n = 4 * max(1, -(-n // 4))
+    dx = 1.0 / n
+    dense = _dense(snap)
+    x, x0 = np.asarray(snap["x"]), np.asarray(snap0["x"])
+    inside = _inside(x)
+    misplaced = float(((dense & ~inside).sum() + (~dense & inside).sum()) / dense.sum())
+    shift = []
+    for cx in (0.25, 0.75):
+        for cy in (0.25, 0.75):
+            d0 = np.hypot(x0[dense, 0] - cx, x0[dense, 1] - cy).min()
+            d1 = np.hypot(x[dense, 0] - cx, x[dense, 1] - cy).min()
+            shift.append(d1 - d0)
+    sep = x - x0
+    sep -= np.round(sep)  # periodic unit box
+    return {"misplaced": misplaced, "corner_shift": float(np.mean(shift) / (dx / 2)),
+            "displacement": float(np.mean(np.sqrt((sep**2).sum(axis=1))) / dx)}
+
+
 def diagnostics(snaps):
     p = np.asarray(snaps[-1]["pressure"])
-    return {"pressure_scatter": float(np.std(p) / np.mean(p))}
+    n = int(round(np.sqrt((~_dense(snaps[0])).sum() * 4 / 3)))  # outer lattice per side
+    out = {"pressure_scatter": float(np.std(p) / np.mean(p))}
+    out.update(squareness(snaps[0], snaps[-1], n))
+    return out
 
 
 def plot(snap, path):
