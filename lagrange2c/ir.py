@@ -99,6 +99,9 @@ class ModelSpec:
     simulation: Simulation | None = None  # set by a scene: emit the time integrator
     source: str = "<string>"  # file name shown in the generated header
     source_sha256: str = ""
+    # w in the density interpolant rho_i = sum_j m_j w_j W_ij (None: w = 1), in
+    # parameter and field symbols; e.g. A^(1/gamma) for pressure-entropy SPH
+    weight: sp.Expr | None = None
 
     def parameter_values(self):
         """Symbol -> exact value, for folding parameters into the expressions."""
@@ -114,6 +117,12 @@ class ModelSpec:
         if fold_parameters:
             expr = expr.subs(self.parameter_values())
         return expr
+
+    def expanded_weight(self, fold_parameters=True):
+        """The interpolant weight (1 when absent), parameters folded."""
+        if self.weight is None:
+            return sp.Integer(1)
+        return self.weight.subs(self.parameter_values()) if fold_parameters else self.weight
 
     def definition(self, name, fold_parameters=True):
         """A definition (e.g. the internal energy ``u``) fully expanded, or None."""

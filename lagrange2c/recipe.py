@@ -129,5 +129,7 @@ def discretise(spec: ModelSpec, fold_parameters=True) -> DiscreteLagrangian:
     distance = PairDistance(*[particle(a, "i") - particle(a, "j") for a in axes])
     w = kernel_w(spec, particle("h", "i"))
     summand = particle("m", "j") * w.xreplace({R: distance})
+    if spec.weight is not None:  # rho_i = sum_j m_j w_j W_ij
+        summand *= spec.expanded_weight(fold_parameters).xreplace(particle_substitution(spec, "j"))
     return DiscreteLagrangian(spec=spec, particle_lagrangian=lagr_i,
                               density_summand=summand, kernel_w=w)

@@ -73,6 +73,11 @@ class _System:
         self.mass = [[sp.lambdify(args, sp.diff(e, v), "mpmath") for v in V] for e in p]
         self.fields = [[mpmath.mpf(repr(float(fields[f][i]))) for f in spec.fields]
                        for i in range(self.n)]
+        # interpolant weights w_i (1 unless [lagrangian] weight): rho_i = sum_j m_j w_j W_ij
+        wexpr = spec.expanded_weight().xreplace(
+            {S.particle_field(f): s for f, s in zip(spec.fields, F)})
+        wfun = sp.lambdify(F, wexpr, "mpmath")
+        self.w = [mpmath.mpf(wfun(*self.fields[i])) for i in range(self.n)]
         r = sp.Symbol("r", positive=True)
         mi, mj, hi, hj = sp.symbols("m_i m_j h_i h_j", positive=True)
         self.potentials = []
@@ -96,11 +101,11 @@ class _System:
             dist = [self.distance(x, i, j) for j in range(self.n)]
 
             def rho_at(h):
-                return sum(self.m[j] * self.W(dist[j], h) for j in range(self.n))
+                return sum(self.m[j] * self.w[j] * self.W(dist[j], h) for j in range(self.n))
 
             if self.spec.smoothing.mode == "adaptive":
                 eta = mpmath.mpf(str(sp.N(self.spec.smoothing.eta, DIGITS)))
-                wanted = lambda h: self.m[i] * (eta / h) ** self.d  # noqa: E731
+                wanted = lambda h: self.m[i] * self.w[i] * (eta / h) ** self.d  # noqa: E731
                 h = _bracketed_root(lambda h: rho_at(h) - wanted(h), h_guess[i])
             else:
                 h = h_guess[i]

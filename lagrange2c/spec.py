@@ -27,7 +27,7 @@ _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
            "particles", "box", "pair_potentials"),
     "pair_potentials": ("name", "potential", "range"),
-    "lagrangian": ("density", "definitions"),
+    "lagrangian": ("density", "definitions", "weight"),
     "kernel": ("name", "expression", "support"),
     "smoothing": ("mode", "eta", "tolerance"),
     "particles": ("fields",),
@@ -237,6 +237,14 @@ def _load(text, source, sha):
     if "density" not in lagrangian:
         raise ld.error("missing", key="[lagrangian] density")
     density = ld.expression(lagrangian["density"], names, "[lagrangian] density", hints)
+    weight = None
+    if "weight" in lagrangian:  # rho_i = sum_j m_j w_j W_ij: w of fields and parameters only
+        local = {k: v for k, v in names.items() if k in dict(parameters) or k in fields
+                 or k in symbols.CONSTANTS}
+        weight = ld.expression(lagrangian["weight"], local, "[lagrangian] weight",
+                               {**hints, **{k: "(a weight may use only parameters and "
+                                               "[particles] fields)" for k in names
+                                            if k not in local}})
 
     return ModelSpec(name=name, dimension=dimension, density=density,
                      definitions=tuple(definitions), parameters=tuple(parameters),
@@ -244,7 +252,7 @@ def _load(text, source, sha):
                      smoothing=_smoothing(ld, ld.table(doc, "smoothing")),
                      fields=tuple(fields), box=_box(ld, doc, dimension),
                      pair_potentials=_pair_potentials(ld, doc, names, fields, taken),
-                     source=source, source_sha256=sha)
+                     source=source, source_sha256=sha, weight=weight)
 
 
 @functools.lru_cache(maxsize=None)

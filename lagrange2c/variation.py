@@ -149,8 +149,10 @@ def _density_pass(spec, disc, grad_own, grad_at_j, constrained_h):
             after=(Assignment(rho_i, rho_sum), Assignment(particle("drho_dt", "i"), drho_dt_sum))
         ), sp.Integer(1), None
 
-    # h_i = eta (m_i/rho_i)^(1/d), solved together with rho_i = sum_j S(i, j; h_i)
-    constraint = spec.smoothing.eta * (m_i / rho_i) ** sp.Rational(1, d)
+    # h_i = eta (m_i w_i/rho_i)^(1/d), solved together with rho_i = sum_j S(i, j; h_i)
+    # (w = 1 unless the interpolant is weighted: then m_i w_i / rho_i is still a volume)
+    w_i = spec.expanded_weight().xreplace(particle_substitution(spec, "i"))
+    constraint = spec.smoothing.eta * (m_i * w_i / rho_i) ** sp.Rational(1, d)
     solutions = [s for s in sp.solve(sp.Eq(h_i, constraint), rho_i) if s.is_positive is not False]
     if len(solutions) != 1:
         raise NotSupportedError("cannot invert the smoothing-length constraint for rho",
@@ -236,6 +238,10 @@ def derive(spec, constrained_h=True) -> Derivation:
     u = spec.definition("u")
     sim = spec.simulation
     diss = sim.dissipation if sim is not None else None
+    if diss is not None and spec.weight is not None:
+        raise NotSupportedError("artificial dissipation with a weighted density interpolant "
+                                "(its pair densities would be the weighted sums)",
+                                file=spec.source, key="[lagrangian] weight")
     if sim is not None and u is None:
         raise NotSupportedError("a scene needs an internal energy 'u' in [lagrangian.definitions] "
                                 "(for the sound speed and the time step)", file=spec.source,
@@ -247,13 +253,17 @@ def derive(spec, constrained_h=True) -> Derivation:
     if u is not None:
         u_i = u.xreplace(particle_substitution(spec, "i"))
         du_drho = sp.simplify(sp.diff(u_i, rho_i))
-        pressure = sp.simplify(rho_i**2 * du_drho)
+        # with a weighted interpolant rho_i = w_i * (mass density): P = rho^2 du/drho / w
+        # and c^2 = w dP/drho (w fixed along the motion); both reduce to the usual for w = 1
+        w_i = spec.expanded_weight().xreplace(particle_substitution(spec, "i"))
+        pressure = sp.simplify(rho_i**2 * du_drho / w_i)
         particle_after.append(Assignment(particle("pressure", "i"), pressure))
         if diss is None:
             particle_after.append(Assignment(particle("du_dt", "i"), du_drho * drho_dt_i))
         if sim is not None:
             particle_after += [
-                Assignment(particle("sound_speed", "i"), sp.sqrt(sp.simplify(sp.diff(pressure, rho_i)))),
+                Assignment(particle("sound_speed", "i"),
+                           sp.sqrt(sp.simplify(w_i * sp.diff(pressure, rho_i)))),
                 Assignment(particle("u", "i"), u_i)]
     plain_momentum = all(sp.simplify(p - m_i * v) == 0 for p, v in zip(momentum, vel_i))
     if not plain_momentum:

@@ -246,3 +246,64 @@ def test_totals():
     out = ROTATING.evaluate(st["x"], st["v"], st["m"], st["h"])
     np.testing.assert_allclose(out["total_momentum"], [out["px"].sum(), out["py"].sum()])
     assert out["total_energy"] == pytest.approx(out["energy"].sum())
+
+
+PRESSURE_ENTROPY = """
+name = "pressure_entropy_2d"
+dimension = 2
+[lagrangian]
+density = "rho*v2/2 - rho*u"
+weight = "A**(1/gamma)"
+[lagrangian.definitions]
+u = "A**(1/gamma)*rho**(gamma - 1)/(gamma - 1)"
+[parameters]
+gamma = 1.6666666666666667
+[particles]
+fields = ["A"]
+[kernel]
+name = "cubic_spline"
+[smoothing]
+mode = "adaptive"
+eta = 1.2
+tolerance = 1e-14
+"""
+
+
+def test_weighted_interpolant_matches_explicit_lagrangian():
+    # pressure-entropy SPH (Saitoh & Makino 2013; Hopkins 2013): the interpolant is
+    # y_i = sum_j m_j A_j^(1/gamma) W_ij (= P_i^(1/gamma)), u_i = A_i^(1/gamma) y_i^(gamma-1)/(gamma-1),
+    # h_i = eta (m_i A_i^(1/gamma)/y_i)^(1/d); the explicit N-particle Lagrangian is
+    # differentiated with the same weights, nothing else shared
+    model = loads(PRESSURE_ENTROPY)
+    n = minimum_particles(model.spec) + 4
+    st = irregular_state(model, n, seed=5)
+    st["fields"]["A"] = np.random.default_rng(5).uniform(0.3, 3.0, n)  # strong entropy contrast
+    out = model.evaluate(st["x"], st["v"], st["m"], st["h"], fields=st["fields"],
+                         h_tolerance=1e-14)
+    ref = explicit_equations(model.spec, st["x"], st["v"], st["m"], st["h"], st["fields"])
+    diff = relative_difference(out, ref)
+    assert max(diff.values()) < 1e-10, diff
+    g, A = 5 / 3, st["fields"]["A"]
+    assert np.allclose(out["pressure"], out["rho"] ** g, rtol=1e-12)  # P = y^gamma
+    # the weight changes the forces: the unweighted model (same u) differs at O(1)
+    plain = loads(PRESSURE_ENTROPY.replace('weight = "A**(1/gamma)"\n', ""))
+    off = plain.evaluate(st["x"], st["v"], st["m"], st["h"], fields=st["fields"],
+                         h_tolerance=1e-14)
+    assert relative_difference(off, ref)["a"] > 0.1
+    # and with equal A the weighted model is the standard one with rho = A^(1/g) * mass density
+    same = {"A": np.full(n, 2.0)}
+    o1 = model.evaluate(st["x"], st["v"], st["m"], st["h"], fields=same, h_tolerance=1e-14)
+    std = loads(PRESSURE_ENTROPY.replace('weight = "A**(1/gamma)"\n', "").replace(
+        'u = "A**(1/gamma)*rho**(gamma - 1)/(gamma - 1)"', 'u = "A*rho**(gamma - 1)/(gamma - 1)"'))
+    o2 = std.evaluate(st["x"], st["v"], st["m"], st["h"], fields=same, h_tolerance=1e-14)
+    assert np.allclose(o1["a"], o2["a"], rtol=1e-9, atol=1e-9 * np.abs(o2["a"]).max())
+    assert np.allclose(o1["rho"], 2.0 ** (1 / g) * o2["rho"], rtol=1e-12)
+    assert np.allclose(o1["pressure"], o2["pressure"], rtol=1e-10)
+    assert np.allclose(o1["h"], o2["h"], rtol=1e-12)
+
+
+def test_weight_uses_only_fields_and_parameters():
+    from lagrange2c.errors import SpecError
+
+    with pytest.raises(SpecError, match="weight"):
+        loads(PRESSURE_ENTROPY.replace('weight = "A**(1/gamma)"', 'weight = "rho*A"'))
