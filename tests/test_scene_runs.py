@@ -39,6 +39,16 @@ def test_sedov_2d_error_decreases_with_resolution():
         assert abs(s["diagnostics"]["shock_radius_rel_error"]) < 0.02, s["diagnostics"]
 
 
+def test_square_pressure_entropy_keeps_the_corners():
+    # standard SPH rounds the square off (spurious surface tension at the contact);
+    # pressure-entropy SPH, derived from its own Lagrangian, does not (t = 0.3, n = 16)
+    std, pe = (run_scene(get(name), n=16, t_end=0.3, write_files=False, threads=1)["diagnostics"]
+               for name in ("square", "square_pressure_entropy"))
+    assert std["corner_shift"] > 1.5 and abs(pe["corner_shift"]) < 1.0, (std, pe)
+    assert pe["displacement"] < 0.5 * std["displacement"], (std, pe)
+    assert pe["pressure_scatter"] < 0.5 * std["pressure_scatter"], (std, pe)
+
+
 def test_hydrostatic_column_stays_at_rest():
     s = run_scene(get("hydrostatic"), write_files=False, threads=1)
     assert "failed" not in s and s["errors"]["speed_l1"] < 1e-3

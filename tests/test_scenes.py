@@ -15,7 +15,8 @@ from lagrange2c.errors import SpecError
 NAMES = list(scenes.SCENES)
 # small resolutions keep the evaluations fast
 SMALL = {"sound_wave_1d": 128, "sound_wave_2d": 32, "sound_wave_3d": 12, "sod": 100,
-         "gresho": 24, "sedov_2d": 16, "sedov_3d": 8, "square": 16, "dam_break": 12,
+         "gresho": 24, "sedov_2d": 16, "sedov_3d": 8, "square": 16, "square_pressure_entropy": 16,
+         "dam_break": 12,
          "hydrostatic": 16, "kelvin_helmholtz": 16}
 _MODELS = {}
 
@@ -52,7 +53,8 @@ def snapshot(scene, n, with_model=False):
 
 def test_registry():
     assert set(NAMES) == {"sound_wave_1d", "sound_wave_2d", "sound_wave_3d", "sod", "gresho",
-                          "sedov_2d", "sedov_3d", "square", "dam_break", "hydrostatic",
+                          "sedov_2d", "sedov_3d", "square", "square_pressure_entropy",
+                          "dam_break", "hydrostatic",
                           "kelvin_helmholtz"}
     assert scenes.get("sod") is scenes.SCENES["sod"]
     with pytest.raises(SpecError, match="known: sound_wave_1d"):

@@ -5,6 +5,8 @@ advected, so any motion is error, not transport."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from . import _util as U
@@ -92,6 +94,20 @@ def plot(snap, path):
     U.plot_2d("square", snap, path, color="rho")
 
 
+# Pressure-entropy SPH (Saitoh & Makino 2013; Hopkins 2013) as a Lagrangian: the
+# interpolant is y_i = sum_j m_j A_j^(1/gamma) W_ij (= P_i^(1/gamma), smooth across
+# the contact where the mass density jumps), u_i = A_i^(1/gamma) y_i^(gamma-1)/(gamma-1);
+# the equations of motion are derived from it like any model's.
+PE_MODEL = MODEL.replace('name = "entropy_gas_2d"', 'name = "pressure_entropy_gas_2d"').replace(
+    'density = "rho*v2/2 - rho*u"', 'density = "rho*v2/2 - rho*u"\nweight = "A**(1/gamma)"').replace(
+    'u = "A*rho**(gamma - 1)/(gamma - 1)"', 'u = "A**(1/gamma)*rho**(gamma - 1)/(gamma - 1)"')
+
+
 SCENES = [Scene(name="square", description="hydrostatic square, rho 4 | 1, P = 2.5, at rest",
                 model_toml=MODEL, t_end=1.0, initial=initial, default_n=32, dimension=2,
                 exact=exact, plot=plot, diagnostics=diagnostics)]
+SCENES.append(dataclasses.replace(
+    SCENES[0], name="square_pressure_entropy", model_toml=PE_MODEL,
+    description="hydrostatic square with pressure-entropy SPH (derived from its Lagrangian)",
+    # the output 'rho' is the weighted sum y = P^(1/gamma), not the mass density
+    exact=lambda snap: {"pressure": np.full(len(snap["m"]), P)}))
