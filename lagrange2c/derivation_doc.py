@@ -62,8 +62,10 @@ def markdown(model) -> str:
         out += [f"$$\\frac{{\\partial S_{{ij}}}}{{\\partial {a}_i}} = {tex(g_own)}, \\qquad "
                 f"\\frac{{\\partial S_{{ji}}}}{{\\partial {a}_i}} = {tex(g_other)}$$", ""]
     density_pass = dv.equations.passes[0]
+    # (with adaptive h the pass also sums d rho/dh: pick the rate by name)
+    drho_dt_sum = next(a.expr for a in density_pass.sums if str(a.target) == "drho_dt_sum")
     out += ["Its time derivative (seed eq. 20):", "",
-            f"$$\\frac{{d\\rho_i}}{{dt}} = \\sum_j {tex(density_pass.sums[1].expr)}$$", "",
+            f"$$\\frac{{d\\rho_i}}{{dt}} = \\sum_j {tex(drho_dt_sum)}$$", "",
             "## 3. Discrete Lagrangian (Monaghan recipe)", "",
             f"$$\\mathcal{{L}} = {tex(spec.density)}$$", ""]
     for name, value in spec.definitions:

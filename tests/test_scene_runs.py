@@ -92,6 +92,21 @@ def test_scene_file_and_listing(tmp_path):
 
 
 @pytest.mark.slow
+def test_kelvin_helmholtz_mode_grows_at_the_linear_rate():
+    # n = 32 to t = 1.3 (~30 s). With the switch started at alpha_max the seed fell to
+    # 0.0035 by t = 0.4 (min > 0.005 fails); the linear rate of this profile is 2.83.
+    from lagrange2c.scenes import kelvin_helmholtz as KH
+
+    s = run_scene(get("kelvin_helmholtz"), n=32, t_end=1.3, write_files=False, threads=1)
+    d = s["diagnostics"]
+    amp = np.array(d["mode_amplitude"])
+    assert amp.min() > 0.005, amp
+    assert amp[-1] > 3 * amp[0], amp  # grew out of the seed
+    assert d["growth_rate_linear"] == pytest.approx(KH.linear_growth_rate())
+    assert 0.7 < d["growth_rate"] / d["growth_rate_linear"] < 1.3, d
+
+
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_every_scene_runs_at_its_default_resolution(name, tmp_path):
     s = run_scene(get(name), out=tmp_path)
