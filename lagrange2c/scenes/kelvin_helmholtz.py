@@ -84,16 +84,18 @@ def linear_growth_rate():
 
 
 def growth_rate(t, amp, window=0.3):
-    """Largest least-squares slope of ln(amplitude) over any window of `window` in t
-    (the linear phase, between the seed's transient and saturation)."""
+    """Largest least-squares slope of ln(amplitude) over runs of consecutive snapshots
+    spanning at least `window` in t (the linear phase, between the seed's transient
+    and saturation); NaN if the snapshots span less."""
     t, la = np.asarray(t, float), np.log(np.asarray(amp, float))
     best = float("nan")
     for i in range(len(t)):
-        sel = (t >= t[i]) & (t <= t[i] + window + 1e-9)
-        if sel.sum() >= 3 and t[sel][-1] - t[i] >= window - 1e-9:
-            slope = np.polyfit(t[sel], la[sel], 1)[0]
-            best = slope if not np.isfinite(best) else max(best, slope)
-    return float(best)
+        j = int(np.searchsorted(t, t[i] + window - 1e-9))
+        if j >= len(t):
+            break
+        slope = float(np.polyfit(t[i:j + 1], la[i:j + 1], 1)[0])
+        best = slope if not np.isfinite(best) else max(best, slope)
+    return best
 
 
 def diagnostics(snaps):
