@@ -136,6 +136,17 @@ def test_glass_is_uniform_and_not_a_lattice():
     assert np.std(off) > 0.15
     x2, _, _ = U.glass(16, 2, "wendland_c4", 1.5, lower=[-0.5, -0.5])
     assert np.array_equal(x, x2)  # seeded: the same glass every time
+    # a tiled glass (2 x 2 copies of the 16^2 one): the model's summed density and h
+    # on it are the tile's, particle by particle
+    xt, ht, rhot = U.glass(32, 2, "wendland_c4", 1.5, lower=[-0.5, -0.5], tile=16)
+    assert xt.shape == (1024, 2) and np.all((xt >= -0.5) & (xt < 0.5))
+    sd = scenes.get("sedov_2d")
+    out = model(sd).evaluate(xt, np.zeros_like(xt), np.full(1024, 1 / 32**2), ht,
+                             fields={"A": np.ones(1024)})
+    assert np.allclose(out["rho"], rhot, rtol=1e-10) and np.allclose(out["h"], ht, rtol=1e-10)
+    assert np.allclose(np.sort(rhot), np.sort(np.tile(rho, 4)))
+    with pytest.raises(ValueError, match="does not divide"):
+        U.glass(30, 2, "wendland_c4", 1.5, tile=16)
 
 
 @pytest.mark.parametrize("name", ["sound_wave_1d", "sound_wave_2d", "sound_wave_3d"])

@@ -128,7 +128,7 @@ def _glass(n, d, kname, eta, lower, iterations, jitter, seed):
     return x, out["h"], out["rho"]
 
 
-def glass(n, d, kname, eta, *, lower=None, iterations=200, jitter=1.0, seed=0):
+def glass(n, d, kname, eta, *, lower=None, iterations=200, jitter=1.0, seed=0, tile=None):
     """A glass-like set of n^d equal-mass particles filling the periodic unit box
     [lower, lower + 1)^d: a lattice jittered by up to jitter/2 dx per axis, then
     relaxed by steepest descent of the SPH energy of a gas with P = rho^2 (the
@@ -136,12 +136,26 @@ def glass(n, d, kname, eta, *, lower=None, iterations=200, jitter=1.0, seed=0):
     constants to tune): particles move along the pressure force until the summed
     density is uniform (to ~2e-3 after 200 steps in 2D). Returns (x, h, rho) for
     masses dx^d; kept in memory (lru_cache), nothing is written to disk.
+    ``tile`` (a divisor of n): relax a periodic glass of tile^d particles and repeat
+    it (n/tile)^d times; the relaxation is scale-free, and a 3D glass of 24^3 takes
+    ~2 min to relax whole against ~3 s for 8^3 tiles. The tile must hold the kernel
+    reach (about 2.4 dx at eta 1.2) within half its side.
     Why: lattice rows through a point explosion channel it into jets along the
     lattice axes (Sedov on a square lattice); a glass has no preferred direction."""
-    lower = tuple(float(v) for v in (lower if lower is not None else [0.0] * d))
-    x, h, rho = _glass(int(n), int(d), kname, float(eta), lower, int(iterations), float(jitter),
-                       int(seed))
-    return x.copy(), h.copy(), rho.copy()
+    lower = np.asarray(lower if lower is not None else [0.0] * d, dtype=float)
+    tile = int(tile or n)
+    if n % tile:
+        raise ValueError(f"tile {tile} does not divide n = {n}")
+    x, h, rho = _glass(tile, int(d), kname, float(eta), (0.0,) * d, int(iterations),
+                       float(jitter), int(seed))
+    k = n // tile
+    if k > 1:
+        shifts = np.stack([g.ravel() for g in np.meshgrid(*([np.arange(k)] * d),
+                                                          indexing="ij")], axis=1)
+        x = ((x[None, :, :] + shifts[:, None, :]) / k).reshape(-1, d)
+        h = np.tile(h / k, len(shifts))
+        rho = np.tile(rho, len(shifts))  # masses dx^d shrink with the volume: rho unchanged
+    return lower + x, h.copy(), rho.copy()
 
 
 def grid(counts, lower, upper):

@@ -16,9 +16,16 @@ E, RHO0, P_AMBIENT = 1.0, 1.0, 1e-6
 # on a glass at the same cost per unit time (fewer, larger steps); 3D keeps 1.2
 ETA = {2: 1.5, 3: 1.2}
 KERNEL = "wendland_c4"
-# 2D starts from a glass (no lattice jets); a 3D glass of 24^3 takes ~2 min to
-# relax with the generic evaluate, so 3D keeps the square lattice for now
-LATTICE = {2: "glass", 3: "square"}
+# both start from a glass (no lattice jets); in 3D one of 8^3 particles (3 s to
+# relax) repeated, as a 24^3 glass takes ~2 min to relax whole
+LATTICE = {2: "glass", 3: "glass"}
+
+
+def glass_tile(n, d):
+    """Side of the relaxed glass tile: n in 2D, the smallest divisor of n >= 8 in 3D."""
+    if d == 2 or n <= 8:
+        return n
+    return next(t for t in range(8, n + 1) if n % t == 0)
 T_END = {2: 0.1, 3: 0.05}
 DEFAULT_N = {2: 64, 3: 24}
 
@@ -33,8 +40,8 @@ def model_toml(d):
 def initial(n, d, deposit="kernel", lattice=None):
     """n^d equal masses in the periodic box [-0.5, 0.5)^d.
 
-    lattice="glass" (the 2D default): a relaxed glass (`_util.glass`), no preferred
-    direction; "square" (the 3D default): the lattice x = -0.5 + i dx (n even, a particle at the
+    lattice="glass" (the default): a relaxed glass (`_util.glass`; in 3D a tile of
+    `glass_tile(n, 3)`^3 repeated), no preferred direction; "square": the lattice x = -0.5 + i dx (n even, a particle at the
     origin), whose rows through the origin carry the blast out along the axes
     as jets (the reason for the glass; kept as the control).
     deposit="kernel": E spread with weights W(r_i, h) of the lattice h (the
@@ -49,7 +56,7 @@ def initial(n, d, deposit="kernel", lattice=None):
         x = np.stack([g.ravel() for g in np.meshgrid(*([ax] * d), indexing="ij")], axis=1)
         m, h = U.mass_and_h(np.full(len(x), RHO0), dx, d, KERNEL, eta=eta)
     elif lattice == "glass":
-        x, h, rho = U.glass(n, d, KERNEL, eta, lower=[-0.5] * d)
+        x, h, rho = U.glass(n, d, KERNEL, eta, lower=[-0.5] * d, tile=glass_tile(n, d))
         # equal masses scaled so the mean summed density is RHO0 (the glass is
         # uniform to ~1e-2; h = eta (m/rho)^(1/d) is unchanged by the scaling)
         m = np.full(len(x), dx**d * RHO0 / rho.mean())
