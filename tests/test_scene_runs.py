@@ -24,6 +24,31 @@ def test_sod_error_decreases_with_resolution():
     assert errs[2] < 1e-2
 
 
+def test_sedov_2d_error_decreases_with_resolution():
+    # glass start, kernel-weighted deposit (the defaults); ~20 s. On the square
+    # lattice the errors fall too, but jets run ahead along the lattice rows:
+    # front_radius_rel 1.21, 1.21, 1.24 at n = 16, 32, 64 (glass 1.21, 1.14, 1.08).
+    runs = [run_scene(get("sedov_2d"), n=n, write_files=False, threads=1) for n in (16, 32, 64)]
+    l1 = [s["errors"]["rho_l1"] for s in runs]
+    vol = [s["diagnostics"]["rho_l1_volume"] for s in runs]
+    front = [s["diagnostics"]["front_radius_rel"] for s in runs]
+    assert l1[0] > l1[1] > l1[2], l1
+    assert vol[1] < 0.8 * vol[0] and vol[2] < 0.8 * vol[1], vol
+    assert front[0] > front[1] > front[2] and front[2] < 1.12, front
+    for s in runs[1:]:
+        assert abs(s["diagnostics"]["shock_radius_rel_error"]) < 0.02, s["diagnostics"]
+
+
+def test_square_pressure_entropy_keeps_the_corners():
+    # standard SPH rounds the square off (spurious surface tension at the contact);
+    # pressure-entropy SPH, derived from its own Lagrangian, does not (t = 0.3, n = 16)
+    std, pe = (run_scene(get(name), n=16, t_end=0.3, write_files=False, threads=1)["diagnostics"]
+               for name in ("square", "square_pressure_entropy"))
+    assert std["corner_shift"] > 1.5 and abs(pe["corner_shift"]) < 1.0, (std, pe)
+    assert pe["displacement"] < 0.5 * std["displacement"], (std, pe)
+    assert pe["pressure_scatter"] < 0.5 * std["pressure_scatter"], (std, pe)
+
+
 def test_hydrostatic_column_stays_at_rest():
     s = run_scene(get("hydrostatic"), write_files=False, threads=1)
     assert "failed" not in s and s["errors"]["speed_l1"] < 1e-3
@@ -64,6 +89,21 @@ def test_scene_file_and_listing(tmp_path):
     scene.write_text('[scene]\nbase = "sod"\nt_edn = 0.02\n')
     code, _, err = run_cli("run", scene)
     assert code == 2 and "unknown key(s) t_edn" in err and str(scene) in err
+
+
+@pytest.mark.slow
+def test_kelvin_helmholtz_mode_grows_at_the_linear_rate():
+    # n = 32 to t = 1.3 (~30 s). With the switch started at alpha_max the seed fell to
+    # 0.0035 by t = 0.4 (min > 0.005 fails); the linear rate of this profile is 2.83.
+    from lagrange2c.scenes import kelvin_helmholtz as KH
+
+    s = run_scene(get("kelvin_helmholtz"), n=32, t_end=1.3, write_files=False, threads=1)
+    d = s["diagnostics"]
+    amp = np.array(d["mode_amplitude"])
+    assert amp.min() > 0.005, amp
+    assert amp[-1] > 3 * amp[0], amp  # grew out of the seed
+    assert d["growth_rate_linear"] == pytest.approx(KH.linear_growth_rate())
+    assert 0.7 < d["growth_rate"] / d["growth_rate_linear"] < 1.3, d
 
 
 @pytest.mark.slow

@@ -15,7 +15,8 @@ from lagrange2c.errors import SpecError
 NAMES = list(scenes.SCENES)
 # small resolutions keep the evaluations fast
 SMALL = {"sound_wave_1d": 128, "sound_wave_2d": 32, "sound_wave_3d": 12, "sod": 100,
-         "gresho": 24, "sedov_2d": 16, "sedov_3d": 8, "square": 16, "dam_break": 12,
+         "gresho": 24, "sedov_2d": 16, "sedov_3d": 8, "square": 16, "square_pressure_entropy": 16,
+         "dam_break": 12,
          "hydrostatic": 16, "kelvin_helmholtz": 16}
 _MODELS = {}
 
@@ -31,7 +32,7 @@ def module(scene):
 
 
 def evaluate(scene, st):
-    fields = {k: a for k, a in st.items() if k not in ("x", "v", "m", "h", "fixed")}
+    fields = {k: a for k, a in st.items() if k not in ("x", "v", "m", "h", "fixed", "alpha")}
     return model(scene).evaluate(st["x"], st["v"], st["m"], st["h"], fields=fields)
 
 
@@ -52,7 +53,8 @@ def snapshot(scene, n, with_model=False):
 
 def test_registry():
     assert set(NAMES) == {"sound_wave_1d", "sound_wave_2d", "sound_wave_3d", "sod", "gresho",
-                          "sedov_2d", "sedov_3d", "square", "dam_break", "hydrostatic",
+                          "sedov_2d", "sedov_3d", "square", "square_pressure_entropy",
+                          "dam_break", "hydrostatic",
                           "kelvin_helmholtz"}
     assert scenes.get("sod") is scenes.SCENES["sod"]
     with pytest.raises(SpecError, match="known: sound_wave_1d"):
@@ -72,7 +74,9 @@ def test_model_derives_and_initial_state(name):
     for k, a in st.items():
         assert np.all(np.isfinite(a)), k
         assert a.dtype == (bool if k == "fixed" else np.float64), k
-    assert set(st) - {"x", "v", "m", "h", "fixed"} == set(m.spec.fields)
+    # a scene with a switch may start alpha itself (else the runner starts it at alpha_max)
+    start_alpha = {"alpha"} if "switch" in scene.dissipation else set()
+    assert set(st) - {"x", "v", "m", "h", "fixed"} - start_alpha == set(m.spec.fields)
 
 
 @pytest.mark.parametrize("name", ["sod", "gresho", "square", "kelvin_helmholtz", "hydrostatic",
@@ -106,13 +110,43 @@ def test_sedov_energy_and_density(name):
     scene = scenes.get(name)
     st = scene.initial(SMALL[name])
     out = evaluate(scene, st)
-    assert np.allclose(out["rho"], 1.0, rtol=1e-10)
+    mod = module(scene)
+    if mod.LATTICE[scene.dimension] == "glass":  # uniform to the relaxation's tolerance
+        assert np.mean(out["rho"]) == pytest.approx(1.0, rel=1e-3)
+        assert np.std(out["rho"]) < 1e-2 and np.ptp(out["rho"]) < 0.06
+    else:
+        assert np.allclose(out["rho"], 1.0, rtol=1e-10)
     gamma = 5 / 3
     u = st["A"] * 1.0 ** (gamma - 1) / (gamma - 1)
     assert np.sum(st["m"] * u) == pytest.approx(1.0, rel=1e-3)  # E = 1 (+ ambient 1e-6)
-    mod = module(scene)
     one = mod.initial(SMALL[name], scene.dimension, deposit="particle")
     assert np.sum(one["A"] > 1e-5) == 1
+    sq = mod.initial(SMALL[name], scene.dimension, lattice="square")
+    assert np.allclose(evaluate(scene, sq)["rho"], 1.0, rtol=1e-10)
+
+
+def test_glass_is_uniform_and_not_a_lattice():
+    from lagrange2c.scenes import _util as U
+
+    x, h, rho = U.glass(16, 2, "wendland_c4", 1.5, lower=[-0.5, -0.5])
+    assert x.shape == (256, 2) and np.all((x >= -0.5) & (x < 0.5))
+    assert np.std(rho) / np.mean(rho) < 1e-2  # jittered start: ~0.1
+    # not the lattice it was jittered from: offsets from the cell centres are spread out
+    off = np.mod(x + 0.5, 1 / 16) * 16 - 0.5
+    assert np.std(off) > 0.15
+    x2, _, _ = U.glass(16, 2, "wendland_c4", 1.5, lower=[-0.5, -0.5])
+    assert np.array_equal(x, x2)  # seeded: the same glass every time
+    # a tiled glass (2 x 2 copies of the 16^2 one): the model's summed density and h
+    # on it are the tile's, particle by particle
+    xt, ht, rhot = U.glass(32, 2, "wendland_c4", 1.5, lower=[-0.5, -0.5], tile=16)
+    assert xt.shape == (1024, 2) and np.all((xt >= -0.5) & (xt < 0.5))
+    sd = scenes.get("sedov_2d")
+    out = model(sd).evaluate(xt, np.zeros_like(xt), np.full(1024, 1 / 32**2), ht,
+                             fields={"A": np.ones(1024)})
+    assert np.allclose(out["rho"], rhot, rtol=1e-10) and np.allclose(out["h"], ht, rtol=1e-10)
+    assert np.allclose(np.sort(rhot), np.sort(np.tile(rho, 4)))
+    with pytest.raises(ValueError, match="does not divide"):
+        U.glass(30, 2, "wendland_c4", 1.5, tile=16)
 
 
 @pytest.mark.parametrize("name", ["sound_wave_1d", "sound_wave_2d", "sound_wave_3d"])
@@ -211,8 +245,32 @@ def test_diagnostics_run():
     snap = snapshot(kh, 16)
     d = kh.diagnostics([snap, snap])
     assert d["mode_amplitude"][0] == pytest.approx(0.01, rel=0.15)  # the seeded vy = 0.01 sin
+    t = np.linspace(0, 2, 21)  # transient dip, exponential growth at rate 3, saturation
+    amp = np.minimum(np.maximum(0.01 * np.exp(-t), 0.004 * np.exp(3 * (t - 0.5))), 0.1)
+    from lagrange2c.scenes import kelvin_helmholtz as KH
+    assert KH.growth_rate(t, amp) == pytest.approx(3.0, rel=1e-9)
+    assert KH.growth_rate(t, np.full_like(t, 0.01)) == pytest.approx(0.0, abs=1e-12)
     sq = scenes.get("square")
-    assert sq.diagnostics([snapshot(sq, 16)])["pressure_scatter"] == pytest.approx(0.0, abs=1e-12)
+    s0 = snapshot(sq, 16)
+    d = sq.diagnostics([s0])
+    assert d["pressure_scatter"] == pytest.approx(0.0, abs=1e-12)
+    assert d["misplaced"] == d["corner_shift"] == d["displacement"] == 0.0
+    # round the corners: dense particles beyond a radius 0.05 from each corner's
+    # inner point move onto it (inwards) -> all three measures grow
+    s1 = {**s0, "x": s0["x"].copy()}
+    dense = s0["A"] < 1.0
+    for cx in (0.3, 0.7):
+        for cy in (0.3, 0.7):
+            rel = s1["x"] - [cx, cy]
+            out = dense & (np.abs(rel) > 0).all(axis=1) & (np.sign(rel[:, 0]) == np.sign(cx - 0.5)) \
+                & (np.sign(rel[:, 1]) == np.sign(cy - 0.5))
+            r = np.hypot(rel[:, 0], rel[:, 1])
+            far = out & (r > 0.03)
+            s1["x"][far] = [cx, cy] + rel[far] * (0.03 / r[far])[:, None]
+    d = sq.diagnostics([s0, s1])
+    assert d["corner_shift"] > 0.5 and d["displacement"] > 0 and d["misplaced"] == 0
+    s1["x"][dense] += [0.05, 0]  # the square slides: dense particles outside it
+    assert sq.diagnostics([s0, s1])["misplaced"] > 0.1
     db = scenes.get("dam_break")
     d = db.diagnostics([snapshot(db, 8)])
     assert d["front"][0] == pytest.approx(1.0, abs=0.1) and d["front_ritter"][0] == 1.0
