@@ -49,6 +49,7 @@ static inline double rotating_frame_2d_kernel_dfdq(double q)
 typedef struct {
     double lo[2];    /* lower corner of cell 0 */
     double width[2]; /* cell width per axis */
+    double inv_width[2]; /* 1 / width */
     long n[2];       /* cells per axis */
     double reach;                 /* support * max(h): the symmetric search radius */
     double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
@@ -60,7 +61,9 @@ typedef struct {
 static long rotating_frame_2d_cell_coord(const rotating_frame_2d_cells *c, int a, double x)
 {
     const double n = (double)c->n[a];
-    double s = floor((x - c->lo[a]) / c->width[a]);
+    const double t = (x - c->lo[a]) * c->inv_width[a];
+    if (t >= 0.0 && t < n) return (long)t; /* inside the grid: the cast is the floor */
+    double s = floor(t);
     if (rotating_frame_2d_periodic[a]) {
         s = fmod(s, n); /* fmod, not a cast first: far-away positions must not overflow */
         if (s < 0.0) s += n;
@@ -109,6 +112,7 @@ static int rotating_frame_2d_cells_build(rotating_frame_2d_cells *c, const rotat
         c->n[a] = (long)cells_wanted[a];
         /* periodic: the cells tile the box; open: they cover [lo, lo + n width] */
         c->width[a] = fmax(width, extent[a] / (double)c->n[a]);
+        c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
     c->start = calloc(ncells + 1, sizeof(size_t));
@@ -150,7 +154,8 @@ static void rotating_frame_2d_cell_range(const rotating_frame_2d_cells *c, size_
     for (int a = 0; a < 2; ++a) {
         const long ci = a == 1 ? (long)rest : (long)(rest % (size_t)c->n[a]);
         rest /= a == 1 ? 1 : (size_t)c->n[a];
-        const long span = (long)ceil(radius / c->width[a]);
+        long span = (long)(radius * c->inv_width[a]); /* ceil(radius / width), without libm */
+        if ((double)span * c->width[a] < radius) ++span;
         if (rotating_frame_2d_periodic[a] && 2 * span + 1 >= c->n[a]) {
             first[a] = 0;
             last[a] = c->n[a] - 1;
@@ -167,8 +172,8 @@ static void rotating_frame_2d_cell_range(const rotating_frame_2d_cells *c, size_
 /* The particles of a row of cells along x (o[0] from first0 to last0, the other
  * axes fixed by o): in cell order they are contiguous, so the row is one or, if
  * it wraps around a periodic box, two ranges [seg[2s], seg[2s + 1]). */
-static inline int rotating_frame_2d_row_segments(const rotating_frame_2d_cells *c, const long *o, long first0, long last0,
-                                         size_t *seg)
+/* The index of the first cell of the row o (o[0] ignored), wrapped on periodic axes. */
+static inline size_t rotating_frame_2d_row_offset(const rotating_frame_2d_cells *c, const long *o)
 {
     size_t base = 0;
     for (int a = 1; a >= 1; --a) {
@@ -179,22 +184,9 @@ static inline int rotating_frame_2d_row_segments(const rotating_frame_2d_cells *
         }
         base = base * (size_t)c->n[a] + (size_t)k;
     }
-    base *= (size_t)c->n[0];
-    long lo[2] = {first0, 0}, hi[2] = {last0, -1};
-    if (first0 < 0) { /* only on a periodic axis: wrap the low end */
-        lo[0] = 0; lo[1] = first0 + c->n[0]; hi[1] = c->n[0] - 1;
-    } else if (last0 >= c->n[0]) {
-        hi[0] = c->n[0] - 1; lo[1] = 0; hi[1] = last0 - c->n[0];
-    }
-    int count = 0;
-    for (int s = 0; s < 2; ++s) {
-        if (hi[s] < lo[s]) continue;
-        seg[2 * count] = c->start[base + (size_t)lo[s]];
-        seg[2 * count + 1] = c->start[base + (size_t)hi[s] + 1];
-        ++count;
-    }
-    return count;
+    return base * (size_t)c->n[0];
 }
+
 
 /* Everything one evaluation shares between its passes. */
 typedef struct {
@@ -268,10 +260,9 @@ static double rotating_frame_2d_density_pass(const rotating_frame_2d_context *ct
             o[0] = 0;
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
             {
-                size_t seg[4];
-                const int nseg = rotating_frame_2d_row_segments(c, o, first[0], last[0], seg);
-                for (int s = 0; s < nseg; ++s)
-                for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
+                const size_t row = rotating_frame_2d_row_offset(c, o); /* x open: the row is one range */
+                const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                for (size_t j = row_begin; j < row_end; ++j) {
                     const double dx = x_i - p_x[j];
                     const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
@@ -450,10 +441,9 @@ static double rotating_frame_2d_force_pass(const rotating_frame_2d_context *ctx)
             o[0] = 0;
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
             {
-                size_t seg[4];
-                const int nseg = rotating_frame_2d_row_segments(c, o, first[0], last[0], seg);
-                for (int s = 0; s < nseg; ++s)
-                for (size_t j = seg[2 * s]; j < seg[2 * s + 1]; ++j) {
+                const size_t row = rotating_frame_2d_row_offset(c, o); /* x open: the row is one range */
+                const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                for (size_t j = row_begin; j < row_end; ++j) {
                     if (j == i) continue;
                     const double dx = x_i - p_x[j];
                     const double dy = y_i - p_y[j];
