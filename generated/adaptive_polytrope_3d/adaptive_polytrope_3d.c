@@ -651,15 +651,25 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     if (p->n == 0) return ADAPTIVE_POLYTROPE_3D_OK;
     if (!p->x || !p->y || !p->z || !p->vx || !p->vy || !p->vz || !p->m || !p->h || !p->rho || !p->drho_dt || !p->omega || !p->ax || !p->ay || !p->az || !p->pressure || !p->du_dt || !p->energy)
         return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
-    double h_max = 0.0, h_sum = 0.0;
+    /* inputs checked in parallel; only a bad one is looked for, in order, afterwards */
+    int bad_input = 0;
+    double h_max = 0.0;
+#ifdef _OPENMP
+    const int check_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
+#pragma omp parallel for schedule(static) num_threads(check_threads) reduction(|:bad_input) reduction(max:h_max)
+#endif
     for (size_t i = 0; i < p->n; ++i) {
+        bad_input |= !(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->vz[i]) && isfinite(p->m[i]) && isfinite(p->h[i])) | !(p->m[i] > 0.0) | !(p->h[i] > 0.0);
+        h_max = p->h[i] > h_max ? p->h[i] : h_max;
+    }
+    for (size_t i = 0; bad_input && i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->vz[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
             return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_INPUT);
         if (!(p->m[i] > 0.0)) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_MASS);
         if (!(p->h[i] > 0.0)) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
-        h_max = p->h[i] > h_max ? p->h[i] : h_max;
-        h_sum += p->h[i];
     }
+    double h_sum = 0.0; /* in order, so the cells do not depend on the thread count */
+    for (size_t i = 0; i < p->n; ++i) h_sum += p->h[i];
     adaptive_polytrope_3d_context ctx = { .p = NULL, .nb = nb, .out = p, .order = NULL, .num_threads = 1 };
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
@@ -704,6 +714,9 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     }
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb) {
         const size_t *order = ctx.cells.index;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
+#endif
         for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
             const size_t i = order[k];
             sorted_x[k] = p->x[i];

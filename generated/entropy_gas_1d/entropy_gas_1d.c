@@ -601,15 +601,25 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     if (p->n == 0) return ENTROPY_GAS_1D_OK;
     if (!p->x || !p->vx || !p->m || !p->h || !p->A || !p->rho || !p->drho_dt || !p->omega || !p->ax || !p->pressure || !p->du_dt || !p->energy)
         return ENTROPY_GAS_1D_ERR_NULL;
-    double h_max = 0.0, h_sum = 0.0;
+    /* inputs checked in parallel; only a bad one is looked for, in order, afterwards */
+    int bad_input = 0;
+    double h_max = 0.0;
+#ifdef _OPENMP
+    const int check_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
+#pragma omp parallel for schedule(static) num_threads(check_threads) reduction(|:bad_input) reduction(max:h_max)
+#endif
     for (size_t i = 0; i < p->n; ++i) {
+        bad_input |= !(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i]) && isfinite(p->A[i])) | !(p->m[i] > 0.0) | !(p->h[i] > 0.0);
+        h_max = p->h[i] > h_max ? p->h[i] : h_max;
+    }
+    for (size_t i = 0; bad_input && i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i]) && isfinite(p->A[i])))
             return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_INPUT);
         if (!(p->m[i] > 0.0)) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_MASS);
         if (!(p->h[i] > 0.0)) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_SMOOTHING_LENGTH);
-        h_max = p->h[i] > h_max ? p->h[i] : h_max;
-        h_sum += p->h[i];
     }
+    double h_sum = 0.0; /* in order, so the cells do not depend on the thread count */
+    for (size_t i = 0; i < p->n; ++i) h_sum += p->h[i];
     entropy_gas_1d_context ctx = { .p = NULL, .nb = nb, .out = p, .order = NULL, .num_threads = 1 };
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
@@ -648,6 +658,9 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     }
     if (status == ENTROPY_GAS_1D_OK && !nb) {
         const size_t *order = ctx.cells.index;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
+#endif
         for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
             const size_t i = order[k];
             sorted_x[k] = p->x[i];
