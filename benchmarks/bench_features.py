@@ -19,6 +19,7 @@ sys.path.insert(0, str(ROOT))
 
 from lagrange2c.api import Model, load, loads  # noqa: E402
 from lagrange2c.costs import c_lines, interaction_cost  # noqa: E402
+from lagrange2c.golden import example_specs  # noqa: E402
 from lagrange2c.scenes import SCENES  # noqa: E402
 from lagrange2c.simulate import scene_model  # noqa: E402
 
@@ -70,7 +71,7 @@ def row(name, model):
 
 
 def main():
-    rows = [row(p.stem, load(p)) for p in sorted((ROOT / "examples").glob("*.toml"))]
+    rows = [row(p.stem, load(p)) for p in example_specs(ROOT)]
     for name, scene in SCENES.items():
         rows.append(row(f"scene:{name}", scene_model(scene, scene.initial(scene.default_n))))
     print(f"{'model':<34s} {'flops/int':>9s} {'calls':>5s} {'C lines':>8s}  per pass")
