@@ -685,7 +685,8 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
-     * contiguous in memory.  Outputs no pass reads back go straight to p. */
+     * contiguous in memory.  Outputs are stored straight into p (at each particle's
+     * input index); a copy in cell order is kept only of those a later pass reads. */
     adaptive_polytrope_3d_particles sorted = { .n = p->n };
     double *sorted_x = NULL;
     double *sorted_y = NULL;

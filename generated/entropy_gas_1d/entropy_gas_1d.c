@@ -635,7 +635,8 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
-     * contiguous in memory.  Outputs no pass reads back go straight to p. */
+     * contiguous in memory.  Outputs are stored straight into p (at each particle's
+     * input index); a copy in cell order is kept only of those a later pass reads. */
     entropy_gas_1d_particles sorted = { .n = p->n };
     double *sorted_x = NULL;
     double *sorted_vx = NULL;
