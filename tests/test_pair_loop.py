@@ -97,3 +97,19 @@ def test_a_non_finite_result_is_found_and_named():
         model.evaluate(st["x"], st["v"], st["m"], st["h"])
     named = int(err.value.args[0].split("particle ")[1].split()[0].rstrip(",)"))
     assert rho[named] < 0.9
+
+
+def test_pair_once_runs_a_scene_with_dissipation_like_the_gather_loop():
+    import dataclasses
+
+    from lagrange2c.scenes import SCENES
+    from lagrange2c.simulate import run_scene
+
+    sod = SCENES["sod"]
+    once = dataclasses.replace(sod, model_toml=sod.model_toml + '\n[codegen]\npair_loop = "once"\n')
+    kw = dict(n=100, threads=2, write_files=False, t_end=0.3 * sod.t_end)
+    a, b = run_scene(sod, **kw), run_scene(once, **kw)
+    assert a["steps"] == b["steps"] > 10
+    for key, err in a["errors"].items():
+        assert abs(b["errors"][key] - err) <= 1e-9 * err, key
+    assert abs(b["energy_rel_error"] - a["energy_rel_error"]) <= 1e-9
