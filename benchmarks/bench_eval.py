@@ -42,18 +42,30 @@ TOL = 1e-10
 
 
 def timeit(fn, repeat, min_time=0.25, max_repeat=50):
-    fn()  # warm-up (page faults, OpenMP thread start)
-    t0 = time.perf_counter()
-    fn()
-    first = time.perf_counter() - t0
-    n = max(repeat, min(max_repeat, int(min_time / max(first, 1e-9))))
-    times = [first]
-    for _ in range(n - 1):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return {"median": statistics.median(times), "min": min(times), "max": max(times),
-            "repeat": len(times)}
+    return timeit_rounds({"only": fn}, repeat, min_time, max_repeat)["only"]
+
+
+def timeit_rounds(fns, repeat, min_time=0.25, max_repeat=50):
+    """Time several implementations in alternating rounds (one call of each per round),
+    so a slow spell of a shared machine hits all of them alike; also the median over
+    rounds of each one's time relative to the first (``ratio``)."""
+    for fn in fns.values():
+        fn()  # warm-up (page faults, OpenMP thread start)
+    times = {k: [] for k in fns}
+
+    def one_round():
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    one_round()
+    first = sum(t[0] for t in times.values())
+    for _ in range(max(repeat, min(max_repeat, int(min_time / max(first, 1e-9)))) - 1):
+        one_round()
+    ref = times[next(iter(fns))]
+    return {k: {"median": statistics.median(t), "min": min(t), "max": max(t), "repeat": len(t),
+                "ratio": statistics.median(a / b for a, b in zip(t, ref))}
+            for k, t in times.items()}
 
 
 def run_pysph(args, sizes, gen_by_key):
@@ -189,11 +201,15 @@ def main(argv=None):
             gen_outputs = {a.name: np.empty(n) for a in model.equations.arrays_with_role("output")}
             res = {}
             for thr in args.threads:
-                res[("gen", thr)] = timeit(lambda: model.compiled.evaluate_columns(
-                    cols, threads=thr, outputs=gen_outputs), args.repeat)
-                res[("once", thr)] = timeit(lambda: once.compiled.evaluate_columns(
-                    cols, threads=thr, outputs=gen_outputs), args.repeat)
-                res[("base", thr)] = timeit(lambda: base_call(thr), args.repeat)
+                rounds = timeit_rounds({
+                    "base": lambda: base_call(thr),
+                    "gen": lambda: model.compiled.evaluate_columns(cols, threads=thr,
+                                                                   outputs=gen_outputs),
+                    "once": lambda: once.compiled.evaluate_columns(cols, threads=thr,
+                                                                   outputs=gen_outputs)},
+                    args.repeat)
+                for impl, t in rounds.items():
+                    res[(impl, thr)] = t
             if run_numpy:
                 res[("numpy", 1)] = timeit(lambda: numpy_evaluate(x, v, m, h, kernel), args.repeat,
                                            min_time=0.0)
@@ -208,7 +224,9 @@ def main(argv=None):
                            "repeat": t["repeat"], "us_per_particle": t["median"] / n * 1e6,
                            "interactions_per_s": pairs / t["median"]}
                     if impl in ("gen", "once"):
-                        row["gen_over_base"] = t["median"] / res[("base", thr)]["median"]
+                        # median over alternating rounds of (this call / base's call)
+                        row["gen_over_base"] = t["ratio"]
+                        row["gen_over_base_of_medians"] = t["median"] / res[("base", thr)]["median"]
                         if ("numpy", 1) in res:
                             row["gen_over_numpy"] = t["median"] / res[("numpy", 1)]["median"]
                     rows.append(row)
