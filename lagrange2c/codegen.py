@@ -156,7 +156,6 @@ class _PassPrinter:
         cutoff = [sp.Symbol(f"{a}_i", real=True) for a in axes] + [sp.Symbol("h_i", positive=True)]
         for a in axes + ("h",):  # positions and the symmetric cutoff's h_j
             self.access(self.arrays[a], "j")
-        support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
         slot = {a.target: k for k, a in enumerate(ps.sums)}
         # (a particle's sums side by side: one cache line takes all of a pair's updates)
         to_j = [f"mine[j * {len(ps.sums)} + {slot[a.target]}] += {self.expr(a.expr)};"
@@ -167,14 +166,20 @@ class _PassPrinter:
         loads_final, before_final = self.section(ps, [a.expr for a in ps.after], defined)
         return dict(nsums=len(ps.sums), accumulators=[a.target.name for a in ps.sums],
                     start=[start.get(a.target, "0.0") for a in ps.sums],
-                    name=ps.name, neighbours="symmetric", skip_self=False, radius="c->reach",
-                    cutoff=["const double h_j_cut = p_h[j];",
-                            f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"],
-                    cutoff2="reach_ij * reach_ij",
+                    name=ps.name, neighbours="symmetric", skip_self=False,
+                    **self.symmetric_cutoff(),
                     loads_pair=loads_pair, before_pair=before_pair,
                     loads_final=loads_final, before_final=before_final,
                     pair=self.pair_lines(ps, self.used(ps, once=True), defined) + to_j,
                     after=self.after_lines(ps, read_later))
+
+    def symmetric_cutoff(self):
+        """A pair interacts within the larger of the two kernels' reaches."""
+        support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
+        # (a ternary, not fmax: fmax is a libm call in the innermost loop)
+        return dict(radius="c->reach", cutoff2="reach_ij * reach_ij",
+                    cutoff=["const double h_j_cut = p_h[j];",
+                            f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"])
 
     def pair_lines(self, ps: Pass, used, defined):
         pair = []
@@ -266,11 +271,7 @@ class _PassPrinter:
                 ctx["before"].append(f"const double radius_i = {support} * h_i;")
                 ctx["radius"], ctx["cutoff2"] = "radius_i", "radius_i * radius_i"
             elif ps.neighbours == "symmetric":
-                ctx["radius"] = "c->reach"
-                # (a ternary, not fmax: fmax is a libm call in the innermost loop)
-                ctx["cutoff"] = ["const double h_j_cut = p_h[j];",
-                                 f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"]
-                ctx["cutoff2"] = "reach_ij * reach_ij"
+                ctx.update(self.symmetric_cutoff())
             elif ps.neighbours == "radius":
                 ctx["radius"] = _c_double(ps.cutoff)
                 ctx["cutoff2"] = _c_double(ps.cutoff**2)
@@ -340,12 +341,12 @@ def _density_outputs(eqs):
     return sorted({t.name[:-2] for t in targets if t.name.endswith("_i") and t.name[:-2] in names})
 
 
-def _sorted_arrays(eqs):
+def _sorted_arrays(eqs, reads, density_outputs):
     """Arrays the passes read through the cell-ordered copies: the inputs, and the
     outputs some pass reads back (rho in the force pass, say)."""
-    reads = set().union(*_PassPrinter(eqs, SPHCodePrinter(eqs.name)).reads)
+    reads = set().union(*reads)
     return [a.name for a in eqs.arrays if a.role in ("input", "inout")
-            or (a.role == "output" and (a.name in reads or a.name in _density_outputs(eqs)))]
+            or (a.role == "output" and (a.name in reads or a.name in density_outputs))]
 
 
 def _simulation_context(eqs):
@@ -364,6 +365,8 @@ def _simulation_context(eqs):
 
 def render_context(eqs: Equations):
     printer = SPHCodePrinter(eqs.name)
+    pass_printer = _PassPrinter(eqs, printer)
+    density_outputs = _density_outputs(eqs)
     d = eqs.dimension
     info = dict(eqs.info)
     periodic_axes = [a for a, p in zip(S.axes(d), eqs.periodic) if p]
@@ -384,9 +387,9 @@ def render_context(eqs: Equations):
         kernel_functions=_kernel_functions(eqs, printer),
         cell_split=CELL_SPLIT[d],
         **_simulation_context(eqs),
-        density_outputs=_density_outputs(eqs),
-        sorted_arrays=_sorted_arrays(eqs),
-        passes=_fuse_passes(eqs, [_PassPrinter(eqs, printer)(ps) for ps in eqs.passes]))
+        density_outputs=density_outputs,
+        sorted_arrays=_sorted_arrays(eqs, pass_printer.reads, density_outputs),
+        passes=_fuse_passes(eqs, [pass_printer(ps) for ps in eqs.passes]))
 
 
 _DEFINED = re.compile(r"^(?:const )?double (\w+) = ")
@@ -408,7 +411,8 @@ def _fuse_passes(eqs: Equations, printed):
         fusable = (nxt is not None and ps["neighbours"] not in (None, "all")
                    and nxt["neighbours"] is None
                    and not nxt["iterate"] and not ({v[1].name for v in nxt["touched"].values() if v[2]}
-                                                   & _pair_reads(eqs.passes[k])))
+                                                   & _pair_reads(eqs.passes[k].gather_variant
+                                                                 or eqs.passes[k])))
         if fusable:
             outer = {m.group(1) for line in ps["loads_i"] + ps["before"] + ps["after"]
                      + (ps["iterate"]["declared"] + [ps["iterate"]["unknown"]] if ps["iterate"] else [])
