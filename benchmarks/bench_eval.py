@@ -48,15 +48,18 @@ def timeit(fn, repeat, min_time=0.25, max_repeat=50):
 def timeit_rounds(fns, repeat, min_time=0.25, max_repeat=50):
     """Time several implementations in alternating rounds (one call of each per round),
     so a slow spell of a shared machine hits all of them alike; also the median over
-    rounds of each one's time relative to the first (``ratio``)."""
+    rounds of each one's time relative to the first (``ratio``).  The order rotates
+    from round to round: whoever runs right after another finds the inputs in cache."""
     for fn in fns.values():
         fn()  # warm-up (page faults, OpenMP thread start)
     times = {k: [] for k in fns}
+    names = list(fns)
 
     def one_round():
-        for k, fn in fns.items():
+        start = len(times[names[0]]) % len(names)
+        for k in names[start:] + names[:start]:
             t0 = time.perf_counter()
-            fn()
+            fns[k]()
             times[k].append(time.perf_counter() - t0)
     one_round()
     first = sum(t[0] for t in times.values())

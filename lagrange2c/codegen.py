@@ -21,7 +21,7 @@ from . import __version__
 from . import symbols as S
 from .equations import Equations, Pass
 from .printer import SPHCodePrinter, fold_constants, power_bases_to_temporaries
-from .recipe import KernelD2F, KernelDF, KernelF, R, RINV
+from .recipe import SIGN_DX, KernelD2F, KernelDF, KernelF, R, RINV
 from .symbols import Q
 
 #: (code, label, message) of every return code of the generated functions.
@@ -183,11 +183,13 @@ class _PassPrinter:
 
     def pair_lines(self, ps: Pass, used, defined):
         pair = []
-        if R in used or any(R in a.expr.free_symbols for a in ps.pair):
-            pair.append("const double r = sqrt(r2);")
+        one_d = self.eqs.dimension == 1
+        if R in used or RINV in used:
+            pair.append("const double r = fabs(dx);" if one_d else "const double r = sqrt(r2);")
         if RINV in used:
-            pair.append("const double rinv = r > 0.0 ? 1.0 / r : 0.0;"
-                        if R in used else "const double rinv = r2 > 0.0 ? 1.0 / sqrt(r2) : 0.0;")
+            pair.append("const double rinv = r > 0.0 ? 1.0 / r : 0.0;")
+        if SIGN_DX in used:
+            pair.append("const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));")
         pair += self.loads(used, "j", defined)
         pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
         pair += [f"{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
@@ -198,25 +200,34 @@ class _PassPrinter:
         return pair
 
     def after_lines(self, ps: Pass, read_later):
-        after = []
+        after, checked = [], []
         for a in ps.after:
             after.append(f"const double {a.target.name} = {self.expr(a.expr)};")
             array, side = self.array_of(a.target)
             if array is not None and side == "i":
                 after += self.store(array, a.target.name, read_later)
-        return after
+                if array.role != "work":
+                    checked.append(a.target.name)
+        return after + self.check_line(checked)
+
+    @staticmethod
+    def check_line(names):
+        """One add per particle: NaN or inf in any of the results makes it NaN."""
+        total = names[0] if len(names) == 1 else f"({' + '.join(names)})"
+        return [f"finite_check += {total} * 0.0;"] if names else []
 
     def store(self, array, value, read_later):
-        """Lines storing particle i's value of an array.
+        """Lines storing particle i's value of an array (``after_lines`` adds the
+        results to the finite-result check).
 
         Outputs go to the caller's array at the particle's input index (no scatter
-        pass afterwards) and into the finite-result check; those a later pass reads
-        also into the cell-ordered copy.  In/out arrays (h) stay in the copy until
-        the evaluation succeeds: on failure the caller's h is left as it was.
+        pass afterwards); those a later pass reads also into the cell-ordered copy.
+        In/out arrays (h) stay in the copy until the evaluation succeeds: on failure
+        the caller's h is left as it was.
         """
         if array.role == "work":
             return [f"{self.access(array, 'i', store=True)} = {value};"]
-        lines = [f"finite_check += {value} * 0.0;"]
+        lines = []
         if array.role == "inout" or array.name in read_later:
             lines.append(f"{self.access(array, 'i', store=True)} = {value};")
         if array.role == "output":
@@ -280,13 +291,15 @@ class _PassPrinter:
         if ps.iterate:
             it = ps.iterate
             array, _ = self.array_of(it.unknown)
+            stored = [(a.target.name, arr) for a in inside
+                      for arr in [self.array_of(a.target)[0]] if arr is not None]
             ctx["iterate"] = dict(
                 unknown=it.unknown.name, array=array.name, residual=it.residual.name,
                 slope=it.slope.name, max_iterations=it.max_iterations,
                 declared=[a.target.name for a in inside],
                 inside=[f"{a.target.name} = {self.expr(a.expr)};" for a in inside],
-                stores=[line for a in inside for arr, side in [self.array_of(a.target)]
-                        if arr is not None for line in self.store(arr, a.target.name, read_later)])
+                stores=[line for name, arr in stored for line in self.store(arr, name, read_later)]
+                + self.check_line([name for name, arr in stored if arr.role != "work"]))
         else:
             ctx["iterate"] = None
         after = self.after_lines(ps, read_later)

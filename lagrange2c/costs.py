@@ -60,8 +60,9 @@ def interaction_cost(eqs):
             flops, calls = flops + f, calls + c
             used |= a.expr.atoms(*KERNEL_CLASSES)
         flops += len(ps.sums) + len(ps.maxima)  # the accumulations
-        if any(s.name == "r" for a in ps.pair + ps.sums for s in a.expr.free_symbols):
-            calls += 1  # sqrt(r2)
+        if d > 1 and any(s.name in ("r", "rinv") for a in ps.pair + ps.sums
+                         for s in a.expr.free_symbols):
+            calls += 1  # sqrt(r2) (in 1D, r = |dx|)
         for k in used:
             flops += kernel_flops(eqs, KERNEL_CLASSES.index(type(k)))
         out[ps.name] = (flops, calls)

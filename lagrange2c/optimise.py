@@ -5,7 +5,8 @@
   never expanded, which would cost accuracy);
 * common-subexpression elimination on every pass (SymPy ``cse``);
 * hoist temporaries that depend only on particle i out of the neighbour loop;
-* give temporaries names that say what they are (``inv_h_i``, ``dfdq_j``).
+* give temporaries names that say what they are (``inv_h_i``, ``dfdq_j``);
+* in 1D, write dx/r as the sign of dx and r as |dx| (no sqrt or division per pair).
 """
 
 from __future__ import annotations
@@ -16,7 +17,8 @@ import sympy as sp
 
 from .equations import Array, Assignment, Equations, Pass
 from .printer import fold_constants
-from .recipe import RINV, KernelD2F, KernelDF, KernelF, R, particle, separation, swap_particles
+from .recipe import (RINV, SIGN_DX, KernelD2F, KernelDF, KernelF, R, particle, separation,
+                     swap_particles)
 
 
 def _side(sym):
@@ -340,9 +342,24 @@ def _self_term(expr):
     return sp.simplify(expr.xreplace(same).xreplace(zero))
 
 
+def sign_of_separation(p: Pass) -> Pass:
+    """1D: the unit separation dx/r is sign(dx), which the C computes without a
+    sqrt or a division (codegen prints r as fabs(dx)); 0 at r = 0, as dx*rinv is."""
+    if p.gather_variant is not None:
+        p = replace(p, gather_variant=sign_of_separation(p.gather_variant))
+    unit = separation("x") * RINV
+
+    def sub(items):
+        return tuple(Assignment(a.target, a.expr.subs(unit, SIGN_DX)) for a in items)
+    return replace(p, pair=sub(p.pair), sums=sub(p.sums), sums_j=sub(p.sums_j),
+                   maxima=sub(p.maxima))
+
+
 def optimise(eqs: Equations) -> Equations:
     eqs = replace(eqs, passes=tuple(_fold(factor_sums(p)) for p in eqs.passes))
     if eqs.pair_loop == "once":
         eqs = replace(eqs, passes=tuple(visit_pairs_once(p) for p in eqs.passes))
+    if eqs.dimension == 1:
+        eqs = replace(eqs, passes=tuple(sign_of_separation(p) for p in eqs.passes))
     eqs = hoist_pair_factors(eqs)
     return replace(eqs, passes=tuple(optimise_pass(p) for p in eqs.passes))

@@ -72,6 +72,8 @@ def particle(name, side):
 #: Pair-level symbols used by the generated pair loops.
 R = sp.Symbol("r", positive=True)
 RINV = sp.Symbol("rinv", nonnegative=True)  # 1/r, and 0 for coincident particles
+#: In 1D, dx/r is the sign of dx (0 for coincident particles): no sqrt, no division.
+SIGN_DX = sp.Symbol("sign_dx", real=True)
 
 
 def separation(axis):

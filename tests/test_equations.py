@@ -138,6 +138,20 @@ def test_far_away_particle_keeps_memory_bounded_and_results_exact():
     assert np.all(out["a"][-1] == 0)
 
 
+def test_1d_pairs_use_the_sign_of_dx():
+    """In 1D dx/r is printed as sign(dx) and r as |dx| (no sqrt, no division per
+    pair); the results still match SymPy, also for a coincident pair (dx = 0)."""
+    model = MODELS["custom_1d"]
+    src = model.source.source
+    assert "sqrt(" not in src and "sign_dx" in src and "fabs(dx)" in src
+    state = random_state(model.spec, 30, seed=5)
+    state["x"][1] = state["x"][0]
+    cols = particle_state(model.equations, state["x"], state["v"], state["m"], state["h"])
+    out = model.compiled.evaluate_columns(cols, threads=1)
+    diff = relative_difference(out, sympy_reference(model.derivation, state))
+    assert max(diff.values()) < 1e-12, diff
+
+
 def test_coincident_particles_give_finite_forces():
     model = MODELS["polytrope_3d"]
     st = random_state(model.spec, 50, seed=1)

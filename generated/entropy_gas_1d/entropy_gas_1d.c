@@ -314,15 +314,15 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
                     const double dx = x_i - p_x[j];
                     const double r2 = dx * dx;
                     if (r2 >= radius_i * radius_i) continue;
-                    const double r = sqrt(r2);
-                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                    const double r = fabs(dx);
+                    const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));
                     const double m_j = p_m[j];
                     const double vx_j = p_vx[j];
                     const double q_i = inv_h_i*r;
                     const double t3 = m_j*entropy_gas_1d_kernel_dfdq(q_i);
                     rho_sum_0 += m_j*entropy_gas_1d_kernel_f(q_i);
                     drho_dh_sum_1 += r*t3;
-                    drho_dt_sum_0 += dx*rinv*t3*(vx_i - vx_j);
+                    drho_dt_sum_0 += sign_dx*t3*(vx_i - vx_j);
                 }
             } else {
                 const entropy_gas_1d_cells *c = &ctx->cells;
@@ -336,15 +336,15 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
                         const double dx = x_i - p_x[j];
                         const double r2 = dx * dx;
                         if (r2 >= radius_i * radius_i) continue;
-                        const double r = sqrt(r2);
-                        const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                        const double r = fabs(dx);
+                        const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));
                         const double m_j = p_m[j];
                         const double vx_j = p_vx[j];
                         const double q_i = inv_h_i*r;
                         const double t3 = m_j*entropy_gas_1d_kernel_dfdq(q_i);
                         rho_sum_0 += m_j*entropy_gas_1d_kernel_f(q_i);
                         drho_dh_sum_1 += r*t3;
-                        drho_dt_sum_0 += dx*rinv*t3*(vx_i - vx_j);
+                        drho_dt_sum_0 += sign_dx*t3*(vx_i - vx_j);
                     }
                 }
             }
@@ -370,17 +370,16 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
         ctx->unconverged[i] = (unsigned char)!converged;
         p->h[i] = h_i;
         finite_check += h_i * 0.0;
-        finite_check += rho_i * 0.0;
         p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
+        finite_check += rho_i * 0.0;
         const double omega_i = (6.0/5.0)*drho_dh_i*m_i/(rho_i*rho_i) + 1;
-        finite_check += omega_i * 0.0;
         p_omega[i] = omega_i;
         out_omega[oi] = omega_i;
         const double drho_dt_i = (1.0/120.0)*drho_dt_sum_0/((h_i*h_i)*omega_i);
-        finite_check += drho_dt_i * 0.0;
         p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
+        finite_check += (omega_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
             const double A_i = p_A[i];
             const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
@@ -389,18 +388,16 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
             const double dL_drho_i = -m_i*t1/omega_i;
             ctx_dL_drho[i] = dL_drho_i;
             const double pressure_i = rho_i*t0;
-            finite_check += pressure_i * 0.0;
             out_pressure[oi] = pressure_i;
             const double du_dt_i = drho_dt_i*t1;
-            finite_check += du_dt_i * 0.0;
             out_du_dt[oi] = du_dt_i;
             const double energy_i = (1.0/2.0)*m_i*(5*t0 + (vx_i*vx_i));
-            finite_check += energy_i * 0.0;
             out_energy[oi] = energy_i;
             const double inv_h_i = 1.0/h_i;
             ctx_inv_h[i] = inv_h_i;
             const double pair_factor0_i = dL_drho_i/(h_i*h_i);
             ctx_pair_factor0[i] = pair_factor0_i;
+            finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
         }
     }
     return finite_check;
@@ -441,18 +438,16 @@ static double entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
         const double dL_drho_i = -m_i*t1/omega_i;
         ctx_dL_drho[i] = dL_drho_i;
         const double pressure_i = rho_i*t0;
-        finite_check += pressure_i * 0.0;
         out_pressure[oi] = pressure_i;
         const double du_dt_i = drho_dt_i*t1;
-        finite_check += du_dt_i * 0.0;
         out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*t0 + (vx_i*vx_i));
-        finite_check += energy_i * 0.0;
         out_energy[oi] = energy_i;
         const double inv_h_i = 1.0/h_i;
         ctx_inv_h[i] = inv_h_i;
         const double pair_factor0_i = dL_drho_i/(h_i*h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
+        finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
     }
     return finite_check;
 }
@@ -489,14 +484,13 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                 const double h_j_cut = p_h[j];
                 const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                 if (r2 >= reach_ij * reach_ij) continue;
-                const double r = sqrt(r2);
-                const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                const double r = fabs(dx);
+                const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));
                 const double inv_h_j = ctx_inv_h[j];
                 const double m_j = p_m[j];
                 const double pair_factor0_j = ctx_pair_factor0[j];
-                const double t0 = dx*rinv;
-                force_x_sum_0 += m_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
-                force_x_sum_1 += pair_factor0_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
+                force_x_sum_0 += m_j*sign_dx*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
+                force_x_sum_1 += pair_factor0_j*sign_dx*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
             }
         } else {
             const entropy_gas_1d_cells *c = &ctx->cells;
@@ -518,14 +512,13 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                         const double h_j_cut = p_h[j];
                         const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                         if (r2 >= reach_ij * reach_ij) continue;
-                        const double r = sqrt(r2);
-                        const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                        const double r = fabs(dx);
+                        const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));
                         const double inv_h_j = ctx_inv_h[j];
                         const double m_j = p_m[j];
                         const double pair_factor0_j = ctx_pair_factor0[j];
-                        const double t0 = dx*rinv;
-                        force_x_sum_0 += m_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
-                        force_x_sum_1 += pair_factor0_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
+                        force_x_sum_0 += m_j*sign_dx*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
+                        force_x_sum_1 += pair_factor0_j*sign_dx*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
                     }
                 }
             } else {
@@ -540,21 +533,20 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                     const double h_j_cut = p_h[j];
                     const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                     if (r2 >= reach_ij * reach_ij) continue;
-                    const double r = sqrt(r2);
-                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                    const double r = fabs(dx);
+                    const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));
                     const double inv_h_j = ctx_inv_h[j];
                     const double m_j = p_m[j];
                     const double pair_factor0_j = ctx_pair_factor0[j];
-                    const double t0 = dx*rinv;
-                    force_x_sum_0 += m_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
-                    force_x_sum_1 += pair_factor0_j*t0*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
+                    force_x_sum_0 += m_j*sign_dx*entropy_gas_1d_kernel_dfdq(inv_h_i*r);
+                    force_x_sum_1 += pair_factor0_j*sign_dx*entropy_gas_1d_kernel_dfdq(inv_h_j*r);
                 }
             }
             }
         }
         const double ax_i = (1.0/120.0)*dL_drho_i*force_x_sum_0/((h_i*h_i)*m_i) + (1.0/120.0)*force_x_sum_1;
-        finite_check += ax_i * 0.0;
         out_ax[oi] = ax_i;
+        finite_check += ax_i * 0.0;
     }
     return finite_check;
 }
@@ -601,17 +593,21 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     if (p->n == 0) return ENTROPY_GAS_1D_OK;
     if (!p->x || !p->vx || !p->m || !p->h || !p->A || !p->rho || !p->drho_dt || !p->omega || !p->ax || !p->pressure || !p->du_dt || !p->energy)
         return ENTROPY_GAS_1D_ERR_NULL;
-    /* inputs checked in parallel; only a bad one is looked for, in order, afterwards */
-    int bad_input = 0;
-    double h_max = 0.0;
+    /* inputs checked in one vectorised pass: the sum of 0 * (the inputs) is NaN if one
+     * is not finite; only then (or for a non-positive m or h) is the culprit looked
+     * for, in order.  (A sum that overflows only costs that look.) */
+    double nonfinite = 0.0, h_max = 0.0, h_min = HUGE_VAL, m_min = HUGE_VAL;
 #ifdef _OPENMP
     const int check_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#pragma omp parallel for schedule(static) num_threads(check_threads) reduction(|:bad_input) reduction(max:h_max)
+#pragma omp parallel for simd schedule(static) num_threads(check_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
 #endif
     for (size_t i = 0; i < p->n; ++i) {
-        bad_input |= !(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i]) && isfinite(p->A[i])) | !(p->m[i] > 0.0) | !(p->h[i] > 0.0);
+        nonfinite += (p->x[i] + p->vx[i] + p->m[i] + p->h[i] + p->A[i]) * 0.0;
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
+        h_min = p->h[i] < h_min ? p->h[i] : h_min;
+        m_min = p->m[i] < m_min ? p->m[i] : m_min;
     }
+    const int bad_input = !(nonfinite == 0.0 && h_min > 0.0 && m_min > 0.0);
     for (size_t i = 0; bad_input && i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i]) && isfinite(p->A[i])))
             return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_INPUT);

@@ -239,13 +239,13 @@ static double polytrope_1d_density_pass(const polytrope_1d_context *ctx)
                 const double dx = x_i - p_x[j];
                 const double r2 = dx * dx;
                 if (r2 >= radius_i * radius_i) continue;
-                const double r = sqrt(r2);
-                const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                const double r = fabs(dx);
+                const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));
                 const double m_j = p_m[j];
                 const double vx_j = p_vx[j];
                 const double q_i = inv_h_i*r;
                 rho_sum_0 += m_j*polytrope_1d_kernel_f(q_i);
-                drho_dt_sum_0 += dx*m_j*rinv*(vx_i - vx_j)*polytrope_1d_kernel_dfdq(q_i);
+                drho_dt_sum_0 += m_j*sign_dx*(vx_i - vx_j)*polytrope_1d_kernel_dfdq(q_i);
             }
         } else {
             const polytrope_1d_cells *c = &ctx->cells;
@@ -259,24 +259,23 @@ static double polytrope_1d_density_pass(const polytrope_1d_context *ctx)
                     const double dx = x_i - p_x[j];
                     const double r2 = dx * dx;
                     if (r2 >= radius_i * radius_i) continue;
-                    const double r = sqrt(r2);
-                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                    const double r = fabs(dx);
+                    const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));
                     const double m_j = p_m[j];
                     const double vx_j = p_vx[j];
                     const double q_i = inv_h_i*r;
                     rho_sum_0 += m_j*polytrope_1d_kernel_f(q_i);
-                    drho_dt_sum_0 += dx*m_j*rinv*(vx_i - vx_j)*polytrope_1d_kernel_dfdq(q_i);
+                    drho_dt_sum_0 += m_j*sign_dx*(vx_i - vx_j)*polytrope_1d_kernel_dfdq(q_i);
                 }
             }
         }
         const double rho_i = (2.0/3.0)*rho_sum_0/h_i;
-        finite_check += rho_i * 0.0;
         p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
         const double drho_dt_i = (2.0/3.0)*drho_dt_sum_0/(h_i*h_i);
-        finite_check += drho_dt_i * 0.0;
         p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
+        finite_check += (rho_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
             const double m_i = p_m[i];
             const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
@@ -284,18 +283,16 @@ static double polytrope_1d_density_pass(const polytrope_1d_context *ctx)
             const double dL_drho_i = -m_i*t0;
             ctx_dL_drho[i] = dL_drho_i;
             const double pressure_i = rho_i*rho_i_pow2_5;
-            finite_check += pressure_i * 0.0;
             out_pressure[oi] = pressure_i;
             const double du_dt_i = drho_dt_i*t0;
-            finite_check += du_dt_i * 0.0;
             out_du_dt[oi] = du_dt_i;
             const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i));
-            finite_check += energy_i * 0.0;
             out_energy[oi] = energy_i;
             const double inv_h_i = 1.0/h_i;
             ctx_inv_h[i] = inv_h_i;
             const double pair_factor0_i = dL_drho_i/(h_i*h_i);
             ctx_pair_factor0[i] = pair_factor0_i;
+            finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
         }
     }
     return finite_check;
@@ -331,18 +328,16 @@ static double polytrope_1d_particle_pass(const polytrope_1d_context *ctx)
         const double dL_drho_i = -m_i*t0;
         ctx_dL_drho[i] = dL_drho_i;
         const double pressure_i = rho_i*rho_i_pow2_5;
-        finite_check += pressure_i * 0.0;
         out_pressure[oi] = pressure_i;
         const double du_dt_i = drho_dt_i*t0;
-        finite_check += du_dt_i * 0.0;
         out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i));
-        finite_check += energy_i * 0.0;
         out_energy[oi] = energy_i;
         const double inv_h_i = 1.0/h_i;
         ctx_inv_h[i] = inv_h_i;
         const double pair_factor0_i = dL_drho_i/(h_i*h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
+        finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
     }
     return finite_check;
 }
@@ -379,14 +374,13 @@ static double polytrope_1d_force_pass(const polytrope_1d_context *ctx)
                 const double h_j_cut = p_h[j];
                 const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                 if (r2 >= reach_ij * reach_ij) continue;
-                const double r = sqrt(r2);
-                const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                const double r = fabs(dx);
+                const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));
                 const double inv_h_j = ctx_inv_h[j];
                 const double m_j = p_m[j];
                 const double pair_factor0_j = ctx_pair_factor0[j];
-                const double t0 = dx*rinv;
-                force_x_sum_0 += m_j*t0*polytrope_1d_kernel_dfdq(inv_h_i*r);
-                force_x_sum_1 += pair_factor0_j*t0*polytrope_1d_kernel_dfdq(inv_h_j*r);
+                force_x_sum_0 += m_j*sign_dx*polytrope_1d_kernel_dfdq(inv_h_i*r);
+                force_x_sum_1 += pair_factor0_j*sign_dx*polytrope_1d_kernel_dfdq(inv_h_j*r);
             }
         } else {
             const polytrope_1d_cells *c = &ctx->cells;
@@ -403,20 +397,19 @@ static double polytrope_1d_force_pass(const polytrope_1d_context *ctx)
                     const double h_j_cut = p_h[j];
                     const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                     if (r2 >= reach_ij * reach_ij) continue;
-                    const double r = sqrt(r2);
-                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                    const double r = fabs(dx);
+                    const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));
                     const double inv_h_j = ctx_inv_h[j];
                     const double m_j = p_m[j];
                     const double pair_factor0_j = ctx_pair_factor0[j];
-                    const double t0 = dx*rinv;
-                    force_x_sum_0 += m_j*t0*polytrope_1d_kernel_dfdq(inv_h_i*r);
-                    force_x_sum_1 += pair_factor0_j*t0*polytrope_1d_kernel_dfdq(inv_h_j*r);
+                    force_x_sum_0 += m_j*sign_dx*polytrope_1d_kernel_dfdq(inv_h_i*r);
+                    force_x_sum_1 += pair_factor0_j*sign_dx*polytrope_1d_kernel_dfdq(inv_h_j*r);
                 }
             }
         }
         const double ax_i = (2.0/3.0)*dL_drho_i*force_x_sum_0/((h_i*h_i)*m_i) + (2.0/3.0)*force_x_sum_1;
-        finite_check += ax_i * 0.0;
         out_ax[oi] = ax_i;
+        finite_check += ax_i * 0.0;
     }
     return finite_check;
 }
@@ -457,17 +450,21 @@ static int polytrope_1d_evaluate_with(const polytrope_1d_particles *p, const pol
     if (p->n == 0) return POLYTROPE_1D_OK;
     if (!p->x || !p->vx || !p->m || !p->h || !p->rho || !p->drho_dt || !p->ax || !p->pressure || !p->du_dt || !p->energy)
         return POLYTROPE_1D_ERR_NULL;
-    /* inputs checked in parallel; only a bad one is looked for, in order, afterwards */
-    int bad_input = 0;
-    double h_max = 0.0;
+    /* inputs checked in one vectorised pass: the sum of 0 * (the inputs) is NaN if one
+     * is not finite; only then (or for a non-positive m or h) is the culprit looked
+     * for, in order.  (A sum that overflows only costs that look.) */
+    double nonfinite = 0.0, h_max = 0.0, h_min = HUGE_VAL, m_min = HUGE_VAL;
 #ifdef _OPENMP
     const int check_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#pragma omp parallel for schedule(static) num_threads(check_threads) reduction(|:bad_input) reduction(max:h_max)
+#pragma omp parallel for simd schedule(static) num_threads(check_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
 #endif
     for (size_t i = 0; i < p->n; ++i) {
-        bad_input |= !(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i])) | !(p->m[i] > 0.0) | !(p->h[i] > 0.0);
+        nonfinite += (p->x[i] + p->vx[i] + p->m[i] + p->h[i]) * 0.0;
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
+        h_min = p->h[i] < h_min ? p->h[i] : h_min;
+        m_min = p->m[i] < m_min ? p->m[i] : m_min;
     }
+    const int bad_input = !(nonfinite == 0.0 && h_min > 0.0 && m_min > 0.0);
     for (size_t i = 0; bad_input && i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
             return polytrope_1d_fail(error_index, i, POLYTROPE_1D_ERR_NONFINITE_INPUT);

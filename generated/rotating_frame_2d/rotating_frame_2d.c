@@ -279,13 +279,12 @@ static double rotating_frame_2d_density_pass(const rotating_frame_2d_context *ct
             }
         }
         const double rho_i = 0.71619724391352901*rho_sum_0/(h_i*h_i);
-        finite_check += rho_i * 0.0;
         p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
         const double drho_dt_i = 0.71619724391352901*drho_dt_sum_0/(h_i*h_i*h_i);
-        finite_check += drho_dt_i * 0.0;
         p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
+        finite_check += (rho_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
             const double m_i = p_m[i];
             const double t1 = (1.0/2.0)*m_i;
@@ -294,24 +293,20 @@ static double rotating_frame_2d_density_pass(const rotating_frame_2d_context *ct
             const double dL_drho_i = -m_i*t0;
             ctx_dL_drho[i] = dL_drho_i;
             const double pressure_i = rho_i*rho_i_pow2_5;
-            finite_check += pressure_i * 0.0;
             out_pressure[oi] = pressure_i;
             const double du_dt_i = drho_dt_i*t0;
-            finite_check += du_dt_i * 0.0;
             out_du_dt[oi] = du_dt_i;
             const double px_i = t1*(2*vx_i - y_i);
-            finite_check += px_i * 0.0;
             out_px[oi] = px_i;
             const double py_i = t1*(2*vy_i + x_i);
-            finite_check += py_i * 0.0;
             out_py[oi] = py_i;
             const double energy_i = (1.0/8.0)*m_i*(20*rho_i_pow2_5 + 4*(vx_i*vx_i) + 4*(vy_i*vy_i) - (x_i*x_i) - (y_i*y_i));
-            finite_check += energy_i * 0.0;
             out_energy[oi] = energy_i;
             const double inv_h_i = 1.0/h_i;
             ctx_inv_h[i] = inv_h_i;
             const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i);
             ctx_pair_factor0[i] = pair_factor0_i;
+            finite_check += (pressure_i + du_dt_i + px_i + py_i + energy_i) * 0.0;
         }
     }
     return finite_check;
@@ -356,24 +351,20 @@ static double rotating_frame_2d_particle_pass(const rotating_frame_2d_context *c
         const double dL_drho_i = -m_i*t0;
         ctx_dL_drho[i] = dL_drho_i;
         const double pressure_i = rho_i*rho_i_pow2_5;
-        finite_check += pressure_i * 0.0;
         out_pressure[oi] = pressure_i;
         const double du_dt_i = drho_dt_i*t0;
-        finite_check += du_dt_i * 0.0;
         out_du_dt[oi] = du_dt_i;
         const double px_i = t1*(2*vx_i - y_i);
-        finite_check += px_i * 0.0;
         out_px[oi] = px_i;
         const double py_i = t1*(2*vy_i + x_i);
-        finite_check += py_i * 0.0;
         out_py[oi] = py_i;
         const double energy_i = (1.0/8.0)*m_i*(20*rho_i_pow2_5 + 4*(vx_i*vx_i) + 4*(vy_i*vy_i) - (x_i*x_i) - (y_i*y_i));
-        finite_check += energy_i * 0.0;
         out_energy[oi] = energy_i;
         const double inv_h_i = 1.0/h_i;
         ctx_inv_h[i] = inv_h_i;
         const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
+        finite_check += (pressure_i + du_dt_i + px_i + py_i + energy_i) * 0.0;
     }
     return finite_check;
 }
@@ -469,11 +460,10 @@ static double rotating_frame_2d_force_pass(const rotating_frame_2d_context *ctx)
         }
         const double t4 = 0.71619724391352901*dL_drho_i/((h_i*h_i*h_i)*m_i);
         const double ax_i = force_x_sum_0*t4 + 0.71619724391352901*force_x_sum_1 + vy_i + (1.0/4.0)*x_i;
-        finite_check += ax_i * 0.0;
         out_ax[oi] = ax_i;
         const double ay_i = force_y_sum_0*t4 + 0.71619724391352901*force_y_sum_1 - vx_i + (1.0/4.0)*y_i;
-        finite_check += ay_i * 0.0;
         out_ay[oi] = ay_i;
+        finite_check += (ax_i + ay_i) * 0.0;
     }
     return finite_check;
 }
@@ -514,17 +504,21 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
     if (p->n == 0) return ROTATING_FRAME_2D_OK;
     if (!p->x || !p->y || !p->vx || !p->vy || !p->m || !p->h || !p->rho || !p->drho_dt || !p->ax || !p->ay || !p->pressure || !p->du_dt || !p->px || !p->py || !p->energy)
         return ROTATING_FRAME_2D_ERR_NULL;
-    /* inputs checked in parallel; only a bad one is looked for, in order, afterwards */
-    int bad_input = 0;
-    double h_max = 0.0;
+    /* inputs checked in one vectorised pass: the sum of 0 * (the inputs) is NaN if one
+     * is not finite; only then (or for a non-positive m or h) is the culprit looked
+     * for, in order.  (A sum that overflows only costs that look.) */
+    double nonfinite = 0.0, h_max = 0.0, h_min = HUGE_VAL, m_min = HUGE_VAL;
 #ifdef _OPENMP
     const int check_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#pragma omp parallel for schedule(static) num_threads(check_threads) reduction(|:bad_input) reduction(max:h_max)
+#pragma omp parallel for simd schedule(static) num_threads(check_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
 #endif
     for (size_t i = 0; i < p->n; ++i) {
-        bad_input |= !(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->m[i]) && isfinite(p->h[i])) | !(p->m[i] > 0.0) | !(p->h[i] > 0.0);
+        nonfinite += (p->x[i] + p->y[i] + p->vx[i] + p->vy[i] + p->m[i] + p->h[i]) * 0.0;
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
+        h_min = p->h[i] < h_min ? p->h[i] : h_min;
+        m_min = p->m[i] < m_min ? p->m[i] : m_min;
     }
+    const int bad_input = !(nonfinite == 0.0 && h_min > 0.0 && m_min > 0.0);
     for (size_t i = 0; bad_input && i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
             return rotating_frame_2d_fail(error_index, i, ROTATING_FRAME_2D_ERR_NONFINITE_INPUT);

@@ -369,19 +369,18 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
         ctx->unconverged[i] = (unsigned char)!converged;
         p->h[i] = h_i;
         finite_check += h_i * 0.0;
-        finite_check += rho_i * 0.0;
         p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
+        finite_check += rho_i * 0.0;
         const double m_i_pow1_3 = cbrt(m_i);
         const double rho_i_pow2_3 = pow(rho_i, 2.0/3.0);
         const double omega_i = (13.0/30.0)*drho_dh_i*m_i_pow1_3*rho_i_pow2_3/(rho_i*rho_i) + 1;
-        finite_check += omega_i * 0.0;
         p_omega[i] = omega_i;
         out_omega[oi] = omega_i;
         const double drho_dt_i = 0.41778172561622526*drho_dt_sum_0/((h_i*h_i*h_i*h_i)*omega_i);
-        finite_check += drho_dt_i * 0.0;
         p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
+        finite_check += (omega_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
             const double rho_i_pow1_5 = pow(rho_i, 1.0/5.0);
             const double t0 = (1.0/10.0)*rho_i_pow1_5;
@@ -389,18 +388,16 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
             const double dL_drho_i = -m_i*t1/omega_i;
             ctx_dL_drho[i] = dL_drho_i;
             const double pressure_i = rho_i*t0;
-            finite_check += pressure_i * 0.0;
             out_pressure[oi] = pressure_i;
             const double du_dt_i = drho_dt_i*t1;
-            finite_check += du_dt_i * 0.0;
             out_du_dt[oi] = du_dt_i;
             const double energy_i = (1.0/2.0)*m_i*(rho_i_pow1_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
-            finite_check += energy_i * 0.0;
             out_energy[oi] = energy_i;
             const double inv_h_i = 1.0/h_i;
             ctx_inv_h[i] = inv_h_i;
             const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i*h_i);
             ctx_pair_factor0[i] = pair_factor0_i;
+            finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
         }
     }
     return finite_check;
@@ -443,18 +440,16 @@ static double self_gravitating_blob_3d_particle_pass(const self_gravitating_blob
         const double dL_drho_i = -m_i*t1/omega_i;
         ctx_dL_drho[i] = dL_drho_i;
         const double pressure_i = rho_i*t0;
-        finite_check += pressure_i * 0.0;
         out_pressure[oi] = pressure_i;
         const double du_dt_i = drho_dt_i*t1;
-        finite_check += du_dt_i * 0.0;
         out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(rho_i_pow1_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
-        finite_check += energy_i * 0.0;
         out_energy[oi] = energy_i;
         const double inv_h_i = 1.0/h_i;
         ctx_inv_h[i] = inv_h_i;
         const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i*h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
+        finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
     }
     return finite_check;
 }
@@ -506,8 +501,8 @@ static double self_gravitating_blob_3d_gravity_pass(const self_gravitating_blob_
         const double gravity_force_z_i = -gravity_force_z_sum_0*m_i;
         ctx_gravity_force_z[i] = gravity_force_z_i;
         const double gravity_energy_i = -1.0/2.0*gravity_energy_sum_0*m_i;
-        finite_check += gravity_energy_i * 0.0;
         out_gravity_energy[oi] = gravity_energy_i;
+        finite_check += gravity_energy_i * 0.0;
     }
     return finite_check;
 }
@@ -660,14 +655,12 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
         const double inv_m_i = 1.0/m_i;
         const double t5 = 0.41778172561622526*dL_drho_i*inv_m_i/(h_i*h_i*h_i*h_i);
         const double ax_i = force_x_sum_0*t5 + 0.41778172561622526*force_x_sum_1 + gravity_force_x_i*inv_m_i;
-        finite_check += ax_i * 0.0;
         out_ax[oi] = ax_i;
         const double ay_i = force_y_sum_0*t5 + 0.41778172561622526*force_y_sum_1 + gravity_force_y_i*inv_m_i;
-        finite_check += ay_i * 0.0;
         out_ay[oi] = ay_i;
         const double az_i = force_z_sum_0*t5 + 0.41778172561622526*force_z_sum_1 + gravity_force_z_i*inv_m_i;
-        finite_check += az_i * 0.0;
         out_az[oi] = az_i;
+        finite_check += (ax_i + ay_i + az_i) * 0.0;
     }
     return finite_check;
 }
@@ -714,17 +707,21 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
     if (p->n == 0) return SELF_GRAVITATING_BLOB_3D_OK;
     if (!p->x || !p->y || !p->z || !p->vx || !p->vy || !p->vz || !p->m || !p->h || !p->rho || !p->drho_dt || !p->omega || !p->ax || !p->ay || !p->az || !p->pressure || !p->du_dt || !p->energy || !p->gravity_energy)
         return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
-    /* inputs checked in parallel; only a bad one is looked for, in order, afterwards */
-    int bad_input = 0;
-    double h_max = 0.0;
+    /* inputs checked in one vectorised pass: the sum of 0 * (the inputs) is NaN if one
+     * is not finite; only then (or for a non-positive m or h) is the culprit looked
+     * for, in order.  (A sum that overflows only costs that look.) */
+    double nonfinite = 0.0, h_max = 0.0, h_min = HUGE_VAL, m_min = HUGE_VAL;
 #ifdef _OPENMP
     const int check_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#pragma omp parallel for schedule(static) num_threads(check_threads) reduction(|:bad_input) reduction(max:h_max)
+#pragma omp parallel for simd schedule(static) num_threads(check_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
 #endif
     for (size_t i = 0; i < p->n; ++i) {
-        bad_input |= !(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->vz[i]) && isfinite(p->m[i]) && isfinite(p->h[i])) | !(p->m[i] > 0.0) | !(p->h[i] > 0.0);
+        nonfinite += (p->x[i] + p->y[i] + p->z[i] + p->vx[i] + p->vy[i] + p->vz[i] + p->m[i] + p->h[i]) * 0.0;
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
+        h_min = p->h[i] < h_min ? p->h[i] : h_min;
+        m_min = p->m[i] < m_min ? p->m[i] : m_min;
     }
+    const int bad_input = !(nonfinite == 0.0 && h_min > 0.0 && m_min > 0.0);
     for (size_t i = 0; bad_input && i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->vz[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
             return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_NONFINITE_INPUT);
