@@ -145,8 +145,10 @@ class _PassPrinter:
             if a.target in needed:
                 chosen.append(a)
                 needed |= a.expr.free_symbols
-        return (self.loads(needed, "i", defined),
-                [f"const double {a.target.name} = {self.expr(a.expr)};" for a in reversed(chosen)])
+        loaded = self.loaded(needed, "i", defined)
+        return (self.loads(loaded, "i"),
+                [f"const double {a.target.name} = {self.expr(a.expr)};" for a in reversed(chosen)],
+                set(loaded) | {a.target for a in chosen})
 
     def once(self, ps: Pass, read_later):
         """The lines of a symmetric pass that visits each pair once (``sums_j``):
@@ -161,15 +163,16 @@ class _PassPrinter:
         to_j = [f"mine[j * {len(ps.sums)} + {slot[a.target]}] += {self.expr(a.expr)};"
                 for a in ps.sums_j]
         start = {a.target: self.expr(a.expr) for a in ps.sums_self}  # the j = i terms
-        loads_pair, before_pair = self.section(
+        loads_pair, before_pair, _ = self.section(
             ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j + ps.sums_self], defined, cutoff)
-        loads_final, before_final = self.section(ps, [a.expr for a in ps.after], defined)
+        loads_final, before_final, scope = self.section(ps, [a.expr for a in ps.after], defined)
         return dict(nsums=len(ps.sums), accumulators=[a.target.name for a in ps.sums],
                     start=[start.get(a.target, "0.0") for a in ps.sums],
                     name=ps.name, neighbours="symmetric", skip_self=False,
                     **self.symmetric_cutoff(),
                     loads_pair=loads_pair, before_pair=before_pair,
                     loads_final=loads_final, before_final=before_final,
+                    scope=scope | {a.target for a in ps.after},  # declared in the loop after the pairs
                     pair=self.pair_lines(ps, self.used(ps, once=True), defined) + to_j,
                     after=self.after_lines(ps, read_later))
 
@@ -234,13 +237,14 @@ class _PassPrinter:
             lines.append(f"{self.access(array, 'oi', holder='out', store=True)} = {value};")
         return lines
 
-    def loads(self, used, side, defined):
-        lines = []
-        for sym in sorted(used, key=lambda s: s.name):
-            array, s = self.array_of(sym)
-            if array is not None and s == side and sym not in defined:
-                lines.append(f"const double {sym.name} = {self.access(array, side)};")
-        return lines
+    def loaded(self, used, side, defined):
+        """The symbols of ``used`` that are loads from particle ``side``'s arrays."""
+        return [sym for sym in sorted(used, key=lambda s: s.name)
+                if self.array_of(sym)[1] == side and sym not in defined]
+
+    def loads(self, symbols, side, defined=frozenset()):
+        return [f"const double {sym.name} = {self.access(self.array_of(sym)[0], side)};"
+                for sym in self.loaded(symbols, side, defined)]
 
     def __call__(self, ps: Pass):
         """The template's view of a pass; one that visits pairs once also has its
@@ -272,7 +276,12 @@ class _PassPrinter:
             used.add(sp.Symbol("h_i", positive=True))
         support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
         ctx = dict(name=ps.name, doc=ps.doc, neighbours=ps.neighbours, skip_self=ps.skip_self)
-        ctx["loads_i"] = self.loads(used, "i", defined)
+        ctx["loaded_i"] = self.loaded(used, "i", defined)
+        ctx["loads_i"] = self.loads(ctx["loaded_i"], "i")
+        # what the loop body over i declares (a pass fused into this one needs no load of it)
+        ctx["scope"] = set(ctx["loaded_i"]) | {a.target for a in ps.before + ps.after + inside}
+        if ps.iterate:
+            ctx["scope"].add(ps.iterate.unknown)
         ctx["before"] = [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.before]
         ctx["accumulators"] = [a.target.name for a in ps.sums + ps.maxima]
         ctx["cutoff"], ctx["cutoff2"], ctx["radius"] = [], None, None
@@ -306,6 +315,7 @@ class _PassPrinter:
         ctx["after"] = after
         ctx["touched"] = self.touched
         ctx["fused"] = None
+        ctx["fused_into"] = listed.fused_into
         ctx["once"] = None
         ctx["stores_out"] = any("[oi]" in line for line in
                                 after + (ctx["iterate"]["stores"] if ctx["iterate"] else []))
@@ -405,46 +415,22 @@ def render_context(eqs: Equations):
         passes=_fuse_passes(eqs, [pass_printer(ps) for ps in eqs.passes]))
 
 
-_DEFINED = re.compile(r"^(?:const )?double (\w+) = ")
-
-
 def _fuse_passes(eqs: Equations, printed):
-    """Run a pass without a pair loop inside the loop of the pass before it.
+    """Print each pass marked ``fused_into`` (optimise.fuse_particle_passes) inside
+    the loop of the pass before it, without the loads of what that loop has declared."""
+    for k, ps in enumerate(eqs.passes):
+        if not ps.fused_into:
+            continue
+        outer, inner = printed[k - 1], printed[k]
 
-    Allowed when the earlier pass's pair loop reads none of the arrays the later
-    one writes (the later pass reads only particle i, which the earlier pass has
-    finished).  The earlier pass's values of the later one's loads are already in
-    scope, so those loads are dropped.  Whether the fused part runs is a run-time
-    flag: the two may belong to different stages, called separately by a host.
-    """
-    out = []
-    k = 0
-    while k < len(printed):
-        ps, nxt = printed[k], printed[k + 1] if k + 1 < len(printed) else None
-        fusable = (nxt is not None and ps["neighbours"] not in (None, "all")
-                   and nxt["neighbours"] is None
-                   and not nxt["iterate"] and not ({v[1].name for v in nxt["touched"].values() if v[2]}
-                                                   & _pair_reads(eqs.passes[k].gather_variant
-                                                                 or eqs.passes[k])))
-        if fusable:
-            outer = {m.group(1) for line in ps["loads_i"] + ps["before"] + ps["after"]
-                     + (ps["iterate"]["declared"] + [ps["iterate"]["unknown"]] if ps["iterate"] else [])
-                     for m in [_DEFINED.match(line) or re.match(r"(\w+)$", line)] if m}
-            fused = dict(nxt, loads_i=[line for line in nxt["loads_i"]
-                                       if _DEFINED.match(line).group(1) not in outer])
-            if ps["once"]:  # there it runs in the loop after the pairs, with other values in scope
-                once = ps["once"]
-                outer = {m.group(1) for line in once["loads_final"] + once["before_final"] + once["after"]
-                         for m in [_DEFINED.match(line)] if m}
-                once["fused_loads"] = [line for line in nxt["loads_i"]
-                                       if _DEFINED.match(line).group(1) not in outer]
-            ps = dict(ps, fused=fused, stores_out=ps["stores_out"] or nxt["stores_out"])
-            out += [ps, dict(nxt, fused_into=ps["name"])]
-            k += 2
-        else:
-            out.append(ps)
-            k += 1
-    return [_with_pointers(eqs, dict(ps, fused_into=ps.get("fused_into"))) for ps in out]
+        def loads_outside(scope):
+            return [line for sym, line in zip(inner["loaded_i"], inner["loads_i"])
+                    if sym not in scope]
+        outer["fused"] = dict(inner, loads_i=loads_outside(outer["scope"]))
+        if outer["once"]:  # there it runs in the loop after the pairs, with other values in scope
+            outer["once"]["fused_loads"] = loads_outside(outer["once"]["scope"])
+        outer["stores_out"] = outer["stores_out"] or inner["stores_out"]
+    return [_with_pointers(eqs, ps) for ps in printed]
 
 
 def _with_pointers(eqs, ps):
@@ -472,14 +458,6 @@ def _lines(ps):
     it = ps["iterate"]
     return (ps["loads_i"] + ps["before"] + ps["cutoff"] + ps["pair"] + ps["after"]
             + (it["inside"] + it["stores"] if it else []))
-
-
-def _pair_reads(ps: Pass):
-    """Names of the arrays a pass's pair loop reads at j."""
-    used = set()
-    for a in ps.pair + ps.sums + ps.maxima:
-        used |= a.expr.free_symbols
-    return {s.name[:-2] for s in used if s.name.endswith("_j")} | {"h", *S.AXES}
 
 
 def emit(eqs: Equations) -> EmittedSource:

@@ -72,6 +72,9 @@ class Pass:
     skip_self: bool = False  # exclude j == i from the pair loop
     iterate: Iteration | None = None
     cutoff: sp.Expr | None = None  # for neighbours == "radius"
+    # a per-particle pass run inside the loop over i of the named pass before it
+    # (optimise.fuse_particle_passes), when both run in the same evaluation
+    fused_into: str | None = None
 
 
 @dataclass(frozen=True)

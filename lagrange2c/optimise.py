@@ -6,7 +6,8 @@
 * common-subexpression elimination on every pass (SymPy ``cse``);
 * hoist temporaries that depend only on particle i out of the neighbour loop;
 * give temporaries names that say what they are (``inv_h_i``, ``dfdq_j``);
-* in 1D, write dx/r as the sign of dx and r as |dx| (no sqrt or division per pair).
+* in 1D, write dx/r as the sign of dx and r as |dx| (no sqrt or division per pair);
+* run a per-particle pass inside the loop of the pair pass before it (one loop less).
 """
 
 from __future__ import annotations
@@ -355,6 +356,36 @@ def sign_of_separation(p: Pass) -> Pass:
                    maxima=sub(p.maxima))
 
 
+def pair_reads(ps: Pass):
+    """Names of the arrays a pass's pair loop reads at j (positions and h always)."""
+    used = set()
+    for a in ps.pair + ps.sums + ps.sums_j + ps.maxima:
+        used |= a.expr.free_symbols
+    return {s.name[:-2] for s in used if _side(s) == "j"} | {"h", "x", "y", "z"}
+
+
+def fuse_particle_passes(eqs: Equations) -> Equations:
+    """Mark each per-particle pass that can run inside the pair pass before it.
+
+    Allowed when that pass's pair loop reads at j none of the arrays the
+    per-particle pass writes: it reads only particle i, which the pair pass has
+    finished by then.  (Whether the fused part runs is a run-time flag of the C:
+    the two may belong to different stages, called separately by a host.)
+    """
+    arrays = {a.name for a in eqs.arrays}
+    passes = list(eqs.passes)
+    for k in range(1, len(passes)):
+        outer, ps = passes[k - 1], passes[k]
+        if ps.neighbours is not None or ps.iterate or outer.neighbours in (None, "all") \
+                or outer.fused_into:
+            continue
+        written = {a.target.name[:-2] for a in ps.after
+                   if _side(a.target) == "i" and a.target.name[:-2] in arrays}
+        if not written & pair_reads(outer.gather_variant or outer):
+            passes[k] = replace(ps, fused_into=outer.name)
+    return replace(eqs, passes=tuple(passes))
+
+
 def optimise(eqs: Equations) -> Equations:
     eqs = replace(eqs, passes=tuple(_fold(factor_sums(p)) for p in eqs.passes))
     if eqs.pair_loop == "once":
@@ -362,4 +393,5 @@ def optimise(eqs: Equations) -> Equations:
     if eqs.dimension == 1:
         eqs = replace(eqs, passes=tuple(sign_of_separation(p) for p in eqs.passes))
     eqs = hoist_pair_factors(eqs)
-    return replace(eqs, passes=tuple(optimise_pass(p) for p in eqs.passes))
+    eqs = replace(eqs, passes=tuple(optimise_pass(p) for p in eqs.passes))
+    return fuse_particle_passes(eqs)

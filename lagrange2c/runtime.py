@@ -172,11 +172,42 @@ def totals(eqs: Equations, cols, outputs):
     return {"total_energy": np.array(energy), "total_momentum": np.array(momentum)}
 
 
+def cell_order(eqs: Equations, arrays):
+    """The permutation that puts particles in the order of the C's cells (rows along
+    x, then y, then z; cells as wide as the C's), or None if they already are.
+
+    The evaluation sorts particles into cells anyway; kept in that order between
+    steps, its copies into cell order and its stores back are sequential instead of
+    random memory accesses, which is what keeps the time per particle flat in N.
+    """
+    from .codegen import CELL_SPLIT
+    h = arrays["h"]
+    axes = S.axes(eqs.dimension)
+    if not all(np.isfinite(arrays[a]).all() for a in axes + ("h",)):
+        return None  # the evaluation reports it
+    width = float(eqs.kernel_support) * float(h.max()) / CELL_SPLIT[eqs.dimension]
+    key, cells = np.zeros(len(h), dtype=np.int64), 1
+    for k, a in reversed(list(enumerate(axes))):  # z (or y) slowest, x fastest, as in the C
+        x = arrays[a]
+        lo = eqs.box_lower[k] if eqs.periodic and eqs.periodic[k] else x.min()
+        c = np.floor((x - lo) / width)
+        n = int(c.max()) + 1 if len(c) else 1
+        if cells * n >= 2**62 or c.min() < 0:  # far-flung particles: leave the order alone
+            return None
+        key, cells = key * n + c.astype(np.int64), cells * n
+    if np.all(key[1:] >= key[:-1]):
+        return None
+    return np.argsort(key, kind="stable")  # (timsort: fast on the nearly sorted keys of a run)
+
+
 class Integrator:
     """A particle state owned by numpy arrays, advanced in time by the C.
 
     The arrays live as long as this object (the C struct points into them), so
     ``advance`` can be called repeatedly; Python runs once per call, not per step.
+    Before each call the particles are put in cell order (``cell_order``, in place;
+    ``ids`` says where each came from): ``state`` gives them back in the original
+    order.  ``keep_cell_order = False`` leaves them as they are.
     """
 
     def __init__(self, compiled: CompiledModel, cols, threads=1, h_tolerance=None,
@@ -189,6 +220,8 @@ class Integrator:
         self.arrays = {k: np.array(v, dtype=np.float64, copy=True) for k, v in cols.items()}
         for a in eqs.arrays_with_role("output"):
             self.arrays[a.name] = np.zeros(n)
+        self.ids = np.arange(n)
+        self.keep_cell_order = True
         self.p = ffi.new(f"{eqs.name}_particles *")
         self.p.n = n
         self._keep = []
@@ -215,15 +248,29 @@ class Integrator:
         return self.clock.steps
 
     def advance(self, t_stop, max_steps=2**62):
+        if self.keep_cell_order:
+            self._sort_into_cells()
         bad = self.ffi.new("size_t *", NO_PARTICLE)
         code = self._advance(self.p, self.opt, self.clock, float(t_stop), int(max_steps), bad)
+        if code and bad[0] < len(self.ids):
+            bad[0] = int(self.ids[bad[0]])  # report the particle by its original index
         self.compiled.raise_for(code, bad, f"{self.eqs.name}_advance failed at "
                                            f"t = {self.clock.t:.6g}, step {self.clock.steps}")
 
+    def _sort_into_cells(self):
+        order = cell_order(self.eqs, self.arrays)
+        if order is None:
+            return
+        for v in self.arrays.values():
+            v[:] = v[order]  # in place: the C struct points into these arrays
+        self.ids = self.ids[order]
+
     def state(self):
-        """A copy of every array, with x, v and a as (N, d)."""
+        """A copy of every array, in the original particle order, with x, v and a as (N, d)."""
         axes = S.axes(self.eqs.dimension)
-        out = {k: v.copy() for k, v in self.arrays.items()}
+        where = np.empty_like(self.ids)
+        where[self.ids] = np.arange(len(self.ids))  # the current position of each particle
+        out = {k: v[where] for k, v in self.arrays.items()}
         for stem in ("", "v", "a"):
             out[stem or "x"] = np.stack([out.pop(stem + ax) for ax in axes], axis=1)
         out.update(totals(self.eqs, self.arrays, self.arrays))

@@ -233,3 +233,44 @@ def test_coincident_initial_particles_are_reported():
                   write_files=False)
     assert "never separate" in s["warnings"][0] and "particle 4" in s["warnings"][0]
     assert "warnings" not in run_scene(WAVE, n=32, t_end=0.01, write_files=False)
+
+
+def _shuffled_blast(n, seed=3):
+    state = BLAST.initial(n)
+    perm = np.random.default_rng(seed).permutation(n)
+    return {k: v[perm] for k, v in state.items()}
+
+
+def test_particles_kept_in_cell_order_run_the_same_and_come_back_in_order():
+    from lagrange2c.runtime import cell_order
+    state = _shuffled_blast(64)
+    model = scene_model(BLAST, state)
+    cols = particle_state(model.equations, state["x"], state["v"], state["m"], state["h"])
+    sorted_run = Integrator(model.compiled, cols, dt_fixed=1e-3)
+    plain_run = Integrator(model.compiled, cols, dt_fixed=1e-3)
+    plain_run.keep_cell_order = False
+    for t in (0.05, 0.1, 0.2):
+        sorted_run.advance(t)
+        plain_run.advance(t)
+    assert not np.array_equal(sorted_run.ids, np.arange(64))  # it did reorder
+    assert cell_order(model.equations, sorted_run.arrays) is None  # and is in cell order
+    assert np.array_equal(plain_run.ids, np.arange(64))
+    a, b = sorted_run.state(), plain_run.state()
+    for k in ("x", "v", "rho", "a", "energy"):  # only the order of the sums differs
+        # (its round-off, grown over 200 steps; a particle out of place would be O(1))
+        np.testing.assert_allclose(a[k], b[k], rtol=0, atol=1e-11 * np.abs(b[k]).max())
+    assert a["total_energy"] == pytest.approx(b["total_energy"], rel=1e-14)
+
+
+def test_a_failing_particle_is_named_by_its_original_index():
+    state = _shuffled_blast(64)
+    model = scene_model(BLAST, state)
+    cols = particle_state(model.equations, state["x"], state["v"], state["m"], state["h"])
+    integ = Integrator(model.compiled, cols, dt_fixed=1e-3)
+    integ.advance(0.05)
+    where = np.empty(64, dtype=int)
+    where[integ.ids] = np.arange(64)
+    integ.arrays["vx"][where[17]] = np.nan  # original particle 17, wherever it is now
+    integ.clock.initialised = 0
+    with pytest.raises(EvaluationError, match=r"particle 17\b"):
+        integ.advance(0.1)
