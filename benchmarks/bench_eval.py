@@ -6,7 +6,8 @@
     python benchmarks/bench_eval.py --pysph        # also run benchmarks/pysph/bench_pysph.py
 
 For each dimension (examples/polytrope_{1,2,3}d.toml, fixed h) and N, one
-particle state (perturbed lattice, shuffled, h = 1.3 dx) is evaluated by
+particle state (perturbed lattice, shuffled unless --order lattice|cells, h = 1.3 dx)
+is evaluated by
 
 * gen:   model.compiled.evaluate_columns(cols, threads, outputs)  (the C call alone; columns
          pre-validated, outputs pre-allocated as for base)
@@ -142,7 +143,12 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--numpy-max", type=float, default=1e5)
-    ap.add_argument("--no-shuffle", action="store_true", help="keep lattice memory order")
+    ap.add_argument("--order", choices=("shuffled", "lattice", "cells"), default="shuffled",
+                    help="memory order of the particles: shuffled (as after many steps "
+                         "without reordering), lattice, or cells (the order a run keeps: "
+                         "CompiledModel.cell_order)")
+    ap.add_argument("--no-shuffle", action="store_const", const="lattice", dest="order",
+                    help="the same as --order lattice")
     ap.add_argument("--pysph", action="store_true", help="run benchmarks/pysph/bench_pysph.py in its venv")
     ap.add_argument("--pysph-max", type=float, default=1e5)
     ap.add_argument("--out", default=str(common.RESULTS_DIR / "eval.json"))
@@ -175,7 +181,11 @@ def main(argv=None):
         print(f"\n{d}D: {common.SPECS[d].name} kernel={kernel} (compile/cache load {compile_s:.2f}s)")
         print(hdr)
         for n_target in sizes:
-            x, v, m, h = make_state(d, n_target, seed=d, shuffle=not args.no_shuffle)
+            x, v, m, h = make_state(d, n_target, seed=d, shuffle=args.order == "shuffled")
+            if args.order == "cells":
+                perm = model.compiled.cell_order(particle_state(model.equations, x, v, m, h))
+                if perm is not None:
+                    x, v, m, h = x[perm], v[perm], m[perm], h[perm]
             n = len(m)
             pairs = base.count_pairs(x, h, threads=max(args.threads))
             cols = particle_state(model.equations, x, v, m, h)
@@ -246,7 +256,7 @@ def main(argv=None):
           f"total {time.perf_counter() - t_start:.0f}s")
 
     out = {"machine": info, "args": vars(args), "tolerance": TOL, "checks": checks, "rows": rows,
-           "h_over_dx": common.H_OVER_DX, "shuffled": not args.no_shuffle,
+           "h_over_dx": common.H_OVER_DX, "shuffled": args.order == "shuffled", "order": args.order,
            "baseline_cflags": common.BASELINE_CFLAGS}
     if args.pysph:
         gen_by_key = {(r["dim"], r["n"], r["threads"]): r["us_per_particle"]

@@ -96,6 +96,27 @@ class CompiledModel:
     def error_message(self, code):
         return self.ffi.string(self._error_string(code)).decode()
 
+    def cell_order(self, cols):
+        """The permutation that puts particles in the order of the C's cell list
+        (``NAME_cell_order``), or None if they already are in it.
+
+        The evaluation sorts particles into cells anyway; kept in that order between
+        steps, its copies into cell order and its stores back are sequential instead
+        of random memory accesses, which keeps the time per particle flat in N.
+        """
+        ffi, n = self.ffi, len(cols["m"])
+        p = ffi.new(f"{self.name}_particles *")
+        p.n = n
+        keep = {a: ffi.from_buffer("double[]", cols[a])  # (only positions and h are read)
+                for a in S.axes(self.equations.dimension) + ("h",)}
+        for a, buf in keep.items():
+            setattr(p, a, buf)
+        order = np.empty(n, dtype=np.uintp)
+        bad = ffi.new("size_t *", NO_PARTICLE)
+        code = getattr(self.lib, f"{self.name}_cell_order")(p, ffi.from_buffer("size_t[]", order), bad)
+        self.raise_for(code, bad, f"{self.name}_cell_order failed")
+        return None if np.all(order[1:] > order[:-1]) else order.astype(np.intp)
+
     def evaluate_columns(self, cols, threads=1, h_tolerance=None, neighbours=None, stage=None,
                          outputs=None):
         """Run the C on validated columns; returns {output name: array}.
@@ -172,40 +193,12 @@ def totals(eqs: Equations, cols, outputs):
     return {"total_energy": np.array(energy), "total_momentum": np.array(momentum)}
 
 
-def cell_order(eqs: Equations, arrays):
-    """The permutation that puts particles in the order of the C's cells (rows along
-    x, then y, then z; cells as wide as the C's), or None if they already are.
-
-    The evaluation sorts particles into cells anyway; kept in that order between
-    steps, its copies into cell order and its stores back are sequential instead of
-    random memory accesses, which is what keeps the time per particle flat in N.
-    """
-    from .codegen import CELL_SPLIT
-    h = arrays["h"]
-    axes = S.axes(eqs.dimension)
-    if not all(np.isfinite(arrays[a]).all() for a in axes + ("h",)):
-        return None  # the evaluation reports it
-    width = float(eqs.kernel_support) * float(h.max()) / CELL_SPLIT[eqs.dimension]
-    key, cells = np.zeros(len(h), dtype=np.int64), 1
-    for k, a in reversed(list(enumerate(axes))):  # z (or y) slowest, x fastest, as in the C
-        x = arrays[a]
-        lo = eqs.box_lower[k] if eqs.periodic and eqs.periodic[k] else x.min()
-        c = np.floor((x - lo) / width)
-        n = int(c.max()) + 1 if len(c) else 1
-        if cells * n >= 2**62 or c.min() < 0:  # far-flung particles: leave the order alone
-            return None
-        key, cells = key * n + c.astype(np.int64), cells * n
-    if np.all(key[1:] >= key[:-1]):
-        return None
-    return np.argsort(key, kind="stable")  # (timsort: fast on the nearly sorted keys of a run)
-
-
 class Integrator:
     """A particle state owned by numpy arrays, advanced in time by the C.
 
     The arrays live as long as this object (the C struct points into them), so
     ``advance`` can be called repeatedly; Python runs once per call, not per step.
-    Before each call the particles are put in cell order (``cell_order``, in place;
+    Before each call the particles are put in cell order (``CompiledModel.cell_order``, in place;
     ``ids`` says where each came from): ``state`` gives them back in the original
     order.  ``keep_cell_order = False`` leaves them as they are.
     """
@@ -258,7 +251,10 @@ class Integrator:
                                            f"t = {self.clock.t:.6g}, step {self.clock.steps}")
 
     def _sort_into_cells(self):
-        order = cell_order(self.eqs, self.arrays)
+        try:
+            order = self.compiled.cell_order(self.arrays)
+        except EvaluationError:
+            return  # (a non-finite x or bad h: the evaluation reports it, by particle)
         if order is None:
             return
         for v in self.arrays.values():

@@ -120,3 +120,30 @@ def test_pruned_cells_across_a_periodic_boundary_conserve_momentum():
     host = model.evaluate(x, v, m, np.full(n, 0.1), neighbours=everyone)
     for key in ("rho", "a", "h"):
         assert np.abs(host[key] - out[key]).max() <= 1e-12 * np.abs(out[key]).max(), key
+
+
+@pytest.mark.parametrize("name", ["polytrope_2d", "adaptive_polytrope_3d"])
+def test_cell_order_sorts_by_cell_and_evaluates_the_same(name):
+    from lagrange2c.runtime import particle_state
+    model = load(example(name))
+    st = random_state(model.spec, 500, seed=8)
+    cols = particle_state(model.equations, st["x"], st["v"], st["m"], st["h"])
+    order = model.compiled.cell_order(cols)
+    assert sorted(order) == list(range(500))  # a permutation
+    permuted = {k: v[order] for k, v in cols.items()}
+    assert model.compiled.cell_order(permuted) is None  # already in cell order now
+    a = model.compiled.evaluate_columns(cols, h_tolerance=1e-14)
+    b = model.compiled.evaluate_columns(permuted, h_tolerance=1e-14)
+    for k in ("rho", "ax", "ay", "drho_dt"):
+        np.testing.assert_allclose(b[k], a[k][order], rtol=1e-11, atol=1e-13 * np.abs(a[k]).max())
+
+
+def test_cell_order_names_a_bad_particle():
+    from lagrange2c.runtime import particle_state
+    model = load(example("polytrope_2d"))
+    st = random_state(model.spec, 50, seed=8)
+    cols = particle_state(model.equations, st["x"], st["v"], st["m"], st["h"])
+    cols["y"] = cols["y"].copy()
+    cols["y"][7] = np.nan
+    with pytest.raises(EvaluationError, match="particle 7,"):
+        model.compiled.cell_order(cols)

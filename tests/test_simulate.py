@@ -242,7 +242,6 @@ def _shuffled_blast(n, seed=3):
 
 
 def test_particles_kept_in_cell_order_run_the_same_and_come_back_in_order():
-    from lagrange2c.runtime import cell_order
     state = _shuffled_blast(64)
     model = scene_model(BLAST, state)
     cols = particle_state(model.equations, state["x"], state["v"], state["m"], state["h"])
@@ -253,7 +252,8 @@ def test_particles_kept_in_cell_order_run_the_same_and_come_back_in_order():
         sorted_run.advance(t)
         plain_run.advance(t)
     assert not np.array_equal(sorted_run.ids, np.arange(64))  # it did reorder
-    assert cell_order(model.equations, sorted_run.arrays) is None  # and is in cell order
+    sorted_run.advance(0.2)  # no step (t is 0.2), but the particles are sorted again
+    assert model.compiled.cell_order(sorted_run.arrays) is None
     assert np.array_equal(plain_run.ids, np.arange(64))
     a, b = sorted_run.state(), plain_run.state()
     for k in ("x", "v", "rho", "a", "energy"):  # only the order of the sums differs

@@ -10,6 +10,7 @@
 
 #include <math.h>
 #include <stdlib.h>
+#include <string.h>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -633,6 +634,43 @@ static double adaptive_polytrope_3d_h_max(const adaptive_polytrope_3d_particles 
     return h_max;
 }
 
+/* The cell list of an evaluation, from the largest (and the sum of) h. */
+static int adaptive_polytrope_3d_cells_for(adaptive_polytrope_3d_cells *c, const adaptive_polytrope_3d_particles *p, double h_max, double h_sum)
+{
+    /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
+     * largest h would hold far more than the typical particle's neighbours */
+    const double cell_width = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
+    return adaptive_polytrope_3d_cells_build(c, p, cell_width, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_max);
+}
+
+static void adaptive_polytrope_3d_cells_free(adaptive_polytrope_3d_cells *c)
+{
+    free(c->start);
+    free(c->index);
+    free(c->cell);
+    free(c->hmax);
+}
+
+int adaptive_polytrope_3d_cell_order(const adaptive_polytrope_3d_particles *p, size_t *order, size_t *error_index)
+{
+    if (!p || !order) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
+    if (p->n == 0) return ADAPTIVE_POLYTROPE_3D_OK;
+    if (!p->x || !p->y || !p->z || !p->h) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
+    double h_max = 0.0, h_sum = 0.0;
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->h[i])))
+            return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_INPUT);
+        if (!(p->h[i] > 0.0)) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
+        h_max = p->h[i] > h_max ? p->h[i] : h_max;
+        h_sum += p->h[i];
+    }
+    adaptive_polytrope_3d_cells cells = { .start = NULL };
+    const int status = adaptive_polytrope_3d_cells_for(&cells, p, h_max, h_sum);
+    if (status == ADAPTIVE_POLYTROPE_3D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
+    adaptive_polytrope_3d_cells_free(&cells);
+    return status;
+}
+
 enum { ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY = 1, ADAPTIVE_POLYTROPE_3D_STAGE_FORCES = 2 };
 
 /* stages: the density stage (first pass: rho, drho_dt, h, omega), the force
@@ -674,11 +712,7 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-12;
     ctx.unconverged = malloc(p->n);
     (void)opt;
-    /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
-     * largest h would hold far more than the typical particle's neighbours */
-    const double cell_width = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
-    int status = nb ? ADAPTIVE_POLYTROPE_3D_OK
-                    : adaptive_polytrope_3d_cells_build(&ctx.cells, p, cell_width, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_max);
+    int status = nb ? ADAPTIVE_POLYTROPE_3D_OK : adaptive_polytrope_3d_cells_for(&ctx.cells, p, h_max, h_sum);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -789,10 +823,7 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     free(ctx.inv_h);
     free(ctx.pair_factor0);
     free(ctx.unconverged);
-    free(ctx.cells.start);
-    free(ctx.cells.index);
-    free(ctx.cells.cell);
-    free(ctx.cells.hmax);
+    adaptive_polytrope_3d_cells_free(&ctx.cells);
     if (status == ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED) return adaptive_polytrope_3d_fail(error_index, bad, status);
     if (status != ADAPTIVE_POLYTROPE_3D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or

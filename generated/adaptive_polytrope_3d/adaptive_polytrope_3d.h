@@ -64,6 +64,12 @@ typedef struct {
 int adaptive_polytrope_3d_evaluate(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_options *opt,
                         size_t *error_index);
 
+/* The order of the built-in cell list: order[k] is the index of the particle that
+ * evaluate() puts k-th (reads x, y, z and h only; order has n entries).  A host that
+ * permutes its arrays into this order every few steps makes the evaluation's
+ * copies into cell order sequential instead of random memory accesses. */
+int adaptive_polytrope_3d_cell_order(const adaptive_polytrope_3d_particles *p, size_t *order, size_t *error_index);
+
 /* Neighbour candidates supplied by the host, compressed sparse rows: the
  * candidates of particle i are indices[offsets[i] .. offsets[i + 1]). They must
  * include every j within the kernel reach of i (support * max(h_i, h_j));

@@ -10,6 +10,7 @@
 
 #include <math.h>
 #include <stdlib.h>
+#include <string.h>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -582,6 +583,43 @@ static double entropy_gas_1d_h_max(const entropy_gas_1d_particles *p)
     return h_max;
 }
 
+/* The cell list of an evaluation, from the largest (and the sum of) h. */
+static int entropy_gas_1d_cells_for(entropy_gas_1d_cells *c, const entropy_gas_1d_particles *p, double h_max, double h_sum)
+{
+    /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
+     * largest h would hold far more than the typical particle's neighbours */
+    const double cell_width = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
+    return entropy_gas_1d_cells_build(c, p, cell_width, ENTROPY_GAS_1D_KERNEL_SUPPORT * h_max);
+}
+
+static void entropy_gas_1d_cells_free(entropy_gas_1d_cells *c)
+{
+    free(c->start);
+    free(c->index);
+    free(c->cell);
+    free(c->hmax);
+}
+
+int entropy_gas_1d_cell_order(const entropy_gas_1d_particles *p, size_t *order, size_t *error_index)
+{
+    if (!p || !order) return ENTROPY_GAS_1D_ERR_NULL;
+    if (p->n == 0) return ENTROPY_GAS_1D_OK;
+    if (!p->x || !p->h) return ENTROPY_GAS_1D_ERR_NULL;
+    double h_max = 0.0, h_sum = 0.0;
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->x[i]) && isfinite(p->h[i])))
+            return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_INPUT);
+        if (!(p->h[i] > 0.0)) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_SMOOTHING_LENGTH);
+        h_max = p->h[i] > h_max ? p->h[i] : h_max;
+        h_sum += p->h[i];
+    }
+    entropy_gas_1d_cells cells = { .start = NULL };
+    const int status = entropy_gas_1d_cells_for(&cells, p, h_max, h_sum);
+    if (status == ENTROPY_GAS_1D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
+    entropy_gas_1d_cells_free(&cells);
+    return status;
+}
+
 enum { ENTROPY_GAS_1D_STAGE_DENSITY = 1, ENTROPY_GAS_1D_STAGE_FORCES = 2 };
 
 /* stages: the density stage (first pass: rho, drho_dt, h, omega), the force
@@ -623,11 +661,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-10;
     ctx.unconverged = malloc(p->n);
     (void)opt;
-    /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
-     * largest h would hold far more than the typical particle's neighbours */
-    const double cell_width = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
-    int status = nb ? ENTROPY_GAS_1D_OK
-                    : entropy_gas_1d_cells_build(&ctx.cells, p, cell_width, ENTROPY_GAS_1D_KERNEL_SUPPORT * h_max);
+    int status = nb ? ENTROPY_GAS_1D_OK : entropy_gas_1d_cells_for(&ctx.cells, p, h_max, h_sum);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -726,10 +760,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     free(ctx.inv_h);
     free(ctx.pair_factor0);
     free(ctx.unconverged);
-    free(ctx.cells.start);
-    free(ctx.cells.index);
-    free(ctx.cells.cell);
-    free(ctx.cells.hmax);
+    entropy_gas_1d_cells_free(&ctx.cells);
     if (status == ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED) return entropy_gas_1d_fail(error_index, bad, status);
     if (status != ENTROPY_GAS_1D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or

@@ -10,6 +10,7 @@
 
 #include <math.h>
 #include <stdlib.h>
+#include <string.h>
 #ifdef _OPENMP
 #include <omp.h>
 #endif
@@ -498,6 +499,40 @@ static int polytrope_3d_fail(size_t *error_index, size_t i, int code)
 }
 
 
+/* The cell list of an evaluation, from the largest (and the sum of) h. */
+static int polytrope_3d_cells_for(polytrope_3d_cells *c, const polytrope_3d_particles *p, double h_max)
+{
+    const double cell_width = POLYTROPE_3D_KERNEL_SUPPORT * h_max / 2;
+    return polytrope_3d_cells_build(c, p, cell_width, POLYTROPE_3D_KERNEL_SUPPORT * h_max);
+}
+
+static void polytrope_3d_cells_free(polytrope_3d_cells *c)
+{
+    free(c->start);
+    free(c->index);
+    free(c->cell);
+    free(c->hmax);
+}
+
+int polytrope_3d_cell_order(const polytrope_3d_particles *p, size_t *order, size_t *error_index)
+{
+    if (!p || !order) return POLYTROPE_3D_ERR_NULL;
+    if (p->n == 0) return POLYTROPE_3D_OK;
+    if (!p->x || !p->y || !p->z || !p->h) return POLYTROPE_3D_ERR_NULL;
+    double h_max = 0.0;
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->h[i])))
+            return polytrope_3d_fail(error_index, i, POLYTROPE_3D_ERR_NONFINITE_INPUT);
+        if (!(p->h[i] > 0.0)) return polytrope_3d_fail(error_index, i, POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
+        h_max = p->h[i] > h_max ? p->h[i] : h_max;
+    }
+    polytrope_3d_cells cells = { .start = NULL };
+    const int status = polytrope_3d_cells_for(&cells, p, h_max);
+    if (status == POLYTROPE_3D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
+    polytrope_3d_cells_free(&cells);
+    return status;
+}
+
 enum { POLYTROPE_3D_STAGE_DENSITY = 1, POLYTROPE_3D_STAGE_FORCES = 2 };
 
 /* stages: the density stage (first pass: rho, drho_dt), the force
@@ -535,9 +570,7 @@ static int polytrope_3d_evaluate_with(const polytrope_3d_particles *p, const pol
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     (void)opt;
-    const double cell_width = POLYTROPE_3D_KERNEL_SUPPORT * h_max / 2;
-    int status = nb ? POLYTROPE_3D_OK
-                    : polytrope_3d_cells_build(&ctx.cells, p, cell_width, POLYTROPE_3D_KERNEL_SUPPORT * h_max);
+    int status = nb ? POLYTROPE_3D_OK : polytrope_3d_cells_for(&ctx.cells, p, h_max);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -617,10 +650,7 @@ static int polytrope_3d_evaluate_with(const polytrope_3d_particles *p, const pol
     free(ctx.dL_drho);
     free(ctx.inv_h);
     free(ctx.pair_factor0);
-    free(ctx.cells.start);
-    free(ctx.cells.index);
-    free(ctx.cells.cell);
-    free(ctx.cells.hmax);
+    polytrope_3d_cells_free(&ctx.cells);
     if (status == POLYTROPE_3D_ERR_H_NOT_CONVERGED) return polytrope_3d_fail(error_index, bad, status);
     if (status != POLYTROPE_3D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or

@@ -61,6 +61,12 @@ typedef struct {
 int rotating_frame_2d_evaluate(const rotating_frame_2d_particles *p, const rotating_frame_2d_options *opt,
                         size_t *error_index);
 
+/* The order of the built-in cell list: order[k] is the index of the particle that
+ * evaluate() puts k-th (reads x, y and h only; order has n entries).  A host that
+ * permutes its arrays into this order every few steps makes the evaluation's
+ * copies into cell order sequential instead of random memory accesses. */
+int rotating_frame_2d_cell_order(const rotating_frame_2d_particles *p, size_t *order, size_t *error_index);
+
 /* Neighbour candidates supplied by the host, compressed sparse rows: the
  * candidates of particle i are indices[offsets[i] .. offsets[i + 1]). They must
  * include every j within the kernel reach of i (support * max(h_i, h_j));
