@@ -13,6 +13,8 @@ twice, with fixed and with adaptive smoothing (the same spec with [smoothing] mo
   the converged h of a first evaluation, as in every step after the first);
 * step: one kick-drift-kick step in C (Integrator.advance with a fixed dt of 1e-7,
   k steps per call, so Python is not in the loop), which includes an evaluation;
+  the Integrator puts the particles in cell order before each call (as in a run);
+  "shuffled" is the same with that switched off, the particles left shuffled;
 
 and prints µs per particle, interactions per second (ordered pairs within 2 h_i),
 the ratios step/eval and adaptive/fixed (same run), and how the time per particle
@@ -76,7 +78,7 @@ def main(argv=None):
 
     rows = []
     print(f"{'dim':>3} {'smoothing':>9} {'N':>8} {'thr':>3} {'eval us/p':>9} {'step us/p':>9} "
-          f"{'Mint/s':>7} {'step/eval':>9} {'adapt/fixed':>11}")
+          f"{'Mint/s':>7} {'step/eval':>9} {'adapt/fixed':>11} {'shuffled us/p':>13} {'sorted/shuf':>11}")
     for d in args.dims:
         built = models(d)
         base = Baseline(d, common.kernel_of_spec(d))
@@ -96,35 +98,44 @@ def main(argv=None):
                         cols, threads=thr, outputs=dict(outs, **{a.name: cols[a.name].copy()
                                                                  for a in model.equations.arrays_with_role("inout")})),
                         args.repeat)
-                    integ = Integrator(compiled, cols, threads=thr, dt_fixed=1e-7)
-                    integ.advance(0.0)
                     k = max(1, int(0.2 / max(t_eval, 1e-6)))
 
-                    def steps():
-                        integ.advance(integ.t + 1e-3, max_steps=k)
-                    t_step = median_time(steps, max(3, args.repeat // 2)) / k
+                    def step_time(keep_cell_order):
+                        integ = Integrator(compiled, cols, threads=thr, dt_fixed=1e-7)
+                        integ.keep_cell_order = keep_cell_order
+                        integ.advance(0.0)
+                        return median_time(lambda: integ.advance(integ.t + 1e-3, max_steps=k),
+                                           max(3, args.repeat // 2)) / k
+                    t_step = step_time(True)  # particles in cell order, as run_scene keeps them
+                    t_step_shuffled = step_time(False)  # left in the shuffled order
                     if mode == "fixed":
                         fixed_step = t_step
                     row = dict(dim=d, smoothing=mode, n=n, threads=thr, pairs=pairs,
                                eval_s=t_eval, step_s=t_step, steps_per_call=k,
                                eval_us_per_particle=t_eval / n * 1e6,
                                step_us_per_particle=t_step / n * 1e6,
+                               step_shuffled_us_per_particle=t_step_shuffled / n * 1e6,
+                               sorted_over_shuffled=t_step / t_step_shuffled,
                                interactions_per_s=pairs / t_eval, step_over_eval=t_step / t_eval,
                                adaptive_over_fixed=t_step / fixed_step if mode == "adaptive" else None)
                     rows.append(row)
                     af = f"{row['adaptive_over_fixed']:11.2f}" if row["adaptive_over_fixed"] else " " * 11
                     print(f"{d:>3} {mode:>9} {n:>8} {thr:>3} {row['eval_us_per_particle']:>9.3f} "
                           f"{row['step_us_per_particle']:>9.3f} {row['interactions_per_s'] / 1e6:>7.1f} "
-                          f"{row['step_over_eval']:>9.2f} {af}", flush=True)
-    print("\ngrowth of the time per particle and step from the smallest to the largest N:")
+                          f"{row['step_over_eval']:>9.2f} {af} {row['step_shuffled_us_per_particle']:>13.3f} "
+                          f"{row['sorted_over_shuffled']:>11.2f}", flush=True)
+    print("\ngrowth of the time per particle and step from N >= 1e4 to the largest N "
+          "(cell order kept; in brackets: left shuffled):")
     for d in args.dims:
         for mode in ("fixed", "adaptive"):
             for thr in args.threads:
-                sel = sorted((r["n"], r["step_us_per_particle"]) for r in rows
-                             if r["dim"] == d and r["smoothing"] == mode and r["threads"] == thr)
+                sel = sorted((r["n"], r["step_us_per_particle"], r["step_shuffled_us_per_particle"])
+                             for r in rows if r["dim"] == d and r["smoothing"] == mode
+                             and r["threads"] == thr and r["n"] >= 5000)
                 if len(sel) > 1:
                     print(f"  {d}D {mode:>8} {thr} thread(s): {sel[0][1]:.3f} -> {sel[-1][1]:.3f} us"
-                          f" ({sel[-1][1] / sel[0][1]:.2f}x from N = {sel[0][0]} to {sel[-1][0]})")
+                          f" ({sel[-1][1] / sel[0][1]:.2f}x from N = {sel[0][0]} to {sel[-1][0]}; "
+                          f"[{sel[-1][2] / sel[0][2]:.2f}x])")
     path = common.pathlib.Path(args.out)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"machine": common.machine_info(), "args": vars(args), "rows": rows},
