@@ -10,6 +10,13 @@ kernels, rho_ij the mean density; v_sig is held fixed in the differentiation,
 as usual.  The friction force is F_i = -dD/dv_i and the dissipated power
 w dD/dw (= 2 D) heats both particles equally, so total energy is conserved.
 Conductivity (Price 2008) moves u between particles at v_sig = sqrt(|P_i - P_j|/rho_ij).
+
+With a weighted interpolant (``[lagrangian] weight``, rho_i = sum_j m_j w_j W_ij) the
+pair density rho_ij is the mean of the mass densities rho_i / w_i, not of the
+weighted sums (see :func:`mass_density`).  Where the heat goes into a field the
+weight depends on (pressure-entropy SPH: w = A^(1/gamma)), the rate of that field
+comes from the total energy's derivative in it, neighbours included
+(``variation.HeatBalance``), so the heating still conserves total energy.
 """
 
 from __future__ import annotations
@@ -18,7 +25,7 @@ import sympy as sp
 
 from . import symbols as S
 from .equations import Assignment, Pass
-from .recipe import RINV, R, kernel_w, particle, separation
+from .recipe import RINV, R, kernel_w, particle, particle_substitution, separation
 
 
 def _mean_kernel_derivative(spec):
@@ -27,13 +34,34 @@ def _mean_kernel_derivative(spec):
     return (sp.diff(w_i, R) + sp.diff(w_j, R)) / 2
 
 
-def dissipation_pass(spec, diss, variation_to_pair_form):
-    """The pair pass of friction forces, heating and the largest signal speed."""
+def mass_density(spec, side):
+    """rho / w, the mass density of a particle: m_i over its volume m_i w_i / rho_i.
+
+    Unweighted (w = 1) it is the summed density.  With a weight, rho carries the
+    units of w (pressure-entropy SPH: y = sum_j m_j A_j^(1/gamma) W_ij = P^(1/gamma)),
+    so the weighted sum cannot stand in the viscosity's pair density; y_i / w_i is
+    the density that h_i = eta (m_i w_i / y_i)^(1/d) and the sound speed
+    c^2 = w dP/dy (= gamma P / (y / w) for an ideal gas) already use, so v_sig and
+    rho_ij belong together.  Hopkins (2013) takes the ordinary summed mass density
+    in the dissipation; y_i / w_i is also a mass density (for PE SPH: (P_i/A_i)^(1/gamma),
+    the particle's own density at the smoothed pressure, sharp at a contact where the
+    summed one is smeared) and needs no extra sum.
+    """
+    w = spec.expanded_weight().xreplace(particle_substitution(spec, side))
+    return particle("rho", side) / w
+
+
+def dissipation_pass(spec, diss, variation_to_pair_form, balance=None):
+    """The pair pass of friction forces, heating and the largest signal speed.
+
+    ``balance`` (a ``variation.HeatBalance``): also sum the neighbours' part of
+    dE/dA_i for a heat field the interpolant's weight depends on.
+    """
     d = spec.dimension
     axes = S.axes(d)
     i, j = "i", "j"
     m_i, m_j = particle("m", i), particle("m", j)
-    rho_bar = (particle("rho", i) + particle("rho", j)) / 2
+    rho_bar = (mass_density(spec, i) + mass_density(spec, j)) / 2
     dW = _mean_kernel_derivative(spec)
     v_rel = [particle("v" + a, i) - particle("v" + a, j) for a in axes]
     w = sum(separation(a) * dv for a, dv in zip(axes, v_rel)) * RINV  # approach speed
@@ -65,6 +93,9 @@ def dissipation_pass(spec, diss, variation_to_pair_form):
     sums.append(Assignment(heat_acc, heat))
     after.append(Assignment(particle("heating", i), heat_acc / m_i))
     after.append(Assignment(particle("vsig_max", i), sp.Symbol("vsig_max_acc", real=True)))
+    if balance is not None:
+        sums.append(balance.pair_sum)
+        after.append(balance.after)
     return Pass(name="dissipation_pass",
                 doc="artificial viscosity from the Rayleigh function D_ij = kappa_ij w^2/2 "
                     "(F_i = -dD/dv_i, heating w dD/dw shared), conductivity, max signal speed",

@@ -71,13 +71,12 @@ class _System:
         p = [sp.diff(lam, v) for v in V]
         self.p = [sp.lambdify(args, e, "mpmath") for e in p]
         self.mass = [[sp.lambdify(args, sp.diff(e, v), "mpmath") for v in V] for e in p]
-        self.fields = [[mpmath.mpf(repr(float(fields[f][i]))) for f in spec.fields]
-                       for i in range(self.n)]
         # interpolant weights w_i (1 unless [lagrangian] weight): rho_i = sum_j m_j w_j W_ij
         wexpr = spec.expanded_weight().xreplace(
             {S.particle_field(f): s for f, s in zip(spec.fields, F)})
-        wfun = sp.lambdify(F, wexpr, "mpmath")
-        self.w = [mpmath.mpf(wfun(*self.fields[i])) for i in range(self.n)]
+        self.weight = sp.lambdify(F, wexpr, "mpmath")
+        self.set_fields([[mpmath.mpf(repr(float(fields[f][i]))) for f in spec.fields]
+                         for i in range(self.n)])
         r = sp.Symbol("r", positive=True)
         mi, mj, hi, hj = sp.symbols("m_i m_j h_i h_j", positive=True)
         self.potentials = []
@@ -89,6 +88,11 @@ class _System:
             fn = sp.lambdify((r, mi, mj, hi, hj), e, "mpmath")
             cut = None if pot.cutoff is None else mpmath.mpf(str(sp.N(pot.cutoff, DIGITS)))
             self.potentials.append((fn, cut))
+
+    def set_fields(self, fields):
+        """Per-particle field values (a list of lists of mpf); the weights follow them."""
+        self.fields = fields
+        self.w = [mpmath.mpf(self.weight(*fields[i])) for i in range(self.n)]
 
     def distance(self, x, i, j):
         return mpmath.sqrt(sum((x[i][k] - x[j][k] - self.box_shift[i][j][k]) ** 2
@@ -125,6 +129,13 @@ class _System:
                         total -= (fn(r, self.m[i], self.m[j], hs[i], hs[j])
                                   + fn(r, self.m[j], self.m[i], hs[j], hs[i])) / 2
         return total
+
+    def energy(self, x, v, h_guess):
+        """E = sum_i p_i.v_i - L: the Hamiltonian, as a number."""
+        rho, _ = self.density(x, h_guess)
+        pv = sum(p(rho[i], self.m[i], *v[i], *x[i], *self.fields[i]) * v[i][b]
+                 for i in range(self.n) for b, p in enumerate(self.p))
+        return pv - self.lagrangian(x, v, h_guess)
 
     def momentum(self, x, v, h_guess, k):
         rho, _ = self.density(x, h_guess)
@@ -175,3 +186,57 @@ def explicit_equations(spec, x, v, m, h, fields=None):
         drho[k] = float(mpmath.diff(lambda e: sys.density(along_flow(e), h_solved)[0][k], 0))
     return dict(rho=np.array([float(r) for r in rho]), h=np.array([float(c) for c in hs]),
                 drho_dt=drho, a=a)
+
+
+def _setup(spec, x, v, m, fields):
+    """The numeric system and mpf copies of x and v (minimum image fixed at x)."""
+    d, n = spec.dimension, len(m)
+    x = np.asarray(x, dtype=float).reshape(n, d)
+    v = np.asarray(v, dtype=float).reshape(n, d)
+    shift = [[[0.0] * d for _ in range(n)] for _ in range(n)]
+    if spec.box is not None:
+        for i in range(n):
+            for j in range(n):
+                for k in range(d):
+                    if spec.box.periodic[k]:
+                        L = spec.box.size[k]
+                        shift[i][j][k] = mpmath.mpf(repr(float(L * np.floor((x[i, k] - x[j, k]) / L + 0.5))))
+    sys = _System(spec, m, fields or {}, shift)
+    mp = lambda a: [[mpmath.mpf(repr(float(c))) for c in row] for row in a]  # noqa: E731
+    return sys, mp(x), mp(v)
+
+
+def explicit_energy_rates(spec, x, v, m, h, fields, a, field_rates):
+    """The written-out total energy E(r, v, fields) = sum_i p_i.v_i - L and its rates.
+
+    Returns (E, mechanical, fields_part): the derivatives of E along the motion at
+    fixed fields, d/de E(x + e v, v + e a) (the work of the non-conservative forces,
+    as the conservative ones keep E), and along the field rates at fixed x and v,
+    d/de E(fields + e field_rates) (what changing e.g. the entropy adds; with a
+    weighted interpolant this includes the neighbours' densities).  Each is one
+    30-digit numerical derivative of the one number E; nothing is shared with the
+    derived equations but the spec.
+    """
+    sys, X, V = _setup(spec, x, v, m, fields)
+    n, d = len(m), spec.dimension
+    A = np.asarray(a, dtype=float).reshape(n, d)
+    h0 = [mpmath.mpf(repr(float(c))) for c in h]
+    _, hs = sys.density(X, h0)
+    base = [list(row) for row in sys.fields]
+    rates = [[mpmath.mpf(repr(float(field_rates.get(f, np.zeros(n))[i]))) for f in spec.fields]
+             for i in range(n)]
+
+    def mechanical(e):
+        return sys.energy([[X[i][b] + e * V[i][b] for b in range(d)] for i in range(n)],
+                          [[V[i][b] + e * A[i, b] for b in range(d)] for i in range(n)], hs)
+
+    def heated(e):
+        sys.set_fields([[base[i][k] + e * rates[i][k] for k in range(len(spec.fields))]
+                        for i in range(n)])
+        try:
+            return sys.energy(X, V, hs)
+        finally:
+            sys.set_fields(base)
+
+    energy = sys.energy(X, V, hs)
+    return float(energy), float(mpmath.diff(mechanical, 0)), float(mpmath.diff(heated, 0))

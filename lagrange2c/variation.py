@@ -15,7 +15,7 @@ below knows the SPH force formula or the grad-h term.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import sympy as sp
 
@@ -207,11 +207,90 @@ def _pair_potential_pass(spec, pot):
                 sums=tuple(sums), after=tuple(after))
 
 
-def derive(spec, constrained_h=True) -> Derivation:
+@dataclass(frozen=True)
+class HeatBalance:
+    """What a heat field A needs when the interpolant's weight depends on it.
+
+    Heating A_k at fixed positions changes the weighted density of k's neighbours
+    (rho_i = sum_j S(i, j) holds w(A_k) in S(i, k)), so their internal energies too:
+
+        dE/dA_k = de_k/dA_k|rho + sum_i (de_i/drho_i) drho_i/dA_k,
+        drho_i/dA_k = [dS(i, k)/dA_k + delta_ik (sum_j dS(i, j)/dh_i) dh_i/dA_i] / Omega_i,
+
+    with e_i = p_i.v_i - Lambda_i the particle's energy, h_i = h(rho_i, A_i) the
+    smoothing-length constraint (Omega_i and the delta term only for adaptive h).
+    The rate dA_k/dt = m_k q_k / (dE/dA_k) then adds exactly the dissipated power
+    m_k q_k of particle k to the total energy.  Every derivative is SymPy's, on the
+    spec's own expressions; the i != k part is a pair sum over the neighbours j of k
+    (kernels of h_j), done in the dissipation pass.
+    """
+
+    arrays: tuple[Array, ...]
+    density_after: tuple[Assignment, ...]  # Omega_k drho_k/dA_k through k's own term and h_k
+    particle_after: tuple[Assignment, ...]  # de_i/drho_i / Omega_i, where it is not -dL/drho_i
+    pair_sum: Assignment  # sum_j (de_j/drho_j / Omega_j) dS(j, i)/dA_i
+    after: Assignment  # dE/dA_i
+    capacity: sp.Symbol  # dE/dA_i, read by the force pass
+
+
+def _self_term(expr):
+    """A pair-form expression at j = i (r = 0, zero separation)."""
+    same = {s: particle(s.name[:-2], "i") for s in expr.free_symbols if s.name.endswith("_j")}
+    zero = {separation(a): 0 for a in S.AXES} | {R: 0, RINV: 0}
+    return expr.xreplace(same).xreplace(zero)
+
+
+def _heat_balance(spec, heat, s_ij, energy, dlagr_drho, constraint, adaptive):
+    """dE/dA_i for a heat field A in the interpolant's weight; None if S(i, j) is free of A."""
+    d = spec.dimension
+    heat_i, heat_j = particle(heat, "i"), particle(heat, "j")
+    rho_i = particle("rho", "i")
+    if s_ij.has(heat_i):  # the recipe puts only w_j in S(i, j); anything else is not derived here
+        raise NotSupportedError(f"the density summand S(i, j) depends on particle i's own "
+                                f"'{heat}': the heat-field energy balance assumes w_j only",
+                                file=spec.source, key="[lagrangian] weight")
+    ds_dheat = sp.diff(s_ij, heat_j)
+    if ds_dheat == 0:
+        return None
+    omega_i = particle("omega", "i") if adaptive else sp.Integer(1)
+    own = _self_term(to_pair_form(ds_dheat, d))  # particle i's own term in rho_i
+    if constraint is not None:  # and h_i = h(rho_i, A_i): dS/dh_i dh_i/dA_i
+        own += sp.diff(_GatheredDensity(constraint), heat_i)
+    own_sym = particle(f"drho_d{heat}_own", "i")
+    arrays = [Array(own_sym.name[:-2], "work",
+                    f"Omega_i drho_i/d{heat}_i through particle i's own weight and h_i")]
+    de_drho = sp.diff(energy, rho_i)
+    if sp.simplify(de_drho + dlagr_drho) == 0:  # e = p.v - Lambda with p free of rho
+        coeff_i, coeff_j = -particle("dL_drho", "i"), -particle("dL_drho", "j")
+        particle_after = ()
+    else:
+        coeff_i, coeff_j = particle("dE_drho", "i"), particle("dE_drho", "j")
+        particle_after = (Assignment(coeff_i, de_drho / omega_i),)
+        arrays.append(Array("dE_drho", "work", "de_i/drho_i / Omega_i"))
+    capacity = particle(f"dE_d{heat}", "i")
+    arrays.append(Array(capacity.name[:-2], "output",
+                        f"dE/d{heat}_i: total energy per unit {heat}_i at fixed positions "
+                        "and velocities (the particle's own energy and its neighbours')"))
+    acc = sp.Symbol(f"dE_d{heat}_sum", real=True)
+    neighbours = coeff_j * to_pair_form(sp.diff(swap_particles(s_ij), heat_i), d)
+    return HeatBalance(
+        arrays=tuple(arrays),
+        density_after=(Assignment(own_sym, own),),
+        particle_after=particle_after,
+        pair_sum=Assignment(acc, neighbours),
+        after=Assignment(capacity, sp.diff(energy, heat_i) + coeff_i * own_sym + acc),
+        capacity=capacity)
+
+
+def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
     """Euler-Lagrange equations of ``spec`` as loop passes.
 
     ``constrained_h=False`` treats h as independent of rho in the variation (the
     Omega = 1 variant): wrong for adaptive h, kept only as a negative control.
+    ``heat_balance=False`` heats a heat field A that the interpolant's weight
+    depends on by dA_i/dt = q_i / (du_i/dA_i) (its own u only, the neighbours'
+    change left out; see :class:`HeatBalance`): it does not conserve energy, and
+    is kept only as a negative control.
     """
     disc = discretise(spec)
     d = spec.dimension
@@ -238,10 +317,6 @@ def derive(spec, constrained_h=True) -> Derivation:
     u = spec.definition("u")
     sim = spec.simulation
     diss = sim.dissipation if sim is not None else None
-    if diss is not None and spec.weight is not None:
-        raise NotSupportedError("artificial dissipation with a weighted density interpolant "
-                                "(its pair densities would be the weighted sums)",
-                                file=spec.source, key="[lagrangian] weight")
     if sim is not None and u is None:
         raise NotSupportedError("a scene needs an internal energy 'u' in [lagrangian.definitions] "
                                 "(for the sound speed and the time step)", file=spec.source,
@@ -250,6 +325,14 @@ def derive(spec, constrained_h=True) -> Derivation:
     A_i, A_j = particle("dL_drho", "i"), particle("dL_drho", "j")
     particle_after = [Assignment(A_i, dlagr_drho / particle("omega", "i")
                                  if adaptive else dlagr_drho)]
+    energy = sp.simplify(sum(p * v for p, v in zip(momentum, vel_i)) - lagr_i)
+    heat = sim.heat_field if diss is not None else None
+    balance = None
+    if heat is not None and heat_balance:
+        balance = _heat_balance(spec, heat, s_ij, energy, dlagr_drho, constraint, adaptive)
+    if balance is not None:
+        density_pass = replace(density_pass, after=density_pass.after + balance.density_after)
+        particle_after += balance.particle_after
     if u is not None:
         u_i = u.xreplace(particle_substitution(spec, "i"))
         du_drho = sp.simplify(sp.diff(u_i, rho_i))
@@ -268,8 +351,7 @@ def derive(spec, constrained_h=True) -> Derivation:
     plain_momentum = all(sp.simplify(p - m_i * v) == 0 for p, v in zip(momentum, vel_i))
     if not plain_momentum:
         particle_after += [Assignment(particle("p" + a, "i"), p) for a, p in zip(axes, momentum)]
-    energy = sum(p * v for p, v in zip(momentum, vel_i)) - lagr_i
-    particle_after.append(Assignment(particle("energy", "i"), sp.simplify(energy)))
+    particle_after.append(Assignment(particle("energy", "i"), energy))
     particle_pass = Pass(name="particle_pass",
                          doc="per-particle factors of the Euler-Lagrange equations",
                          neighbours=None, after=tuple(particle_after))
@@ -292,14 +374,16 @@ def derive(spec, constrained_h=True) -> Derivation:
         du_drho = sp.diff(u.xreplace(particle_substitution(spec, "i")), rho_i)
         force_after.append(Assignment(particle("du_dt", "i"),
                                       du_drho * drho_dt_i + particle("heating", "i")))
-        if sim.heat_field is not None:
-            du_dA = sp.diff(u.xreplace(particle_substitution(spec, "i")),
-                            particle(sim.heat_field, "i"))
+        if heat is not None:
+            du_dA = sp.diff(u.xreplace(particle_substitution(spec, "i")), particle(heat, "i"))
             if du_dA == 0:
-                raise NotSupportedError(f"u does not depend on the heat field "
-                                        f"'{sim.heat_field}'", key="[scene.dissipation]")
-            force_after.append(Assignment(particle(f"d{sim.heat_field}_dt", "i"),
-                                          particle("heating", "i") / du_dA))
+                raise NotSupportedError(f"u does not depend on the heat field '{heat}'",
+                                        file=spec.source, key="[scene.dissipation]")
+            # the particle's dissipated power m_i q_i, all of it into the total energy:
+            # q_i / (du_i/dA_i) when A_i changes only u_i, else m_i q_i / (dE/dA_i)
+            rate = particle("heating", "i") / du_dA if balance is None else \
+                m_i * particle("heating", "i") / balance.capacity
+            force_after.append(Assignment(particle(f"d{heat}_dt", "i"), rate))
         if diss.switch_alpha_min is not None:
             force_after.append(Assignment(particle("dalpha_dt", "i"), switch_rate(spec, diss)))
     force_pass = Pass(
@@ -311,11 +395,12 @@ def derive(spec, constrained_h=True) -> Derivation:
 
     potential_passes = tuple(_pair_potential_pass(spec, pot) for pot in spec.pair_potentials)
     if diss is not None:
-        potential_passes += (dissipation_pass(spec, diss, to_pair_form),)
+        potential_passes += (dissipation_pass(spec, diss, to_pair_form, balance),)
     box = spec.box
     eqs = Equations(
         name=spec.name, dimension=d,
-        arrays=_arrays(spec, u is not None, not plain_momentum, adaptive),
+        arrays=_arrays(spec, u is not None, not plain_momentum, adaptive)
+        + (balance.arrays if balance is not None else ()),
         passes=(density_pass, particle_pass) + potential_passes + (force_pass,),
         kernel_pieces=tuple(pieces(spec.kernel)), kernel_support=spec.kernel.support,
         adaptive=adaptive, simulation=sim, pair_loop=spec.pair_loop,
