@@ -55,7 +55,8 @@ def _dense(snap):
 
 
 def squareness(snap0, snap, n):
-    """How far the dense particles have left the square shape (0 at t = 0):
+    """How far the dense particles (those that started in the square, by their initial
+    A) have left the square shape (0 at t = 0):
 
     * ``misplaced``: fraction of the dense particles outside the initial square, plus
       light ones inside it, over the number of dense ones (what rounding-off moves);
@@ -66,7 +67,9 @@ def squareness(snap0, snap, n):
     """
     n = 4 * max(1, -(-n // 4))
     dx = 1.0 / n
-    dense = _dense(snap)
+    # by their initial entropy: conductivity moves A across the contact, and the
+    # particles keep their order in the snapshots
+    dense = _dense(snap0)
     x, x0 = np.asarray(snap["x"]), np.asarray(snap0["x"])
     inside = _inside(x)
     misplaced = float(((dense & ~inside).sum() + (~dense & inside).sum()) / dense.sum())
