@@ -49,6 +49,45 @@ def test_square_pressure_entropy_keeps_the_corners():
     assert pe["pressure_scatter"] < 0.5 * std["pressure_scatter"], (std, pe)
 
 
+@pytest.mark.slow
+def test_square_pressure_entropy_with_viscosity_stays_square_to_t1():
+    # ~90 s. Without dissipation the lattice-interface noise of pressure-entropy SPH
+    # grows and the phases interpenetrate by t = 1 (misplaced 0.27 at n = 32, more than
+    # standard SPH's 0.16); the scene's viscosity (alpha = 1, heating A through dE/dA)
+    # damps it, and the corners still stay where standard SPH rounds them off
+    import dataclasses
+
+    runs = {key: run_scene(scene, n=32, t_end=1.0, write_files=False, threads=1)
+            for key, scene in (("pe", get("square_pressure_entropy")),
+                               ("pe_none", dataclasses.replace(get("square_pressure_entropy"),
+                                                               dissipation={})),
+                               ("std", get("square")))}
+    pe, none, std = (runs[k]["diagnostics"] for k in ("pe", "pe_none", "std"))
+    assert pe["misplaced"] < 0.6 * none["misplaced"] and pe["misplaced"] < std["misplaced"], \
+        (pe, none, std)
+    assert abs(pe["corner_shift"]) < 1.0 < 4.0 < std["corner_shift"], (pe, std)
+    assert pe["displacement"] < 0.4 * min(none["displacement"], std["displacement"]), (pe, none, std)
+    assert pe["pressure_scatter"] < 0.8 * min(none["pressure_scatter"], std["pressure_scatter"])
+    assert pe["entropy_change"] < 0.02  # what the viscosity heats, little
+    assert runs["pe"]["energy_rel_error"] < 1e-5 and runs["pe"]["momentum_abs_error"] < 1e-15
+
+
+def test_square_pressure_entropy_heating_conserves_energy_in_a_run(monkeypatch):
+    # the scene heated as dA/dt = q/(du/dA) (the neighbours' energy left out) gains
+    # energy as it dissipates; with the derived dE/dA only the time step's error remains
+    import functools
+
+    import lagrange2c.api
+    from lagrange2c.variation import derive
+
+    scene = get("square_pressure_entropy")
+    good = run_scene(scene, n=16, t_end=0.5, write_files=False, threads=1)
+    monkeypatch.setattr(lagrange2c.api, "derive", functools.partial(derive, heat_balance=False))
+    naive = run_scene(scene, n=16, t_end=0.5, write_files=False, threads=1)
+    assert good["energy_rel_error"] < 1e-5, good
+    assert naive["energy_rel_error"] > 30 * good["energy_rel_error"], (good, naive)
+
+
 def test_hydrostatic_column_stays_at_rest():
     s = run_scene(get("hydrostatic"), write_files=False, threads=1)
     assert "failed" not in s and s["errors"]["speed_l1"] < 1e-3

@@ -271,6 +271,11 @@ def test_diagnostics_run():
     assert d["corner_shift"] > 0.5 and d["displacement"] > 0 and d["misplaced"] == 0
     s1["x"][dense] += [0.05, 0]  # the square slides: dense particles outside it
     assert sq.diagnostics([s0, s1])["misplaced"] > 0.1
+    # dense and light are told apart by the initial A: heating (conductivity) the
+    # square's particles to the outer entropy does not misplace them
+    s2 = {**s0, "A": np.where(dense, s0["A"].max(), s0["A"])}
+    d = sq.diagnostics([s0, s2])
+    assert d["misplaced"] == 0 and d["entropy_change"] > 1
     db = scenes.get("dam_break")
     d = db.diagnostics([snapshot(db, 8)])
     assert d["front"][0] == pytest.approx(1.0, abs=0.1) and d["front_ritter"][0] == 1.0

@@ -88,7 +88,10 @@ def squareness(snap0, snap, n):
 def diagnostics(snaps):
     p = np.asarray(snaps[-1]["pressure"])
     n = int(round(np.sqrt((~_dense(snaps[0])).sum() * 4 / 3)))  # outer lattice per side
-    out = {"pressure_scatter": float(np.std(p) / np.mean(p))}
+    A0, A = np.asarray(snaps[0]["A"]), np.asarray(snaps[-1]["A"])
+    out = {"pressure_scatter": float(np.std(p) / np.mean(p)),
+           # dissipation heats A (exact: unchanged); conductivity also moves it across the edge
+           "entropy_change": float(np.mean(np.abs(A / A0 - 1)))}
     out.update(squareness(snaps[0], snaps[-1], n))
     return out
 
@@ -111,6 +114,12 @@ SCENES = [Scene(name="square", description="hydrostatic square, rho 4 | 1, P = 2
                 exact=exact, plot=plot, diagnostics=diagnostics)]
 SCENES.append(dataclasses.replace(
     SCENES[0], name="square_pressure_entropy", model_toml=PE_MODEL,
-    description="hydrostatic square with pressure-entropy SPH (derived from its Lagrangian)",
+    description="hydrostatic square with pressure-entropy SPH (derived from its Lagrangian), "
+                "viscosity alpha = 1",
+    # without dissipation the lattice-interface noise grows (rms v 0.18 at t = 1, n = 32)
+    # and the phases interpenetrate; constant alpha = 1 damps it (docs/scenes.md). The heat
+    # goes into A at dA/dt = m q / (dE/dA), neighbours' weighted densities included.
+    # No conductivity: it evens out P but moves entropy across the contact.
+    dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0}},
     # the output 'rho' is the weighted sum y = P^(1/gamma), not the mass density
     exact=lambda snap: {"pressure": np.full(len(snap["m"]), P)}))
