@@ -145,19 +145,7 @@ class _System:
 def explicit_equations(spec, x, v, m, h, fields=None):
     """rho, h, drho_dt and a of every particle from the written-out Lagrangian."""
     d, n = spec.dimension, len(m)
-    x = np.asarray(x, dtype=float).reshape(n, d)
-    v = np.asarray(v, dtype=float).reshape(n, d)
-    shift = [[[0.0] * d for _ in range(n)] for _ in range(n)]
-    if spec.box is not None:  # minimum image, fixed at this configuration
-        for i in range(n):
-            for j in range(n):
-                for k in range(d):
-                    if spec.box.periodic[k]:
-                        L = spec.box.size[k]
-                        shift[i][j][k] = mpmath.mpf(repr(float(L * np.floor((x[i, k] - x[j, k]) / L + 0.5))))
-    sys = _System(spec, m, fields or {}, shift)
-    X = [[mpmath.mpf(repr(float(c))) for c in row] for row in x]
-    Vv = [[mpmath.mpf(repr(float(c))) for c in row] for row in v]
+    sys, X, Vv = _setup(spec, x, v, m, fields)
     h0 = [mpmath.mpf(repr(float(c))) for c in h]
     rho, hs = sys.density(X, h0)
     h_solved = hs  # start each perturbed solve from the converged h
@@ -194,7 +182,7 @@ def _setup(spec, x, v, m, fields):
     x = np.asarray(x, dtype=float).reshape(n, d)
     v = np.asarray(v, dtype=float).reshape(n, d)
     shift = [[[0.0] * d for _ in range(n)] for _ in range(n)]
-    if spec.box is not None:
+    if spec.box is not None:  # minimum image, fixed at this configuration
         for i in range(n):
             for j in range(n):
                 for k in range(d):
