@@ -223,6 +223,12 @@ class HeatBalance:
     m_k q_k of particle k to the total energy.  Every derivative is SymPy's, on the
     spec's own expressions; the i != k part is a pair sum over the neighbours j of k
     (kernels of h_j), done in the dissipation pass.
+
+    The rate needs dE/dA_k > 0.  On a lattice of pressure-entropy SPH it is ~ m u/A
+    (gamma times m du/dA|rho); measured 0.8-1.3 m u/A in the square scene and > 0 for
+    400 disordered particles.  Only a particle with Omega_k far below 1 (the h_k term
+    is negative) can bring it near 0 -- seen with 10 particles, Omega = 0.18 -- and
+    then its rate is large (a non-finite one stops the C with ERR_NONFINITE_RESULT).
     """
 
     arrays: tuple[Array, ...]
