@@ -129,6 +129,18 @@ class _PassPrinter:
             lines.append(f"{'' if stored else 'const '}double *const {local} = {member}->{array.name};")
         return lines
 
+    def read_later(self, k):
+        """The arrays a pass after pass k reads: {name: None}, or {name: the run-time
+        flag} for those only the pass fused into pass k reads (with the flag set,
+        that pass has them as locals: no copy need be stored)."""
+        passes, later = self.eqs.passes, self.reads[k + 1:]
+        if not later:
+            return {}
+        rest = set().union(*later[1:])
+        fused = passes[k + 1].fused_into == passes[k].name
+        return {name: f"ctx->fuse_{passes[k + 1].name}" if fused and name not in rest else None
+                for name in later[0] | rest}
+
     def used(self, ps: Pass, once=False):
         inside = ps.iterate.inside if ps.iterate else ()
         used = set()
@@ -232,7 +244,9 @@ class _PassPrinter:
             return [f"{self.access(array, 'i', store=True)} = {value};"]
         lines = []
         if array.role == "inout" or array.name in read_later:
-            lines.append(f"{self.access(array, 'i', store=True)} = {value};")
+            flag = None if array.role == "inout" else read_later[array.name]
+            lines.append(f"{'if (!' + flag + ') ' if flag else ''}"
+                         f"{self.access(array, 'i', store=True)} = {value};")
         if array.role == "output":
             lines.append(f"{self.access(array, 'oi', holder='out', store=True)} = {value};")
         return lines
@@ -254,7 +268,7 @@ class _PassPrinter:
             return self.print_pass(ps, ps)
         ctx = self.print_pass(ps.gather_variant, ps)
         k = self.eqs.passes.index(ps)
-        ctx["once"] = self.once(ps, set().union(*self.reads[k + 1:]))
+        ctx["once"] = self.once(ps, self.read_later(k))
         ctx["touched"] = self.touched
         return ctx
 
@@ -266,7 +280,7 @@ class _PassPrinter:
             for a in axes + (("h",) if ps.neighbours == "symmetric" else ()):
                 self.access(self.arrays[a], "j")
         k = self.eqs.passes.index(listed)
-        read_later = set().union(*self.reads[k + 1:])
+        read_later = self.read_later(k)
         defined = {a.target for a in ps.before + ps.pair + ps.after + inside}
         if ps.iterate:
             defined.add(ps.iterate.unknown)

@@ -369,16 +369,16 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
         ctx->unconverged[i] = (unsigned char)!converged;
         p->h[i] = h_i;
         finite_check += h_i * 0.0;
-        p_rho[i] = rho_i;
+        if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
         finite_check += rho_i * 0.0;
         const double m_i_pow1_3 = cbrt(m_i);
         const double rho_i_pow2_3 = pow(rho_i, 2.0/3.0);
         const double omega_i = (2.0/5.0)*drho_dh_i*m_i_pow1_3*rho_i_pow2_3/(rho_i*rho_i) + 1;
-        p_omega[i] = omega_i;
+        if (!ctx->fuse_particle_pass) p_omega[i] = omega_i;
         out_omega[oi] = omega_i;
         const double drho_dt_i = 0.31830988618379067*drho_dt_sum_0/((h_i*h_i*h_i*h_i)*omega_i);
-        p_drho_dt[i] = drho_dt_i;
+        if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (omega_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */

@@ -371,14 +371,14 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
         ctx->unconverged[i] = (unsigned char)!converged;
         p->h[i] = h_i;
         finite_check += h_i * 0.0;
-        p_rho[i] = rho_i;
+        if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
         finite_check += rho_i * 0.0;
         const double omega_i = (6.0/5.0)*drho_dh_i*m_i/(rho_i*rho_i) + 1;
-        p_omega[i] = omega_i;
+        if (!ctx->fuse_particle_pass) p_omega[i] = omega_i;
         out_omega[oi] = omega_i;
         const double drho_dt_i = (1.0/120.0)*drho_dt_sum_0/((h_i*h_i)*omega_i);
-        p_drho_dt[i] = drho_dt_i;
+        if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (omega_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */

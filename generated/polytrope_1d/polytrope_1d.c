@@ -271,10 +271,10 @@ static double polytrope_1d_density_pass(const polytrope_1d_context *ctx)
             }
         }
         const double rho_i = (2.0/3.0)*rho_sum_0/h_i;
-        p_rho[i] = rho_i;
+        if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
         const double drho_dt_i = (2.0/3.0)*drho_dt_sum_0/(h_i*h_i);
-        p_drho_dt[i] = drho_dt_i;
+        if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (rho_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */

@@ -287,10 +287,10 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
             }
         }
         const double rho_i = 0.61548200648818899*rho_sum_0/(h_i*h_i*h_i);
-        p_rho[i] = rho_i;
+        if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
         const double drho_dt_i = 0.61548200648818899*drho_dt_sum_0/(h_i*h_i*h_i*h_i);
-        p_drho_dt[i] = drho_dt_i;
+        if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (rho_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */

@@ -280,10 +280,10 @@ static double rotating_frame_2d_density_pass(const rotating_frame_2d_context *ct
             }
         }
         const double rho_i = 0.71619724391352901*rho_sum_0/(h_i*h_i);
-        p_rho[i] = rho_i;
+        if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
         const double drho_dt_i = 0.71619724391352901*drho_dt_sum_0/(h_i*h_i*h_i);
-        p_drho_dt[i] = drho_dt_i;
+        if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (rho_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
