@@ -198,9 +198,10 @@ class Integrator:
 
     The arrays live as long as this object (the C struct points into them), so
     ``advance`` can be called repeatedly; Python runs once per call, not per step.
-    Before each call the particles are put in cell order (``CompiledModel.cell_order``, in place;
-    ``ids`` says where each came from): ``state`` gives them back in the original
-    order.  ``keep_cell_order = False`` leaves them as they are.
+    Before a call, if ``sort_interval`` steps have passed since the last sort, the
+    particles are put in cell order (``CompiledModel.cell_order``, in place; ``ids``
+    says where each came from): ``state`` gives them back in the original order.
+    ``keep_cell_order = False`` leaves them as they are.
     """
 
     def __init__(self, compiled: CompiledModel, cols, threads=1, h_tolerance=None,
@@ -215,6 +216,8 @@ class Integrator:
             self.arrays[a.name] = np.zeros(n)
         self.ids = np.arange(n)
         self.keep_cell_order = True
+        self.sort_interval = 16  # steps between sorts (one costs a fraction of a step)
+        self._sorted_at = None
         self.p = ffi.new(f"{eqs.name}_particles *")
         self.p.n = n
         self._keep = []
@@ -241,8 +244,10 @@ class Integrator:
         return self.clock.steps
 
     def advance(self, t_stop, max_steps=2**62):
-        if self.keep_cell_order:
+        if self.keep_cell_order and (self._sorted_at is None
+                                     or self.clock.steps - self._sorted_at >= self.sort_interval):
             self._sort_into_cells()
+            self._sorted_at = self.clock.steps
         bad = self.ffi.new("size_t *", NO_PARTICLE)
         code = self._advance(self.p, self.opt, self.clock, float(t_stop), int(max_steps), bad)
         if code and bad[0] < len(self.ids):
