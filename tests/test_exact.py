@@ -236,3 +236,100 @@ def test_kh_linear_rate_of_the_scene_profile():
     assert s128 == pytest.approx(2.83, abs=0.01) and abs(s96 - s128) < 0.01  # converged in N
     # smoothing (L = 0.025, kL = 0.31) and compressibility lower the vortex-sheet rate
     assert s128 < K.vortex_sheet_rate(4 * np.pi, 1.0, 1.0, 2.0) == pytest.approx(5.924, abs=1e-3)
+
+
+def _shooting_rate(k, P0, gamma, s, y0=0.0, y1=0.5, steps=1000):
+    """An independent check of exact.kelvin_helmholtz: one interface of the scene's
+    profile (y = 0.25) on [0, 0.5], shooting the ODEs for (p, v) ~ exp(i k x + s t)
+    from the decaying far-field solution at y0 to the one at y1 (complex secant in s).
+    Omega = s + i k U:  p' = -rho Omega v,
+    v' = -Omega p / (gamma P0) - k^2 p / (rho Omega) + i k U' v / Omega."""
+    import cmath
+    import math
+
+    from lagrange2c.scenes import kelvin_helmholtz as KH
+
+    rm, vm, L = (KH.RHO1 - KH.RHO2) / 2, (KH.V1 - KH.V2) / 2, KH.L
+
+    def prof(y):  # rho, U, U' of the lower interface (y < 0.5), scalar
+        if y < 0.25:
+            e = math.exp((y - 0.25) / L)
+            return KH.RHO1 - rm * e, KH.V1 - vm * e, -vm * e / L
+        e = math.exp((0.25 - y) / L)
+        return KH.RHO2 + rm * e, KH.V2 + vm * e, -vm * e / L
+
+    def mismatch(s):
+        def q(y):
+            r, u, _ = prof(y)
+            om = s + 1j * k * u
+            return cmath.sqrt(k * k + r * om * om / (gamma * P0)), r, om
+
+        def rhs(y, p, v):
+            r, u, du = prof(y)
+            om = s + 1j * k * u
+            return -r * om * v, -om * p / (gamma * P0) - k * k * p / (r * om) + 1j * k * du * v / om
+
+        q0, r0, om0 = q(y0)
+        p, v, y, dy = 1.0 + 0j, -q0 / (r0 * om0), y0, (y1 - y0) / steps
+        for _ in range(steps):  # classical RK4
+            a1, b1 = rhs(y, p, v)
+            a2, b2 = rhs(y + dy / 2, p + dy / 2 * a1, v + dy / 2 * b1)
+            a3, b3 = rhs(y + dy / 2, p + dy / 2 * a2, v + dy / 2 * b2)
+            a4, b4 = rhs(y + dy, p + dy * a3, v + dy * b3)
+            p, v, y = p + dy / 6 * (a1 + 2 * a2 + 2 * a3 + a4), v + dy / 6 * (b1 + 2 * b2 + 2 * b3 + b4), y + dy
+        q1, r1, om1 = q(y1)
+        dp = -r1 * om1 * v  # p' + q p = 0: only the decaying solution above; the ratio of
+        return (dp + q1 * p) / (dp - q1 * p)  # decaying to growing parts (no pole near the root)
+
+    s0, s1 = s, s * 1.01
+    f0, f1 = mismatch(s0), mismatch(s1)
+    for _ in range(30):
+        s0, s1, f0 = s1, s1 - f1 * (s1 - s0) / (f1 - f0), f1
+        f1 = mismatch(s1)
+        if abs(s1 - s0) < 1e-10:
+            break
+    return s1
+
+
+def test_kh_linear_rate_matches_an_independent_shooting_solution():
+    # the scene's profile, compressible (P0 = 2.5) and nearly incompressible: the
+    # shooting solution of one isolated interface against the Fourier eigenproblem
+    # of the periodic box with both (they differ by the interfaces' coupling, ~e^(-2 pi))
+    from lagrange2c.exact import kelvin_helmholtz as K
+    from lagrange2c.scenes import kelvin_helmholtz as KH
+
+    for P0, want in ((2.5, 2.8193 + 1.0278j), (1e5, 3.0187 + 1.1015j)):
+        s_fourier = K.growth_rate(KH.profile, 4 * np.pi, P0, 5 / 3, N=192)[0]
+        s_shoot = _shooting_rate(4 * np.pi, P0, 5 / 3, s_fourier)
+        assert s_shoot == pytest.approx(want, abs=2e-3)
+        assert abs(s_shoot - s_fourier) < 0.005 * abs(s_fourier), (s_shoot, s_fourier)
+
+
+def test_kh_linear_initial_value_problem():
+    # the seed vy = 0.01 sin(4 pi x) evolved exactly (eigendecomposition): at t = 0
+    # it is the seed; the amplitude dips (sound waves, continuous spectrum) and then
+    # grows at Re s; a plain RK4 integration of the same operator agrees
+    from lagrange2c.exact import kelvin_helmholtz as K
+    from lagrange2c.scenes import kelvin_helmholtz as KH
+
+    t = np.arange(0, 2.001, 0.05)
+    y, vy = K.evolve_vy(KH.profile, 4 * np.pi, KH.P, 5 / 3, -0.01j, t, N=64)
+    assert np.allclose(vy[0], -0.01j, atol=1e-12)
+    amp = KH.linear_amplitude(t)
+    assert amp[0] == pytest.approx(0.01, rel=1e-9)
+    assert 0.0075 < amp[4:9].min() < 0.0085  # the dip, t = 0.2-0.4
+    s = KH.linear_growth_rate()
+    late = np.diff(np.log(amp[30:])) / 0.05  # t = 1.5-2: the mode alone
+    assert np.all(np.abs(late / s - 1) < 0.02), late
+    assert KH.fitted_rate(t, amp) == pytest.approx(2.94, abs=0.01)  # the fit window's reference
+    A, _ = K._operator(KH.profile, 4 * np.pi, KH.P, 5 / 3, 64)
+    x = np.zeros(3 * 64, complex)
+    x[64:128] = -0.01j
+    dt = 0.05 / 40
+    for _ in range(40 * 20):  # to t = 1
+        k1 = A @ x
+        k2 = A @ (x + dt / 2 * k1)
+        k3 = A @ (x + dt / 2 * k2)
+        k4 = A @ (x + dt * k3)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    assert np.allclose(x[64:128], vy[20], atol=1e-8 * np.abs(vy[20]).max() + 1e-12)

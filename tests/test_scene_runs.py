@@ -93,17 +93,33 @@ def test_scene_file_and_listing(tmp_path):
 
 @pytest.mark.slow
 def test_kelvin_helmholtz_mode_grows_at_the_linear_rate():
-    # n = 32 to t = 1.3 (~30 s). With the switch started at alpha_max the seed fell to
-    # 0.0035 by t = 0.4 (min > 0.005 fails); the linear rate of this profile is 2.83.
+    # n = 32 to t = 1.3 (~12 s). The reference is the linear initial-value solution
+    # with the scene's seed (its amplitude dips to 0.0082 before the mode takes over)
+    # and the same least-squares fit over t = 0.6-1.2 of it (2.94; eigenmode 2.83).
+    # At n = 32 (dx > L) the layer is unresolved and the mode grows ~10 % too fast.
     from lagrange2c.scenes import kelvin_helmholtz as KH
 
     s = run_scene(get("kelvin_helmholtz"), n=32, t_end=1.3, write_files=False, threads=1)
     d = s["diagnostics"]
-    amp = np.array(d["mode_amplitude"])
-    assert amp.min() > 0.005, amp
-    assert amp[-1] > 3 * amp[0], amp  # grew out of the seed
+    t, amp, lin = (np.array(d[k]) for k in ("t", "mode_amplitude", "mode_amplitude_linear"))
+    assert amp.min() > 0.006 and amp[-1] > 8 * amp[0], amp
+    assert np.all(np.abs(np.log(amp / lin))[t <= 0.5] < 0.25), amp / lin  # the transient
     assert d["growth_rate_linear"] == pytest.approx(KH.linear_growth_rate())
-    assert 0.7 < d["growth_rate"] / d["growth_rate_linear"] < 1.3, d
+    assert d["growth_rate_reference"] == pytest.approx(2.94, abs=0.03)
+    assert 0.85 < d["growth_rate"] / d["growth_rate_reference"] < 1.2, d
+
+
+@pytest.mark.slow
+def test_kelvin_helmholtz_rate_error_decreases_with_resolution():
+    # n = 48 and 96 to t = 1.2 (~4 min on one core): growth rate 2.44 / 2.63 against
+    # the linear solution's 2.94 (n = 64: 2.50, n = 128: 2.66), amplitude at t = 1
+    # 0.68 / 0.79 of the linear one. Below n = 48 the layer is unresolved (n = 32: 3.29).
+    runs = [run_scene(get("kelvin_helmholtz"), n=n, t_end=1.2, write_files=False,
+                      threads=1)["diagnostics"] for n in (48, 96)]
+    err = [abs(d["growth_rate"] / d["growth_rate_reference"] - 1) for d in runs]
+    ratio = [d["amplitude_ratio"] for d in runs]
+    assert err[1] < 0.8 * err[0] and err[1] < 0.15, err
+    assert ratio[0] < ratio[1] < 1, ratio
 
 
 @pytest.mark.slow

@@ -79,11 +79,10 @@ def test_model_derives_and_initial_state(name):
     assert set(st) - {"x", "v", "m", "h", "fixed"} - start_alpha == set(m.spec.fields)
 
 
-@pytest.mark.parametrize("name", ["sod", "gresho", "square", "kelvin_helmholtz", "hydrostatic",
-                                  "dam_break"])
+@pytest.mark.parametrize("name", ["sod", "gresho", "square", "hydrostatic", "dam_break"])
 def test_summed_density_is_the_intended_one(name):
     scene = scenes.get(name)
-    n = {"square": 32, "kelvin_helmholtz": 32}.get(name, SMALL[name])
+    n = {"square": 32}.get(name, SMALL[name])
     st = scene.initial(n)
     out = evaluate(scene, st)
     want = module(scene).intended(n)["rho"]
@@ -103,6 +102,27 @@ def test_summed_density_is_the_intended_one(name):
     far = ~(near & (want[None, :] != want[:, None])).any(axis=1)
     assert far.sum() > len(x) // 4
     assert np.max(rel[far]) < 2e-3, np.max(rel[far])
+
+
+def test_kelvin_helmholtz_initial_state_is_smooth_and_at_uniform_pressure():
+    # one lattice, masses following McNally's smoothed density, A from the summed
+    # density: P = 2.5 to 1e-9 everywhere (the former two-lattice density step gave
+    # 1.91-3.66 at the contact), summed density = the profile smoothed by the kernel
+    from lagrange2c.scenes import kelvin_helmholtz as KH
+
+    scene = scenes.get("kelvin_helmholtz")
+    st = scene.initial(32)
+    assert len(st["m"]) == 32 * 32
+    out = evaluate(scene, st)
+    assert np.allclose(out["pressure"], KH.P, rtol=1e-9, atol=0)
+    assert np.allclose(out["h"], st["h"], rtol=1e-8)  # h starts converged
+    y = st["x"][:, 1]
+    want = KH.intended(32)["rho"]
+    rel = np.abs(out["rho"] / want - 1)
+    far = np.minimum(np.abs(y - 0.25), np.abs(y - 0.75)) > 0.1
+    assert rel[far].max() < 5e-3 and rel.max() < 0.07, (rel[far].max(), rel.max())
+    assert np.allclose(st["m"] / st["m"].max(), want / want.max())  # masses follow the profile
+    assert np.allclose(st["v"][:, 0], KH.profile(y)[1])
 
 
 @pytest.mark.parametrize("name", ["sedov_2d", "sedov_3d"])
@@ -250,6 +270,11 @@ def test_diagnostics_run():
     from lagrange2c.scenes import kelvin_helmholtz as KH
     assert KH.growth_rate(t, amp) == pytest.approx(3.0, rel=1e-9)
     assert KH.growth_rate(t, np.full_like(t, 0.01)) == pytest.approx(0.0, abs=1e-12)
+    assert KH.fitted_rate(t, amp, (0.7, 1.5)) == pytest.approx(3.0, rel=1e-9)  # pure growth
+    assert np.isnan(KH.fitted_rate(t[:5], amp[:5]))
+    lin = KH.linear_amplitude(t)
+    assert KH.amplitude_ratio(t, 0.5 * lin, lin) == pytest.approx(0.5)
+    assert d["mode_amplitude_linear"] == pytest.approx([0.01, 0.01])  # both snapshots at t = 0
     sq = scenes.get("square")
     s0 = snapshot(sq, 16)
     d = sq.diagnostics([s0])

@@ -21,12 +21,11 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["growth_rate", "vortex_sheet_rate"]
+__all__ = ["growth_rate", "evolve_vy", "vortex_sheet_rate"]
 
 
-def growth_rate(profile, k, P0, gamma, N=256):
-    """(s, y, eigenvector) of the fastest-growing mode; ``profile(y)`` returns
-    (rho, U) on the N points y = i/N. s is complex: Re s the growth rate."""
+def _operator(profile, k, P0, gamma, N):
+    """The linearised operator A (3N x 3N, d/dt (u, v, p) = A (u, v, p)) and the grid y."""
     y = np.arange(N) / N
     rho, U = (np.asarray(a, dtype=float) for a in profile(y))
     kk = 2 * np.pi * np.fft.fftfreq(N, 1.0 / N)
@@ -39,9 +38,35 @@ def growth_rate(profile, k, P0, gamma, N=256):
     A = np.block([[-ikU, -np.diag(D @ U), -1j * k * R],
                   [Z, -ikU, -R @ D],
                   [-gamma * P0 * 1j * k * I, -gamma * P0 * D, -ikU]])
+    return A, y
+
+
+def growth_rate(profile, k, P0, gamma, N=256):
+    """(s, y, eigenvector) of the fastest-growing mode; ``profile(y)`` returns
+    (rho, U) on the N points y = i/N. s is complex: Re s the growth rate."""
+    A, y = _operator(profile, k, P0, gamma, N)
     ev, vec = np.linalg.eig(A)
     i = int(np.argmax(ev.real))
     return complex(ev[i]), y, vec[:, i]
+
+
+def evolve_vy(profile, k, P0, gamma, vy0, times, N=128):
+    """The linear initial-value problem: vy = Re(vy0(y) e^{ikx}) at t = 0, u = p = 0
+    (the seed of a simulation, not the eigenmode); returns (y, vy_hat) with vy_hat
+    (len(times), N) complex, vy(t) = Re(vy_hat e^{ikx}). Solved exactly from the
+    eigendecomposition of the operator (diagonalisable, eigenvector matrix
+    condition ~40 at N = 128: agrees with a matrix exponential to 1e-13). Besides
+    the unstable mode the seed excites sound waves and the shear's continuous
+    spectrum, so the amplitude first dips and the local growth rate oscillates
+    about Re s until they have passed (t ~ 0.8 for the McNally et al. seed)."""
+    A, y = _operator(profile, k, P0, gamma, N)
+    ev, V = np.linalg.eig(A)
+    x0 = np.zeros(3 * N, dtype=complex)
+    x0[N:2 * N] = np.broadcast_to(np.asarray(vy0(y) if callable(vy0) else vy0, dtype=complex), (N,))
+    c = np.linalg.solve(V, x0)
+    t = np.asarray(times, dtype=float)
+    out = (V[N:2 * N, :] @ (np.exp(ev[:, None] * t[None, :]) * c[:, None])).T
+    return y, out
 
 
 def vortex_sheet_rate(k, dU, rho1, rho2):
