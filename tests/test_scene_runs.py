@@ -39,6 +39,24 @@ def test_sedov_2d_error_decreases_with_resolution():
         assert abs(s["diagnostics"]["shock_radius_rel_error"]) < 0.02, s["diagnostics"]
 
 
+@pytest.mark.slow
+def test_sedov_3d_volume_error_decreases_with_resolution():
+    # glass, n = 16 and 24 (~2 min on one core): the volume-weighted L1 falls
+    # (0.127 -> 0.104; n = 32: 0.095) and the shell sharpens (rho_max 1.90 -> 2.44).
+    # The per-particle rho_l1 does not yet: a shock smeared over ~2h, with h in the
+    # shell 2.9 / 1.8 times the exact shell's width (shell_resolution; n = 32: 1.34),
+    # misplaces the whole density spike, so rho_l1 (0.161 / 0.153; n = 32: 0.153)
+    # stays at the error of the unmoved initial state (rho_l1_at_rest 0.147 / 0.152).
+    runs = [run_scene(get("sedov_3d"), n=n, write_files=False, threads=1) for n in (16, 24)]
+    d = [s["diagnostics"] for s in runs]
+    assert d[1]["rho_l1_volume"] < 0.9 * d[0]["rho_l1_volume"], d
+    assert d[1]["rho_max"] > d[0]["rho_max"] + 0.3, d
+    assert d[1]["shell_resolution"] < 0.7 * d[0]["shell_resolution"], d
+    for s in runs:
+        assert 0.9 < s["errors"]["rho_l1"] / s["diagnostics"]["rho_l1_at_rest"] < 1.15, s
+        assert abs(s["diagnostics"]["shock_radius_rel_error"]) < 0.05, s["diagnostics"]
+
+
 def test_square_pressure_entropy_keeps_the_corners():
     # standard SPH rounds the square off (spurious surface tension at the contact);
     # pressure-entropy SPH, derived from its own Lagrangian, does not (t = 0.3, n = 16)

@@ -112,12 +112,43 @@ def rho_l1_volume(snap, d):
     return float(np.sum(vol * np.abs(rho - exact(snap, d)["rho"])) / np.sum(vol))
 
 
+def shell_width(t, d):
+    """Width of the exact post-shock shell at t: R minus the radius where the density
+    has fallen to half its peak (gamma 5/3: 0.034 in 2D at t = 0.1, 0.022 in 3D at 0.05)."""
+    R = S.shock_radius(E, RHO0, t, GAMMA, d)
+    r = np.linspace(0.5 * R, R, 20001)
+    rho = S.profile(r * (1 - 1e-12), t, E, RHO0, GAMMA, d)["rho"]
+    return float(R - r[np.argmax(rho >= 0.5 * RHO0 * (GAMMA + 1) / (GAMMA - 1))])
+
+
+def shell_resolution(snap, d):
+    """Mean h of the particles inside the exact shell (R - width < r < R) over the shell's
+    width: the mass-weighted rho_l1 cannot fall much until this is ~1 or less, as a shock
+    smeared over ~2h misplaces the whole (thinner) density spike."""
+    t = float(snap["t"])
+    R, w = S.shock_radius(E, RHO0, t, GAMMA, d), shell_width(t, d)
+    r = np.sqrt((np.asarray(snap["x"]) ** 2).sum(axis=1))
+    inside = (r > R - w) & (r < R)
+    return float(np.mean(np.asarray(snap["h"])[inside]) / w) if inside.any() else float("nan")
+
+
+def rho_l1_at_rest(snaps, d):
+    """The runner's rho_l1 of the initial state (nothing moved) against the exact solution
+    at the last snapshot's time: the error of doing nothing (3D, t = 0.05: 0.147; 2D,
+    t = 0.1: 0.347), the floor an unresolved blast sits at."""
+    first, t = snaps[0], float(snaps[-1]["t"])
+    r = np.sqrt((np.asarray(first["x"]) ** 2).sum(axis=1))
+    return float(np.mean(np.abs(np.asarray(first["rho"]) - S.profile(r, t, E, RHO0, GAMMA, d)["rho"])))
+
+
 def diagnostics(snaps, d):
     snap = snaps[-1]
     t = float(snap["t"])
     r_sph = shock_radius(snap)
     r_ex = S.shock_radius(E, RHO0, t, GAMMA, d) if t > 0 else 0.0
-    return {"rho_l1_volume": rho_l1_volume(snap, d),"shock_radius": r_sph, "shock_radius_exact": r_ex,
+    more = {"rho_l1_at_rest": rho_l1_at_rest(snaps, d),
+            "shell_resolution": shell_resolution(snap, d)} if t > 0 else {}
+    return {**more, "rho_l1_volume": rho_l1_volume(snap, d),"shock_radius": r_sph, "shock_radius_exact": r_ex,
             "shock_radius_rel_error": (r_sph - r_ex) / r_ex if r_ex > 0 else float("nan"),
             "front_radius_rel": front_radius(snap, d) if t > 0 else 0.0,
             "rho_max": float(np.max(snap["rho"])),
