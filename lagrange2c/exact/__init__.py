@@ -2,7 +2,8 @@
 
 riemann: exact 1D Euler Riemann solver (Toro ch. 4); sound_wave: linear
 acoustics; gresho: Gresho-Chan vortex; sedov: Sedov-Taylor blast wave;
-kelvin_helmholtz: linear growth rate of a smoothed shear layer.
+kelvin_helmholtz: linear growth rate of a smoothed shear layer, and the linear
+    initial-value solution of a seeded one.
 """
 
 from . import gresho, kelvin_helmholtz, riemann, sedov, sound_wave
