@@ -39,6 +39,24 @@ def test_sedov_2d_error_decreases_with_resolution():
         assert abs(s["diagnostics"]["shock_radius_rel_error"]) < 0.02, s["diagnostics"]
 
 
+@pytest.mark.slow
+def test_sedov_3d_volume_error_decreases_with_resolution():
+    # glass, n = 16 and 24 (~2 min on one core): the volume-weighted L1 falls
+    # (0.127 -> 0.104; n = 32: 0.095) and the shell sharpens (rho_max 1.90 -> 2.44).
+    # The per-particle rho_l1 does not yet: a shock smeared over ~2h, with h in the
+    # shell 2.9 / 1.8 times the exact shell's width (shell_resolution; n = 32: 1.34),
+    # misplaces the whole density spike, so rho_l1 (0.161 / 0.153; n = 32: 0.153)
+    # stays at the error of the unmoved initial state (rho_l1_at_rest 0.147 / 0.152).
+    runs = [run_scene(get("sedov_3d"), n=n, write_files=False, threads=1) for n in (16, 24)]
+    d = [s["diagnostics"] for s in runs]
+    assert d[1]["rho_l1_volume"] < 0.9 * d[0]["rho_l1_volume"], d
+    assert d[1]["rho_max"] > d[0]["rho_max"] + 0.3, d
+    assert d[1]["shell_resolution"] < 0.7 * d[0]["shell_resolution"], d
+    for s in runs:
+        assert 0.9 < s["errors"]["rho_l1"] / s["diagnostics"]["rho_l1_at_rest"] < 1.15, s
+        assert abs(s["diagnostics"]["shock_radius_rel_error"]) < 0.05, s["diagnostics"]
+
+
 def test_square_pressure_entropy_keeps_the_corners():
     # standard SPH rounds the square off (spurious surface tension at the contact);
     # pressure-entropy SPH, derived from its own Lagrangian, does not (t = 0.3, n = 16)
@@ -132,17 +150,33 @@ def test_scene_file_and_listing(tmp_path):
 
 @pytest.mark.slow
 def test_kelvin_helmholtz_mode_grows_at_the_linear_rate():
-    # n = 32 to t = 1.3 (~30 s). With the switch started at alpha_max the seed fell to
-    # 0.0035 by t = 0.4 (min > 0.005 fails); the linear rate of this profile is 2.83.
+    # n = 32 to t = 1.3 (~12 s). The reference is the linear initial-value solution
+    # with the scene's seed (its amplitude dips to 0.0082 before the mode takes over)
+    # and the same least-squares fit over t = 0.6-1.2 of it (2.94; eigenmode 2.83).
+    # At n = 32 (dx > L) the layer is unresolved and the mode grows ~10 % too fast.
     from lagrange2c.scenes import kelvin_helmholtz as KH
 
     s = run_scene(get("kelvin_helmholtz"), n=32, t_end=1.3, write_files=False, threads=1)
     d = s["diagnostics"]
-    amp = np.array(d["mode_amplitude"])
-    assert amp.min() > 0.005, amp
-    assert amp[-1] > 3 * amp[0], amp  # grew out of the seed
+    t, amp, lin = (np.array(d[k]) for k in ("t", "mode_amplitude", "mode_amplitude_linear"))
+    assert amp.min() > 0.006 and amp[-1] > 8 * amp[0], amp
+    assert np.all(np.abs(np.log(amp / lin))[t <= 0.5] < 0.25), amp / lin  # the transient
     assert d["growth_rate_linear"] == pytest.approx(KH.linear_growth_rate())
-    assert 0.7 < d["growth_rate"] / d["growth_rate_linear"] < 1.3, d
+    assert d["growth_rate_reference"] == pytest.approx(2.94, abs=0.03)
+    assert 0.85 < d["growth_rate"] / d["growth_rate_reference"] < 1.2, d
+
+
+@pytest.mark.slow
+def test_kelvin_helmholtz_rate_error_decreases_with_resolution():
+    # n = 48 and 96 to t = 1.2 (~4 min on one core): growth rate 2.44 / 2.63 against
+    # the linear solution's 2.94 (n = 64: 2.50, n = 128: 2.66), amplitude at t = 1
+    # 0.68 / 0.79 of the linear one. Below n = 48 the layer is unresolved (n = 32: 3.29).
+    runs = [run_scene(get("kelvin_helmholtz"), n=n, t_end=1.2, write_files=False,
+                      threads=1)["diagnostics"] for n in (48, 96)]
+    err = [abs(d["growth_rate"] / d["growth_rate_reference"] - 1) for d in runs]
+    ratio = [d["amplitude_ratio"] for d in runs]
+    assert err[1] < 0.8 * err[0] and err[1] < 0.15, err
+    assert ratio[0] < ratio[1] < 1, ratio
 
 
 @pytest.mark.slow
