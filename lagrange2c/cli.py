@@ -78,13 +78,14 @@ def cmd_emit(args):
 
         from .api import Model
         from .ir import Simulation
-        from .simulate import dissipation_from
+        from .simulate import dissipation_from, heat_field_of
 
         try:
             config = json.loads(args.dissipation) if args.dissipation else {}
         except json.JSONDecodeError as exc:
             raise SpecError(f"--dissipation: not JSON ({exc.msg})") from None
-        sim = Simulation(dissipation=dissipation_from(config, where="--dissipation"))
+        diss = dissipation_from(config, where="--dissipation")
+        sim = Simulation(dissipation=diss, heat_field=heat_field_of(model.spec, diss))
         model = Model(dataclasses.replace(model.spec, simulation=sim))
     files = dict(model.source.files())
     if args.build:

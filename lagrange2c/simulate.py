@@ -54,16 +54,21 @@ def dissipation_from(config, where="[scene.dissipation]"):
     return Dissipation(**kw)
 
 
+def heat_field_of(spec, diss):
+    """The per-particle field that absorbs dissipated heat: the one field u depends
+    on (e.g. the entropy A), or None (then u is a function of rho alone)."""
+    if diss is None or not spec.fields:
+        return None
+    u = spec.definition("u")
+    heat_fields = [f for f in spec.fields if u is not None and u.has(sp.Symbol(f, real=True))]
+    return heat_fields[0] if len(heat_fields) == 1 else None
+
+
 def scene_model(scene, state, build_options=None):
     """The scene's model with what running it needs (integrator, dissipation, walls)."""
     spec = loads(scene.model_toml, source=f"<scene {scene.name}>").spec
     diss = dissipation_from(scene.dissipation)
-    heat = None
-    if diss is not None and spec.fields:
-        u = spec.definition("u")
-        heat_fields = [f for f in spec.fields if u is not None and u.has(sp.Symbol(f, real=True))]
-        heat = heat_fields[0] if len(heat_fields) == 1 else None
-    sim = Simulation(dissipation=diss, walls="fixed" in state, heat_field=heat)
+    sim = Simulation(dissipation=diss, walls="fixed" in state, heat_field=heat_field_of(spec, diss))
     from .jit import BuildOptions
 
     return Model(dataclasses.replace(spec, simulation=sim), build_options or BuildOptions())

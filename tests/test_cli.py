@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 
 import numpy as np
 import pytest
@@ -193,3 +194,13 @@ def test_compiler_flags_are_a_separate_cache_entry(tmp_path):
 
     assert "-march=native" in BuildOptions(march_native=True).compile_args()
     assert "-march=native" not in BuildOptions().compile_args()
+
+
+def test_emit_with_dissipation_puts_the_heat_into_the_entropy_field(tmp_path):
+    """u = A rho^(gamma-1)/(gamma-1): the dissipated heat must raise A (dA/dt in the
+    kick), as in a scene; without a heat field it would be lost."""
+    code, _, err = run_cli("emit", example("entropy_gas_1d"), "-o", tmp_path, "--integrator",
+                           "--dissipation", '{"viscosity": {"alpha": 1, "beta": 2}}')
+    assert code == 0, err
+    src = (tmp_path / "entropy_gas_1d.c").read_text()
+    assert "dA_dt" in src and re.search(r"A\[i\] \+= dt \* p->dA_dt\[i\]", src)
