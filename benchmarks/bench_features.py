@@ -38,14 +38,16 @@ gamma = 1.4
 name = "cubic_spline"
 [smoothing]
 {smoothing}
+{codegen}
 """
 
 
-def variant(tag, d=2, potential=False, fields=False, adaptive=False):
+def variant(tag, d=2, potential=False, fields=False, adaptive=False, energy=True):
     text = BASE.format(tag=tag, d=d, potential=" - rho*g*y" if potential else "",
                        u="A*rho**(gamma - 1)/(gamma - 1)" if fields else "rho**(gamma - 1)/(gamma - 1)",
                        fields='[particles]\nfields = ["A"]' if fields else "",
-                       smoothing='mode = "adaptive"\neta = 1.2' if adaptive else 'mode = "fixed"')
+                       smoothing='mode = "adaptive"\neta = 1.2' if adaptive else 'mode = "fixed"',
+                       codegen="" if energy else "[codegen]\nenergy = false")
     return loads(text, source=f"<{tag}>")
 
 
@@ -80,27 +82,28 @@ def main():
               f"{r['c_lines']:8d}  {r['passes']}")
 
     base = variant("base")
-    toggles = [  # (feature, model with it, identifiers that must vanish without it)
-        ("dimension 3 (vs 2)", variant("threed", d=3), ["dz", "vz", "az", "z_i"]),
-        ("adaptive h", variant("adaptive", adaptive=True), ["omega", "h_residual", "drho_dh"]),
-        ("dissipation", with_dissipation(base), ["viscosity", "vsig", "heating"]),
-        ("external potential", variant("potential", potential=True), [_gravity_term()]),
-        ("per-particle field", variant("fields", fields=True), ["A_i", "->A["]),
+    toggles = [  # (feature, model with it, identifiers that must vanish without it, model without)
+        ("dimension 3 (vs 2)", variant("threed", d=3), ["dz", "vz", "az", "z_i"], base),
+        ("adaptive h", variant("adaptive", adaptive=True), ["omega", "h_residual", "drho_dh"], base),
+        ("dissipation", with_dissipation(base), ["viscosity", "vsig", "heating"], base),
+        ("external potential", variant("potential", potential=True), [_gravity_term()], base),
+        ("per-particle field", variant("fields", fields=True), ["A_i", "->A["], base),
+        ("energy output", base, ["energy_i", "->energy"], variant("noenergy", energy=False)),
     ]
-    off = base.source.source + base.source.header
     print(f"\n{'feature':<22s} {'C lines off':>11s} {'on':>6s} {'flops off':>9s} {'on':>5s}  "
           "identifiers absent when off")
     toggle_rows = []
-    for feature, model, idents in toggles:
+    for feature, model, idents, without in toggles:
         on = model.source.source + model.source.header
-        absent = [i for i in idents if i not in off.replace("feature_base", "")]
+        off = (without.source.source + without.source.header).replace(without.name, "")
+        absent = [i for i in idents if i not in off]
         present = [i for i in idents if i in on]
-        f_off, f_on = interaction_cost(base.equations)[1][0], interaction_cost(model.equations)[1][0]
-        toggle_rows.append({"feature": feature, "lines_off": c_lines(base.source),
+        f_off, f_on = interaction_cost(without.equations)[1][0], interaction_cost(model.equations)[1][0]
+        toggle_rows.append({"feature": feature, "lines_off": c_lines(without.source),
                             "lines_on": c_lines(model.source), "flops_off": f_off,
                             "flops_on": f_on, "absent_when_off": absent,
                             "present_when_on": present})
-        print(f"{feature:<22s} {c_lines(base.source):11d} {c_lines(model.source):6d} {f_off:9d} "
+        print(f"{feature:<22s} {c_lines(without.source):11d} {c_lines(model.source):6d} {f_off:9d} "
               f"{f_on:5d}  {', '.join(absent)} (present when on: {', '.join(present)})")
         assert absent, f"{feature}: its code is still there when switched off"
     out = ROOT / "benchmarks" / "results" / "features.json"

@@ -102,6 +102,9 @@ class ModelSpec:
     # "gather": each particle sums over its neighbours (thread-count independent);
     # "once": symmetric pair passes visit each pair once and add to both particles
     pair_loop: str = "gather"
+    # [codegen] energy = false: no per-particle energy outputs (a host that does not
+    # monitor the Hamiltonian); scenes need them for their energy error
+    energy_output: bool = True
     simulation: Simulation | None = None  # set by a scene: emit the time integrator
     source: str = "<string>"  # file name shown in the generated header
     source_sha256: str = ""

@@ -182,15 +182,19 @@ class CompiledModel:
 
 
 def totals(eqs: Equations, cols, outputs):
-    """Total energy (the Hamiltonian, pair energies included) and canonical momentum."""
+    """Total energy (the Hamiltonian, pair energies included; not for a model emitted
+    with ``[codegen] energy = false``) and canonical momentum."""
     axes = S.axes(eqs.dimension)
-    energy = outputs["energy"].sum() + sum(outputs[a.name].sum() for a in eqs.arrays
-                                           if a.name.endswith("_energy") and a.role == "output")
     if all(f"p{a}" in outputs for a in axes):
         momentum = [outputs[f"p{a}"].sum() for a in axes]
     else:
         momentum = [(cols["m"] * cols["v" + a]).sum() for a in axes]
-    return {"total_energy": np.array(energy), "total_momentum": np.array(momentum)}
+    out = {"total_momentum": np.array(momentum)}
+    if "energy" in outputs:
+        out["total_energy"] = np.array(outputs["energy"].sum() + sum(
+            outputs[a.name].sum() for a in eqs.arrays
+            if a.name.endswith("_energy") and a.role == "output"))
+    return out
 
 
 class Integrator:

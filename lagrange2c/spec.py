@@ -26,7 +26,7 @@ from .kernels import make_kernel
 _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
            "particles", "box", "pair_potentials", "codegen", "continuum"),
-    "codegen": ("pair_loop",),
+    "codegen": ("pair_loop", "energy"),
     "pair_potentials": ("name", "potential", "range"),
     "lagrangian": ("density", "definitions", "weight"),
     "kernel": ("name", "expression", "support"),
@@ -279,6 +279,7 @@ def _load(text, source, sha):
                      fields=tuple(fields), box=_box(ld, doc, dimension),
                      pair_potentials=_pair_potentials(ld, doc, names, fields, taken),
                      pair_loop=_pair_loop(ld, ld.table(doc, "codegen")),
+                     energy_output=_energy_output(ld, ld.table(doc, "codegen")),
                      source=source, source_sha256=sha, weight=weight)
 
 
@@ -287,6 +288,13 @@ def _pair_loop(ld, t):
     if value not in PAIR_LOOPS:
         raise ld.error(f"must be one of {', '.join(map(repr, PAIR_LOOPS))}, got {value!r}"[:120],
                        key="[codegen] pair_loop")
+    return value
+
+
+def _energy_output(ld, t):
+    value = t.get("energy", True)
+    if not isinstance(value, bool):
+        raise ld.error(f"must be true or false, got {value!r}"[:120], key="[codegen] energy")
     return value
 
 

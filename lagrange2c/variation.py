@@ -99,9 +99,10 @@ def _arrays(spec, has_u, momentum_differs, adaptive):
                    Array("du_dt", "output", "specific internal energy rate du/drho drho/dt")]
     if momentum_differs:
         arrays += [Array("p" + a, "output", f"canonical momentum dL/dv_{a}") for a in axes]
-    arrays += [Array("energy", "output", "energy of the particle, p.v - Lambda_i "
-                                         "(sums, with any pair energies, to the Hamiltonian)"),
-               Array("dL_drho", "work", "dL/drho_i including 1/Omega_i")]
+    if spec.energy_output:
+        arrays.append(Array("energy", "output", "energy of the particle, p.v - Lambda_i "
+                                                "(sums, with any pair energies, to the Hamiltonian)"))
+    arrays.append(Array("dL_drho", "work", "dL/drho_i including 1/Omega_i"))
     sim = spec.simulation
     if sim is not None:
         diss = sim.dissipation
@@ -124,8 +125,9 @@ def _arrays(spec, has_u, momentum_differs, adaptive):
     for pot in spec.pair_potentials:
         arrays += [Array(f"{pot.name}_force_{a}", "work", f"force of pair potential {pot.name}")
                    for a in axes]
-        arrays.append(Array(f"{pot.name}_energy", "output",
-                            f"half the pair potential energy {pot.name} of the particle's pairs"))
+        if spec.energy_output:
+            arrays.append(Array(f"{pot.name}_energy", "output",
+                                f"half the pair potential energy {pot.name} of the particle's pairs"))
     return tuple(arrays)
 
 
@@ -196,9 +198,10 @@ def _pair_potential_pass(spec, pot):
         acc = sp.Symbol(f"{pot.name}_force_{a}_sum", real=True)
         sums.append(Assignment(acc, to_pair_form(-sp.diff(V_sym, particle(a, "i")), d)))
         after.append(Assignment(particle(f"{pot.name}_force_{a}", "i"), acc))
-    energy = sp.Symbol(f"{pot.name}_energy_sum", real=True)
-    sums.append(Assignment(energy, to_pair_form(V_sym, d) / 2))
-    after.append(Assignment(particle(f"{pot.name}_energy", "i"), energy))
+    if spec.energy_output:
+        energy = sp.Symbol(f"{pot.name}_energy_sum", real=True)
+        sums.append(Assignment(energy, to_pair_form(V_sym, d) / 2))
+        after.append(Assignment(particle(f"{pot.name}_energy", "i"), energy))
     kind = "all" if pot.cutoff is None else "radius"
     return Pass(name=f"{pot.name}_pass",
                 doc=f"pair potential {pot.name}: V = {pot.potential}, "
@@ -327,6 +330,10 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
         raise NotSupportedError("a scene needs an internal energy 'u' in [lagrangian.definitions] "
                                 "(for the sound speed and the time step)", file=spec.source,
                                 key="[lagrangian.definitions]")
+    if sim is not None and not spec.energy_output:
+        raise NotSupportedError("a scene reports its energy error, so it needs the energy "
+                                "outputs: remove 'energy = false'", file=spec.source,
+                                key="[codegen] energy")
     drho_dt_i = particle("drho_dt", "i")
     A_i, A_j = particle("dL_drho", "i"), particle("dL_drho", "j")
     particle_after = [Assignment(A_i, dlagr_drho / particle("omega", "i")
@@ -357,7 +364,8 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
     plain_momentum = all(sp.simplify(p - m_i * v) == 0 for p, v in zip(momentum, vel_i))
     if not plain_momentum:
         particle_after += [Assignment(particle("p" + a, "i"), p) for a, p in zip(axes, momentum)]
-    particle_after.append(Assignment(particle("energy", "i"), energy))
+    if spec.energy_output:
+        particle_after.append(Assignment(particle("energy", "i"), energy))
     particle_pass = Pass(name="particle_pass",
                          doc="per-particle factors of the Euler-Lagrange equations",
                          neighbours=None, after=tuple(particle_after))

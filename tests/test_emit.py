@@ -4,6 +4,7 @@ import re
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
 
 from conftest import ROOT, example
@@ -111,3 +112,37 @@ def test_only_what_the_model_needs():
                                  "[box]\nsize = [1.0, 2.0]\nperiodic = [true, false]")).source.source
     assert "floor(dx / 1.0 + 0.5)" in periodic and "floor(dy" not in periodic
     assert "floor(dx /" not in plain
+
+
+def test_energy_output_can_be_left_out():
+    """[codegen] energy = false removes the per-particle energy and the pair-potential
+    energy sums from the C, and changes nothing else the model computes."""
+    from lagrange2c.check import random_state
+
+    text = open(example("self_gravitating_blob_3d")).read()
+    on = loads(text, source="on")
+    off = loads(text + "\n[codegen]\nenergy = false\n", source="off")
+    src = off.source.source + off.source.header
+    assert not re.search(r"energy_i|->energy|_energy_sum|\*\w*energy;", src)
+    assert re.search(r"energy_i", on.source.source) and "_energy_sum" in on.source.source
+    st = random_state(on.spec, 60, seed=2)
+    a = on.evaluate(st["x"], st["v"], st["m"], st["h"])
+    b = off.evaluate(st["x"], st["v"], st["m"], st["h"])
+    assert "energy" not in b and "total_energy" not in b and "total_energy" in a
+    for k in b:
+        np.testing.assert_array_equal(b[k], a[k])
+
+
+def test_energy_option_errors():
+    from lagrange2c.errors import NotSupportedError, SpecError
+    from lagrange2c.scenes import get
+    from lagrange2c.simulate import scene_model
+
+    text = example("polytrope_2d").read_text() + '\n[codegen]\nenergy = "no"\n'
+    with pytest.raises(SpecError, match=r"p\.toml.*\[codegen\] energy.*true or false"):
+        loads(text, source="p.toml")
+    scene = get("sound_wave_1d")
+    scene = type(scene)(**{**scene.__dict__,
+                           "model_toml": scene.model_toml + "\n[codegen]\nenergy = false\n"})
+    with pytest.raises(NotSupportedError, match=r"\[codegen\] energy"):
+        scene_model(scene, scene.initial(16)).equations
