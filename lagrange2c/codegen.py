@@ -119,14 +119,15 @@ class _PassPrinter:
 
     @staticmethod
     def pointer_lines(*touched):
+        """{local pointer name: its declaration} for the arrays the passes touched."""
         merged = {}
         for t in touched:
             for local, (holder, array, stored) in t.items():
                 merged[local] = (holder, array, stored or merged.get(local, (0, 0, False))[2])
-        lines = []
+        lines = {}
         for local, (holder, array, stored) in sorted(merged.items()):
             member = "ctx->out" if holder == "out" else holder
-            lines.append(f"{'' if stored else 'const '}double *const {local} = {member}->{array.name};")
+            lines[local] = f"{'' if stored else 'const '}double *const {local} = {member}->{array.name};"
         return lines
 
     def read_later(self, k):
@@ -331,8 +332,8 @@ class _PassPrinter:
         ctx["fused"] = None
         ctx["fused_into"] = listed.fused_into
         ctx["once"] = None
-        ctx["stores_out"] = any("[oi]" in line for line in
-                                after + (ctx["iterate"]["stores"] if ctx["iterate"] else []))
+        # (the caller's arrays are stored at the particle's input index oi)
+        ctx["stores_out"] = any(holder == "out" for holder, _, _ in self.touched.values())
         return ctx
 
 
@@ -456,8 +457,8 @@ def _with_pointers(eqs, ps):
 
     def pointers(lines):
         text = "\n".join(lines)
-        return [line for line in _PassPrinter.pointer_lines(*touched)
-                if line.split()[-3] in always or re.search(rf"\b{line.split()[-3]}\[", text)]
+        return [line for local, line in _PassPrinter.pointer_lines(*touched).items()
+                if local in always or re.search(rf"\b{local}\[", text)]
     ps["pointers"] = pointers(_lines(ps) + extra)
     if ps["once"]:
         once = ps["once"]

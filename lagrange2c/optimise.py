@@ -376,8 +376,7 @@ def fuse_particle_passes(eqs: Equations) -> Equations:
     passes = list(eqs.passes)
     for k in range(1, len(passes)):
         outer, ps = passes[k - 1], passes[k]
-        if ps.neighbours is not None or ps.iterate or outer.neighbours in (None, "all") \
-                or outer.fused_into:
+        if ps.neighbours is not None or ps.iterate or outer.neighbours in (None, "all"):
             continue
         written = {a.target.name[:-2] for a in ps.after
                    if _side(a.target) == "i" and a.target.name[:-2] in arrays}
