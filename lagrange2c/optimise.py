@@ -18,8 +18,8 @@ import sympy as sp
 
 from .equations import Array, Assignment, Equations, Pass
 from .printer import fold_constants
-from .recipe import (RINV, SIGN_DX, KernelD2F, KernelDF, KernelF, R, particle, separation,
-                     swap_particles)
+from .recipe import (RINV, SIGN_DX, KernelD2F, KernelDF, KernelF, R, particle, self_term,
+                     separation, swap_particles)
 
 
 def _side(sym):
@@ -321,7 +321,7 @@ def visit_pairs_once(p: Pass) -> Pass:
     if p.neighbours == "gather":
         if not all(_has_own_kernel(t) for a in sums for t in sp.Add.make_args(sp.expand(a.expr))):
             return p
-        sums_self = tuple(Assignment(a.target, _self_term(a.expr)) for a in sums)
+        sums_self = tuple(Assignment(a.target, sp.simplify(self_term(a.expr))) for a in sums)
         if any(a.expr.has(sp.zoo, sp.nan, sp.oo) for a in sums_self):
             return p
     flip = {separation(a): -separation(a) for a in "xyz"}
@@ -334,13 +334,6 @@ def _has_own_kernel(term):
     h_i, h_j = particle("h", "i"), particle("h", "j")
     return any(h_i in f.args[0].free_symbols and h_j not in f.args[0].free_symbols
                for f in term.atoms(KernelF, KernelDF, KernelD2F))
-
-
-def _self_term(expr):
-    """The j = i term as the C evaluates it: zero separation, r = 0, rinv = 0."""
-    same = {s: particle(s.name[:-2], "i") for s in expr.free_symbols if _side(s) == "j"}
-    zero = {separation(a): 0 for a in "xyz"} | {R: 0, RINV: 0}
-    return sp.simplify(expr.xreplace(same).xreplace(zero))
 
 
 def sign_of_separation(p: Pass) -> Pass:

@@ -106,6 +106,14 @@ def swap_particles(expr):
     return expr.xreplace(mapping)
 
 
+def self_term(expr):
+    """A pair-form expression at j = i, as the C evaluates it: j's values are i's, zero
+    separation, r = 0 and rinv = 0."""
+    same = {s: particle(s.name[:-2], "i") for s in expr.free_symbols if s.name.endswith("_j")}
+    zero = {separation(a): 0 for a in "xyz"} | {R: 0, RINV: 0}
+    return expr.xreplace(same).xreplace(zero)
+
+
 def kernel_w(spec, h):
     """W(r, h) = sigma f(r/h)/h^d with f abstract (KernelF), r the symbol R."""
     return spec.kernel.sigma * KernelF(R / h) / h ** spec.dimension

@@ -25,7 +25,7 @@ from .errors import NotSupportedError
 from .dissipation import dissipation_pass, switch_rate
 from .kernels import pieces
 from .recipe import (RINV, DiscreteLagrangian, PairDistance, R, discretise, particle,
-                     particle_substitution, separation, swap_particles)
+                     particle_substitution, self_term, separation, swap_particles)
 
 
 @dataclass(frozen=True)
@@ -242,13 +242,6 @@ class HeatBalance:
     capacity: sp.Symbol  # dE/dA_i, read by the force pass
 
 
-def _self_term(expr):
-    """A pair-form expression at j = i (r = 0, zero separation)."""
-    same = {s: particle(s.name[:-2], "i") for s in expr.free_symbols if s.name.endswith("_j")}
-    zero = {separation(a): 0 for a in S.AXES} | {R: 0, RINV: 0}
-    return expr.xreplace(same).xreplace(zero)
-
-
 def _heat_balance(spec, heat, s_ij, energy, dlagr_drho, constraint, adaptive):
     """dE/dA_i for a heat field A in the interpolant's weight; None if S(i, j) is free of A."""
     d = spec.dimension
@@ -262,7 +255,7 @@ def _heat_balance(spec, heat, s_ij, energy, dlagr_drho, constraint, adaptive):
     if ds_dheat == 0:
         return None
     omega_i = particle("omega", "i") if adaptive else sp.Integer(1)
-    own = _self_term(to_pair_form(ds_dheat, d))  # particle i's own term in rho_i
+    own = self_term(to_pair_form(ds_dheat, d))  # particle i's own term in rho_i
     if constraint is not None:  # and h_i = h(rho_i, A_i): dS/dh_i dh_i/dA_i
         own += sp.diff(_GatheredDensity(constraint), heat_i)
     own_sym = particle(f"drho_d{heat}_own", "i")
