@@ -16,6 +16,26 @@ def _cache_dir(tmp_path_factory):
     yield
 
 
+# Pressure-entropy SPH, derived from a weighted interpolant (fixed h; add a
+# [smoothing] table for adaptive h): used by the Lagrangian and the dissipation tests.
+PRESSURE_ENTROPY_2D = """
+name = "{name}"
+dimension = 2
+[lagrangian]
+density = "rho*v2/2 - rho*u"
+weight = "A**(1/gamma)"
+[lagrangian.definitions]
+u = "A**(1/gamma)*rho**(gamma - 1)/(gamma - 1)"
+[parameters]
+gamma = 1.6666666666666667
+[particles]
+fields = ["A"]
+[kernel]
+name = "cubic_spline"
+"""
+ADAPTIVE_H = '[smoothing]\nmode = "adaptive"\neta = 1.2\ntolerance = 1e-14\n'
+
+
 def example(name):
     return EXAMPLES / f"{name}.toml"
 

@@ -4,7 +4,7 @@ Lagrangians with a mass matrix, pair potentials, and the outputs users need."""
 import numpy as np
 import pytest
 
-from conftest import example
+from conftest import ADAPTIVE_H, PRESSURE_ENTROPY_2D, example
 from lagrange2c.api import load, loads
 from lagrange2c.check import minimum_particles, random_state, relative_difference
 from lagrange2c.codegen import emit
@@ -248,25 +248,7 @@ def test_totals():
     assert out["total_energy"] == pytest.approx(out["energy"].sum())
 
 
-PRESSURE_ENTROPY = """
-name = "pressure_entropy_2d"
-dimension = 2
-[lagrangian]
-density = "rho*v2/2 - rho*u"
-weight = "A**(1/gamma)"
-[lagrangian.definitions]
-u = "A**(1/gamma)*rho**(gamma - 1)/(gamma - 1)"
-[parameters]
-gamma = 1.6666666666666667
-[particles]
-fields = ["A"]
-[kernel]
-name = "cubic_spline"
-[smoothing]
-mode = "adaptive"
-eta = 1.2
-tolerance = 1e-14
-"""
+PRESSURE_ENTROPY = PRESSURE_ENTROPY_2D.format(name="pressure_entropy_2d") + ADAPTIVE_H
 
 
 def test_weighted_interpolant_matches_explicit_lagrangian():

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from conftest import ADAPTIVE_H, PRESSURE_ENTROPY_2D
 from lagrange2c.api import Model, loads
 from lagrange2c.check import minimum_particles, random_state
 from lagrange2c.codegen import emit
@@ -23,22 +24,8 @@ from lagrange2c.reference import explicit_energy_rates
 from lagrange2c.runtime import CompiledModel
 from lagrange2c.variation import derive
 
-PRESSURE_ENTROPY = """
-name = "pe_dissipation_2d"
-dimension = 2
-[lagrangian]
-density = "rho*v2/2 - rho*u"
-weight = "A**(1/gamma)"
-[lagrangian.definitions]
-u = "A**(1/gamma)*rho**(gamma - 1)/(gamma - 1)"
-[parameters]
-gamma = 1.6666666666666667
-[particles]
-fields = ["A"]
-[kernel]
-name = "cubic_spline"
-"""
-ADAPTIVE = '[smoothing]\nmode = "adaptive"\neta = 1.2\ntolerance = 1e-14\n'
+PRESSURE_ENTROPY = PRESSURE_ENTROPY_2D.format(name="pe_dissipation_2d")
+ADAPTIVE = ADAPTIVE_H
 ONCE = '[codegen]\npair_loop = "once"\n'
 DISSIPATION = Dissipation(viscosity_alpha=sp.Integer(1), conductivity_alpha=sp.Integer(1),
                           switch_alpha_min=sp.Rational(1, 10))
