@@ -11,10 +11,16 @@ twice, with fixed and with adaptive smoothing (the same spec with [smoothing] mo
 
 * eval: one evaluation (evaluate_columns, outputs preallocated; adaptive h starts from
   the converged h of a first evaluation, as in every step after the first);
-* step: one kick-drift-kick step in C (Integrator.advance with a fixed dt of 1e-7,
-  k steps per call, so Python is not in the loop), which includes an evaluation;
-  the Integrator puts the particles in cell order before each call (as in a run);
-  "shuffled" is the same with that switched off, the particles left shuffled;
+* step: one kick-drift-kick step in C (Integrator.advance, k steps per call, so
+  Python is not in the loop), which includes an evaluation.  The step is the
+  integrator's own (Courant 0.3 and the force criterion, a reduction over the
+  particles each step), as in a run: particles then move the same fraction of h per
+  step at every N.  (A fixed dt moves them further per h as N grows in 1D, so the h
+  solve needs more Newton sweeps at large N: that measured the benchmark, not the
+  code.)  Each timed call starts from the same state, put in cell order by the
+  Integrator beforehand, as in a run (the sort, every 16 steps, is timed apart:
+  "sort us/p"); "shuffled" is the same with that switched off, the particles left
+  shuffled.  Every step's evaluation reuses the Integrator's workspace;
 
 and prints µs per particle, interactions per second (ordered pairs within 2 h_i),
 the ratios step/eval and adaptive/fixed (same run), and how the time per particle
@@ -78,7 +84,8 @@ def main(argv=None):
 
     rows = []
     print(f"{'dim':>3} {'smoothing':>9} {'N':>8} {'thr':>3} {'eval us/p':>9} {'step us/p':>9} "
-          f"{'Mint/s':>7} {'step/eval':>9} {'adapt/fixed':>11} {'shuffled us/p':>13} {'sorted/shuf':>11}")
+          f"{'Mint/s':>7} {'step/eval':>9} {'adapt/fixed':>11} {'shuffled us/p':>13} {'sorted/shuf':>11} "
+          f"{'sort us/p':>9}")
     for d in args.dims:
         built = models(d)
         base = Baseline(d, common.kernel_of_spec(d))
@@ -98,16 +105,25 @@ def main(argv=None):
                         cols, threads=thr, outputs=dict(outs, **{a.name: cols[a.name].copy()
                                                                  for a in model.equations.arrays_with_role("inout")})),
                         args.repeat)
-                    k = max(1, int(0.2 / max(t_eval, 1e-6)))
+                    k = min(20, max(2, int(0.5 / max(t_eval, 1e-6))))
 
                     def step_time(keep_cell_order):
-                        integ = Integrator(compiled, cols, threads=thr, dt_fixed=1e-7)
-                        integ.keep_cell_order = keep_cell_order
-                        integ.advance(0.0)
-                        return median_time(lambda: integ.advance(integ.t + 1e-3, max_steps=k),
-                                           max(3, args.repeat // 2)) / k
+                        times = []
+                        for _ in range(max(3, args.repeat // 2)):
+                            integ = Integrator(compiled, cols, threads=thr)
+                            integ.keep_cell_order = keep_cell_order
+                            integ.advance(0.0)  # the first evaluation (and the sort)
+                            t0 = time.perf_counter()
+                            integ.advance(np.inf, max_steps=k)
+                            times.append((time.perf_counter() - t0) / k)
+                        return statistics.median(times)
                     t_step = step_time(True)  # particles in cell order, as run_scene keeps them
                     t_step_shuffled = step_time(False)  # left in the shuffled order
+
+                    def sort():  # what Integrator does every 16 steps: the order, then every array
+                        order = compiled.cell_order(cols)
+                        return None if order is None else [a[order] for a in cols.values()]
+                    t_sort = median_time(sort, 3)
                     if mode == "fixed":
                         fixed_step = t_step
                     row = dict(dim=d, smoothing=mode, n=n, threads=thr, pairs=pairs,
@@ -115,6 +131,7 @@ def main(argv=None):
                                eval_us_per_particle=t_eval / n * 1e6,
                                step_us_per_particle=t_step / n * 1e6,
                                step_shuffled_us_per_particle=t_step_shuffled / n * 1e6,
+                               sort_us_per_particle=t_sort / n * 1e6,
                                sorted_over_shuffled=t_step / t_step_shuffled,
                                interactions_per_s=pairs / t_eval, step_over_eval=t_step / t_eval,
                                adaptive_over_fixed=t_step / fixed_step if mode == "adaptive" else None)
@@ -123,7 +140,8 @@ def main(argv=None):
                     print(f"{d:>3} {mode:>9} {n:>8} {thr:>3} {row['eval_us_per_particle']:>9.3f} "
                           f"{row['step_us_per_particle']:>9.3f} {row['interactions_per_s'] / 1e6:>7.1f} "
                           f"{row['step_over_eval']:>9.2f} {af} {row['step_shuffled_us_per_particle']:>13.3f} "
-                          f"{row['sorted_over_shuffled']:>11.2f}", flush=True)
+                          f"{row['sorted_over_shuffled']:>11.2f} {row['sort_us_per_particle']:>9.3f}",
+                          flush=True)
     print("\ngrowth of the time per particle and step from N >= 1e4 to the largest N "
           "(cell order kept; in brackets: left shuffled):")
     for d in args.dims:

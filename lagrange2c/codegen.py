@@ -401,6 +401,9 @@ def _simulation_context(eqs):
                 evolved=evolved, evolved_inputs=inputs)
 
 
+SCRATCH_FIXED = 8
+
+
 def render_context(eqs: Equations):
     printer = SPHCodePrinter(eqs.name)
     pass_printer = _PassPrinter(eqs, printer)
@@ -411,6 +414,7 @@ def render_context(eqs: Equations):
     boundaries = ("open" if not periodic_axes else
                   f"periodic in {', '.join(periodic_axes)}, box lower {list(eqs.box_lower)} "
                   f"size {list(eqs.box_size)}")
+    sorted_arrays = _sorted_arrays(eqs, pass_printer.reads, density_outputs)
     return dict(
         name=eqs.name, NAME=eqs.name.upper(), version=__version__, dimension=d,
         axes=S.axes(d), spec=info.get("spec", "<unknown>"),
@@ -426,7 +430,10 @@ def render_context(eqs: Equations):
         cell_split=CELL_SPLIT[d],
         **_simulation_context(eqs),
         density_outputs=density_outputs,
-        sorted_arrays=_sorted_arrays(eqs, pass_printer.reads, density_outputs),
+        sorted_arrays=sorted_arrays,
+        # the workspace's buffers: the cell list's five, each cell's largest h, the
+        # unconverged flags, the pair-once sums, and the copies and work arrays
+        scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")),
         passes=_fuse_passes(eqs, [pass_printer(ps) for ps in eqs.passes]))
 
 

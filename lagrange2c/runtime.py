@@ -6,6 +6,8 @@ The generated C takes structure-of-arrays; this module checks shapes and values
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
 from . import symbols as S
@@ -86,6 +88,22 @@ class CompiledModel:
         self.name = eqs.name
         self._evaluate = getattr(self.lib, f"{eqs.name}_evaluate")
         self._error_string = getattr(self.lib, f"{eqs.name}_error_string")
+        self._workspaces = threading.local()  # one per Python thread: a workspace serves one call
+
+    def new_workspace(self):
+        """A C workspace (``NAME_workspace``), freed when it is garbage-collected."""
+        ws = getattr(self.lib, f"{self.name}_workspace_new")()
+        if ws == self.ffi.NULL:
+            raise MemoryError(f"{self.name}_workspace_new: out of memory")
+        return self.ffi.gc(ws, getattr(self.lib, f"{self.name}_workspace_free"))
+
+    def workspace(self):
+        """This thread's workspace: the C's scratch buffers, kept between calls so that
+        repeated evaluations do not allocate and fault in their memory each time."""
+        ws = getattr(self._workspaces, "ws", None)
+        if ws is None:
+            ws = self._workspaces.ws = self.new_workspace()
+        return ws
 
     def raise_for(self, code, bad, what):
         """EvaluationError for a non-zero return code; names the particle when the C did."""
@@ -118,11 +136,13 @@ class CompiledModel:
         return None if np.all(order[1:] > order[:-1]) else order.astype(np.intp)
 
     def evaluate_columns(self, cols, threads=1, h_tolerance=None, neighbours=None, stage=None,
-                         outputs=None):
+                         outputs=None, workspace="thread"):
         """Run the C on validated columns; returns {output name: array}.
 
         In/out arrays (h with adaptive smoothing) are copied first: the caller's
         columns are never modified.  ``h_tolerance`` overrides the spec's.
+        ``workspace``: "thread" (this thread's, kept between calls), one from
+        ``new_workspace``, or None (scratch memory allocated for this call alone).
         """
         eqs, ffi = self.equations, self.ffi
         n = len(cols["m"])
@@ -140,6 +160,8 @@ class CompiledModel:
             setattr(p, name, buf)
         opt = ffi.new(f"{self.name}_options *")
         opt.num_threads = int(threads)
+        opt.workspace = (self.workspace() if isinstance(workspace, str) and workspace == "thread"
+                         else workspace if workspace is not None else ffi.NULL)
         if eqs.adaptive:
             opt.h_tolerance = float(h_tolerance or 0.0)
         bad = ffi.new("size_t *", NO_PARTICLE)
@@ -233,6 +255,8 @@ class Integrator:
             setattr(self.p, a.name, buf)
         self.opt = ffi.new(f"{eqs.name}_options *")
         self.opt.num_threads = int(threads)
+        self._workspace = compiled.new_workspace()  # its own: kept across advance calls
+        self.opt.workspace = self._workspace
         if eqs.adaptive:
             self.opt.h_tolerance = float(h_tolerance or 0.0)
         self.clock = ffi.new(f"{eqs.name}_clock *")

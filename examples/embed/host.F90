@@ -43,6 +43,7 @@ module model
 
   type, bind(c) :: options
     integer(c_int) :: num_threads
+    type(c_ptr) :: workspace = c_null_ptr  ! null: scratch memory allocated per call
   end type options
 
   interface

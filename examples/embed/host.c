@@ -74,10 +74,10 @@ static void free_state(state *s)
 }
 
 /* a, rho, ... of the current (x, v); exits on failure. */
-static void evaluate(state *s)
+static void evaluate(state *s, MODEL(workspace) *ws)
 {
     MODEL(particles) p;
-    MODEL(options) opt;
+    MODEL(options) opt = { 0 };
     size_t bad = (size_t)-1;
     int code;
     p.n = s->n;
@@ -93,6 +93,7 @@ static void evaluate(state *s)
     p.pressure = s->pressure, p.du_dt = s->du_dt;
 #endif
     opt.num_threads = 1;
+    opt.workspace = ws; /* scratch memory reused from call to call */
     code = MODEL(evaluate)(&p, &opt, &bad);
     if (code != MODEL_C(OK)) {
         fprintf(stderr, "error: %s_evaluate: %s (code %d", MODEL_STR(MODEL_NAME),
@@ -100,6 +101,7 @@ static void evaluate(state *s)
         if (bad != (size_t)-1) fprintf(stderr, ", particle %lu", (unsigned long)bad);
         fputs(")\n", stderr);
         free_state(s);
+        MODEL(workspace_free)(ws);
         exit(1);
     }
 }
@@ -115,6 +117,7 @@ static void kick(state *s, double dt)
 int main(int argc, char **argv)
 {
     state s;
+    MODEL(workspace) *ws;
     double dt = argc > 2 ? atof(argv[2]) : 1e-3;
     int steps = argc > 3 ? atoi(argv[3]) : 20, step, k;
     size_t i;
@@ -123,15 +126,22 @@ int main(int argc, char **argv)
         return 2;
     }
     read_state(argv[1], &s);
-    evaluate(&s);
+    ws = MODEL(workspace_new)();
+    if (!ws) {
+        fputs("error: out of memory\n", stderr);
+        free_state(&s);
+        return 1;
+    }
+    evaluate(&s, ws);
     for (step = 0; step < steps; ++step) {
         kick(&s, dt);
         for (k = 0; k < DIM; ++k)
             for (i = 0; i < s.n; ++i) s.x[k][i] += dt * s.v[k][i];
-        evaluate(&s);
+        evaluate(&s, ws);
         kick(&s, dt);
     }
-    evaluate(&s);
+    evaluate(&s, ws);
+    MODEL(workspace_free)(ws);
     for (i = 0; i < s.n; ++i) {
         printf("particle %lu", (unsigned long)i);
         for (k = 0; k < DIM; ++k) printf(" %.17g", s.x[k][i]);

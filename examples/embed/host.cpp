@@ -14,20 +14,32 @@ namespace {
 
 typedef std::vector<double> column;
 
+// The model's scratch memory, kept from one evaluation to the next.
+struct Workspace {
+    MODEL(workspace) *ws;
+    Workspace() : ws(MODEL(workspace_new)())
+    {
+        if (!ws) throw std::runtime_error("out of memory");
+    }
+    ~Workspace() { MODEL(workspace_free)(ws); }
+    Workspace(const Workspace &) = delete;
+    Workspace &operator=(const Workspace &) = delete;
+};
+
 struct State {
     std::size_t n;
     column x[DIM], v[DIM], a[DIM];
     column m, h, rho, drho_dt, pressure, du_dt, energy;
+    Workspace workspace;
 };
 
-State read_state(const char *path)
+void read_state(const char *path, State &s)
 {
     std::ifstream in(path);
     std::size_t n = 0;
     int d = 0;
     if (!(in >> n >> d) || d != DIM)
         throw std::runtime_error(std::string(path) + ": cannot read the 'N d' line");
-    State s;
     s.n = n;
     for (int k = 0; k < DIM; ++k) s.x[k].resize(n), s.v[k].resize(n), s.a[k].resize(n);
     column *cols[] = {&s.m, &s.h, &s.rho, &s.drho_dt, &s.pressure, &s.du_dt, &s.energy};
@@ -39,7 +51,6 @@ State read_state(const char *path)
             throw std::runtime_error(std::string(path) + ": cannot read particle " +
                                      std::to_string(i));
     }
-    return s;
 }
 
 // a, rho, ... of the current (x, v); throws with the model's error string on failure.
@@ -59,8 +70,9 @@ void evaluate(State &s)
 #if MODEL_HAS_PRESSURE
     p.pressure = s.pressure.data(), p.du_dt = s.du_dt.data();
 #endif
-    MODEL(options) opt;
+    MODEL(options) opt = MODEL(options)();
     opt.num_threads = 1;
+    opt.workspace = s.workspace.ws;
     std::size_t bad = static_cast<std::size_t>(-1);
     int code = MODEL(evaluate)(&p, &opt, &bad);
     if (code != MODEL_C(OK)) {
@@ -88,7 +100,8 @@ int main(int argc, char **argv)
     const double dt = argc > 2 ? std::atof(argv[2]) : 1e-3;
     const int steps = argc > 3 ? std::atoi(argv[3]) : 20;
     try {
-        State s = read_state(argv[1]);
+        State s;
+        read_state(argv[1], s);
         evaluate(s);
         for (int step = 0; step < steps; ++step) {
             kick(s, dt);

@@ -27,6 +27,54 @@ static const int adaptive_polytrope_3d_periodic[3] = { 0, 0, 0 };
 static const double adaptive_polytrope_3d_box_lower[3] = { 0.0, 0.0, 0.0 };
 static const double adaptive_polytrope_3d_box_size[3] = { 0.0, 0.0, 0.0 };
 
+/* Scratch memory of an evaluation (cells, copies in cell order, per-particle factors):
+ * the buffers are handed out in the same order on every call, grown when a call needs
+ * more, and kept until adaptive_polytrope_3d_workspace_free.  Kept between calls, they are not
+ * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
+ * 1D evaluation). */
+#define ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS 22
+struct adaptive_polytrope_3d_workspace {
+    void *buffer[ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS];
+    size_t capacity[ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS];
+    int next; /* the slot the next request takes */
+};
+
+adaptive_polytrope_3d_workspace *adaptive_polytrope_3d_workspace_new(void)
+{
+    return calloc(1, sizeof(adaptive_polytrope_3d_workspace));
+}
+
+/* Free the buffers, not the struct (a workspace of one call lives on its stack). */
+static void adaptive_polytrope_3d_workspace_release(adaptive_polytrope_3d_workspace *ws)
+{
+    for (int k = 0; k < ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS; ++k) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = NULL;
+        ws->capacity[k] = 0;
+    }
+}
+
+void adaptive_polytrope_3d_workspace_free(adaptive_polytrope_3d_workspace *ws)
+{
+    if (!ws) return;
+    adaptive_polytrope_3d_workspace_release(ws);
+    free(ws);
+}
+
+/* The next buffer of at least `bytes`; NULL if out of memory.  Its contents are
+ * whatever the last call left there. */
+static void *adaptive_polytrope_3d_scratch(adaptive_polytrope_3d_workspace *ws, size_t bytes)
+{
+    if (ws->next >= ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS) return NULL; /* (the slots are counted when emitted) */
+    const int k = ws->next++;
+    if (ws->capacity[k] < bytes || !ws->buffer[k]) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = malloc(bytes > 0 ? bytes : 1);
+        ws->capacity[k] = ws->buffer[k] ? bytes : 0;
+    }
+    return ws->buffer[k];
+}
+
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^3. */
 static inline double adaptive_polytrope_3d_kernel_f(double q)
 {
@@ -77,7 +125,7 @@ static long adaptive_polytrope_3d_cell_coord(const adaptive_polytrope_3d_cells *
 /* width: the smallest cell width (larger search radii span several cells);
  * reach: the largest search radius. */
 static int adaptive_polytrope_3d_cells_build(adaptive_polytrope_3d_cells *c, const adaptive_polytrope_3d_particles *p, double width,
-                                             double reach)
+                                             double reach, adaptive_polytrope_3d_workspace *ws)
 {
     const double *pos[3] = { p->x, p->y, p->z };
     const double max_cells = 2.0 * (double)p->n + 16.0;
@@ -118,16 +166,13 @@ static int adaptive_polytrope_3d_cells_build(adaptive_polytrope_3d_cells *c, con
         c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
-    c->start = calloc(ncells + 1, sizeof(size_t));
-    c->index = malloc(p->n * sizeof(size_t));
-    c->cell = malloc(p->n * sizeof(size_t));
-    size_t *cell_of = malloc(p->n * sizeof(size_t));
-    size_t *fill = malloc(ncells * sizeof(size_t));
-    if (!c->start || !c->index || !c->cell || !cell_of || !fill) {
-        free(cell_of);
-        free(fill);
-        return ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
-    }
+    c->start = adaptive_polytrope_3d_scratch(ws, (ncells + 1) * sizeof(size_t));
+    c->index = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(size_t));
+    c->cell = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(size_t));
+    size_t *cell_of = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(size_t));
+    size_t *fill = adaptive_polytrope_3d_scratch(ws, ncells * sizeof(size_t));
+    if (!c->start || !c->index || !c->cell || !cell_of || !fill) return ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
+    memset(c->start, 0, (ncells + 1) * sizeof(size_t));
     for (size_t i = 0; i < p->n; ++i) {
         size_t cell = 0;
         for (int a = 2; a >= 0; --a)
@@ -142,8 +187,6 @@ static int adaptive_polytrope_3d_cells_build(adaptive_polytrope_3d_cells *c, con
     for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
     for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
         for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
-    free(cell_of);
-    free(fill);
     return ADAPTIVE_POLYTROPE_3D_OK;
 }
 
@@ -635,20 +678,13 @@ static double adaptive_polytrope_3d_h_max(const adaptive_polytrope_3d_particles 
 }
 
 /* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int adaptive_polytrope_3d_cells_for(adaptive_polytrope_3d_cells *c, const adaptive_polytrope_3d_particles *p, double h_max, double h_sum)
+static int adaptive_polytrope_3d_cells_for(adaptive_polytrope_3d_cells *c, const adaptive_polytrope_3d_particles *p, double h_max, double h_sum,
+                                           adaptive_polytrope_3d_workspace *ws)
 {
     /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
      * largest h would hold far more than the typical particle's neighbours */
     const double cell_width = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
-    return adaptive_polytrope_3d_cells_build(c, p, cell_width, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_max);
-}
-
-static void adaptive_polytrope_3d_cells_free(adaptive_polytrope_3d_cells *c)
-{
-    free(c->start);
-    free(c->index);
-    free(c->cell);
-    free(c->hmax);
+    return adaptive_polytrope_3d_cells_build(c, p, cell_width, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_max, ws);
 }
 
 int adaptive_polytrope_3d_cell_order(const adaptive_polytrope_3d_particles *p, size_t *order, size_t *error_index)
@@ -665,9 +701,10 @@ int adaptive_polytrope_3d_cell_order(const adaptive_polytrope_3d_particles *p, s
         h_sum += p->h[i];
     }
     adaptive_polytrope_3d_cells cells = { .start = NULL };
-    const int status = adaptive_polytrope_3d_cells_for(&cells, p, h_max, h_sum);
+    adaptive_polytrope_3d_workspace ws = { .next = 0 };
+    const int status = adaptive_polytrope_3d_cells_for(&cells, p, h_max, h_sum, &ws);
     if (status == ADAPTIVE_POLYTROPE_3D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    adaptive_polytrope_3d_cells_free(&cells);
+    adaptive_polytrope_3d_workspace_release(&ws);
     return status;
 }
 
@@ -710,9 +747,12 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-12;
-    ctx.unconverged = malloc(p->n);
-    (void)opt;
-    int status = nb ? ADAPTIVE_POLYTROPE_3D_OK : adaptive_polytrope_3d_cells_for(&ctx.cells, p, h_max, h_sum);
+    /* the host's workspace, or one for this call alone */
+    adaptive_polytrope_3d_workspace local = { .next = 0 };
+    adaptive_polytrope_3d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
+    ws->next = 0;
+    ctx.unconverged = adaptive_polytrope_3d_scratch(ws, p->n);
+    int status = nb ? ADAPTIVE_POLYTROPE_3D_OK : adaptive_polytrope_3d_cells_for(&ctx.cells, p, h_max, h_sum, ws);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -731,17 +771,17 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     double *sorted_drho_dt = NULL;
     double *sorted_omega = NULL;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb) {
-        sorted.x = sorted_x = malloc(p->n * sizeof(double));
-        sorted.y = sorted_y = malloc(p->n * sizeof(double));
-        sorted.z = sorted_z = malloc(p->n * sizeof(double));
-        sorted.vx = sorted_vx = malloc(p->n * sizeof(double));
-        sorted.vy = sorted_vy = malloc(p->n * sizeof(double));
-        sorted.vz = sorted_vz = malloc(p->n * sizeof(double));
-        sorted.m = sorted_m = malloc(p->n * sizeof(double));
-        sorted.h = sorted_h = malloc(p->n * sizeof(double));
-        sorted.rho = sorted_rho = malloc(p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = malloc(p->n * sizeof(double));
-        sorted.omega = sorted_omega = malloc(p->n * sizeof(double));
+        sorted.x = sorted_x = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.y = sorted_y = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.z = sorted_z = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.vx = sorted_vx = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.vy = sorted_vy = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.vz = sorted_vz = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.m = sorted_m = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.h = sorted_h = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.rho = sorted_rho = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.omega = sorted_omega = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_z || !sorted_vx || !sorted_vy || !sorted_vz || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt || !sorted_omega) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     }
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb) {
@@ -769,11 +809,11 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = malloc(p->n * sizeof(double));
+    ctx.dL_drho = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.dL_drho) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
-    ctx.inv_h = malloc(p->n * sizeof(double));
+    ctx.inv_h = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.inv_h) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
-    ctx.pair_factor0 = malloc(p->n * sizeof(double));
+    ctx.pair_factor0 = adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.pair_factor0) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.unconverged) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY) && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES);
@@ -793,7 +833,7 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES)) {
         size_t ncells = 1;
         for (int a = 0; a < 3; ++a) ncells *= (size_t)ctx.cells.n[a];
-        ctx.cells.hmax = malloc(ncells * sizeof(double));
+        ctx.cells.hmax = adaptive_polytrope_3d_scratch(ws, ncells * sizeof(double));
         if (ctx.cells.hmax)
             for (size_t cell = 0; cell < ncells; ++cell) {
                 double hm = 0.0;
@@ -808,22 +848,7 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
         finite_check += adaptive_polytrope_3d_force_pass(&ctx);
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY))
         for (size_t k = 0; k < p->n; ++k) p->h[ctx.order[k]] = sorted.h[k];
-    free(sorted_x);
-    free(sorted_y);
-    free(sorted_z);
-    free(sorted_vx);
-    free(sorted_vy);
-    free(sorted_vz);
-    free(sorted_m);
-    free(sorted_h);
-    free(sorted_rho);
-    free(sorted_drho_dt);
-    free(sorted_omega);
-    free(ctx.dL_drho);
-    free(ctx.inv_h);
-    free(ctx.pair_factor0);
-    free(ctx.unconverged);
-    adaptive_polytrope_3d_cells_free(&ctx.cells);
+    if (ws == &local) adaptive_polytrope_3d_workspace_release(&local);
     if (status == ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED) return adaptive_polytrope_3d_fail(error_index, bad, status);
     if (status != ADAPTIVE_POLYTROPE_3D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or

@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-#define ADAPTIVE_POLYTROPE_3D_ABI_VERSION 1
+#define ADAPTIVE_POLYTROPE_3D_ABI_VERSION 2
 #define ADAPTIVE_POLYTROPE_3D_DIMENSION 3
 
 /* Return codes of every function; adaptive_polytrope_3d_error_string names them. */
@@ -53,8 +53,18 @@ typedef struct {
     double *energy; /* output: energy of the particle, p.v - Lambda_i (sums, with any pair energies, to the Hamiltonian) */
 } adaptive_polytrope_3d_particles;
 
+/* Scratch memory kept between evaluations (opaque).  A host that evaluates every
+ * step creates one, passes it in adaptive_polytrope_3d_options.workspace to every call, and
+ * frees it at the end: the buffers are then reused instead of being allocated,
+ * faulted in and given back on each call.  One workspace serves one call at a
+ * time (a host thread that evaluates concurrently needs its own). */
+typedef struct adaptive_polytrope_3d_workspace adaptive_polytrope_3d_workspace;
+adaptive_polytrope_3d_workspace *adaptive_polytrope_3d_workspace_new(void); /* NULL if out of memory */
+void adaptive_polytrope_3d_workspace_free(adaptive_polytrope_3d_workspace *ws); /* NULL is a no-op */
+
 typedef struct {
     int num_threads; /* OpenMP threads; 0 or less: the OpenMP default */
+    adaptive_polytrope_3d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
     double h_tolerance; /* relative tolerance of the h solve; 0 or less: 1e-12 (the spec's) */
 } adaptive_polytrope_3d_options;
 

@@ -27,6 +27,54 @@ static const int entropy_gas_1d_periodic[1] = { 0 };
 static const double entropy_gas_1d_box_lower[1] = { 0.0 };
 static const double entropy_gas_1d_box_size[1] = { 0.0 };
 
+/* Scratch memory of an evaluation (cells, copies in cell order, per-particle factors):
+ * the buffers are handed out in the same order on every call, grown when a call needs
+ * more, and kept until entropy_gas_1d_workspace_free.  Kept between calls, they are not
+ * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
+ * 1D evaluation). */
+#define ENTROPY_GAS_1D_SCRATCH_SLOTS 19
+struct entropy_gas_1d_workspace {
+    void *buffer[ENTROPY_GAS_1D_SCRATCH_SLOTS];
+    size_t capacity[ENTROPY_GAS_1D_SCRATCH_SLOTS];
+    int next; /* the slot the next request takes */
+};
+
+entropy_gas_1d_workspace *entropy_gas_1d_workspace_new(void)
+{
+    return calloc(1, sizeof(entropy_gas_1d_workspace));
+}
+
+/* Free the buffers, not the struct (a workspace of one call lives on its stack). */
+static void entropy_gas_1d_workspace_release(entropy_gas_1d_workspace *ws)
+{
+    for (int k = 0; k < ENTROPY_GAS_1D_SCRATCH_SLOTS; ++k) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = NULL;
+        ws->capacity[k] = 0;
+    }
+}
+
+void entropy_gas_1d_workspace_free(entropy_gas_1d_workspace *ws)
+{
+    if (!ws) return;
+    entropy_gas_1d_workspace_release(ws);
+    free(ws);
+}
+
+/* The next buffer of at least `bytes`; NULL if out of memory.  Its contents are
+ * whatever the last call left there. */
+static void *entropy_gas_1d_scratch(entropy_gas_1d_workspace *ws, size_t bytes)
+{
+    if (ws->next >= ENTROPY_GAS_1D_SCRATCH_SLOTS) return NULL; /* (the slots are counted when emitted) */
+    const int k = ws->next++;
+    if (ws->capacity[k] < bytes || !ws->buffer[k]) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = malloc(bytes > 0 ? bytes : 1);
+        ws->capacity[k] = ws->buffer[k] ? bytes : 0;
+    }
+    return ws->buffer[k];
+}
+
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^1. */
 static inline double entropy_gas_1d_kernel_f(double q)
 {
@@ -92,7 +140,7 @@ static long entropy_gas_1d_cell_coord(const entropy_gas_1d_cells *c, int a, doub
 /* width: the smallest cell width (larger search radii span several cells);
  * reach: the largest search radius. */
 static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas_1d_particles *p, double width,
-                                      double reach)
+                                      double reach, entropy_gas_1d_workspace *ws)
 {
     const double *pos[1] = { p->x };
     const double max_cells = 2.0 * (double)p->n + 16.0;
@@ -133,16 +181,13 @@ static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas
         c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
-    c->start = calloc(ncells + 1, sizeof(size_t));
-    c->index = malloc(p->n * sizeof(size_t));
-    c->cell = malloc(p->n * sizeof(size_t));
-    size_t *cell_of = malloc(p->n * sizeof(size_t));
-    size_t *fill = malloc(ncells * sizeof(size_t));
-    if (!c->start || !c->index || !c->cell || !cell_of || !fill) {
-        free(cell_of);
-        free(fill);
-        return ENTROPY_GAS_1D_ERR_NOMEM;
-    }
+    c->start = entropy_gas_1d_scratch(ws, (ncells + 1) * sizeof(size_t));
+    c->index = entropy_gas_1d_scratch(ws, p->n * sizeof(size_t));
+    c->cell = entropy_gas_1d_scratch(ws, p->n * sizeof(size_t));
+    size_t *cell_of = entropy_gas_1d_scratch(ws, p->n * sizeof(size_t));
+    size_t *fill = entropy_gas_1d_scratch(ws, ncells * sizeof(size_t));
+    if (!c->start || !c->index || !c->cell || !cell_of || !fill) return ENTROPY_GAS_1D_ERR_NOMEM;
+    memset(c->start, 0, (ncells + 1) * sizeof(size_t));
     for (size_t i = 0; i < p->n; ++i) {
         size_t cell = 0;
         for (int a = 0; a >= 0; --a)
@@ -157,8 +202,6 @@ static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas
     for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
     for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
         for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
-    free(cell_of);
-    free(fill);
     return ENTROPY_GAS_1D_OK;
 }
 
@@ -584,20 +627,13 @@ static double entropy_gas_1d_h_max(const entropy_gas_1d_particles *p)
 }
 
 /* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int entropy_gas_1d_cells_for(entropy_gas_1d_cells *c, const entropy_gas_1d_particles *p, double h_max, double h_sum)
+static int entropy_gas_1d_cells_for(entropy_gas_1d_cells *c, const entropy_gas_1d_particles *p, double h_max, double h_sum,
+                                    entropy_gas_1d_workspace *ws)
 {
     /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
      * largest h would hold far more than the typical particle's neighbours */
     const double cell_width = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
-    return entropy_gas_1d_cells_build(c, p, cell_width, ENTROPY_GAS_1D_KERNEL_SUPPORT * h_max);
-}
-
-static void entropy_gas_1d_cells_free(entropy_gas_1d_cells *c)
-{
-    free(c->start);
-    free(c->index);
-    free(c->cell);
-    free(c->hmax);
+    return entropy_gas_1d_cells_build(c, p, cell_width, ENTROPY_GAS_1D_KERNEL_SUPPORT * h_max, ws);
 }
 
 int entropy_gas_1d_cell_order(const entropy_gas_1d_particles *p, size_t *order, size_t *error_index)
@@ -614,9 +650,10 @@ int entropy_gas_1d_cell_order(const entropy_gas_1d_particles *p, size_t *order, 
         h_sum += p->h[i];
     }
     entropy_gas_1d_cells cells = { .start = NULL };
-    const int status = entropy_gas_1d_cells_for(&cells, p, h_max, h_sum);
+    entropy_gas_1d_workspace ws = { .next = 0 };
+    const int status = entropy_gas_1d_cells_for(&cells, p, h_max, h_sum, &ws);
     if (status == ENTROPY_GAS_1D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    entropy_gas_1d_cells_free(&cells);
+    entropy_gas_1d_workspace_release(&ws);
     return status;
 }
 
@@ -659,9 +696,12 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-10;
-    ctx.unconverged = malloc(p->n);
-    (void)opt;
-    int status = nb ? ENTROPY_GAS_1D_OK : entropy_gas_1d_cells_for(&ctx.cells, p, h_max, h_sum);
+    /* the host's workspace, or one for this call alone */
+    entropy_gas_1d_workspace local = { .next = 0 };
+    entropy_gas_1d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
+    ws->next = 0;
+    ctx.unconverged = entropy_gas_1d_scratch(ws, p->n);
+    int status = nb ? ENTROPY_GAS_1D_OK : entropy_gas_1d_cells_for(&ctx.cells, p, h_max, h_sum, ws);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -677,14 +717,14 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     double *sorted_drho_dt = NULL;
     double *sorted_omega = NULL;
     if (status == ENTROPY_GAS_1D_OK && !nb) {
-        sorted.x = sorted_x = malloc(p->n * sizeof(double));
-        sorted.vx = sorted_vx = malloc(p->n * sizeof(double));
-        sorted.m = sorted_m = malloc(p->n * sizeof(double));
-        sorted.h = sorted_h = malloc(p->n * sizeof(double));
-        sorted.A = sorted_A = malloc(p->n * sizeof(double));
-        sorted.rho = sorted_rho = malloc(p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = malloc(p->n * sizeof(double));
-        sorted.omega = sorted_omega = malloc(p->n * sizeof(double));
+        sorted.x = sorted_x = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.vx = sorted_vx = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.m = sorted_m = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.h = sorted_h = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.A = sorted_A = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.rho = sorted_rho = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.omega = sorted_omega = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
         if (!sorted_x || !sorted_vx || !sorted_m || !sorted_h || !sorted_A || !sorted_rho || !sorted_drho_dt || !sorted_omega) status = ENTROPY_GAS_1D_ERR_NOMEM;
     }
     if (status == ENTROPY_GAS_1D_OK && !nb) {
@@ -709,11 +749,11 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = malloc(p->n * sizeof(double));
+    ctx.dL_drho = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.dL_drho) status = ENTROPY_GAS_1D_ERR_NOMEM;
-    ctx.inv_h = malloc(p->n * sizeof(double));
+    ctx.inv_h = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.inv_h) status = ENTROPY_GAS_1D_ERR_NOMEM;
-    ctx.pair_factor0 = malloc(p->n * sizeof(double));
+    ctx.pair_factor0 = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.pair_factor0) status = ENTROPY_GAS_1D_ERR_NOMEM;
     if (status == ENTROPY_GAS_1D_OK && !ctx.unconverged) status = ENTROPY_GAS_1D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && (stages & ENTROPY_GAS_1D_STAGE_FORCES);
@@ -733,7 +773,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_FORCES)) {
         size_t ncells = 1;
         for (int a = 0; a < 1; ++a) ncells *= (size_t)ctx.cells.n[a];
-        ctx.cells.hmax = malloc(ncells * sizeof(double));
+        ctx.cells.hmax = entropy_gas_1d_scratch(ws, ncells * sizeof(double));
         if (ctx.cells.hmax)
             for (size_t cell = 0; cell < ncells; ++cell) {
                 double hm = 0.0;
@@ -748,19 +788,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
         finite_check += entropy_gas_1d_force_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
         for (size_t k = 0; k < p->n; ++k) p->h[ctx.order[k]] = sorted.h[k];
-    free(sorted_x);
-    free(sorted_vx);
-    free(sorted_m);
-    free(sorted_h);
-    free(sorted_A);
-    free(sorted_rho);
-    free(sorted_drho_dt);
-    free(sorted_omega);
-    free(ctx.dL_drho);
-    free(ctx.inv_h);
-    free(ctx.pair_factor0);
-    free(ctx.unconverged);
-    entropy_gas_1d_cells_free(&ctx.cells);
+    if (ws == &local) entropy_gas_1d_workspace_release(&local);
     if (status == ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED) return entropy_gas_1d_fail(error_index, bad, status);
     if (status != ENTROPY_GAS_1D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or

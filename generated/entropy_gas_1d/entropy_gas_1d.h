@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-#define ENTROPY_GAS_1D_ABI_VERSION 1
+#define ENTROPY_GAS_1D_ABI_VERSION 2
 #define ENTROPY_GAS_1D_DIMENSION 1
 
 /* Return codes of every function; entropy_gas_1d_error_string names them. */
@@ -48,8 +48,18 @@ typedef struct {
     double *energy; /* output: energy of the particle, p.v - Lambda_i (sums, with any pair energies, to the Hamiltonian) */
 } entropy_gas_1d_particles;
 
+/* Scratch memory kept between evaluations (opaque).  A host that evaluates every
+ * step creates one, passes it in entropy_gas_1d_options.workspace to every call, and
+ * frees it at the end: the buffers are then reused instead of being allocated,
+ * faulted in and given back on each call.  One workspace serves one call at a
+ * time (a host thread that evaluates concurrently needs its own). */
+typedef struct entropy_gas_1d_workspace entropy_gas_1d_workspace;
+entropy_gas_1d_workspace *entropy_gas_1d_workspace_new(void); /* NULL if out of memory */
+void entropy_gas_1d_workspace_free(entropy_gas_1d_workspace *ws); /* NULL is a no-op */
+
 typedef struct {
     int num_threads; /* OpenMP threads; 0 or less: the OpenMP default */
+    entropy_gas_1d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
     double h_tolerance; /* relative tolerance of the h solve; 0 or less: 1e-10 (the spec's) */
 } entropy_gas_1d_options;
 

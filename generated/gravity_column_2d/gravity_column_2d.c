@@ -27,6 +27,54 @@ static const int gravity_column_2d_periodic[2] = { 0, 0 };
 static const double gravity_column_2d_box_lower[2] = { 0.0, 0.0 };
 static const double gravity_column_2d_box_size[2] = { 0.0, 0.0 };
 
+/* Scratch memory of an evaluation (cells, copies in cell order, per-particle factors):
+ * the buffers are handed out in the same order on every call, grown when a call needs
+ * more, and kept until gravity_column_2d_workspace_free.  Kept between calls, they are not
+ * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
+ * 1D evaluation). */
+#define GRAVITY_COLUMN_2D_SCRATCH_SLOTS 19
+struct gravity_column_2d_workspace {
+    void *buffer[GRAVITY_COLUMN_2D_SCRATCH_SLOTS];
+    size_t capacity[GRAVITY_COLUMN_2D_SCRATCH_SLOTS];
+    int next; /* the slot the next request takes */
+};
+
+gravity_column_2d_workspace *gravity_column_2d_workspace_new(void)
+{
+    return calloc(1, sizeof(gravity_column_2d_workspace));
+}
+
+/* Free the buffers, not the struct (a workspace of one call lives on its stack). */
+static void gravity_column_2d_workspace_release(gravity_column_2d_workspace *ws)
+{
+    for (int k = 0; k < GRAVITY_COLUMN_2D_SCRATCH_SLOTS; ++k) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = NULL;
+        ws->capacity[k] = 0;
+    }
+}
+
+void gravity_column_2d_workspace_free(gravity_column_2d_workspace *ws)
+{
+    if (!ws) return;
+    gravity_column_2d_workspace_release(ws);
+    free(ws);
+}
+
+/* The next buffer of at least `bytes`; NULL if out of memory.  Its contents are
+ * whatever the last call left there. */
+static void *gravity_column_2d_scratch(gravity_column_2d_workspace *ws, size_t bytes)
+{
+    if (ws->next >= GRAVITY_COLUMN_2D_SCRATCH_SLOTS) return NULL; /* (the slots are counted when emitted) */
+    const int k = ws->next++;
+    if (ws->capacity[k] < bytes || !ws->buffer[k]) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = malloc(bytes > 0 ? bytes : 1);
+        ws->capacity[k] = ws->buffer[k] ? bytes : 0;
+    }
+    return ws->buffer[k];
+}
+
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^2. */
 static inline double gravity_column_2d_kernel_f(double q)
 {
@@ -77,7 +125,7 @@ static long gravity_column_2d_cell_coord(const gravity_column_2d_cells *c, int a
 /* width: the smallest cell width (larger search radii span several cells);
  * reach: the largest search radius. */
 static int gravity_column_2d_cells_build(gravity_column_2d_cells *c, const gravity_column_2d_particles *p, double width,
-                                         double reach)
+                                         double reach, gravity_column_2d_workspace *ws)
 {
     const double *pos[2] = { p->x, p->y };
     const double max_cells = 2.0 * (double)p->n + 16.0;
@@ -118,16 +166,13 @@ static int gravity_column_2d_cells_build(gravity_column_2d_cells *c, const gravi
         c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
-    c->start = calloc(ncells + 1, sizeof(size_t));
-    c->index = malloc(p->n * sizeof(size_t));
-    c->cell = malloc(p->n * sizeof(size_t));
-    size_t *cell_of = malloc(p->n * sizeof(size_t));
-    size_t *fill = malloc(ncells * sizeof(size_t));
-    if (!c->start || !c->index || !c->cell || !cell_of || !fill) {
-        free(cell_of);
-        free(fill);
-        return GRAVITY_COLUMN_2D_ERR_NOMEM;
-    }
+    c->start = gravity_column_2d_scratch(ws, (ncells + 1) * sizeof(size_t));
+    c->index = gravity_column_2d_scratch(ws, p->n * sizeof(size_t));
+    c->cell = gravity_column_2d_scratch(ws, p->n * sizeof(size_t));
+    size_t *cell_of = gravity_column_2d_scratch(ws, p->n * sizeof(size_t));
+    size_t *fill = gravity_column_2d_scratch(ws, ncells * sizeof(size_t));
+    if (!c->start || !c->index || !c->cell || !cell_of || !fill) return GRAVITY_COLUMN_2D_ERR_NOMEM;
+    memset(c->start, 0, (ncells + 1) * sizeof(size_t));
     for (size_t i = 0; i < p->n; ++i) {
         size_t cell = 0;
         for (int a = 1; a >= 0; --a)
@@ -142,8 +187,6 @@ static int gravity_column_2d_cells_build(gravity_column_2d_cells *c, const gravi
     for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
     for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
         for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
-    free(cell_of);
-    free(fill);
     return GRAVITY_COLUMN_2D_OK;
 }
 
@@ -477,18 +520,11 @@ static int gravity_column_2d_fail(size_t *error_index, size_t i, int code)
 
 
 /* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int gravity_column_2d_cells_for(gravity_column_2d_cells *c, const gravity_column_2d_particles *p, double h_max)
+static int gravity_column_2d_cells_for(gravity_column_2d_cells *c, const gravity_column_2d_particles *p, double h_max,
+                                       gravity_column_2d_workspace *ws)
 {
     const double cell_width = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_max / 3;
-    return gravity_column_2d_cells_build(c, p, cell_width, GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_max);
-}
-
-static void gravity_column_2d_cells_free(gravity_column_2d_cells *c)
-{
-    free(c->start);
-    free(c->index);
-    free(c->cell);
-    free(c->hmax);
+    return gravity_column_2d_cells_build(c, p, cell_width, GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_max, ws);
 }
 
 int gravity_column_2d_cell_order(const gravity_column_2d_particles *p, size_t *order, size_t *error_index)
@@ -504,9 +540,10 @@ int gravity_column_2d_cell_order(const gravity_column_2d_particles *p, size_t *o
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
     }
     gravity_column_2d_cells cells = { .start = NULL };
-    const int status = gravity_column_2d_cells_for(&cells, p, h_max);
+    gravity_column_2d_workspace ws = { .next = 0 };
+    const int status = gravity_column_2d_cells_for(&cells, p, h_max, &ws);
     if (status == GRAVITY_COLUMN_2D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    gravity_column_2d_cells_free(&cells);
+    gravity_column_2d_workspace_release(&ws);
     return status;
 }
 
@@ -546,8 +583,11 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
-    (void)opt;
-    int status = nb ? GRAVITY_COLUMN_2D_OK : gravity_column_2d_cells_for(&ctx.cells, p, h_max);
+    /* the host's workspace, or one for this call alone */
+    gravity_column_2d_workspace local = { .next = 0 };
+    gravity_column_2d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
+    ws->next = 0;
+    int status = nb ? GRAVITY_COLUMN_2D_OK : gravity_column_2d_cells_for(&ctx.cells, p, h_max, ws);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -563,14 +603,14 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     double *sorted_rho = NULL;
     double *sorted_drho_dt = NULL;
     if (status == GRAVITY_COLUMN_2D_OK && !nb) {
-        sorted.x = sorted_x = malloc(p->n * sizeof(double));
-        sorted.y = sorted_y = malloc(p->n * sizeof(double));
-        sorted.vx = sorted_vx = malloc(p->n * sizeof(double));
-        sorted.vy = sorted_vy = malloc(p->n * sizeof(double));
-        sorted.m = sorted_m = malloc(p->n * sizeof(double));
-        sorted.h = sorted_h = malloc(p->n * sizeof(double));
-        sorted.rho = sorted_rho = malloc(p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = malloc(p->n * sizeof(double));
+        sorted.x = sorted_x = gravity_column_2d_scratch(ws, p->n * sizeof(double));
+        sorted.y = sorted_y = gravity_column_2d_scratch(ws, p->n * sizeof(double));
+        sorted.vx = sorted_vx = gravity_column_2d_scratch(ws, p->n * sizeof(double));
+        sorted.vy = sorted_vy = gravity_column_2d_scratch(ws, p->n * sizeof(double));
+        sorted.m = sorted_m = gravity_column_2d_scratch(ws, p->n * sizeof(double));
+        sorted.h = sorted_h = gravity_column_2d_scratch(ws, p->n * sizeof(double));
+        sorted.rho = sorted_rho = gravity_column_2d_scratch(ws, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = gravity_column_2d_scratch(ws, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_vx || !sorted_vy || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
     }
     if (status == GRAVITY_COLUMN_2D_OK && !nb) {
@@ -595,11 +635,11 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = malloc(p->n * sizeof(double));
+    ctx.dL_drho = gravity_column_2d_scratch(ws, p->n * sizeof(double));
     if (status == GRAVITY_COLUMN_2D_OK && !ctx.dL_drho) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
-    ctx.inv_h = malloc(p->n * sizeof(double));
+    ctx.inv_h = gravity_column_2d_scratch(ws, p->n * sizeof(double));
     if (status == GRAVITY_COLUMN_2D_OK && !ctx.inv_h) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
-    ctx.pair_factor0 = malloc(p->n * sizeof(double));
+    ctx.pair_factor0 = gravity_column_2d_scratch(ws, p->n * sizeof(double));
     if (status == GRAVITY_COLUMN_2D_OK && !ctx.pair_factor0) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & GRAVITY_COLUMN_2D_STAGE_DENSITY) && (stages & GRAVITY_COLUMN_2D_STAGE_FORCES);
     if (status == GRAVITY_COLUMN_2D_OK && (stages & GRAVITY_COLUMN_2D_STAGE_DENSITY))
@@ -608,18 +648,7 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
         finite_check += gravity_column_2d_particle_pass(&ctx);
     if (status == GRAVITY_COLUMN_2D_OK && (stages & GRAVITY_COLUMN_2D_STAGE_FORCES))
         finite_check += gravity_column_2d_force_pass(&ctx);
-    free(sorted_x);
-    free(sorted_y);
-    free(sorted_vx);
-    free(sorted_vy);
-    free(sorted_m);
-    free(sorted_h);
-    free(sorted_rho);
-    free(sorted_drho_dt);
-    free(ctx.dL_drho);
-    free(ctx.inv_h);
-    free(ctx.pair_factor0);
-    gravity_column_2d_cells_free(&ctx.cells);
+    if (ws == &local) gravity_column_2d_workspace_release(&local);
     if (status == GRAVITY_COLUMN_2D_ERR_H_NOT_CONVERGED) return gravity_column_2d_fail(error_index, bad, status);
     if (status != GRAVITY_COLUMN_2D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or

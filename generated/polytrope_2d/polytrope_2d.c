@@ -27,6 +27,54 @@ static const int polytrope_2d_periodic[2] = { 0, 0 };
 static const double polytrope_2d_box_lower[2] = { 0.0, 0.0 };
 static const double polytrope_2d_box_size[2] = { 0.0, 0.0 };
 
+/* Scratch memory of an evaluation (cells, copies in cell order, per-particle factors):
+ * the buffers are handed out in the same order on every call, grown when a call needs
+ * more, and kept until polytrope_2d_workspace_free.  Kept between calls, they are not
+ * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
+ * 1D evaluation). */
+#define POLYTROPE_2D_SCRATCH_SLOTS 19
+struct polytrope_2d_workspace {
+    void *buffer[POLYTROPE_2D_SCRATCH_SLOTS];
+    size_t capacity[POLYTROPE_2D_SCRATCH_SLOTS];
+    int next; /* the slot the next request takes */
+};
+
+polytrope_2d_workspace *polytrope_2d_workspace_new(void)
+{
+    return calloc(1, sizeof(polytrope_2d_workspace));
+}
+
+/* Free the buffers, not the struct (a workspace of one call lives on its stack). */
+static void polytrope_2d_workspace_release(polytrope_2d_workspace *ws)
+{
+    for (int k = 0; k < POLYTROPE_2D_SCRATCH_SLOTS; ++k) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = NULL;
+        ws->capacity[k] = 0;
+    }
+}
+
+void polytrope_2d_workspace_free(polytrope_2d_workspace *ws)
+{
+    if (!ws) return;
+    polytrope_2d_workspace_release(ws);
+    free(ws);
+}
+
+/* The next buffer of at least `bytes`; NULL if out of memory.  Its contents are
+ * whatever the last call left there. */
+static void *polytrope_2d_scratch(polytrope_2d_workspace *ws, size_t bytes)
+{
+    if (ws->next >= POLYTROPE_2D_SCRATCH_SLOTS) return NULL; /* (the slots are counted when emitted) */
+    const int k = ws->next++;
+    if (ws->capacity[k] < bytes || !ws->buffer[k]) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = malloc(bytes > 0 ? bytes : 1);
+        ws->capacity[k] = ws->buffer[k] ? bytes : 0;
+    }
+    return ws->buffer[k];
+}
+
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^2. */
 static inline double polytrope_2d_kernel_f(double q)
 {
@@ -75,7 +123,7 @@ static long polytrope_2d_cell_coord(const polytrope_2d_cells *c, int a, double x
 /* width: the smallest cell width (larger search radii span several cells);
  * reach: the largest search radius. */
 static int polytrope_2d_cells_build(polytrope_2d_cells *c, const polytrope_2d_particles *p, double width,
-                                    double reach)
+                                    double reach, polytrope_2d_workspace *ws)
 {
     const double *pos[2] = { p->x, p->y };
     const double max_cells = 2.0 * (double)p->n + 16.0;
@@ -116,16 +164,13 @@ static int polytrope_2d_cells_build(polytrope_2d_cells *c, const polytrope_2d_pa
         c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
-    c->start = calloc(ncells + 1, sizeof(size_t));
-    c->index = malloc(p->n * sizeof(size_t));
-    c->cell = malloc(p->n * sizeof(size_t));
-    size_t *cell_of = malloc(p->n * sizeof(size_t));
-    size_t *fill = malloc(ncells * sizeof(size_t));
-    if (!c->start || !c->index || !c->cell || !cell_of || !fill) {
-        free(cell_of);
-        free(fill);
-        return POLYTROPE_2D_ERR_NOMEM;
-    }
+    c->start = polytrope_2d_scratch(ws, (ncells + 1) * sizeof(size_t));
+    c->index = polytrope_2d_scratch(ws, p->n * sizeof(size_t));
+    c->cell = polytrope_2d_scratch(ws, p->n * sizeof(size_t));
+    size_t *cell_of = polytrope_2d_scratch(ws, p->n * sizeof(size_t));
+    size_t *fill = polytrope_2d_scratch(ws, ncells * sizeof(size_t));
+    if (!c->start || !c->index || !c->cell || !cell_of || !fill) return POLYTROPE_2D_ERR_NOMEM;
+    memset(c->start, 0, (ncells + 1) * sizeof(size_t));
     for (size_t i = 0; i < p->n; ++i) {
         size_t cell = 0;
         for (int a = 1; a >= 0; --a)
@@ -140,8 +185,6 @@ static int polytrope_2d_cells_build(polytrope_2d_cells *c, const polytrope_2d_pa
     for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
     for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
         for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
-    free(cell_of);
-    free(fill);
     return POLYTROPE_2D_OK;
 }
 
@@ -473,18 +516,11 @@ static int polytrope_2d_fail(size_t *error_index, size_t i, int code)
 
 
 /* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int polytrope_2d_cells_for(polytrope_2d_cells *c, const polytrope_2d_particles *p, double h_max)
+static int polytrope_2d_cells_for(polytrope_2d_cells *c, const polytrope_2d_particles *p, double h_max,
+                                  polytrope_2d_workspace *ws)
 {
     const double cell_width = POLYTROPE_2D_KERNEL_SUPPORT * h_max / 3;
-    return polytrope_2d_cells_build(c, p, cell_width, POLYTROPE_2D_KERNEL_SUPPORT * h_max);
-}
-
-static void polytrope_2d_cells_free(polytrope_2d_cells *c)
-{
-    free(c->start);
-    free(c->index);
-    free(c->cell);
-    free(c->hmax);
+    return polytrope_2d_cells_build(c, p, cell_width, POLYTROPE_2D_KERNEL_SUPPORT * h_max, ws);
 }
 
 int polytrope_2d_cell_order(const polytrope_2d_particles *p, size_t *order, size_t *error_index)
@@ -500,9 +536,10 @@ int polytrope_2d_cell_order(const polytrope_2d_particles *p, size_t *order, size
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
     }
     polytrope_2d_cells cells = { .start = NULL };
-    const int status = polytrope_2d_cells_for(&cells, p, h_max);
+    polytrope_2d_workspace ws = { .next = 0 };
+    const int status = polytrope_2d_cells_for(&cells, p, h_max, &ws);
     if (status == POLYTROPE_2D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    polytrope_2d_cells_free(&cells);
+    polytrope_2d_workspace_release(&ws);
     return status;
 }
 
@@ -542,8 +579,11 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
-    (void)opt;
-    int status = nb ? POLYTROPE_2D_OK : polytrope_2d_cells_for(&ctx.cells, p, h_max);
+    /* the host's workspace, or one for this call alone */
+    polytrope_2d_workspace local = { .next = 0 };
+    polytrope_2d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
+    ws->next = 0;
+    int status = nb ? POLYTROPE_2D_OK : polytrope_2d_cells_for(&ctx.cells, p, h_max, ws);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -559,14 +599,14 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     double *sorted_rho = NULL;
     double *sorted_drho_dt = NULL;
     if (status == POLYTROPE_2D_OK && !nb) {
-        sorted.x = sorted_x = malloc(p->n * sizeof(double));
-        sorted.y = sorted_y = malloc(p->n * sizeof(double));
-        sorted.vx = sorted_vx = malloc(p->n * sizeof(double));
-        sorted.vy = sorted_vy = malloc(p->n * sizeof(double));
-        sorted.m = sorted_m = malloc(p->n * sizeof(double));
-        sorted.h = sorted_h = malloc(p->n * sizeof(double));
-        sorted.rho = sorted_rho = malloc(p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = malloc(p->n * sizeof(double));
+        sorted.x = sorted_x = polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.y = sorted_y = polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.vx = sorted_vx = polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.vy = sorted_vy = polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.m = sorted_m = polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.h = sorted_h = polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.rho = sorted_rho = polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = polytrope_2d_scratch(ws, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_vx || !sorted_vy || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = POLYTROPE_2D_ERR_NOMEM;
     }
     if (status == POLYTROPE_2D_OK && !nb) {
@@ -591,11 +631,11 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = malloc(p->n * sizeof(double));
+    ctx.dL_drho = polytrope_2d_scratch(ws, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.dL_drho) status = POLYTROPE_2D_ERR_NOMEM;
-    ctx.inv_h = malloc(p->n * sizeof(double));
+    ctx.inv_h = polytrope_2d_scratch(ws, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.inv_h) status = POLYTROPE_2D_ERR_NOMEM;
-    ctx.pair_factor0 = malloc(p->n * sizeof(double));
+    ctx.pair_factor0 = polytrope_2d_scratch(ws, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.pair_factor0) status = POLYTROPE_2D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & POLYTROPE_2D_STAGE_DENSITY) && (stages & POLYTROPE_2D_STAGE_FORCES);
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_DENSITY))
@@ -604,18 +644,7 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
         finite_check += polytrope_2d_particle_pass(&ctx);
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_FORCES))
         finite_check += polytrope_2d_force_pass(&ctx);
-    free(sorted_x);
-    free(sorted_y);
-    free(sorted_vx);
-    free(sorted_vy);
-    free(sorted_m);
-    free(sorted_h);
-    free(sorted_rho);
-    free(sorted_drho_dt);
-    free(ctx.dL_drho);
-    free(ctx.inv_h);
-    free(ctx.pair_factor0);
-    polytrope_2d_cells_free(&ctx.cells);
+    if (ws == &local) polytrope_2d_workspace_release(&local);
     if (status == POLYTROPE_2D_ERR_H_NOT_CONVERGED) return polytrope_2d_fail(error_index, bad, status);
     if (status != POLYTROPE_2D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or

@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-#define POLYTROPE_2D_ABI_VERSION 1
+#define POLYTROPE_2D_ABI_VERSION 2
 #define POLYTROPE_2D_DIMENSION 2
 
 /* Return codes of every function; polytrope_2d_error_string names them. */
@@ -49,8 +49,18 @@ typedef struct {
     double *energy; /* output: energy of the particle, p.v - Lambda_i (sums, with any pair energies, to the Hamiltonian) */
 } polytrope_2d_particles;
 
+/* Scratch memory kept between evaluations (opaque).  A host that evaluates every
+ * step creates one, passes it in polytrope_2d_options.workspace to every call, and
+ * frees it at the end: the buffers are then reused instead of being allocated,
+ * faulted in and given back on each call.  One workspace serves one call at a
+ * time (a host thread that evaluates concurrently needs its own). */
+typedef struct polytrope_2d_workspace polytrope_2d_workspace;
+polytrope_2d_workspace *polytrope_2d_workspace_new(void); /* NULL if out of memory */
+void polytrope_2d_workspace_free(polytrope_2d_workspace *ws); /* NULL is a no-op */
+
 typedef struct {
     int num_threads; /* OpenMP threads; 0 or less: the OpenMP default */
+    polytrope_2d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
 } polytrope_2d_options;
 
 /* Evaluate the equations of motion: every output array of polytrope_2d_particles.

@@ -27,6 +27,54 @@ static const int polytrope_3d_periodic[3] = { 0, 0, 0 };
 static const double polytrope_3d_box_lower[3] = { 0.0, 0.0, 0.0 };
 static const double polytrope_3d_box_size[3] = { 0.0, 0.0, 0.0 };
 
+/* Scratch memory of an evaluation (cells, copies in cell order, per-particle factors):
+ * the buffers are handed out in the same order on every call, grown when a call needs
+ * more, and kept until polytrope_3d_workspace_free.  Kept between calls, they are not
+ * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
+ * 1D evaluation). */
+#define POLYTROPE_3D_SCRATCH_SLOTS 21
+struct polytrope_3d_workspace {
+    void *buffer[POLYTROPE_3D_SCRATCH_SLOTS];
+    size_t capacity[POLYTROPE_3D_SCRATCH_SLOTS];
+    int next; /* the slot the next request takes */
+};
+
+polytrope_3d_workspace *polytrope_3d_workspace_new(void)
+{
+    return calloc(1, sizeof(polytrope_3d_workspace));
+}
+
+/* Free the buffers, not the struct (a workspace of one call lives on its stack). */
+static void polytrope_3d_workspace_release(polytrope_3d_workspace *ws)
+{
+    for (int k = 0; k < POLYTROPE_3D_SCRATCH_SLOTS; ++k) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = NULL;
+        ws->capacity[k] = 0;
+    }
+}
+
+void polytrope_3d_workspace_free(polytrope_3d_workspace *ws)
+{
+    if (!ws) return;
+    polytrope_3d_workspace_release(ws);
+    free(ws);
+}
+
+/* The next buffer of at least `bytes`; NULL if out of memory.  Its contents are
+ * whatever the last call left there. */
+static void *polytrope_3d_scratch(polytrope_3d_workspace *ws, size_t bytes)
+{
+    if (ws->next >= POLYTROPE_3D_SCRATCH_SLOTS) return NULL; /* (the slots are counted when emitted) */
+    const int k = ws->next++;
+    if (ws->capacity[k] < bytes || !ws->buffer[k]) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = malloc(bytes > 0 ? bytes : 1);
+        ws->capacity[k] = ws->buffer[k] ? bytes : 0;
+    }
+    return ws->buffer[k];
+}
+
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^3. */
 static inline double polytrope_3d_kernel_f(double q)
 {
@@ -75,7 +123,7 @@ static long polytrope_3d_cell_coord(const polytrope_3d_cells *c, int a, double x
 /* width: the smallest cell width (larger search radii span several cells);
  * reach: the largest search radius. */
 static int polytrope_3d_cells_build(polytrope_3d_cells *c, const polytrope_3d_particles *p, double width,
-                                    double reach)
+                                    double reach, polytrope_3d_workspace *ws)
 {
     const double *pos[3] = { p->x, p->y, p->z };
     const double max_cells = 2.0 * (double)p->n + 16.0;
@@ -116,16 +164,13 @@ static int polytrope_3d_cells_build(polytrope_3d_cells *c, const polytrope_3d_pa
         c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
-    c->start = calloc(ncells + 1, sizeof(size_t));
-    c->index = malloc(p->n * sizeof(size_t));
-    c->cell = malloc(p->n * sizeof(size_t));
-    size_t *cell_of = malloc(p->n * sizeof(size_t));
-    size_t *fill = malloc(ncells * sizeof(size_t));
-    if (!c->start || !c->index || !c->cell || !cell_of || !fill) {
-        free(cell_of);
-        free(fill);
-        return POLYTROPE_3D_ERR_NOMEM;
-    }
+    c->start = polytrope_3d_scratch(ws, (ncells + 1) * sizeof(size_t));
+    c->index = polytrope_3d_scratch(ws, p->n * sizeof(size_t));
+    c->cell = polytrope_3d_scratch(ws, p->n * sizeof(size_t));
+    size_t *cell_of = polytrope_3d_scratch(ws, p->n * sizeof(size_t));
+    size_t *fill = polytrope_3d_scratch(ws, ncells * sizeof(size_t));
+    if (!c->start || !c->index || !c->cell || !cell_of || !fill) return POLYTROPE_3D_ERR_NOMEM;
+    memset(c->start, 0, (ncells + 1) * sizeof(size_t));
     for (size_t i = 0; i < p->n; ++i) {
         size_t cell = 0;
         for (int a = 2; a >= 0; --a)
@@ -140,8 +185,6 @@ static int polytrope_3d_cells_build(polytrope_3d_cells *c, const polytrope_3d_pa
     for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
     for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
         for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
-    free(cell_of);
-    free(fill);
     return POLYTROPE_3D_OK;
 }
 
@@ -500,18 +543,11 @@ static int polytrope_3d_fail(size_t *error_index, size_t i, int code)
 
 
 /* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int polytrope_3d_cells_for(polytrope_3d_cells *c, const polytrope_3d_particles *p, double h_max)
+static int polytrope_3d_cells_for(polytrope_3d_cells *c, const polytrope_3d_particles *p, double h_max,
+                                  polytrope_3d_workspace *ws)
 {
     const double cell_width = POLYTROPE_3D_KERNEL_SUPPORT * h_max / 2;
-    return polytrope_3d_cells_build(c, p, cell_width, POLYTROPE_3D_KERNEL_SUPPORT * h_max);
-}
-
-static void polytrope_3d_cells_free(polytrope_3d_cells *c)
-{
-    free(c->start);
-    free(c->index);
-    free(c->cell);
-    free(c->hmax);
+    return polytrope_3d_cells_build(c, p, cell_width, POLYTROPE_3D_KERNEL_SUPPORT * h_max, ws);
 }
 
 int polytrope_3d_cell_order(const polytrope_3d_particles *p, size_t *order, size_t *error_index)
@@ -527,9 +563,10 @@ int polytrope_3d_cell_order(const polytrope_3d_particles *p, size_t *order, size
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
     }
     polytrope_3d_cells cells = { .start = NULL };
-    const int status = polytrope_3d_cells_for(&cells, p, h_max);
+    polytrope_3d_workspace ws = { .next = 0 };
+    const int status = polytrope_3d_cells_for(&cells, p, h_max, &ws);
     if (status == POLYTROPE_3D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    polytrope_3d_cells_free(&cells);
+    polytrope_3d_workspace_release(&ws);
     return status;
 }
 
@@ -569,8 +606,11 @@ static int polytrope_3d_evaluate_with(const polytrope_3d_particles *p, const pol
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
-    (void)opt;
-    int status = nb ? POLYTROPE_3D_OK : polytrope_3d_cells_for(&ctx.cells, p, h_max);
+    /* the host's workspace, or one for this call alone */
+    polytrope_3d_workspace local = { .next = 0 };
+    polytrope_3d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
+    ws->next = 0;
+    int status = nb ? POLYTROPE_3D_OK : polytrope_3d_cells_for(&ctx.cells, p, h_max, ws);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -588,16 +628,16 @@ static int polytrope_3d_evaluate_with(const polytrope_3d_particles *p, const pol
     double *sorted_rho = NULL;
     double *sorted_drho_dt = NULL;
     if (status == POLYTROPE_3D_OK && !nb) {
-        sorted.x = sorted_x = malloc(p->n * sizeof(double));
-        sorted.y = sorted_y = malloc(p->n * sizeof(double));
-        sorted.z = sorted_z = malloc(p->n * sizeof(double));
-        sorted.vx = sorted_vx = malloc(p->n * sizeof(double));
-        sorted.vy = sorted_vy = malloc(p->n * sizeof(double));
-        sorted.vz = sorted_vz = malloc(p->n * sizeof(double));
-        sorted.m = sorted_m = malloc(p->n * sizeof(double));
-        sorted.h = sorted_h = malloc(p->n * sizeof(double));
-        sorted.rho = sorted_rho = malloc(p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = malloc(p->n * sizeof(double));
+        sorted.x = sorted_x = polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.y = sorted_y = polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.z = sorted_z = polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.vx = sorted_vx = polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.vy = sorted_vy = polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.vz = sorted_vz = polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.m = sorted_m = polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.h = sorted_h = polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.rho = sorted_rho = polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = polytrope_3d_scratch(ws, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_z || !sorted_vx || !sorted_vy || !sorted_vz || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = POLYTROPE_3D_ERR_NOMEM;
     }
     if (status == POLYTROPE_3D_OK && !nb) {
@@ -624,11 +664,11 @@ static int polytrope_3d_evaluate_with(const polytrope_3d_particles *p, const pol
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = malloc(p->n * sizeof(double));
+    ctx.dL_drho = polytrope_3d_scratch(ws, p->n * sizeof(double));
     if (status == POLYTROPE_3D_OK && !ctx.dL_drho) status = POLYTROPE_3D_ERR_NOMEM;
-    ctx.inv_h = malloc(p->n * sizeof(double));
+    ctx.inv_h = polytrope_3d_scratch(ws, p->n * sizeof(double));
     if (status == POLYTROPE_3D_OK && !ctx.inv_h) status = POLYTROPE_3D_ERR_NOMEM;
-    ctx.pair_factor0 = malloc(p->n * sizeof(double));
+    ctx.pair_factor0 = polytrope_3d_scratch(ws, p->n * sizeof(double));
     if (status == POLYTROPE_3D_OK && !ctx.pair_factor0) status = POLYTROPE_3D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & POLYTROPE_3D_STAGE_DENSITY) && (stages & POLYTROPE_3D_STAGE_FORCES);
     if (status == POLYTROPE_3D_OK && (stages & POLYTROPE_3D_STAGE_DENSITY))
@@ -637,20 +677,7 @@ static int polytrope_3d_evaluate_with(const polytrope_3d_particles *p, const pol
         finite_check += polytrope_3d_particle_pass(&ctx);
     if (status == POLYTROPE_3D_OK && (stages & POLYTROPE_3D_STAGE_FORCES))
         finite_check += polytrope_3d_force_pass(&ctx);
-    free(sorted_x);
-    free(sorted_y);
-    free(sorted_z);
-    free(sorted_vx);
-    free(sorted_vy);
-    free(sorted_vz);
-    free(sorted_m);
-    free(sorted_h);
-    free(sorted_rho);
-    free(sorted_drho_dt);
-    free(ctx.dL_drho);
-    free(ctx.inv_h);
-    free(ctx.pair_factor0);
-    polytrope_3d_cells_free(&ctx.cells);
+    if (ws == &local) polytrope_3d_workspace_release(&local);
     if (status == POLYTROPE_3D_ERR_H_NOT_CONVERGED) return polytrope_3d_fail(error_index, bad, status);
     if (status != POLYTROPE_3D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or

@@ -27,6 +27,54 @@ static const int rotating_frame_2d_periodic[2] = { 0, 0 };
 static const double rotating_frame_2d_box_lower[2] = { 0.0, 0.0 };
 static const double rotating_frame_2d_box_size[2] = { 0.0, 0.0 };
 
+/* Scratch memory of an evaluation (cells, copies in cell order, per-particle factors):
+ * the buffers are handed out in the same order on every call, grown when a call needs
+ * more, and kept until rotating_frame_2d_workspace_free.  Kept between calls, they are not
+ * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
+ * 1D evaluation). */
+#define ROTATING_FRAME_2D_SCRATCH_SLOTS 19
+struct rotating_frame_2d_workspace {
+    void *buffer[ROTATING_FRAME_2D_SCRATCH_SLOTS];
+    size_t capacity[ROTATING_FRAME_2D_SCRATCH_SLOTS];
+    int next; /* the slot the next request takes */
+};
+
+rotating_frame_2d_workspace *rotating_frame_2d_workspace_new(void)
+{
+    return calloc(1, sizeof(rotating_frame_2d_workspace));
+}
+
+/* Free the buffers, not the struct (a workspace of one call lives on its stack). */
+static void rotating_frame_2d_workspace_release(rotating_frame_2d_workspace *ws)
+{
+    for (int k = 0; k < ROTATING_FRAME_2D_SCRATCH_SLOTS; ++k) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = NULL;
+        ws->capacity[k] = 0;
+    }
+}
+
+void rotating_frame_2d_workspace_free(rotating_frame_2d_workspace *ws)
+{
+    if (!ws) return;
+    rotating_frame_2d_workspace_release(ws);
+    free(ws);
+}
+
+/* The next buffer of at least `bytes`; NULL if out of memory.  Its contents are
+ * whatever the last call left there. */
+static void *rotating_frame_2d_scratch(rotating_frame_2d_workspace *ws, size_t bytes)
+{
+    if (ws->next >= ROTATING_FRAME_2D_SCRATCH_SLOTS) return NULL; /* (the slots are counted when emitted) */
+    const int k = ws->next++;
+    if (ws->capacity[k] < bytes || !ws->buffer[k]) {
+        free(ws->buffer[k]);
+        ws->buffer[k] = malloc(bytes > 0 ? bytes : 1);
+        ws->capacity[k] = ws->buffer[k] ? bytes : 0;
+    }
+    return ws->buffer[k];
+}
+
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^2. */
 static inline double rotating_frame_2d_kernel_f(double q)
 {
@@ -75,7 +123,7 @@ static long rotating_frame_2d_cell_coord(const rotating_frame_2d_cells *c, int a
 /* width: the smallest cell width (larger search radii span several cells);
  * reach: the largest search radius. */
 static int rotating_frame_2d_cells_build(rotating_frame_2d_cells *c, const rotating_frame_2d_particles *p, double width,
-                                         double reach)
+                                         double reach, rotating_frame_2d_workspace *ws)
 {
     const double *pos[2] = { p->x, p->y };
     const double max_cells = 2.0 * (double)p->n + 16.0;
@@ -116,16 +164,13 @@ static int rotating_frame_2d_cells_build(rotating_frame_2d_cells *c, const rotat
         c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
-    c->start = calloc(ncells + 1, sizeof(size_t));
-    c->index = malloc(p->n * sizeof(size_t));
-    c->cell = malloc(p->n * sizeof(size_t));
-    size_t *cell_of = malloc(p->n * sizeof(size_t));
-    size_t *fill = malloc(ncells * sizeof(size_t));
-    if (!c->start || !c->index || !c->cell || !cell_of || !fill) {
-        free(cell_of);
-        free(fill);
-        return ROTATING_FRAME_2D_ERR_NOMEM;
-    }
+    c->start = rotating_frame_2d_scratch(ws, (ncells + 1) * sizeof(size_t));
+    c->index = rotating_frame_2d_scratch(ws, p->n * sizeof(size_t));
+    c->cell = rotating_frame_2d_scratch(ws, p->n * sizeof(size_t));
+    size_t *cell_of = rotating_frame_2d_scratch(ws, p->n * sizeof(size_t));
+    size_t *fill = rotating_frame_2d_scratch(ws, ncells * sizeof(size_t));
+    if (!c->start || !c->index || !c->cell || !cell_of || !fill) return ROTATING_FRAME_2D_ERR_NOMEM;
+    memset(c->start, 0, (ncells + 1) * sizeof(size_t));
     for (size_t i = 0; i < p->n; ++i) {
         size_t cell = 0;
         for (int a = 1; a >= 0; --a)
@@ -140,8 +185,6 @@ static int rotating_frame_2d_cells_build(rotating_frame_2d_cells *c, const rotat
     for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
     for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
         for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
-    free(cell_of);
-    free(fill);
     return ROTATING_FRAME_2D_OK;
 }
 
@@ -495,18 +538,11 @@ static int rotating_frame_2d_fail(size_t *error_index, size_t i, int code)
 
 
 /* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int rotating_frame_2d_cells_for(rotating_frame_2d_cells *c, const rotating_frame_2d_particles *p, double h_max)
+static int rotating_frame_2d_cells_for(rotating_frame_2d_cells *c, const rotating_frame_2d_particles *p, double h_max,
+                                       rotating_frame_2d_workspace *ws)
 {
     const double cell_width = ROTATING_FRAME_2D_KERNEL_SUPPORT * h_max / 3;
-    return rotating_frame_2d_cells_build(c, p, cell_width, ROTATING_FRAME_2D_KERNEL_SUPPORT * h_max);
-}
-
-static void rotating_frame_2d_cells_free(rotating_frame_2d_cells *c)
-{
-    free(c->start);
-    free(c->index);
-    free(c->cell);
-    free(c->hmax);
+    return rotating_frame_2d_cells_build(c, p, cell_width, ROTATING_FRAME_2D_KERNEL_SUPPORT * h_max, ws);
 }
 
 int rotating_frame_2d_cell_order(const rotating_frame_2d_particles *p, size_t *order, size_t *error_index)
@@ -522,9 +558,10 @@ int rotating_frame_2d_cell_order(const rotating_frame_2d_particles *p, size_t *o
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
     }
     rotating_frame_2d_cells cells = { .start = NULL };
-    const int status = rotating_frame_2d_cells_for(&cells, p, h_max);
+    rotating_frame_2d_workspace ws = { .next = 0 };
+    const int status = rotating_frame_2d_cells_for(&cells, p, h_max, &ws);
     if (status == ROTATING_FRAME_2D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    rotating_frame_2d_cells_free(&cells);
+    rotating_frame_2d_workspace_release(&ws);
     return status;
 }
 
@@ -564,8 +601,11 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
 #ifdef _OPENMP
     ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
 #endif
-    (void)opt;
-    int status = nb ? ROTATING_FRAME_2D_OK : rotating_frame_2d_cells_for(&ctx.cells, p, h_max);
+    /* the host's workspace, or one for this call alone */
+    rotating_frame_2d_workspace local = { .next = 0 };
+    rotating_frame_2d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
+    ws->next = 0;
+    int status = nb ? ROTATING_FRAME_2D_OK : rotating_frame_2d_cells_for(&ctx.cells, p, h_max, ws);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -581,14 +621,14 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
     double *sorted_rho = NULL;
     double *sorted_drho_dt = NULL;
     if (status == ROTATING_FRAME_2D_OK && !nb) {
-        sorted.x = sorted_x = malloc(p->n * sizeof(double));
-        sorted.y = sorted_y = malloc(p->n * sizeof(double));
-        sorted.vx = sorted_vx = malloc(p->n * sizeof(double));
-        sorted.vy = sorted_vy = malloc(p->n * sizeof(double));
-        sorted.m = sorted_m = malloc(p->n * sizeof(double));
-        sorted.h = sorted_h = malloc(p->n * sizeof(double));
-        sorted.rho = sorted_rho = malloc(p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = malloc(p->n * sizeof(double));
+        sorted.x = sorted_x = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
+        sorted.y = sorted_y = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
+        sorted.vx = sorted_vx = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
+        sorted.vy = sorted_vy = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
+        sorted.m = sorted_m = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
+        sorted.h = sorted_h = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
+        sorted.rho = sorted_rho = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_vx || !sorted_vy || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = ROTATING_FRAME_2D_ERR_NOMEM;
     }
     if (status == ROTATING_FRAME_2D_OK && !nb) {
@@ -613,11 +653,11 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = malloc(p->n * sizeof(double));
+    ctx.dL_drho = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
     if (status == ROTATING_FRAME_2D_OK && !ctx.dL_drho) status = ROTATING_FRAME_2D_ERR_NOMEM;
-    ctx.inv_h = malloc(p->n * sizeof(double));
+    ctx.inv_h = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
     if (status == ROTATING_FRAME_2D_OK && !ctx.inv_h) status = ROTATING_FRAME_2D_ERR_NOMEM;
-    ctx.pair_factor0 = malloc(p->n * sizeof(double));
+    ctx.pair_factor0 = rotating_frame_2d_scratch(ws, p->n * sizeof(double));
     if (status == ROTATING_FRAME_2D_OK && !ctx.pair_factor0) status = ROTATING_FRAME_2D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & ROTATING_FRAME_2D_STAGE_DENSITY) && (stages & ROTATING_FRAME_2D_STAGE_FORCES);
     if (status == ROTATING_FRAME_2D_OK && (stages & ROTATING_FRAME_2D_STAGE_DENSITY))
@@ -626,18 +666,7 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
         finite_check += rotating_frame_2d_particle_pass(&ctx);
     if (status == ROTATING_FRAME_2D_OK && (stages & ROTATING_FRAME_2D_STAGE_FORCES))
         finite_check += rotating_frame_2d_force_pass(&ctx);
-    free(sorted_x);
-    free(sorted_y);
-    free(sorted_vx);
-    free(sorted_vy);
-    free(sorted_m);
-    free(sorted_h);
-    free(sorted_rho);
-    free(sorted_drho_dt);
-    free(ctx.dL_drho);
-    free(ctx.inv_h);
-    free(ctx.pair_factor0);
-    rotating_frame_2d_cells_free(&ctx.cells);
+    if (ws == &local) rotating_frame_2d_workspace_release(&local);
     if (status == ROTATING_FRAME_2D_ERR_H_NOT_CONVERGED) return rotating_frame_2d_fail(error_index, bad, status);
     if (status != ROTATING_FRAME_2D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or

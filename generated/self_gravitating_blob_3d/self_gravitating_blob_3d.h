@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-#define SELF_GRAVITATING_BLOB_3D_ABI_VERSION 1
+#define SELF_GRAVITATING_BLOB_3D_ABI_VERSION 2
 #define SELF_GRAVITATING_BLOB_3D_DIMENSION 3
 
 /* Return codes of every function; self_gravitating_blob_3d_error_string names them. */
@@ -54,8 +54,18 @@ typedef struct {
     double *gravity_energy; /* output: half the pair potential energy gravity of the particle's pairs */
 } self_gravitating_blob_3d_particles;
 
+/* Scratch memory kept between evaluations (opaque).  A host that evaluates every
+ * step creates one, passes it in self_gravitating_blob_3d_options.workspace to every call, and
+ * frees it at the end: the buffers are then reused instead of being allocated,
+ * faulted in and given back on each call.  One workspace serves one call at a
+ * time (a host thread that evaluates concurrently needs its own). */
+typedef struct self_gravitating_blob_3d_workspace self_gravitating_blob_3d_workspace;
+self_gravitating_blob_3d_workspace *self_gravitating_blob_3d_workspace_new(void); /* NULL if out of memory */
+void self_gravitating_blob_3d_workspace_free(self_gravitating_blob_3d_workspace *ws); /* NULL is a no-op */
+
 typedef struct {
     int num_threads; /* OpenMP threads; 0 or less: the OpenMP default */
+    self_gravitating_blob_3d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
     double h_tolerance; /* relative tolerance of the h solve; 0 or less: 1e-10 (the spec's) */
 } self_gravitating_blob_3d_options;
 
