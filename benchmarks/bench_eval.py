@@ -149,6 +149,10 @@ def main(argv=None):
                          "CompiledModel.cell_order)")
     ap.add_argument("--no-shuffle", action="store_const", const="lattice", dest="order",
                     help="the same as --order lattice")
+    ap.add_argument("--keep-heap", action="store_true",
+                    help="glibc: allocations of any size come from the heap, which is never "
+                         "trimmed (mallopt), so the baseline's per-call buffers are not faulted "
+                         "in again on each call: a control for gen's workspace")
     ap.add_argument("--pysph", action="store_true", help="run benchmarks/pysph/bench_pysph.py in its venv")
     ap.add_argument("--pysph-max", type=float, default=1e5)
     ap.add_argument("--out", default=str(common.RESULTS_DIR / "eval.json"))
@@ -157,6 +161,8 @@ def main(argv=None):
         ap.error("--repeat must be >= 5")
     sizes = [int(s) for s in (args.sizes or ([1e3, 1e4, 1e5] + ([] if args.quick else [1e6])))]
     args.repeat = max(args.repeat, 5)
+    if args.keep_heap:
+        common.keep_heap()
 
     from lagrange2c.api import load, loads
     from lagrange2c.runtime import particle_state

@@ -282,3 +282,15 @@ def machine_info():
     return {"cpu": cpu, "cores": os.cpu_count(), "platform": platform.platform(),
             "python": platform.python_version(), "numpy": np.__version__,
             "cc": compiler_version()}
+
+
+def keep_heap():
+    """glibc only: serve every allocation from the heap (M_MMAP_THRESHOLD) and never
+    trim it (M_TRIM_THRESHOLD), so memory freed by one call is reused by the next
+    instead of going back to the system and being faulted in again."""
+    import ctypes
+
+    libc = ctypes.CDLL("libc.so.6")
+    M_TRIM_THRESHOLD, M_MMAP_THRESHOLD = -1, -3
+    if not (libc.mallopt(M_MMAP_THRESHOLD, 1 << 30) and libc.mallopt(M_TRIM_THRESHOLD, 1 << 30)):
+        raise RuntimeError("mallopt refused the thresholds")

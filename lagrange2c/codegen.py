@@ -193,7 +193,7 @@ class _PassPrinter:
         """A pair interacts within the larger of the two kernels' reaches."""
         support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
         # (a ternary, not fmax: fmax is a libm call in the innermost loop)
-        return dict(radius="c->reach", cutoff2="reach_ij * reach_ij",
+        return dict(radius="reach_i" if self.eqs.adaptive else "c->reach", cutoff2="reach_ij * reach_ij",
                     cutoff=["const double h_j_cut = p_h[j];",
                             f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"])
 
@@ -401,7 +401,7 @@ def _simulation_context(eqs):
                 evolved=evolved, evolved_inputs=inputs)
 
 
-SCRATCH_FIXED = 8
+SCRATCH_FIXED = 10
 
 
 def render_context(eqs: Equations):
@@ -431,8 +431,9 @@ def render_context(eqs: Equations):
         **_simulation_context(eqs),
         density_outputs=density_outputs,
         sorted_arrays=sorted_arrays,
-        # the workspace's buffers: the cell list's five, each cell's largest h, the
-        # unconverged flags, the pair-once sums, and the copies and work arrays
+        # the workspace's buffers: the cell list's five, each cell's largest h, each
+        # block's largest h and reach, the unconverged flags, the pair-once sums, and
+        # the copies and work arrays
         scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")),
         passes=_fuse_passes(eqs, [pass_printer(ps) for ps in eqs.passes]))
 

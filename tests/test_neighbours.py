@@ -122,6 +122,27 @@ def test_pruned_cells_across_a_periodic_boundary_conserve_momentum():
         assert np.abs(host[key] - out[key]).max() <= 1e-12 * np.abs(out[key]).max(), key
 
 
+def test_block_reaches_across_a_periodic_boundary_with_a_partial_block():
+    """Many cells, so the symmetric passes search each block's incoming reach rather
+    than the largest one; the periodic axes' last blocks are partial (cells per axis
+    not a multiple of the block), and a clump straddles the corner, so reaches cross
+    the wrap.  Brute force (every pair a candidate) must agree."""
+    from lagrange2c.api import loads
+
+    model = loads(PERIODIC_ADAPTIVE).compiled
+    rng = np.random.default_rng(9)
+    x = np.vstack([rng.uniform(0, 1, (1500, 2)), np.mod(rng.normal(0, 0.02, (200, 2)), 1.0)])
+    n = len(x)
+    v = rng.normal(0, 0.1, (n, 2))
+    m = np.full(n, 1.0 / n)
+    out = model.evaluate(x, v, m, np.full(n, 0.02))
+    assert out["h"].max() / np.median(out["h"]) > 1.5  # the largest reach is far from typical
+    everyone = (np.arange(n + 1) * n, np.tile(np.arange(n), n))
+    host = model.evaluate(x, v, m, np.full(n, 0.02), neighbours=everyone)
+    for key in ("rho", "a", "h", "drho_dt"):
+        assert np.abs(host[key] - out[key]).max() <= 1e-12 * np.abs(out[key]).max(), key
+
+
 @pytest.mark.parametrize("name", ["polytrope_2d", "adaptive_polytrope_3d"])
 def test_cell_order_sorts_by_cell_and_evaluates_the_same(name):
     from lagrange2c.runtime import particle_state

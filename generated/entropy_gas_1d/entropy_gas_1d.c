@@ -32,7 +32,7 @@ static const double entropy_gas_1d_box_size[1] = { 0.0 };
  * more, and kept until entropy_gas_1d_workspace_free.  Kept between calls, they are not
  * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
  * 1D evaluation). */
-#define ENTROPY_GAS_1D_SCRATCH_SLOTS 19
+#define ENTROPY_GAS_1D_SCRATCH_SLOTS 21
 struct entropy_gas_1d_workspace {
     void *buffer[ENTROPY_GAS_1D_SCRATCH_SLOTS];
     size_t capacity[ENTROPY_GAS_1D_SCRATCH_SLOTS];
@@ -119,6 +119,8 @@ typedef struct {
     long n[1];       /* cells per axis */
     double reach;                 /* support * max(h): the symmetric search radius */
     double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
+    long blocks[1];  /* blocks of ENTROPY_GAS_1D_BLOCK cells per axis (adaptive h) */
+    double *reach_in;             /* per block, the largest reach into it (adaptive h; or NULL) */
     size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                /* particle indices sorted by cell */
     size_t *cell;                 /* the cell of each particle, in cell order */
@@ -264,28 +266,115 @@ static size_t entropy_gas_1d_cell_at(const entropy_gas_1d_cells *c, const long *
     return cell;
 }
 
-/* Squared distance from x to cell o (periodic axes: to the nearest image of the
- * cell, as the minimum-image pair distance sees it; the outermost cells of an open
- * axis reach to infinity): a lower bound of the distance to the cell's particles. */
-static double entropy_gas_1d_cell_distance2(const entropy_gas_1d_cells *c, const double *x, const long *o)
+/* Along axis a, the squared distance from x to the layer of cells at coordinate o
+ * (periodic axes: to the nearest image, as the minimum-image pair distance sees it;
+ * the outermost cells of an open axis reach to infinity).  The squared distance to
+ * a cell, a lower bound of the distance to its particles, is the sum over axes. */
+static inline double entropy_gas_1d_layer_distance2(const entropy_gas_1d_cells *c, int a, double x, long o)
 {
-    double d2 = 0.0;
-    for (int a = 0; a < 1; ++a) {
-        double d;
-        if (entropy_gas_1d_periodic[a]) {
-            const double size = entropy_gas_1d_box_size[a];
-            double delta = x[a] - (c->lo[a] + ((double)o[a] + 0.5) * c->width[a]);
-            delta -= size * floor(delta / size + 0.5);
-            d = fabs(delta) - 0.5 * c->width[a];
-            d = d > 0.0 ? d : 0.0;
-        } else {
-            const double lo = o[a] > 0 ? c->lo[a] + (double)o[a] * c->width[a] : -HUGE_VAL;
-            const double hi = o[a] < c->n[a] - 1 ? c->lo[a] + (double)(o[a] + 1) * c->width[a] : HUGE_VAL;
-            d = x[a] < lo ? lo - x[a] : (x[a] > hi ? x[a] - hi : 0.0);
-        }
-        d2 += d * d;
+    double d;
+    if (entropy_gas_1d_periodic[a]) {
+        const double size = entropy_gas_1d_box_size[a];
+        double delta = x - (c->lo[a] + ((double)o + 0.5) * c->width[a]);
+        delta -= size * floor(delta / size + 0.5);
+        d = fabs(delta) - 0.5 * c->width[a];
+        d = d > 0.0 ? d : 0.0;
+    } else {
+        const double lo = o > 0 ? c->lo[a] + (double)o * c->width[a] : -HUGE_VAL;
+        const double hi = o < c->n[a] - 1 ? c->lo[a] + (double)(o + 1) * c->width[a] : HUGE_VAL;
+        d = x < lo ? lo - x : (x > hi ? x - hi : 0.0);
     }
-    return d2;
+    return d * d;
+}
+
+
+/* Blocks of ENTROPY_GAS_1D_BLOCK^1 cells, each with the largest kernel reach of any cell
+ * that reaches into it.  Every symmetric neighbour of a particle (r < support
+ * max(h_i, h_j)) lies within its block's reach_in, which where h varies (open
+ * boundaries, shocks) is far less than the largest reach of all: searched that
+ * wide, a symmetric pass would visit (max h / h)^1 times the cells it needs. */
+#define ENTROPY_GAS_1D_BLOCK 4
+static void entropy_gas_1d_block_reaches(entropy_gas_1d_cells *c, entropy_gas_1d_workspace *ws, int num_threads)
+{
+    size_t ncells = 1, nblocks = 1;
+    for (int a = 0; a < 1; ++a) {
+        c->blocks[a] = (c->n[a] + ENTROPY_GAS_1D_BLOCK - 1) / ENTROPY_GAS_1D_BLOCK;
+        ncells *= (size_t)c->n[a];
+        nblocks *= (size_t)c->blocks[a];
+    }
+    double *block_hmax = entropy_gas_1d_scratch(ws, nblocks * sizeof(double));
+    double *reach_in = entropy_gas_1d_scratch(ws, nblocks * sizeof(double));
+    if (!block_hmax || !reach_in) return; /* (then the passes search the largest reach) */
+    for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
+    for (size_t cell = 0; cell < ncells; ++cell) {
+        size_t rest = cell, b = 0, stride = 1;
+        for (int a = 0; a < 1; ++a) {
+            b += (rest % (size_t)c->n[a]) / ENTROPY_GAS_1D_BLOCK * stride;
+            rest /= (size_t)c->n[a];
+            stride *= (size_t)c->blocks[a];
+        }
+        block_hmax[b] = c->hmax[cell] > block_hmax[b] ? c->hmax[cell] : block_hmax[b];
+    }
+    long span[1]; /* blocks within the largest reach; blocks between the pair are free */
+    double block_width[1];
+    for (int a = 0; a < 1; ++a) {
+        block_width[a] = ENTROPY_GAS_1D_BLOCK * c->width[a];
+        span[a] = (long)(c->reach / block_width[a]) + 2;
+        if (entropy_gas_1d_periodic[a] && 2 * span[a] + 1 > c->blocks[a]) span[a] = c->blocks[a] / 2 + 1;
+    }
+    (void)num_threads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(num_threads)
+#endif
+    for (size_t b = 0; b < nblocks; ++b) {
+        long at[1], o[1];
+        size_t rest = b;
+        for (int a = 0; a < 1; ++a) {
+            at[a] = (long)(rest % (size_t)c->blocks[a]);
+            rest /= (size_t)c->blocks[a];
+        }
+        double best = 0.0;
+        for (o[0] = -span[0]; o[0] <= span[0]; ++o[0])
+        {
+            size_t other = 0, stride = 1;
+            double gap2 = 0.0;
+            int outside = 0;
+            for (int a = 0; a < 1; ++a) {
+                long k = at[a] + o[a];
+                /* the blocks' cells are |o| - 1 blocks apart; across a periodic wrap the
+                 * last block may be partial, so there one block less counts */
+                const long apart = (o[a] < 0 ? -o[a] : o[a]) - (entropy_gas_1d_periodic[a] ? 2 : 1);
+                if (entropy_gas_1d_periodic[a]) {
+                    k %= c->blocks[a];
+                    if (k < 0) k += c->blocks[a];
+                } else if (k < 0 || k >= c->blocks[a]) {
+                    outside = 1;
+                }
+                const double gap = apart > 0 ? (double)apart * block_width[a] : 0.0;
+                gap2 += gap * gap;
+                other += (size_t)k * stride;
+                stride *= (size_t)c->blocks[a];
+            }
+            if (outside) continue;
+            const double reach = ENTROPY_GAS_1D_KERNEL_SUPPORT * block_hmax[other];
+            if (reach > best && gap2 < reach * reach) best = reach;
+        }
+        reach_in[b] = best;
+    }
+    c->reach_in = reach_in;
+}
+
+/* The search radius of a symmetric pass for particle k (in cell order). */
+static inline double entropy_gas_1d_reach_at(const entropy_gas_1d_cells *c, size_t k)
+{
+    if (!c->reach_in) return c->reach;
+    size_t rest = c->cell[k], b = 0, stride = 1;
+    for (int a = 0; a < 1; ++a) {
+        b += (rest % (size_t)c->n[a]) / ENTROPY_GAS_1D_BLOCK * stride;
+        rest /= (size_t)c->n[a];
+        stride *= (size_t)c->blocks[a];
+    }
+    return c->reach_in[b];
 }
 
 /* Everything one evaluation shares between its passes. */
@@ -539,16 +628,21 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
         } else {
             const entropy_gas_1d_cells *c = &ctx->cells;
             const double pos_i[1] = { x_i };
+            const double reach_i = entropy_gas_1d_reach_at(c, i);
             long first[1], last[1], o[1];
-            entropy_gas_1d_cell_range(c, i, c->reach, first, last);
-            if (c->hmax && c->reach > 2.0 * ENTROPY_GAS_1D_KERNEL_SUPPORT * h_i) {
-                /* h varies strongly: visit only cells that some kernel of the pair can reach */
-                for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
-                {
+            entropy_gas_1d_cell_range(c, i, reach_i, first, last);
+            if (c->hmax && reach_i > 2.0 * ENTROPY_GAS_1D_KERNEL_SUPPORT * h_i) {
+                /* h varies strongly: visit only cells that some kernel of the pair can reach.
+                 * The distance to a cell is a sum over axes, so each layer's share is added
+                 * once, and a layer already out of reach is skipped whole. */
+                const double bound2 = reach_i * reach_i;
+                for (o[0] = first[0]; o[0] <= last[0]; ++o[0]) {
+                    const double d2_0 = entropy_gas_1d_layer_distance2(c, 0, pos_i[0], o[0]);
+                    if (d2_0 >= bound2) continue;
                     const size_t cell = entropy_gas_1d_cell_at(c, o);
                     const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
                     const double reach_cell = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_cell;
-                    if (entropy_gas_1d_cell_distance2(c, pos_i, o) >= reach_cell * reach_cell) continue;
+                    if (d2_0 >= reach_cell * reach_cell) continue;
                     for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
                         if (j == i) continue;
                         const double dx = x_i - p_x[j];
@@ -781,6 +875,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
                     hm = ctx.p->h[k] > hm ? ctx.p->h[k] : hm;
                 ctx.cells.hmax[cell] = hm;
             }
+        if (ctx.cells.hmax) entropy_gas_1d_block_reaches(&ctx.cells, ws, ctx.num_threads);
     }
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += entropy_gas_1d_particle_pass(&ctx);

@@ -32,7 +32,7 @@ static const double polytrope_1d_box_size[1] = { 0.0 };
  * more, and kept until polytrope_1d_workspace_free.  Kept between calls, they are not
  * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
  * 1D evaluation). */
-#define POLYTROPE_1D_SCRATCH_SLOTS 17
+#define POLYTROPE_1D_SCRATCH_SLOTS 19
 struct polytrope_1d_workspace {
     void *buffer[POLYTROPE_1D_SCRATCH_SLOTS];
     size_t capacity[POLYTROPE_1D_SCRATCH_SLOTS];
@@ -104,6 +104,8 @@ typedef struct {
     long n[1];       /* cells per axis */
     double reach;                 /* support * max(h): the symmetric search radius */
     double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
+    long blocks[1];  /* blocks of POLYTROPE_1D_BLOCK cells per axis (adaptive h) */
+    double *reach_in;             /* per block, the largest reach into it (adaptive h; or NULL) */
     size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                /* particle indices sorted by cell */
     size_t *cell;                 /* the cell of each particle, in cell order */

@@ -32,7 +32,7 @@ static const double rotating_frame_2d_box_size[2] = { 0.0, 0.0 };
  * more, and kept until rotating_frame_2d_workspace_free.  Kept between calls, they are not
  * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
  * 1D evaluation). */
-#define ROTATING_FRAME_2D_SCRATCH_SLOTS 19
+#define ROTATING_FRAME_2D_SCRATCH_SLOTS 21
 struct rotating_frame_2d_workspace {
     void *buffer[ROTATING_FRAME_2D_SCRATCH_SLOTS];
     size_t capacity[ROTATING_FRAME_2D_SCRATCH_SLOTS];
@@ -102,6 +102,8 @@ typedef struct {
     long n[2];       /* cells per axis */
     double reach;                 /* support * max(h): the symmetric search radius */
     double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
+    long blocks[2];  /* blocks of ROTATING_FRAME_2D_BLOCK cells per axis (adaptive h) */
+    double *reach_in;             /* per block, the largest reach into it (adaptive h; or NULL) */
     size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                /* particle indices sorted by cell */
     size_t *cell;                 /* the cell of each particle, in cell order */

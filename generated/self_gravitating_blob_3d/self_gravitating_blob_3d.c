@@ -32,7 +32,7 @@ static const double self_gravitating_blob_3d_box_size[3] = { 0.0, 0.0, 0.0 };
  * more, and kept until self_gravitating_blob_3d_workspace_free.  Kept between calls, they are not
  * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
  * 1D evaluation). */
-#define SELF_GRAVITATING_BLOB_3D_SCRATCH_SLOTS 25
+#define SELF_GRAVITATING_BLOB_3D_SCRATCH_SLOTS 27
 struct self_gravitating_blob_3d_workspace {
     void *buffer[SELF_GRAVITATING_BLOB_3D_SCRATCH_SLOTS];
     size_t capacity[SELF_GRAVITATING_BLOB_3D_SCRATCH_SLOTS];
@@ -102,6 +102,8 @@ typedef struct {
     long n[3];       /* cells per axis */
     double reach;                 /* support * max(h): the symmetric search radius */
     double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
+    long blocks[3];  /* blocks of SELF_GRAVITATING_BLOB_3D_BLOCK cells per axis (adaptive h) */
+    double *reach_in;             /* per block, the largest reach into it (adaptive h; or NULL) */
     size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                /* particle indices sorted by cell */
     size_t *cell;                 /* the cell of each particle, in cell order */
@@ -247,28 +249,117 @@ static size_t self_gravitating_blob_3d_cell_at(const self_gravitating_blob_3d_ce
     return cell;
 }
 
-/* Squared distance from x to cell o (periodic axes: to the nearest image of the
- * cell, as the minimum-image pair distance sees it; the outermost cells of an open
- * axis reach to infinity): a lower bound of the distance to the cell's particles. */
-static double self_gravitating_blob_3d_cell_distance2(const self_gravitating_blob_3d_cells *c, const double *x, const long *o)
+/* Along axis a, the squared distance from x to the layer of cells at coordinate o
+ * (periodic axes: to the nearest image, as the minimum-image pair distance sees it;
+ * the outermost cells of an open axis reach to infinity).  The squared distance to
+ * a cell, a lower bound of the distance to its particles, is the sum over axes. */
+static inline double self_gravitating_blob_3d_layer_distance2(const self_gravitating_blob_3d_cells *c, int a, double x, long o)
 {
-    double d2 = 0.0;
-    for (int a = 0; a < 3; ++a) {
-        double d;
-        if (self_gravitating_blob_3d_periodic[a]) {
-            const double size = self_gravitating_blob_3d_box_size[a];
-            double delta = x[a] - (c->lo[a] + ((double)o[a] + 0.5) * c->width[a]);
-            delta -= size * floor(delta / size + 0.5);
-            d = fabs(delta) - 0.5 * c->width[a];
-            d = d > 0.0 ? d : 0.0;
-        } else {
-            const double lo = o[a] > 0 ? c->lo[a] + (double)o[a] * c->width[a] : -HUGE_VAL;
-            const double hi = o[a] < c->n[a] - 1 ? c->lo[a] + (double)(o[a] + 1) * c->width[a] : HUGE_VAL;
-            d = x[a] < lo ? lo - x[a] : (x[a] > hi ? x[a] - hi : 0.0);
-        }
-        d2 += d * d;
+    double d;
+    if (self_gravitating_blob_3d_periodic[a]) {
+        const double size = self_gravitating_blob_3d_box_size[a];
+        double delta = x - (c->lo[a] + ((double)o + 0.5) * c->width[a]);
+        delta -= size * floor(delta / size + 0.5);
+        d = fabs(delta) - 0.5 * c->width[a];
+        d = d > 0.0 ? d : 0.0;
+    } else {
+        const double lo = o > 0 ? c->lo[a] + (double)o * c->width[a] : -HUGE_VAL;
+        const double hi = o < c->n[a] - 1 ? c->lo[a] + (double)(o + 1) * c->width[a] : HUGE_VAL;
+        d = x < lo ? lo - x : (x > hi ? x - hi : 0.0);
     }
-    return d2;
+    return d * d;
+}
+
+
+/* Blocks of SELF_GRAVITATING_BLOB_3D_BLOCK^3 cells, each with the largest kernel reach of any cell
+ * that reaches into it.  Every symmetric neighbour of a particle (r < support
+ * max(h_i, h_j)) lies within its block's reach_in, which where h varies (open
+ * boundaries, shocks) is far less than the largest reach of all: searched that
+ * wide, a symmetric pass would visit (max h / h)^3 times the cells it needs. */
+#define SELF_GRAVITATING_BLOB_3D_BLOCK 4
+static void self_gravitating_blob_3d_block_reaches(self_gravitating_blob_3d_cells *c, self_gravitating_blob_3d_workspace *ws, int num_threads)
+{
+    size_t ncells = 1, nblocks = 1;
+    for (int a = 0; a < 3; ++a) {
+        c->blocks[a] = (c->n[a] + SELF_GRAVITATING_BLOB_3D_BLOCK - 1) / SELF_GRAVITATING_BLOB_3D_BLOCK;
+        ncells *= (size_t)c->n[a];
+        nblocks *= (size_t)c->blocks[a];
+    }
+    double *block_hmax = self_gravitating_blob_3d_scratch(ws, nblocks * sizeof(double));
+    double *reach_in = self_gravitating_blob_3d_scratch(ws, nblocks * sizeof(double));
+    if (!block_hmax || !reach_in) return; /* (then the passes search the largest reach) */
+    for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
+    for (size_t cell = 0; cell < ncells; ++cell) {
+        size_t rest = cell, b = 0, stride = 1;
+        for (int a = 0; a < 3; ++a) {
+            b += (rest % (size_t)c->n[a]) / SELF_GRAVITATING_BLOB_3D_BLOCK * stride;
+            rest /= (size_t)c->n[a];
+            stride *= (size_t)c->blocks[a];
+        }
+        block_hmax[b] = c->hmax[cell] > block_hmax[b] ? c->hmax[cell] : block_hmax[b];
+    }
+    long span[3]; /* blocks within the largest reach; blocks between the pair are free */
+    double block_width[3];
+    for (int a = 0; a < 3; ++a) {
+        block_width[a] = SELF_GRAVITATING_BLOB_3D_BLOCK * c->width[a];
+        span[a] = (long)(c->reach / block_width[a]) + 2;
+        if (self_gravitating_blob_3d_periodic[a] && 2 * span[a] + 1 > c->blocks[a]) span[a] = c->blocks[a] / 2 + 1;
+    }
+    (void)num_threads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(num_threads)
+#endif
+    for (size_t b = 0; b < nblocks; ++b) {
+        long at[3], o[3];
+        size_t rest = b;
+        for (int a = 0; a < 3; ++a) {
+            at[a] = (long)(rest % (size_t)c->blocks[a]);
+            rest /= (size_t)c->blocks[a];
+        }
+        double best = 0.0;
+        for (o[0] = -span[0]; o[0] <= span[0]; ++o[0])
+        for (o[1] = -span[1]; o[1] <= span[1]; ++o[1])
+        for (o[2] = -span[2]; o[2] <= span[2]; ++o[2])
+        {
+            size_t other = 0, stride = 1;
+            double gap2 = 0.0;
+            int outside = 0;
+            for (int a = 0; a < 3; ++a) {
+                long k = at[a] + o[a];
+                /* the blocks' cells are |o| - 1 blocks apart; across a periodic wrap the
+                 * last block may be partial, so there one block less counts */
+                const long apart = (o[a] < 0 ? -o[a] : o[a]) - (self_gravitating_blob_3d_periodic[a] ? 2 : 1);
+                if (self_gravitating_blob_3d_periodic[a]) {
+                    k %= c->blocks[a];
+                    if (k < 0) k += c->blocks[a];
+                } else if (k < 0 || k >= c->blocks[a]) {
+                    outside = 1;
+                }
+                const double gap = apart > 0 ? (double)apart * block_width[a] : 0.0;
+                gap2 += gap * gap;
+                other += (size_t)k * stride;
+                stride *= (size_t)c->blocks[a];
+            }
+            if (outside) continue;
+            const double reach = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * block_hmax[other];
+            if (reach > best && gap2 < reach * reach) best = reach;
+        }
+        reach_in[b] = best;
+    }
+    c->reach_in = reach_in;
+}
+
+/* The search radius of a symmetric pass for particle k (in cell order). */
+static inline double self_gravitating_blob_3d_reach_at(const self_gravitating_blob_3d_cells *c, size_t k)
+{
+    if (!c->reach_in) return c->reach;
+    size_t rest = c->cell[k], b = 0, stride = 1;
+    for (int a = 0; a < 3; ++a) {
+        b += (rest % (size_t)c->n[a]) / SELF_GRAVITATING_BLOB_3D_BLOCK * stride;
+        rest /= (size_t)c->n[a];
+        stride *= (size_t)c->blocks[a];
+    }
+    return c->reach_in[b];
 }
 
 /* Everything one evaluation shares between its passes. */
@@ -621,43 +712,54 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
         } else {
             const self_gravitating_blob_3d_cells *c = &ctx->cells;
             const double pos_i[3] = { x_i, y_i, z_i };
+            const double reach_i = self_gravitating_blob_3d_reach_at(c, i);
             long first[3], last[3], o[3];
-            self_gravitating_blob_3d_cell_range(c, i, c->reach, first, last);
-            if (c->hmax && c->reach > 2.0 * SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_i) {
-                /* h varies strongly: visit only cells that some kernel of the pair can reach */
-                for (o[0] = first[0]; o[0] <= last[0]; ++o[0])
-                for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-                for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
-                {
-                    const size_t cell = self_gravitating_blob_3d_cell_at(c, o);
-                    const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
-                    const double reach_cell = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_cell;
-                    if (self_gravitating_blob_3d_cell_distance2(c, pos_i, o) >= reach_cell * reach_cell) continue;
-                    for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
-                        if (j == i) continue;
-                        const double dx = x_i - p_x[j];
-                        const double dy = y_i - p_y[j];
-                        const double dz = z_i - p_z[j];
-                        const double r2 = dx * dx + dy * dy + dz * dz;
-                        const double h_j_cut = p_h[j];
-                        const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                        if (r2 >= reach_ij * reach_ij) continue;
-                        const double r = sqrt(r2);
-                        const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                        const double inv_h_j = ctx_inv_h[j];
-                        const double m_j = p_m[j];
-                        const double pair_factor0_j = ctx_pair_factor0[j];
-                        const double t0 = dx*rinv;
-                        const double t1 = m_j*self_gravitating_blob_3d_kernel_dfdq(inv_h_i*r);
-                        const double t2 = pair_factor0_j*self_gravitating_blob_3d_kernel_dfdq(inv_h_j*r);
-                        const double t3 = dy*rinv;
-                        const double t4 = dz*rinv;
-                        force_x_sum_0 += t0*t1;
-                        force_x_sum_1 += t0*t2;
-                        force_y_sum_0 += t1*t3;
-                        force_y_sum_1 += t2*t3;
-                        force_z_sum_0 += t1*t4;
-                        force_z_sum_1 += t2*t4;
+            self_gravitating_blob_3d_cell_range(c, i, reach_i, first, last);
+            if (c->hmax && reach_i > 2.0 * SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_i) {
+                /* h varies strongly: visit only cells that some kernel of the pair can reach.
+                 * The distance to a cell is a sum over axes, so each layer's share is added
+                 * once, and a layer already out of reach is skipped whole. */
+                const double bound2 = reach_i * reach_i;
+                for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                    const double d2_2 = self_gravitating_blob_3d_layer_distance2(c, 2, pos_i[2], o[2]);
+                    if (d2_2 >= bound2) continue;
+                    for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                        const double d2_1 = d2_2 + self_gravitating_blob_3d_layer_distance2(c, 1, pos_i[1], o[1]);
+                        if (d2_1 >= bound2) continue;
+                        for (o[0] = first[0]; o[0] <= last[0]; ++o[0]) {
+                            const double d2_0 = d2_1 + self_gravitating_blob_3d_layer_distance2(c, 0, pos_i[0], o[0]);
+                            if (d2_0 >= bound2) continue;
+                            const size_t cell = self_gravitating_blob_3d_cell_at(c, o);
+                            const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
+                            const double reach_cell = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_cell;
+                            if (d2_0 >= reach_cell * reach_cell) continue;
+                            for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
+                                if (j == i) continue;
+                                const double dx = x_i - p_x[j];
+                                const double dy = y_i - p_y[j];
+                                const double dz = z_i - p_z[j];
+                                const double r2 = dx * dx + dy * dy + dz * dz;
+                                const double h_j_cut = p_h[j];
+                                const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                if (r2 >= reach_ij * reach_ij) continue;
+                                const double r = sqrt(r2);
+                                const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+                                const double inv_h_j = ctx_inv_h[j];
+                                const double m_j = p_m[j];
+                                const double pair_factor0_j = ctx_pair_factor0[j];
+                                const double t0 = dx*rinv;
+                                const double t1 = m_j*self_gravitating_blob_3d_kernel_dfdq(inv_h_i*r);
+                                const double t2 = pair_factor0_j*self_gravitating_blob_3d_kernel_dfdq(inv_h_j*r);
+                                const double t3 = dy*rinv;
+                                const double t4 = dz*rinv;
+                                force_x_sum_0 += t0*t1;
+                                force_x_sum_1 += t0*t2;
+                                force_y_sum_0 += t1*t3;
+                                force_y_sum_1 += t2*t3;
+                                force_z_sum_0 += t1*t4;
+                                force_z_sum_1 += t2*t4;
+                            }
+                        }
                     }
                 }
             } else {
@@ -910,6 +1012,7 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
                     hm = ctx.p->h[k] > hm ? ctx.p->h[k] : hm;
                 ctx.cells.hmax[cell] = hm;
             }
+        if (ctx.cells.hmax) self_gravitating_blob_3d_block_reaches(&ctx.cells, ws, ctx.num_threads);
     }
     if (status == SELF_GRAVITATING_BLOB_3D_OK && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += self_gravitating_blob_3d_particle_pass(&ctx);
