@@ -22,7 +22,12 @@ twice, with fixed and with adaptive smoothing (the same spec with [smoothing] mo
   "sort us/p"); "shuffled" is the same with that switched off, the particles left
   shuffled.  Every step's evaluation reuses the Integrator's workspace;
 
-and prints µs per particle, interactions per second (ordered pairs within 2 h_i),
+With --periodic the state's unit cube is a periodic box: no open boundary, whose free
+surface expands and spreads h (at small N a large share of the particles is near it),
+so what grows with N is the code's cost alone (interactions are then counted without
+the wrap, slightly fewer than the periodic pairs).
+
+It prints µs per particle, interactions per second (ordered pairs within 2 h_i),
 the ratios step/eval and adaptive/fixed (same run), and how the time per particle
 grows from the smallest to the largest N (O(N) means a ratio near 1).
 Writes benchmarks/results/step.json.
@@ -45,11 +50,14 @@ from common import Baseline, make_state
 ADAPTIVE = '[smoothing]\nmode = "adaptive"\neta = 1.3\ntolerance = 1e-8\n'
 
 
-def models(dim):
+def models(dim, periodic=False):
     from lagrange2c.api import Model, loads
     from lagrange2c.ir import Simulation
 
     text = common.SPECS[dim].read_text()
+    if periodic:  # the state's unit cube as a periodic box: no free surface anywhere
+        assert "[box]" not in text
+        text += f"\n[box]\nsize = {[1.0] * dim}\nperiodic = true\n"
     assert '[smoothing]\nmode = "fixed"' in text
     out = {}
     for mode, body in (("fixed", text), ("adaptive", text.replace('[smoothing]\nmode = "fixed"\n',
@@ -76,6 +84,9 @@ def main(argv=None):
     ap.add_argument("--sizes", type=float, nargs="+", default=None)
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--periodic", action="store_true",
+                    help="the same state in a periodic unit box: no open boundary, whose free "
+                         "surface spreads h (and so the adaptive h solve) at small N")
     ap.add_argument("--out", default=str(common.RESULTS_DIR / "step.json"))
     args = ap.parse_args(argv)
     sizes = [int(s) for s in (args.sizes or ([1e3, 1e4, 1e5] + ([] if args.quick else [1e6])))]
@@ -87,7 +98,7 @@ def main(argv=None):
           f"{'Mint/s':>7} {'step/eval':>9} {'adapt/fixed':>11} {'shuffled us/p':>13} {'sorted/shuf':>11} "
           f"{'sort us/p':>9}")
     for d in args.dims:
-        built = models(d)
+        built = models(d, args.periodic)
         base = Baseline(d, common.kernel_of_spec(d))
         for n_target in sizes:
             x, v, m, h = make_state(d, n_target, seed=d)

@@ -168,3 +168,25 @@ def test_cell_order_names_a_bad_particle():
     cols["y"][7] = np.nan
     with pytest.raises(EvaluationError, match="particle 7,"):
         model.compiled.cell_order(cols)
+
+
+@pytest.mark.parametrize("pair_loop", ["gather", "once"])
+def test_positions_outside_a_periodic_box_are_their_images(pair_loop):
+    """The cell list's copies are moved into the box, and its pair loops then take the
+    minimum image with one compare per axis (valid only for positions inside): a
+    state with particles several boxes away must evaluate as its wrapped images."""
+    from lagrange2c.api import loads
+
+    text = PERIODIC_ADAPTIVE + (f'[codegen]\npair_loop = "{pair_loop}"\n' if pair_loop == "once" else "")
+    model = loads(text).compiled
+    rng = np.random.default_rng(11)
+    n = 400
+    x = rng.uniform(0, 1, (n, 2))
+    v = rng.normal(0, 0.1, (n, 2))
+    m = np.full(n, 1.0 / n) * rng.uniform(0.8, 1.2, n)
+    inside = model.evaluate(x, v, m, np.full(n, 0.05), h_tolerance=1e-14)
+    shifted = x + rng.integers(-3, 4, (n, 2))  # whole boxes away, in both directions
+    assert (np.abs(shifted - x) > 0.5).mean() > 0.5
+    away = model.evaluate(shifted, v, m, np.full(n, 0.05), h_tolerance=1e-14)
+    for key in ("rho", "a", "h", "drho_dt"):
+        assert np.abs(away[key] - inside[key]).max() <= 1e-11 * np.abs(inside[key]).max(), key
