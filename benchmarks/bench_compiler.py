@@ -21,6 +21,11 @@ Writes benchmarks/results/compiler.json.
 
 from __future__ import annotations
 
+import os
+
+# numpy's BLAS threads would spin on the cores being timed
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import json
 import os

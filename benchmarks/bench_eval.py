@@ -25,6 +25,11 @@ Writes benchmarks/results/eval.json and, if matplotlib imports, eval.png.
 
 from __future__ import annotations
 
+import os
+
+# numpy's BLAS threads would spin on the cores being timed
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import json
 import math

@@ -9,6 +9,11 @@ the feature switched off (checked below, not just counted).
 
 from __future__ import annotations
 
+import os
+
+# numpy's BLAS threads would spin on the cores being timed
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import dataclasses
 import json
 import sys

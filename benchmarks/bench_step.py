@@ -35,6 +35,11 @@ Writes benchmarks/results/step.json.
 
 from __future__ import annotations
 
+import os
+
+# numpy's BLAS threads would spin on the cores being timed
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import argparse
 import dataclasses
 import json

@@ -93,7 +93,17 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
                 e = extract_side(a.expr, "i", register_i)
                 return Assignment(a.target, e if previous is None else extract_side(e, "j", register_j))
             sums, sums_j = tuple(map(lift, p.sums)), tuple(map(lift, p.sums_j))
-            return replace(p, before=tuple(before), sums=sums, sums_j=sums_j)
+            # an i-side factor that a work array already holds (1/h_i, read at j) is
+            # loaded from it: a load instead of a division per particle
+            held = {e.xreplace(_to_i(e)): sym.xreplace(_to_i(sym)) for e, sym in pre_j.items()}
+            before = [a for a in before if not (a.expr in held and held[a.expr] == a.target)]
+            inverse_h = next((a.target for a in before if a.expr == 1 / H_I),
+                             held.get(1 / H_I) if any(held.get(1 / H_I) in a.expr.free_symbols
+                                                      for a in sums + sums_j) else None)
+            if p.iterate:  # (its before lines run inside the h iteration, out of the after's scope)
+                inverse_h = None
+            return replace(p, before=tuple(before), sums=sums, sums_j=sums_j,
+                           after=tuple(multiply_by_inverse_h(p.after, inverse_h)))
 
         passes[k] = hoist(ps)
         if ps.gather_variant is not None:
@@ -102,7 +112,34 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
             extra = tuple(Assignment(sym.xreplace(_to_i(sym)), e.xreplace(_to_i(e)))
                           for e, sym in pre_j.items())
             passes[previous] = replace(passes[previous], after=passes[previous].after + extra)
+    for k, ps in enumerate(passes):  # per-particle passes: their own 1/h_i, if they compute it
+        if not ps.sums:
+            after = list(ps.after)
+            first = next((m for m, a in enumerate(after) if a.expr == 1 / H_I), None)
+            if first is not None:  # (its value first, then everything that divides by h_i)
+                after = [after[first]] + after[:first] + after[first + 1:]
+                passes[k] = replace(ps, after=tuple(multiply_by_inverse_h(after)))
     return replace(eqs, passes=tuple(passes), arrays=tuple(arrays))
+
+
+H_I = particle("h", "i")
+
+
+def multiply_by_inverse_h(assignments, inverse=None):
+    """Per-particle results divided by powers of h_i multiply by powers of 1/h_i
+    instead, once some value holds 1/h_i (``inverse``, or an assignment on the way):
+    a division costs several times a multiplication's latency, and a 1D particle
+    has only ~6 candidates to hide it behind."""
+    out = []
+    for a in assignments:
+        e = a.expr
+        if inverse is not None and e != 1 / H_I:
+            e = e.replace(lambda x: x.is_Pow and x.base == H_I and x.exp.is_Integer and x.exp < 0,
+                          lambda x: inverse ** (-x.exp))
+        out.append(Assignment(a.target, e))
+        if inverse is None and a.expr == 1 / H_I:
+            inverse = a.target
+    return out
 
 
 def _to_i(expr):

@@ -516,6 +516,8 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (omega_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
+            const double inv_h_i = 1.0/h_i;
+            ctx_inv_h[i] = inv_h_i;
             const double rho_i_pow2_3 = pow(rho_i, 2.0/3.0);
             const double t0 = rho_i_pow2_3/rho_i;
             const double dL_drho_i = -m_i*t0/omega_i;
@@ -526,9 +528,7 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
             out_du_dt[oi] = du_dt_i;
             const double energy_i = (1.0/2.0)*m_i*(3*rho_i_pow2_3 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
             out_energy[oi] = energy_i;
-            const double inv_h_i = 1.0/h_i;
-            ctx_inv_h[i] = inv_h_i;
-            const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i*h_i);
+            const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
             ctx_pair_factor0[i] = pair_factor0_i;
             finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
         }
@@ -567,6 +567,8 @@ static double adaptive_polytrope_3d_particle_pass(const adaptive_polytrope_3d_co
         const double vx_i = p_vx[i];
         const double vy_i = p_vy[i];
         const double vz_i = p_vz[i];
+        const double inv_h_i = 1.0/h_i;
+        ctx_inv_h[i] = inv_h_i;
         const double rho_i_pow2_3 = pow(rho_i, 2.0/3.0);
         const double t0 = rho_i_pow2_3/rho_i;
         const double dL_drho_i = -m_i*t0/omega_i;
@@ -577,9 +579,7 @@ static double adaptive_polytrope_3d_particle_pass(const adaptive_polytrope_3d_co
         out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(3*rho_i_pow2_3 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
         out_energy[oi] = energy_i;
-        const double inv_h_i = 1.0/h_i;
-        ctx_inv_h[i] = inv_h_i;
-        const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i*h_i);
+        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
     }
@@ -608,11 +608,11 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double dL_drho_i = ctx_dL_drho[i];
         const double h_i = p_h[i];
+        const double inv_h_i = ctx_inv_h[i];
         const double m_i = p_m[i];
         const double x_i = p_x[i];
         const double y_i = p_y[i];
         const double z_i = p_z[i];
-        const double inv_h_i = 1.0/h_i;
         double force_x_sum_0 = 0.0;
         double force_x_sum_1 = 0.0;
         double force_y_sum_0 = 0.0;
@@ -736,7 +736,7 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
             }
             }
         }
-        const double t5 = 0.31830988618379067*dL_drho_i/((h_i*h_i*h_i*h_i)*m_i);
+        const double t5 = 0.31830988618379067*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i)/m_i;
         const double ax_i = force_x_sum_0*t5 + 0.31830988618379067*force_x_sum_1;
         out_ax[oi] = ax_i;
         const double ay_i = force_y_sum_0*t5 + 0.31830988618379067*force_y_sum_1;

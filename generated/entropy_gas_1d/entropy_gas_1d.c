@@ -515,6 +515,8 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
         finite_check += (omega_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
             const double A_i = p_A[i];
+            const double inv_h_i = 1.0/h_i;
+            ctx_inv_h[i] = inv_h_i;
             const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
             const double t0 = A_i*rho_i_pow2_5;
             const double t1 = t0/rho_i;
@@ -526,9 +528,7 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
             out_du_dt[oi] = du_dt_i;
             const double energy_i = (1.0/2.0)*m_i*(5*t0 + (vx_i*vx_i));
             out_energy[oi] = energy_i;
-            const double inv_h_i = 1.0/h_i;
-            ctx_inv_h[i] = inv_h_i;
-            const double pair_factor0_i = dL_drho_i/(h_i*h_i);
+            const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i);
             ctx_pair_factor0[i] = pair_factor0_i;
             finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
         }
@@ -565,6 +565,8 @@ static double entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
         const double omega_i = p_omega[i];
         const double rho_i = p_rho[i];
         const double vx_i = p_vx[i];
+        const double inv_h_i = 1.0/h_i;
+        ctx_inv_h[i] = inv_h_i;
         const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
         const double t0 = A_i*rho_i_pow2_5;
         const double t1 = t0/rho_i;
@@ -576,9 +578,7 @@ static double entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
         out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*t0 + (vx_i*vx_i));
         out_energy[oi] = energy_i;
-        const double inv_h_i = 1.0/h_i;
-        ctx_inv_h[i] = inv_h_i;
-        const double pair_factor0_i = dL_drho_i/(h_i*h_i);
+        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
     }
@@ -603,9 +603,9 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double dL_drho_i = ctx_dL_drho[i];
         const double h_i = p_h[i];
+        const double inv_h_i = ctx_inv_h[i];
         const double m_i = p_m[i];
         const double x_i = p_x[i];
-        const double inv_h_i = 1.0/h_i;
         double force_x_sum_0 = 0.0;
         double force_x_sum_1 = 0.0;
         if (ctx->nb) { /* neighbour candidates given by the host */
@@ -682,7 +682,7 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
             }
             }
         }
-        const double ax_i = (1.0/120.0)*dL_drho_i*force_x_sum_0/((h_i*h_i)*m_i) + (1.0/120.0)*force_x_sum_1;
+        const double ax_i = (1.0/120.0)*dL_drho_i*force_x_sum_0*(inv_h_i*inv_h_i)/m_i + (1.0/120.0)*force_x_sum_1;
         out_ax[oi] = ax_i;
         finite_check += ax_i * 0.0;
     }

@@ -322,15 +322,17 @@ static double polytrope_2d_density_pass(const polytrope_2d_context *ctx)
                 }
             }
         }
-        const double rho_i = 0.55704230082163367*rho_sum_0/(h_i*h_i);
+        const double rho_i = 0.55704230082163367*(inv_h_i*inv_h_i)*rho_sum_0;
         if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
-        const double drho_dt_i = 0.55704230082163367*drho_dt_sum_0/(h_i*h_i*h_i);
+        const double drho_dt_i = 0.55704230082163367*drho_dt_sum_0*(inv_h_i*inv_h_i*inv_h_i);
         if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (rho_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
             const double m_i = p_m[i];
+            const double inv_h_i = 1.0/h_i;
+            ctx_inv_h[i] = inv_h_i;
             const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
             const double t0 = rho_i_pow2_5/rho_i;
             const double dL_drho_i = -m_i*t0;
@@ -341,9 +343,7 @@ static double polytrope_2d_density_pass(const polytrope_2d_context *ctx)
             out_du_dt[oi] = du_dt_i;
             const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i));
             out_energy[oi] = energy_i;
-            const double inv_h_i = 1.0/h_i;
-            ctx_inv_h[i] = inv_h_i;
-            const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i);
+            const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i);
             ctx_pair_factor0[i] = pair_factor0_i;
             finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
         }
@@ -378,6 +378,8 @@ static double polytrope_2d_particle_pass(const polytrope_2d_context *ctx)
         const double rho_i = p_rho[i];
         const double vx_i = p_vx[i];
         const double vy_i = p_vy[i];
+        const double inv_h_i = 1.0/h_i;
+        ctx_inv_h[i] = inv_h_i;
         const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
         const double t0 = rho_i_pow2_5/rho_i;
         const double dL_drho_i = -m_i*t0;
@@ -388,9 +390,7 @@ static double polytrope_2d_particle_pass(const polytrope_2d_context *ctx)
         out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i));
         out_energy[oi] = energy_i;
-        const double inv_h_i = 1.0/h_i;
-        ctx_inv_h[i] = inv_h_i;
-        const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i);
+        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
     }
@@ -417,10 +417,10 @@ static double polytrope_2d_force_pass(const polytrope_2d_context *ctx)
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double dL_drho_i = ctx_dL_drho[i];
         const double h_i = p_h[i];
+        const double inv_h_i = ctx_inv_h[i];
         const double m_i = p_m[i];
         const double x_i = p_x[i];
         const double y_i = p_y[i];
-        const double inv_h_i = 1.0/h_i;
         double force_x_sum_0 = 0.0;
         double force_x_sum_1 = 0.0;
         double force_y_sum_0 = 0.0;
@@ -482,7 +482,7 @@ static double polytrope_2d_force_pass(const polytrope_2d_context *ctx)
                 }
             }
         }
-        const double t4 = 0.55704230082163367*dL_drho_i/((h_i*h_i*h_i)*m_i);
+        const double t4 = 0.55704230082163367*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i)/m_i;
         const double ax_i = force_x_sum_0*t4 + 0.55704230082163367*force_x_sum_1;
         out_ax[oi] = ax_i;
         const double ay_i = force_y_sum_0*t4 + 0.55704230082163367*force_y_sum_1;

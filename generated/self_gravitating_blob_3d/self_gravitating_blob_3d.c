@@ -517,6 +517,8 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (omega_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
+            const double inv_h_i = 1.0/h_i;
+            ctx_inv_h[i] = inv_h_i;
             const double rho_i_pow1_5 = pow(rho_i, 1.0/5.0);
             const double t0 = (1.0/10.0)*rho_i_pow1_5;
             const double t1 = t0/rho_i;
@@ -528,9 +530,7 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
             out_du_dt[oi] = du_dt_i;
             const double energy_i = (1.0/2.0)*m_i*(rho_i_pow1_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
             out_energy[oi] = energy_i;
-            const double inv_h_i = 1.0/h_i;
-            ctx_inv_h[i] = inv_h_i;
-            const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i*h_i);
+            const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
             ctx_pair_factor0[i] = pair_factor0_i;
             finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
         }
@@ -569,6 +569,8 @@ static double self_gravitating_blob_3d_particle_pass(const self_gravitating_blob
         const double vx_i = p_vx[i];
         const double vy_i = p_vy[i];
         const double vz_i = p_vz[i];
+        const double inv_h_i = 1.0/h_i;
+        ctx_inv_h[i] = inv_h_i;
         const double rho_i_pow1_5 = pow(rho_i, 1.0/5.0);
         const double t0 = (1.0/10.0)*rho_i_pow1_5;
         const double t1 = t0/rho_i;
@@ -580,9 +582,7 @@ static double self_gravitating_blob_3d_particle_pass(const self_gravitating_blob
         out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(rho_i_pow1_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
         out_energy[oi] = energy_i;
-        const double inv_h_i = 1.0/h_i;
-        ctx_inv_h[i] = inv_h_i;
-        const double pair_factor0_i = dL_drho_i/(h_i*h_i*h_i*h_i);
+        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
     }
@@ -670,11 +670,11 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
         const double gravity_force_y_i = ctx_gravity_force_y[i];
         const double gravity_force_z_i = ctx_gravity_force_z[i];
         const double h_i = p_h[i];
+        const double inv_h_i = ctx_inv_h[i];
         const double m_i = p_m[i];
         const double x_i = p_x[i];
         const double y_i = p_y[i];
         const double z_i = p_z[i];
-        const double inv_h_i = 1.0/h_i;
         double force_x_sum_0 = 0.0;
         double force_x_sum_1 = 0.0;
         double force_y_sum_0 = 0.0;
@@ -799,7 +799,7 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
             }
         }
         const double inv_m_i = 1.0/m_i;
-        const double t5 = 0.41778172561622526*dL_drho_i*inv_m_i/(h_i*h_i*h_i*h_i);
+        const double t5 = 0.41778172561622526*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i)*inv_m_i;
         const double ax_i = force_x_sum_0*t5 + 0.41778172561622526*force_x_sum_1 + gravity_force_x_i*inv_m_i;
         out_ax[oi] = ax_i;
         const double ay_i = force_y_sum_0*t5 + 0.41778172561622526*force_y_sum_1 + gravity_force_y_i*inv_m_i;
