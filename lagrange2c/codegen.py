@@ -426,7 +426,6 @@ def render_context(eqs: Equations):
         periodic=[1 if p else 0 for p in eqs.periodic],
         box_lower=[_c_double(v) for v in (eqs.box_lower or (0.0,) * d)],
         box_size=[_c_double(v) for v in (eqs.box_size or (0.0,) * d)],
-        box_half=[_c_double(0.5 * v) for v in (eqs.box_size or (0.0,) * d)],
         kernel_functions=_kernel_functions(eqs, printer),
         cell_split=CELL_SPLIT[d],
         **_simulation_context(eqs),

@@ -190,3 +190,29 @@ def test_positions_outside_a_periodic_box_are_their_images(pair_loop):
     away = model.evaluate(shifted, v, m, np.full(n, 0.05), h_tolerance=1e-14)
     for key in ("rho", "a", "h", "drho_dt"):
         assert np.abs(away[key] - inside[key]).max() <= 1e-11 * np.abs(inside[key]).max(), key
+
+
+@pytest.mark.parametrize("pair_loop", ["gather", "once"])
+def test_particles_on_the_seam_of_a_periodic_box(pair_loop):
+    """Each cell is visited as the image of the box nearest the particle, so a
+    particle's cell and the position the pair loop sees must agree at the seam: at
+    lower and lower + size, a hair either side of them, and boxes away.  Brute force
+    (every pair a candidate, minimum image per pair) must agree."""
+    from lagrange2c.api import loads
+
+    text = PERIODIC_ADAPTIVE + (f'[codegen]\npair_loop = "{pair_loop}"\n' if pair_loop == "once" else "")
+    model = loads(text).compiled
+    rng = np.random.default_rng(12)
+    n = 600
+    x = rng.uniform(0, 1, (n, 2))
+    tiny = np.finfo(float).eps
+    seam = np.array([0.0, 1.0, -tiny, 1.0 - tiny / 2, 1.0 + tiny, -1e-300, 3.0, -2.0 - tiny])
+    x[:len(seam), 0] = seam
+    x[len(seam):2 * len(seam), 1] = seam
+    v = rng.normal(0, 0.1, (n, 2))
+    m = np.full(n, 1.0 / n)
+    out = model.evaluate(x, v, m, np.full(n, 0.05))
+    everyone = (np.arange(n + 1) * n, np.tile(np.arange(n), n))
+    host = model.evaluate(x, v, m, np.full(n, 0.05), neighbours=everyone)
+    for key in ("rho", "a", "h", "drho_dt"):
+        assert np.abs(host[key] - out[key]).max() <= 1e-12 * np.abs(out[key]).max(), key

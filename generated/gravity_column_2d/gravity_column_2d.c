@@ -111,17 +111,12 @@ typedef struct {
     size_t *cell;                 /* the cell of each particle, in cell order */
 } gravity_column_2d_cells;
 
+
 static long gravity_column_2d_cell_coord(const gravity_column_2d_cells *c, int a, double x)
 {
-    const double n = (double)c->n[a];
     const double t = (x - c->lo[a]) * c->inv_width[a];
-    if (t >= 0.0 && t < n) return (long)t; /* inside the grid: the cast is the floor */
-    double s = floor(t);
-    if (gravity_column_2d_periodic[a]) {
-        s = fmod(s, n); /* fmod, not a cast first: far-away positions must not overflow */
-        if (s < 0.0) s += n;
-    }
-    return s < 0.0 ? 0 : (s >= n ? c->n[a] - 1 : (long)s);
+    if (t >= 0.0 && t < (double)c->n[a]) return (long)t; /* inside the grid: the cast is the floor */
+    return t < 0.0 ? 0 : c->n[a] - 1;                    /* (NaN is refused before this) */
 }
 
 /* width: the smallest cell width (larger search radii span several cells);
@@ -202,12 +197,17 @@ static void gravity_column_2d_cell_range(const gravity_column_2d_cells *c, size_
     for (int a = 0; a < 2; ++a) {
         const long ci = a == 1 ? (long)rest : (long)(rest % (size_t)c->n[a]);
         rest /= a == 1 ? 1 : (size_t)c->n[a];
-        long span = (long)(radius * c->inv_width[a]); /* ceil(radius / width), without libm */
-        if ((double)span * c->width[a] < radius) ++span;
-        if (gravity_column_2d_periodic[a] && 2 * span + 1 >= c->n[a]) {
-            first[a] = 0;
-            last[a] = c->n[a] - 1;
-        } else if (gravity_column_2d_periodic[a]) {
+        /* ceil(radius / width), without libm; no more than the axis has (the cast of a
+         * larger value would overflow) */
+        const double cells = radius * c->inv_width[a];
+        long span = cells < (double)c->n[a] ? (long)cells : c->n[a];
+        if ((double)span * c->width[a] < radius && span < c->n[a]) ++span;
+        if (gravity_column_2d_periodic[a]) {
+            /* unwrapped coordinates, each cell as the image nearest particle k: within
+             * half a box (the reach is at most that) every pair is found once, at its
+             * minimum image.  (A reach still growing in the h solve may exceed it; the
+             * solved one may not: ERR_BOX_TOO_SMALL.) */
+            if (span > c->n[a] / 2 + 1) span = c->n[a] / 2 + 1;
             first[a] = ci - span;
             last[a] = ci + span;
         } else {

@@ -109,17 +109,12 @@ typedef struct {
     size_t *cell;                 /* the cell of each particle, in cell order */
 } self_gravitating_blob_3d_cells;
 
+
 static long self_gravitating_blob_3d_cell_coord(const self_gravitating_blob_3d_cells *c, int a, double x)
 {
-    const double n = (double)c->n[a];
     const double t = (x - c->lo[a]) * c->inv_width[a];
-    if (t >= 0.0 && t < n) return (long)t; /* inside the grid: the cast is the floor */
-    double s = floor(t);
-    if (self_gravitating_blob_3d_periodic[a]) {
-        s = fmod(s, n); /* fmod, not a cast first: far-away positions must not overflow */
-        if (s < 0.0) s += n;
-    }
-    return s < 0.0 ? 0 : (s >= n ? c->n[a] - 1 : (long)s);
+    if (t >= 0.0 && t < (double)c->n[a]) return (long)t; /* inside the grid: the cast is the floor */
+    return t < 0.0 ? 0 : c->n[a] - 1;                    /* (NaN is refused before this) */
 }
 
 /* width: the smallest cell width (larger search radii span several cells);
@@ -200,12 +195,17 @@ static void self_gravitating_blob_3d_cell_range(const self_gravitating_blob_3d_c
     for (int a = 0; a < 3; ++a) {
         const long ci = a == 2 ? (long)rest : (long)(rest % (size_t)c->n[a]);
         rest /= a == 2 ? 1 : (size_t)c->n[a];
-        long span = (long)(radius * c->inv_width[a]); /* ceil(radius / width), without libm */
-        if ((double)span * c->width[a] < radius) ++span;
-        if (self_gravitating_blob_3d_periodic[a] && 2 * span + 1 >= c->n[a]) {
-            first[a] = 0;
-            last[a] = c->n[a] - 1;
-        } else if (self_gravitating_blob_3d_periodic[a]) {
+        /* ceil(radius / width), without libm; no more than the axis has (the cast of a
+         * larger value would overflow) */
+        const double cells = radius * c->inv_width[a];
+        long span = cells < (double)c->n[a] ? (long)cells : c->n[a];
+        if ((double)span * c->width[a] < radius && span < c->n[a]) ++span;
+        if (self_gravitating_blob_3d_periodic[a]) {
+            /* unwrapped coordinates, each cell as the image nearest particle k: within
+             * half a box (the reach is at most that) every pair is found once, at its
+             * minimum image.  (A reach still growing in the h solve may exceed it; the
+             * solved one may not: ERR_BOX_TOO_SMALL.) */
+            if (span > c->n[a] / 2 + 1) span = c->n[a] / 2 + 1;
             first[a] = ci - span;
             last[a] = ci + span;
         } else {
@@ -250,23 +250,17 @@ static size_t self_gravitating_blob_3d_cell_at(const self_gravitating_blob_3d_ce
 }
 
 /* Along axis a, the squared distance from x to the layer of cells at coordinate o
- * (periodic axes: to the nearest image, as the minimum-image pair distance sees it;
- * the outermost cells of an open axis reach to infinity).  The squared distance to
+ * (periodic axes: o unwrapped, so that image of the cells; the outermost cells of an
+ * open axis reach to infinity).  The squared distance to
  * a cell, a lower bound of the distance to its particles, is the sum over axes. */
 static inline double self_gravitating_blob_3d_layer_distance2(const self_gravitating_blob_3d_cells *c, int a, double x, long o)
 {
-    double d;
-    if (self_gravitating_blob_3d_periodic[a]) {
-        const double size = self_gravitating_blob_3d_box_size[a];
-        double delta = x - (c->lo[a] + ((double)o + 0.5) * c->width[a]);
-        delta -= size * floor(delta / size + 0.5);
-        d = fabs(delta) - 0.5 * c->width[a];
-        d = d > 0.0 ? d : 0.0;
-    } else {
-        const double lo = o > 0 ? c->lo[a] + (double)o * c->width[a] : -HUGE_VAL;
-        const double hi = o < c->n[a] - 1 ? c->lo[a] + (double)(o + 1) * c->width[a] : HUGE_VAL;
-        d = x < lo ? lo - x : (x > hi ? x - hi : 0.0);
+    double lo = c->lo[a] + (double)o * c->width[a], hi = lo + c->width[a];
+    if (!self_gravitating_blob_3d_periodic[a]) { /* (periodic: o is unwrapped, the cell's image is where it says) */
+        lo = o > 0 ? lo : -HUGE_VAL;
+        hi = o < c->n[a] - 1 ? hi : HUGE_VAL;
     }
+    const double d = x < lo ? lo - x : (x > hi ? x - hi : 0.0);
     return d * d;
 }
 
