@@ -100,6 +100,15 @@ periodic = true
 """
 
 
+def assert_cells_match_brute_force(model, x, v, m, h0, out, keys=("rho", "a", "h", "drho_dt")):
+    """The cell list's result ``out`` equals the one with every pair a candidate."""
+    n = len(x)
+    everyone = (np.arange(n + 1) * n, np.tile(np.arange(n), n))
+    host = model.evaluate(x, v, m, h0, neighbours=everyone)
+    for key in keys:
+        assert np.abs(host[key] - out[key]).max() <= 1e-12 * np.abs(out[key]).max(), key
+
+
 def test_pruned_cells_across_a_periodic_boundary_conserve_momentum():
     """A dense clump straddling the box corner in a sparse periodic gas: the cell
     pruning must measure distances to the nearest image, as the pair loop does."""
@@ -116,10 +125,7 @@ def test_pruned_cells_across_a_periodic_boundary_conserve_momentum():
     assert out["h"].max() / out["h"].min() > 5
     force = m[:, None] * out["a"]
     assert np.abs(force.sum(axis=0)).max() < 1e-13 * np.abs(force).sum()
-    everyone = (np.arange(n + 1) * n, np.tile(np.arange(n), n))  # every pair a candidate
-    host = model.evaluate(x, v, m, np.full(n, 0.1), neighbours=everyone)
-    for key in ("rho", "a", "h"):
-        assert np.abs(host[key] - out[key]).max() <= 1e-12 * np.abs(out[key]).max(), key
+    assert_cells_match_brute_force(model, x, v, m, np.full(n, 0.1), out, keys=("rho", "a", "h"))
 
 
 def test_block_reaches_across_a_periodic_boundary_with_a_partial_block():
@@ -137,10 +143,7 @@ def test_block_reaches_across_a_periodic_boundary_with_a_partial_block():
     m = np.full(n, 1.0 / n)
     out = model.evaluate(x, v, m, np.full(n, 0.02))
     assert out["h"].max() / np.median(out["h"]) > 1.5  # the largest reach is far from typical
-    everyone = (np.arange(n + 1) * n, np.tile(np.arange(n), n))
-    host = model.evaluate(x, v, m, np.full(n, 0.02), neighbours=everyone)
-    for key in ("rho", "a", "h", "drho_dt"):
-        assert np.abs(host[key] - out[key]).max() <= 1e-12 * np.abs(out[key]).max(), key
+    assert_cells_match_brute_force(model, x, v, m, np.full(n, 0.02), out)
 
 
 @pytest.mark.parametrize("name", ["polytrope_2d", "adaptive_polytrope_3d"])
@@ -212,7 +215,4 @@ def test_particles_on_the_seam_of_a_periodic_box(pair_loop):
     v = rng.normal(0, 0.1, (n, 2))
     m = np.full(n, 1.0 / n)
     out = model.evaluate(x, v, m, np.full(n, 0.05))
-    everyone = (np.arange(n + 1) * n, np.tile(np.arange(n), n))
-    host = model.evaluate(x, v, m, np.full(n, 0.05), neighbours=everyone)
-    for key in ("rho", "a", "h", "drho_dt"):
-        assert np.abs(host[key] - out[key]).max() <= 1e-12 * np.abs(out[key]).max(), key
+    assert_cells_match_brute_force(model, x, v, m, np.full(n, 0.05), out)
