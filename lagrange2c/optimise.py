@@ -97,9 +97,10 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
             # loaded from it: a load instead of a division per particle
             held = {e.xreplace(_to_i(e)): sym.xreplace(_to_i(sym)) for e, sym in pre_j.items()}
             before = [a for a in before if not (a.expr in held and held[a.expr] == a.target)]
-            inverse_h = next((a.target for a in before if a.expr == 1 / H_I),
-                             held.get(1 / H_I) if any(held.get(1 / H_I) in a.expr.free_symbols
-                                                      for a in sums + sums_j) else None)
+            loaded = held.get(1 / H_I)
+            inverse_h = next((a.target for a in before if a.expr == 1 / H_I), None)
+            if inverse_h is None and any(loaded in a.expr.free_symbols for a in sums + sums_j):
+                inverse_h = loaded
             if p.iterate:  # (its before lines run inside the h iteration, out of the after's scope)
                 inverse_h = None
             return replace(p, before=tuple(before), sums=sums, sums_j=sums_j,

@@ -273,6 +273,19 @@ static inline double adaptive_polytrope_3d_layer_distance2(const adaptive_polytr
  * boundaries, shocks) is far less than the largest reach of all: searched that
  * wide, a symmetric pass would visit (max h / h)^3 times the cells it needs. */
 #define ADAPTIVE_POLYTROPE_3D_BLOCK 4
+
+/* The block a cell lies in (c->blocks set). */
+static inline size_t adaptive_polytrope_3d_block_of(const adaptive_polytrope_3d_cells *c, size_t cell)
+{
+    size_t b = 0, stride = 1;
+    for (int a = 0; a < 3; ++a) {
+        b += (cell % (size_t)c->n[a]) / ADAPTIVE_POLYTROPE_3D_BLOCK * stride;
+        cell /= (size_t)c->n[a];
+        stride *= (size_t)c->blocks[a];
+    }
+    return b;
+}
+
 static void adaptive_polytrope_3d_block_reaches(adaptive_polytrope_3d_cells *c, adaptive_polytrope_3d_workspace *ws, int num_threads)
 {
     size_t ncells = 1, nblocks = 1;
@@ -286,12 +299,7 @@ static void adaptive_polytrope_3d_block_reaches(adaptive_polytrope_3d_cells *c, 
     if (!block_hmax || !reach_in) return; /* (then the passes search the largest reach) */
     for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
     for (size_t cell = 0; cell < ncells; ++cell) {
-        size_t rest = cell, b = 0, stride = 1;
-        for (int a = 0; a < 3; ++a) {
-            b += (rest % (size_t)c->n[a]) / ADAPTIVE_POLYTROPE_3D_BLOCK * stride;
-            rest /= (size_t)c->n[a];
-            stride *= (size_t)c->blocks[a];
-        }
+        const size_t b = adaptive_polytrope_3d_block_of(c, cell);
         block_hmax[b] = c->hmax[cell] > block_hmax[b] ? c->hmax[cell] : block_hmax[b];
     }
     long span[3]; /* blocks within the largest reach; blocks between the pair are free */
@@ -348,14 +356,7 @@ static void adaptive_polytrope_3d_block_reaches(adaptive_polytrope_3d_cells *c, 
 /* The search radius of a symmetric pass for particle k (in cell order). */
 static inline double adaptive_polytrope_3d_reach_at(const adaptive_polytrope_3d_cells *c, size_t k)
 {
-    if (!c->reach_in) return c->reach;
-    size_t rest = c->cell[k], b = 0, stride = 1;
-    for (int a = 0; a < 3; ++a) {
-        b += (rest % (size_t)c->n[a]) / ADAPTIVE_POLYTROPE_3D_BLOCK * stride;
-        rest /= (size_t)c->n[a];
-        stride *= (size_t)c->blocks[a];
-    }
-    return c->reach_in[b];
+    return c->reach_in ? c->reach_in[adaptive_polytrope_3d_block_of(c, c->cell[k])] : c->reach;
 }
 
 /* Everything one evaluation shares between its passes. */

@@ -288,6 +288,19 @@ static inline double entropy_gas_1d_layer_distance2(const entropy_gas_1d_cells *
  * boundaries, shocks) is far less than the largest reach of all: searched that
  * wide, a symmetric pass would visit (max h / h)^1 times the cells it needs. */
 #define ENTROPY_GAS_1D_BLOCK 4
+
+/* The block a cell lies in (c->blocks set). */
+static inline size_t entropy_gas_1d_block_of(const entropy_gas_1d_cells *c, size_t cell)
+{
+    size_t b = 0, stride = 1;
+    for (int a = 0; a < 1; ++a) {
+        b += (cell % (size_t)c->n[a]) / ENTROPY_GAS_1D_BLOCK * stride;
+        cell /= (size_t)c->n[a];
+        stride *= (size_t)c->blocks[a];
+    }
+    return b;
+}
+
 static void entropy_gas_1d_block_reaches(entropy_gas_1d_cells *c, entropy_gas_1d_workspace *ws, int num_threads)
 {
     size_t ncells = 1, nblocks = 1;
@@ -301,12 +314,7 @@ static void entropy_gas_1d_block_reaches(entropy_gas_1d_cells *c, entropy_gas_1d
     if (!block_hmax || !reach_in) return; /* (then the passes search the largest reach) */
     for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
     for (size_t cell = 0; cell < ncells; ++cell) {
-        size_t rest = cell, b = 0, stride = 1;
-        for (int a = 0; a < 1; ++a) {
-            b += (rest % (size_t)c->n[a]) / ENTROPY_GAS_1D_BLOCK * stride;
-            rest /= (size_t)c->n[a];
-            stride *= (size_t)c->blocks[a];
-        }
+        const size_t b = entropy_gas_1d_block_of(c, cell);
         block_hmax[b] = c->hmax[cell] > block_hmax[b] ? c->hmax[cell] : block_hmax[b];
     }
     long span[1]; /* blocks within the largest reach; blocks between the pair are free */
@@ -361,14 +369,7 @@ static void entropy_gas_1d_block_reaches(entropy_gas_1d_cells *c, entropy_gas_1d
 /* The search radius of a symmetric pass for particle k (in cell order). */
 static inline double entropy_gas_1d_reach_at(const entropy_gas_1d_cells *c, size_t k)
 {
-    if (!c->reach_in) return c->reach;
-    size_t rest = c->cell[k], b = 0, stride = 1;
-    for (int a = 0; a < 1; ++a) {
-        b += (rest % (size_t)c->n[a]) / ENTROPY_GAS_1D_BLOCK * stride;
-        rest /= (size_t)c->n[a];
-        stride *= (size_t)c->blocks[a];
-    }
-    return c->reach_in[b];
+    return c->reach_in ? c->reach_in[entropy_gas_1d_block_of(c, c->cell[k])] : c->reach;
 }
 
 /* Everything one evaluation shares between its passes. */

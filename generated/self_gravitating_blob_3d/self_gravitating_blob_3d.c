@@ -271,6 +271,19 @@ static inline double self_gravitating_blob_3d_layer_distance2(const self_gravita
  * boundaries, shocks) is far less than the largest reach of all: searched that
  * wide, a symmetric pass would visit (max h / h)^3 times the cells it needs. */
 #define SELF_GRAVITATING_BLOB_3D_BLOCK 4
+
+/* The block a cell lies in (c->blocks set). */
+static inline size_t self_gravitating_blob_3d_block_of(const self_gravitating_blob_3d_cells *c, size_t cell)
+{
+    size_t b = 0, stride = 1;
+    for (int a = 0; a < 3; ++a) {
+        b += (cell % (size_t)c->n[a]) / SELF_GRAVITATING_BLOB_3D_BLOCK * stride;
+        cell /= (size_t)c->n[a];
+        stride *= (size_t)c->blocks[a];
+    }
+    return b;
+}
+
 static void self_gravitating_blob_3d_block_reaches(self_gravitating_blob_3d_cells *c, self_gravitating_blob_3d_workspace *ws, int num_threads)
 {
     size_t ncells = 1, nblocks = 1;
@@ -284,12 +297,7 @@ static void self_gravitating_blob_3d_block_reaches(self_gravitating_blob_3d_cell
     if (!block_hmax || !reach_in) return; /* (then the passes search the largest reach) */
     for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
     for (size_t cell = 0; cell < ncells; ++cell) {
-        size_t rest = cell, b = 0, stride = 1;
-        for (int a = 0; a < 3; ++a) {
-            b += (rest % (size_t)c->n[a]) / SELF_GRAVITATING_BLOB_3D_BLOCK * stride;
-            rest /= (size_t)c->n[a];
-            stride *= (size_t)c->blocks[a];
-        }
+        const size_t b = self_gravitating_blob_3d_block_of(c, cell);
         block_hmax[b] = c->hmax[cell] > block_hmax[b] ? c->hmax[cell] : block_hmax[b];
     }
     long span[3]; /* blocks within the largest reach; blocks between the pair are free */
@@ -346,14 +354,7 @@ static void self_gravitating_blob_3d_block_reaches(self_gravitating_blob_3d_cell
 /* The search radius of a symmetric pass for particle k (in cell order). */
 static inline double self_gravitating_blob_3d_reach_at(const self_gravitating_blob_3d_cells *c, size_t k)
 {
-    if (!c->reach_in) return c->reach;
-    size_t rest = c->cell[k], b = 0, stride = 1;
-    for (int a = 0; a < 3; ++a) {
-        b += (rest % (size_t)c->n[a]) / SELF_GRAVITATING_BLOB_3D_BLOCK * stride;
-        rest /= (size_t)c->n[a];
-        stride *= (size_t)c->blocks[a];
-    }
-    return c->reach_in[b];
+    return c->reach_in ? c->reach_in[self_gravitating_blob_3d_block_of(c, c->cell[k])] : c->reach;
 }
 
 /* Everything one evaluation shares between its passes. */
