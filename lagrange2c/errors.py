@@ -38,3 +38,7 @@ class CompileError(Lagrange2cError):
 
 class EvaluationError(Lagrange2cError):
     """The generated C returned an error code."""
+
+
+class OutputError(Lagrange2cError):
+    """An output path cannot be written (not a directory, no space, no permission...)."""

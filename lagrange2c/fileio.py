@@ -1,24 +1,153 @@
-"""Writing outputs so that a failure leaves nothing half-written."""
+"""Reading user files and writing outputs.
+
+Inputs (spec, scene, state and snapshot files) are trusted for nothing: each is
+opened once and must be a regular file (a FIFO blocks on open, ``/dev/zero``
+never ends, a directory is not data) of bounded size where it is read whole.
+Outputs go to a temporary file beside the target and are renamed into place,
+so a failure (a full disk, ``ulimit -f``) leaves nothing half-written; every
+OSError of an output becomes one :class:`OutputError` line naming the path.
+"""
+
+from __future__ import annotations
 
 import os
+import stat
 import tempfile
 from pathlib import Path
 
+from .errors import OutputError
 
-def write_files_atomically(directory: Path, files: dict[str, str | bytes]):
+TEXT_LIMIT = 1 << 20  # spec and scene files: 1 MiB, ~1000x the largest example
+
+
+def _file_kind(mode):
+    for test, word in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
+                       (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
+                       (stat.S_ISSOCK, "a socket")):
+        if test(mode):
+            return word
+    return "a special file"
+
+
+def open_input(path, what, fail, limit=None):
+    """``path`` opened for binary reading once it is known to be a regular file of at
+    most ``limit`` bytes; ``fail(problem)`` builds the exception raised otherwise."""
+    try:  # O_NONBLOCK: opening a FIFO must not wait for a writer
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except FileNotFoundError:
+        raise fail(f"cannot read {what}: no such file") from None
+    except (OSError, ValueError) as exc:
+        raise fail(f"cannot read {what}: {getattr(exc, 'strerror', None) or exc}") from None
+    info = os.fstat(fd)  # of what was opened: no race with a swapped symlink
+    problem = None
+    if not stat.S_ISREG(info.st_mode):
+        problem = f"cannot read {what}: it is {_file_kind(info.st_mode)}, not a regular file"
+    elif limit is not None and info.st_size > limit:
+        problem = f"cannot read {what}: {info.st_size} bytes, more than the limit of {limit}"
+    if problem:
+        os.close(fd)
+        raise fail(problem)
+    os.set_blocking(fd, True)
+    return os.fdopen(fd, "rb")
+
+
+def read_input(path, what, fail, limit=TEXT_LIMIT):
+    """The bytes of a regular file of at most ``limit`` bytes (see :func:`open_input`)."""
+    with open_input(path, what, fail, limit) as fh:
+        data = fh.read(limit + 1)  # the file may grow after the check
+    if len(data) > limit:
+        raise fail(f"cannot read {what}: more than the limit of {limit} bytes")
+    return data
+
+
+def check_input(path, what, fail, limit=TEXT_LIMIT):
+    """Raise unless ``path`` is a regular file of at most ``limit`` bytes, for a reader
+    that opens the file itself (the spec loader)."""
+    open_input(path, what, fail, limit).close()
+
+
+def memory_budget():
+    """Bytes an input may make us allocate: half the machine's memory."""
+    try:
+        return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
+    except (ValueError, OSError):
+        return 8 << 30
+
+
+def _cannot_write(path, exc):
+    return OutputError(f"{path}: cannot write: {getattr(exc, 'strerror', None) or exc}")
+
+
+def output_directory(directory) -> Path:
+    """``directory`` created if needed; OutputError if it cannot be."""
+    directory = Path(directory)
+    if directory.exists() and not directory.is_dir():
+        raise OutputError(f"{directory}: exists and is not a directory")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise _cannot_write(directory, exc) from None
+    return directory
+
+
+def _stage(directory: Path, name, write):
+    """A temporary file in ``directory`` that ``write(binary file)`` has filled."""
+    final = directory / name
+    if final.is_dir() or (final.exists() and not final.is_file()):
+        what = "a directory" if final.is_dir() else "not a regular file"
+        raise OutputError(f"{final}: exists and is {what}; refusing to replace it")
+    try:
+        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{name}.", suffix=".tmp")
+    except OSError as exc:
+        raise _cannot_write(final, exc) from None
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
+    except BaseException as exc:
+        os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise _cannot_write(final, exc) from None
+        raise
+    return tmp, final
+
+
+def write_atomically(path, write):
+    """Fill ``path`` by ``write(binary file)`` through a temporary renamed into place."""
+    path = Path(path)
+    tmp, final = _stage(output_directory(path.parent), path.name, write)
+    _rename([(tmp, final)])
+    return final
+
+
+def _rename(staged):
+    try:
+        for tmp, final in staged:
+            os.replace(tmp, final)
+    except OSError as exc:
+        for tmp, _ in staged:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+        raise _cannot_write(final, exc) from None
+
+
+def write_files_atomically(directory, files: dict[str, str | bytes]):
     """Write every file or none: all go to temporaries first, then are renamed."""
-    directory.mkdir(parents=True, exist_ok=True)
+    directory = output_directory(directory)
     staged = []
     try:
         for name, content in files.items():
-            fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{name}.", suffix=".tmp")
-            with os.fdopen(fd, "wb") as f:
-                f.write(content.encode() if isinstance(content, str) else content)
-            staged.append((tmp, directory / name))
+            data = content.encode() if isinstance(content, str) else content
+            staged.append(_stage(directory, name, lambda fh, data=data: fh.write(data)))
     except BaseException:
         for tmp, _ in staged:
             os.unlink(tmp)
         raise
-    for tmp, final in staged:
-        os.replace(tmp, final)
+    _rename(staged)
     return [final for _, final in staged]
+
+
+def save_npz(path, arrays):
+    """``arrays`` as an uncompressed .npz at ``path``, written atomically."""
+    import numpy as np
+
+    return write_atomically(path, lambda fh: np.savez(fh, **arrays))
