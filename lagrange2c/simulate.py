@@ -17,41 +17,13 @@ import numpy as np
 import sympy as sp
 
 from .api import Model, loads
-from .errors import EvaluationError, SpecError
-from .ir import Dissipation, Simulation
+from .errors import EvaluationError, OutputError, SpecError
+from .fileio import output_directory, write_atomically
+from .ir import Simulation
 from .runtime import Integrator, particle_state
+from .scene_inputs import check_memory, check_run, dissipation_from, load_scene_file  # noqa: F401
 
 CHUNK_STEPS = 25  # steps per call into C between progress updates
-
-
-def dissipation_from(config, where="[scene.dissipation]"):
-    """Dissipation settings from a scene's dict (None if it asks for none)."""
-    if not config:
-        return None
-    allowed = {"viscosity", "conductivity", "switch"}
-    unknown = set(config) - allowed
-    if unknown:
-        raise SpecError(f"unknown dissipation term(s) {', '.join(sorted(unknown))}; "
-                        f"use {', '.join(sorted(allowed))}", key=where)
-    num = lambda v: sp.nsimplify(v)  # noqa: E731  (exact, like spec parameters)
-    visc = config.get("viscosity")
-    cond = config.get("conductivity")
-    switch = config.get("switch")
-    kw = {}
-    if visc:
-        kw["viscosity_alpha"] = num(visc.get("alpha", 1.0))
-        kw["viscosity_beta"] = num(visc.get("beta", 2.0))
-    if cond:
-        kw["conductivity_alpha"] = num(cond.get("alpha", 1.0))
-    if switch:
-        if not visc:
-            raise SpecError("a viscosity switch needs a viscosity", key=where)
-        if switch.get("kind", "morris_monaghan") != "morris_monaghan":
-            raise SpecError(f"unknown switch {switch.get('kind')!r}; available: morris_monaghan",
-                            key=where)
-        kw["switch_alpha_min"] = num(switch.get("alpha_min", 0.1))
-        kw["switch_alpha_max"] = num(switch.get("alpha_max", kw["viscosity_alpha"]))
-    return Dissipation(**kw)
 
 
 def heat_field_of(spec, diss):
@@ -141,9 +113,13 @@ def initial_warnings(state):
 def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, dt_fixed=0.0,
               t_end=None, write_files=True, build_options=None):
     """Run a scene; returns the summary dict (also written to out/summary.json)."""
-    n = n or scene.default_n
-    t_end = scene.t_end if t_end is None else t_end
+    def fail(problem):
+        return SpecError(problem, key=f"scene {scene.name}")
+
+    n, t_end = check_run(scene, scene.default_n if n is None else n,
+                         scene.t_end if t_end is None else t_end, fail)
     state = scene.initial(n)
+    check_memory(len(state["m"]), scene.dimension, scene.n_outputs, fail)  # the actual count
     model = scene_model(scene, state, build_options)
     fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k not in ("x", "v", "m", "h")}
     compiled = model.compiled
@@ -158,7 +134,7 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
                        dt_fixed=dt_fixed, dt_min=1e-12 * t_end)
     out = Path(out or f"lagrange2c-run/{scene.name}")
     if write_files:
-        out.mkdir(parents=True, exist_ok=True)
+        output_directory(out)
     box = model.spec.box.size if model.spec.box else None
     bar = Progress(t_end, len(state["m"]), enabled=progress)
     times = np.linspace(0, t_end, scene.n_outputs + 1)
@@ -178,16 +154,16 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
             from .snapshots import write_snapshot
             write_snapshot(out / f"snapshot_{k:04d}.hdf5", snap, box, extra)
 
-    save(snaps[0], 0)
     try:
+        save(snaps[0], 0)
         for k, t_out in enumerate(times[1:], start=1):
             while integ.t < t_out:
                 integ.advance(t_out, CHUNK_STEPS)
                 bar.update(integ.t, integ.steps)
             snaps.append(_snapshot(integ))
             save(snaps[-1], k)
-    except EvaluationError as exc:
-        failure = str(exc)
+    except (EvaluationError, OutputError) as exc:
+        failure = exc
     bar.close()
     wall = time.perf_counter() - wall0
     final = snaps[-1]
@@ -205,84 +181,21 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
     if warnings:
         summary["warnings"] = warnings
     if failure:
-        summary["failed"] = failure
-        summary["last_good_snapshot"] = f"snapshot_{len(snaps) - 1:04d}.hdf5"
+        summary["failed"] = str(failure)
+        written = len(snaps) - isinstance(failure, OutputError)  # the last one was not
+        summary["last_good_snapshot"] = f"snapshot_{written - 1:04d}.hdf5" if written else None
     if write_files:
-        (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+        text = json.dumps(summary, indent=2, default=float) + "\n"
+        try:
+            write_atomically(out / "summary.json", lambda fh: fh.write(text.encode()))
+        except OutputError as exc:
+            if not isinstance(failure, OutputError):
+                raise
+            raise OutputError(f"{failure} (and no summary.json: {exc})") from None
+        if isinstance(failure, OutputError):  # a run without its outputs is not a result
+            raise OutputError(f"{failure}; the failure is recorded in {out}/summary.json")
         if scene.plot:
             scene.plot(final, str(out / f"{scene.name}.png"))
     summary["_snapshots"] = snaps
     summary["_out"] = str(out)
     return summary
-
-
-SCENE_KEYS = {"base", "model", "t_end", "n_outputs", "particles", "courant", "dissipation",
-              "snapshot", "description"}
-
-
-def load_scene_file(path):
-    """A scene TOML file: ``[scene]`` starting from a built-in ``base`` scene and
-    overriding its model, duration, outputs, resolution, dissipation or initial
-    snapshot.  Returns (Scene, particles or None)."""
-    import tomllib
-
-    from .scenes import get
-    from .snapshots import read_snapshot
-
-    path = Path(path)
-    where = dict(file=str(path))
-    try:
-        doc = tomllib.loads(path.read_text())
-    except FileNotFoundError:
-        raise SpecError("no such scene file", **where) from None
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise SpecError(f"invalid TOML: {exc}", **where) from None
-    table = doc.get("scene")
-    if not isinstance(table, dict) or set(doc) - {"scene"}:
-        raise SpecError("a scene file has exactly one table, [scene]", **where)
-    unknown = set(table) - SCENE_KEYS
-    if unknown:
-        raise SpecError(f"unknown key(s) {', '.join(sorted(unknown))}; allowed: "
-                        f"{', '.join(sorted(SCENE_KEYS))}", key="[scene]", **where)
-    if "base" not in table:
-        raise SpecError("missing 'base' (a built-in scene: see `lagrange2c scenes`)",
-                        key="[scene] base", **where)
-    try:
-        scene = get(table["base"])
-    except SpecError as exc:
-        raise SpecError(exc.problem, key="[scene] base", **where) from None
-    changes = {}
-    if "model" in table:
-        model_path = path.parent / table["model"]
-        try:
-            changes["model_toml"] = model_path.read_text()
-        except OSError as exc:
-            raise SpecError(f"cannot read model {model_path}: {exc.strerror}",
-                            key="[scene] model", **where) from None
-        loads(changes["model_toml"], source=str(model_path))  # report spec errors now
-    for key, kind in (("t_end", float), ("n_outputs", int), ("courant", float)):
-        if key in table:
-            value = table[key]
-            if not isinstance(value, (int, float)) or isinstance(value, bool) or value <= 0:
-                raise SpecError(f"must be a positive number, got {value!r}",
-                                key=f"[scene] {key}", **where)
-            changes[key] = kind(value)
-    if "dissipation" in table:
-        if not isinstance(table["dissipation"], dict):
-            raise SpecError("must be a table", key="[scene] dissipation", **where)
-        dissipation_from(table["dissipation"], where=f"{path}: [scene.dissipation]")
-        changes["dissipation"] = table["dissipation"]
-    if "snapshot" in table:
-        snap_path = path.parent / table["snapshot"]
-        if not snap_path.exists():
-            raise SpecError(f"no such snapshot {snap_path}", key="[scene] snapshot", **where)
-
-        def initial(n, snap_path=snap_path):
-            snap = read_snapshot(snap_path)
-            return {k: v for k, v in snap.items() if k not in ("t", "rho", "pressure", "u", "a")}
-        changes["initial"] = initial
-    particles = table.get("particles")
-    if particles is not None and (not isinstance(particles, int) or particles < 1):
-        raise SpecError(f"must be a positive integer, got {particles!r}",
-                        key="[scene] particles", **where)
-    return dataclasses.replace(scene, **changes), particles
