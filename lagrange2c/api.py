@@ -8,6 +8,7 @@
 
 from __future__ import annotations
 
+import os
 from functools import cached_property
 from pathlib import Path
 
@@ -77,8 +78,19 @@ class Model:
                                       h_tolerance=h_tolerance)
 
 
+def check_spec_path(path):
+    """SpecError unless ``path`` is a regular file of a spec's size: a FIFO or a link
+    to /dev/zero would block the reader forever."""
+    from .errors import SpecError
+    from .fileio import check_input
+
+    source = os.fspath(path) if isinstance(path, os.PathLike) else str(path)
+    check_input(path, "spec", lambda problem: SpecError(problem, file=source))
+
+
 def load(path, build_options=BuildOptions()) -> Model:
     """Load a model spec file (TOML) as a :class:`Model`."""
+    check_spec_path(path)
     return Model(load_spec(path), build_options)
 
 
@@ -93,4 +105,5 @@ def derive_fields(path):
     from .continuum_doc import derive_continuum
     from .continuum_spec import load_continuum_spec
 
+    check_spec_path(path)
     return derive_continuum(load_continuum_spec(path))

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import Lagrange2cError, SpecError, StateError
+from .errors import CompileError, Lagrange2cError, SpecError
 
 
 def _build_options(args):
@@ -34,44 +34,26 @@ def _model(path, args=None):
     return load(path, _build_options(args)) if args is not None else load(path)
 
 
-def load_state_file(path, model):
-    """Read IN.npz (x, v, m, h and declared fields) with one clear error per problem."""
-    from .runtime import particle_state
-
-    where = f"{path}: "
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-    except FileNotFoundError:
-        raise StateError(f"{path}: no such file") from None
-    except (OSError, ValueError, EOFError) as exc:
-        raise StateError(f"{path}: not a readable .npz file ({exc})") from None
-    missing = [k for k in ("x", "v", "m", "h") if k not in arrays]
-    if missing:
-        raise StateError(f"{where}missing array(s) {', '.join(missing)}")
-    fields = {k: arrays[k] for k in arrays if k not in ("x", "v", "m", "h")}
-    cols = particle_state(model.equations, arrays["x"], arrays["v"], arrays["m"],
-                          arrays["h"], fields, where=where)
-    return cols
-
-
-def save_npz_atomically(path, arrays):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+def _threads(args):
+    """--threads as the C gets it: 0 (all cores) up to 4x the cores; more is clamped,
+    since OpenMP gains nothing from it and a huge count crashes the runtime."""
+    threads = args.threads
+    if threads < 0:
+        raise SpecError(f"--threads: must be 0 (all cores) or a positive count, got {threads}")
+    most = 4 * (os.cpu_count() or 1)
+    if threads > most:
+        print(f"lagrange2c: note: --threads {threads} is more than 4x the {os.cpu_count()} "
+              f"cores; using {most}", file=sys.stderr)
+        return most
+    return threads
 
 
 def cmd_emit(args):
     from .buildfiles import KINDS, build_files
     from .fileio import write_files_atomically
 
+    if args.dissipation and not args.integrator:
+        raise SpecError("--dissipation needs --integrator")
     model = _model(args.spec)
     if args.integrator:  # add the leapfrog integrator and time step for an embedding host
         import dataclasses
@@ -82,8 +64,8 @@ def cmd_emit(args):
 
         try:
             config = json.loads(args.dissipation) if args.dissipation else {}
-        except json.JSONDecodeError as exc:
-            raise SpecError(f"--dissipation: not JSON ({exc.msg})") from None
+        except (json.JSONDecodeError, RecursionError) as exc:
+            raise SpecError(f"--dissipation: not JSON ({getattr(exc, 'msg', exc)})") from None
         diss = dissipation_from(config, where="--dissipation")
         sim = Simulation(dissipation=diss, heat_field=heat_field_of(model.spec, diss))
         model = Model(dataclasses.replace(model.spec, simulation=sim))
@@ -112,6 +94,9 @@ def cmd_derive(args):
         path = SEED_SPEC
     if not path:
         raise SpecError("give a SPEC (or --beyond for seed section 5)")
+    from .api import check_spec_path
+
+    check_spec_path(path)  # before has_continuum_section reads it
     if has_continuum_section(path):  # fields besides the particles: field variations
         from .api import derive_fields
         from .continuum_doc import markdown
@@ -130,18 +115,22 @@ def cmd_derive(args):
 
 
 def cmd_eval(args):
+    from .fileio import save_npz
+    from .statefile import load_state_file
+
+    threads = _threads(args)
     model = _model(args.spec, args)
     cols = load_state_file(args.state, model)
     compiled = model.compiled
     times, outputs = [], None
     for _ in range(max(1, args.repeat)):
         t0 = time.perf_counter()
-        outputs = compiled.evaluate_columns(cols, threads=args.threads)
+        outputs = compiled.evaluate_columns(cols, threads=threads)
         times.append(time.perf_counter() - t0)
-    save_npz_atomically(args.out, compiled.collect(cols, outputs))
+    save_npz(args.out, compiled.collect(cols, outputs))
     if args.repeat > 1 or args.timing:
         print(json.dumps({"seconds_per_eval": statistics.median(times), "n": len(cols["m"]),
-                          "repeat": max(1, args.repeat), "threads": args.threads}))
+                          "repeat": max(1, args.repeat), "threads": threads}))
     return 0
 
 
@@ -180,15 +169,16 @@ def cmd_run(args):
 
     target = args.scene or DEFAULT_SCENE
     particles = args.particles
+    threads = _threads(args)
     if target in SCENES:
         scene = get(target)
     elif target.endswith(".toml"):
         scene, from_file = load_scene_file(target)
-        particles = particles or from_file
+        particles = from_file if particles is None else particles
     else:
         scene = get(target)  # raises with the list of names
     out = args.out or f"lagrange2c-run/{scene.name}"
-    summary = run_scene(scene, n=particles, out=out, threads=args.threads, t_end=args.t_end,
+    summary = run_scene(scene, n=particles, out=out, threads=threads, t_end=args.t_end,
                         build_options=_build_options(args))
     print(f"{scene.name}: N = {summary['n']}, {summary['steps']} steps to t = "
           f"{summary['t_end']:.4g} in {summary['wall_seconds']:.2f} s "
@@ -328,16 +318,49 @@ def parser():
     return p
 
 
+def one_line(text):
+    """``text`` on one line: newlines and other control characters escaped (a name
+    like "x\\n" in a message must not start a second line a caller could misread)."""
+    return "".join(c if c.isprintable() or c == " " else c.encode("unicode_escape")
+                   .decode("ascii") for c in str(text))
+
+
+def _compile_error_line(exc):
+    """The first line of a compile error; the whole compiler output goes to a log."""
+    first, _, rest = str(exc).partition("\n")
+    if not rest.strip():
+        return first
+    try:
+        fd, log = tempfile.mkstemp(prefix="lagrange2c-compile-", suffix=".log")
+        with os.fdopen(fd, "w") as fh:
+            fh.write(str(exc) + "\n")
+    except OSError:
+        return f"{first} (compiler output not saved: no writable temporary directory)"
+    return f"{first} (compiler output in {log})"
+
+
+def _error(message):
+    print(f"lagrange2c: error: {one_line(message)}", file=sys.stderr)
+    return 2
+
+
 def main(argv=None):
     args = parser().parse_args(argv)
     try:
         return args.func(args)
+    except CompileError as exc:
+        return _error(_compile_error_line(exc))
     except Lagrange2cError as exc:
-        print(f"lagrange2c: error: {exc}", file=sys.stderr)
-        return 2
+        return _error(exc)
     except KeyboardInterrupt:
         print("lagrange2c: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:  # a file the user named: no traceback for a user's mistake
+        where = f"{exc.filename}: " if exc.filename else ""
+        return _error(f"{where}{exc.strerror or exc} (a file or directory given on the "
+                      "command line cannot be used)")
+    except MemoryError:
+        return _error("out of memory: use fewer particles or outputs")
 
 
 if __name__ == "__main__":

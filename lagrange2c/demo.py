@@ -16,8 +16,7 @@ import numpy as np
 
 from .api import loads
 from .check import run_check
-from .cli import save_npz_atomically
-from .fileio import write_files_atomically
+from .fileio import save_npz, write_files_atomically
 
 DEFAULT_SPEC = """\
 # Built-in demo: polytropic gas, periodic unit square, cubic spline kernel.
@@ -99,8 +98,8 @@ def run_demo(out="lagrange2c-demo"):
     files["summary.json"] = json.dumps(summary, indent=2) + "\n"
     files["spec.toml"] = DEFAULT_SPEC
     write_files_atomically(out, files)
-    save_npz_atomically(out / "state.npz", dict(x=x, v=v, m=m, h=h))
-    save_npz_atomically(out / "result.npz", result)
+    save_npz(out / "state.npz", dict(x=x, v=v, m=m, h=h))
+    save_npz(out / "result.npz", result)
     print(f"density vs linear theory (N = {len(m)}): mean |error| {rho_err:.2e}; "
           f"|sum m a| = {momentum:.1e}")
     print(f"results in {out}/: derivation.md, {model.name}.c/.h, state.npz, result.npz, "
