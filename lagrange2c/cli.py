@@ -50,10 +50,11 @@ def _threads(args):
 
 def cmd_emit(args):
     from .buildfiles import KINDS, build_files
-    from .fileio import write_files_atomically
+    from .fileio import check_output_path, write_files_atomically
 
     if args.dissipation and not args.integrator:
         raise SpecError("--dissipation needs --integrator")
+    check_output_path(args.output, directory=True)
     model = _model(args.spec)
     if args.integrator:  # add the leapfrog integrator and time step for an embedding host
         import dataclasses
@@ -84,7 +85,10 @@ def cmd_emit(args):
 
 def cmd_derive(args):
     from .continuum_spec import has_continuum_section
+    from .fileio import check_output_path
 
+    if args.output:
+        check_output_path(args.output)
     path = args.spec
     if args.beyond:  # seed section 5: a shortcut for its example spec
         from .beyond import SEED_SPEC
@@ -115,9 +119,10 @@ def cmd_derive(args):
 
 
 def cmd_eval(args):
-    from .fileio import save_npz
+    from .fileio import check_output_path, save_npz
     from .statefile import load_state_file
 
+    check_output_path(args.out)  # before the compile and the evaluation
     threads = _threads(args)
     model = _model(args.spec, args)
     cols = load_state_file(args.state, model)
@@ -164,6 +169,7 @@ def cmd_cache(args):
 
 
 def cmd_run(args):
+    from .fileio import check_output_path
     from .scenes import DEFAULT_SCENE, SCENES, get
     from .simulate import load_scene_file, run_scene
 
@@ -178,6 +184,7 @@ def cmd_run(args):
     else:
         scene = get(target)  # raises with the list of names
     out = args.out or f"lagrange2c-run/{scene.name}"
+    check_output_path(out, directory=True)  # before the compile and the run
     summary = run_scene(scene, n=particles, out=out, threads=threads, t_end=args.t_end,
                         build_options=_build_options(args))
     print(f"{scene.name}: N = {summary['n']}, {summary['steps']} steps to t = "

@@ -81,8 +81,7 @@ def _cannot_write(path, exc):
 def output_directory(directory) -> Path:
     """``directory`` created if needed; OutputError if it cannot be."""
     directory = Path(directory)
-    if directory.exists() and not directory.is_dir():
-        raise OutputError(f"{directory}: exists and is not a directory")
+    check_output_path(directory, directory=True)
     try:
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -90,12 +89,37 @@ def output_directory(directory) -> Path:
     return directory
 
 
-def _stage(directory: Path, name, write):
-    """A temporary file in ``directory`` that ``write(binary file)`` has filled."""
-    final = directory / name
+def _refuse_replacing(final: Path):
     if final.is_dir() or (final.exists() and not final.is_file()):
         what = "a directory" if final.is_dir() else "not a regular file"
         raise OutputError(f"{final}: exists and is {what}; refusing to replace it")
+
+
+def check_output_path(path, directory=False):
+    """Refuse, before any work is done, an output path that can never be written: an
+    existing directory (or, for a ``directory``, an existing file), or a path under
+    a regular file or a directory we may not write."""
+    path = Path(path)
+    if directory and path.exists() and not path.is_dir():
+        raise OutputError(f"{path}: exists and is not a directory")
+    if not directory:
+        _refuse_replacing(path)
+    parent = path.absolute().parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{path}: {parent} is not a directory")
+    try:  # a probe, since root passes os.access even where nothing can be created (/proc)
+        tempfile.TemporaryFile(dir=parent).close()
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write in {parent}: "
+                          f"{exc.strerror or exc}") from None
+
+
+def _stage(directory: Path, name, write):
+    """A temporary file in ``directory`` that ``write(binary file)`` has filled."""
+    final = directory / name
+    _refuse_replacing(final)
     try:
         fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{name}.", suffix=".tmp")
     except OSError as exc:

@@ -146,7 +146,7 @@ def load_scene_file(path):
         raise fail_at("")("a scene file has exactly one table, [scene]")
     unknown = set(table) - set(SCENE_KEYS)
     if unknown:
-        raise fail_at("")(f"unknown key(s) in [scene]: {', '.join(sorted(unknown))}; "
+        raise fail_at("")(f"unknown key(s) {', '.join(sorted(unknown))} in [scene]; "
                           f"allowed: {', '.join(sorted(SCENE_KEYS))}")
     for key, kind in SCENE_KEYS.items():
         value = table.get(key)
