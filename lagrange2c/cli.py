@@ -15,8 +15,6 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
 from .errors import CompileError, Lagrange2cError, SpecError
 
 
@@ -65,7 +63,7 @@ def cmd_emit(args):
 
         try:
             config = json.loads(args.dissipation) if args.dissipation else {}
-        except (json.JSONDecodeError, RecursionError) as exc:
+        except (ValueError, RecursionError) as exc:  # (JSONDecodeError is a ValueError)
             raise SpecError(f"--dissipation: not JSON ({getattr(exc, 'msg', exc)})") from None
         diss = dissipation_from(config, where="--dissipation")
         sim = Simulation(dissipation=diss, heat_field=heat_field_of(model.spec, diss))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from pathlib import Path
 
 from .errors import SpecError
@@ -31,18 +32,29 @@ MAX_OUTPUTS = 100_000
 WORDS_PER_PARTICLE_AND_DIMENSION, WORDS_PER_PARTICLE = 4, 24
 
 
+def show(value, width=40):
+    """repr of a user's value, shortened (a 4000-digit integer is one value too)."""
+    try:
+        text = repr(value)
+    except ValueError:  # an int beyond Python's digit limit for str()
+        return f"an integer of about {int(value.bit_length() * 0.30103)} digits"
+    return text if len(text) <= width else text[:width - 3] + "..."
+
+
 def number(value, fail, *, low=None, high=None, integer=False, above=False):
     """``value`` if it is a finite int/float in [low, high] (``above``: low excluded);
     ``fail(problem)`` builds the error otherwise.  Booleans are not numbers."""
     want = "an integer" if integer else "a number"
-    if isinstance(value, bool) or not isinstance(value, int if integer else (int, float)):
-        raise fail(f"must be {want}, got {_kind(value)} {value!r}")
-    if not math.isfinite(value):
-        raise fail(f"must be finite, got {value!r}")
+    kind = numbers.Integral if integer else numbers.Real  # numpy's too, from the API
+    if isinstance(value, bool) or not isinstance(value, kind):
+        raise fail(f"must be {want}, got {_kind(value)} {show(value)}")
+    value = int(value) if isinstance(value, numbers.Integral) else float(value)
+    if isinstance(value, float) and not math.isfinite(value):  # (an int is finite)
+        raise fail(f"must be finite, got {show(value)}")
     if low is not None and (value <= low if above else value < low):
-        raise fail(f"must be {'above' if above else 'at least'} {low}, got {value!r}")
+        raise fail(f"must be {'above' if above else 'at least'} {low}, got {show(value)}")
     if high is not None and value > high:
-        raise fail(f"must be at most {high}, got {value!r}")
+        raise fail(f"must be at most {high}, got {show(value)}")
     return value
 
 
@@ -75,7 +87,7 @@ def dissipation_from(config, where="[scene.dissipation]"):
             value = table.get(key, default)
             if key == "kind":
                 if value not in SWITCHES:
-                    raise fail_at(f"{term}.{key}")(f"unknown switch {value!r}; "
+                    raise fail_at(f"{term}.{key}")(f"unknown switch {show(value)}; "
                                                    f"available: {', '.join(SWITCHES)}")
             elif value is not None:
                 value = _exact(number(value, fail_at(f"{term}.{key}"), low=low, high=high))
@@ -95,13 +107,15 @@ def dissipation_from(config, where="[scene.dissipation]"):
     return Dissipation(**{k: v for k, v in kw.items() if v is not None})
 
 
-def check_run(scene, n, t_end, fail):
-    """(n, t_end) of a run once both are valid and it fits in memory."""
+def check_run(scene, n, t_end, fail, courant=None):
+    """(n, t_end) of a run once they, the scene's outputs and its Courant factor (or
+    ``courant``) are valid and the run fits in memory."""
     n = number(n, lambda p: fail(f"particles: {p}"), low=1, integer=True)
     t_end = number(t_end, lambda p: fail(f"t_end: {p}"), low=0, above=True)
     outputs = number(scene.n_outputs, lambda p: fail(f"n_outputs: {p}"), low=1,
                      high=MAX_OUTPUTS, integer=True)
-    number(scene.courant, lambda p: fail(f"courant: {p}"), low=0, high=1, above=True)
+    number(scene.courant if courant is None else courant, lambda p: fail(f"courant: {p}"),
+           low=0, high=1, above=True)
     check_memory(n ** scene.dimension if scene.dimension > 1 else n, scene.dimension,
                  outputs, fail)
     return n, t_end
@@ -139,7 +153,8 @@ def load_scene_file(path):
     data = read_input(path, "scene", fail_at(""))
     try:
         doc = tomllib.loads(data.decode("utf-8"))
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError, ValueError) as exc:  # ValueError:
+        # an integer literal beyond Python's digit limit
         raise fail_at("")(f"invalid TOML: {exc}") from None
     table = doc.get("scene")
     if not isinstance(table, dict) or set(doc) - {"scene"}:
@@ -152,7 +167,7 @@ def load_scene_file(path):
         value = table.get(key)
         if kind in (str, dict) and value is not None and not isinstance(value, kind):
             word = "a string" if kind is str else "a table"
-            raise fail_at(key)(f"must be {word}, got {_kind(value)} {value!r}")
+            raise fail_at(key)(f"must be {word}, got {_kind(value)} {show(value)}")
     if "base" not in table:
         raise fail_at("base")("missing (a built-in scene: see `lagrange2c scenes`)")
     try:

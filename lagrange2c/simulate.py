@@ -117,7 +117,7 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
         return SpecError(problem, key=f"scene {scene.name}")
 
     n, t_end = check_run(scene, scene.default_n if n is None else n,
-                         scene.t_end if t_end is None else t_end, fail)
+                         scene.t_end if t_end is None else t_end, fail, courant)
     state = scene.initial(n)
     check_memory(len(state["m"]), scene.dimension, scene.n_outputs, fail)  # the actual count
     model = scene_model(scene, state, build_options)

@@ -62,6 +62,8 @@ def test_a_dissipation_alpha_that_would_hang_sympy_is_refused_at_once(tmp_path):
     ('{"viscosity": {}, "switch": {"kind": "other"}}', "unknown switch 'other'"),
     ('{"viscosity": {}, "switch": {"alpha_min": 2}}', "alpha_min must not exceed alpha_max"),
     ("[" * 100000, "not JSON"),
+    ('{"viscosity": {"alpha": ' + "9" * 5000 + "}}", "not JSON"),
+    ('{"viscosity": {"alpha": ' + "9" * 400 + "}}", "must be at most 100, got 999"),
 ])
 def test_emit_dissipation_json_that_is_not_a_table_of_numbers_is_one_line(tmp_path, config,
                                                                           problem):
