@@ -242,8 +242,15 @@ def _compiler_flags(s):
                    help="optimisation flag instead of -O3 (repeatable, e.g. --opt=-O2)")
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse's errors as the one line every other error is (no usage block)."""
+
+    def error(self, message):
+        self.exit(2, f"lagrange2c: error: {one_line(message)} (see `{self.prog} --help`)\n")
+
+
 def parser():
-    p = argparse.ArgumentParser(prog="lagrange2c", description=(
+    p = _Parser(prog="lagrange2c", description=(
         "Compile symbolic SPH Lagrangians to fast, standalone C."))
     from . import __version__
 

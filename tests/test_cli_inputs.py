@@ -248,3 +248,12 @@ def test_an_oserror_from_a_user_path_is_one_line_with_a_hint(monkeypatch):
     monkeypatch.setattr(cli_module, "parser", Parser)
     code, _, err = cli("scenes")
     assert code == 2 and "/some/where: Permission denied" in one_error_line(err)
+
+
+@pytest.mark.parametrize("argv", [["eval", "s.toml", "--state", "a", "--out", "b", "--threads",
+                                   "many"], ["run", "--t-end", "soon"], ["nonsense"], []])
+def test_a_malformed_command_line_is_one_error_line_too(argv):
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), pytest.raises(SystemExit) as exit_:
+        main(argv)
+    assert exit_.value.code == 2 and "--help" in one_error_line(err.getvalue())
