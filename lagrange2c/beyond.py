@@ -248,12 +248,13 @@ def potential_flow_equations(name="potential_flow_1d", kernel="quintic_spline", 
     The constant w(rho_ref) is a gauge choice (lam -> lam + f(t) changes nothing).
     """
     from .equations import Array, Assignment, Equations, Pass
+    from .exprparse import exact_number
     from .kernels import make_kernel, pieces
     from .recipe import RINV, KernelDF, KernelF, particle, separation
     from .recipe import R as RPAIR
 
     kern = make_kernel(1, name=kernel)
-    g, Kp = sp.nsimplify(gamma), sp.nsimplify(K)
+    g, Kp = exact_number(gamma, key="gamma"), exact_number(K, key="K")  # no sympify of input
     rho_i = particle("rho", "i")
     eps = Kp * rho_i ** (g - 1) / (g - 1)
     w = sp.diff(rho_i * eps, rho_i)
@@ -279,7 +280,7 @@ def potential_flow_equations(name="potential_flow_1d", kernel="quintic_spline", 
                     neighbours="gather", skip_self=True, sums=tuple(sums),
                     after=(Assignment(particle("vpot", "i"), v_expr),))
     v_i = particle("vpot", "i")
-    w_ref = w.subs(rho_i, sp.nsimplify(rho_ref))
+    w_ref = w.subs(rho_i, exact_number(rho_ref, key="rho_ref"))
     bernoulli = Pass(name="bernoulli_pass",
                      doc="dlam_i/dt = v_i^2/2 - (w(rho_i) - w(rho_ref)), Bernoulli along the particle",
                      neighbours=None,

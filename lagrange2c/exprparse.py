@@ -23,6 +23,8 @@ MAX_LENGTH = 4000
 MAX_DEPTH = 100
 MAX_EXPONENT = 1000
 MAX_NUMBER_BITS = 16384  # a number literal or power result bigger than this is a mistake
+MAX_NODES = 2000  # operands and operations in one formula (a sum of n terms has 2n - 1)
+MAX_MAGNITUDE = 1e300  # a number from TOML must print as a finite double in the C
 
 #: name -> (SymPy class, number of arguments; None = 2 or more)
 FUNCTIONS = {
@@ -97,6 +99,7 @@ def parse_expression(text, names, *, file=None, key=None, allow_boolean=False, h
         raise fail("expression too deeply nested") from None
     except (ValueError, TypeError, OverflowError) as e:
         raise fail(f"invalid expression: {e}") from None
+    _check_tree(tree, body, fail)
     try:
         builder, top = _Builder(body, names, hints or {}, fail, functions or {}), tree.body
         boolean = isinstance(top, (ast.Compare, ast.BoolOp)) or (
@@ -116,6 +119,76 @@ def parse_expression(text, names, *, file=None, key=None, allow_boolean=False, h
         return result
     except SpecError:
         raise
+    except (RecursionError, MemoryError):
+        raise fail("expression too deeply nested or too large") from None
+    except _INTERNAL_ERRORS as e:
+        raise fail(f"cannot evaluate expression: {type(e).__name__}: {e}"[:300]) from None
+
+
+def _check_tree(tree, text, fail):
+    """Refuse oversized trees, and names Python's parser NFKC-folded (a mathematical
+    italic r is read as r, so two different-looking names would be one symbol)."""
+    nodes = 0
+    for node in ast.walk(tree):  # iterative: a long flat sum cannot exhaust the stack
+        nodes += isinstance(node, ast.expr)
+        if nodes > MAX_NODES:
+            raise fail(f"expression too large (more than {MAX_NODES} terms and operations)")
+        if isinstance(node, ast.Name):
+            written = ast.get_source_segment(text, node)
+            if written is not None and written != node.id:
+                raise fail(f"name '{written}' is not plain text: Python would read it as "
+                           f"'{node.id}'; write '{node.id}' if that is meant")
+
+
+def exact_number(value, *, file=None, key=None, positive=False):
+    """An int or float from TOML as an exact SymPy number, without sympify: the
+    simplest fraction that rounds to the same double (1.4 -> 7/5,
+    1.6666666666666667 -> 5/3), else the exact decimal the literal spells.
+    Refuses non-numbers, non-finite values and magnitudes no double can hold."""
+    def fail(message):
+        return SpecError(message, file=file, key=key)
+
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise fail(f"must be a number, got {type(value).__name__}")
+    if isinstance(value, int) and abs(value) > MAX_MAGNITUDE:
+        raise fail(f"must be at most {MAX_MAGNITUDE:g} in magnitude")
+    if not math.isfinite(value):
+        raise fail(f"must be finite, got {value}")
+    if abs(value) > MAX_MAGNITUDE:
+        raise fail(f"must be at most {MAX_MAGNITUDE:g} in magnitude, got {value:g}")
+    if positive and not value > 0:
+        raise fail(f"must be positive, got {value}")
+    if isinstance(value, int):
+        if abs(value) > 2**53:  # beyond 2**53 a double is not this integer any more
+            raise fail(f"integer {value} is not exact in double precision (more than 2**53): "
+                       "write it as a float")
+        return sp.Integer(value)
+    simple = Fraction(value).limit_denominator(10**6)
+    if float(simple) == value:
+        return sp.Rational(simple.numerator, simple.denominator)
+    exact = Fraction(repr(value))
+    return sp.Rational(exact.numerator, exact.denominator)
+
+
+def substitute(expr, values, fail):
+    """``expr`` with ``values`` (symbol -> number) put in, rebuilt bottom-up so that
+    each power is checked as a literal one is: rho**(gamma - 1) with gamma = -1e12
+    is refused, not handed to SymPy, whose assumptions would expand it.  ``fail``
+    makes the SpecError to raise."""
+    power, memo = _Builder("", {}, {}, fail, {})._power, {}
+
+    def walk(e):
+        if e in values:
+            return values[e]
+        if not e.args:
+            return e
+        if e not in memo:
+            args = [walk(a) for a in e.args]
+            memo[e] = power(*args) if isinstance(e, sp.Pow) else e.func(*args)
+        return memo[e]
+
+    try:
+        return walk(expr)
     except (RecursionError, MemoryError):
         raise fail("expression too deeply nested or too large") from None
     except _INTERNAL_ERRORS as e:

@@ -19,7 +19,7 @@ import sympy as sp
 
 from . import symbols
 from .errors import NotSupportedError, SpecError
-from .exprparse import FUNCTIONS, parse_expression
+from .exprparse import FUNCTIONS, exact_number, parse_expression, substitute
 from .ir import PAIR_LOOPS, Box, ModelSpec, PairPotential, Smoothing
 from .kernels import make_kernel
 
@@ -43,6 +43,10 @@ _PY_KEYWORDS = frozenset(
     "False None True and as assert async await break class continue def del elif else except "
     "finally for from global if import in is lambda nonlocal not or pass raise return try "
     "while with yield".split())
+# A definition with the earlier ones substituted, as a tree: more nodes or levels than
+# this make the derivation (simplify, diff, CSE) run for minutes, so they are refused.
+MAX_EXPANDED_NODES = 2000
+MAX_EXPANDED_DEPTH = 40
 _C_IDENT = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 _USER_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*\Z")
 
@@ -86,20 +90,6 @@ def _is_number(value):
     return isinstance(value, (int, float)) and not isinstance(value, bool)
 
 
-def _exact(value):
-    """An int or float from TOML as an exact SymPy number: the simplest fraction
-    that rounds to the same double (1.4 -> 7/5, 1.6666666666666667 -> 5/3), else
-    the exact decimal the literal spells."""
-    if isinstance(value, int):
-        return sp.Integer(value)
-    from fractions import Fraction
-
-    simple = Fraction(value).limit_denominator(10**6)
-    if float(simple) == value:
-        return sp.Rational(simple.numerator, simple.denominator)
-    return sp.Rational(repr(value))
-
-
 class _Loader:
     def __init__(self, source):
         self.source = source
@@ -137,6 +127,11 @@ class _Loader:
         if positive and not value > 0:
             raise self.error(f"must be positive, got {value}", key=key)
         return value
+
+    def exact(self, value, key, *, positive=False):
+        """A number as an exact SymPy value (see :func:`exprparse.exact_number`)."""
+        self.number(value, key, positive=positive)
+        return exact_number(value, file=self.source, key=key, positive=positive)
 
     def user_name(self, name, key, taken, reserved=None, functions=()):
         """A parameter, definition or field name: an identifier free for the user.
@@ -208,7 +203,7 @@ def parameters_of(ld, doc, taken, **name_rules):
     for pname, value in ld.table(doc, "parameters").items():
         key = f"[parameters] {pname}"
         ld.user_name(pname, key, taken, **name_rules)
-        parameters.append((pname, _exact(ld.number(value, key))))
+        parameters.append((pname, ld.exact(value, key)))
         taken[pname] = "[parameters]"
     return parameters
 
@@ -263,6 +258,8 @@ def _load(text, source, sha):
     if "density" not in lagrangian:
         raise ld.error("missing", key="[lagrangian] density")
     density = ld.expression(lagrangian["density"], names, "[lagrangian] density", hints)
+    _check_expansion(ld, [(f"[lagrangian.definitions] {n}", n, e) for n, e in definitions]
+                     + [("[lagrangian] density", None, density)], parameters)
     weight = None
     if "weight" in lagrangian:  # rho_i = sum_j m_j w_j W_ij: w of fields and parameters only
         local = {k: v for k, v in names.items() if k in dict(parameters) or k in fields
@@ -281,6 +278,47 @@ def _load(text, source, sha):
                      pair_loop=_pair_loop(ld, ld.table(doc, "codegen")),
                      energy_output=_energy_output(ld, ld.table(doc, "codegen")),
                      source=source, source_sha256=sha, weight=weight)
+
+
+def _expanded_size(expr, known):
+    """(nodes, depth) of ``expr`` once the definitions in ``known`` (symbol -> its
+    (nodes, depth)) are substituted, counted over the shared tree in linear time:
+    SymPy's own substitution of 30 nested d*d + sin(d) would take forever."""
+    memo = dict(known)
+
+    def walk(e):
+        if e not in memo:
+            parts = [walk(a) for a in e.args]
+            memo[e] = (1 + sum(n for n, _ in parts), 1 + max((d for _, d in parts), default=0))
+        return memo[e]
+
+    return walk(expr)
+
+
+def _check_expansion(ld, formulas, parameters):
+    """Refuse definitions that blow up once substituted, and those that divide by zero
+    (or raise a power too far) once the [parameters] are put in: ``formulas`` are
+    (key, definition name or None, expression) in order."""
+    known, values = {}, {symbols.parameter(p): v for p, v in parameters}
+    for key, name, expr in formulas:
+        nodes, depth = _expanded_size(expr, known)
+        if nodes > MAX_EXPANDED_NODES or depth > MAX_EXPANDED_DEPTH:
+            raise ld.error(f"too large once the definitions it uses are substituted ({nodes} "
+                           f"operations, {depth} levels; at most {MAX_EXPANDED_NODES} and "
+                           f"{MAX_EXPANDED_DEPTH})", key=key)
+        used = ", ".join(f"{s} = {values[s]}"
+                         for s in sorted(expr.free_symbols & set(values), key=str))
+
+        def fail(problem):
+            return ld.error(f"{problem} with [parameters] {used}" if used else problem, key=key)
+
+        folded = substitute(expr, values, fail)
+        if folded.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
+            raise fail("division by zero (or an infinite value)")
+        if name is not None:
+            known[symbols.definition(name)] = (nodes, depth)
+            if folded.is_number:  # a constant definition folds into the later ones
+                values[symbols.definition(name)] = folded
 
 
 def _pair_loop(ld, t):
@@ -323,7 +361,7 @@ def _kernel(ld, t, dimension):
             raise ld.error("a kernel expression may branch only with Piecewise, "
                            "not Min/Max/Abs", key="[kernel] expression")
     if support is not None:
-        support = _exact(ld.number(support, "[kernel] support", positive=True))
+        support = ld.exact(support, "[kernel] support", positive=True)
     try:
         return make_kernel(dimension, name=name, expression=expression, support=support,
                            file=ld.source)
@@ -345,7 +383,7 @@ def _smoothing(ld, t):
             if k in t:
                 raise ld.error("applies only to mode = \"adaptive\"", key=f"[smoothing] {k}")
         return Smoothing(mode="fixed", eta=None)
-    eta = _exact(ld.number(t["eta"], "[smoothing] eta", positive=True)) if "eta" in t \
+    eta = ld.exact(t["eta"], "[smoothing] eta", positive=True) if "eta" in t \
         else sp.Rational(6, 5)
     tolerance = 1e-10
     if "tolerance" in t:
@@ -414,7 +452,7 @@ def _pair_potentials(ld, doc, names, fields, taken):
         if rng == "unbounded":
             cutoff = None
         elif _is_number(rng) and not isinstance(rng, bool):
-            cutoff = _exact(ld.number(rng, f"{where} range", positive=True))
+            cutoff = ld.exact(rng, f"{where} range", positive=True)
         else:
             raise ld.error(f"must be \"unbounded\" or a positive cutoff radius, got {rng!r}"[:90],
                            key=f"{where} range")
