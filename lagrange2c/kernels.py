@@ -8,9 +8,12 @@ W(r, h) = sigma_d f(r/h) / h^d with f = 0 for q = r/h >= support.  sigma_d is
 with S_d = 2, 2 pi, 4 pi the measure of the unit sphere in 1, 2, 3 dimensions.
 """
 
+import mpmath
 import sympy as sp
 
+from . import budget
 from .errors import SpecError
+from .exprparse import exact_number
 from .ir import Kernel
 from .symbols import Q
 
@@ -62,13 +65,45 @@ BUILTIN_KERNELS = ("cubic_spline", "quintic_spline", "wendland_c2", "wendland_c4
                    "wendland_c6", "gaussian")
 
 
-def radial_moment(f, support, dimension):
-    """integral_0^support f(q) q^(d-1) dq: exact where SymPy finds a closed form,
-    else (an unevaluated integral, exp_polar branches...) to 30 digits by quadrature."""
-    moment = sp.integrate(f * Q ** (dimension - 1), (Q, 0, support))
-    if moment.has(sp.Integral, sp.exp_polar) or not moment.is_number or moment.is_real is not True:
-        moment = sp.Integral(f * Q ** (dimension - 1), (Q, 0, support)).evalf(30)
+#: seconds SymPy may spend on the exact integral before quadrature takes over, and on
+#: the limit f'(0) before the kernel is refused
+EXACT_INTEGRAL_SECONDS = SLOPE_SECONDS = 5
+#: quadrature: working digits, and the relative error it must reach (else refused)
+QUADRATURE_DIGITS, QUADRATURE_TOLERANCE = 40, 1e-25
+
+
+def radial_moment(f, support, dimension, where=None):
+    """integral_0^support f(q) q^(d-1) dq: exact where SymPy finds a closed form within
+    EXACT_INTEGRAL_SECONDS, else by quadrature to a relative error below
+    QUADRATURE_TOLERANCE (returned as a 30-digit Float), else a SpecError."""
+    integrand = f * Q ** (dimension - 1)
+    try:
+        with budget.budget("exact integration", seconds=EXACT_INTEGRAL_SECONDS):
+            moment = sp.integrate(integrand, (Q, 0, support))
+    except SpecError:  # out of time: SymPy found no closed form quickly
+        moment = None
+    if moment is None or moment.has(sp.Integral, sp.exp_polar) or not moment.is_number \
+            or moment.is_real is not True:
+        moment = _quadrature(f, dimension, support, where or {})
     return moment
+
+
+def _quadrature(f, dimension, support, where):
+    """The moment by mpmath.quad, split at the pieces' bounds (kinks are not smooth)."""
+    cuts = sorted({b for _, b in _pieces(f, support, where) if b > 0} | {sp.Integer(0)})
+    with mpmath.workdps(QUADRATURE_DIGITS):
+        fn = sp.lambdify(Q, f * Q ** (dimension - 1), "mpmath")
+        try:
+            value, error = mpmath.quad(fn, [mpmath.mpf(sp.Float(c, QUADRATURE_DIGITS))
+                                            for c in cuts], error=True)
+        except (ArithmeticError, ValueError, TypeError) as e:
+            raise SpecError(f"cannot integrate the kernel numerically: {e}"[:200],
+                            **where) from None
+        if not (mpmath.isfinite(value) and error <= QUADRATURE_TOLERANCE * abs(value)):
+            raise SpecError("the kernel's normalisation integral has no closed form and "
+                            f"quadrature cannot reach a relative error of "
+                            f"{QUADRATURE_TOLERANCE:g}", **where)
+        return sp.Float(value, 30)
 
 
 def normalisation(f, support, dimension, moment=None):
@@ -82,13 +117,20 @@ def _validate(f, support, dimension, where):
     if not f.free_symbols <= {Q}:
         extra = ", ".join(sorted(str(s) for s in f.free_symbols - {Q}))
         raise SpecError(f"kernel may depend only on q, not on {extra}", **where)
-    moment = radial_moment(f, support, dimension)
+    _pieces(f, support, where)  # conditions the C cannot branch on are refused first
+    moment = radial_moment(f, support, dimension, where)
     value = complex(sp.N(moment))
     if not (abs(value.imag) < 1e-300 and value.real > 0 and value.real < float("inf")):
         raise SpecError(f"kernel is not normalisable in {dimension}D: "
                         f"integral of f(q) q^{dimension - 1} over [0, {support}] is {moment}",
                         **where)
-    fprime0 = sp.limit(sp.diff(f, Q), Q, 0, "+")
+    try:
+        with budget.budget("the slope f'(0) of the kernel", seconds=SLOPE_SECONDS,
+                           **where):
+            fprime0 = sp.limit(sp.diff(f, Q), Q, 0, "+")
+    except (ArithmeticError, ValueError, TypeError, NotImplementedError) as e:
+        raise SpecError(f"cannot find the slope f'(0) of the kernel ({type(e).__name__}): "
+                        "write it so that SymPy can take the limit q -> 0", **where) from None
     if fprime0 != 0:
         raise SpecError(f"kernel must be flat at q = 0 (f'(0) = {fprime0}, not 0): "
                         "a cusp makes the self-force undefined", **where)
@@ -119,7 +161,8 @@ def make_kernel(dimension, *, name=None, expression=None, support=None, file=Non
         if support is None:
             raise SpecError("a kernel expression needs 'support' (in units of h): "
                             "kernels must have compact support", file=file, key="[kernel] support")
-        supp = sp.nsimplify(support) if isinstance(support, (int, float)) else support
+        supp = support if isinstance(support, sp.Basic) else \
+            exact_number(support, file=file, key="[kernel] support")
         if not (supp.is_real and supp.is_finite and supp > 0):
             raise SpecError(f"support must be a positive number, got {support}",
                             file=file, key="[kernel] support")
@@ -134,15 +177,17 @@ def make_kernel(dimension, *, name=None, expression=None, support=None, file=Non
 
 def pieces(kernel):
     """The shape function as [(expression, upper bound of q)], last bound = support."""
-    f = kernel.f
-    if isinstance(f, sp.Piecewise):
-        out = []
-        for expr, cond in f.args:
-            bound = kernel.support if cond is sp.true else cond.rhs
-            if not (isinstance(cond, sp.StrictLessThan) or cond is sp.true) or \
-                    (cond is not sp.true and cond.lhs != Q):
-                raise SpecError(f"kernel pieces must be conditions 'q < number', got {cond}",
-                                key="[kernel] expression")
-            out.append((expr, min(bound, kernel.support)))
-        return out
-    return [(f, kernel.support)]
+    return _pieces(kernel.f, kernel.support, dict(key="[kernel] expression"))
+
+
+def _pieces(f, support, where):
+    if not isinstance(f, sp.Piecewise):
+        return [(f, support)]
+    out = []
+    for expr, cond in f.args:
+        if cond is not sp.true and not (isinstance(cond, sp.StrictLessThan) and cond.lhs == Q
+                                        and cond.rhs.is_number):
+            raise SpecError(f"kernel pieces must be conditions 'q < number' (the last one "
+                            f"True), got {cond}"[:200], **where)
+        out.append((expr, min(support if cond is sp.true else cond.rhs, support)))
+    return out

@@ -16,6 +16,7 @@ from dataclasses import replace
 
 import sympy as sp
 
+from . import budget
 from .equations import Array, Assignment, Equations, Pass
 from .printer import fold_constants
 from .recipe import (RINV, SIGN_DX, KernelD2F, KernelDF, KernelF, R, particle, self_term,
@@ -417,11 +418,18 @@ def fuse_particle_passes(eqs: Equations) -> Equations:
 
 
 def optimise(eqs: Equations) -> Equations:
+    """All the steps above, within a time budget (:mod:`budget`) naming the spec."""
+    with budget.budget("common-subexpression elimination", file=dict(eqs.info).get("spec")):
+        return _optimise(eqs)
+
+
+def _optimise(eqs):
     eqs = replace(eqs, passes=tuple(_fold(factor_sums(p)) for p in eqs.passes))
     if eqs.pair_loop == "once":
         eqs = replace(eqs, passes=tuple(visit_pairs_once(p) for p in eqs.passes))
     if eqs.dimension == 1:
         eqs = replace(eqs, passes=tuple(sign_of_separation(p) for p in eqs.passes))
     eqs = hoist_pair_factors(eqs)
+    budget.check()
     eqs = replace(eqs, passes=tuple(optimise_pass(p) for p in eqs.passes))
     return fuse_particle_passes(eqs)

@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 
 import sympy as sp
 
+from . import budget
 from . import symbols as S
 from .equations import Array, Assignment, Equations, Iteration, Pass
 from .errors import NotSupportedError
@@ -285,7 +286,8 @@ def _heat_balance(spec, heat, s_ij, energy, dlagr_drho, constraint, adaptive):
 
 
 def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
-    """Euler-Lagrange equations of ``spec`` as loop passes.
+    """Euler-Lagrange equations of ``spec`` as loop passes, within a time budget
+    (:mod:`budget`: a SpecError naming the spec rather than a hang).
 
     ``constrained_h=False`` treats h as independent of rho in the variation (the
     Omega = 1 variant): wrong for adaptive h, kept only as a negative control.
@@ -294,6 +296,12 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
     change left out; see :class:`HeatBalance`): it does not conserve energy, and
     is kept only as a negative control.
     """
+    with budget.budget("the derivation of the equations of motion", file=spec.source,
+                       key="[lagrangian]"):
+        return _derive(spec, constrained_h, heat_balance)
+
+
+def _derive(spec, constrained_h, heat_balance):
     disc = discretise(spec)
     d = spec.dimension
     axes = S.axes(d)
@@ -306,6 +314,7 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
     M = _mass_matrix(spec, momentum, vel_i)
     dlagr_drho = sp.simplify(sp.diff(lagr_i, rho_i))
     explicit = tuple(sp.simplify(sp.diff(lagr_i, x)) for x in pos_i)
+    budget.check()  # where no alarm can interrupt SymPy (a thread), at least between steps
 
     s_ij = disc.density_summand
     s_ji = swap_particles(s_ij)
@@ -375,6 +384,7 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
         if diss is not None and diss.viscosity_alpha is not None:
             pair_forces += particle(f"viscosity_force_{a}", "i")
         rhs.append(acc + f_explicit + pair_forces - sp.simplify(transport))
+    budget.check()
     accel = M.LUsolve(sp.Matrix(rhs))
     force_after = [Assignment(particle("a" + a, "i"), accel[k]) for k, a in enumerate(axes)]
     if diss is not None:  # total du/dt = adiabatic + dissipative heating

@@ -1,0 +1,91 @@
+"""Wall-clock budgets for the symbolic steps (derivation, CSE, kernel integrals).
+
+Size limits (exprparse, spec) refuse most blow-ups before SymPy starts, but a
+small formula can still make ``simplify`` or ``integrate`` run for minutes.  A
+budget turns that into one :class:`SpecError` naming the file, key and stage.
+
+Mechanism, chosen because this is a library that may run off the main thread:
+
+* on the main thread of a Unix process, with no interval timer already set by
+  the host, a ``SIGALRM`` timer (``setitimer``) interrupts SymPy mid-step;
+* anywhere else (a worker thread, a host that owns ``SIGALRM``) no signal is
+  touched and the deadline is only *checked between steps* (:func:`check`), so
+  a single long SymPy call can overrun it there.
+
+The previous handler and timer are restored on exit.  The interrupt is a
+``BaseException`` so that SymPy's ``except Exception`` cannot swallow it.
+Budgets nest: an inner one never extends the outer deadline.
+"""
+
+import os
+import signal
+import threading
+import time
+from contextlib import contextmanager
+
+from .errors import SpecError
+
+#: seconds for one symbolic stage; LAGRANGE2C_SYMBOLIC_SECONDS overrides it
+SECONDS = float(os.environ.get("LAGRANGE2C_SYMBOLIC_SECONDS", "30"))
+
+_local = threading.local()
+
+
+class _Expired(BaseException):
+    """Raised inside SymPy by the alarm; turned into a SpecError by :func:`budget`."""
+
+
+def _on_alarm(signum, frame):
+    raise _Expired()
+
+
+def _can_use_alarm():
+    return (hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
+            and signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
+            and signal.getsignal(signal.SIGALRM) in (signal.SIG_DFL, signal.SIG_IGN, None))
+
+
+def _error(stage, seconds, file, key):
+    return SpecError(f"{stage} did not finish within {seconds:g} s (the expressions grow too "
+                     "large: simplify the formulas)", file=file, key=key)
+
+
+@contextmanager
+def budget(stage, *, file=None, key=None, seconds=None):
+    """Run the body within ``seconds`` (default :data:`SECONDS`), else SpecError."""
+    seconds = SECONDS if seconds is None else seconds
+    outer = getattr(_local, "deadline", None)
+    deadline = time.monotonic() + seconds
+    if outer is not None and outer[0] <= deadline:  # the outer budget ends first: it rules
+        yield
+        return
+    _local.deadline = (deadline, stage, seconds, file, key)
+    alarm = _can_use_alarm() if outer is None else getattr(_local, "alarm", False)
+    previous = None
+    if alarm:
+        previous = signal.signal(signal.SIGALRM, _on_alarm)
+    _local.alarm = alarm
+    try:
+        if alarm:
+            signal.setitimer(signal.ITIMER_REAL, max(deadline - time.monotonic(), 1e-3))
+        yield
+    except _Expired:
+        raise _error(stage, seconds, file, key) from None
+    finally:
+        if alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            if outer is None:
+                signal.signal(signal.SIGALRM, previous)
+            else:  # re-arm what is left of the outer budget
+                signal.setitimer(signal.ITIMER_REAL, max(outer[0] - time.monotonic(), 1e-3))
+        _local.deadline = outer
+        if outer is None:
+            _local.alarm = False
+
+
+def check():
+    """Between steps: SpecError if the innermost budget has run out (any thread)."""
+    active = getattr(_local, "deadline", None)
+    if active is not None and time.monotonic() > active[0]:
+        _, stage, seconds, file, key = active
+        raise _error(stage, seconds, file, key)
