@@ -12,8 +12,10 @@ Mechanism, chosen because this is a library that may run off the main thread:
   touched and the deadline is only *checked between steps* (:func:`check`), so
   a single long SymPy call can overrun it there.
 
-The previous handler and timer are restored on exit.  The interrupt is a
-``BaseException`` so that SymPy's ``except Exception`` cannot swallow it.
+The previous handler is restored on exit.  The interrupt is a ``BaseException``
+so that SymPy's ``except Exception`` cannot swallow it, and the alarm repeats
+every 0.25 s after the deadline, since Python drops an exception raised inside a
+garbage-collector callback or ``__del__``.
 Budgets nest: an inner one never extends the outer deadline.
 """
 
@@ -36,7 +38,9 @@ class _Expired(BaseException):
 
 
 def _on_alarm(signum, frame):
-    raise _Expired()
+    deadline = getattr(_local, "deadline", None)
+    if deadline is not None and time.monotonic() >= deadline[0]:
+        raise _Expired()
 
 
 def _can_use_alarm():
@@ -48,6 +52,15 @@ def _can_use_alarm():
 def _error(stage, seconds, file, key):
     return SpecError(f"{stage} did not finish within {seconds:g} s (the expressions grow too "
                      "large: simplify the formulas)", file=file, key=key)
+
+
+def _arm(deadline):
+    # repeating: an exception raised where Python ignores it (a gc callback, __del__)
+    # is lost, so the alarm rings again until one reaches the budget
+    signal.setitimer(signal.ITIMER_REAL, max(deadline - time.monotonic(), 1e-3), _REPEAT)
+
+
+_REPEAT = 0.25
 
 
 @contextmanager
@@ -67,9 +80,11 @@ def budget(stage, *, file=None, key=None, seconds=None):
     _local.alarm = alarm
     try:
         if alarm:
-            signal.setitimer(signal.ITIMER_REAL, max(deadline - time.monotonic(), 1e-3))
+            _arm(deadline)
         yield
     except _Expired:
+        if alarm:
+            signal.setitimer(signal.ITIMER_REAL, 0)
         raise _error(stage, seconds, file, key) from None
     finally:
         if alarm:
@@ -77,7 +92,7 @@ def budget(stage, *, file=None, key=None, seconds=None):
             if outer is None:
                 signal.signal(signal.SIGALRM, previous)
             else:  # re-arm what is left of the outer budget
-                signal.setitimer(signal.ITIMER_REAL, max(outer[0] - time.monotonic(), 1e-3))
+                _arm(outer[0])
         _local.deadline = outer
         if outer is None:
             _local.alarm = False

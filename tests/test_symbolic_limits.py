@@ -194,3 +194,38 @@ def test_a_constant_definition_that_divides_by_zero_later_is_named():
     defs = [("g1", "gamma - 1"), ("u", "K*rho**g1/g1")]
     refused(spec_text(defs, parameters="K = 1.0\ngamma = 1"), "[lagrangian.definitions] u",
             "division by zero")
+
+
+def test_a_derivation_that_makes_zoo_in_a_piecewise_branch_is_refused_naming_the_file():
+    # log(0) appears only in d/dv of the branch where d0 = 0: the C printer used to crash
+    defs = [("d0", "Piecewise((v2, x < 0), (0, True))"), ("u", "log(d0)")]
+    refused(spec_text(defs, parameters="K = 1.0"), "[lagrangian]", "infinite or undefined",
+            derive=True)
+
+
+def test_nested_continuum_definitions_that_blow_up_are_refused_within_seconds():
+    from lagrange2c.continuum_spec import loads_continuum_spec
+
+    defs = "\n".join(['d0 = "v"'] + [f'd{k} = "d{k - 1}*d{k - 1} + sin(d{k - 1})"'
+                                     for k in range(1, 31)])
+    text = (f'name = "c"\ndimension = 1\n[continuum]\nfields = ["v"]\n'
+            f'lagrangian_density = "rho*d30"\n[continuum.definitions]\n{defs}\n')
+    start = time.monotonic()
+    with pytest.raises(SpecError, match=r"^c\.toml: \[continuum\.definitions\] d\d+: too large"):
+        loads_continuum_spec(text, source="c.toml")
+    assert time.monotonic() - start < 5
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_a_budget_survives_its_first_alarm_being_lost_in_a_destructor():
+    class Slow:
+        def __del__(self):
+            time.sleep(0.3)  # the alarm rings here, where Python ignores exceptions
+
+    start = time.monotonic()
+    with pytest.raises(SpecError, match="did not finish within 0.1 s"):
+        with budget.budget("a stage", seconds=0.1):
+            Slow()
+            while time.monotonic() - start < 3:
+                pass
+    assert time.monotonic() - start < 1.5
