@@ -22,7 +22,7 @@ import sympy as sp
 from . import budget
 from . import symbols as S
 from .equations import Array, Assignment, Equations, Iteration, Pass
-from .errors import NotSupportedError
+from .errors import NotSupportedError, SpecError
 from .dissipation import dissipation_pass, switch_rate
 from .kernels import pieces
 from .recipe import (RINV, DiscreteLagrangian, PairDistance, R, discretise, particle,
@@ -298,7 +298,25 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
     """
     with budget.budget("the derivation of the equations of motion", file=spec.source,
                        key="[lagrangian]"):
-        return _derive(spec, constrained_h, heat_balance)
+        derivation = _derive(spec, constrained_h, heat_balance)
+    _check_finite(derivation.equations, spec)
+    return derivation
+
+
+_NOT_FINITE = (sp.zoo, sp.nan, sp.oo, -sp.oo)
+
+
+def _check_finite(eqs, spec):
+    """A derived expression that SymPy made zoo or nan (log(0) or 0**-1 in a Piecewise
+    branch, found only by differentiating) cannot be printed as C: say so here."""
+    for p in eqs.passes:
+        for group in (p.before, p.pair, p.sums, p.after):
+            for a in group:
+                if a.expr.has(*_NOT_FINITE):
+                    raise SpecError(f"the derived {a.target} is infinite or undefined "
+                                    f"({p.name}): a division by zero, or the log or a negative "
+                                    "power of 0, in some branch of the formulas",
+                                    file=spec.source, key="[lagrangian]")
 
 
 def _derive(spec, constrained_h, heat_balance):
