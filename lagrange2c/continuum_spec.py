@@ -34,7 +34,8 @@ import sympy as sp
 
 from .errors import NotSupportedError, SpecError
 from .exprparse import parse_expression
-from .spec import _kind, _Loader, name_and_dimension, parameters_of, read_toml
+from .spec import (_kind, _Loader, check_expanded_size, name_and_dimension, parameters_of,
+                   read_toml)
 
 # ---------------------------------------------------------------------------------------
 # the symbols of a continuum density
@@ -166,6 +167,7 @@ def loads_continuum_spec(text, source="<string>"):
         dkey = f"[continuum.definitions] {dname}"
         ld.user_name(dname, dkey, taken, **rules)
         value = parse(formula, dkey)
+        check_expanded_size(ld, value, dkey)  # substituted already: its tree is the expansion
         _check_particle_names(ld, value, dkey, formula)
         definitions.append((dname, value))
         names[dname] = value  # definitions are substituted: the variation sees through them

@@ -295,17 +295,23 @@ def _expanded_size(expr, known):
     return walk(expr)
 
 
+def check_expanded_size(ld, expr, key, known=None):
+    """(nodes, depth) of ``expr`` expanded (see :func:`_expanded_size`), or a SpecError."""
+    nodes, depth = _expanded_size(expr, known or {})
+    if nodes > MAX_EXPANDED_NODES or depth > MAX_EXPANDED_DEPTH:
+        raise ld.error(f"too large once the definitions it uses are substituted ({nodes} "
+                       f"operations, {depth} levels; at most {MAX_EXPANDED_NODES} and "
+                       f"{MAX_EXPANDED_DEPTH})", key=key)
+    return nodes, depth
+
+
 def _check_expansion(ld, formulas, parameters):
     """Refuse definitions that blow up once substituted, and those that divide by zero
     (or raise a power too far) once the [parameters] are put in: ``formulas`` are
     (key, definition name or None, expression) in order."""
     known, values = {}, {symbols.parameter(p): v for p, v in parameters}
     for key, name, expr in formulas:
-        nodes, depth = _expanded_size(expr, known)
-        if nodes > MAX_EXPANDED_NODES or depth > MAX_EXPANDED_DEPTH:
-            raise ld.error(f"too large once the definitions it uses are substituted ({nodes} "
-                           f"operations, {depth} levels; at most {MAX_EXPANDED_NODES} and "
-                           f"{MAX_EXPANDED_DEPTH})", key=key)
+        nodes, depth = check_expanded_size(ld, expr, key, known)
         used = ", ".join(f"{s} = {values[s]}"
                          for s in sorted(expr.free_symbols & set(values), key=str))
 
