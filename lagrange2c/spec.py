@@ -321,6 +321,8 @@ def _check_expansion(ld, formulas, parameters):
         folded = substitute(expr, values, fail)
         if folded.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
             raise fail("division by zero (or an infinite value)")
+        if folded.has(sp.I):
+            raise fail("an imaginary value (the root or log of a negative number)")
         if name is not None:
             known[symbols.definition(name)] = (nodes, depth)
             if folded.is_number:  # a constant definition folds into the later ones

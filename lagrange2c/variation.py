@@ -299,24 +299,34 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
     with budget.budget("the derivation of the equations of motion", file=spec.source,
                        key="[lagrangian]"):
         derivation = _derive(spec, constrained_h, heat_balance)
-    _check_finite(derivation.equations, spec)
+    _check_printable(derivation.equations, spec)
     return derivation
 
 
-_NOT_FINITE = (sp.zoo, sp.nan, sp.oo, -sp.oo)
+# what a derived expression can hold that has no meaning in C, and why it arose
+_UNPRINTABLE = (
+    ((sp.zoo, sp.nan, sp.oo, -sp.oo), "is infinite or undefined: a division by zero, or the "
+     "log or a negative power of 0, in some branch of the formulas"),
+    ((sp.I,), "is imaginary: a square root or log of a negative value once the parameters "
+     "are put in"),
+    ((sp.DiracDelta, sp.Derivative, sp.Subs), "needs the derivative of a kink (Min, Max, Abs "
+     "or Piecewise) twice: make the formulas smooth in the velocities and rho"),
+)
 
 
-def _check_finite(eqs, spec):
-    """A derived expression that SymPy made zoo or nan (log(0) or 0**-1 in a Piecewise
-    branch, found only by differentiating) cannot be printed as C: say so here."""
+def _check_printable(eqs, spec):
+    """A derived expression the C cannot hold (zoo from log(0) in a Piecewise branch,
+    found only by differentiating; DiracDelta from Min twice) is a SpecError here."""
     for p in eqs.passes:
         for group in (p.before, p.pair, p.sums, p.after):
             for a in group:
-                if a.expr.has(*_NOT_FINITE):
-                    raise SpecError(f"the derived {a.target} is infinite or undefined "
-                                    f"({p.name}): a division by zero, or the log or a negative "
-                                    "power of 0, in some branch of the formulas",
-                                    file=spec.source, key="[lagrangian]")
+                _check_expression(a.expr, f"{a.target} ({p.name})", spec)
+
+
+def _check_expression(expr, what, spec):
+    for atoms, why in _UNPRINTABLE:
+        if expr.has(*atoms):
+            raise SpecError(f"the derived {what} {why}", file=spec.source, key="[lagrangian]")
 
 
 def _derive(spec, constrained_h, heat_balance):
@@ -330,6 +340,7 @@ def _derive(spec, constrained_h, heat_balance):
 
     momentum = tuple(sp.simplify(sp.diff(lagr_i, v)) for v in vel_i)
     M = _mass_matrix(spec, momentum, vel_i)
+    _check_expression(M, "mass matrix d2L/dv2", spec)  # early: the rest would be slow with it
     dlagr_drho = sp.simplify(sp.diff(lagr_i, rho_i))
     explicit = tuple(sp.simplify(sp.diff(lagr_i, x)) for x in pos_i)
     budget.check()  # where no alarm can interrupt SymPy (a thread), at least between steps

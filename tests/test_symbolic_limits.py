@@ -229,3 +229,14 @@ def test_a_budget_survives_its_first_alarm_being_lost_in_a_destructor():
             while time.monotonic() - start < 3:
                 pass
     assert time.monotonic() - start < 1.5
+
+
+def test_a_definition_imaginary_once_the_parameters_are_in_is_refused_naming_it():
+    defs = [("u", "rho*(Min(-1, sinh(gamma)))**(0.5)")]
+    refused(spec_text(defs), "[lagrangian.definitions] u", "imaginary", "gamma = 7/5")
+
+
+def test_min_differentiated_twice_in_the_velocity_is_refused_not_a_printer_traceback():
+    defs = [("u", "Min(tanh(gamma), -1/v2)")]
+    refused(spec_text(defs, parameters="gamma = 0.5"), "[lagrangian]", "Min, Max, Abs",
+            derive=True, within=40)  # SymPy simplifies the momentum first: about 10 s
