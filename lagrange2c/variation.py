@@ -19,9 +19,10 @@ from dataclasses import dataclass, replace
 
 import sympy as sp
 
+from . import budget
 from . import symbols as S
 from .equations import Array, Assignment, Equations, Iteration, Pass
-from .errors import NotSupportedError
+from .errors import NotSupportedError, SpecError
 from .dissipation import dissipation_pass, switch_rate
 from .kernels import pieces
 from .recipe import (RINV, DiscreteLagrangian, PairDistance, R, discretise, particle,
@@ -285,7 +286,8 @@ def _heat_balance(spec, heat, s_ij, energy, dlagr_drho, constraint, adaptive):
 
 
 def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
-    """Euler-Lagrange equations of ``spec`` as loop passes.
+    """Euler-Lagrange equations of ``spec`` as loop passes, within a time budget
+    (:mod:`budget`: a SpecError naming the spec rather than a hang).
 
     ``constrained_h=False`` treats h as independent of rho in the variation (the
     Omega = 1 variant): wrong for adaptive h, kept only as a negative control.
@@ -294,6 +296,40 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
     change left out; see :class:`HeatBalance`): it does not conserve energy, and
     is kept only as a negative control.
     """
+    with budget.budget("the derivation of the equations of motion", file=spec.source,
+                       key="[lagrangian]"):
+        derivation = _derive(spec, constrained_h, heat_balance)
+    _check_printable(derivation.equations, spec)
+    return derivation
+
+
+# what a derived expression can hold that has no meaning in C, and why it arose
+_UNPRINTABLE = (
+    ((sp.zoo, sp.nan, sp.oo, -sp.oo), "is infinite or undefined: a division by zero, or the "
+     "log or a negative power of 0, in some branch of the formulas"),
+    ((sp.I,), "is imaginary: a square root or log of a negative value once the parameters "
+     "are put in"),
+    ((sp.DiracDelta, sp.Derivative, sp.Subs), "needs the derivative of a kink (Min, Max, Abs "
+     "or Piecewise) twice: make the formulas smooth in the velocities and rho"),
+)
+
+
+def _check_printable(eqs, spec):
+    """A derived expression the C cannot hold (zoo from log(0) in a Piecewise branch,
+    found only by differentiating; DiracDelta from Min twice) is a SpecError here."""
+    for p in eqs.passes:
+        for group in (p.before, p.pair, p.sums, p.after):
+            for a in group:
+                _check_expression(a.expr, f"{a.target} ({p.name})", spec)
+
+
+def _check_expression(expr, what, spec):
+    for atoms, why in _UNPRINTABLE:
+        if expr.has(*atoms):
+            raise SpecError(f"the derived {what} {why}", file=spec.source, key="[lagrangian]")
+
+
+def _derive(spec, constrained_h, heat_balance):
     disc = discretise(spec)
     d = spec.dimension
     axes = S.axes(d)
@@ -304,8 +340,10 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
 
     momentum = tuple(sp.simplify(sp.diff(lagr_i, v)) for v in vel_i)
     M = _mass_matrix(spec, momentum, vel_i)
+    _check_expression(M, "mass matrix d2L/dv2", spec)  # early: the rest would be slow with it
     dlagr_drho = sp.simplify(sp.diff(lagr_i, rho_i))
     explicit = tuple(sp.simplify(sp.diff(lagr_i, x)) for x in pos_i)
+    budget.check()  # where no alarm can interrupt SymPy (a thread), at least between steps
 
     s_ij = disc.density_summand
     s_ji = swap_particles(s_ij)
@@ -375,6 +413,7 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
         if diss is not None and diss.viscosity_alpha is not None:
             pair_forces += particle(f"viscosity_force_{a}", "i")
         rhs.append(acc + f_explicit + pair_forces - sp.simplify(transport))
+    budget.check()
     accel = M.LUsolve(sp.Matrix(rhs))
     force_after = [Assignment(particle("a" + a, "i"), accel[k]) for k, a in enumerate(axes)]
     if diss is not None:  # total du/dt = adiabatic + dissipative heating
