@@ -6,6 +6,16 @@ Builds happen in a private temporary directory and the finished extension is
 moved into place with ``os.replace``; because that rename is atomic, readers
 never see a half-written module and the file lock below only saves duplicate
 work, it is not needed for correctness.
+
+Who may write the cache: only the user who loads from it.  Loading a module
+runs its code (constructors run at dlopen), so anyone who can write the cache
+can run code as its reader.  ``build`` therefore refuses a cache directory that
+is owned by another user or writable by group/others, or that sits under a
+directory others can write without the sticky bit (they could rename it away
+and put their own in its place); see docs/security.md.  Inside a trusted cache
+each module has a sidecar ``MODULE.sha256`` written at build time; a module is
+loaded only if its SHA-256 matches, anything else (missing sidecar, truncated or
+foreign file, a directory in its place) is rebuilt, never loaded.
 """
 
 from __future__ import annotations
@@ -22,6 +32,7 @@ import pathlib
 import re
 import shlex
 import shutil
+import stat
 import subprocess
 import sys
 import sysconfig
@@ -32,11 +43,17 @@ from typing import Any
 import cffi
 
 from . import __version__
-from .errors import CompileError
+from .errors import CompileError, Lagrange2cError
 
 _PREFIX = "_l2c_"
 _EXT_SUFFIX = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
-_ERROR_LINES = 20
+_SIDECAR = ".sha256"
+_LOG = ".log"
+_MAX_SIDECAR = 4096  # bytes; a sidecar is one "digest  file" line
+
+
+class CacheError(Lagrange2cError):
+    """The cache directory cannot be used safely (others may write it) or at all."""
 
 # Modules already imported in this process, by module name.
 _loaded: dict[str, CompiledLibrary] = {}
@@ -135,13 +152,93 @@ def _module_name(name, sources, cdef, options, main) -> str:
     return f"{_PREFIX}{name}_{digest[:16]}"
 
 
+def _refuse_foreign_writers(root: pathlib.Path) -> None:
+    """Raise CacheError unless only this user (and root) can change what ``root`` holds.
+
+    The cache itself must be ours and not group/world-writable: sticky or not,
+    others could create the next module under its predictable name.  Each
+    directory above it may be writable by others only with the sticky bit (like
+    /tmp), else they could rename the cache away and put their own in its place.
+    """
+    uid = os.geteuid()
+    real = root.resolve()
+    for d in (real, *real.parents):
+        st = d.stat()
+        others_write = st.st_mode & (stat.S_IWGRP | stat.S_IWOTH)
+        if d == real:
+            problem = (f"is owned by uid {st.st_uid}, not by you (uid {uid})" if st.st_uid != uid
+                       else "is writable by group or others" if others_write else None)
+        else:
+            problem = (f"lies in {d}, owned by uid {st.st_uid}" if st.st_uid not in (0, uid)
+                       else f"lies in {d}, writable by others without the sticky bit"
+                       if others_write and not st.st_mode & stat.S_ISVTX else None)
+        if problem:
+            raise CacheError(f"refusing the cache directory {root}: it {problem}, so another user "
+                             "could plant code that lagrange2c would load; use a directory only "
+                             "you can write (chmod go-w, or set LAGRANGE2C_CACHE_DIR)")
+
+
+def _prepare(root: pathlib.Path) -> None:
+    try:
+        root.mkdir(mode=0o700, parents=True, exist_ok=True)
+        (root / "locks").mkdir(mode=0o700, exist_ok=True)
+        (root / "logs").mkdir(mode=0o700, exist_ok=True)
+    except OSError as exc:
+        raise CacheError(f"cannot create the cache directory {root}: "
+                         f"{exc.strerror or exc}") from None
+    _refuse_foreign_writers(root)
+
+
+def _read_regular(path: pathlib.Path, limit: int | None = None) -> bytes | None:
+    """The bytes of ``path`` if it is a regular file (no symlink, FIFO, directory), else None."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)
+    except OSError:
+        return None
+    if not stat.S_ISREG(os.fstat(fd).st_mode):
+        os.close(fd)
+        return None
+    with os.fdopen(fd, "rb") as f:
+        return f.read(limit) if limit else f.read()
+
+
+def _sidecar_line(data: bytes, filename: str) -> str:
+    """``sha256sum`` format, so ``sha256sum -c MODULE.sha256`` checks it by hand too."""
+    return f"{hashlib.sha256(data).hexdigest()}  {filename}\n"
+
+
+def _verified(path: pathlib.Path, sidecar: pathlib.Path) -> bool:
+    """True if ``path`` is a regular file whose SHA-256 is the one its sidecar records."""
+    recorded = _read_regular(sidecar, _MAX_SIDECAR)
+    data = _read_regular(path) if recorded else None
+    return data is not None and recorded.decode(errors="replace") == _sidecar_line(data, path.name)
+
+
+def _remove(path: pathlib.Path) -> None:
+    """Make room for a file (a directory there would make os.replace fail)."""
+    if path.is_dir() and not path.is_symlink():
+        shutil.rmtree(path, ignore_errors=True)
+    else:
+        path.unlink(missing_ok=True)
+
+
 def _load(module_name: str, path: pathlib.Path, was_cached: bool) -> CompiledLibrary:
     if module_name in _loaded:
         # An extension cannot be imported twice; reuse it (it is the same code).
         return dataclasses.replace(_loaded[module_name], path=path, was_cached=was_cached)
-    spec = importlib.util.spec_from_file_location(module_name, path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
+    try:
+        spec = importlib.util.spec_from_file_location(module_name, path)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    except ImportError as exc:
+        # A verified module is our own build, so rebuilding gives the same failure:
+        # remove it (the next run retries) and say so in one line.  No retry in this
+        # process: the dynamic loader would hand back the first file by its path.
+        for p in (path, path.with_name(module_name + _SIDECAR)):
+            p.unlink(missing_ok=True)
+        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise CompileError(f"module {module_name} was built but cannot be loaded ({first}); "
+                           "removed it from the cache") from None
     lib = CompiledLibrary(module.ffi, module.lib, module_name, path, was_cached)
     _loaded[module_name] = lib
     return lib
@@ -168,14 +265,15 @@ def _captured_fds(sink: list[str]):
             sink.append(f.read().decode(errors="replace"))
 
 
-def _error_excerpt(output: str) -> str:
-    lines = output.splitlines()
-    first = next((i for i, line in enumerate(lines) if "error" in line.lower()), 0)
-    return "\n".join(lines[first:first + _ERROR_LINES])
+def _first_error(log: str) -> str:
+    """The compiler's first error line, cut short: the exception message stays one line."""
+    lines = [line.strip() for line in log.splitlines() if line.strip()]
+    line = next((x for x in lines if "error" in x.lower()), lines[0] if lines else "")
+    return line[:200]
 
 
 def _compile(module_name, sources, cdef, options, main, root: pathlib.Path) -> None:
-    """Compile into a fresh temp dir, then move sources and module into the cache."""
+    """Compile into a fresh temp dir, then move sources, sidecar and module into the cache."""
     tmp = pathlib.Path(tempfile.mkdtemp(prefix=f".tmp-{module_name}-", dir=root))
     try:
         src = tmp / "src"
@@ -186,7 +284,8 @@ def _compile(module_name, sources, cdef, options, main, root: pathlib.Path) -> N
         try:
             ffi.cdef(cdef)
         except cffi.CDefError as exc:
-            raise CompileError(f"cffi cannot parse the cdef of {module_name}: {exc}") from exc
+            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise CompileError(f"cffi cannot parse the cdef of {module_name}: {first}") from None
         headers = "".join(f'#include "{f}"\n' for f in sources if f.endswith(".h"))
         ffi.set_source(module_name, headers, sources=[str(src / main)], include_dirs=[str(src)],
                        extra_compile_args=options.compile_args(),
@@ -196,21 +295,36 @@ def _compile(module_name, sources, cdef, options, main, root: pathlib.Path) -> N
             with _captured_fds(output):
                 built = ffi.compile(tmpdir=str(tmp / "build"), verbose=False)
         except Exception as exc:
-            summary = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise CompileError(f"compiling {main} for module {module_name} failed: {summary}\n"
-                               # paths into the temp dir (removed below) are noise: show bare file names
-                               + _error_excerpt("".join(output).replace(f"{src}{os.sep}", ""))) from exc
-        # Sources first, then the module: an existing module means a complete entry.
-        shutil.rmtree(root / module_name, ignore_errors=True)
+            # paths into the temp dir (removed below) are noise: show bare file names
+            log = "".join(output).replace(f"{src}{os.sep}", "") + f"\n{type(exc).__name__}: {exc}\n"
+            log_path = root / "logs" / (module_name + _LOG)
+            (tmp / "log").write_text(log, encoding="utf-8")
+            os.replace(tmp / "log", log_path)
+            raise CompileError(f"compiling {main} for module {module_name} failed: "
+                               f"{_first_error(log)} (full compiler log: {log_path})") from None
+        so_path = root / (module_name + _EXT_SUFFIX)
+        (tmp / "sidecar").write_text(_sidecar_line(pathlib.Path(built).read_bytes(), so_path.name))
+        # Sources, then the sidecar, then the module: a reader that sees the new
+        # module also sees its sidecar (one that sees the old module with the new
+        # sidecar finds a mismatch and waits on the lock).
+        _remove(root / module_name)
         os.replace(src, root / module_name)
-        os.replace(built, root / (module_name + _EXT_SUFFIX))
+        for final in (root / (module_name + _SIDECAR), so_path):
+            if final.is_dir():  # a corrupt entry: os.replace cannot overwrite a directory
+                _remove(final)
+        os.replace(tmp / "sidecar", root / (module_name + _SIDECAR))
+        os.replace(built, so_path)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
 
 def build(name: str, sources: dict[str, str], cdef: str,
           options: BuildOptions = BuildOptions(), *, main: str) -> CompiledLibrary:
-    """Compile ``sources`` (file name -> text) into a cffi module, or load it from the cache."""
+    """Compile ``sources`` (file name -> text) into a cffi module, or load it from the cache.
+
+    A cached module is loaded only after its hash matches its sidecar; a corrupt,
+    foreign or planted entry is rebuilt in place.
+    """
     if not re.fullmatch(r"[A-Za-z0-9_]+", name):
         raise ValueError(f"module name {name!r} must be letters, digits and '_'")
     if main not in sources or not main.endswith(".c"):
@@ -219,15 +333,16 @@ def build(name: str, sources: dict[str, str], cdef: str,
         raise ValueError("source names must be plain file names")
     module_name = _module_name(name, sources, cdef, options, main)
     root = cache_dir()
+    _prepare(root)
     path = root / (module_name + _EXT_SUFFIX)
-    if path.exists():  # atomic replace: an existing file is complete
+    sidecar = root / (module_name + _SIDECAR)
+    if _verified(path, sidecar):
         return _load(module_name, path, was_cached=True)
 
-    (root / "locks").mkdir(parents=True, exist_ok=True)
     lock_path = root / "locks" / f"{module_name}.lock"
     with _build_lock, open(lock_path, "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        if path.exists():  # another process built it while we waited
+        if _verified(path, sidecar):  # another process built it while we waited
             return _load(module_name, path, was_cached=True)
         try:
             _compile(module_name, sources, cdef, options, main, root)
@@ -240,9 +355,9 @@ def build(name: str, sources: dict[str, str], cdef: str,
 
 
 def _module_of(entry: str) -> str | None:
-    """The module name a cache entry (module, sources, temp dir, lock) belongs to."""
-    m = re.fullmatch(r"\.?(?:tmp-)?(_l2c_\w+?_[0-9a-f]{16})(?:-.*|\.lock|" + re.escape(_EXT_SUFFIX) + ")?",
-                     entry)
+    """The module name a cache entry (module, sidecar, sources, temp dir, lock, log) belongs to."""
+    m = re.fullmatch(r"\.?(?:tmp-)?(_l2c_\w+?_[0-9a-f]{16})(?:-.*|\.lock|\.log|\.sha256|"
+                 + re.escape(_EXT_SUFFIX) + ")?", entry)
     return m.group(1) if m else None
 
 
@@ -267,8 +382,8 @@ def clear_cache() -> int:
     root = cache_dir()
     if not root.is_dir():
         return 0
-    locks = root / "locks"
-    paths = [*root.iterdir(), *(locks.iterdir() if locks.is_dir() else ())]
+    locks, logs = root / "locks", root / "logs"
+    paths = [*root.iterdir(), *(p for d in (locks, logs) if d.is_dir() for p in d.iterdir())]
     by_module: dict[str, list[pathlib.Path]] = {}
     for p in paths:
         module = _module_of(p.name)

@@ -127,8 +127,9 @@ def test_syntax_error_raises_compile_error(cache):
     with pytest.raises(CompileError) as info:
         build(bad)
     message = str(info.value)
-    assert "add.c" in message.splitlines()[0]
-    assert "error" in message and "expected expression" in message
+    assert "\n" not in message and "add.c" in message and "expected expression" in message
+    (log,) = (cache / "logs").iterdir()  # the whole compiler output, named in the message
+    assert str(log) in message and "expected expression" in log.read_text()
     assert list(cache.glob("_l2c_*")) == []
     assert leftovers(cache) == []
     assert list((cache / "locks").iterdir()) == []
@@ -144,7 +145,7 @@ def test_cache_entries_and_clear(cache):
     (cache / f".tmp-{lib.module_name}-stale").mkdir()  # a crashed build's leftovers
     assert jit.clear_cache() == 1
     assert jit.cache_entries() == []
-    assert sorted(p.name for p in cache.iterdir()) == ["locks"]
+    assert sorted(p.name for p in cache.iterdir()) == ["locks", "logs"]
     assert list((cache / "locks").iterdir()) == []
 
 
