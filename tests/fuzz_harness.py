@@ -53,6 +53,7 @@ class Outcome:
     hung: bool = False
     seconds: float = 0.0
     ran_user_text: bool = False
+    label: str = ""  # the drawn input, for the findings log
 
     def __str__(self):
         tail = (self.exception or self.stderr).strip().splitlines()[-3:]
@@ -99,7 +100,7 @@ def _child(argv, cwd, env, prepare, result_fd, out_path, err_path):
             os._exit(0)
 
 
-def run_case(argv, cwd, *, timeout=20.0, env=None, prepare=None) -> Outcome:
+def run_case(argv, cwd, *, timeout=20.0, env=None, prepare=None, label="") -> Outcome:
     """``lagrange2c argv`` in a forked child inside ``cwd``; ``prepare()`` runs first there."""
     argv = [str(a) for a in argv]
     out_path, err_path = os.path.join(cwd, ".fuzz-stdout"), os.path.join(cwd, ".fuzz-stderr")
@@ -112,7 +113,7 @@ def run_case(argv, cwd, *, timeout=20.0, env=None, prepare=None) -> Outcome:
         os.close(r)
         _child(argv, cwd, env or {}, prepare, w, out_path, err_path)
     os.close(w)
-    outcome = Outcome(argv=argv)
+    outcome = Outcome(argv=argv, label=label)
     data = b""
     try:
         while True:
@@ -147,6 +148,24 @@ def run_case(argv, cwd, *, timeout=20.0, env=None, prepare=None) -> Outcome:
 
 def check(outcome: Outcome, ok_codes=(0,)) -> Outcome:
     """Raise unless the outcome is success (``ok_codes``) or one error line with exit 2."""
+    try:
+        return _judge(outcome, ok_codes)
+    except AssertionError as failure:
+        _log(failure, outcome)
+        raise
+
+
+def _log(failure, outcome):
+    """With L2C_FUZZ_LOG=FILE, every failing case as one JSON line, as it happens: a long
+    run cut short still leaves its findings (Hypothesis prints them only at the end)."""
+    path = os.environ.get("L2C_FUZZ_LOG")
+    if path:
+        with open(path, "a") as f:
+            f.write(json.dumps({"kind": type(failure).__name__, "input": outcome.label,
+                                **dataclasses.asdict(outcome)}, default=str) + "\n")
+
+
+def _judge(outcome, ok_codes):
     if outcome.ran_user_text:
         raise UserTextRan(f"user text ran as code: {outcome}")
     if outcome.hung:

@@ -122,9 +122,10 @@ def surface(strategy, case):
     return settings(BOUNDED)(bounded), settings(LONG)(long)
 
 
-def run_checked(argv, cwd, long, ok_codes=(0,), **kw):
+def run_checked(argv, cwd, long, ok_codes=(0,), label="", **kw):
     prepare = None if long else stub_costly_stages
-    return check(run_case(argv, cwd, timeout=TIMEOUT[long], prepare=prepare, **kw), ok_codes)
+    return check(run_case(argv, cwd, timeout=TIMEOUT[long], prepare=prepare, label=label, **kw),
+                 ok_codes)
 
 
 # --- spec TOML trees -----------------------------------------------------------------
@@ -135,7 +136,7 @@ def spec_tree_case(world, drawn, long):
         with open(os.path.join(cwd, "spec.toml"), "w") as f:
             f.write(fi.toml_text(doc))
         argv = ["emit", "spec.toml", "-o", "out"] if command == "emit" else ["derive", "spec.toml"]
-        run_checked(argv, cwd, long)
+        run_checked(argv, cwd, long, label=fi.toml_text(doc))
 
 
 test_spec_trees, test_spec_trees_long = surface(
@@ -160,7 +161,8 @@ def scene_tree_case(world, doc, long):
         if long:  # real runs, kept short unless the tree itself asks for more
             argv += [] if "particles" in scene else ["--particles", "16"]
             argv += [] if "t_end" in scene else ["--t-end", "0.001"]
-        run_checked(argv, cwd, long, ok_codes=(0, 1))  # 1: the scene failed (documented)
+        # 1: the scene failed (documented)
+        run_checked(argv, cwd, long, ok_codes=(0, 1), label=fi.toml_text(doc))
 
 
 test_scene_trees, test_scene_trees_long = surface(scene_doc(), scene_tree_case)
@@ -173,7 +175,7 @@ def state_case(world, drawn, long):
     with case_dir(world) as cwd:
         fi.write_state(os.path.join(cwd, "in.npz"), fmt, arrays, junk)
         run_checked(["eval", "fuzzgas.toml", "--state", "in.npz", "--out", "out.npz",
-                     "--threads", "1"], cwd, long)
+                     "--threads", "1"], cwd, long, label=repr((fmt, arrays, junk)))
 
 
 test_state_files, test_state_files_long = surface(
