@@ -1,9 +1,9 @@
 """Run one CLI case in a forked child and judge its outcome (tests/test_fuzz_surfaces.py).
 
-Why fork: a case must not take the test run down with it.  A segfault, a SIGBUS
-or an endless loop inside the generated C cannot be caught in-process, yet a
-fresh interpreter per case costs seconds of imports.  The child inherits the
-imported modules (SymPy, the compiled model, warmed caches) and calls
+Why a child: a case must not take the test run down with it.  A segfault, a
+SIGBUS or an endless loop inside the generated C cannot be caught in-process,
+yet a fresh interpreter per case costs seconds of imports.  The child is forked
+from a fork server that has the imports and warm caches, and calls
 ``lagrange2c.cli.main(argv)``; the parent kills it after the time limit.
 
 The allowed outcomes are success (exit 0, or 1 where the CLI documents it)
@@ -16,10 +16,10 @@ minimal example.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
+import multiprocessing
 import os
-import select
-import signal
 import sys
 import time
 import traceback
@@ -69,18 +69,16 @@ class NotOneLine(AssertionError): pass           # noqa: E701
 class UnexpectedExitCode(AssertionError): pass   # noqa: E701
 
 
-def _child(argv, cwd, env, prepare, result_fd, out_path, err_path):
-    """In the forked child: run main(argv) with fds 1/2 in files, report through the pipe."""
+def _child(argv, cwd, env, prepare):
+    """In the child: run main(argv) in ``cwd`` with fds 1/2 in files; the result in a file."""
     report = {"rc": None, "exception": None}
     try:
         os.chdir(cwd)
         os.environ.update(env)
-        for fd, path in ((1, out_path), (2, err_path)):
-            os.dup2(os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600), fd)
+        for fd, name in ((1, _STDOUT), (2, _STDERR)):
+            os.dup2(os.open(name, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600), fd)
         sys.stdout = open(1, "w", closefd=False, buffering=1)
         sys.stderr = open(2, "w", closefd=False, buffering=1)
-        sys.stdin = open(os.devnull)
-        signal.signal(signal.SIGINT, signal.SIG_DFL)
         if prepare:
             prepare()
         from lagrange2c.cli import main
@@ -95,55 +93,73 @@ def _child(argv, cwd, env, prepare, result_fd, out_path, err_path):
         try:
             sys.stdout.flush()
             sys.stderr.flush()
-            os.write(result_fd, json.dumps(report, default=str).encode())
+            with open(_RESULT, "w") as f:
+                json.dump(report, f, default=str)
         finally:
             os._exit(0)
 
 
+_STDOUT, _STDERR, _RESULT = ".fuzz-stdout", ".fuzz-stderr", ".fuzz-result"
+
+
+@functools.cache
+def _context():
+    """Children fork from a fork server: a fresh interpreter that has imported and warmed
+    what the cases need (tests/fuzz_zygote.py) but never ran OpenMP.  Forking the test
+    process itself would not do: once it has run an OpenMP region (any earlier test),
+    libgomp hangs in a forked child that starts one."""
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["fuzz_zygote"])
+    return ctx
+
+
 def run_case(argv, cwd, *, timeout=20.0, env=None, prepare=None, label="") -> Outcome:
-    """``lagrange2c argv`` in a forked child inside ``cwd``; ``prepare()`` runs first there."""
+    """``lagrange2c argv`` in a child inside ``cwd``; ``prepare()`` (a module-level
+    function) runs first there."""
     argv = [str(a) for a in argv]
-    out_path, err_path = os.path.join(cwd, ".fuzz-stdout"), os.path.join(cwd, ".fuzz-stderr")
-    r, w = os.pipe()
     t0 = time.monotonic()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    pid = os.fork()
-    if pid == 0:
-        os.close(r)
-        _child(argv, cwd, env or {}, prepare, w, out_path, err_path)
-    os.close(w)
+    child = _context().Process(target=_child, args=(argv, cwd, env or {}, prepare), daemon=True)
+    child.start()
+    child.join(timeout)
     outcome = Outcome(argv=argv, label=label)
-    data = b""
-    try:
-        while True:
-            left = timeout - (time.monotonic() - t0)
-            if left <= 0 or not select.select([r], [], [], left)[0]:
-                outcome.hung = True
-                os.kill(pid, signal.SIGKILL)
-                break
-            chunk = os.read(r, 1 << 16)
-            if not chunk:
-                break
-            data += chunk
-    finally:
-        os.close(r)
-        _, status = os.waitpid(pid, 0)
+    if child.exitcode is None:
+        outcome.hung = True
+        child.kill()
+        child.join()
     outcome.seconds = time.monotonic() - t0
-    if os.WIFSIGNALED(status) and not outcome.hung:
-        outcome.signal = os.WTERMSIG(status)
-    for attr, path in (("stdout", out_path), ("stderr", err_path)):
+    if child.exitcode < 0 and not outcome.hung:
+        outcome.signal = -child.exitcode
+    for attr, name in (("stdout", _STDOUT), ("stderr", _STDERR), ("result", _RESULT)):
         try:
-            with open(path, errors="replace") as f:
-                setattr(outcome, attr, f.read())
-            os.unlink(path)
+            with open(os.path.join(cwd, name), errors="replace") as f:
+                text = f.read()
+            os.unlink(os.path.join(cwd, name))
         except OSError:
-            pass
-    if data:
-        report = json.loads(data)
-        outcome.rc, outcome.exception = report["rc"], report["exception"]
+            continue
+        if attr == "result":
+            report = json.loads(text)
+            outcome.rc, outcome.exception = report["rc"], report["exception"]
+        else:
+            setattr(outcome, attr, text)
     outcome.ran_user_text = os.path.exists(os.path.join(cwd, MARKER))
     return outcome
+
+
+def stub_costly_stages():
+    """Run in the child before main() in the bounded profile: simulations and sweeps
+    become stubs, so that no case compiles a model; validation stays real."""
+    from lagrange2c import demo, report, simulate, stability
+
+    def run_scene(scene, n=None, out=None, **kw):
+        state = scene.initial(min(n or scene.default_n, 16))  # reads the snapshot, if any
+        return {"n": len(state["m"]), "steps": 0, "t_end": 0.0, "wall_seconds": 0.0,
+                "particle_steps_per_second": 0.0, "errors": {}, "energy_rel_error": 0.0,
+                "momentum_abs_error": 0.0}
+
+    simulate.run_scene = run_scene
+    report.run_report = lambda out, quick=False: out
+    stability.run_battery = lambda out, quick=False: []
+    demo.run_demo = lambda out: 0
 
 
 def check(outcome: Outcome, ok_codes=(0,)) -> Outcome:

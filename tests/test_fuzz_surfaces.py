@@ -27,7 +27,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import fuzz_inputs as fi
-from fuzz_harness import BOUNDED, LONG, PAYLOAD, check, run_case
+from fuzz_harness import BOUNDED, LONG, PAYLOAD, check, run_case, stub_costly_stages
 
 SPEC = """\
 name = "fuzzgas"
@@ -73,8 +73,6 @@ def world(tmp_path_factory):
     (root / "empty.hdf5").write_bytes(b"")
     with h5py.File(root / "no_datasets.hdf5", "w") as f:
         f.create_group("Header").attrs["Time"] = 0.0
-    for module in ("report", "stability", "demo"):  # imported once, stubbed per case
-        __import__(f"lagrange2c.{module}")
     return root
 
 
@@ -90,22 +88,6 @@ def case_dir(world):
         yield cwd
     finally:
         shutil.rmtree(cwd, ignore_errors=True)
-
-
-def stub_costly_stages():
-    """In the child, for the bounded profile: skip simulations and sweeps, keep validation."""
-    from lagrange2c import demo, report, simulate, stability
-
-    def run_scene(scene, n=None, out=None, **kw):
-        state = scene.initial(min(n or scene.default_n, 16))  # reads the snapshot, if any
-        return {"n": len(state["m"]), "steps": 0, "t_end": 0.0, "wall_seconds": 0.0,
-                "particle_steps_per_second": 0.0, "errors": {}, "energy_rel_error": 0.0,
-                "momentum_abs_error": 0.0}
-
-    simulate.run_scene = run_scene
-    report.run_report = lambda out, quick=False: out
-    stability.run_battery = lambda out, quick=False: []
-    demo.run_demo = lambda out: 0
 
 
 def surface(strategy, case):
