@@ -67,6 +67,24 @@ class Crash(AssertionError): pass                # noqa: E701
 class Traceback(AssertionError): pass            # noqa: E701
 class NotOneLine(AssertionError): pass           # noqa: E701
 class UnexpectedExitCode(AssertionError): pass   # noqa: E701
+class EmittedCDoesNotBuild(AssertionError): pass  # noqa: E701
+
+
+def check_emitted_c(directory, outcome):
+    """``emit`` succeeded: its C must compile as the JIT compiles it (the directory on the
+    include path, so a NAME.h called stdlib.h would shadow <stdlib.h> here too)."""
+    import subprocess
+
+    from lagrange2c.jit import _compiler
+
+    for c_file in sorted(os.listdir(directory)):
+        if c_file.endswith(".c"):
+            out = subprocess.run([*_compiler(), "-std=c99", "-fsyntax-only", "-I", directory,
+                                  os.path.join(directory, c_file)], capture_output=True, text=True)
+            if out.returncode:
+                errors = [x for x in out.stderr.splitlines() if "error" in x] or [out.stderr]
+                _fail(EmittedCDoesNotBuild, f"emit exited 0 but {c_file} does not compile: "
+                      + errors[0].replace(directory + os.sep, ""), outcome)
 
 
 def _child(argv, cwd, env, prepare):
@@ -164,37 +182,29 @@ def stub_costly_stages():
 
 def check(outcome: Outcome, ok_codes=(0,)) -> Outcome:
     """Raise unless the outcome is success (``ok_codes``) or one error line with exit 2."""
-    try:
-        return _judge(outcome, ok_codes)
-    except AssertionError as failure:
-        _log(failure, outcome)
-        raise
-
-
-def _log(failure, outcome):
-    """With L2C_FUZZ_LOG=FILE, every failing case as one JSON line, as it happens: a long
-    run cut short still leaves its findings (Hypothesis prints them only at the end)."""
-    path = os.environ.get("L2C_FUZZ_LOG")
-    if path:
-        with open(path, "a") as f:
-            f.write(json.dumps({"kind": type(failure).__name__, "input": outcome.label,
-                                **dataclasses.asdict(outcome)}, default=str) + "\n")
-
-
-def _judge(outcome, ok_codes):
     if outcome.ran_user_text:
-        raise UserTextRan(f"user text ran as code: {outcome}")
+        _fail(UserTextRan, "user text ran as code", outcome)
     if outcome.hung:
-        raise Hang(f"no answer within the time limit: {outcome}")
+        _fail(Hang, "no answer within the time limit", outcome)
     if outcome.signal is not None:
-        raise Crash(f"killed by signal {outcome.signal}: {outcome}")
+        _fail(Crash, f"killed by signal {outcome.signal}", outcome)
     if outcome.exception is not None:
-        raise Traceback(f"exception escaped main(): {outcome}")
+        _fail(Traceback, "exception escaped main()", outcome)
     if outcome.rc == 2:
         lines = outcome.stderr.strip().splitlines()
         if len(lines) != 1 or not lines[0].startswith("lagrange2c: error: "):
-            raise NotOneLine(f"exit 2 without exactly one 'lagrange2c: error:' line: {outcome}")
-        return outcome
-    if outcome.rc not in ok_codes:
-        raise UnexpectedExitCode(f"exit code {outcome.rc}: {outcome}")
+            _fail(NotOneLine, "exit 2 without exactly one 'lagrange2c: error:' line", outcome)
+    elif outcome.rc not in ok_codes:
+        _fail(UnexpectedExitCode, f"exit code {outcome.rc}", outcome)
     return outcome
+
+
+def _fail(kind, message, outcome):
+    """Raise ``kind``; with L2C_FUZZ_LOG=FILE, first add the case to FILE as one JSON line:
+    a long run cut short still leaves its findings (Hypothesis prints them only at the end)."""
+    path = os.environ.get("L2C_FUZZ_LOG")
+    if path:
+        with open(path, "a") as f:
+            f.write(json.dumps({"kind": kind.__name__, "message": message, "input": outcome.label,
+                                **dataclasses.asdict(outcome)}, default=str) + "\n")
+    raise kind(f"{message}: {outcome}")

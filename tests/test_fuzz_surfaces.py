@@ -20,14 +20,16 @@ import json
 import os
 import shutil
 import tempfile
+import tomllib
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import fuzz_inputs as fi
-from fuzz_harness import BOUNDED, LONG, PAYLOAD, check, run_case, stub_costly_stages
+from fuzz_harness import (BOUNDED, LONG, PAYLOAD, check, check_emitted_c, run_case,
+                          stub_costly_stages)
 
 SPEC = """\
 name = "fuzzgas"
@@ -90,11 +92,15 @@ def case_dir(world):
         shutil.rmtree(cwd, ignore_errors=True)
 
 
-def surface(strategy, case):
-    """The bounded and the long test of one surface; ``case(world, drawn, long)`` runs one."""
+def surface(strategy, case, examples=()):
+    """The bounded and the long test of one surface; ``case(world, drawn, long)`` runs one.
+    ``examples``: inputs of issue 21 that the bounded test always tries first."""
     @given(drawn=strategy)
     def bounded(world, drawn):
         case(world, drawn, False)
+
+    for drawn in examples:
+        bounded = example(drawn=drawn)(bounded)
 
     @pytest.mark.slow
     @given(drawn=strategy)
@@ -118,11 +124,31 @@ def spec_tree_case(world, drawn, long):
         with open(os.path.join(cwd, "spec.toml"), "w") as f:
             f.write(fi.toml_text(doc))
         argv = ["emit", "spec.toml", "-o", "out"] if command == "emit" else ["derive", "spec.toml"]
-        run_checked(argv, cwd, long, label=fi.toml_text(doc))
+        outcome = run_checked(argv, cwd, long, label=fi.toml_text(doc))
+        if command == "emit" and outcome.rc == 0:
+            check_emitted_c(os.path.join(cwd, "out"), outcome)
+
+
+def spec_with(**changes):
+    """The fuzz model's spec tree with some tables or keys replaced."""
+    doc = tomllib.loads(SPEC)
+    for key, value in changes.items():
+        table, _, sub = key.partition("__")
+        if sub:
+            doc[table] = {**doc.get(table, {}), sub: value}
+        else:
+            doc[table] = value
+    return doc
 
 
 test_spec_trees, test_spec_trees_long = surface(
-    st.tuples(st.sampled_from(["emit", "derive"]), fi.spec_trees()), spec_tree_case)
+    st.tuples(st.sampled_from(["emit", "derive"]), fi.spec_trees()), spec_tree_case, examples=[
+        ("emit", spec_with(particles={"fields": ["A", "NULL"]})),
+        ("emit", spec_with(parameters={"gamma": 1.4, "M_PI": 1.0})),
+        ("emit", spec_with(name="stdlib")),
+        ("emit", spec_with(lagrangian__density=PAYLOAD)),
+        ("derive", spec_with(parameters={"gamma": -9223372036854775809})),
+    ])
 
 
 # --- scene TOML trees ----------------------------------------------------------------
@@ -147,7 +173,14 @@ def scene_tree_case(world, doc, long):
         run_checked(argv, cwd, long, ok_codes=(0, 1), label=fi.toml_text(doc))
 
 
-test_scene_trees, test_scene_trees_long = surface(scene_doc(), scene_tree_case)
+test_scene_trees, test_scene_trees_long = surface(scene_doc(), scene_tree_case, examples=[
+    {"scene": {"base": "sod", "dissipation": {"viscosity": {"alpha": PAYLOAD}}}},
+    {"scene": {"base": "sod", "dissipation": {"viscosity": {"alpha": "x**99999999999"}}}},
+    {"scene": {"base": ["sod"]}},
+    {"scene": {"base": "sod", "model": 123}},
+    {"scene": {"base": "sod", "snapshot": "garbage.hdf5"}},
+    {"scene": {"base": "sod", "dissipation": {"viscosity": 1}}},
+])
 
 
 # --- state files ---------------------------------------------------------------------
@@ -160,9 +193,24 @@ def state_case(world, drawn, long):
                      "--threads", "1"], cwd, long, label=repr((fmt, arrays, junk)))
 
 
+def good_state(**changes):
+    n = 4
+    arrays = {"x": np.linspace(0, 1, n, endpoint=False)[:, None], "v": np.zeros((n, 1)),
+              "m": np.full(n, 0.25), "h": np.full(n, 0.3), "A": np.ones(n)}
+    return {**arrays, **changes}
+
+
 test_state_files, test_state_files_long = surface(
     st.tuples(fi.state_arrays(), st.sampled_from(fi.STATE_FORMATS), st.binary(max_size=64)),
-    state_case)
+    state_case, examples=[
+        (good_state(), "npy_as_npz", b""),
+        (good_state(), "truncated", b""),
+        (good_state(), "huge_header", b""),
+        (good_state(), "random_bytes", b"\x80\x04K\x01."),  # a pickle, not "pickled data"
+        (good_state(h=np.full(4, 1e-320)), "npz", b""),
+        (good_state(x=np.array([[-1.7e308], [0.0], [0.5], [1.7e308]])), "npz", b""),
+        (good_state(), "fifo", b""),
+    ])
 
 
 # --- CLI arguments -------------------------------------------------------------------
@@ -224,7 +272,15 @@ def cli_case(world, argv, long):
         run_checked(argv, cwd, long, ok_codes=(0, 1), env=env)  # 1: check above tolerance
 
 
-test_cli_arguments, test_cli_arguments_long = surface(cli_argv(), cli_case)
+EVAL = ["eval", "fuzzgas.toml", "--state", "state.npz", "--out", "out.npz"]
+test_cli_arguments, test_cli_arguments_long = surface(cli_argv(), cli_case, examples=[
+    EVAL + ["--threads", "100000"],
+    EVAL + ["--threads", "3000000000"],
+    ["emit", "fuzzgas.toml", "--integrator", "--dissipation", "[1, 2]"],
+    ["emit", "fuzzgas.toml", "--integrator", "--dissipation",
+     json.dumps({"viscosity": {"alpha": PAYLOAD}})],
+    ["eval", "fuzzgas.toml"],  # a required option missing: argparse's own message
+])
 
 
 # --- output paths --------------------------------------------------------------------
@@ -243,10 +299,13 @@ def output_path_case(world, drawn, long):
         before = open(os.path.join(cwd, "existing_file")).read()
         # `run` for real even in the bounded profile: its model is compiled in `world`
         check(run_case(OUTPUT_COMMANDS[command] + [path], cwd, timeout=TIMEOUT[long]))
-        assert open(os.path.join(cwd, "existing_file")).read() == before  # never clobbered
+        if not (path == "existing_file" and command in ("eval", "derive")):  # their own output
+            assert open(os.path.join(cwd, "existing_file")).read() == before, "clobbered"
 
 
 test_output_paths, test_output_paths_long = surface(
     st.tuples(st.sampled_from(sorted(OUTPUT_COMMANDS)),
               st.one_of(st.sampled_from(fi.PATHS), st.text(min_size=1, max_size=20))),
-    output_path_case)
+    output_path_case, examples=[("eval", "existing_file"), ("eval", "a_dir"),
+                                ("emit", "existing_file/below"), ("eval", "/dev/null"),
+                                ("derive", "/proc/self/x")])
