@@ -179,14 +179,16 @@ def _refuse_foreign_writers(root: pathlib.Path) -> None:
 
 
 def _prepare(root: pathlib.Path) -> None:
+    """Create the cache private to its user, or check the one there; nothing is written
+    into a cache that fails the check."""
     try:
         root.mkdir(mode=0o700, parents=True, exist_ok=True)
+        _refuse_foreign_writers(root)
         (root / "locks").mkdir(mode=0o700, exist_ok=True)
         (root / "logs").mkdir(mode=0o700, exist_ok=True)
     except OSError as exc:
         raise CacheError(f"cannot create the cache directory {root}: "
                          f"{exc.strerror or exc}") from None
-    _refuse_foreign_writers(root)
 
 
 def _read_regular(path: pathlib.Path, limit: int | None = None) -> bytes | None:

@@ -63,7 +63,7 @@ def test_a_cache_directory_writable_by_others_is_refused_with_one_line(cache, mo
         build("writable")
     assert isinstance(info.value, Lagrange2cError)
     assert one_line(info.value) and str(cache) in str(info.value) and "chmod go-w" in str(info.value)
-    assert list(cache.iterdir()) == [] or not list(cache.glob("_l2c_*"))  # nothing was built
+    assert list(cache.iterdir()) == []  # nothing was written into it
 
 
 @pytest.mark.skipif(os.geteuid() != 0, reason="chown to another user needs root")
