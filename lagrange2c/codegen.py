@@ -19,6 +19,8 @@ import sympy as sp
 
 from . import __version__
 from . import symbols as S
+from .csafe import c_double as _c_double
+from .csafe import check_field_names, check_model_name, comment_text
 from .equations import Equations, Pass
 from .printer import SPHCodePrinter, fold_constants, power_bases_to_temporaries
 from .recipe import SIGN_DX, KernelD2F, KernelDF, KernelF, R, RINV
@@ -69,6 +71,7 @@ def environment():
                              autoescape=False)
     env.filters["add_prefix"] = lambda s, prefix: f"{prefix}{s}"
     env.filters["add_suffix"] = lambda s, suffix: f"{s}{suffix}"
+    env.filters["comment"] = comment_text  # every outside text in a C comment goes through it
     return env
 
 
@@ -79,11 +82,6 @@ def environment():
 # against k = 1): 2D 0.80 at k = 2, 0.71 at k = 3; 3D 0.86 at k = 2, 0.98 at k = 3;
 # adaptive h 2D 0.63, 3D 0.70 at k = 2.  1D: no measurable change (one row anyway).
 CELL_SPLIT = {1: 2, 2: 3, 3: 2}
-
-
-def _c_double(value):
-    text = repr(float(value))
-    return text if any(ch in text for ch in ".en") else text + ".0"
 
 
 class _PassPrinter:
@@ -483,7 +481,22 @@ def _lines(ps):
             + (it["inside"] + it["stores"] if it else []))
 
 
+def _symbol_names(eqs: Equations):
+    """{name: assigned?} of every symbol a pass (or its gather variant) prints."""
+    names = {}
+    for ps in eqs.passes + tuple(p.gather_variant for p in eqs.passes if p.gather_variant):
+        inside = ps.iterate.inside if ps.iterate else ()
+        for a in (ps.before + ps.pair + ps.sums + ps.sums_j + ps.sums_self + ps.maxima
+                  + ps.after + inside):
+            names[a.target.name] = True
+            for s in a.expr.free_symbols:
+                names.setdefault(s.name, False)
+    return names
+
+
 def emit(eqs: Equations) -> EmittedSource:
+    check_model_name(eqs.name)
+    check_field_names(eqs, _symbol_names(eqs))
     env = environment()
     ctx = render_context(eqs)
     return EmittedSource(name=eqs.name,
