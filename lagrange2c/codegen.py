@@ -39,6 +39,7 @@ ERRORS = (
     (8, "ERR_H_NOT_CONVERGED", "the smoothing-length iteration did not converge"),
     (9, "ERR_TIMESTEP_COLLAPSE", "the time step collapsed below dt_min"),
     (10, "ERR_BAD_NEIGHBOURS", "the neighbour lists are malformed (offsets or indices)"),
+    (11, "ERR_BAD_EXTENT", "the particles' extent is not finite (positions too far apart)"),
 )
 
 

@@ -72,7 +72,32 @@ def particle_state(eqs: Equations, x, v, m, h, fields=None, where=""):
         if len(bad):
             raise StateError(f"{where}'{name}': must be positive, got {cols[name][bad[0]]} "
                              f"at particle {bad[0]}")
+    check_extent(eqs, cols, where)
     return cols
+
+
+# More smoothing lengths than this across the particles: positions that far apart
+# cannot resolve h (a double has 16 digits), and the cell list would need as many cells.
+MAX_EXTENT_IN_H = 1e15
+
+
+def check_extent(eqs: Equations, cols, where=""):
+    """Refuse what the C's cell list cannot grid: a subnormal h, or open axes whose
+    extent overflows or spans more than MAX_EXTENT_IN_H smoothing lengths."""
+    h = cols["h"]
+    if not len(h):
+        return
+    k = int(np.argmin(h))
+    if h[k] < np.finfo(np.float64).tiny:
+        raise StateError(f"{where}'h': {h[k]} at particle {k} is subnormal (below "
+                         f"{np.finfo(np.float64).tiny:.3g})")
+    for axis, periodic in zip(S.axes(eqs.dimension), eqs.periodic or (False,) * eqs.dimension):
+        x = cols[axis]
+        with np.errstate(over="ignore"):
+            extent = float(x.max()) - float(x.min())
+        if not periodic and not extent <= MAX_EXTENT_IN_H * h[k]:
+            raise StateError(f"{where}'x': the particles span {extent:.3g} along {axis}, more "
+                             f"than {MAX_EXTENT_IN_H:.0e} times the smallest h ({h[k]:.3g})")
 
 
 NO_PARTICLE = 2**64 - 1  # error_index left untouched: the error is not about one particle

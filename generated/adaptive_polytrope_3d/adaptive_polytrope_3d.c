@@ -141,13 +141,15 @@ static int adaptive_polytrope_3d_cells_build(adaptive_polytrope_3d_cells *c, con
             }
             c->lo[a] = lo;
             extent[a] = hi - lo;
+            if (!isfinite(extent[a])) return ADAPTIVE_POLYTROPE_3D_ERR_BAD_EXTENT; /* (x at +-1.7e308) */
         }
-        cells_wanted[a] = floor(extent[a] / width);
-        if (!adaptive_polytrope_3d_periodic[a]) cells_wanted[a] += 1.0;
-        if (cells_wanted[a] < 1.0) cells_wanted[a] = 1.0;
+        /* at most max_cells per axis: a subnormal width makes the quotient inf (or NaN) */
+        const double wanted = floor(extent[a] / width) + (adaptive_polytrope_3d_periodic[a] ? 0.0 : 1.0);
+        cells_wanted[a] = wanted >= 1.0 ? (wanted < max_cells ? wanted : max_cells) : 1.0;
         total *= cells_wanted[a];
     }
-    /* Sparse or far-flung particles: fewer, wider cells keep memory O(N). */
+    /* Sparse or far-flung particles: fewer, wider cells keep memory O(N).  (Each axis
+     * is finite and at least 1, so this ends within log2(max_cells) rounds per axis.) */
     while (total > max_cells) {
         total = 1.0;
         for (int a = 0; a < 3; ++a) {
@@ -306,7 +308,8 @@ static void adaptive_polytrope_3d_block_reaches(adaptive_polytrope_3d_cells *c, 
     double block_width[3];
     for (int a = 0; a < 3; ++a) {
         block_width[a] = ADAPTIVE_POLYTROPE_3D_BLOCK * c->width[a];
-        span[a] = (long)(c->reach / block_width[a]) + 2;
+        const double blocks_reached = c->reach / block_width[a]; /* (inf for a subnormal width) */
+        span[a] = blocks_reached < (double)c->blocks[a] ? (long)blocks_reached + 2 : c->blocks[a] + 1;
         if (adaptive_polytrope_3d_periodic[a] && 2 * span[a] + 1 > c->blocks[a]) span[a] = c->blocks[a] / 2 + 1;
     }
     (void)num_threads;
@@ -757,6 +760,7 @@ const char *adaptive_polytrope_3d_error_string(int code)
     case ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     case ADAPTIVE_POLYTROPE_3D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
     case ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets or indices)";
+    case ADAPTIVE_POLYTROPE_3D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
     default: return "unknown error code";
     }
 }

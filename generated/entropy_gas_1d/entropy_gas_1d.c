@@ -156,13 +156,15 @@ static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas
             }
             c->lo[a] = lo;
             extent[a] = hi - lo;
+            if (!isfinite(extent[a])) return ENTROPY_GAS_1D_ERR_BAD_EXTENT; /* (x at +-1.7e308) */
         }
-        cells_wanted[a] = floor(extent[a] / width);
-        if (!entropy_gas_1d_periodic[a]) cells_wanted[a] += 1.0;
-        if (cells_wanted[a] < 1.0) cells_wanted[a] = 1.0;
+        /* at most max_cells per axis: a subnormal width makes the quotient inf (or NaN) */
+        const double wanted = floor(extent[a] / width) + (entropy_gas_1d_periodic[a] ? 0.0 : 1.0);
+        cells_wanted[a] = wanted >= 1.0 ? (wanted < max_cells ? wanted : max_cells) : 1.0;
         total *= cells_wanted[a];
     }
-    /* Sparse or far-flung particles: fewer, wider cells keep memory O(N). */
+    /* Sparse or far-flung particles: fewer, wider cells keep memory O(N).  (Each axis
+     * is finite and at least 1, so this ends within log2(max_cells) rounds per axis.) */
     while (total > max_cells) {
         total = 1.0;
         for (int a = 0; a < 1; ++a) {
@@ -321,7 +323,8 @@ static void entropy_gas_1d_block_reaches(entropy_gas_1d_cells *c, entropy_gas_1d
     double block_width[1];
     for (int a = 0; a < 1; ++a) {
         block_width[a] = ENTROPY_GAS_1D_BLOCK * c->width[a];
-        span[a] = (long)(c->reach / block_width[a]) + 2;
+        const double blocks_reached = c->reach / block_width[a]; /* (inf for a subnormal width) */
+        span[a] = blocks_reached < (double)c->blocks[a] ? (long)blocks_reached + 2 : c->blocks[a] + 1;
         if (entropy_gas_1d_periodic[a] && 2 * span[a] + 1 > c->blocks[a]) span[a] = c->blocks[a] / 2 + 1;
     }
     (void)num_threads;
@@ -698,6 +701,7 @@ const char *entropy_gas_1d_error_string(int code)
     case ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     case ENTROPY_GAS_1D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
     case ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets or indices)";
+    case ENTROPY_GAS_1D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
     default: return "unknown error code";
     }
 }

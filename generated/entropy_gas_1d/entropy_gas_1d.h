@@ -28,7 +28,8 @@ enum {
     ENTROPY_GAS_1D_ERR_BOX_TOO_SMALL = 7,
     ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED = 8,
     ENTROPY_GAS_1D_ERR_TIMESTEP_COLLAPSE = 9,
-    ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS = 10
+    ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS = 10,
+    ENTROPY_GAS_1D_ERR_BAD_EXTENT = 11
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */

@@ -141,13 +141,15 @@ static int polytrope_1d_cells_build(polytrope_1d_cells *c, const polytrope_1d_pa
             }
             c->lo[a] = lo;
             extent[a] = hi - lo;
+            if (!isfinite(extent[a])) return POLYTROPE_1D_ERR_BAD_EXTENT; /* (x at +-1.7e308) */
         }
-        cells_wanted[a] = floor(extent[a] / width);
-        if (!polytrope_1d_periodic[a]) cells_wanted[a] += 1.0;
-        if (cells_wanted[a] < 1.0) cells_wanted[a] = 1.0;
+        /* at most max_cells per axis: a subnormal width makes the quotient inf (or NaN) */
+        const double wanted = floor(extent[a] / width) + (polytrope_1d_periodic[a] ? 0.0 : 1.0);
+        cells_wanted[a] = wanted >= 1.0 ? (wanted < max_cells ? wanted : max_cells) : 1.0;
         total *= cells_wanted[a];
     }
-    /* Sparse or far-flung particles: fewer, wider cells keep memory O(N). */
+    /* Sparse or far-flung particles: fewer, wider cells keep memory O(N).  (Each axis
+     * is finite and at least 1, so this ends within log2(max_cells) rounds per axis.) */
     while (total > max_cells) {
         total = 1.0;
         for (int a = 0; a < 1; ++a) {
@@ -474,6 +476,7 @@ const char *polytrope_1d_error_string(int code)
     case POLYTROPE_1D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     case POLYTROPE_1D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
     case POLYTROPE_1D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets or indices)";
+    case POLYTROPE_1D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
     default: return "unknown error code";
     }
 }

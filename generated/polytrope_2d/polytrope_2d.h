@@ -28,7 +28,8 @@ enum {
     POLYTROPE_2D_ERR_BOX_TOO_SMALL = 7,
     POLYTROPE_2D_ERR_H_NOT_CONVERGED = 8,
     POLYTROPE_2D_ERR_TIMESTEP_COLLAPSE = 9,
-    POLYTROPE_2D_ERR_BAD_NEIGHBOURS = 10
+    POLYTROPE_2D_ERR_BAD_NEIGHBOURS = 10,
+    POLYTROPE_2D_ERR_BAD_EXTENT = 11
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
