@@ -38,8 +38,9 @@ ERRORS = (
     (7, "ERR_BOX_TOO_SMALL", "a periodic box side is shorter than twice the kernel reach"),
     (8, "ERR_H_NOT_CONVERGED", "the smoothing-length iteration did not converge"),
     (9, "ERR_TIMESTEP_COLLAPSE", "the time step collapsed below dt_min"),
-    (10, "ERR_BAD_NEIGHBOURS", "the neighbour lists are malformed (offsets or indices)"),
+    (10, "ERR_BAD_NEIGHBOURS", "the neighbour lists are malformed (offsets, indices, order, or i missing)"),
     (11, "ERR_BAD_EXTENT", "the particles' extent is not finite (positions too far apart)"),
+    (12, "ERR_ABI_MISMATCH", "the caller's header does not match this library (ABI, fields)"),
 )
 
 
@@ -390,14 +391,16 @@ def _simulation_context(eqs):
     sim = eqs.simulation
     if sim is None:
         return dict(simulation=False, walls=False, dissipation=False, evolved=[],
-                    evolved_inputs=[])
+                    evolved_inputs=[], advanced=[])
     names = {a.name for a in eqs.arrays}
     evolved = [(f, f"d{f}_dt") for f in ([sim.heat_field] if sim.heat_field else [])]
     if "alpha" in names:
         evolved.append(("alpha", "dalpha_dt"))
     inputs = [f for f, _ in evolved if eqs.array(f).role == "input"]
+    axes = S.axes(eqs.dimension)
     return dict(simulation=True, walls=sim.walls, dissipation=sim.dissipation is not None,
-                evolved=evolved, evolved_inputs=inputs)
+                evolved=evolved, evolved_inputs=inputs,
+                advanced=list(axes) + ["v" + a for a in axes] + inputs)  # (advance writes them)
 
 
 SCRATCH_FIXED = 10
@@ -419,6 +422,8 @@ def render_context(eqs: Equations):
         axes=S.axes(d), spec=info.get("spec", "<unknown>"),
         spec_sha256=info.get("spec_sha256", "")[:16] or "n/a", kernel=info.get("kernel", ""),
         boundaries=boundaries, errors=ERRORS, arrays=eqs.arrays,
+        # the struct's members in order, with their roles: NAME_FIELDS of the ABI check
+        abi_fields=" ".join(f"{a.name}:{a.role}" for a in eqs.arrays if a.role != "work"),
         work_arrays=eqs.arrays_with_role("work"), adaptive=eqs.adaptive,
         h_tolerance=repr(_tolerance(eqs)),
         support=_c_double(eqs.kernel_support),

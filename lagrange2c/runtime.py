@@ -100,6 +100,12 @@ def check_extent(eqs: Equations, cols, where=""):
                              f"than {MAX_EXTENT_IN_H:.0e} times the smallest h ({h[k]:.3g})")
 
 
+def c_threads(threads):
+    """``threads`` as the C int the options hold: 0 or less is the OpenMP default,
+    and the C clamps a request to the processors (3e9 overflowed the int here)."""
+    return min(max(int(threads), 0), 2**31 - 1)
+
+
 NO_PARTICLE = 2**64 - 1  # error_index left untouched: the error is not about one particle
 
 
@@ -184,7 +190,7 @@ class CompiledModel:
             keep.append(buf)
             setattr(p, name, buf)
         opt = ffi.new(f"{self.name}_options *")
-        opt.num_threads = int(threads)
+        opt.num_threads = c_threads(threads)
         opt.workspace = (self.workspace() if isinstance(workspace, str) and workspace == "thread"
                          else workspace if workspace is not None else ffi.NULL)
         if eqs.adaptive:
@@ -279,7 +285,7 @@ class Integrator:
             self._keep.append(buf)
             setattr(self.p, a.name, buf)
         self.opt = ffi.new(f"{eqs.name}_options *")
-        self.opt.num_threads = int(threads)
+        self.opt.num_threads = c_threads(threads)
         self._workspace = compiled.new_workspace()  # its own: kept across advance calls
         self.opt.workspace = self._workspace
         if eqs.adaptive:

@@ -37,7 +37,7 @@ def test_malformed_lists_are_an_error_code():
     st = random_state(load(example("polytrope_2d")).spec, 10, seed=1)
     offsets = np.arange(11)
     indices = np.full(10, 99)  # out of range
-    with pytest.raises(EvaluationError, match=r"neighbour lists are malformed \(offsets or indices\) \(particle 0"):
+    with pytest.raises(EvaluationError, match=r"neighbour lists are malformed \(offsets, indices, order, or i missing\) \(particle 0"):
         model.evaluate(st["x"], st["v"], st["m"], st["h"], neighbours=(offsets, indices))
 
 

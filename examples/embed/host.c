@@ -125,6 +125,10 @@ int main(int argc, char **argv)
         fprintf(stderr, "usage: %s STATE.txt [DT [STEPS]]\n", argv[0]);
         return 2;
     }
+    if (MODEL_C(ABI_CHECK)() != MODEL_C(OK)) { /* the library linked is not this header's */
+        fprintf(stderr, "%s\n", MODEL(error_string)(MODEL_C(ERR_ABI_MISMATCH)));
+        return 1;
+    }
     read_state(argv[1], &s);
     ws = MODEL(workspace_new)();
     if (!ws) {

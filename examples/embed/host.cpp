@@ -97,6 +97,10 @@ int main(int argc, char **argv)
         std::fprintf(stderr, "usage: %s STATE.txt [DT [STEPS]]\n", argv[0]);
         return 2;
     }
+    if (MODEL_C(ABI_CHECK)() != MODEL_C(OK)) { // the library linked is not this header's
+        std::fprintf(stderr, "%s\n", MODEL(error_string)(MODEL_C(ERR_ABI_MISMATCH)));
+        return 1;
+    }
     const double dt = argc > 2 ? std::atof(argv[2]) : 1e-3;
     const int steps = argc > 3 ? std::atoi(argv[3]) : 20;
     try {

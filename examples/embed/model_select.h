@@ -28,8 +28,8 @@
 #include MODEL_STR(MODEL_NAME.h)
 #endif
 
-#if MODEL_C(ABI_VERSION) != 2
-#error "these hosts are written against ABI version 2"
+#if MODEL_C(ABI_VERSION) != 3
+#error "these hosts are written against ABI version 3"
 #endif
 #define DIM MODEL_C(DIMENSION)
 

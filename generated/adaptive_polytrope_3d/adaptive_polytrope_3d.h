@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-#define ADAPTIVE_POLYTROPE_3D_ABI_VERSION 2
+#define ADAPTIVE_POLYTROPE_3D_ABI_VERSION 3
 #define ADAPTIVE_POLYTROPE_3D_DIMENSION 3
 
 /* Return codes of every function; adaptive_polytrope_3d_error_string names them. */
@@ -29,7 +29,8 @@ enum {
     ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED = 8,
     ADAPTIVE_POLYTROPE_3D_ERR_TIMESTEP_COLLAPSE = 9,
     ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS = 10,
-    ADAPTIVE_POLYTROPE_3D_ERR_BAD_EXTENT = 11
+    ADAPTIVE_POLYTROPE_3D_ERR_BAD_EXTENT = 11,
+    ADAPTIVE_POLYTROPE_3D_ERR_ABI_MISMATCH = 12
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -64,7 +65,7 @@ adaptive_polytrope_3d_workspace *adaptive_polytrope_3d_workspace_new(void); /* N
 void adaptive_polytrope_3d_workspace_free(adaptive_polytrope_3d_workspace *ws); /* NULL is a no-op */
 
 typedef struct {
-    int num_threads; /* OpenMP threads; 0 or less: the OpenMP default */
+    int num_threads; /* OpenMP threads, at most the processors; 0 or less: the OpenMP default */
     adaptive_polytrope_3d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
     double h_tolerance; /* relative tolerance of the h solve; 0 or less: 1e-12 (the spec's) */
 } adaptive_polytrope_3d_options;
@@ -82,9 +83,11 @@ int adaptive_polytrope_3d_evaluate(const adaptive_polytrope_3d_particles *p, con
 int adaptive_polytrope_3d_cell_order(const adaptive_polytrope_3d_particles *p, size_t *order, size_t *error_index);
 
 /* Neighbour candidates supplied by the host, compressed sparse rows: the
- * candidates of particle i are indices[offsets[i] .. offsets[i + 1]). They must
- * include every j within the kernel reach of i (support * max(h_i, h_j));
- * extra candidates, and i itself, are harmless. n must equal the particles' n. */
+ * candidates of particle i are indices[offsets[i] .. offsets[i + 1]), sorted
+ * increasing, without duplicates, i itself among them (else ERR_BAD_NEIGHBOURS).
+ * They must include every j within the kernel reach of i (support * max(h_i, h_j),
+ * with the converged h of an adaptive model); extra candidates are harmless.
+ * n must equal the particles' n. */
 typedef struct {
     size_t n;
     const size_t *offsets; /* n + 1 entries */
@@ -108,6 +111,20 @@ int adaptive_polytrope_3d_forces(const adaptive_polytrope_3d_particles *p, const
 
 /* A static string naming a return code. */
 const char *adaptive_polytrope_3d_error_string(int code);
+
+/* OK if the caller was compiled with this library's header: the same ABI version,
+ * particle fields (ADAPTIVE_POLYTROPE_3D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
+ * layout changes with the spec and with --integrator: call ADAPTIVE_POLYTROPE_3D_ABI_CHECK(). */
+int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t particles_size,
+                                    size_t options_size, size_t clock_size);
+
+/* What this build of the model has: a host checks them at compile time, and calls
+ * ADAPTIVE_POLYTROPE_3D_ABI_CHECK() once at run time against the library it links. */
+#define ADAPTIVE_POLYTROPE_3D_HAS_ADVANCE 0
+#define ADAPTIVE_POLYTROPE_3D_ADAPTIVE_H 1
+#define ADAPTIVE_POLYTROPE_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:inout rho:output drho_dt:output omega:output ax:output ay:output az:output pressure:output du_dt:output energy:output"
+#define ADAPTIVE_POLYTROPE_3D_ABI_CHECK() adaptive_polytrope_3d_check_abi(ADAPTIVE_POLYTROPE_3D_ABI_VERSION, ADAPTIVE_POLYTROPE_3D_FIELDS, \
+    sizeof(adaptive_polytrope_3d_particles), sizeof(adaptive_polytrope_3d_options), 0)
 
 #ifdef __cplusplus
 }

@@ -15,6 +15,12 @@
 #include <omp.h>
 #endif
 
+/* -ffast-math (or -Ofast) lets the compiler assume no NaN or infinity: the checks
+ * behind ERR_NONFINITE_INPUT and ERR_NONFINITE_RESULT would silently vanish. */
+#if defined(__FAST_MATH__) && !defined(ENTROPY_GAS_1D_ALLOW_FAST_MATH)
+#error "entropy_gas_1d.c: built with -ffast-math, which disables its NaN checks; build it without, or define ENTROPY_GAS_1D_ALLOW_FAST_MATH to accept unchecked results"
+#endif
+
 #ifdef _OPENMP
 #define ENTROPY_GAS_1D_PARALLEL_FOR _Pragma("omp parallel for schedule(static) num_threads(ctx->num_threads) reduction(+:finite_check)")
 #else
@@ -41,7 +47,7 @@ struct entropy_gas_1d_workspace {
 
 entropy_gas_1d_workspace *entropy_gas_1d_workspace_new(void)
 {
-    return calloc(1, sizeof(entropy_gas_1d_workspace));
+    return (entropy_gas_1d_workspace *)calloc(1, sizeof(entropy_gas_1d_workspace)); /* (casts: the file also compiles as C++) */
 }
 
 /* Free the buffers, not the struct (a workspace of one call lives on its stack). */
@@ -180,11 +186,11 @@ static int entropy_gas_1d_cells_build(entropy_gas_1d_cells *c, const entropy_gas
         c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
-    c->start = entropy_gas_1d_scratch(ws, (ncells + 1) * sizeof(size_t));
-    c->index = entropy_gas_1d_scratch(ws, p->n * sizeof(size_t));
-    c->cell = entropy_gas_1d_scratch(ws, p->n * sizeof(size_t));
-    size_t *cell_of = entropy_gas_1d_scratch(ws, p->n * sizeof(size_t));
-    size_t *fill = entropy_gas_1d_scratch(ws, ncells * sizeof(size_t));
+    c->start = (size_t *)entropy_gas_1d_scratch(ws, (ncells + 1) * sizeof(size_t));
+    c->index = (size_t *)entropy_gas_1d_scratch(ws, p->n * sizeof(size_t));
+    c->cell = (size_t *)entropy_gas_1d_scratch(ws, p->n * sizeof(size_t));
+    size_t *cell_of = (size_t *)entropy_gas_1d_scratch(ws, p->n * sizeof(size_t));
+    size_t *fill = (size_t *)entropy_gas_1d_scratch(ws, ncells * sizeof(size_t));
     if (!c->start || !c->index || !c->cell || !cell_of || !fill) return ENTROPY_GAS_1D_ERR_NOMEM;
     memset(c->start, 0, (ncells + 1) * sizeof(size_t));
     for (size_t i = 0; i < p->n; ++i) {
@@ -311,8 +317,8 @@ static void entropy_gas_1d_block_reaches(entropy_gas_1d_cells *c, entropy_gas_1d
         ncells *= (size_t)c->n[a];
         nblocks *= (size_t)c->blocks[a];
     }
-    double *block_hmax = entropy_gas_1d_scratch(ws, nblocks * sizeof(double));
-    double *reach_in = entropy_gas_1d_scratch(ws, nblocks * sizeof(double));
+    double *block_hmax = (double *)entropy_gas_1d_scratch(ws, nblocks * sizeof(double));
+    double *reach_in = (double *)entropy_gas_1d_scratch(ws, nblocks * sizeof(double));
     if (!block_hmax || !reach_in) return; /* (then the passes search the largest reach) */
     for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
     for (size_t cell = 0; cell < ncells; ++cell) {
@@ -700,10 +706,22 @@ const char *entropy_gas_1d_error_string(int code)
     case ENTROPY_GAS_1D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     case ENTROPY_GAS_1D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
-    case ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets or indices)";
+    case ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets, indices, order, or i missing)";
     case ENTROPY_GAS_1D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
+    case ENTROPY_GAS_1D_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
     default: return "unknown error code";
     }
+}
+
+int entropy_gas_1d_check_abi(int abi_version, const char *fields, size_t particles_size,
+                             size_t options_size, size_t clock_size)
+{
+    const size_t clock = 0;
+    const int same = abi_version == ENTROPY_GAS_1D_ABI_VERSION && fields != NULL
+                     && strcmp(fields, ENTROPY_GAS_1D_FIELDS) == 0
+                     && particles_size == sizeof(entropy_gas_1d_particles)
+                     && options_size == sizeof(entropy_gas_1d_options) && clock_size == clock;
+    return same ? ENTROPY_GAS_1D_OK : ENTROPY_GAS_1D_ERR_ABI_MISMATCH;
 }
 
 static int entropy_gas_1d_fail(size_t *error_index, size_t i, int code)
@@ -742,12 +760,30 @@ int entropy_gas_1d_cell_order(const entropy_gas_1d_particles *p, size_t *order, 
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
         h_sum += p->h[i];
     }
-    entropy_gas_1d_cells cells = { .start = NULL };
-    entropy_gas_1d_workspace ws = { .next = 0 };
+    entropy_gas_1d_cells cells;
+    entropy_gas_1d_workspace ws;
+    memset(&cells, 0, sizeof cells); /* (not designated initializers: C++ has them only from C++20) */
+    memset(&ws, 0, sizeof ws);
     const int status = entropy_gas_1d_cells_for(&cells, p, h_max, h_sum, &ws);
     if (status == ENTROPY_GAS_1D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
     entropy_gas_1d_workspace_release(&ws);
     return status;
+}
+
+/* The threads of a call: the host's request, at most the processors (more would only
+ * oversubscribe them, and each thread holds a copy of the pair-once sums; 100000
+ * crashed the OpenMP runtime), else the OpenMP default. */
+static int entropy_gas_1d_threads(const entropy_gas_1d_options *opt)
+{
+#ifdef _OPENMP
+    const int procs = omp_get_num_procs(), fallback = omp_get_max_threads();
+    const int limit = procs > fallback ? procs : fallback;
+    if (opt && opt->num_threads > 0) return opt->num_threads < limit ? opt->num_threads : limit;
+    return fallback;
+#else
+    (void)opt;
+    return 1;
+#endif
 }
 
 enum { ENTROPY_GAS_1D_STAGE_DENSITY = 1, ENTROPY_GAS_1D_STAGE_FORCES = 2 };
@@ -765,9 +801,9 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
      * is not finite; only then (or for a non-positive m or h) is the culprit looked
      * for, in order.  (A sum that overflows only costs that look.) */
     double nonfinite = 0.0, h_max = 0.0, h_min = HUGE_VAL, m_min = HUGE_VAL;
+    const int num_threads = entropy_gas_1d_threads(opt);
 #ifdef _OPENMP
-    const int check_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#pragma omp parallel for simd schedule(static) num_threads(check_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
+#pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
 #endif
     for (size_t i = 0; i < p->n; ++i) {
         nonfinite += (p->x[i] + p->vx[i] + p->m[i] + p->h[i] + p->A[i]) * 0.0;
@@ -784,23 +820,27 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     }
     double h_sum = 0.0; /* in order, so the cells do not depend on the thread count */
     for (size_t i = 0; i < p->n; ++i) h_sum += p->h[i];
-    entropy_gas_1d_context ctx = { .p = NULL, .nb = nb, .out = p, .order = NULL, .num_threads = 1 };
-#ifdef _OPENMP
-    ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#endif
+    entropy_gas_1d_context ctx;
+    memset(&ctx, 0, sizeof ctx);
+    ctx.nb = nb;
+    ctx.out = p;
+    ctx.num_threads = num_threads;
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-10;
     /* the host's workspace, or one for this call alone */
-    entropy_gas_1d_workspace local = { .next = 0 };
+    entropy_gas_1d_workspace local;
+    memset(&local, 0, sizeof local);
     entropy_gas_1d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
     ws->next = 0;
-    ctx.unconverged = entropy_gas_1d_scratch(ws, p->n);
+    ctx.unconverged = (unsigned char *)entropy_gas_1d_scratch(ws, p->n);
     int status = nb ? ENTROPY_GAS_1D_OK : entropy_gas_1d_cells_for(&ctx.cells, p, h_max, h_sum, ws);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory.  Outputs are stored straight into p (at each particle's
      * input index); a copy in cell order is kept only of those a later pass reads. */
-    entropy_gas_1d_particles sorted = { .n = p->n };
+    entropy_gas_1d_particles sorted;
+    memset(&sorted, 0, sizeof sorted);
+    sorted.n = p->n;
     double *sorted_x = NULL;
     double *sorted_vx = NULL;
     double *sorted_m = NULL;
@@ -810,14 +850,14 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     double *sorted_drho_dt = NULL;
     double *sorted_omega = NULL;
     if (status == ENTROPY_GAS_1D_OK && !nb) {
-        sorted.x = sorted_x = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
-        sorted.vx = sorted_vx = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
-        sorted.m = sorted_m = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
-        sorted.h = sorted_h = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
-        sorted.A = sorted_A = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
-        sorted.rho = sorted_rho = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
-        sorted.omega = sorted_omega = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.x = sorted_x = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.vx = sorted_vx = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.m = sorted_m = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.h = sorted_h = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.A = sorted_A = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.rho = sorted_rho = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+        sorted.omega = sorted_omega = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
         if (!sorted_x || !sorted_vx || !sorted_m || !sorted_h || !sorted_A || !sorted_rho || !sorted_drho_dt || !sorted_omega) status = ENTROPY_GAS_1D_ERR_NOMEM;
     }
     if (status == ENTROPY_GAS_1D_OK && !nb) {
@@ -842,11 +882,11 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+    ctx.dL_drho = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.dL_drho) status = ENTROPY_GAS_1D_ERR_NOMEM;
-    ctx.inv_h = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+    ctx.inv_h = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.inv_h) status = ENTROPY_GAS_1D_ERR_NOMEM;
-    ctx.pair_factor0 = entropy_gas_1d_scratch(ws, p->n * sizeof(double));
+    ctx.pair_factor0 = (double *)entropy_gas_1d_scratch(ws, p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.pair_factor0) status = ENTROPY_GAS_1D_ERR_NOMEM;
     if (status == ENTROPY_GAS_1D_OK && !ctx.unconverged) status = ENTROPY_GAS_1D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && (stages & ENTROPY_GAS_1D_STAGE_FORCES);
@@ -866,7 +906,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_FORCES)) {
         size_t ncells = 1;
         for (int a = 0; a < 1; ++a) ncells *= (size_t)ctx.cells.n[a];
-        ctx.cells.hmax = entropy_gas_1d_scratch(ws, ncells * sizeof(double));
+        ctx.cells.hmax = (double *)entropy_gas_1d_scratch(ws, ncells * sizeof(double));
         if (ctx.cells.hmax)
             for (size_t cell = 0; cell < ncells; ++cell) {
                 double hm = 0.0;
@@ -912,10 +952,19 @@ static int entropy_gas_1d_check_neighbours(const entropy_gas_1d_particles *p, co
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return ENTROPY_GAS_1D_ERR_NULL;
     if (nb->n != p->n) return ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS;
+    /* Each row sorted increasing (so a duplicate, counted twice in the sums, shows as
+     * an equal neighbour) and holding i itself (the self term of every density sum):
+     * one look at each entry. */
     for (size_t i = 0; i < p->n; ++i) {
         if (nb->offsets[i + 1] < nb->offsets[i]) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS);
-        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
-            if (nb->indices[k] >= p->n) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS);
+        int has_self = 0;
+        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k) {
+            const size_t j = nb->indices[k];
+            if (j >= p->n || (k > nb->offsets[i] && j <= nb->indices[k - 1]))
+                return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS);
+            has_self |= j == i;
+        }
+        if (!has_self) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS);
     }
     return ENTROPY_GAS_1D_OK;
 }

@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-#define ENTROPY_GAS_1D_ABI_VERSION 2
+#define ENTROPY_GAS_1D_ABI_VERSION 3
 #define ENTROPY_GAS_1D_DIMENSION 1
 
 /* Return codes of every function; entropy_gas_1d_error_string names them. */
@@ -29,7 +29,8 @@ enum {
     ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED = 8,
     ENTROPY_GAS_1D_ERR_TIMESTEP_COLLAPSE = 9,
     ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS = 10,
-    ENTROPY_GAS_1D_ERR_BAD_EXTENT = 11
+    ENTROPY_GAS_1D_ERR_BAD_EXTENT = 11,
+    ENTROPY_GAS_1D_ERR_ABI_MISMATCH = 12
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -59,7 +60,7 @@ entropy_gas_1d_workspace *entropy_gas_1d_workspace_new(void); /* NULL if out of 
 void entropy_gas_1d_workspace_free(entropy_gas_1d_workspace *ws); /* NULL is a no-op */
 
 typedef struct {
-    int num_threads; /* OpenMP threads; 0 or less: the OpenMP default */
+    int num_threads; /* OpenMP threads, at most the processors; 0 or less: the OpenMP default */
     entropy_gas_1d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
     double h_tolerance; /* relative tolerance of the h solve; 0 or less: 1e-10 (the spec's) */
 } entropy_gas_1d_options;
@@ -77,9 +78,11 @@ int entropy_gas_1d_evaluate(const entropy_gas_1d_particles *p, const entropy_gas
 int entropy_gas_1d_cell_order(const entropy_gas_1d_particles *p, size_t *order, size_t *error_index);
 
 /* Neighbour candidates supplied by the host, compressed sparse rows: the
- * candidates of particle i are indices[offsets[i] .. offsets[i + 1]). They must
- * include every j within the kernel reach of i (support * max(h_i, h_j));
- * extra candidates, and i itself, are harmless. n must equal the particles' n. */
+ * candidates of particle i are indices[offsets[i] .. offsets[i + 1]), sorted
+ * increasing, without duplicates, i itself among them (else ERR_BAD_NEIGHBOURS).
+ * They must include every j within the kernel reach of i (support * max(h_i, h_j),
+ * with the converged h of an adaptive model); extra candidates are harmless.
+ * n must equal the particles' n. */
 typedef struct {
     size_t n;
     const size_t *offsets; /* n + 1 entries */
@@ -103,6 +106,20 @@ int entropy_gas_1d_forces(const entropy_gas_1d_particles *p, const entropy_gas_1
 
 /* A static string naming a return code. */
 const char *entropy_gas_1d_error_string(int code);
+
+/* OK if the caller was compiled with this library's header: the same ABI version,
+ * particle fields (ENTROPY_GAS_1D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
+ * layout changes with the spec and with --integrator: call ENTROPY_GAS_1D_ABI_CHECK(). */
+int entropy_gas_1d_check_abi(int abi_version, const char *fields, size_t particles_size,
+                             size_t options_size, size_t clock_size);
+
+/* What this build of the model has: a host checks them at compile time, and calls
+ * ENTROPY_GAS_1D_ABI_CHECK() once at run time against the library it links. */
+#define ENTROPY_GAS_1D_HAS_ADVANCE 0
+#define ENTROPY_GAS_1D_ADAPTIVE_H 1
+#define ENTROPY_GAS_1D_FIELDS "x:input vx:input m:input h:inout A:input rho:output drho_dt:output omega:output ax:output pressure:output du_dt:output energy:output"
+#define ENTROPY_GAS_1D_ABI_CHECK() entropy_gas_1d_check_abi(ENTROPY_GAS_1D_ABI_VERSION, ENTROPY_GAS_1D_FIELDS, \
+    sizeof(entropy_gas_1d_particles), sizeof(entropy_gas_1d_options), 0)
 
 #ifdef __cplusplus
 }

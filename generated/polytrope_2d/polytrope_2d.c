@@ -15,6 +15,12 @@
 #include <omp.h>
 #endif
 
+/* -ffast-math (or -Ofast) lets the compiler assume no NaN or infinity: the checks
+ * behind ERR_NONFINITE_INPUT and ERR_NONFINITE_RESULT would silently vanish. */
+#if defined(__FAST_MATH__) && !defined(POLYTROPE_2D_ALLOW_FAST_MATH)
+#error "polytrope_2d.c: built with -ffast-math, which disables its NaN checks; build it without, or define POLYTROPE_2D_ALLOW_FAST_MATH to accept unchecked results"
+#endif
+
 #ifdef _OPENMP
 #define POLYTROPE_2D_PARALLEL_FOR _Pragma("omp parallel for schedule(static) num_threads(ctx->num_threads) reduction(+:finite_check)")
 #else
@@ -41,7 +47,7 @@ struct polytrope_2d_workspace {
 
 polytrope_2d_workspace *polytrope_2d_workspace_new(void)
 {
-    return calloc(1, sizeof(polytrope_2d_workspace));
+    return (polytrope_2d_workspace *)calloc(1, sizeof(polytrope_2d_workspace)); /* (casts: the file also compiles as C++) */
 }
 
 /* Free the buffers, not the struct (a workspace of one call lives on its stack). */
@@ -163,11 +169,11 @@ static int polytrope_2d_cells_build(polytrope_2d_cells *c, const polytrope_2d_pa
         c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
-    c->start = polytrope_2d_scratch(ws, (ncells + 1) * sizeof(size_t));
-    c->index = polytrope_2d_scratch(ws, p->n * sizeof(size_t));
-    c->cell = polytrope_2d_scratch(ws, p->n * sizeof(size_t));
-    size_t *cell_of = polytrope_2d_scratch(ws, p->n * sizeof(size_t));
-    size_t *fill = polytrope_2d_scratch(ws, ncells * sizeof(size_t));
+    c->start = (size_t *)polytrope_2d_scratch(ws, (ncells + 1) * sizeof(size_t));
+    c->index = (size_t *)polytrope_2d_scratch(ws, p->n * sizeof(size_t));
+    c->cell = (size_t *)polytrope_2d_scratch(ws, p->n * sizeof(size_t));
+    size_t *cell_of = (size_t *)polytrope_2d_scratch(ws, p->n * sizeof(size_t));
+    size_t *fill = (size_t *)polytrope_2d_scratch(ws, ncells * sizeof(size_t));
     if (!c->start || !c->index || !c->cell || !cell_of || !fill) return POLYTROPE_2D_ERR_NOMEM;
     memset(c->start, 0, (ncells + 1) * sizeof(size_t));
     for (size_t i = 0; i < p->n; ++i) {
@@ -507,10 +513,22 @@ const char *polytrope_2d_error_string(int code)
     case POLYTROPE_2D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case POLYTROPE_2D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     case POLYTROPE_2D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
-    case POLYTROPE_2D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets or indices)";
+    case POLYTROPE_2D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets, indices, order, or i missing)";
     case POLYTROPE_2D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
+    case POLYTROPE_2D_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
     default: return "unknown error code";
     }
+}
+
+int polytrope_2d_check_abi(int abi_version, const char *fields, size_t particles_size,
+                           size_t options_size, size_t clock_size)
+{
+    const size_t clock = 0;
+    const int same = abi_version == POLYTROPE_2D_ABI_VERSION && fields != NULL
+                     && strcmp(fields, POLYTROPE_2D_FIELDS) == 0
+                     && particles_size == sizeof(polytrope_2d_particles)
+                     && options_size == sizeof(polytrope_2d_options) && clock_size == clock;
+    return same ? POLYTROPE_2D_OK : POLYTROPE_2D_ERR_ABI_MISMATCH;
 }
 
 static int polytrope_2d_fail(size_t *error_index, size_t i, int code)
@@ -540,12 +558,30 @@ int polytrope_2d_cell_order(const polytrope_2d_particles *p, size_t *order, size
         if (!(p->h[i] > 0.0)) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH);
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
     }
-    polytrope_2d_cells cells = { .start = NULL };
-    polytrope_2d_workspace ws = { .next = 0 };
+    polytrope_2d_cells cells;
+    polytrope_2d_workspace ws;
+    memset(&cells, 0, sizeof cells); /* (not designated initializers: C++ has them only from C++20) */
+    memset(&ws, 0, sizeof ws);
     const int status = polytrope_2d_cells_for(&cells, p, h_max, &ws);
     if (status == POLYTROPE_2D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
     polytrope_2d_workspace_release(&ws);
     return status;
+}
+
+/* The threads of a call: the host's request, at most the processors (more would only
+ * oversubscribe them, and each thread holds a copy of the pair-once sums; 100000
+ * crashed the OpenMP runtime), else the OpenMP default. */
+static int polytrope_2d_threads(const polytrope_2d_options *opt)
+{
+#ifdef _OPENMP
+    const int procs = omp_get_num_procs(), fallback = omp_get_max_threads();
+    const int limit = procs > fallback ? procs : fallback;
+    if (opt && opt->num_threads > 0) return opt->num_threads < limit ? opt->num_threads : limit;
+    return fallback;
+#else
+    (void)opt;
+    return 1;
+#endif
 }
 
 enum { POLYTROPE_2D_STAGE_DENSITY = 1, POLYTROPE_2D_STAGE_FORCES = 2 };
@@ -563,9 +599,9 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
      * is not finite; only then (or for a non-positive m or h) is the culprit looked
      * for, in order.  (A sum that overflows only costs that look.) */
     double nonfinite = 0.0, h_max = 0.0, h_min = HUGE_VAL, m_min = HUGE_VAL;
+    const int num_threads = polytrope_2d_threads(opt);
 #ifdef _OPENMP
-    const int check_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#pragma omp parallel for simd schedule(static) num_threads(check_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
+#pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
 #endif
     for (size_t i = 0; i < p->n; ++i) {
         nonfinite += (p->x[i] + p->y[i] + p->vx[i] + p->vy[i] + p->m[i] + p->h[i]) * 0.0;
@@ -580,12 +616,14 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
         if (!(p->m[i] > 0.0)) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_MASS);
         if (!(p->h[i] > 0.0)) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH);
     }
-    polytrope_2d_context ctx = { .p = NULL, .nb = nb, .out = p, .order = NULL, .num_threads = 1 };
-#ifdef _OPENMP
-    ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#endif
+    polytrope_2d_context ctx;
+    memset(&ctx, 0, sizeof ctx);
+    ctx.nb = nb;
+    ctx.out = p;
+    ctx.num_threads = num_threads;
     /* the host's workspace, or one for this call alone */
-    polytrope_2d_workspace local = { .next = 0 };
+    polytrope_2d_workspace local;
+    memset(&local, 0, sizeof local);
     polytrope_2d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
     ws->next = 0;
     int status = nb ? POLYTROPE_2D_OK : polytrope_2d_cells_for(&ctx.cells, p, h_max, ws);
@@ -594,7 +632,9 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory.  Outputs are stored straight into p (at each particle's
      * input index); a copy in cell order is kept only of those a later pass reads. */
-    polytrope_2d_particles sorted = { .n = p->n };
+    polytrope_2d_particles sorted;
+    memset(&sorted, 0, sizeof sorted);
+    sorted.n = p->n;
     double *sorted_x = NULL;
     double *sorted_y = NULL;
     double *sorted_vx = NULL;
@@ -604,14 +644,14 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     double *sorted_rho = NULL;
     double *sorted_drho_dt = NULL;
     if (status == POLYTROPE_2D_OK && !nb) {
-        sorted.x = sorted_x = polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.y = sorted_y = polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.vx = sorted_vx = polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.vy = sorted_vy = polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.m = sorted_m = polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.h = sorted_h = polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.rho = sorted_rho = polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.x = sorted_x = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.y = sorted_y = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.vx = sorted_vx = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.vy = sorted_vy = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.m = sorted_m = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.h = sorted_h = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.rho = sorted_rho = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_vx || !sorted_vy || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = POLYTROPE_2D_ERR_NOMEM;
     }
     if (status == POLYTROPE_2D_OK && !nb) {
@@ -636,11 +676,11 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = polytrope_2d_scratch(ws, p->n * sizeof(double));
+    ctx.dL_drho = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.dL_drho) status = POLYTROPE_2D_ERR_NOMEM;
-    ctx.inv_h = polytrope_2d_scratch(ws, p->n * sizeof(double));
+    ctx.inv_h = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.inv_h) status = POLYTROPE_2D_ERR_NOMEM;
-    ctx.pair_factor0 = polytrope_2d_scratch(ws, p->n * sizeof(double));
+    ctx.pair_factor0 = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.pair_factor0) status = POLYTROPE_2D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & POLYTROPE_2D_STAGE_DENSITY) && (stages & POLYTROPE_2D_STAGE_FORCES);
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_DENSITY))
@@ -679,10 +719,19 @@ static int polytrope_2d_check_neighbours(const polytrope_2d_particles *p, const 
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return POLYTROPE_2D_ERR_NULL;
     if (nb->n != p->n) return POLYTROPE_2D_ERR_BAD_NEIGHBOURS;
+    /* Each row sorted increasing (so a duplicate, counted twice in the sums, shows as
+     * an equal neighbour) and holding i itself (the self term of every density sum):
+     * one look at each entry. */
     for (size_t i = 0; i < p->n; ++i) {
         if (nb->offsets[i + 1] < nb->offsets[i]) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_NEIGHBOURS);
-        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
-            if (nb->indices[k] >= p->n) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_NEIGHBOURS);
+        int has_self = 0;
+        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k) {
+            const size_t j = nb->indices[k];
+            if (j >= p->n || (k > nb->offsets[i] && j <= nb->indices[k - 1]))
+                return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_NEIGHBOURS);
+            has_self |= j == i;
+        }
+        if (!has_self) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_NEIGHBOURS);
     }
     return POLYTROPE_2D_OK;
 }

@@ -13,7 +13,7 @@
 extern "C" {
 #endif
 
-#define POLYTROPE_2D_ABI_VERSION 2
+#define POLYTROPE_2D_ABI_VERSION 3
 #define POLYTROPE_2D_DIMENSION 2
 
 /* Return codes of every function; polytrope_2d_error_string names them. */
@@ -29,7 +29,8 @@ enum {
     POLYTROPE_2D_ERR_H_NOT_CONVERGED = 8,
     POLYTROPE_2D_ERR_TIMESTEP_COLLAPSE = 9,
     POLYTROPE_2D_ERR_BAD_NEIGHBOURS = 10,
-    POLYTROPE_2D_ERR_BAD_EXTENT = 11
+    POLYTROPE_2D_ERR_BAD_EXTENT = 11,
+    POLYTROPE_2D_ERR_ABI_MISMATCH = 12
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -60,7 +61,7 @@ polytrope_2d_workspace *polytrope_2d_workspace_new(void); /* NULL if out of memo
 void polytrope_2d_workspace_free(polytrope_2d_workspace *ws); /* NULL is a no-op */
 
 typedef struct {
-    int num_threads; /* OpenMP threads; 0 or less: the OpenMP default */
+    int num_threads; /* OpenMP threads, at most the processors; 0 or less: the OpenMP default */
     polytrope_2d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
 } polytrope_2d_options;
 
@@ -77,9 +78,11 @@ int polytrope_2d_evaluate(const polytrope_2d_particles *p, const polytrope_2d_op
 int polytrope_2d_cell_order(const polytrope_2d_particles *p, size_t *order, size_t *error_index);
 
 /* Neighbour candidates supplied by the host, compressed sparse rows: the
- * candidates of particle i are indices[offsets[i] .. offsets[i + 1]). They must
- * include every j within the kernel reach of i (support * max(h_i, h_j));
- * extra candidates, and i itself, are harmless. n must equal the particles' n. */
+ * candidates of particle i are indices[offsets[i] .. offsets[i + 1]), sorted
+ * increasing, without duplicates, i itself among them (else ERR_BAD_NEIGHBOURS).
+ * They must include every j within the kernel reach of i (support * max(h_i, h_j),
+ * with the converged h of an adaptive model); extra candidates are harmless.
+ * n must equal the particles' n. */
 typedef struct {
     size_t n;
     const size_t *offsets; /* n + 1 entries */
@@ -103,6 +106,20 @@ int polytrope_2d_forces(const polytrope_2d_particles *p, const polytrope_2d_neig
 
 /* A static string naming a return code. */
 const char *polytrope_2d_error_string(int code);
+
+/* OK if the caller was compiled with this library's header: the same ABI version,
+ * particle fields (POLYTROPE_2D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
+ * layout changes with the spec and with --integrator: call POLYTROPE_2D_ABI_CHECK(). */
+int polytrope_2d_check_abi(int abi_version, const char *fields, size_t particles_size,
+                           size_t options_size, size_t clock_size);
+
+/* What this build of the model has: a host checks them at compile time, and calls
+ * POLYTROPE_2D_ABI_CHECK() once at run time against the library it links. */
+#define POLYTROPE_2D_HAS_ADVANCE 0
+#define POLYTROPE_2D_ADAPTIVE_H 0
+#define POLYTROPE_2D_FIELDS "x:input y:input vx:input vy:input m:input h:input rho:output drho_dt:output ax:output ay:output pressure:output du_dt:output energy:output"
+#define POLYTROPE_2D_ABI_CHECK() polytrope_2d_check_abi(POLYTROPE_2D_ABI_VERSION, POLYTROPE_2D_FIELDS, \
+    sizeof(polytrope_2d_particles), sizeof(polytrope_2d_options), 0)
 
 #ifdef __cplusplus
 }

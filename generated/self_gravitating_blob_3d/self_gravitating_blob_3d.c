@@ -15,6 +15,12 @@
 #include <omp.h>
 #endif
 
+/* -ffast-math (or -Ofast) lets the compiler assume no NaN or infinity: the checks
+ * behind ERR_NONFINITE_INPUT and ERR_NONFINITE_RESULT would silently vanish. */
+#if defined(__FAST_MATH__) && !defined(SELF_GRAVITATING_BLOB_3D_ALLOW_FAST_MATH)
+#error "self_gravitating_blob_3d.c: built with -ffast-math, which disables its NaN checks; build it without, or define SELF_GRAVITATING_BLOB_3D_ALLOW_FAST_MATH to accept unchecked results"
+#endif
+
 #ifdef _OPENMP
 #define SELF_GRAVITATING_BLOB_3D_PARALLEL_FOR _Pragma("omp parallel for schedule(static) num_threads(ctx->num_threads) reduction(+:finite_check)")
 #else
@@ -41,7 +47,7 @@ struct self_gravitating_blob_3d_workspace {
 
 self_gravitating_blob_3d_workspace *self_gravitating_blob_3d_workspace_new(void)
 {
-    return calloc(1, sizeof(self_gravitating_blob_3d_workspace));
+    return (self_gravitating_blob_3d_workspace *)calloc(1, sizeof(self_gravitating_blob_3d_workspace)); /* (casts: the file also compiles as C++) */
 }
 
 /* Free the buffers, not the struct (a workspace of one call lives on its stack). */
@@ -163,11 +169,11 @@ static int self_gravitating_blob_3d_cells_build(self_gravitating_blob_3d_cells *
         c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
-    c->start = self_gravitating_blob_3d_scratch(ws, (ncells + 1) * sizeof(size_t));
-    c->index = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(size_t));
-    c->cell = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(size_t));
-    size_t *cell_of = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(size_t));
-    size_t *fill = self_gravitating_blob_3d_scratch(ws, ncells * sizeof(size_t));
+    c->start = (size_t *)self_gravitating_blob_3d_scratch(ws, (ncells + 1) * sizeof(size_t));
+    c->index = (size_t *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(size_t));
+    c->cell = (size_t *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(size_t));
+    size_t *cell_of = (size_t *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(size_t));
+    size_t *fill = (size_t *)self_gravitating_blob_3d_scratch(ws, ncells * sizeof(size_t));
     if (!c->start || !c->index || !c->cell || !cell_of || !fill) return SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
     memset(c->start, 0, (ncells + 1) * sizeof(size_t));
     for (size_t i = 0; i < p->n; ++i) {
@@ -294,8 +300,8 @@ static void self_gravitating_blob_3d_block_reaches(self_gravitating_blob_3d_cell
         ncells *= (size_t)c->n[a];
         nblocks *= (size_t)c->blocks[a];
     }
-    double *block_hmax = self_gravitating_blob_3d_scratch(ws, nblocks * sizeof(double));
-    double *reach_in = self_gravitating_blob_3d_scratch(ws, nblocks * sizeof(double));
+    double *block_hmax = (double *)self_gravitating_blob_3d_scratch(ws, nblocks * sizeof(double));
+    double *reach_in = (double *)self_gravitating_blob_3d_scratch(ws, nblocks * sizeof(double));
     if (!block_hmax || !reach_in) return; /* (then the passes search the largest reach) */
     for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
     for (size_t cell = 0; cell < ncells; ++cell) {
@@ -822,10 +828,22 @@ const char *self_gravitating_blob_3d_error_string(int code)
     case SELF_GRAVITATING_BLOB_3D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
     case SELF_GRAVITATING_BLOB_3D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
     case SELF_GRAVITATING_BLOB_3D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
-    case SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets or indices)";
+    case SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets, indices, order, or i missing)";
     case SELF_GRAVITATING_BLOB_3D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
+    case SELF_GRAVITATING_BLOB_3D_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
     default: return "unknown error code";
     }
+}
+
+int self_gravitating_blob_3d_check_abi(int abi_version, const char *fields, size_t particles_size,
+                                       size_t options_size, size_t clock_size)
+{
+    const size_t clock = 0;
+    const int same = abi_version == SELF_GRAVITATING_BLOB_3D_ABI_VERSION && fields != NULL
+                     && strcmp(fields, SELF_GRAVITATING_BLOB_3D_FIELDS) == 0
+                     && particles_size == sizeof(self_gravitating_blob_3d_particles)
+                     && options_size == sizeof(self_gravitating_blob_3d_options) && clock_size == clock;
+    return same ? SELF_GRAVITATING_BLOB_3D_OK : SELF_GRAVITATING_BLOB_3D_ERR_ABI_MISMATCH;
 }
 
 static int self_gravitating_blob_3d_fail(size_t *error_index, size_t i, int code)
@@ -864,12 +882,30 @@ int self_gravitating_blob_3d_cell_order(const self_gravitating_blob_3d_particles
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
         h_sum += p->h[i];
     }
-    self_gravitating_blob_3d_cells cells = { .start = NULL };
-    self_gravitating_blob_3d_workspace ws = { .next = 0 };
+    self_gravitating_blob_3d_cells cells;
+    self_gravitating_blob_3d_workspace ws;
+    memset(&cells, 0, sizeof cells); /* (not designated initializers: C++ has them only from C++20) */
+    memset(&ws, 0, sizeof ws);
     const int status = self_gravitating_blob_3d_cells_for(&cells, p, h_max, h_sum, &ws);
     if (status == SELF_GRAVITATING_BLOB_3D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
     self_gravitating_blob_3d_workspace_release(&ws);
     return status;
+}
+
+/* The threads of a call: the host's request, at most the processors (more would only
+ * oversubscribe them, and each thread holds a copy of the pair-once sums; 100000
+ * crashed the OpenMP runtime), else the OpenMP default. */
+static int self_gravitating_blob_3d_threads(const self_gravitating_blob_3d_options *opt)
+{
+#ifdef _OPENMP
+    const int procs = omp_get_num_procs(), fallback = omp_get_max_threads();
+    const int limit = procs > fallback ? procs : fallback;
+    if (opt && opt->num_threads > 0) return opt->num_threads < limit ? opt->num_threads : limit;
+    return fallback;
+#else
+    (void)opt;
+    return 1;
+#endif
 }
 
 enum { SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY = 1, SELF_GRAVITATING_BLOB_3D_STAGE_FORCES = 2 };
@@ -887,9 +923,9 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
      * is not finite; only then (or for a non-positive m or h) is the culprit looked
      * for, in order.  (A sum that overflows only costs that look.) */
     double nonfinite = 0.0, h_max = 0.0, h_min = HUGE_VAL, m_min = HUGE_VAL;
+    const int num_threads = self_gravitating_blob_3d_threads(opt);
 #ifdef _OPENMP
-    const int check_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#pragma omp parallel for simd schedule(static) num_threads(check_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
+#pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
 #endif
     for (size_t i = 0; i < p->n; ++i) {
         nonfinite += (p->x[i] + p->y[i] + p->z[i] + p->vx[i] + p->vy[i] + p->vz[i] + p->m[i] + p->h[i]) * 0.0;
@@ -906,23 +942,27 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
     }
     double h_sum = 0.0; /* in order, so the cells do not depend on the thread count */
     for (size_t i = 0; i < p->n; ++i) h_sum += p->h[i];
-    self_gravitating_blob_3d_context ctx = { .p = NULL, .nb = nb, .out = p, .order = NULL, .num_threads = 1 };
-#ifdef _OPENMP
-    ctx.num_threads = opt && opt->num_threads > 0 ? opt->num_threads : omp_get_max_threads();
-#endif
+    self_gravitating_blob_3d_context ctx;
+    memset(&ctx, 0, sizeof ctx);
+    ctx.nb = nb;
+    ctx.out = p;
+    ctx.num_threads = num_threads;
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-10;
     /* the host's workspace, or one for this call alone */
-    self_gravitating_blob_3d_workspace local = { .next = 0 };
+    self_gravitating_blob_3d_workspace local;
+    memset(&local, 0, sizeof local);
     self_gravitating_blob_3d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
     ws->next = 0;
-    ctx.unconverged = self_gravitating_blob_3d_scratch(ws, p->n);
+    ctx.unconverged = (unsigned char *)self_gravitating_blob_3d_scratch(ws, p->n);
     int status = nb ? SELF_GRAVITATING_BLOB_3D_OK : self_gravitating_blob_3d_cells_for(&ctx.cells, p, h_max, h_sum, ws);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory.  Outputs are stored straight into p (at each particle's
      * input index); a copy in cell order is kept only of those a later pass reads. */
-    self_gravitating_blob_3d_particles sorted = { .n = p->n };
+    self_gravitating_blob_3d_particles sorted;
+    memset(&sorted, 0, sizeof sorted);
+    sorted.n = p->n;
     double *sorted_x = NULL;
     double *sorted_y = NULL;
     double *sorted_z = NULL;
@@ -935,17 +975,17 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
     double *sorted_drho_dt = NULL;
     double *sorted_omega = NULL;
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !nb) {
-        sorted.x = sorted_x = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
-        sorted.y = sorted_y = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
-        sorted.z = sorted_z = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
-        sorted.vx = sorted_vx = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
-        sorted.vy = sorted_vy = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
-        sorted.vz = sorted_vz = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
-        sorted.m = sorted_m = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
-        sorted.h = sorted_h = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
-        sorted.rho = sorted_rho = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
-        sorted.omega = sorted_omega = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.x = sorted_x = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.y = sorted_y = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.z = sorted_z = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.vx = sorted_vx = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.vy = sorted_vy = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.vz = sorted_vz = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.m = sorted_m = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.h = sorted_h = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.rho = sorted_rho = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+        sorted.omega = sorted_omega = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_z || !sorted_vx || !sorted_vy || !sorted_vz || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt || !sorted_omega) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
     }
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !nb) {
@@ -973,17 +1013,17 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+    ctx.dL_drho = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.dL_drho) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
-    ctx.gravity_force_x = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+    ctx.gravity_force_x = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.gravity_force_x) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
-    ctx.gravity_force_y = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+    ctx.gravity_force_y = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.gravity_force_y) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
-    ctx.gravity_force_z = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+    ctx.gravity_force_z = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.gravity_force_z) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
-    ctx.inv_h = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+    ctx.inv_h = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.inv_h) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
-    ctx.pair_factor0 = self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
+    ctx.pair_factor0 = (double *)self_gravitating_blob_3d_scratch(ws, p->n * sizeof(double));
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.pair_factor0) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !ctx.unconverged) status = SELF_GRAVITATING_BLOB_3D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY) && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES);
@@ -1003,7 +1043,7 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !nb && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES)) {
         size_t ncells = 1;
         for (int a = 0; a < 3; ++a) ncells *= (size_t)ctx.cells.n[a];
-        ctx.cells.hmax = self_gravitating_blob_3d_scratch(ws, ncells * sizeof(double));
+        ctx.cells.hmax = (double *)self_gravitating_blob_3d_scratch(ws, ncells * sizeof(double));
         if (ctx.cells.hmax)
             for (size_t cell = 0; cell < ncells; ++cell) {
                 double hm = 0.0;
@@ -1051,10 +1091,19 @@ static int self_gravitating_blob_3d_check_neighbours(const self_gravitating_blob
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
     if (nb->n != p->n) return SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS;
+    /* Each row sorted increasing (so a duplicate, counted twice in the sums, shows as
+     * an equal neighbour) and holding i itself (the self term of every density sum):
+     * one look at each entry. */
     for (size_t i = 0; i < p->n; ++i) {
         if (nb->offsets[i + 1] < nb->offsets[i]) return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS);
-        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k)
-            if (nb->indices[k] >= p->n) return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS);
+        int has_self = 0;
+        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k) {
+            const size_t j = nb->indices[k];
+            if (j >= p->n || (k > nb->offsets[i] && j <= nb->indices[k - 1]))
+                return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS);
+            has_self |= j == i;
+        }
+        if (!has_self) return self_gravitating_blob_3d_fail(error_index, i, SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS);
     }
     return SELF_GRAVITATING_BLOB_3D_OK;
 }
