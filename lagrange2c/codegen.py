@@ -22,6 +22,7 @@ from . import symbols as S
 from .csafe import c_double as _c_double
 from .csafe import check_field_names, check_model_name, comment_text
 from .equations import Equations, Pass
+from .errors import SpecError
 from .printer import SPHCodePrinter, fold_constants, power_bases_to_temporaries
 from .recipe import SIGN_DX, KernelD2F, KernelDF, KernelF, R, RINV
 from .symbols import Q
@@ -501,10 +502,14 @@ def _symbol_names(eqs: Equations):
 
 
 def emit(eqs: Equations) -> EmittedSource:
-    check_model_name(eqs.name)
-    check_field_names(eqs, _symbol_names(eqs))
+    spec = dict(eqs.info).get("spec")  # (the errors name the file)
+    check_model_name(eqs.name, spec)
+    check_field_names(eqs, _symbol_names(eqs), spec)
     env = environment()
-    ctx = render_context(eqs)
+    try:
+        ctx = render_context(eqs)
+    except SpecError as e:  # (a constant with no literal: c_double knows no file)
+        raise SpecError(e.problem, file=e.file or spec, key=e.key) from None
     return EmittedSource(name=eqs.name,
                          header=env.get_template("model.h.j2").render(ctx),
                          source=env.get_template("model.c.j2").render(ctx),

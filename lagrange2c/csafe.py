@@ -49,7 +49,16 @@ TEMPLATE_LOCALS = frozenset("""
 HEADER_MACROS = frozenset("""
     NULL EOF errno HUGE_VAL HUGE_VALF HUGE_VALL INFINITY NAN MATH_ERRNO MATH_ERREXCEPT
     math_errhandling EXIT_SUCCESS EXIT_FAILURE RAND_MAX MB_CUR_MAX DECIMAL_DIG
-    bool true false complex imaginary I assert offsetof unix linux
+    bool true false complex imaginary I assert offsetof unix linux i386
+""".split())
+# A member of NAME_particles is also read by C++ hosts (and NAME.c compiles as C++).
+CXX_KEYWORDS = frozenset("""
+    alignas alignof and and_eq asm bitand bitor catch char16_t char32_t char8_t class compl
+    concept consteval constexpr constinit const_cast co_await co_return co_yield decltype
+    delete dynamic_cast explicit export friend mutable namespace new noexcept not not_eq
+    nullptr operator or or_eq private protected public reinterpret_cast requires
+    static_assert static_cast template this thread_local throw typeid typename using
+    virtual wchar_t xor xor_eq
 """.split())
 _MACRO_FAMILIES = re.compile(r"(M|FP|FLT|DBL|LDBL|INT|UINT|SIZE|PTRDIFF|SIG|LC|CHAR|SCHAR|UCHAR"
                              r"|SHRT|USHRT|LONG|ULONG|LLONG|ULLONG|WCHAR|WINT)_\w*\Z"
@@ -68,16 +77,16 @@ SYSTEM_HEADER_STEMS = frozenset("""
 _PREFIX_MODEL_NAMES = frozenset({"p", "ctx", "sorted"})
 
 
-def check_model_name(name):
+def check_model_name(name, file=None):
     if name.lower() in SYSTEM_HEADER_STEMS:
         raise SpecError(f"'{name}' would name a header {name}.h that shadows the system's "
-                        f"<{name.lower()}.h>: choose another model name", key="name")
+                        f"<{name.lower()}.h>: choose another model name", key="name", file=file)
     if name in _PREFIX_MODEL_NAMES or name in HEADER_MACROS or _MACRO_FAMILIES.match(name):
         raise SpecError(f"'{name}' is reserved in the generated C: choose another model name",
-                        key="name")
+                        key="name", file=file)
 
 
-def check_field_names(eqs, symbol_names):
+def check_field_names(eqs, symbol_names, file=None):
     """Refuse a per-particle field whose C spelling is taken.
 
     ``symbol_names``: {name: assigned?} of every symbol the passes print.  A load of
@@ -91,12 +100,18 @@ def check_field_names(eqs, symbol_names):
         key = "[particles] fields"
         if a.name in HEADER_MACROS or _MACRO_FAMILIES.match(a.name):
             raise SpecError(f"'{a.name}' is a macro (or a reserved name) of the C headers the "
-                            "generated code includes: rename the field", key=key)
+                            "generated code includes: rename the field", key=key, file=file)
+        if a.name.startswith(eqs.name.upper() + "_"):
+            raise SpecError(f"'{a.name}' is in the namespace of the model's own macros "
+                            f"({eqs.name.upper()}_...): rename the field", key=key, file=file)
+        if a.name in CXX_KEYWORDS:
+            raise SpecError(f"'{a.name}' is a C++ keyword (the header is read by C++ hosts): "
+                            "rename the field", key=key, file=file)
         if names.count(a.name) > 1:
             raise SpecError(f"'{a.name}' is the name of a generated array: rename the field",
-                            key=key)
+                            key=key, file=file)
         for side in "ij":
             local = f"{a.name}_{side}"
             if local in TEMPLATE_LOCALS or symbol_names.get(local):
                 raise SpecError(f"'{a.name}' collides with a name the generated C uses "
-                                f"({local}): rename the field", key=key)
+                                f"({local}): rename the field", key=key, file=file)

@@ -192,13 +192,15 @@ def test_building_with_fast_math_stops_with_one_clear_error_unless_allowed(tmp_p
 
 
 @pytest.mark.skipif(not __import__("shutil").which("g++"), reason="no C++ compiler")
-def test_the_c_of_a_model_with_the_integrator_compiles_as_cpp(tmp_path):
+def test_the_c_of_a_model_with_the_integrator_compiles_as_c99_and_as_cpp(tmp_path):
     src = _simulated("adaptive_polytrope_3d").source
     for name, text in src.files().items():
         (tmp_path / name).write_text(text)
     proc = subprocess.run(["g++", "-x", "c++", "-std=c++11", "-Wall", "-Wextra", "-Werror", "-fopenmp",
                            "-fsyntax-only", f"{src.name}.c"], capture_output=True, text=True, cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    as_c = _cc("-pedantic", "-fopenmp", "-fsyntax-only", f"{src.name}.c", cwd=tmp_path)
+    assert as_c.returncode == 0, as_c.stderr[-3000:]
 
 
 THREADS = """

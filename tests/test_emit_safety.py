@@ -64,10 +64,17 @@ def test_a_field_named_like_a_c_macro_is_refused_with_one_line(field):
     assert "\n" not in str(e.value)
 
 
+@pytest.mark.parametrize("field,problem", [("FIELDED_PARALLEL_FOR", "model's own macros"),
+                                           ("new", "C\\+\\+ keyword"), ("namespace", "C\\+\\+ keyword")])
+def test_a_field_named_like_a_model_macro_or_a_cpp_keyword_is_refused(field, problem):
+    with pytest.raises(SpecError, match=problem):
+        loads(_with_field(field)).source
+
+
 @pytest.mark.parametrize("name", ["math", "stdlib", "Math", "omp", "string", "p", "ctx"])
 def test_a_model_name_that_would_shadow_a_header_or_a_type_is_refused(name):
-    with pytest.raises(SpecError, match=r"^name: ") as e:
-        loads(POLYTROPE_2D.replace('"polytrope_2d"', f'"{name}"')).source
+    with pytest.raises(SpecError, match=r"^shadow.toml: name: ") as e:
+        loads(POLYTROPE_2D.replace('"polytrope_2d"', f'"{name}"'), source="shadow.toml").source
     assert "\n" not in str(e.value)
 
 
@@ -75,8 +82,8 @@ def test_a_pair_potential_range_whose_square_overflows_is_refused():
     spec = POLYTROPE_2D.replace('"polytrope_2d"', '"far_range"') + (
         '\n[[pair_potentials]]\nname = "wall"\npotential = "m_i*m_j*(1 - r)**2"\n'
         'range = 1e300\n')
-    with pytest.raises(SpecError, match="not a finite double"):
-        loads(spec).source
+    with pytest.raises(SpecError, match="^far.toml: .*not a finite double"):
+        loads(spec, source="far.toml").source
 
 
 def test_an_accepted_unusual_field_name_gives_the_same_accelerations_as_a_plain_one():
