@@ -5,9 +5,13 @@
 * the kernel functions as calls of the model's own static inline functions.
 """
 
+import math
+
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
 from sympy.printing.precedence import precedence
+
+from .errors import SpecError
 
 MAX_EXPANDED_POWER = 8
 
@@ -57,6 +61,13 @@ class SPHCodePrinter(C99CodePrinter):
         if abs(expr.p) > 2**53 or expr.q > 2**53:
             return self._print(sp.Float(expr, 17))
         return super()._print_Rational(expr)
+
+    def _print_Float(self, expr):
+        # a value beyond the doubles (K*K with K = 1e300) would print as 1e+600: inf in C
+        if not math.isfinite(float(expr)):
+            raise SpecError(f"a constant of the model is not a finite double ({sp.sstr(expr)[:40]})"
+                            ": use parameters of smaller magnitude")
+        return super()._print_Float(expr)
 
     def _print_NumberSymbol(self, expr):
         return self._print(sp.Float(expr, 17))

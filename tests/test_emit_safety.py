@@ -75,6 +75,8 @@ def test_a_field_named_like_a_model_macro_or_a_cpp_keyword_is_refused(field, pro
 def test_a_model_name_that_would_shadow_a_header_or_a_type_is_refused(name):
     with pytest.raises(SpecError, match=r"^shadow.toml: name: ") as e:
         loads(POLYTROPE_2D.replace('"polytrope_2d"', f'"{name}"'), source="shadow.toml").source
+    with pytest.raises(SpecError):  # (refused before any build or cache look-up)
+        loads(POLYTROPE_2D.replace('"polytrope_2d"', f'"{name}"')).compile()
     assert "\n" not in str(e.value)
 
 
@@ -84,6 +86,13 @@ def test_a_pair_potential_range_whose_square_overflows_is_refused():
         'range = 1e300\n')
     with pytest.raises(SpecError, match="^far.toml: .*not a finite double"):
         loads(spec, source="far.toml").source
+
+
+def test_a_coefficient_beyond_the_doubles_is_refused_not_printed_as_inf():
+    spec = (POLYTROPE_2D.replace('"polytrope_2d"', '"big_k"').replace("K = 1.0", "K = 1e300")
+            .replace("K*rho", "K*K*rho"))
+    with pytest.raises(SpecError, match="^big.toml: .*not a finite double"):
+        loads(spec, source="big.toml").source
 
 
 def test_an_accepted_unusual_field_name_gives_the_same_accelerations_as_a_plain_one():
