@@ -19,7 +19,10 @@ import sympy as sp
 
 from . import __version__
 from . import symbols as S
+from .csafe import c_double as _c_double
+from .csafe import check_field_names, check_model_name, comment_text
 from .equations import Equations, Pass
+from .errors import SpecError
 from .printer import SPHCodePrinter, fold_constants, power_bases_to_temporaries
 from .recipe import SIGN_DX, KernelD2F, KernelDF, KernelF, R, RINV
 from .symbols import Q
@@ -36,7 +39,9 @@ ERRORS = (
     (7, "ERR_BOX_TOO_SMALL", "a periodic box side is shorter than twice the kernel reach"),
     (8, "ERR_H_NOT_CONVERGED", "the smoothing-length iteration did not converge"),
     (9, "ERR_TIMESTEP_COLLAPSE", "the time step collapsed below dt_min"),
-    (10, "ERR_BAD_NEIGHBOURS", "the neighbour lists are malformed (offsets or indices)"),
+    (10, "ERR_BAD_NEIGHBOURS", "the neighbour lists are malformed (offsets, indices, order, or i missing)"),
+    (11, "ERR_BAD_EXTENT", "the particles' extent is not finite (positions too far apart)"),
+    (12, "ERR_ABI_MISMATCH", "the caller's header does not match this library (ABI, fields)"),
 )
 
 
@@ -69,6 +74,7 @@ def environment():
                              autoescape=False)
     env.filters["add_prefix"] = lambda s, prefix: f"{prefix}{s}"
     env.filters["add_suffix"] = lambda s, suffix: f"{s}{suffix}"
+    env.filters["comment"] = comment_text  # every outside text in a C comment goes through it
     return env
 
 
@@ -79,11 +85,6 @@ def environment():
 # against k = 1): 2D 0.80 at k = 2, 0.71 at k = 3; 3D 0.86 at k = 2, 0.98 at k = 3;
 # adaptive h 2D 0.63, 3D 0.70 at k = 2.  1D: no measurable change (one row anyway).
 CELL_SPLIT = {1: 2, 2: 3, 3: 2}
-
-
-def _c_double(value):
-    text = repr(float(value))
-    return text if any(ch in text for ch in ".en") else text + ".0"
 
 
 class _PassPrinter:
@@ -391,14 +392,16 @@ def _simulation_context(eqs):
     sim = eqs.simulation
     if sim is None:
         return dict(simulation=False, walls=False, dissipation=False, evolved=[],
-                    evolved_inputs=[])
+                    evolved_inputs=[], advanced=[])
     names = {a.name for a in eqs.arrays}
     evolved = [(f, f"d{f}_dt") for f in ([sim.heat_field] if sim.heat_field else [])]
     if "alpha" in names:
         evolved.append(("alpha", "dalpha_dt"))
     inputs = [f for f, _ in evolved if eqs.array(f).role == "input"]
+    axes = S.axes(eqs.dimension)
     return dict(simulation=True, walls=sim.walls, dissipation=sim.dissipation is not None,
-                evolved=evolved, evolved_inputs=inputs)
+                evolved=evolved, evolved_inputs=inputs,
+                advanced=list(axes) + ["v" + a for a in axes] + inputs)  # (advance writes them)
 
 
 SCRATCH_FIXED = 10
@@ -420,6 +423,8 @@ def render_context(eqs: Equations):
         axes=S.axes(d), spec=info.get("spec", "<unknown>"),
         spec_sha256=info.get("spec_sha256", "")[:16] or "n/a", kernel=info.get("kernel", ""),
         boundaries=boundaries, errors=ERRORS, arrays=eqs.arrays,
+        # the struct's members in order, with their roles: NAME_FIELDS of the ABI check
+        abi_fields=" ".join(f"{a.name}:{a.role}" for a in eqs.arrays if a.role != "work"),
         work_arrays=eqs.arrays_with_role("work"), adaptive=eqs.adaptive,
         h_tolerance=repr(_tolerance(eqs)),
         support=_c_double(eqs.kernel_support),
@@ -483,9 +488,28 @@ def _lines(ps):
             + (it["inside"] + it["stores"] if it else []))
 
 
+def _symbol_names(eqs: Equations):
+    """{name: assigned?} of every symbol a pass (or its gather variant) prints."""
+    names = {}
+    for ps in eqs.passes + tuple(p.gather_variant for p in eqs.passes if p.gather_variant):
+        inside = ps.iterate.inside if ps.iterate else ()
+        for a in (ps.before + ps.pair + ps.sums + ps.sums_j + ps.sums_self + ps.maxima
+                  + ps.after + inside):
+            names[a.target.name] = True
+            for s in a.expr.free_symbols:
+                names.setdefault(s.name, False)
+    return names
+
+
 def emit(eqs: Equations) -> EmittedSource:
+    spec = dict(eqs.info).get("spec")  # (the errors name the file)
+    check_model_name(eqs.name, spec)
+    check_field_names(eqs, _symbol_names(eqs), spec)
     env = environment()
-    ctx = render_context(eqs)
+    try:
+        ctx = render_context(eqs)
+    except SpecError as e:  # (a constant with no literal: c_double knows no file)
+        raise SpecError(e.problem, file=e.file or spec, key=e.key) from None
     return EmittedSource(name=eqs.name,
                          header=env.get_template("model.h.j2").render(ctx),
                          source=env.get_template("model.c.j2").render(ctx),

@@ -72,7 +72,38 @@ def particle_state(eqs: Equations, x, v, m, h, fields=None, where=""):
         if len(bad):
             raise StateError(f"{where}'{name}': must be positive, got {cols[name][bad[0]]} "
                              f"at particle {bad[0]}")
+    check_extent(eqs, cols, where)
     return cols
+
+
+# More smoothing lengths than this across the particles: positions that far apart
+# cannot resolve h (a double has 16 digits), and the cell list would need as many cells.
+MAX_EXTENT_IN_H = 1e15
+
+
+def check_extent(eqs: Equations, cols, where=""):
+    """Refuse what the C's cell list cannot grid: a subnormal h, or open axes whose
+    extent overflows or spans more than MAX_EXTENT_IN_H smoothing lengths."""
+    h = cols["h"]
+    if not len(h):
+        return
+    k = int(np.argmin(h))
+    if h[k] < np.finfo(np.float64).tiny:
+        raise StateError(f"{where}'h': {h[k]} at particle {k} is subnormal (below "
+                         f"{np.finfo(np.float64).tiny:.3g})")
+    for axis, periodic in zip(S.axes(eqs.dimension), eqs.periodic or (False,) * eqs.dimension):
+        x = cols[axis]
+        with np.errstate(over="ignore"):
+            extent = float(x.max()) - float(x.min())
+        if not periodic and not extent <= MAX_EXTENT_IN_H * h[k]:
+            raise StateError(f"{where}'x': the particles span {extent:.3g} along {axis}, more "
+                             f"than {MAX_EXTENT_IN_H:.0e} times the smallest h ({h[k]:.3g})")
+
+
+def c_threads(threads):
+    """``threads`` as the C int the options hold: 0 or less is the OpenMP default,
+    and the C clamps a request to the processors (3e9 overflowed the int here)."""
+    return min(max(int(threads), 0), 2**31 - 1)
 
 
 NO_PARTICLE = 2**64 - 1  # error_index left untouched: the error is not about one particle
@@ -159,7 +190,7 @@ class CompiledModel:
             keep.append(buf)
             setattr(p, name, buf)
         opt = ffi.new(f"{self.name}_options *")
-        opt.num_threads = int(threads)
+        opt.num_threads = c_threads(threads)
         opt.workspace = (self.workspace() if isinstance(workspace, str) and workspace == "thread"
                          else workspace if workspace is not None else ffi.NULL)
         if eqs.adaptive:
@@ -254,7 +285,7 @@ class Integrator:
             self._keep.append(buf)
             setattr(self.p, a.name, buf)
         self.opt = ffi.new(f"{eqs.name}_options *")
-        self.opt.num_threads = int(threads)
+        self.opt.num_threads = c_threads(threads)
         self._workspace = compiled.new_workspace()  # its own: kept across advance calls
         self.opt.workspace = self._workspace
         if eqs.adaptive:
