@@ -17,7 +17,8 @@ from pathlib import Path
 from .errors import SpecError
 from .fileio import memory_budget, read_input
 from .ir import Dissipation
-from .spec import _exact, _kind
+from .exprparse import exact_number
+from .spec import _kind
 
 # (default, low, high) of each dissipation coefficient; None: another key's value
 _TERMS = {
@@ -90,7 +91,7 @@ def dissipation_from(config, where="[scene.dissipation]"):
                     raise fail_at(f"{term}.{key}")(f"unknown switch {show(value)}; "
                                                    f"available: {', '.join(SWITCHES)}")
             elif value is not None:
-                value = _exact(number(value, fail_at(f"{term}.{key}"), low=low, high=high))
+                value = exact_number(number(value, fail_at(f"{term}.{key}"), low=low, high=high))
             values[term, key] = value
     if "switch" in config:
         if "viscosity" not in config:
