@@ -42,6 +42,7 @@ ERRORS = (
     (10, "ERR_BAD_NEIGHBOURS", "the neighbour lists are malformed (offsets, indices, order, or i missing)"),
     (11, "ERR_BAD_EXTENT", "the particles' extent is not finite (positions too far apart)"),
     (12, "ERR_ABI_MISMATCH", "the caller's header does not match this library (ABI, fields)"),
+    (13, "ERR_NEIGHBOURS_TOO_SHORT", "a kernel reaches beyond the neighbour lists' reach"),
 )
 
 

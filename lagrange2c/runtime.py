@@ -172,6 +172,8 @@ class CompiledModel:
 
         In/out arrays (h with adaptive smoothing) are copied first: the caller's
         columns are never modified.  ``h_tolerance`` overrides the spec's.
+        ``neighbours``: host lists ``(offsets, indices)``, or ``(offsets, indices, reach)``
+        to have the C check every kernel against the distance they are complete to.
         ``workspace``: "thread" (this thread's, kept between calls), one from
         ``new_workspace``, or None (scratch memory allocated for this call alone).
         """
@@ -203,13 +205,14 @@ class CompiledModel:
             code = getattr(self.lib, f"{self.name}_{stage}")(p, nb, opt, bad)
         elif neighbours is None:
             code = self._evaluate(p, opt, bad)
-        else:  # host neighbour lists (CSR), as an embedding host would pass them
+        else:  # host neighbour lists (CSR), as an embedding host would pass them, and their reach
             offsets = np.ascontiguousarray(neighbours[0], dtype=np.uintp)
             indices = np.ascontiguousarray(neighbours[1], dtype=np.uintp)
             if offsets.shape != (n + 1,):
                 raise StateError(f"neighbour offsets: expected shape ({n + 1},), got {offsets.shape}")
             nb = ffi.new(f"{self.name}_neighbours *")
             nb.n = n
+            nb.reach = float(neighbours[2]) if len(neighbours) > 2 else 0.0  # (0: not checked)
             keep += [ffi.from_buffer("size_t[]", offsets), ffi.from_buffer("size_t[]", indices)]
             nb.offsets, nb.indices = keep[-2], keep[-1]
             code = getattr(self.lib, f"{self.name}_evaluate_neighbours")(p, nb, opt, bad)

@@ -223,3 +223,19 @@ def test_a_thread_count_beyond_the_machine_zero_or_negative_is_clamped_not_a_cra
     proc = subprocess.run([sys.executable, "-c", THREADS, str(spec)], capture_output=True,
                           text=True, timeout=120, cwd=ROOT)
     assert proc.returncode == 0 and "ok" in proc.stdout, proc.stderr[-2000:]
+
+
+def test_host_lists_built_from_the_unconverged_h_are_an_error_code_when_their_reach_is_given():
+    """Before: lists from the initial h of an adaptive model gave results ~1 % off, code 0."""
+    model = load(example("adaptive_polytrope_3d"))
+    support = float(model.spec.kernel.support)
+    n, rng = 300, np.random.default_rng(6)
+    x = rng.random((n, 3))
+    state = (x, np.zeros((n, 3)), np.full(n, 1.0 / n), np.full(n, 0.1))
+    cell = model.compiled.evaluate(*state)
+    short = 0.9 * support * cell["h"].max()  # as if built from a smaller guess of h
+    with pytest.raises(EvaluationError, match="beyond the neighbour lists' reach"):
+        model.compiled.evaluate(*state, neighbours=_flat(_csr(x, short)) + (short,))
+    reach = 1.01 * support * cell["h"].max()
+    host = model.compiled.evaluate(*state, neighbours=_flat(_csr(x, reach)) + (reach,))
+    np.testing.assert_allclose(host["rho"], cell["rho"], rtol=1e-10)

@@ -768,6 +768,7 @@ const char *adaptive_polytrope_3d_error_string(int code)
     case ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets, indices, order, or i missing)";
     case ADAPTIVE_POLYTROPE_3D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
     case ADAPTIVE_POLYTROPE_3D_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
+    case ADAPTIVE_POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT: return "a kernel reaches beyond the neighbour lists' reach";
     default: return "unknown error code";
     }
 }
@@ -992,6 +993,9 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
         for (size_t k = 0; k < p->n; ++k) p->h[ctx.order[k]] = sorted.h[k];
     if (ws == &local) adaptive_polytrope_3d_workspace_release(&local);
     if (status == ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED) return adaptive_polytrope_3d_fail(error_index, bad, status);
+    /* lists complete only to nb->reach: every kernel (with the converged h) must end within it */
+    for (size_t i = 0; status == ADAPTIVE_POLYTROPE_3D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
+        if (ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * p->h[i] > nb->reach) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT);
     if (status != ADAPTIVE_POLYTROPE_3D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
      * if one stage ran alone (the other stage's arrays came from the host) */

@@ -709,6 +709,7 @@ const char *entropy_gas_1d_error_string(int code)
     case ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets, indices, order, or i missing)";
     case ENTROPY_GAS_1D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
     case ENTROPY_GAS_1D_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
+    case ENTROPY_GAS_1D_ERR_NEIGHBOURS_TOO_SHORT: return "a kernel reaches beyond the neighbour lists' reach";
     default: return "unknown error code";
     }
 }
@@ -924,6 +925,9 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
         for (size_t k = 0; k < p->n; ++k) p->h[ctx.order[k]] = sorted.h[k];
     if (ws == &local) entropy_gas_1d_workspace_release(&local);
     if (status == ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED) return entropy_gas_1d_fail(error_index, bad, status);
+    /* lists complete only to nb->reach: every kernel (with the converged h) must end within it */
+    for (size_t i = 0; status == ENTROPY_GAS_1D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
+        if (ENTROPY_GAS_1D_KERNEL_SUPPORT * p->h[i] > nb->reach) return entropy_gas_1d_fail(error_index, i, ENTROPY_GAS_1D_ERR_NEIGHBOURS_TOO_SHORT);
     if (status != ENTROPY_GAS_1D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
      * if one stage ran alone (the other stage's arrays came from the host) */

@@ -520,6 +520,7 @@ const char *gravity_column_2d_error_string(int code)
     case GRAVITY_COLUMN_2D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets, indices, order, or i missing)";
     case GRAVITY_COLUMN_2D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
     case GRAVITY_COLUMN_2D_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
+    case GRAVITY_COLUMN_2D_ERR_NEIGHBOURS_TOO_SHORT: return "a kernel reaches beyond the neighbour lists' reach";
     default: return "unknown error code";
     }
 }
@@ -695,6 +696,9 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
         finite_check += gravity_column_2d_force_pass(&ctx);
     if (ws == &local) gravity_column_2d_workspace_release(&local);
     if (status == GRAVITY_COLUMN_2D_ERR_H_NOT_CONVERGED) return gravity_column_2d_fail(error_index, bad, status);
+    /* lists complete only to nb->reach: every kernel must end within it */
+    for (size_t i = 0; status == GRAVITY_COLUMN_2D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
+        if (GRAVITY_COLUMN_2D_KERNEL_SUPPORT * p->h[i] > nb->reach) return gravity_column_2d_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_NEIGHBOURS_TOO_SHORT);
     if (status != GRAVITY_COLUMN_2D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
      * if one stage ran alone (the other stage's arrays came from the host) */

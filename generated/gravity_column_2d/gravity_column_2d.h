@@ -30,7 +30,8 @@ enum {
     GRAVITY_COLUMN_2D_ERR_TIMESTEP_COLLAPSE = 9,
     GRAVITY_COLUMN_2D_ERR_BAD_NEIGHBOURS = 10,
     GRAVITY_COLUMN_2D_ERR_BAD_EXTENT = 11,
-    GRAVITY_COLUMN_2D_ERR_ABI_MISMATCH = 12
+    GRAVITY_COLUMN_2D_ERR_ABI_MISMATCH = 12,
+    GRAVITY_COLUMN_2D_ERR_NEIGHBOURS_TOO_SHORT = 13
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -87,6 +88,8 @@ typedef struct {
     size_t n;
     const size_t *offsets; /* n + 1 entries */
     const size_t *indices;
+    double reach; /* > 0: every j within this distance of i is listed, checked against
+                   * support * h: ERR_NEIGHBOURS_TOO_SHORT; 0: not checked */
 } gravity_column_2d_neighbours;
 
 /* gravity_column_2d_evaluate with the host's neighbour lists instead of the built-in

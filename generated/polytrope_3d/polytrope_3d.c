@@ -543,6 +543,7 @@ const char *polytrope_3d_error_string(int code)
     case POLYTROPE_3D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets, indices, order, or i missing)";
     case POLYTROPE_3D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
     case POLYTROPE_3D_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
+    case POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT: return "a kernel reaches beyond the neighbour lists' reach";
     default: return "unknown error code";
     }
 }
@@ -724,6 +725,9 @@ static int polytrope_3d_evaluate_with(const polytrope_3d_particles *p, const pol
         finite_check += polytrope_3d_force_pass(&ctx);
     if (ws == &local) polytrope_3d_workspace_release(&local);
     if (status == POLYTROPE_3D_ERR_H_NOT_CONVERGED) return polytrope_3d_fail(error_index, bad, status);
+    /* lists complete only to nb->reach: every kernel must end within it */
+    for (size_t i = 0; status == POLYTROPE_3D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
+        if (POLYTROPE_3D_KERNEL_SUPPORT * p->h[i] > nb->reach) return polytrope_3d_fail(error_index, i, POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT);
     if (status != POLYTROPE_3D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
      * if one stage ran alone (the other stage's arrays came from the host) */

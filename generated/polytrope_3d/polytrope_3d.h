@@ -30,7 +30,8 @@ enum {
     POLYTROPE_3D_ERR_TIMESTEP_COLLAPSE = 9,
     POLYTROPE_3D_ERR_BAD_NEIGHBOURS = 10,
     POLYTROPE_3D_ERR_BAD_EXTENT = 11,
-    POLYTROPE_3D_ERR_ABI_MISMATCH = 12
+    POLYTROPE_3D_ERR_ABI_MISMATCH = 12,
+    POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT = 13
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -90,6 +91,8 @@ typedef struct {
     size_t n;
     const size_t *offsets; /* n + 1 entries */
     const size_t *indices;
+    double reach; /* > 0: every j within this distance of i is listed, checked against
+                   * support * h: ERR_NEIGHBOURS_TOO_SHORT; 0: not checked */
 } polytrope_3d_neighbours;
 
 /* polytrope_3d_evaluate with the host's neighbour lists instead of the built-in

@@ -538,6 +538,7 @@ const char *rotating_frame_2d_error_string(int code)
     case ROTATING_FRAME_2D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets, indices, order, or i missing)";
     case ROTATING_FRAME_2D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
     case ROTATING_FRAME_2D_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
+    case ROTATING_FRAME_2D_ERR_NEIGHBOURS_TOO_SHORT: return "a kernel reaches beyond the neighbour lists' reach";
     default: return "unknown error code";
     }
 }
@@ -713,6 +714,9 @@ static int rotating_frame_2d_evaluate_with(const rotating_frame_2d_particles *p,
         finite_check += rotating_frame_2d_force_pass(&ctx);
     if (ws == &local) rotating_frame_2d_workspace_release(&local);
     if (status == ROTATING_FRAME_2D_ERR_H_NOT_CONVERGED) return rotating_frame_2d_fail(error_index, bad, status);
+    /* lists complete only to nb->reach: every kernel must end within it */
+    for (size_t i = 0; status == ROTATING_FRAME_2D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
+        if (ROTATING_FRAME_2D_KERNEL_SUPPORT * p->h[i] > nb->reach) return rotating_frame_2d_fail(error_index, i, ROTATING_FRAME_2D_ERR_NEIGHBOURS_TOO_SHORT);
     if (status != ROTATING_FRAME_2D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
      * if one stage ran alone (the other stage's arrays came from the host) */

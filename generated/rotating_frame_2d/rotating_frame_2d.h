@@ -30,7 +30,8 @@ enum {
     ROTATING_FRAME_2D_ERR_TIMESTEP_COLLAPSE = 9,
     ROTATING_FRAME_2D_ERR_BAD_NEIGHBOURS = 10,
     ROTATING_FRAME_2D_ERR_BAD_EXTENT = 11,
-    ROTATING_FRAME_2D_ERR_ABI_MISMATCH = 12
+    ROTATING_FRAME_2D_ERR_ABI_MISMATCH = 12,
+    ROTATING_FRAME_2D_ERR_NEIGHBOURS_TOO_SHORT = 13
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -89,6 +90,8 @@ typedef struct {
     size_t n;
     const size_t *offsets; /* n + 1 entries */
     const size_t *indices;
+    double reach; /* > 0: every j within this distance of i is listed, checked against
+                   * support * h: ERR_NEIGHBOURS_TOO_SHORT; 0: not checked */
 } rotating_frame_2d_neighbours;
 
 /* rotating_frame_2d_evaluate with the host's neighbour lists instead of the built-in

@@ -30,7 +30,8 @@ enum {
     SELF_GRAVITATING_BLOB_3D_ERR_TIMESTEP_COLLAPSE = 9,
     SELF_GRAVITATING_BLOB_3D_ERR_BAD_NEIGHBOURS = 10,
     SELF_GRAVITATING_BLOB_3D_ERR_BAD_EXTENT = 11,
-    SELF_GRAVITATING_BLOB_3D_ERR_ABI_MISMATCH = 12
+    SELF_GRAVITATING_BLOB_3D_ERR_ABI_MISMATCH = 12,
+    SELF_GRAVITATING_BLOB_3D_ERR_NEIGHBOURS_TOO_SHORT = 13
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -93,6 +94,8 @@ typedef struct {
     size_t n;
     const size_t *offsets; /* n + 1 entries */
     const size_t *indices;
+    double reach; /* > 0: every j within this distance of i is listed, checked against
+                   * support * h (the converged h): ERR_NEIGHBOURS_TOO_SHORT; 0: not checked */
 } self_gravitating_blob_3d_neighbours;
 
 /* self_gravitating_blob_3d_evaluate with the host's neighbour lists instead of the built-in
