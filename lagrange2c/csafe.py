@@ -50,6 +50,7 @@ HEADER_MACROS = frozenset("""
     NULL EOF errno HUGE_VAL HUGE_VALF HUGE_VALL INFINITY NAN MATH_ERRNO MATH_ERREXCEPT
     math_errhandling EXIT_SUCCESS EXIT_FAILURE RAND_MAX MB_CUR_MAX DECIMAL_DIG
     bool true false complex imaginary I assert offsetof unix linux i386
+    HUGE MAXFLOAT X_TLOSS DOMAIN SING OVERFLOW UNDERFLOW TLOSS PLOSS
 """.split())
 # A member of NAME_particles is also read by C++ hosts (and NAME.c compiles as C++).
 CXX_KEYWORDS = frozenset("""
@@ -94,7 +95,8 @@ def check_field_names(eqs, symbol_names, file=None):
     spelling (a field ``inv_h`` against the temporary 1/h_i): the same SymPy symbol,
     so the field's values would silently be replaced.
     """
-    fields = [a for a in eqs.arrays if a.role == "input" and a.description.startswith("per-particle field")]
+    fields = [a for a in eqs.arrays
+              if a.role == "input" and a.description.startswith("per-particle field")]
     names = [a.name for a in eqs.arrays]
     for a in fields:
         key = "[particles] fields"

@@ -95,14 +95,16 @@ def test_a_coefficient_beyond_the_doubles_is_refused_not_printed_as_inf():
         loads(spec, source="big.toml").source
 
 
-def test_an_accepted_unusual_field_name_gives_the_same_accelerations_as_a_plain_one():
+@pytest.mark.parametrize("field", ["inv_width", "fabs", "size_t", "free", "f", "dfdq", "t0",
+                                   "factor", "omp_get_thread_num"])
+def test_an_accepted_unusual_field_name_gives_the_same_accelerations_as_a_plain_one(field):
     n, rng = 40, np.random.default_rng(3)
     x = rng.random((n, 2))
     v = 0.1 * rng.normal(size=(n, 2))
     m, h = np.full(n, 1.0 / n), np.full(n, 0.3)
     k = 1.0 + 0.1 * x[:, 0]
     plain = loads(_with_field("K", "plain_k")).compile().evaluate(x, v, m, h, {"K": k})
-    odd = loads(_with_field("inv_width", "odd_k")).compile().evaluate(x, v, m, h, {"inv_width": k})
+    odd = loads(_with_field(field, f"odd_{field}")).compile().evaluate(x, v, m, h, {field: k})
     np.testing.assert_array_equal(plain["a"], odd["a"])
 
 
