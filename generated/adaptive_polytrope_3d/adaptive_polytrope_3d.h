@@ -115,9 +115,9 @@ int adaptive_polytrope_3d_forces(const adaptive_polytrope_3d_particles *p, const
 /* A static string naming a return code. */
 const char *adaptive_polytrope_3d_error_string(int code);
 
-/* OK if the caller was compiled with this library's header: the same ABI version,
- * particle fields (ADAPTIVE_POLYTROPE_3D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
- * layout changes with the spec and with --integrator: call ADAPTIVE_POLYTROPE_3D_ABI_CHECK(). */
+/* OK if the caller was compiled with this library's header (the same ABI version,
+ * fields and struct sizes), else ERR_ABI_MISMATCH: the layout of the structs changes
+ * with the spec and with --integrator.  Call it as ADAPTIVE_POLYTROPE_3D_ABI_CHECK(). */
 int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t particles_size,
                                     size_t options_size, size_t clock_size);
 
@@ -126,8 +126,9 @@ int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t 
 #define ADAPTIVE_POLYTROPE_3D_HAS_ADVANCE 0
 #define ADAPTIVE_POLYTROPE_3D_ADAPTIVE_H 1
 #define ADAPTIVE_POLYTROPE_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:inout rho:output drho_dt:output omega:output ax:output ay:output az:output pressure:output du_dt:output energy:output"
-#define ADAPTIVE_POLYTROPE_3D_ABI_CHECK() adaptive_polytrope_3d_check_abi(ADAPTIVE_POLYTROPE_3D_ABI_VERSION, ADAPTIVE_POLYTROPE_3D_FIELDS, \
-    sizeof(adaptive_polytrope_3d_particles), sizeof(adaptive_polytrope_3d_options), 0)
+#define ADAPTIVE_POLYTROPE_3D_ABI_CHECK() \
+    adaptive_polytrope_3d_check_abi(ADAPTIVE_POLYTROPE_3D_ABI_VERSION, ADAPTIVE_POLYTROPE_3D_FIELDS, sizeof(adaptive_polytrope_3d_particles), \
+                                    sizeof(adaptive_polytrope_3d_options), 0)
 
 #ifdef __cplusplus
 }

@@ -110,9 +110,9 @@ int entropy_gas_1d_forces(const entropy_gas_1d_particles *p, const entropy_gas_1
 /* A static string naming a return code. */
 const char *entropy_gas_1d_error_string(int code);
 
-/* OK if the caller was compiled with this library's header: the same ABI version,
- * particle fields (ENTROPY_GAS_1D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
- * layout changes with the spec and with --integrator: call ENTROPY_GAS_1D_ABI_CHECK(). */
+/* OK if the caller was compiled with this library's header (the same ABI version,
+ * fields and struct sizes), else ERR_ABI_MISMATCH: the layout of the structs changes
+ * with the spec and with --integrator.  Call it as ENTROPY_GAS_1D_ABI_CHECK(). */
 int entropy_gas_1d_check_abi(int abi_version, const char *fields, size_t particles_size,
                              size_t options_size, size_t clock_size);
 
@@ -121,8 +121,9 @@ int entropy_gas_1d_check_abi(int abi_version, const char *fields, size_t particl
 #define ENTROPY_GAS_1D_HAS_ADVANCE 0
 #define ENTROPY_GAS_1D_ADAPTIVE_H 1
 #define ENTROPY_GAS_1D_FIELDS "x:input vx:input m:input h:inout A:input rho:output drho_dt:output omega:output ax:output pressure:output du_dt:output energy:output"
-#define ENTROPY_GAS_1D_ABI_CHECK() entropy_gas_1d_check_abi(ENTROPY_GAS_1D_ABI_VERSION, ENTROPY_GAS_1D_FIELDS, \
-    sizeof(entropy_gas_1d_particles), sizeof(entropy_gas_1d_options), 0)
+#define ENTROPY_GAS_1D_ABI_CHECK() \
+    entropy_gas_1d_check_abi(ENTROPY_GAS_1D_ABI_VERSION, ENTROPY_GAS_1D_FIELDS, sizeof(entropy_gas_1d_particles), \
+                             sizeof(entropy_gas_1d_options), 0)
 
 #ifdef __cplusplus
 }

@@ -107,9 +107,9 @@ int polytrope_1d_forces(const polytrope_1d_particles *p, const polytrope_1d_neig
 /* A static string naming a return code. */
 const char *polytrope_1d_error_string(int code);
 
-/* OK if the caller was compiled with this library's header: the same ABI version,
- * particle fields (POLYTROPE_1D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
- * layout changes with the spec and with --integrator: call POLYTROPE_1D_ABI_CHECK(). */
+/* OK if the caller was compiled with this library's header (the same ABI version,
+ * fields and struct sizes), else ERR_ABI_MISMATCH: the layout of the structs changes
+ * with the spec and with --integrator.  Call it as POLYTROPE_1D_ABI_CHECK(). */
 int polytrope_1d_check_abi(int abi_version, const char *fields, size_t particles_size,
                            size_t options_size, size_t clock_size);
 
@@ -118,8 +118,9 @@ int polytrope_1d_check_abi(int abi_version, const char *fields, size_t particles
 #define POLYTROPE_1D_HAS_ADVANCE 0
 #define POLYTROPE_1D_ADAPTIVE_H 0
 #define POLYTROPE_1D_FIELDS "x:input vx:input m:input h:input rho:output drho_dt:output ax:output pressure:output du_dt:output energy:output"
-#define POLYTROPE_1D_ABI_CHECK() polytrope_1d_check_abi(POLYTROPE_1D_ABI_VERSION, POLYTROPE_1D_FIELDS, \
-    sizeof(polytrope_1d_particles), sizeof(polytrope_1d_options), 0)
+#define POLYTROPE_1D_ABI_CHECK() \
+    polytrope_1d_check_abi(POLYTROPE_1D_ABI_VERSION, POLYTROPE_1D_FIELDS, sizeof(polytrope_1d_particles), \
+                           sizeof(polytrope_1d_options), 0)
 
 #ifdef __cplusplus
 }

@@ -113,9 +113,9 @@ int polytrope_3d_forces(const polytrope_3d_particles *p, const polytrope_3d_neig
 /* A static string naming a return code. */
 const char *polytrope_3d_error_string(int code);
 
-/* OK if the caller was compiled with this library's header: the same ABI version,
- * particle fields (POLYTROPE_3D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
- * layout changes with the spec and with --integrator: call POLYTROPE_3D_ABI_CHECK(). */
+/* OK if the caller was compiled with this library's header (the same ABI version,
+ * fields and struct sizes), else ERR_ABI_MISMATCH: the layout of the structs changes
+ * with the spec and with --integrator.  Call it as POLYTROPE_3D_ABI_CHECK(). */
 int polytrope_3d_check_abi(int abi_version, const char *fields, size_t particles_size,
                            size_t options_size, size_t clock_size);
 
@@ -124,8 +124,9 @@ int polytrope_3d_check_abi(int abi_version, const char *fields, size_t particles
 #define POLYTROPE_3D_HAS_ADVANCE 0
 #define POLYTROPE_3D_ADAPTIVE_H 0
 #define POLYTROPE_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:input rho:output drho_dt:output ax:output ay:output az:output pressure:output du_dt:output energy:output"
-#define POLYTROPE_3D_ABI_CHECK() polytrope_3d_check_abi(POLYTROPE_3D_ABI_VERSION, POLYTROPE_3D_FIELDS, \
-    sizeof(polytrope_3d_particles), sizeof(polytrope_3d_options), 0)
+#define POLYTROPE_3D_ABI_CHECK() \
+    polytrope_3d_check_abi(POLYTROPE_3D_ABI_VERSION, POLYTROPE_3D_FIELDS, sizeof(polytrope_3d_particles), \
+                           sizeof(polytrope_3d_options), 0)
 
 #ifdef __cplusplus
 }

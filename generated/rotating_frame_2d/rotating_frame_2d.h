@@ -112,9 +112,9 @@ int rotating_frame_2d_forces(const rotating_frame_2d_particles *p, const rotatin
 /* A static string naming a return code. */
 const char *rotating_frame_2d_error_string(int code);
 
-/* OK if the caller was compiled with this library's header: the same ABI version,
- * particle fields (ROTATING_FRAME_2D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
- * layout changes with the spec and with --integrator: call ROTATING_FRAME_2D_ABI_CHECK(). */
+/* OK if the caller was compiled with this library's header (the same ABI version,
+ * fields and struct sizes), else ERR_ABI_MISMATCH: the layout of the structs changes
+ * with the spec and with --integrator.  Call it as ROTATING_FRAME_2D_ABI_CHECK(). */
 int rotating_frame_2d_check_abi(int abi_version, const char *fields, size_t particles_size,
                                 size_t options_size, size_t clock_size);
 
@@ -123,8 +123,9 @@ int rotating_frame_2d_check_abi(int abi_version, const char *fields, size_t part
 #define ROTATING_FRAME_2D_HAS_ADVANCE 0
 #define ROTATING_FRAME_2D_ADAPTIVE_H 0
 #define ROTATING_FRAME_2D_FIELDS "x:input y:input vx:input vy:input m:input h:input rho:output drho_dt:output ax:output ay:output pressure:output du_dt:output px:output py:output energy:output"
-#define ROTATING_FRAME_2D_ABI_CHECK() rotating_frame_2d_check_abi(ROTATING_FRAME_2D_ABI_VERSION, ROTATING_FRAME_2D_FIELDS, \
-    sizeof(rotating_frame_2d_particles), sizeof(rotating_frame_2d_options), 0)
+#define ROTATING_FRAME_2D_ABI_CHECK() \
+    rotating_frame_2d_check_abi(ROTATING_FRAME_2D_ABI_VERSION, ROTATING_FRAME_2D_FIELDS, sizeof(rotating_frame_2d_particles), \
+                                sizeof(rotating_frame_2d_options), 0)
 
 #ifdef __cplusplus
 }

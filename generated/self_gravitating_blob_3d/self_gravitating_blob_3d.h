@@ -116,9 +116,9 @@ int self_gravitating_blob_3d_forces(const self_gravitating_blob_3d_particles *p,
 /* A static string naming a return code. */
 const char *self_gravitating_blob_3d_error_string(int code);
 
-/* OK if the caller was compiled with this library's header: the same ABI version,
- * particle fields (SELF_GRAVITATING_BLOB_3D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
- * layout changes with the spec and with --integrator: call SELF_GRAVITATING_BLOB_3D_ABI_CHECK(). */
+/* OK if the caller was compiled with this library's header (the same ABI version,
+ * fields and struct sizes), else ERR_ABI_MISMATCH: the layout of the structs changes
+ * with the spec and with --integrator.  Call it as SELF_GRAVITATING_BLOB_3D_ABI_CHECK(). */
 int self_gravitating_blob_3d_check_abi(int abi_version, const char *fields, size_t particles_size,
                                        size_t options_size, size_t clock_size);
 
@@ -127,8 +127,9 @@ int self_gravitating_blob_3d_check_abi(int abi_version, const char *fields, size
 #define SELF_GRAVITATING_BLOB_3D_HAS_ADVANCE 0
 #define SELF_GRAVITATING_BLOB_3D_ADAPTIVE_H 1
 #define SELF_GRAVITATING_BLOB_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:inout rho:output drho_dt:output omega:output ax:output ay:output az:output pressure:output du_dt:output energy:output gravity_energy:output"
-#define SELF_GRAVITATING_BLOB_3D_ABI_CHECK() self_gravitating_blob_3d_check_abi(SELF_GRAVITATING_BLOB_3D_ABI_VERSION, SELF_GRAVITATING_BLOB_3D_FIELDS, \
-    sizeof(self_gravitating_blob_3d_particles), sizeof(self_gravitating_blob_3d_options), 0)
+#define SELF_GRAVITATING_BLOB_3D_ABI_CHECK() \
+    self_gravitating_blob_3d_check_abi(SELF_GRAVITATING_BLOB_3D_ABI_VERSION, SELF_GRAVITATING_BLOB_3D_FIELDS, sizeof(self_gravitating_blob_3d_particles), \
+                                       sizeof(self_gravitating_blob_3d_options), 0)
 
 #ifdef __cplusplus
 }
