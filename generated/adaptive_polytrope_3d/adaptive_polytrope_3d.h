@@ -30,7 +30,8 @@ enum {
     ADAPTIVE_POLYTROPE_3D_ERR_TIMESTEP_COLLAPSE = 9,
     ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS = 10,
     ADAPTIVE_POLYTROPE_3D_ERR_BAD_EXTENT = 11,
-    ADAPTIVE_POLYTROPE_3D_ERR_ABI_MISMATCH = 12
+    ADAPTIVE_POLYTROPE_3D_ERR_ABI_MISMATCH = 12,
+    ADAPTIVE_POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT = 13
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -92,6 +93,8 @@ typedef struct {
     size_t n;
     const size_t *offsets; /* n + 1 entries */
     const size_t *indices;
+    double reach; /* > 0: every j within this distance of i is listed, checked against
+                   * support * h (the converged h): ERR_NEIGHBOURS_TOO_SHORT; 0: not checked */
 } adaptive_polytrope_3d_neighbours;
 
 /* adaptive_polytrope_3d_evaluate with the host's neighbour lists instead of the built-in
@@ -112,9 +115,9 @@ int adaptive_polytrope_3d_forces(const adaptive_polytrope_3d_particles *p, const
 /* A static string naming a return code. */
 const char *adaptive_polytrope_3d_error_string(int code);
 
-/* OK if the caller was compiled with this library's header: the same ABI version,
- * particle fields (ADAPTIVE_POLYTROPE_3D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
- * layout changes with the spec and with --integrator: call ADAPTIVE_POLYTROPE_3D_ABI_CHECK(). */
+/* OK if the caller was compiled with this library's header (the same ABI version,
+ * fields and struct sizes), else ERR_ABI_MISMATCH: the layout of the structs changes
+ * with the spec and with --integrator.  Call it as ADAPTIVE_POLYTROPE_3D_ABI_CHECK(). */
 int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t particles_size,
                                     size_t options_size, size_t clock_size);
 
@@ -123,8 +126,9 @@ int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t 
 #define ADAPTIVE_POLYTROPE_3D_HAS_ADVANCE 0
 #define ADAPTIVE_POLYTROPE_3D_ADAPTIVE_H 1
 #define ADAPTIVE_POLYTROPE_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:inout rho:output drho_dt:output omega:output ax:output ay:output az:output pressure:output du_dt:output energy:output"
-#define ADAPTIVE_POLYTROPE_3D_ABI_CHECK() adaptive_polytrope_3d_check_abi(ADAPTIVE_POLYTROPE_3D_ABI_VERSION, ADAPTIVE_POLYTROPE_3D_FIELDS, \
-    sizeof(adaptive_polytrope_3d_particles), sizeof(adaptive_polytrope_3d_options), 0)
+#define ADAPTIVE_POLYTROPE_3D_ABI_CHECK() \
+    adaptive_polytrope_3d_check_abi(ADAPTIVE_POLYTROPE_3D_ABI_VERSION, ADAPTIVE_POLYTROPE_3D_FIELDS, sizeof(adaptive_polytrope_3d_particles), \
+                                    sizeof(adaptive_polytrope_3d_options), 0)
 
 #ifdef __cplusplus
 }

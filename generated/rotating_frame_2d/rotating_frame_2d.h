@@ -30,7 +30,8 @@ enum {
     ROTATING_FRAME_2D_ERR_TIMESTEP_COLLAPSE = 9,
     ROTATING_FRAME_2D_ERR_BAD_NEIGHBOURS = 10,
     ROTATING_FRAME_2D_ERR_BAD_EXTENT = 11,
-    ROTATING_FRAME_2D_ERR_ABI_MISMATCH = 12
+    ROTATING_FRAME_2D_ERR_ABI_MISMATCH = 12,
+    ROTATING_FRAME_2D_ERR_NEIGHBOURS_TOO_SHORT = 13
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -89,6 +90,8 @@ typedef struct {
     size_t n;
     const size_t *offsets; /* n + 1 entries */
     const size_t *indices;
+    double reach; /* > 0: every j within this distance of i is listed, checked against
+                   * support * h: ERR_NEIGHBOURS_TOO_SHORT; 0: not checked */
 } rotating_frame_2d_neighbours;
 
 /* rotating_frame_2d_evaluate with the host's neighbour lists instead of the built-in
@@ -109,9 +112,9 @@ int rotating_frame_2d_forces(const rotating_frame_2d_particles *p, const rotatin
 /* A static string naming a return code. */
 const char *rotating_frame_2d_error_string(int code);
 
-/* OK if the caller was compiled with this library's header: the same ABI version,
- * particle fields (ROTATING_FRAME_2D_FIELDS) and struct sizes; else ERR_ABI_MISMATCH.  The
- * layout changes with the spec and with --integrator: call ROTATING_FRAME_2D_ABI_CHECK(). */
+/* OK if the caller was compiled with this library's header (the same ABI version,
+ * fields and struct sizes), else ERR_ABI_MISMATCH: the layout of the structs changes
+ * with the spec and with --integrator.  Call it as ROTATING_FRAME_2D_ABI_CHECK(). */
 int rotating_frame_2d_check_abi(int abi_version, const char *fields, size_t particles_size,
                                 size_t options_size, size_t clock_size);
 
@@ -120,8 +123,9 @@ int rotating_frame_2d_check_abi(int abi_version, const char *fields, size_t part
 #define ROTATING_FRAME_2D_HAS_ADVANCE 0
 #define ROTATING_FRAME_2D_ADAPTIVE_H 0
 #define ROTATING_FRAME_2D_FIELDS "x:input y:input vx:input vy:input m:input h:input rho:output drho_dt:output ax:output ay:output pressure:output du_dt:output px:output py:output energy:output"
-#define ROTATING_FRAME_2D_ABI_CHECK() rotating_frame_2d_check_abi(ROTATING_FRAME_2D_ABI_VERSION, ROTATING_FRAME_2D_FIELDS, \
-    sizeof(rotating_frame_2d_particles), sizeof(rotating_frame_2d_options), 0)
+#define ROTATING_FRAME_2D_ABI_CHECK() \
+    rotating_frame_2d_check_abi(ROTATING_FRAME_2D_ABI_VERSION, ROTATING_FRAME_2D_FIELDS, sizeof(rotating_frame_2d_particles), \
+                                sizeof(rotating_frame_2d_options), 0)
 
 #ifdef __cplusplus
 }
