@@ -28,6 +28,15 @@ def one_error_line(err):
     return lines[0]
 
 
+def devnull_or_skip():
+    """/dev/null, if it is still the device (old code run as root replaced it by a file)."""
+    import stat
+
+    if not stat.S_ISCHR(os.stat("/dev/null").st_mode):
+        pytest.skip("/dev/null is not a character device on this machine")
+    return "/dev/null"
+
+
 def leftovers(directory):
     return [p.name for p in directory.rglob("*") if p.name.startswith(".")]
 
@@ -88,7 +97,7 @@ def test_an_emit_output_that_cannot_be_a_directory_is_one_line(tmp_path, target)
     regular = tmp_path / "f"
     regular.write_text("keep")
     out = {"file": regular, "under_file": regular / "c", "proc": "/proc/l2c/c",
-           "devnull": "/dev/null"}[target]
+           "devnull": None}[target] or devnull_or_skip()
     code, _, err = cli("emit", example("polytrope_1d"), "-o", out)
     assert code == 2 and str(out) in one_error_line(err)
     assert regular.read_text() == "keep" and leftovers(tmp_path) == []
@@ -99,7 +108,7 @@ def test_an_eval_output_that_cannot_be_a_file_is_refused_before_any_work(tmp_pat
     regular = tmp_path / "f"
     regular.write_text("keep")
     out = {"directory": tmp_path, "under_file": regular / "o.npz", "proc": "/proc/o.npz",
-           "devnull": "/dev/null"}[target]
+           "devnull": None}[target] or devnull_or_skip()
     # the state does not exist: the output is checked first, before compiling
     code, _, err = cli("eval", example("polytrope_1d"), "--state", tmp_path / "none.npz",
                        "--out", out)
