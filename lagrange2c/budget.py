@@ -98,6 +98,17 @@ def budget(stage, *, file=None, key=None, seconds=None):
             _local.alarm = False
 
 
+#: what SymPy raises on formulas it cannot handle (not comparable, no mrv...)
+SYMPY_FAILURES = (ArithmeticError, ValueError, TypeError, NotImplementedError, AttributeError,
+                  RecursionError)
+
+
+def sympy_failure(stage, error, *, file=None, key=None):
+    """One-line SpecError for a SymPy failure in ``stage``."""
+    text = " ".join(f"{type(error).__name__}: {error}".split())
+    return SpecError(f"SymPy failed in {stage}: {text}"[:300], file=file, key=key)
+
+
 def check():
     """Between steps: SpecError if the innermost budget has run out (any thread)."""
     active = getattr(_local, "deadline", None)

@@ -419,8 +419,12 @@ def fuse_particle_passes(eqs: Equations) -> Equations:
 
 def optimise(eqs: Equations) -> Equations:
     """All the steps above, within a time budget (:mod:`budget`) naming the spec."""
-    with budget.budget("common-subexpression elimination", file=dict(eqs.info).get("spec")):
-        return _optimise(eqs)
+    stage, file = "common-subexpression elimination", dict(eqs.info).get("spec")
+    with budget.budget(stage, file=file):
+        try:
+            return _optimise(eqs)
+        except budget.SYMPY_FAILURES as e:
+            raise budget.sympy_failure(stage, e, file=file) from None
 
 
 def _optimise(eqs):

@@ -296,9 +296,13 @@ def derive(spec, constrained_h=True, heat_balance=True) -> Derivation:
     change left out; see :class:`HeatBalance`): it does not conserve energy, and
     is kept only as a negative control.
     """
-    with budget.budget("the derivation of the equations of motion", file=spec.source,
-                       key="[lagrangian]"):
-        derivation = _derive(spec, constrained_h, heat_balance)
+    stage, where = "the derivation of the equations of motion", dict(file=spec.source,
+                                                                      key="[lagrangian]")
+    with budget.budget(stage, **where):
+        try:
+            derivation = _derive(spec, constrained_h, heat_balance)
+        except budget.SYMPY_FAILURES as e:
+            raise budget.sympy_failure(stage, e, **where) from None
     _check_printable(derivation.equations, spec)
     return derivation
 

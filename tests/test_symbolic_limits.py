@@ -240,3 +240,11 @@ def test_min_differentiated_twice_in_the_velocity_is_refused_not_a_printer_trace
     defs = [("u", "Min(tanh(gamma), -1/v2)")]
     refused(spec_text(defs, parameters="gamma = 0.5"), "[lagrangian]", "Min, Max, Abs",
             derive=True, within=40)  # SymPy simplifies the momentum first: about 10 s
+
+
+def test_a_sympy_failure_in_the_derivation_is_one_line_naming_the_file():
+    # SymPy cannot compare x/rho with tan(7/5) inside Min: was a ValueError traceback
+    text = spec_text([("d0", "Min(x/rho, tan(c0))")], density="rho*v2/2*(1 + c0*rho) - rho*d0",
+                     parameters="c0 = 1.4").replace("dimension = 1", "dimension = 2")
+    refused(text + '[smoothing]\nmode = "adaptive"\n', "[lagrangian]",
+            "SymPy failed in the derivation", derive=True, within=40)
