@@ -73,7 +73,7 @@ sys.path.insert(0, {root!r}); sys.path.insert(0, {bench!r})
 import numpy as np
 import common
 from lagrange2c.api import load
-from lagrange2c.runtime import particle_state
+from lagrange2c.run.runtime import particle_state
 
 def status(key):
     for line in open("/proc/self/status"):

@@ -38,10 +38,8 @@ import subprocess
 import sys
 import time
 
-import numpy as np
-
-
 import common
+import numpy as np
 from common import Baseline, compare, make_state, numpy_evaluate
 
 TOL = 1e-10
@@ -170,7 +168,7 @@ def main(argv=None):
         common.keep_heap()
 
     from lagrange2c.api import load, loads
-    from lagrange2c.runtime import particle_state
+    from lagrange2c.run.runtime import particle_state
 
     info = common.machine_info()
     print(f"machine: {info['cpu']}, {info['cores']} cores; {info['cc']}; numpy {info['numpy']}")

@@ -23,10 +23,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from lagrange2c.api import Model, load, loads  # noqa: E402
-from lagrange2c.costs import c_lines, interaction_cost  # noqa: E402
-from lagrange2c.golden import example_specs  # noqa: E402
-from lagrange2c.scenes import SCENES  # noqa: E402
-from lagrange2c.simulate import scene_model  # noqa: E402
+from lagrange2c.emit.costs import c_lines, interaction_cost  # noqa: E402
+from lagrange2c.simulate.driver import scene_model  # noqa: E402
+from lagrange2c.simulate.scenes import SCENES  # noqa: E402
+from lagrange2c.verify.golden import example_specs  # noqa: E402
 
 BASE = """
 name = "feature_{tag}"
@@ -57,8 +57,8 @@ def variant(tag, d=2, potential=False, fields=False, adaptive=False, energy=True
 
 
 def with_dissipation(model):
-    from lagrange2c.ir import Simulation
-    from lagrange2c.simulate import dissipation_from
+    from lagrange2c.ir.model import Simulation
+    from lagrange2c.simulate.driver import dissipation_from
 
     diss = dissipation_from({"viscosity": {"alpha": 1.0, "beta": 2.0}})
     return Model(dataclasses.replace(model.spec, simulation=Simulation(dissipation=diss)))

@@ -47,9 +47,8 @@ import statistics
 import sys
 import time
 
-import numpy as np
-
 import common
+import numpy as np
 from common import Baseline, make_state
 
 ADAPTIVE = '[smoothing]\nmode = "adaptive"\neta = 1.3\ntolerance = 1e-8\n'
@@ -57,7 +56,7 @@ ADAPTIVE = '[smoothing]\nmode = "adaptive"\neta = 1.3\ntolerance = 1e-8\n'
 
 def models(dim, periodic=False):
     from lagrange2c.api import Model, loads
-    from lagrange2c.ir import Simulation
+    from lagrange2c.ir.model import Simulation
 
     text = common.SPECS[dim].read_text()
     if periodic:  # the state's unit cube as a periodic box: no free surface anywhere
@@ -96,7 +95,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     sizes = [int(s) for s in (args.sizes or ([1e3, 1e4, 1e5] + ([] if args.quick else [1e6])))]
 
-    from lagrange2c.runtime import Integrator, particle_state
+    from lagrange2c.run.runtime import Integrator, particle_state
 
     rows = []
     print(f"{'dim':>3} {'smoothing':>9} {'N':>8} {'thr':>3} {'eval us/p':>9} {'step us/p':>9} "

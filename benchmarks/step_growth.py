@@ -21,10 +21,9 @@ import statistics
 import sys
 import time
 
-import numpy as np
-
 import bench_step
 import common
+import numpy as np
 
 
 def main(argv=None):
@@ -34,7 +33,7 @@ def main(argv=None):
     ap.add_argument("--periodic", action="store_true")
     ap.add_argument("--rounds", type=int, default=6)
     args = ap.parse_args(argv)
-    from lagrange2c.runtime import Integrator, particle_state
+    from lagrange2c.run.runtime import Integrator, particle_state
 
     model = bench_step.models(args.dim, args.periodic)["adaptive" if args.adaptive else "fixed"]
     compiled = model.compiled

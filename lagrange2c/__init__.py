@@ -7,8 +7,14 @@
 
 __version__ = "0.1.0"
 
-from .errors import (CompileError, EvaluationError, Lagrange2cError,  # noqa: E402
-                     NotSupportedError, SpecError, StateError)
+from lagrange2c.errors import (
+    CompileError,
+    EvaluationError,
+    Lagrange2cError,
+    NotSupportedError,
+    SpecError,
+    StateError,
+)
 
 __all__ = ["load", "loads", "Model", "derive_fields", "Lagrange2cError", "SpecError", "NotSupportedError",
            "StateError", "CompileError", "EvaluationError", "__version__"]
@@ -17,7 +23,7 @@ __all__ = ["load", "loads", "Model", "derive_fields", "Lagrange2cError", "SpecEr
 def __getattr__(name):
     # the API pulls in SymPy; keep `import lagrange2c` (and the CLI's --help) light
     if name in ("load", "loads", "Model", "derive_fields"):
-        from . import api
+        from lagrange2c import api
 
         return getattr(api, name)
     raise AttributeError(f"module 'lagrange2c' has no attribute {name!r}")

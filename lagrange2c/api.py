@@ -12,12 +12,12 @@ import os
 from functools import cached_property
 from pathlib import Path
 
-from .codegen import EmittedSource, emit
-from .jit import BuildOptions, build
-from .optimise import optimise
-from .runtime import CompiledModel
-from .spec import load_spec, loads_spec
-from .variation import Derivation, derive
+from lagrange2c.derive.variation import Derivation, derive
+from lagrange2c.emit.codegen import EmittedSource, emit
+from lagrange2c.front.spec import load_spec, loads_spec
+from lagrange2c.optimise.passes import optimise
+from lagrange2c.run.jit import BuildOptions, build
+from lagrange2c.run.runtime import CompiledModel
 
 
 class Model:
@@ -50,12 +50,12 @@ class Model:
 
     def write_c(self, directory):
         """Write NAME.h and NAME.c into ``directory``; returns their paths."""
-        from .fileio import write_files_atomically
+        from lagrange2c.fileio import write_files_atomically
 
         return write_files_atomically(Path(directory), self.source.files())
 
     def derivation_markdown(self):
-        from .derivation_doc import markdown
+        from lagrange2c.emit.derivation_doc import markdown
 
         return markdown(self)
 
@@ -81,8 +81,8 @@ class Model:
 def check_spec_path(path):
     """SpecError unless ``path`` is a regular file of a spec's size: a FIFO or a link
     to /dev/zero would block the reader forever."""
-    from .errors import SpecError
-    from .fileio import check_input
+    from lagrange2c.errors import SpecError
+    from lagrange2c.fileio import check_input
 
     source = os.fspath(path) if isinstance(path, os.PathLike) else str(path)
     check_input(path, "spec", lambda problem: SpecError(problem, file=source))
@@ -102,8 +102,8 @@ def loads(text, source="<string>", build_options=BuildOptions()) -> Model:
 def derive_fields(path):
     """Load a spec with a [continuum] section and derive the variation of each field and
     of a particle position (a ``continuum_doc.ContinuumDerivation``; SpecError if bad)."""
-    from .continuum_doc import derive_continuum
-    from .continuum_spec import load_continuum_spec
+    from lagrange2c.continuum.doc import derive_continuum
+    from lagrange2c.continuum.spec import load_continuum_spec
 
     check_spec_path(path)
     return derive_continuum(load_continuum_spec(path))

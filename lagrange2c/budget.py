@@ -25,7 +25,7 @@ import threading
 import time
 from contextlib import contextmanager
 
-from .errors import SpecError
+from lagrange2c.errors import SpecError
 
 #: seconds for one symbolic stage; LAGRANGE2C_SYMBOLIC_SECONDS overrides it
 SECONDS = float(os.environ.get("LAGRANGE2C_SYMBOLIC_SECONDS", "30"))

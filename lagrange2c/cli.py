@@ -15,19 +15,19 @@ import tempfile
 import time
 from pathlib import Path
 
-from .errors import CompileError, Lagrange2cError, SpecError
+from lagrange2c.errors import CompileError, Lagrange2cError, SpecError
 
 
 def _build_options(args):
     """Compiler flags from the command line (each distinct set is its own cache entry)."""
-    from .jit import BuildOptions
+    from lagrange2c.run.jit import BuildOptions
 
     return BuildOptions(march_native=getattr(args, "march_native", False),
                         opt_flags=tuple(getattr(args, "opt", None) or ("-O3",)))
 
 
 def _model(path, args=None):
-    from .api import load
+    from lagrange2c.api import load
 
     return load(path, _build_options(args)) if args is not None else load(path)
 
@@ -47,8 +47,8 @@ def _threads(args):
 
 
 def cmd_emit(args):
-    from .buildfiles import KINDS, build_files
-    from .fileio import check_output_path, write_files_atomically
+    from lagrange2c.emit.buildfiles import KINDS, build_files
+    from lagrange2c.fileio import check_output_path, write_files_atomically
 
     if args.dissipation and not args.integrator:
         raise SpecError("--dissipation needs --integrator")
@@ -57,9 +57,9 @@ def cmd_emit(args):
     if args.integrator:  # add the leapfrog integrator and time step for an embedding host
         import dataclasses
 
-        from .api import Model
-        from .ir import Simulation
-        from .simulate import dissipation_from, heat_field_of
+        from lagrange2c.api import Model
+        from lagrange2c.ir.model import Simulation
+        from lagrange2c.simulate.driver import dissipation_from, heat_field_of
 
         try:
             config = json.loads(args.dissipation) if args.dissipation else {}
@@ -82,32 +82,32 @@ def cmd_emit(args):
 
 
 def cmd_derive(args):
-    from .continuum_spec import has_continuum_section
-    from .fileio import check_output_path
+    from lagrange2c.continuum.spec import has_continuum_section
+    from lagrange2c.fileio import check_output_path
 
     if args.output:
         check_output_path(args.output)
     path = args.spec
     if args.beyond:  # seed section 5: a shortcut for its example spec
-        from .beyond import SEED_SPEC
+        from lagrange2c.studies.beyond import SEED_SPEC
 
         if path:
             raise SpecError("give a SPEC or --beyond, not both")
         path = SEED_SPEC
     if not path:
         raise SpecError("give a SPEC (or --beyond for seed section 5)")
-    from .api import check_spec_path
+    from lagrange2c.api import check_spec_path
 
     check_spec_path(path)  # before has_continuum_section reads it
     if has_continuum_section(path):  # fields besides the particles: field variations
-        from .api import derive_fields
-        from .continuum_doc import markdown
+        from lagrange2c.api import derive_fields
+        from lagrange2c.continuum.doc import markdown
 
         text = markdown(derive_fields(path))
     else:
         text = _model(path).derivation_markdown()
     if args.output:
-        from .fileio import write_files_atomically
+        from lagrange2c.fileio import write_files_atomically
 
         out = Path(args.output)
         write_files_atomically(out.parent if str(out.parent) else Path("."), {out.name: text})
@@ -117,8 +117,8 @@ def cmd_derive(args):
 
 
 def cmd_eval(args):
-    from .fileio import check_output_path, save_npz
-    from .statefile import load_state_file
+    from lagrange2c.fileio import check_output_path, save_npz
+    from lagrange2c.run.statefile import load_state_file
 
     check_output_path(args.out)  # before the compile and the evaluation
     threads = _threads(args)
@@ -138,7 +138,7 @@ def cmd_eval(args):
 
 
 def cmd_check(args):
-    from .check import run_check
+    from lagrange2c.verify.check import run_check
 
     report = run_check(_model(args.spec), particles=args.particles, seed=args.seed,
                        explicit_particles=args.explicit_particles)
@@ -152,7 +152,7 @@ def cmd_check(args):
 
 
 def cmd_cache(args):
-    from .jit import cache_dir, cache_entries, clear_cache
+    from lagrange2c.run.jit import cache_dir, cache_entries, clear_cache
 
     if args.action == "clear":
         print(f"removed {clear_cache()} compiled module(s) from {cache_dir()}")
@@ -167,9 +167,9 @@ def cmd_cache(args):
 
 
 def cmd_run(args):
-    from .fileio import check_output_path
-    from .scenes import DEFAULT_SCENE, SCENES, get
-    from .simulate import load_scene_file, run_scene
+    from lagrange2c.fileio import check_output_path
+    from lagrange2c.simulate.driver import load_scene_file, run_scene
+    from lagrange2c.simulate.scenes import DEFAULT_SCENE, SCENES, get
 
     target = args.scene or DEFAULT_SCENE
     particles = args.particles
@@ -204,7 +204,7 @@ def cmd_run(args):
 
 
 def cmd_scenes(args):
-    from .scenes import DEFAULT_SCENE, SCENES
+    from lagrange2c.simulate.scenes import DEFAULT_SCENE, SCENES
 
     for name, scene in SCENES.items():
         mark = " (default)" if name == DEFAULT_SCENE else ""
@@ -213,15 +213,15 @@ def cmd_scenes(args):
 
 
 def cmd_report(args):
-    from .report import run_report
+    from lagrange2c.studies.report import run_report
 
-    path = run_report(args.out, quick=args.quick)
+    path = run_report(args.out, quick=args.quick, peer_root=args.peer_root)
     print(f"report: {path}")
     return 0
 
 
 def cmd_stability(args):
-    from .stability import run_battery
+    from lagrange2c.studies.stability import run_battery
 
     rows = run_battery(args.out, quick=args.quick)
     survived = sum(1 for r in rows if r.get("survived") in (True, "yes"))
@@ -230,7 +230,7 @@ def cmd_stability(args):
 
 
 def cmd_demo(args):
-    from .demo import run_demo
+    from lagrange2c.studies.demo import run_demo
 
     return run_demo(args.out)
 
@@ -252,7 +252,7 @@ class _Parser(argparse.ArgumentParser):
 def parser():
     p = _Parser(prog="lagrange2c", description=(
         "Compile symbolic SPH Lagrangians to fast, standalone C."))
-    from . import __version__
+    from lagrange2c import __version__
 
     p.add_argument("--version", action="version", version=f"lagrange2c {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
@@ -317,6 +317,9 @@ def parser():
                                       "resolutions; writes report.md, figures, results.json")
     s.add_argument("--quick", action="store_true", help="a few minutes on 2 cores")
     s.add_argument("--out", default="lagrange2c-report")
+    s.add_argument("--peer-root", default=".", metavar="CHECKOUT",
+                   help="a lagrange2c checkout with benchmarks/.venv-pysph for the PySPH curves "
+                        "(default: the current directory; absent: the curves are skipped)")
     s.set_defaults(func=cmd_report)
 
     s = sub.add_parser("stability", help="run the battery of stiff and extreme cases")

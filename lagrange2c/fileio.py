@@ -10,14 +10,28 @@ OSError of an output becomes one :class:`OutputError` line naming the path.
 
 from __future__ import annotations
 
+import importlib.resources
 import os
 import stat
 import tempfile
 from pathlib import Path
 
-from .errors import OutputError
+from lagrange2c.errors import OutputError
 
 TEXT_LIMIT = 1 << 20  # spec and scene files: 1 MiB, ~1000x the largest example
+
+
+def package_data(folder: str, name: str) -> Path:
+    """A file the package ships from a top-level folder of the checkout (``templates/``,
+    ``examples/``): installed, it is the package ``lagrange2c.<folder>``; in a
+    checkout that package does not exist and the folder beside the package is used."""
+    try:
+        candidate = importlib.resources.files(f"lagrange2c.{folder}").joinpath(name)
+        if candidate.is_file():
+            return Path(str(candidate))
+    except ModuleNotFoundError:
+        pass
+    return Path(__file__).resolve().parent.parent / folder / name
 
 
 def _file_kind(mode):

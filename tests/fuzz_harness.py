@@ -75,7 +75,7 @@ def check_emitted_c(directory, outcome):
     include path, so a NAME.h called stdlib.h would shadow <stdlib.h> here too)."""
     import subprocess
 
-    from lagrange2c.jit import _compiler
+    from lagrange2c.run.jit import _compiler
 
     for c_file in sorted(os.listdir(directory)):
         if c_file.endswith(".c"):
@@ -166,7 +166,8 @@ def run_case(argv, cwd, *, timeout=20.0, env=None, prepare=None, label="") -> Ou
 def stub_costly_stages():
     """Run in the child before main() in the bounded profile: simulations and sweeps
     become stubs, so that no case compiles a model; validation stays real."""
-    from lagrange2c import demo, report, simulate, stability
+    from lagrange2c.simulate import driver as simulate
+    from lagrange2c.studies import demo, report, stability
 
     def run_scene(scene, n=None, out=None, **kw):
         state = scene.initial(min(n or scene.default_n, 16))  # reads the snapshot, if any

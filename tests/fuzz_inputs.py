@@ -14,9 +14,8 @@ import re
 import zipfile
 
 import numpy as np
-from hypothesis import strategies as st
-
 from fuzz_harness import PAYLOAD
+from hypothesis import strategies as st
 
 # --- scalar values ---------------------------------------------------------------
 
@@ -92,7 +91,7 @@ def toml_text(doc):
     return "\n".join(lines) + "\n"
 
 
-# --- spec trees (lagrange2c/spec.py's _KEYS) ----------------------------------------
+# --- spec trees (lagrange2c/front/spec.py's _KEYS) ----------------------------------------
 
 FORMULAS = ["rho*v2/2 - rho*u", "A*rho**(gamma - 1)/(gamma - 1)", "K*rho**(gamma - 1)",
             "A**(1/gamma)", "(1 - q)**3", "Piecewise(((1 - q)**3, q < 1), (0, True))",
@@ -131,7 +130,7 @@ def spec_trees():
     })
 
 
-# --- scene trees (lagrange2c/simulate.py SCENE_KEYS) --------------------------------
+# --- scene trees (lagrange2c/simulate/driver.py SCENE_KEYS) --------------------------------
 
 SCENE_NAMES = ["sod", "sound_wave", "sedov", "gresho", "nope", ""]
 SNAPSHOT_FILES = ["good.hdf5", "garbage.hdf5", "empty.hdf5", "no_datasets.hdf5", "a_dir",

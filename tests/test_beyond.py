@@ -1,4 +1,4 @@
-"""Seed section 5 (lagrange2c.beyond): independent checks of the field equations, the
+"""Seed section 5 (lagrange2c.studies.beyond): independent checks of the field equations, the
 particle-form multiplier term, the Bateman form, and the 1D potential-flow scheme."""
 
 import numpy as np
@@ -6,7 +6,7 @@ import pytest
 import sympy as sp
 from sympy.calculus.euler import euler_equations
 
-from lagrange2c import beyond as B
+from lagrange2c.studies import beyond as B
 
 x, t = sp.symbols("x t", real=True)
 lam = sp.Function("lam")(x, t)

@@ -1,4 +1,4 @@
-"""lagrange2c.buildfiles: the generated Makefile, CMakeLists.txt and NAME.pc build and
+"""lagrange2c.emit.buildfiles: the generated Makefile, CMakeLists.txt and NAME.pc build and
 install a library that a host compiles and links against."""
 
 import os
@@ -6,10 +6,10 @@ import shutil
 import subprocess
 
 import pytest
-
 from conftest import example
+
 from lagrange2c.api import load
-from lagrange2c.buildfiles import build_files
+from lagrange2c.emit.buildfiles import build_files
 
 NAME = "polytrope_2d"
 HOST = r"""

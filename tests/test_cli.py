@@ -6,10 +6,10 @@ import re
 
 import numpy as np
 import pytest
-
 from conftest import example, run_cli
-from lagrange2c.check import random_state
-from lagrange2c.spec import load_spec
+
+from lagrange2c.front.spec import load_spec
+from lagrange2c.verify.check import random_state
 
 
 def _state(tmp_path, name="polytrope_2d", n=50, **override):
@@ -190,7 +190,7 @@ def test_compiler_flags_are_a_separate_cache_entry(tmp_path):
         code, _, err = run_cli("eval", example("polytrope_2d"), "--state", state, "--out",
                                tmp_path / "o.npz", *extra)
         assert code == 0, err
-    from lagrange2c.jit import BuildOptions
+    from lagrange2c.run.jit import BuildOptions
 
     assert "-march=native" in BuildOptions(march_native=True).compile_args()
     assert "-march=native" not in BuildOptions().compile_args()

@@ -9,8 +9,8 @@ import os
 
 import numpy as np
 import pytest
-
 from conftest import example, run_cli
+
 from lagrange2c.cli import main, one_line
 
 
@@ -85,7 +85,7 @@ def test_emit_dissipation_json_that_is_not_a_table_of_numbers_is_one_line(tmp_pa
 def test_dissipation_numbers_become_exact_rationals():
     import sympy as sp
 
-    from lagrange2c.simulate import dissipation_from
+    from lagrange2c.simulate.driver import dissipation_from
 
     d = dissipation_from({"viscosity": {"alpha": 1.4}, "switch": {"alpha_min": 0.05}})
     assert d.viscosity_alpha == sp.Rational(7, 5) and d.viscosity_beta == 2
@@ -185,8 +185,8 @@ def test_a_huge_thread_count_is_clamped_with_a_note(threads):
 
 
 def test_a_huge_thread_count_runs_an_eval(tmp_path):
-    from lagrange2c.check import random_state
-    from lagrange2c.spec import load_spec
+    from lagrange2c.front.spec import load_spec
+    from lagrange2c.verify.check import random_state
 
     st = random_state(load_spec(example("polytrope_1d")), 20, seed=1)
     np.savez(tmp_path / "s.npz", **{k: st[k] for k in ("x", "v", "m", "h")})

@@ -3,14 +3,14 @@ derivation, the recognised meanings, and every bad input as one SpecError line."
 
 import pytest
 import sympy as sp
+from conftest import example, run_cli
 from sympy.calculus.euler import euler_equations
 
-from conftest import example, run_cli
-from lagrange2c.continuum_doc import derive_continuum, markdown
-from lagrange2c.continuum_spec import load_continuum_spec, loads_continuum_spec
+from lagrange2c.continuum.doc import derive_continuum, markdown
+from lagrange2c.continuum.spec import load_continuum_spec, loads_continuum_spec
 from lagrange2c.errors import NotSupportedError, SpecError
-from lagrange2c.exprparse import parse_expression
-from lagrange2c.spec import loads_spec
+from lagrange2c.front.exprparse import parse_expression
+from lagrange2c.front.spec import loads_spec
 
 # plain SymPy objects, built here: the same names as the spec's, so they compare equal
 x, y, t = sp.symbols("x y t", real=True)
@@ -157,7 +157,7 @@ def test_without_the_kinetic_term_meanings_are_not_guessed(no_kinetic):
 
 
 def test_2d_seed_density_through_the_same_machinery():
-    from lagrange2c.beyond import seed_spec
+    from lagrange2c.studies.beyond import seed_spec
 
     d = derive_continuum(seed_spec(2))
     vx, vy, lam2, rho2 = (sp.Function(n)(x, y, t) for n in ("v_x", "v_y", "lamda", "rho"))
@@ -310,7 +310,7 @@ def test_cli_errors_are_one_line_with_exit_code_2(tmp_path):
 
 
 def test_3d_seed_density_particle_equation_by_the_chain_rule():
-    from lagrange2c.beyond import seed_spec
+    from lagrange2c.studies.beyond import seed_spec
 
     spec = seed_spec(3)
     d = derive_continuum(spec)

@@ -8,10 +8,10 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, example
+
 from lagrange2c.api import load, loads
-from lagrange2c.codegen import ERRORS
+from lagrange2c.emit.codegen import ERRORS
 
 EMBED = ROOT / "examples" / "embed"
 MODELS = ("polytrope_1d", "polytrope_2d", "polytrope_2d:once")  # :once = [codegen] pair_loop

@@ -7,11 +7,11 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, example
+
 from lagrange2c.api import load
 from lagrange2c.errors import EvaluationError, StateError
-from lagrange2c.runtime import particle_state
+from lagrange2c.run.runtime import particle_state
 
 # The C is called with columns that skip the Python checks (as an embedding host would).
 DEGENERATE = """
@@ -99,7 +99,7 @@ def _simulated(name, adaptive=False):
     import dataclasses
 
     from lagrange2c.api import Model, loads
-    from lagrange2c.ir import Simulation
+    from lagrange2c.ir.model import Simulation
     text = example(name).read_text()
     if adaptive:
         text = (text.replace(f'"{name}"', f'"{name}_adaptive"')
@@ -108,7 +108,7 @@ def _simulated(name, adaptive=False):
 
 
 def _blob_integrator(model, n=40, expansion=0.0):
-    from lagrange2c.runtime import Integrator
+    from lagrange2c.run.runtime import Integrator
     x = np.linspace(-0.5, 0.5, n)[:, None]
     cols = particle_state(model.equations, x, expansion * x, np.full(n, 1.0 / n),
                           np.full(n, 2.0 / n))
@@ -206,7 +206,7 @@ def test_the_c_of_a_model_with_the_integrator_compiles_as_c99_and_as_cpp(tmp_pat
 THREADS = """
 import sys, numpy as np
 from lagrange2c.api import load
-from lagrange2c.check import random_state
+from lagrange2c.verify.check import random_state
 model = load(sys.argv[1])
 st = random_state(model.spec, 200, seed=4)
 one = model.compiled.evaluate(st["x"], st["v"], st["m"], st["h"], threads=1)

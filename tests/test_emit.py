@@ -6,22 +6,22 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, example
+
 from lagrange2c import __version__
 from lagrange2c.api import load, loads
-from lagrange2c.golden import example_specs, golden_files
+from lagrange2c.verify.golden import example_specs, golden_files
 
 SPECS = example_specs(ROOT)
 
 
 @pytest.mark.parametrize("spec", SPECS, ids=lambda p: p.stem)
 def test_golden_files_are_up_to_date(spec):
-    """Re-emit each example; regenerate with `python -m lagrange2c.golden` and review the diff."""
+    """Re-emit each example; regenerate with `python -m lagrange2c.verify.golden` and review the diff."""
     for rel, text in golden_files(spec, ROOT).items():
         path = ROOT / rel
-        assert path.exists(), f"{rel} missing: run python -m lagrange2c.golden"
-        assert path.read_text() == text, f"{rel} differs: run python -m lagrange2c.golden"
+        assert path.exists(), f"{rel} missing: run python -m lagrange2c.verify.golden"
+        assert path.read_text() == text, f"{rel} differs: run python -m lagrange2c.verify.golden"
 
 
 COMPILERS = [c for c in ("gcc", "clang") if shutil.which(c)]
@@ -117,7 +117,7 @@ def test_only_what_the_model_needs():
 def test_energy_output_can_be_left_out():
     """[codegen] energy = false removes the per-particle energy and the pair-potential
     energy sums from the C, and changes nothing else the model computes."""
-    from lagrange2c.check import random_state
+    from lagrange2c.verify.check import random_state
 
     text = open(example("self_gravitating_blob_3d")).read()
     on = loads(text, source="on")
@@ -135,8 +135,8 @@ def test_energy_output_can_be_left_out():
 
 def test_energy_option_errors():
     from lagrange2c.errors import NotSupportedError, SpecError
-    from lagrange2c.scenes import get
-    from lagrange2c.simulate import scene_model
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
 
     text = example("polytrope_2d").read_text() + '\n[codegen]\nenergy = "no"\n'
     with pytest.raises(SpecError, match=r"p\.toml.*\[codegen\] energy.*true or false"):

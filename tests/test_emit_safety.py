@@ -7,8 +7,8 @@ import subprocess
 
 import numpy as np
 import pytest
-
 from conftest import ROOT, example
+
 from lagrange2c.api import load, loads
 from lagrange2c.errors import SpecError
 

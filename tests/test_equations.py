@@ -2,12 +2,12 @@
 
 import numpy as np
 import pytest
-
 from conftest import example
+
 from lagrange2c.api import load, loads
-from lagrange2c.check import random_state, relative_difference, sympy_reference
-from lagrange2c.reference import explicit_equations
-from lagrange2c.runtime import particle_state
+from lagrange2c.run.runtime import particle_state
+from lagrange2c.verify.check import random_state, relative_difference, sympy_reference
+from lagrange2c.verify.reference import explicit_equations
 
 EXAMPLES = ["polytrope_1d", "polytrope_2d", "polytrope_3d", "gravity_column_2d"]
 

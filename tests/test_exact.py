@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from lagrange2c.exact import gresho, riemann, sedov, sound_wave
+from lagrange2c.simulate.exact import gresho, riemann, sedov, sound_wave
 
 G = 1.4
 # Toro (2009) Table 4.1 data and Table 4.3 exact (p*, u*, rho*L, rho*R)
@@ -216,7 +216,7 @@ def test_sedov_errors():
 def test_kh_linear_rate_matches_michalke_tanh_layer():
     # incompressible (P0 huge) homogeneous tanh layer U = (dU/2) tanh(y/d): the
     # temporal maximum is 0.1897 dU/(2d) at k d = 0.4446 (Michalke 1964)
-    from lagrange2c.exact import kelvin_helmholtz as K
+    from lagrange2c.simulate.exact import kelvin_helmholtz as K
 
     d = 0.02
 
@@ -228,8 +228,8 @@ def test_kh_linear_rate_matches_michalke_tanh_layer():
 
 
 def test_kh_linear_rate_of_the_scene_profile():
-    from lagrange2c.exact import kelvin_helmholtz as K
-    from lagrange2c.scenes import kelvin_helmholtz as KH
+    from lagrange2c.simulate.exact import kelvin_helmholtz as K
+    from lagrange2c.simulate.scenes import kelvin_helmholtz as KH
 
     s96 = K.growth_rate(KH.profile, 4 * np.pi, KH.P, 5 / 3, N=96)[0].real
     s128 = KH.linear_growth_rate()
@@ -247,7 +247,7 @@ def _shooting_rate(k, P0, gamma, s, y0=0.0, y1=0.5, steps=1000):
     import cmath
     import math
 
-    from lagrange2c.scenes import kelvin_helmholtz as KH
+    from lagrange2c.simulate.scenes import kelvin_helmholtz as KH
 
     rm, vm, L = (KH.RHO1 - KH.RHO2) / 2, (KH.V1 - KH.V2) / 2, KH.L
 
@@ -295,8 +295,8 @@ def test_kh_linear_rate_matches_an_independent_shooting_solution():
     # the scene's profile, compressible (P0 = 2.5) and nearly incompressible: the
     # shooting solution of one isolated interface against the Fourier eigenproblem
     # of the periodic box with both (they differ by the interfaces' coupling, ~e^(-2 pi))
-    from lagrange2c.exact import kelvin_helmholtz as K
-    from lagrange2c.scenes import kelvin_helmholtz as KH
+    from lagrange2c.simulate.exact import kelvin_helmholtz as K
+    from lagrange2c.simulate.scenes import kelvin_helmholtz as KH
 
     for P0, want in ((2.5, 2.8193 + 1.0278j), (1e5, 3.0187 + 1.1015j)):
         s_fourier = K.growth_rate(KH.profile, 4 * np.pi, P0, 5 / 3, N=192)[0]
@@ -309,8 +309,8 @@ def test_kh_linear_initial_value_problem():
     # the seed vy = 0.01 sin(4 pi x) evolved exactly (eigendecomposition): at t = 0
     # it is the seed; the amplitude dips (sound waves, continuous spectrum) and then
     # grows at Re s; a plain RK4 integration of the same operator agrees
-    from lagrange2c.exact import kelvin_helmholtz as K
-    from lagrange2c.scenes import kelvin_helmholtz as KH
+    from lagrange2c.simulate.exact import kelvin_helmholtz as K
+    from lagrange2c.simulate.scenes import kelvin_helmholtz as KH
 
     t = np.arange(0, 2.001, 0.05)
     y, vy = K.evolve_vy(KH.profile, 4 * np.pi, KH.P, 5 / 3, -0.01j, t, N=64)

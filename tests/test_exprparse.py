@@ -5,9 +5,9 @@ import os
 import pytest
 import sympy as sp
 
-from lagrange2c import symbols as S
 from lagrange2c.errors import SpecError
-from lagrange2c.exprparse import parse_expression
+from lagrange2c.front.exprparse import parse_expression
+from lagrange2c.ir import symbols as S
 
 NAMES = {**S.continuum_symbols(2), **S.CONSTANTS, "q": S.Q, "K": S.parameter("K")}
 x, y, rho, q, K = NAMES["x"], NAMES["y"], S.RHO, S.Q, NAMES["K"]

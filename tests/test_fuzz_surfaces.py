@@ -22,14 +22,12 @@ import shutil
 import tempfile
 import tomllib
 
+import fuzz_inputs as fi
 import numpy as np
 import pytest
+from fuzz_harness import BOUNDED, LONG, PAYLOAD, check, check_emitted_c, run_case, stub_costly_stages
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
-
-import fuzz_inputs as fi
-from fuzz_harness import (BOUNDED, LONG, PAYLOAD, check, check_emitted_c, run_case,
-                          stub_costly_stages)
 
 SPEC = """\
 name = "fuzzgas"
@@ -55,10 +53,10 @@ def world(tmp_path_factory):
     import h5py
 
     from lagrange2c.api import load
-    from lagrange2c.check import random_state
-    from lagrange2c.scenes import get
-    from lagrange2c.simulate import scene_model
-    from lagrange2c.snapshots import write_snapshot
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+    from lagrange2c.simulate.snapshots import write_snapshot
+    from lagrange2c.verify.check import random_state
 
     root = tmp_path_factory.mktemp("fuzz-world")
     (root / "fuzzgas.toml").write_text(SPEC)

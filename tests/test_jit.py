@@ -1,4 +1,4 @@
-"""Tests of the cffi JIT and its on-disk cache (lagrange2c.jit)."""
+"""Tests of the cffi JIT and its on-disk cache (lagrange2c.run.jit)."""
 
 import os
 import pathlib
@@ -8,8 +8,8 @@ import textwrap
 
 import pytest
 
-from lagrange2c import jit
 from lagrange2c.errors import CompileError
+from lagrange2c.run import jit
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -101,7 +101,7 @@ def test_xdg_cache_home_is_used_for_builds(monkeypatch, tmp_path):
 
 def test_two_processes_build_the_same_module(cache):
     script = textwrap.dedent(f"""\
-        from lagrange2c import jit
+        from lagrange2c.run import jit
         lib = jit.build("race", {sources()!r}, {CDEF!r}, main="add.c")
         print(lib.lib.l2c_add(20, 22), lib.was_cached)
         """)

@@ -7,15 +7,14 @@ process never imports the same module twice, so sources carry the test's tag.
 
 import hashlib
 import os
-import pathlib
 import shutil
 import stat
 import subprocess
 
 import pytest
 
-from lagrange2c import jit
 from lagrange2c.errors import CompileError, Lagrange2cError
+from lagrange2c.run import jit
 
 CDEF = "int l2c_add(int a, int b);"
 

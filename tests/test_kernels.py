@@ -4,8 +4,8 @@ import pytest
 import sympy as sp
 
 from lagrange2c.errors import SpecError
-from lagrange2c.kernels import BUILTIN_KERNELS, SPHERE_MEASURE, make_kernel
-from lagrange2c.symbols import Q
+from lagrange2c.front.kernels import BUILTIN_KERNELS, SPHERE_MEASURE, make_kernel
+from lagrange2c.ir.symbols import Q
 
 pi = sp.pi
 # Literature values (shared/REFERENCES.md; Dehnen & Aly 2012 for Wendland with support 1):

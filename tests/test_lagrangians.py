@@ -3,17 +3,17 @@ Lagrangians with a mass matrix, pair potentials, and the outputs users need."""
 
 import numpy as np
 import pytest
-
 from conftest import ADAPTIVE_H, PRESSURE_ENTROPY_2D, example
+
 from lagrange2c.api import load, loads
-from lagrange2c.check import minimum_particles, random_state, relative_difference
-from lagrange2c.codegen import emit
+from lagrange2c.derive.variation import derive
+from lagrange2c.emit.codegen import emit
 from lagrange2c.errors import EvaluationError, StateError
-from lagrange2c.jit import build
-from lagrange2c.optimise import optimise
-from lagrange2c.reference import explicit_equations
-from lagrange2c.runtime import CompiledModel
-from lagrange2c.variation import derive
+from lagrange2c.optimise.passes import optimise
+from lagrange2c.run.jit import build
+from lagrange2c.run.runtime import CompiledModel
+from lagrange2c.verify.check import minimum_particles, random_state, relative_difference
+from lagrange2c.verify.reference import explicit_equations
 
 
 def adaptive(d, kernel="cubic_spline", eta=1.2, extra=""):
@@ -265,7 +265,7 @@ def test_weighted_interpolant_matches_explicit_lagrangian():
     ref = explicit_equations(model.spec, st["x"], st["v"], st["m"], st["h"], st["fields"])
     diff = relative_difference(out, ref)
     assert max(diff.values()) < 1e-10, diff
-    g, A = 5 / 3, st["fields"]["A"]
+    g = 5 / 3
     assert np.allclose(out["pressure"], out["rho"] ** g, rtol=1e-12)  # P = y^gamma
     # the weight changes the forces: the unweighted model (same u) differs at O(1)
     plain = loads(PRESSURE_ENTROPY.replace('weight = "A**(1/gamma)"\n', ""))

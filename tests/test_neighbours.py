@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
-
 from conftest import example
+
 from lagrange2c.api import load
-from lagrange2c.check import random_state
 from lagrange2c.errors import EvaluationError
+from lagrange2c.verify.check import random_state
 
 
 def csr_within(x, radius):
@@ -43,7 +43,7 @@ def test_malformed_lists_are_an_error_code():
 
 @pytest.mark.parametrize("name", ["polytrope_2d", "adaptive_polytrope_3d"])
 def test_density_and_force_stages_compose_to_evaluate(name):
-    from lagrange2c.runtime import particle_state
+    from lagrange2c.run.runtime import particle_state
 
     model = load(example(name))
     st = random_state(model.spec, 300, seed=2)
@@ -148,7 +148,7 @@ def test_block_reaches_across_a_periodic_boundary_with_a_partial_block():
 
 @pytest.mark.parametrize("name", ["polytrope_2d", "adaptive_polytrope_3d"])
 def test_cell_order_sorts_by_cell_and_evaluates_the_same(name):
-    from lagrange2c.runtime import particle_state
+    from lagrange2c.run.runtime import particle_state
     model = load(example(name))
     st = random_state(model.spec, 500, seed=8)
     cols = particle_state(model.equations, st["x"], st["v"], st["m"], st["h"])
@@ -163,7 +163,7 @@ def test_cell_order_sorts_by_cell_and_evaluates_the_same(name):
 
 
 def test_cell_order_names_a_bad_particle():
-    from lagrange2c.runtime import particle_state
+    from lagrange2c.run.runtime import particle_state
     model = load(example("polytrope_2d"))
     st = random_state(model.spec, 50, seed=8)
     cols = particle_state(model.equations, st["x"], st["v"], st["m"], st["h"])

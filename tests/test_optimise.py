@@ -3,9 +3,10 @@
 from dataclasses import replace
 
 from conftest import example
+
 from lagrange2c.api import load
-from lagrange2c.optimise import fuse_particle_passes
-from lagrange2c.recipe import particle
+from lagrange2c.ir.pairs import particle
+from lagrange2c.optimise.passes import fuse_particle_passes
 
 
 def _unfused(eqs):

@@ -5,11 +5,11 @@ the finite-result check that the passes now accumulate as they go."""
 
 import numpy as np
 import pytest
-
 from conftest import example
+
 from lagrange2c.api import load, loads
-from lagrange2c.check import random_state
 from lagrange2c.errors import EvaluationError, SpecError
+from lagrange2c.verify.check import random_state
 
 PERIODIC_2D = """
 [box]
@@ -102,8 +102,8 @@ def test_a_non_finite_result_is_found_and_named():
 def test_pair_once_runs_a_scene_with_dissipation_like_the_gather_loop():
     import dataclasses
 
-    from lagrange2c.scenes import SCENES
-    from lagrange2c.simulate import run_scene
+    from lagrange2c.simulate.driver import run_scene
+    from lagrange2c.simulate.scenes import SCENES
 
     sod = SCENES["sod"]
     once = dataclasses.replace(sod, model_toml=sod.model_toml + '\n[codegen]\npair_loop = "once"\n')

@@ -7,8 +7,8 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from lagrange2c.report import fit_order, run_report  # noqa: E402
-from lagrange2c.stability import COLUMNS, run_battery  # noqa: E402
+from lagrange2c.studies.report import fit_order, run_report  # noqa: E402
+from lagrange2c.studies.stability import COLUMNS, run_battery  # noqa: E402
 
 
 def _numbers(x):

@@ -11,12 +11,12 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import ROOT
+
 from lagrange2c.cli import main
 from lagrange2c.errors import SpecError
-from lagrange2c.scenes import get
-from lagrange2c.simulate import load_scene_file, run_scene
+from lagrange2c.simulate.driver import load_scene_file, run_scene
+from lagrange2c.simulate.scenes import get
 
 
 def cli(*args):
@@ -103,7 +103,7 @@ def test_a_scene_file_that_is_not_a_regular_file_is_refused_without_blocking(tmp
 
 
 def _snapshot(tmp_path, drop=()):
-    from lagrange2c.snapshots import write_snapshot
+    from lagrange2c.simulate.snapshots import write_snapshot
 
     n = 8
     snap = {"t": 0.0, "x": np.linspace(0, 1, n)[:, None], "v": np.zeros((n, 1)),

@@ -5,10 +5,10 @@ import json
 import h5py
 import numpy as np
 import pytest
-
 from conftest import run_cli
-from lagrange2c.scenes import SCENES, get
-from lagrange2c.simulate import run_scene
+
+from lagrange2c.simulate.driver import run_scene
+from lagrange2c.simulate.scenes import SCENES, get
 
 
 def test_sound_wave_error_decreases_with_resolution():
@@ -96,7 +96,7 @@ def test_square_pressure_entropy_heating_conserves_energy_in_a_run(monkeypatch):
     import functools
 
     import lagrange2c.api
-    from lagrange2c.variation import derive
+    from lagrange2c.derive.variation import derive
 
     scene = get("square_pressure_entropy")
     good = run_scene(scene, n=16, t_end=0.5, write_files=False, threads=1)
@@ -154,7 +154,7 @@ def test_kelvin_helmholtz_mode_grows_at_the_linear_rate():
     # with the scene's seed (its amplitude dips to 0.0082 before the mode takes over)
     # and the same least-squares fit over t = 0.6-1.2 of it (2.94; eigenmode 2.83).
     # At n = 32 (dx > L) the layer is unresolved and the mode grows ~10 % too fast.
-    from lagrange2c.scenes import kelvin_helmholtz as KH
+    from lagrange2c.simulate.scenes import kelvin_helmholtz as KH
 
     s = run_scene(get("kelvin_helmholtz"), n=32, t_end=1.3, write_files=False, threads=1)
     d = s["diagnostics"]

@@ -9,8 +9,8 @@ import pytest
 import sympy as sp
 
 import lagrange2c
-from lagrange2c import scenes
 from lagrange2c.errors import SpecError
+from lagrange2c.simulate import scenes
 
 NAMES = list(scenes.SCENES)
 # small resolutions keep the evaluations fast
@@ -108,7 +108,7 @@ def test_kelvin_helmholtz_initial_state_is_smooth_and_at_uniform_pressure():
     # one lattice, masses following McNally's smoothed density, A from the summed
     # density: P = 2.5 to 1e-9 everywhere (the former two-lattice density step gave
     # 1.91-3.66 at the contact), summed density = the profile smoothed by the kernel
-    from lagrange2c.scenes import kelvin_helmholtz as KH
+    from lagrange2c.simulate.scenes import kelvin_helmholtz as KH
 
     scene = scenes.get("kelvin_helmholtz")
     st = scene.initial(32)
@@ -146,7 +146,7 @@ def test_sedov_energy_and_density(name):
 
 
 def test_glass_is_uniform_and_not_a_lattice():
-    from lagrange2c.scenes import _util as U
+    from lagrange2c.simulate.scenes import _util as U
 
     x, h, rho = U.glass(16, 2, "wendland_c4", 1.5, lower=[-0.5, -0.5])
     assert x.shape == (256, 2) and np.all((x >= -0.5) & (x < 0.5))
@@ -195,7 +195,7 @@ def test_hydrostatic_pressure_balances_gravity():
 
 
 def test_dam_break_interior_balances_gravity():
-    from lagrange2c.scenes import dam_break as D
+    from lagrange2c.simulate.scenes import dam_break as D
 
     n = SMALL["dam_break"]
     st = D.initial(n)
@@ -208,7 +208,7 @@ def test_dam_break_interior_balances_gravity():
 
 
 def test_tait_energy_gives_tait_pressure():
-    from lagrange2c.scenes import dam_break as D
+    from lagrange2c.simulate.scenes import dam_break as D
 
     rho, B, rho0, gam = sp.symbols("rho B rho0 gam", positive=True)
     u = sp.parse_expr(D.U_TAIT.replace("**", "^"), transformations="all",
@@ -247,7 +247,7 @@ def test_exact_at_t0(name):
 
 
 def test_sod_exact_both_interfaces_and_window():
-    from lagrange2c.scenes import sod
+    from lagrange2c.simulate.scenes import sod
 
     x = np.linspace(-0.999, 0.999, 2001)
     s = sod.solution(x, 0.2)
@@ -267,7 +267,7 @@ def test_diagnostics_run():
     assert d["mode_amplitude"][0] == pytest.approx(0.01, rel=0.15)  # the seeded vy = 0.01 sin
     t = np.linspace(0, 2, 21)  # transient dip, exponential growth at rate 3, saturation
     amp = np.minimum(np.maximum(0.01 * np.exp(-t), 0.004 * np.exp(3 * (t - 0.5))), 0.1)
-    from lagrange2c.scenes import kelvin_helmholtz as KH
+    from lagrange2c.simulate.scenes import kelvin_helmholtz as KH
     assert KH.growth_rate(t, amp) == pytest.approx(3.0, rel=1e-9)
     assert KH.growth_rate(t, np.full_like(t, 0.01)) == pytest.approx(0.0, abs=1e-12)
     assert KH.fitted_rate(t, amp, (0.7, 1.5)) == pytest.approx(3.0, rel=1e-9)  # pure growth

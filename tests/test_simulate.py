@@ -9,10 +9,10 @@ import sympy as sp
 
 from lagrange2c.api import Model, loads
 from lagrange2c.errors import EvaluationError
-from lagrange2c.ir import Dissipation, Simulation
-from lagrange2c.runtime import Integrator, particle_state
-from lagrange2c.scenes.base import Scene
-from lagrange2c.simulate import run_scene, scene_model
+from lagrange2c.ir.model import Dissipation, Simulation
+from lagrange2c.run.runtime import Integrator, particle_state
+from lagrange2c.simulate.driver import run_scene, scene_model
+from lagrange2c.simulate.scenes.base import Scene
 
 SOUND_1D = """
 name = "wave_1d"

@@ -5,10 +5,10 @@ import pathlib
 import pytest
 import sympy as sp
 
-from lagrange2c import symbols as S
 from lagrange2c.errors import SpecError
-from lagrange2c.ir import Box, ModelSpec
-from lagrange2c.spec import load_spec, loads_spec
+from lagrange2c.front.spec import load_spec, loads_spec
+from lagrange2c.ir import symbols as S
+from lagrange2c.ir.model import Box, ModelSpec
 
 EXAMPLES = pathlib.Path(__file__).resolve().parent.parent / "examples"
 

@@ -10,11 +10,11 @@ import sympy as sp
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from lagrange2c import symbols as S
 from lagrange2c.errors import Lagrange2cError
-from lagrange2c.exprparse import parse_expression
-from lagrange2c.ir import ModelSpec
-from lagrange2c.spec import loads_spec
+from lagrange2c.front.exprparse import parse_expression
+from lagrange2c.front.spec import loads_spec
+from lagrange2c.ir import symbols as S
+from lagrange2c.ir.model import ModelSpec
 
 VALID = """\
 name = "fuzz"

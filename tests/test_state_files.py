@@ -7,11 +7,11 @@ import zipfile
 
 import numpy as np
 import pytest
-
 from conftest import example
+
 from lagrange2c.api import load
 from lagrange2c.errors import StateError
-from lagrange2c.statefile import load_state_file, read_npz
+from lagrange2c.run.statefile import load_state_file, read_npz
 
 N = 20
 

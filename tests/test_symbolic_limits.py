@@ -11,11 +11,12 @@ import pytest
 import sympy as sp
 
 import lagrange2c
-from lagrange2c import budget, kernels
+from lagrange2c import budget
 from lagrange2c.errors import SpecError
-from lagrange2c.exprparse import parse_expression
-from lagrange2c.spec import loads_spec
-from lagrange2c.symbols import Q
+from lagrange2c.front import kernels
+from lagrange2c.front.exprparse import parse_expression
+from lagrange2c.front.spec import loads_spec
+from lagrange2c.ir.symbols import Q
 
 SOURCE = "limits.toml"
 
@@ -66,7 +67,7 @@ def test_a_kernel_support_that_is_text_is_refused_naming_the_key():
 
 
 def test_potential_flow_parameters_that_are_text_are_refused_not_evaluated():
-    from lagrange2c.beyond import potential_flow_equations
+    from lagrange2c.studies.beyond import potential_flow_equations
 
     with pytest.raises(SpecError, match="gamma: must be a number, got str"):
         potential_flow_equations(gamma="1 + 2/3")
@@ -204,7 +205,7 @@ def test_a_derivation_that_makes_zoo_in_a_piecewise_branch_is_refused_naming_the
 
 
 def test_nested_continuum_definitions_that_blow_up_are_refused_within_seconds():
-    from lagrange2c.continuum_spec import loads_continuum_spec
+    from lagrange2c.continuum.spec import loads_continuum_spec
 
     defs = "\n".join(['d0 = "v"'] + [f'd{k} = "d{k - 1}*d{k - 1} + sin(d{k - 1})"'
                                      for k in range(1, 31)])

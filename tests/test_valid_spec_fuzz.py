@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 import lagrange2c
 from lagrange2c import budget
 from lagrange2c.errors import Lagrange2cError
-from lagrange2c.jit import BuildOptions
+from lagrange2c.run.jit import BuildOptions
 
 SOURCE = "fuzzed.toml"
 CASE_SECONDS = 60  # derivation and CSE each get budget.SECONDS (set below), plus the C build

@@ -3,7 +3,7 @@
 Heating the entropy A_k raises w_k = A_k^(1/gamma) and with it the weighted
 density of k's neighbours, so dA_k/dt must come from the total energy's
 derivative dE/dA_k, not from du_k/dA_k alone.  The checks use the written-out
-N-particle energy of ``lagrange2c.reference`` (30-digit root finding for h,
+N-particle energy of ``lagrange2c.verify.reference`` (30-digit root finding for h,
 numerical derivatives of the one number E), nothing of the derived equations."""
 
 import dataclasses
@@ -11,18 +11,18 @@ import dataclasses
 import numpy as np
 import pytest
 import sympy as sp
-
 from conftest import ADAPTIVE_H, PRESSURE_ENTROPY_2D
+
 from lagrange2c.api import Model, loads
-from lagrange2c.check import minimum_particles, random_state
-from lagrange2c.codegen import emit
+from lagrange2c.derive.variation import derive
+from lagrange2c.emit.codegen import emit
 from lagrange2c.errors import NotSupportedError
-from lagrange2c.ir import Dissipation, Simulation
-from lagrange2c.jit import build
-from lagrange2c.optimise import optimise
-from lagrange2c.reference import explicit_energy_rates
-from lagrange2c.runtime import CompiledModel
-from lagrange2c.variation import derive
+from lagrange2c.ir.model import Dissipation, Simulation
+from lagrange2c.optimise.passes import optimise
+from lagrange2c.run.jit import build
+from lagrange2c.run.runtime import CompiledModel
+from lagrange2c.verify.check import minimum_particles, random_state
+from lagrange2c.verify.reference import explicit_energy_rates
 
 PRESSURE_ENTROPY = PRESSURE_ENTROPY_2D.format(name="pe_dissipation_2d")
 ADAPTIVE = ADAPTIVE_H

@@ -9,11 +9,11 @@ import sys
 
 import numpy as np
 import pytest
-
 from conftest import example
+
 from lagrange2c.api import load, loads
-from lagrange2c.check import random_state
-from lagrange2c.runtime import Integrator, particle_state
+from lagrange2c.run.runtime import Integrator, particle_state
+from lagrange2c.verify.check import random_state
 
 ONCE = '\n[codegen]\npair_loop = "once"\n'
 
@@ -83,8 +83,8 @@ def test_repeated_evaluations_do_not_fault_their_memory_in_again():
 
 
 def test_integrator_with_its_workspace_matches_steps_without():
-    from lagrange2c.scenes import get
-    from lagrange2c.simulate import scene_model
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
 
     scene = get("sod")
     state = scene.initial(100)

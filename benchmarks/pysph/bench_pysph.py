@@ -36,10 +36,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # benchmarks/common.py (numpy + ctypes only)
 
-import numpy as np  # noqa: E402
-
 import common  # noqa: E402
-
+import numpy as np  # noqa: E402
 
 try:  # PySPH translates these methods to Cython: module level, one-line statements
     from pysph.sph.equation import Equation

@@ -26,7 +26,7 @@ sod -- PySPH's own example pysph.examples.gas_dynamics.sod_shocktube (SodShockTu
   Gaussian kernel, hdx 1.2, constant-mass particles (dx_r = 8 dx_l), mirrored boundaries
   at x = +-0.5, PECIntegrator with fixed dt = 1e-4; --nl = particles in [-0.5, 0) (the
   meaning of lagrange2c's sod n).  L1 errors against the exact Riemann solution
-  (lagrange2c/exact/riemann.py, numpy-only, loaded by path) over |x| <= 0.4, as
+  (lagrange2c/simulate/exact/riemann.py, numpy-only, loaded by path) over |x| <= 0.4, as
   lagrange2c's sod diagnostics.  Wall time: the whole app.run() minus nothing (it includes
   PySPH's setup; the compile is cached after the first run and excluded by a warm-up).
 
@@ -37,13 +37,13 @@ sedov_2d -- PySPH's own example pysph.examples.gas_dynamics.sedov (SedovPointExp
   x = -0.5 + i dx (n even) in the periodic box [-0.5, 0.5)^2, m = rho0 dx^2, E = 1 spread
   with lagrange2c's Wendland C4 weights W(r, h0) (h0 = its eta 1.2 lattice h), ambient
   P = 1e-6, gamma 5/3.  rho_l1 = mean |rho - exact| over all particles
-  (lagrange2c/exact/sedov.py profile, E 1, rho0 1).
+  (lagrange2c/simulate/exact/sedov.py profile, E 1, rho0 1).
 
 gresho -- PySPH 1.0b2 has no Gresho-Chan example: GasDScheme configured as the 'mpm'
   choice of its kelvin_helmholtz_instability example (kernel_factor 1.2, alpha1 1,
   alpha2 0.1, beta 2, update_alpha1/2, Gaussian kernel, PECIntegrator, adaptive dt from
   1e-3), on lagrange2c's gresho setup (periodic [0,1)^2, cell-centred n x n lattice,
-  rho 1, gamma 5/3, v_phi and P of lagrange2c/exact/gresho.py, m = dx^2).
+  rho 1, gamma 5/3, v_phi and P of lagrange2c/simulate/exact/gresho.py, m = dx^2).
   speed_l1 = mean |speed - v_phi(r)| over all particles.  Wall time (both): solver.solve()
   only, after a warm-up compile.
 """
@@ -69,7 +69,7 @@ GAMMA_SW, A_SW, T_SW = 5.0 / 3.0, 1e-4, 1.0
 
 def _load(name):
     spec = importlib.util.spec_from_file_location(f"_l2c_exact_{name}",
-                                                  REPO / "lagrange2c" / "exact" / f"{name}.py")
+                                                  REPO / "lagrange2c" / "simulate" / "exact" / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -187,7 +187,7 @@ def _wc4(q):
 
 def _wc4_lattice_q(eta, d=2):
     """h/dx that lagrange2c's adaptive smoothing converges to on the lattice
-    (q = eta S(q)^(-1/d), S the lattice sum; as lagrange2c.scenes._util.lattice_q)."""
+    (q = eta S(q)^(-1/d), S the lattice sum; as lagrange2c.simulate.scenes._util.lattice_q)."""
     sigma = 9.0 / (4.0 * math.pi)  # 2D Wendland C4 with support 2h
     q = eta
     for _ in range(50):
@@ -215,7 +215,7 @@ def _run_app(app, tmp):
 
 def gresho(n, t_end):
     """Gresho-Chan vortex as lagrange2c's scene: periodic [0,1)^2, cell-centred n x n
-    lattice, rho 1, gamma 5/3, v = v_phi(r) e_phi and P(r) of lagrange2c/exact/gresho.py
+    lattice, rho 1, gamma 5/3, v = v_phi(r) e_phi and P(r) of lagrange2c/simulate/exact/gresho.py
     about (0.5, 0.5); m = rho dx^2.  PySPH 1.0b2 has no Gresho example, so the scheme is
     PySPH's GasDScheme (MPM) configured as its kelvin_helmholtz_instability example's
     'mpm' choice (the periodic 2D gas example): kernel_factor 1.2, alpha1 1, alpha2 0.1,

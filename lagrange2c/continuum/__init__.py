@@ -1,0 +1,1 @@
+"""Seed section 5: Eulerian fields beside the particles, their variation and meaning."""

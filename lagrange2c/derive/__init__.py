@@ -1,0 +1,1 @@
+"""Derivation: the discrete Lagrangian (recipe), its variation and dissipation."""

@@ -1,0 +1,113 @@
+"""Artificial dissipation, only for scenes that ask for it.
+
+Viscosity comes from a Rayleigh dissipation function, differentiated by SymPy
+like the Lagrangian: for each pair with approach speed w = v_ij . r_ij/r < 0,
+
+    D_ij = kappa_ij w^2 / 2,  kappa_ij = -alpha m_i m_j v_sig dW_ij/dr / rho_ij  (>= 0),
+
+with v_sig = c_i + c_j - beta w (Monaghan 1997), dW_ij the mean of the two
+kernels, rho_ij the mean density; v_sig is held fixed in the differentiation,
+as usual.  The friction force is F_i = -dD/dv_i and the dissipated power
+w dD/dw (= 2 D) heats both particles equally, so total energy is conserved.
+Conductivity (Price 2008) moves u between particles at v_sig = sqrt(|P_i - P_j|/rho_ij).
+
+With a weighted interpolant (``[lagrangian] weight``, rho_i = sum_j m_j w_j W_ij) the
+pair density rho_ij is the mean of the mass densities rho_i / w_i, not of the
+weighted sums (see :func:`mass_density`).  Where the heat goes into a field the
+weight depends on (pressure-entropy SPH: w = A^(1/gamma)), the rate of that field
+comes from the total energy's derivative in it, neighbours included
+(``variation.HeatBalance``), so the heating still conserves total energy.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from lagrange2c.derive.recipe import kernel_w, particle_substitution
+from lagrange2c.ir import symbols as S
+from lagrange2c.ir.equations import Assignment, Pass
+from lagrange2c.ir.pairs import RINV, R, particle, separation
+
+
+def _mean_kernel_derivative(spec):
+    w_i = kernel_w(spec, particle("h", "i"))
+    w_j = kernel_w(spec, particle("h", "j"))
+    return (sp.diff(w_i, R) + sp.diff(w_j, R)) / 2
+
+
+def mass_density(spec, side):
+    """rho / w, the mass density of a particle: m_i over its volume m_i w_i / rho_i.
+
+    Unweighted (w = 1) it is the summed density.  With a weight, rho carries the
+    units of w (pressure-entropy SPH: y = sum_j m_j A_j^(1/gamma) W_ij = P^(1/gamma)),
+    so the weighted sum cannot stand in the viscosity's pair density; y_i / w_i is
+    the density that h_i = eta (m_i w_i / y_i)^(1/d) and the sound speed
+    c^2 = w dP/dy (= gamma P / (y / w) for an ideal gas) already use, so v_sig and
+    rho_ij belong together.  Hopkins (2013) takes the ordinary summed mass density
+    in the dissipation; y_i / w_i is also a mass density (for PE SPH: (P_i/A_i)^(1/gamma),
+    the particle's own density at the smoothed pressure, sharp at a contact where the
+    summed one is smeared) and needs no extra sum.
+    """
+    w = spec.expanded_weight().xreplace(particle_substitution(spec, side))
+    return particle("rho", side) / w
+
+
+def dissipation_pass(spec, diss, variation_to_pair_form, balance=None):
+    """The pair pass of friction forces, heating and the largest signal speed.
+
+    ``balance`` (a ``variation.HeatBalance``): also sum the neighbours' part of
+    dE/dA_i for a heat field the interpolant's weight depends on.
+    """
+    d = spec.dimension
+    axes = S.axes(d)
+    i, j = "i", "j"
+    m_i, m_j = particle("m", i), particle("m", j)
+    rho_bar = (mass_density(spec, i) + mass_density(spec, j)) / 2
+    dW = _mean_kernel_derivative(spec)
+    v_rel = [particle("v" + a, i) - particle("v" + a, j) for a in axes]
+    w = sum(separation(a) * dv for a, dv in zip(axes, v_rel)) * RINV  # approach speed
+    w_neg, vsig = sp.Symbol("w_approach", real=True), sp.Symbol("vsig_ij", positive=True)
+    alpha = (particle("alpha", i) + particle("alpha", j)) / 2 if diss.switch_alpha_min is not None \
+        else diss.viscosity_alpha
+    sums, maxima, pair, after = [], [], [], []
+    pair.append(Assignment(w_neg, sp.Min(w, 0)))
+    pair.append(Assignment(vsig, particle("sound_speed", i) + particle("sound_speed", j)
+                           - diss.viscosity_beta * w_neg))
+    maxima.append(Assignment(sp.Symbol("vsig_max_acc", real=True), vsig))
+    heat = sp.Integer(0)
+    if diss.viscosity_alpha is not None:
+        kappa = -alpha * m_i * m_j * vsig * dW / rho_bar
+        D = kappa * w_neg**2 / 2  # Rayleigh dissipation function of the pair
+        dD_dw = sp.diff(D, w_neg)
+        for a, dv in zip(axes, v_rel):
+            # dD/dv_i = dD/dw * dw/dv_i (w_neg = w where it is not zero)
+            dw_dv = sp.diff(w, particle("v" + a, i))
+            acc = sp.Symbol(f"viscosity_{a}_sum", real=True)
+            sums.append(Assignment(acc, -dD_dw * dw_dv))
+            after.append(Assignment(particle(f"viscosity_force_{a}", i), acc))
+        heat += w_neg * dD_dw / 2  # half of the pair's dissipated power to each particle
+    if diss.conductivity_alpha is not None:
+        vsig_u = sp.sqrt(sp.Abs(particle("pressure", i) - particle("pressure", j)) / rho_bar)
+        heat += (diss.conductivity_alpha * m_i * m_j * vsig_u
+                 * (particle("u", i) - particle("u", j)) / rho_bar * dW)
+    heat_acc = sp.Symbol("heating_sum", real=True)
+    sums.append(Assignment(heat_acc, heat))
+    after.append(Assignment(particle("heating", i), heat_acc / m_i))
+    after.append(Assignment(particle("vsig_max", i), sp.Symbol("vsig_max_acc", real=True)))
+    if balance is not None:
+        sums.append(balance.pair_sum)
+        after.append(balance.after)
+    return Pass(name="dissipation_pass",
+                doc="artificial viscosity from the Rayleigh function D_ij = kappa_ij w^2/2 "
+                    "(F_i = -dD/dv_i, heating w dD/dw shared), conductivity, max signal speed",
+                neighbours="symmetric", skip_self=True, pair=tuple(pair), sums=tuple(sums),
+                maxima=tuple(maxima), after=tuple(after))
+
+
+def switch_rate(spec, diss):
+    """Morris & Monaghan (1997): d alpha/dt = -(alpha - alpha_min)/tau + max(-div v, 0)(alpha_max - alpha)."""
+    alpha = particle("alpha", "i")
+    tau = particle("h", "i") / (diss.switch_decay * particle("sound_speed", "i"))
+    div_v = -particle("drho_dt", "i") / particle("rho", "i")
+    return (-(alpha - diss.switch_alpha_min) / tau
+            + sp.Max(-div_v, 0) * (diss.switch_alpha_max - alpha))

@@ -1,0 +1,1 @@
+"""Back end: the C printer, the emitted source, build files and the derivation document."""

@@ -1,0 +1,511 @@
+"""Stage 4: print the optimised passes as C, with Jinja2 for the loop skeleton only.
+
+Expressions go through :class:`~lagrange2c.emit.printer.SPHCodePrinter`; the templates
+in the top-level ``templates/`` (package data ``lagrange2c.templates``) hold the
+signatures, loops and the cell-linked list.  Only what a model uses is emitted:
+arrays, kernel derivatives and loads are collected from the expressions.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from functools import lru_cache
+
+import jinja2
+import sympy as sp
+
+from lagrange2c import __version__
+from lagrange2c.emit.csafe import c_double as _c_double
+from lagrange2c.emit.csafe import check_field_names, check_model_name, comment_text
+from lagrange2c.emit.printer import SPHCodePrinter, power_bases_to_temporaries
+from lagrange2c.errors import SpecError
+from lagrange2c.fileio import package_data
+from lagrange2c.ir import symbols as S
+from lagrange2c.ir.equations import Equations, Pass
+from lagrange2c.ir.pairs import RINV, SIGN_DX, KernelD2F, KernelDF, KernelF, R
+from lagrange2c.ir.symbols import Q
+from lagrange2c.optimise.fold import fold_constants
+
+#: (code, label, message) of every return code of the generated functions.
+ERRORS = (
+    (0, "OK", "success"),
+    (1, "ERR_NULL", "a required pointer argument is NULL"),
+    (2, "ERR_NOMEM", "out of memory"),
+    (3, "ERR_NONFINITE_INPUT", "an input value is not finite (NaN or infinity)"),
+    (4, "ERR_BAD_MASS", "a particle mass is not positive"),
+    (5, "ERR_BAD_SMOOTHING_LENGTH", "a smoothing length is not positive"),
+    (6, "ERR_NONFINITE_RESULT", "a result is not finite (NaN or infinity)"),
+    (7, "ERR_BOX_TOO_SMALL", "a periodic box side is shorter than twice the kernel reach"),
+    (8, "ERR_H_NOT_CONVERGED", "the smoothing-length iteration did not converge"),
+    (9, "ERR_TIMESTEP_COLLAPSE", "the time step collapsed below dt_min"),
+    (10, "ERR_BAD_NEIGHBOURS", "the neighbour lists are malformed (offsets, indices, order, or i missing)"),
+    (11, "ERR_BAD_EXTENT", "the particles' extent is not finite (positions too far apart)"),
+    (12, "ERR_ABI_MISMATCH", "the caller's header does not match this library (ABI, fields)"),
+    (13, "ERR_NEIGHBOURS_TOO_SHORT", "a kernel reaches beyond the neighbour lists' reach"),
+)
+
+
+@dataclass(frozen=True)
+class EmittedSource:
+    name: str
+    header: str  # NAME.h
+    source: str  # NAME.c
+    cdef: str  # the declarations of NAME.h, for cffi
+
+    def files(self):
+        return {f"{self.name}.h": self.header, f"{self.name}.c": self.source}
+
+
+def _templates_dir():
+    return package_data("templates", "model.c.j2").parent
+
+
+@lru_cache(maxsize=1)
+def environment():
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(_templates_dir())),
+                             undefined=jinja2.StrictUndefined, trim_blocks=True,
+                             lstrip_blocks=True, keep_trailing_newline=True,
+                             autoescape=False)
+    env.filters["add_prefix"] = lambda s, prefix: f"{prefix}{s}"
+    env.filters["add_suffix"] = lambda s, suffix: f"{s}{suffix}"
+    env.filters["comment"] = comment_text  # every outside text in a C comment goes through it
+    return env
+
+
+# Cells 1/k of the kernel reach wide: the candidates of a particle fill (2k + 1)^d
+# cells, closer to the sphere of radius reach than 3^d reach-wide cells (3D: 27 %
+# of the candidates are neighbours at k = 2, 15 % at k = 1), at the price of more rows
+# of cells per particle.  Measured (benchmarks/README.md, N = 1e5, one thread, time
+# against k = 1): 2D 0.80 at k = 2, 0.71 at k = 3; 3D 0.86 at k = 2, 0.98 at k = 3;
+# adaptive h 2D 0.63, 3D 0.70 at k = 2.  1D: no measurable change (one row anyway).
+CELL_SPLIT = {1: 2, 2: 3, 3: 2}
+
+
+class _PassPrinter:
+    """Turns one Pass into the lines the template places."""
+
+    def __init__(self, eqs: Equations, printer: SPHCodePrinter):
+        self.eqs = eqs
+        self.printer = printer
+        self.arrays = {a.name: a for a in eqs.arrays}
+        # arrays each pass reads (either side): an output later passes read is also
+        # kept in the cell-ordered copy; any other goes straight to the caller's array
+        self.reads = [{arr.name for arr, _ in map(self.array_of, self.used(ps, once=True))
+                       if arr is not None}
+                      for ps in eqs.passes]
+
+    def expr(self, e):
+        return self.printer.doprint(fold_constants(e))
+
+    def array_of(self, sym):
+        name = sym.name
+        if len(name) > 2 and name[-2] == "_" and name[-1] in "ij" and name[:-2] in self.arrays:
+            return self.arrays[name[:-2]], name[-1]
+        return None, None
+
+    def access(self, array, index, holder=None, store=False):
+        """array[index] through a local copy of the array's pointer (declared by
+        ``pointer_lines``): a struct member would be reloaded after every call the
+        compiler cannot see through, e.g. sqrt's errno path in the pair loop."""
+        holder = holder or ("ctx" if array.role == "work" else "p")
+        local = f"{holder}_{array.name}"
+        self.touched[local] = (holder, array, self.touched.get(local, (0, 0, False))[2] or store)
+        return f"{local}[{index}]"
+
+    @staticmethod
+    def pointer_lines(*touched):
+        """{local pointer name: its declaration} for the arrays the passes touched."""
+        merged = {}
+        for t in touched:
+            for local, (holder, array, stored) in t.items():
+                merged[local] = (holder, array, stored or merged.get(local, (0, 0, False))[2])
+        lines = {}
+        for local, (holder, array, stored) in sorted(merged.items()):
+            member = "ctx->out" if holder == "out" else holder
+            lines[local] = f"{'' if stored else 'const '}double *const {local} = {member}->{array.name};"
+        return lines
+
+    def read_later(self, k):
+        """The arrays a pass after pass k reads: {name: None}, or {name: the run-time
+        flag} for those only the pass fused into pass k reads (with the flag set,
+        that pass has them as locals: no copy need be stored)."""
+        passes, later = self.eqs.passes, self.reads[k + 1:]
+        if not later:
+            return {}
+        rest = set().union(*later[1:])
+        fused = passes[k + 1].fused_into == passes[k].name
+        return {name: f"ctx->fuse_{passes[k + 1].name}" if fused and name not in rest else None
+                for name in later[0] | rest}
+
+    def used(self, ps: Pass, once=False):
+        inside = ps.iterate.inside if ps.iterate else ()
+        used = set()
+        for a in ps.before + ps.pair + ps.sums + (ps.sums_j if once else ()) + ps.maxima + ps.after + inside:
+            used |= a.expr.free_symbols
+        return used
+
+    def section(self, ps: Pass, exprs, defined, extra=()):
+        """The loads and ``before`` lines that ``exprs`` need (a pass visiting pairs
+        once has two loops over i, each declaring only what it uses)."""
+        needed = set(extra).union(*(e.free_symbols for e in exprs))
+        chosen = []
+        for a in reversed(ps.before):
+            if a.target in needed:
+                chosen.append(a)
+                needed |= a.expr.free_symbols
+        loaded = self.loaded(needed, "i", defined)
+        return (self.loads(loaded, "i"),
+                [f"const double {a.target.name} = {self.expr(a.expr)};" for a in reversed(chosen)],
+                set(loaded) | {a.target for a in chosen})
+
+    def once(self, ps: Pass, read_later):
+        """The lines of a symmetric pass that visits each pair once (``sums_j``):
+        one loop over pairs j > i adding to both particles, then one over i."""
+        axes = S.axes(self.eqs.dimension)
+        defined = {a.target for a in ps.before + ps.pair + ps.after}
+        cutoff = [sp.Symbol(f"{a}_i", real=True) for a in axes] + [sp.Symbol("h_i", positive=True)]
+        for a in axes + ("h",):  # positions and the symmetric cutoff's h_j
+            self.access(self.arrays[a], "j")
+        slot = {a.target: k for k, a in enumerate(ps.sums)}
+        # (a particle's sums side by side: one cache line takes all of a pair's updates)
+        to_j = [f"mine[j * {len(ps.sums)} + {slot[a.target]}] += {self.expr(a.expr)};"
+                for a in ps.sums_j]
+        start = {a.target: self.expr(a.expr) for a in ps.sums_self}  # the j = i terms
+        loads_pair, before_pair, _ = self.section(
+            ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j + ps.sums_self], defined, cutoff)
+        loads_final, before_final, scope = self.section(ps, [a.expr for a in ps.after], defined)
+        return dict(nsums=len(ps.sums), accumulators=[a.target.name for a in ps.sums],
+                    start=[start.get(a.target, "0.0") for a in ps.sums],
+                    name=ps.name, neighbours="symmetric", skip_self=False,
+                    **self.symmetric_cutoff(),
+                    loads_pair=loads_pair, before_pair=before_pair,
+                    loads_final=loads_final, before_final=before_final,
+                    scope=scope | {a.target for a in ps.after},  # declared in the loop after the pairs
+                    pair=self.pair_lines(ps, self.used(ps, once=True), defined) + to_j,
+                    after=self.after_lines(ps, read_later))
+
+    def symmetric_cutoff(self):
+        """A pair interacts within the larger of the two kernels' reaches."""
+        support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
+        # (a ternary, not fmax: fmax is a libm call in the innermost loop)
+        return dict(radius="reach_i" if self.eqs.adaptive else "c->reach", cutoff2="reach_ij * reach_ij",
+                    cutoff=["const double h_j_cut = p_h[j];",
+                            f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"])
+
+    def pair_lines(self, ps: Pass, used, defined):
+        pair = []
+        one_d = self.eqs.dimension == 1
+        if R in used or RINV in used:
+            pair.append("const double r = fabs(dx);" if one_d else "const double r = sqrt(r2);")
+        if RINV in used:
+            pair.append("const double rinv = r > 0.0 ? 1.0 / r : 0.0;")
+        if SIGN_DX in used:
+            pair.append("const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));")
+        pair += self.loads(used, "j", defined)
+        pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
+        pair += [f"{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
+        for a in ps.maxima:
+            pair += [f"const double {a.target.name}_pair = {self.expr(a.expr)};",
+                     f"if ({a.target.name}_pair > {a.target.name}) {a.target.name} = "
+                     f"{a.target.name}_pair;"]
+        return pair
+
+    def after_lines(self, ps: Pass, read_later):
+        after, checked = [], []
+        for a in ps.after:
+            after.append(f"const double {a.target.name} = {self.expr(a.expr)};")
+            array, side = self.array_of(a.target)
+            if array is not None and side == "i":
+                after += self.store(array, a.target.name, read_later)
+                if array.role != "work":
+                    checked.append(a.target.name)
+        return after + self.check_line(checked)
+
+    @staticmethod
+    def check_line(names):
+        """One add per particle: NaN or inf in any of the results makes it NaN."""
+        total = names[0] if len(names) == 1 else f"({' + '.join(names)})"
+        return [f"finite_check += {total} * 0.0;"] if names else []
+
+    def store(self, array, value, read_later):
+        """Lines storing particle i's value of an array (``after_lines`` adds the
+        results to the finite-result check).
+
+        Outputs go to the caller's array at the particle's input index (no scatter
+        pass afterwards); those a later pass reads also into the cell-ordered copy.
+        In/out arrays (h) stay in the copy until the evaluation succeeds: on failure
+        the caller's h is left as it was.
+        """
+        if array.role == "work":
+            return [f"{self.access(array, 'i', store=True)} = {value};"]
+        lines = []
+        if array.role == "inout" or array.name in read_later:
+            flag = None if array.role == "inout" else read_later[array.name]
+            lines.append(f"{'if (!' + flag + ') ' if flag else ''}"
+                         f"{self.access(array, 'i', store=True)} = {value};")
+        if array.role == "output":
+            lines.append(f"{self.access(array, 'oi', holder='out', store=True)} = {value};")
+        return lines
+
+    def loaded(self, used, side, defined):
+        """The symbols of ``used`` that are loads from particle ``side``'s arrays."""
+        return [sym for sym in sorted(used, key=lambda s: s.name)
+                if self.array_of(sym)[1] == side and sym not in defined]
+
+    def loads(self, symbols, side, defined=frozenset()):
+        return [f"const double {sym.name} = {self.access(self.array_of(sym)[0], side)};"
+                for sym in self.loaded(symbols, side, defined)]
+
+    def __call__(self, ps: Pass):
+        """The template's view of a pass; one that visits pairs once also has its
+        gather variant printed (for host neighbour lists, which need not be symmetric)."""
+        self.touched = {}
+        if not ps.sums_j:
+            return self.print_pass(ps, ps)
+        ctx = self.print_pass(ps.gather_variant, ps)
+        k = self.eqs.passes.index(ps)
+        ctx["once"] = self.once(ps, self.read_later(k))
+        ctx["touched"] = self.touched
+        return ctx
+
+    def print_pass(self, ps: Pass, listed: Pass):
+        axes = S.axes(self.eqs.dimension)
+        inside = ps.iterate.inside if ps.iterate else ()
+        used = self.used(ps)
+        if ps.neighbours:  # the pair loop reads positions (and h for the symmetric cutoff)
+            for a in axes + (("h",) if ps.neighbours == "symmetric" else ()):
+                self.access(self.arrays[a], "j")
+        k = self.eqs.passes.index(listed)
+        read_later = self.read_later(k)
+        defined = {a.target for a in ps.before + ps.pair + ps.after + inside}
+        if ps.iterate:
+            defined.add(ps.iterate.unknown)
+        if ps.neighbours:
+            used |= {sp.Symbol(f"{a}_i", real=True) for a in axes}
+        if ps.neighbours in ("gather", "symmetric"):
+            used.add(sp.Symbol("h_i", positive=True))
+        support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
+        ctx = dict(name=ps.name, doc=ps.doc, neighbours=ps.neighbours, skip_self=ps.skip_self)
+        ctx["loaded_i"] = self.loaded(used, "i", defined)
+        ctx["loads_i"] = self.loads(ctx["loaded_i"], "i")
+        # what the loop body over i declares (a pass fused into this one needs no load of it)
+        ctx["scope"] = set(ctx["loaded_i"]) | {a.target for a in ps.before + ps.after + inside}
+        if ps.iterate:
+            ctx["scope"].add(ps.iterate.unknown)
+        ctx["before"] = [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.before]
+        ctx["accumulators"] = [a.target.name for a in ps.sums + ps.maxima]
+        ctx["cutoff"], ctx["cutoff2"], ctx["radius"] = [], None, None
+        pair = []
+        if ps.neighbours:
+            if ps.neighbours == "gather":
+                ctx["before"].append(f"const double radius_i = {support} * h_i;")
+                ctx["radius"], ctx["cutoff2"] = "radius_i", "radius_i * radius_i"
+            elif ps.neighbours == "symmetric":
+                ctx.update(self.symmetric_cutoff())
+            elif ps.neighbours == "radius":
+                ctx["radius"] = _c_double(ps.cutoff)
+                ctx["cutoff2"] = _c_double(ps.cutoff**2)
+            pair = self.pair_lines(ps, used, defined)
+        ctx["pair"] = pair
+        if ps.iterate:
+            it = ps.iterate
+            array, _ = self.array_of(it.unknown)
+            stored = [(a.target.name, arr) for a in inside
+                      for arr in [self.array_of(a.target)[0]] if arr is not None]
+            ctx["iterate"] = dict(
+                unknown=it.unknown.name, array=array.name, residual=it.residual.name,
+                slope=it.slope.name, max_iterations=it.max_iterations,
+                declared=[a.target.name for a in inside],
+                inside=[f"{a.target.name} = {self.expr(a.expr)};" for a in inside],
+                stores=[line for name, arr in stored for line in self.store(arr, name, read_later)]
+                + self.check_line([name for name, arr in stored if arr.role != "work"]))
+        else:
+            ctx["iterate"] = None
+        after = self.after_lines(ps, read_later)
+        ctx["after"] = after
+        ctx["touched"] = self.touched
+        ctx["fused"] = None
+        ctx["fused_into"] = listed.fused_into
+        ctx["once"] = None
+        # (the caller's arrays are stored at the particle's input index oi)
+        ctx["stores_out"] = any(holder == "out" for holder, _, _ in self.touched.values())
+        return ctx
+
+
+def _kernel_functions(eqs: Equations, printer: SPHCodePrinter):
+    used = set()
+    for ps in eqs.passes:
+        for a in ps.before + ps.pair + ps.sums + ps.after + (ps.iterate.inside if ps.iterate else ()):
+            used |= {type(f) for f in a.expr.atoms(KernelF, KernelDF, KernelD2F)}
+    out = []
+    for cls, suffix, order in ((KernelF, "f", 0), (KernelDF, "dfdq", 1), (KernelD2F, "d2fdq2", 2)):
+        if cls not in used:
+            continue
+        pieces = []
+        for expr, bound in eqs.kernel_pieces:
+            # Factored forms as written ((2 - q)**3, not its expansion): an expanded
+            # polynomial loses all its digits near the support edge, where f -> 0.
+            names = sp.numbered_symbols("s")
+            e = sp.diff(expr, Q, order)
+            if e.is_polynomial(Q):  # a product of factors is cheaper and as accurate near q -> support
+                factored = sp.factor(e)
+                e = factored if sp.count_ops(factored) < sp.count_ops(e) else e
+            temps, (body,) = sp.cse(fold_constants(e), symbols=names)
+            bases, (body,) = power_bases_to_temporaries([body], names)
+            temps += bases
+            lines = [f"const double {t} = {printer.doprint(e)};" for t, e in temps]
+            pieces.append((_c_double(bound), lines, printer.doprint(body)))
+        out.append(dict(suffix=suffix, pieces=pieces))
+    return out
+
+
+def _tolerance(eqs):
+    for ps in eqs.passes:
+        if ps.iterate:
+            return float(ps.iterate.tolerance)
+    return 0.0
+
+
+def _density_outputs(eqs):
+    """Arrays the first (density) pass writes: what the force stage reads back."""
+    first = eqs.passes[0]
+    targets = [a.target for a in first.after + (first.iterate.inside if first.iterate else ())]
+    names = {a.name for a in eqs.arrays}
+    return sorted({t.name[:-2] for t in targets if t.name.endswith("_i") and t.name[:-2] in names})
+
+
+def _sorted_arrays(eqs, reads, density_outputs):
+    """Arrays the passes read through the cell-ordered copies: the inputs, and the
+    outputs some pass reads back (rho in the force pass, say)."""
+    reads = set().union(*reads)
+    return [a.name for a in eqs.arrays if a.role in ("input", "inout")
+            or (a.role == "output" and (a.name in reads or a.name in density_outputs))]
+
+
+def _simulation_context(eqs):
+    sim = eqs.simulation
+    if sim is None:
+        return dict(simulation=False, walls=False, dissipation=False, evolved=[],
+                    evolved_inputs=[], advanced=[])
+    names = {a.name for a in eqs.arrays}
+    evolved = [(f, f"d{f}_dt") for f in ([sim.heat_field] if sim.heat_field else [])]
+    if "alpha" in names:
+        evolved.append(("alpha", "dalpha_dt"))
+    inputs = [f for f, _ in evolved if eqs.array(f).role == "input"]
+    axes = S.axes(eqs.dimension)
+    return dict(simulation=True, walls=sim.walls, dissipation=sim.dissipation is not None,
+                evolved=evolved, evolved_inputs=inputs,
+                advanced=list(axes) + ["v" + a for a in axes] + inputs)  # (advance writes them)
+
+
+SCRATCH_FIXED = 10
+
+
+def render_context(eqs: Equations):
+    printer = SPHCodePrinter(eqs.name)
+    pass_printer = _PassPrinter(eqs, printer)
+    density_outputs = _density_outputs(eqs)
+    d = eqs.dimension
+    info = dict(eqs.info)
+    periodic_axes = [a for a, p in zip(S.axes(d), eqs.periodic) if p]
+    boundaries = ("open" if not periodic_axes else
+                  f"periodic in {', '.join(periodic_axes)}, box lower {list(eqs.box_lower)} "
+                  f"size {list(eqs.box_size)}")
+    sorted_arrays = _sorted_arrays(eqs, pass_printer.reads, density_outputs)
+    return dict(
+        name=eqs.name, NAME=eqs.name.upper(), version=__version__, dimension=d,
+        axes=S.axes(d), spec=info.get("spec", "<unknown>"),
+        spec_sha256=info.get("spec_sha256", "")[:16] or "n/a", kernel=info.get("kernel", ""),
+        boundaries=boundaries, errors=ERRORS, arrays=eqs.arrays,
+        # the struct's members in order, with their roles: NAME_FIELDS of the ABI check
+        abi_fields=" ".join(f"{a.name}:{a.role}" for a in eqs.arrays if a.role != "work"),
+        work_arrays=eqs.arrays_with_role("work"), adaptive=eqs.adaptive,
+        h_tolerance=repr(_tolerance(eqs)),
+        support=_c_double(eqs.kernel_support),
+        periodic=[1 if p else 0 for p in eqs.periodic],
+        box_lower=[_c_double(v) for v in (eqs.box_lower or (0.0,) * d)],
+        box_size=[_c_double(v) for v in (eqs.box_size or (0.0,) * d)],
+        kernel_functions=_kernel_functions(eqs, printer),
+        cell_split=CELL_SPLIT[d],
+        **_simulation_context(eqs),
+        density_outputs=density_outputs,
+        sorted_arrays=sorted_arrays,
+        # the workspace's buffers: the cell list's five, each cell's largest h, each
+        # block's largest h and reach, the unconverged flags, the pair-once sums, and
+        # the copies and work arrays
+        scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")),
+        passes=_fuse_passes(eqs, [pass_printer(ps) for ps in eqs.passes]))
+
+
+def _fuse_passes(eqs: Equations, printed):
+    """Print each pass marked ``fused_into`` (optimise.fuse_particle_passes) inside
+    the loop of the pass before it, without the loads of what that loop has declared."""
+    for k, ps in enumerate(eqs.passes):
+        if not ps.fused_into:
+            continue
+        outer, inner = printed[k - 1], printed[k]
+
+        def loads_outside(scope):
+            return [line for sym, line in zip(inner["loaded_i"], inner["loads_i"])
+                    if sym not in scope]
+        outer["fused"] = dict(inner, loads_i=loads_outside(outer["scope"]))
+        if outer["once"]:  # there it runs in the loop after the pairs, with other values in scope
+            outer["once"]["fused_loads"] = loads_outside(outer["once"]["scope"])
+        outer["stores_out"] = outer["stores_out"] or inner["stores_out"]
+    return [_with_pointers(eqs, ps) for ps in printed]
+
+
+def _with_pointers(eqs, ps):
+    """Declare, per pass function, the array pointers its lines use."""
+    fused = ps["fused"]
+    touched = [ps["touched"]] + ([fused["touched"]] if fused else [])
+    always = {f"p_{a}" for a in S.axes(eqs.dimension)} if ps["neighbours"] else set()
+    extra = _lines(fused) if fused else []
+
+    def pointers(lines):
+        text = "\n".join(lines)
+        return [line for local, line in _PassPrinter.pointer_lines(*touched).items()
+                if local in always or re.search(rf"\b{local}\[", text)]
+    ps["pointers"] = pointers(_lines(ps) + extra)
+    if ps["once"]:
+        once = ps["once"]
+        fused_lines = (once["fused_loads"] + fused["before"] + fused["after"]) if fused else []
+        once["pointers"] = pointers(once["loads_pair"] + once["before_pair"] + once["cutoff"]
+                                    + once["pair"] + once["loads_final"] + once["before_final"]
+                                    + once["after"] + fused_lines)
+    return ps
+
+
+def _lines(ps):
+    it = ps["iterate"]
+    return (ps["loads_i"] + ps["before"] + ps["cutoff"] + ps["pair"] + ps["after"]
+            + (it["inside"] + it["stores"] if it else []))
+
+
+def _symbol_names(eqs: Equations):
+    """{name: assigned?} of every symbol a pass (or its gather variant) prints."""
+    names = {}
+    for ps in eqs.passes + tuple(p.gather_variant for p in eqs.passes if p.gather_variant):
+        inside = ps.iterate.inside if ps.iterate else ()
+        for a in (ps.before + ps.pair + ps.sums + ps.sums_j + ps.sums_self + ps.maxima
+                  + ps.after + inside):
+            names[a.target.name] = True
+            for s in a.expr.free_symbols:
+                names.setdefault(s.name, False)
+    return names
+
+
+def emit(eqs: Equations) -> EmittedSource:
+    spec = dict(eqs.info).get("spec")  # (the errors name the file)
+    check_model_name(eqs.name, spec)
+    check_field_names(eqs, _symbol_names(eqs), spec)
+    env = environment()
+    try:
+        ctx = render_context(eqs)
+    except SpecError as e:  # (a constant with no literal: c_double knows no file)
+        raise SpecError(e.problem, file=e.file or spec, key=e.key) from None
+    return EmittedSource(name=eqs.name,
+                         header=env.get_template("model.h.j2").render(ctx),
+                         source=env.get_template("model.c.j2").render(ctx),
+                         cdef=env.get_template("api.h.j2").render(ctx))

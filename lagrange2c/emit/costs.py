@@ -1,0 +1,79 @@
+"""What the emitted code costs: floating-point operations per interaction and lines.
+
+Counted from the optimised expressions (after CSE), the way the C evaluates them:
+each +, -, *, / is one flop; sqrt, pow and the like count as one call each (listed
+separately); a kernel call adds the operations of its costliest piece.
+"""
+
+from __future__ import annotations
+
+import sympy as sp
+
+from lagrange2c.ir import symbols as S
+from lagrange2c.ir.pairs import KernelD2F, KernelDF, KernelF
+from lagrange2c.ir.symbols import Q
+from lagrange2c.optimise.fold import fold_constants
+
+KERNEL_CLASSES = (KernelF, KernelDF, KernelD2F)
+
+
+def _ops(expr):
+    """(flops, calls) of one expression, kernel calls excluded."""
+    expr = fold_constants(expr)
+    counts = sp.count_ops(expr, visual=True)
+    flops, calls = 0, 0
+    for term in sp.Add.make_args(counts):
+        coeff, sym = term.as_coeff_Mul()
+        name = str(sym)
+        n = int(coeff)
+        if name in ("ADD", "SUB", "MUL", "DIV", "NEG"):
+            flops += n
+        elif name == "POW":
+            flops += n  # integer powers print as multiplications
+        elif name in {c.__name__.upper() for c in KERNEL_CLASSES}:
+            continue
+        elif name not in ("0",):
+            calls += n
+    return flops, calls
+
+
+def kernel_flops(eqs, order):
+    worst = 0
+    for expr, _ in eqs.kernel_pieces:
+        worst = max(worst, _ops(sp.diff(expr, Q, order))[0] + 1)  # + the range test
+    return worst
+
+
+def interaction_cost(eqs):
+    """{pass name: (flops, calls)} per neighbour interaction, and their total."""
+    d = eqs.dimension
+    out = {}
+    for ps in eqs.passes:
+        if not ps.neighbours:
+            continue
+        flops = 2 * d  # separation and r^2: d subtractions, d multiplications (+ d - 1 adds)
+        flops += d - 1 + 1  # the cut-off test
+        calls = 0
+        used = set()
+        for a in ps.pair + ps.sums + ps.maxima:
+            f, c = _ops(a.expr)
+            flops, calls = flops + f, calls + c
+            used |= a.expr.atoms(*KERNEL_CLASSES)
+        flops += len(ps.sums) + len(ps.maxima)  # the accumulations
+        if d > 1 and any(s.name in ("r", "rinv") for a in ps.pair + ps.sums
+                         for s in a.expr.free_symbols):
+            calls += 1  # sqrt(r2) (in 1D, r = |dx|)
+        for k in used:
+            flops += kernel_flops(eqs, KERNEL_CLASSES.index(type(k)))
+        out[ps.name] = (flops, calls)
+    total = (sum(f for f, _ in out.values()), sum(c for _, c in out.values()))
+    return out, total
+
+
+def c_lines(source):
+    """Non-blank lines of the emitted .c and .h."""
+    return sum(1 for text in (source.source, source.header)
+               for line in text.splitlines() if line.strip())
+
+
+__all__ = ["interaction_cost", "c_lines", "kernel_flops", "S"]

@@ -1,0 +1,1 @@
+"""Front end: the TOML spec, the whitelist expression parser and the kernels."""

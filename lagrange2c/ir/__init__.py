@@ -1,0 +1,1 @@
+"""The shared vocabulary of every stage: model dataclasses, symbols, equations and passes."""

@@ -1,0 +1,155 @@
+"""Frozen dataclasses for the front half of the pipeline: what a spec says.
+
+The pipeline is a chain of small stages, each taking one of these and returning
+the next::
+
+    spec.load_spec  -> ModelSpec          (what the user wrote, parsed and checked)
+    recipe.discretise -> DiscreteLagrangian (Monaghan recipe: L as a sum over particles)
+    variation.derive  -> Equations          (Euler-Lagrange, lowered to loop passes)
+    optimise.optimise -> Equations          (CSE, hoisting)
+    codegen.emit      -> EmittedSource      (C text)
+    jit.build         -> compiled module    (cffi, cached)
+
+Anything that changes the emitted C is a field of one of these dataclasses or of
+:class:`lagrange2c.emit.codegen.EmitOptions`, so hashing them gives a cache key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+
+@dataclass(frozen=True)
+class Kernel:
+    """W(r, h) = sigma * f(r/h) / h**dimension, zero for r/h >= support."""
+
+    name: str
+    f: sp.Expr  # shape function of symbols.Q, valid on 0 <= q < support
+    support: sp.Rational  # in units of h
+    dimension: int
+    sigma: sp.Expr  # normalisation, computed so that the integral of W is 1
+    description: str = ""
+
+
+PAIR_LOOPS = ("gather", "once")
+
+
+@dataclass(frozen=True)
+class Smoothing:
+    """How h is obtained: given with the state ('fixed') or solved with rho ('adaptive')."""
+
+    mode: str = "fixed"
+    eta: sp.Rational | None = None
+    tolerance: float = 1e-10
+
+
+@dataclass(frozen=True)
+class PairPotential:
+    """A discrete pair term: L -= sum over pairs i<j of potential(r_ij, m_i, m_j, ...).
+
+    ``cutoff`` None means unbounded range (an all-pairs loop, O(N^2)); a number
+    is an absolute radius beyond which the potential is zero (neighbour loop).
+    """
+
+    name: str
+    potential: sp.Expr  # in symbols recipe.R (distance), particle("m", "i"), ...
+    cutoff: sp.Rational | None
+
+
+@dataclass(frozen=True)
+class Dissipation:
+    """Artificial dissipation of a scene (None fields: that term is absent).
+
+    Viscosity is Monaghan's (1997) signal-velocity form, written as a Rayleigh
+    dissipation function that the tool differentiates; conductivity is Price's
+    (2008) pair flux of u with v_sig = sqrt(|P_i - P_j|/rho_ij); the switch is
+    Morris & Monaghan's (1997) per-particle alpha.
+    """
+
+    viscosity_alpha: sp.Rational | None = None
+    viscosity_beta: sp.Rational = sp.Integer(2)
+    conductivity_alpha: sp.Rational | None = None
+    switch_alpha_min: sp.Rational | None = None  # None: constant alpha
+    switch_alpha_max: sp.Rational = sp.Integer(1)
+    switch_decay: sp.Rational = sp.Rational(1, 10)  # tau = h / (decay * c)
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """What running a scene adds to the emitted C: the integrator and its needs."""
+
+    dissipation: Dissipation | None = None
+    walls: bool = False  # a per-particle 'fixed' mask (frozen boundary particles)
+    heat_field: str | None = None  # the field that absorbs dissipated heat (e.g. entropy A)
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """A model spec after parsing and validation (names resolved, no raw strings)."""
+
+    name: str
+    dimension: int
+    density: sp.Expr  # continuum Lagrangian density, in continuum + definition symbols
+    definitions: tuple[tuple[str, sp.Expr], ...]
+    parameters: tuple[tuple[str, sp.Rational], ...]
+    kernel: Kernel
+    smoothing: Smoothing = field(default_factory=Smoothing)
+    fields: tuple[str, ...] = ()  # per-particle fields the motion does not change
+    box: "Box | None" = None  # None: open boundaries
+    pair_potentials: tuple[PairPotential, ...] = ()
+    # "gather": each particle sums over its neighbours (thread-count independent);
+    # "once": symmetric pair passes visit each pair once and add to both particles
+    pair_loop: str = "gather"
+    # [codegen] energy = false: no per-particle energy outputs (a host that does not
+    # monitor the Hamiltonian); scenes need them for their energy error
+    energy_output: bool = True
+    simulation: Simulation | None = None  # set by a scene: emit the time integrator
+    source: str = "<string>"  # file name shown in the generated header
+    source_sha256: str = ""
+    # w in the density interpolant rho_i = sum_j m_j w_j W_ij (None: w = 1), in
+    # parameter and field symbols; e.g. A^(1/gamma) for pressure-entropy SPH
+    weight: sp.Expr | None = None
+
+    def parameter_values(self):
+        """Symbol -> exact value, for folding parameters into the expressions."""
+        from lagrange2c.ir.symbols import parameter
+
+        return {parameter(n): v for n, v in self.parameters}
+
+    def expanded_density(self, fold_parameters=True):
+        """The density with definitions substituted (last first), parameters folded."""
+        expr = self.density
+        for name, value in reversed(self.definitions):
+            expr = expr.subs(sp.Symbol(name, real=True), value)
+        if fold_parameters:
+            expr = expr.subs(self.parameter_values())
+        return expr
+
+    def expanded_weight(self, fold_parameters=True):
+        """The interpolant weight (1 when absent), parameters folded."""
+        if self.weight is None:
+            return sp.Integer(1)
+        return self.weight.subs(self.parameter_values()) if fold_parameters else self.weight
+
+    def definition(self, name, fold_parameters=True):
+        """A definition (e.g. the internal energy ``u``) fully expanded, or None."""
+        names = [n for n, _ in self.definitions]
+        if name not in names:
+            return None
+        expr = sp.Symbol(name, real=True)
+        for n, value in reversed(self.definitions):
+            expr = expr.subs(sp.Symbol(n, real=True), value)
+        if fold_parameters:
+            expr = expr.subs(self.parameter_values())
+        return expr
+
+
+@dataclass(frozen=True)
+class Box:
+    """A rectangular domain [lower, lower + size) with per-axis periodicity."""
+
+    lower: tuple[float, ...]
+    size: tuple[float, ...]
+    periodic: tuple[bool, ...]

@@ -1,0 +1,1 @@
+"""Passes over the derived equations: fusion, CSE and constant folding."""

@@ -1,0 +1,1 @@
+"""Running emitted C: the locked JIT cache and the Python runtime around the module."""

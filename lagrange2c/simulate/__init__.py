@@ -1,0 +1,1 @@
+"""Scenes, their integrator driver, snapshots and exact solutions."""

@@ -1,0 +1,206 @@
+"""Running scenes: the model with its integrator, initial conditions, snapshots,
+the error against the exact solution, summary.json and a plot.
+
+The step loop is C (``NAME_advance``); Python only runs between chunks of steps,
+to write snapshots and draw the progress bar.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from lagrange2c.api import Model, loads
+from lagrange2c.errors import EvaluationError, OutputError, SpecError
+from lagrange2c.fileio import output_directory, write_atomically
+from lagrange2c.ir.model import Simulation
+from lagrange2c.run.runtime import Integrator, particle_state
+from lagrange2c.simulate.scene_inputs import (  # noqa: F401  (load_scene_file: re-exported)
+    check_memory,
+    check_run,
+    dissipation_from,
+    load_scene_file,
+)
+
+CHUNK_STEPS = 25  # steps per call into C between progress updates
+
+
+def heat_field_of(spec, diss):
+    """The per-particle field that absorbs dissipated heat: the one field u depends
+    on (e.g. the entropy A), or None (then u is a function of rho alone)."""
+    if diss is None or not spec.fields:
+        return None
+    u = spec.definition("u")
+    heat_fields = [f for f in spec.fields if u is not None and u.has(sp.Symbol(f, real=True))]
+    return heat_fields[0] if len(heat_fields) == 1 else None
+
+
+def scene_model(scene, state, build_options=None):
+    """The scene's model with what running it needs (integrator, dissipation, walls)."""
+    spec = loads(scene.model_toml, source=f"<scene {scene.name}>").spec
+    diss = dissipation_from(scene.dissipation)
+    sim = Simulation(dissipation=diss, walls="fixed" in state, heat_field=heat_field_of(spec, diss))
+    from lagrange2c.run.jit import BuildOptions
+
+    return Model(dataclasses.replace(spec, simulation=sim), build_options or BuildOptions())
+
+
+class Progress:
+    """A one-line progress bar on a terminal; silent otherwise."""
+
+    def __init__(self, t_end, n, stream=sys.stderr, enabled=None):
+        self.t_end, self.n, self.stream = t_end, n, stream
+        self.enabled = stream.isatty() if enabled is None else enabled
+        self.start = time.perf_counter()
+
+    def update(self, t, steps):
+        if not self.enabled:
+            return
+        frac = min(1.0, t / self.t_end) if self.t_end > 0 else 1.0
+        elapsed = time.perf_counter() - self.start
+        rate = steps * self.n / elapsed if elapsed > 0 else 0.0
+        bar = "#" * int(30 * frac)
+        self.stream.write(f"\r[{bar:<30s}] {100 * frac:5.1f}%  step {steps}  t = {t:.4g}"
+                          f"  {rate:.3g} particle-steps/s ")
+        self.stream.flush()
+
+    def close(self):
+        if self.enabled:
+            self.stream.write("\n")
+
+
+def _snapshot(integ):
+    snap = integ.state()
+    snap["fixed"] = snap.get("fixed", np.zeros(len(snap["m"]))) != 0
+    return snap
+
+
+def _l1(snap, exact):
+    """Mean |SPH - exact| of each field the exact solution gives (moving particles only)."""
+    errors = {}
+    mask = ~snap["fixed"]
+    d = snap["x"].shape[1]
+    for key, ref in exact.items():
+        if key == "mask":
+            continue
+        if key in snap:
+            val = snap[key]
+        elif key[0] == "v" and key[1:] in "xyz"[:d]:
+            val = snap["v"][:, "xyz".index(key[1:])]
+        elif key == "speed":
+            val = np.linalg.norm(snap["v"], axis=1)
+        else:
+            continue
+        use = mask & exact.get("mask", np.ones(len(mask), bool))
+        errors[f"{key}_l1"] = float(np.mean(np.abs(np.asarray(val)[use] - np.asarray(ref)[use])))
+    return errors
+
+
+def initial_warnings(state):
+    """Problems of an initial state that the equations will not fix by themselves."""
+    out = []
+    x = np.asarray(state["x"])
+    _, first, counts = np.unique(x, axis=0, return_index=True, return_counts=True)
+    if (counts > 1).any():
+        k = int(first[np.argmax(counts > 1)])
+        out.append(f"{int((counts > 1).sum())} position(s) hold more than one particle "
+                   f"(first: particle {k}): the pair force vanishes at r = 0, so such "
+                   "particles never separate")
+    return out
+
+
+def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, dt_fixed=0.0,
+              t_end=None, write_files=True, build_options=None):
+    """Run a scene; returns the summary dict (also written to out/summary.json)."""
+    def fail(problem):
+        return SpecError(problem, key=f"scene {scene.name}")
+
+    n, t_end = check_run(scene, scene.default_n if n is None else n,
+                         scene.t_end if t_end is None else t_end, fail, courant)
+    state = scene.initial(n)
+    check_memory(len(state["m"]), scene.dimension, scene.n_outputs, fail)  # the actual count
+    model = scene_model(scene, state, build_options)
+    fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k not in ("x", "v", "m", "h")}
+    compiled = model.compiled
+    eqs = model.equations
+    if "alpha" in {a.name for a in eqs.arrays} and "alpha" not in fields:
+        # the switch starts at alpha_max: the first steps of a scene are often its roughest
+        fields["alpha"] = np.full(len(state["m"]), float(model.spec.simulation.dissipation
+                                                        .switch_alpha_max))
+    cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"],
+                          {k: v for k, v in fields.items() if k in {a.name for a in eqs.arrays}})
+    integ = Integrator(compiled, cols, threads=threads, courant=courant or scene.courant,
+                       dt_fixed=dt_fixed, dt_min=1e-12 * t_end)
+    out = Path(out or f"lagrange2c-run/{scene.name}")
+    if write_files:
+        output_directory(out)
+    box = model.spec.box.size if model.spec.box else None
+    bar = Progress(t_end, len(state["m"]), enabled=progress)
+    times = np.linspace(0, t_end, scene.n_outputs + 1)
+    wall0 = time.perf_counter()
+    try:
+        integ.advance(0.0)  # initial accelerations
+    except EvaluationError as exc:
+        raise EvaluationError(f"scene {scene.name}: the initial state is not valid: {exc}") \
+            from None
+    snaps = [_snapshot(integ)]
+    e0, p0 = float(snaps[0]["total_energy"]), np.array(snaps[0]["total_momentum"])
+    failure = None
+    extra = tuple(f for f in model.spec.fields) + ("drho_dt",)
+
+    def save(snap, k):
+        if write_files:
+            from lagrange2c.simulate.snapshots import write_snapshot
+            write_snapshot(out / f"snapshot_{k:04d}.hdf5", snap, box, extra)
+
+    try:
+        save(snaps[0], 0)
+        for k, t_out in enumerate(times[1:], start=1):
+            while integ.t < t_out:
+                integ.advance(t_out, CHUNK_STEPS)
+                bar.update(integ.t, integ.steps)
+            snaps.append(_snapshot(integ))
+            save(snaps[-1], k)
+    except (EvaluationError, OutputError) as exc:
+        failure = exc
+    bar.close()
+    wall = time.perf_counter() - wall0
+    final = snaps[-1]
+    summary = {
+        "scene": scene.name, "n": int(len(state["m"])), "steps": int(integ.steps),
+        "t_end": float(final["t"]), "wall_seconds": wall,
+        "errors": _l1(final, scene.exact(final)) if scene.exact else {},
+        "energy_rel_error": float(abs(final["total_energy"] - e0) / max(abs(e0), 1e-300)),
+        "momentum_abs_error": float(np.abs(np.array(final["total_momentum"]) - p0).max()),
+        "particle_steps_per_second": float(integ.steps * len(state["m"]) / wall) if wall else 0.0,
+    }
+    if scene.diagnostics:
+        summary["diagnostics"] = scene.diagnostics(snaps)
+    warnings = initial_warnings(state)
+    if warnings:
+        summary["warnings"] = warnings
+    if failure:
+        summary["failed"] = str(failure)
+        written = len(snaps) - isinstance(failure, OutputError)  # the last one was not
+        summary["last_good_snapshot"] = f"snapshot_{written - 1:04d}.hdf5" if written else None
+    if write_files:
+        text = json.dumps(summary, indent=2, default=float) + "\n"
+        try:
+            write_atomically(out / "summary.json", lambda fh: fh.write(text.encode()))
+        except OutputError as exc:
+            if not isinstance(failure, OutputError):
+                raise
+            raise OutputError(f"{failure} (and no summary.json: {exc})") from None
+        if isinstance(failure, OutputError):  # a run without its outputs is not a result
+            raise OutputError(f"{failure}; the failure is recorded in {out}/summary.json")
+        if scene.plot:
+            scene.plot(final, str(out / f"{scene.name}.png"))
+    summary["_snapshots"] = snaps
+    summary["_out"] = str(out)
+    return summary

@@ -1,0 +1,254 @@
+"""Shared helpers for the built-in scenes: model TOML, lattices, masses, plots.
+
+Why masses are corrected: on a lattice the SPH sum sum_j m W_ij differs from
+m/dx^d by a kernel-dependent factor S (up to ~1e-3 for Wendland kernels with
+h = 1.2-1.3 dx); that bias would swamp a 1e-4 sound wave, or a Tait pressure
+(dP = c0^2 drho).  Scaling every mass by 1/S makes the summed density the
+intended one on a lattice, with fixed or adaptive h alike.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+GAMMA_53 = 5.0 / 3.0
+
+
+# --------------------------------------------------------------------- model text
+def _toml_value(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, (int, float)):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return '"' + v + '"'
+    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+
+
+def model_toml(name, dimension, density, definitions, parameters, kernel, *,
+               smoothing="adaptive", eta=1.2, fields=(), box=None):
+    """Model spec text; box = (lower, size, periodic) or None for open boundaries."""
+    lines = [f'name = "{name}"', f"dimension = {dimension}", "", "[lagrangian]",
+             f'density = "{density}"', "[lagrangian.definitions]"]
+    lines += [f'{k} = "{v}"' for k, v in definitions.items()]
+    lines += ["", "[parameters]"] + [f"{k} = {_toml_value(float(v))}" for k, v in parameters.items()]
+    if fields:
+        lines += ["", "[particles]", f"fields = {_toml_value(list(fields))}"]
+    lines += ["", "[kernel]", f'name = "{kernel}"', "", "[smoothing]", f'mode = "{smoothing}"']
+    if smoothing == "adaptive":
+        lines.append(f"eta = {eta!r}")
+    if box is not None:
+        lower, size, periodic = box
+        lines += ["", "[box]", f"lower = {_toml_value([float(x) for x in lower])}",
+                  f"size = {_toml_value([float(x) for x in size])}",
+                  f"periodic = {_toml_value(periodic)}"]
+    return "\n".join(lines) + "\n"
+
+
+# ------------------------------------------------------------------------ kernels
+@functools.lru_cache(maxsize=None)
+def kernel(name, d):
+    """(f(q) vectorised, support, sigma_d) of a built-in kernel, derived from
+    lagrange2c.front.kernels (W = sigma f(r/h)/h^d), so no kernel formula is typed twice."""
+    import sympy as sp
+
+    from lagrange2c.front.kernels import make_kernel
+    from lagrange2c.ir.symbols import Q
+
+    k = make_kernel(d, name=name)
+    f = sp.lambdify(Q, k.f, "numpy")
+    supp = float(k.support)
+
+    def fv(q):
+        q = np.asarray(q, dtype=float)
+        out = np.zeros_like(q)
+        inside = q < supp
+        out[inside] = np.broadcast_to(f(q[inside]), q[inside].shape)
+        return out
+    return fv, supp, float(k.sigma)
+
+
+def lattice_sum(name, d, q):
+    """S(q) = dx^d sum_k W(|k| dx, q dx) over a square/cubic lattice (self included)."""
+    f, supp, sigma = kernel(name, d)
+    K = int(math.ceil(supp * q)) + 1
+    k = np.arange(-K, K + 1, dtype=float)
+    r = np.sqrt(sum(g**2 for g in np.meshgrid(*([k] * d), indexing="ij")))
+    return float(sigma * f(r / q).sum() / q**d)
+
+
+def lattice_q(name, d, *, q=None, eta=None):
+    """h/dx: q itself (fixed h), or the self-consistent solution of
+    q = eta S(q)^(-1/d) that adaptive smoothing converges to."""
+    if q is not None:
+        return q
+    q = eta
+    for _ in range(50):
+        q = eta * lattice_sum(name, d, q) ** (-1.0 / d)
+    return q
+
+
+def mass_and_h(rho, dx, d, kname, *, q=None, eta=None):
+    """Per-particle masses giving summed density rho on a lattice of spacing dx,
+    and h (= eta (m/rho)^(1/d) in the adaptive case)."""
+    q = lattice_q(kname, d, q=q, eta=eta)
+    s = lattice_sum(kname, d, q)
+    rho = np.asarray(rho, dtype=float)
+    return rho * dx**d / s, np.full(rho.shape, q * dx)
+
+
+@functools.lru_cache(maxsize=8)
+def _glass(n, d, kname, eta, lower, iterations, jitter, seed):
+    from lagrange2c.api import loads  # (scenes import the package lazily: no import cycle)
+
+    text = model_toml(f"glass_{d}d_{kname}", d, "rho*v2/2 - rho*u", {"u": "rho"}, {},
+                      kname, smoothing="adaptive", eta=eta, box=(list(lower), [1.0] * d, True))
+    compiled = loads(text, source="<glass relaxation>").compiled
+    dx = 1.0 / n
+    rng = np.random.default_rng(seed)
+    x = grid([n] * d, lower, [lo + 1.0 for lo in lower])
+    x += rng.uniform(-0.5, 0.5, x.shape) * jitter * dx
+    lo = np.asarray(lower, dtype=float)
+    m = np.full(len(x), dx**d)
+    h = np.full(len(x), lattice_q(kname, d, eta=eta) * dx)
+    zero = np.zeros_like(x)
+    for _ in range(iterations):
+        out = compiled.evaluate(x, zero, m, h)
+        h = out["h"]
+        # P = rho^2, c^2 = 2 rho: a step of 0.1 h^2 a / c^2 is stable (0.4 is not),
+        # capped at 0.2 dx for the first steps of a jittered set
+        step = 0.1 * h[:, None] ** 2 * out["a"] / (2 * out["rho"][:, None])
+        norm = np.sqrt((step**2).sum(axis=1))[:, None]
+        step *= np.minimum(1.0, 0.2 * dx / np.maximum(norm, 1e-300))
+        x = lo + np.mod(x + step - lo, 1.0)
+    out = compiled.evaluate(x, zero, m, h)
+    return x, out["h"], out["rho"]
+
+
+def glass(n, d, kname, eta, *, lower=None, iterations=200, jitter=1.0, seed=0, tile=None):
+    """A glass-like set of n^d equal-mass particles filling the periodic unit box
+    [lower, lower + 1)^d: a lattice jittered by up to jitter/2 dx per axis, then
+    relaxed by steepest descent of the SPH energy of a gas with P = rho^2 (the
+    same derived equations as any model, compiled through lagrange2c; no damping
+    constants to tune): particles move along the pressure force until the summed
+    density is uniform (to ~2e-3 after 200 steps in 2D). Returns (x, h, rho) for
+    masses dx^d; kept in memory (lru_cache), nothing is written to disk.
+    ``tile`` (a divisor of n): relax a periodic glass of tile^d particles and repeat
+    it (n/tile)^d times; the relaxation is scale-free, and a 3D glass of 24^3 takes
+    ~2 min to relax whole against ~3 s for 8^3 tiles. The tile must hold the kernel
+    reach (about 2.4 dx at eta 1.2) within half its side.
+    Why: lattice rows through a point explosion channel it into jets along the
+    lattice axes (Sedov on a square lattice); a glass has no preferred direction."""
+    lower = np.asarray(lower if lower is not None else [0.0] * d, dtype=float)
+    tile = int(tile or n)
+    if n % tile:
+        raise ValueError(f"tile {tile} does not divide n = {n}")
+    x, h, rho = _glass(tile, int(d), kname, float(eta), (0.0,) * d, int(iterations),
+                       float(jitter), int(seed))
+    k = n // tile
+    if k > 1:
+        shifts = np.stack([g.ravel() for g in np.meshgrid(*([np.arange(k)] * d),
+                                                          indexing="ij")], axis=1)
+        x = ((x[None, :, :] + shifts[:, None, :]) / k).reshape(-1, d)
+        h = np.tile(h / k, len(shifts))
+        rho = np.tile(rho, len(shifts))  # masses dx^d shrink with the volume: rho unchanged
+    return lower + x, h.copy(), rho.copy()
+
+
+def grid(counts, lower, upper):
+    """Cell-centred lattice points, (N, d) float64, x varying slowest."""
+    axes = [lo + (np.arange(c) + 0.5) * (hi - lo) / c for c, lo, hi in zip(counts, lower, upper)]
+    return np.stack([g.ravel() for g in np.meshgrid(*axes, indexing="ij")], axis=1)
+
+
+def state(x, v, m, h, **fields):
+    out = {"x": np.ascontiguousarray(x, dtype=np.float64),
+           "v": np.ascontiguousarray(v, dtype=np.float64),
+           "m": np.ascontiguousarray(m, dtype=np.float64),
+           "h": np.ascontiguousarray(h, dtype=np.float64)}
+    for k, a in fields.items():
+        out[k] = np.ascontiguousarray(a, dtype=bool if k == "fixed" else np.float64)
+    return out
+
+
+def speed(v):
+    return np.sqrt((np.asarray(v) ** 2).sum(axis=1))
+
+
+def radial_bins(r, values, rmax, nbins=50):
+    """Mean of values in radial bins (centres, means; NaN for empty bins)."""
+    edges = np.linspace(0.0, rmax, nbins + 1)
+    idx = np.digitize(r, edges) - 1
+    ok = (idx >= 0) & (idx < nbins)
+    cnt = np.bincount(idx[ok], minlength=nbins)
+    tot = np.bincount(idx[ok], weights=values[ok], minlength=nbins)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return 0.5 * (edges[1:] + edges[:-1]), np.where(cnt > 0, tot / np.maximum(cnt, 1), np.nan)
+
+
+# -------------------------------------------------------------------------- plots
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def title(scene, snap):
+    return f"{scene}  N = {len(snap['m'])}  t = {float(snap['t']):.4g}"
+
+
+def plot_1d(name, snap, path, exact=None, keys=("rho", "vx", "pressure")):
+    """rho, v, P vs x, with the exact solution as a line."""
+    plt = _plt()
+    x = np.asarray(snap["x"])[:, 0]
+    vals = {"rho": snap["rho"], "vx": np.asarray(snap["v"])[:, 0], "pressure": snap["pressure"]}
+    order = np.argsort(x)
+    fig, axs = plt.subplots(len(keys), 1, figsize=(7, 2.4 * len(keys)), sharex=True)
+    for ax, k in zip(axs, keys):
+        ax.plot(x[order], np.asarray(vals[k])[order], ".", ms=3, label="SPH")
+        if exact is not None and k in exact:
+            ax.plot(x[order], np.asarray(exact[k])[order], "k-", lw=1, label="exact")
+        ax.set_ylabel(k)
+    axs[0].legend(loc="best", fontsize=8)
+    axs[-1].set_xlabel("x")
+    fig.suptitle(title(name, snap))
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_2d(name, snap, path, color="rho", profile=None, lims=None, xlabel="r"):
+    """Scatter coloured by density (or |v|), optionally a radial profile panel:
+    profile = (r, sph values, r_line, exact line, ylabel)."""
+    plt = _plt()
+    x = np.asarray(snap["x"])
+    c = speed(snap["v"]) if color == "speed" else np.asarray(snap[color])
+    ncol = 2 if profile is not None else 1
+    fig, axs = plt.subplots(1, ncol, figsize=(6 * ncol, 5), squeeze=False)
+    ax = axs[0, 0]
+    fixed = np.asarray(snap.get("fixed", np.zeros(len(x), bool)), dtype=bool)
+    sc = ax.scatter(x[~fixed, 0], x[~fixed, 1], c=c[~fixed], s=max(0.5, 4000 / len(x)),
+                    cmap="viridis", linewidths=0)
+    if fixed.any():
+        ax.scatter(x[fixed, 0], x[fixed, 1], c="0.6", s=max(0.5, 4000 / len(x)), linewidths=0)
+    fig.colorbar(sc, ax=ax, label="|v|" if color == "speed" else color)
+    ax.set_aspect("equal")
+    if lims:
+        ax.set_xlim(lims[0]), ax.set_ylim(lims[1])
+    ax.set_xlabel("x"), ax.set_ylabel("y")
+    if profile is not None:
+        r, vals, rl, line, ylabel = profile
+        ax2 = axs[0, 1]
+        ax2.plot(r, vals, ".", ms=2, label="SPH")
+        ax2.plot(rl, line, "k-", lw=1.2, label="exact")
+        ax2.set_xlabel(xlabel), ax2.set_ylabel(ylabel), ax2.legend(fontsize=8)
+    fig.suptitle(title(name, snap))
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)

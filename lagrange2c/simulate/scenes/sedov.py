@@ -1,0 +1,183 @@
+"""Sedov-Taylor blast wave in 2D/3D: a strong shock from a point explosion into
+cold gas; tests the viscosity, adaptive h over large density contrasts and the
+shock position, against the similarity solution."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lagrange2c.simulate.exact import sedov as S
+from lagrange2c.simulate.scenes import _util as U
+from lagrange2c.simulate.scenes.base import Scene
+
+GAMMA = U.GAMMA_53
+E, RHO0, P_AMBIENT = 1.0, 1.0, 1e-6
+# 2D: eta 1.5 (~28 neighbours) halves the post-shock density scatter of eta 1.2
+# on a glass at the same cost per unit time (fewer, larger steps); 3D keeps 1.2
+ETA = {2: 1.5, 3: 1.2}
+KERNEL = "wendland_c4"
+# both start from a glass (no lattice jets); in 3D one of 8^3 particles (3 s to
+# relax) repeated, as a 24^3 glass takes ~2 min to relax whole
+LATTICE = {2: "glass", 3: "glass"}
+
+
+def glass_tile(n, d):
+    """Side of the relaxed glass tile: n in 2D, the smallest divisor of n >= 8 in 3D."""
+    if d == 2 or n <= 8:
+        return n
+    return next(t for t in range(8, n + 1) if n % t == 0)
+T_END = {2: 0.1, 3: 0.05}
+DEFAULT_N = {2: 64, 3: 24}
+
+
+def model_toml(d):
+    return U.model_toml(f"sedov_{d}d", d, "rho*v2/2 - rho*u",
+                        {"u": "A*rho**(gamma - 1)/(gamma - 1)"}, {"gamma": GAMMA}, KERNEL,
+                        smoothing="adaptive", eta=ETA[d], fields=["A"],
+                        box=([-0.5] * d, [1.0] * d, True))
+
+
+def initial(n, d, deposit="kernel", lattice=None):
+    """n^d equal masses in the periodic box [-0.5, 0.5)^d.
+
+    lattice="glass" (the default): a relaxed glass (`_util.glass`; in 3D a tile of
+    `glass_tile(n, 3)`^3 repeated), no preferred direction; "square": the lattice
+    x = -0.5 + i dx (n even, a particle at the
+    origin), whose rows through the origin carry the blast out along the axes
+    as jets (the reason for the glass; kept as the control).
+    deposit="kernel": E spread with weights W(r_i, h) of the lattice h (the
+    ~neighbours within 2h of the origin); "particle": all of E in the particle
+    nearest the origin."""
+    n += n % 2
+    dx = 1.0 / n
+    eta = ETA[d]
+    lattice = lattice or LATTICE[d]
+    if lattice == "square":
+        ax = -0.5 + np.arange(n) * dx
+        x = np.stack([g.ravel() for g in np.meshgrid(*([ax] * d), indexing="ij")], axis=1)
+        m, h = U.mass_and_h(np.full(len(x), RHO0), dx, d, KERNEL, eta=eta)
+    elif lattice == "glass":
+        x, h, rho = U.glass(n, d, KERNEL, eta, lower=[-0.5] * d, tile=glass_tile(n, d))
+        # equal masses scaled so the mean summed density is RHO0 (the glass is
+        # uniform to ~1e-2; h = eta (m/rho)^(1/d) is unchanged by the scaling)
+        m = np.full(len(x), dx**d * RHO0 / rho.mean())
+    else:
+        raise ValueError(f"lattice must be 'glass' or 'square', got {lattice!r}")
+    r = np.sqrt((x**2).sum(axis=1))
+    if deposit == "kernel":
+        f, _, _ = U.kernel(KERNEL, d)
+        w = f(r / (U.lattice_q(KERNEL, d, eta=eta) * dx))
+    elif deposit == "particle":
+        w = (r == r.min()).astype(float)
+    else:
+        raise ValueError(f"deposit must be 'kernel' or 'particle', got {deposit!r}")
+    u = P_AMBIENT / ((GAMMA - 1) * RHO0) + E * w / (w * m).sum()
+    return U.state(x, np.zeros_like(x), m, h, A=(GAMMA - 1) * u / RHO0 ** (GAMMA - 1))
+
+
+def exact(snap, d):
+    x = np.asarray(snap["x"])
+    t = float(snap["t"])
+    if t <= 0:
+        return {"rho": np.full(len(x), RHO0)}
+    return {"rho": S.profile(np.sqrt((x**2).sum(axis=1)), t, E, RHO0, GAMMA, d)["rho"]}
+
+
+def shock_radius(snap, nbins=None):
+    """Radius of the maximum of the radially binned density."""
+    x = np.asarray(snap["x"])
+    r = np.sqrt((x**2).sum(axis=1))
+    nb = nbins or max(20, int(round(len(x) ** (1 / x.shape[1]))) // 2)
+    c, mean = U.radial_bins(r, np.asarray(snap["rho"]), 0.5, nb)
+    return float(c[np.nanargmax(mean)])
+
+
+def front_radius(snap, d):
+    """Largest radius of a particle moving faster than 10 % of the exact shock speed,
+    over the exact shock radius: tends to 1 as the shock's width (~2h) shrinks; the
+    jets along the rows of a square lattice keep it at ~1.2-1.25."""
+    t = float(snap["t"])
+    R = S.shock_radius(E, RHO0, t, GAMMA, d)
+    moving = U.speed(snap["v"]) > 0.1 * 2.0 / (d + 2.0) * R / t
+    r = np.sqrt((np.asarray(snap["x"]) ** 2).sum(axis=1))
+    return float(r[moving].max() / R) if moving.any() else 0.0
+
+
+def rho_l1_volume(snap, d):
+    """Volume-weighted L1 norm of the density error, sum V_i |rho_i - rho(r_i)| / sum V_i
+    with V_i = m_i/rho_i: the integral of |rho_SPH - rho| over the box (divided by its
+    volume), as for a grid code. The runner's rho_l1 (mean over particles) weights by
+    mass instead, i.e. mostly the shocked shell."""
+    rho = np.asarray(snap["rho"])
+    vol = np.asarray(snap["m"]) / rho
+    return float(np.sum(vol * np.abs(rho - exact(snap, d)["rho"])) / np.sum(vol))
+
+
+def shell_width(t, d):
+    """Width of the exact post-shock shell at t: R minus the radius where the density
+    has fallen to half its peak (gamma 5/3: 0.034 in 2D at t = 0.1, 0.022 in 3D at 0.05)."""
+    R = S.shock_radius(E, RHO0, t, GAMMA, d)
+    r = np.linspace(0.5 * R, R, 20001)
+    rho = S.profile(r * (1 - 1e-12), t, E, RHO0, GAMMA, d)["rho"]
+    return float(R - r[np.argmax(rho >= 0.5 * RHO0 * (GAMMA + 1) / (GAMMA - 1))])
+
+
+def shell_resolution(snap, d):
+    """Mean h of the particles inside the exact shell (R - width < r < R) over the shell's
+    width: the mass-weighted rho_l1 cannot fall much until this is ~1 or less, as a shock
+    smeared over ~2h misplaces the whole (thinner) density spike."""
+    t = float(snap["t"])
+    R, w = S.shock_radius(E, RHO0, t, GAMMA, d), shell_width(t, d)
+    r = np.sqrt((np.asarray(snap["x"]) ** 2).sum(axis=1))
+    inside = (r > R - w) & (r < R)
+    return float(np.mean(np.asarray(snap["h"])[inside]) / w) if inside.any() else float("nan")
+
+
+def rho_l1_at_rest(snaps, d):
+    """The runner's rho_l1 of the initial state (nothing moved) against the exact solution
+    at the last snapshot's time: the error of doing nothing (3D, t = 0.05: 0.147; 2D,
+    t = 0.1: 0.347), the floor an unresolved blast sits at."""
+    first, t = snaps[0], float(snaps[-1]["t"])
+    r = np.sqrt((np.asarray(first["x"]) ** 2).sum(axis=1))
+    return float(np.mean(np.abs(np.asarray(first["rho"]) - S.profile(r, t, E, RHO0, GAMMA, d)["rho"])))
+
+
+def diagnostics(snaps, d):
+    snap = snaps[-1]
+    t = float(snap["t"])
+    r_sph = shock_radius(snap)
+    r_ex = S.shock_radius(E, RHO0, t, GAMMA, d) if t > 0 else 0.0
+    more = {"rho_l1_at_rest": rho_l1_at_rest(snaps, d),
+            "shell_resolution": shell_resolution(snap, d)} if t > 0 else {}
+    return {**more, "rho_l1_volume": rho_l1_volume(snap, d),"shock_radius": r_sph, "shock_radius_exact": r_ex,
+            "shock_radius_rel_error": (r_sph - r_ex) / r_ex if r_ex > 0 else float("nan"),
+            "front_radius_rel": front_radius(snap, d) if t > 0 else 0.0,
+            "rho_max": float(np.max(snap["rho"])),
+            "rho_max_exact": RHO0 * (GAMMA + 1) / (GAMMA - 1)}
+
+
+def plot(snap, path, d):
+    x = np.asarray(snap["x"])
+    r = np.sqrt((x**2).sum(axis=1))
+    t = float(snap["t"])
+    rl = np.linspace(0, 0.5, 400)
+    line = S.profile(rl, t, E, RHO0, GAMMA, d)["rho"] if t > 0 else np.full_like(rl, RHO0)
+    shown = dict(snap)
+    if d == 3:  # a slab |z| < dx through the centre
+        keep = np.abs(x[:, 2]) < 1.5 * np.min(snap["h"])
+        shown = {k: (np.asarray(a)[keep] if np.ndim(a) and len(a) == len(x) else a)
+                 for k, a in snap.items()}
+    U.plot_2d(f"sedov_{d}d", shown, path, color="rho", profile=(r, snap["rho"], rl, line, "rho"))
+
+
+def make(d):
+    return Scene(name=f"sedov_{d}d",
+                 description=f"{d}D Sedov-Taylor blast, E = 1 in cold gas (P = 1e-6)",
+                 model_toml=model_toml(d), t_end=T_END[d], initial=lambda n: initial(n, d),
+                 default_n=DEFAULT_N[d], dimension=d,
+                 dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0}},
+                 exact=lambda s: exact(s, d), plot=lambda s, p: plot(s, p, d),
+                 diagnostics=lambda ss: diagnostics(ss, d))
+
+
+SCENES = [make(2), make(3)]

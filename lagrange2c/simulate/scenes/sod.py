@@ -1,0 +1,87 @@
+"""Sod (1978) shock tube: shock, contact and rarefaction with viscosity and
+conductivity, against the exact Riemann solution.
+
+Periodic box [-1, 1) with a mirrored second interface at +-1, rather than open
+ends with buffer particles: the periodic box needs no boundary treatment at
+all, and up to t = 0.2 the waves of the second interface stay outside
+|x| < 0.6 (rarefaction head from -1 reaches -0.76, shock from +1 reaches
+0.65), so the measured window |x| <= 0.4 sees only the first problem.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lagrange2c.simulate.exact import riemann
+from lagrange2c.simulate.scenes import _util as U
+from lagrange2c.simulate.scenes.base import Scene
+
+GAMMA = 1.4
+LEFT, RIGHT = (1.0, 0.0, 1.0), (0.125, 0.0, 0.1)  # (rho, v, P)
+WINDOW = 0.4
+ETA = 1.2
+KERNEL = "quintic_spline"
+
+MODEL = U.model_toml("sod", 1, "rho*v2/2 - rho*u", {"u": "A*rho**(gamma - 1)/(gamma - 1)"},
+                     {"gamma": GAMMA}, KERNEL, smoothing="adaptive", eta=ETA, fields=["A"],
+                     box=([-1.0], [2.0], True))
+
+
+def initial(n):
+    """n = particles in [-0.5, 0) (dense side); equal masses, spacing ratio 8.
+    n is rounded up to a multiple of 4 so both sides fill the box exactly."""
+    n = 4 * max(1, -(-n // 4))
+    dx_l = 0.5 / n
+    x = np.concatenate([-1.0 + (np.arange(2 * n) + 0.5) * dx_l,
+                        (np.arange(n // 4) + 0.5) * 8 * dx_l])[:, None]
+    dense = x[:, 0] < 0
+    rho = np.where(dense, LEFT[0], RIGHT[0])
+    p = np.where(dense, LEFT[2], RIGHT[2])
+    m, h = U.mass_and_h(np.full(len(x), LEFT[0]), dx_l, 1, KERNEL, eta=ETA)
+    h = np.where(dense, h, 8 * h)
+    return U.state(x, np.zeros_like(x), m, h, A=p / rho**GAMMA)
+
+
+def intended(n):
+    x = initial(n)["x"][:, 0]
+    return {"rho": np.where(x < 0, LEFT[0], RIGHT[0]), "pressure": np.where(x < 0, LEFT[2], RIGHT[2])}
+
+
+def solution(x, t):
+    """Exact solution of the whole periodic problem: the two Riemann problems do
+    not interact before t ~ 0.3, so each half is its own one."""
+    x = np.asarray(x, dtype=float)
+    if t <= 0:
+        d = x < 0
+        return {k: np.where(d, a, b) for k, a, b in zip(("rho", "u", "p"), LEFT, RIGHT)}
+    inner = riemann.solve(LEFT, RIGHT, GAMMA, x, t, x0=0.0)
+    outer = riemann.solve(RIGHT, LEFT, GAMMA, np.where(x < 0, x + 2.0, x), t, x0=1.0)
+    mid = np.abs(x) <= 0.5
+    return {k: np.where(mid, inner[k], outer[k]) for k in ("rho", "u", "p")}
+
+
+def exact(snap):
+    s = solution(np.asarray(snap["x"])[:, 0], float(snap["t"]))
+    return {"rho": s["rho"], "vx": s["u"], "pressure": s["p"]}
+
+
+def diagnostics(snaps):
+    """L1 errors at the last snapshot restricted to |x| <= 0.4."""
+    snap = snaps[-1]
+    x = np.asarray(snap["x"])[:, 0]
+    w = np.abs(x) <= WINDOW
+    e = exact(snap)
+    got = {"rho": snap["rho"], "vx": np.asarray(snap["v"])[:, 0], "pressure": snap["pressure"]}
+    return {f"{k}_l1_window": float(np.mean(np.abs(got[k][w] - e[k][w]))) for k in got}
+
+
+def plot(snap, path):
+    U.plot_1d("sod", snap, path, exact(snap))
+
+
+SCENES = [Scene(name="sod", description="Sod shock tube, gamma 1.4, periodic [-1, 1) with "
+                "a mirrored interface; errors in |x| <= 0.4", model_toml=MODEL, t_end=0.2,
+                initial=initial, default_n=400, dimension=1,
+                dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0},
+                             "conductivity": {"alpha": 1.0}},
+                exact=exact, plot=plot, diagnostics=diagnostics)]

@@ -1,0 +1,70 @@
+"""Linear sound waves in 1D/2D/3D periodic boxes: dispersion and damping of the
+conservative scheme (no dissipation), against linear acoustics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from lagrange2c.simulate.exact import sound_wave as sw
+from lagrange2c.simulate.scenes import _util as U
+from lagrange2c.simulate.scenes.base import Scene
+
+GAMMA = U.GAMMA_53
+RHO0, P0 = 1.0, 1.0 / GAMMA  # P = rho^gamma / gamma: c_s = 1 at rho0 = 1
+AMPLITUDE, WAVELENGTH = 1e-4, 1.0
+KERNEL = {1: "quintic_spline", 2: "wendland_c4", 3: "wendland_c4"}
+# 1D: the M6 quintic with h = dx is the cardinal B-spline of the lattice, an exact
+# partition of unity; at h = 1.2 dx its lattice-sum error sets a floor (~1e-2 relative
+# phase error per period) that no resolution removes.
+H_OVER_DX = {1: 1.0, 2: 1.3, 3: 1.3}
+DEFAULT_N = {1: 128, 2: 32, 3: 16}
+
+
+def model_toml(d):
+    return U.model_toml(
+        f"sound_wave_{d}d", d, "rho*v2/2 - rho*u",
+        {"u": "K*rho**(gamma - 1)/(gamma - 1)"}, {"K": 1.0 / GAMMA, "gamma": GAMMA},
+        KERNEL[d], smoothing="fixed", box=([0.0] * d, [1.0] * d, True))
+
+
+def initial(n, d):
+    """Lattice n^d displaced by the eigenmode xi = A cos(k x0)/k along x, so
+    rho = rho0 (1 - dxi/dx0) = rho0 (1 + A sin(k x0)) to first order."""
+    dx = 1.0 / n
+    x0 = U.grid([n] * d, [0.0] * d, [1.0] * d)
+    k = 2 * math.pi / WAVELENGTH
+    x = x0.copy()
+    x[:, 0] = np.mod(x0[:, 0] + AMPLITUDE * np.cos(k * x0[:, 0]) / k, 1.0)
+    m, h = U.mass_and_h(np.full(len(x), RHO0), dx, d, KERNEL[d], q=H_OVER_DX[d])
+    v = np.zeros_like(x)
+    v[:, 0] = sw.solution(x[:, 0], 0.0, RHO0, P0, GAMMA, AMPLITUDE, WAVELENGTH)["v"]
+    return U.state(x, v, m, h)
+
+
+def exact(snap):
+    s = sw.solution(np.asarray(snap["x"])[:, 0], float(snap["t"]), RHO0, P0, GAMMA,
+                    AMPLITUDE, WAVELENGTH)
+    return {"rho": s["rho"], "vx": s["v"], "pressure": s["p"]}
+
+
+def plot(snap, path, d):
+    name = f"sound_wave_{d}d"
+    e = exact(snap)
+    if d == 1:
+        return U.plot_1d(name, snap, path, e)
+    # many particles share each x: plot the perturbation vs x like 1D
+    U.plot_1d(name, snap, path, e, keys=("rho", "vx"))
+
+
+def make(d):
+    return Scene(
+        name=f"sound_wave_{d}d",
+        description=f"{d}D linear sound wave (A = 1e-4, lambda = 1, c_s = 1), one period",
+        model_toml=model_toml(d), t_end=1.0, initial=lambda n: initial(n, d),
+        default_n=DEFAULT_N[d], dimension=d, dissipation={}, exact=exact,
+        plot=lambda snap, path: plot(snap, path, d))
+
+
+SCENES = [make(1), make(2), make(3)]

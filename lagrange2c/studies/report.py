@@ -1,0 +1,512 @@
+"""`lagrange2c report`: error against run time (work-precision), convergence order
+and the symplectic integrator's energy error against the time step, for the built-in
+scenes with several kernels and smoothing modes, with PySPH on the same axes.
+
+    run_report(out, quick) -> Path of out/report.md
+
+Writes report.md (tables, figures, the command), PNG figures and results.json (every
+raw number). Kernel variants are built from the scenes' own model text (kernel name
+replaced, [smoothing] edited) and their own initial conditions, with masses divided
+by the lattice sum S of the kernel used, so each variant starts from the intended
+summed density (see docs/scenes.md, "Masses from the kernel's lattice sum").
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lagrange2c.simulate.driver import run_scene
+from lagrange2c.simulate.scenes import _util as U
+from lagrange2c.simulate.scenes import get
+from lagrange2c.simulate.scenes import sound_wave as SW
+
+# The PySPH runs need a checkout (benchmarks/pysph and its venv), not the installed package:
+# the report looks for them under --peer-root, by default the current directory.
+PEER = Path("benchmarks") / "pysph" / "report_peer.py"
+PEER_PYTHON = Path("benchmarks") / ".venv-pysph" / "bin" / "python"
+
+
+def log(msg):
+    print(f"[report] {msg}", file=sys.stderr, flush=True)
+
+
+# kernels and lattice sums: one implementation, shared with the scenes
+from lagrange2c.simulate.scenes._util import lattice_q, lattice_sum  # noqa: E402
+
+
+def _kernel_of(model_toml):
+    for line in model_toml.splitlines():
+        if line.startswith('name = "') and ("spline" in line or "wendland" in line):
+            return line.split('"')[1]
+    raise ValueError("no kernel name in the model text")
+
+
+def _with_kernel(model_toml, old, new):
+    return model_toml.replace(f'name = "{old}"', f'name = "{new}"')
+
+
+def _eta_of(model_toml):
+    for line in model_toml.splitlines():
+        if line.startswith("eta = "):
+            return float(line.split("=")[1])
+    return None
+
+
+# ------------------------------------------------------------------- scene variants
+def sound_wave_variant(d, kernel, *, q=None, eta=None, amplitude=SW.AMPLITUDE):
+    """The d-D sound wave with another kernel, fixed h = q dx or adaptive h (eta),
+    and optionally another amplitude."""
+    base = get(f"sound_wave_{d}d")
+    text = _with_kernel(base.model_toml, SW.KERNEL[d], kernel)
+    if eta is not None:
+        text = text.replace('mode = "fixed"', f'mode = "adaptive"\neta = {eta!r}')
+    qq = lattice_q(kernel, d, q=q, eta=eta)
+    s = lattice_sum(kernel, d, qq)
+
+    def initial(n):
+        dx = 1.0 / n
+        x0 = U.grid([n] * d, [0.0] * d, [1.0] * d)
+        k = 2 * math.pi / SW.WAVELENGTH
+        x = x0.copy()
+        x[:, 0] = np.mod(x0[:, 0] + amplitude * np.cos(k * x0[:, 0]) / k, 1.0)
+        m = np.full(len(x), SW.RHO0 * dx**d / s)
+        h = np.full(len(x), qq * dx)
+        v = np.zeros_like(x)
+        v[:, 0] = SW.sw.solution(x[:, 0], 0.0, SW.RHO0, SW.P0, SW.GAMMA, amplitude,
+                                 SW.WAVELENGTH)["v"]
+        return U.state(x, v, m, h)
+
+    def exact(snap):
+        e = SW.sw.solution(np.asarray(snap["x"])[:, 0], float(snap["t"]), SW.RHO0, SW.P0,
+                           SW.GAMMA, amplitude, SW.WAVELENGTH)
+        return {"rho": e["rho"], "vx": e["v"], "pressure": e["p"]}
+
+    return dataclasses.replace(base, model_toml=text, initial=initial, exact=exact, plot=None)
+
+
+def adaptive_variant(scene, kernel, eta):
+    """An adaptive-h scene (sod, gresho, sedov) with another kernel and eta: masses
+    rescaled by S_old/S_new, h by q_new/q_old (the C converges h anyway); for an
+    entropy field A carrying a deposited energy (sedov) A is rescaled so that the
+    total energy sum m u is unchanged."""
+    old = _kernel_of(scene.model_toml)
+    eta_old = _eta_of(scene.model_toml)
+    d = scene.dimension
+    text = _with_kernel(scene.model_toml, old, kernel).replace(f"eta = {eta_old!r}",
+                                                               f"eta = {eta!r}")
+    q_old, q_new = lattice_q(old, d, eta=eta_old), lattice_q(kernel, d, eta=eta)
+    mass_factor = lattice_sum(old, d, q_old) / lattice_sum(kernel, d, q_new)
+    keep_energy = scene.name.startswith("sedov")
+
+    def initial(n):
+        st = dict(scene.initial(n))
+        st["m"] = st["m"] * mass_factor
+        st["h"] = st["h"] * q_new / q_old
+        if keep_energy and "A" in st:
+            st["A"] = st["A"] / mass_factor
+        return st
+
+    return dataclasses.replace(scene, model_toml=text, initial=initial, plot=None)
+
+
+# --------------------------------------------------------------------- the sweep plan
+ETA = {"cubic_spline": 1.2, "quintic_spline": 1.2, "wendland_c2": 1.3, "wendland_c4": 1.5,
+       "wendland_c6": 1.6}
+
+
+def plan(mode):
+    """[(scene name, label, builder(), resolutions, t_end, error key, dx(n))]."""
+    quick, tiny = mode == "quick", mode == "tiny"
+    P = []
+
+    def sw(d, label, ns, **kw):
+        k = kw.pop("kernel")
+        P.append((f"sound_wave_{d}d", label, lambda: sound_wave_variant(d, k, **kw), ns, None,
+                  "rho_l1", lambda n: 1.0 / n))
+
+    if tiny:
+        sw(1, "quintic h=dx", [32, 64], kernel="quintic_spline", q=1.0)
+        return P
+    n1 = [32, 64, 128] if quick else [32, 64, 128, 256, 512]
+    sw(1, "quintic h=dx", n1, kernel="quintic_spline", q=1.0)
+    sw(1, "cubic h=dx", n1, kernel="cubic_spline", q=1.0)
+    sw(1, "quintic adaptive eta=1.0", n1, kernel="quintic_spline", eta=1.0)
+    if not quick:
+        sw(1, "quintic h=1.2dx (lattice-error control)", n1, kernel="quintic_spline", q=1.2)
+        sw(1, "wendland_c2 h=1.5dx", n1, kernel="wendland_c2", q=1.5)
+        sw(1, "wendland_c4 h=1.5dx", n1, kernel="wendland_c4", q=1.5)
+        sw(1, "wendland_c6 h=1.6dx", n1, kernel="wendland_c6", q=1.6)
+    n2 = [12, 16, 24] if quick else [16, 24, 32, 48]
+    sw(2, "wendland_c4 h=1.3dx (default)", n2, kernel="wendland_c4", q=1.3)
+    sw(2, "quintic h=dx", n2, kernel="quintic_spline", q=1.0)
+    if not quick:
+        sw(2, "quintic adaptive eta=1.0", n2, kernel="quintic_spline", eta=1.0)
+        sw(2, "wendland_c6 h=1.6dx", n2, kernel="wendland_c6", q=1.6)
+
+    def ad(name, kernels, ns, t_end, key, dx):
+        for k in kernels:
+            sc = get(name)
+            default = _kernel_of(sc.model_toml)
+            if k == default:
+                label, build = f"{k} eta={_eta_of(sc.model_toml)} (default)", (lambda sc=sc: sc)
+            else:
+                label = f"{k} eta={ETA[k]}"
+                build = (lambda sc=sc, k=k: adaptive_variant(sc, k, ETA[k]))  # noqa: E731
+            P.append((name, label, build, ns, t_end, key, dx))
+
+    ad("sod", ["quintic_spline", "cubic_spline"] + ([] if quick else ["wendland_c4"]),
+       [50, 100, 200] if quick else [50, 100, 200, 400, 800], None, "rho_l1_window",
+       lambda n: 0.5 / n)
+    ad("gresho", ["quintic_spline", "cubic_spline"] + ([] if quick else ["wendland_c4"]),
+       [12, 16, 24] if quick else [16, 24, 32, 48], 0.25 if quick else 1.0, "speed_l1",
+       lambda n: 1.0 / n)
+    ad("sedov_2d", ["wendland_c4", "cubic_spline"] + ([] if quick else ["quintic_spline"]),
+       [16, 24, 32] if quick else [24, 32, 48, 64], 0.05 if quick else 0.1, "rho_l1",
+       lambda n: 1.0 / n)
+    return P
+
+
+def _error_of(summary, key):
+    if key in summary.get("errors", {}):
+        return summary["errors"][key]
+    return summary.get("diagnostics", {}).get(key, float("nan"))
+
+
+def fit_order(dx, err):
+    """Least-squares slope of log err against log dx (NaN with < 2 finite points)."""
+    dx, err = np.asarray(dx, float), np.asarray(err, float)
+    ok = np.isfinite(err) & (err > 0)
+    if ok.sum() < 2:
+        return float("nan")
+    return float(np.polyfit(np.log(dx[ok]), np.log(err[ok]), 1)[0])
+
+
+def sweep(mode):
+    rows = []
+    for scene_name, label, build, ns, t_end, key, dx in plan(mode):
+        scene = build()
+        for n in ns:
+            s = run_scene(scene, n=n, write_files=False, threads=1, progress=False, t_end=t_end)
+            err = _error_of(s, key)
+            row = {"scene": scene_name, "scheme": label, "n": n, "particles": s["n"],
+                   "dx": dx(n), "t_end": s["t_end"], "steps": s["steps"],
+                   "wall_seconds": s["wall_seconds"], "error_key": key, "error": err,
+                   "errors": s["errors"], "diagnostics": {k: v for k, v in
+                                                          s.get("diagnostics", {}).items()
+                                                          if np.isscalar(v)},
+                   "energy_rel_error": s["energy_rel_error"],
+                   "momentum_abs_error": s["momentum_abs_error"],
+                   "failed": s.get("failed")}
+            rows.append(row)
+            log(f"{scene_name:14s} {label:34s} n={n:<4d} N={s['n']:<6d} steps={s['steps']:<5d} "
+                f"{key}={err:.3g}  {s['wall_seconds']:.3g} s"
+                + (f"  FAILED: {s['failed']}" if s.get("failed") else ""))
+    return rows
+
+
+def energy_vs_dt(mode):
+    """Fixed-dt runs of a large-amplitude (A = 0.05, smooth until t ~ 2.4) 1D sound
+    wave: max over the snapshots of |E(t) - E0|/|E0|, against dt."""
+    n, t_end = (32, 0.25) if mode == "tiny" else (64, 0.5)
+    dts = [0.004, 0.002] if mode == "tiny" else [0.008, 0.004, 0.002, 0.001, 0.0005]
+    scene = sound_wave_variant(1, "quintic_spline", q=1.0, amplitude=0.05)
+    rows = []
+    for dt in dts + [0.0]:
+        s = run_scene(scene, n=n, write_files=False, threads=1, progress=False, t_end=t_end,
+                      dt_fixed=dt)
+        snaps = s["_snapshots"]
+        e0 = float(snaps[0]["total_energy"])
+        e = np.array([float(sn["total_energy"]) for sn in snaps])
+        ekin0 = float(0.5 * np.sum(snaps[0]["m"] * (np.asarray(snaps[0]["v"]) ** 2).sum(1)))
+        rows.append({"dt": dt if dt else t_end / s["steps"], "fixed": bool(dt), "n": n,
+                     "t_end": s["t_end"], "steps": s["steps"],
+                     "max_rel_energy_error": float(np.max(np.abs(e - e0)) / abs(e0)),
+                     "final_rel_energy_error": s["energy_rel_error"],
+                     "max_energy_error_over_kinetic": float(np.max(np.abs(e - e0)) / ekin0),
+                     "wall_seconds": s["wall_seconds"], "failed": s.get("failed")})
+        log(f"energy vs dt: dt={rows[-1]['dt']:.3g}{'' if dt else ' (Courant 0.3)'} "
+            f"max|dE|/E0={rows[-1]['max_rel_energy_error']:.3g}")
+    fixed = [r for r in rows if r["fixed"]]
+    order = fit_order([r["dt"] for r in fixed], [r["max_rel_energy_error"] for r in fixed])
+    return {"scene": "sound_wave_1d, quintic h=dx, A=0.05", "n": n, "t_end": t_end,
+            "rows": rows, "fitted_order": order}
+
+
+def run_peer(mode, root):
+    """PySPH runs via root/benchmarks/pysph/report_peer.py in its venv; None + note if absent."""
+    root = Path(root).resolve()
+    python, script = root / PEER_PYTHON, root / PEER
+    if not (python.exists() and script.exists()):
+        return None, f"PySPH venv {python.parent.parent} or {script} not found (in a checkout, " \
+                     "make it with benchmarks/pysph/setup_pysph.sh): PySPH curves skipped"
+    quick = mode == "quick"
+    cmd = [str(python), str(script), "--sound", *map(str, [32, 64, 128] if quick else
+                                                        [32, 64, 128, 256, 512]),
+           "--sound-kernels", "quintic_spline", "cubic_spline",
+           "--sod", *map(str, [50, 100, 200] if quick else [50, 100, 200, 400]),
+           # the 2D scenes at the resolutions and end times of plan(mode)
+           "--gresho", *map(str, [12, 16, 24] if quick else [16, 24, 32, 48]),
+           "--gresho-t-end", str(0.25 if quick else 1.0),
+           "--sedov", *map(str, [16, 24, 32] if quick else [24, 32, 48, 64]),
+           "--sedov-t-end", str(0.05 if quick else 0.1)]
+    log("PySPH: " + " ".join(cmd[1:]))
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=None, text=True, env=env,
+                       cwd=str(root))
+    if p.returncode != 0:
+        return None, f"report_peer.py failed (exit {p.returncode}): PySPH curves skipped"
+    return json.loads(p.stdout.strip().splitlines()[-1]), None
+
+
+# ---------------------------------------------------------------------------- figures
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _curves(rows):
+    out = {}
+    for r in rows:
+        out.setdefault((r["scene"], r["scheme"]), []).append(r)
+    return out
+
+
+def _peer_curves(peer):
+    """{scene: {label: [(dx, err, wall)]}} from the PySPH output."""
+    out = {}
+    if not peer:
+        return out
+    for r in peer.get("sound_wave_1d", []):
+        out.setdefault("sound_wave_1d", {}).setdefault(
+            f"PySPH {r['kernel'].split('_')[0]} h=dx", []).append(
+            (1.0 / r["n"], r["errors"]["rho_l1"], r["wall_seconds"], r["n"]))
+    for r in peer.get("sod", []):
+        out.setdefault("sod", {}).setdefault("PySPH ADKE (Gaussian, example)", []).append(
+            (0.5 / r["n"], r["errors"]["rho_l1_window"], r["wall_seconds"], r["n"]))
+    for r in peer.get("gresho", []):
+        out.setdefault("gresho", {}).setdefault("PySPH MPM GasDScheme (Gaussian)", []).append(
+            (1.0 / r["n"], r["errors"]["speed_l1"], r["wall_seconds"], r["n"]))
+    for r in peer.get("sedov_2d", []):
+        out.setdefault("sedov_2d", {}).setdefault("PySPH MPM (Gaussian, sedov example)",
+                                                  []).append(
+            (1.0 / r["n"], r["errors"]["rho_l1"], r["wall_seconds"], r["n"]))
+    return out
+
+
+def figures(out, rows, energy, peer):
+    plt = _plt()
+    files = []
+    curves = _curves(rows)
+    pc = _peer_curves(peer)
+    for scene in dict.fromkeys(r["scene"] for r in rows):
+        key = next(r["error_key"] for r in rows if r["scene"] == scene)
+        for kind in ("work_precision", "convergence"):
+            fig, ax = plt.subplots(figsize=(6.4, 4.6))
+            for (sc, label), rs in curves.items():
+                if sc != scene:
+                    continue
+                xs = [r["wall_seconds"] if kind == "work_precision" else r["dx"] for r in rs]
+                ys = [r["error"] for r in rs]
+                lab = label if kind == "work_precision" else \
+                    f"{label} (order {fit_order([r['dx'] for r in rs], ys):.2f})"
+                ax.loglog(xs, ys, "o-", label=lab)
+            for label, pts in pc.get(scene, {}).items():
+                xs = [p[2] if kind == "work_precision" else p[0] for p in pts]
+                ys = [p[1] for p in pts]
+                lab = label if kind == "work_precision" else \
+                    f"{label} (order {fit_order([p[0] for p in pts], ys):.2f})"
+                ax.loglog(xs, ys, "s--", label=lab)
+            ax.set_xlabel("wall time [s] (1 thread)" if kind == "work_precision"
+                          else "particle spacing dx")
+            ax.set_ylabel(f"L1 error ({key})")
+            ax.set_title(f"{scene}: {'work-precision' if kind == 'work_precision' else 'convergence'}")
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=7)
+            fig.tight_layout()
+            name = f"{kind}_{scene}.png"
+            fig.savefig(out / name, dpi=90)
+            plt.close(fig)
+            files.append(name)
+    fixed = [r for r in energy["rows"] if r["fixed"]]
+    if fixed:
+        fig, ax = plt.subplots(figsize=(6.4, 4.6))
+        dts = np.array([r["dt"] for r in fixed])
+        es = np.array([r["max_rel_energy_error"] for r in fixed])
+        ax.loglog(dts, es, "o-", label=f"leapfrog, fixed dt (fitted order {energy['fitted_order']:.2f})")
+        ax.loglog(dts, es[-1] * (dts / dts[-1]) ** 2, "k:", label="dt^2")
+        cour = [r for r in energy["rows"] if not r["fixed"]]
+        if cour:
+            ax.loglog([cour[0]["dt"]], [cour[0]["max_rel_energy_error"]], "r*", ms=10,
+                      label="Courant 0.3 (mean dt)")
+        ax.set_xlabel("time step dt")
+        ax.set_ylabel("max |E(t) - E0| / |E0|")
+        ax.set_title(energy["scene"])
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "energy_vs_dt.png", dpi=90)
+        plt.close(fig)
+        files.append("energy_vs_dt.png")
+    return files
+
+
+# ----------------------------------------------------------------------------- report
+def _g(x, fmt=".3g"):
+    return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
+
+
+def write_markdown(out, mode, rows, energy, peer, note, files, wall_total):
+    cmd = {"quick": "lagrange2c report --quick --out " + str(out),
+           "full": "lagrange2c report --out " + str(out)}.get(mode, f"run_report({str(out)!r}, tiny)")
+    L = [f"# Error against run time ({mode} sweep)", "",
+         f"Reproduce: `{cmd}` (or `python -m lagrange2c.cli report{' --quick' if mode == 'quick' else ''} "
+         f"--out DIR`). Machine: {platform.machine()} {os.cpu_count()} cores "
+         f"(shared, noisy), Python {platform.python_version()}; every run single-threaded. "
+         f"Total {wall_total:.0f} s.", "",
+         "Errors are the scenes' L1 errors (mean |SPH − exact| over the particles): "
+         "`rho_l1` for the sound waves (A = 1e-4) and Sedov, `rho_l1_window` (|x| ≤ 0.4) for "
+         "Sod, `speed_l1` (|v| against v_φ) for Gresho. Wall time is `run_scene`'s "
+         "`wall_seconds` (the step loop, snapshots included; model compilation excluded). "
+         "Kernel variants keep each scene's initial conditions and divide the masses by the "
+         "kernel's lattice sum, so all start from the intended summed density; adaptive "
+         "variants replace eta (cubic 1.2, quintic 1.2, Wendland C2 1.3, C4 1.5, C6 1.6; the "
+         "scenes' own kernel keeps the scene's eta). In 1D, h = dx makes the M4/M6 B-splines "
+         "exact partitions of unity on the lattice, which removes the constant lattice error "
+         "that otherwise stops convergence (a fixed h/dx Wendland kernel plateaus).", ""]
+    if note:
+        L += [f"**PySPH:** {note}", ""]
+    elif peer:
+        L += [f"**PySPH {peer['pysph_version']}** (`benchmarks/pysph/report_peer.py`, run in "
+              "`benchmarks/.venv-pysph`): sound wave with the same summation-density + "
+              "pressure-gradient equations as `bench_pysph.py`, CubicSpline/QuinticSpline h = dx, "
+              "periodic DomainManager, LeapFrogIntegrator (DKD) at fixed dt = 0.3 h/c; Sod with "
+              "PySPH's own `sod_shocktube` example, default scheme **ADKE** (Gaussian kernel, "
+              "hdx 1.2, α 1, β 1, k 0.3, ε 0.5, g1 0.2, g2 0.4, constant mass, mirrored walls at "
+              "±0.5, PEC integrator, fixed dt 1e-4), t = 0.2, errors over |x| ≤ 0.4 against the "
+              "same exact Riemann solution. PySPH's Sod wall time is the whole `app.run()` "
+              "(2000 fixed steps, Python-driven), so it mostly measures per-step overhead.", "",
+              "**PySPH, 2D scenes** (same initial lattices, periodic boxes and error "
+              "definitions as lagrange2c's scenes; wall time = `solver.solve()` only, compile "
+              "excluded). *Sedov* (`sedov_2d`): PySPH's own example "
+              "`pysph.examples.gas_dynamics.sedov` (`SedovPointExplosion`), its default scheme "
+              "**mpm** = `GasDScheme` (Monaghan–Price–Morris: density–h iteration with "
+              "kernel_factor 1.2, alpha1 10, alpha2 1, beta 2, update_alpha1/2 on), Gaussian "
+              "kernel, PECIntegrator, fixed dt 1e-4 (the example's), t_final as the report. "
+              "Changed from the example: its fixed ndspmhd 104² particle file is replaced by "
+              "lagrange2c's setup (lattice x = −0.5 + i dx, n even, m = ρ0 dx², E = 1 spread "
+              "with lagrange2c's Wendland C4 weights W(r, h0) of the lattice h, ambient P = 1e-6), "
+              "the example's free edges by the periodic box [−0.5, 0.5)² (ghosts' p and c_s "
+              "updated: has_ghosts on). Error: mean |ρ − exact| over all particles, exact from "
+              "`lagrange2c.simulate.exact.sedov.profile` (E 1, ρ0 1, γ 5/3). *Gresho*: PySPH 1.0b2 ships "
+              "no Gresho–Chan example, so the PySPH run is a small app with PySPH's `GasDScheme` "
+              "configured as its `kelvin_helmholtz_instability` example's **mpm** choice (the "
+              "periodic 2D gas example there): kernel_factor 1.2, alpha1 1, alpha2 0.1, beta 2, "
+              "update_alpha1/2 on (Morris–Monaghan-type switches), Gaussian kernel, "
+              "PECIntegrator, adaptive dt (CFL, from 1e-3); setup = lagrange2c's (periodic "
+              "[0,1)², cell-centred n×n lattice, ρ 1, γ 5/3, v_φ and P from "
+              "`lagrange2c.simulate.exact.gresho`, m = dx²). Error: mean |speed − v_φ(r)| over all "
+              "particles.", ""]
+    L += ["## Summary: fitted convergence order and cost", "",
+          "| scene | scheme | resolutions | error at finest | order | wall at finest [s] "
+          "| max energy rel. error |",
+          "|---|---|---|---:|---:|---:|---:|"]
+    for (scene, label), rs in _curves(rows).items():
+        L.append(f"| {scene} | {label} | {', '.join(str(r['n']) for r in rs)} | "
+                 f"{_g(rs[-1]['error'])} | "
+                 f"{_g(fit_order([r['dx'] for r in rs], [r['error'] for r in rs]), '.2f')} | "
+                 f"{_g(rs[-1]['wall_seconds'])} | {_g(max(r['energy_rel_error'] for r in rs))} |")
+    for scene, cs in _peer_curves(peer).items():
+        for label, pts in cs.items():
+            L.append(f"| {scene} | {label} | {', '.join(str(p[3]) for p in pts)} | "
+                     f"{_g(pts[-1][1])} | {_g(fit_order([p[0] for p in pts], [p[1] for p in pts]), '.2f')} | "
+                     f"{_g(pts[-1][2])} | – |")
+    L += ["", "## Figures", ""]
+    for f in files:
+        L += [f"![{f}]({f})", ""]
+    L += ["## Energy error against the time step (symplectic leapfrog)", "",
+          f"{energy['scene']}, n = {energy['n']}, t = {energy['t_end']}, fixed dt "
+          f"(`run_scene(..., dt_fixed=dt)`); error = max over the snapshots of |E(t) − E0|/|E0| "
+          f"(E0 is mostly internal energy; the kinetic energy is ~{0.5 * 0.05**2 / 2:.1e} of it "
+          f"order). Fitted order: **{_g(energy['fitted_order'], '.2f')}** (2 expected).", "",
+          "| dt | steps | max rel. energy error | final rel. energy error | error / E_kin(0) |",
+          "|---:|---:|---:|---:|---:|"]
+    for r in energy["rows"]:
+        L.append(f"| {_g(r['dt'])}{'' if r['fixed'] else ' (Courant)'} | {r['steps']} | "
+                 f"{_g(r['max_rel_energy_error'])} | {_g(r['final_rel_energy_error'])} | "
+                 f"{_g(r['max_energy_error_over_kinetic'])} |")
+    L += ["", "## All runs", "",
+          "| scene | scheme | n | N | steps | error | wall [s] | energy rel. error | failed |",
+          "|---|---|---:|---:|---:|---:|---:|---:|---|"]
+    for r in rows:
+        L.append(f"| {r['scene']} | {r['scheme']} | {r['n']} | {r['particles']} | {r['steps']} | "
+                 f"{_g(r['error'])} | {_g(r['wall_seconds'])} | {_g(r['energy_rel_error'])} | "
+                 f"{r['failed'] or ''} |")
+    if peer:
+        L += ["", "PySPH runs:", "", "| scene | scheme | n | steps | error | wall [s] |",
+              "|---|---|---:|---:|---:|---:|"]
+        for r in peer.get("sound_wave_1d", []):
+            L.append(f"| sound_wave_1d | PySPH {r['kernel']} h=dx | {r['n']} | {r['steps']} | "
+                     f"{_g(r['errors']['rho_l1'])} | {_g(r['wall_seconds'])} |")
+        for r in peer.get("sod", []):
+            L.append(f"| sod | PySPH ADKE | {r['n']} | {r['steps']} | "
+                     f"{_g(r['errors']['rho_l1_window'])} | {_g(r['wall_seconds'])} |")
+        for r in peer.get("gresho", []):
+            L.append(f"| gresho | PySPH GasDScheme mpm | {r['n']} | {r['steps']} | "
+                     f"{_g(r['errors']['speed_l1'])} | {_g(r['wall_seconds'])} |")
+        for r in peer.get("sedov_2d", []):
+            L.append(f"| sedov_2d | PySPH sedov example (mpm) | {r['n']} | {r['steps']} | "
+                     f"{_g(r['errors']['rho_l1'])} | {_g(r['wall_seconds'])} |")
+    L.append("")
+    path = out / "report.md"
+    path.write_text("\n".join(L))
+    return path
+
+
+def _clean(x):
+    if isinstance(x, dict):
+        return {k: _clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_clean(v) for v in x]
+    if isinstance(x, (np.floating, np.integer)):
+        return x.item()
+    return x
+
+
+def run_report(out="lagrange2c-report", quick=False, *, tiny=False, peer=None, peer_root="."):
+    """Run the sweep (full, quick or tiny) and write out/report.md, figures and
+    results.json. peer: run PySPH (default: yes unless tiny), from the checkout peer_root."""
+    mode = "tiny" if tiny else ("quick" if quick else "full")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    log(f"{mode} sweep into {out}")
+    rows = sweep(mode)
+    energy = energy_vs_dt(mode)
+    peer_res, note = (None, "not run (tiny mode)")
+    if peer if peer is not None else not tiny:
+        peer_res, note = run_peer(mode, peer_root)
+    files = figures(out, rows, energy, peer_res)
+    orders = {f"{s} / {lab}": fit_order([r["dx"] for r in rs], [r["error"] for r in rs])
+              for (s, lab), rs in _curves(rows).items()}
+    results = {"mode": mode, "runs": rows, "convergence_orders": orders,
+               "energy_vs_dt": energy, "pysph": peer_res, "pysph_note": note,
+               "wall_seconds_total": time.perf_counter() - t0}
+    (out / "results.json").write_text(json.dumps(_clean(results), indent=1, default=float) + "\n")
+    path = write_markdown(out, mode, rows, energy, peer_res, note, files,
+                          time.perf_counter() - t0)
+    log(f"wrote {path}")
+    return path

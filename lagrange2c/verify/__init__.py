@@ -1,0 +1,1 @@
+"""Independent checks: SymPy evaluation, explicit N-particle differentiation, golden files."""
