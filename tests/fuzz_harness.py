@@ -15,11 +15,13 @@ minimal example.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import json
 import multiprocessing
 import os
+import signal
 import sys
 import time
 import traceback
@@ -91,6 +93,7 @@ def _child(argv, cwd, env, prepare):
     """In the child: run main(argv) in ``cwd`` with fds 1/2 in files; the result in a file."""
     report = {"rc": None, "exception": None}
     try:
+        os.setsid()  # its own process group: a kill after the time limit reaches gcc too
         os.chdir(cwd)
         os.environ.update(env)
         for fd, name in ((1, _STDOUT), (2, _STDERR)):
@@ -140,10 +143,12 @@ def run_case(argv, cwd, *, timeout=20.0, env=None, prepare=None, label="") -> Ou
     child.start()
     child.join(timeout)
     outcome = Outcome(argv=argv, label=label)
-    if child.exitcode is None:
-        outcome.hung = True
-        child.kill()
-        child.join()
+    outcome.hung = child.exitcode is None
+    with contextlib.suppress(ProcessLookupError, PermissionError):
+        # the group, not just the child: a compiler it started must not run on and
+        # slow down (or time out) the cases after it
+        os.killpg(child.pid, signal.SIGKILL)
+    child.join()
     outcome.seconds = time.monotonic() - t0
     if child.exitcode < 0 and not outcome.hung:
         outcome.signal = -child.exitcode
