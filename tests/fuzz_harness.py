@@ -70,6 +70,14 @@ class Traceback(AssertionError): pass            # noqa: E701
 class NotOneLine(AssertionError): pass           # noqa: E701
 class UnexpectedExitCode(AssertionError): pass   # noqa: E701
 class EmittedCDoesNotBuild(AssertionError): pass  # noqa: E701
+class ReplacedADevice(AssertionError): pass       # noqa: E701
+
+
+def check_devices_intact(cwd, outcome):
+    """An output path that names a device (through the case's ``dev_null`` link) must be
+    written through or refused, never replaced by a regular file."""
+    if not os.path.islink(os.path.join(cwd, "dev_null")):
+        _fail(ReplacedADevice, "the output replaced the link to /dev/null by a file", outcome)
 
 
 def check_emitted_c(directory, outcome):

@@ -135,7 +135,7 @@ def spec_trees():
 
 SCENE_NAMES = ["sod", "sound_wave", "sedov", "gresho", "nope", ""]
 SNAPSHOT_FILES = ["good.hdf5", "garbage.hdf5", "empty.hdf5", "no_datasets.hdf5", "a_dir",
-                  "missing.hdf5", "/dev/null"]
+                  "missing.hdf5", "dev_null"]
 
 
 def dissipation_trees():
@@ -150,7 +150,7 @@ def scene_trees(bases=SCENE_NAMES):
     number = st.one_of(st.sampled_from(NUMBERS), st.floats())
     return tree({
         "base": st.one_of(st.sampled_from(bases), values()),
-        "model": _one_of("fuzzgas.toml", "missing.toml", "a_dir", "/dev/null", "garbage.hdf5"),
+        "model": _one_of("fuzzgas.toml", "missing.toml", "a_dir", "dev_null", "garbage.hdf5"),
         "t_end": number, "n_outputs": number, "courant": number, "particles": number,
         "dissipation": dissipation_trees(),
         "snapshot": st.sampled_from(SNAPSHOT_FILES),
@@ -226,9 +226,18 @@ def write_state(path, fmt, arrays, rng_bytes=b"\x93NUMPY garbage"):
 
 # --- paths ------------------------------------------------------------------------------
 
-PATHS = ["out", "existing_file", "a_dir", "/dev/null", "existing_file/below", "/proc/self/x",
-         "deep/er/still", "x" * 300, "/" + "y" * 200 + "/z" * 2100, "odd\nname", "*/ int evil;",
+# Every path stays inside the case directory: the tests may run as root, and an
+# output written by rename onto /dev/null would replace the machine's /dev/null
+# (`eval --out /dev/null` did).  `dev_null` is a symlink to it: replacing the link is
+# harmless and detected (fuzz_harness.check_devices_intact).
+PATHS = ["out", "existing_file", "a_dir", "dev_null", "existing_file/below", "/proc/self/x",
+         "deep/er/still", "x" * 300, "y" * 200 + "/z" * 2100, "odd\nname", "*/ int evil;",
          "sp ace", "ρ.npz", "-dash", ".", "", "loop/x", "/proc/self/mem"]
+
+
+def confined(text):
+    """Random text as a path inside the case directory (no leading '/', no '..')."""
+    return text.replace("..", "__").lstrip("/")
 
 
 def prepare_paths(cwd):
@@ -236,3 +245,4 @@ def prepare_paths(cwd):
     open(os.path.join(cwd, "existing_file"), "w").write("keep me\n")
     os.makedirs(os.path.join(cwd, "a_dir"), exist_ok=True)
     os.symlink("loop", os.path.join(cwd, "loop"))
+    os.symlink(os.devnull, os.path.join(cwd, "dev_null"))

@@ -28,8 +28,8 @@ from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import fuzz_inputs as fi
-from fuzz_harness import (BOUNDED, LONG, PAYLOAD, check, check_emitted_c, run_case,
-                          stub_costly_stages)
+from fuzz_harness import (BOUNDED, LONG, PAYLOAD, check, check_devices_intact,
+                          check_emitted_c, run_case, stub_costly_stages)
 
 SPEC = """\
 name = "fuzzgas"
@@ -217,9 +217,9 @@ test_state_files, test_state_files_long = surface(
 
 WORDS = ["", "0", "1", "-1", "2", "100000", "3000000000", "1e9", "nan", "inf", "-inf", "1e-300",
          "abc", PAYLOAD, "--", "-", "x" * 5000, "𝑟", "fuzzgas.toml", "state.npz", "a_dir",
-         "/dev/null", "existing_file", "good.hdf5", "sod", "-O2", "-O3", "-fplugin=x"]
+         "dev_null", "existing_file", "good.hdf5", "sod", "-O2", "-O3", "-fplugin=x"]
 WORD = st.one_of(st.sampled_from(WORDS), st.integers().map(str), st.floats().map(repr),
-                 st.text(max_size=8))
+                 st.text(max_size=8).map(fi.confined))
 DISSIPATION_JSON = st.one_of(
     st.sampled_from(['{"viscosity": {"alpha": 1, "beta": 2}}', "1", "[1, 2]", "nonsense", "{}",
                      json.dumps({"viscosity": {"alpha": PAYLOAD}}),
@@ -269,7 +269,8 @@ def cli_case(world, argv, long):
         env = {"LAGRANGE2C_CACHE_DIR": os.path.join(cwd, "cache")} if "cache" in argv else {}
         if "run" in argv and long and "--t-end" not in argv:
             argv = [*argv, "--t-end", "0.001"]
-        run_checked(argv, cwd, long, ok_codes=(0, 1), env=env)  # 1: check above tolerance
+        outcome = run_checked(argv, cwd, long, ok_codes=(0, 1), env=env)  # 1: check failed
+        check_devices_intact(cwd, outcome)
 
 
 EVAL = ["eval", "fuzzgas.toml", "--state", "state.npz", "--out", "out.npz"]
@@ -298,14 +299,15 @@ def output_path_case(world, drawn, long):
     with case_dir(world) as cwd:
         before = open(os.path.join(cwd, "existing_file")).read()
         # `run` for real even in the bounded profile: its model is compiled in `world`
-        check(run_case(OUTPUT_COMMANDS[command] + [path], cwd, timeout=TIMEOUT[long]))
+        outcome = check(run_case(OUTPUT_COMMANDS[command] + [path], cwd, timeout=TIMEOUT[long]))
+        check_devices_intact(cwd, outcome)
         if not (path == "existing_file" and command in ("eval", "derive")):  # their own output
             assert open(os.path.join(cwd, "existing_file")).read() == before, "clobbered"
 
 
 test_output_paths, test_output_paths_long = surface(
     st.tuples(st.sampled_from(sorted(OUTPUT_COMMANDS)),
-              st.one_of(st.sampled_from(fi.PATHS), st.text(min_size=1, max_size=20))),
+              st.one_of(st.sampled_from(fi.PATHS), st.text(min_size=1, max_size=20).map(fi.confined))),
     output_path_case, examples=[("eval", "existing_file"), ("eval", "a_dir"),
-                                ("emit", "existing_file/below"), ("eval", "/dev/null"),
+                                ("emit", "existing_file/below"), ("eval", "dev_null"),
                                 ("derive", "/proc/self/x")])
