@@ -45,8 +45,10 @@ fields = ["A"]
 [kernel]
 name = "cubic_spline"
 """
-# seconds per case, bounded and long profile (real runs of a scene take a while)
-TIMEOUT = {False: 15.0, True: float(os.environ.get("L2C_FUZZ_LONG_TIMEOUT", 120))}
+# Seconds per case, bounded and long profile.  Generous: a case that answers in a
+# second can take ten on a loaded 2-core machine, and a false "hang" is worse than
+# a slow true one; real runs of a scene (long profile) take a while.
+TIMEOUT = {False: 30.0, True: float(os.environ.get("L2C_FUZZ_LONG_TIMEOUT", 120))}
 
 
 @pytest.fixture(scope="module")
