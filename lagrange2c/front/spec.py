@@ -21,7 +21,8 @@ from lagrange2c.errors import NotSupportedError, SpecError
 from lagrange2c.front.exprparse import FUNCTIONS, exact_number, parse_expression, substitute
 from lagrange2c.front.kernels import make_kernel
 from lagrange2c.ir import symbols
-from lagrange2c.ir.model import PAIR_LOOPS, Box, ModelSpec, PairPotential, Smoothing
+from lagrange2c.ir.kinds import PAIR_LOOPS, SMOOTHING_MODES
+from lagrange2c.ir.model import Box, ModelSpec, PairPotential, Smoothing
 
 _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
@@ -383,9 +384,9 @@ def _kernel(ld, t, dimension):
 
 def _smoothing(ld, t):
     mode = t.get("mode", "fixed")
-    if mode not in ("fixed", "adaptive"):
-        raise ld.error(f"must be \"fixed\" or \"adaptive\", got {mode!r}"[:100],
-                       key="[smoothing] mode")
+    if mode not in SMOOTHING_MODES:
+        allowed = " or ".join(f'"{m}"' for m in SMOOTHING_MODES)
+        raise ld.error(f"must be {allowed}, got {mode!r}"[:100], key="[smoothing] mode")
     if mode == "fixed":
         for k in ("eta", "tolerance"):
             if k in t:

@@ -12,6 +12,9 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
+from lagrange2c.ir.kinds import ArrayRole, Neighbours, PairLoop
+from lagrange2c.ir.model import Simulation
+
 
 @dataclass(frozen=True)
 class Assignment:
@@ -21,10 +24,11 @@ class Assignment:
 
 @dataclass(frozen=True)
 class Array:
-    """A per-particle array: ``input`` (given), ``output`` (returned) or ``work`` (scratch)."""
+    """A per-particle array: ``input`` (given), ``output`` (returned), ``inout`` (both)
+    or ``work`` (scratch)."""
 
     name: str
-    role: str
+    role: ArrayRole
     description: str
 
 
@@ -58,7 +62,7 @@ class Pass:
 
     name: str
     doc: str
-    neighbours: str | None
+    neighbours: Neighbours | None
     before: tuple[Assignment, ...] = ()
     pair: tuple[Assignment, ...] = ()
     sums: tuple[Assignment, ...] = ()  # accumulator += expr (expr may use pair temporaries)
@@ -66,7 +70,7 @@ class Pass:
     # sums with i and j exchanged); the pair loop then visits j > i only
     sums_j: tuple[Assignment, ...] = ()
     sums_self: tuple[Assignment, ...] = ()  # with sums_j from a gather pass: the j = i terms
-    gather_variant: "Pass | None" = None  # with sums_j: the same pass as a gather loop
+    gather_variant: Pass | None = None  # with sums_j: the same pass as a gather loop
     maxima: tuple[Assignment, ...] = ()  # accumulator = max(accumulator, expr), from 0
     after: tuple[Assignment, ...] = ()
     skip_self: bool = False  # exclude j == i from the pair loop
@@ -88,18 +92,18 @@ class Equations:
     kernel_pieces: tuple[tuple[sp.Expr, sp.Expr], ...]  # f(q) as (expr, upper bound)
     kernel_support: sp.Expr
     adaptive: bool = False  # h is solved with rho (role "inout")
-    pair_loop: str = "gather"  # ModelSpec.pair_loop
-    simulation: object = None  # ir.Simulation: emit the time integrator for a scene
+    pair_loop: PairLoop = "gather"  # ModelSpec.pair_loop
+    simulation: Simulation | None = None  # emit the time integrator for a scene
     periodic: tuple[bool, ...] = ()
     box_lower: tuple[float, ...] = ()
     box_size: tuple[float, ...] = ()
     info: tuple[tuple[str, str], ...] = field(default=())  # provenance for the header
 
-    def array(self, name):
+    def array(self, name: str) -> Array:
         for a in self.arrays:
             if a.name == name:
                 return a
         raise KeyError(name)
 
-    def arrays_with_role(self, role):
+    def arrays_with_role(self, role: ArrayRole) -> tuple[Array, ...]:
         return tuple(a for a in self.arrays if a.role == role)

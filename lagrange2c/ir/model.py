@@ -20,6 +20,8 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
+from lagrange2c.ir.kinds import PairLoop, SmoothingMode
+
 
 @dataclass(frozen=True)
 class Kernel:
@@ -33,14 +35,11 @@ class Kernel:
     description: str = ""
 
 
-PAIR_LOOPS = ("gather", "once")
-
-
 @dataclass(frozen=True)
 class Smoothing:
     """How h is obtained: given with the state ('fixed') or solved with rho ('adaptive')."""
 
-    mode: str = "fixed"
+    mode: SmoothingMode = "fixed"
     eta: sp.Rational | None = None
     tolerance: float = 1e-10
 
@@ -97,11 +96,11 @@ class ModelSpec:
     kernel: Kernel
     smoothing: Smoothing = field(default_factory=Smoothing)
     fields: tuple[str, ...] = ()  # per-particle fields the motion does not change
-    box: "Box | None" = None  # None: open boundaries
+    box: Box | None = None  # None: open boundaries
     pair_potentials: tuple[PairPotential, ...] = ()
     # "gather": each particle sums over its neighbours (thread-count independent);
     # "once": symmetric pair passes visit each pair once and add to both particles
-    pair_loop: str = "gather"
+    pair_loop: PairLoop = "gather"
     # [codegen] energy = false: no per-particle energy outputs (a host that does not
     # monitor the Hamiltonian); scenes need them for their energy error
     energy_output: bool = True
@@ -112,13 +111,13 @@ class ModelSpec:
     # parameter and field symbols; e.g. A^(1/gamma) for pressure-entropy SPH
     weight: sp.Expr | None = None
 
-    def parameter_values(self):
+    def parameter_values(self) -> dict[sp.Symbol, sp.Rational]:
         """Symbol -> exact value, for folding parameters into the expressions."""
         from lagrange2c.ir.symbols import parameter
 
         return {parameter(n): v for n, v in self.parameters}
 
-    def expanded_density(self, fold_parameters=True):
+    def expanded_density(self, fold_parameters: bool = True) -> sp.Expr:
         """The density with definitions substituted (last first), parameters folded."""
         expr = self.density
         for name, value in reversed(self.definitions):
@@ -127,13 +126,13 @@ class ModelSpec:
             expr = expr.subs(self.parameter_values())
         return expr
 
-    def expanded_weight(self, fold_parameters=True):
+    def expanded_weight(self, fold_parameters: bool = True) -> sp.Expr:
         """The interpolant weight (1 when absent), parameters folded."""
         if self.weight is None:
             return sp.Integer(1)
         return self.weight.subs(self.parameter_values()) if fold_parameters else self.weight
 
-    def definition(self, name, fold_parameters=True):
+    def definition(self, name: str, fold_parameters: bool = True) -> sp.Expr | None:
         """A definition (e.g. the internal energy ``u``) fully expanded, or None."""
         names = [n for n, _ in self.definitions]
         if name not in names:

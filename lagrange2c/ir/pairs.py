@@ -5,6 +5,9 @@ f(q) with its derivatives, and the exchange of i and j."""
 from __future__ import annotations
 
 import sympy as sp
+from sympy.printing.printer import Printer
+
+from lagrange2c.ir.kinds import Side
 
 
 class KernelF(sp.Function):
@@ -12,27 +15,27 @@ class KernelF(sp.Function):
 
     nargs = 1
 
-    def fdiff(self, argindex=1):
+    def fdiff(self, argindex: int = 1) -> sp.Expr:
         return KernelDF(self.args[0])
 
-    def _latex(self, printer):
+    def _latex(self, printer: Printer) -> str:
         return rf"f\left({printer._print(self.args[0])}\right)"
 
 
 class KernelDF(sp.Function):
     nargs = 1
 
-    def fdiff(self, argindex=1):
+    def fdiff(self, argindex: int = 1) -> sp.Expr:
         return KernelD2F(self.args[0])
 
-    def _latex(self, printer):
+    def _latex(self, printer: Printer) -> str:
         return rf"f'\left({printer._print(self.args[0])}\right)"
 
 
 class KernelD2F(sp.Function):
     nargs = 1
 
-    def _latex(self, printer):
+    def _latex(self, printer: Printer) -> str:
         return rf"f''\left({printer._print(self.args[0])}\right)"
 
 
@@ -41,17 +44,17 @@ class PairDistance(sp.Function):
 
     is_positive = True
 
-    def fdiff(self, argindex=1):
+    def fdiff(self, argindex: int = 1) -> sp.Expr:
         return self.args[argindex - 1] / self
 
-    def _latex(self, printer):
+    def _latex(self, printer: Printer) -> str:
         return r"\left|\mathbf{r}_i - \mathbf{r}_j\right|"
 
 
 POSITIVE = {"rho", "m", "h"}
 
 
-def particle(name, side):
+def particle(name: str, side: Side) -> sp.Symbol:
     """The symbol of per-particle quantity ``name`` at particle ``side`` ('i' or 'j')."""
     if name in POSITIVE:
         return sp.Symbol(f"{name}_{side}", positive=True)
@@ -69,11 +72,11 @@ RINV = sp.Symbol("rinv", nonnegative=True)  # 1/r, and 0 for coincident particle
 SIGN_DX = sp.Symbol("sign_dx", real=True)
 
 
-def separation(axis):
+def separation(axis: str) -> sp.Symbol:
     return sp.Symbol("d" + axis, real=True)
 
 
-def swap_particles(expr):
+def swap_particles(expr: sp.Expr) -> sp.Expr:
     """Exchange the roles of particles i and j in an expression."""
     names = {s.name.rsplit("_", 1)[0] for s in expr.free_symbols
              if s.name.endswith(("_i", "_j"))}
@@ -84,7 +87,7 @@ def swap_particles(expr):
     return expr.xreplace(mapping)
 
 
-def self_term(expr):
+def self_term(expr: sp.Expr) -> sp.Expr:
     """A pair-form expression at j = i, as the C evaluates it: j's values are i's, zero
     separation, r = 0 and rinv = 0."""
     same = {s: particle(s.name[:-2], "i") for s in expr.free_symbols if s.name.endswith("_j")}

@@ -17,22 +17,22 @@ V2 = sp.Symbol("v2", real=True)
 Q = sp.Symbol("q", nonnegative=True)
 
 #: Names that are not symbols of the model but constants.
-CONSTANTS = {"pi": sp.pi, "E": sp.E}
+CONSTANTS: dict[str, sp.Expr] = {"pi": sp.pi, "E": sp.E}
 
 
-def coordinate(axis):
+def coordinate(axis: str) -> sp.Symbol:
     return sp.Symbol(axis, real=True)
 
 
-def velocity(axis):
+def velocity(axis: str) -> sp.Symbol:
     return sp.Symbol("v" + axis, real=True)
 
 
-def axes(dimension):
+def axes(dimension: int) -> tuple[str, ...]:
     return AXES[:dimension]
 
 
-def continuum_symbols(dimension):
+def continuum_symbols(dimension: int) -> dict[str, sp.Symbol]:
     """Name -> symbol for everything a density may use in this dimension."""
     names = {"rho": RHO, "v2": V2}
     for a in axes(dimension):
@@ -41,7 +41,7 @@ def continuum_symbols(dimension):
     return names
 
 
-def reserved_names():
+def reserved_names() -> set[str]:
     """Names a parameter, definition or field may not take (any dimension)."""
     names = set(continuum_symbols(3)) | set(CONSTANTS) | {"q", "r", "h", "m"}
     # names of generated arrays and pair variables, which a field must not shadow
@@ -50,13 +50,13 @@ def reserved_names():
     return names
 
 
-def parameter(name):
+def parameter(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)
 
 
-def definition(name):
+def definition(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)
 
 
-def particle_field(name):
+def particle_field(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import sympy as sp
 
 
-def fold_constants(expr):
+def fold_constants(expr: sp.Expr) -> sp.Expr:
     """Replace symbol-free irrational subexpressions (pi, exp(9), erf(3)...) by Floats.
 
     Rationals stay exact (printed as ``3.0/4.0``), and exponents are left alone so

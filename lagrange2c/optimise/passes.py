@@ -12,12 +12,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import replace
 
 import sympy as sp
 
 from lagrange2c import budget
 from lagrange2c.ir.equations import Array, Assignment, Equations, Pass
+from lagrange2c.ir.kinds import Side
 from lagrange2c.ir.pairs import (
     RINV,
     SIGN_DX,
@@ -33,22 +35,22 @@ from lagrange2c.ir.pairs import (
 from lagrange2c.optimise.fold import fold_constants
 
 
-def _side(sym):
+def _side(sym: sp.Symbol) -> Side | None:
     name = sym.name
     return name[-1] if len(name) > 2 and name[-2] == "_" and name[-1] in "ij" else None
 
 
-def is_i_only(expr, locals_i=frozenset()):
+def is_i_only(expr: sp.Expr, locals_i: frozenset[sp.Symbol] = frozenset()) -> bool:
     """True if ``expr`` depends on particle i (or constants) only, not on the pair."""
     return all(_side(s) == "i" or s in locals_i for s in expr.free_symbols)
 
 
-def _only(expr, side):
+def _only(expr: sp.Expr, side: Side) -> bool:
     syms = expr.free_symbols
     return bool(syms) and all(_side(s) == side for s in syms)
 
 
-def extract_side(expr, side, register):
+def extract_side(expr: sp.Expr, side: Side, register: Callable[[sp.Expr], sp.Symbol]) -> sp.Expr:
     """Replace maximal subexpressions that depend on one particle only by symbols.
 
     ``register(subexpr) -> Symbol`` records each.  In a product the factors of
@@ -80,27 +82,27 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
         if not ps.sums:
             continue
         previous = next((m for m in range(k - 1, -1, -1) if passes[m].neighbours is None), None)
-        pre_j = {}
+        pre_j: dict[sp.Expr, sp.Symbol] = {}
 
-        def register_j(e):
+        def register_j(e: sp.Expr) -> sp.Symbol:
             if e not in pre_j:
                 name = _array_name(e, "pair_factor", {a.name for a in arrays}, side="j")
                 pre_j[e] = particle(name, "j")
                 arrays.append(Array(name, "work", f"per-particle factor {e.xreplace(_to_i(e))}"))
             return pre_j[e]
 
-        def hoist(p):  # each variant of the pass its own i-side values, the work arrays shared
+        def hoist(p: Pass) -> Pass:  # each variant of the pass its own i-side values, the work arrays shared
             before = list(p.before)
-            hoisted_i = {}
+            hoisted_i: dict[sp.Expr, sp.Symbol] = {}
 
-            def register_i(e):
+            def register_i(e: sp.Expr) -> sp.Symbol:
                 if e not in hoisted_i:
                     taken = {a.target.name[:-2] for a in before}
                     hoisted_i[e] = particle(_array_name(e, "factor", taken, side="i"), "i")
                     before.append(Assignment(hoisted_i[e], e))
                 return hoisted_i[e]
 
-            def lift(a):
+            def lift(a: Assignment) -> Assignment:
                 e = extract_side(a.expr, "i", register_i)
                 return Assignment(a.target, e if previous is None else extract_side(e, "j", register_j))
             sums, sums_j = tuple(map(lift, p.sums)), tuple(map(lift, p.sums_j))
@@ -120,7 +122,7 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
         passes[k] = hoist(ps)
         if ps.gather_variant is not None:
             passes[k] = replace(passes[k], gather_variant=hoist(ps.gather_variant))
-        if pre_j:
+        if pre_j and previous is not None:  # (register_j runs only with a previous pass)
             extra = tuple(Assignment(sym.xreplace(_to_i(sym)), e.xreplace(_to_i(e)))
                           for e, sym in pre_j.items())
             passes[previous] = replace(passes[previous], after=passes[previous].after + extra)
@@ -137,7 +139,8 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
 H_I = particle("h", "i")
 
 
-def multiply_by_inverse_h(assignments, inverse=None):
+def multiply_by_inverse_h(assignments: Iterable[Assignment],
+                          inverse: sp.Symbol | None = None) -> list[Assignment]:
     """Per-particle results divided by powers of h_i multiply by powers of 1/h_i
     instead, once some value holds 1/h_i (``inverse``, or an assignment on the way):
     a division costs several times a multiplication's latency, and a 1D particle
@@ -154,12 +157,12 @@ def multiply_by_inverse_h(assignments, inverse=None):
     return out
 
 
-def _to_i(expr):
+def _to_i(expr: sp.Expr) -> dict[sp.Symbol, sp.Symbol]:
     return {s: sp.Symbol(s.name[:-1] + "i", **s.assumptions0) for s in expr.free_symbols
             if _side(s) == "j"}
 
 
-def _array_name(expr, stem, taken, side):
+def _array_name(expr: sp.Expr, stem: str, taken: set[str], side: Side) -> str:
     """inv_h for 1/h_j, else stem0, stem1 ... (names without the _i/_j suffix)."""
     if expr.is_Pow and expr.exp == -1 and expr.base.is_Symbol and _side(expr.base) == side:
         name = "inv_" + expr.base.name[:-2]
@@ -175,17 +178,19 @@ def factor_sums(p: Pass) -> Pass:
     """Split each pair sum by its i-only multiplier into separate accumulators."""
     if not p.sums:
         return p
-    new_sums, replacements = [], {}
-    by_expr = {}  # identical sums (e.g. sum m_j f in rho and in drho/dh) are summed once
+    new_sums: list[Assignment] = []
+    replacements: dict[sp.Symbol, sp.Expr] = {}
+    # identical sums (e.g. sum m_j f in rho and in drho/dh) are summed once
+    by_expr: dict[sp.Expr, sp.Symbol] = {}
 
-    def accumulator(name, expr):
+    def accumulator(name: str, expr: sp.Expr) -> sp.Symbol:
         if expr not in by_expr:
             by_expr[expr] = sp.Symbol(name, real=True)
             new_sums.append(Assignment(by_expr[expr], expr))
         return by_expr[expr]
 
     for acc in p.sums:
-        groups = {}
+        groups: dict[sp.Expr, list[sp.Expr]] = {}
         for term in sp.Add.make_args(acc.expr):
             coeff, rest = sp.S.One, sp.S.One
             for f in sp.Mul.make_args(term):
@@ -207,15 +212,17 @@ def factor_sums(p: Pass) -> Pass:
     return p
 
 
-def _name_temporaries(pairs, prefix, taken):
+def _name_temporaries(pairs: Iterable[tuple[sp.Symbol, sp.Expr]], prefix: str, taken: set[str]
+                      ) -> tuple[list[tuple[sp.Symbol, sp.Expr]], dict[sp.Symbol, sp.Symbol]]:
     """Rename cse's x0, x1 ... to names that say what they are, where we can tell."""
-    mapping, out = {}, []
+    mapping: dict[sp.Symbol, sp.Symbol] = {}
+    out: list[tuple[sp.Symbol, sp.Expr]] = []
     for sym, expr in pairs:
         expr = expr.xreplace(mapping)
         name = None
         if isinstance(expr, (KernelF, KernelDF, KernelD2F)):
             stem = {KernelF: "f", KernelDF: "dfdq", KernelD2F: "d2fdq2"}[type(expr)]
-            sides = {_side(s) for s in expr.free_symbols} - {None}
+            sides = {side for s in expr.free_symbols if (side := _side(s)) is not None}
             name = stem + ("_" + sides.pop() if len(sides) == 1 else "")
         elif expr.is_Pow and expr.exp == -1 and expr.base.is_Symbol:
             name = "inv_" + expr.base.name
@@ -236,7 +243,8 @@ def _name_temporaries(pairs, prefix, taken):
     return out, mapping
 
 
-def _cse(assignments, prefix, taken):
+def _cse(assignments: Sequence[Assignment], prefix: str, taken: set[str]
+         ) -> tuple[list[Assignment], list[Assignment]]:
     if not assignments:
         return [], list(assignments)
     exprs = [a.expr for a in assignments]
@@ -246,9 +254,10 @@ def _cse(assignments, prefix, taken):
     return [Assignment(s, e) for s, e in temps], reduced
 
 
-def _dependency_order(assignments):
+def _dependency_order(assignments: Sequence[Assignment]) -> list[Assignment]:
     """Order assignments so each comes after the ones whose targets it uses."""
-    pending, done, out = list(assignments), set(), []
+    pending, out = list(assignments), []
+    done: set[sp.Symbol] = set()
     targets = {a.target for a in assignments}
     while pending:
         for k, a in enumerate(pending):
@@ -261,22 +270,23 @@ def _dependency_order(assignments):
     return out
 
 
-def share_fractional_powers(assignments):
+def share_fractional_powers(assignments: Sequence[Assignment]) -> list[Assignment]:
     """x**(2/5), x**(-3/5), x**(7/5) -> one pow(x, 2/5) times integer powers of x.
 
     Exponents with the same fractional part differ by integers, so one ``pow``
     serves them all (``pow`` costs tens of cycles, a multiplication one).
     """
-    roots, out = {}, []
+    roots: dict[tuple[sp.Expr, sp.Rational], sp.Symbol] = {}
+    out: list[Assignment] = []
 
-    def root(base, frac):
+    def root(base: sp.Expr, frac: sp.Rational) -> sp.Symbol:
         key = (base, frac)
         if key not in roots:
             name = f"{base}_pow{frac.p}_{frac.q}".replace("-", "m")
             roots[key] = sp.Symbol(name, positive=True)
         return roots[key]
 
-    def visit(e):
+    def visit(e: sp.Expr) -> sp.Expr:
         if e.is_Atom:
             return e
         args = [visit(a) for a in e.args]
@@ -322,7 +332,8 @@ def optimise_pass(p: Pass) -> Pass:
     sums_j = reduced[n_pair + n_sums:n_pair + n_sums + n_j]
     maxima = reduced[n_pair + n_sums + n_j:]
     hoisted, pair = [], []
-    hoisted_syms, pair_syms = set(), set()
+    hoisted_syms: set[sp.Symbol] = set()
+    pair_syms: set[sp.Symbol] = set()
     for a in pair_t:  # (a pair temporary may be named like a load: dfdq_i = f'(r/h_i))
         if is_i_only(a.expr, frozenset(hoisted_syms)) and not a.expr.free_symbols & pair_syms:
             hoisted.append(a)
@@ -337,7 +348,7 @@ def optimise_pass(p: Pass) -> Pass:
 
 
 def _fold(p: Pass) -> Pass:
-    def fold(items):
+    def fold(items: Iterable[Assignment]) -> tuple[Assignment, ...]:
         return tuple(Assignment(a.target, fold_constants(a.expr)) for a in items)
     p = replace(p, before=fold(p.before), pair=fold(p.pair), sums=fold(p.sums),
                 maxima=fold(p.maxima), after=fold(p.after))
@@ -360,13 +371,13 @@ def visit_pairs_once(p: Pass) -> Pass:
         return p
     pair = {a.target: a.expr for a in p.pair}
 
-    def inline(e):  # pair temporaries are written for (i, j): expand them before the swap
+    def inline(e: sp.Expr) -> sp.Expr:  # pair temporaries are written for (i, j): expand them before the swap
         while e.free_symbols & pair.keys():
             e = e.xreplace(pair)
         return e
 
     sums = [Assignment(a.target, inline(a.expr)) for a in p.sums]
-    sums_self = ()
+    sums_self: tuple[Assignment, ...] = ()
     if p.neighbours == "gather":
         if not all(_has_own_kernel(t) for a in sums for t in sp.Add.make_args(sp.expand(a.expr))):
             return p
@@ -379,7 +390,7 @@ def visit_pairs_once(p: Pass) -> Pass:
                    sums_j=sums_j, sums_self=sums_self, gather_variant=p)
 
 
-def _has_own_kernel(term):
+def _has_own_kernel(term: sp.Expr) -> bool:
     h_i, h_j = particle("h", "i"), particle("h", "j")
     return any(h_i in f.args[0].free_symbols and h_j not in f.args[0].free_symbols
                for f in term.atoms(KernelF, KernelDF, KernelD2F))
@@ -392,13 +403,13 @@ def sign_of_separation(p: Pass) -> Pass:
         p = replace(p, gather_variant=sign_of_separation(p.gather_variant))
     unit = separation("x") * RINV
 
-    def sub(items):
+    def sub(items: Iterable[Assignment]) -> tuple[Assignment, ...]:
         return tuple(Assignment(a.target, a.expr.subs(unit, SIGN_DX)) for a in items)
     return replace(p, pair=sub(p.pair), sums=sub(p.sums), sums_j=sub(p.sums_j),
                    maxima=sub(p.maxima))
 
 
-def pair_reads(ps: Pass):
+def pair_reads(ps: Pass) -> set[str]:
     """Names of the arrays a pass's pair loop reads at j (positions and h always)."""
     used = set()
     for a in ps.pair + ps.sums + ps.sums_j + ps.maxima:
@@ -437,7 +448,7 @@ def optimise(eqs: Equations) -> Equations:
             raise budget.sympy_failure(stage, e, file=file) from None
 
 
-def _optimise(eqs):
+def _optimise(eqs: Equations) -> Equations:
     eqs = replace(eqs, passes=tuple(_fold(factor_sums(p)) for p in eqs.passes))
     if eqs.pair_loop == "once":
         eqs = replace(eqs, passes=tuple(visit_pairs_once(p) for p in eqs.passes))
