@@ -19,13 +19,21 @@ garbage-collector callback or ``__del__``.
 Budgets nest: an inner one never extends the outer deadline.
 """
 
+from __future__ import annotations
+
 import os
 import signal
 import threading
 import time
+from collections.abc import Iterator
 from contextlib import contextmanager
+from types import FrameType
+from typing import TYPE_CHECKING
 
 from lagrange2c.errors import SpecError
+
+if TYPE_CHECKING:
+    from _typeshed import StrPath
 
 #: seconds for one symbolic stage; LAGRANGE2C_SYMBOLIC_SECONDS overrides it
 SECONDS = float(os.environ.get("LAGRANGE2C_SYMBOLIC_SECONDS", "30"))
@@ -37,24 +45,24 @@ class _Expired(BaseException):
     """Raised inside SymPy by the alarm; turned into a SpecError by :func:`budget`."""
 
 
-def _on_alarm(signum, frame):
+def _on_alarm(signum: int, frame: FrameType | None) -> None:
     deadline = getattr(_local, "deadline", None)
     if deadline is not None and time.monotonic() >= deadline[0]:
         raise _Expired()
 
 
-def _can_use_alarm():
+def _can_use_alarm() -> bool:
     return (hasattr(signal, "setitimer") and threading.current_thread() is threading.main_thread()
             and signal.getitimer(signal.ITIMER_REAL) == (0.0, 0.0)
             and signal.getsignal(signal.SIGALRM) in (signal.SIG_DFL, signal.SIG_IGN, None))
 
 
-def _error(stage, seconds, file, key):
+def _error(stage: str, seconds: float, file: StrPath | None, key: str | None) -> SpecError:
     return SpecError(f"{stage} did not finish within {seconds:g} s (the expressions grow too "
                      "large: simplify the formulas)", file=file, key=key)
 
 
-def _arm(deadline):
+def _arm(deadline: float) -> None:
     # repeating: an exception raised where Python ignores it (a gc callback, __del__)
     # is lost, so the alarm rings again until one reaches the budget
     signal.setitimer(signal.ITIMER_REAL, max(deadline - time.monotonic(), 1e-3), _REPEAT)
@@ -64,7 +72,8 @@ _REPEAT = 0.25
 
 
 @contextmanager
-def budget(stage, *, file=None, key=None, seconds=None):
+def budget(stage: str, *, file: StrPath | None = None, key: str | None = None,
+           seconds: float | None = None) -> Iterator[None]:
     """Run the body within ``seconds`` (default :data:`SECONDS`), else SpecError."""
     seconds = SECONDS if seconds is None else seconds
     outer = getattr(_local, "deadline", None)
@@ -103,13 +112,14 @@ SYMPY_FAILURES = (ArithmeticError, ValueError, TypeError, NotImplementedError, A
                   RecursionError)
 
 
-def sympy_failure(stage, error, *, file=None, key=None):
+def sympy_failure(stage: str, error: BaseException, *, file: StrPath | None = None,
+                  key: str | None = None) -> SpecError:
     """One-line SpecError for a SymPy failure in ``stage``."""
     text = " ".join(f"{type(error).__name__}: {error}".split())
     return SpecError(f"SymPy failed in {stage}: {text}"[:300], file=file, key=key)
 
 
-def check():
+def check() -> None:
     """Between steps: SpecError if the innermost budget has run out (any thread)."""
     active = getattr(_local, "deadline", None)
     if active is not None and time.monotonic() > active[0]:

@@ -4,6 +4,13 @@ Every failure a user can cause ends in a subclass of :class:`Lagrange2cError`;
 the CLI prints its one-line message and exits with code 2.
 """
 
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from _typeshed import StrPath
+
 
 class Lagrange2cError(Exception):
     """Base class of every error lagrange2c reports to a user."""
@@ -16,7 +23,7 @@ class SpecError(Lagrange2cError):
     ``examples/a.toml: [lagrangian] density: unknown name 'foo'``.
     """
 
-    def __init__(self, message, *, file=None, key=None):
+    def __init__(self, message: str, *, file: StrPath | None = None, key: str | None = None) -> None:
         self.file = file
         self.key = key
         self.problem = message

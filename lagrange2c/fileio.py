@@ -14,9 +14,20 @@ import importlib.resources
 import os
 import stat
 import tempfile
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, BinaryIO
 
 from lagrange2c.errors import OutputError
+
+if TYPE_CHECKING:
+    from _typeshed import StrPath
+    from numpy.typing import ArrayLike
+
+#: builds the exception an input check raises, from the problem's one-line description
+Fail = Callable[[str], Exception]
+#: fills an output, given its temporary file opened for binary writing
+Writer = Callable[[BinaryIO], object]
 
 TEXT_LIMIT = 1 << 20  # spec and scene files: 1 MiB, ~1000x the largest example
 
@@ -34,7 +45,7 @@ def package_data(folder: str, name: str) -> Path:
     return Path(__file__).resolve().parent.parent / folder / name
 
 
-def _file_kind(mode):
+def _file_kind(mode: int) -> str:
     for test, word in ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO"),
                        (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"),
                        (stat.S_ISSOCK, "a socket")):
@@ -43,7 +54,7 @@ def _file_kind(mode):
     return "a special file"
 
 
-def open_input(path, what, fail, limit=None):
+def open_input(path: StrPath, what: str, fail: Fail, limit: int | None = None) -> BinaryIO:
     """``path`` opened for binary reading once it is known to be a regular file of at
     most ``limit`` bytes; ``fail(problem)`` builds the exception raised otherwise."""
     try:  # O_NONBLOCK: opening a FIFO must not wait for a writer
@@ -65,7 +76,7 @@ def open_input(path, what, fail, limit=None):
     return os.fdopen(fd, "rb")
 
 
-def read_input(path, what, fail, limit=TEXT_LIMIT):
+def read_input(path: StrPath, what: str, fail: Fail, limit: int = TEXT_LIMIT) -> bytes:
     """The bytes of a regular file of at most ``limit`` bytes (see :func:`open_input`)."""
     with open_input(path, what, fail, limit) as fh:
         data = fh.read(limit + 1)  # the file may grow after the check
@@ -74,13 +85,13 @@ def read_input(path, what, fail, limit=TEXT_LIMIT):
     return data
 
 
-def check_input(path, what, fail, limit=TEXT_LIMIT):
+def check_input(path: StrPath, what: str, fail: Fail, limit: int = TEXT_LIMIT) -> None:
     """Raise unless ``path`` is a regular file of at most ``limit`` bytes, for a reader
     that opens the file itself (the spec loader)."""
     open_input(path, what, fail, limit).close()
 
 
-def memory_budget():
+def memory_budget() -> int:
     """Bytes an input may make us allocate: half the machine's memory."""
     try:
         return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") // 2
@@ -88,11 +99,11 @@ def memory_budget():
         return 8 << 30
 
 
-def _cannot_write(path, exc):
+def _cannot_write(path: StrPath, exc: OSError) -> OutputError:
     return OutputError(f"{path}: cannot write: {getattr(exc, 'strerror', None) or exc}")
 
 
-def output_directory(directory) -> Path:
+def output_directory(directory: StrPath) -> Path:
     """``directory`` created if needed; OutputError if it cannot be."""
     directory = Path(directory)
     check_output_path(directory, directory=True)
@@ -103,13 +114,13 @@ def output_directory(directory) -> Path:
     return directory
 
 
-def _refuse_replacing(final: Path):
+def _refuse_replacing(final: Path) -> None:
     if final.is_dir() or (final.exists() and not final.is_file()):
         what = "a directory" if final.is_dir() else "not a regular file"
         raise OutputError(f"{final}: exists and is {what}; refusing to replace it")
 
 
-def check_output_path(path, directory=False):
+def check_output_path(path: StrPath, directory: bool = False) -> None:
     """Refuse, before any work is done, an output path that can never be written: an
     existing directory (or, for a ``directory``, an existing file), or a path under
     a regular file or a directory we may not write."""
@@ -130,7 +141,7 @@ def check_output_path(path, directory=False):
                           f"{exc.strerror or exc}") from None
 
 
-def _stage(directory: Path, name, write):
+def _stage(directory: Path, name: str, write: Writer) -> tuple[str, Path]:
     """A temporary file in ``directory`` that ``write(binary file)`` has filled."""
     final = directory / name
     _refuse_replacing(final)
@@ -149,7 +160,7 @@ def _stage(directory: Path, name, write):
     return tmp, final
 
 
-def write_atomically(path, write):
+def write_atomically(path: StrPath, write: Writer) -> Path:
     """Fill ``path`` by ``write(binary file)`` through a temporary renamed into place."""
     path = Path(path)
     tmp, final = _stage(output_directory(path.parent), path.name, write)
@@ -157,7 +168,7 @@ def write_atomically(path, write):
     return final
 
 
-def _rename(staged):
+def _rename(staged: Sequence[tuple[str, Path]]) -> None:
     try:
         for tmp, final in staged:
             os.replace(tmp, final)
@@ -168,14 +179,15 @@ def _rename(staged):
         raise _cannot_write(final, exc) from None
 
 
-def write_files_atomically(directory, files: dict[str, str | bytes]):
+def write_files_atomically(directory: StrPath, files: Mapping[str, str | bytes]) -> list[Path]:
     """Write every file or none: all go to temporaries first, then are renamed."""
     directory = output_directory(directory)
     staged = []
     try:
         for name, content in files.items():
             data = content.encode() if isinstance(content, str) else content
-            staged.append(_stage(directory, name, lambda fh, data=data: fh.write(data)))
+            # (_stage calls the writer at once: no late binding of data)
+            staged.append(_stage(directory, name, lambda fh: fh.write(data)))
     except BaseException:
         for tmp, _ in staged:
             os.unlink(tmp)
@@ -184,8 +196,9 @@ def write_files_atomically(directory, files: dict[str, str | bytes]):
     return [final for _, final in staged]
 
 
-def save_npz(path, arrays):
+def save_npz(path: StrPath, arrays: Mapping[str, ArrayLike]) -> Path:
     """``arrays`` as an uncompressed .npz at ``path``, written atomically."""
     import numpy as np
 
-    return write_atomically(path, lambda fh: np.savez(fh, **arrays))
+    # (numpy's stub types **kwds as if one could be allow_pickle)
+    return write_atomically(path, lambda fh: np.savez(fh, **arrays))  # type: ignore[arg-type]
