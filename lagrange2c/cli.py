@@ -55,19 +55,13 @@ def cmd_emit(args):
     check_output_path(args.output, directory=True)
     model = _model(args.spec)
     if args.integrator:  # add the leapfrog integrator and time step for an embedding host
-        import dataclasses
-
-        from lagrange2c.api import Model
-        from lagrange2c.ir.model import Simulation
-        from lagrange2c.simulate.driver import dissipation_from, heat_field_of
+        from lagrange2c.simulate.driver import with_integrator
 
         try:
             config = json.loads(args.dissipation) if args.dissipation else {}
         except (ValueError, RecursionError) as exc:  # (JSONDecodeError is a ValueError)
             raise SpecError(f"--dissipation: not JSON ({getattr(exc, 'msg', exc)})") from None
-        diss = dissipation_from(config, where="--dissipation")
-        sim = Simulation(dissipation=diss, heat_field=heat_field_of(model.spec, diss))
-        model = Model(dataclasses.replace(model.spec, simulation=sim))
+        model = with_integrator(model, config)
     files = dict(model.source.files())
     if args.build:
         kinds = [k.strip() for k in args.build.split(",") if k.strip()]

@@ -10,7 +10,7 @@ from conftest import ROOT, example
 
 from lagrange2c import __version__
 from lagrange2c.api import load, loads
-from lagrange2c.verify.golden import example_specs, golden_files
+from lagrange2c.verify.golden import INTEGRATOR_VARIANTS, example_specs, golden_files, variant_files
 
 SPECS = example_specs(ROOT)
 
@@ -22,6 +22,29 @@ def test_golden_files_are_up_to_date(spec):
         path = ROOT / rel
         assert path.exists(), f"{rel} missing: run python -m lagrange2c.verify.golden"
         assert path.read_text() == text, f"{rel} differs: run python -m lagrange2c.verify.golden"
+
+
+@pytest.mark.parametrize("folder", sorted(INTEGRATOR_VARIANTS))
+def test_golden_integrator_variants_are_up_to_date(folder):
+    """`emit --integrator --dissipation` output, kept golden like the examples."""
+    for rel, text in variant_files(folder, ROOT).items():
+        path = ROOT / rel
+        assert path.exists(), f"{rel} missing: run python -m lagrange2c.verify.golden"
+        assert path.read_text() == text, f"{rel} differs: run python -m lagrange2c.verify.golden"
+
+
+def test_the_golden_integrator_variant_matches_what_the_cli_emits(tmp_path):
+    """The golden variant is built the way `emit --integrator --dissipation` builds it."""
+    import json
+
+    from conftest import run_cli
+
+    example_name, dissipation = INTEGRATOR_VARIANTS["entropy_gas_1d_integrator"]
+    code, _, err = run_cli("emit", f"examples/{example_name}.toml", "--integrator",
+                           "--dissipation", json.dumps(dissipation), "-o", tmp_path)
+    assert code == 0, err
+    for rel, text in variant_files("entropy_gas_1d_integrator", ROOT).items():
+        assert (tmp_path / rel.name).read_text() == text
 
 
 COMPILERS = [c for c in ("gcc", "clang") if shutil.which(c)]

@@ -24,8 +24,8 @@ STAGES = [
     ("emit",),
     ("run",),
     ("api",),  # the facade: spec -> derivation -> C -> compiled model
-    ("verify",),
     ("simulate",),
+    ("verify",),  # golden files cover what `emit --integrator` adds, which simulate builds
     ("studies",),
     ("cli",),
 ]

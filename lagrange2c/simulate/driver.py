@@ -41,6 +41,14 @@ def heat_field_of(spec, diss):
     return heat_fields[0] if len(heat_fields) == 1 else None
 
 
+def with_integrator(model, config=None, where="--dissipation"):
+    """The model with the leapfrog integrator and time step for an embedding host
+    (`emit --integrator`), its dissipation from a scene-style table of numbers."""
+    diss = dissipation_from(config or {}, where=where)
+    sim = Simulation(dissipation=diss, heat_field=heat_field_of(model.spec, diss))
+    return Model(dataclasses.replace(model.spec, simulation=sim), model.build_options)
+
+
 def scene_model(scene, state, build_options=None):
     """The scene's model with what running it needs (integrator, dissipation, walls)."""
     spec = loads(scene.model_toml, source=f"<scene {scene.name}>").spec

@@ -18,6 +18,17 @@ from lagrange2c.front.spec import loads_spec
 
 ROOT = Path(__file__).resolve().parents[2]
 
+# What users emit beyond a plain spec, kept golden too: `lagrange2c emit SPEC --integrator
+# --dissipation JSON` as {folder under generated/: (example, dissipation table)}.
+INTEGRATOR_VARIANTS = {
+    "entropy_gas_1d_integrator": ("entropy_gas_1d", {
+        "viscosity": {"alpha": 1.0, "beta": 2.0},
+        "conductivity": {"alpha": 1.0},
+        "switch": {"alpha_min": 0.1, "alpha_max": 1.0},
+    }),
+    "polytrope_2d_integrator": ("polytrope_2d", {}),
+}
+
 
 def example_specs(root=ROOT):
     """The particle-model examples (a [continuum] spec has no C to emit)."""
@@ -26,12 +37,34 @@ def example_specs(root=ROOT):
     return sorted(p for p in (root / "examples").glob("*.toml") if not has_continuum_section(p))
 
 
+def _model(spec_path, root):
+    rel = spec_path.relative_to(root).as_posix()
+    return Model(loads_spec(spec_path.read_text(), source=rel))
+
+
 def golden_files(spec_path, root=ROOT):
     """{path under generated/: expected text} for one example spec."""
-    rel = spec_path.relative_to(root).as_posix()
-    model = Model(loads_spec(spec_path.read_text(), source=rel))
+    model = _model(spec_path, root)
     return {Path("generated") / model.name / name: text
             for name, text in model.source.files().items()}
+
+
+def variant_files(folder, root=ROOT):
+    """{path under generated/: expected text} for one of INTEGRATOR_VARIANTS."""
+    from lagrange2c.simulate.driver import with_integrator
+
+    example, dissipation = INTEGRATOR_VARIANTS[folder]
+    model = with_integrator(_model(root / "examples" / f"{example}.toml", root), dissipation)
+    return {Path("generated") / folder / name: text for name, text in model.source.files().items()}
+
+
+def all_golden_files(root=ROOT):
+    files = {}
+    for spec in example_specs(root):
+        files.update(golden_files(spec, root))
+    for folder in INTEGRATOR_VARIANTS:
+        files.update(variant_files(folder, root))
+    return files
 
 
 def main(argv=None):
@@ -40,14 +73,13 @@ def main(argv=None):
     ap.add_argument("--check", action="store_true", help="compare only; exit 1 on a difference")
     args = ap.parse_args(argv)
     different = []
-    for spec in example_specs():
-        for rel, text in golden_files(spec).items():
-            path = ROOT / rel
-            if not path.exists() or path.read_text() != text:
-                different.append(rel)
-                if not args.check:
-                    path.parent.mkdir(parents=True, exist_ok=True)
-                    path.write_text(text)
+    for rel, text in all_golden_files().items():
+        path = ROOT / rel
+        if not path.exists() or path.read_text() != text:
+            different.append(rel)
+            if not args.check:
+                path.parent.mkdir(parents=True, exist_ok=True)
+                path.write_text(text)
     verb = "differ" if args.check else "rewritten"
     for rel in different:
         print(f"{verb}: {rel}")
