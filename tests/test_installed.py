@@ -21,11 +21,15 @@ ROOT = Path(__file__).resolve().parent.parent
 SOURCE = ROOT / "lagrange2c"
 
 
-def _digest(package: Path) -> str:
-    h = hashlib.sha256()
-    for path in sorted(package.rglob("*.py")):
-        h.update(path.relative_to(package).as_posix().encode() + b"\0" + path.read_bytes())
-    return h.hexdigest()
+def _same_code(installed: Path) -> bool:
+    """Every module of the checkout is installed with the same bytes (the installed
+    package also holds the templates and examples, which the checkout keeps apart)."""
+    for path in SOURCE.rglob("*.py"):
+        copy = installed / path.relative_to(SOURCE)
+        if not copy.is_file() or hashlib.sha256(copy.read_bytes()).digest() != \
+                hashlib.sha256(path.read_bytes()).digest():
+            return False
+    return True
 
 
 def _clean_env(tmp_path):
@@ -48,7 +52,7 @@ def installed(tmp_path_factory):
         package = Path(proc.stdout.strip()).parent
         if package == SOURCE:
             problem = "lagrange2c is installed in editable mode: the checkout is what runs"
-        elif _digest(package) != _digest(SOURCE):
+        elif not _same_code(package):
             problem = "the installed lagrange2c is not this checkout's code (pip install . again)"
     if problem:
         if os.environ.get("CI"):
