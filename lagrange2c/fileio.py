@@ -11,6 +11,7 @@ OSError of an output becomes one :class:`OutputError` line naming the path.
 from __future__ import annotations
 
 import os
+import secrets
 import stat
 import tempfile
 from pathlib import Path
@@ -116,12 +117,26 @@ def check_output_path(path, directory=False):
                           f"{exc.strerror or exc}") from None
 
 
+def _create_temporary(directory: Path, name):
+    """(fd, path) of a new file beside ``name``, mode 0666 less the umask like any file
+    the user creates (mkstemp's 0600 made emitted headers and snapshots unreadable
+    to others whatever the umask); O_EXCL: never one that already exists."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        path = directory / f".{name}.{secrets.token_hex(6)}.tmp"
+        try:
+            return os.open(path, flags, 0o666), str(path)
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {name}")
+
+
 def _stage(directory: Path, name, write):
     """A temporary file in ``directory`` that ``write(binary file)`` has filled."""
     final = directory / name
     _refuse_replacing(final)
     try:
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{name}.", suffix=".tmp")
+        fd, tmp = _create_temporary(directory, name)
     except OSError as exc:
         raise _cannot_write(final, exc) from None
     try:
