@@ -34,8 +34,11 @@ def _model(path, args=None):
 
 def _threads(args):
     """--threads as the C gets it: 0 (all cores) up to 4x the cores; more is clamped,
-    since OpenMP gains nothing from it and a huge count crashes the runtime."""
-    threads = args.threads
+    since OpenMP gains nothing from it and a huge count crashes the runtime.  Unset:
+    the Python API's default (runtime.DEFAULT_THREADS)."""
+    from .runtime import DEFAULT_THREADS  # (here: numpy is not imported for --help)
+
+    threads = DEFAULT_THREADS if args.threads is None else args.threads
     if threads < 0:
         raise SpecError(f"--threads: must be 0 (all cores) or a positive count, got {threads}")
     most = 4 * (os.cpu_count() or 1)
@@ -281,7 +284,9 @@ def parser():
     s.add_argument("--state", required=True, help="IN.npz with x (N,d), v (N,d), m (N,), h (N,)")
     s.add_argument("--out", required=True, help="OUT.npz: rho, a, h, drho_dt and more")
     s.add_argument("--repeat", type=int, default=1, help="evaluate K times, print the median time")
-    s.add_argument("--threads", type=int, default=0, help="OpenMP threads (0: all cores)")
+    s.add_argument("--threads", type=int, default=None,
+                   help="OpenMP threads (0, the default as in the Python API: all cores; "
+                        "idle ones sleep, OMP_WAIT_POLICY=passive)")
     s.add_argument("--timing", action="store_true", help="print the timing line even for K=1")
     _compiler_flags(s)
     s.set_defaults(func=cmd_eval)
@@ -305,7 +310,9 @@ def parser():
     s.add_argument("scene", nargs="?", help="built-in scene name or SCENE.toml")
     s.add_argument("--out", help="output directory (default: lagrange2c-run/<scene>)")
     s.add_argument("--particles", type=int, help="resolution (the scene's default if absent)")
-    s.add_argument("--threads", type=int, default=0, help="OpenMP threads (0: all cores)")
+    s.add_argument("--threads", type=int, default=None,
+                   help="OpenMP threads (0, the default as in the Python API: all cores; "
+                        "idle ones sleep, OMP_WAIT_POLICY=passive)")
     s.add_argument("--t-end", type=float, help="stop at this time instead of the scene's")
     _compiler_flags(s)
     s.set_defaults(func=cmd_run)

@@ -6,9 +6,16 @@ The generated C takes structure-of-arrays; this module checks shapes and values
 
 from __future__ import annotations
 
+import os
 import threading
 
-import numpy as np
+# OpenMP threads that wait for work sleep instead of spinning: libgomp reads this
+# when it is loaded, before the first compiled model is (this module is imported by
+# the API first).  Spinning made the default thread count 5-24x slower than one
+# thread on a shared machine (Sod); a user's own setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np  # noqa: E402
 
 from . import symbols as S
 from .equations import Equations
@@ -100,6 +107,11 @@ def check_extent(eqs: Equations, cols, where=""):
                              f"than {MAX_EXTENT_IN_H:.0e} times the smallest h ({h[k]:.3g})")
 
 
+#: threads of every evaluation and run unless told otherwise, in the API and the CLI:
+#: 0 is OpenMP's default, one per core (cheap to leave idle with passive waiting)
+DEFAULT_THREADS = 0
+
+
 def c_threads(threads):
     """``threads`` as the C int the options hold: 0 or less is the OpenMP default,
     and the C clamps a request to the processors (3e9 overflowed the int here)."""
@@ -166,7 +178,8 @@ class CompiledModel:
         self.raise_for(code, bad, f"{self.name}_cell_order failed")
         return None if np.all(order[1:] > order[:-1]) else order.astype(np.intp)
 
-    def evaluate_columns(self, cols, threads=1, h_tolerance=None, neighbours=None, stage=None,
+    def evaluate_columns(self, cols, threads=DEFAULT_THREADS, h_tolerance=None, neighbours=None,
+                         stage=None,
                          outputs=None, workspace="thread"):
         """Run the C on validated columns; returns {output name: array}.
 
@@ -219,7 +232,8 @@ class CompiledModel:
         self.raise_for(code, bad, f"{self.name}_evaluate failed")
         return outputs
 
-    def evaluate(self, x, v, m, h, fields=None, threads=1, h_tolerance=None, neighbours=None):
+    def evaluate(self, x, v, m, h, fields=None, threads=DEFAULT_THREADS, h_tolerance=None,
+                 neighbours=None):
         """Equations of motion for one state.
 
         Returns a dict with ``rho``, ``drho_dt``, ``a`` (N, d), ``h`` and, where
@@ -264,7 +278,7 @@ class Integrator:
     ``keep_cell_order = False`` leaves them as they are.
     """
 
-    def __init__(self, compiled: CompiledModel, cols, threads=1, h_tolerance=None,
+    def __init__(self, compiled: CompiledModel, cols, threads=DEFAULT_THREADS, h_tolerance=None,
                  courant=0.3, dt_fixed=0.0, dt_min=0.0):
         eqs, ffi = compiled.equations, compiled.ffi
         if eqs.simulation is None:
