@@ -20,7 +20,8 @@ from .api import Model, loads
 from .errors import EvaluationError, OutputError, SpecError
 from .fileio import output_directory, write_atomically
 from .ir import Simulation
-from .runtime import Integrator, particle_state
+from .runtime import DEFAULT_THREADS, Integrator, particle_state
+from .snapshot_layout import layout_of
 from .scene_inputs import check_memory, check_run, dissipation_from, load_scene_file  # noqa: F401
 
 CHUNK_STEPS = 25  # steps per call into C between progress updates
@@ -73,7 +74,23 @@ class Progress:
 def _snapshot(integ):
     snap = integ.state()
     snap["fixed"] = snap.get("fixed", np.zeros(len(snap["m"]))) != 0
+    # the clock too: a restart from this snapshot takes the steps this run would take
+    snap["steps"], snap["dt_estimate"] = int(integ.steps), float(integ.clock.dt_estimate)
     return snap
+
+
+def _start(state, eqs, t_end, fail):
+    """(t, steps, dt_estimate) a run from ``state`` starts at (those of the snapshot a
+    restart reads, else zeros), with the keys that are no input to the model removed
+    from ``state``: a snapshot's outputs (rho, pressure, drho_dt...) are recomputed."""
+    clock = tuple(state.pop(k, 0) for k in ("t", "steps", "dt_estimate"))
+    if not 0 <= float(clock[0]) < t_end:
+        raise fail(f"the initial state is at t = {float(clock[0]):.6g}, not in [0, t_end = "
+                   f"{t_end:.6g}): raise t_end to continue it")
+    derived = {a.name for a in eqs.arrays if a.role not in ("input", "inout")} | {"a"}
+    for key in derived & set(state) - {"fixed"}:
+        del state[key]
+    return float(clock[0]), int(clock[1]), float(clock[2])
 
 
 def _l1(snap, exact):
@@ -110,9 +127,14 @@ def initial_warnings(state):
     return out
 
 
-def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, dt_fixed=0.0,
-              t_end=None, write_files=True, build_options=None):
-    """Run a scene; returns the summary dict (also written to out/summary.json)."""
+def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, courant=None,
+              dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None):
+    """Run a scene; returns the summary dict (also written to out/summary.json).
+
+    From a snapshot the tool wrote (the scene's ``initial`` returns its t and clock)
+    the run is a restart: it takes the steps the interrupted run would have taken,
+    the same to round-off where ``h_tolerance`` is tight (1e-14; the default 1e-10
+    lets a re-solved h differ by that much)."""
     def fail(problem):
         return SpecError(problem, key=f"scene {scene.name}")
 
@@ -121,6 +143,7 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
     state = scene.initial(n)
     check_memory(len(state["m"]), scene.dimension, scene.n_outputs, fail)  # the actual count
     model = scene_model(scene, state, build_options)
+    t0, steps0, dt0 = _start(state, model.equations, t_end, fail)
     fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k not in ("x", "v", "m", "h")}
     compiled = model.compiled
     eqs = model.equations
@@ -130,33 +153,38 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
                                                         .switch_alpha_max))
     cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"],
                           {k: v for k, v in fields.items() if k in {a.name for a in eqs.arrays}})
-    integ = Integrator(compiled, cols, threads=threads, courant=courant or scene.courant,
+    integ = Integrator(compiled, cols, threads=threads, h_tolerance=h_tolerance,
+                       courant=courant or scene.courant,
                        dt_fixed=dt_fixed, dt_min=1e-12 * t_end)
+    integ.clock.t, integ.clock.steps, integ.clock.dt_estimate = t0, steps0, dt0
     out = Path(out or f"lagrange2c-run/{scene.name}")
     if write_files:
         output_directory(out)
-    box = model.spec.box.size if model.spec.box else None
+    layout = layout_of(model.spec, model.spec.simulation.dissipation)
     bar = Progress(t_end, len(state["m"]), enabled=progress)
-    times = np.linspace(0, t_end, scene.n_outputs + 1)
+    # the scene's output times; a restart writes those after its start, numbered as the
+    # run it continues numbered them (its first snapshot repeats the one it read)
+    grid = np.linspace(0, t_end, scene.n_outputs + 1)
+    first = int(np.searchsorted(grid, t0 * (1 + 1e-12), side="right")) - 1
+    times = np.concatenate([[t0], grid[first + 1:]])
     wall0 = time.perf_counter()
     try:
-        integ.advance(0.0)  # initial accelerations
+        integ.advance(t0)  # initial accelerations (no step: t is already t0)
     except EvaluationError as exc:
         raise EvaluationError(f"scene {scene.name}: the initial state is not valid: {exc}") \
             from None
     snaps = [_snapshot(integ)]
     e0, p0 = float(snaps[0]["total_energy"]), np.array(snaps[0]["total_momentum"])
     failure = None
-    extra = tuple(f for f in model.spec.fields) + ("drho_dt",)
 
     def save(snap, k):
         if write_files:
             from .snapshots import write_snapshot
-            write_snapshot(out / f"snapshot_{k:04d}.hdf5", snap, box, extra)
+            write_snapshot(out / f"snapshot_{k:04d}.hdf5", snap, layout)
 
     try:
-        save(snaps[0], 0)
-        for k, t_out in enumerate(times[1:], start=1):
+        save(snaps[0], first)
+        for k, t_out in enumerate(times[1:], start=first + 1):
             while integ.t < t_out:
                 integ.advance(t_out, CHUNK_STEPS)
                 bar.update(integ.t, integ.steps)
@@ -183,7 +211,8 @@ def run_scene(scene, n=None, out=None, threads=0, progress=None, courant=None, d
     if failure:
         summary["failed"] = str(failure)
         written = len(snaps) - isinstance(failure, OutputError)  # the last one was not
-        summary["last_good_snapshot"] = f"snapshot_{written - 1:04d}.hdf5" if written else None
+        summary["last_good_snapshot"] = (f"snapshot_{first + written - 1:04d}.hdf5"
+                                         if written else None)
     if write_files:
         text = json.dumps(summary, indent=2, default=float) + "\n"
         try:

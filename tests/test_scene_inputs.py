@@ -138,7 +138,8 @@ def test_a_valid_snapshot_gives_the_initial_conditions(tmp_path):
     _snapshot(tmp_path)
     scene, _ = load_scene_file(scene_file(tmp_path, 'snapshot = "ic.hdf5"'))
     state = scene.initial(None)
-    assert state["x"].shape == (8, 1) and state["m"][0] == 0.125 and "t" not in state
+    # the snapshot's time comes along: a run from a snapshot continues from it (restart)
+    assert state["x"].shape == (8, 1) and state["m"][0] == 0.125 and state["t"] == 0.0
 
 
 @pytest.mark.parametrize("scene, n", [("sod", 10**9), ("gresho", 10**5)])

@@ -126,10 +126,10 @@ def test_run_cli_writes_snapshots_summary_and_plot(tmp_path):
         assert key in summary
     assert summary["errors"]["vx_l1"] < 1e-5 and (tmp_path / "sound_wave_1d.png").stat().st_size
     with h5py.File(tmp_path / "snapshot_0010.hdf5") as f:
-        assert f["Header"].attrs["Time"] == pytest.approx(1.0)
-        assert f["PartType0/Coordinates"].shape == (32, 1)
-        for name in ("Velocities", "Masses", "Density", "SmoothingLength", "InternalEnergy",
-                     "Pressure"):
+        assert f["Header"].attrs["Time"][0] == pytest.approx(1.0)
+        assert f["PartType0/Coordinates"].shape == (32, 3)  # SWIFT's 3 columns, zero-padded
+        for name in ("Velocities", "Masses", "Densities", "SmoothingLengths",
+                     "InternalEnergies", "Pressures"):
             assert name in f["PartType0"]
         assert list(f["Header"].attrs["NumPart_ThisFile"])[0] == 32
 
