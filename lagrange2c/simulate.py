@@ -21,8 +21,8 @@ from .errors import EvaluationError, OutputError, SpecError
 from .fileio import output_directory, write_atomically
 from .ir import Simulation
 from .runtime import DEFAULT_THREADS, Integrator, particle_state
-from .snapshot_layout import layout_of
 from .scene_inputs import check_memory, check_run, dissipation_from, load_scene_file  # noqa: F401
+from .snapshot_layout import layout_of
 
 CHUNK_STEPS = 25  # steps per call into C between progress updates
 

@@ -46,7 +46,7 @@ def in_file(state, layout):
 
 @pytest.mark.parametrize("name", SCENES)
 def test_h5py_sees_the_swift_header_and_plural_datasets(written, name):
-    path, state, layout = written[name]
+    path, state, _ = written[name]
     d = SCENES[name].dimension
     with h5py.File(path) as f:
         header = f["Header"].attrs
@@ -220,3 +220,53 @@ def test_a_run_starts_from_a_users_npz_initial_conditions(tmp_path):
     assert summary["n"] == len(x) and start["t"] == 0.0
     dense = (x < -0.6) & (x > -0.9)  # away from both interfaces: rho as intended
     np.testing.assert_allclose(start["rho"][dense], 1.0, rtol=2e-3)
+
+
+def _old_layout(path, snap):
+    """A snapshot as this project wrote them before the SWIFT layout: scalar Time,
+    singular names, d-column vectors, no shift, no clock, drho_dt among the fields."""
+    with h5py.File(path, "w") as f:
+        f.create_group("Header").attrs.update({"Time": snap["t"], "Dimension": 1,
+                                               "BoxSize": [2.0], "Code": "lagrange2c"})
+        names = {"x": "Coordinates", "v": "Velocities", "m": "Masses", "rho": "Density",
+                 "h": "SmoothingLength", "u": "InternalEnergy", "pressure": "Pressure",
+                 "A": "A", "drho_dt": "drho_dt"}
+        for key, name in names.items():
+            f.create_dataset(f"PartType0/{name}", data=snap[key])
+
+
+def test_a_snapshot_in_the_older_layout_still_starts_a_run(sod_run, tmp_path):
+    root, whole = sod_run
+    middle = whole["_snapshots"][1]
+    _old_layout(tmp_path / "old.hdf5", middle)
+    (tmp_path / "s.toml").write_text('[scene]\nbase = "sod"\nsnapshot = "old.hdf5"\n'
+                                     't_end = 0.02\nn_outputs = 2\n')
+    scene, _ = load_scene_file(tmp_path / "s.toml")
+    rest = run_scene(scene, out=tmp_path / "out")
+    np.testing.assert_array_equal(rest["_snapshots"][0]["x"], middle["x"])
+    assert rest["t_end"] == 0.02 and rest["_snapshots"][0]["t"] == middle["t"]
+
+
+def test_a_snapshot_at_or_after_t_end_is_refused_with_the_times(sod_run):
+    from lagrange2c.errors import SpecError
+
+    root, _ = sod_run
+    (root / "late.toml").write_text('[scene]\nbase = "sod"\nt_end = 0.01\n'
+                                    'snapshot = "a/snapshot_0002.hdf5"\n')
+    scene, _ = load_scene_file(root / "late.toml")
+    with pytest.raises(SpecError, match=r"at t = 0.02, not in \[0, t_end = 0.01\)"):
+        run_scene(scene, write_files=False)
+
+
+@pytest.mark.parametrize("arrays, match", [
+    ({"x": np.zeros((4, 1)), "v": np.zeros((4, 1)), "m": np.ones(4)}, "missing array.*h"),
+    ({"x": np.zeros((4, 1)), "v": np.zeros((4, 1)), "m": np.ones(4), "h": np.ones(3)},
+     "h do not have one row per particle"),
+])
+def test_an_npz_that_is_not_initial_conditions_is_refused_by_name(tmp_path, arrays, match):
+    from lagrange2c.errors import SpecError
+
+    np.savez(tmp_path / "ic.npz", **arrays)
+    (tmp_path / "s.toml").write_text('[scene]\nbase = "sod"\nsnapshot = "ic.npz"\n')
+    with pytest.raises(SpecError, match=match):
+        load_scene_file(tmp_path / "s.toml")
