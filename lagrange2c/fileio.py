@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import importlib.resources
 import os
+import secrets
 import stat
 import tempfile
 from collections.abc import Callable, Mapping, Sequence
@@ -141,12 +142,26 @@ def check_output_path(path: StrPath, directory: bool = False) -> None:
                           f"{exc.strerror or exc}") from None
 
 
+def _create_temporary(directory: Path, name: str) -> tuple[int, str]:
+    """(fd, path) of a new file beside ``name``, mode 0666 less the umask like any file
+    the user creates (mkstemp's 0600 made emitted headers and snapshots unreadable
+    to others whatever the umask); O_EXCL: never one that already exists."""
+    flags = os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_CLOEXEC", 0)
+    for _ in range(100):
+        path = directory / f".{name}.{secrets.token_hex(6)}.tmp"
+        try:
+            return os.open(path, flags, 0o666), str(path)
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"no free temporary name beside {name}")
+
+
 def _stage(directory: Path, name: str, write: Writer) -> tuple[str, Path]:
     """A temporary file in ``directory`` that ``write(binary file)`` has filled."""
     final = directory / name
     _refuse_replacing(final)
     try:
-        fd, tmp = tempfile.mkstemp(dir=directory, prefix=f".{name}.", suffix=".tmp")
+        fd, tmp = _create_temporary(directory, name)
     except OSError as exc:
         raise _cannot_write(final, exc) from None
     try:
