@@ -30,6 +30,9 @@ sys.path.insert(0, str(ROOT))
 
 ONCE = '\n[codegen]\npair_loop = "once"\n'
 ONCE_VARIANTS = ("polytrope_2d", "polytrope_3d", "self_gravitating_blob_3d", "entropy_gas_1d")
+# periodic boxes (no example has one): the cell walks' image shifts, the host lists' floor
+PERIODIC = {"polytrope_1d": "[true]", "polytrope_2d": "[true, false]", "polytrope_3d": "[false, true, true]",
+            "adaptive_polytrope_3d": "[true, true, true]"}
 
 # Runs in the exported tree at REF: {case: {file name: text}} of every case on stdin.
 EMIT_OLD = """
@@ -52,6 +55,12 @@ def cases():
         out[spec.stem] = (text, source)
         if spec.stem in ONCE_VARIANTS:
             out[spec.stem + "_once"] = (text + ONCE, source)
+        if spec.stem in PERIODIC:
+            flags = PERIODIC[spec.stem]
+            box = f"\n[box]\nsize = [{', '.join(['1.0'] * flags.count(','))}{', ' if ',' in flags else ''}1.0]\n"
+            out[spec.stem + "_periodic"] = (text + box + f"periodic = {flags}\n", source)
+            if spec.stem == "polytrope_2d":
+                out[spec.stem + "_periodic_once"] = (text + box + f"periodic = {flags}\n" + ONCE, source)
     return out
 
 

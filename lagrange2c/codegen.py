@@ -46,15 +46,22 @@ ERRORS = (
 )
 
 
+#: The model-independent C every NAME.c includes, emitted beside it (the same text
+#: for every model of one lagrange2c version; its functions are static).
+RUNTIME_HEADER = "l2c_runtime.h"
+
+
 @dataclass(frozen=True)
 class EmittedSource:
     name: str
     header: str  # NAME.h
     source: str  # NAME.c
     cdef: str  # the declarations of NAME.h, for cffi
+    runtime: str  # l2c_runtime.h, which NAME.c includes
 
     def files(self):
-        return {f"{self.name}.h": self.header, f"{self.name}.c": self.source}
+        return {f"{self.name}.h": self.header, f"{self.name}.c": self.source,
+                RUNTIME_HEADER: self.runtime}
 
 
 def _templates_dir():
@@ -101,8 +108,9 @@ class _PassPrinter:
                        if arr is not None}
                       for ps in eqs.passes]
 
-    def expr(self, e):
-        return self.printer.doprint(fold_constants(e))
+    def expr(self, e, aliases=None):
+        with self.printer.aliased(aliases or {}):
+            return self.printer.doprint(fold_constants(e))
 
     def array_of(self, sym):
         name = sym.name
@@ -114,10 +122,15 @@ class _PassPrinter:
         """array[index] through a local copy of the array's pointer (declared by
         ``pointer_lines``): a struct member would be reloaded after every call the
         compiler cannot see through, e.g. sqrt's errno path in the pair loop."""
-        holder = holder or ("ctx" if array.role == "work" else "p")
-        local = f"{holder}_{array.name}"
+        local = self.pointer(array, holder)
+        holder = local.split("_", 1)[0]
         self.touched[local] = (holder, array, self.touched.get(local, (0, 0, False))[2] or store)
         return f"{local}[{index}]"
+
+    @staticmethod
+    def pointer(array, holder=None):
+        """The local pointer of an array: ctx_NAME (work), out_NAME, or p_NAME."""
+        return f"{holder or ('ctx' if array.role == 'work' else 'p')}_{array.name}"
 
     @staticmethod
     def pointer_lines(*touched):
@@ -181,14 +194,18 @@ class _PassPrinter:
         loads_pair, before_pair, _ = self.section(
             ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j + ps.sums_self], defined, cutoff)
         loads_final, before_final, scope = self.section(ps, [a.expr for a in ps.after], defined)
+        held = {sym: exprs.get(sym) for exprs in [{a.target: a.expr for a in ps.before}]
+                for sym in scope}
         return dict(nsums=len(ps.sums), accumulators=[a.target.name for a in ps.sums],
                     start=[start.get(a.target, "0.0") for a in ps.sums],
                     name=ps.name, neighbours="symmetric", skip_self=False,
                     **self.symmetric_cutoff(),
                     loads_pair=loads_pair, before_pair=before_pair,
                     loads_final=loads_final, before_final=before_final,
-                    scope=scope | {a.target for a in ps.after},  # declared in the loop after the pairs
-                    pair=self.pair_lines(ps, self.used(ps, once=True), defined) + to_j,
+                    # declared in the loop after the pairs: {symbol: its value, None if loaded}
+                    held=held | {a.target: a.expr for a in ps.after},
+                    pair=self.pair_function(f"{self.eqs.name}_{ps.name}_once_pair", ps,
+                                            self.used(ps, once=True), defined, to_j),
                     after=self.after_lines(ps, read_later))
 
     def symmetric_cutoff(self):
@@ -199,21 +216,49 @@ class _PassPrinter:
                     cutoff=["const double h_j_cut = p_h[j];",
                             f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"])
 
-    def pair_lines(self, ps: Pass, used, defined):
+    def pair_function(self, name, ps: Pass, used, defined, to_j=()):
+        """The pair body of pass ``ps`` as one static function, called from each of
+        the pass's neighbour loops (host lists, cell rows, layered cells): {"name",
+        "params", "body", "call"}.  It takes what the body reads by name (the
+        separation, particle i's values, the arrays read at j) and the pass's
+        accumulators by pointer; inlined, they are the loop's own registers."""
+        one_d = self.eqs.dimension == 1
+        reads = set().union(*(a.expr.free_symbols for a in ps.pair + ps.sums + ps.maxima + ps.sums_j))
+        j_loads = self.loaded(used, "j", defined)
+        local = {a.target for a in ps.pair} | set(j_loads) | {R, RINV, SIGN_DX}
+        separation = [sp.Symbol("d" + a, real=True) for a in S.axes(self.eqs.dimension)]
+        needs_dx = one_d and (R in reads or RINV in reads or SIGN_DX in reads)
+        params = (["const size_t j"] if j_loads or to_j else [])
+        params += [f"const double {d.name}" for d in separation if d in reads or (needs_dx and d.name == "dx")]
+        params += ["const double r2"] if not one_d and (R in reads or RINV in reads) else []
+        params += [f"const double {sym.name}" for sym in sorted(reads - local - set(separation),
+                                                                 key=lambda sym: sym.name)]
+        params += [f"const double *const {self.pointer(self.array_of(sym)[0])}" for sym in j_loads]
+        params += ["double *const mine"] if to_j else []
+        params += [f"double *const {a.target.name}" for a in ps.sums + ps.maxima]
+        body = self.pair_lines(ps, reads, defined, j_loads) + list(to_j)
+        args = [param.split()[-1] for param in params]
+        accumulators = {a.target.name for a in ps.sums + ps.maxima}
+        call = _wrapped(f"{name}(", ['&' + a if a in accumulators else a for a in args], ");")
+        return dict(name=name, signature=_wrapped(f"L2C_PAIR_FUNCTION void {name}(", params, ")"),
+                    body=body, call=call)
+
+    def pair_lines(self, ps: Pass, reads, defined, j_loads):
+        """The lines of a pair function (accumulators are its pointer parameters)."""
         pair = []
         one_d = self.eqs.dimension == 1
-        if R in used or RINV in used:
+        if R in reads or RINV in reads:
             pair.append("const double r = fabs(dx);" if one_d else "const double r = sqrt(r2);")
-        if RINV in used:
+        if RINV in reads:
             pair.append("const double rinv = r > 0.0 ? 1.0 / r : 0.0;")
-        if SIGN_DX in used:
+        if SIGN_DX in reads:
             pair.append("const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));")
-        pair += self.loads(used, "j", defined)
+        pair += self.loads(j_loads, "j", defined)
         pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
-        pair += [f"{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
+        pair += [f"*{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
         for a in ps.maxima:
             pair += [f"const double {a.target.name}_pair = {self.expr(a.expr)};",
-                     f"if ({a.target.name}_pair > {a.target.name}) {a.target.name} = "
+                     f"if ({a.target.name}_pair > *{a.target.name}) *{a.target.name} = "
                      f"{a.target.name}_pair;"]
         return pair
 
@@ -263,6 +308,38 @@ class _PassPrinter:
         return [f"const double {sym.name} = {self.access(self.array_of(sym)[0], side)};"
                 for sym in self.loaded(symbols, side, defined)]
 
+    def fused(self, ps: Pass, held):
+        """The lines of per-particle pass ``ps`` run inside a loop that holds ``held``
+        ({symbol: value}): a value held there is not computed again (the same name is
+        not declared again, another name is printed as the held one), and a temporary
+        whose name the loop holds for another value is printed under a name of its own,
+        so that nothing shadows.  (Aliases are applied when printing: the symbols, and
+        with them the order of the printed operands, stay those of the pass.)"""
+        self.touched = {}
+        defined = {a.target for a in ps.before + ps.after}
+        loads = self.loads([s for s in self.used(ps) if s not in held], "i", defined)
+        by_value = {e: sym for sym, e in held.items() if e is not None}
+        aliases, renamed, lines, checked = {}, set(), [], []
+        read_later = self.read_later(self.eqs.passes.index(ps))
+        for a in ps.before + ps.after:
+            same = None if a.expr.free_symbols & renamed else by_value.get(a.expr)
+            if same is not None:
+                aliases[a.target] = same.name  # (the same name, or the held one)
+            else:
+                if a.target in held:
+                    renamed.add(a.target)
+                    aliases[a.target] = f"{a.target.name}_{ps.name}"
+                lines.append(f"const double {aliases.get(a.target, a.target.name)} = "
+                             f"{self.expr(a.expr, aliases)};")
+            array, side = self.array_of(a.target)
+            if array is not None and side == "i" and a in ps.after:
+                name = aliases.get(a.target, a.target.name)
+                lines += self.store(array, name, read_later)
+                if array.role != "work":
+                    checked.append(name)
+        return dict(name=ps.name, loads=loads, lines=lines + self.check_line(checked),
+                    touched=self.touched)
+
     def __call__(self, ps: Pass):
         """The template's view of a pass; one that visits pairs once also has its
         gather variant printed (for host neighbour lists, which need not be symmetric)."""
@@ -295,14 +372,16 @@ class _PassPrinter:
         ctx = dict(name=ps.name, doc=ps.doc, neighbours=ps.neighbours, skip_self=ps.skip_self)
         ctx["loaded_i"] = self.loaded(used, "i", defined)
         ctx["loads_i"] = self.loads(ctx["loaded_i"], "i")
-        # what the loop body over i declares (a pass fused into this one needs no load of it)
-        ctx["scope"] = set(ctx["loaded_i"]) | {a.target for a in ps.before + ps.after + inside}
+        # what the loop body over i holds where a fused pass runs, {symbol: its value, or
+        # None for a load or the unknown}: with an iteration, `before` is inside its loop
+        ctx["held"] = dict.fromkeys(ctx["loaded_i"]) | {
+            a.target: a.expr for a in (() if ps.iterate else ps.before) + inside + ps.after}
         if ps.iterate:
-            ctx["scope"].add(ps.iterate.unknown)
+            ctx["held"][ps.iterate.unknown] = None
         ctx["before"] = [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.before]
         ctx["accumulators"] = [a.target.name for a in ps.sums + ps.maxima]
         ctx["cutoff"], ctx["cutoff2"], ctx["radius"] = [], None, None
-        pair = []
+        pair = None
         if ps.neighbours:
             if ps.neighbours == "gather":
                 ctx["before"].append(f"const double radius_i = {support} * h_i;")
@@ -312,7 +391,7 @@ class _PassPrinter:
             elif ps.neighbours == "radius":
                 ctx["radius"] = _c_double(ps.cutoff)
                 ctx["cutoff2"] = _c_double(ps.cutoff**2)
-            pair = self.pair_lines(ps, used, defined)
+            pair = self.pair_function(f"{self.eqs.name}_{ps.name}_pair", ps, used, defined)
         ctx["pair"] = pair
         if ps.iterate:
             it = ps.iterate
@@ -337,6 +416,19 @@ class _PassPrinter:
         # (the caller's arrays are stored at the particle's input index oi)
         ctx["stores_out"] = any(holder == "out" for holder, _, _ in self.touched.values())
         return ctx
+
+
+def _wrapped(head, items, tail, width=100):
+    """head + items joined by commas + tail, as lines of at most ``width`` characters
+    (continuations aligned under the first item)."""
+    lines, line = [], head
+    for k, item in enumerate(items):
+        piece = item + ("," if k < len(items) - 1 else tail)
+        if line.strip() and len(line) + len(piece) + 1 > width and line != head:
+            lines.append(line.rstrip())
+            line = " " * len(head)
+        line += piece + " "
+    return lines + [line.rstrip()]
 
 
 def _kernel_functions(eqs: Equations, printer: SPHCodePrinter):
@@ -441,24 +533,20 @@ def render_context(eqs: Equations):
         # block's largest h and reach, the unconverged flags, the pair-once sums, and
         # the copies and work arrays
         scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")),
-        passes=_fuse_passes(eqs, [pass_printer(ps) for ps in eqs.passes]))
+        passes=_fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes]))
 
 
-def _fuse_passes(eqs: Equations, printed):
+def _fuse_passes(eqs: Equations, pass_printer: _PassPrinter, printed):
     """Print each pass marked ``fused_into`` (optimise.fuse_particle_passes) inside
-    the loop of the pass before it, without the loads of what that loop has declared."""
+    the loop of the pass before it, against what that loop holds."""
     for k, ps in enumerate(eqs.passes):
         if not ps.fused_into:
             continue
-        outer, inner = printed[k - 1], printed[k]
-
-        def loads_outside(scope):
-            return [line for sym, line in zip(inner["loaded_i"], inner["loads_i"])
-                    if sym not in scope]
-        outer["fused"] = dict(inner, loads_i=loads_outside(outer["scope"]))
-        if outer["once"]:  # there it runs in the loop after the pairs, with other values in scope
-            outer["once"]["fused_loads"] = loads_outside(outer["once"]["scope"])
-        outer["stores_out"] = outer["stores_out"] or inner["stores_out"]
+        outer = printed[k - 1]
+        outer["fused"] = pass_printer.fused(ps, outer["held"])
+        if outer["once"]:  # there it runs in the loop after the pairs, with other values held
+            outer["once"]["fused"] = pass_printer.fused(ps, outer["once"]["held"])
+        outer["stores_out"] = outer["stores_out"] or printed[k]["stores_out"]
     return [_with_pointers(eqs, ps) for ps in printed]
 
 
@@ -467,26 +555,28 @@ def _with_pointers(eqs, ps):
     fused = ps["fused"]
     touched = [ps["touched"]] + ([fused["touched"]] if fused else [])
     always = {f"p_{a}" for a in S.axes(eqs.dimension)} if ps["neighbours"] else set()
-    extra = _lines(fused) if fused else []
 
     def pointers(lines):
         text = "\n".join(lines)
         return [line for local, line in _PassPrinter.pointer_lines(*touched).items()
                 if local in always or re.search(rf"\b{local}\[", text)]
-    ps["pointers"] = pointers(_lines(ps) + extra)
+    ps["pointers"] = pointers(_lines(ps) + (fused["loads"] + fused["lines"] if fused else []))
     if ps["once"]:
         once = ps["once"]
-        fused_lines = (once["fused_loads"] + fused["before"] + fused["after"]) if fused else []
+        fused_once = once.get("fused")
+        if fused_once:
+            touched.append(fused_once["touched"])
         once["pointers"] = pointers(once["loads_pair"] + once["before_pair"] + once["cutoff"]
-                                    + once["pair"] + once["loads_final"] + once["before_final"]
-                                    + once["after"] + fused_lines)
+                                    + once["pair"]["body"] + once["loads_final"] + once["before_final"]
+                                    + once["after"]
+                                    + (fused_once["loads"] + fused_once["lines"] if fused_once else []))
     return ps
 
 
 def _lines(ps):
     it = ps["iterate"]
-    return (ps["loads_i"] + ps["before"] + ps["cutoff"] + ps["pair"] + ps["after"]
-            + (it["inside"] + it["stores"] if it else []))
+    return (ps["loads_i"] + ps["before"] + ps["cutoff"] + (ps["pair"]["body"] if ps["pair"] else [])
+            + ps["after"] + (it["inside"] + it["stores"] if it else []))
 
 
 def _symbol_names(eqs: Equations):
@@ -514,4 +604,12 @@ def emit(eqs: Equations) -> EmittedSource:
     return EmittedSource(name=eqs.name,
                          header=env.get_template("model.h.j2").render(ctx),
                          source=env.get_template("model.c.j2").render(ctx),
-                         cdef=env.get_template("api.h.j2").render(ctx))
+                         cdef=env.get_template("api.h.j2").render(ctx),
+                         runtime=runtime_header())
+
+
+@lru_cache(maxsize=1)
+def runtime_header() -> str:
+    """The text of l2c_runtime.h: it depends on nothing of a model."""
+    return environment().get_template(f"{RUNTIME_HEADER}.j2").render(
+        version=__version__, errors=ERRORS)

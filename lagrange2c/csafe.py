@@ -41,7 +41,7 @@ TEMPLATE_LOCALS = frozenset("""
     p c o i j k s t n oi kj ctx mine first last cell row row_begin row_end seg_begin seg_end
     seg_shift nseg r2 r rinv sign_dx dx dy dz finite_check pos_i reach_i radius_i reach_ij
     h_j_cut bound2 h_cell reach_cell d2_0 d2_1 d2_2 x_img y_img z_img lo hi next converged
-    iteration
+    iteration geometry pool
 """.split())
 
 # Object-like macros of the headers NAME.c includes (<math.h>, <stdlib.h>, <string.h>,
@@ -61,7 +61,8 @@ CXX_KEYWORDS = frozenset("""
     static_assert static_cast template this thread_local throw typeid typename using
     virtual wchar_t xor xor_eq
 """.split())
-_MACRO_FAMILIES = re.compile(r"(M|FP|FLT|DBL|LDBL|INT|UINT|SIZE|PTRDIFF|SIG|LC|CHAR|SCHAR|UCHAR"
+# (L2C_: the macros of l2c_runtime.h, which NAME.c includes)
+_MACRO_FAMILIES = re.compile(r"(M|FP|FLT|DBL|LDBL|INT|UINT|SIZE|PTRDIFF|SIG|LC|CHAR|SCHAR|UCHAR|L2C"
                              r"|SHRT|USHRT|LONG|ULONG|LLONG|ULLONG|WCHAR|WINT)_\w*\Z"
                              r"|E[0-9A-Z]\w*\Z|_\w*\Z|\w*__\w*\Z")
 

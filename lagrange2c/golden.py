@@ -5,6 +5,10 @@
 
 The spec is loaded under its repository-relative path (``examples/NAME.toml``)
 so the header comment, and hence the files, do not depend on the checkout.
+
+``emit`` writes ``l2c_runtime.h`` beside every model; it depends on no model, so the
+golden files hold it once, as ``generated/l2c_runtime.h`` (one diff to review when
+it changes; compile a golden model with ``-I generated``).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import sys
 from pathlib import Path
 
 from .api import Model
+from .codegen import RUNTIME_HEADER
 from .spec import loads_spec
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -30,7 +35,7 @@ def golden_files(spec_path, root=ROOT):
     """{path under generated/: expected text} for one example spec."""
     rel = spec_path.relative_to(root).as_posix()
     model = Model(loads_spec(spec_path.read_text(), source=rel))
-    return {Path("generated") / model.name / name: text
+    return {Path("generated") / (name if name == RUNTIME_HEADER else f"{model.name}/{name}"): text
             for name, text in model.source.files().items()}
 
 

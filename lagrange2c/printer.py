@@ -6,6 +6,7 @@
 """
 
 import math
+from contextlib import contextmanager
 
 import sympy as sp
 from sympy.printing.c import C99CodePrinter
@@ -40,6 +41,22 @@ class SPHCodePrinter(C99CodePrinter):
     def __init__(self, prefix, settings=None):
         super().__init__(settings or {})
         self.prefix = prefix
+        self.aliases = {}  # {Symbol: the name printed for it}, set by `aliased`
+
+    @contextmanager
+    def aliased(self, aliases):
+        """Print the symbols of ``aliases`` under other names.  The symbols stay in
+        the expressions, so the order of the printed operands (sorted by the
+        symbols' names) and with it every rounding is what it was."""
+        saved, self.aliases = self.aliases, aliases
+        try:
+            yield self
+        finally:
+            self.aliases = saved
+
+    def _print_Symbol(self, expr):
+        alias = self.aliases.get(expr)
+        return alias if alias is not None else super()._print_Symbol(expr)
 
     def _print_KernelF(self, expr):
         return f"{self.prefix}_kernel_f({self._print(expr.args[0])})"

@@ -176,7 +176,7 @@ int main(void)
 def test_a_host_can_check_the_abi_and_the_field_list_at_run_time(tmp_path):
     golden = ROOT / "generated" / "polytrope_2d"
     (tmp_path / "host.c").write_text(HOST)
-    proc = _cc("host.c", golden / "polytrope_2d.c", f"-I{golden}", "-o", "host", "-lm", cwd=tmp_path)
+    proc = _cc("host.c", golden / "polytrope_2d.c", f"-I{golden}", f"-I{golden.parent}", "-o", "host", "-lm", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = subprocess.run(["./host"], capture_output=True, text=True, cwd=tmp_path).stdout.split()
     assert out == ["0", "12", "12", "0"]
@@ -184,10 +184,10 @@ def test_a_host_can_check_the_abi_and_the_field_list_at_run_time(tmp_path):
 
 def test_building_with_fast_math_stops_with_one_clear_error_unless_allowed(tmp_path):
     golden = ROOT / "generated" / "polytrope_2d"
-    refused = _cc("-ffast-math", "-c", golden / "polytrope_2d.c", f"-I{golden}", cwd=tmp_path)
+    refused = _cc("-ffast-math", "-c", golden / "polytrope_2d.c", f"-I{golden}", f"-I{golden.parent}", cwd=tmp_path)
     assert refused.returncode != 0 and "-ffast-math" in refused.stderr
     allowed = _cc("-ffast-math", "-DPOLYTROPE_2D_ALLOW_FAST_MATH", "-c", golden / "polytrope_2d.c",
-                  f"-I{golden}", cwd=tmp_path)
+                  f"-I{golden}", f"-I{golden.parent}", cwd=tmp_path)
     assert allowed.returncode == 0, allowed.stderr[-2000:]
 
 

@@ -27,23 +27,40 @@ def test_golden_files_are_up_to_date(spec):
 COMPILERS = [c for c in ("gcc", "clang") if shutil.which(c)]
 
 
-def _has_openmp(cc):
-    proc = subprocess.run([cc, "-fopenmp", "-x", "c", "-fsyntax-only", "-"],
+def _accepts_openmp(cc, *flags):
+    proc = subprocess.run([cc, "-fopenmp", *flags, "-x", "c", "-fsyntax-only", "-"],
                           input="#include <omp.h>\nint main(void) { return 0; }\n",
                           capture_output=True, text=True)
     return proc.returncode == 0
+
+
+# The functions of omp.h the C calls: enough to compile (not link) with -fopenmp where
+# the compiler has OpenMP but no omp.h of its own (clang without libomp-dev), so that
+# its OpenMP diagnostics (-Wpass-failed on a `simd` it cannot honour) are still seen.
+OMP_STUB = ("int omp_get_num_procs(void);\nint omp_get_max_threads(void);\n"
+            "int omp_get_thread_num(void);\n")
+
+
+def _openmp_flags(cc, tmp_path):
+    if _accepts_openmp(cc):
+        return ["-fopenmp"]
+    (tmp_path / "omp_stub").mkdir()
+    (tmp_path / "omp_stub" / "omp.h").write_text(OMP_STUB)
+    if _accepts_openmp(cc, "-I", str(tmp_path / "omp_stub")):
+        return ["-fopenmp", "-I", str(tmp_path / "omp_stub")]
+    pytest.skip(f"{cc} does not take -fopenmp here")
 
 
 @pytest.mark.parametrize("cc", COMPILERS)
 @pytest.mark.parametrize("openmp", [False, True])
 @pytest.mark.parametrize("spec", SPECS, ids=lambda p: p.stem)
 def test_emitted_c_compiles_warning_free(spec, cc, openmp, tmp_path):
-    if openmp and not _has_openmp(cc):
-        pytest.skip(f"{cc} has no OpenMP runtime here (omp.h)")
+    """Every golden model, strict C99 and no shadowed local (a fused pass declares
+    nothing the loop it runs in holds), with and without OpenMP."""
     model = load(spec)
     model.write_c(tmp_path)
-    flags = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2", "-c"]
-    flags += ["-fopenmp"] if openmp else []
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-O3", "-c"]
+    flags += _openmp_flags(cc, tmp_path) if openmp else []
     proc = subprocess.run([cc, *flags, f"{model.name}.c", "-o", "model.o"], cwd=tmp_path,
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
@@ -57,10 +74,17 @@ def test_emitted_c_compiles_warning_free(spec, cc, openmp, tmp_path):
 
 def test_header_comment_names_spec_and_version():
     model = load(example("polytrope_2d"))
-    for text in model.source.files().values():
+    for text in (model.source.header, model.source.source):
         head = text.split("*/")[0]
         assert f"lagrange2c {__version__}" in head and "polytrope_2d.toml" in head
         assert model.spec.source_sha256[:16] in head
+    assert f"lagrange2c {__version__}" in model.source.runtime.split("*/")[0]
+
+
+def test_the_runtime_is_the_same_for_every_model():
+    """l2c_runtime.h depends on no model (the golden files hold it once)."""
+    runtimes = {load(spec).source.runtime for spec in SPECS}
+    assert runtimes == {(ROOT / "generated" / "l2c_runtime.h").read_text()}
 
 
 def test_no_global_mutable_state():

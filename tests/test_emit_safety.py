@@ -34,7 +34,7 @@ def test_a_spec_under_a_hostile_directory_name_emits_no_code_from_the_path(tmp_p
     marker = tmp_path / "MARKER"
     marker.write_text("still here")
     model = load(spec)
-    for text in model.source.files().values():
+    for text in (model.source.header, model.source.source):  # (l2c_runtime.h names no spec)
         assert "pwn" not in _comments_removed(text)
         header = text.split("*/", 1)[0]
         assert "\n__attribute__" not in header and "evil *_/" in header
@@ -113,6 +113,6 @@ def test_an_accepted_unusual_field_name_gives_the_same_accelerations_as_a_plain_
 def test_the_golden_c_compiles_as_cpp(name, tmp_path):
     src = ROOT / "generated" / name / f"{name}.c"
     proc = subprocess.run(["g++", "-x", "c++", "-std=c++11", "-Wall", "-Wextra", "-Werror",
-                           "-fsyntax-only", f"-I{src.parent}", str(src)],
+                           "-fsyntax-only", f"-I{src.parent}", f"-I{src.parent.parent}", str(src)],
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr[-3000:]

@@ -7,6 +7,7 @@
  * C99, no global mutable state; failures are return codes (see adaptive_polytrope_3d.h).
  */
 #include "adaptive_polytrope_3d.h"
+#include "l2c_runtime.h" /* the model-independent part, emitted beside this file */
 
 #include <math.h>
 #include <stdlib.h>
@@ -29,20 +30,19 @@
 
 #define ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT 2.0 /* in units of h */
 
-static const int adaptive_polytrope_3d_periodic[3] = { 0, 0, 0 };
-static const double adaptive_polytrope_3d_box_lower[3] = { 0.0, 0.0, 0.0 };
-static const double adaptive_polytrope_3d_box_size[3] = { 0.0, 0.0, 0.0 };
+/* What the neighbour search needs of the model (a constant: inlined, the cell
+ * list's loops unroll over its axes). */
+static const l2c_geometry adaptive_polytrope_3d_geometry = {
+    3, { 0, 0, 0 }, /* dimension, periodic axes */
+    { 0.0, 0.0, 0.0 }, /* box lower corner */
+    { 0.0, 0.0, 0.0 }, /* box size */
+    ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT
+};
 
-/* Scratch memory of an evaluation (cells, copies in cell order, per-particle factors):
- * the buffers are handed out in the same order on every call, grown when a call needs
- * more, and kept until adaptive_polytrope_3d_workspace_free.  Kept between calls, they are not
- * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
- * 1D evaluation). */
+/* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
 #define ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS 24
 struct adaptive_polytrope_3d_workspace {
-    void *buffer[ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS];
-    size_t capacity[ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS];
-    int next; /* the slot the next request takes */
+    l2c_slot slot[ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS];
 };
 
 adaptive_polytrope_3d_workspace *adaptive_polytrope_3d_workspace_new(void)
@@ -50,35 +50,11 @@ adaptive_polytrope_3d_workspace *adaptive_polytrope_3d_workspace_new(void)
     return (adaptive_polytrope_3d_workspace *)calloc(1, sizeof(adaptive_polytrope_3d_workspace)); /* (casts: the file also compiles as C++) */
 }
 
-/* Free the buffers, not the struct (a workspace of one call lives on its stack). */
-static void adaptive_polytrope_3d_workspace_release(adaptive_polytrope_3d_workspace *ws)
-{
-    for (int k = 0; k < ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS; ++k) {
-        free(ws->buffer[k]);
-        ws->buffer[k] = NULL;
-        ws->capacity[k] = 0;
-    }
-}
-
 void adaptive_polytrope_3d_workspace_free(adaptive_polytrope_3d_workspace *ws)
 {
     if (!ws) return;
-    adaptive_polytrope_3d_workspace_release(ws);
+    l2c_release(ws->slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS);
     free(ws);
-}
-
-/* The next buffer of at least `bytes`; NULL if out of memory.  Its contents are
- * whatever the last call left there. */
-static void *adaptive_polytrope_3d_scratch(adaptive_polytrope_3d_workspace *ws, size_t bytes)
-{
-    if (ws->next >= ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS) return NULL; /* (the slots are counted when emitted) */
-    const int k = ws->next++;
-    if (ws->capacity[k] < bytes || !ws->buffer[k]) {
-        free(ws->buffer[k]);
-        ws->buffer[k] = malloc(bytes > 0 ? bytes : 1);
-        ws->capacity[k] = ws->buffer[k] ? bytes : 0;
-    }
-    return ws->buffer[k];
 }
 
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^3. */
@@ -102,279 +78,13 @@ static inline double adaptive_polytrope_3d_kernel_dfdq(double q)
     return 0.0;
 }
 
-/* Cell-linked list: cells at least as wide as the largest search radius. */
-typedef struct {
-    double lo[3];    /* lower corner of cell 0 */
-    double width[3]; /* cell width per axis */
-    double inv_width[3]; /* 1 / width */
-    long n[3];       /* cells per axis */
-    double reach;                 /* support * max(h): the symmetric search radius */
-    double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
-    long blocks[3];  /* blocks of ADAPTIVE_POLYTROPE_3D_BLOCK cells per axis (adaptive h) */
-    double *reach_in;             /* per block, the largest reach into it (adaptive h; or NULL) */
-    size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
-    size_t *index;                /* particle indices sorted by cell */
-    size_t *cell;                 /* the cell of each particle, in cell order */
-} adaptive_polytrope_3d_cells;
-
-
-static long adaptive_polytrope_3d_cell_coord(const adaptive_polytrope_3d_cells *c, int a, double x)
-{
-    const double t = (x - c->lo[a]) * c->inv_width[a];
-    if (t >= 0.0 && t < (double)c->n[a]) return (long)t; /* inside the grid: the cast is the floor */
-    return t < 0.0 ? 0 : c->n[a] - 1;                    /* (NaN is refused before this) */
-}
-
-/* width: the smallest cell width (larger search radii span several cells);
- * reach: the largest search radius. */
-static int adaptive_polytrope_3d_cells_build(adaptive_polytrope_3d_cells *c, const adaptive_polytrope_3d_particles *p, double width,
-                                             double reach, adaptive_polytrope_3d_workspace *ws)
-{
-    const double *pos[3] = { p->x, p->y, p->z };
-    const double max_cells = 2.0 * (double)p->n + 16.0;
-    double cells_wanted[3], extent[3], total = 1.0;
-    c->reach = reach;
-    for (int a = 0; a < 3; ++a) {
-        if (adaptive_polytrope_3d_periodic[a]) {
-            if (adaptive_polytrope_3d_box_size[a] < 2.0 * reach) return ADAPTIVE_POLYTROPE_3D_ERR_BOX_TOO_SMALL;
-            c->lo[a] = adaptive_polytrope_3d_box_lower[a];
-            extent[a] = adaptive_polytrope_3d_box_size[a];
-        } else {
-            double lo = pos[a][0], hi = pos[a][0];
-            for (size_t i = 1; i < p->n; ++i) {
-                lo = pos[a][i] < lo ? pos[a][i] : lo;
-                hi = pos[a][i] > hi ? pos[a][i] : hi;
-            }
-            c->lo[a] = lo;
-            extent[a] = hi - lo;
-            if (!isfinite(extent[a])) return ADAPTIVE_POLYTROPE_3D_ERR_BAD_EXTENT; /* (x at +-1.7e308) */
-        }
-        /* at most max_cells per axis: a subnormal width makes the quotient inf (or NaN) */
-        const double wanted = floor(extent[a] / width) + (adaptive_polytrope_3d_periodic[a] ? 0.0 : 1.0);
-        cells_wanted[a] = wanted >= 1.0 ? (wanted < max_cells ? wanted : max_cells) : 1.0;
-        total *= cells_wanted[a];
-    }
-    /* Sparse or far-flung particles: fewer, wider cells keep memory O(N).  (Each axis
-     * is finite and at least 1, so this ends within log2(max_cells) rounds per axis.) */
-    while (total > max_cells) {
-        total = 1.0;
-        for (int a = 0; a < 3; ++a) {
-            cells_wanted[a] = cells_wanted[a] > 1.0 ? floor(cells_wanted[a] / 2.0) : 1.0;
-            total *= cells_wanted[a];
-        }
-    }
-    size_t ncells = 1;
-    for (int a = 0; a < 3; ++a) {
-        c->n[a] = (long)cells_wanted[a];
-        /* periodic: the cells tile the box; open: they cover [lo, lo + n width] */
-        c->width[a] = fmax(width, extent[a] / (double)c->n[a]);
-        c->inv_width[a] = 1.0 / c->width[a];
-        ncells *= (size_t)c->n[a];
-    }
-    c->start = (size_t *)adaptive_polytrope_3d_scratch(ws, (ncells + 1) * sizeof(size_t));
-    c->index = (size_t *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(size_t));
-    c->cell = (size_t *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(size_t));
-    size_t *cell_of = (size_t *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(size_t));
-    size_t *fill = (size_t *)adaptive_polytrope_3d_scratch(ws, ncells * sizeof(size_t));
-    if (!c->start || !c->index || !c->cell || !cell_of || !fill) return ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
-    memset(c->start, 0, (ncells + 1) * sizeof(size_t));
-    for (size_t i = 0; i < p->n; ++i) {
-        size_t cell = 0;
-        for (int a = 2; a >= 0; --a)
-            cell = cell * (size_t)c->n[a] + (size_t)adaptive_polytrope_3d_cell_coord(c, a, pos[a][i]);
-        cell_of[i] = cell;
-        c->start[cell + 1] += 1;
-    }
-    for (size_t k = 0; k < ncells; ++k) {
-        c->start[k + 1] += c->start[k];
-        fill[k] = c->start[k];
-    }
-    for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
-    for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
-        for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
-    return ADAPTIVE_POLYTROPE_3D_OK;
-}
-
-/* Cells within `radius` of particle k (in cell order), per axis: first[a] .. last[a]
- * (may wrap if periodic).  The particle's cell coordinates come from its cell index,
- * computed once when the cells were built. */
-static void adaptive_polytrope_3d_cell_range(const adaptive_polytrope_3d_cells *c, size_t k, double radius,
-                                             long *first, long *last)
-{
-    size_t rest = c->cell[k];
-    for (int a = 0; a < 3; ++a) {
-        const long ci = a == 2 ? (long)rest : (long)(rest % (size_t)c->n[a]);
-        rest /= a == 2 ? 1 : (size_t)c->n[a];
-        /* ceil(radius / width), without libm; no more than the axis has (the cast of a
-         * larger value would overflow) */
-        const double cells = radius * c->inv_width[a];
-        long span = cells < (double)c->n[a] ? (long)cells : c->n[a];
-        if ((double)span * c->width[a] < radius && span < c->n[a]) ++span;
-        if (adaptive_polytrope_3d_periodic[a]) {
-            /* unwrapped coordinates, each cell as the image nearest particle k: within
-             * half a box (the reach is at most that) every pair is found once, at its
-             * minimum image.  (A reach still growing in the h solve may exceed it; the
-             * solved one may not: ERR_BOX_TOO_SMALL.) */
-            if (span > c->n[a] / 2 + 1) span = c->n[a] / 2 + 1;
-            first[a] = ci - span;
-            last[a] = ci + span;
-        } else {
-            first[a] = ci - span < 0 ? 0 : ci - span;
-            last[a] = ci + span >= c->n[a] ? c->n[a] - 1 : ci + span;
-        }
-    }
-}
-
-/* The particles of a row of cells along x (o[0] from first0 to last0, the other
- * axes fixed by o): in cell order they are contiguous, so the row is one or, if
- * it wraps around a periodic box, two ranges [seg[2s], seg[2s + 1]). */
-/* The index of the first cell of the row o (o[0] ignored), wrapped on periodic axes. */
-static inline size_t adaptive_polytrope_3d_row_offset(const adaptive_polytrope_3d_cells *c, const long *o)
-{
-    size_t base = 0;
-    for (int a = 2; a >= 1; --a) {
-        long k = o[a];
-        if (adaptive_polytrope_3d_periodic[a]) {
-            k %= c->n[a];
-            if (k < 0) k += c->n[a];
-        }
-        base = base * (size_t)c->n[a] + (size_t)k;
-    }
-    return base * (size_t)c->n[0];
-}
-
-
-/* The cell at (unwrapped) coordinates o, wrapped on periodic axes. */
-static size_t adaptive_polytrope_3d_cell_at(const adaptive_polytrope_3d_cells *c, const long *o)
-{
-    size_t cell = 0;
-    for (int a = 2; a >= 0; --a) {
-        long k = o[a];
-        if (adaptive_polytrope_3d_periodic[a]) {
-            k %= c->n[a];
-            if (k < 0) k += c->n[a];
-        }
-        cell = cell * (size_t)c->n[a] + (size_t)k;
-    }
-    return cell;
-}
-
-/* Along axis a, the squared distance from x to the layer of cells at coordinate o
- * (periodic axes: o unwrapped, so that image of the cells; the outermost cells of an
- * open axis reach to infinity).  The squared distance to
- * a cell, a lower bound of the distance to its particles, is the sum over axes. */
-static inline double adaptive_polytrope_3d_layer_distance2(const adaptive_polytrope_3d_cells *c, int a, double x, long o)
-{
-    double lo = c->lo[a] + (double)o * c->width[a], hi = lo + c->width[a];
-    if (!adaptive_polytrope_3d_periodic[a]) { /* (periodic: o is unwrapped, the cell's image is where it says) */
-        lo = o > 0 ? lo : -HUGE_VAL;
-        hi = o < c->n[a] - 1 ? hi : HUGE_VAL;
-    }
-    const double d = x < lo ? lo - x : (x > hi ? x - hi : 0.0);
-    return d * d;
-}
-
-
-/* Blocks of ADAPTIVE_POLYTROPE_3D_BLOCK^3 cells, each with the largest kernel reach of any cell
- * that reaches into it.  Every symmetric neighbour of a particle (r < support
- * max(h_i, h_j)) lies within its block's reach_in, which where h varies (open
- * boundaries, shocks) is far less than the largest reach of all: searched that
- * wide, a symmetric pass would visit (max h / h)^3 times the cells it needs. */
-#define ADAPTIVE_POLYTROPE_3D_BLOCK 4
-
-/* The block a cell lies in (c->blocks set). */
-static inline size_t adaptive_polytrope_3d_block_of(const adaptive_polytrope_3d_cells *c, size_t cell)
-{
-    size_t b = 0, stride = 1;
-    for (int a = 0; a < 3; ++a) {
-        b += (cell % (size_t)c->n[a]) / ADAPTIVE_POLYTROPE_3D_BLOCK * stride;
-        cell /= (size_t)c->n[a];
-        stride *= (size_t)c->blocks[a];
-    }
-    return b;
-}
-
-static void adaptive_polytrope_3d_block_reaches(adaptive_polytrope_3d_cells *c, adaptive_polytrope_3d_workspace *ws, int num_threads)
-{
-    size_t ncells = 1, nblocks = 1;
-    for (int a = 0; a < 3; ++a) {
-        c->blocks[a] = (c->n[a] + ADAPTIVE_POLYTROPE_3D_BLOCK - 1) / ADAPTIVE_POLYTROPE_3D_BLOCK;
-        ncells *= (size_t)c->n[a];
-        nblocks *= (size_t)c->blocks[a];
-    }
-    double *block_hmax = (double *)adaptive_polytrope_3d_scratch(ws, nblocks * sizeof(double));
-    double *reach_in = (double *)adaptive_polytrope_3d_scratch(ws, nblocks * sizeof(double));
-    if (!block_hmax || !reach_in) return; /* (then the passes search the largest reach) */
-    for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
-    for (size_t cell = 0; cell < ncells; ++cell) {
-        const size_t b = adaptive_polytrope_3d_block_of(c, cell);
-        block_hmax[b] = c->hmax[cell] > block_hmax[b] ? c->hmax[cell] : block_hmax[b];
-    }
-    long span[3]; /* blocks within the largest reach; blocks between the pair are free */
-    double block_width[3];
-    for (int a = 0; a < 3; ++a) {
-        block_width[a] = ADAPTIVE_POLYTROPE_3D_BLOCK * c->width[a];
-        const double blocks_reached = c->reach / block_width[a]; /* (inf for a subnormal width) */
-        span[a] = blocks_reached < (double)c->blocks[a] ? (long)blocks_reached + 2 : c->blocks[a] + 1;
-        if (adaptive_polytrope_3d_periodic[a] && 2 * span[a] + 1 > c->blocks[a]) span[a] = c->blocks[a] / 2 + 1;
-    }
-    (void)num_threads;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(num_threads)
-#endif
-    for (size_t b = 0; b < nblocks; ++b) {
-        long at[3], o[3];
-        size_t rest = b;
-        for (int a = 0; a < 3; ++a) {
-            at[a] = (long)(rest % (size_t)c->blocks[a]);
-            rest /= (size_t)c->blocks[a];
-        }
-        double best = 0.0;
-        for (o[0] = -span[0]; o[0] <= span[0]; ++o[0])
-        for (o[1] = -span[1]; o[1] <= span[1]; ++o[1])
-        for (o[2] = -span[2]; o[2] <= span[2]; ++o[2])
-        {
-            size_t other = 0, stride = 1;
-            double gap2 = 0.0;
-            int outside = 0;
-            for (int a = 0; a < 3; ++a) {
-                long k = at[a] + o[a];
-                /* the blocks' cells are |o| - 1 blocks apart; across a periodic wrap the
-                 * last block may be partial, so there one block less counts */
-                const long apart = (o[a] < 0 ? -o[a] : o[a]) - (adaptive_polytrope_3d_periodic[a] ? 2 : 1);
-                if (adaptive_polytrope_3d_periodic[a]) {
-                    k %= c->blocks[a];
-                    if (k < 0) k += c->blocks[a];
-                } else if (k < 0 || k >= c->blocks[a]) {
-                    outside = 1;
-                }
-                const double gap = apart > 0 ? (double)apart * block_width[a] : 0.0;
-                gap2 += gap * gap;
-                other += (size_t)k * stride;
-                stride *= (size_t)c->blocks[a];
-            }
-            if (outside) continue;
-            const double reach = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * block_hmax[other];
-            if (reach > best && gap2 < reach * reach) best = reach;
-        }
-        reach_in[b] = best;
-    }
-    c->reach_in = reach_in;
-}
-
-/* The search radius of a symmetric pass for particle k (in cell order). */
-static inline double adaptive_polytrope_3d_reach_at(const adaptive_polytrope_3d_cells *c, size_t k)
-{
-    return c->reach_in ? c->reach_in[adaptive_polytrope_3d_block_of(c, c->cell[k])] : c->reach;
-}
-
 /* Everything one evaluation shares between its passes. */
 typedef struct {
     const adaptive_polytrope_3d_particles *p;
     const adaptive_polytrope_3d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
     const adaptive_polytrope_3d_particles *out; /* the caller's arrays: outputs are stored there directly */
     const size_t *order;            /* input index of each particle of p (NULL: the same order) */
-    adaptive_polytrope_3d_cells cells;
+    l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
     double *pair_factor0; /* work: per-particle factor dL_drho_i/h_i**4 */
@@ -383,6 +93,35 @@ typedef struct {
     int fuse_particle_pass; /* run particle_pass inside density_pass */
     int num_threads;
 } adaptive_polytrope_3d_context;
+/* One pair (i, j) of adaptive_polytrope_3d_density_pass_pair's pass, j a candidate within the cutoff. */
+L2C_PAIR_FUNCTION void adaptive_polytrope_3d_density_pass_pair(const size_t j, const double dx,
+                                                               const double dy, const double dz,
+                                                               const double r2,
+                                                               const double inv_h_i,
+                                                               const double vx_i,
+                                                               const double vy_i,
+                                                               const double vz_i,
+                                                               const double *const p_m,
+                                                               const double *const p_vx,
+                                                               const double *const p_vy,
+                                                               const double *const p_vz,
+                                                               double *const rho_sum_0,
+                                                               double *const drho_dh_sum_1,
+                                                               double *const drho_dt_sum_0)
+{
+    const double r = sqrt(r2);
+    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+    const double m_j = p_m[j];
+    const double vx_j = p_vx[j];
+    const double vy_j = p_vy[j];
+    const double vz_j = p_vz[j];
+    const double q_i = inv_h_i*r;
+    const double t0 = m_j*adaptive_polytrope_3d_kernel_dfdq(q_i);
+    *rho_sum_0 += m_j*adaptive_polytrope_3d_kernel_f(q_i);
+    *drho_dh_sum_1 += r*t0;
+    *drho_dt_sum_0 += rinv*t0*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j));
+}
+
 /* density_pass: solve h_i = 6*m_i**(1/3)/(5*rho_i**(1/3)) with rho_i = sum_j S(i,j; h_i) (safeguarded Newton); Omega_i and drho_i/dt = sum_j [dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j] / Omega_i
  * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
 static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_context *ctx)
@@ -445,27 +184,19 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                     const double dz = z_i - p_z[j];
                     const double r2 = dx * dx + dy * dy + dz * dz;
                     if (r2 >= radius_i * radius_i) continue;
-                    const double r = sqrt(r2);
-                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                    const double m_j = p_m[j];
-                    const double vx_j = p_vx[j];
-                    const double vy_j = p_vy[j];
-                    const double vz_j = p_vz[j];
-                    const double q_i = inv_h_i*r;
-                    const double t0 = m_j*adaptive_polytrope_3d_kernel_dfdq(q_i);
-                    rho_sum_0 += m_j*adaptive_polytrope_3d_kernel_f(q_i);
-                    drho_dh_sum_1 += r*t0;
-                    drho_dt_sum_0 += rinv*t0*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j));
+                    adaptive_polytrope_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
+                                                            p_vy, p_vz, &rho_sum_0, &drho_dh_sum_1, &drho_dt_sum_0);
                 }
             } else {
-                const adaptive_polytrope_3d_cells *c = &ctx->cells;
+                const l2c_cells *c = &ctx->cells;
+                const l2c_geometry *geometry = &adaptive_polytrope_3d_geometry;
                 long first[3], last[3], o[3];
-                adaptive_polytrope_3d_cell_range(c, i, radius_i, first, last);
+                l2c_cell_range(geometry, c, i, radius_i, first, last);
                 o[0] = 0;
                 for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
                 for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
                 {
-                    const size_t row = adaptive_polytrope_3d_row_offset(c, o); /* x open: the row is one range */
+                    const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                     const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                     for (size_t j = row_begin; j < row_end; ++j) {
                         const double dx = x_i - p_x[j];
@@ -473,17 +204,8 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                         const double dz = z_i - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
                         if (r2 >= radius_i * radius_i) continue;
-                        const double r = sqrt(r2);
-                        const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                        const double m_j = p_m[j];
-                        const double vx_j = p_vx[j];
-                        const double vy_j = p_vy[j];
-                        const double vz_j = p_vz[j];
-                        const double q_i = inv_h_i*r;
-                        const double t0 = m_j*adaptive_polytrope_3d_kernel_dfdq(q_i);
-                        rho_sum_0 += m_j*adaptive_polytrope_3d_kernel_f(q_i);
-                        drho_dh_sum_1 += r*t0;
-                        drho_dt_sum_0 += rinv*t0*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j));
+                        adaptive_polytrope_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
+                                                                p_vy, p_vz, &rho_sum_0, &drho_dh_sum_1, &drho_dt_sum_0);
                     }
                 }
             }
@@ -522,7 +244,6 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
             const double inv_h_i = 1.0/h_i;
             ctx_inv_h[i] = inv_h_i;
-            const double rho_i_pow2_3 = pow(rho_i, 2.0/3.0);
             const double t0 = rho_i_pow2_3/rho_i;
             const double dL_drho_i = -m_i*t0/omega_i;
             ctx_dL_drho[i] = dL_drho_i;
@@ -590,6 +311,38 @@ static double adaptive_polytrope_3d_particle_pass(const adaptive_polytrope_3d_co
     return finite_check;
 }
 
+/* One pair (i, j) of adaptive_polytrope_3d_force_pass_pair's pass, j a candidate within the cutoff. */
+L2C_PAIR_FUNCTION void adaptive_polytrope_3d_force_pass_pair(const size_t j, const double dx,
+                                                             const double dy, const double dz,
+                                                             const double r2, const double inv_h_i,
+                                                             const double *const ctx_inv_h,
+                                                             const double *const p_m,
+                                                             const double *const ctx_pair_factor0,
+                                                             double *const force_x_sum_0,
+                                                             double *const force_x_sum_1,
+                                                             double *const force_y_sum_0,
+                                                             double *const force_y_sum_1,
+                                                             double *const force_z_sum_0,
+                                                             double *const force_z_sum_1)
+{
+    const double r = sqrt(r2);
+    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+    const double inv_h_j = ctx_inv_h[j];
+    const double m_j = p_m[j];
+    const double pair_factor0_j = ctx_pair_factor0[j];
+    const double t0 = dx*rinv;
+    const double t1 = m_j*adaptive_polytrope_3d_kernel_dfdq(inv_h_i*r);
+    const double t2 = pair_factor0_j*adaptive_polytrope_3d_kernel_dfdq(inv_h_j*r);
+    const double t3 = dy*rinv;
+    const double t4 = dz*rinv;
+    *force_x_sum_0 += t0*t1;
+    *force_x_sum_1 += t0*t2;
+    *force_y_sum_0 += t1*t3;
+    *force_y_sum_1 += t2*t3;
+    *force_z_sum_0 += t1*t4;
+    *force_z_sum_1 += t2*t4;
+}
+
 /* force_pass: dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; solve M_i a_i = dL/dr_i - dp_i/dt|(a=0)
  * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
 static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_context *ctx)
@@ -634,44 +387,32 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                 const double h_j_cut = p_h[j];
                 const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                 if (r2 >= reach_ij * reach_ij) continue;
-                const double r = sqrt(r2);
-                const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                const double inv_h_j = ctx_inv_h[j];
-                const double m_j = p_m[j];
-                const double pair_factor0_j = ctx_pair_factor0[j];
-                const double t0 = dx*rinv;
-                const double t1 = m_j*adaptive_polytrope_3d_kernel_dfdq(inv_h_i*r);
-                const double t2 = pair_factor0_j*adaptive_polytrope_3d_kernel_dfdq(inv_h_j*r);
-                const double t3 = dy*rinv;
-                const double t4 = dz*rinv;
-                force_x_sum_0 += t0*t1;
-                force_x_sum_1 += t0*t2;
-                force_y_sum_0 += t1*t3;
-                force_y_sum_1 += t2*t3;
-                force_z_sum_0 += t1*t4;
-                force_z_sum_1 += t2*t4;
+                adaptive_polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
+                                                      &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
+                                                      &force_y_sum_1, &force_z_sum_0, &force_z_sum_1);
             }
         } else {
-            const adaptive_polytrope_3d_cells *c = &ctx->cells;
+            const l2c_cells *c = &ctx->cells;
+            const l2c_geometry *geometry = &adaptive_polytrope_3d_geometry;
             const double pos_i[3] = { x_i, y_i, z_i };
-            const double reach_i = adaptive_polytrope_3d_reach_at(c, i);
+            const double reach_i = l2c_reach_at(geometry, c, i);
             long first[3], last[3], o[3];
-            adaptive_polytrope_3d_cell_range(c, i, reach_i, first, last);
+            l2c_cell_range(geometry, c, i, reach_i, first, last);
             if (c->hmax && reach_i > 2.0 * ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_i) {
                 /* h varies strongly: visit only cells that some kernel of the pair can reach.
                  * The distance to a cell is a sum over axes, so each layer's share is added
                  * once, and a layer already out of reach is skipped whole. */
                 const double bound2 = reach_i * reach_i;
                 for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                    const double d2_2 = adaptive_polytrope_3d_layer_distance2(c, 2, pos_i[2], o[2]);
+                    const double d2_2 = l2c_layer_distance2(geometry, c, 2, pos_i[2], o[2]);
                     if (d2_2 >= bound2) continue;
                     for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                        const double d2_1 = d2_2 + adaptive_polytrope_3d_layer_distance2(c, 1, pos_i[1], o[1]);
+                        const double d2_1 = d2_2 + l2c_layer_distance2(geometry, c, 1, pos_i[1], o[1]);
                         if (d2_1 >= bound2) continue;
                         for (o[0] = first[0]; o[0] <= last[0]; ++o[0]) {
-                            const double d2_0 = d2_1 + adaptive_polytrope_3d_layer_distance2(c, 0, pos_i[0], o[0]);
+                            const double d2_0 = d2_1 + l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);
                             if (d2_0 >= bound2) continue;
-                            const size_t cell = adaptive_polytrope_3d_cell_at(c, o);
+                            const size_t cell = l2c_cell_at(geometry, c, o);
                             const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
                             const double reach_cell = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_cell;
                             if (d2_0 >= reach_cell * reach_cell) continue;
@@ -684,22 +425,9 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                 const double h_j_cut = p_h[j];
                                 const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                                 if (r2 >= reach_ij * reach_ij) continue;
-                                const double r = sqrt(r2);
-                                const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                                const double inv_h_j = ctx_inv_h[j];
-                                const double m_j = p_m[j];
-                                const double pair_factor0_j = ctx_pair_factor0[j];
-                                const double t0 = dx*rinv;
-                                const double t1 = m_j*adaptive_polytrope_3d_kernel_dfdq(inv_h_i*r);
-                                const double t2 = pair_factor0_j*adaptive_polytrope_3d_kernel_dfdq(inv_h_j*r);
-                                const double t3 = dy*rinv;
-                                const double t4 = dz*rinv;
-                                force_x_sum_0 += t0*t1;
-                                force_x_sum_1 += t0*t2;
-                                force_y_sum_0 += t1*t3;
-                                force_y_sum_1 += t2*t3;
-                                force_z_sum_0 += t1*t4;
-                                force_z_sum_1 += t2*t4;
+                                adaptive_polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
+                                                                      &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
+                                                                      &force_y_sum_1, &force_z_sum_0, &force_z_sum_1);
                             }
                         }
                     }
@@ -709,7 +437,7 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
             for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
             {
-                const size_t row = adaptive_polytrope_3d_row_offset(c, o); /* x open: the row is one range */
+                const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                 for (size_t j = row_begin; j < row_end; ++j) {
                     if (j == i) continue;
@@ -720,22 +448,9 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                     const double h_j_cut = p_h[j];
                     const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                     if (r2 >= reach_ij * reach_ij) continue;
-                    const double r = sqrt(r2);
-                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                    const double inv_h_j = ctx_inv_h[j];
-                    const double m_j = p_m[j];
-                    const double pair_factor0_j = ctx_pair_factor0[j];
-                    const double t0 = dx*rinv;
-                    const double t1 = m_j*adaptive_polytrope_3d_kernel_dfdq(inv_h_i*r);
-                    const double t2 = pair_factor0_j*adaptive_polytrope_3d_kernel_dfdq(inv_h_j*r);
-                    const double t3 = dy*rinv;
-                    const double t4 = dz*rinv;
-                    force_x_sum_0 += t0*t1;
-                    force_x_sum_1 += t0*t2;
-                    force_y_sum_0 += t1*t3;
-                    force_y_sum_1 += t2*t3;
-                    force_z_sum_0 += t1*t4;
-                    force_z_sum_1 += t2*t4;
+                    adaptive_polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
+                                                          &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
+                                                          &force_y_sum_1, &force_z_sum_0, &force_z_sum_1);
                 }
             }
             }
@@ -754,23 +469,7 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
 
 const char *adaptive_polytrope_3d_error_string(int code)
 {
-    switch (code) {
-    case ADAPTIVE_POLYTROPE_3D_OK: return "success";
-    case ADAPTIVE_POLYTROPE_3D_ERR_NULL: return "a required pointer argument is NULL";
-    case ADAPTIVE_POLYTROPE_3D_ERR_NOMEM: return "out of memory";
-    case ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_INPUT: return "an input value is not finite (NaN or infinity)";
-    case ADAPTIVE_POLYTROPE_3D_ERR_BAD_MASS: return "a particle mass is not positive";
-    case ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH: return "a smoothing length is not positive";
-    case ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_RESULT: return "a result is not finite (NaN or infinity)";
-    case ADAPTIVE_POLYTROPE_3D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
-    case ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
-    case ADAPTIVE_POLYTROPE_3D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
-    case ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets, indices, order, or i missing)";
-    case ADAPTIVE_POLYTROPE_3D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
-    case ADAPTIVE_POLYTROPE_3D_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
-    case ADAPTIVE_POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT: return "a kernel reaches beyond the neighbour lists' reach";
-    default: return "unknown error code";
-    }
+    return l2c_error_string(code);
 }
 
 int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t particles_size,
@@ -784,12 +483,6 @@ int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t 
     return same ? ADAPTIVE_POLYTROPE_3D_OK : ADAPTIVE_POLYTROPE_3D_ERR_ABI_MISMATCH;
 }
 
-static int adaptive_polytrope_3d_fail(size_t *error_index, size_t i, int code)
-{
-    if (error_index) *error_index = i;
-    return code;
-}
-
 static double adaptive_polytrope_3d_h_max(const adaptive_polytrope_3d_particles *p)
 {
     double h_max = 0.0;
@@ -798,13 +491,14 @@ static double adaptive_polytrope_3d_h_max(const adaptive_polytrope_3d_particles 
 }
 
 /* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int adaptive_polytrope_3d_cells_for(adaptive_polytrope_3d_cells *c, const adaptive_polytrope_3d_particles *p, double h_max, double h_sum,
-                                           adaptive_polytrope_3d_workspace *ws)
+static int adaptive_polytrope_3d_cells_for(l2c_cells *c, const adaptive_polytrope_3d_particles *p, double h_max, double h_sum,
+                                           l2c_pool *pool)
 {
     /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
      * largest h would hold far more than the typical particle's neighbours */
     const double cell_width = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
-    return adaptive_polytrope_3d_cells_build(c, p, cell_width, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_max, ws);
+    const double *const pos[3] = { p->x, p->y, p->z };
+    return l2c_cells_build(&adaptive_polytrope_3d_geometry, c, pos, p->n, cell_width, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_max, pool);
 }
 
 int adaptive_polytrope_3d_cell_order(const adaptive_polytrope_3d_particles *p, size_t *order, size_t *error_index)
@@ -815,35 +509,20 @@ int adaptive_polytrope_3d_cell_order(const adaptive_polytrope_3d_particles *p, s
     double h_max = 0.0, h_sum = 0.0;
     for (size_t i = 0; i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->h[i])))
-            return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_INPUT);
-        if (!(p->h[i] > 0.0)) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
+            return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_INPUT);
+        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
         h_sum += p->h[i];
     }
-    adaptive_polytrope_3d_cells cells;
+    l2c_cells cells;
     adaptive_polytrope_3d_workspace ws;
     memset(&cells, 0, sizeof cells); /* (not designated initializers: C++ has them only from C++20) */
     memset(&ws, 0, sizeof ws);
-    const int status = adaptive_polytrope_3d_cells_for(&cells, p, h_max, h_sum, &ws);
+    l2c_pool pool = { ws.slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS, 0 };
+    const int status = adaptive_polytrope_3d_cells_for(&cells, p, h_max, h_sum, &pool);
     if (status == ADAPTIVE_POLYTROPE_3D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    adaptive_polytrope_3d_workspace_release(&ws);
+    l2c_release(ws.slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS);
     return status;
-}
-
-/* The threads of a call: the host's request, at most the processors (more would only
- * oversubscribe them, and each thread holds a copy of the pair-once sums; 100000
- * crashed the OpenMP runtime), else the OpenMP default. */
-static int adaptive_polytrope_3d_threads(const adaptive_polytrope_3d_options *opt)
-{
-#ifdef _OPENMP
-    const int procs = omp_get_num_procs(), fallback = omp_get_max_threads();
-    const int limit = procs > fallback ? procs : fallback;
-    if (opt && opt->num_threads > 0) return opt->num_threads < limit ? opt->num_threads : limit;
-    return fallback;
-#else
-    (void)opt;
-    return 1;
-#endif
 }
 
 enum { ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY = 1, ADAPTIVE_POLYTROPE_3D_STAGE_FORCES = 2 };
@@ -857,27 +536,30 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     if (p->n == 0) return ADAPTIVE_POLYTROPE_3D_OK;
     if (!p->x || !p->y || !p->z || !p->vx || !p->vy || !p->vz || !p->m || !p->h || !p->rho || !p->drho_dt || !p->omega || !p->ax || !p->ay || !p->az || !p->pressure || !p->du_dt || !p->energy)
         return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
-    /* inputs checked in one vectorised pass: the sum of 0 * (the inputs) is NaN if one
-     * is not finite; only then (or for a non-positive m or h) is the culprit looked
-     * for, in order.  (A sum that overflows only costs that look.) */
-    double nonfinite = 0.0, h_max = 0.0, h_min = HUGE_VAL, m_min = HUGE_VAL;
-    const int num_threads = adaptive_polytrope_3d_threads(opt);
+    /* inputs checked in one vectorised pass: 0 * (the inputs) is 0 only if all are
+     * finite; only if a particle fails (or a sum overflows, which only costs that
+     * look) is the culprit looked for, in order.  The flags are ints: a reduction of
+     * doubles (a sum, a max) is not vectorised by clang without -ffast-math, and its
+     * `omp simd` would then fail (-Wpass-failed). */
+    int valid = 1;
+    const int num_threads = l2c_threads(opt ? opt->num_threads : 0);
 #ifdef _OPENMP
-#pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
+#pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(&:valid)
 #endif
-    for (size_t i = 0; i < p->n; ++i) {
-        nonfinite += (p->x[i] + p->y[i] + p->z[i] + p->vx[i] + p->vy[i] + p->vz[i] + p->m[i] + p->h[i]) * 0.0;
-        h_max = p->h[i] > h_max ? p->h[i] : h_max;
-        h_min = p->h[i] < h_min ? p->h[i] : h_min;
-        m_min = p->m[i] < m_min ? p->m[i] : m_min;
-    }
-    const int bad_input = !(nonfinite == 0.0 && h_min > 0.0 && m_min > 0.0);
+    for (size_t i = 0; i < p->n; ++i)
+        valid &= ((p->x[i] + p->y[i] + p->z[i] + p->vx[i] + p->vy[i] + p->vz[i] + p->m[i] + p->h[i]) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0);
+    const int bad_input = !valid;
     for (size_t i = 0; bad_input && i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->vz[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
-            return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_INPUT);
-        if (!(p->m[i] > 0.0)) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_MASS);
-        if (!(p->h[i] > 0.0)) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
+            return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_INPUT);
+        if (!(p->m[i] > 0.0)) return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_MASS);
+        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
     }
+    double h_max = 0.0;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(num_threads) reduction(max:h_max)
+#endif
+    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
     double h_sum = 0.0; /* in order, so the cells do not depend on the thread count */
     for (size_t i = 0; i < p->n; ++i) h_sum += p->h[i];
     adaptive_polytrope_3d_context ctx;
@@ -890,9 +572,9 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     adaptive_polytrope_3d_workspace local;
     memset(&local, 0, sizeof local);
     adaptive_polytrope_3d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
-    ws->next = 0;
-    ctx.unconverged = (unsigned char *)adaptive_polytrope_3d_scratch(ws, p->n);
-    int status = nb ? ADAPTIVE_POLYTROPE_3D_OK : adaptive_polytrope_3d_cells_for(&ctx.cells, p, h_max, h_sum, ws);
+    l2c_pool pool = { ws->slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS, 0 };
+    ctx.unconverged = (unsigned char *)l2c_scratch(&pool, p->n);
+    int status = nb ? ADAPTIVE_POLYTROPE_3D_OK : adaptive_polytrope_3d_cells_for(&ctx.cells, p, h_max, h_sum, &pool);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -913,17 +595,17 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     double *sorted_drho_dt = NULL;
     double *sorted_omega = NULL;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb) {
-        sorted.x = sorted_x = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
-        sorted.y = sorted_y = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
-        sorted.z = sorted_z = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
-        sorted.vx = sorted_vx = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
-        sorted.vy = sorted_vy = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
-        sorted.vz = sorted_vz = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
-        sorted.m = sorted_m = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
-        sorted.h = sorted_h = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
-        sorted.rho = sorted_rho = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
-        sorted.omega = sorted_omega = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+        sorted.x = sorted_x = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.y = sorted_y = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.z = sorted_z = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.vx = sorted_vx = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.vy = sorted_vy = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.vz = sorted_vz = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.m = sorted_m = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.h = sorted_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.rho = sorted_rho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.omega = sorted_omega = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_z || !sorted_vx || !sorted_vy || !sorted_vz || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt || !sorted_omega) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     }
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb) {
@@ -951,11 +633,11 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+    ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.dL_drho) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
-    ctx.inv_h = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+    ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.inv_h) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
-    ctx.pair_factor0 = (double *)adaptive_polytrope_3d_scratch(ws, p->n * sizeof(double));
+    ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.pair_factor0) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.unconverged) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY) && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES);
@@ -969,33 +651,22 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
     if (status == ADAPTIVE_POLYTROPE_3D_OK) ctx.cells.reach = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * adaptive_polytrope_3d_h_max(ctx.p);
     for (int a = 0; status == ADAPTIVE_POLYTROPE_3D_OK && a < 3; ++a) /* minimum image still valid? */
-        if (adaptive_polytrope_3d_periodic[a] && adaptive_polytrope_3d_box_size[a] < 2.0 * ctx.cells.reach)
+        if (adaptive_polytrope_3d_geometry.periodic[a] && adaptive_polytrope_3d_geometry.box_size[a] < 2.0 * ctx.cells.reach)
             status = ADAPTIVE_POLYTROPE_3D_ERR_BOX_TOO_SMALL;
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
-    if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES)) {
-        size_t ncells = 1;
-        for (int a = 0; a < 3; ++a) ncells *= (size_t)ctx.cells.n[a];
-        ctx.cells.hmax = (double *)adaptive_polytrope_3d_scratch(ws, ncells * sizeof(double));
-        if (ctx.cells.hmax)
-            for (size_t cell = 0; cell < ncells; ++cell) {
-                double hm = 0.0;
-                for (size_t k = ctx.cells.start[cell]; k < ctx.cells.start[cell + 1]; ++k)
-                    hm = ctx.p->h[k] > hm ? ctx.p->h[k] : hm;
-                ctx.cells.hmax[cell] = hm;
-            }
-        if (ctx.cells.hmax) adaptive_polytrope_3d_block_reaches(&ctx.cells, ws, ctx.num_threads);
-    }
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))
+        l2c_search_blocks(&adaptive_polytrope_3d_geometry, &ctx.cells, ctx.p->h, &pool, ctx.num_threads);
     if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += adaptive_polytrope_3d_particle_pass(&ctx);
     if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))
         finite_check += adaptive_polytrope_3d_force_pass(&ctx);
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY))
         for (size_t k = 0; k < p->n; ++k) p->h[ctx.order[k]] = sorted.h[k];
-    if (ws == &local) adaptive_polytrope_3d_workspace_release(&local);
-    if (status == ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED) return adaptive_polytrope_3d_fail(error_index, bad, status);
+    if (ws == &local) l2c_release(local.slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS);
+    if (status == ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel (with the converged h) must end within it */
     for (size_t i = 0; status == ADAPTIVE_POLYTROPE_3D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
-        if (ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * p->h[i] > nb->reach) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT);
+        if (ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * p->h[i] > nb->reach) return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT);
     if (status != ADAPTIVE_POLYTROPE_3D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
      * if one stage ran alone (the other stage's arrays came from the host) */
@@ -1003,10 +674,10 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     if (both && finite_check == 0.0) return ADAPTIVE_POLYTROPE_3D_OK;
     for (size_t i = 0; i < p->n; ++i) {
         if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i])))
-            return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_RESULT);
+            return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_RESULT);
         if ((stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES)
             && !(isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->az[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
-            return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_RESULT);
+            return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_RESULT);
     }
     return ADAPTIVE_POLYTROPE_3D_OK;
 }
@@ -1024,21 +695,7 @@ static int adaptive_polytrope_3d_check_neighbours(const adaptive_polytrope_3d_pa
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
     if (nb->n != p->n) return ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS;
-    /* Each row sorted increasing (so a duplicate, counted twice in the sums, shows as
-     * an equal neighbour) and holding i itself (the self term of every density sum):
-     * one look at each entry. */
-    for (size_t i = 0; i < p->n; ++i) {
-        if (nb->offsets[i + 1] < nb->offsets[i]) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS);
-        int has_self = 0;
-        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k) {
-            const size_t j = nb->indices[k];
-            if (j >= p->n || (k > nb->offsets[i] && j <= nb->indices[k - 1]))
-                return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS);
-            has_self |= j == i;
-        }
-        if (!has_self) return adaptive_polytrope_3d_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS);
-    }
-    return ADAPTIVE_POLYTROPE_3D_OK;
+    return l2c_check_rows(p->n, nb->offsets, nb->indices, error_index);
 }
 
 int adaptive_polytrope_3d_density(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,

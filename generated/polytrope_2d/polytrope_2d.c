@@ -7,6 +7,7 @@
  * C99, no global mutable state; failures are return codes (see polytrope_2d.h).
  */
 #include "polytrope_2d.h"
+#include "l2c_runtime.h" /* the model-independent part, emitted beside this file */
 
 #include <math.h>
 #include <stdlib.h>
@@ -29,20 +30,19 @@
 
 #define POLYTROPE_2D_KERNEL_SUPPORT 2.0 /* in units of h */
 
-static const int polytrope_2d_periodic[2] = { 0, 0 };
-static const double polytrope_2d_box_lower[2] = { 0.0, 0.0 };
-static const double polytrope_2d_box_size[2] = { 0.0, 0.0 };
+/* What the neighbour search needs of the model (a constant: inlined, the cell
+ * list's loops unroll over its axes). */
+static const l2c_geometry polytrope_2d_geometry = {
+    2, { 0, 0 }, /* dimension, periodic axes */
+    { 0.0, 0.0 }, /* box lower corner */
+    { 0.0, 0.0 }, /* box size */
+    POLYTROPE_2D_KERNEL_SUPPORT
+};
 
-/* Scratch memory of an evaluation (cells, copies in cell order, per-particle factors):
- * the buffers are handed out in the same order on every call, grown when a call needs
- * more, and kept until polytrope_2d_workspace_free.  Kept between calls, they are not
- * given back to the system and faulted in again (at N = 1e6 that was 10-15 % of a
- * 1D evaluation). */
+/* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
 #define POLYTROPE_2D_SCRATCH_SLOTS 21
 struct polytrope_2d_workspace {
-    void *buffer[POLYTROPE_2D_SCRATCH_SLOTS];
-    size_t capacity[POLYTROPE_2D_SCRATCH_SLOTS];
-    int next; /* the slot the next request takes */
+    l2c_slot slot[POLYTROPE_2D_SCRATCH_SLOTS];
 };
 
 polytrope_2d_workspace *polytrope_2d_workspace_new(void)
@@ -50,35 +50,11 @@ polytrope_2d_workspace *polytrope_2d_workspace_new(void)
     return (polytrope_2d_workspace *)calloc(1, sizeof(polytrope_2d_workspace)); /* (casts: the file also compiles as C++) */
 }
 
-/* Free the buffers, not the struct (a workspace of one call lives on its stack). */
-static void polytrope_2d_workspace_release(polytrope_2d_workspace *ws)
-{
-    for (int k = 0; k < POLYTROPE_2D_SCRATCH_SLOTS; ++k) {
-        free(ws->buffer[k]);
-        ws->buffer[k] = NULL;
-        ws->capacity[k] = 0;
-    }
-}
-
 void polytrope_2d_workspace_free(polytrope_2d_workspace *ws)
 {
     if (!ws) return;
-    polytrope_2d_workspace_release(ws);
+    l2c_release(ws->slot, POLYTROPE_2D_SCRATCH_SLOTS);
     free(ws);
-}
-
-/* The next buffer of at least `bytes`; NULL if out of memory.  Its contents are
- * whatever the last call left there. */
-static void *polytrope_2d_scratch(polytrope_2d_workspace *ws, size_t bytes)
-{
-    if (ws->next >= POLYTROPE_2D_SCRATCH_SLOTS) return NULL; /* (the slots are counted when emitted) */
-    const int k = ws->next++;
-    if (ws->capacity[k] < bytes || !ws->buffer[k]) {
-        free(ws->buffer[k]);
-        ws->buffer[k] = malloc(bytes > 0 ? bytes : 1);
-        ws->capacity[k] = ws->buffer[k] ? bytes : 0;
-    }
-    return ws->buffer[k];
 }
 
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^2. */
@@ -100,161 +76,39 @@ static inline double polytrope_2d_kernel_dfdq(double q)
     return 0.0;
 }
 
-/* Cell-linked list: cells at least as wide as the largest search radius. */
-typedef struct {
-    double lo[2];    /* lower corner of cell 0 */
-    double width[2]; /* cell width per axis */
-    double inv_width[2]; /* 1 / width */
-    long n[2];       /* cells per axis */
-    double reach;                 /* support * max(h): the symmetric search radius */
-    double *hmax;                 /* per cell, the largest h (adaptive h; NULL otherwise) */
-    long blocks[2];  /* blocks of POLYTROPE_2D_BLOCK cells per axis (adaptive h) */
-    double *reach_in;             /* per block, the largest reach into it (adaptive h; or NULL) */
-    size_t *start;                /* particles of cell c: index[start[c] .. start[c + 1]) */
-    size_t *index;                /* particle indices sorted by cell */
-    size_t *cell;                 /* the cell of each particle, in cell order */
-} polytrope_2d_cells;
-
-
-static long polytrope_2d_cell_coord(const polytrope_2d_cells *c, int a, double x)
-{
-    const double t = (x - c->lo[a]) * c->inv_width[a];
-    if (t >= 0.0 && t < (double)c->n[a]) return (long)t; /* inside the grid: the cast is the floor */
-    return t < 0.0 ? 0 : c->n[a] - 1;                    /* (NaN is refused before this) */
-}
-
-/* width: the smallest cell width (larger search radii span several cells);
- * reach: the largest search radius. */
-static int polytrope_2d_cells_build(polytrope_2d_cells *c, const polytrope_2d_particles *p, double width,
-                                    double reach, polytrope_2d_workspace *ws)
-{
-    const double *pos[2] = { p->x, p->y };
-    const double max_cells = 2.0 * (double)p->n + 16.0;
-    double cells_wanted[2], extent[2], total = 1.0;
-    c->reach = reach;
-    for (int a = 0; a < 2; ++a) {
-        if (polytrope_2d_periodic[a]) {
-            if (polytrope_2d_box_size[a] < 2.0 * reach) return POLYTROPE_2D_ERR_BOX_TOO_SMALL;
-            c->lo[a] = polytrope_2d_box_lower[a];
-            extent[a] = polytrope_2d_box_size[a];
-        } else {
-            double lo = pos[a][0], hi = pos[a][0];
-            for (size_t i = 1; i < p->n; ++i) {
-                lo = pos[a][i] < lo ? pos[a][i] : lo;
-                hi = pos[a][i] > hi ? pos[a][i] : hi;
-            }
-            c->lo[a] = lo;
-            extent[a] = hi - lo;
-            if (!isfinite(extent[a])) return POLYTROPE_2D_ERR_BAD_EXTENT; /* (x at +-1.7e308) */
-        }
-        /* at most max_cells per axis: a subnormal width makes the quotient inf (or NaN) */
-        const double wanted = floor(extent[a] / width) + (polytrope_2d_periodic[a] ? 0.0 : 1.0);
-        cells_wanted[a] = wanted >= 1.0 ? (wanted < max_cells ? wanted : max_cells) : 1.0;
-        total *= cells_wanted[a];
-    }
-    /* Sparse or far-flung particles: fewer, wider cells keep memory O(N).  (Each axis
-     * is finite and at least 1, so this ends within log2(max_cells) rounds per axis.) */
-    while (total > max_cells) {
-        total = 1.0;
-        for (int a = 0; a < 2; ++a) {
-            cells_wanted[a] = cells_wanted[a] > 1.0 ? floor(cells_wanted[a] / 2.0) : 1.0;
-            total *= cells_wanted[a];
-        }
-    }
-    size_t ncells = 1;
-    for (int a = 0; a < 2; ++a) {
-        c->n[a] = (long)cells_wanted[a];
-        /* periodic: the cells tile the box; open: they cover [lo, lo + n width] */
-        c->width[a] = fmax(width, extent[a] / (double)c->n[a]);
-        c->inv_width[a] = 1.0 / c->width[a];
-        ncells *= (size_t)c->n[a];
-    }
-    c->start = (size_t *)polytrope_2d_scratch(ws, (ncells + 1) * sizeof(size_t));
-    c->index = (size_t *)polytrope_2d_scratch(ws, p->n * sizeof(size_t));
-    c->cell = (size_t *)polytrope_2d_scratch(ws, p->n * sizeof(size_t));
-    size_t *cell_of = (size_t *)polytrope_2d_scratch(ws, p->n * sizeof(size_t));
-    size_t *fill = (size_t *)polytrope_2d_scratch(ws, ncells * sizeof(size_t));
-    if (!c->start || !c->index || !c->cell || !cell_of || !fill) return POLYTROPE_2D_ERR_NOMEM;
-    memset(c->start, 0, (ncells + 1) * sizeof(size_t));
-    for (size_t i = 0; i < p->n; ++i) {
-        size_t cell = 0;
-        for (int a = 1; a >= 0; --a)
-            cell = cell * (size_t)c->n[a] + (size_t)polytrope_2d_cell_coord(c, a, pos[a][i]);
-        cell_of[i] = cell;
-        c->start[cell + 1] += 1;
-    }
-    for (size_t k = 0; k < ncells; ++k) {
-        c->start[k + 1] += c->start[k];
-        fill[k] = c->start[k];
-    }
-    for (size_t i = 0; i < p->n; ++i) c->index[fill[cell_of[i]]++] = i;
-    for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
-        for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
-    return POLYTROPE_2D_OK;
-}
-
-/* Cells within `radius` of particle k (in cell order), per axis: first[a] .. last[a]
- * (may wrap if periodic).  The particle's cell coordinates come from its cell index,
- * computed once when the cells were built. */
-static void polytrope_2d_cell_range(const polytrope_2d_cells *c, size_t k, double radius,
-                                    long *first, long *last)
-{
-    size_t rest = c->cell[k];
-    for (int a = 0; a < 2; ++a) {
-        const long ci = a == 1 ? (long)rest : (long)(rest % (size_t)c->n[a]);
-        rest /= a == 1 ? 1 : (size_t)c->n[a];
-        /* ceil(radius / width), without libm; no more than the axis has (the cast of a
-         * larger value would overflow) */
-        const double cells = radius * c->inv_width[a];
-        long span = cells < (double)c->n[a] ? (long)cells : c->n[a];
-        if ((double)span * c->width[a] < radius && span < c->n[a]) ++span;
-        if (polytrope_2d_periodic[a]) {
-            /* unwrapped coordinates, each cell as the image nearest particle k: within
-             * half a box (the reach is at most that) every pair is found once, at its
-             * minimum image.  (A reach still growing in the h solve may exceed it; the
-             * solved one may not: ERR_BOX_TOO_SMALL.) */
-            if (span > c->n[a] / 2 + 1) span = c->n[a] / 2 + 1;
-            first[a] = ci - span;
-            last[a] = ci + span;
-        } else {
-            first[a] = ci - span < 0 ? 0 : ci - span;
-            last[a] = ci + span >= c->n[a] ? c->n[a] - 1 : ci + span;
-        }
-    }
-}
-
-/* The particles of a row of cells along x (o[0] from first0 to last0, the other
- * axes fixed by o): in cell order they are contiguous, so the row is one or, if
- * it wraps around a periodic box, two ranges [seg[2s], seg[2s + 1]). */
-/* The index of the first cell of the row o (o[0] ignored), wrapped on periodic axes. */
-static inline size_t polytrope_2d_row_offset(const polytrope_2d_cells *c, const long *o)
-{
-    size_t base = 0;
-    for (int a = 1; a >= 1; --a) {
-        long k = o[a];
-        if (polytrope_2d_periodic[a]) {
-            k %= c->n[a];
-            if (k < 0) k += c->n[a];
-        }
-        base = base * (size_t)c->n[a] + (size_t)k;
-    }
-    return base * (size_t)c->n[0];
-}
-
-
 /* Everything one evaluation shares between its passes. */
 typedef struct {
     const polytrope_2d_particles *p;
     const polytrope_2d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
     const polytrope_2d_particles *out; /* the caller's arrays: outputs are stored there directly */
     const size_t *order;            /* input index of each particle of p (NULL: the same order) */
-    polytrope_2d_cells cells;
+    l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
     double *pair_factor0; /* work: per-particle factor dL_drho_i/h_i**3 */
     int fuse_particle_pass; /* run particle_pass inside density_pass */
     int num_threads;
 } polytrope_2d_context;
+/* One pair (i, j) of polytrope_2d_density_pass_pair's pass, j a candidate within the cutoff. */
+L2C_PAIR_FUNCTION void polytrope_2d_density_pass_pair(const size_t j, const double dx,
+                                                      const double dy, const double r2,
+                                                      const double inv_h_i, const double vx_i,
+                                                      const double vy_i, const double *const p_m,
+                                                      const double *const p_vx,
+                                                      const double *const p_vy,
+                                                      double *const rho_sum_0,
+                                                      double *const drho_dt_sum_0)
+{
+    const double r = sqrt(r2);
+    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+    const double m_j = p_m[j];
+    const double vx_j = p_vx[j];
+    const double vy_j = p_vy[j];
+    const double q_i = inv_h_i*r;
+    *rho_sum_0 += m_j*polytrope_2d_kernel_f(q_i);
+    *drho_dt_sum_0 += m_j*rinv*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j))*polytrope_2d_kernel_dfdq(q_i);
+}
+
 /* density_pass: rho_i = sum_j S(i,j) and drho_i/dt = sum_j dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j
  * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
 static double polytrope_2d_density_pass(const polytrope_2d_context *ctx)
@@ -296,37 +150,26 @@ static double polytrope_2d_density_pass(const polytrope_2d_context *ctx)
                 const double dy = y_i - p_y[j];
                 const double r2 = dx * dx + dy * dy;
                 if (r2 >= radius_i * radius_i) continue;
-                const double r = sqrt(r2);
-                const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                const double m_j = p_m[j];
-                const double vx_j = p_vx[j];
-                const double vy_j = p_vy[j];
-                const double q_i = inv_h_i*r;
-                rho_sum_0 += m_j*polytrope_2d_kernel_f(q_i);
-                drho_dt_sum_0 += m_j*rinv*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j))*polytrope_2d_kernel_dfdq(q_i);
+                polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy, &rho_sum_0,
+                                               &drho_dt_sum_0);
             }
         } else {
-            const polytrope_2d_cells *c = &ctx->cells;
+            const l2c_cells *c = &ctx->cells;
+            const l2c_geometry *geometry = &polytrope_2d_geometry;
             long first[2], last[2], o[2];
-            polytrope_2d_cell_range(c, i, radius_i, first, last);
+            l2c_cell_range(geometry, c, i, radius_i, first, last);
             o[0] = 0;
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
             {
-                const size_t row = polytrope_2d_row_offset(c, o); /* x open: the row is one range */
+                const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                 for (size_t j = row_begin; j < row_end; ++j) {
                     const double dx = x_i - p_x[j];
                     const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
                     if (r2 >= radius_i * radius_i) continue;
-                    const double r = sqrt(r2);
-                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                    const double m_j = p_m[j];
-                    const double vx_j = p_vx[j];
-                    const double vy_j = p_vy[j];
-                    const double q_i = inv_h_i*r;
-                    rho_sum_0 += m_j*polytrope_2d_kernel_f(q_i);
-                    drho_dt_sum_0 += m_j*rinv*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j))*polytrope_2d_kernel_dfdq(q_i);
+                    polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy, &rho_sum_0,
+                                                   &drho_dt_sum_0);
                 }
             }
         }
@@ -339,7 +182,6 @@ static double polytrope_2d_density_pass(const polytrope_2d_context *ctx)
         finite_check += (rho_i + drho_dt_i) * 0.0;
         if (ctx->fuse_particle_pass) { /* particle_pass for particle i, here: one loop less */
             const double m_i = p_m[i];
-            const double inv_h_i = 1.0/h_i;
             ctx_inv_h[i] = inv_h_i;
             const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
             const double t0 = rho_i_pow2_5/rho_i;
@@ -405,6 +247,33 @@ static double polytrope_2d_particle_pass(const polytrope_2d_context *ctx)
     return finite_check;
 }
 
+/* One pair (i, j) of polytrope_2d_force_pass_pair's pass, j a candidate within the cutoff. */
+L2C_PAIR_FUNCTION void polytrope_2d_force_pass_pair(const size_t j, const double dx,
+                                                    const double dy, const double r2,
+                                                    const double inv_h_i,
+                                                    const double *const ctx_inv_h,
+                                                    const double *const p_m,
+                                                    const double *const ctx_pair_factor0,
+                                                    double *const force_x_sum_0,
+                                                    double *const force_x_sum_1,
+                                                    double *const force_y_sum_0,
+                                                    double *const force_y_sum_1)
+{
+    const double r = sqrt(r2);
+    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
+    const double inv_h_j = ctx_inv_h[j];
+    const double m_j = p_m[j];
+    const double pair_factor0_j = ctx_pair_factor0[j];
+    const double t0 = dx*rinv;
+    const double t1 = m_j*polytrope_2d_kernel_dfdq(inv_h_i*r);
+    const double t2 = pair_factor0_j*polytrope_2d_kernel_dfdq(inv_h_j*r);
+    const double t3 = dy*rinv;
+    *force_x_sum_0 += t0*t1;
+    *force_x_sum_1 += t0*t2;
+    *force_y_sum_0 += t1*t3;
+    *force_y_sum_1 += t2*t3;
+}
+
 /* force_pass: dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; solve M_i a_i = dL/dr_i - dp_i/dt|(a=0)
  * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
 static double polytrope_2d_force_pass(const polytrope_2d_context *ctx)
@@ -443,28 +312,18 @@ static double polytrope_2d_force_pass(const polytrope_2d_context *ctx)
                 const double h_j_cut = p_h[j];
                 const double reach_ij = POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                 if (r2 >= reach_ij * reach_ij) continue;
-                const double r = sqrt(r2);
-                const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                const double inv_h_j = ctx_inv_h[j];
-                const double m_j = p_m[j];
-                const double pair_factor0_j = ctx_pair_factor0[j];
-                const double t0 = dx*rinv;
-                const double t1 = m_j*polytrope_2d_kernel_dfdq(inv_h_i*r);
-                const double t2 = pair_factor0_j*polytrope_2d_kernel_dfdq(inv_h_j*r);
-                const double t3 = dy*rinv;
-                force_x_sum_0 += t0*t1;
-                force_x_sum_1 += t0*t2;
-                force_y_sum_0 += t1*t3;
-                force_y_sum_1 += t2*t3;
+                polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
+                                             &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);
             }
         } else {
-            const polytrope_2d_cells *c = &ctx->cells;
+            const l2c_cells *c = &ctx->cells;
+            const l2c_geometry *geometry = &polytrope_2d_geometry;
             long first[2], last[2], o[2];
-            polytrope_2d_cell_range(c, i, c->reach, first, last);
+            l2c_cell_range(geometry, c, i, c->reach, first, last);
             o[0] = 0;
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
             {
-                const size_t row = polytrope_2d_row_offset(c, o); /* x open: the row is one range */
+                const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                 for (size_t j = row_begin; j < row_end; ++j) {
                     if (j == i) continue;
@@ -474,19 +333,8 @@ static double polytrope_2d_force_pass(const polytrope_2d_context *ctx)
                     const double h_j_cut = p_h[j];
                     const double reach_ij = POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                     if (r2 >= reach_ij * reach_ij) continue;
-                    const double r = sqrt(r2);
-                    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
-                    const double inv_h_j = ctx_inv_h[j];
-                    const double m_j = p_m[j];
-                    const double pair_factor0_j = ctx_pair_factor0[j];
-                    const double t0 = dx*rinv;
-                    const double t1 = m_j*polytrope_2d_kernel_dfdq(inv_h_i*r);
-                    const double t2 = pair_factor0_j*polytrope_2d_kernel_dfdq(inv_h_j*r);
-                    const double t3 = dy*rinv;
-                    force_x_sum_0 += t0*t1;
-                    force_x_sum_1 += t0*t2;
-                    force_y_sum_0 += t1*t3;
-                    force_y_sum_1 += t2*t3;
+                    polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
+                                                 &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);
                 }
             }
         }
@@ -502,23 +350,7 @@ static double polytrope_2d_force_pass(const polytrope_2d_context *ctx)
 
 const char *polytrope_2d_error_string(int code)
 {
-    switch (code) {
-    case POLYTROPE_2D_OK: return "success";
-    case POLYTROPE_2D_ERR_NULL: return "a required pointer argument is NULL";
-    case POLYTROPE_2D_ERR_NOMEM: return "out of memory";
-    case POLYTROPE_2D_ERR_NONFINITE_INPUT: return "an input value is not finite (NaN or infinity)";
-    case POLYTROPE_2D_ERR_BAD_MASS: return "a particle mass is not positive";
-    case POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH: return "a smoothing length is not positive";
-    case POLYTROPE_2D_ERR_NONFINITE_RESULT: return "a result is not finite (NaN or infinity)";
-    case POLYTROPE_2D_ERR_BOX_TOO_SMALL: return "a periodic box side is shorter than twice the kernel reach";
-    case POLYTROPE_2D_ERR_H_NOT_CONVERGED: return "the smoothing-length iteration did not converge";
-    case POLYTROPE_2D_ERR_TIMESTEP_COLLAPSE: return "the time step collapsed below dt_min";
-    case POLYTROPE_2D_ERR_BAD_NEIGHBOURS: return "the neighbour lists are malformed (offsets, indices, order, or i missing)";
-    case POLYTROPE_2D_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
-    case POLYTROPE_2D_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
-    case POLYTROPE_2D_ERR_NEIGHBOURS_TOO_SHORT: return "a kernel reaches beyond the neighbour lists' reach";
-    default: return "unknown error code";
-    }
+    return l2c_error_string(code);
 }
 
 int polytrope_2d_check_abi(int abi_version, const char *fields, size_t particles_size,
@@ -532,19 +364,14 @@ int polytrope_2d_check_abi(int abi_version, const char *fields, size_t particles
     return same ? POLYTROPE_2D_OK : POLYTROPE_2D_ERR_ABI_MISMATCH;
 }
 
-static int polytrope_2d_fail(size_t *error_index, size_t i, int code)
-{
-    if (error_index) *error_index = i;
-    return code;
-}
-
 
 /* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int polytrope_2d_cells_for(polytrope_2d_cells *c, const polytrope_2d_particles *p, double h_max,
-                                  polytrope_2d_workspace *ws)
+static int polytrope_2d_cells_for(l2c_cells *c, const polytrope_2d_particles *p, double h_max,
+                                  l2c_pool *pool)
 {
     const double cell_width = POLYTROPE_2D_KERNEL_SUPPORT * h_max / 3;
-    return polytrope_2d_cells_build(c, p, cell_width, POLYTROPE_2D_KERNEL_SUPPORT * h_max, ws);
+    const double *const pos[2] = { p->x, p->y };
+    return l2c_cells_build(&polytrope_2d_geometry, c, pos, p->n, cell_width, POLYTROPE_2D_KERNEL_SUPPORT * h_max, pool);
 }
 
 int polytrope_2d_cell_order(const polytrope_2d_particles *p, size_t *order, size_t *error_index)
@@ -555,34 +382,19 @@ int polytrope_2d_cell_order(const polytrope_2d_particles *p, size_t *order, size
     double h_max = 0.0;
     for (size_t i = 0; i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->h[i])))
-            return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_NONFINITE_INPUT);
-        if (!(p->h[i] > 0.0)) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH);
+            return l2c_fail(error_index, i, POLYTROPE_2D_ERR_NONFINITE_INPUT);
+        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH);
         h_max = p->h[i] > h_max ? p->h[i] : h_max;
     }
-    polytrope_2d_cells cells;
+    l2c_cells cells;
     polytrope_2d_workspace ws;
     memset(&cells, 0, sizeof cells); /* (not designated initializers: C++ has them only from C++20) */
     memset(&ws, 0, sizeof ws);
-    const int status = polytrope_2d_cells_for(&cells, p, h_max, &ws);
+    l2c_pool pool = { ws.slot, POLYTROPE_2D_SCRATCH_SLOTS, 0 };
+    const int status = polytrope_2d_cells_for(&cells, p, h_max, &pool);
     if (status == POLYTROPE_2D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    polytrope_2d_workspace_release(&ws);
+    l2c_release(ws.slot, POLYTROPE_2D_SCRATCH_SLOTS);
     return status;
-}
-
-/* The threads of a call: the host's request, at most the processors (more would only
- * oversubscribe them, and each thread holds a copy of the pair-once sums; 100000
- * crashed the OpenMP runtime), else the OpenMP default. */
-static int polytrope_2d_threads(const polytrope_2d_options *opt)
-{
-#ifdef _OPENMP
-    const int procs = omp_get_num_procs(), fallback = omp_get_max_threads();
-    const int limit = procs > fallback ? procs : fallback;
-    if (opt && opt->num_threads > 0) return opt->num_threads < limit ? opt->num_threads : limit;
-    return fallback;
-#else
-    (void)opt;
-    return 1;
-#endif
 }
 
 enum { POLYTROPE_2D_STAGE_DENSITY = 1, POLYTROPE_2D_STAGE_FORCES = 2 };
@@ -596,27 +408,30 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     if (p->n == 0) return POLYTROPE_2D_OK;
     if (!p->x || !p->y || !p->vx || !p->vy || !p->m || !p->h || !p->rho || !p->drho_dt || !p->ax || !p->ay || !p->pressure || !p->du_dt || !p->energy)
         return POLYTROPE_2D_ERR_NULL;
-    /* inputs checked in one vectorised pass: the sum of 0 * (the inputs) is NaN if one
-     * is not finite; only then (or for a non-positive m or h) is the culprit looked
-     * for, in order.  (A sum that overflows only costs that look.) */
-    double nonfinite = 0.0, h_max = 0.0, h_min = HUGE_VAL, m_min = HUGE_VAL;
-    const int num_threads = polytrope_2d_threads(opt);
+    /* inputs checked in one vectorised pass: 0 * (the inputs) is 0 only if all are
+     * finite; only if a particle fails (or a sum overflows, which only costs that
+     * look) is the culprit looked for, in order.  The flags are ints: a reduction of
+     * doubles (a sum, a max) is not vectorised by clang without -ffast-math, and its
+     * `omp simd` would then fail (-Wpass-failed). */
+    int valid = 1;
+    const int num_threads = l2c_threads(opt ? opt->num_threads : 0);
 #ifdef _OPENMP
-#pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(+:nonfinite) reduction(max:h_max) reduction(min:h_min, m_min)
+#pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(&:valid)
 #endif
-    for (size_t i = 0; i < p->n; ++i) {
-        nonfinite += (p->x[i] + p->y[i] + p->vx[i] + p->vy[i] + p->m[i] + p->h[i]) * 0.0;
-        h_max = p->h[i] > h_max ? p->h[i] : h_max;
-        h_min = p->h[i] < h_min ? p->h[i] : h_min;
-        m_min = p->m[i] < m_min ? p->m[i] : m_min;
-    }
-    const int bad_input = !(nonfinite == 0.0 && h_min > 0.0 && m_min > 0.0);
+    for (size_t i = 0; i < p->n; ++i)
+        valid &= ((p->x[i] + p->y[i] + p->vx[i] + p->vy[i] + p->m[i] + p->h[i]) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0);
+    const int bad_input = !valid;
     for (size_t i = 0; bad_input && i < p->n; ++i) {
         if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
-            return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_NONFINITE_INPUT);
-        if (!(p->m[i] > 0.0)) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_MASS);
-        if (!(p->h[i] > 0.0)) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH);
+            return l2c_fail(error_index, i, POLYTROPE_2D_ERR_NONFINITE_INPUT);
+        if (!(p->m[i] > 0.0)) return l2c_fail(error_index, i, POLYTROPE_2D_ERR_BAD_MASS);
+        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH);
     }
+    double h_max = 0.0;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(num_threads) reduction(max:h_max)
+#endif
+    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
     polytrope_2d_context ctx;
     memset(&ctx, 0, sizeof ctx);
     ctx.nb = nb;
@@ -626,8 +441,8 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     polytrope_2d_workspace local;
     memset(&local, 0, sizeof local);
     polytrope_2d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
-    ws->next = 0;
-    int status = nb ? POLYTROPE_2D_OK : polytrope_2d_cells_for(&ctx.cells, p, h_max, ws);
+    l2c_pool pool = { ws->slot, POLYTROPE_2D_SCRATCH_SLOTS, 0 };
+    int status = nb ? POLYTROPE_2D_OK : polytrope_2d_cells_for(&ctx.cells, p, h_max, &pool);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -645,14 +460,14 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     double *sorted_rho = NULL;
     double *sorted_drho_dt = NULL;
     if (status == POLYTROPE_2D_OK && !nb) {
-        sorted.x = sorted_x = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.y = sorted_y = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.vx = sorted_vx = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.vy = sorted_vy = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.m = sorted_m = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.h = sorted_h = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.rho = sorted_rho = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
-        sorted.drho_dt = sorted_drho_dt = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+        sorted.x = sorted_x = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.y = sorted_y = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.vx = sorted_vx = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.vy = sorted_vy = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.m = sorted_m = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.h = sorted_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.rho = sorted_rho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        sorted.drho_dt = sorted_drho_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_vx || !sorted_vy || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = POLYTROPE_2D_ERR_NOMEM;
     }
     if (status == POLYTROPE_2D_OK && !nb) {
@@ -677,11 +492,11 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     }
     ctx.p = nb ? p : &sorted;
     ctx.order = nb ? NULL : ctx.cells.index;
-    ctx.dL_drho = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+    ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.dL_drho) status = POLYTROPE_2D_ERR_NOMEM;
-    ctx.inv_h = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+    ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.inv_h) status = POLYTROPE_2D_ERR_NOMEM;
-    ctx.pair_factor0 = (double *)polytrope_2d_scratch(ws, p->n * sizeof(double));
+    ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.pair_factor0) status = POLYTROPE_2D_ERR_NOMEM;
     ctx.fuse_particle_pass = (stages & POLYTROPE_2D_STAGE_DENSITY) && (stages & POLYTROPE_2D_STAGE_FORCES);
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_DENSITY))
@@ -690,11 +505,11 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
         finite_check += polytrope_2d_particle_pass(&ctx);
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_FORCES))
         finite_check += polytrope_2d_force_pass(&ctx);
-    if (ws == &local) polytrope_2d_workspace_release(&local);
-    if (status == POLYTROPE_2D_ERR_H_NOT_CONVERGED) return polytrope_2d_fail(error_index, bad, status);
+    if (ws == &local) l2c_release(local.slot, POLYTROPE_2D_SCRATCH_SLOTS);
+    if (status == POLYTROPE_2D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel must end within it */
     for (size_t i = 0; status == POLYTROPE_2D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
-        if (POLYTROPE_2D_KERNEL_SUPPORT * p->h[i] > nb->reach) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_NEIGHBOURS_TOO_SHORT);
+        if (POLYTROPE_2D_KERNEL_SUPPORT * p->h[i] > nb->reach) return l2c_fail(error_index, i, POLYTROPE_2D_ERR_NEIGHBOURS_TOO_SHORT);
     if (status != POLYTROPE_2D_OK) return status;
     /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
      * if one stage ran alone (the other stage's arrays came from the host) */
@@ -702,10 +517,10 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     if (both && finite_check == 0.0) return POLYTROPE_2D_OK;
     for (size_t i = 0; i < p->n; ++i) {
         if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i])))
-            return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_NONFINITE_RESULT);
+            return l2c_fail(error_index, i, POLYTROPE_2D_ERR_NONFINITE_RESULT);
         if ((stages & POLYTROPE_2D_STAGE_FORCES)
             && !(isfinite(p->ax[i]) && isfinite(p->ay[i]) && isfinite(p->pressure[i]) && isfinite(p->du_dt[i]) && isfinite(p->energy[i])))
-            return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_NONFINITE_RESULT);
+            return l2c_fail(error_index, i, POLYTROPE_2D_ERR_NONFINITE_RESULT);
     }
     return POLYTROPE_2D_OK;
 }
@@ -723,21 +538,7 @@ static int polytrope_2d_check_neighbours(const polytrope_2d_particles *p, const 
     if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
         return POLYTROPE_2D_ERR_NULL;
     if (nb->n != p->n) return POLYTROPE_2D_ERR_BAD_NEIGHBOURS;
-    /* Each row sorted increasing (so a duplicate, counted twice in the sums, shows as
-     * an equal neighbour) and holding i itself (the self term of every density sum):
-     * one look at each entry. */
-    for (size_t i = 0; i < p->n; ++i) {
-        if (nb->offsets[i + 1] < nb->offsets[i]) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_NEIGHBOURS);
-        int has_self = 0;
-        for (size_t k = nb->offsets[i]; k < nb->offsets[i + 1]; ++k) {
-            const size_t j = nb->indices[k];
-            if (j >= p->n || (k > nb->offsets[i] && j <= nb->indices[k - 1]))
-                return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_NEIGHBOURS);
-            has_self |= j == i;
-        }
-        if (!has_self) return polytrope_2d_fail(error_index, i, POLYTROPE_2D_ERR_BAD_NEIGHBOURS);
-    }
-    return POLYTROPE_2D_OK;
+    return l2c_check_rows(p->n, nb->offsets, nb->indices, error_index);
 }
 
 int polytrope_2d_density(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
