@@ -23,6 +23,8 @@ from .csafe import c_double as _c_double
 from .csafe import check_field_names, check_model_name, comment_text
 from .equations import Equations, Pass
 from .errors import SpecError
+from . import cprint
+from .loopir import CandidateLoop, Geometry, PairBody, PairFunction, Param, Reduction
 from .printer import SPHCodePrinter, fold_constants, power_bases_to_temporaries
 from .recipe import SIGN_DX, KernelD2F, KernelDF, KernelF, R, RINV
 from .symbols import Q
@@ -102,6 +104,9 @@ class _PassPrinter:
         self.eqs = eqs
         self.printer = printer
         self.arrays = {a.name: a for a in eqs.arrays}
+        self.geometry = Geometry(eqs.name, S.axes(eqs.dimension), tuple(bool(p) for p in eqs.periodic),
+                                 tuple(_c_double(v) for v in (eqs.box_size or (0.0,) * eqs.dimension)),
+                                 eqs.adaptive)
         # arrays each pass reads (either side): an output later passes read is also
         # kept in the cell-ordered copy; any other goes straight to the caller's array
         self.reads = [{arr.name for arr, _ in map(self.array_of, self.used(ps, once=True))
@@ -196,7 +201,7 @@ class _PassPrinter:
         loads_final, before_final, scope = self.section(ps, [a.expr for a in ps.after], defined)
         held = {sym: exprs.get(sym) for exprs in [{a.target: a.expr for a in ps.before}]
                 for sym in scope}
-        return dict(nsums=len(ps.sums), accumulators=[a.target.name for a in ps.sums],
+        ctx = dict(nsums=len(ps.sums), accumulators=[a.target.name for a in ps.sums],
                     start=[start.get(a.target, "0.0") for a in ps.sums],
                     name=ps.name, neighbours="symmetric", skip_self=False,
                     **self.symmetric_cutoff(),
@@ -207,6 +212,9 @@ class _PassPrinter:
                     pair=self.pair_function(f"{self.eqs.name}_{ps.name}_once_pair", ps,
                                             self.used(ps, once=True), defined, to_j),
                     after=self.after_lines(ps, read_later))
+        ctx["loop"] = self.candidate_loop(ps, ctx["pair"], ctx, pair_once=True)
+        ctx["pair_function"] = cprint.pair_function(ctx["pair"])
+        return ctx
 
     def symmetric_cutoff(self):
         """A pair interacts within the larger of the two kernels' reaches."""
@@ -216,32 +224,40 @@ class _PassPrinter:
                     cutoff=["const double h_j_cut = p_h[j];",
                             f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"])
 
-    def pair_function(self, name, ps: Pass, used, defined, to_j=()):
-        """The pair body of pass ``ps`` as one static function, called from each of
-        the pass's neighbour loops (host lists, cell rows, layered cells): {"name",
-        "params", "body", "call"}.  It takes what the body reads by name (the
-        separation, particle i's values, the arrays read at j) and the pass's
-        accumulators by pointer; inlined, they are the loop's own registers."""
+    def pair_function(self, name, ps: Pass, used, defined, to_j=()) -> PairFunction:
+        """The pair body of pass ``ps`` as one function, called from each of the pass's
+        candidate loops (host lists, cell rows, layered cells).  It takes what the body
+        reads by name (the separation, particle i's values, the arrays read at j) and
+        the pass's accumulators by pointer; inlined, they are the loop's own registers."""
         one_d = self.eqs.dimension == 1
         reads = set().union(*(a.expr.free_symbols for a in ps.pair + ps.sums + ps.maxima + ps.sums_j))
         j_loads = self.loaded(used, "j", defined)
         local = {a.target for a in ps.pair} | set(j_loads) | {R, RINV, SIGN_DX}
         separation = [sp.Symbol("d" + a, real=True) for a in S.axes(self.eqs.dimension)]
         needs_dx = one_d and (R in reads or RINV in reads or SIGN_DX in reads)
-        params = (["const size_t j"] if j_loads or to_j else [])
-        params += [f"const double {d.name}" for d in separation if d in reads or (needs_dx and d.name == "dx")]
-        params += ["const double r2"] if not one_d and (R in reads or RINV in reads) else []
-        params += [f"const double {sym.name}" for sym in sorted(reads - local - set(separation),
-                                                                 key=lambda sym: sym.name)]
-        params += [f"const double *const {self.pointer(self.array_of(sym)[0])}" for sym in j_loads]
-        params += ["double *const mine"] if to_j else []
-        params += [f"double *const {a.target.name}" for a in ps.sums + ps.maxima]
-        body = self.pair_lines(ps, reads, defined, j_loads) + list(to_j)
-        args = [param.split()[-1] for param in params]
-        accumulators = {a.target.name for a in ps.sums + ps.maxima}
-        call = _wrapped(f"{name}(", ['&' + a if a in accumulators else a for a in args], ");")
-        return dict(name=name, signature=_wrapped(f"L2C_PAIR_FUNCTION void {name}(", params, ")"),
-                    body=body, call=call)
+        double = "const double"
+        params = [Param("const size_t", "j")] if j_loads or to_j else []
+        params += [Param(double, d.name) for d in separation
+                   if d in reads or (needs_dx and d.name == "dx")]
+        params += [Param(double, "r2")] if not one_d and (R in reads or RINV in reads) else []
+        params += [Param(double, sym.name)
+                   for sym in sorted(reads - local - set(separation), key=lambda sym: sym.name)]
+        params += [Param("const double *const", self.pointer(self.array_of(sym)[0])) for sym in j_loads]
+        params += [Param("double *const", "mine")] if to_j else []
+        reductions = tuple([Reduction(a.target.name, "sum") for a in ps.sums]
+                           + [Reduction(a.target.name, "max") for a in ps.maxima])
+        params += [Param("double *const", r.name, reduction=True) for r in reductions]
+        return PairFunction(name, tuple(params),
+                            tuple(self.pair_lines(ps, reads, defined, j_loads) + list(to_j)), reductions)
+
+    def candidate_loop(self, ps: Pass, fn: PairFunction, ctx, pair_once=False):
+        """The printed loop over the candidates j of particle i (loopir.CandidateLoop)."""
+        layered = ("cell_layers",) if self.eqs.adaptive and ps.neighbours == "symmetric" else ()
+        sources = (("all_pairs",) if ps.neighbours == "all" else
+                   ("cell_rows",) + layered if pair_once else ("host_lists", "cell_rows") + layered)
+        loop = CandidateLoop(sources, ps.neighbours, ctx["radius"],
+                             PairBody(fn, ps.skip_self, tuple(ctx["cutoff"]), ctx["cutoff2"]), pair_once)
+        return cprint.lines(cprint.candidate_loop(loop, self.geometry))
 
     def pair_lines(self, ps: Pass, reads, defined, j_loads):
         """The lines of a pair function (accumulators are its pointer parameters)."""
@@ -393,6 +409,8 @@ class _PassPrinter:
                 ctx["cutoff2"] = _c_double(ps.cutoff**2)
             pair = self.pair_function(f"{self.eqs.name}_{ps.name}_pair", ps, used, defined)
         ctx["pair"] = pair
+        ctx["loop"] = self.candidate_loop(ps, pair, ctx) if pair else []
+        ctx["pair_function"] = cprint.pair_function(pair) if pair else []
         if ps.iterate:
             it = ps.iterate
             array, _ = self.array_of(it.unknown)
@@ -416,19 +434,6 @@ class _PassPrinter:
         # (the caller's arrays are stored at the particle's input index oi)
         ctx["stores_out"] = any(holder == "out" for holder, _, _ in self.touched.values())
         return ctx
-
-
-def _wrapped(head, items, tail, width=100):
-    """head + items joined by commas + tail, as lines of at most ``width`` characters
-    (continuations aligned under the first item)."""
-    lines, line = [], head
-    for k, item in enumerate(items):
-        piece = item + ("," if k < len(items) - 1 else tail)
-        if line.strip() and len(line) + len(piece) + 1 > width and line != head:
-            lines.append(line.rstrip())
-            line = " " * len(head)
-        line += piece + " "
-    return lines + [line.rstrip()]
 
 
 def _kernel_functions(eqs: Equations, printer: SPHCodePrinter):
@@ -567,7 +572,7 @@ def _with_pointers(eqs, ps):
         if fused_once:
             touched.append(fused_once["touched"])
         once["pointers"] = pointers(once["loads_pair"] + once["before_pair"] + once["cutoff"]
-                                    + once["pair"]["body"] + once["loads_final"] + once["before_final"]
+                                    + list(once["pair"].body) + once["loads_final"] + once["before_final"]
                                     + once["after"]
                                     + (fused_once["loads"] + fused_once["lines"] if fused_once else []))
     return ps
@@ -575,7 +580,7 @@ def _with_pointers(eqs, ps):
 
 def _lines(ps):
     it = ps["iterate"]
-    return (ps["loads_i"] + ps["before"] + ps["cutoff"] + (ps["pair"]["body"] if ps["pair"] else [])
+    return (ps["loads_i"] + ps["before"] + ps["cutoff"] + (list(ps["pair"].body) if ps["pair"] else [])
             + ps["after"] + (it["inside"] + it["stores"] if it else []))
 
 

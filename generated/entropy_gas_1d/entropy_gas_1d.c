@@ -108,7 +108,8 @@ typedef struct {
     int fuse_particle_pass; /* run particle_pass inside density_pass */
     int num_threads;
 } entropy_gas_1d_context;
-/* One pair (i, j) of entropy_gas_1d_density_pass_pair's pass, j a candidate within the cutoff. */
+
+/* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void entropy_gas_1d_density_pass_pair(const size_t j, const double dx,
                                                         const double inv_h_i, const double vx_i,
                                                         const double *const p_m,
@@ -192,16 +193,14 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
                 long first[1], last[1], o[1];
                 l2c_cell_range(geometry, c, i, radius_i, first, last);
                 o[0] = 0;
-                {
-                    const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                    const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                    for (size_t j = row_begin; j < row_end; ++j) {
-                        const double dx = x_i - p_x[j];
-                        const double r2 = dx * dx;
-                        if (r2 >= radius_i * radius_i) continue;
-                        entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0, &drho_dh_sum_1,
-                                                         &drho_dt_sum_0);
-                    }
+                const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                for (size_t j = row_begin; j < row_end; ++j) {
+                    const double dx = x_i - p_x[j];
+                    const double r2 = dx * dx;
+                    if (r2 >= radius_i * radius_i) continue;
+                    entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0, &drho_dh_sum_1,
+                                                     &drho_dt_sum_0);
                 }
             }
             t0 = 1.0/h_i;
@@ -307,7 +306,8 @@ static double entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
     return finite_check;
 }
 
-/* One pair (i, j) of entropy_gas_1d_force_pass_pair's pass, j a candidate within the cutoff. */
+
+/* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void entropy_gas_1d_force_pass_pair(const size_t j, const double dx,
                                                       const double inv_h_i,
                                                       const double *const ctx_inv_h,
@@ -391,8 +391,7 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                     }
                 }
             } else {
-            o[0] = 0;
-            {
+                o[0] = 0;
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                 for (size_t j = row_begin; j < row_end; ++j) {
@@ -405,7 +404,6 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                     entropy_gas_1d_force_pass_pair(j, dx, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
                                                    &force_x_sum_1);
                 }
-            }
             }
         }
         const double ax_i = (1.0/120.0)*dL_drho_i*force_x_sum_0*(inv_h_i*inv_h_i)/m_i + (1.0/120.0)*force_x_sum_1;

@@ -91,7 +91,8 @@ typedef struct {
     int fuse_particle_pass; /* run particle_pass inside density_pass */
     int num_threads;
 } gravity_column_2d_context;
-/* One pair (i, j) of gravity_column_2d_density_pass_pair's pass, j a candidate within the cutoff. */
+
+/* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void gravity_column_2d_density_pass_pair(const size_t j, const double dx,
                                                            const double dy, const double r2,
                                                            const double inv_h_i, const double vx_i,
@@ -162,8 +163,7 @@ static double gravity_column_2d_density_pass(const gravity_column_2d_context *ct
             long first[2], last[2], o[2];
             l2c_cell_range(geometry, c, i, radius_i, first, last);
             o[0] = 0;
-            for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-            {
+            for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                 for (size_t j = row_begin; j < row_end; ++j) {
@@ -252,7 +252,8 @@ static double gravity_column_2d_particle_pass(const gravity_column_2d_context *c
     return finite_check;
 }
 
-/* One pair (i, j) of gravity_column_2d_force_pass_pair's pass, j a candidate within the cutoff. */
+
+/* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void gravity_column_2d_force_pass_pair(const size_t j, const double dx,
                                                          const double dy, const double r2,
                                                          const double inv_h_i,
@@ -326,8 +327,7 @@ static double gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
             long first[2], last[2], o[2];
             l2c_cell_range(geometry, c, i, c->reach, first, last);
             o[0] = 0;
-            for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-            {
+            for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                 for (size_t j = row_begin; j < row_end; ++j) {

@@ -89,7 +89,8 @@ typedef struct {
     int fuse_particle_pass; /* run particle_pass inside density_pass */
     int num_threads;
 } polytrope_3d_context;
-/* One pair (i, j) of polytrope_3d_density_pass_pair's pass, j a candidate within the cutoff. */
+
+/* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void polytrope_3d_density_pass_pair(const size_t j, const double dx,
                                                       const double dy, const double dz,
                                                       const double r2, const double inv_h_i,
@@ -167,19 +168,19 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
             long first[3], last[3], o[3];
             l2c_cell_range(geometry, c, i, radius_i, first, last);
             o[0] = 0;
-            for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-            for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
-            {
-                const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                for (size_t j = row_begin; j < row_end; ++j) {
-                    const double dx = x_i - p_x[j];
-                    const double dy = y_i - p_y[j];
-                    const double dz = z_i - p_z[j];
-                    const double r2 = dx * dx + dy * dy + dz * dz;
-                    if (r2 >= radius_i * radius_i) continue;
-                    polytrope_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
-                                                   &rho_sum_0, &drho_dt_sum_0);
+            for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                    const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                    const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                    for (size_t j = row_begin; j < row_end; ++j) {
+                        const double dx = x_i - p_x[j];
+                        const double dy = y_i - p_y[j];
+                        const double dz = z_i - p_z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        if (r2 >= radius_i * radius_i) continue;
+                        polytrope_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
+                                                       &rho_sum_0, &drho_dt_sum_0);
+                    }
                 }
             }
         }
@@ -259,7 +260,8 @@ static double polytrope_3d_particle_pass(const polytrope_3d_context *ctx)
     return finite_check;
 }
 
-/* One pair (i, j) of polytrope_3d_force_pass_pair's pass, j a candidate within the cutoff. */
+
+/* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void polytrope_3d_force_pass_pair(const size_t j, const double dx,
                                                     const double dy, const double dz,
                                                     const double r2, const double inv_h_i,
@@ -345,23 +347,23 @@ static double polytrope_3d_force_pass(const polytrope_3d_context *ctx)
             long first[3], last[3], o[3];
             l2c_cell_range(geometry, c, i, c->reach, first, last);
             o[0] = 0;
-            for (o[1] = first[1]; o[1] <= last[1]; ++o[1])
-            for (o[2] = first[2]; o[2] <= last[2]; ++o[2])
-            {
-                const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                for (size_t j = row_begin; j < row_end; ++j) {
-                    if (j == i) continue;
-                    const double dx = x_i - p_x[j];
-                    const double dy = y_i - p_y[j];
-                    const double dz = z_i - p_z[j];
-                    const double r2 = dx * dx + dy * dy + dz * dz;
-                    const double h_j_cut = p_h[j];
-                    const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                    if (r2 >= reach_ij * reach_ij) continue;
-                    polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                 &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
-                                                 &force_z_sum_0, &force_z_sum_1);
+            for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                    const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                    const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                    for (size_t j = row_begin; j < row_end; ++j) {
+                        if (j == i) continue;
+                        const double dx = x_i - p_x[j];
+                        const double dy = y_i - p_y[j];
+                        const double dz = z_i - p_z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        const double h_j_cut = p_h[j];
+                        const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        if (r2 >= reach_ij * reach_ij) continue;
+                        polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
+                                                     &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                     &force_z_sum_0, &force_z_sum_1);
+                    }
                 }
             }
         }
