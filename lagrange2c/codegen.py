@@ -9,7 +9,6 @@ arrays, kernel derivatives and loads are collected from the expressions.
 from __future__ import annotations
 
 import importlib.resources
-import re
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -186,6 +185,7 @@ class _PassPrinter:
     def once(self, ps: Pass, read_later):
         """The lines of a symmetric pass that visits each pair once (``sums_j``):
         one loop over pairs j > i adding to both particles, then one over i."""
+        self.touched = {}  # (the arrays this function reads and writes)
         axes = S.axes(self.eqs.dimension)
         defined = {a.target for a in ps.before + ps.pair + ps.after}
         cutoff = [sp.Symbol(f"{a}_i", real=True) for a in axes] + [sp.Symbol("h_i", positive=True)]
@@ -214,6 +214,7 @@ class _PassPrinter:
                     after=self.after_lines(ps, read_later))
         ctx["loop"] = self.candidate_loop(ps, ctx["pair"], ctx, pair_once=True)
         ctx["pair_function"] = cprint.pair_function(ctx["pair"])
+        ctx["touched"] = self.touched
         return ctx
 
     def symmetric_cutoff(self):
@@ -365,7 +366,6 @@ class _PassPrinter:
         ctx = self.print_pass(ps.gather_variant, ps)
         k = self.eqs.passes.index(ps)
         ctx["once"] = self.once(ps, self.read_later(k))
-        ctx["touched"] = self.touched
         return ctx
 
     def print_pass(self, ps: Pass, listed: Pass):
@@ -552,36 +552,19 @@ def _fuse_passes(eqs: Equations, pass_printer: _PassPrinter, printed):
         if outer["once"]:  # there it runs in the loop after the pairs, with other values held
             outer["once"]["fused"] = pass_printer.fused(ps, outer["once"]["held"])
         outer["stores_out"] = outer["stores_out"] or printed[k]["stores_out"]
-    return [_with_pointers(eqs, ps) for ps in printed]
+    return [_with_pointers(ps) for ps in printed]
 
 
-def _with_pointers(eqs, ps):
-    """Declare, per pass function, the array pointers its lines use."""
-    fused = ps["fused"]
-    touched = [ps["touched"]] + ([fused["touched"]] if fused else [])
-    always = {f"p_{a}" for a in S.axes(eqs.dimension)} if ps["neighbours"] else set()
-
-    def pointers(lines):
-        text = "\n".join(lines)
-        return [line for local, line in _PassPrinter.pointer_lines(*touched).items()
-                if local in always or re.search(rf"\b{local}\[", text)]
-    ps["pointers"] = pointers(_lines(ps) + (fused["loads"] + fused["lines"] if fused else []))
+def _with_pointers(ps):
+    """Declare, per pass function, the array pointers its lines use: those its
+    printing touched (``_PassPrinter.access``), with those of the pass fused into it."""
+    def pointers(owner):
+        fused = [owner["fused"]["touched"]] if owner.get("fused") else []
+        return list(_PassPrinter.pointer_lines(owner["touched"], *fused).values())
+    ps["pointers"] = pointers(ps)
     if ps["once"]:
-        once = ps["once"]
-        fused_once = once.get("fused")
-        if fused_once:
-            touched.append(fused_once["touched"])
-        once["pointers"] = pointers(once["loads_pair"] + once["before_pair"] + once["cutoff"]
-                                    + list(once["pair"].body) + once["loads_final"] + once["before_final"]
-                                    + once["after"]
-                                    + (fused_once["loads"] + fused_once["lines"] if fused_once else []))
+        ps["once"]["pointers"] = pointers(ps["once"])
     return ps
-
-
-def _lines(ps):
-    it = ps["iterate"]
-    return (ps["loads_i"] + ps["before"] + ps["cutoff"] + (list(ps["pair"].body) if ps["pair"] else [])
-            + ps["after"] + (it["inside"] + it["stores"] if it else []))
 
 
 def _symbol_names(eqs: Equations):
