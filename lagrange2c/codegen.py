@@ -23,7 +23,7 @@ from .csafe import check_field_names, check_model_name, comment_text
 from .equations import Equations, Pass
 from .errors import SpecError
 from . import cprint
-from .loopir import CandidateLoop, Geometry, PairBody, PairFunction, Param, Reduction
+from .loopir import CandidateLoop, FusedPass, Geometry, PairBody, PairFunction, Param, Reduction
 from .printer import SPHCodePrinter, fold_constants, power_bases_to_temporaries
 from .recipe import SIGN_DX, KernelD2F, KernelDF, KernelF, R, RINV
 from .symbols import Q
@@ -354,8 +354,8 @@ class _PassPrinter:
                 lines += self.store(array, name, read_later)
                 if array.role != "work":
                     checked.append(name)
-        return dict(name=ps.name, loads=loads, lines=lines + self.check_line(checked),
-                    touched=self.touched)
+        fused = FusedPass(ps.name, tuple(loads + lines + self.check_line(checked)))
+        return dict(name=ps.name, lines=cprint.lines(cprint.fused_pass(fused)), touched=self.touched)
 
     def __call__(self, ps: Pass):
         """The template's view of a pass; one that visits pairs once also has its

@@ -8,8 +8,8 @@ print the one body of a pass and its calls.
 
 from __future__ import annotations
 
-from .loopir import (CONTINUE, Block, CandidateLoop, For, Geometry, If, Node, PairBody,
-                     PairFunction, Stmt)
+from .loopir import (CONTINUE, Block, CandidateLoop, For, FusedPass, Geometry, If, Node,
+                     PairBody, PairFunction, Stmt)
 
 INDENT = "    "
 
@@ -165,3 +165,8 @@ def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
                (Stmt("const size_t j = ctx->nb->indices[kj];"),
                 *_pair_body(loop.body, g, images=False)))
     return [If("ctx->nb", (host,), cells, comment="neighbour candidates given by the host")]
+
+
+def fused_pass(fused: FusedPass) -> list[Node]:
+    return [If(f"ctx->fuse_{fused.name}", tuple(Stmt(line) for line in fused.body),
+               comment=f"{fused.name} for particle i, here: one loop less")]

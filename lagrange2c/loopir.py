@@ -123,6 +123,17 @@ class CandidateLoop:
 
 
 @dataclass(frozen=True)
+class FusedPass:
+    """A per-particle pass run for particle i inside the loop over i of the pass
+    before it (optimise.fuse_particle_passes), when the run-time flag
+    ``ctx->fuse_NAME`` says both run in this evaluation.  ``body``: its loads and
+    lines against what that loop holds (codegen._PassPrinter.fused)."""
+
+    name: str
+    body: tuple[str, ...]
+
+
+@dataclass(frozen=True)
 class Geometry:
     """What lowering a candidate loop needs of the model."""
 
