@@ -115,7 +115,8 @@ def markdown(model) -> str:
         if ps.neighbours:
             lines += [f"double {acc} = 0.0;" for acc in ctx["accumulators"]]
             lines.append(f"for j in neighbours(i) ({ps.neighbours}{', j != i' if ps.skip_self else ''}):")
-            lines += ["    " + line for line in ctx["pair"]]
+            # (the pair function's body: the sums through its pointer parameters)
+            lines += ["    " + line for line in ctx["pair"].body]
         lines += list(ctx["after"])
         out += [f"### `{ps.name}`", "", ps.doc, "", "```c"] + lines + ["```", ""]
     return "\n".join(out)

@@ -31,7 +31,7 @@ def _one_error_line(err):
 def test_emit_writes_header_and_source(tmp_path):
     code, out, err = run_cli("emit", example("polytrope_3d"), "-o", tmp_path / "c")
     assert code == 0, err
-    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == ["polytrope_3d.c",
+    assert sorted(p.name for p in (tmp_path / "c").iterdir()) == ["l2c_runtime.h", "polytrope_3d.c",
                                                                    "polytrope_3d.h"]
     assert "polytrope_3d.c" in out
 
@@ -160,7 +160,7 @@ def test_emit_with_build_files(tmp_path):
                              "cmake,make,pkgconfig")
     assert code == 0, err
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["CMakeLists.txt", "Makefile", "polytrope_1d.c", "polytrope_1d.h",
+    assert names == ["CMakeLists.txt", "Makefile", "l2c_runtime.h", "polytrope_1d.c", "polytrope_1d.h",
                      "polytrope_1d.pc"]
     code, _, err = run_cli("emit", example("polytrope_1d"), "-o", tmp_path / "x", "--build", "scons")
     assert code == 2 and "unknown kind(s) scons" in _one_error_line(err)
