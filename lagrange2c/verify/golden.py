@@ -5,6 +5,10 @@
 
 The spec is loaded under its repository-relative path (``examples/NAME.toml``)
 so the header comment, and hence the files, do not depend on the checkout.
+
+``emit`` writes ``l2c_runtime.h`` beside every model; it depends on no model, so the
+golden files hold it once, as ``generated/l2c_runtime.h`` (one diff to review when
+it changes; compile a golden model with ``-I generated``).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import sys
 from pathlib import Path
 
 from lagrange2c.api import Model
+from lagrange2c.emit.codegen import RUNTIME_HEADER
 from lagrange2c.front.spec import loads_spec
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -42,11 +47,16 @@ def _model(spec_path, root):
     return Model(loads_spec(spec_path.read_text(), source=rel))
 
 
+def _under(folder, files):
+    """The model's files under generated/folder/, the shared runtime header once beside them."""
+    return {Path("generated") / (name if name == RUNTIME_HEADER else f"{folder}/{name}"): text
+            for name, text in files.items()}
+
+
 def golden_files(spec_path, root=ROOT):
     """{path under generated/: expected text} for one example spec."""
     model = _model(spec_path, root)
-    return {Path("generated") / model.name / name: text
-            for name, text in model.source.files().items()}
+    return _under(model.name, model.source.files())
 
 
 def variant_files(folder, root=ROOT):
@@ -55,7 +65,7 @@ def variant_files(folder, root=ROOT):
 
     example, dissipation = INTEGRATOR_VARIANTS[folder]
     model = with_integrator(_model(root / "examples" / f"{example}.toml", root), dissipation)
-    return {Path("generated") / folder / name: text for name, text in model.source.files().items()}
+    return _under(folder, model.source.files())
 
 
 def all_golden_files(root=ROOT):
