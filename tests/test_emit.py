@@ -1,5 +1,6 @@
 """Emitted C: golden files, strict compilation, and only what the model needs."""
 
+import dataclasses
 import re
 import shutil
 import subprocess
@@ -142,7 +143,6 @@ def test_energy_option_errors():
     with pytest.raises(SpecError, match=r"p\.toml.*\[codegen\] energy.*true or false"):
         loads(text, source="p.toml")
     scene = get("sound_wave_1d")
-    scene = type(scene)(**{**scene.__dict__,
-                           "model_toml": scene.model_toml + "\n[codegen]\nenergy = false\n"})
+    scene = dataclasses.replace(scene, model=dataclasses.replace(scene.model, energy_output=False))
     with pytest.raises(NotSupportedError, match=r"\[codegen\] energy"):
         scene_model(scene, scene.initial(16)).equations

@@ -106,7 +106,7 @@ def test_pair_once_runs_a_scene_with_dissipation_like_the_gather_loop():
     from lagrange2c.simulate.scenes import SCENES
 
     sod = SCENES["sod"]
-    once = dataclasses.replace(sod, model_toml=sod.model_toml + '\n[codegen]\npair_loop = "once"\n')
+    once = dataclasses.replace(sod, model=dataclasses.replace(sod.model, pair_loop="once"))
     kw = dict(n=100, threads=2, write_files=False, t_end=0.3 * sod.t_end)
     a, b = run_scene(sod, **kw), run_scene(once, **kw)
     assert a["steps"] == b["steps"] > 10

@@ -22,9 +22,9 @@ _MODELS = {}
 
 
 def model(scene):
-    if scene.model_toml not in _MODELS:
-        _MODELS[scene.model_toml] = lagrange2c.loads(scene.model_toml, source=scene.name)
-    return _MODELS[scene.model_toml]
+    if scene.model not in _MODELS:
+        _MODELS[scene.model] = lagrange2c.Model(scene.model.spec(source=scene.name))
+    return _MODELS[scene.model]
 
 
 def module(scene):

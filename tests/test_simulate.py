@@ -9,26 +9,15 @@ import sympy as sp
 
 from lagrange2c.api import Model, loads
 from lagrange2c.errors import EvaluationError
+from lagrange2c.front.builder import SpecBuilder
 from lagrange2c.ir.model import Dissipation, Simulation
 from lagrange2c.run.runtime import Integrator, particle_state
 from lagrange2c.simulate.driver import run_scene, scene_model
 from lagrange2c.simulate.scenes.base import Scene
 
-SOUND_1D = """
-name = "wave_1d"
-dimension = 1
-[lagrangian]
-density = "rho*v2/2 - rho*u"
-[lagrangian.definitions]
-u = "rho**(gamma - 1)/(gamma*(gamma - 1))"
-[parameters]
-gamma = 1.6666666666666667
-[kernel]
-name = "quintic_spline"
-[box]
-size = [1.0]
-periodic = true
-"""
+WAVE_MODEL = SpecBuilder("wave_1d", 1, "rho*v2/2 - rho*u",
+                         {"u": "rho**(gamma - 1)/(gamma*(gamma - 1))"}, {"gamma": 5 / 3},
+                         "quintic_spline", smoothing="fixed", box=([0.0], [1.0], True))
 A, K = 1e-4, 2 * np.pi
 
 
@@ -44,7 +33,7 @@ def wave_exact(s):
     return {"rho": 1 + A * np.sin(K * (x - t)), "vx": A * np.sin(K * (x - t))}
 
 
-WAVE = Scene(name="wave_1d", description="test wave", model_toml=SOUND_1D, t_end=1.0,
+WAVE = Scene(name="wave_1d", description="test wave", model=WAVE_MODEL, t_end=1.0,
              initial=wave_initial, default_n=64, dimension=1, exact=wave_exact, n_outputs=2)
 
 
@@ -199,11 +188,9 @@ def test_fixed_wall_particles_do_not_move():
     assert moved[fixed > 0].max() == 0 and moved[fixed == 0].min() > 0
 
 
-ADAPTIVE_WAVE = dataclasses.replace(WAVE, model_toml=SOUND_1D + """
-[smoothing]
-mode = "adaptive"
-eta = 1.0
-""", initial=lambda n: {**BLAST.initial(n)})
+ADAPTIVE_WAVE = dataclasses.replace(
+    WAVE, model=dataclasses.replace(WAVE_MODEL, smoothing="adaptive", eta=1.0),
+    initial=lambda n: {**BLAST.initial(n)})
 
 
 def _reversal_error(tolerance):

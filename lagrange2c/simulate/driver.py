@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import sympy as sp
 
-from lagrange2c.api import Model, loads
+from lagrange2c.api import Model
 from lagrange2c.errors import EvaluationError, OutputError, SpecError
 from lagrange2c.fileio import output_directory, write_atomically
 from lagrange2c.ir.model import Simulation
@@ -43,7 +43,7 @@ def heat_field_of(spec, diss):
 
 def scene_model(scene, state, build_options=None):
     """The scene's model with what running it needs (integrator, dissipation, walls)."""
-    spec = loads(scene.model_toml, source=f"<scene {scene.name}>").spec
+    spec = scene.model_spec()
     diss = dissipation_from(scene.dissipation)
     sim = Simulation(dissipation=diss, walls="fixed" in state, heat_field=heat_field_of(spec, diss))
     from lagrange2c.run.jit import BuildOptions

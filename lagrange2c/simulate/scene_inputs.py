@@ -17,7 +17,7 @@ from pathlib import Path
 from lagrange2c.errors import SpecError
 from lagrange2c.fileio import memory_budget, read_input
 from lagrange2c.front.exprparse import exact_number
-from lagrange2c.front.spec import _kind
+from lagrange2c.front.spec import _kind, loads_spec
 from lagrange2c.ir.model import Dissipation
 
 # (default, low, high) of each dissipation coefficient; None: another key's value
@@ -142,7 +142,6 @@ def load_scene_file(path):
     snapshot.  Returns (Scene, particles or None)."""
     import tomllib
 
-    from lagrange2c.api import loads
     from lagrange2c.simulate.scenes import get
 
     path = Path(path)
@@ -180,10 +179,10 @@ def load_scene_file(path):
         model_path = path.parent / table["model"]
         text = read_input(model_path, "model", lambda p: fail_at("model")(f"{model_path}: {p}"))
         try:
-            changes["model_toml"] = text.decode("utf-8")
+            text = text.decode("utf-8")
         except UnicodeDecodeError:
             raise fail_at("model")(f"{model_path}: not UTF-8 text") from None
-        loads(changes["model_toml"], source=str(model_path))  # report spec errors now
+        changes["model"] = loads_spec(text, source=str(model_path))  # spec errors now
     if "t_end" in table:
         changes["t_end"] = float(number(table["t_end"], fail_at("t_end"), low=0, above=True))
     if "courant" in table:

@@ -452,15 +452,17 @@ def phase_error(x, v, t):
 
 
 def wave_scene():
+    from lagrange2c.front.spec import loads_spec
     from lagrange2c.simulate.scenes.base import Scene
 
     def exact(s):
         e = wave_exact(s["x"][:, 0], s["t"])
         return {"rho": e["rho"], "vx": e["v"]}
 
-    return Scene(name="beyond_wave_monaghan", description="1D sound wave, Monaghan recipe",
-                 model_toml=SOUND_1D, t_end=1.0, initial=wave_initial, default_n=64,
-                 dimension=1, exact=exact, n_outputs=1)
+    name = "beyond_wave_monaghan"  # the model: the spec text above, as a file would give it
+    return Scene(name=name, description="1D sound wave, Monaghan recipe",
+                 model=loads_spec(SOUND_1D, source=f"<scene {name}>"), t_end=1.0,
+                 initial=wave_initial, default_n=64, dimension=1, exact=exact, n_outputs=1)
 
 
 def run_wave_potential(n, t_end=1.0, cfl=0.3, corrected=True):
@@ -543,16 +545,16 @@ def _sod_errors(snap):
 
 
 def sod_scene(viscosity=True):
-    from lagrange2c.simulate.scenes import _util as U
+    from lagrange2c.front.builder import SpecBuilder
     from lagrange2c.simulate.scenes.base import Scene
 
-    model = U.model_toml("beyond_sod_monaghan", 1, "rho*v2/2 - rho*u",
-                         {"u": "K*rho**(gamma - 1)/(gamma - 1)"}, {"K": 1.0, "gamma": GAMMA_SOD},
-                         "quintic_spline", smoothing="adaptive", eta=1.0,
-                         box=([-1.0], [2.0], True))
+    model = SpecBuilder("beyond_sod_monaghan", 1, "rho*v2/2 - rho*u",
+                        {"u": "K*rho**(gamma - 1)/(gamma - 1)"}, {"K": 1.0, "gamma": GAMMA_SOD},
+                        "quintic_spline", smoothing="adaptive", eta=1.0,
+                        box=([-1.0], [2.0], True))
     diss = {"viscosity": {"alpha": 1.0, "beta": 2.0}} if viscosity else {}
     return Scene(name="beyond_sod_monaghan", description="isentropic Sod, Monaghan recipe",
-                 model_toml=model, t_end=SOD_T, initial=sod_initial, default_n=200,
+                 model=model, t_end=SOD_T, initial=sod_initial, default_n=200,
                  dimension=1, dissipation=diss, n_outputs=1)
 
 

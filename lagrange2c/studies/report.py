@@ -5,10 +5,11 @@ scenes with several kernels and smoothing modes, with PySPH on the same axes.
     run_report(out, quick) -> Path of out/report.md
 
 Writes report.md (tables, figures, the command), PNG figures and results.json (every
-raw number). Kernel variants are built from the scenes' own model text (kernel name
-replaced, [smoothing] edited) and their own initial conditions, with masses divided
-by the lattice sum S of the kernel used, so each variant starts from the intended
-summed density (see docs/scenes.md, "Masses from the kernel's lattice sum").
+raw number). Kernel variants are the scenes' own models with another kernel or
+smoothing (dataclasses.replace on the scene's SpecBuilder) and their own initial
+conditions, with masses divided by the lattice sum S of the kernel used, so each
+variant starts from the intended summed density (see docs/scenes.md, "Masses from
+the kernel's lattice sum").
 """
 
 from __future__ import annotations
@@ -44,32 +45,14 @@ def log(msg):
 from lagrange2c.simulate.scenes._util import lattice_q, lattice_sum  # noqa: E402
 
 
-def _kernel_of(model_toml):
-    for line in model_toml.splitlines():
-        if line.startswith('name = "') and ("spline" in line or "wendland" in line):
-            return line.split('"')[1]
-    raise ValueError("no kernel name in the model text")
-
-
-def _with_kernel(model_toml, old, new):
-    return model_toml.replace(f'name = "{old}"', f'name = "{new}"')
-
-
-def _eta_of(model_toml):
-    for line in model_toml.splitlines():
-        if line.startswith("eta = "):
-            return float(line.split("=")[1])
-    return None
-
-
 # ------------------------------------------------------------------- scene variants
 def sound_wave_variant(d, kernel, *, q=None, eta=None, amplitude=SW.AMPLITUDE):
     """The d-D sound wave with another kernel, fixed h = q dx or adaptive h (eta),
     and optionally another amplitude."""
     base = get(f"sound_wave_{d}d")
-    text = _with_kernel(base.model_toml, SW.KERNEL[d], kernel)
+    model = dataclasses.replace(base.model, kernel=kernel)
     if eta is not None:
-        text = text.replace('mode = "fixed"', f'mode = "adaptive"\neta = {eta!r}')
+        model = dataclasses.replace(model, smoothing="adaptive", eta=eta)
     qq = lattice_q(kernel, d, q=q, eta=eta)
     s = lattice_sum(kernel, d, qq)
 
@@ -91,7 +74,7 @@ def sound_wave_variant(d, kernel, *, q=None, eta=None, amplitude=SW.AMPLITUDE):
                            SW.GAMMA, amplitude, SW.WAVELENGTH)
         return {"rho": e["rho"], "vx": e["v"], "pressure": e["p"]}
 
-    return dataclasses.replace(base, model_toml=text, initial=initial, exact=exact, plot=None)
+    return dataclasses.replace(base, model=model, initial=initial, exact=exact, plot=None)
 
 
 def adaptive_variant(scene, kernel, eta):
@@ -99,11 +82,9 @@ def adaptive_variant(scene, kernel, eta):
     rescaled by S_old/S_new, h by q_new/q_old (the C converges h anyway); for an
     entropy field A carrying a deposited energy (sedov) A is rescaled so that the
     total energy sum m u is unchanged."""
-    old = _kernel_of(scene.model_toml)
-    eta_old = _eta_of(scene.model_toml)
+    old, eta_old = scene.model.kernel, scene.model.eta
     d = scene.dimension
-    text = _with_kernel(scene.model_toml, old, kernel).replace(f"eta = {eta_old!r}",
-                                                               f"eta = {eta!r}")
+    model = dataclasses.replace(scene.model, kernel=kernel, eta=eta)
     q_old, q_new = lattice_q(old, d, eta=eta_old), lattice_q(kernel, d, eta=eta)
     mass_factor = lattice_sum(old, d, q_old) / lattice_sum(kernel, d, q_new)
     keep_energy = scene.name.startswith("sedov")
@@ -116,7 +97,7 @@ def adaptive_variant(scene, kernel, eta):
             st["A"] = st["A"] / mass_factor
         return st
 
-    return dataclasses.replace(scene, model_toml=text, initial=initial, plot=None)
+    return dataclasses.replace(scene, model=model, initial=initial, plot=None)
 
 
 # --------------------------------------------------------------------- the sweep plan
@@ -156,9 +137,8 @@ def plan(mode):
     def ad(name, kernels, ns, t_end, key, dx):
         for k in kernels:
             sc = get(name)
-            default = _kernel_of(sc.model_toml)
-            if k == default:
-                label, build = f"{k} eta={_eta_of(sc.model_toml)} (default)", (lambda sc=sc: sc)
+            if k == sc.model.kernel:
+                label, build = f"{k} eta={sc.model.eta} (default)", (lambda sc=sc: sc)
             else:
                 label = f"{k} eta={ETA[k]}"
                 build = (lambda sc=sc, k=k: adaptive_variant(sc, k, ETA[k]))  # noqa: E731

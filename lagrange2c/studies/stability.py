@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lagrange2c.front.builder import SpecBuilder
 from lagrange2c.simulate.driver import run_scene
 from lagrange2c.simulate.exact import riemann
 from lagrange2c.simulate.scenes import _util as U
@@ -72,9 +73,8 @@ U_TAIT = DB.U_TAIT
 
 def tait_model(name, d, B, gam=7.0, clamp=False, kernel="quintic_spline", box=1.0):
     u = f"Piecewise(({U_TAIT}, rho > rho0), (0, True))" if clamp else U_TAIT
-    return U.model_toml(name, d, "rho*v2/2 - rho*u", {"u": u},
-                        {"B": B, "rho0": 1.0, "gam": gam}, kernel, smoothing="fixed",
-                        box=([0.0] * d, [box] * d, True))
+    return SpecBuilder(name, d, "rho*v2/2 - rho*u", {"u": u}, {"B": B, "rho0": 1.0, "gam": gam},
+                       kernel, smoothing="fixed", box=([0.0] * d, [box] * d, True))
 
 
 def tait_pulse(c0, delta, n=200, t_end=0.1):
@@ -88,7 +88,7 @@ def tait_pulse(c0, delta, n=200, t_end=0.1):
         rho = 1.0 + delta * np.exp(-((x[:, 0] - 0.5) / 0.05) ** 2)
         return U.state(x, np.zeros_like(x), rho * dx, np.full(nn, dx))  # quintic h=dx: S = 1
     return Scene(name=f"tait_pulse_c{c0:g}", description="1D Tait pulse",
-                 model_toml=tait_model("tait_pulse", 1, B), t_end=t_end, initial=initial,
+                 model=tait_model("tait_pulse", 1, B), t_end=t_end, initial=initial,
                  default_n=n, dimension=1, n_outputs=5)
 
 
@@ -97,8 +97,7 @@ def dam_break_c0(factor, n, t_end):
     density computed with that c0 (the scene's initial uses c0 = 20)."""
     c0 = factor * math.sqrt(2 * DB.G * DB.H)
     B = DB.RHO0 * c0**2 / DB.GAM
-    text = DB.model_toml().replace(f"B = {DB.B!r}", f"B = {B!r}")
-    assert f"B = {B!r}" in text
+    model = DB.model().with_parameters(B=B)
 
     def initial(nn):
         st = DB.initial(nn)
@@ -109,7 +108,7 @@ def dam_break_c0(factor, n, t_end):
         rho_old = np.where(wet, DB.density(x[:, 1]), DB.RHO0)
         st["m"] = st["m"] * np.where(wet, rho_new, DB.RHO0) / rho_old
         return st
-    return dataclasses.replace(get("dam_break"), model_toml=text, initial=initial,
+    return dataclasses.replace(get("dam_break"), model=model, initial=initial,
                                t_end=t_end, n_outputs=4, plot=None, diagnostics=None)
 
 
@@ -120,7 +119,7 @@ def shock_tube(name, left, right, gamma, n, t_end, spacing_ratio=None, eta=1.2,
     density ratio, which must be an integer-friendly 8-like number); otherwise the given
     spacing ratio and masses m = rho dx."""
     ratio = spacing_ratio or left[0] / right[0]
-    text = U.model_toml(name, 1, "rho*v2/2 - rho*u", {"u": "A*rho**(gamma - 1)/(gamma - 1)"},
+    model = SpecBuilder(name, 1, "rho*v2/2 - rho*u", {"u": "A*rho**(gamma - 1)/(gamma - 1)"},
                         {"gamma": gamma}, kernel, smoothing="adaptive", eta=eta, fields=["A"],
                         box=([-1.0], [2.0], True))
     def initial(nn):
@@ -149,14 +148,14 @@ def shock_tube(name, left, right, gamma, n, t_end, spacing_ratio=None, eta=1.2,
             e = riemann.solve(left, right, gamma, x, t, x0=0.0)
         return {"rho": e["rho"], "vx": e["u"], "pressure": e["p"], "mask": np.abs(x) <= 0.4}
 
-    return Scene(name=name, description=name, model_toml=text, t_end=t_end, initial=initial,
+    return Scene(name=name, description=name, model=model, t_end=t_end, initial=initial,
                  default_n=n, dimension=1, n_outputs=5,
                  dissipation=dissipation or {"viscosity": {"alpha": 1.0, "beta": 2.0},
                                              "conductivity": {"alpha": 1.0}},
                  exact=exact)
 
 
-def lattice_2d(name, model_toml, n, jitter, t_end, seed=1, rho=1.0, kernel="cubic_spline",
+def lattice_2d(name, model, n, jitter, t_end, seed=1, rho=1.0, kernel="cubic_spline",
                q=2.0, dissipation=None, fields=None):
     def initial(nn):
         rng = np.random.default_rng(seed)
@@ -168,7 +167,7 @@ def lattice_2d(name, model_toml, n, jitter, t_end, seed=1, rho=1.0, kernel="cubi
         for k, f in (fields or {}).items():
             st[k] = np.full(nn * nn, f)
         return st
-    return Scene(name=name, description=name, model_toml=model_toml, t_end=t_end,
+    return Scene(name=name, description=name, model=model, t_end=t_end,
                  initial=initial, default_n=n, dimension=2, n_outputs=5,
                  dissipation=dissipation or {})
 
@@ -178,7 +177,7 @@ def scaled_sound_wave(L, M, T, n=64):
     x -> L x, m -> M m, t -> T t, K -> K (L^2/T^2) / (M/L)^(gamma-1)."""
     g = SW.GAMMA
     K = (1.0 / g) * (L**2 / T**2) / (M / L) ** (g - 1)
-    text = U.model_toml("sound_wave_scaled", 1, "rho*v2/2 - rho*u",
+    model = SpecBuilder("sound_wave_scaled", 1, "rho*v2/2 - rho*u",
                         {"u": "K*rho**(gamma - 1)/(gamma - 1)"}, {"K": K, "gamma": g},
                         "quintic_spline", smoothing="fixed", box=([0.0], [L], True))
     from lagrange2c.studies.report import sound_wave_variant
@@ -192,7 +191,7 @@ def scaled_sound_wave(L, M, T, n=64):
     def exact(snap):
         e = base.exact({"x": np.asarray(snap["x"]) / L, "t": float(snap["t"]) / T})
         return {"rho": e["rho"] * M / L, "vx": e["vx"] * L / T}
-    return Scene(name="sound_wave_scaled", description="scaled", model_toml=text, t_end=T,
+    return Scene(name="sound_wave_scaled", description="scaled", model=model, t_end=T,
                  initial=initial, default_n=n, dimension=1, exact=exact)
 
 
@@ -200,8 +199,8 @@ def offset_sound_wave(offset, n=64):
     from lagrange2c.studies.report import sound_wave_variant
 
     base = sound_wave_variant(1, "quintic_spline", q=1.0)
-    text = base.model_toml.replace("lower = [0.0]", f"lower = [{float(offset)!r}]")
-    assert float(offset) == 0 or f"lower = [{float(offset)!r}]" in text
+    _, size, periodic = base.model.box
+    model = dataclasses.replace(base.model, box=([offset], size, periodic))
 
     def initial(nn):
         st = dict(base.initial(nn))
@@ -210,7 +209,7 @@ def offset_sound_wave(offset, n=64):
 
     def exact(snap):
         return base.exact({"x": np.asarray(snap["x"]) - offset, "t": snap["t"]})
-    return dataclasses.replace(base, model_toml=text, initial=initial, exact=exact)
+    return dataclasses.replace(base, model=model, initial=initial, exact=exact)
 
 
 def coincident_sound_wave(n=64):
@@ -328,10 +327,10 @@ def _cases(quick, tiny):
     # --- pairing / tensile instability: cubic h = 2 dx vs Wendland C4 h = 2 dx
     n = 16 if small else 24
     for kern in ("cubic_spline", "wendland_c4"):
-        text = U.model_toml(f"pairing_{kern}", 2, "rho*v2/2 - rho*u",
+        model = SpecBuilder(f"pairing_{kern}", 2, "rho*v2/2 - rho*u",
                             {"u": "K*rho**(gamma - 1)/(gamma - 1)"}, {"K": 0.6, "gamma": 5 / 3},
                             kern, smoothing="fixed", box=([0, 0], [1, 1], True))
-        sc = lattice_2d(f"pairing_{kern}", text, n, 0.1, 2.0 if small else 4.0, kernel=kern,
+        sc = lattice_2d(f"pairing_{kern}", model, n, 0.1, 2.0 if small else 4.0, kernel=kern,
                         q=2.0, dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0}})
         s = _run(sc, n)
         x0, x1 = s["_snapshots"][0]["x"], s["_snapshots"][-1]["x"]
@@ -346,8 +345,8 @@ def _cases(quick, tiny):
     # --- negative pressure: Tait below rho0, with and without the clamp
     n = 16 if small else 24
     for clamp in (False, True):
-        text = tait_model(f"tension_{'clamp' if clamp else 'free'}", 2, 10.0**2 / 7, clamp=clamp)
-        sc = lattice_2d(f"tension_{clamp}", text, n, 0.05, 0.5, rho=0.95,
+        model = tait_model(f"tension_{'clamp' if clamp else 'free'}", 2, 10.0**2 / 7, clamp=clamp)
+        sc = lattice_2d(f"tension_{clamp}", model, n, 0.05, 0.5, rho=0.95,
                         kernel="quintic_spline", q=1.0)
         s = _run(sc, n)
         x0, x1 = s["_snapshots"][0]["x"], s["_snapshots"][-1]["x"]

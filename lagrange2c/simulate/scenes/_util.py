@@ -1,4 +1,4 @@
-"""Shared helpers for the built-in scenes: model TOML, lattices, masses, plots.
+"""Shared helpers for the built-in scenes: lattices, masses, glasses, plots.
 
 Why masses are corrected: on a lattice the SPH sum sum_j m W_ij differs from
 m/dx^d by a kernel-dependent factor S (up to ~1e-3 for Wendland kernels with
@@ -15,37 +15,6 @@ import math
 import numpy as np
 
 GAMMA_53 = 5.0 / 3.0
-
-
-# --------------------------------------------------------------------- model text
-def _toml_value(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(float(v)) if isinstance(v, float) else str(v)
-    if isinstance(v, str):
-        return '"' + v + '"'
-    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-
-
-def model_toml(name, dimension, density, definitions, parameters, kernel, *,
-               smoothing="adaptive", eta=1.2, fields=(), box=None):
-    """Model spec text; box = (lower, size, periodic) or None for open boundaries."""
-    lines = [f'name = "{name}"', f"dimension = {dimension}", "", "[lagrangian]",
-             f'density = "{density}"', "[lagrangian.definitions]"]
-    lines += [f'{k} = "{v}"' for k, v in definitions.items()]
-    lines += ["", "[parameters]"] + [f"{k} = {_toml_value(float(v))}" for k, v in parameters.items()]
-    if fields:
-        lines += ["", "[particles]", f"fields = {_toml_value(list(fields))}"]
-    lines += ["", "[kernel]", f'name = "{kernel}"', "", "[smoothing]", f'mode = "{smoothing}"']
-    if smoothing == "adaptive":
-        lines.append(f"eta = {eta!r}")
-    if box is not None:
-        lower, size, periodic = box
-        lines += ["", "[box]", f"lower = {_toml_value([float(x) for x in lower])}",
-                  f"size = {_toml_value([float(x) for x in size])}",
-                  f"periodic = {_toml_value(periodic)}"]
-    return "\n".join(lines) + "\n"
 
 
 # ------------------------------------------------------------------------ kernels
@@ -102,11 +71,12 @@ def mass_and_h(rho, dx, d, kname, *, q=None, eta=None):
 
 @functools.lru_cache(maxsize=8)
 def _glass(n, d, kname, eta, lower, iterations, jitter, seed):
-    from lagrange2c.api import loads  # (scenes import the package lazily: no import cycle)
+    from lagrange2c.api import Model  # (scenes import the package lazily: no import cycle)
+    from lagrange2c.front.builder import SpecBuilder
 
-    text = model_toml(f"glass_{d}d_{kname}", d, "rho*v2/2 - rho*u", {"u": "rho"}, {},
-                      kname, smoothing="adaptive", eta=eta, box=(list(lower), [1.0] * d, True))
-    compiled = loads(text, source="<glass relaxation>").compiled
+    gas = SpecBuilder(f"glass_{d}d_{kname}", d, "rho*v2/2 - rho*u", {"u": "rho"}, {}, kname,
+                      smoothing="adaptive", eta=eta, box=(lower, [1.0] * d, True))
+    compiled = Model(gas.spec(source="<glass relaxation>")).compiled
     dx = 1.0 / n
     rng = np.random.default_rng(seed)
     x = grid([n] * d, lower, [lo + 1.0 for lo in lower])

@@ -6,6 +6,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable
 
+from lagrange2c.front.builder import SpecBuilder
+from lagrange2c.ir.model import ModelSpec
+
 
 @dataclass(frozen=True)
 class Scene:
@@ -21,11 +24,14 @@ class Scene:
     runner reports the mean absolute difference of each as ``<name>_l1``.
     ``plot(snapshot, path)`` writes a PNG of the final state (against the exact
     solution where one exists).
+
+    ``model`` is a :class:`SpecBuilder` (a variant: ``dataclasses.replace`` on it)
+    or, from a scene file, the :class:`ModelSpec` loaded from its model file.
     """
 
     name: str
     description: str
-    model_toml: str  # model spec text: Lagrangian, EOS, kernel, smoothing, [box]
+    model: SpecBuilder | ModelSpec  # Lagrangian, EOS, kernel, smoothing, [box]
     t_end: float
     initial: Callable[[int], dict]
     default_n: int
@@ -36,3 +42,9 @@ class Scene:
     exact: Callable[[dict], dict] | None = None
     plot: Callable[[dict, str], None] | None = None
     diagnostics: Callable[[list], dict] | None = None  # all snapshots -> extra summary numbers
+
+    def model_spec(self) -> ModelSpec:
+        """The validated model spec (a builder's generated header names the scene)."""
+        if isinstance(self.model, ModelSpec):
+            return self.model
+        return self.model.spec(source=f"<scene {self.name}>")

@@ -18,6 +18,7 @@ import math
 
 import numpy as np
 
+from lagrange2c.front.builder import SpecBuilder
 from lagrange2c.simulate.scenes import _util as U
 from lagrange2c.simulate.scenes.base import Scene
 
@@ -34,10 +35,10 @@ T_UNIT = math.sqrt(H / G)
 U_TAIT = "B*((rho/rho0)**gam/(gam - 1) + 1)/rho - B*gam/((gam - 1)*rho0)"
 
 
-def model_toml(clamp=True):
+def model(clamp=True):
     u = f"Piecewise(({U_TAIT}, rho > rho0), (0, True))" if clamp else U_TAIT
-    return U.model_toml("dam_break_2d", 2, "rho*v2/2 - rho*u - rho*g*y", {"u": u},
-                        {"B": B, "rho0": RHO0, "gam": GAM, "g": G}, KERNEL, smoothing="fixed")
+    return SpecBuilder("dam_break_2d", 2, "rho*v2/2 - rho*u - rho*g*y", {"u": u},
+                       {"B": B, "rho0": RHO0, "gam": GAM, "g": G}, KERNEL, smoothing="fixed")
 
 
 def density(y):
@@ -100,6 +101,6 @@ def plot(snap, path):
 
 SCENES = [Scene(name="dam_break", description="2D dam break, Tait liquid (gam 7, c0 = 20), "
                 "column 1 x 2 in a 4 x 3 tank, fixed wall particles",
-                model_toml=model_toml(), t_end=2.0 * T_UNIT, initial=initial, default_n=20,
+                model=model(), t_end=2.0 * T_UNIT, initial=initial, default_n=20,
                 dimension=2, dissipation={"viscosity": {"alpha": 0.1, "beta": 0.0}},
                 plot=plot, diagnostics=diagnostics)]

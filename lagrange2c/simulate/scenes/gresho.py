@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lagrange2c.front.builder import SpecBuilder
 from lagrange2c.simulate.exact import gresho as G
 from lagrange2c.simulate.scenes import _util as U
 from lagrange2c.simulate.scenes.base import Scene
@@ -14,10 +15,10 @@ ETA = 1.2
 KERNEL = "quintic_spline"  # lattice gradient error 6e-4 (wendland_c4: 3%)
 CENTER = (0.5, 0.5)
 
-MODEL = U.model_toml("entropy_gas_2d", 2, "rho*v2/2 - rho*u",
-                     {"u": "A*rho**(gamma - 1)/(gamma - 1)"}, {"gamma": G.GAMMA}, KERNEL,
-                     smoothing="adaptive", eta=ETA, fields=["A"],
-                     box=([0.0, 0.0], [1.0, 1.0], True))
+MODEL = SpecBuilder("entropy_gas_2d", 2, "rho*v2/2 - rho*u",
+                    {"u": "A*rho**(gamma - 1)/(gamma - 1)"}, {"gamma": G.GAMMA}, KERNEL,
+                    smoothing="adaptive", eta=ETA, fields=["A"],
+                    box=([0.0, 0.0], [1.0, 1.0], True))
 
 
 def _r(x):
@@ -52,7 +53,7 @@ def plot(snap, path):
 
 
 SCENES = [Scene(name="gresho", description="Gresho-Chan vortex (rho 1, gamma 5/3), stationary",
-                model_toml=MODEL, t_end=1.0, initial=initial, default_n=32, dimension=2,
+                model=MODEL, t_end=1.0, initial=initial, default_n=32, dimension=2,
                 dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0},
                              "switch": {"kind": "morris_monaghan", "alpha_min": 0.05,
                                         "alpha_max": 1.0}},

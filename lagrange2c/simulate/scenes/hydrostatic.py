@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lagrange2c.front.builder import SpecBuilder
 from lagrange2c.simulate.scenes import _util as U
 from lagrange2c.simulate.scenes.base import Scene
 
@@ -15,9 +16,9 @@ K, GAMMA, G = 1.0, 1.4, 1.0  # P = K rho^gamma; scale height c^2/g = 1.4
 RHO_BOTTOM, HEIGHT, LAYERS = 1.0, 1.0, 4  # see dam_break.LAYERS
 KERNEL, H_OVER_DX = "quintic_spline", 1.0  # lattice gradient error 7e-4
 
-MODEL = U.model_toml("hydrostatic_2d", 2, "rho*v2/2 - rho*u - rho*g*y",
-                     {"u": "K*rho**(gamma - 1)/(gamma - 1)"}, {"K": K, "gamma": GAMMA, "g": G},
-                     KERNEL, smoothing="fixed", box=([0.0, -0.5], [1.0, 2.0], [True, False]))
+MODEL = SpecBuilder("hydrostatic_2d", 2, "rho*v2/2 - rho*u - rho*g*y",
+                    {"u": "K*rho**(gamma - 1)/(gamma - 1)"}, {"K": K, "gamma": GAMMA, "g": G},
+                    KERNEL, smoothing="fixed", box=([0.0, -0.5], [1.0, 2.0], [True, False]))
 
 
 def density(y):
@@ -56,5 +57,5 @@ def plot(snap, path):
 
 SCENES = [Scene(name="hydrostatic", description="polytropic column (gamma 1.4) at rest under "
                 "gravity, fixed wall particles below and above, periodic in x",
-                model_toml=MODEL, t_end=2.0, initial=initial, default_n=16, dimension=2,
+                model=MODEL, t_end=2.0, initial=initial, default_n=16, dimension=2,
                 exact=exact, plot=plot)]

@@ -43,9 +43,9 @@ def profile(y):
 
 @functools.lru_cache(maxsize=1)
 def _summation():
-    from lagrange2c.api import loads  # (scenes import the package lazily: no import cycle)
+    from lagrange2c.api import Model  # (scenes import the package lazily: no import cycle)
 
-    return loads(MODEL, source="<kelvin_helmholtz initial density>").compiled
+    return Model(MODEL.spec(source="<kelvin_helmholtz initial density>")).compiled
 
 
 def initial(n):
@@ -166,7 +166,7 @@ def plot(snap, path):
 
 
 SCENES = [Scene(name="kelvin_helmholtz", description="KH instability (McNally et al. 2012)",
-                model_toml=MODEL, t_end=2.0, initial=initial, default_n=32, dimension=2,
+                model=MODEL, t_end=2.0, initial=initial, default_n=32, dimension=2,
                 n_outputs=40,  # every 0.05, to fit the growth rate
                 dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0},
                              "switch": {"kind": "morris_monaghan", "alpha_min": ALPHA_MIN,

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lagrange2c.front.builder import SpecBuilder
 from lagrange2c.simulate.exact import sedov as S
 from lagrange2c.simulate.scenes import _util as U
 from lagrange2c.simulate.scenes.base import Scene
@@ -30,11 +31,11 @@ T_END = {2: 0.1, 3: 0.05}
 DEFAULT_N = {2: 64, 3: 24}
 
 
-def model_toml(d):
-    return U.model_toml(f"sedov_{d}d", d, "rho*v2/2 - rho*u",
-                        {"u": "A*rho**(gamma - 1)/(gamma - 1)"}, {"gamma": GAMMA}, KERNEL,
-                        smoothing="adaptive", eta=ETA[d], fields=["A"],
-                        box=([-0.5] * d, [1.0] * d, True))
+def model(d):
+    return SpecBuilder(f"sedov_{d}d", d, "rho*v2/2 - rho*u",
+                       {"u": "A*rho**(gamma - 1)/(gamma - 1)"}, {"gamma": GAMMA}, KERNEL,
+                       smoothing="adaptive", eta=ETA[d], fields=["A"],
+                       box=([-0.5] * d, [1.0] * d, True))
 
 
 def initial(n, d, deposit="kernel", lattice=None):
@@ -173,7 +174,7 @@ def plot(snap, path, d):
 def make(d):
     return Scene(name=f"sedov_{d}d",
                  description=f"{d}D Sedov-Taylor blast, E = 1 in cold gas (P = 1e-6)",
-                 model_toml=model_toml(d), t_end=T_END[d], initial=lambda n: initial(n, d),
+                 model=model(d), t_end=T_END[d], initial=lambda n: initial(n, d),
                  default_n=DEFAULT_N[d], dimension=d,
                  dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0}},
                  exact=lambda s: exact(s, d), plot=lambda s, p: plot(s, p, d),

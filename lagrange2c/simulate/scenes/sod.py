@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from lagrange2c.front.builder import SpecBuilder
 from lagrange2c.simulate.exact import riemann
 from lagrange2c.simulate.scenes import _util as U
 from lagrange2c.simulate.scenes.base import Scene
@@ -22,9 +23,9 @@ WINDOW = 0.4
 ETA = 1.2
 KERNEL = "quintic_spline"
 
-MODEL = U.model_toml("sod", 1, "rho*v2/2 - rho*u", {"u": "A*rho**(gamma - 1)/(gamma - 1)"},
-                     {"gamma": GAMMA}, KERNEL, smoothing="adaptive", eta=ETA, fields=["A"],
-                     box=([-1.0], [2.0], True))
+MODEL = SpecBuilder("sod", 1, "rho*v2/2 - rho*u", {"u": "A*rho**(gamma - 1)/(gamma - 1)"},
+                    {"gamma": GAMMA}, KERNEL, smoothing="adaptive", eta=ETA, fields=["A"],
+                    box=([-1.0], [2.0], True))
 
 
 def initial(n):
@@ -80,7 +81,7 @@ def plot(snap, path):
 
 
 SCENES = [Scene(name="sod", description="Sod shock tube, gamma 1.4, periodic [-1, 1) with "
-                "a mirrored interface; errors in |x| <= 0.4", model_toml=MODEL, t_end=0.2,
+                "a mirrored interface; errors in |x| <= 0.4", model=MODEL, t_end=0.2,
                 initial=initial, default_n=400, dimension=1,
                 dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0},
                              "conductivity": {"alpha": 1.0}},

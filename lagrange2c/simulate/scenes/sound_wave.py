@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 
+from lagrange2c.front.builder import SpecBuilder
 from lagrange2c.simulate.exact import sound_wave as sw
 from lagrange2c.simulate.scenes import _util as U
 from lagrange2c.simulate.scenes.base import Scene
@@ -22,8 +23,8 @@ H_OVER_DX = {1: 1.0, 2: 1.3, 3: 1.3}
 DEFAULT_N = {1: 128, 2: 32, 3: 16}
 
 
-def model_toml(d):
-    return U.model_toml(
+def model(d):
+    return SpecBuilder(
         f"sound_wave_{d}d", d, "rho*v2/2 - rho*u",
         {"u": "K*rho**(gamma - 1)/(gamma - 1)"}, {"K": 1.0 / GAMMA, "gamma": GAMMA},
         KERNEL[d], smoothing="fixed", box=([0.0] * d, [1.0] * d, True))
@@ -62,7 +63,7 @@ def make(d):
     return Scene(
         name=f"sound_wave_{d}d",
         description=f"{d}D linear sound wave (A = 1e-4, lambda = 1, c_s = 1), one period",
-        model_toml=model_toml(d), t_end=1.0, initial=lambda n: initial(n, d),
+        model=model(d), t_end=1.0, initial=lambda n: initial(n, d),
         default_n=DEFAULT_N[d], dimension=d, dissipation={}, exact=exact,
         plot=lambda snap, path: plot(snap, path, d))
 

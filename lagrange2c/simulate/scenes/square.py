@@ -104,16 +104,15 @@ def plot(snap, path):
 # interpolant is y_i = sum_j m_j A_j^(1/gamma) W_ij (= P_i^(1/gamma), smooth across
 # the contact where the mass density jumps), u_i = A_i^(1/gamma) y_i^(gamma-1)/(gamma-1);
 # the equations of motion are derived from it like any model's.
-PE_MODEL = MODEL.replace('name = "entropy_gas_2d"', 'name = "pressure_entropy_gas_2d"').replace(
-    'density = "rho*v2/2 - rho*u"', 'density = "rho*v2/2 - rho*u"\nweight = "A**(1/gamma)"').replace(
-    'u = "A*rho**(gamma - 1)/(gamma - 1)"', 'u = "A**(1/gamma)*rho**(gamma - 1)/(gamma - 1)"')
+PE_MODEL = dataclasses.replace(MODEL, name="pressure_entropy_gas_2d", weight="A**(1/gamma)",
+                               definitions={"u": "A**(1/gamma)*rho**(gamma - 1)/(gamma - 1)"})
 
 
 SCENES = [Scene(name="square", description="hydrostatic square, rho 4 | 1, P = 2.5, at rest",
-                model_toml=MODEL, t_end=1.0, initial=initial, default_n=32, dimension=2,
+                model=MODEL, t_end=1.0, initial=initial, default_n=32, dimension=2,
                 exact=exact, plot=plot, diagnostics=diagnostics)]
 SCENES.append(dataclasses.replace(
-    SCENES[0], name="square_pressure_entropy", model_toml=PE_MODEL,
+    SCENES[0], name="square_pressure_entropy", model=PE_MODEL,
     description="hydrostatic square with pressure-entropy SPH (derived from its Lagrangian), "
                 "viscosity alpha = 1",
     # without dissipation the lattice-interface noise grows (rms v 0.18 at t = 1, n = 32)
