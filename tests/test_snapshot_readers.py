@@ -10,7 +10,6 @@ import dataclasses
 import numpy as np
 import pytest
 
-from lagrange2c.api import loads
 from lagrange2c.simulate.driver import load_scene_file, run_scene
 from lagrange2c.simulate.scene_inputs import dissipation_from
 from lagrange2c.simulate.scenes import SCENES, get
@@ -28,7 +27,7 @@ def written(tmp_path_factory):
     out = {}
     for name, scene in SCENES.items():
         state = dict(scene.initial(SMALL[scene.dimension]), t=0.0)
-        layout = layout_of(loads(scene.model_toml).spec, dissipation_from(scene.dissipation))
+        layout = layout_of(scene.model_spec(), dissipation_from(scene.dissipation))
         out[name] = write_snapshot(root / f"{name}.hdf5", state, layout), state, layout
     return out
 
