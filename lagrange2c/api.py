@@ -63,7 +63,7 @@ class Model:
     def compiled(self) -> CompiledModel:
         src = self.source
         lib = build(self.name, src.files(), src.cdef, self.build_options, main=f"{self.name}.c")
-        return CompiledModel(self.equations, lib)
+        return CompiledModel(self.equations, lib, source=self.spec.source)
 
     def compile(self):
         return self.compiled

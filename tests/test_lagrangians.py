@@ -96,6 +96,14 @@ def test_unconverged_h_is_a_clear_error():
         model.evaluate(x, np.zeros((2, 3)), np.ones(2), np.ones(2))
 
 
+def test_an_evaluation_error_names_the_spec_file():
+    model = load(example("adaptive_polytrope_3d"))
+    x = np.array([[0.0, 0, 0], [100.0, 0, 0]])
+    with pytest.raises(EvaluationError) as info:
+        model.evaluate(x, np.zeros((2, 3)), np.ones(2), np.ones(2))
+    assert str(info.value).startswith(f"{example('adaptive_polytrope_3d')}: ")
+
+
 FIELDS = load(example("entropy_gas_1d"))
 
 

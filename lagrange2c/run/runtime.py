@@ -124,8 +124,9 @@ NO_PARTICLE = 2**64 - 1  # error_index left untouched: the error is not about on
 class CompiledModel:
     """A model's compiled C (a cffi library) with a numpy interface."""
 
-    def __init__(self, eqs: Equations, library):
+    def __init__(self, eqs: Equations, library, source=""):
         self.equations = eqs
+        self.source = source  # the spec file, named in every error
         self.library = library
         self.ffi, self.lib = library.ffi, library.lib
         self.name = eqs.name
@@ -152,7 +153,8 @@ class CompiledModel:
         """EvaluationError for a non-zero return code; names the particle when the C did."""
         if code != 0:
             where = f"particle {bad[0]}, " if bad[0] != NO_PARTICLE else ""
-            raise EvaluationError(f"{what}: {self.error_message(code)} ({where}code {code})")
+            prefix = f"{self.source}: " if self.source else ""
+            raise EvaluationError(f"{prefix}{what}: {self.error_message(code)} ({where}code {code})")
 
     def error_message(self, code):
         return self.ffi.string(self._error_string(code)).decode()
