@@ -30,8 +30,9 @@ from hypothesis import HealthCheck, Phase, settings
 
 # Bounded: part of the default suite, deterministic so that it cannot turn red at
 # random, and without shrinking (each shrink step is one more case of up to the
-# time limit); long: `pytest -m slow`, fresh random cases, shrunk to a minimum.
-settings.register_profile("l2c-fuzz-bounded", max_examples=12, deadline=None, derandomize=True,
+# time limit); 6 drawn cases beside the explicit ones keep the default suite short; long:
+# `pytest -m slow`, fresh random cases, shrunk to a minimum.
+settings.register_profile("l2c-fuzz-bounded", max_examples=6, deadline=None, derandomize=True,
                           database=None, phases=[Phase.explicit, Phase.generate],
                           suppress_health_check=list(HealthCheck))
 settings.register_profile("l2c-fuzz-long", deadline=None,
