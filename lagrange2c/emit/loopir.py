@@ -15,15 +15,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal, Union
 
+from lagrange2c.ir.kinds import Neighbours
+
 #: Where the neighbour candidates of particle i come from: the host's CSR lists,
 #: rows of cells (contiguous in cell order), cells visited layer by layer (adaptive h,
 #: symmetric passes, where h varies strongly), or every particle.
 PairLoopKind = Literal["host_lists", "cell_rows", "cell_layers", "all_pairs"]
 #: Which pairs interact: r < support h_i, r < support max(h_i, h_j), a constant
-#: radius, or all (equations.Pass.neighbours).
-Cutoff = Literal["gather", "symmetric", "radius", "all"]
-#: The roles of the per-particle arrays (equations.Array.role).
-ArrayRole = Literal["input", "output", "inout", "work"]
+#: radius, or all (equations.Pass.neighbours); one closed set, defined in ir/kinds.
+Cutoff = Neighbours
 ReductionOp = Literal["sum", "max"]
 
 
