@@ -224,6 +224,11 @@ def _remove(path: pathlib.Path) -> None:
         path.unlink(missing_ok=True)
 
 
+def _first_line(exc: BaseException) -> str:
+    """An exception's first line, for a one-line error (its type when it has no text)."""
+    return str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+
+
 def _load(module_name: str, path: pathlib.Path, was_cached: bool) -> CompiledLibrary:
     if module_name in _loaded:
         # An extension cannot be imported twice; reuse it (it is the same code).
@@ -238,8 +243,8 @@ def _load(module_name: str, path: pathlib.Path, was_cached: bool) -> CompiledLib
         # process: the dynamic loader would hand back the first file by its path.
         for p in (path, path.with_name(module_name + _SIDECAR)):
             p.unlink(missing_ok=True)
-        first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise CompileError(f"module {module_name} was built but cannot be loaded ({first}); "
+        raise CompileError(f"module {module_name} was built but cannot be loaded "
+                           f"({_first_line(exc)}); "
                            "removed it from the cache") from None
     lib = CompiledLibrary(module.ffi, module.lib, module_name, path, was_cached)
     _loaded[module_name] = lib
@@ -286,8 +291,8 @@ def _compile(module_name, sources, cdef, options, main, root: pathlib.Path) -> N
         try:
             ffi.cdef(cdef)
         except cffi.CDefError as exc:
-            first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-            raise CompileError(f"cffi cannot parse the cdef of {module_name}: {first}") from None
+            raise CompileError(f"cffi cannot parse the cdef of {module_name}: "
+                               f"{_first_line(exc)}") from None
         headers = "".join(f'#include "{f}"\n' for f in sources if f.endswith(".h"))
         ffi.set_source(module_name, headers, sources=[str(src / main)], include_dirs=[str(src)],
                        extra_compile_args=options.compile_args(),
