@@ -1,7 +1,7 @@
 #!/usr/bin/env python
 """Bit-identity of the emitted C across a refactoring of the emitter.
 
-    python benchmarks/compare_emitted.py                 # against the branch point `integrate`
+    python benchmarks/compare_emitted.py                 # against `main`
     python benchmarks/compare_emitted.py --ref HEAD~3    # against any commit
 
 The package and templates at REF are exported into a temporary directory and run
@@ -120,7 +120,7 @@ def compare(case, text, source, old_files, n=400, seeds=(1, 2)):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--ref", default="integrate", help="the commit to compare with (default: integrate)")
+    ap.add_argument("--ref", default="main", help="the commit to compare with (default: main)")
     ap.add_argument("-n", type=int, default=400, help="particles per state")
     args = ap.parse_args(argv)
     specs = cases()

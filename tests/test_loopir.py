@@ -1,18 +1,33 @@
 """The loop IR (lagrange2c.emit.loopir) and its C printer (lagrange2c.emit.cprint)."""
 
+from pathlib import Path
+
+import pytest
+
 from lagrange2c.emit import cprint
 from lagrange2c.emit.loopir import (
     CONTINUE,
+    Accumulate,
+    Accumulators,
     Block,
     CandidateLoop,
+    CombineSums,
     For,
+    FusedPass,
     Geometry,
     If,
+    Load,
+    NewtonIteration,
     PairBody,
     PairFunction,
+    PairOnce,
     Param,
+    ParticleLoop,
+    Particles,
     Reduction,
+    ScatterSums,
     Stmt,
+    Store,
 )
 
 FN = PairFunction("m_pass_pair", (Param("const size_t", "j"), Param("const double", "dx"),
@@ -45,3 +60,75 @@ def test_a_candidate_loop_knows_its_reductions_and_calls_its_pair_function_once_
 def test_a_pair_function_takes_its_reductions_by_pointer():
     assert cprint.pair_call(FN) == "m_pass_pair(j, dx, &rho_sum);"
     assert "double *const rho_sum)" in "\n".join(cprint.pair_function(FN))
+
+
+G1 = Geometry("m", ("x",), (False,), ("0.0",), adaptive=True)
+GATHER = CandidateLoop(("host_lists", "cell_rows"), "gather", "radius_i",
+                       PairBody(FN, cutoff2="radius_i * radius_i"))
+
+
+def _text(nodes):
+    return "\n".join(cprint.lines(nodes))
+
+
+def test_a_newton_iteration_declares_its_reductions_once_and_resets_them_each_iteration():
+    it = NewtonIteration("h_i", "p->h[i]", "res", "slope", 50, "tol", "ctx->unconverged",
+                         reductions=FN.reductions, state=("res", "slope"),
+                         body=(Stmt("const double inv_h_i = 1.0 / h_i;"), Accumulators(FN.reductions), GATHER),
+                         inside=(Stmt("res = rho_sum - 1.0;"), Stmt("slope = 1.0;")),
+                         stores=(Store("p->h", "i", "h_i"),))
+    text = _text(cprint.statements([it], G1))
+    assert text.count("double rho_sum = 0.0;") == 1  # before the iteration: it outlives it
+    loop = text[text.index("for (int iteration = 0; iteration < 50; ++iteration) {"):]
+    assert "    rho_sum = 0.0;" in loop.splitlines()[2]  # reset after the iteration's own lines
+    assert loop.index("rho_sum = 0.0;") < loop.index("m_pass_pair(j, dx, &rho_sum);") < loop.index("res = rho_sum")
+    assert text.endswith("ctx->unconverged[i] = (unsigned char)!converged;\np->h[i] = h_i;")
+
+
+def test_a_particle_loop_over_an_active_subset_takes_i_from_the_index_list():
+    body = (Accumulators(FN.reductions), GATHER, Store("out_rho", "oi", "rho_sum"))
+    full = _text(cprint.particle_loop(ParticleLoop(Particles(), (Load("x_i", "p_x"),), body,
+                                                   output_index=True), G1))
+    subset = _text(cprint.particle_loop(ParticleLoop(Particles("nactive", "active"), (Load("x_i", "p_x"),), body,
+                                                     output_index=True), G1))
+    assert "for (size_t i = 0; i < p->n; ++i) {" in full and "active" not in full
+    assert "for (size_t k = 0; k < nactive; ++k) {\n    const size_t i = active[k];\n" in subset
+    # the same body either way: the candidates j still range over all particles
+    assert full.split("const double x_i")[1] == subset.split("const double x_i")[1]
+
+
+def test_a_parallel_particle_loop_refuses_a_reduction_its_pragma_does_not_make():
+    loop = ParticleLoop(Particles(), (), (), reductions=(Reduction("h_max", "max"),))
+    with pytest.raises(ValueError, match="cannot reduce"):
+        cprint.particle_loop(loop, G1)
+
+
+def test_pair_once_scatters_into_the_threads_copies_and_combines_them_in_thread_order():
+    sums = (Reduction("a", "sum"), Reduction("b", "sum"))
+    once = PairOnce(sums, ParticleLoop(Particles("n"), (), (Accumulators(sums), ScatterSums(sums)), reductions=(),
+                                       schedule="in_region"),
+                    ParticleLoop(Particles("n"), (), (CombineSums(sums),)))
+    text = _text(cprint.pair_once(once, G1))
+    assert "mine[i * 2 + 1] += b;" in text
+    assert "for (int t = 0; t < ctx->num_threads; ++t) b += ctx->once_sums[((size_t)t * n + i) * 2 + 1];" in text
+    assert text.index("#pragma omp parallel num_threads") < text.index("#pragma omp for") < text.index("M_PARALLEL_FOR")
+    with pytest.raises(ValueError):  # a work-shared loop in a region has no reduction of its own
+        cprint.particle_loop(once.combine.__class__(Particles("n"), (), (), schedule="in_region"), G1)
+
+
+def test_a_fused_pass_is_lowered_from_its_nodes_under_its_flag():
+    fused = FusedPass("second", ("unused text;",), (Load("u_i", "p_u"), Stmt("const double w_i = 2.0 * u_i;"),
+                                                    Store("p_w", "i", "w_i", unless="ctx->skip"),
+                                                    Accumulate("finite_check", "w_i * 0.0")))
+    assert cprint.lines(cprint.fused_pass(fused, G1)) == [
+        "if (ctx->fuse_second) { /* second for particle i, here: one loop less */",
+        "    const double u_i = p_u[i];", "    const double w_i = 2.0 * u_i;",
+        "    if (!ctx->skip) p_w[i] = w_i;", "    finite_check += w_i * 0.0;", "}"]
+
+
+def test_the_model_template_holds_no_pass_loop():
+    """The passes are printed from the loop IR: the template has no loop over
+    candidates, no Newton iteration and no pair-once scatter of its own."""
+    text = (Path(__file__).resolve().parent.parent / "templates" / "model.c.j2").read_text()
+    for program in ("for (size_t j", "iteration", "mine[", "ps.loop", "ps.iterate.", "fused.lines"):
+        assert program not in text, program

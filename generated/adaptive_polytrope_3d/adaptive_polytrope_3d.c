@@ -312,7 +312,6 @@ static double adaptive_polytrope_3d_particle_pass(const adaptive_polytrope_3d_co
     return finite_check;
 }
 
-
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void adaptive_polytrope_3d_force_pass_pair(const size_t j, const double dx,
                                                              const double dy, const double dz,

@@ -374,7 +374,6 @@ static double entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
     return finite_check;
 }
 
-
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void entropy_gas_1d_dissipation_pass_pair(const size_t j, const double dx,
                                                             const double factor0_i,
@@ -542,7 +541,6 @@ static double entropy_gas_1d_dissipation_pass(const entropy_gas_1d_context *ctx)
     }
     return finite_check;
 }
-
 
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void entropy_gas_1d_force_pass_pair(const size_t j, const double dx,

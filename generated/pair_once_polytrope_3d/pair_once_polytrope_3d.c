@@ -218,7 +218,6 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
     return finite_check;
 }
 
-
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void pair_once_polytrope_3d_density_pass_once_pair(const size_t j,
                                                                      const double dx,
@@ -256,7 +255,6 @@ L2C_PAIR_FUNCTION void pair_once_polytrope_3d_density_pass_once_pair(const size_
     mine[j * 2 + 0] += m_i*pair_once_polytrope_3d_kernel_f(t0);
     mine[j * 2 + 1] += m_i*rinv*(-dx*(factor0_i + vx_j) - dy*(factor1_i + vy_j) - dz*(factor2_i + vz_j))*pair_once_polytrope_3d_kernel_dfdq(t0);
 }
-
 
 /* density_pass, each pair visited once: pairs j > i (in cell order) add to the sums
  * of both particles, each thread into its own copy; the copies are then added in
@@ -430,7 +428,6 @@ static double pair_once_polytrope_3d_particle_pass(const pair_once_polytrope_3d_
     return finite_check;
 }
 
-
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void pair_once_polytrope_3d_force_pass_pair(const size_t j, const double dx,
                                                               const double dy, const double dz,
@@ -552,7 +549,6 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
     return finite_check;
 }
 
-
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void pair_once_polytrope_3d_force_pass_once_pair(const size_t j, const double dx,
                                                                    const double dy,
@@ -599,7 +595,6 @@ L2C_PAIR_FUNCTION void pair_once_polytrope_3d_force_pass_once_pair(const size_t 
     mine[j * 6 + 4] += -t4*t5;
     mine[j * 6 + 5] += -t4*t6;
 }
-
 
 /* force_pass, each pair visited once: pairs j > i (in cell order) add to the sums
  * of both particles, each thread into its own copy; the copies are then added in

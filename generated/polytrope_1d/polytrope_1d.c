@@ -234,7 +234,6 @@ static double polytrope_1d_particle_pass(const polytrope_1d_context *ctx)
     return finite_check;
 }
 
-
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void polytrope_1d_force_pass_pair(const size_t j, const double dx,
                                                     const double inv_h_i,

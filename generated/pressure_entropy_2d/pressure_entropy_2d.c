@@ -270,7 +270,6 @@ static double pressure_entropy_2d_particle_pass(const pressure_entropy_2d_contex
     return finite_check;
 }
 
-
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void pressure_entropy_2d_force_pass_pair(const size_t j, const double dx,
                                                            const double dy, const double r2,

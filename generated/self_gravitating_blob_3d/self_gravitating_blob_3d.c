@@ -316,7 +316,6 @@ static double self_gravitating_blob_3d_particle_pass(const self_gravitating_blob
     return finite_check;
 }
 
-
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void self_gravitating_blob_3d_gravity_pass_pair(const size_t j, const double dx,
                                                                   const double dy, const double dz,
@@ -384,7 +383,6 @@ static double self_gravitating_blob_3d_gravity_pass(const self_gravitating_blob_
     }
     return finite_check;
 }
-
 
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
 L2C_PAIR_FUNCTION void self_gravitating_blob_3d_force_pass_pair(const size_t j, const double dx,

@@ -1,9 +1,11 @@
-"""Stage 4: print the optimised passes as C, with Jinja2 for the loop skeleton only.
+"""Print the optimised passes as C: each pass becomes loop IR (emit.loopir), printed
+by emit.cprint; Jinja2 places the printed passes in the skeleton.
 
 Expressions go through :class:`~lagrange2c.emit.printer.SPHCodePrinter`; the templates
 in the top-level ``templates/`` (package data ``lagrange2c.templates``) hold the
-signatures, loops and the cell-linked list.  Only what a model uses is emitted:
-arrays, kernel derivatives and loads are collected from the expressions.
+includes, the API functions and the calls of the passes, and the model-independent
+runtime (the cell-linked list).  Only what a model uses is emitted: arrays, kernel
+derivatives and loads are collected from the expressions.
 """
 
 from __future__ import annotations
@@ -19,13 +21,28 @@ from lagrange2c.emit import cprint
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, comment_text
 from lagrange2c.emit.loopir import (
+    Accumulate,
+    Accumulators,
     CandidateLoop,
+    CombineSums,
     FusedPass,
     Geometry,
+    Load,
+    NewtonIteration,
     PairBody,
     PairFunction,
+    PairLoopKind,
+    PairOnce,
     Param,
+    ParticleLoop,
+    Particles,
+    PassFunction,
+    Pointer,
     Reduction,
+    ScatterSums,
+    Statement,
+    Stmt,
+    Store,
 )
 from lagrange2c.emit.printer import SPHCodePrinter, power_bases_to_temporaries
 from lagrange2c.errors import SpecError
@@ -99,20 +116,23 @@ CELL_SPLIT = {1: 2, 2: 3, 3: 2}
 
 
 class _PassPrinter:
-    """Turns one Pass into the lines the template places."""
+    """Turns one Pass into loop IR: the loads, body and pair function of its loop over i."""
 
     def __init__(self, eqs: Equations, printer: SPHCodePrinter):
         self.eqs = eqs
         self.printer = printer
         self.arrays = {a.name: a for a in eqs.arrays}
-        self.geometry = Geometry(eqs.name, S.axes(eqs.dimension), tuple(bool(p) for p in eqs.periodic),
-                                 tuple(_c_double(v) for v in (eqs.box_size or (0.0,) * eqs.dimension)),
-                                 eqs.adaptive)
+        self.geometry = self.geometry_of(eqs)
         # arrays each pass reads (either side): an output later passes read is also
         # kept in the cell-ordered copy; any other goes straight to the caller's array
         self.reads = [{arr.name for arr, _ in map(self.array_of, self.used(ps, once=True))
                        if arr is not None}
                       for ps in eqs.passes]
+
+    @staticmethod
+    def geometry_of(eqs: Equations) -> Geometry:
+        return Geometry(eqs.name, S.axes(eqs.dimension), tuple(bool(p) for p in eqs.periodic),
+                        tuple(_c_double(v) for v in (eqs.box_size or (0.0,) * eqs.dimension)), eqs.adaptive)
 
     def expr(self, e, aliases=None):
         with self.printer.aliased(aliases or {}):
@@ -124,32 +144,29 @@ class _PassPrinter:
             return self.arrays[name[:-2]], name[-1]
         return None, None
 
-    def access(self, array, index, holder=None, store=False):
-        """array[index] through a local copy of the array's pointer (declared by
-        ``pointer_lines``): a struct member would be reloaded after every call the
-        compiler cannot see through, e.g. sqrt's errno path in the pair loop."""
+    def access(self, array, holder=None, store=False) -> str:
+        """The local copy of an array's pointer (declared from what the printing
+        touched, ``pointer_nodes``): a struct member would be reloaded after every
+        call the compiler cannot see through, e.g. sqrt's errno path in the pair loop."""
         local = self.pointer(array, holder)
         holder = local.split("_", 1)[0]
         self.touched[local] = (holder, array, self.touched.get(local, (0, 0, False))[2] or store)
-        return f"{local}[{index}]"
+        return local
 
     @staticmethod
-    def pointer(array, holder=None):
+    def pointer(array, holder=None) -> str:
         """The local pointer of an array: ctx_NAME (work), out_NAME, or p_NAME."""
         return f"{holder or ('ctx' if array.role == 'work' else 'p')}_{array.name}"
 
     @staticmethod
-    def pointer_lines(*touched):
-        """{local pointer name: its declaration} for the arrays the passes touched."""
+    def pointer_nodes(*touched) -> tuple[Pointer, ...]:
+        """The local pointers of the arrays the printing of a function touched."""
         merged = {}
         for t in touched:
             for local, (holder, array, stored) in t.items():
                 merged[local] = (holder, array, stored or merged.get(local, (0, 0, False))[2])
-        lines = {}
-        for local, (holder, array, stored) in sorted(merged.items()):
-            member = "ctx->out" if holder == "out" else holder
-            lines[local] = f"{'' if stored else 'const '}double *const {local} = {member}->{array.name};"
-        return lines
+        return tuple(Pointer(local, f"{'ctx->out' if holder == 'out' else holder}->{array.name}", stored)
+                     for local, (holder, array, stored) in sorted(merged.items()))
 
     def read_later(self, k):
         """The arrays a pass after pass k reads: {name: None}, or {name: the run-time
@@ -181,53 +198,47 @@ class _PassPrinter:
                 needed |= a.expr.free_symbols
         loaded = self.loaded(needed, "i", defined)
         return (self.loads(loaded, "i"),
-                [f"const double {a.target.name} = {self.expr(a.expr)};" for a in reversed(chosen)],
+                [Stmt(f"const double {a.target.name} = {self.expr(a.expr)};") for a in reversed(chosen)],
                 set(loaded) | {a.target for a in chosen})
 
     def once(self, ps: Pass, read_later):
-        """The lines of a symmetric pass that visits each pair once (``sums_j``):
-        one loop over pairs j > i adding to both particles, then one over i."""
+        """A symmetric pass that visits each pair once (``sums_j``): one loop over
+        pairs j > i adding to both particles, then one over i (loopir.PairOnce)."""
         self.touched = {}  # (the arrays this function reads and writes)
         axes = S.axes(self.eqs.dimension)
         defined = {a.target for a in ps.before + ps.pair + ps.after}
         cutoff = [sp.Symbol(f"{a}_i", real=True) for a in axes] + [sp.Symbol("h_i", positive=True)]
         for a in axes + ("h",):  # positions and the symmetric cutoff's h_j
-            self.access(self.arrays[a], "j")
+            self.access(self.arrays[a])
         slot = {a.target: k for k, a in enumerate(ps.sums)}
         # (a particle's sums side by side: one cache line takes all of a pair's updates)
         to_j = [f"mine[j * {len(ps.sums)} + {slot[a.target]}] += {self.expr(a.expr)};"
                 for a in ps.sums_j]
-        start = {a.target: self.expr(a.expr) for a in ps.sums_self}  # the j = i terms
+        start = {a.target.name: self.expr(a.expr) for a in ps.sums_self}  # the j = i terms
         loads_pair, before_pair, _ = self.section(
             ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j + ps.sums_self], defined, cutoff)
         loads_final, before_final, scope = self.section(ps, [a.expr for a in ps.after], defined)
         held = {sym: exprs.get(sym) for exprs in [{a.target: a.expr for a in ps.before}]
                 for sym in scope}
-        ctx = dict(nsums=len(ps.sums), accumulators=[a.target.name for a in ps.sums],
-                    start=[start.get(a.target, "0.0") for a in ps.sums],
-                    name=ps.name, neighbours="symmetric", skip_self=False,
-                    **self.symmetric_cutoff(),
-                    loads_pair=loads_pair, before_pair=before_pair,
-                    loads_final=loads_final, before_final=before_final,
-                    # declared in the loop after the pairs: {symbol: its value, None if loaded}
-                    held=held | {a.target: a.expr for a in ps.after},
-                    pair=self.pair_function(f"{self.eqs.name}_{ps.name}_once_pair", ps,
-                                            self.used(ps, once=True), defined, to_j),
-                    after=self.after_lines(ps, read_later))
-        ctx["loop"] = self.candidate_loop(ps, ctx["pair"], ctx, pair_once=True)
-        ctx["pair_function"] = cprint.pair_function(ctx["pair"])
-        ctx["touched"] = self.touched
-        return ctx
+        fn = self.pair_function(f"{self.eqs.name}_{ps.name}_once_pair", ps, self.used(ps, once=True),
+                                defined, to_j, start)
+        loop = self.candidate_loop(ps, fn, **self.symmetric_cutoff(), pair_once=True)
+        sums = tuple(Reduction(a.target.name, "sum") for a in ps.sums)
+        return dict(pair=fn, sums=sums, scatter=(loads_pair, [*before_pair, Accumulators(fn.reductions), loop,
+                                                              ScatterSums(sums)]),
+                    combine=(loads_final, [*before_final, CombineSums(sums), *self.after_nodes(ps, read_later)]),
+                    # held in the loop after the pairs: {symbol: its value, None if loaded}
+                    held=held | {a.target: a.expr for a in ps.after}, touched=self.touched, fused=None)
 
     def symmetric_cutoff(self):
         """A pair interacts within the larger of the two kernels' reaches."""
         support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
         # (a ternary, not fmax: fmax is a libm call in the innermost loop)
         return dict(radius="reach_i" if self.eqs.adaptive else "c->reach", cutoff2="reach_ij * reach_ij",
-                    cutoff=["const double h_j_cut = p_h[j];",
-                            f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"])
+                    cutoff=("const double h_j_cut = p_h[j];",
+                            f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"))
 
-    def pair_function(self, name, ps: Pass, used, defined, to_j=()) -> PairFunction:
+    def pair_function(self, name, ps: Pass, used, defined, to_j=(), start=None) -> PairFunction:
         """The pair body of pass ``ps`` as one function, called from each of the pass's
         candidate loops (host lists, cell rows, layered cells).  It takes what the body
         reads by name (the separation, particle i's values, the arrays read at j) and
@@ -247,20 +258,24 @@ class _PassPrinter:
                    for sym in sorted(reads - local - set(separation), key=lambda sym: sym.name)]
         params += [Param("const double *const", self.pointer(self.array_of(sym)[0])) for sym in j_loads]
         params += [Param("double *const", "mine")] if to_j else []
-        reductions = tuple([Reduction(a.target.name, "sum") for a in ps.sums]
+        start = start or {}  # (pair-once: a sum starts from particle i's own term)
+        reductions = tuple([Reduction(a.target.name, "sum", start.get(a.target.name, "0.0")) for a in ps.sums]
                            + [Reduction(a.target.name, "max") for a in ps.maxima])
         params += [Param("double *const", r.name, reduction=True) for r in reductions]
         return PairFunction(name, tuple(params),
                             tuple(self.pair_lines(ps, reads, defined, j_loads) + list(to_j)), reductions)
 
-    def candidate_loop(self, ps: Pass, fn: PairFunction, ctx, pair_once=False):
-        """The printed loop over the candidates j of particle i (loopir.CandidateLoop)."""
-        layered = ("cell_layers",) if self.eqs.adaptive and ps.neighbours == "symmetric" else ()
-        sources = (("all_pairs",) if ps.neighbours == "all" else
-                   ("cell_rows",) + layered if pair_once else ("host_lists", "cell_rows") + layered)
-        loop = CandidateLoop(sources, ps.neighbours, ctx["radius"],
-                             PairBody(fn, ps.skip_self, tuple(ctx["cutoff"]), ctx["cutoff2"]), pair_once)
-        return cprint.lines(cprint.candidate_loop(loop, self.geometry))
+    def candidate_loop(self, ps: Pass, fn: PairFunction, radius: str | None, cutoff: tuple[str, ...] = (),
+                       cutoff2: str | None = None, pair_once: bool = False) -> CandidateLoop:
+        """The loop over the candidates j of particle i, from the sources that serve
+        the pass (host lists unless pair-once; layers of cells for adaptive h)."""
+        layered: tuple[PairLoopKind, ...] = (
+            ("cell_layers",) if self.eqs.adaptive and ps.neighbours == "symmetric" else ())
+        sources: tuple[PairLoopKind, ...] = (
+            ("all_pairs",) if ps.neighbours == "all" else
+            ("cell_rows", *layered) if pair_once else ("host_lists", "cell_rows", *layered))
+        assert ps.neighbours is not None
+        return CandidateLoop(sources, ps.neighbours, radius, PairBody(fn, ps.skip_self, cutoff, cutoff2), pair_once)
 
     def pair_lines(self, ps: Pass, reads, defined, j_loads):
         """The lines of a pair function (accumulators are its pointer parameters)."""
@@ -272,7 +287,7 @@ class _PassPrinter:
             pair.append("const double rinv = r > 0.0 ? 1.0 / r : 0.0;")
         if SIGN_DX in reads:
             pair.append("const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));")
-        pair += self.loads(j_loads, "j", defined)
+        pair += [cprint.load(node).text for node in self.loads(j_loads, "j", defined)]
         pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
         pair += [f"*{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
         for a in ps.maxima:
@@ -281,26 +296,27 @@ class _PassPrinter:
                      f"{a.target.name}_pair;"]
         return pair
 
-    def after_lines(self, ps: Pass, read_later):
-        after, checked = [], []
+    def after_nodes(self, ps: Pass, read_later) -> list[Statement]:
+        after: list[Statement] = []
+        checked = []
         for a in ps.after:
-            after.append(f"const double {a.target.name} = {self.expr(a.expr)};")
+            after.append(Stmt(f"const double {a.target.name} = {self.expr(a.expr)};"))
             array, side = self.array_of(a.target)
             if array is not None and side == "i":
                 after += self.store(array, a.target.name, read_later)
                 if array.role != "work":
                     checked.append(a.target.name)
-        return after + self.check_line(checked)
+        return after + self.check(checked)
 
     @staticmethod
-    def check_line(names):
+    def check(names) -> list[Statement]:
         """One add per particle: NaN or inf in any of the results makes it NaN."""
         total = names[0] if len(names) == 1 else f"({' + '.join(names)})"
-        return [f"finite_check += {total} * 0.0;"] if names else []
+        return [Accumulate("finite_check", f"{total} * 0.0")] if names else []
 
-    def store(self, array, value, read_later):
-        """Lines storing particle i's value of an array (``after_lines`` adds the
-        results to the finite-result check).
+    def store(self, array, value, read_later) -> list[Statement]:
+        """Particle i's value of an array stored (``after_nodes`` adds the results to
+        the finite-result check).
 
         Outputs go to the caller's array at the particle's input index (no scatter
         pass afterwards); those a later pass reads also into the cell-ordered copy.
@@ -308,23 +324,22 @@ class _PassPrinter:
         the caller's h is left as it was.
         """
         if array.role == "work":
-            return [f"{self.access(array, 'i', store=True)} = {value};"]
-        lines = []
+            return [Store(self.access(array, store=True), "i", value)]
+        out: list[Statement] = []
         if array.role == "inout" or array.name in read_later:
             flag = None if array.role == "inout" else read_later[array.name]
-            lines.append(f"{'if (!' + flag + ') ' if flag else ''}"
-                         f"{self.access(array, 'i', store=True)} = {value};")
+            out.append(Store(self.access(array, store=True), "i", value, unless=flag))
         if array.role == "output":
-            lines.append(f"{self.access(array, 'oi', holder='out', store=True)} = {value};")
-        return lines
+            out.append(Store(self.access(array, holder="out", store=True), "oi", value))
+        return out
 
     def loaded(self, used, side, defined):
         """The symbols of ``used`` that are loads from particle ``side``'s arrays."""
         return [sym for sym in sorted(used, key=lambda s: s.name)
                 if self.array_of(sym)[1] == side and sym not in defined]
 
-    def loads(self, symbols, side, defined=frozenset()):
-        return [f"const double {sym.name} = {self.access(self.array_of(sym)[0], side)};"
+    def loads(self, symbols, side, defined=frozenset()) -> list[Load]:
+        return [Load(sym.name, self.access(self.array_of(sym)[0]), side)
                 for sym in self.loaded(symbols, side, defined)]
 
     def fused(self, ps: Pass, held):
@@ -338,8 +353,9 @@ class _PassPrinter:
         defined = {a.target for a in ps.before + ps.after}
         loads = self.loads([s for s in self.used(ps) if s not in held], "i", defined)
         by_value = {e: sym for sym, e in held.items() if e is not None}
-        aliases, renamed, lines, checked = {}, set(), [], []
+        aliases, renamed, checked = {}, set(), []
         read_later = self.read_later(self.eqs.passes.index(ps))
+        nodes: list[Statement] = list(loads)
         for a in ps.before + ps.after:
             same = None if a.expr.free_symbols & renamed else by_value.get(a.expr)
             if same is not None:
@@ -348,37 +364,39 @@ class _PassPrinter:
                 if a.target in held:
                     renamed.add(a.target)
                     aliases[a.target] = f"{a.target.name}_{ps.name}"
-                lines.append(f"const double {aliases.get(a.target, a.target.name)} = "
-                             f"{self.expr(a.expr, aliases)};")
+                nodes.append(Stmt(f"const double {aliases.get(a.target, a.target.name)} = "
+                                  f"{self.expr(a.expr, aliases)};"))
             array, side = self.array_of(a.target)
             if array is not None and side == "i" and a in ps.after:
                 name = aliases.get(a.target, a.target.name)
-                lines += self.store(array, name, read_later)
+                nodes += self.store(array, name, read_later)
                 if array.role != "work":
                     checked.append(name)
-        fused = FusedPass(ps.name, tuple(loads + lines + self.check_line(checked)))
-        return dict(name=ps.name, lines=cprint.lines(cprint.fused_pass(fused)), touched=self.touched)
+        nodes += self.check(checked)
+        body = tuple(cprint.lines(cprint.statements(nodes, None)))
+        return FusedPass(ps.name, body, tuple(nodes)), self.touched
 
-    def __call__(self, ps: Pass):
-        """The template's view of a pass; one that visits pairs once also has its
+    def __call__(self, ps: Pass) -> dict:
+        """A pass's parts before fusion; one that visits pairs once also has its
         gather variant printed (for host neighbour lists, which need not be symmetric)."""
         self.touched = {}
         if not ps.sums_j:
             return self.print_pass(ps, ps)
-        ctx = self.print_pass(ps.gather_variant, ps)
+        printed = self.print_pass(ps.gather_variant, ps)
         k = self.eqs.passes.index(ps)
-        ctx["once"] = self.once(ps, self.read_later(k))
-        return ctx
+        printed["once"] = self.once(ps, self.read_later(k))
+        return printed
 
-    def print_pass(self, ps: Pass, listed: Pass):
+    def print_pass(self, ps: Pass, listed: Pass) -> dict:
+        """The loads and body of the loop over i of pass ``ps`` (listed as ``listed``),
+        what that loop holds (where a fused pass runs) and the pair function."""
         axes = S.axes(self.eqs.dimension)
         inside = ps.iterate.inside if ps.iterate else ()
         used = self.used(ps)
         if ps.neighbours:  # the pair loop reads positions (and h for the symmetric cutoff)
             for a in axes + (("h",) if ps.neighbours == "symmetric" else ()):
-                self.access(self.arrays[a], "j")
-        k = self.eqs.passes.index(listed)
-        read_later = self.read_later(k)
+                self.access(self.arrays[a])
+        read_later = self.read_later(self.eqs.passes.index(listed))
         defined = {a.target for a in ps.before + ps.pair + ps.after + inside}
         if ps.iterate:
             defined.add(ps.iterate.unknown)
@@ -386,56 +404,56 @@ class _PassPrinter:
             used |= {sp.Symbol(f"{a}_i", real=True) for a in axes}
         if ps.neighbours in ("gather", "symmetric"):
             used.add(sp.Symbol("h_i", positive=True))
-        support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
-        ctx = dict(name=ps.name, doc=ps.doc, neighbours=ps.neighbours, skip_self=ps.skip_self)
-        ctx["loaded_i"] = self.loaded(used, "i", defined)
-        ctx["loads_i"] = self.loads(ctx["loaded_i"], "i")
+        loaded = self.loaded(used, "i", defined)
+        loads = self.loads(loaded, "i")
         # what the loop body over i holds where a fused pass runs, {symbol: its value, or
         # None for a load or the unknown}: with an iteration, `before` is inside its loop
-        ctx["held"] = dict.fromkeys(ctx["loaded_i"]) | {
+        held = dict.fromkeys(loaded) | {
             a.target: a.expr for a in (() if ps.iterate else ps.before) + inside + ps.after}
         if ps.iterate:
-            ctx["held"][ps.iterate.unknown] = None
-        ctx["before"] = [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.before]
-        ctx["accumulators"] = [a.target.name for a in ps.sums + ps.maxima]
-        ctx["cutoff"], ctx["cutoff2"], ctx["radius"] = [], None, None
-        pair = None
+            held[ps.iterate.unknown] = None
+        before: list[Statement] = [Stmt(f"const double {a.target.name} = {self.expr(a.expr)};")
+                                   for a in ps.before]
+        pair, neighbours = None, []
         if ps.neighbours:
+            cut: dict = dict(radius=None)
             if ps.neighbours == "gather":
-                ctx["before"].append(f"const double radius_i = {support} * h_i;")
-                ctx["radius"], ctx["cutoff2"] = "radius_i", "radius_i * radius_i"
+                before.append(Stmt(f"const double radius_i = {self.geometry.support} * h_i;"))
+                cut = dict(radius="radius_i", cutoff2="radius_i * radius_i")
             elif ps.neighbours == "symmetric":
-                ctx.update(self.symmetric_cutoff())
+                cut = self.symmetric_cutoff()
             elif ps.neighbours == "radius":
-                ctx["radius"] = _c_double(ps.cutoff)
-                ctx["cutoff2"] = _c_double(ps.cutoff**2)
+                cut = dict(radius=_c_double(ps.cutoff), cutoff2=_c_double(ps.cutoff**2))
             pair = self.pair_function(f"{self.eqs.name}_{ps.name}_pair", ps, used, defined)
-        ctx["pair"] = pair
-        ctx["loop"] = self.candidate_loop(ps, pair, ctx) if pair else []
-        ctx["pair_function"] = cprint.pair_function(pair) if pair else []
+            loop = self.candidate_loop(ps, pair, **cut)
+            neighbours = [Accumulators(loop.reductions), loop]
+        body: list[Statement] = [*before, *neighbours]
         if ps.iterate:
-            it = ps.iterate
-            array, _ = self.array_of(it.unknown)
-            stored = [(a.target.name, arr) for a in inside
-                      for arr in [self.array_of(a.target)[0]] if arr is not None]
-            ctx["iterate"] = dict(
-                unknown=it.unknown.name, array=array.name, residual=it.residual.name,
-                slope=it.slope.name, max_iterations=it.max_iterations,
-                declared=[a.target.name for a in inside],
-                inside=[f"{a.target.name} = {self.expr(a.expr)};" for a in inside],
-                stores=[line for name, arr in stored for line in self.store(arr, name, read_later)]
-                + self.check_line([name for name, arr in stored if arr.role != "work"]))
-        else:
-            ctx["iterate"] = None
-        after = self.after_lines(ps, read_later)
-        ctx["after"] = after
-        ctx["touched"] = self.touched
-        ctx["fused"] = None
-        ctx["fused_into"] = listed.fused_into
-        ctx["once"] = None
-        # (the caller's arrays are stored at the particle's input index oi)
-        ctx["stores_out"] = any(holder == "out" for holder, _, _ in self.touched.values())
-        return ctx
+            body = [self.newton(ps, body, read_later)]
+        return dict(name=ps.name, doc=ps.doc, neighbours=ps.neighbours, loads=loads,
+                    body=body + self.after_nodes(ps, read_later), held=held, pair=pair,
+                    touched=self.touched, fused=None, once=None)
+
+    def newton(self, ps: Pass, body: list[Statement], read_later) -> NewtonIteration:
+        """The adaptive-h solve around ``body`` (the ``before`` lines and the
+        candidate loop): each iteration's ``inside`` gives the residual and slope."""
+        it = ps.iterate
+        assert it is not None
+        array, _ = self.array_of(it.unknown)
+        u = it.unknown.name
+        stored = [(a.target.name, arr) for a in it.inside
+                  for arr in [self.array_of(a.target)[0]] if arr is not None]
+        stores = [Store(f"p->{array.name}", "i", u), Accumulate("finite_check", f"{u} * 0.0")]
+        stores += [node for name, arr in stored for node in self.store(arr, name, read_later)]
+        stores += self.check([name for name, arr in stored if arr.role != "work"])
+        return NewtonIteration(
+            unknown=u, initial=f"p->{array.name}[i]", residual=it.residual.name, slope=it.slope.name,
+            max_iterations=it.max_iterations, tolerance="ctx->h_tolerance", unconverged="ctx->unconverged",
+            reductions=tuple(Reduction(a.target.name, "sum") for a in ps.sums)
+            + tuple(Reduction(a.target.name, "max") for a in ps.maxima),
+            state=tuple(a.target.name for a in it.inside), body=tuple(body),
+            inside=tuple(Stmt(f"{a.target.name} = {self.expr(a.expr)};") for a in it.inside),
+            stores=tuple(stores))
 
 
 def _kernel_functions(eqs: Equations, printer: SPHCodePrinter):
@@ -540,10 +558,10 @@ def render_context(eqs: Equations):
         # block's largest h and reach, the unconverged flags, the pair-once sums, and
         # the copies and work arrays
         scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")),
-        passes=_fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes]))
+        **_pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes])))
 
 
-def _fuse_passes(eqs: Equations, pass_printer: _PassPrinter, printed):
+def _fuse_passes(eqs: Equations, pass_printer: _PassPrinter, printed: list[dict]) -> list[dict]:
     """Print each pass marked ``fused_into`` (optimise.fuse_particle_passes) inside
     the loop of the pass before it, against what that loop holds."""
     for k, ps in enumerate(eqs.passes):
@@ -553,20 +571,61 @@ def _fuse_passes(eqs: Equations, pass_printer: _PassPrinter, printed):
         outer["fused"] = pass_printer.fused(ps, outer["held"])
         if outer["once"]:  # there it runs in the loop after the pairs, with other values held
             outer["once"]["fused"] = pass_printer.fused(ps, outer["once"]["held"])
-        outer["stores_out"] = outer["stores_out"] or printed[k]["stores_out"]
-    return [_with_pointers(ps) for ps in printed]
+    return printed
 
 
-def _with_pointers(ps):
-    """Declare, per pass function, the array pointers its lines use: those its
-    printing touched (``_PassPrinter.access``), with those of the pass fused into it."""
-    def pointers(owner):
-        fused = [owner["fused"]["touched"]] if owner.get("fused") else []
-        return list(_PassPrinter.pointer_lines(owner["touched"], *fused).values())
-    ps["pointers"] = pointers(ps)
-    if ps["once"]:
-        ps["once"]["pointers"] = pointers(ps["once"])
-    return ps
+def _stores_out(*touched) -> bool:
+    """Whether a loop stores into the caller's arrays (at the particle's input index oi)."""
+    return any(holder == "out" for t in touched for holder, _, _ in t.values())
+
+
+def _pass_functions(eqs: Equations, printed: list[dict]) -> list[PassFunction]:
+    """The function of each pass (and of its pair-once variant), its fused pass in its loop."""
+    context, particles = f"{eqs.name}_context", f"{eqs.name}_particles"
+    out = []
+    for ps in printed:
+        fused, fused_touched = ps["fused"] or (None, {})
+        in_cells = ps["neighbours"] and ps["neighbours"] != "all"
+        loop = ParticleLoop(Particles(), tuple(ps["loads"]), (*ps["body"], *([fused] if fused else [])),
+                            output_index=_stores_out(ps["touched"], fused_touched),
+                            comment="particles are in cell order here" if in_cells else None)
+        out.append(PassFunction(
+            f"{eqs.name}_{ps['name']}", context, particles,
+            (f"{ps['name']}: {comment_text(ps['doc'])}",
+             "Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise."),
+            _PassPrinter.pointer_nodes(ps["touched"], fused_touched), loop,
+            (ps["pair"],) if ps["pair"] else ()))
+        once = ps["once"]
+        if not once:
+            continue
+        fused, fused_touched = once["fused"] or (None, {})
+        (scatter_loads, scatter), (combine_loads, combine) = once["scatter"], once["combine"]
+        pair_once = PairOnce(
+            once["sums"],
+            ParticleLoop(Particles("n"), tuple(scatter_loads), tuple(scatter), reductions=(),
+                         schedule="in_region", comment="particles are in cell order here"),
+            ParticleLoop(Particles("n"), tuple(combine_loads), (*combine, *([fused] if fused else [])),
+                         output_index=_stores_out(once["touched"], fused_touched)))
+        out.append(PassFunction(
+            f"{eqs.name}_{ps['name']}_once", context, particles,
+            (f"{ps['name']}, each pair visited once: pairs j > i (in cell order) add to the sums",
+             "of both particles, each thread into its own copy; the copies are then added in",
+             "thread order, so a result depends on the thread count only at round-off."),
+            _PassPrinter.pointer_nodes(once["touched"], fused_touched), pair_once, (once["pair"],)))
+    return out
+
+
+def _pass_context(eqs: Equations, printed: list[dict]) -> dict:
+    """What the template's skeleton needs of the passes: their names and flags for the
+    context struct and the calls, and the printed pass functions."""
+    geometry = _PassPrinter.geometry_of(eqs)
+    passes = [dict(name=ps.name, fused_into=ps.fused_into, iterate=ps.iterate is not None,
+                   once=out["once"] is not None, fused=out["fused"][0].name if out["fused"] else None)
+              for ps, out in zip(eqs.passes, printed)]
+    return dict(passes=passes, once_sums=max((len(out["once"]["sums"]) for out in printed if out["once"]),
+                                              default=0),
+                pass_functions=["\n".join(cprint.pass_function(fn, geometry))
+                                for fn in _pass_functions(eqs, printed)])
 
 
 def _symbol_names(eqs: Equations):

@@ -2,34 +2,54 @@
 
 ``candidate_loop`` lowers a :class:`~lagrange2c.emit.loopir.CandidateLoop` to C nodes
 for the model's geometry (host lists, rows of cells with their periodic images,
-layers of cells); ``lines`` prints C nodes; ``pair_function`` and ``pair_call``
+layers of cells); ``statements`` lowers the per-particle nodes (loads, stores,
+reductions, the Newton iteration, fused passes), ``particle_loop`` and
+``pass_function`` the loops over particles and the function of a pass (OpenMP
+for the threads); ``lines`` prints C nodes; ``pair_function`` and ``pair_call``
 print the one body of a pass and its calls.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from lagrange2c.emit.loopir import (
     CONTINUE,
+    Accumulate,
+    Accumulators,
     Block,
     CandidateLoop,
+    CombineSums,
+    Directive,
     For,
     FusedPass,
     Geometry,
     If,
+    Load,
+    NewtonIteration,
     Node,
     PairBody,
     PairFunction,
+    PairOnce,
+    ParticleLoop,
+    PassFunction,
+    Pointer,
+    ScatterSums,
+    Statement,
     Stmt,
+    Store,
 )
 
 INDENT = "    "
 
 
-def lines(nodes: tuple[Node, ...] | list[Node], depth: int = 0) -> list[str]:
+def lines(nodes: Sequence[Node], depth: int = 0) -> list[str]:
     """The C text of ``nodes``, one string per line, indented ``depth`` levels."""
     pad, out = INDENT * depth, []
     for node in nodes:
-        if isinstance(node, Stmt):
+        if isinstance(node, Directive):
+            out.append(node.text)
+        elif isinstance(node, Stmt):
             out += [pad + line for line in node.text.splitlines()]
         elif isinstance(node, If) and node.body == (CONTINUE,) and not node.orelse:
             out.append(f"{pad}if ({node.cond}) continue;")
@@ -179,6 +199,141 @@ def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
     return [If("ctx->nb", (host,), cells, comment="neighbour candidates given by the host")]
 
 
-def fused_pass(fused: FusedPass) -> list[Node]:
-    return [If(f"ctx->fuse_{fused.name}", tuple(Stmt(line) for line in fused.body),
-               comment=f"{fused.name} for particle i, here: one loop less")]
+def fused_pass(fused: FusedPass, g: Geometry | None = None) -> list[Node]:
+    body = (tuple(statements(fused.nodes, g)) if fused.nodes and g else
+            tuple(Stmt(line) for line in fused.body))
+    return [If(f"ctx->fuse_{fused.name}", body, comment=f"{fused.name} for particle i, here: one loop less")]
+
+
+def load(node: Load) -> Stmt:
+    return Stmt(f"const double {node.target} = {node.pointer}[{node.index}];")
+
+
+def store(node: Store) -> Stmt:
+    guard = f"if (!{node.unless}) " if node.unless else ""
+    return Stmt(f"{guard}{node.pointer}[{node.index}] = {node.value};")
+
+
+def accumulate(node: Accumulate) -> Stmt:
+    if node.op == "sum":
+        return Stmt(f"{node.name} += {node.value};")
+    return Stmt(f"if ({node.value} > {node.name}) {node.name} = {node.value};")
+
+
+def _newton(it: NewtonIteration, g: Geometry) -> list[Node]:
+    """Safeguarded Newton: a step that leaves the bracket [lo, hi] of the root
+    bisects it (or doubles the unknown while no upper bound is known)."""
+    u, res = it.unknown, it.residual
+    body = statements(it.body, g, declared=frozenset(r.name for r in it.reductions))
+    step = (Stmt(f"if ({res} < 0.0) lo = {u};\nelse hi = {u};"),
+            Stmt(f"double next = {u} - {res} / {it.slope};"),
+            Stmt("if (!(next > lo && next < hi)) /* outside the bracket: bisect, or expand */\n"
+                 f"{INDENT}next = hi < HUGE_VAL ? 0.5 * (lo + hi) : 2.0 * {u};"),
+            If(f"fabs(next - {u}) <= {it.tolerance} * {u}",
+               (Stmt("converged = 1; /* keep this iterate: the sums above belong to it */"), Stmt("break;"))),
+            Stmt(f"{u} = next;"))
+    return [Stmt(f"/* safeguarded Newton on {res}({u}) = 0, bracketed by [lo, hi] */"),
+            Stmt(f"double {u} = {it.initial};"), Stmt("double lo = 0.0, hi = HUGE_VAL;"),
+            Stmt("int converged = 0;"),
+            *(Stmt(f"double {r.name} = {r.init};") for r in it.reductions),
+            *(Stmt(f"double {name} = 0.0;") for name in it.state),
+            For("int iteration = 0", f"iteration < {it.max_iterations}", "++iteration",
+                (*body, *statements(it.inside, g), *step)),
+            Stmt(f"{it.unconverged}[i] = (unsigned char)!converged;"),
+            *statements(it.stores, g)]
+
+
+def statements(nodes: Sequence[Statement], g: Geometry | None,
+               declared: frozenset[str] = frozenset()) -> list[Node]:
+    """C nodes of the statements of a loop body; ``declared``: accumulators declared
+    outside (a Newton iteration's), which ``Accumulators`` then only resets."""
+    out: list[Node] = []
+    for node in nodes:
+        if isinstance(node, Load):
+            out.append(load(node))
+        elif isinstance(node, Store):
+            out.append(store(node))
+        elif isinstance(node, Accumulate):
+            out.append(accumulate(node))
+        elif isinstance(node, Accumulators):
+            out += [Stmt(f"{'' if r.name in declared else 'double '}{r.name} = {r.init};")
+                    for r in node.reductions]
+        elif isinstance(node, ScatterSums):
+            w = len(node.sums)
+            out += [Stmt(f"{node.buffer}[i * {w} + {k}] += {r.name};") for k, r in enumerate(node.sums)]
+        elif isinstance(node, CombineSums):
+            w = len(node.sums)
+            for k, r in enumerate(node.sums):
+                out += [Stmt(f"double {r.name} = 0.0;"),
+                        Stmt(f"for (int t = 0; t < ctx->num_threads; ++t) {r.name} += "
+                             f"{node.buffer}[((size_t)t * {node.count} + i) * {w} + {k}];")]
+        elif isinstance(node, (CandidateLoop, NewtonIteration)):
+            if g is None:
+                raise ValueError("a candidate loop is lowered for a geometry")
+            out += candidate_loop(node, g) if isinstance(node, CandidateLoop) else _newton(node, g)
+        elif isinstance(node, FusedPass):
+            out += fused_pass(node, g)
+        else:
+            out.append(node)
+    return out
+
+
+def _worksharing(directive: str) -> list[Node]:
+    return [Directive("#ifdef _OPENMP"), Directive(directive), Directive("#endif")]
+
+
+def particle_loop(loop: ParticleLoop, g: Geometry) -> list[Node]:
+    """for i in the loop's trip space (every particle, or the active ones), in a
+    parallel loop whose reduction is the finite check."""
+    parallel = loop.schedule == "parallel"  # (NAME_PARALLEL_FOR reduces the finite check)
+    if loop.reductions != (ParticleLoop.reductions if parallel else ()):
+        raise ValueError(f"a {loop.schedule} particle loop cannot reduce {loop.reductions}")
+    head: list[Node] = ([Stmt(f"{g.name.upper()}_PARALLEL_FOR")] if parallel
+                        else _worksharing("#pragma omp for schedule(static)"))
+    body: list[Node] = [Stmt("const size_t oi = ctx->order ? ctx->order[i] : i;")] if loop.output_index else []
+    body += [load(node) for node in loop.loads] + statements(loop.body, g)
+    trip = loop.trip
+    if trip.active is None:
+        return head + [For("size_t i = 0", f"i < {trip.count}", "++i", tuple(body), loop.comment)]
+    return head + [For("size_t k = 0", f"k < {trip.count}", "++k",
+                       (Stmt(f"const size_t i = {trip.active}[k];"), *body), loop.comment)]
+
+
+def pair_once(once: PairOnce, g: Geometry) -> list[Node]:
+    """Each thread zeroes and fills its copy of every particle's sums (pairs j > i
+    add to both), then one loop over i adds the copies in thread order."""
+    w, n = len(once.sums), once.combine.trip.count
+    region = (Directive("#ifdef _OPENMP"),
+              Stmt(f"double *const mine = {once.buffer} + (size_t)omp_get_thread_num() * {w} * {n};"),
+              Directive("#pragma omp for schedule(static)"), Directive("#else"),
+              Stmt(f"double *const mine = {once.buffer};"), Directive("#endif"),
+              Stmt(f"for (size_t k = 0; k < (size_t)ctx->num_threads * {w} * {n}; ++k) {once.buffer}[k] = 0.0;"),
+              *particle_loop(once.scatter, g))
+    return [*_worksharing("#pragma omp parallel num_threads(ctx->num_threads)"), Block(region),
+            *particle_loop(once.combine, g)]
+
+
+def pointer(node: Pointer) -> Stmt:
+    return Stmt(f"{'' if node.stored else 'const '}double *const {node.name} = {node.member};")
+
+
+def comment(text: Sequence[str]) -> list[str]:
+    """A C comment of the lines ``text`` (already made safe by csafe.comment_text)."""
+    return [("/* " if k == 0 else " * ") + line + (" */" if k == len(text) - 1 else "")
+            for k, line in enumerate(text)]
+
+
+def pass_function(fn: PassFunction, g: Geometry) -> list[str]:
+    """The pair functions of a pass, then the function of its loop(s) over particles."""
+    out: list[str] = []
+    for pair in fn.pair_functions:
+        out += pair_function(pair) + [""]
+    body: list[Node] = [Stmt(f"const {fn.particles} *p = ctx->p;"), *map(pointer, fn.pointers)]
+    if isinstance(fn.loop, PairOnce):  # (its loops and buffer index by n)
+        body += [Stmt(f"const size_t {fn.loop.combine.trip.count} = p->n;"), Stmt("double finite_check = 0.0;"),
+                 *pair_once(fn.loop, g)]
+    else:
+        body += [Stmt("double finite_check = 0.0;"), *particle_loop(fn.loop, g)]
+    body.append(Stmt("return finite_check;"))
+    head = [f"static double {fn.name}(const {fn.context} *ctx)", "{"]
+    return out + comment(fn.comment) + head + lines(body, 1) + ["}"]

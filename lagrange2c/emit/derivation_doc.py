@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import sympy as sp
 
 from lagrange2c import __version__
+from lagrange2c.emit import cprint
 from lagrange2c.emit.codegen import SPHCodePrinter, _PassPrinter
+from lagrange2c.emit.loopir import CandidateLoop, NewtonIteration, Statement
 from lagrange2c.front.kernels import SPHERE_MEASURE
 from lagrange2c.ir import symbols as S
+from lagrange2c.ir.equations import Pass
 from lagrange2c.ir.pairs import RINV, KernelF, R, particle, separation
 from lagrange2c.ir.symbols import Q
 
@@ -111,16 +116,26 @@ def markdown(model) -> str:
             "neighbours $j$ found with the cell list. This is the C that `lagrange2c emit` writes.", ""]
     printer = _PassPrinter(model.equations, SPHCodePrinter(spec.name))
     for ps in model.equations.passes:
-        ctx = printer(ps)
-        lines = list(ctx["loads_i"]) + list(ctx["before"])
-        if ps.neighbours:
-            lines += [f"double {acc} = 0.0;" for acc in ctx["accumulators"]]
-            lines.append(f"for j in neighbours(i) ({ps.neighbours}{', j != i' if ps.skip_self else ''}):")
-            # (the pair function's body: the sums through its pointer parameters)
-            lines += ["    " + line for line in ctx["pair"].body]
-        lines += list(ctx["after"])
+        printed = printer(ps)
+        lines = [cprint.load(node).text for node in printed["loads"]] + _loop_lines(printed["body"], ps)
         out += [f"### `{ps.name}`", "", ps.doc, "", "```c"] + lines + ["```", ""]
     return "\n".join(out)
+
+
+def _loop_lines(nodes: Sequence[Statement], ps: Pass) -> list[str]:
+    """The body of a pass's loop over i, its candidate loop as pseudo-code around the
+    pair function's body (and of an iteration, the sums it iterates)."""
+    lines: list[str] = []
+    for node in nodes:
+        if isinstance(node, NewtonIteration):
+            lines += _loop_lines(node.body, ps)
+        elif isinstance(node, CandidateLoop):
+            lines.append(f"for j in neighbours(i) ({ps.neighbours}{', j != i' if ps.skip_self else ''}):")
+            # (the pair function's body: the sums through its pointer parameters)
+            lines += ["    " + line for line in node.body.function.body]
+        else:
+            lines += cprint.lines(cprint.statements([node], None))
+    return lines
 
 
 def _constraint_section(dv, tex):

@@ -12,7 +12,7 @@ declarations and the reductions, not the expressions.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal, Union
 
 from lagrange2c.ir.kinds import Neighbours
@@ -25,6 +25,9 @@ PairLoopKind = Literal["host_lists", "cell_rows", "cell_layers", "all_pairs"]
 #: radius, or all (equations.Pass.neighbours); one closed set, defined in ir/kinds.
 Cutoff = Neighbours
 ReductionOp = Literal["sum", "max"]
+#: How a particle loop's iterations are shared between threads: a parallel loop of
+#: its own, or the work-shared loop of an enclosing parallel region (pair-once).
+Schedule = Literal["parallel", "in_region"]
 
 
 # ----------------------------------------------------------------------- C nodes
@@ -58,9 +61,16 @@ class If:
     comment: str | None = None
 
 
+@dataclass(frozen=True)
+class Directive:
+    """A preprocessor line (``#pragma``, ``#ifdef``), printed in the first column."""
+
+    text: str
+
+
 CONTINUE = Stmt("continue;")
 
-Node = Union[Stmt, Block, For, If]
+Node = Union[Stmt, Block, For, If, Directive]
 
 
 # ------------------------------------------------------------------ domain nodes
@@ -131,6 +141,8 @@ class FusedPass:
 
     name: str
     body: tuple[str, ...]
+    #: the same as nodes (loads, lines, stores, the finite check); lowered when given
+    nodes: tuple["Statement", ...] = ()
 
 
 @dataclass(frozen=True)
@@ -146,3 +158,157 @@ class Geometry:
     @property
     def support(self) -> str:
         return f"{self.name.upper()}_KERNEL_SUPPORT"
+
+
+# ------------------------------------------------------ per-particle domain nodes
+@dataclass(frozen=True)
+class Load:
+    """``const double target = pointer[index];``: particle ``index``'s value of an array."""
+
+    target: str
+    pointer: str
+    index: str = "i"
+
+
+@dataclass(frozen=True)
+class Store:
+    """``pointer[index] = value;``, skipped while the run-time flag ``unless`` is set
+    (a fused pass then holds the value as a local)."""
+
+    pointer: str
+    index: str
+    value: str
+    unless: str | None = None
+
+
+@dataclass(frozen=True)
+class Accumulate:
+    """One trip's share of a reduction of the enclosing loop: ``name op= value``."""
+
+    name: str
+    value: str
+    op: ReductionOp = "sum"
+
+
+@dataclass(frozen=True)
+class Accumulators:
+    """The declarations of a candidate loop's reductions, each from its ``init``."""
+
+    reductions: tuple[Reduction, ...]
+
+
+@dataclass(frozen=True)
+class NewtonIteration:
+    """The adaptive-h solve of particle i: a safeguarded Newton iteration on
+    ``residual(unknown) = 0``, bracketed, from ``initial``.  Each iteration runs
+    ``body`` (its lines and candidate loops, whose reductions ``reductions`` are
+    declared once before and reset on each iteration) and then the lines ``inside``
+    that compute the residual and its slope; ``state`` are the variables ``inside``
+    assigns, declared before the iteration so that the converged values outlive it.
+    After it: the convergence flag, then ``stores`` (the unknown's among them)."""
+
+    unknown: str
+    initial: str
+    residual: str
+    slope: str
+    max_iterations: int
+    tolerance: str
+    unconverged: str  # the flag array, set at i where the solve failed
+    reductions: tuple[Reduction, ...]
+    state: tuple[str, ...]
+    body: tuple["Statement", ...]
+    inside: tuple["Statement", ...]
+    stores: tuple["Statement", ...] = ()
+
+
+@dataclass(frozen=True)
+class ScatterSums:
+    """Pair-once, after particle i's candidates: its own sums added into its row of
+    the thread's copy ``buffer`` (``width`` sums a particle, side by side)."""
+
+    sums: tuple[Reduction, ...]
+    buffer: str = "mine"
+
+
+@dataclass(frozen=True)
+class CombineSums:
+    """Pair-once, second loop: particle i's sums, the threads' copies in ``buffer``
+    added in thread order (a result then depends on the thread count only at
+    round-off)."""
+
+    sums: tuple[Reduction, ...]
+    buffer: str = "ctx->once_sums"
+    count: str = "n"
+
+
+@dataclass(frozen=True)
+class Particles:
+    """The trip space of a particle loop: every particle i < ``count`` of the
+    evaluation's arrays, or, with ``active`` (a C expression of an index array of
+    ``count`` entries), only those it names; neighbours j range over all particles
+    either way."""
+
+    count: str = "p->n"
+    active: str | None = None
+
+
+@dataclass(frozen=True)
+class ParticleLoop:
+    """for i in ``trip``: the loop of one pass over the particles.  Its body, in
+    order: ``output_index`` (the caller's index oi of i, where results are stored
+    into the caller's arrays), the ``loads`` of particle i, then ``body``:
+    per-particle lines, accumulator declarations, candidate loops, a Newton
+    iteration, stores, reductions into ``reductions`` (the finite check) and a
+    fused pass.  ``schedule``: a parallel loop of its own or the work-shared loop of
+    an enclosing parallel region."""
+
+    trip: Particles
+    loads: tuple[Load, ...]
+    body: tuple["Statement", ...]
+    reductions: tuple[Reduction, ...] = (Reduction("finite_check", "sum"),)
+    output_index: bool = False
+    schedule: Schedule = "parallel"
+    comment: str | None = None
+
+
+@dataclass(frozen=True)
+class PairOnce:
+    """A symmetric pass that visits each pair once: ``scatter`` (over i, each pair
+    j > i adding to both particles' sums in the thread's copy ``buffer`` of
+    ``len(sums)`` sums a particle, in a parallel region), then ``combine`` (over i:
+    the copies added, then the per-particle lines)."""
+
+    sums: tuple[Reduction, ...]
+    scatter: ParticleLoop
+    combine: ParticleLoop
+    buffer: str = "ctx->once_sums"
+
+
+@dataclass(frozen=True)
+class Pointer:
+    """A local copy of an array's pointer (a struct member would be reloaded after
+    every call the compiler cannot see through)."""
+
+    name: str
+    member: str
+    stored: bool
+
+
+@dataclass(frozen=True)
+class PassFunction:
+    """``static double NAME(const CTX *ctx)``: one pass, its loop(s) over the
+    particles; it returns the finite check (0, or NaN if some result is not
+    finite).  ``pair_functions``: those its candidate loops call, printed before."""
+
+    name: str
+    context: str
+    particles: str  # the C type of ctx->p
+    comment: tuple[str, ...]
+    pointers: tuple[Pointer, ...]
+    loop: ParticleLoop | PairOnce
+    pair_functions: tuple[PairFunction, ...] = field(default=())
+
+
+#: What a loop body holds, in order (lowered by cprint.statements).
+Statement = Union[Stmt, Block, For, If, Load, Store, Accumulate, Accumulators, CandidateLoop,
+                  NewtonIteration, ScatterSums, CombineSums, FusedPass]
