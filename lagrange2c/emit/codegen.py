@@ -10,8 +10,11 @@ derivatives and loads are collected from the expressions.
 
 from __future__ import annotations
 
+from collections.abc import Collection, Iterable, Sequence
 from dataclasses import dataclass
 from functools import lru_cache
+from pathlib import Path
+from typing import Any, Literal
 
 import jinja2
 import sympy as sp
@@ -48,7 +51,8 @@ from lagrange2c.emit.printer import SPHCodePrinter, power_bases_to_temporaries
 from lagrange2c.errors import SpecError
 from lagrange2c.fileio import package_data
 from lagrange2c.ir import symbols as S
-from lagrange2c.ir.equations import Equations, Pass
+from lagrange2c.ir.equations import Array, Assignment, Equations, Pass
+from lagrange2c.ir.kinds import Neighbours, Side
 from lagrange2c.ir.pairs import RINV, SIGN_DX, KernelD2F, KernelDF, KernelF, R
 from lagrange2c.ir.symbols import Q
 from lagrange2c.optimise.fold import fold_constants
@@ -85,21 +89,24 @@ class EmittedSource:
     cdef: str  # the declarations of NAME.h, for cffi
     runtime: str  # l2c_runtime.h, which NAME.c includes
 
-    def files(self):
-        return {f"{self.name}.h": self.header, f"{self.name}.c": self.source,
-                RUNTIME_HEADER: self.runtime}
+    def files(self) -> dict[str, str]:
+        return {f"{self.name}.h": self.header, f"{self.name}.c": self.source, RUNTIME_HEADER: self.runtime}
 
 
-def _templates_dir():
+def _templates_dir() -> Path:
     return package_data("templates", "model.c.j2").parent
 
 
 @lru_cache(maxsize=1)
-def environment():
-    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(_templates_dir())),
-                             undefined=jinja2.StrictUndefined, trim_blocks=True,
-                             lstrip_blocks=True, keep_trailing_newline=True,
-                             autoescape=False)
+def environment() -> jinja2.Environment:
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(_templates_dir())),
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+        autoescape=False,
+    )
     env.filters["add_prefix"] = lambda s, prefix: f"{prefix}{s}"
     env.filters["add_suffix"] = lambda s, suffix: f"{s}{suffix}"
     env.filters["comment"] = comment_text  # every outside text in a C comment goes through it
@@ -115,93 +122,162 @@ def environment():
 CELL_SPLIT = {1: 2, 2: 3, 3: 2}
 
 
+#: Where a local pointer points: the evaluation's arrays (cell order), the work
+#: arrays of the context, or the caller's arrays (outputs, at the input index oi).
+Holder = Literal["p", "ctx", "out"]
+#: {local pointer: (holder, array, stored?)}: the arrays a function's printing touched
+Touched = dict[str, tuple[Holder, Array, bool]]
+#: {array name: None, or the run-time flag under which its store is skipped}
+ReadLater = dict[str, str | None]
+#: {symbol: its value, None for a load or the unknown}: what a loop over i holds
+Held = dict[sp.Symbol, Any]
+
+
+@dataclass(frozen=True)
+class _Cutoff:
+    """How far a candidate loop looks (radius) and which candidates it keeps."""
+
+    radius: str | None
+    lines: tuple[str, ...] = ()
+    cutoff2: str | None = None
+
+
+@dataclass
+class _Once:
+    """A pair-once pass before fusion: its scatter and combine loops over i."""
+
+    pair: PairFunction
+    sums: tuple[Reduction, ...]
+    scatter: tuple[list[Load], list[Statement]]
+    combine: tuple[list[Load], list[Statement]]
+    held: Held
+    touched: Touched
+    fused: tuple[FusedPass, Touched] | None = None
+
+
+@dataclass
+class _Printed:
+    """A pass before fusion: the loads and body of its loop over i, what that loop
+    holds (where a fused pass runs), its pair function and the arrays it touched."""
+
+    name: str
+    doc: str
+    neighbours: Neighbours | None
+    loads: list[Load]
+    body: list[Statement]
+    held: Held
+    pair: PairFunction | None
+    touched: Touched
+    fused: tuple[FusedPass, Touched] | None = None
+    once: _Once | None = None
+
+
 class _PassPrinter:
     """Turns one Pass into loop IR: the loads, body and pair function of its loop over i."""
 
-    def __init__(self, eqs: Equations, printer: SPHCodePrinter):
+    def __init__(self, eqs: Equations, printer: SPHCodePrinter) -> None:
         self.eqs = eqs
         self.printer = printer
         self.arrays = {a.name: a for a in eqs.arrays}
         self.geometry = self.geometry_of(eqs)
+        self.touched: Touched = {}
         # arrays each pass reads (either side): an output later passes read is also
         # kept in the cell-ordered copy; any other goes straight to the caller's array
-        self.reads = [{arr.name for arr, _ in map(self.array_of, self.used(ps, once=True))
-                       if arr is not None}
-                      for ps in eqs.passes]
+        self.reads = [
+            {arr.name for arr, _ in map(self.array_of, self.used(ps, once=True)) if arr is not None}
+            for ps in eqs.passes
+        ]
 
     @staticmethod
     def geometry_of(eqs: Equations) -> Geometry:
-        return Geometry(eqs.name, S.axes(eqs.dimension), tuple(bool(p) for p in eqs.periodic),
-                        tuple(_c_double(v) for v in (eqs.box_size or (0.0,) * eqs.dimension)), eqs.adaptive)
+        return Geometry(
+            eqs.name,
+            S.axes(eqs.dimension),
+            tuple(bool(p) for p in eqs.periodic),
+            tuple(_c_double(v) for v in (eqs.box_size or (0.0,) * eqs.dimension)),
+            eqs.adaptive,
+        )
 
-    def expr(self, e, aliases=None):
+    def expr(self, e: sp.Expr, aliases: dict[sp.Symbol, str] | None = None) -> str:
         with self.printer.aliased(aliases or {}):
             return self.printer.doprint(fold_constants(e))
 
-    def array_of(self, sym):
+    def array_of(self, sym: sp.Symbol) -> tuple[Array, Side] | tuple[None, None]:
         name = sym.name
         if len(name) > 2 and name[-2] == "_" and name[-1] in "ij" and name[:-2] in self.arrays:
-            return self.arrays[name[:-2]], name[-1]
+            return self.arrays[name[:-2]], ("i" if name[-1] == "i" else "j")
         return None, None
 
-    def access(self, array, holder=None, store=False) -> str:
+    def access(self, array: Array, holder: Holder | None = None, store: bool = False) -> str:
         """The local copy of an array's pointer (declared from what the printing
         touched, ``pointer_nodes``): a struct member would be reloaded after every
         call the compiler cannot see through, e.g. sqrt's errno path in the pair loop."""
+        holder = holder or self.holder(array)
         local = self.pointer(array, holder)
-        holder = local.split("_", 1)[0]
-        self.touched[local] = (holder, array, self.touched.get(local, (0, 0, False))[2] or store)
+        self.touched[local] = (holder, array, local in self.touched and self.touched[local][2] or store)
         return local
 
     @staticmethod
-    def pointer(array, holder=None) -> str:
+    def holder(array: Array) -> Holder:
+        return "ctx" if array.role == "work" else "p"
+
+    @classmethod
+    def pointer(cls, array: Array, holder: Holder | None = None) -> str:
         """The local pointer of an array: ctx_NAME (work), out_NAME, or p_NAME."""
-        return f"{holder or ('ctx' if array.role == 'work' else 'p')}_{array.name}"
+        return f"{holder or cls.holder(array)}_{array.name}"
 
     @staticmethod
-    def pointer_nodes(*touched) -> tuple[Pointer, ...]:
+    def pointer_nodes(*touched: Touched) -> tuple[Pointer, ...]:
         """The local pointers of the arrays the printing of a function touched."""
-        merged = {}
+        merged: Touched = {}
         for t in touched:
             for local, (holder, array, stored) in t.items():
-                merged[local] = (holder, array, stored or merged.get(local, (0, 0, False))[2])
-        return tuple(Pointer(local, f"{'ctx->out' if holder == 'out' else holder}->{array.name}", stored)
-                     for local, (holder, array, stored) in sorted(merged.items()))
+                merged[local] = (holder, array, stored or local in merged and merged[local][2])
+        return tuple(
+            Pointer(local, f"{'ctx->out' if holder == 'out' else holder}->{array.name}", stored)
+            for local, (holder, array, stored) in sorted(merged.items())
+        )
 
-    def read_later(self, k):
+    def read_later(self, k: int) -> ReadLater:
         """The arrays a pass after pass k reads: {name: None}, or {name: the run-time
         flag} for those only the pass fused into pass k reads (with the flag set,
         that pass has them as locals: no copy need be stored)."""
-        passes, later = self.eqs.passes, self.reads[k + 1:]
+        passes, later = self.eqs.passes, self.reads[k + 1 :]
         if not later:
             return {}
-        rest = set().union(*later[1:])
+        rest: set[str] = set().union(*later[1:])
         fused = passes[k + 1].fused_into == passes[k].name
-        return {name: f"ctx->fuse_{passes[k + 1].name}" if fused and name not in rest else None
-                for name in later[0] | rest}
+        return {
+            name: f"ctx->fuse_{passes[k + 1].name}" if fused and name not in rest else None
+            for name in later[0] | rest
+        }
 
-    def used(self, ps: Pass, once=False):
+    def used(self, ps: Pass, once: bool = False) -> set[sp.Symbol]:
         inside = ps.iterate.inside if ps.iterate else ()
-        used = set()
+        used: set[sp.Symbol] = set()
         for a in ps.before + ps.pair + ps.sums + (ps.sums_j if once else ()) + ps.maxima + ps.after + inside:
             used |= a.expr.free_symbols
         return used
 
-    def section(self, ps: Pass, exprs, defined, extra=()):
+    def section(
+        self, ps: Pass, exprs: Sequence[sp.Expr], defined: set[sp.Symbol], extra: Sequence[sp.Symbol] = ()
+    ) -> tuple[list[Load], list[Statement], set[sp.Symbol]]:
         """The loads and ``before`` lines that ``exprs`` need (a pass visiting pairs
         once has two loops over i, each declaring only what it uses)."""
         needed = set(extra).union(*(e.free_symbols for e in exprs))
-        chosen = []
+        chosen: list[Assignment] = []
         for a in reversed(ps.before):
             if a.target in needed:
                 chosen.append(a)
                 needed |= a.expr.free_symbols
         loaded = self.loaded(needed, "i", defined)
-        return (self.loads(loaded, "i"),
-                [Stmt(f"const double {a.target.name} = {self.expr(a.expr)};") for a in reversed(chosen)],
-                set(loaded) | {a.target for a in chosen})
+        return (
+            self.loads(loaded, "i"),
+            [Stmt(f"const double {a.target.name} = {self.expr(a.expr)};") for a in reversed(chosen)],
+            set(loaded) | {a.target for a in chosen},
+        )
 
-    def once(self, ps: Pass, read_later):
+    def once(self, ps: Pass, read_later: ReadLater) -> _Once:
         """A symmetric pass that visits each pair once (``sums_j``): one loop over
         pairs j > i adding to both particles, then one over i (loopir.PairOnce)."""
         self.touched = {}  # (the arrays this function reads and writes)
@@ -212,74 +288,108 @@ class _PassPrinter:
             self.access(self.arrays[a])
         slot = {a.target: k for k, a in enumerate(ps.sums)}
         # (a particle's sums side by side: one cache line takes all of a pair's updates)
-        to_j = [f"mine[j * {len(ps.sums)} + {slot[a.target]}] += {self.expr(a.expr)};"
-                for a in ps.sums_j]
+        to_j = [f"mine[j * {len(ps.sums)} + {slot[a.target]}] += {self.expr(a.expr)};" for a in ps.sums_j]
         start = {a.target.name: self.expr(a.expr) for a in ps.sums_self}  # the j = i terms
         loads_pair, before_pair, _ = self.section(
-            ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j + ps.sums_self], defined, cutoff)
+            ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j + ps.sums_self], defined, cutoff
+        )
         loads_final, before_final, scope = self.section(ps, [a.expr for a in ps.after], defined)
-        held = {sym: exprs.get(sym) for exprs in [{a.target: a.expr for a in ps.before}]
-                for sym in scope}
-        fn = self.pair_function(f"{self.eqs.name}_{ps.name}_once_pair", ps, self.used(ps, once=True),
-                                defined, to_j, start)
-        loop = self.candidate_loop(ps, fn, **self.symmetric_cutoff(), pair_once=True)
+        held = {sym: exprs.get(sym) for exprs in [{a.target: a.expr for a in ps.before}] for sym in scope}
+        fn = self.pair_function(
+            f"{self.eqs.name}_{ps.name}_once_pair", ps, self.used(ps, once=True), defined, to_j, start
+        )
+        loop = self.candidate_loop(ps, fn, self.symmetric_cutoff(), pair_once=True)
         sums = tuple(Reduction(a.target.name, "sum") for a in ps.sums)
-        return dict(pair=fn, sums=sums, scatter=(loads_pair, [*before_pair, Accumulators(fn.reductions), loop,
-                                                              ScatterSums(sums)]),
-                    combine=(loads_final, [*before_final, CombineSums(sums), *self.after_nodes(ps, read_later)]),
-                    # held in the loop after the pairs: {symbol: its value, None if loaded}
-                    held=held | {a.target: a.expr for a in ps.after}, touched=self.touched, fused=None)
+        scatter: list[Statement] = [*before_pair, Accumulators(fn.reductions), loop, ScatterSums(sums)]
+        combine: list[Statement] = [*before_final, CombineSums(sums), *self.after_nodes(ps, read_later)]
+        # (held in the loop after the pairs)
+        return _Once(
+            fn,
+            sums,
+            (loads_pair, scatter),
+            (loads_final, combine),
+            held | {a.target: a.expr for a in ps.after},
+            self.touched,
+        )
 
-    def symmetric_cutoff(self):
+    def symmetric_cutoff(self) -> _Cutoff:
         """A pair interacts within the larger of the two kernels' reaches."""
-        support = f"{self.eqs.name.upper()}_KERNEL_SUPPORT"
         # (a ternary, not fmax: fmax is a libm call in the innermost loop)
-        return dict(radius="reach_i" if self.eqs.adaptive else "c->reach", cutoff2="reach_ij * reach_ij",
-                    cutoff=("const double h_j_cut = p_h[j];",
-                            f"const double reach_ij = {support} * (h_i > h_j_cut ? h_i : h_j_cut);"))
+        return _Cutoff(
+            "reach_i" if self.eqs.adaptive else "c->reach",
+            (
+                "const double h_j_cut = p_h[j];",
+                f"const double reach_ij = {self.geometry.support} * (h_i > h_j_cut ? h_i : h_j_cut);",
+            ),
+            "reach_ij * reach_ij",
+        )
 
-    def pair_function(self, name, ps: Pass, used, defined, to_j=(), start=None) -> PairFunction:
+    def pair_function(
+        self,
+        name: str,
+        ps: Pass,
+        used: set[sp.Symbol],
+        defined: set[sp.Symbol],
+        to_j: Sequence[str] = (),
+        start: dict[str, str] | None = None,
+    ) -> PairFunction:
         """The pair body of pass ``ps`` as one function, called from each of the pass's
         candidate loops (host lists, cell rows, layered cells).  It takes what the body
         reads by name (the separation, particle i's values, the arrays read at j) and
         the pass's accumulators by pointer; inlined, they are the loop's own registers."""
         one_d = self.eqs.dimension == 1
-        reads = set().union(*(a.expr.free_symbols for a in ps.pair + ps.sums + ps.maxima + ps.sums_j))
+        reads: set[sp.Symbol] = set().union(
+            *(a.expr.free_symbols for a in ps.pair + ps.sums + ps.maxima + ps.sums_j)
+        )
         j_loads = self.loaded(used, "j", defined)
         local = {a.target for a in ps.pair} | set(j_loads) | {R, RINV, SIGN_DX}
         separation = [sp.Symbol("d" + a, real=True) for a in S.axes(self.eqs.dimension)]
         needs_dx = one_d and (R in reads or RINV in reads or SIGN_DX in reads)
         double = "const double"
         params = [Param("const size_t", "j")] if j_loads or to_j else []
-        params += [Param(double, d.name) for d in separation
-                   if d in reads or (needs_dx and d.name == "dx")]
+        params += [Param(double, d.name) for d in separation if d in reads or (needs_dx and d.name == "dx")]
         params += [Param(double, "r2")] if not one_d and (R in reads or RINV in reads) else []
-        params += [Param(double, sym.name)
-                   for sym in sorted(reads - local - set(separation), key=lambda sym: sym.name)]
-        params += [Param("const double *const", self.pointer(self.array_of(sym)[0])) for sym in j_loads]
+        params += [
+            Param(double, sym.name)
+            for sym in sorted(reads - local - set(separation), key=lambda sym: sym.name)
+        ]
+        params += [Param("const double *const", self.pointer(self.array_at(sym))) for sym in j_loads]
         params += [Param("double *const", "mine")] if to_j else []
         start = start or {}  # (pair-once: a sum starts from particle i's own term)
-        reductions = tuple([Reduction(a.target.name, "sum", start.get(a.target.name, "0.0")) for a in ps.sums]
-                           + [Reduction(a.target.name, "max") for a in ps.maxima])
+        reductions = tuple(
+            [Reduction(a.target.name, "sum", start.get(a.target.name, "0.0")) for a in ps.sums]
+            + [Reduction(a.target.name, "max") for a in ps.maxima]
+        )
         params += [Param("double *const", r.name, reduction=True) for r in reductions]
-        return PairFunction(name, tuple(params),
-                            tuple(self.pair_lines(ps, reads, defined, j_loads) + list(to_j)), reductions)
+        return PairFunction(
+            name, tuple(params), tuple(self.pair_lines(ps, reads, defined, j_loads) + list(to_j)), reductions
+        )
 
-    def candidate_loop(self, ps: Pass, fn: PairFunction, radius: str | None, cutoff: tuple[str, ...] = (),
-                       cutoff2: str | None = None, pair_once: bool = False) -> CandidateLoop:
+    def candidate_loop(
+        self, ps: Pass, fn: PairFunction, cut: _Cutoff, pair_once: bool = False
+    ) -> CandidateLoop:
         """The loop over the candidates j of particle i, from the sources that serve
         the pass (host lists unless pair-once; layers of cells for adaptive h)."""
         layered: tuple[PairLoopKind, ...] = (
-            ("cell_layers",) if self.eqs.adaptive and ps.neighbours == "symmetric" else ())
+            ("cell_layers",) if self.eqs.adaptive and ps.neighbours == "symmetric" else ()
+        )
         sources: tuple[PairLoopKind, ...] = (
-            ("all_pairs",) if ps.neighbours == "all" else
-            ("cell_rows", *layered) if pair_once else ("host_lists", "cell_rows", *layered))
+            ("all_pairs",)
+            if ps.neighbours == "all"
+            else ("cell_rows", *layered)
+            if pair_once
+            else ("host_lists", "cell_rows", *layered)
+        )
         assert ps.neighbours is not None
-        return CandidateLoop(sources, ps.neighbours, radius, PairBody(fn, ps.skip_self, cutoff, cutoff2), pair_once)
+        return CandidateLoop(
+            sources, ps.neighbours, cut.radius, PairBody(fn, ps.skip_self, cut.lines, cut.cutoff2), pair_once
+        )
 
-    def pair_lines(self, ps: Pass, reads, defined, j_loads):
+    def pair_lines(
+        self, ps: Pass, reads: set[sp.Symbol], defined: set[sp.Symbol], j_loads: list[sp.Symbol]
+    ) -> list[str]:
         """The lines of a pair function (accumulators are its pointer parameters)."""
-        pair = []
+        pair: list[str] = []
         one_d = self.eqs.dimension == 1
         if R in reads or RINV in reads:
             pair.append("const double r = fabs(dx);" if one_d else "const double r = sqrt(r2);")
@@ -291,12 +401,13 @@ class _PassPrinter:
         pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
         pair += [f"*{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
         for a in ps.maxima:
-            pair += [f"const double {a.target.name}_pair = {self.expr(a.expr)};",
-                     f"if ({a.target.name}_pair > *{a.target.name}) *{a.target.name} = "
-                     f"{a.target.name}_pair;"]
+            pair += [
+                f"const double {a.target.name}_pair = {self.expr(a.expr)};",
+                f"if ({a.target.name}_pair > *{a.target.name}) *{a.target.name} = {a.target.name}_pair;",
+            ]
         return pair
 
-    def after_nodes(self, ps: Pass, read_later) -> list[Statement]:
+    def after_nodes(self, ps: Pass, read_later: ReadLater) -> list[Statement]:
         after: list[Statement] = []
         checked = []
         for a in ps.after:
@@ -309,12 +420,12 @@ class _PassPrinter:
         return after + self.check(checked)
 
     @staticmethod
-    def check(names) -> list[Statement]:
+    def check(names: list[str]) -> list[Statement]:
         """One add per particle: NaN or inf in any of the results makes it NaN."""
         total = names[0] if len(names) == 1 else f"({' + '.join(names)})"
         return [Accumulate("finite_check", f"{total} * 0.0")] if names else []
 
-    def store(self, array, value, read_later) -> list[Statement]:
+    def store(self, array: Array, value: str, read_later: ReadLater) -> list[Statement]:
         """Particle i's value of an array stored (``after_nodes`` adds the results to
         the finite-result check).
 
@@ -333,16 +444,31 @@ class _PassPrinter:
             out.append(Store(self.access(array, holder="out", store=True), "oi", value))
         return out
 
-    def loaded(self, used, side, defined):
+    def loaded(
+        self, used: Iterable[sp.Symbol], side: Side, defined: Collection[sp.Symbol]
+    ) -> list[sp.Symbol]:
         """The symbols of ``used`` that are loads from particle ``side``'s arrays."""
-        return [sym for sym in sorted(used, key=lambda s: s.name)
-                if self.array_of(sym)[1] == side and sym not in defined]
+        return [
+            sym
+            for sym in sorted(used, key=lambda s: s.name)
+            if self.array_of(sym)[1] == side and sym not in defined
+        ]
 
-    def loads(self, symbols, side, defined=frozenset()) -> list[Load]:
-        return [Load(sym.name, self.access(self.array_of(sym)[0]), side)
-                for sym in self.loaded(symbols, side, defined)]
+    def array_at(self, sym: sp.Symbol) -> Array:
+        """The array of a load or store ``<array>_i`` / ``<array>_j``."""
+        array, _ = self.array_of(sym)
+        assert array is not None, sym
+        return array
 
-    def fused(self, ps: Pass, held):
+    def loads(
+        self, symbols: Iterable[sp.Symbol], side: Side, defined: Collection[sp.Symbol] = frozenset()
+    ) -> list[Load]:
+        return [
+            Load(sym.name, self.access(self.array_at(sym)), side)
+            for sym in self.loaded(symbols, side, defined)
+        ]
+
+    def fused(self, ps: Pass, held: Held) -> tuple[FusedPass, Touched]:
         """The lines of per-particle pass ``ps`` run inside a loop that holds ``held``
         ({symbol: value}): a value held there is not computed again (the same name is
         not declared again, another name is printed as the held one), and a temporary
@@ -353,7 +479,9 @@ class _PassPrinter:
         defined = {a.target for a in ps.before + ps.after}
         loads = self.loads([s for s in self.used(ps) if s not in held], "i", defined)
         by_value = {e: sym for sym, e in held.items() if e is not None}
-        aliases, renamed, checked = {}, set(), []
+        aliases: dict[sp.Symbol, str] = {}
+        renamed: set[sp.Symbol] = set()
+        checked: list[str] = []
         read_later = self.read_later(self.eqs.passes.index(ps))
         nodes: list[Statement] = list(loads)
         for a in ps.before + ps.after:
@@ -364,8 +492,11 @@ class _PassPrinter:
                 if a.target in held:
                     renamed.add(a.target)
                     aliases[a.target] = f"{a.target.name}_{ps.name}"
-                nodes.append(Stmt(f"const double {aliases.get(a.target, a.target.name)} = "
-                                  f"{self.expr(a.expr, aliases)};"))
+                nodes.append(
+                    Stmt(
+                        f"const double {aliases.get(a.target, a.target.name)} = {self.expr(a.expr, aliases)};"
+                    )
+                )
             array, side = self.array_of(a.target)
             if array is not None and side == "i" and a in ps.after:
                 name = aliases.get(a.target, a.target.name)
@@ -376,18 +507,18 @@ class _PassPrinter:
         body = tuple(cprint.lines(cprint.statements(nodes, None)))
         return FusedPass(ps.name, body, tuple(nodes)), self.touched
 
-    def __call__(self, ps: Pass) -> dict:
+    def __call__(self, ps: Pass) -> _Printed:
         """A pass's parts before fusion; one that visits pairs once also has its
         gather variant printed (for host neighbour lists, which need not be symmetric)."""
         self.touched = {}
         if not ps.sums_j:
             return self.print_pass(ps, ps)
+        assert ps.gather_variant is not None  # (a pair-once pass has one)
         printed = self.print_pass(ps.gather_variant, ps)
-        k = self.eqs.passes.index(ps)
-        printed["once"] = self.once(ps, self.read_later(k))
+        printed.once = self.once(ps, self.read_later(self.eqs.passes.index(ps)))
         return printed
 
-    def print_pass(self, ps: Pass, listed: Pass) -> dict:
+    def print_pass(self, ps: Pass, listed: Pass) -> _Printed:
         """The loads and body of the loop over i of pass ``ps`` (listed as ``listed``),
         what that loop holds (where a fused pass runs) and the pair function."""
         axes = S.axes(self.eqs.dimension)
@@ -409,55 +540,76 @@ class _PassPrinter:
         # what the loop body over i holds where a fused pass runs, {symbol: its value, or
         # None for a load or the unknown}: with an iteration, `before` is inside its loop
         held = dict.fromkeys(loaded) | {
-            a.target: a.expr for a in (() if ps.iterate else ps.before) + inside + ps.after}
+            a.target: a.expr for a in (() if ps.iterate else ps.before) + inside + ps.after
+        }
         if ps.iterate:
             held[ps.iterate.unknown] = None
-        before: list[Statement] = [Stmt(f"const double {a.target.name} = {self.expr(a.expr)};")
-                                   for a in ps.before]
-        pair, neighbours = None, []
+        before: list[Statement] = [
+            Stmt(f"const double {a.target.name} = {self.expr(a.expr)};") for a in ps.before
+        ]
+        pair, neighbours = None, list[Statement]()
         if ps.neighbours:
-            cut: dict = dict(radius=None)
+            cut = _Cutoff(None)
             if ps.neighbours == "gather":
                 before.append(Stmt(f"const double radius_i = {self.geometry.support} * h_i;"))
-                cut = dict(radius="radius_i", cutoff2="radius_i * radius_i")
+                cut = _Cutoff("radius_i", cutoff2="radius_i * radius_i")
             elif ps.neighbours == "symmetric":
                 cut = self.symmetric_cutoff()
             elif ps.neighbours == "radius":
-                cut = dict(radius=_c_double(ps.cutoff), cutoff2=_c_double(ps.cutoff**2))
+                assert ps.cutoff is not None
+                cut = _Cutoff(_c_double(ps.cutoff), cutoff2=_c_double(ps.cutoff**2))
             pair = self.pair_function(f"{self.eqs.name}_{ps.name}_pair", ps, used, defined)
-            loop = self.candidate_loop(ps, pair, **cut)
+            loop = self.candidate_loop(ps, pair, cut)
             neighbours = [Accumulators(loop.reductions), loop]
         body: list[Statement] = [*before, *neighbours]
         if ps.iterate:
             body = [self.newton(ps, body, read_later)]
-        return dict(name=ps.name, doc=ps.doc, neighbours=ps.neighbours, loads=loads,
-                    body=body + self.after_nodes(ps, read_later), held=held, pair=pair,
-                    touched=self.touched, fused=None, once=None)
+        return _Printed(
+            ps.name,
+            ps.doc,
+            ps.neighbours,
+            loads,
+            body + self.after_nodes(ps, read_later),
+            held,
+            pair,
+            self.touched,
+        )
 
-    def newton(self, ps: Pass, body: list[Statement], read_later) -> NewtonIteration:
+    def newton(self, ps: Pass, body: list[Statement], read_later: ReadLater) -> NewtonIteration:
         """The adaptive-h solve around ``body`` (the ``before`` lines and the
         candidate loop): each iteration's ``inside`` gives the residual and slope."""
         it = ps.iterate
         assert it is not None
-        array, _ = self.array_of(it.unknown)
+        array = self.array_at(it.unknown)
         u = it.unknown.name
-        stored = [(a.target.name, arr) for a in it.inside
-                  for arr in [self.array_of(a.target)[0]] if arr is not None]
-        stores = [Store(f"p->{array.name}", "i", u), Accumulate("finite_check", f"{u} * 0.0")]
+        stored = [
+            (a.target.name, arr) for a in it.inside for arr in [self.array_of(a.target)[0]] if arr is not None
+        ]
+        stores: list[Statement] = [
+            Store(f"p->{array.name}", "i", u),
+            Accumulate("finite_check", f"{u} * 0.0"),
+        ]
         stores += [node for name, arr in stored for node in self.store(arr, name, read_later)]
         stores += self.check([name for name, arr in stored if arr.role != "work"])
         return NewtonIteration(
-            unknown=u, initial=f"p->{array.name}[i]", residual=it.residual.name, slope=it.slope.name,
-            max_iterations=it.max_iterations, tolerance="ctx->h_tolerance", unconverged="ctx->unconverged",
+            unknown=u,
+            initial=f"p->{array.name}[i]",
+            residual=it.residual.name,
+            slope=it.slope.name,
+            max_iterations=it.max_iterations,
+            tolerance="ctx->h_tolerance",
+            unconverged="ctx->unconverged",
             reductions=tuple(Reduction(a.target.name, "sum") for a in ps.sums)
             + tuple(Reduction(a.target.name, "max") for a in ps.maxima),
-            state=tuple(a.target.name for a in it.inside), body=tuple(body),
+            state=tuple(a.target.name for a in it.inside),
+            body=tuple(body),
             inside=tuple(Stmt(f"{a.target.name} = {self.expr(a.expr)};") for a in it.inside),
-            stores=tuple(stores))
+            stores=tuple(stores),
+        )
 
 
-def _kernel_functions(eqs: Equations, printer: SPHCodePrinter):
-    used = set()
+def _kernel_functions(eqs: Equations, printer: SPHCodePrinter) -> list[dict[str, Any]]:
+    used: set[type] = set()
     for ps in eqs.passes:
         for a in ps.before + ps.pair + ps.sums + ps.after + (ps.iterate.inside if ps.iterate else ()):
             used |= {type(f) for f in a.expr.atoms(KernelF, KernelDF, KernelD2F)}
@@ -483,14 +635,14 @@ def _kernel_functions(eqs: Equations, printer: SPHCodePrinter):
     return out
 
 
-def _tolerance(eqs):
+def _tolerance(eqs: Equations) -> float:
     for ps in eqs.passes:
         if ps.iterate:
             return float(ps.iterate.tolerance)
     return 0.0
 
 
-def _density_outputs(eqs):
+def _density_outputs(eqs: Equations) -> list[str]:
     """Arrays the first (density) pass writes: what the force stage reads back."""
     first = eqs.passes[0]
     targets = [a.target for a in first.after + (first.iterate.inside if first.iterate else ())]
@@ -498,52 +650,73 @@ def _density_outputs(eqs):
     return sorted({t.name[:-2] for t in targets if t.name.endswith("_i") and t.name[:-2] in names})
 
 
-def _sorted_arrays(eqs, reads, density_outputs):
+def _sorted_arrays(eqs: Equations, reads: list[set[str]], density_outputs: list[str]) -> list[str]:
     """Arrays the passes read through the cell-ordered copies: the inputs, and the
     outputs some pass reads back (rho in the force pass, say)."""
-    reads = set().union(*reads)
-    return [a.name for a in eqs.arrays if a.role in ("input", "inout")
-            or (a.role == "output" and (a.name in reads or a.name in density_outputs))]
+    read: set[str] = set().union(*reads)
+    return [
+        a.name
+        for a in eqs.arrays
+        if a.role in ("input", "inout")
+        or (a.role == "output" and (a.name in read or a.name in density_outputs))
+    ]
 
 
-def _simulation_context(eqs):
+def _simulation_context(eqs: Equations) -> dict[str, Any]:
     sim = eqs.simulation
     if sim is None:
-        return dict(simulation=False, walls=False, dissipation=False, evolved=[],
-                    evolved_inputs=[], advanced=[])
+        return dict(
+            simulation=False, walls=False, dissipation=False, evolved=[], evolved_inputs=[], advanced=[]
+        )
     names = {a.name for a in eqs.arrays}
     evolved = [(f, f"d{f}_dt") for f in ([sim.heat_field] if sim.heat_field else [])]
     if "alpha" in names:
         evolved.append(("alpha", "dalpha_dt"))
     inputs = [f for f, _ in evolved if eqs.array(f).role == "input"]
     axes = S.axes(eqs.dimension)
-    return dict(simulation=True, walls=sim.walls, dissipation=sim.dissipation is not None,
-                evolved=evolved, evolved_inputs=inputs,
-                advanced=list(axes) + ["v" + a for a in axes] + inputs)  # (advance writes them)
+    return dict(
+        simulation=True,
+        walls=sim.walls,
+        dissipation=sim.dissipation is not None,
+        evolved=evolved,
+        evolved_inputs=inputs,
+        advanced=list(axes) + ["v" + a for a in axes] + inputs,
+    )  # (advance writes them)
 
 
 SCRATCH_FIXED = 10
 
 
-def render_context(eqs: Equations):
+def render_context(eqs: Equations) -> dict[str, Any]:
     printer = SPHCodePrinter(eqs.name)
     pass_printer = _PassPrinter(eqs, printer)
     density_outputs = _density_outputs(eqs)
     d = eqs.dimension
     info = dict(eqs.info)
     periodic_axes = [a for a, p in zip(S.axes(d), eqs.periodic) if p]
-    boundaries = ("open" if not periodic_axes else
-                  f"periodic in {', '.join(periodic_axes)}, box lower {list(eqs.box_lower)} "
-                  f"size {list(eqs.box_size)}")
+    boundaries = (
+        "open"
+        if not periodic_axes
+        else f"periodic in {', '.join(periodic_axes)}, box lower {list(eqs.box_lower)} "
+        f"size {list(eqs.box_size)}"
+    )
     sorted_arrays = _sorted_arrays(eqs, pass_printer.reads, density_outputs)
     return dict(
-        name=eqs.name, NAME=eqs.name.upper(), version=__version__, dimension=d,
-        axes=S.axes(d), spec=info.get("spec", "<unknown>"),
-        spec_sha256=info.get("spec_sha256", "")[:16] or "n/a", kernel=info.get("kernel", ""),
-        boundaries=boundaries, errors=ERRORS, arrays=eqs.arrays,
+        name=eqs.name,
+        NAME=eqs.name.upper(),
+        version=__version__,
+        dimension=d,
+        axes=S.axes(d),
+        spec=info.get("spec", "<unknown>"),
+        spec_sha256=info.get("spec_sha256", "")[:16] or "n/a",
+        kernel=info.get("kernel", ""),
+        boundaries=boundaries,
+        errors=ERRORS,
+        arrays=eqs.arrays,
         # the struct's members in order, with their roles: NAME_FIELDS of the ABI check
         abi_fields=" ".join(f"{a.name}:{a.role}" for a in eqs.arrays if a.role != "work"),
-        work_arrays=eqs.arrays_with_role("work"), adaptive=eqs.adaptive,
+        work_arrays=eqs.arrays_with_role("work"),
+        adaptive=eqs.adaptive,
         h_tolerance=repr(_tolerance(eqs)),
         support=_c_double(eqs.kernel_support),
         periodic=[1 if p else 0 for p in eqs.periodic],
@@ -558,83 +731,131 @@ def render_context(eqs: Equations):
         # block's largest h and reach, the unconverged flags, the pair-once sums, and
         # the copies and work arrays
         scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")),
-        **_pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes])))
+        **_pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes])),
+    )
 
 
-def _fuse_passes(eqs: Equations, pass_printer: _PassPrinter, printed: list[dict]) -> list[dict]:
+def _fuse_passes(eqs: Equations, pass_printer: _PassPrinter, printed: list[_Printed]) -> list[_Printed]:
     """Print each pass marked ``fused_into`` (optimise.fuse_particle_passes) inside
     the loop of the pass before it, against what that loop holds."""
     for k, ps in enumerate(eqs.passes):
         if not ps.fused_into:
             continue
         outer = printed[k - 1]
-        outer["fused"] = pass_printer.fused(ps, outer["held"])
-        if outer["once"]:  # there it runs in the loop after the pairs, with other values held
-            outer["once"]["fused"] = pass_printer.fused(ps, outer["once"]["held"])
+        outer.fused = pass_printer.fused(ps, outer.held)
+        if outer.once:  # there it runs in the loop after the pairs, with other values held
+            outer.once.fused = pass_printer.fused(ps, outer.once.held)
     return printed
 
 
-def _stores_out(*touched) -> bool:
+def _stores_out(*touched: Touched) -> bool:
     """Whether a loop stores into the caller's arrays (at the particle's input index oi)."""
     return any(holder == "out" for t in touched for holder, _, _ in t.values())
 
 
-def _pass_functions(eqs: Equations, printed: list[dict]) -> list[PassFunction]:
+def _with_fused(
+    body: Sequence[Statement], fused: tuple[FusedPass, Touched] | None
+) -> tuple[tuple[Statement, ...], Touched]:
+    """A loop body with the pass fused into it at its end, and what that pass touched."""
+    return (tuple(body) + (fused[0],), fused[1]) if fused else (tuple(body), {})
+
+
+def _pass_functions(eqs: Equations, printed: list[_Printed]) -> list[PassFunction]:
     """The function of each pass (and of its pair-once variant), its fused pass in its loop."""
     context, particles = f"{eqs.name}_context", f"{eqs.name}_particles"
+    in_cells = "particles are in cell order here"
     out = []
     for ps in printed:
-        fused, fused_touched = ps["fused"] or (None, {})
-        in_cells = ps["neighbours"] and ps["neighbours"] != "all"
-        loop = ParticleLoop(Particles(), tuple(ps["loads"]), (*ps["body"], *([fused] if fused else [])),
-                            output_index=_stores_out(ps["touched"], fused_touched),
-                            comment="particles are in cell order here" if in_cells else None)
-        out.append(PassFunction(
-            f"{eqs.name}_{ps['name']}", context, particles,
-            (f"{ps['name']}: {comment_text(ps['doc'])}",
-             "Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise."),
-            _PassPrinter.pointer_nodes(ps["touched"], fused_touched), loop,
-            (ps["pair"],) if ps["pair"] else ()))
-        once = ps["once"]
+        body, fused_touched = _with_fused(ps.body, ps.fused)
+        loop = ParticleLoop(
+            Particles(),
+            tuple(ps.loads),
+            body,
+            output_index=_stores_out(ps.touched, fused_touched),
+            comment=in_cells if ps.neighbours and ps.neighbours != "all" else None,
+        )
+        out.append(
+            PassFunction(
+                f"{eqs.name}_{ps.name}",
+                context,
+                particles,
+                (
+                    f"{ps.name}: {comment_text(ps.doc)}",
+                    "Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise.",
+                ),
+                _PassPrinter.pointer_nodes(ps.touched, fused_touched),
+                loop,
+                (ps.pair,) if ps.pair else (),
+            )
+        )
+        once = ps.once
         if not once:
             continue
-        fused, fused_touched = once["fused"] or (None, {})
-        (scatter_loads, scatter), (combine_loads, combine) = once["scatter"], once["combine"]
+        combine, fused_touched = _with_fused(once.combine[1], once.fused)
         pair_once = PairOnce(
-            once["sums"],
-            ParticleLoop(Particles("n"), tuple(scatter_loads), tuple(scatter), reductions=(),
-                         schedule="in_region", comment="particles are in cell order here"),
-            ParticleLoop(Particles("n"), tuple(combine_loads), (*combine, *([fused] if fused else [])),
-                         output_index=_stores_out(once["touched"], fused_touched)))
-        out.append(PassFunction(
-            f"{eqs.name}_{ps['name']}_once", context, particles,
-            (f"{ps['name']}, each pair visited once: pairs j > i (in cell order) add to the sums",
-             "of both particles, each thread into its own copy; the copies are then added in",
-             "thread order, so a result depends on the thread count only at round-off."),
-            _PassPrinter.pointer_nodes(once["touched"], fused_touched), pair_once, (once["pair"],)))
+            once.sums,
+            ParticleLoop(
+                Particles("n"),
+                tuple(once.scatter[0]),
+                tuple(once.scatter[1]),
+                reductions=(),
+                schedule="in_region",
+                comment=in_cells,
+            ),
+            ParticleLoop(
+                Particles("n"),
+                tuple(once.combine[0]),
+                combine,
+                output_index=_stores_out(once.touched, fused_touched),
+            ),
+        )
+        out.append(
+            PassFunction(
+                f"{eqs.name}_{ps.name}_once",
+                context,
+                particles,
+                (
+                    f"{ps.name}, each pair visited once: pairs j > i (in cell order) add to the sums",
+                    "of both particles, each thread into its own copy; the copies are then added in",
+                    "thread order, so a result depends on the thread count only at round-off.",
+                ),
+                _PassPrinter.pointer_nodes(once.touched, fused_touched),
+                pair_once,
+                (once.pair,),
+            )
+        )
     return out
 
 
-def _pass_context(eqs: Equations, printed: list[dict]) -> dict:
+def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
     """What the template's skeleton needs of the passes: their names and flags for the
     context struct and the calls, and the printed pass functions."""
     geometry = _PassPrinter.geometry_of(eqs)
-    passes = [dict(name=ps.name, fused_into=ps.fused_into, iterate=ps.iterate is not None,
-                   once=out["once"] is not None, fused=out["fused"][0].name if out["fused"] else None)
-              for ps, out in zip(eqs.passes, printed)]
-    return dict(passes=passes, once_sums=max((len(out["once"]["sums"]) for out in printed if out["once"]),
-                                              default=0),
-                pass_functions=["\n".join(cprint.pass_function(fn, geometry))
-                                for fn in _pass_functions(eqs, printed)])
+    passes = [
+        dict(
+            name=ps.name,
+            fused_into=ps.fused_into,
+            iterate=ps.iterate is not None,
+            once=out.once is not None,
+            fused=out.fused[0].name if out.fused else None,
+        )
+        for ps, out in zip(eqs.passes, printed)
+    ]
+    return dict(
+        passes=passes,
+        once_sums=max((len(out.once.sums) for out in printed if out.once), default=0),
+        pass_functions=[
+            "\n".join(cprint.pass_function(fn, geometry)) for fn in _pass_functions(eqs, printed)
+        ],
+    )
 
 
-def _symbol_names(eqs: Equations):
+def _symbol_names(eqs: Equations) -> dict[str, bool]:
     """{name: assigned?} of every symbol a pass (or its gather variant) prints."""
-    names = {}
+    names: dict[str, bool] = {}
     for ps in eqs.passes + tuple(p.gather_variant for p in eqs.passes if p.gather_variant):
         inside = ps.iterate.inside if ps.iterate else ()
-        for a in (ps.before + ps.pair + ps.sums + ps.sums_j + ps.sums_self + ps.maxima
-                  + ps.after + inside):
+        for a in ps.before + ps.pair + ps.sums + ps.sums_j + ps.sums_self + ps.maxima + ps.after + inside:
             names[a.target.name] = True
             for s in a.expr.free_symbols:
                 names.setdefault(s.name, False)
@@ -650,15 +871,16 @@ def emit(eqs: Equations) -> EmittedSource:
         ctx = render_context(eqs)
     except SpecError as e:  # (a constant with no literal: c_double knows no file)
         raise SpecError(e.problem, file=e.file or spec, key=e.key) from None
-    return EmittedSource(name=eqs.name,
-                         header=env.get_template("model.h.j2").render(ctx),
-                         source=env.get_template("model.c.j2").render(ctx),
-                         cdef=env.get_template("api.h.j2").render(ctx),
-                         runtime=runtime_header())
+    return EmittedSource(
+        name=eqs.name,
+        header=env.get_template("model.h.j2").render(ctx),
+        source=env.get_template("model.c.j2").render(ctx),
+        cdef=env.get_template("api.h.j2").render(ctx),
+        runtime=runtime_header(),
+    )
 
 
 @lru_cache(maxsize=1)
 def runtime_header() -> str:
     """The text of l2c_runtime.h: it depends on nothing of a model."""
-    return environment().get_template(f"{RUNTIME_HEADER}.j2").render(
-        version=__version__, errors=ERRORS)
+    return environment().get_template(f"{RUNTIME_HEADER}.j2").render(version=__version__, errors=ERRORS)

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import sympy as sp
 
+from lagrange2c.emit.codegen import EmittedSource
 from lagrange2c.ir import symbols as S
+from lagrange2c.ir.equations import Equations
 from lagrange2c.ir.pairs import KernelD2F, KernelDF, KernelF
 from lagrange2c.ir.symbols import Q
 from lagrange2c.optimise.fold import fold_constants
@@ -17,7 +19,7 @@ from lagrange2c.optimise.fold import fold_constants
 KERNEL_CLASSES = (KernelF, KernelDF, KernelD2F)
 
 
-def _ops(expr):
+def _ops(expr: sp.Expr) -> tuple[int, int]:
     """(flops, calls) of one expression, kernel calls excluded."""
     expr = fold_constants(expr)
     counts = sp.count_ops(expr, visual=True)
@@ -37,17 +39,17 @@ def _ops(expr):
     return flops, calls
 
 
-def kernel_flops(eqs, order):
+def kernel_flops(eqs: Equations, order: int) -> int:
     worst = 0
     for expr, _ in eqs.kernel_pieces:
         worst = max(worst, _ops(sp.diff(expr, Q, order))[0] + 1)  # + the range test
     return worst
 
 
-def interaction_cost(eqs):
+def interaction_cost(eqs: Equations) -> tuple[dict[str, tuple[int, int]], tuple[int, int]]:
     """{pass name: (flops, calls)} per neighbour interaction, and their total."""
     d = eqs.dimension
-    out = {}
+    out: dict[str, tuple[int, int]] = {}
     for ps in eqs.passes:
         if not ps.neighbours:
             continue
@@ -60,8 +62,7 @@ def interaction_cost(eqs):
             flops, calls = flops + f, calls + c
             used |= a.expr.atoms(*KERNEL_CLASSES)
         flops += len(ps.sums) + len(ps.maxima)  # the accumulations
-        if d > 1 and any(s.name in ("r", "rinv") for a in ps.pair + ps.sums
-                         for s in a.expr.free_symbols):
+        if d > 1 and any(s.name in ("r", "rinv") for a in ps.pair + ps.sums for s in a.expr.free_symbols):
             calls += 1  # sqrt(r2) (in 1D, r = |dx|)
         for k in used:
             flops += kernel_flops(eqs, KERNEL_CLASSES.index(type(k)))
@@ -70,10 +71,9 @@ def interaction_cost(eqs):
     return out, total
 
 
-def c_lines(source):
+def c_lines(source: EmittedSource) -> int:
     """Non-blank lines of the emitted .c and .h."""
-    return sum(1 for text in (source.source, source.header)
-               for line in text.splitlines() if line.strip())
+    return sum(1 for text in (source.source, source.header) for line in text.splitlines() if line.strip())
 
 
 __all__ = ["interaction_cost", "c_lines", "kernel_flops", "S"]

@@ -54,8 +54,9 @@ def lines(nodes: Sequence[Node], depth: int = 0) -> list[str]:
         elif isinstance(node, If) and node.body == (CONTINUE,) and not node.orelse:
             out.append(f"{pad}if ({node.cond}) continue;")
         else:
-            head = {Block: "{{", For: "for ({0.init}; {0.cond}; {0.step}) {{",
-                    If: "if ({0.cond}) {{"}[type(node)].format(node)
+            head = {Block: "{{", For: "for ({0.init}; {0.cond}; {0.step}) {{", If: "if ({0.cond}) {{"}[
+                type(node)
+            ].format(node)
             out.append(pad + head + (f" /* {node.comment} */" if node.comment else ""))
             out += lines(node.body, depth + 1)
             if isinstance(node, If) and node.orelse:
@@ -80,9 +81,13 @@ def wrapped(head: str, items: list[str], tail: str, width: int = 100) -> list[st
 
 def pair_function(fn: PairFunction) -> list[str]:
     params = [f"{p.ctype} {p.name}" for p in fn.params]
-    return (["/* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */"]
-            + wrapped(f"L2C_PAIR_FUNCTION void {fn.name}(", params, ")")
-            + ["{"] + [INDENT + line for line in fn.body] + ["}"])
+    return (
+        ["/* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */"]
+        + wrapped(f"L2C_PAIR_FUNCTION void {fn.name}(", params, ")")
+        + ["{"]
+        + [INDENT + line for line in fn.body]
+        + ["}"]
+    )
 
 
 def pair_call(fn: PairFunction) -> str:
@@ -99,8 +104,10 @@ def _pair_body(body: PairBody, g: Geometry, images: bool) -> list[Node]:
         if periodic and images:
             out.append(Stmt(f"const double d{a} = {a}_img - p_{a}[j];"))
         elif periodic:
-            out += [Stmt(f"double d{a} = {a}_i - p_{a}[j];"),
-                    Stmt(f"d{a} -= {size} * floor(d{a} / {size} + 0.5);")]
+            out += [
+                Stmt(f"double d{a} = {a}_i - p_{a}[j];"),
+                Stmt(f"d{a} -= {size} * floor(d{a} / {size} + 0.5);"),
+            ]
         else:
             out.append(Stmt(f"const double d{a} = {a}_i - p_{a}[j];"))
     out.append(Stmt(f"const double r2 = {' + '.join(f'd{a} * d{a}' for a in g.axes)};"))
@@ -128,22 +135,40 @@ def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
     pair = tuple(_pair_body(loop.body, g, images=True))
     if g.periodic[0]:
         inner: tuple[Node, ...] = (
-            Stmt("size_t seg_begin[3], seg_end[3];"), Stmt("double seg_shift[3];"),
-            Stmt("const int nseg = l2c_row_images(geometry, c, o, first[0], last[0], "
-                 "seg_begin, seg_end, seg_shift);"),
-            For("int s = 0", "s < nseg", "++s", (
-                Stmt("const double x_img = x_i - seg_shift[s];"),
-                For(f"size_t j = {_first_j('seg_begin[s]', loop.pair_once)}", "j < seg_end[s]",
-                    "++j", pair))))
+            Stmt("size_t seg_begin[3], seg_end[3];"),
+            Stmt("double seg_shift[3];"),
+            Stmt(
+                "const int nseg = l2c_row_images(geometry, c, o, first[0], last[0], "
+                "seg_begin, seg_end, seg_shift);"
+            ),
+            For(
+                "int s = 0",
+                "s < nseg",
+                "++s",
+                (
+                    Stmt("const double x_img = x_i - seg_shift[s];"),
+                    For(
+                        f"size_t j = {_first_j('seg_begin[s]', loop.pair_once)}",
+                        "j < seg_end[s]",
+                        "++j",
+                        pair,
+                    ),
+                ),
+            ),
+        )
     else:
-        inner = (Stmt("const size_t row = l2c_row_offset(geometry, c, o); "
-                      "/* x open: the row is one range */"),
-                 Stmt("const size_t row_begin = c->start[row + (size_t)first[0]], "
-                      "row_end = c->start[row + (size_t)last[0] + 1];"),
-                 For(f"size_t j = {_first_j('row_begin', loop.pair_once)}", "j < row_end", "++j", pair))
+        inner = (
+            Stmt("const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */"),
+            Stmt(
+                "const size_t row_begin = c->start[row + (size_t)first[0]], "
+                "row_end = c->start[row + (size_t)last[0] + 1];"
+            ),
+            For(f"size_t j = {_first_j('row_begin', loop.pair_once)}", "j < row_end", "++j", pair),
+        )
     for k in range(len(g.axes) - 1, 0, -1):
-        inner = (For(f"o[{k}] = first[{k}]", f"o[{k}] <= last[{k}]", f"++o[{k}]",
-                     tuple(_image(g, k)) + inner),)
+        inner = (
+            For(f"o[{k}] = first[{k}]", f"o[{k}] <= last[{k}]", f"++o[{k}]", tuple(_image(g, k)) + inner),
+        )
     return [Stmt("o[0] = 0;"), *inner]
 
 
@@ -156,32 +181,66 @@ def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
         Stmt("const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;"),
         Stmt(f"const double reach_cell = {g.support} * h_cell;"),
         If("d2_0 >= reach_cell * reach_cell", (CONTINUE,)),
-        For(f"size_t j = {_first_j(begin, loop.pair_once)}", "j < c->start[cell + 1]", "++j",
-            tuple(_pair_body(loop.body, g, images=True))))
+        For(
+            f"size_t j = {_first_j(begin, loop.pair_once)}",
+            "j < c->start[cell + 1]",
+            "++j",
+            tuple(_pair_body(loop.body, g, images=True)),
+        ),
+    )
     for k in range(d):
         outer = f"d2_{k + 1} + " if k < d - 1 else ""
-        inner = (For(f"o[{k}] = first[{k}]", f"o[{k}] <= last[{k}]", f"++o[{k}]", (
-            Stmt(f"const double d2_{k} = {outer}l2c_layer_distance2(geometry, c, {k}, pos_i[{k}], o[{k}]);"),
-            If(f"d2_{k} >= bound2", (CONTINUE,)), *_image(g, k), *inner)),)
-    return [Stmt("/* h varies strongly: visit only cells that some kernel of the pair can reach.\n"
-                 " * The distance to a cell is a sum over axes, so each layer's share is added\n"
-                 " * once, and a layer already out of reach is skipped whole. */"),
-            Stmt("const double bound2 = reach_i * reach_i;"), *inner]
+        inner = (
+            For(
+                f"o[{k}] = first[{k}]",
+                f"o[{k}] <= last[{k}]",
+                f"++o[{k}]",
+                (
+                    Stmt(
+                        f"const double d2_{k} = {outer}"
+                        f"l2c_layer_distance2(geometry, c, {k}, pos_i[{k}], o[{k}]);"
+                    ),
+                    If(f"d2_{k} >= bound2", (CONTINUE,)),
+                    *_image(g, k),
+                    *inner,
+                ),
+            ),
+        )
+    return [
+        Stmt(
+            "/* h varies strongly: visit only cells that some kernel of the pair can reach.\n"
+            " * The distance to a cell is a sum over axes, so each layer's share is added\n"
+            " * once, and a layer already out of reach is skipped whole. */"
+        ),
+        Stmt("const double bound2 = reach_i * reach_i;"),
+        *inner,
+    ]
 
 
 def _cells(loop: CandidateLoop, g: Geometry) -> list[Node]:
     d = len(g.axes)
-    out: list[Node] = [Stmt("const l2c_cells *c = &ctx->cells;"),
-                       Stmt(f"const l2c_geometry *geometry = &{g.name}_geometry;")]
+    out: list[Node] = [
+        Stmt("const l2c_cells *c = &ctx->cells;"),
+        Stmt(f"const l2c_geometry *geometry = &{g.name}_geometry;"),
+    ]
     layered = "cell_layers" in loop.sources
     if layered:
-        out += [Stmt(f"const double pos_i[{d}] = {{ {', '.join(a + '_i' for a in g.axes)} }};"),
-                Stmt("const double reach_i = l2c_reach_at(geometry, c, i);")]
-    out += [Stmt(f"long first[{d}], last[{d}], o[{d}];"),
-            Stmt(f"l2c_cell_range(geometry, c, i, {loop.radius}, first, last);")]
+        out += [
+            Stmt(f"const double pos_i[{d}] = {{ {', '.join(a + '_i' for a in g.axes)} }};"),
+            Stmt("const double reach_i = l2c_reach_at(geometry, c, i);"),
+        ]
+    out += [
+        Stmt(f"long first[{d}], last[{d}], o[{d}];"),
+        Stmt(f"l2c_cell_range(geometry, c, i, {loop.radius}, first, last);"),
+    ]
     if layered:
-        return out + [If(f"c->hmax && reach_i > 2.0 * {g.support} * h_i", tuple(_layers(loop, g)),
-                         tuple(_rows(loop, g)))]
+        return out + [
+            If(
+                f"c->hmax && reach_i > 2.0 * {g.support} * h_i",
+                tuple(_layers(loop, g)),
+                tuple(_rows(loop, g)),
+            )
+        ]
     return out + _rows(loop, g)
 
 
@@ -191,17 +250,24 @@ def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
         return [For("size_t j = 0", "j < p->n", "++j", tuple(_pair_body(loop.body, g, images=False)))]
     cells = tuple(_cells(loop, g))
     if "host_lists" not in loop.sources:
-        return [Block(cells, "the cell list only: host lists need not be symmetric "
-                             "(the gather variant serves them)")]
-    host = For("size_t kj = ctx->nb->offsets[i]", "kj < ctx->nb->offsets[i + 1]", "++kj",
-               (Stmt("const size_t j = ctx->nb->indices[kj];"),
-                *_pair_body(loop.body, g, images=False)))
+        return [
+            Block(
+                cells, "the cell list only: host lists need not be symmetric (the gather variant serves them)"
+            )
+        ]
+    host = For(
+        "size_t kj = ctx->nb->offsets[i]",
+        "kj < ctx->nb->offsets[i + 1]",
+        "++kj",
+        (Stmt("const size_t j = ctx->nb->indices[kj];"), *_pair_body(loop.body, g, images=False)),
+    )
     return [If("ctx->nb", (host,), cells, comment="neighbour candidates given by the host")]
 
 
 def fused_pass(fused: FusedPass, g: Geometry | None = None) -> list[Node]:
-    body = (tuple(statements(fused.nodes, g)) if fused.nodes and g else
-            tuple(Stmt(line) for line in fused.body))
+    body = (
+        tuple(statements(fused.nodes, g)) if fused.nodes and g else tuple(Stmt(line) for line in fused.body)
+    )
     return [If(f"ctx->fuse_{fused.name}", body, comment=f"{fused.name} for particle i, here: one loop less")]
 
 
@@ -225,26 +291,40 @@ def _newton(it: NewtonIteration, g: Geometry) -> list[Node]:
     bisects it (or doubles the unknown while no upper bound is known)."""
     u, res = it.unknown, it.residual
     body = statements(it.body, g, declared=frozenset(r.name for r in it.reductions))
-    step = (Stmt(f"if ({res} < 0.0) lo = {u};\nelse hi = {u};"),
-            Stmt(f"double next = {u} - {res} / {it.slope};"),
-            Stmt("if (!(next > lo && next < hi)) /* outside the bracket: bisect, or expand */\n"
-                 f"{INDENT}next = hi < HUGE_VAL ? 0.5 * (lo + hi) : 2.0 * {u};"),
-            If(f"fabs(next - {u}) <= {it.tolerance} * {u}",
-               (Stmt("converged = 1; /* keep this iterate: the sums above belong to it */"), Stmt("break;"))),
-            Stmt(f"{u} = next;"))
-    return [Stmt(f"/* safeguarded Newton on {res}({u}) = 0, bracketed by [lo, hi] */"),
-            Stmt(f"double {u} = {it.initial};"), Stmt("double lo = 0.0, hi = HUGE_VAL;"),
-            Stmt("int converged = 0;"),
-            *(Stmt(f"double {r.name} = {r.init};") for r in it.reductions),
-            *(Stmt(f"double {name} = 0.0;") for name in it.state),
-            For("int iteration = 0", f"iteration < {it.max_iterations}", "++iteration",
-                (*body, *statements(it.inside, g), *step)),
-            Stmt(f"{it.unconverged}[i] = (unsigned char)!converged;"),
-            *statements(it.stores, g)]
+    step = (
+        Stmt(f"if ({res} < 0.0) lo = {u};\nelse hi = {u};"),
+        Stmt(f"double next = {u} - {res} / {it.slope};"),
+        Stmt(
+            "if (!(next > lo && next < hi)) /* outside the bracket: bisect, or expand */\n"
+            f"{INDENT}next = hi < HUGE_VAL ? 0.5 * (lo + hi) : 2.0 * {u};"
+        ),
+        If(
+            f"fabs(next - {u}) <= {it.tolerance} * {u}",
+            (Stmt("converged = 1; /* keep this iterate: the sums above belong to it */"), Stmt("break;")),
+        ),
+        Stmt(f"{u} = next;"),
+    )
+    return [
+        Stmt(f"/* safeguarded Newton on {res}({u}) = 0, bracketed by [lo, hi] */"),
+        Stmt(f"double {u} = {it.initial};"),
+        Stmt("double lo = 0.0, hi = HUGE_VAL;"),
+        Stmt("int converged = 0;"),
+        *(Stmt(f"double {r.name} = {r.init};") for r in it.reductions),
+        *(Stmt(f"double {name} = 0.0;") for name in it.state),
+        For(
+            "int iteration = 0",
+            f"iteration < {it.max_iterations}",
+            "++iteration",
+            (*body, *statements(it.inside, g), *step),
+        ),
+        Stmt(f"{it.unconverged}[i] = (unsigned char)!converged;"),
+        *statements(it.stores, g),
+    ]
 
 
-def statements(nodes: Sequence[Statement], g: Geometry | None,
-               declared: frozenset[str] = frozenset()) -> list[Node]:
+def statements(
+    nodes: Sequence[Statement], g: Geometry | None, declared: frozenset[str] = frozenset()
+) -> list[Node]:
     """C nodes of the statements of a loop body; ``declared``: accumulators declared
     outside (a Newton iteration's), which ``Accumulators`` then only resets."""
     out: list[Node] = []
@@ -256,17 +336,23 @@ def statements(nodes: Sequence[Statement], g: Geometry | None,
         elif isinstance(node, Accumulate):
             out.append(accumulate(node))
         elif isinstance(node, Accumulators):
-            out += [Stmt(f"{'' if r.name in declared else 'double '}{r.name} = {r.init};")
-                    for r in node.reductions]
+            out += [
+                Stmt(f"{'' if r.name in declared else 'double '}{r.name} = {r.init};")
+                for r in node.reductions
+            ]
         elif isinstance(node, ScatterSums):
             w = len(node.sums)
             out += [Stmt(f"{node.buffer}[i * {w} + {k}] += {r.name};") for k, r in enumerate(node.sums)]
         elif isinstance(node, CombineSums):
             w = len(node.sums)
             for k, r in enumerate(node.sums):
-                out += [Stmt(f"double {r.name} = 0.0;"),
-                        Stmt(f"for (int t = 0; t < ctx->num_threads; ++t) {r.name} += "
-                             f"{node.buffer}[((size_t)t * {node.count} + i) * {w} + {k}];")]
+                out += [
+                    Stmt(f"double {r.name} = 0.0;"),
+                    Stmt(
+                        f"for (int t = 0; t < ctx->num_threads; ++t) {r.name} += "
+                        f"{node.buffer}[((size_t)t * {node.count} + i) * {w} + {k}];"
+                    ),
+                ]
         elif isinstance(node, (CandidateLoop, NewtonIteration)):
             if g is None:
                 raise ValueError("a candidate loop is lowered for a geometry")
@@ -288,29 +374,48 @@ def particle_loop(loop: ParticleLoop, g: Geometry) -> list[Node]:
     parallel = loop.schedule == "parallel"  # (NAME_PARALLEL_FOR reduces the finite check)
     if loop.reductions != (ParticleLoop.reductions if parallel else ()):
         raise ValueError(f"a {loop.schedule} particle loop cannot reduce {loop.reductions}")
-    head: list[Node] = ([Stmt(f"{g.name.upper()}_PARALLEL_FOR")] if parallel
-                        else _worksharing("#pragma omp for schedule(static)"))
-    body: list[Node] = [Stmt("const size_t oi = ctx->order ? ctx->order[i] : i;")] if loop.output_index else []
+    head: list[Node] = (
+        [Stmt(f"{g.name.upper()}_PARALLEL_FOR")]
+        if parallel
+        else _worksharing("#pragma omp for schedule(static)")
+    )
+    body: list[Node] = (
+        [Stmt("const size_t oi = ctx->order ? ctx->order[i] : i;")] if loop.output_index else []
+    )
     body += [load(node) for node in loop.loads] + statements(loop.body, g)
     trip = loop.trip
     if trip.active is None:
         return head + [For("size_t i = 0", f"i < {trip.count}", "++i", tuple(body), loop.comment)]
-    return head + [For("size_t k = 0", f"k < {trip.count}", "++k",
-                       (Stmt(f"const size_t i = {trip.active}[k];"), *body), loop.comment)]
+    return head + [
+        For(
+            "size_t k = 0",
+            f"k < {trip.count}",
+            "++k",
+            (Stmt(f"const size_t i = {trip.active}[k];"), *body),
+            loop.comment,
+        )
+    ]
 
 
 def pair_once(once: PairOnce, g: Geometry) -> list[Node]:
     """Each thread zeroes and fills its copy of every particle's sums (pairs j > i
     add to both), then one loop over i adds the copies in thread order."""
     w, n = len(once.sums), once.combine.trip.count
-    region = (Directive("#ifdef _OPENMP"),
-              Stmt(f"double *const mine = {once.buffer} + (size_t)omp_get_thread_num() * {w} * {n};"),
-              Directive("#pragma omp for schedule(static)"), Directive("#else"),
-              Stmt(f"double *const mine = {once.buffer};"), Directive("#endif"),
-              Stmt(f"for (size_t k = 0; k < (size_t)ctx->num_threads * {w} * {n}; ++k) {once.buffer}[k] = 0.0;"),
-              *particle_loop(once.scatter, g))
-    return [*_worksharing("#pragma omp parallel num_threads(ctx->num_threads)"), Block(region),
-            *particle_loop(once.combine, g)]
+    region = (
+        Directive("#ifdef _OPENMP"),
+        Stmt(f"double *const mine = {once.buffer} + (size_t)omp_get_thread_num() * {w} * {n};"),
+        Directive("#pragma omp for schedule(static)"),
+        Directive("#else"),
+        Stmt(f"double *const mine = {once.buffer};"),
+        Directive("#endif"),
+        Stmt(f"for (size_t k = 0; k < (size_t)ctx->num_threads * {w} * {n}; ++k) {once.buffer}[k] = 0.0;"),
+        *particle_loop(once.scatter, g),
+    )
+    return [
+        *_worksharing("#pragma omp parallel num_threads(ctx->num_threads)"),
+        Block(region),
+        *particle_loop(once.combine, g),
+    ]
 
 
 def pointer(node: Pointer) -> Stmt:
@@ -319,8 +424,10 @@ def pointer(node: Pointer) -> Stmt:
 
 def comment(text: Sequence[str]) -> list[str]:
     """A C comment of the lines ``text`` (already made safe by csafe.comment_text)."""
-    return [("/* " if k == 0 else " * ") + line + (" */" if k == len(text) - 1 else "")
-            for k, line in enumerate(text)]
+    return [
+        ("/* " if k == 0 else " * ") + line + (" */" if k == len(text) - 1 else "")
+        for k, line in enumerate(text)
+    ]
 
 
 def pass_function(fn: PassFunction, g: Geometry) -> list[str]:
@@ -330,8 +437,11 @@ def pass_function(fn: PassFunction, g: Geometry) -> list[str]:
         out += pair_function(pair) + [""]
     body: list[Node] = [Stmt(f"const {fn.particles} *p = ctx->p;"), *map(pointer, fn.pointers)]
     if isinstance(fn.loop, PairOnce):  # (its loops and buffer index by n)
-        body += [Stmt(f"const size_t {fn.loop.combine.trip.count} = p->n;"), Stmt("double finite_check = 0.0;"),
-                 *pair_once(fn.loop, g)]
+        body += [
+            Stmt(f"const size_t {fn.loop.combine.trip.count} = p->n;"),
+            Stmt("double finite_check = 0.0;"),
+            *pair_once(fn.loop, g),
+        ]
     else:
         body += [Stmt("double finite_check = 0.0;"), *particle_loop(fn.loop, g)]
     body.append(Stmt("return finite_check;"))

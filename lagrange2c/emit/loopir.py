@@ -310,5 +310,18 @@ class PassFunction:
 
 
 #: What a loop body holds, in order (lowered by cprint.statements).
-Statement = Union[Stmt, Block, For, If, Load, Store, Accumulate, Accumulators, CandidateLoop,
-                  NewtonIteration, ScatterSums, CombineSums, FusedPass]
+Statement = Union[
+    Stmt,
+    Block,
+    For,
+    If,
+    Load,
+    Store,
+    Accumulate,
+    Accumulators,
+    CandidateLoop,
+    NewtonIteration,
+    ScatterSums,
+    CombineSums,
+    FusedPass,
+]

@@ -78,8 +78,7 @@ def separation(axis: str) -> sp.Symbol:
 
 def swap_particles(expr: sp.Expr) -> sp.Expr:
     """Exchange the roles of particles i and j in an expression."""
-    names = {s.name.rsplit("_", 1)[0] for s in expr.free_symbols
-             if s.name.endswith(("_i", "_j"))}
+    names = {s.name.rsplit("_", 1)[0] for s in expr.free_symbols if s.name.endswith(("_i", "_j"))}
     mapping = {}
     for n in names:
         mapping[particle(n, "i")] = particle(n, "j")

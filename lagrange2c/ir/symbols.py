@@ -45,8 +45,25 @@ def reserved_names() -> set[str]:
     """Names a parameter, definition or field may not take (any dimension)."""
     names = set(continuum_symbols(3)) | set(CONSTANTS) | {"q", "r", "h", "m"}
     # names of generated arrays and pair variables, which a field must not shadow
-    names |= {"drho_dt", "pressure", "du_dt", "energy", "dL_drho", "rinv", "dx", "dy", "dz",
-              "ax", "ay", "az", "px", "py", "pz", "omega", "n"}
+    names |= {
+        "drho_dt",
+        "pressure",
+        "du_dt",
+        "energy",
+        "dL_drho",
+        "rinv",
+        "dx",
+        "dy",
+        "dz",
+        "ax",
+        "ay",
+        "az",
+        "px",
+        "py",
+        "pz",
+        "omega",
+        "n",
+    }
     return names
 
 

@@ -13,8 +13,12 @@ def fold_constants(expr: sp.Expr) -> sp.Expr:
     """
     if expr.is_Atom:
         return sp.Float(expr, 20) if expr.is_NumberSymbol else expr
-    if not expr.free_symbols and not expr.is_Rational and expr.is_number \
-            and not isinstance(expr, sp.logic.boolalg.Boolean):
+    if (
+        not expr.free_symbols
+        and not expr.is_Rational
+        and expr.is_number
+        and not isinstance(expr, sp.logic.boolalg.Boolean)
+    ):
         value = sp.N(expr, 20)
         if value.is_Float:
             return value

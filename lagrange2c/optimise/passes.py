@@ -105,6 +105,7 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
             def lift(a: Assignment) -> Assignment:
                 e = extract_side(a.expr, "i", register_i)
                 return Assignment(a.target, e if previous is None else extract_side(e, "j", register_j))
+
             sums, sums_j = tuple(map(lift, p.sums)), tuple(map(lift, p.sums_j))
             # an i-side factor that a work array already holds (1/h_i, read at j) is
             # loaded from it: a load instead of a division per particle
@@ -116,22 +117,28 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
                 inverse_h = loaded
             if p.iterate:  # (its before lines run inside the h iteration, out of the after's scope)
                 inverse_h = None
-            return replace(p, before=tuple(before), sums=sums, sums_j=sums_j,
-                           after=tuple(multiply_by_inverse_h(p.after, inverse_h)))
+            return replace(
+                p,
+                before=tuple(before),
+                sums=sums,
+                sums_j=sums_j,
+                after=tuple(multiply_by_inverse_h(p.after, inverse_h)),
+            )
 
         passes[k] = hoist(ps)
         if ps.gather_variant is not None:
             passes[k] = replace(passes[k], gather_variant=hoist(ps.gather_variant))
         if pre_j and previous is not None:  # (register_j runs only with a previous pass)
-            extra = tuple(Assignment(sym.xreplace(_to_i(sym)), e.xreplace(_to_i(e)))
-                          for e, sym in pre_j.items())
+            extra = tuple(
+                Assignment(sym.xreplace(_to_i(sym)), e.xreplace(_to_i(e))) for e, sym in pre_j.items()
+            )
             passes[previous] = replace(passes[previous], after=passes[previous].after + extra)
     for k, ps in enumerate(passes):  # per-particle passes: their own 1/h_i, if they compute it
         if not ps.sums:
             after = list(ps.after)
             first = next((m for m, a in enumerate(after) if a.expr == 1 / H_I), None)
             if first is not None:  # (its value first, then everything that divides by h_i)
-                after = [after[first]] + after[:first] + after[first + 1:]
+                after = [after[first]] + after[:first] + after[first + 1 :]
                 passes[k] = replace(ps, after=tuple(multiply_by_inverse_h(after)))
     return replace(eqs, passes=tuple(passes), arrays=tuple(arrays))
 
@@ -139,8 +146,9 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
 H_I = particle("h", "i")
 
 
-def multiply_by_inverse_h(assignments: Iterable[Assignment],
-                          inverse: sp.Symbol | None = None) -> list[Assignment]:
+def multiply_by_inverse_h(
+    assignments: Iterable[Assignment], inverse: sp.Symbol | None = None
+) -> list[Assignment]:
     """Per-particle results divided by powers of h_i multiply by powers of 1/h_i
     instead, once some value holds 1/h_i (``inverse``, or an assignment on the way):
     a division costs several times a multiplication's latency, and a 1D particle
@@ -149,8 +157,10 @@ def multiply_by_inverse_h(assignments: Iterable[Assignment],
     for a in assignments:
         e = a.expr
         if inverse is not None and e != 1 / H_I:
-            e = e.replace(lambda x: x.is_Pow and x.base == H_I and x.exp.is_Integer and x.exp < 0,
-                          lambda x: inverse ** (-x.exp))
+            e = e.replace(
+                lambda x: x.is_Pow and x.base == H_I and x.exp.is_Integer and x.exp < 0,
+                lambda x: inverse ** (-x.exp),
+            )
         out.append(Assignment(a.target, e))
         if inverse is None and a.expr == 1 / H_I:
             inverse = a.target
@@ -158,8 +168,7 @@ def multiply_by_inverse_h(assignments: Iterable[Assignment],
 
 
 def _to_i(expr: sp.Expr) -> dict[sp.Symbol, sp.Symbol]:
-    return {s: sp.Symbol(s.name[:-1] + "i", **s.assumptions0) for s in expr.free_symbols
-            if _side(s) == "j"}
+    return {s: sp.Symbol(s.name[:-1] + "i", **s.assumptions0) for s in expr.free_symbols if _side(s) == "j"}
 
 
 def _array_name(expr: sp.Expr, stem: str, taken: set[str], side: Side) -> str:
@@ -206,14 +215,14 @@ def factor_sums(p: Pass) -> Pass:
     after = tuple(Assignment(a.target, a.expr.xreplace(replacements)) for a in p.after)
     p = replace(p, sums=tuple(new_sums), after=after)
     if p.iterate:
-        inside = tuple(Assignment(a.target, a.expr.xreplace(replacements))
-                       for a in p.iterate.inside)
+        inside = tuple(Assignment(a.target, a.expr.xreplace(replacements)) for a in p.iterate.inside)
         p = replace(p, iterate=replace(p.iterate, inside=inside))
     return p
 
 
-def _name_temporaries(pairs: Iterable[tuple[sp.Symbol, sp.Expr]], prefix: str, taken: set[str]
-                      ) -> tuple[list[tuple[sp.Symbol, sp.Expr]], dict[sp.Symbol, sp.Symbol]]:
+def _name_temporaries(
+    pairs: Iterable[tuple[sp.Symbol, sp.Expr]], prefix: str, taken: set[str]
+) -> tuple[list[tuple[sp.Symbol, sp.Expr]], dict[sp.Symbol, sp.Symbol]]:
     """Rename cse's x0, x1 ... to names that say what they are, where we can tell."""
     mapping: dict[sp.Symbol, sp.Symbol] = {}
     out: list[tuple[sp.Symbol, sp.Expr]] = []
@@ -228,8 +237,12 @@ def _name_temporaries(pairs: Iterable[tuple[sp.Symbol, sp.Expr]], prefix: str, t
             name = "inv_" + expr.base.name
         elif expr.is_Pow and expr.base.is_Symbol and expr.exp.is_Integer:
             name = f"{expr.base.name}_pow{expr.exp}".replace("-", "m")
-        elif (expr.is_Mul and len(expr.args) == 2 and R in expr.args
-              and any(a.is_Symbol and a.name.startswith("inv_h_") for a in expr.args)):
+        elif (
+            expr.is_Mul
+            and len(expr.args) == 2
+            and R in expr.args
+            and any(a.is_Symbol and a.name.startswith("inv_h_") for a in expr.args)
+        ):
             name = "q_" + [a for a in expr.args if a != R][0].name[-1]
         if name is None or name in taken:
             k = 0
@@ -243,8 +256,9 @@ def _name_temporaries(pairs: Iterable[tuple[sp.Symbol, sp.Expr]], prefix: str, t
     return out, mapping
 
 
-def _cse(assignments: Sequence[Assignment], prefix: str, taken: set[str]
-         ) -> tuple[list[Assignment], list[Assignment]]:
+def _cse(
+    assignments: Sequence[Assignment], prefix: str, taken: set[str]
+) -> tuple[list[Assignment], list[Assignment]]:
     if not assignments:
         return [], list(assignments)
     exprs = [a.expr for a in assignments]
@@ -291,8 +305,9 @@ def share_fractional_powers(assignments: Sequence[Assignment]) -> list[Assignmen
             return e
         args = [visit(a) for a in e.args]
         e = e.func(*args) if args != list(e.args) else e
-        if (e.is_Pow and e.base.is_Symbol and e.exp.is_Rational and not e.exp.is_Integer
-                and e.exp.q != 2):  # sqrt is already cheap
+        if (
+            e.is_Pow and e.base.is_Symbol and e.exp.is_Rational and not e.exp.is_Integer and e.exp.q != 2
+        ):  # sqrt is already cheap
             whole = sp.floor(e.exp)
             return root(e.base, e.exp - whole) * e.base**whole
         return e
@@ -314,12 +329,23 @@ def optimise_pass(p: Pass) -> Pass:
     if p.gather_variant is not None:
         p = replace(p, gather_variant=optimise_pass(p.gather_variant))
     accumulators = {a.target for a in p.sums}
-    p = replace(p, after=tuple(share_fractional_powers([
-        Assignment(a.target, sp.expand_mul(a.expr) if a.expr.free_symbols & accumulators
-                   else a.expr) for a in p.after])))
+    p = replace(
+        p,
+        after=tuple(
+            share_fractional_powers(
+                [
+                    Assignment(
+                        a.target, sp.expand_mul(a.expr) if a.expr.free_symbols & accumulators else a.expr
+                    )
+                    for a in p.after
+                ]
+            )
+        ),
+    )
     # names already used in this pass: cse temporaries must not shadow them
-    taken = {a.target.name for a in p.before + p.pair + p.sums + p.after
-             + (p.iterate.inside if p.iterate else ())}
+    taken = {
+        a.target.name for a in p.before + p.pair + p.sums + p.after + (p.iterate.inside if p.iterate else ())
+    }
     if p.iterate:
         inside_t, inside = _cse(list(p.iterate.inside), "t", taken)
         p = replace(p, iterate=replace(p.iterate, inside=tuple(inside_t + inside)))
@@ -328,9 +354,9 @@ def optimise_pass(p: Pass) -> Pass:
     pair_t, reduced = _cse(list(p.pair) + list(p.sums) + list(p.sums_j) + list(p.maxima), "t", taken)
     n_pair, n_sums, n_j = len(p.pair), len(p.sums), len(p.sums_j)
     pair_t = _dependency_order(pair_t + reduced[:n_pair])
-    sums = reduced[n_pair:n_pair + n_sums]
-    sums_j = reduced[n_pair + n_sums:n_pair + n_sums + n_j]
-    maxima = reduced[n_pair + n_sums + n_j:]
+    sums = reduced[n_pair : n_pair + n_sums]
+    sums_j = reduced[n_pair + n_sums : n_pair + n_sums + n_j]
+    maxima = reduced[n_pair + n_sums + n_j :]
     hoisted, pair = [], []
     hoisted_syms: set[sp.Symbol] = set()
     pair_syms: set[sp.Symbol] = set()
@@ -342,16 +368,29 @@ def optimise_pass(p: Pass) -> Pass:
             pair.append(a)
             pair_syms.add(a.target)
     after_t, after = _cse(list(p.after), "t", taken)
-    return replace(p, before=tuple(_dependency_order(before_t + before + hoisted)),
-                   pair=tuple(pair), sums=tuple(sums), sums_j=tuple(sums_j), maxima=tuple(maxima),
-                   after=tuple(_dependency_order(after_t + after)))
+    return replace(
+        p,
+        before=tuple(_dependency_order(before_t + before + hoisted)),
+        pair=tuple(pair),
+        sums=tuple(sums),
+        sums_j=tuple(sums_j),
+        maxima=tuple(maxima),
+        after=tuple(_dependency_order(after_t + after)),
+    )
 
 
 def _fold(p: Pass) -> Pass:
     def fold(items: Iterable[Assignment]) -> tuple[Assignment, ...]:
         return tuple(Assignment(a.target, fold_constants(a.expr)) for a in items)
-    p = replace(p, before=fold(p.before), pair=fold(p.pair), sums=fold(p.sums),
-                maxima=fold(p.maxima), after=fold(p.after))
+
+    p = replace(
+        p,
+        before=fold(p.before),
+        pair=fold(p.pair),
+        sums=fold(p.sums),
+        maxima=fold(p.maxima),
+        after=fold(p.after),
+    )
     if p.iterate:
         p = replace(p, iterate=replace(p.iterate, inside=fold(p.iterate.inside)))
     return p
@@ -386,14 +425,24 @@ def visit_pairs_once(p: Pass) -> Pass:
             return p
     flip = {separation(a): -separation(a) for a in "xyz"}
     sums_j = tuple(Assignment(a.target, swap_particles(a.expr).xreplace(flip)) for a in sums)
-    return replace(p, neighbours="symmetric", skip_self=False, sums=tuple(sums), pair=(),
-                   sums_j=sums_j, sums_self=sums_self, gather_variant=p)
+    return replace(
+        p,
+        neighbours="symmetric",
+        skip_self=False,
+        sums=tuple(sums),
+        pair=(),
+        sums_j=sums_j,
+        sums_self=sums_self,
+        gather_variant=p,
+    )
 
 
 def _has_own_kernel(term: sp.Expr) -> bool:
     h_i, h_j = particle("h", "i"), particle("h", "j")
-    return any(h_i in f.args[0].free_symbols and h_j not in f.args[0].free_symbols
-               for f in term.atoms(KernelF, KernelDF, KernelD2F))
+    return any(
+        h_i in f.args[0].free_symbols and h_j not in f.args[0].free_symbols
+        for f in term.atoms(KernelF, KernelDF, KernelD2F)
+    )
 
 
 def sign_of_separation(p: Pass) -> Pass:
@@ -405,8 +454,8 @@ def sign_of_separation(p: Pass) -> Pass:
 
     def sub(items: Iterable[Assignment]) -> tuple[Assignment, ...]:
         return tuple(Assignment(a.target, a.expr.subs(unit, SIGN_DX)) for a in items)
-    return replace(p, pair=sub(p.pair), sums=sub(p.sums), sums_j=sub(p.sums_j),
-                   maxima=sub(p.maxima))
+
+    return replace(p, pair=sub(p.pair), sums=sub(p.sums), sums_j=sub(p.sums_j), maxima=sub(p.maxima))
 
 
 def pair_reads(ps: Pass) -> set[str]:
@@ -431,8 +480,9 @@ def fuse_particle_passes(eqs: Equations) -> Equations:
         outer, ps = passes[k - 1], passes[k]
         if ps.neighbours is not None or ps.iterate or outer.neighbours in (None, "all"):
             continue
-        written = {a.target.name[:-2] for a in ps.after
-                   if _side(a.target) == "i" and a.target.name[:-2] in arrays}
+        written = {
+            a.target.name[:-2] for a in ps.after if _side(a.target) == "i" and a.target.name[:-2] in arrays
+        }
         if not written & pair_reads(outer.gather_variant or outer):
             passes[k] = replace(ps, fused_into=outer.name)
     return replace(eqs, passes=tuple(passes))
