@@ -43,7 +43,7 @@ def alternating(fns, repeat, clock):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--ref", default="integrate")
+    ap.add_argument("--ref", default="main")
     ap.add_argument("--models", nargs="+", default=["polytrope_1d", "polytrope_2d", "polytrope_3d"])
     ap.add_argument("--sizes", nargs="+", type=float, default=[1e5])
     ap.add_argument("--threads", nargs="+", type=int, default=[1])

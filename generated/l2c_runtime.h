@@ -46,7 +46,8 @@ enum {
     L2C_ERR_BAD_NEIGHBOURS = 10,
     L2C_ERR_BAD_EXTENT = 11,
     L2C_ERR_ABI_MISMATCH = 12,
-    L2C_ERR_NEIGHBOURS_TOO_SHORT = 13
+    L2C_ERR_NEIGHBOURS_TOO_SHORT = 13,
+    L2C_ERR_BAD_ACTIVE = 14
 };
 
 static inline const char *l2c_error_string(int code)
@@ -66,6 +67,7 @@ static inline const char *l2c_error_string(int code)
     case L2C_ERR_BAD_EXTENT: return "the particles' extent is not finite (positions too far apart)";
     case L2C_ERR_ABI_MISMATCH: return "the caller's header does not match this library (ABI, fields)";
     case L2C_ERR_NEIGHBOURS_TOO_SHORT: return "a kernel reaches beyond the neighbour lists' reach";
+    case L2C_ERR_BAD_ACTIVE: return "the active particles' indices are not increasing, or one is out of range";
     default: return "unknown error code";
     }
 }

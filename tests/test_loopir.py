@@ -92,7 +92,7 @@ def test_a_particle_loop_over_an_active_subset_takes_i_from_the_index_list():
     subset = _text(cprint.particle_loop(ParticleLoop(Particles("nactive", "active"), (Load("x_i", "p_x"),), body,
                                                      output_index=True), G1))
     assert "for (size_t i = 0; i < p->n; ++i) {" in full and "active" not in full
-    assert "for (size_t k = 0; k < nactive; ++k) {\n    const size_t i = active[k];\n" in subset
+    assert "for (size_t k = 0; k < nactive; ++k) {\n    const size_t i = active ? active[k] : k;\n" in subset
     # the same body either way: the candidates j still range over all particles
     assert full.split("const double x_i")[1] == subset.split("const double x_i")[1]
 

@@ -31,7 +31,8 @@ enum {
     ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS = 10,
     ADAPTIVE_POLYTROPE_3D_ERR_BAD_EXTENT = 11,
     ADAPTIVE_POLYTROPE_3D_ERR_ABI_MISMATCH = 12,
-    ADAPTIVE_POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT = 13
+    ADAPTIVE_POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT = 13,
+    ADAPTIVE_POLYTROPE_3D_ERR_BAD_ACTIVE = 14
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -101,6 +102,17 @@ typedef struct {
  * cell list (e.g. a tree, or a domain decomposition with halo particles). */
 int adaptive_polytrope_3d_evaluate_neighbours(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
                                    const adaptive_polytrope_3d_options *opt, size_t *error_index);
+
+/* adaptive_polytrope_3d_evaluate of the particles active[0..nactive) alone (indices into p,
+ * increasing), for block time steps and domain decompositions: their outputs are
+ * those adaptive_polytrope_3d_evaluate computes, every particle is read as a neighbour, and the
+ * outputs of the others are left as they are.  The density stage's results of the
+ * others (rho, drho_dt, omega, and h) are read from p, as adaptive_polytrope_3d_forces reads them.
+ * nb may be NULL (the built-in cell list).  ERR_BAD_ACTIVE names the entry k of
+ * active that is out of range or not increasing. */
+int adaptive_polytrope_3d_evaluate_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                               const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                               size_t *error_index);
 
 /* The two stages of an evaluation, for hosts that exchange halo data between
  * them (nb may be NULL: the built-in cell list):

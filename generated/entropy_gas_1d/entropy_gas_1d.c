@@ -40,7 +40,7 @@ static const l2c_geometry entropy_gas_1d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define ENTROPY_GAS_1D_SCRATCH_SLOTS 21
+#define ENTROPY_GAS_1D_SCRATCH_SLOTS 24
 struct entropy_gas_1d_workspace {
     l2c_slot slot[ENTROPY_GAS_1D_SCRATCH_SLOTS];
 };
@@ -99,6 +99,12 @@ typedef struct {
     const entropy_gas_1d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
     const entropy_gas_1d_particles *out; /* the caller's arrays: outputs are stored there directly */
     const size_t *order;            /* input index of each particle of p (NULL: the same order) */
+    /* the trip space of the passes with a neighbour loop: the active particles (in
+     * the order of p), or NULL and nactive = n: every particle; passive: 1 where a
+     * subset evaluation leaves a particle's outputs as they are, or NULL */
+    const size_t *active;
+    size_t nactive;
+    const unsigned char *passive;
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -152,7 +158,8 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
     const double *const p_x = p->x;
     double finite_check = 0.0;
     ENTROPY_GAS_1D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
+    for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
+        const size_t i = ctx->active ? ctx->active[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double m_i = p_m[i];
         const double vx_i = p_vx[i];
@@ -294,11 +301,11 @@ static double entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
         const double dL_drho_i = -m_i*t1/omega_i;
         ctx_dL_drho[i] = dL_drho_i;
         const double pressure_i = rho_i*t0;
-        out_pressure[oi] = pressure_i;
+        if (!(ctx->passive && ctx->passive[i])) out_pressure[oi] = pressure_i;
         const double du_dt_i = drho_dt_i*t1;
-        out_du_dt[oi] = du_dt_i;
+        if (!(ctx->passive && ctx->passive[i])) out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*t0 + (vx_i*vx_i));
-        out_energy[oi] = energy_i;
+        if (!(ctx->passive && ctx->passive[i])) out_energy[oi] = energy_i;
         const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
@@ -338,7 +345,8 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
     const double *const p_x = p->x;
     double finite_check = 0.0;
     ENTROPY_GAS_1D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
+    for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
+        const size_t i = ctx->active ? ctx->active[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double dL_drho_i = ctx_dL_drho[i];
         const double h_i = p_h[i];
@@ -472,10 +480,32 @@ int entropy_gas_1d_cell_order(const entropy_gas_1d_particles *p, size_t *order, 
 
 enum { ENTROPY_GAS_1D_STAGE_DENSITY = 1, ENTROPY_GAS_1D_STAGE_FORCES = 2 };
 
+/* The trip space of a subset evaluation: the active particles (input indices,
+ * increasing) as indices of ctx->p, and the passive flags of the others. */
+static int entropy_gas_1d_subset(const entropy_gas_1d_context *ctx, const size_t *active, size_t nactive,
+                                 size_t **trip, unsigned char **passive, l2c_pool *pool)
+{
+    const size_t n = ctx->p->n;
+    size_t *rank = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
+    *trip = (size_t *)l2c_scratch(pool, nactive * sizeof(size_t));
+    *passive = (unsigned char *)l2c_scratch(pool, n);
+    if (!rank || !*trip || !*passive) return ENTROPY_GAS_1D_ERR_NOMEM;
+    for (size_t k = 0; k < n; ++k) rank[ctx->order ? ctx->order[k] : k] = k;
+    memset(*passive, 1, n);
+    for (size_t k = 0; k < nactive; ++k) {
+        (*trip)[k] = rank[active[k]];
+        (*passive)[rank[active[k]]] = 0;
+    }
+    return ENTROPY_GAS_1D_OK;
+}
+
 /* stages: the density stage (first pass: rho, drho_dt, h, omega), the force
- * stage (every later pass; it reads the density stage's results from p). */
+ * stage (every later pass; it reads the density stage's results from p).  active: NULL,
+ * or the nactive particles whose results are computed (the density stage's results
+ * of the others are read from p, as the force stage alone reads them). */
 static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
-                                       const entropy_gas_1d_options *opt, int stages, size_t *error_index)
+                                       const entropy_gas_1d_options *opt, int stages, const size_t *active,
+                                       size_t nactive, size_t *error_index)
 {
     if (!p) return ENTROPY_GAS_1D_ERR_NULL;
     if (p->n == 0) return ENTROPY_GAS_1D_OK;
@@ -524,7 +554,10 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory.  Outputs are stored straight into p (at each particle's
-     * input index); a copy in cell order is kept only of those a later pass reads. */
+     * input index); a copy in cell order is kept only of those a later pass reads.
+     * A subset evaluation with host lists works on copies too (in p's order), so that
+     * what it computes for every particle is stored in them, not in p. */
+    const int copies = !nb || active;
     entropy_gas_1d_particles sorted;
     memset(&sorted, 0, sizeof sorted);
     sorted.n = p->n;
@@ -536,7 +569,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     double *sorted_rho = NULL;
     double *sorted_drho_dt = NULL;
     double *sorted_omega = NULL;
-    if (status == ENTROPY_GAS_1D_OK && !nb) {
+    if (status == ENTROPY_GAS_1D_OK && copies) {
         sorted.x = sorted_x = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         sorted.vx = sorted_vx = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         sorted.m = sorted_m = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -547,28 +580,35 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
         sorted.omega = sorted_omega = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         if (!sorted_x || !sorted_vx || !sorted_m || !sorted_h || !sorted_A || !sorted_rho || !sorted_drho_dt || !sorted_omega) status = ENTROPY_GAS_1D_ERR_NOMEM;
     }
-    if (status == ENTROPY_GAS_1D_OK && !nb) {
-        const size_t *order = ctx.cells.index;
+    if (status == ENTROPY_GAS_1D_OK && copies) {
+        const size_t *order = nb ? NULL : ctx.cells.index;
 #ifdef _OPENMP
 #pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
 #endif
         for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
-            const size_t i = order[k];
+            const size_t i = order ? order[k] : k;
             sorted_x[k] = p->x[i];
             sorted_vx[k] = p->vx[i];
             sorted_m[k] = p->m[i];
             sorted_h[k] = p->h[i];
             sorted_A[k] = p->A[i];
         }
-        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY)) /* the density stage's results, from the host */
+        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY) || active) /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
-                sorted_rho[k] = p->rho[order[k]];
-                sorted_drho_dt[k] = p->drho_dt[order[k]];
-                sorted_omega[k] = p->omega[order[k]];
+                sorted_rho[k] = p->rho[order ? order[k] : k];
+                sorted_drho_dt[k] = p->drho_dt[order ? order[k] : k];
+                sorted_omega[k] = p->omega[order ? order[k] : k];
             }
     }
-    ctx.p = nb ? p : &sorted;
+    ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
+    ctx.nactive = active ? nactive : p->n;
+    size_t *trip = NULL;
+    unsigned char *passive = NULL;
+    if (status == ENTROPY_GAS_1D_OK && active)
+        status = entropy_gas_1d_subset(&ctx, active, nactive, &trip, &passive, &pool);
+    ctx.active = trip;
+    ctx.passive = passive;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.dL_drho) status = ENTROPY_GAS_1D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -576,7 +616,9 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == ENTROPY_GAS_1D_OK && !ctx.pair_factor0) status = ENTROPY_GAS_1D_ERR_NOMEM;
     if (status == ENTROPY_GAS_1D_OK && !ctx.unconverged) status = ENTROPY_GAS_1D_ERR_NOMEM;
-    ctx.fuse_particle_pass = (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && (stages & ENTROPY_GAS_1D_STAGE_FORCES);
+    if (status == ENTROPY_GAS_1D_OK && active) memset(ctx.unconverged, 0, p->n); /* (the passive are not solved) */
+    /* (a subset: the per-particle pass runs for every particle, the loop it would join only for the active) */
+    ctx.fuse_particle_pass = (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && (stages & ENTROPY_GAS_1D_STAGE_FORCES) && !active;
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
         finite_check += entropy_gas_1d_density_pass(&ctx);
     for (size_t k = 0; status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && k < p->n; ++k)
@@ -596,8 +638,8 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
         finite_check += entropy_gas_1d_particle_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
         finite_check += entropy_gas_1d_force_pass(&ctx);
-    if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
-        for (size_t k = 0; k < p->n; ++k) p->h[ctx.order[k]] = sorted.h[k];
+    if (status == ENTROPY_GAS_1D_OK && copies && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
+        for (size_t k = 0; k < p->n; ++k) p->h[ctx.order ? ctx.order[k] : k] = sorted.h[k];
     if (ws == &local) l2c_release(local.slot, ENTROPY_GAS_1D_SCRATCH_SLOTS);
     if (status == ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel (with the converged h) must end within it */
@@ -608,7 +650,8 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
      * if one stage ran alone (the other stage's arrays came from the host) */
     const int both = (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && (stages & ENTROPY_GAS_1D_STAGE_FORCES);
     if (both && finite_check == 0.0) return ENTROPY_GAS_1D_OK;
-    for (size_t i = 0; i < p->n; ++i) {
+    for (size_t k = 0; k < (active ? nactive : p->n); ++k) {
+        const size_t i = active ? active[k] : k;
         if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i])))
             return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_RESULT);
         if ((stages & ENTROPY_GAS_1D_STAGE_FORCES)
@@ -622,7 +665,7 @@ int entropy_gas_1d_evaluate(const entropy_gas_1d_particles *p, const entropy_gas
                            size_t *error_index)
 {
     return entropy_gas_1d_evaluate_with(p, NULL, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES,
-                                         error_index);
+                                         NULL, 0, error_index);
 }
 
 static int entropy_gas_1d_check_neighbours(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
@@ -638,19 +681,34 @@ int entropy_gas_1d_density(const entropy_gas_1d_particles *p, const entropy_gas_
                           const entropy_gas_1d_options *opt, size_t *error_index)
 {
     const int status = nb ? entropy_gas_1d_check_neighbours(p, nb, error_index) : ENTROPY_GAS_1D_OK;
-    return status ? status : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY, error_index);
+    return status ? status : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY, NULL, 0, error_index);
 }
 
 int entropy_gas_1d_forces(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
                          const entropy_gas_1d_options *opt, size_t *error_index)
 {
     const int status = nb ? entropy_gas_1d_check_neighbours(p, nb, error_index) : ENTROPY_GAS_1D_OK;
-    return status ? status : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_FORCES, error_index);
+    return status ? status : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_FORCES, NULL, 0, error_index);
 }
 
 int entropy_gas_1d_evaluate_neighbours(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
                                       const entropy_gas_1d_options *opt, size_t *error_index)
 {
     const int status = entropy_gas_1d_check_neighbours(p, nb, error_index);
-    return status ? status : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES, error_index);
+    return status ? status : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES, NULL, 0, error_index);
+}
+
+int entropy_gas_1d_evaluate_subset(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                                  const size_t *active, size_t nactive, const entropy_gas_1d_options *opt,
+                                  size_t *error_index)
+{
+    if (!p || (!active && nactive > 0)) return ENTROPY_GAS_1D_ERR_NULL;
+    if (nactive == 0) return ENTROPY_GAS_1D_OK;
+    const int status = nb ? entropy_gas_1d_check_neighbours(p, nb, error_index) : ENTROPY_GAS_1D_OK;
+    if (status) return status;
+    for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
+        if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
+            return l2c_fail(error_index, k, ENTROPY_GAS_1D_ERR_BAD_ACTIVE);
+    return entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES, active, nactive,
+                                         error_index);
 }

@@ -31,7 +31,8 @@ enum {
     ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS = 10,
     ENTROPY_GAS_1D_ERR_BAD_EXTENT = 11,
     ENTROPY_GAS_1D_ERR_ABI_MISMATCH = 12,
-    ENTROPY_GAS_1D_ERR_NEIGHBOURS_TOO_SHORT = 13
+    ENTROPY_GAS_1D_ERR_NEIGHBOURS_TOO_SHORT = 13,
+    ENTROPY_GAS_1D_ERR_BAD_ACTIVE = 14
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -96,6 +97,17 @@ typedef struct {
  * cell list (e.g. a tree, or a domain decomposition with halo particles). */
 int entropy_gas_1d_evaluate_neighbours(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
                                    const entropy_gas_1d_options *opt, size_t *error_index);
+
+/* entropy_gas_1d_evaluate of the particles active[0..nactive) alone (indices into p,
+ * increasing), for block time steps and domain decompositions: their outputs are
+ * those entropy_gas_1d_evaluate computes, every particle is read as a neighbour, and the
+ * outputs of the others are left as they are.  The density stage's results of the
+ * others (rho, drho_dt, omega, and h) are read from p, as entropy_gas_1d_forces reads them.
+ * nb may be NULL (the built-in cell list).  ERR_BAD_ACTIVE names the entry k of
+ * active that is out of range or not increasing. */
+int entropy_gas_1d_evaluate_subset(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                               const size_t *active, size_t nactive, const entropy_gas_1d_options *opt,
+                               size_t *error_index);
 
 /* The two stages of an evaluation, for hosts that exchange halo data between
  * them (nb may be NULL: the built-in cell list):

@@ -31,7 +31,8 @@ enum {
     GRAVITY_COLUMN_2D_ERR_BAD_NEIGHBOURS = 10,
     GRAVITY_COLUMN_2D_ERR_BAD_EXTENT = 11,
     GRAVITY_COLUMN_2D_ERR_ABI_MISMATCH = 12,
-    GRAVITY_COLUMN_2D_ERR_NEIGHBOURS_TOO_SHORT = 13
+    GRAVITY_COLUMN_2D_ERR_NEIGHBOURS_TOO_SHORT = 13,
+    GRAVITY_COLUMN_2D_ERR_BAD_ACTIVE = 14
 };
 
 /* Structure of arrays, one entry per particle; the caller owns every array. */
@@ -96,6 +97,17 @@ typedef struct {
  * cell list (e.g. a tree, or a domain decomposition with halo particles). */
 int gravity_column_2d_evaluate_neighbours(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
                                    const gravity_column_2d_options *opt, size_t *error_index);
+
+/* gravity_column_2d_evaluate of the particles active[0..nactive) alone (indices into p,
+ * increasing), for block time steps and domain decompositions: their outputs are
+ * those gravity_column_2d_evaluate computes, every particle is read as a neighbour, and the
+ * outputs of the others are left as they are.  The density stage's results of the
+ * others (rho, drho_dt) are read from p, as gravity_column_2d_forces reads them.
+ * nb may be NULL (the built-in cell list).  ERR_BAD_ACTIVE names the entry k of
+ * active that is out of range or not increasing. */
+int gravity_column_2d_evaluate_subset(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                               const size_t *active, size_t nactive, const gravity_column_2d_options *opt,
+                               size_t *error_index);
 
 /* The two stages of an evaluation, for hosts that exchange halo data between
  * them (nb may be NULL: the built-in cell list):

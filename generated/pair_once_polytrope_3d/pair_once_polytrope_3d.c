@@ -40,7 +40,7 @@ static const l2c_geometry pair_once_polytrope_3d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS 23
+#define PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS 26
 struct pair_once_polytrope_3d_workspace {
     l2c_slot slot[PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS];
 };
@@ -84,6 +84,12 @@ typedef struct {
     const pair_once_polytrope_3d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
     const pair_once_polytrope_3d_particles *out; /* the caller's arrays: outputs are stored there directly */
     const size_t *order;            /* input index of each particle of p (NULL: the same order) */
+    /* the trip space of the passes with a neighbour loop: the active particles (in
+     * the order of p), or NULL and nactive = n: every particle; passive: 1 where a
+     * subset evaluation leaves a particle's outputs as they are, or NULL */
+    const size_t *active;
+    size_t nactive;
+    const unsigned char *passive;
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -144,7 +150,8 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
     const double *const p_z = p->z;
     double finite_check = 0.0;
     PAIR_ONCE_POLYTROPE_3D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
+    for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
+        const size_t i = ctx->active ? ctx->active[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double h_i = p_h[i];
         const double vx_i = p_vx[i];
@@ -416,11 +423,11 @@ static double pair_once_polytrope_3d_particle_pass(const pair_once_polytrope_3d_
         const double dL_drho_i = -m_i*t0;
         ctx_dL_drho[i] = dL_drho_i;
         const double pressure_i = rho_i*rho_i_pow2_5;
-        out_pressure[oi] = pressure_i;
+        if (!(ctx->passive && ctx->passive[i])) out_pressure[oi] = pressure_i;
         const double du_dt_i = drho_dt_i*t0;
-        out_du_dt[oi] = du_dt_i;
+        if (!(ctx->passive && ctx->passive[i])) out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
-        out_energy[oi] = energy_i;
+        if (!(ctx->passive && ctx->passive[i])) out_energy[oi] = energy_i;
         const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
@@ -479,7 +486,8 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
     const double *const p_z = p->z;
     double finite_check = 0.0;
     PAIR_ONCE_POLYTROPE_3D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
+    for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
+        const size_t i = ctx->active ? ctx->active[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double dL_drho_i = ctx_dL_drho[i];
         const double h_i = p_h[i];
@@ -759,10 +767,32 @@ int pair_once_polytrope_3d_cell_order(const pair_once_polytrope_3d_particles *p,
 
 enum { PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY = 1, PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES = 2 };
 
+/* The trip space of a subset evaluation: the active particles (input indices,
+ * increasing) as indices of ctx->p, and the passive flags of the others. */
+static int pair_once_polytrope_3d_subset(const pair_once_polytrope_3d_context *ctx, const size_t *active, size_t nactive,
+                                         size_t **trip, unsigned char **passive, l2c_pool *pool)
+{
+    const size_t n = ctx->p->n;
+    size_t *rank = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
+    *trip = (size_t *)l2c_scratch(pool, nactive * sizeof(size_t));
+    *passive = (unsigned char *)l2c_scratch(pool, n);
+    if (!rank || !*trip || !*passive) return PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
+    for (size_t k = 0; k < n; ++k) rank[ctx->order ? ctx->order[k] : k] = k;
+    memset(*passive, 1, n);
+    for (size_t k = 0; k < nactive; ++k) {
+        (*trip)[k] = rank[active[k]];
+        (*passive)[rank[active[k]]] = 0;
+    }
+    return PAIR_ONCE_POLYTROPE_3D_OK;
+}
+
 /* stages: the density stage (first pass: rho, drho_dt), the force
- * stage (every later pass; it reads the density stage's results from p). */
+ * stage (every later pass; it reads the density stage's results from p).  active: NULL,
+ * or the nactive particles whose results are computed (the density stage's results
+ * of the others are read from p, as the force stage alone reads them). */
 static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
-                                               const pair_once_polytrope_3d_options *opt, int stages, size_t *error_index)
+                                               const pair_once_polytrope_3d_options *opt, int stages, const size_t *active,
+                                               size_t nactive, size_t *error_index)
 {
     if (!p) return PAIR_ONCE_POLYTROPE_3D_ERR_NULL;
     if (p->n == 0) return PAIR_ONCE_POLYTROPE_3D_OK;
@@ -807,7 +837,10 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory.  Outputs are stored straight into p (at each particle's
-     * input index); a copy in cell order is kept only of those a later pass reads. */
+     * input index); a copy in cell order is kept only of those a later pass reads.
+     * A subset evaluation with host lists works on copies too (in p's order), so that
+     * what it computes for every particle is stored in them, not in p. */
+    const int copies = !nb || active;
     pair_once_polytrope_3d_particles sorted;
     memset(&sorted, 0, sizeof sorted);
     sorted.n = p->n;
@@ -821,7 +854,7 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
     double *sorted_h = NULL;
     double *sorted_rho = NULL;
     double *sorted_drho_dt = NULL;
-    if (status == PAIR_ONCE_POLYTROPE_3D_OK && !nb) {
+    if (status == PAIR_ONCE_POLYTROPE_3D_OK && copies) {
         sorted.x = sorted_x = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         sorted.y = sorted_y = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         sorted.z = sorted_z = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -834,13 +867,13 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
         sorted.drho_dt = sorted_drho_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_z || !sorted_vx || !sorted_vy || !sorted_vz || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
     }
-    if (status == PAIR_ONCE_POLYTROPE_3D_OK && !nb) {
-        const size_t *order = ctx.cells.index;
+    if (status == PAIR_ONCE_POLYTROPE_3D_OK && copies) {
+        const size_t *order = nb ? NULL : ctx.cells.index;
 #ifdef _OPENMP
 #pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
 #endif
         for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
-            const size_t i = order[k];
+            const size_t i = order ? order[k] : k;
             sorted_x[k] = p->x[i];
             sorted_y[k] = p->y[i];
             sorted_z[k] = p->z[i];
@@ -850,14 +883,21 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
             sorted_m[k] = p->m[i];
             sorted_h[k] = p->h[i];
         }
-        if (!(stages & PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY)) /* the density stage's results, from the host */
+        if (!(stages & PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY) || active) /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
-                sorted_rho[k] = p->rho[order[k]];
-                sorted_drho_dt[k] = p->drho_dt[order[k]];
+                sorted_rho[k] = p->rho[order ? order[k] : k];
+                sorted_drho_dt[k] = p->drho_dt[order ? order[k] : k];
             }
     }
-    ctx.p = nb ? p : &sorted;
+    ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
+    ctx.nactive = active ? nactive : p->n;
+    size_t *trip = NULL;
+    unsigned char *passive = NULL;
+    if (status == PAIR_ONCE_POLYTROPE_3D_OK && active)
+        status = pair_once_polytrope_3d_subset(&ctx, active, nactive, &trip, &passive, &pool);
+    ctx.active = trip;
+    ctx.passive = passive;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && !ctx.dL_drho) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -866,13 +906,14 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && !ctx.pair_factor0) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
     ctx.once_sums = nb ? NULL : (double *)l2c_scratch(&pool, (size_t)ctx.num_threads * 6 * p->n * sizeof(double));
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && !nb && !ctx.once_sums) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
-    ctx.fuse_particle_pass = (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY) && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES);
+    /* (a subset: the per-particle pass runs for every particle, the loop it would join only for the active) */
+    ctx.fuse_particle_pass = (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY) && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES) && !active;
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY))
-        finite_check += nb ? pair_once_polytrope_3d_density_pass(&ctx) : pair_once_polytrope_3d_density_pass_once(&ctx);
+        finite_check += nb || active ? pair_once_polytrope_3d_density_pass(&ctx) : pair_once_polytrope_3d_density_pass_once(&ctx);
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += pair_once_polytrope_3d_particle_pass(&ctx);
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES))
-        finite_check += nb ? pair_once_polytrope_3d_force_pass(&ctx) : pair_once_polytrope_3d_force_pass_once(&ctx);
+        finite_check += nb || active ? pair_once_polytrope_3d_force_pass(&ctx) : pair_once_polytrope_3d_force_pass_once(&ctx);
     if (ws == &local) l2c_release(local.slot, PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS);
     if (status == PAIR_ONCE_POLYTROPE_3D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel must end within it */
@@ -883,7 +924,8 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
      * if one stage ran alone (the other stage's arrays came from the host) */
     const int both = (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY) && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES);
     if (both && finite_check == 0.0) return PAIR_ONCE_POLYTROPE_3D_OK;
-    for (size_t i = 0; i < p->n; ++i) {
+    for (size_t k = 0; k < (active ? nactive : p->n); ++k) {
+        const size_t i = active ? active[k] : k;
         if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i])))
             return l2c_fail(error_index, i, PAIR_ONCE_POLYTROPE_3D_ERR_NONFINITE_RESULT);
         if ((stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES)
@@ -897,7 +939,7 @@ int pair_once_polytrope_3d_evaluate(const pair_once_polytrope_3d_particles *p, c
                                    size_t *error_index)
 {
     return pair_once_polytrope_3d_evaluate_with(p, NULL, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES,
-                                                 error_index);
+                                                 NULL, 0, error_index);
 }
 
 static int pair_once_polytrope_3d_check_neighbours(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
@@ -913,19 +955,34 @@ int pair_once_polytrope_3d_density(const pair_once_polytrope_3d_particles *p, co
                                   const pair_once_polytrope_3d_options *opt, size_t *error_index)
 {
     const int status = nb ? pair_once_polytrope_3d_check_neighbours(p, nb, error_index) : PAIR_ONCE_POLYTROPE_3D_OK;
-    return status ? status : pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY, error_index);
+    return status ? status : pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY, NULL, 0, error_index);
 }
 
 int pair_once_polytrope_3d_forces(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
                                  const pair_once_polytrope_3d_options *opt, size_t *error_index)
 {
     const int status = nb ? pair_once_polytrope_3d_check_neighbours(p, nb, error_index) : PAIR_ONCE_POLYTROPE_3D_OK;
-    return status ? status : pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, error_index);
+    return status ? status : pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, NULL, 0, error_index);
 }
 
 int pair_once_polytrope_3d_evaluate_neighbours(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
                                               const pair_once_polytrope_3d_options *opt, size_t *error_index)
 {
     const int status = pair_once_polytrope_3d_check_neighbours(p, nb, error_index);
-    return status ? status : pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, error_index);
+    return status ? status : pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, NULL, 0, error_index);
+}
+
+int pair_once_polytrope_3d_evaluate_subset(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
+                                          const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
+                                          size_t *error_index)
+{
+    if (!p || (!active && nactive > 0)) return PAIR_ONCE_POLYTROPE_3D_ERR_NULL;
+    if (nactive == 0) return PAIR_ONCE_POLYTROPE_3D_OK;
+    const int status = nb ? pair_once_polytrope_3d_check_neighbours(p, nb, error_index) : PAIR_ONCE_POLYTROPE_3D_OK;
+    if (status) return status;
+    for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
+        if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
+            return l2c_fail(error_index, k, PAIR_ONCE_POLYTROPE_3D_ERR_BAD_ACTIVE);
+    return pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, active, nactive,
+                                                 error_index);
 }

@@ -40,7 +40,7 @@ static const l2c_geometry periodic_polytrope_2d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS 22
+#define PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS 25
 struct periodic_polytrope_2d_workspace {
     l2c_slot slot[PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS];
 };
@@ -99,6 +99,12 @@ typedef struct {
     const periodic_polytrope_2d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
     const periodic_polytrope_2d_particles *out; /* the caller's arrays: outputs are stored there directly */
     const size_t *order;            /* input index of each particle of p (NULL: the same order) */
+    /* the trip space of the passes with a neighbour loop: the active particles (in
+     * the order of p), or NULL and nactive = n: every particle; passive: 1 where a
+     * subset evaluation leaves a particle's outputs as they are, or NULL */
+    const size_t *active;
+    size_t nactive;
+    const unsigned char *passive;
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -158,7 +164,8 @@ static double periodic_polytrope_2d_density_pass(const periodic_polytrope_2d_con
     const double *const p_y = p->y;
     double finite_check = 0.0;
     PERIODIC_POLYTROPE_2D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
+    for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
+        const size_t i = ctx->active ? ctx->active[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double m_i = p_m[i];
         const double vx_i = p_vx[i];
@@ -307,11 +314,11 @@ static double periodic_polytrope_2d_particle_pass(const periodic_polytrope_2d_co
         const double dL_drho_i = -m_i*t0/omega_i;
         ctx_dL_drho[i] = dL_drho_i;
         const double pressure_i = rho_i*rho_i_pow2_5;
-        out_pressure[oi] = pressure_i;
+        if (!(ctx->passive && ctx->passive[i])) out_pressure[oi] = pressure_i;
         const double du_dt_i = drho_dt_i*t0;
-        out_du_dt[oi] = du_dt_i;
+        if (!(ctx->passive && ctx->passive[i])) out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i));
-        out_energy[oi] = energy_i;
+        if (!(ctx->passive && ctx->passive[i])) out_energy[oi] = energy_i;
         const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
@@ -362,7 +369,8 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
     const double *const p_y = p->y;
     double finite_check = 0.0;
     PERIODIC_POLYTROPE_2D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
+    for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
+        const size_t i = ctx->active ? ctx->active[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double dL_drho_i = ctx_dL_drho[i];
         const double h_i = p_h[i];
@@ -523,10 +531,32 @@ int periodic_polytrope_2d_cell_order(const periodic_polytrope_2d_particles *p, s
 
 enum { PERIODIC_POLYTROPE_2D_STAGE_DENSITY = 1, PERIODIC_POLYTROPE_2D_STAGE_FORCES = 2 };
 
+/* The trip space of a subset evaluation: the active particles (input indices,
+ * increasing) as indices of ctx->p, and the passive flags of the others. */
+static int periodic_polytrope_2d_subset(const periodic_polytrope_2d_context *ctx, const size_t *active, size_t nactive,
+                                        size_t **trip, unsigned char **passive, l2c_pool *pool)
+{
+    const size_t n = ctx->p->n;
+    size_t *rank = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
+    *trip = (size_t *)l2c_scratch(pool, nactive * sizeof(size_t));
+    *passive = (unsigned char *)l2c_scratch(pool, n);
+    if (!rank || !*trip || !*passive) return PERIODIC_POLYTROPE_2D_ERR_NOMEM;
+    for (size_t k = 0; k < n; ++k) rank[ctx->order ? ctx->order[k] : k] = k;
+    memset(*passive, 1, n);
+    for (size_t k = 0; k < nactive; ++k) {
+        (*trip)[k] = rank[active[k]];
+        (*passive)[rank[active[k]]] = 0;
+    }
+    return PERIODIC_POLYTROPE_2D_OK;
+}
+
 /* stages: the density stage (first pass: rho, drho_dt, h, omega), the force
- * stage (every later pass; it reads the density stage's results from p). */
+ * stage (every later pass; it reads the density stage's results from p).  active: NULL,
+ * or the nactive particles whose results are computed (the density stage's results
+ * of the others are read from p, as the force stage alone reads them). */
 static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
-                                              const periodic_polytrope_2d_options *opt, int stages, size_t *error_index)
+                                              const periodic_polytrope_2d_options *opt, int stages, const size_t *active,
+                                              size_t nactive, size_t *error_index)
 {
     if (!p) return PERIODIC_POLYTROPE_2D_ERR_NULL;
     if (p->n == 0) return PERIODIC_POLYTROPE_2D_OK;
@@ -575,7 +605,10 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory.  Outputs are stored straight into p (at each particle's
-     * input index); a copy in cell order is kept only of those a later pass reads. */
+     * input index); a copy in cell order is kept only of those a later pass reads.
+     * A subset evaluation with host lists works on copies too (in p's order), so that
+     * what it computes for every particle is stored in them, not in p. */
+    const int copies = !nb || active;
     periodic_polytrope_2d_particles sorted;
     memset(&sorted, 0, sizeof sorted);
     sorted.n = p->n;
@@ -588,7 +621,7 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
     double *sorted_rho = NULL;
     double *sorted_drho_dt = NULL;
     double *sorted_omega = NULL;
-    if (status == PERIODIC_POLYTROPE_2D_OK && !nb) {
+    if (status == PERIODIC_POLYTROPE_2D_OK && copies) {
         sorted.x = sorted_x = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         sorted.y = sorted_y = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         sorted.vx = sorted_vx = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -600,29 +633,38 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
         sorted.omega = sorted_omega = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_vx || !sorted_vy || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt || !sorted_omega) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
     }
-    if (status == PERIODIC_POLYTROPE_2D_OK && !nb) {
-        const size_t *order = ctx.cells.index;
+    if (status == PERIODIC_POLYTROPE_2D_OK && copies) {
+        const size_t *order = nb ? NULL : ctx.cells.index;
 #ifdef _OPENMP
 #pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
 #endif
         for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
-            const size_t i = order[k];
-            sorted_x[k] = l2c_wrap(&periodic_polytrope_2d_geometry, p->x[i], 0); /* into the box */
-            sorted_y[k] = l2c_wrap(&periodic_polytrope_2d_geometry, p->y[i], 1); /* into the box */
+            const size_t i = order ? order[k] : k;
+            /* into the box (host lists: as given, their pairs take the minimum image) */
+            sorted_x[k] = order ? l2c_wrap(&periodic_polytrope_2d_geometry, p->x[i], 0) : p->x[i];
+            /* into the box (host lists: as given, their pairs take the minimum image) */
+            sorted_y[k] = order ? l2c_wrap(&periodic_polytrope_2d_geometry, p->y[i], 1) : p->y[i];
             sorted_vx[k] = p->vx[i];
             sorted_vy[k] = p->vy[i];
             sorted_m[k] = p->m[i];
             sorted_h[k] = p->h[i];
         }
-        if (!(stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY)) /* the density stage's results, from the host */
+        if (!(stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) || active) /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
-                sorted_rho[k] = p->rho[order[k]];
-                sorted_drho_dt[k] = p->drho_dt[order[k]];
-                sorted_omega[k] = p->omega[order[k]];
+                sorted_rho[k] = p->rho[order ? order[k] : k];
+                sorted_drho_dt[k] = p->drho_dt[order ? order[k] : k];
+                sorted_omega[k] = p->omega[order ? order[k] : k];
             }
     }
-    ctx.p = nb ? p : &sorted;
+    ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
+    ctx.nactive = active ? nactive : p->n;
+    size_t *trip = NULL;
+    unsigned char *passive = NULL;
+    if (status == PERIODIC_POLYTROPE_2D_OK && active)
+        status = periodic_polytrope_2d_subset(&ctx, active, nactive, &trip, &passive, &pool);
+    ctx.active = trip;
+    ctx.passive = passive;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == PERIODIC_POLYTROPE_2D_OK && !ctx.dL_drho) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -630,7 +672,9 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == PERIODIC_POLYTROPE_2D_OK && !ctx.pair_factor0) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
     if (status == PERIODIC_POLYTROPE_2D_OK && !ctx.unconverged) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
-    ctx.fuse_particle_pass = (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES);
+    if (status == PERIODIC_POLYTROPE_2D_OK && active) memset(ctx.unconverged, 0, p->n); /* (the passive are not solved) */
+    /* (a subset: the per-particle pass runs for every particle, the loop it would join only for the active) */
+    ctx.fuse_particle_pass = (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES) && !active;
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY))
         finite_check += periodic_polytrope_2d_density_pass(&ctx);
     for (size_t k = 0; status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) && k < p->n; ++k)
@@ -650,8 +694,8 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
         finite_check += periodic_polytrope_2d_particle_pass(&ctx);
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES))
         finite_check += periodic_polytrope_2d_force_pass(&ctx);
-    if (status == PERIODIC_POLYTROPE_2D_OK && !nb && (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY))
-        for (size_t k = 0; k < p->n; ++k) p->h[ctx.order[k]] = sorted.h[k];
+    if (status == PERIODIC_POLYTROPE_2D_OK && copies && (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY))
+        for (size_t k = 0; k < p->n; ++k) p->h[ctx.order ? ctx.order[k] : k] = sorted.h[k];
     if (ws == &local) l2c_release(local.slot, PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS);
     if (status == PERIODIC_POLYTROPE_2D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel (with the converged h) must end within it */
@@ -662,7 +706,8 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
      * if one stage ran alone (the other stage's arrays came from the host) */
     const int both = (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES);
     if (both && finite_check == 0.0) return PERIODIC_POLYTROPE_2D_OK;
-    for (size_t i = 0; i < p->n; ++i) {
+    for (size_t k = 0; k < (active ? nactive : p->n); ++k) {
+        const size_t i = active ? active[k] : k;
         if (!(isfinite(p->h[i]) && isfinite(p->rho[i]) && isfinite(p->drho_dt[i]) && isfinite(p->omega[i])))
             return l2c_fail(error_index, i, PERIODIC_POLYTROPE_2D_ERR_NONFINITE_RESULT);
         if ((stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES)
@@ -676,7 +721,7 @@ int periodic_polytrope_2d_evaluate(const periodic_polytrope_2d_particles *p, con
                                   size_t *error_index)
 {
     return periodic_polytrope_2d_evaluate_with(p, NULL, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY | PERIODIC_POLYTROPE_2D_STAGE_FORCES,
-                                                error_index);
+                                                NULL, 0, error_index);
 }
 
 static int periodic_polytrope_2d_check_neighbours(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
@@ -692,19 +737,34 @@ int periodic_polytrope_2d_density(const periodic_polytrope_2d_particles *p, cons
                                  const periodic_polytrope_2d_options *opt, size_t *error_index)
 {
     const int status = nb ? periodic_polytrope_2d_check_neighbours(p, nb, error_index) : PERIODIC_POLYTROPE_2D_OK;
-    return status ? status : periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY, error_index);
+    return status ? status : periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY, NULL, 0, error_index);
 }
 
 int periodic_polytrope_2d_forces(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
                                 const periodic_polytrope_2d_options *opt, size_t *error_index)
 {
     const int status = nb ? periodic_polytrope_2d_check_neighbours(p, nb, error_index) : PERIODIC_POLYTROPE_2D_OK;
-    return status ? status : periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_FORCES, error_index);
+    return status ? status : periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_FORCES, NULL, 0, error_index);
 }
 
 int periodic_polytrope_2d_evaluate_neighbours(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
                                              const periodic_polytrope_2d_options *opt, size_t *error_index)
 {
     const int status = periodic_polytrope_2d_check_neighbours(p, nb, error_index);
-    return status ? status : periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY | PERIODIC_POLYTROPE_2D_STAGE_FORCES, error_index);
+    return status ? status : periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY | PERIODIC_POLYTROPE_2D_STAGE_FORCES, NULL, 0, error_index);
+}
+
+int periodic_polytrope_2d_evaluate_subset(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
+                                         const size_t *active, size_t nactive, const periodic_polytrope_2d_options *opt,
+                                         size_t *error_index)
+{
+    if (!p || (!active && nactive > 0)) return PERIODIC_POLYTROPE_2D_ERR_NULL;
+    if (nactive == 0) return PERIODIC_POLYTROPE_2D_OK;
+    const int status = nb ? periodic_polytrope_2d_check_neighbours(p, nb, error_index) : PERIODIC_POLYTROPE_2D_OK;
+    if (status) return status;
+    for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
+        if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
+            return l2c_fail(error_index, k, PERIODIC_POLYTROPE_2D_ERR_BAD_ACTIVE);
+    return periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY | PERIODIC_POLYTROPE_2D_STAGE_FORCES, active, nactive,
+                                                error_index);
 }

@@ -40,7 +40,7 @@ static const l2c_geometry polytrope_2d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define POLYTROPE_2D_SCRATCH_SLOTS 21
+#define POLYTROPE_2D_SCRATCH_SLOTS 24
 struct polytrope_2d_workspace {
     l2c_slot slot[POLYTROPE_2D_SCRATCH_SLOTS];
 };
@@ -82,6 +82,12 @@ typedef struct {
     const polytrope_2d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
     const polytrope_2d_particles *out; /* the caller's arrays: outputs are stored there directly */
     const size_t *order;            /* input index of each particle of p (NULL: the same order) */
+    /* the trip space of the passes with a neighbour loop: the active particles (in
+     * the order of p), or NULL and nactive = n: every particle; passive: 1 where a
+     * subset evaluation leaves a particle's outputs as they are, or NULL */
+    const size_t *active;
+    size_t nactive;
+    const unsigned char *passive;
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -135,7 +141,8 @@ static double polytrope_2d_density_pass(const polytrope_2d_context *ctx)
     const double *const p_y = p->y;
     double finite_check = 0.0;
     POLYTROPE_2D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
+    for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
+        const size_t i = ctx->active ? ctx->active[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double h_i = p_h[i];
         const double vx_i = p_vx[i];
@@ -244,16 +251,16 @@ static double polytrope_2d_particle_pass(const polytrope_2d_context *ctx)
         const double dL_drho_i = -m_i*t0;
         ctx_dL_drho[i] = dL_drho_i;
         const double pressure_i = rho_i*rho_i_pow2_5;
-        out_pressure[oi] = pressure_i;
+        if (!(ctx->passive && ctx->passive[i])) out_pressure[oi] = pressure_i;
         const double du_dt_i = drho_dt_i*t0;
-        out_du_dt[oi] = du_dt_i;
+        if (!(ctx->passive && ctx->passive[i])) out_du_dt[oi] = du_dt_i;
         const double rho_i_pow1_5 = pow(rho_i, 1.0/5.0);
         const double sound_speed_i = 1.1832159566199232*rho_i_pow1_5;
-        out_sound_speed[oi] = sound_speed_i;
+        if (!(ctx->passive && ctx->passive[i])) out_sound_speed[oi] = sound_speed_i;
         const double u_i = (5.0/2.0)*rho_i_pow2_5;
-        out_u[oi] = u_i;
+        if (!(ctx->passive && ctx->passive[i])) out_u[oi] = u_i;
         const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i));
-        out_energy[oi] = energy_i;
+        if (!(ctx->passive && ctx->passive[i])) out_energy[oi] = energy_i;
         const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + sound_speed_i + u_i + energy_i) * 0.0;
@@ -304,7 +311,8 @@ static double polytrope_2d_force_pass(const polytrope_2d_context *ctx)
     const double *const p_y = p->y;
     double finite_check = 0.0;
     POLYTROPE_2D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) { /* particles are in cell order here */
+    for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
+        const size_t i = ctx->active ? ctx->active[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double dL_drho_i = ctx_dL_drho[i];
         const double h_i = p_h[i];
@@ -412,10 +420,32 @@ int polytrope_2d_cell_order(const polytrope_2d_particles *p, size_t *order, size
 
 enum { POLYTROPE_2D_STAGE_DENSITY = 1, POLYTROPE_2D_STAGE_FORCES = 2 };
 
+/* The trip space of a subset evaluation: the active particles (input indices,
+ * increasing) as indices of ctx->p, and the passive flags of the others. */
+static int polytrope_2d_subset(const polytrope_2d_context *ctx, const size_t *active, size_t nactive,
+                               size_t **trip, unsigned char **passive, l2c_pool *pool)
+{
+    const size_t n = ctx->p->n;
+    size_t *rank = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
+    *trip = (size_t *)l2c_scratch(pool, nactive * sizeof(size_t));
+    *passive = (unsigned char *)l2c_scratch(pool, n);
+    if (!rank || !*trip || !*passive) return POLYTROPE_2D_ERR_NOMEM;
+    for (size_t k = 0; k < n; ++k) rank[ctx->order ? ctx->order[k] : k] = k;
+    memset(*passive, 1, n);
+    for (size_t k = 0; k < nactive; ++k) {
+        (*trip)[k] = rank[active[k]];
+        (*passive)[rank[active[k]]] = 0;
+    }
+    return POLYTROPE_2D_OK;
+}
+
 /* stages: the density stage (first pass: rho, drho_dt), the force
- * stage (every later pass; it reads the density stage's results from p). */
+ * stage (every later pass; it reads the density stage's results from p).  active: NULL,
+ * or the nactive particles whose results are computed (the density stage's results
+ * of the others are read from p, as the force stage alone reads them). */
 static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
-                                     const polytrope_2d_options *opt, int stages, size_t *error_index)
+                                     const polytrope_2d_options *opt, int stages, const size_t *active,
+                                     size_t nactive, size_t *error_index)
 {
     if (!p) return POLYTROPE_2D_ERR_NULL;
     if (p->n == 0) return POLYTROPE_2D_OK;
@@ -460,7 +490,10 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
      * contiguous in memory.  Outputs are stored straight into p (at each particle's
-     * input index); a copy in cell order is kept only of those a later pass reads. */
+     * input index); a copy in cell order is kept only of those a later pass reads.
+     * A subset evaluation with host lists works on copies too (in p's order), so that
+     * what it computes for every particle is stored in them, not in p. */
+    const int copies = !nb || active;
     polytrope_2d_particles sorted;
     memset(&sorted, 0, sizeof sorted);
     sorted.n = p->n;
@@ -472,7 +505,7 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
     double *sorted_h = NULL;
     double *sorted_rho = NULL;
     double *sorted_drho_dt = NULL;
-    if (status == POLYTROPE_2D_OK && !nb) {
+    if (status == POLYTROPE_2D_OK && copies) {
         sorted.x = sorted_x = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         sorted.y = sorted_y = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         sorted.vx = sorted_vx = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -483,13 +516,13 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
         sorted.drho_dt = sorted_drho_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_vx || !sorted_vy || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = POLYTROPE_2D_ERR_NOMEM;
     }
-    if (status == POLYTROPE_2D_OK && !nb) {
-        const size_t *order = ctx.cells.index;
+    if (status == POLYTROPE_2D_OK && copies) {
+        const size_t *order = nb ? NULL : ctx.cells.index;
 #ifdef _OPENMP
 #pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
 #endif
         for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
-            const size_t i = order[k];
+            const size_t i = order ? order[k] : k;
             sorted_x[k] = p->x[i];
             sorted_y[k] = p->y[i];
             sorted_vx[k] = p->vx[i];
@@ -497,21 +530,29 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
             sorted_m[k] = p->m[i];
             sorted_h[k] = p->h[i];
         }
-        if (!(stages & POLYTROPE_2D_STAGE_DENSITY)) /* the density stage's results, from the host */
+        if (!(stages & POLYTROPE_2D_STAGE_DENSITY) || active) /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
-                sorted_rho[k] = p->rho[order[k]];
-                sorted_drho_dt[k] = p->drho_dt[order[k]];
+                sorted_rho[k] = p->rho[order ? order[k] : k];
+                sorted_drho_dt[k] = p->drho_dt[order ? order[k] : k];
             }
     }
-    ctx.p = nb ? p : &sorted;
+    ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
+    ctx.nactive = active ? nactive : p->n;
+    size_t *trip = NULL;
+    unsigned char *passive = NULL;
+    if (status == POLYTROPE_2D_OK && active)
+        status = polytrope_2d_subset(&ctx, active, nactive, &trip, &passive, &pool);
+    ctx.active = trip;
+    ctx.passive = passive;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.dL_drho) status = POLYTROPE_2D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.inv_h) status = POLYTROPE_2D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.pair_factor0) status = POLYTROPE_2D_ERR_NOMEM;
-    ctx.fuse_particle_pass = (stages & POLYTROPE_2D_STAGE_DENSITY) && (stages & POLYTROPE_2D_STAGE_FORCES);
+    /* (a subset: the per-particle pass runs for every particle, the loop it would join only for the active) */
+    ctx.fuse_particle_pass = (stages & POLYTROPE_2D_STAGE_DENSITY) && (stages & POLYTROPE_2D_STAGE_FORCES) && !active;
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_DENSITY))
         finite_check += polytrope_2d_density_pass(&ctx);
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_FORCES) && !ctx.fuse_particle_pass)
@@ -528,7 +569,8 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p, const pol
      * if one stage ran alone (the other stage's arrays came from the host) */
     const int both = (stages & POLYTROPE_2D_STAGE_DENSITY) && (stages & POLYTROPE_2D_STAGE_FORCES);
     if (both && finite_check == 0.0) return POLYTROPE_2D_OK;
-    for (size_t i = 0; i < p->n; ++i) {
+    for (size_t k = 0; k < (active ? nactive : p->n); ++k) {
+        const size_t i = active ? active[k] : k;
         if (!(isfinite(p->rho[i]) && isfinite(p->drho_dt[i])))
             return l2c_fail(error_index, i, POLYTROPE_2D_ERR_NONFINITE_RESULT);
         if ((stages & POLYTROPE_2D_STAGE_FORCES)
@@ -542,7 +584,7 @@ int polytrope_2d_evaluate(const polytrope_2d_particles *p, const polytrope_2d_op
                          size_t *error_index)
 {
     return polytrope_2d_evaluate_with(p, NULL, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES,
-                                       error_index);
+                                       NULL, 0, error_index);
 }
 
 static int polytrope_2d_check_neighbours(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
@@ -558,21 +600,36 @@ int polytrope_2d_density(const polytrope_2d_particles *p, const polytrope_2d_nei
                         const polytrope_2d_options *opt, size_t *error_index)
 {
     const int status = nb ? polytrope_2d_check_neighbours(p, nb, error_index) : POLYTROPE_2D_OK;
-    return status ? status : polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_DENSITY, error_index);
+    return status ? status : polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_DENSITY, NULL, 0, error_index);
 }
 
 int polytrope_2d_forces(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
                        const polytrope_2d_options *opt, size_t *error_index)
 {
     const int status = nb ? polytrope_2d_check_neighbours(p, nb, error_index) : POLYTROPE_2D_OK;
-    return status ? status : polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_FORCES, error_index);
+    return status ? status : polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_FORCES, NULL, 0, error_index);
 }
 
 int polytrope_2d_evaluate_neighbours(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
                                     const polytrope_2d_options *opt, size_t *error_index)
 {
     const int status = polytrope_2d_check_neighbours(p, nb, error_index);
-    return status ? status : polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES, error_index);
+    return status ? status : polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES, NULL, 0, error_index);
+}
+
+int polytrope_2d_evaluate_subset(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                                const size_t *active, size_t nactive, const polytrope_2d_options *opt,
+                                size_t *error_index)
+{
+    if (!p || (!active && nactive > 0)) return POLYTROPE_2D_ERR_NULL;
+    if (nactive == 0) return POLYTROPE_2D_OK;
+    const int status = nb ? polytrope_2d_check_neighbours(p, nb, error_index) : POLYTROPE_2D_OK;
+    if (status) return status;
+    for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
+        if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
+            return l2c_fail(error_index, k, POLYTROPE_2D_ERR_BAD_ACTIVE);
+    return polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES, active, nactive,
+                                       error_index);
 }
 
 /* ---- Time integration (emitted for scenes only) ----------------------------

@@ -24,6 +24,8 @@ from lagrange2c.emit import cprint
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, comment_text
 from lagrange2c.emit.loopir import (
+    PASSIVE,
+    SUBSET,
     Accumulate,
     Accumulators,
     CandidateLoop,
@@ -73,6 +75,7 @@ ERRORS = (
     (11, "ERR_BAD_EXTENT", "the particles' extent is not finite (positions too far apart)"),
     (12, "ERR_ABI_MISMATCH", "the caller's header does not match this library (ABI, fields)"),
     (13, "ERR_NEIGHBOURS_TOO_SHORT", "a kernel reaches beyond the neighbour lists' reach"),
+    (14, "ERR_BAD_ACTIVE", "the active particles' indices are not increasing, or one is out of range"),
 )
 
 
@@ -170,6 +173,7 @@ class _Printed:
     touched: Touched
     fused: tuple[FusedPass, Touched] | None = None
     once: _Once | None = None
+    every: bool = True  # it runs for every particle of a subset evaluation (see for_every_particle)
 
 
 class _PassPrinter:
@@ -407,14 +411,36 @@ class _PassPrinter:
             ]
         return pair
 
-    def after_nodes(self, ps: Pass, read_later: ReadLater) -> list[Statement]:
+    def for_every_particle(self, k: int) -> bool:
+        """Whether pass k runs for every particle of a subset evaluation, not only for
+        the active ones: a per-particle pass, or one of the force stage whose results a
+        later pass reads at a neighbour j (the density stage's results of the others
+        come from the host).  Its outputs are then stored for the active ones alone."""
+        passes = self.eqs.passes
+        ps = passes[k]
+        if not ps.neighbours or k == 0:
+            return not ps.neighbours
+        inside = ps.iterate.inside if ps.iterate else ()
+        written = {
+            array.name
+            for a in ps.after + inside
+            for array, side in [self.array_of(a.target)]
+            if array is not None and side == "i"
+        }
+        return any(
+            self.array_of(sym) == (self.arrays.get(sym.name[:-2]), "j") and sym.name[:-2] in written
+            for later in passes[k + 1 :]
+            for sym in self.used(later, once=True)
+        )
+
+    def after_nodes(self, ps: Pass, read_later: ReadLater, every: bool = False) -> list[Statement]:
         after: list[Statement] = []
         checked = []
         for a in ps.after:
             after.append(Stmt(f"const double {a.target.name} = {self.expr(a.expr)};"))
             array, side = self.array_of(a.target)
             if array is not None and side == "i":
-                after += self.store(array, a.target.name, read_later)
+                after += self.store(array, a.target.name, read_later, every)
                 if array.role != "work":
                     checked.append(a.target.name)
         return after + self.check(checked)
@@ -425,14 +451,15 @@ class _PassPrinter:
         total = names[0] if len(names) == 1 else f"({' + '.join(names)})"
         return [Accumulate("finite_check", f"{total} * 0.0")] if names else []
 
-    def store(self, array: Array, value: str, read_later: ReadLater) -> list[Statement]:
+    def store(self, array: Array, value: str, read_later: ReadLater, every: bool = False) -> list[Statement]:
         """Particle i's value of an array stored (``after_nodes`` adds the results to
         the finite-result check).
 
         Outputs go to the caller's array at the particle's input index (no scatter
         pass afterwards); those a later pass reads also into the cell-ordered copy.
         In/out arrays (h) stay in the copy until the evaluation succeeds: on failure
-        the caller's h is left as it was.
+        the caller's h is left as it was.  ``every``: the pass runs for every particle
+        of a subset evaluation, and stores its outputs for the active ones alone.
         """
         if array.role == "work":
             return [Store(self.access(array, store=True), "i", value)]
@@ -441,7 +468,8 @@ class _PassPrinter:
             flag = None if array.role == "inout" else read_later[array.name]
             out.append(Store(self.access(array, store=True), "i", value, unless=flag))
         if array.role == "output":
-            out.append(Store(self.access(array, holder="out", store=True), "oi", value))
+            guard = PASSIVE if every else None
+            out.append(Store(self.access(array, holder="out", store=True), "oi", value, unless=guard))
         return out
 
     def loaded(
@@ -500,7 +528,7 @@ class _PassPrinter:
             array, side = self.array_of(a.target)
             if array is not None and side == "i" and a in ps.after:
                 name = aliases.get(a.target, a.target.name)
-                nodes += self.store(array, name, read_later)
+                nodes += self.store(array, name, read_later)  # (fused only when every particle is active)
                 if array.role != "work":
                     checked.append(name)
         nodes += self.check(checked)
@@ -527,7 +555,8 @@ class _PassPrinter:
         if ps.neighbours:  # the pair loop reads positions (and h for the symmetric cutoff)
             for a in axes + (("h",) if ps.neighbours == "symmetric" else ()):
                 self.access(self.arrays[a])
-        read_later = self.read_later(self.eqs.passes.index(listed))
+        k = self.eqs.passes.index(listed)
+        read_later, every = self.read_later(k), self.for_every_particle(k)
         defined = {a.target for a in ps.before + ps.pair + ps.after + inside}
         if ps.iterate:
             defined.add(ps.iterate.unknown)
@@ -569,10 +598,11 @@ class _PassPrinter:
             ps.doc,
             ps.neighbours,
             loads,
-            body + self.after_nodes(ps, read_later),
+            body + self.after_nodes(ps, read_later, every),
             held,
             pair,
             self.touched,
+            every=every,
         )
 
     def newton(self, ps: Pass, body: list[Statement], read_later: ReadLater) -> NewtonIteration:
@@ -684,7 +714,7 @@ def _simulation_context(eqs: Equations) -> dict[str, Any]:
     )  # (advance writes them)
 
 
-SCRATCH_FIXED = 10
+SCRATCH_FIXED = 13
 
 
 def render_context(eqs: Equations) -> dict[str, Any]:
@@ -728,7 +758,8 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         density_outputs=density_outputs,
         sorted_arrays=sorted_arrays,
         # the workspace's buffers: the cell list's five, each cell's largest h, each
-        # block's largest h and reach, the unconverged flags, the pair-once sums, and
+        # block's largest h and reach, the unconverged flags, the pair-once sums, a
+        # subset's three (its indices in cell order, the passive flags, the ranks), and
         # the copies and work arrays
         scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")),
         **_pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes])),
@@ -768,7 +799,7 @@ def _pass_functions(eqs: Equations, printed: list[_Printed]) -> list[PassFunctio
     for ps in printed:
         body, fused_touched = _with_fused(ps.body, ps.fused)
         loop = ParticleLoop(
-            Particles(),
+            Particles() if ps.every else SUBSET,
             tuple(ps.loads),
             body,
             output_index=_stores_out(ps.touched, fused_touched),

@@ -276,7 +276,8 @@ def load(node: Load) -> Stmt:
 
 
 def store(node: Store) -> Stmt:
-    guard = f"if (!{node.unless}) " if node.unless else ""
+    unless = node.unless and (f"({node.unless})" if " " in node.unless else node.unless)  # (one operand)
+    guard = f"if (!{unless}) " if unless else ""
     return Stmt(f"{guard}{node.pointer}[{node.index}] = {node.value};")
 
 
@@ -391,7 +392,7 @@ def particle_loop(loop: ParticleLoop, g: Geometry) -> list[Node]:
             "size_t k = 0",
             f"k < {trip.count}",
             "++k",
-            (Stmt(f"const size_t i = {trip.active}[k];"), *body),
+            (Stmt(f"const size_t i = {trip.active} ? {trip.active}[k] : k;"), *body),
             loop.comment,
         )
     ]

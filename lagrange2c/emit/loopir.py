@@ -172,8 +172,8 @@ class Load:
 
 @dataclass(frozen=True)
 class Store:
-    """``pointer[index] = value;``, skipped while the run-time flag ``unless`` is set
-    (a fused pass then holds the value as a local)."""
+    """``pointer[index] = value;``, skipped while the run-time condition ``unless``
+    holds (a fused pass holds the value as a local; the particle is not active)."""
 
     pointer: str
     index: str
@@ -245,11 +245,18 @@ class CombineSums:
 class Particles:
     """The trip space of a particle loop: every particle i < ``count`` of the
     evaluation's arrays, or, with ``active`` (a C expression of an index array of
-    ``count`` entries), only those it names; neighbours j range over all particles
-    either way."""
+    ``count`` entries, NULL at run time for every particle), only those it names;
+    neighbours j range over all particles either way."""
 
     count: str = "p->n"
     active: str | None = None
+
+
+#: The trip space of the passes with a neighbour loop: the particles of a subset
+#: evaluation (NAME_evaluate_subset), else all (ctx->active NULL, ctx->nactive n).
+SUBSET = Particles("ctx->nactive", "ctx->active")
+#: Where a subset evaluation leaves a particle's outputs as they are (NULL: nowhere).
+PASSIVE = "ctx->passive && ctx->passive[i]"
 
 
 @dataclass(frozen=True)
