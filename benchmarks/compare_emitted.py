@@ -34,13 +34,16 @@ ONCE_VARIANTS = ("polytrope_2d", "polytrope_3d", "self_gravitating_blob_3d", "en
 PERIODIC = {"polytrope_1d": "[true]", "polytrope_2d": "[true, false]", "polytrope_3d": "[false, true, true]",
             "adaptive_polytrope_3d": "[true, true, true]"}
 
-# Runs in the exported tree at REF: {case: {file name: text}} of every case on stdin.
+# Runs in the exported tree at REF: {case: {"files": {file name: text}, "cdef": its
+# declarations for cffi}} of every case on stdin (the old code is built against its own
+# declarations: a new function or return code is not in it).
 EMIT_OLD = """
 import json, sys
 from lagrange2c.api import loads
 out = {}
 for case, (text, source) in json.load(sys.stdin).items():
-    out[case] = loads(text, source=source).source.files()
+    emitted = loads(text, source=source).source
+    out[case] = {"files": emitted.files(), "cdef": emitted.cdef}
 json.dump(out, sys.stdout)
 """
 
@@ -65,7 +68,7 @@ def cases():
 
 
 def emit_at(ref, specs):
-    """The files each case's spec emitted at commit ``ref``."""
+    """The files and cffi declarations each case's spec emitted at commit ``ref``."""
     archive = subprocess.run(["git", "archive", ref, "lagrange2c", "templates", "pyproject.toml"],
                              cwd=ROOT, capture_output=True, check=True).stdout
     with tempfile.TemporaryDirectory(prefix="l2c-old-") as tmp:
@@ -92,7 +95,7 @@ def runs(compiled, cols):
     return out
 
 
-def compare(case, text, source, old_files, n=400, seeds=(1, 2)):
+def compare(case, text, source, old, n=400, seeds=(1, 2)):
     from lagrange2c.api import loads
     from lagrange2c.run.jit import build
     from lagrange2c.run.runtime import CompiledModel, particle_state
@@ -100,7 +103,7 @@ def compare(case, text, source, old_files, n=400, seeds=(1, 2)):
 
     new = loads(text, source=source)
     eqs = new.equations
-    old_lib = build(f"{new.name}_old", old_files, new.source.cdef, main=f"{new.name}.c")
+    old_lib = build(f"{new.name}_old", old["files"], old["cdef"], main=f"{new.name}.c")
     old = CompiledModel(eqs, old_lib)
     checked = 0
     for seed in seeds:

@@ -56,11 +56,11 @@ def main(argv=None):
 
     specs = {m: ((ROOT / "examples" / f"{m}.toml").read_text(), f"examples/{m}.toml")
              for m in args.models}
-    old_files = emit_at(args.ref, specs)
+    old_emitted = emit_at(args.ref, specs)
     print(f"{'model':24} {'N':>8} {'thr':>3} {'old ms':>9} {'new ms':>9} {'new/old':>8}")
     for name in args.models:
         new = load(ROOT / "examples" / f"{name}.toml")
-        old = CompiledModel(new.equations, build(f"{name}_old", old_files[name], new.source.cdef,
+        old = CompiledModel(new.equations, build(f"{name}_old", old_emitted[name]["files"], old_emitted[name]["cdef"],
                                                  main=f"{name}.c"))
         for size in args.sizes:
             x, v, m, h = make_state(new.dimension, int(size))
