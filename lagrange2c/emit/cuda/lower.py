@@ -1,0 +1,66 @@
+"""Lowering of the loop IR's candidate loops for the CUDA target.
+
+The C target (:mod:`lagrange2c.emit.cprint`) walks rows of cells with their periodic
+images and, for adaptive h, layers of cells.  On the device one thread gathers for
+one particle i: it visits the cells within the loop's radius of particle i (the
+grid of the device cell list, ``NAME_dgrid``), each cell's particles j in order,
+and takes the minimum image per pair on a periodic axis (as the C target's host
+lists do), so a thread needs no per-image bookkeeping.  The pair body is the same
+:class:`~lagrange2c.emit.loopir.PairFunction` the C target prints.
+"""
+
+from __future__ import annotations
+
+from lagrange2c.emit import cprint
+from lagrange2c.emit.loopir import CONTINUE, Block, CandidateLoop, For, Geometry, If, Node, Stmt
+
+#: the search radius of a symmetric pass on the device: the larger of the two kernels
+#: (support * max(h_i, h_j)) is at most support * max(h_i, the largest h)
+SYMMETRIC_RADIUS = "l2c_reach"
+
+
+def pair_body(loop: CandidateLoop, g: Geometry) -> list[Node]:
+    """Candidate j of particle i: the separation, the cutoff test, the pair function."""
+    body = loop.body
+    out: list[Node] = [If("j == i", (CONTINUE,))] if body.skip_self else []
+    for a, periodic, size in zip(g.axes, g.periodic, g.box_size):
+        if periodic:
+            out += [Stmt(f"double d{a} = {a}_i - p_{a}[j];"),
+                    Stmt(f"d{a} -= {size} * floor(d{a} / {size} + 0.5); /* minimum image */")]
+        else:
+            out.append(Stmt(f"const double d{a} = {a}_i - p_{a}[j];"))
+    out.append(Stmt(f"const double r2 = {' + '.join(f'd{a} * d{a}' for a in g.axes)};"))
+    out += [Stmt(line) for line in body.cutoff_lines]
+    if body.cutoff2:
+        out.append(If(f"r2 >= {body.cutoff2}", (CONTINUE,)))
+    return out + [Stmt(cprint.pair_call(body.function))]
+
+
+def _cells(loop: CandidateLoop, g: Geometry) -> list[Node]:
+    """The cells within ``loop.radius`` of particle i, outermost axis first (x, the
+    fastest index of a cell, innermost: the j of a row are close in memory)."""
+    d = len(g.axes)
+    inner: tuple[Node, ...] = (
+        Stmt("const long long cell = " + " + ".join(
+            [f"c{0}"] + [f"c{k} * {' * '.join(f'grid->ncell[{m}]' for m in range(k))}"
+                         for k in range(1, d)]) + ";"),
+        For("size_t j = d->start[cell]", "j < d->start[cell + 1]", "++j", tuple(pair_body(loop, g))))
+    for k in range(d):
+        wrap = (f"{g.name}_wrap_cell(o{k}, grid->ncell[{k}])" if g.periodic[k] else f"o{k}")
+        inner = (For(f"long long o{k} = first{k}", f"o{k} <= last{k}", f"++o{k}",
+                     (Stmt(f"const long long c{k} = {wrap};"),) + inner),)
+    spans = [Stmt(f"long long first{k}, last{k};") for k in range(d)]
+    spans += [Stmt(f"{g.name}_cell_span(grid, {k}, {int(g.periodic[k])}, {a}_i, {loop.radius}, "
+                   f"&first{k}, &last{k});") for k, a in enumerate(g.axes)]
+    return [*spans, *inner]
+
+
+def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
+    """The CUDA C nodes of a candidate loop, in the scope of particle i's thread."""
+    if loop.sources == ("all_pairs",):
+        return [For("size_t j = 0", "j < d->n", "++j", tuple(pair_body(loop, g)))]
+    head: list[Node] = []
+    if loop.radius == SYMMETRIC_RADIUS:
+        head.append(Stmt(f"const double {SYMMETRIC_RADIUS} = {g.support} * "
+                         "(h_i > grid->h_max ? h_i : grid->h_max);"))
+    return [Block(tuple(head + _cells(loop, g)), "the candidates: the device cells within the radius")]
