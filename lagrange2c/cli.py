@@ -65,7 +65,14 @@ def cmd_emit(args):
         except (ValueError, RecursionError) as exc:  # (JSONDecodeError is a ValueError)
             raise SpecError(f"--dissipation: not JSON ({getattr(exc, 'msg', exc)})") from None
         model = with_integrator(model, config)
-    files = dict(model.source.files())
+    if args.target == "cuda":  # NAME.cu and NAME_cuda.h (docs/cuda.md)
+        if args.build:
+            raise SpecError("--build writes C build files; it does not apply to --target cuda")
+        from lagrange2c.emit.cuda import emit_cuda
+
+        files = emit_cuda(model).files()
+    else:
+        files = dict(model.source.files())
     if args.build:
         kinds = [k.strip() for k in args.build.split(",") if k.strip()]
         unknown = [k for k in kinds if k not in KINDS]
@@ -263,6 +270,8 @@ def parser():
                    help='with --integrator: e.g. \'{"viscosity": {"alpha": 1, "beta": 2}}\'')
     s.add_argument("--build", default="", metavar="KINDS",
                    help="also write build files for a host: comma-separated cmake,make,pkgconfig")
+    s.add_argument("--target", choices=("c", "cuda"), default="c",
+                   help="c: NAME.h and NAME.c (default); cuda: NAME.cu and NAME_cuda.h")
     s.set_defaults(func=cmd_emit)
 
     s = sub.add_parser("derive", help="print the derivation as Markdown with LaTeX")

@@ -140,7 +140,7 @@ class EmulatedDevice:
     def __init__(self, src: CudaSource):
         files = src.emulation_files()
         lib = jit.build(f"{src.name}_cudaemu", files, src.emulation_cdef(),
-                        jit.BuildOptions(opt_flags=("-O2",), openmp=False),
+                        jit.BuildOptions(opt_flags=("-O1",), openmp=False),
                         main=f"{src.name}_emulation.c")
         self.ffi, self.lib, self.name = lib.ffi, lib.lib, src.name
         self._memory: dict[int, np.ndarray] = {}
@@ -184,7 +184,7 @@ class CudaDevice:
         try:
             self._call(driver.cuInit(0), "cuInit")
         except Exception as exc:  # (no driver library: cuda-python raises its own types)
-            raise CudaUnavailable(f"no CUDA device: {str(exc).splitlines()[0] if str(exc) else exc}") from None
+            raise CudaUnavailable(f"no CUDA device: {jit._first_line(exc)}") from None
         (self.dev,) = self._call(driver.cuDeviceGet(ordinal), "cuDeviceGet")
         (self.context,) = self._call(driver.cuDevicePrimaryCtxRetain(self.dev), "cuDevicePrimaryCtxRetain")
         self._call(driver.cuCtxSetCurrent(self.context), "cuCtxSetCurrent")

@@ -1,0 +1,240 @@
+"""The CUDA target without a GPU: every golden example's .cu compiles to PTX with NVRTC,
+and the kernels, built as host C99 (the emulation), give the C target's results."""
+
+import functools
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from lagrange2c.api import Model
+from lagrange2c.cli import main
+from lagrange2c.emit.cuda import cuda_source, emit_cuda
+from lagrange2c.errors import CompileError
+from lagrange2c.run.jit import BuildOptions
+from lagrange2c.run.runtime import Integrator, particle_state
+from lagrange2c.verify.check import H_TOLERANCE, random_state, relative_difference
+from lagrange2c.verify.golden import INTEGRATOR_VARIANTS, ROOT, _model, example_specs
+
+GOLDEN = [p.stem for p in example_specs()]
+FAST = "adaptive_polytrope_3d"  # adaptive h, 3D, a fused per-particle pass: the default suite's case
+TOLERANCE = 1e-12
+
+
+def nvrtc():
+    from lagrange2c.run.cuda import nvrtc_version
+
+    if nvrtc_version() is None:
+        pytest.skip("NVRTC is not installed (pip install '.[cuda]')")
+
+
+@functools.cache
+def golden(name):
+    """A golden example's model, derived once per test run (its C built without OpenMP at -O0:
+    one thread gives the same sums, and the build is faster)."""
+    model = _model(ROOT / "examples" / f"{name}.toml", ROOT)
+    return Model(model.spec, BuildOptions(opt_flags=("-O0",), openmp=False))
+
+
+@functools.cache
+def variant(folder):
+    from lagrange2c.simulate.driver import with_integrator
+
+    example, dissipation = INTEGRATOR_VARIANTS[folder]
+    return with_integrator(golden(example), dissipation)
+
+
+def emulated(model, n, h_tolerance=H_TOLERANCE):
+    from lagrange2c.run.cuda import DeviceModel, EmulatedDevice
+
+    src = cuda_source(model.equations)
+    return DeviceModel(model.equations, n, EmulatedDevice(src), src, h_tolerance=h_tolerance, partials=64)
+
+
+def state_of(model, n, seed):
+    """Unequal masses, h and velocities (verify.check.random_state), every field set."""
+    st = random_state(model.spec, n, seed=seed)
+    rng = np.random.default_rng(seed + 100)
+    for a in model.equations.arrays_with_role("input") + model.equations.arrays_with_role("inout"):
+        if a.name not in ("m", "h") and not re.fullmatch("v?[xyz]", a.name):
+            st["fields"].setdefault(a.name, rng.uniform(0.5, 1.0, n))
+    return st
+
+
+def per_particle(result, n):
+    return {k: v for k, v in result.items() if isinstance(v, np.ndarray) and v.shape[:1] == (n,)}
+
+
+def worst(got, ref):
+    diffs = relative_difference(got, ref)
+    return max(diffs.values()), diffs
+
+
+# ------------------------------------------------------------------ NVRTC
+@pytest.mark.parametrize("name", GOLDEN)
+def test_every_golden_example_compiles_to_ptx_with_nvrtc(name):
+    nvrtc()
+    from lagrange2c.run.cuda import compile_ptx
+
+    src = cuda_source(golden(name).equations)
+    ptx, _ = compile_ptx(src)
+    entries = set(re.findall(r"\.entry\s+(\w+)", ptx))
+    assert entries == {f"{name}_{k.name}" for k in src.kernels}
+    assert ".target sm_90" in ptx and ".f64" in ptx  # (double precision)
+
+
+def test_a_second_compile_comes_from_the_cache_and_a_tampered_entry_is_rebuilt():
+    nvrtc()
+    from lagrange2c.run.cuda import compile_ptx, pathname
+
+    src = cuda_source(golden(FAST).equations)
+    first, _ = compile_ptx(src)
+    again, cached = compile_ptx(src)
+    assert cached and again == first
+    pathname(src).write_text(first.replace(".version", ".version 0.0 //"))  # its sidecar now disagrees
+    rebuilt, cached = compile_ptx(src)
+    assert not cached and rebuilt == first
+
+
+def test_a_source_nvrtc_rejects_is_one_compile_error_line():
+    nvrtc()
+    import dataclasses
+
+    from lagrange2c.run.cuda import compile_ptx
+
+    src = cuda_source(golden("polytrope_1d").equations)
+    broken = dataclasses.replace(src, cu=src.cu + "\nL2C_KERNEL void broken(void) { undeclared = 1; }\n")
+    with pytest.raises(CompileError) as err:
+        compile_ptx(broken)
+    assert "NVRTC" in str(err.value) and "undeclared" in str(err.value) and "\n" not in str(err.value)
+
+
+# ----------------------------------------------------------- the emitted text
+def test_emit_target_cuda_writes_the_cu_and_its_header_with_the_c_targets_pair_functions(tmp_path, capsys):
+    spec = ROOT / "examples" / f"{FAST}.toml"
+    assert main(["emit", str(spec), "-o", str(tmp_path), "--target", "cuda"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == [f"{FAST}.cu", f"{FAST}_cuda.h"]
+    cu = (tmp_path / f"{FAST}.cu").read_text()
+    c = golden(FAST).source.source
+    # the pair functions are the C target's, printed once from the loop IR (not re-derived)
+    pairs = re.findall(r"L2C_PAIR_FUNCTION void .*?\n}\n", c, flags=re.S)
+    assert len(pairs) == 2 and all(pair in cu for pair in pairs)
+    assert f'#include "{FAST}_cuda.h"' in cu and "atomicAdd" in cu
+    assert "__global__" in cu and not re.search(r"\bsum_\w+\s*\+=.*atomic", cu)  # (gather: no atomic sums)
+
+
+def test_emit_target_cuda_with_build_files_is_refused_and_writes_nothing(tmp_path, capsys):
+    spec = ROOT / "examples" / "polytrope_1d.toml"
+    assert main(["emit", str(spec), "-o", str(tmp_path), "--target", "cuda", "--build", "make"]) == 2
+    assert list(tmp_path.iterdir()) == []
+    assert "--target cuda" in capsys.readouterr().err
+
+
+def test_the_python_emitter_writes_the_same_files(tmp_path):
+    src = emit_cuda(golden(FAST), tmp_path)
+    assert {p.name: p.read_text() for p in tmp_path.iterdir()} == src.files()
+
+
+@pytest.mark.skipif(not shutil.which("gcc"), reason="needs gcc")
+def test_the_host_emulation_is_warning_free_c99(tmp_path):
+    src = cuda_source(golden(FAST).equations)
+    for name, text in src.emulation_files().items():
+        (tmp_path / name).write_text(text)
+    proc = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic",
+                           "-fsyntax-only", f"{FAST}_emulation.c"], cwd=tmp_path, capture_output=True,
+                          text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+# ------------------------------------------------------- numerics on the CPU
+def check_against_c(model, n=300, seed=3):
+    st = state_of(model, n, seed)
+    device = emulated(model, n)
+    got = per_particle(device.evaluate_state(st["x"], st["v"], st["m"], st["h"], st["fields"]), n)
+    ref = per_particle(model.evaluate(st["x"], st["v"], st["m"], st["h"], st["fields"], threads=1,
+                                      h_tolerance=H_TOLERANCE), n)
+    assert set(got) == set(ref)
+    largest, diffs = worst(got, ref)
+    assert largest <= TOLERANCE, diffs
+    return st, device, got
+
+
+def test_the_emulated_kernels_give_the_c_targets_results_on_the_adaptive_3d_golden_model():
+    model = golden(FAST)
+    st, device, got = check_against_c(model)
+    # negative control: the same comparison sees one particle's mass changed by 1e-9
+    m = st["m"].copy()
+    m[7] *= 1 + 1e-9
+    other = per_particle(model.evaluate(st["x"], st["v"], m, st["h"], st["fields"], threads=1,
+                                        h_tolerance=H_TOLERANCE), len(m))
+    assert worst(got, other)[0] > 10 * TOLERANCE
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", [g for g in GOLDEN if g != FAST])
+def test_the_emulated_kernels_give_the_c_targets_results_on_every_golden_model(name):
+    check_against_c(golden(name))
+
+
+def integrate_both(model, cols, t_stop, steps):
+    from lagrange2c.run.cuda import DeviceIntegrator
+
+    n = len(cols["m"])
+    device = DeviceIntegrator(emulated(model, n), cols, chunk=4)
+    device.advance(t_stop, max_steps=steps)
+    c = Integrator(model.compiled, cols, threads=1, h_tolerance=H_TOLERANCE)
+    c.advance(t_stop, max_steps=steps)
+    ref = {k: v for k, v in c.state().items() if isinstance(v, np.ndarray) and v.shape[:1] == (n,)}
+    got = device.state()
+    axes = "xyz"[:model.dimension]
+    for stem in ("", "v", "a"):
+        got[stem or "x"] = np.stack([got.pop(stem + ax) for ax in axes], axis=1)
+    assert (device.steps, device.t) == (c.steps, pytest.approx(c.t, rel=1e-13))
+    return worst({k: got[k] for k in ref}, ref)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("folder", sorted(INTEGRATOR_VARIANTS))
+def test_the_device_leapfrog_follows_the_c_integrator_step_for_step(folder):
+    model = variant(folder)
+    st = state_of(model, 200, seed=5)
+    cols = particle_state(model.equations, st["x"], st["v"], st["m"], st["h"], st["fields"])
+    largest, diffs = integrate_both(model, cols, t_stop=0.01, steps=12)
+    assert largest <= TOLERANCE, diffs
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scene,n", [("sedov_3d", 12), ("sod", 200), ("gresho", 24)])
+def test_scene_states_with_unequal_masses_evaluate_and_step_as_in_c(scene, n):
+    """A scene's model and initial state (n: its resolution; adaptive h, dissipation), masses
+    made unequal."""
+    from lagrange2c.simulate import scenes
+    from lagrange2c.simulate.driver import scene_model
+
+    sc = scenes.get(scene)
+    state = sc.initial(n)
+    model = scene_model(sc, state, BuildOptions(opt_flags=("-O0",), openmp=False))
+    rng = np.random.default_rng(11)
+    fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k not in ("x", "v", "m", "h")}
+    names = {a.name for a in model.equations.arrays}
+    if "alpha" in names:
+        fields.setdefault("alpha", np.full(len(state["m"]), 1.0))
+    cols = particle_state(model.equations, state["x"], state["v"],
+                          state["m"] * rng.uniform(0.8, 1.25, len(state["m"])), state["h"],
+                          {k: v for k, v in fields.items() if k in names})
+    largest, diffs = integrate_both(model, cols, t_stop=sc.t_end, steps=5)
+    assert largest <= TOLERANCE, diffs
+
+
+def test_the_device_runtime_says_in_one_line_when_there_is_no_gpu():
+    from lagrange2c.run.cuda import CudaDevice, CudaUnavailable
+
+    src = cuda_source(golden("polytrope_1d").equations)
+    try:
+        CudaDevice(src)
+    except CudaUnavailable as exc:
+        assert "\n" not in str(exc)
+    else:
+        pytest.skip("a CUDA device is present")
