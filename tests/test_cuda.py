@@ -50,7 +50,7 @@ def emulated(model, n, h_tolerance=H_TOLERANCE):
     from lagrange2c.run.cuda import DeviceModel, EmulatedDevice
 
     src = cuda_source(model.equations)
-    return DeviceModel(model.equations, n, EmulatedDevice(src), src, h_tolerance=h_tolerance, partials=64)
+    return DeviceModel(model.equations, n, EmulatedDevice(src), src, h_tolerance=h_tolerance)
 
 
 def state_of(model, n, seed):

@@ -168,6 +168,23 @@ class EmulatedDevice:
         pass
 
 
+def gpu_unavailable() -> str | None:
+    """Why no CUDA device can be used here (no cuda-python, no driver, no device), or None."""
+    try:
+        from cuda.bindings import driver
+    except ImportError:
+        return "cuda-python is not installed"
+    try:
+        (err,) = driver.cuInit(0)
+        if int(err) == 0:
+            err, count = driver.cuDeviceGetCount()
+            if int(err) == 0 and count > 0:
+                return None
+        return f"no CUDA device ({err})"
+    except Exception as exc:  # (no driver library: cuda-python raises its own types)
+        return f"no CUDA driver: {jit._first_line(exc)}"
+
+
 class CudaDevice:
     """A GPU through the CUDA driver API (cuda-python); needs a GPU and its driver."""
 
@@ -271,7 +288,7 @@ class DeviceModel:
                 setattr(getattr(d, part), f, ffi.cast("double *", addr))
         for a in eqs.arrays_with_role("work"):
             setattr(d.ctx, a.name, ffi.cast("double *", dev.alloc(8 * n)))
-        tolerance = h_tolerance or _spec_tolerance(eqs)
+        tolerance = h_tolerance or spec_tolerance(eqs)
         d.ctx.h_tolerance = tolerance
         d.ctx.unconverged = ffi.cast("unsigned char *", dev.alloc(n))
         for f in self.src.fused:
@@ -292,6 +309,11 @@ class DeviceModel:
         d.ctx.out = ffi.cast(f"{name}_dparticles *", self.address + ffi.offsetof(f"{name}_device", "state"))
         dev.upload(self.address, bytes(ffi.buffer(d)))
         self._struct = d
+
+    def set_h_tolerance(self, tolerance: float) -> None:
+        """The relative tolerance of the h solve from the next evaluation on."""
+        self._struct.ctx.h_tolerance = float(tolerance)
+        self.device.upload(self.address, bytes(self.ffi.buffer(self._struct)))
 
     def _sorted_fields(self):
         """The arrays the passes read in cell order: the C target's (inputs, h, and the
@@ -345,7 +367,7 @@ class DeviceModel:
         return collect(self.equations, cols, outputs)
 
 
-def _spec_tolerance(eqs: Equations) -> float:
+def spec_tolerance(eqs: Equations) -> float:
     return next((float(ps.iterate.tolerance) for ps in eqs.passes if ps.iterate), 0.0)
 
 
@@ -396,26 +418,38 @@ class DeviceIntegrator:
     def steps(self) -> int:
         return int(self._read_clock().steps)
 
-    def advance(self, t_stop: float, max_steps: int = 2**62) -> None:
-        m = self.model
+    def set_stop(self, t_stop: float, max_steps: int = 2**62) -> None:
+        """Where the queued steps end: at t_stop, or after max_steps more steps."""
         clock = self._read_clock()
         clock.t_stop, clock.max_steps = t_stop, clock.steps + min(int(max_steps), 2**62)
         self._upload_clock()
+
+    def advance(self, t_stop: float, max_steps: int = 2**62) -> None:
+        m = self.model
+        self.set_stop(t_stop, max_steps)
         if not self.initialised:  # accelerations of the initial state
             m.evaluate()
             m.check("the initial evaluation failed")
             self.initialised = True
+        clock = self._read_clock()
+        if not (clock.t < t_stop) or clock.steps >= clock.max_steps:
+            return
         while True:
-            for _ in range(self.chunk):
-                m.launch(*self.STEP)
-                m.evaluate()
-                m.launch("kick", "clock_advance")
+            self.queue_steps(self.chunk)
             m.check(f"step {self.steps}")
             clock = self._read_clock()
             if not (clock.t < t_stop) or clock.steps >= clock.max_steps:
                 break
         m.evaluate()  # outputs at the final x and v
         m.check("the final evaluation failed")
+
+    def queue_steps(self, k: int) -> None:
+        """Launch k leapfrog steps (kick, drift, evaluation, kick) without waiting."""
+        m = self.model
+        for _ in range(int(k)):
+            m.launch(*self.STEP)
+            m.evaluate()
+            m.launch("kick", "clock_advance")
 
     def state(self) -> dict[str, np.ndarray]:
         return self.model.download()
