@@ -49,15 +49,27 @@ def median_time(fn, calls):
     return statistics.median(times)
 
 
+#: the data sheets' FP64 (non-tensor) peaks, where the attributes do not give the clock
+DATASHEET_FP64 = {"H100 PCIe": 25.6e12, "H100": 33.5e12, "H200": 33.5e12, "A100": 9.7e12}
+
+
 def fp64_peak(device):
+    """(FP64 peak in flop/s, compute capability, SMs, clock in Hz) of a CudaDevice: SMs x
+    boost clock x the FP64 lanes' flops per clock, else the data sheet's figure."""
     if not hasattr(device, "attribute"):  # (--emulate)
         return float("nan"), (0, 0), 0, 0.0
     cc = (device.attribute("CU_DEVICE_ATTRIBUTE_COMPUTE_CAPABILITY_MAJOR"),
           device.attribute("CU_DEVICE_ATTRIBUTE_COMPUTE_CAPABILITY_MINOR"))
     sms = device.attribute("CU_DEVICE_ATTRIBUTE_MULTIPROCESSOR_COUNT")
-    clock_hz = device.attribute("CU_DEVICE_ATTRIBUTE_CLOCK_RATE") * 1e3  # (kHz: the boost clock)
+    try:
+        clock_hz = device.attribute("CU_DEVICE_ATTRIBUTE_CLOCK_RATE") * 1e3  # (kHz: the boost clock)
+    except Exception:  # (deprecated attribute: CUDA 13 may refuse it)
+        clock_hz = 0.0
     per = FP64_PER_CLOCK_AND_SM.get(cc)
-    return (sms * clock_hz * per if per else float("nan")), cc, sms, clock_hz
+    if per and clock_hz > 0:
+        return sms * clock_hz * per, cc, sms, clock_hz
+    sheet = next((v for k, v in DATASHEET_FP64.items() if k in device.description), float("nan"))
+    return sheet, cc, sms, clock_hz
 
 
 def main(argv=None):
