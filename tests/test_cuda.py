@@ -172,6 +172,21 @@ def test_the_emulated_kernels_give_the_c_targets_results_on_the_adaptive_3d_gold
     assert worst(got, other)[0] > 10 * TOLERANCE
 
 
+def test_a_kernel_reach_beyond_half_the_periodic_box_is_one_evaluation_error_line():
+    from lagrange2c.errors import EvaluationError
+
+    model = golden("periodic_polytrope_2d")
+    st = state_of(model, 100, seed=2)
+    device = emulated(model, 100)
+    with pytest.raises(EvaluationError) as err:
+        device.evaluate_state(st["x"], st["v"], st["m"], np.full(100, 0.3), st["fields"])
+    assert "periodic box side is shorter than twice the kernel reach" in str(err.value)
+    assert "\n" not in str(err.value)
+    # the same device evaluates a valid state afterwards (the status is cleared per evaluation)
+    out = device.evaluate_state(st["x"], st["v"], st["m"], st["h"], st["fields"])
+    assert np.all(np.isfinite(out["a"]))
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", [g for g in GOLDEN if g != FAST])
 def test_the_emulated_kernels_give_the_c_targets_results_on_every_golden_model(name):

@@ -280,8 +280,8 @@ class DeviceModel:
         d = ffi.new(f"{name}_device *")
         d.n, d.capacity, d.partials = n, self.capacity, self.partials
         self.arrays = {f: dev.alloc(8 * n) for f in self.fields}
-        sorted_fields = [a for a in self._sorted_fields()]
-        self.sorted = {f: dev.alloc(8 * n) for f in sorted_fields}
+        # (the C target's cell-ordered copies: inputs, h, and the outputs a later pass reads)
+        self.sorted = {f: dev.alloc(8 * n) for f in self.src.sorted_arrays}
         for part, arrays in (("state", self.arrays), ("sorted", self.sorted)):
             getattr(d, part).n = n
             for f, addr in arrays.items():
@@ -314,13 +314,6 @@ class DeviceModel:
         """The relative tolerance of the h solve from the next evaluation on."""
         self._struct.ctx.h_tolerance = float(tolerance)
         self.device.upload(self.address, bytes(self.ffi.buffer(self._struct)))
-
-    def _sorted_fields(self):
-        """The arrays the passes read in cell order: the C target's (inputs, h, and the
-        outputs a later pass reads back)."""
-        from lagrange2c.emit.codegen import render_context
-
-        return render_context(self.equations)["sorted_arrays"]
 
     def threads(self, space: str) -> int:
         return {"particles": self.n, "cells": self.capacity, "partials": self.partials, "one": 1}[space]

@@ -34,6 +34,7 @@ class CudaSource:
     kernels: tuple[Kernel, ...]
     evaluation: tuple[str, ...]  # the kernels of one evaluation, in launch order
     fused: tuple[str, ...]  # the passes run inside the pass before them (their flags set)
+    sorted_arrays: tuple[str, ...]  # the arrays the passes read in cell order (d->sorted)
 
     def files(self) -> dict[str, str]:
         return {f"{self.name}.cu": self.cu, f"{self.name}_cuda.h": self.header}
@@ -63,7 +64,8 @@ def cuda_source(eqs: Equations) -> CudaSource:
     return CudaSource(name=eqs.name, cu=env.get_template("cuda/model.cu.j2").render(ctx),
                       header=env.get_template("cuda/model_cuda.h.j2").render(ctx),
                       structs=structs, emulation=env.get_template("cuda/emulation.c.j2").render(ctx),
-                      kernels=ctx["kernels"], evaluation=ctx["evaluation"], fused=tuple(ctx["fused"]))
+                      kernels=ctx["kernels"], evaluation=ctx["evaluation"], fused=tuple(ctx["fused"]),
+                      sorted_arrays=tuple(ctx["sorted_arrays"]))
 
 
 def emit_cuda(model, outdir=None) -> CudaSource:
