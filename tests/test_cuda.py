@@ -187,6 +187,22 @@ def test_a_kernel_reach_beyond_half_the_periodic_box_is_one_evaluation_error_lin
     assert np.all(np.isfinite(out["a"]))
 
 
+def test_an_infinite_position_on_the_device_is_a_bad_extent_not_a_hang():
+    """What the integrator could leave there (the host refuses it in a state it uploads)."""
+    from lagrange2c.errors import EvaluationError
+
+    model = golden(FAST)
+    st = state_of(model, 50, seed=1)
+    device = emulated(model, 50)
+    cols = particle_state(model.equations, st["x"], st["v"], st["m"], st["h"], st["fields"])
+    cols["x"][3] = np.inf
+    device.upload(cols)
+    device.clear_status()
+    device.evaluate()
+    with pytest.raises(EvaluationError, match="extent is not finite"):
+        device.check("evaluation")
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("name", [g for g in GOLDEN if g != FAST])
 def test_the_emulated_kernels_give_the_c_targets_results_on_every_golden_model(name):

@@ -345,8 +345,9 @@ class DeviceModel:
                                   f"{_status_message(status)} (status {status})")
 
     def evaluate(self) -> None:
-        """One evaluation of every pass, queued on the device."""
-        self.launch(*self.src.evaluation)
+        """One evaluation of every pass, queued on the device (none for no particles)."""
+        if self.n:
+            self.launch(*self.src.evaluation)
 
     def evaluate_state(self, x, v, m, h, fields=None):
         """rho, a, ... of one state (as ``CompiledModel.evaluate``), through the device."""
@@ -439,7 +440,7 @@ class DeviceIntegrator:
     def queue_steps(self, k: int) -> None:
         """Launch k leapfrog steps (kick, drift, evaluation, kick) without waiting."""
         m = self.model
-        for _ in range(int(k)):
+        for _ in range(int(k) if m.n else 0):
             m.launch(*self.STEP)
             m.evaluate()
             m.launch("kick", "clock_advance")

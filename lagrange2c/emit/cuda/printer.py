@@ -25,6 +25,7 @@ STATUS_BITS = (
     (2, "H_NOT_CONVERGED", "the smoothing-length iteration did not converge"),
     (4, "BOX_TOO_SMALL", "a periodic box side is shorter than twice the kernel reach"),
     (8, "TIMESTEP_COLLAPSE", "the time step collapsed below dt_min"),
+    (16, "BAD_EXTENT", "the particles' extent is not finite (positions too far apart)"),
 )
 
 
