@@ -299,6 +299,8 @@ class DeviceModel:
         d.count = ffi.cast("unsigned int *", dev.alloc(4 * self.capacity))
         d.start = ffi.cast("size_t *", dev.alloc(8 * (self.capacity + 1)))
         d.partial = ffi.cast("double *", dev.alloc(8 * PARTIAL_WIDTH * self.partials))
+        if eqs.adaptive:
+            d.cell_hmax = ffi.cast("double *", dev.alloc(8 * self.capacity))
         self.grid = dev.alloc(ffi.sizeof(f"{name}_dgrid"))
         self.clock = dev.alloc(ffi.sizeof(f"{name}_dclock"))
         self.status_address = dev.alloc(8)

@@ -38,17 +38,33 @@ def pair_body(loop: CandidateLoop, g: Geometry) -> list[Node]:
 
 def _cells(loop: CandidateLoop, g: Geometry) -> list[Node]:
     """The cells within ``loop.radius`` of particle i, outermost axis first (x, the
-    fastest index of a cell, innermost: the j of a row are close in memory)."""
+    fastest index of a cell, innermost: the j of a row are close in memory).  Layered
+    (adaptive h, symmetric passes): a cell is visited only if some kernel of a pair can
+    reach it, from the largest h in it; the distance to a cell is a sum over axes, so a
+    layer already out of the search radius is skipped whole (as the C target's layers)."""
     d = len(g.axes)
+    layered = "cell_layers" in loop.sources
+    pair: tuple[Node, ...] = (For("size_t j = d->start[cell]", "j < d->start[cell + 1]", "++j",
+                                  tuple(pair_body(loop, g))),)
+    if layered:
+        pair = (Stmt("const double h_cell = d->cell_hmax[cell] > h_i ? d->cell_hmax[cell] : h_i;"),
+                Stmt(f"const double reach_cell = {g.support} * h_cell;"),
+                If("gap2_0 >= reach_cell * reach_cell", (CONTINUE,))) + pair
     inner: tuple[Node, ...] = (
         Stmt("const long long cell = " + " + ".join(
-            [f"c{0}"] + [f"c{k} * {' * '.join(f'grid->ncell[{m}]' for m in range(k))}"
-                         for k in range(1, d)]) + ";"),
-        For("size_t j = d->start[cell]", "j < d->start[cell + 1]", "++j", tuple(pair_body(loop, g))))
+            ["c0"] + [f"c{k} * {' * '.join(f'grid->ncell[{m}]' for m in range(k))}"
+                      for k in range(1, d)]) + ";"),) + pair
     for k in range(d):
         wrap = (f"{g.name}_wrap_cell(o{k}, grid->ncell[{k}])" if g.periodic[k] else f"o{k}")
+        gap: tuple[Node, ...] = ()
+        if layered:
+            outer = f"gap2_{k + 1} + " if k < d - 1 else ""
+            box = g.box_size[k] if g.periodic[k] else "0.0"
+            gap = (Stmt(f"const double gap2_{k} = {outer}{g.name}_cell_gap2(grid, {k}, {box}, "
+                        f"{g.axes[k]}_i, o{k});"),
+                   If(f"gap2_{k} >= {loop.radius} * {loop.radius}", (CONTINUE,)))
         inner = (For(f"long long o{k} = first{k}", f"o{k} <= last{k}", f"++o{k}",
-                     (Stmt(f"const long long c{k} = {wrap};"),) + inner),)
+                     gap + (Stmt(f"const long long c{k} = {wrap};"),) + inner),)
     spans = [Stmt(f"long long first{k}, last{k};") for k in range(d)]
     spans += [Stmt(f"{g.name}_cell_span(grid, {k}, {int(g.periodic[k])}, {a}_i, {loop.radius}, "
                    f"&first{k}, &last{k});") for k, a in enumerate(g.axes)]

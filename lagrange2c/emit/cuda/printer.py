@@ -57,7 +57,10 @@ def _pass(ps: dict, geometry: Geometry) -> dict:
     if ps["pair"] is not None:
         kind = ps["neighbours"]
         radius = lower.SYMMETRIC_RADIUS if kind == "symmetric" else ps["radius"]
-        loop = CandidateLoop(("all_pairs",) if kind == "all" else ("cell_rows",), kind, radius,
+        layered = kind == "symmetric" and geometry.adaptive  # (h varies: skip cells no kernel reaches)
+        sources = (("all_pairs",) if kind == "all" else
+                   ("cell_rows", "cell_layers") if layered else ("cell_rows",))
+        loop = CandidateLoop(sources, kind, radius,
                              PairBody(ps["pair"], ps["skip_self"], tuple(ps["cutoff"]), ps["cutoff2"]))
         out["loop"] = cprint.lines(lower.candidate_loop(loop, geometry))
         out["pair_function"] = cprint.pair_function(ps["pair"])
@@ -73,7 +76,7 @@ def kernels(eqs: Equations, passes: list[dict]) -> tuple[Kernel, ...]:
              Kernel("cell_sort", "cells"), Kernel("reorder", "particles")]
     work = [Kernel(ps["name"], "particles") for ps in passes]
     if eqs.adaptive:
-        work += [Kernel("hmax_partial", "partials"), Kernel("hmax_top", "one")]
+        work += [Kernel("hmax_partial", "partials"), Kernel("hmax_top", "one"), Kernel("cell_hmax", "cells")]
     if eqs.arrays_with_role("inout"):
         work.append(Kernel("scatter_inout", "particles"))
     step = [Kernel("dt_partial", "partials"), Kernel("dt_top", "one"), Kernel("kick_drift", "particles"),
@@ -88,7 +91,7 @@ def evaluation(eqs: Equations, passes: list[dict]) -> tuple[str, ...]:
     for ps in passes:
         order.append(ps["name"])
         if ps["iterate"]:
-            order += ["hmax_partial", "hmax_top"]
+            order += ["hmax_partial", "hmax_top", "cell_hmax"]
     if eqs.arrays_with_role("inout"):
         order.append("scatter_inout")
     return tuple(order)
