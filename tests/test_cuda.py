@@ -214,16 +214,14 @@ def integrate_both(model, cols, t_stop, steps):
 
     n = len(cols["m"])
     device = DeviceIntegrator(emulated(model, n), cols, chunk=4)
-    device.advance(t_stop, max_steps=steps)
     c = Integrator(model.compiled, cols, threads=1, h_tolerance=H_TOLERANCE)
-    c.advance(t_stop, max_steps=steps)
-    ref = {k: v for k, v in c.state().items() if isinstance(v, np.ndarray) and v.shape[:1] == (n,)}
-    got = device.state()
-    axes = "xyz"[:model.dimension]
-    for stem in ("", "v", "a"):
-        got[stem or "x"] = np.stack([got.pop(stem + ax) for ax in axes], axis=1)
-    assert (device.steps, device.t) == (c.steps, pytest.approx(c.t, rel=1e-13))
-    return worst({k: got[k] for k in ref}, ref)
+    for integ in (device, c):  # (two calls, as the scene driver makes them between snapshots)
+        integ.advance(t_stop / 2, max_steps=steps // 2)
+        integ.advance(t_stop, max_steps=steps - integ.steps)
+    ref, got = c.state(), device.state()
+    assert (device.steps, got["t"]) == (c.steps, pytest.approx(ref["t"], rel=1e-13))
+    assert set(got) == set(ref)
+    return worst(per_particle(got, n), per_particle(ref, n))
 
 
 @pytest.mark.slow

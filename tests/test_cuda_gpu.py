@@ -72,8 +72,5 @@ def test_the_gpu_leapfrog_follows_the_c_integrator():
     c.advance(0.01, max_steps=20)
     assert integ.steps == c.steps > 1
     ref, got = c.state(), integ.state()
-    diffs = {}
-    for k, ax in enumerate("xy"):  # (the device state's columns against the C state's (N, 2))
-        diffs[ax] = float(np.max(np.abs(got[ax] - ref["x"][:, k])) / np.max(np.abs(ref["x"][:, k])))
-        diffs["v" + ax] = float(np.max(np.abs(got["v" + ax] - ref["v"][:, k])) / np.max(np.abs(ref["v"][:, k])))
+    diffs = relative_difference(per_particle(got, 4000), per_particle(ref, 4000))
     assert max(diffs.values()) <= TOLERANCE, diffs

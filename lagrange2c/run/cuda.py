@@ -430,12 +430,18 @@ class DeviceIntegrator:
         clock = self._read_clock()
         if not (clock.t < t_stop) or clock.steps >= clock.max_steps:
             return
+        queued = self.chunk
         while True:
-            self.queue_steps(self.chunk)
+            self.queue_steps(queued)
             m.check(f"step {self.steps}")
             clock = self._read_clock()
             if not (clock.t < t_stop) or clock.steps >= clock.max_steps:
                 break
+            # (a step queued after the end still evaluates: queue about as many as are left)
+            left = clock.max_steps - clock.steps
+            if clock.dt > 0:
+                left = min(left, int(np.ceil((t_stop - clock.t) / clock.dt)) + 1)
+            queued = max(1, min(self.chunk, left))
         m.evaluate()  # outputs at the final x and v
         m.check("the final evaluation failed")
 
@@ -448,7 +454,16 @@ class DeviceIntegrator:
             m.launch("kick", "clock_advance")
 
     def state(self) -> dict[str, np.ndarray]:
-        return self.model.download()
+        """A copy of every array, as ``runtime.Integrator.state``: x, v and a as (N, d),
+        the totals (energy, momentum) and t."""
+        eqs = self.model.equations
+        arrays = self.model.download()
+        out = dict(arrays)
+        for stem in ("", "v", "a"):
+            out[stem or "x"] = np.stack([out.pop(stem + ax) for ax in S.axes(eqs.dimension)], axis=1)
+        out.update(totals(eqs, arrays, arrays))
+        out["t"] = self.t
+        return out
 
 
 def pathname(src: CudaSource) -> pathlib.Path:
