@@ -1,10 +1,12 @@
 """The CUDA target without a GPU: every golden example's .cu compiles to PTX with NVRTC,
 and the kernels, built as host C99 (the emulation), give the C target's results."""
 
+import ctypes
 import functools
 import re
 import shutil
 import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -267,3 +269,97 @@ def test_the_device_runtime_says_in_one_line_when_there_is_no_gpu():
         assert "\n" not in str(exc)
     else:
         pytest.skip("a CUDA device is present")
+
+
+class FakeDriver:
+    """The CUDA driver calls CudaDevice makes, on host memory, each launch run by the host
+    emulation: CudaDevice's own code (PTX loading, allocation, copies, the packing of the
+    kernel argument, the grid size) is then exercised without a GPU."""
+
+    class CUdevice_attribute:
+        CU_DEVICE_ATTRIBUTE_COMPUTE_CAPABILITY_MAJOR = "major"
+        CU_DEVICE_ATTRIBUTE_COMPUTE_CAPABILITY_MINOR = "minor"
+
+    def __init__(self, emulation):
+        self.emulation, self.memory, self.launches = emulation, {}, []
+
+    def cuInit(self, flags):
+        return (0,)
+
+    def cuDeviceGet(self, ordinal):
+        return 0, ordinal
+
+    def cuDevicePrimaryCtxRetain(self, dev):
+        return 0, "context"
+
+    def cuCtxSetCurrent(self, ctx):
+        return (0,)
+
+    def cuDeviceGetName(self, size, dev):
+        return 0, b"Fake GPU".ljust(size, b"\0")
+
+    def cuDeviceGetAttribute(self, attr, dev):
+        return 0, {"major": 9, "minor": 0}[attr]
+
+    def cuModuleLoadData(self, image):
+        self.entries = set(re.findall(r"\.entry\s+(\w+)", bytes(image).decode()))
+        return 0, "module"
+
+    def cuModuleGetFunction(self, module, name):
+        assert name.decode() in self.entries
+        return 0, name.decode()
+
+    def cuMemAlloc(self, nbytes):
+        buf = np.zeros(nbytes, dtype=np.uint8)
+        self.memory[buf.ctypes.data] = buf
+        return 0, buf.ctypes.data
+
+    def cuMemsetD8(self, ptr, value, nbytes):
+        self.memory[ptr][:nbytes] = value
+        return (0,)
+
+    def cuMemcpyHtoD(self, dst, src, nbytes):
+        ctypes.memmove(dst, src, nbytes)
+        return (0,)
+
+    def cuMemcpyDtoH(self, dst, src, nbytes):
+        ctypes.memmove(dst, src, nbytes)
+        return (0,)
+
+    def cuLaunchKernel(self, f, gx, gy, gz, bx, by, bz, shared, stream, params, extra):
+        argument = ctypes.cast(params, ctypes.POINTER(ctypes.c_void_p))[0]  # kernelParams[0]
+        d = ctypes.cast(argument, ctypes.POINTER(ctypes.c_uint64))[0]  # the kernel's one argument
+        self.launches.append(f)
+        self.emulation.launch(f.removeprefix(self.emulation.name + "_"), gx * bx, d)
+        return (0,)
+
+    def cuCtxSynchronize(self):
+        return (0,)
+
+    def cuMemFree(self, ptr):
+        self.memory.pop(ptr)
+        return (0,)
+
+
+def test_the_gpu_runtime_s_driver_calls_give_the_c_targets_results_on_a_fake_driver(monkeypatch):
+    nvrtc()
+    import cuda.bindings
+
+    from lagrange2c.run.cuda import CudaDevice, DeviceModel, EmulatedDevice
+
+    model = golden(FAST)
+    src = cuda_source(model.equations)
+    fake = FakeDriver(EmulatedDevice(src))
+    monkeypatch.setattr(cuda.bindings, "driver", fake, raising=False)
+    monkeypatch.setitem(sys.modules, "cuda.bindings.driver", fake)
+    device = CudaDevice(src)
+    assert device.description == "Fake GPU"
+    st = state_of(model, 300, seed=8)
+    got = per_particle(DeviceModel(model.equations, 300, device, src, h_tolerance=H_TOLERANCE)
+                       .evaluate_state(st["x"], st["v"], st["m"], st["h"], st["fields"]), 300)
+    ref = per_particle(model.evaluate(st["x"], st["v"], st["m"], st["h"], st["fields"], threads=1,
+                                      h_tolerance=H_TOLERANCE), 300)
+    assert worst(got, ref)[0] <= TOLERANCE
+    assert fake.launches[:2] == [f"{FAST}_bounds_partial", f"{FAST}_grid_setup"]
+    device.close()
+    assert fake.memory == {}
