@@ -76,12 +76,12 @@ def worst(got, ref):
 
 # ------------------------------------------------------------------ NVRTC
 @pytest.mark.parametrize("name", GOLDEN)
-def test_every_golden_example_compiles_to_ptx_with_nvrtc(name):
+def test_every_golden_example_compiles_to_ptx_with_nvrtc_without_a_warning(name):
     nvrtc()
     from lagrange2c.run.cuda import compile_ptx
 
     src = cuda_source(golden(name).equations)
-    ptx, _ = compile_ptx(src)
+    ptx, _ = compile_ptx(src, strict=True)  # (a warning fails it)
     entries = set(re.findall(r"\.entry\s+(\w+)", ptx))
     assert entries == {f"{name}_{k.name}" for k in src.kernels}
     assert ".target sm_90" in ptx and ".f64" in ptx  # (double precision)

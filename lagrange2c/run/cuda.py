@@ -73,17 +73,19 @@ def _check(nvrtc, result, what, prog=None):
     err = result[0] if isinstance(result, tuple) else result
     if int(err) == 0:
         return result[1:] if isinstance(result, tuple) else ()
-    log = ""
-    if prog is not None:
-        _, size = nvrtc.nvrtcGetProgramLogSize(prog)
-        buf = b" " * size
-        nvrtc.nvrtcGetProgramLog(prog, buf)
-        log = buf.decode(errors="replace").rstrip("\x00")
+    log = _log(nvrtc, prog) if prog is not None else ""
     first = next((x.strip() for x in log.splitlines() if "error" in x), log.strip()[:200])
     raise CompileError(f"NVRTC: {what} failed ({err}): {first}")
 
 
-def _nvrtc_compile(src: CudaSource, arch: str, options: tuple[str, ...]) -> str:
+def _log(nvrtc, prog) -> str:
+    _, size = nvrtc.nvrtcGetProgramLogSize(prog)
+    buf = b" " * size
+    nvrtc.nvrtcGetProgramLog(prog, buf)
+    return buf.decode(errors="replace").rstrip("\x00")
+
+
+def _nvrtc_compile(src: CudaSource, arch: str, options: tuple[str, ...], strict: bool) -> str:
     nvrtc = _nvrtc()
     header = src.files()[f"{src.name}_cuda.h"].encode()
     (prog,) = _check(nvrtc, nvrtc.nvrtcCreateProgram(src.cu.encode(), f"{src.name}.cu".encode(), 1,
@@ -92,6 +94,9 @@ def _nvrtc_compile(src: CudaSource, arch: str, options: tuple[str, ...]) -> str:
     try:
         opts = [f"--gpu-architecture={arch}".encode(), b"--std=c++17", *(o.encode() for o in options)]
         _check(nvrtc, nvrtc.nvrtcCompileProgram(prog, len(opts), opts), f"compiling {src.name}.cu", prog)
+        warning = next((x.strip() for x in _log(nvrtc, prog).splitlines() if "warning" in x), None)
+        if strict and warning:  # (the emitted code is warning-free, as its C is under -Werror)
+            raise CompileError(f"NVRTC: compiling {src.name}.cu warned: {warning}")
         (size,) = _check(nvrtc, nvrtc.nvrtcGetPTXSize(prog), "sizing the PTX")
         ptx = b" " * size
         _check(nvrtc, nvrtc.nvrtcGetPTX(prog, ptx), "reading the PTX")
@@ -100,14 +105,16 @@ def _nvrtc_compile(src: CudaSource, arch: str, options: tuple[str, ...]) -> str:
     return ptx.rstrip(b"\x00").decode()
 
 
-def _ptx_key(src: CudaSource, arch: str, options: tuple[str, ...]) -> str:
-    key = {"files": sorted(src.files().items()), "arch": arch, "options": list(options),
+def _ptx_key(src: CudaSource, arch: str, options: tuple[str, ...], strict: bool = False) -> str:
+    key = {"files": sorted(src.files().items()), "arch": arch, "options": list(options), "strict": strict,
            "nvrtc": nvrtc_version(), "lagrange2c": __version__}
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def compile_ptx(src: CudaSource, arch: str = DEFAULT_ARCH, options: tuple[str, ...] = ()) -> tuple[str, bool]:
-    """(the PTX of ``src``, whether it came from the cache).  Cached like the C build
+def compile_ptx(src: CudaSource, arch: str = DEFAULT_ARCH, options: tuple[str, ...] = (),
+                strict: bool = False) -> tuple[str, bool]:
+    """(the PTX of ``src``, whether it came from the cache); ``strict``: a warning is a
+    CompileError (the tests' setting).  Cached like the C build
     (run.jit): keyed by the sources' hash, NVRTC's version and the options, in
     ``cache_dir()/cuda``, checked against a SHA-256 sidecar, written atomically and
     under the same per-entry lock."""
@@ -115,7 +122,7 @@ def compile_ptx(src: CudaSource, arch: str = DEFAULT_ARCH, options: tuple[str, .
     jit._prepare(root)
     folder = root / "cuda"
     folder.mkdir(mode=0o700, exist_ok=True)
-    entry = f"{src.name}_{_ptx_key(src, arch, options)}"
+    entry = f"{src.name}_{_ptx_key(src, arch, options, strict)}"
     path, sidecar = folder / f"{entry}.ptx", folder / f"{entry}.ptx.sha256"
     if jit._verified(path, sidecar):
         return path.read_text(), True
@@ -123,7 +130,7 @@ def compile_ptx(src: CudaSource, arch: str = DEFAULT_ARCH, options: tuple[str, .
         fcntl.flock(lock, fcntl.LOCK_EX)
         if jit._verified(path, sidecar):
             return path.read_text(), True
-        ptx = _nvrtc_compile(src, arch, options)
+        ptx = _nvrtc_compile(src, arch, options, strict)
         for final, text in ((sidecar, jit._sidecar_line(ptx.encode(), path.name)), (path, ptx)):
             fd, tmp = tempfile.mkstemp(prefix=f".tmp-{entry}-", dir=folder)
             with os.fdopen(fd, "w") as f:

@@ -53,7 +53,7 @@ def _pass(ps: dict, geometry: Geometry) -> dict:
                accumulators=ps["accumulators"], stores_out=ps["stores_out"],
                fused=ps["fused"]["lines"] if ps["fused"] else [],
                fused_name=ps["fused"]["name"] if ps["fused"] else None,
-               loop=[], pair_function=[])
+               loop=[], pair_function=[], layered=False)
     if ps["pair"] is not None:
         kind = ps["neighbours"]
         radius = lower.SYMMETRIC_RADIUS if kind == "symmetric" else ps["radius"]
@@ -63,6 +63,7 @@ def _pass(ps: dict, geometry: Geometry) -> dict:
         loop = CandidateLoop(sources, kind, radius,
                              PairBody(ps["pair"], ps["skip_self"], tuple(ps["cutoff"]), ps["cutoff2"]))
         out["loop"] = cprint.lines(lower.candidate_loop(loop, geometry))
+        out["layered"] = layered
         out["pair_function"] = cprint.pair_function(ps["pair"])
     return out
 
@@ -110,7 +111,7 @@ def context(eqs: Equations) -> dict:
                fused=[ps["fused_name"] for ps in passes if ps["fused_name"]],
                copied=[a.name for a in eqs.arrays if a.role in ("input", "inout")],
                inout=[a.name for a in eqs.arrays_with_role("inout")],
-               status_bits=STATUS_BITS,
+               status_bits=STATUS_BITS, layered=any(ps["layered"] for ps in passes),
                walls=sim and base["walls"], evolved=base["evolved"] if sim else [])
     ctx["kernels"] = kernels(eqs, passes)
     ctx["evaluation"] = evaluation(eqs, passes)
