@@ -13,7 +13,7 @@ import pytest
 
 from lagrange2c.api import Model
 from lagrange2c.cli import main
-from lagrange2c.emit.cuda import cuda_source, emit_cuda
+from lagrange2c.emit.cuda import THREADS_PER_BLOCK, cuda_source, emit_cuda
 from lagrange2c.errors import CompileError
 from lagrange2c.run.jit import BuildOptions
 from lagrange2c.run.runtime import Integrator, particle_state
@@ -85,6 +85,7 @@ def test_every_golden_example_compiles_to_ptx_with_nvrtc_without_a_warning(name)
     entries = set(re.findall(r"\.entry\s+(\w+)", ptx))
     assert entries == {f"{name}_{k.name}" for k in src.kernels}
     assert ".target sm_90" in ptx and ".f64" in ptx  # (double precision)
+    assert ptx.count(f".maxntid {THREADS_PER_BLOCK}, 1, 1") == len(entries)  # (the launch bounds)
 
 
 def test_a_second_compile_comes_from_the_cache_and_a_tampered_entry_is_rebuilt():
@@ -329,6 +330,7 @@ class FakeDriver:
     def cuLaunchKernel(self, f, gx, gy, gz, bx, by, bz, shared, stream, params, extra):
         argument = ctypes.cast(params, ctypes.POINTER(ctypes.c_void_p))[0]  # kernelParams[0]
         d = ctypes.cast(argument, ctypes.POINTER(ctypes.c_uint64))[0]  # the kernel's one argument
+        assert (by, bz, gy, gz, bx) == (1, 1, 1, 1, THREADS_PER_BLOCK)
         self.launches.append(f)
         self.emulation.launch(f.removeprefix(self.emulation.name + "_"), gx * bx, d)
         return (0,)

@@ -28,7 +28,7 @@ import cffi
 import numpy as np
 
 from lagrange2c import __version__
-from lagrange2c.emit.cuda import STATUS_BITS, CudaSource, cuda_source
+from lagrange2c.emit.cuda import PARTIAL_WIDTH, STATUS_BITS, THREADS_PER_BLOCK, CudaSource, cuda_source
 from lagrange2c.errors import CompileError, EvaluationError, Lagrange2cError
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Equations
@@ -37,9 +37,7 @@ from lagrange2c.run.runtime import particle_state, totals
 
 #: PTX for Hopper (H100, H200) by default: the driver JIT-compiles it for newer cards too
 DEFAULT_ARCH = "compute_90"
-THREADS_PER_BLOCK = 128
 PARTIALS = 4096  # threads of the chunked reductions (the same on every device: same sums)
-PARTIAL_WIDTH = 8
 
 
 class CudaUnavailable(Lagrange2cError):

@@ -16,12 +16,13 @@ from functools import lru_cache
 
 from lagrange2c import __version__
 from lagrange2c.emit import codegen
-from lagrange2c.emit.cuda.printer import STATUS_BITS, Kernel, context
+from lagrange2c.emit.cuda.printer import PARTIAL_WIDTH, STATUS_BITS, THREADS_PER_BLOCK, Kernel, context
 from lagrange2c.ir.equations import Equations
 
 EMULATION_HEADER = "l2c_host_emulation.h"
 
-__all__ = ["CudaSource", "Kernel", "STATUS_BITS", "emit_cuda", "cuda_source", "EMULATION_HEADER"]
+__all__ = ["CudaSource", "Kernel", "STATUS_BITS", "THREADS_PER_BLOCK", "PARTIAL_WIDTH", "emit_cuda",
+           "cuda_source", "EMULATION_HEADER"]
 
 
 @dataclass(frozen=True)

@@ -19,6 +19,11 @@ from lagrange2c.emit.loopir import CandidateLoop, Geometry, PairBody
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Equations
 
+#: the threads of every block of every launch (the kernels' __launch_bounds__)
+THREADS_PER_BLOCK = 128
+#: doubles per thread of a chunked reduction (NAME_PARTIAL_WIDTH)
+PARTIAL_WIDTH = 8
+
 #: (bit, label, meaning) of the device status word
 STATUS_BITS = (
     (1, "NONFINITE_RESULT", "a result is not finite (NaN or infinity)"),
@@ -111,7 +116,8 @@ def context(eqs: Equations) -> dict:
                fused=[ps["fused_name"] for ps in passes if ps["fused_name"]],
                copied=[a.name for a in eqs.arrays if a.role in ("input", "inout")],
                inout=[a.name for a in eqs.arrays_with_role("inout")],
-               status_bits=STATUS_BITS, layered=any(ps["layered"] for ps in passes),
+               status_bits=STATUS_BITS, threads_per_block=THREADS_PER_BLOCK, partial_width=PARTIAL_WIDTH,
+               layered=any(ps["layered"] for ps in passes),
                walls=sim and base["walls"], evolved=base["evolved"] if sim else [])
     ctx["kernels"] = kernels(eqs, passes)
     ctx["evaluation"] = evaluation(eqs, passes)
