@@ -88,9 +88,12 @@ def test_every_golden_example_compiles_to_ptx_with_nvrtc_without_a_warning(name)
     assert ptx.count(f".maxntid {THREADS_PER_BLOCK}, 1, 1") == len(entries)  # (the launch bounds)
 
 
-def test_a_second_compile_comes_from_the_cache_and_a_tampered_entry_is_rebuilt():
+def test_a_second_compile_comes_from_the_cache_a_tampered_entry_is_rebuilt_and_cache_clear_removes_it(
+        tmp_path, monkeypatch):
     nvrtc()
+    monkeypatch.setenv("LAGRANGE2C_CACHE_DIR", str(tmp_path / "cache"))  # (clear_cache: not the run's)
     from lagrange2c.run.cuda import compile_ptx, pathname
+    from lagrange2c.run.jit import clear_cache
 
     src = cuda_source(golden(FAST).equations)
     first, _ = compile_ptx(src)
@@ -99,6 +102,9 @@ def test_a_second_compile_comes_from_the_cache_and_a_tampered_entry_is_rebuilt()
     pathname(src).write_text(first.replace(".version", ".version 0.0 //"))  # its sidecar now disagrees
     rebuilt, cached = compile_ptx(src)
     assert not cached and rebuilt == first
+    clear_cache()  # (`lagrange2c cache clear`)
+    assert not pathname(src).exists() and not pathname(src).with_name(pathname(src).name + ".sha256").exists()
+    assert not compile_ptx(src)[1]
 
 
 def test_a_source_nvrtc_rejects_is_one_compile_error_line():

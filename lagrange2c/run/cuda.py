@@ -109,31 +109,38 @@ def _ptx_key(src: CudaSource, arch: str, options: tuple[str, ...], strict: bool 
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()[:16]
 
 
+def _entry(src: CudaSource, arch: str, options: tuple[str, ...], strict: bool) -> str:
+    """The cache entry's stem: named as run.jit names a module's files, so that
+    ``lagrange2c cache clear`` (jit.clear_cache) removes the PTX with the modules."""
+    return f"_l2c_{src.name}_{_ptx_key(src, arch, options, strict)}"
+
+
 def compile_ptx(src: CudaSource, arch: str = DEFAULT_ARCH, options: tuple[str, ...] = (),
                 strict: bool = False) -> tuple[str, bool]:
     """(the PTX of ``src``, whether it came from the cache); ``strict``: a warning is a
-    CompileError (the tests' setting).  Cached like the C build
-    (run.jit): keyed by the sources' hash, NVRTC's version and the options, in
-    ``cache_dir()/cuda``, checked against a SHA-256 sidecar, written atomically and
-    under the same per-entry lock."""
+    CompileError (the tests' setting).  Cached like the C build (run.jit, whose helpers
+    these are): keyed by the sources' hash, NVRTC's version and the options, in a cache
+    only its user can write, checked against a SHA-256 sidecar, written atomically and
+    under a per-entry lock."""
     root = jit.cache_dir()
     jit._prepare(root)
-    folder = root / "cuda"
-    folder.mkdir(mode=0o700, exist_ok=True)
-    entry = f"{src.name}_{_ptx_key(src, arch, options, strict)}"
-    path, sidecar = folder / f"{entry}.ptx", folder / f"{entry}.ptx.sha256"
+    stem = _entry(src, arch, options, strict)
+    path, sidecar = root / f"{stem}-cuda.ptx", root / f"{stem}-cuda.ptx.sha256"
     if jit._verified(path, sidecar):
         return path.read_text(), True
-    with jit._build_lock, open(root / "locks" / f"cuda-{entry}.lock", "w") as lock:
+    with jit._build_lock, open(root / "locks" / f"{stem}.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
         if jit._verified(path, sidecar):
             return path.read_text(), True
         ptx = _nvrtc_compile(src, arch, options, strict)
         for final, text in ((sidecar, jit._sidecar_line(ptx.encode(), path.name)), (path, ptx)):
-            fd, tmp = tempfile.mkstemp(prefix=f".tmp-{entry}-", dir=folder)
-            with os.fdopen(fd, "w") as f:
-                f.write(text)
-            os.replace(tmp, final)  # (sidecar first: a reader seeing the PTX sees its hash)
+            fd, tmp = tempfile.mkstemp(prefix=f".tmp-{stem}-", dir=root)
+            try:
+                with os.fdopen(fd, "w") as f:
+                    f.write(text)
+                os.replace(tmp, final)  # (sidecar first: a reader seeing the PTX sees its hash)
+            finally:
+                pathlib.Path(tmp).unlink(missing_ok=True)
     return ptx, False
 
 
@@ -473,4 +480,4 @@ class DeviceIntegrator:
 
 def pathname(src: CudaSource) -> pathlib.Path:
     """Where ``compile_ptx`` keeps the PTX of ``src`` for the default architecture."""
-    return jit.cache_dir() / "cuda" / f"{src.name}_{_ptx_key(src, DEFAULT_ARCH, ())}.ptx"
+    return jit.cache_dir() / f"{_entry(src, DEFAULT_ARCH, (), False)}-cuda.ptx"
