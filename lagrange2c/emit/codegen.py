@@ -878,6 +878,9 @@ def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
         pass_functions=[
             "\n".join(cprint.pass_function(fn, geometry)) for fn in _pass_functions(eqs, printed)
         ],
+        # the nodes themselves and the geometry, for the other printers of the loop IR (emit.cuda)
+        pass_ir=tuple(_pass_functions(eqs, printed)),
+        geometry=geometry,
     )
 
 

@@ -13,6 +13,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from os import PathLike
+from typing import Protocol
 
 from lagrange2c import __version__
 from lagrange2c.emit import codegen
@@ -21,8 +23,23 @@ from lagrange2c.ir.equations import Equations
 
 EMULATION_HEADER = "l2c_host_emulation.h"
 
-__all__ = ["CudaSource", "Kernel", "STATUS_BITS", "THREADS_PER_BLOCK", "PARTIAL_WIDTH", "emit_cuda",
-           "cuda_source", "EMULATION_HEADER"]
+__all__ = [
+    "CudaSource",
+    "Kernel",
+    "STATUS_BITS",
+    "THREADS_PER_BLOCK",
+    "PARTIAL_WIDTH",
+    "emit_cuda",
+    "cuda_source",
+    "EMULATION_HEADER",
+]
+
+
+class _Derived(Protocol):
+    """What emit_cuda reads of an ``api.Model`` (a later stage: not imported here)."""
+
+    @property
+    def equations(self) -> Equations: ...
 
 
 @dataclass(frozen=True)
@@ -42,13 +59,17 @@ class CudaSource:
 
     def emulation_files(self) -> dict[str, str]:
         """The sources of the host build: the .cu itself, included by the emulation."""
-        return {**self.files(), EMULATION_HEADER: emulation_header(),
-                f"{self.name}_emulation.c": self.emulation}
+        return {
+            **self.files(),
+            EMULATION_HEADER: emulation_header(),
+            f"{self.name}_emulation.c": self.emulation,
+        }
 
     def emulation_cdef(self) -> str:
         return self.structs + "".join(
             f"void {self.name}_host_{k.name}(const {self.name}_device *d, size_t threads);\n"
-            for k in self.kernels)
+            for k in self.kernels
+        )
 
 
 @lru_cache(maxsize=1)
@@ -62,14 +83,20 @@ def cuda_source(eqs: Equations) -> CudaSource:
     ctx = context(eqs)
     structs = env.get_template("cuda/structs.h.j2").render(ctx)
     ctx["structs"] = structs
-    return CudaSource(name=eqs.name, cu=env.get_template("cuda/model.cu.j2").render(ctx),
-                      header=env.get_template("cuda/model_cuda.h.j2").render(ctx),
-                      structs=structs, emulation=env.get_template("cuda/emulation.c.j2").render(ctx),
-                      kernels=ctx["kernels"], evaluation=ctx["evaluation"], fused=tuple(ctx["fused"]),
-                      sorted_arrays=tuple(ctx["sorted_arrays"]))
+    return CudaSource(
+        name=eqs.name,
+        cu=env.get_template("cuda/model.cu.j2").render(ctx),
+        header=env.get_template("cuda/model_cuda.h.j2").render(ctx),
+        structs=structs,
+        emulation=env.get_template("cuda/emulation.c.j2").render(ctx),
+        kernels=ctx["kernels"],
+        evaluation=ctx["evaluation"],
+        fused=tuple(ctx["fused"]),
+        sorted_arrays=tuple(ctx["sorted_arrays"]),
+    )
 
 
-def emit_cuda(model, outdir=None) -> CudaSource:
+def emit_cuda(model: Equations | _Derived, outdir: str | PathLike[str] | None = None) -> CudaSource:
     """The CUDA source of ``model`` (an ``api.Model`` or its ``Equations``); with
     ``outdir``, NAME.cu and NAME_cuda.h are also written there (atomically)."""
     eqs = model if isinstance(model, Equations) else model.equations
