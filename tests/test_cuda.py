@@ -157,6 +157,59 @@ def test_the_host_emulation_is_warning_free_c99(tmp_path):
     assert proc.returncode == 0, proc.stderr
 
 
+# --------------------------------------------------- lowered from the loop IR
+def pass_nodes(name, pass_name):
+    """The C target's PassFunction of a pass, and the geometry, as the CUDA printer reads them."""
+    from lagrange2c.emit import codegen
+
+    ctx = codegen.render_context(golden(name).equations)
+    return next(fn for fn in ctx["pass_ir"] if fn.name == f"{name}_{pass_name}"), ctx["geometry"]
+
+
+def test_a_pass_kernel_is_printed_from_the_pass_nodes_so_a_load_changed_there_is_changed_in_the_kernel():
+    import dataclasses
+
+    from lagrange2c.emit.cuda.printer import pass_kernel
+
+    fn, geometry = pass_nodes(FAST, "force_pass")
+    assert "    const double m_i = p_m[i];" in pass_kernel("force_pass", fn, geometry).body
+    loads = tuple(dataclasses.replace(ld, pointer="p_h") if ld.target == "m_i" else ld for ld in fn.loop.loads)
+    body = pass_kernel("force_pass", dataclasses.replace(fn, loop=dataclasses.replace(fn.loop, loads=loads)),
+                       geometry).body
+    assert "    const double m_i = p_h[i];" in body and "    const double m_i = p_m[i];" not in body
+
+
+def test_the_device_lowers_the_candidate_loop_inside_the_newton_iteration_and_drops_the_subset_guards():
+    from lagrange2c.emit import cprint
+    from lagrange2c.emit.cuda.printer import pass_kernel
+
+    fn, geometry = pass_nodes(FAST, "density_pass")
+    c = "\n".join(cprint.pass_function(fn, geometry))
+    kernel = pass_kernel("density_pass", fn, geometry)
+    cu = "\n".join(kernel.body)
+    assert kernel.iterates and kernel.fused == "particle_pass"
+    # the C target's candidates: host lists or its cell rows; the device's: its own cells, in the iteration
+    assert "ctx->nb" in c and "l2c_cell_range" in c and "ctx->nb" not in cu and "l2c_" not in cu
+    newton = cu.index("for (int iteration = 0;")
+    assert newton < cu.index(f"{FAST}_cell_span(grid, 0, 0, x_i, radius_i") < cu.index("\n        h_residual = ")
+    assert "if (ctx->fuse_particle_pass) {" in cu and "if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;" in cu
+    # every particle is evaluated on the device: a subset's passive guard (a per-particle pass's) is gone
+    fn, geometry = pass_nodes(FAST, "particle_pass")
+    c = "\n".join(cprint.pass_function(fn, geometry))
+    cu = "\n".join(pass_kernel("particle_pass", fn, geometry).body)
+    assert "if (!(ctx->passive && ctx->passive[i])) out_pressure[oi] = pressure_i;" in c
+    assert "ctx->passive" not in cu and "\n    out_pressure[oi] = pressure_i;" in cu
+
+
+def test_a_pair_once_pass_function_has_no_device_kernel_one_value_error_line():
+    from lagrange2c.emit.cuda.lower import pass_body
+
+    fn, geometry = pass_nodes("pair_once_polytrope_3d", "force_pass_once")
+    with pytest.raises(ValueError, match="pair_once_polytrope_3d_force_pass_once: the device lowers one loop"
+                                         " over the particles, not PairOnce"):
+        pass_body(fn, geometry)
+
+
 # ------------------------------------------------------- numerics on the CPU
 def check_against_c(model, n=300, seed=3):
     st = state_of(model, n, seed)
