@@ -7,6 +7,11 @@ grid of the device cell list, ``NAME_dgrid``), each cell's particles j in order,
 and takes the minimum image per pair on a periodic axis (as the C target's host
 lists do), so a thread needs no per-image bookkeeping.  The pair body is the same
 :class:`~lagrange2c.emit.loopir.PairFunction` the C target prints.
+
+``device_statements`` puts these loops in place of the loop IR's candidate loops
+(also inside a Newton iteration and a fused pass); the other nodes of a pass are
+lowered by the C target's :func:`~lagrange2c.emit.cprint.statements`, and
+``pass_body`` is the whole body of a pass's kernel.
 """
 
 from __future__ import annotations

@@ -69,17 +69,20 @@ class PassKernel:
 
 def pass_kernel(name: str, fn: PassFunction, g: Geometry) -> PassKernel:
     """The kernel of pass ``name`` from its function's nodes."""
+    body = lower.pass_body(fn, g)  # (first: it refuses a loop it cannot lower, in one line)
     loop = fn.loop
-    assert isinstance(loop, ParticleLoop)  # (lower.pass_body says why not in one line)
+    assert isinstance(loop, ParticleLoop)
     fused = next((node.name for node in loop.body if isinstance(node, FusedPass)), None)
     pairs: list[str] = []
     for pair in fn.pair_functions:
         pairs += ["", *cprint.pair_function(pair), ""]
+    # (the C comment's first line names the pass; its second is about the C function's return)
+    doc = fn.comment[0] + (f" (with {fused} run inside it)" if fused else "")
     return PassKernel(
         name,
-        tuple(cprint.comment((fn.comment[0] + (f" (with {fused} run inside it)" if fused else ""),))),
+        tuple(cprint.comment((doc,))),
         tuple(pairs),
-        tuple(cprint.lines(lower.pass_body(fn, g), 1)),
+        tuple(cprint.lines(body, 1)),
         any(isinstance(node, NewtonIteration) for node in loop.body),
         any("cell_layers" in c.sources for c in _candidate_loops(loop.body)),
         fused,
@@ -95,20 +98,23 @@ def _candidate_loops(nodes: Sequence[Statement]) -> Iterator[CandidateLoop]:
             yield from _candidate_loops(node.body)
 
 
+#: the kernels of the device cell list, in launch order
+CELL_LIST = (
+    Kernel("bounds_partial", "partials"),
+    Kernel("grid_setup", "one"),
+    Kernel("cell_clear", "cells"),
+    Kernel("cell_count", "particles"),
+    Kernel("scan_partial", "partials"),
+    Kernel("scan_top", "one"),
+    Kernel("scan_final", "partials"),
+    Kernel("cell_scatter", "particles"),
+    Kernel("cell_sort", "cells"),
+    Kernel("reorder", "particles"),
+)
+
+
 def kernels(eqs: Equations, passes: list[PassKernel]) -> tuple[Kernel, ...]:
     """Every kernel of the .cu file, in the order of the file."""
-    cells = [
-        Kernel("bounds_partial", "partials"),
-        Kernel("grid_setup", "one"),
-        Kernel("cell_clear", "cells"),
-        Kernel("cell_count", "particles"),
-        Kernel("scan_partial", "partials"),
-        Kernel("scan_top", "one"),
-        Kernel("scan_final", "partials"),
-        Kernel("cell_scatter", "particles"),
-        Kernel("cell_sort", "cells"),
-        Kernel("reorder", "particles"),
-    ]
     work = [Kernel(ps.name, "particles") for ps in passes]
     if eqs.adaptive:
         work += [Kernel("hmax_partial", "partials"), Kernel("hmax_top", "one"), Kernel("cell_hmax", "cells")]
@@ -121,12 +127,12 @@ def kernels(eqs: Equations, passes: list[PassKernel]) -> tuple[Kernel, ...]:
         Kernel("kick", "particles"),
         Kernel("clock_advance", "one"),
     ]
-    return tuple(cells + work + step)
+    return (*CELL_LIST, *work, *step)
 
 
 def evaluation(eqs: Equations, passes: list[PassKernel]) -> tuple[str, ...]:
     """The kernels of one evaluation, in launch order."""
-    order = [k.name for k in kernels(eqs, [])[:10]]  # (the cell list's)
+    order = [k.name for k in CELL_LIST]
     for ps in passes:
         order.append(ps.name)
         if ps.iterates:
