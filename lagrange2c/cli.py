@@ -188,7 +188,7 @@ def cmd_run(args):
     out = args.out or f"lagrange2c-run/{scene.name}"
     check_output_path(out, directory=True)  # before the compile and the run
     summary = run_scene(scene, n=particles, out=out, threads=threads, t_end=args.t_end,
-                        build_options=_build_options(args))
+                        build_options=_build_options(args), device=args.device)
     print(f"{scene.name}: N = {summary['n']}, {summary['steps']} steps to t = "
           f"{summary['t_end']:.4g} in {summary['wall_seconds']:.2f} s "
           f"({summary['particle_steps_per_second']:.3g} particle-steps/s)")
@@ -317,6 +317,8 @@ def parser():
                    help="OpenMP threads (0, the default as in the Python API: all cores; "
                         "idle ones sleep, OMP_WAIT_POLICY=passive)")
     s.add_argument("--t-end", type=float, help="stop at this time instead of the scene's")
+    s.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
+                   help="cpu: the C (default); cuda: the CUDA target on a GPU (docs/cuda.md)")
     _compiler_flags(s)
     s.set_defaults(func=cmd_run)
 

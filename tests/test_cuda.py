@@ -424,3 +424,55 @@ def test_the_gpu_runtime_s_driver_calls_give_the_c_targets_results_on_a_fake_dri
     assert fake.launches[:2] == [f"{FAST}_bounds_partial", f"{FAST}_grid_setup"]
     device.close()
     assert fake.memory == {}
+
+
+def fake_gpu(monkeypatch, model):
+    """CudaDevice on a FakeDriver whose launches run the host emulation of ``model``'s kernels."""
+    import cuda.bindings
+
+    from lagrange2c.run.cuda import EmulatedDevice
+
+    fake = FakeDriver(EmulatedDevice(cuda_source(model.equations)))
+    monkeypatch.setattr(cuda.bindings, "driver", fake, raising=False)
+    monkeypatch.setitem(sys.modules, "cuda.bindings.driver", fake)
+    return fake
+
+
+@pytest.mark.slow
+def test_run_device_cuda_takes_the_c_runs_steps_to_the_same_snapshots(monkeypatch, tmp_path):
+    """`lagrange2c run sod --device cuda` (on the fake driver) against the same run in C."""
+    nvrtc()
+    from lagrange2c.simulate import scenes
+    from lagrange2c.simulate.driver import run_scene, scene_model
+
+    sc = scenes.get("sod")
+    fake = fake_gpu(monkeypatch, scene_model(sc, sc.initial(100)))
+    args = ["run", "sod", "--particles", "100", "--t-end", "0.004", "--threads", "1"]
+    assert main(args + ["--device", "cuda", "--out", str(tmp_path / "gpu")]) == 0
+    assert sum(f.endswith("_kick_drift") for f in fake.launches) > 2  # (the steps ran on the "GPU")
+    assert main(args + ["--out", str(tmp_path / "c")]) == 0
+    import json
+
+    gpu, c = (json.loads((tmp_path / k / "summary.json").read_text()) for k in ("gpu", "c"))
+    assert gpu["steps"] == c["steps"] > 2 and gpu["t_end"] == pytest.approx(c["t_end"], rel=1e-13)
+    assert gpu["energy_rel_error"] == pytest.approx(c["energy_rel_error"], rel=1e-6, abs=1e-13)
+    # the snapshots, particle by particle (through the Python API: the same run_scene, h solved to 1e-14
+    # on both sides; at the CLI's 1e-10 a re-solved h differs by that much)
+    kw = dict(n=100, t_end=0.004, threads=1, write_files=False, h_tolerance=H_TOLERANCE)
+    got = run_scene(sc, device="cuda", **kw)["_snapshots"][-1]
+    ref = run_scene(sc, **kw)["_snapshots"][-1]
+    fields = {k: v for k, v in per_particle(ref, len(ref["m"])).items() if k != "fixed"}
+    largest, diffs = worst({k: got[k] for k in fields}, fields)
+    assert largest <= TOLERANCE, diffs
+
+
+@pytest.mark.slow
+def test_run_device_cuda_without_a_gpu_is_one_error_line_and_writes_nothing(tmp_path, capsys):
+    from lagrange2c.run.cuda import gpu_unavailable
+
+    if gpu_unavailable() is None:
+        pytest.skip("a CUDA device is present")
+    out = tmp_path / "run"
+    assert main(["run", "sod", "--particles", "50", "--device", "cuda", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "CUDA" in err and not out.exists()

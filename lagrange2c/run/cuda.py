@@ -33,7 +33,7 @@ from lagrange2c.errors import CompileError, EvaluationError, Lagrange2cError
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Equations
 from lagrange2c.run import jit
-from lagrange2c.run.runtime import particle_state, totals
+from lagrange2c.run.runtime import Integrator, particle_state, totals
 
 #: PTX for Hopper (H100, H200) by default: the driver JIT-compiles it for newer cards too
 DEFAULT_ARCH = "compute_90"
@@ -419,6 +419,17 @@ class DeviceIntegrator:
         return self._clock
 
     @property
+    def clock(self):
+        """A copy of the device's clock (t, steps, dt, dt_estimate...), as read now."""
+        return self._read_clock()
+
+    def start_at(self, t: float, steps: int, dt_estimate: float) -> None:
+        """The clock a run (or a restart from a snapshot) starts from."""
+        clock = self._read_clock()
+        clock.t, clock.steps, clock.dt_estimate = t, steps, dt_estimate
+        self._upload_clock()
+
+    @property
     def t(self) -> float:
         return float(self._read_clock().t)
 
@@ -476,6 +487,21 @@ class DeviceIntegrator:
         out.update(totals(eqs, arrays, arrays))
         out["t"] = self.t
         return out
+
+
+def on_device(integ: Integrator, device=None) -> DeviceIntegrator:
+    """The run a C ``runtime.Integrator`` is set up for (not yet advanced), moved to the
+    device: its state, its clock and time-step settings and its h tolerance
+    (``lagrange2c run SCENE --device cuda``: the scene driver sets up the C run, then
+    hands it here).  ``device``: a GPU (``CudaDevice``) unless given."""
+    eqs, c = integ.eqs, integ.clock
+    cols = {a.name: integ.arrays[a.name] for a in eqs.arrays if a.role in ("input", "inout")}
+    tolerance = float(integ.opt.h_tolerance) if eqs.adaptive else None
+    model = DeviceModel(eqs, len(cols["m"]), device, h_tolerance=tolerance or None)
+    out = DeviceIntegrator(model, cols, courant=c.courant, force_factor=c.force_factor, dt_fixed=c.dt_fixed,
+                           dt_max=c.dt_max, dt_growth=c.dt_growth, dt_min=c.dt_min)
+    out.start_at(c.t, c.steps, c.dt_estimate)
+    return out
 
 
 def pathname(src: CudaSource) -> pathlib.Path:

@@ -136,13 +136,15 @@ def initial_warnings(state):
 
 
 def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, courant=None,
-              dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None):
+              dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None,
+              device="cpu"):
     """Run a scene; returns the summary dict (also written to out/summary.json).
 
     From a snapshot the tool wrote (the scene's ``initial`` returns its t and clock)
     the run is a restart: it takes the steps the interrupted run would have taken,
     the same to round-off where ``h_tolerance`` is tight (1e-14; the default 1e-10
-    lets a re-solved h differ by that much)."""
+    lets a re-solved h differ by that much).  ``device="cuda"``: the same run on a GPU
+    (run.cuda.on_device, docs/cuda.md), the state kept there between snapshots."""
     def fail(problem):
         return SpecError(problem, key=f"scene {scene.name}")
 
@@ -165,6 +167,12 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
                        courant=courant or scene.courant,
                        dt_fixed=dt_fixed, dt_min=1e-12 * t_end)
     integ.clock.t, integ.clock.steps, integ.clock.dt_estimate = t0, steps0, dt0
+    if device == "cuda":
+        from lagrange2c.run.cuda import on_device
+
+        integ = on_device(integ)
+    elif device != "cpu":
+        raise fail(f"device must be 'cpu' or 'cuda', got {str(device)[:40]!r}")
     out = Path(out or f"lagrange2c-run/{scene.name}")
     if write_files:
         output_directory(out)
