@@ -165,6 +165,7 @@ def cmd_cache(args):
 
 def cmd_run(args):
     from lagrange2c.fileio import check_output_path
+    from lagrange2c.parallel.launch import scene_runner
     from lagrange2c.simulate.driver import load_scene_file, run_scene
     from lagrange2c.simulate.scenes import DEFAULT_SCENE, SCENES, get
 
@@ -180,8 +181,8 @@ def cmd_run(args):
         scene = get(target)  # raises with the list of names
     out = args.out or f"lagrange2c-run/{scene.name}"
     check_output_path(out, directory=True)  # before the compile and the run
-    summary = run_scene(scene, n=particles, out=out, threads=threads, t_end=args.t_end,
-                        build_options=_build_options(args))
+    summary = scene_runner(run_scene)(scene, n=particles, out=out, threads=threads,  # MPI: P ranks
+                                      t_end=args.t_end, build_options=_build_options(args))
     print(f"{scene.name}: N = {summary['n']}, {summary['steps']} steps to t = "
           f"{summary['t_end']:.4g} in {summary['wall_seconds']:.2f} s "
           f"({summary['particle_steps_per_second']:.3g} particle-steps/s)")

@@ -25,6 +25,7 @@ STAGES = [
     ("run",),
     ("api",),  # the facade: spec -> derivation -> C -> compiled model
     ("simulate",),
+    ("parallel",),  # MPI runs of the scenes: a distributed integrator under simulate's driver
     ("verify",),  # golden files cover what `emit --integrator` adds, which simulate builds
     ("studies",),
     ("cli",),

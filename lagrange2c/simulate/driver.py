@@ -136,13 +136,15 @@ def initial_warnings(state):
 
 
 def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, courant=None,
-              dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None):
+              dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None,
+              integrator=None):
     """Run a scene; returns the summary dict (also written to out/summary.json).
 
     From a snapshot the tool wrote (the scene's ``initial`` returns its t and clock)
     the run is a restart: it takes the steps the interrupted run would have taken,
     the same to round-off where ``h_tolerance`` is tight (1e-14; the default 1e-10
-    lets a re-solved h differ by that much)."""
+    lets a re-solved h differ by that much).  ``integrator``: a class with
+    Integrator's interface to use instead (the distributed one, lagrange2c.parallel)."""
     def fail(problem):
         return SpecError(problem, key=f"scene {scene.name}")
 
@@ -161,7 +163,7 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
                                                         .switch_alpha_max))
     cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"],
                           {k: v for k, v in fields.items() if k in {a.name for a in eqs.arrays}})
-    integ = Integrator(compiled, cols, threads=threads, h_tolerance=h_tolerance,
+    integ = (integrator or Integrator)(compiled, cols, threads=threads, h_tolerance=h_tolerance,
                        courant=courant or scene.courant,
                        dt_fixed=dt_fixed, dt_min=1e-12 * t_end)
     integ.clock.t, integ.clock.steps, integ.clock.dt_estimate = t0, steps0, dt0

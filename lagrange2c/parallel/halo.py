@@ -1,0 +1,134 @@
+"""Ghost particles and neighbour candidates.
+
+Rank r needs particle j of another rank as a ghost if some particle i of r lies
+within the kernel reach of the pair, support * max(g_i, g_j), where g is the
+smoothing length the lists are built for (an adaptive h's guess, widened until the
+solve converges inside it).  Each rank publishes the coarse cells it occupies (cells
+at least one largest reach wide, so a pair is at most one cell apart) with the
+largest reach in each; the owner of j then tests j against the boxes of the 3^d
+cells around it, periodic images included, and sends it where it is needed.
+
+Candidates: a k-d tree (scipy's cKDTree, periodic where the box is) over the local
+and ghost particles finds every j within each particle's own reach; the union with
+the transposed pairs gives the symmetric reach.  O(N log N); rows are sorted.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from lagrange2c.parallel.exchange import Plan, Timers
+
+SLACK = 1e-9  # relative: lists a hair longer than the reach (extra candidates are harmless)
+
+
+class Geometry:
+    def __init__(self, eqs):
+        d = eqs.dimension
+        self.dimension = d
+        self.periodic = np.array(eqs.periodic or (False,) * d, dtype=bool)
+        self.lower = np.array(eqs.box_lower or (0.0,) * d, dtype=float)
+        self.size = np.array(eqs.box_size or (1.0,) * d, dtype=float)
+        self.support = float(eqs.kernel_support)
+
+    def wrapped(self, x: np.ndarray) -> np.ndarray:
+        """x with the periodic axes in [lower, lower + size)."""
+        out = x.copy()
+        for a in np.flatnonzero(self.periodic):
+            u = np.mod(x[:, a] - self.lower[a], self.size[a])
+            out[:, a] = self.lower[a] + np.where(u >= self.size[a], 0.0, u)
+        return out
+
+
+def ghost_plan(comm, geo: Geometry, x: np.ndarray, guess: np.ndarray, timers: Timers) -> Plan:
+    """Which local particles go to which ranks as ghosts (collective)."""
+    from mpi4py import MPI
+
+    d, n = geo.dimension, len(x)
+    reach = geo.support * guess * (1 + SLACK)
+    xw = geo.wrapped(x)
+    with timers.timed("communication"):
+        width = comm.allreduce(float(reach.max()) if n else 0.0, op=MPI.MAX)
+        lo = allreduce_array(comm, xw.min(axis=0) if n else np.full(d, np.inf), MPI.MIN)
+        hi = allreduce_array(comm, xw.max(axis=0) if n else np.full(d, -np.inf), MPI.MAX)
+    if comm.size == 1 or width <= 0:
+        return Plan(comm, np.zeros(0, np.int64), np.zeros(0, np.int64), timers)
+    with timers.timed("halo"):
+        lower = np.where(geo.periodic, geo.lower, lo)
+        ncell = np.where(geo.periodic, np.maximum(1, np.floor(geo.size / width)),
+                         np.floor((hi - lo) / width) + 1).astype(np.int64)
+        cw = np.where(geo.periodic, geo.size / ncell, width)
+        cell = np.clip(np.floor((xw - lower) / cw).astype(np.int64), 0, ncell - 1)
+        ids = np.ravel_multi_index(cell.T, ncell) if n else np.zeros(0, np.int64)
+        order = np.argsort(ids, kind="stable")
+        occupied, first = np.unique(ids[order], return_index=True)
+        cell_reach = np.maximum.reduceat(reach[order], first) if n else np.zeros(0)
+    with timers.timed("communication"):
+        tables = comm.allgather((occupied, cell_reach))
+    with timers.timed("halo"):
+        rows, dest = [], []
+        for r, (their_cells, their_reach) in enumerate(tables):
+            if r == comm.rank or not len(their_cells) or not n:
+                continue
+            need = np.zeros(n, dtype=bool)
+            for offset in itertools.product((-1, 0, 1), repeat=d):
+                other = cell + np.array(offset)
+                inside = np.all(geo.periodic | ((other >= 0) & (other < ncell)), axis=1)
+                key = np.ravel_multi_index((np.mod(other, ncell)).T, ncell)
+                at = np.minimum(np.searchsorted(their_cells, key), len(their_cells) - 1)
+                hit = inside & (their_cells[at] == key)
+                box_lo = lower + other * cw  # (the unwrapped image next to x)
+                gap = np.maximum(0.0, np.maximum(box_lo - xw, xw - (box_lo + cw)))
+                r2 = np.maximum(reach, their_reach[at]) ** 2
+                need |= hit & ((gap * gap).sum(axis=1) < r2)
+            found = np.flatnonzero(need)
+            rows.append(found)
+            dest.append(np.full(len(found), r))
+        rows_a = np.concatenate(rows) if rows else np.zeros(0, np.int64)
+        dest_a = np.concatenate(dest) if dest else np.zeros(0, np.int64)
+    return Plan(comm, rows_a.astype(np.int64), dest_a.astype(np.int64), timers)
+
+
+def allreduce_array(comm, values, op) -> np.ndarray:
+    """Element by element over the ranks (mpi4py's lower-case ops compare objects whole)."""
+    values = np.ascontiguousarray(values, dtype=float)
+    out = np.empty_like(values)
+    comm.Allreduce(values, out, op=op)
+    return out
+
+
+def candidate_lists(geo: Geometry, x: np.ndarray, guess: np.ndarray, n_local: int):
+    """CSR candidate lists (offsets, indices) over the held particles (locals first):
+    a local row has every j within support * max(g_i, g_j); a ghost's row is itself
+    alone (the C then spends nothing on ghosts, whose results are the owners')."""
+    from scipy.spatial import cKDTree
+
+    n, d = x.shape
+    reach = geo.support * guess * (1 + SLACK)
+    pos = geo.wrapped(x)
+    box = np.empty(d)
+    for a in range(d):
+        if geo.periodic[a]:
+            pos[:, a] -= geo.lower[a]
+            box[a] = geo.size[a]
+        else:  # an open axis: a period no pair can wrap across
+            low = pos[:, a].min() if n else 0.0
+            pos[:, a] -= low
+            box[a] = 2.0 * (float(pos[:, a].max()) if n else 0.0) + 4.0 * float(reach.max(initial=0.0)) + 1.0
+    pos = np.minimum(pos, np.nextafter(box, 0))  # (cKDTree wants [0, box))
+    tree = cKDTree(pos, boxsize=box)
+    found = tree.query_ball_point(pos, reach, return_sorted=False)
+    lengths = np.fromiter((len(f) for f in found), dtype=np.int64, count=n)
+    a = np.repeat(np.arange(n, dtype=np.int64), lengths)
+    b = np.fromiter(itertools.chain.from_iterable(found), dtype=np.int64, count=int(lengths.sum()))
+    mine_a, mine_b = a < n_local, b < n_local
+    rows = np.concatenate([a[mine_a], b[mine_b]])
+    cols = np.concatenate([b[mine_a], a[mine_b]])
+    pairs = np.unique(rows * n + cols)
+    rows, cols = pairs // n, pairs % n
+    counts = np.concatenate([np.bincount(rows, minlength=n_local), np.ones(n - n_local, np.int64)])
+    offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.uintp)
+    indices = np.concatenate([cols, np.arange(n_local, n)]).astype(np.uintp)
+    return offsets, indices

@@ -1,0 +1,351 @@
+"""The leapfrog of ``NAME_advance`` on P ranks: every method is collective.
+
+The step is the C's (templates/integrator.c.j2), step for step: the same limited
+time step (here the minimum over the ranks), kick, drift (with the adaptive-h start
+and the periodic wrap), evaluation, kick, and one evaluation at the end of a call.
+Between drift and evaluation the particles migrate to the ranks that own their
+place on the curve; the evaluation builds the halo, runs the density stage, sends the
+ghosts their owners' results, and runs the force stage.  The results equal the
+serial run's to round-off (the sums run in another order).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from lagrange2c.errors import EvaluationError
+from lagrange2c.ir import symbols as S
+from lagrange2c.parallel import curve
+from lagrange2c.parallel.exchange import Plan, Timers
+from lagrange2c.parallel.fields import ghost_fields
+from lagrange2c.parallel.halo import Geometry, allreduce_array, candidate_lists, ghost_plan
+from lagrange2c.parallel.stages import Stages
+from lagrange2c.run.runtime import totals
+
+#: the lists are built for h up to this times the h a solve starts from; a solve that
+#: ends beyond it is repeated with lists for this times its result
+H_MARGIN = 1.25
+MAX_WIDENINGS = 8
+#: re-cut when the slowest rank's evaluation takes this much longer than the mean ...
+IMBALANCE_THRESHOLD = 0.2
+#: ... and at least this many steps have passed since the last cut (timings are noisy)
+RECUT_INTERVAL = 10
+
+
+@dataclass
+class Clock:
+    """The fields of ``NAME_clock`` the step reads and writes."""
+
+    courant: float = 0.3
+    force_factor: float = 0.0
+    dt_fixed: float = 0.0
+    dt_min: float = 0.0
+    dt_max: float = 0.0
+    dt_growth: float = 0.0
+    t: float = 0.0
+    dt: float = 0.0
+    steps: int = 0
+    dt_estimate: float = 0.0
+    initialised: bool = False
+
+
+class DistributedIntegrator:
+    def __init__(self, comm, compiled, cols=None, threads=0, h_tolerance=None, courant=0.3,
+                 dt_fixed=0.0, dt_min=0.0):
+        self.comm, self.compiled, self.eqs = comm, compiled, compiled.equations
+        eqs = self.eqs
+        self.fields = ghost_fields(eqs)  # (refuses what a halo cannot serve, before any work)
+        self.geo = Geometry(eqs)
+        self.stages = Stages(compiled, threads, h_tolerance)
+        self.names = self.stages.arrays
+        self.axes = S.axes(eqs.dimension)
+        cols = cols or {}
+        n = len(cols["m"]) if "m" in cols else 0
+        self.local = {k: np.array(cols[k], dtype=float) if k in cols else np.zeros(n) for k in self.names}
+        self.ids = np.arange(n, dtype=np.int64)
+        self.clock = Clock(courant=courant, dt_fixed=dt_fixed, dt_min=dt_min)
+        sim = eqs.simulation
+        self.evolved = [(f, f"d{f}_dt") for f in ([sim.heat_field] if sim and sim.heat_field else [])
+                        if f in self.local]
+        if "alpha" in self.local and "dalpha_dt" in self.local:
+            self.evolved.append(("alpha", "dalpha_dt"))
+        self.timers = Timers()
+        self.evaluations = 0
+        self.recuts = 0
+        self.widenings = 0  # evaluations repeated with a wider halo (an h solve ended outside it)
+        self.ghosts = 0
+        self.step_compute = 0.0  # C seconds of the last evaluation on this rank
+        self.weights = None  # cost of each local particle, from the last evaluation
+        self._cut_at = 0
+        self.cuts = None
+        self.frame = None
+        self._decompose(np.ones(n))
+
+    # -- decomposition and migration ------------------------------------------------
+
+    @property
+    def n_local(self) -> int:
+        return len(self.ids)
+
+    def _frame(self):
+        from mpi4py import MPI
+
+        d, geo = self.geo.dimension, self.geo
+        x = self._positions()
+        lo = allreduce_array(self.comm, x.min(axis=0) if len(x) else np.full(d, np.inf), MPI.MIN)
+        hi = allreduce_array(self.comm, x.max(axis=0) if len(x) else np.full(d, -np.inf), MPI.MAX)
+        span = np.maximum(hi - lo, 1e-300)
+        lower = np.where(geo.periodic, geo.lower, lo - 0.25 * span)
+        return curve.Frame(lower, np.where(geo.periodic, geo.size, 1.5 * span))
+
+    def _positions(self) -> np.ndarray:
+        return np.stack([self.local[a] for a in self.axes], axis=1) if self.axes else np.zeros((0, 0))
+
+    def _decompose(self, weights):
+        from mpi4py import MPI
+
+        with self.timers.timed("decomposition"):
+            self.frame = self._frame()
+            keys = self.frame.keys(self._positions())
+            self.cuts = curve.cut_points(keys, weights, self.comm.size, self.geo.dimension,
+                                         lambda h: allreduce_array(self.comm, h, MPI.SUM))
+        self._cut_at = self.clock.steps
+        self._migrate()
+
+    def _migrate(self):
+        with self.timers.timed("decomposition"):
+            dest = curve.owners(self.frame.keys(self._positions()), self.cuts)
+        plan = Plan(self.comm, np.arange(self.n_local), dest, self.timers)
+        got = plan.send([self.local[k] for k in self.names] + [self.ids.astype(float)])
+        self.local = dict(zip(self.names, got[:-1]))
+        self.ids = got[-1].astype(np.int64)
+
+    def _rebalance(self):
+        """Re-cut along the curve by the measured cost of each particle when the
+        slowest rank's evaluation is too far above the mean."""
+        times = np.array(self.comm.allgather(self.step_compute))
+        self.timers.add("imbalance", float(times.max() - self.step_compute))
+        mean = times.mean()
+        if (self.comm.size > 1 and mean > 0 and times.max() > (1 + IMBALANCE_THRESHOLD) * mean
+                and self.clock.steps - self._cut_at >= RECUT_INTERVAL and self.weights is not None):
+            self.recuts += 1
+            self._decompose(self.weights)
+        else:
+            self._migrate()
+
+    # -- one evaluation -------------------------------------------------------------
+
+    def _fail(self, message: str):
+        """Every rank stops with the first failing rank's message, or goes on."""
+        messages = [m for m in self.comm.allgather(message) if m]
+        if messages:
+            raise EvaluationError(messages[0])
+
+    def _check(self, code, bad, n_held, what, allow_not_converged_from=None):
+        if code == 0 or (allow_not_converged_from is not None and code == self.stages.not_converged
+                         and bad >= allow_not_converged_from):
+            return ""
+        ident = self._ghost_ids[bad - self.n_local] if self.n_local <= bad < n_held else \
+            (self.ids[bad] if 0 <= bad < self.n_local else None)
+        return self.stages.message(code, ident, what)
+
+    def evaluate(self):
+        """rho, forces and every output of the local particles (collective)."""
+        nl, eqs, f = self.n_local, self.eqs, self.fields
+        what = f"{eqs.name}_evaluate failed at t = {self.clock.t:.6g}, step {self.clock.steps}"
+        # the C's own input check, before a non-finite position reaches the curve and the halo
+        finite = np.all([np.isfinite(self.local[k]) for k in f.inputs], axis=0) if nl else np.ones(0, bool)
+        bad = int(np.argmin(finite)) if not finite.all() else None
+        self._fail(self.stages.message(_error_code(self.stages, "ERR_NONFINITE_INPUT"), self.ids[bad], what)
+                   if bad is not None else "")
+        h_start = self.local["h"].copy()
+        guess = h_start * (H_MARGIN if eqs.adaptive else 1.0)
+        compute = 0.0
+        for _ in range(MAX_WIDENINGS):
+            plan = ghost_plan(self.comm, self.geo, self._positions(), guess, self.timers)
+            sent = plan.send([self.local[k] for k in f.inputs] + [guess, self.ids.astype(float)])
+            ng = plan.n_received
+            with self.timers.timed("packing"):
+                held = {k: np.concatenate([self.local[k], sent[i]]) if k in f.inputs else np.zeros(nl + ng)
+                        for i, k in ((f.inputs.index(k) if k in f.inputs else -1, k) for k in self.names)}
+                held["h"][:nl] = h_start
+                self._ghost_ids = sent[-1].astype(np.int64)
+                x = np.stack([held[a] for a in self.axes], axis=1)
+            with self.timers.timed("neighbours"):
+                offsets, indices = candidate_lists(self.geo, x, np.concatenate([guess, sent[-2]]), nl)
+            p, keep_p = self.stages.particles(held, nl + ng)
+            nb, keep_nb = self.stages.neighbours(offsets, indices)
+            t0 = time.perf_counter()
+            code, bad = self.stages.run("density", p, nb)
+            compute += time.perf_counter() - t0
+            # with ghosts, whose rows hold only themselves, an adaptive h has no root:
+            # the C names the first unconverged particle, and the locals come first
+            self._fail(self._check(code, bad, nl + ng, what, nl if eqs.adaptive else None))
+            if not eqs.adaptive:
+                break
+            short = held["h"][:nl] > guess
+            if not self.comm.allreduce(bool(short.any()), op=_lor()):
+                break
+            guess = np.where(short, held["h"][:nl] * H_MARGIN, guess)
+            self.widenings += 1
+        else:
+            self._fail(f"{what}: the smoothing lengths did not settle within the halo after "
+                       f"{MAX_WIDENINGS} widenings")
+        back = plan.send([held[k][:nl] for k in f.density_outputs])
+        with self.timers.timed("packing"):
+            for k, col in zip(f.density_outputs, back):
+                held[k][nl:] = col
+        t0 = time.perf_counter()
+        code, bad = self.stages.run("forces", p, nb)
+        compute += time.perf_counter() - t0
+        self._fail(self._check(code, bad, nl + ng, what))
+        del keep_p, keep_nb
+        with self.timers.timed("packing"):
+            for k in self.names:
+                self.local[k] = held[k][:nl].copy()
+        self.timers.add("compute", compute)
+        self.step_compute = compute
+        # a particle's cost: the candidates it visits, at the measured seconds per candidate
+        # over all ranks (the ghosts' share of a rank's time is spread over every rank's)
+        rows = np.diff(offsets[:nl + 1].astype(np.int64))
+        spent, visited = np.sum(self.comm.allgather((compute, int(rows.sum()))), axis=0)
+        self.weights = rows * (spent / max(1, visited))
+        self.ghosts = ng
+        self.evaluations += 1
+
+    # -- the step -------------------------------------------------------------------
+
+    def _limited_step(self) -> float:
+        from mpi4py import MPI
+
+        p, keep = self.stages.particles(self.local, self.n_local)
+        dt = self.comm.allreduce(self.stages.stable_time_step(p, self.clock), op=MPI.MIN)
+        c = self.clock
+        growth = c.dt_growth if c.dt_growth > 0 else 2.0
+        if c.dt_estimate > 0 and dt > growth * c.dt_estimate:
+            dt = growth * c.dt_estimate
+        if c.dt_max > 0 and dt > c.dt_max:
+            dt = c.dt_max
+        c.dt_estimate = dt
+        return dt
+
+    def _moving(self) -> np.ndarray:
+        return self.local["fixed"] == 0 if "fixed" in self.local else np.ones(self.n_local, bool)
+
+    def _kick(self, dt):
+        m = self._moving()
+        for a in self.axes:
+            self.local["v" + a][m] += dt * self.local["a" + a][m]
+        for field, rate in self.evolved:
+            self.local[field][m] += dt * self.local[rate][m]
+
+    def _drift(self, dt):
+        loc, d = self.local, self.geo.dimension
+        if self.eqs.adaptive:
+            grow = 1.0 - dt * loc["drho_dt"] / (float(d) * loc["rho"])
+            ok = (grow > 0.5) & (grow < 2.0)
+            loc["h"][ok] *= grow[ok]
+        m = self._moving()
+        for k, a in enumerate(self.axes):
+            loc[a][m] += dt * loc["v" + a][m]
+            if self.geo.periodic[k]:
+                lo, size = self.geo.lower[k], self.geo.size[k]
+                loc[a][m] -= size * np.floor((loc[a][m] - lo) / size)
+
+    def _collapse(self):
+        """The step collapsed (on every rank alike): stop naming the particle that set it."""
+        _, ident = min(self.comm.allgather(self._worst()))
+        code = _error_code(self.stages, "ERR_TIMESTEP_COLLAPSE")
+        self._fail(self.stages.message(code, ident if ident >= 0 else None,
+                                       f"{self.eqs.name}_advance failed at t = {self.clock.t:.6g}, "
+                                       f"step {self.clock.steps}"))
+
+    def _worst(self):
+        """(this rank's smallest criterion step, its particle's original id)."""
+        loc, c = self.local, self.clock
+        if not self.n_local:
+            return (np.inf, -1)
+        vsig = np.fmax(loc["vsig_max"], loc["sound_speed"]) if "vsig_max" in loc else loc["sound_speed"]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dt = np.where(vsig > 0, c.courant * loc["h"] / vsig, np.inf)
+        dt = np.where(self._moving(), dt, np.inf)
+        k = int(np.argmin(dt))
+        return (float(dt[k]), int(self.ids[k]))
+
+    def advance(self, t_stop, max_steps=2**62):
+        """Steps until t_stop or max_steps, as ``NAME_advance`` (collective)."""
+        c, start = self.clock, time.perf_counter()
+        if not c.initialised:
+            self.evaluate()
+            c.initialised = True
+        taken = 0
+        while c.t < t_stop and taken < max_steps:
+            dt = c.dt_fixed if c.dt_fixed > 0 else self._limited_step()
+            if c.t + dt > t_stop:
+                dt = t_stop - c.t
+            if not (dt > c.dt_min) or not np.isfinite(dt):
+                self._collapse()
+            self._kick(0.5 * dt)
+            self._drift(dt)
+            self._rebalance()
+            self.evaluate()
+            self._kick(0.5 * dt)
+            c.t += dt
+            c.dt = dt
+            c.steps += 1
+            taken += 1
+        if taken > 0:
+            self.evaluate()
+        self.timers.add("advance", time.perf_counter() - start)
+        self.timers.add("steps", taken)
+
+    # -- outputs --------------------------------------------------------------------
+
+    def state(self):
+        """On rank 0: every array in the original order, x, v and a as (N, d), the
+        totals and t (as ``Integrator.state``); None on the other ranks."""
+        with self.timers.timed("communication"):
+            parts = self.comm.gather((self.ids, self.local), root=0)
+        if self.comm.rank != 0:
+            return None
+        ids = np.concatenate([p[0] for p in parts])
+        where = np.argsort(ids)
+        out = {k: np.concatenate([p[1][k] for p in parts])[where] for k in self.names}
+        out.update(totals(self.eqs, out, out))
+        for stem in ("", "v", "a"):
+            out[stem or "x"] = np.stack([out.pop(stem + ax) for ax in self.axes], axis=1)
+        out["t"] = self.clock.t
+        return out
+
+    def stats(self):
+        """On rank 0: the decomposition and each rank's particles and times."""
+        t = self.timers.seconds
+        steps = max(1.0, t.get("steps", 0.0))
+        mine = {"particles": self.n_local, "ghosts": int(self.ghosts),
+                "seconds_per_step": t.get("advance", 0.0) / steps,
+                **{f"{k}_seconds_per_step": t.get(k, 0.0) / steps
+                   for k in ("compute", "neighbours", "halo", "communication", "packing",
+                             "imbalance", "decomposition")},
+                "bytes_sent_per_step": self.timers.bytes_sent / steps}
+        ranks = self.comm.gather(mine, root=0)
+        if self.comm.rank != 0:
+            return None
+        n = sum(r["particles"] for r in ranks)
+        return {"ranks": self.comm.size,
+                "decomposition": {"curve": "hilbert", "recuts": self.recuts,
+                                  "imbalance_threshold": IMBALANCE_THRESHOLD,
+                                  "halo_fraction": sum(r["ghosts"] for r in ranks) / max(1, n),
+                                  "per_rank": ranks}}
+
+
+def _lor():
+    from mpi4py import MPI
+
+    return MPI.LOR
+
+
+def _error_code(stages, label: str) -> int:
+    return int(getattr(stages.lib, f"{stages.name.upper()}_{label}"))

@@ -1,0 +1,214 @@
+"""Distributed runs on MPI against the serial run (skipped without mpi4py and mpiexec).
+
+The serial reference is the C's own step loop (``Integrator``, the cell list); the
+distributed runs are ``mpiexec -n 1/2/3`` (3 oversubscribes the 2 cores) of this file
+as a script, host neighbour lists and the two-stage API with halo exchange, the
+same steps one call at a time.  Per-step outputs must agree to 1e-12 relative.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+HERE = Path(__file__).resolve()
+ROOT = HERE.parent.parent
+STEPS = 6
+KEYS = ("x", "v", "rho", "h", "a")
+# name: (scene, resolution, h scale of the initial guess, h tolerance).  Adaptive h is
+# solved to 1e-14: at the default 1e-10 the round-off of a sum taken in another order
+# can decide whether Newton takes one more step, which moves h by up to 1e-10.
+CASES = {
+    "sod": ("sod", 40, 1.0, 1e-14),
+    "wave": ("sound_wave_2d", 12, 1.0, None),
+    # the initial guess of h half the solution: every solve ends outside the halo the
+    # lists were built for, across rank boundaries, and the halo must widen
+    "sedov_widening": ("sedov_2d", 12, 0.5, 1e-14),
+}
+FAULT_ID = 7
+
+
+def columns(scene, n, model, h_scale):
+    """The initial columns run_scene would make (alpha of a switch at its maximum)."""
+    from lagrange2c.run.runtime import particle_state
+
+    state = scene.initial(n)
+    eqs = model.equations
+    names = {a.name for a in eqs.arrays}
+    fields = {k: np.asarray(v, float) for k, v in state.items() if k in names and k not in "xvmh"}
+    if "alpha" in names and "alpha" not in fields:
+        fields["alpha"] = np.full(len(state["m"]), model.spec.simulation.dissipation.switch_alpha_max)
+    return particle_state(eqs, state["x"], state["v"], state["m"], np.asarray(state["h"]) * h_scale,
+                          fields)
+
+
+def record(states):
+    return {f"{k}_{i}": np.asarray(s[k]) for i, s in enumerate(states) for k in KEYS + ("sound_speed", "total_energy", "total_momentum")}
+
+
+# ---------------------------------------------------------------------------- script
+
+
+def script(work: Path):
+    """Under mpiexec: each case's steps, then a fault; rank 0 writes the results."""
+    from mpi4py import MPI
+
+    from lagrange2c.errors import EvaluationError
+    from lagrange2c.parallel.integrator import DistributedIntegrator
+    from lagrange2c.parallel.runner import compiled_from
+    from lagrange2c.run.jit import BuildOptions
+
+    comm = MPI.COMM_WORLD
+    inputs = pickle.loads((work / "inputs.pickle").read_bytes())  # (written by this test)
+    results = {}
+    compiled = {}
+    for name, (eqs, source, cols, courant, tol) in inputs.items():
+        compiled[name] = compiled_from(eqs, "", BuildOptions(), source)
+        dist = DistributedIntegrator(comm, compiled[name], cols if comm.rank == 0 else None, threads=1,
+                                     h_tolerance=tol, courant=courant)
+        dist.advance(0.0)
+        states = []
+        for _ in range(STEPS):
+            dist.advance(1e30, 1)
+            states.append(dist.state())
+        stats = dist.stats()
+        if comm.rank == 0:
+            results[name] = (record(states), stats, dist.widenings)
+    _, _, cols, courant, _ = inputs["sod"]
+    dist = DistributedIntegrator(comm, compiled["sod"], cols if comm.rank == 0 else None, threads=1,
+                                 courant=courant)
+    dist.advance(0.0)
+    dist.advance(1e30, 1)
+    dist.local["vx"][dist.ids == FAULT_ID] = np.nan  # one rank's particle goes bad
+    try:
+        dist.advance(1e30, 1)
+        message = None
+    except EvaluationError as exc:
+        message = str(exc)
+    messages = comm.gather(message, root=0)
+    if comm.rank == 0:
+        results["fault"] = messages
+        (work / f"out_{comm.size}.pickle").write_bytes(pickle.dumps(results))
+
+
+# ---------------------------------------------------------------------------- tests
+
+mpi4py = pytest.importorskip("mpi4py", reason="the mpi extra is not installed")
+if shutil.which("mpiexec") is None:
+    pytest.skip("no mpiexec on PATH", allow_module_level=True)
+
+
+def serial(scene, n, model, h_scale, tol):
+    """The C's own step loop (its cell list), one step a call."""
+    from lagrange2c.run.runtime import Integrator
+
+    integ = Integrator(model.compiled, columns(scene, n, model, h_scale), threads=1,
+                       h_tolerance=tol, courant=scene.courant)
+    integ.advance(0.0)
+    states = []
+    for _ in range(STEPS):
+        integ.advance(1e30, 1)
+        states.append(integ.state())
+    return record(states)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    work = tmp_path_factory.mktemp("mpi")
+    inputs, reference = {}, {}
+    for name, (scene_name, n, h_scale, tol) in CASES.items():
+        scene = get(scene_name)
+        model = scene_model(scene, scene.initial(n))
+        reference[name] = serial(scene, n, model, h_scale, tol)
+        inputs[name] = (model.equations, model.source, columns(scene, n, model, h_scale), scene.courant, tol)
+    (work / "inputs.pickle").write_bytes(pickle.dumps(inputs))
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    out = {}
+    for ranks in (1, 2, 3):
+        start = time.perf_counter()
+        proc = subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, str(HERE), str(work)],
+                              capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        out[ranks] = pickle.loads((work / f"out_{ranks}.pickle").read_bytes())
+        print(f"mpiexec -n {ranks}: {time.perf_counter() - start:.1f} s")
+    return reference, out
+
+
+def scale(ref, key, k):
+    """The size an output's round-off is relative to: its largest value, and for v and
+    a at least the sound speed and c^2/h, the size of one neighbour's pressure term
+    (the sound wave's accelerations are a 1e-4 difference of such terms)."""
+    size = np.abs(ref[f"{key}_{k}"]).max()
+    c, h = ref[f"sound_speed_{k}"].max(), ref[f"h_{k}"].min()
+    return max(size, {"v": c, "a": c * c / h}.get(key, 0.0))
+
+
+@pytest.mark.parametrize("ranks", [1, 2, 3])
+@pytest.mark.parametrize("case", list(CASES))
+def test_each_step_on_p_ranks_equals_the_serial_run_to_1e_12(runs, case, ranks):
+    reference, out = runs
+    got, stats, _ = out[ranks][case]
+    ref = reference[case]
+    worst = {f"{key}_{k}": float(np.abs(got[f"{key}_{k}"] - ref[f"{key}_{k}"]).max() / scale(ref, key, k))
+             for key in KEYS for k in range(STEPS)}
+    assert max(worst.values()) <= 1e-12, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+    counts = [r["particles"] for r in stats["decomposition"]["per_rank"]]
+    assert stats["ranks"] == ranks and sum(counts) == len(ref["x_0"])
+    assert min(counts) > 0  # every rank held a share: the comparison is not a serial one
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_a_solve_that_ends_outside_the_halo_widens_it_and_still_matches(runs, ranks):
+    _, out = runs
+    assert out[ranks]["sedov_widening"][2] > 0  # the widening did happen (else the case tests nothing)
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+@pytest.mark.parametrize("case", ["sod", "wave"])
+def test_momentum_and_energy_change_on_p_ranks_as_in_serial(runs, case, ranks):
+    reference, out = runs
+    got = out[ranks][case][0]
+    ref = reference[case]
+    e0, p0 = ref["total_energy_0"], ref["total_momentum_0"]
+    for k in range(STEPS):
+        ref_e, got_e = ref[f"total_energy_{k}"] - e0, got[f"total_energy_{k}"] - got["total_energy_0"]
+        assert abs(got_e - ref_e) <= 1e-12 * abs(e0)
+        assert np.abs(got[f"total_momentum_{k}"] - p0).max() <= 1e-13
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_a_non_finite_value_on_one_rank_stops_every_rank_with_one_message_naming_the_particle(runs, ranks):
+    messages = runs[1][ranks]["fault"]
+    assert all(m is not None for m in messages) and len(set(messages)) == 1, messages
+    assert f"particle {FAULT_ID}," in messages[0] and "not finite" in messages[0], messages[0]
+
+
+def test_mpiexec_lagrange2c_run_writes_one_summary_with_the_ranks(tmp_path):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    out = tmp_path / "sod"
+    proc = subprocess.run(["mpiexec", "-n", "2", sys.executable, "-m", "lagrange2c.cli", "run", "sod",
+                           "--particles", "40", "--t-end", "0.01", "--threads", "1", "--out", str(out)],
+                          capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.count("sod: N = ") == 1  # rank 0 alone reports
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ranks"] == 2
+    counts = [r["particles"] for r in summary["decomposition"]["per_rank"]]
+    assert sum(counts) == summary["n"] and min(counts) > 0
+    assert all(r["seconds_per_step"] > 0 for r in summary["decomposition"]["per_rank"])
+
+
+if __name__ == "__main__":
+    script(Path(sys.argv[1]))
