@@ -195,19 +195,38 @@ def test_a_non_finite_value_on_one_rank_stops_every_rank_with_one_message_naming
     assert f"particle {FAULT_ID}," in messages[0] and "not finite" in messages[0], messages[0]
 
 
-def test_mpiexec_lagrange2c_run_writes_one_summary_with_the_ranks(tmp_path):
+def mpiexec_run(ranks, scene, out, *extra):
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    out = tmp_path / "sod"
-    proc = subprocess.run(["mpiexec", "-n", "2", sys.executable, "-m", "lagrange2c.cli", "run", "sod",
-                           "--particles", "40", "--t-end", "0.01", "--threads", "1", "--out", str(out)],
+    proc = subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, "-m", "lagrange2c.cli", "run", scene,
+                           "--threads", "1", "--out", str(out), *extra],
                           capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
+@pytest.mark.slow  # two runs of the command (derivation, snapshots, plot): ~25 s on an idle machine
+def test_mpiexec_lagrange2c_run_writes_one_summary_and_restarts_on_another_rank_count(tmp_path):
+    from lagrange2c.simulate.snapshots import read_snapshot
+
+    first = tmp_path / "two"
+    proc = mpiexec_run(2, "sod", first, "--particles", "40", "--t-end", "0.01")
     assert proc.stdout.count("sod: N = ") == 1  # rank 0 alone reports
-    summary = json.loads((out / "summary.json").read_text())
+    summary = json.loads((first / "summary.json").read_text())
     assert summary["ranks"] == 2
     counts = [r["particles"] for r in summary["decomposition"]["per_rank"]]
     assert sum(counts) == summary["n"] and min(counts) > 0
     assert all(r["seconds_per_step"] > 0 for r in summary["decomposition"]["per_rank"])
+    # the snapshot halfway, gathered through rank 0, continued on 3 ranks
+    scene = tmp_path / "restart.toml"
+    scene.write_text(f'[scene]\nbase = "sod"\nt_end = 0.01\nsnapshot = "{first / "snapshot_0005.hdf5"}"\n')
+    mpiexec_run(3, str(scene), tmp_path / "three")
+    again = json.loads((tmp_path / "three" / "summary.json").read_text())
+    assert again["ranks"] == 3 and again["steps"] == summary["steps"]
+    end_two = read_snapshot(first / "snapshot_0010.hdf5")
+    end_three = read_snapshot(tmp_path / "three" / "snapshot_0010.hdf5")
+    # the default h tolerance (1e-10) lets the re-solved h of the restart differ by that much
+    for key in ("x", "v", "rho", "h"):
+        np.testing.assert_allclose(end_three[key], end_two[key], rtol=1e-7, atol=1e-9)
 
 
 if __name__ == "__main__":
