@@ -25,13 +25,20 @@ SLACK = 1e-9  # relative: lists a hair longer than the reach (extra candidates a
 
 
 class Geometry:
-    def __init__(self, eqs):
+    """The box and the kernel's support (in units of h), as the neighbour search needs them."""
+
+    def __init__(self, dimension, periodic, lower, size, support):
+        self.dimension = dimension
+        self.periodic = np.array(periodic, dtype=bool)
+        self.lower = np.array(lower, dtype=float)
+        self.size = np.array(size, dtype=float)
+        self.support = float(support)
+
+    @classmethod
+    def of(cls, eqs):
         d = eqs.dimension
-        self.dimension = d
-        self.periodic = np.array(eqs.periodic or (False,) * d, dtype=bool)
-        self.lower = np.array(eqs.box_lower or (0.0,) * d, dtype=float)
-        self.size = np.array(eqs.box_size or (1.0,) * d, dtype=float)
-        self.support = float(eqs.kernel_support)
+        return cls(d, eqs.periodic or (False,) * d, eqs.box_lower or (0.0,) * d,
+                   eqs.box_size or (1.0,) * d, eqs.kernel_support)
 
     def wrapped(self, x: np.ndarray) -> np.ndarray:
         """x with the periodic axes in [lower, lower + size)."""
@@ -119,15 +126,27 @@ def candidate_lists(geo: Geometry, x: np.ndarray, guess: np.ndarray, n_local: in
             box[a] = 2.0 * (float(pos[:, a].max()) if n else 0.0) + 4.0 * float(reach.max(initial=0.0)) + 1.0
     pos = np.minimum(pos, np.nextafter(box, 0))  # (cKDTree wants [0, box))
     tree = cKDTree(pos, boxsize=box)
-    found = tree.query_ball_point(pos, reach, return_sorted=False)
-    lengths = np.fromiter((len(f) for f in found), dtype=np.int64, count=n)
-    a = np.repeat(np.arange(n, dtype=np.int64), lengths)
-    b = np.fromiter(itertools.chain.from_iterable(found), dtype=np.int64, count=int(lengths.sum()))
-    mine_a, mine_b = a < n_local, b < n_local
-    rows = np.concatenate([a[mine_a], b[mine_b]])
-    cols = np.concatenate([b[mine_a], a[mine_b]])
-    pairs = np.unique(rows * n + cols)
-    rows, cols = pairs // n, pairs % n
+    # pairs within the reach of their first particle, found class by class of reach
+    # (factors of 2): one search per class at its largest reach costs at most 2^d
+    # times the exact one, and stays vectorised (a per-particle radius query builds a
+    # Python list per particle, 4x slower here)
+    level = np.floor(np.log2(reach / reach.min())).astype(np.int64) if n else np.zeros(0, np.int64)
+    firsts, seconds = [np.arange(n_local)], [np.arange(n_local)]  # (i itself, at distance 0)
+    for c in np.unique(level):
+        members = np.flatnonzero(level == c)
+        found = cKDTree(pos[members], boxsize=box).sparse_distance_matrix(
+            tree, float(reach[members].max()), output_type="ndarray")
+        i = members[found["i"]]
+        keep = found["v"] <= reach[i]
+        firsts.append(i[keep])
+        seconds.append(found["j"][keep])
+    a, b = np.concatenate(firsts), np.concatenate(seconds).astype(np.int64)
+    # symmetric reach: row i lists j if either kernel reaches the other
+    rows = np.concatenate([a[a < n_local], b[b < n_local]])
+    cols = np.concatenate([b[a < n_local], a[b < n_local]])
+    keys = np.sort(rows * n + cols)
+    keys = keys[np.concatenate([[True], keys[1:] != keys[:-1]])] if len(keys) else keys
+    rows, cols = keys // n, keys % n
     counts = np.concatenate([np.bincount(rows, minlength=n_local), np.ones(n - n_local, np.int64)])
     offsets = np.concatenate([[0], np.cumsum(counts)]).astype(np.uintp)
     indices = np.concatenate([cols, np.arange(n_local, n)]).astype(np.uintp)

@@ -58,7 +58,7 @@ class DistributedIntegrator:
         self.comm, self.compiled, self.eqs = comm, compiled, compiled.equations
         eqs = self.eqs
         self.fields = ghost_fields(eqs)  # (refuses what a halo cannot serve, before any work)
-        self.geo = Geometry(eqs)
+        self.geo = Geometry.of(eqs)
         self.stages = Stages(compiled, threads, h_tolerance)
         self.names = self.stages.arrays
         self.axes = S.axes(eqs.dimension)

@@ -1,0 +1,173 @@
+#!/usr/bin/env python
+"""Strong scaling of distributed runs (lagrange2c.parallel) for P = 1, 2 on this machine.
+
+    python benchmarks/bench_mpi.py                    # sound_wave_2d 64^2 and sedov_2d 48^2
+    python benchmarks/bench_mpi.py --scene sod --n 400 --steps 40
+
+For each scene: the serial C step loop (``Integrator``, the cell list) with 1 and 2
+OpenMP threads is the baseline, timed in this process; then ``mpiexec -n P`` runs of
+this file as a worker (1 thread per rank), the same state and steps.  Every number is
+the median over the timed steps (after 3 warm-up steps) of one rank's seconds per step,
+split into the C's stages (compute), the neighbour lists (cKDTree), the halo search,
+communication (MPI calls, waiting included), packing (copies into and out of the
+messages), imbalance (the slowest rank's compute less this rank's) and the
+decomposition.  Also: the halo fraction (ghosts / locals) against the surface-to-volume
+estimate of a Hilbert domain, and the bytes sent per step.
+
+Writes benchmarks/results/mpi.json.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import json
+import pickle
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve()
+ROOT = HERE.parent.parent
+sys.path.insert(0, str(ROOT))
+
+WARMUP = 3
+
+
+def worker(path: Path, steps: int):
+    from mpi4py import MPI
+
+    from lagrange2c.parallel.integrator import DistributedIntegrator
+    from lagrange2c.parallel.runner import compiled_from
+    from lagrange2c.run.jit import BuildOptions
+
+    comm = MPI.COMM_WORLD
+    eqs, source, cols, courant = pickle.loads(path.read_bytes())  # (written by this script)
+    dist = DistributedIntegrator(comm, compiled_from(eqs, "", BuildOptions(), source),
+                                 cols if comm.rank == 0 else None, threads=1, courant=courant)
+    dist.advance(0.0)
+    per_step = []
+    for k in range(WARMUP + steps):
+        before = dict(dist.timers.seconds)
+        comm.Barrier()
+        start = time.perf_counter()
+        dist.advance(1e30, 1)
+        wall = comm.allreduce(time.perf_counter() - start, op=MPI.MAX)
+        if k >= WARMUP:
+            spent = {key: dist.timers.seconds.get(key, 0.0) - before.get(key, 0.0)
+                     for key in dist.timers.seconds}
+            per_step.append((wall, spent))
+    bytes_sent = comm.allreduce(dist.timers.bytes_sent, op=MPI.SUM) / dist.evaluations
+    rows = comm.gather({"particles": dist.n_local, "ghosts": dist.ghosts,
+                        **{key: statistics.median(s.get(key, 0.0) for _, s in per_step)
+                           for key in ("compute", "neighbours", "halo", "communication", "packing",
+                                       "imbalance", "decomposition")}}, root=0)
+    if comm.rank == 0:
+        walls = [w for w, _ in per_step]
+        out = {"ranks": comm.size, "seconds_per_step": statistics.median(walls), "per_rank": rows,
+               "halo_fraction": sum(r["ghosts"] for r in rows) / sum(r["particles"] for r in rows),
+               "bytes_sent_per_evaluation": bytes_sent, "recuts": dist.recuts, "widenings": dist.widenings}
+        path.with_suffix(f".{comm.size}.json").write_text(json.dumps(out))
+
+
+def serial_seconds(model, cols, threads, steps, courant):
+    from lagrange2c.run.runtime import Integrator
+
+    integ = Integrator(model.compiled, cols, threads=threads, courant=courant)
+    integ.advance(0.0)
+    times = []
+    for k in range(WARMUP + steps):
+        start = time.perf_counter()
+        integ.advance(1e30, 1)
+        if k >= WARMUP:
+            times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def surface_estimate(n_total, ranks, d, reach_in_spacing):
+    """Ghosts / locals of P compact domains (cubes) of N/P particles: the shell one
+    kernel reach thick around each, counted in particle spacings."""
+    if ranks == 1:
+        return 0.0
+    side = (n_total / ranks) ** (1.0 / d)
+    return ((side + 2 * reach_in_spacing) ** d - side ** d) / side ** d
+
+
+def bench(scene_name, n, steps):
+    import numpy as np
+
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_mpi import columns
+
+    scene = get(scene_name)
+    model = scene_model(scene, scene.initial(n))
+    cols = columns(scene, n, model, 1.0)
+    result = {"scene": scene_name, "n": len(cols["m"]), "steps": steps}
+    for threads in (1, 2):
+        result[f"serial_threads_{threads}"] = serial_seconds(model, cols, threads, steps, scene.courant)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "state.pickle"
+        path.write_bytes(pickle.dumps((model.equations, model.source, cols, scene.courant)))
+        env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+        for ranks in (1, 2):
+            subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, str(HERE), "--worker", str(path),
+                            "--steps", str(steps)], check=True, env=env, timeout=1200)
+            result[f"ranks_{ranks}"] = json.loads(path.with_suffix(f".{ranks}.json").read_text())
+    d = scene.dimension
+    spacing = (float(np.prod(model.equations.box_size or (1.0,) * d)) / result["n"]) ** (1.0 / d)
+    reach = float(model.equations.kernel_support) * float(np.median(cols["h"])) / spacing
+    result["halo_fraction_estimate_2_ranks"] = surface_estimate(result["n"], 2, d, reach)
+    return result
+
+
+def report(r):
+    s1, s2 = r["serial_threads_1"], r["serial_threads_2"]
+    print(f"\n{r['scene']}  N = {r['n']}  ({r['steps']} timed steps, medians, seconds per step)")
+    print(f"  serial C loop, 1 thread        {s1:.4g}")
+    print(f"  serial C loop, 2 threads       {s2:.4g}")
+    for ranks in (1, 2):
+        x = r[f"ranks_{ranks}"]
+        print(f"  mpiexec -n {ranks}, 1 thread each  {x['seconds_per_step']:.4g}   "
+              f"(x{x['seconds_per_step'] / s1:.2f} serial 1 thread, x{x['seconds_per_step'] / s2:.2f} serial 2 threads)")
+        for k, row in enumerate(x["per_rank"]):
+            parts = "  ".join(f"{key} {row[key]:.3g}" for key in ("compute", "neighbours", "halo",
+                                                                   "communication", "packing", "imbalance",
+                                                                   "decomposition"))
+            print(f"    rank {k}: {row['particles']} particles, {row['ghosts']} ghosts; {parts}")
+    x2 = r["ranks_2"]
+    print(f"  strong scaling 1 -> 2 ranks: speed-up {r['ranks_1']['seconds_per_step'] / x2['seconds_per_step']:.2f}")
+    print(f"  halo fraction at 2 ranks {x2['halo_fraction']:.3f} (compact-domain estimate "
+          f"{r['halo_fraction_estimate_2_ranks']:.3f}); {x2['bytes_sent_per_evaluation'] / 1e3:.1f} kB sent "
+          f"per evaluation; {x2['recuts']} re-cuts, {x2['widenings']} widenings")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
+    ap.add_argument("--scene", action="append")
+    ap.add_argument("--n", type=int, action="append")
+    ap.add_argument("--steps", type=int, default=20)
+    args = ap.parse_args()
+    if args.worker:
+        return worker(args.worker, args.steps)
+    scenes = args.scene or ["sound_wave_2d", "sedov_2d"]
+    sizes = args.n or [64, 48][:len(scenes)] + [64] * max(0, len(scenes) - 2)
+    results = [bench(s, n, args.steps) for s, n in zip(scenes, sizes)]
+    for r in results:
+        report(r)
+    out = ROOT / "benchmarks" / "results" / "mpi.json"
+    out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"\nwrote {out}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,101 @@
+"""The pieces of a distributed run that need no MPI: the curve, the cut, the
+candidate lists and the list of what each stage reads of a ghost."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lagrange2c.parallel import curve
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def grid(side, d):
+    return np.stack(np.meshgrid(*[np.arange(side)] * d, indexing="ij"), axis=-1).reshape(-1, d)
+
+
+def morton_keys(cells, bits):
+    key = np.zeros(len(cells), dtype=np.uint64)
+    for b in range(bits - 1, -1, -1):
+        for k in range(cells.shape[1]):
+            key = (key << np.uint64(1)) | ((cells[:, k].astype(np.uint64) >> np.uint64(b)) & np.uint64(1))
+    return key
+
+
+def steps_along(keys, cells):
+    """|cell difference| summed over axes between consecutive cells of the curve."""
+    walk = cells[np.argsort(keys)]
+    return np.abs(np.diff(walk, axis=0)).sum(axis=1)
+
+
+@pytest.mark.parametrize("d, bits", [(2, 4), (3, 3)])
+def test_consecutive_hilbert_cells_are_face_neighbours_and_every_cell_has_one_key(d, bits):
+    cells = grid(1 << bits, d)
+    keys = curve.hilbert_keys(cells, bits)
+    assert len(np.unique(keys)) == len(cells) and keys.max() == len(cells) - 1
+    assert np.all(steps_along(keys, cells) == 1)
+    # the negative control: Morton order jumps (which is why the curve is Hilbert's)
+    assert steps_along(morton_keys(cells, bits), cells).max() > 1
+
+
+def test_a_cut_balances_the_weights_to_within_one_bin():
+    rng = np.random.default_rng(3)
+    keys = rng.integers(0, 2**62, 20000, dtype=np.uint64)
+    weights = np.where(keys < 2**60, 10.0, 1.0)  # the work concentrated at one end
+    cuts = curve.cut_points(keys, weights, 3, 2, lambda h: h)
+    owner = curve.owners(keys, cuts)
+    shares = np.bincount(owner, weights=weights, minlength=3)
+    bin_width = 2**62 // curve.HISTOGRAM_BINS
+    largest_bin = max(weights[(keys >= b) & (keys < b + bin_width)].sum()
+                      for b in range(0, 2**62, bin_width * 512))  # (a sample of bins)
+    assert shares.max() - shares.min() <= 2 * largest_bin + 1e-9, shares
+    counts = np.bincount(owner, minlength=3)
+    assert counts[0] < counts[2]  # fewer of the heavy particles on the rank that holds them
+
+
+@pytest.mark.parametrize("periodic", [(True, True), (False, True), (False, False)])
+def test_candidate_lists_hold_exactly_the_pairs_either_kernel_reaches(periodic):
+    from lagrange2c.parallel.halo import Geometry, candidate_lists
+
+    rng = np.random.default_rng(5)
+    n, n_local = 400, 300
+    x = rng.random((n, 2))
+    h = 0.03 * rng.uniform(0.4, 3.0, n)  # strongly varying: several classes of reach
+    offsets, indices = candidate_lists(Geometry(2, periodic, (0, 0), (1, 1), 2.0), x, h, n_local)
+    d = np.abs(x[:, None, :] - x[None, :, :])
+    d = np.where(np.array(periodic), np.minimum(d, 1 - d), d)
+    r = np.sqrt((d * d).sum(-1))
+    reach = 2.0 * h * (1 + 1e-9)
+    need = r <= np.maximum(reach[:, None], reach[None, :])
+    for i in range(n_local):
+        assert np.array_equal(indices[offsets[i]:offsets[i + 1]], np.flatnonzero(need[i])), i
+    for g in range(n_local, n):  # a ghost's row: itself alone
+        assert list(indices[offsets[g]:offsets[g + 1]]) == [g]
+    assert need[:n_local].sum() > 10 * n_local  # (the lists are not trivial)
+
+
+def test_each_stage_reads_of_a_ghost_what_the_passes_say():
+    from lagrange2c.parallel.fields import ghost_fields
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    scene = get("sod")
+    fields = ghost_fields(scene_model(scene, scene.initial(8)).equations)
+    assert fields.density == ("m", "vx", "x")  # the density sum of j: its mass, position, velocity
+    # the force stage: the density stage's results and what the pressure is made of
+    assert {"rho", "omega", "h", "A", "m", "x", "vx"} <= set(fields.forces)
+    assert set(fields.forces) <= set(fields.inputs) | set(fields.density_outputs)
+    assert {"rho", "omega", "h", "drho_dt"} <= set(fields.density_outputs)
+
+
+def test_a_model_with_an_all_pairs_potential_is_refused_for_distributed_runs():
+    import lagrange2c
+    from lagrange2c.errors import NotSupportedError
+    from lagrange2c.parallel.fields import ghost_fields
+
+    model = lagrange2c.load(ROOT / "examples" / "self_gravitating_blob_3d.toml")
+    with pytest.raises(NotSupportedError, match="every particle"):
+        ghost_fields(model.equations)
