@@ -80,6 +80,7 @@ class DistributedIntegrator:
         self.step_compute = 0.0  # C seconds of the last evaluation on this rank
         self.weights = None  # cost of each local particle, from the last evaluation
         self._cut_at = 0
+        self._halo = None  # (positions, plan, lists, guesses) of the last evaluation
         self.cuts = None
         self.frame = None
         self._decompose(np.ones(n))
@@ -164,18 +165,30 @@ class DistributedIntegrator:
         h_start = self.local["h"].copy()
         guess = h_start * (H_MARGIN if eqs.adaptive else 1.0)
         compute = 0.0
-        for _ in range(MAX_WIDENINGS):
-            plan = ghost_plan(self.comm, self.geo, self._positions(), guess, self.timers)
-            sent = plan.send([self.local[k] for k in f.inputs] + [guess, self.ids.astype(float)])
+        positions = self._positions()
+        # at the positions of the last evaluation (the end of an advance call), its halo
+        # and lists serve again: only the ghosts' inputs (kicked velocities) are re-sent
+        cached = self._halo is not None and np.array_equal(self._halo[0], positions)
+        cached = self.comm.allreduce(cached, op=_land())
+        for attempt in range(MAX_WIDENINGS):
+            if attempt == 0 and cached:
+                _, plan, offsets, indices, guess, ghost_guess = self._halo
+                sent = plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)])
+            else:
+                plan = ghost_plan(self.comm, self.geo, positions, guess, self.timers)
+                sent = plan.send([self.local[k] for k in f.inputs] + [guess, self.ids.astype(float)])
+                ghost_guess = sent[-2]
             ng = plan.n_received
             with self.timers.timed("packing"):
                 held = {k: np.concatenate([self.local[k], sent[i]]) if k in f.inputs else np.zeros(nl + ng)
                         for i, k in ((f.inputs.index(k) if k in f.inputs else -1, k) for k in self.names)}
                 held["h"][:nl] = h_start
                 self._ghost_ids = sent[-1].astype(np.int64)
-                x = np.stack([held[a] for a in self.axes], axis=1)
-            with self.timers.timed("neighbours"):
-                offsets, indices = candidate_lists(self.geo, x, np.concatenate([guess, sent[-2]]), nl)
+            if not (attempt == 0 and cached):
+                with self.timers.timed("neighbours"):
+                    x = np.stack([held[a] for a in self.axes], axis=1)
+                    offsets, indices = candidate_lists(self.geo, x, np.concatenate([guess, ghost_guess]), nl)
+            self._halo = (positions, plan, offsets, indices, guess, ghost_guess)
             p, keep_p = self.stages.particles(held, nl + ng)
             nb, keep_nb = self.stages.neighbours(offsets, indices)
             t0 = time.perf_counter()
@@ -345,6 +358,12 @@ def _lor():
     from mpi4py import MPI
 
     return MPI.LOR
+
+
+def _land():
+    from mpi4py import MPI
+
+    return MPI.LAND
 
 
 def _error_code(stages, label: str) -> int:
