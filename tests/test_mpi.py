@@ -175,6 +175,18 @@ def test_a_solve_that_ends_outside_the_halo_widens_it_and_still_matches(runs, ra
     assert out[ranks]["sedov_widening"][2] > 0  # the widening did happen (else the case tests nothing)
 
 
+@pytest.mark.parametrize("ranks", [1, 2, 3])
+def test_the_halo_and_lists_serve_the_steps_in_which_nothing_moves_beyond_the_skin(runs, ranks):
+    """The sound wave's particles move ~1e-5 of a kernel per step: the lists are rebuilt
+    only when one changes rank (a wave particle on a cut may), and the results still
+    equal the serial run's."""
+    _, out = runs
+    decomposition = out[ranks]["wave"][1]["decomposition"]
+    assert decomposition["evaluations"] == 2 * STEPS + 1
+    assert decomposition["halo_rebuilds"] <= 3
+    assert out[ranks]["sod"][1]["decomposition"]["halo_rebuilds"] > 1  # (Sod's shock moves them)
+
+
 @pytest.mark.parametrize("ranks", [2, 3])
 @pytest.mark.parametrize("case", ["sod", "wave"])
 def test_momentum_and_energy_change_on_p_ranks_as_in_serial(runs, case, ranks):

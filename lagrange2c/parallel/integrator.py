@@ -28,6 +28,9 @@ from lagrange2c.run.runtime import totals
 #: the lists are built for h up to this times the h a solve starts from; a solve that
 #: ends beyond it is repeated with lists for this times its result
 H_MARGIN = 1.25
+#: the halo and lists reach this much further than the kernel, and serve the next steps
+#: until some particle has moved half of that (Verlet's skin)
+SKIN = 0.15
 MAX_WIDENINGS = 8
 #: re-cut when the slowest rank's evaluation takes this much longer than the mean ...
 IMBALANCE_THRESHOLD = 0.2
@@ -80,7 +83,9 @@ class DistributedIntegrator:
         self.step_compute = 0.0  # C seconds of the last evaluation on this rank
         self.weights = None  # cost of each local particle, from the last evaluation
         self._cut_at = 0
-        self._halo = None  # (positions, plan, lists, guesses) of the last evaluation
+        self._halo = None  # (positions, plan, lists, guesses) of the last rebuild
+        self._moved = True  # some particle changed rank since the last rebuild
+        self.rebuilds = 0  # halos and lists built (the other evaluations reuse the last)
         self.cuts = None
         self.frame = None
         self._decompose(np.ones(n))
@@ -120,6 +125,8 @@ class DistributedIntegrator:
         with self.timers.timed("decomposition"):
             dest = curve.owners(self.frame.keys(self._positions()), self.cuts)
         plan = Plan(self.comm, np.arange(self.n_local), dest, self.timers)
+        self._moved |= bool((plan.counts.sum() - plan.counts[self.comm.rank]) or
+                            (plan.n_received - plan.received[self.comm.rank]))
         got = plan.send([self.local[k] for k in self.names] + [self.ids.astype(float)])
         self.local = dict(zip(self.names, got[:-1]))
         self.ids = got[-1].astype(np.int64)
@@ -166,29 +173,30 @@ class DistributedIntegrator:
         guess = h_start * (H_MARGIN if eqs.adaptive else 1.0)
         compute = 0.0
         positions = self._positions()
-        # at the positions of the last evaluation (the end of an advance call), its halo
-        # and lists serve again: only the ghosts' inputs (kicked velocities) are re-sent
-        cached = self._halo is not None and np.array_equal(self._halo[0], positions)
-        cached = self.comm.allreduce(cached, op=_land())
+        reuse = self._reusable(positions, h_start * (H_MARGIN if eqs.adaptive else 1.0))
         for attempt in range(MAX_WIDENINGS):
-            if attempt == 0 and cached:
+            if attempt == 0 and reuse:  # the last lists still hold every pair: re-send the ghosts
                 _, plan, offsets, indices, guess, ghost_guess = self._halo
                 sent = plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)])
             else:
-                plan = ghost_plan(self.comm, self.geo, positions, guess, self.timers)
+                built = guess * (1 + SKIN)
+                plan = ghost_plan(self.comm, self.geo, positions, built, self.timers)
                 sent = plan.send([self.local[k] for k in f.inputs] + [guess, self.ids.astype(float)])
                 ghost_guess = sent[-2]
+                self.rebuilds += 1
             ng = plan.n_received
             with self.timers.timed("packing"):
                 held = {k: np.concatenate([self.local[k], sent[i]]) if k in f.inputs else np.zeros(nl + ng)
                         for i, k in ((f.inputs.index(k) if k in f.inputs else -1, k) for k in self.names)}
                 held["h"][:nl] = h_start
                 self._ghost_ids = sent[-1].astype(np.int64)
-            if not (attempt == 0 and cached):
+            if not (attempt == 0 and reuse):
                 with self.timers.timed("neighbours"):
                     x = np.stack([held[a] for a in self.axes], axis=1)
-                    offsets, indices = candidate_lists(self.geo, x, np.concatenate([guess, ghost_guess]), nl)
-            self._halo = (positions, plan, offsets, indices, guess, ghost_guess)
+                    reach_of = np.concatenate([built, ghost_guess * (1 + SKIN)])
+                    offsets, indices = candidate_lists(self.geo, x, reach_of, nl)
+                self._halo = (positions, plan, offsets, indices, guess, ghost_guess)
+                self._moved = False
             p, keep_p = self.stages.particles(held, nl + ng)
             nb, keep_nb = self.stages.neighbours(offsets, indices)
             t0 = time.perf_counter()
@@ -228,6 +236,26 @@ class DistributedIntegrator:
         self.weights = rows * (spent / max(1, visited))
         self.ghosts = ng
         self.evaluations += 1
+
+    def _reusable(self, positions, guess) -> bool:
+        """Whether the last halo and lists serve this evaluation (collective): no particle
+        changed rank since, none moved more than half the skin, and no h needs more
+        than they were built for.  (Extra candidates change no sum: the C skips a pair
+        beyond the kernel before adding anything.)"""
+        from mpi4py import MPI
+
+        if self._halo is None:
+            return False  # (the same on every rank: the first evaluation)
+        built_at, valid = self._halo[0], self._halo[4]
+        fits = len(built_at) == len(positions) and bool(np.all(guess <= valid))
+        moved = positions - built_at if fits else np.zeros((0, self.geo.dimension))
+        for a in np.flatnonzero(self.geo.periodic):  # (a wrap across the box is no move)
+            size = self.geo.size[a]
+            moved[:, a] -= size * np.round(moved[:, a] / size)
+        worst = np.array([float(np.sqrt((moved * moved).sum(axis=1)).max(initial=0.0)),
+                          -float(valid.min(initial=np.inf)), float(self._moved or not fits)])
+        worst = allreduce_array(self.comm, worst, MPI.MAX)
+        return worst[2] == 0 and 2 * worst[0] <= SKIN * self.geo.support * -worst[1]
 
     # -- the step -------------------------------------------------------------------
 
@@ -348,7 +376,8 @@ class DistributedIntegrator:
             return None
         n = sum(r["particles"] for r in ranks)
         return {"ranks": self.comm.size,
-                "decomposition": {"curve": "hilbert", "recuts": self.recuts,
+                "decomposition": {"curve": "hilbert", "recuts": self.recuts, "widenings": self.widenings,
+                                  "halo_rebuilds": self.rebuilds, "evaluations": self.evaluations,
                                   "imbalance_threshold": IMBALANCE_THRESHOLD,
                                   "halo_fraction": sum(r["ghosts"] for r in ranks) / max(1, n),
                                   "per_rank": ranks}}
@@ -358,12 +387,6 @@ def _lor():
     from mpi4py import MPI
 
     return MPI.LOR
-
-
-def _land():
-    from mpi4py import MPI
-
-    return MPI.LAND
 
 
 def _error_code(stages, label: str) -> int:
