@@ -72,7 +72,8 @@ def worker(path: Path, steps: int):
         walls = [w for w, _ in per_step]
         out = {"ranks": comm.size, "seconds_per_step": statistics.median(walls), "per_rank": rows,
                "halo_fraction": sum(r["ghosts"] for r in rows) / sum(r["particles"] for r in rows),
-               "bytes_sent_per_evaluation": bytes_sent, "recuts": dist.recuts, "widenings": dist.widenings}
+               "bytes_sent_per_evaluation": bytes_sent, "recuts": dist.recuts, "widenings": dist.widenings,
+               "halo_rebuilds": dist.rebuilds, "evaluations": dist.evaluations}
         path.with_suffix(f".{comm.size}.json").write_text(json.dumps(out))
 
 
@@ -147,7 +148,8 @@ def report(r):
     print(f"  strong scaling 1 -> 2 ranks: speed-up {r['ranks_1']['seconds_per_step'] / x2['seconds_per_step']:.2f}")
     print(f"  halo fraction at 2 ranks {x2['halo_fraction']:.3f} (compact-domain estimate "
           f"{r['halo_fraction_estimate_2_ranks']:.3f}); {x2['bytes_sent_per_evaluation'] / 1e3:.1f} kB sent "
-          f"per evaluation; {x2['recuts']} re-cuts, {x2['widenings']} widenings")
+          f"per evaluation; {x2['recuts']} re-cuts, {x2['widenings']} widenings, "
+          f"{x2['halo_rebuilds']} halo builds in {x2['evaluations']} evaluations")
 
 
 def main():

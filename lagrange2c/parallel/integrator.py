@@ -28,6 +28,8 @@ from lagrange2c.run.runtime import totals
 #: the lists are built for h up to this times the h a solve starts from; a solve that
 #: ends beyond it is repeated with lists for this times its result
 H_MARGIN = 1.25
+#: lists built for g serve a solve that starts from up to g / H_REUSE (its end is checked)
+H_REUSE = 1.1
 #: the halo and lists reach this much further than the kernel, and serve the next steps
 #: until some particle has moved half of that (Verlet's skin)
 SKIN = 0.15
@@ -119,14 +121,18 @@ class DistributedIntegrator:
             self.cuts = curve.cut_points(keys, weights, self.comm.size, self.geo.dimension,
                                          lambda h: allreduce_array(self.comm, h, MPI.SUM))
         self._cut_at = self.clock.steps
-        self._migrate()
+        self._migrate(np.argsort(keys, kind="stable"))
 
-    def _migrate(self):
+    def _migrate(self, order=None):
+        """Particles to the ranks that own their place on the curve.  ``order`` (at a
+        cut): the local rows in curve order, so that each rank's particles arrive
+        sorted along it and a particle's neighbours lie near it in memory."""
+        rows = np.arange(self.n_local) if order is None else order
         with self.timers.timed("decomposition"):
-            dest = curve.owners(self.frame.keys(self._positions()), self.cuts)
-        plan = Plan(self.comm, np.arange(self.n_local), dest, self.timers)
-        self._moved |= bool((plan.counts.sum() - plan.counts[self.comm.rank]) or
-                            (plan.n_received - plan.received[self.comm.rank]))
+            dest = curve.owners(self.frame.keys(self._positions()[rows]), self.cuts)
+        plan = Plan(self.comm, rows, dest, self.timers)
+        self._moved |= order is not None or bool((plan.counts.sum() - plan.counts[self.comm.rank])
+                                                 or (plan.n_received - plan.received[self.comm.rank]))
         got = plan.send([self.local[k] for k in self.names] + [self.ids.astype(float)])
         self.local = dict(zip(self.names, got[:-1]))
         self.ids = got[-1].astype(np.int64)
@@ -173,7 +179,7 @@ class DistributedIntegrator:
         guess = h_start * (H_MARGIN if eqs.adaptive else 1.0)
         compute = 0.0
         positions = self._positions()
-        reuse = self._reusable(positions, h_start * (H_MARGIN if eqs.adaptive else 1.0))
+        reuse = self._reusable(positions, h_start * (H_REUSE if eqs.adaptive else 1.0))
         for attempt in range(MAX_WIDENINGS):
             if attempt == 0 and reuse:  # the last lists still hold every pair: re-send the ghosts
                 _, plan, offsets, indices, guess, ghost_guess = self._halo
@@ -242,8 +248,6 @@ class DistributedIntegrator:
         changed rank since, none moved more than half the skin, and no h needs more
         than they were built for.  (Extra candidates change no sum: the C skips a pair
         beyond the kernel before adding anything.)"""
-        from mpi4py import MPI
-
         if self._halo is None:
             return False  # (the same on every rank: the first evaluation)
         built_at, valid = self._halo[0], self._halo[4]
@@ -252,10 +256,10 @@ class DistributedIntegrator:
         for a in np.flatnonzero(self.geo.periodic):  # (a wrap across the box is no move)
             size = self.geo.size[a]
             moved[:, a] -= size * np.round(moved[:, a] / size)
-        worst = np.array([float(np.sqrt((moved * moved).sum(axis=1)).max(initial=0.0)),
-                          -float(valid.min(initial=np.inf)), float(self._moved or not fits)])
-        worst = allreduce_array(self.comm, worst, MPI.MAX)
-        return worst[2] == 0 and 2 * worst[0] <= SKIN * self.geo.support * -worst[1]
+        # a pair's lists were built to support * max(g_i, g_j) * (1 + SKIN): each
+        # particle moving less than half its own share of the skin keeps every pair in
+        far = np.sqrt((moved * moved).sum(axis=1)) > 0.5 * SKIN * self.geo.support * valid if fits else True
+        return not self.comm.allreduce(bool(self._moved or not fits or np.any(far)), op=_lor())
 
     # -- the step -------------------------------------------------------------------
 
