@@ -110,8 +110,9 @@ def bench(scene_name, n, steps):
     from test_mpi import columns
 
     scene = get(scene_name)
-    model = scene_model(scene, scene.initial(n))
-    cols = columns(scene, n, model, 1.0)
+    state = scene.initial(n)
+    model = scene_model(scene, state)
+    cols = columns(state, model, 1.0)
     result = {"scene": scene_name, "n": len(cols["m"]), "steps": steps}
     for threads in (1, 2):
         result[f"serial_threads_{threads}"] = serial_seconds(model, cols, threads, steps, scene.courant)

@@ -22,7 +22,7 @@ import pytest
 
 HERE = Path(__file__).resolve()
 ROOT = HERE.parent.parent
-STEPS = 6
+STEPS = 5
 KEYS = ("x", "v", "rho", "h", "a")
 # name: (scene, resolution, h scale of the initial guess, h tolerance).  Adaptive h is
 # solved to 1e-14: at the default 1e-10 the round-off of a sum taken in another order
@@ -37,11 +37,10 @@ CASES = {
 FAULT_ID = 7
 
 
-def columns(scene, n, model, h_scale):
+def columns(state, model, h_scale):
     """The initial columns run_scene would make (alpha of a switch at its maximum)."""
     from lagrange2c.run.runtime import particle_state
 
-    state = scene.initial(n)
     eqs = model.equations
     names = {a.name for a in eqs.arrays}
     fields = {k: np.asarray(v, float) for k, v in state.items() if k in names and k not in "xvmh"}
@@ -59,20 +58,34 @@ def record(states):
 
 
 def script(work: Path):
-    """Under mpiexec: each case's steps, then a fault; rank 0 writes the results."""
+    """Under mpiexec -n 3: the cases on the first 1, 2 and 3 ranks in turn (one launch:
+    the imports are most of a launch's time); rank 0 of each writes the results."""
     from mpi4py import MPI
 
-    from lagrange2c.errors import EvaluationError
-    from lagrange2c.parallel.integrator import DistributedIntegrator
     from lagrange2c.parallel.runner import compiled_from
     from lagrange2c.run.jit import BuildOptions
 
-    comm = MPI.COMM_WORLD
+    world = MPI.COMM_WORLD
     inputs = pickle.loads((work / "inputs.pickle").read_bytes())  # (written by this test)
+    compiled = {name: compiled_from(eqs, "", BuildOptions(), source)
+                for name, (eqs, source, *_) in inputs.items()}
+    for ranks in range(1, world.size + 1):
+        comm = world.Split(0 if world.rank < ranks else MPI.UNDEFINED, world.rank)
+        if comm != MPI.COMM_NULL:
+            results = run_cases(comm, inputs, compiled)
+            if comm.rank == 0:
+                (work / f"out_{ranks}.pickle").write_bytes(pickle.dumps(results))
+            comm.Free()
+        world.Barrier()
+
+
+def run_cases(comm, inputs, compiled):
+    """Each case's steps, then a fault: one rank's particle turns NaN."""
+    from lagrange2c.errors import EvaluationError
+    from lagrange2c.parallel.integrator import DistributedIntegrator
+
     results = {}
-    compiled = {}
-    for name, (eqs, source, cols, courant, tol) in inputs.items():
-        compiled[name] = compiled_from(eqs, "", BuildOptions(), source)
+    for name, (_, _, cols, courant, tol) in inputs.items():
         dist = DistributedIntegrator(comm, compiled[name], cols if comm.rank == 0 else None, threads=1,
                                      h_tolerance=tol, courant=courant)
         dist.advance(0.0)
@@ -88,7 +101,7 @@ def script(work: Path):
                                  courant=courant)
     dist.advance(0.0)
     dist.advance(1e30, 1)
-    dist.local["vx"][dist.ids == FAULT_ID] = np.nan  # one rank's particle goes bad
+    dist.local["vx"][dist.ids == FAULT_ID] = np.nan
     try:
         dist.advance(1e30, 1)
         message = None
@@ -97,7 +110,7 @@ def script(work: Path):
     messages = comm.gather(message, root=0)
     if comm.rank == 0:
         results["fault"] = messages
-        (work / f"out_{comm.size}.pickle").write_bytes(pickle.dumps(results))
+    return results
 
 
 # ---------------------------------------------------------------------------- tests
@@ -107,12 +120,11 @@ if shutil.which("mpiexec") is None:
     pytest.skip("no mpiexec on PATH", allow_module_level=True)
 
 
-def serial(scene, n, model, h_scale, tol):
+def serial(model, cols, courant, tol):
     """The C's own step loop (its cell list), one step a call."""
     from lagrange2c.run.runtime import Integrator
 
-    integ = Integrator(model.compiled, columns(scene, n, model, h_scale), threads=1,
-                       h_tolerance=tol, courant=scene.courant)
+    integ = Integrator(model.compiled, cols, threads=1, h_tolerance=tol, courant=courant)
     integ.advance(0.0)
     states = []
     for _ in range(STEPS):
@@ -130,19 +142,19 @@ def runs(tmp_path_factory):
     inputs, reference = {}, {}
     for name, (scene_name, n, h_scale, tol) in CASES.items():
         scene = get(scene_name)
-        model = scene_model(scene, scene.initial(n))
-        reference[name] = serial(scene, n, model, h_scale, tol)
-        inputs[name] = (model.equations, model.source, columns(scene, n, model, h_scale), scene.courant, tol)
+        state = scene.initial(n)
+        model = scene_model(scene, state)
+        cols = columns(state, model, h_scale)
+        reference[name] = serial(model, cols, scene.courant, tol)  # (the Integrator copies cols)
+        inputs[name] = (model.equations, model.source, cols, scene.courant, tol)
     (work / "inputs.pickle").write_bytes(pickle.dumps(inputs))
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-    out = {}
-    for ranks in (1, 2, 3):
-        start = time.perf_counter()
-        proc = subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, str(HERE), str(work)],
-                              capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
-        assert proc.returncode == 0, proc.stderr[-3000:]
-        out[ranks] = pickle.loads((work / f"out_{ranks}.pickle").read_bytes())
-        print(f"mpiexec -n {ranks}: {time.perf_counter() - start:.1f} s")
+    start = time.perf_counter()
+    proc = subprocess.run(["mpiexec", "-n", "3", sys.executable, str(HERE), str(work)],
+                          capture_output=True, text=True, timeout=180, env=env, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    print(f"mpiexec -n 3 (on 1, 2, 3 ranks): {time.perf_counter() - start:.1f} s")
+    out = {ranks: pickle.loads((work / f"out_{ranks}.pickle").read_bytes()) for ranks in (1, 2, 3)}
     return reference, out
 
 

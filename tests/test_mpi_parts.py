@@ -58,6 +58,7 @@ def test_a_cut_balances_the_weights_to_within_one_bin():
 
 @pytest.mark.parametrize("periodic", [(True, True), (False, True), (False, False)])
 def test_candidate_lists_hold_exactly_the_pairs_either_kernel_reaches(periodic):
+    pytest.importorskip("scipy", reason="the mpi extra (scipy's cKDTree) is not installed")
     from lagrange2c.parallel.halo import Geometry, candidate_lists
 
     rng = np.random.default_rng(5)
