@@ -85,6 +85,8 @@ class DistributedIntegrator:
         self.step_compute = 0.0  # C seconds of the last evaluation on this rank
         self.weights = None  # cost of each local particle, from the last evaluation
         self._cut_at = 0
+        self._lost = 0.0  # seconds the slowest rank's evaluations exceeded the mean since the last cut
+        self._cut_cost = 0.0  # seconds the last re-cut took (decomposition and migration)
         self._halo = None  # (positions, plan, lists, guesses) of the last rebuild
         self._moved = True  # some particle changed rank since the last rebuild
         self.rebuilds = 0  # halos and lists built (the other evaluations reuse the last)
@@ -139,14 +141,23 @@ class DistributedIntegrator:
 
     def _rebalance(self):
         """Re-cut along the curve by the measured cost of each particle when the
-        slowest rank's evaluation is too far above the mean."""
+        slowest rank's evaluation is too far above the mean, and the time so lost
+        since the last cut exceeds what that cut took (timings of a fraction of a
+        millisecond are noise, and a cut moves many particles)."""
+        from mpi4py import MPI
+
         times = np.array(self.comm.allgather(self.step_compute))
         self.timers.add("imbalance", float(times.max() - self.step_compute))
         mean = times.mean()
+        self._lost += float(times.max() - mean)
         if (self.comm.size > 1 and mean > 0 and times.max() > (1 + IMBALANCE_THRESHOLD) * mean
-                and self.clock.steps - self._cut_at >= RECUT_INTERVAL and self.weights is not None):
+                and self._lost > self._cut_cost and self.weights is not None
+                and self.clock.steps - self._cut_at >= RECUT_INTERVAL):
             self.recuts += 1
+            start = time.perf_counter()
             self._decompose(self.weights)
+            self._cut_cost = self.comm.allreduce(time.perf_counter() - start, op=MPI.MAX)
+            self._lost = 0.0
         else:
             self._migrate()
 
