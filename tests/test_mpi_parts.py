@@ -43,14 +43,14 @@ def test_consecutive_hilbert_cells_are_face_neighbours_and_every_cell_has_one_ke
 
 def test_a_cut_balances_the_weights_to_within_one_bin():
     rng = np.random.default_rng(3)
-    keys = rng.integers(0, 2**62, 20000, dtype=np.uint64)
-    weights = np.where(keys < 2**60, 10.0, 1.0)  # the work concentrated at one end
+    top = 2 ** curve.key_bits(2)
+    keys = rng.integers(0, top, 20000, dtype=np.uint64)
+    weights = np.where(keys < top // 4, 10.0, 1.0)  # the work concentrated at one end
     cuts = curve.cut_points(keys, weights, 3, 2, lambda h: h)
     owner = curve.owners(keys, cuts)
     shares = np.bincount(owner, weights=weights, minlength=3)
-    bin_width = 2**62 // curve.HISTOGRAM_BINS
-    largest_bin = max(weights[(keys >= b) & (keys < b + bin_width)].sum()
-                      for b in range(0, 2**62, bin_width * 512))  # (a sample of bins)
+    bins = (keys >> np.uint64(curve.key_bits(2) - 16)).astype(np.int64)
+    largest_bin = np.bincount(bins, weights=weights).max()
     assert shares.max() - shares.min() <= 2 * largest_bin + 1e-9, shares
     counts = np.bincount(owner, minlength=3)
     assert counts[0] < counts[2]  # fewer of the heavy particles on the rank that holds them

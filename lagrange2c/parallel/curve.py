@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import numpy as np
 
-#: bits per axis of the curve's grid: the key has BITS[d] * d <= 63 bits
-BITS = {1: 62, 2: 31, 3: 21}
+#: bits per axis of the curve's grid (2^20 cells in 1D and 2D, 2^21 in 3D): the cut
+#: points fall on the top 16 bits of a key, the rest orders particles within a rank,
+#: and a finer grid only makes the keys of every migration dearer
+BITS = {1: 20, 2: 10, 3: 7}
 #: cut points fall on the edges of this many equal ranges of the curve
 HISTOGRAM_BINS = 1 << 16
 
@@ -89,7 +91,7 @@ def cut_points(keys: np.ndarray, weights: np.ndarray, ranks: int, dimension: int
     edges = np.searchsorted(cum, targets, side="left") + 1  # a bin's end: cut after it
     cuts = np.zeros(ranks + 1, dtype=np.uint64)
     cuts[1:-1] = np.minimum(edges, HISTOGRAM_BINS).astype(np.uint64) << shift
-    cuts[-1] = np.uint64(2**64 - 1)
+    cuts[-1] = np.uint64(2**64 - 1)  # (above every key)
     return cuts
 
 
