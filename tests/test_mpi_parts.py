@@ -65,7 +65,8 @@ def test_candidate_lists_hold_exactly_the_pairs_either_kernel_reaches(periodic):
     n, n_local = 400, 300
     x = rng.random((n, 2))
     h = 0.03 * rng.uniform(0.4, 3.0, n)  # strongly varying: several classes of reach
-    offsets, indices = candidate_lists(Geometry(2, periodic, (0, 0), (1, 1), 2.0), x, h, n_local)
+    (offsets, indices), (d_offsets, d_indices) = candidate_lists(
+        Geometry(2, periodic, (0, 0), (1, 1), 2.0), x, h, n_local, ghost_gather=True)
     d = np.abs(x[:, None, :] - x[None, :, :])
     d = np.where(np.array(periodic), np.minimum(d, 1 - d), d)
     r = np.sqrt((d * d).sum(-1))
@@ -73,8 +74,11 @@ def test_candidate_lists_hold_exactly_the_pairs_either_kernel_reaches(periodic):
     need = r <= np.maximum(reach[:, None], reach[None, :])
     for i in range(n_local):
         assert np.array_equal(indices[offsets[i]:offsets[i + 1]], np.flatnonzero(need[i])), i
-    for g in range(n_local, n):  # a ghost's row: itself alone
-        assert list(indices[offsets[g]:offsets[g + 1]]) == [g]
+    for g in range(n_local, n):  # a ghost's row: itself alone; for an adaptive h's density
+        assert list(indices[offsets[g]:offsets[g + 1]]) == [g]  # stage, its own gather reach
+        assert np.array_equal(d_indices[d_offsets[g]:d_offsets[g + 1]], np.flatnonzero(r[g] <= reach[g]))
+    assert np.array_equal(d_offsets[:n_local + 1], offsets[:n_local + 1])
+    assert np.array_equal(d_indices[:offsets[n_local]], indices[:offsets[n_local]])
     assert need[:n_local].sum() > 10 * n_local  # (the lists are not trivial)
 
 

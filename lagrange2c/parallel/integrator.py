@@ -193,7 +193,7 @@ class DistributedIntegrator:
         reuse = self._reusable(positions, h_start * (H_REUSE if eqs.adaptive else 1.0))
         for attempt in range(MAX_WIDENINGS):
             if attempt == 0 and reuse:  # the last lists still hold every pair: re-send the ghosts
-                _, plan, offsets, indices, guess, ghost_guess = self._halo
+                _, plan, offsets, indices, guess, ghost_guess, density_lists = self._halo
                 sent = plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)])
             else:
                 built = guess * (1 + SKIN)
@@ -211,16 +211,25 @@ class DistributedIntegrator:
                 with self.timers.timed("neighbours"):
                     x = np.stack([held[a] for a in self.axes], axis=1)
                     reach_of = np.concatenate([built, ghost_guess * (1 + SKIN)])
-                    offsets, indices = candidate_lists(self.geo, x, reach_of, nl)
-                self._halo = (positions, plan, offsets, indices, guess, ghost_guess)
+                    lists = candidate_lists(self.geo, x, reach_of, nl, ghost_gather=eqs.adaptive)
+                    (offsets, indices), density_lists = lists if eqs.adaptive else (lists, lists)
+                self._halo = (positions, plan, offsets, indices, guess, ghost_guess, density_lists)
                 self._moved = False
             p, keep_p = self.stages.particles(held, nl + ng)
             nb, keep_nb = self.stages.neighbours(offsets, indices)
+            density_nb, keep_dnb = self.stages.neighbours(*density_lists)
             t0 = time.perf_counter()
-            code, bad = self.stages.run("density", p, nb)
+            h_held = held["h"].copy()
+            code, bad = self.stages.run("density", p, density_nb)
+            if eqs.adaptive and ng and code not in (0, self.stages.not_converged):
+                # a ghost's solve on a partial neighbourhood can grow its h beyond what the
+                # box allows (ERR_BOX_TOO_SMALL): again with the ghosts alone, whose solves
+                # then fail harmlessly
+                held["h"][:] = h_held
+                code, bad = self.stages.run("density", p, nb)
             compute += time.perf_counter() - t0
-            # with ghosts, whose rows hold only themselves, an adaptive h has no root:
-            # the C names the first unconverged particle, and the locals come first
+            # a ghost's h solve may fail (it has only the neighbours this rank holds): the
+            # C names the first unconverged particle, and the locals come first
             self._fail(self._check(code, bad, nl + ng, what, nl if eqs.adaptive else None))
             if not eqs.adaptive:
                 break
@@ -240,7 +249,7 @@ class DistributedIntegrator:
         code, bad = self.stages.run("forces", p, nb)
         compute += time.perf_counter() - t0
         self._fail(self._check(code, bad, nl + ng, what))
-        del keep_p, keep_nb
+        del keep_p, keep_nb, keep_dnb
         with self.timers.timed("packing"):
             for k in self.names:
                 self.local[k] = held[k][:nl].copy()
