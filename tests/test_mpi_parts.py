@@ -104,3 +104,22 @@ def test_a_model_with_an_all_pairs_potential_is_refused_for_distributed_runs():
     model = lagrange2c.load(ROOT / "examples" / "self_gravitating_blob_3d.toml")
     with pytest.raises(NotSupportedError, match="every particle"):
         ghost_fields(model.equations)
+
+
+def test_a_serial_process_runs_scenes_serially_and_a_rank_without_mpi4py_says_what_to_install(monkeypatch):
+    import sys
+
+    from lagrange2c.errors import NotSupportedError
+    from lagrange2c.parallel.launch import launched_size, scene_runner
+
+    def serial():
+        pass
+
+    for var in ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE", "PMI_RANK"):
+        monkeypatch.delenv(var, raising=False)
+    assert launched_size() == 1 and scene_runner(serial) is serial
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "4")
+    assert launched_size() == 4
+    monkeypatch.setitem(sys.modules, "mpi4py", None)  # (import mpi4py now fails)
+    with pytest.raises(NotSupportedError, match=r"pip install 'lagrange2c\[mpi\]'"):
+        scene_runner(serial)

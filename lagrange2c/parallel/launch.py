@@ -10,6 +10,7 @@ from __future__ import annotations
 import functools
 import os
 import sys
+import traceback
 
 from lagrange2c.errors import NotSupportedError
 
@@ -36,6 +37,8 @@ def scene_runner(serial):
     try:
         from mpi4py import MPI
     except ImportError:
+        if os.environ.get("PMI_RANK", os.environ.get("OMPI_COMM_WORLD_RANK", "0")) != "0":
+            sys.stderr = open(os.devnull, "w")  # (one rank says it)
         raise NotSupportedError("this process is one of several MPI ranks, but mpi4py is not "
                                 "installed: pip install 'lagrange2c[mpi]'") from None
     comm = MPI.COMM_WORLD
@@ -43,10 +46,9 @@ def scene_runner(serial):
         return serial
     if comm.rank > 0:
         sys.stdout = sys.stderr = open(os.devnull, "w")
-    hook = sys.excepthook
 
-    def abort_all(kind, value, trace):
-        hook(kind, value, trace)
+    def abort_all(kind, value, trace):  # (a bug's traceback, on the real stderr of any rank)
+        traceback.print_exception(kind, value, trace, file=sys.__stderr__)
         comm.Abort(1)
 
     sys.excepthook = abort_all
