@@ -1,0 +1,257 @@
+"""Distributed runs on MPI against the serial run (skipped without mpi4py and mpiexec).
+
+The serial reference is the C's own step loop (``Integrator``, the cell list); the
+distributed runs are ``mpiexec -n 1/2/3`` (3 oversubscribes the 2 cores) of this file
+as a script, host neighbour lists and the two-stage API with halo exchange, the
+same steps one call at a time.  Per-step outputs must agree to 1e-12 relative.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import pickle
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+HERE = Path(__file__).resolve()
+ROOT = HERE.parent.parent
+STEPS = 5
+KEYS = ("x", "v", "rho", "h", "a")
+# name: (scene, resolution, h scale of the initial guess, h tolerance).  Adaptive h is
+# solved to 1e-14: at the default 1e-10 the round-off of a sum taken in another order
+# can decide whether Newton takes one more step, which moves h by up to 1e-10.
+CASES = {
+    "sod": ("sod", 40, 1.0, 1e-14),
+    "wave": ("sound_wave_2d", 12, 1.0, None),
+    # the initial guess of h half the solution: every solve ends outside the halo the
+    # lists were built for, across rank boundaries, and the halo must widen
+    "sedov_widening": ("sedov_2d", 12, 0.5, 1e-14),
+}
+FAULT_ID = 7
+
+
+def columns(state, model, h_scale):
+    """The initial columns run_scene would make (alpha of a switch at its maximum)."""
+    from lagrange2c.run.runtime import particle_state
+
+    eqs = model.equations
+    names = {a.name for a in eqs.arrays}
+    fields = {k: np.asarray(v, float) for k, v in state.items() if k in names and k not in "xvmh"}
+    if "alpha" in names and "alpha" not in fields:
+        fields["alpha"] = np.full(len(state["m"]), model.spec.simulation.dissipation.switch_alpha_max)
+    return particle_state(eqs, state["x"], state["v"], state["m"], np.asarray(state["h"]) * h_scale,
+                          fields)
+
+
+def record(states):
+    return {f"{k}_{i}": np.asarray(s[k]) for i, s in enumerate(states) for k in KEYS + ("sound_speed", "total_energy", "total_momentum")}
+
+
+# ---------------------------------------------------------------------------- script
+
+
+def script(work: Path):
+    """Under mpiexec -n 3: the cases on the first 1, 2 and 3 ranks in turn (one launch:
+    the imports are most of a launch's time); rank 0 of each writes the results."""
+    from mpi4py import MPI
+
+    from lagrange2c.parallel.runner import compiled_from
+    from lagrange2c.run.jit import BuildOptions
+
+    world = MPI.COMM_WORLD
+    inputs = pickle.loads((work / "inputs.pickle").read_bytes())  # (written by this test)
+    compiled = {name: compiled_from(eqs, "", BuildOptions(), source)
+                for name, (eqs, source, *_) in inputs.items()}
+    for ranks in range(1, world.size + 1):
+        comm = world.Split(0 if world.rank < ranks else MPI.UNDEFINED, world.rank)
+        if comm != MPI.COMM_NULL:
+            results = run_cases(comm, inputs, compiled)
+            if comm.rank == 0:
+                (work / f"out_{ranks}.pickle").write_bytes(pickle.dumps(results))
+            comm.Free()
+        world.Barrier()
+
+
+def run_cases(comm, inputs, compiled):
+    """Each case's steps, then a fault: one rank's particle turns NaN."""
+    from lagrange2c.errors import EvaluationError
+    from lagrange2c.parallel.integrator import DistributedIntegrator
+
+    results = {}
+    for name, (_, _, cols, courant, tol) in inputs.items():
+        dist = DistributedIntegrator(comm, compiled[name], cols if comm.rank == 0 else None, threads=1,
+                                     h_tolerance=tol, courant=courant)
+        dist.advance(0.0)
+        states = []
+        for _ in range(STEPS):
+            dist.advance(1e30, 1)
+            states.append(dist.state())
+        stats = dist.stats()
+        if comm.rank == 0:
+            results[name] = (record(states), stats, dist.widenings)
+    _, _, cols, courant, _ = inputs["sod"]
+    dist = DistributedIntegrator(comm, compiled["sod"], cols if comm.rank == 0 else None, threads=1,
+                                 courant=courant)
+    dist.advance(0.0)
+    dist.advance(1e30, 1)
+    dist.local["vx"][dist.ids == FAULT_ID] = np.nan
+    try:
+        dist.advance(1e30, 1)
+        message = None
+    except EvaluationError as exc:
+        message = str(exc)
+    messages = comm.gather(message, root=0)
+    if comm.rank == 0:
+        results["fault"] = messages
+    return results
+
+
+# ---------------------------------------------------------------------------- tests
+
+mpi4py = pytest.importorskip("mpi4py", reason="the mpi extra is not installed")
+if shutil.which("mpiexec") is None:
+    pytest.skip("no mpiexec on PATH", allow_module_level=True)
+
+
+def serial(model, cols, courant, tol):
+    """The C's own step loop (its cell list), one step a call."""
+    from lagrange2c.run.runtime import Integrator
+
+    integ = Integrator(model.compiled, cols, threads=1, h_tolerance=tol, courant=courant)
+    integ.advance(0.0)
+    states = []
+    for _ in range(STEPS):
+        integ.advance(1e30, 1)
+        states.append(integ.state())
+    return record(states)
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory):
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    work = tmp_path_factory.mktemp("mpi")
+    inputs, reference = {}, {}
+    for name, (scene_name, n, h_scale, tol) in CASES.items():
+        scene = get(scene_name)
+        state = scene.initial(n)
+        model = scene_model(scene, state)
+        cols = columns(state, model, h_scale)
+        reference[name] = serial(model, cols, scene.courant, tol)  # (the Integrator copies cols)
+        inputs[name] = (model.equations, model.source, cols, scene.courant, tol)
+    (work / "inputs.pickle").write_bytes(pickle.dumps(inputs))
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    start = time.perf_counter()
+    proc = subprocess.run(["mpiexec", "-n", "3", sys.executable, str(HERE), str(work)],
+                          capture_output=True, text=True, timeout=180, env=env, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    print(f"mpiexec -n 3 (on 1, 2, 3 ranks): {time.perf_counter() - start:.1f} s")
+    out = {ranks: pickle.loads((work / f"out_{ranks}.pickle").read_bytes()) for ranks in (1, 2, 3)}
+    return reference, out
+
+
+def scale(ref, key, k):
+    """The size an output's round-off is relative to: its largest value, and for v and
+    a at least the sound speed and c^2/h, the size of one neighbour's pressure term
+    (the sound wave's accelerations are a 1e-4 difference of such terms)."""
+    size = np.abs(ref[f"{key}_{k}"]).max()
+    c, h = ref[f"sound_speed_{k}"].max(), ref[f"h_{k}"].min()
+    return max(size, {"v": c, "a": c * c / h}.get(key, 0.0))
+
+
+@pytest.mark.parametrize("ranks", [1, 2, 3])
+@pytest.mark.parametrize("case", list(CASES))
+def test_each_step_on_p_ranks_equals_the_serial_run_to_1e_12(runs, case, ranks):
+    reference, out = runs
+    got, stats, _ = out[ranks][case]
+    ref = reference[case]
+    worst = {f"{key}_{k}": float(np.abs(got[f"{key}_{k}"] - ref[f"{key}_{k}"]).max() / scale(ref, key, k))
+             for key in KEYS for k in range(STEPS)}
+    assert max(worst.values()) <= 1e-12, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+    counts = [r["particles"] for r in stats["decomposition"]["per_rank"]]
+    assert stats["ranks"] == ranks and sum(counts) == len(ref["x_0"])
+    assert min(counts) > 0  # every rank held a share: the comparison is not a serial one
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_a_solve_that_ends_outside_the_halo_widens_it_and_still_matches(runs, ranks):
+    _, out = runs
+    assert out[ranks]["sedov_widening"][2] > 0  # the widening did happen (else the case tests nothing)
+
+
+@pytest.mark.parametrize("ranks", [1, 2, 3])
+def test_the_halo_and_lists_serve_the_steps_in_which_nothing_moves_beyond_the_skin(runs, ranks):
+    """The sound wave's particles move ~1e-5 of a kernel per step: the lists are rebuilt
+    only when one changes rank (a wave particle on a cut may), and the results still
+    equal the serial run's."""
+    _, out = runs
+    decomposition = out[ranks]["wave"][1]["decomposition"]
+    assert decomposition["evaluations"] == 2 * STEPS + 1
+    assert decomposition["halo_rebuilds"] <= 3
+    assert out[ranks]["sod"][1]["decomposition"]["halo_rebuilds"] > 1  # (Sod's shock moves them)
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+@pytest.mark.parametrize("case", ["sod", "wave"])
+def test_momentum_and_energy_change_on_p_ranks_as_in_serial(runs, case, ranks):
+    reference, out = runs
+    got = out[ranks][case][0]
+    ref = reference[case]
+    e0, p0 = ref["total_energy_0"], ref["total_momentum_0"]
+    for k in range(STEPS):
+        ref_e, got_e = ref[f"total_energy_{k}"] - e0, got[f"total_energy_{k}"] - got["total_energy_0"]
+        assert abs(got_e - ref_e) <= 1e-12 * abs(e0)
+        assert np.abs(got[f"total_momentum_{k}"] - p0).max() <= 1e-13
+
+
+@pytest.mark.parametrize("ranks", [2, 3])
+def test_a_non_finite_value_on_one_rank_stops_every_rank_with_one_message_naming_the_particle(runs, ranks):
+    messages = runs[1][ranks]["fault"]
+    assert all(m is not None for m in messages) and len(set(messages)) == 1, messages
+    assert f"particle {FAULT_ID}," in messages[0] and "not finite" in messages[0], messages[0]
+
+
+def mpiexec_run(ranks, scene, out, *extra):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    proc = subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, "-m", "lagrange2c.cli", "run", scene,
+                           "--threads", "1", "--out", str(out), *extra],
+                          capture_output=True, text=True, timeout=120, env=env, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc
+
+
+@pytest.mark.slow  # two runs of the command (derivation, snapshots, plot): ~25 s on an idle machine
+def test_mpiexec_lagrange2c_run_writes_one_summary_and_restarts_on_another_rank_count(tmp_path):
+    from lagrange2c.simulate.snapshots import read_snapshot
+
+    first = tmp_path / "two"
+    proc = mpiexec_run(2, "sod", first, "--particles", "40", "--t-end", "0.01")
+    assert proc.stdout.count("sod: N = ") == 1  # rank 0 alone reports
+    summary = json.loads((first / "summary.json").read_text())
+    assert summary["ranks"] == 2
+    counts = [r["particles"] for r in summary["decomposition"]["per_rank"]]
+    assert sum(counts) == summary["n"] and min(counts) > 0
+    assert all(r["seconds_per_step"] > 0 for r in summary["decomposition"]["per_rank"])
+    # the snapshot halfway, gathered through rank 0, continued on 3 ranks
+    scene = tmp_path / "restart.toml"
+    scene.write_text(f'[scene]\nbase = "sod"\nt_end = 0.01\nsnapshot = "{first / "snapshot_0005.hdf5"}"\n')
+    mpiexec_run(3, str(scene), tmp_path / "three")
+    again = json.loads((tmp_path / "three" / "summary.json").read_text())
+    assert again["ranks"] == 3 and again["steps"] == summary["steps"]
+    end_two = read_snapshot(first / "snapshot_0010.hdf5")
+    end_three = read_snapshot(tmp_path / "three" / "snapshot_0010.hdf5")
+    # the default h tolerance (1e-10) lets the re-solved h of the restart differ by that much
+    for key in ("x", "v", "rho", "h"):
+        np.testing.assert_allclose(end_three[key], end_two[key], rtol=1e-7, atol=1e-9)
+
+
+if __name__ == "__main__":
+    script(Path(sys.argv[1]))
