@@ -7,7 +7,9 @@ Every user error ends in one line ``lagrange2c: error: ...`` and exit code 2;
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
+import math
 import os
 import statistics
 import sys
@@ -164,40 +166,82 @@ def cmd_cache(args):
 
 
 def cmd_run(args):
-    from lagrange2c.fileio import check_output_path
-    from lagrange2c.simulate.driver import load_scene_file, run_scene
-    from lagrange2c.simulate.scenes import DEFAULT_SCENE, SCENES, get
+    from lagrange2c.simulate.scenes import DEFAULT_SCENE  # (light: no SymPy yet)
 
     target = args.scene or DEFAULT_SCENE
-    particles = args.particles
-    threads = _threads(args)
-    if target in SCENES:
-        scene = get(target)
-    elif target.endswith(".toml"):
-        scene, from_file = load_scene_file(target)
-        particles = from_file if particles is None else particles
-    else:
-        scene = get(target)  # raises with the list of names
+    # within a second of starting: the imports and the derivation below take seconds
+    say = _run_feedback()
+    say.say(f"lagrange2c run {target}")
+    with say.stage("loading SymPy and the scene"):
+        from lagrange2c.fileio import check_output_path
+        from lagrange2c.simulate.driver import load_scene_file, run_scene
+        from lagrange2c.simulate.scenes import SCENES, get
+
+        threads = _threads(args)
+        particles = args.particles
+        if target in SCENES:
+            scene = get(target)
+        elif target.endswith(".toml"):
+            scene, from_file = load_scene_file(target)
+            particles = from_file if particles is None else particles
+        else:
+            scene = get(target)  # raises with the list of names
+    if args.snapshots is not None:
+        scene = dataclasses.replace(scene, n_outputs=args.snapshots)
     out = args.out or f"lagrange2c-run/{scene.name}"
     check_output_path(out, directory=True)  # before the compile and the run
     summary = run_scene(scene, n=particles, out=out, threads=threads, t_end=args.t_end,
-                        build_options=_build_options(args))
-    print(f"{scene.name}: N = {summary['n']}, {summary['steps']} steps to t = "
-          f"{summary['t_end']:.4g} in {summary['wall_seconds']:.2f} s "
-          f"({summary['particle_steps_per_second']:.3g} particle-steps/s)")
-    for k, v in summary["errors"].items():
-        print(f"  {k} = {v:.3e}")
-    print(f"  energy_rel_error = {summary['energy_rel_error']:.2e}, "
-          f"momentum_abs_error = {summary['momentum_abs_error']:.2e}")
+                        build_options=_build_options(args), feedback=say,
+                        overwrite=args.overwrite)
+    for line in _run_report(scene, summary):
+        print(line)
     for warning in summary.get("warnings", []):
-        print(f"lagrange2c: warning: {warning}", file=sys.stderr)
+        print(f"lagrange2c: warning: {one_line(warning)}", file=sys.stderr)
     if "failed" in summary:
-        print(f"lagrange2c: error: {summary['failed']}; last good snapshot "
+        print(f"lagrange2c: error: {one_line(summary['failed'])}; last good snapshot "
               f"{out}/{summary['last_good_snapshot']}", file=sys.stderr)
         print(f"results in {out}/")
         return 1
-    print(f"results in {out}/ (snapshots, summary.json, {scene.name}.png)")
+    files = [f for f in summary.get("files", []) if not f.startswith("snapshot_")]
+    print(f"results in {out}/ (snapshots, {', '.join(files) or 'summary.json'})")
     return 0
+
+
+def _run_feedback():
+    from lagrange2c.simulate.feedback import Feedback
+
+    return Feedback(sys.stdout)
+
+
+def _run_report(scene, summary):
+    """The lines a finished run prints: its size and speed, its errors (or why there
+    are none), what it conserves, and the scene's diagnostics."""
+    lines = [f"{scene.name}: N = {summary['n']}, {summary['steps']} steps to t = "
+             f"{summary['t_end']:.4g} in {summary['wall_seconds']:.2f} s "
+             f"({summary['particle_steps_per_second']:.3g} particle-steps/s)"]
+    exact = summary.get("exact", {})
+    lines += [f"  {k} = {v:.3e}" for k, v in summary["errors"].items()]
+    if scene.exact is not None and not exact.get("valid", True):
+        lines.append(f"  no comparison with the exact solution: {exact['reason']}")
+    conserved = summary.get("conservation", {})
+    for key, word in (("energy_rel_error", "energy"), ("momentum_abs_error", "momentum")):
+        note = conserved.get(word, {})
+        why = "" if note.get("conserved", True) else f" (not conserved: {note['reason']})"
+        lines.append(f"  {key} = {summary[key]:.2e}{why}")
+    diagnostics = summary.get("diagnostics")
+    if diagnostics:
+        lines.append("  diagnostics:")
+        for k, v in diagnostics.items():
+            if isinstance(v, (int, float)):
+                lines.append(f"    {k} = {v:.4g}")
+        series = [k for k, v in diagnostics.items() if isinstance(v, list) and k != "t"]
+        if series:
+            lines.append(f"    (against t, plotted: {', '.join(series)})")
+    elif "diagnostics_skipped" in summary:
+        why = summary["diagnostics_skipped"]
+        lines.append("  no diagnostics either: they compare with the same reference"
+                     if why == exact.get("reason") else f"  no diagnostics: {why}")
+    return lines
 
 
 def cmd_scenes(args):
@@ -205,7 +249,9 @@ def cmd_scenes(args):
 
     for name, scene in SCENES.items():
         mark = " (default)" if name == DEFAULT_SCENE else ""
-        print(f"{name:<20s} {scene.dimension}D  {scene.description}{mark}")
+        print(f"{name:<24s} {scene.dimension}D  {scene.description}{mark}")
+        print(f"{'':<28s}--particles N: {scene.particles}; default {scene.default_n}, "
+              f"at least {scene.min_particles}")
     return 0
 
 
@@ -239,6 +285,45 @@ def _compiler_flags(s):
                    help="optimisation flag instead of -O3 (repeatable, e.g. --opt=-O2)")
 
 
+def _count(low, high=None):
+    """An argparse type: an integer in [low, high], with a message that says which."""
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+        if value < low or (high is not None and value > high):
+            bound = f"at least {low}" if high is None else f"from {low} to {high}"
+            raise argparse.ArgumentTypeError(f"must be {bound}, got {value}")
+        return value
+    return parse
+
+
+def _positive_number(text):
+    """An argparse type: a finite float above 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be above 0, got {text}")
+    return value
+
+
+def _threads_option(s):
+    s.add_argument("--threads", type=_count(0), default=None,
+                   help="OpenMP threads (0, the default as in the Python API: all cores; "
+                        "idle ones sleep, OMP_WAIT_POLICY=passive)")
+
+
+def _command(sub, name, summary, description):
+    """A subcommand: ``summary`` in the list of commands, ``description`` on its --help."""
+    return sub.add_parser(name, help=summary, description=f"{summary[0].upper()}{summary[1:]}. "
+                          f"{description}")
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse's errors as the one line every other error is (no usage block)."""
 
@@ -254,7 +339,10 @@ def parser():
     p.add_argument("--version", action="version", version=f"lagrange2c {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
 
-    s = sub.add_parser("emit", help="write NAME.h and NAME.c for a model spec")
+    s = _command(sub, "emit", "write NAME.h and NAME.c for a model spec",
+                 "Derives the model's equations of motion, optimises them and writes the "
+                 "standalone C99 header and source (with --integrator also the leapfrog "
+                 "step and time step for an embedding host; docs/embedding.md).")
     s.add_argument("spec")
     s.add_argument("-o", "--output", default=".", help="output directory (default: .)")
     s.add_argument("--integrator", action="store_true",
@@ -265,7 +353,10 @@ def parser():
                    help="also write build files for a host: comma-separated cmake,make,pkgconfig")
     s.set_defaults(func=cmd_emit)
 
-    s = sub.add_parser("derive", help="print the derivation as Markdown with LaTeX")
+    s = _command(sub, "derive", "print the derivation as Markdown with LaTeX",
+                 "The kernel, the interpolant, the discrete Lagrangian, its variation, the "
+                 "Euler-Lagrange equation per particle and the loop formulas after CSE; for a "
+                 "spec with a [continuum] section the field equations and their meaning.")
     s.add_argument("spec", nargs="?")
     s.add_argument("--beyond", action="store_true",
                    help="derive seed section 5 (examples/beyond_monaghan.toml: velocity and "
@@ -273,49 +364,66 @@ def parser():
     s.add_argument("-o", "--output", help="write to this file instead of stdout")
     s.set_defaults(func=cmd_derive)
 
-    s = sub.add_parser("eval", help="compile (cached) and evaluate the equations of motion")
+    s = _command(sub, "eval", "compile (cached) and evaluate the equations of motion",
+                 "Reads a particle state from an .npz file, evaluates the compiled model once "
+                 "(or --repeat times, printing the median time) and writes its outputs.")
     s.add_argument("spec")
     s.add_argument("--state", required=True, help="IN.npz with x (N,d), v (N,d), m (N,), h (N,)")
     s.add_argument("--out", required=True, help="OUT.npz: rho, a, h, drho_dt and more")
-    s.add_argument("--repeat", type=int, default=1, help="evaluate K times, print the median time")
-    s.add_argument("--threads", type=int, default=None,
-                   help="OpenMP threads (0, the default as in the Python API: all cores; "
-                        "idle ones sleep, OMP_WAIT_POLICY=passive)")
+    s.add_argument("--repeat", type=_count(1), default=1,
+                   help="evaluate K times, print the median time")
+    _threads_option(s)
     s.add_argument("--timing", action="store_true", help="print the timing line even for K=1")
     _compiler_flags(s)
     s.set_defaults(func=cmd_eval)
 
-    s = sub.add_parser("check", help="cross-check the compiled C against SymPy")
+    s = _command(sub, "check", "cross-check the compiled C against SymPy",
+                 "Evaluates the derived, unoptimised passes in 30-digit arithmetic and the "
+                 "written-out N-particle Lagrangian on random states; exit 0 within "
+                 "--tolerance, 1 above it.")
     s.add_argument("spec")
-    s.add_argument("--particles", type=int, default=40,
+    s.add_argument("--particles", type=_count(1), default=40,
                    help="particles of the random state for the SymPy pass evaluation")
-    s.add_argument("--explicit-particles", type=int, default=5,
+    s.add_argument("--explicit-particles", type=_count(0), default=5,
                    help="particles of the written-out N-particle Lagrangian (0: skip)")
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--tolerance", type=float, default=1e-12)
+    s.add_argument("--tolerance", type=_positive_number, default=1e-12)
     s.set_defaults(func=cmd_check)
 
-    s = sub.add_parser("cache", help="show or clear the cache of compiled models")
+    s = _command(sub, "cache", "show or clear the cache of compiled models",
+                 "Compiled modules are kept by a hash of their source, compiler and flags "
+                 "($LAGRANGE2C_CACHE_DIR, else the user cache directory).")
     s.add_argument("action", nargs="?", choices=("show", "clear"), default="show")
     s.set_defaults(func=cmd_cache)
 
-    s = sub.add_parser("run", help="run a scene (built-in name or scene TOML); "
-                                   "no argument: the default scene")
+    s = _command(sub, "run", "run a scene (built-in name or scene TOML); no argument: the "
+                             "default scene",
+                 "Derives, compiles and integrates the scene in C; writes snapshots (SWIFT "
+                 "layout), summary.json and plots to --out, and prints the errors against "
+                 "the exact solution (where one applies) and the scene's diagnostics. "
+                 "`lagrange2c scenes` says what --particles counts in each scene.")
     s.add_argument("scene", nargs="?", help="built-in scene name or SCENE.toml")
     s.add_argument("--out", help="output directory (default: lagrange2c-run/<scene>)")
-    s.add_argument("--particles", type=int, help="resolution (the scene's default if absent)")
-    s.add_argument("--threads", type=int, default=None,
-                   help="OpenMP threads (0, the default as in the Python API: all cores; "
-                        "idle ones sleep, OMP_WAIT_POLICY=passive)")
-    s.add_argument("--t-end", type=float, help="stop at this time instead of the scene's")
+    s.add_argument("--overwrite", action="store_true",
+                   help="replace a previous run in --out (only the files it wrote are removed)")
+    s.add_argument("--particles", type=_count(1), metavar="N",
+                   help="resolution: what N counts depends on the scene (particles per side, "
+                        "or along the main axis; see `lagrange2c scenes`); the scene's default "
+                        "if absent")
+    _threads_option(s)
+    s.add_argument("--t-end", type=_positive_number, help="stop at this time instead of the scene's")
+    s.add_argument("--snapshots", type=_count(1, 100_000), metavar="K",
+                   help="snapshot intervals (K + 1 snapshots; the scene's default if absent)")
     _compiler_flags(s)
     s.set_defaults(func=cmd_run)
 
-    s = sub.add_parser("scenes", help="list the built-in scenes")
+    s = _command(sub, "scenes", "list the built-in scenes",
+                 "Each scene's dimension, description and what its --particles counts.")
     s.set_defaults(func=cmd_scenes)
 
-    s = sub.add_parser("report", help="error against run time: sweep scenes, kernels, "
-                                      "resolutions; writes report.md, figures, results.json")
+    s = _command(sub, "report", "error against run time: sweep scenes, kernels, resolutions",
+                 "Writes report.md, figures and results.json, with PySPH on the same axes "
+                 "where a PySPH environment is found.")
     s.add_argument("--quick", action="store_true", help="a few minutes on 2 cores")
     s.add_argument("--out", default="lagrange2c-report")
     s.add_argument("--peer-root", default=".", metavar="CHECKOUT",
@@ -323,12 +431,14 @@ def parser():
                         "(default: the current directory; absent: the curves are skipped)")
     s.set_defaults(func=cmd_report)
 
-    s = sub.add_parser("stability", help="run the battery of stiff and extreme cases")
+    s = _command(sub, "stability", "run the battery of stiff and extreme cases",
+                 "Writes a table of which cases survive to --out/stability.md.")
     s.add_argument("--quick", action="store_true")
     s.add_argument("--out", default="lagrange2c-stability")
     s.set_defaults(func=cmd_stability)
 
-    s = sub.add_parser("demo", help="derive, compile, check and evaluate a built-in 2D model")
+    s = _command(sub, "demo", "derive, compile, check and evaluate a built-in 2D model",
+                 "A tour of the pipeline in a few seconds, written to --out.")
     s.add_argument("--out", default="lagrange2c-demo", help="output directory")
     s.set_defaults(func=cmd_demo)
     return p

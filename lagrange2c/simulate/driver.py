@@ -2,7 +2,10 @@
 the error against the exact solution, summary.json and a plot.
 
 The step loop is C (``NAME_advance``); Python only runs between chunks of steps,
-to write snapshots and draw the progress bar.
+to write snapshots and draw the progress bar.  What a run reports knows its own
+meaning: an exact solution outside its validity (time, model, initial conditions)
+is no comparison, and an energy or momentum that the model does not conserve is
+said to be so, with the reason.
 """
 
 from __future__ import annotations
@@ -20,7 +23,10 @@ from lagrange2c.api import Model
 from lagrange2c.errors import EvaluationError, OutputError, SpecError
 from lagrange2c.fileio import output_directory, write_atomically
 from lagrange2c.ir.model import Simulation
+from lagrange2c.ir.symbols import AXES, coordinate
 from lagrange2c.run.runtime import DEFAULT_THREADS, Integrator, particle_state
+from lagrange2c.simulate import rundir
+from lagrange2c.simulate.feedback import Feedback
 from lagrange2c.simulate.scene_inputs import check_memory, check_run, dissipation_from, load_scene_file  # noqa: F401
 from lagrange2c.simulate.snapshot_layout import layout_of
 
@@ -53,30 +59,6 @@ def scene_model(scene, state, build_options=None):
     from lagrange2c.run.jit import BuildOptions
 
     return Model(dataclasses.replace(spec, simulation=sim), build_options or BuildOptions())
-
-
-class Progress:
-    """A one-line progress bar on a terminal; silent otherwise."""
-
-    def __init__(self, t_end, n, stream=sys.stderr, enabled=None):
-        self.t_end, self.n, self.stream = t_end, n, stream
-        self.enabled = stream.isatty() if enabled is None else enabled
-        self.start = time.perf_counter()
-
-    def update(self, t, steps):
-        if not self.enabled:
-            return
-        frac = min(1.0, t / self.t_end) if self.t_end > 0 else 1.0
-        elapsed = time.perf_counter() - self.start
-        rate = steps * self.n / elapsed if elapsed > 0 else 0.0
-        bar = "#" * int(30 * frac)
-        self.stream.write(f"\r[{bar:<30s}] {100 * frac:5.1f}%  step {steps}  t = {t:.4g}"
-                          f"  {rate:.3g} particle-steps/s ")
-        self.stream.flush()
-
-    def close(self):
-        if self.enabled:
-            self.stream.write("\n")
 
 
 def _snapshot(integ):
@@ -135,26 +117,102 @@ def initial_warnings(state):
     return out
 
 
+def conservation(spec, state):
+    """{"energy": {...}, "momentum": {...}}: whether the model conserves each (then its
+    change is the scheme's error) and, where not, why (then it is physics)."""
+    diss, sim = spec.simulation.dissipation if spec.simulation else None, spec.simulation
+    energy = {"conserved": True}
+    if diss is not None and sim.heat_field is None:
+        energy = {"conserved": False,
+                  "reason": "the dissipation turns kinetic energy into heat that no "
+                            "particle field of the model's u takes up (the change is the "
+                            "energy dissipated: dam break n = 8 to t = 0.6, 3e-3 with its "
+                            "viscosity, 1e-6 without)"}
+    reasons = []
+    if np.asarray(state.get("fixed", False)).any():
+        reasons.append("the walls (fixed particles) push on the fluid")
+    density = spec.expanded_density()
+    external = [a for a in AXES[:spec.dimension] if density.has(coordinate(a))]
+    if external:
+        reasons.append(f"the Lagrangian depends on position ({', '.join(external)}: an "
+                       "external potential or frame)")
+    momentum = {"conserved": not reasons}
+    if reasons:
+        momentum["reason"] = "; ".join(reasons)
+    return {"energy": energy, "momentum": momentum}
+
+
+def _check_out(out, scene, overwrite, fail):
+    """The previous run's files in ``out`` to replace (refused unless ``overwrite``);
+    a file of the user's that this run would replace is refused always."""
+    previous = rundir.previous_run(out)
+    theirs = rundir.foreign(out, rundir.run_files(scene.name, scene.n_outputs), previous)
+    if theirs:
+        raise fail(f"{Path(out) / theirs[0]} exists and is not a lagrange2c run's; choose "
+                   "another output directory")
+    if previous and not overwrite:
+        raise fail(f"{out} holds a previous run ({rundir.describe(previous)}); overwrite it "
+                   "(--overwrite: removes only those files) or choose another output directory")
+    return previous
+
+
+def _reference(scene, t_end):
+    """{"valid": bool, "reason": ...} of the scene's exact solution / reference."""
+    if scene.exact is None and not scene.reference_in_diagnostics:
+        return {"valid": False, "reason": f"{scene.name} has no exact solution"}
+    problem = scene.reference_problem(t_end)
+    return {"valid": True} if problem is None else {"valid": False, "reason": problem}
+
+
+def _diagnostics(scene, snaps, reference):
+    """The scene's diagnostics, and per snapshot (for the plot) where they are numbers
+    of the final state only: up to 50 evaluations on the snapshots so far."""
+    if scene.diagnostics is None or (scene.reference_in_diagnostics and not reference["valid"]):
+        return None, None
+    final = scene.diagnostics(snaps)
+    if "t" in final:  # already a time series
+        return final, final
+    picks = sorted(set(np.linspace(0, len(snaps) - 1, min(len(snaps), 50)).round().astype(int)))
+    rows = [scene.diagnostics(snaps[:k + 1]) for k in picks]
+    series = {"t": [float(snaps[k]["t"]) for k in picks]}
+    for key, value in final.items():
+        if isinstance(value, (int, float)):
+            series[key] = [float(r.get(key, np.nan)) for r in rows]
+    return final, series
+
+
 def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, courant=None,
-              dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None):
+              dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None,
+              feedback=None, overwrite=False):
     """Run a scene; returns the summary dict (also written to out/summary.json).
 
     From a snapshot the tool wrote (the scene's ``initial`` returns its t and clock)
     the run is a restart: it takes the steps the interrupted run would have taken,
     the same to round-off where ``h_tolerance`` is tight (1e-14; the default 1e-10
-    lets a re-solved h differ by that much)."""
+    lets a re-solved h differ by that much).
+
+    ``feedback`` (a :class:`~lagrange2c.simulate.feedback.Feedback`): stage lines and a
+    progress bar; None prints nothing (``progress=True``: the bar only).  ``out`` must
+    not hold a previous run's files unless ``overwrite`` (then only those are removed,
+    once the model has compiled)."""
     def fail(problem):
         return SpecError(problem, key=f"scene {scene.name}")
 
+    say = feedback or Feedback(enabled=False)
     n, t_end = check_run(scene, scene.default_n if n is None else n,
                          scene.t_end if t_end is None else t_end, fail, courant)
-    state = scene.initial(n)
+    out = Path(out or f"lagrange2c-run/{scene.name}")
+    previous = _check_out(out, scene, overwrite, lambda p: OutputError(p)) if write_files else []
+    with say.stage("initial conditions"):
+        state = scene.initial(n)
     check_memory(len(state["m"]), scene.dimension, scene.n_outputs, fail)  # the actual count
     model = scene_model(scene, state, build_options)
-    t0, steps0, dt0 = _start(state, model.equations, t_end, fail)
+    with say.stage(f"deriving the equations of {model.name}"):
+        eqs = model.equations
+    with say.stage("emitting and compiling the C"):
+        compiled = model.compiled
+    t0, steps0, dt0 = _start(state, eqs, t_end, fail)
     fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k not in ("x", "v", "m", "h")}
-    compiled = model.compiled
-    eqs = model.equations
     if "alpha" in {a.name for a in eqs.arrays} and "alpha" not in fields:
         # the switch starts at alpha_max: the first steps of a scene are often its roughest
         fields["alpha"] = np.full(len(state["m"]), float(model.spec.simulation.dissipation
@@ -165,16 +223,20 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
                        courant=courant or scene.courant,
                        dt_fixed=dt_fixed, dt_min=1e-12 * t_end)
     integ.clock.t, integ.clock.steps, integ.clock.dt_estimate = t0, steps0, dt0
-    out = Path(out or f"lagrange2c-run/{scene.name}")
     if write_files:
+        rundir.clear(out, previous)
         output_directory(out)
     layout = layout_of(model.spec, model.spec.simulation.dissipation)
-    bar = Progress(t_end, len(state["m"]), enabled=progress)
     # the scene's output times; a restart writes those after its start, numbered as the
     # run it continues numbered them (its first snapshot repeats the one it read)
     grid = np.linspace(0, t_end, scene.n_outputs + 1)
     first = int(np.searchsorted(grid, t0 * (1 + 1e-12), side="right")) - 1
     times = np.concatenate([[t0], grid[first + 1:]])
+    say.say(f"  running: N = {len(state['m'])}, t = {t0:.4g} to {t_end:.4g}, "
+            f"{len(times) - 1} snapshot interval(s)")
+    bar = (say.progress(t0, t_end, len(state["m"]), steps0) if feedback is not None else
+           Feedback(enabled=bool(progress), stream=sys.stderr).progress(t0, t_end, len(state["m"]),
+                                                                         steps0))
     wall0 = time.perf_counter()
     try:
         integ.advance(t0)  # initial accelerations (no step: t is already t0)
@@ -184,11 +246,13 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     snaps = [_snapshot(integ)]
     e0, p0 = float(snaps[0]["total_energy"]), np.array(snaps[0]["total_momentum"])
     failure = None
+    written = []
 
     def save(snap, k):
         if write_files:
             from lagrange2c.simulate.snapshots import write_snapshot
-            write_snapshot(out / f"snapshot_{k:04d}.hdf5", snap, layout)
+            write_snapshot(out / rundir.snapshot_name(k), snap, layout)
+            written.append(rundir.snapshot_name(k))
 
     try:
         save(snaps[0], first)
@@ -203,36 +267,58 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     bar.close()
     wall = time.perf_counter() - wall0
     final = snaps[-1]
+    reference = _reference(scene, float(final["t"]))
     summary = {
         "scene": scene.name, "n": int(len(state["m"])), "steps": int(integ.steps),
         "t_end": float(final["t"]), "wall_seconds": wall,
-        "errors": _l1(final, scene.exact(final)) if scene.exact else {},
+        "errors": _l1(final, scene.exact(final)) if scene.exact and reference["valid"] else {},
+        "exact": reference,
         "energy_rel_error": float(abs(final["total_energy"] - e0) / max(abs(e0), 1e-300)),
         "momentum_abs_error": float(np.abs(np.array(final["total_momentum"]) - p0).max()),
+        "conservation": conservation(model.spec, state),
         "particle_steps_per_second": float(integ.steps * len(state["m"]) / wall) if wall else 0.0,
     }
-    if scene.diagnostics:
-        summary["diagnostics"] = scene.diagnostics(snaps)
-    warnings = initial_warnings(state)
+    diagnostics, series = _diagnostics(scene, snaps, reference)
+    if diagnostics is not None:
+        summary["diagnostics"] = diagnostics
+    elif scene.diagnostics is not None:
+        summary["diagnostics_skipped"] = reference["reason"]
+    warnings = list(scene.warnings) + initial_warnings(state)
     if warnings:
         summary["warnings"] = warnings
     if failure:
         summary["failed"] = str(failure)
-        written = len(snaps) - isinstance(failure, OutputError)  # the last one was not
-        summary["last_good_snapshot"] = (f"snapshot_{first + written - 1:04d}.hdf5"
-                                         if written else None)
+        count = len(snaps) - isinstance(failure, OutputError)  # the last one was not
+        summary["last_good_snapshot"] = (rundir.snapshot_name(first + count - 1)
+                                         if count else None)
     if write_files:
-        text = json.dumps(summary, indent=2, default=float) + "\n"
-        try:
-            write_atomically(out / "summary.json", lambda fh: fh.write(text.encode()))
-        except OutputError as exc:
-            if not isinstance(failure, OutputError):
-                raise
-            raise OutputError(f"{failure} (and no summary.json: {exc})") from None
-        if isinstance(failure, OutputError):  # a run without its outputs is not a result
-            raise OutputError(f"{failure}; the failure is recorded in {out}/summary.json")
-        if scene.plot:
-            scene.plot(final, str(out / f"{scene.name}.png"))
+        _write_outputs(scene, out, summary, final, series, written, failure, reference, say)
     summary["_snapshots"] = snaps
     summary["_out"] = str(out)
     return summary
+
+
+def _write_outputs(scene, out, summary, final, series, written, failure, reference, say):
+    """summary.json (with the list of the run's files, which is how a later run knows
+    them) and the plots; an OutputError for a run whose snapshots failed to write."""
+    plots = []
+    if not isinstance(failure, OutputError):
+        with say.stage("plotting"):
+            if scene.plot:
+                scene.plot(final, str(out / f"{scene.name}.png"), valid=reference["valid"])
+                plots.append(f"{scene.name}.png")
+            if series and len(series["t"]) > 1:
+                from lagrange2c.simulate.scenes._util import plot_series
+
+                if plot_series(scene.name, series, str(out / f"{scene.name}_diagnostics.png")):
+                    plots.append(f"{scene.name}_diagnostics.png")
+    summary["files"] = written + plots + [rundir.SUMMARY]
+    text = json.dumps(summary, indent=2, default=float) + "\n"
+    try:
+        write_atomically(out / rundir.SUMMARY, lambda fh: fh.write(text.encode()))
+    except OutputError as exc:
+        if not isinstance(failure, OutputError):
+            raise
+        raise OutputError(f"{failure} (and no summary.json: {exc})") from None
+    if isinstance(failure, OutputError):  # a run without its outputs is not a result
+        raise OutputError(f"{failure}; the failure is recorded in {out}/summary.json")

@@ -112,6 +112,10 @@ def check_run(scene, n, t_end, fail, courant=None):
     """(n, t_end) of a run once they, the scene's outputs and its Courant factor (or
     ``courant``) are valid and the run fits in memory."""
     n = number(n, lambda p: fail(f"particles: {p}"), low=1, integer=True)
+    if n < scene.min_particles:
+        raise fail(f"particles: must be at least {scene.min_particles} for {scene.name} "
+                   f"({scene.particles}), got {n}: with fewer, the kernel reach exceeds half "
+                   "its periodic box")
     t_end = number(t_end, lambda p: fail(f"t_end: {p}"), low=0, above=True)
     outputs = number(scene.n_outputs, lambda p: fail(f"n_outputs: {p}"), low=1,
                      high=MAX_OUTPUTS, integer=True)
@@ -134,6 +138,50 @@ def check_memory(particles, dimension, outputs, fail):
 
 SCENE_KEYS = {"base": str, "model": str, "t_end": float, "n_outputs": int, "particles": int,
               "courant": float, "dissipation": dict, "snapshot": str, "description": str}
+
+
+def _physics(spec):
+    """What a model's motion depends on besides its numerics (kernel, h, pair loop)."""
+    pots = tuple((p.name, p.potential, p.cutoff) for p in spec.pair_potentials)
+    return {"dimension": spec.dimension, "Lagrangian density": spec.expanded_density(),
+            "interpolant weight": spec.expanded_weight(), "box": spec.box,
+            "particle fields": spec.fields, "pair potentials": pots}
+
+
+def _model_override(scene, model, model_path):
+    """Scene changes for a scene file's own model: the base scene's reference is lost
+    where the physics differs (the kernel, h and pair loop are numerics: kept)."""
+    base = scene.model_spec()
+    mine, theirs = _physics(model), _physics(base)
+    differ = [k for k in mine if mine[k] != theirs[k]]
+    changes = {}
+    if differ:
+        changes["exact_invalid"] = (f"the model {model_path} differs from {scene.name}'s in "
+                                    f"its {', '.join(differ)}: {scene.name}'s reference "
+                                    "does not apply")
+    if model.kernel.name != base.kernel.name:
+        changes["warnings"] = scene.warnings + (
+            f"the initial masses of {scene.name} are tuned to its kernel {base.kernel.name} "
+            f"(lattice sums); {model_path} uses {model.kernel.name}, so the summed density "
+            "differs from the intended one by up to ~1e-3",)
+    return changes
+
+
+def _written_for(path, model_name):
+    """Whether ``path`` is a snapshot this tool wrote for the model ``model_name``."""
+    if path.suffix not in (".hdf5", ".h5"):
+        return False
+    import h5py
+
+    try:
+        with h5py.File(path, "r") as f:
+            code = f["Code"].attrs.get("Code", b"")
+            scheme = f["HydroScheme"].attrs.get("Scheme", b"")
+    except (OSError, KeyError):
+        return False
+    as_text = [v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v)
+               for v in (code, scheme)]
+    return as_text[0] == "lagrange2c" and as_text[1].endswith(f"({model_name})")
 
 
 def load_scene_file(path):
@@ -182,7 +230,8 @@ def load_scene_file(path):
             text = text.decode("utf-8")
         except UnicodeDecodeError:
             raise fail_at("model")(f"{model_path}: not UTF-8 text") from None
-        changes["model"] = loads_spec(text, source=str(model_path))  # spec errors now
+        changes["model"] = model = loads_spec(text, source=str(model_path))  # spec errors now
+        changes.update(_model_override(scene, model, model_path))
     if "t_end" in table:
         changes["t_end"] = float(number(table["t_end"], fail_at("t_end"), low=0, above=True))
     if "courant" in table:
@@ -197,8 +246,14 @@ def load_scene_file(path):
     if "snapshot" in table:
         from lagrange2c.simulate.snapshots import snapshot_initial
 
-        changes["initial"] = snapshot_initial(path.parent / table["snapshot"],
-                                              fail_at("snapshot"))
+        ic_path = path.parent / table["snapshot"]
+        changes["initial"] = snapshot_initial(ic_path, fail_at("snapshot"))
+        # the file fixes the particles; `--particles` means nothing then
+        changes["particles"], changes["min_particles"] = f"ignored: the particles of {ic_path}", 1
+        name = changes["model"].name if "model" in changes else scene.model_spec().name
+        if not _written_for(ic_path, name) and "exact_invalid" not in changes:
+            changes["exact_invalid"] = (f"the initial conditions are {ic_path}, not a snapshot "
+                                        f"of {scene.name}'s: its reference does not apply")
     particles = table.get("particles")
     if particles is not None:
         number(particles, fail_at("particles"), low=1, integer=True)

@@ -119,6 +119,25 @@ def star_state(left, right, gamma):
     return _newton(L, R, gamma)
 
 
+def wave_speeds(left, right, gamma):
+    """(slowest, fastest) signal speed of the solution: the left and right shocks'
+    speeds or rarefaction heads' (Toro eqs. 4.52, 4.55, 4.59, 4.62); outside
+    x0 + t [slowest, fastest] the initial states are undisturbed."""
+    L, R = _check(gamma, left, right)
+    if _vacuum(L, R, gamma):
+        return (L[1] - L[3] if L[0] > 0 else R[1] - 2 * R[3] / (gamma - 1),
+                R[1] + R[3] if R[0] > 0 else L[1] + 2 * L[3] / (gamma - 1))
+    ps, _ = _newton(L, R, gamma)
+    gm = (gamma - 1.0) / (gamma + 1.0)
+    out = []
+    for (rho, u, p, c), sign in ((L, -1.0), (R, 1.0)):
+        if ps > p:  # a shock, at the mass flux's speed
+            out.append(u + sign * math.sqrt((ps + gm * p) * (gamma + 1.0) * rho / 2.0) / rho)
+        else:  # a rarefaction: its head moves at the sound speed into the gas
+            out.append(u + sign * c)
+    return out[0], out[1]
+
+
 def _fan(S, W, g, sign):
     """State inside a rarefaction fan, Toro eqs. 4.56 (sign=+1: left) and 4.63."""
     rho, u, p, c = W

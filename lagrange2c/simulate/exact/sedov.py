@@ -131,6 +131,11 @@ def shock_radius(E, rho0, t, gamma, d):
     return xi0(gamma, d) * (E * t * t / rho0) ** (1.0 / (d + 2.0))
 
 
+def time_at_radius(R, E, rho0, gamma, d):
+    """The time the shock reaches radius R (the inverse of :func:`shock_radius`)."""
+    return math.sqrt(rho0 / E * (R / xi0(gamma, d)) ** (d + 2.0))
+
+
 def profile(r, t, E, rho0, gamma, d):
     """rho, radial velocity v and p at radii r and time t > 0; ambient
     (rho0, 0, 0) outside the shock radius."""

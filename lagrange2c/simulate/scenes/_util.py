@@ -195,7 +195,7 @@ def plot_1d(name, snap, path, exact=None, keys=("rho", "vx", "pressure")):
 
 def plot_2d(name, snap, path, color="rho", profile=None, lims=None, xlabel="r"):
     """Scatter coloured by density (or |v|), optionally a radial profile panel:
-    profile = (r, sph values, r_line, exact line, ylabel)."""
+    profile = (r, sph values, r_line, exact line or None, ylabel)."""
     plt = _plt()
     x = np.asarray(snap["x"])
     c = speed(snap["v"]) if color == "speed" else np.asarray(snap[color])
@@ -216,9 +216,51 @@ def plot_2d(name, snap, path, color="rho", profile=None, lims=None, xlabel="r"):
         r, vals, rl, line, ylabel = profile
         ax2 = axs[0, 1]
         ax2.plot(r, vals, ".", ms=2, label="SPH")
-        ax2.plot(rl, line, "k-", lw=1.2, label="exact")
+        if line is not None:  # (None: no exact solution applies)
+            ax2.plot(rl, line, "k-", lw=1.2, label="exact")
         ax2.set_xlabel(xlabel), ax2.set_ylabel(ylabel), ax2.legend(fontsize=8)
     fig.suptitle(title(name, snap))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
     plt.close(fig)
+
+
+_REFERENCES = ("exact", "linear", "ritter", "reference")  # drawn beside the quantity they name
+
+
+def plot_series(name, series, path):
+    """The diagnostics against t, one panel per quantity, those named alike together
+    (``front`` with ``front_ritter``); a log axis where a quantity spans decades.
+    Returns False (and writes nothing) when there is no series to plot."""
+    t = np.asarray(series["t"], dtype=float)
+    keys = [k for k, v in series.items() if k != "t" and not k.startswith("t_")
+            and isinstance(v, list) and len(v) == len(t)
+            and np.isfinite(np.asarray(v, dtype=float)).any()]
+    panels: dict[str, list[str]] = {}
+    for k in keys:
+        base, _, suffix = k.rpartition("_")
+        panels.setdefault(base if suffix in _REFERENCES and base in panels else k, []).append(k)
+    if not panels:
+        return False
+    plt = _plt()
+    cols = min(3, len(panels))
+    rows = -(-len(panels) // cols)
+    fig, axs = plt.subplots(rows, cols, figsize=(4.5 * cols, 3 * rows), squeeze=False)
+    for ax, (base, names) in zip(axs.flat, panels.items()):
+        for k in names:
+            v = np.asarray(series[k], dtype=float)
+            ax.plot(t, v, ".-" if k == base else "k--", ms=3, lw=1, label=k)
+        vals = np.concatenate([np.asarray(series[k], dtype=float) for k in names])
+        pos = vals[np.isfinite(vals) & (vals > 0)]
+        if len(pos) == np.isfinite(vals).sum() and len(pos) and pos.max() > 100 * pos.min():
+            ax.set_yscale("log")
+        ax.set_xlabel("t"), ax.set_title(base, fontsize=9)
+        if len(names) > 1:
+            ax.legend(fontsize=7)
+    for ax in list(axs.flat)[len(panels):]:
+        ax.set_visible(False)
+    fig.suptitle(f"{name}: diagnostics")
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return True

@@ -42,6 +42,31 @@ class Scene:
     exact: Callable[[dict], dict] | None = None
     plot: Callable[[dict, str], None] | None = None
     diagnostics: Callable[[list], dict] | None = None  # all snapshots -> extra summary numbers
+    # what n (`--particles`) counts, and the least n whose kernel reach (support * h)
+    # fits in half of each periodic box side (fewer: the C refuses the box)
+    particles: str = "particles per side"
+    min_particles: int = 1
+    # the exact solution (and a reference inside the diagnostics) holds until this
+    # time, because then `exact_until_why` (None: at every time)
+    exact_until: float | None = None
+    exact_until_why: str = ""
+    reference_in_diagnostics: bool = False  # the diagnostics compare with a reference too
+    # set when a scene file's override (another model, other initial conditions)
+    # leaves the base scene's reference without meaning: why
+    exact_invalid: str | None = None
+    warnings: tuple[str, ...] = ()  # a scene file's overrides that may mislead, said at the run
+
+    def reference_problem(self, t_end: float) -> str | None:
+        """Why the exact solution (or the diagnostics' reference) does not apply to a
+        run to ``t_end``; None when it does."""
+        if self.exact is None and not self.reference_in_diagnostics:
+            return None
+        if self.exact_invalid:
+            return self.exact_invalid
+        if self.exact_until is not None and t_end > self.exact_until * (1 + 1e-9):
+            return (f"t_end = {t_end:.4g} is past t = {self.exact_until:.4g}, when "
+                    f"{self.exact_until_why}; the exact solution holds only before")
+        return None
 
     def model_spec(self) -> ModelSpec:
         """The validated model spec (a builder's generated header names the scene)."""

@@ -94,7 +94,7 @@ def diagnostics(snaps):
             "front_ritter": [min(WIDTH + 2 * math.sqrt(G * H) * ti, TANK_W) for ti in t]}
 
 
-def plot(snap, path):
+def plot(snap, path, valid=True):
     U.plot_2d("dam_break", snap, path, color="speed",
               lims=((-0.2, TANK_W + 0.2), (-0.2, TANK_H + 0.2)))
 
@@ -103,4 +103,6 @@ SCENES = [Scene(name="dam_break", description="2D dam break, Tait liquid (gam 7,
                 "column 1 x 2 in a 4 x 3 tank, fixed wall particles",
                 model=model(), t_end=2.0 * T_UNIT, initial=initial, default_n=20,
                 dimension=2, dissipation={"viscosity": {"alpha": 0.1, "beta": 0.0}},
-                plot=plot, diagnostics=diagnostics)]
+                plot=plot, diagnostics=diagnostics, reference_in_diagnostics=True,
+                particles="particles across the water column (1 wide, 2 tall: 2 n^2 fluid "
+                          "particles, and the tank's walls)")]

@@ -44,12 +44,12 @@ def exact(snap):
             "pressure": G.pressure(_r(x))}
 
 
-def plot(snap, path):
+def plot(snap, path, valid=True):
     x = np.asarray(snap["x"])
     r = _r(x)
     rl = np.linspace(0, 0.5, 300)
     U.plot_2d("gresho", snap, path, color="speed",
-              profile=(r, U.speed(snap["v"]), rl, G.v_phi(rl), "v_phi"))
+              profile=(r, U.speed(snap["v"]), rl, G.v_phi(rl) if valid else None, "v_phi"))
 
 
 SCENES = [Scene(name="gresho", description="Gresho-Chan vortex (rho 1, gamma 5/3), stationary",
@@ -57,4 +57,5 @@ SCENES = [Scene(name="gresho", description="Gresho-Chan vortex (rho 1, gamma 5/3
                 dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0},
                              "switch": {"kind": "morris_monaghan", "alpha_min": 0.05,
                                         "alpha_max": 1.0}},
-                exact=exact, plot=plot)]
+                exact=exact, plot=plot, particles="particles per side (n^2 in all)",
+                min_particles=8)]

@@ -49,13 +49,15 @@ def exact(snap):
     return {"rho": density(y), "speed": np.zeros(len(y)), "pressure": K * density(y) ** GAMMA}
 
 
-def plot(snap, path):
+def plot(snap, path, valid=True):
     yl = np.linspace(-0.1, HEIGHT + 0.1, 200)
     U.plot_2d("hydrostatic", snap, path, color="rho", xlabel="y",
-              profile=(np.asarray(snap["x"])[:, 1], snap["rho"], yl, density(yl), "rho"))
+              profile=(np.asarray(snap["x"])[:, 1], snap["rho"], yl, density(yl) if valid else None, "rho"))
 
 
 SCENES = [Scene(name="hydrostatic", description="polytropic column (gamma 1.4) at rest under "
                 "gravity, fixed wall particles below and above, periodic in x",
                 model=MODEL, t_end=2.0, initial=initial, default_n=16, dimension=2,
-                exact=exact, plot=plot)]
+                exact=exact, plot=plot, min_particles=6,
+                particles="particles per side of the unit column (n^2 fluid particles, "
+                          "8 n in the walls)")]

@@ -161,7 +161,7 @@ def diagnostics(snaps):
             "amplitude_max": float(max(amp))}
 
 
-def plot(snap, path):
+def plot(snap, path, valid=True):
     U.plot_2d("kelvin_helmholtz", snap, path, color="rho")
 
 
@@ -172,4 +172,7 @@ SCENES = [Scene(name="kelvin_helmholtz", description="KH instability (McNally et
                              "switch": {"kind": "morris_monaghan", "alpha_min": ALPHA_MIN,
                                         "alpha_max": ALPHA_MAX},
                              "conductivity": {"alpha": 1.0}},
-                plot=plot, diagnostics=diagnostics)]
+                plot=plot, diagnostics=diagnostics, min_particles=7,
+                particles="particles per side, rounded up to even (n^2 in all)",
+                # the linear growth rate is of this profile, gamma and pressure
+                reference_in_diagnostics=True)]

@@ -157,12 +157,13 @@ def diagnostics(snaps, d):
             "rho_max_exact": RHO0 * (GAMMA + 1) / (GAMMA - 1)}
 
 
-def plot(snap, path, d):
+def plot(snap, path, d, valid=True):
     x = np.asarray(snap["x"])
     r = np.sqrt((x**2).sum(axis=1))
     t = float(snap["t"])
     rl = np.linspace(0, 0.5, 400)
-    line = S.profile(rl, t, E, RHO0, GAMMA, d)["rho"] if t > 0 else np.full_like(rl, RHO0)
+    line = (S.profile(rl, t, E, RHO0, GAMMA, d)["rho"] if t > 0 else np.full_like(rl, RHO0)) \
+        if valid else None
     shown = dict(snap)
     if d == 3:  # a slab |z| < dx through the centre
         keep = np.abs(x[:, 2]) < 1.5 * np.min(snap["h"])
@@ -177,8 +178,13 @@ def make(d):
                  model=model(d), t_end=T_END[d], initial=lambda n: initial(n, d),
                  default_n=DEFAULT_N[d], dimension=d,
                  dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0}},
-                 exact=lambda s: exact(s, d), plot=lambda s, p: plot(s, p, d),
-                 diagnostics=lambda ss: diagnostics(ss, d))
+                 exact=lambda s: exact(s, d), plot=lambda s, p, valid=True: plot(s, p, d, valid),
+                 diagnostics=lambda ss: diagnostics(ss, d),
+                 particles=f"particles per side, rounded up to even ({'n^2' if d == 2 else 'n^3'} "
+                           "in all)", min_particles=5, reference_in_diagnostics=True,
+                 # the similarity solution is a blast in an infinite medium
+                 exact_until=S.time_at_radius(0.5, E, RHO0, GAMMA, d),
+                 exact_until_why="the blast wave reaches the faces of the periodic box (r = 0.5)")
 
 
 SCENES = [make(2), make(3)]

@@ -76,8 +76,15 @@ def diagnostics(snaps):
     return {f"{k}_l1_window": float(np.mean(np.abs(got[k][w] - e[k][w]))) for k in got}
 
 
-def plot(snap, path):
-    U.plot_1d("sod", snap, path, exact(snap))
+def plot(snap, path, valid=True):
+    U.plot_1d("sod", snap, path, exact(snap) if valid else None)
+
+
+def exact_until():
+    """The last time the two Riemann problems' waves stay apart: each fan must stay in
+    its half of the box (|x| <= 0.5 around 0, the rest around +-1); 0.285 for Sod."""
+    slowest, fastest = riemann.wave_speeds(LEFT, RIGHT, GAMMA)
+    return 0.5 / max(-slowest, fastest)
 
 
 SCENES = [Scene(name="sod", description="Sod shock tube, gamma 1.4, periodic [-1, 1) with "
@@ -85,4 +92,9 @@ SCENES = [Scene(name="sod", description="Sod shock tube, gamma 1.4, periodic [-1
                 initial=initial, default_n=400, dimension=1,
                 dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0},
                              "conductivity": {"alpha": 1.0}},
-                exact=exact, plot=plot, diagnostics=diagnostics)]
+                exact=exact, plot=plot, diagnostics=diagnostics,
+                particles="particles in [-0.5, 0) on the dense side, rounded up to a multiple "
+                          "of 4 (2.25 n in all)", min_particles=13,
+                exact_until=exact_until(), reference_in_diagnostics=True,
+                exact_until_why="the waves of the interfaces at x = 0 and x = +-1 meet at "
+                                "|x| = 0.5")]

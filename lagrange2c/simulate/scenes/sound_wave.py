@@ -50,9 +50,9 @@ def exact(snap):
     return {"rho": s["rho"], "vx": s["v"], "pressure": s["p"]}
 
 
-def plot(snap, path, d):
+def plot(snap, path, d, valid=True):
     name = f"sound_wave_{d}d"
-    e = exact(snap)
+    e = exact(snap) if valid else None
     if d == 1:
         return U.plot_1d(name, snap, path, e)
     # many particles share each x: plot the perturbation vs x like 1D
@@ -65,7 +65,9 @@ def make(d):
         description=f"{d}D linear sound wave (A = 1e-4, lambda = 1, c_s = 1), one period",
         model=model(d), t_end=1.0, initial=lambda n: initial(n, d),
         default_n=DEFAULT_N[d], dimension=d, dissipation={}, exact=exact,
-        plot=lambda snap, path: plot(snap, path, d))
+        plot=lambda snap, path, valid=True: plot(snap, path, d, valid),
+        particles="particles in the box" if d == 1 else f"particles per side (n^{d} in all)",
+        min_particles=6)
 
 
 SCENES = [make(1), make(2), make(3)]

@@ -96,7 +96,7 @@ def diagnostics(snaps):
     return out
 
 
-def plot(snap, path):
+def plot(snap, path, valid=True):
     U.plot_2d("square", snap, path, color="rho")
 
 
@@ -110,7 +110,9 @@ PE_MODEL = dataclasses.replace(MODEL, name="pressure_entropy_gas_2d", weight="A*
 
 SCENES = [Scene(name="square", description="hydrostatic square, rho 4 | 1, P = 2.5, at rest",
                 model=MODEL, t_end=1.0, initial=initial, default_n=32, dimension=2,
-                exact=exact, plot=plot, diagnostics=diagnostics)]
+                exact=exact, plot=plot, diagnostics=diagnostics, min_particles=5,
+                particles="particles per side outside the square, rounded up to a multiple "
+                          "of 4 (7 n^2/4 in all: the square holds twice the density)")]
 SCENES.append(dataclasses.replace(
     SCENES[0], name="square_pressure_entropy", model=PE_MODEL,
     description="hydrostatic square with pressure-entropy SPH (derived from its Lagrangian), "
