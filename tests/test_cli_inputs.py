@@ -18,7 +18,10 @@ def cli(*args):
     """The CLI in this process (no compile needed here): (exit code, stdout, stderr)."""
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main([str(a) for a in args])
+        try:
+            code = main([str(a) for a in args])
+        except SystemExit as exit_:  # argparse's own checks (--threads -1...)
+            code = exit_.code
     return code, out.getvalue(), err.getvalue()
 
 

@@ -148,17 +148,7 @@ def test_a_run_too_large_for_memory_is_refused_before_allocating(scene, n):
         run_scene(get(scene), n=n, write_files=False)
 
 
-@pytest.mark.parametrize("t_end, match", [("-1", "must be above 0"), ("nan", "must be finite"),
-                                          ("inf", "must be finite"), ("0", "must be above 0")])
-def test_a_bad_t_end_on_the_command_line_is_one_line_not_a_zero_step_run(tmp_path, t_end,
-                                                                         match):
-    code, line = cli("run", "sod", "--t-end", t_end, "--out", tmp_path / "o")
-    assert code == 2 and f"t_end: {match}" in line
-
-
-def test_a_zero_particle_count_on_the_command_line_is_refused(tmp_path):
-    code, line = cli("run", "sod", "--particles", "0", "--out", tmp_path / "o")
-    assert code == 2 and "particles: must be at least 1" in line
+# the command line's own mistakes (--t-end, --particles...): tests/test_run_arguments.py
 
 
 def test_a_run_output_that_is_a_file_is_refused_before_compiling(tmp_path):

@@ -22,8 +22,8 @@ class Scene:
     ``exact(snapshot)`` returns reference values at the particles' positions
     for the snapshot's time, e.g. {"rho": ..., "vx": ..., "pressure": ...}; the
     runner reports the mean absolute difference of each as ``<name>_l1``.
-    ``plot(snapshot, path)`` writes a PNG of the final state (against the exact
-    solution where one exists).
+    ``plot(snapshot, path, valid=True)`` writes a PNG of the final state (against the
+    exact solution where one exists and ``valid``: see ``reference_problem``).
 
     ``model`` is a :class:`SpecBuilder` (a variant: ``dataclasses.replace`` on it)
     or, from a scene file, the :class:`ModelSpec` loaded from its model file.
