@@ -14,6 +14,7 @@ import os
 import statistics
 import sys
 import tempfile
+import textwrap
 import time
 from pathlib import Path
 
@@ -318,10 +319,10 @@ def _threads_option(s):
                         "idle ones sleep, OMP_WAIT_POLICY=passive)")
 
 
-def _command(sub, name, summary, description):
+def _command(sub, name, summary, description, **kw):
     """A subcommand: ``summary`` in the list of commands, ``description`` on its --help."""
     return sub.add_parser(name, help=summary, description=f"{summary[0].upper()}{summary[1:]}. "
-                          f"{description}")
+                          f"{description}", **kw)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -331,7 +332,23 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"lagrange2c: error: {one_line(message)} (see `{self.prog} --help`)\n")
 
 
-def parser():
+def _scene_particles_epilog():
+    """What --particles counts in each built-in scene (for `run --help` only: building
+    the registry imports SymPy, which no other command line needs)."""
+    from lagrange2c.simulate.scenes import SCENES
+
+    return "--particles N in each scene:\n" + "\n".join(
+        textwrap.fill(f"{name}: {scene.particles}; default {scene.default_n}, at least "
+                      f"{scene.min_particles}", width=78, initial_indent="  ",
+                      subsequent_indent="      ") for name, scene in SCENES.items())
+
+
+class _RunHelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the epilog's one line per scene (the description is wrapped by hand)."""
+
+
+def parser(scene_help=False):
+    """The command line; ``scene_help``: `run --help` lists what --particles counts."""
     p = _Parser(prog="lagrange2c", description=(
         "Compile symbolic SPH Lagrangians to fast, standalone C."))
     from lagrange2c import __version__
@@ -401,7 +418,10 @@ def parser():
                  "Derives, compiles and integrates the scene in C; writes snapshots (SWIFT "
                  "layout), summary.json and plots to --out, and prints the errors against "
                  "the exact solution (where one applies) and the scene's diagnostics. "
-                 "`lagrange2c scenes` says what --particles counts in each scene.")
+                 "`lagrange2c scenes` says what --particles counts in each scene.",
+                 formatter_class=_RunHelpFormatter,
+                 epilog=_scene_particles_epilog() if scene_help else None)
+    s.description = textwrap.fill(s.description, width=78)
     s.add_argument("scene", nargs="?", help="built-in scene name or SCENE.toml")
     s.add_argument("--out", help="output directory (default: lagrange2c-run/<scene>)")
     s.add_argument("--overwrite", action="store_true",
@@ -471,7 +491,9 @@ def _error(message):
 
 
 def main(argv=None):
-    args = parser().parse_args(argv)
+    argv = sys.argv[1:] if argv is None else argv
+    run_help = bool(argv) and argv[0] == "run" and ("-h" in argv or "--help" in argv)
+    args = parser(scene_help=run_help).parse_args(argv)
     try:
         return args.func(args)
     except CompileError as exc:

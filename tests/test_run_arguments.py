@@ -110,8 +110,14 @@ def test_the_scene_listing_and_run_help_say_what_particles_counts():
         assert f"--particles N: {scene.particles}; default {scene.default_n}, at least " \
                f"{scene.min_particles}" in text.getvalue(), name
     assert "particles per side" in text.getvalue() and "dense side" in text.getvalue()
-    help_text = " ".join(parser()._subparsers._group_actions[0].choices["run"].format_help().split())
+    help_text = io.StringIO()
+    with contextlib.redirect_stdout(help_text), pytest.raises(SystemExit):
+        main(["run", "--help"])
+    help_text = " ".join(help_text.getvalue().split())
     assert "lagrange2c scenes" in help_text and "--overwrite" in help_text
+    for name, scene in SCENES.items():  # the same per scene in `run --help`
+        assert f"{name}: {scene.particles}; default {scene.default_n}, at least " \
+               f"{scene.min_particles}" in help_text, name
 
 
 def _previous_run(out, snapshots=3, listed=True):

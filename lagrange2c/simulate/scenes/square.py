@@ -112,7 +112,8 @@ SCENES = [Scene(name="square", description="hydrostatic square, rho 4 | 1, P = 2
                 model=MODEL, t_end=1.0, initial=initial, default_n=32, dimension=2,
                 exact=exact, plot=plot, diagnostics=diagnostics, min_particles=5,
                 particles="particles per side outside the square, rounded up to a multiple "
-                          "of 4 (7 n^2/4 in all: the square holds twice the density)")]
+                          "of 4 (7 n^2/4 in all: the square holds 4 times the density at half "
+                          "the spacing)")]
 SCENES.append(dataclasses.replace(
     SCENES[0], name="square_pressure_entropy", model=PE_MODEL,
     description="hydrostatic square with pressure-entropy SPH (derived from its Lagrangian), "
