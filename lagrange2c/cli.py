@@ -235,9 +235,10 @@ def _run_report(scene, summary):
         for k, v in diagnostics.items():
             if isinstance(v, (int, float)):
                 lines.append(f"    {k} = {v:.4g}")
-        series = [k for k, v in diagnostics.items() if isinstance(v, list) and k != "t"]
-        if series:
-            lines.append(f"    (against t, plotted: {', '.join(series)})")
+        t = diagnostics.get("t") or [summary["t_end"]]
+        for k, v in diagnostics.items():  # a time series: its last value (plotted against t)
+            if isinstance(v, list) and v and k != "t" and not k.startswith("t_"):
+                lines.append(f"    {k} = {v[-1]:.4g} at t = {t[-1]:.4g}")
     elif "diagnostics_skipped" in summary:
         why = summary["diagnostics_skipped"]
         lines.append("  no diagnostics either: they compare with the same reference"

@@ -124,18 +124,16 @@ def conservation(spec, state):
     energy = {"conserved": True}
     if diss is not None and sim.heat_field is None:
         energy = {"conserved": False,
-                  "reason": "the dissipation turns kinetic energy into heat that no "
-                            "particle field of the model's u takes up (the change is the "
-                            "energy dissipated: dam break n = 8 to t = 0.6, 3e-3 with its "
-                            "viscosity, 1e-6 without)"}
+                  "reason": "the dissipation's heat goes into no particle field (the "
+                            "model's u has none): the change is mostly energy dissipated"}
     reasons = []
     if np.asarray(state.get("fixed", False)).any():
         reasons.append("the walls (fixed particles) push on the fluid")
     density = spec.expanded_density()
     external = [a for a in AXES[:spec.dimension] if density.has(coordinate(a))]
     if external:
-        reasons.append(f"the Lagrangian depends on position ({', '.join(external)}: an "
-                       "external potential or frame)")
+        reasons.append(f"the Lagrangian depends on {', '.join(external)} (an external "
+                       "potential or frame)")
     momentum = {"conserved": not reasons}
     if reasons:
         momentum["reason"] = "; ".join(reasons)
