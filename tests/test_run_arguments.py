@@ -129,7 +129,7 @@ def _previous_run(out, snapshots=3, listed=True):
         with h5py.File(out / name, "w") as f:
             f.create_group("Code").attrs["Code"] = np.bytes_("lagrange2c")
     (out / "sound_wave_1d.png").write_bytes(b"png")
-    summary = {"scene": "sound_wave_1d"}
+    summary = {"scene": "sound_wave_1d", "n": 8}
     if listed:
         summary["files"] = names + ["sound_wave_1d.png", "summary.json", "../escape.txt"]
     (out / "summary.json").write_text(json.dumps(summary))
@@ -183,10 +183,13 @@ def test_overwrite_replaces_a_previous_run_and_keeps_the_users_files(tmp_path):
     assert code == 2 and "holds a previous run" in line
 
 
-def test_a_users_file_a_run_would_replace_is_refused_even_with_overwrite(tmp_path, no_derivation):
+@pytest.mark.parametrize("name, content", [("snapshot_0001.hdf5", b"the user's own snapshot"),
+                                           ("summary.json", b'{"my": "summary"}')])
+def test_a_users_file_a_run_would_replace_is_refused_even_with_overwrite(tmp_path, no_derivation,
+                                                                         name, content):
     out = tmp_path / "o"
     out.mkdir()
-    (out / "snapshot_0001.hdf5").write_bytes(b"the user's own snapshot")
+    (out / name).write_bytes(content)
     code, line = refused("run", "sound_wave_1d", "--out", out, "--overwrite")
-    assert code == 2 and "snapshot_0001.hdf5 exists and is not a lagrange2c run's" in line
-    assert (out / "snapshot_0001.hdf5").read_bytes() == b"the user's own snapshot"
+    assert code == 2 and f"{name} exists and is not a lagrange2c run's" in line
+    assert (out / name).read_bytes() == content

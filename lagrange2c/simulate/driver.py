@@ -162,13 +162,14 @@ def _reference(scene, t_end):
     return {"valid": True} if problem is None else {"valid": False, "reason": problem}
 
 
-def _diagnostics(scene, snaps, reference):
-    """The scene's diagnostics, and per snapshot (for the plot) where they are numbers
-    of the final state only: up to 50 evaluations on the snapshots so far."""
+def _diagnostics(scene, snaps, reference, per_snapshot=True):
+    """The scene's diagnostics, and (``per_snapshot``, for the plot) the same against t
+    where they are numbers of the final state only: up to 50 evaluations on the
+    snapshots so far."""
     if scene.diagnostics is None or (scene.reference_in_diagnostics and not reference["valid"]):
         return None, None
     final = scene.diagnostics(snaps)
-    if "t" in final:  # already a time series
+    if "t" in final or not per_snapshot:  # already a time series, or no plot
         return final, final
     picks = sorted(set(np.linspace(0, len(snaps) - 1, min(len(snaps), 50)).round().astype(int)))
     rows = [scene.diagnostics(snaps[:k + 1]) for k in picks]
@@ -276,7 +277,7 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
         "conservation": conservation(model.spec, state),
         "particle_steps_per_second": float(integ.steps * len(state["m"]) / wall) if wall else 0.0,
     }
-    diagnostics, series = _diagnostics(scene, snaps, reference)
+    diagnostics, series = _diagnostics(scene, snaps, reference, per_snapshot=write_files)
     if diagnostics is not None:
         summary["diagnostics"] = diagnostics
     elif scene.diagnostics is not None:

@@ -44,19 +44,29 @@ def _written_by_us(path):
     return (code.decode("utf-8", "replace") if isinstance(code, bytes) else str(code)) == "lagrange2c"
 
 
+def _summary_of_a_run(path):
+    """The summary dict if ``path`` is a run's summary.json (a JSON object naming its
+    scene and particle count), else None: a user's own summary.json is not ours."""
+    if not _regular(path):
+        return None
+    try:
+        with open(path, "rb") as fh:
+            doc = json.loads(fh.read(50_000_000))
+    except (ValueError, OSError):
+        return None
+    return doc if isinstance(doc, dict) and {"scene", "n"} <= set(doc) else None
+
+
 def previous_run(out):
     """The files of a previous run in ``out`` (sorted names; [] if none or no directory)."""
     out = Path(out)
     if not out.is_dir():
         return []
     found = set()
-    summary = out / SUMMARY
-    if _regular(summary):
+    summary = _summary_of_a_run(out / SUMMARY)
+    if summary is not None:
         found.add(SUMMARY)
-        try:
-            listed = json.loads(summary.read_bytes()[:10_000_000]).get("files", [])
-        except (ValueError, AttributeError, OSError):
-            listed = []
+        listed = summary.get("files", [])
         if isinstance(listed, list):
             found.update(name for name in listed if isinstance(name, str)
                          and _OURS.fullmatch(name) and _regular(out / name))
