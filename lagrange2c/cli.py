@@ -494,7 +494,7 @@ def _error(message):
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     run_help = bool(argv) and argv[0] == "run" and ("-h" in argv or "--help" in argv)
-    args = parser(scene_help=run_help).parse_args(argv)
+    args = (parser(scene_help=True) if run_help else parser()).parse_args(argv)
     try:
         return args.func(args)
     except CompileError as exc:
