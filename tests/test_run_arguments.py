@@ -193,3 +193,16 @@ def test_a_users_file_a_run_would_replace_is_refused_even_with_overwrite(tmp_pat
     code, line = refused("run", "sound_wave_1d", "--out", out, "--overwrite")
     assert code == 2 and f"{name} exists and is not a lagrange2c run's" in line
     assert (out / name).read_bytes() == content
+
+
+def test_a_rerun_into_the_default_directory_replaces_the_previous_run(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "lagrange2c-run" / "sound_wave_1d"
+    argv = ["run", "sound_wave_1d", "--particles", "8", "--t-end", "0.01", "--threads", "1"]
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(argv + ["--snapshots", "4"]) == 0
+        (out / "notes.txt").write_text("the user's")
+        assert main(argv + ["--snapshots", "2"]) == 0  # no --out: the tool's own directory
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["notes.txt", "snapshot_0000.hdf5", "snapshot_0001.hdf5",
+                     "snapshot_0002.hdf5", "sound_wave_1d.png", "summary.json"]
