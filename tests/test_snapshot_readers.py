@@ -211,7 +211,7 @@ def test_a_run_starts_from_a_users_npz_initial_conditions(tmp_path):
     h = 1.2 * m / np.where(x < 0, 1.0, 0.125)  # h = eta m / rho in 1D
     A = np.where(x < 0, 1.0 / 1.0**1.4, 0.1 / 0.125**1.4)  # P / rho^gamma
     np.savez(tmp_path / "ic.npz", x=x[:, None], v=np.zeros((len(x), 1)), m=m, h=h, A=A)
-    (tmp_path / "s.toml").write_text('[scene]\nbase = "sod"\nsnapshot = "ic.npz"\n'
+    (tmp_path / "s.toml").write_text('[scene]\nbase = "sod_classic"\nsnapshot = "ic.npz"\n'
                                      't_end = 0.01\nn_outputs = 1\n')
     scene, _ = load_scene_file(tmp_path / "s.toml")
     summary = run_scene(scene, out=tmp_path / "out")

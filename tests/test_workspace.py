@@ -86,7 +86,7 @@ def test_integrator_with_its_workspace_matches_steps_without():
     from lagrange2c.simulate.driver import scene_model
     from lagrange2c.simulate.scenes import get
 
-    scene = get("sod")
+    scene = get("sod_classic")  # (no switch: the state needs no alpha)
     state = scene.initial(100)
     model = scene_model(scene, state)
     cols = particle_state(model.equations, state["x"], state["v"], state["m"], state["h"],

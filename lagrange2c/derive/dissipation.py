@@ -9,7 +9,12 @@ with v_sig = c_i + c_j - beta w (Monaghan 1997), dW_ij the mean of the two
 kernels, rho_ij the mean density; v_sig is held fixed in the differentiation,
 as usual.  The friction force is F_i = -dD/dv_i and the dissipated power
 w dD/dw (= 2 D) heats both particles equally, so total energy is conserved.
-Conductivity (Price 2008) moves u between particles at v_sig = sqrt(|P_i - P_j|/rho_ij).
+Conductivity (Price 2008) moves u between particles at v_sig = sqrt(|P_i - P_j|/rho_ij)
+(``signal = "pressure"``, the default) or at the pair's approach speed |v_ij . r_ij|/r
+(``signal = "approach"``, Wadsley, Veeravalli & Couchman 2008; Phantom's choice with
+gravity, where a pressure jump in hydrostatic balance must not conduct).  On Sod (n = 400,
+Wendland C4, eta 1, switch) the approach speed gives rho 2.67e-3 against 3.01e-3 but P
+3.15e-3 against 2.86e-3 (the contact's pressure blip stays): not the default.
 
 With a weighted interpolant (``[lagrangian] weight``, rho_i = sum_j m_j w_j W_ij) the
 pair density rho_ij is the mean of the mass densities rho_i / w_i, not of the
@@ -27,6 +32,9 @@ from lagrange2c.derive.recipe import kernel_w, particle_substitution
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Assignment, Pass
 from lagrange2c.ir.pairs import RINV, R, particle, separation
+
+#: the conductivity's signal speeds ([dissipation.conductivity] signal)
+CONDUCTIVITY_SIGNALS = ("pressure", "approach")
 
 
 def _mean_kernel_derivative(spec):
@@ -87,7 +95,8 @@ def dissipation_pass(spec, diss, variation_to_pair_form, balance=None):
             after.append(Assignment(particle(f"viscosity_force_{a}", i), acc))
         heat += w_neg * dD_dw / 2  # half of the pair's dissipated power to each particle
     if diss.conductivity_alpha is not None:
-        vsig_u = sp.sqrt(sp.Abs(particle("pressure", i) - particle("pressure", j)) / rho_bar)
+        vsig_u = sp.Abs(w) if diss.conductivity_signal == "approach" else \
+            sp.sqrt(sp.Abs(particle("pressure", i) - particle("pressure", j)) / rho_bar)
         heat += (diss.conductivity_alpha * m_i * m_j * vsig_u
                  * (particle("u", i) - particle("u", j)) / rho_bar * dW)
     heat_acc = sp.Symbol("heating_sum", real=True)

@@ -63,13 +63,15 @@ class Dissipation:
 
     Viscosity is Monaghan's (1997) signal-velocity form, written as a Rayleigh
     dissipation function that the tool differentiates; conductivity is Price's
-    (2008) pair flux of u with v_sig = sqrt(|P_i - P_j|/rho_ij); the switch is
+    (2008) pair flux of u with v_sig = sqrt(|P_i - P_j|/rho_ij) (or the approach speed);
+    the switch is
     Morris & Monaghan's (1997) per-particle alpha.
     """
 
     viscosity_alpha: sp.Rational | None = None
     viscosity_beta: sp.Rational = sp.Integer(2)
     conductivity_alpha: sp.Rational | None = None
+    conductivity_signal: str = "pressure"  # or "approach": |v_ij . r_ij|/r (Wadsley et al. 2008)
     switch_alpha_min: sp.Rational | None = None  # None: constant alpha
     switch_alpha_max: sp.Rational = sp.Integer(1)
     switch_decay: sp.Rational = sp.Rational(1, 10)  # tau = h / (decay * c)

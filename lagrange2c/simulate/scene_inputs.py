@@ -14,6 +14,7 @@ import math
 import numbers
 from pathlib import Path
 
+from lagrange2c.derive.dissipation import CONDUCTIVITY_SIGNALS
 from lagrange2c.errors import SpecError
 from lagrange2c.fileio import memory_budget, read_input
 from lagrange2c.front.exprparse import exact_number
@@ -23,11 +24,14 @@ from lagrange2c.ir.model import Dissipation
 # (default, low, high) of each dissipation coefficient; None: another key's value
 _TERMS = {
     "viscosity": {"alpha": (1.0, 0, 100), "beta": (2.0, 0, 100)},
-    "conductivity": {"alpha": (1.0, 0, 100)},
+    "conductivity": {"alpha": (1.0, 0, 100), "signal": ("pressure", None, None)},
     "switch": {"kind": ("morris_monaghan", None, None), "alpha_min": (0.1, 0, 100),
                "alpha_max": (None, 0, 100)},
 }
 SWITCHES = ("morris_monaghan",)
+# the keys whose value is a name, with the names allowed
+_NAMES = {("switch", "kind"): ("switch", SWITCHES),
+          ("conductivity", "signal"): ("conductivity signal", CONDUCTIVITY_SIGNALS)}
 MAX_OUTPUTS = 100_000
 # float64 words per particle a run keeps: x, v, a, m, h, rho, P, u, fields, work arrays
 WORDS_PER_PARTICLE_AND_DIMENSION, WORDS_PER_PARTICLE = 4, 24
@@ -86,10 +90,11 @@ def dissipation_from(config, where="[scene.dissipation]"):
                                 f"use {', '.join(_TERMS[term])}")
         for key, (default, low, high) in _TERMS[term].items():
             value = table.get(key, default)
-            if key == "kind":
-                if value not in SWITCHES:
-                    raise fail_at(f"{term}.{key}")(f"unknown switch {show(value)}; "
-                                                   f"available: {', '.join(SWITCHES)}")
+            if (term, key) in _NAMES:
+                what, allowed = _NAMES[term, key]
+                if value not in allowed:
+                    raise fail_at(f"{term}.{key}")(f"unknown {what} {show(value)}; "
+                                                   f"available: {', '.join(allowed)}")
             elif value is not None:
                 value = exact_number(number(value, fail_at(f"{term}.{key}"), low=low, high=high))
             values[term, key] = value
@@ -103,6 +108,7 @@ def dissipation_from(config, where="[scene.dissipation]"):
     kw = {"viscosity_alpha": values.get(("viscosity", "alpha")),
           "viscosity_beta": values.get(("viscosity", "beta")),
           "conductivity_alpha": values.get(("conductivity", "alpha")),
+          "conductivity_signal": values.get(("conductivity", "signal")),
           "switch_alpha_min": values.get(("switch", "alpha_min")),
           "switch_alpha_max": values.get(("switch", "alpha_max"))}
     return Dissipation(**{k: v for k, v in kw.items() if v is not None})

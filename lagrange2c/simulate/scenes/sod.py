@@ -10,6 +10,8 @@ all, and up to t = 0.2 the waves of the second interface stay outside
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from lagrange2c.front.builder import SpecBuilder
@@ -20,15 +22,28 @@ from lagrange2c.simulate.scenes.base import Scene
 GAMMA = 1.4
 LEFT, RIGHT = (1.0, 0.0, 1.0), (0.125, 0.0, 0.1)  # (rho, v, P)
 WINDOW = 0.4
-ETA = 1.2
-KERNEL = "quintic_spline"
+# The scheme (issue 20): Wendland C4 with eta 1.1 (~4.4 neighbours, against ~7.2 of the
+# quintic with eta 1.2, whose smoothing cost most of the error) and the Morris & Monaghan
+# switch, alpha 0.1 away from shocks. n = 400: L1 rho/v/P 2.89e-3/5.03e-3/2.67e-3 against
+# sod_classic's 4.83e-3/1.09e-2/5.05e-3 (benchmarks/results/sod_accuracy.md).
+# (kernel, eta, dissipation) of "sod" and of "sod_classic", the scheme before issue 20
+SCHEME = ("wendland_c4", 1.1, {"viscosity": {"alpha": 1.0, "beta": 2.0},
+                               "conductivity": {"alpha": 1.0},
+                               "switch": {"kind": "morris_monaghan", "alpha_min": 0.1}})
+CLASSIC = ("quintic_spline", 1.2, {"viscosity": {"alpha": 1.0, "beta": 2.0},
+                                   "conductivity": {"alpha": 1.0}})
 
-MODEL = SpecBuilder("sod", 1, "rho*v2/2 - rho*u", {"u": "A*rho**(gamma - 1)/(gamma - 1)"},
-                    {"gamma": GAMMA}, KERNEL, smoothing="adaptive", eta=ETA, fields=["A"],
-                    box=([-1.0], [2.0], True))
+
+def _model(kernel, eta):
+    return SpecBuilder("sod", 1, "rho*v2/2 - rho*u", {"u": "A*rho**(gamma - 1)/(gamma - 1)"},
+                       {"gamma": GAMMA}, kernel, smoothing="adaptive", eta=eta, fields=["A"],
+                       box=([-1.0], [2.0], True))
 
 
-def initial(n):
+MODEL = _model(*SCHEME[:2])
+
+
+def initial(n, kernel=SCHEME[0], eta=SCHEME[1]):
     """n = particles in [-0.5, 0) (dense side); equal masses, spacing ratio 8.
     n is rounded up to a multiple of 4 so both sides fill the box exactly."""
     n = 4 * max(1, -(-n // 4))
@@ -38,9 +53,13 @@ def initial(n):
     dense = x[:, 0] < 0
     rho = np.where(dense, LEFT[0], RIGHT[0])
     p = np.where(dense, LEFT[2], RIGHT[2])
-    m, h = U.mass_and_h(np.full(len(x), LEFT[0]), dx_l, 1, KERNEL, eta=ETA)
+    m, h = U.mass_and_h(np.full(len(x), LEFT[0]), dx_l, 1, kernel, eta=eta)
     h = np.where(dense, h, 8 * h)
     return U.state(x, np.zeros_like(x), m, h, A=p / rho**GAMMA)
+
+
+def initial_classic(n):
+    return initial(n, *CLASSIC[:2])
 
 
 def intended(n):
@@ -80,9 +99,11 @@ def plot(snap, path):
     U.plot_1d("sod", snap, path, exact(snap))
 
 
-SCENES = [Scene(name="sod", description="Sod shock tube, gamma 1.4, periodic [-1, 1) with "
-                "a mirrored interface; errors in |x| <= 0.4", model=MODEL, t_end=0.2,
-                initial=initial, default_n=400, dimension=1,
-                dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0},
-                             "conductivity": {"alpha": 1.0}},
-                exact=exact, plot=plot, diagnostics=diagnostics)]
+_SOD = Scene(name="sod", description="Sod shock tube, gamma 1.4, periodic [-1, 1) with "
+             "a mirrored interface; errors in |x| <= 0.4", model=MODEL, t_end=0.2,
+             initial=initial, default_n=400, dimension=1, dissipation=SCHEME[2],
+             exact=exact, plot=plot, diagnostics=diagnostics)
+SCENES = [_SOD, replace(_SOD, name="sod_classic", model=_model(*CLASSIC[:2]), dissipation=CLASSIC[2],
+                        initial=initial_classic,
+                        description="Sod with the scheme before issue 20: quintic, eta 1.2, "
+                                    "constant alpha 1")]
