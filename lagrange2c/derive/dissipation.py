@@ -30,11 +30,14 @@ import sympy as sp
 
 from lagrange2c.derive.recipe import kernel_w, particle_substitution
 from lagrange2c.ir import symbols as S
-from lagrange2c.ir.equations import Assignment, Pass
+from lagrange2c.ir.equations import Array, Assignment, Pass
 from lagrange2c.ir.pairs import RINV, R, particle, separation
 
 #: the conductivity's signal speeds ([dissipation.conductivity] signal)
 CONDUCTIVITY_SIGNALS = ("pressure", "approach")
+#: what the viscosity and the conductivity act on ([dissipation.viscosity] reconstruction):
+#: the pair's differences as they are, or reconstructed to the pair's midpoint
+RECONSTRUCTIONS = ("none", "limited_linear")
 
 
 def _mean_kernel_derivative(spec):
@@ -58,6 +61,94 @@ def mass_density(spec, side):
     """
     w = spec.expanded_weight().xreplace(particle_substitution(spec, side))
     return particle("rho", side) / w
+
+
+def _reconstructed(diss):
+    """The quantities whose gradients the reconstruction needs (v, u), in that order."""
+    out = []
+    if diss.viscosity_alpha is not None and diss.viscosity_reconstruction != "none":
+        out.append("v")
+    if diss.conductivity_alpha is not None and diss.conductivity_reconstruction != "none":
+        out.append("u")
+    return out
+
+
+def _gradient_names(spec, quantity):
+    """{(component, axis): array name} of the gradient of v (a tensor) or u."""
+    axes = S.axes(spec.dimension)
+    comps = [("v" + a) for a in axes] if quantity == "v" else ["u"]
+    return {(c, b): f"grad_{c}_{b}" for c in comps for b in axes}
+
+
+def gradient_arrays(spec, diss):
+    """The work arrays of the reconstruction's gradients (none without it)."""
+    return tuple(Array(name, "work", f"d{c}/d{b}, linearly exact SPH estimate")
+                 for q in _reconstructed(diss)
+                 for (c, b), name in _gradient_names(spec, q).items())
+
+
+def gradient_pass(spec, diss):
+    """Linearly exact gradients of v and u (where reconstructed), or None.
+
+    grad f_i = [sum_j V_j (f_j - f_i) grad W_ij] C_i with C_i the inverse of the matrix
+    sum_j V_j (r_j - r_i) (x) grad W_ij (V_j = m_j / mass density): exact for a linear
+    field on any particle set, so a linear flow reconstructs to zero difference.
+    """
+    quantities = _reconstructed(diss)
+    if not quantities:
+        return None
+    d = spec.dimension
+    axes = S.axes(d)
+    vol_j = particle("m", "j") / mass_density(spec, "j")
+    dw = sp.diff(kernel_w(spec, particle("h", "i")), R)
+    grad_w = {b: separation(b) * RINV * dw for b in axes}  # grad_i W_ij(h_i), sep = r_i - r_j
+    sums, after = [], []
+    moment = sp.zeros(d, d)
+    for c, a in enumerate(axes):
+        for k, b in enumerate(axes):
+            acc = sp.Symbol(f"moment_{a}_{b}_sum", real=True)
+            sums.append(Assignment(acc, -vol_j * separation(a) * grad_w[b]))
+            moment[c, k] = acc
+    inverse = moment.inv() if d > 1 else sp.Matrix([[1 / moment[0, 0]]])
+    for q in quantities:
+        names = _gradient_names(spec, q)
+        for comp in dict.fromkeys(c for c, _ in names):
+            raw = []
+            for b in axes:
+                acc = sp.Symbol(f"grad_{comp}_{b}_sum", real=True)
+                sums.append(Assignment(acc, vol_j * (particle(comp, "j") - particle(comp, "i"))
+                                       * grad_w[b]))
+                raw.append(acc)
+            for k, b in enumerate(axes):
+                value = sum(raw[c] * inverse[c, k] for c in range(d))
+                after.append(Assignment(particle(names[comp, b], "i"), value))
+    return Pass(name="gradient_pass",
+                doc="linearly exact gradients of what the dissipation reconstructs",
+                neighbours="gather", skip_self=True, sums=tuple(sums), after=tuple(after))
+
+
+def _limited_midpoint_difference(spec, quantity, diff):
+    """(a pair difference f_i - f_j reconstructed to the midpoint, limited).
+
+    f_i - f_j - Phi_ij (grad f_i + grad f_j) . r_ij / 2, with Rosswog's (2020) van Leer
+    limiter Phi_ij = max(0, 4 s_i s_j / (s_i + s_j)^2) of the slopes s = r_ij . grad f . r_ij:
+    1 where the two slopes agree (smooth flow: the difference is second order), 0 where
+    they differ in sign or much in size (a shock keeps its full dissipation).  Then clipped
+    to lie between 0 and the plain difference, so the dissipation only ever weakens and
+    keeps its sign (positive heating, no anti-diffusion).  Along r_ij for v.
+    """
+    axes = S.axes(spec.dimension)
+    names = _gradient_names(spec, quantity)
+    comps = dict.fromkeys(c for c, _ in names)
+    unit = {a: separation(a) * RINV for a in axes}
+
+    def slope(side):  # grad f_side . r_ij, along r_ij / r for v (c[1:]: vx -> x)
+        return sum((unit[c[1:]] if quantity == "v" else 1) * particle(names[c, b], side)
+                   * separation(b) for c in comps for b in axes)
+    s_i, s_j = slope("i"), slope("j")
+    phi = sp.Max(0, 4 * s_i * s_j / sp.Max((s_i + s_j) ** 2, sp.Float(1e-300)))
+    star = diff - phi * (s_i + s_j) / 2
+    return sp.Max(sp.Min(star, sp.Max(diff, 0)), sp.Min(diff, 0))
 
 
 def dissipation_pass(spec, diss, variation_to_pair_form, balance=None):
@@ -85,8 +176,17 @@ def dissipation_pass(spec, diss, variation_to_pair_form, balance=None):
     heat = sp.Integer(0)
     if diss.viscosity_alpha is not None:
         kappa = -alpha * m_i * m_j * vsig * dW / rho_bar
-        D = kappa * w_neg**2 / 2  # Rayleigh dissipation function of the pair
+        # limited reconstruction: kappa scaled by lam = w_eff / w_neg in [0, 1], held fixed
+        # like v_sig, so D stays a Rayleigh function of w and heats by w dD/dw >= 0
+        lam = sp.Symbol("lam", positive=True)
+        D = kappa * lam * w_neg**2 / 2  # Rayleigh dissipation function of the pair
         dD_dw = sp.diff(D, w_neg)
+        if diss.viscosity_reconstruction == "none":
+            dD_dw = dD_dw.subs(lam, 1)
+        else:
+            w_eff = sp.Symbol("w_limited", real=True)  # between w_neg and 0
+            pair.append(Assignment(w_eff, sp.Min(0, _limited_midpoint_difference(spec, "v", w))))
+            dD_dw = sp.expand(dD_dw.subs(lam, w_eff / w_neg))
         for a, dv in zip(axes, v_rel):
             # dD/dv_i = dD/dw * dw/dv_i (w_neg = w where it is not zero)
             dw_dv = sp.diff(w, particle("v" + a, i))
@@ -97,8 +197,12 @@ def dissipation_pass(spec, diss, variation_to_pair_form, balance=None):
     if diss.conductivity_alpha is not None:
         vsig_u = sp.Abs(w) if diss.conductivity_signal == "approach" else \
             sp.sqrt(sp.Abs(particle("pressure", i) - particle("pressure", j)) / rho_bar)
-        heat += (diss.conductivity_alpha * m_i * m_j * vsig_u
-                 * (particle("u", i) - particle("u", j)) / rho_bar * dW)
+        du = particle("u", i) - particle("u", j)
+        if diss.conductivity_reconstruction != "none":
+            du_eff = sp.Symbol("du_limited", real=True)
+            pair.append(Assignment(du_eff, _limited_midpoint_difference(spec, "u", du)))
+            du = du_eff
+        heat += diss.conductivity_alpha * m_i * m_j * vsig_u * du / rho_bar * dW
     heat_acc = sp.Symbol("heating_sum", real=True)
     sums.append(Assignment(heat_acc, heat))
     after.append(Assignment(particle("heating", i), heat_acc / m_i))

@@ -20,7 +20,7 @@ from dataclasses import dataclass, replace
 import sympy as sp
 
 from lagrange2c import budget
-from lagrange2c.derive.dissipation import dissipation_pass, switch_rate
+from lagrange2c.derive.dissipation import dissipation_pass, gradient_arrays, gradient_pass, switch_rate
 from lagrange2c.derive.recipe import DiscreteLagrangian, discretise, particle_substitution
 from lagrange2c.errors import NotSupportedError, SpecError
 from lagrange2c.front.kernels import pieces
@@ -120,6 +120,7 @@ def _arrays(spec, has_u, momentum_differs, adaptive):
                        for a in axes]
             arrays += [Array("heating", "work", "dissipative heating rate per unit mass"),
                        Array("vsig_max", "output", "largest pair signal speed")]
+            arrays += list(gradient_arrays(spec, diss))
         if sim.heat_field is not None:
             arrays.append(Array(f"d{sim.heat_field}_dt", "output",
                                 f"rate of {sim.heat_field} from dissipative heating"))
@@ -445,7 +446,9 @@ def _derive(spec, constrained_h, heat_balance):
 
     potential_passes = tuple(_pair_potential_pass(spec, pot) for pot in spec.pair_potentials)
     if diss is not None:
-        potential_passes += (dissipation_pass(spec, diss, to_pair_form, balance),)
+        gradients = gradient_pass(spec, diss)  # (reconstructed dissipation only)
+        potential_passes += (() if gradients is None else (gradients,)) + (
+            dissipation_pass(spec, diss, to_pair_form, balance),)
     box = spec.box
     eqs = Equations(
         name=spec.name, dimension=d,

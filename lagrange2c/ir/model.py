@@ -72,6 +72,9 @@ class Dissipation:
     viscosity_beta: sp.Rational = sp.Integer(2)
     conductivity_alpha: sp.Rational | None = None
     conductivity_signal: str = "pressure"  # or "approach": |v_ij . r_ij|/r (Wadsley et al. 2008)
+    # "limited_linear": differences reconstructed to the pair's midpoint (Rosswog 2020)
+    viscosity_reconstruction: str = "none"
+    conductivity_reconstruction: str = "none"
     switch_alpha_min: sp.Rational | None = None  # None: constant alpha
     switch_alpha_max: sp.Rational = sp.Integer(1)
     switch_decay: sp.Rational = sp.Rational(1, 10)  # tau = h / (decay * c)

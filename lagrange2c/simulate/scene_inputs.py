@@ -14,7 +14,7 @@ import math
 import numbers
 from pathlib import Path
 
-from lagrange2c.derive.dissipation import CONDUCTIVITY_SIGNALS
+from lagrange2c.derive.dissipation import CONDUCTIVITY_SIGNALS, RECONSTRUCTIONS
 from lagrange2c.errors import SpecError
 from lagrange2c.fileio import memory_budget, read_input
 from lagrange2c.front.exprparse import exact_number
@@ -23,15 +23,19 @@ from lagrange2c.ir.model import Dissipation
 
 # (default, low, high) of each dissipation coefficient; None: another key's value
 _TERMS = {
-    "viscosity": {"alpha": (1.0, 0, 100), "beta": (2.0, 0, 100)},
-    "conductivity": {"alpha": (1.0, 0, 100), "signal": ("pressure", None, None)},
+    "viscosity": {"alpha": (1.0, 0, 100), "beta": (2.0, 0, 100),
+                  "reconstruction": ("none", None, None)},
+    "conductivity": {"alpha": (1.0, 0, 100), "signal": ("pressure", None, None),
+                     "reconstruction": ("none", None, None)},
     "switch": {"kind": ("morris_monaghan", None, None), "alpha_min": (0.1, 0, 100),
                "alpha_max": (None, 0, 100)},
 }
 SWITCHES = ("morris_monaghan",)
 # the keys whose value is a name, with the names allowed
 _NAMES = {("switch", "kind"): ("switch", SWITCHES),
-          ("conductivity", "signal"): ("conductivity signal", CONDUCTIVITY_SIGNALS)}
+          ("conductivity", "signal"): ("conductivity signal", CONDUCTIVITY_SIGNALS),
+          ("viscosity", "reconstruction"): ("reconstruction", RECONSTRUCTIONS),
+          ("conductivity", "reconstruction"): ("reconstruction", RECONSTRUCTIONS)}
 MAX_OUTPUTS = 100_000
 # float64 words per particle a run keeps: x, v, a, m, h, rho, P, u, fields, work arrays
 WORDS_PER_PARTICLE_AND_DIMENSION, WORDS_PER_PARTICLE = 4, 24
@@ -109,6 +113,8 @@ def dissipation_from(config, where="[scene.dissipation]"):
           "viscosity_beta": values.get(("viscosity", "beta")),
           "conductivity_alpha": values.get(("conductivity", "alpha")),
           "conductivity_signal": values.get(("conductivity", "signal")),
+          "viscosity_reconstruction": values.get(("viscosity", "reconstruction")),
+          "conductivity_reconstruction": values.get(("conductivity", "reconstruction")),
           "switch_alpha_min": values.get(("switch", "alpha_min")),
           "switch_alpha_max": values.get(("switch", "alpha_max"))}
     return Dissipation(**{k: v for k, v in kw.items() if v is not None})

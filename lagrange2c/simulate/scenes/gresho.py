@@ -54,7 +54,10 @@ def plot(snap, path):
 
 SCENES = [Scene(name="gresho", description="Gresho-Chan vortex (rho 1, gamma 5/3), stationary",
                 model=MODEL, t_end=1.0, initial=initial, default_n=32, dimension=2,
-                dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0},
+                # reconstructed viscosity (Rosswog 2020): speed L1 at n = 32, t = 1 9.27e-2
+                # against 1.21e-1 without (issue 20)
+                dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0,
+                                           "reconstruction": "limited_linear"},
                              "switch": {"kind": "morris_monaghan", "alpha_min": 0.05,
                                         "alpha_max": 1.0}},
                 exact=exact, plot=plot)]

@@ -23,11 +23,13 @@ GAMMA = 1.4
 LEFT, RIGHT = (1.0, 0.0, 1.0), (0.125, 0.0, 0.1)  # (rho, v, P)
 WINDOW = 0.4
 # The scheme (issue 20): Wendland C4 with eta 1.1 (~4.4 neighbours, against ~7.2 of the
-# quintic with eta 1.2, whose smoothing cost most of the error) and the Morris & Monaghan
-# switch, alpha 0.1 away from shocks. n = 400: L1 rho/v/P 2.89e-3/5.03e-3/2.67e-3 against
+# quintic with eta 1.2, whose smoothing cost most of the error), the Morris & Monaghan
+# switch (alpha 0.1 away from shocks) and the viscosity on velocities reconstructed to
+# the pair midpoint (Rosswog 2020). n = 400: L1 rho/v/P 2.65e-3/3.91e-3/2.40e-3 against
 # sod_classic's 4.83e-3/1.09e-2/5.05e-3 (benchmarks/results/sod_accuracy.md).
 # (kernel, eta, dissipation) of "sod" and of "sod_classic", the scheme before issue 20
-SCHEME = ("wendland_c4", 1.1, {"viscosity": {"alpha": 1.0, "beta": 2.0},
+SCHEME = ("wendland_c4", 1.1, {"viscosity": {"alpha": 1.0, "beta": 2.0,
+                                             "reconstruction": "limited_linear"},
                                "conductivity": {"alpha": 1.0},
                                "switch": {"kind": "morris_monaghan", "alpha_min": 0.1}})
 CLASSIC = ("quintic_spline", 1.2, {"viscosity": {"alpha": 1.0, "beta": 2.0},
