@@ -144,9 +144,14 @@ def plan(mode):
                 build = (lambda sc=sc, k=k: adaptive_variant(sc, k, ETA[k]))  # noqa: E731
             P.append((name, label, build, ns, t_end, key, dx))
 
-    ad("sod", ["quintic_spline", "cubic_spline"] + ([] if quick else ["wendland_c4"]),
-       [50, 100, 200] if quick else [50, 100, 200, 400, 800], None, "rho_l1_window",
+    n_sod = [50, 100, 200] if quick else [50, 100, 200, 400, 800]
+    # the default (Wendland C4, issue 20), the other kernels with its dissipation, and the
+    # scheme before issue 20 (benchmarks/results/sod_accuracy.md has every norm and PySPH's
+    # TSPH, ADKE and MAGMA2 at equal n)
+    ad("sod", ["wendland_c4", "quintic_spline", "cubic_spline"], n_sod, None, "rho_l1_window",
        lambda n: 0.5 / n)
+    P.append(("sod", "sod_classic: quintic eta=1.2, alpha 1 (before issue 20)",
+              lambda: get("sod_classic"), n_sod, None, "rho_l1_window", lambda n: 0.5 / n))
     ad("gresho", ["quintic_spline", "cubic_spline"] + ([] if quick else ["wendland_c4"]),
        [12, 16, 24] if quick else [16, 24, 32, 48], 0.25 if quick else 1.0, "speed_l1",
        lambda n: 1.0 / n)
