@@ -115,7 +115,10 @@ def markdown(rows, command):
              "and C compile (or cache load) / PySPH's app.setup() (code generation and Cython "
              "compile, or its cache); cold = the first n of each scheme, into an empty cache; "
              "integration = the step loop. PySPH's example takes a fixed dt = 1e-4 (2000 "
-             "steps); lagrange2c's step is adaptive (Courant 0.3).", "",
+             "steps); lagrange2c's step is adaptive (Courant 0.3). lagrange2c's warm compile "
+             "still derives the equations with SymPy (only the C compile is cached), PySPH's "
+             "loads its compiled module; the machine ran other jobs meanwhile (load ~7 on 2 "
+             "cores), so compare seconds within a row's n, not across runs.", "",
              "`sod` is lagrange2c's default scheme since issue 20 (Wendland C4, eta 1.1, "
              "Morris-Monaghan switch, viscosity on velocities reconstructed to the pair "
              "midpoint with Rosswog's limiter, Price's conductivity); `sod_classic` the one "
@@ -152,10 +155,16 @@ def main(argv=None):
     ap.add_argument("--pysph", nargs="*", default=["tsph", "adke", "magma2"])
     ap.add_argument("--t-end", type=float, default=0.2)
     ap.add_argument("--out", type=Path, default=RESULTS / "sod_accuracy")
+    ap.add_argument("--markdown-only", action="store_true",
+                    help="rewrite the .md from the .json (no runs)")
     ap.add_argument("--one", nargs=3, metavar=("SCENE", "N", "T_END"), help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.one:
         print(json.dumps(ours(args.one[0], int(args.one[1]), float(args.one[2]))))
+        return
+    if args.markdown_only:
+        saved = json.loads(args.out.with_suffix(".json").read_text())
+        args.out.with_suffix(".md").write_text(markdown(saved["rows"], saved["command"]))
         return
     rows = measure(args)
     command = "python benchmarks/pysph/sod_accuracy.py " + " ".join(argv if argv is not None
