@@ -65,28 +65,39 @@ def test_a_linear_velocity_field_reconstructs_to_no_viscosity(d):
     A = np.ones(len(m))
     ref = run(model(d), x, v, m, h, A)  # no dissipation at all
     rec = run(model(d, RECON), x, v, m, h, A)
-    plain = run(model(d, "none"), x, v, m, h, A)
     scale = np.abs(ref["a"]).max()  # (the conductivity changes du/dt only, not a)
     assert np.abs(rec["a"] - ref["a"]).max() < 1e-9 * scale
-    assert np.abs(plain["a"] - ref["a"]).max() > 1e-2 * scale  # the plain one acts
+    # negative control: a non-linear part of the flow is dissipated (well above round-off;
+    # the jittered lattice's pressure noise sets the scale of a)
+    bent = v + 0.3 * np.sin(7 * x)
+    ref, rec = run(model(d), x, bent, m, h, A), run(model(d, RECON), x, bent, m, h, A)
+    assert np.abs(rec["a"] - ref["a"]).max() > 1e-4 * scale
+
+
+def rough_flow(d):
+    x, m, h, rng = state(d, {1: 40, 2: 12}[d], seed=2)
+    v = np.sin(5 * x) + 0.3 * rng.normal(size=x.shape)  # shocks and smooth parts
+    return x, v, m, h, 1 + 0.5 * rng.uniform(size=len(m))
 
 
 @pytest.mark.parametrize("d", DIMENSIONS)
-def test_reconstructed_dissipation_conserves_momentum_and_energy_and_only_weakens(d):
-    n = {1: 40, 2: 12}[d]
-    x, m, h, rng = state(d, n, seed=2)
-    v = np.sin(5 * x) + 0.3 * rng.normal(size=x.shape)  # shocks and smooth parts
-    A = 1 + 0.5 * rng.uniform(size=len(m))
+def test_reconstructed_dissipation_conserves_momentum_and_energy(d):
+    x, v, m, h, A = rough_flow(d)
     rec = run(model(d, RECON), x, v, m, h, A)
-    plain = run(model(d, "none"), x, v, m, h, A)
-    none = run(model(d), x, v, m, h, A)
     force = m[:, None] * rec["a"]
     assert np.abs(force.sum(axis=0)).max() < 1e-12 * np.abs(force).sum()
     power = m * ((v * rec["a"]).sum(axis=1) + rec["du_dt"])
     assert abs(power.sum()) < 1e-12 * np.abs(power).sum()
-    # the dissipated power, reconstructed against plain: positive, and less
-    heat = {k: (m * (r["du_dt"] - none["du_dt"])).sum() for k, r in (("rec", rec), ("plain", plain))}
-    assert 0 < heat["rec"] < heat["plain"], heat
+
+
+@pytest.mark.slow  # one more compile per dimension
+@pytest.mark.parametrize("d", [1, 2])
+def test_reconstructed_dissipation_heats_less_than_the_plain_one_but_still_heats(d):
+    x, v, m, h, A = rough_flow(d)
+    none = run(model(d), x, v, m, h, A)
+    heat = {k: (m * (run(model(d, k), x, v, m, h, A)["du_dt"] - none["du_dt"])).sum()
+            for k in (RECON, "none")}
+    assert 0 < heat[RECON] < heat["none"], heat
 
 
 def test_an_unknown_reconstruction_is_one_clear_error():
