@@ -66,8 +66,8 @@ def test_each_bad_run_argument_is_one_line_exit_2_and_writes_nothing(tmp_path, n
 
 def test_too_few_particles_for_the_scenes_box_names_the_scenes_minimum(tmp_path, no_derivation):
     out = tmp_path / "o"
-    code, line = refused("run", "sod", "--particles", "10", "--out", out)
-    assert code == 2 and "particles: must be at least 13 for sod" in line
+    code, line = refused("run", "sod", "--particles", "8", "--out", out)
+    assert code == 2 and "particles: must be at least 9 for sod" in line
     assert "dense side" in line and "kernel reach exceeds half its periodic box" in line
     assert not out.exists()
     code, line = refused("run", "gresho", "--particles", "7", "--out", out)
