@@ -4,6 +4,11 @@
     >>> model = lagrange2c.load("examples/polytrope_2d.toml")
     >>> out = model.evaluate(x, v, m, h)          # compiles once, cached on disk
     >>> out["rho"], out["a"]
+
+Compiling needs the derivation only once per spec: the emitted C and the arrays
+the runtime needs are cached by the spec's hash beside the compiled module
+(:mod:`lagrange2c.run.modelcache`), so a warm ``compiled`` neither derives nor
+emits; the derivation stages are imported when one is needed.
 """
 
 from __future__ import annotations
@@ -11,13 +16,16 @@ from __future__ import annotations
 import os
 from functools import cached_property
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from lagrange2c.derive.variation import Derivation, derive
-from lagrange2c.emit.codegen import EmittedSource, emit
 from lagrange2c.front.spec import load_spec, loads_spec
-from lagrange2c.optimise.passes import optimise
+from lagrange2c.run import modelcache
 from lagrange2c.run.jit import BuildOptions, build
-from lagrange2c.run.runtime import CompiledModel
+from lagrange2c.run.runtime import DEFAULT_THREADS, CompiledModel
+
+if TYPE_CHECKING:
+    from lagrange2c.derive.variation import Derivation
+    from lagrange2c.emit.codegen import EmittedSource
 
 
 class Model:
@@ -37,15 +45,21 @@ class Model:
 
     @cached_property
     def derivation(self) -> Derivation:
+        from lagrange2c.derive.variation import derive
+
         return derive(self.spec)
 
     @cached_property
     def equations(self):
         """The optimised loop passes (after CSE and hoisting)."""
+        from lagrange2c.optimise.passes import optimise
+
         return optimise(self.derivation.equations)
 
     @cached_property
     def source(self) -> EmittedSource:
+        from lagrange2c.emit.codegen import emit
+
         return emit(self.equations)
 
     def write_c(self, directory):
@@ -60,19 +74,49 @@ class Model:
         return markdown(self)
 
     @cached_property
-    def compiled(self) -> CompiledModel:
+    def emitted(self) -> modelcache.EmittedModel:
+        """The emitted C and the runtime's view of the equations: from the model cache
+        when this spec was derived before (same spec, lagrange2c and SymPy), else
+        derived now and stored there.  A subclass that changes a stage is not cached."""
+        cacheable = all(getattr(type(self), stage) is getattr(Model, stage)
+                        for stage in ("derivation", "equations", "source"))
+        key = modelcache.key_of(self.spec) if cacheable else None
+        full = lambda: self.equations  # noqa: E731  (what the interface does not hold)
+        if key is not None:
+            hit = modelcache.load(key, self.name, self.spec.simulation, full)
+            if hit is not None:
+                return hit
         src = self.source
-        lib = build(self.name, src.files(), src.cdef, self.build_options, main=f"{self.name}.c")
-        return CompiledModel(self.equations, lib, source=self.spec.source)
+        model = modelcache.EmittedModel(
+            src.files(), src.cdef, f"{self.name}.c",
+            modelcache.interface_of(self.equations, self.spec.simulation, full))
+        if key is not None:
+            modelcache.store(key, model)
+        return model
+
+    @property
+    def interface(self) -> modelcache.ModelInterface:
+        """What running the model needs of its equations (arrays, roles, box), without
+        the derivation on a warm cache; other attributes derive the full equations."""
+        return self.emitted.interface
+
+    @cached_property
+    def compiled(self) -> CompiledModel:
+        em = self.emitted
+        lib = build(self.name, em.files, em.cdef, self.build_options, main=em.main)
+        return CompiledModel(em.interface, lib, source=self.spec.source)
 
     def compile(self):
         return self.compiled
 
-    def evaluate(self, x, v, m, h, fields=None, threads=1, h_tolerance=None):
+    def evaluate(self, x, v, m, h, fields=None, threads=DEFAULT_THREADS, h_tolerance=None):
         """rho, drho_dt, a, h (+ pressure, du_dt, energy...) for one particle state.
 
-        With adaptive smoothing, ``h`` is the initial guess and the result's ``h``
-        the converged one; ``h_tolerance`` overrides the spec's tolerance.
+        ``m`` and ``h`` may be scalars (the same for every particle).  ``threads``:
+        0 (the default, as in the CLI) is one per core; idle OpenMP threads sleep
+        (OMP_WAIT_POLICY=passive unless set, see run/runtime.py).  With adaptive
+        smoothing, ``h`` is the initial guess and the result's ``h`` the converged
+        one; ``h_tolerance`` overrides the spec's tolerance.
         """
         return self.compiled.evaluate(x, v, m, h, fields=fields, threads=threads,
                                       h_tolerance=h_tolerance)

@@ -19,7 +19,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO
 
-from lagrange2c.errors import OutputError
+from lagrange2c.errors import OutputError, as_missing_file
 
 if TYPE_CHECKING:
     from _typeshed import StrPath
@@ -61,7 +61,7 @@ def open_input(path: StrPath, what: str, fail: Fail, limit: int | None = None) -
     try:  # O_NONBLOCK: opening a FIFO must not wait for a writer
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except FileNotFoundError:
-        raise fail(f"cannot read {what}: no such file") from None
+        raise as_missing_file(fail(f"cannot read {what}: no such file")) from None
     except (OSError, ValueError) as exc:
         raise fail(f"cannot read {what}: {getattr(exc, 'strerror', None) or exc}") from None
     info = os.fstat(fd)  # of what was opened: no race with a swapped symlink

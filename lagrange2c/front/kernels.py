@@ -128,6 +128,8 @@ def _validate(f, support, dimension, where):
         with budget.budget("the slope f'(0) of the kernel", seconds=SLOPE_SECONDS,
                            **where):
             fprime0 = sp.limit(sp.diff(f, Q), Q, 0, "+")
+    except SpecError:
+        raise  # the budget's (a ValueError too)
     except (ArithmeticError, ValueError, TypeError, NotImplementedError) as e:
         raise SpecError(f"cannot find the slope f'(0) of the kernel ({type(e).__name__}): "
                         "write it so that SymPy can take the limit q -> 0", **where) from None

@@ -4,8 +4,9 @@ The design follows FFCx's JIT: every input that can change the binary is
 hashed into the module name, so a cache hit is just "the file exists".
 Builds happen in a private temporary directory and the finished extension is
 moved into place with ``os.replace``; because that rename is atomic, readers
-never see a half-written module and the file lock below only saves duplicate
-work, it is not needed for correctness.
+never see a half-written module and the file lock below (``filelock``: fcntl on
+POSIX, msvcrt on Windows) only saves duplicate work, it is not needed for
+correctness.
 
 Who may write the cache: only the user who loads from it.  Loading a module
 runs its code (constructors run at dlopen), so anyone who can write the cache
@@ -22,7 +23,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import fcntl
 import functools
 import hashlib
 import importlib.util
@@ -41,9 +41,11 @@ import threading
 from typing import Any
 
 import cffi
+import filelock
 
 from lagrange2c import __version__
 from lagrange2c.errors import CompileError, Lagrange2cError
+from lagrange2c.fileio import write_atomically
 
 _PREFIX = "_l2c_"
 _EXT_SUFFIX = sysconfig.get_config_var("EXT_SUFFIX") or ".so"
@@ -52,8 +54,9 @@ _LOG = ".log"
 _MAX_SIDECAR = 4096  # bytes; a sidecar is one "digest  file" line
 
 
-class CacheError(Lagrange2cError):
+class CacheError(Lagrange2cError, OSError):
     """The cache directory cannot be used safely (others may write it) or at all."""
+
 
 # Modules already imported in this process, by module name.
 _loaded: dict[str, CompiledLibrary] = {}
@@ -63,13 +66,23 @@ _build_lock = threading.RLock()
 
 
 def cache_dir() -> pathlib.Path:
-    """Where compiled modules live; not created here (see ``build``)."""
+    """Where compiled modules live; not created here (see ``build``).
+
+    ``LAGRANGE2C_CACHE_DIR`` if set, else the platform's user cache directory
+    (``platformdirs``: ``$XDG_CACHE_HOME/lagrange2c`` or ``~/.cache/lagrange2c`` on
+    Linux, ``~/Library/Caches/lagrange2c`` on macOS, ``%LOCALAPPDATA%\\lagrange2c\\Cache``
+    on Windows)."""
     env = os.environ.get("LAGRANGE2C_CACHE_DIR")
     if env:
         return pathlib.Path(env).expanduser()
-    xdg = os.environ.get("XDG_CACHE_HOME")
-    base = pathlib.Path(xdg).expanduser() if xdg else pathlib.Path.home() / ".cache"
-    return base / "lagrange2c"
+    import platformdirs
+
+    return pathlib.Path(platformdirs.user_cache_dir("lagrange2c", appauthor=False))
+
+
+def lock(path: pathlib.Path) -> filelock.BaseFileLock:
+    """An exclusive lock on ``path`` between processes (mode 0600: the cache is private)."""
+    return filelock.FileLock(path, mode=0o600)
 
 
 def _compiler() -> list[str]:
@@ -89,7 +102,31 @@ def _compiler_version(cc: tuple[str, ...]) -> str:
 
 @functools.cache
 def _openmp_supported(cc: tuple[str, ...]) -> bool:
-    """Compile and link a tiny OpenMP program once per process and compiler."""
+    """Whether ``cc -fopenmp`` compiles and links: probed once per compiler (its
+    command and version) and kept in the cache, since the probe (a compile and a
+    link, 0.2-0.3 s) was a large part of a warm run's start-up."""
+    name = hashlib.sha256(json.dumps([cc, _compiler_version(cc)]).encode()).hexdigest()[:16]
+    root = cache_dir()
+    try:
+        prepare(root)  # (a cache others can write is not read: the answer decides flags)
+    except CacheError:
+        return _probe_openmp(cc)
+    record = root / "probes" / f"openmp-{name}"
+    known = read_regular(record, 16)
+    if known in (b"yes\n", b"no\n"):
+        return known == b"yes\n"
+    supported = _probe_openmp(cc)
+    answer = b"yes\n" if supported else b"no\n"
+    try:
+        record.parent.mkdir(mode=0o700, exist_ok=True)
+        write_atomically(record, lambda fh: fh.write(answer))
+    except (Lagrange2cError, OSError):
+        pass  # (not kept: probed again next time)
+    return supported
+
+
+def _probe_openmp(cc: tuple[str, ...]) -> bool:
+    """Compile and link a tiny OpenMP program."""
     src = "#include <omp.h>\nint main(void) { return omp_get_max_threads() > 0 ? 0 : 1; }\n"
     with tempfile.TemporaryDirectory(prefix="l2c-omp-") as tmp:
         c_file = pathlib.Path(tmp, "probe.c")
@@ -178,7 +215,7 @@ def _refuse_foreign_writers(root: pathlib.Path) -> None:
                              "you can write (chmod go-w, or set LAGRANGE2C_CACHE_DIR)")
 
 
-def _prepare(root: pathlib.Path) -> None:
+def prepare(root: pathlib.Path) -> None:
     """Create the cache private to its user, or check the one there; nothing is written
     into a cache that fails the check."""
     try:
@@ -186,12 +223,14 @@ def _prepare(root: pathlib.Path) -> None:
         _refuse_foreign_writers(root)
         (root / "locks").mkdir(mode=0o700, exist_ok=True)
         (root / "logs").mkdir(mode=0o700, exist_ok=True)
+    except CacheError:
+        raise  # (an OSError too: not to be rewrapped below)
     except OSError as exc:
         raise CacheError(f"cannot create the cache directory {root}: "
                          f"{exc.strerror or exc}") from None
 
 
-def _read_regular(path: pathlib.Path, limit: int | None = None) -> bytes | None:
+def read_regular(path: pathlib.Path, limit: int | None = None) -> bytes | None:
     """The bytes of ``path`` if it is a regular file (no symlink, FIFO, directory), else None."""
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOFOLLOW)
@@ -209,14 +248,20 @@ def _sidecar_line(data: bytes, filename: str) -> str:
     return f"{hashlib.sha256(data).hexdigest()}  {filename}\n"
 
 
-def _verified(path: pathlib.Path, sidecar: pathlib.Path) -> bool:
+def write_sidecar(sidecar: pathlib.Path, data: bytes, filename: str) -> None:
+    """The SHA-256 sidecar of ``data`` (the bytes of ``filename``), written atomically."""
+    line = _sidecar_line(data, filename).encode()
+    write_atomically(sidecar, lambda fh: fh.write(line))
+
+
+def verified(path: pathlib.Path, sidecar: pathlib.Path) -> bool:
     """True if ``path`` is a regular file whose SHA-256 is the one its sidecar records."""
-    recorded = _read_regular(sidecar, _MAX_SIDECAR)
-    data = _read_regular(path) if recorded else None
+    recorded = read_regular(sidecar, _MAX_SIDECAR)
+    data = read_regular(path) if recorded else None
     return data is not None and recorded.decode(errors="replace") == _sidecar_line(data, path.name)
 
 
-def _remove(path: pathlib.Path) -> None:
+def remove(path: pathlib.Path) -> None:
     """Make room for a file (a directory there would make os.replace fail)."""
     if path.is_dir() and not path.is_symlink():
         shutil.rmtree(path, ignore_errors=True)
@@ -305,22 +350,20 @@ def _compile(module_name, sources, cdef, options, main, root: pathlib.Path) -> N
             # paths into the temp dir (removed below) are noise: show bare file names
             log = "".join(output).replace(f"{src}{os.sep}", "") + f"\n{type(exc).__name__}: {exc}\n"
             log_path = root / "logs" / (module_name + _LOG)
-            (tmp / "log").write_text(log, encoding="utf-8")
-            os.replace(tmp / "log", log_path)
+            write_atomically(log_path, lambda fh: fh.write(log.encode("utf-8", "replace")))
             raise CompileError(f"compiling {main} for module {module_name} failed: "
                                f"{_first_error(log)} (full compiler log: {log_path})") from None
         so_path = root / (module_name + _EXT_SUFFIX)
-        (tmp / "sidecar").write_text(_sidecar_line(pathlib.Path(built).read_bytes(), so_path.name))
         # Sources, then the sidecar, then the module: a reader that sees the new
         # module also sees its sidecar (one that sees the old module with the new
         # sidecar finds a mismatch and waits on the lock).
-        _remove(root / module_name)
+        remove(root / module_name)
         os.replace(src, root / module_name)
         for final in (root / (module_name + _SIDECAR), so_path):
             if final.is_dir():  # a corrupt entry: os.replace cannot overwrite a directory
-                _remove(final)
-        os.replace(tmp / "sidecar", root / (module_name + _SIDECAR))
-        os.replace(built, so_path)
+                remove(final)
+        write_sidecar(root / (module_name + _SIDECAR), pathlib.Path(built).read_bytes(), so_path.name)
+        os.replace(built, so_path)  # (a move of cffi's output, not a write: no copy)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -340,16 +383,15 @@ def build(name: str, sources: dict[str, str], cdef: str,
         raise ValueError("source names must be plain file names")
     module_name = _module_name(name, sources, cdef, options, main)
     root = cache_dir()
-    _prepare(root)
+    prepare(root)
     path = root / (module_name + _EXT_SUFFIX)
     sidecar = root / (module_name + _SIDECAR)
-    if _verified(path, sidecar):
+    if verified(path, sidecar):
         return _load(module_name, path, was_cached=True)
 
     lock_path = root / "locks" / f"{module_name}.lock"
-    with _build_lock, open(lock_path, "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if _verified(path, sidecar):  # another process built it while we waited
+    with _build_lock, lock(lock_path):
+        if verified(path, sidecar):  # another process built it while we waited
             return _load(module_name, path, was_cached=True)
         try:
             _compile(module_name, sources, cdef, options, main, root)
@@ -382,13 +424,16 @@ def cache_entries() -> list[dict]:
 
 
 def clear_cache() -> int:
-    """Remove all modules, their sources and stale temp/lock files; return the module count.
+    """Remove all modules, their sources, stale temp/lock files, the cached derived
+    models (run/modelcache.py) and compiler probes; return the module count.
 
     Entries whose build lock is held by a running build are left alone.
     """
     root = cache_dir()
     if not root.is_dir():
         return 0
+    remove(root / "models")
+    remove(root / "probes")
     locks, logs = root / "locks", root / "logs"
     paths = [*root.iterdir(), *(p for d in (locks, logs) if d.is_dir() for p in d.iterdir())]
     by_module: dict[str, list[pathlib.Path]] = {}
@@ -401,10 +446,9 @@ def clear_cache() -> int:
         lock_path = locks / f"{module}.lock"
         with contextlib.ExitStack() as stack:
             if lock_path.exists():
-                lock = stack.enter_context(open(lock_path, "a"))
                 try:
-                    fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
-                except BlockingIOError:
+                    stack.enter_context(lock(lock_path).acquire(timeout=0))
+                except filelock.Timeout:
                     continue  # being built right now
             for p in items:
                 if p.name == module + _EXT_SUFFIX:

@@ -22,10 +22,14 @@ from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Equations
 
 
-def _column(name, value, n, where):
+def _column(name, value, n, where, scalar=False):
+    """``value`` as a contiguous float64 column of n rows; with ``scalar``, a single
+    number (a 0-d array) stands for the same value at every particle."""
     a = np.asarray(value)
     if a.dtype.kind not in "fiu":
         raise StateError(f"{where}'{name}': expected float64 numbers, got dtype {a.dtype}")
+    if scalar and a.ndim == 0:
+        return np.full(n, a, dtype=np.float64)
     a = np.ascontiguousarray(a, dtype=np.float64)
     if a.shape != (n,):
         raise StateError(f"{where}'{name}': expected shape ({n},), got {a.shape}")
@@ -39,7 +43,10 @@ def check_finite(name, a, where=""):
 
 
 def particle_state(eqs: Equations, x, v, m, h, fields=None, where=""):
-    """Validate a state and return {array name: contiguous float64 column}."""
+    """Validate a state and return {array name: contiguous float64 column}.
+
+    ``m`` and ``h`` may be scalars, the same for every particle (a lattice of equal
+    masses, a fixed h); every other array has one row per particle."""
     d = eqs.dimension
     cols = {}
     x = np.asarray(x)
@@ -60,8 +67,8 @@ def particle_state(eqs: Equations, x, v, m, h, fields=None, where=""):
     for k, axis in enumerate(S.axes(d)):
         cols[axis] = np.ascontiguousarray(x[:, k], dtype=np.float64)
         cols["v" + axis] = np.ascontiguousarray(v[:, k], dtype=np.float64)
-    cols["m"] = _column("m", m, n, where)
-    cols["h"] = _column("h", h, n, where)
+    cols["m"] = _column("m", m, n, where, scalar=True)
+    cols["h"] = _column("h", h, n, where, scalar=True)
     fields = dict(fields or {})
     for a in eqs.arrays_with_role("input") + eqs.arrays_with_role("inout"):
         if a.name in cols:

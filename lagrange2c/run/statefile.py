@@ -17,7 +17,7 @@ import zipfile
 
 import numpy as np
 
-from lagrange2c.errors import StateError
+from lagrange2c.errors import Lagrange2cError, StateError
 from lagrange2c.fileio import memory_budget, open_input
 
 MAX_ARRAYS = 256  # far above x, v, m, h and a model's fields; bounds the zip directory
@@ -83,6 +83,8 @@ def read_npz(fh, fail, budget=None):
             for name, info in headers.items():
                 with archive.open(info) as member:
                     arrays[name] = np.lib.format.read_array(member, allow_pickle=False)
+    except Lagrange2cError:
+        raise  # (a ValueError too: not to be rewrapped below)
     except (zipfile.BadZipFile, zipfile.LargeZipFile, EOFError, ValueError, OSError,
             NotImplementedError) as exc:
         raise fail(f"truncated or corrupt .npz archive ({exc})") from None

@@ -151,10 +151,10 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     state = scene.initial(n)
     check_memory(len(state["m"]), scene.dimension, scene.n_outputs, fail)  # the actual count
     model = scene_model(scene, state, build_options)
-    t0, steps0, dt0 = _start(state, model.equations, t_end, fail)
+    t0, steps0, dt0 = _start(state, model.interface, t_end, fail)
     fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k not in ("x", "v", "m", "h")}
     compiled = model.compiled
-    eqs = model.equations
+    eqs = model.interface  # (the cached model: no derivation on a warm run)
     if "alpha" in {a.name for a in eqs.arrays} and "alpha" not in fields:
         # the switch starts at alpha_max: the first steps of a scene are often its roughest
         fields["alpha"] = np.full(len(state["m"]), float(model.spec.simulation.dissipation

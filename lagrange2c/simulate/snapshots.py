@@ -112,7 +112,7 @@ def read_snapshot(path, fail=None):
     regular file, not HDF5, without Header/Time or x, v, m, h, or too large."""
     import h5py
 
-    from lagrange2c.errors import StateError
+    from lagrange2c.errors import Lagrange2cError, StateError
 
     fail = fail or (lambda problem: StateError(f"{path}: {problem}"))
     names = {v[0]: k for k, v in FIELDS.items()} | OLD_NAMES
@@ -147,6 +147,8 @@ def read_snapshot(path, fail=None):
                     snap[key] = ds[()]
                 shift = np.ravel(attrs["Shift"]) if "Shift" in attrs else None
                 d = int(np.ravel(attrs["Dimension"])[0]) if "Dimension" in attrs else None
+        except Lagrange2cError:
+            raise  # (a ValueError too: not to be rewrapped below)
         except (OSError, KeyError, ValueError, TypeError) as exc:
             raise fail(f"not a readable HDF5 snapshot ({exc})") from None
     n = len(snap["m"]) if np.ndim(snap["m"]) == 1 else -1
