@@ -183,6 +183,13 @@ def write_atomically(path: StrPath, write: Writer) -> Path:
     return final
 
 
+def write_text(path: StrPath, text: str) -> Path:
+    """``text`` (UTF-8) at ``path``, written atomically: the one way the package
+    writes a text output (reports, docs, golden files, cache records)."""
+    data = text.encode("utf-8")
+    return write_atomically(path, lambda fh: fh.write(data))
+
+
 def _rename(staged: Sequence[tuple[str, Path]]) -> None:
     try:
         for tmp, final in staged:

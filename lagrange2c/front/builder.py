@@ -19,16 +19,6 @@ from dataclasses import dataclass
 from lagrange2c.front.spec import loads_spec
 
 
-def _toml_value(v):
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, (int, float)):
-        return repr(float(v)) if isinstance(v, float) else str(v)
-    if isinstance(v, str):
-        return '"' + v + '"'
-    return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-
-
 def _pairs(items):
     return tuple((items.items() if isinstance(items, Mapping) else items))
 
@@ -73,29 +63,31 @@ class SpecBuilder:
         return dataclasses.replace(self, parameters=tuple({**old, **values}.items()))
 
     def toml(self) -> str:
-        """The spec text this builder stands for."""
-        lines = [f'name = "{self.name}"', f"dimension = {self.dimension}", "", "[lagrangian]",
-                 f'density = "{self.density}"']
+        """The spec text this builder stands for (written by tomli-w: any string, with
+        quotes, backslashes or newlines, is escaped as TOML requires)."""
+        import tomli_w
+
+        lagrangian: dict = {"density": self.density}
         if self.weight is not None:
-            lines.append(f'weight = "{self.weight}"')
-        lines += ["[lagrangian.definitions]"] + [f'{k} = "{v}"' for k, v in self.definitions]
-        lines += ["", "[parameters]"] + [f"{k} = {_toml_value(float(v))}"
-                                         for k, v in self.parameters]
+            lagrangian["weight"] = self.weight
+        lagrangian["definitions"] = dict(self.definitions)
+        doc: dict = {"name": self.name, "dimension": self.dimension, "lagrangian": lagrangian,
+                     "parameters": {k: float(v) for k, v in self.parameters}}
         if self.fields:
-            lines += ["", "[particles]", f"fields = {_toml_value(list(self.fields))}"]
-        lines += ["", "[kernel]", f'name = "{self.kernel}"', "", "[smoothing]",
-                  f'mode = "{self.smoothing}"']
+            doc["particles"] = {"fields": list(self.fields)}
+        doc["kernel"] = {"name": self.kernel}
+        doc["smoothing"] = {"mode": self.smoothing}
         if self.smoothing == "adaptive":
-            lines.append(f"eta = {self.eta!r}")
+            doc["smoothing"]["eta"] = float(self.eta)
         if self.box is not None:
             lower, size, periodic = self.box
-            lines += ["", "[box]", f"lower = {_toml_value(lower)}", f"size = {_toml_value(size)}",
-                      f"periodic = {_toml_value(periodic)}"]
-        codegen = ([f'pair_loop = "{self.pair_loop}"'] if self.pair_loop is not None else []) + (
-            [] if self.energy_output else ["energy = false"])
+            doc["box"] = {"lower": list(lower), "size": list(size),
+                          "periodic": periodic if isinstance(periodic, bool) else list(periodic)}
+        codegen = ({"pair_loop": self.pair_loop} if self.pair_loop is not None else {}) | (
+            {} if self.energy_output else {"energy": False})
         if codegen:
-            lines += ["", "[codegen]"] + codegen
-        return "\n".join(lines) + "\n"
+            doc["codegen"] = codegen
+        return tomli_w.dumps(doc)
 
     def spec(self, source="<string>"):
         """The validated :class:`ir.model.ModelSpec` (parsed once per builder and source)."""

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lagrange2c.fileio import write_text
 from lagrange2c.studies.beyond import (
     SOD_NS,
     SOD_T,
@@ -156,7 +157,7 @@ def compare(docs="docs"):
               "converges at order " + ", ".join(f"{o:.2f}" for o in o_av)
               + " (below 1: the smeared shock and the isentropic model's missing entropy "
               "jump against the ideal-gas reference).", ""]
-    (docs / "beyond_monaghan.md").write_text("\n".join(lines) + "\n")
+    write_text(docs / "beyond_monaghan.md", "\n".join(lines) + "\n")
     return {"wave": wave, "sod": sod}
 
 

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import sympy as sp
 
+from lagrange2c.fileio import write_text
 from lagrange2c.studies import beyond as B
 
 
@@ -242,7 +243,7 @@ def update(path="docs/beyond_monaghan.md"):
     path = Path(path)
     old = path.read_text() if path.exists() else ""
     cut = old.find("\n## Measurements")
-    path.write_text(markdown() + "\n" + (old[cut:] if cut >= 0 else ""))
+    write_text(path, markdown() + "\n" + (old[cut:] if cut >= 0 else ""))
     return path
 
 

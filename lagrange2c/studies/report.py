@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lagrange2c.fileio import write_text
 from lagrange2c.simulate.driver import run_scene
 from lagrange2c.simulate.scenes import _util as U
 from lagrange2c.simulate.scenes import get
@@ -452,7 +453,7 @@ def write_markdown(out, mode, rows, energy, peer, note, files, wall_total):
                      f"{_g(r['errors']['rho_l1'])} | {_g(r['wall_seconds'])} |")
     L.append("")
     path = out / "report.md"
-    path.write_text("\n".join(L))
+    write_text(path, "\n".join(L))
     return path
 
 
@@ -485,7 +486,7 @@ def run_report(out="lagrange2c-report", quick=False, *, tiny=False, peer=None, p
     results = {"mode": mode, "runs": rows, "convergence_orders": orders,
                "energy_vs_dt": energy, "pysph": peer_res, "pysph_note": note,
                "wall_seconds_total": time.perf_counter() - t0}
-    (out / "results.json").write_text(json.dumps(_clean(results), indent=1, default=float) + "\n")
+    write_text(out / "results.json", json.dumps(_clean(results), indent=1, default=float) + "\n")
     path = write_markdown(out, mode, rows, energy, peer_res, note, files,
                           time.perf_counter() - t0)
     log(f"wrote {path}")

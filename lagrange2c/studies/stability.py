@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lagrange2c.fileio import write_text
 from lagrange2c.front.builder import SpecBuilder
 from lagrange2c.simulate.driver import run_scene
 from lagrange2c.simulate.exact import riemann
@@ -402,7 +403,7 @@ def _fmt(v):
 def write_outputs(out, rows, mode, wall):
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "stability.json").write_text(json.dumps({"mode": mode, "rows": rows,
+    write_text(out / "stability.json", json.dumps({"mode": mode, "rows": rows,
                                                     "wall_seconds": wall},
                                                    indent=1, default=float) + "\n")
     cmd = "lagrange2c stability" + (" --quick" if mode == "quick" else "") + f" --out {out}"
@@ -423,7 +424,7 @@ def write_outputs(out, rows, mode, wall):
                      f"stopped at t = {r.get('t_reached', 0):.3g} by: {r['guard']}"))
                  + f". {r['remark']}.")
     L.append("")
-    (out / "stability.md").write_text("\n".join(L))
+    write_text(out / "stability.md", "\n".join(L))
 
 
 def run_battery(out="lagrange2c-stability", quick=False, *, tiny=False):

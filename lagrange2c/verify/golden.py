@@ -19,6 +19,7 @@ from pathlib import Path
 
 from lagrange2c.api import Model
 from lagrange2c.emit.codegen import RUNTIME_HEADER
+from lagrange2c.fileio import write_text
 from lagrange2c.front.spec import loads_spec
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -89,7 +90,7 @@ def main(argv=None):
             different.append(rel)
             if not args.check:
                 path.parent.mkdir(parents=True, exist_ok=True)
-                path.write_text(text)
+                write_text(path, text)
     verb = "differ" if args.check else "rewritten"
     for rel in different:
         print(f"{verb}: {rel}")

@@ -1,0 +1,131 @@
+#!/usr/bin/env python
+"""Start-up of `lagrange2c run`: seconds from the process start to the first step.
+
+    python benchmarks/bench_startup.py               # sod, 5 rounds, 1 cold run
+    python benchmarks/bench_startup.py --rounds 9 --scene sod --cold 0
+
+Each measurement is a fresh interpreter running the CLI (`run SCENE --t-end 0.01`)
+that stops at its first call into the integrator (NAME_advance): the time from
+just before the process is spawned to that call, interpreter start-up included.
+
+uncached  the compiled module is in the cache but the derived model is not (its
+          models/ entry removed before each run): the path before the model cache,
+          which derives and emits on every run.
+warm      both in the cache: no derivation, no emission.
+cold      an empty cache: derive, emit, compile.
+
+uncached and warm alternate round by round on the same cache, so a drifting load on a
+shared machine hits both alike; medians are printed with the ratio warm / uncached.
+Where the warm time goes is printed from a breakdown of one more warm run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+
+CHILD = r"""
+import os, sys, time
+from lagrange2c.run import runtime
+
+def first_step(self, *args, **kwargs):
+    print("FIRST_STEP", time.time(), "SYMPY", "sympy" in sys.modules,
+          "DERIVE", "lagrange2c.derive.variation" in sys.modules, flush=True)
+    os._exit(0)
+
+runtime.Integrator.advance = first_step
+from lagrange2c.cli import main
+main(["run", sys.argv[1], "--t-end", "0.01", "--out", sys.argv[2]])
+"""
+
+BREAKDOWN = r"""
+import sys, time, json
+t = [time.perf_counter()]
+marks = []
+def mark(what):
+    t.append(time.perf_counter()); marks.append((what, t[-1] - t[-2]))
+import numpy; mark("import numpy")
+import sympy; mark("import sympy")
+from lagrange2c.simulate import driver; from lagrange2c.simulate.scenes import get; mark("import driver, scenes")
+scene = get(sys.argv[1]); state = scene.initial(scene.default_n); mark("scene initial state")
+model = driver.scene_model(scene, state); mark("model spec (parse)")
+model.interface; mark("cached model (read, checked)")
+model.compiled; mark("compiled module (hash, load)")
+print(json.dumps(marks))
+"""
+
+
+def child_env(cache):
+    path = os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    return {**os.environ, "LAGRANGE2C_CACHE_DIR": str(cache), "PYTHONPATH": path,
+            "OPENBLAS_NUM_THREADS": "1"}
+
+
+def startup(cache, scene, out):
+    """(seconds to the first step, sympy imported, derivation imported)."""
+    t0 = time.time()
+    proc = subprocess.run([sys.executable, "-c", CHILD, scene, str(out)], env=child_env(cache),
+                          capture_output=True, text=True, cwd=out.parent)
+    line = next((ln for ln in proc.stdout.splitlines() if ln.startswith("FIRST_STEP")), None)
+    if line is None:
+        sys.exit(f"the run did not reach its first step:\n{proc.stdout}\n{proc.stderr}")
+    words = line.split()
+    return float(words[1]) - t0, words[3] == "True", words[5] == "True"
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scene", default="sod")
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--cold", type=int, default=1, help="cold runs (each compiles: slow)")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="l2c-bench-startup-"))
+    try:
+        cache = tmp / "cache"
+        cold = []
+        for k in range(max(args.cold, 1)):  # (the first one fills the cache)
+            shutil.rmtree(cache, ignore_errors=True)
+            cold.append(startup(cache, args.scene, tmp / "out")[0])
+        times = {"uncached": [], "warm": []}
+        flags = {}
+        for _ in range(args.rounds):
+            for mode in times:
+                if mode == "uncached":
+                    shutil.rmtree(cache / "models", ignore_errors=True)
+                seconds, sympy, derive = startup(cache, args.scene, tmp / "out")
+                times[mode].append(seconds)
+                flags[mode] = (sympy, derive)
+        proc = subprocess.run([sys.executable, "-c", BREAKDOWN, args.scene], env=child_env(cache),
+                              capture_output=True, text=True, check=True)
+        breakdown = json.loads(proc.stdout.strip().splitlines()[-1])
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"lagrange2c run {args.scene} --t-end 0.01: seconds from process start to the first "
+          f"step ({os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the end)")
+    if args.cold:
+        print(f"  cold      median {statistics.median(cold):6.2f} s  of {len(cold)}: "
+              + " ".join(f"{t:.2f}" for t in cold))
+    for mode, ts in times.items():
+        sympy, derive = flags[mode]
+        print(f"  {mode:9s} median {statistics.median(ts):6.2f} s  of {len(ts)}: "
+              + " ".join(f"{t:.2f}" for t in ts)
+              + f"   (sympy imported: {sympy}, derivation imported: {derive})")
+    ratio = statistics.median(times["warm"]) / statistics.median(times["uncached"])
+    print(f"  ratio warm / uncached: {ratio:.2f}")
+    print("  one warm run, in-process stages:")
+    for what, seconds in breakdown:
+        print(f"    {what:32s} {seconds:6.3f} s")
+
+
+if __name__ == "__main__":
+    main()
