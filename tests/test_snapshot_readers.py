@@ -1,7 +1,8 @@
 """Snapshots open unchanged in the field's readers (h5py, swiftsimio, yt) with the
 values that were written, for every built-in scene; restarts and user initial
-conditions.  Small states: every scene's initial state through the run's writer,
-and one short Sod run for the fields a run adds."""
+conditions.  Each scene runs two steps at the smallest size it builds (one run per
+scene, shared by every reader's test) and its last snapshot goes through the run's
+writer; one short Sod run covers restarts."""
 
 from __future__ import annotations
 
@@ -20,13 +21,23 @@ h5py = pytest.importorskip("h5py")
 SMALL = {1: 32, 2: 12, 3: 8}  # particles per axis: the smallest every scene builds
 
 
+def two_steps(name):
+    """The scene's state after two fixed steps of 1e-4 of its t_end (a run's fields:
+    rho, pressure, a, the switch's alpha... beside the initial ones)."""
+    dt = 1e-4 * SCENES[name].t_end
+    scene = dataclasses.replace(get(name), t_end=2 * dt, n_outputs=1)
+    run = run_scene(scene, n=SMALL[scene.dimension], dt_fixed=dt, write_files=False, threads=1)
+    assert run["steps"] == 2 and "failed" not in run, run
+    return run["_snapshots"][-1]
+
+
 @pytest.fixture(scope="module")
 def written(tmp_path_factory):
-    """{scene: (path, state written, layout)}: each scene's initial state at t = 0."""
+    """{scene: (path, state written, layout)}: each scene's snapshot after two steps."""
     root = tmp_path_factory.mktemp("snapshots")
     out = {}
     for name, scene in SCENES.items():
-        state = dict(scene.initial(SMALL[scene.dimension]), t=0.0)
+        state = two_steps(name)
         layout = layout_of(scene.model_spec(), dissipation_from(scene.dissipation))
         out[name] = write_snapshot(root / f"{name}.hdf5", state, layout), state, layout
     return out
@@ -70,9 +81,13 @@ def test_h5py_sees_the_swift_header_and_plural_datasets(written, name):
 def test_read_snapshot_gives_back_what_was_written(written, name):
     path, state, _ = written[name]
     back = read_snapshot(path)
-    assert set(back) == set(state)
+    per_run = {"total_energy", "total_momentum"}  # totals: in summary.json, not per particle
+    assert set(back) == set(state) - per_run and {"rho", "a", "t", "steps"} <= set(back)
+    assert back["t"] > 0 and back["steps"] == 2
     for key, value in state.items():
-        np.testing.assert_allclose(back[key], value, rtol=0, atol=1e-15 if key == "x" else 0)
+        if key not in per_run:
+            np.testing.assert_allclose(back[key], value, rtol=0,
+                                       atol=1e-15 if key == "x" else 0, err_msg=key)
 
 
 @pytest.mark.parametrize("name", SCENES)
@@ -82,15 +97,19 @@ def test_swiftsimio_loads_every_scene_with_the_values_written(written, name):
 
     path, state, layout = written[name]
     data = swiftsimio.load(str(path))
-    assert data.metadata.dimension == SCENES[name].dimension and data.metadata.time == 0.0
+    assert data.metadata.dimension == SCENES[name].dimension
+    assert float(data.metadata.time.value) == state["t"] > 0
     gas = data.gas
     np.testing.assert_array_equal(gas.coordinates.value, in_file(state, layout))
     np.testing.assert_array_equal(gas.velocities.value, padded(state["v"]))
     np.testing.assert_array_equal(gas.masses.value, state["m"])
     np.testing.assert_array_equal(gas.smoothing_lengths.value, state["h"])
     assert gas.masses.units == unyt.g and gas.velocities.units == unyt.cm / unyt.s
+    np.testing.assert_array_equal(gas.densities.value, state["rho"])
+    np.testing.assert_array_equal(gas.accelerations.value, padded(state["a"]))
     for key, attr in (("A", "entropies"), ("alpha", "viscosity_parameters"),
-                      ("fixed", "fixed_particles")):
+                      ("fixed", "fixed_particles"), ("pressure", "pressures"),
+                      ("u", "internal_energies")):
         if key in state:
             np.testing.assert_array_equal(getattr(gas, attr).value, state[key])
 
@@ -121,9 +140,12 @@ def _yt_values(path):
     ds = yt.load(str(path))
     ad = ds.all_data()
     order = np.argsort(ad["PartType0", "ParticleIDs"].d)
-    return ds, {key: ad["PartType0", field].to(unit).d[order] for key, field, unit in (
+    got = {key: ad["PartType0", field].to(unit).d[order] for key, field, unit in (
         ("x", "Coordinates", "code_length"), ("v", "Velocities", "code_velocity"),
         ("m", "Mass", "code_mass"), ("h", "SmoothingLengths", "code_length"))}
+    if ("PartType0", "Densities") in ds.field_list:  # (code units: every conversion is 1)
+        got["rho"] = ad["PartType0", "Densities"].d[order]
+    return ds, got
 
 
 @pytest.mark.parametrize("name", SCENES)
@@ -139,6 +161,8 @@ def test_yt_loads_every_scene_with_the_values_written(written, name, monkeypatch
     np.testing.assert_array_equal(got["v"], padded(state["v"]))
     np.testing.assert_array_equal(got["m"], state["m"])
     np.testing.assert_array_equal(got["h"], state["h"])
+    np.testing.assert_array_equal(got["rho"], state["rho"])
+    assert float(ds.current_time.to("code_time")) == state["t"] > 0
 
 
 def test_yt_without_the_shim_fails_only_by_its_own_known_bugs(written):
