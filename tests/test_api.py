@@ -176,19 +176,22 @@ def _tamper_consistently(field, value):
     _tamper_consistently("files", [["../evil.c", "int x;"]]),
     _tamper_consistently("arrays", [["rho", "bogus_role", ""]]),
     _tamper_consistently("dimension", 7), _tamper_consistently("pickle", "cos\nsystem\n"),
+    lambda e, s: (e.unlink(), e.mkdir(), (e / "x").write_text("")),
+    lambda e, s: (e.unlink(), e.symlink_to(s)),
 ], ids=["edited", "no-sidecar", "not-json", "other-key", "other-sympy", "path-in-name",
-        "bad-role", "bad-dimension", "extra-field-is-harmless"])
+        "bad-role", "bad-dimension", "extra-field-is-harmless", "a-directory", "a-symlink"])
 def test_a_tampered_entry_is_derived_again_and_healed(cache, tamper, request):
     name = "api_tamper"
     lagrange2c.loads(spec_named(name)).emitted  # noqa: B018  (stored)
     model = lagrange2c.loads(spec_named(name))
     entry, sidecar = entry_of(model)
+    assert jit.verified(entry, sidecar)
     tamper(entry, sidecar)
     emitted = model.emitted
     harmless = request.node.callspec.id == "extra-field-is-harmless"
     assert ("derivation" in model.__dict__) != harmless  # a miss derives; a hit does not
     assert emitted.files[f"{name}.c"] == lagrange2c.loads(spec_named(name)).source.source
-    assert jit.verified(entry, sidecar)  # rewritten, or left as it was
+    assert jit.verified(entry, sidecar) and not entry.is_symlink()  # rewritten, or as it was
 
 
 def _stages_imported(spec_text, attribute):

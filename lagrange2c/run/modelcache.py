@@ -177,8 +177,10 @@ def _paths(key: str) -> tuple[pathlib.Path, pathlib.Path]:
     return entry, entry.with_name(entry.name + ".sha256")
 
 
-def store(key: str, model: EmittedModel) -> None:
-    """Write the entry for ``key`` (the JSON, then its sidecar)."""
+def store(key: str, model: EmittedModel) -> bool:
+    """Write the entry for ``key`` (the JSON, then its sidecar), replacing whatever is
+    there (a corrupt entry, a directory in its place); False if it cannot be written:
+    the cache only saves time, so a full disk costs the next run a derivation."""
     iface = model.interface
     record = {
         "format": FORMAT, "key": key, **versions(), "name": iface.name, "main": model.main,
@@ -190,9 +192,16 @@ def store(key: str, model: EmittedModel) -> None:
                       "arrays": [[a.name, a.role, a.description] for a in iface.arrays]}}
     data = json.dumps(record, sort_keys=True).encode()
     entry, sidecar = _paths(key)
-    entry.parent.mkdir(mode=0o700, exist_ok=True)
-    write_atomically(entry, lambda fh: fh.write(data))
-    jit.write_sidecar(sidecar, data, entry.name)
+    try:
+        entry.parent.mkdir(mode=0o700, exist_ok=True)
+        for path in (entry, sidecar):
+            if path.is_dir() or path.is_symlink():
+                jit.remove(path)
+        write_atomically(entry, lambda fh: fh.write(data))
+        jit.write_sidecar(sidecar, data, entry.name)
+    except OSError:  # (OutputError is one)
+        return False
+    return True
 
 
 def load(key: str, name: str, simulation: Any = None,
