@@ -39,8 +39,10 @@ import os, sys, time
 from lagrange2c.run import runtime
 
 def first_step(self, *args, **kwargs):
+    t = os.times()  # CPU seconds of this process and its finished children (the compiler)
     print("FIRST_STEP", time.time(), "SYMPY", "sympy" in sys.modules,
-          "DERIVE", "lagrange2c.derive.variation" in sys.modules, flush=True)
+          "DERIVE", "lagrange2c.derive.variation" in sys.modules,
+          "CPU", t.user + t.system + t.children_user + t.children_system, flush=True)
     os._exit(0)
 
 runtime.Integrator.advance = first_step
@@ -72,7 +74,7 @@ def child_env(cache):
 
 
 def startup(cache, scene, out):
-    """(seconds to the first step, sympy imported, derivation imported)."""
+    """(seconds to the first step, CPU seconds to it, sympy imported, derivation imported)."""
     t0 = time.time()
     proc = subprocess.run([sys.executable, "-c", CHILD, scene, str(out)], env=child_env(cache),
                           capture_output=True, text=True, cwd=out.parent)
@@ -80,7 +82,7 @@ def startup(cache, scene, out):
     if line is None:
         sys.exit(f"the run did not reach its first step:\n{proc.stdout}\n{proc.stderr}")
     words = line.split()
-    return float(words[1]) - t0, words[3] == "True", words[5] == "True"
+    return float(words[1]) - t0, float(words[7]), words[3] == "True", words[5] == "True"
 
 
 def main():
@@ -95,15 +97,15 @@ def main():
         cold = []
         for k in range(max(args.cold, 1)):  # (the first one fills the cache)
             shutil.rmtree(cache, ignore_errors=True)
-            cold.append(startup(cache, args.scene, tmp / "out")[0])
+            cold.append(startup(cache, args.scene, tmp / "out")[:2])
         times = {"uncached": [], "warm": []}
         flags = {}
         for _ in range(args.rounds):
             for mode in times:
                 if mode == "uncached":
                     shutil.rmtree(cache / "models", ignore_errors=True)
-                seconds, sympy, derive = startup(cache, args.scene, tmp / "out")
-                times[mode].append(seconds)
+                wall, cpu, sympy, derive = startup(cache, args.scene, tmp / "out")
+                times[mode].append((wall, cpu))
                 flags[mode] = (sympy, derive)
         proc = subprocess.run([sys.executable, "-c", BREAKDOWN, args.scene], env=child_env(cache),
                               capture_output=True, text=True, check=True)
@@ -112,16 +114,19 @@ def main():
         shutil.rmtree(tmp, ignore_errors=True)
     print(f"lagrange2c run {args.scene} --t-end 0.01: seconds from process start to the first "
           f"step ({os.cpu_count()} cores, load average {os.getloadavg()[0]:.2f} at the end)")
+    print("  wall s (CPU s: user + system, compiler included; less sensitive to a busy machine)")
+
+    def row(mode, ts, note=""):
+        wall, cpu = (statistics.median(t[k] for t in ts) for k in (0, 1))
+        print(f"  {mode:9s} median {wall:6.2f} s ({cpu:5.2f} s CPU) of {len(ts)}: "
+              + " ".join(f"{w:.2f}" for w, _ in ts) + note)
+        return wall, cpu
     if args.cold:
-        print(f"  cold      median {statistics.median(cold):6.2f} s  of {len(cold)}: "
-              + " ".join(f"{t:.2f}" for t in cold))
-    for mode, ts in times.items():
-        sympy, derive = flags[mode]
-        print(f"  {mode:9s} median {statistics.median(ts):6.2f} s  of {len(ts)}: "
-              + " ".join(f"{t:.2f}" for t in ts)
-              + f"   (sympy imported: {sympy}, derivation imported: {derive})")
-    ratio = statistics.median(times["warm"]) / statistics.median(times["uncached"])
-    print(f"  ratio warm / uncached: {ratio:.2f}")
+        row("cold", cold)
+    med = {mode: row(mode, ts, f"   (sympy imported: {flags[mode][0]}, derivation imported: "
+                               f"{flags[mode][1]})") for mode, ts in times.items()}
+    print(f"  ratio warm / uncached: {med['warm'][0] / med['uncached'][0]:.2f} wall, "
+          f"{med['warm'][1] / med['uncached'][1]:.2f} CPU")
     print("  one warm run, in-process stages:")
     for what, seconds in breakdown:
         print(f"    {what:32s} {seconds:6.3f} s")
