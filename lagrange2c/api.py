@@ -27,6 +27,30 @@ if TYPE_CHECKING:
     from lagrange2c.derive.variation import Derivation
     from lagrange2c.emit.codegen import EmittedSource
 
+# The derivation stages, imported on first use (a warm compile needs none of them) as
+# attributes of this module, ``lagrange2c.api.derive`` etc., so that a caller (a test)
+# can replace one; the model cache is used only while each is the original.
+_STAGES = {"derive": "lagrange2c.derive.variation", "optimise": "lagrange2c.optimise.passes",
+           "emit": "lagrange2c.emit.codegen"}
+_ORIGINAL: dict = {}
+
+
+def __getattr__(name):
+    if name not in _STAGES:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    import importlib
+
+    value = _ORIGINAL[name] = globals()[name] = getattr(importlib.import_module(_STAGES[name]), name)
+    return value
+
+
+def _stage(name):
+    return globals()[name] if name in globals() else __getattr__(name)
+
+
+def _stages_are_original():
+    return all(name not in globals() or globals()[name] is _ORIGINAL.get(name) for name in _STAGES)
+
 
 class Model:
     """One model spec and everything derived from it (each stage computed once)."""
@@ -45,22 +69,16 @@ class Model:
 
     @cached_property
     def derivation(self) -> Derivation:
-        from lagrange2c.derive.variation import derive
-
-        return derive(self.spec)
+        return _stage("derive")(self.spec)
 
     @cached_property
     def equations(self):
         """The optimised loop passes (after CSE and hoisting)."""
-        from lagrange2c.optimise.passes import optimise
-
-        return optimise(self.derivation.equations)
+        return _stage("optimise")(self.derivation.equations)
 
     @cached_property
     def source(self) -> EmittedSource:
-        from lagrange2c.emit.codegen import emit
-
-        return emit(self.equations)
+        return _stage("emit")(self.equations)
 
     def write_c(self, directory):
         """Write NAME.h and NAME.c into ``directory``; returns their paths."""
@@ -77,9 +95,11 @@ class Model:
     def emitted(self) -> modelcache.EmittedModel:
         """The emitted C and the runtime's view of the equations: from the model cache
         when this spec was derived before (same spec, lagrange2c and SymPy), else
-        derived now and stored there.  A subclass that changes a stage is not cached."""
-        cacheable = all(getattr(type(self), stage) is getattr(Model, stage)
-                        for stage in ("derivation", "equations", "source"))
+        derived now and stored there.  A subclass or a replaced stage function that
+        changes a stage is not cached."""
+        cacheable = _stages_are_original() and all(
+            getattr(type(self), stage) is getattr(Model, stage)
+            for stage in ("derivation", "equations", "source"))
         key = modelcache.key_of(self.spec) if cacheable else None
         full = lambda: self.equations  # noqa: E731  (what the interface does not hold)
         if key is not None:

@@ -217,3 +217,23 @@ def test_clearing_the_cache_removes_the_derived_models_too(tmp_path, monkeypatch
     assert list((tmp_path / "c" / "models").glob("*.json"))
     jit.clear_cache()
     assert not (tmp_path / "c" / "models").exists()
+
+
+def test_a_replaced_derivation_stage_is_used_and_bypasses_the_cache(model, monkeypatch):
+    import lagrange2c.api as api
+
+    calls = []
+    original = api.derive  # (imported on first use)
+
+    def derive(spec):
+        calls.append(spec.name)
+        return original(spec)
+    monkeypatch.setattr(api, "derive", derive)
+    again = lagrange2c.loads(spec_named("api_model"))  # in the cache, but not for this derive
+    again.emitted  # noqa: B018
+    assert calls == ["api_model"]
+    monkeypatch.undo()
+    assert api.derive is original and api._stages_are_original()
+    fresh = lagrange2c.loads(spec_named("api_model"))
+    fresh.emitted  # noqa: B018
+    assert "derivation" not in fresh.__dict__  # the cache is used again
