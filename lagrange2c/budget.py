@@ -30,7 +30,7 @@ from contextlib import contextmanager
 from types import FrameType
 from typing import TYPE_CHECKING
 
-from lagrange2c.errors import SpecError
+from lagrange2c.errors import Lagrange2cError, SpecError
 
 if TYPE_CHECKING:
     from _typeshed import StrPath
@@ -113,8 +113,11 @@ SYMPY_FAILURES = (ArithmeticError, ValueError, TypeError, NotImplementedError, A
 
 
 def sympy_failure(stage: str, error: BaseException, *, file: StrPath | None = None,
-                  key: str | None = None) -> SpecError:
-    """One-line SpecError for a SymPy failure in ``stage``."""
+                  key: str | None = None) -> Lagrange2cError:
+    """One-line SpecError for a SymPy failure in ``stage``; one of lagrange2c's own errors
+    (a ValueError too, so it lands in the same handlers) is passed on unchanged."""
+    if isinstance(error, Lagrange2cError):
+        return error
     text = " ".join(f"{type(error).__name__}: {error}".split())
     return SpecError(f"SymPy failed in {stage}: {text}"[:300], file=file, key=key)
 

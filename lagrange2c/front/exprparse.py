@@ -189,6 +189,8 @@ def substitute(expr, values, fail):
 
     try:
         return walk(expr)
+    except SpecError:
+        raise  # a refused power (a ValueError too: not to be rewrapped below)
     except (RecursionError, MemoryError):
         raise fail("expression too deeply nested or too large") from None
     except _INTERNAL_ERRORS as e:
