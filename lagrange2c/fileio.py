@@ -19,7 +19,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, BinaryIO
 
-from lagrange2c.errors import OutputError
+from lagrange2c.errors import OutputError, as_missing_file
 
 if TYPE_CHECKING:
     from _typeshed import StrPath
@@ -61,7 +61,7 @@ def open_input(path: StrPath, what: str, fail: Fail, limit: int | None = None) -
     try:  # O_NONBLOCK: opening a FIFO must not wait for a writer
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except FileNotFoundError:
-        raise fail(f"cannot read {what}: no such file") from None
+        raise as_missing_file(fail(f"cannot read {what}: no such file")) from None
     except (OSError, ValueError) as exc:
         raise fail(f"cannot read {what}: {getattr(exc, 'strerror', None) or exc}") from None
     info = os.fstat(fd)  # of what was opened: no race with a swapped symlink
@@ -181,6 +181,13 @@ def write_atomically(path: StrPath, write: Writer) -> Path:
     tmp, final = _stage(output_directory(path.parent), path.name, write)
     _rename([(tmp, final)])
     return final
+
+
+def write_text(path: StrPath, text: str) -> Path:
+    """``text`` (UTF-8) at ``path``, written atomically: the one way the package
+    writes a text output (reports, docs, golden files, cache records)."""
+    data = text.encode("utf-8")
+    return write_atomically(path, lambda fh: fh.write(data))
 
 
 def _rename(staged: Sequence[tuple[str, Path]]) -> None:

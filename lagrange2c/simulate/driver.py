@@ -209,8 +209,8 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
         state = scene.initial(n)
     check_memory(len(state["m"]), scene.dimension, scene.n_outputs, fail)  # the actual count
     model = scene_model(scene, state, build_options)
-    with say.stage(f"deriving the equations of {model.name}"):
-        eqs = model.equations
+    with say.stage(f"deriving the equations of {model.name} (from the model cache if derived before)"):
+        eqs = model.interface  # (the cached model: no derivation on a warm run)
     with say.stage("emitting and compiling the C"):
         compiled = model.compiled
     t0, steps0, dt0 = _start(state, eqs, t_end, fail)
