@@ -87,13 +87,26 @@ def test_each_stage_reads_of_a_ghost_what_the_passes_say():
     from lagrange2c.simulate.driver import scene_model
     from lagrange2c.simulate.scenes import get
 
-    scene = get("sod")
+    scene = get("sod_classic")
     fields = ghost_fields(scene_model(scene, scene.initial(8)).equations)
     assert fields.density == ("m", "vx", "x")  # the density sum of j: its mass, position, velocity
     # the force stage: the density stage's results and what the pressure is made of
     assert {"rho", "omega", "h", "A", "m", "x", "vx"} <= set(fields.forces)
     assert set(fields.forces) <= set(fields.inputs) | set(fields.density_outputs)
     assert {"rho", "omega", "h", "drho_dt"} <= set(fields.density_outputs)
+
+
+def test_a_force_stage_neighbour_sum_read_at_j_is_refused_for_distributed_runs():
+    """The default sod's reconstructed viscosity reads a gradient pass of the force
+    stage at j: two stages cannot send it, so a distributed run says so up front."""
+    from lagrange2c.errors import NotSupportedError
+    from lagrange2c.parallel.fields import ghost_fields
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    scene = get("sod")
+    with pytest.raises(NotSupportedError, match="density stage"):
+        ghost_fields(scene_model(scene, scene.initial(8)).equations)
 
 
 def test_a_model_with_an_all_pairs_potential_is_refused_for_distributed_runs():
