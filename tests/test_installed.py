@@ -4,7 +4,7 @@ Several features once worked in a checkout and failed after ``pip install .`` (f
 read relative to the source tree).  These tests run the ``lagrange2c`` entry point
 that pip installed, with the working directory in a temporary folder and no
 PYTHONPATH, after checking that it is this checkout's code (CI installs it with
-``pip install '.[test]'``, the README's test command).
+``pip install '.[test,mpi,cuda]'``, the README's test command).
 """
 
 import hashlib
@@ -47,7 +47,7 @@ def installed(tmp_path_factory):
                           cwd=where, env=env, capture_output=True, text=True)
     problem = None
     if proc.returncode != 0:
-        problem = "lagrange2c is not installed (pip install '.[test]')"
+        problem = "lagrange2c is not installed (pip install '.[test,mpi,cuda]')"
     else:
         package = Path(proc.stdout.strip()).parent
         if package == SOURCE:
