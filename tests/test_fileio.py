@@ -55,6 +55,7 @@ ALLOWED = {
     ("cli.py", "tempfile"): "a compile log's name in /tmp when the cache has none",
     ("fileio.py", "os.replace"): "the atomic writer itself",
     ("fileio.py", "tempfile"): "the writability probe",
+    ("parallel/launch.py", 'open(os.devnull, "w"'): "silences the output of MPI ranks other than 0",
 }
 WRITES = re.compile(r"\bos\.replace\(|\bos\.rename\(|\btempfile\.\w+\(|\.write_text\(|"
                     r"\.write_bytes\(|\bopen\([^)]*['\"][wax]b?['\"]")

@@ -86,7 +86,7 @@ def test_a_scene_file_with_another_equation_of_state_loses_the_exact_solution(tm
     # the control: the same physics with another kernel keeps it, with a word on the masses
     scene = _scene_file(tmp_path, dataclasses.replace(SOD.MODEL, kernel="cubic_spline"))
     assert scene.reference_problem(0.1) is None
-    assert any("tuned to its kernel quintic_spline" in w for w in scene.warnings)
+    assert any(f"tuned to its kernel {SOD.MODEL.kernel}" in w for w in scene.warnings)
 
 
 def test_initial_conditions_of_the_users_own_lose_the_exact_solution(tmp_path):

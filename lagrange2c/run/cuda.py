@@ -17,12 +17,9 @@ this module.
 from __future__ import annotations
 
 import ctypes
-import fcntl
 import hashlib
 import json
-import os
 import pathlib
-import tempfile
 
 import cffi
 import numpy as np
@@ -30,6 +27,7 @@ import numpy as np
 from lagrange2c import __version__
 from lagrange2c.emit.cuda import PARTIAL_WIDTH, STATUS_BITS, THREADS_PER_BLOCK, CudaSource, cuda_source
 from lagrange2c.errors import CompileError, EvaluationError, Lagrange2cError
+from lagrange2c.fileio import write_text
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Equations
 from lagrange2c.run import jit
@@ -123,24 +121,18 @@ def compile_ptx(src: CudaSource, arch: str = DEFAULT_ARCH, options: tuple[str, .
     only its user can write, checked against a SHA-256 sidecar, written atomically and
     under a per-entry lock."""
     root = jit.cache_dir()
-    jit._prepare(root)
+    jit.prepare(root)
     stem = _entry(src, arch, options, strict)
     path, sidecar = root / f"{stem}-cuda.ptx", root / f"{stem}-cuda.ptx.sha256"
-    if jit._verified(path, sidecar):
+    if jit.verified(path, sidecar):
         return path.read_text(), True
-    with jit._build_lock, open(root / "locks" / f"{stem}.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if jit._verified(path, sidecar):
+    with jit._build_lock, jit.lock(root / "locks" / f"{stem}.lock"):
+        if jit.verified(path, sidecar):
             return path.read_text(), True
         ptx = _nvrtc_compile(src, arch, options, strict)
-        for final, text in ((sidecar, jit._sidecar_line(ptx.encode(), path.name)), (path, ptx)):
-            fd, tmp = tempfile.mkstemp(prefix=f".tmp-{stem}-", dir=root)
-            try:
-                with os.fdopen(fd, "w") as f:
-                    f.write(text)
-                os.replace(tmp, final)  # (sidecar first: a reader seeing the PTX sees its hash)
-            finally:
-                pathlib.Path(tmp).unlink(missing_ok=True)
+        jit.remove(path)  # (a directory or link in its place)
+        jit.write_sidecar(sidecar, ptx.encode(), path.name)  # (first: a reader of the PTX sees its hash)
+        write_text(path, ptx)
     return ptx, False
 
 
