@@ -10,15 +10,11 @@ EXAMPLES = ROOT / "examples"
 
 @pytest.fixture(scope="session", autouse=True)
 def _cache_dir(tmp_path_factory):
-    """Compile into a per-run cache unless the caller chose one (CI may keep one warm);
-    the xdist workers of one run share it (its builds are locked and atomic), so each
-    model compiles once per run, not once per worker."""
+    """Compile into a per-run cache unless the caller chose one (CI may keep one warm).
+    Each xdist worker has its own: the cache-tampering tests corrupt entries of the
+    session's cache on purpose, which a worker sharing it could read mid-test."""
     if "LAGRANGE2C_CACHE_DIR" not in os.environ:
-        base = tmp_path_factory.getbasetemp()
-        shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
-        cache = shared / "l2c-cache"
-        cache.mkdir(mode=0o700, exist_ok=True)
-        os.environ["LAGRANGE2C_CACHE_DIR"] = str(cache)
+        os.environ["LAGRANGE2C_CACHE_DIR"] = str(tmp_path_factory.mktemp("l2c-cache"))
     yield
 
 
