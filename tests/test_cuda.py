@@ -107,6 +107,18 @@ def test_a_second_compile_comes_from_the_cache_a_tampered_entry_is_rebuilt_and_c
     assert not compile_ptx(src)[1]
 
 
+def test_an_nvrtc_compile_leaves_python_s_shared_one_byte_objects_alone(tmp_path, monkeypatch):
+    """NVRTC writes its log and PTX into the buffers it is given; a buffer of `b" " * 1`
+    (an empty log) is CPython's shared b" ", and a NUL written there once turned the
+    spaces of every later emitted C file of the process into NULs."""
+    nvrtc()
+    monkeypatch.setenv("LAGRANGE2C_CACHE_DIR", str(tmp_path / "cache"))  # (a real compile)
+    from lagrange2c.run.cuda import compile_ptx
+
+    compile_ptx(cuda_source(golden("polytrope_1d").equations))
+    assert bytes([32]) == b" " and b"a b".split(b" ") == [b"a", b"b"]
+
+
 def test_a_source_nvrtc_rejects_is_one_compile_error_line():
     nvrtc()
     import dataclasses

@@ -76,9 +76,11 @@ def _check(nvrtc, result, what, prog=None):
 
 def _log(nvrtc, prog) -> str:
     _, size = nvrtc.nvrtcGetProgramLogSize(prog)
-    buf = b" " * size
+    # a fresh, writable buffer: NVRTC writes into it, and `b" " * 1` would be CPython's
+    # shared one-byte object (writing a NUL there corrupted every later b" " of the process)
+    buf = bytearray(size)
     nvrtc.nvrtcGetProgramLog(prog, buf)
-    return buf.decode(errors="replace").rstrip("\x00")
+    return bytes(buf).decode(errors="replace").rstrip("\x00")
 
 
 def _nvrtc_compile(src: CudaSource, arch: str, options: tuple[str, ...], strict: bool) -> str:
@@ -94,11 +96,11 @@ def _nvrtc_compile(src: CudaSource, arch: str, options: tuple[str, ...], strict:
         if strict and warning:  # (the emitted code is warning-free, as its C is under -Werror)
             raise CompileError(f"NVRTC: compiling {src.name}.cu warned: {warning}")
         (size,) = _check(nvrtc, nvrtc.nvrtcGetPTXSize(prog), "sizing the PTX")
-        ptx = b" " * size
+        ptx = bytearray(size)  # (writable, as the log's)
         _check(nvrtc, nvrtc.nvrtcGetPTX(prog, ptx), "reading the PTX")
     finally:
         nvrtc.nvrtcDestroyProgram(prog)
-    return ptx.rstrip(b"\x00").decode()
+    return bytes(ptx).rstrip(b"\x00").decode()
 
 
 def _ptx_key(src: CudaSource, arch: str, options: tuple[str, ...], strict: bool = False) -> str:
