@@ -10,9 +10,8 @@ EXAMPLES = ROOT / "examples"
 
 @pytest.fixture(scope="session", autouse=True)
 def _cache_dir(tmp_path_factory):
-    """Compile into a per-run cache unless the caller chose one (CI may keep one warm).
-    Each xdist worker has its own: the cache-tampering tests corrupt entries of the
-    session's cache on purpose, which a worker sharing it could read mid-test."""
+    """Compile into a per-run cache unless the caller chose one (CI may keep one warm);
+    under pytest-xdist, one per worker (its own temporary directory)."""
     if "LAGRANGE2C_CACHE_DIR" not in os.environ:
         os.environ["LAGRANGE2C_CACHE_DIR"] = str(tmp_path_factory.mktemp("l2c-cache"))
     yield
