@@ -95,7 +95,7 @@ def pair_call(fn: PairFunction) -> str:
     return "\n".join(wrapped(f"{fn.name}(", args, ");"))
 
 
-def _pair_body(body: PairBody, g: Geometry, images: bool) -> list[Node]:
+def pair_body(body: PairBody, g: Geometry, images: bool) -> list[Node]:
     """Candidate j of particle i.  images: the cell list's loops know which image of
     the box each cell lies in (x_img is x_i less its shift), so a periodic axis needs
     no minimum image per pair; host lists and the all-pairs loop take it with a floor."""
@@ -132,7 +132,7 @@ def _first_j(begin: str, once: bool) -> str:
 def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
     """The rows of cells along x within the range, each one contiguous range of j (or
     one per image of the box it passes through, x periodic)."""
-    pair = tuple(_pair_body(loop.body, g, images=True))
+    pair = tuple(pair_body(loop.body, g, images=True))
     if g.periodic[0]:
         inner: tuple[Node, ...] = (
             Stmt("size_t seg_begin[3], seg_end[3];"),
@@ -185,7 +185,7 @@ def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
             f"size_t j = {_first_j(begin, loop.pair_once)}",
             "j < c->start[cell + 1]",
             "++j",
-            tuple(_pair_body(loop.body, g, images=True)),
+            tuple(pair_body(loop.body, g, images=True)),
         ),
     )
     for k in range(d):
@@ -247,7 +247,7 @@ def _cells(loop: CandidateLoop, g: Geometry) -> list[Node]:
 def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
     """The C of a candidate loop, in the scope of particle i's loop body."""
     if loop.sources == ("all_pairs",):
-        return [For("size_t j = 0", "j < p->n", "++j", tuple(_pair_body(loop.body, g, images=False)))]
+        return [For("size_t j = 0", "j < p->n", "++j", tuple(pair_body(loop.body, g, images=False)))]
     cells = tuple(_cells(loop, g))
     if "host_lists" not in loop.sources:
         return [
@@ -259,7 +259,7 @@ def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
         "size_t kj = ctx->nb->offsets[i]",
         "kj < ctx->nb->offsets[i + 1]",
         "++kj",
-        (Stmt("const size_t j = ctx->nb->indices[kj];"), *_pair_body(loop.body, g, images=False)),
+        (Stmt("const size_t j = ctx->nb->indices[kj];"), *pair_body(loop.body, g, images=False)),
     )
     return [If("ctx->nb", (host,), cells, comment="neighbour candidates given by the host")]
 

@@ -48,22 +48,9 @@ DeviceNode = Union[Stmt, Block, For, If]
 
 
 def pair_body(loop: CandidateLoop, g: Geometry) -> list[Node]:
-    """Candidate j of particle i: the separation, the cutoff test, the pair function."""
-    body = loop.body
-    out: list[Node] = [If("j == i", (CONTINUE,))] if body.skip_self else []
-    for a, periodic, size in zip(g.axes, g.periodic, g.box_size):
-        if periodic:
-            out += [
-                Stmt(f"double d{a} = {a}_i - p_{a}[j];"),
-                Stmt(f"d{a} -= {size} * floor(d{a} / {size} + 0.5); /* minimum image */"),
-            ]
-        else:
-            out.append(Stmt(f"const double d{a} = {a}_i - p_{a}[j];"))
-    out.append(Stmt(f"const double r2 = {' + '.join(f'd{a} * d{a}' for a in g.axes)};"))
-    out += [Stmt(line) for line in body.cutoff_lines]
-    if body.cutoff2:
-        out.append(If(f"r2 >= {body.cutoff2}", (CONTINUE,)))
-    return out + [Stmt(cprint.pair_call(body.function))]
+    """Candidate j of particle i: the C target's (a periodic axis by the minimum image:
+    the device's cell walk does not track which image of the box a cell lies in)."""
+    return cprint.pair_body(loop.body, g, images=False)
 
 
 def _cells(loop: CandidateLoop, g: Geometry) -> list[DeviceNode]:
