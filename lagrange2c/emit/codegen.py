@@ -872,14 +872,13 @@ def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
         )
         for ps, out in zip(eqs.passes, printed)
     ]
+    functions = tuple(_pass_functions(eqs, printed))
     return dict(
         passes=passes,
         once_sums=max((len(out.once.sums) for out in printed if out.once), default=0),
-        pass_functions=[
-            "\n".join(cprint.pass_function(fn, geometry)) for fn in _pass_functions(eqs, printed)
-        ],
+        pass_functions=["\n".join(cprint.pass_function(fn, geometry)) for fn in functions],
         # the nodes themselves and the geometry, for the other printers of the loop IR (emit.cuda)
-        pass_ir=tuple(_pass_functions(eqs, printed)),
+        pass_ir=functions,
         geometry=geometry,
     )
 
