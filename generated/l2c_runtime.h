@@ -79,6 +79,8 @@ typedef struct {
     double box_lower[L2C_MAX_DIMENSION];
     double box_size[L2C_MAX_DIMENSION];
     double support; /* the kernel's reach in units of h */
+    int cell_split; /* cells 1/cell_split of the kernel reach wide */
+    int mean_width; /* 1: of the mean h's reach (adaptive h), 0: of the largest h's */
 } l2c_geometry;
 
 /* Scratch memory of an evaluation (cells, copies in cell order, per-particle factors):
@@ -162,6 +164,86 @@ static inline int l2c_check_rows(size_t n, const size_t *offsets, const size_t *
         if (!has_self) return l2c_fail(error_index, i, L2C_ERR_BAD_NEIGHBOURS);
     }
     return L2C_OK;
+}
+
+/* Host neighbour lists of n particles (CSR: nb_n rows): pointers, row count, rows. */
+static inline int l2c_check_lists(size_t n, size_t nb_n, const size_t *offsets, const size_t *indices,
+                                  size_t *error_index)
+{
+    if (!offsets) return L2C_ERR_NULL;
+    if (nb_n != n) return L2C_ERR_BAD_NEIGHBOURS; /* (before offsets[n] is read) */
+    if (!indices && n && offsets[n] > 0) return L2C_ERR_NULL;
+    return l2c_check_rows(n, offsets, indices, error_index);
+}
+
+/* Host lists are complete only to `reach` (0: not said): every kernel must end within it. */
+static inline int l2c_check_list_reach(const double *h, size_t n, double support, double reach,
+                                       size_t *error_index)
+{
+    for (size_t i = 0; reach > 0.0 && i < n; ++i)
+        if (support * h[i] > reach) return l2c_fail(error_index, i, L2C_ERR_NEIGHBOURS_TOO_SHORT);
+    return L2C_OK;
+}
+
+/* The active particles of a subset evaluation (input indices): increasing, so that
+ * no particle is there twice and no two threads share one. */
+static inline int l2c_check_active(size_t n, const size_t *active, size_t nactive, size_t *error_index)
+{
+    for (size_t k = 0; k < nactive; ++k)
+        if (active[k] >= n || (k > 0 && active[k] <= active[k - 1]))
+            return l2c_fail(error_index, k, L2C_ERR_BAD_ACTIVE);
+    return L2C_OK;
+}
+
+/* The trip space of a subset evaluation: the active particles (input indices,
+ * increasing) as indices of the evaluation's arrays (the input index of each of
+ * which is order[k], or k where order is NULL), and the passive flags of the others. */
+static inline int l2c_subset(size_t n, const size_t *order, const size_t *active, size_t nactive,
+                             size_t **trip, unsigned char **passive, l2c_pool *pool)
+{
+    size_t *rank = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
+    *trip = (size_t *)l2c_scratch(pool, nactive * sizeof(size_t));
+    *passive = (unsigned char *)l2c_scratch(pool, n);
+    if (!rank || !*trip || !*passive) return L2C_ERR_NOMEM;
+    for (size_t k = 0; k < n; ++k) rank[order ? order[k] : k] = k;
+    memset(*passive, 1, n);
+    for (size_t k = 0; k < nactive; ++k) {
+        (*trip)[k] = rank[active[k]];
+        (*passive)[rank[active[k]]] = 0;
+    }
+    return L2C_OK;
+}
+
+/* The largest h (a maximum: the same for any number of threads). */
+static inline double l2c_h_max(const double *h, size_t n, int num_threads)
+{
+    double h_max = 0.0;
+    (void)num_threads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(num_threads) reduction(max:h_max)
+#endif
+    for (size_t i = 0; i < n; ++i) h_max = h[i] > h_max ? h[i] : h_max;
+    return h_max;
+}
+
+/* The sum of h, in order: the cells (of the mean h) do not depend on the thread count. */
+static inline double l2c_h_sum(const double *h, size_t n)
+{
+    double h_sum = 0.0;
+    for (size_t i = 0; i < n; ++i) h_sum += h[i];
+    return h_sum;
+}
+
+/* The first flag set (the h solve failed there), as an input index (order: as in
+ * l2c_subset); 0 if none. */
+static inline int l2c_first_flagged(const unsigned char *flag, size_t n, const size_t *order, size_t *at)
+{
+    for (size_t k = 0; k < n; ++k)
+        if (flag[k]) {
+            *at = order ? order[k] : k;
+            return 1;
+        }
+    return 0;
 }
 
 /* Cell-linked list: cells at least as wide as the largest search radius. */
@@ -264,6 +346,60 @@ static inline int l2c_cells_build(const l2c_geometry *g, l2c_cells *c, const dou
     for (size_t i = 0; i < n; ++i) c->index[fill[cell_of[i]]++] = i;
     for (size_t cell = 0; cell < ncells; ++cell) /* in cell order: sequential writes */
         for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) c->cell[k] = cell;
+    return L2C_OK;
+}
+
+/* The cell list of an evaluation, from the largest (and the sum of) h: cells as wide
+ * as the typical (mean) kernel reach where h varies (cells sized by the largest h
+ * would hold far more than the typical particle's neighbours), else the largest. */
+static inline int l2c_cells_for(const l2c_geometry *g, l2c_cells *c, const double *const *pos, size_t n,
+                                double h_max, double h_sum, l2c_pool *pool)
+{
+    const double reach = g->mean_width ? g->support * h_sum / (double)n : g->support * h_max;
+    return l2c_cells_build(g, c, pos, n, reach / (double)g->cell_split, g->support * h_max, pool);
+}
+
+/* Positions finite and h positive, each particle in order (the first that is not, in
+ * error_index); the largest and the sum of h. */
+static inline int l2c_check_positions(const l2c_geometry *g, const double *const *pos, const double *h,
+                                      size_t n, double *h_max, double *h_sum, size_t *error_index)
+{
+    for (size_t i = 0; i < n; ++i) {
+        int finite = isfinite(h[i]) != 0;
+        for (int a = 0; a < g->dimension; ++a) finite &= isfinite(pos[a][i]) != 0;
+        if (!finite) return l2c_fail(error_index, i, L2C_ERR_NONFINITE_INPUT);
+        if (!(h[i] > 0.0)) return l2c_fail(error_index, i, L2C_ERR_BAD_SMOOTHING_LENGTH);
+        *h_max = h[i] > *h_max ? h[i] : *h_max;
+        *h_sum += h[i];
+    }
+    return L2C_OK;
+}
+
+/* The order of the particles in the cells an evaluation would build (order[k]: the
+ * input index of the k-th), in the scratch memory of `slots` (freed after). */
+static inline int l2c_cell_order(const l2c_geometry *g, const double *const *pos, const double *h,
+                                 size_t n, size_t *order, l2c_slot *slot, int slots, size_t *error_index)
+{
+    double h_max = 0.0, h_sum = 0.0;
+    int status = l2c_check_positions(g, pos, h, n, &h_max, &h_sum, error_index);
+    if (status != L2C_OK) return status;
+    l2c_cells cells;
+    memset(&cells, 0, sizeof cells); /* (not designated initializers: C++ has them only from C++20) */
+    l2c_pool pool = { slot, slots, 0 };
+    status = l2c_cells_for(g, &cells, pos, n, h_max, h_sum, &pool);
+    if (status == L2C_OK) memcpy(order, cells.index, n * sizeof(size_t));
+    l2c_release(slot, slots);
+    return status;
+}
+
+/* After the h solve: h has changed; the cells stay (neighbour ranges widen as
+ * needed), the reach grows, and the minimum image must still hold. */
+static inline int l2c_grow_reach(const l2c_geometry *g, l2c_cells *c, const double *h, size_t n,
+                                 int num_threads)
+{
+    c->reach = g->support * l2c_h_max(h, n, num_threads);
+    for (int a = 0; a < g->dimension; ++a)
+        if (g->periodic[a] && g->box_size[a] < 2.0 * c->reach) return L2C_ERR_BOX_TOO_SMALL;
     return L2C_OK;
 }
 

@@ -36,7 +36,8 @@ static const l2c_geometry gravity_column_2d_geometry = {
     2, { 0, 0 }, /* dimension, periodic axes */
     { 0.0, 0.0 }, /* box lower corner */
     { 0.0, 0.0 }, /* box size */
-    GRAVITY_COLUMN_2D_KERNEL_SUPPORT
+    GRAVITY_COLUMN_2D_KERNEL_SUPPORT,
+    3, 0 /* cells 1/3 of the kernel reach of the largest h wide */
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
@@ -376,96 +377,57 @@ int gravity_column_2d_check_abi(int abi_version, const char *fields, size_t part
     return same ? GRAVITY_COLUMN_2D_OK : GRAVITY_COLUMN_2D_ERR_ABI_MISMATCH;
 }
 
-
-/* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int gravity_column_2d_cells_for(l2c_cells *c, const gravity_column_2d_particles *p, double h_max,
-                                       l2c_pool *pool)
-{
-    const double cell_width = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_max / 3;
-    const double *const pos[2] = { p->x, p->y };
-    return l2c_cells_build(&gravity_column_2d_geometry, c, pos, p->n, cell_width, GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_max, pool);
-}
-
 int gravity_column_2d_cell_order(const gravity_column_2d_particles *p, size_t *order, size_t *error_index)
 {
     if (!p || !order) return GRAVITY_COLUMN_2D_ERR_NULL;
     if (p->n == 0) return GRAVITY_COLUMN_2D_OK;
     if (!p->x || !p->y || !p->h) return GRAVITY_COLUMN_2D_ERR_NULL;
-    double h_max = 0.0;
-    for (size_t i = 0; i < p->n; ++i) {
-        if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->h[i])))
-            return l2c_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_NONFINITE_INPUT);
-        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_BAD_SMOOTHING_LENGTH);
-        h_max = p->h[i] > h_max ? p->h[i] : h_max;
-    }
-    l2c_cells cells;
+    const double *const pos[2] = { p->x, p->y };
     gravity_column_2d_workspace ws;
-    memset(&cells, 0, sizeof cells); /* (not designated initializers: C++ has them only from C++20) */
     memset(&ws, 0, sizeof ws);
-    l2c_pool pool = { ws.slot, GRAVITY_COLUMN_2D_SCRATCH_SLOTS, 0 };
-    const int status = gravity_column_2d_cells_for(&cells, p, h_max, &pool);
-    if (status == GRAVITY_COLUMN_2D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    l2c_release(ws.slot, GRAVITY_COLUMN_2D_SCRATCH_SLOTS);
-    return status;
+    return l2c_cell_order(&gravity_column_2d_geometry, pos, p->h, p->n, order, ws.slot, GRAVITY_COLUMN_2D_SCRATCH_SLOTS, error_index);
 }
 
 enum { GRAVITY_COLUMN_2D_STAGE_DENSITY = 1, GRAVITY_COLUMN_2D_STAGE_FORCES = 2 };
-
-/* The trip space of a subset evaluation: the active particles (input indices,
- * increasing) as indices of ctx->p, and the passive flags of the others. */
-static int gravity_column_2d_subset(const gravity_column_2d_context *ctx, const size_t *active, size_t nactive,
-                                    size_t **trip, unsigned char **passive, l2c_pool *pool)
-{
-    const size_t n = ctx->p->n;
-    size_t *rank = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
-    *trip = (size_t *)l2c_scratch(pool, nactive * sizeof(size_t));
-    *passive = (unsigned char *)l2c_scratch(pool, n);
-    if (!rank || !*trip || !*passive) return GRAVITY_COLUMN_2D_ERR_NOMEM;
-    for (size_t k = 0; k < n; ++k) rank[ctx->order ? ctx->order[k] : k] = k;
-    memset(*passive, 1, n);
-    for (size_t k = 0; k < nactive; ++k) {
-        (*trip)[k] = rank[active[k]];
-        (*passive)[rank[active[k]]] = 0;
-    }
-    return GRAVITY_COLUMN_2D_OK;
-}
 
 /* stages: the density stage (first pass: rho, drho_dt), the force
  * stage (every later pass; it reads the density stage's results from p).  active: NULL,
  * or the nactive particles whose results are computed (the density stage's results
  * of the others are read from p, as the force stage alone reads them). */
-static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
-                                          const gravity_column_2d_options *opt, int stages, const size_t *active,
-                                          size_t nactive, size_t *error_index)
+static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
+                                           const gravity_column_2d_neighbours *nb,
+                                           const gravity_column_2d_options *opt, int stages,
+                                           const size_t *active, size_t nactive,
+                                           size_t *error_index)
 {
     if (!p) return GRAVITY_COLUMN_2D_ERR_NULL;
     if (p->n == 0) return GRAVITY_COLUMN_2D_OK;
     if (!p->x || !p->y || !p->vx || !p->vy || !p->m || !p->h || !p->rho || !p->drho_dt || !p->ax || !p->ay || !p->pressure || !p->du_dt || !p->energy)
         return GRAVITY_COLUMN_2D_ERR_NULL;
-    /* inputs checked in one vectorised pass: 0 * (the inputs) is 0 only if all are
-     * finite; only if a particle fails (or a sum overflows, which only costs that
-     * look) is the culprit looked for, in order.  The flags are ints: a reduction of
-     * doubles (a sum, a max) is not vectorised by clang without -ffast-math, and its
-     * `omp simd` would then fail (-Wpass-failed). */
-    int valid = 1;
     const int num_threads = l2c_threads(opt ? opt->num_threads : 0);
+    /* The inputs, in one vectorised pass: 0 * (the inputs) is 0 only if all are
+     * finite; only if a particle fails (or a sum overflows, which only costs that look)
+     * is the culprit looked for, in order.  The flags are ints: a reduction of doubles
+     * (a sum, a max) is not vectorised by clang without -ffast-math, and its omp
+     * simd would then fail (-Wpass-failed). */
+    int valid = 1;
 #ifdef _OPENMP
 #pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(&:valid)
 #endif
-    for (size_t i = 0; i < p->n; ++i)
+    for (size_t i = 0; i < p->n; ++i) {
         valid &= ((p->x[i] + p->y[i] + p->vx[i] + p->vy[i] + p->m[i] + p->h[i]) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0);
-    const int bad_input = !valid;
-    for (size_t i = 0; bad_input && i < p->n; ++i) {
-        if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
-            return l2c_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_NONFINITE_INPUT);
-        if (!(p->m[i] > 0.0)) return l2c_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_BAD_MASS);
-        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_BAD_SMOOTHING_LENGTH);
     }
-    double h_max = 0.0;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(num_threads) reduction(max:h_max)
-#endif
-    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
+    if (!valid) {
+        for (size_t i = 0; i < p->n; ++i) {
+            if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
+                return l2c_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_NONFINITE_INPUT);
+            if (!(p->m[i] > 0.0))
+                return l2c_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_BAD_MASS);
+            if (!(p->h[i] > 0.0))
+                return l2c_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_BAD_SMOOTHING_LENGTH);
+        }
+    }
+    const double h_max = l2c_h_max(p->h, p->n, num_threads);
     gravity_column_2d_context ctx;
     memset(&ctx, 0, sizeof ctx);
     ctx.nb = nb;
@@ -476,7 +438,8 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     memset(&local, 0, sizeof local);
     gravity_column_2d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
     l2c_pool pool = { ws->slot, GRAVITY_COLUMN_2D_SCRATCH_SLOTS, 0 };
-    int status = nb ? GRAVITY_COLUMN_2D_OK : gravity_column_2d_cells_for(&ctx.cells, p, h_max, &pool);
+    const double *const pos[2] = { p->x, p->y };
+    int status = nb ? GRAVITY_COLUMN_2D_OK : l2c_cells_for(&gravity_column_2d_geometry, &ctx.cells, pos, p->n, h_max, 0.0, &pool);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -521,11 +484,13 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
             sorted_m[k] = p->m[i];
             sorted_h[k] = p->h[i];
         }
-        if (!(stages & GRAVITY_COLUMN_2D_STAGE_DENSITY) || active) /* the density stage's results, from the host */
+        if (!(stages & GRAVITY_COLUMN_2D_STAGE_DENSITY) || active) { /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
-                sorted_rho[k] = p->rho[order ? order[k] : k];
-                sorted_drho_dt[k] = p->drho_dt[order ? order[k] : k];
+                const size_t i = order ? order[k] : k;
+                sorted_rho[k] = p->rho[i];
+                sorted_drho_dt[k] = p->drho_dt[i];
             }
+        }
     }
     ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
@@ -533,7 +498,7 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     size_t *trip = NULL;
     unsigned char *passive = NULL;
     if (status == GRAVITY_COLUMN_2D_OK && active)
-        status = gravity_column_2d_subset(&ctx, active, nactive, &trip, &passive, &pool);
+        status = l2c_subset(p->n, ctx.order, active, nactive, &trip, &passive, &pool);
     ctx.active = trip;
     ctx.passive = passive;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -553,11 +518,11 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     if (ws == &local) l2c_release(local.slot, GRAVITY_COLUMN_2D_SCRATCH_SLOTS);
     if (status == GRAVITY_COLUMN_2D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel must end within it */
-    for (size_t i = 0; status == GRAVITY_COLUMN_2D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
-        if (GRAVITY_COLUMN_2D_KERNEL_SUPPORT * p->h[i] > nb->reach) return l2c_fail(error_index, i, GRAVITY_COLUMN_2D_ERR_NEIGHBOURS_TOO_SHORT);
+    if (status == GRAVITY_COLUMN_2D_OK && nb)
+        status = l2c_check_list_reach(p->h, p->n, GRAVITY_COLUMN_2D_KERNEL_SUPPORT, nb->reach, error_index);
     if (status != GRAVITY_COLUMN_2D_OK) return status;
-    /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
-     * if one stage ran alone (the other stage's arrays came from the host) */
+    /* The passes summed 0 * (each result): the culprit is looked for only if that
+     * is NaN, or if one stage ran alone (the other stage's arrays came from the host). */
     const int both = (stages & GRAVITY_COLUMN_2D_STAGE_DENSITY) && (stages & GRAVITY_COLUMN_2D_STAGE_FORCES);
     if (both && finite_check == 0.0) return GRAVITY_COLUMN_2D_OK;
     for (size_t k = 0; k < (active ? nactive : p->n); ++k) {
@@ -581,10 +546,8 @@ int gravity_column_2d_evaluate(const gravity_column_2d_particles *p, const gravi
 static int gravity_column_2d_check_neighbours(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
                                             size_t *error_index)
 {
-    if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
-        return GRAVITY_COLUMN_2D_ERR_NULL;
-    if (nb->n != p->n) return GRAVITY_COLUMN_2D_ERR_BAD_NEIGHBOURS;
-    return l2c_check_rows(p->n, nb->offsets, nb->indices, error_index);
+    if (!p || !nb) return GRAVITY_COLUMN_2D_ERR_NULL;
+    return l2c_check_lists(p->n, nb->n, nb->offsets, nb->indices, error_index);
 }
 
 int gravity_column_2d_density(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
@@ -616,9 +579,8 @@ int gravity_column_2d_evaluate_subset(const gravity_column_2d_particles *p, cons
     if (nactive == 0) return GRAVITY_COLUMN_2D_OK;
     const int status = nb ? gravity_column_2d_check_neighbours(p, nb, error_index) : GRAVITY_COLUMN_2D_OK;
     if (status) return status;
-    for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
-        if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
-            return l2c_fail(error_index, k, GRAVITY_COLUMN_2D_ERR_BAD_ACTIVE);
-    return gravity_column_2d_evaluate_with(p, nb, opt, GRAVITY_COLUMN_2D_STAGE_DENSITY | GRAVITY_COLUMN_2D_STAGE_FORCES, active, nactive,
-                                            error_index);
+    const int checked = l2c_check_active(p->n, active, nactive, error_index);
+    return checked ? checked
+                   : gravity_column_2d_evaluate_with(p, nb, opt, GRAVITY_COLUMN_2D_STAGE_DENSITY | GRAVITY_COLUMN_2D_STAGE_FORCES,
+                                                      active, nactive, error_index);
 }

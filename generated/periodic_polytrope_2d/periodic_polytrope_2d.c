@@ -36,7 +36,8 @@ static const l2c_geometry periodic_polytrope_2d_geometry = {
     2, { 1, 1 }, /* dimension, periodic axes */
     { 0.0, 0.0 }, /* box lower corner */
     { 1.0, 1.0 }, /* box size */
-    PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT
+    PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT,
+    3, 1 /* cells 1/3 of the kernel reach of the mean h wide */
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
@@ -487,107 +488,58 @@ int periodic_polytrope_2d_check_abi(int abi_version, const char *fields, size_t 
     return same ? PERIODIC_POLYTROPE_2D_OK : PERIODIC_POLYTROPE_2D_ERR_ABI_MISMATCH;
 }
 
-static double periodic_polytrope_2d_h_max(const periodic_polytrope_2d_particles *p)
-{
-    double h_max = 0.0;
-    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
-    return h_max;
-}
-
-/* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int periodic_polytrope_2d_cells_for(l2c_cells *c, const periodic_polytrope_2d_particles *p, double h_max, double h_sum,
-                                           l2c_pool *pool)
-{
-    /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
-     * largest h would hold far more than the typical particle's neighbours */
-    const double cell_width = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_sum / (double)p->n / 3;
-    const double *const pos[2] = { p->x, p->y };
-    return l2c_cells_build(&periodic_polytrope_2d_geometry, c, pos, p->n, cell_width, PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_max, pool);
-}
-
 int periodic_polytrope_2d_cell_order(const periodic_polytrope_2d_particles *p, size_t *order, size_t *error_index)
 {
     if (!p || !order) return PERIODIC_POLYTROPE_2D_ERR_NULL;
     if (p->n == 0) return PERIODIC_POLYTROPE_2D_OK;
     if (!p->x || !p->y || !p->h) return PERIODIC_POLYTROPE_2D_ERR_NULL;
-    double h_max = 0.0, h_sum = 0.0;
-    for (size_t i = 0; i < p->n; ++i) {
-        if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->h[i])))
-            return l2c_fail(error_index, i, PERIODIC_POLYTROPE_2D_ERR_NONFINITE_INPUT);
-        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, PERIODIC_POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH);
-        h_max = p->h[i] > h_max ? p->h[i] : h_max;
-        h_sum += p->h[i];
-    }
-    l2c_cells cells;
+    const double *const pos[2] = { p->x, p->y };
     periodic_polytrope_2d_workspace ws;
-    memset(&cells, 0, sizeof cells); /* (not designated initializers: C++ has them only from C++20) */
     memset(&ws, 0, sizeof ws);
-    l2c_pool pool = { ws.slot, PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS, 0 };
-    const int status = periodic_polytrope_2d_cells_for(&cells, p, h_max, h_sum, &pool);
-    if (status == PERIODIC_POLYTROPE_2D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    l2c_release(ws.slot, PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS);
-    return status;
+    return l2c_cell_order(&periodic_polytrope_2d_geometry, pos, p->h, p->n, order, ws.slot, PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS, error_index);
 }
 
 enum { PERIODIC_POLYTROPE_2D_STAGE_DENSITY = 1, PERIODIC_POLYTROPE_2D_STAGE_FORCES = 2 };
-
-/* The trip space of a subset evaluation: the active particles (input indices,
- * increasing) as indices of ctx->p, and the passive flags of the others. */
-static int periodic_polytrope_2d_subset(const periodic_polytrope_2d_context *ctx, const size_t *active, size_t nactive,
-                                        size_t **trip, unsigned char **passive, l2c_pool *pool)
-{
-    const size_t n = ctx->p->n;
-    size_t *rank = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
-    *trip = (size_t *)l2c_scratch(pool, nactive * sizeof(size_t));
-    *passive = (unsigned char *)l2c_scratch(pool, n);
-    if (!rank || !*trip || !*passive) return PERIODIC_POLYTROPE_2D_ERR_NOMEM;
-    for (size_t k = 0; k < n; ++k) rank[ctx->order ? ctx->order[k] : k] = k;
-    memset(*passive, 1, n);
-    for (size_t k = 0; k < nactive; ++k) {
-        (*trip)[k] = rank[active[k]];
-        (*passive)[rank[active[k]]] = 0;
-    }
-    return PERIODIC_POLYTROPE_2D_OK;
-}
 
 /* stages: the density stage (first pass: rho, drho_dt, h, omega), the force
  * stage (every later pass; it reads the density stage's results from p).  active: NULL,
  * or the nactive particles whose results are computed (the density stage's results
  * of the others are read from p, as the force stage alone reads them). */
-static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
-                                              const periodic_polytrope_2d_options *opt, int stages, const size_t *active,
-                                              size_t nactive, size_t *error_index)
+static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_particles *p,
+                                               const periodic_polytrope_2d_neighbours *nb,
+                                               const periodic_polytrope_2d_options *opt,
+                                               int stages, const size_t *active, size_t nactive,
+                                               size_t *error_index)
 {
     if (!p) return PERIODIC_POLYTROPE_2D_ERR_NULL;
     if (p->n == 0) return PERIODIC_POLYTROPE_2D_OK;
     if (!p->x || !p->y || !p->vx || !p->vy || !p->m || !p->h || !p->rho || !p->drho_dt || !p->omega || !p->ax || !p->ay || !p->pressure || !p->du_dt || !p->energy)
         return PERIODIC_POLYTROPE_2D_ERR_NULL;
-    /* inputs checked in one vectorised pass: 0 * (the inputs) is 0 only if all are
-     * finite; only if a particle fails (or a sum overflows, which only costs that
-     * look) is the culprit looked for, in order.  The flags are ints: a reduction of
-     * doubles (a sum, a max) is not vectorised by clang without -ffast-math, and its
-     * `omp simd` would then fail (-Wpass-failed). */
-    int valid = 1;
     const int num_threads = l2c_threads(opt ? opt->num_threads : 0);
+    /* The inputs, in one vectorised pass: 0 * (the inputs) is 0 only if all are
+     * finite; only if a particle fails (or a sum overflows, which only costs that look)
+     * is the culprit looked for, in order.  The flags are ints: a reduction of doubles
+     * (a sum, a max) is not vectorised by clang without -ffast-math, and its omp
+     * simd would then fail (-Wpass-failed). */
+    int valid = 1;
 #ifdef _OPENMP
 #pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(&:valid)
 #endif
-    for (size_t i = 0; i < p->n; ++i)
+    for (size_t i = 0; i < p->n; ++i) {
         valid &= ((p->x[i] + p->y[i] + p->vx[i] + p->vy[i] + p->m[i] + p->h[i]) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0);
-    const int bad_input = !valid;
-    for (size_t i = 0; bad_input && i < p->n; ++i) {
-        if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
-            return l2c_fail(error_index, i, PERIODIC_POLYTROPE_2D_ERR_NONFINITE_INPUT);
-        if (!(p->m[i] > 0.0)) return l2c_fail(error_index, i, PERIODIC_POLYTROPE_2D_ERR_BAD_MASS);
-        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, PERIODIC_POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH);
     }
-    double h_max = 0.0;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(num_threads) reduction(max:h_max)
-#endif
-    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
-    double h_sum = 0.0; /* in order, so the cells do not depend on the thread count */
-    for (size_t i = 0; i < p->n; ++i) h_sum += p->h[i];
+    if (!valid) {
+        for (size_t i = 0; i < p->n; ++i) {
+            if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
+                return l2c_fail(error_index, i, PERIODIC_POLYTROPE_2D_ERR_NONFINITE_INPUT);
+            if (!(p->m[i] > 0.0))
+                return l2c_fail(error_index, i, PERIODIC_POLYTROPE_2D_ERR_BAD_MASS);
+            if (!(p->h[i] > 0.0))
+                return l2c_fail(error_index, i, PERIODIC_POLYTROPE_2D_ERR_BAD_SMOOTHING_LENGTH);
+        }
+    }
+    const double h_max = l2c_h_max(p->h, p->n, num_threads);
+    const double h_sum = l2c_h_sum(p->h, p->n); /* in order: the cells do not depend on the threads */
     periodic_polytrope_2d_context ctx;
     memset(&ctx, 0, sizeof ctx);
     ctx.nb = nb;
@@ -600,7 +552,8 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
     periodic_polytrope_2d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
     l2c_pool pool = { ws->slot, PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS, 0 };
     ctx.unconverged = (unsigned char *)l2c_scratch(&pool, p->n);
-    int status = nb ? PERIODIC_POLYTROPE_2D_OK : periodic_polytrope_2d_cells_for(&ctx.cells, p, h_max, h_sum, &pool);
+    const double *const pos[2] = { p->x, p->y };
+    int status = nb ? PERIODIC_POLYTROPE_2D_OK : l2c_cells_for(&periodic_polytrope_2d_geometry, &ctx.cells, pos, p->n, h_max, h_sum, &pool);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -638,23 +591,23 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
 #ifdef _OPENMP
 #pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
 #endif
-        for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
+        for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap; periodic axes into the box */
             const size_t i = order ? order[k] : k;
-            /* into the box (host lists: as given, their pairs take the minimum image) */
             sorted_x[k] = order ? l2c_wrap(&periodic_polytrope_2d_geometry, p->x[i], 0) : p->x[i];
-            /* into the box (host lists: as given, their pairs take the minimum image) */
             sorted_y[k] = order ? l2c_wrap(&periodic_polytrope_2d_geometry, p->y[i], 1) : p->y[i];
             sorted_vx[k] = p->vx[i];
             sorted_vy[k] = p->vy[i];
             sorted_m[k] = p->m[i];
             sorted_h[k] = p->h[i];
         }
-        if (!(stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) || active) /* the density stage's results, from the host */
+        if (!(stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) || active) { /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
-                sorted_rho[k] = p->rho[order ? order[k] : k];
-                sorted_drho_dt[k] = p->drho_dt[order ? order[k] : k];
-                sorted_omega[k] = p->omega[order ? order[k] : k];
+                const size_t i = order ? order[k] : k;
+                sorted_rho[k] = p->rho[i];
+                sorted_drho_dt[k] = p->drho_dt[i];
+                sorted_omega[k] = p->omega[i];
             }
+        }
     }
     ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
@@ -662,7 +615,7 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
     size_t *trip = NULL;
     unsigned char *passive = NULL;
     if (status == PERIODIC_POLYTROPE_2D_OK && active)
-        status = periodic_polytrope_2d_subset(&ctx, active, nactive, &trip, &passive, &pool);
+        status = l2c_subset(p->n, ctx.order, active, nactive, &trip, &passive, &pool);
     ctx.active = trip;
     ctx.passive = passive;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -677,16 +630,11 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
     ctx.fuse_particle_pass = (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES) && !active;
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY))
         finite_check += periodic_polytrope_2d_density_pass(&ctx);
-    for (size_t k = 0; status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) && k < p->n; ++k)
-        if (ctx.unconverged[k]) {
-            status = PERIODIC_POLYTROPE_2D_ERR_H_NOT_CONVERGED;
-            bad = nb ? k : ctx.cells.index[k];
-        }
-    /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
-    if (status == PERIODIC_POLYTROPE_2D_OK) ctx.cells.reach = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * periodic_polytrope_2d_h_max(ctx.p);
-    for (int a = 0; status == PERIODIC_POLYTROPE_2D_OK && a < 2; ++a) /* minimum image still valid? */
-        if (periodic_polytrope_2d_geometry.periodic[a] && periodic_polytrope_2d_geometry.box_size[a] < 2.0 * ctx.cells.reach)
-            status = PERIODIC_POLYTROPE_2D_ERR_BOX_TOO_SMALL;
+    if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY)
+        && l2c_first_flagged(ctx.unconverged, p->n, ctx.order, &bad))
+        status = PERIODIC_POLYTROPE_2D_ERR_H_NOT_CONVERGED;
+    if (status == PERIODIC_POLYTROPE_2D_OK) /* h has changed: the reach grows */
+        status = l2c_grow_reach(&periodic_polytrope_2d_geometry, &ctx.cells, ctx.p->h, p->n, ctx.num_threads);
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == PERIODIC_POLYTROPE_2D_OK && !nb && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES))
         l2c_search_blocks(&periodic_polytrope_2d_geometry, &ctx.cells, ctx.p->h, &pool, ctx.num_threads);
@@ -694,16 +642,20 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
         finite_check += periodic_polytrope_2d_particle_pass(&ctx);
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES))
         finite_check += periodic_polytrope_2d_force_pass(&ctx);
-    if (status == PERIODIC_POLYTROPE_2D_OK && copies && (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY))
-        for (size_t k = 0; k < p->n; ++k) p->h[ctx.order ? ctx.order[k] : k] = sorted.h[k];
+    if (status == PERIODIC_POLYTROPE_2D_OK && copies && (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY)) {
+        for (size_t k = 0; k < p->n; ++k) {
+            const size_t i = ctx.order ? ctx.order[k] : k;
+            p->h[i] = sorted.h[k];
+        }
+    }
     if (ws == &local) l2c_release(local.slot, PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS);
     if (status == PERIODIC_POLYTROPE_2D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel (with the converged h) must end within it */
-    for (size_t i = 0; status == PERIODIC_POLYTROPE_2D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
-        if (PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * p->h[i] > nb->reach) return l2c_fail(error_index, i, PERIODIC_POLYTROPE_2D_ERR_NEIGHBOURS_TOO_SHORT);
+    if (status == PERIODIC_POLYTROPE_2D_OK && nb)
+        status = l2c_check_list_reach(p->h, p->n, PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT, nb->reach, error_index);
     if (status != PERIODIC_POLYTROPE_2D_OK) return status;
-    /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
-     * if one stage ran alone (the other stage's arrays came from the host) */
+    /* The passes summed 0 * (each result): the culprit is looked for only if that
+     * is NaN, or if one stage ran alone (the other stage's arrays came from the host). */
     const int both = (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES);
     if (both && finite_check == 0.0) return PERIODIC_POLYTROPE_2D_OK;
     for (size_t k = 0; k < (active ? nactive : p->n); ++k) {
@@ -727,10 +679,8 @@ int periodic_polytrope_2d_evaluate(const periodic_polytrope_2d_particles *p, con
 static int periodic_polytrope_2d_check_neighbours(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
                                                 size_t *error_index)
 {
-    if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
-        return PERIODIC_POLYTROPE_2D_ERR_NULL;
-    if (nb->n != p->n) return PERIODIC_POLYTROPE_2D_ERR_BAD_NEIGHBOURS;
-    return l2c_check_rows(p->n, nb->offsets, nb->indices, error_index);
+    if (!p || !nb) return PERIODIC_POLYTROPE_2D_ERR_NULL;
+    return l2c_check_lists(p->n, nb->n, nb->offsets, nb->indices, error_index);
 }
 
 int periodic_polytrope_2d_density(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
@@ -762,9 +712,8 @@ int periodic_polytrope_2d_evaluate_subset(const periodic_polytrope_2d_particles 
     if (nactive == 0) return PERIODIC_POLYTROPE_2D_OK;
     const int status = nb ? periodic_polytrope_2d_check_neighbours(p, nb, error_index) : PERIODIC_POLYTROPE_2D_OK;
     if (status) return status;
-    for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
-        if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
-            return l2c_fail(error_index, k, PERIODIC_POLYTROPE_2D_ERR_BAD_ACTIVE);
-    return periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY | PERIODIC_POLYTROPE_2D_STAGE_FORCES, active, nactive,
-                                                error_index);
+    const int checked = l2c_check_active(p->n, active, nactive, error_index);
+    return checked ? checked
+                   : periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY | PERIODIC_POLYTROPE_2D_STAGE_FORCES,
+                                                          active, nactive, error_index);
 }

@@ -20,7 +20,7 @@ import jinja2
 import sympy as sp
 
 from lagrange2c import __version__
-from lagrange2c.emit import cprint
+from lagrange2c.emit import cprint, driver
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, comment_text
 from lagrange2c.emit.loopir import (
@@ -731,6 +731,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         f"size {list(eqs.box_size)}"
     )
     sorted_arrays = _sorted_arrays(eqs, pass_printer.reads, density_outputs)
+    passes = _pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes]))
     return dict(
         name=eqs.name,
         NAME=eqs.name.upper(),
@@ -762,7 +763,24 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         # subset's three (its indices in cell order, the passive flags, the ranks), and
         # the copies and work arrays
         scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")),
-        **_pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes])),
+        **passes,
+        evaluate_with=driver.evaluate_with(
+            driver.Driver(
+                eqs.name,
+                passes["geometry"],
+                eqs.arrays,
+                tuple(sorted_arrays),
+                tuple(density_outputs),
+                tuple(
+                    driver.PassCall(
+                        ps["name"], k == 0, ps["fused"], ps["fused_into"], ps["once"], ps["iterate"]
+                    )
+                    for k, ps in enumerate(passes["passes"])
+                ),
+                passes["once_sums"],
+                repr(_tolerance(eqs)),
+            )
+        ),
     )
 
 

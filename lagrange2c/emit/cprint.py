@@ -32,12 +32,15 @@ from lagrange2c.emit.loopir import (
     PairFunction,
     PairOnce,
     ParticleLoop,
+    Particles,
     PassFunction,
     Pointer,
     ScatterSums,
     Statement,
     Stmt,
     Store,
+    Sweep,
+    Validate,
 )
 
 INDENT = "    "
@@ -360,6 +363,10 @@ def statements(
             out += candidate_loop(node, g) if isinstance(node, CandidateLoop) else _newton(node, g)
         elif isinstance(node, FusedPass):
             out += fused_pass(node, g)
+        elif isinstance(node, Validate):
+            out += validate(node)
+        elif isinstance(node, Sweep):
+            out += sweep(node, g)
         else:
             out.append(node)
     return out
@@ -367,6 +374,44 @@ def statements(
 
 def _worksharing(directive: str) -> list[Node]:
     return [Directive("#ifdef _OPENMP"), Directive(directive), Directive("#endif")]
+
+
+def _trip(trip: Particles, body: Sequence[Node], comment: str | None = None) -> For:
+    """for i in the trip space: i itself, or the k-th entry of its index array."""
+    if trip.active is None:
+        return For("size_t i = 0", f"i < {trip.count}", "++i", tuple(body), comment)
+    index = Stmt(f"const size_t i = {trip.active} ? {trip.active}[k] : k;")
+    return For("size_t k = 0", f"k < {trip.count}", "++k", (index, *body), comment)
+
+
+def validate(node: Validate) -> list[Node]:
+    """The checks of every particle of the trip space, in order; behind the screen's
+    parallel loop where there is one (the culprit looked for only if it fails)."""
+    checks = [
+        Stmt(f"if ({check.fails})\n{INDENT}return l2c_fail(error_index, i, {check.code});")
+        for check in node.checks
+    ]
+    search = _trip(node.trip, checks)
+    if node.screen is None:
+        return [search]
+    if node.trip.active is not None:
+        raise ValueError("a screened check runs over every particle")
+    pragma = f"#pragma omp parallel for simd schedule(static) num_threads({node.threads}) reduction(&:valid)"
+    return [
+        Stmt("int valid = 1;"),
+        *_worksharing(pragma),
+        _trip(node.trip, [Stmt(f"valid &= {node.screen};")]),
+        If("!valid", (search,)),
+    ]
+
+
+def sweep(node: Sweep, g: Geometry | None) -> list[Node]:
+    head = (
+        _worksharing(f"#pragma omp parallel for schedule(static) num_threads({node.threads})")
+        if node.threads
+        else []
+    )
+    return head + [_trip(node.trip, statements(node.body, g), node.comment)]
 
 
 def particle_loop(loop: ParticleLoop, g: Geometry) -> list[Node]:
@@ -384,18 +429,7 @@ def particle_loop(loop: ParticleLoop, g: Geometry) -> list[Node]:
         [Stmt("const size_t oi = ctx->order ? ctx->order[i] : i;")] if loop.output_index else []
     )
     body += [load(node) for node in loop.loads] + statements(loop.body, g)
-    trip = loop.trip
-    if trip.active is None:
-        return head + [For("size_t i = 0", f"i < {trip.count}", "++i", tuple(body), loop.comment)]
-    return head + [
-        For(
-            "size_t k = 0",
-            f"k < {trip.count}",
-            "++k",
-            (Stmt(f"const size_t i = {trip.active} ? {trip.active}[k] : k;"), *body),
-            loop.comment,
-        )
-    ]
+    return head + [_trip(loop.trip, body, loop.comment)]
 
 
 def pair_once(once: PairOnce, g: Geometry) -> list[Node]:
@@ -429,6 +463,13 @@ def comment(text: Sequence[str]) -> list[str]:
         ("/* " if k == 0 else " * ") + line + (" */" if k == len(text) - 1 else "")
         for k, line in enumerate(text)
     ]
+
+
+def comment_block(doc: str | None) -> str:
+    """A docstring of the emitter (its reST ``markup`` dropped) as a C comment: where
+    the C says what it does, the two are one text."""
+    text = [line.strip().replace("``", "") for line in (doc or "").strip().splitlines()]
+    return "\n".join(comment(text))
 
 
 def pass_function(fn: PassFunction, g: Geometry) -> list[str]:

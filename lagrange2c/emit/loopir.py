@@ -245,8 +245,9 @@ class CombineSums:
 class Particles:
     """The trip space of a particle loop: every particle i < ``count`` of the
     evaluation's arrays, or, with ``active`` (a C expression of an index array of
-    ``count`` entries, NULL at run time for every particle), only those it names;
-    neighbours j range over all particles either way."""
+    ``count`` entries, NULL at run time for every particle), only those it names,
+    in its order (a permutation: all, in cell order); neighbours j range over all
+    particles either way."""
 
     count: str = "p->n"
     active: str | None = None
@@ -316,6 +317,41 @@ class PassFunction:
     pair_functions: tuple[PairFunction, ...] = field(default=())
 
 
+@dataclass(frozen=True)
+class Check:
+    """A condition on particle i that fails the evaluation: where ``fails`` holds,
+    it returns ``code`` with the particle's index in error_index."""
+
+    fails: str
+    code: str
+
+
+@dataclass(frozen=True)
+class Validate:
+    """for i in ``trip``, in order: the first failing check of the first particle
+    that fails one ends the evaluation (the inputs, the results).  ``screen``: a
+    vectorisable int expression, 1 where particle i passes every check, reduced with
+    ``&`` over all particles in a parallel loop of ``threads`` threads; only if it
+    is 0 is the culprit looked for."""
+
+    trip: Particles
+    checks: tuple[Check, ...]
+    screen: str | None = None
+    threads: str = "num_threads"
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """for i in ``trip``: ``body`` (loads, stores), no reductions: the copies of the
+    arrays into cell order and back (``trip.active`` is then the order).
+    ``threads``: a parallel loop of that many threads, or None: one thread."""
+
+    trip: Particles
+    body: tuple["Statement", ...]
+    threads: str | None = None
+    comment: str | None = None
+
+
 #: What a loop body holds, in order (lowered by cprint.statements).
 Statement = Union[
     Stmt,
@@ -331,4 +367,6 @@ Statement = Union[
     ScatterSums,
     CombineSums,
     FusedPass,
+    Validate,
+    Sweep,
 ]

@@ -1,0 +1,338 @@
+"""The driver of an evaluation, ``NAME_evaluate_with``, as loop IR printed by cprint.
+
+What it does is the same for every model and lives in the runtime (l2c_runtime.h:
+the cell list, the subset's trip space, the h bounds, the list checks); what depends
+on the model is built here: which arrays are checked, copied into cell order and
+back, and which passes run in which stage, with what fused.  The template only
+places the printed function (templates/model.c.j2).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from lagrange2c.emit import cprint
+from lagrange2c.emit.loopir import (
+    Check,
+    Geometry,
+    If,
+    Node,
+    Particles,
+    Statement,
+    Stmt,
+    Store,
+    Sweep,
+    Validate,
+)
+from lagrange2c.ir.equations import Array
+
+
+@dataclass(frozen=True)
+class PassCall:
+    """How the driver runs one pass: its stage, its fusion and its variants."""
+
+    name: str
+    density: bool  # the first pass: the density stage; every later one: the force stage
+    fused: str | None  # the per-particle pass that may run inside its loop
+    fused_into: str | None  # the pass whose loop it may run inside
+    once: bool  # it has a pair-once variant (the cell list, every particle active)
+    iterate: bool  # it solves for h
+
+
+@dataclass(frozen=True)
+class Driver:
+    """What the driver of one model needs to know of it."""
+
+    name: str
+    geometry: Geometry
+    arrays: tuple[Array, ...]
+    sorted_arrays: tuple[str, ...]  # the cell-ordered copies the passes read
+    density_outputs: tuple[str, ...]  # what the density stage writes
+    passes: tuple[PassCall, ...]
+    once_sums: int  # sums a particle of the widest pair-once pass (0: none)
+    h_tolerance: str
+
+    @property
+    def NAME(self) -> str:
+        return self.name.upper()
+
+    def with_role(self, *roles: str) -> list[str]:
+        return [a.name for a in self.arrays if a.role in roles]
+
+
+def _finite(names: Sequence[str], holder: str = "p->") -> str:
+    return " && ".join(f"isfinite({holder}{a}[i])" for a in names)
+
+
+def _input_checks(d: Driver) -> Validate:
+    """The inputs, in one vectorised pass: 0 * (the inputs) is 0 only if all are
+    finite; only if a particle fails (or a sum overflows, which only costs that look)
+    is the culprit looked for, in order.  The flags are ints: a reduction of doubles
+    (a sum, a max) is not vectorised by clang without -ffast-math, and its ``omp
+    simd`` would then fail (-Wpass-failed)."""
+    inputs = d.with_role("input", "inout")
+    total = " + ".join(f"p->{a}[i]" for a in inputs)
+    return Validate(
+        Particles(),
+        (
+            Check(f"!({_finite(inputs)})", f"{d.NAME}_ERR_NONFINITE_INPUT"),
+            Check("!(p->m[i] > 0.0)", f"{d.NAME}_ERR_BAD_MASS"),
+            Check("!(p->h[i] > 0.0)", f"{d.NAME}_ERR_BAD_SMOOTHING_LENGTH"),
+        ),
+        screen=f"(({total}) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0)",
+    )
+
+
+def _copies_in(d: Driver) -> list[Node]:
+    """The arrays the passes read, copied into cell order (the neighbours of a row of
+    cells are then contiguous in memory); the density stage's results from the host
+    where that stage does not run or runs for a subset alone."""
+    g, N = d.geometry, d.NAME
+    inputs: list[Statement] = []
+    for a in d.with_role("input", "inout"):
+        value = f"p->{a}[i]"
+        if (
+            a in g.axes and g.periodic[g.axes.index(a)]
+        ):  # (host lists: as given, their pairs take the minimum image)
+            value = f"order ? l2c_wrap(&{d.name}_geometry, p->{a}[i], {g.axes.index(a)}) : p->{a}[i]"
+        inputs.append(Store(f"sorted_{a}", "k", value))
+    order = Particles("p->n", "order")
+    out: list[Node] = [Stmt("const size_t *order = nb ? NULL : ctx.cells.index;")]
+    why = "one loop: its independent loads overlap" + (
+        "; periodic axes into the box" if any(g.periodic) else ""
+    )
+    out += cprint.sweep(Sweep(order, tuple(inputs), "ctx.num_threads", why), g)
+    host = [Store(f"sorted_{a}", "k", f"p->{a}[i]") for a in d.with_role("output") if a in d.density_outputs]
+    if host:
+        out.append(
+            If(
+                f"!(stages & {N}_STAGE_DENSITY) || active",
+                tuple(cprint.sweep(Sweep(order, tuple(host)), g)),
+                comment="the density stage's results, from the host",
+            )
+        )
+    return [If(f"status == {N}_OK && copies", tuple(out))]
+
+
+def _scratch(d: Driver) -> list[Node]:
+    """The copies in cell order and the work arrays, from the workspace's slots."""
+    N = d.NAME
+    out: list[Node] = [
+        Stmt(
+            "/* Work on copies in cell order: the neighbours of a row of cells are then\n"
+            " * contiguous in memory.  Outputs are stored straight into p (at each particle's\n"
+            " * input index); a copy in cell order is kept only of those a later pass reads.\n"
+            " * A subset evaluation with host lists works on copies too (in p's order), so that\n"
+            " * what it computes for every particle is stored in them, not in p. */"
+        ),
+        Stmt("const int copies = !nb || active;"),
+        Stmt(f"{d.name}_particles sorted;"),
+        Stmt("memset(&sorted, 0, sizeof sorted);"),
+        Stmt("sorted.n = p->n;"),
+        *(Stmt(f"double *sorted_{a} = NULL;") for a in d.sorted_arrays),
+    ]
+    grab = [
+        Stmt(f"sorted.{a} = sorted_{a} = (double *)l2c_scratch(&pool, p->n * sizeof(double));")
+        for a in d.sorted_arrays
+    ]
+    missing = " || ".join(f"!sorted_{a}" for a in d.sorted_arrays)
+    out.append(If(f"status == {N}_OK && copies", (*grab, Stmt(f"if ({missing}) status = {N}_ERR_NOMEM;"))))
+    return out
+
+
+def _run_passes(d: Driver) -> list[Node]:
+    N, g = d.NAME, d.geometry
+    out: list[Node] = []
+    for ps in d.passes:
+        stage = f"(stages & {N}_STAGE_{'DENSITY' if ps.density else 'FORCES'})"
+        if ps.fused:
+            out += [
+                Stmt(
+                    "/* (a subset: the per-particle pass runs for every particle, the loop it would join "
+                    "only for the active) */"
+                ),
+                Stmt(f"ctx.fuse_{ps.fused} = {stage} && (stages & {N}_STAGE_FORCES) && !active;"),
+            ]
+        call = f"{d.name}_{ps.name}(&ctx)"
+        if ps.once:
+            call = f"nb || active ? {call} : {d.name}_{ps.name}_once(&ctx)"
+        skip = f" && !ctx.fuse_{ps.name}" if ps.fused_into else ""
+        out.append(Stmt(f"if (status == {N}_OK && {stage}{skip})\n    finite_check += {call};"))
+        if ps.iterate:
+            out += [
+                Stmt(
+                    f"if (status == {N}_OK && (stages & {N}_STAGE_DENSITY)\n"
+                    f"    && l2c_first_flagged(ctx.unconverged, p->n, ctx.order, &bad))\n"
+                    f"    status = {N}_ERR_H_NOT_CONVERGED;"
+                ),
+                Stmt(
+                    f"if (status == {N}_OK) /* h has changed: the reach grows */\n"
+                    f"    status = l2c_grow_reach(&{d.name}_geometry, &ctx.cells, ctx.p->h, p->n, "
+                    "ctx.num_threads);"
+                ),
+                Stmt("/* each cell's largest h lets the symmetric passes skip cells no kernel reaches */"),
+                Stmt(
+                    f"if (status == {N}_OK && !nb && (stages & {N}_STAGE_FORCES))\n"
+                    f"    l2c_search_blocks(&{d.name}_geometry, &ctx.cells, ctx.p->h, &pool, "
+                    "ctx.num_threads);"
+                ),
+            ]
+    for a in d.with_role("inout"):  # (on failure the caller's h is left as it was)
+        back = Sweep(Particles("p->n", "ctx.order"), (Store(f"p->{a}", "i", f"sorted.{a}[k]"),))
+        out.append(
+            If(f"status == {N}_OK && copies && (stages & {N}_STAGE_DENSITY)", tuple(cprint.sweep(back, g)))
+        )
+    return out
+
+
+def _result_checks(d: Driver) -> list[Node]:
+    """The passes summed 0 * (each result): the culprit is looked for only if that
+    is NaN, or if one stage ran alone (the other stage's arrays came from the host)."""
+    N = d.NAME
+    density = [
+        a.name for a in d.arrays if a.role == "inout" or (a.role == "output" and a.name in d.density_outputs)
+    ]
+    forces = [a.name for a in d.arrays if a.role == "output" and a.name not in d.density_outputs]
+    checks = [Check(f"!({_finite(density)})", f"{N}_ERR_NONFINITE_RESULT")] if density else []
+    checks += (
+        [
+            Check(
+                f"(stages & {N}_STAGE_FORCES)\n{cprint.INDENT}&& !({_finite(forces)})",
+                f"{N}_ERR_NONFINITE_RESULT",
+            )
+        ]
+        if forces
+        else []
+    )
+    return [
+        Stmt(cprint.comment_block(_result_checks.__doc__)),
+        Stmt(f"const int both = (stages & {N}_STAGE_DENSITY) && (stages & {N}_STAGE_FORCES);"),
+        Stmt(f"if (both && finite_check == 0.0) return {N}_OK;"),
+        *cprint.validate(Validate(Particles("(active ? nactive : p->n)", "active"), tuple(checks))),
+        Stmt(f"return {N}_OK;"),
+    ]
+
+
+def evaluate_with(d: Driver) -> str:
+    """``NAME_evaluate_with``: the stages (density: the first pass; forces: every
+    later one, reading the density stage's results from p) for every particle or the
+    active ones (the density stage's results of the others read from p)."""
+    N, name, g = d.NAME, d.name, d.geometry
+    adaptive = g.adaptive
+    required = " || ".join(f"!p->{a.name}" for a in d.arrays if a.role != "work")
+    positions = ", ".join(f"p->{a}" for a in g.axes)
+    body: list[Node] = [
+        Stmt(f"if (!p) return {N}_ERR_NULL;"),
+        Stmt(f"if (p->n == 0) return {N}_OK;"),
+        Stmt(f"if ({required})\n    return {N}_ERR_NULL;"),
+        Stmt("const int num_threads = l2c_threads(opt ? opt->num_threads : 0);"),
+        Stmt(cprint.comment_block(_input_checks.__doc__)),
+        *cprint.validate(_input_checks(d)),
+        Stmt("const double h_max = l2c_h_max(p->h, p->n, num_threads);"),
+    ]
+    if adaptive:
+        body.append(
+            Stmt(
+                "const double h_sum = l2c_h_sum(p->h, p->n); /* in order: the cells do not "
+                "depend on the threads */"
+            )
+        )
+    body += [
+        Stmt(f"{name}_context ctx;"),
+        Stmt("memset(&ctx, 0, sizeof ctx);"),
+        Stmt("ctx.nb = nb;"),
+        Stmt("ctx.out = p;"),
+        Stmt("ctx.num_threads = num_threads;"),
+    ]
+    if adaptive:
+        body.append(
+            Stmt(f"ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : {d.h_tolerance};")
+        )
+    body += [
+        Stmt("/* the host's workspace, or one for this call alone */"),
+        Stmt(f"{name}_workspace local;"),
+        Stmt("memset(&local, 0, sizeof local);"),
+        Stmt(f"{name}_workspace *ws = opt && opt->workspace ? opt->workspace : &local;"),
+        Stmt(f"l2c_pool pool = {{ ws->slot, {N}_SCRATCH_SLOTS, 0 }};"),
+    ]
+    if adaptive:
+        body.append(Stmt("ctx.unconverged = (unsigned char *)l2c_scratch(&pool, p->n);"))
+    body += [
+        Stmt(f"const double *const pos[{len(g.axes)}] = {{ {positions} }};"),
+        Stmt(
+            f"int status = nb ? {N}_OK : l2c_cells_for(&{name}_geometry, &ctx.cells, pos, p->n, h_max, "
+            f"{'h_sum' if adaptive else '0.0'}, &pool);"
+        ),
+        Stmt("size_t bad = 0;"),
+        Stmt("double finite_check = 0.0; /* NaN if some result is not */"),
+        *_scratch(d),
+        *_copies_in(d),
+        Stmt("ctx.p = copies ? &sorted : p;"),
+        Stmt("ctx.order = nb ? NULL : ctx.cells.index;"),
+        Stmt("ctx.nactive = active ? nactive : p->n;"),
+        Stmt("size_t *trip = NULL;"),
+        Stmt("unsigned char *passive = NULL;"),
+        Stmt(
+            f"if (status == {N}_OK && active)\n"
+            f"    status = l2c_subset(p->n, ctx.order, active, nactive, &trip, &passive, &pool);"
+        ),
+        Stmt("ctx.active = trip;"),
+        Stmt("ctx.passive = passive;"),
+    ]
+    for a in d.arrays:
+        if a.role == "work":
+            body += [
+                Stmt(f"ctx.{a.name} = (double *)l2c_scratch(&pool, p->n * sizeof(double));"),
+                Stmt(f"if (status == {N}_OK && !ctx.{a.name}) status = {N}_ERR_NOMEM;"),
+            ]
+    if adaptive:
+        body += [
+            Stmt(f"if (status == {N}_OK && !ctx.unconverged) status = {N}_ERR_NOMEM;"),
+            Stmt(
+                f"if (status == {N}_OK && active) memset(ctx.unconverged, 0, p->n); "
+                "/* (the passive are not solved) */"
+            ),
+        ]
+    if d.once_sums:
+        body += [
+            Stmt(
+                "ctx.once_sums = nb ? NULL : (double *)l2c_scratch(&pool, (size_t)ctx.num_threads * "
+                f"{d.once_sums} "
+                "* p->n * sizeof(double));"
+            ),
+            Stmt(f"if (status == {N}_OK && !nb && !ctx.once_sums) status = {N}_ERR_NOMEM;"),
+        ]
+    body += _run_passes(d)
+    body += [
+        Stmt(f"if (ws == &local) l2c_release(local.slot, {N}_SCRATCH_SLOTS);"),
+        Stmt(f"if (status == {N}_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);"),
+        Stmt(
+            "/* lists complete only to nb->reach: every kernel"
+            + (" (with the converged h)" if adaptive else "")
+            + " must end within it */"
+        ),
+        Stmt(
+            f"if (status == {N}_OK && nb)\n"
+            f"    status = l2c_check_list_reach(p->h, p->n, {g.support}, nb->reach, error_index);"
+        ),
+        Stmt("if (status != " + f"{N}_OK) return status;"),
+        *_result_checks(d),
+    ]
+    params = [
+        f"const {name}_particles *p",
+        f"const {name}_neighbours *nb",
+        f"const {name}_options *opt",
+        "int stages",
+        "const size_t *active",
+        "size_t nactive",
+        "size_t *error_index",
+    ]
+    doc = [
+        f"stages: the density stage (first pass: rho, drho_dt{', h, omega' if adaptive else ''}), the force",
+        "stage (every later pass; it reads the density stage's results from p).  active: NULL,",
+        "or the nactive particles whose results are computed (the density stage's results",
+        "of the others are read from p, as the force stage alone reads them).",
+    ]
+    head = cprint.wrapped(f"static int {name}_evaluate_with(", params, ")")
+    return "\n".join(cprint.comment(doc) + head + ["{"] + cprint.lines(body, 1) + ["}"])
