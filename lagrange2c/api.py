@@ -141,6 +141,16 @@ class Model:
         return self.compiled.evaluate(x, v, m, h, fields=fields, threads=threads,
                                       h_tolerance=h_tolerance)
 
+    def evaluate_subset(self, x, v, m, h, active, previous, fields=None, threads=DEFAULT_THREADS,
+                        h_tolerance=None):
+        """``evaluate`` for the ``active`` particles alone (increasing indices, or a
+        boolean mask), the others' results taken from ``previous`` (an ``evaluate``
+        result of every particle: their densities are read, not recomputed).  The
+        active particles' results equal a full evaluation's bit for bit; a bad active
+        list raises StateError.  Adaptive h: pass ``previous["h"]`` as ``h``."""
+        return self.compiled.evaluate_subset(x, v, m, h, active, previous, fields=fields,
+                                             threads=threads, h_tolerance=h_tolerance)
+
 
 def check_spec_path(path):
     """SpecError unless ``path`` is a regular file of a spec's size: a FIFO or a link

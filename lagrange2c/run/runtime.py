@@ -128,6 +128,34 @@ def c_threads(threads):
 NO_PARTICLE = 2**64 - 1  # error_index left untouched: the error is not about one particle
 
 
+def active_indices(active, n, where=""):
+    """The active particles of a subset evaluation as the C takes them: increasing
+    indices below n (a boolean mask of n particles stands for its true entries).
+    Unsorted or repeated indices are refused, not sorted away: a repeat is a bug of
+    the host's bookkeeping, and the C refuses both (ERR_BAD_ACTIVE)."""
+    a = np.asarray(active)
+    if a.dtype == bool and a.shape == (n,):
+        return np.flatnonzero(a).astype(np.uintp)
+    if a.ndim != 1:
+        raise StateError(f"{where}'active': expected a 1-D array of particle indices, got shape {a.shape}")
+    if a.size and a.dtype.kind not in "iu":
+        raise StateError(f"{where}'active': expected integer particle indices, got dtype {a.dtype}")
+    a = a.astype(np.int64)
+    outside = np.flatnonzero((a < 0) | (a >= n))
+    if len(outside):
+        k = outside[0]
+        raise StateError(f"{where}'active': index {a[k]} at position {k} is out of range for {n} particles")
+    step = np.diff(a)
+    disorder = np.flatnonzero(step <= 0)
+    if len(disorder):
+        k = disorder[0]
+        if step[k] == 0:
+            raise StateError(f"{where}'active': particle {a[k]} is listed twice (positions {k} and {k + 1})")
+        raise StateError(f"{where}'active': not increasing at position {k + 1} ({a[k + 1]} after {a[k]}); "
+                         "sort the indices (np.sort)")
+    return a.astype(np.uintp)
+
+
 class CompiledModel:
     """A model's compiled C (a cffi library) with a numpy interface."""
 
@@ -199,47 +227,94 @@ class CompiledModel:
         ``workspace``: "thread" (this thread's, kept between calls), one from
         ``new_workspace``, or None (scratch memory allocated for this call alone).
         """
-        eqs, ffi = self.equations, self.ffi
+        eqs = self.equations
         n = len(cols["m"])
         if outputs is None:  # (a host doing the stages itself passes them between calls)
             outputs = {a.name: np.empty(n) for a in eqs.arrays_with_role("output")}
             outputs.update({a.name: cols[a.name].copy() for a in eqs.arrays_with_role("inout")})
-        p = ffi.new(f"{self.name}_particles *")
-        p.n = n
         keep = []
-        for name, arr in list(cols.items()) + list(outputs.items()):
-            if name in outputs and arr is cols.get(name):
-                continue
-            buf = ffi.from_buffer("double[]", outputs.get(name, arr))
-            keep.append(buf)
-            setattr(p, name, buf)
-        opt = ffi.new(f"{self.name}_options *")
-        opt.num_threads = c_threads(threads)
-        opt.workspace = (self.workspace() if isinstance(workspace, str) and workspace == "thread"
-                         else workspace if workspace is not None else ffi.NULL)
-        if eqs.adaptive:
-            opt.h_tolerance = float(h_tolerance or 0.0)
-        bad = ffi.new("size_t *", NO_PARTICLE)
+        p, opt = self._particles(cols, outputs, keep), self._options(threads, h_tolerance, workspace)
+        bad = self.ffi.new("size_t *", NO_PARTICLE)
         if stage is not None:  # "density" or "forces": one stage, as a halo-exchanging host
-            nb = self.ffi.NULL
             if neighbours is not None:
                 raise StateError("stage= with neighbours= is not wired in Python; use the C")
-            code = getattr(self.lib, f"{self.name}_{stage}")(p, nb, opt, bad)
+            code = getattr(self.lib, f"{self.name}_{stage}")(p, self.ffi.NULL, opt, bad)
         elif neighbours is None:
             code = self._evaluate(p, opt, bad)
         else:  # host neighbour lists (CSR), as an embedding host would pass them, and their reach
-            offsets = np.ascontiguousarray(neighbours[0], dtype=np.uintp)
-            indices = np.ascontiguousarray(neighbours[1], dtype=np.uintp)
-            if offsets.shape != (n + 1,):
-                raise StateError(f"neighbour offsets: expected shape ({n + 1},), got {offsets.shape}")
-            nb = ffi.new(f"{self.name}_neighbours *")
-            nb.n = n
-            nb.reach = float(neighbours[2]) if len(neighbours) > 2 else 0.0  # (0: not checked)
-            keep += [ffi.from_buffer("size_t[]", offsets), ffi.from_buffer("size_t[]", indices)]
-            nb.offsets, nb.indices = keep[-2], keep[-1]
+            nb = self._neighbours(neighbours, n, keep)
             code = getattr(self.lib, f"{self.name}_evaluate_neighbours")(p, nb, opt, bad)
         self.raise_for(code, bad, f"{self.name}_evaluate failed")
         return outputs
+
+    def _particles(self, cols, outputs, keep):
+        """The C's particles struct over the columns and outputs (``keep`` holds the buffers)."""
+        p = self.ffi.new(f"{self.name}_particles *")
+        p.n = len(cols["m"])
+        for name, arr in list(cols.items()) + list(outputs.items()):
+            if name in outputs and arr is cols.get(name):
+                continue
+            buf = self.ffi.from_buffer("double[]", outputs.get(name, arr))
+            keep.append(buf)
+            setattr(p, name, buf)
+        return p
+
+    def _options(self, threads, h_tolerance, workspace):
+        opt = self.ffi.new(f"{self.name}_options *")
+        opt.num_threads = c_threads(threads)
+        opt.workspace = (self.workspace() if isinstance(workspace, str) and workspace == "thread"
+                         else workspace if workspace is not None else self.ffi.NULL)
+        if self.equations.adaptive:
+            opt.h_tolerance = float(h_tolerance or 0.0)
+        return opt
+
+    def _neighbours(self, neighbours, n, keep):
+        """Host neighbour lists ``(offsets, indices[, reach])`` as the C's struct."""
+        offsets = np.ascontiguousarray(neighbours[0], dtype=np.uintp)
+        indices = np.ascontiguousarray(neighbours[1], dtype=np.uintp)
+        if offsets.shape != (n + 1,):
+            raise StateError(f"neighbour offsets: expected shape ({n + 1},), got {offsets.shape}")
+        nb = self.ffi.new(f"{self.name}_neighbours *")
+        nb.n = n
+        nb.reach = float(neighbours[2]) if len(neighbours) > 2 else 0.0  # (0: not checked)
+        keep += [self.ffi.from_buffer("size_t[]", offsets), self.ffi.from_buffer("size_t[]", indices)]
+        nb.offsets, nb.indices = keep[-2], keep[-1]
+        return nb
+
+    def evaluate_subset_columns(self, cols, active, outputs, threads=DEFAULT_THREADS, h_tolerance=None,
+                                neighbours=None, workspace="thread"):
+        """Evaluate the active particles alone (``NAME_evaluate_subset``), reading the others.
+
+        ``active``: increasing particle indices (or a boolean mask).  ``outputs``:
+        {output name: column}, the host's results of every particle (a last full
+        evaluation's): the density stage's results of the others (rho, ...) are read
+        from them, since an active particle's forces need its neighbours'.  Returns
+        new columns: the host's, with the active particles' results computed (bit for
+        bit those of a full evaluation of the same state); ``outputs`` is not written.
+        In/out arrays (h) not in ``outputs`` start from ``cols``: with adaptive h, the
+        others' h is read as it is there (their converged h).
+        """
+        eqs, n = self.equations, len(cols["m"])
+        idx = active_indices(active, n)
+        expected = [a.name for a in eqs.arrays_with_role("output")]
+        unknown = sorted(set(outputs) - set(expected) - {a.name for a in eqs.arrays_with_role("inout")})
+        if unknown:
+            raise StateError(f"outputs: unknown array(s) {', '.join(unknown)}: the model has no such output")
+        for name in expected:
+            if name not in outputs:
+                raise StateError(f"outputs: missing '{name}' (the host's results of every particle, "
+                                 f"shape ({n},))")
+        work = {name: _column(name, outputs[name], n, "outputs ").copy() for name in expected}
+        work.update({a.name: _column(a.name, outputs.get(a.name, cols[a.name]), n, "outputs ").copy()
+                     for a in eqs.arrays_with_role("inout")})
+        keep = []
+        p, opt = self._particles(cols, work, keep), self._options(threads, h_tolerance, workspace)
+        nb = self.ffi.NULL if neighbours is None else self._neighbours(neighbours, n, keep)
+        bad = self.ffi.new("size_t *", NO_PARTICLE)
+        code = getattr(self.lib, f"{self.name}_evaluate_subset")(
+            p, nb, self.ffi.from_buffer("size_t[]", idx), len(idx), opt, bad)
+        self.raise_for(code, bad, f"{self.name}_evaluate_subset failed")
+        return work
 
     def evaluate(self, x, v, m, h, fields=None, threads=DEFAULT_THREADS, h_tolerance=None,
                  neighbours=None):
@@ -250,6 +325,22 @@ class CompiledModel:
         """
         cols = particle_state(self.equations, x, v, m, h, fields)
         return self.collect(cols, self.evaluate_columns(cols, threads, h_tolerance, neighbours))
+
+    def evaluate_subset(self, x, v, m, h, active, previous, fields=None, threads=DEFAULT_THREADS,
+                        h_tolerance=None):
+        """The results of ``evaluate`` for the ``active`` particles alone, those of the
+        others as in ``previous`` (an earlier ``evaluate`` result of every particle,
+        whose density-stage results of the others are read).  With adaptive h pass
+        ``previous["h"]`` as ``h``: the others' h is read, not solved."""
+        cols = particle_state(self.equations, x, v, m, h, fields)
+        axes = S.axes(self.equations.dimension)
+        outputs = {}
+        for a in self.equations.arrays_with_role("output"):
+            k = axes.index(a.name[1:]) if a.name[0] == "a" and a.name[1:] in axes else None
+            if (a.name if k is None else "a") not in previous:
+                raise StateError(f"previous: missing '{a.name if k is None else 'a'}' (an evaluate() result)")
+            outputs[a.name] = np.asarray(previous["a"])[:, k] if k is not None else previous[a.name]
+        return self.collect(cols, self.evaluate_subset_columns(cols, active, outputs, threads, h_tolerance))
 
     def collect(self, cols, outputs):
         axes = S.axes(self.equations.dimension)
