@@ -1,5 +1,7 @@
 """The loop IR (lagrange2c.emit.loopir) and its C printer (lagrange2c.emit.cprint)."""
 
+import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -11,6 +13,7 @@ from lagrange2c.emit.loopir import (
     Accumulators,
     Block,
     CandidateLoop,
+    Check,
     CombineSums,
     For,
     FusedPass,
@@ -28,6 +31,8 @@ from lagrange2c.emit.loopir import (
     ScatterSums,
     Stmt,
     Store,
+    Sweep,
+    Validate,
 )
 
 FN = PairFunction("m_pass_pair", (Param("const size_t", "j"), Param("const double", "dx"),
@@ -127,8 +132,58 @@ def test_a_fused_pass_is_lowered_from_its_nodes_under_its_flag():
 
 
 def test_the_model_template_holds_no_pass_loop():
-    """The passes are printed from the loop IR: the template has no loop over
-    candidates, no Newton iteration and no pair-once scatter of its own."""
+    """The passes and the driver are printed from the loop IR: the template has no
+    loop of its own (over particles, candidates, iterations), no check of values and
+    no copy into cell order."""
     text = (Path(__file__).resolve().parent.parent / "templates" / "model.c.j2").read_text()
-    for program in ("for (size_t j", "iteration", "mine[", "ps.loop", "ps.iterate.", "fused.lines"):
+    for program in ("for (", "while", "iteration", "mine[", "isfinite", "sorted", "ps.loop", "fused.lines"):
         assert program not in text, program
+
+
+CHECKS = Validate(Particles("n"), (Check("!(x[i] > 0.0)", "1"), Check("!(y[i] < 5.0)", "2")),
+                  screen="(x[i] > 0.0) & (y[i] < 5.0)", threads="1")
+HARNESS = """#include <stddef.h>
+static int l2c_fail(size_t *error_index, size_t i, int code) { *error_index = i; return code; }
+static int run(const double *x, const double *y, size_t n, size_t *error_index)
+{
+    const int num_threads = 1;
+    (void)num_threads;
+%s
+    return 0;
+}
+int main(void)
+{
+    const double x[5] = { %s }, y[5] = { %s };
+    size_t at = 99;
+    const int code = run(x, y, 5, &at);
+    return code * 10 + (int)(at == 99 ? 9 : at);
+}
+"""
+
+
+@pytest.mark.parametrize("x, y, expected", [
+    ([1, 1, 1, 1, 1], [0, 0, 0, 0, 0], 9),  # all pass: 0, index untouched
+    ([1, 1, -1, 1, 1], [0, 0, 0, 9, 0], 12),  # the first particle that fails, its first check
+    ([1, 1, 1, -1, 1], [0, 9, 0, 0, 0], 21),  # y fails first, at particle 1
+])
+def test_a_validate_loop_fails_with_the_first_failing_check_of_the_first_failing_particle(tmp_path, x, y, expected):
+    """Oracle: the checks scanned in order, in Python; run as C."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    body = "\n".join("    " + line for line in cprint.lines(cprint.validate(CHECKS)))
+    src = tmp_path / "v.c"
+    src.write_text(HARNESS % (body, ", ".join(map(str, map(float, x))), ", ".join(map(str, map(float, y)))))
+    subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-o", str(tmp_path / "v"), str(src)], check=True)
+    assert subprocess.run([str(tmp_path / "v")]).returncode == expected
+    oracle = next((10 * (1 if not a > 0 else 2) + k for k, (a, b) in enumerate(zip(x, y))
+                   if not (a > 0 and b < 5)), 9)
+    assert oracle == expected
+
+
+def test_a_screened_check_refuses_a_subset_and_a_sweep_takes_i_from_its_order():
+    with pytest.raises(ValueError, match="every particle"):
+        cprint.validate(Validate(Particles("n", "active"), (), screen="1"))
+    text = _text(cprint.sweep(Sweep(Particles("p->n", "order"), (Store("s_x", "k", "p->x[i]"),), "t"), G1))
+    assert "#pragma omp parallel for schedule(static) num_threads(t)" in text
+    assert "for (size_t k = 0; k < p->n; ++k) {\n    const size_t i = order ? order[k] : k;\n    s_x[k] = p->x[i];" in text
