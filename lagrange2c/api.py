@@ -18,6 +18,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from lagrange2c.errors import ParameterError
 from lagrange2c.front.spec import load_spec, loads_spec
 from lagrange2c.run import modelcache
 from lagrange2c.run.jit import BuildOptions, build
@@ -128,6 +129,26 @@ class Model:
 
     def compile(self):
         return self.compiled
+
+    @property
+    def parameters(self):
+        """{name: value} of the compiled model's run-time parameters ([codegen]
+        runtime_parameters; the others are folded into the C)."""
+        return self.compiled.parameters
+
+    def set_parameters(self, **values):
+        """Set run-time parameters by name; the compiled library is reused (no
+        recompilation).  ParameterError for a name that is not a run-time parameter
+        (a folded one says so) or a value that is not a finite number; none is set then."""
+        folded = [n for n in values if n in dict(self.spec.parameters)
+                  and n not in self.spec.runtime_parameters]
+        if folded:
+            raise ParameterError(f"{self.spec.source}: parameter {folded[0]!r} of model {self.name} is "
+                                 "folded into the C: list it in [codegen] runtime_parameters to set it")
+        self.compiled.set_parameters(**values)
+
+    def get_parameter(self, name):
+        return self.compiled.get_parameter(name)
 
     def evaluate(self, x, v, m, h, fields=None, threads=DEFAULT_THREADS, h_tolerance=None):
         """rho, drho_dt, a, h (+ pressure, du_dt, energy...) for one particle state.

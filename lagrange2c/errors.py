@@ -14,6 +14,7 @@ StateError             ValueError
 StateFileNotFoundError StateError and FileNotFoundError
 CompileError           RuntimeError
 EvaluationError        RuntimeError
+ParameterError         ValueError
 OutputError            OSError (errno None: the message says why)
 =====================  ==========================================
 
@@ -62,6 +63,10 @@ class CompileError(Lagrange2cError, RuntimeError):
 
 class EvaluationError(Lagrange2cError, RuntimeError):
     """The generated C returned an error code."""
+
+
+class ParameterError(Lagrange2cError, ValueError):
+    """A run-time parameter that the compiled model does not have, or a bad value for one."""
 
 
 class OutputError(Lagrange2cError, OSError):

@@ -335,6 +335,8 @@ def _check_expression(expr, what, spec):
 
 
 def _derive(spec, constrained_h, heat_balance):
+    runtime = tuple((n, v) for n, v in spec.parameters if n in spec.runtime_parameters)
+    spec = spec.with_runtime_symbols()  # (run-time parameters stay variables of the C)
     disc = discretise(spec)
     d = spec.dimension
     axes = S.axes(d)
@@ -460,7 +462,7 @@ def _derive(spec, constrained_h, heat_balance):
         periodic=box.periodic if box else (False,) * d,
         box_lower=box.lower if box else (), box_size=box.size if box else (),
         info=(("spec", spec.source), ("spec_sha256", spec.source_sha256),
-              ("kernel", spec.kernel.description)))
+              ("kernel", spec.kernel.description)), runtime_parameters=runtime)
     return Derivation(discrete=disc, momentum=momentum, mass_matrix=M, dlagr_drho=dlagr_drho,
                       explicit_force=explicit, grad_own=grad_own, grad_other=grad_other,
                       omega=omega, h_constraint=constraint, equations=eqs)

@@ -10,8 +10,9 @@ derivatives and loads are collected from the expressions.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Collection, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
@@ -744,7 +745,10 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         errors=ERRORS,
         arrays=eqs.arrays,
         # the struct's members in order, with their roles: NAME_FIELDS of the ABI check
-        abi_fields=" ".join(f"{a.name}:{a.role}" for a in eqs.arrays if a.role != "work"),
+        abi_fields=" ".join(
+            [f"{a.name}:{a.role}" for a in eqs.arrays if a.role != "work"]
+            + [f"{n}:parameter" for n, _ in eqs.runtime_parameters]
+        ),
         work_arrays=eqs.arrays_with_role("work"),
         adaptive=eqs.adaptive,
         h_tolerance=repr(_tolerance(eqs)),
@@ -755,6 +759,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         kernel_functions=_kernel_functions(eqs, printer),
         cell_split=CELL_SPLIT[d],
         **_simulation_context(eqs),
+        **_parameter_context(eqs),
         density_outputs=density_outputs,
         sorted_arrays=sorted_arrays,
         # the workspace's buffers: the cell list's five, each cell's largest h, each
@@ -858,6 +863,22 @@ def _pass_functions(eqs: Equations, printed: list[_Printed]) -> list[PassFunctio
     return out
 
 
+def _with_parameters(eqs: Equations, fn: PassFunction, geometry: Geometry) -> PassFunction:
+    """The pass function with a local for each run-time parameter its code reads:
+    found in its printed code (comments cut out, which may quote the formulas), so
+    that no local is left unused (-Wunused-variable) whichever lines the printing kept."""
+    if not eqs.runtime_parameters:
+        return fn
+    code = re.sub(r"/\*.*?\*/", " ", "\n".join(cprint.pass_function(fn, geometry)), flags=re.S)
+    used = set(re.findall(rf"\b{S.RUNTIME_PREFIX}(\w+)\b", code))
+    return replace(fn, parameters=tuple(n for n, _ in eqs.runtime_parameters if n in used))
+
+
+def _parameter_context(eqs: Equations) -> dict[str, Any]:
+    """The run-time parameters for the templates: [(name, default as a C literal)]."""
+    return dict(parameters=[(n, _c_double(v)) for n, v in eqs.runtime_parameters])
+
+
 def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
     """What the template's skeleton needs of the passes: their names and flags for the
     context struct and the calls, and the printed pass functions."""
@@ -872,7 +893,7 @@ def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
         )
         for ps, out in zip(eqs.passes, printed)
     ]
-    functions = tuple(_pass_functions(eqs, printed))
+    functions = tuple(_with_parameters(eqs, fn, geometry) for fn in _pass_functions(eqs, printed))
     return dict(
         passes=passes,
         once_sums=max((len(out.once.sums) for out in printed if out.once), default=0),

@@ -39,6 +39,7 @@ from lagrange2c.emit.loopir import (
     Stmt,
     Store,
 )
+from lagrange2c.ir.symbols import RUNTIME_PREFIX
 
 INDENT = "    "
 
@@ -437,6 +438,7 @@ def pass_function(fn: PassFunction, g: Geometry) -> list[str]:
     for pair in fn.pair_functions:
         out += pair_function(pair) + [""]
     body: list[Node] = [Stmt(f"const {fn.particles} *p = ctx->p;"), *map(pointer, fn.pointers)]
+    body += [Stmt(f"const double {RUNTIME_PREFIX}{k} = ctx->parameters.{k};") for k in fn.parameters]
     if isinstance(fn.loop, PairOnce):  # (its loops and buffer index by n)
         body += [
             Stmt(f"const size_t {fn.loop.combine.trip.count} = p->n;"),

@@ -314,6 +314,8 @@ class PassFunction:
     pointers: tuple[Pointer, ...]
     loop: ParticleLoop | PairOnce
     pair_functions: tuple[PairFunction, ...] = field(default=())
+    # the run-time parameters it reads: locals param_NAME = ctx->parameters.NAME
+    parameters: tuple[str, ...] = field(default=())
 
 
 #: What a loop body holds, in order (lowered by cprint.statements).

@@ -27,7 +27,7 @@ from lagrange2c.ir.model import Box, ModelSpec, PairPotential, Smoothing
 _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
            "particles", "box", "pair_potentials", "codegen", "continuum"),
-    "codegen": ("pair_loop", "energy"),
+    "codegen": ("pair_loop", "energy", "runtime_parameters"),
     "pair_potentials": ("name", "potential", "range"),
     "lagrangian": ("density", "definitions", "weight"),
     "kernel": ("name", "expression", "support"),
@@ -278,7 +278,9 @@ def _load(text, source, sha):
                      pair_potentials=_pair_potentials(ld, doc, names, fields, taken),
                      pair_loop=_pair_loop(ld, ld.table(doc, "codegen")),
                      energy_output=_energy_output(ld, ld.table(doc, "codegen")),
-                     source=source, source_sha256=sha, weight=weight)
+                     source=source, source_sha256=sha, weight=weight,
+                     runtime_parameters=_runtime_parameters(ld, ld.table(doc, "codegen"), parameters,
+                                                            taken, fields))
 
 
 def _expanded_size(expr, known):
@@ -336,6 +338,31 @@ def _pair_loop(ld, t):
         raise ld.error(f"must be one of {', '.join(map(repr, PAIR_LOOPS))}, got {value!r}"[:120],
                        key="[codegen] pair_loop")
     return value
+
+
+def _runtime_parameters(ld, t, parameters, taken, fields):
+    """[codegen] runtime_parameters: "all", or a list of [parameters] names, as the
+    names in the order of [parameters] (that of the fields of NAME_parameters)."""
+    key = "[codegen] runtime_parameters"
+    value = t.get("runtime_parameters", [])
+    names = [n for n, _ in parameters]
+    if value == "all":
+        value = names
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise ld.error(f'must be "all" or an array of [parameters] names, got {_kind(value)}'
+                       if not isinstance(value, list) else "must be an array of names (strings)", key=key)
+    for v in value:
+        if v not in names:
+            where = f" (it is defined in {taken[v]})" if v in taken else ""
+            raise ld.error(f"'{v[:64]}' is not a name of [parameters]{where}", key=key)
+        if value.count(v) > 1:
+            raise ld.error(f"'{v}' is listed twice", key=key)
+        # (the C local param_<name> must not be a field's load <field>_i or _j)
+        clash = [f for f in fields if symbols.runtime_parameter(v).name in (f + "_i", f + "_j")]
+        if clash:
+            raise ld.error(f"'{v}': its C name {symbols.runtime_parameter(v).name} is that of "
+                           f"field '{clash[0]}' at a particle", key=key)
+    return tuple(n for n in names if n in value)
 
 
 def _energy_output(ld, t):

@@ -98,6 +98,9 @@ class Equations:
     box_lower: tuple[float, ...] = ()
     box_size: tuple[float, ...] = ()
     info: tuple[tuple[str, str], ...] = field(default=())  # provenance for the header
+    # (name, default value) of each run-time parameter ([codegen] runtime_parameters),
+    # in the order of the fields of NAME_parameters
+    runtime_parameters: tuple[tuple[str, sp.Expr], ...] = ()
 
     def array(self, name: str) -> Array:
         for a in self.arrays:

@@ -16,7 +16,7 @@ Anything that changes the emitted C is a field of one of these dataclasses or of
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import sympy as sp
 
@@ -97,7 +97,7 @@ class ModelSpec:
     dimension: int
     density: sp.Expr  # continuum Lagrangian density, in continuum + definition symbols
     definitions: tuple[tuple[str, sp.Expr], ...]
-    parameters: tuple[tuple[str, sp.Rational], ...]
+    parameters: tuple[tuple[str, sp.Expr], ...]  # exact values (a symbol: with_runtime_symbols)
     kernel: Kernel
     smoothing: Smoothing = field(default_factory=Smoothing)
     fields: tuple[str, ...] = ()  # per-particle fields the motion does not change
@@ -115,12 +115,28 @@ class ModelSpec:
     # w in the density interpolant rho_i = sum_j m_j w_j W_ij (None: w = 1), in
     # parameter and field symbols; e.g. A^(1/gamma) for pressure-entropy SPH
     weight: sp.Expr | None = None
+    # [codegen] runtime_parameters: these [parameters] are fields of NAME_parameters in
+    # the C (set at run time, no recompilation) instead of folded constants
+    runtime_parameters: tuple[str, ...] = ()
 
-    def parameter_values(self) -> dict[sp.Symbol, sp.Rational]:
+    def parameter_values(self) -> dict[sp.Symbol, sp.Expr]:
         """Symbol -> exact value, for folding parameters into the expressions."""
         from lagrange2c.ir.symbols import parameter
 
         return {parameter(n): v for n, v in self.parameters}
+
+    def with_runtime_symbols(self) -> ModelSpec:
+        """This spec as the derivation sees it: each run-time parameter's value is the
+        symbol of the C local that holds it (``symbols.runtime_parameter``), so that
+        folding the parameters leaves it a variable; the others keep their values."""
+        from lagrange2c.ir.symbols import runtime_parameter
+
+        if not self.runtime_parameters:
+            return self
+        values = tuple(
+            (n, runtime_parameter(n) if n in self.runtime_parameters else v) for n, v in self.parameters
+        )
+        return replace(self, parameters=values)
 
     def expanded_density(self, fold_parameters: bool = True) -> sp.Expr:
         """The density with definitions substituted (last first), parameters folded."""

@@ -71,6 +71,17 @@ def parameter(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)
 
 
+#: the prefix of a run-time parameter's C local (and of its symbol in the derivation)
+RUNTIME_PREFIX = "param_"
+
+
+def runtime_parameter(name: str) -> sp.Symbol:
+    """A [codegen] runtime_parameters entry as the emitted C reads it: a local of each
+    pass function, copied from ctx->parameters (the prefix keeps it apart from the
+    locals the passes print, which are array loads and temporaries)."""
+    return sp.Symbol(RUNTIME_PREFIX + name, real=True)
+
+
 def definition(name: str) -> sp.Symbol:
     return sp.Symbol(name, real=True)
 

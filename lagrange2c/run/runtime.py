@@ -17,7 +17,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numpy as np  # noqa: E402
 
-from lagrange2c.errors import EvaluationError, StateError
+from lagrange2c.errors import EvaluationError, ParameterError, StateError
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Equations
 
@@ -128,6 +128,56 @@ def c_threads(threads):
 NO_PARTICLE = 2**64 - 1  # error_index left untouched: the error is not about one particle
 
 
+class _RuntimeParameters:
+    """The values of a compiled model's run-time parameters ([codegen]
+    runtime_parameters): one ``NAME_parameters`` struct, from the C's defaults, that
+    every evaluation and integrator of the model is handed in its options."""
+
+    def __init__(self, model):
+        self.model = model
+        ffi, lib, name = model.ffi, model.lib, model.name
+        default = getattr(lib, f"{name}_parameters_default", None)
+        self.struct = None if default is None else ffi.new(f"{name}_parameters *", default())
+        self.names = () if default is None else tuple(n for n, _ in ffi.typeof(f"{name}_parameters").fields)
+
+    def check_name(self, name):
+        if not isinstance(name, str) or name not in self.names:
+            have = f"its run-time parameters are {', '.join(self.names)}" if self.names else \
+                "it has none ([codegen] runtime_parameters)"
+            prefix = f"{self.model.source}: " if self.model.source else ""
+            raise ParameterError(f"{prefix}model {self.model.name} has no run-time parameter "
+                                 f"{str(name)[:64]!r}: {have}")
+
+    def get(self, name):
+        self.check_name(name)
+        return float(getattr(self.struct, name))
+
+    def set(self, values):
+        """Set every (name, value) of ``values``, or none if one is bad."""
+        checked = {}
+        for name, value in values.items():
+            self.check_name(name)
+            try:
+                number = float(value)
+            except (TypeError, ValueError):
+                raise ParameterError(f"run-time parameter {name}: must be a number, got "
+                                     f"{type(value).__name__}") from None
+            if isinstance(value, (bool, np.bool_)) or not np.isfinite(number):
+                raise ParameterError(f"run-time parameter {name}: must be a finite number, "
+                                     f"got {value!r}"[:120])
+            checked[name] = number
+        for name, number in checked.items():
+            setattr(self.struct, name, number)
+
+    def as_dict(self):
+        return {n: float(getattr(self.struct, n)) for n in self.names}
+
+    def pass_in(self, opt):
+        """Point the options at the values (a model without run-time parameters has no field)."""
+        if self.struct is not None:
+            opt.parameters = self.struct
+
+
 class CompiledModel:
     """A model's compiled C (a cffi library) with a numpy interface."""
 
@@ -140,6 +190,7 @@ class CompiledModel:
         self._evaluate = getattr(self.lib, f"{eqs.name}_evaluate")
         self._error_string = getattr(self.lib, f"{eqs.name}_error_string")
         self._workspaces = threading.local()  # one per Python thread: a workspace serves one call
+        self.run_time = _RuntimeParameters(self)
 
     def new_workspace(self):
         """A C workspace (``NAME_workspace``), freed when it is garbage-collected."""
@@ -219,6 +270,7 @@ class CompiledModel:
                          else workspace if workspace is not None else ffi.NULL)
         if eqs.adaptive:
             opt.h_tolerance = float(h_tolerance or 0.0)
+        self.run_time.pass_in(opt)
         bad = ffi.new("size_t *", NO_PARTICLE)
         if stage is not None:  # "density" or "forces": one stage, as a halo-exchanging host
             nb = self.ffi.NULL
@@ -240,6 +292,21 @@ class CompiledModel:
             code = getattr(self.lib, f"{self.name}_evaluate_neighbours")(p, nb, opt, bad)
         self.raise_for(code, bad, f"{self.name}_evaluate failed")
         return outputs
+
+    @property
+    def parameters(self):
+        """{name: value} of the run-time parameters (empty when all are folded)."""
+        return self.run_time.as_dict()
+
+    def get_parameter(self, name):
+        """A run-time parameter's value; ParameterError if the model has no such one."""
+        return self.run_time.get(name)
+
+    def set_parameters(self, **values):
+        """Set run-time parameters by name (no recompilation): the next evaluation and
+        every integrator of this model use them.  ParameterError (none set) for a name
+        the model does not have or a value that is not a finite number."""
+        self.run_time.set(values)
 
     def evaluate(self, x, v, m, h, fields=None, threads=DEFAULT_THREADS, h_tolerance=None,
                  neighbours=None):
@@ -316,6 +383,7 @@ class Integrator:
         self.opt.workspace = self._workspace
         if eqs.adaptive:
             self.opt.h_tolerance = float(h_tolerance or 0.0)
+        compiled.run_time.pass_in(self.opt)  # (the model's: a later set_parameters applies)
         self.clock = ffi.new(f"{eqs.name}_clock *")
         self.clock.courant, self.clock.dt_fixed, self.clock.dt_min = courant, dt_fixed, dt_min
         self._advance = getattr(compiled.lib, f"{eqs.name}_advance")
