@@ -125,7 +125,10 @@ def spec_trees():
                                           "range": st.one_of(number, st.just("unbounded"))}),
                                     max_size=2),
         "codegen": tree({"pair_loop": _one_of("gather", "symmetric", "x"),
-                         "energy": st.booleans()}),
+                         "energy": st.booleans(),
+                         "runtime_parameters": st.one_of(
+                             _one_of("all", "none", ""), st.lists(st.one_of(names, values()), max_size=3),
+                             values())}),
         "continuum": values(),
     })
 

@@ -157,6 +157,8 @@ test_spec_trees, test_spec_trees_long = surface(
         ("emit", spec_with(name="stdlib")),
         ("emit", spec_with(lagrangian__density=PAYLOAD)),
         ("derive", spec_with(parameters={"gamma": -9223372036854775809})),
+        ("emit", spec_with(codegen={"runtime_parameters": "all"})),
+        ("emit", spec_with(codegen={"runtime_parameters": ["gamma", "u", 3]})),
     ])
 
 

@@ -45,6 +45,9 @@ fields = ["A"]
 size = [1.0, 2.0]
 lower = [0.0, -1]
 periodic = [true, false]
+
+[codegen]
+runtime_parameters = ["K", "gamma"]
 """
 
 VALUES = ['1', '0', '-1', '1.4', 'inf', 'nan', 'true', '"x"', '""', '[]', '[1, 2]', '{}',

@@ -1,0 +1,197 @@
+"""[codegen] runtime_parameters: parameters read from NAME_parameters at run time.
+
+The oracle of the values is the folded build: a model whose [parameters] hold v,
+compiled with v folded into the C, against the run-time build set to v.
+"""
+
+import subprocess
+
+import numpy as np
+import pytest
+
+import lagrange2c
+from lagrange2c import api
+from lagrange2c.errors import ParameterError, SpecError
+from lagrange2c.front.spec import loads_spec
+from conftest import run_cli
+
+SPEC = """\
+name = "{name}"
+dimension = {d}
+[lagrangian]
+density = "rho*v2/2 - rho*u - rho*g*{axis}"
+[lagrangian.definitions]
+u = "K*rho**(gamma - 1)/(gamma - 1)"
+[parameters]
+K = {K}
+gamma = {gamma}
+g = 0.5
+[kernel]
+name = "cubic_spline"
+{extra}"""
+RUNTIME = '[codegen]\nruntime_parameters = ["K", "gamma"]\n'
+ADAPTIVE = '[smoothing]\nmode = "adaptive"\neta = 1.2\ntolerance = 1e-13\n'
+DEFAULTS = dict(K=1.0, gamma=1.4)
+VALUES = (dict(K=0.7, gamma=5 / 3), dict(K=2.5, gamma=1.2))
+
+
+def spec_text(d=1, extra=RUNTIME, name=None, **values):
+    values = {**DEFAULTS, **values}
+    name = name or f"rtp_{d}d_" + ("runtime" if "runtime" in extra else "folded")
+    return SPEC.format(name=name, d=d, axis="xyz"[d - 1], extra=extra,
+                       **{k: repr(float(v)) for k, v in values.items()})
+
+
+def state(d, n_side, seed=3):
+    rng = np.random.default_rng(seed)
+    grid = np.stack(np.meshgrid(*[np.arange(n_side)] * d, indexing="ij"), -1).reshape(-1, d)
+    x = (grid + 0.2 * rng.uniform(-1, 1, grid.shape)) / n_side
+    v = 0.3 * rng.standard_normal(x.shape)
+    return x, v, rng.uniform(0.8, 1.2, len(x)) / len(x), 1.3 / n_side
+
+
+def relative_differences(a, b):
+    """max |a - b| / max |b| of every output the two have."""
+    return {k: float(np.max(np.abs(np.asarray(a[k]) - np.asarray(b[k])))
+                     / max(np.max(np.abs(np.asarray(b[k]))), 1e-300)) for k in b}
+
+
+def count_builds(monkeypatch):
+    """The libraries api.build returned, appended as they are built or loaded."""
+    built = []
+    original = api.build
+
+    def counting(*args, **kwargs):
+        built.append(original(*args, **kwargs))
+        return built[-1]
+
+    monkeypatch.setattr(api, "build", counting)
+    return built
+
+
+def check_against_folded(monkeypatch, d, n_side, extra=""):
+    built = count_builds(monkeypatch)
+    runtime = lagrange2c.loads(spec_text(d, RUNTIME + extra))
+    x, v, m, h = state(d, n_side)
+    at_default = runtime.evaluate(x, v, m, h, threads=1)
+    for values in VALUES:
+        runtime.set_parameters(**values)
+        assert runtime.parameters == pytest.approx(values, rel=0, abs=0)
+        got = runtime.evaluate(x, v, m, h, threads=1)
+        folded = lagrange2c.loads(spec_text(d, extra, **values)).evaluate(x, v, m, h, threads=1)
+        worst = relative_differences(got, folded)
+        assert max(worst.values()) < 1e-14, worst
+        # negative control: the values are not ignored (the default differs from v)
+        assert max(relative_differences(at_default, folded).values()) > 1e-3
+    # one library for the run-time model (both values), one per folded build
+    assert len(built) == 1 + len(VALUES)
+    assert len({id(lib.lib) for lib in built}) == 1 + len(VALUES)
+
+
+def test_a_runtime_parameter_build_set_to_v_matches_the_folded_build_of_v_in_1d_with_one_compile(
+        monkeypatch):
+    check_against_folded(monkeypatch, 1, 40)
+
+
+@pytest.mark.slow
+def test_a_runtime_parameter_build_matches_the_folded_builds_in_3d_with_adaptive_h(monkeypatch):
+    check_against_folded(monkeypatch, 3, 6, ADAPTIVE)
+
+
+@pytest.fixture(scope="module")
+def model():
+    m = lagrange2c.loads(spec_text(1))
+    m.compile()
+    return m
+
+
+def test_an_unknown_parameter_name_is_a_parameter_error_and_sets_nothing(model):
+    before = model.parameters
+    with pytest.raises(ParameterError, match="has no run-time parameter 'nope': its run-time "
+                                             "parameters are K, gamma") as info:
+        model.set_parameters(gamma=2.0, nope=1.0)
+    assert "\n" not in str(info.value)
+    assert model.parameters == before
+    with pytest.raises(ParameterError, match="'nope'"):
+        model.get_parameter("nope")
+
+
+def test_a_folded_parameter_is_named_as_folded_and_a_non_number_is_refused(model):
+    with pytest.raises(ParameterError, match="'g' of model rtp_1d_runtime is folded into the C: "
+                                             r"list it in \[codegen\] runtime_parameters"):
+        model.set_parameters(g=1.0)
+    for bad in ("1.4x", None, float("nan"), float("inf"), True):
+        with pytest.raises(ParameterError, match="run-time parameter gamma: must be a"):
+            model.set_parameters(gamma=bad)
+    assert model.get_parameter("gamma") == 1.4
+
+
+def test_a_model_without_runtime_parameters_says_it_has_none():
+    folded = lagrange2c.loads(spec_text(1, "", **VALUES[0]))  # (compiled by the test above)
+    assert folded.parameters == {}
+    with pytest.raises(ParameterError, match=r"it has none \(\[codegen\] runtime_parameters\)"):
+        folded.compiled.set_parameters(K=1.0)
+
+
+def test_the_c_queries_name_the_parameters_and_give_the_spec_defaults(model):
+    lib, ffi = model.compiled.lib, model.compiled.ffi
+    assert [lib.rtp_1d_runtime_parameter_index(n) for n in (b"K", b"gamma", b"g", b"")] == [0, 1, -1, -1]
+    assert lib.rtp_1d_runtime_parameter_index(ffi.NULL) == -1
+    prm = ffi.new("rtp_1d_runtime_parameters *", lib.rtp_1d_runtime_parameters_default())
+    assert (prm.K, prm.gamma) == (1.0, 1.4)
+    lib.rtp_1d_runtime_parameter_at(prm, 1)[0] = 3.0
+    assert prm.gamma == 3.0
+    assert lib.rtp_1d_runtime_parameter_at(prm, 2) == ffi.NULL
+    assert lib.rtp_1d_runtime_parameter_at(ffi.NULL, 0) == ffi.NULL
+
+
+def test_the_header_lists_the_parameters_as_an_x_macro_a_c_host_can_expand(model, tmp_path):
+    model.write_c(tmp_path)
+    header = (tmp_path / "rtp_1d_runtime.h").read_text()
+    assert "#define RTP_1D_RUNTIME_PARAMETERS(X) X(K, 1.0) X(gamma, 1.4)\n" in header
+    host = tmp_path / "host.c"
+    host.write_text('#include "rtp_1d_runtime.h"\n#include <stdio.h>\n'
+                    "#define SHOW(n, v) printf(#n \" %g %g\\n\", prm.n, v);\n"
+                    "int main(void) { rtp_1d_runtime_parameters prm = rtp_1d_runtime_parameters_default();\n"
+                    " prm.gamma = 2.0; RTP_1D_RUNTIME_PARAMETERS(SHOW) return 0; }\n")
+    cc = ["cc", "-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-fopenmp", "-O1"]
+    subprocess.run([*cc, "-o", str(tmp_path / "host"), str(host), str(tmp_path / "rtp_1d_runtime.c"),
+                    "-lm"], check=True, cwd=tmp_path)
+    out = subprocess.run([str(tmp_path / "host")], capture_output=True, text=True, check=True).stdout
+    assert out == "K 1 1\ngamma 2 1.4\n"
+
+
+def test_a_folded_build_has_no_parameters_struct_and_unchanged_options():
+    src = lagrange2c.loads(spec_text(1, "", name="rtp_1d_folded")).source
+    assert "_parameters" not in src.header and "param_" not in src.source
+
+
+@pytest.mark.parametrize("value, message", [
+    ('["K", "nope"]', "'nope' is not a name of [parameters]"),
+    ('["u"]', "'u' is not a name of [parameters] (it is defined in [lagrangian.definitions])"),
+    ('["K", "K"]', "'K' is listed twice"),
+    ('"some"', 'must be "all" or an array of [parameters] names, got a string'),
+    ("[1]", "must be an array of names (strings)"),
+    ("3", 'must be "all" or an array of [parameters] names, got an integer'),
+])
+def test_a_bad_runtime_parameters_entry_is_one_line_naming_the_key(value, message):
+    with pytest.raises(SpecError) as info:
+        loads_spec(spec_text(1, f"[codegen]\nruntime_parameters = {value}\n"), source="m.toml")
+    assert str(info.value) == f"m.toml: [codegen] runtime_parameters: {message}"
+
+
+def test_all_makes_every_parameter_a_runtime_one_in_the_order_of_parameters():
+    spec = loads_spec(spec_text(1, '[codegen]\nruntime_parameters = ["g", "K"]\n'))
+    assert spec.runtime_parameters == ("K", "g")
+    spec = loads_spec(spec_text(1, '[codegen]\nruntime_parameters = "all"\n'))
+    assert spec.runtime_parameters == ("K", "gamma", "g")
+
+
+def test_the_cli_emit_refuses_a_bad_runtime_parameter_with_exit_2_and_no_output(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(spec_text(1, '[codegen]\nruntime_parameters = ["Kk"]\n'))
+    code, out, err = run_cli("emit", path, "-o", tmp_path / "out")
+    assert code == 2
+    assert err.strip().splitlines() == [f"lagrange2c: error: {path}: [codegen] runtime_parameters: "
+                                        "'Kk' is not a name of [parameters]"]
+    assert not (tmp_path / "out").exists()
