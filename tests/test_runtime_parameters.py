@@ -4,16 +4,18 @@ The oracle of the values is the folded build: a model whose [parameters] hold v,
 compiled with v folded into the C, against the run-time build set to v.
 """
 
+import shutil
 import subprocess
 
 import numpy as np
 import pytest
+from conftest import ROOT, run_cli
 
 import lagrange2c
 from lagrange2c import api
 from lagrange2c.errors import ParameterError, SpecError
 from lagrange2c.front.spec import loads_spec
-from conftest import run_cli
+from lagrange2c.verify.golden import RUNTIME_VARIANTS, runtime_variant_files
 
 SPEC = """\
 name = "{name}"
@@ -195,3 +197,15 @@ def test_the_cli_emit_refuses_a_bad_runtime_parameter_with_exit_2_and_no_output(
     assert err.strip().splitlines() == [f"lagrange2c: error: {path}: [codegen] runtime_parameters: "
                                         "'Kk' is not a name of [parameters]"]
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("folder", sorted(RUNTIME_VARIANTS))
+def test_the_golden_runtime_parameter_variants_are_up_to_date_and_strict_c99(folder):
+    files = runtime_variant_files(folder, ROOT)
+    for rel, text in files.items():
+        path = ROOT / rel
+        assert path.exists() and path.read_text() == text, f"{rel}: run python -m lagrange2c.verify.golden"
+    source = next(ROOT / rel for rel in files if rel.suffix == ".c")
+    for cc in [c for c in ("gcc", "clang") if shutil.which(c)]:
+        subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic",
+                        "-fsyntax-only", "-I", str(ROOT / "generated"), str(source)], check=True)

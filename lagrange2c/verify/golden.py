@@ -36,6 +36,14 @@ INTEGRATOR_VARIANTS = {
 }
 
 
+# Specs with [codegen] runtime_parameters, kept golden: {folder: (example, the run-time
+# parameters)} (an example file with the key would not parse at older commits, which
+# benchmarks/compare_emitted.py emits the examples with).
+RUNTIME_VARIANTS = {
+    "adaptive_polytrope_3d_runtime": ("adaptive_polytrope_3d", ("K", "gamma")),
+}
+
+
 def example_specs(root=ROOT):
     """The particle-model examples (a [continuum] spec has no C to emit)."""
     from lagrange2c.continuum.spec import has_continuum_section
@@ -69,12 +77,24 @@ def variant_files(folder, root=ROOT):
     return _under(folder, model.source.files())
 
 
+def runtime_variant_files(folder, root=ROOT):
+    """{path under generated/: expected text} for one of RUNTIME_VARIANTS."""
+    import dataclasses
+
+    example, names = RUNTIME_VARIANTS[folder]
+    model = _model(root / "examples" / f"{example}.toml", root)
+    model = Model(dataclasses.replace(model.spec, runtime_parameters=names), model.build_options)
+    return _under(folder, model.source.files())
+
+
 def all_golden_files(root=ROOT):
     files = {}
     for spec in example_specs(root):
         files.update(golden_files(spec, root))
     for folder in INTEGRATOR_VARIANTS:
         files.update(variant_files(folder, root))
+    for folder in RUNTIME_VARIANTS:
+        files.update(runtime_variant_files(folder, root))
     return files
 
 
