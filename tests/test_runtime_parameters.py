@@ -209,3 +209,56 @@ def test_the_golden_runtime_parameter_variants_are_up_to_date_and_strict_c99(fol
     for cc in [c for c in ("gcc", "clang") if shutil.which(c)]:
         subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic",
                         "-fsyntax-only", "-I", str(ROOT / "generated"), str(source)], check=True)
+
+
+DISSIPATION = {"viscosity": {"alpha": 1.0, "beta": 2.0}, "conductivity": {"alpha": 0.5}}
+SET_DISSIPATION = dict(viscosity_alpha=0.3, viscosity_beta=1.5, conductivity_alpha=0.8, gamma=1.25)
+
+
+def advanced(model, steps=5):
+    """The state after a few fixed steps of the model's own integrator (its parameters)."""
+    from lagrange2c.run.runtime import Integrator, particle_state
+
+    x, v, m, h = state(1, 40)
+    integ = Integrator(model.compiled, particle_state(model.interface, x, v, m, h), threads=1,
+                       dt_fixed=2e-3)
+    integ.advance(1.0, max_steps=steps)
+    return integ.arrays
+
+
+def test_scene_dissipation_coefficients_at_run_time_step_as_the_folded_build_of_the_same_values():
+    from lagrange2c.simulate.driver import with_integrator
+
+    runtime = with_integrator(lagrange2c.loads(spec_text(1, '[codegen]\nruntime_parameters = ["gamma"]\n')),
+                              {**DISSIPATION, "runtime_parameters": "all"})
+    assert runtime.parameters == dict(gamma=1.4, viscosity_alpha=1.0, viscosity_beta=2.0,
+                                      conductivity_alpha=0.5)
+    before = advanced(runtime)
+    runtime.set_parameters(**SET_DISSIPATION)
+    got = advanced(runtime)
+    folded = with_integrator(lagrange2c.loads(spec_text(1, "", gamma=1.25)), {
+        "viscosity": {"alpha": 0.3, "beta": 1.5}, "conductivity": {"alpha": 0.8}})
+    want = advanced(folded)
+    assert max(relative_differences(got, want).values()) < 1e-13
+    assert max(relative_differences(before, want).values()) > 1e-6  # (the values act)
+
+
+@pytest.mark.parametrize("value, message", [
+    (["viscosity_alpha", "switch_alpha_min"], "'switch_alpha_min' is not a coefficient of this "
+                                              "dissipation; it has viscosity_alpha, viscosity_beta"),
+    ("some", 'must be "all" or an array of coefficient names, got a string \'some\''),
+])
+def test_a_bad_dissipation_runtime_parameters_entry_is_one_line(value, message):
+    from lagrange2c.simulate.scene_inputs import dissipation_from
+
+    with pytest.raises(SpecError) as info:
+        dissipation_from({"viscosity": {"alpha": 1.0}, "runtime_parameters": value})
+    assert str(info.value) == f"[scene.dissipation] runtime_parameters: {message}"
+
+
+def test_with_a_switch_the_viscosity_alpha_is_per_particle_and_not_a_runtime_coefficient():
+    from lagrange2c.simulate.scene_inputs import dissipation_from
+
+    diss = dissipation_from({"viscosity": {"alpha": 1.0}, "switch": {"alpha_min": 0.1},
+                             "runtime_parameters": "all"})
+    assert diss.runtime == ("viscosity_beta", "switch_alpha_min", "switch_alpha_max")

@@ -335,7 +335,11 @@ def _check_expression(expr, what, spec):
 
 
 def _derive(spec, constrained_h, heat_balance):
-    runtime = tuple((n, v) for n, v in spec.parameters if n in spec.runtime_parameters)
+    runtime = spec.runtime_values()
+    clash = [n for n, _ in runtime[len(spec.runtime_parameters):] if n in dict(spec.parameters)]
+    if clash:  # (both would be the field NAME_parameters.<name>)
+        raise SpecError(f"the run-time dissipation coefficient '{clash[0]}' is also a name of [parameters]",
+                        file=spec.source, key="[parameters]")
     spec = spec.with_runtime_symbols()  # (run-time parameters stay variables of the C)
     disc = discretise(spec)
     d = spec.dimension

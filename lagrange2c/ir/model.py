@@ -78,6 +78,19 @@ class Dissipation:
     switch_alpha_min: sp.Rational | None = None  # None: constant alpha
     switch_alpha_max: sp.Rational = sp.Integer(1)
     switch_decay: sp.Rational = sp.Rational(1, 10)  # tau = h / (decay * c)
+    # coefficients (of DISSIPATION_COEFFICIENTS) read from NAME_parameters at run time
+    runtime: tuple[str, ...] = ()
+
+
+#: The dissipation coefficients a scene can make run-time parameters, by their names
+#: in NAME_parameters (those of the Dissipation fields).
+DISSIPATION_COEFFICIENTS = (
+    "viscosity_alpha",
+    "viscosity_beta",
+    "conductivity_alpha",
+    "switch_alpha_min",
+    "switch_alpha_max",
+)
 
 
 @dataclass(frozen=True)
@@ -131,12 +144,25 @@ class ModelSpec:
         folding the parameters leaves it a variable; the others keep their values."""
         from lagrange2c.ir.symbols import runtime_parameter
 
-        if not self.runtime_parameters:
+        sim = self.simulation
+        diss = sim.dissipation if sim is not None else None
+        if not self.runtime_parameters and (diss is None or not diss.runtime):
             return self
         values = tuple(
             (n, runtime_parameter(n) if n in self.runtime_parameters else v) for n, v in self.parameters
         )
-        return replace(self, parameters=values)
+        if sim is not None and diss is not None and diss.runtime:
+            coefficients = {n: runtime_parameter(n) for n in diss.runtime}
+            sim = replace(sim, dissipation=replace(diss, **coefficients))
+        return replace(self, parameters=values, simulation=sim)
+
+    def runtime_values(self) -> tuple[tuple[str, sp.Expr], ...]:
+        """(name, default) of every run-time parameter, in the order of NAME_parameters:
+        the [parameters] listed in runtime_parameters, then the scene's dissipation
+        coefficients that it makes run-time parameters."""
+        out = tuple((n, v) for n, v in self.parameters if n in self.runtime_parameters)
+        diss = self.simulation.dissipation if self.simulation is not None else None
+        return out + (tuple((n, getattr(diss, n)) for n in diss.runtime) if diss is not None else ())
 
     def expanded_density(self, fold_parameters: bool = True) -> sp.Expr:
         """The density with definitions substituted (last first), parameters folded."""

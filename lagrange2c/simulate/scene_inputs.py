@@ -19,7 +19,7 @@ from lagrange2c.errors import SpecError
 from lagrange2c.fileio import memory_budget, read_input
 from lagrange2c.front.exprparse import exact_number
 from lagrange2c.front.spec import _kind, loads_spec
-from lagrange2c.ir.model import Dissipation
+from lagrange2c.ir.model import DISSIPATION_COEFFICIENTS, Dissipation
 
 # (default, low, high) of each dissipation coefficient; None: another key's value
 _TERMS = {
@@ -77,6 +77,8 @@ def dissipation_from(config, where="[scene.dissipation]"):
     if not isinstance(config, dict):
         raise fail_at("")(f"must be a table like {{viscosity = {{alpha = 1, beta = 2}}}}, "
                           f"got {_kind(config)}")
+    runtime = config.get("runtime_parameters", [])
+    config = {k: v for k, v in config.items() if k != "runtime_parameters"}
     if not config:
         return None
     unknown = sorted(set(config) - set(_TERMS))
@@ -117,7 +119,24 @@ def dissipation_from(config, where="[scene.dissipation]"):
           "conductivity_reconstruction": values.get(("conductivity", "reconstruction")),
           "switch_alpha_min": values.get(("switch", "alpha_min")),
           "switch_alpha_max": values.get(("switch", "alpha_max"))}
-    return Dissipation(**{k: v for k, v in kw.items() if v is not None})
+    return Dissipation(**{k: v for k, v in kw.items() if v is not None},
+                       runtime=_runtime_coefficients(runtime, kw, fail_at("runtime_parameters")))
+
+
+def _runtime_coefficients(value, kw, fail):
+    """runtime_parameters of a dissipation table: "all" or a list of the coefficients it
+    has (viscosity_alpha, ...), which become fields of NAME_parameters (derive.dissipation)."""
+    have = [n for n in DISSIPATION_COEFFICIENTS if kw.get(n) is not None
+            and not (n == "viscosity_alpha" and kw.get("switch_alpha_min") is not None)]  # (alpha_i then)
+    if value == "all":
+        return tuple(have)
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise fail(f'must be "all" or an array of coefficient names, got {_kind(value)} {show(value)}')
+    for v in value:
+        if v not in have:
+            raise fail(f"{show(v)} is not a coefficient of this dissipation; it has "
+                       f"{', '.join(have)}" if have else f"{show(v)}: this dissipation has no coefficient")
+    return tuple(n for n in have if n in value)
 
 
 def check_run(scene, n, t_end, fail, courant=None):

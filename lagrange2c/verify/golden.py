@@ -37,10 +37,13 @@ INTEGRATOR_VARIANTS = {
 
 
 # Specs with [codegen] runtime_parameters, kept golden: {folder: (example, the run-time
-# parameters)} (an example file with the key would not parse at older commits, which
+# parameters, None or the dissipation of `emit --integrator` with its run-time
+# coefficients)} (an example file with the key would not parse at older commits, which
 # benchmarks/compare_emitted.py emits the examples with).
 RUNTIME_VARIANTS = {
-    "adaptive_polytrope_3d_runtime": ("adaptive_polytrope_3d", ("K", "gamma")),
+    "adaptive_polytrope_3d_runtime": ("adaptive_polytrope_3d", ("K", "gamma"), None),
+    "entropy_gas_1d_integrator_runtime": ("entropy_gas_1d", ("gamma",), {
+        **INTEGRATOR_VARIANTS["entropy_gas_1d_integrator"][1], "runtime_parameters": "all"}),
 }
 
 
@@ -81,9 +84,13 @@ def runtime_variant_files(folder, root=ROOT):
     """{path under generated/: expected text} for one of RUNTIME_VARIANTS."""
     import dataclasses
 
-    example, names = RUNTIME_VARIANTS[folder]
+    from lagrange2c.simulate.driver import with_integrator
+
+    example, names, dissipation = RUNTIME_VARIANTS[folder]
     model = _model(root / "examples" / f"{example}.toml", root)
     model = Model(dataclasses.replace(model.spec, runtime_parameters=names), model.build_options)
+    if dissipation is not None:
+        model = with_integrator(model, dissipation)
     return _under(folder, model.source.files())
 
 
