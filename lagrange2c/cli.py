@@ -201,7 +201,7 @@ def cmd_run(args):
     check_output_path(out, directory=True)  # before the compile and the run
     summary = scene_runner(run_scene)(scene, n=particles, out=out, threads=threads,  # MPI: P ranks
                                       t_end=args.t_end, build_options=_build_options(args),
-                                      feedback=say, device=args.device,
+                                      feedback=say, device=args.device, parameters=dict(args.set),
                                       # the default directory is the tool's own: a rerun replaces it
                                       overwrite=args.overwrite or args.out is None)
     for line in _run_report(scene, summary):
@@ -309,6 +309,21 @@ def _count(low, high=None):
             raise argparse.ArgumentTypeError(f"must be {bound}, got {value}")
         return value
     return parse
+
+
+def _assignment(text):
+    """An argparse type: NAME=VALUE with a finite number (--set of a run-time parameter)."""
+    name, eq, value = text.partition("=")
+    name = name.strip()
+    if not eq or not name:
+        raise argparse.ArgumentTypeError(f"must be NAME=VALUE, got {text[:60]!r}")
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{name[:60]}: must be a number, got {value[:60]!r}") from None
+    if not math.isfinite(number):
+        raise argparse.ArgumentTypeError(f"{name[:60]}: must be finite, got {value[:60]!r}")
+    return name, number
 
 
 def _positive_number(text):
@@ -450,6 +465,10 @@ def parser(scene_help=False):
                    help="snapshot intervals (K + 1 snapshots; the scene's default if absent)")
     s.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
                    help="cpu: the C (default); cuda: the CUDA target on a GPU (docs/cuda.md)")
+    s.add_argument("--set", type=_assignment, action="append", default=[], metavar="NAME=VALUE",
+                   help="a run-time parameter of the scene's model ([codegen] runtime_parameters, "
+                        "or a dissipation coefficient of its runtime_parameters): no recompilation "
+                        "(docs/parameters.md); repeatable")
     _compiler_flags(s)
     s.set_defaults(func=cmd_run)
 

@@ -143,9 +143,13 @@ SNAPSHOT_FILES = ["good.hdf5", "garbage.hdf5", "empty.hdf5", "no_datasets.hdf5",
 def dissipation_trees():
     alpha = st.one_of(st.sampled_from(NUMBERS), st.sampled_from(ODD_TEXT), values())
     term = tree({"alpha": alpha, "beta": alpha})
+    runtime = st.one_of(_one_of("all", "viscosity_alpha"),
+                        st.lists(_one_of("viscosity_alpha", "switch_alpha_min", "gamma", ""), max_size=3),
+                        values())
     return tree({"viscosity": term, "conductivity": term,
                  "switch": tree({"kind": _one_of("morris_monaghan", "x"), "alpha_min": alpha,
-                                 "alpha_max": alpha})})
+                                 "alpha_max": alpha}),
+                 "runtime_parameters": runtime})
 
 
 def scene_trees(bases=SCENE_NAMES):

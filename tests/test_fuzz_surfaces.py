@@ -236,6 +236,11 @@ DISSIPATION_JSON = st.one_of(
                      json.dumps({"viscosity": {"alpha": PAYLOAD}}),
                      '{"viscosity": {"alpha": "x**99999999999"}}', '{"switch": {}}']),
     fi.dissipation_trees().map(lambda d: json.dumps(d, default=str)))
+# run --set NAME=VALUE (a run-time parameter): well formed, malformed, and random words
+ASSIGNMENT = st.one_of(
+    st.sampled_from(["gamma=1.4", "viscosity_alpha=0.5", "=1", "gamma=", "gamma=nan", "K=1e999",
+                     f"{PAYLOAD}=1", "a=b=c", "gamma"]),
+    st.tuples(WORD, WORD).map("=".join), WORD)
 FLAG = None  # a store_true option: no value
 # subcommand -> (the positional arguments of a run that works, {option: value strategy})
 COMMANDS = {
@@ -249,7 +254,8 @@ COMMANDS = {
               {"--particles": WORD, "--explicit-particles": WORD, "--seed": WORD,
                "--tolerance": WORD}),
     "cache": ([], {}),
-    "run": (["sod"], {"--out": WORD, "--particles": WORD, "--threads": WORD, "--t-end": WORD}),
+    "run": (["sod"], {"--out": WORD, "--particles": WORD, "--threads": WORD, "--t-end": WORD,
+                      "--set": ASSIGNMENT}),
     "scenes": ([], {}),
     "report": ([], {"--quick": FLAG, "--out": WORD}),
     "stability": ([], {"--quick": FLAG, "--out": WORD}),
@@ -292,6 +298,7 @@ test_cli_arguments, test_cli_arguments_long = surface(cli_argv(), cli_case, exam
     ["emit", "fuzzgas.toml", "--integrator", "--dissipation",
      json.dumps({"viscosity": {"alpha": PAYLOAD}})],
     ["eval", "fuzzgas.toml"],  # a required option missing: argparse's own message
+    ["run", "sod", "--set", "gamma=1.4"],  # sod's model has no run-time parameters
 ])
 
 

@@ -20,7 +20,7 @@ import numpy as np
 import sympy as sp
 
 from lagrange2c.api import Model
-from lagrange2c.errors import EvaluationError, OutputError, SpecError
+from lagrange2c.errors import EvaluationError, OutputError, ParameterError, SpecError
 from lagrange2c.fileio import output_directory, write_atomically
 from lagrange2c.ir.model import Simulation
 from lagrange2c.ir.symbols import AXES, coordinate
@@ -182,7 +182,7 @@ def _diagnostics(scene, snaps, reference, per_snapshot=True):
 
 def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, courant=None,
               dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None,
-              feedback=None, overwrite=False, device="cpu", integrator=None):
+              feedback=None, overwrite=False, device="cpu", integrator=None, parameters=None):
     """Run a scene; returns the summary dict (also written to out/summary.json).
 
     From a snapshot the tool wrote (the scene's ``initial`` returns its t and clock)
@@ -196,7 +196,9 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     once the model has compiled).  ``device="cuda"``: the same run on a GPU
     (run.cuda.on_device, docs/cuda.md), the state kept there between snapshots.
     ``integrator``: a class with Integrator's interface to use instead (the distributed
-    one, lagrange2c.parallel)."""
+    one, lagrange2c.parallel).  ``parameters``: {name: value} of run-time parameters
+    of the scene's model, set on the compiled model (a ParameterError before anything
+    is compiled or written for a name it does not have)."""
     def fail(problem):
         return SpecError(problem, key=f"scene {scene.name}")
 
@@ -209,16 +211,18 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
         state = scene.initial(n)
     check_memory(len(state["m"]), scene.dimension, scene.n_outputs, fail)  # the actual count
     model = scene_model(scene, state, build_options)
+    parameters = check_parameters(model, parameters or {})
     with say.stage(f"deriving the equations of {model.name} (from the model cache if derived before)"):
         eqs = model.interface  # (the cached model: no derivation on a warm run)
     with say.stage("emitting and compiling the C"):
         compiled = model.compiled
+    compiled.set_parameters(**parameters)
     t0, steps0, dt0 = _start(state, eqs, t_end, fail)
     fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k not in ("x", "v", "m", "h")}
     if "alpha" in {a.name for a in eqs.arrays} and "alpha" not in fields:
         # the switch starts at alpha_max: the first steps of a scene are often its roughest
-        fields["alpha"] = np.full(len(state["m"]), float(model.spec.simulation.dissipation
-                                                        .switch_alpha_max))
+        fields["alpha"] = np.full(len(state["m"]), float(parameters.get(
+            "switch_alpha_max", model.spec.simulation.dissipation.switch_alpha_max)))
     cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"],
                           {k: v for k, v in fields.items() if k in {a.name for a in eqs.arrays}})
     integ = (integrator or Integrator)(compiled, cols, threads=threads, h_tolerance=h_tolerance,
@@ -234,7 +238,7 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     if write_files:
         rundir.clear(out, previous)
         output_directory(out)
-    layout = layout_of(model.spec, model.spec.simulation.dissipation)
+    layout = layout_of(*with_values(model.spec, parameters))
     # the scene's output times; a restart writes those after its start, numbered as the
     # run it continues numbered them (its first snapshot repeats the one it read)
     grid = np.linspace(0, t_end, scene.n_outputs + 1)
@@ -276,6 +280,10 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     wall = time.perf_counter() - wall0
     final = snaps[-1]
     reference = _reference(scene, float(final["t"]))
+    changed = sorted(set(parameters) & set(dict(model.spec.parameters)))
+    if changed and reference["valid"]:
+        reference = {"valid": False, "reason": f"--set changed [parameters] {', '.join(changed)}: "
+                     "the scene's exact solution is for the spec's values"}
     summary = {
         "scene": scene.name, "n": int(len(state["m"])), "steps": int(integ.steps),
         "t_end": float(final["t"]), "wall_seconds": wall,
@@ -286,6 +294,8 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
         "conservation": conservation(model.spec, state),
         "particle_steps_per_second": float(integ.steps * len(state["m"]) / wall) if wall else 0.0,
     }
+    if compiled.parameters:
+        summary["runtime_parameters"] = compiled.parameters
     diagnostics, series = _diagnostics(scene, snaps, reference, per_snapshot=write_files)
     if diagnostics is not None:
         summary["diagnostics"] = diagnostics
@@ -304,6 +314,30 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     summary["_snapshots"] = snaps
     summary["_out"] = str(out)
     return summary
+
+
+def check_parameters(model, parameters):
+    """``parameters`` ({name: value}) if every name is a run-time parameter of the
+    scene's model, else a ParameterError naming the first that is not."""
+    names = [n for n, _ in model.spec.runtime_values()]
+    for name in parameters:
+        if name not in names:
+            have = f"its run-time parameters are {', '.join(names)}" if names else \
+                "it has none ([codegen] runtime_parameters of its spec, runtime_parameters of " \
+                "its dissipation)"
+            raise ParameterError(f"--set {str(name)[:60]}: the model {model.name} has no run-time "
+                                 f"parameter of that name: {have}")
+    return dict(parameters)
+
+
+def with_values(spec, parameters):
+    """(spec, dissipation) with the run-time parameters' values of ``parameters``: what
+    the snapshots' metadata reports (the C keeps the spec's values as its defaults)."""
+    diss = spec.simulation.dissipation if spec.simulation is not None else None
+    values = tuple((n, parameters.get(n, v)) for n, v in spec.parameters)
+    if diss is not None:
+        diss = dataclasses.replace(diss, **{n: v for n, v in parameters.items() if n in diss.runtime})
+    return dataclasses.replace(spec, parameters=values), diss
 
 
 def _write_outputs(scene, out, summary, final, series, written, failure, reference, say):

@@ -80,6 +80,8 @@ def dissipation_from(config, where="[scene.dissipation]"):
     runtime = config.get("runtime_parameters", [])
     config = {k: v for k, v in config.items() if k != "runtime_parameters"}
     if not config:
+        if runtime:
+            raise fail_at("runtime_parameters")("names coefficients of no dissipation term")
         return None
     unknown = sorted(set(config) - set(_TERMS))
     if unknown:

@@ -26,6 +26,7 @@ from lagrange2c.emit.loopir import (
     PassFunction,
     Statement,
 )
+from lagrange2c.errors import NotSupportedError
 from lagrange2c.ir.equations import Equations
 
 #: the threads of every block of every launch (the kernels' __launch_bounds__)
@@ -144,6 +145,9 @@ def evaluation(eqs: Equations, passes: list[PassKernel]) -> tuple[str, ...]:
 
 def context(eqs: Equations) -> dict[str, Any]:
     """The templates' context of the CUDA target."""
+    if eqs.runtime_parameters:  # (the kernels would need them as arguments)
+        raise NotSupportedError("the CUDA target does not take run-time parameters yet: fold them "
+                                "(drop [codegen] runtime_parameters)", key="[codegen] runtime_parameters")
     base = codegen.render_context(eqs)
     geometry: Geometry = base["geometry"]
     functions = {fn.name: fn for fn in base["pass_ir"]}
