@@ -262,3 +262,43 @@ def test_with_a_switch_the_viscosity_alpha_is_per_particle_and_not_a_runtime_coe
     diss = dissipation_from({"viscosity": {"alpha": 1.0}, "switch": {"alpha_min": 0.1},
                              "runtime_parameters": "all"})
     assert diss.runtime == ("viscosity_beta", "switch_alpha_min", "switch_alpha_max")
+
+
+def scene_with_runtime_viscosity(tmp_path):
+    path = tmp_path / "scene.toml"
+    path.write_text('[scene]\nbase = "sound_wave_1d"\nt_end = 0.01\nn_outputs = 1\n[scene.dissipation]\n'
+                    'runtime_parameters = "all"\nviscosity = { alpha = 1.0, beta = 2.0 }\n')
+    return path
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("gamma=1.3", "--set gamma: the model sound_wave_1d has no run-time parameter of that name: its "
+                  "run-time parameters are viscosity_alpha, viscosity_beta"),
+    ("viscosity_alpha=x1", "argument --set: viscosity_alpha: must be a number, got 'x1'"),
+    ("viscosity_alpha=nan", "argument --set: viscosity_alpha: must be finite, got 'nan'"),
+    ("viscosity_alpha", "argument --set: must be NAME=VALUE, got 'viscosity_alpha'"),
+])
+def test_run_set_refuses_a_bad_name_or_value_in_one_line_with_exit_2_and_writes_nothing(
+        tmp_path, setting, message):
+    out = tmp_path / "run"
+    code, _, err = run_cli("run", scene_with_runtime_viscosity(tmp_path), "--particles", "16",
+                           "--set", setting, "--out", out)
+    assert code == 2
+    assert err.strip().splitlines()[-1].startswith(f"lagrange2c: error: {message}")
+    assert len(err.strip().splitlines()) == 1 and not out.exists()
+
+
+@pytest.mark.slow
+def test_run_set_runs_the_scene_with_the_value_and_reports_it_in_the_summary_and_snapshots(tmp_path):
+    import json
+
+    import h5py
+
+    out = tmp_path / "run"
+    code, _, err = run_cli("run", scene_with_runtime_viscosity(tmp_path), "--particles", "16",
+                           "--set", "viscosity_alpha=0.5", "--threads", "1", "--out", out)
+    assert code == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["runtime_parameters"] == {"viscosity_alpha": 0.5, "viscosity_beta": 2.0}
+    with h5py.File(out / "snapshot_0001.hdf5") as f:
+        assert f["HydroScheme"].attrs["Viscosity alpha"][0] == 0.5
