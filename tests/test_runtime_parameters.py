@@ -302,3 +302,21 @@ def test_run_set_runs_the_scene_with_the_value_and_reports_it_in_the_summary_and
     assert summary["runtime_parameters"] == {"viscosity_alpha": 0.5, "viscosity_beta": 2.0}
     with h5py.File(out / "snapshot_0001.hdf5") as f:
         assert f["HydroScheme"].attrs["Viscosity alpha"][0] == 0.5
+
+
+def test_the_c_at_set_values_matches_the_30_digit_sympy_passes_at_those_values(model):
+    """An oracle beside the folded build: the derived passes evaluated by mpmath."""
+    from lagrange2c.run.runtime import particle_state
+    from lagrange2c.verify.check import random_state, relative_difference, sympy_reference
+
+    state = random_state(model.spec, 12, seed=4)
+    cols = particle_state(model.equations, state["x"], state["v"], state["m"], state["h"], state["fields"])
+    try:
+        model.set_parameters(**VALUES[1])
+        got = model.compiled.evaluate_columns(cols, threads=1)
+        worst = relative_difference(got, sympy_reference(model.derivation, state, VALUES[1]))
+        stale = relative_difference(got, sympy_reference(model.derivation, state))  # the defaults
+    finally:
+        model.set_parameters(**DEFAULTS)
+    assert max(worst.values()) < 1e-13, worst
+    assert max(stale.values()) > 1e-3

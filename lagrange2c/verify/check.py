@@ -74,8 +74,10 @@ def _compile(expr, modules):
     return _Compiled(sp.lambdify(args, expr, modules=[modules, "mpmath"]), args)
 
 
-def sympy_reference(derivation, state):
-    """Every output array of the derived passes, evaluated in 30-digit arithmetic."""
+def sympy_reference(derivation, state, parameters=None):
+    """Every output array of the derived passes, evaluated in 30-digit arithmetic;
+    ``parameters``: {name: value} of run-time parameters (default: the spec's), taken
+    as the doubles the C holds."""
     eqs = derivation.equations
     spec = derivation.discrete.spec
     d = spec.dimension
@@ -93,8 +95,11 @@ def sympy_reference(derivation, state):
         arrays[f] = mp(vals)
     box = spec.box
 
+    values = {**dict(eqs.runtime_parameters), **(parameters or {})}
+    held = {S.runtime_parameter(n).name: mpmath.mpf(float(values[n])) for n, _ in eqs.runtime_parameters}
+
     def env_of(idx, side):
-        return {f"{name}_{side}": vals[idx] for name, vals in arrays.items()}
+        return {**held, **{f"{name}_{side}": vals[idx] for name, vals in arrays.items()}}
 
     for ps in eqs.passes:
         inside = ps.iterate.inside if ps.iterate else ()
@@ -209,8 +214,8 @@ def run_check(model, particles=40, seed=0, explicit_particles=5):
     cols = particle_state(model.equations, state["x"], state["v"], state["m"], state["h"],
                           state["fields"])
     computed = model.compiled.evaluate_columns(cols, threads=1, h_tolerance=H_TOLERANCE)
-    for name, value in relative_difference(computed, sympy_reference(model.derivation,
-                                                                      state)).items():
+    reference = sympy_reference(model.derivation, state, model.compiled.parameters)
+    for name, value in relative_difference(computed, reference).items():
         report[f"C vs SymPy passes ({particles} particles): {name}"] = value
     if explicit_particles:
         explicit_particles = max(explicit_particles, minimum_particles(spec))
