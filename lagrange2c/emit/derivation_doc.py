@@ -54,6 +54,8 @@ def markdown(model: Derived) -> str:
     spec, dv = model.spec, model.derivation
     d = spec.dimension
     names = _names(d)
+    # a run-time parameter (a C local param_NAME in the derivation) written as its name
+    names.update({S.runtime_parameter(n): sp.latex(S.parameter(n)) for n, _ in spec.runtime_values()})
 
     def tex(e: sp.Expr) -> str:
         return sp.latex(e, symbol_names=names)
@@ -123,7 +125,9 @@ def markdown(model: Derived) -> str:
         out += [
             "Parameters: "
             + ", ".join(f"${tex(S.parameter(n))} = {tex(v)}$" for n, v in spec.parameters)
-            + ".",
+            + "."
+            + (f" Read at run time (defaults above): {', '.join(spec.runtime_parameters)}."
+               if spec.runtime_parameters else ""),
             "",
         ]
     out += [
