@@ -64,12 +64,15 @@ def specs(draw):
     kinetic = draw(st.sampled_from(["rho*v2/2", "rho*v2/2*(1 + c0*rho)",
                                     f"rho*v2/2*exp(-{internal}/10)", f"rho*v2/2 + {internal}*v2"]))
     smoothing = draw(st.sampled_from(["", '[smoothing]\nmode = "adaptive"\neta = 1.2\n']))
+    # parameters folded, or some or all of them read at run time (symbols in the derivation)
+    codegen = draw(st.sampled_from(["", '[codegen]\nruntime_parameters = "all"\n',
+                                    '[codegen]\nruntime_parameters = ["gamma"]\n']))
     return "\n".join([
         'name = "fuzzed"', f"dimension = {dimension}", "[lagrangian]",
         f'density = "{kinetic} - rho*{internal}"', "[lagrangian.definitions]",
         *(f'{n} = "{f}"' for n, f in definitions), "[parameters]",
         *(f"{p} = {v}" for p, v in values.items()), "[kernel]", draw(st.sampled_from(KERNELS)),
-        smoothing])
+        smoothing, codegen])
 
 
 def tiny_state(dimension, n=6):
