@@ -147,20 +147,42 @@ def test_the_c_queries_name_the_parameters_and_give_the_spec_defaults(model):
     assert lib.rtp_1d_runtime_parameter_at(ffi.NULL, 0) == ffi.NULL
 
 
-def test_the_header_lists_the_parameters_as_an_x_macro_a_c_host_can_expand(model, tmp_path):
+HOST = r"""#include "rtp_1d_runtime.h"
+#include <stdio.h>
+#define SHOW(n, v) printf(#n " %g %g\n", prm.n, v);
+/* three particles; pressure = K rho^gamma, so doubling K doubles it (rho does not change) */
+int main(void)
+{
+    double x[3] = {0.0, 0.1, 0.25}, vx[3] = {0.0, 0.0, 0.0}, m[3] = {0.1, 0.1, 0.1}, h[3] = {0.2, 0.2, 0.2};
+    double rho[3], drho_dt[3], ax[3], pressure[3], du_dt[3], energy[3], first[3];
+    rtp_1d_runtime_particles p = {3, x, vx, m, h, rho, drho_dt, ax, pressure, du_dt, energy};
+    rtp_1d_runtime_parameters prm = rtp_1d_runtime_parameters_default();
+    rtp_1d_runtime_options opt = {1, NULL, NULL};
+    if (RTP_1D_RUNTIME_ABI_CHECK() != RTP_1D_RUNTIME_OK) return 1;
+    if (rtp_1d_runtime_evaluate(&p, NULL, NULL) != RTP_1D_RUNTIME_OK) return 2;
+    for (int k = 0; k < 3; ++k) first[k] = pressure[k];
+    *rtp_1d_runtime_parameter_at(&prm, rtp_1d_runtime_parameter_index("K")) = 2.0;
+    opt.parameters = &prm;
+    if (rtp_1d_runtime_evaluate(&p, &opt, NULL) != RTP_1D_RUNTIME_OK) return 3;
+    RTP_1D_RUNTIME_PARAMETERS(SHOW)
+    for (int k = 0; k < 3; ++k) printf("%.17g\n", pressure[k] / first[k]);
+    return 0;
+}
+"""
+
+
+def test_a_c_host_sets_a_parameter_by_name_and_lists_them_with_the_x_macro(model, tmp_path):
     model.write_c(tmp_path)
     header = (tmp_path / "rtp_1d_runtime.h").read_text()
     assert "#define RTP_1D_RUNTIME_PARAMETERS(X) X(K, 1.0) X(gamma, 1.4)\n" in header
-    host = tmp_path / "host.c"
-    host.write_text('#include "rtp_1d_runtime.h"\n#include <stdio.h>\n'
-                    "#define SHOW(n, v) printf(#n \" %g %g\\n\", prm.n, v);\n"
-                    "int main(void) { rtp_1d_runtime_parameters prm = rtp_1d_runtime_parameters_default();\n"
-                    " prm.gamma = 2.0; RTP_1D_RUNTIME_PARAMETERS(SHOW) return 0; }\n")
+    (tmp_path / "host.c").write_text(HOST)
     cc = ["cc", "-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-fopenmp", "-O1"]
-    subprocess.run([*cc, "-o", str(tmp_path / "host"), str(host), str(tmp_path / "rtp_1d_runtime.c"),
-                    "-lm"], check=True, cwd=tmp_path)
+    subprocess.run([*cc, "-o", str(tmp_path / "host"), "host.c", "rtp_1d_runtime.c", "-lm"],
+                   check=True, cwd=tmp_path)
     out = subprocess.run([str(tmp_path / "host")], capture_output=True, text=True, check=True).stdout
-    assert out == "K 1 1\ngamma 2 1.4\n"
+    lines = out.splitlines()
+    assert lines[:2] == ["K 2 1", "gamma 1.4 1.4"]
+    assert [float(r) for r in lines[2:]] == pytest.approx([2.0] * 3, rel=1e-15)
 
 
 def test_a_folded_build_has_no_parameters_struct_and_unchanged_options():
