@@ -139,6 +139,8 @@ def test_the_c_queries_name_the_parameters_and_give_the_spec_defaults(model):
     lib, ffi = model.compiled.lib, model.compiled.ffi
     assert [lib.rtp_1d_runtime_parameter_index(n) for n in (b"K", b"gamma", b"g", b"")] == [0, 1, -1, -1]
     assert lib.rtp_1d_runtime_parameter_index(ffi.NULL) == -1
+    assert [ffi.string(lib.rtp_1d_runtime_parameter_name(k)) for k in (0, 1)] == [b"K", b"gamma"]
+    assert lib.rtp_1d_runtime_parameter_name(2) == ffi.NULL == lib.rtp_1d_runtime_parameter_name(-1)
     prm = ffi.new("rtp_1d_runtime_parameters *", lib.rtp_1d_runtime_parameters_default())
     assert (prm.K, prm.gamma) == (1.0, 1.4)
     lib.rtp_1d_runtime_parameter_at(prm, 1)[0] = 3.0

@@ -492,11 +492,16 @@ adaptive_polytrope_3d_parameters adaptive_polytrope_3d_parameters_default(void)
     return defaults;
 }
 
-int adaptive_polytrope_3d_parameter_index(const char *name)
+const char *adaptive_polytrope_3d_parameter_name(int index)
 {
     static const char *const names[] = { ADAPTIVE_POLYTROPE_3D_PARAMETERS(ADAPTIVE_POLYTROPE_3D_NAME_OF) };
+    return index >= 0 && index < ADAPTIVE_POLYTROPE_3D_PARAMETER_COUNT ? names[index] : NULL;
+}
+
+int adaptive_polytrope_3d_parameter_index(const char *name)
+{
     for (int k = 0; name && k < ADAPTIVE_POLYTROPE_3D_PARAMETER_COUNT; ++k)
-        if (strcmp(name, names[k]) == 0) return k;
+        if (strcmp(name, adaptive_polytrope_3d_parameter_name(k)) == 0) return k;
     return -1;
 }
 

@@ -80,6 +80,8 @@ adaptive_polytrope_3d_parameters adaptive_polytrope_3d_parameters_default(void);
 /* The index of a parameter by name (its place in ADAPTIVE_POLYTROPE_3D_PARAMETERS), -1 if none
  * is called so (or name is NULL). */
 int adaptive_polytrope_3d_parameter_index(const char *name);
+/* The name of parameter number index (a static string), NULL if out of range. */
+const char *adaptive_polytrope_3d_parameter_name(int index);
 /* The field of parameter number index of *prm, NULL if index is out of range. */
 double *adaptive_polytrope_3d_parameter_at(adaptive_polytrope_3d_parameters *prm, int index);
 

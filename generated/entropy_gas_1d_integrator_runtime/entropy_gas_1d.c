@@ -705,11 +705,16 @@ entropy_gas_1d_parameters entropy_gas_1d_parameters_default(void)
     return defaults;
 }
 
-int entropy_gas_1d_parameter_index(const char *name)
+const char *entropy_gas_1d_parameter_name(int index)
 {
     static const char *const names[] = { ENTROPY_GAS_1D_PARAMETERS(ENTROPY_GAS_1D_NAME_OF) };
+    return index >= 0 && index < ENTROPY_GAS_1D_PARAMETER_COUNT ? names[index] : NULL;
+}
+
+int entropy_gas_1d_parameter_index(const char *name)
+{
     for (int k = 0; name && k < ENTROPY_GAS_1D_PARAMETER_COUNT; ++k)
-        if (strcmp(name, names[k]) == 0) return k;
+        if (strcmp(name, entropy_gas_1d_parameter_name(k)) == 0) return k;
     return -1;
 }
 

@@ -84,6 +84,8 @@ entropy_gas_1d_parameters entropy_gas_1d_parameters_default(void);
 /* The index of a parameter by name (its place in ENTROPY_GAS_1D_PARAMETERS), -1 if none
  * is called so (or name is NULL). */
 int entropy_gas_1d_parameter_index(const char *name);
+/* The name of parameter number index (a static string), NULL if out of range. */
+const char *entropy_gas_1d_parameter_name(int index);
 /* The field of parameter number index of *prm, NULL if index is out of range. */
 double *entropy_gas_1d_parameter_at(entropy_gas_1d_parameters *prm, int index);
 

@@ -22,6 +22,7 @@ class Stages:
         self.opt.workspace = self._workspace
         if self.eqs.adaptive:
             self.opt.h_tolerance = float(h_tolerance or 0.0)
+        compiled.run_time.pass_in(self.opt)  # (the model's run-time parameters, if it has any)
         self.not_converged = getattr(self.lib, f"{self.name.upper()}_ERR_H_NOT_CONVERGED", None)
 
     def particles(self, arrays: dict[str, np.ndarray], n: int):
