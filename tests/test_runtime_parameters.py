@@ -176,7 +176,8 @@ int main(void)
 def test_a_c_host_sets_a_parameter_by_name_and_lists_them_with_the_x_macro(model, tmp_path):
     model.write_c(tmp_path)
     header = (tmp_path / "rtp_1d_runtime.h").read_text()
-    assert "#define RTP_1D_RUNTIME_PARAMETERS(X) X(K, 1.0) X(gamma, 1.4)\n" in header
+    assert ("#define RTP_1D_RUNTIME_PARAMETERS(RTP_1D_RUNTIME_X) RTP_1D_RUNTIME_X(K, 1.0) "
+            "RTP_1D_RUNTIME_X(gamma, 1.4)\n") in header
     (tmp_path / "host.c").write_text(HOST)
     cc = ["cc", "-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-fopenmp", "-O1"]
     subprocess.run([*cc, "-o", str(tmp_path / "host"), "host.c", "rtp_1d_runtime.c", "-lm"],
@@ -204,6 +205,20 @@ def test_a_bad_runtime_parameters_entry_is_one_line_naming_the_key(value, messag
     with pytest.raises(SpecError) as info:
         loads_spec(spec_text(1, f"[codegen]\nruntime_parameters = {value}\n"), source="m.toml")
     assert str(info.value) == f"m.toml: [codegen] runtime_parameters: {message}"
+
+
+@pytest.mark.parametrize("name, why", [
+    ("errno", "a macro (or a reserved name) of the C headers the generated code includes"),
+    ("M_sun", "a macro (or a reserved name) of the C headers the generated code includes"),
+    ("RTP_1D_RUNTIME_k", "in the namespace of the model's own macros (RTP_1D_RUNTIME_...)"),
+    ("new", "a C++ keyword (the header is read by C++ hosts)"),
+])
+def test_a_runtime_parameter_that_cannot_be_a_struct_member_is_refused_when_emitting(name, why):
+    text = spec_text(1, f'[codegen]\nruntime_parameters = ["{name}"]\n').replace("g = 0.5", f"g = 0.5\n{name} = 0.5")
+    with pytest.raises(SpecError) as info:
+        lagrange2c.loads(text, source="m.toml").source
+    assert str(info.value) == (f"m.toml: [codegen] runtime_parameters: '{name}' is {why}: it cannot be a "
+                               "field of rtp_1d_runtime_parameters; rename the parameter")
 
 
 def test_all_makes_every_parameter_a_runtime_one_in_the_order_of_parameters():

@@ -160,7 +160,7 @@ int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t 
 #define ADAPTIVE_POLYTROPE_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:inout rho:output drho_dt:output omega:output ax:output ay:output az:output pressure:output du_dt:output energy:output K:parameter gamma:parameter"
 /* The run-time parameters as X(name, default) in the order of adaptive_polytrope_3d_parameters,
  * e.g. #define SHOW(n, v) printf(#n " = %g\n", prm.n);  ADAPTIVE_POLYTROPE_3D_PARAMETERS(SHOW) */
-#define ADAPTIVE_POLYTROPE_3D_PARAMETERS(X) X(K, 1.0) X(gamma, 1.6666666666666667)
+#define ADAPTIVE_POLYTROPE_3D_PARAMETERS(ADAPTIVE_POLYTROPE_3D_X) ADAPTIVE_POLYTROPE_3D_X(K, 1.0) ADAPTIVE_POLYTROPE_3D_X(gamma, 1.6666666666666667)
 #define ADAPTIVE_POLYTROPE_3D_ABI_CHECK() \
     adaptive_polytrope_3d_check_abi(ADAPTIVE_POLYTROPE_3D_ABI_VERSION, ADAPTIVE_POLYTROPE_3D_FIELDS, sizeof(adaptive_polytrope_3d_particles), \
                                     sizeof(adaptive_polytrope_3d_options), 0)

@@ -189,7 +189,7 @@ int entropy_gas_1d_advance(const entropy_gas_1d_particles *p, const entropy_gas_
 #define ENTROPY_GAS_1D_FIELDS "x:input vx:input m:input h:inout alpha:inout A:input rho:output drho_dt:output omega:output ax:output pressure:output du_dt:output energy:output dalpha_dt:output sound_speed:output u:output vsig_max:output dA_dt:output gamma:parameter viscosity_beta:parameter conductivity_alpha:parameter switch_alpha_min:parameter switch_alpha_max:parameter"
 /* The run-time parameters as X(name, default) in the order of entropy_gas_1d_parameters,
  * e.g. #define SHOW(n, v) printf(#n " = %g\n", prm.n);  ENTROPY_GAS_1D_PARAMETERS(SHOW) */
-#define ENTROPY_GAS_1D_PARAMETERS(X) X(gamma, 1.4) X(viscosity_beta, 2.0) X(conductivity_alpha, 1.0) X(switch_alpha_min, 0.1) X(switch_alpha_max, 1.0)
+#define ENTROPY_GAS_1D_PARAMETERS(ENTROPY_GAS_1D_X) ENTROPY_GAS_1D_X(gamma, 1.4) ENTROPY_GAS_1D_X(viscosity_beta, 2.0) ENTROPY_GAS_1D_X(conductivity_alpha, 1.0) ENTROPY_GAS_1D_X(switch_alpha_min, 0.1) ENTROPY_GAS_1D_X(switch_alpha_max, 1.0)
 #define ENTROPY_GAS_1D_ABI_CHECK() \
     entropy_gas_1d_check_abi(ENTROPY_GAS_1D_ABI_VERSION, ENTROPY_GAS_1D_FIELDS, sizeof(entropy_gas_1d_particles), \
                              sizeof(entropy_gas_1d_options), sizeof(entropy_gas_1d_clock))

@@ -23,7 +23,7 @@ import sympy as sp
 from lagrange2c import __version__
 from lagrange2c.emit import cprint
 from lagrange2c.emit.csafe import c_double as _c_double
-from lagrange2c.emit.csafe import check_field_names, check_model_name, comment_text
+from lagrange2c.emit.csafe import check_field_names, check_model_name, check_parameter_names, comment_text
 from lagrange2c.emit.loopir import (
     PASSIVE,
     SUBSET,
@@ -920,6 +920,7 @@ def emit(eqs: Equations) -> EmittedSource:
     spec = dict(eqs.info).get("spec")  # (the errors name the file)
     check_model_name(eqs.name, spec)
     check_field_names(eqs, _symbol_names(eqs), spec)
+    check_parameter_names(eqs, spec)
     env = environment()
     try:
         ctx = render_context(eqs)

@@ -151,3 +151,25 @@ def check_field_names(eqs: Equations, symbol_names: dict[str, bool], file: str |
                     key=key,
                     file=file,
                 )
+
+
+def check_parameter_names(eqs: Equations, file: str | None = None) -> None:
+    """Refuse a run-time parameter whose name cannot be a member of NAME_parameters:
+    a macro of the headers NAME.c includes, the model's own macro namespace, or a C++
+    keyword (C++ hosts read the struct)."""
+    for name, _ in eqs.runtime_parameters:
+        why = (
+            "a macro (or a reserved name) of the C headers the generated code includes"
+            if name in HEADER_MACROS or _MACRO_FAMILIES.match(name)
+            else f"in the namespace of the model's own macros ({eqs.name.upper()}_...)"
+            if name.startswith(eqs.name.upper() + "_")
+            else "a C++ keyword (the header is read by C++ hosts)"
+            if name in CXX_KEYWORDS
+            else None
+        )
+        if why:
+            raise SpecError(
+                f"'{name}' is {why}: it cannot be a field of {eqs.name}_parameters; rename the parameter",
+                key="[codegen] runtime_parameters",
+                file=file,
+            )
