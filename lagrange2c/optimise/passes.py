@@ -290,13 +290,17 @@ def share_fractional_powers(assignments: Sequence[Assignment]) -> list[Assignmen
     Exponents with the same fractional part differ by integers, so one ``pow``
     serves them all (``pow`` costs tens of cycles, a multiplication one).
     """
-    roots: dict[tuple[sp.Expr, sp.Rational], sp.Symbol] = {}
+    roots: dict[tuple[sp.Expr, sp.Expr], sp.Symbol] = {}
     out: list[Assignment] = []
 
-    def root(base: sp.Expr, frac: sp.Rational) -> sp.Symbol:
+    def root(base: sp.Expr, frac: sp.Expr) -> sp.Symbol:
         key = (base, frac)
         if key not in roots:
-            name = f"{base}_pow{frac.p}_{frac.q}".replace("-", "m")
+            name = (
+                f"{base}_pow{frac.p}_{frac.q}".replace("-", "m")
+                if frac.is_Rational
+                else f"{base}_powx{sum(not f.is_Rational for _, f in roots)}"
+            )
             roots[key] = sp.Symbol(name, positive=True)
         return roots[key]
 
@@ -309,6 +313,11 @@ def share_fractional_powers(assignments: Sequence[Assignment]) -> list[Assignmen
             e.is_Pow and e.base.is_Symbol and e.exp.is_Rational and not e.exp.is_Integer and e.exp.q != 2
         ):  # sqrt is already cheap
             whole = sp.floor(e.exp)
+            return root(e.base, e.exp - whole) * e.base**whole
+        if e.is_Pow and e.base.is_Symbol and not e.exp.is_number:
+            # a run-time exponent (gamma - 2, gamma): its integer offset split off, so that
+            # rho**gamma and rho**(gamma - 2) share one pow (folded builds have none)
+            whole = sp.floor(e.exp.as_coeff_Add()[0])
             return root(e.base, e.exp - whole) * e.base**whole
         return e
 
