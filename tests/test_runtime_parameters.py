@@ -72,6 +72,8 @@ def count_builds(monkeypatch):
 
 
 def check_against_folded(monkeypatch, d, n_side, extra=""):
+    """Not bit-identical: folded, gamma - 1 is an exact literal and rho**(gamma - 2) a pow of
+    a rational; at run time both are rounded double operations (docs/parameters.md)."""
     built = count_builds(monkeypatch)
     runtime = lagrange2c.loads(spec_text(d, RUNTIME + extra))
     x, v, m, h = state(d, n_side)
