@@ -52,6 +52,7 @@ class Driver:
     passes: tuple[PassCall, ...]
     once_sums: int  # sums a particle of the widest pair-once pass (0: none)
     h_tolerance: str
+    parameters: bool = False  # it has run-time parameters (NAME_parameters)
 
     @property
     def NAME(self) -> str:
@@ -248,6 +249,10 @@ def evaluate_with(d: Driver) -> str:
     if adaptive:
         body.append(
             Stmt(f"ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : {d.h_tolerance};")
+        )
+    if d.parameters:
+        body.append(
+            Stmt(f"ctx.parameters = opt && opt->parameters ? *opt->parameters : {name}_parameters_default();")
         )
     body += [
         Stmt("/* the host's workspace, or one for this call alone */"),

@@ -16,7 +16,7 @@ Anything that changes the emitted C is a field of one of these dataclasses or of
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import sympy as sp
 
@@ -78,6 +78,19 @@ class Dissipation:
     switch_alpha_min: sp.Rational | None = None  # None: constant alpha
     switch_alpha_max: sp.Rational = sp.Integer(1)
     switch_decay: sp.Rational = sp.Rational(1, 10)  # tau = h / (decay * c)
+    # coefficients (of DISSIPATION_COEFFICIENTS) read from NAME_parameters at run time
+    runtime: tuple[str, ...] = ()
+
+
+#: The dissipation coefficients a scene can make run-time parameters, by their names
+#: in NAME_parameters (those of the Dissipation fields).
+DISSIPATION_COEFFICIENTS = (
+    "viscosity_alpha",
+    "viscosity_beta",
+    "conductivity_alpha",
+    "switch_alpha_min",
+    "switch_alpha_max",
+)
 
 
 @dataclass(frozen=True)
@@ -97,7 +110,7 @@ class ModelSpec:
     dimension: int
     density: sp.Expr  # continuum Lagrangian density, in continuum + definition symbols
     definitions: tuple[tuple[str, sp.Expr], ...]
-    parameters: tuple[tuple[str, sp.Rational], ...]
+    parameters: tuple[tuple[str, sp.Expr], ...]  # exact values (a symbol: with_runtime_symbols)
     kernel: Kernel
     smoothing: Smoothing = field(default_factory=Smoothing)
     fields: tuple[str, ...] = ()  # per-particle fields the motion does not change
@@ -115,12 +128,41 @@ class ModelSpec:
     # w in the density interpolant rho_i = sum_j m_j w_j W_ij (None: w = 1), in
     # parameter and field symbols; e.g. A^(1/gamma) for pressure-entropy SPH
     weight: sp.Expr | None = None
+    # [codegen] runtime_parameters: these [parameters] are fields of NAME_parameters in
+    # the C (set at run time, no recompilation) instead of folded constants
+    runtime_parameters: tuple[str, ...] = ()
 
-    def parameter_values(self) -> dict[sp.Symbol, sp.Rational]:
+    def parameter_values(self) -> dict[sp.Symbol, sp.Expr]:
         """Symbol -> exact value, for folding parameters into the expressions."""
         from lagrange2c.ir.symbols import parameter
 
         return {parameter(n): v for n, v in self.parameters}
+
+    def with_runtime_symbols(self) -> ModelSpec:
+        """This spec as the derivation sees it: each run-time parameter's value is the
+        symbol of the C local that holds it (``symbols.runtime_parameter``), so that
+        folding the parameters leaves it a variable; the others keep their values."""
+        from lagrange2c.ir.symbols import runtime_parameter
+
+        sim = self.simulation
+        diss = sim.dissipation if sim is not None else None
+        if not self.runtime_parameters and (diss is None or not diss.runtime):
+            return self
+        values = tuple(
+            (n, runtime_parameter(n) if n in self.runtime_parameters else v) for n, v in self.parameters
+        )
+        if sim is not None and diss is not None and diss.runtime:
+            coefficients = {n: runtime_parameter(n) for n in diss.runtime}
+            sim = replace(sim, dissipation=replace(diss, **coefficients))
+        return replace(self, parameters=values, simulation=sim)
+
+    def runtime_values(self) -> tuple[tuple[str, sp.Expr], ...]:
+        """(name, default) of every run-time parameter, in the order of NAME_parameters:
+        the [parameters] listed in runtime_parameters, then the scene's dissipation
+        coefficients that it makes run-time parameters."""
+        out = tuple((n, v) for n, v in self.parameters if n in self.runtime_parameters)
+        diss = self.simulation.dissipation if self.simulation is not None else None
+        return out + (tuple((n, getattr(diss, n)) for n in diss.runtime) if diss is not None else ())
 
     def expanded_density(self, fold_parameters: bool = True) -> sp.Expr:
         """The density with definitions substituted (last first), parameters folded."""
