@@ -36,7 +36,8 @@ static const l2c_geometry adaptive_polytrope_3d_geometry = {
     3, { 0, 0, 0 }, /* dimension, periodic axes */
     { 0.0, 0.0, 0.0 }, /* box lower corner */
     { 0.0, 0.0, 0.0 }, /* box size */
-    ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT
+    ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT,
+    2, 1 /* cells 1/2 of the kernel reach of the mean h wide */
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
@@ -534,107 +535,58 @@ int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t 
     return same ? ADAPTIVE_POLYTROPE_3D_OK : ADAPTIVE_POLYTROPE_3D_ERR_ABI_MISMATCH;
 }
 
-static double adaptive_polytrope_3d_h_max(const adaptive_polytrope_3d_particles *p)
-{
-    double h_max = 0.0;
-    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
-    return h_max;
-}
-
-/* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int adaptive_polytrope_3d_cells_for(l2c_cells *c, const adaptive_polytrope_3d_particles *p, double h_max, double h_sum,
-                                           l2c_pool *pool)
-{
-    /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
-     * largest h would hold far more than the typical particle's neighbours */
-    const double cell_width = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
-    const double *const pos[3] = { p->x, p->y, p->z };
-    return l2c_cells_build(&adaptive_polytrope_3d_geometry, c, pos, p->n, cell_width, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_max, pool);
-}
-
 int adaptive_polytrope_3d_cell_order(const adaptive_polytrope_3d_particles *p, size_t *order, size_t *error_index)
 {
     if (!p || !order) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
     if (p->n == 0) return ADAPTIVE_POLYTROPE_3D_OK;
     if (!p->x || !p->y || !p->z || !p->h) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
-    double h_max = 0.0, h_sum = 0.0;
-    for (size_t i = 0; i < p->n; ++i) {
-        if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->h[i])))
-            return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_INPUT);
-        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
-        h_max = p->h[i] > h_max ? p->h[i] : h_max;
-        h_sum += p->h[i];
-    }
-    l2c_cells cells;
+    const double *const pos[3] = { p->x, p->y, p->z };
     adaptive_polytrope_3d_workspace ws;
-    memset(&cells, 0, sizeof cells); /* (not designated initializers: C++ has them only from C++20) */
     memset(&ws, 0, sizeof ws);
-    l2c_pool pool = { ws.slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS, 0 };
-    const int status = adaptive_polytrope_3d_cells_for(&cells, p, h_max, h_sum, &pool);
-    if (status == ADAPTIVE_POLYTROPE_3D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    l2c_release(ws.slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS);
-    return status;
+    return l2c_cell_order(&adaptive_polytrope_3d_geometry, pos, p->h, p->n, order, ws.slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS, error_index);
 }
 
 enum { ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY = 1, ADAPTIVE_POLYTROPE_3D_STAGE_FORCES = 2 };
-
-/* The trip space of a subset evaluation: the active particles (input indices,
- * increasing) as indices of ctx->p, and the passive flags of the others. */
-static int adaptive_polytrope_3d_subset(const adaptive_polytrope_3d_context *ctx, const size_t *active, size_t nactive,
-                                        size_t **trip, unsigned char **passive, l2c_pool *pool)
-{
-    const size_t n = ctx->p->n;
-    size_t *rank = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
-    *trip = (size_t *)l2c_scratch(pool, nactive * sizeof(size_t));
-    *passive = (unsigned char *)l2c_scratch(pool, n);
-    if (!rank || !*trip || !*passive) return ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
-    for (size_t k = 0; k < n; ++k) rank[ctx->order ? ctx->order[k] : k] = k;
-    memset(*passive, 1, n);
-    for (size_t k = 0; k < nactive; ++k) {
-        (*trip)[k] = rank[active[k]];
-        (*passive)[rank[active[k]]] = 0;
-    }
-    return ADAPTIVE_POLYTROPE_3D_OK;
-}
 
 /* stages: the density stage (first pass: rho, drho_dt, h, omega), the force
  * stage (every later pass; it reads the density stage's results from p).  active: NULL,
  * or the nactive particles whose results are computed (the density stage's results
  * of the others are read from p, as the force stage alone reads them). */
-static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
-                                              const adaptive_polytrope_3d_options *opt, int stages, const size_t *active,
-                                              size_t nactive, size_t *error_index)
+static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_particles *p,
+                                               const adaptive_polytrope_3d_neighbours *nb,
+                                               const adaptive_polytrope_3d_options *opt,
+                                               int stages, const size_t *active, size_t nactive,
+                                               size_t *error_index)
 {
     if (!p) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
     if (p->n == 0) return ADAPTIVE_POLYTROPE_3D_OK;
     if (!p->x || !p->y || !p->z || !p->vx || !p->vy || !p->vz || !p->m || !p->h || !p->rho || !p->drho_dt || !p->omega || !p->ax || !p->ay || !p->az || !p->pressure || !p->du_dt || !p->energy)
         return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
-    /* inputs checked in one vectorised pass: 0 * (the inputs) is 0 only if all are
-     * finite; only if a particle fails (or a sum overflows, which only costs that
-     * look) is the culprit looked for, in order.  The flags are ints: a reduction of
-     * doubles (a sum, a max) is not vectorised by clang without -ffast-math, and its
-     * `omp simd` would then fail (-Wpass-failed). */
-    int valid = 1;
     const int num_threads = l2c_threads(opt ? opt->num_threads : 0);
+    /* The inputs, in one vectorised pass: 0 * (the inputs) is 0 only if all are
+     * finite; only if a particle fails (or a sum overflows, which only costs that look)
+     * is the culprit looked for, in order.  The flags are ints: a reduction of doubles
+     * (a sum, a max) is not vectorised by clang without -ffast-math, and its omp
+     * simd would then fail (-Wpass-failed). */
+    int valid = 1;
 #ifdef _OPENMP
 #pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(&:valid)
 #endif
-    for (size_t i = 0; i < p->n; ++i)
+    for (size_t i = 0; i < p->n; ++i) {
         valid &= ((p->x[i] + p->y[i] + p->z[i] + p->vx[i] + p->vy[i] + p->vz[i] + p->m[i] + p->h[i]) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0);
-    const int bad_input = !valid;
-    for (size_t i = 0; bad_input && i < p->n; ++i) {
-        if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->vz[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
-            return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_INPUT);
-        if (!(p->m[i] > 0.0)) return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_MASS);
-        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
     }
-    double h_max = 0.0;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(num_threads) reduction(max:h_max)
-#endif
-    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
-    double h_sum = 0.0; /* in order, so the cells do not depend on the thread count */
-    for (size_t i = 0; i < p->n; ++i) h_sum += p->h[i];
+    if (!valid) {
+        for (size_t i = 0; i < p->n; ++i) {
+            if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->vz[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
+                return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NONFINITE_INPUT);
+            if (!(p->m[i] > 0.0))
+                return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_MASS);
+            if (!(p->h[i] > 0.0))
+                return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
+        }
+    }
+    const double h_max = l2c_h_max(p->h, p->n, num_threads);
+    const double h_sum = l2c_h_sum(p->h, p->n); /* in order: the cells do not depend on the threads */
     adaptive_polytrope_3d_context ctx;
     memset(&ctx, 0, sizeof ctx);
     ctx.nb = nb;
@@ -648,7 +600,8 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     adaptive_polytrope_3d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
     l2c_pool pool = { ws->slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS, 0 };
     ctx.unconverged = (unsigned char *)l2c_scratch(&pool, p->n);
-    int status = nb ? ADAPTIVE_POLYTROPE_3D_OK : adaptive_polytrope_3d_cells_for(&ctx.cells, p, h_max, h_sum, &pool);
+    const double *const pos[3] = { p->x, p->y, p->z };
+    int status = nb ? ADAPTIVE_POLYTROPE_3D_OK : l2c_cells_for(&adaptive_polytrope_3d_geometry, &ctx.cells, pos, p->n, h_max, h_sum, &pool);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -701,12 +654,14 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
             sorted_m[k] = p->m[i];
             sorted_h[k] = p->h[i];
         }
-        if (!(stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY) || active) /* the density stage's results, from the host */
+        if (!(stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY) || active) { /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
-                sorted_rho[k] = p->rho[order ? order[k] : k];
-                sorted_drho_dt[k] = p->drho_dt[order ? order[k] : k];
-                sorted_omega[k] = p->omega[order ? order[k] : k];
+                const size_t i = order ? order[k] : k;
+                sorted_rho[k] = p->rho[i];
+                sorted_drho_dt[k] = p->drho_dt[i];
+                sorted_omega[k] = p->omega[i];
             }
+        }
     }
     ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
@@ -714,7 +669,7 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     size_t *trip = NULL;
     unsigned char *passive = NULL;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && active)
-        status = adaptive_polytrope_3d_subset(&ctx, active, nactive, &trip, &passive, &pool);
+        status = l2c_subset(p->n, ctx.order, active, nactive, &trip, &passive, &pool);
     ctx.active = trip;
     ctx.passive = passive;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -729,16 +684,11 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     ctx.fuse_particle_pass = (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY) && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) && !active;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY))
         finite_check += adaptive_polytrope_3d_density_pass(&ctx);
-    for (size_t k = 0; status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY) && k < p->n; ++k)
-        if (ctx.unconverged[k]) {
-            status = ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED;
-            bad = nb ? k : ctx.cells.index[k];
-        }
-    /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
-    if (status == ADAPTIVE_POLYTROPE_3D_OK) ctx.cells.reach = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * adaptive_polytrope_3d_h_max(ctx.p);
-    for (int a = 0; status == ADAPTIVE_POLYTROPE_3D_OK && a < 3; ++a) /* minimum image still valid? */
-        if (adaptive_polytrope_3d_geometry.periodic[a] && adaptive_polytrope_3d_geometry.box_size[a] < 2.0 * ctx.cells.reach)
-            status = ADAPTIVE_POLYTROPE_3D_ERR_BOX_TOO_SMALL;
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY)
+        && l2c_first_flagged(ctx.unconverged, p->n, ctx.order, &bad))
+        status = ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED;
+    if (status == ADAPTIVE_POLYTROPE_3D_OK) /* h has changed: the reach grows */
+        status = l2c_grow_reach(&adaptive_polytrope_3d_geometry, &ctx.cells, ctx.p->h, p->n, ctx.num_threads);
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))
         l2c_search_blocks(&adaptive_polytrope_3d_geometry, &ctx.cells, ctx.p->h, &pool, ctx.num_threads);
@@ -746,16 +696,20 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
         finite_check += adaptive_polytrope_3d_particle_pass(&ctx);
     if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))
         finite_check += adaptive_polytrope_3d_force_pass(&ctx);
-    if (status == ADAPTIVE_POLYTROPE_3D_OK && copies && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY))
-        for (size_t k = 0; k < p->n; ++k) p->h[ctx.order ? ctx.order[k] : k] = sorted.h[k];
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && copies && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY)) {
+        for (size_t k = 0; k < p->n; ++k) {
+            const size_t i = ctx.order ? ctx.order[k] : k;
+            p->h[i] = sorted.h[k];
+        }
+    }
     if (ws == &local) l2c_release(local.slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS);
     if (status == ADAPTIVE_POLYTROPE_3D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel (with the converged h) must end within it */
-    for (size_t i = 0; status == ADAPTIVE_POLYTROPE_3D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
-        if (ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * p->h[i] > nb->reach) return l2c_fail(error_index, i, ADAPTIVE_POLYTROPE_3D_ERR_NEIGHBOURS_TOO_SHORT);
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && nb)
+        status = l2c_check_list_reach(p->h, p->n, ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT, nb->reach, error_index);
     if (status != ADAPTIVE_POLYTROPE_3D_OK) return status;
-    /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
-     * if one stage ran alone (the other stage's arrays came from the host) */
+    /* The passes summed 0 * (each result): the culprit is looked for only if that
+     * is NaN, or if one stage ran alone (the other stage's arrays came from the host). */
     const int both = (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY) && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES);
     if (both && finite_check == 0.0) return ADAPTIVE_POLYTROPE_3D_OK;
     for (size_t k = 0; k < (active ? nactive : p->n); ++k) {
@@ -779,10 +733,8 @@ int adaptive_polytrope_3d_evaluate(const adaptive_polytrope_3d_particles *p, con
 static int adaptive_polytrope_3d_check_neighbours(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
                                                 size_t *error_index)
 {
-    if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
-        return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
-    if (nb->n != p->n) return ADAPTIVE_POLYTROPE_3D_ERR_BAD_NEIGHBOURS;
-    return l2c_check_rows(p->n, nb->offsets, nb->indices, error_index);
+    if (!p || !nb) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
+    return l2c_check_lists(p->n, nb->n, nb->offsets, nb->indices, error_index);
 }
 
 int adaptive_polytrope_3d_density(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
@@ -814,9 +766,8 @@ int adaptive_polytrope_3d_evaluate_subset(const adaptive_polytrope_3d_particles 
     if (nactive == 0) return ADAPTIVE_POLYTROPE_3D_OK;
     const int status = nb ? adaptive_polytrope_3d_check_neighbours(p, nb, error_index) : ADAPTIVE_POLYTROPE_3D_OK;
     if (status) return status;
-    for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
-        if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
-            return l2c_fail(error_index, k, ADAPTIVE_POLYTROPE_3D_ERR_BAD_ACTIVE);
-    return adaptive_polytrope_3d_evaluate_with(p, nb, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES, active, nactive,
-                                                error_index);
+    const int checked = l2c_check_active(p->n, active, nactive, error_index);
+    return checked ? checked
+                   : adaptive_polytrope_3d_evaluate_with(p, nb, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES,
+                                                          active, nactive, error_index);
 }

@@ -36,7 +36,8 @@ static const l2c_geometry entropy_gas_1d_geometry = {
     1, { 0 }, /* dimension, periodic axes */
     { 0.0 }, /* box lower corner */
     { 0.0 }, /* box size */
-    ENTROPY_GAS_1D_KERNEL_SUPPORT
+    ENTROPY_GAS_1D_KERNEL_SUPPORT,
+    2, 1 /* cells 1/2 of the kernel reach of the mean h wide */
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
@@ -754,107 +755,57 @@ int entropy_gas_1d_check_abi(int abi_version, const char *fields, size_t particl
     return same ? ENTROPY_GAS_1D_OK : ENTROPY_GAS_1D_ERR_ABI_MISMATCH;
 }
 
-static double entropy_gas_1d_h_max(const entropy_gas_1d_particles *p)
-{
-    double h_max = 0.0;
-    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
-    return h_max;
-}
-
-/* The cell list of an evaluation, from the largest (and the sum of) h. */
-static int entropy_gas_1d_cells_for(l2c_cells *c, const entropy_gas_1d_particles *p, double h_max, double h_sum,
-                                    l2c_pool *pool)
-{
-    /* cells as wide as a typical (mean) kernel reach: h varies, and cells sized by the
-     * largest h would hold far more than the typical particle's neighbours */
-    const double cell_width = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_sum / (double)p->n / 2;
-    const double *const pos[1] = { p->x };
-    return l2c_cells_build(&entropy_gas_1d_geometry, c, pos, p->n, cell_width, ENTROPY_GAS_1D_KERNEL_SUPPORT * h_max, pool);
-}
-
 int entropy_gas_1d_cell_order(const entropy_gas_1d_particles *p, size_t *order, size_t *error_index)
 {
     if (!p || !order) return ENTROPY_GAS_1D_ERR_NULL;
     if (p->n == 0) return ENTROPY_GAS_1D_OK;
     if (!p->x || !p->h) return ENTROPY_GAS_1D_ERR_NULL;
-    double h_max = 0.0, h_sum = 0.0;
-    for (size_t i = 0; i < p->n; ++i) {
-        if (!(isfinite(p->x[i]) && isfinite(p->h[i])))
-            return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_INPUT);
-        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_SMOOTHING_LENGTH);
-        h_max = p->h[i] > h_max ? p->h[i] : h_max;
-        h_sum += p->h[i];
-    }
-    l2c_cells cells;
+    const double *const pos[1] = { p->x };
     entropy_gas_1d_workspace ws;
-    memset(&cells, 0, sizeof cells); /* (not designated initializers: C++ has them only from C++20) */
     memset(&ws, 0, sizeof ws);
-    l2c_pool pool = { ws.slot, ENTROPY_GAS_1D_SCRATCH_SLOTS, 0 };
-    const int status = entropy_gas_1d_cells_for(&cells, p, h_max, h_sum, &pool);
-    if (status == ENTROPY_GAS_1D_OK) memcpy(order, cells.index, p->n * sizeof(size_t));
-    l2c_release(ws.slot, ENTROPY_GAS_1D_SCRATCH_SLOTS);
-    return status;
+    return l2c_cell_order(&entropy_gas_1d_geometry, pos, p->h, p->n, order, ws.slot, ENTROPY_GAS_1D_SCRATCH_SLOTS, error_index);
 }
 
 enum { ENTROPY_GAS_1D_STAGE_DENSITY = 1, ENTROPY_GAS_1D_STAGE_FORCES = 2 };
-
-/* The trip space of a subset evaluation: the active particles (input indices,
- * increasing) as indices of ctx->p, and the passive flags of the others. */
-static int entropy_gas_1d_subset(const entropy_gas_1d_context *ctx, const size_t *active, size_t nactive,
-                                 size_t **trip, unsigned char **passive, l2c_pool *pool)
-{
-    const size_t n = ctx->p->n;
-    size_t *rank = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
-    *trip = (size_t *)l2c_scratch(pool, nactive * sizeof(size_t));
-    *passive = (unsigned char *)l2c_scratch(pool, n);
-    if (!rank || !*trip || !*passive) return ENTROPY_GAS_1D_ERR_NOMEM;
-    for (size_t k = 0; k < n; ++k) rank[ctx->order ? ctx->order[k] : k] = k;
-    memset(*passive, 1, n);
-    for (size_t k = 0; k < nactive; ++k) {
-        (*trip)[k] = rank[active[k]];
-        (*passive)[rank[active[k]]] = 0;
-    }
-    return ENTROPY_GAS_1D_OK;
-}
 
 /* stages: the density stage (first pass: rho, drho_dt, h, omega), the force
  * stage (every later pass; it reads the density stage's results from p).  active: NULL,
  * or the nactive particles whose results are computed (the density stage's results
  * of the others are read from p, as the force stage alone reads them). */
-static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
-                                       const entropy_gas_1d_options *opt, int stages, const size_t *active,
-                                       size_t nactive, size_t *error_index)
+static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p,
+                                        const entropy_gas_1d_neighbours *nb,
+                                        const entropy_gas_1d_options *opt, int stages,
+                                        const size_t *active, size_t nactive, size_t *error_index)
 {
     if (!p) return ENTROPY_GAS_1D_ERR_NULL;
     if (p->n == 0) return ENTROPY_GAS_1D_OK;
     if (!p->x || !p->vx || !p->m || !p->h || !p->alpha || !p->A || !p->rho || !p->drho_dt || !p->omega || !p->ax || !p->pressure || !p->du_dt || !p->energy || !p->dalpha_dt || !p->sound_speed || !p->u || !p->vsig_max || !p->dA_dt)
         return ENTROPY_GAS_1D_ERR_NULL;
-    /* inputs checked in one vectorised pass: 0 * (the inputs) is 0 only if all are
-     * finite; only if a particle fails (or a sum overflows, which only costs that
-     * look) is the culprit looked for, in order.  The flags are ints: a reduction of
-     * doubles (a sum, a max) is not vectorised by clang without -ffast-math, and its
-     * `omp simd` would then fail (-Wpass-failed). */
-    int valid = 1;
     const int num_threads = l2c_threads(opt ? opt->num_threads : 0);
+    /* The inputs, in one vectorised pass: 0 * (the inputs) is 0 only if all are
+     * finite; only if a particle fails (or a sum overflows, which only costs that look)
+     * is the culprit looked for, in order.  The flags are ints: a reduction of doubles
+     * (a sum, a max) is not vectorised by clang without -ffast-math, and its omp
+     * simd would then fail (-Wpass-failed). */
+    int valid = 1;
 #ifdef _OPENMP
 #pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(&:valid)
 #endif
-    for (size_t i = 0; i < p->n; ++i)
+    for (size_t i = 0; i < p->n; ++i) {
         valid &= ((p->x[i] + p->vx[i] + p->m[i] + p->h[i] + p->alpha[i] + p->A[i]) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0);
-    const int bad_input = !valid;
-    for (size_t i = 0; bad_input && i < p->n; ++i) {
-        if (!(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i]) && isfinite(p->alpha[i]) && isfinite(p->A[i])))
-            return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_INPUT);
-        if (!(p->m[i] > 0.0)) return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_MASS);
-        if (!(p->h[i] > 0.0)) return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_SMOOTHING_LENGTH);
     }
-    double h_max = 0.0;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(num_threads) reduction(max:h_max)
-#endif
-    for (size_t i = 0; i < p->n; ++i) h_max = p->h[i] > h_max ? p->h[i] : h_max;
-    double h_sum = 0.0; /* in order, so the cells do not depend on the thread count */
-    for (size_t i = 0; i < p->n; ++i) h_sum += p->h[i];
+    if (!valid) {
+        for (size_t i = 0; i < p->n; ++i) {
+            if (!(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i]) && isfinite(p->alpha[i]) && isfinite(p->A[i])))
+                return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_INPUT);
+            if (!(p->m[i] > 0.0))
+                return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_MASS);
+            if (!(p->h[i] > 0.0))
+                return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_SMOOTHING_LENGTH);
+        }
+    }
+    const double h_max = l2c_h_max(p->h, p->n, num_threads);
+    const double h_sum = l2c_h_sum(p->h, p->n); /* in order: the cells do not depend on the threads */
     entropy_gas_1d_context ctx;
     memset(&ctx, 0, sizeof ctx);
     ctx.nb = nb;
@@ -868,7 +819,8 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     entropy_gas_1d_workspace *ws = opt && opt->workspace ? opt->workspace : &local;
     l2c_pool pool = { ws->slot, ENTROPY_GAS_1D_SCRATCH_SLOTS, 0 };
     ctx.unconverged = (unsigned char *)l2c_scratch(&pool, p->n);
-    int status = nb ? ENTROPY_GAS_1D_OK : entropy_gas_1d_cells_for(&ctx.cells, p, h_max, h_sum, &pool);
+    const double *const pos[1] = { p->x };
+    int status = nb ? ENTROPY_GAS_1D_OK : l2c_cells_for(&entropy_gas_1d_geometry, &ctx.cells, pos, p->n, h_max, h_sum, &pool);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -921,12 +873,14 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
             sorted_alpha[k] = p->alpha[i];
             sorted_A[k] = p->A[i];
         }
-        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY) || active) /* the density stage's results, from the host */
+        if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY) || active) { /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
-                sorted_rho[k] = p->rho[order ? order[k] : k];
-                sorted_drho_dt[k] = p->drho_dt[order ? order[k] : k];
-                sorted_omega[k] = p->omega[order ? order[k] : k];
+                const size_t i = order ? order[k] : k;
+                sorted_rho[k] = p->rho[i];
+                sorted_drho_dt[k] = p->drho_dt[i];
+                sorted_omega[k] = p->omega[i];
             }
+        }
     }
     ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
@@ -934,7 +888,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     size_t *trip = NULL;
     unsigned char *passive = NULL;
     if (status == ENTROPY_GAS_1D_OK && active)
-        status = entropy_gas_1d_subset(&ctx, active, nactive, &trip, &passive, &pool);
+        status = l2c_subset(p->n, ctx.order, active, nactive, &trip, &passive, &pool);
     ctx.active = trip;
     ctx.passive = passive;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
@@ -965,16 +919,11 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
     ctx.fuse_particle_pass = (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && (stages & ENTROPY_GAS_1D_STAGE_FORCES) && !active;
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
         finite_check += entropy_gas_1d_density_pass(&ctx);
-    for (size_t k = 0; status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && k < p->n; ++k)
-        if (ctx.unconverged[k]) {
-            status = ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED;
-            bad = nb ? k : ctx.cells.index[k];
-        }
-    /* h has changed: the cells stay (neighbour ranges widen as needed), the reach grows */
-    if (status == ENTROPY_GAS_1D_OK) ctx.cells.reach = ENTROPY_GAS_1D_KERNEL_SUPPORT * entropy_gas_1d_h_max(ctx.p);
-    for (int a = 0; status == ENTROPY_GAS_1D_OK && a < 1; ++a) /* minimum image still valid? */
-        if (entropy_gas_1d_geometry.periodic[a] && entropy_gas_1d_geometry.box_size[a] < 2.0 * ctx.cells.reach)
-            status = ENTROPY_GAS_1D_ERR_BOX_TOO_SMALL;
+    if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_DENSITY)
+        && l2c_first_flagged(ctx.unconverged, p->n, ctx.order, &bad))
+        status = ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED;
+    if (status == ENTROPY_GAS_1D_OK) /* h has changed: the reach grows */
+        status = l2c_grow_reach(&entropy_gas_1d_geometry, &ctx.cells, ctx.p->h, p->n, ctx.num_threads);
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
         l2c_search_blocks(&entropy_gas_1d_geometry, &ctx.cells, ctx.p->h, &pool, ctx.num_threads);
@@ -984,18 +933,26 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p, const
         finite_check += entropy_gas_1d_dissipation_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
         finite_check += entropy_gas_1d_force_pass(&ctx);
-    if (status == ENTROPY_GAS_1D_OK && copies && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
-        for (size_t k = 0; k < p->n; ++k) p->h[ctx.order ? ctx.order[k] : k] = sorted.h[k];
-    if (status == ENTROPY_GAS_1D_OK && copies && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
-        for (size_t k = 0; k < p->n; ++k) p->alpha[ctx.order ? ctx.order[k] : k] = sorted.alpha[k];
+    if (status == ENTROPY_GAS_1D_OK && copies && (stages & ENTROPY_GAS_1D_STAGE_DENSITY)) {
+        for (size_t k = 0; k < p->n; ++k) {
+            const size_t i = ctx.order ? ctx.order[k] : k;
+            p->h[i] = sorted.h[k];
+        }
+    }
+    if (status == ENTROPY_GAS_1D_OK && copies && (stages & ENTROPY_GAS_1D_STAGE_DENSITY)) {
+        for (size_t k = 0; k < p->n; ++k) {
+            const size_t i = ctx.order ? ctx.order[k] : k;
+            p->alpha[i] = sorted.alpha[k];
+        }
+    }
     if (ws == &local) l2c_release(local.slot, ENTROPY_GAS_1D_SCRATCH_SLOTS);
     if (status == ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel (with the converged h) must end within it */
-    for (size_t i = 0; status == ENTROPY_GAS_1D_OK && nb && nb->reach > 0.0 && i < p->n; ++i)
-        if (ENTROPY_GAS_1D_KERNEL_SUPPORT * p->h[i] > nb->reach) return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_NEIGHBOURS_TOO_SHORT);
+    if (status == ENTROPY_GAS_1D_OK && nb)
+        status = l2c_check_list_reach(p->h, p->n, ENTROPY_GAS_1D_KERNEL_SUPPORT, nb->reach, error_index);
     if (status != ENTROPY_GAS_1D_OK) return status;
-    /* the passes summed 0 * (each result): find the culprit only if that is NaN, or
-     * if one stage ran alone (the other stage's arrays came from the host) */
+    /* The passes summed 0 * (each result): the culprit is looked for only if that
+     * is NaN, or if one stage ran alone (the other stage's arrays came from the host). */
     const int both = (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && (stages & ENTROPY_GAS_1D_STAGE_FORCES);
     if (both && finite_check == 0.0) return ENTROPY_GAS_1D_OK;
     for (size_t k = 0; k < (active ? nactive : p->n); ++k) {
@@ -1019,10 +976,8 @@ int entropy_gas_1d_evaluate(const entropy_gas_1d_particles *p, const entropy_gas
 static int entropy_gas_1d_check_neighbours(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
                                          size_t *error_index)
 {
-    if (!p || !nb || !nb->offsets || (!nb->indices && p->n && nb->offsets[p->n] > 0))
-        return ENTROPY_GAS_1D_ERR_NULL;
-    if (nb->n != p->n) return ENTROPY_GAS_1D_ERR_BAD_NEIGHBOURS;
-    return l2c_check_rows(p->n, nb->offsets, nb->indices, error_index);
+    if (!p || !nb) return ENTROPY_GAS_1D_ERR_NULL;
+    return l2c_check_lists(p->n, nb->n, nb->offsets, nb->indices, error_index);
 }
 
 int entropy_gas_1d_density(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
@@ -1054,11 +1009,10 @@ int entropy_gas_1d_evaluate_subset(const entropy_gas_1d_particles *p, const entr
     if (nactive == 0) return ENTROPY_GAS_1D_OK;
     const int status = nb ? entropy_gas_1d_check_neighbours(p, nb, error_index) : ENTROPY_GAS_1D_OK;
     if (status) return status;
-    for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
-        if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
-            return l2c_fail(error_index, k, ENTROPY_GAS_1D_ERR_BAD_ACTIVE);
-    return entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES, active, nactive,
-                                         error_index);
+    const int checked = l2c_check_active(p->n, active, nactive, error_index);
+    return checked ? checked
+                   : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES,
+                                                   active, nactive, error_index);
 }
 
 /* ---- Time integration (emitted for scenes only) ----------------------------
