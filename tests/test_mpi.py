@@ -28,9 +28,9 @@ KEYS = ("x", "v", "rho", "h", "a")
 # solved to 1e-14: at the default 1e-10 the round-off of a sum taken in another order
 # can decide whether Newton takes one more step, which moves h by up to 1e-10.
 CASES = {
-    # (sod_classic: the default sod reads a gradient pass of the force stage at j, which
-    # ghost_fields cannot yet send between the stages)
-    "sod": ("sod_classic", 40, 1.0, 1e-14),
+    # the default sod's reconstructed viscosity reads a gradient of the force stage at j:
+    # a halo two kernels deep, the inner layer's gradients computed where they are held
+    "sod": ("sod", 40, 1.0, 1e-14),
     "wave": ("sound_wave_2d", 12, 1.0, None),
     # the initial guess of h half the solution: every solve ends outside the halo the
     # lists were built for, across rank boundaries, and the halo must widen
@@ -68,6 +68,12 @@ def script(work: Path):
     from lagrange2c.run.jit import BuildOptions
 
     world = MPI.COMM_WORLD
+
+    def abort_all(kind, value, trace):  # (a rank that fails must not leave the others waiting)
+        sys.__excepthook__(kind, value, trace)
+        world.Abort(1)
+
+    sys.excepthook = abort_all
     inputs = pickle.loads((work / "inputs.pickle").read_bytes())  # (written by this test)
     compiled = {name: compiled_from(eqs, "", BuildOptions(), source)
                 for name, (eqs, source, *_) in inputs.items()}
@@ -235,8 +241,8 @@ def test_mpiexec_lagrange2c_run_writes_one_summary_and_restarts_on_another_rank_
     from lagrange2c.simulate.snapshots import read_snapshot
 
     first = tmp_path / "two"
-    proc = mpiexec_run(2, "sod_classic", first, "--particles", "40", "--t-end", "0.01")
-    assert proc.stdout.count("sod_classic: N = ") == 1  # rank 0 alone reports
+    proc = mpiexec_run(2, "sod", first, "--particles", "40", "--t-end", "0.01")
+    assert proc.stdout.count("sod: N = ") == 1  # rank 0 alone reports
     summary = json.loads((first / "summary.json").read_text())
     assert summary["ranks"] == 2
     counts = [r["particles"] for r in summary["decomposition"]["per_rank"]]
@@ -244,7 +250,7 @@ def test_mpiexec_lagrange2c_run_writes_one_summary_and_restarts_on_another_rank_
     assert all(r["seconds_per_step"] > 0 for r in summary["decomposition"]["per_rank"])
     # the snapshot halfway, gathered through rank 0, continued on 3 ranks
     scene = tmp_path / "restart.toml"
-    scene.write_text(f'[scene]\nbase = "sod_classic"\nt_end = 0.01\nsnapshot = "{first / "snapshot_0005.hdf5"}"\n')
+    scene.write_text(f'[scene]\nbase = "sod"\nt_end = 0.01\nsnapshot = "{first / "snapshot_0005.hdf5"}"\n')
     mpiexec_run(3, str(scene), tmp_path / "three")
     again = json.loads((tmp_path / "three" / "summary.json").read_text())
     assert again["ranks"] == 3 and again["steps"] == summary["steps"]

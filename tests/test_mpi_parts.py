@@ -82,6 +82,33 @@ def test_candidate_lists_hold_exactly_the_pairs_either_kernel_reaches(periodic):
     assert need[:n_local].sum() > 10 * n_local  # (the lists are not trivial)
 
 
+@pytest.mark.parametrize("periodic", [(True, True), (False, False)])
+def test_with_one_full_layer_the_ghosts_a_local_reaches_get_complete_rows_and_the_rest_stay_alone(periodic):
+    pytest.importorskip("scipy", reason="the mpi extra (scipy's cKDTree) is not installed")
+    from lagrange2c.parallel.halo import Geometry, candidate_lists
+
+    rng = np.random.default_rng(6)
+    n, n_local = 400, 150
+    x = rng.random((n, 2))
+    x = x[np.argsort(x[:, 0])]  # (the locals: a slab, the ghosts beside it)
+    h = 0.02 * rng.uniform(0.4, 3.0, n)
+    geo = Geometry(2, periodic, (0, 0), (1, 1), 2.0)
+    (offsets, indices), (d_offsets, d_indices) = candidate_lists(geo, x, h, n_local, full_layers=1)
+    d = np.abs(x[:, None, :] - x[None, :, :])
+    d = np.where(np.array(periodic), np.minimum(d, 1 - d), d)
+    reach = 2.0 * h * (1 + 1e-9)
+    need = np.sqrt((d * d).sum(-1)) <= np.maximum(reach[:, None], reach[None, :])
+    inner = need[:n_local].any(axis=0)
+    assert n_local + 20 < inner.sum() < n - 20  # (ghosts in both layers)
+    for i in range(n):
+        want = np.flatnonzero(need[i]) if inner[i] else [i]
+        assert np.array_equal(indices[offsets[i]:offsets[i + 1]], want), i
+        if i >= n_local:  # the density stage's lists: the ghosts alone
+            assert list(d_indices[d_offsets[i]:d_offsets[i + 1]]) == [i]
+        else:
+            assert np.array_equal(d_indices[d_offsets[i]:d_offsets[i + 1]], want)
+
+
 def test_each_stage_reads_of_a_ghost_what_the_passes_say():
     from lagrange2c.parallel.fields import ghost_fields
     from lagrange2c.simulate.driver import scene_model
@@ -96,17 +123,51 @@ def test_each_stage_reads_of_a_ghost_what_the_passes_say():
     assert {"rho", "omega", "h", "drho_dt"} <= set(fields.density_outputs)
 
 
-def test_a_force_stage_neighbour_sum_read_at_j_is_refused_for_distributed_runs():
+def test_a_gradient_of_the_force_stage_read_at_j_deepens_the_halo_to_two_kernel_reaches():
     """The default sod's reconstructed viscosity reads a gradient pass of the force
-    stage at j: two stages cannot send it, so a distributed run says so up front."""
+    stage at j: the ghosts of the first layer compute it again, from a second."""
+    from lagrange2c.parallel.fields import ghost_fields
+
+    eqs = _sod_equations()
+    fields = ghost_fields(eqs)
+    assert fields.recomputed == ("grad_vx_x",) and fields.layers == 2
+    # what the gradient reads of i and j on a ghost: inputs and the density stage's results
+    assert {"vx", "x", "m", "rho", "omega", "h"} <= set(fields.forces)
+    assert set(fields.forces) <= set(fields.inputs) | set(fields.density_outputs)
+
+
+def test_a_gradient_made_of_another_gradient_read_at_j_is_refused_for_distributed_runs():
+    """A second gradient pass that reads the first at j would need a halo three
+    kernels deep: refused up front.  (Built from sod's own passes: a copy of its
+    gradient pass reading grad_vx_x_j where the original reads vx_j.)"""
+    import dataclasses
+
     from lagrange2c.errors import NotSupportedError
     from lagrange2c.parallel.fields import ghost_fields
+
+    eqs = _sod_equations()
+    k = next(i for i, ps in enumerate(eqs.passes) if ps.name == "gradient_pass")
+    grad = eqs.passes[k]
+    vx_j = next(s for a in grad.pair + grad.sums for s in a.expr.free_symbols if s.name == "vx_j")
+    grad_j = vx_j.func("grad_vx_x_j", **vx_j.assumptions0)
+
+    def swapped(assignments):
+        return tuple(dataclasses.replace(a, expr=a.expr.subs(vx_j, grad_j)) for a in assignments)
+
+    nested = dataclasses.replace(grad, name="gradient_of_gradient_pass", pair=swapped(grad.pair),
+                                 sums=swapped(grad.sums))
+    assert "grad_vx_x_j" in {s.name for a in nested.pair + nested.sums for s in a.expr.free_symbols}
+    deeper = dataclasses.replace(eqs, passes=eqs.passes[:k + 1] + (nested,) + eqs.passes[k + 1:])
+    with pytest.raises(NotSupportedError, match="one such level"):
+        ghost_fields(deeper)
+
+
+def _sod_equations():
     from lagrange2c.simulate.driver import scene_model
     from lagrange2c.simulate.scenes import get
 
     scene = get("sod")
-    with pytest.raises(NotSupportedError, match="density stage"):
-        ghost_fields(scene_model(scene, scene.initial(8)).equations)
+    return scene_model(scene, scene.initial(8)).equations
 
 
 def test_a_model_with_an_all_pairs_potential_is_refused_for_distributed_runs():

@@ -49,17 +49,26 @@ class Geometry:
         return out
 
 
-def ghost_plan(comm, geo: Geometry, x: np.ndarray, guess: np.ndarray, timers: Timers) -> Plan:
-    """Which local particles go to which ranks as ghosts (collective)."""
+def ghost_plan(comm, geo: Geometry, x: np.ndarray, guess: np.ndarray, timers: Timers,
+               cover=None) -> Plan:
+    """Which local particles go to which ranks as ghosts (collective).  ``cover``:
+    (positions, guesses) of held ghosts that a rank also needs every neighbour of
+    (the inner layer of a deeper halo); they widen the region it publishes."""
     from mpi4py import MPI
 
     d, n = geo.dimension, len(x)
     reach = geo.support * guess * (1 + SLACK)
     xw = geo.wrapped(x)
+    if cover is not None:  # (published with the locals, never sent: they are not this rank's)
+        mine_x = np.concatenate([xw, geo.wrapped(cover[0])])
+        mine_reach = np.concatenate([reach, geo.support * cover[1] * (1 + SLACK)])
+    else:
+        mine_x, mine_reach = xw, reach
+    m = len(mine_x)
     with timers.timed("communication"):
-        width = comm.allreduce(float(reach.max()) if n else 0.0, op=MPI.MAX)
-        lo = allreduce_array(comm, xw.min(axis=0) if n else np.full(d, np.inf), MPI.MIN)
-        hi = allreduce_array(comm, xw.max(axis=0) if n else np.full(d, -np.inf), MPI.MAX)
+        width = comm.allreduce(float(mine_reach.max()) if m else 0.0, op=MPI.MAX)
+        lo = allreduce_array(comm, mine_x.min(axis=0) if m else np.full(d, np.inf), MPI.MIN)
+        hi = allreduce_array(comm, mine_x.max(axis=0) if m else np.full(d, -np.inf), MPI.MAX)
     if comm.size == 1 or width <= 0:
         return Plan(comm, np.zeros(0, np.int64), np.zeros(0, np.int64), timers)
     with timers.timed("halo"):
@@ -67,11 +76,12 @@ def ghost_plan(comm, geo: Geometry, x: np.ndarray, guess: np.ndarray, timers: Ti
         ncell = np.where(geo.periodic, np.maximum(1, np.floor(geo.size / width)),
                          np.floor((hi - lo) / width) + 1).astype(np.int64)
         cw = np.where(geo.periodic, geo.size / ncell, width)
-        cell = np.clip(np.floor((xw - lower) / cw).astype(np.int64), 0, ncell - 1)
-        ids = np.ravel_multi_index(cell.T, ncell) if n else np.zeros(0, np.int64)
+        mine_cell = np.clip(np.floor((mine_x - lower) / cw).astype(np.int64), 0, ncell - 1)
+        cell = mine_cell[:n]
+        ids = np.ravel_multi_index(mine_cell.T, ncell) if m else np.zeros(0, np.int64)
         order = np.argsort(ids, kind="stable")
         occupied, first = np.unique(ids[order], return_index=True)
-        cell_reach = np.maximum.reduceat(reach[order], first) if n else np.zeros(0)
+        cell_reach = np.maximum.reduceat(mine_reach[order], first) if m else np.zeros(0)
     with timers.timed("communication"):
         tables = comm.allgather((occupied, cell_reach))
     with timers.timed("halo"):
@@ -107,13 +117,17 @@ def allreduce_array(comm, values, op) -> np.ndarray:
 
 
 def candidate_lists(geo: Geometry, x: np.ndarray, guess: np.ndarray, n_local: int,
-                    ghost_gather: bool = False):
+                    ghost_gather: bool = False, full_layers: int = 0):
     """CSR candidate lists (offsets, indices) over the held particles (locals first):
     a local row has every j within support * max(g_i, g_j); a ghost's row is itself
-    alone (the C then spends nothing on ghosts, whose results are the owners').
+    alone (the C then spends nothing on ghosts, whose results are the owners'), but
+    for the ghosts of the first ``full_layers`` layers around the locals (a ghost
+    within the reach of a local is in layer 1, and so on), whose rows are complete
+    like a local's (a deeper halo holds all their neighbours).
 
-    ``ghost_gather``: also the lists for an adaptive h's density stage, returned
-    second, where a ghost's row has the held j within its own reach.  Alone, its h
+    ``ghost_gather`` or ``full_layers``: also the lists for the density stage,
+    returned second: the locals' rows, the ghosts alone, or (``ghost_gather``, an
+    adaptive h) a ghost's row has the held j within its own reach.  Alone, its h
     solve has no root and runs its 100 iterations; with the neighbours it has, it
     converges (or fails, which the locals-first order makes harmless) in a few, which
     measured 1.35x faster on Sedov (27 % ghosts)."""
@@ -149,14 +163,26 @@ def candidate_lists(geo: Geometry, x: np.ndarray, guess: np.ndarray, n_local: in
         seconds.append(found["j"][keep])
     a, b = np.concatenate(firsts), np.concatenate(seconds).astype(np.int64)
     # symmetric reach: row i lists j if either kernel reaches the other
-    rows = np.concatenate([a[a < n_local], b[b < n_local]])
-    cols = np.concatenate([b[a < n_local], a[b < n_local]])
     ghosts_alone = np.arange(n_local, n) * (n + 1)  # (the keys of the pairs (g, g))
-    lists = _csr(np.concatenate([rows * n + cols, ghosts_alone]), n)
-    if not ghost_gather:
+    local = np.concatenate([_keys(a, b, np.arange(n) < n_local, n), ghosts_alone])
+    full = np.arange(n) < n_local
+    for _ in range(full_layers):  # (each layer: the held particles a pair links to the last)
+        last = full.copy()
+        full[a[last[b]]] = True
+        full[b[last[a]]] = True
+    lists = _csr(np.concatenate([_keys(a, b, full, n), ghosts_alone]) if full_layers else local, n)
+    if not (ghost_gather or full_layers):
         return lists
+    # the density stage: the locals' rows, and the ghosts alone or with their own reach
     ghost = a >= n_local
-    return lists, _csr(np.concatenate([rows * n + cols, ghosts_alone, a[ghost] * n + b[ghost]]), n)
+    return lists, _csr(np.concatenate([local, a[ghost] * n + b[ghost]]) if ghost_gather else local, n)
+
+
+def _keys(a: np.ndarray, b: np.ndarray, full: np.ndarray, n: int) -> np.ndarray:
+    """Pair keys row * n + col of the rows ``full`` selects, both ways of each pair."""
+    rows = np.concatenate([a[full[a]], b[full[b]]])
+    cols = np.concatenate([b[full[a]], a[full[b]]])
+    return rows * n + cols
 
 
 def _csr(keys: np.ndarray, n: int):

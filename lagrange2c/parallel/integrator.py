@@ -197,7 +197,7 @@ class DistributedIntegrator:
                 sent = plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)])
             else:
                 built = guess * (1 + SKIN)
-                plan = ghost_plan(self.comm, self.geo, positions, built, self.timers)
+                plan = self._ghost_plan(positions, built)
                 sent = plan.send([self.local[k] for k in f.inputs] + [guess, self.ids.astype(float)])
                 ghost_guess = sent[-2]
                 self.rebuilds += 1
@@ -211,8 +211,10 @@ class DistributedIntegrator:
                 with self.timers.timed("neighbours"):
                     x = np.stack([held[a] for a in self.axes], axis=1)
                     reach_of = np.concatenate([built, ghost_guess * (1 + SKIN)])
-                    lists = candidate_lists(self.geo, x, reach_of, nl, ghost_gather=eqs.adaptive)
-                    (offsets, indices), density_lists = lists if eqs.adaptive else (lists, lists)
+                    layers = f.layers - 1
+                    lists = candidate_lists(self.geo, x, reach_of, nl, ghost_gather=eqs.adaptive,
+                                            full_layers=layers)
+                    (offsets, indices), density_lists = lists if eqs.adaptive or layers else (lists, lists)
                 self._halo = (positions, plan, offsets, indices, guess, ghost_guess, density_lists)
                 self._moved = False
             p, keep_p = self.stages.particles(held, nl + ng)
@@ -262,6 +264,17 @@ class DistributedIntegrator:
         self.weights = rows * (spent / max(1, visited))
         self.ghosts = ng
         self.evaluations += 1
+
+    def _ghost_plan(self, positions, built) -> Plan:
+        """The halo, ``fields.layers`` kernel reaches deep: each layer beyond the first
+        covers the neighbours of the ghosts of the layers before it (their positions
+        and reaches sent first), so that those ghosts' lists are complete."""
+        plan = ghost_plan(self.comm, self.geo, positions, built, self.timers)
+        for _ in range(self.fields.layers - 1):
+            *x, reach = plan.send([self.local[a] for a in self.axes] + [built])
+            plan = ghost_plan(self.comm, self.geo, positions, built, self.timers,
+                              cover=(np.stack(x, axis=1), reach))
+        return plan
 
     def _reusable(self, positions, guess) -> bool:
         """Whether the last halo and lists serve this evaluation (collective): no particle
