@@ -32,6 +32,7 @@ CASES = {
     # a halo two kernels deep, the inner layer's gradients computed where they are held
     "sod": ("sod", 40, 1.0, 1e-14),
     "wave": ("sound_wave_2d", 12, 1.0, None),
+    "kelvin_helmholtz": ("kelvin_helmholtz", 12, 1.0, 1e-14),  # (its switch: alpha evolves)
     # the initial guess of h half the solution: every solve ends outside the halo the
     # lists were built for, across rank boundaries, and the halo must widen
     "sedov_widening": ("sedov_2d", 12, 0.5, 1e-14),
@@ -147,13 +148,17 @@ def runs(tmp_path_factory):
     from lagrange2c.simulate.scenes import get
 
     work = tmp_path_factory.mktemp("mpi")
-    inputs, reference = {}, {}
+    inputs, reference, reordered = {}, {}, {}
     for name, (scene_name, n, h_scale, tol) in CASES.items():
         scene = get(scene_name)
         state = scene.initial(n)
         model = scene_model(scene, state)
         cols = columns(state, model, h_scale)
         reference[name] = serial(model, cols, scene.courant, tol)  # (the Integrator copies cols)
+        # the serial run again on the particles in reverse order: its sums run in another
+        # order, which is all that the ranks change
+        again = serial(model, {k: v[::-1] for k, v in cols.items()}, scene.courant, tol)
+        reordered[name] = {f"{key}_{k}": again[f"{key}_{k}"][::-1] for key in KEYS for k in range(STEPS)}
         inputs[name] = (model.equations, model.source, cols, scene.courant, tol)
     (work / "inputs.pickle").write_bytes(pickle.dumps(inputs))
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
@@ -163,7 +168,7 @@ def runs(tmp_path_factory):
     assert proc.returncode == 0, proc.stderr[-3000:]
     print(f"mpiexec -n 3 (on 1, 2, 3 ranks): {time.perf_counter() - start:.1f} s")
     out = {ranks: pickle.loads((work / f"out_{ranks}.pickle").read_bytes()) for ranks in (1, 2, 3)}
-    return reference, out
+    return reference, out, reordered
 
 
 def scale(ref, key, k):
@@ -178,12 +183,25 @@ def scale(ref, key, k):
 @pytest.mark.parametrize("ranks", [1, 2, 3])
 @pytest.mark.parametrize("case", list(CASES))
 def test_each_step_on_p_ranks_equals_the_serial_run_to_1e_12(runs, case, ranks):
-    reference, out = runs
+    """1e-12 relative, or 10x what reordering the particles does to the serial run if
+    that is more: Kelvin-Helmholtz's conduction term has sqrt|P_i - P_j|, which in its
+    uniform pressure turns a round-off of 1e-16 into 1e-8 in du/dt (the negative
+    control below: the reordered serial run differs by more than 1e-12 there)."""
+    reference, out, reordered = runs
     got, stats, _ = out[ranks][case]
     ref = reference[case]
-    worst = {f"{key}_{k}": float(np.abs(got[f"{key}_{k}"] - ref[f"{key}_{k}"]).max() / scale(ref, key, k))
-             for key in KEYS for k in range(STEPS)}
-    assert max(worst.values()) <= 1e-12, sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+    worst, allowed = {}, {}
+    for key in KEYS:
+        for k in range(STEPS):
+            name = f"{key}_{k}"
+            size = scale(ref, key, k)
+            worst[name] = float(np.abs(got[name] - ref[name]).max() / size)
+            allowed[name] = max(1e-12, 10 * float(np.abs(reordered[case][name] - ref[name]).max() / size))
+    assert all(worst[k] <= allowed[k] for k in worst), sorted(worst.items(), key=lambda kv: -kv[1])[:3]
+    if case == "kelvin_helmholtz":
+        assert max(allowed.values()) > 1e-12  # (else the looser bound would be needless)
+    else:
+        assert max(allowed.values()) == 1e-12
     counts = [r["particles"] for r in stats["decomposition"]["per_rank"]]
     assert stats["ranks"] == ranks and sum(counts) == len(ref["x_0"])
     assert min(counts) > 0  # every rank held a share: the comparison is not a serial one
@@ -191,7 +209,7 @@ def test_each_step_on_p_ranks_equals_the_serial_run_to_1e_12(runs, case, ranks):
 
 @pytest.mark.parametrize("ranks", [2, 3])
 def test_a_solve_that_ends_outside_the_halo_widens_it_and_still_matches(runs, ranks):
-    _, out = runs
+    _, out, _ = runs
     assert out[ranks]["sedov_widening"][2] > 0  # the widening did happen (else the case tests nothing)
 
 
@@ -200,7 +218,7 @@ def test_the_halo_and_lists_serve_the_steps_in_which_nothing_moves_beyond_the_sk
     """The sound wave's particles move ~1e-5 of a kernel per step: the lists are rebuilt
     only when one changes rank (a wave particle on a cut may), and the results still
     equal the serial run's."""
-    _, out = runs
+    _, out, _ = runs
     decomposition = out[ranks]["wave"][1]["decomposition"]
     assert decomposition["evaluations"] == 2 * STEPS + 1
     assert decomposition["halo_rebuilds"] <= 3
@@ -208,9 +226,9 @@ def test_the_halo_and_lists_serve_the_steps_in_which_nothing_moves_beyond_the_sk
 
 
 @pytest.mark.parametrize("ranks", [2, 3])
-@pytest.mark.parametrize("case", ["sod", "wave"])
+@pytest.mark.parametrize("case", ["sod", "wave", "kelvin_helmholtz"])
 def test_momentum_and_energy_change_on_p_ranks_as_in_serial(runs, case, ranks):
-    reference, out = runs
+    reference, out, _ = runs
     got = out[ranks][case][0]
     ref = reference[case]
     e0, p0 = ref["total_energy_0"], ref["total_momentum_0"]
