@@ -197,3 +197,48 @@ def test_a_serial_process_runs_scenes_serially_and_a_rank_without_mpi4py_says_wh
     monkeypatch.setitem(sys.modules, "mpi4py", None)  # (import mpi4py now fails)
     with pytest.raises(NotSupportedError, match=r"pip install 'lagrange2c\[mpi\]'"):
         scene_runner(serial)
+
+
+def test_the_header_lists_what_each_stage_reads_of_a_ghost_as_ghost_fields_does():
+    import re
+
+    from lagrange2c.emit.codegen import emit
+    from lagrange2c.parallel.fields import ghost_fields
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    for scene_name, layers in (("sod", 2), ("sod_classic", 1)):
+        scene = get(scene_name)
+        eqs = scene_model(scene, scene.initial(8)).equations
+        header, f = emit(eqs).header, ghost_fields(eqs)
+        macros = {m[0]: tuple(re.findall(r"X\((\w+)\)", m[1]))
+                  for m in re.findall(r"#define SOD_GHOST_(\w+)\(X\)(.*)", header)}
+        assert macros == {"INPUTS": f.inputs, "DENSITY_READS": f.density, "DENSITY_OUTPUTS": f.density_outputs,
+                          "FORCE_READS": f.forces, "RECOMPUTED": f.recomputed}
+        assert f"#define SOD_HALO_LAYERS {layers}\n" in header and f.layers == layers
+
+
+def test_a_model_a_halo_cannot_serve_says_so_in_its_header_with_zero_layers():
+    import lagrange2c
+    from lagrange2c.emit.codegen import emit
+
+    header = emit(lagrange2c.load(ROOT / "examples" / "self_gravitating_blob_3d.toml").equations).header
+    assert "#define SELF_GRAVITATING_BLOB_3D_HALO_LAYERS 0\n" in header
+    assert "_GHOST_INPUTS" not in header
+
+
+def test_the_c_answers_the_kernel_reach_and_the_box_a_host_builds_its_halo_from():
+    from lagrange2c.parallel.halo import Geometry
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    scene = get("sound_wave_2d")  # (periodic on both axes)
+    model = scene_model(scene, scene.initial(8))
+    eqs, lib, ffi = model.equations, model.compiled.lib, model.compiled.ffi
+    assert lib.sound_wave_2d_kernel_reach(0.25) == float(eqs.kernel_support) * 0.25
+    geo = Geometry.of_compiled(model.compiled)
+    assert list(geo.periodic) == list(eqs.periodic) == [True, True]
+    assert list(geo.lower) == list(eqs.box_lower) and list(geo.size) == list(eqs.box_size)
+    assert geo.support == float(eqs.kernel_support)
+    out = ffi.new("double[]", 2)
+    assert lib.sound_wave_2d_box(out, out, ffi.NULL) == lib.SOUND_WAVE_2D_ERR_NULL

@@ -777,3 +777,19 @@ int adaptive_polytrope_3d_evaluate_subset(const adaptive_polytrope_3d_particles 
     return adaptive_polytrope_3d_evaluate_with(p, nb, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES, active, nactive,
                                                 error_index);
 }
+
+double adaptive_polytrope_3d_kernel_reach(double h)
+{
+    return ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h;
+}
+
+int adaptive_polytrope_3d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
+    for (int a = 0; a < 3; ++a) {
+        lower[a] = adaptive_polytrope_3d_geometry.box_lower[a];
+        size[a] = adaptive_polytrope_3d_geometry.box_size[a];
+        periodic[a] = adaptive_polytrope_3d_geometry.periodic[a];
+    }
+    return ADAPTIVE_POLYTROPE_3D_OK;
+}

@@ -124,6 +124,14 @@ int adaptive_polytrope_3d_density(const adaptive_polytrope_3d_particles *p, cons
 int adaptive_polytrope_3d_forces(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
                       const adaptive_polytrope_3d_options *opt, size_t *error_index);
 
+/* For hosts that build their own halos and neighbour lists: the kernel's reach at
+ * smoothing length h (ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h), and the box: lower corner, size
+ * and periodic flag of each of the 3 axes (on an open axis, periodic 0: lower
+ * and size then bound nothing).
+ * adaptive_polytrope_3d_box returns ERR_NULL if an argument is NULL. */
+double adaptive_polytrope_3d_kernel_reach(double h);
+int adaptive_polytrope_3d_box(double *lower, double *size, int *periodic);
+
 /* A static string naming a return code. */
 const char *adaptive_polytrope_3d_error_string(int code);
 
@@ -138,6 +146,22 @@ int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t 
 #define ADAPTIVE_POLYTROPE_3D_HAS_ADVANCE 0
 #define ADAPTIVE_POLYTROPE_3D_ADAPTIVE_H 1
 #define ADAPTIVE_POLYTROPE_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:inout rho:output drho_dt:output omega:output ax:output ay:output az:output pressure:output du_dt:output energy:output"
+
+/* What a distributed host exchanges of its ghost particles (docs/embedding.md,
+ * "Distributed hosts"), as X-macro lists of the arrays of adaptive_polytrope_3d_particles
+ * (RECOMPUTED: of the C's internal arrays):
+ * INPUTS sent before adaptive_polytrope_3d_density, DENSITY_OUTPUTS (the owners' results) before
+ * adaptive_polytrope_3d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
+ * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
+ * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
+ * reaches deep. */
+#define ADAPTIVE_POLYTROPE_3D_HALO_LAYERS 1
+#define ADAPTIVE_POLYTROPE_3D_GHOST_INPUTS(X) X(x) X(y) X(z) X(vx) X(vy) X(vz) X(m) X(h)
+#define ADAPTIVE_POLYTROPE_3D_GHOST_DENSITY_READS(X) X(m) X(vx) X(vy) X(vz) X(x) X(y) X(z)
+#define ADAPTIVE_POLYTROPE_3D_GHOST_DENSITY_OUTPUTS(X) X(drho_dt) X(h) X(omega) X(rho)
+#define ADAPTIVE_POLYTROPE_3D_GHOST_FORCE_READS(X) X(drho_dt) X(h) X(m) X(omega) X(rho) X(vx) X(vy) X(vz) X(x) X(y) X(z)
+#define ADAPTIVE_POLYTROPE_3D_GHOST_RECOMPUTED(X)
+
 #define ADAPTIVE_POLYTROPE_3D_ABI_CHECK() \
     adaptive_polytrope_3d_check_abi(ADAPTIVE_POLYTROPE_3D_ABI_VERSION, ADAPTIVE_POLYTROPE_3D_FIELDS, sizeof(adaptive_polytrope_3d_particles), \
                                     sizeof(adaptive_polytrope_3d_options), 0)

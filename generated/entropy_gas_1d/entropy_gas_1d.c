@@ -712,3 +712,19 @@ int entropy_gas_1d_evaluate_subset(const entropy_gas_1d_particles *p, const entr
     return entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES, active, nactive,
                                          error_index);
 }
+
+double entropy_gas_1d_kernel_reach(double h)
+{
+    return ENTROPY_GAS_1D_KERNEL_SUPPORT * h;
+}
+
+int entropy_gas_1d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return ENTROPY_GAS_1D_ERR_NULL;
+    for (int a = 0; a < 1; ++a) {
+        lower[a] = entropy_gas_1d_geometry.box_lower[a];
+        size[a] = entropy_gas_1d_geometry.box_size[a];
+        periodic[a] = entropy_gas_1d_geometry.periodic[a];
+    }
+    return ENTROPY_GAS_1D_OK;
+}

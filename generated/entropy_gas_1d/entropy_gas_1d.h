@@ -119,6 +119,14 @@ int entropy_gas_1d_density(const entropy_gas_1d_particles *p, const entropy_gas_
 int entropy_gas_1d_forces(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
                       const entropy_gas_1d_options *opt, size_t *error_index);
 
+/* For hosts that build their own halos and neighbour lists: the kernel's reach at
+ * smoothing length h (ENTROPY_GAS_1D_KERNEL_SUPPORT * h), and the box: lower corner, size
+ * and periodic flag of each of the 1 axes (on an open axis, periodic 0: lower
+ * and size then bound nothing).
+ * entropy_gas_1d_box returns ERR_NULL if an argument is NULL. */
+double entropy_gas_1d_kernel_reach(double h);
+int entropy_gas_1d_box(double *lower, double *size, int *periodic);
+
 /* A static string naming a return code. */
 const char *entropy_gas_1d_error_string(int code);
 
@@ -133,6 +141,22 @@ int entropy_gas_1d_check_abi(int abi_version, const char *fields, size_t particl
 #define ENTROPY_GAS_1D_HAS_ADVANCE 0
 #define ENTROPY_GAS_1D_ADAPTIVE_H 1
 #define ENTROPY_GAS_1D_FIELDS "x:input vx:input m:input h:inout A:input rho:output drho_dt:output omega:output ax:output pressure:output du_dt:output energy:output"
+
+/* What a distributed host exchanges of its ghost particles (docs/embedding.md,
+ * "Distributed hosts"), as X-macro lists of the arrays of entropy_gas_1d_particles
+ * (RECOMPUTED: of the C's internal arrays):
+ * INPUTS sent before entropy_gas_1d_density, DENSITY_OUTPUTS (the owners' results) before
+ * entropy_gas_1d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
+ * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
+ * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
+ * reaches deep. */
+#define ENTROPY_GAS_1D_HALO_LAYERS 1
+#define ENTROPY_GAS_1D_GHOST_INPUTS(X) X(x) X(vx) X(m) X(h) X(A)
+#define ENTROPY_GAS_1D_GHOST_DENSITY_READS(X) X(m) X(vx) X(x)
+#define ENTROPY_GAS_1D_GHOST_DENSITY_OUTPUTS(X) X(drho_dt) X(h) X(omega) X(rho)
+#define ENTROPY_GAS_1D_GHOST_FORCE_READS(X) X(A) X(drho_dt) X(h) X(m) X(omega) X(rho) X(vx) X(x)
+#define ENTROPY_GAS_1D_GHOST_RECOMPUTED(X)
+
 #define ENTROPY_GAS_1D_ABI_CHECK() \
     entropy_gas_1d_check_abi(ENTROPY_GAS_1D_ABI_VERSION, ENTROPY_GAS_1D_FIELDS, sizeof(entropy_gas_1d_particles), \
                              sizeof(entropy_gas_1d_options), 0)

@@ -1007,6 +1007,22 @@ int entropy_gas_1d_evaluate_subset(const entropy_gas_1d_particles *p, const entr
                                          error_index);
 }
 
+double entropy_gas_1d_kernel_reach(double h)
+{
+    return ENTROPY_GAS_1D_KERNEL_SUPPORT * h;
+}
+
+int entropy_gas_1d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return ENTROPY_GAS_1D_ERR_NULL;
+    for (int a = 0; a < 1; ++a) {
+        lower[a] = entropy_gas_1d_geometry.box_lower[a];
+        size[a] = entropy_gas_1d_geometry.box_size[a];
+        periodic[a] = entropy_gas_1d_geometry.periodic[a];
+    }
+    return ENTROPY_GAS_1D_OK;
+}
+
 /* ---- Time integration (emitted for scenes only) ----------------------------
  * Kick-drift-kick leapfrog: symplectic and time-reversible for a
  * non-dissipative model with fixed h; the whole step loop runs here.

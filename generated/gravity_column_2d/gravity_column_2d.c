@@ -622,3 +622,19 @@ int gravity_column_2d_evaluate_subset(const gravity_column_2d_particles *p, cons
     return gravity_column_2d_evaluate_with(p, nb, opt, GRAVITY_COLUMN_2D_STAGE_DENSITY | GRAVITY_COLUMN_2D_STAGE_FORCES, active, nactive,
                                             error_index);
 }
+
+double gravity_column_2d_kernel_reach(double h)
+{
+    return GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h;
+}
+
+int gravity_column_2d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return GRAVITY_COLUMN_2D_ERR_NULL;
+    for (int a = 0; a < 2; ++a) {
+        lower[a] = gravity_column_2d_geometry.box_lower[a];
+        size[a] = gravity_column_2d_geometry.box_size[a];
+        periodic[a] = gravity_column_2d_geometry.periodic[a];
+    }
+    return GRAVITY_COLUMN_2D_OK;
+}

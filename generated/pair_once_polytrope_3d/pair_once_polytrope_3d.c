@@ -986,3 +986,19 @@ int pair_once_polytrope_3d_evaluate_subset(const pair_once_polytrope_3d_particle
     return pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, active, nactive,
                                                  error_index);
 }
+
+double pair_once_polytrope_3d_kernel_reach(double h)
+{
+    return PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h;
+}
+
+int pair_once_polytrope_3d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return PAIR_ONCE_POLYTROPE_3D_ERR_NULL;
+    for (int a = 0; a < 3; ++a) {
+        lower[a] = pair_once_polytrope_3d_geometry.box_lower[a];
+        size[a] = pair_once_polytrope_3d_geometry.box_size[a];
+        periodic[a] = pair_once_polytrope_3d_geometry.periodic[a];
+    }
+    return PAIR_ONCE_POLYTROPE_3D_OK;
+}

@@ -122,6 +122,14 @@ int pair_once_polytrope_3d_density(const pair_once_polytrope_3d_particles *p, co
 int pair_once_polytrope_3d_forces(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
                       const pair_once_polytrope_3d_options *opt, size_t *error_index);
 
+/* For hosts that build their own halos and neighbour lists: the kernel's reach at
+ * smoothing length h (PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h), and the box: lower corner, size
+ * and periodic flag of each of the 3 axes (on an open axis, periodic 0: lower
+ * and size then bound nothing).
+ * pair_once_polytrope_3d_box returns ERR_NULL if an argument is NULL. */
+double pair_once_polytrope_3d_kernel_reach(double h);
+int pair_once_polytrope_3d_box(double *lower, double *size, int *periodic);
+
 /* A static string naming a return code. */
 const char *pair_once_polytrope_3d_error_string(int code);
 
@@ -136,6 +144,22 @@ int pair_once_polytrope_3d_check_abi(int abi_version, const char *fields, size_t
 #define PAIR_ONCE_POLYTROPE_3D_HAS_ADVANCE 0
 #define PAIR_ONCE_POLYTROPE_3D_ADAPTIVE_H 0
 #define PAIR_ONCE_POLYTROPE_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:input rho:output drho_dt:output ax:output ay:output az:output pressure:output du_dt:output energy:output"
+
+/* What a distributed host exchanges of its ghost particles (docs/embedding.md,
+ * "Distributed hosts"), as X-macro lists of the arrays of pair_once_polytrope_3d_particles
+ * (RECOMPUTED: of the C's internal arrays):
+ * INPUTS sent before pair_once_polytrope_3d_density, DENSITY_OUTPUTS (the owners' results) before
+ * pair_once_polytrope_3d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
+ * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
+ * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
+ * reaches deep. */
+#define PAIR_ONCE_POLYTROPE_3D_HALO_LAYERS 1
+#define PAIR_ONCE_POLYTROPE_3D_GHOST_INPUTS(X) X(x) X(y) X(z) X(vx) X(vy) X(vz) X(m) X(h)
+#define PAIR_ONCE_POLYTROPE_3D_GHOST_DENSITY_READS(X) X(h) X(m) X(vx) X(vy) X(vz) X(x) X(y) X(z)
+#define PAIR_ONCE_POLYTROPE_3D_GHOST_DENSITY_OUTPUTS(X) X(drho_dt) X(rho)
+#define PAIR_ONCE_POLYTROPE_3D_GHOST_FORCE_READS(X) X(drho_dt) X(h) X(m) X(rho) X(vx) X(vy) X(vz) X(x) X(y) X(z)
+#define PAIR_ONCE_POLYTROPE_3D_GHOST_RECOMPUTED(X)
+
 #define PAIR_ONCE_POLYTROPE_3D_ABI_CHECK() \
     pair_once_polytrope_3d_check_abi(PAIR_ONCE_POLYTROPE_3D_ABI_VERSION, PAIR_ONCE_POLYTROPE_3D_FIELDS, sizeof(pair_once_polytrope_3d_particles), \
                                      sizeof(pair_once_polytrope_3d_options), 0)

@@ -768,3 +768,19 @@ int periodic_polytrope_2d_evaluate_subset(const periodic_polytrope_2d_particles 
     return periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY | PERIODIC_POLYTROPE_2D_STAGE_FORCES, active, nactive,
                                                 error_index);
 }
+
+double periodic_polytrope_2d_kernel_reach(double h)
+{
+    return PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h;
+}
+
+int periodic_polytrope_2d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return PERIODIC_POLYTROPE_2D_ERR_NULL;
+    for (int a = 0; a < 2; ++a) {
+        lower[a] = periodic_polytrope_2d_geometry.box_lower[a];
+        size[a] = periodic_polytrope_2d_geometry.box_size[a];
+        periodic[a] = periodic_polytrope_2d_geometry.periodic[a];
+    }
+    return PERIODIC_POLYTROPE_2D_OK;
+}

@@ -121,6 +121,14 @@ int periodic_polytrope_2d_density(const periodic_polytrope_2d_particles *p, cons
 int periodic_polytrope_2d_forces(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
                       const periodic_polytrope_2d_options *opt, size_t *error_index);
 
+/* For hosts that build their own halos and neighbour lists: the kernel's reach at
+ * smoothing length h (PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h), and the box: lower corner, size
+ * and periodic flag of each of the 2 axes (on an open axis, periodic 0: lower
+ * and size then bound nothing).
+ * periodic_polytrope_2d_box returns ERR_NULL if an argument is NULL. */
+double periodic_polytrope_2d_kernel_reach(double h);
+int periodic_polytrope_2d_box(double *lower, double *size, int *periodic);
+
 /* A static string naming a return code. */
 const char *periodic_polytrope_2d_error_string(int code);
 
@@ -135,6 +143,22 @@ int periodic_polytrope_2d_check_abi(int abi_version, const char *fields, size_t 
 #define PERIODIC_POLYTROPE_2D_HAS_ADVANCE 0
 #define PERIODIC_POLYTROPE_2D_ADAPTIVE_H 1
 #define PERIODIC_POLYTROPE_2D_FIELDS "x:input y:input vx:input vy:input m:input h:inout rho:output drho_dt:output omega:output ax:output ay:output pressure:output du_dt:output energy:output"
+
+/* What a distributed host exchanges of its ghost particles (docs/embedding.md,
+ * "Distributed hosts"), as X-macro lists of the arrays of periodic_polytrope_2d_particles
+ * (RECOMPUTED: of the C's internal arrays):
+ * INPUTS sent before periodic_polytrope_2d_density, DENSITY_OUTPUTS (the owners' results) before
+ * periodic_polytrope_2d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
+ * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
+ * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
+ * reaches deep. */
+#define PERIODIC_POLYTROPE_2D_HALO_LAYERS 1
+#define PERIODIC_POLYTROPE_2D_GHOST_INPUTS(X) X(x) X(y) X(vx) X(vy) X(m) X(h)
+#define PERIODIC_POLYTROPE_2D_GHOST_DENSITY_READS(X) X(m) X(vx) X(vy) X(x) X(y)
+#define PERIODIC_POLYTROPE_2D_GHOST_DENSITY_OUTPUTS(X) X(drho_dt) X(h) X(omega) X(rho)
+#define PERIODIC_POLYTROPE_2D_GHOST_FORCE_READS(X) X(drho_dt) X(h) X(m) X(omega) X(rho) X(vx) X(vy) X(x) X(y)
+#define PERIODIC_POLYTROPE_2D_GHOST_RECOMPUTED(X)
+
 #define PERIODIC_POLYTROPE_2D_ABI_CHECK() \
     periodic_polytrope_2d_check_abi(PERIODIC_POLYTROPE_2D_ABI_VERSION, PERIODIC_POLYTROPE_2D_FIELDS, sizeof(periodic_polytrope_2d_particles), \
                                     sizeof(periodic_polytrope_2d_options), 0)

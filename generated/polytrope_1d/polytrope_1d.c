@@ -577,3 +577,19 @@ int polytrope_1d_evaluate_subset(const polytrope_1d_particles *p, const polytrop
     return polytrope_1d_evaluate_with(p, nb, opt, POLYTROPE_1D_STAGE_DENSITY | POLYTROPE_1D_STAGE_FORCES, active, nactive,
                                        error_index);
 }
+
+double polytrope_1d_kernel_reach(double h)
+{
+    return POLYTROPE_1D_KERNEL_SUPPORT * h;
+}
+
+int polytrope_1d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return POLYTROPE_1D_ERR_NULL;
+    for (int a = 0; a < 1; ++a) {
+        lower[a] = polytrope_1d_geometry.box_lower[a];
+        size[a] = polytrope_1d_geometry.box_size[a];
+        periodic[a] = polytrope_1d_geometry.periodic[a];
+    }
+    return POLYTROPE_1D_OK;
+}

@@ -116,6 +116,14 @@ int polytrope_1d_density(const polytrope_1d_particles *p, const polytrope_1d_nei
 int polytrope_1d_forces(const polytrope_1d_particles *p, const polytrope_1d_neighbours *nb,
                       const polytrope_1d_options *opt, size_t *error_index);
 
+/* For hosts that build their own halos and neighbour lists: the kernel's reach at
+ * smoothing length h (POLYTROPE_1D_KERNEL_SUPPORT * h), and the box: lower corner, size
+ * and periodic flag of each of the 1 axes (on an open axis, periodic 0: lower
+ * and size then bound nothing).
+ * polytrope_1d_box returns ERR_NULL if an argument is NULL. */
+double polytrope_1d_kernel_reach(double h);
+int polytrope_1d_box(double *lower, double *size, int *periodic);
+
 /* A static string naming a return code. */
 const char *polytrope_1d_error_string(int code);
 
@@ -130,6 +138,22 @@ int polytrope_1d_check_abi(int abi_version, const char *fields, size_t particles
 #define POLYTROPE_1D_HAS_ADVANCE 0
 #define POLYTROPE_1D_ADAPTIVE_H 0
 #define POLYTROPE_1D_FIELDS "x:input vx:input m:input h:input rho:output drho_dt:output ax:output pressure:output du_dt:output energy:output"
+
+/* What a distributed host exchanges of its ghost particles (docs/embedding.md,
+ * "Distributed hosts"), as X-macro lists of the arrays of polytrope_1d_particles
+ * (RECOMPUTED: of the C's internal arrays):
+ * INPUTS sent before polytrope_1d_density, DENSITY_OUTPUTS (the owners' results) before
+ * polytrope_1d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
+ * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
+ * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
+ * reaches deep. */
+#define POLYTROPE_1D_HALO_LAYERS 1
+#define POLYTROPE_1D_GHOST_INPUTS(X) X(x) X(vx) X(m) X(h)
+#define POLYTROPE_1D_GHOST_DENSITY_READS(X) X(m) X(vx) X(x)
+#define POLYTROPE_1D_GHOST_DENSITY_OUTPUTS(X) X(drho_dt) X(rho)
+#define POLYTROPE_1D_GHOST_FORCE_READS(X) X(drho_dt) X(h) X(m) X(rho) X(vx) X(x)
+#define POLYTROPE_1D_GHOST_RECOMPUTED(X)
+
 #define POLYTROPE_1D_ABI_CHECK() \
     polytrope_1d_check_abi(POLYTROPE_1D_ABI_VERSION, POLYTROPE_1D_FIELDS, sizeof(polytrope_1d_particles), \
                            sizeof(polytrope_1d_options), 0)

@@ -617,3 +617,19 @@ int polytrope_2d_evaluate_subset(const polytrope_2d_particles *p, const polytrop
     return polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES, active, nactive,
                                        error_index);
 }
+
+double polytrope_2d_kernel_reach(double h)
+{
+    return POLYTROPE_2D_KERNEL_SUPPORT * h;
+}
+
+int polytrope_2d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return POLYTROPE_2D_ERR_NULL;
+    for (int a = 0; a < 2; ++a) {
+        lower[a] = polytrope_2d_geometry.box_lower[a];
+        size[a] = polytrope_2d_geometry.box_size[a];
+        periodic[a] = polytrope_2d_geometry.periodic[a];
+    }
+    return POLYTROPE_2D_OK;
+}

@@ -632,6 +632,22 @@ int polytrope_2d_evaluate_subset(const polytrope_2d_particles *p, const polytrop
                                        error_index);
 }
 
+double polytrope_2d_kernel_reach(double h)
+{
+    return POLYTROPE_2D_KERNEL_SUPPORT * h;
+}
+
+int polytrope_2d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return POLYTROPE_2D_ERR_NULL;
+    for (int a = 0; a < 2; ++a) {
+        lower[a] = polytrope_2d_geometry.box_lower[a];
+        size[a] = polytrope_2d_geometry.box_size[a];
+        periodic[a] = polytrope_2d_geometry.periodic[a];
+    }
+    return POLYTROPE_2D_OK;
+}
+
 /* ---- Time integration (emitted for scenes only) ----------------------------
  * Kick-drift-kick leapfrog: symplectic and time-reversible for a
  * non-dissipative model with fixed h; the whole step loop runs here.

@@ -654,3 +654,19 @@ int polytrope_3d_evaluate_subset(const polytrope_3d_particles *p, const polytrop
     return polytrope_3d_evaluate_with(p, nb, opt, POLYTROPE_3D_STAGE_DENSITY | POLYTROPE_3D_STAGE_FORCES, active, nactive,
                                        error_index);
 }
+
+double polytrope_3d_kernel_reach(double h)
+{
+    return POLYTROPE_3D_KERNEL_SUPPORT * h;
+}
+
+int polytrope_3d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return POLYTROPE_3D_ERR_NULL;
+    for (int a = 0; a < 3; ++a) {
+        lower[a] = polytrope_3d_geometry.box_lower[a];
+        size[a] = polytrope_3d_geometry.box_size[a];
+        periodic[a] = polytrope_3d_geometry.periodic[a];
+    }
+    return POLYTROPE_3D_OK;
+}

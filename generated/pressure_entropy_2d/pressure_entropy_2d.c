@@ -652,3 +652,19 @@ int pressure_entropy_2d_evaluate_subset(const pressure_entropy_2d_particles *p, 
     return pressure_entropy_2d_evaluate_with(p, nb, opt, PRESSURE_ENTROPY_2D_STAGE_DENSITY | PRESSURE_ENTROPY_2D_STAGE_FORCES, active, nactive,
                                               error_index);
 }
+
+double pressure_entropy_2d_kernel_reach(double h)
+{
+    return PRESSURE_ENTROPY_2D_KERNEL_SUPPORT * h;
+}
+
+int pressure_entropy_2d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return PRESSURE_ENTROPY_2D_ERR_NULL;
+    for (int a = 0; a < 2; ++a) {
+        lower[a] = pressure_entropy_2d_geometry.box_lower[a];
+        size[a] = pressure_entropy_2d_geometry.box_size[a];
+        periodic[a] = pressure_entropy_2d_geometry.periodic[a];
+    }
+    return PRESSURE_ENTROPY_2D_OK;
+}

@@ -640,3 +640,19 @@ int rotating_frame_2d_evaluate_subset(const rotating_frame_2d_particles *p, cons
     return rotating_frame_2d_evaluate_with(p, nb, opt, ROTATING_FRAME_2D_STAGE_DENSITY | ROTATING_FRAME_2D_STAGE_FORCES, active, nactive,
                                             error_index);
 }
+
+double rotating_frame_2d_kernel_reach(double h)
+{
+    return ROTATING_FRAME_2D_KERNEL_SUPPORT * h;
+}
+
+int rotating_frame_2d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return ROTATING_FRAME_2D_ERR_NULL;
+    for (int a = 0; a < 2; ++a) {
+        lower[a] = rotating_frame_2d_geometry.box_lower[a];
+        size[a] = rotating_frame_2d_geometry.box_size[a];
+        periodic[a] = rotating_frame_2d_geometry.periodic[a];
+    }
+    return ROTATING_FRAME_2D_OK;
+}

@@ -121,6 +121,14 @@ int rotating_frame_2d_density(const rotating_frame_2d_particles *p, const rotati
 int rotating_frame_2d_forces(const rotating_frame_2d_particles *p, const rotating_frame_2d_neighbours *nb,
                       const rotating_frame_2d_options *opt, size_t *error_index);
 
+/* For hosts that build their own halos and neighbour lists: the kernel's reach at
+ * smoothing length h (ROTATING_FRAME_2D_KERNEL_SUPPORT * h), and the box: lower corner, size
+ * and periodic flag of each of the 2 axes (on an open axis, periodic 0: lower
+ * and size then bound nothing).
+ * rotating_frame_2d_box returns ERR_NULL if an argument is NULL. */
+double rotating_frame_2d_kernel_reach(double h);
+int rotating_frame_2d_box(double *lower, double *size, int *periodic);
+
 /* A static string naming a return code. */
 const char *rotating_frame_2d_error_string(int code);
 
@@ -135,6 +143,22 @@ int rotating_frame_2d_check_abi(int abi_version, const char *fields, size_t part
 #define ROTATING_FRAME_2D_HAS_ADVANCE 0
 #define ROTATING_FRAME_2D_ADAPTIVE_H 0
 #define ROTATING_FRAME_2D_FIELDS "x:input y:input vx:input vy:input m:input h:input rho:output drho_dt:output ax:output ay:output pressure:output du_dt:output px:output py:output energy:output"
+
+/* What a distributed host exchanges of its ghost particles (docs/embedding.md,
+ * "Distributed hosts"), as X-macro lists of the arrays of rotating_frame_2d_particles
+ * (RECOMPUTED: of the C's internal arrays):
+ * INPUTS sent before rotating_frame_2d_density, DENSITY_OUTPUTS (the owners' results) before
+ * rotating_frame_2d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
+ * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
+ * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
+ * reaches deep. */
+#define ROTATING_FRAME_2D_HALO_LAYERS 1
+#define ROTATING_FRAME_2D_GHOST_INPUTS(X) X(x) X(y) X(vx) X(vy) X(m) X(h)
+#define ROTATING_FRAME_2D_GHOST_DENSITY_READS(X) X(m) X(vx) X(vy) X(x) X(y)
+#define ROTATING_FRAME_2D_GHOST_DENSITY_OUTPUTS(X) X(drho_dt) X(rho)
+#define ROTATING_FRAME_2D_GHOST_FORCE_READS(X) X(drho_dt) X(h) X(m) X(rho) X(vx) X(vy) X(x) X(y)
+#define ROTATING_FRAME_2D_GHOST_RECOMPUTED(X)
+
 #define ROTATING_FRAME_2D_ABI_CHECK() \
     rotating_frame_2d_check_abi(ROTATING_FRAME_2D_ABI_VERSION, ROTATING_FRAME_2D_FIELDS, sizeof(rotating_frame_2d_particles), \
                                 sizeof(rotating_frame_2d_options), 0)

@@ -869,3 +869,19 @@ int self_gravitating_blob_3d_evaluate_subset(const self_gravitating_blob_3d_part
     return self_gravitating_blob_3d_evaluate_with(p, nb, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY | SELF_GRAVITATING_BLOB_3D_STAGE_FORCES, active, nactive,
                                                    error_index);
 }
+
+double self_gravitating_blob_3d_kernel_reach(double h)
+{
+    return SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h;
+}
+
+int self_gravitating_blob_3d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
+    for (int a = 0; a < 3; ++a) {
+        lower[a] = self_gravitating_blob_3d_geometry.box_lower[a];
+        size[a] = self_gravitating_blob_3d_geometry.box_size[a];
+        periodic[a] = self_gravitating_blob_3d_geometry.periodic[a];
+    }
+    return SELF_GRAVITATING_BLOB_3D_OK;
+}

@@ -125,6 +125,14 @@ int self_gravitating_blob_3d_density(const self_gravitating_blob_3d_particles *p
 int self_gravitating_blob_3d_forces(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
                       const self_gravitating_blob_3d_options *opt, size_t *error_index);
 
+/* For hosts that build their own halos and neighbour lists: the kernel's reach at
+ * smoothing length h (SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h), and the box: lower corner, size
+ * and periodic flag of each of the 3 axes (on an open axis, periodic 0: lower
+ * and size then bound nothing).
+ * self_gravitating_blob_3d_box returns ERR_NULL if an argument is NULL. */
+double self_gravitating_blob_3d_kernel_reach(double h);
+int self_gravitating_blob_3d_box(double *lower, double *size, int *periodic);
+
 /* A static string naming a return code. */
 const char *self_gravitating_blob_3d_error_string(int code);
 
@@ -139,6 +147,17 @@ int self_gravitating_blob_3d_check_abi(int abi_version, const char *fields, size
 #define SELF_GRAVITATING_BLOB_3D_HAS_ADVANCE 0
 #define SELF_GRAVITATING_BLOB_3D_ADAPTIVE_H 1
 #define SELF_GRAVITATING_BLOB_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:inout rho:output drho_dt:output omega:output ax:output ay:output az:output pressure:output du_dt:output energy:output gravity_energy:output"
+
+/* What a distributed host exchanges of its ghost particles (docs/embedding.md,
+ * "Distributed hosts"), as X-macro lists of the arrays of self_gravitating_blob_3d_particles
+ * (RECOMPUTED: of the C's internal arrays):
+ * INPUTS sent before self_gravitating_blob_3d_density, DENSITY_OUTPUTS (the owners' results) before
+ * self_gravitating_blob_3d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
+ * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
+ * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
+ * reaches deep (0: model self_gravitating_blob_3d: pass gravity_pass sums over every particle; distributed runs support kernel-range neighbour passes only). */
+#define SELF_GRAVITATING_BLOB_3D_HALO_LAYERS 0
+
 #define SELF_GRAVITATING_BLOB_3D_ABI_CHECK() \
     self_gravitating_blob_3d_check_abi(SELF_GRAVITATING_BLOB_3D_ABI_VERSION, SELF_GRAVITATING_BLOB_3D_FIELDS, sizeof(self_gravitating_blob_3d_particles), \
                                        sizeof(self_gravitating_blob_3d_options), 0)

@@ -23,6 +23,7 @@ from lagrange2c import __version__
 from lagrange2c.emit import cprint
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, comment_text
+from lagrange2c.emit.ghosts import header_lists
 from lagrange2c.emit.loopir import (
     PASSIVE,
     SUBSET,
@@ -756,6 +757,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         cell_split=CELL_SPLIT[d],
         **_simulation_context(eqs),
         density_outputs=density_outputs,
+        ghosts=header_lists(eqs),  # (what a distributed host exchanges: NAME.h's macro lists)
         sorted_arrays=sorted_arrays,
         # the workspace's buffers: the cell list's five, each cell's largest h, each
         # block's largest h and reach, the unconverged flags, the pair-once sums, a

@@ -35,6 +35,17 @@ class Geometry:
         self.support = float(support)
 
     @classmethod
+    def of_compiled(cls, compiled):
+        """From the C's own queries (``NAME_box``, ``NAME_kernel_reach``), as a host
+        in C would ask them."""
+        ffi, lib, name, d = compiled.ffi, compiled.lib, compiled.name, compiled.equations.dimension
+        lower, size, periodic = ffi.new("double[]", d), ffi.new("double[]", d), ffi.new("int[]", d)
+        if getattr(lib, f"{name}_box")(lower, size, periodic) != 0:
+            raise RuntimeError(f"{name}_box failed")  # (only with a NULL argument: a bug here)
+        return cls(d, [bool(periodic[a]) for a in range(d)], list(lower), list(size),
+                   getattr(lib, f"{name}_kernel_reach")(1.0))
+
+    @classmethod
     def of(cls, eqs):
         d = eqs.dimension
         return cls(d, eqs.periodic or (False,) * d, eqs.box_lower or (0.0,) * d,

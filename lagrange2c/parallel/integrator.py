@@ -63,7 +63,7 @@ class DistributedIntegrator:
         self.comm, self.compiled, self.eqs = comm, compiled, compiled.equations
         eqs = self.eqs
         self.fields = ghost_fields(eqs)  # (refuses what a halo cannot serve, before any work)
-        self.geo = Geometry.of(eqs)
+        self.geo = Geometry.of_compiled(compiled)
         self.stages = Stages(compiled, threads, h_tolerance)
         self.names = self.stages.arrays
         self.axes = S.axes(eqs.dimension)
