@@ -146,13 +146,14 @@ int periodic_polytrope_2d_check_abi(int abi_version, const char *fields, size_t 
 
 /* What a distributed host exchanges of its ghost particles (docs/embedding.md,
  * "Distributed hosts"), as X-macro lists of the arrays of periodic_polytrope_2d_particles
- * (RECOMPUTED: of the C's internal arrays):
+ * (ARRAYS: all of them; RECOMPUTED: of the C's internal arrays):
  * INPUTS sent before periodic_polytrope_2d_density, DENSITY_OUTPUTS (the owners' results) before
  * periodic_polytrope_2d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
  * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
  * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
  * reaches deep. */
 #define PERIODIC_POLYTROPE_2D_HALO_LAYERS 1
+#define PERIODIC_POLYTROPE_2D_ARRAYS(X) X(x) X(y) X(vx) X(vy) X(m) X(h) X(rho) X(drho_dt) X(omega) X(ax) X(ay) X(pressure) X(du_dt) X(energy) /* every member */
 #define PERIODIC_POLYTROPE_2D_GHOST_INPUTS(X) X(x) X(y) X(vx) X(vy) X(m) X(h)
 #define PERIODIC_POLYTROPE_2D_GHOST_DENSITY_READS(X) X(m) X(vx) X(vy) X(x) X(y)
 #define PERIODIC_POLYTROPE_2D_GHOST_DENSITY_OUTPUTS(X) X(drho_dt) X(h) X(omega) X(rho)

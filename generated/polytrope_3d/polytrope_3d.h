@@ -147,13 +147,14 @@ int polytrope_3d_check_abi(int abi_version, const char *fields, size_t particles
 
 /* What a distributed host exchanges of its ghost particles (docs/embedding.md,
  * "Distributed hosts"), as X-macro lists of the arrays of polytrope_3d_particles
- * (RECOMPUTED: of the C's internal arrays):
+ * (ARRAYS: all of them; RECOMPUTED: of the C's internal arrays):
  * INPUTS sent before polytrope_3d_density, DENSITY_OUTPUTS (the owners' results) before
  * polytrope_3d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
  * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
  * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
  * reaches deep. */
 #define POLYTROPE_3D_HALO_LAYERS 1
+#define POLYTROPE_3D_ARRAYS(X) X(x) X(y) X(z) X(vx) X(vy) X(vz) X(m) X(h) X(rho) X(drho_dt) X(ax) X(ay) X(az) X(pressure) X(du_dt) X(energy) /* every member */
 #define POLYTROPE_3D_GHOST_INPUTS(X) X(x) X(y) X(z) X(vx) X(vy) X(vz) X(m) X(h)
 #define POLYTROPE_3D_GHOST_DENSITY_READS(X) X(m) X(vx) X(vy) X(vz) X(x) X(y) X(z)
 #define POLYTROPE_3D_GHOST_DENSITY_OUTPUTS(X) X(drho_dt) X(rho)

@@ -146,13 +146,14 @@ int rotating_frame_2d_check_abi(int abi_version, const char *fields, size_t part
 
 /* What a distributed host exchanges of its ghost particles (docs/embedding.md,
  * "Distributed hosts"), as X-macro lists of the arrays of rotating_frame_2d_particles
- * (RECOMPUTED: of the C's internal arrays):
+ * (ARRAYS: all of them; RECOMPUTED: of the C's internal arrays):
  * INPUTS sent before rotating_frame_2d_density, DENSITY_OUTPUTS (the owners' results) before
  * rotating_frame_2d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
  * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
  * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
  * reaches deep. */
 #define ROTATING_FRAME_2D_HALO_LAYERS 1
+#define ROTATING_FRAME_2D_ARRAYS(X) X(x) X(y) X(vx) X(vy) X(m) X(h) X(rho) X(drho_dt) X(ax) X(ay) X(pressure) X(du_dt) X(px) X(py) X(energy) /* every member */
 #define ROTATING_FRAME_2D_GHOST_INPUTS(X) X(x) X(y) X(vx) X(vy) X(m) X(h)
 #define ROTATING_FRAME_2D_GHOST_DENSITY_READS(X) X(m) X(vx) X(vy) X(x) X(y)
 #define ROTATING_FRAME_2D_GHOST_DENSITY_OUTPUTS(X) X(drho_dt) X(rho)

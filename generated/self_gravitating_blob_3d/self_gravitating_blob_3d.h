@@ -150,13 +150,14 @@ int self_gravitating_blob_3d_check_abi(int abi_version, const char *fields, size
 
 /* What a distributed host exchanges of its ghost particles (docs/embedding.md,
  * "Distributed hosts"), as X-macro lists of the arrays of self_gravitating_blob_3d_particles
- * (RECOMPUTED: of the C's internal arrays):
+ * (ARRAYS: all of them; RECOMPUTED: of the C's internal arrays):
  * INPUTS sent before self_gravitating_blob_3d_density, DENSITY_OUTPUTS (the owners' results) before
  * self_gravitating_blob_3d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
  * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
  * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
  * reaches deep (0: model self_gravitating_blob_3d: pass gravity_pass sums over every particle; distributed runs support kernel-range neighbour passes only). */
 #define SELF_GRAVITATING_BLOB_3D_HALO_LAYERS 0
+#define SELF_GRAVITATING_BLOB_3D_ARRAYS(X) X(x) X(y) X(z) X(vx) X(vy) X(vz) X(m) X(h) X(rho) X(drho_dt) X(omega) X(ax) X(ay) X(az) X(pressure) X(du_dt) X(energy) X(gravity_energy) /* every member */
 
 #define SELF_GRAVITATING_BLOB_3D_ABI_CHECK() \
     self_gravitating_blob_3d_check_abi(SELF_GRAVITATING_BLOB_3D_ABI_VERSION, SELF_GRAVITATING_BLOB_3D_FIELDS, sizeof(self_gravitating_blob_3d_particles), \
