@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 from lagrange2c.errors import NotSupportedError
 from lagrange2c.ir import symbols as S
-from lagrange2c.ir.equations import Equations, Pass
+from lagrange2c.ir.equations import Assignment, Equations, Pass
 
 
 @dataclass(frozen=True)
@@ -29,19 +29,19 @@ class GhostFields:
     layers: int = 1  # the halo's depth in kernel reaches: 1 + the chain of such sums
 
 
-def _assignments(ps: Pass):
+def _assignments(ps: Pass) -> tuple[Assignment, ...]:
     body = ps.before + ps.pair + ps.sums + ps.sums_self + ps.maxima + ps.after
     return body + (ps.iterate.inside if ps.iterate else ())
 
 
-def _suffixed(ps: Pass, suffix: str, assignments=None) -> set[str]:
-    names = set()
+def _suffixed(ps: Pass, suffix: str, assignments: tuple[Assignment, ...] | None = None) -> set[str]:
+    names: set[str] = set()
     for a in _assignments(ps) if assignments is None else assignments:
         names |= {s.name[:-2] for s in a.expr.free_symbols if s.name.endswith(suffix)}
     return names
 
 
-def _targets(ps: Pass, assignments=None) -> set[str]:
+def _targets(ps: Pass, assignments: tuple[Assignment, ...] | None = None) -> set[str]:
     return {a.target.name[:-2] for a in (_assignments(ps) if assignments is None else assignments)
             if a.target.name.endswith("_i")}
 
@@ -74,7 +74,7 @@ def ghost_fields(eqs: Equations) -> GhostFields:
     recomputed: set[str] = set()
     layers = 1
 
-    def traced(reads):
+    def traced(reads: set[str]) -> set[str]:
         return set().union(*(made_per_particle.get(r, {r}) for r in reads)) if reads else set()
 
     for ps in later:

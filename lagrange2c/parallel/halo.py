@@ -148,14 +148,15 @@ def candidate_lists(geo: Geometry, x: np.ndarray, guess: np.ndarray, n_local: in
     reach = geo.support * guess * (1 + SLACK)
     pos = geo.wrapped(x)
     box = np.empty(d)
-    for a in range(d):
-        if geo.periodic[a]:
-            pos[:, a] -= geo.lower[a]
-            box[a] = geo.size[a]
+    for axis in range(d):
+        if geo.periodic[axis]:
+            pos[:, axis] -= geo.lower[axis]
+            box[axis] = geo.size[axis]
         else:  # an open axis: a period no pair can wrap across
-            low = pos[:, a].min() if n else 0.0
-            pos[:, a] -= low
-            box[a] = 2.0 * (float(pos[:, a].max()) if n else 0.0) + 4.0 * float(reach.max(initial=0.0)) + 1.0
+            low = pos[:, axis].min() if n else 0.0
+            pos[:, axis] -= low
+            extent = float(pos[:, axis].max()) if n else 0.0
+            box[axis] = 2.0 * extent + 4.0 * float(reach.max(initial=0.0)) + 1.0
     pos = np.minimum(pos, np.nextafter(box, 0))  # (cKDTree wants [0, box))
     tree = cKDTree(pos, boxsize=box)
     # pairs within the reach of their first particle, found class by class of reach

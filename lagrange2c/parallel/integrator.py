@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -87,11 +88,11 @@ class DistributedIntegrator:
         self._cut_at = 0
         self._lost = 0.0  # seconds the slowest rank's evaluations exceeded the mean since the last cut
         self._cut_cost = 0.0  # seconds the last re-cut took (decomposition and migration)
-        self._halo = None  # (positions, plan, lists, guesses) of the last rebuild
+        self._halo: tuple | None = None  # (positions, plan, lists, guesses) of the last rebuild
         self._moved = True  # some particle changed rank since the last rebuild
         self.rebuilds = 0  # halos and lists built (the other evaluations reuse the last)
-        self.cuts = None
-        self.frame = None
+        self.cuts: np.ndarray  # (both set by the first cut, below)
+        self.frame: curve.Frame
         self._decompose(np.ones(n))
 
     # -- decomposition and migration ------------------------------------------------
@@ -192,7 +193,7 @@ class DistributedIntegrator:
         positions = self._positions()
         reuse = self._reusable(positions, h_start * (H_REUSE if eqs.adaptive else 1.0))
         for attempt in range(MAX_WIDENINGS):
-            if attempt == 0 and reuse:  # the last lists still hold every pair: re-send the ghosts
+            if attempt == 0 and reuse and self._halo:  # the last lists still hold every pair: re-send
                 _, plan, offsets, indices, guess, ghost_guess, density_lists = self._halo
                 sent = plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)])
             else:
@@ -391,7 +392,7 @@ class DistributedIntegrator:
             return None
         ids = np.concatenate([p[0] for p in parts])
         where = np.argsort(ids)
-        out = {k: np.concatenate([p[1][k] for p in parts])[where] for k in self.names}
+        out: dict[str, Any] = {k: np.concatenate([p[1][k] for p in parts])[where] for k in self.names}
         out.update(totals(self.eqs, out, out))
         for stem in ("", "v", "a"):
             out[stem or "x"] = np.stack([out.pop(stem + ax) for ax in self.axes], axis=1)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import Any
 
 from lagrange2c.emit.codegen import emit
 from lagrange2c.errors import EvaluationError, Lagrange2cError, NotSupportedError
@@ -62,12 +63,16 @@ def compiled_from(eqs, source, build_options, emitted=None) -> CompiledModel:
 
 def _follow(comm):
     """The other ranks: make rank 0's calls until it closes; its result or error."""
-    dist = None
+    dist: DistributedIntegrator | None = None
     while True:
         what, payload = comm.bcast(None)
         if what == "setup":
             eqs, source, options, kwargs = payload
             dist = DistributedIntegrator(comm, compiled_from(eqs, source, options), None, **kwargs)
+        elif what == "close":
+            return payload
+        elif dist is None:  # (rank 0 sends no other call before the setup)
+            raise Lagrange2cError(f"rank {comm.rank}: {what} before the setup")
         elif what == "advance":
             t_stop, max_steps, clock = payload
             for k, v in clock.items():
@@ -80,8 +85,6 @@ def _follow(comm):
             dist.state()
         elif what == "stats":
             dist.stats()
-        elif what == "close":
-            return payload
 
 
 def run_scene_distributed(comm, scene, **kwargs):
@@ -100,7 +103,7 @@ def run_scene_distributed(comm, scene, **kwargs):
         made.append(RootIntegrator(DistributedIntegrator(comm, compiled, cols, **kw)))
         return made[0]
 
-    closing = ("error", "rank 0 stopped before the run began")
+    closing: tuple[str, Any] = ("error", "rank 0 stopped before the run began")
     try:
         if kwargs.get("device", "cpu") != "cpu":
             raise NotSupportedError("--device cuda runs on one process; a distributed run "
