@@ -159,7 +159,11 @@ class DistributedIntegrator:
             self._decompose(self.weights)
             self._cut_cost = self.comm.allreduce(time.perf_counter() - start, op=MPI.MAX)
             self._lost = 0.0
-        else:
+        elif not self._reusable(self._positions(), self.local["h"] * (H_REUSE if self.eqs.adaptive else 1.0)):
+            # (while the halo still serves, a particle that crossed a cut stays where it
+            # is: the halo follows the particles a rank holds, not its range of the
+            # curve, and the keys and the exchange of a migration cost 8 ms a step of
+            # Sedov's 90 at N = 2304; it moves with the next rebuild)
             self._migrate()
 
     # -- one evaluation -------------------------------------------------------------
