@@ -100,6 +100,17 @@ def surface_estimate(n_total, ranks, d, reach_in_spacing):
     return ((side + 2 * reach_in_spacing) ** d - side ** d) / side ** d
 
 
+def distributed(model, cols, courant, ranks, steps):
+    """``mpiexec -n ranks`` of this file as a worker on the state ``cols``."""
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "state.pickle"
+        path.write_bytes(pickle.dumps((model.equations, model.source, cols, courant)))
+        env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+        subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, str(HERE), "--worker", str(path),
+                        "--steps", str(steps)], check=True, env=env, timeout=1200)
+        return json.loads(path.with_suffix(f".{ranks}.json").read_text())
+
+
 def bench(scene_name, n, steps):
     import numpy as np
 
@@ -110,21 +121,24 @@ def bench(scene_name, n, steps):
     from test_mpi import columns
 
     scene = get(scene_name)
-    state = scene.initial(n)
-    model = scene_model(scene, state)
-    cols = columns(state, model, 1.0)
+
+    def state_of(resolution):
+        state = scene.initial(resolution)
+        model = scene_model(scene, state)
+        return model, columns(state, model, 1.0)
+
+    model, cols = state_of(n)
     result = {"scene": scene_name, "n": len(cols["m"]), "steps": steps}
     for threads in (1, 2):
         result[f"serial_threads_{threads}"] = serial_seconds(model, cols, threads, steps, scene.courant)
-    with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "state.pickle"
-        path.write_bytes(pickle.dumps((model.equations, model.source, cols, scene.courant)))
-        env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-        for ranks in (1, 2):
-            subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, str(HERE), "--worker", str(path),
-                            "--steps", str(steps)], check=True, env=env, timeout=1200)
-            result[f"ranks_{ranks}"] = json.loads(path.with_suffix(f".{ranks}.json").read_text())
+    for ranks in (1, 2):
+        result[f"ranks_{ranks}"] = distributed(model, cols, scene.courant, ranks, steps)
+    # weak scaling: twice the particles on twice the ranks (the resolution per side
+    # times 2^(1/d)), against 1 rank on the original state
     d = scene.dimension
+    big_model, big_cols = state_of(int(round(n * 2 ** (1.0 / d))))
+    result["weak_n"] = len(big_cols["m"])
+    result["weak_ranks_2"] = distributed(big_model, big_cols, scene.courant, 2, steps)
     spacing = (float(np.prod(model.equations.box_size or (1.0,) * d)) / result["n"]) ** (1.0 / d)
     reach = float(model.equations.kernel_support) * float(np.median(cols["h"])) / spacing
     result["halo_fraction_estimate_2_ranks"] = surface_estimate(result["n"], 2, d, reach)
@@ -147,6 +161,16 @@ def report(r):
             print(f"    rank {k}: {row['particles']} particles, {row['ghosts']} ghosts; {parts}")
     x2 = r["ranks_2"]
     print(f"  strong scaling 1 -> 2 ranks: speed-up {r['ranks_1']['seconds_per_step'] / x2['seconds_per_step']:.2f}")
+    w = r["weak_ranks_2"]
+    print(f"  weak scaling: 2 ranks on N = {r['weak_n']} take {w['seconds_per_step']:.4g} s a step, efficiency "
+          f"{r['ranks_1']['seconds_per_step'] / w['seconds_per_step']:.2f} (1 rank on N = {r['n']}: 1)")
+    for label, x in (("strong", x2), ("weak", w)):
+        rows = x["per_rank"]
+        exchange = max(row["communication"] + row["packing"] + row["halo"] + row["neighbours"] for row in rows)
+        compute = max(row["compute"] for row in rows)
+        print(f"  {label}, 2 ranks: the slowest rank's compute {compute:.3g} s, halo exchange "
+              f"(search, lists, packing, MPI) {exchange:.3g} s a step, "
+              f"{exchange / x['seconds_per_step']:.0%} of the step")
     print(f"  halo fraction at 2 ranks {x2['halo_fraction']:.3f} (compact-domain estimate "
           f"{r['halo_fraction_estimate_2_ranks']:.3f}); {x2['bytes_sent_per_evaluation'] / 1e3:.1f} kB sent "
           f"per evaluation; {x2['recuts']} re-cuts, {x2['widenings']} widenings, "

@@ -91,6 +91,7 @@ class DistributedIntegrator:
         self._halo: tuple | None = None  # (positions, plan, lists, guesses) of the last rebuild
         self._moved = True  # some particle changed rank since the last rebuild
         self.rebuilds = 0  # halos and lists built (the other evaluations reuse the last)
+        self._reuse_hint: bool | None = None  # the halo serves the next evaluation (all ranks agreed)
         self.cuts: np.ndarray  # (both set by the first cut, below)
         self.frame: curve.Frame
         self._decompose(np.ones(n))
@@ -147,7 +148,9 @@ class DistributedIntegrator:
         millisecond are noise, and a cut moves many particles)."""
         from mpi4py import MPI
 
-        times = np.array(self.comm.allgather(self.step_compute))
+        stale = self._stale(self._positions(), self.local["h"] * (H_REUSE if self.eqs.adaptive else 1.0))
+        stale, times_of = self._fail("", stale, self.step_compute)
+        times = np.array(times_of)
         self.timers.add("imbalance", float(times.max() - self.step_compute))
         mean = times.mean()
         self._lost += float(times.max() - mean)
@@ -159,20 +162,27 @@ class DistributedIntegrator:
             self._decompose(self.weights)
             self._cut_cost = self.comm.allreduce(time.perf_counter() - start, op=MPI.MAX)
             self._lost = 0.0
-        elif not self._reusable(self._positions(), self.local["h"] * (H_REUSE if self.eqs.adaptive else 1.0)):
+        elif stale:
             # (while the halo still serves, a particle that crossed a cut stays where it
             # is: the halo follows the particles a rank holds, not its range of the
             # curve, and the keys and the exchange of a migration cost 8 ms a step of
             # Sedov's 90 at N = 2304; it moves with the next rebuild)
             self._migrate()
+        else:
+            self._reuse_hint = True  # (the evaluation that follows need not ask again)
 
     # -- one evaluation -------------------------------------------------------------
 
-    def _fail(self, message: str):
-        """Every rank stops with the first failing rank's message, or goes on."""
-        messages = [m for m in self.comm.allgather(message) if m]
+    def _fail(self, message: str, flag: bool = False, value: Any = None) -> tuple[bool, list]:
+        """Every rank stops with the first failing rank's message, or goes on with
+        whether any rank raised ``flag`` and every rank's ``value``: one collective
+        where three would each make a rank wait for the others (each one costs a
+        scheduling round when the ranks share their cores)."""
+        got = self.comm.allgather((message, bool(flag), value))
+        messages = [m for m, _, _ in got if m]
         if messages:
             raise EvaluationError(messages[0])
+        return any(f for _, f, _ in got), [v for _, _, v in got]
 
     def _check(self, code, bad, n_held, what, allow_not_converged_from=None):
         if code == 0 or (allow_not_converged_from is not None and code == self.stages.not_converged
@@ -189,13 +199,17 @@ class DistributedIntegrator:
         # the C's own input check, before a non-finite position reaches the curve and the halo
         finite = np.all([np.isfinite(self.local[k]) for k in f.inputs], axis=0) if nl else np.ones(0, bool)
         bad = int(np.argmin(finite)) if not finite.all() else None
-        self._fail(self.stages.message(_error_code(self.stages, "ERR_NONFINITE_INPUT"), self.ids[bad], what)
-                   if bad is not None else "")
         h_start = self.local["h"].copy()
         guess = h_start * (H_MARGIN if eqs.adaptive else 1.0)
         compute = 0.0
         positions = self._positions()
-        reuse = self._reusable(positions, h_start * (H_REUSE if eqs.adaptive else 1.0))
+        hint, self._reuse_hint = self._reuse_hint, None
+        stale = not hint if hint is not None else self._stale(positions,
+                                                              h_start * (H_REUSE if eqs.adaptive else 1.0))
+        code = _error_code(self.stages, "ERR_NONFINITE_INPUT")
+        message = self.stages.message(code, self.ids[bad], what) if bad is not None else ""
+        stale, _ = self._fail(message, stale)
+        reuse = not stale
         for attempt in range(MAX_WIDENINGS):
             if attempt == 0 and reuse and self._halo:  # the last lists still hold every pair: re-send
                 _, plan, offsets, indices, guess, ghost_guess, density_lists = self._halo
@@ -237,11 +251,9 @@ class DistributedIntegrator:
             compute += time.perf_counter() - t0
             # a ghost's h solve may fail (it has only the neighbours this rank holds): the
             # C names the first unconverged particle, and the locals come first
-            self._fail(self._check(code, bad, nl + ng, what, nl if eqs.adaptive else None))
-            if not eqs.adaptive:
-                break
             short = held["h"][:nl] > guess
-            if not self.comm.allreduce(bool(short.any()), op=_lor()):
+            if not self._fail(self._check(code, bad, nl + ng, what, nl if eqs.adaptive else None),
+                              eqs.adaptive and bool(short.any()))[0]:
                 break
             guess = np.where(short, held["h"][:nl] * H_MARGIN, guess)
             self.widenings += 1
@@ -255,7 +267,8 @@ class DistributedIntegrator:
         t0 = time.perf_counter()
         code, bad = self.stages.run("forces", p, nb)
         compute += time.perf_counter() - t0
-        self._fail(self._check(code, bad, nl + ng, what))
+        rows = np.diff(offsets[:nl + 1].astype(np.int64))
+        _, costs = self._fail(self._check(code, bad, nl + ng, what), value=(compute, int(rows.sum())))
         del keep_p, keep_nb, keep_dnb
         with self.timers.timed("packing"):
             for k in self.names:
@@ -264,8 +277,7 @@ class DistributedIntegrator:
         self.step_compute = compute
         # a particle's cost: the candidates it visits, at the measured seconds per candidate
         # over all ranks (the ghosts' share of a rank's time is spread over every rank's)
-        rows = np.diff(offsets[:nl + 1].astype(np.int64))
-        spent, visited = np.sum(self.comm.allgather((compute, int(rows.sum()))), axis=0)
+        spent, visited = np.sum(costs, axis=0)
         self.weights = rows * (spent / max(1, visited))
         self.ghosts = ng
         self.evaluations += 1
@@ -281,13 +293,14 @@ class DistributedIntegrator:
                               cover=(np.stack(x, axis=1), reach))
         return plan
 
-    def _reusable(self, positions, guess) -> bool:
-        """Whether the last halo and lists serve this evaluation (collective): no particle
-        changed rank since, none moved more than half the skin, and no h needs more
-        than they were built for.  (Extra candidates change no sum: the C skips a pair
-        beyond the kernel before adding anything.)"""
+    def _stale(self, positions, guess) -> bool:
+        """Whether the last halo and lists may not serve this evaluation (this rank's
+        part; the halo serves if no rank's is stale): a particle changed rank since,
+        one moved more than half the skin, or an h needs more than they were built for.
+        (Extra candidates change no sum: the C skips a pair beyond the kernel before
+        adding anything.)"""
         if self._halo is None:
-            return False  # (the same on every rank: the first evaluation)
+            return True  # (the same on every rank: the first evaluation)
         built_at, valid = self._halo[0], self._halo[4]
         fits = len(built_at) == len(positions) and bool(np.all(guess <= valid))
         moved = positions - built_at if fits else np.zeros((0, self.geo.dimension))
@@ -297,7 +310,7 @@ class DistributedIntegrator:
         # a pair's lists were built to support * max(g_i, g_j) * (1 + SKIN): each
         # particle moving less than half its own share of the skin keeps every pair in
         far = np.sqrt((moved * moved).sum(axis=1)) > 0.5 * SKIN * self.geo.support * valid if fits else True
-        return not self.comm.allreduce(bool(self._moved or not fits or np.any(far)), op=_lor())
+        return bool(self._moved or not fits or np.any(far))
 
     # -- the step -------------------------------------------------------------------
 
@@ -423,12 +436,6 @@ class DistributedIntegrator:
                                   "imbalance_threshold": IMBALANCE_THRESHOLD,
                                   "halo_fraction": sum(r["ghosts"] for r in ranks) / max(1, n),
                                   "per_rank": ranks}}
-
-
-def _lor():
-    from mpi4py import MPI
-
-    return MPI.LOR
 
 
 def _error_code(stages, label: str) -> int:
