@@ -763,9 +763,10 @@ int adaptive_polytrope_3d_evaluate_neighbours(const adaptive_polytrope_3d_partic
     return status ? status : adaptive_polytrope_3d_evaluate_with(p, nb, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int adaptive_polytrope_3d_evaluate_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
-                                         const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
-                                         size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int adaptive_polytrope_3d_subset_stages(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                                const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                                                int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
     if (nactive == 0) return ADAPTIVE_POLYTROPE_3D_OK;
@@ -774,8 +775,29 @@ int adaptive_polytrope_3d_evaluate_subset(const adaptive_polytrope_3d_particles 
     for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
         if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
             return l2c_fail(error_index, k, ADAPTIVE_POLYTROPE_3D_ERR_BAD_ACTIVE);
-    return adaptive_polytrope_3d_evaluate_with(p, nb, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES, active, nactive,
-                                                error_index);
+    return adaptive_polytrope_3d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int adaptive_polytrope_3d_evaluate_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                         const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                                         size_t *error_index)
+{
+    return adaptive_polytrope_3d_subset_stages(p, nb, active, nactive, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES,
+                                                 error_index);
+}
+
+int adaptive_polytrope_3d_density_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                        const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                                        size_t *error_index)
+{
+    return adaptive_polytrope_3d_subset_stages(p, nb, active, nactive, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY, error_index);
+}
+
+int adaptive_polytrope_3d_forces_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                       const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                                       size_t *error_index)
+{
+    return adaptive_polytrope_3d_subset_stages(p, nb, active, nactive, opt, ADAPTIVE_POLYTROPE_3D_STAGE_FORCES, error_index);
 }
 
 double adaptive_polytrope_3d_kernel_reach(double h)

@@ -124,6 +124,18 @@ int adaptive_polytrope_3d_density(const adaptive_polytrope_3d_particles *p, cons
 int adaptive_polytrope_3d_forces(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
                       const adaptive_polytrope_3d_options *opt, size_t *error_index);
 
+/* Each stage of the particles active[0..nactive) alone, as adaptive_polytrope_3d_evaluate_subset
+ * (the others are read as neighbours and left as they are): a distributed host
+ * solves only its own particles' density, and computes forces for them alone,
+ * while a force-stage pass that a later pass reads at j (a gradient) runs for every
+ * particle given, so that ghosts with complete lists have it too. */
+int adaptive_polytrope_3d_density_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                              const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                              size_t *error_index);
+int adaptive_polytrope_3d_forces_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                             const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                             size_t *error_index);
+
 /* For hosts that build their own halos and neighbour lists: the kernel's reach at
  * smoothing length h (ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h), and the box: lower corner, size
  * and periodic flag of each of the 3 axes (on an open axis, periodic 0: lower

@@ -698,9 +698,10 @@ int entropy_gas_1d_evaluate_neighbours(const entropy_gas_1d_particles *p, const 
     return status ? status : entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int entropy_gas_1d_evaluate_subset(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
-                                  const size_t *active, size_t nactive, const entropy_gas_1d_options *opt,
-                                  size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int entropy_gas_1d_subset_stages(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                                         const size_t *active, size_t nactive, const entropy_gas_1d_options *opt,
+                                         int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return ENTROPY_GAS_1D_ERR_NULL;
     if (nactive == 0) return ENTROPY_GAS_1D_OK;
@@ -709,8 +710,29 @@ int entropy_gas_1d_evaluate_subset(const entropy_gas_1d_particles *p, const entr
     for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
         if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
             return l2c_fail(error_index, k, ENTROPY_GAS_1D_ERR_BAD_ACTIVE);
-    return entropy_gas_1d_evaluate_with(p, nb, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES, active, nactive,
-                                         error_index);
+    return entropy_gas_1d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int entropy_gas_1d_evaluate_subset(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                                  const size_t *active, size_t nactive, const entropy_gas_1d_options *opt,
+                                  size_t *error_index)
+{
+    return entropy_gas_1d_subset_stages(p, nb, active, nactive, opt, ENTROPY_GAS_1D_STAGE_DENSITY | ENTROPY_GAS_1D_STAGE_FORCES,
+                                          error_index);
+}
+
+int entropy_gas_1d_density_subset(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                                 const size_t *active, size_t nactive, const entropy_gas_1d_options *opt,
+                                 size_t *error_index)
+{
+    return entropy_gas_1d_subset_stages(p, nb, active, nactive, opt, ENTROPY_GAS_1D_STAGE_DENSITY, error_index);
+}
+
+int entropy_gas_1d_forces_subset(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                                const size_t *active, size_t nactive, const entropy_gas_1d_options *opt,
+                                size_t *error_index)
+{
+    return entropy_gas_1d_subset_stages(p, nb, active, nactive, opt, ENTROPY_GAS_1D_STAGE_FORCES, error_index);
 }
 
 double entropy_gas_1d_kernel_reach(double h)

@@ -125,6 +125,18 @@ int entropy_gas_1d_density(const entropy_gas_1d_particles *p, const entropy_gas_
 int entropy_gas_1d_forces(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
                       const entropy_gas_1d_options *opt, size_t *error_index);
 
+/* Each stage of the particles active[0..nactive) alone, as entropy_gas_1d_evaluate_subset
+ * (the others are read as neighbours and left as they are): a distributed host
+ * solves only its own particles' density, and computes forces for them alone,
+ * while a force-stage pass that a later pass reads at j (a gradient) runs for every
+ * particle given, so that ghosts with complete lists have it too. */
+int entropy_gas_1d_density_subset(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                              const size_t *active, size_t nactive, const entropy_gas_1d_options *opt,
+                              size_t *error_index);
+int entropy_gas_1d_forces_subset(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
+                             const size_t *active, size_t nactive, const entropy_gas_1d_options *opt,
+                             size_t *error_index);
+
 /* For hosts that build their own halos and neighbour lists: the kernel's reach at
  * smoothing length h (ENTROPY_GAS_1D_KERNEL_SUPPORT * h), and the box: lower corner, size
  * and periodic flag of each of the 1 axes (on an open axis, periodic 0: lower

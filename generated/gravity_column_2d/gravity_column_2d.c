@@ -608,9 +608,10 @@ int gravity_column_2d_evaluate_neighbours(const gravity_column_2d_particles *p, 
     return status ? status : gravity_column_2d_evaluate_with(p, nb, opt, GRAVITY_COLUMN_2D_STAGE_DENSITY | GRAVITY_COLUMN_2D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int gravity_column_2d_evaluate_subset(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
-                                     const size_t *active, size_t nactive, const gravity_column_2d_options *opt,
-                                     size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int gravity_column_2d_subset_stages(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                                            const size_t *active, size_t nactive, const gravity_column_2d_options *opt,
+                                            int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return GRAVITY_COLUMN_2D_ERR_NULL;
     if (nactive == 0) return GRAVITY_COLUMN_2D_OK;
@@ -619,8 +620,29 @@ int gravity_column_2d_evaluate_subset(const gravity_column_2d_particles *p, cons
     for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
         if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
             return l2c_fail(error_index, k, GRAVITY_COLUMN_2D_ERR_BAD_ACTIVE);
-    return gravity_column_2d_evaluate_with(p, nb, opt, GRAVITY_COLUMN_2D_STAGE_DENSITY | GRAVITY_COLUMN_2D_STAGE_FORCES, active, nactive,
-                                            error_index);
+    return gravity_column_2d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int gravity_column_2d_evaluate_subset(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                                     const size_t *active, size_t nactive, const gravity_column_2d_options *opt,
+                                     size_t *error_index)
+{
+    return gravity_column_2d_subset_stages(p, nb, active, nactive, opt, GRAVITY_COLUMN_2D_STAGE_DENSITY | GRAVITY_COLUMN_2D_STAGE_FORCES,
+                                             error_index);
+}
+
+int gravity_column_2d_density_subset(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                                    const size_t *active, size_t nactive, const gravity_column_2d_options *opt,
+                                    size_t *error_index)
+{
+    return gravity_column_2d_subset_stages(p, nb, active, nactive, opt, GRAVITY_COLUMN_2D_STAGE_DENSITY, error_index);
+}
+
+int gravity_column_2d_forces_subset(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                                   const size_t *active, size_t nactive, const gravity_column_2d_options *opt,
+                                   size_t *error_index)
+{
+    return gravity_column_2d_subset_stages(p, nb, active, nactive, opt, GRAVITY_COLUMN_2D_STAGE_FORCES, error_index);
 }
 
 double gravity_column_2d_kernel_reach(double h)

@@ -119,6 +119,18 @@ int gravity_column_2d_density(const gravity_column_2d_particles *p, const gravit
 int gravity_column_2d_forces(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
                       const gravity_column_2d_options *opt, size_t *error_index);
 
+/* Each stage of the particles active[0..nactive) alone, as gravity_column_2d_evaluate_subset
+ * (the others are read as neighbours and left as they are): a distributed host
+ * solves only its own particles' density, and computes forces for them alone,
+ * while a force-stage pass that a later pass reads at j (a gradient) runs for every
+ * particle given, so that ghosts with complete lists have it too. */
+int gravity_column_2d_density_subset(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                              const size_t *active, size_t nactive, const gravity_column_2d_options *opt,
+                              size_t *error_index);
+int gravity_column_2d_forces_subset(const gravity_column_2d_particles *p, const gravity_column_2d_neighbours *nb,
+                             const size_t *active, size_t nactive, const gravity_column_2d_options *opt,
+                             size_t *error_index);
+
 /* For hosts that build their own halos and neighbour lists: the kernel's reach at
  * smoothing length h (GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h), and the box: lower corner, size
  * and periodic flag of each of the 2 axes (on an open axis, periodic 0: lower

@@ -972,9 +972,10 @@ int pair_once_polytrope_3d_evaluate_neighbours(const pair_once_polytrope_3d_part
     return status ? status : pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int pair_once_polytrope_3d_evaluate_subset(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
-                                          const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
-                                          size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int pair_once_polytrope_3d_subset_stages(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
+                                                 const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
+                                                 int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return PAIR_ONCE_POLYTROPE_3D_ERR_NULL;
     if (nactive == 0) return PAIR_ONCE_POLYTROPE_3D_OK;
@@ -983,8 +984,29 @@ int pair_once_polytrope_3d_evaluate_subset(const pair_once_polytrope_3d_particle
     for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
         if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
             return l2c_fail(error_index, k, PAIR_ONCE_POLYTROPE_3D_ERR_BAD_ACTIVE);
-    return pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, active, nactive,
-                                                 error_index);
+    return pair_once_polytrope_3d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int pair_once_polytrope_3d_evaluate_subset(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
+                                          const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
+                                          size_t *error_index)
+{
+    return pair_once_polytrope_3d_subset_stages(p, nb, active, nactive, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES,
+                                                  error_index);
+}
+
+int pair_once_polytrope_3d_density_subset(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
+                                         const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
+                                         size_t *error_index)
+{
+    return pair_once_polytrope_3d_subset_stages(p, nb, active, nactive, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY, error_index);
+}
+
+int pair_once_polytrope_3d_forces_subset(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
+                                        const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
+                                        size_t *error_index)
+{
+    return pair_once_polytrope_3d_subset_stages(p, nb, active, nactive, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, error_index);
 }
 
 double pair_once_polytrope_3d_kernel_reach(double h)

@@ -754,9 +754,10 @@ int periodic_polytrope_2d_evaluate_neighbours(const periodic_polytrope_2d_partic
     return status ? status : periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY | PERIODIC_POLYTROPE_2D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int periodic_polytrope_2d_evaluate_subset(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
-                                         const size_t *active, size_t nactive, const periodic_polytrope_2d_options *opt,
-                                         size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int periodic_polytrope_2d_subset_stages(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
+                                                const size_t *active, size_t nactive, const periodic_polytrope_2d_options *opt,
+                                                int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return PERIODIC_POLYTROPE_2D_ERR_NULL;
     if (nactive == 0) return PERIODIC_POLYTROPE_2D_OK;
@@ -765,8 +766,29 @@ int periodic_polytrope_2d_evaluate_subset(const periodic_polytrope_2d_particles 
     for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
         if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
             return l2c_fail(error_index, k, PERIODIC_POLYTROPE_2D_ERR_BAD_ACTIVE);
-    return periodic_polytrope_2d_evaluate_with(p, nb, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY | PERIODIC_POLYTROPE_2D_STAGE_FORCES, active, nactive,
-                                                error_index);
+    return periodic_polytrope_2d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int periodic_polytrope_2d_evaluate_subset(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
+                                         const size_t *active, size_t nactive, const periodic_polytrope_2d_options *opt,
+                                         size_t *error_index)
+{
+    return periodic_polytrope_2d_subset_stages(p, nb, active, nactive, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY | PERIODIC_POLYTROPE_2D_STAGE_FORCES,
+                                                 error_index);
+}
+
+int periodic_polytrope_2d_density_subset(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
+                                        const size_t *active, size_t nactive, const periodic_polytrope_2d_options *opt,
+                                        size_t *error_index)
+{
+    return periodic_polytrope_2d_subset_stages(p, nb, active, nactive, opt, PERIODIC_POLYTROPE_2D_STAGE_DENSITY, error_index);
+}
+
+int periodic_polytrope_2d_forces_subset(const periodic_polytrope_2d_particles *p, const periodic_polytrope_2d_neighbours *nb,
+                                       const size_t *active, size_t nactive, const periodic_polytrope_2d_options *opt,
+                                       size_t *error_index)
+{
+    return periodic_polytrope_2d_subset_stages(p, nb, active, nactive, opt, PERIODIC_POLYTROPE_2D_STAGE_FORCES, error_index);
 }
 
 double periodic_polytrope_2d_kernel_reach(double h)

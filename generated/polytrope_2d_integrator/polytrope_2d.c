@@ -617,9 +617,10 @@ int polytrope_2d_evaluate_neighbours(const polytrope_2d_particles *p, const poly
     return status ? status : polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int polytrope_2d_evaluate_subset(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
-                                const size_t *active, size_t nactive, const polytrope_2d_options *opt,
-                                size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int polytrope_2d_subset_stages(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                                       const size_t *active, size_t nactive, const polytrope_2d_options *opt,
+                                       int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return POLYTROPE_2D_ERR_NULL;
     if (nactive == 0) return POLYTROPE_2D_OK;
@@ -628,8 +629,29 @@ int polytrope_2d_evaluate_subset(const polytrope_2d_particles *p, const polytrop
     for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
         if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
             return l2c_fail(error_index, k, POLYTROPE_2D_ERR_BAD_ACTIVE);
-    return polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES, active, nactive,
-                                       error_index);
+    return polytrope_2d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int polytrope_2d_evaluate_subset(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                                const size_t *active, size_t nactive, const polytrope_2d_options *opt,
+                                size_t *error_index)
+{
+    return polytrope_2d_subset_stages(p, nb, active, nactive, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES,
+                                        error_index);
+}
+
+int polytrope_2d_density_subset(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                               const size_t *active, size_t nactive, const polytrope_2d_options *opt,
+                               size_t *error_index)
+{
+    return polytrope_2d_subset_stages(p, nb, active, nactive, opt, POLYTROPE_2D_STAGE_DENSITY, error_index);
+}
+
+int polytrope_2d_forces_subset(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                              const size_t *active, size_t nactive, const polytrope_2d_options *opt,
+                              size_t *error_index)
+{
+    return polytrope_2d_subset_stages(p, nb, active, nactive, opt, POLYTROPE_2D_STAGE_FORCES, error_index);
 }
 
 double polytrope_2d_kernel_reach(double h)

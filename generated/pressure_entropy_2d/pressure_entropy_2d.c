@@ -638,9 +638,10 @@ int pressure_entropy_2d_evaluate_neighbours(const pressure_entropy_2d_particles 
     return status ? status : pressure_entropy_2d_evaluate_with(p, nb, opt, PRESSURE_ENTROPY_2D_STAGE_DENSITY | PRESSURE_ENTROPY_2D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int pressure_entropy_2d_evaluate_subset(const pressure_entropy_2d_particles *p, const pressure_entropy_2d_neighbours *nb,
-                                       const size_t *active, size_t nactive, const pressure_entropy_2d_options *opt,
-                                       size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int pressure_entropy_2d_subset_stages(const pressure_entropy_2d_particles *p, const pressure_entropy_2d_neighbours *nb,
+                                              const size_t *active, size_t nactive, const pressure_entropy_2d_options *opt,
+                                              int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return PRESSURE_ENTROPY_2D_ERR_NULL;
     if (nactive == 0) return PRESSURE_ENTROPY_2D_OK;
@@ -649,8 +650,29 @@ int pressure_entropy_2d_evaluate_subset(const pressure_entropy_2d_particles *p, 
     for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
         if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
             return l2c_fail(error_index, k, PRESSURE_ENTROPY_2D_ERR_BAD_ACTIVE);
-    return pressure_entropy_2d_evaluate_with(p, nb, opt, PRESSURE_ENTROPY_2D_STAGE_DENSITY | PRESSURE_ENTROPY_2D_STAGE_FORCES, active, nactive,
-                                              error_index);
+    return pressure_entropy_2d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int pressure_entropy_2d_evaluate_subset(const pressure_entropy_2d_particles *p, const pressure_entropy_2d_neighbours *nb,
+                                       const size_t *active, size_t nactive, const pressure_entropy_2d_options *opt,
+                                       size_t *error_index)
+{
+    return pressure_entropy_2d_subset_stages(p, nb, active, nactive, opt, PRESSURE_ENTROPY_2D_STAGE_DENSITY | PRESSURE_ENTROPY_2D_STAGE_FORCES,
+                                               error_index);
+}
+
+int pressure_entropy_2d_density_subset(const pressure_entropy_2d_particles *p, const pressure_entropy_2d_neighbours *nb,
+                                      const size_t *active, size_t nactive, const pressure_entropy_2d_options *opt,
+                                      size_t *error_index)
+{
+    return pressure_entropy_2d_subset_stages(p, nb, active, nactive, opt, PRESSURE_ENTROPY_2D_STAGE_DENSITY, error_index);
+}
+
+int pressure_entropy_2d_forces_subset(const pressure_entropy_2d_particles *p, const pressure_entropy_2d_neighbours *nb,
+                                     const size_t *active, size_t nactive, const pressure_entropy_2d_options *opt,
+                                     size_t *error_index)
+{
+    return pressure_entropy_2d_subset_stages(p, nb, active, nactive, opt, PRESSURE_ENTROPY_2D_STAGE_FORCES, error_index);
 }
 
 double pressure_entropy_2d_kernel_reach(double h)

@@ -855,9 +855,10 @@ int self_gravitating_blob_3d_evaluate_neighbours(const self_gravitating_blob_3d_
     return status ? status : self_gravitating_blob_3d_evaluate_with(p, nb, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY | SELF_GRAVITATING_BLOB_3D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int self_gravitating_blob_3d_evaluate_subset(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
-                                            const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
-                                            size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int self_gravitating_blob_3d_subset_stages(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                                   const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
+                                                   int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
     if (nactive == 0) return SELF_GRAVITATING_BLOB_3D_OK;
@@ -866,8 +867,29 @@ int self_gravitating_blob_3d_evaluate_subset(const self_gravitating_blob_3d_part
     for (size_t k = 0; k < nactive; ++k) /* (increasing: no particle twice, so no two threads share one) */
         if (active[k] >= p->n || (k > 0 && active[k] <= active[k - 1]))
             return l2c_fail(error_index, k, SELF_GRAVITATING_BLOB_3D_ERR_BAD_ACTIVE);
-    return self_gravitating_blob_3d_evaluate_with(p, nb, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY | SELF_GRAVITATING_BLOB_3D_STAGE_FORCES, active, nactive,
-                                                   error_index);
+    return self_gravitating_blob_3d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int self_gravitating_blob_3d_evaluate_subset(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                            const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
+                                            size_t *error_index)
+{
+    return self_gravitating_blob_3d_subset_stages(p, nb, active, nactive, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY | SELF_GRAVITATING_BLOB_3D_STAGE_FORCES,
+                                                    error_index);
+}
+
+int self_gravitating_blob_3d_density_subset(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                           const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
+                                           size_t *error_index)
+{
+    return self_gravitating_blob_3d_subset_stages(p, nb, active, nactive, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY, error_index);
+}
+
+int self_gravitating_blob_3d_forces_subset(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                          const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
+                                          size_t *error_index)
+{
+    return self_gravitating_blob_3d_subset_stages(p, nb, active, nactive, opt, SELF_GRAVITATING_BLOB_3D_STAGE_FORCES, error_index);
 }
 
 double self_gravitating_blob_3d_kernel_reach(double h)

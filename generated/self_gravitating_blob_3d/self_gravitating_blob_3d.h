@@ -125,6 +125,18 @@ int self_gravitating_blob_3d_density(const self_gravitating_blob_3d_particles *p
 int self_gravitating_blob_3d_forces(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
                       const self_gravitating_blob_3d_options *opt, size_t *error_index);
 
+/* Each stage of the particles active[0..nactive) alone, as self_gravitating_blob_3d_evaluate_subset
+ * (the others are read as neighbours and left as they are): a distributed host
+ * solves only its own particles' density, and computes forces for them alone,
+ * while a force-stage pass that a later pass reads at j (a gradient) runs for every
+ * particle given, so that ghosts with complete lists have it too. */
+int self_gravitating_blob_3d_density_subset(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                              const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
+                              size_t *error_index);
+int self_gravitating_blob_3d_forces_subset(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                             const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
+                             size_t *error_index);
+
 /* For hosts that build their own halos and neighbour lists: the kernel's reach at
  * smoothing length h (SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h), and the box: lower corner, size
  * and periodic flag of each of the 3 axes (on an open axis, periodic 0: lower

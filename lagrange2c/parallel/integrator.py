@@ -184,9 +184,8 @@ class DistributedIntegrator:
             raise EvaluationError(messages[0])
         return any(f for _, f, _ in got), [v for _, _, v in got]
 
-    def _check(self, code, bad, n_held, what, allow_not_converged_from=None):
-        if code == 0 or (allow_not_converged_from is not None and code == self.stages.not_converged
-                         and bad >= allow_not_converged_from):
+    def _check(self, code, bad, n_held, what):
+        if code == 0:
             return ""
         ident = self._ghost_ids[bad - self.n_local] if self.n_local <= bad < n_held else \
             (self.ids[bad] if 0 <= bad < self.n_local else None)
@@ -212,7 +211,7 @@ class DistributedIntegrator:
         reuse = not stale
         for attempt in range(MAX_WIDENINGS):
             if attempt == 0 and reuse and self._halo:  # the last lists still hold every pair: re-send
-                _, plan, offsets, indices, guess, ghost_guess, density_lists = self._halo
+                _, plan, offsets, indices, guess, ghost_guess = self._halo
                 sent = plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)])
             else:
                 built = guess * (1 + SKIN)
@@ -230,30 +229,22 @@ class DistributedIntegrator:
                 with self.timers.timed("neighbours"):
                     x = np.stack([held[a] for a in self.axes], axis=1)
                     reach_of = np.concatenate([built, ghost_guess * (1 + SKIN)])
-                    layers = f.layers - 1
-                    lists = candidate_lists(self.geo, x, reach_of, nl, ghost_gather=eqs.adaptive,
-                                            full_layers=layers)
-                    (offsets, indices), density_lists = lists if eqs.adaptive or layers else (lists, lists)
-                self._halo = (positions, plan, offsets, indices, guess, ghost_guess, density_lists)
+                    # (one set of lists serves both stages: the density stage solves the
+                    # locals alone, and the force stage reads the first layer's complete rows)
+                    lists = candidate_lists(self.geo, x, reach_of, nl, full_layers=f.layers - 1)
+                    offsets, indices = lists[0] if f.layers > 1 else lists
+                self._halo = (positions, plan, offsets, indices, guess, ghost_guess)
                 self._moved = False
             p, keep_p = self.stages.particles(held, nl + ng)
             nb, keep_nb = self.stages.neighbours(offsets, indices)
-            density_nb, keep_dnb = self.stages.neighbours(*density_lists)
             t0 = time.perf_counter()
-            h_held = held["h"].copy()
-            code, bad = self.stages.run("density", p, density_nb)
-            if eqs.adaptive and ng and code not in (0, self.stages.not_converged):
-                # a ghost's solve on a partial neighbourhood can grow its h beyond what the
-                # box allows (ERR_BOX_TOO_SMALL): again with the ghosts alone, whose solves
-                # then fail harmlessly
-                held["h"][:] = h_held
-                code, bad = self.stages.run("density", p, nb)
+            # the locals alone (NAME_density_subset): a ghost's results are its owner's,
+            # and its solve on the partial neighbourhood this rank holds was 40 % of
+            # Sedov's density stage at 2 ranks
+            code, bad = self.stages.run("density", p, nb, nl)
             compute += time.perf_counter() - t0
-            # a ghost's h solve may fail (it has only the neighbours this rank holds): the
-            # C names the first unconverged particle, and the locals come first
             short = held["h"][:nl] > guess
-            if not self._fail(self._check(code, bad, nl + ng, what, nl if eqs.adaptive else None),
-                              eqs.adaptive and bool(short.any()))[0]:
+            if not self._fail(self._check(code, bad, nl + ng, what), eqs.adaptive and bool(short.any()))[0]:
                 break
             guess = np.where(short, held["h"][:nl] * H_MARGIN, guess)
             self.widenings += 1
@@ -265,11 +256,11 @@ class DistributedIntegrator:
             for k, col in zip(f.density_outputs, back):
                 held[k][nl:] = col
         t0 = time.perf_counter()
-        code, bad = self.stages.run("forces", p, nb)
+        code, bad = self.stages.run("forces", p, nb, nl)  # (the locals' forces alone)
         compute += time.perf_counter() - t0
         rows = np.diff(offsets[:nl + 1].astype(np.int64))
         _, costs = self._fail(self._check(code, bad, nl + ng, what), value=(compute, int(rows.sum())))
-        del keep_p, keep_nb, keep_dnb
+        del keep_p, keep_nb
         with self.timers.timed("packing"):
             for k in self.names:
                 self.local[k] = held[k][:nl].copy()

@@ -22,6 +22,7 @@ class Stages:
         self.opt.workspace = self._workspace
         if self.eqs.adaptive:
             self.opt.h_tolerance = float(h_tolerance or 0.0)
+        self._active: np.ndarray | None = None  # 0, 1, 2, ...: the locals' indices
         self.not_converged = getattr(self.lib, f"{self.name.upper()}_ERR_H_NOT_CONVERGED", None)
 
     def particles(self, arrays: dict[str, np.ndarray], n: int):
@@ -44,10 +45,18 @@ class Stages:
         nb.offsets, nb.indices = keep[1], keep[2]
         return nb, keep
 
-    def run(self, stage: str, p, nb) -> tuple[int, int]:
-        """(return code, offending particle index or -1) of one stage."""
+    def run(self, stage: str, p, nb, n_active: int | None = None) -> tuple[int, int]:
+        """(return code, offending particle index or -1) of one stage; with
+        ``n_active`` of the first n_active particles alone (``NAME_STAGE_subset``: the
+        others, the ghosts, are read as neighbours and left as they are)."""
         bad = self.ffi.new("size_t *", NO_PARTICLE)
-        code = getattr(self.lib, f"{self.name}_{stage}")(p, nb, self.opt, bad)
+        if n_active is None or n_active == p.n:
+            code = getattr(self.lib, f"{self.name}_{stage}")(p, nb, self.opt, bad)
+        else:
+            if self._active is None or len(self._active) < n_active:
+                self._active = np.arange(n_active, dtype=np.uintp)
+            active = self.ffi.from_buffer("size_t[]", self._active)
+            code = getattr(self.lib, f"{self.name}_{stage}_subset")(p, nb, active, n_active, self.opt, bad)
         return int(code), (-1 if bad[0] == NO_PARTICLE else int(bad[0]))
 
     def message(self, code: int, particle, what: str) -> str:
