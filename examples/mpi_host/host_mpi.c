@@ -81,10 +81,9 @@ static double coordinate(const MODEL(particles) *p, int a, size_t i)
 }
 
 /* CSR lists over the held particles (brute force): a local's row has every j within
- * margin * support * max(h_i, h_j); a ghost's row is itself, or with `gather` every j
- * within its own margin * support * h */
+ * margin * support * max(h_i, h_j); a ghost's row is itself */
 static void lists(const MODEL(particles) *p, size_t n_local, double margin, const double *box,
-                  const int *periodic, int gather, size_t *offsets, size_t *indices)
+                  const int *periodic, size_t *offsets, size_t *indices)
 {
     offsets[0] = 0;
     for (size_t i = 0; i < p->n; ++i) {
@@ -95,9 +94,8 @@ static void lists(const MODEL(particles) *p, size_t n_local, double margin, cons
                 const double d = separation(coordinate(p, a, i) - coordinate(p, a, j), a, box, periodic);
                 r2 += d * d;
             }
-            const double h = i < n_local ? fmax(p->h[i], p->h[j]) : p->h[i];
-            const double r = MODEL(kernel_reach)(margin * h) * (1 + 1e-9);
-            if (i == j || ((i < n_local || gather) && r2 <= r * r)) indices[offsets[i + 1]++] = j;
+            const double r = MODEL(kernel_reach)(margin * fmax(p->h[i], p->h[j])) * (1 + 1e-9);
+            if (i == j || (i < n_local && r2 <= r * r)) indices[offsets[i + 1]++] = j;
         }
     }
 }
@@ -202,16 +200,15 @@ int main(int argc, char **argv)
     }
 
     /* 3. lists: a local's row has every held j within margin * support * max(h_i, h_j);
-     * a ghost's row is the ghost alone (its results are its owner's), but for an adaptive
-     * h's density stage, where a lone ghost's h solve has no root: there its row has
-     * the held j within its own reach (its solve converges, or fails harmlessly) */
-    size_t *offsets = calloc(2 * (n + 1), sizeof(size_t)), *indices = calloc(2 * n * n + 1, sizeof(size_t));
-    if (!offsets || !indices) fail("out of memory");
-    lists(&held, n_local, margin, box, periodic, 0, offsets, indices);
-    lists(&held, n_local, margin, box, periodic, MODEL_C(ADAPTIVE_H), offsets + n + 1, indices + n * n);
-    MODEL(neighbours) nb = { n, offsets, indices, 0.0 }, density_nb = { n, offsets + n + 1, indices + n * n, 0.0 };
+     * a ghost's row is the ghost alone (its results are its owner's) */
+    size_t *offsets = calloc(n + 1, sizeof(size_t)), *indices = calloc(n * n + 1, sizeof(size_t));
+    size_t *active = calloc(n_local + 1, sizeof(size_t)); /* the locals: 0 .. n_local - 1 */
+    if (!offsets || !indices || !active) fail("out of memory");
+    lists(&held, n_local, margin, box, periodic, offsets, indices);
+    for (size_t i = 0; i < n_local; ++i) active[i] = i;
+    MODEL(neighbours) nb = { n, offsets, indices, 0.0 };
 
-    /* 4. the density stage; only an h solve that fails below n_local (a local's) is an error */
+    /* 4. the density stage of the locals alone (the ghosts are read, not solved) */
     MODEL(options) opt;
     memset(&opt, 0, sizeof opt);
     opt.num_threads = 1;
@@ -219,9 +216,8 @@ int main(int argc, char **argv)
     opt.h_tolerance = 1e-14; /* (for the comparison with a serial run: the default lets Newton stop earlier) */
 #endif
     size_t bad = 0;
-    int code = MODEL(density)(&held, &density_nb, &opt, &bad);
+    int code = MODEL(density_subset)(&held, &nb, active, n_local, &opt, &bad);
 #if MODEL_C(ADAPTIVE_H)
-    if (code == MODEL_C(ERR_H_NOT_CONVERGED) && bad >= n_local) code = MODEL_C(OK);
     for (size_t i = 0; code == MODEL_C(OK) && i < n_local; ++i)
         if (held.h[i] > margin * mine.h[i]) fail("an h grew beyond the halo (rebuild it wider and repeat)");
 #endif
@@ -244,8 +240,8 @@ int main(int argc, char **argv)
 #undef UNPACK
     }
 
-    /* 6. the force stage with the same lists; the locals' outputs are the result */
-    code = MODEL(forces)(&held, &nb, &opt, &bad);
+    /* 6. the force stage of the locals alone, with the same lists */
+    code = MODEL(forces_subset)(&held, &nb, active, n_local, &opt, &bad);
     if (code != MODEL_C(OK)) fail(MODEL(error_string)(code));
 
     /* rank 0 gathers every array of the locals, by id, and writes them */
@@ -276,7 +272,7 @@ int main(int argc, char **argv)
         printf("host_mpi: %zu particles on %d ranks\n", n_all, size);
     }
     free(gathered), free(counts_all), free(mine_rows), free(back), free(results), free(offsets);
-    free(indices), free(in), free(out), free(rows), free(counts), free(ids), free(all);
+    free(indices), free(active), free(in), free(out), free(rows), free(counts), free(ids), free(all);
     release(&held);
     release(&mine);
     MPI_Finalize();
