@@ -242,3 +242,48 @@ def test_the_c_answers_the_kernel_reach_and_the_box_a_host_builds_its_halo_from(
     assert geo.support == float(eqs.kernel_support)
     out = ffi.new("double[]", 2)
     assert lib.sound_wave_2d_box(out, out, ffi.NULL) == lib.SOUND_WAVE_2D_ERR_NULL
+
+
+@pytest.mark.parametrize("scene_name", ["sod", "sound_wave_2d"])
+def test_each_stage_of_a_subset_gives_the_active_their_full_results_and_leaves_the_rest(scene_name):
+    """NAME_density_subset and NAME_forces_subset on the first k particles against
+    both stages on all of them (the same lists): equal for the active ones, the
+    others' outputs untouched (a sentinel stays)."""
+    pytest.importorskip("scipy", reason="the mpi extra (scipy's cKDTree) is not installed")
+    from test_mpi import columns
+
+    from lagrange2c.parallel.halo import Geometry, candidate_lists
+    from lagrange2c.parallel.stages import Stages
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    scene = get(scene_name)
+    state = scene.initial(12 if scene.dimension == 2 else 40)
+    model = scene_model(scene, state)
+    cols, eqs = columns(state, model, 1.0), model.equations
+    stages = Stages(model.compiled, 1, 1e-14)
+    n = len(cols["m"])
+    k = n // 3
+    geo = Geometry.of_compiled(model.compiled)
+    x = np.stack([cols[a] for a in "xyz"[:eqs.dimension]], axis=1)
+    offsets, indices = candidate_lists(geo, x, np.asarray(cols["h"]) * 1.3, n)
+    outputs = [a.name for a in eqs.arrays if a.role == "output"]
+    runs = []
+    for n_active in (None, k):
+        arrays = {a: np.array(cols[a], float) if a in cols else np.zeros(n) for a in stages.arrays}
+        for name in outputs:
+            arrays[name][:] = -1.0
+        p, keep = stages.particles(arrays, n)
+        nb, keep_nb = stages.neighbours(offsets, indices)
+        assert stages.run("density", p, nb, n_active) == (0, -1)
+        if n_active:  # (the passive ones' density results, as a host's exchange gives them)
+            for name in ("rho", "drho_dt", "omega", "h"):
+                if name in arrays:
+                    arrays[name][k:] = runs[0][name][k:]
+        assert stages.run("forces", p, nb, n_active) == (0, -1)
+        runs.append(arrays)
+    full, part = runs
+    for name in outputs:
+        np.testing.assert_allclose(part[name][:k], full[name][:k], rtol=1e-13, atol=1e-13, err_msg=name)
+        if name not in ("rho", "drho_dt", "omega"):
+            assert np.all(part[name][k:] == -1.0), name
