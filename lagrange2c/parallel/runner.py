@@ -21,6 +21,7 @@ from lagrange2c.errors import EvaluationError, Lagrange2cError, NotSupportedErro
 from lagrange2c.fileio import write_atomically
 from lagrange2c.parallel.integrator import DistributedIntegrator
 from lagrange2c.run.jit import BuildOptions, build
+from lagrange2c.run.modelcache import ModelInterface
 from lagrange2c.run.runtime import CompiledModel
 from lagrange2c.simulate.driver import run_scene
 
@@ -99,7 +100,7 @@ def run_scene_distributed(comm, scene, **kwargs):
     made = []
 
     def integrator(compiled, cols, **kw):
-        comm.bcast(("setup", (compiled.equations, compiled.source, options, kw)))
+        comm.bcast(("setup", (_full_equations(compiled.equations), compiled.source, options, kw)))
         made.append(RootIntegrator(DistributedIntegrator(comm, compiled, cols, **kw)))
         return made[0]
 
@@ -121,6 +122,13 @@ def run_scene_distributed(comm, scene, **kwargs):
         raise
     finally:
         comm.bcast(("close", closing))
+
+
+def _full_equations(eqs):
+    """Equations that can travel: a model-cache interface holds its derivation as a
+    closure, which pickle cannot send; its full equations (derived now, on a warm
+    cache) can, and the other ranks emit the same C from them."""
+    return eqs.full() if isinstance(eqs, ModelInterface) and eqs.full is not None else eqs
 
 
 def _add_to_summary_file(path: Path, extra: dict):
