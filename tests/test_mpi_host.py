@@ -40,7 +40,7 @@ def test_the_c_mpi_host_on_2_ranks_evaluates_as_the_serial_run_to_1e_12(tmp_path
     model = load(example(MODEL))
     eqs = model.equations
     model.write_c(tmp_path)
-    flags = ["-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-O2"]
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-O0"]  # (-O0: compiles 4x faster)
     subprocess.run(["mpicc", *flags, f"-I{ROOT / 'examples' / 'embed'}", f"-I{tmp_path}",
                     f"-DMODEL_NAME={MODEL}", f"-DMODEL_UPPER={MODEL.upper()}", str(HOST),
                     str(tmp_path / f"{MODEL}.c"), "-lm", "-o", str(tmp_path / "host_mpi")],
