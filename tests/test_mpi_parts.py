@@ -82,6 +82,33 @@ def test_candidate_lists_hold_exactly_the_pairs_either_kernel_reaches(periodic):
     assert need[:n_local].sum() > 10 * n_local  # (the lists are not trivial)
 
 
+@pytest.mark.parametrize("periodic", [(True, True), (False, False)])
+def test_with_one_full_layer_the_ghosts_a_local_reaches_get_complete_rows_and_the_rest_stay_alone(periodic):
+    pytest.importorskip("scipy", reason="the mpi extra (scipy's cKDTree) is not installed")
+    from lagrange2c.parallel.halo import Geometry, candidate_lists
+
+    rng = np.random.default_rng(6)
+    n, n_local = 400, 150
+    x = rng.random((n, 2))
+    x = x[np.argsort(x[:, 0])]  # (the locals: a slab, the ghosts beside it)
+    h = 0.02 * rng.uniform(0.4, 3.0, n)
+    geo = Geometry(2, periodic, (0, 0), (1, 1), 2.0)
+    (offsets, indices), (d_offsets, d_indices) = candidate_lists(geo, x, h, n_local, full_layers=1)
+    d = np.abs(x[:, None, :] - x[None, :, :])
+    d = np.where(np.array(periodic), np.minimum(d, 1 - d), d)
+    reach = 2.0 * h * (1 + 1e-9)
+    need = np.sqrt((d * d).sum(-1)) <= np.maximum(reach[:, None], reach[None, :])
+    inner = need[:n_local].any(axis=0)
+    assert n_local + 20 < inner.sum() < n - 20  # (ghosts in both layers)
+    for i in range(n):
+        want = np.flatnonzero(need[i]) if inner[i] else [i]
+        assert np.array_equal(indices[offsets[i]:offsets[i + 1]], want), i
+        if i >= n_local:  # the density stage's lists: the ghosts alone
+            assert list(d_indices[d_offsets[i]:d_offsets[i + 1]]) == [i]
+        else:
+            assert np.array_equal(d_indices[d_offsets[i]:d_offsets[i + 1]], want)
+
+
 def test_each_stage_reads_of_a_ghost_what_the_passes_say():
     from lagrange2c.parallel.fields import ghost_fields
     from lagrange2c.simulate.driver import scene_model
@@ -96,17 +123,51 @@ def test_each_stage_reads_of_a_ghost_what_the_passes_say():
     assert {"rho", "omega", "h", "drho_dt"} <= set(fields.density_outputs)
 
 
-def test_a_force_stage_neighbour_sum_read_at_j_is_refused_for_distributed_runs():
+def test_a_gradient_of_the_force_stage_read_at_j_deepens_the_halo_to_two_kernel_reaches():
     """The default sod's reconstructed viscosity reads a gradient pass of the force
-    stage at j: two stages cannot send it, so a distributed run says so up front."""
+    stage at j: the ghosts of the first layer compute it again, from a second."""
+    from lagrange2c.parallel.fields import ghost_fields
+
+    eqs = _sod_equations()
+    fields = ghost_fields(eqs)
+    assert fields.recomputed == ("grad_vx_x",) and fields.layers == 2
+    # what the gradient reads of i and j on a ghost: inputs and the density stage's results
+    assert {"vx", "x", "m", "rho", "omega", "h"} <= set(fields.forces)
+    assert set(fields.forces) <= set(fields.inputs) | set(fields.density_outputs)
+
+
+def test_a_gradient_made_of_another_gradient_read_at_j_is_refused_for_distributed_runs():
+    """A second gradient pass that reads the first at j would need a halo three
+    kernels deep: refused up front.  (Built from sod's own passes: a copy of its
+    gradient pass reading grad_vx_x_j where the original reads vx_j.)"""
+    import dataclasses
+
     from lagrange2c.errors import NotSupportedError
     from lagrange2c.parallel.fields import ghost_fields
+
+    eqs = _sod_equations()
+    k = next(i for i, ps in enumerate(eqs.passes) if ps.name == "gradient_pass")
+    grad = eqs.passes[k]
+    vx_j = next(s for a in grad.pair + grad.sums for s in a.expr.free_symbols if s.name == "vx_j")
+    grad_j = vx_j.func("grad_vx_x_j", **vx_j.assumptions0)
+
+    def swapped(assignments):
+        return tuple(dataclasses.replace(a, expr=a.expr.subs(vx_j, grad_j)) for a in assignments)
+
+    nested = dataclasses.replace(grad, name="gradient_of_gradient_pass", pair=swapped(grad.pair),
+                                 sums=swapped(grad.sums))
+    assert "grad_vx_x_j" in {s.name for a in nested.pair + nested.sums for s in a.expr.free_symbols}
+    deeper = dataclasses.replace(eqs, passes=eqs.passes[:k + 1] + (nested,) + eqs.passes[k + 1:])
+    with pytest.raises(NotSupportedError, match="one such level"):
+        ghost_fields(deeper)
+
+
+def _sod_equations():
     from lagrange2c.simulate.driver import scene_model
     from lagrange2c.simulate.scenes import get
 
     scene = get("sod")
-    with pytest.raises(NotSupportedError, match="density stage"):
-        ghost_fields(scene_model(scene, scene.initial(8)).equations)
+    return scene_model(scene, scene.initial(8)).equations
 
 
 def test_a_model_with_an_all_pairs_potential_is_refused_for_distributed_runs():
@@ -136,3 +197,93 @@ def test_a_serial_process_runs_scenes_serially_and_a_rank_without_mpi4py_says_wh
     monkeypatch.setitem(sys.modules, "mpi4py", None)  # (import mpi4py now fails)
     with pytest.raises(NotSupportedError, match=r"pip install 'lagrange2c\[mpi\]'"):
         scene_runner(serial)
+
+
+def test_the_header_lists_what_each_stage_reads_of_a_ghost_as_ghost_fields_does():
+    import re
+
+    from lagrange2c.emit.codegen import emit
+    from lagrange2c.parallel.fields import ghost_fields
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    for scene_name, layers in (("sod", 2), ("sod_classic", 1)):
+        scene = get(scene_name)
+        eqs = scene_model(scene, scene.initial(8)).equations
+        header, f = emit(eqs).header, ghost_fields(eqs)
+        macros = {m[0]: tuple(re.findall(r"X\((\w+)\)", m[1]))
+                  for m in re.findall(r"#define SOD_GHOST_(\w+)\(X\)(.*)", header)}
+        assert macros == {"INPUTS": f.inputs, "DENSITY_READS": f.density, "DENSITY_OUTPUTS": f.density_outputs,
+                          "FORCE_READS": f.forces, "RECOMPUTED": f.recomputed}
+        assert f"#define SOD_HALO_LAYERS {layers}\n" in header and f.layers == layers
+
+
+def test_a_model_a_halo_cannot_serve_says_so_in_its_header_with_zero_layers():
+    import lagrange2c
+    from lagrange2c.emit.codegen import emit
+
+    header = emit(lagrange2c.load(ROOT / "examples" / "self_gravitating_blob_3d.toml").equations).header
+    assert "#define SELF_GRAVITATING_BLOB_3D_HALO_LAYERS 0\n" in header
+    assert "_GHOST_INPUTS" not in header
+
+
+def test_the_c_answers_the_kernel_reach_and_the_box_a_host_builds_its_halo_from():
+    from lagrange2c.parallel.halo import Geometry
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    scene = get("sound_wave_2d")  # (periodic on both axes)
+    model = scene_model(scene, scene.initial(8))
+    eqs, lib, ffi = model.equations, model.compiled.lib, model.compiled.ffi
+    assert lib.sound_wave_2d_kernel_reach(0.25) == float(eqs.kernel_support) * 0.25
+    geo = Geometry.of_compiled(model.compiled)
+    assert list(geo.periodic) == list(eqs.periodic) == [True, True]
+    assert list(geo.lower) == list(eqs.box_lower) and list(geo.size) == list(eqs.box_size)
+    assert geo.support == float(eqs.kernel_support)
+    out = ffi.new("double[]", 2)
+    assert lib.sound_wave_2d_box(out, out, ffi.NULL) == lib.SOUND_WAVE_2D_ERR_NULL
+
+
+@pytest.mark.parametrize("scene_name", ["sod", "sound_wave_2d"])
+def test_each_stage_of_a_subset_gives_the_active_their_full_results_and_leaves_the_rest(scene_name):
+    """NAME_density_subset and NAME_forces_subset on the first k particles against
+    both stages on all of them (the same lists): equal for the active ones, the
+    others' outputs untouched (a sentinel stays)."""
+    pytest.importorskip("scipy", reason="the mpi extra (scipy's cKDTree) is not installed")
+    from test_mpi import columns
+
+    from lagrange2c.parallel.halo import Geometry, candidate_lists
+    from lagrange2c.parallel.stages import Stages
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    scene = get(scene_name)
+    state = scene.initial(12 if scene.dimension == 2 else 40)
+    model = scene_model(scene, state)
+    cols, eqs = columns(state, model, 1.0), model.equations
+    stages = Stages(model.compiled, 1, 1e-14)
+    n = len(cols["m"])
+    k = n // 3
+    geo = Geometry.of_compiled(model.compiled)
+    x = np.stack([cols[a] for a in "xyz"[:eqs.dimension]], axis=1)
+    offsets, indices = candidate_lists(geo, x, np.asarray(cols["h"]) * 1.3, n)
+    outputs = [a.name for a in eqs.arrays if a.role == "output"]
+    runs = []
+    for n_active in (None, k):
+        arrays = {a: np.array(cols[a], float) if a in cols else np.zeros(n) for a in stages.arrays}
+        for name in outputs:
+            arrays[name][:] = -1.0
+        p, keep = stages.particles(arrays, n)
+        nb, keep_nb = stages.neighbours(offsets, indices)
+        assert stages.run("density", p, nb, n_active) == (0, -1)
+        if n_active:  # (the passive ones' density results, as a host's exchange gives them)
+            for name in ("rho", "drho_dt", "omega", "h"):
+                if name in arrays:
+                    arrays[name][k:] = runs[0][name][k:]
+        assert stages.run("forces", p, nb, n_active) == (0, -1)
+        runs.append(arrays)
+    full, part = runs
+    for name in outputs:
+        np.testing.assert_allclose(part[name][:k], full[name][:k], rtol=1e-13, atol=1e-13, err_msg=name)
+        if name not in ("rho", "drho_dt", "omega"):
+            assert np.all(part[name][k:] == -1.0), name

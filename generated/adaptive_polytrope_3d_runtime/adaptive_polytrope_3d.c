@@ -758,16 +758,54 @@ int adaptive_polytrope_3d_evaluate_neighbours(const adaptive_polytrope_3d_partic
     return status ? status : adaptive_polytrope_3d_evaluate_with(p, nb, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int adaptive_polytrope_3d_evaluate_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
-                                         const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
-                                         size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int adaptive_polytrope_3d_subset_stages(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                                const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                                                int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
     if (nactive == 0) return ADAPTIVE_POLYTROPE_3D_OK;
     const int status = nb ? adaptive_polytrope_3d_check_neighbours(p, nb, error_index) : ADAPTIVE_POLYTROPE_3D_OK;
     if (status) return status;
+    /* (increasing: no particle twice, so no two threads share one) */
     const int checked = l2c_check_active(p->n, active, nactive, error_index);
-    return checked ? checked
-                   : adaptive_polytrope_3d_evaluate_with(p, nb, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES,
-                                                          active, nactive, error_index);
+    return checked ? checked : adaptive_polytrope_3d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int adaptive_polytrope_3d_evaluate_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                         const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                                         size_t *error_index)
+{
+    return adaptive_polytrope_3d_subset_stages(p, nb, active, nactive, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY | ADAPTIVE_POLYTROPE_3D_STAGE_FORCES,
+                                                 error_index);
+}
+
+int adaptive_polytrope_3d_density_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                        const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                                        size_t *error_index)
+{
+    return adaptive_polytrope_3d_subset_stages(p, nb, active, nactive, opt, ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY, error_index);
+}
+
+int adaptive_polytrope_3d_forces_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                                       const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                                       size_t *error_index)
+{
+    return adaptive_polytrope_3d_subset_stages(p, nb, active, nactive, opt, ADAPTIVE_POLYTROPE_3D_STAGE_FORCES, error_index);
+}
+
+double adaptive_polytrope_3d_kernel_reach(double h)
+{
+    return ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h;
+}
+
+int adaptive_polytrope_3d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
+    for (int a = 0; a < 3; ++a) {
+        lower[a] = adaptive_polytrope_3d_geometry.box_lower[a];
+        size[a] = adaptive_polytrope_3d_geometry.box_size[a];
+        periodic[a] = adaptive_polytrope_3d_geometry.periodic[a];
+    }
+    return ADAPTIVE_POLYTROPE_3D_OK;
 }

@@ -144,6 +144,26 @@ int adaptive_polytrope_3d_density(const adaptive_polytrope_3d_particles *p, cons
 int adaptive_polytrope_3d_forces(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
                       const adaptive_polytrope_3d_options *opt, size_t *error_index);
 
+/* Each stage of the particles active[0..nactive) alone, as adaptive_polytrope_3d_evaluate_subset
+ * (the others are read as neighbours and left as they are): a distributed host
+ * solves only its own particles' density, and computes forces for them alone,
+ * while a force-stage pass that a later pass reads at j (a gradient) runs for every
+ * particle given, so that ghosts with complete lists have it too. */
+int adaptive_polytrope_3d_density_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                              const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                              size_t *error_index);
+int adaptive_polytrope_3d_forces_subset(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_neighbours *nb,
+                             const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
+                             size_t *error_index);
+
+/* For hosts that build their own halos and neighbour lists: the kernel's reach at
+ * smoothing length h (ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h), and the box: lower corner, size
+ * and periodic flag of each of the 3 axes (on an open axis, periodic 0: lower
+ * and size then bound nothing).
+ * adaptive_polytrope_3d_box returns ERR_NULL if an argument is NULL. */
+double adaptive_polytrope_3d_kernel_reach(double h);
+int adaptive_polytrope_3d_box(double *lower, double *size, int *periodic);
+
 /* A static string naming a return code. */
 const char *adaptive_polytrope_3d_error_string(int code);
 
@@ -161,6 +181,23 @@ int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t 
 /* The run-time parameters as X(name, default) in the order of adaptive_polytrope_3d_parameters,
  * e.g. #define SHOW(n, v) printf(#n " = %g\n", prm.n);  ADAPTIVE_POLYTROPE_3D_PARAMETERS(SHOW) */
 #define ADAPTIVE_POLYTROPE_3D_PARAMETERS(ADAPTIVE_POLYTROPE_3D_X) ADAPTIVE_POLYTROPE_3D_X(K, 1.0) ADAPTIVE_POLYTROPE_3D_X(gamma, 1.6666666666666667)
+
+/* What a distributed host exchanges of its ghost particles (docs/embedding.md,
+ * "Distributed hosts"), as X-macro lists of the arrays of adaptive_polytrope_3d_particles
+ * (ARRAYS: all of them; RECOMPUTED: of the C's internal arrays):
+ * INPUTS sent before adaptive_polytrope_3d_density, DENSITY_OUTPUTS (the owners' results) before
+ * adaptive_polytrope_3d_forces; DENSITY_READS and FORCE_READS what each stage reads of a
+ * neighbour; RECOMPUTED the force stage's own neighbour sums that it reads at j,
+ * which the ghosts within kernel reach compute again from a halo HALO_LAYERS kernel
+ * reaches deep. */
+#define ADAPTIVE_POLYTROPE_3D_HALO_LAYERS 1
+#define ADAPTIVE_POLYTROPE_3D_ARRAYS(X) X(x) X(y) X(z) X(vx) X(vy) X(vz) X(m) X(h) X(rho) X(drho_dt) X(omega) X(ax) X(ay) X(az) X(pressure) X(du_dt) X(energy) /* every member */
+#define ADAPTIVE_POLYTROPE_3D_GHOST_INPUTS(X) X(x) X(y) X(z) X(vx) X(vy) X(vz) X(m) X(h)
+#define ADAPTIVE_POLYTROPE_3D_GHOST_DENSITY_READS(X) X(m) X(vx) X(vy) X(vz) X(x) X(y) X(z)
+#define ADAPTIVE_POLYTROPE_3D_GHOST_DENSITY_OUTPUTS(X) X(drho_dt) X(h) X(omega) X(rho)
+#define ADAPTIVE_POLYTROPE_3D_GHOST_FORCE_READS(X) X(drho_dt) X(h) X(m) X(omega) X(rho) X(vx) X(vy) X(vz) X(x) X(y) X(z)
+#define ADAPTIVE_POLYTROPE_3D_GHOST_RECOMPUTED(X)
+
 #define ADAPTIVE_POLYTROPE_3D_ABI_CHECK() \
     adaptive_polytrope_3d_check_abi(ADAPTIVE_POLYTROPE_3D_ABI_VERSION, ADAPTIVE_POLYTROPE_3D_FIELDS, sizeof(adaptive_polytrope_3d_particles), \
                                     sizeof(adaptive_polytrope_3d_options), 0)

@@ -935,16 +935,54 @@ int pair_once_polytrope_3d_evaluate_neighbours(const pair_once_polytrope_3d_part
     return status ? status : pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int pair_once_polytrope_3d_evaluate_subset(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
-                                          const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
-                                          size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int pair_once_polytrope_3d_subset_stages(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
+                                                 const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
+                                                 int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return PAIR_ONCE_POLYTROPE_3D_ERR_NULL;
     if (nactive == 0) return PAIR_ONCE_POLYTROPE_3D_OK;
     const int status = nb ? pair_once_polytrope_3d_check_neighbours(p, nb, error_index) : PAIR_ONCE_POLYTROPE_3D_OK;
     if (status) return status;
+    /* (increasing: no particle twice, so no two threads share one) */
     const int checked = l2c_check_active(p->n, active, nactive, error_index);
-    return checked ? checked
-                   : pair_once_polytrope_3d_evaluate_with(p, nb, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES,
-                                                           active, nactive, error_index);
+    return checked ? checked : pair_once_polytrope_3d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int pair_once_polytrope_3d_evaluate_subset(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
+                                          const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
+                                          size_t *error_index)
+{
+    return pair_once_polytrope_3d_subset_stages(p, nb, active, nactive, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY | PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES,
+                                                  error_index);
+}
+
+int pair_once_polytrope_3d_density_subset(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
+                                         const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
+                                         size_t *error_index)
+{
+    return pair_once_polytrope_3d_subset_stages(p, nb, active, nactive, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY, error_index);
+}
+
+int pair_once_polytrope_3d_forces_subset(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
+                                        const size_t *active, size_t nactive, const pair_once_polytrope_3d_options *opt,
+                                        size_t *error_index)
+{
+    return pair_once_polytrope_3d_subset_stages(p, nb, active, nactive, opt, PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES, error_index);
+}
+
+double pair_once_polytrope_3d_kernel_reach(double h)
+{
+    return PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h;
+}
+
+int pair_once_polytrope_3d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return PAIR_ONCE_POLYTROPE_3D_ERR_NULL;
+    for (int a = 0; a < 3; ++a) {
+        lower[a] = pair_once_polytrope_3d_geometry.box_lower[a];
+        size[a] = pair_once_polytrope_3d_geometry.box_size[a];
+        periodic[a] = pair_once_polytrope_3d_geometry.periodic[a];
+    }
+    return PAIR_ONCE_POLYTROPE_3D_OK;
 }

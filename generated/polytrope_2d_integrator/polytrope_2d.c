@@ -579,18 +579,56 @@ int polytrope_2d_evaluate_neighbours(const polytrope_2d_particles *p, const poly
     return status ? status : polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int polytrope_2d_evaluate_subset(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
-                                const size_t *active, size_t nactive, const polytrope_2d_options *opt,
-                                size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int polytrope_2d_subset_stages(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                                       const size_t *active, size_t nactive, const polytrope_2d_options *opt,
+                                       int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return POLYTROPE_2D_ERR_NULL;
     if (nactive == 0) return POLYTROPE_2D_OK;
     const int status = nb ? polytrope_2d_check_neighbours(p, nb, error_index) : POLYTROPE_2D_OK;
     if (status) return status;
+    /* (increasing: no particle twice, so no two threads share one) */
     const int checked = l2c_check_active(p->n, active, nactive, error_index);
-    return checked ? checked
-                   : polytrope_2d_evaluate_with(p, nb, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES,
-                                                 active, nactive, error_index);
+    return checked ? checked : polytrope_2d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int polytrope_2d_evaluate_subset(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                                const size_t *active, size_t nactive, const polytrope_2d_options *opt,
+                                size_t *error_index)
+{
+    return polytrope_2d_subset_stages(p, nb, active, nactive, opt, POLYTROPE_2D_STAGE_DENSITY | POLYTROPE_2D_STAGE_FORCES,
+                                        error_index);
+}
+
+int polytrope_2d_density_subset(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                               const size_t *active, size_t nactive, const polytrope_2d_options *opt,
+                               size_t *error_index)
+{
+    return polytrope_2d_subset_stages(p, nb, active, nactive, opt, POLYTROPE_2D_STAGE_DENSITY, error_index);
+}
+
+int polytrope_2d_forces_subset(const polytrope_2d_particles *p, const polytrope_2d_neighbours *nb,
+                              const size_t *active, size_t nactive, const polytrope_2d_options *opt,
+                              size_t *error_index)
+{
+    return polytrope_2d_subset_stages(p, nb, active, nactive, opt, POLYTROPE_2D_STAGE_FORCES, error_index);
+}
+
+double polytrope_2d_kernel_reach(double h)
+{
+    return POLYTROPE_2D_KERNEL_SUPPORT * h;
+}
+
+int polytrope_2d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return POLYTROPE_2D_ERR_NULL;
+    for (int a = 0; a < 2; ++a) {
+        lower[a] = polytrope_2d_geometry.box_lower[a];
+        size[a] = polytrope_2d_geometry.box_size[a];
+        periodic[a] = polytrope_2d_geometry.periodic[a];
+    }
+    return POLYTROPE_2D_OK;
 }
 
 /* ---- Time integration (emitted for scenes only) ----------------------------

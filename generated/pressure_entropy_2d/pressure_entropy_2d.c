@@ -601,16 +601,54 @@ int pressure_entropy_2d_evaluate_neighbours(const pressure_entropy_2d_particles 
     return status ? status : pressure_entropy_2d_evaluate_with(p, nb, opt, PRESSURE_ENTROPY_2D_STAGE_DENSITY | PRESSURE_ENTROPY_2D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int pressure_entropy_2d_evaluate_subset(const pressure_entropy_2d_particles *p, const pressure_entropy_2d_neighbours *nb,
-                                       const size_t *active, size_t nactive, const pressure_entropy_2d_options *opt,
-                                       size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int pressure_entropy_2d_subset_stages(const pressure_entropy_2d_particles *p, const pressure_entropy_2d_neighbours *nb,
+                                              const size_t *active, size_t nactive, const pressure_entropy_2d_options *opt,
+                                              int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return PRESSURE_ENTROPY_2D_ERR_NULL;
     if (nactive == 0) return PRESSURE_ENTROPY_2D_OK;
     const int status = nb ? pressure_entropy_2d_check_neighbours(p, nb, error_index) : PRESSURE_ENTROPY_2D_OK;
     if (status) return status;
+    /* (increasing: no particle twice, so no two threads share one) */
     const int checked = l2c_check_active(p->n, active, nactive, error_index);
-    return checked ? checked
-                   : pressure_entropy_2d_evaluate_with(p, nb, opt, PRESSURE_ENTROPY_2D_STAGE_DENSITY | PRESSURE_ENTROPY_2D_STAGE_FORCES,
-                                                        active, nactive, error_index);
+    return checked ? checked : pressure_entropy_2d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int pressure_entropy_2d_evaluate_subset(const pressure_entropy_2d_particles *p, const pressure_entropy_2d_neighbours *nb,
+                                       const size_t *active, size_t nactive, const pressure_entropy_2d_options *opt,
+                                       size_t *error_index)
+{
+    return pressure_entropy_2d_subset_stages(p, nb, active, nactive, opt, PRESSURE_ENTROPY_2D_STAGE_DENSITY | PRESSURE_ENTROPY_2D_STAGE_FORCES,
+                                               error_index);
+}
+
+int pressure_entropy_2d_density_subset(const pressure_entropy_2d_particles *p, const pressure_entropy_2d_neighbours *nb,
+                                      const size_t *active, size_t nactive, const pressure_entropy_2d_options *opt,
+                                      size_t *error_index)
+{
+    return pressure_entropy_2d_subset_stages(p, nb, active, nactive, opt, PRESSURE_ENTROPY_2D_STAGE_DENSITY, error_index);
+}
+
+int pressure_entropy_2d_forces_subset(const pressure_entropy_2d_particles *p, const pressure_entropy_2d_neighbours *nb,
+                                     const size_t *active, size_t nactive, const pressure_entropy_2d_options *opt,
+                                     size_t *error_index)
+{
+    return pressure_entropy_2d_subset_stages(p, nb, active, nactive, opt, PRESSURE_ENTROPY_2D_STAGE_FORCES, error_index);
+}
+
+double pressure_entropy_2d_kernel_reach(double h)
+{
+    return PRESSURE_ENTROPY_2D_KERNEL_SUPPORT * h;
+}
+
+int pressure_entropy_2d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return PRESSURE_ENTROPY_2D_ERR_NULL;
+    for (int a = 0; a < 2; ++a) {
+        lower[a] = pressure_entropy_2d_geometry.box_lower[a];
+        size[a] = pressure_entropy_2d_geometry.box_size[a];
+        periodic[a] = pressure_entropy_2d_geometry.periodic[a];
+    }
+    return PRESSURE_ENTROPY_2D_OK;
 }

@@ -807,16 +807,54 @@ int self_gravitating_blob_3d_evaluate_neighbours(const self_gravitating_blob_3d_
     return status ? status : self_gravitating_blob_3d_evaluate_with(p, nb, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY | SELF_GRAVITATING_BLOB_3D_STAGE_FORCES, NULL, 0, error_index);
 }
 
-int self_gravitating_blob_3d_evaluate_subset(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
-                                            const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
-                                            size_t *error_index)
+/* the stages of the active particles alone (see evaluate_subset) */
+static int self_gravitating_blob_3d_subset_stages(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                                   const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
+                                                   int stages, size_t *error_index)
 {
     if (!p || (!active && nactive > 0)) return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
     if (nactive == 0) return SELF_GRAVITATING_BLOB_3D_OK;
     const int status = nb ? self_gravitating_blob_3d_check_neighbours(p, nb, error_index) : SELF_GRAVITATING_BLOB_3D_OK;
     if (status) return status;
+    /* (increasing: no particle twice, so no two threads share one) */
     const int checked = l2c_check_active(p->n, active, nactive, error_index);
-    return checked ? checked
-                   : self_gravitating_blob_3d_evaluate_with(p, nb, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY | SELF_GRAVITATING_BLOB_3D_STAGE_FORCES,
-                                                             active, nactive, error_index);
+    return checked ? checked : self_gravitating_blob_3d_evaluate_with(p, nb, opt, stages, active, nactive, error_index);
+}
+
+int self_gravitating_blob_3d_evaluate_subset(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                            const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
+                                            size_t *error_index)
+{
+    return self_gravitating_blob_3d_subset_stages(p, nb, active, nactive, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY | SELF_GRAVITATING_BLOB_3D_STAGE_FORCES,
+                                                    error_index);
+}
+
+int self_gravitating_blob_3d_density_subset(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                           const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
+                                           size_t *error_index)
+{
+    return self_gravitating_blob_3d_subset_stages(p, nb, active, nactive, opt, SELF_GRAVITATING_BLOB_3D_STAGE_DENSITY, error_index);
+}
+
+int self_gravitating_blob_3d_forces_subset(const self_gravitating_blob_3d_particles *p, const self_gravitating_blob_3d_neighbours *nb,
+                                          const size_t *active, size_t nactive, const self_gravitating_blob_3d_options *opt,
+                                          size_t *error_index)
+{
+    return self_gravitating_blob_3d_subset_stages(p, nb, active, nactive, opt, SELF_GRAVITATING_BLOB_3D_STAGE_FORCES, error_index);
+}
+
+double self_gravitating_blob_3d_kernel_reach(double h)
+{
+    return SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h;
+}
+
+int self_gravitating_blob_3d_box(double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
+    for (int a = 0; a < 3; ++a) {
+        lower[a] = self_gravitating_blob_3d_geometry.box_lower[a];
+        size[a] = self_gravitating_blob_3d_geometry.box_size[a];
+        periodic[a] = self_gravitating_blob_3d_geometry.periodic[a];
+    }
+    return SELF_GRAVITATING_BLOB_3D_OK;
 }

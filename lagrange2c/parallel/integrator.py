@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -63,7 +64,7 @@ class DistributedIntegrator:
         self.comm, self.compiled, self.eqs = comm, compiled, compiled.equations
         eqs = self.eqs
         self.fields = ghost_fields(eqs)  # (refuses what a halo cannot serve, before any work)
-        self.geo = Geometry.of(eqs)
+        self.geo = Geometry.of_compiled(compiled)
         self.stages = Stages(compiled, threads, h_tolerance)
         self.names = self.stages.arrays
         self.axes = S.axes(eqs.dimension)
@@ -87,11 +88,12 @@ class DistributedIntegrator:
         self._cut_at = 0
         self._lost = 0.0  # seconds the slowest rank's evaluations exceeded the mean since the last cut
         self._cut_cost = 0.0  # seconds the last re-cut took (decomposition and migration)
-        self._halo = None  # (positions, plan, lists, guesses) of the last rebuild
+        self._halo: tuple | None = None  # (positions, plan, lists, guesses) of the last rebuild
         self._moved = True  # some particle changed rank since the last rebuild
         self.rebuilds = 0  # halos and lists built (the other evaluations reuse the last)
-        self.cuts = None
-        self.frame = None
+        self._reuse_hint: bool | None = None  # the halo serves the next evaluation (all ranks agreed)
+        self.cuts: np.ndarray  # (both set by the first cut, below)
+        self.frame: curve.Frame
         self._decompose(np.ones(n))
 
     # -- decomposition and migration ------------------------------------------------
@@ -146,7 +148,9 @@ class DistributedIntegrator:
         millisecond are noise, and a cut moves many particles)."""
         from mpi4py import MPI
 
-        times = np.array(self.comm.allgather(self.step_compute))
+        stale = self._stale(self._positions(), self.local["h"] * (H_REUSE if self.eqs.adaptive else 1.0))
+        stale, times_of = self._fail("", stale, self.step_compute)
+        times = np.array(times_of)
         self.timers.add("imbalance", float(times.max() - self.step_compute))
         mean = times.mean()
         self._lost += float(times.max() - mean)
@@ -158,20 +162,30 @@ class DistributedIntegrator:
             self._decompose(self.weights)
             self._cut_cost = self.comm.allreduce(time.perf_counter() - start, op=MPI.MAX)
             self._lost = 0.0
-        else:
+        elif stale:
+            # (while the halo still serves, a particle that crossed a cut stays where it
+            # is: the halo follows the particles a rank holds, not its range of the
+            # curve, and the keys and the exchange of a migration cost 8 ms a step of
+            # Sedov's 90 at N = 2304; it moves with the next rebuild)
             self._migrate()
+        else:
+            self._reuse_hint = True  # (the evaluation that follows need not ask again)
 
     # -- one evaluation -------------------------------------------------------------
 
-    def _fail(self, message: str):
-        """Every rank stops with the first failing rank's message, or goes on."""
-        messages = [m for m in self.comm.allgather(message) if m]
+    def _fail(self, message: str, flag: bool = False, value: Any = None) -> tuple[bool, list]:
+        """Every rank stops with the first failing rank's message, or goes on with
+        whether any rank raised ``flag`` and every rank's ``value``: one collective
+        where three would each make a rank wait for the others (each one costs a
+        scheduling round when the ranks share their cores)."""
+        got = self.comm.allgather((message, bool(flag), value))
+        messages = [m for m, _, _ in got if m]
         if messages:
             raise EvaluationError(messages[0])
+        return any(f for _, f, _ in got), [v for _, _, v in got]
 
-    def _check(self, code, bad, n_held, what, allow_not_converged_from=None):
-        if code == 0 or (allow_not_converged_from is not None and code == self.stages.not_converged
-                         and bad >= allow_not_converged_from):
+    def _check(self, code, bad, n_held, what):
+        if code == 0:
             return ""
         ident = self._ghost_ids[bad - self.n_local] if self.n_local <= bad < n_held else \
             (self.ids[bad] if 0 <= bad < self.n_local else None)
@@ -184,20 +198,24 @@ class DistributedIntegrator:
         # the C's own input check, before a non-finite position reaches the curve and the halo
         finite = np.all([np.isfinite(self.local[k]) for k in f.inputs], axis=0) if nl else np.ones(0, bool)
         bad = int(np.argmin(finite)) if not finite.all() else None
-        self._fail(self.stages.message(_error_code(self.stages, "ERR_NONFINITE_INPUT"), self.ids[bad], what)
-                   if bad is not None else "")
         h_start = self.local["h"].copy()
         guess = h_start * (H_MARGIN if eqs.adaptive else 1.0)
         compute = 0.0
         positions = self._positions()
-        reuse = self._reusable(positions, h_start * (H_REUSE if eqs.adaptive else 1.0))
+        hint, self._reuse_hint = self._reuse_hint, None
+        stale = not hint if hint is not None else self._stale(positions,
+                                                              h_start * (H_REUSE if eqs.adaptive else 1.0))
+        code = _error_code(self.stages, "ERR_NONFINITE_INPUT")
+        message = self.stages.message(code, self.ids[bad], what) if bad is not None else ""
+        stale, _ = self._fail(message, stale)
+        reuse = not stale
         for attempt in range(MAX_WIDENINGS):
-            if attempt == 0 and reuse:  # the last lists still hold every pair: re-send the ghosts
-                _, plan, offsets, indices, guess, ghost_guess, density_lists = self._halo
+            if attempt == 0 and reuse and self._halo:  # the last lists still hold every pair: re-send
+                _, plan, offsets, indices, guess, ghost_guess = self._halo
                 sent = plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)])
             else:
                 built = guess * (1 + SKIN)
-                plan = ghost_plan(self.comm, self.geo, positions, built, self.timers)
+                plan = self._ghost_plan(positions, built)
                 sent = plan.send([self.local[k] for k in f.inputs] + [guess, self.ids.astype(float)])
                 ghost_guess = sent[-2]
                 self.rebuilds += 1
@@ -211,30 +229,22 @@ class DistributedIntegrator:
                 with self.timers.timed("neighbours"):
                     x = np.stack([held[a] for a in self.axes], axis=1)
                     reach_of = np.concatenate([built, ghost_guess * (1 + SKIN)])
-                    lists = candidate_lists(self.geo, x, reach_of, nl, ghost_gather=eqs.adaptive)
-                    (offsets, indices), density_lists = lists if eqs.adaptive else (lists, lists)
-                self._halo = (positions, plan, offsets, indices, guess, ghost_guess, density_lists)
+                    # (one set of lists serves both stages: the density stage solves the
+                    # locals alone, and the force stage reads the first layer's complete rows)
+                    lists = candidate_lists(self.geo, x, reach_of, nl, full_layers=f.layers - 1)
+                    offsets, indices = lists[0] if f.layers > 1 else lists
+                self._halo = (positions, plan, offsets, indices, guess, ghost_guess)
                 self._moved = False
             p, keep_p = self.stages.particles(held, nl + ng)
             nb, keep_nb = self.stages.neighbours(offsets, indices)
-            density_nb, keep_dnb = self.stages.neighbours(*density_lists)
             t0 = time.perf_counter()
-            h_held = held["h"].copy()
-            code, bad = self.stages.run("density", p, density_nb)
-            if eqs.adaptive and ng and code not in (0, self.stages.not_converged):
-                # a ghost's solve on a partial neighbourhood can grow its h beyond what the
-                # box allows (ERR_BOX_TOO_SMALL): again with the ghosts alone, whose solves
-                # then fail harmlessly
-                held["h"][:] = h_held
-                code, bad = self.stages.run("density", p, nb)
+            # the locals alone (NAME_density_subset): a ghost's results are its owner's,
+            # and its solve on the partial neighbourhood this rank holds was 40 % of
+            # Sedov's density stage at 2 ranks
+            code, bad = self.stages.run("density", p, nb, nl)
             compute += time.perf_counter() - t0
-            # a ghost's h solve may fail (it has only the neighbours this rank holds): the
-            # C names the first unconverged particle, and the locals come first
-            self._fail(self._check(code, bad, nl + ng, what, nl if eqs.adaptive else None))
-            if not eqs.adaptive:
-                break
             short = held["h"][:nl] > guess
-            if not self.comm.allreduce(bool(short.any()), op=_lor()):
+            if not self._fail(self._check(code, bad, nl + ng, what), eqs.adaptive and bool(short.any()))[0]:
                 break
             guess = np.where(short, held["h"][:nl] * H_MARGIN, guess)
             self.widenings += 1
@@ -246,10 +256,11 @@ class DistributedIntegrator:
             for k, col in zip(f.density_outputs, back):
                 held[k][nl:] = col
         t0 = time.perf_counter()
-        code, bad = self.stages.run("forces", p, nb)
+        code, bad = self.stages.run("forces", p, nb, nl)  # (the locals' forces alone)
         compute += time.perf_counter() - t0
-        self._fail(self._check(code, bad, nl + ng, what))
-        del keep_p, keep_nb, keep_dnb
+        rows = np.diff(offsets[:nl + 1].astype(np.int64))
+        _, costs = self._fail(self._check(code, bad, nl + ng, what), value=(compute, int(rows.sum())))
+        del keep_p, keep_nb
         with self.timers.timed("packing"):
             for k in self.names:
                 self.local[k] = held[k][:nl].copy()
@@ -257,19 +268,30 @@ class DistributedIntegrator:
         self.step_compute = compute
         # a particle's cost: the candidates it visits, at the measured seconds per candidate
         # over all ranks (the ghosts' share of a rank's time is spread over every rank's)
-        rows = np.diff(offsets[:nl + 1].astype(np.int64))
-        spent, visited = np.sum(self.comm.allgather((compute, int(rows.sum()))), axis=0)
+        spent, visited = np.sum(costs, axis=0)
         self.weights = rows * (spent / max(1, visited))
         self.ghosts = ng
         self.evaluations += 1
 
-    def _reusable(self, positions, guess) -> bool:
-        """Whether the last halo and lists serve this evaluation (collective): no particle
-        changed rank since, none moved more than half the skin, and no h needs more
-        than they were built for.  (Extra candidates change no sum: the C skips a pair
-        beyond the kernel before adding anything.)"""
+    def _ghost_plan(self, positions, built) -> Plan:
+        """The halo, ``fields.layers`` kernel reaches deep: each layer beyond the first
+        covers the neighbours of the ghosts of the layers before it (their positions
+        and reaches sent first), so that those ghosts' lists are complete."""
+        plan = ghost_plan(self.comm, self.geo, positions, built, self.timers)
+        for _ in range(self.fields.layers - 1):
+            *x, reach = plan.send([self.local[a] for a in self.axes] + [built])
+            plan = ghost_plan(self.comm, self.geo, positions, built, self.timers,
+                              cover=(np.stack(x, axis=1), reach))
+        return plan
+
+    def _stale(self, positions, guess) -> bool:
+        """Whether the last halo and lists may not serve this evaluation (this rank's
+        part; the halo serves if no rank's is stale): a particle changed rank since,
+        one moved more than half the skin, or an h needs more than they were built for.
+        (Extra candidates change no sum: the C skips a pair beyond the kernel before
+        adding anything.)"""
         if self._halo is None:
-            return False  # (the same on every rank: the first evaluation)
+            return True  # (the same on every rank: the first evaluation)
         built_at, valid = self._halo[0], self._halo[4]
         fits = len(built_at) == len(positions) and bool(np.all(guess <= valid))
         moved = positions - built_at if fits else np.zeros((0, self.geo.dimension))
@@ -279,7 +301,7 @@ class DistributedIntegrator:
         # a pair's lists were built to support * max(g_i, g_j) * (1 + SKIN): each
         # particle moving less than half its own share of the skin keeps every pair in
         far = np.sqrt((moved * moved).sum(axis=1)) > 0.5 * SKIN * self.geo.support * valid if fits else True
-        return not self.comm.allreduce(bool(self._moved or not fits or np.any(far)), op=_lor())
+        return bool(self._moved or not fits or np.any(far))
 
     # -- the step -------------------------------------------------------------------
 
@@ -378,7 +400,7 @@ class DistributedIntegrator:
             return None
         ids = np.concatenate([p[0] for p in parts])
         where = np.argsort(ids)
-        out = {k: np.concatenate([p[1][k] for p in parts])[where] for k in self.names}
+        out: dict[str, Any] = {k: np.concatenate([p[1][k] for p in parts])[where] for k in self.names}
         out.update(totals(self.eqs, out, out))
         for stem in ("", "v", "a"):
             out[stem or "x"] = np.stack([out.pop(stem + ax) for ax in self.axes], axis=1)
@@ -405,12 +427,6 @@ class DistributedIntegrator:
                                   "imbalance_threshold": IMBALANCE_THRESHOLD,
                                   "halo_fraction": sum(r["ghosts"] for r in ranks) / max(1, n),
                                   "per_rank": ranks}}
-
-
-def _lor():
-    from mpi4py import MPI
-
-    return MPI.LOR
 
 
 def _error_code(stages, label: str) -> int:

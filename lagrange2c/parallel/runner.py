@@ -14,12 +14,14 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import Any
 
 from lagrange2c.emit.codegen import emit
 from lagrange2c.errors import EvaluationError, Lagrange2cError, NotSupportedError
 from lagrange2c.fileio import write_atomically
 from lagrange2c.parallel.integrator import DistributedIntegrator
 from lagrange2c.run.jit import BuildOptions, build
+from lagrange2c.run.modelcache import ModelInterface
 from lagrange2c.run.runtime import CompiledModel
 from lagrange2c.simulate.driver import run_scene
 
@@ -62,12 +64,16 @@ def compiled_from(eqs, source, build_options, emitted=None) -> CompiledModel:
 
 def _follow(comm):
     """The other ranks: make rank 0's calls until it closes; its result or error."""
-    dist = None
+    dist: DistributedIntegrator | None = None
     while True:
         what, payload = comm.bcast(None)
         if what == "setup":
             eqs, source, options, kwargs = payload
             dist = DistributedIntegrator(comm, compiled_from(eqs, source, options), None, **kwargs)
+        elif what == "close":
+            return payload
+        elif dist is None:  # (rank 0 sends no other call before the setup)
+            raise Lagrange2cError(f"rank {comm.rank}: {what} before the setup")
         elif what == "advance":
             t_stop, max_steps, clock = payload
             for k, v in clock.items():
@@ -80,8 +86,6 @@ def _follow(comm):
             dist.state()
         elif what == "stats":
             dist.stats()
-        elif what == "close":
-            return payload
 
 
 def run_scene_distributed(comm, scene, **kwargs):
@@ -96,11 +100,11 @@ def run_scene_distributed(comm, scene, **kwargs):
     made = []
 
     def integrator(compiled, cols, **kw):
-        comm.bcast(("setup", (compiled.equations, compiled.source, options, kw)))
+        comm.bcast(("setup", (_full_equations(compiled.equations), compiled.source, options, kw)))
         made.append(RootIntegrator(DistributedIntegrator(comm, compiled, cols, **kw)))
         return made[0]
 
-    closing = ("error", "rank 0 stopped before the run began")
+    closing: tuple[str, Any] = ("error", "rank 0 stopped before the run began")
     try:
         if kwargs.get("device", "cpu") != "cpu":
             raise NotSupportedError("--device cuda runs on one process; a distributed run "
@@ -118,6 +122,13 @@ def run_scene_distributed(comm, scene, **kwargs):
         raise
     finally:
         comm.bcast(("close", closing))
+
+
+def _full_equations(eqs):
+    """Equations that can travel: a model-cache interface holds its derivation as a
+    closure, which pickle cannot send; its full equations (derived now, on a warm
+    cache) can, and the other ranks emit the same C from them."""
+    return eqs.full() if isinstance(eqs, ModelInterface) and eqs.full is not None else eqs
 
 
 def _add_to_summary_file(path: Path, extra: dict):
