@@ -28,6 +28,20 @@
 #define PAIR_ONCE_POLYTROPE_3D_PARALLEL_FOR
 #endif
 
+/* Before each innermost pair loop: `omp simd` with the loop's reductions, so that
+ * its sums vectorise (reassociated: round-off only).  Active with -fopenmp, or with
+ * -fopenmp-simd and L2C_OPENMP_SIMD defined; otherwise the loop is plain C. */
+#if defined(_OPENMP) || defined(L2C_OPENMP_SIMD)
+#define PAIR_ONCE_POLYTROPE_3D_SIMD(directive) _Pragma(directive)
+#else
+#define PAIR_ONCE_POLYTROPE_3D_SIMD(directive)
+#endif
+#ifdef __clang__
+/* a loop clang leaves scalar (a max reduction, or sqrt built without -fno-math-errno)
+ * stays correct; -Werror builds must not fail over it */
+#pragma clang diagnostic ignored "-Wpass-failed"
+#endif
+
 #define PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT 2.0 /* in units of h */
 
 /* What the neighbour search needs of the model (a constant: inlined, the cell
@@ -60,22 +74,30 @@ void pair_once_polytrope_3d_workspace_free(pair_once_polytrope_3d_workspace *ws)
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^3. */
 static inline double pair_once_polytrope_3d_kernel_f(double q)
 {
-    if (q < 1.0) return (3.0/4.0)*(q*q*q) - 3.0/2.0*(q*q) + 1;
-    if (q < 2.0) {
+    /* branch-free, for the vectorised pair loops: q clamped to the support, every
+     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
+    q = q < 2.0 ? q : 2.0;
+    const double piece0 = (3.0/4.0)*(q*q*q) - 3.0/2.0*(q*q) + 1;
+    double piece1;
+    {
         const double s0 = 2 - q;
-        return (1.0/4.0)*(s0*s0*s0);
+        piece1 = (1.0/4.0)*(s0*s0*s0);
     }
-    return 0.0;
+    return q < 1.0 ? piece0 : q < 2.0 ? piece1 : 0.0;
 }
 
 static inline double pair_once_polytrope_3d_kernel_dfdq(double q)
 {
-    if (q < 1.0) return (9.0/4.0)*(q*q) - 3*q;
-    if (q < 2.0) {
+    /* branch-free, for the vectorised pair loops: q clamped to the support, every
+     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
+    q = q < 2.0 ? q : 2.0;
+    const double piece0 = (9.0/4.0)*(q*q) - 3*q;
+    double piece1;
+    {
         const double s0 = 2 - q;
-        return -3.0/4.0*(s0*s0);
+        piece1 = -3.0/4.0*(s0*s0);
     }
-    return 0.0;
+    return q < 1.0 ? piece0 : q < 2.0 ? piece1 : 0.0;
 }
 
 /* Everything one evaluation shares between its passes. */
@@ -165,15 +187,20 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
         double rho_sum_0 = 0.0;
         double drho_dt_sum_0 = 0.0;
         if (ctx->nb) { /* neighbour candidates given by the host */
+            PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
                 const double dx = x_i - p_x[j];
                 const double dy = y_i - p_y[j];
                 const double dz = z_i - p_z[j];
                 const double r2 = dx * dx + dy * dy + dz * dz;
-                if (r2 >= radius_i * radius_i) continue;
+                const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
+                double rho_sum_0_of_j = 0.0;
+                double drho_dt_sum_0_of_j = 0.0;
                 pair_once_polytrope_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
-                                                         p_vy, p_vz, &rho_sum_0, &drho_dt_sum_0);
+                                                         p_vy, p_vz, &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
+                rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
+                drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
             }
         } else {
             const l2c_cells *c = &ctx->cells;
@@ -185,14 +212,19 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                 for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
                     const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                     const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                    PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
                     for (size_t j = row_begin; j < row_end; ++j) {
                         const double dx = x_i - p_x[j];
                         const double dy = y_i - p_y[j];
                         const double dz = z_i - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
-                        if (r2 >= radius_i * radius_i) continue;
+                        const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
+                        double rho_sum_0_of_j = 0.0;
+                        double drho_dt_sum_0_of_j = 0.0;
                         pair_once_polytrope_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
-                                                                 p_vy, p_vz, &rho_sum_0, &drho_dt_sum_0);
+                                                                 p_vy, p_vz, &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
+                        rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
+                        drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
                     }
                 }
             }
@@ -503,20 +535,32 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
         double force_z_sum_0 = 0.0;
         double force_z_sum_1 = 0.0;
         if (ctx->nb) { /* neighbour candidates given by the host */
+            PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
-                if (j == i) continue;
                 const double dx = x_i - p_x[j];
                 const double dy = y_i - p_y[j];
                 const double dz = z_i - p_z[j];
                 const double r2 = dx * dx + dy * dy + dz * dz;
                 const double h_j_cut = p_h[j];
                 const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                if (r2 >= reach_ij * reach_ij) continue;
+                const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
+                double force_x_sum_0_of_j = 0.0;
+                double force_x_sum_1_of_j = 0.0;
+                double force_y_sum_0_of_j = 0.0;
+                double force_y_sum_1_of_j = 0.0;
+                double force_z_sum_0_of_j = 0.0;
+                double force_z_sum_1_of_j = 0.0;
                 pair_once_polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m,
-                                                       ctx_pair_factor0, &force_x_sum_0, &force_x_sum_1,
-                                                       &force_y_sum_0, &force_y_sum_1, &force_z_sum_0,
-                                                       &force_z_sum_1);
+                                                       ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                                       &force_y_sum_0_of_j, &force_y_sum_1_of_j,
+                                                       &force_z_sum_0_of_j, &force_z_sum_1_of_j);
+                force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
+                force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
+                force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
+                force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
+                force_z_sum_0 += pair_out ? 0.0 : force_z_sum_0_of_j;
+                force_z_sum_1 += pair_out ? 0.0 : force_z_sum_1_of_j;
             }
         } else {
             const l2c_cells *c = &ctx->cells;
@@ -528,19 +572,31 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                 for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
                     const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                     const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                    PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
                     for (size_t j = row_begin; j < row_end; ++j) {
-                        if (j == i) continue;
                         const double dx = x_i - p_x[j];
                         const double dy = y_i - p_y[j];
                         const double dz = z_i - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
                         const double h_j_cut = p_h[j];
                         const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                        if (r2 >= reach_ij * reach_ij) continue;
+                        const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
+                        double force_x_sum_0_of_j = 0.0;
+                        double force_x_sum_1_of_j = 0.0;
+                        double force_y_sum_0_of_j = 0.0;
+                        double force_y_sum_1_of_j = 0.0;
+                        double force_z_sum_0_of_j = 0.0;
+                        double force_z_sum_1_of_j = 0.0;
                         pair_once_polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m,
-                                                               ctx_pair_factor0, &force_x_sum_0, &force_x_sum_1,
-                                                               &force_y_sum_0, &force_y_sum_1, &force_z_sum_0,
-                                                               &force_z_sum_1);
+                                                               ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                                               &force_y_sum_0_of_j, &force_y_sum_1_of_j,
+                                                               &force_z_sum_0_of_j, &force_z_sum_1_of_j);
+                        force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
+                        force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
+                        force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
+                        force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
+                        force_z_sum_0 += pair_out ? 0.0 : force_z_sum_0_of_j;
+                        force_z_sum_1 += pair_out ? 0.0 : force_z_sum_1_of_j;
                     }
                 }
             }

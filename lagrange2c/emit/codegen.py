@@ -20,7 +20,7 @@ import jinja2
 import sympy as sp
 
 from lagrange2c import __version__
-from lagrange2c.emit import cprint
+from lagrange2c.emit import cprint, vector
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, comment_text
 from lagrange2c.emit.loopir import (
@@ -753,6 +753,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         box_lower=[_c_double(v) for v in (eqs.box_lower or (0.0,) * d)],
         box_size=[_c_double(v) for v in (eqs.box_size or (0.0,) * d)],
         kernel_functions=_kernel_functions(eqs, printer),
+        vector=eqs.vector,
         cell_split=CELL_SPLIT[d],
         **_simulation_context(eqs),
         density_outputs=density_outputs,
@@ -873,10 +874,11 @@ def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
         for ps, out in zip(eqs.passes, printed)
     ]
     functions = tuple(_pass_functions(eqs, printed))
+    lowered = [vector.pass_function(fn, geometry) if eqs.vector else fn for fn in functions]
     return dict(
         passes=passes,
         once_sums=max((len(out.once.sums) for out in printed if out.once), default=0),
-        pass_functions=["\n".join(cprint.pass_function(fn, geometry)) for fn in functions],
+        pass_functions=["\n".join(cprint.pass_function(fn, geometry)) for fn in lowered],
         # the nodes themselves and the geometry, for the other printers of the loop IR (emit.cuda)
         pass_ir=functions,
         geometry=geometry,

@@ -27,7 +27,7 @@ from lagrange2c.ir.model import Box, ModelSpec, PairPotential, Smoothing
 _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
            "particles", "box", "pair_potentials", "codegen", "continuum"),
-    "codegen": ("pair_loop", "energy"),
+    "codegen": ("pair_loop", "energy", "vector"),
     "pair_potentials": ("name", "potential", "range"),
     "lagrangian": ("density", "definitions", "weight"),
     "kernel": ("name", "expression", "support"),
@@ -278,6 +278,7 @@ def _load(text, source, sha):
                      pair_potentials=_pair_potentials(ld, doc, names, fields, taken),
                      pair_loop=_pair_loop(ld, ld.table(doc, "codegen")),
                      energy_output=_energy_output(ld, ld.table(doc, "codegen")),
+                     vector=_flag(ld, ld.table(doc, "codegen"), "vector", True),
                      source=source, source_sha256=sha, weight=weight)
 
 
@@ -339,9 +340,14 @@ def _pair_loop(ld, t):
 
 
 def _energy_output(ld, t):
-    value = t.get("energy", True)
+    return _flag(ld, t, "energy", True)
+
+
+def _flag(ld, t, key, default):
+    """A true/false key of [codegen]."""
+    value = t.get(key, default)
     if not isinstance(value, bool):
-        raise ld.error(f"must be true or false, got {value!r}"[:120], key="[codegen] energy")
+        raise ld.error(f"must be true or false, got {value!r}"[:120], key=f"[codegen] {key}")
     return value
 
 

@@ -93,6 +93,7 @@ class Equations:
     kernel_support: sp.Expr
     adaptive: bool = False  # h is solved with rho (role "inout")
     pair_loop: PairLoop = "gather"  # ModelSpec.pair_loop
+    vector: bool = True  # ModelSpec.vector
     simulation: Simulation | None = None  # emit the time integrator for a scene
     periodic: tuple[bool, ...] = ()
     box_lower: tuple[float, ...] = ()

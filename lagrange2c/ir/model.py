@@ -109,6 +109,9 @@ class ModelSpec:
     # [codegen] energy = false: no per-particle energy outputs (a host that does not
     # monitor the Hamiltonian); scenes need them for their energy error
     energy_output: bool = True
+    # [codegen] vector: the innermost pair loops branch-free, for the compiler's SIMD
+    # vectoriser (false: the scalar loops, kept for comparison and for hosts)
+    vector: bool = True
     simulation: Simulation | None = None  # set by a scene: emit the time integrator
     source: str = "<string>"  # file name shown in the generated header
     source_sha256: str = ""

@@ -150,11 +150,13 @@ class BuildOptions:
         return self.openmp and _openmp_supported(tuple(_compiler()))
 
     def compile_args(self) -> list[str]:
-        args = ["-std=c99", *self.opt_flags]
+        # -fno-math-errno: sqrt then has no side effect (errno) and vectorises in the
+        # pair loops; no libm result changes.  Without OpenMP, -fopenmp-simd still
+        # honours the pair loops' `omp simd` (see docs/vectorisation.md).
+        args = ["-std=c99", *self.opt_flags, "-fno-math-errno"]
         if self.march_native:
             args.append("-march=native")
-        if self._use_openmp():
-            args.append("-fopenmp")
+        args += ["-fopenmp"] if self._use_openmp() else ["-fopenmp-simd", "-DL2C_OPENMP_SIMD"]
         return args + list(self.extra_flags)
 
     def link_args(self) -> list[str]:
