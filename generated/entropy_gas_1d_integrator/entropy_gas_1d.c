@@ -28,20 +28,6 @@
 #define ENTROPY_GAS_1D_PARALLEL_FOR
 #endif
 
-/* Before each innermost pair loop: `omp simd` with the loop's reductions, so that
- * its sums vectorise (reassociated: round-off only).  Active with -fopenmp, or with
- * -fopenmp-simd and L2C_OPENMP_SIMD defined; otherwise the loop is plain C. */
-#if defined(_OPENMP) || defined(L2C_OPENMP_SIMD)
-#define ENTROPY_GAS_1D_SIMD(directive) _Pragma(directive)
-#else
-#define ENTROPY_GAS_1D_SIMD(directive)
-#endif
-#ifdef __clang__
-/* a loop clang leaves scalar (a max reduction, or sqrt built without -fno-math-errno)
- * stays correct; -Werror builds must not fail over it */
-#pragma clang diagnostic ignored "-Wpass-failed"
-#endif
-
 #define ENTROPY_GAS_1D_KERNEL_SUPPORT 3.0 /* in units of h */
 
 /* What the neighbour search needs of the model (a constant: inlined, the cell
@@ -74,48 +60,37 @@ void entropy_gas_1d_workspace_free(entropy_gas_1d_workspace *ws)
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^1. */
 static inline double entropy_gas_1d_kernel_f(double q)
 {
-    /* branch-free, for the vectorised pair loops: q clamped to the support, every
-     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
-    q = q < 3.0 ? q : 3.0;
-    double piece0;
-    {
+    if (q < 1.0) {
         const double s0 = 3 - q;
         const double s1 = 2 - q;
         const double s2 = 1 - q;
-        piece0 = (s0*s0*s0*s0*s0) - 6*(s1*s1*s1*s1*s1) + 15*(s2*s2*s2*s2*s2);
+        return (s0*s0*s0*s0*s0) - 6*(s1*s1*s1*s1*s1) + 15*(s2*s2*s2*s2*s2);
     }
-    double piece1;
-    {
+    if (q < 2.0) {
         const double s0 = 3 - q;
         const double s1 = 2 - q;
-        piece1 = (s0*s0*s0*s0*s0) - 6*(s1*s1*s1*s1*s1);
+        return (s0*s0*s0*s0*s0) - 6*(s1*s1*s1*s1*s1);
     }
-    double piece2;
-    {
+    if (q < 3.0) {
         const double s0 = 3 - q;
-        piece2 = (s0*s0*s0*s0*s0);
+        return (s0*s0*s0*s0*s0);
     }
-    return q < 1.0 ? piece0 : q < 2.0 ? piece1 : q < 3.0 ? piece2 : 0.0;
+    return 0.0;
 }
 
 static inline double entropy_gas_1d_kernel_dfdq(double q)
 {
-    /* branch-free, for the vectorised pair loops: q clamped to the support, every
-     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
-    q = q < 3.0 ? q : 3.0;
-    const double piece0 = -10*q*(5*(q*q*q) - 12*(q*q) + 12);
-    double piece1;
-    {
+    if (q < 1.0) return -10*q*(5*(q*q*q) - 12*(q*q) + 12);
+    if (q < 2.0) {
         const double s0 = 3 - q;
         const double s1 = 2 - q;
-        piece1 = -5*(s0*s0*s0*s0) + 30*(s1*s1*s1*s1);
+        return -5*(s0*s0*s0*s0) + 30*(s1*s1*s1*s1);
     }
-    double piece2;
-    {
+    if (q < 3.0) {
         const double s0 = 3 - q;
-        piece2 = -5*(s0*s0*s0*s0);
+        return -5*(s0*s0*s0*s0);
     }
-    return q < 1.0 ? piece0 : q < 2.0 ? piece1 : q < 3.0 ? piece2 : 0.0;
+    return 0.0;
 }
 
 /* Everything one evaluation shares between its passes. */
@@ -230,20 +205,13 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
             drho_dh_sum_1 = 0.0;
             drho_dt_sum_0 = 0.0;
             if (ctx->nb) { /* neighbour candidates given by the host */
-                ENTROPY_GAS_1D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
                 for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                     const size_t j = ctx->nb->indices[kj];
                     const double dx = x_i - p_x[j];
                     const double r2 = dx * dx;
-                    const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                    double rho_sum_0_of_j = 0.0;
-                    double drho_dh_sum_1_of_j = 0.0;
-                    double drho_dt_sum_0_of_j = 0.0;
-                    entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0_of_j,
-                                                     &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                    rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                    drho_dh_sum_1 += pair_out ? 0.0 : drho_dh_sum_1_of_j;
-                    drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
+                    if (r2 >= radius_i * radius_i) continue;
+                    entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0, &drho_dh_sum_1,
+                                                     &drho_dt_sum_0);
                 }
             } else {
                 const l2c_cells *c = &ctx->cells;
@@ -253,19 +221,12 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
                 o[0] = 0;
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                ENTROPY_GAS_1D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
                 for (size_t j = row_begin; j < row_end; ++j) {
                     const double dx = x_i - p_x[j];
                     const double r2 = dx * dx;
-                    const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                    double rho_sum_0_of_j = 0.0;
-                    double drho_dh_sum_1_of_j = 0.0;
-                    double drho_dt_sum_0_of_j = 0.0;
-                    entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0_of_j,
-                                                     &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                    rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                    drho_dh_sum_1 += pair_out ? 0.0 : drho_dh_sum_1_of_j;
-                    drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
+                    if (r2 >= radius_i * radius_i) continue;
+                    entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0, &drho_dh_sum_1,
+                                                     &drho_dt_sum_0);
                 }
             }
             t0 = 1.0/h_i;
@@ -512,29 +473,19 @@ static double entropy_gas_1d_dissipation_pass(const entropy_gas_1d_context *ctx)
         double heating_sum_1 = 0.0;
         double vsig_max_acc = 0.0;
         if (ctx->nb) { /* neighbour candidates given by the host */
-            ENTROPY_GAS_1D_SIMD("omp simd reduction(+:viscosity_x_sum_0,heating_sum_0,heating_sum_1) reduction(max:vsig_max_acc)")
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
+                if (j == i) continue;
                 const double dx = x_i - p_x[j];
                 const double r2 = dx * dx;
                 const double h_j_cut = p_h[j];
                 const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                double viscosity_x_sum_0_of_j = 0.0;
-                double heating_sum_0_of_j = 0.0;
-                double heating_sum_1_of_j = 0.0;
-                double vsig_max_acc_of_j = -HUGE_VAL;
+                if (r2 >= reach_ij * reach_ij) continue;
                 entropy_gas_1d_dissipation_pass_pair(j, dx, factor0_i, factor1_i, factor2_i, inv_h_i, pressure_i,
                                                      sound_speed_i, u_i, vx_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                      ctx_pair_factor1, ctx_pair_factor2, ctx_pair_factor3,
-                                                     ctx_pair_factor4, p_sound_speed, p_vx,
-                                                     &viscosity_x_sum_0_of_j, &heating_sum_0_of_j,
-                                                     &heating_sum_1_of_j, &vsig_max_acc_of_j);
-                viscosity_x_sum_0 += pair_out ? 0.0 : viscosity_x_sum_0_of_j;
-                heating_sum_0 += pair_out ? 0.0 : heating_sum_0_of_j;
-                heating_sum_1 += pair_out ? 0.0 : heating_sum_1_of_j;
-                const double vsig_max_acc_in = pair_out ? -HUGE_VAL : vsig_max_acc_of_j;
-                vsig_max_acc = vsig_max_acc_in > vsig_max_acc ? vsig_max_acc_in : vsig_max_acc;
+                                                     ctx_pair_factor4, p_sound_speed, p_vx, &viscosity_x_sum_0,
+                                                     &heating_sum_0, &heating_sum_1, &vsig_max_acc);
             }
         } else {
             const l2c_cells *c = &ctx->cells;
@@ -555,56 +506,36 @@ static double entropy_gas_1d_dissipation_pass(const entropy_gas_1d_context *ctx)
                     const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
                     const double reach_cell = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_cell;
                     if (d2_0 >= reach_cell * reach_cell) continue;
-                    ENTROPY_GAS_1D_SIMD("omp simd reduction(+:viscosity_x_sum_0,heating_sum_0,heating_sum_1) reduction(max:vsig_max_acc)")
                     for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
+                        if (j == i) continue;
                         const double dx = x_i - p_x[j];
                         const double r2 = dx * dx;
                         const double h_j_cut = p_h[j];
                         const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                        const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                        double viscosity_x_sum_0_of_j = 0.0;
-                        double heating_sum_0_of_j = 0.0;
-                        double heating_sum_1_of_j = 0.0;
-                        double vsig_max_acc_of_j = -HUGE_VAL;
+                        if (r2 >= reach_ij * reach_ij) continue;
                         entropy_gas_1d_dissipation_pass_pair(j, dx, factor0_i, factor1_i, factor2_i, inv_h_i, pressure_i,
                                                              sound_speed_i, u_i, vx_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                              ctx_pair_factor1, ctx_pair_factor2, ctx_pair_factor3,
-                                                             ctx_pair_factor4, p_sound_speed, p_vx,
-                                                             &viscosity_x_sum_0_of_j, &heating_sum_0_of_j,
-                                                             &heating_sum_1_of_j, &vsig_max_acc_of_j);
-                        viscosity_x_sum_0 += pair_out ? 0.0 : viscosity_x_sum_0_of_j;
-                        heating_sum_0 += pair_out ? 0.0 : heating_sum_0_of_j;
-                        heating_sum_1 += pair_out ? 0.0 : heating_sum_1_of_j;
-                        const double vsig_max_acc_in = pair_out ? -HUGE_VAL : vsig_max_acc_of_j;
-                        vsig_max_acc = vsig_max_acc_in > vsig_max_acc ? vsig_max_acc_in : vsig_max_acc;
+                                                             ctx_pair_factor4, p_sound_speed, p_vx, &viscosity_x_sum_0,
+                                                             &heating_sum_0, &heating_sum_1, &vsig_max_acc);
                     }
                 }
             } else {
                 o[0] = 0;
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                ENTROPY_GAS_1D_SIMD("omp simd reduction(+:viscosity_x_sum_0,heating_sum_0,heating_sum_1) reduction(max:vsig_max_acc)")
                 for (size_t j = row_begin; j < row_end; ++j) {
+                    if (j == i) continue;
                     const double dx = x_i - p_x[j];
                     const double r2 = dx * dx;
                     const double h_j_cut = p_h[j];
                     const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                    const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                    double viscosity_x_sum_0_of_j = 0.0;
-                    double heating_sum_0_of_j = 0.0;
-                    double heating_sum_1_of_j = 0.0;
-                    double vsig_max_acc_of_j = -HUGE_VAL;
+                    if (r2 >= reach_ij * reach_ij) continue;
                     entropy_gas_1d_dissipation_pass_pair(j, dx, factor0_i, factor1_i, factor2_i, inv_h_i, pressure_i,
                                                          sound_speed_i, u_i, vx_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                          ctx_pair_factor1, ctx_pair_factor2, ctx_pair_factor3,
-                                                         ctx_pair_factor4, p_sound_speed, p_vx,
-                                                         &viscosity_x_sum_0_of_j, &heating_sum_0_of_j,
-                                                         &heating_sum_1_of_j, &vsig_max_acc_of_j);
-                    viscosity_x_sum_0 += pair_out ? 0.0 : viscosity_x_sum_0_of_j;
-                    heating_sum_0 += pair_out ? 0.0 : heating_sum_0_of_j;
-                    heating_sum_1 += pair_out ? 0.0 : heating_sum_1_of_j;
-                    const double vsig_max_acc_in = pair_out ? -HUGE_VAL : vsig_max_acc_of_j;
-                    vsig_max_acc = vsig_max_acc_in > vsig_max_acc ? vsig_max_acc_in : vsig_max_acc;
+                                                         ctx_pair_factor4, p_sound_speed, p_vx, &viscosity_x_sum_0,
+                                                         &heating_sum_0, &heating_sum_1, &vsig_max_acc);
                 }
             }
         }
@@ -679,20 +610,16 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
         double force_x_sum_0 = 0.0;
         double force_x_sum_1 = 0.0;
         if (ctx->nb) { /* neighbour candidates given by the host */
-            ENTROPY_GAS_1D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1)")
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
+                if (j == i) continue;
                 const double dx = x_i - p_x[j];
                 const double r2 = dx * dx;
                 const double h_j_cut = p_h[j];
                 const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                double force_x_sum_0_of_j = 0.0;
-                double force_x_sum_1_of_j = 0.0;
+                if (r2 >= reach_ij * reach_ij) continue;
                 entropy_gas_1d_force_pass_pair(j, dx, inv_h_i, p_m, ctx_pair_factor5, ctx_pair_factor6,
-                                               &force_x_sum_0_of_j, &force_x_sum_1_of_j);
-                force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
+                                               &force_x_sum_0, &force_x_sum_1);
             }
         } else {
             const l2c_cells *c = &ctx->cells;
@@ -713,38 +640,30 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                     const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
                     const double reach_cell = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_cell;
                     if (d2_0 >= reach_cell * reach_cell) continue;
-                    ENTROPY_GAS_1D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1)")
                     for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
+                        if (j == i) continue;
                         const double dx = x_i - p_x[j];
                         const double r2 = dx * dx;
                         const double h_j_cut = p_h[j];
                         const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                        const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                        double force_x_sum_0_of_j = 0.0;
-                        double force_x_sum_1_of_j = 0.0;
+                        if (r2 >= reach_ij * reach_ij) continue;
                         entropy_gas_1d_force_pass_pair(j, dx, inv_h_i, p_m, ctx_pair_factor5, ctx_pair_factor6,
-                                                       &force_x_sum_0_of_j, &force_x_sum_1_of_j);
-                        force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                        force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
+                                                       &force_x_sum_0, &force_x_sum_1);
                     }
                 }
             } else {
                 o[0] = 0;
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                ENTROPY_GAS_1D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1)")
                 for (size_t j = row_begin; j < row_end; ++j) {
+                    if (j == i) continue;
                     const double dx = x_i - p_x[j];
                     const double r2 = dx * dx;
                     const double h_j_cut = p_h[j];
                     const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                    const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                    double force_x_sum_0_of_j = 0.0;
-                    double force_x_sum_1_of_j = 0.0;
+                    if (r2 >= reach_ij * reach_ij) continue;
                     entropy_gas_1d_force_pass_pair(j, dx, inv_h_i, p_m, ctx_pair_factor5, ctx_pair_factor6,
-                                                   &force_x_sum_0_of_j, &force_x_sum_1_of_j);
-                    force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                    force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
+                                                   &force_x_sum_0, &force_x_sum_1);
                 }
             }
         }

@@ -28,20 +28,6 @@
 #define GRAVITY_COLUMN_2D_PARALLEL_FOR
 #endif
 
-/* Before each innermost pair loop: `omp simd` with the loop's reductions, so that
- * its sums vectorise (reassociated: round-off only).  Active with -fopenmp, or with
- * -fopenmp-simd and L2C_OPENMP_SIMD defined; otherwise the loop is plain C. */
-#if defined(_OPENMP) || defined(L2C_OPENMP_SIMD)
-#define GRAVITY_COLUMN_2D_SIMD(directive) _Pragma(directive)
-#else
-#define GRAVITY_COLUMN_2D_SIMD(directive)
-#endif
-#ifdef __clang__
-/* a loop clang leaves scalar (a max reduction, or sqrt built without -fno-math-errno)
- * stays correct; -Werror builds must not fail over it */
-#pragma clang diagnostic ignored "-Wpass-failed"
-#endif
-
 #define GRAVITY_COLUMN_2D_KERNEL_SUPPORT 2.0 /* in units of h */
 
 /* What the neighbour search needs of the model (a constant: inlined, the cell
@@ -74,30 +60,22 @@ void gravity_column_2d_workspace_free(gravity_column_2d_workspace *ws)
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^2. */
 static inline double gravity_column_2d_kernel_f(double q)
 {
-    /* branch-free, for the vectorised pair loops: q clamped to the support, every
-     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
-    q = q < 2.0 ? q : 2.0;
-    const double piece0 = (3.0/4.0)*(q*q*q) - 3.0/2.0*(q*q) + 1;
-    double piece1;
-    {
+    if (q < 1.0) return (3.0/4.0)*(q*q*q) - 3.0/2.0*(q*q) + 1;
+    if (q < 2.0) {
         const double s0 = 2 - q;
-        piece1 = (1.0/4.0)*(s0*s0*s0);
+        return (1.0/4.0)*(s0*s0*s0);
     }
-    return q < 1.0 ? piece0 : q < 2.0 ? piece1 : 0.0;
+    return 0.0;
 }
 
 static inline double gravity_column_2d_kernel_dfdq(double q)
 {
-    /* branch-free, for the vectorised pair loops: q clamped to the support, every
-     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
-    q = q < 2.0 ? q : 2.0;
-    const double piece0 = (9.0/4.0)*(q*q) - 3*q;
-    double piece1;
-    {
+    if (q < 1.0) return (9.0/4.0)*(q*q) - 3*q;
+    if (q < 2.0) {
         const double s0 = 2 - q;
-        piece1 = -3.0/4.0*(s0*s0);
+        return -3.0/4.0*(s0*s0);
     }
-    return q < 1.0 ? piece0 : q < 2.0 ? piece1 : 0.0;
+    return 0.0;
 }
 
 /* Everything one evaluation shares between its passes. */
@@ -177,19 +155,14 @@ static double gravity_column_2d_density_pass(const gravity_column_2d_context *ct
         double rho_sum_0 = 0.0;
         double drho_dt_sum_0 = 0.0;
         if (ctx->nb) { /* neighbour candidates given by the host */
-            GRAVITY_COLUMN_2D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
                 const double dx = x_i - p_x[j];
                 const double dy = y_i - p_y[j];
                 const double r2 = dx * dx + dy * dy;
-                const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                double rho_sum_0_of_j = 0.0;
-                double drho_dt_sum_0_of_j = 0.0;
+                if (r2 >= radius_i * radius_i) continue;
                 gravity_column_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy,
-                                                    &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
-                rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
+                                                    &rho_sum_0, &drho_dt_sum_0);
             }
         } else {
             const l2c_cells *c = &ctx->cells;
@@ -200,18 +173,13 @@ static double gravity_column_2d_density_pass(const gravity_column_2d_context *ct
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                GRAVITY_COLUMN_2D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
                 for (size_t j = row_begin; j < row_end; ++j) {
                     const double dx = x_i - p_x[j];
                     const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
-                    const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                    double rho_sum_0_of_j = 0.0;
-                    double drho_dt_sum_0_of_j = 0.0;
+                    if (r2 >= radius_i * radius_i) continue;
                     gravity_column_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy,
-                                                        &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
-                    rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                    drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
+                                                        &rho_sum_0, &drho_dt_sum_0);
                 }
             }
         }
@@ -348,26 +316,17 @@ static double gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
         double force_y_sum_0 = 0.0;
         double force_y_sum_1 = 0.0;
         if (ctx->nb) { /* neighbour candidates given by the host */
-            GRAVITY_COLUMN_2D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1)")
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
+                if (j == i) continue;
                 const double dx = x_i - p_x[j];
                 const double dy = y_i - p_y[j];
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
                 const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                double force_x_sum_0_of_j = 0.0;
-                double force_x_sum_1_of_j = 0.0;
-                double force_y_sum_0_of_j = 0.0;
-                double force_y_sum_1_of_j = 0.0;
+                if (r2 >= reach_ij * reach_ij) continue;
                 gravity_column_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                  &force_x_sum_0_of_j, &force_x_sum_1_of_j, &force_y_sum_0_of_j,
-                                                  &force_y_sum_1_of_j);
-                force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
+                                                  &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);
             }
         } else {
             const l2c_cells *c = &ctx->cells;
@@ -378,25 +337,16 @@ static double gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                GRAVITY_COLUMN_2D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1)")
                 for (size_t j = row_begin; j < row_end; ++j) {
+                    if (j == i) continue;
                     const double dx = x_i - p_x[j];
                     const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
                     const double h_j_cut = p_h[j];
                     const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                    const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                    double force_x_sum_0_of_j = 0.0;
-                    double force_x_sum_1_of_j = 0.0;
-                    double force_y_sum_0_of_j = 0.0;
-                    double force_y_sum_1_of_j = 0.0;
+                    if (r2 >= reach_ij * reach_ij) continue;
                     gravity_column_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                      &force_x_sum_0_of_j, &force_x_sum_1_of_j, &force_y_sum_0_of_j,
-                                                      &force_y_sum_1_of_j);
-                    force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                    force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                    force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                    force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
+                                                      &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);
                 }
             }
         }

@@ -36,6 +36,8 @@
 #else
 #define PAIR_ONCE_POLYTROPE_3D_SIMD(directive)
 #endif
+/* The candidates within reach a buffer holds before the vector loop over them runs. */
+#define PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK 128
 #ifdef __clang__
 /* a loop clang leaves scalar (a max reduction, or sqrt built without -fno-math-errno)
  * stays correct; -Werror builds must not fail over it */
@@ -186,47 +188,90 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
         const double radius_i = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h_i;
         double rho_sum_0 = 0.0;
         double drho_dt_sum_0 = 0.0;
-        if (ctx->nb) { /* neighbour candidates given by the host */
-            PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-            for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                const size_t j = ctx->nb->indices[kj];
-                const double dx = x_i - p_x[j];
-                const double dy = y_i - p_y[j];
-                const double dz = z_i - p_z[j];
-                const double r2 = dx * dx + dy * dy + dz * dz;
-                const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                double rho_sum_0_of_j = 0.0;
-                double drho_dt_sum_0_of_j = 0.0;
-                pair_once_polytrope_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
-                                                         p_vy, p_vz, &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
-                rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
-            }
-        } else {
-            const l2c_cells *c = &ctx->cells;
-            const l2c_geometry *geometry = &pair_once_polytrope_3d_geometry;
-            long first[3], last[3], o[3];
-            l2c_cell_range(geometry, c, i, radius_i, first, last);
-            o[0] = 0;
-            for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                    const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                    const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                    PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-                    for (size_t j = row_begin; j < row_end; ++j) {
-                        const double dx = x_i - p_x[j];
-                        const double dy = y_i - p_y[j];
-                        const double dz = z_i - p_z[j];
-                        const double r2 = dx * dx + dy * dy + dz * dz;
-                        const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                        double rho_sum_0_of_j = 0.0;
-                        double drho_dt_sum_0_of_j = 0.0;
-                        pair_once_polytrope_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
-                                                                 p_vy, p_vz, &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
-                        rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                        drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
+        { /* the candidates within reach, buffered for the vector loop */
+            size_t held = 0; /* candidates in the buffer */
+            size_t held_j[PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK];
+            if (ctx->nb) { /* neighbour candidates given by the host */
+                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                    const size_t j = ctx->nb->indices[kj];
+                    const double dx = x_i - p_x[j];
+                    const double dy = y_i - p_y[j];
+                    const double dz = z_i - p_z[j];
+                    const double r2 = dx * dx + dy * dy + dz * dz;
+                    held_j[held] = j;
+                    held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                    if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
+                        PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
+                        for (size_t k = 0; k < held; ++k) {
+                            const size_t j_k = held_j[k];
+                            const double dx_k = x_i - p_x[j_k];
+                            const double dy_k = y_i - p_y[j_k];
+                            const double dz_k = z_i - p_z[j_k];
+                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                            double rho_sum_0_of_j = 0.0;
+                            double drho_dt_sum_0_of_j = 0.0;
+                            pair_once_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                                     p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                                     &drho_dt_sum_0_of_j);
+                            rho_sum_0 += rho_sum_0_of_j;
+                            drho_dt_sum_0 += drho_dt_sum_0_of_j;
+                        }
+                        held = 0;
                     }
                 }
+            } else {
+                const l2c_cells *c = &ctx->cells;
+                const l2c_geometry *geometry = &pair_once_polytrope_3d_geometry;
+                long first[3], last[3], o[3];
+                l2c_cell_range(geometry, c, i, radius_i, first, last);
+                o[0] = 0;
+                for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                    for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                        const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                        const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                        for (size_t j = row_begin; j < row_end; ++j) {
+                            const double dx = x_i - p_x[j];
+                            const double dy = y_i - p_y[j];
+                            const double dz = z_i - p_z[j];
+                            const double r2 = dx * dx + dy * dy + dz * dz;
+                            held_j[held] = j;
+                            held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                            if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
+                                PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
+                                for (size_t k = 0; k < held; ++k) {
+                                    const size_t j_k = held_j[k];
+                                    const double dx_k = x_i - p_x[j_k];
+                                    const double dy_k = y_i - p_y[j_k];
+                                    const double dz_k = z_i - p_z[j_k];
+                                    const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                    double rho_sum_0_of_j = 0.0;
+                                    double drho_dt_sum_0_of_j = 0.0;
+                                    pair_once_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                                             p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                                             &drho_dt_sum_0_of_j);
+                                    rho_sum_0 += rho_sum_0_of_j;
+                                    drho_dt_sum_0 += drho_dt_sum_0_of_j;
+                                }
+                                held = 0;
+                            }
+                        }
+                    }
+                }
+            }
+            PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
+            for (size_t k = 0; k < held; ++k) {
+                const size_t j_k = held_j[k];
+                const double dx_k = x_i - p_x[j_k];
+                const double dy_k = y_i - p_y[j_k];
+                const double dz_k = z_i - p_z[j_k];
+                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                double rho_sum_0_of_j = 0.0;
+                double drho_dt_sum_0_of_j = 0.0;
+                pair_once_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                         p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                         &drho_dt_sum_0_of_j);
+                rho_sum_0 += rho_sum_0_of_j;
+                drho_dt_sum_0 += drho_dt_sum_0_of_j;
             }
         }
         const double rho_i = 0.31830988618379067*(inv_h_i*inv_h_i*inv_h_i)*rho_sum_0;
@@ -534,71 +579,121 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
         double force_y_sum_1 = 0.0;
         double force_z_sum_0 = 0.0;
         double force_z_sum_1 = 0.0;
-        if (ctx->nb) { /* neighbour candidates given by the host */
+        { /* the candidates within reach, buffered for the vector loop */
+            size_t held = 0; /* candidates in the buffer */
+            size_t held_j[PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK];
+            if (ctx->nb) { /* neighbour candidates given by the host */
+                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                    const size_t j = ctx->nb->indices[kj];
+                    const double dx = x_i - p_x[j];
+                    const double dy = y_i - p_y[j];
+                    const double dz = z_i - p_z[j];
+                    const double r2 = dx * dx + dy * dy + dz * dz;
+                    const double h_j_cut = p_h[j];
+                    const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                    held_j[held] = j;
+                    held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                    if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
+                        PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+                        for (size_t k = 0; k < held; ++k) {
+                            const size_t j_k = held_j[k];
+                            const double dx_k = x_i - p_x[j_k];
+                            const double dy_k = y_i - p_y[j_k];
+                            const double dz_k = z_i - p_z[j_k];
+                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                            double force_x_sum_0_of_j = 0.0;
+                            double force_x_sum_1_of_j = 0.0;
+                            double force_y_sum_0_of_j = 0.0;
+                            double force_y_sum_1_of_j = 0.0;
+                            double force_z_sum_0_of_j = 0.0;
+                            double force_z_sum_1_of_j = 0.0;
+                            pair_once_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                                   ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                                                   &force_y_sum_0_of_j, &force_y_sum_1_of_j,
+                                                                   &force_z_sum_0_of_j, &force_z_sum_1_of_j);
+                            force_x_sum_0 += force_x_sum_0_of_j;
+                            force_x_sum_1 += force_x_sum_1_of_j;
+                            force_y_sum_0 += force_y_sum_0_of_j;
+                            force_y_sum_1 += force_y_sum_1_of_j;
+                            force_z_sum_0 += force_z_sum_0_of_j;
+                            force_z_sum_1 += force_z_sum_1_of_j;
+                        }
+                        held = 0;
+                    }
+                }
+            } else {
+                const l2c_cells *c = &ctx->cells;
+                const l2c_geometry *geometry = &pair_once_polytrope_3d_geometry;
+                long first[3], last[3], o[3];
+                l2c_cell_range(geometry, c, i, c->reach, first, last);
+                o[0] = 0;
+                for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                    for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                        const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                        const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                        for (size_t j = row_begin; j < row_end; ++j) {
+                            const double dx = x_i - p_x[j];
+                            const double dy = y_i - p_y[j];
+                            const double dz = z_i - p_z[j];
+                            const double r2 = dx * dx + dy * dy + dz * dz;
+                            const double h_j_cut = p_h[j];
+                            const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                            held_j[held] = j;
+                            held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                            if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
+                                PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+                                for (size_t k = 0; k < held; ++k) {
+                                    const size_t j_k = held_j[k];
+                                    const double dx_k = x_i - p_x[j_k];
+                                    const double dy_k = y_i - p_y[j_k];
+                                    const double dz_k = z_i - p_z[j_k];
+                                    const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                    double force_x_sum_0_of_j = 0.0;
+                                    double force_x_sum_1_of_j = 0.0;
+                                    double force_y_sum_0_of_j = 0.0;
+                                    double force_y_sum_1_of_j = 0.0;
+                                    double force_z_sum_0_of_j = 0.0;
+                                    double force_z_sum_1_of_j = 0.0;
+                                    pair_once_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                                           ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                                                           &force_y_sum_0_of_j, &force_y_sum_1_of_j,
+                                                                           &force_z_sum_0_of_j, &force_z_sum_1_of_j);
+                                    force_x_sum_0 += force_x_sum_0_of_j;
+                                    force_x_sum_1 += force_x_sum_1_of_j;
+                                    force_y_sum_0 += force_y_sum_0_of_j;
+                                    force_y_sum_1 += force_y_sum_1_of_j;
+                                    force_z_sum_0 += force_z_sum_0_of_j;
+                                    force_z_sum_1 += force_z_sum_1_of_j;
+                                }
+                                held = 0;
+                            }
+                        }
+                    }
+                }
+            }
             PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-            for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                const size_t j = ctx->nb->indices[kj];
-                const double dx = x_i - p_x[j];
-                const double dy = y_i - p_y[j];
-                const double dz = z_i - p_z[j];
-                const double r2 = dx * dx + dy * dy + dz * dz;
-                const double h_j_cut = p_h[j];
-                const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
+            for (size_t k = 0; k < held; ++k) {
+                const size_t j_k = held_j[k];
+                const double dx_k = x_i - p_x[j_k];
+                const double dy_k = y_i - p_y[j_k];
+                const double dz_k = z_i - p_z[j_k];
+                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
                 double force_x_sum_0_of_j = 0.0;
                 double force_x_sum_1_of_j = 0.0;
                 double force_y_sum_0_of_j = 0.0;
                 double force_y_sum_1_of_j = 0.0;
                 double force_z_sum_0_of_j = 0.0;
                 double force_z_sum_1_of_j = 0.0;
-                pair_once_polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m,
+                pair_once_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
                                                        ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
                                                        &force_y_sum_0_of_j, &force_y_sum_1_of_j,
                                                        &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
-                force_z_sum_0 += pair_out ? 0.0 : force_z_sum_0_of_j;
-                force_z_sum_1 += pair_out ? 0.0 : force_z_sum_1_of_j;
-            }
-        } else {
-            const l2c_cells *c = &ctx->cells;
-            const l2c_geometry *geometry = &pair_once_polytrope_3d_geometry;
-            long first[3], last[3], o[3];
-            l2c_cell_range(geometry, c, i, c->reach, first, last);
-            o[0] = 0;
-            for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                    const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                    const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                    PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                    for (size_t j = row_begin; j < row_end; ++j) {
-                        const double dx = x_i - p_x[j];
-                        const double dy = y_i - p_y[j];
-                        const double dz = z_i - p_z[j];
-                        const double r2 = dx * dx + dy * dy + dz * dz;
-                        const double h_j_cut = p_h[j];
-                        const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                        const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                        double force_x_sum_0_of_j = 0.0;
-                        double force_x_sum_1_of_j = 0.0;
-                        double force_y_sum_0_of_j = 0.0;
-                        double force_y_sum_1_of_j = 0.0;
-                        double force_z_sum_0_of_j = 0.0;
-                        double force_z_sum_1_of_j = 0.0;
-                        pair_once_polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m,
-                                                               ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                               &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                               &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                        force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                        force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                        force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                        force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
-                        force_z_sum_0 += pair_out ? 0.0 : force_z_sum_0_of_j;
-                        force_z_sum_1 += pair_out ? 0.0 : force_z_sum_1_of_j;
-                    }
-                }
+                force_x_sum_0 += force_x_sum_0_of_j;
+                force_x_sum_1 += force_x_sum_1_of_j;
+                force_y_sum_0 += force_y_sum_0_of_j;
+                force_y_sum_1 += force_y_sum_1_of_j;
+                force_z_sum_0 += force_z_sum_0_of_j;
+                force_z_sum_1 += force_z_sum_1_of_j;
             }
         }
         const double t5 = 0.31830988618379067*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i)/m_i;

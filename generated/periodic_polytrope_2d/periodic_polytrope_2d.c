@@ -28,20 +28,6 @@
 #define PERIODIC_POLYTROPE_2D_PARALLEL_FOR
 #endif
 
-/* Before each innermost pair loop: `omp simd` with the loop's reductions, so that
- * its sums vectorise (reassociated: round-off only).  Active with -fopenmp, or with
- * -fopenmp-simd and L2C_OPENMP_SIMD defined; otherwise the loop is plain C. */
-#if defined(_OPENMP) || defined(L2C_OPENMP_SIMD)
-#define PERIODIC_POLYTROPE_2D_SIMD(directive) _Pragma(directive)
-#else
-#define PERIODIC_POLYTROPE_2D_SIMD(directive)
-#endif
-#ifdef __clang__
-/* a loop clang leaves scalar (a max reduction, or sqrt built without -fno-math-errno)
- * stays correct; -Werror builds must not fail over it */
-#pragma clang diagnostic ignored "-Wpass-failed"
-#endif
-
 #define PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT 3.0 /* in units of h */
 
 /* What the neighbour search needs of the model (a constant: inlined, the cell
@@ -74,48 +60,37 @@ void periodic_polytrope_2d_workspace_free(periodic_polytrope_2d_workspace *ws)
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^2. */
 static inline double periodic_polytrope_2d_kernel_f(double q)
 {
-    /* branch-free, for the vectorised pair loops: q clamped to the support, every
-     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
-    q = q < 3.0 ? q : 3.0;
-    double piece0;
-    {
+    if (q < 1.0) {
         const double s0 = 3 - q;
         const double s1 = 2 - q;
         const double s2 = 1 - q;
-        piece0 = (s0*s0*s0*s0*s0) - 6*(s1*s1*s1*s1*s1) + 15*(s2*s2*s2*s2*s2);
+        return (s0*s0*s0*s0*s0) - 6*(s1*s1*s1*s1*s1) + 15*(s2*s2*s2*s2*s2);
     }
-    double piece1;
-    {
+    if (q < 2.0) {
         const double s0 = 3 - q;
         const double s1 = 2 - q;
-        piece1 = (s0*s0*s0*s0*s0) - 6*(s1*s1*s1*s1*s1);
+        return (s0*s0*s0*s0*s0) - 6*(s1*s1*s1*s1*s1);
     }
-    double piece2;
-    {
+    if (q < 3.0) {
         const double s0 = 3 - q;
-        piece2 = (s0*s0*s0*s0*s0);
+        return (s0*s0*s0*s0*s0);
     }
-    return q < 1.0 ? piece0 : q < 2.0 ? piece1 : q < 3.0 ? piece2 : 0.0;
+    return 0.0;
 }
 
 static inline double periodic_polytrope_2d_kernel_dfdq(double q)
 {
-    /* branch-free, for the vectorised pair loops: q clamped to the support, every
-     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
-    q = q < 3.0 ? q : 3.0;
-    const double piece0 = -10*q*(5*(q*q*q) - 12*(q*q) + 12);
-    double piece1;
-    {
+    if (q < 1.0) return -10*q*(5*(q*q*q) - 12*(q*q) + 12);
+    if (q < 2.0) {
         const double s0 = 3 - q;
         const double s1 = 2 - q;
-        piece1 = -5*(s0*s0*s0*s0) + 30*(s1*s1*s1*s1);
+        return -5*(s0*s0*s0*s0) + 30*(s1*s1*s1*s1);
     }
-    double piece2;
-    {
+    if (q < 3.0) {
         const double s0 = 3 - q;
-        piece2 = -5*(s0*s0*s0*s0);
+        return -5*(s0*s0*s0*s0);
     }
-    return q < 1.0 ? piece0 : q < 2.0 ? piece1 : q < 3.0 ? piece2 : 0.0;
+    return 0.0;
 }
 
 /* Everything one evaluation shares between its passes. */
@@ -217,7 +192,6 @@ static double periodic_polytrope_2d_density_pass(const periodic_polytrope_2d_con
             drho_dh_sum_1 = 0.0;
             drho_dt_sum_0 = 0.0;
             if (ctx->nb) { /* neighbour candidates given by the host */
-                PERIODIC_POLYTROPE_2D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
                 for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                     const size_t j = ctx->nb->indices[kj];
                     double dx = x_i - p_x[j];
@@ -225,15 +199,9 @@ static double periodic_polytrope_2d_density_pass(const periodic_polytrope_2d_con
                     double dy = y_i - p_y[j];
                     dy -= 1.0 * floor(dy / 1.0 + 0.5);
                     const double r2 = dx * dx + dy * dy;
-                    const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                    double rho_sum_0_of_j = 0.0;
-                    double drho_dh_sum_1_of_j = 0.0;
-                    double drho_dt_sum_0_of_j = 0.0;
+                    if (r2 >= radius_i * radius_i) continue;
                     periodic_polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy,
-                                                            &rho_sum_0_of_j, &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                    rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                    drho_dh_sum_1 += pair_out ? 0.0 : drho_dh_sum_1_of_j;
-                    drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
+                                                            &rho_sum_0, &drho_dh_sum_1, &drho_dt_sum_0);
                 }
             } else {
                 const l2c_cells *c = &ctx->cells;
@@ -248,20 +216,13 @@ static double periodic_polytrope_2d_density_pass(const periodic_polytrope_2d_con
                     const int nseg = l2c_row_images(geometry, c, o, first[0], last[0], seg_begin, seg_end, seg_shift);
                     for (int s = 0; s < nseg; ++s) {
                         const double x_img = x_i - seg_shift[s];
-                        PERIODIC_POLYTROPE_2D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
                         for (size_t j = seg_begin[s]; j < seg_end[s]; ++j) {
                             const double dx = x_img - p_x[j];
                             const double dy = y_img - p_y[j];
                             const double r2 = dx * dx + dy * dy;
-                            const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                            double rho_sum_0_of_j = 0.0;
-                            double drho_dh_sum_1_of_j = 0.0;
-                            double drho_dt_sum_0_of_j = 0.0;
+                            if (r2 >= radius_i * radius_i) continue;
                             periodic_polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy,
-                                                                    &rho_sum_0_of_j, &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                            rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                            drho_dh_sum_1 += pair_out ? 0.0 : drho_dh_sum_1_of_j;
-                            drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
+                                                                    &rho_sum_0, &drho_dh_sum_1, &drho_dt_sum_0);
                         }
                     }
                 }
@@ -422,9 +383,9 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
         double force_y_sum_0 = 0.0;
         double force_y_sum_1 = 0.0;
         if (ctx->nb) { /* neighbour candidates given by the host */
-            PERIODIC_POLYTROPE_2D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1)")
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
+                if (j == i) continue;
                 double dx = x_i - p_x[j];
                 dx -= 1.0 * floor(dx / 1.0 + 0.5);
                 double dy = y_i - p_y[j];
@@ -432,18 +393,10 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
                 const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                double force_x_sum_0_of_j = 0.0;
-                double force_x_sum_1_of_j = 0.0;
-                double force_y_sum_0_of_j = 0.0;
-                double force_y_sum_1_of_j = 0.0;
+                if (r2 >= reach_ij * reach_ij) continue;
                 periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                      &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                      &force_y_sum_0_of_j, &force_y_sum_1_of_j);
-                force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
+                                                      &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
+                                                      &force_y_sum_1);
             }
         } else {
             const l2c_cells *c = &ctx->cells;
@@ -469,25 +422,17 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
                         const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
                         const double reach_cell = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_cell;
                         if (d2_0 >= reach_cell * reach_cell) continue;
-                        PERIODIC_POLYTROPE_2D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1)")
                         for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
+                            if (j == i) continue;
                             const double dx = x_img - p_x[j];
                             const double dy = y_img - p_y[j];
                             const double r2 = dx * dx + dy * dy;
                             const double h_j_cut = p_h[j];
                             const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                            const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                            double force_x_sum_0_of_j = 0.0;
-                            double force_x_sum_1_of_j = 0.0;
-                            double force_y_sum_0_of_j = 0.0;
-                            double force_y_sum_1_of_j = 0.0;
+                            if (r2 >= reach_ij * reach_ij) continue;
                             periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                                  &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                                  &force_y_sum_0_of_j, &force_y_sum_1_of_j);
-                            force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                            force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                            force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                            force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
+                                                                  &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
+                                                                  &force_y_sum_1);
                         }
                     }
                 }
@@ -500,25 +445,17 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
                     const int nseg = l2c_row_images(geometry, c, o, first[0], last[0], seg_begin, seg_end, seg_shift);
                     for (int s = 0; s < nseg; ++s) {
                         const double x_img = x_i - seg_shift[s];
-                        PERIODIC_POLYTROPE_2D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1)")
                         for (size_t j = seg_begin[s]; j < seg_end[s]; ++j) {
+                            if (j == i) continue;
                             const double dx = x_img - p_x[j];
                             const double dy = y_img - p_y[j];
                             const double r2 = dx * dx + dy * dy;
                             const double h_j_cut = p_h[j];
                             const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                            const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                            double force_x_sum_0_of_j = 0.0;
-                            double force_x_sum_1_of_j = 0.0;
-                            double force_y_sum_0_of_j = 0.0;
-                            double force_y_sum_1_of_j = 0.0;
+                            if (r2 >= reach_ij * reach_ij) continue;
                             periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                                  &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                                  &force_y_sum_0_of_j, &force_y_sum_1_of_j);
-                            force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                            force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                            force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                            force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
+                                                                  &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
+                                                                  &force_y_sum_1);
                         }
                     }
                 }

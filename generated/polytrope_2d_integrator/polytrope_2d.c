@@ -28,20 +28,6 @@
 #define POLYTROPE_2D_PARALLEL_FOR
 #endif
 
-/* Before each innermost pair loop: `omp simd` with the loop's reductions, so that
- * its sums vectorise (reassociated: round-off only).  Active with -fopenmp, or with
- * -fopenmp-simd and L2C_OPENMP_SIMD defined; otherwise the loop is plain C. */
-#if defined(_OPENMP) || defined(L2C_OPENMP_SIMD)
-#define POLYTROPE_2D_SIMD(directive) _Pragma(directive)
-#else
-#define POLYTROPE_2D_SIMD(directive)
-#endif
-#ifdef __clang__
-/* a loop clang leaves scalar (a max reduction, or sqrt built without -fno-math-errno)
- * stays correct; -Werror builds must not fail over it */
-#pragma clang diagnostic ignored "-Wpass-failed"
-#endif
-
 #define POLYTROPE_2D_KERNEL_SUPPORT 2.0 /* in units of h */
 
 /* What the neighbour search needs of the model (a constant: inlined, the cell
@@ -74,28 +60,20 @@ void polytrope_2d_workspace_free(polytrope_2d_workspace *ws)
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^2. */
 static inline double polytrope_2d_kernel_f(double q)
 {
-    /* branch-free, for the vectorised pair loops: q clamped to the support, every
-     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
-    q = q < 2.0 ? q : 2.0;
-    double piece0;
-    {
+    if (q < 2.0) {
         const double s0 = 1 - 1.0/2.0*q;
-        piece0 = (s0*s0*s0*s0)*(2*q + 1);
+        return (s0*s0*s0*s0)*(2*q + 1);
     }
-    return q < 2.0 ? piece0 : 0.0;
+    return 0.0;
 }
 
 static inline double polytrope_2d_kernel_dfdq(double q)
 {
-    /* branch-free, for the vectorised pair loops: q clamped to the support, every
-     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
-    q = q < 2.0 ? q : 2.0;
-    double piece0;
-    {
+    if (q < 2.0) {
         const double s0 = q - 2;
-        piece0 = (5.0/8.0)*q*(s0*s0*s0);
+        return (5.0/8.0)*q*(s0*s0*s0);
     }
-    return q < 2.0 ? piece0 : 0.0;
+    return 0.0;
 }
 
 /* Everything one evaluation shares between its passes. */
@@ -176,19 +154,14 @@ static double polytrope_2d_density_pass(const polytrope_2d_context *ctx)
         double rho_sum_0 = 0.0;
         double drho_dt_sum_0 = 0.0;
         if (ctx->nb) { /* neighbour candidates given by the host */
-            POLYTROPE_2D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
                 const double dx = x_i - p_x[j];
                 const double dy = y_i - p_y[j];
                 const double r2 = dx * dx + dy * dy;
-                const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                double rho_sum_0_of_j = 0.0;
-                double drho_dt_sum_0_of_j = 0.0;
-                polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy,
-                                               &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
-                rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
+                if (r2 >= radius_i * radius_i) continue;
+                polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy, &rho_sum_0,
+                                               &drho_dt_sum_0);
             }
         } else {
             const l2c_cells *c = &ctx->cells;
@@ -199,18 +172,13 @@ static double polytrope_2d_density_pass(const polytrope_2d_context *ctx)
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                POLYTROPE_2D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
                 for (size_t j = row_begin; j < row_end; ++j) {
                     const double dx = x_i - p_x[j];
                     const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
-                    const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                    double rho_sum_0_of_j = 0.0;
-                    double drho_dt_sum_0_of_j = 0.0;
-                    polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy,
-                                                   &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
-                    rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                    drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
+                    if (r2 >= radius_i * radius_i) continue;
+                    polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy, &rho_sum_0,
+                                                   &drho_dt_sum_0);
                 }
             }
         }
@@ -357,26 +325,17 @@ static double polytrope_2d_force_pass(const polytrope_2d_context *ctx)
         double force_y_sum_0 = 0.0;
         double force_y_sum_1 = 0.0;
         if (ctx->nb) { /* neighbour candidates given by the host */
-            POLYTROPE_2D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1)")
             for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
                 const size_t j = ctx->nb->indices[kj];
+                if (j == i) continue;
                 const double dx = x_i - p_x[j];
                 const double dy = y_i - p_y[j];
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
                 const double reach_ij = POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                double force_x_sum_0_of_j = 0.0;
-                double force_x_sum_1_of_j = 0.0;
-                double force_y_sum_0_of_j = 0.0;
-                double force_y_sum_1_of_j = 0.0;
+                if (r2 >= reach_ij * reach_ij) continue;
                 polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                             &force_x_sum_0_of_j, &force_x_sum_1_of_j, &force_y_sum_0_of_j,
-                                             &force_y_sum_1_of_j);
-                force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
+                                             &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);
             }
         } else {
             const l2c_cells *c = &ctx->cells;
@@ -387,25 +346,16 @@ static double polytrope_2d_force_pass(const polytrope_2d_context *ctx)
             for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                POLYTROPE_2D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1)")
                 for (size_t j = row_begin; j < row_end; ++j) {
+                    if (j == i) continue;
                     const double dx = x_i - p_x[j];
                     const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
                     const double h_j_cut = p_h[j];
                     const double reach_ij = POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                    const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                    double force_x_sum_0_of_j = 0.0;
-                    double force_x_sum_1_of_j = 0.0;
-                    double force_y_sum_0_of_j = 0.0;
-                    double force_y_sum_1_of_j = 0.0;
+                    if (r2 >= reach_ij * reach_ij) continue;
                     polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                 &force_x_sum_0_of_j, &force_x_sum_1_of_j, &force_y_sum_0_of_j,
-                                                 &force_y_sum_1_of_j);
-                    force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                    force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                    force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                    force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
+                                                 &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);
                 }
             }
         }

@@ -36,6 +36,8 @@
 #else
 #define SELF_GRAVITATING_BLOB_3D_SIMD(directive)
 #endif
+/* The candidates within reach a buffer holds before the vector loop over them runs. */
+#define SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK 128
 #ifdef __clang__
 /* a loop clang leaves scalar (a max reduction, or sqrt built without -fno-math-errno)
  * stays correct; -Werror builds must not fail over it */
@@ -207,53 +209,96 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
             rho_sum_0 = 0.0;
             drho_dh_sum_1 = 0.0;
             drho_dt_sum_0 = 0.0;
-            if (ctx->nb) { /* neighbour candidates given by the host */
+            { /* the candidates within reach, buffered for the vector loop */
+                size_t held = 0; /* candidates in the buffer */
+                size_t held_j[SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK];
+                if (ctx->nb) { /* neighbour candidates given by the host */
+                    for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                        const size_t j = ctx->nb->indices[kj];
+                        const double dx = x_i - p_x[j];
+                        const double dy = y_i - p_y[j];
+                        const double dz = z_i - p_z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        held_j[held] = j;
+                        held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                        if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
+                            SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
+                            for (size_t k = 0; k < held; ++k) {
+                                const size_t j_k = held_j[k];
+                                const double dx_k = x_i - p_x[j_k];
+                                const double dy_k = y_i - p_y[j_k];
+                                const double dz_k = z_i - p_z[j_k];
+                                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                double rho_sum_0_of_j = 0.0;
+                                double drho_dh_sum_1_of_j = 0.0;
+                                double drho_dt_sum_0_of_j = 0.0;
+                                self_gravitating_blob_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                                           p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                                           &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+                                rho_sum_0 += rho_sum_0_of_j;
+                                drho_dh_sum_1 += drho_dh_sum_1_of_j;
+                                drho_dt_sum_0 += drho_dt_sum_0_of_j;
+                            }
+                            held = 0;
+                        }
+                    }
+                } else {
+                    const l2c_cells *c = &ctx->cells;
+                    const l2c_geometry *geometry = &self_gravitating_blob_3d_geometry;
+                    long first[3], last[3], o[3];
+                    l2c_cell_range(geometry, c, i, radius_i, first, last);
+                    o[0] = 0;
+                    for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                        for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                            const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                            const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                            for (size_t j = row_begin; j < row_end; ++j) {
+                                const double dx = x_i - p_x[j];
+                                const double dy = y_i - p_y[j];
+                                const double dz = z_i - p_z[j];
+                                const double r2 = dx * dx + dy * dy + dz * dz;
+                                held_j[held] = j;
+                                held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                                if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
+                                    SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
+                                    for (size_t k = 0; k < held; ++k) {
+                                        const size_t j_k = held_j[k];
+                                        const double dx_k = x_i - p_x[j_k];
+                                        const double dy_k = y_i - p_y[j_k];
+                                        const double dz_k = z_i - p_z[j_k];
+                                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                        double rho_sum_0_of_j = 0.0;
+                                        double drho_dh_sum_1_of_j = 0.0;
+                                        double drho_dt_sum_0_of_j = 0.0;
+                                        self_gravitating_blob_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                                                   p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                                                   &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+                                        rho_sum_0 += rho_sum_0_of_j;
+                                        drho_dh_sum_1 += drho_dh_sum_1_of_j;
+                                        drho_dt_sum_0 += drho_dt_sum_0_of_j;
+                                    }
+                                    held = 0;
+                                }
+                            }
+                        }
+                    }
+                }
                 SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                    const size_t j = ctx->nb->indices[kj];
-                    const double dx = x_i - p_x[j];
-                    const double dy = y_i - p_y[j];
-                    const double dz = z_i - p_z[j];
-                    const double r2 = dx * dx + dy * dy + dz * dz;
-                    const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
+                for (size_t k = 0; k < held; ++k) {
+                    const size_t j_k = held_j[k];
+                    const double dx_k = x_i - p_x[j_k];
+                    const double dy_k = y_i - p_y[j_k];
+                    const double dz_k = z_i - p_z[j_k];
+                    const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
                     double rho_sum_0_of_j = 0.0;
                     double drho_dh_sum_1_of_j = 0.0;
                     double drho_dt_sum_0_of_j = 0.0;
-                    self_gravitating_blob_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
-                                                               p_vy, p_vz, &rho_sum_0_of_j, &drho_dh_sum_1_of_j,
-                                                               &drho_dt_sum_0_of_j);
-                    rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                    drho_dh_sum_1 += pair_out ? 0.0 : drho_dh_sum_1_of_j;
-                    drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
-                }
-            } else {
-                const l2c_cells *c = &ctx->cells;
-                const l2c_geometry *geometry = &self_gravitating_blob_3d_geometry;
-                long first[3], last[3], o[3];
-                l2c_cell_range(geometry, c, i, radius_i, first, last);
-                o[0] = 0;
-                for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                    for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                        const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                        const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                        SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                        for (size_t j = row_begin; j < row_end; ++j) {
-                            const double dx = x_i - p_x[j];
-                            const double dy = y_i - p_y[j];
-                            const double dz = z_i - p_z[j];
-                            const double r2 = dx * dx + dy * dy + dz * dz;
-                            const int pair_out = (r2 >= radius_i * radius_i); /* out of reach: adds nothing */
-                            double rho_sum_0_of_j = 0.0;
-                            double drho_dh_sum_1_of_j = 0.0;
-                            double drho_dt_sum_0_of_j = 0.0;
-                            self_gravitating_blob_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
-                                                                       p_vy, p_vz, &rho_sum_0_of_j, &drho_dh_sum_1_of_j,
-                                                                       &drho_dt_sum_0_of_j);
-                            rho_sum_0 += pair_out ? 0.0 : rho_sum_0_of_j;
-                            drho_dh_sum_1 += pair_out ? 0.0 : drho_dh_sum_1_of_j;
-                            drho_dt_sum_0 += pair_out ? 0.0 : drho_dt_sum_0_of_j;
-                        }
-                    }
+                    self_gravitating_blob_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                               p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                               &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+                    rho_sum_0 += rho_sum_0_of_j;
+                    drho_dh_sum_1 += drho_dh_sum_1_of_j;
+                    drho_dt_sum_0 += drho_dt_sum_0_of_j;
                 }
             }
             h_i_powm3 = (1.0/(h_i*h_i*h_i));
@@ -413,7 +458,7 @@ static double self_gravitating_blob_3d_gravity_pass(const self_gravitating_blob_
             const double dy = y_i - p_y[j];
             const double dz = z_i - p_z[j];
             const double r2 = dx * dx + dy * dy + dz * dz;
-            const int pair_out = (j == i); /* out of reach: adds nothing */
+            const int pair_out = (j == i); /* j == i: adds nothing */
             double gravity_force_x_sum_0_of_j = 0.0;
             double gravity_force_y_sum_0_of_j = 0.0;
             double gravity_force_z_sum_0_of_j = 0.0;
@@ -513,125 +558,187 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
         double force_y_sum_1 = 0.0;
         double force_z_sum_0 = 0.0;
         double force_z_sum_1 = 0.0;
-        if (ctx->nb) { /* neighbour candidates given by the host */
-            SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-            for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                const size_t j = ctx->nb->indices[kj];
-                const double dx = x_i - p_x[j];
-                const double dy = y_i - p_y[j];
-                const double dz = z_i - p_z[j];
-                const double r2 = dx * dx + dy * dy + dz * dz;
-                const double h_j_cut = p_h[j];
-                const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                double force_x_sum_0_of_j = 0.0;
-                double force_x_sum_1_of_j = 0.0;
-                double force_y_sum_0_of_j = 0.0;
-                double force_y_sum_1_of_j = 0.0;
-                double force_z_sum_0_of_j = 0.0;
-                double force_z_sum_1_of_j = 0.0;
-                self_gravitating_blob_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m,
-                                                         ctx_pair_factor0, &force_x_sum_0_of_j,
-                                                         &force_x_sum_1_of_j, &force_y_sum_0_of_j,
-                                                         &force_y_sum_1_of_j, &force_z_sum_0_of_j,
-                                                         &force_z_sum_1_of_j);
-                force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
-                force_z_sum_0 += pair_out ? 0.0 : force_z_sum_0_of_j;
-                force_z_sum_1 += pair_out ? 0.0 : force_z_sum_1_of_j;
-            }
-        } else {
-            const l2c_cells *c = &ctx->cells;
-            const l2c_geometry *geometry = &self_gravitating_blob_3d_geometry;
-            const double pos_i[3] = { x_i, y_i, z_i };
-            const double reach_i = l2c_reach_at(geometry, c, i);
-            long first[3], last[3], o[3];
-            l2c_cell_range(geometry, c, i, reach_i, first, last);
-            if (c->hmax && reach_i > 2.0 * SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_i) {
-                /* h varies strongly: visit only cells that some kernel of the pair can reach.
-                 * The distance to a cell is a sum over axes, so each layer's share is added
-                 * once, and a layer already out of reach is skipped whole. */
-                const double bound2 = reach_i * reach_i;
-                for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                    const double d2_2 = l2c_layer_distance2(geometry, c, 2, pos_i[2], o[2]);
-                    if (d2_2 >= bound2) continue;
-                    for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                        const double d2_1 = d2_2 + l2c_layer_distance2(geometry, c, 1, pos_i[1], o[1]);
-                        if (d2_1 >= bound2) continue;
-                        for (o[0] = first[0]; o[0] <= last[0]; ++o[0]) {
-                            const double d2_0 = d2_1 + l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);
-                            if (d2_0 >= bound2) continue;
-                            const size_t cell = l2c_cell_at(geometry, c, o);
-                            const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
-                            const double reach_cell = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_cell;
-                            if (d2_0 >= reach_cell * reach_cell) continue;
-                            SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                            for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
-                                const double dx = x_i - p_x[j];
-                                const double dy = y_i - p_y[j];
-                                const double dz = z_i - p_z[j];
-                                const double r2 = dx * dx + dy * dy + dz * dz;
-                                const double h_j_cut = p_h[j];
-                                const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                                const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
-                                double force_x_sum_0_of_j = 0.0;
-                                double force_x_sum_1_of_j = 0.0;
-                                double force_y_sum_0_of_j = 0.0;
-                                double force_y_sum_1_of_j = 0.0;
-                                double force_z_sum_0_of_j = 0.0;
-                                double force_z_sum_1_of_j = 0.0;
-                                self_gravitating_blob_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m,
-                                                                         ctx_pair_factor0, &force_x_sum_0_of_j,
-                                                                         &force_x_sum_1_of_j, &force_y_sum_0_of_j,
-                                                                         &force_y_sum_1_of_j, &force_z_sum_0_of_j,
-                                                                         &force_z_sum_1_of_j);
-                                force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                                force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                                force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                                force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
-                                force_z_sum_0 += pair_out ? 0.0 : force_z_sum_0_of_j;
-                                force_z_sum_1 += pair_out ? 0.0 : force_z_sum_1_of_j;
-                            }
-                        }
-                    }
-                }
-            } else {
-                o[0] = 0;
-                for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                    for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                        const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                        const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+        { /* the candidates within reach, buffered for the vector loop */
+            size_t held = 0; /* candidates in the buffer */
+            size_t held_j[SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK];
+            if (ctx->nb) { /* neighbour candidates given by the host */
+                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                    const size_t j = ctx->nb->indices[kj];
+                    const double dx = x_i - p_x[j];
+                    const double dy = y_i - p_y[j];
+                    const double dz = z_i - p_z[j];
+                    const double r2 = dx * dx + dy * dy + dz * dz;
+                    const double h_j_cut = p_h[j];
+                    const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                    held_j[held] = j;
+                    held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                    if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
                         SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                        for (size_t j = row_begin; j < row_end; ++j) {
-                            const double dx = x_i - p_x[j];
-                            const double dy = y_i - p_y[j];
-                            const double dz = z_i - p_z[j];
-                            const double r2 = dx * dx + dy * dy + dz * dz;
-                            const double h_j_cut = p_h[j];
-                            const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                            const int pair_out = (j == i) | (r2 >= reach_ij * reach_ij); /* out of reach: adds nothing */
+                        for (size_t k = 0; k < held; ++k) {
+                            const size_t j_k = held_j[k];
+                            const double dx_k = x_i - p_x[j_k];
+                            const double dy_k = y_i - p_y[j_k];
+                            const double dz_k = z_i - p_z[j_k];
+                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
                             double force_x_sum_0_of_j = 0.0;
                             double force_x_sum_1_of_j = 0.0;
                             double force_y_sum_0_of_j = 0.0;
                             double force_y_sum_1_of_j = 0.0;
                             double force_z_sum_0_of_j = 0.0;
                             double force_z_sum_1_of_j = 0.0;
-                            self_gravitating_blob_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m,
+                            self_gravitating_blob_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
                                                                      ctx_pair_factor0, &force_x_sum_0_of_j,
                                                                      &force_x_sum_1_of_j, &force_y_sum_0_of_j,
                                                                      &force_y_sum_1_of_j, &force_z_sum_0_of_j,
                                                                      &force_z_sum_1_of_j);
-                            force_x_sum_0 += pair_out ? 0.0 : force_x_sum_0_of_j;
-                            force_x_sum_1 += pair_out ? 0.0 : force_x_sum_1_of_j;
-                            force_y_sum_0 += pair_out ? 0.0 : force_y_sum_0_of_j;
-                            force_y_sum_1 += pair_out ? 0.0 : force_y_sum_1_of_j;
-                            force_z_sum_0 += pair_out ? 0.0 : force_z_sum_0_of_j;
-                            force_z_sum_1 += pair_out ? 0.0 : force_z_sum_1_of_j;
+                            force_x_sum_0 += force_x_sum_0_of_j;
+                            force_x_sum_1 += force_x_sum_1_of_j;
+                            force_y_sum_0 += force_y_sum_0_of_j;
+                            force_y_sum_1 += force_y_sum_1_of_j;
+                            force_z_sum_0 += force_z_sum_0_of_j;
+                            force_z_sum_1 += force_z_sum_1_of_j;
+                        }
+                        held = 0;
+                    }
+                }
+            } else {
+                const l2c_cells *c = &ctx->cells;
+                const l2c_geometry *geometry = &self_gravitating_blob_3d_geometry;
+                const double pos_i[3] = { x_i, y_i, z_i };
+                const double reach_i = l2c_reach_at(geometry, c, i);
+                long first[3], last[3], o[3];
+                l2c_cell_range(geometry, c, i, reach_i, first, last);
+                if (c->hmax && reach_i > 2.0 * SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_i) {
+                    /* h varies strongly: visit only cells that some kernel of the pair can reach.
+                     * The distance to a cell is a sum over axes, so each layer's share is added
+                     * once, and a layer already out of reach is skipped whole. */
+                    const double bound2 = reach_i * reach_i;
+                    for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                        const double d2_2 = l2c_layer_distance2(geometry, c, 2, pos_i[2], o[2]);
+                        if (d2_2 >= bound2) continue;
+                        for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                            const double d2_1 = d2_2 + l2c_layer_distance2(geometry, c, 1, pos_i[1], o[1]);
+                            if (d2_1 >= bound2) continue;
+                            for (o[0] = first[0]; o[0] <= last[0]; ++o[0]) {
+                                const double d2_0 = d2_1 + l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);
+                                if (d2_0 >= bound2) continue;
+                                const size_t cell = l2c_cell_at(geometry, c, o);
+                                const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
+                                const double reach_cell = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_cell;
+                                if (d2_0 >= reach_cell * reach_cell) continue;
+                                for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
+                                    const double dx = x_i - p_x[j];
+                                    const double dy = y_i - p_y[j];
+                                    const double dz = z_i - p_z[j];
+                                    const double r2 = dx * dx + dy * dy + dz * dz;
+                                    const double h_j_cut = p_h[j];
+                                    const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                    held_j[held] = j;
+                                    held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                                    if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
+                                        SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+                                        for (size_t k = 0; k < held; ++k) {
+                                            const size_t j_k = held_j[k];
+                                            const double dx_k = x_i - p_x[j_k];
+                                            const double dy_k = y_i - p_y[j_k];
+                                            const double dz_k = z_i - p_z[j_k];
+                                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                            double force_x_sum_0_of_j = 0.0;
+                                            double force_x_sum_1_of_j = 0.0;
+                                            double force_y_sum_0_of_j = 0.0;
+                                            double force_y_sum_1_of_j = 0.0;
+                                            double force_z_sum_0_of_j = 0.0;
+                                            double force_z_sum_1_of_j = 0.0;
+                                            self_gravitating_blob_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                                                     ctx_pair_factor0, &force_x_sum_0_of_j,
+                                                                                     &force_x_sum_1_of_j, &force_y_sum_0_of_j,
+                                                                                     &force_y_sum_1_of_j, &force_z_sum_0_of_j,
+                                                                                     &force_z_sum_1_of_j);
+                                            force_x_sum_0 += force_x_sum_0_of_j;
+                                            force_x_sum_1 += force_x_sum_1_of_j;
+                                            force_y_sum_0 += force_y_sum_0_of_j;
+                                            force_y_sum_1 += force_y_sum_1_of_j;
+                                            force_z_sum_0 += force_z_sum_0_of_j;
+                                            force_z_sum_1 += force_z_sum_1_of_j;
+                                        }
+                                        held = 0;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                } else {
+                    o[0] = 0;
+                    for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                        for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                            const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                            const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                            for (size_t j = row_begin; j < row_end; ++j) {
+                                const double dx = x_i - p_x[j];
+                                const double dy = y_i - p_y[j];
+                                const double dz = z_i - p_z[j];
+                                const double r2 = dx * dx + dy * dy + dz * dz;
+                                const double h_j_cut = p_h[j];
+                                const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                held_j[held] = j;
+                                held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                                if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
+                                    SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+                                    for (size_t k = 0; k < held; ++k) {
+                                        const size_t j_k = held_j[k];
+                                        const double dx_k = x_i - p_x[j_k];
+                                        const double dy_k = y_i - p_y[j_k];
+                                        const double dz_k = z_i - p_z[j_k];
+                                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                        double force_x_sum_0_of_j = 0.0;
+                                        double force_x_sum_1_of_j = 0.0;
+                                        double force_y_sum_0_of_j = 0.0;
+                                        double force_y_sum_1_of_j = 0.0;
+                                        double force_z_sum_0_of_j = 0.0;
+                                        double force_z_sum_1_of_j = 0.0;
+                                        self_gravitating_blob_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                                                 ctx_pair_factor0, &force_x_sum_0_of_j,
+                                                                                 &force_x_sum_1_of_j, &force_y_sum_0_of_j,
+                                                                                 &force_y_sum_1_of_j, &force_z_sum_0_of_j,
+                                                                                 &force_z_sum_1_of_j);
+                                        force_x_sum_0 += force_x_sum_0_of_j;
+                                        force_x_sum_1 += force_x_sum_1_of_j;
+                                        force_y_sum_0 += force_y_sum_0_of_j;
+                                        force_y_sum_1 += force_y_sum_1_of_j;
+                                        force_z_sum_0 += force_z_sum_0_of_j;
+                                        force_z_sum_1 += force_z_sum_1_of_j;
+                                    }
+                                    held = 0;
+                                }
+                            }
                         }
                     }
                 }
+            }
+            SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+            for (size_t k = 0; k < held; ++k) {
+                const size_t j_k = held_j[k];
+                const double dx_k = x_i - p_x[j_k];
+                const double dy_k = y_i - p_y[j_k];
+                const double dz_k = z_i - p_z[j_k];
+                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                double force_x_sum_0_of_j = 0.0;
+                double force_x_sum_1_of_j = 0.0;
+                double force_y_sum_0_of_j = 0.0;
+                double force_y_sum_1_of_j = 0.0;
+                double force_z_sum_0_of_j = 0.0;
+                double force_z_sum_1_of_j = 0.0;
+                self_gravitating_blob_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                         ctx_pair_factor0, &force_x_sum_0_of_j,
+                                                         &force_x_sum_1_of_j, &force_y_sum_0_of_j,
+                                                         &force_y_sum_1_of_j, &force_z_sum_0_of_j,
+                                                         &force_z_sum_1_of_j);
+                force_x_sum_0 += force_x_sum_0_of_j;
+                force_x_sum_1 += force_x_sum_1_of_j;
+                force_y_sum_0 += force_y_sum_0_of_j;
+                force_y_sum_1 += force_y_sum_1_of_j;
+                force_z_sum_0 += force_z_sum_0_of_j;
+                force_z_sum_1 += force_z_sum_1_of_j;
             }
         }
         const double inv_m_i = 1.0/m_i;

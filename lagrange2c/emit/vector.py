@@ -63,53 +63,119 @@ def _clause(reductions: Sequence[Reduction]) -> str:
     return " ".join(out)
 
 
-def _masked(body: tuple[Node, ...], fn: PairFunction) -> tuple[Node, ...]:
-    """The body of an innermost loop over j, its ``if (...) continue;`` folded into a
-    mask and its call of the pair function made to add into per-pair locals."""
-    call = cprint.pair_call(fn)
-    skips = [n.cond for n in body if isinstance(n, If) and n.body == (CONTINUE,) and not n.orelse]
-    rest = [n for n in body if not (isinstance(n, If) and n.body == (CONTINUE,) and not n.orelse)]
-    if not any(isinstance(n, Stmt) and n.text == call for n in rest):
-        raise ValueError(f"no call of {fn.name} in the loop to vectorise")
-    mask = " | ".join(f"({c})" for c in skips) or "0"  # (|, not ||: no branch)
-    args = [(f"&{p.name}{SUFFIX}" if p.reduction else p.name) for p in fn.params]
+def _skips(body: Sequence[Node]) -> tuple[list[str], list[Node]]:
+    """The conditions of the ``if (...) continue;`` of a loop body, and the rest."""
+    skip = [n for n in body if isinstance(n, If) and n.body == (CONTINUE,) and not n.orelse]
+    return [n.cond for n in skip], [n for n in body if n not in skip]
+
+
+def _mask(conds: Sequence[str]) -> str:
+    return " | ".join(f"({c})" for c in conds) or "0"  # (|, not ||: no branch)
+
+
+def _accumulated(fn: PairFunction, args: Sequence[str], out: str | None) -> list[Node]:
+    """A call of the pair function adding into fresh per-pair locals, then their
+    values added to the accumulators (nothing while the C condition ``out`` holds)."""
     local = [
         Stmt(f"double {r.name}{SUFFIX} = {'0.0' if r.op == 'sum' else '-HUGE_VAL'};") for r in fn.reductions
     ]
-    adds: list[Node] = []
+    call = [f"&{p.name}{SUFFIX}" if p.reduction else a for p, a in zip(fn.params, args)]
+    nodes: list[Node] = [*local, Stmt("\n".join(cprint.wrapped(f"{fn.name}(", call, ");")))]
     for r in fn.reductions:
+        value = f"{out} ? {'0.0' if r.op == 'sum' else '-HUGE_VAL'} : {r.name}{SUFFIX}" if out else r.name + SUFFIX
         if r.op == "sum":
-            adds.append(Stmt(f"{r.name} += pair_out ? 0.0 : {r.name}{SUFFIX};"))
-        else:  # (the form gcc and clang recognise as a max reduction)
-            adds += [
-                Stmt(f"const double {r.name}_in = pair_out ? -HUGE_VAL : {r.name}{SUFFIX};"),
+            nodes.append(Stmt(f"{r.name} += {value};"))
+        else:  # (the form gcc recognises as a max reduction; clang 14 does not vectorise it)
+            nodes += [
+                Stmt(f"const double {r.name}_in = {value};"),
                 Stmt(f"{r.name} = {r.name}_in > {r.name} ? {r.name}_in : {r.name};"),
             ]
-    new_call = Stmt("\n".join(cprint.wrapped(f"{fn.name}(", args, ");")))
+    return nodes
+
+
+def _masked(body: tuple[Node, ...], fn: PairFunction) -> tuple[Node, ...]:
+    """A loop over j with no cutoff (all pairs but j == i): every candidate computed,
+    the mask selecting what it adds."""
+    conds, rest = _skips(body)
+    call = cprint.pair_call(fn)
     out: list[Node] = []
     for n in rest:
         if isinstance(n, Stmt) and n.text == call:
-            out += [Stmt(f"const int pair_out = {mask}; /* out of reach: adds nothing */"), *local, new_call]
-            out += adds
+            out.append(Stmt(f"const int pair_out = {_mask(conds)}; /* j == i: adds nothing */"))
+            out += _accumulated(fn, [p.name for p in fn.params], "pair_out")
         else:
             out.append(n)
     return tuple(out)
 
 
-def _rewrite(nodes: Sequence[Node], fn: PairFunction, macro: str) -> list[Node]:
-    """``nodes`` with every loop that calls ``fn`` masked and marked ``omp simd``."""
+class _Buffer:
+    """The candidates within reach of particle i, compacted into a local array of
+    their j (and their separation on periodic axes, where it depends on the image),
+    up to NAME_PAIR_CHUNK of them; then the pair loop over them, vectorised, with no
+    lane spent on a candidate out of reach.  The scan stores as little as it can: it
+    is scalar (a compaction), the pair loop recomputes the rest from gathered loads,
+    bit for bit as the scan computed it."""
+
+    def __init__(self, fn: PairFunction, g: Geometry) -> None:
+        self.fn, self.g, self.macro, self.size = fn, g, simd_macro(g), f"{g.name.upper()}_PAIR_CHUNK"
+        names = {p.name for p in fn.params}
+        self.axes = [a for a in g.axes if "r2" in names or f"d{a}" in names]
+        self.kept = [a for a, periodic in zip(g.axes, g.periodic) if periodic and a in self.axes]
+
+    def declarations(self) -> list[Node]:
+        out: list[Node] = [
+            Stmt("size_t held = 0; /* candidates in the buffer */"),
+            Stmt(f"size_t held_j[{self.size}];"),
+        ]
+        return out + [Stmt(f"double held_d{a}[{self.size}];") for a in self.kept]
+
+    def flush(self) -> list[Node]:
+        body: list[Node] = [Stmt("const size_t j_k = held_j[k];")]
+        for a in self.axes:
+            value = f"held_d{a}[k]" if a in self.kept else f"{a}_i - p_{a}[j_k]"
+            body.append(Stmt(f"const double d{a}_k = {value};"))
+        if "r2" in {p.name for p in self.fn.params}:
+            body.append(Stmt(f"const double r2_k = {' + '.join(f'd{a}_k * d{a}_k' for a in self.g.axes)};"))
+        local = {"j", "r2", *(f"d{a}" for a in self.g.axes)}
+        args = [f"{p.name}_k" if p.name in local else p.name for p in self.fn.params]
+        body += _accumulated(self.fn, args, None)
+        return [
+            Stmt(f'{self.macro}("omp simd {_clause(self.fn.reductions)}")'),
+            For("size_t k = 0", "k < held", "++k", tuple(body)),
+            Stmt("held = 0;"),
+        ]
+
+    def scan(self, body: tuple[Node, ...]) -> tuple[Node, ...]:
+        """A loop body over candidates j: j kept (branch-free) when within reach, the
+        buffer's pair loop run when it is full."""
+        conds, rest = _skips(body)
+        call = cprint.pair_call(self.fn)
+        out: list[Node] = []
+        for n in rest:
+            if isinstance(n, Stmt) and n.text == call:
+                out += [Stmt("held_j[held] = j;"), *(Stmt(f"held_d{a}[held] = d{a};") for a in self.kept)]
+                out.append(Stmt(f"held += !({_mask(conds)}); /* kept if within reach */"))
+                out.append(If(f"held == {self.size}", tuple(self.flush())))
+            else:
+                out.append(n)
+        return tuple(out)
+
+
+def _rewrite(nodes: Sequence[Node], fn: PairFunction, buffer: _Buffer | None, macro: str) -> list[Node]:
+    """``nodes`` with every loop that calls ``fn`` rewritten: a scan into ``buffer``,
+    or (None) masked and marked ``omp simd``."""
     call = cprint.pair_call(fn)
     out: list[Node] = []
     for n in nodes:
         if isinstance(n, For) and any(isinstance(b, Stmt) and b.text == call for b in n.body):
-            out += [
-                Stmt(f'{macro}("omp simd {_clause(fn.reductions)}")'),
-                replace(n, body=_masked(n.body, fn)),
-            ]
+            if buffer:
+                out.append(replace(n, body=buffer.scan(n.body)))
+            else:
+                out += [Stmt(f'{macro}("omp simd {_clause(fn.reductions)}")'), replace(n, body=_masked(n.body, fn))]
         elif isinstance(n, (For, Block)):
-            out.append(replace(n, body=tuple(_rewrite(n.body, fn, macro))))
+            out.append(replace(n, body=tuple(_rewrite(n.body, fn, buffer, macro))))
         elif isinstance(n, If):
-            body, orelse = _rewrite(n.body, fn, macro), _rewrite(n.orelse, fn, macro)
+            body, orelse = _rewrite(n.body, fn, buffer, macro), _rewrite(n.orelse, fn, buffer, macro)
             out.append(replace(n, body=tuple(body), orelse=tuple(orelse)))
         else:
             out.append(n)
@@ -117,15 +183,24 @@ def _rewrite(nodes: Sequence[Node], fn: PairFunction, macro: str) -> list[Node]:
 
 
 def vectorisable(loop: CandidateLoop) -> bool:
-    """Whether the candidate loop is lowered branch-free: not the pair-once loop (its
-    stores at j), and not a pair function that writes anything but its sums."""
+    """Whether the candidate loop is lowered for the vectoriser: not the pair-once loop
+    (its stores at j would be a scatter)."""
     return not loop.pair_once and not any(p.name == "mine" for p in loop.body.function.params)
 
 
 def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
-    """The C of a candidate loop, each innermost loop over j branch-free."""
+    """The C of a candidate loop for the vectoriser: with a cutoff, a scan of the
+    candidates into a buffer and a vector loop over those within reach; without (all
+    pairs), one vector loop, masked."""
     nodes = cprint.candidate_loop(loop, g)
-    return _rewrite(nodes, loop.body.function, simd_macro(g)) if vectorisable(loop) else nodes
+    if not vectorisable(loop):
+        return nodes
+    fn = loop.body.function
+    if loop.body.cutoff2 is None:
+        return _rewrite(nodes, fn, None, simd_macro(g))
+    buffer = _Buffer(fn, g)
+    body = buffer.declarations() + _rewrite(nodes, fn, buffer, simd_macro(g)) + buffer.flush()[:-1]
+    return [Block(tuple(body), "the candidates within reach, buffered for the vector loop")]
 
 
 def _statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statement, ...]:

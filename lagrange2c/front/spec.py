@@ -278,7 +278,8 @@ def _load(text, source, sha):
                      pair_potentials=_pair_potentials(ld, doc, names, fields, taken),
                      pair_loop=_pair_loop(ld, ld.table(doc, "codegen")),
                      energy_output=_energy_output(ld, ld.table(doc, "codegen")),
-                     vector=_flag(ld, ld.table(doc, "codegen"), "vector", True),
+                     # (default: where benchmarks/bench_simd.py measures it faster, 3D)
+                     vector=_flag(ld, ld.table(doc, "codegen"), "vector", dimension == 3),
                      source=source, source_sha256=sha, weight=weight)
 
 

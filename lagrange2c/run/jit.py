@@ -139,6 +139,10 @@ def _probe_openmp(cc: tuple[str, ...]) -> bool:
         return out.returncode == 0
 
 
+#: value-safe flags the vectorised pair loops need (see BuildOptions.compile_args)
+VECTOR_FLAGS = ("-fno-math-errno", "-fno-trapping-math")
+
+
 @dataclasses.dataclass(frozen=True)
 class BuildOptions:
     opt_flags: tuple[str, ...] = ("-O3",)
@@ -150,10 +154,11 @@ class BuildOptions:
         return self.openmp and _openmp_supported(tuple(_compiler()))
 
     def compile_args(self) -> list[str]:
-        # -fno-math-errno: sqrt then has no side effect (errno) and vectorises in the
-        # pair loops; no libm result changes.  Without OpenMP, -fopenmp-simd still
-        # honours the pair loops' `omp simd` (see docs/vectorisation.md).
-        args = ["-std=c99", *self.opt_flags, "-fno-math-errno"]
+        # -fno-math-errno: sqrt has no side effect (errno); -fno-trapping-math: gcc
+        # if-converts the comparisons of the pair loops (the cutoff, the kernel's
+        # pieces).  Neither changes a value: without them gcc leaves the loops scalar.
+        # Without OpenMP, -fopenmp-simd still honours their `omp simd` (docs/vectorisation.md).
+        args = ["-std=c99", *self.opt_flags, *VECTOR_FLAGS]
         if self.march_native:
             args.append("-march=native")
         args += ["-fopenmp"] if self._use_openmp() else ["-fopenmp-simd", "-DL2C_OPENMP_SIMD"]

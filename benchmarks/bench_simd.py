@@ -1,0 +1,196 @@
+#!/usr/bin/env python
+"""The vectorised CPU lowering ([codegen] vector = true) against the scalar loops.
+
+    python benchmarks/bench_simd.py --quick     # 3D 1e5, 1D/2D 1e4 and 1e5 (a few minutes)
+    python benchmarks/bench_simd.py             # also 1e6 (3D: --sizes3 1e5 1e6)
+
+For each of examples/polytrope_{1,2,3}d.toml (fixed h) and N, one state
+(common.make_state, shuffled) is evaluated by
+
+* vec:  the spec with [codegen] vector = true, built with -march=native
+* sca:  the same spec with vector = false, the same flags (the loops before this lowering)
+* base: benchmarks/baseline/sph_baseline.c (common.Baseline, its own flags)
+
+First vec and sca are checked to agree (max|diff|/max|ref| per output <= 1e-13, the
+norm-wise error of common.rel_err; 1 and 2 threads); then the three are timed in
+alternating rounds (bench_eval.timeit_rounds: medians, and the median ratio per round).
+The force stage alone (stage="forces", the density results given) is timed too.
+
+Interactions: ordered pairs i != j within the kernel reach (common.Baseline.count_pairs);
+each evaluation visits them in the density and in the force pass.  Flops per interaction
+are counted from the emitted expressions (lagrange2c.emit.costs.interaction_cost, as
+bench_features.py does).  The double-precision peak of one core is measured: a loop of
+independent 4-wide FMAs (2 flops a lane) compiled with -O2 -march=native; it is printed
+beside 2 FMA units x 4 doubles x 2 flops x the clock of /proc/cpuinfo.
+SWIFT's vectorised loop: 3-5e8 interactions/s per core (float32; Willis et al. 2017).
+
+Writes benchmarks/results/simd.json.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse
+import ctypes
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import common
+from bench_eval import timeit_rounds
+from common import Baseline, make_state, rel_err
+
+TOL = 1e-13
+SWIFT = (3e8, 5e8)
+
+_FMA_C = r"""
+#include <immintrin.h>
+double fma_flops(long iters)
+{
+    __m256d a[10], b = _mm256_set1_pd(1.0000001), c = _mm256_set1_pd(1e-9);
+    for (int k = 0; k < 10; ++k) a[k] = _mm256_set1_pd(1.0 + k);
+    for (long it = 0; it < iters; ++it)
+        for (int k = 0; k < 10; ++k) a[k] = _mm256_fmadd_pd(a[k], b, c);
+    __m256d s = a[0];
+    for (int k = 1; k < 10; ++k) s = _mm256_add_pd(s, a[k]);
+    double out[4];
+    _mm256_storeu_pd(out, s);
+    return out[0] + out[1] + out[2] + out[3];
+}
+"""
+
+
+def measured_peak():
+    """Flop/s of one core on independent FMAs (best of 5 runs), or None without AVX2/FMA."""
+    with tempfile.TemporaryDirectory(prefix="l2c-fma-") as tmp:
+        src, so = Path(tmp, "fma.c"), Path(tmp, "fma.so")
+        src.write_text(_FMA_C)
+        cmd = [*common._cc(), "-O2", "-march=native", "-shared", "-fPIC", str(src), "-o", str(so)]
+        if subprocess.run(cmd, capture_output=True).returncode != 0:
+            return None
+        lib = ctypes.CDLL(str(so))
+        lib.fma_flops.argtypes, lib.fma_flops.restype = [ctypes.c_long], ctypes.c_double
+        iters, best = 20_000_000, float("inf")
+        for _ in range(5):
+            t0 = time.perf_counter()
+            lib.fma_flops(iters)
+            best = min(best, time.perf_counter() - t0)
+        return iters * 10 * 4 * 2 / best
+
+
+def nominal_peak():
+    """2 FMA units x 4 doubles x 2 flops x the highest clock /proc/cpuinfo shows."""
+    try:
+        mhz = max(float(line.split(":")[1]) for line in open("/proc/cpuinfo") if line.startswith("cpu MHz"))
+    except (OSError, ValueError):
+        return None
+    return 2 * 4 * 2 * mhz * 1e6
+
+
+def models(d):
+    from lagrange2c.api import loads
+    from lagrange2c.run.jit import BuildOptions
+
+    text = common.SPECS[d].read_text()
+    opts = BuildOptions(march_native=True)
+    out = {}
+    for tag, flag in (("vec", "true"), ("sca", "false")):
+        model = loads(text + f"\n[codegen]\nvector = {flag}\n", source=str(common.SPECS[d]), build_options=opts)
+        model.compile()
+        out[tag] = model
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="N up to 1e5")
+    ap.add_argument("--dims", type=int, nargs="+", default=[3, 2, 1])
+    ap.add_argument("--sizes", type=float, nargs="+", default=None, help="N of 1D and 2D")
+    ap.add_argument("--sizes3", type=float, nargs="+", default=None, help="N of 3D")
+    ap.add_argument("--threads", type=int, nargs="+", default=[1])
+    ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--out", default=str(common.RESULTS_DIR / "simd.json"))
+    args = ap.parse_args(argv)
+    from lagrange2c.emit.costs import interaction_cost
+    from lagrange2c.run.runtime import particle_state
+
+    sizes = [int(s) for s in (args.sizes or ([1e4, 1e5] + ([] if args.quick else [1e6])))]
+    sizes3 = [int(s) for s in (args.sizes3 or [1e5])]
+    info = common.machine_info()
+    peak, nominal = measured_peak(), nominal_peak()
+    print(f"machine: {info['cpu']}, {info['cores']} cores; {info['cc']}")
+    print("double peak of one core: measured FMA loop "
+          + (f"{peak / 1e9:.1f} GFLOP/s" if peak else "n/a")
+          + "; 2 FMA x 4 doubles x 2 flops x clock "
+          + (f"{nominal / 1e9:.1f} GFLOP/s" if nominal else "n/a"))
+    ref_peak = peak or nominal
+    rows, ok = [], True
+    for d in args.dims:
+        built = models(d)
+        eqs = built["vec"].equations
+        per_pass, (flops, _) = interaction_cost(eqs)
+        force_flops = per_pass.get("force_pass", (0, 0))[0]
+        base = Baseline(d)
+        print(f"\n{d}D {common.SPECS[d].name}: {flops} flops/interaction ({per_pass})")
+        print(f"{'N':>8} {'thr':>3} {'impl':>6} {'median ms':>10} {'Mint/s':>8} {'GFLOP/s':>8} "
+              f"{'%peak':>6} {'vs sca':>7} {'vs base':>8}")
+        for n_target in (sizes3 if d == 3 else sizes):
+            x, v, m, h = make_state(d, n_target, seed=d)
+            n = len(m)
+            pairs = base.count_pairs(x, h, threads=2)
+            cols = particle_state(eqs, x, v, m, h)
+            for thr in sorted({1, 2} | set(args.threads)):  # agreement first
+                got = {k: mod.compiled.evaluate_columns(cols, threads=thr) for k, mod in built.items()}
+                errs = {f: rel_err(got["sca"][f], got["vec"][f]) for f in got["sca"]}
+                worst = max(errs.values())
+                ok &= worst <= TOL
+                print(f"  N={n} threads={thr}: vec vs sca max rel err {worst:.2e}"
+                      + ("" if worst <= TOL else f"  !! above {TOL}: {errs}"))
+            outs = {k: mod.compiled.evaluate_columns(cols, threads=1) for k, mod in built.items()}
+            base_call = base.prepare(x, v, m, h)
+            for thr in args.threads:
+                def whole(k):
+                    return lambda: built[k].compiled.evaluate_columns(cols, threads=thr, outputs=outs[k])
+
+                def forces(k):
+                    return lambda: built[k].compiled.evaluate_columns(cols, threads=thr, stage="forces",
+                                                                      outputs=outs[k])
+                res = timeit_rounds({"sca": whole("sca"), "vec": whole("vec"), "base": lambda: base_call(thr)},
+                                    args.repeat)
+                res_f = timeit_rounds({"sca_f": forces("sca"), "vec_f": forces("vec")}, args.repeat)
+                res.update(res_f)
+                for impl, t in res.items():
+                    f = force_flops if impl.endswith("_f") else flops
+                    rate = pairs / t["median"]
+                    gflops = rate * f / 1e9 if impl != "base" else float("nan")
+                    pct = 100 * gflops * 1e9 / thr / ref_peak if ref_peak and impl != "base" else float("nan")
+                    vs_sca = t["ratio"] if impl != "base" else float("nan")
+                    vs_base = t["median"] / res["base"]["median"]
+                    row = dict(dim=d, n=n, threads=thr, impl=impl, pairs=pairs, median_s=t["median"],
+                               interactions_per_s=rate, interactions_per_s_core=rate / thr,
+                               gflops=gflops, pct_peak=pct, time_over_scalar=vs_sca, time_over_base=vs_base,
+                               flops_per_interaction=f if impl != "base" else None)
+                    rows.append(row)
+                    print(f"{n:>8} {thr:>3} {impl:>6} {t['median'] * 1e3:>10.2f} {rate / 1e6:>8.1f} "
+                          f"{gflops:>8.2f} {pct:>6.1f} {vs_sca:>7.3f} {vs_base:>8.3f}", flush=True)
+                v1 = res["vec"]["ratio"]
+                print(f"    vec/sca time {v1:.3f} (speed-up {1 / v1:.2f}x), force stage "
+                      f"{res_f['vec_f']['ratio']:.3f}; vec {pairs / res['vec']['median'] / thr:.2e} "
+                      f"interactions/s per core (SWIFT: {SWIFT[0]:.0e}-{SWIFT[1]:.0e}, float32)")
+    print(f"\nagreement vec vs sca (<= {TOL}): {'OK' if ok else 'FAILED'}")
+    path = Path(args.out)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(dict(machine=info, peak_measured=peak, peak_nominal=nominal,
+                                    tolerance=TOL, rows=rows, args=vars(args)), indent=1))
+    print(f"wrote {path}")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
