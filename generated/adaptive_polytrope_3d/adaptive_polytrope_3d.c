@@ -222,8 +222,8 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                         held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
                         if (held == ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK) {
                             ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                            for (size_t k = 0; k < held; ++k) {
-                                const size_t j_k = held_j[k];
+                            for (size_t kh = 0; kh < held; ++kh) {
+                                const size_t j_k = held_j[kh];
                                 const double dx_k = x_i - p_x[j_k];
                                 const double dy_k = y_i - p_y[j_k];
                                 const double dz_k = z_i - p_z[j_k];
@@ -260,8 +260,8 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                                 held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
                                 if (held == ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK) {
                                     ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                                    for (size_t k = 0; k < held; ++k) {
-                                        const size_t j_k = held_j[k];
+                                    for (size_t kh = 0; kh < held; ++kh) {
+                                        const size_t j_k = held_j[kh];
                                         const double dx_k = x_i - p_x[j_k];
                                         const double dy_k = y_i - p_y[j_k];
                                         const double dz_k = z_i - p_z[j_k];
@@ -283,8 +283,8 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                     }
                 }
                 ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                for (size_t k = 0; k < held; ++k) {
-                    const size_t j_k = held_j[k];
+                for (size_t kh = 0; kh < held; ++kh) {
+                    const size_t j_k = held_j[kh];
                     const double dx_k = x_i - p_x[j_k];
                     const double dy_k = y_i - p_y[j_k];
                     const double dz_k = z_i - p_z[j_k];
@@ -484,8 +484,8 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                     held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     if (held == ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK) {
                         ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                        for (size_t k = 0; k < held; ++k) {
-                            const size_t j_k = held_j[k];
+                        for (size_t kh = 0; kh < held; ++kh) {
+                            const size_t j_k = held_j[kh];
                             const double dx_k = x_i - p_x[j_k];
                             const double dy_k = y_i - p_y[j_k];
                             const double dz_k = z_i - p_z[j_k];
@@ -546,8 +546,8 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                     held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                     if (held == ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK) {
                                         ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                                        for (size_t k = 0; k < held; ++k) {
-                                            const size_t j_k = held_j[k];
+                                        for (size_t kh = 0; kh < held; ++kh) {
+                                            const size_t j_k = held_j[kh];
                                             const double dx_k = x_i - p_x[j_k];
                                             const double dy_k = y_i - p_y[j_k];
                                             const double dz_k = z_i - p_z[j_k];
@@ -592,8 +592,8 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                 held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                 if (held == ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK) {
                                     ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                                    for (size_t k = 0; k < held; ++k) {
-                                        const size_t j_k = held_j[k];
+                                    for (size_t kh = 0; kh < held; ++kh) {
+                                        const size_t j_k = held_j[kh];
                                         const double dx_k = x_i - p_x[j_k];
                                         const double dy_k = y_i - p_y[j_k];
                                         const double dz_k = z_i - p_z[j_k];
@@ -623,8 +623,8 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                 }
             }
             ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-            for (size_t k = 0; k < held; ++k) {
-                const size_t j_k = held_j[k];
+            for (size_t kh = 0; kh < held; ++kh) {
+                const size_t j_k = held_j[kh];
                 const double dx_k = x_i - p_x[j_k];
                 const double dy_k = y_i - p_y[j_k];
                 const double dz_k = z_i - p_z[j_k];

@@ -202,8 +202,8 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                     held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
                     if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
                         PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-                        for (size_t k = 0; k < held; ++k) {
-                            const size_t j_k = held_j[k];
+                        for (size_t kh = 0; kh < held; ++kh) {
+                            const size_t j_k = held_j[kh];
                             const double dx_k = x_i - p_x[j_k];
                             const double dy_k = y_i - p_y[j_k];
                             const double dz_k = z_i - p_z[j_k];
@@ -238,8 +238,8 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                             held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
                             if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
                                 PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-                                for (size_t k = 0; k < held; ++k) {
-                                    const size_t j_k = held_j[k];
+                                for (size_t kh = 0; kh < held; ++kh) {
+                                    const size_t j_k = held_j[kh];
                                     const double dx_k = x_i - p_x[j_k];
                                     const double dy_k = y_i - p_y[j_k];
                                     const double dz_k = z_i - p_z[j_k];
@@ -259,8 +259,8 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                 }
             }
             PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-            for (size_t k = 0; k < held; ++k) {
-                const size_t j_k = held_j[k];
+            for (size_t kh = 0; kh < held; ++kh) {
+                const size_t j_k = held_j[kh];
                 const double dx_k = x_i - p_x[j_k];
                 const double dy_k = y_i - p_y[j_k];
                 const double dz_k = z_i - p_z[j_k];
@@ -595,8 +595,8 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                     held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
                         PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                        for (size_t k = 0; k < held; ++k) {
-                            const size_t j_k = held_j[k];
+                        for (size_t kh = 0; kh < held; ++kh) {
+                            const size_t j_k = held_j[kh];
                             const double dx_k = x_i - p_x[j_k];
                             const double dy_k = y_i - p_y[j_k];
                             const double dz_k = z_i - p_z[j_k];
@@ -642,8 +642,8 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                             held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                             if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
                                 PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                                for (size_t k = 0; k < held; ++k) {
-                                    const size_t j_k = held_j[k];
+                                for (size_t kh = 0; kh < held; ++kh) {
+                                    const size_t j_k = held_j[kh];
                                     const double dx_k = x_i - p_x[j_k];
                                     const double dy_k = y_i - p_y[j_k];
                                     const double dz_k = z_i - p_z[j_k];
@@ -672,8 +672,8 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                 }
             }
             PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-            for (size_t k = 0; k < held; ++k) {
-                const size_t j_k = held_j[k];
+            for (size_t kh = 0; kh < held; ++kh) {
+                const size_t j_k = held_j[kh];
                 const double dx_k = x_i - p_x[j_k];
                 const double dy_k = y_i - p_y[j_k];
                 const double dz_k = z_i - p_z[j_k];

@@ -196,8 +196,8 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
                     held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
                     if (held == POLYTROPE_3D_PAIR_CHUNK) {
                         POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-                        for (size_t k = 0; k < held; ++k) {
-                            const size_t j_k = held_j[k];
+                        for (size_t kh = 0; kh < held; ++kh) {
+                            const size_t j_k = held_j[kh];
                             const double dx_k = x_i - p_x[j_k];
                             const double dy_k = y_i - p_y[j_k];
                             const double dz_k = z_i - p_z[j_k];
@@ -231,8 +231,8 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
                             held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
                             if (held == POLYTROPE_3D_PAIR_CHUNK) {
                                 POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-                                for (size_t k = 0; k < held; ++k) {
-                                    const size_t j_k = held_j[k];
+                                for (size_t kh = 0; kh < held; ++kh) {
+                                    const size_t j_k = held_j[kh];
                                     const double dx_k = x_i - p_x[j_k];
                                     const double dy_k = y_i - p_y[j_k];
                                     const double dz_k = z_i - p_z[j_k];
@@ -251,8 +251,8 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
                 }
             }
             POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-            for (size_t k = 0; k < held; ++k) {
-                const size_t j_k = held_j[k];
+            for (size_t kh = 0; kh < held; ++kh) {
+                const size_t j_k = held_j[kh];
                 const double dx_k = x_i - p_x[j_k];
                 const double dy_k = y_i - p_y[j_k];
                 const double dz_k = z_i - p_z[j_k];
@@ -423,8 +423,8 @@ static double polytrope_3d_force_pass(const polytrope_3d_context *ctx)
                     held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     if (held == POLYTROPE_3D_PAIR_CHUNK) {
                         POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                        for (size_t k = 0; k < held; ++k) {
-                            const size_t j_k = held_j[k];
+                        for (size_t kh = 0; kh < held; ++kh) {
+                            const size_t j_k = held_j[kh];
                             const double dx_k = x_i - p_x[j_k];
                             const double dy_k = y_i - p_y[j_k];
                             const double dz_k = z_i - p_z[j_k];
@@ -470,8 +470,8 @@ static double polytrope_3d_force_pass(const polytrope_3d_context *ctx)
                             held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                             if (held == POLYTROPE_3D_PAIR_CHUNK) {
                                 POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                                for (size_t k = 0; k < held; ++k) {
-                                    const size_t j_k = held_j[k];
+                                for (size_t kh = 0; kh < held; ++kh) {
+                                    const size_t j_k = held_j[kh];
                                     const double dx_k = x_i - p_x[j_k];
                                     const double dy_k = y_i - p_y[j_k];
                                     const double dz_k = z_i - p_z[j_k];
@@ -500,8 +500,8 @@ static double polytrope_3d_force_pass(const polytrope_3d_context *ctx)
                 }
             }
             POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-            for (size_t k = 0; k < held; ++k) {
-                const size_t j_k = held_j[k];
+            for (size_t kh = 0; kh < held; ++kh) {
+                const size_t j_k = held_j[kh];
                 const double dx_k = x_i - p_x[j_k];
                 const double dy_k = y_i - p_y[j_k];
                 const double dz_k = z_i - p_z[j_k];

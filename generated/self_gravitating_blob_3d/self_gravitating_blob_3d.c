@@ -223,8 +223,8 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
                         held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
                         if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
                             SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                            for (size_t k = 0; k < held; ++k) {
-                                const size_t j_k = held_j[k];
+                            for (size_t kh = 0; kh < held; ++kh) {
+                                const size_t j_k = held_j[kh];
                                 const double dx_k = x_i - p_x[j_k];
                                 const double dy_k = y_i - p_y[j_k];
                                 const double dz_k = z_i - p_z[j_k];
@@ -261,8 +261,8 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
                                 held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
                                 if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
                                     SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                                    for (size_t k = 0; k < held; ++k) {
-                                        const size_t j_k = held_j[k];
+                                    for (size_t kh = 0; kh < held; ++kh) {
+                                        const size_t j_k = held_j[kh];
                                         const double dx_k = x_i - p_x[j_k];
                                         const double dy_k = y_i - p_y[j_k];
                                         const double dz_k = z_i - p_z[j_k];
@@ -284,8 +284,8 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
                     }
                 }
                 SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                for (size_t k = 0; k < held; ++k) {
-                    const size_t j_k = held_j[k];
+                for (size_t kh = 0; kh < held; ++kh) {
+                    const size_t j_k = held_j[kh];
                     const double dx_k = x_i - p_x[j_k];
                     const double dy_k = y_i - p_y[j_k];
                     const double dz_k = z_i - p_z[j_k];
@@ -574,8 +574,8 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                     held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
                         SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                        for (size_t k = 0; k < held; ++k) {
-                            const size_t j_k = held_j[k];
+                        for (size_t kh = 0; kh < held; ++kh) {
+                            const size_t j_k = held_j[kh];
                             const double dx_k = x_i - p_x[j_k];
                             const double dy_k = y_i - p_y[j_k];
                             const double dz_k = z_i - p_z[j_k];
@@ -637,8 +637,8 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                     held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                     if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
                                         SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                                        for (size_t k = 0; k < held; ++k) {
-                                            const size_t j_k = held_j[k];
+                                        for (size_t kh = 0; kh < held; ++kh) {
+                                            const size_t j_k = held_j[kh];
                                             const double dx_k = x_i - p_x[j_k];
                                             const double dy_k = y_i - p_y[j_k];
                                             const double dz_k = z_i - p_z[j_k];
@@ -684,8 +684,8 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                 held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                 if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
                                     SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                                    for (size_t k = 0; k < held; ++k) {
-                                        const size_t j_k = held_j[k];
+                                    for (size_t kh = 0; kh < held; ++kh) {
+                                        const size_t j_k = held_j[kh];
                                         const double dx_k = x_i - p_x[j_k];
                                         const double dy_k = y_i - p_y[j_k];
                                         const double dz_k = z_i - p_z[j_k];
@@ -716,8 +716,8 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                 }
             }
             SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-            for (size_t k = 0; k < held; ++k) {
-                const size_t j_k = held_j[k];
+            for (size_t kh = 0; kh < held; ++kh) {
+                const size_t j_k = held_j[kh];
                 const double dx_k = x_i - p_x[j_k];
                 const double dy_k = y_i - p_y[j_k];
                 const double dz_k = z_i - p_z[j_k];

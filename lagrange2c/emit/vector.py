@@ -82,7 +82,8 @@ def _accumulated(fn: PairFunction, args: Sequence[str], out: str | None) -> list
     call = [f"&{p.name}{SUFFIX}" if p.reduction else a for p, a in zip(fn.params, args)]
     nodes: list[Node] = [*local, Stmt("\n".join(cprint.wrapped(f"{fn.name}(", call, ");")))]
     for r in fn.reductions:
-        value = f"{out} ? {'0.0' if r.op == 'sum' else '-HUGE_VAL'} : {r.name}{SUFFIX}" if out else r.name + SUFFIX
+        nothing = "0.0" if r.op == "sum" else "-HUGE_VAL"
+        value = f"{out} ? {nothing} : {r.name}{SUFFIX}" if out else r.name + SUFFIX
         if r.op == "sum":
             nodes.append(Stmt(f"{r.name} += {value};"))
         else:  # (the form gcc recognises as a max reduction; clang 14 does not vectorise it)
@@ -130,9 +131,9 @@ class _Buffer:
         return out + [Stmt(f"double held_d{a}[{self.size}];") for a in self.kept]
 
     def flush(self) -> list[Node]:
-        body: list[Node] = [Stmt("const size_t j_k = held_j[k];")]
+        body: list[Node] = [Stmt("const size_t j_k = held_j[kh];")]
         for a in self.axes:
-            value = f"held_d{a}[k]" if a in self.kept else f"{a}_i - p_{a}[j_k]"
+            value = f"held_d{a}[kh]" if a in self.kept else f"{a}_i - p_{a}[j_k]"
             body.append(Stmt(f"const double d{a}_k = {value};"))
         if "r2" in {p.name for p in self.fn.params}:
             body.append(Stmt(f"const double r2_k = {' + '.join(f'd{a}_k * d{a}_k' for a in self.g.axes)};"))
@@ -141,7 +142,7 @@ class _Buffer:
         body += _accumulated(self.fn, args, None)
         return [
             Stmt(f'{self.macro}("omp simd {_clause(self.fn.reductions)}")'),
-            For("size_t k = 0", "k < held", "++k", tuple(body)),
+            For("size_t kh = 0", "kh < held", "++kh", tuple(body)),
             Stmt("held = 0;"),
         ]
 
@@ -171,7 +172,8 @@ def _rewrite(nodes: Sequence[Node], fn: PairFunction, buffer: _Buffer | None, ma
             if buffer:
                 out.append(replace(n, body=buffer.scan(n.body)))
             else:
-                out += [Stmt(f'{macro}("omp simd {_clause(fn.reductions)}")'), replace(n, body=_masked(n.body, fn))]
+                pragma = Stmt(f'{macro}("omp simd {_clause(fn.reductions)}")')
+                out += [pragma, replace(n, body=_masked(n.body, fn))]
         elif isinstance(n, (For, Block)):
             out.append(replace(n, body=tuple(_rewrite(n.body, fn, buffer, macro))))
         elif isinstance(n, If):
