@@ -1,0 +1,159 @@
+"""The vectorised CPU lowering ([codegen] vector): the compilers' own reports say
+that every pair loop it emits is vectorised, and the scalar loops are not.
+
+gcc's ``loop vectorized`` remark at an ``omp simd`` line is not enough on its own:
+gcc also reports the small loops over the reductions' per-lane copies there, and
+does so when the pair loop itself failed.  A loop counts as vectorised when gcc
+reports ``loop vectorized`` within it and ``couldn't vectorize loop`` nowhere in
+it (the control test below builds without -fno-trapping-math, which gcc needs, and
+checks that the criterion then fails).  clang: ``vectorized loop`` at the loop.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from lagrange2c.api import Model
+from lagrange2c.front.spec import loads_spec
+from lagrange2c.run.jit import VECTOR_FLAGS
+from lagrange2c.verify.golden import ROOT, example_specs
+
+FLAGS = ["-std=c99", "-O3", "-march=x86-64-v3", "-fopenmp", "-I", str(ROOT / "generated"), "-c", "-o", "/dev/null"]
+
+
+def emitted(tmp_path: Path, spec_path: Path, vector: bool) -> Path:
+    """The model's C written into tmp_path, built with [codegen] vector as given."""
+    spec = loads_spec(spec_path.read_text(), source=str(spec_path.relative_to(ROOT)))
+    model = Model(dataclasses.replace(spec, vector=vector))
+    out = tmp_path / ("vector" if vector else "scalar")
+    out.mkdir()
+    for name, text in model.source.files().items():
+        (out / name).write_text(text)
+    return out / f"{model.name}.c"
+
+
+def simd_loops(c_file: Path) -> list[tuple[int, int, str]]:
+    """(first, last line, pragma) of each loop marked NAME_SIMD("omp simd ..."): the
+    macro's line to the closing brace of the for below it."""
+    lines = c_file.read_text().splitlines()
+    out = []
+    for k, line in enumerate(lines):
+        if '_SIMD("omp simd' not in line:
+            continue
+        depth, end = 0, k + 1
+        for end in range(k + 1, len(lines)):
+            depth += lines[end].count("{") - lines[end].count("}")
+            if depth == 0 and "}" in lines[end]:
+                break
+        out.append((k + 1, end + 1, line.strip()))
+    return out
+
+
+def scalar_pair_loops(c_file: Path) -> list[int]:
+    """The line of each for loop that directly contains a call of a pair function."""
+    lines = c_file.read_text().splitlines()
+    out = []
+    for k, line in enumerate(lines):
+        if re.match(r"\s*\w+_pass_pair\(", line):
+            j = k - 1
+            while not lines[j].lstrip().startswith("for ("):
+                j -= 1
+            out.append(j + 1)
+    return out
+
+
+def gcc_report(c_file: Path, *extra: str) -> list[tuple[int, str]]:
+    proc = subprocess.run(["gcc", *FLAGS, *extra, "-fopt-info-vec-all", c_file.name],
+                          capture_output=True, text=True, cwd=c_file.parent, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    pattern = re.compile(rf"^{re.escape(c_file.name)}:(\d+):\d+: (optimized|missed): (.*)$")
+    return [(int(m[1]), m[2] + ": " + m[3]) for m in map(pattern.match, proc.stderr.splitlines()) if m]
+
+
+def gcc_vectorised(report: list[tuple[int, str]], first: int, last: int) -> bool:
+    inside = [text for line, text in report if first <= line <= last]
+    return any(t.startswith("optimized: loop vectorized") for t in inside) and not any(
+        t.startswith("missed: couldn't vectorize loop") for t in inside)
+
+
+def clang_vectorised_lines(c_file: Path) -> set[int]:
+    proc = subprocess.run(["clang", *FLAGS, *VECTOR_FLAGS, "-Rpass=loop-vectorize", c_file.name],
+                          capture_output=True, text=True, cwd=c_file.parent, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    pattern = re.compile(rf"^{re.escape(c_file.name)}:(\d+):\d+: remark: vectorized loop")
+    return {int(m[1]) for m in map(pattern.match, proc.stderr.splitlines()) if m}
+
+
+def assert_gcc_vectorises_every_pair_loop(c_file: Path) -> None:
+    loops = simd_loops(c_file)
+    assert loops, f"{c_file.name}: no omp simd loop emitted"
+    report = gcc_report(c_file, *VECTOR_FLAGS)
+    failed = [(a, b) for a, b, _ in loops if not gcc_vectorised(report, a, b)]
+    assert not failed, f"{c_file.name}: gcc left these pair loops (lines) scalar: {failed}"
+
+
+def assert_clang_vectorises_every_pair_loop(c_file: Path) -> None:
+    """Every loop but those with a max reduction (clang 14 vectorises no floating-point
+    max without -ffast-math; gcc does): see docs/vectorisation.md."""
+    done = clang_vectorised_lines(c_file)
+    expected = [(a, b) for a, b, pragma in simd_loops(c_file) if "reduction(max:" not in pragma]
+    failed = [(a, b) for a, b in expected if a not in done]
+    assert not failed, f"{c_file.name}: clang left these pair loops (lines) scalar: {failed}"
+
+
+needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")
+needs_clang = pytest.mark.skipif(shutil.which("clang") is None, reason="needs clang")
+POLYTROPE_3D = ROOT / "examples" / "polytrope_3d.toml"
+
+
+@needs_gcc
+def test_gcc_reports_every_pair_loop_of_the_3d_golden_model_vectorised():
+    assert_gcc_vectorises_every_pair_loop(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")
+
+
+@needs_clang
+def test_clang_reports_every_pair_loop_of_the_3d_golden_model_vectorised():
+    assert_clang_vectorises_every_pair_loop(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")
+
+
+@needs_gcc
+def test_the_scalar_build_of_the_same_model_is_reported_not_vectorised(tmp_path):
+    """vector = false with the flags of before (no -fno-trapping-math: with it, gcc
+    vectorises some scalar loops too, their sums in order; see docs/vectorisation.md)."""
+    c_file = emitted(tmp_path, POLYTROPE_3D, vector=False)
+    assert not simd_loops(c_file)
+    loops = scalar_pair_loops(c_file)
+    assert len(loops) >= 4  # (host lists and cell rows, density and force pass)
+    report = gcc_report(c_file, "-fno-math-errno")
+    vectorised = {line for line, text in report if text.startswith("optimized: loop vectorized")}
+    assert not vectorised & set(loops)
+    assert all(any(line == a and text.startswith("missed: couldn't vectorize loop") for line, text in report)
+               for a in loops)
+
+
+@needs_gcc
+def test_the_criterion_fails_a_vector_build_without_the_flags_gcc_needs():
+    """Without -fno-trapping-math gcc if-converts no comparison and leaves the pair loops
+    scalar, though it still says 'loop vectorized' at their omp simd line."""
+    c_file = ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c"
+    report = gcc_report(c_file, "-fno-math-errno")
+    loops = simd_loops(c_file)
+    assert not any(gcc_vectorised(report, a, b) for a, b, _ in loops)
+    assert any(line == a and text.startswith("optimized: loop vectorized") for a, _, _ in loops
+               for line, text in report)
+
+
+@pytest.mark.slow
+@needs_gcc
+@needs_clang
+@pytest.mark.parametrize("spec_path", example_specs(), ids=lambda p: p.stem)
+def test_every_example_model_built_with_vector_has_every_pair_loop_vectorised(tmp_path, spec_path):
+    c_file = emitted(tmp_path, spec_path, vector=True)
+    assert_gcc_vectorises_every_pair_loop(c_file)
+    assert_clang_vectorises_every_pair_loop(c_file)
