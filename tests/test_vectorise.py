@@ -55,6 +55,27 @@ def simd_loops(c_file: Path) -> list[tuple[int, int, str]]:
     return out
 
 
+#: libm functions with no vector form gcc or clang uses without -ffast-math (-fveclib):
+#: a pair loop that calls one stays scalar (docs/vectorisation.md)
+SCALAR_LIBM = re.compile(r"\b(pow|exp|expm1|log|log1p|cbrt|sin|cos|tan|atan2?|sinh|cosh|tanh|erf)\(")
+
+
+def pair_function_calls_libm(c_file: Path, first: int, last: int) -> bool:
+    """Whether the pair function the loop of lines first..last calls uses such a function."""
+    text = c_file.read_text()
+    lines = text.splitlines()[first - 1:last]
+    (name,) = {m[1] for line in lines for m in [re.search(r"(\w+_pair)\(", line)] if m}
+    body = text[text.index(f"void {name}("):]
+    return bool(SCALAR_LIBM.search(body[:body.index("\n}\n")]))
+
+
+def expected(c_file: Path, clang: bool = False) -> list[tuple[int, int]]:
+    """The omp simd loops a compiler must vectorise: all but those whose pair function
+    calls a scalar-only libm function, and (clang 14) those with a max reduction."""
+    return [(a, b) for a, b, pragma in simd_loops(c_file)
+            if not pair_function_calls_libm(c_file, a, b) and not (clang and "reduction(max:" in pragma)]
+
+
 def scalar_pair_loops(c_file: Path) -> list[int]:
     """The line of each for loop that directly contains a call of a pair function."""
     lines = c_file.read_text().splitlines()
@@ -91,19 +112,16 @@ def clang_vectorised_lines(c_file: Path) -> set[int]:
 
 
 def assert_gcc_vectorises_every_pair_loop(c_file: Path) -> None:
-    loops = simd_loops(c_file)
-    assert loops, f"{c_file.name}: no omp simd loop emitted"
+    assert simd_loops(c_file), f"{c_file.name}: no omp simd loop emitted"
     report = gcc_report(c_file, *VECTOR_FLAGS)
-    failed = [(a, b) for a, b, _ in loops if not gcc_vectorised(report, a, b)]
+    failed = [(a, b) for a, b in expected(c_file) if not gcc_vectorised(report, a, b)]
     assert not failed, f"{c_file.name}: gcc left these pair loops (lines) scalar: {failed}"
 
 
 def assert_clang_vectorises_every_pair_loop(c_file: Path) -> None:
-    """Every loop but those with a max reduction (clang 14 vectorises no floating-point
-    max without -ffast-math; gcc does): see docs/vectorisation.md."""
+    """(clang 14 vectorises no floating-point max reduction without -ffast-math; gcc does.)"""
     done = clang_vectorised_lines(c_file)
-    expected = [(a, b) for a, b, pragma in simd_loops(c_file) if "reduction(max:" not in pragma]
-    failed = [(a, b) for a, b in expected if a not in done]
+    failed = [(a, b) for a, b in expected(c_file, clang=True) if a not in done]
     assert not failed, f"{c_file.name}: clang left these pair loops (lines) scalar: {failed}"
 
 
@@ -114,6 +132,7 @@ POLYTROPE_3D = ROOT / "examples" / "polytrope_3d.toml"
 
 @needs_gcc
 def test_gcc_reports_every_pair_loop_of_the_3d_golden_model_vectorised():
+    assert len(expected(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")) == 6  # (all of them)
     assert_gcc_vectorises_every_pair_loop(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")
 
 
