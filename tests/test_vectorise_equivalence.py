@@ -1,0 +1,112 @@
+"""The vector build ([codegen] vector = true) computes what the scalar build computes:
+every output within 1e-13 of it, norm-wise (max |vector - scalar| / max |scalar| per
+output: the sums are only reassociated across SIMD lanes, and an acceleration near
+zero has no relative digits of its own), along every path through the C (the cell
+list with 1 and 2 threads, the host's neighbour lists, the stages one at a time).
+The oracle is the scalar build, itself checked against SymPy and the explicit
+N-particle sums by the rest of the suite.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from lagrange2c.api import Model
+from lagrange2c.front.spec import loads_spec
+from lagrange2c.run.runtime import particle_state
+from lagrange2c.simulate.driver import with_integrator
+from lagrange2c.verify.check import random_state
+from lagrange2c.verify.golden import ROOT, example_specs
+
+TOL = 1e-13
+DISSIPATION = {"viscosity": {"alpha": 1.0, "beta": 2.0}, "conductivity": {"alpha": 1.0},
+               "switch": {"alpha_min": 0.1, "alpha_max": 1.0}}
+
+
+def variants(text: str, source: str, integrator: dict | None = None) -> dict[bool, Model]:
+    spec = loads_spec(text, source=source)
+    out = {}
+    for vector in (True, False):
+        model = Model(dataclasses.replace(spec, vector=vector))
+        out[vector] = with_integrator(model, integrator) if integrator is not None else model
+    return out
+
+
+def all_pairs(n: int):
+    return np.arange(n + 1, dtype=np.uintp) * n, np.tile(np.arange(n, dtype=np.uintp), n)
+
+
+def runs(model: Model, cols: dict) -> dict[str, dict]:
+    c, n = model.compiled, len(cols["m"])
+    out = {f"cells, {t} threads": c.evaluate_columns(cols, threads=t) for t in (1, 2)}
+    out["host lists"] = c.evaluate_columns(cols, threads=2, neighbours=all_pairs(n))
+    out["stages"] = c.evaluate_columns(cols, stage="forces", outputs=c.evaluate_columns(cols, stage="density"))
+    return out
+
+
+def worst(vector: dict, scalar: dict) -> tuple[float, str]:
+    """The largest norm-wise difference over the paths and outputs, and where."""
+    out = (0.0, "")
+    for path, outputs in scalar.items():
+        for name, ref in outputs.items():
+            got = vector[path][name]
+            assert np.all(np.isfinite(ref)) and np.all(np.isfinite(got)), (path, name)
+            scale = np.max(np.abs(ref))
+            err = float(np.max(np.abs(got - ref)) / scale) if scale > 0 else float(np.max(np.abs(got)))
+            out = max(out, (err, f"{path}: {name}"))
+    return out
+
+
+def check(models: dict[bool, Model], n: int = 600, seed: int = 1) -> None:
+    vec, sca = models[True], models[False]
+    assert "_SIMD(" in vec.source.source and "_SIMD(" not in sca.source.source
+    st = random_state(vec.spec, n, seed=seed)
+    cols = particle_state(vec.equations, st["x"], st["v"], st["m"], st["h"], st["fields"] or None)
+    err, where = worst(runs(vec, cols), runs(sca, cols))
+    assert err <= TOL, f"{vec.name}: vector vs scalar {err:.2e} at {where}"
+
+
+def _periodic(stem: str, flags: str) -> str:
+    d = flags.count(",") + 1
+    return (ROOT / "examples" / f"{stem}.toml").read_text() + (
+        f"\n[box]\nsize = [{', '.join(['1.0'] * d)}]\nperiodic = {flags}\n")
+
+
+def test_the_3d_vector_build_computes_what_the_scalar_build_computes():
+    path = ROOT / "examples" / "polytrope_3d.toml"
+    check(variants(path.read_text(), "examples/polytrope_3d.toml"), n=343)
+
+
+def test_the_comparison_fails_where_the_builds_differ_beyond_round_off():
+    """Negative control: the same comparison, a pair's share changed by 1e-12."""
+    path = ROOT / "examples" / "polytrope_3d.toml"
+    models = variants(path.read_text(), "examples/polytrope_3d.toml")
+    st = random_state(models[True].spec, 343, seed=1)
+    cols = particle_state(models[True].equations, st["x"], st["v"], st["m"], st["h"])
+    scalar = runs(models[False], cols)
+    nudged = {p: {k: v * (1 + 1e-12) for k, v in o.items()} for p, o in scalar.items()}
+    assert worst(nudged, scalar)[0] > TOL
+    assert worst(runs(models[True], cols), scalar)[0] <= TOL
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec_path", example_specs(), ids=lambda p: p.stem)
+def test_every_example_model_vector_build_computes_what_its_scalar_build_computes(spec_path):
+    check(variants(spec_path.read_text(), f"examples/{spec_path.name}"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stem, flags", [("polytrope_2d", "[true, false]"),
+                                         ("adaptive_polytrope_3d", "[true, true, true]")])
+def test_periodic_vector_builds_compute_what_their_scalar_builds_compute(stem, flags):
+    check(variants(_periodic(stem, flags), f"examples/{stem}.toml"))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stem", ["polytrope_3d", "entropy_gas_1d"])
+def test_vector_builds_with_the_integrator_and_dissipation_compute_what_scalar_builds_compute(stem):
+    path = ROOT / "examples" / f"{stem}.toml"
+    check(variants(path.read_text(), f"examples/{path.name}", DISSIPATION))
