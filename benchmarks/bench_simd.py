@@ -9,6 +9,7 @@ For each of examples/polytrope_{1,2,3}d.toml (fixed h) and N, one state
 
 * vec:  the spec with [codegen] vector = true, built with -march=native
 * sca:  the same spec with vector = false, the same flags (the loops before this lowering)
+* old:  vector = false without -fno-math-errno -fno-trapping-math: the code and flags of before
 * base: benchmarks/baseline/sph_baseline.c (common.Baseline, its own flags)
 
 First vec and sca are checked to agree (max|diff|/max|ref| per output <= 1e-13, the
@@ -98,9 +99,9 @@ def models(d):
     from lagrange2c.run.jit import BuildOptions
 
     text = common.SPECS[d].read_text()
-    opts = BuildOptions(march_native=True)
     out = {}
-    for tag, flag in (("vec", "true"), ("sca", "false")):
+    for tag, flag, flags in (("vec", "true", True), ("sca", "false", True), ("old", "false", False)):
+        opts = BuildOptions(march_native=True, vector_flags=flags)
         model = loads(text + f"\n[codegen]\nvector = {flag}\n", source=str(common.SPECS[d]), build_options=opts)
         model.compile()
         out[tag] = model
@@ -147,7 +148,7 @@ def main(argv=None):
             cols = particle_state(eqs, x, v, m, h)
             for thr in sorted({1, 2} | set(args.threads)):  # agreement first
                 got = {k: mod.compiled.evaluate_columns(cols, threads=thr) for k, mod in built.items()}
-                errs = {f: rel_err(got["sca"][f], got["vec"][f]) for f in got["sca"]}
+                errs = {f"{k}/{f}": rel_err(got["sca"][f], got[k][f]) for k in ("vec", "old") for f in got["sca"]}
                 worst = max(errs.values())
                 ok &= worst <= TOL
                 print(f"  N={n} threads={thr}: vec vs sca max rel err {worst:.2e}"
@@ -161,8 +162,8 @@ def main(argv=None):
                 def forces(k):
                     return lambda: built[k].compiled.evaluate_columns(cols, threads=thr, stage="forces",
                                                                       outputs=outs[k])
-                res = timeit_rounds({"sca": whole("sca"), "vec": whole("vec"), "base": lambda: base_call(thr)},
-                                    args.repeat)
+                res = timeit_rounds({"sca": whole("sca"), "vec": whole("vec"), "old": whole("old"),
+                                     "base": lambda: base_call(thr)}, args.repeat)
                 res_f = timeit_rounds({"sca_f": forces("sca"), "vec_f": forces("vec")}, args.repeat)
                 res.update(res_f)
                 for impl, t in res.items():
@@ -180,7 +181,8 @@ def main(argv=None):
                     print(f"{n:>8} {thr:>3} {impl:>6} {t['median'] * 1e3:>10.2f} {rate / 1e6:>8.1f} "
                           f"{gflops:>8.2f} {pct:>6.1f} {vs_sca:>7.3f} {vs_base:>8.3f}", flush=True)
                 v1 = res["vec"]["ratio"]
-                print(f"    vec/sca time {v1:.3f} (speed-up {1 / v1:.2f}x), force stage "
+                print(f"    vec/sca time {v1:.3f} (speed-up {1 / v1:.2f}x), vs old {v1 / res['old']['ratio']:.3f}"
+                      f", force stage "
                       f"{res_f['vec_f']['ratio']:.3f}; vec {pairs / res['vec']['median'] / thr:.2e} "
                       f"interactions/s per core (SWIFT: {SWIFT[0]:.0e}-{SWIFT[1]:.0e}, float32)")
     print(f"\nagreement vec vs sca (<= {TOL}): {'OK' if ok else 'FAILED'}")

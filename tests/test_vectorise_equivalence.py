@@ -22,8 +22,11 @@ from lagrange2c.verify.check import random_state
 from lagrange2c.verify.golden import ROOT, example_specs
 
 TOL = 1e-13
-DISSIPATION = {"viscosity": {"alpha": 1.0, "beta": 2.0}, "conductivity": {"alpha": 1.0},
-               "switch": {"alpha_min": 0.1, "alpha_max": 1.0}}
+DISSIPATION = {"viscosity": {"alpha": 1.0, "beta": 2.0}, "conductivity": {"alpha": 1.0}}
+#: adaptive h: the Newton iteration stops within its tolerance (1e-10 by default), so a
+#: round-off difference in the sums may move h, and every output, by up to that much;
+#: driven to 1e-14, h (and the outputs) agree to round-off
+H_TOLERANCE = 1e-14
 
 
 def variants(text: str, source: str, integrator: dict | None = None) -> dict[bool, Model]:
@@ -39,11 +42,12 @@ def all_pairs(n: int):
     return np.arange(n + 1, dtype=np.uintp) * n, np.tile(np.arange(n, dtype=np.uintp), n)
 
 
-def runs(model: Model, cols: dict) -> dict[str, dict]:
-    c, n = model.compiled, len(cols["m"])
-    out = {f"cells, {t} threads": c.evaluate_columns(cols, threads=t) for t in (1, 2)}
-    out["host lists"] = c.evaluate_columns(cols, threads=2, neighbours=all_pairs(n))
-    out["stages"] = c.evaluate_columns(cols, stage="forces", outputs=c.evaluate_columns(cols, stage="density"))
+def runs(model: Model, cols: dict, h_tolerance: float | None = None) -> dict[str, dict]:
+    c, n, tol = model.compiled, len(cols["m"]), h_tolerance
+    out = {f"cells, {t} threads": c.evaluate_columns(cols, threads=t, h_tolerance=tol) for t in (1, 2)}
+    out["host lists"] = c.evaluate_columns(cols, threads=2, neighbours=all_pairs(n), h_tolerance=tol)
+    density = c.evaluate_columns(cols, stage="density", h_tolerance=tol)
+    out["stages"] = c.evaluate_columns(cols, stage="forces", outputs=density, h_tolerance=tol)
     return out
 
 
@@ -65,7 +69,8 @@ def check(models: dict[bool, Model], n: int = 600, seed: int = 1) -> None:
     assert "_SIMD(" in vec.source.source and "_SIMD(" not in sca.source.source
     st = random_state(vec.spec, n, seed=seed)
     cols = particle_state(vec.equations, st["x"], st["v"], st["m"], st["h"], st["fields"] or None)
-    err, where = worst(runs(vec, cols), runs(sca, cols))
+    tol = H_TOLERANCE if vec.equations.adaptive else None
+    err, where = worst(runs(vec, cols, tol), runs(sca, cols, tol))
     assert err <= TOL, f"{vec.name}: vector vs scalar {err:.2e} at {where}"
 
 

@@ -149,6 +149,7 @@ class BuildOptions:
     march_native: bool = False  # off by default: binaries stay portable across the cache's users
     openmp: bool = True  # used only if the compiler accepts -fopenmp
     extra_flags: tuple[str, ...] = ()
+    vector_flags: bool = True  # VECTOR_FLAGS (off: the flags of before, for comparison)
 
     def _use_openmp(self) -> bool:
         return self.openmp and _openmp_supported(tuple(_compiler()))
@@ -158,7 +159,7 @@ class BuildOptions:
         # if-converts the comparisons of the pair loops (the cutoff, the kernel's
         # pieces).  Neither changes a value: without them gcc leaves the loops scalar.
         # Without OpenMP, -fopenmp-simd still honours their `omp simd` (docs/vectorisation.md).
-        args = ["-std=c99", *self.opt_flags, *VECTOR_FLAGS]
+        args = ["-std=c99", *self.opt_flags, *(VECTOR_FLAGS if self.vector_flags else ())]
         if self.march_native:
             args.append("-march=native")
         args += ["-fopenmp"] if self._use_openmp() else ["-fopenmp-simd", "-DL2C_OPENMP_SIMD"]
