@@ -20,9 +20,9 @@ The force stage alone (stage="forces", the density results given) is timed too.
 Interactions: ordered pairs i != j within the kernel reach (common.Baseline.count_pairs);
 each evaluation visits them in the density and in the force pass.  Flops per interaction
 are counted from the emitted expressions (lagrange2c.emit.costs.interaction_cost, as
-bench_features.py does).  The double-precision peak of one core is measured: a loop of
-independent 4-wide FMAs (2 flops a lane) compiled with -O2 -march=native; it is printed
-beside 2 FMA units x 4 doubles x 2 flops x the clock of /proc/cpuinfo.
+bench_features.py does).  % of peak: of 2 FMA units x 4 doubles x 2 flops x the clock
+of /proc/cpuinfo (one core); printed beside it, a measured loop of independent 4-wide
+FMAs (-O2 -march=native), which on a shared machine measures what is left of the core.
 SWIFT's vectorised loop: 3-5e8 interactions/s per core (float32; Willis et al. 2017).
 
 Writes benchmarks/results/simd.json.
@@ -130,7 +130,9 @@ def main(argv=None):
           + (f"{peak / 1e9:.1f} GFLOP/s" if peak else "n/a")
           + "; 2 FMA x 4 doubles x 2 flops x clock "
           + (f"{nominal / 1e9:.1f} GFLOP/s" if nominal else "n/a"))
-    ref_peak = peak or nominal
+    # % of peak against the nominal figure: on a shared machine the FMA loop measures
+    # what the other processes leave of the core, not the core
+    ref_peak = nominal or peak
     rows, ok = [], True
     for d in args.dims:
         built = models(d)

@@ -176,3 +176,21 @@ def test_every_example_model_built_with_vector_has_every_pair_loop_vectorised(tm
     c_file = emitted(tmp_path, spec_path, vector=True)
     assert_gcc_vectorises_every_pair_loop(c_file)
     assert_clang_vectorises_every_pair_loop(c_file)
+
+
+@pytest.mark.parametrize("stem, default", [("polytrope_1d", False), ("polytrope_2d", False),
+                                           ("polytrope_3d", True)])
+def test_the_vector_key_defaults_to_where_it_is_faster_and_can_be_set_either_way(stem, default):
+    text = (ROOT / "examples" / f"{stem}.toml").read_text()
+    assert loads_spec(text).vector is default
+    for value in (True, False):
+        assert loads_spec(text + f"\n[codegen]\nvector = {str(value).lower()}\n").vector is value
+
+
+def test_a_vector_key_that_is_not_a_boolean_is_refused_naming_the_key():
+    from lagrange2c.errors import SpecError
+
+    text = (ROOT / "examples" / "polytrope_3d.toml").read_text()
+    with pytest.raises(SpecError) as err:
+        loads_spec(text + '\n[codegen]\nvector = "yes"\n')
+    assert err.value.key == "[codegen] vector" and "true or false" in err.value.problem
