@@ -115,3 +115,45 @@ def test_periodic_vector_builds_compute_what_their_scalar_builds_compute(stem, f
 def test_vector_builds_with_the_integrator_and_dissipation_compute_what_scalar_builds_compute(stem):
     path = ROOT / "examples" / f"{stem}.toml"
     check(variants(path.read_text(), f"examples/{path.name}", DISSIPATION))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("stem", ["polytrope_3d", "polytrope_2d"])
+def test_the_vector_build_runs_clean_under_asan_and_ubsan_in_the_c_host(stem, tmp_path):
+    """The example C host (examples/embed/host.c), its 20-step leapfrog against the same
+    in Python, the model built vectorised (-O3 -march=x86-64-v3 and the vector flags, so
+    that the SIMD loops and their buffers are what runs) with -fsanitize=address,undefined."""
+    import shutil
+    import subprocess
+
+    from test_embed import (
+        EMBED,
+        SANITIZE,
+        WARN,
+        check_against_python,
+        lattice_state,
+        leapfrog,
+        run_host,
+        write_state,
+    )
+
+    from lagrange2c.run.jit import VECTOR_FLAGS
+
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    spec = loads_spec((ROOT / "examples" / f"{stem}.toml").read_text(), source=f"examples/{stem}.toml")
+    model = Model(dataclasses.replace(spec, vector=True))
+    model.write_c(tmp_path)
+    assert "_SIMD(" in (tmp_path / f"{stem}.c").read_text()
+    state = lattice_state(model.dimension)
+    write_state(tmp_path / "state.txt", *state)
+    flags = ["-std=c99", *WARN, *SANITIZE, "-O3", "-march=x86-64-v3", *VECTOR_FLAGS]
+    obj, exe = tmp_path / "model.o", tmp_path / "host"
+    subprocess.run(["gcc", *flags, "-c", str(tmp_path / f"{stem}.c"), "-o", str(obj)], check=True)
+    subprocess.run(["gcc", *flags, f"-I{EMBED}", f"-I{tmp_path}", f"-DMODEL_NAME={stem}",
+                    f"-DMODEL_UPPER={stem.upper()}", str(EMBED / "host.c"), str(obj), "-o", str(exe), "-lm"],
+                   check=True)
+    proc = run_host(exe, tmp_path)
+    assert proc.returncode == 0 and "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, \
+        proc.stderr[-3000:]
+    check_against_python(proc.stdout, model.dimension, leapfrog(model, *(a.copy() for a in state)))
