@@ -80,13 +80,9 @@ def _periodic(stem: str, flags: str) -> str:
         f"\n[box]\nsize = [{', '.join(['1.0'] * d)}]\nperiodic = {flags}\n")
 
 
-def test_the_3d_vector_build_computes_what_the_scalar_build_computes():
-    path = ROOT / "examples" / "polytrope_3d.toml"
-    check(variants(path.read_text(), "examples/polytrope_3d.toml"), n=343)
-
-
-def test_the_comparison_fails_where_the_builds_differ_beyond_round_off():
-    """Negative control: the same comparison, a pair's share changed by 1e-12."""
+def test_the_3d_vector_build_computes_what_the_scalar_build_computes_and_the_comparison_can_fail():
+    """polytrope_3d along every path; negative control: the same comparison fails outputs
+    changed by 1e-12 relative."""
     path = ROOT / "examples" / "polytrope_3d.toml"
     models = variants(path.read_text(), "examples/polytrope_3d.toml")
     st = random_state(models[True].spec, 343, seed=1)
