@@ -28,6 +28,22 @@
 #define ADAPTIVE_POLYTROPE_3D_PARALLEL_FOR
 #endif
 
+/* Before each innermost pair loop: `omp simd` with the loop's reductions, so that
+ * its sums vectorise (reassociated: round-off only).  Active with -fopenmp, or with
+ * -fopenmp-simd and L2C_OPENMP_SIMD defined; otherwise the loop is plain C. */
+#if defined(_OPENMP) || defined(L2C_OPENMP_SIMD)
+#define ADAPTIVE_POLYTROPE_3D_SIMD(directive) _Pragma(directive)
+#else
+#define ADAPTIVE_POLYTROPE_3D_SIMD(directive)
+#endif
+/* The candidates within reach a buffer holds before the vector loop over them runs. */
+#define ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK 128
+#ifdef __clang__
+/* a loop clang leaves scalar (a max reduction, or sqrt built without -fno-math-errno)
+ * stays correct; -Werror builds must not fail over it */
+#pragma clang diagnostic ignored "-Wpass-failed"
+#endif
+
 #define ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT 2.0 /* in units of h */
 
 /* What the neighbour search needs of the model (a constant: inlined, the cell
@@ -61,22 +77,30 @@ void adaptive_polytrope_3d_workspace_free(adaptive_polytrope_3d_workspace *ws)
 /* Kernel shape function f(q) and its derivatives; W(r, h) = sigma f(r/h) / h^3. */
 static inline double adaptive_polytrope_3d_kernel_f(double q)
 {
-    if (q < 1.0) return (3.0/4.0)*(q*q*q) - 3.0/2.0*(q*q) + 1;
-    if (q < 2.0) {
+    /* branch-free, for the vectorised pair loops: q clamped to the support, every
+     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
+    q = q < 2.0 ? q : 2.0;
+    const double piece0 = (3.0/4.0)*(q*q*q) - 3.0/2.0*(q*q) + 1;
+    double piece1;
+    {
         const double s0 = 2 - q;
-        return (1.0/4.0)*(s0*s0*s0);
+        piece1 = (1.0/4.0)*(s0*s0*s0);
     }
-    return 0.0;
+    return q < 1.0 ? piece0 : q < 2.0 ? piece1 : 0.0;
 }
 
 static inline double adaptive_polytrope_3d_kernel_dfdq(double q)
 {
-    if (q < 1.0) return (9.0/4.0)*(q*q) - 3*q;
-    if (q < 2.0) {
+    /* branch-free, for the vectorised pair loops: q clamped to the support, every
+     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
+    q = q < 2.0 ? q : 2.0;
+    const double piece0 = (9.0/4.0)*(q*q) - 3*q;
+    double piece1;
+    {
         const double s0 = 2 - q;
-        return -3.0/4.0*(s0*s0);
+        piece1 = -3.0/4.0*(s0*s0);
     }
-    return 0.0;
+    return q < 1.0 ? piece0 : q < 2.0 ? piece1 : 0.0;
 }
 
 /* Everything one evaluation shares between its passes. */
@@ -185,37 +209,96 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
             rho_sum_0 = 0.0;
             drho_dh_sum_1 = 0.0;
             drho_dt_sum_0 = 0.0;
-            if (ctx->nb) { /* neighbour candidates given by the host */
-                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                    const size_t j = ctx->nb->indices[kj];
-                    const double dx = x_i - p_x[j];
-                    const double dy = y_i - p_y[j];
-                    const double dz = z_i - p_z[j];
-                    const double r2 = dx * dx + dy * dy + dz * dz;
-                    if (r2 >= radius_i * radius_i) continue;
-                    adaptive_polytrope_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
-                                                            p_vy, p_vz, &rho_sum_0, &drho_dh_sum_1, &drho_dt_sum_0);
-                }
-            } else {
-                const l2c_cells *c = &ctx->cells;
-                const l2c_geometry *geometry = &adaptive_polytrope_3d_geometry;
-                long first[3], last[3], o[3];
-                l2c_cell_range(geometry, c, i, radius_i, first, last);
-                o[0] = 0;
-                for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                    for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                        const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                        const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                        for (size_t j = row_begin; j < row_end; ++j) {
-                            const double dx = x_i - p_x[j];
-                            const double dy = y_i - p_y[j];
-                            const double dz = z_i - p_z[j];
-                            const double r2 = dx * dx + dy * dy + dz * dz;
-                            if (r2 >= radius_i * radius_i) continue;
-                            adaptive_polytrope_3d_density_pass_pair(j, dx, dy, dz, r2, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
-                                                                    p_vy, p_vz, &rho_sum_0, &drho_dh_sum_1, &drho_dt_sum_0);
+            { /* the candidates within reach, buffered for the vector loop */
+                size_t held = 0; /* candidates in the buffer */
+                size_t held_j[ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK];
+                if (ctx->nb) { /* neighbour candidates given by the host */
+                    for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                        const size_t j = ctx->nb->indices[kj];
+                        const double dx = x_i - p_x[j];
+                        const double dy = y_i - p_y[j];
+                        const double dz = z_i - p_z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        held_j[held] = j;
+                        held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                        if (held == ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK) {
+                            ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
+                            for (size_t kh = 0; kh < held; ++kh) {
+                                const size_t j_k = held_j[kh];
+                                const double dx_k = x_i - p_x[j_k];
+                                const double dy_k = y_i - p_y[j_k];
+                                const double dz_k = z_i - p_z[j_k];
+                                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                double rho_sum_0_of_j = 0.0;
+                                double drho_dh_sum_1_of_j = 0.0;
+                                double drho_dt_sum_0_of_j = 0.0;
+                                adaptive_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                                        p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                                        &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+                                rho_sum_0 += rho_sum_0_of_j;
+                                drho_dh_sum_1 += drho_dh_sum_1_of_j;
+                                drho_dt_sum_0 += drho_dt_sum_0_of_j;
+                            }
+                            held = 0;
                         }
                     }
+                } else {
+                    const l2c_cells *c = &ctx->cells;
+                    const l2c_geometry *geometry = &adaptive_polytrope_3d_geometry;
+                    long first[3], last[3], o[3];
+                    l2c_cell_range(geometry, c, i, radius_i, first, last);
+                    o[0] = 0;
+                    for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                        for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                            const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                            const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                            for (size_t j = row_begin; j < row_end; ++j) {
+                                const double dx = x_i - p_x[j];
+                                const double dy = y_i - p_y[j];
+                                const double dz = z_i - p_z[j];
+                                const double r2 = dx * dx + dy * dy + dz * dz;
+                                held_j[held] = j;
+                                held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                                if (held == ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK) {
+                                    ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
+                                    for (size_t kh = 0; kh < held; ++kh) {
+                                        const size_t j_k = held_j[kh];
+                                        const double dx_k = x_i - p_x[j_k];
+                                        const double dy_k = y_i - p_y[j_k];
+                                        const double dz_k = z_i - p_z[j_k];
+                                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                        double rho_sum_0_of_j = 0.0;
+                                        double drho_dh_sum_1_of_j = 0.0;
+                                        double drho_dt_sum_0_of_j = 0.0;
+                                        adaptive_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                                                p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                                                &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+                                        rho_sum_0 += rho_sum_0_of_j;
+                                        drho_dh_sum_1 += drho_dh_sum_1_of_j;
+                                        drho_dt_sum_0 += drho_dt_sum_0_of_j;
+                                    }
+                                    held = 0;
+                                }
+                            }
+                        }
+                    }
+                }
+                ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
+                for (size_t kh = 0; kh < held; ++kh) {
+                    const size_t j_k = held_j[kh];
+                    const double dx_k = x_i - p_x[j_k];
+                    const double dy_k = y_i - p_y[j_k];
+                    const double dz_k = z_i - p_z[j_k];
+                    const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                    double rho_sum_0_of_j = 0.0;
+                    double drho_dh_sum_1_of_j = 0.0;
+                    double drho_dt_sum_0_of_j = 0.0;
+                    adaptive_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                            p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                            &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+                    rho_sum_0 += rho_sum_0_of_j;
+                    drho_dh_sum_1 += drho_dh_sum_1_of_j;
+                    drho_dt_sum_0 += drho_dt_sum_0_of_j;
                 }
             }
             h_i_powm3 = (1.0/(h_i*h_i*h_i));
@@ -386,83 +469,183 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
         double force_y_sum_1 = 0.0;
         double force_z_sum_0 = 0.0;
         double force_z_sum_1 = 0.0;
-        if (ctx->nb) { /* neighbour candidates given by the host */
-            for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                const size_t j = ctx->nb->indices[kj];
-                if (j == i) continue;
-                const double dx = x_i - p_x[j];
-                const double dy = y_i - p_y[j];
-                const double dz = z_i - p_z[j];
-                const double r2 = dx * dx + dy * dy + dz * dz;
-                const double h_j_cut = p_h[j];
-                const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                if (r2 >= reach_ij * reach_ij) continue;
-                adaptive_polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                      &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
-                                                      &force_y_sum_1, &force_z_sum_0, &force_z_sum_1);
-            }
-        } else {
-            const l2c_cells *c = &ctx->cells;
-            const l2c_geometry *geometry = &adaptive_polytrope_3d_geometry;
-            const double pos_i[3] = { x_i, y_i, z_i };
-            const double reach_i = l2c_reach_at(geometry, c, i);
-            long first[3], last[3], o[3];
-            l2c_cell_range(geometry, c, i, reach_i, first, last);
-            if (c->hmax && reach_i > 2.0 * ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_i) {
-                /* h varies strongly: visit only cells that some kernel of the pair can reach.
-                 * The distance to a cell is a sum over axes, so each layer's share is added
-                 * once, and a layer already out of reach is skipped whole. */
-                const double bound2 = reach_i * reach_i;
-                for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                    const double d2_2 = l2c_layer_distance2(geometry, c, 2, pos_i[2], o[2]);
-                    if (d2_2 >= bound2) continue;
+        { /* the candidates within reach, buffered for the vector loop */
+            size_t held = 0; /* candidates in the buffer */
+            size_t held_j[ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK];
+            if (ctx->nb) { /* neighbour candidates given by the host */
+                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                    const size_t j = ctx->nb->indices[kj];
+                    const double dx = x_i - p_x[j];
+                    const double dy = y_i - p_y[j];
+                    const double dz = z_i - p_z[j];
+                    const double r2 = dx * dx + dy * dy + dz * dz;
+                    const double h_j_cut = p_h[j];
+                    const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                    held_j[held] = j;
+                    held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                    if (held == ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK) {
+                        ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+                        for (size_t kh = 0; kh < held; ++kh) {
+                            const size_t j_k = held_j[kh];
+                            const double dx_k = x_i - p_x[j_k];
+                            const double dy_k = y_i - p_y[j_k];
+                            const double dz_k = z_i - p_z[j_k];
+                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                            double force_x_sum_0_of_j = 0.0;
+                            double force_x_sum_1_of_j = 0.0;
+                            double force_y_sum_0_of_j = 0.0;
+                            double force_y_sum_1_of_j = 0.0;
+                            double force_z_sum_0_of_j = 0.0;
+                            double force_z_sum_1_of_j = 0.0;
+                            adaptive_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                                  ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                                                  &force_y_sum_0_of_j, &force_y_sum_1_of_j,
+                                                                  &force_z_sum_0_of_j, &force_z_sum_1_of_j);
+                            force_x_sum_0 += force_x_sum_0_of_j;
+                            force_x_sum_1 += force_x_sum_1_of_j;
+                            force_y_sum_0 += force_y_sum_0_of_j;
+                            force_y_sum_1 += force_y_sum_1_of_j;
+                            force_z_sum_0 += force_z_sum_0_of_j;
+                            force_z_sum_1 += force_z_sum_1_of_j;
+                        }
+                        held = 0;
+                    }
+                }
+            } else {
+                const l2c_cells *c = &ctx->cells;
+                const l2c_geometry *geometry = &adaptive_polytrope_3d_geometry;
+                const double pos_i[3] = { x_i, y_i, z_i };
+                const double reach_i = l2c_reach_at(geometry, c, i);
+                long first[3], last[3], o[3];
+                l2c_cell_range(geometry, c, i, reach_i, first, last);
+                if (c->hmax && reach_i > 2.0 * ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_i) {
+                    /* h varies strongly: visit only cells that some kernel of the pair can reach.
+                     * The distance to a cell is a sum over axes, so each layer's share is added
+                     * once, and a layer already out of reach is skipped whole. */
+                    const double bound2 = reach_i * reach_i;
+                    for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                        const double d2_2 = l2c_layer_distance2(geometry, c, 2, pos_i[2], o[2]);
+                        if (d2_2 >= bound2) continue;
+                        for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                            const double d2_1 = d2_2 + l2c_layer_distance2(geometry, c, 1, pos_i[1], o[1]);
+                            if (d2_1 >= bound2) continue;
+                            for (o[0] = first[0]; o[0] <= last[0]; ++o[0]) {
+                                const double d2_0 = d2_1 + l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);
+                                if (d2_0 >= bound2) continue;
+                                const size_t cell = l2c_cell_at(geometry, c, o);
+                                const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
+                                const double reach_cell = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_cell;
+                                if (d2_0 >= reach_cell * reach_cell) continue;
+                                for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
+                                    const double dx = x_i - p_x[j];
+                                    const double dy = y_i - p_y[j];
+                                    const double dz = z_i - p_z[j];
+                                    const double r2 = dx * dx + dy * dy + dz * dz;
+                                    const double h_j_cut = p_h[j];
+                                    const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                    held_j[held] = j;
+                                    held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                                    if (held == ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK) {
+                                        ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+                                        for (size_t kh = 0; kh < held; ++kh) {
+                                            const size_t j_k = held_j[kh];
+                                            const double dx_k = x_i - p_x[j_k];
+                                            const double dy_k = y_i - p_y[j_k];
+                                            const double dz_k = z_i - p_z[j_k];
+                                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                            double force_x_sum_0_of_j = 0.0;
+                                            double force_x_sum_1_of_j = 0.0;
+                                            double force_y_sum_0_of_j = 0.0;
+                                            double force_y_sum_1_of_j = 0.0;
+                                            double force_z_sum_0_of_j = 0.0;
+                                            double force_z_sum_1_of_j = 0.0;
+                                            adaptive_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                                                  ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                                                                  &force_y_sum_0_of_j, &force_y_sum_1_of_j,
+                                                                                  &force_z_sum_0_of_j, &force_z_sum_1_of_j);
+                                            force_x_sum_0 += force_x_sum_0_of_j;
+                                            force_x_sum_1 += force_x_sum_1_of_j;
+                                            force_y_sum_0 += force_y_sum_0_of_j;
+                                            force_y_sum_1 += force_y_sum_1_of_j;
+                                            force_z_sum_0 += force_z_sum_0_of_j;
+                                            force_z_sum_1 += force_z_sum_1_of_j;
+                                        }
+                                        held = 0;
+                                    }
+                                }
+                            }
+                        }
+                    }
+                } else {
+                    o[0] = 0;
                     for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                        const double d2_1 = d2_2 + l2c_layer_distance2(geometry, c, 1, pos_i[1], o[1]);
-                        if (d2_1 >= bound2) continue;
-                        for (o[0] = first[0]; o[0] <= last[0]; ++o[0]) {
-                            const double d2_0 = d2_1 + l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);
-                            if (d2_0 >= bound2) continue;
-                            const size_t cell = l2c_cell_at(geometry, c, o);
-                            const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
-                            const double reach_cell = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_cell;
-                            if (d2_0 >= reach_cell * reach_cell) continue;
-                            for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
-                                if (j == i) continue;
+                        for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                            const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                            const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                            for (size_t j = row_begin; j < row_end; ++j) {
                                 const double dx = x_i - p_x[j];
                                 const double dy = y_i - p_y[j];
                                 const double dz = z_i - p_z[j];
                                 const double r2 = dx * dx + dy * dy + dz * dz;
                                 const double h_j_cut = p_h[j];
                                 const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                                if (r2 >= reach_ij * reach_ij) continue;
-                                adaptive_polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                                      &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
-                                                                      &force_y_sum_1, &force_z_sum_0, &force_z_sum_1);
+                                held_j[held] = j;
+                                held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                                if (held == ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK) {
+                                    ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+                                    for (size_t kh = 0; kh < held; ++kh) {
+                                        const size_t j_k = held_j[kh];
+                                        const double dx_k = x_i - p_x[j_k];
+                                        const double dy_k = y_i - p_y[j_k];
+                                        const double dz_k = z_i - p_z[j_k];
+                                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                        double force_x_sum_0_of_j = 0.0;
+                                        double force_x_sum_1_of_j = 0.0;
+                                        double force_y_sum_0_of_j = 0.0;
+                                        double force_y_sum_1_of_j = 0.0;
+                                        double force_z_sum_0_of_j = 0.0;
+                                        double force_z_sum_1_of_j = 0.0;
+                                        adaptive_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                                              ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                                                              &force_y_sum_0_of_j, &force_y_sum_1_of_j,
+                                                                              &force_z_sum_0_of_j, &force_z_sum_1_of_j);
+                                        force_x_sum_0 += force_x_sum_0_of_j;
+                                        force_x_sum_1 += force_x_sum_1_of_j;
+                                        force_y_sum_0 += force_y_sum_0_of_j;
+                                        force_y_sum_1 += force_y_sum_1_of_j;
+                                        force_z_sum_0 += force_z_sum_0_of_j;
+                                        force_z_sum_1 += force_z_sum_1_of_j;
+                                    }
+                                    held = 0;
+                                }
                             }
                         }
                     }
                 }
-            } else {
-                o[0] = 0;
-                for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                    for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                        const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                        const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                        for (size_t j = row_begin; j < row_end; ++j) {
-                            if (j == i) continue;
-                            const double dx = x_i - p_x[j];
-                            const double dy = y_i - p_y[j];
-                            const double dz = z_i - p_z[j];
-                            const double r2 = dx * dx + dy * dy + dz * dz;
-                            const double h_j_cut = p_h[j];
-                            const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                            if (r2 >= reach_ij * reach_ij) continue;
-                            adaptive_polytrope_3d_force_pass_pair(j, dx, dy, dz, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                                  &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
-                                                                  &force_y_sum_1, &force_z_sum_0, &force_z_sum_1);
-                        }
-                    }
-                }
+            }
+            ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+            for (size_t kh = 0; kh < held; ++kh) {
+                const size_t j_k = held_j[kh];
+                const double dx_k = x_i - p_x[j_k];
+                const double dy_k = y_i - p_y[j_k];
+                const double dz_k = z_i - p_z[j_k];
+                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                double force_x_sum_0_of_j = 0.0;
+                double force_x_sum_1_of_j = 0.0;
+                double force_y_sum_0_of_j = 0.0;
+                double force_y_sum_1_of_j = 0.0;
+                double force_z_sum_0_of_j = 0.0;
+                double force_z_sum_1_of_j = 0.0;
+                adaptive_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                      ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                                      &force_y_sum_0_of_j, &force_y_sum_1_of_j,
+                                                      &force_z_sum_0_of_j, &force_z_sum_1_of_j);
+                force_x_sum_0 += force_x_sum_0_of_j;
+                force_x_sum_1 += force_x_sum_1_of_j;
+                force_y_sum_0 += force_y_sum_0_of_j;
+                force_y_sum_1 += force_y_sum_1_of_j;
+                force_z_sum_0 += force_z_sum_0_of_j;
+                force_z_sum_1 += force_z_sum_1_of_j;
             }
         }
         const double t5 = 0.31830988618379067*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i)/m_i;

@@ -139,22 +139,30 @@ def _probe_openmp(cc: tuple[str, ...]) -> bool:
         return out.returncode == 0
 
 
+#: value-safe flags the vectorised pair loops need (see BuildOptions.compile_args)
+VECTOR_FLAGS = ("-fno-math-errno", "-fno-trapping-math")
+
+
 @dataclasses.dataclass(frozen=True)
 class BuildOptions:
     opt_flags: tuple[str, ...] = ("-O3",)
     march_native: bool = False  # off by default: binaries stay portable across the cache's users
     openmp: bool = True  # used only if the compiler accepts -fopenmp
     extra_flags: tuple[str, ...] = ()
+    vector_flags: bool = True  # VECTOR_FLAGS (off: the flags of before, for comparison)
 
     def _use_openmp(self) -> bool:
         return self.openmp and _openmp_supported(tuple(_compiler()))
 
     def compile_args(self) -> list[str]:
-        args = ["-std=c99", *self.opt_flags]
+        # -fno-math-errno: sqrt has no side effect (errno); -fno-trapping-math: gcc
+        # if-converts the comparisons of the pair loops (the cutoff, the kernel's
+        # pieces).  Neither changes a value: without them gcc leaves the loops scalar.
+        # Without OpenMP, -fopenmp-simd still honours their `omp simd` (docs/vectorisation.md).
+        args = ["-std=c99", *self.opt_flags, *(VECTOR_FLAGS if self.vector_flags else ())]
         if self.march_native:
             args.append("-march=native")
-        if self._use_openmp():
-            args.append("-fopenmp")
+        args += ["-fopenmp"] if self._use_openmp() else ["-fopenmp-simd", "-DL2C_OPENMP_SIMD"]
         return args + list(self.extra_flags)
 
     def link_args(self) -> list[str]:

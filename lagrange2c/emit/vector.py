@@ -1,0 +1,237 @@
+"""The vectorisable CPU lowering of the loop IR (``[codegen] vector = true``).
+
+Particles are in cell order when the pair passes run, so the candidates of a row of
+cells are one contiguous range of j: the innermost loop over them vectorises once
+it is branch-free.  This module lowers each :class:`~lagrange2c.emit.loopir.CandidateLoop`
+as :func:`lagrange2c.emit.cprint.candidate_loop` does and then rewrites every
+innermost loop over j:
+
+* the cutoff (and ``j == i``) becomes a mask instead of a ``continue``;
+* the pair function adds into fresh per-pair locals, and the mask selects what each
+  accumulator adds (``acc += in ? acc_of_j : 0.0``): a select, not a product, so a
+  non-finite value computed for a pair out of reach never reaches a sum;
+* ``NAME_SIMD("omp simd reduction(...)")`` before the loop, its reductions those of
+  the IR, lets the compiler reassociate the sums (SIMD lanes), nothing else.
+
+Inside the reach every pair's contribution is the scalar path's, bit for bit; only
+the order of the sums' additions differs (round-off, see docs/vectorisation.md).
+The pair-once loop (each pair adding to particle j's row of a buffer too) is left
+scalar: its stores at j would be a scatter.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from typing import Sequence, cast
+
+from lagrange2c.emit import cprint
+from lagrange2c.emit.loopir import (
+    CONTINUE,
+    Block,
+    CandidateLoop,
+    For,
+    FusedPass,
+    Geometry,
+    If,
+    NewtonIteration,
+    Node,
+    PairFunction,
+    PairOnce,
+    ParticleLoop,
+    PassFunction,
+    Reduction,
+    Statement,
+    Stmt,
+)
+
+#: what a per-pair local of accumulator NAME is called
+SUFFIX = "_of_j"
+
+
+def simd_macro(g: Geometry) -> str:
+    """The model's macro around ``_Pragma`` (defined empty without OpenMP)."""
+    return f"{g.name.upper()}_SIMD"
+
+
+def _clause(reductions: Sequence[Reduction]) -> str:
+    ops = {"sum": "+", "max": "max"}
+    out = []
+    for op in ("sum", "max"):
+        names = [r.name for r in reductions if r.op == op]
+        if names:
+            out.append(f"reduction({ops[op]}:{','.join(names)})")
+    return " ".join(out)
+
+
+def _skips(body: Sequence[Node]) -> tuple[list[str], list[Node]]:
+    """The conditions of the ``if (...) continue;`` of a loop body, and the rest."""
+    skip = [n for n in body if isinstance(n, If) and n.body == (CONTINUE,) and not n.orelse]
+    return [n.cond for n in skip], [n for n in body if n not in skip]
+
+
+def _mask(conds: Sequence[str]) -> str:
+    return " | ".join(f"({c})" for c in conds) or "0"  # (|, not ||: no branch)
+
+
+def _accumulated(fn: PairFunction, args: Sequence[str], out: str | None) -> list[Node]:
+    """A call of the pair function adding into fresh per-pair locals, then their
+    values added to the accumulators (nothing while the C condition ``out`` holds)."""
+    local = [
+        Stmt(f"double {r.name}{SUFFIX} = {'0.0' if r.op == 'sum' else '-HUGE_VAL'};") for r in fn.reductions
+    ]
+    call = [f"&{p.name}{SUFFIX}" if p.reduction else a for p, a in zip(fn.params, args)]
+    nodes: list[Node] = [*local, Stmt("\n".join(cprint.wrapped(f"{fn.name}(", call, ");")))]
+    for r in fn.reductions:
+        nothing = "0.0" if r.op == "sum" else "-HUGE_VAL"
+        value = f"{out} ? {nothing} : {r.name}{SUFFIX}" if out else r.name + SUFFIX
+        if r.op == "sum":
+            nodes.append(Stmt(f"{r.name} += {value};"))
+        else:  # (the form gcc recognises as a max reduction; clang 14 does not vectorise it)
+            nodes += [
+                Stmt(f"const double {r.name}_in = {value};"),
+                Stmt(f"{r.name} = {r.name}_in > {r.name} ? {r.name}_in : {r.name};"),
+            ]
+    return nodes
+
+
+def _masked(body: tuple[Node, ...], fn: PairFunction) -> tuple[Node, ...]:
+    """A loop over j with no cutoff (all pairs but j == i): every candidate computed,
+    the mask selecting what it adds."""
+    conds, rest = _skips(body)
+    call = cprint.pair_call(fn)
+    out: list[Node] = []
+    for n in rest:
+        if isinstance(n, Stmt) and n.text == call:
+            out.append(Stmt(f"const int pair_out = {_mask(conds)}; /* j == i: adds nothing */"))
+            out += _accumulated(fn, [p.name for p in fn.params], "pair_out")
+        else:
+            out.append(n)
+    return tuple(out)
+
+
+class _Buffer:
+    """The candidates within reach of particle i, compacted into a local array of
+    their j (and their separation on periodic axes, where it depends on the image),
+    up to NAME_PAIR_CHUNK of them; then the pair loop over them, vectorised, with no
+    lane spent on a candidate out of reach.  The scan stores as little as it can: it
+    is scalar (a compaction), the pair loop recomputes the rest from gathered loads,
+    bit for bit as the scan computed it."""
+
+    def __init__(self, fn: PairFunction, g: Geometry) -> None:
+        self.fn, self.g, self.macro, self.size = fn, g, simd_macro(g), f"{g.name.upper()}_PAIR_CHUNK"
+        names = {p.name for p in fn.params}
+        self.axes = [a for a in g.axes if "r2" in names or f"d{a}" in names]
+        self.kept = [a for a, periodic in zip(g.axes, g.periodic) if periodic and a in self.axes]
+
+    def declarations(self) -> list[Node]:
+        out: list[Node] = [
+            Stmt("size_t held = 0; /* candidates in the buffer */"),
+            Stmt(f"size_t held_j[{self.size}];"),
+        ]
+        return out + [Stmt(f"double held_d{a}[{self.size}];") for a in self.kept]
+
+    def flush(self) -> list[Node]:
+        body: list[Node] = [Stmt("const size_t j_k = held_j[kh];")]
+        for a in self.axes:
+            value = f"held_d{a}[kh]" if a in self.kept else f"{a}_i - p_{a}[j_k]"
+            body.append(Stmt(f"const double d{a}_k = {value};"))
+        if "r2" in {p.name for p in self.fn.params}:
+            body.append(Stmt(f"const double r2_k = {' + '.join(f'd{a}_k * d{a}_k' for a in self.g.axes)};"))
+        local = {"j", "r2", *(f"d{a}" for a in self.g.axes)}
+        args = [f"{p.name}_k" if p.name in local else p.name for p in self.fn.params]
+        body += _accumulated(self.fn, args, None)
+        return [
+            Stmt(f'{self.macro}("omp simd {_clause(self.fn.reductions)}")'),
+            For("size_t kh = 0", "kh < held", "++kh", tuple(body)),
+            Stmt("held = 0;"),
+        ]
+
+    def scan(self, body: tuple[Node, ...]) -> tuple[Node, ...]:
+        """A loop body over candidates j: j kept (branch-free) when within reach, the
+        buffer's pair loop run when it is full."""
+        conds, rest = _skips(body)
+        call = cprint.pair_call(self.fn)
+        out: list[Node] = []
+        for n in rest:
+            if isinstance(n, Stmt) and n.text == call:
+                out += [Stmt("held_j[held] = j;"), *(Stmt(f"held_d{a}[held] = d{a};") for a in self.kept)]
+                out.append(Stmt(f"held += !({_mask(conds)}); /* kept if within reach */"))
+                out.append(If(f"held == {self.size}", tuple(self.flush())))
+            else:
+                out.append(n)
+        return tuple(out)
+
+
+def _rewrite(nodes: Sequence[Node], fn: PairFunction, buffer: _Buffer | None, macro: str) -> list[Node]:
+    """``nodes`` with every loop that calls ``fn`` rewritten: a scan into ``buffer``,
+    or (None) masked and marked ``omp simd``."""
+    call = cprint.pair_call(fn)
+    out: list[Node] = []
+    for n in nodes:
+        if isinstance(n, For) and any(isinstance(b, Stmt) and b.text == call for b in n.body):
+            if buffer:
+                out.append(replace(n, body=buffer.scan(n.body)))
+            else:
+                pragma = Stmt(f'{macro}("omp simd {_clause(fn.reductions)}")')
+                out += [pragma, replace(n, body=_masked(n.body, fn))]
+        elif isinstance(n, (For, Block)):
+            out.append(replace(n, body=tuple(_rewrite(n.body, fn, buffer, macro))))
+        elif isinstance(n, If):
+            body, orelse = _rewrite(n.body, fn, buffer, macro), _rewrite(n.orelse, fn, buffer, macro)
+            out.append(replace(n, body=tuple(body), orelse=tuple(orelse)))
+        else:
+            out.append(n)
+    return out
+
+
+def vectorisable(loop: CandidateLoop) -> bool:
+    """Whether the candidate loop is lowered for the vectoriser: not the pair-once loop
+    (its stores at j would be a scatter)."""
+    return not loop.pair_once and not any(p.name == "mine" for p in loop.body.function.params)
+
+
+def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
+    """The C of a candidate loop for the vectoriser: with a cutoff, a scan of the
+    candidates into a buffer and a vector loop over those within reach; without (all
+    pairs), one vector loop, masked."""
+    nodes = cprint.candidate_loop(loop, g)
+    if not vectorisable(loop):
+        return nodes
+    fn = loop.body.function
+    if loop.body.cutoff2 is None:
+        return _rewrite(nodes, fn, None, simd_macro(g))
+    buffer = _Buffer(fn, g)
+    body = buffer.declarations() + _rewrite(nodes, fn, buffer, simd_macro(g)) + buffer.flush()[:-1]
+    return [Block(tuple(body), "the candidates within reach, buffered for the vector loop")]
+
+
+def _statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statement, ...]:
+    """The statements with each candidate loop replaced by its vector C nodes (which
+    cprint.statements passes through as they are)."""
+    out: list[Statement] = []
+    for n in nodes:
+        if isinstance(n, CandidateLoop):
+            out += cast(list[Statement], candidate_loop(n, g))  # (no Directive among them)
+        elif isinstance(n, NewtonIteration):
+            out.append(replace(n, body=_statements(n.body, g)))
+        elif isinstance(n, FusedPass) and n.nodes:
+            out.append(replace(n, nodes=_statements(n.nodes, g)))
+        else:
+            out.append(n)
+    return tuple(out)
+
+
+def _particle_loop(loop: ParticleLoop, g: Geometry) -> ParticleLoop:
+    return replace(loop, body=_statements(loop.body, g))
+
+
+def pass_function(fn: PassFunction, g: Geometry) -> PassFunction:
+    """The pass with its candidate loops lowered for the vectoriser (print it with
+    cprint.pass_function)."""
+    if isinstance(fn.loop, PairOnce):
+        loop: ParticleLoop | PairOnce = replace(
+            fn.loop, scatter=_particle_loop(fn.loop.scatter, g), combine=_particle_loop(fn.loop.combine, g)
+        )
+    else:
+        loop = _particle_loop(fn.loop, g)
+    return replace(fn, loop=loop)
