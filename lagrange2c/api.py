@@ -74,6 +74,10 @@ class Model:
     @cached_property
     def equations(self):
         """The optimised loop passes (after CSE and hoisting)."""
+        if self.spec.sensitivities:  # [outputs] sensitivities: derived with the parameters kept
+            from lagrange2c.differentiate.sensitivities import with_sensitivities
+
+            return _stage("optimise")(with_sensitivities(self.spec))
         return _stage("optimise")(self.derivation.equations)
 
     @cached_property
@@ -140,6 +144,30 @@ class Model:
         """
         return self.compiled.evaluate(x, v, m, h, fields=fields, threads=threads,
                                       h_tolerance=h_tolerance)
+
+
+class DerivedModel(Model):
+    """A model whose equations are ``transform(spec)`` (lagrange2c.differentiate: the
+    tangent or the adjoint model), named NAME_<suffix> so that it links beside NAME."""
+
+    def __init__(self, spec, transform, suffix, build_options=BuildOptions()):
+        from dataclasses import replace
+
+        super().__init__(replace(spec, name=f"{spec.name}_{suffix}"), build_options)
+        self.transform = transform
+
+    @cached_property
+    def equations(self):
+        return _stage("optimise")(self.transform(self.spec))
+
+
+def tangent(model: Model) -> DerivedModel:
+    """The tangent model of ``model``: its outputs and their tangents (``ax_dot``...) for
+    the tangents ``x_dot``, ``vx_dot``... of the positions and velocities, passed as
+    fields: the Jacobian's action on a vector."""
+    from lagrange2c.differentiate.sensitivities import tangent_model
+
+    return DerivedModel(model.spec, tangent_model, "tangent", model.build_options)
 
 
 def check_spec_path(path):

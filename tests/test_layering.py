@@ -20,6 +20,7 @@ STAGES = [
     ("front",),
     ("derive",),
     ("continuum",),
+    ("differentiate",),  # derivatives of the derived passes, before they are optimised
     ("optimise",),
     ("emit",),
     ("run",),

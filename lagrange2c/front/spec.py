@@ -26,8 +26,9 @@ from lagrange2c.ir.model import Box, ModelSpec, PairPotential, Smoothing
 
 _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
-           "particles", "box", "pair_potentials", "codegen", "continuum"),
+           "particles", "box", "pair_potentials", "codegen", "continuum", "outputs"),
     "codegen": ("pair_loop", "energy"),
+    "outputs": ("sensitivities",),
     "pair_potentials": ("name", "potential", "range"),
     "lagrangian": ("density", "definitions", "weight"),
     "kernel": ("name", "expression", "support"),
@@ -278,7 +279,25 @@ def _load(text, source, sha):
                      pair_potentials=_pair_potentials(ld, doc, names, fields, taken),
                      pair_loop=_pair_loop(ld, ld.table(doc, "codegen")),
                      energy_output=_energy_output(ld, ld.table(doc, "codegen")),
-                     source=source, source_sha256=sha, weight=weight)
+                     source=source, source_sha256=sha, weight=weight,
+                     sensitivities=_sensitivities(ld, ld.table(doc, "outputs"), parameters))
+
+
+def _sensitivities(ld, t, parameters):
+    """[outputs] sensitivities: parameter names, each once (whether the model depends on
+    each is known only after the derivation: lagrange2c.differentiate checks that)."""
+    key = "[outputs] sensitivities"
+    names = t.get("sensitivities", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ld.error(f"must be an array of parameter names, got {_kind(names)}", key=key)
+    known = [p for p, _ in parameters]
+    for n in names:
+        if n not in known:
+            raise ld.error(f"{n[:40]!r} is not a parameter of the model (parameters: "
+                           f"{', '.join(known) or 'none'})", key=key)
+    if len(set(names)) != len(names):
+        raise ld.error("names a parameter twice", key=key)
+    return tuple(names)
 
 
 def _expanded_size(expr, known):

@@ -115,6 +115,9 @@ class ModelSpec:
     # w in the density interpolant rho_i = sum_j m_j w_j W_ij (None: w = 1), in
     # parameter and field symbols; e.g. A^(1/gamma) for pressure-entropy SPH
     weight: sp.Expr | None = None
+    # [outputs] sensitivities: parameters whose derivatives the C returns beside the
+    # outputs (lagrange2c.differentiate), e.g. drho_dgamma, dax_dgamma
+    sensitivities: tuple[str, ...] = ()
 
     def parameter_values(self) -> dict[sp.Symbol, sp.Rational]:
         """Symbol -> exact value, for folding parameters into the expressions."""

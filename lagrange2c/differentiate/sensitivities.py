@@ -1,0 +1,103 @@
+"""The equations of a spec with derivatives: d(outputs)/d(parameter) for the spec's
+``[outputs] sensitivities``, and the tangent model (the outputs' tangents for input
+tangents of the positions and velocities, J v).
+
+The parameters stay symbols through the derivation (``replace(spec, parameters=())``
+folds none), are differentiated, and only then take their values."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import sympy as sp
+
+from lagrange2c.derive.variation import derive
+from lagrange2c.differentiate.forward import Direction, forward
+from lagrange2c.errors import SpecError
+from lagrange2c.ir import symbols as S
+from lagrange2c.ir.equations import Assignment, Equations, Pass
+from lagrange2c.ir.model import ModelSpec
+
+
+class SensitivityError(SpecError):
+    """A sensitivity asked of a parameter the model does not depend on."""
+
+
+def _assignments(p: Pass) -> tuple[Assignment, ...]:
+    inside = p.iterate.inside if p.iterate else ()
+    return p.before + p.pair + p.sums + p.sums_j + p.sums_self + p.maxima + p.after + inside
+
+
+def map_expressions(eqs: Equations, f) -> Equations:
+    """``eqs`` with f applied to every expression of every pass."""
+    def group(g):
+        return tuple(Assignment(a.target, f(a.expr)) for a in g)
+
+    passes = []
+    for p in eqs.passes:
+        q = replace(p, **{g: group(getattr(p, g)) for g in
+                          ("before", "pair", "sums", "sums_j", "sums_self", "maxima", "after")})
+        if p.iterate is not None:
+            q = replace(q, iterate=replace(p.iterate, inside=group(p.iterate.inside)))
+        passes.append(q)
+    return replace(eqs, passes=tuple(passes))
+
+
+def symbolic_equations(spec: ModelSpec) -> Equations:
+    """The derived equations with the parameters kept as symbols."""
+    return derive(replace(spec, parameters=(), sensitivities=())).equations
+
+
+def fold_parameters(eqs: Equations, spec: ModelSpec) -> Equations:
+    values = spec.parameter_values()
+    return map_expressions(eqs, lambda e: e.xreplace(values))
+
+
+def check_dependence(eqs: Equations, spec: ModelSpec, names) -> None:
+    used = set().union(*(a.expr.free_symbols for p in eqs.passes for a in _assignments(p)))
+    for n in names:
+        if S.parameter(n) not in used:
+            raise SensitivityError(f"the model does not depend on parameter '{n}': its "
+                                   "derivatives would all be 0", file=spec.source,
+                                   key="[outputs] sensitivities")
+
+
+def with_sensitivities(spec: ModelSpec) -> Equations:
+    """The equations of ``spec`` and their derivatives in its sensitivity parameters."""
+    eqs = symbolic_equations(spec)
+    check_dependence(eqs, spec, spec.sensitivities)
+    directions = tuple(Direction(n, parameter=S.parameter(n)) for n in spec.sensitivities)
+    return fold_parameters(forward(eqs, directions), spec)
+
+
+def tangent_inputs(spec: ModelSpec) -> tuple[str, ...]:
+    axes = S.axes(spec.dimension)
+    return tuple(axes) + tuple("v" + a for a in axes)
+
+
+def tangent_model(spec: ModelSpec) -> Equations:
+    """The equations and the tangents of their outputs for tangents ``x_dot``, ``vx_dot``...
+    of the positions and velocities (the Jacobian's action J v), at fixed m and fields."""
+    eqs = derive(replace(spec, sensitivities=())).equations
+    return forward(eqs, (Direction("dot", inputs=tangent_inputs(spec)),))
+
+
+
+
+
+def derivatives(out: dict, name: str, dimension: int, parameter: bool = True) -> dict:
+    """From an evaluation's outputs, the derivatives in direction ``name`` under the
+    primal names: {"rho": drho_d<name>, "a": (N, d) of dax_d<name>..., ...}
+    (``parameter=False``: the tangent model's rho_dot, a_dot...)."""
+    direction = Direction(name, parameter=S.parameter(name) if parameter else None)
+    found = {}
+    for base in ("rho", "drho_dt", "h", "omega", "du_dt", "pressure", "energy"):
+        key = direction.tangent_name(base)
+        if key in out:
+            found[base] = out[key]
+    axes = [direction.tangent_name("a" + a) for a in S.axes(dimension)]
+    if all(k in out for k in axes):
+        import numpy as np
+
+        found["a"] = np.stack([out[k] for k in axes], axis=1)
+    return found
