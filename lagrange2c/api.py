@@ -170,6 +170,15 @@ def tangent(model: Model) -> DerivedModel:
     return DerivedModel(model.spec, tangent_model, "tangent", model.build_options)
 
 
+def adjoint(model: Model) -> DerivedModel:
+    """The adjoint model of ``model``: its outputs and the adjoints ``x_bar``, ``vx_bar``...
+    of the positions and velocities for the cotangents ``rho_bar``, ``drho_dt_bar``,
+    ``ax_bar``... passed as fields: the vector-Jacobian product w^T J."""
+    from lagrange2c.differentiate.sensitivities import adjoint_model
+
+    return DerivedModel(model.spec, adjoint_model, "adjoint", model.build_options)
+
+
 def check_spec_path(path):
     """SpecError unless ``path`` is a regular file of a spec's size: a FIFO or a link
     to /dev/zero would block the reader forever."""

@@ -10,8 +10,7 @@ import pytest
 import sympy as sp
 
 from lagrange2c import api
-from lagrange2c.differentiate.sensitivities import SensitivityError, derivatives
-from lagrange2c.errors import SpecError
+from lagrange2c.differentiate.sensitivities import derivatives
 from lagrange2c.verify.check import minimum_particles, random_state
 from lagrange2c.verify.reference import explicit_equations
 

@@ -156,7 +156,6 @@ def _iterated(p: Pass, contexts: list[_Tangents]) -> Pass:
     pair = _with_companions(p.pair, contexts + [seed])
     sums = _with_companions(p.sums, contexts + [seed])  # seed: each sum's d/d(unknown)
     after: list[Assignment] = [a for a in it.inside if not contexts[0].is_store(a.target)]
-    base = split(unknown)[0]
     for t in contexts:
         partial = dict(t.local)
         for a in it.inside:  # the residual's tangent at the unknown held fixed

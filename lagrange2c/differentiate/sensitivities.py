@@ -9,10 +9,9 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import sympy as sp
-
 from lagrange2c.derive.variation import derive
 from lagrange2c.differentiate.forward import Direction, forward
+from lagrange2c.differentiate.reverse import adjoint
 from lagrange2c.errors import SpecError
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Assignment, Equations, Pass
@@ -83,6 +82,18 @@ def tangent_model(spec: ModelSpec) -> Equations:
 
 
 
+
+
+def cotangent_outputs(spec: ModelSpec) -> tuple[str, ...]:
+    """The outputs whose cotangents the adjoint model takes: rho, drho/dt and a."""
+    return ("rho", "drho_dt") + tuple("a" + a for a in S.axes(spec.dimension))
+
+
+def adjoint_model(spec: ModelSpec) -> Equations:
+    """The equations and the adjoints ``x_bar``, ``vx_bar``... of the positions and
+    velocities for the cotangents ``rho_bar``, ``drho_dt_bar``, ``ax_bar``... (w^T J)."""
+    eqs = derive(replace(spec, sensitivities=())).equations
+    return adjoint(eqs, cotangent_outputs(spec), tangent_inputs(spec))
 
 
 def derivatives(out: dict, name: str, dimension: int, parameter: bool = True) -> dict:

@@ -1,0 +1,168 @@
+"""Reverse mode on the pass IR: the vector-Jacobian product w^T J of one evaluation.
+
+The primal passes run first (each also keeps its accumulators in work arrays); then,
+pass by pass in reverse order, the adjoints of what a pass loads are formed from the
+adjoints of what it stores.  Within a pass with stores s = F_s(acc, loads_i) and
+accumulators acc_i = sum_j g(i, j):
+
+    accbar_i = sum_s dF_s/dacc * sbar_i                          (a per-particle pass)
+    Lbar_k  += sum_s dF_s/dL_k sbar_k
+             + sum_j [dg(k, j)/dL_k accbar_k + dg(j, k)/dL_k accbar_j]
+
+The second sum is the transpose of the pair sum: a loop over the neighbours j of k
+with i and j exchanged in the term (in pair form: i <-> j and d<axis> -> -d<axis>),
+over r < support max(h_k, h_j), as j's gather reaches k.  The position enters a pair
+term through d<axis>, r and 1/r.  Each pass's share of an adjoint is its own work
+array; the adjoint of an array is the sum of the shares (and of its cotangent input
+``<array>_bar``), so no array is read and written by one pass.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import sympy as sp
+
+from lagrange2c.differentiate.forward import split
+from lagrange2c.errors import NotSupportedError
+from lagrange2c.ir import symbols as S
+from lagrange2c.ir.equations import Array, Assignment, Equations, Pass
+from lagrange2c.ir.pairs import RINV, R, particle, separation, swap_particles
+
+
+def swap_pair(expr: sp.Expr, dimension: int) -> sp.Expr:
+    """A pair-form term with i and j exchanged (the separation changes sign)."""
+    return swap_particles(expr).xreplace({separation(a): -separation(a) for a in S.axes(dimension)})
+
+
+def partial(expr: sp.Expr, array: str, side: str, dimension: int) -> sp.Expr:
+    """d expr / d array_side, through d<axis>, r and 1/r for a position."""
+    out = sp.diff(expr, particle(array, side))
+    if array in S.axes(dimension):
+        sep = separation(array)
+        through = sp.diff(expr, sep) + sp.diff(expr, R) * sep * RINV - sp.diff(expr, RINV) * sep * RINV**3
+        out += through if side == "i" else -through
+    return out
+
+
+def _inline(group, values: dict) -> list[tuple[sp.Symbol, sp.Expr]]:
+    """Each assignment with the earlier targets (and ``values``) substituted."""
+    out = []
+    for a in group:
+        e = a.expr.xreplace(values)
+        values[a.target] = e
+        out.append((a.target, e))
+    return out
+
+
+class _Adjoint:
+    def __init__(self, eqs: Equations, cotangents: tuple[str, ...], wanted: tuple[str, ...]):
+        self.eqs, self.d = eqs, eqs.dimension
+        self.arrays = {a.name: a for a in eqs.arrays}
+        self.cotangents, self.wanted = cotangents, wanted
+        self.shares: dict[str, list[str]] = {}  # array -> the work arrays of its adjoint's shares
+        self.new: list[Array] = []
+        self.kept = {a.name for a in eqs.arrays if a.description.startswith("accumulator ")}
+
+    def bar(self, array: str, side: str = "i") -> sp.Expr:
+        terms = [particle(f"{array}_bar", side)] if array in self.cotangents else []
+        return sp.Add(*terms, *(particle(s, side) for s in self.shares.get(array, ())))
+
+    def differentiable(self, array: str) -> bool:
+        role = self.arrays[array].role if array in self.arrays else None
+        return role in ("output", "work") or array in self.wanted
+
+    def loads(self, exprs) -> set[str]:
+        found = set()
+        for e in exprs:
+            for s in e.free_symbols:
+                base, side = split(s)
+                if (side is not None and base in self.arrays and base not in self.kept
+                        and self.differentiable(base)):
+                    found.add(base)
+        if any(e.has(R, RINV, *(separation(a) for a in S.axes(self.d))) for e in exprs):
+            found |= {a for a in S.axes(self.d) if a in self.wanted}
+        return found
+
+    def work(self, name: str, what: str) -> str:
+        if name in self.arrays or any(a.name == name for a in self.new):
+            raise NotSupportedError(f"the adjoint's array name '{name}' is taken")
+        self.new.append(Array(name, "work", what))
+        return name
+
+    def reverse(self, p: Pass) -> tuple[Pass, ...]:
+        if p.iterate is not None or p.maxima or p.sums_j:
+            raise NotSupportedError(f"the adjoint of pass {p.name} (an iteration or a maximum) "
+                                    "is not derived")
+        before = dict(_inline(p.before, {}))
+        pair = dict(_inline(p.pair, dict(before)))
+        sums = [(a.target, a.expr.xreplace(pair).xreplace(before)) for a in p.sums]
+        acc_load = {acc: particle(acc.name, "i") for acc, _ in sums}
+        after = _inline(p.after, dict(before))
+        stores = [(t, e.xreplace(acc_load)) for t, e in after
+                  if split(t)[1] == "i" and split(t)[0] in self.arrays]
+        sbar = {t: self.bar(split(t)[0]) for t, _ in stores}
+        passes = []
+        if sums:
+            lines = [Assignment(particle(f"{acc.name}_bar", "i"),
+                                sum((sp.diff(e, load) * sbar[t] for t, e in stores), sp.Integer(0)))
+                     for acc, load in acc_load.items()]
+            for acc in acc_load:
+                self.work(f"{acc.name}_bar", f"adjoint of the accumulator {acc.name}")
+            passes.append(Pass(name=f"{p.name}_adjoint_sums", doc=f"adjoints of {p.name}'s sums",
+                               neighbours=None, after=tuple(lines)))
+        new_sums, new_after, shares = [], [], []
+        for array in sorted(self.loads([e for _, e in sums] + [e for _, e in stores])):
+            direct = sum((partial(e, array, "i", self.d) * sbar[t] for t, e in stores), sp.Integer(0))
+            total = direct
+            if sums:
+                acc_sum = sp.Symbol(f"{array}_bar_{p.name}_sum", real=True)
+                term = sum((partial(g, array, "i", self.d) * particle(f"{acc.name}_bar", "i")
+                            + swap_pair(partial(g, array, "j", self.d), self.d)
+                            * particle(f"{acc.name}_bar", "j") for acc, g in sums), sp.Integer(0))
+                if term != 0:
+                    new_sums.append(Assignment(acc_sum, term))
+                    total += acc_sum
+            if total == 0:
+                continue
+            name = self.work(f"{array}_bar_{p.name}", f"share of {p.name} in the adjoint of {array}")
+            new_after.append(Assignment(particle(name, "i"), total))
+            shares.append((array, name))
+        for array, name in shares:
+            self.shares.setdefault(array, []).append(name)
+        neighbours = {"gather": "symmetric"}.get(p.neighbours, p.neighbours) if new_sums else None
+        passes.append(Pass(name=f"{p.name}_adjoint", doc=f"adjoints of what {p.name} reads",
+                           neighbours=neighbours, sums=tuple(new_sums), after=tuple(new_after),
+                           skip_self=p.skip_self and bool(new_sums),
+                           cutoff=p.cutoff if new_sums else None))
+        return tuple(passes)
+
+
+def keep_sums(p: Pass) -> tuple[Pass, tuple[str, ...]]:
+    """The pass also storing its accumulators (the adjoint reads them at i)."""
+    stores = tuple(Assignment(particle(a.target.name, "i"), a.target) for a in p.sums)
+    return replace(p, after=p.after + stores), tuple(a.target.name for a in p.sums)
+
+
+def adjoint(eqs: Equations, cotangents: tuple[str, ...], wanted: tuple[str, ...]) -> Equations:
+    """The primal passes, then the adjoint ``<input>_bar`` of each ``wanted`` input for the
+    cotangent inputs ``<output>_bar`` of ``cotangents``."""
+    if set(wanted) & set(cotangents):
+        raise NotSupportedError("an array is both an input to differentiate and a cotangent")
+    primal, kept = [], []
+    for p in eqs.passes:
+        q, names = keep_sums(p)
+        primal.append(q)
+        kept += [Array(n, "work", f"accumulator {n}, kept for the adjoint") for n in names]
+    eqs = replace(eqs, arrays=eqs.arrays + tuple(kept), passes=tuple(primal))
+    adj = _Adjoint(eqs, cotangents, wanted)
+    backward: list[Pass] = []
+    for p in reversed(eqs.passes):
+        backward += adj.reverse(p)
+    final = tuple(Assignment(particle(f"{a}_bar", "i"), adj.bar(a)) for a in wanted)
+    arrays = eqs.arrays + tuple(Array(f"{c}_bar", "input", f"cotangent of {c}") for c in cotangents)
+    arrays += tuple(adj.new) + tuple(Array(f"{a}_bar", "output", f"adjoint of {a}") for a in wanted)
+    passes = eqs.passes + tuple(q for q in backward if q.sums or q.after) + (
+        Pass(name="adjoint_inputs", doc="the adjoints of the inputs: the sum of their shares",
+             neighbours=None, after=final),)
+    return replace(eqs, arrays=arrays, passes=passes)
