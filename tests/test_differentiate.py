@@ -10,7 +10,8 @@ import pytest
 import sympy as sp
 
 from lagrange2c import api
-from lagrange2c.differentiate.sensitivities import derivatives
+from lagrange2c.differentiate.sensitivities import SensitivityError, derivatives
+from lagrange2c.errors import SpecError
 from lagrange2c.verify.check import minimum_particles, random_state
 from lagrange2c.verify.reference import explicit_equations
 
@@ -91,8 +92,15 @@ def parameter_check(m, st, name, eps=1e-3):
 CASES = [(1, "fixed"), (1, "adaptive"), (2, "fixed"), (2, "adaptive"), (3, "fixed"), (3, "adaptive")]
 
 
-@pytest.mark.parametrize("d, mode", [pytest.param(*c, marks=() if c == (1, "fixed") else pytest.mark.slow)
-                                     for c in CASES])
+def test_the_sensitivity_to_gamma_in_1d_matches_high_precision_central_differences():
+    m = model(1, "fixed")
+    err, fd = parameter_check(m, state(m, seed=1), "gamma")
+    assert max(err.values()) < 1e-8, err
+    assert np.max(np.abs(fd["a"])) > 1e-3 and np.max(np.abs(fd["rho"])) > 1e-3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("d, mode", CASES)
 def test_parameter_sensitivities_match_high_precision_central_differences(d, mode):
     m = model(d, mode)
     st = state(m, seed=d)
@@ -104,3 +112,91 @@ def test_parameter_sensitivities_match_high_precision_central_differences(d, mod
         assert np.max(np.abs(fd["h"])) == 0  # K is not in the h constraint ...
         err, fd = parameter_check(m, st, "gamma")
         assert np.max(np.abs(fd["h"])) > 1e-4  # ... gamma is, through w = A^(1/gamma)
+
+
+def tangent_check(m, st, seed):
+    """J v of the tangent model against central differences along (x, v) + e (x_dot, v_dot)."""
+    rng = np.random.default_rng(seed)
+    n, d = st["x"].shape
+    xd, vd = rng.normal(size=(n, d)), rng.normal(size=(n, d))
+    axes = "xyz"[:d]
+    dots = {f"{a}_dot": xd[:, k] for k, a in enumerate(axes)}
+    dots |= {f"v{a}_dot": vd[:, k] for k, a in enumerate(axes)}
+    tangent = api.tangent(m)
+    declared = {a.name for a in tangent.interface.arrays}  # (the negative control reads fewer)
+    dots = {k: v for k, v in dots.items() if k in declared}
+    out = tangent.evaluate(st["x"], st["v"], st["m"], st["h"], fields={**st["fields"], **dots},
+                           h_tolerance=1e-14)
+    scale = float(np.min(st["h"])) * 1e-3
+
+    def at(e):
+        return explicit_equations(m.spec, st["x"] + e * xd, st["v"] + e * vd, st["m"], st["h"],
+                                  st["fields"])
+
+    fd = central(at, scale)
+    return worst(derivatives(out, "dot", m.dimension, parameter=False), fd, keys_of(m)), fd
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("d, mode", CASES)
+def test_the_tangent_model_is_the_jacobians_action_by_high_precision_central_differences(d, mode):
+    m = model(d, mode)
+    st = state(m, seed=10 + d)
+    err, fd = tangent_check(m, st, seed=d)
+    assert max(err.values()) < 1e-8, err
+    assert min(np.max(np.abs(fd[k])) for k in keys_of(m)) > 1e-3
+
+
+@pytest.mark.slow
+def test_a_wrong_derivative_is_caught_by_the_same_comparison(monkeypatch):
+    """Negative control: a tangent model that leaves out the velocity tangents (as if
+    drho/dt and a did not depend on v) fails the comparison the right one passes."""
+    from lagrange2c.differentiate import sensitivities
+
+    m = model(1, "fixed")
+    monkeypatch.setattr(sensitivities, "tangent_inputs", lambda spec: ("x",))
+    err, _ = tangent_check(m, state(m, seed=4), seed=4)
+    assert err["drho_dt"] > 1e-2 and err["rho"] < 1e-8  # rho depends on x only
+
+
+def dot_product(m, n, seed):
+    """<w, J v> and <J^T w, v> for random v (positions, velocities) and w (rho, drho/dt, a)."""
+    st = random_state(m.spec, n, seed=seed, spread=0.35)
+    rng = np.random.default_rng(seed)
+    axes = "xyz"[:m.dimension]
+    v = {f"{a}_dot": rng.normal(size=n) for a in axes} | {f"v{a}_dot": rng.normal(size=n) for a in axes}
+    w = {f"{k}_bar": rng.normal(size=n) for k in ("rho", "drho_dt") + tuple("a" + a for a in axes)}
+    jv = api.tangent(m).evaluate(st["x"], st["v"], st["m"], st["h"], fields={**st["fields"], **v})
+    jtw = api.adjoint(m).evaluate(st["x"], st["v"], st["m"], st["h"], fields={**st["fields"], **w})
+    lhs = sum(float(np.dot(w[k], jv[k[:-4] + "_dot"])) for k in w)
+    rhs = sum(float(np.dot(jtw[k[:-4] + "_bar"], v[k])) for k in v)
+    return lhs, rhs
+
+
+@pytest.mark.parametrize("d", [1, pytest.param(2, marks=pytest.mark.slow),
+                               pytest.param(3, marks=pytest.mark.slow)])
+def test_the_adjoint_model_is_the_transpose_of_the_tangent_model(d):
+    m = model(d, "fixed")
+    lhs, rhs = dot_product(m, 40, seed=d)
+    assert abs(lhs - rhs) <= 1e-12 * abs(lhs) and abs(lhs) > 1
+
+
+def test_a_sensitivity_of_a_name_that_is_no_parameter_is_one_clear_line():
+    text = SPEC.format(d=1, mode="fixed").replace('["gamma", "K"]', '["gamma", "eta"]')
+    with pytest.raises(SpecError, match=r"\[outputs\] sensitivities: 'eta' is not a parameter"):
+        api.loads(text)
+    with pytest.raises(SpecError, match="must be an array of parameter names"):
+        api.loads(SPEC.format(d=1, mode="fixed").replace('["gamma", "K"]', '"gamma"'))
+
+
+def test_a_sensitivity_to_a_parameter_the_model_ignores_is_one_clear_line(tmp_path):
+    text = SPEC.format(d=1, mode="fixed").replace("gamma = 1.6", "gamma = 1.6\nunused = 2.0")
+    text = text.replace('["gamma", "K"]', '["unused"]')
+    with pytest.raises(SensitivityError, match="does not depend on parameter 'unused'"):
+        api.loads(text).source
+    spec = tmp_path / "s.toml"
+    spec.write_text(text)
+    from lagrange2c.cli import main
+
+    assert main(["emit", str(spec), "-o", str(tmp_path / "out")]) == 2
+    assert not (tmp_path / "out").exists()
