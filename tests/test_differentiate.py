@@ -127,7 +127,7 @@ def tangent_check(m, st, seed):
     dots = {k: v for k, v in dots.items() if k in declared}
     out = tangent.evaluate(st["x"], st["v"], st["m"], st["h"], fields={**st["fields"], **dots},
                            h_tolerance=1e-14)
-    scale = float(np.min(st["h"])) * 1e-3
+    scale = float(np.min(st["h"])) * 1e-5  # small: f'' of the cubic spline jumps at q = 1
 
     def at(e):
         return explicit_equations(m.spec, st["x"] + e * xd, st["v"] + e * vd, st["m"], st["h"],

@@ -1,0 +1,78 @@
+#!/usr/bin/env python
+"""Cost of derivatives in the emitted C: one evaluation with k parameter sensitivities,
+the tangent model (J v) and the adjoint model (w^T J) against the plain evaluation.
+
+    python benchmarks/bench_sensitivities.py            # N ~ 2e4 (2D), 1e4 (3D)
+    python benchmarks/bench_sensitivities.py --n 4000   # quicker
+
+Each model is the example spec (polytrope_2d, polytrope_3d: fixed h; and an adaptive-h
+3D polytrope) with ``[outputs] sensitivities`` = [] (plain), ["gamma"] (k = 1) and
+["gamma", "K"] (k = 2); the issue's target is time(k) <= (1 + 0.6 k) time(plain).  All
+are timed in alternating rounds in one process, one thread (the C call alone, inputs
+validated once), and each ratio is the median over rounds of time / time(plain).
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import dataclasses  # noqa: E402
+
+import common  # noqa: E402
+import numpy as np  # noqa: E402
+from bench_eval import timeit_rounds  # noqa: E402
+
+from lagrange2c import api  # noqa: E402
+from lagrange2c.run.runtime import particle_state  # noqa: E402
+
+ADAPTIVE_3D = common.ROOT / "examples/adaptive_polytrope_3d.toml"
+
+
+def caller(model, x, v, m, h, fields=None):
+    compiled = model.compiled
+    cols = particle_state(compiled.equations, x, v, m, h, fields)
+    return lambda: compiled.evaluate_columns(cols, threads=1)
+
+
+def variants(path, dim, n, seed=0):
+    base = api.load(path)
+    x, v, m, h = common.make_state(dim, n, seed=seed)
+    if base.spec.smoothing.mode == "adaptive":
+        h = h * 1.6  # an initial guess near eta (m/rho)^(1/d) for the cubic spline
+    rng = np.random.default_rng(seed)
+    axes = "xyz"[:dim]
+    n = len(m)
+    dots = {f"{a}_dot": rng.normal(size=n) for a in axes} | {f"v{a}_dot": rng.normal(size=n) for a in axes}
+    bars = {f"{k}_bar": rng.normal(size=n) for k in ("rho", "drho_dt") + tuple("a" + a for a in axes)}
+    calls = {"plain": caller(base, x, v, m, h)}
+    for k, names in ((1, ("gamma",)), (2, ("gamma", "K"))):
+        model = api.Model(dataclasses.replace(base.spec, sensitivities=names))
+        calls[f"k={k}"] = caller(model, x, v, m, h)
+    calls["tangent J v"] = caller(api.tangent(base), x, v, m, h, dots)
+    if base.spec.smoothing.mode == "fixed":  # (the adjoint of the h solve is not derived)
+        calls["adjoint w^T J"] = caller(api.adjoint(base), x, v, m, h, bars)
+    return n, calls
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=20000, help="particles in 2D (3D: half)")
+    ap.add_argument("--repeat", type=int, default=7)
+    args = ap.parse_args()
+    print("model                  N      variant          median [ms]  ratio  target")
+    for label, path, dim, n in (("polytrope_2d", common.SPECS[2], 2, args.n),
+                                ("polytrope_3d", common.SPECS[3], 3, args.n // 2),
+                                ("adaptive_polytrope_3d", ADAPTIVE_3D, 3, args.n // 2)):
+        count, calls = variants(path, dim, n)
+        stats = timeit_rounds(calls, args.repeat)
+        for name, s in stats.items():
+            k = int(name[2]) if name.startswith("k=") else None
+            target = f"<= {1 + 0.6 * k:.1f}" if k else ""
+            print(f"{label:22s} {count:6d} {name:16s} {1e3 * s['median']:11.2f}  {s['ratio']:5.2f}  {target}")
+
+
+if __name__ == "__main__":
+    main()
