@@ -5,9 +5,9 @@ the tangent model (J v) and the adjoint model (w^T J) against the plain evaluati
     python benchmarks/bench_sensitivities.py            # N ~ 2e4 (2D), 1e4 (3D)
     python benchmarks/bench_sensitivities.py --n 4000   # quicker
 
-Each model is the example spec (polytrope_2d, polytrope_3d: fixed h; and an adaptive-h
-3D polytrope) with ``[outputs] sensitivities`` = [] (plain), ["gamma"] (k = 1) and
-["gamma", "K"] (k = 2); the issue's target is time(k) <= (1 + 0.6 k) time(plain).  All
+Each model is an example spec (polytrope_2d, polytrope_3d, pressure_entropy_2d: fixed h;
+adaptive_polytrope_3d) with ``[outputs] sensitivities`` = [] (plain), ["gamma"] (k = 1)
+and ["gamma", "K"] (k = 2, where the spec has K); the tangent model has one direction; the issue's target is time(k) <= (1 + 0.6 k) time(plain).  All
 are timed in alternating rounds in one process, one thread (the C call alone, inputs
 validated once), and each ratio is the median over rounds of time / time(plain).
 """
@@ -29,6 +29,8 @@ from lagrange2c import api  # noqa: E402
 from lagrange2c.run.runtime import particle_state  # noqa: E402
 
 ADAPTIVE_3D = common.ROOT / "examples/adaptive_polytrope_3d.toml"
+# rho_i = sum_j m_j A_j^(1/gamma) W_ij: gamma is in the density pass too
+ENTROPY_2D = common.ROOT / "examples/pressure_entropy_2d.toml"
 
 
 def caller(model, x, v, m, h, fields=None):
@@ -40,20 +42,22 @@ def caller(model, x, v, m, h, fields=None):
 def variants(path, dim, n, seed=0):
     base = api.load(path)
     x, v, m, h = common.make_state(dim, n, seed=seed)
+    fields = {f: np.ones(len(m)) for f in base.spec.fields}
     if base.spec.smoothing.mode == "adaptive":
         h = h * 1.6  # an initial guess near eta (m/rho)^(1/d) for the cubic spline
     rng = np.random.default_rng(seed)
     axes = "xyz"[:dim]
     n = len(m)
     dots = {f"{a}_dot": rng.normal(size=n) for a in axes} | {f"v{a}_dot": rng.normal(size=n) for a in axes}
-    bars = {f"{k}_bar": rng.normal(size=n) for k in ("rho", "drho_dt") + tuple("a" + a for a in axes)}
-    calls = {"plain": caller(base, x, v, m, h)}
-    for k, names in ((1, ("gamma",)), (2, ("gamma", "K"))):
-        model = api.Model(dataclasses.replace(base.spec, sensitivities=names))
-        calls[f"k={k}"] = caller(model, x, v, m, h)
-    calls["tangent J v"] = caller(api.tangent(base), x, v, m, h, dots)
-    if base.spec.smoothing.mode == "fixed":  # (the adjoint of the h solve is not derived)
-        calls["adjoint w^T J"] = caller(api.adjoint(base), x, v, m, h, bars)
+    solved = ("h",) if base.spec.smoothing.mode == "adaptive" else ()
+    bars = {f"{k}_bar": rng.normal(size=n) for k in ("rho", "drho_dt") + tuple("a" + a for a in axes) + solved}
+    calls = {"plain": caller(base, x, v, m, h, fields)}
+    names = [p for p in ("gamma", "K") if p in dict(base.spec.parameters)]
+    for k in range(1, len(names) + 1):
+        model = api.Model(dataclasses.replace(base.spec, sensitivities=tuple(names[:k])))
+        calls[f"k={k}"] = caller(model, x, v, m, h, fields)
+    calls["tangent J v"] = caller(api.tangent(base), x, v, m, h, fields | dots)
+    calls["adjoint w^T J"] = caller(api.adjoint(base), x, v, m, h, fields | bars)
     return n, calls
 
 
@@ -65,7 +69,8 @@ def main():
     print("model                  N      variant          median [ms]  ratio  target")
     for label, path, dim, n in (("polytrope_2d", common.SPECS[2], 2, args.n),
                                 ("polytrope_3d", common.SPECS[3], 3, args.n // 2),
-                                ("adaptive_polytrope_3d", ADAPTIVE_3D, 3, args.n // 2)):
+                                ("adaptive_polytrope_3d", ADAPTIVE_3D, 3, args.n // 2),
+                                ("pressure_entropy_2d", ENTROPY_2D, 2, args.n)):
         count, calls = variants(path, dim, n)
         stats = timeit_rounds(calls, args.repeat)
         for name, s in stats.items():

@@ -159,25 +159,29 @@ def test_a_wrong_derivative_is_caught_by_the_same_comparison(monkeypatch):
     assert err["drho_dt"] > 1e-2 and err["rho"] < 1e-8  # rho depends on x only
 
 
-def dot_product(m, n, seed):
-    """<w, J v> and <J^T w, v> for random v (positions, velocities) and w (rho, drho/dt, a)."""
-    st = random_state(m.spec, n, seed=seed, spread=0.35)
+def dot_product(m, seed):
+    """<w, J v> and <J^T w, v> for random v (positions, velocities) and w (rho, drho/dt, a
+    and, with adaptive h, h)."""
+    st = state(m, seed)
+    n = len(st["m"])
     rng = np.random.default_rng(seed)
     axes = "xyz"[:m.dimension]
     v = {f"{a}_dot": rng.normal(size=n) for a in axes} | {f"v{a}_dot": rng.normal(size=n) for a in axes}
-    w = {f"{k}_bar": rng.normal(size=n) for k in ("rho", "drho_dt") + tuple("a" + a for a in axes)}
-    jv = api.tangent(m).evaluate(st["x"], st["v"], st["m"], st["h"], fields={**st["fields"], **v})
-    jtw = api.adjoint(m).evaluate(st["x"], st["v"], st["m"], st["h"], fields={**st["fields"], **w})
+    w = {f"{k}_bar": rng.normal(size=n) for k in keys_of(m)[:2] + keys_of(m)[3:]}
+    w |= {f"a{a}_bar": rng.normal(size=n) for a in axes}
+    jv = api.tangent(m).evaluate(st["x"], st["v"], st["m"], st["h"], fields={**st["fields"], **v},
+                                 h_tolerance=1e-14)
+    jtw = api.adjoint(m).evaluate(st["x"], st["v"], st["m"], st["h"], fields={**st["fields"], **w},
+                                  h_tolerance=1e-14)
     lhs = sum(float(np.dot(w[k], jv[k[:-4] + "_dot"])) for k in w)
     rhs = sum(float(np.dot(jtw[k[:-4] + "_bar"], v[k])) for k in v)
     return lhs, rhs
 
 
-@pytest.mark.parametrize("d", [1, pytest.param(2, marks=pytest.mark.slow),
-                               pytest.param(3, marks=pytest.mark.slow)])
-def test_the_adjoint_model_is_the_transpose_of_the_tangent_model(d):
-    m = model(d, "fixed")
-    lhs, rhs = dot_product(m, 40, seed=d)
+@pytest.mark.parametrize("d, mode", [pytest.param(*c, marks=() if c == (1, "fixed") else pytest.mark.slow)
+                                     for c in CASES])
+def test_the_adjoint_model_is_the_transpose_of_the_tangent_model(d, mode):
+    lhs, rhs = dot_product(model(d, mode), seed=d)
     assert abs(lhs - rhs) <= 1e-12 * abs(lhs) and abs(lhs) > 1
 
 

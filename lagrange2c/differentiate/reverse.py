@@ -70,7 +70,7 @@ class _Adjoint:
 
     def differentiable(self, array: str) -> bool:
         role = self.arrays[array].role if array in self.arrays else None
-        return role in ("output", "work") or array in self.wanted
+        return role in ("output", "work", "inout") or array in self.wanted
 
     def loads(self, exprs) -> set[str]:
         found = set()
@@ -91,28 +91,43 @@ class _Adjoint:
         return name
 
     def reverse(self, p: Pass) -> tuple[Pass, ...]:
-        if p.iterate is not None or p.maxima or p.sums_j:
-            raise NotSupportedError(f"the adjoint of pass {p.name} (an iteration or a maximum) "
-                                    "is not derived")
+        it = p.iterate
+        if p.maxima or p.sums_j or (it is not None and p.before):
+            raise NotSupportedError(f"the adjoint of pass {p.name} (a maximum, or values "
+                                    "recomputed in an iteration) is not derived")
         before = dict(_inline(p.before, {}))
         pair = dict(_inline(p.pair, dict(before)))
         sums = [(a.target, a.expr.xreplace(pair).xreplace(before)) for a in p.sums]
         acc_load = {acc: particle(acc.name, "i") for acc, _ in sums}
-        after = _inline(p.after, dict(before))
-        stores = [(t, e.xreplace(acc_load)) for t, e in after
+        values = _inline((it.inside if it is not None else ()) + p.after, dict(before))
+        stores = [(t, e.xreplace(acc_load)) for t, e in values
                   if split(t)[1] == "i" and split(t)[0] in self.arrays]
         sbar = {t: self.bar(split(t)[0]) for t, _ in stores}
+        fbar = {acc: sum((sp.diff(e, load) * sbar[t] for t, e in stores), sp.Integer(0))
+                for acc, load in acc_load.items()}
+        lines: list[Assignment] = []
+        skip: set[str] = set()
+        if it is not None:  # the unknown u solves R = 0: ubar reaches the rest through lambda
+            u, program = it.unknown, dict(values)
+            residual = program[it.residual].xreplace(acc_load)
+            held = self.bar(split(u)[0]) + sum((sp.diff(e, u) * sbar[t] for t, e in stores), sp.Integer(0))
+            held += sum((fbar[acc] * particle(f"{acc.name}_d{split(u)[0]}", "i") for acc in fbar),
+                        sp.Integer(0))
+            lam = particle(self.work(f"{p.name}_lambda", "adjoint of the h residual"), "i")
+            lines.append(Assignment(lam, -held / program[it.slope].xreplace(acc_load)))
+            fbar = {acc: f + lam * sp.diff(residual, acc_load[acc]) for acc, f in fbar.items()}
+            stores.append((it.residual, residual))
+            sbar[it.residual] = lam
+            skip.add(split(u)[0])
         passes = []
-        if sums:
-            lines = [Assignment(particle(f"{acc.name}_bar", "i"),
-                                sum((sp.diff(e, load) * sbar[t] for t, e in stores), sp.Integer(0)))
-                     for acc, load in acc_load.items()]
+        if sums or lines:
+            lines += [Assignment(particle(f"{acc.name}_bar", "i"), fbar[acc]) for acc in acc_load]
             for acc in acc_load:
                 self.work(f"{acc.name}_bar", f"adjoint of the accumulator {acc.name}")
             passes.append(Pass(name=f"{p.name}_adjoint_sums", doc=f"adjoints of {p.name}'s sums",
                                neighbours=None, after=tuple(lines)))
         new_sums, new_after, shares = [], [], []
-        for array in sorted(self.loads([e for _, e in sums] + [e for _, e in stores])):
+        for array in sorted(self.loads([e for _, e in sums] + [e for _, e in stores]) - skip):
             direct = sum((partial(e, array, "i", self.d) * sbar[t] for t, e in stores), sp.Integer(0))
             total = direct
             if sums:
@@ -144,20 +159,41 @@ def keep_sums(p: Pass) -> tuple[Pass, tuple[str, ...]]:
     return replace(p, after=p.after + stores), tuple(a.target.name for a in p.sums)
 
 
+def unknown_sums(p: Pass) -> tuple[Pass, tuple[str, ...]]:
+    """After an iterated pass: each accumulator's derivative in the converged unknown,
+    sum_j dg/du_i (lambda = -ubar / (dR/du) needs them), as work arrays <acc>_d<u>."""
+    assert p.iterate is not None
+    u, pair = p.iterate.unknown, dict(_inline(p.pair, {}))
+    sums, after = [], []
+    for a in p.sums:
+        name = f"{a.target.name}_d{split(u)[0]}"
+        acc = sp.Symbol(name + "_sum", real=True)
+        sums.append(Assignment(acc, sp.diff(a.expr.xreplace(pair), u)))
+        after.append(Assignment(particle(name, "i"), acc))
+    return Pass(name=f"{p.name}_unknown_sums", doc=f"d(sums of {p.name})/d{u} at the solution",
+                neighbours=p.neighbours, sums=tuple(sums), after=tuple(after),
+                skip_self=p.skip_self, cutoff=p.cutoff), tuple(a.target.name[:-2] for a in after)
+
+
 def adjoint(eqs: Equations, cotangents: tuple[str, ...], wanted: tuple[str, ...]) -> Equations:
     """The primal passes, then the adjoint ``<input>_bar`` of each ``wanted`` input for the
     cotangent inputs ``<output>_bar`` of ``cotangents``."""
     if set(wanted) & set(cotangents):
         raise NotSupportedError("an array is both an input to differentiate and a cotangent")
-    primal, kept = [], []
+    primal, kept, reversible = [], [], []
     for p in eqs.passes:
         q, names = keep_sums(p)
         primal.append(q)
+        reversible.append(q)
         kept += [Array(n, "work", f"accumulator {n}, kept for the adjoint") for n in names]
+        if p.iterate is not None:
+            q, names = unknown_sums(p)
+            primal.append(q)
+            kept += [Array(n, "work", f"accumulator {n}, kept for the adjoint") for n in names]
     eqs = replace(eqs, arrays=eqs.arrays + tuple(kept), passes=tuple(primal))
     adj = _Adjoint(eqs, cotangents, wanted)
     backward: list[Pass] = []
-    for p in reversed(eqs.passes):
+    for p in reversed(reversible):  # (not the unknown's sums: coefficients, not a function)
         backward += adj.reverse(p)
     final = tuple(Assignment(particle(f"{a}_bar", "i"), adj.bar(a)) for a in wanted)
     arrays = eqs.arrays + tuple(Array(f"{c}_bar", "input", f"cotangent of {c}") for c in cotangents)

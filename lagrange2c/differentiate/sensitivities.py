@@ -85,8 +85,9 @@ def tangent_model(spec: ModelSpec) -> Equations:
 
 
 def cotangent_outputs(spec: ModelSpec) -> tuple[str, ...]:
-    """The outputs whose cotangents the adjoint model takes: rho, drho/dt and a."""
-    return ("rho", "drho_dt") + tuple("a" + a for a in S.axes(spec.dimension))
+    """The outputs whose cotangents the adjoint model takes: rho, drho/dt, a (and h)."""
+    solved = ("h",) if spec.smoothing.mode == "adaptive" else ()
+    return ("rho", "drho_dt") + tuple("a" + a for a in S.axes(spec.dimension)) + solved
 
 
 def adjoint_model(spec: ModelSpec) -> Equations:
