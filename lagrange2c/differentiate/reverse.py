@@ -15,6 +15,12 @@ over r < support max(h_k, h_j), as j's gather reaches k.  The position enters a 
 term through d<axis>, r and 1/r.  Each pass's share of an adjoint is its own work
 array; the adjoint of an array is the sum of the shares (and of its cotangent input
 ``<array>_bar``), so no array is read and written by one pass.
+
+An iterated pass (adaptive h: h_i solves R(sums, h_i) = 0) has h_i as a function of
+what it reads, dh_i = -dR|_h / (dR/dh).  Its adjoint collects everything h_i feeds (its
+own cotangent, later passes' shares, the pass's outputs directly and through the
+sums' h-derivatives, kept by one more pass at the solution) into
+lambda_i = -hbar_i / (dR/dh); R then acts as one more output with adjoint lambda_i.
 """
 
 from __future__ import annotations
