@@ -10,6 +10,9 @@ adaptive_polytrope_3d) with ``[outputs] sensitivities`` = [] (plain), ["gamma"] 
 and ["gamma", "K"] (k = 2, where the spec has K); the tangent model has one direction; the issue's target is time(k) <= (1 + 0.6 k) time(plain).  All
 are timed in alternating rounds in one process, one thread (the C call alone, inputs
 validated once), and each ratio is the median over rounds of time / time(plain).
+Last, 20 steps of a fixed-step leapfrog run (polytrope_2d, N/4) against the same run
+followed by its tangent-linear and by its adjoint sweep (differentiate.trajectory):
+the issue's target for the adjoint is <= 4 forward runs.
 """
 
 from __future__ import annotations
@@ -61,6 +64,29 @@ def variants(path, dim, n, seed=0):
     return n, calls
 
 
+def trajectory_costs(n, steps, repeat):
+    """A fixed-step leapfrog run of polytrope_2d against its adjoint run (the forward run
+    with its checkpoints, then the steps backwards) and its tangent-linear run."""
+    from lagrange2c.differentiate.trajectory import Leapfrog
+
+    base = api.load(common.SPECS[2])
+    x, v, m, h = common.make_state(2, n)
+    run = Leapfrog(base, api.tangent(base), api.adjoint(base), m, h, dt=0.05 * float(h[0]))
+    rng = np.random.default_rng(1)
+    w = rng.normal(size=x.shape)
+
+    def adjoint():
+        *_, points = run.run(x, v, steps)
+        run.adjoint_run(points, w, w)
+
+    def tangent():
+        *_, points = run.run(x, v, steps)
+        run.tangent_linear(points, w, w)
+
+    return len(m), timeit_rounds({"forward run": lambda: run.run(x, v, steps),
+                                  "tangent-linear run": tangent, "adjoint run": adjoint}, repeat)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=20000, help="particles in 2D (3D: half)")
@@ -77,6 +103,12 @@ def main():
             k = int(name[2]) if name.startswith("k=") else None
             target = f"<= {1 + 0.6 * k:.1f}" if k else ""
             print(f"{label:22s} {count:6d} {name:16s} {1e3 * s['median']:11.2f}  {s['ratio']:5.2f}  {target}")
+    steps = 20
+    count, stats = trajectory_costs(args.n // 4, steps, max(3, args.repeat // 3))
+    for name, s in stats.items():
+        target = "<= 4" if name == "adjoint run" else ""
+        print(f"{'leapfrog 2D x' + str(steps):22s} {count:6d} {name:18s} {1e3 * s['median']:9.2f}  "
+              f"{s['ratio']:5.2f}  {target}")
 
 
 if __name__ == "__main__":
