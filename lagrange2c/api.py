@@ -163,17 +163,17 @@ class DerivedModel(Model):
 
 def tangent(model: Model) -> DerivedModel:
     """The tangent model of ``model``: its outputs and their tangents (``ax_dot``...) for
-    the tangents ``x_dot``, ``vx_dot``... of the positions and velocities, passed as
-    fields: the Jacobian's action on a vector."""
+    the tangents ``x_dot``, ``vx_dot``, ``<field>_dot`` of the positions, velocities and
+    fields, passed as fields: the Jacobian's action on a vector (docs/sensitivities.md)."""
     from lagrange2c.differentiate.sensitivities import tangent_model
 
     return DerivedModel(model.spec, tangent_model, "tangent", model.build_options)
 
 
 def adjoint(model: Model) -> DerivedModel:
-    """The adjoint model of ``model``: its outputs and the adjoints ``x_bar``, ``vx_bar``...
-    of the positions and velocities for the cotangents ``rho_bar``, ``drho_dt_bar``,
-    ``ax_bar``... passed as fields: the vector-Jacobian product w^T J."""
+    """The adjoint model of ``model``: its outputs and the adjoints ``x_bar``, ``vx_bar``,
+    ``<field>_bar`` of the inputs for the cotangents ``rho_bar``, ``drho_dt_bar``,
+    ``ax_bar`` (and ``h_bar``, adaptive h) passed as fields: the product w^T J."""
     from lagrange2c.differentiate.sensitivities import adjoint_model
 
     return DerivedModel(model.spec, adjoint_model, "adjoint", model.build_options)

@@ -122,6 +122,8 @@ def tangent_check(m, st, seed):
     axes = "xyz"[:d]
     dots = {f"{a}_dot": xd[:, k] for k, a in enumerate(axes)}
     dots |= {f"v{a}_dot": vd[:, k] for k, a in enumerate(axes)}
+    field_dots = {f: rng.normal(size=n) for f in st["fields"]}  # and the fields (the entropy A)
+    dots |= {f"{f}_dot": field_dots[f] for f in field_dots}
     tangent = api.tangent(m)
     declared = {a.name for a in tangent.interface.arrays}  # (the negative control reads fewer)
     dots = {k: v for k, v in dots.items() if k in declared}
@@ -130,8 +132,8 @@ def tangent_check(m, st, seed):
     scale = float(np.min(st["h"])) * 1e-5  # small: f'' of the cubic spline jumps at q = 1
 
     def at(e):
-        return explicit_equations(m.spec, st["x"] + e * xd, st["v"] + e * vd, st["m"], st["h"],
-                                  st["fields"])
+        fields = {f: st["fields"][f] + (e * field_dots[f] if f"{f}_dot" in dots else 0) for f in field_dots}
+        return explicit_equations(m.spec, st["x"] + e * xd, st["v"] + e * vd, st["m"], st["h"], fields)
 
     fd = central(at, scale)
     return worst(derivatives(out, "dot", m.dimension, parameter=False), fd, keys_of(m)), fd
@@ -167,6 +169,7 @@ def dot_product(m, seed):
     rng = np.random.default_rng(seed)
     axes = "xyz"[:m.dimension]
     v = {f"{a}_dot": rng.normal(size=n) for a in axes} | {f"v{a}_dot": rng.normal(size=n) for a in axes}
+    v |= {f"{f}_dot": rng.normal(size=n) for f in st["fields"]}
     w = {f"{k}_bar": rng.normal(size=n) for k in keys_of(m)[:2] + keys_of(m)[3:]}
     w |= {f"a{a}_bar": rng.normal(size=n) for a in axes}
     jv = api.tangent(m).evaluate(st["x"], st["v"], st["m"], st["h"], fields={**st["fields"], **v},

@@ -70,13 +70,15 @@ def with_sensitivities(spec: ModelSpec) -> Equations:
 
 
 def tangent_inputs(spec: ModelSpec) -> tuple[str, ...]:
+    """The inputs the tangent and adjoint models differentiate: x, v and the fields."""
     axes = S.axes(spec.dimension)
-    return tuple(axes) + tuple("v" + a for a in axes)
+    return tuple(axes) + tuple("v" + a for a in axes) + spec.fields
 
 
 def tangent_model(spec: ModelSpec) -> Equations:
-    """The equations and the tangents of their outputs for tangents ``x_dot``, ``vx_dot``...
-    of the positions and velocities (the Jacobian's action J v), at fixed m and fields."""
+    """The equations and the tangents of their outputs for tangents ``x_dot``, ``vx_dot``,
+    ``<field>_dot`` of the positions, velocities and fields (the Jacobian's action J v),
+    at fixed masses (and fixed h where h is an input)."""
     eqs = derive(replace(spec, sensitivities=())).equations
     return forward(eqs, (Direction("dot", inputs=tangent_inputs(spec)),))
 
@@ -91,8 +93,8 @@ def cotangent_outputs(spec: ModelSpec) -> tuple[str, ...]:
 
 
 def adjoint_model(spec: ModelSpec) -> Equations:
-    """The equations and the adjoints ``x_bar``, ``vx_bar``... of the positions and
-    velocities for the cotangents ``rho_bar``, ``drho_dt_bar``, ``ax_bar``... (w^T J)."""
+    """The equations and the adjoints ``x_bar``, ``vx_bar``, ``<field>_bar`` of the inputs
+    for the cotangents ``rho_bar``, ``drho_dt_bar``, ``ax_bar``... (w^T J)."""
     eqs = derive(replace(spec, sensitivities=())).equations
     return adjoint(eqs, cotangent_outputs(spec), tangent_inputs(spec))
 

@@ -55,8 +55,9 @@ class Leapfrog:
         return {f"{prefix}{a}{suffix}": values[:, k] for k, a in enumerate("xyz"[:values.shape[1]])}
 
     def jvp(self, x, v, dx, dv):
+        fixed = {f"{f}_dot": np.zeros(len(x)) for f in self.fields}  # the fields do not move
         out = self._eval(self.tangent, x, v, {**self._columns("", dx, "_dot"),
-                                              **self._columns("v", dv, "_dot")})
+                                              **self._columns("v", dv, "_dot"), **fixed})
         return derivatives(out, "dot", x.shape[1], parameter=False)["a"]
 
     def vjp(self, x, v, abar):
