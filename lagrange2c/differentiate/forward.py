@@ -26,6 +26,7 @@ import sympy as sp
 from lagrange2c.errors import NotSupportedError
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Array, Assignment, Equations, Pass
+from lagrange2c.ir.kinds import ArrayRole, Side
 from lagrange2c.ir.pairs import RINV, SIGN_DX, R, particle, separation
 
 
@@ -41,11 +42,11 @@ class Direction:
         return f"d{base}_d{self.name}" if self.parameter is not None else f"{base}_{self.name}"
 
 
-def split(sym: sp.Symbol) -> tuple[str, str | None]:
+def split(sym: sp.Symbol) -> tuple[str, Side | None]:
     """(base, side) of ``<base>_i`` / ``<base>_j``; (name, None) for any other symbol."""
     name = sym.name
     if len(name) > 2 and name[-2] == "_" and name[-1] in "ij":
-        return name[:-2], name[-1]
+        return name[:-2], "i" if name[-1] == "i" else "j"
     return name, None
 
 
@@ -138,8 +139,9 @@ def _plain(p: Pass, contexts: list[_Tangents]) -> Pass:
     for t in contexts:
         t.local = {}
         t.no_tangent = {a.target for a in p.maxima}
-    groups = {g: _with_companions(getattr(p, g), contexts) for g in ("before", "pair", "sums", "after")}
-    return replace(p, **groups)
+    return replace(p, before=_with_companions(p.before, contexts),
+                   pair=_with_companions(p.pair, contexts), sums=_with_companions(p.sums, contexts),
+                   after=_with_companions(p.after, contexts))
 
 
 def _iterated(p: Pass, contexts: list[_Tangents]) -> Pass:
@@ -193,13 +195,16 @@ def prune(p: Pass, arrays: set[str]) -> Pass:
         if is_store(a.target) or a.target in needed:
             needed |= a.expr.free_symbols
     keep = {a.target for a in order if is_store(a.target) or a.target in needed}
-    p = replace(p, **{g: tuple(a for a in getattr(p, g) if a.target in keep) for g in groups})
+    def kept(group: tuple[Assignment, ...]) -> tuple[Assignment, ...]:
+        return tuple(a for a in group if a.target in keep)
+
+    p = replace(p, before=kept(p.before), pair=kept(p.pair), sums=kept(p.sums), after=kept(p.after))
     if not p.sums:  # nothing left to sum over the neighbours: a per-particle pass
         p = replace(p, neighbours=None, pair=(), skip_self=False, cutoff=None)
     return p
 
 
-def _role(array: Array) -> str:
+def _role(array: Array) -> ArrayRole:
     return "work" if array.role == "work" else "output"
 
 

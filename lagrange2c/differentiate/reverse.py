@@ -33,6 +33,7 @@ from lagrange2c.differentiate.forward import split
 from lagrange2c.errors import NotSupportedError
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Array, Assignment, Equations, Pass
+from lagrange2c.ir.kinds import Neighbours, Side
 from lagrange2c.ir.pairs import RINV, R, particle, separation, swap_particles
 
 
@@ -41,7 +42,7 @@ def swap_pair(expr: sp.Expr, dimension: int) -> sp.Expr:
     return swap_particles(expr).xreplace({separation(a): -separation(a) for a in S.axes(dimension)})
 
 
-def partial(expr: sp.Expr, array: str, side: str, dimension: int) -> sp.Expr:
+def partial(expr: sp.Expr, array: str, side: Side, dimension: int) -> sp.Expr:
     """d expr / d array_side, through d<axis>, r and 1/r for a position."""
     out = sp.diff(expr, particle(array, side))
     if array in S.axes(dimension):
@@ -70,7 +71,7 @@ class _Adjoint:
         self.new: list[Array] = []
         self.kept = {a.name for a in eqs.arrays if a.description.startswith("accumulator ")}
 
-    def bar(self, array: str, side: str = "i") -> sp.Expr:
+    def bar(self, array: str, side: Side = "i") -> sp.Expr:
         terms = [particle(f"{array}_bar", side)] if array in self.cotangents else []
         return sp.Add(*terms, *(particle(s, side) for s in self.shares.get(array, ())))
 
@@ -151,7 +152,9 @@ class _Adjoint:
             shares.append((array, name))
         for array, name in shares:
             self.shares.setdefault(array, []).append(name)
-        neighbours = {"gather": "symmetric"}.get(p.neighbours, p.neighbours) if new_sums else None
+        # the transpose of a gather reaches the j whose gather reaches i
+        transposed: Neighbours | None = "symmetric" if p.neighbours == "gather" else p.neighbours
+        neighbours = transposed if new_sums else None
         passes.append(Pass(name=f"{p.name}_adjoint", doc=f"adjoints of what {p.name} reads",
                            neighbours=neighbours, sums=tuple(new_sums), after=tuple(new_after),
                            skip_self=p.skip_self and bool(new_sums),

@@ -17,6 +17,7 @@ before the code generator.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -31,13 +32,13 @@ class Leapfrog:
     ``api.adjoint(model)``; ``sensitive``: the model with ``[outputs] sensitivities``
     (None: no parameter derivatives).  ``m``, ``h`` and ``fields`` stay fixed."""
 
-    plain: object
-    tangent: object
-    adjoint: object
+    plain: Any
+    tangent: Any
+    adjoint: Any
     m: np.ndarray
     h: np.ndarray
     dt: float
-    sensitive: object | None = None
+    sensitive: Any = None
     fields: dict = field(default_factory=dict)
 
     @property
@@ -91,8 +92,9 @@ class Leapfrog:
         """(dx, dv) at the end of the run through ``points`` for initial (dx, dv) and
         parameter changes ``dtheta`` ({name: value})."""
         def da(point, dx, dv):
-            total = self.jvp(*point, dx, dv)
-            for p, d in self.da_dparameters(*point).items():
+            x, v = point
+            total = self.jvp(x, v, dx, dv)
+            for p, d in self.da_dparameters(x, v).items():
                 total = total + (dtheta or {}).get(p, 0.0) * d
             return total
 
@@ -113,8 +115,9 @@ class Leapfrog:
         abar = np.zeros_like(xbar)
 
         def through_a(k, abar):  # a_k = a(points[k]): its adjoint onto x_k, v' and theta
-            gx, gv = self.vjp(*points[k], abar)
-            for p, d in self.da_dparameters(*points[k]).items():
+            x, v = points[k]
+            gx, gv = self.vjp(x, v, abar)
+            for p, d in self.da_dparameters(x, v).items():
                 theta[p] += float(np.sum(abar * d))
             return gx, gv
 
