@@ -75,6 +75,10 @@ class Model:
     @cached_property
     def equations(self):
         """The optimised loop passes (after CSE and hoisting)."""
+        if self.spec.sensitivities:  # [outputs] sensitivities: derived with the parameters kept
+            from lagrange2c.differentiate.sensitivities import with_sensitivities
+
+            return _stage("optimise")(with_sensitivities(self.spec))
         return _stage("optimise")(self.derivation.equations)
 
     @cached_property
@@ -171,6 +175,39 @@ class Model:
         list raises StateError.  Adaptive h: pass ``previous["h"]`` as ``h``."""
         return self.compiled.evaluate_subset(x, v, m, h, active, previous, fields=fields,
                                              threads=threads, h_tolerance=h_tolerance)
+
+
+class DerivedModel(Model):
+    """A model whose equations are ``transform(spec)`` (lagrange2c.differentiate: the
+    tangent or the adjoint model), named NAME_<suffix> so that it links beside NAME."""
+
+    def __init__(self, spec, transform, suffix, build_options=BuildOptions()):
+        from dataclasses import replace
+
+        super().__init__(replace(spec, name=f"{spec.name}_{suffix}"), build_options)
+        self.transform = transform
+
+    @cached_property
+    def equations(self):
+        return _stage("optimise")(self.transform(self.spec))
+
+
+def tangent(model: Model) -> DerivedModel:
+    """The tangent model of ``model``: its outputs and their tangents (``ax_dot``...) for
+    the tangents ``x_dot``, ``vx_dot``, ``<field>_dot`` of the positions, velocities and
+    fields, passed as fields: the Jacobian's action on a vector (docs/sensitivities.md)."""
+    from lagrange2c.differentiate.sensitivities import tangent_model
+
+    return DerivedModel(model.spec, tangent_model, "tangent", model.build_options)
+
+
+def adjoint(model: Model) -> DerivedModel:
+    """The adjoint model of ``model``: its outputs and the adjoints ``x_bar``, ``vx_bar``,
+    ``<field>_bar`` of the inputs for the cotangents ``rho_bar``, ``drho_dt_bar``,
+    ``ax_bar`` (and ``h_bar``, adaptive h) passed as fields: the product w^T J."""
+    from lagrange2c.differentiate.sensitivities import adjoint_model
+
+    return DerivedModel(model.spec, adjoint_model, "adjoint", model.build_options)
 
 
 def check_spec_path(path):

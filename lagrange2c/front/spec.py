@@ -26,8 +26,9 @@ from lagrange2c.ir.model import Box, ModelSpec, PairPotential, Smoothing
 
 _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
-           "particles", "box", "pair_potentials", "codegen", "continuum"),
+           "particles", "box", "pair_potentials", "codegen", "continuum", "outputs"),
     "codegen": ("pair_loop", "energy", "runtime_parameters", "vector"),
+    "outputs": ("sensitivities",),
     "pair_potentials": ("name", "potential", "range"),
     "lagrangian": ("density", "definitions", "weight"),
     "kernel": ("name", "expression", "support"),
@@ -282,7 +283,25 @@ def _load(text, source, sha):
                      vector=_flag(ld, ld.table(doc, "codegen"), "vector", dimension == 3),
                      source=source, source_sha256=sha, weight=weight,
                      runtime_parameters=_runtime_parameters(ld, ld.table(doc, "codegen"), parameters,
-                                                            taken, fields))
+                                                            taken, fields),
+                     sensitivities=_sensitivities(ld, ld.table(doc, "outputs"), parameters))
+
+
+def _sensitivities(ld, t, parameters):
+    """[outputs] sensitivities: parameter names, each once (whether the model depends on
+    each is known only after the derivation: lagrange2c.differentiate checks that)."""
+    key = "[outputs] sensitivities"
+    names = t.get("sensitivities", [])
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise ld.error(f"must be an array of parameter names, got {_kind(names)}", key=key)
+    known = [p for p, _ in parameters]
+    for n in names:
+        if n not in known:
+            raise ld.error(f"{n[:40]!r} is not a parameter of the model (parameters: "
+                           f"{', '.join(known) or 'none'})", key=key)
+    if len(set(names)) != len(names):
+        raise ld.error("names a parameter twice", key=key)
+    return tuple(names)
 
 
 def _expanded_size(expr, known):

@@ -134,6 +134,9 @@ class ModelSpec:
     # [codegen] runtime_parameters: these [parameters] are fields of NAME_parameters in
     # the C (set at run time, no recompilation) instead of folded constants
     runtime_parameters: tuple[str, ...] = ()
+    # [outputs] sensitivities: parameters whose derivatives the C returns beside the
+    # outputs (lagrange2c.differentiate), e.g. drho_dgamma, dax_dgamma
+    sensitivities: tuple[str, ...] = ()
 
     def parameter_values(self) -> dict[sp.Symbol, sp.Expr]:
         """Symbol -> exact value, for folding parameters into the expressions."""
