@@ -207,3 +207,21 @@ def test_a_sensitivity_to_a_parameter_the_model_ignores_is_one_clear_line(tmp_pa
 
     assert main(["emit", str(spec), "-o", str(tmp_path / "out")]) == 2
     assert not (tmp_path / "out").exists()
+
+
+def test_a_sensitivity_in_a_run_time_parameter_is_taken_at_the_value_the_host_sets():
+    # gamma a run-time parameter (no recompilation) and a sensitivity at once: the
+    # derivatives at gamma = 1.45 set at run time equal those of a build with 1.45 folded
+    runtime = api.loads(SPEC.format(d=1, mode="fixed").replace(
+        "[outputs]", '[codegen]\nruntime_parameters = ["gamma"]\n[outputs]'))
+    folded = api.loads(SPEC.format(d=1, mode="fixed").replace("gamma = 1.6", "gamma = 1.45"))
+    st = state(runtime, seed=3)
+    runtime.set_parameters(gamma=1.45)
+    got, want = (mm.evaluate(st["x"], st["v"], st["m"], st["h"], fields=st["fields"]) for mm in (runtime, folded))
+    for name in ("gamma", "K"):
+        err = worst(derivatives(got, name, 1), derivatives(want, name, 1), ("rho", "drho_dt", "a"))
+        assert max(err.values()) < 1e-12, (name, err)
+    # negative control: at the default 1.6 they differ
+    runtime.set_parameters(gamma=1.6)
+    other = runtime.evaluate(st["x"], st["v"], st["m"], st["h"], fields=st["fields"])
+    assert max(worst(derivatives(other, "gamma", 1), derivatives(want, "gamma", 1), ("a",)).values()) > 1e-6
