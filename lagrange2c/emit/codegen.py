@@ -10,9 +10,9 @@ derivatives and loads are collected from the expressions.
 
 from __future__ import annotations
 
-import re
-from collections.abc import Collection, Iterable, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Collection, Iterable, Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
@@ -158,6 +158,7 @@ class _Once:
     held: Held
     touched: Touched
     fused: tuple[FusedPass, Touched] | None = None
+    symbols: set[sp.Symbol] = field(default_factory=set)  # what its printed expressions read
 
 
 @dataclass
@@ -176,6 +177,7 @@ class _Printed:
     fused: tuple[FusedPass, Touched] | None = None
     once: _Once | None = None
     every: bool = True  # it runs for every particle of a subset evaluation (see for_every_particle)
+    symbols: set[sp.Symbol] = field(default_factory=set)  # what its printed expressions read
 
 
 class _PassPrinter:
@@ -187,6 +189,7 @@ class _PassPrinter:
         self.arrays = {a.name: a for a in eqs.arrays}
         self.geometry = self.geometry_of(eqs)
         self.touched: Touched = {}
+        self._recording: list[set[sp.Symbol]] = []  # see recording()
         # arrays each pass reads (either side): an output later passes read is also
         # kept in the cell-ordered copy; any other goes straight to the caller's array
         self.reads = [
@@ -205,8 +208,21 @@ class _PassPrinter:
         )
 
     def expr(self, e: sp.Expr, aliases: dict[sp.Symbol, str] | None = None) -> str:
+        folded = fold_constants(e)
+        for seen in self._recording:
+            seen |= folded.free_symbols
         with self.printer.aliased(aliases or {}):
-            return self.printer.doprint(fold_constants(e))
+            return self.printer.doprint(folded)
+
+    @contextmanager
+    def recording(self, seen: set[sp.Symbol]) -> Iterator[set[sp.Symbol]]:
+        """Collect into ``seen`` the symbols of every expression printed meanwhile (a
+        pass function declares the run-time parameters its code reads, and no other)."""
+        self._recording.append(seen)
+        try:
+            yield seen
+        finally:
+            self._recording.remove(seen)
 
     def array_of(self, sym: sp.Symbol) -> tuple[Array, Side] | tuple[None, None]:
         name = sym.name
@@ -541,11 +557,17 @@ class _PassPrinter:
         """A pass's parts before fusion; one that visits pairs once also has its
         gather variant printed (for host neighbour lists, which need not be symmetric)."""
         self.touched = {}
-        if not ps.sums_j:
-            return self.print_pass(ps, ps)
-        assert ps.gather_variant is not None  # (a pair-once pass has one)
-        printed = self.print_pass(ps.gather_variant, ps)
-        printed.once = self.once(ps, self.read_later(self.eqs.passes.index(ps)))
+        seen: set[sp.Symbol] = set()
+        gather = ps.gather_variant if ps.sums_j else ps  # (a pair-once pass has one)
+        assert gather is not None
+        with self.recording(seen):
+            printed = self.print_pass(gather, ps)
+        printed.symbols = seen
+        if ps.sums_j:
+            once_seen: set[sp.Symbol] = set()
+            with self.recording(once_seen):
+                printed.once = self.once(ps, self.read_later(self.eqs.passes.index(ps)))
+            printed.once.symbols = once_seen
         return printed
 
     def print_pass(self, ps: Pass, listed: Pass) -> _Printed:
@@ -800,9 +822,11 @@ def _fuse_passes(eqs: Equations, pass_printer: _PassPrinter, printed: list[_Prin
         if not ps.fused_into:
             continue
         outer = printed[k - 1]
-        outer.fused = pass_printer.fused(ps, outer.held)
+        with pass_printer.recording(outer.symbols):
+            outer.fused = pass_printer.fused(ps, outer.held)
         if outer.once:  # there it runs in the loop after the pairs, with other values held
-            outer.once.fused = pass_printer.fused(ps, outer.once.held)
+            with pass_printer.recording(outer.once.symbols):
+                outer.once.fused = pass_printer.fused(ps, outer.once.held)
     return printed
 
 
@@ -885,15 +909,20 @@ def _pass_functions(eqs: Equations, printed: list[_Printed]) -> list[PassFunctio
     return out
 
 
-def _with_parameters(eqs: Equations, fn: PassFunction, geometry: Geometry) -> PassFunction:
-    """The pass function with a local for each run-time parameter its code reads:
-    found in its printed code (comments cut out, which may quote the formulas), so
-    that no local is left unused (-Wunused-variable) whichever lines the printing kept."""
+def _with_parameters(eqs: Equations, fn: PassFunction, printed: list[_Printed]) -> PassFunction:
+    """The pass function with a local for each run-time parameter its printed
+    expressions read (recorded by _PassPrinter.recording), and no other, so that no
+    local is left unused (-Wunused-variable) whichever lines the printing kept."""
     if not eqs.runtime_parameters:
         return fn
-    code = re.sub(r"/\*.*?\*/", " ", "\n".join(cprint.pass_function(fn, geometry)), flags=re.S)
-    used = set(re.findall(rf"\b{S.RUNTIME_PREFIX}(\w+)\b", code))
-    return replace(fn, parameters=tuple(n for n, _ in eqs.runtime_parameters if n in used))
+    read: dict[str, set[sp.Symbol]] = {}
+    for out in printed:
+        read[f"{eqs.name}_{out.name}"] = out.symbols
+        if out.once:
+            read[f"{eqs.name}_{out.name}_once"] = out.once.symbols
+    seen = read[fn.name]
+    names = tuple(n for n, _ in eqs.runtime_parameters if S.runtime_parameter(n) in seen)
+    return replace(fn, parameters=names)
 
 
 def _parameter_context(eqs: Equations) -> dict[str, Any]:
@@ -915,7 +944,7 @@ def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
         )
         for ps, out in zip(eqs.passes, printed)
     ]
-    functions = tuple(_with_parameters(eqs, fn, geometry) for fn in _pass_functions(eqs, printed))
+    functions = tuple(_with_parameters(eqs, fn, printed) for fn in _pass_functions(eqs, printed))
     lowered = [vector.pass_function(fn, geometry) if eqs.vector else fn for fn in functions]
     return dict(
         passes=passes,

@@ -126,8 +126,11 @@ def markdown(model: Derived) -> str:
             "Parameters: "
             + ", ".join(f"${tex(S.parameter(n))} = {tex(v)}$" for n, v in spec.parameters)
             + "."
-            + (f" Read at run time (defaults above): {', '.join(spec.runtime_parameters)}."
-               if spec.runtime_parameters else ""),
+            + (
+                f" Read at run time (defaults above): {', '.join(spec.runtime_parameters)}."
+                if spec.runtime_parameters
+                else ""
+            ),
             "",
         ]
     out += [

@@ -42,8 +42,11 @@ def _suffixed(ps: Pass, suffix: str, assignments: tuple[Assignment, ...] | None 
 
 
 def _targets(ps: Pass, assignments: tuple[Assignment, ...] | None = None) -> set[str]:
-    return {a.target.name[:-2] for a in (_assignments(ps) if assignments is None else assignments)
-            if a.target.name.endswith("_i")}
+    return {
+        a.target.name[:-2]
+        for a in (_assignments(ps) if assignments is None else assignments)
+        if a.target.name.endswith("_i")
+    }
 
 
 def ghost_fields(eqs: Equations) -> GhostFields:
@@ -63,9 +66,11 @@ def ghost_fields(eqs: Equations) -> GhostFields:
     first, *later = eqs.passes
     for ps in eqs.passes:
         if ps.neighbours in ("all", "radius"):
-            raise NotSupportedError(f"model {eqs.name}: pass {ps.name} sums over "
-                                    f"{'every particle' if ps.neighbours == 'all' else 'a fixed radius'}; "
-                                    "distributed runs support kernel-range neighbour passes only")
+            raise NotSupportedError(
+                f"model {eqs.name}: pass {ps.name} sums over "
+                f"{'every particle' if ps.neighbours == 'all' else 'a fixed radius'}; "
+                "distributed runs support kernel-range neighbour passes only"
+            )
     density = (_suffixed(first, "_j") | positions) & names
     # what the force stage reads of j, with per-particle results traced to their inputs
     made_per_particle: dict[str, set[str]] = {}
@@ -98,15 +103,24 @@ def ghost_fields(eqs: Equations) -> GhostFields:
             if depth:  # (its pass runs on the ghosts of the inner layers: what it reads of i)
                 forces |= traced(reads_i - set(level))
     if layers > 2:
-        raise NotSupportedError(f"model {eqs.name}: a force-stage neighbour sum read at j is made of "
-                                "another such sum read at j; distributed runs support one such level")
+        raise NotSupportedError(
+            f"model {eqs.name}: a force-stage neighbour sum read at j is made of "
+            "another such sum read at j; distributed runs support one such level"
+        )
     # (the sums a later pass reads at j: their own inputs, traced, were read of j above)
     forces = (forces | positions) & names
     inputs = tuple(a.name for a in eqs.arrays if a.role in ("input", "inout"))
-    density_outputs = tuple(sorted((_targets(first) & names) | {a.name for a in eqs.arrays
-                                                                 if a.role == "inout"}))
-    return GhostFields(tuple(sorted(density)), tuple(sorted(forces)), inputs, density_outputs,
-                       tuple(sorted(recomputed)), layers)
+    density_outputs = tuple(
+        sorted((_targets(first) & names) | {a.name for a in eqs.arrays if a.role == "inout"})
+    )
+    return GhostFields(
+        tuple(sorted(density)),
+        tuple(sorted(forces)),
+        inputs,
+        density_outputs,
+        tuple(sorted(recomputed)),
+        layers,
+    )
 
 
 def header_lists(eqs: Equations) -> dict[str, object]:
@@ -116,6 +130,14 @@ def header_lists(eqs: Equations) -> dict[str, object]:
         f = ghost_fields(eqs)
     except NotSupportedError as exc:
         return {"layers": 0, "refused": str(exc), "lists": {}}
-    return {"layers": f.layers, "refused": "",
-            "lists": {"INPUTS": f.inputs, "DENSITY_READS": f.density, "DENSITY_OUTPUTS": f.density_outputs,
-                      "FORCE_READS": f.forces, "RECOMPUTED": f.recomputed}}
+    return {
+        "layers": f.layers,
+        "refused": "",
+        "lists": {
+            "INPUTS": f.inputs,
+            "DENSITY_READS": f.density,
+            "DENSITY_OUTPUTS": f.density_outputs,
+            "FORCE_READS": f.forces,
+            "RECOMPUTED": f.recomputed,
+        },
+    }

@@ -146,8 +146,11 @@ def evaluation(eqs: Equations, passes: list[PassKernel]) -> tuple[str, ...]:
 def context(eqs: Equations) -> dict[str, Any]:
     """The templates' context of the CUDA target."""
     if eqs.runtime_parameters:  # (the kernels would need them as arguments)
-        raise NotSupportedError("the CUDA target does not take run-time parameters yet: fold them "
-                                "(drop [codegen] runtime_parameters)", key="[codegen] runtime_parameters")
+        raise NotSupportedError(
+            "the CUDA target does not take run-time parameters yet: fold them "
+            "(drop [codegen] runtime_parameters)",
+            key="[codegen] runtime_parameters",
+        )
     base = codegen.render_context(eqs)
     geometry: Geometry = base["geometry"]
     functions = {fn.name: fn for fn in base["pass_ir"]}
