@@ -3,13 +3,18 @@
 
     python benchmarks/compare_emitted.py                 # against `main`
     python benchmarks/compare_emitted.py --ref HEAD~3    # against any commit
+    python benchmarks/compare_emitted.py --only advance  # the integrator's scenes alone
 
 The package and templates at REF are exported into a temporary directory and run
 in a subprocess to emit every example spec (and pair-once variants) as that commit
 did; this tree emits the same specs.  Both are compiled by the JIT and evaluated on
 the same random states along every path of the C (the cell list with 1 and 2
 threads, the host neighbour lists, the two stages one at a time); every output
-must agree bit for bit.  Exit status 1 on the first difference.
+must agree bit for bit.  The ``advance`` cases emit scenes with their integrator
+(walls, periodic boxes, adaptive h, dissipation, 1 to 3 dimensions) and take the
+same steps of NAME_advance from the scene's initial state with both: every array
+of the state, t and the step count must agree bit for bit.  Exit status 1 on the
+first difference.
 """
 
 from __future__ import annotations
@@ -34,15 +39,24 @@ ONCE_VARIANTS = ("polytrope_2d", "polytrope_3d", "self_gravitating_blob_3d", "en
 PERIODIC = {"polytrope_1d": "[true]", "polytrope_2d": "[true, false]", "polytrope_3d": "[false, true, true]",
             "adaptive_polytrope_3d": "[true, true, true]"}
 
+# the integrator's scenes: {scene: its resolution (Scene.initial's n)}, between them walls
+# (dam_break, hydrostatic), periodic and open axes, adaptive and fixed h, with and without
+# dissipation, 1 to 3 dimensions (225, 632, 128 and 512 particles)
+ADVANCE = {"sod": 100, "dam_break": 10, "hydrostatic": 8, "sound_wave_3d": 8}
+ADVANCE_STEPS = 24  # past a re-sort into cell order (every 16 steps)
+
 # Runs in the exported tree at REF: {case: {"files": {file name: text}, "cdef": its
-# declarations for cffi}} of every case on stdin (the old code is built against its own
-# declarations: a new function or return code is not in it).
+# declarations for cffi}} of every case on stdin, a spec ["spec", text, source] or a
+# scene ["scene", name, n] (the old code is built against its own declarations: a new
+# function or return code is not in it).
 EMIT_OLD = """
 import json, sys
 from lagrange2c.api import loads
+from lagrange2c.simulate.driver import scene_model
+from lagrange2c.simulate.scenes import get
 out = {}
-for case, (text, source) in json.load(sys.stdin).items():
-    emitted = loads(text, source=source).source
+for case, (kind, a, b) in json.load(sys.stdin).items():
+    emitted = (loads(a, source=b) if kind == "spec" else scene_model(get(a), get(a).initial(b))).source
     out[case] = {"files": emitted.files(), "cdef": emitted.cdef}
 json.dump(out, sys.stdout)
 """
@@ -95,16 +109,23 @@ def runs(compiled, cols):
     return out
 
 
+def built_old(new, old):
+    """The model emitted at REF, compiled, with this tree's interface to it."""
+    from lagrange2c.run.jit import build
+    from lagrange2c.run.runtime import CompiledModel
+
+    lib = build(f"{new.name}_old", old["files"], old["cdef"], main=f"{new.name}.c")
+    return CompiledModel(new.equations, lib)
+
+
 def compare(case, text, source, old, n=400, seeds=(1, 2)):
     from lagrange2c.api import loads
-    from lagrange2c.run.jit import build
-    from lagrange2c.run.runtime import CompiledModel, particle_state
+    from lagrange2c.run.runtime import particle_state
     from lagrange2c.verify.check import random_state
 
     new = loads(text, source=source)
     eqs = new.equations
-    old_lib = build(f"{new.name}_old", old["files"], old["cdef"], main=f"{new.name}.c")
-    old = CompiledModel(eqs, old_lib)
+    old = built_old(new, old)
     checked = 0
     for seed in seeds:
         st = random_state(new.spec, n, seed=seed)
@@ -121,17 +142,68 @@ def compare(case, text, source, old, n=400, seeds=(1, 2)):
     return checked
 
 
+def scene_columns(scene, state, eqs):
+    """The scene's initial state as the C's columns, its switch at alpha_max (as
+    simulate.driver.run_scene starts it)."""
+    from lagrange2c.run.runtime import particle_state
+
+    names = {a.name for a in eqs.arrays}
+    fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k in names - {"x", "v", "m", "h"}}
+    if "alpha" in names and "alpha" not in fields:
+        fields["alpha"] = np.full(len(state["m"]), float(eqs.simulation.dissipation.switch_alpha_max))
+    return particle_state(eqs, state["x"], state["v"], state["m"], state["h"], fields or None)
+
+
+def compare_advance(name, n, old, steps=ADVANCE_STEPS):
+    """ADVANCE_STEPS steps of NAME_advance (2 threads) with both builds of the scene
+    (fewer where it reaches its t_end first); (values compared, steps taken)."""
+    from lagrange2c.run.runtime import Integrator
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    scene = get(name)
+    state = scene.initial(n)
+    new = scene_model(scene, state)
+    cols = scene_columns(scene, state, new.equations)
+    ends = []
+    for compiled in (built_old(new, old), new.compiled):
+        run = Integrator(compiled, cols, threads=2, courant=scene.courant, dt_min=1e-12 * scene.t_end)
+        run.advance(scene.t_end, max_steps=steps)
+        ends.append(run)
+    before, after = ends
+    if (before.t, before.steps) != (after.t, after.steps):
+        raise SystemExit(f"{name}: advance: t, steps {before.t!r}, {before.steps} before, "
+                         f"{after.t!r}, {after.steps} now")
+    if after.steps != steps and not after.t >= scene.t_end:
+        raise SystemExit(f"{name}: advance took {after.steps} steps, not {steps}, short of t_end")
+    checked = 0
+    for k, ref in {**before.arrays, "ids": before.ids}.items():
+        got = after.ids if k == "ids" else after.arrays[k]
+        if not np.array_equal(ref, got, equal_nan=True):
+            bad = int(np.flatnonzero(~((ref == got) | (np.isnan(ref) & np.isnan(got))))[0])
+            raise SystemExit(f"{name}: advance: {k} differs after {steps} steps (particle {bad}: "
+                             f"{ref[bad]!r} before, {got[bad]!r} now)")
+        checked += ref.size
+    return checked, after.steps
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--ref", default="main", help="the commit to compare with (default: main)")
     ap.add_argument("-n", type=int, default=400, help="particles per state")
+    ap.add_argument("--only", choices=("evaluate", "advance"), help="one kind of case (default: both)")
     args = ap.parse_args(argv)
-    specs = cases()
-    old = emit_at(args.ref, specs)
+    specs = {} if args.only == "advance" else cases()
+    scenes = {} if args.only == "evaluate" else ADVANCE
+    old = emit_at(args.ref, {**{case: ("spec", *spec) for case, spec in specs.items()},
+                             **{f"advance_{name}": ("scene", name, n) for name, n in scenes.items()}})
     for case, (text, source) in specs.items():
         values = compare(case, text, source, old[case], n=args.n)
         print(f"{case}: bit-identical ({values} values)")
-    print(f"all {len(specs)} cases bit-identical to {args.ref}")
+    for name, n in scenes.items():
+        values = compare_advance(name, n, old[f"advance_{name}"])
+        print(f"advance {name}: bit-identical after {values[1]} steps ({values[0]} values)")
+    print(f"all {len(specs) + len(scenes)} cases bit-identical to {args.ref}")
 
 
 if __name__ == "__main__":

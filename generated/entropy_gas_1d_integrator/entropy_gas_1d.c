@@ -965,7 +965,9 @@ int entropy_gas_1d_evaluate_subset(const entropy_gas_1d_particles *p, const entr
  * Kick-drift-kick leapfrog: symplectic and time-reversible for a
  * non-dissipative model with fixed h; the whole step loop runs here.
  * advance() writes the state it evolves (x, v, A) in place: their
- * pointers in entropy_gas_1d_particles are not const. */
+ * pointers in entropy_gas_1d_particles are not const.  The loops over the particles (the
+ * step's criteria, the kick, the drift) are printed from loop IR (emit/integrator.py);
+ * this file holds their signatures and the step loop that calls them. */
 
 #define ENTROPY_GAS_1D_DT_GROWTH 2.0 /* the default largest ratio of a step to the last */
 
@@ -1009,9 +1011,9 @@ static double entropy_gas_1d_limited_step(const entropy_gas_1d_particles *p, ent
 
 static void entropy_gas_1d_kick(const entropy_gas_1d_particles *p, double dt)
 {
-    double *vx = p->vx;
-    double *A = p->A;
-    double *alpha = p->alpha;
+    double *const vx = p->vx;
+    double *const A = p->A;
+    double *const alpha = p->alpha;
     for (size_t i = 0; i < p->n; ++i) {
         vx[i] += dt * p->ax[i];
         A[i] += dt * p->dA_dt[i];
@@ -1021,13 +1023,15 @@ static void entropy_gas_1d_kick(const entropy_gas_1d_particles *p, double dt)
 
 static void entropy_gas_1d_drift(const entropy_gas_1d_particles *p, double dt)
 {
-    double *x = p->x;
+    double *const x = p->x;
     for (size_t i = 0; i < p->n; ++i) {
         /* the h solve's start: h ~ rho^(-1/1), so dh/dt = -h drho/dt / (1 rho).  Only
          * the start moves (the solve converges to the same h), but from one step closer
          * the Newton iteration needs fewer density sweeps. */
         const double grow = 1.0 - dt * p->drho_dt[i] / (1.0 * p->rho[i]);
-        if (grow > 0.5 && grow < 2.0) p->h[i] *= grow; /* (false for NaN: h is kept) */
+        if (grow > 0.5 && grow < 2.0) { /* (false for NaN: h is kept) */
+            p->h[i] *= grow;
+        }
         x[i] += dt * p->vx[i];
     }
 }

@@ -597,7 +597,9 @@ int polytrope_2d_evaluate_subset(const polytrope_2d_particles *p, const polytrop
  * Kick-drift-kick leapfrog: symplectic and time-reversible for a
  * non-dissipative model with fixed h; the whole step loop runs here.
  * advance() writes the state it evolves (x, v) in place: their
- * pointers in polytrope_2d_particles are not const. */
+ * pointers in polytrope_2d_particles are not const.  The loops over the particles (the
+ * step's criteria, the kick, the drift) are printed from loop IR (emit/integrator.py);
+ * this file holds their signatures and the step loop that calls them. */
 
 #define POLYTROPE_2D_DT_GROWTH 2.0 /* the default largest ratio of a step to the last */
 
@@ -641,8 +643,8 @@ static double polytrope_2d_limited_step(const polytrope_2d_particles *p, polytro
 
 static void polytrope_2d_kick(const polytrope_2d_particles *p, double dt)
 {
-    double *vx = p->vx;
-    double *vy = p->vy;
+    double *const vx = p->vx;
+    double *const vy = p->vy;
     for (size_t i = 0; i < p->n; ++i) {
         vx[i] += dt * p->ax[i];
         vy[i] += dt * p->ay[i];
@@ -651,8 +653,8 @@ static void polytrope_2d_kick(const polytrope_2d_particles *p, double dt)
 
 static void polytrope_2d_drift(const polytrope_2d_particles *p, double dt)
 {
-    double *x = p->x;
-    double *y = p->y;
+    double *const x = p->x;
+    double *const y = p->y;
     for (size_t i = 0; i < p->n; ++i) {
         x[i] += dt * p->vx[i];
         y[i] += dt * p->vy[i];

@@ -20,7 +20,7 @@ import jinja2
 import sympy as sp
 
 from lagrange2c import __version__
-from lagrange2c.emit import cprint, driver
+from lagrange2c.emit import cprint, driver, integrator
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, comment_text
 from lagrange2c.emit.loopir import (
@@ -692,11 +692,23 @@ def _sorted_arrays(eqs: Equations, reads: list[set[str]], density_outputs: list[
     ]
 
 
+def _box(eqs: Equations) -> tuple[list[str], list[str]]:
+    """The box's lower corner and size as C literals (zeros: open)."""
+    zeros = (0.0,) * eqs.dimension
+    return [_c_double(v) for v in (eqs.box_lower or zeros)], [_c_double(v) for v in (eqs.box_size or zeros)]
+
+
 def _simulation_context(eqs: Equations) -> dict[str, Any]:
     sim = eqs.simulation
     if sim is None:
         return dict(
-            simulation=False, walls=False, dissipation=False, evolved=[], evolved_inputs=[], advanced=[]
+            simulation=False,
+            walls=False,
+            dissipation=False,
+            evolved=[],
+            evolved_inputs=[],
+            advanced=[],
+            integrator={},
         )
     names = {a.name for a in eqs.arrays}
     evolved = [(f, f"d{f}_dt") for f in ([sim.heat_field] if sim.heat_field else [])]
@@ -704,8 +716,20 @@ def _simulation_context(eqs: Equations) -> dict[str, Any]:
         evolved.append(("alpha", "dalpha_dt"))
     inputs = [f for f, _ in evolved if eqs.array(f).role == "input"]
     axes = S.axes(eqs.dimension)
+    box, size = _box(eqs)
+    loops = integrator.Integrator(
+        tuple(axes),
+        tuple(eqs.periodic or (False,) * eqs.dimension),
+        tuple(box),
+        tuple(size),
+        eqs.adaptive,
+        sim.walls,
+        sim.dissipation is not None,
+        tuple(evolved),
+    )
     return dict(
         simulation=True,
+        integrator=integrator.functions(loops),  # the bodies of its loops' functions
         walls=sim.walls,
         dissipation=sim.dissipation is not None,
         evolved=evolved,
@@ -751,8 +775,8 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         h_tolerance=repr(_tolerance(eqs)),
         support=_c_double(eqs.kernel_support),
         periodic=[1 if p else 0 for p in eqs.periodic],
-        box_lower=[_c_double(v) for v in (eqs.box_lower or (0.0,) * d)],
-        box_size=[_c_double(v) for v in (eqs.box_size or (0.0,) * d)],
+        box_lower=_box(eqs)[0],
+        box_size=_box(eqs)[1],
         kernel_functions=_kernel_functions(eqs, printer),
         cell_split=CELL_SPLIT[d],
         **_simulation_context(eqs),

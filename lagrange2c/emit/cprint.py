@@ -281,13 +281,18 @@ def load(node: Load) -> Stmt:
 def store(node: Store) -> Stmt:
     unless = node.unless and (f"({node.unless})" if " " in node.unless else node.unless)  # (one operand)
     guard = f"if (!{unless}) " if unless else ""
-    return Stmt(f"{guard}{node.pointer}[{node.index}] = {node.value};")
+    return Stmt(f"{guard}{node.pointer}[{node.index}] {node.op} {node.value};")
 
 
-def accumulate(node: Accumulate) -> Stmt:
+def accumulate(node: Accumulate) -> Node:
     if node.op == "sum":
+        if node.argument:
+            raise ValueError("a sum has no argument")
         return Stmt(f"{node.name} += {node.value};")
-    return Stmt(f"if ({node.value} > {node.name}) {node.name} = {node.value};")
+    moves = f"{node.value} {'>' if node.op == 'max' else '<'} {node.name}"
+    if node.argument is None:
+        return Stmt(f"if ({moves}) {node.name} = {node.value};")
+    return If(moves, (Stmt(f"{node.name} = {node.value};"), Stmt(f"{node.argument} = i;")))
 
 
 def _newton(it: NewtonIteration, g: Geometry) -> list[Node]:
@@ -414,17 +419,23 @@ def sweep(node: Sweep, g: Geometry | None) -> list[Node]:
     return head + [_trip(node.trip, statements(node.body, g), node.comment)]
 
 
-def particle_loop(loop: ParticleLoop, g: Geometry) -> list[Node]:
+def particle_loop(loop: ParticleLoop, g: Geometry | None) -> list[Node]:
     """for i in the loop's trip space (every particle, or the active ones), in a
-    parallel loop whose reduction is the finite check."""
+    parallel loop whose reduction is the finite check, in the work-shared loop of a
+    region (no reduction), or on one thread (any; declared by the caller).  ``g``:
+    the geometry of its candidate loops (None: it has none, one thread)."""
     parallel = loop.schedule == "parallel"  # (NAME_PARALLEL_FOR reduces the finite check)
-    if loop.reductions != (ParticleLoop.reductions if parallel else ()):
-        raise ValueError(f"a {loop.schedule} particle loop cannot reduce {loop.reductions}")
-    head: list[Node] = (
-        [Stmt(f"{g.name.upper()}_PARALLEL_FOR")]
-        if parallel
-        else _worksharing("#pragma omp for schedule(static)")
-    )
+    head: list[Node] = []
+    if loop.schedule != "serial":
+        if loop.reductions != (ParticleLoop.reductions if parallel else ()):
+            raise ValueError(f"a {loop.schedule} particle loop cannot reduce {loop.reductions}")
+        if g is None:
+            raise ValueError("a threaded particle loop is lowered for a geometry")
+        head = (
+            [Stmt(f"{g.name.upper()}_PARALLEL_FOR")]
+            if parallel
+            else _worksharing("#pragma omp for schedule(static)")
+        )
     body: list[Node] = (
         [Stmt("const size_t oi = ctx->order ? ctx->order[i] : i;")] if loop.output_index else []
     )

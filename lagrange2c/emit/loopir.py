@@ -24,10 +24,15 @@ PairLoopKind = Literal["host_lists", "cell_rows", "cell_layers", "all_pairs"]
 #: Which pairs interact: r < support h_i, r < support max(h_i, h_j), a constant
 #: radius, or all (equations.Pass.neighbours); one closed set, defined in ir/kinds.
 Cutoff = Neighbours
-ReductionOp = Literal["sum", "max"]
+ReductionOp = Literal["sum", "max", "min"]
 #: How a particle loop's iterations are shared between threads: a parallel loop of
-#: its own, or the work-shared loop of an enclosing parallel region (pair-once).
-Schedule = Literal["parallel", "in_region"]
+#: its own, the work-shared loop of an enclosing parallel region (pair-once), or one
+#: thread (the integrator's loops: a kick or drift is memory-bound, and the step's
+#: minimum with its argmin stays the first particle's in order).
+Schedule = Literal["parallel", "in_region", "serial"]
+#: How a store writes particle i's element: set it, or update it in place (a kick,
+#: a drift, a periodic wrap, the adaptive h's start).
+StoreOp = Literal["=", "+=", "-=", "*="]
 
 
 # ----------------------------------------------------------------------- C nodes
@@ -172,22 +177,26 @@ class Load:
 
 @dataclass(frozen=True)
 class Store:
-    """``pointer[index] = value;``, skipped while the run-time condition ``unless``
+    """``pointer[index] op value;``, skipped while the run-time condition ``unless``
     holds (a fused pass holds the value as a local; the particle is not active)."""
 
     pointer: str
     index: str
     value: str
     unless: str | None = None
+    op: StoreOp = "="
 
 
 @dataclass(frozen=True)
 class Accumulate:
-    """One trip's share of a reduction of the enclosing loop: ``name op= value``."""
+    """One trip's share of a reduction of the enclosing loop: ``name op= value``;
+    for a max or min, ``argument`` (an lvalue) is set to i where the extreme moves
+    (strictly: the first particle of a tie keeps it)."""
 
     name: str
     value: str
     op: ReductionOp = "sum"
+    argument: str | None = None
 
 
 @dataclass(frozen=True)
