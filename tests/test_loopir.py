@@ -4,7 +4,9 @@ import shutil
 import subprocess
 from pathlib import Path
 
+import numpy as np
 import pytest
+from test_emit import COMPILERS, _openmp_flags
 
 from lagrange2c.emit import cprint
 from lagrange2c.emit.loopir import (
@@ -35,6 +37,7 @@ from lagrange2c.emit.loopir import (
     Validate,
 )
 
+ROOT = Path(__file__).resolve().parent.parent
 FN = PairFunction("m_pass_pair", (Param("const size_t", "j"), Param("const double", "dx"),
                                   Param("double *const", "rho_sum", reduction=True)),
                   ("*rho_sum += dx;",), (Reduction("rho_sum", "sum"),))
@@ -138,6 +141,81 @@ def test_the_model_template_holds_no_pass_loop():
     text = (Path(__file__).resolve().parent.parent / "templates" / "model.c.j2").read_text()
     for program in ("for (", "while", "iteration", "mine[", "isfinite", "sorted", "ps.loop", "fused.lines"):
         assert program not in text, program
+
+
+def test_the_integrator_template_holds_no_particle_loop():
+    """The time step's criteria, the kick and the drift are printed from the loop IR
+    (emit/integrator.py): the template keeps their signatures and the step loop.
+    Control: what it must not hold is what the emitted integrator holds."""
+    text = (ROOT / "templates" / "integrator.c.j2").read_text()
+    emitted = (ROOT / "generated" / "entropy_gas_1d_integrator" / "entropy_gas_1d.c").read_text()
+    for program in ("size_t i", "[i]", "p->n", "fmin(", "*argmin = i", "drho_dt", "{% for", "{% if"):
+        assert program not in text, program
+        assert program in emitted or program.startswith("{%"), program
+
+
+@pytest.mark.parametrize("values", [
+    [3.0, 1.0, 2.0, 1.0, 5.0],  # a tie: the first keeps it
+    [float("nan"), 4.0, float("nan"), 0.5, 0.5],  # NaN never moves it
+    [float("inf"), float("nan"), float("inf"), float("inf"), float("inf")],  # none is below HUGE_VAL
+])
+def test_a_serial_min_reduction_finds_the_first_particle_of_the_minimum(tmp_path, values):
+    """The time step's reduction (Accumulate min with its argument) run as C; oracle:
+    numpy's nanmin and nanargmin (the first of a tie), HUGE_VAL and the index untouched
+    where no value is below HUGE_VAL."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    dt = Reduction("dt", "min", "HUGE_VAL")
+    loop = ParticleLoop(Particles("n"), (Load("x_i", "x"),), (Accumulate("dt", "x_i", "min", argument="*at"),),
+                        (dt,), schedule="serial")
+    body = cprint.statements([Accumulators((dt,))], None) + cprint.particle_loop(loop, None)
+    src = tmp_path / "m.c"
+    src.write_text("#include <math.h>\n#include <stdio.h>\n#include <stddef.h>\n"
+                   "static double run(const double *x, size_t n, size_t *at)\n{\n"
+                   + "\n".join(cprint.lines([*body, Stmt("return dt;")], 1))
+                   + "\n}\nint main(void)\n{\n    const double x[5] = { "
+                   + ", ".join("NAN" if v != v else "INFINITY" if v == float("inf") else repr(v) for v in values)
+                   + " };\n    size_t at = 99;\n    const double dt = run(x, 5, &at);\n"
+                   '    printf("%zu %.17g\\n", at, dt);\n    return 0;\n}\n')
+    subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-o", str(tmp_path / "m"),
+                    str(src), "-lm"], check=True)
+    at, got = subprocess.run([str(tmp_path / "m")], capture_output=True, text=True, check=True).stdout.split()
+    finite = [v for v in values if v == v and v < float("inf")]
+    expected = (values.index(min(finite)), min(finite)) if finite else (99, float("inf"))
+    if finite:
+        assert expected == (int(np.nanargmin(values)), float(np.nanmin(values)))
+    assert (int(at), float(got)) == expected
+
+
+def test_stores_update_in_place_and_only_an_extreme_has_an_argument():
+    assert _text([cprint.store(Store("x", "i", "L * floor(x[i] / L)", op="-="))]) == "x[i] -= L * floor(x[i] / L);"
+    assert _text([cprint.store(Store("v", "i", "dt * a[i]", op="+=", unless="f[i]"))]) == "if (!f[i]) v[i] += dt * a[i];"
+    with pytest.raises(ValueError, match="no argument"):
+        cprint.accumulate(Accumulate("s", "x_i", "sum", argument="*at"))
+    with pytest.raises(ValueError, match="geometry"):  # a threaded loop names the model's PARALLEL_FOR
+        cprint.particle_loop(ParticleLoop(Particles(), (), ()), None)
+
+
+@pytest.mark.parametrize("cc", COMPILERS)
+@pytest.mark.parametrize("openmp", [False, True])
+def test_a_scene_with_walls_and_a_periodic_axis_compiles_warning_free(cc, openmp, tmp_path):
+    """The integrator's walls mask and periodic wrap (no golden file has them): strict
+    C99, no shadowed local, with and without OpenMP."""
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    scene = get("hydrostatic")
+    model = scene_model(scene, scene.initial(8))
+    assert model.spec.simulation.walls and any(model.interface.periodic) and not all(model.interface.periodic)
+    model.write_c(tmp_path)
+    text = (tmp_path / f"{model.name}.c").read_text()
+    assert "if (p->fixed[i] != 0.0) continue;" in text and "* floor((y[i]" not in text and "* floor((x[i]" in text
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-O2", "-c"]
+    flags += _openmp_flags(cc, tmp_path) if openmp else []
+    proc = subprocess.run([cc, *flags, f"{model.name}.c", "-o", "model.o"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
 
 
 CHECKS = Validate(Particles("n"), (Check("!(x[i] > 0.0)", "1"), Check("!(y[i] < 5.0)", "2")),
