@@ -1,6 +1,6 @@
 """The leapfrog of ``NAME_advance`` on P ranks: every method is collective.
 
-The step is the C's (templates/integrator.c.j2), step for step: the same limited
+The step is the C's (emit/integrator.py in templates/integrator.c.j2), step for step: the same limited
 time step (here the minimum over the ranks), kick, drift (with the adaptive-h start
 and the periodic wrap), evaluation, kick, and one evaluation at the end of a call.
 Between drift and evaluation the particles migrate to the ranks that own their
