@@ -185,6 +185,26 @@ static inline int l2c_check_list_reach(const double *h, size_t n, double support
     return L2C_OK;
 }
 
+/* The index of name among names[0..count), or -1 (name NULL or not there). */
+static inline int l2c_name_index(const char *const *names, int count, const char *name)
+{
+    for (int k = 0; name && k < count; ++k)
+        if (strcmp(name, names[k]) == 0) return k;
+    return -1;
+}
+
+/* The box of a geometry, axis by axis: lower corner, size and whether periodic. */
+static inline int l2c_box(const l2c_geometry *g, double *lower, double *size, int *periodic)
+{
+    if (!lower || !size || !periodic) return L2C_ERR_NULL;
+    for (int a = 0; a < g->dimension; ++a) {
+        lower[a] = g->box_lower[a];
+        size[a] = g->box_size[a];
+        periodic[a] = g->periodic[a];
+    }
+    return L2C_OK;
+}
+
 /* The active particles of a subset evaluation (input indices): increasing, so that
  * no particle is there twice and no two threads share one. */
 static inline int l2c_check_active(size_t n, const size_t *active, size_t nactive, size_t *error_index)

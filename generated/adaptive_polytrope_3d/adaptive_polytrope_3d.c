@@ -941,11 +941,5 @@ double adaptive_polytrope_3d_kernel_reach(double h)
 
 int adaptive_polytrope_3d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
-    for (int a = 0; a < 3; ++a) {
-        lower[a] = adaptive_polytrope_3d_geometry.box_lower[a];
-        size[a] = adaptive_polytrope_3d_geometry.box_size[a];
-        periodic[a] = adaptive_polytrope_3d_geometry.periodic[a];
-    }
-    return ADAPTIVE_POLYTROPE_3D_OK;
+    return l2c_box(&adaptive_polytrope_3d_geometry, lower, size, periodic);
 }

@@ -678,17 +678,16 @@ adaptive_polytrope_3d_parameters adaptive_polytrope_3d_parameters_default(void)
     return defaults;
 }
 
+static const char *const adaptive_polytrope_3d_parameter_names[] = { ADAPTIVE_POLYTROPE_3D_PARAMETERS(ADAPTIVE_POLYTROPE_3D_NAME_OF) };
+
 const char *adaptive_polytrope_3d_parameter_name(int index)
 {
-    static const char *const names[] = { ADAPTIVE_POLYTROPE_3D_PARAMETERS(ADAPTIVE_POLYTROPE_3D_NAME_OF) };
-    return index >= 0 && index < ADAPTIVE_POLYTROPE_3D_PARAMETER_COUNT ? names[index] : NULL;
+    return index >= 0 && index < ADAPTIVE_POLYTROPE_3D_PARAMETER_COUNT ? adaptive_polytrope_3d_parameter_names[index] : NULL;
 }
 
 int adaptive_polytrope_3d_parameter_index(const char *name)
 {
-    for (int k = 0; name && k < ADAPTIVE_POLYTROPE_3D_PARAMETER_COUNT; ++k)
-        if (strcmp(name, adaptive_polytrope_3d_parameter_name(k)) == 0) return k;
-    return -1;
+    return l2c_name_index(adaptive_polytrope_3d_parameter_names, ADAPTIVE_POLYTROPE_3D_PARAMETER_COUNT, name);
 }
 
 double *adaptive_polytrope_3d_parameter_at(adaptive_polytrope_3d_parameters *prm, int index)
@@ -984,11 +983,5 @@ double adaptive_polytrope_3d_kernel_reach(double h)
 
 int adaptive_polytrope_3d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return ADAPTIVE_POLYTROPE_3D_ERR_NULL;
-    for (int a = 0; a < 3; ++a) {
-        lower[a] = adaptive_polytrope_3d_geometry.box_lower[a];
-        size[a] = adaptive_polytrope_3d_geometry.box_size[a];
-        periodic[a] = adaptive_polytrope_3d_geometry.periodic[a];
-    }
-    return ADAPTIVE_POLYTROPE_3D_OK;
+    return l2c_box(&adaptive_polytrope_3d_geometry, lower, size, periodic);
 }

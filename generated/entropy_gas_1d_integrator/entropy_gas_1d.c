@@ -990,13 +990,7 @@ double entropy_gas_1d_kernel_reach(double h)
 
 int entropy_gas_1d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return ENTROPY_GAS_1D_ERR_NULL;
-    for (int a = 0; a < 1; ++a) {
-        lower[a] = entropy_gas_1d_geometry.box_lower[a];
-        size[a] = entropy_gas_1d_geometry.box_size[a];
-        periodic[a] = entropy_gas_1d_geometry.periodic[a];
-    }
-    return ENTROPY_GAS_1D_OK;
+    return l2c_box(&entropy_gas_1d_geometry, lower, size, periodic);
 }
 
 /* ---- Time integration (emitted for scenes only) ----------------------------

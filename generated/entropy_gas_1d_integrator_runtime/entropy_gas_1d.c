@@ -712,17 +712,16 @@ entropy_gas_1d_parameters entropy_gas_1d_parameters_default(void)
     return defaults;
 }
 
+static const char *const entropy_gas_1d_parameter_names[] = { ENTROPY_GAS_1D_PARAMETERS(ENTROPY_GAS_1D_NAME_OF) };
+
 const char *entropy_gas_1d_parameter_name(int index)
 {
-    static const char *const names[] = { ENTROPY_GAS_1D_PARAMETERS(ENTROPY_GAS_1D_NAME_OF) };
-    return index >= 0 && index < ENTROPY_GAS_1D_PARAMETER_COUNT ? names[index] : NULL;
+    return index >= 0 && index < ENTROPY_GAS_1D_PARAMETER_COUNT ? entropy_gas_1d_parameter_names[index] : NULL;
 }
 
 int entropy_gas_1d_parameter_index(const char *name)
 {
-    for (int k = 0; name && k < ENTROPY_GAS_1D_PARAMETER_COUNT; ++k)
-        if (strcmp(name, entropy_gas_1d_parameter_name(k)) == 0) return k;
-    return -1;
+    return l2c_name_index(entropy_gas_1d_parameter_names, ENTROPY_GAS_1D_PARAMETER_COUNT, name);
 }
 
 double *entropy_gas_1d_parameter_at(entropy_gas_1d_parameters *prm, int index)
@@ -1044,13 +1043,7 @@ double entropy_gas_1d_kernel_reach(double h)
 
 int entropy_gas_1d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return ENTROPY_GAS_1D_ERR_NULL;
-    for (int a = 0; a < 1; ++a) {
-        lower[a] = entropy_gas_1d_geometry.box_lower[a];
-        size[a] = entropy_gas_1d_geometry.box_size[a];
-        periodic[a] = entropy_gas_1d_geometry.periodic[a];
-    }
-    return ENTROPY_GAS_1D_OK;
+    return l2c_box(&entropy_gas_1d_geometry, lower, size, periodic);
 }
 
 /* ---- Time integration (emitted for scenes only) ----------------------------

@@ -614,11 +614,5 @@ double gravity_column_2d_kernel_reach(double h)
 
 int gravity_column_2d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return GRAVITY_COLUMN_2D_ERR_NULL;
-    for (int a = 0; a < 2; ++a) {
-        lower[a] = gravity_column_2d_geometry.box_lower[a];
-        size[a] = gravity_column_2d_geometry.box_size[a];
-        periodic[a] = gravity_column_2d_geometry.periodic[a];
-    }
-    return GRAVITY_COLUMN_2D_OK;
+    return l2c_box(&gravity_column_2d_geometry, lower, size, periodic);
 }

@@ -1129,11 +1129,5 @@ double pair_once_polytrope_3d_kernel_reach(double h)
 
 int pair_once_polytrope_3d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return PAIR_ONCE_POLYTROPE_3D_ERR_NULL;
-    for (int a = 0; a < 3; ++a) {
-        lower[a] = pair_once_polytrope_3d_geometry.box_lower[a];
-        size[a] = pair_once_polytrope_3d_geometry.box_size[a];
-        periodic[a] = pair_once_polytrope_3d_geometry.periodic[a];
-    }
-    return PAIR_ONCE_POLYTROPE_3D_OK;
+    return l2c_box(&pair_once_polytrope_3d_geometry, lower, size, periodic);
 }

@@ -747,11 +747,5 @@ double periodic_polytrope_2d_kernel_reach(double h)
 
 int periodic_polytrope_2d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return PERIODIC_POLYTROPE_2D_ERR_NULL;
-    for (int a = 0; a < 2; ++a) {
-        lower[a] = periodic_polytrope_2d_geometry.box_lower[a];
-        size[a] = periodic_polytrope_2d_geometry.box_size[a];
-        periodic[a] = periodic_polytrope_2d_geometry.periodic[a];
-    }
-    return PERIODIC_POLYTROPE_2D_OK;
+    return l2c_box(&periodic_polytrope_2d_geometry, lower, size, periodic);
 }

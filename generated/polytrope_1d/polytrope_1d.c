@@ -568,11 +568,5 @@ double polytrope_1d_kernel_reach(double h)
 
 int polytrope_1d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return POLYTROPE_1D_ERR_NULL;
-    for (int a = 0; a < 1; ++a) {
-        lower[a] = polytrope_1d_geometry.box_lower[a];
-        size[a] = polytrope_1d_geometry.box_size[a];
-        periodic[a] = polytrope_1d_geometry.periodic[a];
-    }
-    return POLYTROPE_1D_OK;
+    return l2c_box(&polytrope_1d_geometry, lower, size, periodic);
 }

@@ -608,11 +608,5 @@ double polytrope_2d_kernel_reach(double h)
 
 int polytrope_2d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return POLYTROPE_2D_ERR_NULL;
-    for (int a = 0; a < 2; ++a) {
-        lower[a] = polytrope_2d_geometry.box_lower[a];
-        size[a] = polytrope_2d_geometry.box_size[a];
-        periodic[a] = polytrope_2d_geometry.periodic[a];
-    }
-    return POLYTROPE_2D_OK;
+    return l2c_box(&polytrope_2d_geometry, lower, size, periodic);
 }

@@ -795,11 +795,5 @@ double polytrope_3d_kernel_reach(double h)
 
 int polytrope_3d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return POLYTROPE_3D_ERR_NULL;
-    for (int a = 0; a < 3; ++a) {
-        lower[a] = polytrope_3d_geometry.box_lower[a];
-        size[a] = polytrope_3d_geometry.box_size[a];
-        periodic[a] = polytrope_3d_geometry.periodic[a];
-    }
-    return POLYTROPE_3D_OK;
+    return l2c_box(&polytrope_3d_geometry, lower, size, periodic);
 }

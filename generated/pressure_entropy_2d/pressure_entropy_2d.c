@@ -644,11 +644,5 @@ double pressure_entropy_2d_kernel_reach(double h)
 
 int pressure_entropy_2d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return PRESSURE_ENTROPY_2D_ERR_NULL;
-    for (int a = 0; a < 2; ++a) {
-        lower[a] = pressure_entropy_2d_geometry.box_lower[a];
-        size[a] = pressure_entropy_2d_geometry.box_size[a];
-        periodic[a] = pressure_entropy_2d_geometry.periodic[a];
-    }
-    return PRESSURE_ENTROPY_2D_OK;
+    return l2c_box(&pressure_entropy_2d_geometry, lower, size, periodic);
 }

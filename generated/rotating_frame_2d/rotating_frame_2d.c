@@ -632,11 +632,5 @@ double rotating_frame_2d_kernel_reach(double h)
 
 int rotating_frame_2d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return ROTATING_FRAME_2D_ERR_NULL;
-    for (int a = 0; a < 2; ++a) {
-        lower[a] = rotating_frame_2d_geometry.box_lower[a];
-        size[a] = rotating_frame_2d_geometry.box_size[a];
-        periodic[a] = rotating_frame_2d_geometry.periodic[a];
-    }
-    return ROTATING_FRAME_2D_OK;
+    return l2c_box(&rotating_frame_2d_geometry, lower, size, periodic);
 }

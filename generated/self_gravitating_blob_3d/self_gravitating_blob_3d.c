@@ -1044,11 +1044,5 @@ double self_gravitating_blob_3d_kernel_reach(double h)
 
 int self_gravitating_blob_3d_box(double *lower, double *size, int *periodic)
 {
-    if (!lower || !size || !periodic) return SELF_GRAVITATING_BLOB_3D_ERR_NULL;
-    for (int a = 0; a < 3; ++a) {
-        lower[a] = self_gravitating_blob_3d_geometry.box_lower[a];
-        size[a] = self_gravitating_blob_3d_geometry.box_size[a];
-        periodic[a] = self_gravitating_blob_3d_geometry.periodic[a];
-    }
-    return SELF_GRAVITATING_BLOB_3D_OK;
+    return l2c_box(&self_gravitating_blob_3d_geometry, lower, size, periodic);
 }
