@@ -180,7 +180,7 @@ def cmd_run(args):
     # within a second of starting: the imports and the derivation below take seconds
     say = _run_feedback()
     say.say(f"lagrange2c run {target}")
-    with say.stage("loading SymPy and the scene"):
+    with say.stage("loading the scene"):
         from lagrange2c.fileio import check_output_path
         from lagrange2c.parallel.launch import scene_runner
         from lagrange2c.simulate.driver import load_scene_file, run_scene

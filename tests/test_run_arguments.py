@@ -169,7 +169,7 @@ def test_overwrite_replaces_a_previous_run_and_keeps_the_users_files(tmp_path):
     assert code == 0
     lines = text.getvalue().splitlines()  # the stages as they go, each with its time
     assert lines[0] == "lagrange2c run sound_wave_1d"
-    for stage in ("loading SymPy and the scene", "deriving the equations", "compiling the C",
+    for stage in ("loading the scene", "deriving the equations", "compiling the C",
                   "plotting"):
         assert any(stage in line and line.rstrip().endswith(" s") for line in lines), stage
     assert any("100%" in line and "ETA" in line for line in lines)

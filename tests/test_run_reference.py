@@ -143,7 +143,9 @@ def test_the_command_line_and_the_scene_registry_load_without_sympy():
             "from lagrange2c.simulate.scenes import DEFAULT_SCENE\n"
             "assert 'sympy' not in sys.modules and 'numpy' not in sys.modules\n"
             "import lagrange2c.simulate.scenes as s; s.SCENES\n"
-            "assert 'sympy' in sys.modules  # the control: the scenes themselves need it\n")
+            "assert 'sympy' not in sys.modules  # the registry neither (tests/test_startup.py)\n"
+            "s.SCENES['sod'].model_spec()\n"
+            "assert 'sympy' in sys.modules  # the control: parsing a spec needs it\n")
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
 

@@ -16,8 +16,6 @@ import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from lagrange2c.front.spec import loads_spec
-
 
 def _pairs(items):
     return tuple((items.items() if isinstance(items, Mapping) else items))
@@ -96,4 +94,6 @@ class SpecBuilder:
 
 @functools.lru_cache(maxsize=256)
 def _spec(builder, source):
+    from lagrange2c.front.spec import loads_spec  # (SymPy: only when a spec is parsed)
+
     return loads_spec(builder.toml(), source=source)

@@ -13,6 +13,11 @@ the integrator and dissipation included), this format's number, the lagrange2c a
 SymPy versions, and a digest of lagrange2c's own source files and templates (a
 checkout's version number stays put while its emitter changes).
 
+Beside the models, ``KEY.value.json`` holds small values that would otherwise need
+SymPy on every run (:func:`value_key`, :func:`store_value`, :func:`load_value`): a
+built-in scene's model by the text it is made of, so that a warm ``lagrange2c run``
+neither parses its spec nor imports SymPy, and a kernel's lattice sums.
+
 The file is data and is read as untrusted input: JSON (never pickle), its SHA-256
 checked against the sidecar, its key and versions against the ones asked for, every
 field against the type it must have.  Anything else (missing, truncated, edited,
@@ -124,6 +129,10 @@ def _canonical(obj: Any) -> Any:
                 **{f.name: _canonical(getattr(obj, f.name)) for f in dataclasses.fields(obj)}}
     if isinstance(obj, (tuple, list)):
         return [_canonical(x) for x in obj]
+    if isinstance(obj, dict):  # (a scene's dissipation table; keys are TOML's strings)
+        if not all(isinstance(k, str) for k in obj):
+            raise TypeError("a dict with a key that is no string has no canonical form")
+        return {"@dict": [[k, _canonical(obj[k])] for k in sorted(obj)]}
     if obj is None or isinstance(obj, (str, bool, int)):
         return obj
     if isinstance(obj, float):
@@ -169,12 +178,67 @@ def key_of(spec: Any) -> str | None:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
+def value_key(kind: str, inputs: Any) -> str | None:
+    """The key of a value computed from ``inputs`` (plain data: what a scene's model is
+    made of, a kernel's lattice sum...) by this lagrange2c, or None if they have no
+    canonical form.  Any input, this format or a version that changes gives another key."""
+    try:
+        payload = {"format": FORMAT, "value of": kind, "inputs": _canonical(inputs), **versions()}
+    except TypeError:
+        return None
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
 # ------------------------------------------------------------------ on disk
-def _paths(key: str) -> tuple[pathlib.Path, pathlib.Path]:
+def _paths(key: str, suffix: str = "") -> tuple[pathlib.Path, pathlib.Path]:
     root = jit.cache_dir()
     jit.prepare(root)  # refuses a cache others can write: its C is compiled and loaded
-    entry = root / _DIR / f"{key}.json"
+    entry = root / _DIR / f"{key}{suffix}.json"
     return entry, entry.with_name(entry.name + ".sha256")
+
+
+def _write(entry: pathlib.Path, sidecar: pathlib.Path, data: bytes) -> bool:
+    try:
+        entry.parent.mkdir(mode=0o700, exist_ok=True)
+        for path in (entry, sidecar):
+            if path.is_dir() or path.is_symlink():
+                jit.remove(path)
+        write_atomically(entry, lambda fh: fh.write(data))
+        jit.write_sidecar(sidecar, data, entry.name)
+    except OSError:  # (OutputError is one)
+        return False
+    return True
+
+
+def _read(entry: pathlib.Path, sidecar: pathlib.Path) -> Any:
+    """The JSON of an intact entry (its SHA-256 the sidecar's); None otherwise."""
+    if not jit.verified(entry, sidecar):
+        return None
+    data = jit.read_regular(entry, _MAX_BYTES + 1)
+    if data is None or len(data) > _MAX_BYTES:
+        return None
+    try:
+        return json.loads(data)
+    except ValueError:  # (json's errors are ValueErrors)
+        return None
+
+
+def store_value(key: str, value: Any) -> bool:
+    """Keep a JSON value under ``key`` (from :func:`value_key`); False if it cannot be
+    written (the value only saves time)."""
+    record = {"format": FORMAT, "key": key, **versions(), "value": value}
+    return _write(*_paths(key, ".value"), json.dumps(record, sort_keys=True).encode())
+
+
+def load_value(key: str, default: Any = None) -> Any:
+    """The value stored under ``key`` if it is there and intact, else ``default``.  It
+    is JSON read from disk: the caller checks its shape before trusting it."""
+    record = _read(*_paths(key, ".value"))
+    expected = {"format": FORMAT, "key": key, **versions()}
+    if not isinstance(record, dict) or "value" not in record or any(
+            record.get(k) != v for k, v in expected.items()):
+        return default
+    return record["value"]
 
 
 def store(key: str, model: EmittedModel) -> bool:
@@ -190,34 +254,17 @@ def store(key: str, model: EmittedModel) -> bool:
                       "pair_loop": iface.pair_loop, "periodic": list(iface.periodic),
                       "box_lower": list(iface.box_lower), "box_size": list(iface.box_size),
                       "arrays": [[a.name, a.role, a.description] for a in iface.arrays]}}
-    data = json.dumps(record, sort_keys=True).encode()
-    entry, sidecar = _paths(key)
-    try:
-        entry.parent.mkdir(mode=0o700, exist_ok=True)
-        for path in (entry, sidecar):
-            if path.is_dir() or path.is_symlink():
-                jit.remove(path)
-        write_atomically(entry, lambda fh: fh.write(data))
-        jit.write_sidecar(sidecar, data, entry.name)
-    except OSError:  # (OutputError is one)
-        return False
-    return True
+    return _write(*_paths(key), json.dumps(record, sort_keys=True).encode())
 
 
 def load(key: str, name: str, simulation: Any = None,
          full: Callable[[], Any] | None = None) -> EmittedModel | None:
     """The entry for ``key`` if it is there, intact and of model ``name``; else None."""
-    entry, sidecar = _paths(key)
-    if not jit.verified(entry, sidecar):
-        return None
-    data = jit.read_regular(entry, _MAX_BYTES + 1)
-    if data is None or len(data) > _MAX_BYTES:
-        return None
+    record = _read(*_paths(key))
     try:
-        record = json.loads(data)
         return _parse(record, key, name, simulation, full)
     except (ValueError, TypeError, KeyError, AttributeError):
-        return None  # (json's errors are ValueErrors; a wrong shape is one of the others)
+        return None  # (a wrong shape is one of these)
 
 
 def _strings(value: Any) -> bool:
@@ -264,7 +311,7 @@ def clear() -> int:
         return 0
     count = 0
     for p in folder.iterdir():
-        count += p.name.endswith(".json")
+        count += p.name.endswith(".json") and not p.name.endswith(".value.json")
         jit.remove(p)
     folder.rmdir()
     return count

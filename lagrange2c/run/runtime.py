@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import os
 import threading
+from typing import TYPE_CHECKING
 
 # OpenMP threads that wait for work sleep instead of spinning: libgomp reads this
 # when it is loaded, before the first compiled model is (this module is imported by
@@ -18,8 +19,14 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np  # noqa: E402
 
 from lagrange2c.errors import EvaluationError, StateError
-from lagrange2c.ir import symbols as S
-from lagrange2c.ir.equations import Equations
+
+if TYPE_CHECKING:  # (ir.equations imports SymPy, which calling a compiled model does not need)
+    from lagrange2c.ir.equations import Equations
+
+
+def _axes(dimension: int) -> tuple[str, ...]:
+    """ir.symbols.axes, without importing SymPy (tests/test_startup.py checks they agree)."""
+    return ("x", "y", "z")[:dimension]
 
 
 def _column(name, value, n, where, scalar=False):
@@ -64,7 +71,7 @@ def particle_state(eqs: Equations, x, v, m, h, fields=None, where=""):
         if arr.dtype.kind not in "fiu":
             raise StateError(f"{where}'{name}': expected float64 numbers, got dtype {arr.dtype}")
         check_finite(name, arr.astype(np.float64), where)
-    for k, axis in enumerate(S.axes(d)):
+    for k, axis in enumerate(_axes(d)):
         cols[axis] = np.ascontiguousarray(x[:, k], dtype=np.float64)
         cols["v" + axis] = np.ascontiguousarray(v[:, k], dtype=np.float64)
     cols["m"] = _column("m", m, n, where, scalar=True)
@@ -105,7 +112,7 @@ def check_extent(eqs: Equations, cols, where=""):
     if h[k] < np.finfo(np.float64).tiny:
         raise StateError(f"{where}'h': {h[k]} at particle {k} is subnormal (below "
                          f"{np.finfo(np.float64).tiny:.3g})")
-    for axis, periodic in zip(S.axes(eqs.dimension), eqs.periodic or (False,) * eqs.dimension):
+    for axis, periodic in zip(_axes(eqs.dimension), eqs.periodic or (False,) * eqs.dimension):
         x = cols[axis]
         with np.errstate(over="ignore"):
             extent = float(x.max()) - float(x.min())
@@ -178,7 +185,7 @@ class CompiledModel:
         p = ffi.new(f"{self.name}_particles *")
         p.n = n
         keep = {a: ffi.from_buffer("double[]", cols[a])  # (only positions and h are read)
-                for a in S.axes(self.equations.dimension) + ("h",)}
+                for a in _axes(self.equations.dimension) + ("h",)}
         for a, buf in keep.items():
             setattr(p, a, buf)
         order = np.empty(n, dtype=np.uintp)
@@ -252,7 +259,7 @@ class CompiledModel:
         return self.collect(cols, self.evaluate_columns(cols, threads, h_tolerance, neighbours))
 
     def collect(self, cols, outputs):
-        axes = S.axes(self.equations.dimension)
+        axes = _axes(self.equations.dimension)
         result = {k: v for k, v in outputs.items() if not (k[0] == "a" and k[1:] in axes)}
         result["a"] = np.stack([outputs["a" + ax] for ax in axes], axis=1)
         result["h"] = outputs["h"] if "h" in outputs else cols["h"].copy()
@@ -263,7 +270,7 @@ class CompiledModel:
 def totals(eqs: Equations, cols, outputs):
     """Total energy (the Hamiltonian, pair energies included; not for a model emitted
     with ``[codegen] energy = false``) and canonical momentum."""
-    axes = S.axes(eqs.dimension)
+    axes = _axes(eqs.dimension)
     if all(f"p{a}" in outputs for a in axes):
         momentum = [outputs[f"p{a}"].sum() for a in axes]
     else:
@@ -353,7 +360,7 @@ class Integrator:
 
     def state(self):
         """A copy of every array, in the original particle order, with x, v and a as (N, d)."""
-        axes = S.axes(self.eqs.dimension)
+        axes = _axes(self.eqs.dimension)
         where = np.empty_like(self.ids)
         where[self.ids] = np.arange(len(self.ids))  # the current position of each particle
         out = {k: v[where] for k, v in self.arrays.items()}

@@ -17,48 +17,39 @@ import time
 from pathlib import Path
 
 import numpy as np
-import sympy as sp
 
-from lagrange2c.api import Model
 from lagrange2c.errors import EvaluationError, OutputError, SpecError
 from lagrange2c.fileio import output_directory, write_atomically
-from lagrange2c.ir.model import Simulation
-from lagrange2c.ir.symbols import AXES, coordinate
 from lagrange2c.run.runtime import DEFAULT_THREADS, Integrator, particle_state
 from lagrange2c.simulate import rundir
 from lagrange2c.simulate.feedback import Feedback
 from lagrange2c.simulate.scene_inputs import check_memory, check_run, dissipation_from, load_scene_file  # noqa: F401
-from lagrange2c.simulate.snapshot_layout import layout_of
+from lagrange2c.simulate.scenemodel import SceneModel, facts_of, heat_field_of
+
+# (no SymPy here: a warm run of a built-in scene takes its model, and what it needs of
+# the spec, from the model cache (scenemodel.py); the functions that parse import it)
 
 CHUNK_STEPS = 25  # steps per call into C between progress updates
-
-
-def heat_field_of(spec, diss):
-    """The per-particle field that absorbs dissipated heat: the one field u depends
-    on (e.g. the entropy A), or None (then u is a function of rho alone)."""
-    if diss is None or not spec.fields:
-        return None
-    u = spec.definition("u")
-    heat_fields = [f for f in spec.fields if u is not None and u.has(sp.Symbol(f, real=True))]
-    return heat_fields[0] if len(heat_fields) == 1 else None
 
 
 def with_integrator(model, config=None, where="--dissipation"):
     """The model with the leapfrog integrator and time step for an embedding host
     (`emit --integrator`), its dissipation from a scene-style table of numbers."""
+    from lagrange2c.api import Model
+    from lagrange2c.ir.model import Simulation
+
     diss = dissipation_from(config or {}, where=where)
     sim = Simulation(dissipation=diss, heat_field=heat_field_of(model.spec, diss))
     return Model(dataclasses.replace(model.spec, simulation=sim), model.build_options)
 
 
-def scene_model(scene, state, build_options=None):
-    """The scene's model with what running it needs (integrator, dissipation, walls)."""
-    spec = scene.model_spec()
-    diss = dissipation_from(scene.dissipation)
-    sim = Simulation(dissipation=diss, walls="fixed" in state, heat_field=heat_field_of(spec, diss))
+def scene_model(scene, state, build_options=None) -> SceneModel:
+    """The scene's model with what running it needs (integrator, dissipation, walls):
+    a :class:`SceneModel`, which has the attributes of an ``api.Model`` and takes a
+    built-in scene's from the model cache on a warm run, without SymPy."""
     from lagrange2c.run.jit import BuildOptions
 
-    return Model(dataclasses.replace(spec, simulation=sim), build_options or BuildOptions())
+    return SceneModel(scene, "fixed" in state, build_options or BuildOptions())
 
 
 def _snapshot(integ):
@@ -118,21 +109,24 @@ def initial_warnings(state):
 
 
 def conservation(spec, state):
-    """{"energy": {...}, "momentum": {...}}: whether the model conserves each (then its
-    change is the scheme's error) and, where not, why (then it is physics)."""
-    diss, sim = spec.simulation.dissipation if spec.simulation else None, spec.simulation
+    """{"energy": {...}, "momentum": {...}}: whether the model (a parsed spec with its
+    simulation) conserves each (then its change is the scheme's error) and, where
+    not, why (then it is physics)."""
+    return conservation_of(facts_of(spec), state)
+
+
+def conservation_of(facts, state):
+    """``conservation`` from a model's RunFacts (no SymPy: on a warm run they are cached)."""
     energy = {"conserved": True}
-    if diss is not None and sim.heat_field is None:
+    if facts.dissipative and facts.heat_field is None:
         energy = {"conserved": False,
                   "reason": "the dissipation's heat goes into no particle field (the "
                             "model's u has none): the change is mostly energy dissipated"}
     reasons = []
     if np.asarray(state.get("fixed", False)).any():
         reasons.append("the walls (fixed particles) push on the fluid")
-    density = spec.expanded_density()
-    external = [a for a in AXES[:spec.dimension] if density.has(coordinate(a))]
-    if external:
-        reasons.append(f"the Lagrangian depends on {', '.join(external)} (an external "
+    if facts.external:
+        reasons.append(f"the Lagrangian depends on {', '.join(facts.external)} (an external "
                        "potential or frame)")
     momentum = {"conserved": not reasons}
     if reasons:
@@ -217,8 +211,7 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     fields = {k: np.asarray(v, dtype=float) for k, v in state.items() if k not in ("x", "v", "m", "h")}
     if "alpha" in {a.name for a in eqs.arrays} and "alpha" not in fields:
         # the switch starts at alpha_max: the first steps of a scene are often its roughest
-        fields["alpha"] = np.full(len(state["m"]), float(model.spec.simulation.dissipation
-                                                        .switch_alpha_max))
+        fields["alpha"] = np.full(len(state["m"]), float(model.facts.switch_alpha_max))
     cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"],
                           {k: v for k, v in fields.items() if k in {a.name for a in eqs.arrays}})
     integ = (integrator or Integrator)(compiled, cols, threads=threads, h_tolerance=h_tolerance,
@@ -234,7 +227,7 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     if write_files:
         rundir.clear(out, previous)
         output_directory(out)
-    layout = layout_of(model.spec, model.spec.simulation.dissipation)
+    layout = model.facts.layout
     # the scene's output times; a restart writes those after its start, numbered as the
     # run it continues numbered them (its first snapshot repeats the one it read)
     grid = np.linspace(0, t_end, scene.n_outputs + 1)
@@ -283,7 +276,7 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
         "exact": reference,
         "energy_rel_error": float(abs(final["total_energy"] - e0) / max(abs(e0), 1e-300)),
         "momentum_abs_error": float(np.abs(np.array(final["total_momentum"]) - p0).max()),
-        "conservation": conservation(model.spec, state),
+        "conservation": conservation_of(model.facts, state),
         "particle_steps_per_second": float(integ.steps * len(state["m"]) / wall) if wall else 0.0,
     }
     diagnostics, series = _diagnostics(scene, snaps, reference, per_snapshot=write_files)

@@ -14,12 +14,12 @@ import math
 import numbers
 from pathlib import Path
 
-from lagrange2c.derive.dissipation import CONDUCTIVITY_SIGNALS, RECONSTRUCTIONS
 from lagrange2c.errors import SpecError
 from lagrange2c.fileio import memory_budget, read_input
-from lagrange2c.front.exprparse import exact_number
-from lagrange2c.front.spec import _kind, loads_spec
-from lagrange2c.ir.model import Dissipation
+
+# (the parser, the derivation's names and ir.model import SymPy: each is imported by
+# the function that needs it, so that a warm run of a built-in scene, which checks
+# its arguments here, never loads SymPy)
 
 # (default, low, high) of each dissipation coefficient; None: another key's value
 _TERMS = {
@@ -31,11 +31,22 @@ _TERMS = {
                "alpha_max": (None, 0, 100)},
 }
 SWITCHES = ("morris_monaghan",)
-# the keys whose value is a name, with the names allowed
-_NAMES = {("switch", "kind"): ("switch", SWITCHES),
-          ("conductivity", "signal"): ("conductivity signal", CONDUCTIVITY_SIGNALS),
-          ("viscosity", "reconstruction"): ("reconstruction", RECONSTRUCTIONS),
-          ("conductivity", "reconstruction"): ("reconstruction", RECONSTRUCTIONS)}
+
+
+def _names():
+    """The keys whose value is a name, with the names allowed."""
+    from lagrange2c.derive.dissipation import CONDUCTIVITY_SIGNALS, RECONSTRUCTIONS
+
+    return {("switch", "kind"): ("switch", SWITCHES),
+            ("conductivity", "signal"): ("conductivity signal", CONDUCTIVITY_SIGNALS),
+            ("viscosity", "reconstruction"): ("reconstruction", RECONSTRUCTIONS),
+            ("conductivity", "reconstruction"): ("reconstruction", RECONSTRUCTIONS)}
+
+
+def _kind(value):
+    from lagrange2c.front.spec import _kind as kind
+
+    return kind(value)
 MAX_OUTPUTS = 100_000
 # float64 words per particle a run keeps: x, v, a, m, h, rho, P, u, fields, work arrays
 WORDS_PER_PARTICLE_AND_DIMENSION, WORDS_PER_PARTICLE = 4, 24
@@ -71,6 +82,11 @@ def dissipation_from(config, where="[scene.dissipation]"):
     """Dissipation settings from a scene's dict (None if it asks for none).
 
     A term's table switches it on; the keys it omits take their defaults."""
+    from lagrange2c.front.exprparse import exact_number
+    from lagrange2c.ir.model import Dissipation
+
+    names = _names()
+
     def fail_at(key):
         return lambda problem: SpecError(problem, key=f"{where} {key}" if key else where)
 
@@ -94,8 +110,8 @@ def dissipation_from(config, where="[scene.dissipation]"):
                                 f"use {', '.join(_TERMS[term])}")
         for key, (default, low, high) in _TERMS[term].items():
             value = table.get(key, default)
-            if (term, key) in _NAMES:
-                what, allowed = _NAMES[term, key]
+            if (term, key) in names:
+                what, allowed = names[term, key]
                 if value not in allowed:
                     raise fail_at(f"{term}.{key}")(f"unknown {what} {show(value)}; "
                                                    f"available: {', '.join(allowed)}")
@@ -242,6 +258,8 @@ def load_scene_file(path):
             text = text.decode("utf-8")
         except UnicodeDecodeError:
             raise fail_at("model")(f"{model_path}: not UTF-8 text") from None
+        from lagrange2c.front.spec import loads_spec
+
         changes["model"] = model = loads_spec(text, source=str(model_path))  # spec errors now
         changes.update(_model_override(scene, model, model_path))
     if "t_end" in table:

@@ -60,11 +60,39 @@ def lattice_q(name, d, *, q=None, eta=None):
     return q
 
 
+@functools.lru_cache(maxsize=None)
+def lattice_numbers(name, d, *, q=None, eta=None):
+    """(h/dx, S) of ``lattice_q`` and ``lattice_sum``, kept in the model cache: they
+    need the kernel's formula, which SymPy gives (its import and the lambdify cost
+    ~0.5 s of a warm run); the key names the kernel, d, q or eta and the versions
+    (the code digest covers front/kernels.py)."""
+    from lagrange2c.errors import Lagrange2cError
+    from lagrange2c.run import modelcache
+
+    inputs = {"kernel": str(name), "dimension": int(d),
+              "q": None if q is None else float(q), "eta": None if eta is None else float(eta)}
+    key = modelcache.value_key("lattice q and sum", inputs)
+    try:
+        value = modelcache.load_value(key) if key else None
+    except (OSError, Lagrange2cError):  # (an unusable cache: it only saves time)
+        key = value = None
+    if (isinstance(value, list) and len(value) == 2
+            and all(type(v) is float and math.isfinite(v) and v > 0 for v in value)):
+        return value[0], value[1]
+    qq = lattice_q(name, d, q=q, eta=eta)
+    s = lattice_sum(name, d, qq)
+    if key:
+        try:
+            modelcache.store_value(key, [float(qq), float(s)])
+        except (OSError, Lagrange2cError):
+            pass
+    return qq, s
+
+
 def mass_and_h(rho, dx, d, kname, *, q=None, eta=None):
     """Per-particle masses giving summed density rho on a lattice of spacing dx,
     and h (= eta (m/rho)^(1/d) in the adaptive case)."""
-    q = lattice_q(kname, d, q=q, eta=eta)
-    s = lattice_sum(kname, d, q)
+    q, s = lattice_numbers(kname, d, q=q, eta=eta)
     rho = np.asarray(rho, dtype=float)
     return rho * dx**d / s, np.full(rho.shape, q * dx)
 

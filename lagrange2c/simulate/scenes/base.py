@@ -4,10 +4,12 @@ and (where one exists) the exact solution its result is measured against."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from lagrange2c.front.builder import SpecBuilder
-from lagrange2c.ir.model import ModelSpec
+
+if TYPE_CHECKING:  # (ir.model imports SymPy; a warm run of a built-in scene needs none)
+    from lagrange2c.ir.model import ModelSpec
 
 
 @dataclass(frozen=True)
@@ -70,6 +72,11 @@ class Scene:
 
     def model_spec(self) -> ModelSpec:
         """The validated model spec (a builder's generated header names the scene)."""
-        if isinstance(self.model, ModelSpec):
+        if not isinstance(self.model, SpecBuilder):
             return self.model
-        return self.model.spec(source=f"<scene {self.name}>")
+        return self.model.spec(source=self.model_source)
+
+    @property
+    def model_source(self) -> str:
+        """The source a built-in scene's spec names (in its header and errors)."""
+        return f"<scene {self.name}>"
