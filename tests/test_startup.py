@@ -74,8 +74,8 @@ def test_a_warm_run_of_the_default_scene_reaches_its_model_without_importing_sym
 @pytest.mark.slow
 def test_the_warm_command_line_run_imports_no_sympy_and_gives_the_cold_runs_results(tmp_path):
     code = ("import sys, json\nfrom lagrange2c.cli import main\n"
-            f"assert main(['run', '--t-end', '0.004', '--snapshots', '2', '--threads', '1', "
-            f"'--out', sys.argv[1], '--overwrite']) == 0\n"
+            "assert main(['run', '--t-end', '0.004', '--snapshots', '2', '--threads', '1', "
+            "'--out', sys.argv[1], '--overwrite']) == 0\n"
             "print(json.dumps(['sympy' in sys.modules, "
             "json.load(open(sys.argv[1] + '/summary.json'))]))")
     env = {**os.environ, "LAGRANGE2C_CACHE_DIR": str(tmp_path / "cache")}
