@@ -199,3 +199,16 @@ def test_the_runtimes_axes_are_the_irs():
     from lagrange2c.run.runtime import _axes
 
     assert [_axes(d) for d in (1, 2, 3)] == [axes(d) for d in (1, 2, 3)]
+
+
+def test_a_restart_of_a_scene_without_walls_keys_the_model_of_the_interrupted_run():
+    import numpy as np
+
+    from lagrange2c.simulate.driver import scene_model
+
+    sod = get("sod")
+    state = sod.initial(12)
+    restart = {**state, "fixed": np.zeros(len(state["m"]), bool)}  # every snapshot has the mask
+    assert scene_model(sod, restart).key == scene_model(sod, state).key
+    walls = {**state, "fixed": np.arange(len(state["m"])) == 0}  # the control
+    assert scene_model(sod, walls).walls and scene_model(sod, walls).key != scene_model(sod, state).key

@@ -49,7 +49,10 @@ def scene_model(scene, state, build_options=None) -> SceneModel:
     built-in scene's from the model cache on a warm run, without SymPy."""
     from lagrange2c.run.jit import BuildOptions
 
-    return SceneModel(scene, "fixed" in state, build_options or BuildOptions())
+    # walls only where a particle is fixed: every snapshot has the mask, and a restart of
+    # a scene without walls must run the model the interrupted run ran (not recompile)
+    walls = bool(np.any(state.get("fixed", False)))
+    return SceneModel(scene, walls, build_options or BuildOptions())
 
 
 def _snapshot(integ):
