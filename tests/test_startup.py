@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -69,6 +70,11 @@ def test_a_warm_run_of_the_default_scene_reaches_its_model_without_importing_sym
     assert same(warm.interface) == same(emitted.interface)
     assert warm.facts.to_json() == facts.to_json() == facts_of(cold.spec).to_json()
     assert warm.interface.simulation.heat_field == cold.spec.simulation.heat_field == "A"
+    # an MPI rank is sent the equations (it emits its own C), not the closure of a view
+    sent = pickle.loads(pickle.dumps(cold.interface))
+    assert type(sent).__name__ == "Equations" and sent.passes == cold.equations.passes
+    bare = dataclasses.replace(warm.interface, full=None, simulation=None)
+    assert pickle.loads(pickle.dumps(bare)) == bare  # (nothing to derive: itself)
 
 
 @pytest.mark.slow

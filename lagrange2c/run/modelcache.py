@@ -91,12 +91,24 @@ class ModelInterface:
                 return a
         raise KeyError(name)
 
+    def __reduce_ex__(self, protocol):
+        # Another process (an MPI rank emitting its own C) needs the equations, not a
+        # view holding a closure: an interface that can derive them pickles as them.
+        full = self.__dict__.get("full")
+        if full is None:
+            return super().__reduce_ex__(protocol)
+        return _same, (full(),)
+
     def __getattr__(self, attr: str) -> Any:
         # (called only for attributes the dataclass does not have)
         full = self.__dict__.get("full")
         if attr.startswith("_") or full is None:
             raise AttributeError(attr)
         return getattr(full(), attr)
+
+
+def _same(value):
+    return value
 
 
 @dataclasses.dataclass(frozen=True)
