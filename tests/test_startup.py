@@ -218,3 +218,14 @@ def test_a_restart_of_a_scene_without_walls_keys_the_model_of_the_interrupted_ru
     assert scene_model(sod, restart).key == scene_model(sod, state).key
     walls = {**state, "fixed": np.arange(len(state["m"])) == 0}  # the control
     assert scene_model(sod, walls).walls and scene_model(sod, walls).key != scene_model(sod, state).key
+
+
+def test_the_sympy_version_read_without_importing_it_is_the_imported_ones():
+    import importlib.metadata
+
+    import sympy
+
+    read = modelcache._version_without_import("sympy")
+    assert read == sympy.__version__ == importlib.metadata.version("sympy")
+    # a key made before SymPy was imported matches one made after: the same versions
+    assert modelcache._installed_version("sympy") == read

@@ -158,6 +158,25 @@ def _installed_version(name: str) -> str:
     module = sys.modules.get(name)
     if module is not None and hasattr(module, "__version__"):
         return str(module.__version__)
+    return _version_without_import(name)
+
+
+@functools.cache
+def _version_without_import(name: str) -> str:
+    """The version of a package that is not imported: SymPy's from the release.py its
+    ``__version__`` comes from (importlib.metadata costs a warm run ~0.05-0.1 s),
+    else, and for any other package, from its installed metadata."""
+    import importlib.util
+
+    spec = importlib.util.find_spec(name)
+    if name == "sympy" and spec is not None and spec.origin:
+        release = pathlib.Path(spec.origin).with_name("release.py")
+        try:
+            found = re.search(r"^__version__ = [\"']([^\"'\n]+)[\"']\s*$", release.read_text(), re.M)
+        except OSError:
+            found = None
+        if found:
+            return found.group(1)
     import importlib.metadata
 
     return importlib.metadata.version(name)
