@@ -188,13 +188,14 @@ def radial_bins(r, values, rmax, nbins=50):
 
 
 # -------------------------------------------------------------------------- plots
-def _plt():
-    import matplotlib
+def _figure(rows, cols, figsize, **kw):
+    """(figure, axes) drawn by Agg, without pyplot: its import (backends, the figure
+    manager) was a third of the plotting time of a warm run, and a figure that is not
+    registered with pyplot needs no close()."""
+    from matplotlib.figure import Figure
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(rows, cols, **kw)
 
 
 def title(scene, snap):
@@ -203,11 +204,10 @@ def title(scene, snap):
 
 def plot_1d(name, snap, path, exact=None, keys=("rho", "vx", "pressure")):
     """rho, v, P vs x, with the exact solution as a line."""
-    plt = _plt()
     x = np.asarray(snap["x"])[:, 0]
     vals = {"rho": snap["rho"], "vx": np.asarray(snap["v"])[:, 0], "pressure": snap["pressure"]}
     order = np.argsort(x)
-    fig, axs = plt.subplots(len(keys), 1, figsize=(7, 2.4 * len(keys)), sharex=True)
+    fig, axs = _figure(len(keys), 1, (7, 2.4 * len(keys)), sharex=True)
     for ax, k in zip(axs, keys):
         ax.plot(x[order], np.asarray(vals[k])[order], ".", ms=3, label="SPH")
         if exact is not None and k in exact:
@@ -218,17 +218,15 @@ def plot_1d(name, snap, path, exact=None, keys=("rho", "vx", "pressure")):
     fig.suptitle(title(name, snap))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 def plot_2d(name, snap, path, color="rho", profile=None, lims=None, xlabel="r"):
     """Scatter coloured by density (or |v|), optionally a radial profile panel:
     profile = (r, sph values, r_line, exact line or None, ylabel)."""
-    plt = _plt()
     x = np.asarray(snap["x"])
     c = speed(snap["v"]) if color == "speed" else np.asarray(snap[color])
     ncol = 2 if profile is not None else 1
-    fig, axs = plt.subplots(1, ncol, figsize=(6 * ncol, 5), squeeze=False)
+    fig, axs = _figure(1, ncol, (6 * ncol, 5), squeeze=False)
     ax = axs[0, 0]
     fixed = np.asarray(snap.get("fixed", np.zeros(len(x), bool)), dtype=bool)
     sc = ax.scatter(x[~fixed, 0], x[~fixed, 1], c=c[~fixed], s=max(0.5, 4000 / len(x)),
@@ -250,7 +248,6 @@ def plot_2d(name, snap, path, color="rho", profile=None, lims=None, xlabel="r"):
     fig.suptitle(title(name, snap))
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
 
 
 _REFERENCES = ("exact", "linear", "ritter", "reference")  # drawn beside the quantity they name
@@ -270,10 +267,9 @@ def plot_series(name, series, path):
         panels.setdefault(base if suffix in _REFERENCES and base in panels else k, []).append(k)
     if not panels:
         return False
-    plt = _plt()
     cols = min(3, len(panels))
     rows = -(-len(panels) // cols)
-    fig, axs = plt.subplots(rows, cols, figsize=(4.5 * cols, 3 * rows), squeeze=False)
+    fig, axs = _figure(rows, cols, (4.5 * cols, 3 * rows), squeeze=False)
     for ax, (base, names) in zip(axs.flat, panels.items()):
         for k in names:
             v = np.asarray(series[k], dtype=float)
@@ -290,5 +286,4 @@ def plot_series(name, series, path):
     fig.suptitle(f"{name}: diagnostics")
     fig.tight_layout()
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return True
