@@ -57,7 +57,8 @@ print("sympy" in sys.modules)
 
 def test_a_warm_run_of_the_default_scene_reaches_its_model_without_importing_sympy(cache):
     scene = get("sod")
-    state = scene.initial(scene.default_n)
+    U.lattice_numbers.cache_clear()  # (else a sum kept in memory by an earlier test is not
+    state = scene.initial(scene.default_n)  # stored in this cache, and the child needs it)
     cold = SceneModel(scene, "fixed" in state, None)
     emitted, facts = cold.emitted, cold.facts  # derived (the cache is empty) and stored
     assert cold.__dict__["_warm"] is None and "model" in cold.__dict__
