@@ -9,6 +9,8 @@ import pytest
 from examples.calibrate_sound_wave import START, TRUE, sound_wave_problem
 from lagrange2c.differentiate.calibrate import Calibration, fit
 
+minimize = pytest.importorskip("scipy.optimize").minimize  # scipy: the optional [mpi] extra
+
 BOUNDS = [(0.2, 5.0), (-1, 1), (-1, 1)]
 
 
@@ -36,8 +38,6 @@ def test_the_same_fit_with_the_gradient_sign_flipped_does_not_converge(problem):
     def wrong(p):
         value, grad = problem.value_and_gradient(p)
         return value, -grad
-
-    from scipy.optimize import minimize
 
     res = minimize(wrong, START, jac=True, method="L-BFGS-B", bounds=BOUNDS, options={"maxiter": 50})
     assert res.fun > 1e-3 and np.abs(res.x - TRUE).max() > 1e-2, res

@@ -95,7 +95,7 @@ METHODS = ("adjoint L-BFGS-B", "finite-difference L-BFGS-B", "Nelder-Mead")
 def fit(problem: Calibration, p0, method, bounds=None, maxiter=200, tol=1e-14):
     """Minimise ``problem``'s misfit from ``p0`` by one of METHODS; returns a dict with
     the solution, the misfit, the forward and adjoint runs, the wall time and the
-    history (forward runs, misfit)."""
+    history (forward runs, misfit).  Needs SciPy (the optional [mpi] extra brings it)."""
     from scipy.optimize import minimize
 
     problem.reset()
