@@ -8,6 +8,7 @@ import pytest
 
 from examples.calibrate_sound_wave import START, TRUE, sound_wave_problem
 from lagrange2c.differentiate.calibrate import Calibration, fit
+from lagrange2c.differentiate.sensitivities import SensitivityError
 
 minimize = pytest.importorskip("scipy.optimize").minimize  # scipy: the optional [mpi] extra
 
@@ -44,6 +45,6 @@ def test_the_same_fit_with_the_gradient_sign_flipped_does_not_converge(problem):
 
 
 def test_a_parameter_that_is_not_a_sensitivity_is_one_clear_error(problem):
-    with pytest.raises(ValueError, match="'gamma' is not a sensitivity of the model"):
+    with pytest.raises(SensitivityError, match="'gamma' is not a sensitivity of the model"):
         Calibration(problem.run, "gamma", problem.x0, problem.v_base, problem.modes, 1,
                     problem.x0, problem.v_base)

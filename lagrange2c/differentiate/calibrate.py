@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lagrange2c.differentiate.sensitivities import SensitivityError
 from lagrange2c.differentiate.trajectory import Leapfrog
 
 
@@ -41,7 +42,7 @@ class Calibration:
 
     def __post_init__(self):
         if self.name not in self.run.parameters:
-            raise ValueError(f"{self.name!r} is not a sensitivity of the model "
+            raise SensitivityError(f"{self.name!r} is not a sensitivity of the model "
                              f"(sensitivities: {', '.join(self.run.parameters) or 'none'})")
 
     def _start(self, p):
