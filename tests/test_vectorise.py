@@ -61,10 +61,14 @@ SCALAR_LIBM = re.compile(r"\b(pow|exp|expm1|log|log1p|cbrt|sin|cos|tan|atan2?|si
 
 
 def pair_function_calls_libm(c_file: Path, first: int, last: int) -> bool:
-    """Whether the pair function the loop of lines first..last calls uses such a function."""
+    """Whether the pair function the loop of lines first..last calls uses such a function
+    (no: a loop that calls none, the scan of the candidates within reach)."""
     text = c_file.read_text()
     lines = text.splitlines()[first - 1:last]
-    (name,) = {m[1] for line in lines for m in [re.search(r"(\w+_pair)\(", line)] if m}
+    names = {m[1] for line in lines for m in [re.search(r"(\w+_pair)\(", line)] if m}
+    if not names:
+        return False
+    (name,) = names
     body = text[text.index(f"void {name}("):]
     return bool(SCALAR_LIBM.search(body[:body.index("\n}\n")]))
 
@@ -132,7 +136,7 @@ POLYTROPE_3D = ROOT / "examples" / "polytrope_3d.toml"
 
 @needs_gcc
 def test_gcc_reports_every_pair_loop_of_the_3d_golden_model_vectorised():
-    assert len(expected(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")) == 6  # (all of them)
+    assert len(expected(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")) == 10  # (6 pair loops, 4 scans)
     assert_gcc_vectorises_every_pair_loop(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")
 
 
@@ -159,10 +163,13 @@ def test_the_scalar_build_of_the_same_model_is_reported_not_vectorised(tmp_path)
 @needs_gcc
 def test_the_criterion_fails_a_vector_build_without_the_flags_gcc_needs():
     """Without -fno-trapping-math gcc if-converts no comparison and leaves the pair loops
-    scalar, though it still says 'loop vectorized' at their omp simd line."""
+    scalar, though it still says 'loop vectorized' at their omp simd line.  (The scans
+    of the candidates, which store the comparison and select nothing, vectorise.)"""
     c_file = ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c"
     report = gcc_report(c_file, "-fno-math-errno")
-    loops = simd_loops(c_file)
+    lines = c_file.read_text().splitlines()
+    loops = [(a, b, p) for a, b, p in simd_loops(c_file) if any("_pair(" in t for t in lines[a - 1:b])]
+    assert len(loops) == 6
     assert not any(gcc_vectorised(report, a, b) for a, b, _ in loops)
     assert any(line == a and text.startswith("optimized: loop vectorized") for a, _, _ in loops
                for line, text in report)

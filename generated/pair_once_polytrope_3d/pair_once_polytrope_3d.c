@@ -193,15 +193,10 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
             size_t held = 0; /* candidates in the buffer */
             size_t held_j[PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK];
             if (ctx->nb) { /* neighbour candidates given by the host */
-                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                    const size_t j = ctx->nb->indices[kj];
-                    const double dx = x_i - p_x[j];
-                    const double dy = y_i - p_y[j];
-                    const double dz = z_i - p_z[j];
-                    const double r2 = dx * dx + dy * dy + dz * dz;
-                    held_j[held] = j;
-                    held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
-                    if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
+                for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 32) {
+                    const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 32 ? ctx->nb->offsets[i + 1] - scan_0 : 32;
+                    size_t scan_j[32], scan_in[32];
+                    if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 32) {
                         PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
                         for (size_t kh = 0; kh < held; ++kh) {
                             const size_t j_k = held_j[kh];
@@ -219,6 +214,21 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                         }
                         held = 0;
                     }
+                    PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd")
+                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                        const size_t kj = scan_0 + ks;
+                        const size_t j = ctx->nb->indices[kj];
+                        const double dx = x_i - p_x[j];
+                        const double dy = y_i - p_y[j];
+                        const double dz = z_i - p_z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        scan_j[ks] = j;
+                        scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                    }
+                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                        held_j[held] = scan_j[ks];
+                        held += scan_in[ks];
+                    }
                 }
             } else {
                 const l2c_cells *c = &ctx->cells;
@@ -230,14 +240,10 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                     for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
                         const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                         const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                        for (size_t j = row_begin; j < row_end; ++j) {
-                            const double dx = x_i - p_x[j];
-                            const double dy = y_i - p_y[j];
-                            const double dz = z_i - p_z[j];
-                            const double r2 = dx * dx + dy * dy + dz * dz;
-                            held_j[held] = j;
-                            held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
-                            if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
+                        for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 32) {
+                            const size_t scan_n = row_end - scan_0 < 32 ? row_end - scan_0 : 32;
+                            size_t scan_j[32], scan_in[32];
+                            if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 32) {
                                 PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
                                 for (size_t kh = 0; kh < held; ++kh) {
                                     const size_t j_k = held_j[kh];
@@ -254,6 +260,20 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                                     drho_dt_sum_0 += drho_dt_sum_0_of_j;
                                 }
                                 held = 0;
+                            }
+                            PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd")
+                            for (size_t ks = 0; ks < scan_n; ++ks) {
+                                const size_t j = scan_0 + ks;
+                                const double dx = x_i - p_x[j];
+                                const double dy = y_i - p_y[j];
+                                const double dz = z_i - p_z[j];
+                                const double r2 = dx * dx + dy * dy + dz * dz;
+                                scan_j[ks] = j;
+                                scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                            }
+                            for (size_t ks = 0; ks < scan_n; ++ks) {
+                                held_j[held] = scan_j[ks];
+                                held += scan_in[ks];
                             }
                         }
                     }
@@ -584,17 +604,10 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
             size_t held = 0; /* candidates in the buffer */
             size_t held_j[PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK];
             if (ctx->nb) { /* neighbour candidates given by the host */
-                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                    const size_t j = ctx->nb->indices[kj];
-                    const double dx = x_i - p_x[j];
-                    const double dy = y_i - p_y[j];
-                    const double dz = z_i - p_z[j];
-                    const double r2 = dx * dx + dy * dy + dz * dz;
-                    const double h_j_cut = p_h[j];
-                    const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                    held_j[held] = j;
-                    held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
-                    if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
+                for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 32) {
+                    const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 32 ? ctx->nb->offsets[i + 1] - scan_0 : 32;
+                    size_t scan_j[32], scan_in[32];
+                    if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 32) {
                         PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
                         for (size_t kh = 0; kh < held; ++kh) {
                             const size_t j_k = held_j[kh];
@@ -621,6 +634,23 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                         }
                         held = 0;
                     }
+                    PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd")
+                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                        const size_t kj = scan_0 + ks;
+                        const size_t j = ctx->nb->indices[kj];
+                        const double dx = x_i - p_x[j];
+                        const double dy = y_i - p_y[j];
+                        const double dz = z_i - p_z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        const double h_j_cut = p_h[j];
+                        const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        scan_j[ks] = j;
+                        scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                    }
+                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                        held_j[held] = scan_j[ks];
+                        held += scan_in[ks];
+                    }
                 }
             } else {
                 const l2c_cells *c = &ctx->cells;
@@ -632,16 +662,10 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                     for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
                         const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                         const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                        for (size_t j = row_begin; j < row_end; ++j) {
-                            const double dx = x_i - p_x[j];
-                            const double dy = y_i - p_y[j];
-                            const double dz = z_i - p_z[j];
-                            const double r2 = dx * dx + dy * dy + dz * dz;
-                            const double h_j_cut = p_h[j];
-                            const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                            held_j[held] = j;
-                            held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
-                            if (held == PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK) {
+                        for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 32) {
+                            const size_t scan_n = row_end - scan_0 < 32 ? row_end - scan_0 : 32;
+                            size_t scan_j[32], scan_in[32];
+                            if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 32) {
                                 PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
                                 for (size_t kh = 0; kh < held; ++kh) {
                                     const size_t j_k = held_j[kh];
@@ -667,6 +691,22 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                                     force_z_sum_1 += force_z_sum_1_of_j;
                                 }
                                 held = 0;
+                            }
+                            PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd")
+                            for (size_t ks = 0; ks < scan_n; ++ks) {
+                                const size_t j = scan_0 + ks;
+                                const double dx = x_i - p_x[j];
+                                const double dy = y_i - p_y[j];
+                                const double dz = z_i - p_z[j];
+                                const double r2 = dx * dx + dy * dy + dz * dz;
+                                const double h_j_cut = p_h[j];
+                                const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                scan_j[ks] = j;
+                                scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                            }
+                            for (size_t ks = 0; ks < scan_n; ++ks) {
+                                held_j[held] = scan_j[ks];
+                                held += scan_in[ks];
                             }
                         }
                     }

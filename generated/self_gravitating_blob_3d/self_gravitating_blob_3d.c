@@ -214,15 +214,10 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
                 size_t held = 0; /* candidates in the buffer */
                 size_t held_j[SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK];
                 if (ctx->nb) { /* neighbour candidates given by the host */
-                    for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                        const size_t j = ctx->nb->indices[kj];
-                        const double dx = x_i - p_x[j];
-                        const double dy = y_i - p_y[j];
-                        const double dz = z_i - p_z[j];
-                        const double r2 = dx * dx + dy * dy + dz * dz;
-                        held_j[held] = j;
-                        held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
-                        if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
+                    for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 32) {
+                        const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 32 ? ctx->nb->offsets[i + 1] - scan_0 : 32;
+                        size_t scan_j[32], scan_in[32];
+                        if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 32) {
                             SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
                             for (size_t kh = 0; kh < held; ++kh) {
                                 const size_t j_k = held_j[kh];
@@ -242,6 +237,21 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
                             }
                             held = 0;
                         }
+                        SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
+                        for (size_t ks = 0; ks < scan_n; ++ks) {
+                            const size_t kj = scan_0 + ks;
+                            const size_t j = ctx->nb->indices[kj];
+                            const double dx = x_i - p_x[j];
+                            const double dy = y_i - p_y[j];
+                            const double dz = z_i - p_z[j];
+                            const double r2 = dx * dx + dy * dy + dz * dz;
+                            scan_j[ks] = j;
+                            scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                        }
+                        for (size_t ks = 0; ks < scan_n; ++ks) {
+                            held_j[held] = scan_j[ks];
+                            held += scan_in[ks];
+                        }
                     }
                 } else {
                     const l2c_cells *c = &ctx->cells;
@@ -253,14 +263,10 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
                         for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
                             const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                             const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                            for (size_t j = row_begin; j < row_end; ++j) {
-                                const double dx = x_i - p_x[j];
-                                const double dy = y_i - p_y[j];
-                                const double dz = z_i - p_z[j];
-                                const double r2 = dx * dx + dy * dy + dz * dz;
-                                held_j[held] = j;
-                                held += !((r2 >= radius_i * radius_i)); /* kept if within reach */
-                                if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
+                            for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 32) {
+                                const size_t scan_n = row_end - scan_0 < 32 ? row_end - scan_0 : 32;
+                                size_t scan_j[32], scan_in[32];
+                                if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 32) {
                                     SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
                                     for (size_t kh = 0; kh < held; ++kh) {
                                         const size_t j_k = held_j[kh];
@@ -279,6 +285,20 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
                                         drho_dt_sum_0 += drho_dt_sum_0_of_j;
                                     }
                                     held = 0;
+                                }
+                                SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
+                                for (size_t ks = 0; ks < scan_n; ++ks) {
+                                    const size_t j = scan_0 + ks;
+                                    const double dx = x_i - p_x[j];
+                                    const double dy = y_i - p_y[j];
+                                    const double dz = z_i - p_z[j];
+                                    const double r2 = dx * dx + dy * dy + dz * dz;
+                                    scan_j[ks] = j;
+                                    scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                                }
+                                for (size_t ks = 0; ks < scan_n; ++ks) {
+                                    held_j[held] = scan_j[ks];
+                                    held += scan_in[ks];
                                 }
                             }
                         }
@@ -563,17 +583,10 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
             size_t held = 0; /* candidates in the buffer */
             size_t held_j[SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK];
             if (ctx->nb) { /* neighbour candidates given by the host */
-                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                    const size_t j = ctx->nb->indices[kj];
-                    const double dx = x_i - p_x[j];
-                    const double dy = y_i - p_y[j];
-                    const double dz = z_i - p_z[j];
-                    const double r2 = dx * dx + dy * dy + dz * dz;
-                    const double h_j_cut = p_h[j];
-                    const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                    held_j[held] = j;
-                    held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
-                    if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
+                for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 32) {
+                    const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 32 ? ctx->nb->offsets[i + 1] - scan_0 : 32;
+                    size_t scan_j[32], scan_in[32];
+                    if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 32) {
                         SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
                         for (size_t kh = 0; kh < held; ++kh) {
                             const size_t j_k = held_j[kh];
@@ -601,6 +614,23 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                         }
                         held = 0;
                     }
+                    SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
+                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                        const size_t kj = scan_0 + ks;
+                        const size_t j = ctx->nb->indices[kj];
+                        const double dx = x_i - p_x[j];
+                        const double dy = y_i - p_y[j];
+                        const double dz = z_i - p_z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        const double h_j_cut = p_h[j];
+                        const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        scan_j[ks] = j;
+                        scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                    }
+                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                        held_j[held] = scan_j[ks];
+                        held += scan_in[ks];
+                    }
                 }
             } else {
                 const l2c_cells *c = &ctx->cells;
@@ -627,16 +657,10 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                 const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
                                 const double reach_cell = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_cell;
                                 if (d2_0 >= reach_cell * reach_cell) continue;
-                                for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
-                                    const double dx = x_i - p_x[j];
-                                    const double dy = y_i - p_y[j];
-                                    const double dz = z_i - p_z[j];
-                                    const double r2 = dx * dx + dy * dy + dz * dz;
-                                    const double h_j_cut = p_h[j];
-                                    const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                                    held_j[held] = j;
-                                    held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
-                                    if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
+                                for (size_t scan_0 = c->start[cell]; scan_0 < c->start[cell + 1]; scan_0 += 32) {
+                                    const size_t scan_n = c->start[cell + 1] - scan_0 < 32 ? c->start[cell + 1] - scan_0 : 32;
+                                    size_t scan_j[32], scan_in[32];
+                                    if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 32) {
                                         SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
                                         for (size_t kh = 0; kh < held; ++kh) {
                                             const size_t j_k = held_j[kh];
@@ -664,6 +688,22 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                         }
                                         held = 0;
                                     }
+                                    SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
+                                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                                        const size_t j = scan_0 + ks;
+                                        const double dx = x_i - p_x[j];
+                                        const double dy = y_i - p_y[j];
+                                        const double dz = z_i - p_z[j];
+                                        const double r2 = dx * dx + dy * dy + dz * dz;
+                                        const double h_j_cut = p_h[j];
+                                        const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                        scan_j[ks] = j;
+                                        scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                                    }
+                                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                                        held_j[held] = scan_j[ks];
+                                        held += scan_in[ks];
+                                    }
                                 }
                             }
                         }
@@ -674,16 +714,10 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                         for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
                             const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                             const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                            for (size_t j = row_begin; j < row_end; ++j) {
-                                const double dx = x_i - p_x[j];
-                                const double dy = y_i - p_y[j];
-                                const double dz = z_i - p_z[j];
-                                const double r2 = dx * dx + dy * dy + dz * dz;
-                                const double h_j_cut = p_h[j];
-                                const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
-                                held_j[held] = j;
-                                held += !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
-                                if (held == SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK) {
+                            for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 32) {
+                                const size_t scan_n = row_end - scan_0 < 32 ? row_end - scan_0 : 32;
+                                size_t scan_j[32], scan_in[32];
+                                if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 32) {
                                     SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
                                     for (size_t kh = 0; kh < held; ++kh) {
                                         const size_t j_k = held_j[kh];
@@ -710,6 +744,22 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                         force_z_sum_1 += force_z_sum_1_of_j;
                                     }
                                     held = 0;
+                                }
+                                SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
+                                for (size_t ks = 0; ks < scan_n; ++ks) {
+                                    const size_t j = scan_0 + ks;
+                                    const double dx = x_i - p_x[j];
+                                    const double dy = y_i - p_y[j];
+                                    const double dz = z_i - p_z[j];
+                                    const double r2 = dx * dx + dy * dy + dz * dz;
+                                    const double h_j_cut = p_h[j];
+                                    const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                    scan_j[ks] = j;
+                                    scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                                }
+                                for (size_t ks = 0; ks < scan_n; ++ks) {
+                                    held_j[held] = scan_j[ks];
+                                    held += scan_in[ks];
                                 }
                             }
                         }

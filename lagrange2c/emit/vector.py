@@ -21,6 +21,7 @@ scalar: its stores at j would be a scatter.
 
 from __future__ import annotations
 
+import re
 from dataclasses import replace
 from typing import Sequence, cast
 
@@ -113,9 +114,10 @@ class _Buffer:
     """The candidates within reach of particle i, compacted into a local array of
     their j (and their separation on periodic axes, where it depends on the image),
     up to NAME_PAIR_CHUNK of them; then the pair loop over them, vectorised, with no
-    lane spent on a candidate out of reach.  The scan stores as little as it can: it
-    is scalar (a compaction), the pair loop recomputes the rest from gathered loads,
-    bit for bit as the scan computed it."""
+    lane spent on a candidate out of reach.  The scan stores as little as it can (its
+    reach test is a vector loop, its compaction a scalar one, see :meth:`scan_loop`);
+    the pair loop recomputes the rest from gathered loads, bit for bit as the scan
+    computed it."""
 
     def __init__(self, fn: PairFunction, g: Geometry) -> None:
         self.fn, self.g, self.macro, self.size = fn, g, simd_macro(g), f"{g.name.upper()}_PAIR_CHUNK"
@@ -148,7 +150,8 @@ class _Buffer:
 
     def scan(self, body: tuple[Node, ...]) -> tuple[Node, ...]:
         """A loop body over candidates j: j kept (branch-free) when within reach, the
-        buffer's pair loop run when it is full."""
+        buffer's pair loop run when it is full (the fallback for a loop whose bounds
+        :meth:`scan_loop` does not read)."""
         conds, rest = _skips(body)
         call = cprint.pair_call(self.fn)
         out: list[Node] = []
@@ -161,6 +164,42 @@ class _Buffer:
                 out.append(n)
         return tuple(out)
 
+    def scan_loop(self, loop: For) -> list[Node]:
+        """The loop over candidates in blocks of SCAN: per block, a vector loop computes
+        which are within reach (and their j, and separations kept) into small arrays,
+        then a scalar loop with no arithmetic and no branch compacts them into the
+        buffer.  (Scalar, the scan was most of the 3D force stage: gcc leaves a loop
+        with a store at a data-dependent index, and the flush inside it, unvectorised.)"""
+        bounds = _BOUNDS.fullmatch(f"{loop.init}; {loop.cond}; {loop.step}")
+        if not bounds:
+            return [replace(loop, body=self.scan(loop.body))]
+        var, begin, end = bounds["var"], bounds["begin"], bounds["end"]
+        conds, rest = _skips(loop.body)
+        call = cprint.pair_call(self.fn)
+        keep = [Stmt("scan_j[ks] = j;"), Stmt(f"scan_in[ks] = !({_mask(conds)}); /* kept if within reach */")]
+        keep += [Stmt(f"scan_d{a}[ks] = d{a};") for a in self.kept]
+        reach = [n for n in rest if not (isinstance(n, Stmt) and n.text == call)]
+        compact = [Stmt("held_j[held] = scan_j[ks];")]
+        compact += [Stmt(f"held_d{a}[held] = scan_d{a}[ks];") for a in self.kept]
+        first = Stmt(f"const size_t {var} = scan_0 + ks;")
+        block: list[Node] = [
+            Stmt(f"const size_t scan_n = {end} - scan_0 < {SCAN} ? {end} - scan_0 : {SCAN};"),
+            Stmt(f"size_t scan_j[{SCAN}], scan_in[{SCAN}];"),
+            *(Stmt(f"double scan_d{a}[{SCAN}];") for a in self.kept),
+            If(f"held > {self.size} - {SCAN}", tuple(self.flush())),
+            Stmt(f'{self.macro}("omp simd")'),
+            For("size_t ks = 0", "ks < scan_n", "++ks", (first, *reach, *keep)),
+            For("size_t ks = 0", "ks < scan_n", "++ks", (*compact, Stmt("held += scan_in[ks];"))),
+        ]
+        step = f"scan_0 += {SCAN}"
+        return [For(f"size_t scan_0 = {begin}", f"scan_0 < {end}", step, tuple(block), loop.comment)]
+
+
+#: the candidates a block of the scan holds (at most NAME_PAIR_CHUNK)
+SCAN = 32
+#: a candidate loop's bounds: ``size_t VAR = BEGIN; VAR < END; ++VAR``
+_BOUNDS = re.compile(r"size_t (?P<var>\w+) = (?P<begin>[^;]+); (?P=var) < (?P<end>[^;]+); \+\+(?P=var)")
+
 
 def _rewrite(nodes: Sequence[Node], fn: PairFunction, buffer: _Buffer | None, macro: str) -> list[Node]:
     """``nodes`` with every loop that calls ``fn`` rewritten: a scan into ``buffer``,
@@ -170,7 +209,7 @@ def _rewrite(nodes: Sequence[Node], fn: PairFunction, buffer: _Buffer | None, ma
     for n in nodes:
         if isinstance(n, For) and any(isinstance(b, Stmt) and b.text == call for b in n.body):
             if buffer:
-                out.append(replace(n, body=buffer.scan(n.body)))
+                out += buffer.scan_loop(n)
             else:
                 pragma = Stmt(f'{macro}("omp simd {_clause(fn.reductions)}")')
                 out += [pragma, replace(n, body=_masked(n.body, fn))]
