@@ -213,10 +213,10 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                 size_t held = 0; /* candidates in the buffer */
                 size_t held_j[ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK];
                 if (ctx->nb) { /* neighbour candidates given by the host */
-                    for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 32) {
-                        const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 32 ? ctx->nb->offsets[i + 1] - scan_0 : 32;
-                        size_t scan_j[32], scan_in[32];
-                        if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 32) {
+                    for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 16) {
+                        const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 16 ? ctx->nb->offsets[i + 1] - scan_0 : 16;
+                        size_t scan_j[16], scan_in[16];
+                        if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                             ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
                             for (size_t kh = 0; kh < held; ++kh) {
                                 const size_t j_k = held_j[kh];
@@ -262,10 +262,10 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                         for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
                             const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                             const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                            for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 32) {
-                                const size_t scan_n = row_end - scan_0 < 32 ? row_end - scan_0 : 32;
-                                size_t scan_j[32], scan_in[32];
-                                if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 32) {
+                            for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
+                                const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
+                                size_t scan_j[16], scan_in[16];
+                                if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                                     ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
                                     for (size_t kh = 0; kh < held; ++kh) {
                                         const size_t j_k = held_j[kh];
@@ -493,10 +493,10 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
             size_t held = 0; /* candidates in the buffer */
             size_t held_j[ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK];
             if (ctx->nb) { /* neighbour candidates given by the host */
-                for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 32) {
-                    const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 32 ? ctx->nb->offsets[i + 1] - scan_0 : 32;
-                    size_t scan_j[32], scan_in[32];
-                    if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 32) {
+                for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 16) {
+                    const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 16 ? ctx->nb->offsets[i + 1] - scan_0 : 16;
+                    size_t scan_j[16], scan_in[16];
+                    if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                         ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
                         for (size_t kh = 0; kh < held; ++kh) {
                             const size_t j_k = held_j[kh];
@@ -566,10 +566,10 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                 const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
                                 const double reach_cell = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_cell;
                                 if (d2_0 >= reach_cell * reach_cell) continue;
-                                for (size_t scan_0 = c->start[cell]; scan_0 < c->start[cell + 1]; scan_0 += 32) {
-                                    const size_t scan_n = c->start[cell + 1] - scan_0 < 32 ? c->start[cell + 1] - scan_0 : 32;
-                                    size_t scan_j[32], scan_in[32];
-                                    if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 32) {
+                                for (size_t scan_0 = c->start[cell]; scan_0 < c->start[cell + 1]; scan_0 += 16) {
+                                    const size_t scan_n = c->start[cell + 1] - scan_0 < 16 ? c->start[cell + 1] - scan_0 : 16;
+                                    size_t scan_j[16], scan_in[16];
+                                    if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                                         ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
                                         for (size_t kh = 0; kh < held; ++kh) {
                                             const size_t j_k = held_j[kh];
@@ -622,10 +622,10 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                         for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
                             const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                             const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                            for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 32) {
-                                const size_t scan_n = row_end - scan_0 < 32 ? row_end - scan_0 : 32;
-                                size_t scan_j[32], scan_in[32];
-                                if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 32) {
+                            for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
+                                const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
+                                size_t scan_j[16], scan_in[16];
+                                if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                                     ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
                                     for (size_t kh = 0; kh < held; ++kh) {
                                         const size_t j_k = held_j[kh];

@@ -165,13 +165,13 @@ class _Buffer:
         return tuple(out)
 
     def scan_loop(self, loop: For) -> list[Node]:
-        """The loop over candidates in blocks of SCAN: per block, a vector loop computes
+        """The loop over candidates in blocks of SCAN (in 3D): per block, a vector loop computes
         which are within reach (and their j, and separations kept) into small arrays,
         then a scalar loop with no arithmetic and no branch compacts them into the
         buffer.  (Scalar, the scan was most of the 3D force stage: gcc leaves a loop
         with a store at a data-dependent index, and the flush inside it, unvectorised.)"""
         bounds = _BOUNDS.fullmatch(f"{loop.init}; {loop.cond}; {loop.step}")
-        if not bounds:
+        if not bounds or len(self.g.axes) < 3:  # (in 2D, rows of ~15 candidates: it cost more)
             return [replace(loop, body=self.scan(loop.body))]
         var, begin, end = bounds["var"], bounds["begin"], bounds["end"]
         conds, rest = _skips(loop.body)
@@ -196,7 +196,7 @@ class _Buffer:
 
 
 #: the candidates a block of the scan holds (at most NAME_PAIR_CHUNK)
-SCAN = 32
+SCAN = 16
 #: a candidate loop's bounds: ``size_t VAR = BEGIN; VAR < END; ++VAR``
 _BOUNDS = re.compile(r"size_t (?P<var>\w+) = (?P<begin>[^;]+); (?P=var) < (?P<end>[^;]+); \+\+(?P=var)")
 
