@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Collection, Iterable, Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Literal
@@ -892,6 +892,7 @@ def _pass_functions(eqs: Equations, printed: list[_Printed]) -> list[PassFunctio
                 _PassPrinter.pointer_nodes(ps.touched, fused_touched),
                 loop,
                 (ps.pair,) if ps.pair else (),
+                parameters=_parameters_read(eqs, ps.symbols),
             )
         )
         once = ps.once
@@ -928,25 +929,17 @@ def _pass_functions(eqs: Equations, printed: list[_Printed]) -> list[PassFunctio
                 _PassPrinter.pointer_nodes(once.touched, fused_touched),
                 pair_once,
                 (once.pair,),
+                parameters=_parameters_read(eqs, once.symbols),
             )
         )
     return out
 
 
-def _with_parameters(eqs: Equations, fn: PassFunction, printed: list[_Printed]) -> PassFunction:
-    """The pass function with a local for each run-time parameter its printed
-    expressions read (recorded by _PassPrinter.recording), and no other, so that no
+def _parameters_read(eqs: Equations, seen: set[sp.Symbol]) -> tuple[str, ...]:
+    """The run-time parameters a pass function's printed expressions read (recorded by
+    _PassPrinter.recording): it declares a local for each and no other, so that no
     local is left unused (-Wunused-variable) whichever lines the printing kept."""
-    if not eqs.runtime_parameters:
-        return fn
-    read: dict[str, set[sp.Symbol]] = {}
-    for out in printed:
-        read[f"{eqs.name}_{out.name}"] = out.symbols
-        if out.once:
-            read[f"{eqs.name}_{out.name}_once"] = out.once.symbols
-    seen = read[fn.name]
-    names = tuple(n for n, _ in eqs.runtime_parameters if S.runtime_parameter(n) in seen)
-    return replace(fn, parameters=names)
+    return tuple(n for n, _ in eqs.runtime_parameters if S.runtime_parameter(n) in seen)
 
 
 def _parameter_context(eqs: Equations) -> dict[str, Any]:
@@ -968,7 +961,7 @@ def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
         )
         for ps, out in zip(eqs.passes, printed)
     ]
-    functions = tuple(_with_parameters(eqs, fn, printed) for fn in _pass_functions(eqs, printed))
+    functions = tuple(_pass_functions(eqs, printed))
     lowered = [vector.pass_function(fn, geometry) if eqs.vector else fn for fn in functions]
     return dict(
         passes=passes,
