@@ -1,9 +1,9 @@
 """Distributed runs on MPI against the serial run (skipped without mpi4py and mpiexec).
 
 The serial reference is the C's own step loop (``Integrator``, the cell list); the
-distributed runs are ``mpiexec -n 1/2/3`` (3 oversubscribes the 2 cores) of this file
-as a script, host neighbour lists and the two-stage API with halo exchange, the
-same steps one call at a time.  Per-step outputs must agree to 1e-12 relative.
+distributed runs are ``mpiexec -n 1/2/3/4`` (3 and 4 oversubscribe the 2 cores) of
+this file as a script, the two-stage subset API on the C's cell list over locals and
+ghosts with the halo exchange between the stages, the same steps one call at a time.  Per-step outputs must agree to 1e-12 relative.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import pytest
 HERE = Path(__file__).resolve()
 ROOT = HERE.parent.parent
 STEPS = 5
+RANKS = (1, 2, 3, 4)  # (3 and 4 oversubscribe the 2 cores)
 KEYS = ("x", "v", "rho", "h", "a")
 # name: (scene, resolution, h scale of the initial guess, h tolerance).  Adaptive h is
 # solved to 1e-14: at the default 1e-10 the round-off of a sum taken in another order
@@ -61,7 +62,7 @@ def record(states):
 
 
 def script(work: Path):
-    """Under mpiexec -n 3: the cases on the first 1, 2 and 3 ranks in turn (one launch:
+    """Under mpiexec -n 4: the cases on the first 1, 2, 3 and 4 ranks in turn (one launch:
     the imports are most of a launch's time); rank 0 of each writes the results."""
     from mpi4py import MPI
 
@@ -163,11 +164,11 @@ def runs(tmp_path_factory):
     (work / "inputs.pickle").write_bytes(pickle.dumps(inputs))
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     start = time.perf_counter()
-    proc = subprocess.run(["mpiexec", "-n", "3", sys.executable, str(HERE), str(work)],
-                          capture_output=True, text=True, timeout=180, env=env, cwd=ROOT)
+    proc = subprocess.run(["mpiexec", "-n", str(max(RANKS)), sys.executable, str(HERE), str(work)],
+                          capture_output=True, text=True, timeout=240, env=env, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    print(f"mpiexec -n 3 (on 1, 2, 3 ranks): {time.perf_counter() - start:.1f} s")
-    out = {ranks: pickle.loads((work / f"out_{ranks}.pickle").read_bytes()) for ranks in (1, 2, 3)}
+    print(f"mpiexec -n {max(RANKS)} (on 1 to {max(RANKS)} ranks): {time.perf_counter() - start:.1f} s")
+    out = {ranks: pickle.loads((work / f"out_{ranks}.pickle").read_bytes()) for ranks in RANKS}
     return reference, out, reordered
 
 
@@ -180,7 +181,7 @@ def scale(ref, key, k):
     return max(size, {"v": c, "a": c * c / h}.get(key, 0.0))
 
 
-@pytest.mark.parametrize("ranks", [1, 2, 3])
+@pytest.mark.parametrize("ranks", [1, 2, 3, 4])
 @pytest.mark.parametrize("case", list(CASES))
 def test_each_step_on_p_ranks_equals_the_serial_run_to_1e_12(runs, case, ranks):
     """1e-12 relative, or 10x what reordering the particles does to the serial run if
@@ -207,15 +208,15 @@ def test_each_step_on_p_ranks_equals_the_serial_run_to_1e_12(runs, case, ranks):
     assert min(counts) > 0  # every rank held a share: the comparison is not a serial one
 
 
-@pytest.mark.parametrize("ranks", [2, 3])
+@pytest.mark.parametrize("ranks", [2, 3, 4])
 def test_a_solve_that_ends_outside_the_halo_widens_it_and_still_matches(runs, ranks):
     _, out, _ = runs
     assert out[ranks]["sedov_widening"][2] > 0  # the widening did happen (else the case tests nothing)
 
 
-@pytest.mark.parametrize("ranks", [1, 2, 3])
-def test_the_halo_and_lists_serve_the_steps_in_which_nothing_moves_beyond_the_skin(runs, ranks):
-    """The sound wave's particles move ~1e-5 of a kernel per step: the lists are rebuilt
+@pytest.mark.parametrize("ranks", [2, 3, 4])
+def test_the_halo_serves_the_steps_in_which_nothing_moves_beyond_the_skin(runs, ranks):
+    """The sound wave's particles move ~1e-5 of a kernel per step: the halo is rebuilt
     only when one changes rank (a wave particle on a cut may), and the results still
     equal the serial run's."""
     _, out, _ = runs
@@ -225,7 +226,12 @@ def test_the_halo_and_lists_serve_the_steps_in_which_nothing_moves_beyond_the_sk
     assert out[ranks]["sod"][1]["decomposition"]["halo_rebuilds"] > 1  # (Sod's shock moves them)
 
 
-@pytest.mark.parametrize("ranks", [2, 3])
+def test_one_rank_builds_no_halo_and_evaluates_in_one_call_as_in_serial(runs):
+    stats = runs[1][1]["sod"][1]
+    assert stats["decomposition"]["halo_rebuilds"] == 0 and stats["decomposition"]["halo_fraction"] == 0
+
+
+@pytest.mark.parametrize("ranks", [2, 3, 4])
 @pytest.mark.parametrize("case", ["sod", "wave", "kelvin_helmholtz"])
 def test_momentum_and_energy_change_on_p_ranks_as_in_serial(runs, case, ranks):
     reference, out, _ = runs
@@ -238,7 +244,7 @@ def test_momentum_and_energy_change_on_p_ranks_as_in_serial(runs, case, ranks):
         assert np.abs(got[f"total_momentum_{k}"] - p0).max() <= 1e-13
 
 
-@pytest.mark.parametrize("ranks", [2, 3])
+@pytest.mark.parametrize("ranks", [2, 3, 4])
 def test_a_non_finite_value_on_one_rank_stops_every_rank_with_one_message_naming_the_particle(runs, ranks):
     messages = runs[1][ranks]["fault"]
     assert all(m is not None for m in messages) and len(set(messages)) == 1, messages

@@ -1,5 +1,5 @@
-"""The pieces of a distributed run that need no MPI: the curve, the cut, the
-candidate lists and the list of what each stage reads of a ghost."""
+"""The pieces of a distributed run that need no MPI: the curve, the cut and the
+list of what each stage reads of a ghost."""
 
 from __future__ import annotations
 
@@ -54,59 +54,6 @@ def test_a_cut_balances_the_weights_to_within_one_bin():
     assert shares.max() - shares.min() <= 2 * largest_bin + 1e-9, shares
     counts = np.bincount(owner, minlength=3)
     assert counts[0] < counts[2]  # fewer of the heavy particles on the rank that holds them
-
-
-@pytest.mark.parametrize("periodic", [(True, True), (False, True), (False, False)])
-def test_candidate_lists_hold_exactly_the_pairs_either_kernel_reaches(periodic):
-    pytest.importorskip("scipy", reason="the mpi extra (scipy's cKDTree) is not installed")
-    from lagrange2c.parallel.halo import Geometry, candidate_lists
-
-    rng = np.random.default_rng(5)
-    n, n_local = 400, 300
-    x = rng.random((n, 2))
-    h = 0.03 * rng.uniform(0.4, 3.0, n)  # strongly varying: several classes of reach
-    (offsets, indices), (d_offsets, d_indices) = candidate_lists(
-        Geometry(2, periodic, (0, 0), (1, 1), 2.0), x, h, n_local, ghost_gather=True)
-    d = np.abs(x[:, None, :] - x[None, :, :])
-    d = np.where(np.array(periodic), np.minimum(d, 1 - d), d)
-    r = np.sqrt((d * d).sum(-1))
-    reach = 2.0 * h * (1 + 1e-9)
-    need = r <= np.maximum(reach[:, None], reach[None, :])
-    for i in range(n_local):
-        assert np.array_equal(indices[offsets[i]:offsets[i + 1]], np.flatnonzero(need[i])), i
-    for g in range(n_local, n):  # a ghost's row: itself alone; for an adaptive h's density
-        assert list(indices[offsets[g]:offsets[g + 1]]) == [g]  # stage, its own gather reach
-        assert np.array_equal(d_indices[d_offsets[g]:d_offsets[g + 1]], np.flatnonzero(r[g] <= reach[g]))
-    assert np.array_equal(d_offsets[:n_local + 1], offsets[:n_local + 1])
-    assert np.array_equal(d_indices[:offsets[n_local]], indices[:offsets[n_local]])
-    assert need[:n_local].sum() > 10 * n_local  # (the lists are not trivial)
-
-
-@pytest.mark.parametrize("periodic", [(True, True), (False, False)])
-def test_with_one_full_layer_the_ghosts_a_local_reaches_get_complete_rows_and_the_rest_stay_alone(periodic):
-    pytest.importorskip("scipy", reason="the mpi extra (scipy's cKDTree) is not installed")
-    from lagrange2c.parallel.halo import Geometry, candidate_lists
-
-    rng = np.random.default_rng(6)
-    n, n_local = 400, 150
-    x = rng.random((n, 2))
-    x = x[np.argsort(x[:, 0])]  # (the locals: a slab, the ghosts beside it)
-    h = 0.02 * rng.uniform(0.4, 3.0, n)
-    geo = Geometry(2, periodic, (0, 0), (1, 1), 2.0)
-    (offsets, indices), (d_offsets, d_indices) = candidate_lists(geo, x, h, n_local, full_layers=1)
-    d = np.abs(x[:, None, :] - x[None, :, :])
-    d = np.where(np.array(periodic), np.minimum(d, 1 - d), d)
-    reach = 2.0 * h * (1 + 1e-9)
-    need = np.sqrt((d * d).sum(-1)) <= np.maximum(reach[:, None], reach[None, :])
-    inner = need[:n_local].any(axis=0)
-    assert n_local + 20 < inner.sum() < n - 20  # (ghosts in both layers)
-    for i in range(n):
-        want = np.flatnonzero(need[i]) if inner[i] else [i]
-        assert np.array_equal(indices[offsets[i]:offsets[i + 1]], want), i
-        if i >= n_local:  # the density stage's lists: the ghosts alone
-            assert list(d_indices[d_offsets[i]:d_offsets[i + 1]]) == [i]
-        else:
-            assert np.array_equal(d_indices[d_offsets[i]:d_offsets[i + 1]], want)
 
 
 def test_each_stage_reads_of_a_ghost_what_the_passes_say():
@@ -244,15 +191,25 @@ def test_the_c_answers_the_kernel_reach_and_the_box_a_host_builds_its_halo_from(
     assert lib.sound_wave_2d_box(out, out, ffi.NULL) == lib.SOUND_WAVE_2D_ERR_NULL
 
 
+def brute_force_lists(geo, x, reach):
+    """CSR lists of every pair within the larger of the two reaches (minimum image)."""
+    d = np.abs(x[:, None, :] - x[None, :, :])
+    d = np.where(geo.periodic, np.minimum(d, geo.size - d), d)
+    need = np.sqrt((d * d).sum(-1)) <= np.maximum(reach[:, None], reach[None, :])
+    offsets = np.concatenate([[0], np.cumsum(need.sum(axis=1))]).astype(np.uintp)
+    return offsets, np.nonzero(need)[1].astype(np.uintp)
+
+
+@pytest.mark.parametrize("lists", ["cells", "host"])
 @pytest.mark.parametrize("scene_name", ["sod", "sound_wave_2d"])
-def test_each_stage_of_a_subset_gives_the_active_their_full_results_and_leaves_the_rest(scene_name):
+def test_each_stage_of_a_subset_gives_the_active_their_full_results_and_leaves_the_rest(scene_name, lists):
     """NAME_density_subset and NAME_forces_subset on the first k particles against
-    both stages on all of them (the same lists): equal for the active ones, the
-    others' outputs untouched (a sentinel stays)."""
-    pytest.importorskip("scipy", reason="the mpi extra (scipy's cKDTree) is not installed")
+    both stages on all of them (the C's cell list, as the runner calls them, or the
+    same host lists): equal for the active ones, the others' outputs untouched (a
+    sentinel stays)."""
     from test_mpi import columns
 
-    from lagrange2c.parallel.halo import Geometry, candidate_lists
+    from lagrange2c.parallel.halo import Geometry
     from lagrange2c.parallel.stages import Stages
     from lagrange2c.simulate.driver import scene_model
     from lagrange2c.simulate.scenes import get
@@ -266,7 +223,7 @@ def test_each_stage_of_a_subset_gives_the_active_their_full_results_and_leaves_t
     k = n // 3
     geo = Geometry.of_compiled(model.compiled)
     x = np.stack([cols[a] for a in "xyz"[:eqs.dimension]], axis=1)
-    offsets, indices = candidate_lists(geo, x, np.asarray(cols["h"]) * 1.3, n)
+    host = brute_force_lists(geo, x, geo.support * np.asarray(cols["h"]) * 1.3) if lists == "host" else None
     outputs = [a.name for a in eqs.arrays if a.role == "output"]
     runs = []
     for n_active in (None, k):
@@ -274,7 +231,7 @@ def test_each_stage_of_a_subset_gives_the_active_their_full_results_and_leaves_t
         for name in outputs:
             arrays[name][:] = -1.0
         p, keep = stages.particles(arrays, n)
-        nb, keep_nb = stages.neighbours(offsets, indices)
+        nb, keep_nb = stages.neighbours(*host) if host else (None, None)
         assert stages.run("density", p, nb, n_active) == (0, -1)
         if n_active:  # (the passive ones' density results, as a host's exchange gives them)
             for name in ("rho", "drho_dt", "omega", "h"):

@@ -1,16 +1,16 @@
-"""Ghost particles and neighbour candidates.
+"""Ghost particles.
 
 Rank r needs particle j of another rank as a ghost if some particle i of r lies
 within the kernel reach of the pair, support * max(g_i, g_j), where g is the
-smoothing length the lists are built for (an adaptive h's guess, widened until the
+smoothing length the halo is built for (an adaptive h's guess, widened until the
 solve converges inside it).  Each rank publishes the coarse cells it occupies (cells
 at least one largest reach wide, so a pair is at most one cell apart) with the
 largest reach in each; the owner of j then tests j against the boxes of the 3^d
 cells around it, periodic images included, and sends it where it is needed.
 
-Candidates: a k-d tree (scipy's cKDTree, periodic where the box is) over the local
-and ghost particles finds every j within each particle's own reach; the union with
-the transposed pairs gives the symmetric reach.  O(N log N); rows are sorted.
+The neighbours themselves are the C's: its cell list over the locals and the ghosts
+(``NAME_density_subset`` and ``NAME_forces_subset`` with no host lists).  A host
+list of every pair within reach (scipy's k-d tree) cost as much as the C's stages.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 
 from lagrange2c.parallel.exchange import Plan, Timers
 
-SLACK = 1e-9  # relative: lists a hair longer than the reach (extra candidates are harmless)
+SLACK = 1e-9  # relative: a halo a hair wider than the reach (an extra ghost is harmless)
 
 
 class Geometry:
@@ -125,82 +125,3 @@ def allreduce_array(comm, values, op) -> np.ndarray:
     out = np.empty_like(values)
     comm.Allreduce(values, out, op=op)
     return out
-
-
-def candidate_lists(geo: Geometry, x: np.ndarray, guess: np.ndarray, n_local: int,
-                    ghost_gather: bool = False, full_layers: int = 0):
-    """CSR candidate lists (offsets, indices) over the held particles (locals first):
-    a local row has every j within support * max(g_i, g_j); a ghost's row is itself
-    alone (the C then spends nothing on ghosts, whose results are the owners'), but
-    for the ghosts of the first ``full_layers`` layers around the locals (a ghost
-    within the reach of a local is in layer 1, and so on), whose rows are complete
-    like a local's (a deeper halo holds all their neighbours).
-
-    ``ghost_gather`` or ``full_layers``: also the lists for the density stage,
-    returned second: the locals' rows, the ghosts alone, or (``ghost_gather``, an
-    adaptive h) a ghost's row has the held j within its own reach.  Alone, its h
-    solve has no root and runs its 100 iterations; with the neighbours it has, it
-    converges (or fails, which the locals-first order makes harmless) in a few, which
-    measured 1.35x faster on Sedov (27 % ghosts)."""
-    from scipy.spatial import cKDTree
-
-    n, d = x.shape
-    reach = geo.support * guess * (1 + SLACK)
-    pos = geo.wrapped(x)
-    box = np.empty(d)
-    for axis in range(d):
-        if geo.periodic[axis]:
-            pos[:, axis] -= geo.lower[axis]
-            box[axis] = geo.size[axis]
-        else:  # an open axis: a period no pair can wrap across
-            low = pos[:, axis].min() if n else 0.0
-            pos[:, axis] -= low
-            extent = float(pos[:, axis].max()) if n else 0.0
-            box[axis] = 2.0 * extent + 4.0 * float(reach.max(initial=0.0)) + 1.0
-    pos = np.minimum(pos, np.nextafter(box, 0))  # (cKDTree wants [0, box))
-    tree = cKDTree(pos, boxsize=box)
-    # pairs within the reach of their first particle, found class by class of reach
-    # (factors of 2): one search per class at its largest reach costs at most 2^d
-    # times the exact one, and stays vectorised (a per-particle radius query builds a
-    # Python list per particle, 4x slower here)
-    level = np.floor(np.log2(reach / reach.min())).astype(np.int64) if n else np.zeros(0, np.int64)
-    firsts, seconds = [np.arange(n_local)], [np.arange(n_local)]  # (i itself, at distance 0)
-    for c in np.unique(level):
-        members = np.flatnonzero(level == c)
-        found = cKDTree(pos[members], boxsize=box).sparse_distance_matrix(
-            tree, float(reach[members].max()), output_type="ndarray")
-        i = members[found["i"]]
-        keep = found["v"] <= reach[i]
-        firsts.append(i[keep])
-        seconds.append(found["j"][keep])
-    a, b = np.concatenate(firsts), np.concatenate(seconds).astype(np.int64)
-    # symmetric reach: row i lists j if either kernel reaches the other
-    ghosts_alone = np.arange(n_local, n) * (n + 1)  # (the keys of the pairs (g, g))
-    local = np.concatenate([_keys(a, b, np.arange(n) < n_local, n), ghosts_alone])
-    full = np.arange(n) < n_local
-    for _ in range(full_layers):  # (each layer: the held particles a pair links to the last)
-        last = full.copy()
-        full[a[last[b]]] = True
-        full[b[last[a]]] = True
-    lists = _csr(np.concatenate([_keys(a, b, full, n), ghosts_alone]) if full_layers else local, n)
-    if not (ghost_gather or full_layers):
-        return lists
-    # the density stage: the locals' rows, and the ghosts alone or with their own reach
-    ghost = a >= n_local
-    return lists, _csr(np.concatenate([local, a[ghost] * n + b[ghost]]) if ghost_gather else local, n)
-
-
-def _keys(a: np.ndarray, b: np.ndarray, full: np.ndarray, n: int) -> np.ndarray:
-    """Pair keys row * n + col of the rows ``full`` selects, both ways of each pair."""
-    rows = np.concatenate([a[full[a]], b[full[b]]])
-    cols = np.concatenate([b[full[a]], a[full[b]]])
-    return rows * n + cols
-
-
-def _csr(keys: np.ndarray, n: int):
-    """(offsets, indices) of n rows from pair keys row * n + col, duplicates dropped."""
-    keys = np.sort(keys)
-    keys = keys[np.concatenate([[True], keys[1:] != keys[:-1]])] if len(keys) else keys
-    rows, cols = keys // n, keys % n
-    offsets = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))]).astype(np.uintp)
-    return offsets, cols.astype(np.uintp)

@@ -22,16 +22,16 @@ from lagrange2c.ir import symbols as S
 from lagrange2c.parallel import curve
 from lagrange2c.parallel.exchange import Plan, Timers
 from lagrange2c.parallel.fields import ghost_fields
-from lagrange2c.parallel.halo import Geometry, allreduce_array, candidate_lists, ghost_plan
+from lagrange2c.parallel.halo import Geometry, allreduce_array, ghost_plan
 from lagrange2c.parallel.stages import Stages
 from lagrange2c.run.runtime import totals
 
-#: the lists are built for h up to this times the h a solve starts from; a solve that
-#: ends beyond it is repeated with lists for this times its result
+#: the halo is built for h up to this times the h a solve starts from; a solve that
+#: ends beyond it is repeated with a halo for this times its result
 H_MARGIN = 1.25
-#: lists built for g serve a solve that starts from up to g / H_REUSE (its end is checked)
+#: a halo built for g serves a solve that starts from up to g / H_REUSE (its end is checked)
 H_REUSE = 1.1
-#: the halo and lists reach this much further than the kernel, and serve the next steps
+#: the halo reaches this much further than the kernel, and serve the next steps
 #: until some particle has moved half of that (Verlet's skin)
 SKIN = 0.15
 MAX_WIDENINGS = 8
@@ -88,9 +88,9 @@ class DistributedIntegrator:
         self._cut_at = 0
         self._lost = 0.0  # seconds the slowest rank's evaluations exceeded the mean since the last cut
         self._cut_cost = 0.0  # seconds the last re-cut took (decomposition and migration)
-        self._halo: tuple | None = None  # (positions, plan, lists, guesses) of the last rebuild
+        self._halo: tuple | None = None  # (positions, plan, guesses) of the last rebuild
         self._moved = True  # some particle changed rank since the last rebuild
-        self.rebuilds = 0  # halos and lists built (the other evaluations reuse the last)
+        self.rebuilds = 0  # halos built (the other evaluations reuse the last)
         self._reuse_hint: bool | None = None  # the halo serves the next evaluation (all ranks agreed)
         self.cuts: np.ndarray  # (both set by the first cut, below)
         self.frame: curve.Frame
@@ -148,6 +148,8 @@ class DistributedIntegrator:
         millisecond are noise, and a cut moves many particles)."""
         from mpi4py import MPI
 
+        if self.comm.size == 1:
+            return  # (one rank owns every place: nothing to cut or migrate)
         stale = self._stale(self._positions(), self.local["h"] * (H_REUSE if self.eqs.adaptive else 1.0))
         stale, times_of = self._fail("", stale, self.step_compute)
         times = np.array(times_of)
@@ -198,6 +200,11 @@ class DistributedIntegrator:
         # the C's own input check, before a non-finite position reaches the curve and the halo
         finite = np.all([np.isfinite(self.local[k]) for k in f.inputs], axis=0) if nl else np.ones(0, bool)
         bad = int(np.argmin(finite)) if not finite.all() else None
+        code = _error_code(self.stages, "ERR_NONFINITE_INPUT")
+        message = self.stages.message(code, self.ids[bad], what) if bad is not None else ""
+        if self.comm.size == 1:  # (no halo: the whole evaluation in one call, as in serial)
+            self._fail(message)
+            return self._evaluate_alone(what)
         h_start = self.local["h"].copy()
         guess = h_start * (H_MARGIN if eqs.adaptive else 1.0)
         compute = 0.0
@@ -205,43 +212,27 @@ class DistributedIntegrator:
         hint, self._reuse_hint = self._reuse_hint, None
         stale = not hint if hint is not None else self._stale(positions,
                                                               h_start * (H_REUSE if eqs.adaptive else 1.0))
-        code = _error_code(self.stages, "ERR_NONFINITE_INPUT")
-        message = self.stages.message(code, self.ids[bad], what) if bad is not None else ""
         stale, _ = self._fail(message, stale)
         reuse = not stale
         for attempt in range(MAX_WIDENINGS):
-            if attempt == 0 and reuse and self._halo:  # the last lists still hold every pair: re-send
-                _, plan, offsets, indices, guess, ghost_guess = self._halo
-                sent = plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)])
-            else:
-                built = guess * (1 + SKIN)
-                plan = self._ghost_plan(positions, built)
-                sent = plan.send([self.local[k] for k in f.inputs] + [guess, self.ids.astype(float)])
-                ghost_guess = sent[-2]
+            if not (attempt == 0 and reuse and self._halo):  # (else the last halo still holds every pair)
+                self._halo = (positions, self._ghost_plan(positions, guess * (1 + SKIN)), guess)
+                self._moved = False
                 self.rebuilds += 1
+            _, plan, guess = self._halo
+            sent = plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)])
             ng = plan.n_received
             with self.timers.timed("packing"):
                 held = {k: np.concatenate([self.local[k], sent[i]]) if k in f.inputs else np.zeros(nl + ng)
                         for i, k in ((f.inputs.index(k) if k in f.inputs else -1, k) for k in self.names)}
                 held["h"][:nl] = h_start
                 self._ghost_ids = sent[-1].astype(np.int64)
-            if not (attempt == 0 and reuse):
-                with self.timers.timed("neighbours"):
-                    x = np.stack([held[a] for a in self.axes], axis=1)
-                    reach_of = np.concatenate([built, ghost_guess * (1 + SKIN)])
-                    # (one set of lists serves both stages: the density stage solves the
-                    # locals alone, and the force stage reads the first layer's complete rows)
-                    lists = candidate_lists(self.geo, x, reach_of, nl, full_layers=f.layers - 1)
-                    offsets, indices = lists[0] if f.layers > 1 else lists
-                self._halo = (positions, plan, offsets, indices, guess, ghost_guess)
-                self._moved = False
             p, keep_p = self.stages.particles(held, nl + ng)
-            nb, keep_nb = self.stages.neighbours(offsets, indices)
             t0 = time.perf_counter()
-            # the locals alone (NAME_density_subset): a ghost's results are its owner's,
-            # and its solve on the partial neighbourhood this rank holds was 40 % of
-            # Sedov's density stage at 2 ranks
-            code, bad = self.stages.run("density", p, nb, nl)
+            # the locals alone (NAME_density_subset), the C's cell list over every held
+            # particle: a ghost's results are its owner's, and its solve on the partial
+            # neighbourhood this rank holds was 40 % of Sedov's density stage at 2 ranks
+            code, bad = self.stages.run("density", p, None, nl)
             compute += time.perf_counter() - t0
             short = held["h"][:nl] > guess
             if not self._fail(self._check(code, bad, nl + ng, what), eqs.adaptive and bool(short.any()))[0]:
@@ -256,27 +247,51 @@ class DistributedIntegrator:
             for k, col in zip(f.density_outputs, back):
                 held[k][nl:] = col
         t0 = time.perf_counter()
-        code, bad = self.stages.run("forces", p, nb, nl)  # (the locals' forces alone)
+        code, bad = self.stages.run("forces", p, None, nl)  # (the locals' forces alone)
         compute += time.perf_counter() - t0
-        rows = np.diff(offsets[:nl + 1].astype(np.int64))
-        _, costs = self._fail(self._check(code, bad, nl + ng, what), value=(compute, int(rows.sum())))
-        del keep_p, keep_nb
+        del keep_p
         with self.timers.timed("packing"):
             for k in self.names:
                 self.local[k] = held[k][:nl].copy()
+        cost = self._cost()
+        _, costs = self._fail(self._check(code, bad, nl + ng, what), value=(compute, float(cost.sum())))
+        self._measured(compute, cost, costs)
+        self.ghosts = ng
+
+    def _evaluate_alone(self, what):
+        """One rank: both stages in one call on the C's cell list (its fused passes)."""
+        p, keep = self.stages.particles(self.local, self.n_local)
+        t0 = time.perf_counter()
+        code, bad = self.stages.run("evaluate", p, None)
+        compute = time.perf_counter() - t0
+        del keep
+        self._fail(self._check(code, bad, self.n_local, what))
+        cost = self._cost()
+        self._measured(compute, cost, [(compute, float(cost.sum()))])
+        self.ghosts = 0
+
+    def _cost(self) -> np.ndarray:
+        """Each local particle's relative cost: the neighbours its kernel holds,
+        rho h^d / m up to a constant (the pairs the C visits)."""
+        loc = self.local
+        if "rho" not in loc or not self.n_local:
+            return np.ones(self.n_local)
+        return loc["rho"] * loc["h"] ** self.geo.dimension / loc["m"]
+
+    def _measured(self, compute, cost, costs):
+        """The evaluation's timers, and the particles' weights for the next cut: each
+        one's cost at the measured seconds per unit of cost over all ranks (the
+        ghosts' share of a rank's time is spread over every rank's)."""
         self.timers.add("compute", compute)
         self.step_compute = compute
-        # a particle's cost: the candidates it visits, at the measured seconds per candidate
-        # over all ranks (the ghosts' share of a rank's time is spread over every rank's)
         spent, visited = np.sum(costs, axis=0)
-        self.weights = rows * (spent / max(1, visited))
-        self.ghosts = ng
+        self.weights = cost * (spent / visited if visited > 0 else 0.0)
         self.evaluations += 1
 
     def _ghost_plan(self, positions, built) -> Plan:
         """The halo, ``fields.layers`` kernel reaches deep: each layer beyond the first
         covers the neighbours of the ghosts of the layers before it (their positions
-        and reaches sent first), so that those ghosts' lists are complete."""
+        and reaches sent first), so that those ghosts' neighbourhoods are complete."""
         plan = ghost_plan(self.comm, self.geo, positions, built, self.timers)
         for _ in range(self.fields.layers - 1):
             *x, reach = plan.send([self.local[a] for a in self.axes] + [built])
@@ -285,20 +300,20 @@ class DistributedIntegrator:
         return plan
 
     def _stale(self, positions, guess) -> bool:
-        """Whether the last halo and lists may not serve this evaluation (this rank's
+        """Whether the last halo may not serve this evaluation (this rank's
         part; the halo serves if no rank's is stale): a particle changed rank since,
-        one moved more than half the skin, or an h needs more than they were built for.
-        (Extra candidates change no sum: the C skips a pair beyond the kernel before
+        one moved more than half the skin, or an h needs more than it was built for.
+        (An extra ghost changes no sum: the C skips a pair beyond the kernel before
         adding anything.)"""
         if self._halo is None:
             return True  # (the same on every rank: the first evaluation)
-        built_at, valid = self._halo[0], self._halo[4]
+        built_at, valid = self._halo[0], self._halo[2]
         fits = len(built_at) == len(positions) and bool(np.all(guess <= valid))
         moved = positions - built_at if fits else np.zeros((0, self.geo.dimension))
         for a in np.flatnonzero(self.geo.periodic):  # (a wrap across the box is no move)
             size = self.geo.size[a]
             moved[:, a] -= size * np.round(moved[:, a] / size)
-        # a pair's lists were built to support * max(g_i, g_j) * (1 + SKIN): each
+        # a pair within support * max(g_i, g_j) * (1 + SKIN) was in the halo: each
         # particle moving less than half its own share of the skin keeps every pair in
         far = np.sqrt((moved * moved).sum(axis=1)) > 0.5 * SKIN * self.geo.support * valid if fits else True
         return bool(self._moved or not fits or np.any(far))

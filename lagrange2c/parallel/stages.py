@@ -46,18 +46,25 @@ class Stages:
         nb.offsets, nb.indices = keep[1], keep[2]
         return nb, keep
 
-    def run(self, stage: str, p, nb, n_active: int | None = None) -> tuple[int, int]:
-        """(return code, offending particle index or -1) of one stage; with
-        ``n_active`` of the first n_active particles alone (``NAME_STAGE_subset``: the
-        others, the ghosts, are read as neighbours and left as they are)."""
+    def run(self, stage: str, p, nb=None, n_active: int | None = None) -> tuple[int, int]:
+        """(return code, offending particle index or -1) of one stage ("density",
+        "forces", or "evaluate": both), on host lists ``nb`` or (None) the C's own cell
+        list over every particle given; with ``n_active`` of the first n_active
+        particles alone (``NAME_STAGE_subset``: the others, the ghosts, are read as
+        neighbours and left as they are)."""
         bad = self.ffi.new("size_t *", NO_PARTICLE)
-        if n_active is None or n_active == p.n:
-            code = getattr(self.lib, f"{self.name}_{stage}")(p, nb, self.opt, bad)
+        lists = self.ffi.NULL if nb is None else nb
+        if stage == "evaluate":
+            code = getattr(self.lib, f"{self.name}_evaluate")(p, self.opt, bad)
+        elif n_active is None or n_active == p.n:
+            code = getattr(self.lib, f"{self.name}_{stage}")(p, lists, self.opt, bad)
+        elif n_active == 0:
+            code = 0  # (a rank that holds no particle: nothing to compute)
         else:
             if self._active is None or len(self._active) < n_active:
                 self._active = np.arange(n_active, dtype=np.uintp)
             active = self.ffi.from_buffer("size_t[]", self._active)
-            code = getattr(self.lib, f"{self.name}_{stage}_subset")(p, nb, active, n_active, self.opt, bad)
+            code = getattr(self.lib, f"{self.name}_{stage}_subset")(p, lists, active, n_active, self.opt, bad)
         return int(code), (-1 if bad[0] == NO_PARTICLE else int(bad[0]))
 
     def message(self, code: int, particle, what: str) -> str:
