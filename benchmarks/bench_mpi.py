@@ -1,18 +1,20 @@
 #!/usr/bin/env python
 """Strong scaling of distributed runs (lagrange2c.parallel) for P = 1, 2 on this machine.
 
-    python benchmarks/bench_mpi.py                    # sound_wave_2d 64^2 and sedov_2d 48^2
+    python benchmarks/bench_mpi.py                    # sedov_2d 128^2 and sound_wave_2d 256^2
     python benchmarks/bench_mpi.py --scene sod --n 400 --steps 40
 
 For each scene: the serial C step loop (``Integrator``, the cell list) with 1 and 2
 OpenMP threads is the baseline, timed in this process; then ``mpiexec -n P`` runs of
-this file as a worker (1 thread per rank), the same state and steps.  Every number is
-the median over the timed steps (after 3 warm-up steps) of one rank's seconds per step,
-split into the C's stages (compute), the neighbour lists (cKDTree), the halo search,
-communication (MPI calls, waiting included), packing (copies into and out of the
-messages), imbalance (the slowest rank's compute less this rank's) and the
-decomposition.  Also: the halo fraction (ghosts / locals) against the surface-to-volume
-estimate of a Hilbert domain, and the bytes sent per step.
+this file as a worker (1 thread per rank), the same state and steps.  A step's time is
+the median over the timed steps (after 3 warm-up steps) of the slowest rank's; its
+parts are one rank's means over the same steps (a halo rebuild every few steps
+counts): the C's stages (compute), the halo search, communication (MPI calls, the
+wait for the slowest rank included), packing (copies into and out of the messages),
+the decomposition (keys, cuts, migration) and the rest (the Python of kick, drift
+and the checks); imbalance is the slowest rank's compute less this rank's.  Also:
+the halo fraction (ghosts / locals) and the bytes sent per evaluation against the
+surface-to-volume estimate of compact domains.
 
 Writes benchmarks/results/mpi.json.
 """
@@ -38,6 +40,8 @@ ROOT = HERE.parent.parent
 sys.path.insert(0, str(ROOT))
 
 WARMUP = 3
+#: the parts of a step each rank times (lagrange2c.parallel.exchange.Timers)
+PARTS = ("compute", "halo", "communication", "packing", "decomposition")
 
 
 def worker(path: Path, steps: int):
@@ -65,9 +69,10 @@ def worker(path: Path, steps: int):
             per_step.append((wall, spent))
     bytes_sent = comm.allreduce(dist.timers.bytes_sent, op=MPI.SUM) / dist.evaluations
     rows = comm.gather({"particles": dist.n_local, "ghosts": dist.ghosts,
-                        **{key: statistics.median(s.get(key, 0.0) for _, s in per_step)
-                           for key in ("compute", "neighbours", "halo", "communication", "packing",
-                                       "imbalance", "decomposition")}}, root=0)
+                        **{key: statistics.fmean(s.get(key, 0.0) for _, s in per_step)
+                           for key in PARTS + ("imbalance",)},
+                        "rest": statistics.fmean(w - sum(s.get(key, 0.0) for key in PARTS)
+                                                 for w, s in per_step)}, root=0)
     if comm.rank == 0:
         walls = [w for w, _ in per_step]
         out = {"ranks": comm.size, "seconds_per_step": statistics.median(walls), "per_rank": rows,
@@ -114,6 +119,8 @@ def distributed(model, cols, courant, ranks, steps):
 def bench(scene_name, n, steps):
     import numpy as np
 
+    from lagrange2c.parallel.fields import ghost_fields
+    from lagrange2c.parallel.integrator import H_MARGIN, SKIN
     from lagrange2c.simulate.driver import scene_model
     from lagrange2c.simulate.scenes import get
 
@@ -141,39 +148,51 @@ def bench(scene_name, n, steps):
     result["weak_ranks_2"] = distributed(big_model, big_cols, scene.courant, 2, steps)
     spacing = (float(np.prod(model.equations.box_size or (1.0,) * d)) / result["n"]) ** (1.0 / d)
     reach = float(model.equations.kernel_support) * float(np.median(cols["h"])) / spacing
-    result["halo_fraction_estimate_2_ranks"] = surface_estimate(result["n"], 2, d, reach)
+    # the halo is built for the h the solve starts from times its margin (adaptive h),
+    # and the skin; each ghost carries its inputs and its id, and gets the density outputs
+    eqs = model.equations
+    depth = reach * (1 + SKIN) * (H_MARGIN if eqs.adaptive else 1.0)
+    result["halo_fraction_estimate_2_ranks"] = surface_estimate(result["n"], 2, d, depth)
+    fields = ghost_fields(eqs)
+    result["doubles_per_ghost"] = len(fields.inputs) + 1 + len(fields.density_outputs)
+    result["bytes_estimate_2_ranks"] = (result["halo_fraction_estimate_2_ranks"] * result["n"]
+                                        * 8 * result["doubles_per_ghost"])
+    result["load_average"] = os.getloadavg()
     return result
 
 
 def report(r):
     s1, s2 = r["serial_threads_1"], r["serial_threads_2"]
-    print(f"\n{r['scene']}  N = {r['n']}  ({r['steps']} timed steps, medians, seconds per step)")
+    load = ", ".join(f"{x:.1f}" for x in r["load_average"])
+    print(f"\n{r['scene']}  N = {r['n']}  ({r['steps']} timed steps; seconds per step; load average "
+          f"{load} after it)")
     print(f"  serial C loop, 1 thread        {s1:.4g}")
     print(f"  serial C loop, 2 threads       {s2:.4g}")
     for ranks in (1, 2):
         x = r[f"ranks_{ranks}"]
         print(f"  mpiexec -n {ranks}, 1 thread each  {x['seconds_per_step']:.4g}   "
-              f"(x{x['seconds_per_step'] / s1:.2f} serial 1 thread, x{x['seconds_per_step'] / s2:.2f} serial 2 threads)")
+              f"(x{x['seconds_per_step'] / s1:.2f} serial 1 thread, x{x['seconds_per_step'] / s2:.2f} "
+              f"serial 2 threads)")
         for k, row in enumerate(x["per_rank"]):
-            parts = "  ".join(f"{key} {row[key]:.3g}" for key in ("compute", "neighbours", "halo",
-                                                                   "communication", "packing", "imbalance",
-                                                                   "decomposition"))
+            parts = "  ".join(f"{key} {row[key]:.3g}" for key in PARTS + ("rest", "imbalance"))
             print(f"    rank {k}: {row['particles']} particles, {row['ghosts']} ghosts; {parts}")
-    x2 = r["ranks_2"]
-    print(f"  strong scaling 1 -> 2 ranks: speed-up {r['ranks_1']['seconds_per_step'] / x2['seconds_per_step']:.2f}")
-    w = r["weak_ranks_2"]
+    x1, x2, w = r["ranks_1"], r["ranks_2"], r["weak_ranks_2"]
+    print(f"  1 rank / serial 1 thread: {x1['seconds_per_step'] / s1:.2f};  2 ranks / serial 2 threads: "
+          f"{x2['seconds_per_step'] / s2:.2f} (target <= 1.3)")
+    print(f"  strong scaling 1 -> 2 ranks: speed-up {x1['seconds_per_step'] / x2['seconds_per_step']:.2f}")
     print(f"  weak scaling: 2 ranks on N = {r['weak_n']} take {w['seconds_per_step']:.4g} s a step, efficiency "
-          f"{r['ranks_1']['seconds_per_step'] / w['seconds_per_step']:.2f} (1 rank on N = {r['n']}: 1)")
+          f"{x1['seconds_per_step'] / w['seconds_per_step']:.2f} (1 rank on N = {r['n']}: 1)")
     for label, x in (("strong", x2), ("weak", w)):
         rows = x["per_rank"]
-        exchange = max(row["communication"] + row["packing"] + row["halo"] + row["neighbours"] for row in rows)
+        exchange = max(row["communication"] + row["packing"] + row["halo"] for row in rows)
         compute = max(row["compute"] for row in rows)
         print(f"  {label}, 2 ranks: the slowest rank's compute {compute:.3g} s, halo exchange "
-              f"(search, lists, packing, MPI) {exchange:.3g} s a step, "
+              f"(search, packing, MPI and waits) {exchange:.3g} s a step, "
               f"{exchange / x['seconds_per_step']:.0%} of the step")
     print(f"  halo fraction at 2 ranks {x2['halo_fraction']:.3f} (compact-domain estimate "
           f"{r['halo_fraction_estimate_2_ranks']:.3f}); {x2['bytes_sent_per_evaluation'] / 1e3:.1f} kB sent "
-          f"per evaluation; {x2['recuts']} re-cuts, {x2['widenings']} widenings, "
+          f"per evaluation (estimate {r['bytes_estimate_2_ranks'] / 1e3:.1f} kB: the estimated ghosts times "
+          f"{r['doubles_per_ghost']} doubles); {x2['recuts']} re-cuts, {x2['widenings']} widenings, "
           f"{x2['halo_rebuilds']} halo builds in {x2['evaluations']} evaluations")
 
 
@@ -182,18 +201,18 @@ def main():
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--scene", action="append")
     ap.add_argument("--n", type=int, action="append")
-    ap.add_argument("--steps", type=int, default=20)
+    ap.add_argument("--steps", type=int, default=6)
+    ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "mpi.json")
     args = ap.parse_args()
     if args.worker:
         return worker(args.worker, args.steps)
-    scenes = args.scene or ["sound_wave_2d", "sedov_2d"]
-    sizes = args.n or [64, 48][:len(scenes)] + [64] * max(0, len(scenes) - 2)
+    scenes = args.scene or ["sedov_2d", "sound_wave_2d"]
+    sizes = args.n or [128, 256][:len(scenes)] + [128] * max(0, len(scenes) - 2)
     results = [bench(s, n, args.steps) for s, n in zip(scenes, sizes)]
     for r in results:
         report(r)
-    out = ROOT / "benchmarks" / "results" / "mpi.json"
-    out.write_text(json.dumps(results, indent=2) + "\n")
-    print(f"\nwrote {out}")
+    args.out.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"\nwrote {args.out}")
 
 
 if __name__ == "__main__":

@@ -151,7 +151,9 @@ class DistributedIntegrator:
         if self.comm.size == 1:
             return  # (one rank owns every place: nothing to cut or migrate)
         stale = self._stale(self._positions(), self.local["h"] * (H_REUSE if self.eqs.adaptive else 1.0))
-        stale, times_of = self._fail("", stale, self.step_compute)
+        # (the inputs of the evaluation that follows are final here: their check rides along)
+        stale, times_of = self._fail(self._input_message(), stale, self.step_compute)
+        self._reuse_hint = not stale  # (the evaluation that follows need not ask again)
         times = np.array(times_of)
         self.timers.add("imbalance", float(times.max() - self.step_compute))
         mean = times.mean()
@@ -164,14 +166,13 @@ class DistributedIntegrator:
             self._decompose(self.weights)
             self._cut_cost = self.comm.allreduce(time.perf_counter() - start, op=MPI.MAX)
             self._lost = 0.0
+            self._reuse_hint = False
         elif stale:
             # (while the halo still serves, a particle that crossed a cut stays where it
             # is: the halo follows the particles a rank holds, not its range of the
             # curve, and the keys and the exchange of a migration cost 8 ms a step of
             # Sedov's 90 at N = 2304; it moves with the next rebuild)
             self._migrate()
-        else:
-            self._reuse_hint = True  # (the evaluation that follows need not ask again)
 
     # -- one evaluation -------------------------------------------------------------
 
@@ -180,7 +181,8 @@ class DistributedIntegrator:
         whether any rank raised ``flag`` and every rank's ``value``: one collective
         where three would each make a rank wait for the others (each one costs a
         scheduling round when the ranks share their cores)."""
-        got = self.comm.allgather((message, bool(flag), value))
+        with self.timers.timed("communication"):  # (a wait for the slowest rank included)
+            got = self.comm.allgather((message, bool(flag), value))
         messages = [m for m, _, _ in got if m]
         if messages:
             raise EvaluationError(messages[0])
@@ -193,27 +195,36 @@ class DistributedIntegrator:
             (self.ids[bad] if 0 <= bad < self.n_local else None)
         return self.stages.message(code, ident, what)
 
+    def _what(self) -> str:
+        return f"{self.eqs.name}_evaluate failed at t = {self.clock.t:.6g}, step {self.clock.steps}"
+
+    def _input_message(self) -> str:
+        """The C's own input check, before a non-finite position reaches the curve and
+        the halo: its message naming the first bad particle, or ""."""
+        nl = self.n_local
+        finite = np.all([np.isfinite(self.local[k]) for k in self.fields.inputs], axis=0) if nl else \
+            np.ones(0, bool)
+        if finite.all():
+            return ""
+        code = _error_code(self.stages, "ERR_NONFINITE_INPUT")
+        return self.stages.message(code, self.ids[int(np.argmin(finite))], self._what())
+
     def evaluate(self):
         """rho, forces and every output of the local particles (collective)."""
         nl, eqs, f = self.n_local, self.eqs, self.fields
-        what = f"{eqs.name}_evaluate failed at t = {self.clock.t:.6g}, step {self.clock.steps}"
-        # the C's own input check, before a non-finite position reaches the curve and the halo
-        finite = np.all([np.isfinite(self.local[k]) for k in f.inputs], axis=0) if nl else np.ones(0, bool)
-        bad = int(np.argmin(finite)) if not finite.all() else None
-        code = _error_code(self.stages, "ERR_NONFINITE_INPUT")
-        message = self.stages.message(code, self.ids[bad], what) if bad is not None else ""
+        what = self._what()
         if self.comm.size == 1:  # (no halo: the whole evaluation in one call, as in serial)
-            self._fail(message)
+            self._fail(self._input_message())
             return self._evaluate_alone(what)
         h_start = self.local["h"].copy()
         guess = h_start * (H_MARGIN if eqs.adaptive else 1.0)
         compute = 0.0
         positions = self._positions()
         hint, self._reuse_hint = self._reuse_hint, None
-        stale = not hint if hint is not None else self._stale(positions,
-                                                              h_start * (H_REUSE if eqs.adaptive else 1.0))
-        stale, _ = self._fail(message, stale)
-        reuse = not stale
+        if hint is None:  # (else _rebalance checked the inputs and asked every rank already)
+            stale = self._stale(positions, h_start * (H_REUSE if eqs.adaptive else 1.0))
+            stale, _ = self._fail(self._input_message(), stale)
+        reuse = not stale if hint is None else hint
         for attempt in range(MAX_WIDENINGS):
             if not (attempt == 0 and reuse and self._halo):  # (else the last halo still holds every pair)
                 self._halo = (positions, self._ghost_plan(positions, guess * (1 + SKIN)), guess)
@@ -234,8 +245,11 @@ class DistributedIntegrator:
             # neighbourhood this rank holds was 40 % of Sedov's density stage at 2 ranks
             code, bad = self.stages.run("density", p, None, nl)
             compute += time.perf_counter() - t0
+            failed = self._check(code, bad, nl + ng, what)
+            if not eqs.adaptive:
+                break  # (a fixed h needs no widening: a failure is told with the forces')
             short = held["h"][:nl] > guess
-            if not self._fail(self._check(code, bad, nl + ng, what), eqs.adaptive and bool(short.any()))[0]:
+            if not self._fail(failed, bool(short.any()))[0]:
                 break
             guess = np.where(short, held["h"][:nl] * H_MARGIN, guess)
             self.widenings += 1
@@ -254,7 +268,8 @@ class DistributedIntegrator:
             for k in self.names:
                 self.local[k] = held[k][:nl].copy()
         cost = self._cost()
-        _, costs = self._fail(self._check(code, bad, nl + ng, what), value=(compute, float(cost.sum())))
+        failed = failed or self._check(code, bad, nl + ng, what)
+        _, costs = self._fail(failed, value=(compute, float(cost.sum())))
         self._measured(compute, cost, costs)
         self.ghosts = ng
 
@@ -324,7 +339,9 @@ class DistributedIntegrator:
         from mpi4py import MPI
 
         p, keep = self.stages.particles(self.local, self.n_local)
-        dt = self.comm.allreduce(self.stages.stable_time_step(p, self.clock), op=MPI.MIN)
+        mine = self.stages.stable_time_step(p, self.clock)
+        with self.timers.timed("communication"):
+            dt = self.comm.allreduce(mine, op=MPI.MIN)
         c = self.clock
         growth = c.dt_growth if c.dt_growth > 0 else 2.0
         if c.dt_estimate > 0 and dt > growth * c.dt_estimate:
