@@ -39,6 +39,8 @@ CASES = {
     "sedov_widening": ("sedov_2d", 12, 0.5, 1e-14),
 }
 FAULT_ID = 7
+SLOW_SECONDS = 0.01
+RECUT_STEPS = 12  # (a cut waits lagrange2c.parallel.integrator.RECUT_INTERVAL = 10 steps)
 
 
 def columns(state, model, h_scale):
@@ -106,7 +108,18 @@ def run_cases(comm, inputs, compiled):
         stats = dist.stats()
         if comm.rank == 0:
             results[name] = (record(states), stats, dist.widenings)
-    _, _, cols, courant, _ = inputs["sod"]
+    # a re-cut: rank 0's C calls made slower, so that it holds too much of the work
+    _, _, cols, courant, tol = inputs["sod"]
+    dist = DistributedIntegrator(comm, compiled["sod"], cols if comm.rank == 0 else None, threads=1,
+                                 h_tolerance=tol, courant=courant)
+    if comm.rank == 0 and comm.size > 1:
+        slowed(dist.stages, SLOW_SECONDS)
+    dist.advance(0.0)
+    before = dist.comm.gather(dist.n_local, root=0)
+    dist.advance(1e30, RECUT_STEPS)
+    state, stats = dist.state(), dist.stats()
+    if comm.rank == 0:
+        results["recut"] = (record([state]), stats, before)
     dist = DistributedIntegrator(comm, compiled["sod"], cols if comm.rank == 0 else None, threads=1,
                                  courant=courant)
     dist.advance(0.0)
@@ -123,6 +136,18 @@ def run_cases(comm, inputs, compiled):
     return results
 
 
+def slowed(stages, seconds):
+    """``stages`` with every C call ``seconds`` longer (a rank on a slower core, or one
+    whose particles cost more)."""
+    run = stages.run
+
+    def slow_run(*args, **kwargs):
+        time.sleep(seconds)
+        return run(*args, **kwargs)
+
+    stages.run = slow_run
+
+
 # ---------------------------------------------------------------------------- tests
 
 mpi4py = pytest.importorskip("mpi4py", reason="the mpi extra is not installed")
@@ -130,15 +155,15 @@ if shutil.which("mpiexec") is None:
     pytest.skip("no mpiexec on PATH", allow_module_level=True)
 
 
-def serial(model, cols, courant, tol):
-    """The C's own step loop (its cell list), one step a call."""
+def serial(model, cols, courant, tol, steps=STEPS, per_call=1):
+    """The C's own step loop (its cell list), ``per_call`` steps a call."""
     from lagrange2c.run.runtime import Integrator
 
     integ = Integrator(model.compiled, cols, threads=1, h_tolerance=tol, courant=courant)
     integ.advance(0.0)
     states = []
-    for _ in range(STEPS):
-        integ.advance(1e30, 1)
+    for _ in range(steps // per_call):
+        integ.advance(1e30, per_call)
         states.append(integ.state())
     return record(states)
 
@@ -161,6 +186,8 @@ def runs(tmp_path_factory):
         again = serial(model, {k: v[::-1] for k, v in cols.items()}, scene.courant, tol)
         reordered[name] = {f"{key}_{k}": again[f"{key}_{k}"][::-1] for key in KEYS for k in range(STEPS)}
         inputs[name] = (model.equations, model.source, cols, scene.courant, tol)
+        if name == "sod":
+            reference["recut"] = serial(model, cols, scene.courant, tol, RECUT_STEPS, RECUT_STEPS)
     (work / "inputs.pickle").write_bytes(pickle.dumps(inputs))
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     start = time.perf_counter()
@@ -242,6 +269,23 @@ def test_momentum_and_energy_change_on_p_ranks_as_in_serial(runs, case, ranks):
         ref_e, got_e = ref[f"total_energy_{k}"] - e0, got[f"total_energy_{k}"] - got["total_energy_0"]
         assert abs(got_e - ref_e) <= 1e-12 * abs(e0)
         assert np.abs(got[f"total_momentum_{k}"] - p0).max() <= 1e-13
+
+
+@pytest.mark.parametrize("ranks", [2, 3, 4])
+def test_a_rank_that_takes_longer_is_re_cut_to_fewer_particles_and_the_run_still_matches(runs, ranks):
+    """Rank 0's C calls 10 ms slower: after the 10 steps a cut waits, the curve is
+    re-cut by the measured seconds per particle, rank 0 gives particles away (how
+    the others share them depends on their own timings of ~0.1 ms, noise on a shared
+    machine), and the state after 12 steps equals the serial run's to 1e-12."""
+    reference, out, _ = runs
+    got, stats, before = out[ranks]["recut"]
+    counts = [r["particles"] for r in stats["decomposition"]["per_rank"]]
+    assert stats["decomposition"]["recuts"] >= 1
+    assert max(before) - min(before) <= 1  # (the first cut: by count)
+    assert counts[0] < before[0] and sum(counts) == sum(before)
+    ref = reference["recut"]
+    for key in KEYS:
+        assert np.abs(got[f"{key}_0"] - ref[f"{key}_0"]).max() <= 1e-12 * scale(ref, key, 0), key
 
 
 @pytest.mark.parametrize("ranks", [2, 3, 4])

@@ -27,13 +27,15 @@ sys.path.insert(0, str(HERE.parent))
 
 STEPS = 120
 #: name: (scene, resolution); h solved to 1e-14 as in tests/test_mpi.py
-CASES = {"sod": ("sod", 40), "kelvin_helmholtz": ("kelvin_helmholtz", 12)}
+CASES = {"sod": ("sod", 40), "kelvin_helmholtz": ("kelvin_helmholtz", 12), "wave": ("sound_wave_2d", 12),
+         "sedov": ("sedov_2d", 24)}
 TOLERANCE = 1e-14
 #: measured after 120 steps on 2 ranks (the largest of x, v, rho, h, each relative to
-#: its largest value): sod 2.7e-14 (v), kelvin_helmholtz 1.2e-10 (v, the shear layer
-#: amplifies round-off); the bounds are ~30x that (a re-cut, which depends on measured
-#: times, changes the order of the sums)
-BOUND = {"sod": 1e-12, "kelvin_helmholtz": 3e-9}
+#: its largest value): sod 1.5e-14 (v), kelvin_helmholtz 7.0e-11 (v, the shear layer
+#: amplifies round-off), the sound wave 0 (fixed h: the same sums bit for bit), Sedov
+#: 6.0e-15 (v, after 6 re-cuts and 28 particles migrated); the bounds are 30-100x
+#: that (a re-cut, which depends on measured times, changes the order of the sums)
+BOUND = {"sod": 1e-12, "kelvin_helmholtz": 3e-9, "wave": 1e-12, "sedov": 1e-12}
 KEYS = ("x", "v", "rho", "h")
 
 
@@ -117,7 +119,7 @@ def parting(ref_end, got_end):
     return {k: float(np.abs(got_end[k] - ref_end[k]).max() / np.abs(ref_end[k]).max()) for k in KEYS}
 
 
-@pytest.mark.slow  # the serial and the 2-rank runs of 120 steps: ~60 s on the shared machine
+@pytest.mark.slow  # the serial and the 2-rank runs of 120 steps: ~100 s on the shared machine
 @pytest.mark.parametrize("case", list(CASES))
 def test_after_120_steps_on_2_ranks_the_trajectories_stay_within_the_measured_bound(runs, case):
     reference, out = runs
@@ -125,6 +127,14 @@ def test_after_120_steps_on_2_ranks_the_trajectories_stay_within_the_measured_bo
     parted = parting(ref_end, got_end)
     assert max(parted.values()) <= BOUND[case], parted
     assert min(r["particles"] for r in stats["decomposition"]["per_rank"]) > 0  # (both ranks worked)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", ["kelvin_helmholtz", "sedov"])
+def test_particles_that_drift_across_a_cut_migrate_to_its_owner_and_the_run_still_matches(runs, case):
+    """The shear layer and the blast move particles across the cuts (87 and 28 of them
+    in 120 steps when measured); the bound above holds after they moved."""
+    assert runs[1][case][2]["decomposition"]["migrated"] > 0
 
 
 @pytest.mark.slow

@@ -91,6 +91,7 @@ class DistributedIntegrator:
         self._halo: tuple | None = None  # (positions, plan, guesses) of the last rebuild
         self._moved = True  # some particle changed rank since the last rebuild
         self.rebuilds = 0  # halos built (the other evaluations reuse the last)
+        self.migrated = 0  # particles that drifted onto this rank from another (cuts aside)
         self._reuse_hint: bool | None = None  # the halo serves the next evaluation (all ranks agreed)
         self.cuts: np.ndarray  # (both set by the first cut, below)
         self.frame: curve.Frame
@@ -135,8 +136,10 @@ class DistributedIntegrator:
         with self.timers.timed("decomposition"):
             dest = curve.owners(self.frame.keys(self._positions()[rows]), self.cuts)
         plan = Plan(self.comm, rows, dest, self.timers)
-        self._moved |= order is not None or bool((plan.counts.sum() - plan.counts[self.comm.rank])
-                                                 or (plan.n_received - plan.received[self.comm.rank]))
+        arrived = plan.n_received - int(plan.received[self.comm.rank])
+        self._moved |= order is not None or bool((plan.counts.sum() - plan.counts[self.comm.rank]) or arrived)
+        if order is None:
+            self.migrated += arrived
         got = plan.send([self.local[k] for k in self.names] + [self.ids.astype(float)])
         self.local = dict(zip(self.names, got[:-1]))
         self.ids = got[-1].astype(np.int64)
@@ -295,12 +298,16 @@ class DistributedIntegrator:
 
     def _measured(self, compute, cost, costs):
         """The evaluation's timers, and the particles' weights for the next cut: each
-        one's cost at the measured seconds per unit of cost over all ranks (the
-        ghosts' share of a rank's time is spread over every rank's)."""
+        one's cost at this rank's measured seconds per unit of cost (its ghosts, its
+        h solves' iterations included), so that the particles of a slow rank weigh
+        more and the cut moves towards balancing the time, not the count; the unit
+        of cost a rank without particles measured nothing at is the mean of all."""
         self.timers.add("compute", compute)
         self.step_compute = compute
         spent, visited = np.sum(costs, axis=0)
-        self.weights = cost * (spent / visited if visited > 0 else 0.0)
+        total = float(cost.sum())
+        rate = compute / total if total > 0 else (spent / visited if visited > 0 else 0.0)
+        self.weights = cost * rate
         self.evaluations += 1
 
     def _ghost_plan(self, positions, built) -> Plan:
@@ -448,7 +455,7 @@ class DistributedIntegrator:
                 **{f"{k}_seconds_per_step": t.get(k, 0.0) / steps
                    for k in ("compute", "neighbours", "halo", "communication", "packing",
                              "imbalance", "decomposition")},
-                "bytes_sent_per_step": self.timers.bytes_sent / steps}
+                "bytes_sent_per_step": self.timers.bytes_sent / steps, "migrated": self.migrated}
         ranks = self.comm.gather(mine, root=0)
         if self.comm.rank != 0:
             return None
@@ -456,6 +463,7 @@ class DistributedIntegrator:
         return {"ranks": self.comm.size,
                 "decomposition": {"curve": "hilbert", "recuts": self.recuts, "widenings": self.widenings,
                                   "halo_rebuilds": self.rebuilds, "evaluations": self.evaluations,
+                                  "migrated": sum(r["migrated"] for r in ranks),
                                   "imbalance_threshold": IMBALANCE_THRESHOLD,
                                   "halo_fraction": sum(r["ghosts"] for r in ranks) / max(1, n),
                                   "per_rank": ranks}}
