@@ -202,6 +202,8 @@ def cmd_run(args):
     summary = scene_runner(run_scene)(scene, n=particles, out=out, threads=threads,  # MPI: P ranks
                                       t_end=args.t_end, build_options=_build_options(args),
                                       feedback=say, device=args.device, parameters=dict(args.set),
+                                      **({"block_steps": args.block_steps}
+                                         if args.block_steps is not None else {}),
                                       # the default directory is the tool's own: a rerun replaces it
                                       overwrite=args.overwrite or args.out is None)
     for line in _run_report(scene, summary):
@@ -465,6 +467,9 @@ def parser(scene_help=False):
                    help="snapshot intervals (K + 1 snapshots; the scene's default if absent)")
     s.add_argument("--device", choices=("cpu", "cuda"), default="cpu",
                    help="cpu: the C (default); cuda: the CUDA target on a GPU (docs/cuda.md)")
+    s.add_argument("--block-steps", type=_count(0, 40), metavar="BINS",
+                   help="individual time steps in BINS power-of-two bins below the largest, "
+                        "with a neighbour limiter (docs/block_steps.md); absent: one global step")
     s.add_argument("--set", type=_assignment, action="append", default=[], metavar="NAME=VALUE",
                    help="a run-time parameter of the scene's model ([codegen] runtime_parameters, "
                         "or a dissipation coefficient of its runtime_parameters): no recompilation "

@@ -180,7 +180,8 @@ def _diagnostics(scene, snaps, reference, per_snapshot=True):
 
 def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, courant=None,
               dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None,
-              feedback=None, overwrite=False, device="cpu", integrator=None, parameters=None):
+              feedback=None, overwrite=False, device="cpu", integrator=None, parameters=None,
+              block_steps=None):
     """Run a scene; returns the summary dict (also written to out/summary.json).
 
     From a snapshot the tool wrote (the scene's ``initial`` returns its t and clock)
@@ -196,9 +197,16 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     ``integrator``: a class with Integrator's interface to use instead (the distributed
     one, lagrange2c.parallel).  ``parameters``: {name: value} of run-time parameters
     of the scene's model, set on the compiled model (a ParameterError before anything
-    is compiled or written for a name it does not have)."""
+    is compiled or written for a name it does not have).  ``block_steps``: individual
+    time steps in that many power-of-two bins below the largest (simulate/blocksteps.py;
+    None: one global step)."""
     def fail(problem):
         return SpecError(problem, key=f"scene {scene.name}")
+
+    if block_steps is not None:
+        from lagrange2c.simulate.blocksteps import block_integrator
+
+        integrator = block_integrator(block_steps, integrator, device, fail)
 
     say = feedback or Feedback(enabled=False)
     n, t_end = check_run(scene, scene.default_n if n is None else n,
@@ -294,6 +302,8 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     }
     if compiled.parameters:
         summary["runtime_parameters"] = compiled.parameters
+    if block_steps is not None:
+        summary["block_steps"] = integ.stats()
     diagnostics, series = _diagnostics(scene, snaps, reference, per_snapshot=write_files)
     if diagnostics is not None:
         summary["diagnostics"] = diagnostics

@@ -1,0 +1,402 @@
+"""Individual (block) time steps: particles in power-of-two time bins, as GADGET,
+SWIFT and Phantom integrate, over the C's subset evaluation (NAME_evaluate_subset).
+
+Why a Python driver over the C and not printed C: the work of a step is the C's
+(the subset evaluation of the active particles); what runs here is bookkeeping
+over index arrays, vectorised NumPy, plus one drift of every particle (a few
+array operations, as cheap as the C's).  The limiter's neighbour search (a k-d
+tree) needs no new C.
+
+The scheme.  A *cycle* starts with every particle synchronised and spans DT, the
+largest step the criteria allow (and at most 2^max_bins times the smallest, at most
+dt_growth times the last cycle's, at most dt_max, landing on t_stop), cut into
+2^max_bins ticks.  Particle i has a step of L_i ticks (a power of two; bin k has
+L = 2^(max_bins - k)), the largest whose length is within its Courant/force
+criterion (the C's NAME_time_step criterion, per particle).  Each step of a
+particle is kick-drift-kick: half a kick with its acceleration at the start, the
+drift of *every* particle between consecutive ends of steps (the sync points), and
+at its end the active particles alone are evaluated (every particle read as a
+neighbour) and kicked the other half.  A particle's step may halve at any of its
+ends and double only where the doubled step is aligned (its end is a multiple of
+it).  Limiter (Saitoh & Makino 2009): no particle within the kernel reach of an
+active one has a step more than 4 times its; a longer one is woken (Durier & Dalla
+Vecchia 2012): its step ends at the next tick of the shorter step, and its opening
+half-kick is corrected to the shortened length.
+
+What an inactive neighbour contributes: its drifted position, its h moved with its
+density rate (the drift does this for every particle, as the C's drift does) and
+its density predicted the same way (rho += dt drho_dt), its velocity and evolved
+fields as kicked at the start of its step (as the global step's evaluation reads
+v half a step kicked).  With one bin (max_bins = 0) every particle is active at
+every step, the full NAME_evaluate runs, and the trajectory is the global step's
+bit for bit.
+
+Momentum: a pair's forces act on its two particles over different steps, so total
+momentum is conserved to round-off only while neighbours share a step (as in
+GADGET-2, SWIFT); its change with bins is measured (benchmarks/bench_block_steps.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lagrange2c.errors import EvaluationError
+from lagrange2c.run.runtime import NO_PARTICLE, Integrator, _axes
+
+TIMESTEP_COLLAPSE = 9  # NAME_ERR_TIMESTEP_COLLAPSE
+LIMITER_RATIO = 4  # a neighbour's step at most this many times an active particle's
+MAX_BINS = 40  # 2^40 ticks: far within int64, and DT / 2^40 still far above round-off
+
+
+class BlockIntegrator(Integrator):
+    """``Integrator`` with individual time steps in ``max_bins + 1`` power-of-two bins.
+
+    ``limiter=False`` turns the neighbour limiter off (only for tests: the negative
+    control of a cold particle next to a blast).  ``evaluations`` counts particle
+    evaluations (active particles summed over the sync points); ``unresolved``
+    counts particles whose criterion was below the smallest bin's step (they took
+    that step: the cycle's DT was set at its start)."""
+
+    def __init__(self, compiled, cols, max_bins=8, limiter=True, **kwargs):
+        super().__init__(compiled, cols, **kwargs)
+        if not 0 <= int(max_bins) <= MAX_BINS:
+            raise ValueError(f"max_bins must be in [0, {MAX_BINS}], got {max_bins}")
+        self.max_bins, self.limiter = int(max_bins), bool(limiter)
+        names = {a.name for a in self.eqs.arrays}
+        self.axes = _axes(self.eqs.dimension)
+        sim = self.eqs.simulation
+        self.evolved = [(f, f"d{f}_dt") for f in ([sim.heat_field] if sim.heat_field else [])]
+        if "alpha" in names:
+            self.evolved.append(("alpha", "dalpha_dt"))
+        self.kicked = [("v" + a, "a" + a) for a in self.axes] + self.evolved
+        self.vsig = "vsig_max" if "vsig_max" in names else None
+        n = len(self.ids)
+        self._moving = self.arrays["fixed"] == 0 if "fixed" in self.arrays else np.ones(n, bool)
+        self._subset = getattr(compiled.lib, f"{self.eqs.name}_evaluate_subset")
+        self._full = getattr(compiled.lib, f"{self.eqs.name}_evaluate")
+        self._geometry = _geometry(compiled)
+        self.evaluations = 0
+        self.sync_points = 0
+        self.unresolved = 0
+        self.woken = 0
+        self.check_ratio, self.max_ratio = False, 0.0  # (tests: see _measure_ratio)
+        self.bins = np.zeros(n, np.int64)  # the bin of each particle's last step (original order)
+
+    def _sort_into_cells(self):
+        super()._sort_into_cells()
+        if "fixed" in self.arrays:  # (the mask in the new order)
+            self._moving = self.arrays["fixed"] == 0
+
+    # -- the per-particle criterion --------------------------------------------
+
+    def criteria(self, idx=None):
+        """Each particle's Courant/force step (those of ``idx``), as NAME_time_step
+        computes it per particle: inf for a fixed particle or where neither binds."""
+        arr, c = self.arrays, self.clock
+        sel = slice(None) if idx is None else idx
+        courant = c.courant if c.courant > 0 else 0.3
+        force = c.force_factor if c.force_factor > 0 else 0.25
+        h = arr["h"][sel]
+        vsig = np.fmax(arr[self.vsig][sel], arr["sound_speed"][sel]) if self.vsig else arr["sound_speed"][sel]
+        a2 = arr["a" + self.axes[0]][sel] * arr["a" + self.axes[0]][sel]
+        for a in self.axes[1:]:
+            a2 = a2 + arr["a" + a][sel] * arr["a" + a][sel]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            dt = np.where(vsig > 0.0, courant * h / vsig, np.inf)
+            dt = np.where(a2 > 0.0, np.fmin(dt, force * np.sqrt(h / np.sqrt(a2))), dt)
+        return np.where(self._moving[sel], dt, np.inf)
+
+    def _cycle_step(self):
+        """(DT of the next cycle, as the C's limited step with one bin, the particle
+        that set its smallest criterion, each particle's criterion)."""
+        c = self.clock
+        dt = self.criteria()
+        worst = int(np.argmin(dt)) if len(dt) else 0
+        lo = float(dt[worst]) if len(dt) else np.inf
+        hi = float(np.max(np.where(np.isfinite(dt), dt, -np.inf), initial=-np.inf))
+        # the smallest criterion times a power of two: it is then the smallest bin's step
+        # exactly, and criteria within a factor of 2 share bin 0 (as one global step)
+        spread = np.floor(np.log2(hi / lo)) if np.isfinite(lo) and hi > lo else 0.0
+        big = lo * 2.0 ** min(self.max_bins, int(spread))
+        growth = c.dt_growth if c.dt_growth > 0 else 2.0
+        if c.dt_estimate > 0 and big > growth * c.dt_estimate:
+            big = growth * c.dt_estimate
+        if c.dt_max > 0 and big > c.dt_max:
+            big = c.dt_max
+        c.dt_estimate = big
+        return big, worst, dt
+
+    def _ticks_within(self, dt, tick):
+        """The largest power-of-two number of ticks (at most 2^max_bins) whose
+        length is within each criterion ``dt``; 1 where even one tick is not."""
+        top = 2 ** self.max_bins
+        with np.errstate(divide="ignore", over="ignore"):
+            ratio = np.where(np.isfinite(dt), dt / tick, float(top))
+        self.unresolved += int(np.count_nonzero(ratio < 1.0))
+        k = np.floor(np.log2(np.clip(ratio, 1.0, float(top)))).astype(np.int64)
+        return np.left_shift(np.int64(1), k)
+
+    # -- kicks, drift, evaluation -------------------------------------------------
+
+    def _drift(self, dt, predict):
+        """x += dt v of every moving particle (into the box on a periodic axis); with
+        adaptive h, h of every particle moved with its density rate as the C's drift
+        moves it, and (``predict``: inactive particles exist) rho predicted too."""
+        arr = self.arrays
+        if self.eqs.adaptive:
+            grow = 1.0 - dt * arr["drho_dt"] / (float(len(self.axes)) * arr["rho"])
+            ok = (grow > 0.5) & (grow < 2.0)
+            arr["h"][ok] *= grow[ok]
+            if predict:
+                arr["rho"] += dt * arr["drho_dt"]
+        m = self._moving
+        all_moving = bool(m.all())
+        g = self._geometry
+        for k, a in enumerate(self.axes):
+            x = arr[a]
+            if all_moving:
+                x += dt * arr["v" + a]
+                if g.periodic[k]:
+                    x -= g.size[k] * np.floor((x - g.lower[k]) / g.size[k])
+            else:
+                x[m] += dt * arr["v" + a][m]
+                if g.periodic[k]:
+                    x[m] -= g.size[k] * np.floor((x[m] - g.lower[k]) / g.size[k])
+
+    def _evaluate(self, active):
+        bad = self.ffi.new("size_t *", NO_PARTICLE)
+        if len(active) == len(self.ids):
+            code = self._full(self.p, self.opt, bad)
+        else:
+            act = np.ascontiguousarray(active, dtype=np.uintp)
+            code = self._subset(self.p, self.ffi.NULL, self.ffi.from_buffer("size_t[]", act), len(act),
+                                self.opt, bad)
+        self.evaluations += len(active)
+        self._raise(code, bad)
+
+    def _raise(self, code, bad):
+        if code and bad[0] < len(self.ids):
+            bad[0] = int(self.ids[bad[0]])
+        self.compiled.raise_for(code, bad, f"{self.eqs.name} block steps failed at t = "
+                                           f"{self.clock.t:.6g}, step {self.clock.steps}")
+
+    # -- the cycle ----------------------------------------------------------------
+
+    def advance(self, t_stop, max_steps=2**62):
+        """Cycles until t_stop or max_steps sync points; as Integrator.advance, the
+        outputs at the end are a full evaluation at the final x and v."""
+        if self.keep_cell_order and (self._sorted_at is None
+                                     or self.clock.steps - self._sorted_at >= self.sort_interval):
+            self._sort_into_cells()
+            self._sorted_at = self.clock.steps
+        c = self.clock
+        if not c.initialised:
+            self._evaluate(np.arange(len(self.ids)))
+            c.initialised = 1
+        taken = 0
+        while c.t < t_stop and taken < max_steps:
+            taken += self._cycle(t_stop)
+        if taken > 0:
+            self._evaluate(np.arange(len(self.ids)))
+            self.evaluations -= len(self.ids)  # (the outputs' evaluation: not a step's)
+
+    def _cycle(self, t_stop):
+        c, n = self.clock, len(self.ids)
+        if c.dt_fixed > 0:
+            big, worst, dt = c.dt_fixed, 0, None
+        else:
+            big, worst, dt = self._cycle_step()
+        span = t_stop - c.t if c.t + big > t_stop else big  # (land on t_stop, as the C does)
+        top = 2 ** self.max_bins if dt is not None else 1
+        tick = span / top
+        if not (tick > c.dt_min) or not np.isfinite(tick):
+            bad = self.ffi.new("size_t *", int(self.ids[worst]) if n else NO_PARTICLE)
+            self.compiled.raise_for(TIMESTEP_COLLAPSE, bad, f"{self.eqs.name} block steps failed at "
+                                                            f"t = {c.t:.6g}, step {c.steps}")
+        everyone = np.arange(n)
+        length = self._ticks_within(dt, tick) if dt is not None else np.ones(n, np.int64)
+        # across cycles a step at most doubles (dt_growth per particle, as within one)
+        last = self._last_length(tick)
+        length = np.minimum(length, np.maximum(2 * last, 1))
+        if self.limiter and top > 1:
+            length = self._limited(everyone, length)[0]
+        start, end = np.zeros(n, np.int64), length.copy()
+        self._kick_lengths(everyone, 0.5 * tick * length)
+        s, t0, steps = 0, c.t, 0
+        while s < top:
+            s_next = int(end.min())
+            # rho predicted only where some particle stays inactive (else all are solved)
+            self._drift((s_next - s) * tick, predict=bool((end != s_next).any()))
+            s = s_next
+            active = np.flatnonzero(end == s)
+            self._evaluate(active)
+            self._kick_lengths(active, 0.5 * tick * (end[active] - start[active]))
+            c.t = t0 + s * tick if s < top else t0 + span
+            steps += 1
+            self.sync_points += 1
+            if s >= top:
+                break
+            new = self._next_lengths(active, s, end[active] - start[active], tick)
+            start[active], end[active] = s, s + new
+            if self.limiter:
+                self._wake(active, new, start, end, s, tick)
+            if self.check_ratio:
+                self._measure_ratio(active, s, end)
+            self._kick_lengths(active, 0.5 * tick * (end[active] - start[active]))
+        c.dt = span
+        c.steps += steps
+        self._record(start, end, tick)
+        return steps
+
+    def _kick_lengths(self, idx, dt):
+        idx = np.asarray(idx)
+        moving = self._moving[idx]
+        idx, dt = idx[moving], dt[moving]
+        for f, rate in self.kicked:
+            self.arrays[f][idx] += dt * self.arrays[rate][idx]
+
+    def _next_lengths(self, active, s, current, tick):
+        """The next step of the active particles at tick s (0 < s < 2^max_bins): within
+        their criterion, at most double the current one, and aligned (s a multiple of
+        it, so that it ends on the grid of its bin and at the cycle's end)."""
+        want = self._ticks_within(self.criteria(active), tick)
+        # (a woken particle's step is no power of two: its largest power of two within)
+        doubled = 2 * np.left_shift(np.int64(1), np.floor(np.log2(current)).astype(np.int64))
+        return np.minimum(np.minimum(want, doubled), s & -s)  # s & -s: the longest step aligned at s
+
+    def _limited(self, active, new):
+        """The active particles' new steps ``new`` capped so that none is over
+        LIMITER_RATIO times an active neighbour's (repeated until none changes: a cap
+        shortens a step that caps others), and (i, j, cap) for the others: the pairs
+        found and each particle's cap from the active ones within whose reach it lies."""
+        i, j = self._pairs(active)
+        n, big = len(self.ids), np.iinfo(np.int64).max
+        slot = np.full(n, -1, np.int64)
+        slot[active] = np.arange(len(active))
+        both = slot[j] >= 0
+        ia, ja = i[both], slot[j[both]]
+        new = new.copy()
+        for _ in range(MAX_BINS + 1):
+            cap = np.full(len(active), big, np.int64)
+            np.minimum.at(cap, ja, LIMITER_RATIO * new[ia])
+            capped = np.minimum(new, cap)
+            if np.array_equal(capped, new):
+                break
+            new = capped
+        cap = np.full(n, big, np.int64)
+        np.minimum.at(cap, j, LIMITER_RATIO * new[i])
+        return new, cap
+
+    def _wake(self, active, new, start, end, s, tick):
+        """Limit the active particles' new steps (``_limited``); an inactive neighbour
+        due later than LIMITER_RATIO times an active particle's step is woken: its step
+        ends at the next tick of that capped step, its opening half-kick corrected."""
+        new, cap = self._limited(active, new)
+        end[active] = s + new
+        # (what binds is when j is next evaluated: its step's end, not its length)
+        idle = np.flatnonzero((end - s > cap) & (cap < np.iinfo(np.int64).max))
+        if len(idle):
+            step = cap[idle]
+            new_end = np.minimum((s // step + 1) * step, end[idle])  # the next tick of it after s
+            # its opening half-kick was for the old length: correct it to the new one
+            self._kick_lengths(idle, 0.5 * tick * (new_end - end[idle]))
+            end[idle] = new_end
+            self.woken += len(idle)
+
+    def _measure_ratio(self, active, s, end):
+        """max_ratio: the largest time to a neighbour's next evaluation over the step
+        of the active particle (after the limiter, if on), at every sync point so far."""
+        i, j = self._pairs(active)
+        if len(i):
+            self.max_ratio = max(self.max_ratio, float(np.max((end[j] - s) / (end[active][i] - s))))
+
+    def _pairs(self, idx):
+        """(i, j): positions into idx, and particles j within the kernel reach of idx[i]."""
+        x = np.stack([self.arrays[a] for a in self.axes], axis=1)
+        return self._geometry.pairs(x, self.arrays["h"], np.asarray(idx))
+
+    def _last_length(self, tick):
+        """Each particle's last step in ticks of this cycle (inf before the first)."""
+        last = self._last_dt[self.ids] if hasattr(self, "_last_dt") else np.full(len(self.ids), np.inf)
+        with np.errstate(over="ignore", invalid="ignore"):
+            ratio = np.where(np.isfinite(last), last / tick, 2.0 ** MAX_BINS)
+        return np.left_shift(np.int64(1), np.floor(np.log2(np.clip(ratio, 1.0, 2.0 ** MAX_BINS)))
+                             .astype(np.int64))
+
+    def _record(self, start, end, tick):
+        if not hasattr(self, "_last_dt"):
+            self._last_dt = np.full(len(self.ids), np.inf)
+        self._last_dt[self.ids] = (end - start) * tick
+        length = np.maximum(end - start, 1)
+        self.bins[self.ids] = self.max_bins - np.floor(np.log2(length)).astype(np.int64)
+
+    def stats(self):
+        """What the block steps did: particle evaluations, sync points, woken
+        particles, and steps that the cycle's smallest bin could not resolve."""
+        return {"particle_evaluations": int(self.evaluations), "sync_points": int(self.sync_points),
+                "woken": int(self.woken), "unresolved": int(self.unresolved),
+                "max_bins": self.max_bins, "limiter": self.limiter}
+
+
+class _Geometry:
+    """The box as the C reports it (NAME_box), and the kernel's reach per h."""
+
+    def __init__(self, lower, size, periodic, support):
+        self.lower, self.size = np.array(lower), np.array(size)
+        self.periodic, self.support = np.array(periodic, bool), float(support)
+
+    def pairs(self, x, h, idx):
+        """(i, j): j within support * h of particle idx[i] (periodic images included)."""
+        from scipy.spatial import cKDTree
+
+        n, d = x.shape
+        reach = self.support * h
+        pos, box = x.copy(), np.empty(d)
+        for a in range(d):
+            if self.periodic[a]:
+                pos[:, a] = np.mod(pos[:, a] - self.lower[a], self.size[a])
+                box[a] = self.size[a]
+            else:  # an open axis: a period no pair can wrap across
+                pos[:, a] -= pos[:, a].min()
+                box[a] = 2.0 * pos[:, a].max() + 4.0 * float(reach.max()) + 1.0
+        pos = np.minimum(pos, np.nextafter(box, 0))
+        tree = cKDTree(pos, boxsize=box)
+        # by classes of reach (factors of 2): vectorised, as parallel/halo.py searches
+        r = reach[idx]
+        level = np.floor(np.log2(r / r.min())).astype(np.int64)
+        firsts, seconds = [], []
+        for c in np.unique(level):
+            members = np.flatnonzero(level == c)
+            found = cKDTree(pos[idx[members]], boxsize=box).sparse_distance_matrix(
+                tree, float(r[members].max()), output_type="ndarray")
+            i = members[found["i"]]
+            keep = found["v"] <= r[i]
+            firsts.append(i[keep])
+            seconds.append(found["j"][keep].astype(np.int64))
+        return np.concatenate(firsts), np.concatenate(seconds)
+
+
+def _geometry(compiled):
+    ffi, lib, name, d = compiled.ffi, compiled.lib, compiled.name, compiled.equations.dimension
+    lower, size, periodic = ffi.new("double[]", d), ffi.new("double[]", d), ffi.new("int[]", d)
+    if getattr(lib, f"{name}_box")(lower, size, periodic) != 0:
+        raise EvaluationError(f"{name}_box failed")
+    return _Geometry(list(lower), list(size), [bool(periodic[a]) for a in range(d)],
+                     getattr(lib, f"{name}_kernel_reach")(1.0))
+
+
+def block_integrator(max_bins, integrator, device, fail):
+    """The integrator class run_scene builds for ``block_steps = max_bins``; ``fail``
+    (a message -> exception) for what block steps cannot run with."""
+    import functools
+
+    if integrator is not None:
+        raise fail("block time steps are not available under MPI (run on one process, or "
+                   "without --block-steps)")
+    if device != "cpu":
+        raise fail(f"block time steps run on the CPU only, not on device {str(device)[:20]!r}")
+    if isinstance(max_bins, bool) or not isinstance(max_bins, (int, np.integer)) \
+            or not 0 <= max_bins <= MAX_BINS:
+        raise fail(f"block_steps must be a whole number of bins in [0, {MAX_BINS}], got "
+                   f"{str(max_bins)[:40]}")
+    return functools.partial(BlockIntegrator, max_bins=int(max_bins))

@@ -1,0 +1,158 @@
+"""Individual (block) time steps (lagrange2c/simulate/blocksteps.py) against the global step.
+
+Oracles: the global-step run itself (one bin must be it, bit for bit; with bins the
+Sedov result must stay close to it), conservation (momentum where the particles
+share one bin), a full evaluation at the drifted state (the prediction of an
+inactive particle's h and rho), and the limiter's own bound with a negative control.
+"""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from lagrange2c.errors import SpecError
+from lagrange2c.simulate.blocksteps import BlockIntegrator
+from lagrange2c.simulate.driver import run_scene
+from lagrange2c.simulate.scenes import get
+
+
+def _run(scene, n, t_end, block_steps=None, integrator=None, snapshots=None):
+    scene = get(scene) if snapshots is None else dataclasses.replace(get(scene), n_outputs=snapshots)
+    return run_scene(scene, n=n, t_end=t_end, threads=1, write_files=False,
+                     block_steps=block_steps, integrator=integrator)
+
+
+@pytest.fixture(scope="module")
+def sedov():
+    """Sedov 2D, N = 24^2 to t = 0.05: global step, one bin, eight bins."""
+    return {bins: _run("sedov_2d", 24, 0.05, bins) for bins in (None, 0, 8)}
+
+
+def test_one_bin_is_the_global_step_bit_for_bit(sedov):
+    glob, one = sedov[None]["_snapshots"], sedov[0]["_snapshots"]
+    assert len(glob) == len(one) and sedov[0]["steps"] == sedov[None]["steps"]
+    for a, b in zip(glob, one, strict=True):
+        for key in ("x", "v", "h", "rho", "u", "energy"):
+            if key in a:
+                np.testing.assert_array_equal(a[key], b[key], err_msg=key)
+
+
+def test_eight_bins_evaluate_fewer_particles_than_the_global_step(sedov):
+    stats = sedov[8]["block_steps"]
+    global_evaluations = sedov[None]["steps"] * sedov[None]["n"]
+    assert stats["particle_evaluations"] < 0.6 * global_evaluations
+    assert stats["unresolved"] == 0  # every criterion within the cycle's smallest bin
+
+
+def test_sedov_with_bins_stays_close_to_the_global_step(sedov):
+    glob, bins = sedov[None], sedov[8]
+    assert bins["errors"]["rho_l1"] == pytest.approx(glob["errors"]["rho_l1"], rel=0.05)
+    dg, db = glob["diagnostics"], bins["diagnostics"]
+    assert abs(db["shock_radius"] - dg["shock_radius"]) <= 0.05 * dg["shock_radius_exact"]
+    assert db["rho_max"] == pytest.approx(dg["rho_max"], rel=0.05)
+    # the energy error is reported against the global step's: within 3 times it
+    assert bins["energy_rel_error"] < 3 * glob["energy_rel_error"] + 1e-3
+
+
+def test_sedov_momentum_change_with_bins_is_small_against_the_momentum_scale(sedov):
+    # not round-off: a pair's forces act over different steps on its two particles
+    # (as in GADGET-2 and SWIFT); bounded against sum m|v|, the run's momentum scale
+    final = sedov[8]["_snapshots"][-1]
+    scale = float(np.sum(final["m"] * np.linalg.norm(final["v"], axis=1)))
+    assert sedov[8]["momentum_abs_error"] < 1e-3 * scale
+    assert sedov[None]["momentum_abs_error"] < 1e-14 * scale
+
+
+def test_momentum_is_conserved_to_round_off_with_bins_where_the_criteria_share_one():
+    glob = _run("sound_wave_1d", 64, 0.2)
+    bins = _run("sound_wave_1d", 64, 0.2, block_steps=8)
+    p_scale = float(np.sum(glob["_snapshots"][0]["m"] * np.abs(glob["_snapshots"][0]["v"])))
+    assert bins["momentum_abs_error"] < 1e-13 * p_scale
+    assert bins["energy_rel_error"] < 10 * glob["energy_rel_error"] + 1e-14
+    assert bins["errors"]["rho_l1"] == pytest.approx(glob["errors"]["rho_l1"], rel=0.05)
+
+
+class _Measured(BlockIntegrator):
+    """BlockIntegrator with the neighbour step ratio measured at every sync point."""
+
+    def __init__(self, *args, limiter=True, **kwargs):
+        super().__init__(*args, limiter=limiter, **kwargs)
+        self.check_ratio = True
+        _Measured.last = self
+
+
+@pytest.mark.parametrize("limiter", [True, False])
+def test_the_limiter_keeps_neighbour_steps_within_a_factor_of_4_and_wakes_particles(limiter):
+    def make(compiled, cols, **kw):
+        return _Measured(compiled, cols, max_bins=8, limiter=limiter, **kw)
+
+    # one snapshot interval: a cycle then spans up to 2^8 of the smallest steps
+    _run("sedov_2d", 24, 0.05, integrator=make, snapshots=1)
+    integ = _Measured.last
+    if limiter:
+        assert integ.max_ratio <= 4.0
+        assert integ.woken > 0  # a cold particle woken early when its neighbour's bin dropped
+    else:  # negative control: a cold particle beside the blast keeps its long step
+        assert integ.max_ratio >= 16.0
+        assert integ.woken == 0
+
+
+def test_an_inactive_particles_predicted_h_and_rho_are_closer_to_a_full_evaluation():
+    from lagrange2c.run.runtime import particle_state
+    from lagrange2c.simulate.driver import scene_model
+
+    scene = get("sedov_2d")
+    state = scene.initial(16)
+    model = scene_model(scene, state)
+    eqs, compiled = model.interface, model.compiled
+    fields = {k: np.asarray(state[k], float) for k in state if k in {a.name for a in eqs.arrays}
+              and k not in ("x", "v", "m", "h")}
+    cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"], fields)
+    integ = BlockIntegrator(compiled, cols, max_bins=4, threads=1)
+    integ.advance(2e-3)  # a blast under way: drho_dt is not zero
+    before = {k: integ.arrays[k].copy() for k in ("h", "rho")}
+    dt = 2e-4
+    integ._drift(dt, predict=True)
+    predicted = {k: integ.arrays[k].copy() for k in ("h", "rho")}
+    integ._evaluate(np.arange(len(integ.ids)))  # the truth at the drifted positions
+    moved = np.abs(before["rho"] - integ.arrays["rho"]) > 1e-6
+    assert moved.sum() >= 10
+    for key in ("h", "rho"):
+        stale = np.abs(before[key] - integ.arrays[key])[moved]
+        pred = np.abs(predicted[key] - integ.arrays[key])[moved]
+        assert np.median(pred) < 0.5 * np.median(stale), key
+
+
+@pytest.mark.parametrize("bins", [-1, 41, 2.5, True])
+def test_a_bad_bin_count_is_refused_with_one_line(bins):
+    with pytest.raises(SpecError, match="block_steps must be a whole number"):
+        _run("sound_wave_1d", 16, 0.01, block_steps=bins)
+
+
+def test_block_steps_under_mpi_are_refused_with_one_line():
+    with pytest.raises(SpecError, match="not available under MPI"):
+        _run("sound_wave_1d", 16, 0.01, block_steps=4, integrator=lambda *a, **k: None)
+
+
+def test_the_cli_flag_runs_block_steps_and_records_them_in_the_summary(tmp_path, capsys):
+    import json
+
+    from lagrange2c.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", "sound_wave_1d", "--particles", "16", "--t-end", "0.02", "--block-steps", "4",
+                 "--threads", "1", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["block_steps"]["max_bins"] == 4
+    assert summary["block_steps"]["particle_evaluations"] > 0
+
+
+def test_the_cli_refuses_a_bad_bin_count_with_one_line_and_exit_2(capsys):
+    from lagrange2c.cli import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["run", "sound_wave_1d", "--block-steps", "41"])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "--block-steps" in err[-1] and "from 0 to 40" in err[-1]
