@@ -80,6 +80,7 @@ class BlockIntegrator(Integrator):
         self.unresolved = 0
         self.woken = 0
         self.check_ratio, self.max_ratio = False, 0.0  # (tests: see _measure_ratio)
+        self.predict_velocities = True  # (False: the idle read as kicked, for comparison)
         self.bins = np.zeros(n, np.int64)  # the bin of each particle's last step (original order)
 
     def _sort_into_cells(self):
@@ -126,10 +127,9 @@ class BlockIntegrator(Integrator):
         c.dt_estimate = big
         return big, worst, dt
 
-    def _ticks_within(self, dt, tick):
-        """The largest power-of-two number of ticks (at most 2^max_bins) whose
-        length is within each criterion ``dt``; 1 where even one tick is not."""
-        top = 2 ** self.max_bins
+    def _ticks_within(self, dt, tick, top):
+        """The largest power-of-two number of ticks (at most ``top``, a power of two)
+        whose length is within each criterion ``dt``; 1 where even one tick is not."""
         with np.errstate(divide="ignore", over="ignore"):
             ratio = np.where(np.isfinite(dt), dt / tick, float(top))
         self.unresolved += int(np.count_nonzero(ratio < 1.0))
@@ -174,6 +174,21 @@ class BlockIntegrator(Integrator):
         self.evaluations += len(active)
         self._raise(code, bad)
 
+    def _evaluate_predicted(self, active, idle, s, start, end, tick):
+        """The active particles' evaluation with the idle ones' velocities and evolved
+        fields predicted to tick s (GADGET's VelPred): each holds its value kicked to
+        the middle of its step, here moved by its rate to s, and restored after."""
+        idle = idle[self._moving[idle]]
+        shift = ((s - start[idle]) - 0.5 * (end[idle] - start[idle])) * tick
+        saved = [self.arrays[f][idle] for f, _ in self.kicked]  # (copies: fancy indexing)
+        for f, rate in self.kicked:
+            self.arrays[f][idle] += shift * self.arrays[rate][idle]
+        try:
+            self._evaluate(active)
+        finally:
+            for (f, _), value in zip(self.kicked, saved, strict=True):
+                self.arrays[f][idle] = value
+
     def _raise(self, code, bad):
         if code and bad[0] < len(self.ids):
             bad[0] = int(self.ids[bad[0]])
@@ -207,18 +222,23 @@ class BlockIntegrator(Integrator):
         else:
             big, worst, dt = self._cycle_step()
         span = t_stop - c.t if c.t + big > t_stop else big  # (land on t_stop, as the C does)
+        # the ticks: 2^max_bins of them span DT; a cycle cut short to land on t_stop keeps
+        # (about) that tick and ends after as many (then no power of two: see _next_lengths)
         top = 2 ** self.max_bins if dt is not None else 1
+        if span < big:
+            top = max(1, min(top, int(np.ceil(span / (big / top)))))
         tick = span / top
+        self._top = top
         if not (tick > c.dt_min) or not np.isfinite(tick):
             bad = self.ffi.new("size_t *", int(self.ids[worst]) if n else NO_PARTICLE)
             self.compiled.raise_for(TIMESTEP_COLLAPSE, bad, f"{self.eqs.name} block steps failed at "
                                                             f"t = {c.t:.6g}, step {c.steps}")
         everyone = np.arange(n)
-        length = self._ticks_within(dt, tick) if dt is not None else np.ones(n, np.int64)
+        length = self._ticks_within(dt, tick, _pow2_floor(top)) if dt is not None else np.ones(n, np.int64)
         # across cycles a step at most doubles (dt_growth per particle, as within one)
         last = self._last_length(tick)
         length = np.minimum(length, np.maximum(2 * last, 1))
-        if self.limiter and top > 1:
+        if self.limiter and len(np.unique(length)) > 1:
             length = self._limited(everyone, length)[0]
         start, end = np.zeros(n, np.int64), length.copy()
         self._kick_lengths(everyone, 0.5 * tick * length)
@@ -229,7 +249,10 @@ class BlockIntegrator(Integrator):
             self._drift((s_next - s) * tick, predict=bool((end != s_next).any()))
             s = s_next
             active = np.flatnonzero(end == s)
-            self._evaluate(active)
+            if self.predict_velocities and len(active) < n:
+                self._evaluate_predicted(active, np.flatnonzero(end != s), s, start, end, tick)
+            else:
+                self._evaluate(active)
             self._kick_lengths(active, 0.5 * tick * (end[active] - start[active]))
             c.t = t0 + s * tick if s < top else t0 + span
             steps += 1
@@ -256,10 +279,10 @@ class BlockIntegrator(Integrator):
             self.arrays[f][idx] += dt * self.arrays[rate][idx]
 
     def _next_lengths(self, active, s, current, tick):
-        """The next step of the active particles at tick s (0 < s < 2^max_bins): within
-        their criterion, at most double the current one, and aligned (s a multiple of
-        it, so that it ends on the grid of its bin and at the cycle's end)."""
-        want = self._ticks_within(self.criteria(active), tick)
+        """The next step of the active particles at tick s (0 < s < the cycle's ticks):
+        within their criterion, at most double the current one, aligned (s a multiple
+        of it, so that it ends on the grid of its bin) and not past the cycle's end."""
+        want = self._ticks_within(self.criteria(active), tick, _pow2_floor(self._top - s))
         # (a woken particle's step is no power of two: its largest power of two within)
         doubled = 2 * np.left_shift(np.int64(1), np.floor(np.log2(current)).astype(np.int64))
         return np.minimum(np.minimum(want, doubled), s & -s)  # s & -s: the longest step aligned at s
@@ -267,24 +290,20 @@ class BlockIntegrator(Integrator):
     def _limited(self, active, new):
         """The active particles' new steps ``new`` capped so that none is over
         LIMITER_RATIO times an active neighbour's (repeated until none changes: a cap
-        shortens a step that caps others), and (i, j, cap) for the others: the pairs
-        found and each particle's cap from the active ones within whose reach it lies."""
-        i, j = self._pairs(active)
-        n, big = len(self.ids), np.iinfo(np.int64).max
-        slot = np.full(n, -1, np.int64)
-        slot[active] = np.arange(len(active))
-        both = slot[j] >= 0
-        ia, ja = i[both], slot[j[both]]
+        shortens a step that caps others), and each particle's cap from the active
+        ones.  Neighbours are found on a grid of cells at least one kernel reach wide
+        (a particle's neighbours lie in its cell's 3^d block): a superset of the pairs,
+        so the bound holds for every pair, found in O(N) array operations (a k-d tree's
+        pair lists cost more than the subset evaluation itself)."""
+        x = np.stack([self.arrays[a] for a in self.axes], axis=1)
+        grid = self._geometry.grid(x, float(self._geometry.support * self.arrays["h"].max()))
         new = new.copy()
         for _ in range(MAX_BINS + 1):
-            cap = np.full(len(active), big, np.int64)
-            np.minimum.at(cap, ja, LIMITER_RATIO * new[ia])
-            capped = np.minimum(new, cap)
+            cap = grid.block_min(active, LIMITER_RATIO * new)
+            capped = np.minimum(new, cap[active])
             if np.array_equal(capped, new):
                 break
             new = capped
-        cap = np.full(n, big, np.int64)
-        np.minimum.at(cap, j, LIMITER_RATIO * new[i])
         return new, cap
 
     def _wake(self, active, new, start, end, s, tick):
@@ -294,7 +313,7 @@ class BlockIntegrator(Integrator):
         new, cap = self._limited(active, new)
         end[active] = s + new
         # (what binds is when j is next evaluated: its step's end, not its length)
-        idle = np.flatnonzero((end - s > cap) & (cap < np.iinfo(np.int64).max))
+        idle = np.flatnonzero(end - s > cap)
         if len(idle):
             step = cap[idle]
             new_end = np.minimum((s // step + 1) * step, end[idle])  # the next tick of it after s
@@ -338,12 +357,64 @@ class BlockIntegrator(Integrator):
                 "max_bins": self.max_bins, "limiter": self.limiter}
 
 
+class _Grid:
+    """Particles in cells at least ``width`` wide (periodic axes wrap)."""
+
+    BIG = np.iinfo(np.int64).max
+
+    def __init__(self, cell, shape, periodic):
+        self.cell, self.shape, self.periodic = cell, shape, periodic
+
+    def block_min(self, idx, values):
+        """For every particle, the least of ``values`` (one per particle of idx) over
+        the particles of idx in the 3^d block of cells around its own."""
+        per = np.full(int(np.prod(self.shape)), self.BIG, np.int64)
+        np.minimum.at(per, self.cell[idx], values)
+        per = per.reshape(self.shape)
+        out = per.copy()
+        for axis, wraps in enumerate(self.periodic):
+            if self.shape[axis] == 1:
+                continue
+            if wraps:
+                out = np.minimum(out, np.minimum(np.roll(out, 1, axis), np.roll(out, -1, axis)))
+            else:
+                pad = [(1, 1) if k == axis else (0, 0) for k in range(len(self.shape))]
+                wide = np.pad(out, pad, constant_values=self.BIG)
+                lo = np.take(wide, np.arange(0, self.shape[axis]), axis=axis)
+                hi = np.take(wide, np.arange(2, self.shape[axis] + 2), axis=axis)
+                out = np.minimum(out, np.minimum(lo, hi))
+        return out.reshape(-1)[self.cell]
+
+
+def _pow2_floor(k: int) -> int:
+    """The largest power of two not above the positive integer k."""
+    return 1 << (int(k).bit_length() - 1)
+
+
 class _Geometry:
     """The box as the C reports it (NAME_box), and the kernel's reach per h."""
 
     def __init__(self, lower, size, periodic, support):
         self.lower, self.size = np.array(lower), np.array(size)
         self.periodic, self.support = np.array(periodic, bool), float(support)
+
+    def grid(self, x, width):
+        """The particles in cells at least ``width`` wide (a periodic axis: a whole
+        number of them across the box)."""
+        d = x.shape[1]
+        index, shape = np.zeros(len(x), np.int64), []
+        for a in range(d):
+            if self.periodic[a]:
+                count = max(1, int(self.size[a] // width))
+                k = np.floor(np.mod(x[:, a] - self.lower[a], self.size[a]) / (self.size[a] / count))
+            else:
+                low = x[:, a].min()
+                count = max(1, int((x[:, a].max() - low) // width) + 1)
+                k = np.floor((x[:, a] - low) / width)
+            k = np.clip(k, 0, count - 1).astype(np.int64)
+            index = index * count + k
+            shape.append(count)
+        return _Grid(index, tuple(shape), tuple(bool(p) for p in self.periodic))
 
     def pairs(self, x, h, idx):
         """(i, j): j within support * h of particle idx[i] (periodic images included)."""
