@@ -15,7 +15,7 @@ from lagrange2c.simulate import scenes
 NAMES = list(scenes.SCENES)
 # small resolutions keep the evaluations fast
 SMALL = {"sound_wave_1d": 128, "sound_wave_2d": 32, "sound_wave_3d": 12, "sod": 100, "sod_classic": 100,
-         "gresho": 24, "sedov_2d": 16, "sedov_3d": 8, "square": 16, "square_pressure_entropy": 16,
+         "gresho": 24, "gresho_classic": 24, "sedov_2d": 16, "sedov_3d": 8, "square": 16, "square_pressure_entropy": 16,
          "dam_break": 12,
          "hydrostatic": 16, "kelvin_helmholtz": 16}
 _MODELS = {}
@@ -53,7 +53,7 @@ def snapshot(scene, n, with_model=False):
 
 def test_registry():
     assert set(NAMES) == {"sound_wave_1d", "sound_wave_2d", "sound_wave_3d", "sod", "sod_classic", "gresho",
-                          "sedov_2d", "sedov_3d", "square", "square_pressure_entropy",
+                          "gresho_classic", "sedov_2d", "sedov_3d", "square", "square_pressure_entropy",
                           "dam_break", "hydrostatic",
                           "kelvin_helmholtz"}
     assert scenes.get("sod") is scenes.SCENES["sod"]

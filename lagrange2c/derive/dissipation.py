@@ -38,6 +38,10 @@ CONDUCTIVITY_SIGNALS = ("pressure", "approach")
 #: what the viscosity and the conductivity act on ([dissipation.viscosity] reconstruction):
 #: the pair's differences as they are, or reconstructed to the pair's midpoint
 RECONSTRUCTIONS = ("none", "limited_linear")
+#: what scales the viscosity down in shear flow ([dissipation.viscosity] shear_limiter)
+SHEAR_LIMITERS = ("none", "balsara")
+#: Balsara's (1995) floor, eps c/h in the factor's denominator (keeps it finite at rest)
+BALSARA_EPSILON = sp.Rational(1, 10000)
 
 
 def _mean_kernel_derivative(spec):
@@ -66,7 +70,8 @@ def mass_density(spec, side):
 def _reconstructed(diss):
     """The quantities whose gradients the reconstruction needs (v, u), in that order."""
     out = []
-    if diss.viscosity_alpha is not None and diss.viscosity_reconstruction != "none":
+    if diss.viscosity_alpha is not None and (diss.viscosity_reconstruction != "none"
+                                             or diss.viscosity_shear_limiter != "none"):
         out.append("v")
     if diss.conductivity_alpha is not None and diss.conductivity_reconstruction != "none":
         out.append("u")
@@ -80,11 +85,32 @@ def _gradient_names(spec, quantity):
     return {(c, b): f"grad_{c}_{b}" for c in comps for b in axes}
 
 
+def _balsara(diss):
+    return diss.viscosity_alpha is not None and diss.viscosity_shear_limiter == "balsara"
+
+
 def gradient_arrays(spec, diss):
-    """The work arrays of the reconstruction's gradients (none without it)."""
-    return tuple(Array(name, "work", f"d{c}/d{b}, linearly exact SPH estimate")
-                 for q in _reconstructed(diss)
-                 for (c, b), name in _gradient_names(spec, q).items())
+    """The work arrays of the reconstruction's gradients (none without it) and of the
+    shear limiter's factor."""
+    grads = tuple(Array(name, "work", f"d{c}/d{b}, linearly exact SPH estimate")
+                  for q in _reconstructed(diss)
+                  for (c, b), name in _gradient_names(spec, q).items())
+    return grads + ((Array("balsara", "work", "Balsara factor |div v|/(|div v| + |curl v| + "
+                                              "eps c/h)"),) if _balsara(diss) else ())
+
+
+def balsara_factor(spec, grad):
+    """Balsara (1995): |div v| / (|div v| + |curl v| + eps c/h) from the velocity gradient
+    grad[(component, axis)]: 1 in pure compression, 0 in pure shear or rotation (Gresho),
+    so the viscosity, which a shock needs, stays off in a vortex (Cullen & Dehnen 2010
+    measure it on Gresho).  |curl v| of the full tensor in 3D, of its z component in 2D,
+    none in 1D (there the factor is 1 wherever the flow moves)."""
+    axes = S.axes(spec.dimension)
+    div = sum(grad["v" + a, a] for a in axes)
+    pairs = [(a, b) for k, a in enumerate(axes) for b in axes[k + 1:]]
+    curl = sp.sqrt(sum((grad["v" + b, a] - grad["v" + a, b]) ** 2 for a, b in pairs))
+    floor = BALSARA_EPSILON * particle("sound_speed", "i") / particle("h", "i")
+    return sp.Abs(div) / (sp.Abs(div) + curl + floor)
 
 
 def gradient_pass(spec, diss):
@@ -110,6 +136,7 @@ def gradient_pass(spec, diss):
             sums.append(Assignment(acc, -vol_j * separation(a) * grad_w[b]))
             moment[c, k] = acc
     inverse = moment.inv() if d > 1 else sp.Matrix([[1 / moment[0, 0]]])
+    grad_v = {}
     for q in quantities:
         names = _gradient_names(spec, q)
         for comp in dict.fromkeys(c for c, _ in names):
@@ -122,6 +149,10 @@ def gradient_pass(spec, diss):
             for k, b in enumerate(axes):
                 value = sum(raw[c] * inverse[c, k] for c in range(d))
                 after.append(Assignment(particle(names[comp, b], "i"), value))
+                if q == "v":
+                    grad_v[comp, b] = value
+    if _balsara(diss):
+        after.append(Assignment(particle("balsara", "i"), balsara_factor(spec, grad_v)))
     return Pass(name="gradient_pass",
                 doc="linearly exact gradients of what the dissipation reconstructs",
                 neighbours="gather", skip_self=True, sums=tuple(sums), after=tuple(after))
@@ -174,6 +205,8 @@ def dissipation_pass(spec, diss, variation_to_pair_form, balance=None):
                            - diss.viscosity_beta * w_neg))
     maxima.append(Assignment(sp.Symbol("vsig_max_acc", real=True), vsig))
     heat = sp.Integer(0)
+    if _balsara(diss):
+        alpha = alpha * (particle("balsara", i) + particle("balsara", j)) / 2
     if diss.viscosity_alpha is not None:
         kappa = -alpha * m_i * m_j * vsig * dW / rho_bar
         # limited reconstruction: kappa scaled by lam = w_eff / w_neg in [0, 1], held fixed

@@ -75,6 +75,9 @@ class Dissipation:
     # "limited_linear": differences reconstructed to the pair's midpoint (Rosswog 2020)
     viscosity_reconstruction: str = "none"
     conductivity_reconstruction: str = "none"
+    # "balsara": alpha_ij scaled by the mean of Balsara's (1995) factors
+    # |div v| / (|div v| + |curl v| + 1e-4 c/h), ~0 in shear flow, ~1 in a shock
+    viscosity_shear_limiter: str = "none"
     switch_alpha_min: sp.Rational | None = None  # None: constant alpha
     switch_alpha_max: sp.Rational = sp.Integer(1)
     switch_decay: sp.Rational = sp.Rational(1, 10)  # tau = h / (decay * c)

@@ -45,28 +45,33 @@ def is_i_only(expr: sp.Expr, locals_i: frozenset[sp.Symbol] = frozenset()) -> bo
     return all(_side(s) == "i" or s in locals_i for s in expr.free_symbols)
 
 
-def _only(expr: sp.Expr, side: Side) -> bool:
+def _only(expr: sp.Expr, side: Side, unavailable: frozenset[sp.Symbol] = frozenset()) -> bool:
     syms = expr.free_symbols
-    return bool(syms) and all(_side(s) == side for s in syms)
+    return bool(syms) and all(_side(s) == side for s in syms) and not syms & unavailable
 
 
-def extract_side(expr: sp.Expr, side: Side, register: Callable[[sp.Expr], sp.Symbol]) -> sp.Expr:
+def extract_side(expr: sp.Expr, side: Side, register: Callable[[sp.Expr], sp.Symbol],
+                 unavailable: frozenset[sp.Symbol] = frozenset()) -> sp.Expr:
     """Replace maximal subexpressions that depend on one particle only by symbols.
 
     ``register(subexpr) -> Symbol`` records each.  In a product the factors of
     that particle are grouped (``dL_drho_j * h_j**-3``) so they become one value.
+    A subexpression holding one of ``unavailable`` stays where it is.
     """
     if expr.is_Atom:
         return expr
-    if _only(expr, side):
+
+    def only(e: sp.Expr) -> bool:
+        return _only(e, side, unavailable)
+    if only(expr):
         return register(expr)
     if expr.is_Mul or expr.is_Add:
-        mine = [a for a in expr.args if _only(a, side)]
-        rest = [extract_side(a, side, register) for a in expr.args if not _only(a, side)]
+        mine = [a for a in expr.args if only(a)]
+        rest = [extract_side(a, side, register, unavailable) for a in expr.args if not only(a)]
         if len(mine) > 1 or (mine and not mine[0].is_Atom):
             mine = [register(expr.func(*mine))]
         return expr.func(*(mine + rest))
-    return expr.func(*[extract_side(a, side, register) for a in expr.args])
+    return expr.func(*[extract_side(a, side, register, unavailable) for a in expr.args])
 
 
 def hoist_pair_factors(eqs: Equations) -> Equations:
@@ -83,6 +88,10 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
             continue
         previous = next((m for m in range(k - 1, -1, -1) if passes[m].neighbours is None), None)
         pre_j: dict[sp.Expr, sp.Symbol] = {}
+        # what a pair pass between that per-particle pass and this one assigns (a Balsara
+        # factor from the gradient pass) is not known yet where the j factors are computed
+        later = frozenset(swap_particles(a.target) for m in range((previous or 0) + 1, k)
+                          for a in passes[m].after + passes[m].before)
 
         def register_j(e: sp.Expr) -> sp.Symbol:
             if e not in pre_j:
@@ -104,7 +113,8 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
 
             def lift(a: Assignment) -> Assignment:
                 e = extract_side(a.expr, "i", register_i)
-                return Assignment(a.target, e if previous is None else extract_side(e, "j", register_j))
+                return Assignment(a.target, e if previous is None
+                                  else extract_side(e, "j", register_j, later))
 
             sums, sums_j = tuple(map(lift, p.sums)), tuple(map(lift, p.sums_j))
             # an i-side factor that a work array already holds (1/h_i, read at j) is

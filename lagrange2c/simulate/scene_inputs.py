@@ -24,7 +24,7 @@ from lagrange2c.fileio import memory_budget, read_input
 # (default, low, high) of each dissipation coefficient; None: another key's value
 _TERMS = {
     "viscosity": {"alpha": (1.0, 0, 100), "beta": (2.0, 0, 100),
-                  "reconstruction": ("none", None, None)},
+                  "reconstruction": ("none", None, None), "shear_limiter": ("none", None, None)},
     "conductivity": {"alpha": (1.0, 0, 100), "signal": ("pressure", None, None),
                      "reconstruction": ("none", None, None)},
     "switch": {"kind": ("morris_monaghan", None, None), "alpha_min": (0.1, 0, 100),
@@ -35,11 +35,12 @@ SWITCHES = ("morris_monaghan",)
 
 def _names():
     """The keys whose value is a name, with the names allowed."""
-    from lagrange2c.derive.dissipation import CONDUCTIVITY_SIGNALS, RECONSTRUCTIONS
+    from lagrange2c.derive.dissipation import CONDUCTIVITY_SIGNALS, RECONSTRUCTIONS, SHEAR_LIMITERS
 
     return {("switch", "kind"): ("switch", SWITCHES),
             ("conductivity", "signal"): ("conductivity signal", CONDUCTIVITY_SIGNALS),
             ("viscosity", "reconstruction"): ("reconstruction", RECONSTRUCTIONS),
+            ("viscosity", "shear_limiter"): ("shear limiter", SHEAR_LIMITERS),
             ("conductivity", "reconstruction"): ("reconstruction", RECONSTRUCTIONS)}
 
 
@@ -134,6 +135,7 @@ def dissipation_from(config, where="[scene.dissipation]"):
           "conductivity_alpha": values.get(("conductivity", "alpha")),
           "conductivity_signal": values.get(("conductivity", "signal")),
           "viscosity_reconstruction": values.get(("viscosity", "reconstruction")),
+          "viscosity_shear_limiter": values.get(("viscosity", "shear_limiter")),
           "conductivity_reconstruction": values.get(("conductivity", "reconstruction")),
           "switch_alpha_min": values.get(("switch", "alpha_min")),
           "switch_alpha_max": values.get(("switch", "alpha_max"))}

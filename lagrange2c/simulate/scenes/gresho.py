@@ -4,6 +4,8 @@ should keep the shear viscosity small). Setup as Springel (2010), sect. 8.1."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from lagrange2c.front.builder import SpecBuilder
@@ -52,13 +54,23 @@ def plot(snap, path, valid=True):
               profile=(r, U.speed(snap["v"]), rl, G.v_phi(rl) if valid else None, "v_phi"))
 
 
-SCENES = [Scene(name="gresho", description="Gresho-Chan vortex (rho 1, gamma 5/3), stationary",
+# The viscosity of "gresho_classic" (issue 20, first part): the Morris-Monaghan switch
+# (alpha in [0.05, 1]) on velocities reconstructed to the pair midpoint (Rosswog 2020).
+# "gresho" (issue 20): constant alpha 1 scaled by Balsara's (1995) shear limiter
+# |div v| / (|div v| + |curl v| + eps c/h), from the reconstruction's linearly exact
+# velocity gradient: ~0 in the vortex's shear (|curl v| = 10), ~1 where the lattice noise
+# compresses, so the noise is still damped (with the switch as well, alpha decays to 0.05
+# and the limiter then removes the rest: the noise grows, t = 1 gets worse). Speed L1,
+# t = 0.25, n = 12 / 16 / 24: 0.0734 / 0.0575 / 0.0518 against 0.104 / 0.0726 / 0.0558;
+# t = 1, n = 16 / 24: 0.135 / 0.093 against 0.150 / 0.101 (docs/scenes.md).
+CLASSIC = {"viscosity": {"alpha": 1.0, "beta": 2.0, "reconstruction": "limited_linear"},
+           "switch": {"kind": "morris_monaghan", "alpha_min": 0.05, "alpha_max": 1.0}}
+SCHEME = {"viscosity": {**CLASSIC["viscosity"], "shear_limiter": "balsara"}}
+
+_GRESHO = Scene(name="gresho", description="Gresho-Chan vortex (rho 1, gamma 5/3), stationary",
                 model=MODEL, t_end=1.0, initial=initial, default_n=32, dimension=2,
-                # reconstructed viscosity (Rosswog 2020): speed L1 at n = 32, t = 1 9.27e-2
-                # against 1.21e-1 without (issue 20)
-                dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0,
-                                           "reconstruction": "limited_linear"},
-                             "switch": {"kind": "morris_monaghan", "alpha_min": 0.05,
-                                        "alpha_max": 1.0}},
-                exact=exact, plot=plot, particles="particles per side (n^2 in all)",
-                min_particles=8)]
+                dissipation=SCHEME, exact=exact, plot=plot,
+                particles="particles per side (n^2 in all)", min_particles=8)
+SCENES = [_GRESHO, replace(_GRESHO, name="gresho_classic", dissipation=CLASSIC,
+                           description="Gresho-Chan vortex with the viscosity before the "
+                                       "Balsara limiter (issue 20): switch and reconstruction")]
