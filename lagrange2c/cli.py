@@ -270,7 +270,8 @@ def cmd_scenes(args):
 def cmd_report(args):
     from lagrange2c.studies.report import run_report
 
-    path = run_report(args.out, quick=args.quick, peer_root=args.peer_root)
+    path = run_report(args.out, quick=args.quick, peer_root=args.peer_root,
+                      peer_json=args.peer_json)
     print(f"report: {path}")
     return 0
 
@@ -484,6 +485,9 @@ def parser(scene_help=False):
     s.add_argument("--peer-root", default=".", metavar="CHECKOUT",
                    help="a lagrange2c checkout with benchmarks/.venv-pysph for the PySPH curves "
                         "(default: the current directory; absent: the curves are skipped)")
+    s.add_argument("--peer-json", metavar="FILE",
+                   help="PySPH's runs (default: CHECKOUT/benchmarks/results/peer_report.json, "
+                        "made by benchmarks/pysph/peer_report.py)")
     s.set_defaults(func=cmd_report)
 
     s = _command(sub, "stability", "run the battery of stiff and extreme cases",

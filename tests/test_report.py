@@ -7,7 +7,8 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from lagrange2c.studies.report import fit_order, run_report  # noqa: E402
+from lagrange2c.studies import report_compare as RC  # noqa: E402
+from lagrange2c.studies.report import PeerJSONError, fit_order, run_report  # noqa: E402
 from lagrange2c.studies.stability import COLUMNS, run_battery  # noqa: E402
 
 
@@ -26,16 +27,86 @@ def test_fit_order():
     assert fit_order([0.1, 0.05, 0.025], [1e-2, 2.5e-3, 6.25e-4]) == pytest.approx(2.0)
 
 
+def test_loglog_interpolation_is_exact_on_a_power_law_and_bounds_outside_it():
+    xs = [1.0, 10.0, 100.0]
+    ys = [x**-0.5 for x in xs]
+    y, op = RC.loglog_at(xs, ys, 3.7)
+    assert op == "" and y == pytest.approx(3.7**-0.5, rel=1e-12)
+    # a kink: each segment its own power law (linear interpolation would give 0.1 at x = 5.5)
+    y, _ = RC.loglog_at([1.0, 10.0], [1.0, 0.01], 10**0.5)
+    assert y == pytest.approx(0.1, rel=1e-12)
+    assert RC.loglog_at(xs, ys, 0.5) == (1.0, "≥")  # no extrapolation: the cheapest run bounds it
+    assert RC.loglog_at(xs, ys, 1e3) == (pytest.approx(0.1), "≤")
+
+
+def _row(code, scheme, n, err, wall, cold=False):
+    return {"code": code, "scene": "sound_wave_1d", "scheme": scheme, "n": n, "t_end": 1.0,
+            "steps": 10, "cold": cold, "errors": {"rho": err},
+            "seconds": {"start_up": 0.0, "compile": 0.0, "integration": wall}}
+
+
+def test_equal_wall_and_equal_error_ratios_on_synthetic_curves_with_known_answers():
+    # ours: e = 1e-2 / w on w = 1, 2, 4, 8; PySPH: e = 2e-2 / w on w = 1, 10, 100 (twice ours)
+    ours = [_row("lagrange2c", "us", n, 1e-2 / w, w) for n, w in ((8, 1.0), (16, 2.0), (32, 4.0),
+                                                                   (64, 8.0))]
+    peers = [_row("pysph", "p", n, 2e-2 / w, w) for n, w in ((8, 1.0), (16, 10.0), (32, 100.0))]
+    cmp = RC.compare(ours, peers, ("rho",))
+    wall = {r["n"]: r for r in cmp["equal_wall"] if r["cost"] == "integration"}
+    assert wall[16]["ratio"] == pytest.approx(0.5) and wall[16]["ratio_op"] == ""
+    eq_n = {r["n"]: r["ratio"] for r in cmp["equal_n"]}
+    assert eq_n == pytest.approx({8: 0.5, 16: (1e-2 / 2) / (2e-2 / 10), 32: (1e-2 / 4) / 2e-4})
+    err = {r["n"]: r for r in cmp["equal_error"] if r["cost"] == "integration"}
+    # PySPH n=16 reaches 2e-3 in 10 s; we reach 2e-3 at w = 5 s: half the time
+    assert err[16]["ratio"] == pytest.approx(0.5) and err[16]["ratio_op"] == ""
+    # PySPH n=32 (2e-4) is below our finest error: only a bound, our finest 8 s / 100 s
+    assert err[32]["ratio_op"] == "≥" and err[32]["ratio"] == pytest.approx(0.08)
+    assert "lower at rho n=8" in RC.verdict("sound_wave_1d", cmp)
+
+
+def test_a_better_peer_gives_ratios_above_one_and_a_losing_verdict():
+    ours = [_row("lagrange2c", "us", n, 1e-2 / n, 1.0 * n) for n in (8, 16, 32)]
+    peers = [_row("pysph", "p", n, 1e-3 / n, 1.0 * n) for n in (8, 16, 32)]
+    cmp = RC.compare(ours, peers, ("rho",))
+    assert all(r["ratio"] == pytest.approx(10.0) for r in cmp["equal_n"])
+    assert all(r["ratio"] > 1 for r in cmp["equal_wall"])
+    text = RC.verdict("sound_wave_1d", cmp)
+    assert "lower at nowhere" in text and "higher at rho n=8, rho n=16, rho n=32" in text
+
+
+def test_a_peer_json_without_the_wall_split_is_refused(tmp_path):
+    bad = tmp_path / "peer.json"
+    row = _row("pysph", "p", 32, 1e-3, 1.0)
+    del row["seconds"]["compile"]
+    bad.write_text(json.dumps({"pysph_version": "x", "rows": [row]}))
+    with pytest.raises(PeerJSONError, match="not a peer_report.json"):
+        run_report(str(tmp_path / "out"), tiny=True, peer=True, peer_json=str(bad))
+    with pytest.raises(PeerJSONError, match="no such file"):
+        run_report(str(tmp_path / "out"), tiny=True, peer=True, peer_json=str(tmp_path / "none"))
+    assert not (tmp_path / "out").exists()  # refused before anything was written
+
+
 def test_report_tiny(tmp_path):
-    path = run_report(str(tmp_path), quick=True, tiny=True)
+    # a synthetic PySPH curve for the tiny sweep's sound_wave_1d n = 32, 64
+    peer = tmp_path / "peer.json"
+    rows = [dict(_row("pysph", "fixed_h", n, e, w), particles=n)
+            for n, e, w in ((32, 2e-6, 1.0), (64, 1e-7, 3.0))]
+    peer.write_text(json.dumps({"pysph_version": "test", "machine": "m", "command": "c",
+                                "rows": rows, "failures": []}))
+    path = run_report(str(tmp_path), quick=True, tiny=True, peer=True, peer_json=str(peer))
     assert path == tmp_path / "report.md" and path.exists()
     for name in ("results.json", "work_precision_sound_wave_1d.png",
                  "convergence_sound_wave_1d.png", "energy_vs_dt.png"):
         assert (tmp_path / name).stat().st_size > 0, name
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["runs"] and all(math.isfinite(v) for r in res["runs"] for v in _numbers(r))
-    order = res["convergence_orders"]["sound_wave_1d / quintic h=dx"]
+    order = res["convergence_orders"]["sound_wave_1d / quintic h=dx (default)"]
     assert order > 1.5
+    text = path.read_text()
+    assert "Against PySPH test" in text and "(tiny sweep)" in text
+    mine = {r["n"]: r["norms"]["rho"] for r in res["runs"] if r.get("norms")}
+    eq_n = {r["n"]: r["ratio"] for r in res["comparison"]["sound_wave_1d"]["equal_n"]}
+    assert eq_n == pytest.approx({32: mine[32] / 2e-6, 64: mine[64] / 1e-7})
+    assert (tmp_path / "peer_sound_wave_1d.png").stat().st_size > 0
     assert res["energy_vs_dt"]["fitted_order"] > 1.5
     assert "lagrange2c report" in path.read_text() or "run_report" in path.read_text()
 

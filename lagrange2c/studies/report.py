@@ -26,16 +26,19 @@ from pathlib import Path
 
 import numpy as np
 
+from lagrange2c.errors import SpecError
 from lagrange2c.fileio import write_text
 from lagrange2c.simulate.driver import run_scene
 from lagrange2c.simulate.scenes import _util as U
 from lagrange2c.simulate.scenes import get
 from lagrange2c.simulate.scenes import sound_wave as SW
+from lagrange2c.studies import report_compare as RC
+from lagrange2c.studies.peer import COMPARE, our_norms, t_end_of
 
-# The PySPH runs need a checkout (benchmarks/pysph and its venv), not the installed package:
-# the report looks for them under --peer-root, by default the current directory.
-PEER = Path("benchmarks") / "pysph" / "report_peer.py"
-PEER_PYTHON = Path("benchmarks") / ".venv-pysph" / "bin" / "python"
+# PySPH's runs are measured once by benchmarks/pysph/peer_report.py (in its venv) and
+# committed; the report reads them from --peer-json, by default this file of --peer-root.
+PEER_JSON = Path("benchmarks") / "results" / "peer_report.json"
+DEFAULT_SW1 = "quintic h=dx (default)"
 
 
 def log(msg):
@@ -116,11 +119,10 @@ def plan(mode):
         P.append((f"sound_wave_{d}d", label, lambda: sound_wave_variant(d, k, **kw), ns, None,
                   "rho_l1", lambda n: 1.0 / n))
 
+    n1 = COMPARE["sound_wave_1d"].ns[mode]
+    sw(1, DEFAULT_SW1, n1, kernel="quintic_spline", q=1.0)
     if tiny:
-        sw(1, "quintic h=dx", [32, 64], kernel="quintic_spline", q=1.0)
         return P
-    n1 = [32, 64, 128] if quick else [32, 64, 128, 256, 512]
-    sw(1, "quintic h=dx", n1, kernel="quintic_spline", q=1.0)
     sw(1, "cubic h=dx", n1, kernel="cubic_spline", q=1.0)
     sw(1, "quintic adaptive eta=1.0", n1, kernel="quintic_spline", eta=1.0)
     if not quick:
@@ -128,7 +130,7 @@ def plan(mode):
         sw(1, "wendland_c2 h=1.5dx", n1, kernel="wendland_c2", q=1.5)
         sw(1, "wendland_c4 h=1.5dx", n1, kernel="wendland_c4", q=1.5)
         sw(1, "wendland_c6 h=1.6dx", n1, kernel="wendland_c6", q=1.6)
-    n2 = [12, 16, 24] if quick else [16, 24, 32, 48]
+    n2 = COMPARE["sound_wave_2d"].ns[mode]
     sw(2, "wendland_c4 h=1.3dx (default)", n2, kernel="wendland_c4", q=1.3)
     sw(2, "quintic h=dx", n2, kernel="quintic_spline", q=1.0)
     if not quick:
@@ -145,7 +147,7 @@ def plan(mode):
                 build = (lambda sc=sc, k=k: adaptive_variant(sc, k, ETA[k]))  # noqa: E731
             P.append((name, label, build, ns, t_end, key, dx))
 
-    n_sod = [50, 100, 200] if quick else [50, 100, 200, 400, 800]
+    n_sod = COMPARE["sod"].ns[mode]
     # the default (Wendland C4, issue 20), the other kernels with its dissipation, and the
     # scheme before issue 20 (benchmarks/results/sod_accuracy.md has every norm and PySPH's
     # TSPH, ADKE and MAGMA2 at equal n)
@@ -154,10 +156,10 @@ def plan(mode):
     P.append(("sod", "sod_classic: quintic eta=1.2, alpha 1 (before issue 20)",
               lambda: get("sod_classic"), n_sod, None, "rho_l1_window", lambda n: 0.5 / n))
     ad("gresho", ["quintic_spline", "cubic_spline"] + ([] if quick else ["wendland_c4"]),
-       [12, 16, 24] if quick else [16, 24, 32, 48], 0.25 if quick else 1.0, "speed_l1",
+       COMPARE["gresho"].ns[mode], t_end_of("gresho", mode), "speed_l1",
        lambda n: 1.0 / n)
     ad("sedov_2d", ["wendland_c4", "cubic_spline"] + ([] if quick else ["quintic_spline"]),
-       [16, 24, 32] if quick else [24, 32, 48, 64], 0.05 if quick else 0.1, "rho_l1",
+       COMPARE["sedov_2d"].ns[mode], t_end_of("sedov_2d", mode), "rho_l1",
        lambda n: 1.0 / n)
     return P
 
@@ -177,22 +179,42 @@ def fit_order(dx, err):
     return float(np.polyfit(np.log(dx[ok]), np.log(err[ok]), 1)[0])
 
 
-def sweep(mode):
-    rows = []
+def start_up_seconds():
+    """Interpreter start and the imports a `lagrange2c run` needs, timed in a fresh process
+    (the report's runs share one process, so each would otherwise show none)."""
+    t0 = time.perf_counter()
+    subprocess.run([sys.executable, "-c", "import lagrange2c.cli, lagrange2c.simulate.driver"],
+                   check=True, env=dict(os.environ, OMP_NUM_THREADS="1"))
+    return time.perf_counter() - t0
+
+
+def sweep(mode, start_up=0.0):
+    rows, seen = [], set()
     for scene_name, label, build, ns, t_end, key, dx in plan(mode):
         scene = build()
         for n in ns:
+            t0 = time.perf_counter()
             s = run_scene(scene, n=n, write_files=False, threads=1, progress=False, t_end=t_end)
+            total = time.perf_counter() - t0
             err = _error_of(s, key)
-            row = {"scene": scene_name, "scheme": label, "n": n, "particles": s["n"],
+            default = "(default)" in label
+            row = {"code": "lagrange2c", "scene": scene_name, "scheme": label, "n": n,
+                   "particles": s["n"], "default": default,
                    "dx": dx(n), "t_end": s["t_end"], "steps": s["steps"],
                    "wall_seconds": s["wall_seconds"], "error_key": key, "error": err,
                    "errors": s["errors"], "diagnostics": {k: v for k, v in
                                                           s.get("diagnostics", {}).items()
                                                           if np.isscalar(v)},
+                   # first run of a scheme: its C may come from an empty cache
+                   "cold": (scene_name, label) not in seen,
+                   "seconds": {"start_up": start_up, "compile": total - s["wall_seconds"],
+                               "integration": s["wall_seconds"]},
                    "energy_rel_error": s["energy_rel_error"],
                    "momentum_abs_error": s["momentum_abs_error"],
                    "failed": s.get("failed")}
+            seen.add((scene_name, label))
+            if default and scene_name in COMPARE and not s.get("failed"):
+                row["norms"] = our_norms(scene_name, s)
             rows.append(row)
             log(f"{scene_name:14s} {label:34s} n={n:<4d} N={s['n']:<6d} steps={s['steps']:<5d} "
                 f"{key}={err:.3g}  {s['wall_seconds']:.3g} s"
@@ -228,30 +250,27 @@ def energy_vs_dt(mode):
             "rows": rows, "fitted_order": order}
 
 
-def run_peer(mode, root):
-    """PySPH runs via root/benchmarks/pysph/report_peer.py in its venv; None + note if absent."""
-    root = Path(root).resolve()
-    python, script = root / PEER_PYTHON, root / PEER
-    if not (python.exists() and script.exists()):
-        return None, f"PySPH venv {python.parent.parent} or {script} not found (in a checkout, " \
-                     "make it with benchmarks/pysph/setup_pysph.sh): PySPH curves skipped"
-    quick = mode == "quick"
-    cmd = [str(python), str(script), "--sound", *map(str, [32, 64, 128] if quick else
-                                                        [32, 64, 128, 256, 512]),
-           "--sound-kernels", "quintic_spline", "cubic_spline",
-           "--sod", *map(str, [50, 100, 200] if quick else [50, 100, 200, 400]),
-           # the 2D scenes at the resolutions and end times of plan(mode)
-           "--gresho", *map(str, [12, 16, 24] if quick else [16, 24, 32, 48]),
-           "--gresho-t-end", str(0.25 if quick else 1.0),
-           "--sedov", *map(str, [16, 24, 32] if quick else [24, 32, 48, 64]),
-           "--sedov-t-end", str(0.05 if quick else 0.1)]
-    log("PySPH: " + " ".join(cmd[1:]))
-    env = dict(os.environ, OMP_NUM_THREADS="1")
-    p = subprocess.run(cmd, stdout=subprocess.PIPE, stderr=None, text=True, env=env,
-                       cwd=str(root))
-    if p.returncode != 0:
-        return None, f"report_peer.py failed (exit {p.returncode}): PySPH curves skipped"
-    return json.loads(p.stdout.strip().splitlines()[-1]), None
+class PeerJSONError(SpecError):
+    """The peer JSON is unreadable or lacks the fields the report needs."""
+
+
+def load_peer(path):
+    """The committed PySPH runs (benchmarks/pysph/peer_report.py), or (None, why)."""
+    path = Path(path)
+    if not path.exists():
+        return None, f"{path} not found (make it with benchmarks/pysph/peer_report.py): " \
+                     "PySPH comparison skipped"
+    try:
+        doc = json.loads(path.read_text())
+        for r in doc["rows"]:
+            if not ({"scene", "scheme", "n", "t_end", "steps", "errors"} <= set(r)
+                    and {"start_up", "compile", "integration"} <= set(r["seconds"])):
+                raise KeyError(f"row {r.get('scene')}/{r.get('scheme')}/{r.get('n')}")
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        raise PeerJSONError(f"{path}: not a peer_report.json ({e})") from None
+    for r in doc["rows"]:
+        r.setdefault("code", "pysph")
+    return doc, None
 
 
 # ---------------------------------------------------------------------------- figures
@@ -271,33 +290,75 @@ def _curves(rows):
     return out
 
 
-def _peer_curves(peer):
-    """{scene: {label: [(dx, err, wall)]}} from the PySPH output."""
-    out = {}
+DX = {"sod": lambda n: 0.5 / n}
+
+
+def peer_rows(peer, mode):
+    """The PySPH rows at this mode's resolutions and end times."""
     if not peer:
-        return out
-    for r in peer.get("sound_wave_1d", []):
-        out.setdefault("sound_wave_1d", {}).setdefault(
-            f"PySPH {r['kernel'].split('_')[0]} h=dx", []).append(
-            (1.0 / r["n"], r["errors"]["rho_l1"], r["wall_seconds"], r["n"]))
-    for r in peer.get("sod", []):
-        out.setdefault("sod", {}).setdefault("PySPH ADKE (Gaussian, example)", []).append(
-            (0.5 / r["n"], r["errors"]["rho_l1_window"], r["wall_seconds"], r["n"]))
-    for r in peer.get("gresho", []):
-        out.setdefault("gresho", {}).setdefault("PySPH MPM GasDScheme (Gaussian)", []).append(
-            (1.0 / r["n"], r["errors"]["speed_l1"], r["wall_seconds"], r["n"]))
-    for r in peer.get("sedov_2d", []):
-        out.setdefault("sedov_2d", {}).setdefault("PySPH MPM (Gaussian, sedov example)",
-                                                  []).append(
-            (1.0 / r["n"], r["errors"]["rho_l1"], r["wall_seconds"], r["n"]))
+        return []
+    return [r for r in peer["rows"] if r["scene"] in COMPARE
+            and r["n"] in COMPARE[r["scene"]].ns[mode]
+            and abs(r["t_end"] - t_end_of(r["scene"], mode)) < 1e-6]
+
+
+def ours_default(rows):
+    """Our default scheme's rows per scene, in the common row format (errors = the norms)."""
+    return [dict(r, errors=r["norms"]) for r in rows if r.get("norms")]
+
+
+def _peer_curves(prows):
+    """{scene: {label: [(dx, err of the scene's first norm, integration wall, n)]}}."""
+    out = {}
+    for r in sorted(prows, key=lambda r: r["n"]):
+        norm = COMPARE[r["scene"]].norms[0]
+        dx = DX.get(r["scene"], lambda n: 1.0 / n)(r["n"])
+        out.setdefault(r["scene"], {}).setdefault(f"PySPH {r['scheme']}", []).append(
+            (dx, r["errors"][norm], r["seconds"]["integration"], r["n"]))
     return out
 
 
-def figures(out, rows, energy, peer):
+def peer_figures(out, ours, prows):
+    """peer_<scene>.png: work-precision of our default and every PySPH scheme, a column
+    per norm, rows: integration wall time and end-to-end (warm) wall time."""
+    plt = _plt()
+    files = []
+    wc = RC.compile_charges(ours + prows)
+    for scene, c in COMPARE.items():
+        mine = [r for r in ours if r["scene"] == scene]
+        theirs = [r for r in prows if r["scene"] == scene]
+        if not mine or not theirs:
+            continue
+        fig, axes = plt.subplots(2, len(c.norms), figsize=(4.8 * len(c.norms), 7.2),
+                                 squeeze=False)
+        for j, norm in enumerate(c.norms):
+            for i, kind in enumerate(RC.COSTS):
+                ax = axes[i][j]
+                for (sc, code, scheme), rs in RC.curves(mine + theirs).items():
+                    if sc != scene:
+                        continue
+                    xs, ys = RC._points(rs, norm, kind, wc)
+                    ax.loglog(xs, ys, "o-" if code == "lagrange2c" else "s--",
+                              label=f"{code} {scheme}", lw=2.2 if code == "lagrange2c" else 1)
+                ax.set_xlabel("integration wall [s]" if kind == "integration"
+                              else "end-to-end wall, warm [s]")
+                ax.set_ylabel(f"L1 {norm}")
+                ax.grid(True, which="both", alpha=0.3)
+                ax.set_title(f"{scene}: {norm}", fontsize=9)
+        axes[0][0].legend(fontsize=6)
+        fig.tight_layout()
+        name = f"peer_{scene}.png"
+        fig.savefig(out / name, dpi=80)
+        plt.close(fig)
+        files.append(name)
+    return files
+
+
+def figures(out, rows, energy, prows):
     plt = _plt()
     files = []
     curves = _curves(rows)
-    pc = _peer_curves(peer)
+    pc = _peer_curves(prows)
     for scene in dict.fromkeys(r["scene"] for r in rows):
         key = next(r["error_key"] for r in rows if r["scene"] == scene)
         for kind in ("work_precision", "convergence"):
@@ -355,7 +416,7 @@ def _g(x, fmt=".3g"):
     return "–" if x is None or (isinstance(x, float) and not math.isfinite(x)) else format(x, fmt)
 
 
-def write_markdown(out, mode, rows, energy, peer, note, files, wall_total):
+def write_markdown(out, mode, rows, energy, peer, prows, note, files, wall_total):
     cmd = {"quick": "lagrange2c report --quick --out " + str(out),
            "full": "lagrange2c report --out " + str(out)}.get(mode, f"run_report({str(out)!r}, tiny)")
     L = [f"# Error against run time ({mode} sweep)", "",
@@ -376,36 +437,7 @@ def write_markdown(out, mode, rows, energy, peer, note, files, wall_total):
     if note:
         L += [f"**PySPH:** {note}", ""]
     elif peer:
-        L += [f"**PySPH {peer['pysph_version']}** (`benchmarks/pysph/report_peer.py`, run in "
-              "`benchmarks/.venv-pysph`): sound wave with the same summation-density + "
-              "pressure-gradient equations as `bench_pysph.py`, CubicSpline/QuinticSpline h = dx, "
-              "periodic DomainManager, LeapFrogIntegrator (DKD) at fixed dt = 0.3 h/c; Sod with "
-              "PySPH's own `sod_shocktube` example, default scheme **ADKE** (Gaussian kernel, "
-              "hdx 1.2, α 1, β 1, k 0.3, ε 0.5, g1 0.2, g2 0.4, constant mass, mirrored walls at "
-              "±0.5, PEC integrator, fixed dt 1e-4), t = 0.2, errors over |x| ≤ 0.4 against the "
-              "same exact Riemann solution. PySPH's Sod wall time is the whole `app.run()` "
-              "(2000 fixed steps, Python-driven), so it mostly measures per-step overhead.", "",
-              "**PySPH, 2D scenes** (same initial lattices, periodic boxes and error "
-              "definitions as lagrange2c's scenes; wall time = `solver.solve()` only, compile "
-              "excluded). *Sedov* (`sedov_2d`): PySPH's own example "
-              "`pysph.examples.gas_dynamics.sedov` (`SedovPointExplosion`), its default scheme "
-              "**mpm** = `GasDScheme` (Monaghan–Price–Morris: density–h iteration with "
-              "kernel_factor 1.2, alpha1 10, alpha2 1, beta 2, update_alpha1/2 on), Gaussian "
-              "kernel, PECIntegrator, fixed dt 1e-4 (the example's), t_final as the report. "
-              "Changed from the example: its fixed ndspmhd 104² particle file is replaced by "
-              "lagrange2c's setup (lattice x = −0.5 + i dx, n even, m = ρ0 dx², E = 1 spread "
-              "with lagrange2c's Wendland C4 weights W(r, h0) of the lattice h, ambient P = 1e-6), "
-              "the example's free edges by the periodic box [−0.5, 0.5)² (ghosts' p and c_s "
-              "updated: has_ghosts on). Error: mean |ρ − exact| over all particles, exact from "
-              "`lagrange2c.simulate.exact.sedov.profile` (E 1, ρ0 1, γ 5/3). *Gresho*: PySPH 1.0b2 ships "
-              "no Gresho–Chan example, so the PySPH run is a small app with PySPH's `GasDScheme` "
-              "configured as its `kelvin_helmholtz_instability` example's **mpm** choice (the "
-              "periodic 2D gas example there): kernel_factor 1.2, alpha1 1, alpha2 0.1, beta 2, "
-              "update_alpha1/2 on (Morris–Monaghan-type switches), Gaussian kernel, "
-              "PECIntegrator, adaptive dt (CFL, from 1e-3); setup = lagrange2c's (periodic "
-              "[0,1)², cell-centred n×n lattice, ρ 1, γ 5/3, v_φ and P from "
-              "`lagrange2c.simulate.exact.gresho`, m = dx²). Error: mean |speed − v_φ(r)| over all "
-              "particles.", ""]
+        L += RC.markdown(ours_default(rows), prows, peer, mode)
     L += ["## Summary: fitted convergence order and cost", "",
           "| scene | scheme | resolutions | error at finest | order | wall at finest [s] "
           "| max energy rel. error |",
@@ -415,7 +447,7 @@ def write_markdown(out, mode, rows, energy, peer, note, files, wall_total):
                  f"{_g(rs[-1]['error'])} | "
                  f"{_g(fit_order([r['dx'] for r in rs], [r['error'] for r in rs]), '.2f')} | "
                  f"{_g(rs[-1]['wall_seconds'])} | {_g(max(r['energy_rel_error'] for r in rs))} |")
-    for scene, cs in _peer_curves(peer).items():
+    for scene, cs in _peer_curves(prows).items():
         for label, pts in cs.items():
             L.append(f"| {scene} | {label} | {', '.join(str(p[3]) for p in pts)} | "
                      f"{_g(pts[-1][1])} | {_g(fit_order([p[0] for p in pts], [p[1] for p in pts]), '.2f')} | "
@@ -441,21 +473,6 @@ def write_markdown(out, mode, rows, energy, peer, note, files, wall_total):
         L.append(f"| {r['scene']} | {r['scheme']} | {r['n']} | {r['particles']} | {r['steps']} | "
                  f"{_g(r['error'])} | {_g(r['wall_seconds'])} | {_g(r['energy_rel_error'])} | "
                  f"{r['failed'] or ''} |")
-    if peer:
-        L += ["", "PySPH runs:", "", "| scene | scheme | n | steps | error | wall [s] |",
-              "|---|---|---:|---:|---:|---:|"]
-        for r in peer.get("sound_wave_1d", []):
-            L.append(f"| sound_wave_1d | PySPH {r['kernel']} h=dx | {r['n']} | {r['steps']} | "
-                     f"{_g(r['errors']['rho_l1'])} | {_g(r['wall_seconds'])} |")
-        for r in peer.get("sod", []):
-            L.append(f"| sod | PySPH ADKE | {r['n']} | {r['steps']} | "
-                     f"{_g(r['errors']['rho_l1_window'])} | {_g(r['wall_seconds'])} |")
-        for r in peer.get("gresho", []):
-            L.append(f"| gresho | PySPH GasDScheme mpm | {r['n']} | {r['steps']} | "
-                     f"{_g(r['errors']['speed_l1'])} | {_g(r['wall_seconds'])} |")
-        for r in peer.get("sedov_2d", []):
-            L.append(f"| sedov_2d | PySPH sedov example (mpm) | {r['n']} | {r['steps']} | "
-                     f"{_g(r['errors']['rho_l1'])} | {_g(r['wall_seconds'])} |")
     L.append("")
     path = out / "report.md"
     write_text(path, "\n".join(L))
@@ -472,27 +489,36 @@ def _clean(x):
     return x
 
 
-def run_report(out="lagrange2c-report", quick=False, *, tiny=False, peer=None, peer_root="."):
+def run_report(out="lagrange2c-report", quick=False, *, tiny=False, peer=None, peer_root=".",
+               peer_json=None):
     """Run the sweep (full, quick or tiny) and write out/report.md, figures and
-    results.json. peer: run PySPH (default: yes unless tiny), from the checkout peer_root."""
+    results.json. peer: compare with PySPH (default: yes unless tiny), from peer_json
+    (default: peer_root/benchmarks/results/peer_report.json, made by
+    benchmarks/pysph/peer_report.py)."""
     mode = "tiny" if tiny else ("quick" if quick else "full")
+    doc, note = (None, "not compared (tiny mode)")
+    if peer if peer is not None else not tiny:
+        if peer_json is not None and not Path(peer_json).is_file():
+            raise PeerJSONError(f"--peer-json {peer_json}: no such file")
+        doc, note = load_peer(peer_json or Path(peer_root) / PEER_JSON)  # before any run
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     log(f"{mode} sweep into {out}")
-    rows = sweep(mode)
+    rows = sweep(mode, start_up_seconds())
     energy = energy_vs_dt(mode)
-    peer_res, note = (None, "not run (tiny mode)")
-    if peer if peer is not None else not tiny:
-        peer_res, note = run_peer(mode, peer_root)
-    files = figures(out, rows, energy, peer_res)
+    prows = peer_rows(doc, mode)
+    files = figures(out, rows, energy, prows) + peer_figures(out, ours_default(rows), prows)
     orders = {f"{s} / {lab}": fit_order([r["dx"] for r in rs], [r["error"] for r in rs])
               for (s, lab), rs in _curves(rows).items()}
     results = {"mode": mode, "runs": rows, "convergence_orders": orders,
-               "energy_vs_dt": energy, "pysph": peer_res, "pysph_note": note,
+               "energy_vs_dt": energy, "pysph_rows": prows, "pysph_note": note,
+               "comparison": {sc: RC.compare([r for r in ours_default(rows) if r["scene"] == sc],
+                                             [r for r in prows if r["scene"] == sc],
+                                             COMPARE[sc].norms) for sc in COMPARE},
                "wall_seconds_total": time.perf_counter() - t0}
     write_text(out / "results.json", json.dumps(_clean(results), indent=1, default=float) + "\n")
-    path = write_markdown(out, mode, rows, energy, peer_res, note, files,
+    path = write_markdown(out, mode, rows, energy, doc, prows, note, files,
                           time.perf_counter() - t0)
     log(f"wrote {path}")
     return path

@@ -1,0 +1,144 @@
+#!/usr/bin/env python
+"""PySPH's side of `lagrange2c report`, measured once and committed as JSON.
+
+    python benchmarks/pysph/peer_report.py --mode quick      # ~30 min on 2 busy cores
+    python benchmarks/pysph/peer_report.py --mode quick --scenes gresho --schemes mpm
+
+Run with the project's interpreter (it imports lagrange2c for the initial states and the
+norms); each PySPH run is its own process in benchmarks/.venv-pysph (setup_pysph.sh):
+sod_peer.py for Sod (PySPH's own sod_shocktube example and geometry), peer_run.py for the
+others (lagrange2c's initial particles, the example's scheme, see its docstring).  The
+scenes, resolutions, end times, schemes and norms are lagrange2c.studies.peer.COMPARE,
+the ones the report runs; the norms of the PySPH final states are computed here by
+lagrange2c.studies.peer.snapshot_norms, the function that measures our runs.
+
+Every row: scene, scheme, n, particles, t_end, steps, errors {norm: value} and seconds
+{start_up (process start to setup: interpreter and imports), compile (app.setup(): code
+generation + Cython compile, or the load of ~/.pysph), integration (solver.solve()),
+total}; cold = the first n of each (scene, scheme), run with an empty HOME (so an empty
+~/.pysph), warm after.  Rows are merged into --out by (scene, scheme, n), so a partial
+re-run keeps the others.  `lagrange2c report --peer-json FILE` reads the file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+REPO = HERE.parents[1]
+sys.path.insert(0, str(REPO))
+from lagrange2c.studies.peer import COMPARE, initial_for_peer, snapshot_norms, t_end_of  # noqa: E402
+
+VENV_PYTHON = REPO / "benchmarks" / ".venv-pysph" / "bin" / "python"
+OUT = REPO / "benchmarks" / "results" / "peer_report.json"
+
+
+def _child(argv, env):
+    t0 = time.perf_counter()
+    p = subprocess.run([str(a) for a in argv], env=env, capture_output=True, text=True,
+                       check=False)
+    wall = time.perf_counter() - t0
+    if p.returncode != 0:
+        return None, p.stderr[-1500:]
+    row = json.loads(p.stdout.strip().splitlines()[-1])
+    sec = row["seconds"]
+    sec.pop("imports", None)
+    sec["start_up"] = wall - sec["compile"] - sec["integration"]
+    sec["total"] = wall
+    return row, None
+
+
+def run_one(scene, scheme, n, t_end, env, work):
+    if scene == "sod":
+        row, err = _child([VENV_PYTHON, HERE / "sod_peer.py", scheme, n, t_end], env)
+        if row:
+            row["scene"] = "sod"
+        return row, err
+    ic_path, out_path = work / f"ic_{scene}_{n}.npz", work / f"out_{scene}_{scheme}_{n}.npz"
+    np.savez(ic_path, **initial_for_peer(scene, n))
+    row, err = _child([VENV_PYTHON, HERE / "peer_run.py", scene, scheme, t_end, ic_path, out_path],
+                      env)
+    if row:
+        fin = dict(np.load(out_path))
+        row["errors"] = snapshot_norms(scene, {**fin, "t": float(fin["t"])})
+        row["n"] = n
+    return row, err
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--mode", choices=["quick", "full"], default="quick")
+    ap.add_argument("--scenes", nargs="*", default=list(COMPARE))
+    ap.add_argument("--schemes", nargs="*", help="only these (default: every scheme of COMPARE)")
+    ap.add_argument("--n", type=int, nargs="*", help="only these resolutions")
+    ap.add_argument("--out", type=Path, default=OUT)
+    args = ap.parse_args(argv)
+    if not VENV_PYTHON.exists():
+        print(f"no {VENV_PYTHON}: run benchmarks/pysph/setup_pysph.sh", file=sys.stderr)
+        return 2
+    old = json.loads(args.out.read_text()) if args.out.exists() else {"rows": []}
+    rows = {(r["scene"], r["scheme"], r["n"]): r for r in old["rows"]}
+    failures = {tuple(f["key"]): f for f in old.get("failures", [])}
+    env1 = dict(os.environ, OMP_NUM_THREADS="1")
+    with tempfile.TemporaryDirectory(prefix="peer_report_") as work:
+        for scene in args.scenes:
+            c = COMPARE[scene]
+            ns = [n for n in c.ns[args.mode] if not args.n or n in args.n]
+            t_end = t_end_of(scene, args.mode)
+            for scheme in c.peer_schemes:
+                if args.schemes and scheme not in args.schemes:
+                    continue
+                home = Path(work) / f"home_{scene}_{scheme}"
+                home.mkdir()
+                for k, n in enumerate(ns):
+                    row, err = run_one(scene, scheme, n, t_end, dict(env1, HOME=str(home)),
+                                       Path(work))
+                    key = (scene, scheme, n)
+                    if row is None:
+                        failures[key] = {"key": list(key), "t_end": t_end, "stderr_tail": err}
+                        print(f"# {scene} {scheme} n={n} FAILED:\n{err}", file=sys.stderr, flush=True)
+                        break  # a scheme that fails once is not run at larger n
+                    failures.pop(key, None)
+                    row["cold"] = k == 0
+                    rows[key] = row
+                    s = row["seconds"]
+                    print(f"# {scene:13s} {scheme:8s} n={n:<4d} t={row['t_end']:.4g} "
+                          f"steps={row['steps']:<5d} "
+                          + " ".join(f"{a} {b:.3e}" for a, b in row["errors"].items())
+                          + f"  start-up {s['start_up']:.2f} compile {s['compile']:.2f}"
+                          f"{' (cold)' if k == 0 else ''} integration {s['integration']:.2f} s",
+                          file=sys.stderr, flush=True)
+                    _write(args.out, rows, failures)
+    _write(args.out, rows, failures)
+    return 0
+
+
+_VERSION = []
+
+
+def _write(path, rows, failures):
+    if not _VERSION:
+        p = subprocess.run([str(VENV_PYTHON), "-c", "import pysph; print(pysph.__version__)"],
+                           capture_output=True, text=True, check=False)
+        _VERSION.append(p.stdout.strip() or "unknown")
+    doc = {"pysph_version": _VERSION[0],
+           "machine": f"{platform.machine()} {os.cpu_count()} cores (shared), one thread per run",
+           "command": "python benchmarks/pysph/peer_report.py " + " ".join(sys.argv[1:]),
+           "rows": [rows[k] for k in sorted(rows, key=lambda k: (k[0], k[1], k[2]))],
+           "failures": list(failures.values())}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(doc, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

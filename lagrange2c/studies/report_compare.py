@@ -1,0 +1,270 @@
+"""Our default scheme against every PySPH scheme: at equal n, at equal wall time and at
+equal error, per norm, from the report's runs and the committed peer JSON.
+
+    curves(rows) -> {(scene, code, scheme): [row, ...]}        rows: the common row format
+    compare(ours, peers, norms) -> {"equal_n", "equal_wall", "equal_error"} rows
+    loglog_at(xs, ys, x) -> (y, op)
+
+A row: {code, scene, scheme, n, t_end, steps, errors {norm: e}, seconds {start_up,
+compile, integration}, cold}.  Costs are "integration" (the step loop) and "total" (start-up
++ compile + integration, the compile as `compile_charges` says, so every point is the
+command a user runs with a warm cache).
+
+Equal wall time: the other code's error at this run's wall time, interpolated linearly in
+log error against log wall time between its two neighbouring runs.  Where the wall time is
+outside the other code's runs nothing is extrapolated: assuming the error falls as the
+wall time grows, the nearest end gives a bound (op "≥": the error there is at least this;
+"≤": at most), and the ratio carries the bound.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+
+import numpy as np
+
+COSTS = ("integration", "total")
+
+
+def loglog_at(xs, ys, x):
+    """y at x on the piecewise log-log line through (xs, ys), and op: "" inside the range,
+    "≥" below it (y of the smallest x, a lower bound if y falls with x), "≤" above it.
+    (nan, "") without two finite positive points."""
+    pts = sorted((a, b) for a, b in zip(xs, ys)
+                 if a > 0 and b > 0 and math.isfinite(a) and math.isfinite(b))
+    if len(pts) < 2 or not (x > 0 and math.isfinite(x)):
+        return float("nan"), ""
+    lx = np.log([p[0] for p in pts])
+    ly = np.log([p[1] for p in pts])
+    if x < pts[0][0]:
+        return pts[0][1], "≥"
+    if x > pts[-1][0]:
+        return pts[-1][1], "≤"
+    k = min(int(np.searchsorted(lx, math.log(x), side="right")), len(pts) - 1)
+    k = max(k, 1)
+    f = (math.log(x) - lx[k - 1]) / (lx[k] - lx[k - 1]) if lx[k] != lx[k - 1] else 0.0
+    return float(math.exp(ly[k - 1] + f * (ly[k] - ly[k - 1]))), ""
+
+
+def _flip(op):
+    return {"≥": "≤", "≤": "≥"}.get(op, op)
+
+
+def cost(row, kind, charge):
+    """Wall seconds of a run: "integration", or "total" = start-up + compile + integration
+    with the compile replaced by `charge` (see compile_charges) where one is given."""
+    s = row["seconds"]
+    if kind == "integration":
+        return s["integration"]
+    comp = s["compile"] if charge is None else charge
+    return s["start_up"] + comp + s["integration"]
+
+
+def compile_charges(rows):
+    """{(code, scene, scheme): compile seconds charged to every run end to end}.
+    PySPH: the median compile of its warm runs (its cache makes later processes cheap).
+    lagrange2c: the compile of its first run of the scheme, derivation included, since every
+    `lagrange2c run` is a fresh process that derives the model again (the report's later runs
+    reuse the model in memory and show about none)."""
+    groups = {}
+    for r in rows:
+        groups.setdefault((r["code"], r["scene"], r["scheme"]), []).append(r)
+    out = {}
+    for key, rs in groups.items():
+        if key[0] == "lagrange2c":
+            out[key] = min(rs, key=lambda r: r["n"])["seconds"]["compile"]
+        else:
+            warm = [r["seconds"]["compile"] for r in rs if not r.get("cold")]
+            out[key] = statistics.median(warm) if warm else None
+    return out
+
+
+def curves(rows):
+    out = {}
+    for r in sorted(rows, key=lambda r: r["n"]):
+        out.setdefault((r["scene"], r["code"], r["scheme"]), []).append(r)
+    return out
+
+
+def _points(rs, norm, kind, wc):
+    return ([cost(r, kind, wc.get((r["code"], r["scene"], r["scheme"]))) for r in rs],
+            [r["errors"].get(norm, float("nan")) for r in rs])
+
+
+def compare(ours, peers, norms):
+    """ours: our default scheme's rows of one scene; peers: every PySPH row of that scene.
+    Returns lists of dict rows for the three tables (see the module docstring)."""
+    wc = compile_charges(ours + peers)
+    by_scheme = {}
+    for r in sorted(peers, key=lambda r: r["n"]):
+        by_scheme.setdefault(r["scheme"], []).append(r)
+    eq_n, eq_wall, eq_err = [], [], []
+    for mine in ours:
+        for norm in norms:
+            e = mine["errors"][norm]
+            same = [r for r in peers if r["n"] == mine["n"] and norm in r["errors"]]
+            if same:
+                best = min(same, key=lambda r: r["errors"][norm])
+                eq_n.append({"n": mine["n"], "norm": norm, "ours": e, "peer": best["errors"][norm],
+                             "scheme": best["scheme"], "ratio": e / best["errors"][norm],
+                             "all": {r["scheme"]: r["errors"][norm] for r in same}})
+            for kind in COSTS:
+                w = cost(mine, kind, wc.get(("lagrange2c", mine["scene"], mine["scheme"])))
+                cands = []
+                for scheme, rs in by_scheme.items():
+                    y, op = loglog_at(*_points(rs, norm, kind, wc), w)
+                    if math.isfinite(y):
+                        cands.append((y, op, scheme))
+                if not cands:
+                    continue
+                # the best peer: the lowest error; a bound "≤" beats a value only if lower
+                y, op, scheme = min(cands, key=lambda c: c[0])
+                eq_wall.append({"n": mine["n"], "norm": norm, "cost": kind, "wall": w, "ours": e,
+                                "peer": y, "peer_op": op, "scheme": scheme,
+                                "ratio": e / y, "ratio_op": _flip(op)})
+    for n in sorted({r["n"] for r in peers}):
+        for norm in norms:
+            same = [r for r in peers if r["n"] == n and norm in r["errors"]]
+            if not same:
+                continue
+            best = min(same, key=lambda r: r["errors"][norm])
+            for kind in COSTS:
+                wp = cost(best, kind, wc.get(("pysph", best["scene"], best["scheme"])))
+                walls, errs = _points(ours, norm, kind, wc)
+                w, op = loglog_at(errs, walls, best["errors"][norm])
+                if not math.isfinite(w):
+                    continue
+                eq_err.append({"n": n, "norm": norm, "cost": kind, "peer": best["errors"][norm],
+                               "scheme": best["scheme"], "peer_wall": wp, "our_wall": w,
+                               "our_op": op, "ratio": w / wp, "ratio_op": op})
+    return {"equal_n": eq_n, "equal_wall": eq_wall, "equal_error": eq_err}
+
+
+def verdict(scene, cmp):
+    """One sentence: where our default scheme is lower (wins) and where higher (loses)."""
+    def split(rows, key):
+        win = [r for r in rows if r["ratio"] < 1 and r.get("ratio_op", "") != "≥"]
+        lose = [r for r in rows if r["ratio"] > 1 and r.get("ratio_op", "") != "≤"]
+        return (", ".join(f"{r['norm']} n={r['n']}" for r in win) or "nowhere",
+                ", ".join(f"{r['norm']} n={r['n']}" for r in lose) or "nowhere", key)
+
+    a = split(cmp["equal_n"], "n")
+    b = split([r for r in cmp["equal_error"] if r["cost"] == "total"], "e")
+    return (f"**{scene}**: at equal n our error is lower at {a[0]} and higher at {a[1]}; at the "
+            f"best peer's error (end to end, warm) we take less wall time at {b[0]} and more at "
+            f"{b[1]} (bounds only where they decide).")
+
+
+# ---------------------------------------------------------------------------- markdown
+SCHEMES_TEXT = {
+    "sod": "PySPH's own `sod_shocktube` example and geometry ([-0.5, 0.5], mirror walls, "
+           "n in [-0.5, 0), dx_r = 8 dx_l, hdx 1.2, fixed dt 1e-4), each scheme as the example "
+           "configures it; ours: the periodic [-1, 1) tube with a mirrored second interface.",
+    "gresho": "PySPH ships no Gresho example: the schemes of its periodic 2D gas example "
+              "`kelvin_helmholtz_instability` with its constants and steps (mpm adaptive dt; "
+              "tsph, gsph fixed dt 1e-3), periodic ghosts, on our initial lattice.",
+    "sedov_2d": "the schemes of PySPH's `sedov` example (fixed dt 1e-4) on our initial glass "
+                "and energy deposit, in the periodic box [-0.5, 0.5)^2 (the example's free "
+                "edges replaced).",
+    "sound_wave_1d": "`fixed_h`: the fixed-h equations we derive for this scene (summation "
+                     "density, P = K rho^gamma, symmetric pressure gradient) written as PySPH "
+                     "Equations, the same kernel, h and lattice, DKD leapfrog at dt = 0.3 h/c_s.",
+    "sound_wave_2d": "`fixed_h` as in 1D (Wendland C4, h = 1.3 dx, our lattice).",
+}
+
+
+def _r(x, op=""):
+    if x is None or not math.isfinite(x):
+        return "–"
+    return f"{op}{x:.3g}"
+
+
+def _cell(rows, scene, norm, n, cost_kind=None, key="ratio"):
+    for r in rows:
+        if r["n"] == n and r["norm"] == norm and (cost_kind is None or r["cost"] == cost_kind):
+            return f"{_r(r[key], r.get('ratio_op', ''))} ({r['scheme']})"
+    return "–"
+
+
+def markdown(ours, prows, peer, mode):
+    """The report's PySPH section: a summary of ratios and, per scene, the verdict, the
+    equal-n table with every scheme, and every run with its wall time split."""
+    from lagrange2c.studies.peer import COMPARE, t_end_of
+
+    L = [f"## Against PySPH {peer['pysph_version']}: every scheme it ships that runs the scene",
+         "",
+         f"PySPH's runs: `{peer['command']}` (`benchmarks/results/peer_report.json`, "
+         f"{peer['machine']}; each run its own process, measured at another time than ours on "
+         "the same shared machine, so compare wall times as factors, not to 10 %). Ours: this "
+         "report's default scheme of each scene. Errors of both codes' final states are "
+         "computed by the same function (`lagrange2c.studies.peer.snapshot_norms`; Sod: the "
+         "same exact Riemann solver and window). Seconds: start-up = interpreter and imports "
+         "(ours: measured once in a fresh process, added to every run), compile = ours: "
+         "derivation, C emission and compile or cache load / PySPH: `app.setup()` (code "
+         "generation and Cython compile, or its cache), integration = the step loop; cold = "
+         "the first n of a scheme (PySPH: an empty ~/.pysph; ours: the first run of the "
+         "scheme in this report, its C possibly cached by an earlier one). End to end = "
+         "start-up + compile + integration, the compile charged as a user's warm command "
+         "pays it: PySPH's median warm compile; ours the first run's compile of the scheme "
+         "(derivation included, charged to every n, since each `lagrange2c run` derives "
+         "again; the report's later runs reuse the model in memory).", "",
+         "**Ratios** are ours / best PySPH scheme (below 1: ours is better). *Equal n*: the "
+         "lowest PySPH error of any scheme at that n. *Equal wall*: each PySPH scheme's error at "
+         "our run's wall time, interpolated linearly in log error against log wall time between "
+         "its two neighbouring runs, the lowest of them; where our wall time lies outside a "
+         "scheme's runs nothing is extrapolated: assuming its error falls with wall time, its "
+         "cheapest (or dearest) run bounds it, and the ratio is shown as ≤ (or ≥) that bound. "
+         "*Wall at equal error*: our wall time to reach the best PySPH error at that n, "
+         "interpolated the same way on our curve, over that PySPH run's wall time (≥: we do not "
+         "reach that error within our runs; ≤: our coarsest run is already below it).", "",
+         "### Summary", "",
+         "| scene | norm | n | equal n | equal wall: integration | equal wall: end to end | "
+         "wall at equal error: integration | wall at equal error: end to end |",
+         "|---|---|---:|---|---|---|---|---|"]
+    cmps, verdicts = {}, []
+    for scene, c in COMPARE.items():
+        mine = [r for r in ours if r["scene"] == scene]
+        theirs = [r for r in prows if r["scene"] == scene]
+        if not mine or not theirs:
+            continue
+        cmp = cmps[scene] = compare(mine, theirs, c.norms)
+        verdicts.append(verdict(scene, cmp))
+        for norm in c.norms:
+            for n in c.ns[mode]:
+                L.append(f"| {scene} | {norm} | {n} | {_cell(cmp['equal_n'], scene, norm, n)} | "
+                         + " | ".join(_cell(cmp[t], scene, norm, n, k)
+                                      for t in ("equal_wall", "equal_error") for k in COSTS)
+                         + " |")
+    if not cmps:
+        return L + ["", "No scene has both our runs and PySPH's at this mode's resolutions.", ""]
+    L += ["", "### Where we win and where we lose", ""] + [f"- {v}" for v in verdicts]
+    for scene, cmp in cmps.items():
+        c = COMPARE[scene]
+        schemes = sorted({r["scheme"] for r in prows if r["scene"] == scene})
+        L += ["", f"### {scene} (t_end {t_end_of(scene, mode):g}; {c.what})", "",
+              f"PySPH: {SCHEMES_TEXT[scene]}", "",
+              "| n | norm | lagrange2c | " + " | ".join(f"PySPH {s}" for s in schemes)
+              + " | ours / best |", "|---:|---|---:|" + "---:|" * len(schemes) + "---:|"]
+        for r in cmp["equal_n"]:
+            L.append(f"| {r['n']} | {r['norm']} | {r['ours']:.3e} | "
+                     + " | ".join(f"{r['all'][s]:.3e}" if s in r["all"] else "–" for s in schemes)
+                     + f" | {r['ratio']:.2f} |")
+        L += ["", "| code | scheme | n | particles | t_end | steps | start-up s | compile s | "
+              "integration s | end to end s |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        allr = [r for r in ours if r["scene"] == scene] + [r for r in prows if r["scene"] == scene]
+        wc = compile_charges(allr)
+        for r in sorted(allr, key=lambda r: (r["code"] != "lagrange2c", r["scheme"], r["n"])):
+            s = r["seconds"]
+            L.append(f"| {r['code']} | {r['scheme']} | {r['n']} | {r.get('particles', '–')} | "
+                     f"{r['t_end']:.4g} | {r['steps']} | {s['start_up']:.2f} | "
+                     f"{s['compile']:.2f}{' (cold)' if r.get('cold') else ''} | "
+                     f"{s['integration']:.3g} | "
+                     f"{cost(r, 'total', wc.get((r['code'], r['scene'], r['scheme']))):.3g} |")
+    fails = peer.get("failures") or []
+    if fails:
+        L += ["", "PySPH runs that failed (not in the tables): " + "; ".join(
+            f"{f['key'][0]} {f['key'][1]} n={f['key'][2]}: "
+            f"{(f.get('stderr_tail') or '').strip().splitlines()[-1][:160] if f.get('stderr_tail') else '?'}"
+            for f in fails)]
+    return L + [""]
