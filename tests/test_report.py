@@ -120,3 +120,10 @@ def test_battery_tiny(tmp_path):
     assert not r123["any_nan"]
     assert r123["survived"] == "yes" or r123["guard"]
     assert math.isfinite(r123["rho_min"]) and math.isfinite(r123["rho_max"])
+
+
+def test_the_best_peer_at_a_wall_time_keeps_the_direction_of_its_bounds():
+    assert RC.best_of([(1.0, "", "a"), (2.0, "≥", "b")]) == (1.0, "", "a")
+    assert RC.best_of([(3.0, "", "a"), (2.0, "≥", "b")]) == (2.0, "≥", "b")
+    # b's error is at most 4: it may be below a's 3, so the best is only known to be <= 3
+    assert RC.best_of([(3.0, "", "a"), (4.0, "≤", "b")]) == (3.0, "≤", "a")

@@ -82,6 +82,10 @@ def main(argv=None):
     ap.add_argument("--schemes", nargs="*", help="only these (default: every scheme of COMPARE)")
     ap.add_argument("--n", type=int, nargs="*", help="only these resolutions")
     ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--import-sod-accuracy", action="store_true",
+                    help="first merge the PySPH Sod rows of benchmarks/results/sod_accuracy.json "
+                         "(the same sod_peer.py runs, measured by sod_accuracy.py) at this "
+                         "mode's n, marked with their source")
     args = ap.parse_args(argv)
     if not VENV_PYTHON.exists():
         print(f"no {VENV_PYTHON}: run benchmarks/pysph/setup_pysph.sh", file=sys.stderr)
@@ -89,6 +93,13 @@ def main(argv=None):
     old = json.loads(args.out.read_text()) if args.out.exists() else {"rows": []}
     rows = {(r["scene"], r["scheme"], r["n"]): r for r in old["rows"]}
     failures = {tuple(f["key"]): f for f in old.get("failures", [])}
+    if args.import_sod_accuracy:
+        acc = json.loads((REPO / "benchmarks" / "results" / "sod_accuracy.json").read_text())
+        for r in acc["rows"]:
+            if r["code"] == "pysph" and r["n"] in COMPARE["sod"].ns[args.mode]:
+                r = dict(r, scene="sod", source="sod_accuracy.json: " + acc["command"])
+                r["seconds"] = {k: v for k, v in r["seconds"].items() if k != "imports"}
+                rows[("sod", r["scheme"], r["n"])] = r
     env1 = dict(os.environ, OMP_NUM_THREADS="1")
     with tempfile.TemporaryDirectory(prefix="peer_report_") as work:
         for scene in args.scenes:

@@ -1,8 +1,10 @@
 """`lagrange2c report`: error against run time (work-precision), convergence order
 and the symplectic integrator's energy error against the time step, for the built-in
-scenes with several kernels and smoothing modes, with PySPH on the same axes.
+scenes with several kernels and smoothing modes, and our default schemes against every
+PySPH scheme at equal n, equal wall time and equal error (report_compare.py; PySPH's
+runs from the committed JSON of benchmarks/pysph/peer_report.py).
 
-    run_report(out, quick) -> Path of out/report.md
+    run_report(out, quick, peer_json=None) -> Path of out/report.md
 
 Writes report.md (tables, figures, the command), PNG figures and results.json (every
 raw number). Kernel variants are the scenes' own models with another kernel or
@@ -299,7 +301,7 @@ def peer_rows(peer, mode):
         return []
     return [r for r in peer["rows"] if r["scene"] in COMPARE
             and r["n"] in COMPARE[r["scene"]].ns[mode]
-            and abs(r["t_end"] - t_end_of(r["scene"], mode)) < 1e-6]
+            and abs(r["t_end"] - t_end_of(r["scene"], mode)) <= 1e-3 * t_end_of(r["scene"], mode)]
 
 
 def ours_default(rows):
@@ -421,7 +423,10 @@ def write_markdown(out, mode, rows, energy, peer, prows, note, files, wall_total
            "full": "lagrange2c report --out " + str(out)}.get(mode, f"run_report({str(out)!r}, tiny)")
     L = [f"# Error against run time ({mode} sweep)", "",
          f"Reproduce: `{cmd}` (or `python -m lagrange2c.cli report{' --quick' if mode == 'quick' else ''} "
-         f"--out DIR`). Machine: {platform.machine()} {os.cpu_count()} cores "
+         f"--out DIR`; `--peer-json FILE` for another PySPH file; PySPH's side: "
+         f"`python benchmarks/pysph/peer_report.py --mode {'quick' if mode == 'tiny' else mode}`). "
+         "Every end time is stated in the tables (column t_end). "
+         f"Machine: {platform.machine()} {os.cpu_count()} cores "
          f"(shared, noisy), Python {platform.python_version()}; every run single-threaded. "
          f"Total {wall_total:.0f} s.", "",
          "Errors are the scenes' L1 errors (mean |SPH − exact| over the particles): "
@@ -439,17 +444,18 @@ def write_markdown(out, mode, rows, energy, peer, prows, note, files, wall_total
     elif peer:
         L += RC.markdown(ours_default(rows), prows, peer, mode)
     L += ["## Summary: fitted convergence order and cost", "",
-          "| scene | scheme | resolutions | error at finest | order | wall at finest [s] "
-          "| max energy rel. error |",
-          "|---|---|---|---:|---:|---:|---:|"]
+          "| scene | scheme | t_end | resolutions | error at finest | order | integration wall "
+          "at finest [s] | max energy rel. error |",
+          "|---|---|---:|---|---:|---:|---:|---:|"]
     for (scene, label), rs in _curves(rows).items():
-        L.append(f"| {scene} | {label} | {', '.join(str(r['n']) for r in rs)} | "
+        L.append(f"| {scene} | {label} | {rs[-1]['t_end']:.4g} | {', '.join(str(r['n']) for r in rs)} | "
                  f"{_g(rs[-1]['error'])} | "
                  f"{_g(fit_order([r['dx'] for r in rs], [r['error'] for r in rs]), '.2f')} | "
                  f"{_g(rs[-1]['wall_seconds'])} | {_g(max(r['energy_rel_error'] for r in rs))} |")
     for scene, cs in _peer_curves(prows).items():
         for label, pts in cs.items():
-            L.append(f"| {scene} | {label} | {', '.join(str(p[3]) for p in pts)} | "
+            L.append(f"| {scene} | {label} | {t_end_of(scene, mode):.4g} | "
+                     f"{', '.join(str(p[3]) for p in pts)} | "
                      f"{_g(pts[-1][1])} | {_g(fit_order([p[0] for p in pts], [p[1] for p in pts]), '.2f')} | "
                      f"{_g(pts[-1][2])} | – |")
     L += ["", "## Figures", ""]
@@ -467,10 +473,12 @@ def write_markdown(out, mode, rows, energy, peer, prows, note, files, wall_total
                  f"{_g(r['max_rel_energy_error'])} | {_g(r['final_rel_energy_error'])} | "
                  f"{_g(r['max_energy_error_over_kinetic'])} |")
     L += ["", "## All runs", "",
-          "| scene | scheme | n | N | steps | error | wall [s] | energy rel. error | failed |",
-          "|---|---|---:|---:|---:|---:|---:|---:|---|"]
+          "| scene | scheme | n | N | t_end | steps | error | integration wall [s] | "
+          "energy rel. error | failed |",
+          "|---|---|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
-        L.append(f"| {r['scene']} | {r['scheme']} | {r['n']} | {r['particles']} | {r['steps']} | "
+        L.append(f"| {r['scene']} | {r['scheme']} | {r['n']} | {r['particles']} | "
+                 f"{r['t_end']:.4g} | {r['steps']} | "
                  f"{_g(r['error'])} | {_g(r['wall_seconds'])} | {_g(r['energy_rel_error'])} | "
                  f"{r['failed'] or ''} |")
     L.append("")

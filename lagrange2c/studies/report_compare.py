@@ -92,6 +92,18 @@ def _points(rs, norm, kind, wc):
             [r["errors"].get(norm, float("nan")) for r in rs])
 
 
+def best_of(cands):
+    """The lowest error among [(y, op, scheme)], op as loglog_at's, as (y, op, scheme):
+    a scheme with only an upper bound ("≤") may be lower than any value, so then the best
+    is at most the lowest upper or exact value ("≤"); else the lowest y is the best when it
+    is an exact value, and a lower bound ("≥") on it when it is a lower bound."""
+    upper = [c for c in cands if c[1] in ("", "≤")]
+    if any(c[1] == "≤" for c in cands):
+        y, _, scheme = min(upper, key=lambda c: c[0])
+        return y, "≤", scheme
+    return min(cands, key=lambda c: c[0])
+
+
 def compare(ours, peers, norms):
     """ours: our default scheme's rows of one scene; peers: every PySPH row of that scene.
     Returns lists of dict rows for the three tables (see the module docstring)."""
@@ -118,8 +130,7 @@ def compare(ours, peers, norms):
                         cands.append((y, op, scheme))
                 if not cands:
                     continue
-                # the best peer: the lowest error; a bound "≤" beats a value only if lower
-                y, op, scheme = min(cands, key=lambda c: c[0])
+                y, op, scheme = best_of(cands)
                 eq_wall.append({"n": mine["n"], "norm": norm, "cost": kind, "wall": w, "ours": e,
                                 "peer": y, "peer_op": op, "scheme": scheme,
                                 "ratio": e / y, "ratio_op": _flip(op)})
