@@ -42,6 +42,75 @@ class Direction:
         return f"d{base}_d{self.name}" if self.parameter is not None else f"{base}_{self.name}"
 
 
+def _step(x: sp.Expr, at_zero: sp.Expr = sp.S.Half) -> sp.Expr:
+    return sp.Piecewise((1, x > 0), (0, x < 0), (at_zero, True))
+
+
+def explicit_kinks(expr: sp.Expr) -> sp.Expr:
+    """SymPy's derivatives of Max, Min and Abs (Heaviside, sign) as Piecewise, which the
+    C printer prints; the value at the kink is SymPy's: Heaviside(0) = 1/2 and sign(0) = 0,
+    the mean of the two one-sided derivatives (docs/sensitivities.md, Kinks)."""
+    if expr.has(RootAbs):
+        expr = expr.replace(RootAbs, lambda x, e: sp.Abs(x) ** e)
+    if not expr.has(sp.Heaviside, sp.sign):
+        return expr
+    expr = expr.replace(sp.Heaviside, lambda x, *h0: _step(x, h0[0] if h0 else sp.S.Half))
+    return expr.replace(sp.sign, lambda x: _step(x, sp.Integer(0)) - _step(-x, sp.Integer(0)))
+
+
+_KINKS = (sp.Max, sp.Min, sp.Abs)
+
+
+class RootAbs(sp.Function):
+    """|x|^e for 0 < e < 1 (the conductivity's sqrt|P_i - P_j|), whose derivative
+    e |x|^(e-1) sign(x) is infinite at x = 0: there it is taken as 0, the value of the
+    central difference (|x|^e is even), so that no 0 * inf reaches the C."""
+
+    def fdiff(self, argindex=1):
+        x, e = self.args
+        return sp.Piecewise((e * sp.Abs(x) ** (e - 1) * sp.sign(x), sp.Ne(x, 0)), (0, True))
+
+
+def _root_abs(e: sp.Expr) -> bool:
+    return (e.is_Pow and isinstance(e.base, sp.Abs) and e.exp.is_Rational and 0 < e.exp < 1)
+
+
+def name_kinks(p: Pass) -> Pass:
+    """``p`` with every argument of a Max, Min or Abs in its pair terms and sums, and every
+    such kink inside a larger expression, a pair temporary of its own (``kink<k>``).
+
+    The values are unchanged; the derivatives shrink: the chain rule then runs through
+    small assignments (d kink = step(a - b) da + ...) instead of differentiating a
+    limiter's nested maxima as one expression once per symbol in it."""
+    if not any(a.expr.has(*_KINKS) for a in p.pair + p.sums):
+        return p
+    pair: list[Assignment] = []
+
+    def temp(e: sp.Expr) -> sp.Expr:
+        if e.is_Atom:
+            return e
+        sym = sp.Symbol(f"kink{len(pair)}", real=True)
+        pair.append(Assignment(sym, e))
+        return sym
+
+    def walk(e: sp.Expr, top: bool) -> sp.Expr:
+        if e.is_Atom:
+            return e
+        if _root_abs(e):
+            node = RootAbs(temp(walk(e.base.args[0], False)), e.exp)
+            return node if top else temp(node)
+        args = [walk(a, False) for a in e.args]
+        if isinstance(e, _KINKS):
+            node = e.func(*[temp(a) for a in args])
+            return node if top else temp(node)
+        return e.func(*args)
+
+    for a in p.pair:
+        pair.append(Assignment(a.target, walk(a.expr, True)))
+    sums = tuple(Assignment(a.target, walk(a.expr, False)) for a in p.sums)
+    return replace(p, pair=tuple(pair), sums=sums)
+
+
 def split(sym: sp.Symbol) -> tuple[str, Side | None]:
     """(base, side) of ``<base>_i`` / ``<base>_j``; (name, None) for any other symbol."""
     name = sym.name
@@ -70,7 +139,8 @@ class _Tangents:
         if s in self.local:
             return self.local[s]
         if s in self.no_tangent:
-            raise NotSupportedError(f"{s} is a maximum, which has no derivative here")
+            raise NotSupportedError(f"{s} is a maximum over the neighbours (the time step's "
+                                    "signal speed), which is not differentiated")
         if s == d.parameter:
             return sp.Integer(1)
         base, side = split(s)
@@ -80,7 +150,7 @@ class _Tangents:
                 return sp.Integer(0)
             if base in self.stored:
                 return particle(self.stored[base], side)
-            if arrays[base].role == "input":
+            if arrays[base].role in ("input", "inout"):  # (inout: the switch's alpha)
                 return particle(d.tangent_name(base), side) if base in d.inputs else sp.Integer(0)
             raise NotSupportedError(f"the derivative of '{base}' is read before any pass gives it")
         seps = [separation(a) for a in S.axes(self.eqs.dimension)]
@@ -131,7 +201,12 @@ def _with_companions(group: Iterable[Assignment], contexts: list[_Tangents],
     for a in group:
         if keep_stores or not contexts[0].is_store(a.target):
             out.append(a)
-        out += [c for c in (t.companion(a) for t in contexts) if c is not None]
+        for t in contexts:
+            if a.expr.free_symbols & t.no_tangent:  # what a maximum gives has no tangent
+                t.no_tangent.add(a.target)
+                continue
+            c = t.companion(a)
+            out += [c] if c is not None else []
     return tuple(out)
 
 
@@ -216,7 +291,7 @@ def forward(eqs: Equations, directions: tuple[Direction, ...]) -> Equations:
         if p.sums_j or p.fused_into or p.gather_variant is not None:
             raise NotSupportedError(f"pass {p.name} is already optimised: differentiate before")
         if p.iterate is None:
-            passes.append(_plain(p, contexts))
+            passes.append(_plain(name_kinks(p), contexts))
         else:
             passes += [p, _iterated(p, contexts)]
     names = {a.name for a in eqs.arrays}

@@ -29,7 +29,7 @@ from dataclasses import replace
 
 import sympy as sp
 
-from lagrange2c.differentiate.forward import split
+from lagrange2c.differentiate.forward import name_kinks, split
 from lagrange2c.errors import NotSupportedError
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Array, Assignment, Equations, Pass
@@ -60,6 +60,35 @@ def _inline(group, values: dict) -> list[tuple[sp.Symbol, sp.Expr]]:
         values[a.target] = e
         out.append((a.target, e))
     return out
+
+
+def _pair_transpose(p: Pass, before: dict, arrays: list[str], dimension: int
+                    ) -> tuple[tuple[Assignment, ...], dict[str, sp.Expr]]:
+    """The transposed pair sums of a pass with pair temporaries, kept as temporaries.
+
+    Reverse mode inside the pair: from the seeds accbar_i of the sums, each temporary t
+    gets tbar = sum over its uses u of (de_u/dt) ubar, and each load L_s the share
+    sum_u (de_u/dL_s) ubar.  The share at s = i is the pair's own term for particle i;
+    the share at s = j, with i and j exchanged (the temporaries recomputed for the pair
+    seen from j, ``<t>_sw``), is what j's sum takes from i.  Each derivative is of one
+    small assignment (a limiter's maxima stay apart, see forward.name_kinks), where
+    inlining the temporaries first would differentiate the whole nested expression."""
+    program = [(a.target, a.expr.xreplace(before)) for a in p.pair]
+    program += [(a.target, a.expr.xreplace(before)) for a in p.sums]
+    ubar = {acc.target: particle(f"{acc.target.name}_bar", "i") for acc in p.sums}
+    bars = []  # in the order they are computed: the last temporary's first
+    for t, _ in reversed(program[:len(p.pair)]):
+        total = sp.Add(*(sp.diff(e, t) * ubar[u] for u, e in program if u in ubar and e.has(t)))
+        bars.append(Assignment(sp.Symbol(f"{t.name}_bar", real=True), total))
+        ubar[t] = bars[-1].target
+    lines = [Assignment(t, e) for t, e in program[:len(p.pair)]] + bars
+    shares = {side: {L: sp.Add(*(partial(e, L, side, dimension) * ubar[u] for u, e in program))
+                     for L in arrays} for side in ("i", "j")}
+    rename = {a.target: sp.Symbol(f"{a.target.name}_sw", real=True) for a in lines}
+    swapped = tuple(Assignment(rename[a.target], swap_pair(a.expr.xreplace(rename), dimension))
+                    for a in lines)
+    terms = {L: shares["i"][L] + swap_pair(shares["j"][L].xreplace(rename), dimension) for L in arrays}
+    return tuple(lines) + swapped, terms
 
 
 class _Adjoint:
@@ -99,9 +128,9 @@ class _Adjoint:
 
     def reverse(self, p: Pass) -> tuple[Pass, ...]:
         it = p.iterate
-        if p.maxima or p.sums_j or (it is not None and p.before):
-            raise NotSupportedError(f"the adjoint of pass {p.name} (a maximum, or values "
-                                    "recomputed in an iteration) is not derived")
+        if p.sums_j or (it is not None and p.before):
+            raise NotSupportedError(f"the adjoint of pass {p.name} (values recomputed in an "
+                                    "iteration) is not derived")
         before = dict(_inline(p.before, {}))
         pair = dict(_inline(p.pair, dict(before)))
         sums = [(a.target, a.expr.xreplace(pair).xreplace(before)) for a in p.sums]
@@ -109,6 +138,14 @@ class _Adjoint:
         values = _inline((it.inside if it is not None else ()) + p.after, dict(before))
         stores = [(t, e.xreplace(acc_load)) for t, e in values
                   if split(t)[1] == "i" and split(t)[0] in self.arrays]
+        # a maximum over the neighbours (the time step's signal speed) is not differentiated:
+        # what it gives takes no cotangent
+        maxima = {a.target for a in p.maxima}
+        for t, e in stores:
+            if e.free_symbols & maxima and split(t)[0] in self.cotangents:
+                raise NotSupportedError(f"'{split(t)[0]}' comes from a maximum over the neighbours, "
+                                        "which is not differentiated: it takes no cotangent")
+        stores = [(t, e) for t, e in stores if not e.free_symbols & maxima]
         sbar = {t: self.bar(split(t)[0]) for t, _ in stores}
         fbar = {acc: sum((sp.diff(e, load) * sbar[t] for t, e in stores), sp.Integer(0))
                 for acc, load in acc_load.items()}
@@ -134,10 +171,19 @@ class _Adjoint:
             passes.append(Pass(name=f"{p.name}_adjoint_sums", doc=f"adjoints of {p.name}'s sums",
                                neighbours=None, after=tuple(lines)))
         new_sums, new_after, shares = [], [], []
-        for array in sorted(self.loads([e for _, e in sums] + [e for _, e in stores]) - skip):
+        loaded = sorted(self.loads([e for _, e in sums] + [e for _, e in stores]) - skip)
+        new_pair: tuple[Assignment, ...] = ()
+        if p.pair and it is None:
+            new_pair, pair_terms = _pair_transpose(p, before, loaded, self.d)
+        for array in loaded:
             direct = sum((partial(e, array, "i", self.d) * sbar[t] for t, e in stores), sp.Integer(0))
             total = direct
-            if sums:
+            if new_pair:
+                acc_sum = sp.Symbol(f"{array}_bar_{p.name}_sum", real=True)
+                if pair_terms[array] != 0:
+                    new_sums.append(Assignment(acc_sum, pair_terms[array]))
+                    total += acc_sum
+            elif sums:
                 acc_sum = sp.Symbol(f"{array}_bar_{p.name}_sum", real=True)
                 term = sum((partial(g, array, "i", self.d) * particle(f"{acc.name}_bar", "i")
                             + swap_pair(partial(g, array, "j", self.d), self.d)
@@ -156,7 +202,8 @@ class _Adjoint:
         transposed: Neighbours | None = "symmetric" if p.neighbours == "gather" else p.neighbours
         neighbours = transposed if new_sums else None
         passes.append(Pass(name=f"{p.name}_adjoint", doc=f"adjoints of what {p.name} reads",
-                           neighbours=neighbours, sums=tuple(new_sums), after=tuple(new_after),
+                           neighbours=neighbours, pair=new_pair if new_sums else (),
+                           sums=tuple(new_sums), after=tuple(new_after),
                            skip_self=p.skip_self and bool(new_sums),
                            cutoff=p.cutoff if new_sums else None))
         return tuple(passes)
@@ -191,7 +238,7 @@ def adjoint(eqs: Equations, cotangents: tuple[str, ...], wanted: tuple[str, ...]
         raise NotSupportedError("an array is both an input to differentiate and a cotangent")
     primal, kept, reversible = [], [], []
     for p in eqs.passes:
-        q, names = keep_sums(p)
+        q, names = keep_sums(p if p.iterate is not None else name_kinks(p))
         primal.append(q)
         reversible.append(q)
         kept += [Array(n, "work", f"accumulator {n}, kept for the adjoint") for n in names]

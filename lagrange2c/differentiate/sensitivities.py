@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from lagrange2c.derive.variation import derive
-from lagrange2c.differentiate.forward import Direction, forward
+from lagrange2c.differentiate.forward import Direction, explicit_kinks, forward
 from lagrange2c.differentiate.reverse import adjoint
 from lagrange2c.errors import SpecError
 from lagrange2c.ir import symbols as S
@@ -69,13 +69,24 @@ def with_sensitivities(spec: ModelSpec) -> Equations:
     eqs = symbolic_equations(spec)
     check_dependence(eqs, spec, spec.sensitivities)
     directions = tuple(Direction(n, parameter=S.parameter(n)) for n in spec.sensitivities)
-    return fold_parameters(forward(eqs, directions), spec)
+    return fold_parameters(map_expressions(forward(eqs, directions), explicit_kinks), spec)
+
+
+def _dissipation(spec: ModelSpec):
+    return spec.simulation.dissipation if spec.simulation is not None else None
+
+
+def switched(spec: ModelSpec) -> bool:
+    """Whether the viscosity's alpha is a per-particle state (the Morris-Monaghan switch)."""
+    diss = _dissipation(spec)
+    return diss is not None and diss.switch_alpha_min is not None
 
 
 def tangent_inputs(spec: ModelSpec) -> tuple[str, ...]:
-    """The inputs the tangent and adjoint models differentiate: x, v and the fields."""
+    """The inputs the tangent and adjoint models differentiate: x, v, the fields and,
+    with the switch, its per-particle alpha."""
     axes = S.axes(spec.dimension)
-    return tuple(axes) + tuple("v" + a for a in axes) + spec.fields
+    return tuple(axes) + tuple("v" + a for a in axes) + spec.fields + (("alpha",) if switched(spec) else ())
 
 
 def tangent_model(spec: ModelSpec) -> Equations:
@@ -83,23 +94,33 @@ def tangent_model(spec: ModelSpec) -> Equations:
     ``<field>_dot`` of the positions, velocities and fields (the Jacobian's action J v),
     at fixed masses (and fixed h where h is an input)."""
     eqs = derive(replace(spec, sensitivities=())).equations
-    return forward(eqs, (Direction("dot", inputs=tangent_inputs(spec)),))
+    return map_expressions(forward(eqs, (Direction("dot", inputs=tangent_inputs(spec)),)), explicit_kinks)
 
 
 
+
+
+def state_rates(spec: ModelSpec) -> tuple[str, ...]:
+    """The rates of the per-particle state a scene's dissipation evolves besides x and v:
+    d<heat field>/dt (the entropy A the heating raises) and, with the switch, dalpha/dt."""
+    sim = spec.simulation
+    heat = (f"d{sim.heat_field}_dt",) if sim is not None and _dissipation(spec) is not None \
+        and sim.heat_field is not None else ()
+    return heat + (("dalpha_dt",) if switched(spec) else ())
 
 
 def cotangent_outputs(spec: ModelSpec) -> tuple[str, ...]:
-    """The outputs whose cotangents the adjoint model takes: rho, drho/dt, a (and h)."""
+    """The outputs whose cotangents the adjoint model takes: rho, drho/dt, a (and h, and
+    the dissipation's state rates)."""
     solved = ("h",) if spec.smoothing.mode == "adaptive" else ()
-    return ("rho", "drho_dt") + tuple("a" + a for a in S.axes(spec.dimension)) + solved
+    return ("rho", "drho_dt") + tuple("a" + a for a in S.axes(spec.dimension)) + solved + state_rates(spec)
 
 
 def adjoint_model(spec: ModelSpec) -> Equations:
     """The equations and the adjoints ``x_bar``, ``vx_bar``, ``<field>_bar`` of the inputs
     for the cotangents ``rho_bar``, ``drho_dt_bar``, ``ax_bar``... (w^T J)."""
     eqs = derive(replace(spec, sensitivities=())).equations
-    return adjoint(eqs, cotangent_outputs(spec), tangent_inputs(spec))
+    return map_expressions(adjoint(eqs, cotangent_outputs(spec), tangent_inputs(spec)), explicit_kinks)
 
 
 def derivatives(out: dict, name: str, dimension: int, parameter: bool = True) -> dict:
