@@ -15,11 +15,15 @@ from lagrange2c.differentiate.reverse import adjoint
 from lagrange2c.errors import SpecError
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Assignment, Equations, Pass
-from lagrange2c.ir.model import ModelSpec
+from lagrange2c.ir.model import DISSIPATION_COEFFICIENTS, ModelSpec
 
 
 class SensitivityError(SpecError):
     """A sensitivity asked of a parameter the model does not depend on."""
+
+
+def _dissipation(spec: ModelSpec):
+    return spec.simulation.dissipation if spec.simulation is not None else None
 
 
 def _assignments(p: Pass) -> tuple[Assignment, ...]:
@@ -42,15 +46,34 @@ def map_expressions(eqs: Equations, f) -> Equations:
     return replace(eqs, passes=tuple(passes))
 
 
+def _coefficient_sensitivities(spec: ModelSpec) -> tuple[str, ...]:
+    """The sensitivities that are a scene's dissipation coefficients (viscosity_alpha...)."""
+    diss = _dissipation(spec)
+    return tuple(n for n in spec.sensitivities if n in DISSIPATION_COEFFICIENTS
+                 and diss is not None and getattr(diss, n) is not None)
+
+
 def symbolic_equations(spec: ModelSpec) -> Equations:
-    """The derived equations with the parameters kept as symbols."""
-    return derive(replace(spec, parameters=(), runtime_parameters=(), sensitivities=())).equations
+    """The derived equations with the parameters kept as symbols, and the dissipation
+    coefficients that are sensitivities too (as parameter symbols of their names)."""
+    sim = spec.simulation
+    coefficients = _coefficient_sensitivities(spec)
+    if sim is not None and sim.dissipation is not None and coefficients:
+        diss = replace(sim.dissipation, runtime=tuple(n for n in sim.dissipation.runtime
+                                                      if n not in coefficients),
+                       **{n: S.parameter(n) for n in coefficients})
+        sim = replace(sim, dissipation=diss)
+    return derive(replace(spec, parameters=(), runtime_parameters=(), sensitivities=(),
+                          simulation=sim)).equations
 
 
 def fold_parameters(eqs: Equations, spec: ModelSpec) -> Equations:
     """The parameters' values put in, but a run-time parameter's C variable for its
     value (so a sensitivity in it is taken at the value the host sets)."""
     values = spec.with_runtime_symbols().parameter_values()
+    diss = _dissipation(spec)
+    for n in _coefficient_sensitivities(spec):  # (diss is not None then)
+        values[S.parameter(n)] = S.runtime_parameter(n) if n in diss.runtime else getattr(diss, n)
     folded = map_expressions(eqs, lambda e: e.xreplace(values))
     return replace(folded, runtime_parameters=spec.runtime_values())
 
@@ -70,10 +93,6 @@ def with_sensitivities(spec: ModelSpec) -> Equations:
     check_dependence(eqs, spec, spec.sensitivities)
     directions = tuple(Direction(n, parameter=S.parameter(n)) for n in spec.sensitivities)
     return fold_parameters(map_expressions(forward(eqs, directions), explicit_kinks), spec)
-
-
-def _dissipation(spec: ModelSpec):
-    return spec.simulation.dissipation if spec.simulation is not None else None
 
 
 def switched(spec: ModelSpec) -> bool:
