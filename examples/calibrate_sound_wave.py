@@ -10,6 +10,8 @@ prints forward runs, adjoint runs, wall time and the recovered values of each me
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
@@ -17,25 +19,9 @@ from lagrange2c import api
 from lagrange2c.differentiate.calibrate import METHODS, Calibration, fit
 from lagrange2c.differentiate.trajectory import Leapfrog
 
-SPEC = """
-name = "calibrate_wave_1d"
-dimension = 1
-[lagrangian]
-density = "rho*v2/2 - rho*u"
-[lagrangian.definitions]
-u = "K*rho**(gamma - 1)/(gamma - 1)"
-[parameters]
-K = 1.0
-gamma = 1.4
-[kernel]
-name = "cubic_spline"
-[box]
-lower = [0.0]
-size = [1.0]
-periodic = true
-[codegen]
-runtime_parameters = ["K"]
-"""
+# the model spec the fit file examples/fit_sound_wave.toml names too (loaded from the
+# same path, so that `lagrange2c fit` of that file finds these models compiled)
+SPEC_PATH = Path(__file__).resolve().parent / "fit_sound_wave_model.toml"
 TRUE = np.array([1.0, 0.05, 0.02])  # K, amplitudes of sin(2 pi x) and cos(2 pi x) in v0
 START = np.array([1.3, 0.03, 0.0])
 
@@ -43,8 +29,8 @@ START = np.array([1.3, 0.03, 0.0])
 def sound_wave_problem(n=64, steps=40, true=TRUE):
     """The Calibration of a sound wave in [0, 1): n equal-mass particles, fixed h, the
     target the state after ``steps`` steps from the true values."""
-    plain = api.loads(SPEC)
-    sensitive = api.loads(SPEC + '[outputs]\nsensitivities = ["K"]\n')
+    plain = api.load(SPEC_PATH)
+    sensitive = api.Model(replace(plain.spec, sensitivities=("K",)))
     x0 = ((np.arange(n) + 0.5) / n)[:, None]
     h = np.full(n, 1.3 / n)
     dt = 0.2 * float(h[0]) / np.sqrt(1.4 * float(true[0]))
@@ -57,10 +43,27 @@ def sound_wave_problem(n=64, steps=40, true=TRUE):
     return problem
 
 
+def write_fit_files(directory, n=64):
+    """The initial state and the target of examples/fit_sound_wave.toml, as .npz."""
+    from lagrange2c.fileio import save_npz
+
+    problem = sound_wave_problem(n)
+    run = problem.run
+    save_npz(Path(directory) / "fit_sound_wave_initial.npz",
+             {"x": problem.x0, "v": problem.v_base, "m": run.m, "h": run.h})
+    save_npz(Path(directory) / "fit_sound_wave_target.npz",
+             {"x": problem.target_x, "v": problem.target_v})
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--plot", help="write misfit vs forward runs (PNG) here")
+    parser.add_argument("--write-fit-files", metavar="DIR",
+                        help="write the fit file's initial state and target (.npz) here and stop")
     args = parser.parse_args(argv)
+    if args.write_fit_files:
+        write_fit_files(args.write_fit_files)
+        return
     problem = sound_wave_problem()
     problem.misfit(TRUE)  # compile and warm every model before timing
     problem.value_and_gradient(TRUE)

@@ -290,6 +290,22 @@ def cmd_demo(args):
     return run_demo(args.out)
 
 
+def cmd_fit(args):
+    from lagrange2c.differentiate.fitspec import load_fit
+    from lagrange2c.fileio import check_output_path
+    from lagrange2c.studies.fit import run_fit
+
+    check_output_path(args.out, directory=True)  # before the compile and the fit
+    result = run_fit(load_fit(args.fit), args.out, method=args.method, plot=args.plot or None,
+                     build_options=_build_options(args))
+    values = ", ".join(f"{k} = {v:.9g}" for k, v in result["values"].items())
+    print(f"{result['method']}: {values}; misfit {result['misfit_start']:.3e} -> {result['misfit']:.3e} "
+          f"in {result['forward_runs']} forward and {result['adjoint_runs']} adjoint runs, "
+          f"{result['wall_s']:.2f} s")
+    print(f"results in {args.out}/ ({', '.join(Path(f).name for f in result['files'])})")
+    return 0
+
+
 def _compiler_flags(s):
     s.add_argument("--march-native", action="store_true",
                    help="compile with -march=native (off by default: portable cached modules)")
@@ -471,6 +487,19 @@ def parser(scene_help=False):
                         "(docs/parameters.md); repeatable")
     _compiler_flags(s)
     s.set_defaults(func=cmd_run)
+
+    s = _command(sub, "fit", "calibrate parameters and initial velocities against a target state",
+                 "Reads FIT.toml (the model or scene, the unknowns with start values and bounds, "
+                 "the target snapshot or .npz, the method; docs/sensitivities.md), fits by "
+                 "L-BFGS-B with the adjoint gradient (or finite differences, or Nelder-Mead) and "
+                 "writes fit.json (and fit.png) to --out.")
+    s.add_argument("fit", metavar="FIT.toml")
+    s.add_argument("--out", default="lagrange2c-fit", help="output directory (default: lagrange2c-fit)")
+    s.add_argument("--method", choices=("lbfgsb-adjoint", "lbfgsb-fd", "nelder-mead"),
+                   help="instead of the fit file's [method] name")
+    s.add_argument("--plot", action="store_true", help="also write fit.png (misfit vs forward runs)")
+    _compiler_flags(s)
+    s.set_defaults(func=cmd_fit)
 
     s = _command(sub, "scenes", "list the built-in scenes",
                  "Each scene's dimension, description and what its --particles counts.")

@@ -75,17 +75,22 @@ class Leapfrog:
         out = self._eval(self.sensitive, x, v)
         return {p: derivatives(out, p, x.shape[1])["a"] for p in self.parameters}
 
+    def step(self, x, v, a):
+        """One KDK step from (x, v) with a carried: (x1, v1, a1, the point (x1, v'))
+        (one evaluation; checkpoint.py recomputes steps through it)."""
+        half = v + 0.5 * self.dt * a
+        x = x + self.dt * half
+        a = self.accel(x, half)
+        return x, half + 0.5 * self.dt * a, a, (x, half)
+
     def run(self, x, v, steps):
         """(x, v) after ``steps`` steps and the points (x1, v') where a was evaluated."""
         x, v = np.array(x, dtype=float), np.array(v, dtype=float)
         points = [(x, v)]
         a = self.accel(x, v)
         for _ in range(steps):
-            half = v + 0.5 * self.dt * a
-            x = x + self.dt * half
-            points.append((x, half))
-            a = self.accel(x, half)
-            v = half + 0.5 * self.dt * a
+            x, v, a, point = self.step(x, v, a)
+            points.append(point)
         return x, v, points
 
     def tangent_linear(self, points, dx, dv, dtheta=None):
