@@ -164,6 +164,8 @@ int adaptive_polytrope_3d_forces_subset(const adaptive_polytrope_3d_particles *p
 double adaptive_polytrope_3d_kernel_reach(double h);
 int adaptive_polytrope_3d_box(double *lower, double *size, int *periodic);
 
+#define ADAPTIVE_POLYTROPE_3D_HAS_TILES 0 /* adaptive h or all pairs: no tiles (docs/embedding.md) */
+
 /* A static string naming a return code. */
 const char *adaptive_polytrope_3d_error_string(int code);
 

@@ -168,6 +168,8 @@ int entropy_gas_1d_forces_subset(const entropy_gas_1d_particles *p, const entrop
 double entropy_gas_1d_kernel_reach(double h);
 int entropy_gas_1d_box(double *lower, double *size, int *periodic);
 
+#define ENTROPY_GAS_1D_HAS_TILES 0 /* adaptive h or all pairs: no tiles (docs/embedding.md) */
+
 /* A static string naming a return code. */
 const char *entropy_gas_1d_error_string(int code);
 

@@ -142,6 +142,33 @@ int pair_once_polytrope_3d_forces_subset(const pair_once_polytrope_3d_particles 
 double pair_once_polytrope_3d_kernel_reach(double h);
 int pair_once_polytrope_3d_box(double *lower, double *size, int *periodic);
 
+/* Tiles for task-based hosts (docs/embedding.md, "Tiles for task-based hosts"): an
+ * evaluation cut into PAIR_ONCE_POLYTROPE_3D_TILE_STAGES stages (0: density_pass, 1: force_pass).  Per evaluation:
+ * pair_once_polytrope_3d_tiles_begin (checks the inputs, zeroes every sum); then for each stage s in
+ * order: pair_once_polytrope_3d_tile(t, s, A, B, shift) for every ordered pair of blocks within reach
+ * (A against itself too; B's positions plus shift[] are the periodic image taken),
+ * which adds to A's sums alone, then pair_once_polytrope_3d_tile_finish(t, s, A) for every block A
+ * (its results, and what stage s + 1 reads at j); stage s + 1 starts once every block
+ * has finished stage s.  A block is a range [begin, end) of indices into p.  Calls
+ * with different A may run at once (one thread each); two with the same A may not.
+ * Ranges out of [0, n], or a stage out of range: ERR_BAD_ACTIVE. */
+#define PAIR_ONCE_POLYTROPE_3D_HAS_TILES 1
+#define PAIR_ONCE_POLYTROPE_3D_TILE_STAGES 2
+typedef struct pair_once_polytrope_3d_tiles pair_once_polytrope_3d_tiles;
+pair_once_polytrope_3d_tiles *pair_once_polytrope_3d_tiles_new(size_t n); /* for n particles; NULL if out of memory */
+void pair_once_polytrope_3d_tiles_free(pair_once_polytrope_3d_tiles *t); /* NULL is a no-op */
+int pair_once_polytrope_3d_tiles_begin(pair_once_polytrope_3d_tiles *t, const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_options *opt,
+                                       size_t *error_index);
+int pair_once_polytrope_3d_tile(pair_once_polytrope_3d_tiles *t, int stage, size_t a_begin, size_t a_end, size_t b_begin, size_t b_end,
+                               const double *shift); /* shift: 3 entries, or NULL: none */
+/* pair_once_polytrope_3d_tile of A against nblocks blocks B[k] = [b_begins[k], b_ends[k]) at once
+ * (shifts: 3 entries per block, or NULL): each particle of A gathers its
+ * pairs from all of them into one buffer before its vector loop, so a host that
+ * passes all of A's neighbour blocks in one call pays that loop's overhead once. */
+int pair_once_polytrope_3d_tile_blocks(pair_once_polytrope_3d_tiles *t, int stage, size_t a_begin, size_t a_end, size_t nblocks,
+                                      const size_t *b_begins, const size_t *b_ends, const double *shifts);
+int pair_once_polytrope_3d_tile_finish(pair_once_polytrope_3d_tiles *t, int stage, size_t a_begin, size_t a_end, size_t *error_index);
+
 /* A static string naming a return code. */
 const char *pair_once_polytrope_3d_error_string(int code);
 

@@ -141,6 +141,8 @@ int periodic_polytrope_2d_forces_subset(const periodic_polytrope_2d_particles *p
 double periodic_polytrope_2d_kernel_reach(double h);
 int periodic_polytrope_2d_box(double *lower, double *size, int *periodic);
 
+#define PERIODIC_POLYTROPE_2D_HAS_TILES 0 /* adaptive h or all pairs: no tiles (docs/embedding.md) */
+
 /* A static string naming a return code. */
 const char *periodic_polytrope_2d_error_string(int code);
 

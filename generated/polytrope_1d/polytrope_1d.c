@@ -570,3 +570,273 @@ int polytrope_1d_box(double *lower, double *size, int *periodic)
 {
     return l2c_box(&polytrope_1d_geometry, lower, size, periodic);
 }
+
+static void polytrope_1d_density_pass_tile(const polytrope_1d_context *ctx, double *sums,
+                                           size_t a_begin, size_t a_end, size_t nblocks,
+                                           const size_t *b_begins, const size_t *b_ends,
+                                           const double *shifts)
+{
+    const polytrope_1d_particles *p = ctx->p;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    const double *const p_vx = p->vx;
+    const double *const p_x = p->x;
+    for (size_t i = a_begin; i < a_end; ++i) {
+        const double h_i = p_h[i];
+        const double vx_i = p_vx[i];
+        const double x_i = p_x[i];
+        const double inv_h_i = 1.0/h_i;
+        const double radius_i = POLYTROPE_1D_KERNEL_SUPPORT * h_i;
+        double rho_sum_0 = sums[i * 2 + 0];
+        double drho_dt_sum_0 = sums[i * 2 + 1];
+        for (size_t kb = 0; kb < nblocks; ++kb) {
+            const size_t b_begin = b_begins[kb], b_end = b_ends[kb];
+            const double x_img = shifts ? x_i - shifts[kb * 1 + 0] : x_i;
+            for (size_t j = b_begin; j < b_end; ++j) {
+                const double dx = x_img - p_x[j];
+                const double r2 = dx * dx;
+                if (r2 >= radius_i * radius_i) continue;
+                polytrope_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0, &drho_dt_sum_0);
+            }
+        }
+        sums[i * 2 + 0] = rho_sum_0;
+        sums[i * 2 + 1] = drho_dt_sum_0;
+    }
+}
+
+static int polytrope_1d_density_pass_finish(const polytrope_1d_context *ctx, const double *sums, size_t a_begin,
+                                            size_t a_end, size_t *error_index)
+{
+    const polytrope_1d_particles *p = ctx->p;
+    double *const ctx_dL_drho = ctx->dL_drho;
+    double *const ctx_inv_h = ctx->inv_h;
+    double *const ctx_pair_factor0 = ctx->pair_factor0;
+    double *const out_drho_dt = ctx->out->drho_dt;
+    double *const out_du_dt = ctx->out->du_dt;
+    double *const out_energy = ctx->out->energy;
+    double *const out_pressure = ctx->out->pressure;
+    double *const out_rho = ctx->out->rho;
+    double *const p_drho_dt = p->drho_dt;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    double *const p_rho = p->rho;
+    const double *const p_vx = p->vx;
+    double finite_check;
+    finite_check = 0.0;
+    for (size_t i = a_begin; i < a_end; ++i) {
+        const size_t oi = i;
+        const double h_i = p_h[i];
+        const double inv_h_i = 1.0/h_i;
+        const double rho_sum_0 = sums[i * 2 + 0];
+        const double drho_dt_sum_0 = sums[i * 2 + 1];
+        const double rho_i = (2.0/3.0)*inv_h_i*rho_sum_0;
+        if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
+        out_rho[oi] = rho_i;
+        const double drho_dt_i = (2.0/3.0)*drho_dt_sum_0*(inv_h_i*inv_h_i);
+        if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
+        out_drho_dt[oi] = drho_dt_i;
+        finite_check += (rho_i + drho_dt_i) * 0.0;
+        if (!(finite_check == 0.0)) return l2c_fail(error_index, i, POLYTROPE_1D_ERR_NONFINITE_RESULT);
+    }
+    finite_check = 0.0;
+    for (size_t i = a_begin; i < a_end; ++i) {
+        const size_t oi = i;
+        const double drho_dt_i = p_drho_dt[i];
+        const double h_i = p_h[i];
+        const double m_i = p_m[i];
+        const double rho_i = p_rho[i];
+        const double vx_i = p_vx[i];
+        const double inv_h_i = 1.0/h_i;
+        ctx_inv_h[i] = inv_h_i;
+        const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
+        const double t0 = rho_i_pow2_5/rho_i;
+        const double dL_drho_i = -m_i*t0;
+        ctx_dL_drho[i] = dL_drho_i;
+        const double pressure_i = rho_i*rho_i_pow2_5;
+        if (!(ctx->passive && ctx->passive[i])) out_pressure[oi] = pressure_i;
+        const double du_dt_i = drho_dt_i*t0;
+        if (!(ctx->passive && ctx->passive[i])) out_du_dt[oi] = du_dt_i;
+        const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i));
+        if (!(ctx->passive && ctx->passive[i])) out_energy[oi] = energy_i;
+        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i);
+        ctx_pair_factor0[i] = pair_factor0_i;
+        finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
+        if (!(finite_check == 0.0)) return l2c_fail(error_index, i, POLYTROPE_1D_ERR_NONFINITE_RESULT);
+    }
+    return POLYTROPE_1D_OK;
+}
+
+static void polytrope_1d_force_pass_tile(const polytrope_1d_context *ctx, double *sums,
+                                         size_t a_begin, size_t a_end, size_t nblocks,
+                                         const size_t *b_begins, const size_t *b_ends,
+                                         const double *shifts)
+{
+    const polytrope_1d_particles *p = ctx->p;
+    const double *const ctx_inv_h = ctx->inv_h;
+    const double *const ctx_pair_factor0 = ctx->pair_factor0;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    const double *const p_x = p->x;
+    for (size_t i = a_begin; i < a_end; ++i) {
+        const double h_i = p_h[i];
+        const double inv_h_i = ctx_inv_h[i];
+        const double x_i = p_x[i];
+        double force_x_sum_0 = sums[i * 2 + 0];
+        double force_x_sum_1 = sums[i * 2 + 1];
+        for (size_t kb = 0; kb < nblocks; ++kb) {
+            const size_t b_begin = b_begins[kb], b_end = b_ends[kb];
+            const double x_img = shifts ? x_i - shifts[kb * 1 + 0] : x_i;
+            for (size_t j = b_begin; j < b_end; ++j) {
+                if (j == i) continue;
+                const double dx = x_img - p_x[j];
+                const double r2 = dx * dx;
+                const double h_j_cut = p_h[j];
+                const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                if (r2 >= reach_ij * reach_ij) continue;
+                polytrope_1d_force_pass_pair(j, dx, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                             &force_x_sum_1);
+            }
+        }
+        sums[i * 2 + 0] = force_x_sum_0;
+        sums[i * 2 + 1] = force_x_sum_1;
+    }
+}
+
+static int polytrope_1d_force_pass_finish(const polytrope_1d_context *ctx, const double *sums, size_t a_begin,
+                                          size_t a_end, size_t *error_index)
+{
+    const polytrope_1d_particles *p = ctx->p;
+    const double *const ctx_dL_drho = ctx->dL_drho;
+    const double *const ctx_inv_h = ctx->inv_h;
+    double *const out_ax = ctx->out->ax;
+    const double *const p_m = p->m;
+    double finite_check;
+    finite_check = 0.0;
+    for (size_t i = a_begin; i < a_end; ++i) {
+        const size_t oi = i;
+        const double dL_drho_i = ctx_dL_drho[i];
+        const double inv_h_i = ctx_inv_h[i];
+        const double m_i = p_m[i];
+        const double force_x_sum_0 = sums[i * 2 + 0];
+        const double force_x_sum_1 = sums[i * 2 + 1];
+        const double ax_i = (2.0/3.0)*dL_drho_i*force_x_sum_0*(inv_h_i*inv_h_i)/m_i + (2.0/3.0)*force_x_sum_1;
+        out_ax[oi] = ax_i;
+        finite_check += ax_i * 0.0;
+        if (!(finite_check == 0.0)) return l2c_fail(error_index, i, POLYTROPE_1D_ERR_NONFINITE_RESULT);
+    }
+    return POLYTROPE_1D_OK;
+}
+
+struct polytrope_1d_tiles {
+    polytrope_1d_context ctx; /* p: the host's arrays (given to begin); its work arrays */
+    size_t n;
+    double *sums[POLYTROPE_1D_TILE_STAGES]; /* stage s: n rows of its sums */
+};
+
+void polytrope_1d_tiles_free(polytrope_1d_tiles *t)
+{
+    if (!t) return;
+    free(t->ctx.dL_drho);
+    free(t->ctx.inv_h);
+    free(t->ctx.pair_factor0);
+    free(t->sums[0]);
+    free(t->sums[1]);
+    free(t);
+}
+
+polytrope_1d_tiles *polytrope_1d_tiles_new(size_t n)
+{
+    polytrope_1d_tiles *t = (polytrope_1d_tiles *)calloc(1, sizeof *t);
+    if (!t) return NULL;
+    const size_t rows = n > 0 ? n : 1;
+    t->n = n;
+    t->ctx.num_threads = 1;
+    t->ctx.dL_drho = (double *)malloc(rows * 1 * sizeof(double));
+    t->ctx.inv_h = (double *)malloc(rows * 1 * sizeof(double));
+    t->ctx.pair_factor0 = (double *)malloc(rows * 1 * sizeof(double));
+    t->sums[0] = (double *)malloc(rows * 2 * sizeof(double));
+    t->sums[1] = (double *)malloc(rows * 2 * sizeof(double));
+    if (!t->ctx.dL_drho || !t->ctx.inv_h || !t->ctx.pair_factor0 || !t->sums[0] || !t->sums[1]) {
+        polytrope_1d_tiles_free(t);
+        return NULL;
+    }
+    return t;
+}
+
+int polytrope_1d_tiles_begin(polytrope_1d_tiles *t, const polytrope_1d_particles *p,
+                             const polytrope_1d_options *opt, size_t *error_index)
+{
+    if (!t || !p) return POLYTROPE_1D_ERR_NULL;
+    if (p->n != t->n) return POLYTROPE_1D_ERR_BAD_ACTIVE;
+    if (p->n == 0) return POLYTROPE_1D_OK;
+    if (!p->x || !p->vx || !p->m || !p->h || !p->rho || !p->drho_dt || !p->ax || !p->pressure || !p->du_dt || !p->energy)
+        return POLYTROPE_1D_ERR_NULL;
+    int valid = 1;
+#ifdef _OPENMP
+#pragma omp parallel for simd schedule(static) num_threads(1) reduction(&:valid)
+#endif
+    for (size_t i = 0; i < p->n; ++i) {
+        valid &= ((p->x[i] + p->vx[i] + p->m[i] + p->h[i]) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0);
+    }
+    if (!valid) {
+        for (size_t i = 0; i < p->n; ++i) {
+            if (!(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
+                return l2c_fail(error_index, i, POLYTROPE_1D_ERR_NONFINITE_INPUT);
+            if (!(p->m[i] > 0.0))
+                return l2c_fail(error_index, i, POLYTROPE_1D_ERR_BAD_MASS);
+            if (!(p->h[i] > 0.0))
+                return l2c_fail(error_index, i, POLYTROPE_1D_ERR_BAD_SMOOTHING_LENGTH);
+        }
+    }
+    t->ctx.p = p;
+    t->ctx.out = p;
+    (void)opt; /* (no run-time parameters) */
+    for (size_t i = 0; i < p->n; ++i) {
+        t->sums[0][i * 2 + 0] = 0.0;
+        t->sums[0][i * 2 + 1] = 0.0;
+        t->sums[1][i * 2 + 0] = 0.0;
+        t->sums[1][i * 2 + 1] = 0.0;
+    }
+    return POLYTROPE_1D_OK;
+}
+
+int polytrope_1d_tile_blocks(polytrope_1d_tiles *t, int stage, size_t a_begin, size_t a_end,
+                             size_t nblocks, const size_t *b_begins, const size_t *b_ends,
+                             const double *shifts)
+{
+    if (!t || !t->ctx.p || (nblocks > 0 && (!b_begins || !b_ends))) return POLYTROPE_1D_ERR_NULL;
+    if (a_begin > a_end || a_end > t->n) return POLYTROPE_1D_ERR_BAD_ACTIVE;
+    for (size_t kb = 0; kb < nblocks; ++kb)
+        if (b_begins[kb] > b_ends[kb] || b_ends[kb] > t->n) return POLYTROPE_1D_ERR_BAD_ACTIVE;
+    switch (stage) {
+    case 0:
+        polytrope_1d_density_pass_tile(&t->ctx, t->sums[0], a_begin, a_end, nblocks, b_begins, b_ends, shifts);
+        return POLYTROPE_1D_OK;
+    case 1:
+        polytrope_1d_force_pass_tile(&t->ctx, t->sums[1], a_begin, a_end, nblocks, b_begins, b_ends, shifts);
+        return POLYTROPE_1D_OK;
+    default:
+        return POLYTROPE_1D_ERR_BAD_ACTIVE;
+    }
+}
+
+int polytrope_1d_tile(polytrope_1d_tiles *t, int stage, size_t a_begin, size_t a_end,
+                      size_t b_begin, size_t b_end, const double *shift)
+{
+    return polytrope_1d_tile_blocks(t, stage, a_begin, a_end, 1, &b_begin, &b_end, shift);
+}
+
+int polytrope_1d_tile_finish(polytrope_1d_tiles *t, int stage, size_t a_begin, size_t a_end,
+                             size_t *error_index)
+{
+    if (!t || !t->ctx.p) return POLYTROPE_1D_ERR_NULL;
+    if (a_begin > a_end || a_end > t->n) return POLYTROPE_1D_ERR_BAD_ACTIVE;
+    switch (stage) {
+    case 0:
+        return polytrope_1d_density_pass_finish(&t->ctx, t->sums[0], a_begin, a_end, error_index);
+    case 1:
+        return polytrope_1d_force_pass_finish(&t->ctx, t->sums[1], a_begin, a_end, error_index);
+    default:
+        return POLYTROPE_1D_ERR_BAD_ACTIVE;
+    }
+}

@@ -837,3 +837,452 @@ int polytrope_3d_box(double *lower, double *size, int *periodic)
 {
     return l2c_box(&polytrope_3d_geometry, lower, size, periodic);
 }
+
+static void polytrope_3d_density_pass_tile(const polytrope_3d_context *ctx, double *sums,
+                                           size_t a_begin, size_t a_end, size_t nblocks,
+                                           const size_t *b_begins, const size_t *b_ends,
+                                           const double *shifts)
+{
+    const polytrope_3d_particles *p = ctx->p;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    const double *const p_vx = p->vx;
+    const double *const p_vy = p->vy;
+    const double *const p_vz = p->vz;
+    const double *const p_x = p->x;
+    const double *const p_y = p->y;
+    const double *const p_z = p->z;
+    for (size_t i = a_begin; i < a_end; ++i) {
+        const double h_i = p_h[i];
+        const double vx_i = p_vx[i];
+        const double vy_i = p_vy[i];
+        const double vz_i = p_vz[i];
+        const double x_i = p_x[i];
+        const double y_i = p_y[i];
+        const double z_i = p_z[i];
+        const double inv_h_i = 1.0/h_i;
+        const double radius_i = POLYTROPE_3D_KERNEL_SUPPORT * h_i;
+        double rho_sum_0 = sums[i * 2 + 0];
+        double drho_dt_sum_0 = sums[i * 2 + 1];
+        { /* the pairs within reach */
+            size_t held = 0; /* candidates in the buffer */
+            size_t held_j[POLYTROPE_3D_PAIR_CHUNK];
+            double held_dx[POLYTROPE_3D_PAIR_CHUNK];
+            double held_dy[POLYTROPE_3D_PAIR_CHUNK];
+            double held_dz[POLYTROPE_3D_PAIR_CHUNK];
+            for (size_t kb = 0; kb < nblocks; ++kb) {
+                const size_t b_begin = b_begins[kb], b_end = b_ends[kb];
+                const double x_img = shifts ? x_i - shifts[kb * 3 + 0] : x_i;
+                const double y_img = shifts ? y_i - shifts[kb * 3 + 1] : y_i;
+                const double z_img = shifts ? z_i - shifts[kb * 3 + 2] : z_i;
+                for (size_t scan_0 = b_begin; scan_0 < b_end; scan_0 += 16) {
+                    const size_t scan_n = b_end - scan_0 < 16 ? b_end - scan_0 : 16;
+                    size_t scan_j[16], scan_in[16];
+                    double scan_dx[16];
+                    double scan_dy[16];
+                    double scan_dz[16];
+                    if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
+                        POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
+                        for (size_t kh = 0; kh < held; ++kh) {
+                            const size_t j_k = held_j[kh];
+                            const double dx_k = held_dx[kh];
+                            const double dy_k = held_dy[kh];
+                            const double dz_k = held_dz[kh];
+                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                            double rho_sum_0_of_j = 0.0;
+                            double drho_dt_sum_0_of_j = 0.0;
+                            polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
+                                                           p_vy, p_vz, &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
+                            rho_sum_0 += rho_sum_0_of_j;
+                            drho_dt_sum_0 += drho_dt_sum_0_of_j;
+                        }
+                        held = 0;
+                    }
+                    POLYTROPE_3D_SIMD("omp simd")
+                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                        const size_t j = scan_0 + ks;
+                        const double dx = x_img - p_x[j];
+                        const double dy = y_img - p_y[j];
+                        const double dz = z_img - p_z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        scan_j[ks] = j;
+                        scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
+                        scan_dx[ks] = dx;
+                        scan_dy[ks] = dy;
+                        scan_dz[ks] = dz;
+                    }
+                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                        held_j[held] = scan_j[ks];
+                        held_dx[held] = scan_dx[ks];
+                        held_dy[held] = scan_dy[ks];
+                        held_dz[held] = scan_dz[ks];
+                        held += scan_in[ks];
+                    }
+                }
+            }
+            POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
+            for (size_t kh = 0; kh < held; ++kh) {
+                const size_t j_k = held_j[kh];
+                const double dx_k = held_dx[kh];
+                const double dy_k = held_dy[kh];
+                const double dz_k = held_dz[kh];
+                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                double rho_sum_0_of_j = 0.0;
+                double drho_dt_sum_0_of_j = 0.0;
+                polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
+                                               p_vy, p_vz, &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
+                rho_sum_0 += rho_sum_0_of_j;
+                drho_dt_sum_0 += drho_dt_sum_0_of_j;
+            }
+        }
+        sums[i * 2 + 0] = rho_sum_0;
+        sums[i * 2 + 1] = drho_dt_sum_0;
+    }
+}
+
+static int polytrope_3d_density_pass_finish(const polytrope_3d_context *ctx, const double *sums, size_t a_begin,
+                                            size_t a_end, size_t *error_index)
+{
+    const polytrope_3d_particles *p = ctx->p;
+    double *const ctx_dL_drho = ctx->dL_drho;
+    double *const ctx_inv_h = ctx->inv_h;
+    double *const ctx_pair_factor0 = ctx->pair_factor0;
+    double *const out_drho_dt = ctx->out->drho_dt;
+    double *const out_du_dt = ctx->out->du_dt;
+    double *const out_energy = ctx->out->energy;
+    double *const out_pressure = ctx->out->pressure;
+    double *const out_rho = ctx->out->rho;
+    double *const p_drho_dt = p->drho_dt;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    double *const p_rho = p->rho;
+    const double *const p_vx = p->vx;
+    const double *const p_vy = p->vy;
+    const double *const p_vz = p->vz;
+    double finite_check;
+    finite_check = 0.0;
+    for (size_t i = a_begin; i < a_end; ++i) {
+        const size_t oi = i;
+        const double h_i = p_h[i];
+        const double inv_h_i = 1.0/h_i;
+        const double rho_sum_0 = sums[i * 2 + 0];
+        const double drho_dt_sum_0 = sums[i * 2 + 1];
+        const double rho_i = 0.61548200648818899*(inv_h_i*inv_h_i*inv_h_i)*rho_sum_0;
+        if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
+        out_rho[oi] = rho_i;
+        const double drho_dt_i = 0.61548200648818899*drho_dt_sum_0*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
+        if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
+        out_drho_dt[oi] = drho_dt_i;
+        finite_check += (rho_i + drho_dt_i) * 0.0;
+        if (!(finite_check == 0.0)) return l2c_fail(error_index, i, POLYTROPE_3D_ERR_NONFINITE_RESULT);
+    }
+    finite_check = 0.0;
+    for (size_t i = a_begin; i < a_end; ++i) {
+        const size_t oi = i;
+        const double drho_dt_i = p_drho_dt[i];
+        const double h_i = p_h[i];
+        const double m_i = p_m[i];
+        const double rho_i = p_rho[i];
+        const double vx_i = p_vx[i];
+        const double vy_i = p_vy[i];
+        const double vz_i = p_vz[i];
+        const double inv_h_i = 1.0/h_i;
+        ctx_inv_h[i] = inv_h_i;
+        const double rho_i_pow2_5 = pow(rho_i, 2.0/5.0);
+        const double t0 = rho_i_pow2_5/rho_i;
+        const double dL_drho_i = -m_i*t0;
+        ctx_dL_drho[i] = dL_drho_i;
+        const double pressure_i = rho_i*rho_i_pow2_5;
+        if (!(ctx->passive && ctx->passive[i])) out_pressure[oi] = pressure_i;
+        const double du_dt_i = drho_dt_i*t0;
+        if (!(ctx->passive && ctx->passive[i])) out_du_dt[oi] = du_dt_i;
+        const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
+        if (!(ctx->passive && ctx->passive[i])) out_energy[oi] = energy_i;
+        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
+        ctx_pair_factor0[i] = pair_factor0_i;
+        finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
+        if (!(finite_check == 0.0)) return l2c_fail(error_index, i, POLYTROPE_3D_ERR_NONFINITE_RESULT);
+    }
+    return POLYTROPE_3D_OK;
+}
+
+static void polytrope_3d_force_pass_tile(const polytrope_3d_context *ctx, double *sums,
+                                         size_t a_begin, size_t a_end, size_t nblocks,
+                                         const size_t *b_begins, const size_t *b_ends,
+                                         const double *shifts)
+{
+    const polytrope_3d_particles *p = ctx->p;
+    const double *const ctx_inv_h = ctx->inv_h;
+    const double *const ctx_pair_factor0 = ctx->pair_factor0;
+    const double *const p_h = p->h;
+    const double *const p_m = p->m;
+    const double *const p_x = p->x;
+    const double *const p_y = p->y;
+    const double *const p_z = p->z;
+    for (size_t i = a_begin; i < a_end; ++i) {
+        const double h_i = p_h[i];
+        const double inv_h_i = ctx_inv_h[i];
+        const double x_i = p_x[i];
+        const double y_i = p_y[i];
+        const double z_i = p_z[i];
+        double force_x_sum_0 = sums[i * 6 + 0];
+        double force_x_sum_1 = sums[i * 6 + 1];
+        double force_y_sum_0 = sums[i * 6 + 2];
+        double force_y_sum_1 = sums[i * 6 + 3];
+        double force_z_sum_0 = sums[i * 6 + 4];
+        double force_z_sum_1 = sums[i * 6 + 5];
+        { /* the pairs within reach */
+            size_t held = 0; /* candidates in the buffer */
+            size_t held_j[POLYTROPE_3D_PAIR_CHUNK];
+            double held_dx[POLYTROPE_3D_PAIR_CHUNK];
+            double held_dy[POLYTROPE_3D_PAIR_CHUNK];
+            double held_dz[POLYTROPE_3D_PAIR_CHUNK];
+            for (size_t kb = 0; kb < nblocks; ++kb) {
+                const size_t b_begin = b_begins[kb], b_end = b_ends[kb];
+                const double x_img = shifts ? x_i - shifts[kb * 3 + 0] : x_i;
+                const double y_img = shifts ? y_i - shifts[kb * 3 + 1] : y_i;
+                const double z_img = shifts ? z_i - shifts[kb * 3 + 2] : z_i;
+                for (size_t scan_0 = b_begin; scan_0 < b_end; scan_0 += 16) {
+                    const size_t scan_n = b_end - scan_0 < 16 ? b_end - scan_0 : 16;
+                    size_t scan_j[16], scan_in[16];
+                    double scan_dx[16];
+                    double scan_dy[16];
+                    double scan_dz[16];
+                    if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
+                        POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+                        for (size_t kh = 0; kh < held; ++kh) {
+                            const size_t j_k = held_j[kh];
+                            const double dx_k = held_dx[kh];
+                            const double dy_k = held_dy[kh];
+                            const double dz_k = held_dz[kh];
+                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                            double force_x_sum_0_of_j = 0.0;
+                            double force_x_sum_1_of_j = 0.0;
+                            double force_y_sum_0_of_j = 0.0;
+                            double force_y_sum_1_of_j = 0.0;
+                            double force_z_sum_0_of_j = 0.0;
+                            double force_z_sum_1_of_j = 0.0;
+                            polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                         ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                                         &force_y_sum_0_of_j, &force_y_sum_1_of_j, &force_z_sum_0_of_j,
+                                                         &force_z_sum_1_of_j);
+                            force_x_sum_0 += force_x_sum_0_of_j;
+                            force_x_sum_1 += force_x_sum_1_of_j;
+                            force_y_sum_0 += force_y_sum_0_of_j;
+                            force_y_sum_1 += force_y_sum_1_of_j;
+                            force_z_sum_0 += force_z_sum_0_of_j;
+                            force_z_sum_1 += force_z_sum_1_of_j;
+                        }
+                        held = 0;
+                    }
+                    POLYTROPE_3D_SIMD("omp simd")
+                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                        const size_t j = scan_0 + ks;
+                        const double dx = x_img - p_x[j];
+                        const double dy = y_img - p_y[j];
+                        const double dz = z_img - p_z[j];
+                        const double r2 = dx * dx + dy * dy + dz * dz;
+                        const double h_j_cut = p_h[j];
+                        const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        scan_j[ks] = j;
+                        scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                        scan_dx[ks] = dx;
+                        scan_dy[ks] = dy;
+                        scan_dz[ks] = dz;
+                    }
+                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                        held_j[held] = scan_j[ks];
+                        held_dx[held] = scan_dx[ks];
+                        held_dy[held] = scan_dy[ks];
+                        held_dz[held] = scan_dz[ks];
+                        held += scan_in[ks];
+                    }
+                }
+            }
+            POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+            for (size_t kh = 0; kh < held; ++kh) {
+                const size_t j_k = held_j[kh];
+                const double dx_k = held_dx[kh];
+                const double dy_k = held_dy[kh];
+                const double dz_k = held_dz[kh];
+                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                double force_x_sum_0_of_j = 0.0;
+                double force_x_sum_1_of_j = 0.0;
+                double force_y_sum_0_of_j = 0.0;
+                double force_y_sum_1_of_j = 0.0;
+                double force_z_sum_0_of_j = 0.0;
+                double force_z_sum_1_of_j = 0.0;
+                polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                             ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                             &force_y_sum_0_of_j, &force_y_sum_1_of_j, &force_z_sum_0_of_j,
+                                             &force_z_sum_1_of_j);
+                force_x_sum_0 += force_x_sum_0_of_j;
+                force_x_sum_1 += force_x_sum_1_of_j;
+                force_y_sum_0 += force_y_sum_0_of_j;
+                force_y_sum_1 += force_y_sum_1_of_j;
+                force_z_sum_0 += force_z_sum_0_of_j;
+                force_z_sum_1 += force_z_sum_1_of_j;
+            }
+        }
+        sums[i * 6 + 0] = force_x_sum_0;
+        sums[i * 6 + 1] = force_x_sum_1;
+        sums[i * 6 + 2] = force_y_sum_0;
+        sums[i * 6 + 3] = force_y_sum_1;
+        sums[i * 6 + 4] = force_z_sum_0;
+        sums[i * 6 + 5] = force_z_sum_1;
+    }
+}
+
+static int polytrope_3d_force_pass_finish(const polytrope_3d_context *ctx, const double *sums, size_t a_begin,
+                                          size_t a_end, size_t *error_index)
+{
+    const polytrope_3d_particles *p = ctx->p;
+    const double *const ctx_dL_drho = ctx->dL_drho;
+    const double *const ctx_inv_h = ctx->inv_h;
+    double *const out_ax = ctx->out->ax;
+    double *const out_ay = ctx->out->ay;
+    double *const out_az = ctx->out->az;
+    const double *const p_m = p->m;
+    double finite_check;
+    finite_check = 0.0;
+    for (size_t i = a_begin; i < a_end; ++i) {
+        const size_t oi = i;
+        const double dL_drho_i = ctx_dL_drho[i];
+        const double inv_h_i = ctx_inv_h[i];
+        const double m_i = p_m[i];
+        const double force_x_sum_0 = sums[i * 6 + 0];
+        const double force_x_sum_1 = sums[i * 6 + 1];
+        const double force_y_sum_0 = sums[i * 6 + 2];
+        const double force_y_sum_1 = sums[i * 6 + 3];
+        const double force_z_sum_0 = sums[i * 6 + 4];
+        const double force_z_sum_1 = sums[i * 6 + 5];
+        const double t5 = 0.61548200648818899*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i)/m_i;
+        const double ax_i = force_x_sum_0*t5 + 0.61548200648818899*force_x_sum_1;
+        out_ax[oi] = ax_i;
+        const double ay_i = force_y_sum_0*t5 + 0.61548200648818899*force_y_sum_1;
+        out_ay[oi] = ay_i;
+        const double az_i = force_z_sum_0*t5 + 0.61548200648818899*force_z_sum_1;
+        out_az[oi] = az_i;
+        finite_check += (ax_i + ay_i + az_i) * 0.0;
+        if (!(finite_check == 0.0)) return l2c_fail(error_index, i, POLYTROPE_3D_ERR_NONFINITE_RESULT);
+    }
+    return POLYTROPE_3D_OK;
+}
+
+struct polytrope_3d_tiles {
+    polytrope_3d_context ctx; /* p: the host's arrays (given to begin); its work arrays */
+    size_t n;
+    double *sums[POLYTROPE_3D_TILE_STAGES]; /* stage s: n rows of its sums */
+};
+
+void polytrope_3d_tiles_free(polytrope_3d_tiles *t)
+{
+    if (!t) return;
+    free(t->ctx.dL_drho);
+    free(t->ctx.inv_h);
+    free(t->ctx.pair_factor0);
+    free(t->sums[0]);
+    free(t->sums[1]);
+    free(t);
+}
+
+polytrope_3d_tiles *polytrope_3d_tiles_new(size_t n)
+{
+    polytrope_3d_tiles *t = (polytrope_3d_tiles *)calloc(1, sizeof *t);
+    if (!t) return NULL;
+    const size_t rows = n > 0 ? n : 1;
+    t->n = n;
+    t->ctx.num_threads = 1;
+    t->ctx.dL_drho = (double *)malloc(rows * 1 * sizeof(double));
+    t->ctx.inv_h = (double *)malloc(rows * 1 * sizeof(double));
+    t->ctx.pair_factor0 = (double *)malloc(rows * 1 * sizeof(double));
+    t->sums[0] = (double *)malloc(rows * 2 * sizeof(double));
+    t->sums[1] = (double *)malloc(rows * 6 * sizeof(double));
+    if (!t->ctx.dL_drho || !t->ctx.inv_h || !t->ctx.pair_factor0 || !t->sums[0] || !t->sums[1]) {
+        polytrope_3d_tiles_free(t);
+        return NULL;
+    }
+    return t;
+}
+
+int polytrope_3d_tiles_begin(polytrope_3d_tiles *t, const polytrope_3d_particles *p,
+                             const polytrope_3d_options *opt, size_t *error_index)
+{
+    if (!t || !p) return POLYTROPE_3D_ERR_NULL;
+    if (p->n != t->n) return POLYTROPE_3D_ERR_BAD_ACTIVE;
+    if (p->n == 0) return POLYTROPE_3D_OK;
+    if (!p->x || !p->y || !p->z || !p->vx || !p->vy || !p->vz || !p->m || !p->h || !p->rho || !p->drho_dt || !p->ax || !p->ay || !p->az || !p->pressure || !p->du_dt || !p->energy)
+        return POLYTROPE_3D_ERR_NULL;
+    int valid = 1;
+#ifdef _OPENMP
+#pragma omp parallel for simd schedule(static) num_threads(1) reduction(&:valid)
+#endif
+    for (size_t i = 0; i < p->n; ++i) {
+        valid &= ((p->x[i] + p->y[i] + p->z[i] + p->vx[i] + p->vy[i] + p->vz[i] + p->m[i] + p->h[i]) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0);
+    }
+    if (!valid) {
+        for (size_t i = 0; i < p->n; ++i) {
+            if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->vz[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
+                return l2c_fail(error_index, i, POLYTROPE_3D_ERR_NONFINITE_INPUT);
+            if (!(p->m[i] > 0.0))
+                return l2c_fail(error_index, i, POLYTROPE_3D_ERR_BAD_MASS);
+            if (!(p->h[i] > 0.0))
+                return l2c_fail(error_index, i, POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
+        }
+    }
+    t->ctx.p = p;
+    t->ctx.out = p;
+    (void)opt; /* (no run-time parameters) */
+    for (size_t i = 0; i < p->n; ++i) {
+        t->sums[0][i * 2 + 0] = 0.0;
+        t->sums[0][i * 2 + 1] = 0.0;
+        t->sums[1][i * 6 + 0] = 0.0;
+        t->sums[1][i * 6 + 1] = 0.0;
+        t->sums[1][i * 6 + 2] = 0.0;
+        t->sums[1][i * 6 + 3] = 0.0;
+        t->sums[1][i * 6 + 4] = 0.0;
+        t->sums[1][i * 6 + 5] = 0.0;
+    }
+    return POLYTROPE_3D_OK;
+}
+
+int polytrope_3d_tile_blocks(polytrope_3d_tiles *t, int stage, size_t a_begin, size_t a_end,
+                             size_t nblocks, const size_t *b_begins, const size_t *b_ends,
+                             const double *shifts)
+{
+    if (!t || !t->ctx.p || (nblocks > 0 && (!b_begins || !b_ends))) return POLYTROPE_3D_ERR_NULL;
+    if (a_begin > a_end || a_end > t->n) return POLYTROPE_3D_ERR_BAD_ACTIVE;
+    for (size_t kb = 0; kb < nblocks; ++kb)
+        if (b_begins[kb] > b_ends[kb] || b_ends[kb] > t->n) return POLYTROPE_3D_ERR_BAD_ACTIVE;
+    switch (stage) {
+    case 0:
+        polytrope_3d_density_pass_tile(&t->ctx, t->sums[0], a_begin, a_end, nblocks, b_begins, b_ends, shifts);
+        return POLYTROPE_3D_OK;
+    case 1:
+        polytrope_3d_force_pass_tile(&t->ctx, t->sums[1], a_begin, a_end, nblocks, b_begins, b_ends, shifts);
+        return POLYTROPE_3D_OK;
+    default:
+        return POLYTROPE_3D_ERR_BAD_ACTIVE;
+    }
+}
+
+int polytrope_3d_tile(polytrope_3d_tiles *t, int stage, size_t a_begin, size_t a_end,
+                      size_t b_begin, size_t b_end, const double *shift)
+{
+    return polytrope_3d_tile_blocks(t, stage, a_begin, a_end, 1, &b_begin, &b_end, shift);
+}
+
+int polytrope_3d_tile_finish(polytrope_3d_tiles *t, int stage, size_t a_begin, size_t a_end,
+                             size_t *error_index)
+{
+    if (!t || !t->ctx.p) return POLYTROPE_3D_ERR_NULL;
+    if (a_begin > a_end || a_end > t->n) return POLYTROPE_3D_ERR_BAD_ACTIVE;
+    switch (stage) {
+    case 0:
+        return polytrope_3d_density_pass_finish(&t->ctx, t->sums[0], a_begin, a_end, error_index);
+    case 1:
+        return polytrope_3d_force_pass_finish(&t->ctx, t->sums[1], a_begin, a_end, error_index);
+    default:
+        return POLYTROPE_3D_ERR_BAD_ACTIVE;
+    }
+}

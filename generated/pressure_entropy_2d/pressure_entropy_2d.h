@@ -140,6 +140,33 @@ int pressure_entropy_2d_forces_subset(const pressure_entropy_2d_particles *p, co
 double pressure_entropy_2d_kernel_reach(double h);
 int pressure_entropy_2d_box(double *lower, double *size, int *periodic);
 
+/* Tiles for task-based hosts (docs/embedding.md, "Tiles for task-based hosts"): an
+ * evaluation cut into PRESSURE_ENTROPY_2D_TILE_STAGES stages (0: density_pass, 1: force_pass).  Per evaluation:
+ * pressure_entropy_2d_tiles_begin (checks the inputs, zeroes every sum); then for each stage s in
+ * order: pressure_entropy_2d_tile(t, s, A, B, shift) for every ordered pair of blocks within reach
+ * (A against itself too; B's positions plus shift[] are the periodic image taken),
+ * which adds to A's sums alone, then pressure_entropy_2d_tile_finish(t, s, A) for every block A
+ * (its results, and what stage s + 1 reads at j); stage s + 1 starts once every block
+ * has finished stage s.  A block is a range [begin, end) of indices into p.  Calls
+ * with different A may run at once (one thread each); two with the same A may not.
+ * Ranges out of [0, n], or a stage out of range: ERR_BAD_ACTIVE. */
+#define PRESSURE_ENTROPY_2D_HAS_TILES 1
+#define PRESSURE_ENTROPY_2D_TILE_STAGES 2
+typedef struct pressure_entropy_2d_tiles pressure_entropy_2d_tiles;
+pressure_entropy_2d_tiles *pressure_entropy_2d_tiles_new(size_t n); /* for n particles; NULL if out of memory */
+void pressure_entropy_2d_tiles_free(pressure_entropy_2d_tiles *t); /* NULL is a no-op */
+int pressure_entropy_2d_tiles_begin(pressure_entropy_2d_tiles *t, const pressure_entropy_2d_particles *p, const pressure_entropy_2d_options *opt,
+                                    size_t *error_index);
+int pressure_entropy_2d_tile(pressure_entropy_2d_tiles *t, int stage, size_t a_begin, size_t a_end, size_t b_begin, size_t b_end,
+                            const double *shift); /* shift: 2 entries, or NULL: none */
+/* pressure_entropy_2d_tile of A against nblocks blocks B[k] = [b_begins[k], b_ends[k]) at once
+ * (shifts: 2 entries per block, or NULL): each particle of A gathers its
+ * pairs from all of them into one buffer before its vector loop, so a host that
+ * passes all of A's neighbour blocks in one call pays that loop's overhead once. */
+int pressure_entropy_2d_tile_blocks(pressure_entropy_2d_tiles *t, int stage, size_t a_begin, size_t a_end, size_t nblocks,
+                                   const size_t *b_begins, const size_t *b_ends, const double *shifts);
+int pressure_entropy_2d_tile_finish(pressure_entropy_2d_tiles *t, int stage, size_t a_begin, size_t a_end, size_t *error_index);
+
 /* A static string naming a return code. */
 const char *pressure_entropy_2d_error_string(int code);
 

@@ -145,6 +145,8 @@ int self_gravitating_blob_3d_forces_subset(const self_gravitating_blob_3d_partic
 double self_gravitating_blob_3d_kernel_reach(double h);
 int self_gravitating_blob_3d_box(double *lower, double *size, int *periodic);
 
+#define SELF_GRAVITATING_BLOB_3D_HAS_TILES 0 /* adaptive h or all pairs: no tiles (docs/embedding.md) */
+
 /* A static string naming a return code. */
 const char *self_gravitating_blob_3d_error_string(int code);
 

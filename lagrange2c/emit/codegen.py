@@ -21,7 +21,7 @@ import jinja2
 import sympy as sp
 
 from lagrange2c import __version__
-from lagrange2c.emit import cprint, driver, integrator, vector
+from lagrange2c.emit import cprint, driver, integrator, tiles, vector
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, check_parameter_names, comment_text
 from lagrange2c.emit.ghosts import header_lists
@@ -818,6 +818,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         # the copies and work arrays
         scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")),
         **passes,
+        **tiles.context(eqs, passes["pass_ir"], passes["geometry"]),  # (entry points for task-based hosts)
         evaluate_with=driver.evaluate_with(
             driver.Driver(
                 eqs.name,
