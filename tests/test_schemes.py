@@ -78,3 +78,12 @@ def test_gresho_classic_is_the_scheme_before_the_limiter():
     assert "shear_limiter" not in old.dissipation["viscosity"] and "switch" in old.dissipation
     assert dataclasses.replace(old, name="gresho", dissipation=new.dissipation,
                                description=new.description) == new
+
+
+def test_an_unknown_shear_limiter_is_one_clear_error():
+    from lagrange2c.errors import SpecError
+    from lagrange2c.simulate.scene_inputs import dissipation_from
+
+    assert dissipation_from({"viscosity": {"shear_limiter": "balsara"}}).viscosity_shear_limiter == "balsara"
+    with pytest.raises(SpecError, match="unknown shear limiter 'cullen'; available: none, balsara"):
+        dissipation_from({"viscosity": {"shear_limiter": "cullen"}})
