@@ -217,10 +217,11 @@ def test_a_restart_from_a_snapshot_matches_the_uninterrupted_run_to_round_off(so
 
 
 def test_a_restart_keeps_the_walls_and_the_switch_alpha(tmp_path):
-    """Dam break's wall mask and Gresho's per-particle alpha come back from a snapshot."""
-    for name, key in (("dam_break", "fixed"), ("gresho", "alpha")):
+    """Dam break's wall mask and gresho_classic's per-particle alpha (its switch) come back
+    from a snapshot."""
+    for name, key in (("dam_break", "fixed"), ("gresho_classic", "alpha")):
         scene = dataclasses.replace(get(name), t_end=1e-3, n_outputs=1)
-        first = run_scene(scene, n=SMALL[2] if name == "gresho" else 8, out=tmp_path / name)
+        first = run_scene(scene, n=SMALL[2] if name == "gresho_classic" else 8, out=tmp_path / name)
         snap = read_snapshot(tmp_path / name / "snapshot_0001.hdf5")
         np.testing.assert_array_equal(snap[key], first["_snapshots"][-1][key])
         assert snap["steps"] == first["steps"]
