@@ -1,6 +1,6 @@
 """Gresho-Chan vortex: a stationary, pressure-supported rotation; tests how well
-the scheme keeps an equilibrium with shear (viscosity + Morris-Monaghan switch
-should keep the shear viscosity small). Setup as Springel (2010), sect. 8.1."""
+the scheme keeps an equilibrium with shear (the viscosity, scaled by Balsara's shear
+limiter, should stay off in the rotation). Setup as Springel (2010), sect. 8.1."""
 
 from __future__ import annotations
 
