@@ -131,7 +131,8 @@ class BlockIntegrator(Integrator):
         """The largest power-of-two number of ticks (at most ``top``, a power of two)
         whose length is within each criterion ``dt``; 1 where even one tick is not."""
         with np.errstate(divide="ignore", over="ignore"):
-            ratio = np.where(np.isfinite(dt), dt / tick, float(top))
+            # (1 + 1e-12: the smallest criterion is a power of two ticks, up to round-off)
+            ratio = np.where(np.isfinite(dt), dt / tick * (1.0 + 1e-12), float(top))
         self.unresolved += int(np.count_nonzero(ratio < 1.0))
         k = np.floor(np.log2(np.clip(ratio, 1.0, float(top)))).astype(np.int64)
         return np.left_shift(np.int64(1), k)
@@ -223,7 +224,9 @@ class BlockIntegrator(Integrator):
             big, worst, dt = self._cycle_step()
         span = t_stop - c.t if c.t + big > t_stop else big  # (land on t_stop, as the C does)
         # the ticks: 2^max_bins of them span DT; a cycle cut short to land on t_stop keeps
-        # (about) that tick and ends after as many (then no power of two: see _next_lengths)
+        # (about) that tick and ends after as many, then no power of two: a particle whose
+        # criterion allows the whole cycle takes it in one step, the others steps of powers
+        # of two that end on their bins' grid and, shortened, at the cycle's end
         top = 2 ** self.max_bins if dt is not None else 1
         if span < big:
             top = max(1, min(top, int(np.ceil(span / (big / top)))))
@@ -235,6 +238,8 @@ class BlockIntegrator(Integrator):
                                                             f"t = {c.t:.6g}, step {c.steps}")
         everyone = np.arange(n)
         length = self._ticks_within(dt, tick, _pow2_floor(top)) if dt is not None else np.ones(n, np.int64)
+        if top & (top - 1) and dt is not None:
+            length = np.where(dt / tick * (1.0 + 1e-12) >= top, top, length)
         # across cycles a step at most doubles (dt_growth per particle, as within one)
         last = self._last_length(tick)
         length = np.minimum(length, np.maximum(2 * last, 1))
@@ -268,7 +273,8 @@ class BlockIntegrator(Integrator):
             self._kick_lengths(active, 0.5 * tick * (end[active] - start[active]))
         c.dt = span
         c.steps += steps
-        self._record(start, end, tick)
+        if span == big:  # (a cycle cut short to land on t_stop limits no later step)
+            self._record(start, end, tick)
         return steps
 
     def _kick_lengths(self, idx, dt):
