@@ -82,6 +82,7 @@ class BlockIntegrator(Integrator):
         self.check_ratio, self.max_ratio = False, 0.0  # (tests: see _measure_ratio)
         self.predict_velocities = True  # (False: the idle read as kicked, for comparison)
         self.bins = np.zeros(n, np.int64)  # the bin of each particle's last step (original order)
+        self._last_dt = np.full(n, np.inf)  # its last step's length (original order; inf: none yet)
 
     def _sort_into_cells(self):
         super()._sort_into_cells()
@@ -342,15 +343,13 @@ class BlockIntegrator(Integrator):
 
     def _last_length(self, tick):
         """Each particle's last step in ticks of this cycle (inf before the first)."""
-        last = self._last_dt[self.ids] if hasattr(self, "_last_dt") else np.full(len(self.ids), np.inf)
-        with np.errstate(over="ignore", invalid="ignore"):
-            ratio = np.where(np.isfinite(last), last / tick, 2.0 ** MAX_BINS)
+        last = self._last_dt[self.ids]
+        with np.errstate(over="ignore", invalid="ignore"):  # (1 + 1e-12: as in _ticks_within)
+            ratio = np.where(np.isfinite(last), last / tick * (1.0 + 1e-12), 2.0 ** MAX_BINS)
         return np.left_shift(np.int64(1), np.floor(np.log2(np.clip(ratio, 1.0, 2.0 ** MAX_BINS)))
                              .astype(np.int64))
 
     def _record(self, start, end, tick):
-        if not hasattr(self, "_last_dt"):
-            self._last_dt = np.full(len(self.ids), np.inf)
         self._last_dt[self.ids] = (end - start) * tick
         length = np.maximum(end - start, 1)
         self.bins[self.ids] = self.max_bins - np.floor(np.log2(length)).astype(np.int64)
