@@ -103,7 +103,7 @@ def test_an_inactive_particles_predicted_h_and_rho_are_closer_to_a_full_evaluati
     from lagrange2c.simulate.driver import scene_model
 
     scene = get("sedov_2d")
-    state = scene.initial(16)
+    state = scene.initial(24)  # (the glass of the fixture, held in memory)
     model = scene_model(scene, state)
     eqs, compiled = model.interface, model.compiled
     fields = {k: np.asarray(state[k], float) for k in state if k in {a.name for a in eqs.arrays}
