@@ -3,6 +3,7 @@
 
     python benchmarks/bench_mpi.py                    # sedov_2d 128^2 and sound_wave_2d 256^2
     python benchmarks/bench_mpi.py --scene sod --n 400 --steps 40
+    python benchmarks/bench_mpi.py --ghost-cost       # the halo's cost on one rank, no MPI
 
 For each scene: the serial C step loop (``Integrator``, the cell list) with 1 and 2
 OpenMP threads is the baseline, timed in this process; then ``mpiexec -n P`` runs of
@@ -58,6 +59,8 @@ def worker(path: Path, steps: int):
     dist.advance(0.0)
     per_step = []
     for k in range(WARMUP + steps):
+        if k == WARMUP:  # (the bytes of the timed steps alone: the first cut scatters every particle)
+            bytes_before, evaluations_before = dist.timers.bytes_sent, dist.evaluations
         before = dict(dist.timers.seconds)
         comm.Barrier()
         start = time.perf_counter()
@@ -67,7 +70,8 @@ def worker(path: Path, steps: int):
             spent = {key: dist.timers.seconds.get(key, 0.0) - before.get(key, 0.0)
                      for key in dist.timers.seconds}
             per_step.append((wall, spent))
-    bytes_sent = comm.allreduce(dist.timers.bytes_sent, op=MPI.SUM) / dist.evaluations
+    bytes_sent = (comm.allreduce(dist.timers.bytes_sent - bytes_before, op=MPI.SUM)
+                  / (dist.evaluations - evaluations_before))
     rows = comm.gather({"particles": dist.n_local, "ghosts": dist.ghosts,
                         **{key: statistics.fmean(s.get(key, 0.0) for _, s in per_step)
                            for key in PARTS + ("imbalance",)},
@@ -196,6 +200,68 @@ def report(r):
           f"{x2['halo_rebuilds']} halo builds in {x2['evaluations']} evaluations")
 
 
+def ghost_cost(scene_name, n, repeats=7):
+    """What the halo costs one rank's evaluation, in one process (no MPI, interleaved
+    runs, so the ratios hold on a loaded machine): the locals a slab of half the box
+    (its first axis), the ghosts every particle within the halo's depth of it; the two
+    subset stages over locals and ghosts against one ``NAME_evaluate`` of the locals
+    alone and against its two stages alone."""
+    import numpy as np
+
+    from lagrange2c.parallel.integrator import H_MARGIN, SKIN
+    from lagrange2c.parallel.stages import Stages
+    from lagrange2c.run.runtime import Integrator
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_mpi import columns
+
+    scene = get(scene_name)
+    state = scene.initial(n)
+    model = scene_model(scene, state)
+    eqs = model.equations
+    integ = Integrator(model.compiled, columns(state, model, 1.0), threads=1, courant=scene.courant)
+    integ.advance(0.0)
+    got = integ.state()
+    axes = "xyz"[:eqs.dimension]
+    stages = Stages(model.compiled, 1, None)
+    cols = {**{k: got[stem][:, a] for a, ax in enumerate(axes) for stem, k in (("x", ax), ("v", "v" + ax),
+                                                                              ("a", "a" + ax))},
+            **{k: got[k] for k in stages.arrays if k in got and np.ndim(got[k]) == 1}}
+    u = (cols["x"] - eqs.box_lower[0]) / eqs.box_size[0]
+    depth = (eqs.kernel_support * cols["h"].max() * (1 + SKIN) * (H_MARGIN if eqs.adaptive else 1.0)
+             / eqs.box_size[0])
+    local = u < 0.5
+    ghost = ~local & ((u < 0.5 + depth) | (u >= 1 - depth))  # (the periodic image too)
+    rows = np.concatenate([np.flatnonzero(local), np.flatnonzero(ghost)])
+    nl, nh = int(local.sum()), len(rows)
+    held = {k: np.ascontiguousarray(np.asarray(cols.get(k, np.zeros(len(u))), float)[rows])
+            for k in stages.arrays}
+
+    def timed(count, calls):
+        arrays = {k: v[:count].copy() for k, v in held.items()}
+        p, keep = stages.particles(arrays, count)
+        start = time.perf_counter()
+        for stage, active in calls:
+            assert stages.run(stage, p, None, active)[0] == 0
+        return time.perf_counter() - start
+
+    runs = {"one call, locals": (nl, [("evaluate", None)]),
+            "two stages, locals": (nl, [("density", None), ("forces", None)]),
+            "two subset stages, locals and ghosts": (nh, [("density", nl), ("forces", nl)])}
+    times: dict[str, list[float]] = {k: [] for k in runs}
+    for _ in range(repeats):
+        for k, (count, calls) in runs.items():
+            times[k].append(timed(count, calls))
+    med = {k: statistics.median(v) for k, v in times.items()}
+    base = med["one call, locals"]
+    print(f"{scene_name} N = {len(u)}: {nl} locals, {nh - nl} ghosts (fraction {(nh - nl) / nl:.3f}); "
+          f"load average {os.getloadavg()[0]:.1f}")
+    for k, v in med.items():
+        print(f"  {k:40s} {v:.4g} s  x{v / base:.3f}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--worker", type=Path, help=argparse.SUPPRESS)
@@ -203,9 +269,15 @@ def main():
     ap.add_argument("--n", type=int, action="append")
     ap.add_argument("--steps", type=int, default=6)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "mpi.json")
+    ap.add_argument("--ghost-cost", action="store_true",
+                    help="only what the halo costs one rank's evaluation, in one process")
     args = ap.parse_args()
     if args.worker:
         return worker(args.worker, args.steps)
+    if args.ghost_cost:
+        for scene, n in zip(args.scene or ["sedov_2d", "sound_wave_2d"], args.n or [128, 256]):
+            ghost_cost(scene, n)
+        return None
     scenes = args.scene or ["sedov_2d", "sound_wave_2d"]
     sizes = args.n or [128, 256][:len(scenes)] + [128] * max(0, len(scenes) - 2)
     results = [bench(s, n, args.steps) for s, n in zip(scenes, sizes)]
