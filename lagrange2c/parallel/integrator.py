@@ -35,6 +35,8 @@ H_REUSE = 1.1
 #: until some particle has moved half of that (Verlet's skin)
 SKIN = 0.15
 MAX_WIDENINGS = 8
+#: one rank puts its particles in the C's cell order this often (as the serial Integrator)
+SORT_INTERVAL = 16
 #: re-cut when the slowest rank's evaluation takes this much longer than the mean ...
 IMBALANCE_THRESHOLD = 0.2
 #: ... and at least this many steps have passed since the last cut (timings are noisy)
@@ -95,7 +97,9 @@ class DistributedIntegrator:
         self._reuse_hint: bool | None = None  # the halo serves the next evaluation (all ranks agreed)
         self.cuts: np.ndarray  # (both set by the first cut, below)
         self.frame: curve.Frame
+        self._sorted_at = 0
         self._decompose(np.ones(n))
+        self._sort_into_cells()
 
     # -- decomposition and migration ------------------------------------------------
 
@@ -151,8 +155,10 @@ class DistributedIntegrator:
         millisecond are noise, and a cut moves many particles)."""
         from mpi4py import MPI
 
-        if self.comm.size == 1:
-            return  # (one rank owns every place: nothing to cut or migrate)
+        if self.comm.size == 1:  # (one rank owns every place: nothing to cut or migrate)
+            if self.clock.steps - self._sorted_at >= SORT_INTERVAL:
+                self._sort_into_cells()
+            return
         stale = self._stale(self._positions(), self.local["h"] * (H_REUSE if self.eqs.adaptive else 1.0))
         # (the inputs of the evaluation that follows are final here: their check rides along)
         stale, times_of = self._fail(self._input_message(), stale, self.step_compute)
@@ -170,12 +176,30 @@ class DistributedIntegrator:
             self._cut_cost = self.comm.allreduce(time.perf_counter() - start, op=MPI.MAX)
             self._lost = 0.0
             self._reuse_hint = False
+            self._sort_into_cells()
         elif stale:
             # (while the halo still serves, a particle that crossed a cut stays where it
             # is: the halo follows the particles a rank holds, not its range of the
             # curve, and the keys and the exchange of a migration cost 8 ms a step of
             # Sedov's 90 at N = 2304; it moves with the next rebuild)
             self._migrate()
+            self._sort_into_cells()  # (the halo is rebuilt next: its plan names local rows)
+
+    def _sort_into_cells(self):
+        """The locals in the order of the C's cell list over them, so that its copies
+        into cell order and its stores back run through memory in order (a Hilbert
+        order is not the cells' row order); only where the halo is rebuilt next, or
+        there is none."""
+        if not self.n_local:
+            return
+        try:
+            order = self.compiled.cell_order(self.local)
+        except EvaluationError:
+            return  # (a non-finite x or bad h: the evaluation reports it, by particle)
+        self._sorted_at = self.clock.steps
+        if order is not None:
+            self.local = {k: v[order] for k, v in self.local.items()}
+            self.ids = self.ids[order]
 
     # -- one evaluation -------------------------------------------------------------
 
