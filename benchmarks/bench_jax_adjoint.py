@@ -85,17 +85,19 @@ def jax_side(problem, x_end, rho0, steps, repeat, python):
 
 def table(rows):
     lines = ["| N | steps | lagrange2c forward | lagrange2c gradient | ratio | JAX forward | "
-             "JAX gradient | ratio | gradient: JAX / lagrange2c time | max rel. diff of gradients | "
-             "setup: lagrange2c | JAX compile (fwd + grad) |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "JAX gradient | ratio | gradient: JAX / lagrange2c time | gradients: max rel. diff per "
+             "component | max \\|Δg\\| / \\|g\\| | setup: lagrange2c | JAX compile (fwd + grad) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         a, j = r["lagrange2c"], r["jax"]
+        g, gj = np.array(a["grad"]), np.array(j["grad"])
         lines.append(
             f"| {r['n']} | {r['steps']} | {a['forward_s'] * 1e3:.1f} ms | {a['gradient_s'] * 1e3:.1f} ms | "
             f"{a['gradient_s'] / a['forward_s']:.2f} | {j['forward']['median_s'] * 1e3:.1f} ms | "
             f"{j['gradient']['median_s'] * 1e3:.1f} ms | "
             f"{j['gradient']['median_s'] / j['forward']['median_s']:.2f} | "
             f"{j['gradient']['median_s'] / a['gradient_s']:.2f} | {r['grad_max_rel_diff']:.1e} | "
+            f"{np.abs(gj - g).max() / np.linalg.norm(g):.1e} | "
             f"{a['setup_s']:.1f} s{' (cold)' if a['setup_is_cold'] else ''} | "
             f"{j['forward']['compile_s']:.1f} + {j['gradient']['compile_s']:.1f} s |")
     return "\n".join(lines) + "\n"
@@ -109,7 +111,13 @@ def main(argv=None):
     ap.add_argument("--cold", action="store_true", help="compile the C models in a fresh cache (first N)")
     ap.add_argument("--jax-python", default=JAX_PYTHON)
     ap.add_argument("--out", default=str(common.RESULTS_DIR / "jax_adjoint"))
+    ap.add_argument("--render", action="store_true", help="only rewrite OUT.md from OUT.json")
     args = ap.parse_args(argv)
+    if args.render:
+        with open(args.out + ".json") as fh:
+            info = json.load(fh)
+        write_markdown(args.out, info["command"], info["load"], info["repeat"], info["rows"])
+        return 0
     rows = []
     for k, n in enumerate(args.n):
         problem, ours, x_end, rho0 = lagrange2c_side(n, args.steps, args.repeat, args.cold and k == 0)
@@ -119,17 +127,22 @@ def main(argv=None):
                "grad_max_rel_diff": float(np.max(np.abs(gj - g) / np.abs(g)))}
         rows.append(row)
         print(table([row]).splitlines()[-1], flush=True)
-    info = {"machine": common.machine_info() if hasattr(common, "machine_info") else {},
+    command = " ".join(argv or sys.argv[1:])
+    info = {"machine": common.machine_info(), "command": command, "repeat": args.repeat,
             "load": os.getloadavg(), "rows": rows}
     os.makedirs(os.path.dirname(args.out), exist_ok=True)
     with open(args.out + ".json", "w") as fh:
         json.dump(info, fh, indent=1)
-    with open(args.out + ".md", "w") as fh:
-        fh.write(f"`python benchmarks/bench_jax_adjoint.py {' '.join(argv or sys.argv[1:])}`, "
-                 f"load {os.getloadavg()[0]:.1f}; times are medians of {args.repeat}, one thread each.\n\n")
-        fh.write(table(rows))
+    write_markdown(args.out, command, info["load"], args.repeat, rows)
     print(table(rows))
     return 0
+
+
+def write_markdown(out, command, load, repeat, rows):
+    with open(out + ".md", "w") as fh:
+        fh.write(f"`python benchmarks/bench_jax_adjoint.py {command}`, load {load[0]:.1f}; times are "
+                 f"medians of {repeat}, one thread each.\n\n")
+        fh.write(table(rows))
 
 
 if __name__ == "__main__":

@@ -52,6 +52,7 @@ def variants(path, dim, n, seed=0):
     axes = "xyz"[:dim]
     n = len(m)
     dots = {f"{a}_dot": rng.normal(size=n) for a in axes} | {f"v{a}_dot": rng.normal(size=n) for a in axes}
+    dots |= {f"{f}_dot": np.zeros(n) for f in base.spec.fields}  # (the tangent model takes them too)
     solved = ("h",) if base.spec.smoothing.mode == "adaptive" else ()
     bars = {f"{k}_bar": rng.normal(size=n) for k in ("rho", "drho_dt") + tuple("a" + a for a in axes) + solved}
     calls = {"plain": caller(base, x, v, m, h, fields)}

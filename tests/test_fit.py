@@ -15,6 +15,7 @@ import pytest
 from examples.calibrate_sound_wave import TRUE
 from lagrange2c.cli import main
 from lagrange2c.differentiate.fitspec import FitError, loads_fit
+from lagrange2c.differentiate.sensitivities import SensitivityError
 
 pytest.importorskip("scipy.optimize")  # scipy: the optional [mpi] extra
 
@@ -125,3 +126,22 @@ def test_the_fit_file_is_read_without_evaluating_any_of_its_text():
     for hostile in ("1e3 * 2", "__import__('os').system('true')", "K + 1"):
         with pytest.raises(FitError, match="must be a number, got a string"):
             loads_fit(text.replace("start = 1.3", f"start = {json.dumps(hostile)}"), "f.toml", base)
+
+
+def test_a_density_misfit_has_the_gradient_of_central_differences_of_whole_runs():
+    """The rho term's share comes from one more adjoint evaluation at the end state; the
+    same gradient without it (the v term alone) is the negative control."""
+    from dataclasses import replace
+
+    from examples.calibrate_sound_wave import START, sound_wave_problem
+
+    wave = sound_wave_problem()
+    target_rho = wave._density(wave.target_x, wave.target_v)
+    problem = replace(wave, fields=("v", "rho"), target_rho=target_rho)
+    _, adjoint = problem.value_and_gradient(START)
+    _, fd = problem.value_and_fd_gradient(START, eps=1e-6)
+    assert np.allclose(adjoint, fd, rtol=1e-6, atol=1e-12 * np.abs(fd).max()), (adjoint, fd)
+    _, v_only = replace(wave, fields=("v",)).value_and_gradient(START)
+    assert np.abs(v_only - fd).max() > 1e-2 * np.abs(fd).max()
+    with pytest.raises(SensitivityError, match="a misfit of rho needs target_rho"):
+        replace(wave, fields=("rho",))

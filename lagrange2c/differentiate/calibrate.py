@@ -1,15 +1,18 @@
-"""Calibration by the adjoint (issue 18, item 5, the non-dissipative part): fit one
-run-time parameter of the model and the amplitudes of an initial velocity perturbation
-so that a fixed-step leapfrog run ends at a target state.
+"""Calibration by the adjoint (issue 18, item 5, the non-dissipative part): fit run-time
+parameters of the model and the amplitudes of an initial velocity perturbation so
+that a fixed-step leapfrog run ends at a target state.
 
-The unknowns are p = (theta, c_1..c_k); the run starts at (x0, v_base + sum c_j mode_j)
-with the parameter ``name`` = theta, and the misfit is
-J(p) = 1/2 |x_end - x_target|^2 + 1/2 |v_end - v_target|^2.  Its gradient comes from
+The unknowns are p = (theta_1..theta_n, c_1..c_k); the run starts at
+(x0, v_base + sum c_j mode_j) with the parameters ``name`` = theta, and the misfit is
+J(p) = 1/2 |x_end - x*|^2 + 1/2 |v_end - v*|^2 (+ 1/2 |rho_end - rho*|^2 with "rho" in
+``fields``; positions by the nearest periodic image).  Its gradient comes from
 ``Leapfrog.adjoint_run``: dJ/dc_j = <dJ/dv0, mode_j>, dJ/dtheta from the sensitivity
-model.  The parameter must be both a run-time parameter ([codegen] runtime_parameters,
-so that changing it recompiles nothing) and a sensitivity ([outputs] sensitivities) of
-every model the ``Leapfrog`` holds.  Dissipation is not differentiated
-(docs/sensitivities.md), so a viscosity coefficient cannot be calibrated this way.
+model, the density's share through one more adjoint evaluation at the end state.  Each
+parameter must be both a run-time parameter ([codegen] runtime_parameters, so that
+changing it recompiles nothing) and a sensitivity ([outputs] sensitivities) of every
+model the ``Leapfrog`` holds (``lagrange2c fit`` makes it both: studies/fit.py).
+Dissipation is not differentiated (docs/sensitivities.md), so a viscosity coefficient
+cannot be calibrated this way.
 
 ``Calibration`` counts whole forward runs and adjoint runs, so that the adjoint-driven
 fit can be compared with a gradient-free one and with central finite differences.
