@@ -145,3 +145,36 @@ def test_a_density_misfit_has_the_gradient_of_central_differences_of_whole_runs(
     assert np.abs(v_only - fd).max() > 1e-2 * np.abs(fd).max()
     with pytest.raises(SensitivityError, match="a misfit of rho needs target_rho"):
         replace(wave, fields=("rho",))
+
+
+@pytest.mark.slow
+def test_a_snapshot_written_by_lagrange2c_run_is_a_target_and_the_scene_k_is_recovered(tmp_path):
+    """The scene's own run (adaptive dt) as the target of a fixed-dt fit of its model:
+    K = P0 / rho0^gamma = 1/gamma = 0.6 back to the time-step error, and the velocity
+    mode (none was added) back to zero."""
+    run = tmp_path / "run"
+    assert main(["run", "sound_wave_1d", "--particles", "32", "--t-end", "0.05", "--snapshots", "1",
+                 "--threads", "1", "--out", str(run)]) == 0
+    steps = json.loads((run / "summary.json").read_text())["steps"]
+    (run / "fit.toml").write_text(f"""
+[model]
+scene = "sound_wave_1d"
+particles = 32
+[run]
+steps = {steps}
+[[unknown]]
+parameter = "K"
+start = 0.8
+bounds = [0.3, 2.0]
+[[unknown]]
+velocity = "sin"
+start = 0.0
+bounds = [-0.01, 0.01]
+[target]
+file = "snapshot_0001.hdf5"
+fields = ["x", "v", "rho"]
+""")
+    assert main(["fit", str(run / "fit.toml"), "--out", str(tmp_path / "fit")]) == 0
+    result = json.loads((tmp_path / "fit" / "fit.json").read_text())
+    assert abs(result["values"]["K"] - 0.6) < 1e-3, result["values"]
+    assert abs(result["values"]["vx_sin_x"]) < 1e-6 and result["misfit"] < 1e-3 * result["misfit_start"]
