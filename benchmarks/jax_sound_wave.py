@@ -1,7 +1,7 @@
 """The JAX side of benchmarks/bench_jax_adjoint.py: run inside its own environment
 (/work/wt/venv-jax: `pip install jax jaxlib`), never imported by lagrange2c.
 
-The same model as examples/fit_sound_wave_model.toml, written by hand in JAX: 1D,
+The same model as examples/fit_sound_wave/fit_sound_wave_model.toml, written by hand in JAX: 1D,
 periodic box [0, 1), the M4 cubic spline (sigma = 2/3, support 2h), fixed equal h,
 L = sum_i m_i (v_i^2/2 - u(rho_i)), u = K rho^(gamma-1)/(gamma-1),
 rho_i = sum_j m_j W(x_i - x_j, h).  The force is jax.grad of the potential

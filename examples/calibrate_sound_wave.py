@@ -19,9 +19,9 @@ from lagrange2c import api
 from lagrange2c.differentiate.calibrate import METHODS, Calibration, fit
 from lagrange2c.differentiate.trajectory import Leapfrog
 
-# the model spec the fit file examples/fit_sound_wave.toml names too (loaded from the
+# the model spec the fit file examples/fit_sound_wave/fit_sound_wave.toml names too (loaded from the
 # same path, so that `lagrange2c fit` of that file finds these models compiled)
-SPEC_PATH = Path(__file__).resolve().parent / "fit_sound_wave_model.toml"
+SPEC_PATH = Path(__file__).resolve().parent / "fit_sound_wave" / "fit_sound_wave_model.toml"
 TRUE = np.array([1.0, 0.05, 0.02])  # K, amplitudes of sin(2 pi x) and cos(2 pi x) in v0
 START = np.array([1.3, 0.03, 0.0])
 
@@ -44,7 +44,7 @@ def sound_wave_problem(n=64, steps=40, true=TRUE):
 
 
 def write_fit_files(directory, n=64):
-    """The initial state and the target of examples/fit_sound_wave.toml, as .npz."""
+    """The initial state and the target of examples/fit_sound_wave/fit_sound_wave.toml, as .npz."""
     from lagrange2c.fileio import save_npz
 
     problem = sound_wave_problem(n)

@@ -19,7 +19,7 @@ from lagrange2c.differentiate.sensitivities import SensitivityError
 
 pytest.importorskip("scipy.optimize")  # scipy: the optional [mpi] extra
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "fit_sound_wave"
 FILES = ("fit_sound_wave.toml", "fit_sound_wave_model.toml", "fit_sound_wave_initial.npz",
          "fit_sound_wave_target.npz")
 

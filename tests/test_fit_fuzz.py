@@ -29,7 +29,7 @@ from hypothesis import strategies as st
 
 pytest.importorskip("scipy.optimize")
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "fit_sound_wave"
 TIMEOUT = {False: 60.0, True: float(os.environ.get("L2C_FUZZ_LONG_TIMEOUT", 120))}
 # the example's model spec where it is: the same path as tests/test_fit.py and
 # tests/test_calibrate.py load it from, so that the session compiles it once

@@ -119,7 +119,7 @@ def test_installed_bad_input_is_one_line_and_exit_2(installed, tmp_path):
 def test_installed_fit_recovers_the_sound_wave_of_the_example_fit_file(installed, tmp_path):
     for name in ("fit_sound_wave.toml", "fit_sound_wave_model.toml", "fit_sound_wave_initial.npz",
                  "fit_sound_wave_target.npz"):
-        shutil.copy(ROOT / "examples" / name, tmp_path / name)
+        shutil.copy(ROOT / "examples" / "fit_sound_wave" / name, tmp_path / name)
     proc = cli(installed, "fit", str(tmp_path / "fit_sound_wave.toml"), "--out", str(tmp_path / "fit"))
     assert proc.returncode == 0, proc.stderr
     values = json.loads((tmp_path / "fit" / "fit.json").read_text())["values"]

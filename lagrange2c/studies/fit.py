@@ -4,7 +4,7 @@ of a model against a target state by the discrete adjoint (docs/sensitivities.md
 The Python API:
 
     from lagrange2c.studies.fit import fit_file
-    result = fit_file("examples/fit_sound_wave.toml", out="fit-out")   # or out=None
+    result = fit_file("examples/fit_sound_wave/fit_sound_wave.toml", out="fit-out")   # or out=None
 
 ``prepare(load_fit(path))`` gives the ``Calibration`` alone.  Every check that needs
 no compilation (the model's parameters, its smoothing, the state and target files,
