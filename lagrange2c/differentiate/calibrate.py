@@ -159,7 +159,7 @@ METHOD_KEYS = {"lbfgsb-adjoint": METHODS[0], "lbfgsb-fd": METHODS[1], "nelder-me
 
 def fit(problem: Calibration, p0, method, bounds=None, maxiter=200, tol=1e-14):
     """Minimise ``problem``'s misfit from ``p0`` by one of METHODS (or its METHOD_KEYS
-    spelling); returns a dict with the solution, the misfit, the forward and adjoint
+    spelling; Nelder-Mead ignores ``bounds``); returns a dict with the solution, the misfit, the forward and adjoint
     runs, the wall time, SciPy's verdict and the history (forward runs, misfit).
     Needs SciPy (the optional [mpi] extra brings it)."""
     from scipy.optimize import minimize
@@ -169,8 +169,8 @@ def fit(problem: Calibration, p0, method, bounds=None, maxiter=200, tol=1e-14):
         raise ValueError(f"unknown method {method!r}: one of {', '.join(METHODS)}")
     problem.reset()
     start = time.perf_counter()
-    if method == "Nelder-Mead":
-        res = minimize(problem.misfit, p0, method="Nelder-Mead", bounds=bounds,
+    if method == "Nelder-Mead":  # unbounded: SciPy's bounded variant collapsed onto a bound here
+        res = minimize(problem.misfit, p0, method="Nelder-Mead",
                        options={"maxfev": maxiter * 5, "xatol": 1e-8, "fatol": tol})
     else:
         fun = problem.value_and_gradient if method.startswith("adjoint") else problem.value_and_fd_gradient
