@@ -159,8 +159,9 @@ METHOD_KEYS = {"lbfgsb-adjoint": METHODS[0], "lbfgsb-fd": METHODS[1], "nelder-me
 
 def fit(problem: Calibration, p0, method, bounds=None, maxiter=200, tol=1e-14):
     """Minimise ``problem``'s misfit from ``p0`` by one of METHODS (or its METHOD_KEYS
-    spelling; Nelder-Mead ignores ``bounds``); returns a dict with the solution, the misfit, the forward and adjoint
-    runs, the wall time, SciPy's verdict and the history (forward runs, misfit).
+    spelling; Nelder-Mead ignores ``bounds``); returns a dict with the solution, the
+    misfit, the forward and adjoint runs, the wall time, SciPy's verdict and the
+    history (forward runs, misfit).
     Needs SciPy (the optional [mpi] extra brings it)."""
     from scipy.optimize import minimize
 
