@@ -15,10 +15,11 @@ import pytest
 from examples.calibrate_sound_wave import TRUE
 from lagrange2c.cli import main
 from lagrange2c.differentiate.fitspec import FitError, loads_fit
+from lagrange2c.differentiate.sensitivities import SensitivityError
 
 pytest.importorskip("scipy.optimize")  # scipy: the optional [mpi] extra
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "fit_sound_wave"
 FILES = ("fit_sound_wave.toml", "fit_sound_wave_model.toml", "fit_sound_wave_initial.npz",
          "fit_sound_wave_target.npz")
 
@@ -125,3 +126,55 @@ def test_the_fit_file_is_read_without_evaluating_any_of_its_text():
     for hostile in ("1e3 * 2", "__import__('os').system('true')", "K + 1"):
         with pytest.raises(FitError, match="must be a number, got a string"):
             loads_fit(text.replace("start = 1.3", f"start = {json.dumps(hostile)}"), "f.toml", base)
+
+
+def test_a_density_misfit_has_the_gradient_of_central_differences_of_whole_runs():
+    """The rho term's share comes from one more adjoint evaluation at the end state; the
+    same gradient without it (the v term alone) is the negative control."""
+    from dataclasses import replace
+
+    from examples.calibrate_sound_wave import START, sound_wave_problem
+
+    wave = sound_wave_problem()
+    target_rho = wave._density(wave.target_x, wave.target_v)
+    problem = replace(wave, fields=("v", "rho"), target_rho=target_rho)
+    _, adjoint = problem.value_and_gradient(START)
+    _, fd = problem.value_and_fd_gradient(START, eps=1e-6)
+    assert np.allclose(adjoint, fd, rtol=1e-6, atol=1e-12 * np.abs(fd).max()), (adjoint, fd)
+    _, v_only = replace(wave, fields=("v",)).value_and_gradient(START)
+    assert np.abs(v_only - fd).max() > 1e-2 * np.abs(fd).max()
+    with pytest.raises(SensitivityError, match="a misfit of rho needs target_rho"):
+        replace(wave, fields=("rho",))
+
+
+@pytest.mark.slow
+def test_a_snapshot_written_by_lagrange2c_run_is_a_target_and_the_scene_k_is_recovered(tmp_path):
+    """The scene's own run (adaptive dt) as the target of a fixed-dt fit of its model:
+    K = P0 / rho0^gamma = 1/gamma = 0.6 back to the time-step error, and the velocity
+    mode (none was added) back to zero."""
+    run = tmp_path / "run"
+    assert main(["run", "sound_wave_1d", "--particles", "32", "--t-end", "0.05", "--snapshots", "1",
+                 "--threads", "1", "--out", str(run)]) == 0
+    steps = json.loads((run / "summary.json").read_text())["steps"]
+    (run / "fit.toml").write_text(f"""
+[model]
+scene = "sound_wave_1d"
+particles = 32
+[run]
+steps = {steps}
+[[unknown]]
+parameter = "K"
+start = 0.8
+bounds = [0.3, 2.0]
+[[unknown]]
+velocity = "sin"
+start = 0.0
+bounds = [-0.01, 0.01]
+[target]
+file = "snapshot_0001.hdf5"
+fields = ["x", "v", "rho"]
+""")
+    assert main(["fit", str(run / "fit.toml"), "--out", str(tmp_path / "fit")]) == 0
+    result = json.loads((tmp_path / "fit" / "fit.json").read_text())
+    assert abs(result["values"]["K"] - 0.6) < 1e-3, result["values"]
+    assert abs(result["values"]["vx_sin_x"]) < 1e-6 and result["misfit"] < 1e-3 * result["misfit_start"]
