@@ -90,7 +90,7 @@ def test_report_tiny(tmp_path):
     peer = tmp_path / "peer.json"
     rows = [dict(_row("pysph", "fixed_h", n, e, w), particles=n)
             for n, e, w in ((32, 2e-6, 1.0), (64, 1e-7, 3.0))]
-    peer.write_text(json.dumps({"pysph_version": "test", "machine": "m", "command": "c",
+    peer.write_text(json.dumps({"pysph_version": "test", "machine": "m", "commands": ["c"],
                                 "rows": rows, "failures": []}))
     path = run_report(str(tmp_path), quick=True, tiny=True, peer=True, peer_json=str(peer))
     assert path == tmp_path / "report.md" and path.exists()

@@ -93,6 +93,7 @@ def main(argv=None):
     old = json.loads(args.out.read_text()) if args.out.exists() else {"rows": []}
     rows = {(r["scene"], r["scheme"], r["n"]): r for r in old["rows"]}
     failures = {tuple(f["key"]): f for f in old.get("failures", [])}
+    _COMMANDS[:] = old.get("commands", [])
     if args.import_sod_accuracy:
         acc = json.loads((REPO / "benchmarks" / "results" / "sod_accuracy.json").read_text())
         for r in acc["rows"]:
@@ -135,6 +136,7 @@ def main(argv=None):
 
 
 _VERSION = []
+_COMMANDS: list = []
 
 
 def _write(path, rows, failures):
@@ -144,7 +146,9 @@ def _write(path, rows, failures):
         _VERSION.append(p.stdout.strip() or "unknown")
     doc = {"pysph_version": _VERSION[0],
            "machine": f"{platform.machine()} {os.cpu_count()} cores (shared), one thread per run",
-           "command": "python benchmarks/pysph/peer_report.py " + " ".join(sys.argv[1:]),
+           # every invocation that wrote into this file (a partial re-run merges its rows)
+           "commands": list(dict.fromkeys(_COMMANDS + ["python benchmarks/pysph/peer_report.py "
+                                                       + " ".join(sys.argv[1:])])),
            "rows": [rows[k] for k in sorted(rows, key=lambda k: (k[0], k[1], k[2]))],
            "failures": list(failures.values())}
     path.parent.mkdir(parents=True, exist_ok=True)

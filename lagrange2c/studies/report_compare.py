@@ -177,7 +177,8 @@ SCHEMES_TEXT = {
               "tsph, gsph fixed dt 1e-3), periodic ghosts, on our initial lattice.",
     "sedov_2d": "the schemes of PySPH's `sedov` example (fixed dt 1e-4) on our initial glass "
                 "and energy deposit, in the periodic box [-0.5, 0.5)^2 (the example's free "
-                "edges replaced).",
+                "edges replaced). R_shock is the peak of the radially binned density, binned "
+                "as the scene does (bins of 0.5 / max(20, n/2)), so it moves in steps of a bin.",
     "sound_wave_1d": "`fixed_h`: the fixed-h equations we derive for this scene (summation "
                      "density, P = K rho^gamma, symmetric pressure gradient) written as PySPH "
                      "Equations, the same kernel, h and lattice, DKD leapfrog at dt = 0.3 h/c_s.",
@@ -205,7 +206,8 @@ def markdown(ours, prows, peer, mode):
 
     L = [f"## Against PySPH {peer['pysph_version']}: every scheme it ships that runs the scene",
          "",
-         f"PySPH's runs: `{peer['command']}` (`benchmarks/results/peer_report.json`, "
+         f"PySPH's runs: {'; '.join(f'`{c}`' for c in peer.get('commands', []))} "
+         f"(`benchmarks/results/peer_report.json`, "
          f"{peer['machine']}; each run its own process, measured at another time than ours on "
          "the same shared machine, so compare wall times as factors, not to 10 %). Ours: this "
          "report's default scheme of each scene. Errors of both codes' final states are "
@@ -253,8 +255,13 @@ def markdown(ours, prows, peer, mode):
     for scene, cmp in cmps.items():
         c = COMPARE[scene]
         schemes = sorted({r["scheme"] for r in prows if r["scene"] == scene})
+        srcs = sorted({f"{r['scheme']} n={r['n']}" for r in prows
+                       if r["scene"] == scene and r.get("source")})
+        src = {r["source"] for r in prows if r["scene"] == scene and r.get("source")}
         L += ["", f"### {scene} (t_end {t_end_of(scene, mode):g}; {c.what})", "",
-              f"PySPH: {SCHEMES_TEXT[scene]}", "",
+              f"PySPH: {SCHEMES_TEXT[scene]}"
+              + (f" Rows {', '.join(srcs)} come from an earlier measurement with the same runner "
+                 f"({'; '.join(sorted(src))})." if srcs else ""), "",
               "| n | norm | lagrange2c | " + " | ".join(f"PySPH {s}" for s in schemes)
               + " | ours / best |", "|---:|---|---:|" + "---:|" * len(schemes) + "---:|"]
         for r in cmp["equal_n"]:
