@@ -170,8 +170,11 @@ def verdict(scene, cmp):
 # ---------------------------------------------------------------------------- markdown
 SCHEMES_TEXT = {
     "sod": "PySPH's own `sod_shocktube` example and geometry ([-0.5, 0.5], mirror walls, "
-           "n in [-0.5, 0), dx_r = 8 dx_l, hdx 1.2, fixed dt 1e-4), each scheme as the example "
-           "configures it; ours: the periodic [-1, 1) tube with a mirrored second interface.",
+           "n in [-0.5, 0), dx_r = 8 dx_l, hdx 1.2, fixed dt 1e-4: 2000 steps at every n, where our "
+           "adaptive step takes fewer), each scheme as the example configures it; ours: the "
+           "periodic [-1, 1) tube with a mirrored second interface (twice the particles at the "
+           "same n). PySPH's integration time grows little with n at these sizes: its per-step "
+           "overhead, more than its particle work, sets its wall time here.",
     "gresho": "PySPH ships no Gresho example: the schemes of its periodic 2D gas example "
               "`kelvin_helmholtz_instability` with its constants and steps (mpm adaptive dt; "
               "tsph, gsph fixed dt 1e-3), periodic ghosts, on our initial lattice.",
