@@ -174,9 +174,11 @@ class StateLeapfrog:
     def _rates(self) -> tuple[str, ...]:
         return tuple("a" + a for a in "xyz"[:self.d]) + tuple(f"d{q}_dt" for q in self.evolved)
 
+    def _fields_at(self, y):
+        return {**self.fields, **{name: y[:, self.d + k] for k, name in enumerate(self.evolved)}}
+
     def _eval(self, model, x, y, h, extra=None):
-        q = {name: y[:, self.d + k] for k, name in enumerate(self.evolved)}
-        return model.evaluate(x, y[:, :self.d], self.m, h, fields={**self.fields, **q, **(extra or {})},
+        return model.evaluate(x, y[:, :self.d], self.m, h, fields={**self._fields_at(y), **(extra or {})},
                               threads=1, h_tolerance=self.h_tolerance)
 
     @staticmethod
@@ -226,12 +228,12 @@ class StateLeapfrog:
         out = self._eval(self.tangent, x, y, h, {f"{k}_dot": s for k, s in seeds.items()})
         return self._stack(out, [f"{r}_dot" for r in self._rates()])
 
-    def vjp(self, point, bbar):
-        """(xbar, ybar) of <bbar, b(x, y)>."""
+    def vjp(self, point, bbar, outputs=None):
+        """(xbar, ybar) of <bbar, b(x, y)> + sum_k <outputs[k], k(x, y)> for more outputs
+        ({"rho": cotangent...}, of ``cotangent_outputs``)."""
         x, y, h = point
-        _, outputs = self._inputs()
-        bars = {name: np.zeros(len(x)) for name in outputs}
-        bars |= {r: bbar[:, k] for k, r in enumerate(self._rates())}
+        bars = {name: np.zeros(len(x)) for name in self._inputs()[1]}
+        bars |= {r: bbar[:, k] for k, r in enumerate(self._rates())} | (outputs or {})
         out = self._eval(self.adjoint, x, y, h, {f"{k}_bar": s for k, s in bars.items()})
         axes = "xyz"[:self.d]
         ybar = [f"v{a}_bar" for a in axes] + [f"{q}_bar" for q in self.evolved]
