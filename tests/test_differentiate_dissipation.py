@@ -132,6 +132,15 @@ def test_the_adjoint_through_the_dissipation_is_the_transpose_of_its_tangent(mod
     assert abs(lhs - rhs) <= 1e-12 * abs(lhs) and abs(lhs) > 1
 
 
+def test_at_rest_every_kink_and_the_limiters_floor_give_finite_transposed_derivatives(model):
+    """v = 0: every pair at w = 0 (the kinks of min(w, 0) and of the limiter's clip) and the
+    velocity gradients 0, so the limiter divides by its floor max(1e-300, (s_i + s_j)^2),
+    whose square underflows (the tangent was NaN there before forward.FlooredInverse)."""
+    s = state(seed=8, v=np.zeros_like)
+    lhs, rhs = dot_product(model, s, seed=9)
+    assert np.isfinite(lhs) and abs(lhs - rhs) <= 1e-12 * abs(lhs) and abs(lhs) > 1
+
+
 CLASSIC = {"viscosity": {"alpha": 1.0, "beta": 2.0}, "conductivity": {"alpha": 1.0}}
 
 
@@ -170,3 +179,26 @@ def test_at_a_kink_the_derivative_is_the_mean_of_the_one_sided_ones():
     assert worst(got, right)["ax"] > 1e-3 and worst(got, left)["ax"] > 1e-3
     lhs, rhs = dot_product(model, s, seed=6)  # and the adjoint takes the same derivative
     assert abs(lhs - rhs) <= 1e-12 * abs(lhs)
+
+
+@pytest.mark.slow
+def test_the_sensitivities_to_gamma_and_the_viscosity_alpha_match_30_digit_differences():
+    """d(rates)/d(gamma) and d/d(viscosity_alpha) of one evaluation through the plain
+    viscosity and conductivity, against the 30-digit passes at gamma +- e and alpha +- e
+    (both run-time parameters, so one derivation serves every value)."""
+    scheme = {**CLASSIC, "runtime_parameters": ["viscosity_alpha"]}
+    plain = dissipative("diss_sens_1d", scheme)
+    spec = replace(plain.spec, runtime_parameters=("gamma",))
+    plain = api.Model(spec)
+    sensitive = api.Model(replace(spec, sensitivities=("gamma", "viscosity_alpha")))
+    s = state(seed=7)
+    out = sensitive.evaluate(s["x"][:, None], s["vx"][:, None], s["m"], s["h"], fields={"A": s["A"]},
+                             threads=1, h_tolerance=1e-14)
+    st = {"x": s["x"][:, None], "v": s["vx"][:, None], "m": s["m"], "h": s["h"], "fields": {"A": s["A"]}}
+    for name, value in (("gamma", 1.4), ("viscosity_alpha", 1.0)):
+        ref = [sympy_reference(plain.derivation, st, {name: value + e}) for e in (1e-6, -1e-6)]
+        fd = {k: (ref[0][k] - ref[1][k]) / 2e-6 for k in ("rho", "drho_dt", "ax", "h", "dA_dt")}
+        got = {k: out[f"d{k}_d{name}"] for k in ("ax", "dA_dt")}
+        assert max(worst(got, {k: fd[k] for k in got}).values()) < 1e-8, name
+        assert np.max(np.abs(fd["ax"])) > 1e-3 and np.max(np.abs(fd["dA_dt"])) > 1e-3
+    assert np.max(np.abs(fd["rho"])) == 0  # the viscosity does not reach the density

@@ -50,8 +50,9 @@ def explicit_kinks(expr: sp.Expr) -> sp.Expr:
     """SymPy's derivatives of Max, Min and Abs (Heaviside, sign) as Piecewise, which the
     C printer prints; the value at the kink is SymPy's: Heaviside(0) = 1/2 and sign(0) = 0,
     the mean of the two one-sided derivatives (docs/sensitivities.md, Kinks)."""
-    if expr.has(RootAbs):
+    if expr.has(RootAbs, FlooredInverse):
         expr = expr.replace(RootAbs, lambda x, e: sp.Abs(x) ** e)
+        expr = expr.replace(FlooredInverse, lambda y, c: 1 / sp.Max(c, y))
     if not expr.has(sp.Heaviside, sp.sign):
         return expr
     expr = expr.replace(sp.Heaviside, lambda x, *h0: _step(x, h0[0] if h0 else sp.S.Half))
@@ -69,6 +70,24 @@ class RootAbs(sp.Function):
     def fdiff(self, argindex=1):
         x, e = self.args
         return sp.Piecewise((e * sp.Abs(x) ** (e - 1) * sp.sign(x), sp.Ne(x, 0)), (0, True))
+
+
+class FlooredInverse(sp.Function):
+    """1 / max(c, y) for a tiny floor c (the limiter's 1e-300, against 0/0): its derivative
+    -1/y^2 where y > c, else 0.  Written out, the chain rule's -N dy / max(c, y)^2 is
+    0 * inf where the floor holds (c^2 underflows to 0): this keeps that 0."""
+
+    def fdiff(self, argindex=1):
+        y, c = self.args
+        return sp.Piecewise((-1 / y**2, y > c), (0, True))
+
+
+def _floored_inverse(e: sp.Expr) -> sp.Expr | None:
+    """y of 1 / Max(c, y) with a constant 0 < c < 1e-100, else None."""
+    if not (e.is_Pow and e.exp == -1 and isinstance(e.base, sp.Max) and len(e.base.args) == 2):
+        return None
+    c, y = sorted(e.base.args, key=lambda a: not a.is_Number)
+    return y if c.is_Number and 0 < c < sp.Float(1e-100) and not y.is_Number else None
 
 
 def _root_abs(e: sp.Expr) -> bool:
@@ -98,6 +117,11 @@ def name_kinks(p: Pass) -> Pass:
             return e
         if _root_abs(e):
             node = RootAbs(temp(walk(e.base.args[0], False)), e.exp)
+            return node if top else temp(node)
+        floored = _floored_inverse(e)
+        if floored is not None:
+            c = next(a for a in e.base.args if a.is_Number)
+            node = FlooredInverse(temp(walk(floored, False)), c)
             return node if top else temp(node)
         args = [walk(a, False) for a in e.args]
         if isinstance(e, _KINKS):
