@@ -127,11 +127,13 @@ def dot_product(model, s, seed):
             sum(float(np.dot(jtw[f"{k}_bar"], v[k])) for k in v))
 
 
+@pytest.mark.slow  # (~25 s: the tangent and adjoint models' derivation and CSE)
 def test_the_adjoint_through_the_dissipation_is_the_transpose_of_its_tangent(model):
     lhs, rhs = dot_product(model, state(seed=2), seed=3)
     assert abs(lhs - rhs) <= 1e-12 * abs(lhs) and abs(lhs) > 1
 
 
+@pytest.mark.slow
 def test_at_rest_every_kink_and_the_limiters_floor_give_finite_transposed_derivatives(model):
     """v = 0: every pair at w = 0 (the kinks of min(w, 0) and of the limiter's clip) and the
     velocity gradients 0, so the limiter divides by its floor max(1e-300, (s_i + s_j)^2),
@@ -202,3 +204,49 @@ def test_the_sensitivities_to_gamma_and_the_viscosity_alpha_match_30_digit_diffe
         assert max(worst(got, {k: fd[k] for k in got}).values()) < 1e-8, name
         assert np.max(np.abs(fd["ax"])) > 1e-3 and np.max(np.abs(fd["dA_dt"])) > 1e-3
     assert np.max(np.abs(fd["rho"])) == 0  # the viscosity does not reach the density
+
+
+@pytest.mark.slow
+def test_in_2d_the_tangent_matches_30_digit_differences_and_the_adjoint_is_its_transpose():
+    """The same scheme in 2D: the limiter's slopes project the velocity gradient tensor
+    on r_ij, the reconstruction's moment matrix is inverted; 9 jittered particles."""
+    from lagrange2c.verify.check import random_state
+
+    spec = SpecBuilder("diss_2d", 2, "rho*v2/2 - rho*u", {"u": "A*rho**(gamma - 1)/(gamma - 1)"},
+                       {"gamma": 1.4}, "wendland_c4", smoothing="adaptive", eta=1.1, fields=["A"]).spec()
+    spec = replace(spec, smoothing=replace(spec.smoothing, tolerance=1e-14))
+    model = api.Model(replace(spec, simulation=Simulation(dissipation_from(SCHEME), heat_field="A")))
+    st = random_state(model.spec, 9, seed=3, spread=0.3)
+    rng = np.random.default_rng(4)
+    n, state_names = len(st["m"]), ("x", "y", "vx", "vy", "A", "alpha")
+    rates = ("rho", "drho_dt", "ax", "ay", "h", "dA_dt", "dalpha_dt")
+    base = {"x": st["x"][:, 0], "y": st["x"][:, 1], "A": st["fields"]["A"], "alpha": rng.uniform(0.1, 1, n)}
+    v = -0.8 * (st["x"] - 0.5) + 0.1 * rng.normal(size=(n, 2))  # compressing
+    base |= {"vx": v[:, 0], "vy": v[:, 1]}
+    d = {k: rng.normal(size=n) for k in state_names}
+
+    def columns(c, keys):
+        return np.stack([c[k] for k in keys], axis=1)
+
+    def ref(e):
+        c = {k: base[k] + e * d[k] for k in state_names}
+        out = sympy_reference(model.derivation, {"x": columns(c, "xy"), "v": columns(c, ("vx", "vy")),
+                                                 "m": st["m"], "h": st["h"],
+                                                 "fields": {"A": c["A"], "alpha": c["alpha"]}})
+        return {k: out[k] for k in rates}
+
+    p, q = ref(1e-6), ref(-1e-6)
+    fd = {k: (p[k] - q[k]) / 2e-6 for k in rates}
+    x, vel = columns(base, "xy"), columns(base, ("vx", "vy"))
+    fields = {"A": base["A"], "alpha": base["alpha"]}
+    jv = api.tangent(model).evaluate(x, vel, st["m"], st["h"], threads=1, h_tolerance=1e-14,
+                                     fields={**fields, **{f"{k}_dot": d[k] for k in state_names}})
+    err = worst({k: jv[f"{k}_dot"] for k in rates}, fd)
+    assert max(err.values()) < 1e-8, err
+    assert min(np.max(np.abs(fd[k])) for k in rates) > 1e-3
+    w = {k: rng.normal(size=n) for k in rates}
+    jtw = api.adjoint(model).evaluate(x, vel, st["m"], st["h"], threads=1, h_tolerance=1e-14,
+                                      fields={**fields, **{f"{k}_bar": w[k] for k in rates}})
+    lhs = sum(float(np.dot(w[k], jv[f"{k}_dot"])) for k in rates)
+    rhs = sum(float(np.dot(jtw[f"{k}_bar"], d[k])) for k in state_names)
+    assert abs(lhs - rhs) <= 1e-12 * abs(lhs)
