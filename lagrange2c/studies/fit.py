@@ -85,7 +85,8 @@ def _model_spec(fs: FitSpec):
         raise FitError(str(exc), file=fs.source, key="[model] scene") from None
     if scene.dissipation:
         raise FitError(f"scene {fs.scene!r} has dissipation ({', '.join(scene.dissipation)}), which "
-                       "the adjoint does not differentiate", file=fs.source, key="[model] scene")
+                       "fit files do not cover yet (they drive the fixed-h leapfrog; use "
+                       "calibrate.ProfileCalibration, as examples/calibrate_sod.py does)", file=fs.source, key="[model] scene")
     return scene.model_spec(), scene
 
 
