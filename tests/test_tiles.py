@@ -133,6 +133,7 @@ def check(model: Model, n: int = 400) -> None:
         assert err <= TOL, f"{model.name}, {threads} threads: tiles vs evaluate {err:.2e} at {where}"
 
 
+@pytest.mark.slow
 def test_the_3d_tiles_compute_what_evaluate_computes_and_a_missing_tile_is_seen():
     model = model_of("polytrope_3d")
     check(model)
@@ -154,6 +155,7 @@ def test_tiles_of_the_vector_and_scalar_builds_agree_with_evaluate(vector):
     check(model_of("polytrope_1d", vector=vector), 200)
 
 
+@pytest.mark.slow
 def test_a_model_with_a_dissipation_stage_has_three_tile_stages_that_agree_with_evaluate():
     model = model_of("polytrope_3d", integrator=DISSIPATION)
     assert getattr(model.compiled.lib, "POLYTROPE_3D_TILE_STAGES") == 3
@@ -202,7 +204,8 @@ def test_every_fixed_h_example_model_tiles_compute_what_evaluate_computes(stem, 
 TILE_HOST = ROOT / "examples" / "tile_host"
 
 
-@pytest.mark.parametrize("stem, box", [("polytrope_3d", None), ("polytrope_2d", "[true, true]")])
+@pytest.mark.parametrize("stem, box", [pytest.param("polytrope_3d", None, marks=pytest.mark.slow),
+                                       ("polytrope_2d", "[true, true]")])
 def test_the_example_c_tile_host_agrees_with_evaluate(stem, box, tmp_path):
     """examples/tile_host/tile_host.c (its own cells, the tiles) against NAME_evaluate,
     -Wall -Wextra -Werror; its negative control (one tile left out) must fail."""

@@ -136,8 +136,8 @@ POLYTROPE_3D = ROOT / "examples" / "polytrope_3d.toml"
 
 @needs_gcc
 def test_gcc_reports_every_pair_loop_of_the_3d_golden_model_vectorised():
-    # (6 pair loops, 4 scans; the 2 tile kernels' 4 pair loops, 2 scans)
-    assert len(expected(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")) == 16
+    # (6 pair loops, 4 scans; the 2 tile kernels' 6 pair loops, 2 scans)
+    assert len(expected(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")) == 18
     assert_gcc_vectorises_every_pair_loop(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")
 
 
@@ -170,7 +170,7 @@ def test_the_criterion_fails_a_vector_build_without_the_flags_gcc_needs():
     report = gcc_report(c_file, "-fno-math-errno")
     lines = c_file.read_text().splitlines()
     loops = [(a, b, p) for a, b, p in simd_loops(c_file) if any("_pair(" in t for t in lines[a - 1:b])]
-    assert len(loops) == 10  # (6 pair loops, the tile kernels' 4)
+    assert len(loops) == 12  # (6 pair loops, the tile kernels' 6)
     assert not any(gcc_vectorised(report, a, b) for a, b, _ in loops)
     assert any(line == a and text.startswith("optimized: loop vectorized") for a, _, _ in loops
                for line, text in report)

@@ -841,7 +841,7 @@ int polytrope_3d_box(double *lower, double *size, int *periodic)
 static void polytrope_3d_density_pass_tile(const polytrope_3d_context *ctx, double *sums,
                                            size_t a_begin, size_t a_end, size_t nblocks,
                                            const size_t *b_begins, const size_t *b_ends,
-                                           const double *shifts)
+                                           const double *shifts, const double *boxes)
 {
     const polytrope_3d_particles *p = ctx->p;
     const double *const p_h = p->h;
@@ -867,27 +867,58 @@ static void polytrope_3d_density_pass_tile(const polytrope_3d_context *ctx, doub
         { /* the pairs within reach */
             size_t held = 0; /* candidates in the buffer */
             size_t held_j[POLYTROPE_3D_PAIR_CHUNK];
-            double held_dx[POLYTROPE_3D_PAIR_CHUNK];
-            double held_dy[POLYTROPE_3D_PAIR_CHUNK];
-            double held_dz[POLYTROPE_3D_PAIR_CHUNK];
+            double x_cur = x_i;
+            double y_cur = y_i;
+            double z_cur = z_i;
             for (size_t kb = 0; kb < nblocks; ++kb) {
                 const size_t b_begin = b_begins[kb], b_end = b_ends[kb];
                 const double x_img = shifts ? x_i - shifts[kb * 3 + 0] : x_i;
                 const double y_img = shifts ? y_i - shifts[kb * 3 + 1] : y_i;
                 const double z_img = shifts ? z_i - shifts[kb * 3 + 2] : z_i;
+                const double *const box = boxes + kb * 7;
+                double gap2 = 0.0;
+                const double below_x = box[0] - x_img, above_x = x_img - box[3];
+                const double gap_x = below_x > 0.0 ? below_x : above_x > 0.0 ? above_x : 0.0;
+                gap2 += gap_x * gap_x;
+                const double below_y = box[1] - y_img, above_y = y_img - box[4];
+                const double gap_y = below_y > 0.0 ? below_y : above_y > 0.0 ? above_y : 0.0;
+                gap2 += gap_y * gap_y;
+                const double below_z = box[2] - z_img, above_z = z_img - box[5];
+                const double gap_z = below_z > 0.0 ? below_z : above_z > 0.0 ? above_z : 0.0;
+                gap2 += gap_z * gap_z;
+                const double h_tile = p->h[i] > box[6] ? p->h[i] : box[6];
+                const double reach_tile = POLYTROPE_3D_KERNEL_SUPPORT * h_tile;
+                if (gap2 >= reach_tile * reach_tile) continue;
+                if (x_img != x_cur || y_img != y_cur || z_img != z_cur) { /* another image: the buffer's pairs are the last one's */
+                    POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
+                    for (size_t kh = 0; kh < held; ++kh) {
+                        const size_t j_k = held_j[kh];
+                        const double dx_k = x_cur - p_x[j_k];
+                        const double dy_k = y_cur - p_y[j_k];
+                        const double dz_k = z_cur - p_z[j_k];
+                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                        double rho_sum_0_of_j = 0.0;
+                        double drho_dt_sum_0_of_j = 0.0;
+                        polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx,
+                                                       p_vy, p_vz, &rho_sum_0_of_j, &drho_dt_sum_0_of_j);
+                        rho_sum_0 += rho_sum_0_of_j;
+                        drho_dt_sum_0 += drho_dt_sum_0_of_j;
+                    }
+                    held = 0;
+                    x_cur = x_img;
+                    y_cur = y_img;
+                    z_cur = z_img;
+                }
                 for (size_t scan_0 = b_begin; scan_0 < b_end; scan_0 += 16) {
                     const size_t scan_n = b_end - scan_0 < 16 ? b_end - scan_0 : 16;
                     size_t scan_j[16], scan_in[16];
-                    double scan_dx[16];
-                    double scan_dy[16];
-                    double scan_dz[16];
                     if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
                         POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
                         for (size_t kh = 0; kh < held; ++kh) {
                             const size_t j_k = held_j[kh];
-                            const double dx_k = held_dx[kh];
-                            const double dy_k = held_dy[kh];
-                            const double dz_k = held_dz[kh];
+                            const double dx_k = x_cur - p_x[j_k];
+                            const double dy_k = y_cur - p_y[j_k];
+                            const double dz_k = z_cur - p_z[j_k];
                             const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
                             double rho_sum_0_of_j = 0.0;
                             double drho_dt_sum_0_of_j = 0.0;
@@ -907,15 +938,9 @@ static void polytrope_3d_density_pass_tile(const polytrope_3d_context *ctx, doub
                         const double r2 = dx * dx + dy * dy + dz * dz;
                         scan_j[ks] = j;
                         scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
-                        scan_dx[ks] = dx;
-                        scan_dy[ks] = dy;
-                        scan_dz[ks] = dz;
                     }
                     for (size_t ks = 0; ks < scan_n; ++ks) {
                         held_j[held] = scan_j[ks];
-                        held_dx[held] = scan_dx[ks];
-                        held_dy[held] = scan_dy[ks];
-                        held_dz[held] = scan_dz[ks];
                         held += scan_in[ks];
                     }
                 }
@@ -923,9 +948,9 @@ static void polytrope_3d_density_pass_tile(const polytrope_3d_context *ctx, doub
             POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
             for (size_t kh = 0; kh < held; ++kh) {
                 const size_t j_k = held_j[kh];
-                const double dx_k = held_dx[kh];
-                const double dy_k = held_dy[kh];
-                const double dz_k = held_dz[kh];
+                const double dx_k = x_cur - p_x[j_k];
+                const double dy_k = y_cur - p_y[j_k];
+                const double dz_k = z_cur - p_z[j_k];
                 const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
                 double rho_sum_0_of_j = 0.0;
                 double drho_dt_sum_0_of_j = 0.0;
@@ -1009,7 +1034,7 @@ static int polytrope_3d_density_pass_finish(const polytrope_3d_context *ctx, con
 static void polytrope_3d_force_pass_tile(const polytrope_3d_context *ctx, double *sums,
                                          size_t a_begin, size_t a_end, size_t nblocks,
                                          const size_t *b_begins, const size_t *b_ends,
-                                         const double *shifts)
+                                         const double *shifts, const double *boxes)
 {
     const polytrope_3d_particles *p = ctx->p;
     const double *const ctx_inv_h = ctx->inv_h;
@@ -1034,27 +1059,68 @@ static void polytrope_3d_force_pass_tile(const polytrope_3d_context *ctx, double
         { /* the pairs within reach */
             size_t held = 0; /* candidates in the buffer */
             size_t held_j[POLYTROPE_3D_PAIR_CHUNK];
-            double held_dx[POLYTROPE_3D_PAIR_CHUNK];
-            double held_dy[POLYTROPE_3D_PAIR_CHUNK];
-            double held_dz[POLYTROPE_3D_PAIR_CHUNK];
+            double x_cur = x_i;
+            double y_cur = y_i;
+            double z_cur = z_i;
             for (size_t kb = 0; kb < nblocks; ++kb) {
                 const size_t b_begin = b_begins[kb], b_end = b_ends[kb];
                 const double x_img = shifts ? x_i - shifts[kb * 3 + 0] : x_i;
                 const double y_img = shifts ? y_i - shifts[kb * 3 + 1] : y_i;
                 const double z_img = shifts ? z_i - shifts[kb * 3 + 2] : z_i;
+                const double *const box = boxes + kb * 7;
+                double gap2 = 0.0;
+                const double below_x = box[0] - x_img, above_x = x_img - box[3];
+                const double gap_x = below_x > 0.0 ? below_x : above_x > 0.0 ? above_x : 0.0;
+                gap2 += gap_x * gap_x;
+                const double below_y = box[1] - y_img, above_y = y_img - box[4];
+                const double gap_y = below_y > 0.0 ? below_y : above_y > 0.0 ? above_y : 0.0;
+                gap2 += gap_y * gap_y;
+                const double below_z = box[2] - z_img, above_z = z_img - box[5];
+                const double gap_z = below_z > 0.0 ? below_z : above_z > 0.0 ? above_z : 0.0;
+                gap2 += gap_z * gap_z;
+                const double h_tile = p->h[i] > box[6] ? p->h[i] : box[6];
+                const double reach_tile = POLYTROPE_3D_KERNEL_SUPPORT * h_tile;
+                if (gap2 >= reach_tile * reach_tile) continue;
+                if (x_img != x_cur || y_img != y_cur || z_img != z_cur) { /* another image: the buffer's pairs are the last one's */
+                    POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+                    for (size_t kh = 0; kh < held; ++kh) {
+                        const size_t j_k = held_j[kh];
+                        const double dx_k = x_cur - p_x[j_k];
+                        const double dy_k = y_cur - p_y[j_k];
+                        const double dz_k = z_cur - p_z[j_k];
+                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                        double force_x_sum_0_of_j = 0.0;
+                        double force_x_sum_1_of_j = 0.0;
+                        double force_y_sum_0_of_j = 0.0;
+                        double force_y_sum_1_of_j = 0.0;
+                        double force_z_sum_0_of_j = 0.0;
+                        double force_z_sum_1_of_j = 0.0;
+                        polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                                     ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                                     &force_y_sum_0_of_j, &force_y_sum_1_of_j, &force_z_sum_0_of_j,
+                                                     &force_z_sum_1_of_j);
+                        force_x_sum_0 += force_x_sum_0_of_j;
+                        force_x_sum_1 += force_x_sum_1_of_j;
+                        force_y_sum_0 += force_y_sum_0_of_j;
+                        force_y_sum_1 += force_y_sum_1_of_j;
+                        force_z_sum_0 += force_z_sum_0_of_j;
+                        force_z_sum_1 += force_z_sum_1_of_j;
+                    }
+                    held = 0;
+                    x_cur = x_img;
+                    y_cur = y_img;
+                    z_cur = z_img;
+                }
                 for (size_t scan_0 = b_begin; scan_0 < b_end; scan_0 += 16) {
                     const size_t scan_n = b_end - scan_0 < 16 ? b_end - scan_0 : 16;
                     size_t scan_j[16], scan_in[16];
-                    double scan_dx[16];
-                    double scan_dy[16];
-                    double scan_dz[16];
                     if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
                         POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
                         for (size_t kh = 0; kh < held; ++kh) {
                             const size_t j_k = held_j[kh];
-                            const double dx_k = held_dx[kh];
-                            const double dy_k = held_dy[kh];
-                            const double dz_k = held_dz[kh];
+                            const double dx_k = x_cur - p_x[j_k];
+                            const double dy_k = y_cur - p_y[j_k];
+                            const double dz_k = z_cur - p_z[j_k];
                             const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
                             double force_x_sum_0_of_j = 0.0;
                             double force_x_sum_1_of_j = 0.0;
@@ -1086,15 +1152,9 @@ static void polytrope_3d_force_pass_tile(const polytrope_3d_context *ctx, double
                         const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
                         scan_j[ks] = j;
                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
-                        scan_dx[ks] = dx;
-                        scan_dy[ks] = dy;
-                        scan_dz[ks] = dz;
                     }
                     for (size_t ks = 0; ks < scan_n; ++ks) {
                         held_j[held] = scan_j[ks];
-                        held_dx[held] = scan_dx[ks];
-                        held_dy[held] = scan_dy[ks];
-                        held_dz[held] = scan_dz[ks];
                         held += scan_in[ks];
                     }
                 }
@@ -1102,9 +1162,9 @@ static void polytrope_3d_force_pass_tile(const polytrope_3d_context *ctx, double
             POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
             for (size_t kh = 0; kh < held; ++kh) {
                 const size_t j_k = held_j[kh];
-                const double dx_k = held_dx[kh];
-                const double dy_k = held_dy[kh];
-                const double dz_k = held_dz[kh];
+                const double dx_k = x_cur - p_x[j_k];
+                const double dy_k = y_cur - p_y[j_k];
+                const double dz_k = z_cur - p_z[j_k];
                 const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
                 double force_x_sum_0_of_j = 0.0;
                 double force_x_sum_1_of_j = 0.0;
@@ -1246,24 +1306,55 @@ int polytrope_3d_tiles_begin(polytrope_3d_tiles *t, const polytrope_3d_particles
     return POLYTROPE_3D_OK;
 }
 
+/* the blocks a tile call takes at a time (their boxes on the stack) */
+#define POLYTROPE_3D_TILE_CHUNK 32
+
 int polytrope_3d_tile_blocks(polytrope_3d_tiles *t, int stage, size_t a_begin, size_t a_end,
                              size_t nblocks, const size_t *b_begins, const size_t *b_ends,
                              const double *shifts)
 {
     if (!t || !t->ctx.p || (nblocks > 0 && (!b_begins || !b_ends))) return POLYTROPE_3D_ERR_NULL;
-    if (a_begin > a_end || a_end > t->n) return POLYTROPE_3D_ERR_BAD_ACTIVE;
+    if (a_begin > a_end || a_end > t->n || stage < 0 || stage >= POLYTROPE_3D_TILE_STAGES) return POLYTROPE_3D_ERR_BAD_ACTIVE;
     for (size_t kb = 0; kb < nblocks; ++kb)
         if (b_begins[kb] > b_ends[kb] || b_ends[kb] > t->n) return POLYTROPE_3D_ERR_BAD_ACTIVE;
-    switch (stage) {
-    case 0:
-        polytrope_3d_density_pass_tile(&t->ctx, t->sums[0], a_begin, a_end, nblocks, b_begins, b_ends, shifts);
-        return POLYTROPE_3D_OK;
-    case 1:
-        polytrope_3d_force_pass_tile(&t->ctx, t->sums[1], a_begin, a_end, nblocks, b_begins, b_ends, shifts);
-        return POLYTROPE_3D_OK;
-    default:
-        return POLYTROPE_3D_ERR_BAD_ACTIVE;
+    const polytrope_3d_particles *p = t->ctx.p;
+    double boxes[POLYTROPE_3D_TILE_CHUNK * 7];
+    for (size_t k0 = 0; k0 < nblocks; k0 += POLYTROPE_3D_TILE_CHUNK) {
+        const size_t nk = nblocks - k0 < POLYTROPE_3D_TILE_CHUNK ? nblocks - k0 : POLYTROPE_3D_TILE_CHUNK;
+        for (size_t kb = 0; kb < nk; ++kb) {
+            double *const box = boxes + kb * 7;
+            box[0] = HUGE_VAL;
+            box[3] = -HUGE_VAL;
+            box[1] = HUGE_VAL;
+            box[4] = -HUGE_VAL;
+            box[2] = HUGE_VAL;
+            box[5] = -HUGE_VAL;
+            box[6] = 0.0;
+            for (size_t j = b_begins[k0 + kb]; j < b_ends[k0 + kb]; ++j) {
+                box[0] = p->x[j] < box[0] ? p->x[j] : box[0];
+                box[3] = p->x[j] > box[3] ? p->x[j] : box[3];
+                box[1] = p->y[j] < box[1] ? p->y[j] : box[1];
+                box[4] = p->y[j] > box[4] ? p->y[j] : box[4];
+                box[2] = p->z[j] < box[2] ? p->z[j] : box[2];
+                box[5] = p->z[j] > box[5] ? p->z[j] : box[5];
+                box[6] = p->h[j] > box[6] ? p->h[j] : box[6];
+            }
+        }
+        const double *const sh = shifts ? shifts + k0 * 3 : NULL;
+        switch (stage) {
+        case 0:
+            polytrope_3d_density_pass_tile(&t->ctx, t->sums[0], a_begin, a_end, nk, b_begins + k0,
+                                           b_ends + k0, sh, boxes);
+            break;
+        case 1:
+            polytrope_3d_force_pass_tile(&t->ctx, t->sums[1], a_begin, a_end, nk, b_begins + k0,
+                                         b_ends + k0, sh, boxes);
+            break;
+        default:
+            break;
+        }
     }
+    return POLYTROPE_3D_OK;
 }
 
 int polytrope_3d_tile(polytrope_3d_tiles *t, int stage, size_t a_begin, size_t a_end,

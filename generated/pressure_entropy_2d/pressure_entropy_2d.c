@@ -650,7 +650,8 @@ int pressure_entropy_2d_box(double *lower, double *size, int *periodic)
 static void pressure_entropy_2d_density_pass_tile(const pressure_entropy_2d_context *ctx,
                                                   double *sums, size_t a_begin, size_t a_end,
                                                   size_t nblocks, const size_t *b_begins,
-                                                  const size_t *b_ends, const double *shifts)
+                                                  const size_t *b_ends, const double *shifts,
+                                                  const double *boxes)
 {
     const pressure_entropy_2d_particles *p = ctx->p;
     const double *const p_A = p->A;
@@ -674,6 +675,17 @@ static void pressure_entropy_2d_density_pass_tile(const pressure_entropy_2d_cont
             const size_t b_begin = b_begins[kb], b_end = b_ends[kb];
             const double x_img = shifts ? x_i - shifts[kb * 2 + 0] : x_i;
             const double y_img = shifts ? y_i - shifts[kb * 2 + 1] : y_i;
+            const double *const box = boxes + kb * 5;
+            double gap2 = 0.0;
+            const double below_x = box[0] - x_img, above_x = x_img - box[2];
+            const double gap_x = below_x > 0.0 ? below_x : above_x > 0.0 ? above_x : 0.0;
+            gap2 += gap_x * gap_x;
+            const double below_y = box[1] - y_img, above_y = y_img - box[3];
+            const double gap_y = below_y > 0.0 ? below_y : above_y > 0.0 ? above_y : 0.0;
+            gap2 += gap_y * gap_y;
+            const double h_tile = p->h[i] > box[4] ? p->h[i] : box[4];
+            const double reach_tile = PRESSURE_ENTROPY_2D_KERNEL_SUPPORT * h_tile;
+            if (gap2 >= reach_tile * reach_tile) continue;
             for (size_t j = b_begin; j < b_end; ++j) {
                 const double dx = x_img - p_x[j];
                 const double dy = y_img - p_y[j];
@@ -763,7 +775,8 @@ static int pressure_entropy_2d_density_pass_finish(const pressure_entropy_2d_con
 static void pressure_entropy_2d_force_pass_tile(const pressure_entropy_2d_context *ctx,
                                                 double *sums, size_t a_begin, size_t a_end,
                                                 size_t nblocks, const size_t *b_begins,
-                                                const size_t *b_ends, const double *shifts)
+                                                const size_t *b_ends, const double *shifts,
+                                                const double *boxes)
 {
     const pressure_entropy_2d_particles *p = ctx->p;
     const double *const ctx_inv_h = ctx->inv_h;
@@ -785,6 +798,17 @@ static void pressure_entropy_2d_force_pass_tile(const pressure_entropy_2d_contex
             const size_t b_begin = b_begins[kb], b_end = b_ends[kb];
             const double x_img = shifts ? x_i - shifts[kb * 2 + 0] : x_i;
             const double y_img = shifts ? y_i - shifts[kb * 2 + 1] : y_i;
+            const double *const box = boxes + kb * 5;
+            double gap2 = 0.0;
+            const double below_x = box[0] - x_img, above_x = x_img - box[2];
+            const double gap_x = below_x > 0.0 ? below_x : above_x > 0.0 ? above_x : 0.0;
+            gap2 += gap_x * gap_x;
+            const double below_y = box[1] - y_img, above_y = y_img - box[3];
+            const double gap_y = below_y > 0.0 ? below_y : above_y > 0.0 ? above_y : 0.0;
+            gap2 += gap_y * gap_y;
+            const double h_tile = p->h[i] > box[4] ? p->h[i] : box[4];
+            const double reach_tile = PRESSURE_ENTROPY_2D_KERNEL_SUPPORT * h_tile;
+            if (gap2 >= reach_tile * reach_tile) continue;
             for (size_t j = b_begin; j < b_end; ++j) {
                 if (j == i) continue;
                 const double dx = x_img - p_x[j];
@@ -918,24 +942,51 @@ int pressure_entropy_2d_tiles_begin(pressure_entropy_2d_tiles *t,
     return PRESSURE_ENTROPY_2D_OK;
 }
 
+/* the blocks a tile call takes at a time (their boxes on the stack) */
+#define PRESSURE_ENTROPY_2D_TILE_CHUNK 32
+
 int pressure_entropy_2d_tile_blocks(pressure_entropy_2d_tiles *t, int stage, size_t a_begin,
                                     size_t a_end, size_t nblocks, const size_t *b_begins,
                                     const size_t *b_ends, const double *shifts)
 {
     if (!t || !t->ctx.p || (nblocks > 0 && (!b_begins || !b_ends))) return PRESSURE_ENTROPY_2D_ERR_NULL;
-    if (a_begin > a_end || a_end > t->n) return PRESSURE_ENTROPY_2D_ERR_BAD_ACTIVE;
+    if (a_begin > a_end || a_end > t->n || stage < 0 || stage >= PRESSURE_ENTROPY_2D_TILE_STAGES) return PRESSURE_ENTROPY_2D_ERR_BAD_ACTIVE;
     for (size_t kb = 0; kb < nblocks; ++kb)
         if (b_begins[kb] > b_ends[kb] || b_ends[kb] > t->n) return PRESSURE_ENTROPY_2D_ERR_BAD_ACTIVE;
-    switch (stage) {
-    case 0:
-        pressure_entropy_2d_density_pass_tile(&t->ctx, t->sums[0], a_begin, a_end, nblocks, b_begins, b_ends, shifts);
-        return PRESSURE_ENTROPY_2D_OK;
-    case 1:
-        pressure_entropy_2d_force_pass_tile(&t->ctx, t->sums[1], a_begin, a_end, nblocks, b_begins, b_ends, shifts);
-        return PRESSURE_ENTROPY_2D_OK;
-    default:
-        return PRESSURE_ENTROPY_2D_ERR_BAD_ACTIVE;
+    const pressure_entropy_2d_particles *p = t->ctx.p;
+    double boxes[PRESSURE_ENTROPY_2D_TILE_CHUNK * 5];
+    for (size_t k0 = 0; k0 < nblocks; k0 += PRESSURE_ENTROPY_2D_TILE_CHUNK) {
+        const size_t nk = nblocks - k0 < PRESSURE_ENTROPY_2D_TILE_CHUNK ? nblocks - k0 : PRESSURE_ENTROPY_2D_TILE_CHUNK;
+        for (size_t kb = 0; kb < nk; ++kb) {
+            double *const box = boxes + kb * 5;
+            box[0] = HUGE_VAL;
+            box[2] = -HUGE_VAL;
+            box[1] = HUGE_VAL;
+            box[3] = -HUGE_VAL;
+            box[4] = 0.0;
+            for (size_t j = b_begins[k0 + kb]; j < b_ends[k0 + kb]; ++j) {
+                box[0] = p->x[j] < box[0] ? p->x[j] : box[0];
+                box[2] = p->x[j] > box[2] ? p->x[j] : box[2];
+                box[1] = p->y[j] < box[1] ? p->y[j] : box[1];
+                box[3] = p->y[j] > box[3] ? p->y[j] : box[3];
+                box[4] = p->h[j] > box[4] ? p->h[j] : box[4];
+            }
+        }
+        const double *const sh = shifts ? shifts + k0 * 2 : NULL;
+        switch (stage) {
+        case 0:
+            pressure_entropy_2d_density_pass_tile(&t->ctx, t->sums[0], a_begin, a_end, nk, b_begins + k0,
+                                                  b_ends + k0, sh, boxes);
+            break;
+        case 1:
+            pressure_entropy_2d_force_pass_tile(&t->ctx, t->sums[1], a_begin, a_end, nk, b_begins + k0,
+                                                b_ends + k0, sh, boxes);
+            break;
+        default:
+            break;
+        }
     }
+    return PRESSURE_ENTROPY_2D_OK;
 }
 
 int pressure_entropy_2d_tile(pressure_entropy_2d_tiles *t, int stage, size_t a_begin, size_t a_end,

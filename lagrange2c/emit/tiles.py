@@ -38,6 +38,7 @@ from lagrange2c.emit.loopir import (
     If,
     NewtonIteration,
     Node,
+    PairFunction,
     PairOnce,
     ParticleLoop,
     PassFunction,
@@ -142,12 +143,19 @@ def _tile(stage: Stage, g: Geometry, simd: bool) -> list[str]:
         Stmt(f"const double {a}_img = shifts ? {a}_i - shifts[kb * {d} + {k}] : {a}_i;")
         for k, a in enumerate(g.axes)
     ]
+    if stage.loop.cutoff in ("gather", "symmetric"):
+        block += _pruned(g)
     inner: list[Node]
     if simd:  # (B's candidates within reach buffered, as the cell list's: emit/vector.py)
-        buffer = vector._Buffer(pair.function, imaged)
+        buffer = _ImageBuffer(pair.function, g)
         scan = buffer.scan_loop(For("size_t j = b_begin", "j < b_end", "++j", body))
-        blocks = For("size_t kb = 0", "kb < nblocks", "++kb", (*block, *scan))
-        inner = [Block((*buffer.declarations(), blocks, *buffer.flush()[:-1]), "the pairs within reach")]
+        moved = " || ".join(f"{a}_img != {a}_cur" for a in g.axes)
+        switch = If(moved, (*buffer.flush(), *(Stmt(f"{a}_cur = {a}_img;") for a in g.axes)),
+                    comment="another image: the buffer's pairs are the last one's")
+        blocks = For("size_t kb = 0", "kb < nblocks", "++kb", (*block, switch, *scan))
+        current = [Stmt(f"double {a}_cur = {a}_i;") for a in g.axes]
+        body_b = (*buffer.declarations(), *current, blocks, *buffer.flush()[:-1])
+        inner = [Block(body_b, "the pairs within reach")]
     else:
         pairs = For("size_t j = b_begin", "j < b_end", "++j", body)
         inner = [For("size_t kb = 0", "kb < nblocks", "++kb", (*block, pairs))]
@@ -158,10 +166,62 @@ def _tile(stage: Stage, g: Geometry, simd: bool) -> list[str]:
     head = cprint.wrapped(
         f"static void {fn.name}_tile(",
         [f"const {fn.context} *ctx", "double *sums", "size_t a_begin", "size_t a_end", "size_t nblocks",
-         "const size_t *b_begins", "const size_t *b_ends", "const double *shifts"],
+         "const size_t *b_begins", "const size_t *b_ends", "const double *shifts", "const double *boxes"],
         ")",
     )
     return _function("\n".join(head), fn, [loop], [])
+
+
+#: what a block's box holds: its particles' lower corner, upper corner and largest h
+def box_width(d: int) -> int:
+    return 2 * d + 1
+
+
+def _pruned(g: Geometry) -> list[Node]:
+    """Block B skipped for particle i where B's box is out of reach of i's image: at
+    least a kernel reach of the larger of h_i and B's largest h, which bounds the
+    cutoff of a gather (support h_i) and of a symmetric pass (support max(h_i, h_j)).
+    Exact: in floating point too, every r2 of B is at least the box's gap2 (each
+    |x_img - x_j| is at least the gap on its axis, rounding is monotonic), so no pair
+    within the cutoff is skipped and the sums are those without the test."""
+    d, w = len(g.axes), box_width(len(g.axes))
+    out: list[Node] = [Stmt(f"const double *const box = boxes + kb * {w};"), Stmt("double gap2 = 0.0;")]
+    for k, a in enumerate(g.axes):
+        out += [
+            Stmt(f"const double below_{a} = box[{k}] - {a}_img, above_{a} = {a}_img - box[{d + k}];"),
+            Stmt(f"const double gap_{a} = below_{a} > 0.0 ? below_{a} : above_{a} > 0.0 ? above_{a} : 0.0;"),
+            Stmt(f"gap2 += gap_{a} * gap_{a};"),
+        ]
+    out += [
+        Stmt("const double h_tile = p->h[i] > box[{0}] ? p->h[i] : box[{0}];".format(2 * d)),
+        Stmt(f"const double reach_tile = {g.support} * h_tile;"),
+        If("gap2 >= reach_tile * reach_tile", (Stmt("continue;"),), comment="B out of reach of i"),
+    ]
+    return out
+
+
+class _ImageBuffer(vector._Buffer):
+    """emit/vector.py's buffer, the blocks' image x_cur in place of x_i: it holds the
+    pairs of one image at a time (flushed when the image changes), so it keeps no
+    separation, only j, and the pair loop recomputes them bit for bit as the scan
+    did (x_img - x_j)."""
+
+    def __init__(self, fn: PairFunction, g: Geometry) -> None:
+        super().__init__(fn, replace(g, periodic=(False,) * len(g.axes)))
+
+    def flush(self) -> list[Node]:
+        return [_imaged(n, self.g.axes) for n in super().flush()]
+
+
+def _imaged(node: Node, axes: Sequence[str]) -> Node:
+    if isinstance(node, Stmt):
+        text = node.text
+        for a in axes:
+            text = text.replace(f"= {a}_i - p_{a}[j_k];", f"= {a}_cur - p_{a}[j_k];")
+        return Stmt(text)
+    if isinstance(node, For):
+        return replace(node, body=tuple(_imaged(n, axes) for n in node.body))
+    return node
 
 
 def _finished(fn: PassFunction, body: Sequence[Node], g: Geometry, code: str) -> list[Node]:
@@ -312,16 +372,44 @@ def _begin(staged: Sequence[Stage], d: Driver) -> list[str]:
     return [*head, "{", *cprint.lines(body, 1), "}"]
 
 
+def _boxes(d: Driver) -> list[Node]:
+    """Each block's box in ``boxes``: its particles' bounds on every axis and their
+    largest h (an empty block's box is empty: lower HUGE_VAL, out of every reach)."""
+    axes, dim = d.geometry.axes, len(d.geometry.axes)
+    init = [Stmt(f"box[{k}] = HUGE_VAL;\nbox[{dim + k}] = -HUGE_VAL;") for k in range(dim)]
+    grow = []
+    for k, a in enumerate(axes):
+        grow += [
+            Stmt(f"box[{k}] = p->{a}[j] < box[{k}] ? p->{a}[j] : box[{k}];"),
+            Stmt(f"box[{dim + k}] = p->{a}[j] > box[{dim + k}] ? p->{a}[j] : box[{dim + k}];"),
+        ]
+    grow.append(Stmt(f"box[{2 * dim}] = p->h[j] > box[{2 * dim}] ? p->h[j] : box[{2 * dim}];"))
+    return [
+        For(
+            "size_t kb = 0",
+            "kb < nk",
+            "++kb",
+            (
+                Stmt(f"double *const box = boxes + kb * {box_width(dim)};"),
+                *init,
+                Stmt(f"box[{2 * dim}] = 0.0;"),
+                For("size_t j = b_begins[k0 + kb]", "j < b_ends[k0 + kb]", "++j", tuple(grow)),
+            ),
+        )
+    ]
+
+
 def _dispatch(staged: Sequence[Stage], d: Driver) -> list[str]:
-    name, N = d.name, d.NAME
+    name, N, dim = d.name, d.NAME, len(d.geometry.axes)
     tile: list[str] = []
     finish: list[str] = []
     for k, s in enumerate(staged):
         fn = s.function.name
         tile += [
-            f"    case {k}:",
-            f"        {fn}_tile(&t->ctx, t->sums[{k}], a_begin, a_end, nblocks, b_begins, b_ends, shifts);",
-            f"        return {N}_OK;",
+            f"        case {k}:",
+            f"            {fn}_tile(&t->ctx, t->sums[{k}], a_begin, a_end, nk, b_begins + k0,",
+            f"            {' ' * (len(fn) + 6)}b_ends + k0, sh, boxes);",
+            "            break;",
         ]
         finish += [
             f"    case {k}:",
@@ -329,7 +417,11 @@ def _dispatch(staged: Sequence[Stage], d: Driver) -> list[str]:
         ]
     bad = f"    default:\n        return {N}_ERR_BAD_ACTIVE;\n    }}"
     ranges = "a_begin > a_end || a_end > t->n"
+    chunk = f"{N}_TILE_CHUNK"
     return [
+        "/* the blocks a tile call takes at a time (their boxes on the stack) */",
+        f"#define {chunk} 32",
+        "",
         *cprint.wrapped(
             f"int {name}_tile_blocks(",
             [f"{name}_tiles *t", "int stage", "size_t a_begin", "size_t a_end", "size_t nblocks",
@@ -338,12 +430,22 @@ def _dispatch(staged: Sequence[Stage], d: Driver) -> list[str]:
         ),
         "{",
         f"    if (!t || !t->ctx.p || (nblocks > 0 && (!b_begins || !b_ends))) return {N}_ERR_NULL;",
-        f"    if ({ranges}) return {N}_ERR_BAD_ACTIVE;",
+        f"    if ({ranges} || stage < 0 || stage >= {N}_TILE_STAGES) return {N}_ERR_BAD_ACTIVE;",
         "    for (size_t kb = 0; kb < nblocks; ++kb)",
         f"        if (b_begins[kb] > b_ends[kb] || b_ends[kb] > t->n) return {N}_ERR_BAD_ACTIVE;",
-        "    switch (stage) {",
+        f"    const {name}_particles *p = t->ctx.p;",
+        f"    double boxes[{chunk} * {box_width(dim)}];",
+        f"    for (size_t k0 = 0; k0 < nblocks; k0 += {chunk}) {{",
+        f"        const size_t nk = nblocks - k0 < {chunk} ? nblocks - k0 : {chunk};",
+        *cprint.lines(_boxes(d), 2),
+        f"        const double *const sh = shifts ? shifts + k0 * {dim} : NULL;",
+        "        switch (stage) {",
         *tile,
-        bad,
+        "        default:",
+        "            break;",
+        "        }",
+        "    }",
+        f"    return {N}_OK;",
         "}",
         "",
         *cprint.wrapped(
