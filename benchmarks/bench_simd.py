@@ -11,6 +11,13 @@ For each of examples/polytrope_{1,2,3}d.toml (fixed h) and N, one state
 * sca:  the same spec with vector = false, the same flags (the loops before this lowering)
 * old:  vector = false without -fno-math-errno -fno-trapping-math: the code and flags of before
 * base: benchmarks/baseline/sph_baseline.c (common.Baseline, its own flags)
+* tile: the tile entry points (NAME_tile_blocks, docs/embedding.md "Tiles for task-based
+  hosts") driven by examples/tile_host/tile_host.c (its own cells, 1/2 of the reach,
+  pruned by box distance) on the vec build, -fopenmp.  The host times the tiles and
+  NAME_evaluate in one process (best of --repeat each, from C: no Python call in
+  the time); built against the sca model too, its NAME_evaluate is sca from C, and
+  "vs sca" of the tile row is tile / that (two processes run one after the other),
+  "vs base" tile / base's median (base timed from Python through ctypes)
 
 First vec and sca are checked to agree (max|diff|/max|ref| per output <= 1e-13, the
 norm-wise error of common.rel_err; 1 and 2 threads); then the three are timed in
@@ -94,6 +101,41 @@ def nominal_peak():
     return 2 * 4 * 2 * mhz * 1e6
 
 
+TILE_HOST = Path(__file__).resolve().parent.parent / "examples" / "tile_host" / "tile_host.c"
+
+
+def tile_host(model, tmp):
+    """examples/tile_host built against the model, -O3 -march=native -fopenmp and the
+    vector flags (None if it does not build: no compiler, no OpenMP)."""
+    from lagrange2c.run.jit import VECTOR_FLAGS
+
+    model.write_c(tmp)
+    exe = Path(tmp, "tile_host")
+    name = model.name
+    cmd = [*common._cc(), "-std=c99", "-O3", "-march=native", "-fopenmp", *VECTOR_FLAGS, f"-I{tmp}",
+           f"-DMODEL_NAME={name}", f"-DMODEL_UPPER={name.upper()}", str(TILE_HOST),
+           str(Path(tmp, f"{name}.c")), "-o", str(exe), "-lm"]
+    return exe if subprocess.run(cmd, capture_output=True).returncode == 0 else None
+
+
+def time_tiles(exe, x, v, m, h, threads, repeat, tmp):
+    """(tiles s, evaluate s, agreement line) of the tile host on this state."""
+    state = Path(tmp, "state.bin")
+    d = x.shape[1]
+    import numpy as np
+
+    np.concatenate([[len(m)], *(x[:, k] for k in range(d)), *(v[:, k] for k in range(d)), m, h]).astype(
+        np.float64).tofile(state)
+    env = dict(os.environ, OMP_NUM_THREADS=str(threads))
+    proc = subprocess.run([str(exe), "0", "--state", str(state), "--time", str(repeat)], capture_output=True,
+                          text=True, env=env, timeout=3600)
+    agree = next((line for line in proc.stdout.splitlines() if "agree" in line.lower()), proc.stderr.strip())
+    timed = [line.split() for line in proc.stdout.splitlines() if line.startswith("time tiles")]
+    if proc.returncode != 0 or not timed:
+        return None, None, agree
+    return float(timed[0][2]), float(timed[0][4]), agree
+
+
 def models(d):
     from lagrange2c.api import loads
     from lagrange2c.run.jit import BuildOptions
@@ -136,6 +178,12 @@ def main(argv=None):
     rows, ok = [], True
     for d in args.dims:
         built = models(d)
+        tmp = tempfile.mkdtemp(prefix="l2c-tiles-")
+        tmp_sca = tempfile.mkdtemp(prefix="l2c-tiles-")
+        exe, exe_sca = tile_host(built["vec"], tmp), tile_host(built["sca"], tmp_sca)
+        exe = exe if exe_sca is not None else None
+        if exe is None:
+            print("  (the tile host did not build: no tile rows)")
         eqs = built["vec"].equations
         per_pass, (flops, _) = interaction_cost(eqs)
         force_flops = per_pass.get("force_pass", (0, 0))[0]
@@ -182,6 +230,27 @@ def main(argv=None):
                     rows.append(row)
                     print(f"{n:>8} {thr:>3} {impl:>6} {t['median'] * 1e3:>10.2f} {rate / 1e6:>8.1f} "
                           f"{gflops:>8.2f} {pct:>6.1f} {vs_sca:>7.3f} {vs_base:>8.3f}", flush=True)
+                if exe is not None:
+                    t_tile, t_eval, agree = time_tiles(exe, x, v, m, h, thr, args.repeat, tmp)
+                    _, t_sca, _ = time_tiles(exe_sca, x, v, m, h, thr, args.repeat, tmp_sca)
+                    ok &= t_tile is not None and agree.startswith("agree")
+                    print(f"    tile host: {agree}")
+                    if t_tile is not None and t_sca is not None:
+                        over = t_tile / t_eval
+                        rate = pairs / t_tile
+                        gflops = rate * flops / 1e9
+                        pct = 100 * gflops * 1e9 / thr / ref_peak if ref_peak else float("nan")
+                        row = dict(dim=d, n=n, threads=thr, impl="tile", pairs=pairs, best_s=t_tile,
+                                   vec_in_host_best_s=t_eval, time_over_vec=over,
+                                   interactions_per_s=rate, interactions_per_s_core=rate / thr, gflops=gflops,
+                                   pct_peak=pct, time_over_scalar=t_tile / t_sca, sca_in_host_best_s=t_sca,
+                                   time_over_base=t_tile / res["base"]["median"])
+                        rows.append(row)
+                        print(f"{n:>8} {thr:>3} {'tile':>6} {t_tile * 1e3:>10.2f} {rate / 1e6:>8.1f} "
+                              f"{gflops:>8.2f} {pct:>6.1f} {row['time_over_scalar']:>7.3f} "
+                              f"{row['time_over_base']:>8.3f}   (from C: tile/vec {over:.3f}, "
+                              f"vec/sca {t_eval / t_sca:.3f})",
+                              flush=True)
                 v1 = res["vec"]["ratio"]
                 print(f"    vec/sca time {v1:.3f} (speed-up {1 / v1:.2f}x), vs old {v1 / res['old']['ratio']:.3f}"
                       f", force stage "

@@ -4,13 +4,15 @@
  * task-based hosts"), then checks every output against NAME_evaluate of the same
  * arrays (norm-wise: max |tiles - evaluate| / max |evaluate| <= 1e-12).
  *
- *   tile_host N [--leave-out-one] [--time REPS]
+ *   tile_host N [--leave-out-one] [--time REPS] [--state FILE]
  *
  * N particles at random in the unit box (the model's box on a periodic axis), h
  * giving ~50 neighbours in 3D.  --leave-out-one: the negative control, one tile not
  * called, the first cell against itself (must DISAGREE, exit status 1).  --time REPS: also the best of REPS runs of
  * each path ("time tiles S evaluate S"; with -fopenmp the cells of a stage are shared
  * between the threads: a tile adds to its block A alone, so blocks are independent).
+ * --state FILE: x.. v.. m h from FILE (n as a double, then the 2 DIM + 2 columns of
+ * n doubles each; benchmarks/bench_simd.py writes it) instead of at random.
  * Select the model at compile time: -DMODEL_NAME=polytrope_3d -DMODEL_UPPER=POLYTROPE_3D.
  */
 #define _POSIX_C_SOURCE 199309L
@@ -205,16 +207,31 @@ static int by_tiles(MODEL(tiles) *t, const MODEL(particles) *p, const grid *g, d
     return status;
 }
 
+/* The column of array NAME in a state file's layout (x.. v.. m h), or -1. */
+static int state_column(const char *name)
+{
+    static const char *const axes[3] = { "x", "y", "z" }, *const vel[3] = { "vx", "vy", "vz" };
+    for (int k = 0; k < DIM; ++k) {
+        if (strcmp(name, axes[k]) == 0) return k;
+        if (strcmp(name, vel[k]) == 0) return DIM + k;
+    }
+    return strcmp(name, "m") == 0 ? 2 * DIM : strcmp(name, "h") == 0 ? 2 * DIM + 1 : -1;
+}
+
 int main(int argc, char **argv)
 {
-    const size_t n = argc > 1 ? (size_t)strtoul(argv[1], NULL, 10) : 0;
+    size_t n = argc > 1 ? (size_t)strtoul(argv[1], NULL, 10) : 0;
     int leave_out = 0, reps = 0;
+    FILE *state = NULL;
     for (int k = 2; k < argc; ++k) {
         if (strcmp(argv[k], "--leave-out-one") == 0) leave_out = 1;
         else if (strcmp(argv[k], "--time") == 0 && k + 1 < argc) reps = atoi(argv[++k]);
+        else if (strcmp(argv[k], "--state") == 0 && k + 1 < argc) state = fopen(argv[++k], "rb");
     }
+    double count = 0.0; /* (a state file: n as a double, then its 2 DIM + 2 columns of n doubles) */
+    if (state && fread(&count, sizeof count, 1, state) == 1) n = (size_t)count;
     if (n < 8) {
-        fputs("usage: tile_host N [--leave-out-one] [--time REPS]   (N >= 8)\n", stderr);
+        fputs("usage: tile_host N [--leave-out-one] [--time REPS] [--state FILE]   (N >= 8)\n", stderr);
         return 2;
     }
     /* columns: the inputs shared, the outputs twice (evaluate's, the tiles') */
@@ -240,7 +257,16 @@ int main(int argc, char **argv)
                 col[a][i] = periodic[nd] ? lower[nd] + size[nd] * uniform(&seed) : uniform(&seed);
             pos[nd++] = a;
         }
+        const int c = state_column(name);
+        if (state && c >= 0) {
+            const long at = (long)sizeof(double) * (1 + (long)c * (long)n);
+            if (fseek(state, at, SEEK_SET) != 0 || fread(col[a], sizeof(double), n, state) != n) {
+                fputs("error: cannot read the state file\n", stderr);
+                return 2;
+            }
+        }
     }
+    if (state) fclose(state);
     grid g;
     double hmax = 0.0;
     for (int a = 0; a < NARRAYS; ++a)
