@@ -156,3 +156,48 @@ def test_the_cli_refuses_a_bad_bin_count_with_one_line_and_exit_2(capsys):
     assert stop.value.code == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert "--block-steps" in err[-1] and "from 0 to 40" in err[-1]
+
+
+def _sedov_integrator(n, max_bins=8):
+    from lagrange2c.run.runtime import particle_state
+    from lagrange2c.simulate.driver import scene_model
+
+    scene = get("sedov_2d")
+    state = scene.initial(n)
+    model = scene_model(scene, state)
+    eqs = model.interface
+    fields = {k: np.asarray(state[k], float) for k in state if k in {a.name for a in eqs.arrays}
+              and k not in ("x", "v", "m", "h")}
+    cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"], fields)
+    return BlockIntegrator(model.compiled, cols, max_bins=max_bins, threads=1)
+
+
+def test_the_signal_velocity_criterion_shortens_a_cold_particle_beside_a_hot_one():
+    integ = _sedov_integrator(24)
+    integ._evaluate(np.arange(len(integ.ids)))  # at rest: the approach speeds are 0
+    arr, courant = integ.arrays, integ.clock.courant if integ.clock.courant > 0 else 0.3
+    c, h = arr["sound_speed"], arr["h"]
+    crit = integ.criteria()
+    # the oracle: v_sig,ij = c_i + c_j over the pairs within i's kernel reach (k-d tree), and
+    # within either's: the C's pair set lies between them (to 5 %: it pairs at its own h)
+    bounds = []
+    i, j = integ._pairs(np.arange(len(c)))
+    for i, j in ((i, j), (np.concatenate([i, j]), np.concatenate([j, i]))):
+        vsig = np.zeros(len(c))
+        np.maximum.at(vsig, i, c[i] + c[j])
+        bounds.append(vsig)
+    a = np.hypot(arr["ax"], arr["ay"])
+    with np.errstate(divide="ignore"):
+        force = np.where(a > 0, 0.25 * np.sqrt(h / a), np.inf)
+    assert np.all(crit <= np.fmin(courant * h / bounds[0], force) * 1.05)
+    assert np.all(crit >= np.fmin(courant * h / bounds[1], force) / 1.05)
+    own = courant * h / c  # the particle's own Courant step (its own sound speed)
+    hottest = np.zeros(len(c))
+    np.maximum.at(hottest, i, c[j])
+    cold_beside_hot = (hottest > 100 * c)  # a neighbour 100 times hotter
+    calm = hottest < 1.5 * c  # negative control: no neighbour much hotter than itself
+    assert cold_beside_hot.sum() >= 4 and calm.sum() > len(c) // 2
+    # beside the blast the hot neighbour's c_j sets the step, far below its own
+    assert np.all(crit[cold_beside_hot] < 1e-2 * own[cold_beside_hot])
+    # among calm neighbours v_sig is c_i + c_j < 2.5 c_i: at least 0.4 of its own step (or the force's)
+    assert np.all(crit[calm] >= np.fmin(0.4 * own[calm], force[calm]) * (1 - 1e-9))
