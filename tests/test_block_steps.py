@@ -201,3 +201,23 @@ def test_the_signal_velocity_criterion_shortens_a_cold_particle_beside_a_hot_one
     assert np.all(crit[cold_beside_hot] < 1e-2 * own[cold_beside_hot])
     # among calm neighbours v_sig is c_i + c_j < 2.5 c_i: at least 0.4 of its own step (or the force's)
     assert np.all(crit[calm] >= np.fmin(0.4 * own[calm], force[calm]) * (1 - 1e-9))
+
+
+def test_the_hot_gas_takes_the_smallest_criterion_and_the_cold_gas_its_own():
+    integ = _sedov_integrator(16)
+    integ.advance(2e-3)  # a blast under way: a hot interior, a shocked shell, cold gas
+    vsig = integ._signal_speed()
+    hot = vsig > integ.hot_fraction * vsig.max()
+    _, worst, dt = integ._cycle_step()
+    integ.hot_fraction = None  # negative control: every particle its own criterion
+    _, worst_own, own = integ._cycle_step()
+    assert worst == worst_own and 4 <= hot.sum() < len(vsig) // 2
+    np.testing.assert_array_equal(dt[hot], np.full(hot.sum(), own.min()))
+    np.testing.assert_array_equal(dt[~hot], own[~hot])
+    assert np.count_nonzero(own[hot] > 2 * own.min()) >= 1  # the rule binds somewhere
+
+
+@pytest.mark.parametrize("fraction", [0.0, 1.5, -0.2])
+def test_a_bad_hot_fraction_is_refused(fraction):
+    with pytest.raises(ValueError, match="hot_fraction must be in"):  # (before any model is read)
+        BlockIntegrator(None, None, hot_fraction=fraction)

@@ -45,6 +45,9 @@ from lagrange2c.run.runtime import NO_PARTICLE, Integrator, _axes
 
 TIMESTEP_COLLAPSE = 9  # NAME_ERR_TIMESTEP_COLLAPSE
 LIMITER_RATIO = 4  # a neighbour's step at most this many times an active particle's
+# a particle whose signal speed is above this fraction of the largest takes the smallest
+# criterion (Sedov 2D: the shocked gas at its own Courant step costs 14 % in rho_l1)
+HOT_FRACTION = 0.2
 MAX_BINS = 40  # 2^40 ticks: far within int64, and DT / 2^40 still far above round-off
 
 
@@ -57,10 +60,14 @@ class BlockIntegrator(Integrator):
     counts particles whose criterion was below the smallest bin's step (they took
     that step: the cycle's DT was set at its start)."""
 
-    def __init__(self, compiled, cols, max_bins=8, limiter=True, **kwargs):
-        super().__init__(compiled, cols, **kwargs)
+    def __init__(self, compiled, cols, max_bins=8, limiter=True, hot_fraction=HOT_FRACTION, **kwargs):
         if not 0 <= int(max_bins) <= MAX_BINS:
             raise ValueError(f"max_bins must be in [0, {MAX_BINS}], got {max_bins}")
+        if hot_fraction is not None and not 0.0 < float(hot_fraction) <= 1.0:
+            raise ValueError(f"hot_fraction must be in (0, 1] or None, got {hot_fraction}")
+        super().__init__(compiled, cols, **kwargs)
+        self.hot_fraction = None if hot_fraction is None else float(hot_fraction)
+        self._hot = None  # (the cycle's signal speed above which a particle is hot, its step)
         self.max_bins, self.limiter = int(max_bins), bool(limiter)
         names = {a.name for a in self.eqs.arrays}
         self.axes = _axes(self.eqs.dimension)
@@ -99,22 +106,41 @@ class BlockIntegrator(Integrator):
         courant = c.courant if c.courant > 0 else 0.3
         force = c.force_factor if c.force_factor > 0 else 0.25
         h = arr["h"][sel]
-        vsig = np.fmax(arr[self.vsig][sel], arr["sound_speed"][sel]) if self.vsig else arr["sound_speed"][sel]
+        vsig = self._signal_speed(sel)
         a2 = arr["a" + self.axes[0]][sel] * arr["a" + self.axes[0]][sel]
         for a in self.axes[1:]:
             a2 = a2 + arr["a" + a][sel] * arr["a" + a][sel]
         with np.errstate(divide="ignore", invalid="ignore"):
             dt = np.where(vsig > 0.0, courant * h / vsig, np.inf)
             dt = np.where(a2 > 0.0, np.fmin(dt, force * np.sqrt(h / np.sqrt(a2))), dt)
-        return np.where(self._moving[sel], dt, np.inf)
+        dt = np.where(self._moving[sel], dt, np.inf)
+        if self._hot is not None:
+            cut, lo = self._hot
+            dt = np.where(vsig > cut, np.fmin(dt, lo), dt)
+        return dt
+
+    def _signal_speed(self, sel=slice(None)):
+        """The C's largest pair signal speed max_j c_i + c_j - beta min(0, v_ij . r_ij / r)
+        (vsig_max, where the model has dissipation), at least the sound speed."""
+        arr = self.arrays
+        return np.fmax(arr[self.vsig][sel], arr["sound_speed"][sel]) if self.vsig else arr["sound_speed"][sel]
 
     def _cycle_step(self):
         """(DT of the next cycle, as the C's limited step with one bin, the particle
         that set its smallest criterion, each particle's criterion)."""
         c = self.clock
+        self._hot = None
         dt = self.criteria()
         worst = int(np.argmin(dt)) if len(dt) else 0
         lo = float(dt[worst]) if len(dt) else np.inf
+        if self.hot_fraction is not None and np.isfinite(lo):
+            # the hot gas (signal speed above hot_fraction of the largest) at the smallest
+            # criterion, the cold gas on its own bins: the time error of the scheme is first
+            # order in the shocked gas (the energy error halves with the step), where the
+            # global step runs it at the hottest particle's step
+            fastest = float(np.max(self._signal_speed()[self._moving], initial=0.0))
+            self._hot = (self.hot_fraction * fastest, lo)
+            dt = self.criteria()
         hi = float(np.max(np.where(np.isfinite(dt), dt, -np.inf), initial=-np.inf))
         # the smallest criterion times a power of two: it is then the smallest bin's step
         # exactly, and criteria within a factor of 2 share bin 0 (as one global step)
@@ -359,7 +385,7 @@ class BlockIntegrator(Integrator):
         particles, and steps that the cycle's smallest bin could not resolve."""
         return {"particle_evaluations": int(self.evaluations), "sync_points": int(self.sync_points),
                 "woken": int(self.woken), "unresolved": int(self.unresolved),
-                "max_bins": self.max_bins, "limiter": self.limiter}
+                "max_bins": self.max_bins, "limiter": self.limiter, "hot_fraction": self.hot_fraction}
 
 
 class _Grid:
