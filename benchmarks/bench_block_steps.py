@@ -6,14 +6,17 @@
     python benchmarks/bench_block_steps.py --repeats 3
 
 Each case runs the scene (run_scene, one thread, no files) with the global step at
-the scene's Courant number, and with block steps (8 bins, the limiter on) at Courant
-numbers from the scene's down: block steps give each particle its own Courant step,
-while the global step runs every particle at the hot centre's, far below its own, so
-at equal Courant the block run is less accurate.  "Equal error" is the block run at
+the scene's Courant number; with block steps as h2 left them (8 bins, the limiter on,
+every particle on its own criterion: ``hot_fraction=None``) at the scene's Courant
+number, for reference; and with the default block steps (the hot gas, signal speed
+above 0.1 of the largest, at the smallest criterion) at Courant numbers from 0.5 down.
+"Equal error" is the default block run at
 the largest Courant number whose rho_l1 is within 1 % of the global run's (or below)
 and whose shock radius (the binned density maximum) is the global run's; its wall time
 and particle evaluations (active particles summed over the sync points; the global
-step evaluates N per step) are compared with the global run's.  Walls are medians of
+step evaluates N per step) are compared with the global run's, and with the global
+step's own cheapest setting at that error (its run at Courant 0.5, else 0.4, where
+that is within 1 % of its run at the scene's number).  Walls are medians of
 --repeats runs (the trajectories are deterministic); the machine is shared, so only
 ratios within one run mean anything.  Writes benchmarks/results/block_steps.json.
 """
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 from pathlib import Path
@@ -30,18 +34,31 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-COURANTS = (0.3, 0.2, 0.15, 0.1)
+COURANTS = (0.5, 0.4, 0.3, 0.2, 0.15, 0.1)
+GLOBAL_COURANTS = (0.5, 0.4)  # (the global step's, above the scene's 0.3)
 BINS = 8
 RHO_TOLERANCE = 0.01
 
 
-def _run(scene, n, block_steps, courant, repeats):
+def _run(scene, n, block_steps, courant, repeats, hot=True):
+    from lagrange2c.simulate.blocksteps import BlockIntegrator
     from lagrange2c.simulate.driver import run_scene
+
+    made = []
+
+    def own_criteria(compiled, cols, **kw):  # (h2's block steps: no hot-gas rule)
+        made.append(BlockIntegrator(compiled, cols, max_bins=block_steps, hot_fraction=None, **kw))
+        return made[-1]
 
     walls, summary = [], None
     for _ in range(repeats):
-        summary = run_scene(scene, n=n, threads=1, write_files=False, block_steps=block_steps,
-                            courant=courant)
+        if hot:
+            summary = run_scene(scene, n=n, threads=1, write_files=False, block_steps=block_steps,
+                                courant=courant)
+        else:
+            summary = run_scene(scene, n=n, threads=1, write_files=False, courant=courant,
+                                integrator=own_criteria)
+            summary["block_steps"] = made[-1].stats()
         walls.append(summary["wall_seconds"])
     assert summary is not None
     diag = summary["diagnostics"]
@@ -65,13 +82,24 @@ def case(name, n, repeats):
     rows = [glob]
     print(f"{name} n = {n} (N = {glob['n_particles']}), t_end = {scene.t_end}")
     _print(glob)
+    # the global step's own cheapest setting at that error: a larger Courant number may keep it
+    cheapest = glob
+    for courant in GLOBAL_COURANTS:
+        row = _run(scene, n, None, courant, repeats)
+        rows.append(row)
+        _print(row, glob)
+        if _equal(row, glob):  # (the largest such Courant number: the fewest evaluations)
+            cheapest = row
+            break
+    own = _run(scene, n, BINS, scene.courant, repeats, hot=False)
+    rows.append(own)
+    _print(own, glob)
     equal = None
     for courant in COURANTS:
         row = _run(scene, n, BINS, courant, repeats)
         rows.append(row)
         _print(row, glob)
-        if equal is None and row["rho_l1"] <= glob["rho_l1"] * (1 + RHO_TOLERANCE) \
-                and row["shock_radius"] == glob["shock_radius"]:
+        if equal is None and _equal(row, glob):
             equal = row
             break  # (smaller Courant numbers only cost more)
     result = {"scene": name, "n": n, "runs": rows, "equal_error": None}
@@ -81,17 +109,29 @@ def case(name, n, repeats):
         result["equal_error"] = {
             "courant": equal["courant"],
             "wall_ratio_global_over_block": glob["wall_median"] / equal["wall_median"],
-            "evaluation_ratio_global_over_block": glob["evaluations"] / equal["evaluations"]}
+            "evaluation_ratio_global_over_block": glob["evaluations"] / equal["evaluations"],
+            "cheapest_global_courant": cheapest["courant"],
+            "wall_ratio_cheapest_global_over_block": cheapest["wall_median"] / equal["wall_median"],
+            "evaluation_ratio_cheapest_global_over_block": cheapest["evaluations"] / equal["evaluations"]}
         e = result["equal_error"]
         print(f"  equal error at Courant {equal['courant']}: global/block wall "
               f"{e['wall_ratio_global_over_block']:.2f}x, evaluations "
-              f"{e['evaluation_ratio_global_over_block']:.2f}x")
+              f"{e['evaluation_ratio_global_over_block']:.2f}x; against the cheapest global step at "
+              f"that error (C = {cheapest['courant']}): wall {e['wall_ratio_cheapest_global_over_block']:.2f}x, "
+              f"evaluations {e['evaluation_ratio_cheapest_global_over_block']:.2f}x")
     return result
+
+
+def _equal(row, glob):
+    """Equal error: rho_l1 within RHO_TOLERANCE of the global run's (or below), same shock radius."""
+    return row["rho_l1"] <= glob["rho_l1"] * (1 + RHO_TOLERANCE) and row["shock_radius"] == glob["shock_radius"]
 
 
 def _print(row, glob=None):
     label = "global" if row["block_steps"] is None else f"{row['block_steps']} bins"
-    line = (f"  {label:8s} C = {row['courant']:<4} steps {row['steps']:5d}  wall {row['wall_median']:7.2f} s"
+    if row["stats"] is not None and row["stats"]["hot_fraction"] is None:
+        label += " own"
+    line = (f"  {label:12s} C = {row['courant']:<4} steps {row['steps']:5d}  wall {row['wall_median']:7.2f} s"
             f"  evaluations {row['evaluations']:9d}  rho_l1 {row['rho_l1']:.4f}  R {row['shock_radius']:.4f}"
             f"  rho_max {row['rho_max']:.3f}  dE {row['energy_rel_error']:.2e}"
             f"  dp {row['momentum_abs_error']:.1e}")
@@ -109,9 +149,14 @@ def main(argv=None):
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
     cases = [("sedov_2d", 32), ("sedov_3d", 12)] if args.quick else [("sedov_2d", 64), ("sedov_3d", 16)]
+    load = os.getloadavg()
+    print(f"load average at the start {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}", flush=True)
     results = [case(name, n, max(1, args.repeats)) for name, n in cases]
+    end = os.getloadavg()
+    print(f"load average at the end {end[0]:.1f} {end[1]:.1f} {end[2]:.1f}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-    Path(args.out).write_text(json.dumps(results, indent=2, default=float) + "\n")
+    Path(args.out).write_text(json.dumps({"load_average": {"start": load, "end": end}, "cases": results},
+                                         indent=2, default=float) + "\n")
     print(f"wrote {args.out}")
 
 

@@ -46,8 +46,10 @@ from lagrange2c.run.runtime import NO_PARTICLE, Integrator, _axes
 TIMESTEP_COLLAPSE = 9  # NAME_ERR_TIMESTEP_COLLAPSE
 LIMITER_RATIO = 4  # a neighbour's step at most this many times an active particle's
 # a particle whose signal speed is above this fraction of the largest takes the smallest
-# criterion (Sedov 2D: the shocked gas at its own Courant step costs 14 % in rho_l1)
-HOT_FRACTION = 0.2
+# criterion (Sedov 2D n = 64: the shocked gas on its own Courant steps costs 14 % in
+# rho_l1; a fraction 0.2: 7 %; 0.1 and 0.05: none.  A fraction of the hottest particle's
+# speed depends on the resolution: at n = 32, 0.2 was enough)
+HOT_FRACTION = 0.1
 MAX_BINS = 40  # 2^40 ticks: far within int64, and DT / 2^40 still far above round-off
 
 
