@@ -12,7 +12,9 @@ largest step the criteria allow (and at most 2^max_bins times the smallest, at m
 dt_growth times the last cycle's, at most dt_max, landing on t_stop), cut into
 2^max_bins ticks.  Particle i has a step of L_i ticks (a power of two; bin k has
 L = 2^(max_bins - k)), the largest whose length is within its Courant/force
-criterion (the C's NAME_time_step criterion, per particle).  Each step of a
+criterion (the C's NAME_time_step criterion, per particle: C h / v_sig with the C's
+largest pair signal speed vsig_max, and the force criterion); the hot gas (v_sig above
+hot_fraction of the largest) takes the cycle's smallest criterion.  Each step of a
 particle is kick-drift-kick: half a kick with its acceleration at the start, the
 drift of *every* particle between consecutive ends of steps (the sync points), and
 at its end the active particles alone are evaluated (every particle read as a
