@@ -173,7 +173,7 @@ def _sedov_integrator(n, max_bins=8):
 
 
 def test_the_signal_velocity_criterion_shortens_a_cold_particle_beside_a_hot_one():
-    integ = _sedov_integrator(24)
+    integ = _sedov_integrator(16)
     integ._evaluate(np.arange(len(integ.ids)))  # at rest: the approach speeds are 0
     arr, courant = integ.arrays, integ.clock.courant if integ.clock.courant > 0 else 0.3
     c, h = arr["sound_speed"], arr["h"]
