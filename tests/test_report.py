@@ -70,7 +70,7 @@ def test_a_better_peer_gives_ratios_above_one_and_a_losing_verdict():
     assert all(r["ratio"] == pytest.approx(10.0) for r in cmp["equal_n"])
     assert all(r["ratio"] > 1 for r in cmp["equal_wall"])
     text = RC.verdict("sound_wave_1d", cmp)
-    assert "lower at nowhere" in text and "higher at rho n=8, rho n=16, rho n=32" in text
+    assert "lower nowhere" in text and "higher at rho n=8, rho n=16, rho n=32" in text
 
 
 def test_a_peer_json_without_the_wall_split_is_refused(tmp_path):

@@ -157,13 +157,14 @@ def verdict(scene, cmp):
     def split(rows, key):
         win = [r for r in rows if r["ratio"] < 1 and r.get("ratio_op", "") != "≥"]
         lose = [r for r in rows if r["ratio"] > 1 and r.get("ratio_op", "") != "≤"]
-        return (", ".join(f"{r['norm']} n={r['n']}" for r in win) or "nowhere",
-                ", ".join(f"{r['norm']} n={r['n']}" for r in lose) or "nowhere", key)
+        def at(rs):
+            return "at " + ", ".join(f"{r['norm']} n={r['n']}" for r in rs) if rs else "nowhere"
+        return at(win), at(lose), key
 
     a = split(cmp["equal_n"], "n")
     b = split([r for r in cmp["equal_error"] if r["cost"] == "total"], "e")
-    return (f"**{scene}**: at equal n our error is lower at {a[0]} and higher at {a[1]}; at the "
-            f"best peer's error (end to end, warm) we take less wall time at {b[0]} and more at "
+    return (f"**{scene}**: at equal n our error is lower {a[0]} and higher {a[1]}; at the "
+            f"best peer's error (end to end, warm) we take less wall time {b[0]} and more "
             f"{b[1]} (bounds only where they decide).")
 
 
