@@ -150,8 +150,11 @@ def _tile(stage: Stage, g: Geometry, simd: bool) -> list[str]:
         buffer = _ImageBuffer(pair.function, g)
         scan = buffer.scan_loop(For("size_t j = b_begin", "j < b_end", "++j", body))
         moved = " || ".join(f"{a}_img != {a}_cur" for a in g.axes)
-        switch = If(moved, (*buffer.flush(), *(Stmt(f"{a}_cur = {a}_img;") for a in g.axes)),
-                    comment="another image: the buffer's pairs are the last one's")
+        switch = If(
+            moved,
+            (*buffer.flush(), *(Stmt(f"{a}_cur = {a}_img;") for a in g.axes)),
+            comment="another image: the buffer's pairs are the last one's",
+        )
         blocks = For("size_t kb = 0", "kb < nblocks", "++kb", (*block, switch, *scan))
         current = [Stmt(f"double {a}_cur = {a}_i;") for a in g.axes]
         body_b = (*buffer.declarations(), *current, blocks, *buffer.flush()[:-1])
@@ -165,8 +168,17 @@ def _tile(stage: Stage, g: Geometry, simd: bool) -> list[str]:
     loop = _a_loop([*_prune(per_i, "\n".join(cprint.lines([*inner, *stores]))), *inner, *stores])
     head = cprint.wrapped(
         f"static void {fn.name}_tile(",
-        [f"const {fn.context} *ctx", "double *sums", "size_t a_begin", "size_t a_end", "size_t nblocks",
-         "const size_t *b_begins", "const size_t *b_ends", "const double *shifts", "const double *boxes"],
+        [
+            f"const {fn.context} *ctx",
+            "double *sums",
+            "size_t a_begin",
+            "size_t a_end",
+            "size_t nblocks",
+            "const size_t *b_begins",
+            "const size_t *b_ends",
+            "const double *shifts",
+            "const double *boxes",
+        ],
         ")",
     )
     return _function("\n".join(head), fn, [loop], [])
@@ -286,15 +298,15 @@ typedef struct {name}_tiles {name}_tiles;
 {name}_tiles *{name}_tiles_new(size_t n); /* for n particles; NULL if out of memory */
 void {name}_tiles_free({name}_tiles *t); /* NULL is a no-op */
 int {name}_tiles_begin({name}_tiles *t, const {name}_particles *p, const {name}_options *opt,
-{' ' * (len(name) + 17)}size_t *error_index);
+{" " * (len(name) + 17)}size_t *error_index);
 int {name}_tile({name}_tiles *t, int stage, size_t a_begin, size_t a_end, size_t b_begin, size_t b_end,
-{' ' * (len(name) + 9)}const double *shift); /* shift: {dimension} entries, or NULL: none */
+{" " * (len(name) + 9)}const double *shift); /* shift: {dimension} entries, or NULL: none */
 /* {name}_tile of A against nblocks blocks B[k] = [b_begins[k], b_ends[k]) at once
  * (shifts: {dimension} entries per block, or NULL): each particle of A gathers its
  * pairs from all of them into one buffer before its vector loop, so a host that
  * passes all of A's neighbour blocks in one call pays that loop's overhead once. */
 int {name}_tile_blocks({name}_tiles *t, int stage, size_t a_begin, size_t a_end, size_t nblocks,
-{' ' * (len(name) + 16)}const size_t *b_begins, const size_t *b_ends, const double *shifts);
+{" " * (len(name) + 16)}const size_t *b_begins, const size_t *b_ends, const double *shifts);
 int {name}_tile_finish({name}_tiles *t, int stage, size_t a_begin, size_t a_end, size_t *error_index);"""
     return text
 
@@ -365,8 +377,12 @@ def _begin(staged: Sequence[Stage], d: Driver) -> list[str]:
     ]
     head = cprint.wrapped(
         f"int {name}_tiles_begin(",
-        [f"{name}_tiles *t", f"const {name}_particles *p", f"const {name}_options *opt",
-         "size_t *error_index"],
+        [
+            f"{name}_tiles *t",
+            f"const {name}_particles *p",
+            f"const {name}_options *opt",
+            "size_t *error_index",
+        ],
         ")",
     )
     return [*head, "{", *cprint.lines(body, 1), "}"]
@@ -424,8 +440,16 @@ def _dispatch(staged: Sequence[Stage], d: Driver) -> list[str]:
         "",
         *cprint.wrapped(
             f"int {name}_tile_blocks(",
-            [f"{name}_tiles *t", "int stage", "size_t a_begin", "size_t a_end", "size_t nblocks",
-             "const size_t *b_begins", "const size_t *b_ends", "const double *shifts"],
+            [
+                f"{name}_tiles *t",
+                "int stage",
+                "size_t a_begin",
+                "size_t a_end",
+                "size_t nblocks",
+                "const size_t *b_begins",
+                "const size_t *b_ends",
+                "const double *shifts",
+            ],
             ")",
         ),
         "{",
@@ -450,8 +474,15 @@ def _dispatch(staged: Sequence[Stage], d: Driver) -> list[str]:
         "",
         *cprint.wrapped(
             f"int {name}_tile(",
-            [f"{name}_tiles *t", "int stage", "size_t a_begin", "size_t a_end", "size_t b_begin",
-             "size_t b_end", "const double *shift"],
+            [
+                f"{name}_tiles *t",
+                "int stage",
+                "size_t a_begin",
+                "size_t a_end",
+                "size_t b_begin",
+                "size_t b_end",
+                "const double *shift",
+            ],
             ")",
         ),
         "{",

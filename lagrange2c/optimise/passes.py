@@ -50,8 +50,12 @@ def _only(expr: sp.Expr, side: Side, unavailable: frozenset[sp.Symbol] = frozens
     return bool(syms) and all(_side(s) == side for s in syms) and not syms & unavailable
 
 
-def extract_side(expr: sp.Expr, side: Side, register: Callable[[sp.Expr], sp.Symbol],
-                 unavailable: frozenset[sp.Symbol] = frozenset()) -> sp.Expr:
+def extract_side(
+    expr: sp.Expr,
+    side: Side,
+    register: Callable[[sp.Expr], sp.Symbol],
+    unavailable: frozenset[sp.Symbol] = frozenset(),
+) -> sp.Expr:
     """Replace maximal subexpressions that depend on one particle only by symbols.
 
     ``register(subexpr) -> Symbol`` records each.  In a product the factors of
@@ -63,6 +67,7 @@ def extract_side(expr: sp.Expr, side: Side, register: Callable[[sp.Expr], sp.Sym
 
     def only(e: sp.Expr) -> bool:
         return _only(e, side, unavailable)
+
     if only(expr):
         return register(expr)
     if expr.is_Mul or expr.is_Add:
@@ -90,8 +95,11 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
         pre_j: dict[sp.Expr, sp.Symbol] = {}
         # what a pair pass between that per-particle pass and this one assigns (a Balsara
         # factor from the gradient pass) is not known yet where the j factors are computed
-        later = frozenset(swap_particles(a.target) for m in range((previous or 0) + 1, k)
-                          for a in passes[m].after + passes[m].before)
+        later = frozenset(
+            swap_particles(a.target)
+            for m in range((previous or 0) + 1, k)
+            for a in passes[m].after + passes[m].before
+        )
 
         def register_j(e: sp.Expr) -> sp.Symbol:
             if e not in pre_j:
@@ -113,8 +121,9 @@ def hoist_pair_factors(eqs: Equations) -> Equations:
 
             def lift(a: Assignment) -> Assignment:
                 e = extract_side(a.expr, "i", register_i)
-                return Assignment(a.target, e if previous is None
-                                  else extract_side(e, "j", register_j, later))
+                return Assignment(
+                    a.target, e if previous is None else extract_side(e, "j", register_j, later)
+                )
 
             sums, sums_j = tuple(map(lift, p.sums)), tuple(map(lift, p.sums_j))
             # an i-side factor that a work array already holds (1/h_i, read at j) is

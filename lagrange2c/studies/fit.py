@@ -86,7 +86,8 @@ def _model_spec(fs: FitSpec):
     if scene.dissipation:
         raise FitError(f"scene {fs.scene!r} has dissipation ({', '.join(scene.dissipation)}), which "
                        "fit files do not cover yet (they drive the fixed-h leapfrog; use "
-                       "calibrate.ProfileCalibration, as examples/calibrate_sod.py does)", file=fs.source, key="[model] scene")
+                       "calibrate.ProfileCalibration, as examples/calibrate_sod.py does)",
+                       file=fs.source, key="[model] scene")
     return scene.model_spec(), scene
 
 
