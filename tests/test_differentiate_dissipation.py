@@ -207,22 +207,26 @@ def test_the_sensitivities_to_gamma_and_the_viscosity_alpha_match_30_digit_diffe
 
 
 @pytest.mark.slow
-def test_in_2d_the_tangent_matches_30_digit_differences_and_the_adjoint_is_its_transpose():
-    """The same scheme in 2D: the limiter's slopes project the velocity gradient tensor
-    on r_ij, the reconstruction's moment matrix is inverted; 9 jittered particles."""
+@pytest.mark.parametrize("dim", [2, 3])
+def test_in_2d_and_3d_the_tangent_matches_30_digit_differences_and_the_adjoint_is_its_transpose(dim):
+    """The same scheme in 2D and 3D: the limiter's slopes project the velocity gradient
+    tensor on r_ij, the reconstruction's moment matrix is inverted; 9 (2D) or 12 (3D)
+    jittered particles."""
     from lagrange2c.verify.check import random_state
 
-    spec = SpecBuilder("diss_2d", 2, "rho*v2/2 - rho*u", {"u": "A*rho**(gamma - 1)/(gamma - 1)"},
+    spec = SpecBuilder(f"diss_{dim}d", dim, "rho*v2/2 - rho*u", {"u": "A*rho**(gamma - 1)/(gamma - 1)"},
                        {"gamma": 1.4}, "wendland_c4", smoothing="adaptive", eta=1.1, fields=["A"]).spec()
     spec = replace(spec, smoothing=replace(spec.smoothing, tolerance=1e-14))
     model = api.Model(replace(spec, simulation=Simulation(dissipation_from(SCHEME), heat_field="A")))
-    st = random_state(model.spec, 9, seed=3, spread=0.3)
+    st = random_state(model.spec, 9 if dim == 2 else 12, seed=3, spread=0.3)
     rng = np.random.default_rng(4)
-    n, state_names = len(st["m"]), ("x", "y", "vx", "vy", "A", "alpha")
-    rates = ("rho", "drho_dt", "ax", "ay", "h", "dA_dt", "dalpha_dt")
-    base = {"x": st["x"][:, 0], "y": st["x"][:, 1], "A": st["fields"]["A"], "alpha": rng.uniform(0.1, 1, n)}
-    v = -0.8 * (st["x"] - 0.5) + 0.1 * rng.normal(size=(n, 2))  # compressing
-    base |= {"vx": v[:, 0], "vy": v[:, 1]}
+    axes = "xyz"[:dim]
+    n, state_names = len(st["m"]), (*axes, *(f"v{a}" for a in axes), "A", "alpha")
+    rates = ("rho", "drho_dt", *(f"a{a}" for a in axes), "h", "dA_dt", "dalpha_dt")
+    base = {a: st["x"][:, k] for k, a in enumerate(axes)}
+    base |= {"A": st["fields"]["A"], "alpha": rng.uniform(0.1, 1, n)}
+    v = -0.8 * (st["x"] - 0.5) + 0.1 * rng.normal(size=(n, dim))  # compressing
+    base |= {f"v{a}": v[:, k] for k, a in enumerate(axes)}
     d = {k: rng.normal(size=n) for k in state_names}
 
     def columns(c, keys):
@@ -230,14 +234,14 @@ def test_in_2d_the_tangent_matches_30_digit_differences_and_the_adjoint_is_its_t
 
     def ref(e):
         c = {k: base[k] + e * d[k] for k in state_names}
-        out = sympy_reference(model.derivation, {"x": columns(c, "xy"), "v": columns(c, ("vx", "vy")),
+        out = sympy_reference(model.derivation, {"x": columns(c, axes), "v": columns(c, [f"v{a}" for a in axes]),
                                                  "m": st["m"], "h": st["h"],
                                                  "fields": {"A": c["A"], "alpha": c["alpha"]}})
         return {k: out[k] for k in rates}
 
     p, q = ref(1e-6), ref(-1e-6)
     fd = {k: (p[k] - q[k]) / 2e-6 for k in rates}
-    x, vel = columns(base, "xy"), columns(base, ("vx", "vy"))
+    x, vel = columns(base, axes), columns(base, [f"v{a}" for a in axes])
     fields = {"A": base["A"], "alpha": base["alpha"]}
     jv = api.tangent(model).evaluate(x, vel, st["m"], st["h"], threads=1, h_tolerance=1e-14,
                                      fields={**fields, **{f"{k}_dot": d[k] for k in state_names}})
