@@ -142,3 +142,38 @@ def test_a_stage_missing_from_the_order_is_reported(planted):
     (planted / "gpu").mkdir()
     (planted / "gpu" / "__init__.py").write_text("")
     assert "lagrange2c.gpu: stage 'gpu' is not in the stage order" in layering_violations(planted)
+
+
+# The one module of emit/ that may use regular expressions: it cleans user text for C
+# comments and strings.  Everything else the emitter decides from the IR, never by a
+# pattern over the C it printed.
+REGEX_ALLOWED = {Path("csafe.py")}
+
+
+def imports_re(source: str) -> bool:
+    """Whether a module's source imports the `re` module (anywhere, under any alias)."""
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import) and any(a.name.split(".")[0] == "re" for a in node.names):
+            return True
+        if isinstance(node, ast.ImportFrom) and not node.level and (node.module or "").split(".")[0] == "re":
+            return True
+    return False
+
+
+def test_no_module_of_emit_but_csafe_imports_re():
+    emit = PACKAGE / "emit"
+    users = sorted(p.relative_to(emit) for p in emit.rglob("*.py") if imports_re(p.read_text()))
+    assert [p for p in users if p not in REGEX_ALLOWED] == []
+    assert users == sorted(REGEX_ALLOWED)  # (the scan sees csafe's own import: it can fail)
+
+
+@pytest.mark.parametrize("source", [
+    "import re\n", "import os, re as _re\n", "from re import compile\n", "def f():\n    import re.sre_parse\n",
+])
+def test_a_module_that_imports_re_is_flagged(source):
+    assert imports_re(source)
+
+
+@pytest.mark.parametrize("source", ["import regex_free\n", "from lagrange2c.emit import csafe\n", "x = 're'\n"])
+def test_a_module_that_does_not_import_re_is_not_flagged(source):
+    assert not imports_re(source)

@@ -223,3 +223,21 @@ def test_the_example_c_tile_host_agrees_with_evaluate(stem, box, tmp_path):
     assert "agree" in good.stdout
     bad = subprocess.run([str(exe), "2000", "--leave-out-one"], capture_output=True, text=True)
     assert bad.returncode == 1 and "DISAGREE" in bad.stdout, bad.stdout + bad.stderr
+
+
+def test_tiles_of_a_model_with_run_time_parameters_declare_only_those_they_read(tmp_path):
+    """The tile functions declare a run-time parameter's local only where their lines
+    read it (emit/tiles.py keeps what the IR says is read): strict C99 under -Werror
+    (an unused local fails it), and the tiles still compute what evaluate computes."""
+    text = (ROOT / "examples" / "polytrope_1d.toml").read_text()
+    spec = loads_spec(text, source="examples/polytrope_1d.toml")
+    spec = dataclasses.replace(spec, runtime_parameters=("K", "gamma"))
+    model = Model(spec)
+    model.write_c(tmp_path)
+    source = (tmp_path / "polytrope_1d.c").read_text()
+    tiles = source[source.index("_tile(const polytrope_1d_context"):source.index("struct polytrope_1d_tiles {")]
+    assert "param_K = ctx->parameters.K;" in tiles and "param_gamma = ctx->parameters.gamma;" in tiles
+    for cc in [c for c in ("gcc", "clang") if shutil.which(c)]:
+        subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic",
+                        "-fsyntax-only", "-I", str(tmp_path), str(tmp_path / "polytrope_1d.c")], check=True)
+    check(model, 200)

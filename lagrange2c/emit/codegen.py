@@ -145,6 +145,7 @@ class _Cutoff:
     radius: str | None
     lines: tuple[str, ...] = ()
     cutoff2: str | None = None
+    reads: frozenset[str] = frozenset()  # particle i's names the lines and cutoff2 read
 
 
 @dataclass
@@ -208,11 +209,22 @@ class _PassPrinter:
         )
 
     def expr(self, e: sp.Expr, aliases: dict[sp.Symbol, str] | None = None) -> str:
+        return self.printed(e, aliases)[0]
+
+    def printed(self, e: sp.Expr, aliases: dict[sp.Symbol, str] | None = None) -> tuple[str, frozenset[str]]:
+        """``e`` printed, and the names that text reads (its symbols, as printed)."""
         folded = fold_constants(e)
         for seen in self._recording:
             seen |= folded.free_symbols
-        with self.printer.aliased(aliases or {}):
-            return self.printer.doprint(folded)
+        aliases = aliases or {}
+        with self.printer.aliased(aliases):
+            text = self.printer.doprint(folded)
+        return text, frozenset(aliases.get(s, s.name) for s in folded.free_symbols)
+
+    def let(self, name: str, e: sp.Expr, aliases: dict[sp.Symbol, str] | None = None) -> Stmt:
+        """``const double name = e;``, with what it declares and reads (emit/tiles.py)."""
+        text, reads = self.printed(e, aliases)
+        return Stmt(f"const double {name} = {text};", defines=name, reads=reads)
 
     @contextmanager
     def recording(self, seen: set[sp.Symbol]) -> Iterator[set[sp.Symbol]]:
@@ -295,7 +307,7 @@ class _PassPrinter:
         loaded = self.loaded(needed, "i", defined)
         return (
             self.loads(loaded, "i"),
-            [Stmt(f"const double {a.target.name} = {self.expr(a.expr)};") for a in reversed(chosen)],
+            [self.let(a.target.name, a.expr) for a in reversed(chosen)],
             set(loaded) | {a.target for a in chosen},
         )
 
@@ -344,6 +356,7 @@ class _PassPrinter:
                 f"const double reach_ij = {self.geometry.support} * (h_i > h_j_cut ? h_i : h_j_cut);",
             ),
             "reach_ij * reach_ij",
+            frozenset({"h_i", "p_h"}),
         )
 
     def pair_function(
@@ -404,7 +417,11 @@ class _PassPrinter:
         )
         assert ps.neighbours is not None
         return CandidateLoop(
-            sources, ps.neighbours, cut.radius, PairBody(fn, ps.skip_self, cut.lines, cut.cutoff2), pair_once
+            sources,
+            ps.neighbours,
+            cut.radius,
+            PairBody(fn, ps.skip_self, cut.lines, cut.cutoff2, cut.reads),
+            pair_once,
         )
 
     def pair_lines(
@@ -455,7 +472,7 @@ class _PassPrinter:
         after: list[Statement] = []
         checked = []
         for a in ps.after:
-            after.append(Stmt(f"const double {a.target.name} = {self.expr(a.expr)};"))
+            after.append(self.let(a.target.name, a.expr))
             array, side = self.array_of(a.target)
             if array is not None and side == "i":
                 after += self.store(array, a.target.name, read_later, every)
@@ -467,7 +484,7 @@ class _PassPrinter:
     def check(names: list[str]) -> list[Statement]:
         """One add per particle: NaN or inf in any of the results makes it NaN."""
         total = names[0] if len(names) == 1 else f"({' + '.join(names)})"
-        return [Accumulate("finite_check", f"{total} * 0.0")] if names else []
+        return [Accumulate("finite_check", f"{total} * 0.0", reads=frozenset(names))] if names else []
 
     def store(self, array: Array, value: str, read_later: ReadLater, every: bool = False) -> list[Statement]:
         """Particle i's value of an array stored (``after_nodes`` adds the results to
@@ -538,11 +555,7 @@ class _PassPrinter:
                 if a.target in held:
                     renamed.add(a.target)
                     aliases[a.target] = f"{a.target.name}_{ps.name}"
-                nodes.append(
-                    Stmt(
-                        f"const double {aliases.get(a.target, a.target.name)} = {self.expr(a.expr, aliases)};"
-                    )
-                )
+                nodes.append(self.let(aliases.get(a.target, a.target.name), a.expr, aliases))
             array, side = self.array_of(a.target)
             if array is not None and side == "i" and a in ps.after:
                 name = aliases.get(a.target, a.target.name)
@@ -597,15 +610,14 @@ class _PassPrinter:
         }
         if ps.iterate:
             held[ps.iterate.unknown] = None
-        before: list[Statement] = [
-            Stmt(f"const double {a.target.name} = {self.expr(a.expr)};") for a in ps.before
-        ]
+        before: list[Statement] = [self.let(a.target.name, a.expr) for a in ps.before]
         pair, neighbours = None, list[Statement]()
         if ps.neighbours:
             cut = _Cutoff(None)
             if ps.neighbours == "gather":
-                before.append(Stmt(f"const double radius_i = {self.geometry.support} * h_i;"))
-                cut = _Cutoff("radius_i", cutoff2="radius_i * radius_i")
+                radius = f"const double radius_i = {self.geometry.support} * h_i;"
+                before.append(Stmt(radius, defines="radius_i", reads=frozenset({"h_i"})))
+                cut = _Cutoff("radius_i", cutoff2="radius_i * radius_i", reads=frozenset({"radius_i"}))
             elif ps.neighbours == "symmetric":
                 cut = self.symmetric_cutoff()
             elif ps.neighbours == "radius":

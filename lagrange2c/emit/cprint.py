@@ -41,6 +41,7 @@ from lagrange2c.emit.loopir import (
     Store,
     Sweep,
     Validate,
+    counted,
 )
 from lagrange2c.ir.symbols import RUNTIME_PREFIX
 
@@ -151,12 +152,7 @@ def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
                 "++s",
                 (
                     Stmt("const double x_img = x_i - seg_shift[s];"),
-                    For(
-                        f"size_t j = {_first_j('seg_begin[s]', loop.pair_once)}",
-                        "j < seg_end[s]",
-                        "++j",
-                        pair,
-                    ),
+                    counted("j", _first_j("seg_begin[s]", loop.pair_once), "seg_end[s]", pair),
                 ),
             ),
         )
@@ -167,7 +163,7 @@ def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
                 "const size_t row_begin = c->start[row + (size_t)first[0]], "
                 "row_end = c->start[row + (size_t)last[0] + 1];"
             ),
-            For(f"size_t j = {_first_j('row_begin', loop.pair_once)}", "j < row_end", "++j", pair),
+            counted("j", _first_j("row_begin", loop.pair_once), "row_end", pair),
         )
     for k in range(len(g.axes) - 1, 0, -1):
         inner = (
@@ -185,11 +181,8 @@ def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
         Stmt("const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;"),
         Stmt(f"const double reach_cell = {g.support} * h_cell;"),
         If("d2_0 >= reach_cell * reach_cell", (CONTINUE,)),
-        For(
-            f"size_t j = {_first_j(begin, loop.pair_once)}",
-            "j < c->start[cell + 1]",
-            "++j",
-            tuple(pair_body(loop.body, g, images=True)),
+        counted(
+            "j", _first_j(begin, loop.pair_once), "c->start[cell + 1]", tuple(pair_body(loop.body, g, True))
         ),
     )
     for k in range(d):
@@ -251,7 +244,7 @@ def _cells(loop: CandidateLoop, g: Geometry) -> list[Node]:
 def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
     """The C of a candidate loop, in the scope of particle i's loop body."""
     if loop.sources == ("all_pairs",):
-        return [For("size_t j = 0", "j < p->n", "++j", tuple(pair_body(loop.body, g, images=False)))]
+        return [counted("j", "0", "p->n", tuple(pair_body(loop.body, g, images=False)))]
     cells = tuple(_cells(loop, g))
     if "host_lists" not in loop.sources:
         return [
@@ -259,10 +252,10 @@ def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
                 cells, "the cell list only: host lists need not be symmetric (the gather variant serves them)"
             )
         ]
-    host = For(
-        "size_t kj = ctx->nb->offsets[i]",
-        "kj < ctx->nb->offsets[i + 1]",
-        "++kj",
+    host = counted(
+        "kj",
+        "ctx->nb->offsets[i]",
+        "ctx->nb->offsets[i + 1]",
         (Stmt("const size_t j = ctx->nb->indices[kj];"), *pair_body(loop.body, g, images=False)),
     )
     return [If("ctx->nb", (host,), cells, comment="neighbour candidates given by the host")]

@@ -38,9 +38,14 @@ StoreOp = Literal["=", "+=", "-=", "*="]
 # ----------------------------------------------------------------------- C nodes
 @dataclass(frozen=True)
 class Stmt:
-    """One C statement or declaration (possibly several lines), printed as is."""
+    """One C statement or declaration (possibly several lines), printed as is.
+    ``defines``: the local it declares, ``reads``: the names it reads, where its
+    maker knows them (emit/tiles.py keeps only the declarations that are read:
+    from these, not from the printed text)."""
 
     text: str
+    defines: str | None = field(default=None, compare=False)
+    reads: frozenset[str] | None = field(default=None, compare=False)
 
 
 @dataclass(frozen=True)
@@ -56,6 +61,14 @@ class For:
     step: str
     body: tuple["Node", ...]
     comment: str | None = None
+    #: (var, begin, end) of a loop made by :func:`counted` (emit/vector.py's blocked
+    #: scan splits such a loop's range; it reads the bounds here, not from the text)
+    bounds: tuple[str, str, str] | None = field(default=None, compare=False)
+
+
+def counted(var: str, begin: str, end: str, body: tuple["Node", ...], comment: str | None = None) -> For:
+    """``for (size_t var = begin; var < end; ++var)``, its bounds kept."""
+    return For(f"size_t {var} = {begin}", f"{var} < {end}", f"++{var}", body, comment, (var, begin, end))
 
 
 @dataclass(frozen=True)
@@ -117,6 +130,8 @@ class PairBody:
     skip_self: bool = False
     cutoff_lines: tuple[str, ...] = ()  # (the symmetric cutoff's reach_ij)
     cutoff2: str | None = None  # candidates with r2 >= this are skipped
+    #: the names of particle i's locals and pointers the cutoff lines and cutoff2 read
+    cutoff_reads: frozenset[str] = field(default=frozenset(), compare=False)
 
 
 @dataclass(frozen=True)
@@ -197,6 +212,7 @@ class Accumulate:
     value: str
     op: ReductionOp = "sum"
     argument: str | None = None
+    reads: frozenset[str] | None = field(default=None, compare=False)  # value's names, if known
 
 
 @dataclass(frozen=True)

@@ -22,13 +22,13 @@ candidate loop sits inside the adaptive-h iteration, or that loop over all pairs
 
 from __future__ import annotations
 
-import re
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 from lagrange2c.emit import cprint, driver, vector
 from lagrange2c.emit.driver import Driver
 from lagrange2c.emit.loopir import (
+    Accumulate,
     Accumulators,
     Block,
     CandidateLoop,
@@ -36,6 +36,7 @@ from lagrange2c.emit.loopir import (
     FusedPass,
     Geometry,
     If,
+    Load,
     NewtonIteration,
     Node,
     PairFunction,
@@ -45,6 +46,8 @@ from lagrange2c.emit.loopir import (
     Reduction,
     Statement,
     Stmt,
+    Store,
+    counted,
 )
 from lagrange2c.ir.equations import Equations
 from lagrange2c.ir.symbols import RUNTIME_PREFIX
@@ -94,30 +97,59 @@ def stages(functions: Sequence[PassFunction]) -> list[Stage] | None:
 
 
 # ----------------------------------------------------------------- pruning
-_DECLARED = re.compile(r"^\s*(?:const\s+)?(?:double|size_t)\s*(?:\*\s*const\s+)?(\w+)\s*(?:=|\[)")
+# A tile reads of particle i what its pair loop needs, a finish what its lines need,
+# and -Wunused-variable must stay quiet: a declaration is kept where the code after it
+# reads its name.  What a node declares and reads is the IR's (Load, Store, Accumulate,
+# Stmt.defines and .reads, the pair function's parameters), never its printed text.
+def _defines(node: Statement) -> str | None:
+    if isinstance(node, Load):
+        return node.target
+    return node.defines if isinstance(node, Stmt) else None
 
 
-def _prune(nodes: Sequence[Node], later: str) -> list[Node]:
-    """``nodes`` less the declarations that nothing after them reads (``later``: the
-    text that follows them): a tile reads of particle i what its pair loop needs, a
-    finish what its lines need, and -Wunused-variable must stay quiet."""
-    kept: list[Node] = []
+def _reads(node: Statement) -> frozenset[str]:
+    if isinstance(node, Load):
+        return frozenset({node.pointer, node.index})
+    if isinstance(node, Store):
+        return frozenset({node.pointer, node.index, node.value})
+    if isinstance(node, FusedPass):
+        return frozenset().union(*map(_reads, node.nodes))
+    reads = node.reads if isinstance(node, (Stmt, Accumulate)) else None
+    if reads is None:
+        raise TypeError(f"tiles: the IR does not say what this reads: {node!r}")
+    return reads | {node.name} if isinstance(node, Accumulate) else reads
+
+
+def _live(nodes: Sequence[Statement], read: frozenset[str]) -> tuple[list[Statement], frozenset[str]]:
+    """``nodes`` less the declarations that nothing after them reads (``read``: what
+    the code after them reads), and what the kept ones and that code read."""
+    kept: list[Statement] = []
     for node in reversed(nodes):
-        text = "\n".join(cprint.lines([node]))
-        name = _DECLARED.match(text)
-        if name and not re.search(rf"\b{name[1]}\b", later):
+        name = _defines(node)
+        if name is not None and name not in read:
             continue
         kept.append(node)
-        later = text + "\n" + later
-    return kept[::-1]
+        read |= _reads(node)
+    return kept[::-1], read
 
 
-def _function(head: str, fn: PassFunction, loops: Sequence[Node], tail: Sequence[Node]) -> list[str]:
-    """A static function: the pointers and parameters its loops read, the loops."""
-    decls: list[Node] = [Stmt(f"const {fn.particles} *p = ctx->p;"), *map(cprint.pointer, fn.pointers)]
-    decls += [Stmt(f"const double {RUNTIME_PREFIX}{k} = ctx->parameters.{k};") for k in fn.parameters]
-    later = "\n".join(cprint.lines([*loops, *tail]))
-    return [head, "{", *cprint.lines([*_prune(decls, later), *loops, *tail], 1), "}"]
+def _function(
+    head: str, fn: PassFunction, loops: Sequence[Node], tail: Sequence[Node], read: frozenset[str]
+) -> list[str]:
+    """A static function: the pointers and parameters its loops read (``read``), the loops."""
+    decls: list[Node] = [Stmt(f"const {fn.particles} *p = ctx->p;")]
+    decls += [cprint.pointer(ptr) for ptr in fn.pointers if ptr.name in read]
+    decls += [
+        Stmt(f"const double {RUNTIME_PREFIX}{k} = ctx->parameters.{k};")
+        for k in fn.parameters
+        if RUNTIME_PREFIX + k in read
+    ]
+    return [head, "{", *cprint.lines([*decls, *loops, *tail], 1), "}"]
+
+
+def _sum(stage: Stage, k: int, r: Reduction, const: str = "") -> Stmt:
+    """``double SUM = sums[...];``: particle i's sum k, from its row of the tile's sums."""
+    return Stmt(f"{const}double {r.name} = {_row(stage, k)};", defines=r.name, reads=frozenset({"sums", "i"}))
 
 
 def _a_loop(body: Sequence[Node]) -> For:
@@ -148,7 +180,7 @@ def _tile(stage: Stage, g: Geometry, simd: bool) -> list[str]:
     inner: list[Node]
     if simd:  # (B's candidates within reach buffered, as the cell list's: emit/vector.py)
         buffer = _ImageBuffer(pair.function, g)
-        scan = buffer.scan_loop(For("size_t j = b_begin", "j < b_end", "++j", body))
+        scan = buffer.scan_loop(counted("j", "b_begin", "b_end", body))
         moved = " || ".join(f"{a}_img != {a}_cur" for a in g.axes)
         switch = If(
             moved,
@@ -160,12 +192,16 @@ def _tile(stage: Stage, g: Geometry, simd: bool) -> list[str]:
         body_b = (*buffer.declarations(), *current, blocks, *buffer.flush()[:-1])
         inner = [Block(body_b, "the pairs within reach")]
     else:
-        pairs = For("size_t j = b_begin", "j < b_end", "++j", body)
+        pairs = counted("j", "b_begin", "b_end", body)
         inner = [For("size_t kb = 0", "kb < nblocks", "++kb", (*block, pairs))]
-    sums = [Stmt(f"double {r.name} = {_row(stage, k)};") for k, r in enumerate(stage.sums)]
     stores = [Stmt(f"{_row(stage, k)} = {r.name};") for k, r in enumerate(stage.sums)]
-    per_i: list[Node] = [*map(cprint.load, fn.loop.loads), *cprint.statements(stage.prelude, g), *sums]
-    loop = _a_loop([*_prune(per_i, "\n".join(cprint.lines([*inner, *stores]))), *inner, *stores])
+    # what the pairs read of i: the pair function's arguments, x_i (x_img), the
+    # positions at j, the cutoff's names; the stores read the sums
+    pairs_read = {q.name for q in pair.function.params} | pair.cutoff_reads
+    pairs_read |= {f"{a}_i" for a in g.axes} | {f"p_{a}" for a in g.axes} | {r.name for r in stage.sums}
+    per_i = [*fn.loop.loads, *stage.prelude, *(_sum(stage, k, r) for k, r in enumerate(stage.sums))]
+    kept, read = _live(per_i, frozenset(pairs_read))
+    loop = _a_loop([*cprint.statements(kept, g), *inner, *stores])
     head = cprint.wrapped(
         f"static void {fn.name}_tile(",
         [
@@ -181,7 +217,7 @@ def _tile(stage: Stage, g: Geometry, simd: bool) -> list[str]:
         ],
         ")",
     )
-    return _function("\n".join(head), fn, [loop], [])
+    return _function("\n".join(head), fn, [loop], [], read)
 
 
 #: what a block's box holds: its particles' lower corner, upper corner and largest h
@@ -236,30 +272,34 @@ def _imaged(node: Node, axes: Sequence[str]) -> Node:
     return node
 
 
-def _finished(fn: PassFunction, body: Sequence[Node], g: Geometry, code: str) -> list[Node]:
-    """for i in A: ``body`` (what it does not read pruned), the finite check of i."""
+def _finished(
+    fn: PassFunction, body: Sequence[Statement], g: Geometry, code: str
+) -> tuple[list[Node], frozenset[str]]:
+    """for i in A: ``body`` (what it does not read pruned), the finite check of i; and
+    what that loop reads."""
     assert isinstance(fn.loop, ParticleLoop)
     check = Stmt(f"if (!(finite_check == 0.0)) return l2c_fail(error_index, i, {code});")
-    per_i: list[Node] = [Stmt("const size_t oi = i;"), *map(cprint.load, fn.loop.loads), *body]
-    return [Stmt("finite_check = 0.0;"), _a_loop([*_prune(per_i, "\n".join(cprint.lines([check]))), check])]
+    oi = Stmt("const size_t oi = i;", defines="oi", reads=frozenset({"i"}))
+    kept, read = _live([oi, *fn.loop.loads, *body], frozenset({"finite_check", "error_index", "i"}))
+    return [Stmt("finite_check = 0.0;"), _a_loop([*cprint.statements(kept, g), check])], read
 
 
 def _finish(stage: Stage, g: Geometry, NAME: str) -> list[str]:
     """``NAME_PASS_finish``: A's results from its sums, then the per-particle passes."""
     fn, code = stage.function, f"{NAME}_ERR_NONFINITE_RESULT"
-    sums = [Stmt(f"const double {r.name} = {_row(stage, k)};") for k, r in enumerate(stage.sums)]
-    body = [*cprint.statements(stage.prelude, g), *sums, *cprint.statements(stage.after, g)]
-    loops = _finished(fn, body, g, code)
+    sums = [_sum(stage, k, r, "const ") for k, r in enumerate(stage.sums)]
+    loops, read = _finished(fn, [*stage.prelude, *sums, *stage.after], g, code)
     for then in stage.then:
         assert isinstance(then.loop, ParticleLoop)
-        loops += _finished(then, cprint.statements(then.loop.body, g), g, code)
+        more, also = _finished(then, then.loop.body, g, code)
+        loops, read = loops + more, read | also
     # (every pass's pointers: the per-particle passes' arrays too)
     merged = replace(fn, pointers=_union(fn, *stage.then), parameters=_params(fn, *stage.then))
     head = (
         f"static int {fn.name}_finish(const {fn.context} *ctx, const double *sums, size_t a_begin,\n"
         f"{' ' * (len(fn.name) + 19)}size_t a_end, size_t *error_index)"
     )
-    return _function(head, merged, [Stmt("double finite_check;"), *loops], [Stmt(f"return {NAME}_OK;")])
+    return _function(head, merged, [Stmt("double finite_check;"), *loops], [Stmt(f"return {NAME}_OK;")], read)
 
 
 def _union(*fns: PassFunction) -> tuple:

@@ -21,7 +21,6 @@ scalar: its stores at j would be a scatter.
 
 from __future__ import annotations
 
-import re
 from dataclasses import replace
 from typing import Sequence, cast
 
@@ -151,7 +150,7 @@ class _Buffer:
     def scan(self, body: tuple[Node, ...]) -> tuple[Node, ...]:
         """A loop body over candidates j: j kept (branch-free) when within reach, the
         buffer's pair loop run when it is full (the fallback for a loop whose bounds
-        :meth:`scan_loop` does not read)."""
+        :meth:`scan_loop` is not given: one not made by loopir.counted)."""
         conds, rest = _skips(body)
         call = cprint.pair_call(self.fn)
         out: list[Node] = []
@@ -170,10 +169,9 @@ class _Buffer:
         then a scalar loop with no arithmetic and no branch compacts them into the
         buffer.  (Scalar, the scan was most of the 3D force stage: gcc leaves a loop
         with a store at a data-dependent index, and the flush inside it, unvectorised.)"""
-        bounds = _BOUNDS.fullmatch(f"{loop.init}; {loop.cond}; {loop.step}")
-        if not bounds or len(self.g.axes) < 3:  # (in 2D, rows of ~15 candidates: it cost more)
+        if loop.bounds is None or len(self.g.axes) < 3:  # (in 2D, rows of ~15 candidates: it cost more)
             return [replace(loop, body=self.scan(loop.body))]
-        var, begin, end = bounds["var"], bounds["begin"], bounds["end"]
+        var, begin, end = loop.bounds
         conds, rest = _skips(loop.body)
         call = cprint.pair_call(self.fn)
         keep = [Stmt("scan_j[ks] = j;"), Stmt(f"scan_in[ks] = !({_mask(conds)}); /* kept if within reach */")]
@@ -197,8 +195,6 @@ class _Buffer:
 
 #: the candidates a block of the scan holds (at most NAME_PAIR_CHUNK)
 SCAN = 16
-#: a candidate loop's bounds: ``size_t VAR = BEGIN; VAR < END; ++VAR``
-_BOUNDS = re.compile(r"size_t (?P<var>\w+) = (?P<begin>[^;]+); (?P=var) < (?P<end>[^;]+); \+\+(?P=var)")
 
 
 def _rewrite(nodes: Sequence[Node], fn: PairFunction, buffer: _Buffer | None, macro: str) -> list[Node]:
