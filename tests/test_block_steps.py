@@ -16,6 +16,8 @@ from lagrange2c.simulate.blocksteps import BlockIntegrator
 from lagrange2c.simulate.driver import run_scene
 from lagrange2c.simulate.scenes import get
 
+pytestmark = pytest.mark.xdist_group("test_block_steps")  # one worker builds the Sedov glass and runs once
+
 
 def _run(scene, n, t_end, block_steps=None, integrator=None, snapshots=None):
     scene = get(scene) if snapshots is None else dataclasses.replace(get(scene), n_outputs=snapshots)

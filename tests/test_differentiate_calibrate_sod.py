@@ -9,6 +9,8 @@ from examples.calibrate_sod import BOUNDS, NAMES, START, TRUE, sod_problem
 from lagrange2c.differentiate.calibrate import ProfileCalibration, fit
 from lagrange2c.differentiate.sensitivities import SensitivityError
 
+pytestmark = pytest.mark.xdist_group("test_differentiate_calibrate_sod")  # one worker builds the derived tangent and adjoint once
+
 pytest.importorskip("scipy.optimize")  # scipy: the optional [mpi] extra
 
 

@@ -20,6 +20,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+pytestmark = pytest.mark.xdist_group("test_mpi")  # one worker builds the module's mpiexec launch once
+
 HERE = Path(__file__).resolve()
 ROOT = HERE.parent.parent
 STEPS = 5
@@ -133,6 +135,21 @@ def run_cases(comm, inputs, compiled):
     messages = comm.gather(message, root=0)
     if comm.rank == 0:
         results["fault"] = messages
+    # h not converged: a particle a million times heavier than its neighbours has no h
+    # with h = eta m/rho (its own kernel's share dominates rho); serial: the same code 8
+    dist = DistributedIntegrator(comm, compiled["sod"], cols if comm.rank == 0 else None, threads=1,
+                                 courant=courant)
+    dist.advance(0.0)
+    dist.advance(1e30, 1)
+    dist.local["m"][dist.ids == FAULT_ID] *= 1e6
+    try:
+        dist.advance(1e30, 1)
+        message = None
+    except EvaluationError as exc:
+        message = str(exc)
+    messages = comm.gather(message, root=0)
+    if comm.rank == 0:
+        results["fault_h"] = messages
     return results
 
 
@@ -293,6 +310,13 @@ def test_a_non_finite_value_on_one_rank_stops_every_rank_with_one_message_naming
     messages = runs[1][ranks]["fault"]
     assert all(m is not None for m in messages) and len(set(messages)) == 1, messages
     assert f"particle {FAULT_ID}," in messages[0] and "not finite" in messages[0], messages[0]
+
+
+@pytest.mark.parametrize("ranks", [1, 2, 3, 4])
+def test_an_unconverged_h_on_one_rank_stops_every_rank_with_one_message_naming_the_particle(runs, ranks):
+    messages = runs[1][ranks]["fault_h"]
+    assert all(m is not None for m in messages) and len(set(messages)) == 1, messages
+    assert f"particle {FAULT_ID}," in messages[0] and "did not converge" in messages[0], messages[0]
 
 
 def mpiexec_run(ranks, scene, out, *extra):

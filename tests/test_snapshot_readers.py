@@ -17,6 +17,8 @@ from lagrange2c.simulate.scenes import SCENES, get
 from lagrange2c.simulate.snapshot_layout import layout_of
 from lagrange2c.simulate.snapshots import read_snapshot, write_snapshot
 
+pytestmark = pytest.mark.xdist_group("test_snapshot_readers")  # one worker builds the scenes' runs once
+
 h5py = pytest.importorskip("h5py")
 SMALL = {1: 32, 2: 12, 3: 8}  # particles per axis: the smallest every scene builds
 
