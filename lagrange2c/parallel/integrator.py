@@ -24,7 +24,7 @@ from lagrange2c.parallel.exchange import Plan, Timers
 from lagrange2c.parallel.fields import ghost_fields
 from lagrange2c.parallel.halo import Geometry, allreduce_array, ghost_plan
 from lagrange2c.parallel.stages import Stages
-from lagrange2c.run.runtime import totals
+from lagrange2c.run.runtime import limited_step, totals
 
 #: the halo is built for h up to this times the h a solve starts from; a solve that
 #: ends beyond it is repeated with a halo for this times its result
@@ -373,14 +373,7 @@ class DistributedIntegrator:
         mine = self.stages.stable_time_step(p, self.clock)
         with self.timers.timed("communication"):
             dt = self.comm.allreduce(mine, op=MPI.MIN)
-        c = self.clock
-        growth = c.dt_growth if c.dt_growth > 0 else 2.0
-        if c.dt_estimate > 0 and dt > growth * c.dt_estimate:
-            dt = growth * c.dt_estimate
-        if c.dt_max > 0 and dt > c.dt_max:
-            dt = c.dt_max
-        c.dt_estimate = dt
-        return dt
+        return limited_step(self.clock, dt)
 
     def _moving(self) -> np.ndarray:
         return self.local["fixed"] == 0 if "fixed" in self.local else np.ones(self.n_local, bool)

@@ -441,6 +441,20 @@ def totals(eqs: Equations, cols, outputs):
     return out
 
 
+def limited_step(clock, dt: float) -> float:
+    """``dt`` grown at most ``clock.dt_growth`` (default 2) times the last step and at
+    most ``clock.dt_max``, recorded as the clock's estimate: the rule of the C's step
+    (templates/integrator.c.j2), for the Python drivers that choose a step themselves
+    (block steps, the MPI runner).  ``clock``: a ``NAME_clock`` or its Python twin."""
+    growth = clock.dt_growth if clock.dt_growth > 0 else 2.0
+    if clock.dt_estimate > 0 and dt > growth * clock.dt_estimate:
+        dt = growth * clock.dt_estimate
+    if clock.dt_max > 0 and dt > clock.dt_max:
+        dt = clock.dt_max
+    clock.dt_estimate = dt
+    return dt
+
+
 class Integrator:
     """A particle state owned by numpy arrays, advanced in time by the C.
 

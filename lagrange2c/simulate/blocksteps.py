@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 
 from lagrange2c.errors import EvaluationError
-from lagrange2c.run.runtime import NO_PARTICLE, Integrator, _axes
+from lagrange2c.run.runtime import NO_PARTICLE, Integrator, _axes, limited_step
 
 TIMESTEP_COLLAPSE = 9  # NAME_ERR_TIMESTEP_COLLAPSE
 LIMITER_RATIO = 4  # a neighbour's step at most this many times an active particle's
@@ -150,13 +150,7 @@ class BlockIntegrator(Integrator):
         # exactly, and criteria within a factor of 2 share bin 0 (as one global step)
         spread = np.floor(np.log2(hi / lo)) if np.isfinite(lo) and hi > lo else 0.0
         big = lo * 2.0 ** min(self.max_bins, int(spread))
-        growth = c.dt_growth if c.dt_growth > 0 else 2.0
-        if c.dt_estimate > 0 and big > growth * c.dt_estimate:
-            big = growth * c.dt_estimate
-        if c.dt_max > 0 and big > c.dt_max:
-            big = c.dt_max
-        c.dt_estimate = big
-        return big, worst, dt
+        return limited_step(c, big), worst, dt
 
     def _ticks_within(self, dt, tick, top):
         """The largest power-of-two number of ticks (at most ``top``, a power of two)
