@@ -142,9 +142,9 @@ class BlockIntegrator(Integrator):
             # criterion, the cold gas on its own bins: the time error of the scheme is first
             # order in the shocked gas (the energy error halves with the step), where the
             # global step runs it at the hottest particle's step
-            fastest = float(np.max(self._signal_speed()[self._moving], initial=0.0))
-            self._hot = (self.hot_fraction * fastest, lo)
-            dt = self.criteria()
+            vsig = self._signal_speed()
+            self._hot = (self.hot_fraction * float(np.max(vsig[self._moving], initial=0.0)), lo)
+            dt = np.where(vsig > self._hot[0], np.fmin(dt, lo), dt)  # (what criteria() now gives)
         hi = float(np.max(np.where(np.isfinite(dt), dt, -np.inf), initial=-np.inf))
         # the smallest criterion times a power of two: it is then the smallest bin's step
         # exactly, and criteria within a factor of 2 share bin 0 (as one global step)
