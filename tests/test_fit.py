@@ -17,7 +17,7 @@ from lagrange2c.cli import main
 from lagrange2c.differentiate.fitspec import FitError, loads_fit
 from lagrange2c.differentiate.sensitivities import SensitivityError
 
-pytest.importorskip("scipy.optimize")  # scipy: the optional [mpi] extra
+pytest.importorskip("scipy.optimize")  # scipy: the optional [fit] extra (and [test])
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples" / "fit_sound_wave"
 FILES = ("fit_sound_wave.toml", "fit_sound_wave_model.toml", "fit_sound_wave_initial.npz",
@@ -106,6 +106,23 @@ def test_a_bad_fit_file_is_one_line_exit_2_and_nothing_written(folder, capsys, e
     assert len(err) == 1 and err[0].startswith("lagrange2c: error: "), err
     assert message in err[0], err
     assert not out.exists()
+
+
+def test_without_scipy_the_fit_is_one_line_naming_the_extra_exit_2_and_nothing_written(folder, capsys,
+                                                                                         monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "scipy.optimize", None)  # (import scipy.optimize now fails)
+    out = folder / "out"
+    assert main(["fit", str(folder / "fit_sound_wave.toml"), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "pip install 'lagrange2c[fit]'" in err[0], err
+    assert not out.exists()
+    monkeypatch.undo()  # control: with scipy the check passes, and the fit's own check (later) speaks
+    path = edited(folder, r'^parameter = "K"', 'parameter = "kappa"')
+    assert main(["fit", path, "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "'kappa' is not a parameter" in err[0] and "lagrange2c[fit]" not in err[0], err
 
 
 def test_a_target_with_another_particle_count_is_one_line_and_nothing_written(folder, capsys):

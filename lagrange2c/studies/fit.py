@@ -25,7 +25,7 @@ from lagrange2c.differentiate.calibrate import METHOD_KEYS, Calibration, fit
 from lagrange2c.differentiate.checkpoint import Checkpointing
 from lagrange2c.differentiate.fitspec import AXES, FitError, FitSpec, load_fit
 from lagrange2c.differentiate.trajectory import Leapfrog
-from lagrange2c.errors import Lagrange2cError
+from lagrange2c.errors import Lagrange2cError, NotSupportedError
 from lagrange2c.fileio import check_output_path, open_input, write_files_atomically
 
 _HDF5 = b"\x89HDF\r\n\x1a\n"
@@ -228,6 +228,11 @@ def run_fit(fs: FitSpec, out=None, method=None, plot=None, build_options=None) -
     method = method or fs.method
     if method not in METHOD_KEYS:
         raise FitError(f"method must be one of {', '.join(METHOD_KEYS)}, got {method[:60]!r}")
+    try:  # (before anything is compiled or written)
+        import scipy.optimize  # noqa: F401
+    except ImportError:
+        raise NotSupportedError("lagrange2c fit needs SciPy's optimisers, which are not installed: "
+                                "pip install 'lagrange2c[fit]'") from None
     ready = prepare(fs, build_options)
     order = ready.unknowns
     problem = ready.problem
