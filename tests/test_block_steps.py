@@ -223,3 +223,34 @@ def test_the_hot_gas_takes_the_smallest_criterion_and_the_cold_gas_its_own():
 def test_a_bad_hot_fraction_is_refused(fraction):
     with pytest.raises(ValueError, match="hot_fraction must be in"):  # (before any model is read)
         BlockIntegrator(None, None, hot_fraction=fraction)
+
+
+def test_the_limiters_neighbourhoods_hold_every_pair_and_not_the_whole_box_beside_a_large_h():
+    from scipy.spatial import cKDTree
+
+    from lagrange2c.simulate.blocksteps import _Geometry, _Grid, _Neighbourhoods
+
+    rng = np.random.default_rng(3)
+    geometry = _Geometry([-0.5, -0.5], [1.0, 1.0], [True, True], 2.0)
+    x = rng.uniform(-0.5, 0.5, (3000, 2))
+    r = np.hypot(x[:, 0], x[:, 1])
+    reach = np.where(r < 0.1, 0.2, 0.03)  # a hot centre whose h is ~7 times the gas's, as a blast's
+    active = np.flatnonzero(r < 0.2)  # the centre and a shell of the gas's h
+    values = np.arange(1, len(active) + 1, dtype=np.int64)
+    cap = _Neighbourhoods(geometry, x, reach).block_min(active, values)
+    # the oracle: pairs within the larger reach of the two (k-d tree, periodic images)
+    tree = cKDTree(x + 0.5, boxsize=1.0)
+    found = cKDTree(x[active] + 0.5, boxsize=1.0).sparse_distance_matrix(
+        tree, float(reach.max()), output_type="ndarray")
+    i, j = active[found["i"]], found["j"]
+    keep = found["v"] < np.maximum(reach[i], reach[j])
+    want = np.full(len(x), _Grid.BIG)
+    np.minimum.at(want, j[keep], values[found["i"][keep]])
+    assert np.all(cap <= want)  # every pair is held (a superset: never a larger cap)
+    # beyond the grids' slack: the centre's cells (1/14 of the box: at least a third of
+    # its reach) and 3 more each way, along an axis
+    far = np.abs(x).max(axis=1) > 0.1 + 4 / 14
+    assert far.sum() > 1000 and np.all(cap[far] == _Grid.BIG)
+    # negative control: one grid one largest reach wide puts the whole box beside the shell
+    one = geometry.grid(x, float(reach.max())).block_min(active, values)
+    assert np.all(one[far] < _Grid.BIG)

@@ -4,8 +4,8 @@ SWIFT and Phantom integrate, over the C's subset evaluation (NAME_evaluate_subse
 Why a Python driver over the C and not printed C: the work of a step is the C's
 (the subset evaluation of the active particles); what runs here is bookkeeping
 over index arrays, vectorised NumPy, plus one drift of every particle (a few
-array operations, as cheap as the C's).  The limiter's neighbour search (a k-d
-tree) needs no new C.
+array operations, as cheap as the C's).  The limiter's neighbour search (grids of
+cells, `_Neighbourhoods`) needs no new C.
 
 The scheme.  A *cycle* starts with every particle synchronised and spans DT, the
 largest step the criteria allow (and at most 2^max_bins times the smallest, at most
@@ -322,15 +322,15 @@ class BlockIntegrator(Integrator):
         """The active particles' new steps ``new`` capped so that none is over
         LIMITER_RATIO times an active neighbour's (repeated until none changes: a cap
         shortens a step that caps others), and each particle's cap from the active
-        ones.  Neighbours are found on a grid of cells at least one kernel reach wide
-        (a particle's neighbours lie in its cell's 3^d block): a superset of the pairs,
-        so the bound holds for every pair, found in O(N) array operations (a k-d tree's
-        pair lists cost more than the subset evaluation itself)."""
+        ones.  Neighbours are found on grids of cells (``_Neighbourhoods``): a superset
+        of the pairs within the larger kernel reach of the two, so the bound holds for
+        every pair, in O(N) array operations (a k-d tree's pair lists cost more than the
+        subset evaluation itself)."""
         x = np.stack([self.arrays[a] for a in self.axes], axis=1)
-        grid = self._geometry.grid(x, float(self._geometry.support * self.arrays["h"].max()))
+        near = _Neighbourhoods(self._geometry, x, self._geometry.support * self.arrays["h"])
         new = new.copy()
         for _ in range(MAX_BINS + 1):
-            cap = grid.block_min(active, LIMITER_RATIO * new)
+            cap = near.block_min(active, LIMITER_RATIO * new)
             capped = np.minimum(new, cap[active])
             if np.array_equal(capped, new):
                 break
@@ -394,30 +394,102 @@ class _Grid:
     def __init__(self, cell, shape, periodic):
         self.cell, self.shape, self.periodic = cell, shape, periodic
 
-    def block_min(self, idx, values):
+    def block_min(self, idx, values, radius=1):
         """For every particle, the least of ``values`` (one per particle of idx) over
-        the particles of idx in the 3^d block of cells around its own."""
-        per = np.full(int(np.prod(self.shape)), self.BIG, np.int64)
-        np.minimum.at(per, self.cell[idx], values)
-        per = per.reshape(self.shape)
-        out = per.copy()
-        for axis, wraps in enumerate(self.periodic):
-            if self.shape[axis] == 1:
+        the particles of idx in the (2 radius + 1)^d block of cells around its own."""
+        return self.spread([(idx, values)], radius)[0]
+
+    def spread(self, sources, radius):
+        """block_min of each (idx, values) of ``sources``, the window run once over all."""
+        per = np.full((len(sources), int(np.prod(self.shape))), self.BIG, np.int64)
+        for k, (idx, values) in enumerate(sources):
+            np.minimum.at(per[k], self.cell[idx], values)
+        out = per.reshape((len(sources), *self.shape))
+        for axis, wraps in enumerate(self.periodic, start=1):
+            count = out.shape[axis]
+            if count == 1:
                 continue
+            if wraps and 2 * radius + 1 >= count:  # (the block spans the axis)
+                out = np.broadcast_to(out.min(axis=axis, keepdims=True), out.shape)
+                continue
+            # the window: 2 r + 1 slices of the axis padded by r cells each side (wrapped,
+            # or BIG), minimised in place (no copy per slice, as np.roll or np.pad make)
+            r = min(radius, count)
+            shape = list(out.shape)
+            shape[axis] = count + 2 * r
+            wide = np.empty(shape, np.int64)
+            core = [slice(None)] * out.ndim
+
+            def at(lo, hi, core=core, axis=axis):
+                core[axis] = slice(lo, hi)
+                return tuple(core)
+
+            wide[at(r, r + count)] = out
             if wraps:
-                out = np.minimum(out, np.minimum(np.roll(out, 1, axis), np.roll(out, -1, axis)))
+                wide[at(0, r)] = out[at(count - r, count)]
+                wide[at(r + count, count + 2 * r)] = out[at(0, r)]
             else:
-                pad = [(1, 1) if k == axis else (0, 0) for k in range(len(self.shape))]
-                wide = np.pad(out, pad, constant_values=self.BIG)
-                lo = np.take(wide, np.arange(0, self.shape[axis]), axis=axis)
-                hi = np.take(wide, np.arange(2, self.shape[axis] + 2), axis=axis)
-                out = np.minimum(out, np.minimum(lo, hi))
-        return out.reshape(-1)[self.cell]
+                wide[at(0, r)] = self.BIG
+                wide[at(r + count, count + 2 * r)] = self.BIG
+            acc = wide[at(0, count)].copy()
+            for k in range(1, 2 * r + 1):
+                np.minimum(acc, wide[at(k, k + count)], out=acc)
+            out = acc
+        flat = out.reshape(len(sources), -1)
+        return [flat[k][self.cell] for k in range(len(sources))]
 
 
 def _pow2_floor(k: int) -> int:
     """The largest power of two not above the positive integer k."""
     return 1 << (int(k).bit_length() - 1)
+
+
+class _Neighbourhoods:
+    """Every pair within the larger kernel reach of its two particles, as adjacent
+    cells of one of a few grids.  A particle's level: the grid whose cells are at
+    least its reach wide (widths doubling from the smallest reach); a pair whose
+    larger level is L lies in adjacent cells of grid L, where the particles of level
+    L meet every particle of level at most L.  Why not one grid one largest reach
+    wide: in a blast the hot centre's h is ~5 times the shell's, and cells that wide
+    put most of the box beside an active particle, which the limiter then keeps
+    within 4 times the smallest step."""
+
+    SPLIT = 3  # cells 1/3 of the level's reach, blocks 3 cells each way: within 4/3 of it
+
+    def __init__(self, geometry, x, reach):
+        n, d = x.shape
+        low = float(reach.min()) if n else 1.0
+        level = np.ceil(np.log2(np.maximum(reach / low, 1.0)) - 1e-9)
+        self.level = np.maximum(level, 0).astype(np.int64)
+        # (no grid of more cells than ~4N: wider cells still hold every pair)
+        span = np.array([geometry.size[a] if geometry.periodic[a] else float(np.ptp(x[:, a]))
+                         for a in range(d)]) if n else np.ones(d)
+        floor_width = float(np.prod(np.maximum(span, 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / d)
+        self.n, self.grids = n, []
+        for lev in np.unique(self.level):
+            width = max(float(reach[self.level == lev].max()) / self.SPLIT, floor_width)
+            radius = int(np.ceil(float(reach[self.level == lev].max()) / width - 1e-12))
+            self.grids.append((lev, geometry.grid(x, width), max(radius, 1)))
+
+    def block_min(self, idx, values):
+        """For every particle, the least of ``values`` (one per particle of idx) over the
+        particles of idx it may pair with (BIG where none)."""
+        if len(self.grids) == 1:
+            _, grid, radius = self.grids[0]
+            return grid.block_min(idx, values, radius)
+        out = np.full(self.n, _Grid.BIG, np.int64)
+        at = self.level[idx]
+        for lev, grid, radius in self.grids:
+            top, below = at == lev, at <= lev
+            if not below.any():
+                continue
+            # a particle below this level meets the active of this level; one of it, every
+            # active particle up to it (the more sources: the lesser cap)
+            scatter, gather = grid.spread([(idx[top], values[top]), (idx[below], values[below])], radius)
+            here = self.level == lev
+            cap = np.where(here, gather, np.where(self.level < lev, scatter, _Grid.BIG))
+            np.minimum(out, cap, out=out)
+        return out
 
 
 class _Geometry:
