@@ -462,14 +462,13 @@ class _Neighbourhoods:
         level = np.ceil(np.log2(np.maximum(reach / low, 1.0)) - 1e-9)
         self.level = np.maximum(level, 0).astype(np.int64)
         # (no grid of more cells than ~4N: wider cells still hold every pair)
-        span = np.array([geometry.size[a] if geometry.periodic[a] else float(np.ptp(x[:, a]))
-                         for a in range(d)]) if n else np.ones(d)
-        floor_width = float(np.prod(np.maximum(span, 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / d)
+        unit = geometry.unit(x)
+        floor_width = float(np.prod(np.maximum(unit[1], 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / d)
         self.n, self.grids = n, []
         for lev in np.unique(self.level):
             width = max(float(reach[self.level == lev].max()) / self.SPLIT, floor_width)
             radius = int(np.ceil(float(reach[self.level == lev].max()) / width - 1e-12))
-            self.grids.append((lev, geometry.grid(x, width), max(radius, 1)))
+            self.grids.append((lev, geometry.grid(x, width, unit), max(radius, 1)))
 
     def block_min(self, idx, values):
         """For every particle, the least of ``values`` (one per particle of idx) over the
@@ -499,23 +498,40 @@ class _Geometry:
         self.lower, self.size = np.array(lower), np.array(size)
         self.periodic, self.support = np.array(periodic, bool), float(support)
 
-    def grid(self, x, width):
+    def grid(self, x, width, unit=None):
         """The particles in cells at least ``width`` wide (a periodic axis: a whole
-        number of them across the box)."""
-        d = x.shape[1]
+        number of them across the box); ``unit``: ``self.unit(x)``, if already made."""
+        t, extent = self.unit(x) if unit is None else unit
         index, shape = np.zeros(len(x), np.int64), []
-        for a in range(d):
+        for a in range(x.shape[1]):
             if self.periodic[a]:
-                count = max(1, int(self.size[a] // width))
-                k = np.floor(np.mod(x[:, a] - self.lower[a], self.size[a]) / (self.size[a] / count))
+                count = max(1, int(extent[a] // width))
+                scale = float(count)  # (cells of size / count: at least width)
             else:
-                low = x[:, a].min()
-                count = max(1, int((x[:, a].max() - low) // width) + 1)
-                k = np.floor((x[:, a] - low) / width)
-            k = np.clip(k, 0, count - 1).astype(np.int64)
+                count = max(1, int(extent[a] // width) + 1)
+                scale = extent[a] / width if extent[a] > 0 else 0.0
+            k = (t[a] * scale).astype(np.int64)  # (t >= 0: the cast is the floor)
+            np.minimum(k, count - 1, out=k)
             index = index * count + k
             shape.append(count)
         return _Grid(index, tuple(shape), tuple(bool(p) for p in self.periodic))
+
+    def unit(self, x):
+        """Each axis's coordinates as fractions of its extent, in [0, 1] (a periodic
+        axis: of the box, wrapped into it; an open one: of the particles' span), and
+        the extents."""
+        t, extent = [], []
+        for a in range(x.shape[1]):
+            if self.periodic[a]:
+                size = float(self.size[a])
+                t.append(np.mod(x[:, a] - self.lower[a], size) / size)
+                extent.append(size)
+            else:
+                low = float(x[:, a].min()) if len(x) else 0.0
+                span = float(x[:, a].max()) - low if len(x) else 0.0
+                t.append((x[:, a] - low) / span if span > 0 else np.zeros(len(x)))
+                extent.append(span)
+        return t, extent
 
     def pairs(self, x, h, idx):
         """(i, j): j within support * h of particle idx[i] (periodic images included)."""
