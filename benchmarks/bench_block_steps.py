@@ -4,6 +4,7 @@
     python benchmarks/bench_block_steps.py            # Sedov 2D n = 64, 3D n = 16 (~10 min, 2 cores)
     python benchmarks/bench_block_steps.py --quick    # 2D n = 32, 3D n = 12 (~2 min)
     python benchmarks/bench_block_steps.py --repeats 3
+    python benchmarks/bench_block_steps.py --only sedov_3d
 
 Each case runs the scene (run_scene, one thread, no files) with the global step at
 the scene's Courant number; with block steps as h2 left them (8 bins, the limiter on,
@@ -18,7 +19,11 @@ step evaluates N per step) are compared with the global run's, and with the glob
 step's own cheapest setting at that error (its run at Courant 0.5, else 0.4, where
 that is within 1 % of its run at the scene's number).  Walls are medians of
 --repeats runs (the trajectories are deterministic); the machine is shared, so only
-ratios within one run mean anything.  Writes benchmarks/results/block_steps.json.
+ratios within one run mean anything.  Beside the wall (run_scene's integration) each
+run's CPU time (the process's, around the whole run_scene: one thread, so the work
+itself, less sensitive than the wall to other processes on the machine; it includes
+the few tenths of a second of loading the model and the exact solution that every
+run shares, so its ratios lean towards 1).  Writes benchmarks/results/block_steps.json.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ import json
 import os
 import statistics
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -50,8 +56,9 @@ def _run(scene, n, block_steps, courant, repeats, hot=True):
         made.append(BlockIntegrator(compiled, cols, max_bins=block_steps, hot_fraction=None, **kw))
         return made[-1]
 
-    walls, summary = [], None
+    walls, cpus, summary = [], [], None
     for _ in range(repeats):
+        cpu0 = time.process_time()
         if hot:
             summary = run_scene(scene, n=n, threads=1, write_files=False, block_steps=block_steps,
                                 courant=courant)
@@ -60,12 +67,14 @@ def _run(scene, n, block_steps, courant, repeats, hot=True):
                                 integrator=own_criteria)
             summary["block_steps"] = made[-1].stats()
         walls.append(summary["wall_seconds"])
+        cpus.append(time.process_time() - cpu0)
     assert summary is not None
     diag = summary["diagnostics"]
     evaluations = (summary["block_steps"]["particle_evaluations"] if block_steps is not None
                    else summary["steps"] * summary["n"])
     return {"courant": courant, "block_steps": block_steps, "n_particles": summary["n"],
             "steps": summary["steps"], "wall_median": statistics.median(walls), "walls": walls,
+            "cpu_median": statistics.median(cpus), "cpus": cpus,
             "evaluations": int(evaluations), "rho_l1": summary["errors"]["rho_l1"],
             "shock_radius": float(diag["shock_radius"]), "rho_max": float(diag["rho_max"]),
             "energy_rel_error": summary["energy_rel_error"],
@@ -109,6 +118,8 @@ def case(name, n, repeats):
         result["equal_error"] = {
             "courant": equal["courant"],
             "wall_ratio_global_over_block": glob["wall_median"] / equal["wall_median"],
+            "cpu_ratio_global_over_block": glob["cpu_median"] / equal["cpu_median"],
+            "cpu_ratio_cheapest_global_over_block": cheapest["cpu_median"] / equal["cpu_median"],
             "evaluation_ratio_global_over_block": glob["evaluations"] / equal["evaluations"],
             "cheapest_global_courant": cheapest["courant"],
             "wall_ratio_cheapest_global_over_block": cheapest["wall_median"] / equal["wall_median"],
@@ -118,6 +129,7 @@ def case(name, n, repeats):
               f"{e['wall_ratio_global_over_block']:.2f}x, evaluations "
               f"{e['evaluation_ratio_global_over_block']:.2f}x; against the cheapest global step at "
               f"that error (C = {cheapest['courant']}): wall {e['wall_ratio_cheapest_global_over_block']:.2f}x, "
+              f"cpu {e['cpu_ratio_cheapest_global_over_block']:.2f}x, "
               f"evaluations {e['evaluation_ratio_cheapest_global_over_block']:.2f}x")
     return result
 
@@ -132,11 +144,13 @@ def _print(row, glob=None):
     if row["stats"] is not None and row["stats"]["hot_fraction"] is None:
         label += " own"
     line = (f"  {label:12s} C = {row['courant']:<4} steps {row['steps']:5d}  wall {row['wall_median']:7.2f} s"
+            f"  cpu {row['cpu_median']:7.2f} s"
             f"  evaluations {row['evaluations']:9d}  rho_l1 {row['rho_l1']:.4f}  R {row['shock_radius']:.4f}"
             f"  rho_max {row['rho_max']:.3f}  dE {row['energy_rel_error']:.2e}"
             f"  dp {row['momentum_abs_error']:.1e}")
     if glob is not None:
-        line += (f"  | wall {glob['wall_median'] / row['wall_median']:.2f}x, evaluations "
+        line += (f"  | wall {glob['wall_median'] / row['wall_median']:.2f}x, cpu "
+                 f"{glob['cpu_median'] / row['cpu_median']:.2f}x, evaluations "
                  f"{glob['evaluations'] / row['evaluations']:.2f}x fewer, rho_l1 "
                  f"{row['rho_l1'] / glob['rho_l1']:.3f} of global")
     print(line, flush=True)
@@ -146,9 +160,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--only", choices=("sedov_2d", "sedov_3d"), help="one scene of the two")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
     cases = [("sedov_2d", 32), ("sedov_3d", 12)] if args.quick else [("sedov_2d", 64), ("sedov_3d", 16)]
+    cases = [c for c in cases if args.only in (None, c[0])]
     load = os.getloadavg()
     print(f"load average at the start {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}", flush=True)
     results = [case(name, n, max(1, args.repeats)) for name, n in cases]
