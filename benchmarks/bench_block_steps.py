@@ -5,6 +5,7 @@
     python benchmarks/bench_block_steps.py --quick    # 2D n = 32, 3D n = 12 (~2 min)
     python benchmarks/bench_block_steps.py --repeats 3
     python benchmarks/bench_block_steps.py --only sedov_3d
+    python benchmarks/bench_block_steps.py --profile  # where a subset evaluation's time goes (~1 min)
 
 Each case runs the scene (run_scene, one thread, no files) with the global step at
 the scene's Courant number; with block steps as h2 left them (8 bins, the limiter on,
@@ -134,6 +135,70 @@ def case(name, n, repeats):
     return result
 
 
+def profile(n=64, t=0.05, repeats=5):
+    """Where a subset evaluation's time goes: Sedov 2D n to t with block steps, then
+    the C's full evaluation, a subset of one particle (its O(N) part: the checks, the
+    cell list, the copies, the per-particle pass over every particle), of the hot
+    particles (signal speed above 0.1 of the largest: those the block steps evaluate
+    at every sync point), of as many random and as many cold ones; and the force
+    stage alone (NAME_forces_subset) of the hot and the cold.  Medians of ``repeats``
+    calls, one thread."""
+    import numpy as np
+
+    from lagrange2c.simulate.blocksteps import BlockIntegrator
+    from lagrange2c.simulate.driver import run_scene
+    from lagrange2c.simulate.scenes import get
+
+    made = []
+
+    def keep(compiled, cols, **kw):
+        made.append(BlockIntegrator(compiled, cols, max_bins=BINS, **kw))
+        return made[-1]
+
+    scene = get("sedov_2d")
+    scene.initial(n)
+    run_scene(scene, n=n, threads=1, write_files=False, courant=0.4, t_end=t, integrator=keep)
+    integ = made[-1]
+    lib, ffi, name, count = integ.compiled.lib, integ.ffi, integ.eqs.name, len(integ.ids)
+    bad = ffi.new("size_t *")
+
+    def timed(call):
+        walls = []
+        for _ in range(repeats):
+            start = time.perf_counter()
+            code = call()
+            walls.append(time.perf_counter() - start)
+            if code:
+                raise RuntimeError(f"{name}: error {code}")
+        return statistics.median(walls)
+
+    def stage(fn, idx):
+        act = np.ascontiguousarray(np.sort(idx), dtype=np.uintp)
+        f = getattr(lib, f"{name}_{fn}")
+        return timed(lambda: f(integ.p, ffi.NULL, ffi.from_buffer("size_t[]", act), len(act), integ.opt, bad))
+
+    vsig = integ._signal_speed()
+    hot = np.flatnonzero(vsig > 0.1 * vsig.max())
+    rng = np.random.default_rng(1)
+    cold = rng.choice(np.setdiff1d(np.arange(count), hot), min(len(hot), count - len(hot)), replace=False)
+    full = timed(lambda: getattr(lib, f"{name}_evaluate")(integ.p, integ.opt, bad))
+    print(f"sedov_2d n = {n} (N = {count}) at t = {t}, {len(hot)} hot; medians of {repeats}, one thread")
+    print(f"  full evaluation            {full * 1e3:8.2f} ms  {full / count * 1e6:6.1f} us a particle")
+    rows = {"full": full}
+    for label, idx in (("subset of one", [count // 2]), ("subset of the hot", hot),
+                       ("subset of as many random", rng.choice(count, len(hot), replace=False)),
+                       ("subset of as many cold", cold)):
+        wall = stage("evaluate_subset", idx)
+        rows[label] = wall
+        print(f"  {label:26s} {wall * 1e3:8.2f} ms  {wall / len(idx) * 1e6:6.1f} us a particle"
+              f"  ({wall / full:.3f} of a full evaluation)")
+    for label, idx in (("hot", hot), ("cold", cold)):
+        wall = stage("forces_subset", idx)
+        rows[f"forces stage, {label}"] = wall
+        print(f"  forces stage of the {label:5s}   {wall * 1e3:8.2f} ms  {wall / len(idx) * 1e6:6.1f} us a particle")
+    return rows
+
+
 def _equal(row, glob):
     """Equal error: rho_l1 within RHO_TOLERANCE of the global run's (or below), same shock radius."""
     return row["rho_l1"] <= glob["rho_l1"] * (1 + RHO_TOLERANCE) and row["shock_radius"] == glob["shock_radius"]
@@ -161,8 +226,12 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--only", choices=("sedov_2d", "sedov_3d"), help="one scene of the two")
+    ap.add_argument("--profile", action="store_true", help="only the subset evaluation's split (see profile)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
+    if args.profile:
+        profile()
+        return
     cases = [("sedov_2d", 32), ("sedov_3d", 12)] if args.quick else [("sedov_2d", 64), ("sedov_3d", 16)]
     cases = [c for c in cases if args.only in (None, c[0])]
     load = os.getloadavg()
