@@ -42,7 +42,9 @@ T_IMPORT0 = time.perf_counter()
 import numpy as np  # noqa: E402
 from pysph.base.nnps import DomainManager  # noqa: E402
 from pysph.base.utils import get_particle_array as gpa  # noqa: E402
+from compyle.api import declare  # noqa: E402
 from pysph.solver.application import Application  # noqa: E402
+from pysph.sph.equation import Equation, Group  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 GAMMA = 5.0 / 3.0
@@ -72,6 +74,18 @@ def _kernel(name, d):
             "wendland_c4": K.WendlandQuinticC4}[name](dim=d)
 
 
+class GhostRhoP(Equation):
+    """A periodic ghost (tag 2) takes the rho and p of the particle it copies, as the gas
+    schemes' UpdateGhostProps do."""
+
+    def initialize(self, d_idx, d_tag, d_orig_idx, d_rho, d_p):
+        idx = declare("int")
+        if d_tag[d_idx] == 2:
+            idx = d_orig_idx[d_idx]
+            d_rho[d_idx] = d_rho[idx]
+            d_p[d_idx] = d_p[idx]
+
+
 def sound_app(ic, d, t_end, kernel):
     from pysph.solver.solver import Solver
     from pysph.sph.integrator import LeapFrogIntegrator
@@ -94,10 +108,17 @@ def sound_app(ic, d, t_end, kernel):
             for p in ("p", "e", "ae", "arho", "au", "av", "aw", "ax", "ay", "az"):
                 if p not in pa.properties:
                     pa.add_property(p)
+            pa.add_property("orig_idx", type="int")  # (what a ghost copies: GhostRhoP)
+            pa.orig_idx[:] = np.arange(n)
             return [pa]
 
         def create_equations(self):
-            return bench_pysph.build_equations(1.0 / GAMMA, GAMMA)
+            eqs = bench_pysph.build_equations(1.0 / GAMMA, GAMMA)
+            # the periodic ghosts' rho and p are copied when the domain is updated, before
+            # the density sum: without this copy the pressure gradient reads last step's
+            # values at the ghosts, and the wave grows ~1.7 % per period (2D n = 24)
+            eqs.insert(2, Group(equations=[GhostRhoP("fluid", None)], real=False))
+            return eqs
 
         def create_solver(self):
             return Solver(kernel=_kernel(kernel, d), dim=d,
