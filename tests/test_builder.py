@@ -26,9 +26,10 @@ def same_spec(scene, text):
 
 def test_kernel_and_smoothing_variant_is_the_edited_text():
     base = get("sound_wave_1d").model.toml()
-    text = base.replace('name = "quintic_spline"', 'name = "cubic_spline"').replace(
+    assert 'name = "cubic_spline"' in base  # (the scene's kernel: the edit below changes it)
+    text = base.replace('name = "cubic_spline"', 'name = "quintic_spline"').replace(
         'mode = "fixed"', 'mode = "adaptive"\neta = 1.0')
-    same_spec(sound_wave_variant(1, "cubic_spline", eta=1.0), text)
+    same_spec(sound_wave_variant(1, "quintic_spline", eta=1.0), text)
 
 
 def test_parameter_variant_is_the_edited_text():

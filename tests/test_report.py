@@ -8,7 +8,7 @@ import pytest
 pytest.importorskip("matplotlib")
 
 from lagrange2c.studies import report_compare as RC  # noqa: E402
-from lagrange2c.studies.report import PeerJSONError, fit_order, run_report  # noqa: E402
+from lagrange2c.studies.report import DEFAULT_SW1, PeerJSONError, fit_order, run_report  # noqa: E402
 from lagrange2c.studies.stability import COLUMNS, run_battery  # noqa: E402
 
 
@@ -99,7 +99,7 @@ def test_report_tiny(tmp_path):
         assert (tmp_path / name).stat().st_size > 0, name
     res = json.loads((tmp_path / "results.json").read_text())
     assert res["runs"] and all(math.isfinite(v) for r in res["runs"] for v in _numbers(r))
-    order = res["convergence_orders"]["sound_wave_1d / quintic h=dx (default)"]
+    order = res["convergence_orders"][f"sound_wave_1d / {DEFAULT_SW1}"]
     assert order > 1.5
     text = path.read_text()
     assert "Against PySPH test" in text and "(tiny sweep)" in text
@@ -127,3 +127,43 @@ def test_the_best_peer_at_a_wall_time_keeps_the_direction_of_its_bounds():
     assert RC.best_of([(3.0, "", "a"), (2.0, "≥", "b")]) == (2.0, "≥", "b")
     # b's error is at most 4: it may be below a's 3, so the best is only known to be <= 3
     assert RC.best_of([(3.0, "", "a"), (4.0, "≤", "b")]) == (3.0, "≤", "a")
+
+
+def test_the_cold_table_shows_our_empty_cache_run_beside_pysphs_cold_compiles():
+    from lagrange2c.studies.report_cold import cold_row, cold_table
+
+    mine = dict(_row("lagrange2c", "us", 32, 1e-6, 0.01), cold_run={
+        "n": 32, "particles": 32, "steps": 110, "t_end": 1.0,
+        "seconds": {"start_up": 0.5, "compile": 12.25, "integration": 0.01}})
+    peers = [_row("pysph", p, 32, 1e-6, 1.0, cold=True) for p in ("a", "b", "c")]
+    for p, c in zip(peers, (20.0, 30.0, 70.0), strict=True):
+        p["seconds"]["compile"] = c
+    peers.append(_row("pysph", "a", 64, 1e-7, 1.0))  # warm: not a cold compile
+    lines = cold_table([mine], peers)
+    row = next(x for x in lines if x.startswith("| sound_wave_1d"))
+    assert row == "| sound_wave_1d | 32 | 0.50 | 12.25 | 0.01 | 12.8 | 30.0 (20.0–70.0, 3 runs) |"
+    assert "12.25 (cold: empty cache)" in cold_row(mine)
+    assert cold_table([_row("lagrange2c", "us", 32, 1e-6, 0.01)], peers) == []  # no cold run
+
+
+def test_a_cold_run_of_a_scene_that_does_not_exist_says_why_in_one_line():
+    from lagrange2c.studies.report_cold import cold_run
+
+    out = cold_run("no_such_scene", 8, 0.1)
+    assert set(out) == {"failed"} and "no_such_scene" in out["failed"] and "\n" not in out["failed"]
+
+
+@pytest.mark.slow
+def test_a_cold_run_compiles_into_its_empty_cache_and_a_second_run_there_does_not(tmp_path):
+    from lagrange2c.simulate.driver import run_scene
+    from lagrange2c.simulate.scenes import get
+    from lagrange2c.studies.report_cold import cold_run
+
+    cold = cold_run("sound_wave_1d", 16, 0.1, cache=tmp_path)
+    assert list(tmp_path.iterdir())  # the child compiled into the cache it was given
+    warm = cold_run("sound_wave_1d", 16, 0.1, cache=tmp_path)  # the control: a warm cache
+    here = run_scene(get("sound_wave_1d"), n=16, t_end=0.1, write_files=False, threads=1)
+    assert cold["steps"] == warm["steps"] == here["steps"] and not cold["failed"]
+    assert cold["seconds"]["compile"] > 3 * warm["seconds"]["compile"]
+    assert cold["seconds"]["start_up"] > 0 and cold["seconds"]["integration"] > 0
+    assert set(cold_run("sound_wave_1d", 16, 0.1)) == set(cold)  # (a temporary cache)

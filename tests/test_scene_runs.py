@@ -12,8 +12,10 @@ from lagrange2c.simulate.scenes import SCENES, get
 
 
 def test_sound_wave_error_decreases_with_resolution():
+    # n = 16-64: at n = 128 the cubic at h = dx (~3e-8) reaches the error of the linear
+    # exact solution itself (A^2 k t terms of the A = 1e-4 wave), not the scheme's
     errs = [run_scene(get("sound_wave_1d"), n=n, write_files=False, threads=1)["errors"]["vx_l1"]
-            for n in (32, 64, 128)]
+            for n in (16, 32, 64)]
     assert errs[0] > errs[1] > errs[2] and errs[0] / errs[2] > 8, errs
 
 

@@ -40,9 +40,9 @@ from pathlib import Path
 
 T_IMPORT0 = time.perf_counter()
 import numpy as np  # noqa: E402
+from compyle.api import declare  # noqa: E402
 from pysph.base.nnps import DomainManager  # noqa: E402
 from pysph.base.utils import get_particle_array as gpa  # noqa: E402
-from compyle.api import declare  # noqa: E402
 from pysph.solver.application import Application  # noqa: E402
 from pysph.sph.equation import Equation, Group  # noqa: E402
 

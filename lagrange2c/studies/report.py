@@ -36,11 +36,12 @@ from lagrange2c.simulate.scenes import get
 from lagrange2c.simulate.scenes import sound_wave as SW
 from lagrange2c.studies import report_compare as RC
 from lagrange2c.studies.peer import COMPARE, our_norms, t_end_of
+from lagrange2c.studies.report_cold import cold_run
 
 # PySPH's runs are measured once by benchmarks/pysph/peer_report.py (in its venv) and
 # committed; the report reads them from --peer-json, by default this file of --peer-root.
 PEER_JSON = Path("benchmarks") / "results" / "peer_report.json"
-DEFAULT_SW1 = "quintic h=dx (default)"
+DEFAULT_SW1 = "cubic h=dx (default)"
 
 
 def log(msg):
@@ -121,11 +122,14 @@ def plan(mode):
         P.append((f"sound_wave_{d}d", label, lambda: sound_wave_variant(d, k, **kw), ns, None,
                   "rho_l1", lambda n: 1.0 / n))
 
+    def scene(name, label, ns):  # the scene as `lagrange2c run` runs it
+        P.append((name, label, lambda: get(name), ns, None, "rho_l1", lambda n: 1.0 / n))
+
     n1 = COMPARE["sound_wave_1d"].ns[mode]
-    sw(1, DEFAULT_SW1, n1, kernel="quintic_spline", q=1.0)
+    scene("sound_wave_1d", DEFAULT_SW1, n1)
     if tiny:
         return P
-    sw(1, "cubic h=dx", n1, kernel="cubic_spline", q=1.0)
+    sw(1, "quintic h=dx (before issue 20)", n1, kernel="quintic_spline", q=1.0)
     sw(1, "quintic adaptive eta=1.0", n1, kernel="quintic_spline", eta=1.0)
     if not quick:
         sw(1, "quintic h=1.2dx (lattice-error control)", n1, kernel="quintic_spline", q=1.2)
@@ -133,9 +137,11 @@ def plan(mode):
         sw(1, "wendland_c4 h=1.5dx", n1, kernel="wendland_c4", q=1.5)
         sw(1, "wendland_c6 h=1.6dx", n1, kernel="wendland_c6", q=1.6)
     n2 = COMPARE["sound_wave_2d"].ns[mode]
-    sw(2, "wendland_c4 h=1.3dx (default)", n2, kernel="wendland_c4", q=1.3)
+    scene("sound_wave_2d", "cubic h=dx (default)", n2)
+    sw(2, "wendland_c4 h=1.3dx (before issue 20)", n2, kernel="wendland_c4", q=1.3)
     sw(2, "quintic h=dx", n2, kernel="quintic_spline", q=1.0)
     if not quick:
+        sw(2, "wendland_c4 h=2dx", n2, kernel="wendland_c4", q=2.0)
         sw(2, "quintic adaptive eta=1.0", n2, kernel="quintic_spline", eta=1.0)
         sw(2, "wendland_c6 h=1.6dx", n2, kernel="wendland_c6", q=1.6)
 
@@ -222,6 +228,21 @@ def sweep(mode, start_up=0.0):
                 f"{key}={err:.3g}  {s['wall_seconds']:.3g} s"
                 + (f"  FAILED: {s['failed']}" if s.get("failed") else ""))
     return rows
+
+
+def add_cold_runs(rows, mode):
+    """For each compared scene, our default at its smallest n once more from an empty
+    compile cache (report_cold.cold_run), kept on that row as "cold_run"."""
+    for scene in COMPARE:
+        mine = [r for r in rows if r["scene"] == scene and r.get("norms")]
+        if not mine:
+            continue
+        first = min(mine, key=lambda r: r["n"])
+        first["cold_run"] = cold_run(scene, first["n"], t_end_of(scene, mode))
+        c = first["cold_run"]
+        log(f"{scene:14s} cold (empty cache) n={first['n']}: "
+            + (c["failed"] if c.get("failed") else
+               " ".join(f"{k} {v:.3g} s" for k, v in c["seconds"].items())))
 
 
 def energy_vs_dt(mode):
@@ -498,11 +519,12 @@ def _clean(x):
 
 
 def run_report(out="lagrange2c-report", quick=False, *, tiny=False, peer=None, peer_root=".",
-               peer_json=None):
+               peer_json=None, cold=None):
     """Run the sweep (full, quick or tiny) and write out/report.md, figures and
     results.json. peer: compare with PySPH (default: yes unless tiny), from peer_json
     (default: peer_root/benchmarks/results/peer_report.json, made by
-    benchmarks/pysph/peer_report.py)."""
+    benchmarks/pysph/peer_report.py). cold: also run each compared scene's default once
+    from an empty compile cache (default: yes unless tiny)."""
     mode = "tiny" if tiny else ("quick" if quick else "full")
     doc, note = (None, "not compared (tiny mode)")
     if peer if peer is not None else not tiny:
@@ -514,6 +536,8 @@ def run_report(out="lagrange2c-report", quick=False, *, tiny=False, peer=None, p
     t0 = time.perf_counter()
     log(f"{mode} sweep into {out}")
     rows = sweep(mode, start_up_seconds())
+    if cold if cold is not None else not tiny:
+        add_cold_runs(rows, mode)
     energy = energy_vs_dt(mode)
     prows = peer_rows(doc, mode)
     files = figures(out, rows, energy, prows) + peer_figures(out, ours_default(rows), prows)

@@ -24,6 +24,8 @@ import statistics
 
 import numpy as np
 
+from lagrange2c.studies.report_cold import cold_row, cold_table
+
 COSTS = ("integration", "total")
 
 
@@ -220,8 +222,9 @@ def markdown(ours, prows, peer, mode):
          "(ours: measured once in a fresh process, added to every run), compile = ours: "
          "derivation, C emission and compile or cache load / PySPH: `app.setup()` (code "
          "generation and Cython compile, or its cache), integration = the step loop; cold = "
-         "the first n of a scheme (PySPH: an empty ~/.pysph; ours: the first run of the "
-         "scheme in this report, its C possibly cached by an earlier one). End to end = "
+         "from an empty cache (PySPH: the first n of a scheme, an empty ~/.pysph; ours: one "
+         "extra run per scene at its smallest n in a fresh process with an empty "
+         "`LAGRANGE2C_CACHE_DIR`, shown as its own row). End to end = "
          "start-up + compile + integration, the compile charged as a user's warm command "
          "pays it: PySPH's median warm compile; ours the first run's compile of the scheme "
          "(derivation included, charged to every n, since each `lagrange2c run` derives "
@@ -256,6 +259,7 @@ def markdown(ours, prows, peer, mode):
     if not cmps:
         return L + ["", "No scene has both our runs and PySPH's at this mode's resolutions.", ""]
     L += ["", "### Where we win and where we lose", ""] + [f"- {v}" for v in verdicts]
+    L += [""] + cold_table(ours, prows)
     for scene, cmp in cmps.items():
         c = COMPARE[scene]
         schemes = sorted({r["scheme"] for r in prows if r["scene"] == scene})
@@ -278,9 +282,12 @@ def markdown(ours, prows, peer, mode):
         wc = compile_charges(allr)
         for r in sorted(allr, key=lambda r: (r["code"] != "lagrange2c", r["scheme"], r["n"])):
             s = r["seconds"]
+            if r.get("cold_run") and not r["cold_run"].get("failed"):
+                L.append(cold_row(r))
+            cold = r.get("cold") and r["code"] != "lagrange2c"  # (ours: the row above)
             L.append(f"| {r['code']} | {r['scheme']} | {r['n']} | {r.get('particles', '–')} | "
                      f"{r['t_end']:.4g} | {r['steps']} | {s['start_up']:.2f} | "
-                     f"{s['compile']:.2f}{' (cold)' if r.get('cold') else ''} | "
+                     f"{s['compile']:.2f}{' (cold)' if cold else ''} | "
                      f"{s['integration']:.3g} | "
                      f"{cost(r, 'total', wc.get((r['code'], r['scene'], r['scheme']))):.3g} |")
     fails = peer.get("failures") or []

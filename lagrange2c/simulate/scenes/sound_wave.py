@@ -15,11 +15,18 @@ from lagrange2c.simulate.scenes.base import Scene
 GAMMA = U.GAMMA_53
 RHO0, P0 = 1.0, 1.0 / GAMMA  # P = rho^gamma / gamma: c_s = 1 at rho0 = 1
 AMPLITUDE, WAVELENGTH = 1e-4, 1.0
-KERNEL = {1: "quintic_spline", 2: "wendland_c4", 3: "wendland_c4"}
-# 1D: the M6 quintic with h = dx is the cardinal B-spline of the lattice, an exact
-# partition of unity; at h = 1.2 dx its lattice-sum error sets a floor (~1e-2 relative
-# phase error per period) that no resolution removes.
-H_OVER_DX = {1: 1.0, 2: 1.3, 3: 1.3}
+KERNEL = {1: "cubic_spline", 2: "cubic_spline", 3: "wendland_c4"}
+# 1D: the M4 cubic with h = dx is the cardinal cubic B-spline of the lattice, an exact
+# partition of unity (so is the M6 quintic at h = dx); at h = 1.2 dx the lattice-sum
+# error sets a floor (~1e-2 relative phase error per period) that no resolution removes.
+# With fixed h the error of this scene at t = 1 is mostly the density sum's error at
+# t = 0 (smoothing by the kernel and its lattice sums, a function of h/dx that does not
+# fall with n) plus the phase error of the sound speed's lattice sums: among the
+# kernels and h/dx measured (docs/report, "before issue 20" rows) the cubic at h = dx
+# has the lowest both in 1D (3-4x below the quintic at h = dx, n = 32-128) and in 2D
+# (0.6-0.8x of Wendland C4 at h = 1.3 dx, n = 12-48). Wendland C4 at more neighbours
+# (h = 1.8-2 dx) converges further but is worse below n ~ 40.
+H_OVER_DX = {1: 1.0, 2: 1.0, 3: 1.3}
 DEFAULT_N = {1: 128, 2: 32, 3: 16}
 
 
