@@ -3,6 +3,7 @@
 import json
 import math
 
+import numpy as np
 import pytest
 
 pytest.importorskip("matplotlib")
@@ -141,8 +142,14 @@ def test_the_cold_table_shows_our_empty_cache_run_beside_pysphs_cold_compiles():
     peers.append(_row("pysph", "a", 64, 1e-7, 1.0))  # warm: not a cold compile
     lines = cold_table([mine], peers)
     row = next(x for x in lines if x.startswith("| sound_wave_1d"))
-    assert row == "| sound_wave_1d | 32 | 0.50 | 12.25 | 0.01 | 12.8 | 30.0 (20.0–70.0, 3 runs) |"
+    assert row == "| sound_wave_1d | 32 | 0.50 | 12.25 | 0.01 | 12.8 | – | 30.0 (20.0–70.0, 3 runs) |"
     assert "12.25 (cold: empty cache)" in cold_row(mine)
+    # a fresh process with a warm cache: its compile is what every n is charged end to end
+    assert RC.compile_charges([mine])[("lagrange2c", "sound_wave_1d", "us")] == 0.0
+    mine["warm_run"] = dict(mine["cold_run"], seconds=dict(mine["cold_run"]["seconds"], compile=0.75))
+    assert RC.compile_charges([mine])[("lagrange2c", "sound_wave_1d", "us")] == 0.75
+    assert "| 0.75 |" in next(x for x in cold_table([mine], peers) if x.startswith("| sound"))
+    assert "0.75 (warm: fresh process, warm cache)" in cold_row(mine, "warm_run")
     assert cold_table([_row("lagrange2c", "us", 32, 1e-6, 0.01)], peers) == []  # no cold run
 
 
@@ -167,3 +174,20 @@ def test_a_cold_run_compiles_into_its_empty_cache_and_a_second_run_there_does_no
     assert cold["seconds"]["compile"] > 3 * warm["seconds"]["compile"]
     assert cold["seconds"]["start_up"] > 0 and cold["seconds"]["integration"] > 0
     assert set(cold_run("sound_wave_1d", 16, 0.1)) == set(cold)  # (a temporary cache)
+
+
+def test_wave_modes_give_back_the_amplitude_and_phase_lead_of_a_shifted_wave():
+    from lagrange2c.simulate.scenes import get
+    from lagrange2c.studies.report import wave_modes
+
+    scene = get("sound_wave_1d")
+    x = (np.arange(200) + 0.5) / 200
+    k, A, t = 2 * np.pi, 1e-4, 0.3
+    exact0 = {"x": x[:, None], "t": 0.0, "rho": 1 + A * np.sin(k * x)}
+    # c_s = 1: the exact wave at t is sin(k (x - t)); this one leads by 0.05 rad, amplitude 0.97
+    end = {"x": x[:, None], "t": t, "rho": 1 + 0.97 * A * np.sin(k * (x - t) + 0.05)}
+    w = wave_modes(scene, [exact0, end])
+    assert w["amplitude"] == pytest.approx(0.97, rel=1e-9) and w["phase"] == pytest.approx(0.05)
+    assert w["rho_l1_t0"] < 1e-12 * A  # (the linear exact solution at t = 0 is this wave)
+    lag = wave_modes(scene, [exact0, dict(end, rho=1 + A * np.sin(k * (x - t) - 0.02))])
+    assert lag["phase"] == pytest.approx(-0.02) and lag["rho_l1_end"] > 0.01 * A

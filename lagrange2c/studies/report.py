@@ -223,6 +223,8 @@ def sweep(mode, start_up=0.0):
             seen.add((scene_name, label))
             if default and scene_name in COMPARE and not s.get("failed"):
                 row["norms"] = our_norms(scene_name, s)
+            if scene_name.startswith("sound_wave_") and not s.get("failed"):
+                row["wave"] = wave_modes(scene, s["_snapshots"])
             rows.append(row)
             log(f"{scene_name:14s} {label:34s} n={n:<4d} N={s['n']:<6d} steps={s['steps']:<5d} "
                 f"{key}={err:.3g}  {s['wall_seconds']:.3g} s"
@@ -231,18 +233,59 @@ def sweep(mode, start_up=0.0):
 
 
 def add_cold_runs(rows, mode):
-    """For each compared scene, our default at its smallest n once more from an empty
-    compile cache (report_cold.cold_run), kept on that row as "cold_run"."""
+    """For each compared scene, our default at its smallest n once more in a fresh process
+    (report_cold.cold_run): from an empty compile cache ("cold_run") and from the user's
+    cache, which the sweep filled ("warm_run": the command a user repeats)."""
+    from lagrange2c.run.jit import cache_dir
+
     for scene in COMPARE:
         mine = [r for r in rows if r["scene"] == scene and r.get("norms")]
         if not mine:
             continue
         first = min(mine, key=lambda r: r["n"])
-        first["cold_run"] = cold_run(scene, first["n"], t_end_of(scene, mode))
-        c = first["cold_run"]
-        log(f"{scene:14s} cold (empty cache) n={first['n']}: "
-            + (c["failed"] if c.get("failed") else
-               " ".join(f"{k} {v:.3g} s" for k, v in c["seconds"].items())))
+        for key, cache in (("cold_run", None), ("warm_run", cache_dir())):
+            c = first[key] = cold_run(scene, first["n"], t_end_of(scene, mode), cache=cache)
+            log(f"{scene:14s} {key} n={first['n']}: "
+                + (c["failed"] if c.get("failed") else
+                   " ".join(f"{k} {v:.3g} s" for k, v in c["seconds"].items())))
+
+
+def wave_modes(scene, snaps):
+    """Where a sound wave's error comes from: rho L1 at t = 0 (the density sum of the
+    initial particles: smoothing and lattice sums) and at the end, and the end's density
+    mode (projection on sin, cos of k x - w t) as amplitude / A and phase lead [rad]."""
+    out = {}
+    for key, snap in (("t0", snaps[0]), ("end", snaps[-1])):
+        drho = np.asarray(snap["rho"]) - scene.exact(snap)["rho"]
+        out[f"rho_l1_{key}"] = float(np.mean(np.abs(drho)))
+    snap = snaps[-1]
+    k = 2 * math.pi / SW.WAVELENGTH
+    ph = k * (np.asarray(snap["x"])[:, 0] - SW.sw.sound_speed(SW.RHO0, SW.P0, SW.GAMMA)
+              * float(snap["t"]))
+    r = np.asarray(snap["rho"]) - SW.RHO0
+    a, b = 2 * np.mean(r * np.sin(ph)), 2 * np.mean(r * np.cos(ph))
+    out["amplitude"] = float(math.hypot(a, b) / (SW.RHO0 * SW.AMPLITUDE))
+    out["phase"] = float(math.atan2(b, a))
+    return out
+
+
+def wave_table(rows):
+    """Markdown lines: wave_modes of every sound-wave run."""
+    L = ["## Sound waves: where the error comes from", "",
+         "rho L1 of the initial particles' density sum (t = 0) and at the end; the end's "
+         "density mode as amplitude / A and phase lead (rad; exact: 1 and 0). At fixed h/dx "
+         "the t = 0 error (the kernel's smoothing and its lattice sums) and the phase error "
+         "(the lattice sums in the sound speed) do not fall to zero with n; the kernel and h/dx "
+         "set both.", "",
+         "| scene | scheme | n | steps | rho L1 t = 0 | rho L1 end | amplitude / A | phase |",
+         "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        w = r.get("wave")
+        if w:
+            L.append(f"| {r['scene']} | {r['scheme']} | {r['n']} | {r['steps']} | "
+                     f"{w['rho_l1_t0']:.3g} | {w['rho_l1_end']:.3g} | {w['amplitude']:.4f} | "
+                     f"{w['phase']:+.4f} |")
+    return L + [""]
 
 
 def energy_vs_dt(mode):
@@ -479,7 +522,8 @@ def write_markdown(out, mode, rows, energy, peer, prows, note, files, wall_total
                      f"{', '.join(str(p[3]) for p in pts)} | "
                      f"{_g(pts[-1][1])} | {_g(fit_order([p[0] for p in pts], [p[1] for p in pts]), '.2f')} | "
                      f"{_g(pts[-1][2])} | – |")
-    L += ["", "## Figures", ""]
+    L += [""] + wave_table(rows)
+    L += ["## Figures", ""]
     for f in files:
         L += [f"![{f}]({f})", ""]
     L += ["## Energy error against the time step (symplectic leapfrog)", "",

@@ -63,12 +63,16 @@ def cold_run(scene, n, t_end, timeout=900, cache=None):
     return dict(row, n=n, seconds=sec)
 
 
-def cold_row(r):
-    """A run-table row (report_compare's format) for the cold run kept on our row r."""
-    c = r["cold_run"]
+TAGS = {"cold_run": "cold: empty cache", "warm_run": "warm: fresh process, warm cache"}
+
+
+def cold_row(r, key="cold_run"):
+    """A run-table row (report_compare's format) for the fresh-process run `key`
+    (cold_run or warm_run) kept on our row r."""
+    c = r[key]
     s = c["seconds"]
     return (f"| lagrange2c | {r['scheme']} | {c['n']} | {c['particles']} | {c['t_end']:.4g} | "
-            f"{c['steps']} | {s['start_up']:.2f} | {s['compile']:.2f} (cold: empty cache) | "
+            f"{c['steps']} | {s['start_up']:.2f} | {s['compile']:.2f} ({TAGS[key]}) | "
             f"{s['integration']:.3g} | {sum(s.values()):.3g} |")
 
 
@@ -79,23 +83,28 @@ def cold_table(ours, prows):
 
     L = ["### Compile from an empty cache (cold)", "",
          "Ours: the default scheme at the smallest n once more, in a fresh process with an empty "
-         "`LAGRANGE2C_CACHE_DIR` (derivation, C emission, C compile; Sedov's glass model too). "
+         "`LAGRANGE2C_CACHE_DIR` (derivation, C emission, C compile; Sedov's glass model too), "
+         "and again with the user's cache that the report's runs filled (warm compile: the "
+         "model and its C loaded from the cache). "
          "PySPH: each scheme's first run, from an empty ~/.pysph (Cython code generation and "
          "compile).", "",
          "| scene | n | ours: start-up s | ours: cold compile s | ours: integration s | "
-         "ours: end to end s | PySPH cold compile s, median (min–max over schemes) |",
-         "|---|---:|---:|---:|---:|---:|---|"]
+         "ours: end to end s | ours: warm compile s | PySPH cold compile s, median (min–max "
+         "over schemes) |",
+         "|---|---:|---:|---:|---:|---:|---:|---|"]
     for r in ours:
         c = r.get("cold_run")
         if not c:
             continue
         if c.get("failed"):
-            L.append(f"| {r['scene']} | {r['n']} | failed: {c['failed']} | | | | |")
+            L.append(f"| {r['scene']} | {r['n']} | failed: {c['failed']} | | | | | |")
             continue
         s = c["seconds"]
         pc = [p["seconds"]["compile"] for p in prows if p["scene"] == r["scene"] and p.get("cold")]
-        peer = (f"{statistics.median(pc):.1f} ({min(pc):.1f}–{max(pc):.1f}, {len(pc)} runs)"
-                if pc else "–")
+        runs = f"{len(pc)} run{'s' if len(pc) != 1 else ''}"
+        peer = f"{statistics.median(pc):.1f} ({min(pc):.1f}–{max(pc):.1f}, {runs})" if pc else "–"
+        warm = r.get("warm_run") or {}
+        wc = f"{warm['seconds']['compile']:.2f}" if "seconds" in warm else "–"
         L.append(f"| {r['scene']} | {c['n']} | {s['start_up']:.2f} | {s['compile']:.2f} | "
-                 f"{s['integration']:.3g} | {sum(s.values()):.3g} | {peer} |")
+                 f"{s['integration']:.3g} | {sum(s.values()):.3g} | {wc} | {peer} |")
     return L + [""] if len(L) > 6 else []

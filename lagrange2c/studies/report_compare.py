@@ -66,8 +66,9 @@ def cost(row, kind, charge):
 def compile_charges(rows):
     """{(code, scene, scheme): compile seconds charged to every run end to end}.
     PySPH: the median compile of its warm runs (its cache makes later processes cheap).
-    lagrange2c: the compile of its first run of the scheme, derivation included, since every
-    `lagrange2c run` is a fresh process that derives the model again (the report's later runs
+    lagrange2c: the compile of a fresh process with a warm cache (the row's "warm_run",
+    report_cold.py), else of its first run of the scheme in the report, since every
+    `lagrange2c run` is a fresh process that loads the model again (the report's later runs
     reuse the model in memory and show about none)."""
     groups = {}
     for r in rows:
@@ -75,7 +76,10 @@ def compile_charges(rows):
     out = {}
     for key, rs in groups.items():
         if key[0] == "lagrange2c":
-            out[key] = min(rs, key=lambda r: r["n"])["seconds"]["compile"]
+            first = min(rs, key=lambda r: r["n"])
+            warm = first.get("warm_run") or {}
+            out[key] = (warm["seconds"]["compile"] if "seconds" in warm
+                        else first["seconds"]["compile"])
         else:
             warm = [r["seconds"]["compile"] for r in rs if not r.get("cold")]
             out[key] = statistics.median(warm) if warm else None
@@ -187,8 +191,13 @@ SCHEMES_TEXT = {
                 "as the scene does (bins of 0.5 / max(20, n/2)), so it moves in steps of a bin.",
     "sound_wave_1d": "`fixed_h`: the fixed-h equations we derive for this scene (summation "
                      "density, P = K rho^gamma, symmetric pressure gradient) written as PySPH "
-                     "Equations, the same kernel, h and lattice, DKD leapfrog at dt = 0.3 h/c_s.",
-    "sound_wave_2d": "`fixed_h` as in 1D (Wendland C4, h = 1.3 dx, our lattice).",
+                     "Equations, the same kernel, h and lattice (the cubic at h = dx), DKD "
+                     "leapfrog at dt = 0.3 h/c_s, the periodic ghosts given their particle's rho "
+                     "and p before the pressure gradient (without that copy, before this report, "
+                     "PySPH's wave grew ~1.7 % per period). With our scheme on our particles, "
+                     "the two codes differ only in the integrator (DKD against our KDK, their "
+                     "steps): equal errors at equal n are the expected result.",
+    "sound_wave_2d": "`fixed_h` as in 1D (the cubic at h = dx, our lattice).",
 }
 
 
@@ -226,9 +235,9 @@ def markdown(ours, prows, peer, mode):
          "extra run per scene at its smallest n in a fresh process with an empty "
          "`LAGRANGE2C_CACHE_DIR`, shown as its own row). End to end = "
          "start-up + compile + integration, the compile charged as a user's warm command "
-         "pays it: PySPH's median warm compile; ours the first run's compile of the scheme "
-         "(derivation included, charged to every n, since each `lagrange2c run` derives "
-         "again; the report's later runs reuse the model in memory).", "",
+         "pays it: PySPH's median warm compile; ours the compile of a fresh process with a "
+         "warm cache (the row marked warm, charged to every n, since each `lagrange2c run` "
+         "loads the model again; the report's later runs reuse the model in memory).", "",
          "**Ratios** are ours / best PySPH scheme (below 1: ours is better). *Equal n*: the "
          "lowest PySPH error of any scheme at that n. *Equal wall*: each PySPH scheme's error at "
          "our run's wall time, interpolated linearly in log error against log wall time between "
@@ -282,8 +291,9 @@ def markdown(ours, prows, peer, mode):
         wc = compile_charges(allr)
         for r in sorted(allr, key=lambda r: (r["code"] != "lagrange2c", r["scheme"], r["n"])):
             s = r["seconds"]
-            if r.get("cold_run") and not r["cold_run"].get("failed"):
-                L.append(cold_row(r))
+            for key in ("cold_run", "warm_run"):
+                if r.get(key) and not r[key].get("failed"):
+                    L.append(cold_row(r, key))
             cold = r.get("cold") and r["code"] != "lagrange2c"  # (ours: the row above)
             L.append(f"| {r['code']} | {r['scheme']} | {r['n']} | {r.get('particles', '–')} | "
                      f"{r['t_end']:.4g} | {r['steps']} | {s['start_up']:.2f} | "
