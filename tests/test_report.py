@@ -191,3 +191,10 @@ def test_wave_modes_give_back_the_amplitude_and_phase_lead_of_a_shifted_wave():
     assert w["rho_l1_t0"] < 1e-12 * A  # (the linear exact solution at t = 0 is this wave)
     lag = wave_modes(scene, [exact0, dict(end, rho=1 + A * np.sin(k * (x - t) - 0.02))])
     assert lag["phase"] == pytest.approx(-0.02) and lag["rho_l1_end"] > 0.01 * A
+
+
+def test_equal_errors_within_one_percent_are_named_ties_not_losses():
+    ours = [_row("lagrange2c", "us", n, e, 0.1) for n, e in ((8, 1.004e-3), (16, 2e-4), (32, 1e-4))]
+    peers = [_row("pysph", "p", n, e, 1.0) for n, e in ((8, 1e-3), (16, 1e-4), (32, 1.2e-4))]
+    text = RC.verdict("sound_wave_1d", RC.compare(ours, peers, ("rho",)))
+    assert "lower at rho n=32 and higher at rho n=16, and the same within 1% at rho n=8" in text

@@ -158,18 +158,25 @@ def compare(ours, peers, norms):
     return {"equal_n": eq_n, "equal_wall": eq_wall, "equal_error": eq_err}
 
 
-def verdict(scene, cmp):
-    """One sentence: where our default scheme is lower (wins) and where higher (loses)."""
-    def split(rows, key):
-        win = [r for r in rows if r["ratio"] < 1 and r.get("ratio_op", "") != "≥"]
-        lose = [r for r in rows if r["ratio"] > 1 and r.get("ratio_op", "") != "≤"]
-        def at(rs):
-            return "at " + ", ".join(f"{r['norm']} n={r['n']}" for r in rs) if rs else "nowhere"
-        return at(win), at(lose), key
+TIE = 0.01  # |ratio - 1| at or below this, at equal n: the same error (named as such)
 
-    a = split(cmp["equal_n"], "n")
-    b = split([r for r in cmp["equal_error"] if r["cost"] == "total"], "e")
-    return (f"**{scene}**: at equal n our error is lower {a[0]} and higher {a[1]}; at the "
+
+def verdict(scene, cmp):
+    """One sentence: where our default scheme is lower (wins), where higher (loses) and,
+    at equal n, where the two errors agree within TIE (ties are neither)."""
+    def at(rs):
+        return "at " + ", ".join(f"{r['norm']} n={r['n']}" for r in rs) if rs else "nowhere"
+
+    def split(rows, tie):
+        win = [r for r in rows if r["ratio"] < 1 - tie and r.get("ratio_op", "") != "≥"]
+        lose = [r for r in rows if r["ratio"] > 1 + tie and r.get("ratio_op", "") != "≤"]
+        same = [r for r in rows if abs(r["ratio"] - 1) <= tie] if tie else []
+        return at(win), at(lose), same
+
+    a = split(cmp["equal_n"], TIE)
+    b = split([r for r in cmp["equal_error"] if r["cost"] == "total"], 0.0)
+    same = f", and the same within {TIE:.0%} {at(a[2])}" if a[2] else ""
+    return (f"**{scene}**: at equal n our error is lower {a[0]} and higher {a[1]}{same}; at the "
             f"best peer's error (end to end, warm) we take less wall time {b[0]} and more "
             f"{b[1]} (bounds only where they decide).")
 
