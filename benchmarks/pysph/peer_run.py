@@ -16,7 +16,9 @@ Schemes, each configured as the PySPH 1.0b2 example that runs such a gas configu
 * sound waves, scheme ``fixed_h``: the fixed-h SPH equations lagrange2c derives for this
   scene (SummationDensity, polytrope P = K rho^gamma, symmetric pressure gradient; the
   Equations of bench_pysph.py), the scene's kernel and h, LeapFrogIntegrator (DKD,
-  symplectic) at a fixed dt = 0.3 h / c_s.
+  symplectic) at a fixed dt = 0.3 h / c_s, the periodic ghosts given their particle's rho
+  and p before the pressure gradient (``fixed_h_stale_ghosts``: without that copy, the
+  runner before issue 20, for sound_wave_ghosts.py).
 * gresho (PySPH ships no Gresho example): the schemes of its periodic 2D gas example
   kelvin_helmholtz_instability with that example's constants and time steps (mpm:
   adaptive dt from 1e-3; tsph and gsph: fixed dt 1e-3), periodic ghosts.
@@ -86,7 +88,7 @@ class GhostRhoP(Equation):
             d_p[d_idx] = d_p[idx]
 
 
-def sound_app(ic, d, t_end, kernel):
+def sound_app(ic, d, t_end, kernel, ghost_copy=True):
     from pysph.solver.solver import Solver
     from pysph.sph.integrator import LeapFrogIntegrator
     from pysph.sph.integrator_step import LeapFrogStep
@@ -116,8 +118,10 @@ def sound_app(ic, d, t_end, kernel):
             eqs = bench_pysph.build_equations(1.0 / GAMMA, GAMMA)
             # the periodic ghosts' rho and p are copied when the domain is updated, before
             # the density sum: without this copy the pressure gradient reads last step's
-            # values at the ghosts, and the wave grows ~1.7 % per period (2D n = 24)
-            eqs.insert(2, Group(equations=[GhostRhoP("fluid", None)], real=False))
+            # values at the ghosts, and the wave grows ~1.7 % per period (2D n = 24;
+            # sound_wave_ghosts.py measures it with and without)
+            if ghost_copy:
+                eqs.insert(2, Group(equations=[GhostRhoP("fluid", None)], real=False))
             return eqs
 
         def create_solver(self):
@@ -160,10 +164,10 @@ def gas_app(ex, example, ic, lo, t_end):
 
 def build(scene, scheme, ic, t_end):
     if scene.startswith("sound_wave_"):
-        if scheme not in SOUND_SCHEMES:
+        if scheme not in SOUND_SCHEMES + ("fixed_h_stale_ghosts",):
             raise SystemExit(f"scheme {scheme!r} not in {SOUND_SCHEMES}")
         d = int(scene[-2])
-        return sound_app(ic, d, t_end, str(ic["kernel"])), []
+        return sound_app(ic, d, t_end, str(ic["kernel"]), scheme == "fixed_h"), []
     if scene == "gresho":
         if scheme not in GRESHO_SCHEMES:
             raise SystemExit(f"scheme {scheme!r} not in {GRESHO_SCHEMES}")
