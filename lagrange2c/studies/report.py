@@ -36,11 +36,12 @@ from lagrange2c.simulate.scenes import get
 from lagrange2c.simulate.scenes import sound_wave as SW
 from lagrange2c.studies import report_compare as RC
 from lagrange2c.studies.peer import COMPARE, our_norms, t_end_of
+from lagrange2c.studies.report_cold import cold_run
 
 # PySPH's runs are measured once by benchmarks/pysph/peer_report.py (in its venv) and
 # committed; the report reads them from --peer-json, by default this file of --peer-root.
 PEER_JSON = Path("benchmarks") / "results" / "peer_report.json"
-DEFAULT_SW1 = "quintic h=dx (default)"
+DEFAULT_SW1 = "cubic h=dx (default)"
 
 
 def log(msg):
@@ -121,11 +122,14 @@ def plan(mode):
         P.append((f"sound_wave_{d}d", label, lambda: sound_wave_variant(d, k, **kw), ns, None,
                   "rho_l1", lambda n: 1.0 / n))
 
+    def scene(name, label, ns):  # the scene as `lagrange2c run` runs it
+        P.append((name, label, lambda: get(name), ns, None, "rho_l1", lambda n: 1.0 / n))
+
     n1 = COMPARE["sound_wave_1d"].ns[mode]
-    sw(1, DEFAULT_SW1, n1, kernel="quintic_spline", q=1.0)
+    scene("sound_wave_1d", DEFAULT_SW1, n1)
     if tiny:
         return P
-    sw(1, "cubic h=dx", n1, kernel="cubic_spline", q=1.0)
+    sw(1, "quintic h=dx (before issue 20)", n1, kernel="quintic_spline", q=1.0)
     sw(1, "quintic adaptive eta=1.0", n1, kernel="quintic_spline", eta=1.0)
     if not quick:
         sw(1, "quintic h=1.2dx (lattice-error control)", n1, kernel="quintic_spline", q=1.2)
@@ -133,9 +137,11 @@ def plan(mode):
         sw(1, "wendland_c4 h=1.5dx", n1, kernel="wendland_c4", q=1.5)
         sw(1, "wendland_c6 h=1.6dx", n1, kernel="wendland_c6", q=1.6)
     n2 = COMPARE["sound_wave_2d"].ns[mode]
-    sw(2, "wendland_c4 h=1.3dx (default)", n2, kernel="wendland_c4", q=1.3)
+    scene("sound_wave_2d", "cubic h=dx (default)", n2)
+    sw(2, "wendland_c4 h=1.3dx (before issue 20)", n2, kernel="wendland_c4", q=1.3)
     sw(2, "quintic h=dx", n2, kernel="quintic_spline", q=1.0)
     if not quick:
+        sw(2, "wendland_c4 h=2dx", n2, kernel="wendland_c4", q=2.0)
         sw(2, "quintic adaptive eta=1.0", n2, kernel="quintic_spline", eta=1.0)
         sw(2, "wendland_c6 h=1.6dx", n2, kernel="wendland_c6", q=1.6)
 
@@ -217,11 +223,69 @@ def sweep(mode, start_up=0.0):
             seen.add((scene_name, label))
             if default and scene_name in COMPARE and not s.get("failed"):
                 row["norms"] = our_norms(scene_name, s)
+            if scene_name.startswith("sound_wave_") and not s.get("failed"):
+                row["wave"] = wave_modes(scene, s["_snapshots"])
             rows.append(row)
             log(f"{scene_name:14s} {label:34s} n={n:<4d} N={s['n']:<6d} steps={s['steps']:<5d} "
                 f"{key}={err:.3g}  {s['wall_seconds']:.3g} s"
                 + (f"  FAILED: {s['failed']}" if s.get("failed") else ""))
     return rows
+
+
+def add_cold_runs(rows, mode):
+    """For each compared scene, our default at its smallest n once more in a fresh process
+    (report_cold.cold_run): from an empty compile cache ("cold_run") and from the user's
+    cache, which the sweep filled ("warm_run": the command a user repeats)."""
+    from lagrange2c.run.jit import cache_dir
+
+    for scene in COMPARE:
+        mine = [r for r in rows if r["scene"] == scene and r.get("norms")]
+        if not mine:
+            continue
+        first = min(mine, key=lambda r: r["n"])
+        for key, cache in (("cold_run", None), ("warm_run", cache_dir())):
+            c = first[key] = cold_run(scene, first["n"], t_end_of(scene, mode), cache=cache)
+            log(f"{scene:14s} {key} n={first['n']}: "
+                + (c["failed"] if c.get("failed") else
+                   " ".join(f"{k} {v:.3g} s" for k, v in c["seconds"].items())))
+
+
+def wave_modes(scene, snaps):
+    """Where a sound wave's error comes from: rho L1 at t = 0 (the density sum of the
+    initial particles: smoothing and lattice sums) and at the end, and the end's density
+    mode (projection on sin, cos of k x - w t) as amplitude / A and phase lead [rad]."""
+    out = {}
+    for key, snap in (("t0", snaps[0]), ("end", snaps[-1])):
+        drho = np.asarray(snap["rho"]) - scene.exact(snap)["rho"]
+        out[f"rho_l1_{key}"] = float(np.mean(np.abs(drho)))
+    snap = snaps[-1]
+    k = 2 * math.pi / SW.WAVELENGTH
+    ph = k * (np.asarray(snap["x"])[:, 0] - SW.sw.sound_speed(SW.RHO0, SW.P0, SW.GAMMA)
+              * float(snap["t"]))
+    r = np.asarray(snap["rho"]) - SW.RHO0
+    a, b = 2 * np.mean(r * np.sin(ph)), 2 * np.mean(r * np.cos(ph))
+    out["amplitude"] = float(math.hypot(a, b) / (SW.RHO0 * SW.AMPLITUDE))
+    out["phase"] = float(math.atan2(b, a))
+    return out
+
+
+def wave_table(rows):
+    """Markdown lines: wave_modes of every sound-wave run."""
+    L = ["## Sound waves: where the error comes from", "",
+         "rho L1 of the initial particles' density sum (t = 0) and at the end; the end's "
+         "density mode as amplitude / A and phase lead (rad; exact: 1 and 0). At fixed h/dx "
+         "the t = 0 error (the kernel's smoothing and its lattice sums) and the phase error "
+         "(the lattice sums in the sound speed) do not fall to zero with n; the kernel and h/dx "
+         "set both.", "",
+         "| scene | scheme | n | steps | rho L1 t = 0 | rho L1 end | amplitude / A | phase |",
+         "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        w = r.get("wave")
+        if w:
+            L.append(f"| {r['scene']} | {r['scheme']} | {r['n']} | {r['steps']} | "
+                     f"{w['rho_l1_t0']:.3g} | {w['rho_l1_end']:.3g} | {w['amplitude']:.4f} | "
+                     f"{w['phase']:+.4f} |")
+    return L + [""]
 
 
 def energy_vs_dt(mode):
@@ -458,7 +522,8 @@ def write_markdown(out, mode, rows, energy, peer, prows, note, files, wall_total
                      f"{', '.join(str(p[3]) for p in pts)} | "
                      f"{_g(pts[-1][1])} | {_g(fit_order([p[0] for p in pts], [p[1] for p in pts]), '.2f')} | "
                      f"{_g(pts[-1][2])} | – |")
-    L += ["", "## Figures", ""]
+    L += [""] + wave_table(rows)
+    L += ["## Figures", ""]
     for f in files:
         L += [f"![{f}]({f})", ""]
     L += ["## Energy error against the time step (symplectic leapfrog)", "",
@@ -498,11 +563,12 @@ def _clean(x):
 
 
 def run_report(out="lagrange2c-report", quick=False, *, tiny=False, peer=None, peer_root=".",
-               peer_json=None):
+               peer_json=None, cold=None):
     """Run the sweep (full, quick or tiny) and write out/report.md, figures and
     results.json. peer: compare with PySPH (default: yes unless tiny), from peer_json
     (default: peer_root/benchmarks/results/peer_report.json, made by
-    benchmarks/pysph/peer_report.py)."""
+    benchmarks/pysph/peer_report.py). cold: also run each compared scene's default once
+    from an empty compile cache (default: yes unless tiny)."""
     mode = "tiny" if tiny else ("quick" if quick else "full")
     doc, note = (None, "not compared (tiny mode)")
     if peer if peer is not None else not tiny:
@@ -514,6 +580,8 @@ def run_report(out="lagrange2c-report", quick=False, *, tiny=False, peer=None, p
     t0 = time.perf_counter()
     log(f"{mode} sweep into {out}")
     rows = sweep(mode, start_up_seconds())
+    if cold if cold is not None else not tiny:
+        add_cold_runs(rows, mode)
     energy = energy_vs_dt(mode)
     prows = peer_rows(doc, mode)
     files = figures(out, rows, energy, prows) + peer_figures(out, ours_default(rows), prows)

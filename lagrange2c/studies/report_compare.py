@@ -24,6 +24,8 @@ import statistics
 
 import numpy as np
 
+from lagrange2c.studies.report_cold import cold_row, cold_table
+
 COSTS = ("integration", "total")
 
 
@@ -64,8 +66,9 @@ def cost(row, kind, charge):
 def compile_charges(rows):
     """{(code, scene, scheme): compile seconds charged to every run end to end}.
     PySPH: the median compile of its warm runs (its cache makes later processes cheap).
-    lagrange2c: the compile of its first run of the scheme, derivation included, since every
-    `lagrange2c run` is a fresh process that derives the model again (the report's later runs
+    lagrange2c: the compile of a fresh process with a warm cache (the row's "warm_run",
+    report_cold.py), else of its first run of the scheme in the report, since every
+    `lagrange2c run` is a fresh process that loads the model again (the report's later runs
     reuse the model in memory and show about none)."""
     groups = {}
     for r in rows:
@@ -73,7 +76,10 @@ def compile_charges(rows):
     out = {}
     for key, rs in groups.items():
         if key[0] == "lagrange2c":
-            out[key] = min(rs, key=lambda r: r["n"])["seconds"]["compile"]
+            first = min(rs, key=lambda r: r["n"])
+            warm = first.get("warm_run") or {}
+            out[key] = (warm["seconds"]["compile"] if "seconds" in warm
+                        else first["seconds"]["compile"])
         else:
             warm = [r["seconds"]["compile"] for r in rs if not r.get("cold")]
             out[key] = statistics.median(warm) if warm else None
@@ -152,18 +158,25 @@ def compare(ours, peers, norms):
     return {"equal_n": eq_n, "equal_wall": eq_wall, "equal_error": eq_err}
 
 
-def verdict(scene, cmp):
-    """One sentence: where our default scheme is lower (wins) and where higher (loses)."""
-    def split(rows, key):
-        win = [r for r in rows if r["ratio"] < 1 and r.get("ratio_op", "") != "≥"]
-        lose = [r for r in rows if r["ratio"] > 1 and r.get("ratio_op", "") != "≤"]
-        def at(rs):
-            return "at " + ", ".join(f"{r['norm']} n={r['n']}" for r in rs) if rs else "nowhere"
-        return at(win), at(lose), key
+TIE = 0.01  # |ratio - 1| at or below this, at equal n: the same error (named as such)
 
-    a = split(cmp["equal_n"], "n")
-    b = split([r for r in cmp["equal_error"] if r["cost"] == "total"], "e")
-    return (f"**{scene}**: at equal n our error is lower {a[0]} and higher {a[1]}; at the "
+
+def verdict(scene, cmp):
+    """One sentence: where our default scheme is lower (wins), where higher (loses) and,
+    at equal n, where the two errors agree within TIE (ties are neither)."""
+    def at(rs):
+        return "at " + ", ".join(f"{r['norm']} n={r['n']}" for r in rs) if rs else "nowhere"
+
+    def split(rows, tie):
+        win = [r for r in rows if r["ratio"] < 1 - tie and r.get("ratio_op", "") != "≥"]
+        lose = [r for r in rows if r["ratio"] > 1 + tie and r.get("ratio_op", "") != "≤"]
+        same = [r for r in rows if abs(r["ratio"] - 1) <= tie] if tie else []
+        return at(win), at(lose), same
+
+    a = split(cmp["equal_n"], TIE)
+    b = split([r for r in cmp["equal_error"] if r["cost"] == "total"], 0.0)
+    same = f", and the same within {TIE:.0%} {at(a[2])}" if a[2] else ""
+    return (f"**{scene}**: at equal n our error is lower {a[0]} and higher {a[1]}{same}; at the "
             f"best peer's error (end to end, warm) we take less wall time {b[0]} and more "
             f"{b[1]} (bounds only where they decide).")
 
@@ -185,8 +198,13 @@ SCHEMES_TEXT = {
                 "as the scene does (bins of 0.5 / max(20, n/2)), so it moves in steps of a bin.",
     "sound_wave_1d": "`fixed_h`: the fixed-h equations we derive for this scene (summation "
                      "density, P = K rho^gamma, symmetric pressure gradient) written as PySPH "
-                     "Equations, the same kernel, h and lattice, DKD leapfrog at dt = 0.3 h/c_s.",
-    "sound_wave_2d": "`fixed_h` as in 1D (Wendland C4, h = 1.3 dx, our lattice).",
+                     "Equations, the same kernel, h and lattice (the cubic at h = dx), DKD "
+                     "leapfrog at dt = 0.3 h/c_s, the periodic ghosts given their particle's rho "
+                     "and p before the pressure gradient (without that copy, before this report, "
+                     "PySPH's wave grew ~1.7 % per period). With our scheme on our particles, "
+                     "the two codes differ only in the integrator (DKD against our KDK, their "
+                     "steps): equal errors at equal n are the expected result.",
+    "sound_wave_2d": "`fixed_h` as in 1D (the cubic at h = dx, our lattice).",
 }
 
 
@@ -220,12 +238,13 @@ def markdown(ours, prows, peer, mode):
          "(ours: measured once in a fresh process, added to every run), compile = ours: "
          "derivation, C emission and compile or cache load / PySPH: `app.setup()` (code "
          "generation and Cython compile, or its cache), integration = the step loop; cold = "
-         "the first n of a scheme (PySPH: an empty ~/.pysph; ours: the first run of the "
-         "scheme in this report, its C possibly cached by an earlier one). End to end = "
+         "from an empty cache (PySPH: the first n of a scheme, an empty ~/.pysph; ours: one "
+         "extra run per scene at its smallest n in a fresh process with an empty "
+         "`LAGRANGE2C_CACHE_DIR`, shown as its own row). End to end = "
          "start-up + compile + integration, the compile charged as a user's warm command "
-         "pays it: PySPH's median warm compile; ours the first run's compile of the scheme "
-         "(derivation included, charged to every n, since each `lagrange2c run` derives "
-         "again; the report's later runs reuse the model in memory).", "",
+         "pays it: PySPH's median warm compile; ours the compile of a fresh process with a "
+         "warm cache (the row marked warm, charged to every n, since each `lagrange2c run` "
+         "loads the model again; the report's later runs reuse the model in memory).", "",
          "**Ratios** are ours / best PySPH scheme (below 1: ours is better). *Equal n*: the "
          "lowest PySPH error of any scheme at that n. *Equal wall*: each PySPH scheme's error at "
          "our run's wall time, interpolated linearly in log error against log wall time between "
@@ -256,6 +275,7 @@ def markdown(ours, prows, peer, mode):
     if not cmps:
         return L + ["", "No scene has both our runs and PySPH's at this mode's resolutions.", ""]
     L += ["", "### Where we win and where we lose", ""] + [f"- {v}" for v in verdicts]
+    L += [""] + cold_table(ours, prows)
     for scene, cmp in cmps.items():
         c = COMPARE[scene]
         schemes = sorted({r["scheme"] for r in prows if r["scene"] == scene})
@@ -278,9 +298,13 @@ def markdown(ours, prows, peer, mode):
         wc = compile_charges(allr)
         for r in sorted(allr, key=lambda r: (r["code"] != "lagrange2c", r["scheme"], r["n"])):
             s = r["seconds"]
+            for key in ("cold_run", "warm_run"):
+                if r.get(key) and not r[key].get("failed"):
+                    L.append(cold_row(r, key))
+            cold = r.get("cold") and r["code"] != "lagrange2c"  # (ours: the row above)
             L.append(f"| {r['code']} | {r['scheme']} | {r['n']} | {r.get('particles', '–')} | "
                      f"{r['t_end']:.4g} | {r['steps']} | {s['start_up']:.2f} | "
-                     f"{s['compile']:.2f}{' (cold)' if r.get('cold') else ''} | "
+                     f"{s['compile']:.2f}{' (cold)' if cold else ''} | "
                      f"{s['integration']:.3g} | "
                      f"{cost(r, 'total', wc.get((r['code'], r['scene'], r['scheme']))):.3g} |")
     fails = peer.get("failures") or []
