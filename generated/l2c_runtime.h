@@ -205,6 +205,16 @@ static inline int l2c_box(const l2c_geometry *g, double *lower, double *size, in
     return L2C_OK;
 }
 
+/* The step from t of at most dt that lands on t_stop: a step that would end past it, or
+ * leave less than dt_min (or a billionth of itself: the round-off of summing fixed
+ * steps) before it, takes what is left, so that no sliver below dt_min is left over. */
+#define L2C_LANDING_SLACK 1e-9
+static inline double l2c_landed_step(double t, double dt, double t_stop, double dt_min)
+{
+    const double slack = dt_min > L2C_LANDING_SLACK * dt ? dt_min : L2C_LANDING_SLACK * dt;
+    return t + dt > t_stop - slack ? t_stop - t : dt;
+}
+
 /* The active particles of a subset evaluation (input indices): increasing, so that
  * no particle is there twice and no two threads share one. */
 static inline int l2c_check_active(size_t n, const size_t *active, size_t nactive, size_t *error_index)

@@ -11,7 +11,7 @@ from lagrange2c.api import Model, loads
 from lagrange2c.errors import EvaluationError
 from lagrange2c.front.builder import SpecBuilder
 from lagrange2c.ir.model import Dissipation, Simulation
-from lagrange2c.run.runtime import Integrator, particle_state
+from lagrange2c.run.runtime import Integrator, landed_step, particle_state
 from lagrange2c.simulate.driver import run_scene, scene_model
 from lagrange2c.simulate.scenes.base import Scene
 
@@ -147,6 +147,25 @@ def test_a_collapsing_time_step_is_an_error_code():
     integ.clock.dt_min = 1.0  # any step is "collapsed"
     with pytest.raises(EvaluationError, match="time step collapsed"):
         integ.advance(0.1)
+
+
+def test_a_step_that_would_leave_a_sliver_before_the_output_time_takes_it():
+    assert landed_step(0.5, 0.25, 1.0, 0.0) == 0.25  # well short: unchanged
+    assert landed_step(0.9, 0.25, 1.0, 0.0) == pytest.approx(0.1)  # past it: what is left
+    assert landed_step(1.0 - 0.25 - 1e-17, 0.25, 1.0, 0.0) == 0.25 + 1e-17  # round-off: stretched
+    assert landed_step(0.5, 0.25, 1.0, 0.3) == 0.5  # less than dt_min would be left
+
+
+@pytest.mark.parametrize("block_steps", [None, 2])
+def test_fixed_steps_summing_to_just_below_t_end_land_on_it_instead_of_collapsing(block_steps):
+    t = 0.0
+    for _ in range(31):
+        t += 1 / 31
+    assert t < 1.0  # the case: 31 steps of 1/31 leave a sliver of round-off (< dt_min) to t = 1
+    s = run_scene(dataclasses.replace(WAVE, n_outputs=1), n=16, dt_fixed=1 / 31, write_files=False,
+                  block_steps=block_steps)
+    assert "failed" not in s, s.get("failed")
+    assert s["t_end"] == 1.0
 
 
 def test_a_failing_run_keeps_the_last_good_snapshot(tmp_path, monkeypatch):

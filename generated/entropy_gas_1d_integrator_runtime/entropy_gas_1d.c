@@ -1134,7 +1134,7 @@ static int entropy_gas_1d_steps(const entropy_gas_1d_particles *p, const entropy
     for (; clock->t < t_stop && taken < max_steps; ++taken) {
         size_t worst = 0;
         double dt = clock->dt_fixed > 0.0 ? clock->dt_fixed : entropy_gas_1d_limited_step(p, clock, &worst);
-        if (clock->t + dt > t_stop) dt = t_stop - clock->t; /* land on the output time */
+        dt = l2c_landed_step(clock->t, dt, t_stop, clock->dt_min); /* land on the output time */
         if (!(dt > clock->dt_min) || !isfinite(dt))
             return l2c_fail(error_index, worst, ENTROPY_GAS_1D_ERR_TIMESTEP_COLLAPSE);
         entropy_gas_1d_kick(p, 0.5 * dt);

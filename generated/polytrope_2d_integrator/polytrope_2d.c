@@ -1057,7 +1057,7 @@ static int polytrope_2d_steps(const polytrope_2d_particles *p, const polytrope_2
     for (; clock->t < t_stop && taken < max_steps; ++taken) {
         size_t worst = 0;
         double dt = clock->dt_fixed > 0.0 ? clock->dt_fixed : polytrope_2d_limited_step(p, clock, &worst);
-        if (clock->t + dt > t_stop) dt = t_stop - clock->t; /* land on the output time */
+        dt = l2c_landed_step(clock->t, dt, t_stop, clock->dt_min); /* land on the output time */
         if (!(dt > clock->dt_min) || !isfinite(dt))
             return l2c_fail(error_index, worst, POLYTROPE_2D_ERR_TIMESTEP_COLLAPSE);
         polytrope_2d_kick(p, 0.5 * dt);

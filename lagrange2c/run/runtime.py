@@ -455,6 +455,18 @@ def limited_step(clock, dt: float) -> float:
     return dt
 
 
+LANDING_SLACK = 1e-9  # l2c_runtime.h's L2C_LANDING_SLACK
+
+
+def landed_step(t: float, dt: float, t_stop: float, dt_min: float) -> float:
+    """The step from ``t`` of at most ``dt`` that lands on ``t_stop`` (the C's
+    ``l2c_landed_step``): one that would end past it, or leave less than ``dt_min``
+    (or 1e-9 of itself, the round-off of summing fixed steps) before it, takes what
+    is left, so no sliver below ``dt_min`` remains to collapse the next step."""
+    slack = max(dt_min, LANDING_SLACK * dt)
+    return t_stop - t if t + dt > t_stop - slack else dt
+
+
 class Integrator:
     """A particle state owned by numpy arrays, advanced in time by the C.
 

@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 
 from lagrange2c.errors import EvaluationError
-from lagrange2c.run.runtime import NO_PARTICLE, Integrator, _axes, limited_step
+from lagrange2c.run.runtime import NO_PARTICLE, Integrator, _axes, landed_step, limited_step
 
 TIMESTEP_COLLAPSE = 9  # NAME_ERR_TIMESTEP_COLLAPSE
 LIMITER_RATIO = 4  # a neighbour's step at most this many times an active particle's
@@ -247,7 +247,7 @@ class BlockIntegrator(Integrator):
             big, worst, dt = c.dt_fixed, 0, None
         else:
             big, worst, dt = self._cycle_step()
-        span = t_stop - c.t if c.t + big > t_stop else big  # (land on t_stop, as the C does)
+        span = landed_step(c.t, big, t_stop, c.dt_min)  # (land on t_stop, as the C does)
         # the ticks: 2^max_bins of them span DT; a cycle cut short to land on t_stop keeps
         # (about) that tick and ends after as many, then no power of two: a particle whose
         # criterion allows the whole cycle takes it in one step, the others steps of powers
