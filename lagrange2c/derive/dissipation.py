@@ -67,11 +67,17 @@ def mass_density(spec, side):
     return particle("rho", side) / w
 
 
+def _cullen_dehnen(diss):
+    return diss.switch_alpha_min is not None and diss.switch_kind == "cullen_dehnen"
+
+
 def _reconstructed(diss):
-    """The quantities whose gradients the reconstruction needs (v, u), in that order."""
+    """The quantities whose gradients the reconstruction (or the shear limiter, or
+    Cullen & Dehnen's switch) needs (v, u), in that order."""
     out = []
     if diss.viscosity_alpha is not None and (diss.viscosity_reconstruction != "none"
-                                             or diss.viscosity_shear_limiter != "none"):
+                                             or diss.viscosity_shear_limiter != "none"
+                                             or _cullen_dehnen(diss)):
         out.append("v")
     if diss.conductivity_alpha is not None and diss.conductivity_reconstruction != "none":
         out.append("u")
@@ -113,6 +119,36 @@ def balsara_factor(spec, grad):
     return sp.Abs(div) / (sp.Abs(div) + curl + floor)
 
 
+def _moment_inverse(spec, sums):
+    """C_i, the inverse of sum_j V_j (r_j - r_i) (x) grad W_ij(h_i), its sums appended to
+    ``sums``; with it grad f_i = [sum_j V_j (f_j - f_i) grad W_ij] C_i is exact for a
+    linear f on any particle set.  Also returns V_j and grad_i W_ij by axis."""
+    d = spec.dimension
+    axes = S.axes(d)
+    vol_j = particle("m", "j") / mass_density(spec, "j")
+    dw = sp.diff(kernel_w(spec, particle("h", "i")), R)
+    grad_w = {b: separation(b) * RINV * dw for b in axes}  # grad_i W_ij(h_i), sep = r_i - r_j
+    moment = sp.zeros(d, d)
+    for c, a in enumerate(axes):
+        for k, b in enumerate(axes):
+            acc = sp.Symbol(f"moment_{a}_{b}_sum", real=True)
+            sums.append(Assignment(acc, -vol_j * separation(a) * grad_w[b]))
+            moment[c, k] = acc
+    inverse = moment.inv() if d > 1 else sp.Matrix([[1 / moment[0, 0]]])
+    return inverse, vol_j, grad_w
+
+
+def _linear_gradient(spec, comp, sums, inverse, vol_j, grad_w):
+    """{axis: d<comp>/d<axis> at i}, the linearly exact estimate, its sums appended."""
+    axes = S.axes(spec.dimension)
+    raw = []
+    for b in axes:
+        acc = sp.Symbol(f"grad_{comp}_{b}_sum", real=True)
+        sums.append(Assignment(acc, vol_j * (particle(comp, "j") - particle(comp, "i")) * grad_w[b]))
+        raw.append(acc)
+    return {b: sum(raw[c] * inverse[c, k] for c in range(len(axes))) for k, b in enumerate(axes)}
+
+
 def gradient_pass(spec, diss):
     """Linearly exact gradients of v and u (where reconstructed), or None.
 
@@ -123,31 +159,13 @@ def gradient_pass(spec, diss):
     quantities = _reconstructed(diss)
     if not quantities:
         return None
-    d = spec.dimension
-    axes = S.axes(d)
-    vol_j = particle("m", "j") / mass_density(spec, "j")
-    dw = sp.diff(kernel_w(spec, particle("h", "i")), R)
-    grad_w = {b: separation(b) * RINV * dw for b in axes}  # grad_i W_ij(h_i), sep = r_i - r_j
     sums, after = [], []
-    moment = sp.zeros(d, d)
-    for c, a in enumerate(axes):
-        for k, b in enumerate(axes):
-            acc = sp.Symbol(f"moment_{a}_{b}_sum", real=True)
-            sums.append(Assignment(acc, -vol_j * separation(a) * grad_w[b]))
-            moment[c, k] = acc
-    inverse = moment.inv() if d > 1 else sp.Matrix([[1 / moment[0, 0]]])
+    inverse, vol_j, grad_w = _moment_inverse(spec, sums)
     grad_v = {}
     for q in quantities:
         names = _gradient_names(spec, q)
         for comp in dict.fromkeys(c for c, _ in names):
-            raw = []
-            for b in axes:
-                acc = sp.Symbol(f"grad_{comp}_{b}_sum", real=True)
-                sums.append(Assignment(acc, vol_j * (particle(comp, "j") - particle(comp, "i"))
-                                       * grad_w[b]))
-                raw.append(acc)
-            for k, b in enumerate(axes):
-                value = sum(raw[c] * inverse[c, k] for c in range(d))
+            for b, value in _linear_gradient(spec, comp, sums, inverse, vol_j, grad_w).items():
                 after.append(Assignment(particle(names[comp, b], "i"), value))
                 if q == "v":
                     grad_v[comp, b] = value
@@ -251,9 +269,82 @@ def dissipation_pass(spec, diss, variation_to_pair_form, balance=None):
 
 
 def switch_rate(spec, diss):
-    """Morris & Monaghan (1997): d alpha/dt = -(alpha - alpha_min)/tau + max(-div v, 0)(alpha_max - alpha)."""
+    """Morris & Monaghan (1997): d alpha/dt = -(alpha - alpha_min)/tau + max(-div v, 0)(alpha_max - alpha).
+
+    None for Cullen & Dehnen's switch, whose rate comes from :func:`switch_pass`."""
+    if _cullen_dehnen(diss):
+        return None
     alpha = particle("alpha", "i")
     tau = particle("h", "i") / (diss.switch_decay * particle("sound_speed", "i"))
     div_v = -particle("drho_dt", "i") / particle("rho", "i")
     return (-(alpha - diss.switch_alpha_min) / tau
             + sp.Max(-div_v, 0) * (diss.switch_alpha_max - alpha))
+
+
+#: Cullen & Dehnen's (2010) decay constant l: tau = H / (2 l v_sig), 10 support radii per v_sig
+CULLEN_DEHNEN_DECAY = sp.Rational(1, 20)
+#: the rise to alpha_loc on tau = h / (RISE v_sig): their jump, as a rate the leapfrog kicks
+#: (a step dt <= C h / v_sig with C ~ 0.3 closes ~60 % of the gap; a stable explicit rate)
+CULLEN_DEHNEN_RISE = sp.Integer(2)
+
+
+def cullen_dehnen_rate(spec, diss, grad_v, div_a, r_sign):
+    """d alpha_i/dt of Cullen & Dehnen (2010), as assignments (locals, then dalpha_dt_i) from
+    the velocity gradient grad_v[(comp, axis)], div a_i and R_i = sum_j sign(div v_j) m_j W_ij
+    / sum_j m_j W_ij.
+
+    The shock indicator A = xi max(-D(div v)/Dt, 0), D(div v)/Dt = div a - tr(grad v . grad v),
+    rises before the flow converges (ahead of a shock) and not in a steady convergent flow;
+    xi = |2 (1 - R)^4 div v|^2 / (|2 (1 - R)^4 div v|^2 + tr(S S^T)) (S the traceless shear)
+    limits it in shear.  alpha_loc = alpha_max H^2 A / (H^2 A + c^2) (H the support radius, c
+    the sound speed, as Phantom (Price et al. 2018) takes it: the pair signal speed, with its
+    beta w, would cap alpha_loc at alpha_max / (1 + beta^2) in a linear compression), at
+    least alpha_min; alpha rises to alpha_loc on h / (2 v_sig) and decays to it on
+    H / (2 l v_sig), l = 0.05 (v_sig the largest pair signal speed)."""
+    axes = S.axes(spec.dimension)
+    d = spec.dimension
+    div_v = sum(grad_v["v" + a, a] for a in axes)
+    tr_vv = sum(grad_v["v" + a, b] * grad_v["v" + b, a] for a in axes for b in axes)
+    shear = sum(((grad_v["v" + a, b] + grad_v["v" + b, a]) / 2
+                 - (div_v / d if a == b else 0)) ** 2 for a in axes for b in axes)
+    h, vsig = particle("h", "i"), particle("vsig_max", "i")
+    support = h * spec.kernel.support
+    local = {n: sp.Symbol(f"cd_{n}", real=True) for n in ("div_a", "r_sign", "compress", "indicator",
+                                                           "alpha_loc")}
+    floor = (BALSARA_EPSILON * vsig / h) ** 2  # (keeps xi finite at rest, as Balsara's)
+    tiny = sp.Float(1e-300)
+    xi = local["compress"] / sp.Max(local["compress"] + shear + floor, tiny)
+    a_h2 = support**2 * local["indicator"]
+    alpha = particle("alpha", "i")
+    return [Assignment(local["div_a"], div_a), Assignment(local["r_sign"], r_sign),
+            Assignment(local["compress"], (2 * (1 - local["r_sign"]) ** 4 * div_v) ** 2),
+            Assignment(local["indicator"], xi * sp.Max(tr_vv - local["div_a"], 0)),
+            Assignment(local["alpha_loc"], sp.Max(diss.switch_alpha_max * a_h2
+                                                  / sp.Max(a_h2 + particle("sound_speed", "i") ** 2, tiny),
+                                                  diss.switch_alpha_min)),
+            Assignment(particle("dalpha_dt", "i"),
+                       sp.Max(local["alpha_loc"] - alpha, 0) * CULLEN_DEHNEN_RISE * vsig / h
+                       - sp.Max(alpha - local["alpha_loc"], 0) * 2 * CULLEN_DEHNEN_DECAY * vsig / support)]
+def switch_pass(spec, diss):
+    """Cullen & Dehnen's (2010) switch rate as a pass after the forces (it needs div a_i, from
+    the accelerations of the neighbours, and R_i, from the signs of their div v), or None."""
+    if diss is None or not _cullen_dehnen(diss):
+        return None
+    axes = S.axes(spec.dimension)
+    sums = []
+    inverse, vol_j, grad_w = _moment_inverse(spec, sums)
+    div_a = sum(_linear_gradient(spec, "a" + a, sums, inverse, vol_j, grad_w)[a] for a in axes)
+    names = _gradient_names(spec, "v")
+    grad_v = {key: particle(name, "i") for key, name in names.items()}
+    w_i = kernel_w(spec, particle("h", "i"))
+    div_j = sum(particle(names["v" + a, a], "j") for a in axes)
+    div_i = sum(grad_v["v" + a, a] for a in axes)
+    signed, mass = sp.Symbol("sign_div_v_sum", real=True), sp.Symbol("mass_sum", real=True)
+    sums += [Assignment(signed, particle("m", "j") * sp.sign(div_j) * w_i),
+             Assignment(mass, particle("m", "j") * w_i)]
+    self_w = particle("m", "i") * w_i.xreplace({R: 0})  # (the pair loop skips j = i)
+    r_sign = (signed + sp.sign(div_i) * self_w) / (mass + self_w)
+    return Pass(name="switch_pass",
+                doc="Cullen & Dehnen (2010) switch: d alpha/dt from D(div v)/Dt = div a - tr(grad v^2)",
+                neighbours="gather", skip_self=True, sums=tuple(sums),
+                after=tuple(cullen_dehnen_rate(spec, diss, grad_v, div_a, r_sign)))

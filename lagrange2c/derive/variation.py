@@ -20,7 +20,13 @@ from dataclasses import dataclass, replace
 import sympy as sp
 
 from lagrange2c import budget
-from lagrange2c.derive.dissipation import dissipation_pass, gradient_arrays, gradient_pass, switch_rate
+from lagrange2c.derive.dissipation import (
+    dissipation_pass,
+    gradient_arrays,
+    gradient_pass,
+    switch_pass,
+    switch_rate,
+)
 from lagrange2c.derive.recipe import DiscreteLagrangian, discretise, particle_substitution
 from lagrange2c.errors import NotSupportedError, SpecError
 from lagrange2c.front.kernels import pieces
@@ -441,7 +447,7 @@ def _derive(spec, constrained_h, heat_balance):
             rate = particle("heating", "i") / du_dA if balance is None else \
                 m_i * particle("heating", "i") / balance.capacity
             force_after.append(Assignment(particle(f"d{heat}_dt", "i"), rate))
-        if diss.switch_alpha_min is not None:
+        if diss.switch_alpha_min is not None and switch_rate(spec, diss) is not None:
             force_after.append(Assignment(particle("dalpha_dt", "i"), switch_rate(spec, diss)))
     force_pass = Pass(
         name="force_pass",
@@ -460,7 +466,8 @@ def _derive(spec, constrained_h, heat_balance):
         name=spec.name, dimension=d,
         arrays=_arrays(spec, u is not None, not plain_momentum, adaptive)
         + (balance.arrays if balance is not None else ()),
-        passes=(density_pass, particle_pass) + potential_passes + (force_pass,),
+        passes=(density_pass, particle_pass) + potential_passes + (force_pass,)
+        + tuple(p for p in [switch_pass(spec, diss)] if p is not None),  # (after a: it reads a_j)
         kernel_pieces=tuple(pieces(spec.kernel)), kernel_support=spec.kernel.support,
         adaptive=adaptive, simulation=sim, pair_loop=spec.pair_loop, vector=spec.vector,
         periodic=box.periodic if box else (False,) * d,

@@ -65,7 +65,7 @@ class Dissipation:
     dissipation function that the tool differentiates; conductivity is Price's
     (2008) pair flux of u with v_sig = sqrt(|P_i - P_j|/rho_ij) (or the approach speed);
     the switch is
-    Morris & Monaghan's (1997) per-particle alpha.
+    Morris & Monaghan's (1997) or Cullen & Dehnen's (2010) per-particle alpha.
     """
 
     viscosity_alpha: sp.Rational | None = None
@@ -79,6 +79,9 @@ class Dissipation:
     # |div v| / (|div v| + |curl v| + 1e-4 c/h), ~0 in shear flow, ~1 in a shock
     viscosity_shear_limiter: str = "none"
     switch_alpha_min: sp.Rational | None = None  # None: constant alpha
+    # "morris_monaghan" (1997): alpha rises with -div v; "cullen_dehnen" (2010): with
+    # -d(div v)/dt, to alpha_loc at once, decaying to it on 10 support radii / v_sig
+    switch_kind: str = "morris_monaghan"
     switch_alpha_max: sp.Rational = sp.Integer(1)
     switch_decay: sp.Rational = sp.Rational(1, 10)  # tau = h / (decay * c)
     # coefficients (of DISSIPATION_COEFFICIENTS) read from NAME_parameters at run time

@@ -30,7 +30,7 @@ _TERMS = {
     "switch": {"kind": ("morris_monaghan", None, None), "alpha_min": (0.1, 0, 100),
                "alpha_max": (None, 0, 100)},
 }
-SWITCHES = ("morris_monaghan",)
+SWITCHES = ("morris_monaghan", "cullen_dehnen")
 
 
 def _names():
@@ -138,7 +138,8 @@ def dissipation_from(config, where="[scene.dissipation]"):
           "viscosity_shear_limiter": values.get(("viscosity", "shear_limiter")),
           "conductivity_reconstruction": values.get(("conductivity", "reconstruction")),
           "switch_alpha_min": values.get(("switch", "alpha_min")),
-          "switch_alpha_max": values.get(("switch", "alpha_max"))}
+          "switch_alpha_max": values.get(("switch", "alpha_max")),
+          "switch_kind": values.get(("switch", "kind"))}
     return Dissipation(**{k: v for k, v in kw.items() if v is not None},
                        runtime=_runtime_coefficients(runtime, kw, fail_at("runtime_parameters")))
 
