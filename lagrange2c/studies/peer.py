@@ -41,7 +41,7 @@ COMPARE = {
                          {"tiny": 0.05, "quick": 0.05, "full": 0.1},
                          ("mpm", "psph", "tsph", "magma2"),
                          "rho: mean |rho - exact| over the particles; R_shock: |R - R_exact|/R_exact,"
-                         " R the radius of the largest radially binned density"),
+                         " R the peak radius of the radially binned density (a parabola's vertex)"),
     "sound_wave_1d": Compared(("rho",), {"tiny": [32, 64], "quick": [32, 64, 128],
                                          "full": [32, 64, 128, 256, 512]},
                               {"tiny": None, "quick": None, "full": None}, ("fixed_h",),

@@ -182,7 +182,8 @@ SCHEMES_TEXT = {
     "sedov_2d": "the schemes of PySPH's `sedov` example (fixed dt 1e-4) on our initial glass "
                 "and energy deposit, in the periodic box [-0.5, 0.5)^2 (the example's free "
                 "edges replaced). R_shock is the peak of the radially binned density, binned "
-                "as the scene does (bins of 0.5 / max(20, n/2)), so it moves in steps of a bin.",
+                "as the scene does (bins of 0.5 / max(20, n/2)), located between bins by the "
+                "parabola through the largest bin and its neighbours.",
     "sound_wave_1d": "`fixed_h`: the fixed-h equations we derive for this scene (summation "
                      "density, P = K rho^gamma, symmetric pressure gradient) written as PySPH "
                      "Equations, the same kernel, h and lattice, DKD leapfrog at dt = 0.3 h/c_s.",

@@ -85,12 +85,22 @@ def exact(snap, d):
 
 
 def shock_radius(snap, nbins=None):
-    """Radius of the maximum of the radially binned density."""
+    """Radius of the peak of the radially binned density: the vertex of the parabola through
+    the largest bin and its two neighbours (three-point quadratic interpolation), so that it
+    moves continuously with the shell instead of in steps of a bin (0.025 at the quick
+    report's resolutions, a 10 % error of R at t = 0.05); the largest bin's centre where it
+    has no neighbour on either side."""
     x = np.asarray(snap["x"])
     r = np.sqrt((x**2).sum(axis=1))
     nb = nbins or max(20, int(round(len(x) ** (1 / x.shape[1]))) // 2)
     c, mean = U.radial_bins(r, np.asarray(snap["rho"]), 0.5, nb)
-    return float(c[np.nanargmax(mean)])
+    k = int(np.nanargmax(mean))
+    if k == 0 or k == nb - 1 or not np.isfinite(mean[k - 1:k + 2]).all():
+        return float(c[k])
+    lo, mid, hi = mean[k - 1:k + 2]
+    curvature = lo - 2 * mid + hi  # < 0 or 0 (a flat top): mid is the largest
+    offset = 0.5 * (lo - hi) / curvature if curvature < 0 else 0.0
+    return float(c[k] + np.clip(offset, -0.5, 0.5) * (c[1] - c[0]))
 
 
 def front_radius(snap, d):
