@@ -82,11 +82,21 @@ def test_the_switch_kind_is_checked_and_the_morris_monaghan_switch_stays_the_def
 
 @pytest.mark.slow
 def test_sedov_2d_with_the_cullen_dehnen_switch_converges():
-    """rho L1 falls from n = 16 to 32 at t = 0.05 (the quick report's), and alpha has decayed
-    behind the shock while it stays high at the shell."""
+    """rho L1 falls from n = 16 to 32 at t = 0.05 (the quick report's: 0.181 -> 0.140), and
+    alpha has decayed more inside the blast (expanding gas) than at the shell (measured:
+    interior 0.78 / 0.57, shell 0.91 / 0.75)."""
+    from lagrange2c.simulate.exact import sedov as exact
+
     sc = get("sedov_2d")
     sc = dataclasses.replace(sc, dissipation={"viscosity": {"alpha": 1.0, "beta": 2.0},
                                               "switch": {"kind": "cullen_dehnen", "alpha_min": 0.05}})
-    err = [run_scene(sc, n=n, write_files=False, threads=1, progress=False,
-                     t_end=0.05)["errors"]["rho_l1"] for n in (16, 32)]
+    err = []
+    for n in (16, 32):
+        s = run_scene(sc, n=n, write_files=False, threads=1, progress=False, t_end=0.05)
+        err.append(s["errors"]["rho_l1"])
+        snap = s["_snapshots"][-1]
+        r = np.sqrt((np.asarray(snap["x"]) ** 2).sum(axis=1))
+        R = exact.shock_radius(1.0, 1.0, 0.05, 5 / 3, 2)
+        alpha = np.asarray(snap["alpha"])
+        assert alpha[(r > 0.85 * R) & (r < 1.05 * R)].mean() > alpha[r < 0.6 * R].mean() + 0.1
     assert err[1] < 0.85 * err[0], err
