@@ -126,6 +126,8 @@ def spec_trees():
                                     max_size=2),
         "codegen": tree({"pair_loop": _one_of("gather", "symmetric", "x"),
                          "energy": st.booleans(),
+                         "vector": st.one_of(st.booleans(), values()),
+                         "precision": st.one_of(_one_of("double", "mixed", "single", "half", ""), values()),
                          "runtime_parameters": st.one_of(
                              _one_of("all", "none", ""), st.lists(st.one_of(names, values()), max_size=3),
                              values())}),

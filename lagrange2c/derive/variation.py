@@ -463,6 +463,7 @@ def _derive(spec, constrained_h, heat_balance):
         passes=(density_pass, particle_pass) + potential_passes + (force_pass,),
         kernel_pieces=tuple(pieces(spec.kernel)), kernel_support=spec.kernel.support,
         adaptive=adaptive, simulation=sim, pair_loop=spec.pair_loop, vector=spec.vector,
+        precision=spec.precision,
         periodic=box.periodic if box else (False,) * d,
         box_lower=box.lower if box else (), box_size=box.size if box else (),
         info=(("spec", spec.source), ("spec_sha256", spec.source_sha256),

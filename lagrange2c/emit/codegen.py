@@ -10,7 +10,7 @@ derivatives and loads are collected from the expressions.
 
 from __future__ import annotations
 
-from collections.abc import Collection, Iterable, Iterator, Sequence
+from collections.abc import Callable, Collection, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -21,7 +21,7 @@ import jinja2
 import sympy as sp
 
 from lagrange2c import __version__
-from lagrange2c.emit import cprint, driver, integrator, tiles, vector
+from lagrange2c.emit import cprint, driver, integrator, precision, tiles, vector
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, check_parameter_names, comment_text
 from lagrange2c.emit.ghosts import header_lists
@@ -56,7 +56,7 @@ from lagrange2c.errors import SpecError
 from lagrange2c.fileio import package_data
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Array, Assignment, Equations, Pass
-from lagrange2c.ir.kinds import Neighbours, Side
+from lagrange2c.ir.kinds import Neighbours, Side, precision_refusal
 from lagrange2c.ir.pairs import RINV, SIGN_DX, KernelD2F, KernelDF, KernelF, R
 from lagrange2c.ir.symbols import Q
 from lagrange2c.optimise.fold import fold_constants
@@ -322,7 +322,7 @@ class _PassPrinter:
             self.access(self.arrays[a])
         slot = {a.target: k for k, a in enumerate(ps.sums)}
         # (a particle's sums side by side: one cache line takes all of a pair's updates)
-        to_j = [f"mine[j * {len(ps.sums)} + {slot[a.target]}] += {self.expr(a.expr)};" for a in ps.sums_j]
+        to_j = [(f"mine[j * {len(ps.sums)} + {slot[a.target]}]", a.expr) for a in ps.sums_j]
         start = {a.target.name: self.expr(a.expr) for a in ps.sums_self}  # the j = i terms
         loads_pair, before_pair, _ = self.section(
             ps, [a.expr for a in ps.pair + ps.sums + ps.sums_j + ps.sums_self], defined, cutoff
@@ -365,7 +365,7 @@ class _PassPrinter:
         ps: Pass,
         used: set[sp.Symbol],
         defined: set[sp.Symbol],
-        to_j: Sequence[str] = (),
+        to_j: Sequence[tuple[str, sp.Expr]] = (),
         start: dict[str, str] | None = None,
     ) -> PairFunction:
         """The pair body of pass ``ps`` as one function, called from each of the pass's
@@ -380,10 +380,10 @@ class _PassPrinter:
         local = {a.target for a in ps.pair} | set(j_loads) | {R, RINV, SIGN_DX}
         separation = [sp.Symbol("d" + a, real=True) for a in S.axes(self.eqs.dimension)]
         needs_dx = one_d and (R in reads or RINV in reads or SIGN_DX in reads)
-        double = "const double"
+        double, pair = "const double", f"const {precision.pair_type(self.eqs.precision)}"
         params = [Param("const size_t", "j")] if j_loads or to_j else []
-        params += [Param(double, d.name) for d in separation if d in reads or (needs_dx and d.name == "dx")]
-        params += [Param(double, "r2")] if not one_d and (R in reads or RINV in reads) else []
+        params += [Param(pair, d.name) for d in separation if d in reads or (needs_dx and d.name == "dx")]
+        params += [Param(pair, "r2")] if not one_d and (R in reads or RINV in reads) else []
         params += [
             Param(double, sym.name)
             for sym in sorted(reads - local - set(separation), key=lambda sym: sym.name)
@@ -395,10 +395,26 @@ class _PassPrinter:
             [Reduction(a.target.name, "sum", start.get(a.target.name, "0.0")) for a in ps.sums]
             + [Reduction(a.target.name, "max") for a in ps.maxima]
         )
-        params += [Param("double *const", r.name, reduction=True) for r in reductions]
-        return PairFunction(
-            name, tuple(params), tuple(self.pair_lines(ps, reads, defined, j_loads) + list(to_j)), reductions
-        )
+        sums = precision.sum_type(self.eqs.precision)
+        params += [Param(f"{sums} *const", r.name, reduction=True) for r in reductions]
+        wide = frozenset(p.name for p in params if p.ctype == double) | {sym.name for sym in j_loads}
+        with self.pair_printing(wide):
+            lines = self.pair_lines(ps, reads, defined, j_loads)
+            lines += [f"{target} += {self.expr(e)};" for target, e in to_j]  # (pair-once: j's share)
+        return PairFunction(name, tuple(params), tuple(lines), reductions)
+
+    @contextmanager
+    def pair_printing(self, wide: frozenset[str]) -> Iterator[None]:
+        """Print a pair's expressions in its precision (emit.precision; ``wide``: the
+        names that hold doubles)."""
+        if not precision.narrowed(self.eqs.precision):
+            yield
+            return
+        saved, self.printer = self.printer, precision.FloatPrinter(self.eqs.name, wide)
+        try:
+            yield
+        finally:
+            self.printer = saved
 
     def candidate_loop(
         self, ps: Pass, fn: PairFunction, cut: _Cutoff, pair_once: bool = False
@@ -430,18 +446,20 @@ class _PassPrinter:
         """The lines of a pair function (accumulators are its pointer parameters)."""
         pair: list[str] = []
         one_d = self.eqs.dimension == 1
+        t, f = precision.pair_type(self.eqs.precision), "f" if precision.narrowed(self.eqs.precision) else ""
+        zero, one = (precision.literal(v, self.eqs.precision) for v in ("0.0", "1.0"))
         if R in reads or RINV in reads:
-            pair.append("const double r = fabs(dx);" if one_d else "const double r = sqrt(r2);")
+            pair.append(f"const {t} r = fabs{f}(dx);" if one_d else f"const {t} r = sqrt{f}(r2);")
         if RINV in reads:
-            pair.append("const double rinv = r > 0.0 ? 1.0 / r : 0.0;")
+            pair.append(f"const {t} rinv = r > {zero} ? {one} / r : {zero};")
         if SIGN_DX in reads:
-            pair.append("const double sign_dx = (double)((dx > 0.0) - (dx < 0.0));")
+            pair.append(f"const {t} sign_dx = ({t})((dx > {zero}) - (dx < {zero}));")
         pair += [cprint.load(node).text for node in self.loads(j_loads, "j", defined)]
-        pair += [f"const double {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
+        pair += [f"const {t} {a.target.name} = {self.expr(a.expr)};" for a in ps.pair]
         pair += [f"*{a.target.name} += {self.expr(a.expr)};" for a in ps.sums]
         for a in ps.maxima:
             pair += [
-                f"const double {a.target.name}_pair = {self.expr(a.expr)};",
+                f"const {t} {a.target.name}_pair = {self.expr(a.expr)};",
                 f"if ({a.target.name}_pair > *{a.target.name}) *{a.target.name} = {a.target.name}_pair;",
             ]
         return pair
@@ -675,9 +693,26 @@ class _PassPrinter:
 
 
 def _kernel_functions(eqs: Equations, printer: SPHCodePrinter) -> list[dict[str, Any]]:
+    """The kernel's functions in double, and in float32 for the pairs of a precision build."""
+    if not precision.narrowed(eqs.precision):
+        return _kernel_variant(eqs, printer, "double", lambda ps: ps.pair + ps.sums + _per_particle(ps))
+    # (each in the type of the code that calls it: clang warns of an unused static inline)
+    return _kernel_variant(eqs, printer, "double", _per_particle) + _kernel_variant(
+        eqs, precision.FloatPrinter(eqs.name), "float", lambda ps: ps.pair + ps.sums + ps.sums_j + ps.maxima
+    )
+
+
+def _per_particle(ps: Pass) -> tuple[Assignment, ...]:
+    return ps.before + ps.after + ps.sums_self + (ps.iterate.inside if ps.iterate else ())
+
+
+def _kernel_variant(
+    eqs: Equations, printer: SPHCodePrinter, ctype: str, where: Callable[[Pass], Sequence[Assignment]]
+) -> list[dict[str, Any]]:
+    tag = "" if ctype == "double" else "_float"
     used: set[type] = set()
     for ps in eqs.passes:
-        for a in ps.before + ps.pair + ps.sums + ps.after + (ps.iterate.inside if ps.iterate else ()):
+        for a in where(ps):
             used |= {type(f) for f in a.expr.atoms(KernelF, KernelDF, KernelD2F)}
     out = []
     for cls, suffix, order in ((KernelF, "f", 0), (KernelDF, "dfdq", 1), (KernelD2F, "d2fdq2", 2)):
@@ -695,9 +730,10 @@ def _kernel_functions(eqs: Equations, printer: SPHCodePrinter) -> list[dict[str,
             temps, (body,) = sp.cse(fold_constants(e), symbols=names)
             bases, (body,) = power_bases_to_temporaries([body], names)
             temps += bases
-            lines = [f"const double {t} = {printer.doprint(e)};" for t, e in temps]
-            pieces.append((_c_double(bound), lines, printer.doprint(body)))
-        out.append(dict(suffix=suffix, pieces=pieces))
+            lines = [f"const {ctype} {t} = {printer.doprint(e)};" for t, e in temps]
+            bound_c = precision.literal(_c_double(bound), "mixed" if tag else "double")
+            pieces.append((bound_c, lines, printer.doprint(body)))
+        out.append(dict(suffix=suffix + tag, pieces=pieces, real=ctype, zero="0.0F" if tag else "0.0"))
     return out
 
 
@@ -1003,6 +1039,9 @@ def emit(eqs: Equations) -> EmittedSource:
     check_model_name(eqs.name, spec)
     check_field_names(eqs, _symbol_names(eqs), spec)
     check_parameter_names(eqs, spec)
+    why = precision_refusal(eqs.precision, eqs.adaptive, eqs.vector)  # (a spec built in Python, too)
+    if why:
+        raise SpecError(why, file=spec, key="[codegen] precision")
     env = environment()
     try:
         ctx = render_context(eqs)

@@ -25,6 +25,9 @@ MAX_EXPANDED_POWER = 8
 class SPHCodePrinter(C99CodePrinter):
     """Prints one model's expressions; ``prefix`` names its kernel functions."""
 
+    #: the spellings of the type this printer computes in (emit.precision: float32's)
+    ONE, SQRT, KERNEL = "1.0", "sqrt", ""
+
     def __init__(self, prefix: str, settings: dict[str, Any] | None = None) -> None:
         super().__init__(settings or {})
         self.prefix = prefix
@@ -46,13 +49,13 @@ class SPHCodePrinter(C99CodePrinter):
         return alias if alias is not None else super()._print_Symbol(expr)
 
     def _print_KernelF(self, expr: sp.Expr) -> str:
-        return f"{self.prefix}_kernel_f({self._print(expr.args[0])})"
+        return f"{self.prefix}_kernel_f{self.KERNEL}({self._print(expr.args[0])})"
 
     def _print_KernelDF(self, expr: sp.Expr) -> str:
-        return f"{self.prefix}_kernel_dfdq({self._print(expr.args[0])})"
+        return f"{self.prefix}_kernel_dfdq{self.KERNEL}({self._print(expr.args[0])})"
 
     def _print_KernelD2F(self, expr: sp.Expr) -> str:
-        return f"{self.prefix}_kernel_d2fdq2({self._print(expr.args[0])})"
+        return f"{self.prefix}_kernel_d2fdq2{self.KERNEL}({self._print(expr.args[0])})"
 
     def _print_Integer(self, expr: sp.Integer) -> str:
         # beyond 2^53 an integer is not exact in a double anyway, and beyond
@@ -90,9 +93,9 @@ class SPHCodePrinter(C99CodePrinter):
         if exp.is_Integer and 1 < abs(exp) <= MAX_EXPANDED_POWER:
             b = self.parenthesize(base, prec)
             chain = "*".join([b] * int(abs(exp)))
-            return f"({chain})" if exp > 0 else f"(1.0/({chain}))"
+            return f"({chain})" if exp > 0 else f"({self.ONE}/({chain}))"
         if exp == sp.Rational(-1, 2):
-            return f"(1.0/sqrt({self._print(base)}))"
+            return f"({self.ONE}/{self.SQRT}({self._print(base)}))"
         if exp.is_Rational and exp.q == 2 and abs(exp.p) <= 2 * MAX_EXPANDED_POWER + 1 and abs(exp) > 1:
             # x**(5/2) = x*x*sqrt(x): one sqrt instead of a pow
             whole = sp.Pow(base, sp.Integer(int(abs(exp)) * (1 if exp > 0 else -1)), evaluate=False)

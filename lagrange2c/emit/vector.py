@@ -27,6 +27,7 @@ from typing import Sequence, cast
 from lagrange2c.emit import cprint
 from lagrange2c.emit.loopir import (
     CONTINUE,
+    Accumulators,
     Block,
     CandidateLoop,
     For,
@@ -73,11 +74,23 @@ def _mask(conds: Sequence[str]) -> str:
     return " | ".join(f"({c})" for c in conds) or "0"  # (|, not ||: no branch)
 
 
+def _ctype(fn: PairFunction, name: str) -> str:
+    """The C type of the pair function's parameter ``name`` (or of its pointee), as
+    codegen chose it for the precision (emit/precision.py): what the loop declares."""
+    ctype = next(p.ctype for p in fn.params if p.name == name)
+    return " ".join(w for w in ctype.replace("*", " ").split() if w != "const")
+
+
+def _sum_type(fn: PairFunction) -> str:
+    return _ctype(fn, fn.reductions[0].name) if fn.reductions else "double"
+
+
 def _accumulated(fn: PairFunction, args: Sequence[str], out: str | None) -> list[Node]:
     """A call of the pair function adding into fresh per-pair locals, then their
     values added to the accumulators (nothing while the C condition ``out`` holds)."""
     local = [
-        Stmt(f"double {r.name}{SUFFIX} = {'0.0' if r.op == 'sum' else '-HUGE_VAL'};") for r in fn.reductions
+        Stmt(f"{_ctype(fn, r.name)} {r.name}{SUFFIX} = {'0.0' if r.op == 'sum' else '-HUGE_VAL'};")
+        for r in fn.reductions
     ]
     call = [f"&{p.name}{SUFFIX}" if p.reduction else a for p, a in zip(fn.params, args)]
     nodes: list[Node] = [*local, Stmt("\n".join(cprint.wrapped(f"{fn.name}(", call, ");")))]
@@ -88,7 +101,7 @@ def _accumulated(fn: PairFunction, args: Sequence[str], out: str | None) -> list
             nodes.append(Stmt(f"{r.name} += {value};"))
         else:  # (the form gcc recognises as a max reduction; clang 14 does not vectorise it)
             nodes += [
-                Stmt(f"const double {r.name}_in = {value};"),
+                Stmt(f"const {_ctype(fn, r.name)} {r.name}_in = {value};"),
                 Stmt(f"{r.name} = {r.name}_in > {r.name} ? {r.name}_in : {r.name};"),
             ]
     return nodes
@@ -133,11 +146,14 @@ class _Buffer:
 
     def flush(self) -> list[Node]:
         body: list[Node] = [Stmt("const size_t j_k = held_j[kh];")]
-        for a in self.axes:
+        names = {p.name for p in self.fn.params}
+        for a in self.axes:  # (formed in double, narrowed by the declaration in a float build)
             value = f"held_d{a}[kh]" if a in self.kept else f"{a}_i - p_{a}[j_k]"
-            body.append(Stmt(f"const double d{a}_k = {value};"))
-        if "r2" in {p.name for p in self.fn.params}:
-            body.append(Stmt(f"const double r2_k = {' + '.join(f'd{a}_k * d{a}_k' for a in self.g.axes)};"))
+            ctype = _ctype(self.fn, f"d{a}") if f"d{a}" in names else "double"
+            body.append(Stmt(f"const {ctype} d{a}_k = {value};"))
+        if "r2" in names:
+            r2 = " + ".join(f"d{a}_k * d{a}_k" for a in self.g.axes)
+            body.append(Stmt(f"const {_ctype(self.fn, 'r2')} r2_k = {r2};"))
         local = {"j", "r2", *(f"d{a}" for a in self.g.axes)}
         args = [f"{p.name}_k" if p.name in local else p.name for p in self.fn.params]
         body += _accumulated(self.fn, args, None)
@@ -244,8 +260,13 @@ def _statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statement, ...
     """The statements with each candidate loop replaced by its vector C nodes (which
     cprint.statements passes through as they are)."""
     out: list[Statement] = []
+    single = {r.name for n in nodes if isinstance(n, CandidateLoop) and _sum_type(n.body.function) == "float"
+              for r in n.body.function.reductions}
     for n in nodes:
-        if isinstance(n, CandidateLoop):
+        if isinstance(n, Accumulators) and single.issuperset(r.name for r in n.reductions):
+            # (precision = "single": the sums over pairs in float32 too)
+            out += [Stmt(f"float {r.name} = {r.init};") for r in n.reductions]
+        elif isinstance(n, CandidateLoop):
             out += cast(list[Statement], candidate_loop(n, g))  # (no Directive among them)
         elif isinstance(n, NewtonIteration):
             out.append(replace(n, body=_statements(n.body, g)))

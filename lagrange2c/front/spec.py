@@ -21,13 +21,13 @@ from lagrange2c.errors import NotSupportedError, SpecError
 from lagrange2c.front.exprparse import FUNCTIONS, exact_number, parse_expression, substitute
 from lagrange2c.front.kernels import make_kernel
 from lagrange2c.ir import symbols
-from lagrange2c.ir.kinds import PAIR_LOOPS, SMOOTHING_MODES
+from lagrange2c.ir.kinds import PAIR_LOOPS, PRECISIONS, SMOOTHING_MODES, precision_refusal
 from lagrange2c.ir.model import Box, ModelSpec, PairPotential, Smoothing
 
 _KEYS = {
     None: ("name", "dimension", "lagrangian", "parameters", "kernel", "smoothing",
            "particles", "box", "pair_potentials", "codegen", "continuum", "outputs"),
-    "codegen": ("pair_loop", "energy", "runtime_parameters", "vector"),
+    "codegen": ("pair_loop", "energy", "runtime_parameters", "vector", "precision"),
     "outputs": ("sensitivities",),
     "pair_potentials": ("name", "potential", "range"),
     "lagrangian": ("density", "definitions", "weight"),
@@ -281,6 +281,7 @@ def _load(text, source, sha):
                      energy_output=_energy_output(ld, ld.table(doc, "codegen")),
                      # (default: where benchmarks/bench_simd.py measures it faster, 3D)
                      vector=_flag(ld, ld.table(doc, "codegen"), "vector", dimension == 3),
+                     precision=_precision(ld, doc, dimension == 3),
                      source=source, source_sha256=sha, weight=weight,
                      runtime_parameters=_runtime_parameters(ld, ld.table(doc, "codegen"), parameters,
                                                             taken, fields),
@@ -354,10 +355,26 @@ def _check_expansion(ld, formulas, parameters):
 
 
 def _pair_loop(ld, t):
-    value = t.get("pair_loop", "gather")
-    if value not in PAIR_LOOPS:
-        raise ld.error(f"must be one of {', '.join(map(repr, PAIR_LOOPS))}, got {value!r}"[:120],
-                       key="[codegen] pair_loop")
+    return _choice(ld, t, "pair_loop", PAIR_LOOPS)
+
+
+def _precision(ld, doc, vector_default):
+    """[codegen] precision (docs/precision.md), refused where float32 cannot hold its bound."""
+    t = ld.table(doc, "codegen")
+    value = _choice(ld, t, "precision", PRECISIONS)
+    adaptive = ld.table(doc, "smoothing").get("mode") == "adaptive"
+    why = precision_refusal(value, adaptive, _flag(ld, t, "vector", vector_default))
+    if why:
+        raise ld.error(why, key="[codegen] precision")
+    return value
+
+
+def _choice(ld, t, key, allowed):
+    """A key of [codegen] with one of the names ``allowed`` (the first: the default)."""
+    value = t.get(key, allowed[0])
+    if not isinstance(value, str) or value not in allowed:
+        raise ld.error(f"must be one of {', '.join(map(repr, allowed))}, got {value!r}"[:120],
+                       key=f"[codegen] {key}")
     return value
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from lagrange2c.ir.kinds import ArrayRole, Neighbours, PairLoop
+from lagrange2c.ir.kinds import ArrayRole, Neighbours, PairLoop, Precision
 from lagrange2c.ir.model import Simulation
 
 
@@ -94,6 +94,7 @@ class Equations:
     adaptive: bool = False  # h is solved with rho (role "inout")
     pair_loop: PairLoop = "gather"  # ModelSpec.pair_loop
     vector: bool = True  # ModelSpec.vector
+    precision: Precision = "double"  # ModelSpec.precision
     simulation: Simulation | None = None  # emit the time integrator for a scene
     periodic: tuple[bool, ...] = ()
     box_lower: tuple[float, ...] = ()

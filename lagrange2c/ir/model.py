@@ -20,7 +20,7 @@ from dataclasses import dataclass, field, replace
 
 import sympy as sp
 
-from lagrange2c.ir.kinds import PairLoop, SmoothingMode
+from lagrange2c.ir.kinds import PairLoop, Precision, SmoothingMode
 
 
 @dataclass(frozen=True)
@@ -128,6 +128,8 @@ class ModelSpec:
     # [codegen] vector: the innermost pair loops branch-free, for the compiler's SIMD
     # vectoriser (false: the scalar loops, kept for comparison and for hosts)
     vector: bool = True
+    # [codegen] precision: the pair loops' arithmetic (docs/precision.md)
+    precision: Precision = "double"
     simulation: Simulation | None = None  # set by a scene: emit the time integrator
     source: str = "<string>"  # file name shown in the generated header
     source_sha256: str = ""

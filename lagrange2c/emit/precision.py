@@ -1,0 +1,121 @@
+"""``[codegen] precision``: the pair arithmetic in float32 (docs/precision.md).
+
+* "double" (the default): everything in double; the C is what it always was.
+* "mixed": each pair's contribution in float32, the sums over pairs in double.
+* "single": the pair's contribution and the sums over pairs in float32.
+
+What stays double in both: the particles struct (the ABI: hosts and the Python side
+are unchanged), the copies in cell order, everything per particle (loads of i, the
+finish after the sums, the integrator), and every *difference* a pair forms of two
+double values.  The separation dx = x_i - x_j is formed in double and then narrowed
+(no origin, cell-relative or global, can lose digits of it: SWIFT's reason to subtract
+the cell centre), and so is every difference of a field between i and j that the pair
+expressions hold (v_i - v_j: a bulk flow does not cost the velocity differences their
+digits; Galilean invariance is kept to float32's 6e-8 of the difference).  Everything
+else a pair reads is narrowed where it is used (``(float)m_j``).
+
+What float32 cannot hold is refused: at spec load (front/spec.py) adaptive h (its
+Newton iteration converges h to 1e-10 on sums float32 holds to 6e-8) and "single"
+without ``vector = true`` (the scalar loops add into double sums by pointer); at run
+time (lagrange2c.run) a state whose values leave the range where float32 keeps its 24
+bits (:func:`state_problem`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import sympy as sp
+from sympy.codegen.ast import float32, real
+
+from lagrange2c.emit.printer import SPHCodePrinter
+from lagrange2c.errors import SpecError
+from lagrange2c.ir.kinds import Precision
+
+#: the largest float32
+FLT_MAX = 3.4028234663852886e38
+
+
+def narrowed(precision: Precision) -> bool:
+    """Whether a pair's arithmetic is float32."""
+    return precision != "double"
+
+
+def pair_type(precision: Precision) -> str:
+    """The C type of a pair's arithmetic."""
+    return "float" if narrowed(precision) else "double"
+
+
+def sum_type(precision: Precision) -> str:
+    """The C type of the sums over pairs (the pass's accumulators)."""
+    return "float" if precision == "single" else "double"
+
+
+def literal(value: str, precision: Precision) -> str:
+    """A double literal of the generated C (``2.0``, ``0.0``) in the pair's type."""
+    return value + "F" if narrowed(precision) and value[-1].isdigit() else value
+
+
+class FloatPrinter(SPHCodePrinter):
+    """Prints a pair's expressions in float32: ``sqrtf``, ``2.0F/5.0F``, the kernel's
+    float versions (``NAME_kernel_f_float``).  ``wide``: the names that hold doubles
+    (particle i's values, the loads at j, run-time parameters): each is narrowed
+    where it is used, and a difference of two of them (``vx_i - vx_j``) is formed in
+    double first (one rounding of the difference, not of each term)."""
+
+    ONE, SQRT, KERNEL = "1.0F", "sqrtf", "_float"
+
+    def __init__(self, prefix: str, wide: frozenset[str] = frozenset()) -> None:
+        super().__init__(prefix, {"type_aliases": {real: float32}})
+        self.wide = wide
+
+    def _wide(self, e: sp.Expr) -> bool:
+        return isinstance(e, sp.Symbol) and (self.aliases.get(e) or e.name) in self.wide
+
+    def _print_Symbol(self, expr: sp.Symbol) -> str:
+        name = super()._print_Symbol(expr)
+        return f"((float){name})" if self._wide(expr) else name
+
+    def _print_Add(self, expr: sp.Add, order: Any = None) -> str:
+        terms = expr.as_ordered_terms()
+        if len(terms) == 2 and self._wide(terms[0]):
+            neg = -terms[1]
+            if self._wide(neg):
+                a, b = (SPHCodePrinter._print_Symbol(self, s) for s in (terms[0], neg))
+                return f"((float)({a} - {b}))"
+        return super()._print_Add(expr, order)
+
+    def _print_Float(self, expr: sp.Float) -> str:
+        if not abs(float(expr)) <= FLT_MAX:  # (the literal would be inf in float32)
+            raise SpecError(
+                f"a constant of the model ({sp.sstr(expr)[:40]}) is beyond float32's range"
+                ': use [codegen] precision = "double", or parameters of smaller magnitude'
+            )
+        return super()._print_Float(expr)
+
+
+# ----------------------------------------------------------------- run time
+#: the magnitudes where float32 keeps 24 bits through a pair's products of a few
+#: factors: 2^-40 .. 2^40 for every value a pair narrows, and for h (r2 = dx*dx ~ h^2)
+SAFE_MIN, SAFE_MAX = 2.0**-40, 2.0**40
+
+
+def state_problem(arrays: dict[str, Any]) -> str | None:
+    """Why a float32 evaluation of this state would not hold its documented bound
+    (None: it holds).  ``arrays``: the state's per-particle inputs by name, positions
+    excepted (their differences are formed in double)."""
+    for name, values in arrays.items():
+        v = np.abs(np.asarray(values, dtype=float))
+        nonzero = v[v > 0.0]
+        if not nonzero.size:
+            continue
+        lo, hi = float(nonzero.min()), float(nonzero.max())
+        if lo < SAFE_MIN or hi > SAFE_MAX:
+            bad = lo if lo < SAFE_MIN else hi
+            return (
+                f"{name} has a value of magnitude {bad:.3g}, outside float32's safe range "
+                f"[{SAFE_MIN:.3g}, {SAFE_MAX:.3g}] (docs/precision.md): rescale the units, or build "
+                'with precision = "double"'
+            )
+    return None
