@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import shutil
 import subprocess
+from functools import cached_property
 
 import numpy as np
 import pytest
@@ -17,32 +18,55 @@ from conftest import ROOT
 from lagrange2c.api import Model
 from lagrange2c.errors import SpecError
 from lagrange2c.front.spec import loads_spec
+from lagrange2c.run import modelcache
+from lagrange2c.run.precision import PrecisionError, check_state, state_problem
 from lagrange2c.run.runtime import particle_state
 from lagrange2c.verify.check import random_state
 
+pytestmark = pytest.mark.xdist_group("test_precision")  # one worker derives each double model once
+
 COMPILERS = [c for c in ("gcc", "clang") if shutil.which(c)]
-#: the golden models a float32 build supports (the others are adaptive h: refused)
-SUPPORTED = ["polytrope_1d", "polytrope_2d", "polytrope_3d", "pair_once_polytrope_3d",
-             "gravity_column_2d", "pressure_entropy_2d", "rotating_frame_2d"]
+#: the golden models a float32 build supports (the others are adaptive h: refused); the
+#: default run checks the 3D vector loops of polytrope_3d, the slow run every one
+FAST = ["polytrope_3d"]
+SUPPORTED = FAST + ["pair_once_polytrope_3d", "polytrope_1d", "polytrope_2d", "gravity_column_2d",
+                    "pressure_entropy_2d", "rotating_frame_2d"]
+CASES = [m if m in FAST else pytest.param(m, marks=pytest.mark.slow) for m in SUPPORTED]
 ADAPTIVE = ["adaptive_polytrope_3d", "entropy_gas_1d", "periodic_polytrope_2d", "self_gravitating_blob_3d"]
 #: docs/precision.md: every output of a mixed build within this of the double build,
 #: norm-wise (max |mixed - double| / max |double| per output)
 BOUND = 1e-5
+_DOUBLE: dict[str, Model] = {}
 
 
-def spec_of(stem: str, precision: str = "double"):
-    spec = loads_spec((ROOT / "examples" / f"{stem}.toml").read_text(), source=f"{stem}.toml")
-    vector = spec.vector or precision == "single"  # ("single" needs the vector loops)
-    return dataclasses.replace(spec, precision=precision, vector=vector)
+def double_model(stem: str) -> Model:
+    """The double build of a golden model (derived once per module)."""
+    if stem not in _DOUBLE:
+        _DOUBLE[stem] = Model(loads_spec((ROOT / "examples" / f"{stem}.toml").read_text(),
+                                         source=f"{stem}.toml"))
+    return _DOUBLE[stem]
+
+
+class AtPrecision(Model):
+    """A golden model at another precision: the double model's derivation (the
+    equations do not depend on the precision), emitted at this one."""
+
+    def __init__(self, stem: str, precision: str) -> None:
+        self.base = double_model(stem)
+        vector = self.base.spec.vector or precision == "single"  # ("single" needs the vector loops)
+        super().__init__(dataclasses.replace(self.base.spec, precision=precision, vector=vector))
+
+    @cached_property
+    def equations(self):
+        return dataclasses.replace(self.base.equations, precision=self.spec.precision, vector=self.spec.vector)
 
 
 def norm_error(got: dict, ref: dict) -> tuple[float, str]:
     out = (0.0, "")
     for name, r in ref.items():
-        assert np.all(np.isfinite(got[name])), name
         scale = float(np.max(np.abs(r)))
         err = float(np.max(np.abs(got[name] - r))) / scale if scale > 0 else float(np.max(np.abs(got[name])))
-        out = max(out, (err, name))
+        out = max(out, (err if np.all(np.isfinite(got[name])) else np.inf, name))
     return out
 
 
@@ -52,9 +76,9 @@ def _state(model: Model, n: int, seed: int = 3, mass_scale: float = 1.0) -> dict
                           st["fields"] or None)
 
 
-@pytest.mark.parametrize("stem", SUPPORTED)
+@pytest.mark.parametrize("stem", CASES)
 def test_a_mixed_build_is_within_the_documented_bound_of_the_double_build(stem):
-    double, mixed = Model(spec_of(stem)), Model(spec_of(stem, "mixed"))
+    double, mixed = double_model(stem), AtPrecision(stem, "mixed")
     assert "sqrtf(" in mixed.source.source or "fabsf(" in mixed.source.source
     cols = _state(double, 300)
     err, where = norm_error(mixed.compiled.evaluate_columns(cols), double.compiled.evaluate_columns(cols))
@@ -62,37 +86,72 @@ def test_a_mixed_build_is_within_the_documented_bound_of_the_double_build(stem):
     assert err > 0.0, "the mixed build computed in double"  # (it is float32, not a copy of double)
 
 
+def test_a_state_float32_cannot_hold_is_refused_and_would_break_the_bound(monkeypatch):
+    """Masses of 2^-140 are subnormal in float32 (a few bits left): the double build
+    evaluates them, the mixed build refuses them (PrecisionError, naming m); with the
+    refusal bypassed, its result is far outside the bound (the negative control)."""
+    double, mixed = double_model("polytrope_3d"), AtPrecision("polytrope_3d", "mixed")
+    cols = _state(double, 300, mass_scale=2.0**-140)
+    ref = double.compiled.evaluate_columns(cols)
+    with pytest.raises(PrecisionError, match=r"^polytrope_3d\.toml: m has a value of magnitude"):
+        mixed.compiled.evaluate_columns(cols)
+    monkeypatch.setattr(mixed.compiled, "check_precision", lambda cols: None)
+    err, where = norm_error(mixed.compiled.evaluate_columns(cols), ref)
+    assert err > 100 * BOUND, f"{err:.2e} at {where}"
+
+
+def test_the_window_is_checked_on_every_input_but_the_positions():
+    assert state_problem({"h": np.array([0.1, 2.0**-21])}).startswith("h has a value of magnitude")
+    assert state_problem({"vx": np.array([0.0, 2.0**21])}).startswith("vx has")
+    assert state_problem({"vx": np.zeros(3), "m": np.array([2.0**-20, 2.0**20])}) is None
+    check_state("double", {"m": np.array([1e-300])}, ["m"])  # (a double build takes anything)
+    with pytest.raises(PrecisionError):
+        check_state("single", {"m": np.array([1e-300])}, ["m"])
+
+
+def test_a_cached_float32_model_keeps_its_precision(tmp_path, monkeypatch):
+    """A warm run loads the interface from the model cache: it must still refuse."""
+    monkeypatch.setenv("LAGRANGE2C_CACHE_DIR", str(tmp_path))
+    mixed = AtPrecision("polytrope_1d", "mixed")
+    iface = modelcache.interface_of(mixed.equations)
+    assert iface.precision == "mixed"
+    em = modelcache.EmittedModel(mixed.source.files(), mixed.source.cdef, "polytrope_1d.c", iface)
+    assert modelcache.store("k" * 64, em)
+    assert modelcache.load("k" * 64, "polytrope_1d").interface.precision == "mixed"
+
+
 @pytest.mark.parametrize("cc", COMPILERS)
 @pytest.mark.parametrize("precision", ["mixed", "single"])
-def test_float_builds_compile_warning_free_under_strict_c99(precision, cc, tmp_path):
-    """gcc and clang, -fopenmp (the omp simd loops), every supported golden model."""
-    for stem in SUPPORTED:
-        model = Model(spec_of(stem, precision))
-        model.write_c(tmp_path / stem)
-        flags = ["-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-O1", "-fopenmp", "-c"]
-        proc = subprocess.run([cc, *flags, f"{model.name}.c", "-o", "model.o"], cwd=tmp_path / stem,
-                              capture_output=True, text=True)
-        assert proc.returncode == 0, f"{stem}: {proc.stderr}"
+@pytest.mark.parametrize("stem", CASES)
+def test_float_builds_compile_warning_free_under_strict_c99(stem, precision, cc, tmp_path):
+    """gcc and clang, with -fopenmp (the omp simd loops)."""
+    model = AtPrecision(stem, precision)
+    model.write_c(tmp_path)
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-O1", "-fopenmp", "-c"]
+    proc = subprocess.run([cc, *flags, f"{model.name}.c", "-o", "model.o"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
 
 
 @pytest.mark.parametrize("stem", ADAPTIVE)
-def test_adaptive_h_is_refused_in_float32(stem):
+def test_adaptive_h_is_refused_in_float32_at_spec_load(stem):
     text = (ROOT / "examples" / f"{stem}.toml").read_text()
+    assert "[codegen]" not in text
+    with pytest.raises(SpecError, match=r"\[codegen\] precision: .mixed. is not supported with adaptive h"):
+        loads_spec(text + '\n[codegen]\nprecision = "mixed"\n')
+
+
+def test_adaptive_h_is_refused_in_float32_at_emit_for_a_spec_built_in_python():
+    spec = loads_spec((ROOT / "examples" / "entropy_gas_1d.toml").read_text())
     with pytest.raises(SpecError, match="adaptive h"):
-        loads_spec(text + '\n[codegen]\nprecision = "mixed"\n' if "[codegen]" not in text
-                   else text.replace("[codegen]", '[codegen]\nprecision = "mixed"'))
-    with pytest.raises(SpecError, match="adaptive h"):  # (a spec changed in Python: refused at emit)
-        Model(spec_of(stem, "mixed")).source
+        Model(dataclasses.replace(spec, precision="single", vector=True)).source
 
 
-@pytest.mark.parametrize("value, problem", [("half", "must be one of"), ("", "must be one of"),
-                                            (1, "must be one of")])
-def test_a_bad_precision_is_one_line_naming_the_key(value, problem):
+@pytest.mark.parametrize("value", ['"half"', '""', "1", "true", '["mixed"]'])
+def test_a_bad_precision_is_one_line_naming_the_key(value):
     text = (ROOT / "examples" / "polytrope_3d.toml").read_text()
-    bad = f"precision = {value!r}" if isinstance(value, str) else f"precision = {value}"
-    with pytest.raises(SpecError, match=problem) as e:
-        loads_spec(text.replace("[codegen]", f"[codegen]\n{bad}".replace("'", '"'))
-                   if "[codegen]" in text else text + f"\n[codegen]\n{bad}".replace("'", '"'))
+    with pytest.raises(SpecError, match="must be one of 'double', 'mixed', 'single'") as e:
+        loads_spec(text + f"\n[codegen]\nprecision = {value}\n")
     assert "[codegen] precision" in str(e.value) and "\n" not in str(e.value)
 
 
@@ -105,6 +164,6 @@ def test_single_without_the_vector_loops_is_refused():
 
 
 def test_the_default_is_double_and_prints_no_float():
-    model = Model(spec_of("polytrope_3d"))
+    model = double_model("polytrope_3d")
     assert model.spec.precision == "double"
     assert "float" not in model.source.source and "sqrtf" not in model.source.source

@@ -18,14 +18,13 @@ What float32 cannot hold is refused: at spec load (front/spec.py) adaptive h (it
 Newton iteration converges h to 1e-10 on sums float32 holds to 6e-8) and "single"
 without ``vector = true`` (the scalar loops add into double sums by pointer); at run
 time (lagrange2c.run) a state whose values leave the range where float32 keeps its 24
-bits (:func:`state_problem`).
+bits (lagrange2c/run/precision.py).
 """
 
 from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import sympy as sp
 from sympy.codegen.ast import float32, real
 
@@ -93,29 +92,3 @@ class FloatPrinter(SPHCodePrinter):
                 ': use [codegen] precision = "double", or parameters of smaller magnitude'
             )
         return super()._print_Float(expr)
-
-
-# ----------------------------------------------------------------- run time
-#: the magnitudes where float32 keeps 24 bits through a pair's products of a few
-#: factors: 2^-40 .. 2^40 for every value a pair narrows, and for h (r2 = dx*dx ~ h^2)
-SAFE_MIN, SAFE_MAX = 2.0**-40, 2.0**40
-
-
-def state_problem(arrays: dict[str, Any]) -> str | None:
-    """Why a float32 evaluation of this state would not hold its documented bound
-    (None: it holds).  ``arrays``: the state's per-particle inputs by name, positions
-    excepted (their differences are formed in double)."""
-    for name, values in arrays.items():
-        v = np.abs(np.asarray(values, dtype=float))
-        nonzero = v[v > 0.0]
-        if not nonzero.size:
-            continue
-        lo, hi = float(nonzero.min()), float(nonzero.max())
-        if lo < SAFE_MIN or hi > SAFE_MAX:
-            bad = lo if lo < SAFE_MIN else hi
-            return (
-                f"{name} has a value of magnitude {bad:.3g}, outside float32's safe range "
-                f"[{SAFE_MIN:.3g}, {SAFE_MAX:.3g}] (docs/precision.md): rescale the units, or build "
-                'with precision = "double"'
-            )
-    return None

@@ -41,7 +41,7 @@ from typing import Any, get_args
 
 from lagrange2c import __version__
 from lagrange2c.fileio import write_atomically
-from lagrange2c.ir.kinds import PAIR_LOOPS, ArrayRole
+from lagrange2c.ir.kinds import PAIR_LOOPS, PRECISIONS, ArrayRole
 from lagrange2c.run import jit
 
 FORMAT = 2
@@ -80,6 +80,7 @@ class ModelInterface:
     box_lower: tuple[float, ...]
     box_size: tuple[float, ...]
     simulation: Any = None  # the spec's ir.model.Simulation (it is part of the key)
+    precision: str = "double"  # [codegen] precision (run/precision.py checks a float32 build's state)
     full: Callable[[], Any] | None = dataclasses.field(default=None, compare=False, repr=False)
 
     def arrays_with_role(self, role: str) -> tuple[CachedArray, ...]:
@@ -129,7 +130,8 @@ def interface_of(eqs, simulation=None, full=None) -> ModelInterface:
         adaptive=bool(eqs.adaptive), pair_loop=str(eqs.pair_loop),
         periodic=tuple(bool(p) for p in eqs.periodic),
         box_lower=tuple(float(x) for x in eqs.box_lower),
-        box_size=tuple(float(x) for x in eqs.box_size), simulation=simulation, full=full)
+        box_size=tuple(float(x) for x in eqs.box_size), simulation=simulation,
+        precision=str(getattr(eqs, "precision", "double")), full=full)
 
 
 # ------------------------------------------------------------------------ the key
@@ -283,6 +285,7 @@ def store(key: str, model: EmittedModel) -> bool:
         # headers are included in it, and it is part of the module's hash)
         "interface": {"dimension": iface.dimension, "adaptive": iface.adaptive,
                       "pair_loop": iface.pair_loop, "periodic": list(iface.periodic),
+                      "precision": iface.precision,
                       "box_lower": list(iface.box_lower), "box_size": list(iface.box_size),
                       "arrays": [[a.name, a.role, a.description] for a in iface.arrays]}}
     return _write(*_paths(key), json.dumps(record, sort_keys=True).encode())
@@ -318,7 +321,8 @@ def _parse(record: dict, key: str, name: str, simulation: Any, full) -> EmittedM
     if not (type(d) is int and 1 <= d <= 3 and isinstance(arrays, list)
             and all(isinstance(a, list) and len(a) == 3 and all(map(_strings, a))
                     and _C_NAME.match(a[0]) and a[1] in _ROLES for a in arrays)
-            and type(iface["adaptive"]) is bool and iface["pair_loop"] in PAIR_LOOPS):
+            and type(iface["adaptive"]) is bool and iface["pair_loop"] in PAIR_LOOPS
+            and iface["precision"] in PRECISIONS):
         return None
     periodic = iface["periodic"]
     bounds = iface["box_lower"], iface["box_size"]
@@ -331,7 +335,7 @@ def _parse(record: dict, key: str, name: str, simulation: Any, full) -> EmittedM
         name=name, dimension=d, arrays=tuple(CachedArray(*a) for a in arrays),
         adaptive=iface["adaptive"], pair_loop=iface["pair_loop"], periodic=tuple(periodic),
         box_lower=tuple(map(float, bounds[0])), box_size=tuple(map(float, bounds[1])),
-        simulation=simulation, full=full)
+        simulation=simulation, precision=iface["precision"], full=full)
     return EmittedModel(dict(files), cdef, main, interface)
 
 

@@ -19,6 +19,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np  # noqa: E402
 
 from lagrange2c.errors import EvaluationError, ParameterError, StateError
+from lagrange2c.run.precision import check_state
 
 if TYPE_CHECKING:  # (ir.equations imports SymPy, which calling a compiled model does not need)
     from lagrange2c.ir.equations import Equations
@@ -249,6 +250,14 @@ class CompiledModel:
             prefix = f"{self.source}: " if self.source else ""
             raise EvaluationError(f"{prefix}{what}: {self.error_message(code)} ({where}code {code})")
 
+    def check_precision(self, cols):
+        """PrecisionError for a state a float32 build cannot evaluate within its bound
+        (run/precision.py: the inputs but the positions, whose differences are double)."""
+        eqs = self.equations
+        axes = set(_axes(eqs.dimension))
+        names = [a.name for a in eqs.arrays if a.role in ("input", "inout") and a.name not in axes]
+        check_state(getattr(eqs, "precision", "double"), cols, names, self.source)
+
     def error_message(self, code):
         return self.ffi.string(self._error_string(code)).decode()
 
@@ -287,6 +296,7 @@ class CompiledModel:
         """
         eqs = self.equations
         n = len(cols["m"])
+        self.check_precision(cols)
         if outputs is None:  # (a host doing the stages itself passes them between calls)
             outputs = {a.name: np.empty(n) for a in eqs.arrays_with_role("output")}
             outputs.update({a.name: cols[a.name].copy() for a in eqs.arrays_with_role("inout")})
@@ -354,6 +364,7 @@ class CompiledModel:
         others' h is read as it is there (their converged h).
         """
         eqs, n = self.equations, len(cols["m"])
+        self.check_precision(cols)
         idx = active_indices(active, n)
         expected = [a.name for a in eqs.arrays_with_role("output")]
         unknown = sorted(set(outputs) - set(expected) - {a.name for a in eqs.arrays_with_role("inout")})
@@ -513,6 +524,7 @@ class Integrator:
                                      or self.clock.steps - self._sorted_at >= self.sort_interval):
             self._sort_into_cells()
             self._sorted_at = self.clock.steps
+        self.compiled.check_precision(self.arrays)  # (the state a run reached, too)
         bad = self.ffi.new("size_t *", NO_PARTICLE)
         code = self._advance(self.p, self.opt, self.clock, float(t_stop), int(max_steps), bad)
         if code and bad[0] < len(self.ids):
