@@ -13,6 +13,7 @@ from functools import cached_property
 
 import numpy as np
 import pytest
+import test_vectorise as vectorise
 from conftest import ROOT
 
 from lagrange2c.api import Model
@@ -101,9 +102,9 @@ def test_a_state_float32_cannot_hold_is_refused_and_would_break_the_bound(monkey
 
 
 def test_the_window_is_checked_on_every_input_but_the_positions():
-    assert state_problem({"h": np.array([0.1, 2.0**-21])}).startswith("h has a value of magnitude")
-    assert state_problem({"vx": np.array([0.0, 2.0**21])}).startswith("vx has")
-    assert state_problem({"vx": np.zeros(3), "m": np.array([2.0**-20, 2.0**20])}) is None
+    assert state_problem({"h": np.array([0.1, 2.0**-41])}).startswith("h has a value of magnitude")
+    assert state_problem({"vx": np.array([0.0, -(2.0**41)])}).startswith("vx has")
+    assert state_problem({"vx": np.zeros(3), "m": np.array([2.0**-40, 2.0**40])}) is None
     check_state("double", {"m": np.array([1e-300])}, ["m"])  # (a double build takes anything)
     with pytest.raises(PrecisionError):
         check_state("single", {"m": np.array([1e-300])}, ["m"])
@@ -112,16 +113,16 @@ def test_the_window_is_checked_on_every_input_but_the_positions():
 def test_a_cached_float32_model_keeps_its_precision(tmp_path, monkeypatch):
     """A warm run loads the interface from the model cache: it must still refuse."""
     monkeypatch.setenv("LAGRANGE2C_CACHE_DIR", str(tmp_path))
-    mixed = AtPrecision("polytrope_1d", "mixed")
+    mixed = AtPrecision("polytrope_3d", "mixed")
     iface = modelcache.interface_of(mixed.equations)
     assert iface.precision == "mixed"
-    em = modelcache.EmittedModel(mixed.source.files(), mixed.source.cdef, "polytrope_1d.c", iface)
+    em = modelcache.EmittedModel(mixed.source.files(), mixed.source.cdef, "polytrope_3d.c", iface)
     assert modelcache.store("k" * 64, em)
-    assert modelcache.load("k" * 64, "polytrope_1d").interface.precision == "mixed"
+    assert modelcache.load("k" * 64, "polytrope_3d").interface.precision == "mixed"
 
 
 @pytest.mark.parametrize("cc", COMPILERS)
-@pytest.mark.parametrize("precision", ["mixed", "single"])
+@pytest.mark.parametrize("precision", ["mixed", pytest.param("single", marks=pytest.mark.slow)])
 @pytest.mark.parametrize("stem", CASES)
 def test_float_builds_compile_warning_free_under_strict_c99(stem, precision, cc, tmp_path):
     """gcc and clang, with -fopenmp (the omp simd loops)."""
@@ -167,3 +168,17 @@ def test_the_default_is_double_and_prints_no_float():
     model = double_model("polytrope_3d")
     assert model.spec.precision == "double"
     assert "float" not in model.source.source and "sqrtf" not in model.source.source
+
+
+@pytest.mark.parametrize("precision", ["mixed", pytest.param("single", marks=pytest.mark.slow)])
+def test_every_pair_loop_of_a_float32_build_is_reported_vectorised(precision, tmp_path):
+    """tests/test_vectorise.py's criterion (gcc's and clang's own reports) on the 3D
+    golden model built in float32: the narrowing leaves no pair loop scalar."""
+    model = AtPrecision("polytrope_3d", precision)
+    model.write_c(tmp_path)
+    c_file = tmp_path / "polytrope_3d.c"
+    assert len(vectorise.expected(c_file)) == 18  # (as the double build: 6 pair loops, 4 scans, tiles)
+    if shutil.which("gcc"):
+        vectorise.assert_gcc_vectorises_every_pair_loop(c_file)
+    if shutil.which("clang"):
+        vectorise.assert_clang_vectorises_every_pair_loop(c_file)

@@ -3,11 +3,14 @@ refuses a state it cannot evaluate within its documented bound.
 
 The C narrows to float32 every value a pair reads (the separation and the i-j
 differences of fields are formed in double first).  float32 keeps its 24 bits between
-2^-126 and 2^128; a pair multiplies a few such values (m_j, 1/h, the per-particle
-factors), so the inputs must stay well inside: every non-zero value of every input
-but the positions within [SAFE_MIN, SAFE_MAX].  Outside, a product may underflow into
-float32's subnormals (digits lost, silently) or overflow (infinity: the C then
-returns ERR_NONFINITE_RESULT).  No SymPy here: a warm run imports none.
+2^-126 and 2^128; the terms of a pair multiply up to three values that carry units
+(m_j, a velocity difference, a field; the rest, q, dx/r, is of order one), so every
+non-zero value of every input but the positions must lie within [SAFE_MIN, SAFE_MAX]
+= 2^-40 .. 2^40, and a product of three within float32's normal range.  Outside, a
+term may underflow into float32's subnormals (digits lost, silently) or overflow
+(infinity: the C then returns ERR_NONFINITE_RESULT).  Not checked: a per-particle
+factor the C derives (dL/drho / h^4, ...) that underflows although the inputs are in
+the window (docs/precision.md).  No SymPy here: a warm run imports none.
 """
 
 from __future__ import annotations
@@ -18,8 +21,8 @@ import numpy as np
 
 from lagrange2c.errors import StateError
 
-#: the window of magnitudes a float32 build accepts (2^-20 .. 2^20: about 1e-6 .. 1e6)
-SAFE_MIN, SAFE_MAX = 2.0**-20, 2.0**20
+#: the window of magnitudes a float32 build accepts (2^-40 .. 2^40: about 9e-13 .. 1.1e12)
+SAFE_MIN, SAFE_MAX = 2.0**-40, 2.0**40
 
 
 class PrecisionError(StateError):
