@@ -14,7 +14,7 @@ from functools import cached_property
 import numpy as np
 import pytest
 import test_vectorise as vectorise
-from conftest import ROOT
+from conftest import ROOT, run_cli
 
 from lagrange2c.api import Model
 from lagrange2c.errors import SpecError
@@ -154,6 +154,16 @@ def test_a_bad_precision_is_one_line_naming_the_key(value):
     with pytest.raises(SpecError, match="must be one of 'double', 'mixed', 'single'") as e:
         loads_spec(text + f"\n[codegen]\nprecision = {value}\n")
     assert "[codegen] precision" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_cli_refuses_a_float32_adaptive_model_in_one_line_with_exit_2(tmp_path):
+    spec = tmp_path / "adaptive.toml"
+    spec.write_text((ROOT / "examples" / "entropy_gas_1d.toml").read_text()
+                    + '\n[codegen]\nprecision = "mixed"\n')
+    code, out, err = run_cli("emit", spec, "-o", tmp_path / "c")
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "[codegen] precision" in err and "adaptive h" in err
+    assert not (tmp_path / "c").exists()  # (nothing written)
 
 
 def test_single_without_the_vector_loops_is_refused():
