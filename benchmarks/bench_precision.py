@@ -49,7 +49,7 @@ from lagrange2c.verify.golden import ROOT
 PRECISIONS = ("double", "mixed", "single")
 SUPPORTED = ["polytrope_1d", "polytrope_2d", "polytrope_3d", "pair_once_polytrope_3d",
              "gravity_column_2d", "pressure_entropy_2d", "rotating_frame_2d"]
-OPTS = BuildOptions(march_native=True)
+OPTS = BuildOptions(march_native=True)  # (--portable: the JIT's default, SSE2)
 
 
 class AtPrecision(Model):
@@ -90,7 +90,8 @@ def timing(n_target: int, repeat: int) -> dict:
 
     res = timeit_rounds({p: whole(p) for p in PRECISIONS}, repeat)
     res_f = timeit_rounds({p: forces(p) for p in PRECISIONS}, repeat)
-    print(f"\n1. time, polytrope_3d, N = {len(m)}, one thread, -march=native "
+    print(f"\n1. time, polytrope_3d, N = {len(m)}, one thread, "
+          f"{'-march=native' if OPTS.march_native else 'portable (SSE2)'} "
           f"(load average before: {os.getloadavg()[0]:.1f})")
     print(f"{'build':>7} {'whole ms':>9} {'/double':>8} {'speedup':>8} {'forces ms':>10} {'/double':>8} "
           f"{'speedup':>8}   err rho, ax")
@@ -174,9 +175,13 @@ def main(argv=None):
     ap.add_argument("--n-err", type=float, default=4000)
     ap.add_argument("--steps", type=int, default=50)
     ap.add_argument("--repeat", type=int, default=7)
+    ap.add_argument("--portable", action="store_true", help="the JIT's default flags (SSE2), not -march=native")
     ap.add_argument("--skip", nargs="*", default=[], choices=["time", "errors", "energy"])
     ap.add_argument("--out", default=str(common.RESULTS_DIR / "precision.json"))
     args = ap.parse_args(argv)
+    global OPTS
+    if args.portable:
+        OPTS = BuildOptions()
     info = common.machine_info()
     print(f"machine: {info['cpu']}, {info['cores']} cores; {info['cc']}")
     out = {"machine": info}
