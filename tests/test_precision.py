@@ -52,8 +52,8 @@ class AtPrecision(Model):
     """A golden model at another precision: the double model's derivation (the
     equations do not depend on the precision), emitted at this one."""
 
-    def __init__(self, stem: str, precision: str) -> None:
-        self.base = double_model(stem)
+    def __init__(self, stem: str, precision: str, base: Model | None = None) -> None:
+        self.base = base or double_model(stem)
         vector = self.base.spec.vector or precision == "single"  # ("single" needs the vector loops)
         super().__init__(dataclasses.replace(self.base.spec, precision=precision, vector=vector))
 
@@ -77,14 +77,28 @@ def _state(model: Model, n: int, seed: int = 3, mass_scale: float = 1.0) -> dict
                           st["fields"] or None)
 
 
+def _paths(model: Model, cols: dict) -> dict[str, dict]:
+    """Every path through the C (tests/test_vectorise_equivalence.py's): the cell list
+    with 1 and 2 threads, the host's neighbour lists (all pairs), the stages apart."""
+    c, n = model.compiled, len(cols["m"])
+    lists = (np.arange(n + 1, dtype=np.uintp) * n, np.tile(np.arange(n, dtype=np.uintp), n))
+    out = {f"cells, {t} threads": c.evaluate_columns(cols, threads=t) for t in (1, 2)}
+    out["host lists"] = c.evaluate_columns(cols, threads=2, neighbours=lists)
+    out["stages"] = c.evaluate_columns(cols, stage="forces", outputs=c.evaluate_columns(cols, stage="density"))
+    return out
+
+
 @pytest.mark.parametrize("stem", CASES)
 def test_a_mixed_build_is_within_the_documented_bound_of_the_double_build(stem):
+    """On every path through the C, each path's double result the oracle."""
     double, mixed = double_model(stem), AtPrecision(stem, "mixed")
     assert "sqrtf(" in mixed.source.source or "fabsf(" in mixed.source.source
     cols = _state(double, 300)
-    err, where = norm_error(mixed.compiled.evaluate_columns(cols), double.compiled.evaluate_columns(cols))
-    assert err <= BOUND, f"{stem}: mixed vs double {err:.2e} at {where}"
-    assert err > 0.0, "the mixed build computed in double"  # (it is float32, not a copy of double)
+    got, ref = _paths(mixed, cols), _paths(double, cols)
+    for path in ref:
+        err, where = norm_error(got[path], ref[path])
+        assert err <= BOUND, f"{stem}, {path}: mixed vs double {err:.2e} at {where}"
+        assert err > 0.0, f"{path}: the mixed build computed in double"  # (float32, not a copy of double)
 
 
 def test_a_state_float32_cannot_hold_is_refused_and_would_break_the_bound(monkeypatch):
@@ -99,6 +113,26 @@ def test_a_state_float32_cannot_hold_is_refused_and_would_break_the_bound(monkey
     monkeypatch.setattr(mixed.compiled, "check_precision", lambda cols: None)
     err, where = norm_error(mixed.compiled.evaluate_columns(cols), ref)
     assert err > 100 * BOUND, f"{err:.2e} at {where}"
+
+
+@pytest.mark.slow
+def test_a_run_refuses_when_its_state_leaves_the_window():
+    """Integrator.advance checks the state each call: the masses scaled out of the
+    window after the start are refused before the C runs, the state left as it was."""
+    from lagrange2c.run.runtime import Integrator
+    from lagrange2c.simulate.driver import with_integrator
+
+    base = with_integrator(double_model("polytrope_1d"))
+    mixed = AtPrecision("polytrope_1d", "mixed", base=base)
+    cols = _state(base, 200)
+    integ = Integrator(mixed.compiled, cols, threads=1, dt_fixed=1e-4)
+    integ.advance(1e-3)
+    assert integ.steps == 10
+    integ.arrays["m"] *= 2.0**-140
+    x = integ.arrays["x"].copy()
+    with pytest.raises(PrecisionError, match="m has a value"):
+        integ.advance(2e-3)
+    assert integ.steps == 10 and np.array_equal(integ.arrays["x"], x)
 
 
 def test_the_window_is_checked_on_every_input_but_the_positions():
