@@ -226,3 +226,12 @@ def test_every_pair_loop_of_a_float32_build_is_reported_vectorised(precision, tm
         vectorise.assert_gcc_vectorises_every_pair_loop(c_file)
     if shutil.which("clang"):
         vectorise.assert_clang_vectorises_every_pair_loop(c_file)
+
+
+def test_the_cuda_target_refuses_a_float32_model():
+    from lagrange2c.emit.cuda.printer import context
+    from lagrange2c.errors import NotSupportedError
+
+    with pytest.raises(NotSupportedError, match="CUDA target is double only"):
+        context(AtPrecision("polytrope_3d", "mixed").equations)
+

@@ -151,6 +151,11 @@ def context(eqs: Equations) -> dict[str, Any]:
             "(drop [codegen] runtime_parameters)",
             key="[codegen] runtime_parameters",
         )
+    if eqs.precision != "double":  # (its templates print the kernels and sums in double)
+        raise NotSupportedError(
+            f'the CUDA target is double only: [codegen] precision = "{eqs.precision}" is for the C target',
+            key="[codegen] precision",
+        )
     base = codegen.render_context(eqs)
     geometry: Geometry = base["geometry"]
     functions = {fn.name: fn for fn in base["pass_ir"]}
