@@ -1,0 +1,237 @@
+"""[codegen] precision = "mixed" | "single" (docs/precision.md): the pair arithmetic in
+float32.  The oracle is the double build of the same model on the same state (itself
+checked against SymPy and the explicit N-particle sums by the rest of the suite); the
+bound is docs/precision.md's, with a negative control that float32 violates it (a
+state of masses float32 can only hold as subnormals), which the run refuses."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+import subprocess
+from functools import cached_property
+
+import numpy as np
+import pytest
+import test_vectorise as vectorise
+from conftest import ROOT, run_cli
+
+from lagrange2c.api import Model
+from lagrange2c.errors import SpecError
+from lagrange2c.front.spec import loads_spec
+from lagrange2c.run import modelcache
+from lagrange2c.run.precision import PrecisionError, check_state, state_problem
+from lagrange2c.run.runtime import particle_state
+from lagrange2c.verify.check import random_state
+
+pytestmark = pytest.mark.xdist_group("test_precision")  # one worker derives each double model once
+
+COMPILERS = [c for c in ("gcc", "clang") if shutil.which(c)]
+#: the golden models a float32 build supports (the others are adaptive h: refused); the
+#: default run checks the 3D vector loops of polytrope_3d, the slow run every one
+FAST = ["polytrope_3d"]
+SUPPORTED = FAST + ["pair_once_polytrope_3d", "polytrope_1d", "polytrope_2d", "gravity_column_2d",
+                    "pressure_entropy_2d", "rotating_frame_2d"]
+CASES = [m if m in FAST else pytest.param(m, marks=pytest.mark.slow) for m in SUPPORTED]
+ADAPTIVE = ["adaptive_polytrope_3d", "entropy_gas_1d", "periodic_polytrope_2d", "self_gravitating_blob_3d"]
+#: docs/precision.md: every output of a mixed build within this of the double build,
+#: norm-wise (max |mixed - double| / max |double| per output)
+BOUND = 1e-5
+_DOUBLE: dict[str, Model] = {}
+
+
+def double_model(stem: str) -> Model:
+    """The double build of a golden model (derived once per module)."""
+    if stem not in _DOUBLE:
+        _DOUBLE[stem] = Model(loads_spec((ROOT / "examples" / f"{stem}.toml").read_text(),
+                                         source=f"{stem}.toml"))
+    return _DOUBLE[stem]
+
+
+class AtPrecision(Model):
+    """A golden model at another precision: the double model's derivation (the
+    equations do not depend on the precision), emitted at this one."""
+
+    def __init__(self, stem: str, precision: str, base: Model | None = None) -> None:
+        self.base = base or double_model(stem)
+        vector = self.base.spec.vector or precision == "single"  # ("single" needs the vector loops)
+        super().__init__(dataclasses.replace(self.base.spec, precision=precision, vector=vector))
+
+    @cached_property
+    def equations(self):
+        return dataclasses.replace(self.base.equations, precision=self.spec.precision, vector=self.spec.vector)
+
+
+def norm_error(got: dict, ref: dict) -> tuple[float, str]:
+    out = (0.0, "")
+    for name, r in ref.items():
+        scale = float(np.max(np.abs(r)))
+        err = float(np.max(np.abs(got[name] - r))) / scale if scale > 0 else float(np.max(np.abs(got[name])))
+        out = max(out, (err if np.all(np.isfinite(got[name])) else np.inf, name))
+    return out
+
+
+def _state(model: Model, n: int, seed: int = 3, mass_scale: float = 1.0) -> dict:
+    st = random_state(model.spec, n, seed=seed)
+    return particle_state(model.equations, st["x"], st["v"], st["m"] * mass_scale, st["h"],
+                          st["fields"] or None)
+
+
+def _paths(model: Model, cols: dict) -> dict[str, dict]:
+    """Every path through the C (tests/test_vectorise_equivalence.py's): the cell list
+    with 1 and 2 threads, the host's neighbour lists (all pairs), the stages apart."""
+    c, n = model.compiled, len(cols["m"])
+    lists = (np.arange(n + 1, dtype=np.uintp) * n, np.tile(np.arange(n, dtype=np.uintp), n))
+    out = {f"cells, {t} threads": c.evaluate_columns(cols, threads=t) for t in (1, 2)}
+    out["host lists"] = c.evaluate_columns(cols, threads=2, neighbours=lists)
+    out["stages"] = c.evaluate_columns(cols, stage="forces", outputs=c.evaluate_columns(cols, stage="density"))
+    return out
+
+
+@pytest.mark.parametrize("stem", CASES)
+def test_a_mixed_build_is_within_the_documented_bound_of_the_double_build(stem):
+    """On every path through the C, each path's double result the oracle."""
+    double, mixed = double_model(stem), AtPrecision(stem, "mixed")
+    assert "sqrtf(" in mixed.source.source or "fabsf(" in mixed.source.source
+    cols = _state(double, 300)
+    got, ref = _paths(mixed, cols), _paths(double, cols)
+    for path in ref:
+        err, where = norm_error(got[path], ref[path])
+        assert err <= BOUND, f"{stem}, {path}: mixed vs double {err:.2e} at {where}"
+        assert err > 0.0, f"{path}: the mixed build computed in double"  # (float32, not a copy of double)
+
+
+def test_a_state_float32_cannot_hold_is_refused_and_would_break_the_bound(monkeypatch):
+    """Masses of 2^-140 are subnormal in float32 (a few bits left): the double build
+    evaluates them, the mixed build refuses them (PrecisionError, naming m); with the
+    refusal bypassed, its result is far outside the bound (the negative control)."""
+    double, mixed = double_model("polytrope_3d"), AtPrecision("polytrope_3d", "mixed")
+    cols = _state(double, 300, mass_scale=2.0**-140)
+    ref = double.compiled.evaluate_columns(cols)
+    with pytest.raises(PrecisionError, match=r"^polytrope_3d\.toml: m has a value of magnitude"):
+        mixed.compiled.evaluate_columns(cols)
+    monkeypatch.setattr(mixed.compiled, "check_precision", lambda cols: None)
+    err, where = norm_error(mixed.compiled.evaluate_columns(cols), ref)
+    assert err > 100 * BOUND, f"{err:.2e} at {where}"
+
+
+@pytest.mark.slow
+def test_a_run_refuses_when_its_state_leaves_the_window():
+    """Integrator.advance checks the state each call: the masses scaled out of the
+    window after the start are refused before the C runs, the state left as it was."""
+    from lagrange2c.run.runtime import Integrator
+    from lagrange2c.simulate.driver import with_integrator
+
+    base = with_integrator(double_model("polytrope_1d"))
+    mixed = AtPrecision("polytrope_1d", "mixed", base=base)
+    cols = _state(base, 200)
+    integ = Integrator(mixed.compiled, cols, threads=1, dt_fixed=1e-4)
+    integ.advance(1e-3)
+    assert integ.steps == 10
+    integ.arrays["m"] *= 2.0**-140
+    x = integ.arrays["x"].copy()
+    with pytest.raises(PrecisionError, match="m has a value"):
+        integ.advance(2e-3)
+    assert integ.steps == 10 and np.array_equal(integ.arrays["x"], x)
+
+
+def test_the_window_is_checked_on_every_input_but_the_positions():
+    assert state_problem({"h": np.array([0.1, 2.0**-41])}).startswith("h has a value of magnitude")
+    assert state_problem({"vx": np.array([0.0, -(2.0**41)])}).startswith("vx has")
+    assert state_problem({"vx": np.zeros(3), "m": np.array([2.0**-40, 2.0**40])}) is None
+    check_state("double", {"m": np.array([1e-300])}, ["m"])  # (a double build takes anything)
+    with pytest.raises(PrecisionError):
+        check_state("single", {"m": np.array([1e-300])}, ["m"])
+
+
+def test_a_cached_float32_model_keeps_its_precision(tmp_path, monkeypatch):
+    """A warm run loads the interface from the model cache: it must still refuse."""
+    monkeypatch.setenv("LAGRANGE2C_CACHE_DIR", str(tmp_path))
+    mixed = AtPrecision("polytrope_3d", "mixed")
+    iface = modelcache.interface_of(mixed.equations)
+    assert iface.precision == "mixed"
+    em = modelcache.EmittedModel(mixed.source.files(), mixed.source.cdef, "polytrope_3d.c", iface)
+    assert modelcache.store("k" * 64, em)
+    assert modelcache.load("k" * 64, "polytrope_3d").interface.precision == "mixed"
+
+
+@pytest.mark.parametrize("cc", COMPILERS)
+@pytest.mark.parametrize("precision", ["mixed", pytest.param("single", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("stem", CASES)
+def test_float_builds_compile_warning_free_under_strict_c99(stem, precision, cc, tmp_path):
+    """gcc and clang, with -fopenmp (the omp simd loops)."""
+    model = AtPrecision(stem, precision)
+    model.write_c(tmp_path)
+    flags = ["-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-O1", "-fopenmp", "-c"]
+    proc = subprocess.run([cc, *flags, f"{model.name}.c", "-o", "model.o"], cwd=tmp_path,
+                          capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.parametrize("stem", ADAPTIVE)
+def test_adaptive_h_is_refused_in_float32_at_spec_load(stem):
+    text = (ROOT / "examples" / f"{stem}.toml").read_text()
+    assert "[codegen]" not in text
+    with pytest.raises(SpecError, match=r"\[codegen\] precision: .mixed. is not supported with adaptive h"):
+        loads_spec(text + '\n[codegen]\nprecision = "mixed"\n')
+
+
+def test_adaptive_h_is_refused_in_float32_at_emit_for_a_spec_built_in_python():
+    spec = loads_spec((ROOT / "examples" / "entropy_gas_1d.toml").read_text())
+    with pytest.raises(SpecError, match="adaptive h"):
+        Model(dataclasses.replace(spec, precision="single", vector=True)).source
+
+
+@pytest.mark.parametrize("value", ['"half"', '""', "1", "true", '["mixed"]'])
+def test_a_bad_precision_is_one_line_naming_the_key(value):
+    text = (ROOT / "examples" / "polytrope_3d.toml").read_text()
+    with pytest.raises(SpecError, match="must be one of 'double', 'mixed', 'single'") as e:
+        loads_spec(text + f"\n[codegen]\nprecision = {value}\n")
+    assert "[codegen] precision" in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_cli_refuses_a_float32_adaptive_model_in_one_line_with_exit_2(tmp_path):
+    spec = tmp_path / "adaptive.toml"
+    spec.write_text((ROOT / "examples" / "entropy_gas_1d.toml").read_text()
+                    + '\n[codegen]\nprecision = "mixed"\n')
+    code, out, err = run_cli("emit", spec, "-o", tmp_path / "c")
+    assert code == 2 and len(err.strip().splitlines()) == 1, err
+    assert "[codegen] precision" in err and "adaptive h" in err
+    assert not (tmp_path / "c").exists()  # (nothing written)
+
+
+def test_single_without_the_vector_loops_is_refused():
+    text = (ROOT / "examples" / "polytrope_2d.toml").read_text()  # (2D: vector = false by default)
+    assert "[codegen]" not in text
+    with pytest.raises(SpecError, match="vector = true"):
+        loads_spec(text + '\n[codegen]\nprecision = "single"\n')
+    assert loads_spec(text + '\n[codegen]\nprecision = "single"\nvector = true\n').precision == "single"
+
+
+def test_the_default_is_double_and_prints_no_float():
+    model = double_model("polytrope_3d")
+    assert model.spec.precision == "double"
+    assert "float" not in model.source.source and "sqrtf" not in model.source.source
+
+
+@pytest.mark.parametrize("precision", ["mixed", pytest.param("single", marks=pytest.mark.slow)])
+def test_every_pair_loop_of_a_float32_build_is_reported_vectorised(precision, tmp_path):
+    """tests/test_vectorise.py's criterion (gcc's and clang's own reports) on the 3D
+    golden model built in float32: the narrowing leaves no pair loop scalar."""
+    model = AtPrecision("polytrope_3d", precision)
+    model.write_c(tmp_path)
+    c_file = tmp_path / "polytrope_3d.c"
+    assert len(vectorise.expected(c_file)) == 18  # (as the double build: 6 pair loops, 4 scans, tiles)
+    if shutil.which("gcc"):
+        vectorise.assert_gcc_vectorises_every_pair_loop(c_file)
+    if shutil.which("clang"):
+        vectorise.assert_clang_vectorises_every_pair_loop(c_file)
+
+
+def test_the_cuda_target_refuses_a_float32_model():
+    from lagrange2c.emit.cuda.printer import context
+    from lagrange2c.errors import NotSupportedError
+
+    with pytest.raises(NotSupportedError, match="CUDA target is double only"):
+        context(AtPrecision("polytrope_3d", "mixed").equations)
+
