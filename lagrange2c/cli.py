@@ -564,6 +564,9 @@ def _error(message):
 
 
 def main(argv=None):
+    from lagrange2c.parallel.launch import quiet_other_ranks  # (light: no MPI)
+
+    quiet_other_ranks()  # under mpiexec rank 0 alone speaks: a bad value is one line, not one a rank
     argv = sys.argv[1:] if argv is None else argv
     run_help = bool(argv) and argv[0] == "run" and ("-h" in argv or "--help" in argv)
     args = (parser(scene_help=True) if run_help else parser()).parse_args(argv)

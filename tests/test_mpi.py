@@ -8,6 +8,8 @@ ghosts with the halo exchange between the stages, the same steps one call at a t
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 import os
 import pickle
@@ -41,6 +43,12 @@ CASES = {
     "sedov_widening": ("sedov_2d", 12, 0.5, 1e-14),
 }
 FAULT_ID = 7
+# a run of the CLI's path (run_scene on 2 ranks) from initial conditions with one bad
+# particle on rank 1 (the upper half of Sod's tube): "heavy", a million times the mass
+# (its h does not converge: the initial state fails); "fast", 1e14 in velocity (the
+# first step collapses: the run fails after its first snapshot)
+RUN_FAULT_ID = 80
+RUN_FAULTS = {"heavy": ("m", 1e6), "fast": ("v", None)}
 SLOW_SECONDS = 0.01
 RECUT_STEPS = 12  # (a cut waits lagrange2c.parallel.integrator.RECUT_INTERVAL = 10 steps)
 
@@ -63,6 +71,49 @@ def record(states):
 
 
 # ---------------------------------------------------------------------------- script
+
+
+def fault_scene(work: Path, fault: str) -> Path:
+    """A scene file starting Sod (N = 90) from .npz initial conditions with one bad particle."""
+    from lagrange2c.simulate.scenes import get
+
+    state = {k: np.array(v) for k, v in get("sod").initial(40).items() if np.ndim(v) > 0}
+    key, factor = RUN_FAULTS[fault]
+    state[key][RUN_FAULT_ID] = state[key][RUN_FAULT_ID] * factor if factor else 1e14
+    np.savez(work / f"{fault}.npz", **state)
+    scene = work / f"{fault}.toml"
+    scene.write_text(f'[scene]\nbase = "sod"\nsnapshot = "{fault}.npz"\n')
+    return scene
+
+
+def run_outcome(run, scene_file: Path, out: Path):
+    """What ``run`` (run_scene, or its distributed form) leaves: (its error or its
+    summary's failure, the files in ``out`` or None if there is no such directory)."""
+    from lagrange2c.errors import Lagrange2cError
+    from lagrange2c.simulate.driver import load_scene_file
+
+    scene = dataclasses.replace(load_scene_file(scene_file)[0], plot=None)  # (no plotting: 2 s)
+    try:
+        result = run(scene, out=out, threads=1).get("failed")
+    except Lagrange2cError as exc:
+        result = str(exc)
+    return result, sorted(f.name for f in out.iterdir()) if out.exists() else None
+
+
+def run_faults(world, work: Path):
+    """The faulty scenes through the CLI's runner on the first 2 ranks."""
+    from mpi4py import MPI
+
+    from lagrange2c.parallel.runner import run_scene_distributed
+
+    comm = world.Split(0 if world.rank < 2 else MPI.UNDEFINED, world.rank)
+    if comm != MPI.COMM_NULL:
+        got = {fault: run_outcome(functools.partial(run_scene_distributed, comm), work / f"{fault}.toml",
+                                  work / f"run_{fault}") for fault in RUN_FAULTS}
+        got = comm.gather(got, root=0)
+        if comm.rank == 0:
+            (work / "faults.pickle").write_bytes(pickle.dumps(got))
+        comm.Free()
 
 
 def script(work: Path):
@@ -91,6 +142,7 @@ def script(work: Path):
                 (work / f"out_{ranks}.pickle").write_bytes(pickle.dumps(results))
             comm.Free()
         world.Barrier()
+    run_faults(world, work)
 
 
 def run_cases(comm, inputs, compiled):
@@ -206,6 +258,12 @@ def runs(tmp_path_factory):
         if name == "sod":
             reference["recut"] = serial(model, cols, scene.courant, tol, RECUT_STEPS, RECUT_STEPS)
     (work / "inputs.pickle").write_bytes(pickle.dumps(inputs))
+    from lagrange2c.simulate.driver import run_scene
+
+    serial_faults = {}
+    for fault in RUN_FAULTS:
+        fault_scene(work, fault)
+        serial_faults[fault] = run_outcome(run_scene, work / f"{fault}.toml", work / f"serial_{fault}")
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     start = time.perf_counter()
     proc = subprocess.run(["mpiexec", "-n", str(max(RANKS)), sys.executable, str(HERE), str(work)],
@@ -213,6 +271,7 @@ def runs(tmp_path_factory):
     assert proc.returncode == 0, proc.stderr[-3000:]
     print(f"mpiexec -n {max(RANKS)} (on 1 to {max(RANKS)} ranks): {time.perf_counter() - start:.1f} s")
     out = {ranks: pickle.loads((work / f"out_{ranks}.pickle").read_bytes()) for ranks in RANKS}
+    out["faults"] = (serial_faults, pickle.loads((work / "faults.pickle").read_bytes()))
     return reference, out, reordered
 
 
@@ -319,6 +378,27 @@ def test_an_unconverged_h_on_one_rank_stops_every_rank_with_one_message_naming_t
     assert f"particle {FAULT_ID}," in messages[0] and "did not converge" in messages[0], messages[0]
 
 
+def test_a_run_whose_initial_state_fails_on_one_rank_writes_nothing_and_says_what_the_serial_run_says(runs):
+    """The CLI's path on 2 ranks (run_scene_distributed): the heavy particle's h does
+    not converge at the initial evaluation; every rank raises the serial run's message,
+    naming the particle, and no run directory is left (the serial run leaves none)."""
+    serial, ranks = runs[1]["faults"]
+    message, files = serial["heavy"]
+    assert files is None and f"particle {RUN_FAULT_ID}," in message and "did not converge" in message
+    assert [r["heavy"] for r in ranks] == [(message, None)] * 2
+
+
+def test_a_run_that_fails_after_its_first_snapshot_keeps_what_the_serial_run_keeps(runs):
+    """The first step collapses (the fast particle, on rank 1): the snapshot before it
+    and a summary.json that records the failure, the serial run's files exactly, and
+    rank 0's summary the serial one's failure; nothing half-written (a .tmp) left."""
+    serial, ranks = runs[1]["faults"]
+    failed, files = serial["fast"]
+    assert files == ["snapshot_0000.hdf5", "summary.json"]
+    assert f"particle {RUN_FAULT_ID}," in failed and "collapsed" in failed
+    assert [r["fast"] for r in ranks] == [(failed, files)] * 2
+
+
 def mpiexec_run(ranks, scene, out, *extra):
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     proc = subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, "-m", "lagrange2c.cli", "run", scene,
@@ -351,6 +431,25 @@ def test_mpiexec_lagrange2c_run_writes_one_summary_and_restarts_on_another_rank_
     # the default h tolerance (1e-10) lets the re-solved h of the restart differ by that much
     for key in ("x", "v", "rho", "h"):
         np.testing.assert_allclose(end_three[key], end_two[key], rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.slow  # one launch of the real command: ~8 s on an idle machine
+def test_mpiexec_lagrange2c_run_of_a_failing_scene_prints_one_line_exits_2_and_writes_nothing(tmp_path):
+    """The command itself under mpiexec -n 2: one line on stderr from all ranks (the
+    other rank's are silenced before the scene file is read), exit code 2, no run
+    directory; and a bad command-line value is one line too."""
+    scene = fault_scene(tmp_path, "heavy")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    for extra, words in ((["--particles", "0"], "--particles: must be at least 1"),
+                         ([], f"did not converge (particle {RUN_FAULT_ID},")):
+        proc = subprocess.run(["mpiexec", "-n", "2", sys.executable, "-m", "lagrange2c.cli", "run",
+                               str(scene), "--threads", "1", "--out", str(tmp_path / "out"), *extra],
+                              capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(lines) == 1 and words in lines[0], proc.stderr[-3000:]
+        assert lines[0].startswith("lagrange2c: error: ")
+        assert proc.stdout.count("lagrange2c run ") <= 1
+        assert not (tmp_path / "out").exists()
 
 
 if __name__ == "__main__":

@@ -223,7 +223,8 @@ class DistributedIntegrator:
         return self.stages.message(code, ident, what)
 
     def _what(self) -> str:
-        return f"{self.eqs.name}_evaluate failed at t = {self.clock.t:.6g}, step {self.clock.steps}"
+        # (the serial Integrator's words: a run fails with the same line on any rank count)
+        return f"{self.eqs.name}_advance failed at t = {self.clock.t:.6g}, step {self.clock.steps}"
 
     def _input_message(self) -> str:
         """The C's own input check, before a non-finite position reaches the curve and

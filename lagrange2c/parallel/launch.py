@@ -15,6 +15,7 @@ import traceback
 from lagrange2c.errors import NotSupportedError
 
 SIZE_VARIABLES = ("PMI_SIZE", "OMPI_COMM_WORLD_SIZE")
+RANK_VARIABLES = ("PMI_RANK", "OMPI_COMM_WORLD_RANK")
 
 
 def launched_size() -> int:
@@ -24,6 +25,23 @@ def launched_size() -> int:
         if value.isdigit():
             return int(value)
     return 1
+
+
+def launched_rank() -> int:
+    """This process's rank as the launcher numbered it (0 outside one)."""
+    for var in RANK_VARIABLES:
+        value = os.environ.get(var, "")
+        if value.isdigit():
+            return int(value)
+    return 0
+
+
+def quiet_other_ranks():
+    """On every rank but 0 of a launch, stdout and stderr to the null device, before a
+    command prints anything: the scene file is read and checked on every rank, and a
+    bad one (or a bad value) must be one line, not one a rank."""
+    if launched_size() > 1 and launched_rank() > 0:
+        sys.stdout = sys.stderr = open(os.devnull, "w")
 
 
 def scene_runner(serial):
@@ -37,14 +55,13 @@ def scene_runner(serial):
     try:
         from mpi4py import MPI
     except ImportError:
-        if os.environ.get("PMI_RANK", os.environ.get("OMPI_COMM_WORLD_RANK", "0")) != "0":
-            sys.stderr = open(os.devnull, "w")  # (one rank says it)
+        quiet_other_ranks()  # (one rank says it)
         raise NotSupportedError("this process is one of several MPI ranks, but mpi4py is not "
                                 "installed: pip install 'lagrange2c[mpi]'") from None
     comm = MPI.COMM_WORLD
     if comm.size == 1:
         return serial
-    if comm.rank > 0:
+    if comm.rank > 0 and sys.stdout is sys.__stdout__:  # (a launcher that set no rank variable)
         sys.stdout = sys.stderr = open(os.devnull, "w")
 
     def abort_all(kind, value, trace):  # (a bug's traceback, on the real stderr of any rank)

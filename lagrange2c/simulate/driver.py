@@ -241,9 +241,6 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
         integ = on_device(integ)
     elif device != "cpu":
         raise fail(f"device must be 'cpu' or 'cuda', got {str(device)[:40]!r}")
-    if write_files:
-        rundir.clear(out, previous)
-        output_directory(out)
     layout = layout_of(*with_values(model.spec, parameters)) if parameters else model.facts.layout
     # the scene's output times; a restart writes those after its start, numbered as the
     # run it continues numbered them (its first snapshot repeats the one it read)
@@ -261,6 +258,9 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     except EvaluationError as exc:
         raise EvaluationError(f"scene {scene.name}: the initial state is not valid: {exc}") \
             from None
+    if write_files:  # (only now: an initial state that fails leaves no run directory)
+        rundir.clear(out, previous)
+        output_directory(out)
     snaps = [_snapshot(integ)]
     e0, p0 = float(snaps[0]["total_energy"]), np.array(snaps[0]["total_momentum"])
     failure = None
