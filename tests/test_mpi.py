@@ -329,6 +329,22 @@ def test_the_halo_serves_the_steps_in_which_nothing_moves_beyond_the_skin(runs, 
     assert out[ranks]["sod"][1]["decomposition"]["halo_rebuilds"] > 1  # (Sod's shock moves them)
 
 
+@pytest.mark.parametrize("ranks", [2, 3, 4])
+def test_ghosts_go_only_to_the_domains_within_reach(runs, ranks):
+    """Sod's periodic tube cut into P intervals, a ring: on 2 and 3 ranks each domain
+    touches every other; on 4 the first layer of its two-kernel halo joins a dense
+    quarter on the left to the two next to it alone, not the one across (the sparse
+    right half's h is eight times longer: its domain reaches the others, and the
+    second layer, which covers the first's ghosts, joins them all).  The graph
+    communicator's neighbours, not every rank; the run still equals the serial one
+    (the test above)."""
+    _, out, _ = runs
+    layers = [r["neighbours"] for r in out[ranks]["sod"][1]["decomposition"]["per_rank"]]
+    assert all(len(by_layer) == 2 and max(by_layer) <= ranks - 1 for by_layer in layers)
+    first = [by_layer[0] for by_layer in layers]
+    assert first == [ranks - 1] * ranks if ranks < 4 else min(first) == 2, layers
+
+
 def test_one_rank_builds_no_halo_and_evaluates_in_one_call_as_in_serial(runs):
     stats = runs[1][1]["sod"][1]
     assert stats["decomposition"]["halo_rebuilds"] == 0 and stats["decomposition"]["halo_fraction"] == 0

@@ -244,3 +244,39 @@ def test_each_stage_of_a_subset_gives_the_active_their_full_results_and_leaves_t
         np.testing.assert_allclose(part[name][:k], full[name][:k], rtol=1e-13, atol=1e-13, err_msg=name)
         if name not in ("rho", "drho_dt", "omega"):
             assert np.all(part[name][k:] == -1.0), name
+
+
+@pytest.mark.parametrize("periodic", [(True, True), (False, True)])
+def test_domains_are_neighbours_exactly_when_their_boxes_lie_within_reach_on_both_sides(periodic):
+    """``touching`` on the boxes of random domains against every particle pair (minimum
+    image on the periodic axes): two domains with a pair within reach are neighbours
+    (no ghost is lost), the relation is symmetric bit for bit (each rank decides
+    alone, and a graph communicator needs both ends), and domains far apart are not
+    (the negative control: the relation is not everyone)."""
+    from lagrange2c.parallel.halo import Geometry, touching
+
+    rng = np.random.default_rng(5)
+    geo = Geometry(2, periodic, [0.0, 0.0], [1.0, 1.0], 2.0)
+    ranks = 9
+    centres = rng.uniform(0, 1, (ranks, 2))
+    x = [np.mod(c + rng.normal(0, 0.04, (30, 2)), 1.0) for c in centres]
+    reach = [np.full(30, r) for r in rng.uniform(0.01, 0.06, ranks)]
+    boxes = np.array([np.concatenate([p.min(axis=0), p.max(axis=0), [r.max()]]) for p, r in zip(x, reach)])
+    boxes = np.vstack([boxes, np.concatenate([np.full(2, np.inf), np.full(2, -np.inf), [0.0]])])  # (no particle)
+    near = [touching(geo, boxes, me) for me in range(ranks + 1)]
+    for a in range(ranks):
+        for b in range(ranks):
+            diff = np.abs(x[a][:, None, :] - x[b][None, :, :])
+            diff = np.where(geo.periodic, np.minimum(diff, 1.0 - diff), diff)
+            within = np.sqrt((diff * diff).sum(-1)) <= np.maximum(reach[a][:, None], reach[b][None, :])
+            if a != b and within.any():
+                assert b in near[a]
+            assert (b in near[a]) == (a in near[b])
+        assert ranks not in near[a]
+    assert near[ranks] == []
+    assert 0 < sum(map(len, near)) < ranks * (ranks - 1)
+    # a domain across the periodic edge: its box is the short arc, not the whole axis
+    from lagrange2c.parallel.halo import extent
+
+    lo, hi = extent(geo, np.array([[0.5, 0.02], [0.6, 0.97], [0.4, 0.99]]))
+    assert list(lo) == [0.4, 0.97] and hi[0] == 0.6 and hi[1] == pytest.approx(1.02, abs=1e-15)

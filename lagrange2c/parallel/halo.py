@@ -3,10 +3,15 @@
 Rank r needs particle j of another rank as a ghost if some particle i of r lies
 within the kernel reach of the pair, support * max(g_i, g_j), where g is the
 smoothing length the halo is built for (an adaptive h's guess, widened until the
-solve converges inside it).  Each rank publishes the coarse cells it occupies (cells
-at least one largest reach wide, so a pair is at most one cell apart) with the
-largest reach in each; the owner of j then tests j against the boxes of the 3^d
-cells around it, periodic images included, and sends it where it is needed.
+solve converges inside it).  Every rank first learns each rank's bounding box and
+largest reach (2d + 1 doubles a rank: the one table of P entries); the ranks whose
+boxes lie within reach of each other are neighbours, and only they exchange more:
+each publishes to its neighbours the coarse cells it occupies (cells at least one
+largest reach wide, so a pair is at most one cell apart) with the largest reach in
+each; the owner of j then tests j against the boxes of the 3^d cells around it,
+periodic images included, and sends it where it is needed, along a graph
+communicator of the neighbours (Neighbor_alltoallv).  A pair within reach has its
+two boxes within that reach too, so no neighbour that needs a ghost is left out.
 
 The neighbours themselves are the C's: its cell list over the locals and the ghosts
 (``NAME_density_subset`` and ``NAME_forces_subset`` with no host lists).  A host
@@ -76,29 +81,34 @@ def ghost_plan(comm, geo: Geometry, x: np.ndarray, guess: np.ndarray, timers: Ti
     else:
         mine_x, mine_reach = xw, reach
     m = len(mine_x)
+    box = np.concatenate([*extent(geo, mine_x), [mine_reach.max()]]) if m else \
+        np.concatenate([np.full(d, np.inf), np.full(d, -np.inf), [0.0]])
+    boxes = np.empty((comm.size, 2 * d + 1))
     with timers.timed("communication"):
-        width = comm.allreduce(float(mine_reach.max()) if m else 0.0, op=MPI.MAX)
-        lo = allreduce_array(comm, mine_x.min(axis=0) if m else np.full(d, np.inf), MPI.MIN)
-        hi = allreduce_array(comm, mine_x.max(axis=0) if m else np.full(d, -np.inf), MPI.MAX)
+        comm.Allgather([box, MPI.DOUBLE], [boxes, MPI.DOUBLE])
+    width = float(boxes[:, 2 * d].max())
+    lo, hi = boxes[:, :d].min(axis=0), boxes[:, d:2 * d].max(axis=0)
     if comm.size == 1 or width <= 0:
         return Plan(comm, np.zeros(0, np.int64), np.zeros(0, np.int64), timers)
     with timers.timed("halo"):
+        neighbours = touching(geo, boxes, comm.rank)
         lower = np.where(geo.periodic, geo.lower, lo)
         ncell = np.where(geo.periodic, np.maximum(1, np.floor(geo.size / width)),
                          np.floor((hi - lo) / width) + 1).astype(np.int64)
         cw = np.where(geo.periodic, geo.size / ncell, width)
         mine_cell = np.clip(np.floor((mine_x - lower) / cw).astype(np.int64), 0, ncell - 1)
         cell = mine_cell[:n]
-        ids = np.ravel_multi_index(mine_cell.T, ncell) if m else np.zeros(0, np.int64)
+        ids: np.ndarray = np.ravel_multi_index(mine_cell.T, ncell) if m else np.zeros(0, np.int64)
         order = np.argsort(ids, kind="stable")
         occupied, first = np.unique(ids[order], return_index=True)
         cell_reach = np.maximum.reduceat(mine_reach[order], first) if m else np.zeros(0)
     with timers.timed("communication"):
-        tables = comm.allgather((occupied, cell_reach))
+        graph = comm.Create_dist_graph_adjacent(neighbours, neighbours, reorder=False)
+        tables = graph.neighbor_allgather((occupied, cell_reach))
     with timers.timed("halo"):
         rows, dest = [], []
-        for r, (their_cells, their_reach) in enumerate(tables):
-            if r == comm.rank or not len(their_cells) or not n:
+        for r, (their_cells, their_reach) in zip(neighbours, tables):
+            if not len(their_cells) or not n:
                 continue
             need = np.zeros(n, dtype=bool)
             for offset in itertools.product((-1, 0, 1), repeat=d):
@@ -116,7 +126,46 @@ def ghost_plan(comm, geo: Geometry, x: np.ndarray, guess: np.ndarray, timers: Ti
             dest.append(np.full(len(found), r))
         rows_a = np.concatenate(rows) if rows else np.zeros(0, np.int64)
         dest_a = np.concatenate(dest) if dest else np.zeros(0, np.int64)
-    return Plan(comm, rows_a.astype(np.int64), dest_a.astype(np.int64), timers)
+    return Plan(comm, rows_a.astype(np.int64), dest_a.astype(np.int64), timers, graph, neighbours)
+
+
+def extent(geo: Geometry, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bounding box (lower, upper corner) of wrapped positions ``x``; on a
+    periodic axis the shortest arc that holds them (its upper end beyond the box
+    where it wraps): a domain at the box's edge holds ghosts from the far side, and
+    their plain extent would be the whole box."""
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    for axis in np.flatnonzero(geo.periodic):
+        u = np.sort(x[:, axis])
+        gaps = np.diff(u, append=u[0] + geo.size[axis])
+        k = int(np.argmax(gaps))  # (the widest empty arc, from u[k] on)
+        if k < len(u) - 1:
+            lo[axis], hi[axis] = u[k + 1], u[k] + geo.size[axis]
+    return lo, hi
+
+
+def touching(geo: Geometry, boxes: np.ndarray, me: int) -> list[int]:
+    """The ranks (sorted, not ``me``) whose boxes (rows of lower corner, upper corner,
+    largest reach) lie within the larger of the two reaches of ``me``'s, periodic
+    images included.  Each pair is measured from its lower rank's side, so that both
+    ranks get the same bits and agree on being neighbours."""
+    d, p = geo.dimension, len(boxes)
+    others = np.array([r for r in range(p) if r != me], dtype=np.int64)
+    empty: np.ndarray = np.any(boxes[:, :d] > boxes[:, d:2 * d], axis=1)  # (a rank without particles)
+    if empty[me]:
+        return []
+    others = others[~empty[others]]
+    a, b = boxes[np.minimum(others, me)], boxes[np.maximum(others, me)]
+    lo_a, hi_a, lo_b, hi_b = a[:, :d], a[:, d:2 * d], b[:, :d], b[:, d:2 * d]
+    gap = np.maximum(0.0, np.maximum(lo_b - hi_a, lo_a - hi_b))
+    for axis in np.flatnonzero(geo.periodic):
+        for shift in (-geo.size[axis], geo.size[axis]):
+            image = np.maximum(0.0, np.maximum(lo_b[:, axis] + shift - hi_a[:, axis],
+                                               lo_a[:, axis] - (hi_b[:, axis] + shift)))
+            gap[:, axis] = np.minimum(gap[:, axis], image)
+    reach = np.maximum(a[:, 2 * d], b[:, 2 * d])
+    near = (gap * gap).sum(axis=1) <= reach * reach
+    return [int(r) for r in others[near]]
 
 
 def allreduce_array(comm, values, op) -> np.ndarray:

@@ -20,6 +20,7 @@ import numpy as np
 from lagrange2c.errors import EvaluationError
 from lagrange2c.ir import symbols as S
 from lagrange2c.parallel import curve
+from lagrange2c.parallel.checks import Agreed, Checks
 from lagrange2c.parallel.exchange import Plan, Timers
 from lagrange2c.parallel.fields import ghost_fields
 from lagrange2c.parallel.halo import Geometry, allreduce_array, ghost_plan
@@ -81,10 +82,17 @@ class DistributedIntegrator:
         if "alpha" in self.local and "dalpha_dt" in self.local:
             self.evolved.append(("alpha", "dalpha_dt"))
         self.timers = Timers()
+        self.checks = Checks(comm, self.timers)
+        self._agreed: Agreed | None = None  # the last evaluation's (times, cost, time step)
+        self._next_dt: tuple | None = None  # (dt, courant, force_factor) it agreed
+        self._buffers: dict[str, np.ndarray] | None = None  # (locals then ghosts: see _held)
+        self._buffered = (0, 0)
+        self._ghost_zeroed = [k for k in self.names if k not in self.fields.inputs]
         self.evaluations = 0
         self.recuts = 0
         self.widenings = 0  # evaluations repeated with a wider halo (an h solve ended outside it)
         self.ghosts = 0
+        self.neighbours: list[int] = []  # ranks it exchanged with at the last halo build, by layer
         self.step_compute = 0.0  # C seconds of the last evaluation on this rank
         self.weights = None  # cost of each local particle, from the last evaluation
         self._cut_at = 0
@@ -161,13 +169,14 @@ class DistributedIntegrator:
             return
         stale = self._stale(self._positions(), self.local["h"] * (H_REUSE if self.eqs.adaptive else 1.0))
         # (the inputs of the evaluation that follows are final here: their check rides along)
-        stale, times_of = self._fail(self._input_message(), stale, self.step_compute)
+        stale = self.checks.agree(self._input_message(), stale).flag
         self._reuse_hint = not stale  # (the evaluation that follows need not ask again)
-        times = np.array(times_of)
-        self.timers.add("imbalance", float(times.max() - self.step_compute))
-        mean = times.mean()
-        self._lost += float(times.max() - mean)
-        if (self.comm.size > 1 and mean > 0 and times.max() > (1 + IMBALANCE_THRESHOLD) * mean
+        # the times of the last evaluation, agreed with its checks
+        slowest = self._agreed.time_max if self._agreed else self.step_compute
+        mean = self._agreed.time_sum / self.comm.size if self._agreed else self.step_compute
+        self.timers.add("imbalance", float(slowest - self.step_compute))
+        self._lost += float(slowest - mean)
+        if (self.comm.size > 1 and mean > 0 and slowest > (1 + IMBALANCE_THRESHOLD) * mean
                 and self._lost > self._cut_cost and self.weights is not None
                 and self.clock.steps - self._cut_at >= RECUT_INTERVAL):
             self.recuts += 1
@@ -203,18 +212,6 @@ class DistributedIntegrator:
 
     # -- one evaluation -------------------------------------------------------------
 
-    def _fail(self, message: str, flag: bool = False, value: Any = None) -> tuple[bool, list]:
-        """Every rank stops with the first failing rank's message, or goes on with
-        whether any rank raised ``flag`` and every rank's ``value``: one collective
-        where three would each make a rank wait for the others (each one costs a
-        scheduling round when the ranks share their cores)."""
-        with self.timers.timed("communication"):  # (a wait for the slowest rank included)
-            got = self.comm.allgather((message, bool(flag), value))
-        messages = [m for m, _, _ in got if m]
-        if messages:
-            raise EvaluationError(messages[0])
-        return any(f for _, f, _ in got), [v for _, _, v in got]
-
     def _check(self, code, bad, n_held, what):
         if code == 0:
             return ""
@@ -229,11 +226,9 @@ class DistributedIntegrator:
     def _input_message(self) -> str:
         """The C's own input check, before a non-finite position reaches the curve and
         the halo: its message naming the first bad particle, or ""."""
-        nl = self.n_local
-        finite = np.all([np.isfinite(self.local[k]) for k in self.fields.inputs], axis=0) if nl else \
-            np.ones(0, bool)
-        if finite.all():
-            return ""
+        if all(np.isfinite(self.local[k]).all() for k in self.fields.inputs):
+            return ""  # (one column at a time: no (inputs, N) table a step)
+        finite = np.all([np.isfinite(self.local[k]) for k in self.fields.inputs], axis=0)
         code = _error_code(self.stages, "ERR_NONFINITE_INPUT")
         return self.stages.message(code, self.ids[int(np.argmin(finite))], self._what())
 
@@ -242,7 +237,7 @@ class DistributedIntegrator:
         nl, eqs, f = self.n_local, self.eqs, self.fields
         what = self._what()
         if self.comm.size == 1:  # (no halo: the whole evaluation in one call, as in serial)
-            self._fail(self._input_message())
+            self.checks.agree(self._input_message())
             return self._evaluate_alone(what)
         h_start = self.local["h"].copy()
         guess = h_start * (H_MARGIN if eqs.adaptive else 1.0)
@@ -251,21 +246,24 @@ class DistributedIntegrator:
         hint, self._reuse_hint = self._reuse_hint, None
         if hint is None:  # (else _rebalance checked the inputs and asked every rank already)
             stale = self._stale(positions, h_start * (H_REUSE if eqs.adaptive else 1.0))
-            stale, _ = self._fail(self._input_message(), stale)
+            stale = self.checks.agree(self._input_message(), stale).flag
         reuse = not stale if hint is None else hint
         for attempt in range(MAX_WIDENINGS):
             if not (attempt == 0 and reuse and self._halo):  # (else the last halo still holds every pair)
+                if self._halo:
+                    self._halo[1].free()
                 self._halo = (positions, self._ghost_plan(positions, guess * (1 + SKIN)), guess)
                 self._moved = False
                 self.rebuilds += 1
             _, plan, guess = self._halo
-            sent = plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)])
             ng = plan.n_received
             with self.timers.timed("packing"):
-                held = {k: np.concatenate([self.local[k], sent[i]]) if k in f.inputs else np.zeros(nl + ng)
-                        for i, k in ((f.inputs.index(k) if k in f.inputs else -1, k) for k in self.names)}
-                held["h"][:nl] = h_start
-                self._ghost_ids = sent[-1].astype(np.int64)
+                held = self._held(nl, ng)
+                held["h"][:nl] = h_start  # (a widening's retry starts the solve again)
+            ghost_ids = np.empty(ng)
+            plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)],
+                      into=[held[k][nl:] for k in f.inputs] + [ghost_ids])
+            self._ghost_ids = ghost_ids.astype(np.int64)
             p, keep_p = self.stages.particles(held, nl + ng)
             t0 = time.perf_counter()
             # the locals alone (NAME_density_subset), the C's cell list over every held
@@ -277,29 +275,43 @@ class DistributedIntegrator:
             if not eqs.adaptive:
                 break  # (a fixed h needs no widening: a failure is told with the forces')
             short = held["h"][:nl] > guess
-            if not self._fail(failed, bool(short.any()))[0]:
+            if not self.checks.agree(failed, bool(short.any())).flag:
                 break
             guess = np.where(short, held["h"][:nl] * H_MARGIN, guess)
             self.widenings += 1
         else:
-            self._fail(f"{what}: the smoothing lengths did not settle within the halo after "
+            self.checks.agree(f"{what}: the smoothing lengths did not settle within the halo after "
                        f"{MAX_WIDENINGS} widenings")
-        back = plan.send([held[k][:nl] for k in f.density_outputs])
-        with self.timers.timed("packing"):
-            for k, col in zip(f.density_outputs, back):
-                held[k][nl:] = col
+        plan.send([held[k][:nl] for k in f.density_outputs], into=[held[k][nl:] for k in f.density_outputs])
         t0 = time.perf_counter()
         code, bad = self.stages.run("forces", p, None, nl)  # (the locals' forces alone)
         compute += time.perf_counter() - t0
-        del keep_p
-        with self.timers.timed("packing"):
-            for k in self.names:
-                self.local[k] = held[k][:nl].copy()
-        cost = self._cost()
         failed = failed or self._check(code, bad, nl + ng, what)
-        _, costs = self._fail(failed, value=(compute, float(cost.sum())))
-        self._measured(compute, cost, costs)
+        p.n = nl  # (the locals: the time step's criteria)
+        dt = self.stages.stable_time_step(p, self.clock) if not failed else np.inf
+        del keep_p  # (the locals are held's first rows already: nothing to copy back)
+        self._measured(compute, failed, dt)
         self.ghosts = ng
+
+    def _held(self, nl: int, ng: int) -> dict[str, np.ndarray]:
+        """Every array of the locals then the ghosts, the locals' columns being
+        ``self.local``'s own (views of the first rows: the stages write the locals'
+        results in place, and a step that keeps the halo copies only the ghosts'
+        inputs); made anew when the counts change or the locals were replaced (a
+        migration, a sort).  The ghosts' other fields start at zero, as their owners
+        do not send them."""
+        buf = self._buffers
+        if buf is None or self._buffered != (nl, ng) or \
+                any(self.local[k].base is not buf[k] for k in self.names):
+            buf = {k: np.zeros(nl + ng) for k in self.names}
+            for k in self.names:
+                buf[k][:nl] = self.local[k]
+                self.local[k] = buf[k][:nl]
+            self._buffers, self._buffered = buf, (nl, ng)
+        else:
+            for k in self._ghost_zeroed:
+                buf[k][nl:] = 0.0
+        return buf
 
     def _evaluate_alone(self, what):
         """One rank: both stages in one call on the C's cell list (its fused passes)."""
@@ -307,10 +319,10 @@ class DistributedIntegrator:
         t0 = time.perf_counter()
         code, bad = self.stages.run("evaluate", p, None)
         compute = time.perf_counter() - t0
+        failed = self._check(code, bad, self.n_local, what)
+        dt = self.stages.stable_time_step(p, self.clock) if not failed else np.inf
         del keep
-        self._fail(self._check(code, bad, self.n_local, what))
-        cost = self._cost()
-        self._measured(compute, cost, [(compute, float(cost.sum()))])
+        self._measured(compute, failed, dt)
         self.ghosts = 0
 
     def _cost(self) -> np.ndarray:
@@ -321,15 +333,23 @@ class DistributedIntegrator:
             return np.ones(self.n_local)
         return loc["rho"] * loc["h"] ** self.geo.dimension / loc["m"]
 
-    def _measured(self, compute, cost, costs):
-        """The evaluation's timers, and the particles' weights for the next cut: each
-        one's cost at this rank's measured seconds per unit of cost (its ghosts, its
-        h solves' iterations included), so that the particles of a slow rank weigh
-        more and the cut moves towards balancing the time, not the count; the unit
-        of cost a rank without particles measured nothing at is the mean of all."""
+    def _measured(self, compute, failed, dt):
+        """The evaluation's end, agreed by every rank (its failure, compute time and
+        cost, the smallest time step ``dt`` of the locals); its timers, and the
+        particles' weights for the next cut: each one's cost at this rank's measured
+        seconds per unit of cost (its ghosts, its h solves' iterations included), so
+        that the particles of a slow rank weigh more and the cut moves towards
+        balancing the time, not the count; the unit of cost a rank without particles
+        measured nothing at is the mean of all.  The next kick's time step is agreed
+        here too: the C's criteria read h, the sound speed, the signal velocity and
+        a, which the kick leaves as they are."""
+        cost = self._cost()
+        agreed = self.checks.agree(failed, dt=dt, seconds=compute, cost=float(cost.sum()))
         self.timers.add("compute", compute)
         self.step_compute = compute
-        spent, visited = np.sum(costs, axis=0)
+        self._agreed = agreed
+        self._next_dt = (agreed.dt, self.clock.courant, self.clock.force_factor)
+        spent, visited = agreed.time_sum, agreed.cost_sum
         total = float(cost.sum())
         rate = compute / total if total > 0 else (spent / visited if visited > 0 else 0.0)
         self.weights = cost * rate
@@ -340,10 +360,13 @@ class DistributedIntegrator:
         covers the neighbours of the ghosts of the layers before it (their positions
         and reaches sent first), so that those ghosts' neighbourhoods are complete."""
         plan = ghost_plan(self.comm, self.geo, positions, built, self.timers)
+        self.neighbours = [len(plan.neighbours)]  # (each layer's: the last one's sends the ghosts)
         for _ in range(self.fields.layers - 1):
             *x, reach = plan.send([self.local[a] for a in self.axes] + [built])
+            plan.free()
             plan = ghost_plan(self.comm, self.geo, positions, built, self.timers,
                               cover=(np.stack(x, axis=1), reach))
+            self.neighbours.append(len(plan.neighbours))
         return plan
 
     def _stale(self, positions, guess) -> bool:
@@ -370,6 +393,9 @@ class DistributedIntegrator:
     def _limited_step(self) -> float:
         from mpi4py import MPI
 
+        agreed, self._next_dt = self._next_dt, None
+        if agreed is not None and agreed[1:] == (self.clock.courant, self.clock.force_factor):
+            return limited_step(self.clock, agreed[0])  # (reduced with the last evaluation's checks)
         p, keep = self.stages.particles(self.local, self.n_local)
         mine = self.stages.stable_time_step(p, self.clock)
         with self.timers.timed("communication"):
@@ -379,33 +405,49 @@ class DistributedIntegrator:
     def _moving(self) -> np.ndarray:
         return self.local["fixed"] == 0 if "fixed" in self.local else np.ones(self.n_local, bool)
 
-    def _kick(self, dt):
+    def _moving_or_all(self):
+        """The moving particles' mask, or None when every particle moves (in place,
+        whole arrays: no gather and scatter of each column a step)."""
+        if "fixed" not in self.local:
+            return None
         m = self._moving()
-        for a in self.axes:
-            self.local["v" + a][m] += dt * self.local["a" + a][m]
-        for field, rate in self.evolved:
-            self.local[field][m] += dt * self.local[rate][m]
+        return None if m.all() else m
+
+    def _kick(self, dt):
+        m = self._moving_or_all()
+        for field, rate in [("v" + a, "a" + a) for a in self.axes] + self.evolved:
+            y, x = self.local[field], self.local[rate]
+            if m is None:
+                y += dt * x
+            else:
+                y[m] += dt * x[m]
 
     def _drift(self, dt):
         loc, d = self.local, self.geo.dimension
         if self.eqs.adaptive:
             grow = 1.0 - dt * loc["drho_dt"] / (float(d) * loc["rho"])
-            ok = (grow > 0.5) & (grow < 2.0)
-            loc["h"][ok] *= grow[ok]
-        m = self._moving()
+            loc["h"] *= np.where((grow > 0.5) & (grow < 2.0), grow, 1.0)
+        m = self._moving_or_all()
         for k, a in enumerate(self.axes):
-            loc[a][m] += dt * loc["v" + a][m]
-            if self.geo.periodic[k]:
+            x, v = loc[a], loc["v" + a]
+            if m is None:
+                x += dt * v
+            else:
+                x[m] += dt * v[m]
+            if self.geo.periodic[k]:  # (x - size * 0 is x: only the particles that left move)
                 lo, size = self.geo.lower[k], self.geo.size[k]
-                loc[a][m] -= size * np.floor((loc[a][m] - lo) / size)
+                if m is None:
+                    x -= size * np.floor((x - lo) / size)
+                else:
+                    x[m] -= size * np.floor((x[m] - lo) / size)
 
     def _collapse(self):
         """The step collapsed (on every rank alike): stop naming the particle that set it."""
-        _, ident = min(self.comm.allgather(self._worst()))
+        from mpi4py import MPI
+
+        _, ident = self.comm.allreduce(self._worst(), op=MPI.MIN)  # (a pair: its step, then its id)
         code = _error_code(self.stages, "ERR_TIMESTEP_COLLAPSE")
-        self._fail(self.stages.message(code, ident if ident >= 0 else None,
-                                       f"{self.eqs.name}_advance failed at t = {self.clock.t:.6g}, "
-                                       f"step {self.clock.steps}"))
+        self.checks.agree(self.stages.message(code, ident if ident >= 0 else None, self._what()))
 
     def _worst(self):
         """(this rank's smallest criterion step, its particle's original id)."""
@@ -468,7 +510,7 @@ class DistributedIntegrator:
         """On rank 0: the decomposition and each rank's particles and times."""
         t = self.timers.seconds
         steps = max(1.0, t.get("steps", 0.0))
-        mine = {"particles": self.n_local, "ghosts": int(self.ghosts),
+        mine = {"particles": self.n_local, "ghosts": int(self.ghosts), "neighbours": self.neighbours,
                 "seconds_per_step": t.get("advance", 0.0) / steps,
                 **{f"{k}_seconds_per_step": t.get(k, 0.0) / steps
                    for k in ("compute", "neighbours", "halo", "communication", "packing",
