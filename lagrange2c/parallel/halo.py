@@ -98,7 +98,7 @@ def ghost_plan(comm, geo: Geometry, x: np.ndarray, guess: np.ndarray, timers: Ti
         cw = np.where(geo.periodic, geo.size / ncell, width)
         mine_cell = np.clip(np.floor((mine_x - lower) / cw).astype(np.int64), 0, ncell - 1)
         cell = mine_cell[:n]
-        ids: np.ndarray = np.ravel_multi_index(mine_cell.T, ncell) if m else np.zeros(0, np.int64)
+        ids = np.asarray(np.ravel_multi_index(mine_cell.T, ncell)) if m else np.zeros(0, np.int64)
         order = np.argsort(ids, kind="stable")
         occupied, first = np.unique(ids[order], return_index=True)
         cell_reach = np.maximum.reduceat(mine_reach[order], first) if m else np.zeros(0)
