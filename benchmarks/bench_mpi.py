@@ -57,11 +57,12 @@ def worker(path: Path, steps: int):
     dist = DistributedIntegrator(comm, compiled_from(eqs, "", BuildOptions(), source),
                                  cols if comm.rank == 0 else None, threads=1, courant=courant)
     dist.advance(0.0)
-    per_step = []
+    per_step, calls = [], 0
     for k in range(WARMUP + steps):
         if k == WARMUP:  # (the bytes of the timed steps alone: the first cut scatters every particle)
             bytes_before, evaluations_before = dist.timers.bytes_sent, dist.evaluations
         before = dict(dist.timers.seconds)
+        calls_before = dist.timers.calls.get("communication", 0)
         comm.Barrier()
         start = time.perf_counter()
         dist.advance(1e30, 1)
@@ -70,11 +71,13 @@ def worker(path: Path, steps: int):
             spent = {key: dist.timers.seconds.get(key, 0.0) - before.get(key, 0.0)
                      for key in dist.timers.seconds}
             per_step.append((wall, spent))
+            calls += dist.timers.calls.get("communication", 0) - calls_before
     bytes_sent = (comm.allreduce(dist.timers.bytes_sent - bytes_before, op=MPI.SUM)
                   / (dist.evaluations - evaluations_before))
     rows = comm.gather({"particles": dist.n_local, "ghosts": dist.ghosts,
                         **{key: statistics.fmean(s.get(key, 0.0) for _, s in per_step)
                            for key in PARTS + ("imbalance",)},
+                        "collectives": calls / steps,
                         "rest": statistics.fmean(w - sum(s.get(key, 0.0) for key in PARTS)
                                                  for w, s in per_step)}, root=0)
     if comm.rank == 0:
@@ -179,7 +182,8 @@ def report(r):
               f"serial 2 threads)")
         for k, row in enumerate(x["per_rank"]):
             parts = "  ".join(f"{key} {row[key]:.3g}" for key in PARTS + ("rest", "imbalance"))
-            print(f"    rank {k}: {row['particles']} particles, {row['ghosts']} ghosts; {parts}")
+            print(f"    rank {k}: {row['particles']} particles, {row['ghosts']} ghosts, "
+                  f"{row.get('collectives', 0):.1f} collectives a step; {parts}")
     x1, x2, w = r["ranks_1"], r["ranks_2"], r["weak_ranks_2"]
     print(f"  1 rank / serial 1 thread: {x1['seconds_per_step'] / s1:.2f};  2 ranks / serial 2 threads: "
           f"{x2['seconds_per_step'] / s2:.2f} (target <= 1.3)")

@@ -20,10 +20,12 @@ class Timers:
 
     def __init__(self):
         self.seconds: dict[str, float] = {}
+        self.calls: dict[str, int] = {}  # (communication: the collectives made)
         self.bytes_sent = 0
 
     def add(self, what: str, seconds: float):
         self.seconds[what] = self.seconds.get(what, 0.0) + seconds
+        self.calls[what] = self.calls.get(what, 0) + 1
 
     def timed(self, what: str):
         return _Timed(self, what)

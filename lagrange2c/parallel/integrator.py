@@ -100,6 +100,7 @@ class DistributedIntegrator:
         self._cut_cost = 0.0  # seconds the last re-cut took (decomposition and migration)
         self._halo: tuple | None = None  # (positions, plan, guesses) of the last rebuild
         self._moved = True  # some particle changed rank since the last rebuild
+        self._still = False  # no particle moved or changed rank since the last evaluation
         self.rebuilds = 0  # halos built (the other evaluations reuse the last)
         self.migrated = 0  # particles that drifted onto this rank from another (cuts aside)
         self._reuse_hint: bool | None = None  # the halo serves the next evaluation (all ranks agreed)
@@ -144,6 +145,7 @@ class DistributedIntegrator:
         """Particles to the ranks that own their place on the curve.  ``order`` (at a
         cut): the local rows in curve order, so that each rank's particles arrive
         sorted along it and a particle's neighbours lie near it in memory."""
+        self._still = False
         rows = np.arange(self.n_local) if order is None else order
         with self.timers.timed("decomposition"):
             dest = curve.owners(self.frame.keys(self._positions()[rows]), self.cuts)
@@ -208,6 +210,7 @@ class DistributedIntegrator:
         self._sorted_at = self.clock.steps
         if order is not None:
             self.local = {k: v[order] for k, v in self.local.items()}
+            self._still = False  # (the halo's plan names local rows)
             self.ids = self.ids[order]
 
     # -- one evaluation -------------------------------------------------------------
@@ -244,6 +247,8 @@ class DistributedIntegrator:
         compute = 0.0
         positions = self._positions()
         hint, self._reuse_hint = self._reuse_hint, None
+        if hint is None and self._still:
+            hint = True  # (the step's closing evaluation: nothing moved since the last one)
         if hint is None:  # (else _rebalance checked the inputs and asked every rank already)
             stale = self._stale(positions, h_start * (H_REUSE if eqs.adaptive else 1.0))
             stale = self.checks.agree(self._input_message(), stale).flag
@@ -291,6 +296,7 @@ class DistributedIntegrator:
         dt = self.stages.stable_time_step(p, self.clock) if not failed else np.inf
         del keep_p  # (the locals are held's first rows already: nothing to copy back)
         self._measured(compute, failed, dt)
+        self._still = True  # (until a drift, a migration or a sort; the same on every rank)
         self.ghosts = ng
 
     def _held(self, nl: int, ng: int) -> dict[str, np.ndarray]:
@@ -423,6 +429,7 @@ class DistributedIntegrator:
                 y[m] += dt * x[m]
 
     def _drift(self, dt):
+        self._still = False
         loc, d = self.local, self.geo.dimension
         if self.eqs.adaptive:
             grow = 1.0 - dt * loc["drho_dt"] / (float(d) * loc["rho"])
@@ -515,7 +522,8 @@ class DistributedIntegrator:
                 **{f"{k}_seconds_per_step": t.get(k, 0.0) / steps
                    for k in ("compute", "neighbours", "halo", "communication", "packing",
                              "imbalance", "decomposition")},
-                "bytes_sent_per_step": self.timers.bytes_sent / steps, "migrated": self.migrated}
+                "bytes_sent_per_step": self.timers.bytes_sent / steps, "migrated": self.migrated,
+                "collectives_per_step": self.timers.calls.get("communication", 0) / steps}
         ranks = self.comm.gather(mine, root=0)
         if self.comm.rank != 0:
             return None
