@@ -4,6 +4,7 @@
     python benchmarks/bench_mpi.py                    # sedov_2d 128^2 and sound_wave_2d 256^2
     python benchmarks/bench_mpi.py --scene sod --n 400 --steps 40
     python benchmarks/bench_mpi.py --ghost-cost       # the halo's cost on one rank, no MPI
+    python benchmarks/bench_mpi.py --against ../main  # this runner against another checkout's
 
 For each scene: the serial C step loop (``Integrator``, the cell list) with 1 and 2
 OpenMP threads is the baseline, timed in this process; then ``mpiexec -n P`` runs of
@@ -112,15 +113,42 @@ def surface_estimate(n_total, ranks, d, reach_in_spacing):
     return ((side + 2 * reach_in_spacing) ** d - side ** d) / side ** d
 
 
-def distributed(model, cols, courant, ranks, steps):
-    """``mpiexec -n ranks`` of this file as a worker on the state ``cols``."""
+def distributed(model, cols, courant, ranks, steps, root=ROOT):
+    """``mpiexec -n ranks`` of this file (of the checkout ``root``) as a worker on the
+    state ``cols``."""
     with tempfile.TemporaryDirectory() as tmp:
         path = Path(tmp) / "state.pickle"
         path.write_bytes(pickle.dumps((model.equations, model.source, cols, courant)))
-        env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
-        subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, str(HERE), "--worker", str(path),
-                        "--steps", str(steps)], check=True, env=env, timeout=1200)
+        env = dict(os.environ, PYTHONPATH=str(root), OMP_NUM_THREADS="1")
+        subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, str(root / "benchmarks" / HERE.name),
+                        "--worker", str(path), "--steps", str(steps)], check=True, env=env, timeout=1200)
         return json.loads(path.with_suffix(f".{ranks}.json").read_text())
+
+
+def against(other: Path, scene_name, n, steps, rounds):
+    """2 ranks of this checkout's runner and of ``other``'s (the same state, pickled
+    here), with the serial 2-thread loop, in interleaved rounds: on a loaded machine
+    only ratios within a round mean anything.  Prints the medians and the ratios."""
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_mpi import columns
+
+    scene = get(scene_name)
+    state = scene.initial(n)
+    model = scene_model(scene, state)
+    cols = columns(state, model, 1.0)
+    times: dict[str, list[float]] = {"serial 2 threads": [], "other": [], "this": []}
+    for _ in range(rounds):
+        times["serial 2 threads"].append(serial_seconds(model, cols, 2, steps, scene.courant))
+        for key, root in (("other", other.resolve()), ("this", ROOT)):
+            times[key].append(distributed(model, cols, scene.courant, 2, steps, root)["seconds_per_step"])
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(f"{scene_name} N = {len(cols['m'])}, {rounds} rounds, load average {os.getloadavg()[0]:.1f}: "
+          + ", ".join(f"{k} {v:.4g} s" for k, v in med.items()))
+    print(f"  2 ranks / serial 2 threads: {other} {med['other'] / med['serial 2 threads']:.2f}, this "
+          f"{med['this'] / med['serial 2 threads']:.2f}; this / {other}: {med['this'] / med['other']:.2f}")
 
 
 def bench(scene_name, n, steps):
@@ -275,9 +303,16 @@ def main():
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "mpi.json")
     ap.add_argument("--ghost-cost", action="store_true",
                     help="only what the halo costs one rank's evaluation, in one process")
+    ap.add_argument("--against", type=Path, metavar="CHECKOUT",
+                    help="2 ranks of this runner against another checkout's, interleaved")
+    ap.add_argument("--rounds", type=int, default=3)
     args = ap.parse_args()
     if args.worker:
         return worker(args.worker, args.steps)
+    if args.against:
+        for scene, n in zip(args.scene or ["sedov_2d", "sound_wave_2d"], args.n or [128, 256]):
+            against(args.against, scene, n, args.steps, args.rounds)
+        return None
     if args.ghost_cost:
         for scene, n in zip(args.scene or ["sedov_2d", "sound_wave_2d"], args.n or [128, 256]):
             ghost_cost(scene, n)
