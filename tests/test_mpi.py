@@ -43,12 +43,16 @@ CASES = {
     "sedov_widening": ("sedov_2d", 12, 0.5, 1e-14),
 }
 FAULT_ID = 7
-# a run of the CLI's path (run_scene on 2 ranks) from initial conditions with one bad
-# particle on rank 1 (the upper half of Sod's tube): "heavy", a million times the mass
-# (its h does not converge: the initial state fails); "fast", 1e14 in velocity (the
-# first step collapses: the run fails after its first snapshot)
-RUN_FAULT_ID = 80
-RUN_FAULTS = {"heavy": ("m", 1e6), "fast": ("v", None)}
+# runs of the CLI's path (run_scene, on 2 ranks) from initial conditions with one bad
+# particle, the last on the Hilbert curve (the last rank's): "nan", a velocity of 1e300
+# (the kinetic energy overflows: the initial state fails); "heavy", a million times the
+# mass (its h does not converge: the initial state fails); "collapse", 1e30 in mass
+# (its neighbours' first step collapses: the run fails after its first snapshot).  The
+# wave's derivation is cheap (the default run's launch); Sod's has an adaptive h.
+RUN_FAULTS = {"nan": ("sound_wave_2d", 12, "v", lambda old: 1e300),
+              "heavy": ("sod", 40, "m", lambda old: old * 1e6),
+              "collapse": ("sound_wave_2d", 12, "m", lambda old: 1e30)}
+IN_LAUNCH_FAULTS = ("nan", "collapse")
 SLOW_SECONDS = 0.01
 RECUT_STEPS = 12  # (a cut waits lagrange2c.parallel.integrator.RECUT_INTERVAL = 10 steps)
 
@@ -73,26 +77,43 @@ def record(states):
 # ---------------------------------------------------------------------------- script
 
 
-def fault_scene(work: Path, fault: str) -> Path:
-    """A scene file starting Sod (N = 90) from .npz initial conditions with one bad particle."""
+def faulty_state(fault: str):
+    """(the built-in scene, its initial state with one bad particle, that particle's
+    index: the last along the curve, on the last rank)."""
+    from lagrange2c.parallel.curve import Frame
+    from lagrange2c.simulate.driver import scene_model
     from lagrange2c.simulate.scenes import get
 
-    state = {k: np.array(v) for k, v in get("sod").initial(40).items() if np.ndim(v) > 0}
-    key, factor = RUN_FAULTS[fault]
-    state[key][RUN_FAULT_ID] = state[key][RUN_FAULT_ID] * factor if factor else 1e14
+    base, n, key, bad = RUN_FAULTS[fault]
+    scene = get(base)
+    state = {k: np.array(v) for k, v in scene.initial(n).items() if np.ndim(v) > 0}
+    eqs = scene_model(scene, state).interface  # (periodic: the curve's frame is the box)
+    last = int(np.argmax(Frame(eqs.box_lower, eqs.box_size).keys(state["x"])))
+    state[key][last] = bad(state[key][last])
+    return scene, state, last
+
+
+def faulty_scene(fault: str):
+    """(the scene starting from the faulty state, without plots (2 s), the bad index)."""
+    scene, state, last = faulty_state(fault)
+    return dataclasses.replace(scene, initial=lambda n: {k: v.copy() for k, v in state.items()},
+                               plot=None), last
+
+
+def fault_scene(work: Path, fault: str) -> tuple[Path, int]:
+    """A scene file starting from .npz initial conditions with the faulty state."""
+    scene, state, last = faulty_state(fault)
     np.savez(work / f"{fault}.npz", **state)
-    scene = work / f"{fault}.toml"
-    scene.write_text(f'[scene]\nbase = "sod"\nsnapshot = "{fault}.npz"\n')
-    return scene
+    path = work / f"{fault}.toml"
+    path.write_text(f'[scene]\nbase = "{scene.name}"\nsnapshot = "{fault}.npz"\n')
+    return path, last
 
 
-def run_outcome(run, scene_file: Path, out: Path):
-    """What ``run`` (run_scene, or its distributed form) leaves: (its error or its
-    summary's failure, the files in ``out`` or None if there is no such directory)."""
+def run_outcome(run, scene, out: Path):
+    """What ``run`` (run_scene, or its distributed form) of ``scene`` leaves: (its
+    error or its summary's failure, the files in ``out`` or None if there is none)."""
     from lagrange2c.errors import Lagrange2cError
-    from lagrange2c.simulate.driver import load_scene_file
 
-    scene = dataclasses.replace(load_scene_file(scene_file)[0], plot=None)  # (no plotting: 2 s)
     try:
         result = run(scene, out=out, threads=1).get("failed")
     except Lagrange2cError as exc:
@@ -108,8 +129,9 @@ def run_faults(world, work: Path):
 
     comm = world.Split(0 if world.rank < 2 else MPI.UNDEFINED, world.rank)
     if comm != MPI.COMM_NULL:
-        got = {fault: run_outcome(functools.partial(run_scene_distributed, comm), work / f"{fault}.toml",
-                                  work / f"run_{fault}") for fault in RUN_FAULTS}
+        run = functools.partial(run_scene_distributed, comm)
+        got = {fault: run_outcome(run, faulty_scene(fault)[0] if comm.rank == 0 else None, work / f"run_{fault}")
+               for fault in IN_LAUNCH_FAULTS}
         got = comm.gather(got, root=0)
         if comm.rank == 0:
             (work / "faults.pickle").write_bytes(pickle.dumps(got))
@@ -261,9 +283,9 @@ def runs(tmp_path_factory):
     from lagrange2c.simulate.driver import run_scene
 
     serial_faults = {}
-    for fault in RUN_FAULTS:
-        fault_scene(work, fault)
-        serial_faults[fault] = run_outcome(run_scene, work / f"{fault}.toml", work / f"serial_{fault}")
+    for fault in IN_LAUNCH_FAULTS:
+        scene, last = faulty_scene(fault)
+        serial_faults[fault] = (last, *run_outcome(run_scene, scene, work / f"serial_{fault}"))
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     start = time.perf_counter()
     proc = subprocess.run(["mpiexec", "-n", str(max(RANKS)), sys.executable, str(HERE), str(work)],
@@ -395,24 +417,33 @@ def test_an_unconverged_h_on_one_rank_stops_every_rank_with_one_message_naming_t
 
 
 def test_a_run_whose_initial_state_fails_on_one_rank_writes_nothing_and_says_what_the_serial_run_says(runs):
-    """The CLI's path on 2 ranks (run_scene_distributed): the heavy particle's h does
-    not converge at the initial evaluation; every rank raises the serial run's message,
-    naming the particle, and no run directory is left (the serial run leaves none)."""
+    """The CLI's path on 2 ranks (run_scene_distributed): the fast particle on rank 1
+    makes the initial evaluation's energy overflow; every rank raises the serial run's
+    message, naming the particle, and no run directory is left (the serial run leaves
+    none)."""
     serial, ranks = runs[1]["faults"]
-    message, files = serial["heavy"]
-    assert files is None and f"particle {RUN_FAULT_ID}," in message and "did not converge" in message
-    assert [r["heavy"] for r in ranks] == [(message, None)] * 2
+    last, message, files = serial["nan"]
+    assert files is None and f"particle {last}," in message and "not finite" in message
+    assert [r["nan"] for r in ranks] == [(message, None)] * 2
 
 
 def test_a_run_that_fails_after_its_first_snapshot_keeps_what_the_serial_run_keeps(runs):
-    """The first step collapses (the fast particle, on rank 1): the snapshot before it
-    and a summary.json that records the failure, the serial run's files exactly, and
-    rank 0's summary the serial one's failure; nothing half-written (a .tmp) left."""
+    """The first step collapses (around the heavy particle, on rank 1): the snapshot
+    before it and a summary.json that records the failure, the serial run's files
+    exactly, and every rank's result the serial one's failure; nothing half-written
+    (a .tmp) left.  The particle named is the one with the smallest step, of several
+    neighbours of the heavy one whose steps agree to round-off (the serial run takes
+    the first in its cell order, the ranks the lowest id): the test leaves it out."""
+    import re
+
+    def unnamed(outcome):
+        return re.sub(r"particle \d+,", "particle ?,", outcome[0]), outcome[1]
+
     serial, ranks = runs[1]["faults"]
-    failed, files = serial["fast"]
+    _, failed, files = serial["collapse"]
     assert files == ["snapshot_0000.hdf5", "summary.json"]
-    assert f"particle {RUN_FAULT_ID}," in failed and "collapsed" in failed
-    assert [r["fast"] for r in ranks] == [(failed, files)] * 2
+    assert re.search(r"particle \d+,", failed) and "collapsed" in failed
+    assert [unnamed(r["collapse"]) for r in ranks] == [unnamed((failed, files))] * 2
 
 
 def mpiexec_run(ranks, scene, out, *extra):
@@ -453,11 +484,12 @@ def test_mpiexec_lagrange2c_run_writes_one_summary_and_restarts_on_another_rank_
 def test_mpiexec_lagrange2c_run_of_a_failing_scene_prints_one_line_exits_2_and_writes_nothing(tmp_path):
     """The command itself under mpiexec -n 2: one line on stderr from all ranks (the
     other rank's are silenced before the scene file is read), exit code 2, no run
-    directory; and a bad command-line value is one line too."""
-    scene = fault_scene(tmp_path, "heavy")
+    directory (Sod's heaviest particle on the last rank: its h does not converge); and
+    a bad command-line value is one line too."""
+    scene, last = fault_scene(tmp_path, "heavy")
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     for extra, words in ((["--particles", "0"], "--particles: must be at least 1"),
-                         ([], f"did not converge (particle {RUN_FAULT_ID},")):
+                         ([], f"did not converge (particle {last},")):
         proc = subprocess.run(["mpiexec", "-n", "2", sys.executable, "-m", "lagrange2c.cli", "run",
                                str(scene), "--threads", "1", "--out", str(tmp_path / "out"), *extra],
                               capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
