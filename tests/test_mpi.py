@@ -163,8 +163,17 @@ def script(work: Path):
             if comm.rank == 0:
                 (work / f"out_{ranks}.pickle").write_bytes(pickle.dumps(results))
             comm.Free()
-        world.Barrier()
+        idle_barrier(world)
     run_faults(world, work)
+    idle_barrier(world)
+
+
+def idle_barrier(world):
+    """A barrier the waiting ranks sleep in: MPICH's blocking one spins, and the ranks
+    left out of a case (3 of 4 for the 1-rank runs) took the 2 cores from those in it."""
+    request = world.Ibarrier()
+    while not request.Test():
+        time.sleep(0.002)
 
 
 def run_cases(comm, inputs, compiled):
