@@ -495,6 +495,12 @@ class DistributedIntegrator:
         self.timers.add("advance", time.perf_counter() - start)
         self.timers.add("steps", taken)
 
+    def close(self):
+        """Frees the halo's graph communicator (collective; MPI has a bounded number)."""
+        if self._halo:
+            self._halo[1].free()
+            self._halo = None
+
     # -- outputs --------------------------------------------------------------------
 
     def state(self):

@@ -71,6 +71,8 @@ def _follow(comm):
             eqs, source, options, kwargs = payload
             dist = DistributedIntegrator(comm, compiled_from(eqs, source, options), None, **kwargs)
         elif what == "close":
+            if dist is not None:
+                dist.close()
             return payload
         elif dist is None:  # (rank 0 sends no other call before the setup)
             raise Lagrange2cError(f"rank {comm.rank}: {what} before the setup")
@@ -122,6 +124,8 @@ def run_scene_distributed(comm, scene, **kwargs):
         raise
     finally:
         comm.bcast(("close", closing))
+        if made:
+            made[0].dist.close()  # (with the other ranks': their "close")
 
 
 def _full_equations(eqs):
