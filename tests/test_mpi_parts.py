@@ -280,3 +280,18 @@ def test_domains_are_neighbours_exactly_when_their_boxes_lie_within_reach_on_bot
 
     lo, hi = extent(geo, np.array([[0.5, 0.02], [0.6, 0.97], [0.4, 0.99]]))
     assert list(lo) == [0.4, 0.97] and hi[0] == 0.6 and hi[1] == pytest.approx(1.02, abs=1e-15)
+
+
+def test_the_agreement_combines_failure_and_step_by_min_flag_and_slowest_by_max_times_by_sum():
+    """The user operation of a step's one Allreduce, on two ranks' records (first
+    failing rank, time step, flag, slowest time, summed time, summed cost), against
+    the reductions written out; MPI calls it the same way on each pair of records."""
+    from lagrange2c.parallel.checks import SLOTS, _combine
+
+    mine = np.array([2.0, 0.5, 0.0, 0.3, 0.3, 10.0])  # (rank 2 failed; no flag)
+    theirs = np.array([4.0, 0.25, 1.0, 0.2, 0.2, 7.0])  # (4 = the size: no failure; a flag)
+    out = theirs.copy()
+    _combine(memoryview(mine), memoryview(out), None)
+    assert len(out) == SLOTS
+    assert list(out) == [min(2.0, 4.0), min(0.5, 0.25), max(0.0, 1.0), max(0.3, 0.2), 0.3 + 0.2, 10.0 + 7.0]
+    assert list(mine) == [2.0, 0.5, 0.0, 0.3, 0.3, 10.0]  # (the input record is left as it was)
