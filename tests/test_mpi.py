@@ -8,6 +8,8 @@ ghosts with the halo exchange between the stages, the same steps one call at a t
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import json
 import os
 import pickle
@@ -41,6 +43,16 @@ CASES = {
     "sedov_widening": ("sedov_2d", 12, 0.5, 1e-14),
 }
 FAULT_ID = 7
+# runs of the CLI's path (run_scene, on 2 ranks) from initial conditions with one bad
+# particle, the last on the Hilbert curve (the last rank's): "nan", a velocity of 1e300
+# (the kinetic energy overflows: the initial state fails); "heavy", a million times the
+# mass (its h does not converge: the initial state fails); "collapse", 1e30 in mass
+# (its neighbours' first step collapses: the run fails after its first snapshot).  The
+# wave's derivation is cheap (the default run's launch); Sod's has an adaptive h.
+RUN_FAULTS = {"nan": ("sound_wave_2d", 12, "v", lambda old: 1e300),
+              "heavy": ("sod", 40, "m", lambda old: old * 1e6),
+              "collapse": ("sound_wave_2d", 12, "m", lambda old: 1e30)}
+IN_LAUNCH_FAULTS = ("nan", "collapse")
 SLOW_SECONDS = 0.01
 RECUT_STEPS = 12  # (a cut waits lagrange2c.parallel.integrator.RECUT_INTERVAL = 10 steps)
 
@@ -63,6 +75,67 @@ def record(states):
 
 
 # ---------------------------------------------------------------------------- script
+
+
+def faulty_state(fault: str):
+    """(the built-in scene, its initial state with one bad particle, that particle's
+    index: the last along the curve, on the last rank)."""
+    from lagrange2c.parallel.curve import Frame
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    base, n, key, bad = RUN_FAULTS[fault]
+    scene = get(base)
+    state = {k: np.array(v) for k, v in scene.initial(n).items() if np.ndim(v) > 0}
+    eqs = scene_model(scene, state).interface  # (periodic: the curve's frame is the box)
+    last = int(np.argmax(Frame(eqs.box_lower, eqs.box_size).keys(state["x"])))
+    state[key][last] = bad(state[key][last])
+    return scene, state, last
+
+
+def faulty_scene(fault: str):
+    """(the scene starting from the faulty state, without plots (2 s), the bad index)."""
+    scene, state, last = faulty_state(fault)
+    return dataclasses.replace(scene, initial=lambda n: {k: v.copy() for k, v in state.items()},
+                               plot=None), last
+
+
+def fault_scene(work: Path, fault: str) -> tuple[Path, int]:
+    """A scene file starting from .npz initial conditions with the faulty state."""
+    scene, state, last = faulty_state(fault)
+    np.savez(work / f"{fault}.npz", **state)
+    path = work / f"{fault}.toml"
+    path.write_text(f'[scene]\nbase = "{scene.name}"\nsnapshot = "{fault}.npz"\n')
+    return path, last
+
+
+def run_outcome(run, scene, out: Path):
+    """What ``run`` (run_scene, or its distributed form) of ``scene`` leaves: (its
+    error or its summary's failure, the files in ``out`` or None if there is none)."""
+    from lagrange2c.errors import Lagrange2cError
+
+    try:
+        result = run(scene, out=out, threads=1).get("failed")
+    except Lagrange2cError as exc:
+        result = str(exc)
+    return result, sorted(f.name for f in out.iterdir()) if out.exists() else None
+
+
+def run_faults(world, work: Path):
+    """The faulty scenes through the CLI's runner on the first 2 ranks."""
+    from mpi4py import MPI
+
+    from lagrange2c.parallel.runner import run_scene_distributed
+
+    comm = world.Split(0 if world.rank < 2 else MPI.UNDEFINED, world.rank)
+    if comm != MPI.COMM_NULL:
+        run = functools.partial(run_scene_distributed, comm)
+        got = {fault: run_outcome(run, faulty_scene(fault)[0] if comm.rank == 0 else None, work / f"run_{fault}")
+               for fault in IN_LAUNCH_FAULTS}
+        got = comm.gather(got, root=0)
+        if comm.rank == 0:
+            (work / "faults.pickle").write_bytes(pickle.dumps(got))
+        comm.Free()
 
 
 def script(work: Path):
@@ -90,7 +163,17 @@ def script(work: Path):
             if comm.rank == 0:
                 (work / f"out_{ranks}.pickle").write_bytes(pickle.dumps(results))
             comm.Free()
-        world.Barrier()
+        idle_barrier(world)
+    run_faults(world, work)
+    idle_barrier(world)
+
+
+def idle_barrier(world):
+    """A barrier the waiting ranks sleep in: MPICH's blocking one spins, and the ranks
+    left out of a case (3 of 4 for the 1-rank runs) took the 2 cores from those in it."""
+    request = world.Ibarrier()
+    while not request.Test():
+        time.sleep(0.002)
 
 
 def run_cases(comm, inputs, compiled):
@@ -206,6 +289,12 @@ def runs(tmp_path_factory):
         if name == "sod":
             reference["recut"] = serial(model, cols, scene.courant, tol, RECUT_STEPS, RECUT_STEPS)
     (work / "inputs.pickle").write_bytes(pickle.dumps(inputs))
+    from lagrange2c.simulate.driver import run_scene
+
+    serial_faults = {}
+    for fault in IN_LAUNCH_FAULTS:
+        scene, last = faulty_scene(fault)
+        serial_faults[fault] = (last, *run_outcome(run_scene, scene, work / f"serial_{fault}"))
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     start = time.perf_counter()
     proc = subprocess.run(["mpiexec", "-n", str(max(RANKS)), sys.executable, str(HERE), str(work)],
@@ -213,6 +302,7 @@ def runs(tmp_path_factory):
     assert proc.returncode == 0, proc.stderr[-3000:]
     print(f"mpiexec -n {max(RANKS)} (on 1 to {max(RANKS)} ranks): {time.perf_counter() - start:.1f} s")
     out = {ranks: pickle.loads((work / f"out_{ranks}.pickle").read_bytes()) for ranks in RANKS}
+    out["faults"] = (serial_faults, pickle.loads((work / "faults.pickle").read_bytes()))
     return reference, out, reordered
 
 
@@ -270,6 +360,22 @@ def test_the_halo_serves_the_steps_in_which_nothing_moves_beyond_the_skin(runs, 
     assert out[ranks]["sod"][1]["decomposition"]["halo_rebuilds"] > 1  # (Sod's shock moves them)
 
 
+@pytest.mark.parametrize("ranks", [2, 3, 4])
+def test_ghosts_go_only_to_the_domains_within_reach(runs, ranks):
+    """Sod's periodic tube cut into P intervals, a ring: on 2 and 3 ranks each domain
+    touches every other; on 4 the first layer of its two-kernel halo joins a dense
+    quarter on the left to the two next to it alone, not the one across (the sparse
+    right half's h is eight times longer: its domain reaches the others, and the
+    second layer, which covers the first's ghosts, joins them all).  The graph
+    communicator's neighbours, not every rank; the run still equals the serial one
+    (the test above)."""
+    _, out, _ = runs
+    layers = [r["neighbours"] for r in out[ranks]["sod"][1]["decomposition"]["per_rank"]]
+    assert all(len(by_layer) == 2 and max(by_layer) <= ranks - 1 for by_layer in layers)
+    first = [by_layer[0] for by_layer in layers]
+    assert first == [ranks - 1] * ranks if ranks < 4 else min(first) == 2, layers
+
+
 def test_one_rank_builds_no_halo_and_evaluates_in_one_call_as_in_serial(runs):
     stats = runs[1][1]["sod"][1]
     assert stats["decomposition"]["halo_rebuilds"] == 0 and stats["decomposition"]["halo_fraction"] == 0
@@ -319,6 +425,36 @@ def test_an_unconverged_h_on_one_rank_stops_every_rank_with_one_message_naming_t
     assert f"particle {FAULT_ID}," in messages[0] and "did not converge" in messages[0], messages[0]
 
 
+def test_a_run_whose_initial_state_fails_on_one_rank_writes_nothing_and_says_what_the_serial_run_says(runs):
+    """The CLI's path on 2 ranks (run_scene_distributed): the fast particle on rank 1
+    makes the initial evaluation's energy overflow; every rank raises the serial run's
+    message, naming the particle, and no run directory is left (the serial run leaves
+    none)."""
+    serial, ranks = runs[1]["faults"]
+    last, message, files = serial["nan"]
+    assert files is None and f"particle {last}," in message and "not finite" in message
+    assert [r["nan"] for r in ranks] == [(message, None)] * 2
+
+
+def test_a_run_that_fails_after_its_first_snapshot_keeps_what_the_serial_run_keeps(runs):
+    """The first step collapses (around the heavy particle, on rank 1): the snapshot
+    before it and a summary.json that records the failure, the serial run's files
+    exactly, and every rank's result the serial one's failure; nothing half-written
+    (a .tmp) left.  The particle named is the one with the smallest step, of several
+    neighbours of the heavy one whose steps agree to round-off (the serial run takes
+    the first in its cell order, the ranks the lowest id): the test leaves it out."""
+    import re
+
+    def unnamed(outcome):
+        return re.sub(r"particle \d+,", "particle ?,", outcome[0]), outcome[1]
+
+    serial, ranks = runs[1]["faults"]
+    _, failed, files = serial["collapse"]
+    assert files == ["snapshot_0000.hdf5", "summary.json"]
+    assert re.search(r"particle \d+,", failed) and "collapsed" in failed
+    assert [unnamed(r["collapse"]) for r in ranks] == [unnamed((failed, files))] * 2
+
+
 def mpiexec_run(ranks, scene, out, *extra):
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     proc = subprocess.run(["mpiexec", "-n", str(ranks), sys.executable, "-m", "lagrange2c.cli", "run", scene,
@@ -351,6 +487,26 @@ def test_mpiexec_lagrange2c_run_writes_one_summary_and_restarts_on_another_rank_
     # the default h tolerance (1e-10) lets the re-solved h of the restart differ by that much
     for key in ("x", "v", "rho", "h"):
         np.testing.assert_allclose(end_three[key], end_two[key], rtol=1e-7, atol=1e-9)
+
+
+@pytest.mark.slow  # one launch of the real command: ~8 s on an idle machine
+def test_mpiexec_lagrange2c_run_of_a_failing_scene_prints_one_line_exits_2_and_writes_nothing(tmp_path):
+    """The command itself under mpiexec -n 2: one line on stderr from all ranks (the
+    other rank's are silenced before the scene file is read), exit code 2, no run
+    directory (Sod's heaviest particle on the last rank: its h does not converge); and
+    a bad command-line value is one line too."""
+    scene, last = fault_scene(tmp_path, "heavy")
+    env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
+    for extra, words in ((["--particles", "0"], "--particles: must be at least 1"),
+                         ([], f"did not converge (particle {last},")):
+        proc = subprocess.run(["mpiexec", "-n", "2", sys.executable, "-m", "lagrange2c.cli", "run",
+                               str(scene), "--threads", "1", "--out", str(tmp_path / "out"), *extra],
+                              capture_output=True, text=True, timeout=120, env=env, cwd=tmp_path)
+        lines = proc.stderr.strip().splitlines()
+        assert proc.returncode == 2 and len(lines) == 1 and words in lines[0], proc.stderr[-3000:]
+        assert lines[0].startswith("lagrange2c: error: ")
+        assert proc.stdout.count("lagrange2c run ") <= 1
+        assert not (tmp_path / "out").exists()
 
 
 if __name__ == "__main__":
