@@ -25,7 +25,7 @@ from lagrange2c.parallel.exchange import Plan, Timers
 from lagrange2c.parallel.fields import ghost_fields
 from lagrange2c.parallel.halo import Geometry, allreduce_array, ghost_plan
 from lagrange2c.parallel.stages import Stages
-from lagrange2c.run.runtime import limited_step, totals
+from lagrange2c.run.runtime import landed_step, limited_step, totals
 
 #: the halo is built for h up to this times the h a solve starts from; a solve that
 #: ends beyond it is repeated with a halo for this times its result
@@ -477,8 +477,7 @@ class DistributedIntegrator:
         taken = 0
         while c.t < t_stop and taken < max_steps:
             dt = c.dt_fixed if c.dt_fixed > 0 else self._limited_step()
-            if c.t + dt > t_stop:
-                dt = t_stop - c.t
+            dt = landed_step(c.t, dt, t_stop, c.dt_min)  # (as the C does)
             if not (dt > c.dt_min) or not np.isfinite(dt):
                 self._collapse()
             self._kick(0.5 * dt)
