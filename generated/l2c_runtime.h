@@ -80,6 +80,7 @@ typedef struct {
     double box_size[L2C_MAX_DIMENSION];
     double support; /* the kernel's reach in units of h */
     int cell_split; /* cells 1/cell_split of the kernel reach wide */
+    int x_split;    /* and along x another x_split times narrower (fewer, longer rows: emit/vector.py) */
     int mean_width; /* 1: of the mean h's reach (adaptive h), 0: of the largest h's */
 } l2c_geometry;
 
@@ -299,10 +300,11 @@ static inline long l2c_cell_coord(const l2c_geometry *g, const l2c_cells *c, int
     return t < 0.0 ? 0 : c->n[a] - 1;                    /* (NaN is refused before this) */
 }
 
-/* The cells of n particles at positions pos[axis][i].  width: the smallest cell
- * width (larger search radii span several cells); reach: the largest search radius. */
+/* The cells of n particles at positions pos[axis][i].  width[a]: the smallest cell
+ * width along axis a (larger search radii span several cells); reach: the largest
+ * search radius. */
 static inline int l2c_cells_build(const l2c_geometry *g, l2c_cells *c, const double *const *pos,
-                                  size_t n, double width, double reach, l2c_pool *pool)
+                                  size_t n, const double *width, double reach, l2c_pool *pool)
 {
     const int d = g->dimension;
     const double max_cells = 2.0 * (double)n + 16.0;
@@ -324,7 +326,7 @@ static inline int l2c_cells_build(const l2c_geometry *g, l2c_cells *c, const dou
             if (!isfinite(extent[a])) return L2C_ERR_BAD_EXTENT; /* (x at +-1.7e308) */
         }
         /* at most max_cells per axis: a subnormal width makes the quotient inf (or NaN) */
-        const double wanted = floor(extent[a] / width) + (g->periodic[a] ? 0.0 : 1.0);
+        const double wanted = floor(extent[a] / width[a]) + (g->periodic[a] ? 0.0 : 1.0);
         cells_wanted[a] = wanted >= 1.0 ? (wanted < max_cells ? wanted : max_cells) : 1.0;
         total *= cells_wanted[a];
     }
@@ -341,7 +343,7 @@ static inline int l2c_cells_build(const l2c_geometry *g, l2c_cells *c, const dou
     for (int a = 0; a < d; ++a) {
         c->n[a] = (long)cells_wanted[a];
         /* periodic: the cells tile the box; open: they cover [lo, lo + n width] */
-        c->width[a] = fmax(width, extent[a] / (double)c->n[a]);
+        c->width[a] = fmax(width[a], extent[a] / (double)c->n[a]);
         c->inv_width[a] = 1.0 / c->width[a];
         ncells *= (size_t)c->n[a];
     }
@@ -376,7 +378,10 @@ static inline int l2c_cells_for(const l2c_geometry *g, l2c_cells *c, const doubl
                                 double h_max, double h_sum, l2c_pool *pool)
 {
     const double reach = g->mean_width ? g->support * h_sum / (double)n : g->support * h_max;
-    return l2c_cells_build(g, c, pos, n, reach / (double)g->cell_split, g->support * h_max, pool);
+    double width[L2C_MAX_DIMENSION];
+    for (int a = 0; a < g->dimension; ++a)
+        width[a] = reach / (double)(g->cell_split * (a == 0 ? g->x_split : 1));
+    return l2c_cells_build(g, c, pos, n, width, g->support * h_max, pool);
 }
 
 /* Positions finite and h positive, each particle in order (the first that is not, in

@@ -37,7 +37,7 @@ static const l2c_geometry entropy_gas_1d_geometry = {
     { 0.0 }, /* box lower corner */
     { 0.0 }, /* box size */
     ENTROPY_GAS_1D_KERNEL_SUPPORT,
-    2, 1 /* cells 1/2 of the kernel reach of the mean h wide */
+    2, 1, 1 /* cells 1/2 of the kernel reach of the mean h wide */
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */

@@ -37,7 +37,7 @@ static const l2c_geometry gravity_column_2d_geometry = {
     { 0.0, 0.0 }, /* box lower corner */
     { 0.0, 0.0 }, /* box size */
     GRAVITY_COLUMN_2D_KERNEL_SUPPORT,
-    3, 0 /* cells 1/3 of the kernel reach of the largest h wide */
+    3, 1, 0 /* cells 1/3 of the kernel reach of the largest h wide */
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */

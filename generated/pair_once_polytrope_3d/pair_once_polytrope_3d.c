@@ -53,7 +53,7 @@ static const l2c_geometry pair_once_polytrope_3d_geometry = {
     { 0.0, 0.0, 0.0 }, /* box lower corner */
     { 0.0, 0.0, 0.0 }, /* box size */
     PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT,
-    2, 0 /* cells 1/2 of the kernel reach of the largest h wide */
+    1, 8, 0 /* cells 1/1 of the kernel reach of the largest h wide, along x 1/8 */
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */

@@ -792,6 +792,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
     )
     sorted_arrays = _sorted_arrays(eqs, pass_printer.reads, density_outputs)
     passes = _pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes]))
+    cells = vector.CELL_SHAPE[d] if eqs.vector and not eqs.adaptive else (CELL_SPLIT[d], 1)
     return dict(
         name=eqs.name,
         NAME=eqs.name.upper(),
@@ -818,7 +819,8 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         box_size=_box(eqs)[1],
         kernel_functions=_kernel_functions(eqs, printer),
         vector=eqs.vector,
-        cell_split=CELL_SPLIT[d],
+        cell_split=cells[0],
+        x_split=cells[1],
         **_simulation_context(eqs),
         **_parameter_context(eqs),
         density_outputs=density_outputs,
