@@ -50,12 +50,13 @@ SUFFIX = "_of_j"
 
 #: The cells of a vector build with fixed h, per dimension: (cell_split, x_split), cells
 #: 1/cell_split of the reach wide, along x 1/(cell_split x_split).  The scan's time goes
-#: per row of cells (its setup, the partial last block) as much as per candidate: in 3D,
-#: 3 x 3 rows of cells a reach wide, each narrowed along x to the reach and an eighth
-#: (~340 candidates a particle in 9 rows) took 0.80 of the time of the 5 x 5 rows of
-#: half-reach cells (~275 in 25 rows; docs/vectorisation.md).  Adaptive h keeps the
+#: per row of cells (its setup, its last partial block, the branch on its length) as
+#: much as per candidate: 3 x 3 rows of cells a reach wide, each narrowed along x to
+#: the reach and an eighth (3D: ~340 candidates a particle in 9 rows), took 0.8 of the
+#: time of 5 x 5 rows of half-reach cells (~275 in 25 rows); 2D, 3 rows against 7 rows
+#: of third-reach cells, 0.85 (docs/vectorisation.md, "Cells").  Adaptive h keeps the
 #: scalar build's cells (codegen.CELL_SPLIT: its layered visits go cell by cell).
-CELL_SHAPE = {1: (2, 1), 2: (3, 1), 3: (1, 8)}
+CELL_SHAPE = {1: (1, 8), 2: (1, 8), 3: (1, 8)}
 
 
 def simd_macro(g: Geometry) -> str:
@@ -179,7 +180,7 @@ class _Buffer:
         then a scalar loop with no arithmetic and no branch compacts them into the
         buffer.  (Scalar, the scan was most of the 3D force stage: gcc leaves a loop
         with a store at a data-dependent index, and the flush inside it, unvectorised.)"""
-        if loop.bounds is None or len(self.g.axes) < 3:  # (in 2D, rows of ~15 candidates: it cost more)
+        if loop.bounds is None or len(self.g.axes) < 3:  # (1D, 2D: measured slower)
             return [replace(loop, body=self.scan(loop.body))]
         var, begin, end = loop.bounds
         conds, rest = _skips(loop.body)
