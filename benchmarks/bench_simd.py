@@ -158,6 +158,7 @@ def main(argv=None):
     ap.add_argument("--sizes3", type=float, nargs="+", default=None, help="N of 3D")
     ap.add_argument("--threads", type=int, nargs="+", default=[1])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--no-tiles", action="store_true", help="leave out the tile host rows (slow at 1e6)")
     ap.add_argument("--out", default=str(common.RESULTS_DIR / "simd.json"))
     args = ap.parse_args(argv)
     from lagrange2c.emit.costs import interaction_cost
@@ -175,14 +176,24 @@ def main(argv=None):
     # % of peak against the nominal figure: on a shared machine the FMA loop measures
     # what the other processes leave of the core, not the core
     ref_peak = nominal or peak
+
+    def save(rows):  # (after each N too: a long run cut short keeps what it measured)
+        path = Path(args.out)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps(dict(machine=info, peak_measured=peak, peak_nominal=nominal,
+                                        tolerance=TOL, rows=rows, args=vars(args)), indent=1))
+        return path
+
     rows, ok = [], True
     for d in args.dims:
         built = models(d)
         tmp = tempfile.mkdtemp(prefix="l2c-tiles-")
         tmp_sca = tempfile.mkdtemp(prefix="l2c-tiles-")
-        exe, exe_sca = tile_host(built["vec"], tmp), tile_host(built["sca"], tmp_sca)
-        exe = exe if exe_sca is not None else None
-        if exe is None:
+        exe = exe_sca = None
+        if not args.no_tiles:
+            exe, exe_sca = tile_host(built["vec"], tmp), tile_host(built["sca"], tmp_sca)
+            exe = exe if exe_sca is not None else None
+        if exe is None and not args.no_tiles:
             print("  (the tile host did not build: no tile rows)")
         eqs = built["vec"].equations
         per_pass, (flops, _) = interaction_cost(eqs)
@@ -256,12 +267,9 @@ def main(argv=None):
                       f", force stage "
                       f"{res_f['vec_f']['ratio']:.3f}; vec {pairs / res['vec']['median'] / thr:.2e} "
                       f"interactions/s per core (SWIFT: {SWIFT[0]:.0e}-{SWIFT[1]:.0e}, float32)")
+                save(rows)
     print(f"\nagreement vec vs sca (<= {TOL}): {'OK' if ok else 'FAILED'}")
-    path = Path(args.out)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(dict(machine=info, peak_measured=peak, peak_nominal=nominal,
-                                    tolerance=TOL, rows=rows, args=vars(args)), indent=1))
-    print(f"wrote {path}")
+    print(f"wrote {save(rows)}")
     return 0 if ok else 1
 
 

@@ -80,6 +80,11 @@ def _periodic(stem: str, flags: str) -> str:
         f"\n[box]\nsize = [{', '.join(['1.0'] * d)}]\nperiodic = {flags}\n")
 
 
+#: the two fast 3D tests build the same pair of models: one worker builds them once
+SAME_MODELS = pytest.mark.xdist_group("test_vectorise_equivalence_3d")
+
+
+@SAME_MODELS
 def test_the_3d_vector_build_computes_what_the_scalar_build_computes_and_the_comparison_can_fail():
     """polytrope_3d along every path; negative control: the same comparison fails outputs
     changed by 1e-12 relative."""
@@ -93,6 +98,30 @@ def test_the_3d_vector_build_computes_what_the_scalar_build_computes_and_the_com
     assert worst(runs(models[True], cols), scalar)[0] <= TOL
 
 
+@SAME_MODELS
+def test_the_3d_vector_build_finds_every_pair_of_a_lattice_whose_neighbours_sit_on_cell_bounds():
+    """A lattice of spacing dx with h = dx (reach 2 dx): the vector build's cells (a reach
+    wide across x, an eighth along x: emit/vector.py, CELL_SHAPE) have particles exactly on
+    their bounds, and pairs at exactly the reach (left out).  Every output equals the
+    scalar build's (other cells) to round-off; negative control: the comparison fails
+    when one particle's pairs weigh twice what they do (its mass doubled)."""
+    path = ROOT / "examples" / "polytrope_3d.toml"
+    models = variants(path.read_text(), "examples/polytrope_3d.toml")
+    assert "1, 8, 0 /* cells" in models[True].source.source  # (the cells this is about)
+    side, dx = 7, 0.125
+    grid = np.stack(np.meshgrid(*[np.arange(side) * dx] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    n = len(grid)
+    v = np.sin(np.arange(3 * n, dtype=float)).reshape(n, 3)
+    m, h = np.full(n, dx**3), np.full(n, dx)
+    cols = particle_state(models[True].equations, grid, v, m, h)
+    scalar = runs(models[False], cols)
+    assert worst(runs(models[True], cols), scalar)[0] <= TOL
+    m2 = m.copy()
+    m2[n // 2] *= 2.0  # (each of its pairs counted twice: what a pair missed would move)
+    other = runs(models[False], particle_state(models[True].equations, grid, v, m2, h))
+    assert worst(other, scalar)[0] > TOL
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("spec_path", example_specs(), ids=lambda p: p.stem)
 def test_every_example_model_vector_build_computes_what_its_scalar_build_computes(spec_path):
@@ -101,6 +130,7 @@ def test_every_example_model_vector_build_computes_what_its_scalar_build_compute
 
 @pytest.mark.slow
 @pytest.mark.parametrize("stem, flags", [("polytrope_2d", "[true, false]"),
+                                         ("polytrope_3d", "[true, false, true]"),
                                          ("adaptive_polytrope_3d", "[true, true, true]")])
 def test_periodic_vector_builds_compute_what_their_scalar_builds_compute(stem, flags):
     check(variants(_periodic(stem, flags), f"examples/{stem}.toml"))
