@@ -6,7 +6,7 @@ import re
 
 import numpy as np
 import pytest
-from conftest import example, run_cli
+from conftest import example, run_cli, run_cli_process
 
 from lagrange2c.front.spec import load_spec
 from lagrange2c.verify.check import random_state
@@ -151,7 +151,8 @@ def test_missing_state_file_and_missing_key(tmp_path):
 
 
 def test_missing_spec_file(tmp_path):
-    code, _, err = run_cli("derive", tmp_path / "nope.toml")
+    # a real child (python -m lagrange2c.cli): the entry point's exit status, not main()'s return
+    code, _, err = run_cli_process("derive", tmp_path / "nope.toml")
     assert code == 2 and "cannot read spec" in _one_error_line(err)
 
 

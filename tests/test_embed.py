@@ -84,14 +84,22 @@ def case(request, tmp_path_factory):
 
 
 def build(name, d, tmp, compiler, lang, cc, sanitize):
+    """The host executable; the model's object is compiled once per (C compiler, flags) and
+    the executable once per (host, flags) in a process: the gcc, g++ and gfortran hosts
+    link the same gcc object, and valgrind runs the plain host built for the comparison."""
     for tool in {compiler, cc}:
         if shutil.which(tool) is None:
             pytest.skip(f"{tool} is not installed")
     extra = SANITIZE if sanitize else ["-O2"]
     tag = f"{compiler}{'-san' if sanitize else ''}"
-    obj = tmp / f"{name}-{tag}.o"
-    subprocess.run([cc, "-std=c99", *WARN, *extra, "-c", str(tmp / f"{name}.c"), "-o", str(obj)],
-                   check=True, capture_output=True)
+    exe = tmp / f"host-{tag}"
+    if exe in _BUILT:
+        return exe
+    obj = tmp / f"{name}-{cc}{'-san' if sanitize else ''}.o"
+    if obj not in _BUILT:
+        subprocess.run([cc, "-std=c99", *WARN, *extra, "-c", str(tmp / f"{name}.c"), "-o", str(obj)],
+                       check=True, capture_output=True)
+        _BUILT.add(obj)
     if lang == "f90":
         select = [f"-DMODEL_DIM={d}", f'-DMODEL_EVALUATE="{name}_evaluate"',
                   f'-DMODEL_ERROR_STRING="{name}_error_string"', f"-J{tmp}"]
@@ -99,11 +107,14 @@ def build(name, d, tmp, compiler, lang, cc, sanitize):
     else:
         select = [f"-I{EMBED}", f"-I{tmp}", f"-DMODEL_NAME={name}", f"-DMODEL_UPPER={name.upper()}"]
         src = EMBED / f"host.{lang}"
-    exe = tmp / f"host-{tag}"
     proc = subprocess.run([compiler, *STRICT[lang], *WARN, *extra, *select, str(src), str(obj),
                            "-o", str(exe), "-lm"], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+    _BUILT.add(exe)
     return exe
+
+
+_BUILT: set = set()  # objects and executables already built (each case has its own folder)
 
 
 def run_host(exe, tmp, state="state.txt", wrap=()):

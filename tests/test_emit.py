@@ -1,6 +1,7 @@
 """Emitted C: golden files, strict compilation, and only what the model needs."""
 
 import dataclasses
+import functools
 import re
 import shutil
 import subprocess
@@ -75,20 +76,27 @@ def _openmp_flags(cc, tmp_path):
     pytest.skip(f"{cc} does not take -fopenmp here")
 
 
+@functools.cache
+def _derived(spec):
+    """The model of ``spec``, derived once in a process for its four compiles below."""
+    return load(spec)
+
+
 @pytest.mark.parametrize("cc", COMPILERS)
 @pytest.mark.parametrize("openmp", [False, True])
 @pytest.mark.parametrize("spec", SPECS, ids=lambda p: p.stem)
 def test_emitted_c_compiles_warning_free(spec, cc, openmp, tmp_path):
     """Every golden model, strict C99 and no shadowed local (a fused pass declares
-    nothing the loop it runs in holds), with and without OpenMP."""
-    model = load(spec)
+    nothing the loop it runs in holds), with and without OpenMP; its header from C++
+    (the same check for every compiler and flag: run once a model)."""
+    model = _derived(spec)
     model.write_c(tmp_path)
     flags = ["-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-O3", "-c"]
     flags += _openmp_flags(cc, tmp_path) if openmp else []
     proc = subprocess.run([cc, *flags, f"{model.name}.c", "-o", "model.o"], cwd=tmp_path,
                           capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    if shutil.which("g++"):  # the header is usable from C++
+    if shutil.which("g++") and cc == COMPILERS[0] and not openmp:  # the header is usable from C++
         (tmp_path / "use.cpp").write_text(f'#include "{model.name}.h"\nint main() {{ return 0; }}\n')
         proc = subprocess.run(["g++", "-std=c++11", "-Wall", "-Wextra", "-Werror", "-pedantic",
                                "-c", "use.cpp", "-o", "use.o"], cwd=tmp_path,
