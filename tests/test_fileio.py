@@ -56,6 +56,7 @@ ALLOWED = {
     ("fileio.py", "os.replace"): "the atomic writer itself",
     ("fileio.py", "tempfile"): "the writability probe",
     ("parallel/launch.py", 'open(os.devnull, "w"'): "silences the output of MPI ranks other than 0",
+    ("studies/report_cold.py", "tempfile"): "an empty compile cache for a cold-compile run, removed after it",
 }
 WRITES = re.compile(r"\bos\.replace\(|\bos\.rename\(|\btempfile\.\w+\(|\.write_text\(|"
                     r"\.write_bytes\(|\bopen\([^)]*['\"][wax]b?['\"]")

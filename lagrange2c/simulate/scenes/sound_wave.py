@@ -66,6 +66,11 @@ def plot(snap, path, d, valid=True):
     U.plot_1d(name, snap, path, e, keys=("rho", "vx"))
 
 
+# the least n whose kernel (2 h for the cubic at h = dx in 1D and 2D, 2.6 dx for 3D's
+# Wendland C4 at h = 1.3 dx) fits twice in the periodic box of side 1
+MIN_PARTICLES = {1: 4, 2: 4, 3: 6}
+
+
 def make(d):
     return Scene(
         name=f"sound_wave_{d}d",
@@ -74,7 +79,7 @@ def make(d):
         default_n=DEFAULT_N[d], dimension=d, dissipation={}, exact=exact,
         plot=lambda snap, path, valid=True: plot(snap, path, d, valid),
         particles="particles in the box" if d == 1 else f"particles per side (n^{d} in all)",
-        min_particles=6)
+        min_particles=MIN_PARTICLES[d])
 
 
 SCENES = [make(1), make(2), make(3)]
