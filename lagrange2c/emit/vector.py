@@ -271,8 +271,12 @@ def _statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statement, ...
     """The statements with each candidate loop replaced by its vector C nodes (which
     cprint.statements passes through as they are)."""
     out: list[Statement] = []
-    single = {r.name for n in nodes if isinstance(n, CandidateLoop) and _sum_type(n.body.function) == "float"
-              for r in n.body.function.reductions}
+    single = {
+        r.name
+        for n in nodes
+        if isinstance(n, CandidateLoop) and _sum_type(n.body.function) == "float"
+        for r in n.body.function.reductions
+    }
     for n in nodes:
         if isinstance(n, Accumulators) and single.issuperset(r.name for r in n.reductions):
             # (precision = "single": the sums over pairs in float32 too)

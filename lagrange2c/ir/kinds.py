@@ -35,10 +35,12 @@ def precision_refusal(precision: Precision, adaptive: bool, vector: bool) -> str
     float32 sums cannot drive adaptive h's Newton iteration to its tolerance (1e-10;
     float32 holds 6e-8), and "single" sums in float32 only in the vector loops."""
     if precision != "double" and adaptive:
-        return (f'"{precision}" is not supported with adaptive h (its h iteration converges to 1e-10 '
-                'on sums float32 holds to 6e-8): use "double"')
+        return (
+            f'"{precision}" is not supported with adaptive h (its h iteration converges to 1e-10 '
+            'on sums float32 holds to 6e-8): use "double"'
+        )
     if precision == "single" and not vector:
-        return ('"single" needs [codegen] vector = true (the scalar loops sum in double): '
-                'set it, or use "mixed"')
+        return (
+            '"single" needs [codegen] vector = true (the scalar loops sum in double): set it, or use "mixed"'
+        )
     return None
-
