@@ -32,14 +32,10 @@ CASES = {"sod": ("sod", 40), "kelvin_helmholtz": ("kelvin_helmholtz", 12), "wave
 TOLERANCE = 1e-14
 #: measured after 120 steps on 2 ranks (the largest of x, v, rho, h, each relative to
 #: its largest value): sod 1.5e-14 (v), kelvin_helmholtz 7.0e-11 (v, the shear layer
-#: amplifies round-off), Sedov 6.0e-15 (v, after 6 re-cuts and 28 particles migrated);
-#: the bounds are 30-100x that (a re-cut, which depends on measured times, changes the
-#: order of the sums).  The sound wave (2D, fixed h, no dissipation) amplifies round-off
-#: exponentially (a 1e-13 nudge of x grows e^12 in v over these 120 steps, t = 3): with the
-#: M4 cubic at h = dx its sums are no longer the same bit for bit, and 2 ranks part by
-#: 2.4e-8 (v), as much as the serial run with its particles given in another order does
-#: (3.5e-8): the bound is 30x those
-BOUND = {"sod": 1e-12, "kelvin_helmholtz": 3e-9, "wave": 1e-6, "sedov": 1e-12}
+#: amplifies round-off), the sound wave 0 (fixed h: the same sums bit for bit), Sedov
+#: 6.0e-15 (v, after 6 re-cuts and 28 particles migrated); the bounds are 30-100x
+#: that (a re-cut, which depends on measured times, changes the order of the sums)
+BOUND = {"sod": 1e-12, "kelvin_helmholtz": 3e-9, "wave": 1e-12, "sedov": 1e-12}
 KEYS = ("x", "v", "rho", "h")
 
 

@@ -137,8 +137,8 @@ def plan(mode):
         sw(1, "wendland_c4 h=1.5dx", n1, kernel="wendland_c4", q=1.5)
         sw(1, "wendland_c6 h=1.6dx", n1, kernel="wendland_c6", q=1.6)
     n2 = COMPARE["sound_wave_2d"].ns[mode]
-    scene("sound_wave_2d", "cubic h=dx (default)", n2)
-    sw(2, "wendland_c4 h=1.3dx (before issue 20)", n2, kernel="wendland_c4", q=1.3)
+    scene("sound_wave_2d", "wendland_c4 h=1.3dx (default)", n2)
+    sw(2, "cubic h=dx (its square lattice unstable: docs/scenes.md)", n2, kernel="cubic_spline", q=1.0)
     sw(2, "quintic h=dx", n2, kernel="quintic_spline", q=1.0)
     if not quick:
         sw(2, "wendland_c4 h=2dx", n2, kernel="wendland_c4", q=2.0)

@@ -15,7 +15,7 @@ from lagrange2c.simulate.scenes.base import Scene
 GAMMA = U.GAMMA_53
 RHO0, P0 = 1.0, 1.0 / GAMMA  # P = rho^gamma / gamma: c_s = 1 at rho0 = 1
 AMPLITUDE, WAVELENGTH = 1e-4, 1.0
-KERNEL = {1: "cubic_spline", 2: "cubic_spline", 3: "wendland_c4"}
+KERNEL = {1: "cubic_spline", 2: "wendland_c4", 3: "wendland_c4"}
 # 1D: the M4 cubic with h = dx is the cardinal cubic B-spline of the lattice, an exact
 # partition of unity (so is the M6 quintic at h = dx); at h = 1.2 dx the lattice-sum
 # error sets a floor (~1e-2 relative phase error per period) that no resolution removes.
@@ -23,10 +23,13 @@ KERNEL = {1: "cubic_spline", 2: "cubic_spline", 3: "wendland_c4"}
 # t = 0 (smoothing by the kernel and its lattice sums, a function of h/dx that does not
 # fall with n) plus the phase error of the sound speed's lattice sums: among the
 # kernels and h/dx measured (docs/report, "before issue 20" rows) the cubic at h = dx
-# has the lowest both in 1D (3-4x below the quintic at h = dx, n = 32-128) and in 2D
-# (0.6-0.8x of Wendland C4 at h = 1.3 dx, n = 12-48). Wendland C4 at more neighbours
-# (h = 1.8-2 dx) converges further but is worse below n ~ 40.
-H_OVER_DX = {1: 1.0, 2: 1.0, 3: 1.3}
+# has the lowest in 1D (3-4x below the quintic at h = dx, n = 32-128).  In 2D it was
+# 0.6-0.8x of Wendland C4 at h = 1.3 dx at n = 12-48, but the square lattice is unstable
+# with it: a 1e-13 nudge of x grows e^8 per unit time at n = 24 (e^4.75 with Wendland C4)
+# and the rate grows with n, so at n = 96 the cubic's wave is destroyed within its one
+# period (vx L1 1.2e-3, ten times the amplitude) while Wendland C4's is not (1.2e-6).
+# Wendland C4 at more neighbours (h = 1.8-2 dx) converges further but is worse below n ~ 40.
+H_OVER_DX = {1: 1.0, 2: 1.3, 3: 1.3}
 DEFAULT_N = {1: 128, 2: 32, 3: 16}
 
 
@@ -66,9 +69,9 @@ def plot(snap, path, d, valid=True):
     U.plot_1d(name, snap, path, e, keys=("rho", "vx"))
 
 
-# the least n whose kernel (2 h for the cubic at h = dx in 1D and 2D, 2.6 dx for 3D's
-# Wendland C4 at h = 1.3 dx) fits twice in the periodic box of side 1
-MIN_PARTICLES = {1: 4, 2: 4, 3: 6}
+# the least n whose kernel (2 h for the cubic at h = dx in 1D, 2.6 dx for Wendland C4
+# at h = 1.3 dx in 2D and 3D) fits twice in the periodic box of side 1
+MIN_PARTICLES = {1: 4, 2: 6, 3: 6}
 
 
 def make(d):
