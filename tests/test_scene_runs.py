@@ -189,3 +189,16 @@ def test_every_scene_runs_at_its_default_resolution(name, tmp_path):
     s = run_scene(get(name), out=tmp_path)
     assert "failed" not in s, s.get("failed")
     assert np.isfinite(s["energy_rel_error"])
+
+
+def test_the_2d_sound_waves_default_kernel_survives_its_period_at_n_96_where_the_cubic_at_h_dx_does_not():
+    """The square lattice amplifies round-off exponentially at a rate that grows with n
+    (docs/scenes.md): with the cubic at h = dx (the negative control, once the 2D default)
+    the wave is destroyed within its one period at n = 96; the default must not be."""
+    from lagrange2c.studies.report import sound_wave_variant
+
+    default = run_scene(get("sound_wave_2d"), n=96, write_files=False, threads=2)["errors"]["vx_l1"]
+    cubic = run_scene(sound_wave_variant(2, "cubic_spline", q=1.0), n=96, write_files=False,
+                      threads=2)["errors"]["vx_l1"]
+    assert default < 1e-5, default  # measured 1.2e-6 (the amplitude is 1e-4)
+    assert cubic > 1e-4, cubic  # measured 1.2e-3
