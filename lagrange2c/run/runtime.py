@@ -254,9 +254,12 @@ class CompiledModel:
         """PrecisionError for a state a float32 build cannot evaluate within its bound
         (run/precision.py: the inputs but the positions, whose differences are double)."""
         eqs = self.equations
+        precision = getattr(eqs, "precision", "double")
+        if precision == "double":  # (every call of a double build: nothing to look at)
+            return
         axes = set(_axes(eqs.dimension))
         names = [a.name for a in eqs.arrays if a.role in ("input", "inout") and a.name not in axes]
-        check_state(getattr(eqs, "precision", "double"), cols, names, self.source)
+        check_state(precision, cols, names, self.source)
 
     def error_message(self, code):
         return self.ffi.string(self._error_string(code)).decode()
