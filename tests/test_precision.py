@@ -115,6 +115,65 @@ def test_a_state_float32_cannot_hold_is_refused_and_would_break_the_bound(monkey
     assert err > 100 * BOUND, f"{err:.2e} at {where}"
 
 
+def _far_flung(cols: dict, far: float) -> dict:
+    """``cols`` with particle 0 moved ``far`` below the others along x: the C's cells,
+    at most 2n + 16 of them, grow ~far / 150 wide, and the others' offsets from their
+    cell's corner with them."""
+    out = {k: v.copy() for k, v in cols.items()}
+    out["x"][0] -= far
+    return out
+
+
+def test_the_float32_scan_refuses_far_flung_particles_and_would_break_the_bound(monkeypatch):
+    """A 3D mixed build decides which candidates are within reach on float32 copies of
+    the positions relative to their cell (docs/precision.md).  One particle 1e9 below
+    the others makes the cells ~3e6 wide: the others' offsets lose ~0.2 of the reach
+    in float32, and the run is refused in one line; with the refusal bypassed the
+    result is far outside the bound (the negative control).  1e5 below (cells ~650
+    wide: a loss of 3.5e-4 of the reach, within SCAN_TOL) is evaluated, within the
+    bound of the double build's result."""
+    double, mixed = double_model("polytrope_3d"), AtPrecision("polytrope_3d", "mixed")
+    cols = _state(double, 300)
+    near, far = _far_flung(cols, 1e5), _far_flung(cols, 1e9)
+    err, where = norm_error(mixed.compiled.evaluate_columns(near), double.compiled.evaluate_columns(near))
+    assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+    with pytest.raises(PrecisionError, match=r"^polytrope_3d\.toml: the float32 scan would place") as e:
+        mixed.compiled.evaluate_columns(far)
+    assert "\n" not in str(e.value)
+    monkeypatch.setattr(mixed.compiled, "check_precision", lambda cols: None)
+    err, where = norm_error(mixed.compiled.evaluate_columns(far), double.compiled.evaluate_columns(far))
+    assert err > 100 * BOUND, f"{err:.2e} at {where}"
+
+
+def test_the_scan_check_knows_the_vector_cells_and_refuses_h_varying_by_thousands():
+    """Its error on a distance is ~2^-24 (2 reach + 2 W + 3 g) / reach_min, W the cells'
+    width across x: here (1000 particles, 5 x 5 cells across x, W = 2 reach) SCAN_TOL =
+    1e-3 of the smallest reach is passed at h_max / h_min ~ 2600."""
+    from lagrange2c.emit.vector import CELL_SHAPE
+    from lagrange2c.run.precision import SCAN_CELLS, scan_problem
+
+    assert SCAN_CELLS == CELL_SHAPE[3]
+    pos = [np.random.default_rng(a).uniform(0.0, 1.0, 1000) for a in range(3)]
+    assert scan_problem(pos, np.full(1000, 0.05), 2.0) is None
+    for spread, refused in ((1000.0, False), (2000.0, False), (5000.0, True)):
+        h = np.full(1000, 0.05)
+        h[0] /= spread
+        why = scan_problem(pos, h, 2.0)
+        assert (why is not None) == refused, (spread, why)
+    assert scan_problem(pos, h, 2.0).startswith("the float32 scan would place candidates to")
+
+
+def test_a_subset_evaluation_of_a_mixed_build_is_its_full_evaluation_bit_for_bit():
+    """The subset path sorts into the same cells and scans the same float32 copies."""
+    mixed = AtPrecision("polytrope_3d", "mixed")
+    cols = _state(double_model("polytrope_3d"), 300)
+    full = mixed.compiled.evaluate_columns(cols, threads=1)
+    active = np.arange(0, 300, 7)
+    sub = mixed.compiled.evaluate_subset_columns(cols, active, full, threads=1)
+    for name, values in full.items():
+        assert np.array_equal(sub[name][active], values[active]), name
+
+
 @pytest.mark.slow
 def test_a_run_refuses_when_its_state_leaves_the_window():
     """Integrator.advance checks the state each call: the masses scaled out of the
@@ -212,6 +271,15 @@ def test_the_default_is_double_and_prints_no_float():
     model = double_model("polytrope_3d")
     assert model.spec.precision == "double"
     assert "float" not in model.source.source and "sqrtf" not in model.source.source
+
+
+def test_a_3d_float32_build_scans_float32_copies_relative_to_the_cells():
+    """docs/precision.md, "The float32 scan": the rows of cells read the float32
+    copies (2 scans: density and forces), the host lists and the tiles the double ones."""
+    c = AtPrecision("polytrope_3d", "mixed").source.source
+    assert c.count("const float dx = (rel_x_i_hi - rel_x_hi[j]) + (rel_x_i_lo - rel_x_lo[j]);") == 2
+    assert "const double dx = x_i - p_x[j];" in c  # (the host lists' scan)
+    assert "rel_x_hi" not in AtPrecision("polytrope_2d", "mixed").source.source  # (2D: double copies)
 
 
 @pytest.mark.parametrize("precision", ["mixed", pytest.param("single", marks=pytest.mark.slow)])

@@ -829,6 +829,9 @@ def render_context(eqs: Equations) -> dict[str, Any]:
     sorted_arrays = _sorted_arrays(eqs, pass_printer.reads, density_outputs)
     passes = _pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes]))
     cells = vector.CELL_SHAPE[d] if eqs.vector and not eqs.adaptive else (CELL_SPLIT[d], 1)
+    relative = precision.relative_copies(  # (the float32 scan's copies: docs/precision.md)
+        precision.narrowed(eqs.precision), d, tuple(eqs.periodic or ()), eqs.adaptive, eqs.vector
+    )
     return dict(
         name=eqs.name,
         NAME=eqs.name.upper(),
@@ -866,7 +869,9 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         # block's largest h and reach, the unconverged flags, the pair-once sums, a
         # subset's three (its indices in cell order, the passive flags, the ranks), and
         # the copies and work arrays
-        scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")),
+        scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")) + relative,
+        relative_copies=precision.RELATIVE if relative else (),
+        relative_pack=precision.pack_table(eqs.name) if relative else "",
         **passes,
         **tiles.context(eqs, passes["pass_ir"], passes["geometry"]),  # (entry points for task-based hosts)
         evaluate_with=driver.evaluate_with(
@@ -885,6 +890,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
                 passes["once_sums"],
                 repr(_tolerance(eqs)),
                 bool(eqs.runtime_parameters),
+                relative,
             )
         ),
     )

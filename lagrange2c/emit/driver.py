@@ -12,7 +12,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from lagrange2c.emit import cprint
+from lagrange2c.emit import cprint, precision
 from lagrange2c.emit.loopir import (
     Check,
     Geometry,
@@ -53,6 +53,7 @@ class Driver:
     once_sums: int  # sums a particle of the widest pair-once pass (0: none)
     h_tolerance: str
     parameters: bool = False  # it has run-time parameters (NAME_parameters)
+    relative: bool = False  # the scan reads float32 copies (emit/precision.py, RELATIVE)
 
     @property
     def NAME(self) -> str:
@@ -114,6 +115,61 @@ def _copies_in(d: Driver) -> list[Node]:
             )
         )
     return [If(f"status == {N}_OK && copies", tuple(out))]
+
+
+def _relative_copies(d: Driver) -> list[Node]:
+    """The float32 copies a float build's scan reads (emit/precision.py, RELATIVE), in
+    cell order, from the double ones: x as k g + the rest, g a power of two of about the
+    cell's width (k g is exact in float32: k < 2^24, refused otherwise by the Python
+    runtime, run/precision.py), y and z less their cell's lower edge (the scan takes
+    the same edge from particle i's y once per row), so that each is at most a cell
+    wide and float32 holds it to 2^-24 of that."""
+    N = d.NAME
+    n, pad = len(precision.RELATIVE), precision.RELATIVE_PAD
+    body: list[Node] = [
+        Stmt(f"const size_t rel_n = p->n + {pad}; /* (padded: the scan reads whole blocks) */"),
+        Stmt(f"float *const rel = (float *)l2c_scratch(&pool, {n} * rel_n * sizeof(float));"),
+        Stmt(f"if (!rel) status = {N}_ERR_NOMEM;"),
+    ]
+    fill = [
+        Stmt("const l2c_cells *c = &ctx.cells;"),
+        Stmt("int grid_exp = 0;"),
+        Stmt("(void)frexp(c->width[0], &grid_exp);"),
+        Stmt("const double grid = ldexp(1.0, grid_exp - 1); /* a power of two, in (width / 2, width] */"),
+        *(Stmt(f"float *const {r} = rel + {k} * rel_n;") for k, r in enumerate(precision.RELATIVE)),
+        Stmt(
+            "\n".join(
+                [
+                    "for (size_t k = 0; k < p->n; ++k) {",
+                    "    const size_t row = c->cell[k] / (size_t)c->n[0];",
+                    "    const double cy = (double)(row % (size_t)c->n[1]);",
+                    "    const double cz = (double)(row / (size_t)c->n[1]);",
+                    "    const double tx = sorted_x[k] - c->lo[0];",
+                    "    const double kx = floor(tx / grid);",
+                    "    rel_x_hi[k] = (float)(kx * grid);",
+                    "    rel_x_lo[k] = (float)(tx - kx * grid);",
+                    "    rel_y[k] = (float)(sorted_y[k] - (c->lo[1] + cy * c->width[1]));",
+                    "    rel_z[k] = (float)(sorted_z[k] - (c->lo[2] + cz * c->width[2]));",
+                    "    rel_h[k] = (float)sorted_h[k];",
+                    "}",
+                ]
+            )
+        ),
+        Stmt(
+            "for (size_t k = p->n; k < rel_n; ++k)\n    "
+            + " = ".join(f"{r}[k]" for r in precision.RELATIVE)
+            + " = 0.0F;"
+        ),
+        *(Stmt(f"ctx.{r} = {r};") for r in precision.RELATIVE),
+    ]
+    body.append(If("rel", tuple(fill)))
+    return [
+        If(
+            f"status == {N}_OK && !nb",
+            tuple(body),
+            comment="float32 copies for the scan of the cells (docs/precision.md)",
+        )
+    ]
 
 
 def _scratch(d: Driver) -> list[Node]:
@@ -273,6 +329,7 @@ def evaluate_with(d: Driver) -> str:
         Stmt("double finite_check = 0.0; /* NaN if some result is not */"),
         *_scratch(d),
         *_copies_in(d),
+        *(_relative_copies(d) if d.relative else []),
         Stmt("ctx.p = copies ? &sorted : p;"),
         Stmt("ctx.order = nb ? NULL : ctx.cells.index;"),
         Stmt("ctx.nactive = active ? nactive : p->n;"),

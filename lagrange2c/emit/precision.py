@@ -23,6 +23,8 @@ bits (lagrange2c/run/precision.py).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from itertools import groupby
 from typing import Any
 
 import sympy as sp
@@ -34,6 +36,58 @@ from lagrange2c.ir.kinds import Precision
 
 #: the largest float32
 FLT_MAX = 3.4028234663852886e38
+
+#: The float32 copies the scan of a relative-copies build reads (docs/precision.md,
+#: "The float32 scan"), members of the context: x as a multiple of a power of two
+#: (exact in float32) plus the rest, y and z relative to their cell's lower edge, h.
+RELATIVE = ("rel_x_hi", "rel_x_lo", "rel_y", "rel_z", "rel_h")
+#: the zeros after the n values of each copy: the scan reads whole blocks (vector.SCAN)
+RELATIVE_PAD = 16
+
+
+def relative_copies(
+    narrowed_pairs: bool, dimension: int, periodic: Sequence[bool], adaptive: bool, vector: bool
+) -> bool:
+    """Whether the scan of the candidates runs on float32 copies (RELATIVE) in cell
+    order: a float32 build's blocked vector scan (3D, vector = true) over open axes.
+    Elsewhere (1D, 2D, scalar loops, periodic axes, host lists) it reads the double
+    copies as before.  (Adaptive h is refused in float32 altogether.)"""
+    return narrowed_pairs and vector and dimension == 3 and not any(periodic) and not adaptive
+
+
+def pack_table(name: str) -> str:
+    """``NAME_PACK``: for each 8-bit mask of a float scan's candidates, the positions
+    of its set bits (then zeros) and their count: the compaction writes 8 entries of
+    the buffer at once (independent stores) and advances by the count, instead of one
+    store and one dependent add per candidate (emit/vector.py, relative_scan)."""
+    rows = []
+    for bits in range(256):
+        at = [k for k in range(8) if bits >> k & 1]
+        rows.append("{" + ", ".join(map(str, at + [0] * (8 - len(at)) + [len(at)])) + "}")
+    lines = [", ".join(rows[k : k + 4]) for k in range(0, 256, 4)]
+    return (
+        f"static const unsigned char {name.upper()}_PACK[256][9] = {{\n    " + ",\n    ".join(lines) + "\n};"
+    )
+
+
+def float_cutoff_line(line: str) -> str | None:
+    """A line of the scan's cutoff (codegen's symmetric cutoff: ``const double h_j_cut =
+    p_h[j];`` ...) in float32, reading the float32 copy of h: None if it reads any
+    other array (the scan then stays double).  (Token by token: emit uses no regex.)"""
+    out = []
+    for word, run in groupby(line, key=lambda ch: ch.isalnum() or ch == "_"):
+        token = "".join(run)
+        if not word:
+            out.append(token)
+        elif token.startswith("p_"):
+            if token != "p_h":
+                return None
+            out.append("rel_h")
+        elif token.endswith("_i") or token.endswith("_KERNEL_SUPPORT"):
+            out.append(f"((float){token})")
+        else:
+            out.append("float" if token == "double" else token)
+    return "".join(out)
 
 
 def narrowed(precision: Precision) -> bool:

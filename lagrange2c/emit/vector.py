@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Sequence, cast
 
-from lagrange2c.emit import cprint
+from lagrange2c.emit import cprint, precision
 from lagrange2c.emit.loopir import (
     CONTINUE,
     Accumulators,
@@ -147,6 +147,8 @@ class _Buffer:
         names = {p.name for p in fn.params}
         self.axes = [a for a in g.axes if "r2" in names or f"d{a}" in names]
         self.kept = [a for a, periodic in zip(g.axes, g.periodic) if periodic and a in self.axes]
+        narrowed = any(p.name in ("r2", *(f"d{a}" for a in g.axes)) and "float" in p.ctype for p in fn.params)
+        self.relative = precision.relative_copies(narrowed, len(g.axes), g.periodic, g.adaptive, True)
 
     def declarations(self) -> list[Node]:
         out: list[Node] = [
@@ -199,6 +201,10 @@ class _Buffer:
         if loop.bounds is None or len(self.g.axes) < 3:  # (1D, 2D: measured slower)
             return [replace(loop, body=self.scan(loop.body))]
         var, begin, end = loop.bounds
+        if self.relative and (var, begin) == ("j", "row_begin"):  # (a row of cprint's cell list)
+            relative = self.relative_scan(loop)
+            if relative:
+                return relative
         conds, rest = _skips(loop.body)
         call = cprint.pair_call(self.fn)
         keep = [Stmt("scan_j[ks] = j;"), Stmt(f"scan_in[ks] = !({_mask(conds)}); /* kept if within reach */")]
@@ -218,6 +224,71 @@ class _Buffer:
         ]
         step = f"scan_0 += {SCAN}"
         return [For(f"size_t scan_0 = {begin}", f"scan_0 < {end}", step, tuple(block), loop.comment)]
+
+
+    def relative_scan(self, loop: For) -> list[Node] | None:
+        """:meth:`scan_loop` over a row of cells on the float32 copies of a float
+        build (emit/precision.py, RELATIVE): x from its power-of-two multiple (exact)
+        and the rest, y and z relative to the row's cell, whose lower edge is
+        subtracted from particle i's in double once per row; 8 float lanes.  Only
+        which candidates are within reach is decided here, to float32's round-off of
+        the cell-relative offsets (run/precision.py refuses a state where that is
+        more than SCAN_TOL of a reach); the pair loop forms the separations of those
+        kept in double, as before.  Every block is a full SCAN (the copies are
+        padded, ks >= scan_n masked): with a variable trip the last, partial block
+        of each row ran in the scalar epilogue, and the float scan was slower than
+        the double one.  The flags are the bits of one int (no store and reload of
+        an array between the two loops), compacted 8 at a time by a table
+        (precision.pack_table; 0.9 of the time of one candidate at a time).  None
+        where a cutoff line reads another array at j than h (the double scan then)."""
+        assert loop.bounds is not None
+        var, begin, end = loop.bounds
+        conds, rest = _skips(loop.body)
+        reach = [n for n in rest if isinstance(n, Stmt) and n.text != cprint.pair_call(self.fn)]
+        d = len(self.g.axes)
+        cut = [precision.float_cutoff_line(n.text) for n in reach[d + 1 :]]
+        lines = [line for line in cut if line is not None]
+        if len(lines) < len(cut) or not all(n.text.startswith("const double d") for n in reach[:d]):
+            return None
+        if not all(c == "j == i" or c.startswith("r2 >= ") for c in conds):
+            return None
+        out = ["ks >= scan_n"]
+        out += ["ks == scan_self" if c == "j == i" else f"r2 >= (float)({c[6:]})" for c in conds]
+        body = [
+            Stmt(f"const size_t {var} = scan_0 + (size_t)ks;"),
+            Stmt("const float dx = (rel_x_i_hi - rel_x_hi[j]) + (rel_x_i_lo - rel_x_lo[j]);"),
+            *(Stmt(f"const float d{a} = rel_{a}_row - rel_{a}[j];") for a in self.g.axes[1:]),
+            Stmt(f"const float r2 = {' + '.join(f'd{a} * d{a}' for a in self.g.axes)};"),
+            *map(Stmt, lines),
+            Stmt(f"scan_mask |= (unsigned int)!({_mask(out)}) << ks; /* kept if within reach */"),
+        ]
+        table = f"{self.g.name.upper()}_PACK[(scan_mask >> k8) & 255u]"
+        store = "held_j[held + (size_t)q] = scan_0 + (size_t)(k8 + pack[q]);"
+        compact = (
+            Stmt(f"const unsigned char *const pack = {table};"),
+            Stmt(f"for (int q = 0; q < 8; ++q)\n{cprint.INDENT}{store}"),
+            Stmt("held += pack[8];"),
+        )
+        left = f"{end} - scan_0"
+        block: list[Node] = [Stmt(f"const int scan_n = (int)({left} < {SCAN} ? {left} : {SCAN});")]
+        if "j == i" in conds:
+            here = f"i >= scan_0 && i - scan_0 < {SCAN}"
+            block.append(Stmt(f"const int scan_self = {here} ? (int)(i - scan_0) : -1;"))
+        block += [
+            Stmt("unsigned int scan_mask = 0; /* bit ks: candidate scan_0 + ks is within reach */"),
+            If(f"held > {self.size} - {SCAN}", tuple(self.flush())),
+            Stmt(f'{self.macro}("omp simd reduction(|:scan_mask)")'),
+            For("int ks = 0", f"ks < {SCAN}", "++ks", tuple(body)),
+            For("int k8 = 0", f"k8 < {SCAN}", "k8 += 8", compact, "8 at a time (precision.pack_table)"),
+        ]
+        used = [r for r in precision.RELATIVE if r != "rel_h" or any("rel_h[" in line for line in lines)]
+        row: list[Node] = [Stmt(f"const float *const {r} = ctx->{r}; /* (NULL: host lists) */") for r in used]
+        row.append(Stmt("const float rel_x_i_hi = rel_x_hi[i], rel_x_i_lo = rel_x_lo[i];"))
+        for k, a in enumerate(self.g.axes[1:], 1):
+            edge = f"c->lo[{k}] + (double)o[{k}] * c->width[{k}]"
+            row.append(Stmt(f"const float rel_{a}_row = (float)({a}_i - ({edge}));"))
+        step = f"scan_0 += {SCAN}"
+        return [*row, For(f"size_t scan_0 = {begin}", f"scan_0 < {end}", step, tuple(block), loop.comment)]
 
 
 #: the candidates a block of the scan holds (at most NAME_PAIR_CHUNK)

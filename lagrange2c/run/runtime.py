@@ -19,7 +19,7 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 import numpy as np  # noqa: E402
 
 from lagrange2c.errors import EvaluationError, ParameterError, StateError
-from lagrange2c.run.precision import check_state
+from lagrange2c.run.precision import check_scan, check_state
 
 if TYPE_CHECKING:  # (ir.equations imports SymPy, which calling a compiled model does not need)
     from lagrange2c.ir.equations import Equations
@@ -260,6 +260,9 @@ class CompiledModel:
         axes = set(_axes(eqs.dimension))
         names = [a.name for a in eqs.arrays if a.role in ("input", "inout") and a.name not in axes]
         check_state(precision, cols, names, self.source)
+        if eqs.dimension == 3 and not any(eqs.periodic):  # (the float32 scan: run/precision.py)
+            support = getattr(self.lib, f"{self.name}_kernel_reach")(1.0)
+            check_scan(cols, support, self.source)
 
     def error_message(self, code):
         return self.ffi.string(self._error_string(code)).decode()
