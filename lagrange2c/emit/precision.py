@@ -14,11 +14,16 @@ expressions hold (v_i - v_j: a bulk flow does not cost the velocity differences 
 digits; Galilean invariance is kept to float32's 6e-8 of the difference).  Everything
 else a pair reads is narrowed where it is used (``(float)m_j``).
 
+In 3D (vector = true, open axes) the scan of the candidates, which only decides which
+are within reach, reads float32 copies relative to the cells instead (RELATIVE,
+relative_copies; emit/driver.py makes them, emit/vector.py scans them): 8 lanes on
+20 bytes a candidate; the pairs it keeps are computed as above.
+
 What float32 cannot hold is refused: at spec load (front/spec.py) adaptive h (its
 Newton iteration converges h to 1e-10 on sums float32 holds to 6e-8) and "single"
 without ``vector = true`` (the scalar loops add into double sums by pointer); at run
 time (lagrange2c.run) a state whose values leave the range where float32 keeps its 24
-bits (lagrange2c/run/precision.py).
+bits, or whose positions the float32 scan cannot place (lagrange2c/run/precision.py).
 """
 
 from __future__ import annotations
