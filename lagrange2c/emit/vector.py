@@ -238,8 +238,9 @@ class _Buffer:
         padded, ks >= scan_n masked): with a variable trip the last, partial block
         of each row ran in the scalar epilogue, and the float scan was slower than
         the double one.  The flags are the bits of one int (no store and reload of
-        an array between the two loops), compacted 8 at a time by a table
-        (precision.pack_table; 0.9 of the time of one candidate at a time).  None
+        an array between the two loops; each bit a load from NAME_BIT: a shift by
+        the lane's ks made the SSE2 build 1.3x slower), compacted 8 at a time by a
+        table (precision.pack_table; 0.9 of the time of one candidate at a time).  None
         where a cutoff line reads another array at j than h (the double scan then)."""
         assert loop.bounds is not None
         var, begin, end = loop.bounds
@@ -252,6 +253,7 @@ class _Buffer:
             return None
         if not all(c == "j == i" or c.startswith("r2 >= ") for c in conds):
             return None
+        NAME = self.g.name.upper()
         out = ["ks >= scan_n"]
         out += ["ks == scan_self" if c == "j == i" else f"r2 >= (float)({c[6:]})" for c in conds]
         body = [
@@ -260,9 +262,9 @@ class _Buffer:
             *(Stmt(f"const float d{a} = rel_{a}_row - rel_{a}[j];") for a in self.g.axes[1:]),
             Stmt(f"const float r2 = {' + '.join(f'd{a} * d{a}' for a in self.g.axes)};"),
             *map(Stmt, lines),
-            Stmt(f"scan_mask |= (unsigned int)!({_mask(out)}) << ks; /* kept if within reach */"),
+            Stmt(f"scan_mask |= -(unsigned int)!({_mask(out)}) & {NAME}_BIT[ks]; /* kept if within reach */"),
         ]
-        table = f"{self.g.name.upper()}_PACK[(scan_mask >> k8) & 255u]"
+        table = f"{NAME}_PACK[(scan_mask >> k8) & 255u]"
         store = "held_j[held + (size_t)q] = scan_0 + (size_t)(k8 + pack[q]);"
         compact = (
             Stmt(f"const unsigned char *const pack = {table};"),
