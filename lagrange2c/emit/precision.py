@@ -70,12 +70,12 @@ def pack_table(name: str) -> str:
         at = [k for k in range(8) if bits >> k & 1]
         rows.append("{" + ", ".join(map(str, at + [0] * (8 - len(at)) + [len(at)])) + "}")
     lines = [", ".join(rows[k : k + 4]) for k in range(0, 256, 4)]
-    bits = ", ".join(f"{1 << k}u" for k in range(32))
+    bit = ", ".join(f"{1 << k}u" for k in range(32))
     pack = ",\n    ".join(lines)
     return (
         f"static const unsigned char {name.upper()}_PACK[256][9] = {{\n    {pack}\n}};\n"
         "/* bit k of a mask: a load, not a shift by a lane's k (SSE2 has no per-lane shift) */\n"
-        f"static const unsigned int {name.upper()}_BIT[32] = {{{bits}}};"
+        f"static const unsigned int {name.upper()}_BIT[32] = {{{bit}}};"
     )
 
 
