@@ -303,3 +303,36 @@ def test_the_cuda_target_refuses_a_float32_model():
     with pytest.raises(NotSupportedError, match="CUDA target is double only"):
         context(AtPrecision("polytrope_3d", "mixed").equations)
 
+
+
+@pytest.mark.slow
+def test_the_mixed_3d_build_runs_clean_under_asan_and_ubsan_in_the_c_host(tmp_path):
+    """The example C host (examples/embed/host.c), 20 leapfrog steps, with the mixed
+    build's float32 scan (its padded copies: every block of 16 read whole, past the
+    row's end) under -fsanitize=address,undefined at -O3 -march=x86-64-v3; the state
+    it ends in within the documented bound of the double build's in Python."""
+    from test_embed import EMBED, SANITIZE, WARN, lattice_state, leapfrog, parse, run_host, write_state
+
+    from lagrange2c.run.jit import VECTOR_FLAGS
+
+    if shutil.which("gcc") is None:
+        pytest.skip("needs gcc")
+    mixed = AtPrecision("polytrope_3d", "mixed")
+    mixed.write_c(tmp_path)
+    assert "rel_x_hi[j]" in (tmp_path / "polytrope_3d.c").read_text()
+    state = lattice_state(3)
+    write_state(tmp_path / "state.txt", *state)
+    flags = ["-std=c99", *WARN, *SANITIZE, "-O3", "-march=x86-64-v3", *VECTOR_FLAGS]
+    obj, exe = tmp_path / "model.o", tmp_path / "host"
+    subprocess.run(["gcc", *flags, "-c", str(tmp_path / "polytrope_3d.c"), "-o", str(obj)], check=True)
+    subprocess.run(["gcc", *flags, f"-I{EMBED}", f"-I{tmp_path}", "-DMODEL_NAME=polytrope_3d",
+                    "-DMODEL_UPPER=POLYTROPE_3D", str(EMBED / "host.c"), str(obj), "-o", str(exe), "-lm"],
+                   check=True)
+    proc = run_host(exe, tmp_path)
+    assert proc.returncode == 0 and "runtime error" not in proc.stderr and "Sanitizer" not in proc.stderr, \
+        proc.stderr[-3000:]
+    reference = leapfrog(double_model("polytrope_3d"), *(a.copy() for a in state))
+    for name, got, ref in zip(("x", "v", "rho", "a"), parse(proc.stdout, 3), reference):
+        ref = np.asarray(ref).reshape(got.shape)
+        err = float(np.max(np.abs(got - ref))) / float(np.max(np.abs(ref)))
+        assert 0.0 < err <= BOUND, f"{name}: {err:.2e}"

@@ -295,6 +295,9 @@ class _Buffer:
 
 #: the candidates a block of the scan holds (at most NAME_PAIR_CHUNK)
 SCAN = 16
+# (the float32 scan reads whole blocks: its copies are padded by at least one; its
+# flags are the bits of an unsigned int, compacted 8 at a time)
+assert precision.RELATIVE_PAD >= SCAN and SCAN <= 32 and SCAN % 8 == 0
 
 
 def _rewrite(nodes: Sequence[Node], fn: PairFunction, buffer: _Buffer | None, macro: str) -> list[Node]:
