@@ -102,7 +102,7 @@ def test_reconstructed_dissipation_heats_less_than_the_plain_one_but_still_heats
 
 def test_an_unknown_reconstruction_is_one_clear_error():
     with pytest.raises(SpecError, match="viscosity.reconstruction: unknown reconstruction 'cubic'; "
-                                        "available: none, limited_linear"):
+                                        "available: none, limited_linear, limited_minmod"):
         dissipation_from({"viscosity": {"reconstruction": "cubic"}})
     with pytest.raises(SpecError, match="conductivity.signal: unknown conductivity signal"):
         dissipation_from({"conductivity": {"signal": "sound"}})

@@ -36,8 +36,9 @@ from lagrange2c.ir.pairs import RINV, R, particle, separation
 #: the conductivity's signal speeds ([dissipation.conductivity] signal)
 CONDUCTIVITY_SIGNALS = ("pressure", "approach")
 #: what the viscosity and the conductivity act on ([dissipation.viscosity] reconstruction):
-#: the pair's differences as they are, or reconstructed to the pair's midpoint
-RECONSTRUCTIONS = ("none", "limited_linear")
+#: the pair's differences as they are, or reconstructed to the pair's midpoint with van
+#: Leer's limiter (Rosswog 2020) or with minmod (the smaller of the two slopes, Roe 1986)
+RECONSTRUCTIONS = ("none", "limited_linear", "limited_minmod")
 #: what scales the viscosity down in shear flow ([dissipation.viscosity] shear_limiter)
 SHEAR_LIMITERS = ("none", "balsara")
 #: Balsara's (1995) floor, eps c/h in the factor's denominator (keeps it finite at rest)
@@ -176,15 +177,29 @@ def gradient_pass(spec, diss):
                 neighbours="gather", skip_self=True, sums=tuple(sums), after=tuple(after))
 
 
-def _limited_midpoint_difference(spec, quantity, diff):
+def limited_slope(s_i, s_j, limiter="limited_linear"):
+    """The limited slope of a pair from the slopes s_i, s_j of its two particles (the change
+    of f over r_ij by each one's gradient): 0 where they differ in sign (an extremum, a
+    shock's front), else van Leer's harmonic mean Phi_ij (s_i + s_j) / 2 = 2 s_i s_j /
+    (s_i + s_j), Phi_ij = 4 s_i s_j / (s_i + s_j)^2 (Rosswog 2020), or minmod's smaller of
+    the two (``"limited_minmod"``; at most the harmonic mean, so the more dissipative)."""
+    if limiter == "limited_minmod":
+        return sp.Max(0, sp.Min(s_i, s_j)) + sp.Min(0, sp.Max(s_i, s_j))
+    if limiter != "limited_linear":
+        raise ValueError(f"no limiter {limiter!r}; use one of {RECONSTRUCTIONS[1:]}")
+    phi = sp.Max(0, 4 * s_i * s_j / sp.Max((s_i + s_j) ** 2, sp.Float(1e-300)))
+    return phi * (s_i + s_j) / 2
+
+
+def limited_midpoint_difference(spec, quantity, diff, limiter="limited_linear"):
     """(a pair difference f_i - f_j reconstructed to the midpoint, limited).
 
-    f_i - f_j - Phi_ij (grad f_i + grad f_j) . r_ij / 2, with Rosswog's (2020) van Leer
-    limiter Phi_ij = max(0, 4 s_i s_j / (s_i + s_j)^2) of the slopes s = r_ij . grad f . r_ij:
-    1 where the two slopes agree (smooth flow: the difference is second order), 0 where
-    they differ in sign or much in size (a shock keeps its full dissipation).  Then clipped
-    to lie between 0 and the plain difference, so the dissipation only ever weakens and
-    keeps its sign (positive heating, no anti-diffusion).  Along r_ij for v.
+    f_i - f_j - (the limited slope of s_i, s_j: :func:`limited_slope`) with the slopes
+    s = r_ij . grad f . r_ij (along r_ij / r for v; r_ij = r_i - r_j): where the two slopes
+    agree (smooth flow) the difference is second order, where they differ in sign (an
+    extremum) it is the plain one (a shock keeps its full dissipation).  Then clipped to
+    lie between 0 and the plain difference, so the dissipation only ever weakens and
+    keeps its sign (positive heating, no anti-diffusion).
     """
     axes = S.axes(spec.dimension)
     names = _gradient_names(spec, quantity)
@@ -194,9 +209,7 @@ def _limited_midpoint_difference(spec, quantity, diff):
     def slope(side):  # grad f_side . r_ij, along r_ij / r for v (c[1:]: vx -> x)
         return sum((unit[c[1:]] if quantity == "v" else 1) * particle(names[c, b], side)
                    * separation(b) for c in comps for b in axes)
-    s_i, s_j = slope("i"), slope("j")
-    phi = sp.Max(0, 4 * s_i * s_j / sp.Max((s_i + s_j) ** 2, sp.Float(1e-300)))
-    star = diff - phi * (s_i + s_j) / 2
+    star = diff - limited_slope(slope("i"), slope("j"), limiter)
     return sp.Max(sp.Min(star, sp.Max(diff, 0)), sp.Min(diff, 0))
 
 
@@ -236,7 +249,8 @@ def dissipation_pass(spec, diss, variation_to_pair_form, balance=None):
             dD_dw = dD_dw.subs(lam, 1)
         else:
             w_eff = sp.Symbol("w_limited", real=True)  # between w_neg and 0
-            pair.append(Assignment(w_eff, sp.Min(0, _limited_midpoint_difference(spec, "v", w))))
+            pair.append(Assignment(w_eff, sp.Min(0, limited_midpoint_difference(
+                spec, "v", w, diss.viscosity_reconstruction))))
             dD_dw = sp.expand(dD_dw.subs(lam, w_eff / w_neg))
         for a, dv in zip(axes, v_rel):
             # dD/dv_i = dD/dw * dw/dv_i (w_neg = w where it is not zero)
@@ -251,7 +265,8 @@ def dissipation_pass(spec, diss, variation_to_pair_form, balance=None):
         du = particle("u", i) - particle("u", j)
         if diss.conductivity_reconstruction != "none":
             du_eff = sp.Symbol("du_limited", real=True)
-            pair.append(Assignment(du_eff, _limited_midpoint_difference(spec, "u", du)))
+            pair.append(Assignment(du_eff, limited_midpoint_difference(
+                spec, "u", du, diss.conductivity_reconstruction)))
             du = du_eff
         heat += diss.conductivity_alpha * m_i * m_j * vsig_u * du / rho_bar * dW
     heat_acc = sp.Symbol("heating_sum", real=True)
