@@ -122,3 +122,27 @@ def test_minmod_is_a_viscosity_the_derivation_compiles_and_that_conserves_moment
     assert np.abs(force.sum(axis=0)).max() < 1e-12 * np.abs(force).sum()
     power = m * ((v * out["a"]).sum(axis=1) + out["du_dt"])
     assert abs(power.sum()) < 1e-12 * np.abs(power).sum()
+
+
+@pytest.mark.slow  # two Sedov runs and a compile, ~10 s
+def test_sedov_2d_with_the_minmod_viscosity_converges_towards_the_similarity_solution():
+    """The report's Sedov 2D norms (t = 0.05) with ``limited_minmod``, alpha 1, beta 4: rho
+    L1 falls from n = 16 to 32 (measured 0.165 -> 0.141) and at n = 32 is below doing nothing
+    (the initial state against the exact solution: 0.174; 0.169 at n = 16, where no scheme,
+    PySPH's included, is much below it), the shock within 10 %."""
+    import dataclasses
+
+    from lagrange2c.simulate.driver import run_scene
+    from lagrange2c.simulate.scenes import get
+    from lagrange2c.studies.peer import snapshot_norms
+
+    scene = dataclasses.replace(get("sedov_2d"), dissipation={
+        "viscosity": {"alpha": 1.0, "beta": 4.0, "reconstruction": "limited_minmod"}})
+    norms, rest = {}, {}
+    for n in (16, 32):
+        s = run_scene(scene, n=n, write_files=False, threads=1, progress=False, t_end=0.05)
+        norms[n] = snapshot_norms("sedov_2d", s["_snapshots"][-1])
+        rest[n] = s["diagnostics"]["rho_l1_at_rest"]
+    assert norms[32]["rho"] < 0.92 * norms[16]["rho"], norms
+    assert norms[32]["rho"] < 0.9 * rest[32], (norms, rest)
+    assert norms[32]["R_shock"] < 0.1, norms

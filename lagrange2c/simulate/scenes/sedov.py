@@ -153,6 +153,23 @@ def rho_l1_at_rest(snaps, d):
     return float(np.mean(np.abs(np.asarray(first["rho"]) - S.profile(r, t, E, RHO0, GAMMA, d)["rho"])))
 
 
+def exact_placement(x, t, d, samples=20001):
+    """Positions x (of the unperturbed gas, rho0) moved to their radii in the similarity
+    solution at t: each particle inside the shock keeps the mass rho0 V_d r0^d inside its
+    initial radius r0, now inside r (the exact profile integrated outward); those outside
+    stay put.  The SPH density of such a state is the error the kernel alone makes of the
+    exact solution on these particles (the floor of rho L1 and R_shock at a resolution:
+    benchmarks/sedov_floor.py)."""
+    x = np.asarray(x, float)
+    r0 = np.sqrt((x**2).sum(axis=1))
+    R = S.shock_radius(E, RHO0, t, GAMMA, d)
+    r = np.linspace(0.0, R * (1 - 1e-12), samples)
+    shell = S.profile(r, t, E, RHO0, GAMMA, d)["rho"] * r ** (d - 1)  # (x the sphere's area)
+    inside = np.concatenate([[0.0], np.cumsum((shell[1:] + shell[:-1]) / 2 * np.diff(r))]) * d
+    r1 = np.where(r0 < R, np.interp(RHO0 * r0**d, inside, r), r0)  # (V_d r^d = S_d r^d / d)
+    return x * (r1 / np.where(r0 > 0, r0, 1.0))[:, None]
+
+
 def diagnostics(snaps, d):
     snap = snaps[-1]
     t = float(snap["t"])
