@@ -37,7 +37,7 @@ from lagrange2c.ir.pairs import RINV, R, particle, separation
 CONDUCTIVITY_SIGNALS = ("pressure", "approach")
 #: what the viscosity and the conductivity act on ([dissipation.viscosity] reconstruction):
 #: the pair's differences as they are, or reconstructed to the pair's midpoint with van
-#: Leer's limiter (Rosswog 2020) or with minmod (the smaller of the two slopes, Roe 1986)
+#: Leer's limiter (Rosswog 2020) or with minmod (the smaller of the two slopes)
 RECONSTRUCTIONS = ("none", "limited_linear", "limited_minmod")
 #: what scales the viscosity down in shear flow ([dissipation.viscosity] shear_limiter)
 SHEAR_LIMITERS = ("none", "balsara")
