@@ -102,8 +102,9 @@ def test_the_clip_keeps_the_reconstruction_between_zero_and_the_plain_difference
         assert reconstructed(limiter, SEP, V_I, V_J, grad, grad) == 0.0
 
 
+@pytest.mark.slow  # a cold 1D compile, 4-8 s on a loaded machine
 def test_minmod_is_a_viscosity_the_derivation_compiles_and_that_conserves_momentum():
-    """One 1D compile (~3 s): the minmod variant's pair forces, on a rough flow, sum to zero
+    """One 1D compile: the minmod variant's pair forces, on a rough flow, sum to zero
     and its heating balances their work (total energy conserved at the rate level)."""
     from lagrange2c.simulate.driver import with_integrator
 
