@@ -1,13 +1,14 @@
 """Sedov 2D against PySPH with the report's own code, that scene alone (issue 20).
 
-    python benchmarks/sedov_peer.py [--mode quick] [--dissipation JSON] [--alpha0 A]
+    python benchmarks/sedov_peer.py [--mode quick] [--n 48 64] [--dissipation JSON] [--alpha0 A]
 
 Runs the report's sweep (`lagrange2c.studies.report.sweep`) for the scene's default scheme
 only (or the scene with another ``[scene.dissipation]`` table, the switch's alpha started
 at ``--alpha0``), measures it with `studies.peer.snapshot_norms` as the report does, and
 prints the report's equal-n comparison (`studies.report_compare.compare`) against the
 committed PySPH rows (benchmarks/results/peer_report.json): ours / the best PySPH scheme
-at each n, per norm (below 1: ours is lower).
+at each n, per norm (below 1: ours is lower).  ``--n`` runs other resolutions at the mode's
+end time (the PySPH rows at those n and that t_end, where peer_report.py stored them).
 """
 
 from __future__ import annotations
@@ -49,23 +50,31 @@ def main(argv=None):
     ap.add_argument("--mode", choices=["quick", "full"], default="quick")
     ap.add_argument("--dissipation", type=json.loads, help="a [scene.dissipation] table as JSON")
     ap.add_argument("--alpha0", type=float, help="the switch's alpha at t = 0 (default alpha_max)")
+    ap.add_argument("--n", type=int, nargs="+", help="these resolutions (default: the mode's)")
     ap.add_argument("--peer-json", type=Path, default=REPO / "benchmarks/results/peer_report.json")
     args = ap.parse_args(argv)
     sc = scene_with(args.dissipation, args.alpha0)
     label = "sedov_2d (default)" if args.dissipation is None else "variant (default)"
-    ns, t_end = COMPARE["sedov_2d"].ns[args.mode], t_end_of("sedov_2d", args.mode)
+    ns, t_end = args.n or COMPARE["sedov_2d"].ns[args.mode], t_end_of("sedov_2d", args.mode)
     report.plan = lambda mode: [("sedov_2d", label, lambda: sc, ns, t_end, "rho_l1", lambda n: 1 / n)]
     ours = report.ours_default(report.sweep(args.mode))
     peer, why = report.load_peer(args.peer_json)
     if peer is None:
         print(why)
         return 2
-    peers = [r for r in report.peer_rows(peer, args.mode) if r["scene"] == "sedov_2d"]
+    peers = [r for r in peer["rows"] if r["scene"] == "sedov_2d" and r["n"] in ns
+             and abs(r["t_end"] - t_end) <= 1e-3 * t_end]
     cmp = compare(ours, peers, COMPARE["sedov_2d"].norms)
-    print("| n | norm | ours | best PySPH | scheme | ours / best |\n|---:|---|---:|---:|---|---:|")
+    for r in ours:
+        print(f"# ours n={r['n']}: " + " ".join(f"{k} {v:.4f}" for k, v in r["errors"].items())
+              + f"  steps {r['steps']} integration {r['seconds']['integration']:.1f} s"
+              f" compile {r['seconds']['compile']:.1f} s")
+    print("| n | norm | ours | best PySPH | scheme | ours / best | every PySPH scheme |\n"
+          "|---:|---|---:|---:|---|---:|---|")
     for row in cmp["equal_n"]:
+        every = ", ".join(f"{k} {v:.4g}" for k, v in sorted(row["all"].items()))
         print(f"| {row['n']} | {row['norm']} | {row['ours']:.4g} | {row['peer']:.4g} | "
-              f"{row['scheme']} | {row['ratio']:.3f} |")
+              f"{row['scheme']} | {row['ratio']:.3f} | {every} |")
     return 0
 
 

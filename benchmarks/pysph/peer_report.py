@@ -26,6 +26,7 @@ import argparse
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -80,8 +81,11 @@ def main(argv=None):
     ap.add_argument("--mode", choices=["quick", "full"], default="quick")
     ap.add_argument("--scenes", nargs="*", default=list(COMPARE))
     ap.add_argument("--schemes", nargs="*", help="only these (default: every scheme of COMPARE)")
-    ap.add_argument("--n", type=int, nargs="*", help="only these resolutions")
+    ap.add_argument("--n", type=int, nargs="*",
+                    help="only these resolutions; for a single scene also ones beyond the mode's "
+                         "(Sedov 2D at 48 64: the mode's end time, rows kept beside the others)")
     ap.add_argument("--out", type=Path, default=OUT)
+    ap.add_argument("--keep", type=Path, help="copy each run's initial and final state (npz) here")
     ap.add_argument("--import-sod-accuracy", action="store_true",
                     help="first merge the PySPH Sod rows of benchmarks/results/sod_accuracy.json "
                          "(the same sod_peer.py runs, measured by sod_accuracy.py) at this "
@@ -106,6 +110,8 @@ def main(argv=None):
         for scene in args.scenes:
             c = COMPARE[scene]
             ns = [n for n in c.ns[args.mode] if not args.n or n in args.n]
+            if args.n and len(args.scenes) == 1:
+                ns = sorted(set(ns) | set(args.n))
             t_end = t_end_of(scene, args.mode)
             for scheme in c.peer_schemes:
                 if args.schemes and scheme not in args.schemes:
@@ -115,6 +121,10 @@ def main(argv=None):
                 for k, n in enumerate(ns):
                     row, err = run_one(scene, scheme, n, t_end, dict(env1, HOME=str(home)),
                                        Path(work))
+                    if row and args.keep and scene != "sod":
+                        args.keep.mkdir(parents=True, exist_ok=True)
+                        for f in (f"ic_{scene}_{n}.npz", f"out_{scene}_{scheme}_{n}.npz"):
+                            shutil.copy(Path(work) / f, args.keep / f)
                     key = (scene, scheme, n)
                     if row is None:
                         failures[key] = {"key": list(key), "t_end": t_end, "stderr_tail": err}
