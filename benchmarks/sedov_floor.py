@@ -1,6 +1,7 @@
 """What the report's Sedov 2D norms give for the exact solution itself (issue 20).
 
-    python benchmarks/sedov_floor.py [--mode quick] [--lag 0.9 0.95 1 1.05 1.1]
+    python benchmarks/sedov_floor.py [--mode quick] [--n 48 64] [--lag 0.9 0.95 1 1.05 1.1]
+    python benchmarks/sedov_floor.py --n 48 64 --lag 1 --run [--states DIR]
 
 The scene's initial particles are moved to their radii in the similarity solution
 (`sedov.exact_placement`) and their SPH density is summed with the scene's kernel and
@@ -9,6 +10,12 @@ measures a run.  ``--lag`` scales the time of the placed solution: below 1 a bla
 lags the exact one, above 1 one that leads it.  No integration: the density sum alone,
 so the rows are the kernel's error of the exact solution on these particles.  Printed
 beside the best PySPH value per norm (benchmarks/results/peer_report.json).
+
+``--run`` also runs the scene (as the report does, to its t_end) and ``--states DIR`` reads
+PySPH's final states (``peer_report.py --keep DIR``), and measures each like the placed
+solution: rho L1 split by radial band (its parts, in units of R_exact; they sum to rho L1)
+and the lead of the swept gas, the mean of r - r_exact over the particles that started at
+0.85-1 R (r_exact: the same particle's exact placement), in dx.
 """
 
 from __future__ import annotations
@@ -24,7 +31,8 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 import lagrange2c  # noqa: E402
-from lagrange2c.simulate.scenes import sedov  # noqa: E402
+from lagrange2c.simulate.exact import sedov as S  # noqa: E402
+from lagrange2c.simulate.scenes import get, sedov  # noqa: E402
 from lagrange2c.studies.peer import COMPARE, snapshot_norms, t_end_of  # noqa: E402
 
 
@@ -40,13 +48,67 @@ def best_peer(path, ns):
     return best
 
 
+BANDS = ((0.0, 0.8), (0.8, 0.95), (0.95, 1.0), (1.0, 1.1), (1.1, 1.3), (1.3, 99.0))
+
+
+def bands(x, rho, t):
+    """{band: its part of rho L1}: sum over the band's particles of |rho - exact| / N."""
+    r = np.linalg.norm(x, axis=1)
+    err = np.abs(rho - sedov.exact({"x": x, "t": t}, 2)["rho"])
+    R = S.shock_radius(sedov.E, sedov.RHO0, t, sedov.GAMMA, 2)
+    return {f"{lo:g}-{hi:g}R" if hi < 99 else f">{lo:g}R": float(err[(r >= lo * R) & (r < hi * R)].sum()
+                                                               / len(r)) for lo, hi in BANDS}
+
+
+def lead(x0, x, t, n):
+    """Mean r - r_exact, in dx, of the particles that started at 0.85-1 R (x0: initial)."""
+    r0, r = np.linalg.norm(x0, axis=1), np.linalg.norm(x, axis=1)
+    R = S.shock_radius(sedov.E, sedov.RHO0, t, sedov.GAMMA, 2)
+    k = (r0 > 0.85 * R) & (r0 < R)
+    return float(np.mean(r[k] - np.linalg.norm(sedov.exact_placement(x0, t, 2), axis=1)[k]) * n)
+
+
+def measured(label, n, x0, x, rho, t):
+    norms = snapshot_norms("sedov_2d", {"x": x, "rho": rho, "t": t})
+    print(f"| {n} | {label} | {norms['rho']:.4f} | {norms['R_shock']:.4f} | {lead(x0, x, t, n):+.2f} | "
+          + " | ".join(f"{v:.4f}" for v in bands(x, rho, t).values()) + " |")
+
+
+def runs(ns, t_end, states):
+    from lagrange2c.simulate.driver import run_scene
+
+    print("| n | state | rho L1 | R_shock | lead (dx) | "
+          + " | ".join(f"{lo:g}-{hi:g} R" if hi < 99 else f"> {lo:g} R" for lo, hi in BANDS)
+          + " |\n|---:|---|" + "---:|" * (3 + len(BANDS)))
+    model = lagrange2c.Model(sedov.model(2).spec(source="<sedov_2d density>"))
+    for n in ns:
+        st = sedov.initial(n, 2)
+        xe = sedov.exact_placement(st["x"], t_end, 2)
+        out = model.evaluate(xe, np.zeros_like(xe), st["m"], st["h"], fields={"A": st["A"]}, threads=1)
+        measured("exact, placed", n, st["x"], xe, out["rho"], t_end)
+        s = run_scene(get("sedov_2d"), n=n, write_files=False, threads=1, progress=False, t_end=t_end)
+        first, last = s["_snapshots"][0], s["_snapshots"][-1]
+        measured("sedov_2d", n, np.asarray(first["x"]), np.asarray(last["x"]), np.asarray(last["rho"]),
+                 float(last["t"]))
+        for path in sorted(Path(states).glob(f"out_sedov_2d_*_{n}.npz")) if states else []:
+            ic, fin = np.load(Path(states) / f"ic_sedov_2d_{n}.npz"), np.load(path)
+            measured(f"PySPH {path.stem.split('_')[3]}", n, ic["x"], fin["x"], fin["rho"],
+                     float(fin["t"]))
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--mode", choices=["quick", "full"], default="quick")
     ap.add_argument("--lag", type=float, nargs="+", default=[0.9, 0.95, 1.0, 1.05, 1.1])
+    ap.add_argument("--n", type=int, nargs="+", help="these resolutions (default: the mode's)")
+    ap.add_argument("--run", action="store_true", help="also measure the scene's run (see above)")
+    ap.add_argument("--states", type=Path, help="and PySPH's final states kept here")
     ap.add_argument("--peer-json", type=Path, default=REPO / "benchmarks/results/peer_report.json")
     args = ap.parse_args(argv)
-    ns, t_end = COMPARE["sedov_2d"].ns[args.mode], t_end_of("sedov_2d", args.mode)
+    ns, t_end = args.n or COMPARE["sedov_2d"].ns[args.mode], t_end_of("sedov_2d", args.mode)
+    if args.run:
+        runs(ns, t_end, args.states)
+        return 0
     model = lagrange2c.Model(sedov.model(2).spec(source="<sedov_2d density>"))
     best = best_peer(args.peer_json, ns)
     print("| n | placed at t / t_end | rho L1 | R_shock | best PySPH rho L1 | best PySPH R_shock |\n"
