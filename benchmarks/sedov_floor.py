@@ -1,7 +1,7 @@
 """What the report's Sedov 2D norms give for the exact solution itself (issue 20).
 
     python benchmarks/sedov_floor.py [--mode quick] [--n 48 64] [--lag 0.9 0.95 1 1.05 1.1]
-    python benchmarks/sedov_floor.py --n 48 64 --lag 1 --run [--states DIR]
+    python benchmarks/sedov_floor.py --n 48 64 --lag 1 --run [--states DIR] [--pressure-entropy]
 
 The scene's initial particles are moved to their radii in the similarity solution
 (`sedov.exact_placement`) and their SPH density is summed with the scene's kernel and
@@ -15,12 +15,16 @@ beside the best PySPH value per norm (benchmarks/results/peer_report.json).
 PySPH's final states (``peer_report.py --keep DIR``), and measures each like the placed
 solution: rho L1 split by radial band (its parts, in units of R_exact; they sum to rho L1)
 and the lead of the swept gas, the mean of r - r_exact over the particles that started at
-0.85-1 R (r_exact: the same particle's exact placement), in dx.
+0.85-1 R (r_exact: the same particle's exact placement), in dx.  ``--pressure-entropy``
+also runs the scene with the pressure-entropy Lagrangian (`pressure_entropy`: the weight
+A^(1/gamma) of square_pressure_entropy, the scene's dissipation), measured by the mass
+density summed at its final positions (its own output rho is the weighted sum y).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -74,7 +78,15 @@ def measured(label, n, x0, x, rho, t):
           + " | ".join(f"{v:.4f}" for v in bands(x, rho, t).values()) + " |")
 
 
-def runs(ns, t_end, states):
+def pressure_entropy(scene):
+    """The scene with the pressure-entropy Lagrangian (Saitoh & Makino 2013, Hopkins 2013):
+    rho_i = sum_j m_j A_j^(1/gamma) W_ij, u = A^(1/gamma) rho^(gamma - 1)/(gamma - 1)."""
+    model = dataclasses.replace(scene.model, name=f"{scene.model.name}_pe", weight="A**(1/gamma)",
+                                definitions={"u": "A**(1/gamma)*rho**(gamma - 1)/(gamma - 1)"})
+    return dataclasses.replace(scene, model=model)
+
+
+def runs(ns, t_end, states, with_pe=False):
     from lagrange2c.simulate.driver import run_scene
 
     print("| n | state | rho L1 | R_shock | lead (dx) | "
@@ -86,10 +98,17 @@ def runs(ns, t_end, states):
         xe = sedov.exact_placement(st["x"], t_end, 2)
         out = model.evaluate(xe, np.zeros_like(xe), st["m"], st["h"], fields={"A": st["A"]}, threads=1)
         measured("exact, placed", n, st["x"], xe, out["rho"], t_end)
-        s = run_scene(get("sedov_2d"), n=n, write_files=False, threads=1, progress=False, t_end=t_end)
-        first, last = s["_snapshots"][0], s["_snapshots"][-1]
-        measured("sedov_2d", n, np.asarray(first["x"]), np.asarray(last["x"]), np.asarray(last["rho"]),
-                 float(last["t"]))
+        for label, scene in [("sedov_2d", get("sedov_2d"))] + (
+                [("pressure-entropy", pressure_entropy(get("sedov_2d")))] if with_pe else []):
+            s = run_scene(scene, n=n, write_files=False, threads=1, progress=False, t_end=t_end)
+            first, last = s["_snapshots"][0], s["_snapshots"][-1]
+            x = np.asarray(last["x"])
+            rho = np.asarray(last["rho"]) if label == "sedov_2d" else model.evaluate(
+                x, np.zeros_like(x), np.asarray(last["m"]), np.asarray(last["h"]),
+                fields={"A": np.asarray(last["A"])}, threads=1)["rho"]
+            if s.get("failed"):  # (measured at the last snapshot it reached)
+                label += f" (failed at t = {float(last['t']):.3g}: {str(s['failed'])[:60]})"
+            measured(label, n, np.asarray(first["x"]), x, rho, float(last["t"]))
         for path in sorted(Path(states).glob(f"out_sedov_2d_*_{n}.npz")) if states else []:
             ic, fin = np.load(Path(states) / f"ic_sedov_2d_{n}.npz"), np.load(path)
             measured(f"PySPH {path.stem.split('_')[3]}", n, ic["x"], fin["x"], fin["rho"],
@@ -103,11 +122,13 @@ def main(argv=None):
     ap.add_argument("--n", type=int, nargs="+", help="these resolutions (default: the mode's)")
     ap.add_argument("--run", action="store_true", help="also measure the scene's run (see above)")
     ap.add_argument("--states", type=Path, help="and PySPH's final states kept here")
+    ap.add_argument("--pressure-entropy", action="store_true",
+                    help="and the scene with the pressure-entropy Lagrangian")
     ap.add_argument("--peer-json", type=Path, default=REPO / "benchmarks/results/peer_report.json")
     args = ap.parse_args(argv)
     ns, t_end = args.n or COMPARE["sedov_2d"].ns[args.mode], t_end_of("sedov_2d", args.mode)
     if args.run:
-        runs(ns, t_end, args.states)
+        runs(ns, t_end, args.states, args.pressure_entropy)
         return 0
     model = lagrange2c.Model(sedov.model(2).spec(source="<sedov_2d density>"))
     best = best_peer(args.peer_json, ns)

@@ -36,7 +36,9 @@ COMPARE = {
     "gresho": Compared(("v_phi",), {"tiny": [], "quick": [12, 16, 24], "full": [16, 24, 32, 48]},
                        {"tiny": 0.25, "quick": 0.25, "full": 1.0}, ("mpm", "tsph", "gsph"),
                        "v_phi: mean | |v| - v_phi(r) | over the particles"),
-    "sedov_2d": Compared(("rho", "R_shock"), {"tiny": [], "quick": [16, 24, 32],
+    # Sedov 2D quick: 48 and 64 too, where the kernel's smoothing of the shell (thinner than
+    # h at n <= 32) no longer sets both norms (docs/scenes.md); they add ~25-50 s
+    "sedov_2d": Compared(("rho", "R_shock"), {"tiny": [], "quick": [16, 24, 32, 48, 64],
                                               "full": [24, 32, 48, 64]},
                          {"tiny": 0.05, "quick": 0.05, "full": 0.1},
                          ("mpm", "psph", "tsph", "magma2"),
