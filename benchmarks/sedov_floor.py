@@ -15,7 +15,8 @@ beside the best PySPH value per norm (benchmarks/results/peer_report.json).
 PySPH's final states (``peer_report.py --keep DIR``), and measures each like the placed
 solution: rho L1 split by radial band (its parts, in units of R_exact; they sum to rho L1)
 and the lead of the swept gas, the mean of r - r_exact over the particles that started at
-0.85-1 R (r_exact: the same particle's exact placement), in dx.  ``--pressure-entropy``
+0.85-1 R (r_exact: the same particle's exact placement), in dx (`sedov.band_errors`,
+`sedov.swept_lead`).  ``--pressure-entropy``
 also runs the scene with the pressure-entropy Lagrangian (`pressure_entropy`: the weight
 A^(1/gamma) of square_pressure_entropy, the scene's dissipation), measured by the mass
 density summed at its final positions (its own output rho is the weighted sum y).
@@ -35,7 +36,6 @@ REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
 import lagrange2c  # noqa: E402
-from lagrange2c.simulate.exact import sedov as S  # noqa: E402
 from lagrange2c.simulate.scenes import get, sedov  # noqa: E402
 from lagrange2c.studies.peer import COMPARE, snapshot_norms, t_end_of  # noqa: E402
 
@@ -52,30 +52,12 @@ def best_peer(path, ns):
     return best
 
 
-BANDS = ((0.0, 0.8), (0.8, 0.95), (0.95, 1.0), (1.0, 1.1), (1.1, 1.3), (1.3, 99.0))
-
-
-def bands(x, rho, t):
-    """{band: its part of rho L1}: sum over the band's particles of |rho - exact| / N."""
-    r = np.linalg.norm(x, axis=1)
-    err = np.abs(rho - sedov.exact({"x": x, "t": t}, 2)["rho"])
-    R = S.shock_radius(sedov.E, sedov.RHO0, t, sedov.GAMMA, 2)
-    return {f"{lo:g}-{hi:g}R" if hi < 99 else f">{lo:g}R": float(err[(r >= lo * R) & (r < hi * R)].sum()
-                                                               / len(r)) for lo, hi in BANDS}
-
-
-def lead(x0, x, t, n):
-    """Mean r - r_exact, in dx, of the particles that started at 0.85-1 R (x0: initial)."""
-    r0, r = np.linalg.norm(x0, axis=1), np.linalg.norm(x, axis=1)
-    R = S.shock_radius(sedov.E, sedov.RHO0, t, sedov.GAMMA, 2)
-    k = (r0 > 0.85 * R) & (r0 < R)
-    return float(np.mean(r[k] - np.linalg.norm(sedov.exact_placement(x0, t, 2), axis=1)[k]) * n)
-
-
 def measured(label, n, x0, x, rho, t):
     norms = snapshot_norms("sedov_2d", {"x": x, "rho": rho, "t": t})
-    print(f"| {n} | {label} | {norms['rho']:.4f} | {norms['R_shock']:.4f} | {lead(x0, x, t, n):+.2f} | "
-          + " | ".join(f"{v:.4f}" for v in bands(x, rho, t).values()) + " |")
+    snap = {"x": x, "rho": rho, "t": t}
+    print(f"| {n} | {label} | {norms['rho']:.4f} | {norms['R_shock']:.4f} | "
+          f"{sedov.swept_lead(x0, x, t, 2) * n:+.2f} | "
+          + " | ".join(f"{v:.4f}" for v in sedov.band_errors(snap, 2).values()) + " |")
 
 
 def pressure_entropy(scene):
@@ -90,8 +72,8 @@ def runs(ns, t_end, states, with_pe=False):
     from lagrange2c.simulate.driver import run_scene
 
     print("| n | state | rho L1 | R_shock | lead (dx) | "
-          + " | ".join(f"{lo:g}-{hi:g} R" if hi < 99 else f"> {lo:g} R" for lo, hi in BANDS)
-          + " |\n|---:|---|" + "---:|" * (3 + len(BANDS)))
+          + " | ".join(f"{lo:g}-{hi:g} R" for lo, hi in sedov.BANDS)
+          + " |\n|---:|---|" + "---:|" * (3 + len(sedov.BANDS)))
     model = lagrange2c.Model(sedov.model(2).spec(source="<sedov_2d density>"))
     for n in ns:
         st = sedov.initial(n, 2)

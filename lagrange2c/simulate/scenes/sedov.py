@@ -170,6 +170,35 @@ def exact_placement(x, t, d, samples=20001):
     return x * (r1 / np.where(r0 > 0, r0, 1.0))[:, None]
 
 
+#: radial bands (in units of the exact R) that `band_errors` splits the runner's rho_l1 into
+BANDS = ((0.0, 0.8), (0.8, 0.95), (0.95, 1.0), (1.0, 1.1), (1.1, 1.3), (1.3, np.inf))
+
+
+def band_errors(snap, d, bands=BANDS):
+    """{"lo-hi R": that band's part of rho_l1}, the sum over its particles of |rho - exact| / N:
+    where the error sits (the shell, the shocked gas ahead of R); the parts sum to rho_l1
+    when the bands cover [0, inf)."""
+    x = np.asarray(snap["x"])
+    r = np.sqrt((x**2).sum(axis=1))
+    err = np.abs(np.asarray(snap["rho"]) - exact(snap, d)["rho"])
+    R = S.shock_radius(E, RHO0, float(snap["t"]), GAMMA, d)
+    return {f"{lo:g}-{hi:g}R": float(err[(r >= lo * R) & (r < hi * R)].sum() / len(r))
+            for lo, hi in bands}
+
+
+def swept_lead(x0, x, t, d, start=(0.85, 1.0)):
+    """Mean r - r_exact over the particles that started (x0) at start[0]-start[1] R, with
+    r_exact the same particle's `exact_placement`: how far the swept gas runs ahead of the
+    similarity solution (> 0: ahead), per particle, so the kernel's smoothing plays no part."""
+    x0 = np.asarray(x0, float)
+    r0 = np.sqrt((x0**2).sum(axis=1))
+    R = S.shock_radius(E, RHO0, t, GAMMA, d)
+    k = (r0 > start[0] * R) & (r0 < start[1] * R)
+    r = np.sqrt((np.asarray(x, float) ** 2).sum(axis=1))
+    r_ex = np.sqrt((exact_placement(x0, t, d) ** 2).sum(axis=1))
+    return float(np.mean(r[k] - r_ex[k]))
+
+
 def diagnostics(snaps, d):
     snap = snaps[-1]
     t = float(snap["t"])
