@@ -153,6 +153,52 @@ def rho_l1_at_rest(snaps, d):
     return float(np.mean(np.abs(np.asarray(first["rho"]) - S.profile(r, t, E, RHO0, GAMMA, d)["rho"])))
 
 
+def exact_placement(x, t, d, samples=20001):
+    """Positions x (of the unperturbed gas, rho0) moved to their radii in the similarity
+    solution at t: each particle inside the shock keeps the mass rho0 V_d r0^d inside its
+    initial radius r0, now inside r (the exact profile integrated outward); those outside
+    stay put.  The SPH density of such a state is the error the kernel alone makes of the
+    exact solution on these particles (the floor of rho L1 and R_shock at a resolution:
+    benchmarks/sedov_floor.py)."""
+    x = np.asarray(x, float)
+    r0 = np.sqrt((x**2).sum(axis=1))
+    R = S.shock_radius(E, RHO0, t, GAMMA, d)
+    r = np.linspace(0.0, R * (1 - 1e-12), samples)
+    shell = S.profile(r, t, E, RHO0, GAMMA, d)["rho"] * r ** (d - 1)  # (x the sphere's area)
+    inside = np.concatenate([[0.0], np.cumsum((shell[1:] + shell[:-1]) / 2 * np.diff(r))]) * d
+    r1 = np.where(r0 < R, np.interp(RHO0 * r0**d, inside, r), r0)  # (V_d r^d = S_d r^d / d)
+    return x * (r1 / np.where(r0 > 0, r0, 1.0))[:, None]
+
+
+#: radial bands (in units of the exact R) that `band_errors` splits the runner's rho_l1 into
+BANDS = ((0.0, 0.8), (0.8, 0.95), (0.95, 1.0), (1.0, 1.1), (1.1, 1.3), (1.3, np.inf))
+
+
+def band_errors(snap, d, bands=BANDS):
+    """{"lo-hi R": that band's part of rho_l1}, the sum over its particles of |rho - exact| / N:
+    where the error sits (the shell, the shocked gas ahead of R); the parts sum to rho_l1
+    when the bands cover [0, inf)."""
+    x = np.asarray(snap["x"])
+    r = np.sqrt((x**2).sum(axis=1))
+    err = np.abs(np.asarray(snap["rho"]) - exact(snap, d)["rho"])
+    R = S.shock_radius(E, RHO0, float(snap["t"]), GAMMA, d)
+    return {f"{lo:g}-{hi:g}R": float(err[(r >= lo * R) & (r < hi * R)].sum() / len(r))
+            for lo, hi in bands}
+
+
+def swept_lead(x0, x, t, d, start=(0.85, 1.0)):
+    """Mean r - r_exact over the particles that started (x0) at start[0]-start[1] R, with
+    r_exact the same particle's `exact_placement`: how far the swept gas runs ahead of the
+    similarity solution (> 0: ahead), per particle, so the kernel's smoothing plays no part."""
+    x0 = np.asarray(x0, float)
+    r0 = np.sqrt((x0**2).sum(axis=1))
+    R = S.shock_radius(E, RHO0, t, GAMMA, d)
+    k = (r0 > start[0] * R) & (r0 < start[1] * R)
+    r = np.sqrt((np.asarray(x, float) ** 2).sum(axis=1))
+    r_ex = np.sqrt((exact_placement(x0, t, d) ** 2).sum(axis=1))
+    return float(np.mean(r[k] - r_ex[k]))
+
+
 def diagnostics(snaps, d):
     snap = snaps[-1]
     t = float(snap["t"])
