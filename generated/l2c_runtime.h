@@ -317,7 +317,10 @@ static inline int l2c_cells_build(const l2c_geometry *g, l2c_cells *c, const dou
                                   size_t n, const double *width, double reach, l2c_pool *pool)
 {
     const int d = g->dimension;
-    const double max_cells = 2.0 * (double)n + 16.0;
+    /* (8 cells a particle: a periodic box's cells tile the whole box, and a subset of it,
+     * a rank's locals and ghosts at 2 ranks, wants 2.5 a particle at 1/3 of a reach wide;
+     * capped at 2 they came out 2/3 of a reach wide, twice the candidates a pair loop scans) */
+    const double max_cells = 8.0 * (double)n + 16.0;
     double cells_wanted[L2C_MAX_DIMENSION], extent[L2C_MAX_DIMENSION], total = 1.0;
     c->reach = reach;
     for (int a = 0; a < d; ++a) {
