@@ -191,6 +191,29 @@ def test_the_c_answers_the_kernel_reach_and_the_box_a_host_builds_its_halo_from(
     assert lib.sound_wave_2d_box(out, out, ffi.NULL) == lib.SOUND_WAVE_2D_ERR_NULL
 
 
+def test_half_a_periodic_box_sorts_into_the_cells_of_the_whole_and_an_eighth_into_coarser_ones():
+    """A rank's particles fill a part of a periodic box, whose cells tile all of it: the
+    C's cell list over them must not be coarsened for holding fewer particles (capped
+    at 2 cells a particle, the sound wave's locals and ghosts at 2 ranks got cells 2/3
+    of a reach wide, twice the candidates of the serial run's 1/3).  The serial cell
+    order restricted to the half is already the half's own (None: no permutation); an
+    eighth of the box, 10 cells a particle, is over the cap of 8 (the control)."""
+    from test_mpi import columns
+
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    scene = get("sound_wave_2d")  # (73 x 73 cells for 64 x 64 particles: 1.3 a particle)
+    state = scene.initial(64)
+    model = scene_model(scene, state)
+    cols = columns(state, model, 1.0)
+    order = model.compiled.cell_order(cols)
+    whole = {k: np.asarray(v)[order] for k, v in cols.items()} if order is not None else cols
+    for part, coarser in (((whole["x"] < 0.5), False), ((whole["x"] < 0.25) & (whole["y"] < 0.5), True)):
+        subset = {k: np.ascontiguousarray(v[part]) for k, v in whole.items()}
+        assert (model.compiled.cell_order(subset) is not None) == coarser, int(part.sum())
+
+
 def brute_force_lists(geo, x, reach):
     """CSR lists of every pair within the larger of the two reaches (minimum image)."""
     d = np.abs(x[:, None, :] - x[None, :, :])

@@ -169,7 +169,7 @@ class DistributedIntegrator:
             if self.clock.steps - self._sorted_at >= SORT_INTERVAL:
                 self._sort_into_cells()
             return
-        stale = self._stale(self._positions(), self.local["h"] * (H_REUSE if self.eqs.adaptive else 1.0))
+        stale = self._stale(self.local["h"] * (H_REUSE if self.eqs.adaptive else 1.0))
         # (the inputs of the evaluation that follows are final here: their check rides along)
         stale = self.checks.agree(self._input_message(), stale).flag
         self._reuse_hint = not stale  # (the evaluation that follows need not ask again)
@@ -235,28 +235,30 @@ class DistributedIntegrator:
         code = _error_code(self.stages, "ERR_NONFINITE_INPUT")
         return self.stages.message(code, self.ids[int(np.argmin(finite))], self._what())
 
-    def evaluate(self):
-        """rho, forces and every output of the local particles (collective)."""
+    def evaluate(self, time_step: bool = True):
+        """rho, forces and every output of the local particles (collective); without
+        ``time_step`` the time step it agrees is inf (the next evaluation's serves: the
+        last step of an ``advance`` call, followed by its closing evaluation)."""
         nl, eqs, f = self.n_local, self.eqs, self.fields
         what = self._what()
         if self.comm.size == 1:  # (no halo: the whole evaluation in one call, as in serial)
             self.checks.agree(self._input_message())
-            return self._evaluate_alone(what)
+            return self._evaluate_alone(what, time_step)
         h_start = self.local["h"].copy()
         guess = h_start * (H_MARGIN if eqs.adaptive else 1.0)
         compute = 0.0
-        positions = self._positions()
         hint, self._reuse_hint = self._reuse_hint, None
         if hint is None and self._still:
             hint = True  # (the step's closing evaluation: nothing moved since the last one)
         if hint is None:  # (else _rebalance checked the inputs and asked every rank already)
-            stale = self._stale(positions, h_start * (H_REUSE if eqs.adaptive else 1.0))
+            stale = self._stale(h_start * (H_REUSE if eqs.adaptive else 1.0))
             stale = self.checks.agree(self._input_message(), stale).flag
         reuse = not stale if hint is None else hint
         for attempt in range(MAX_WIDENINGS):
             if not (attempt == 0 and reuse and self._halo):  # (else the last halo still holds every pair)
                 if self._halo:
                     self._halo[1].free()
+                positions = self._positions()  # (only here: a step that keeps the halo needs none)
                 self._halo = (positions, self._ghost_plan(positions, guess * (1 + SKIN)), guess)
                 self._moved = False
                 self.rebuilds += 1
@@ -293,7 +295,7 @@ class DistributedIntegrator:
         compute += time.perf_counter() - t0
         failed = failed or self._check(code, bad, nl + ng, what)
         p.n = nl  # (the locals: the time step's criteria)
-        dt = self.stages.stable_time_step(p, self.clock) if not failed else np.inf
+        dt = self.stages.stable_time_step(p, self.clock) if time_step and not failed else np.inf
         del keep_p  # (the locals are held's first rows already: nothing to copy back)
         self._measured(compute, failed, dt)
         self._still = True  # (until a drift, a migration or a sort; the same on every rank)
@@ -319,14 +321,14 @@ class DistributedIntegrator:
                 buf[k][nl:] = 0.0
         return buf
 
-    def _evaluate_alone(self, what):
+    def _evaluate_alone(self, what, time_step):
         """One rank: both stages in one call on the C's cell list (its fused passes)."""
         p, keep = self.stages.particles(self.local, self.n_local)
         t0 = time.perf_counter()
         code, bad = self.stages.run("evaluate", p, None)
         compute = time.perf_counter() - t0
         failed = self._check(code, bad, self.n_local, what)
-        dt = self.stages.stable_time_step(p, self.clock) if not failed else np.inf
+        dt = self.stages.stable_time_step(p, self.clock) if time_step and not failed else np.inf
         del keep
         self._measured(compute, failed, dt)
         self.ghosts = 0
@@ -375,7 +377,7 @@ class DistributedIntegrator:
             self.neighbours.append(len(plan.neighbours))
         return plan
 
-    def _stale(self, positions, guess) -> bool:
+    def _stale(self, guess) -> bool:
         """Whether the last halo may not serve this evaluation (this rank's
         part; the halo serves if no rank's is stale): a particle changed rank since,
         one moved more than half the skin, or an h needs more than it was built for.
@@ -384,15 +386,21 @@ class DistributedIntegrator:
         if self._halo is None:
             return True  # (the same on every rank: the first evaluation)
         built_at, valid = self._halo[0], self._halo[2]
-        fits = len(built_at) == len(positions) and bool(np.all(guess <= valid))
-        moved = positions - built_at if fits else np.zeros((0, self.geo.dimension))
-        for a in np.flatnonzero(self.geo.periodic):  # (a wrap across the box is no move)
-            size = self.geo.size[a]
-            moved[:, a] -= size * np.round(moved[:, a] / size)
+        if self._moved or len(built_at) != self.n_local or not bool(np.all(guess <= valid)):
+            return True
         # a pair within support * max(g_i, g_j) * (1 + SKIN) was in the halo: each
-        # particle moving less than half its own share of the skin keeps every pair in
-        far = np.sqrt((moved * moved).sum(axis=1)) > 0.5 * SKIN * self.geo.support * valid if fits else True
-        return bool(self._moved or not fits or np.any(far))
+        # particle moving less than half its own share of the skin keeps every pair in.
+        # (A column at a time: with an (N, d) table of the moves and a sum over its rows
+        # this took 1.2 ms of CPU a sound-wave step at 32768 particles a rank, now 0.5.)
+        moved2 = np.zeros(self.n_local)
+        for a, axis in enumerate(self.axes):
+            step = self.local[axis] - built_at[:, a]
+            if self.geo.periodic[a]:  # (a wrap across the box is no move)
+                size = self.geo.size[a]
+                step -= size * np.rint(step / size)
+            step *= step
+            moved2 += step
+        return bool(np.any(moved2 > (0.5 * SKIN * self.geo.support * valid) ** 2))
 
     # -- the step -------------------------------------------------------------------
 
@@ -483,7 +491,8 @@ class DistributedIntegrator:
             self._kick(0.5 * dt)
             self._drift(dt)
             self._rebalance()
-            self.evaluate()
+            # (the last step's time step would be the closing evaluation's to agree)
+            self.evaluate(time_step=taken + 1 < max_steps and c.t + dt < t_stop)
             self._kick(0.5 * dt)
             c.t += dt
             c.dt = dt
