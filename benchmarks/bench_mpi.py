@@ -16,7 +16,10 @@ wait for the slowest rank included), packing (copies into and out of the message
 the decomposition (keys, cuts, migration) and the rest (the Python of kick, drift
 and the checks); imbalance is the slowest rank's compute less this rank's.  Also:
 the halo fraction (ghosts / locals) and the bytes sent per evaluation against the
-surface-to-volume estimate of compact domains.
+surface-to-volume estimate of compact domains.  The target's ratio (2 ranks / the
+serial loop on 2 threads) is measured in ``--rounds`` interleaved rounds (default 3)
+and printed last, as ``RESULT``, with the load average; the CPU seconds of a rank's C
+stages against half the serial 1-thread step's are the part a load leaves alone.
 
 Writes benchmarks/results/mpi.json.
 """
@@ -57,27 +60,38 @@ def worker(path: Path, steps: int):
     eqs, source, cols, courant = pickle.loads(path.read_bytes())  # (written by this script)
     dist = DistributedIntegrator(comm, compiled_from(eqs, "", BuildOptions(), source),
                                  cols if comm.rank == 0 else None, threads=1, courant=courant)
+    cpu = [0.0]  # the C stages' CPU seconds: what a load (other processes) leaves alone
+    run = dist.stages.run
+
+    def timed_run(*args, **kwargs):
+        start = time.process_time()
+        try:
+            return run(*args, **kwargs)
+        finally:
+            cpu[0] += time.process_time() - start
+
+    dist.stages.run = timed_run
     dist.advance(0.0)
     per_step, calls = [], 0
     for k in range(WARMUP + steps):
         if k == WARMUP:  # (the bytes of the timed steps alone: the first cut scatters every particle)
             bytes_before, evaluations_before = dist.timers.bytes_sent, dist.evaluations
-        before = dict(dist.timers.seconds)
+        before = dict(dist.timers.seconds, compute_cpu=cpu[0])
         calls_before = dist.timers.calls.get("communication", 0)
         comm.Barrier()
         start = time.perf_counter()
         dist.advance(1e30, 1)
         wall = comm.allreduce(time.perf_counter() - start, op=MPI.MAX)
         if k >= WARMUP:
-            spent = {key: dist.timers.seconds.get(key, 0.0) - before.get(key, 0.0)
-                     for key in dist.timers.seconds}
+            spent = {key: value - before.get(key, 0.0)
+                     for key, value in dict(dist.timers.seconds, compute_cpu=cpu[0]).items()}
             per_step.append((wall, spent))
             calls += dist.timers.calls.get("communication", 0) - calls_before
     bytes_sent = (comm.allreduce(dist.timers.bytes_sent - bytes_before, op=MPI.SUM)
                   / (dist.evaluations - evaluations_before))
     rows = comm.gather({"particles": dist.n_local, "ghosts": dist.ghosts,
                         **{key: statistics.fmean(s.get(key, 0.0) for _, s in per_step)
-                           for key in PARTS + ("imbalance",)},
+                           for key in PARTS + ("imbalance", "compute_cpu")},
                         "collectives": calls / steps,
                         "rest": statistics.fmean(w - sum(s.get(key, 0.0) for key in PARTS)
                                                  for w, s in per_step)}, root=0)
@@ -91,17 +105,23 @@ def worker(path: Path, steps: int):
 
 
 def serial_seconds(model, cols, threads, steps, courant):
+    return serial_times(model, cols, threads, steps, courant)[0]
+
+
+def serial_times(model, cols, threads, steps, courant):
+    """(the median step's seconds, its CPU seconds, every thread's) of the serial C loop."""
     from lagrange2c.run.runtime import Integrator
 
     integ = Integrator(model.compiled, cols, threads=threads, courant=courant)
     integ.advance(0.0)
-    times = []
+    times, cpu = [], []
     for k in range(WARMUP + steps):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         integ.advance(1e30, 1)
         if k >= WARMUP:
             times.append(time.perf_counter() - start)
-    return statistics.median(times)
+            cpu.append(time.process_time() - start_cpu)
+    return statistics.median(times), statistics.median(cpu)
 
 
 def surface_estimate(n_total, ranks, d, reach_in_spacing):
@@ -151,7 +171,7 @@ def against(other: Path, scene_name, n, steps, rounds):
           f"{med['this'] / med['serial 2 threads']:.2f}; this / {other}: {med['this'] / med['other']:.2f}")
 
 
-def bench(scene_name, n, steps):
+def bench(scene_name, n, steps, rounds=1):
     import numpy as np
 
     from lagrange2c.parallel.fields import ghost_fields
@@ -170,11 +190,18 @@ def bench(scene_name, n, steps):
         return model, columns(state, model, 1.0)
 
     model, cols = state_of(n)
-    result = {"scene": scene_name, "n": len(cols["m"]), "steps": steps}
+    result = {"scene": scene_name, "n": len(cols["m"]), "steps": steps, "load_average_before": os.getloadavg()}
     for threads in (1, 2):
-        result[f"serial_threads_{threads}"] = serial_seconds(model, cols, threads, steps, scene.courant)
+        result[f"serial_threads_{threads}"], result[f"serial_threads_{threads}_cpu"] = \
+            serial_times(model, cols, threads, steps, scene.courant)
     for ranks in (1, 2):
         result[f"ranks_{ranks}"] = distributed(model, cols, scene.courant, ranks, steps)
+    # the target's two, again, interleaved: on a shared machine a ratio of one pair is noise
+    result["rounds"] = [{"serial_threads_2": result["serial_threads_2"],
+                         "ranks_2": result["ranks_2"]["seconds_per_step"]}]
+    for _ in range(rounds - 1):
+        result["rounds"].append({"serial_threads_2": serial_seconds(model, cols, 2, steps, scene.courant),
+                                 "ranks_2": distributed(model, cols, scene.courant, 2, steps)["seconds_per_step"]})
     # weak scaling: twice the particles on twice the ranks (the resolution per side
     # times 2^(1/d)), against 1 rank on the original state
     d = scene.dimension
@@ -215,6 +242,11 @@ def report(r):
     x1, x2, w = r["ranks_1"], r["ranks_2"], r["weak_ranks_2"]
     print(f"  1 rank / serial 1 thread: {x1['seconds_per_step'] / s1:.2f};  2 ranks / serial 2 threads: "
           f"{x2['seconds_per_step'] / s2:.2f} (target <= 1.3)")
+    # what load leaves alone: CPU seconds of the C, a rank's stages against half the serial
+    # 1-thread loop's (its step's CPU: the C's evaluations, kick, drift and time step)
+    rank_cpu = max(row["compute_cpu"] for row in x2["per_rank"])
+    print(f"  CPU: the slowest rank's C stages {rank_cpu:.4g} s a step, half the serial 1-thread step "
+          f"{r['serial_threads_1_cpu'] / 2:.4g} s: x{rank_cpu / (r['serial_threads_1_cpu'] / 2):.2f}")
     print(f"  strong scaling 1 -> 2 ranks: speed-up {x1['seconds_per_step'] / x2['seconds_per_step']:.2f}")
     print(f"  weak scaling: 2 ranks on N = {r['weak_n']} take {w['seconds_per_step']:.4g} s a step, efficiency "
           f"{x1['seconds_per_step'] / w['seconds_per_step']:.2f} (1 rank on N = {r['n']}: 1)")
@@ -230,6 +262,10 @@ def report(r):
           f"per evaluation (estimate {r['bytes_estimate_2_ranks'] / 1e3:.1f} kB: the estimated ghosts times "
           f"{r['doubles_per_ghost']} doubles); {x2['recuts']} re-cuts, {x2['widenings']} widenings, "
           f"{x2['halo_rebuilds']} halo builds in {x2['evaluations']} evaluations")
+    ratios = [x["ranks_2"] / x["serial_threads_2"] for x in r["rounds"]]
+    print(f"  RESULT {r['scene']}: 2 ranks / serial 2 threads = {statistics.median(ratios):.2f} (median of "
+          f"{len(ratios)} interleaved rounds: {', '.join(f'{x:.2f}' for x in ratios)}; target <= 1.3; load average "
+          f"{r['load_average_before'][0]:.1f} before, {r['load_average'][0]:.1f} after)")
 
 
 def ghost_cost(scene_name, n, repeats=7):
@@ -305,7 +341,8 @@ def main():
                     help="only what the halo costs one rank's evaluation, in one process")
     ap.add_argument("--against", type=Path, metavar="CHECKOUT",
                     help="2 ranks of this runner against another checkout's, interleaved")
-    ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--rounds", type=int, default=3,
+                    help="interleaved rounds of the serial 2-thread loop and 2 ranks (default 3)")
     args = ap.parse_args()
     if args.worker:
         return worker(args.worker, args.steps)
@@ -319,7 +356,7 @@ def main():
         return None
     scenes = args.scene or ["sedov_2d", "sound_wave_2d"]
     sizes = args.n or [128, 256][:len(scenes)] + [128] * max(0, len(scenes) - 2)
-    results = [bench(s, n, args.steps) for s, n in zip(scenes, sizes)]
+    results = [bench(s, n, args.steps, args.rounds) for s, n in zip(scenes, sizes)]
     for r in results:
         report(r)
     args.out.write_text(json.dumps(results, indent=2) + "\n")
