@@ -273,7 +273,9 @@ def ghost_cost(scene_name, n, repeats=7):
     runs, so the ratios hold on a loaded machine): the locals a slab of half the box
     (its first axis), the ghosts every particle within the halo's depth of it; the two
     subset stages over locals and ghosts against one ``NAME_evaluate`` of the locals
-    alone and against its two stages alone."""
+    alone, against its two stages alone, and against half of one ``NAME_evaluate`` of the
+    whole box (the serial run's, the target's base).  CPU seconds: a load leaves them
+    nearly alone."""
     import numpy as np
 
     from lagrange2c.parallel.integrator import H_MARGIN, SKIN
@@ -302,32 +304,41 @@ def ghost_cost(scene_name, n, repeats=7):
              / eqs.box_size[0])
     local = u < 0.5
     ghost = ~local & ((u < 0.5 + depth) | (u >= 1 - depth))  # (the periodic image too)
-    rows = np.concatenate([np.flatnonzero(local), np.flatnonzero(ghost)])
-    nl, nh = int(local.sum()), len(rows)
-    held = {k: np.ascontiguousarray(np.asarray(cols.get(k, np.zeros(len(u))), float)[rows])
-            for k in stages.arrays}
+    full = {k: np.asarray(cols.get(k, np.zeros(len(u))), float) for k in stages.arrays}
 
-    def timed(count, calls):
-        arrays = {k: v[:count].copy() for k, v in held.items()}
+    def in_cell_order(rows):  # (as the serial loop and the runner keep their particles)
+        order = model.compiled.cell_order({k: v[rows] for k, v in full.items()})
+        return rows if order is None else rows[order]
+
+    rows = np.concatenate([in_cell_order(np.flatnonzero(local)), np.flatnonzero(ghost)])
+    nl, nh = int(local.sum()), len(rows)
+    held = {k: np.ascontiguousarray(v[rows]) for k, v in full.items()}
+
+    everyone = in_cell_order(np.arange(len(u)))
+    whole = {k: np.ascontiguousarray(v[everyone]) for k, v in full.items()}
+
+    def timed(source, count, calls):
+        arrays = {k: v[:count].copy() for k, v in source.items()}
         p, keep = stages.particles(arrays, count)
-        start = time.perf_counter()
+        start = time.process_time()
         for stage, active in calls:
             assert stages.run(stage, p, None, active)[0] == 0
-        return time.perf_counter() - start
+        return time.process_time() - start
 
-    runs = {"one call, locals": (nl, [("evaluate", None)]),
-            "two stages, locals": (nl, [("density", None), ("forces", None)]),
-            "two subset stages, locals and ghosts": (nh, [("density", nl), ("forces", nl)])}
+    runs = {"half of one call, the whole box": (whole, len(u), [("evaluate", None)], 0.5),
+            "one call, locals": (held, nl, [("evaluate", None)], 1.0),
+            "two stages, locals": (held, nl, [("density", None), ("forces", None)], 1.0),
+            "two subset stages, locals and ghosts": (held, nh, [("density", nl), ("forces", nl)], 1.0)}
     times: dict[str, list[float]] = {k: [] for k in runs}
     for _ in range(repeats):
-        for k, (count, calls) in runs.items():
-            times[k].append(timed(count, calls))
+        for k, (source, count, calls, share) in runs.items():
+            times[k].append(share * timed(source, count, calls))
     med = {k: statistics.median(v) for k, v in times.items()}
-    base = med["one call, locals"]
+    base = med["half of one call, the whole box"]
     print(f"{scene_name} N = {len(u)}: {nl} locals, {nh - nl} ghosts (fraction {(nh - nl) / nl:.3f}); "
           f"load average {os.getloadavg()[0]:.1f}")
     for k, v in med.items():
-        print(f"  {k:40s} {v:.4g} s  x{v / base:.3f}")
+        print(f"  {k:40s} {v:.4g} CPU s  x{v / base:.3f}")
 
 
 def main():
