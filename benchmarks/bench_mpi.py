@@ -91,7 +91,9 @@ def worker(path: Path, steps: int):
                   / (dist.evaluations - evaluations_before))
     rows = comm.gather({"particles": dist.n_local, "ghosts": dist.ghosts,
                         **{key: statistics.fmean(s.get(key, 0.0) for _, s in per_step)
-                           for key in PARTS + ("imbalance", "compute_cpu")},
+                           for key in PARTS + ("imbalance",)},
+                        # (the median step's: a step preempted by another process costs cache)
+                        "compute_cpu": statistics.median(s.get("compute_cpu", 0.0) for _, s in per_step),
                         "collectives": calls / steps,
                         "rest": statistics.fmean(w - sum(s.get(key, 0.0) for key in PARTS)
                                                  for w, s in per_step)}, root=0)
@@ -190,7 +192,8 @@ def bench(scene_name, n, steps, rounds=1):
         return model, columns(state, model, 1.0)
 
     model, cols = state_of(n)
-    result = {"scene": scene_name, "n": len(cols["m"]), "steps": steps, "load_average_before": os.getloadavg()}
+    result = {"scene": scene_name, "n": len(cols["m"]), "steps": steps,
+              "load_average_before": os.getloadavg()}
     for threads in (1, 2):
         result[f"serial_threads_{threads}"], result[f"serial_threads_{threads}_cpu"] = \
             serial_times(model, cols, threads, steps, scene.courant)
@@ -200,8 +203,9 @@ def bench(scene_name, n, steps, rounds=1):
     result["rounds"] = [{"serial_threads_2": result["serial_threads_2"],
                          "ranks_2": result["ranks_2"]["seconds_per_step"]}]
     for _ in range(rounds - 1):
-        result["rounds"].append({"serial_threads_2": serial_seconds(model, cols, 2, steps, scene.courant),
-                                 "ranks_2": distributed(model, cols, scene.courant, 2, steps)["seconds_per_step"]})
+        serial = serial_seconds(model, cols, 2, steps, scene.courant)
+        ranks = distributed(model, cols, scene.courant, 2, steps)["seconds_per_step"]
+        result["rounds"].append({"serial_threads_2": serial, "ranks_2": ranks})
     # weak scaling: twice the particles on twice the ranks (the resolution per side
     # times 2^(1/d)), against 1 rank on the original state
     d = scene.dimension
@@ -245,8 +249,9 @@ def report(r):
     # what load leaves alone: CPU seconds of the C, a rank's stages against half the serial
     # 1-thread loop's (its step's CPU: the C's evaluations, kick, drift and time step)
     rank_cpu = max(row["compute_cpu"] for row in x2["per_rank"])
-    print(f"  CPU: the slowest rank's C stages {rank_cpu:.4g} s a step, half the serial 1-thread step "
-          f"{r['serial_threads_1_cpu'] / 2:.4g} s: x{rank_cpu / (r['serial_threads_1_cpu'] / 2):.2f}")
+    half = r["serial_threads_1_cpu"] / 2
+    print(f"  CPU (median steps): the slowest rank's C stages {rank_cpu:.4g} s a step, half the serial "
+          f"1-thread step {half:.4g} s: x{rank_cpu / half:.2f}")
     print(f"  strong scaling 1 -> 2 ranks: speed-up {x1['seconds_per_step'] / x2['seconds_per_step']:.2f}")
     print(f"  weak scaling: 2 ranks on N = {r['weak_n']} take {w['seconds_per_step']:.4g} s a step, efficiency "
           f"{x1['seconds_per_step'] / w['seconds_per_step']:.2f} (1 rank on N = {r['n']}: 1)")
@@ -263,8 +268,9 @@ def report(r):
           f"{r['doubles_per_ghost']} doubles); {x2['recuts']} re-cuts, {x2['widenings']} widenings, "
           f"{x2['halo_rebuilds']} halo builds in {x2['evaluations']} evaluations")
     ratios = [x["ranks_2"] / x["serial_threads_2"] for x in r["rounds"]]
+    each = ", ".join(f"{x:.2f}" for x in ratios)
     print(f"  RESULT {r['scene']}: 2 ranks / serial 2 threads = {statistics.median(ratios):.2f} (median of "
-          f"{len(ratios)} interleaved rounds: {', '.join(f'{x:.2f}' for x in ratios)}; target <= 1.3; load average "
+          f"{len(ratios)} interleaved rounds: {each}; target <= 1.3; load average "
           f"{r['load_average_before'][0]:.1f} before, {r['load_average'][0]:.1f} after)")
 
 
