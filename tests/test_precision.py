@@ -117,7 +117,7 @@ def test_a_state_float32_cannot_hold_is_refused_and_would_break_the_bound(monkey
 
 def _far_flung(cols: dict, far: float) -> dict:
     """``cols`` with particle 0 moved ``far`` below the others along x: the C's cells,
-    at most 2n + 16 of them, grow ~far / 150 wide, and the others' offsets from their
+    at most 8n + 16 of them (CELL_BUDGET), grow ~far / 1200 wide, and the others' offsets from their
     cell's corner with them."""
     out = {k: v.copy() for k, v in cols.items()}
     out["x"][0] -= far
@@ -126,15 +126,15 @@ def _far_flung(cols: dict, far: float) -> dict:
 
 def test_the_float32_scan_refuses_far_flung_particles_and_would_break_the_bound(monkeypatch):
     """A 3D mixed build decides which candidates are within reach on float32 copies of
-    the positions relative to their cell (docs/precision.md).  One particle 1e9 below
-    the others makes the cells ~3e6 wide: the others' offsets lose ~0.2 of the reach
+    the positions relative to their cell (docs/precision.md).  One particle 1.6e10 below
+    the others makes the cells ~1.3e7 wide: the others' offsets lose a few reaches
     in float32, and the run is refused in one line; with the refusal bypassed the
-    result is far outside the bound (the negative control).  1e5 below (cells ~650
+    result is far outside the bound (the negative control).  1e5 below (cells ~80
     wide: a loss of 3.5e-4 of the reach, within SCAN_TOL) is evaluated, within the
     bound of the double build's result."""
     double, mixed = double_model("polytrope_3d"), AtPrecision("polytrope_3d", "mixed")
     cols = _state(double, 300)
-    near, far = _far_flung(cols, 1e5), _far_flung(cols, 1e9)
+    near, far = _far_flung(cols, 1e5), _far_flung(cols, 1.6e10)
     err, where = norm_error(mixed.compiled.evaluate_columns(near), double.compiled.evaluate_columns(near))
     assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
     with pytest.raises(PrecisionError, match=r"^polytrope_3d\.toml: the float32 scan would place") as e:

@@ -27,6 +27,7 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
+from lagrange2c.emit.codegen import CELL_BUDGET
 from lagrange2c.errors import StateError
 
 #: the window of magnitudes a float32 build accepts (2^-40 .. 2^40: about 9e-13 .. 1.1e12)
@@ -75,7 +76,7 @@ SCAN_TOL = 1e-3
 def scan_cells(pos: Sequence[np.ndarray], reach: float) -> tuple[list[float], list[float]]:
     """The C's cell widths and extents per axis (l2c_cells_build, open axes)."""
     n = len(pos[0])
-    max_cells = 2.0 * n + 16.0
+    max_cells = float(CELL_BUDGET[0] * n + CELL_BUDGET[1])
     extent = [float(np.max(p) - np.min(p)) for p in pos]
     split, x_split = SCAN_CELLS
     wanted = [reach / (split * (x_split if a == 0 else 1)) for a in range(len(pos))]
