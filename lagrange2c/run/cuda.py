@@ -281,7 +281,7 @@ class DeviceModel:
         self.fields = [a.name for a in eqs.arrays if a.role != "work"]
         self.ffi = cffi.FFI()  # (ABI mode: only the structs' layout, shared with the C99 build)
         self.ffi.cdef(self.src.structs)
-        self.capacity, self.partials = 2 * self.n + 16, int(partials)  # (device memory: the C target allows 8 n + 16)
+        self.capacity, self.partials = 2 * self.n + 16, int(partials)  # (device memory; C: 8 n + 16)
         dev, ffi, name, n = self.device, self.ffi, self.src.name, self.n
         d = ffi.new(f"{name}_device *")
         d.n, d.capacity, d.partials = n, self.capacity, self.partials
