@@ -57,6 +57,7 @@ from lagrange2c.fileio import package_data
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Array, Assignment, Equations, Pass
 from lagrange2c.ir.kinds import Neighbours, Side, precision_refusal
+from lagrange2c.ir.layout import CELL_BUDGET
 from lagrange2c.ir.pairs import RINV, SIGN_DX, KernelD2F, KernelDF, KernelF, R
 from lagrange2c.ir.symbols import Q
 from lagrange2c.optimise.fold import fold_constants
@@ -84,10 +85,6 @@ ERRORS = (
 #: The model-independent C every NAME.c includes, emitted beside it (the same text
 #: for every model of one lagrange2c version; its functions are static).
 RUNTIME_HEADER = "l2c_runtime.h"
-#: the cell list's budget, cells per particle and extra (l2c_cells_build; run.precision
-#: models the same grid): a periodic box's cells tile the whole box, and a rank's part of it
-#: (locals and ghosts at 2 ranks) wants 2.5 cells a particle at a third of a reach wide
-CELL_BUDGET = (8, 16)
 
 
 @dataclass(frozen=True)
@@ -1071,5 +1068,5 @@ def emit(eqs: Equations) -> EmittedSource:
 @lru_cache(maxsize=1)
 def runtime_header() -> str:
     """The text of l2c_runtime.h: it depends on nothing of a model."""
-    return environment().get_template(f"{RUNTIME_HEADER}.j2").render(version=__version__, errors=ERRORS,
-                                                                     cell_budget=CELL_BUDGET)
+    template = environment().get_template(f"{RUNTIME_HEADER}.j2")
+    return template.render(version=__version__, errors=ERRORS, cell_budget=CELL_BUDGET)

@@ -225,7 +225,6 @@ class _Buffer:
         step = f"scan_0 += {SCAN}"
         return [For(f"size_t scan_0 = {begin}", f"scan_0 < {end}", step, tuple(block), loop.comment)]
 
-
     def relative_scan(self, loop: For) -> list[Node] | None:
         """:meth:`scan_loop` over a row of cells on the float32 copies of a float
         build (emit/precision.py, RELATIVE): x from its power-of-two multiple (exact)

@@ -27,8 +27,8 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from lagrange2c.emit.codegen import CELL_BUDGET
 from lagrange2c.errors import StateError
+from lagrange2c.ir.layout import CELL_BUDGET
 
 #: the window of magnitudes a float32 build accepts (2^-40 .. 2^40: about 9e-13 .. 1.1e12)
 SAFE_MIN, SAFE_MAX = 2.0**-40, 2.0**40
