@@ -287,6 +287,7 @@ typedef struct {
     double *hmax;                       /* per cell, the largest h (adaptive h; NULL otherwise) */
     long blocks[L2C_MAX_DIMENSION];      /* blocks of L2C_BLOCK cells per axis (adaptive h) */
     double *reach_in;                   /* per block, the largest reach into it (adaptive h; or NULL) */
+    double *block_hmax;                 /* per block, the largest h of its cells (with reach_in) */
     size_t *start;                      /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                      /* particle indices sorted by cell */
     size_t *cell;                       /* the cell of each particle, in cell order */
@@ -572,6 +573,38 @@ static inline size_t l2c_block_of(const l2c_geometry *g, const l2c_cells *c, siz
     return b;
 }
 
+/* The first block of the row of cells o (o[0] ignored, periodic axes wrapped): the
+ * block of cell k along x in that row is this plus k / L2C_BLOCK. */
+static inline size_t l2c_block_row(const l2c_geometry *g, const l2c_cells *c, const long *o)
+{
+    size_t b = 0, stride = (size_t)c->blocks[0];
+    for (int a = 1; a < g->dimension; ++a) {
+        long k = o[a];
+        if (g->periodic[a]) {
+            k %= c->n[a];
+            if (k < 0) k += c->n[a];
+        }
+        b += (size_t)(k / L2C_BLOCK) * stride;
+        stride *= (size_t)c->blocks[a];
+    }
+    return b;
+}
+
+/* Along axis a, the squared distance from x to the run of cells at (unwrapped)
+ * coordinates o0 .. o1: as l2c_layer_distance2 of the nearest of them. */
+static inline double l2c_run_distance2(const l2c_geometry *g, const l2c_cells *c, int a, double x,
+                                       long o0, long o1)
+{
+    /* (each bound as l2c_layer_distance2 computes it: the run is never nearer than its cells) */
+    double lo = c->lo[a] + (double)o0 * c->width[a], hi = c->lo[a] + (double)o1 * c->width[a] + c->width[a];
+    if (!g->periodic[a]) {
+        lo = o0 > 0 ? lo : -HUGE_VAL;
+        hi = o1 < c->n[a] - 1 ? hi : HUGE_VAL;
+    }
+    const double dist = x < lo ? lo - x : (x > hi ? x - hi : 0.0);
+    return dist * dist;
+}
+
 /* The largest reach from a block within `span` blocks of block `at` into it. */
 static inline double l2c_reach_into(const l2c_geometry *g, const l2c_cells *c,
                                     const double *block_hmax, const long *at, const long *span,
@@ -653,6 +686,7 @@ static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, l2c_po
         reach_in[b] = l2c_reach_into(g, c, block_hmax, at, span, block_width);
     }
     c->reach_in = reach_in;
+    c->block_hmax = block_hmax;
 }
 
 /* Each cell's largest h (h in cell order), then each block's reach_in: symmetric

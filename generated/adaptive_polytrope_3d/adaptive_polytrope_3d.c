@@ -559,10 +559,24 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                         for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                             const double d2_1 = d2_2 + l2c_layer_distance2(geometry, c, 1, pos_i[1], o[1]);
                             if (d2_1 >= bound2) continue;
+                            const size_t row_first = l2c_row_offset(geometry, c, o); /* the row's cell 0 */
+                            const size_t block_row = c->block_hmax ? l2c_block_row(geometry, c, o) : 0;
                             for (o[0] = first[0]; o[0] <= last[0]; ++o[0]) {
+                                const long k0 = o[0]; /* the real cell along x */
+                                if (c->block_hmax && (o[0] == first[0] || k0 % L2C_BLOCK == 0)) { /* a block's run of this row that no kernel of the block reaches: skipped */
+                                    const long block_end = (k0 / L2C_BLOCK + 1) * L2C_BLOCK;
+                                    long run_last = o[0] + (block_end < c->n[0] ? block_end : c->n[0]) - k0 - 1;
+                                    if (run_last > last[0]) run_last = last[0];
+                                    const double h_block = c->block_hmax[block_row + (size_t)(k0 / L2C_BLOCK)];
+                                    const double reach_block = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_block > h_i ? h_block : h_i);
+                                    if (d2_1 + l2c_run_distance2(geometry, c, 0, pos_i[0], o[0], run_last) >= reach_block * reach_block) {
+                                        o[0] = run_last;
+                                        continue;
+                                    }
+                                }
                                 const double d2_0 = d2_1 + l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);
                                 if (d2_0 >= bound2) continue;
-                                const size_t cell = l2c_cell_at(geometry, c, o);
+                                const size_t cell = row_first + (size_t)k0; /* (no division per cell) */
                                 const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
                                 const double reach_cell = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_cell;
                                 if (d2_0 >= reach_cell * reach_cell) continue;

@@ -172,12 +172,44 @@ def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
     return [Stmt("o[0] = 0;"), *inner]
 
 
+def _block_skip(g: Geometry, outer: str) -> list[Node]:
+    """The innermost layer's cells, L2C_BLOCK at a time: where no kernel of their block
+    (its largest h, c->block_hmax) reaches the run of them in this row, the run is
+    skipped whole.  In a blast a particle beside the hot centre has the centre's reach
+    (l2c_reach_at): Sedov 2D visited ~700 cells a particle this way to pair in ~40.
+    What it skips the test per cell would skip too (a nearer bound, a larger h), so
+    the pairs and their order are the same."""
+    wrap = (
+        "o[0] < 0 ? o[0] + c->n[0] : (o[0] >= c->n[0] ? o[0] - c->n[0] : o[0])" if g.periodic[0] else "o[0]"
+    )
+    return [
+        Stmt(f"const long k0 = {wrap}; /* the real cell along x */"),
+        If(
+            "c->block_hmax && (o[0] == first[0] || k0 % L2C_BLOCK == 0)",
+            (
+                Stmt("const long block_end = (k0 / L2C_BLOCK + 1) * L2C_BLOCK;"),
+                Stmt("long run_last = o[0] + (block_end < c->n[0] ? block_end : c->n[0]) - k0 - 1;"),
+                Stmt("if (run_last > last[0]) run_last = last[0];"),
+                Stmt("const double h_block = c->block_hmax[block_row + (size_t)(k0 / L2C_BLOCK)];"),
+                Stmt(f"const double reach_block = {g.support} * (h_block > h_i ? h_block : h_i);"),
+                If(
+                    f"{outer}l2c_run_distance2(geometry, c, 0, pos_i[0], o[0], run_last) "
+                    ">= reach_block * reach_block",
+                    (Stmt("o[0] = run_last;"), CONTINUE),
+                ),
+            ),
+            comment="a block's run of this row that no kernel of the block reaches: skipped",
+        ),
+    ]
+
+
 def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
-    """Cells visited layer by layer, a layer out of reach skipped whole."""
+    """Cells visited layer by layer, a layer out of reach skipped whole, and along x
+    a block's run of cells out of reach of its largest h (``_block_skip``)."""
     d = len(g.axes)
     begin = "c->start[cell]"
     inner: tuple[Node, ...] = (
-        Stmt("const size_t cell = l2c_cell_at(geometry, c, o);"),
+        Stmt("const size_t cell = row_first + (size_t)k0; /* (no division per cell) */"),
         Stmt("const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;"),
         Stmt(f"const double reach_cell = {g.support} * h_cell;"),
         If("d2_0 >= reach_cell * reach_cell", (CONTINUE,)),
@@ -187,21 +219,29 @@ def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
     )
     for k in range(d):
         outer = f"d2_{k + 1} + " if k < d - 1 else ""
-        inner = (
-            For(
-                f"o[{k}] = first[{k}]",
-                f"o[{k}] <= last[{k}]",
-                f"++o[{k}]",
-                (
-                    Stmt(
-                        f"const double d2_{k} = {outer}"
-                        f"l2c_layer_distance2(geometry, c, {k}, pos_i[{k}], o[{k}]);"
-                    ),
-                    If(f"d2_{k} >= bound2", (CONTINUE,)),
-                    *_image(g, k),
-                    *inner,
+        loop_k = For(
+            f"o[{k}] = first[{k}]",
+            f"o[{k}] <= last[{k}]",
+            f"++o[{k}]",
+            (
+                *(_block_skip(g, outer) if k == 0 else ()),
+                Stmt(
+                    f"const double d2_{k} = {outer}"
+                    f"l2c_layer_distance2(geometry, c, {k}, pos_i[{k}], o[{k}]);"
                 ),
+                If(f"d2_{k} >= bound2", (CONTINUE,)),
+                *_image(g, k),
+                *inner,
             ),
+        )
+        inner = (
+            (
+                Stmt("const size_t row_first = l2c_row_offset(geometry, c, o); /* the row's cell 0 */"),
+                Stmt("const size_t block_row = c->block_hmax ? l2c_block_row(geometry, c, o) : 0;"),
+                loop_k,
+            )
+            if k == 0
+            else (loop_k,)
         )
     return [
         Stmt(
