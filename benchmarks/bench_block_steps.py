@@ -5,26 +5,29 @@
     python benchmarks/bench_block_steps.py --quick    # 2D n = 32, 3D n = 12 (~2 min)
     python benchmarks/bench_block_steps.py --repeats 3
     python benchmarks/bench_block_steps.py --only sedov_3d
+    python benchmarks/bench_block_steps.py --case sedov_3d:24 --case sedov_2d:96   # other resolutions
     python benchmarks/bench_block_steps.py --profile  # where a subset evaluation's time goes (~1 min)
 
 Each case runs the scene (run_scene, one thread, no files) with the global step at
-the scene's Courant number; with block steps as h2 left them (8 bins, the limiter on,
-every particle on its own criterion: ``hot_fraction=None``) at the scene's Courant
-number, for reference; and with the default block steps (the hot gas, signal speed
-above 0.1 of the largest, at the smallest criterion) at Courant numbers from 0.5 down.
-"Equal error" is the default block run at
-the largest Courant number whose rho_l1 is within 1 % of the global run's (or below)
-and whose shock radius (the binned density maximum) is the global run's; its wall time
-and particle evaluations (active particles summed over the sync points; the global
-step evaluates N per step) are compared with the global run's, and with the global
-step's own cheapest setting at that error (its run at Courant 0.5, else 0.4, where
-that is within 1 % of its run at the scene's number).  Walls are medians of
---repeats runs (the trajectories are deterministic); the machine is shared, so only
-ratios within one run mean anything.  Beside the wall (run_scene's integration) each
-run's CPU time (the process's, around the whole run_scene: one thread, so the work
-itself, less sensitive than the wall to other processes on the machine; it includes
-the few tenths of a second of loading the model and the exact solution that every
-run shares, so its ratios lean towards 1).  Writes benchmarks/results/block_steps.json.
+the scene's Courant number, and at 0.5 and 0.4 (the global step's own cheapest
+setting at that error: the largest Courant number whose run is at equal error), then
+block steps (8 bins, the limiter on) in two settings, each at Courant numbers from
+0.5 down until one is at equal error: the default (the hot gas, signal speed above
+0.1 of the largest, at the smallest criterion) and h2's (every particle on its own
+criterion: ``hot_fraction=None``, down to the scene's Courant number).  "Equal
+error": rho_l1 within 1 % of the global run's at the scene's Courant number (or
+below) and the shock radius (the vertex of the radially binned density's peak,
+continuous since the scene interpolates it) within 1 % of that run's.  For each
+setting at equal error, its wall time, CPU time and particle evaluations (active
+particles summed over the sync points; the global step evaluates N per step) are
+compared with the global run's and with the global step's cheapest setting at that
+error.  Walls are medians of --repeats runs (the trajectories are deterministic);
+the machine is shared, so only ratios within one run mean anything.  Beside the
+wall (run_scene's integration) each run's CPU time (the process's, around the whole
+run_scene: one thread, so the work itself, less sensitive than the wall to other
+processes on the machine; it includes the few tenths of a second of loading the
+model and the exact solution that every run shares, so its ratios lean towards 1).
+Writes benchmarks/results/block_steps.json.
 """
 
 from __future__ import annotations
@@ -42,9 +45,11 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 COURANTS = (0.5, 0.4, 0.3, 0.2, 0.15, 0.1)
+OWN_COURANTS = (0.5, 0.4, 0.3)  # (h2's setting: 14 % off in 2D at 0.3, so no lower)
 GLOBAL_COURANTS = (0.5, 0.4)  # (the global step's, above the scene's 0.3)
 BINS = 8
 RHO_TOLERANCE = 0.01
+RADIUS_TOLERANCE = 0.01  # (the shock radius is interpolated, no longer a bin's centre)
 
 
 def _run(scene, n, block_steps, courant, repeats, hot=True):
@@ -83,14 +88,18 @@ def _run(scene, n, block_steps, courant, repeats, hot=True):
             "stats": summary.get("block_steps")}
 
 
-def case(name, n, repeats):
+def case(name, n, repeats, n_outputs=None):
+    import dataclasses
+
     from lagrange2c.simulate.scenes import get
 
     scene = get(name)
+    if n_outputs is not None:
+        scene = dataclasses.replace(scene, n_outputs=n_outputs)
     scene.initial(n)  # (the glass, built once and held: not in any timed run)
     glob = _run(scene, n, None, scene.courant, repeats)
     rows = [glob]
-    print(f"{name} n = {n} (N = {glob['n_particles']}), t_end = {scene.t_end}")
+    print(f"{name} n = {n} (N = {glob['n_particles']}), t_end = {scene.t_end}, {scene.n_outputs} outputs")
     _print(glob)
     # the global step's own cheapest setting at that error: a larger Courant number may keep it
     cheapest = glob
@@ -101,37 +110,34 @@ def case(name, n, repeats):
         if _equal(row, glob):  # (the largest such Courant number: the fewest evaluations)
             cheapest = row
             break
-    own = _run(scene, n, BINS, scene.courant, repeats, hot=False)
-    rows.append(own)
-    _print(own, glob)
-    equal = None
-    for courant in COURANTS:
-        row = _run(scene, n, BINS, courant, repeats)
-        rows.append(row)
-        _print(row, glob)
-        if equal is None and _equal(row, glob):
-            equal = row
-            break  # (smaller Courant numbers only cost more)
-    result = {"scene": name, "n": n, "runs": rows, "equal_error": None}
-    if equal is None:
-        print(f"  no block run down to Courant {COURANTS[-1]} reached the global step's error")
-    else:
-        result["equal_error"] = {
-            "courant": equal["courant"],
-            "wall_ratio_global_over_block": glob["wall_median"] / equal["wall_median"],
-            "cpu_ratio_global_over_block": glob["cpu_median"] / equal["cpu_median"],
-            "cpu_ratio_cheapest_global_over_block": cheapest["cpu_median"] / equal["cpu_median"],
-            "evaluation_ratio_global_over_block": glob["evaluations"] / equal["evaluations"],
-            "cheapest_global_courant": cheapest["courant"],
-            "wall_ratio_cheapest_global_over_block": cheapest["wall_median"] / equal["wall_median"],
-            "evaluation_ratio_cheapest_global_over_block": cheapest["evaluations"] / equal["evaluations"]}
-        e = result["equal_error"]
-        print(f"  equal error at Courant {equal['courant']}: global/block wall "
-              f"{e['wall_ratio_global_over_block']:.2f}x, evaluations "
-              f"{e['evaluation_ratio_global_over_block']:.2f}x; against the cheapest global step at "
+    result = {"scene": name, "n": n, "n_outputs": scene.n_outputs, "runs": rows, "equal_error": None,
+              "settings": {}, "cheapest_global_courant": cheapest["courant"]}
+    for setting, hot, courants in (("hot 0.1", True, COURANTS), ("own criteria", False, OWN_COURANTS)):
+        equal = None
+        for courant in courants:
+            row = _run(scene, n, BINS, courant, repeats, hot=hot)
+            rows.append(row)
+            _print(row, glob)
+            if _equal(row, glob):
+                equal = row
+                break  # (smaller Courant numbers only cost more)
+        if equal is None:
+            print(f"  {setting}: no block run down to Courant {courants[-1]} reached the global step's error")
+            continue
+        e = {"courant": equal["courant"],
+             "wall_ratio_global_over_block": glob["wall_median"] / equal["wall_median"],
+             "cpu_ratio_global_over_block": glob["cpu_median"] / equal["cpu_median"],
+             "evaluation_ratio_global_over_block": glob["evaluations"] / equal["evaluations"],
+             "wall_ratio_cheapest_global_over_block": cheapest["wall_median"] / equal["wall_median"],
+             "cpu_ratio_cheapest_global_over_block": cheapest["cpu_median"] / equal["cpu_median"],
+             "evaluation_ratio_cheapest_global_over_block": cheapest["evaluations"] / equal["evaluations"]}
+        result["settings"][setting] = e
+        print(f"  {setting}: equal error at Courant {equal['courant']}; against the cheapest global step at "
               f"that error (C = {cheapest['courant']}): wall {e['wall_ratio_cheapest_global_over_block']:.2f}x, "
-              f"cpu {e['cpu_ratio_cheapest_global_over_block']:.2f}x, "
-              f"evaluations {e['evaluation_ratio_cheapest_global_over_block']:.2f}x")
+              f"cpu {e['cpu_ratio_cheapest_global_over_block']:.2f}x, evaluations "
+              f"{e['evaluation_ratio_cheapest_global_over_block']:.2f}x", flush=True)
+    if result["settings"]:  # (the default's, else the other's)
+        result["equal_error"] = result["settings"].get("hot 0.1") or result["settings"]["own criteria"]
     return result
 
 
@@ -200,8 +206,10 @@ def profile(n=64, t=0.05, repeats=5):
 
 
 def _equal(row, glob):
-    """Equal error: rho_l1 within RHO_TOLERANCE of the global run's (or below), same shock radius."""
-    return row["rho_l1"] <= glob["rho_l1"] * (1 + RHO_TOLERANCE) and row["shock_radius"] == glob["shock_radius"]
+    """Equal error: rho_l1 within RHO_TOLERANCE of the global run's (or below), the shock
+    radius within RADIUS_TOLERANCE of its."""
+    return (row["rho_l1"] <= glob["rho_l1"] * (1 + RHO_TOLERANCE)
+            and abs(row["shock_radius"] - glob["shock_radius"]) <= RADIUS_TOLERANCE * glob["shock_radius"])
 
 
 def _print(row, glob=None):
@@ -221,11 +229,21 @@ def _print(row, glob=None):
     print(line, flush=True)
 
 
+def _case(text):
+    """SCENE:N, a Sedov scene at N particles a side."""
+    name, _, n = text.partition(":")
+    if name not in ("sedov_2d", "sedov_3d") or not n.isdigit() or int(n) < 8:
+        raise argparse.ArgumentTypeError(f"expected sedov_2d:N or sedov_3d:N (N >= 8), got {text[:40]!r}")
+    return name, int(n)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--only", choices=("sedov_2d", "sedov_3d"), help="one scene of the two")
+    ap.add_argument("--case", action="append", type=_case, metavar="SCENE:N",
+                    help="a scene at a resolution instead of the default cases (repeatable)")
     ap.add_argument("--profile", action="store_true", help="only the subset evaluation's split (see profile)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
@@ -233,7 +251,7 @@ def main(argv=None):
         profile()
         return
     cases = [("sedov_2d", 32), ("sedov_3d", 12)] if args.quick else [("sedov_2d", 64), ("sedov_3d", 16)]
-    cases = [c for c in cases if args.only in (None, c[0])]
+    cases = args.case or [c for c in cases if args.only in (None, c[0])]
     load = os.getloadavg()
     print(f"load average at the start {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}", flush=True)
     results = [case(name, n, max(1, args.repeats)) for name, n in cases]

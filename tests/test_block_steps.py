@@ -254,3 +254,39 @@ def test_the_limiters_neighbourhoods_hold_every_pair_and_not_the_whole_box_besid
     # negative control: one grid one largest reach wide puts the whole box beside the shell
     one = geometry.grid(x, float(reach.max())).block_min(active, values)
     assert np.all(one[far] < _Grid.BIG)
+
+
+def test_the_cell_search_beside_a_blast_finds_every_pair_the_complete_host_lists_give(sedov):
+    """The symmetric passes' layered search (beside the hot centre's larger reach)
+    skips the cells no kernel reaches a block at a time: against complete host lists
+    (every particle a candidate of every other: brute force) the results agree to
+    round-off; negative control: lists within each particle's own reach alone miss
+    the pairs that only the larger h of the two makes, and differ."""
+    from scipy.spatial import cKDTree
+
+    from lagrange2c.run.runtime import particle_state
+    from lagrange2c.simulate.driver import scene_model
+
+    scene = get("sedov_2d")
+    final = sedov[8]["_snapshots"][-1]
+    model = scene_model(scene, scene.initial(24))
+    eqs, compiled = model.interface, model.compiled
+    names = {a.name for a in eqs.arrays if a.role == "input"}
+    fields = {k: np.asarray(final[k], float) for k in names if k in final and k not in ("x", "v", "m", "h")}
+    cols = particle_state(eqs, final["x"], final["v"], final["m"], final["h"], fields)
+    n, h = len(final["m"]), np.asarray(final["h"])
+    # the layered branch runs where a block's reach is over twice a particle's own
+    assert h.max() > 2.5 * h.min()
+    cells = compiled.evaluate_columns(cols, threads=1)
+    every = (np.arange(n + 1) * n, np.tile(np.arange(n), n))
+    brute = compiled.evaluate_columns(cols, threads=1, neighbours=every)
+    for key in ("ax", "ay", "rho", "vsig_max", "dA_dt"):
+        scale = np.abs(brute[key]).max()
+        np.testing.assert_allclose(cells[key], brute[key], rtol=0, atol=1e-11 * scale, err_msg=key)
+    x = np.asarray(final["x"]) + 0.5
+    tree = cKDTree(np.mod(x, 1.0), boxsize=1.0)
+    reach = getattr(compiled.lib, f"{eqs.name}_kernel_reach")(1.0) * 1.2 * h  # (a margin for the h solve)
+    own = [sorted(tree.query_ball_point(np.mod(x[i], 1.0), reach[i])) for i in range(n)]
+    lists = (np.concatenate([[0], np.cumsum([len(o) for o in own])]), np.concatenate(own))
+    partial = compiled.evaluate_columns(cols, threads=1, neighbours=lists)
+    assert np.abs(partial["ax"] - brute["ax"]).max() > 1e-6 * np.abs(brute["ax"]).max()
