@@ -78,7 +78,7 @@ def _run(scene, n, block_steps, courant, repeats, hot=True):
     diag = summary["diagnostics"]
     evaluations = (summary["block_steps"]["particle_evaluations"] if block_steps is not None
                    else summary["steps"] * summary["n"])
-    return {"courant": courant, "block_steps": block_steps, "n_particles": summary["n"],
+    return {"courant": courant, "block_steps": block_steps, "hot": hot, "n_particles": summary["n"],
             "steps": summary["steps"], "wall_median": statistics.median(walls), "walls": walls,
             "cpu_median": statistics.median(cpus), "cpus": cpus,
             "evaluations": int(evaluations), "rho_l1": summary["errors"]["rho_l1"],
@@ -86,6 +86,19 @@ def _run(scene, n, block_steps, courant, repeats, hot=True):
             "energy_rel_error": summary["energy_rel_error"],
             "momentum_abs_error": summary["momentum_abs_error"],
             "stats": summary.get("block_steps")}
+
+
+def _again(scene, n, rows, rounds):
+    """``rounds`` more runs of each of ``rows``, interleaved (on a shared machine the load
+    drifts: runs of one setting in a row would carry it into the ratios), their walls
+    and CPU times added to each row's and the medians taken over all."""
+    for _ in range(rounds):
+        for row in rows:
+            more = _run(scene, n, row["block_steps"], row["courant"], 1, hot=row["hot"])
+            row["walls"] += more["walls"]
+            row["cpus"] += more["cpus"]
+    for row in rows:
+        row["wall_median"], row["cpu_median"] = statistics.median(row["walls"]), statistics.median(row["cpus"])
 
 
 def case(name, n, repeats, n_outputs=None):
@@ -97,14 +110,14 @@ def case(name, n, repeats, n_outputs=None):
     if n_outputs is not None:
         scene = dataclasses.replace(scene, n_outputs=n_outputs)
     scene.initial(n)  # (the glass, built once and held: not in any timed run)
-    glob = _run(scene, n, None, scene.courant, repeats)
+    glob = _run(scene, n, None, scene.courant, 1)
     rows = [glob]
     print(f"{name} n = {n} (N = {glob['n_particles']}), t_end = {scene.t_end}, {scene.n_outputs} outputs")
     _print(glob)
     # the global step's own cheapest setting at that error: a larger Courant number may keep it
     cheapest = glob
     for courant in GLOBAL_COURANTS:
-        row = _run(scene, n, None, courant, repeats)
+        row = _run(scene, n, None, courant, 1)
         rows.append(row)
         _print(row, glob)
         if _equal(row, glob):  # (the largest such Courant number: the fewest evaluations)
@@ -112,10 +125,11 @@ def case(name, n, repeats, n_outputs=None):
             break
     result = {"scene": name, "n": n, "n_outputs": scene.n_outputs, "runs": rows, "equal_error": None,
               "settings": {}, "cheapest_global_courant": cheapest["courant"]}
+    found = {}
     for setting, hot, courants in (("hot 0.1", True, COURANTS), ("own criteria", False, OWN_COURANTS)):
         equal = None
         for courant in courants:
-            row = _run(scene, n, BINS, courant, repeats, hot=hot)
+            row = _run(scene, n, BINS, courant, 1, hot=hot)
             rows.append(row)
             _print(row, glob)
             if _equal(row, glob):
@@ -124,6 +138,14 @@ def case(name, n, repeats, n_outputs=None):
         if equal is None:
             print(f"  {setting}: no block run down to Courant {courants[-1]} reached the global step's error")
             continue
+        found[setting] = equal
+    timed = [glob] + ([cheapest] if cheapest is not glob else []) + list(found.values())
+    if repeats > 1:
+        _again(scene, n, timed, repeats - 1)
+        print(f"  timed: {repeats} runs each of {len(timed)} settings, interleaved; medians:")
+        for row in timed:
+            _print(row, glob)
+    for setting, equal in found.items():
         e = {"courant": equal["courant"],
              "wall_ratio_global_over_block": glob["wall_median"] / equal["wall_median"],
              "cpu_ratio_global_over_block": glob["cpu_median"] / equal["cpu_median"],
