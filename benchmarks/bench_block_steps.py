@@ -6,6 +6,7 @@
     python benchmarks/bench_block_steps.py --repeats 3
     python benchmarks/bench_block_steps.py --only sedov_3d
     python benchmarks/bench_block_steps.py --case sedov_3d:24 --case sedov_2d:96   # other resolutions
+    python benchmarks/bench_block_steps.py --case sedov_2d:128 --hot 0.05  # another hot fraction
     python benchmarks/bench_block_steps.py --profile  # where a subset evaluation's time goes (~1 min)
 
 Each case runs the scene (run_scene, one thread, no files) with the global step at
@@ -13,7 +14,7 @@ the scene's Courant number, and at 0.5 and 0.4 (the global step's own cheapest
 setting at that error: the largest Courant number whose run is at equal error), then
 block steps (8 bins, the limiter on) in two settings, each at Courant numbers from
 0.5 down until one is at equal error: the default (the hot gas, signal speed above
-0.1 of the largest, at the smallest criterion) and h2's (every particle on its own
+0.05 of the largest (--hot), at the smallest criterion) and h2's (every particle on its own
 criterion: ``hot_fraction=None``, down to the scene's Courant number).  "Equal
 error": rho_l1 within 1 % of the global run's at the scene's Courant number (or
 below) and the shock radius (the vertex of the radially binned density's peak,
@@ -50,27 +51,31 @@ GLOBAL_COURANTS = (0.5, 0.4)  # (the global step's, above the scene's 0.3)
 BINS = 8
 RHO_TOLERANCE = 0.01
 RADIUS_TOLERANCE = 0.01  # (the shock radius is interpolated, no longer a bin's centre)
+HOT = [None]  # the hot fraction of the default setting in this run (--hot; None: blocksteps')
 
 
 def _run(scene, n, block_steps, courant, repeats, hot=True):
+    """``hot``: True, the default block steps (``--hot``'s fraction, 0.1 unless set);
+    False, every particle on its own criterion (h2's: ``hot_fraction=None``)."""
     from lagrange2c.simulate.blocksteps import BlockIntegrator
     from lagrange2c.simulate.driver import run_scene
 
     made = []
 
-    def own_criteria(compiled, cols, **kw):  # (h2's block steps: no hot-gas rule)
-        made.append(BlockIntegrator(compiled, cols, max_bins=block_steps, hot_fraction=None, **kw))
+    def block(compiled, cols, **kw):
+        fraction = _hot() if hot else None
+        made.append(BlockIntegrator(compiled, cols, max_bins=block_steps, hot_fraction=fraction, **kw))
         return made[-1]
 
     walls, cpus, summary = [], [], None
     for _ in range(repeats):
         cpu0 = time.process_time()
-        if hot:
+        if block_steps is None or (hot and HOT[0] is None):
             summary = run_scene(scene, n=n, threads=1, write_files=False, block_steps=block_steps,
                                 courant=courant)
         else:
             summary = run_scene(scene, n=n, threads=1, write_files=False, courant=courant,
-                                integrator=own_criteria)
+                                integrator=block)
             summary["block_steps"] = made[-1].stats()
         walls.append(summary["wall_seconds"])
         cpus.append(time.process_time() - cpu0)
@@ -126,7 +131,7 @@ def case(name, n, repeats, n_outputs=None):
     result = {"scene": name, "n": n, "n_outputs": scene.n_outputs, "runs": rows, "equal_error": None,
               "settings": {}, "cheapest_global_courant": cheapest["courant"]}
     found = {}
-    for setting, hot, courants in (("hot 0.1", True, COURANTS), ("own criteria", False, OWN_COURANTS)):
+    for setting, hot, courants in ((f"hot {_hot():g}", True, COURANTS), ("own criteria", False, OWN_COURANTS)):
         equal = None
         for courant in courants:
             row = _run(scene, n, BINS, courant, 1, hot=hot)
@@ -159,7 +164,7 @@ def case(name, n, repeats, n_outputs=None):
               f"cpu {e['cpu_ratio_cheapest_global_over_block']:.2f}x, evaluations "
               f"{e['evaluation_ratio_cheapest_global_over_block']:.2f}x", flush=True)
     if result["settings"]:  # (the default's, else the other's)
-        result["equal_error"] = result["settings"].get("hot 0.1") or result["settings"]["own criteria"]
+        result["equal_error"] = result["settings"].get(f"hot {_hot():g}") or result["settings"]["own criteria"]
     return result
 
 
@@ -167,8 +172,8 @@ def profile(n=64, t=0.05, repeats=5):
     """Where a subset evaluation's time goes: Sedov 2D n to t with block steps, then
     the C's full evaluation, a subset of one particle (its O(N) part: the checks, the
     cell list, the copies, the per-particle pass over every particle), of the hot
-    particles (signal speed above 0.1 of the largest: those the block steps evaluate
-    at every sync point), of as many random and as many cold ones; and the force
+    particles (signal speed above 0.1 of the largest: among those the block steps
+    evaluate at every sync point), of as many random and as many cold ones; and the force
     stage alone (NAME_forces_subset) of the hot and the cold.  Medians of ``repeats``
     calls, one thread."""
     import numpy as np
@@ -238,6 +243,8 @@ def _print(row, glob=None):
     label = "global" if row["block_steps"] is None else f"{row['block_steps']} bins"
     if row["stats"] is not None and row["stats"]["hot_fraction"] is None:
         label += " own"
+    elif row["stats"] is not None and row["stats"]["hot_fraction"] != _default_hot():
+        label += f" hot {row['stats']['hot_fraction']:g}"
     line = (f"  {label:12s} C = {row['courant']:<4} steps {row['steps']:5d}  wall {row['wall_median']:7.2f} s"
             f"  cpu {row['cpu_median']:7.2f} s"
             f"  evaluations {row['evaluations']:9d}  rho_l1 {row['rho_l1']:.4f}  R {row['shock_radius']:.4f}"
@@ -249,6 +256,17 @@ def _print(row, glob=None):
                  f"{glob['evaluations'] / row['evaluations']:.2f}x fewer, rho_l1 "
                  f"{row['rho_l1'] / glob['rho_l1']:.3f} of global")
     print(line, flush=True)
+
+
+def _default_hot():
+    from lagrange2c.simulate.blocksteps import HOT_FRACTION
+
+    return HOT_FRACTION
+
+
+def _hot():
+    """The hot fraction of the default block setting in this run."""
+    return _default_hot() if HOT[0] is None else HOT[0]
 
 
 def _case(text):
@@ -264,11 +282,16 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--repeats", type=int, default=1)
     ap.add_argument("--only", choices=("sedov_2d", "sedov_3d"), help="one scene of the two")
+    ap.add_argument("--hot", type=float, default=None, metavar="F",
+                    help="the hot fraction of the default block setting (default: blocksteps.HOT_FRACTION)")
     ap.add_argument("--case", action="append", type=_case, metavar="SCENE:N",
                     help="a scene at a resolution instead of the default cases (repeatable)")
     ap.add_argument("--profile", action="store_true", help="only the subset evaluation's split (see profile)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
+    if args.hot is not None and not 0.0 < args.hot <= 1.0:
+        ap.error(f"--hot must be in (0, 1], got {args.hot}")
+    HOT[0] = args.hot
     if args.profile:
         profile()
         return

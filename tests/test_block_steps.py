@@ -281,12 +281,13 @@ def test_the_cell_search_beside_a_blast_finds_every_pair_the_complete_host_lists
     every = (np.arange(n + 1) * n, np.tile(np.arange(n), n))
     brute = compiled.evaluate_columns(cols, threads=1, neighbours=every)
     for key in ("ax", "ay", "rho", "vsig_max", "dA_dt"):
+        # (the two sum in other orders, and h is solved to 1e-10: they agree to ~1e-10)
         scale = np.abs(brute[key]).max()
-        np.testing.assert_allclose(cells[key], brute[key], rtol=0, atol=1e-11 * scale, err_msg=key)
+        np.testing.assert_allclose(cells[key], brute[key], rtol=0, atol=1e-8 * scale, err_msg=key)
     x = np.asarray(final["x"]) + 0.5
     tree = cKDTree(np.mod(x, 1.0), boxsize=1.0)
     reach = getattr(compiled.lib, f"{eqs.name}_kernel_reach")(1.0) * 1.2 * h  # (a margin for the h solve)
     own = [sorted(tree.query_ball_point(np.mod(x[i], 1.0), reach[i])) for i in range(n)]
     lists = (np.concatenate([[0], np.cumsum([len(o) for o in own])]), np.concatenate(own))
     partial = compiled.evaluate_columns(cols, threads=1, neighbours=lists)
-    assert np.abs(partial["ax"] - brute["ax"]).max() > 1e-6 * np.abs(brute["ax"]).max()
+    assert np.abs(partial["ax"] - brute["ax"]).max() > 1e-3 * np.abs(brute["ax"]).max()

@@ -50,8 +50,9 @@ LIMITER_RATIO = 4  # a neighbour's step at most this many times an active partic
 # a particle whose signal speed is above this fraction of the largest takes the smallest
 # criterion (Sedov 2D n = 64: the shocked gas on its own Courant steps costs 14 % in
 # rho_l1; a fraction 0.2: 7 %; 0.1 and 0.05: none.  A fraction of the hottest particle's
-# speed depends on the resolution: at n = 32, 0.2 was enough)
-HOT_FRACTION = 0.1
+# speed depends on the resolution (the centre gets hotter): at n = 32, 0.2 was enough; at
+# n = 128, 0.1 is 19 % off at C = 0.4 and 0.05 is not: docs/block_steps.md)
+HOT_FRACTION = 0.05
 MAX_BINS = 40  # 2^40 ticks: far within int64, and DT / 2^40 still far above round-off
 
 
