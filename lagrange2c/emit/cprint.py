@@ -226,8 +226,7 @@ def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
             (
                 *(_block_skip(g, outer) if k == 0 else ()),
                 Stmt(
-                    f"const double d2_{k} = {outer}"
-                    f"l2c_layer_distance2(geometry, c, {k}, pos_i[{k}], o[{k}]);"
+                    f"const double d2_{k} = {outer}l2c_layer_distance2(geometry, c, {k}, pos_i[{k}], o[{k}]);"
                 ),
                 If(f"d2_{k} >= bound2", (CONTINUE,)),
                 *_image(g, k),
