@@ -89,7 +89,7 @@ def worker(path: Path, steps: int):
             calls += dist.timers.calls.get("communication", 0) - calls_before
     bytes_sent = (comm.allreduce(dist.timers.bytes_sent - bytes_before, op=MPI.SUM)
                   / (dist.evaluations - evaluations_before))
-    rows = comm.gather({"particles": dist.n_local, "ghosts": dist.ghosts,
+    rows = comm.gather({"particles": dist.n_local, "ghosts": dist.ghosts, "open_axes": dist.open_axes,
                         **{key: statistics.fmean(s.get(key, 0.0) for _, s in per_step)
                            for key in PARTS + ("imbalance",)},
                         # (the median step's: a step preempted by another process costs cache)
@@ -241,8 +241,8 @@ def report(r):
               f"serial 2 threads)")
         for k, row in enumerate(x["per_rank"]):
             parts = "  ".join(f"{key} {row[key]:.3g}" for key in PARTS + ("rest", "imbalance"))
-            print(f"    rank {k}: {row['particles']} particles, {row['ghosts']} ghosts, "
-                  f"{row.get('collectives', 0):.1f} collectives a step; {parts}")
+            print(f"    rank {k}: {row['particles']} particles, {row['ghosts']} ghosts, open axes "
+                  f"{row.get('open_axes', 0):#b}, {row.get('collectives', 0):.1f} collectives a step; {parts}")
     x1, x2, w = r["ranks_1"], r["ranks_2"], r["weak_ranks_2"]
     print(f"  1 rank / serial 1 thread: {x1['seconds_per_step'] / s1:.2f};  2 ranks / serial 2 threads: "
           f"{x2['seconds_per_step'] / s2:.2f} (target <= 1.3)")

@@ -194,6 +194,17 @@ static inline int l2c_name_index(const char *const *names, int count, const char
     return -1;
 }
 
+/* The geometry g with the axes of bit mask `open` taken as open: the caller's particles
+ * are unwrapped there and no pair within reach crosses the box's boundary, so their
+ * cells cover the particles' extent (a distributed rank's part of a periodic box). */
+static inline l2c_geometry l2c_opened(const l2c_geometry *g, int open)
+{
+    l2c_geometry out = *g;
+    for (int a = 0; a < g->dimension; ++a)
+        if ((open >> a) & 1) out.periodic[a] = 0;
+    return out;
+}
+
 /* The box of a geometry, axis by axis: lower corner, size and whether periodic. */
 static inline int l2c_box(const l2c_geometry *g, double *lower, double *size, int *periodic)
 {

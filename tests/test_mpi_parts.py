@@ -318,3 +318,105 @@ def test_the_agreement_combines_failure_and_step_by_min_flag_and_slowest_by_max_
     assert len(out) == SLOTS
     assert list(out) == [min(2.0, 4.0), min(0.5, 0.25), max(0.0, 1.0), max(0.3, 0.2), 0.3 + 0.2, 10.0 + 7.0]
     assert list(mine) == [2.0, 0.5, 0.0, 0.3, 0.3, 10.0]  # (the input record is left as it was)
+
+
+def _rank_of_eight(side):
+    """The sound wave's particles and what a rank of 8 holds, as the runner builds it: a
+    quarter of the box in x by a half in y, across the box's x boundary (x in [-1/8,
+    1/8): wrapped, its two ends), then the ghosts within a reach of it (minimum image),
+    and the stages' inputs as ``_opened`` makes them (``halo.unwrapped`` about the arc of
+    the locals)."""
+    from test_mpi import columns
+
+    from lagrange2c.parallel.halo import Geometry, arc_centres, unwrapped
+    from lagrange2c.simulate.driver import scene_model
+    from lagrange2c.simulate.scenes import get
+
+    scene = get("sound_wave_2d")
+    state = scene.initial(side)
+    model = scene_model(scene, state)
+    cols, geo = columns(state, model, 1.0), Geometry.of_compiled(model.compiled)
+    x = geo.wrapped(np.stack([cols["x"], cols["y"]], axis=1))
+    centre, half = np.array([0.0, 0.5]) * geo.size + geo.lower, np.array([0.125, 0.25]) * geo.size
+    gap = np.abs(x - centre)
+    gap = np.minimum(gap, geo.size - gap) - half
+    reach = geo.support * float(np.max(cols["h"])) * 1.01
+    local = np.all(gap < 0, axis=1)
+    ghost = ~local & (np.sqrt((np.maximum(gap, 0.0) ** 2).sum(axis=1)) < reach)
+    rows = np.concatenate([np.flatnonzero(local), np.flatnonzero(ghost)])
+    held = {k: np.ascontiguousarray(np.asarray(v, float)[rows]) for k, v in cols.items()}
+    held["x"], held["y"] = x[rows, 0].copy(), x[rows, 1].copy()
+    mask, moved = unwrapped(geo, arc_centres(geo, x[local]), [held["x"], held["y"]], reach)
+    return model, cols, held, dict(x=moved[0], y=moved[1]), mask, int(local.sum()), rows
+
+
+def _evaluated(model, arrays, n_active, open_axes, ghosts=None):
+    """The locals' results of both stages (the subsets, as the runner calls them; the
+    ghosts' density results between them from ``ghosts``, as their owners send them), and the
+    cells the C built: its workspace's first buffer is the cell list's starts (n + 1 of
+    them; read through the slots' layout, {pointer, size}: the one place a test looks
+    inside the opaque workspace)."""
+    from lagrange2c.parallel.stages import Stages
+
+    stages = Stages(model.compiled, 1, 1e-14)  # (a fresh workspace: its buffers sized by this call)
+    stages.opt.open_axes = open_axes
+    arrays = {a: np.array(arrays[a], float) if a in arrays else np.zeros(len(arrays["m"])) for a in stages.arrays}
+    p, keep = stages.particles(arrays, len(arrays["m"]))
+    assert stages.run("density", p, None, n_active) == (0, -1)
+    for k, v in (ghosts or {}).items():
+        arrays[k][n_active:] = v
+    assert stages.run("forces", p, None, n_active) == (0, -1)
+    slot = 1 if model.equations.adaptive else 0  # (an adaptive model's first: the unconverged flags)
+    cells = int(stages.ffi.cast("size_t *", stages._workspace)[2 * slot + 1]) // stages.ffi.sizeof("size_t") - 1
+    del keep
+    return {k: v[:n_active] for k, v in arrays.items()}, cells
+
+
+def _ghosts_of(model, whole, rows):
+    """The ghosts' density results (what their owners send between the stages)."""
+    from lagrange2c.parallel.fields import ghost_fields
+
+    return {k: whole[k][rows] for k in ghost_fields(model.equations).density_outputs}
+
+
+def test_a_rank_of_eight_gets_cells_as_fine_as_the_serial_runs_over_its_open_axes_and_coarser_without():
+    """At 8 ranks a rank's held particles (an eighth of the box and its ghosts) want as
+    many cells as the serial run if its cells tile the whole periodic box: over the cell
+    list's budget (8 a particle), every axis is halved.  With the axes it holds a part
+    of opened (``open_axes``, the positions unwrapped) its cells cover that part, at the
+    serial run's width.  Cell area: the box's (or the held extent's) over the count."""
+    model, cols, held, moved, mask, nl, rows = _rank_of_eight(128)
+    assert mask == 0b11  # (a quarter in x and a half in y: both leave a gap of more than two reaches)
+    whole, serial = _evaluated(model, cols, len(cols["m"]), 0)
+    ghosts = _ghosts_of(model, whole, rows[nl:])
+    _, closed = _evaluated(model, held, nl, 0, ghosts)
+    _, opened = _evaluated(model, {**held, **moved}, nl, mask, ghosts)
+    box = float(np.prod(np.array(model.equations.box_size, float)))
+    held_extent = float(np.prod([np.ptp(moved["x"]), np.ptp(moved["y"])]))
+    area = {"serial": box / serial, "closed": box / closed, "opened": held_extent / opened}
+    assert area["opened"] < 1.25 * area["serial"], area
+    assert area["closed"] > 3.0 * area["serial"], area  # (the control: the coarsened cells of today's default)
+
+
+def test_an_unwrapped_rank_with_open_axes_evaluates_its_particles_as_the_periodic_whole_does():
+    """With the axes opened (positions unwrapped about the held arc) the locals' results
+    are the periodic evaluation of the same positions bit for bit, and the serial
+    periodic evaluation of the whole box's to round-off (the unwrapped positions round
+    differently: 2e-13 in ax, whose pair terms cancel to 6e-4); opening the axes without
+    unwrapping loses the pairs across the box's boundary (the control)."""
+    model, cols, held, moved, mask, nl, rows = _rank_of_eight(32)
+    whole, _ = _evaluated(model, cols, len(cols["m"]), 0)
+    ghosts = _ghosts_of(model, whole, rows[nl:])
+    outputs = [a.name for a in model.equations.arrays if a.role in ("output", "inout")]
+    reference = {k: whole[k][rows[:nl]] for k in outputs}
+
+    def error(results):  # (relative, with a floor for the outputs that vanish: ay of a wave along x)
+        return max(float(np.max(np.abs(results[k] - reference[k])) / max(np.max(np.abs(reference[k])), 1e-3))
+                   for k in outputs)
+
+    opened = _evaluated(model, {**held, **moved}, nl, mask, ghosts)[0]
+    periodic = _evaluated(model, {**held, **moved}, nl, 0, ghosts)[0]
+    assert all(np.array_equal(opened[k], periodic[k]) for k in outputs)
+    assert error(opened) < 1e-9
+    assert error(_evaluated(model, held, nl, 0, ghosts)[0]) < 1e-12  # (the harness: the held set as given)
+    assert error(_evaluated(model, held, nl, mask, ghosts)[0]) > 1e-3

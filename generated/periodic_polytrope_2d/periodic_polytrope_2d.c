@@ -114,6 +114,7 @@ typedef struct {
     double h_tolerance;         /* relative tolerance on h */
     int fuse_particle_pass; /* run particle_pass inside density_pass */
     int num_threads;
+    int open_axes; /* the host's options.open_axes: the cells' geometry (l2c_opened) */
 } periodic_polytrope_2d_context;
 
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
@@ -206,7 +207,8 @@ static double periodic_polytrope_2d_density_pass(const periodic_polytrope_2d_con
                 }
             } else {
                 const l2c_cells *c = &ctx->cells;
-                const l2c_geometry *geometry = &periodic_polytrope_2d_geometry;
+                const l2c_geometry opened = l2c_opened(&periodic_polytrope_2d_geometry, ctx->open_axes);
+                const l2c_geometry *geometry = &opened;
                 long first[2], last[2], o[2];
                 l2c_cell_range(geometry, c, i, radius_i, first, last);
                 o[0] = 0;
@@ -401,7 +403,8 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
             }
         } else {
             const l2c_cells *c = &ctx->cells;
-            const l2c_geometry *geometry = &periodic_polytrope_2d_geometry;
+            const l2c_geometry opened = l2c_opened(&periodic_polytrope_2d_geometry, ctx->open_axes);
+            const l2c_geometry *geometry = &opened;
             const double pos_i[2] = { x_i, y_i };
             const double reach_i = l2c_reach_at(geometry, c, i);
             long first[2], last[2], o[2];
@@ -559,6 +562,8 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
     ctx.nb = nb;
     ctx.out = p;
     ctx.num_threads = num_threads;
+    ctx.open_axes = opt ? opt->open_axes : 0;
+    const l2c_geometry geometry = l2c_opened(&periodic_polytrope_2d_geometry, ctx.open_axes);
     ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : 1e-10;
     /* the host's workspace, or one for this call alone */
     periodic_polytrope_2d_workspace local;
@@ -567,7 +572,7 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
     l2c_pool pool = { ws->slot, PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS, 0 };
     ctx.unconverged = (unsigned char *)l2c_scratch(&pool, p->n);
     const double *const pos[2] = { p->x, p->y };
-    int status = nb ? PERIODIC_POLYTROPE_2D_OK : l2c_cells_for(&periodic_polytrope_2d_geometry, &ctx.cells, pos, p->n, h_max, h_sum, &pool);
+    int status = nb ? PERIODIC_POLYTROPE_2D_OK : l2c_cells_for(&geometry, &ctx.cells, pos, p->n, h_max, h_sum, &pool);
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
@@ -607,8 +612,8 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
 #endif
         for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap; periodic axes into the box */
             const size_t i = order ? order[k] : k;
-            sorted_x[k] = order ? l2c_wrap(&periodic_polytrope_2d_geometry, p->x[i], 0) : p->x[i];
-            sorted_y[k] = order ? l2c_wrap(&periodic_polytrope_2d_geometry, p->y[i], 1) : p->y[i];
+            sorted_x[k] = order && geometry.periodic[0] ? l2c_wrap(&geometry, p->x[i], 0) : p->x[i];
+            sorted_y[k] = order && geometry.periodic[1] ? l2c_wrap(&geometry, p->y[i], 1) : p->y[i];
             sorted_vx[k] = p->vx[i];
             sorted_vy[k] = p->vy[i];
             sorted_m[k] = p->m[i];
@@ -648,10 +653,10 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
         && l2c_first_flagged(ctx.unconverged, p->n, ctx.order, &bad))
         status = PERIODIC_POLYTROPE_2D_ERR_H_NOT_CONVERGED;
     if (status == PERIODIC_POLYTROPE_2D_OK) /* h has changed: the reach grows */
-        status = l2c_grow_reach(&periodic_polytrope_2d_geometry, &ctx.cells, ctx.p->h, p->n, ctx.num_threads);
+        status = l2c_grow_reach(&geometry, &ctx.cells, ctx.p->h, p->n, ctx.num_threads);
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == PERIODIC_POLYTROPE_2D_OK && !nb && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES))
-        l2c_search_blocks(&periodic_polytrope_2d_geometry, &ctx.cells, ctx.p->h, &pool, ctx.num_threads);
+        l2c_search_blocks(&geometry, &ctx.cells, ctx.p->h, &pool, ctx.num_threads);
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += periodic_polytrope_2d_particle_pass(&ctx);
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES))

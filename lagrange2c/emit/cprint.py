@@ -257,7 +257,14 @@ def _cells(loop: CandidateLoop, g: Geometry) -> list[Node]:
     d = len(g.axes)
     out: list[Node] = [
         Stmt("const l2c_cells *c = &ctx->cells;"),
-        Stmt(f"const l2c_geometry *geometry = &{g.name}_geometry;"),
+        *(
+            (
+                Stmt(f"const l2c_geometry opened = l2c_opened(&{g.name}_geometry, ctx->open_axes);"),
+                Stmt("const l2c_geometry *geometry = &opened;"),
+            )
+            if any(g.periodic)
+            else (Stmt(f"const l2c_geometry *geometry = &{g.name}_geometry;"),)
+        ),
     ]
     layered = "cell_layers" in loop.sources
     if layered:

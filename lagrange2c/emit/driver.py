@@ -97,7 +97,8 @@ def _copies_in(d: Driver) -> list[Node]:
         if (
             a in g.axes and g.periodic[g.axes.index(a)]
         ):  # (host lists: as given, their pairs take the minimum image)
-            value = f"order ? l2c_wrap(&{d.name}_geometry, p->{a}[i], {g.axes.index(a)}) : p->{a}[i]"
+            k = g.axes.index(a)  # (not where the host opened the axis: given unwrapped)
+            value = f"order && geometry.periodic[{k}] ? l2c_wrap(&geometry, p->{a}[i], {k}) : p->{a}[i]"
         inputs.append(Store(f"sorted_{a}", "k", value))
     order = Particles("p->n", "order")
     out: list[Node] = [Stmt("const size_t *order = nb ? NULL : ctx.cells.index;")]
@@ -198,6 +199,11 @@ def _scratch(d: Driver) -> list[Node]:
     return out
 
 
+def _geometry(d: Driver) -> str:
+    """The cells' geometry in NAME_evaluate_with: the model's, less the host's open axes."""
+    return "&geometry" if any(d.geometry.periodic) else f"&{d.name}_geometry"
+
+
 def _run_passes(d: Driver) -> list[Node]:
     N, g = d.NAME, d.geometry
     out: list[Node] = []
@@ -225,13 +231,13 @@ def _run_passes(d: Driver) -> list[Node]:
                 ),
                 Stmt(
                     f"if (status == {N}_OK) /* h has changed: the reach grows */\n"
-                    f"    status = l2c_grow_reach(&{d.name}_geometry, &ctx.cells, ctx.p->h, p->n, "
+                    f"    status = l2c_grow_reach({_geometry(d)}, &ctx.cells, ctx.p->h, p->n, "
                     "ctx.num_threads);"
                 ),
                 Stmt("/* each cell's largest h lets the symmetric passes skip cells no kernel reaches */"),
                 Stmt(
                     f"if (status == {N}_OK && !nb && (stages & {N}_STAGE_FORCES))\n"
-                    f"    l2c_search_blocks(&{d.name}_geometry, &ctx.cells, ctx.p->h, &pool, "
+                    f"    l2c_search_blocks({_geometry(d)}, &ctx.cells, ctx.p->h, &pool, "
                     "ctx.num_threads);"
                 ),
             ]
@@ -302,6 +308,11 @@ def evaluate_with(d: Driver) -> str:
         Stmt("ctx.out = p;"),
         Stmt("ctx.num_threads = num_threads;"),
     ]
+    if any(g.periodic):  # (the host's open axes: its particles unwrapped there, cells over their extent)
+        body += [
+            Stmt("ctx.open_axes = opt ? opt->open_axes : 0;"),
+            Stmt(f"const l2c_geometry geometry = l2c_opened(&{name}_geometry, ctx.open_axes);"),
+        ]
     if adaptive:
         body.append(
             Stmt(f"ctx.h_tolerance = opt && opt->h_tolerance > 0.0 ? opt->h_tolerance : {d.h_tolerance};")
@@ -322,7 +333,7 @@ def evaluate_with(d: Driver) -> str:
     body += [
         Stmt(f"const double *const pos[{len(g.axes)}] = {{ {positions} }};"),
         Stmt(
-            f"int status = nb ? {N}_OK : l2c_cells_for(&{name}_geometry, &ctx.cells, pos, p->n, h_max, "
+            f"int status = nb ? {N}_OK : l2c_cells_for({_geometry(d)}, &ctx.cells, pos, p->n, h_max, "
             f"{'h_sum' if adaptive else '0.0'}, &pool);"
         ),
         Stmt("size_t bad = 0;"),

@@ -144,6 +144,33 @@ def extent(geo: Geometry, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return lo, hi
 
 
+def arc_centres(geo: Geometry, x: np.ndarray) -> np.ndarray:
+    """The centre of the shortest arc that holds positions ``x`` on each periodic axis
+    (nan elsewhere): where ``unwrapped`` puts a rank's particles."""
+    centre = np.full(geo.dimension, np.nan)
+    if len(x):
+        lo, hi = extent(geo, geo.wrapped(x))
+        centre[geo.periodic] = 0.5 * (lo + hi)[geo.periodic]
+    return centre
+
+
+def unwrapped(geo: Geometry, centre: np.ndarray, columns: list[np.ndarray], reach: float):
+    """(open_axes, columns): the periodic axes a rank may give the C as open (its cells
+    over the arc it holds, not the whole box), and copies of those axes' columns moved
+    to the image nearest ``centre`` (x + k L), the others as they are.  An axis opens
+    where the particles so moved span less than the box by more than two reaches
+    ``reach`` (the largest pair's): then no pair within reach goes around the outside,
+    and its minimum image is the plain difference."""
+    mask, out = 0, list(columns)
+    for a in np.flatnonzero(geo.periodic & np.isfinite(centre)):
+        size = geo.size[a]
+        moved = columns[a] - size * np.round((columns[a] - centre[a]) / size)
+        if len(moved) and moved.max() - moved.min() < size - 2.0 * reach:
+            mask |= 1 << int(a)
+            out[a] = moved
+    return mask, out
+
+
 def touching(geo: Geometry, boxes: np.ndarray, me: int) -> list[int]:
     """The ranks (sorted, not ``me``) whose boxes (rows of lower corner, upper corner,
     largest reach) lie within the larger of the two reaches of ``me``'s, periodic

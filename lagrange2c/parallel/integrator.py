@@ -23,7 +23,7 @@ from lagrange2c.parallel import curve
 from lagrange2c.parallel.checks import Agreed, Checks
 from lagrange2c.parallel.exchange import Plan, Timers
 from lagrange2c.parallel.fields import ghost_fields
-from lagrange2c.parallel.halo import Geometry, allreduce_array, ghost_plan
+from lagrange2c.parallel.halo import SLACK, Geometry, allreduce_array, arc_centres, ghost_plan, unwrapped
 from lagrange2c.parallel.stages import Stages
 from lagrange2c.run.runtime import landed_step, limited_step, totals
 
@@ -102,6 +102,8 @@ class DistributedIntegrator:
         self._moved = True  # some particle changed rank since the last rebuild
         self._still = False  # no particle moved or changed rank since the last evaluation
         self.rebuilds = 0  # halos built (the other evaluations reuse the last)
+        self._centre = np.full(eqs.dimension, np.nan)  # (each periodic axis's held arc's, at the rebuild)
+        self.open_axes = 0  # the last evaluation's (NAME_options.open_axes: the axes its cells did not wrap)
         self.migrated = 0  # particles that drifted onto this rank from another (cuts aside)
         self._reuse_hint: bool | None = None  # the halo serves the next evaluation (all ranks agreed)
         self.cuts: np.ndarray  # (both set by the first cut, below)
@@ -260,6 +262,7 @@ class DistributedIntegrator:
                     self._halo[1].free()
                 positions = self._positions()  # (only here: a step that keeps the halo needs none)
                 self._halo = (positions, self._ghost_plan(positions, guess * (1 + SKIN)), guess)
+                self._centre = arc_centres(self.geo, positions)  # (where the held go, unwrapped)
                 self._moved = False
                 self.rebuilds += 1
             _, plan, guess = self._halo
@@ -271,7 +274,7 @@ class DistributedIntegrator:
             plan.send([self.local[k] for k in f.inputs] + [self.ids.astype(float)],
                       into=[held[k][nl:] for k in f.inputs] + [ghost_ids])
             self._ghost_ids = ghost_ids.astype(np.int64)
-            p, keep_p = self.stages.particles(held, nl + ng)
+            p, keep_p = self.stages.particles(self._opened(held, nl, guess), nl + ng)
             t0 = time.perf_counter()
             # the locals alone (NAME_density_subset), the C's cell list over every held
             # particle: a ghost's results are its owner's, and its solve on the partial
@@ -300,6 +303,22 @@ class DistributedIntegrator:
         self._measured(compute, failed, dt)
         self._still = True  # (until a drift, a migration or a sort; the same on every rank)
         self.ghosts = ng
+
+    def _opened(self, held: dict[str, np.ndarray], nl: int, guess: np.ndarray) -> dict[str, np.ndarray]:
+        """The held arrays as the stages get them, and their options' open axes: on a
+        periodic axis whose part this rank holds leaves a gap of more than two reaches,
+        copies of the positions unwrapped to one image and the axis open (the C's cells
+        then cover the arc held, not the whole box: at P ranks the box's would be P
+        times too many for its budget, and coarsen).  The held state is not changed.
+        The reach: the ghosts' h, and the locals' guess (a solve that ends beyond it is
+        repeated with a wider halo, and so checked again)."""
+        h = held["h"]
+        largest = max(float(guess.max(initial=0.0)), float(h.max(initial=0.0)))
+        mask, columns = unwrapped(self.geo, self._centre, [held[a] for a in self.axes],
+                                  self.geo.support * largest * (1 + SLACK))
+        self.stages.opt.open_axes = mask
+        self.open_axes = mask
+        return {**held, **dict(zip(self.axes, columns))} if mask else held
 
     def _held(self, nl: int, ng: int) -> dict[str, np.ndarray]:
         """Every array of the locals then the ghosts, the locals' columns being
