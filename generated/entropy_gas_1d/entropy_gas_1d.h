@@ -65,11 +65,6 @@ typedef struct {
     int num_threads; /* OpenMP threads, at most the processors; 0 or less: the OpenMP default */
     entropy_gas_1d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
     double h_tolerance; /* relative tolerance of the h solve; 0 or less: 1e-10 (the spec's) */
-    /* bit a set: along axis a the particles (ghosts included) are given unwrapped and no
-     * pair within the kernel's reach needs a periodic image there, so the cells cover the
-     * particles' extent, not the whole box (a rank's part of a periodic box: the stages
-     * and their subsets; docs/embedding.md).  0: the model's box as it is. */
-    int open_axes;
 } entropy_gas_1d_options;
 
 /* Evaluate the equations of motion: every output array of entropy_gas_1d_particles.

@@ -94,11 +94,6 @@ typedef struct {
     entropy_gas_1d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
     double h_tolerance; /* relative tolerance of the h solve; 0 or less: 1e-10 (the spec's) */
     const entropy_gas_1d_parameters *parameters; /* NULL: entropy_gas_1d_parameters_default() */
-    /* bit a set: along axis a the particles (ghosts included) are given unwrapped and no
-     * pair within the kernel's reach needs a periodic image there, so the cells cover the
-     * particles' extent, not the whole box (a rank's part of a periodic box: the stages
-     * and their subsets; docs/embedding.md).  0: the model's box as it is. */
-    int open_axes;
 } entropy_gas_1d_options;
 
 /* Evaluate the equations of motion: every output array of entropy_gas_1d_particles.

@@ -68,11 +68,6 @@ void pair_once_polytrope_3d_workspace_free(pair_once_polytrope_3d_workspace *ws)
 typedef struct {
     int num_threads; /* OpenMP threads, at most the processors; 0 or less: the OpenMP default */
     pair_once_polytrope_3d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
-    /* bit a set: along axis a the particles (ghosts included) are given unwrapped and no
-     * pair within the kernel's reach needs a periodic image there, so the cells cover the
-     * particles' extent, not the whole box (a rank's part of a periodic box: the stages
-     * and their subsets; docs/embedding.md).  0: the model's box as it is. */
-    int open_axes;
 } pair_once_polytrope_3d_options;
 
 /* Evaluate the equations of motion: every output array of pair_once_polytrope_3d_particles.

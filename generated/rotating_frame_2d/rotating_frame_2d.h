@@ -67,11 +67,6 @@ void rotating_frame_2d_workspace_free(rotating_frame_2d_workspace *ws); /* NULL 
 typedef struct {
     int num_threads; /* OpenMP threads, at most the processors; 0 or less: the OpenMP default */
     rotating_frame_2d_workspace *workspace; /* NULL: scratch memory allocated for each call alone */
-    /* bit a set: along axis a the particles (ghosts included) are given unwrapped and no
-     * pair within the kernel's reach needs a periodic image there, so the cells cover the
-     * particles' extent, not the whole box (a rank's part of a periodic box: the stages
-     * and their subsets; docs/embedding.md).  0: the model's box as it is. */
-    int open_axes;
 } rotating_frame_2d_options;
 
 /* Evaluate the equations of motion: every output array of rotating_frame_2d_particles.

@@ -316,7 +316,8 @@ class DistributedIntegrator:
         largest = max(float(guess.max(initial=0.0)), float(h.max(initial=0.0)))
         mask, columns = unwrapped(self.geo, self._centre, [held[a] for a in self.axes],
                                   self.geo.support * largest * (1 + SLACK))
-        self.stages.opt.open_axes = mask
+        if self.geo.periodic.any():  # (the member exists in periodic models only)
+            self.stages.opt.open_axes = mask
         self.open_axes = mask
         return {**held, **dict(zip(self.axes, columns))} if mask else held
 
