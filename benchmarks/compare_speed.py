@@ -54,7 +54,7 @@ def main(argv=None):
     from lagrange2c.run.jit import build
     from lagrange2c.run.runtime import CompiledModel, particle_state
 
-    specs = {m: ((ROOT / "examples" / f"{m}.toml").read_text(), f"examples/{m}.toml")
+    specs = {m: ("spec", (ROOT / "examples" / f"{m}.toml").read_text(), f"examples/{m}.toml")
              for m in args.models}
     old_emitted = emit_at(args.ref, specs)
     print(f"{'model':24} {'N':>8} {'thr':>3} {'old ms':>9} {'new ms':>9} {'new/old':>8}")
