@@ -149,10 +149,11 @@ def test_the_scan_check_knows_the_vector_cells_and_refuses_h_varying_by_thousand
     """Its error on a distance is ~2^-24 (2 reach + 2 W + 3 g) / reach_min, W the cells'
     width across x: here (1000 particles, 5 x 5 cells across x, W = 2 reach) SCAN_TOL =
     1e-3 of the smallest reach is passed at h_max / h_min ~ 2600."""
-    from lagrange2c.emit.vector import CELL_SHAPE
-    from lagrange2c.run.precision import SCAN_CELLS, scan_problem
+    from lagrange2c.ir.layout import CELL_SHAPE
+    from lagrange2c.run import precision
+    from lagrange2c.run.precision import scan_problem
 
-    assert SCAN_CELLS == CELL_SHAPE[3]
+    assert precision.CELL_SHAPE is CELL_SHAPE  # (one table, ir/layout.py: no copy to drift)
     pos = [np.random.default_rng(a).uniform(0.0, 1.0, 1000) for a in range(3)]
     assert scan_problem(pos, np.full(1000, 0.05), 2.0) is None
     for spread, refused in ((1000.0, False), (2000.0, False), (5000.0, True)):

@@ -101,7 +101,7 @@ def test_the_3d_vector_build_computes_what_the_scalar_build_computes_and_the_com
 @SAME_MODELS
 def test_the_3d_vector_build_finds_every_pair_of_a_lattice_whose_neighbours_sit_on_cell_bounds():
     """A lattice of spacing dx with h = dx (reach 2 dx): the vector build's cells (a reach
-    wide across x, an eighth along x: emit/vector.py, CELL_SHAPE) have particles exactly on
+    wide across x, an eighth along x: ir/layout.py, CELL_SHAPE) have particles exactly on
     their bounds, and pairs at exactly the reach (left out).  Every output equals the
     scalar build's (other cells) to round-off; negative control: the comparison fails
     when one particle's pairs weigh twice what they do (its mass doubled)."""

@@ -57,7 +57,7 @@ from lagrange2c.fileio import package_data
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Array, Assignment, Equations, Pass
 from lagrange2c.ir.kinds import Neighbours, Side, precision_refusal
-from lagrange2c.ir.layout import CELL_BUDGET
+from lagrange2c.ir.layout import CELL_BUDGET, CELL_SHAPE
 from lagrange2c.ir.pairs import RINV, SIGN_DX, KernelD2F, KernelDF, KernelF, R
 from lagrange2c.ir.symbols import Q
 from lagrange2c.optimise.fold import fold_constants
@@ -829,7 +829,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
     )
     sorted_arrays = _sorted_arrays(eqs, pass_printer.reads, density_outputs)
     passes = _pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes]))
-    cells = vector.CELL_SHAPE[d] if eqs.vector and not eqs.adaptive else (CELL_SPLIT[d], 1)
+    cells = CELL_SHAPE[d] if eqs.vector and not eqs.adaptive else (CELL_SPLIT[d], 1)
     relative = precision.relative_copies(  # (the float32 scan's copies: docs/precision.md)
         precision.narrowed(eqs.precision), d, tuple(eqs.periodic or ()), eqs.adaptive, eqs.vector
     )

@@ -28,7 +28,7 @@ from collections.abc import Iterable, Mapping, Sequence
 import numpy as np
 
 from lagrange2c.errors import StateError
-from lagrange2c.ir.layout import CELL_BUDGET
+from lagrange2c.ir.layout import CELL_BUDGET, CELL_SHAPE
 
 #: the window of magnitudes a float32 build accepts (2^-40 .. 2^40: about 9e-13 .. 1.1e12)
 SAFE_MIN, SAFE_MAX = 2.0**-40, 2.0**40
@@ -64,9 +64,6 @@ def check_state(precision: str, cols: Mapping[str, np.ndarray], names: Iterable[
         raise PrecisionError(f"{source}: {why}" if source else why)
 
 
-#: the 3D vector cells of a fixed-h build, (cell_split, x_split): emit/vector.py's
-#: CELL_SHAPE[3] (tests/test_precision.py checks that they agree)
-SCAN_CELLS = (1, 8)
 #: the largest relative error of a distance that the float32 scan may make at the
 #: smallest particle's reach (a pair that near the support's edge adds a kernel value
 #: of order SCAN_TOL^3 of its peak, or less, for the library's kernels)
@@ -78,7 +75,7 @@ def scan_cells(pos: Sequence[np.ndarray], reach: float) -> tuple[list[float], li
     n = len(pos[0])
     max_cells = float(CELL_BUDGET[0] * n + CELL_BUDGET[1])
     extent = [float(np.max(p) - np.min(p)) for p in pos]
-    split, x_split = SCAN_CELLS
+    split, x_split = CELL_SHAPE[3]  # (the 3D vector cells of a fixed-h build)
     wanted = [reach / (split * (x_split if a == 0 else 1)) for a in range(len(pos))]
     cells = []
     for e, w in zip(extent, wanted):
