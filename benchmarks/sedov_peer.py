@@ -1,6 +1,7 @@
 """Sedov 2D against PySPH with the report's own code, that scene alone (issue 20).
 
     python benchmarks/sedov_peer.py [--mode quick] [--n 48 64] [--dissipation JSON] [--alpha0 A]
+                                    [--deposit-scale S | --deposit-radius R] [--peer-json FILE]
 
 Runs the report's sweep (`lagrange2c.studies.report.sweep`) for the scene's default scheme
 only (or the scene with another ``[scene.dissipation]`` table, the switch's alpha started
@@ -9,6 +10,9 @@ prints the report's equal-n comparison (`studies.report_compare.compare`) agains
 committed PySPH rows (benchmarks/results/peer_report.json): ours / the best PySPH scheme
 at each n, per norm (below 1: ours is lower).  ``--n`` runs other resolutions at the mode's
 end time (the PySPH rows at those n and that t_end, where peer_report.py stored them).
+``--deposit-scale`` / ``--deposit-radius`` spread E wider (`sedov.with_deposit`); compare
+with PySPH rows run from the same states (``peer_report.py --deposit-scale S --out FILE``,
+then ``--peer-json FILE``): the committed rows start from the scene's own deposit.
 """
 
 from __future__ import annotations
@@ -24,14 +28,14 @@ import numpy as np
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
 
-from lagrange2c.simulate.scenes import get  # noqa: E402
+from lagrange2c.simulate.scenes import get, sedov  # noqa: E402
 from lagrange2c.studies import report  # noqa: E402
 from lagrange2c.studies.peer import COMPARE, t_end_of  # noqa: E402
 from lagrange2c.studies.report_compare import compare  # noqa: E402
 
 
-def scene_with(dissipation, alpha0):
-    sc = get("sedov_2d")
+def scene_with(dissipation, alpha0, deposit=None):
+    sc = sedov.with_deposit(get("sedov_2d"), **(deposit or {}))
     if dissipation is not None:
         sc = dataclasses.replace(sc, dissipation=dissipation)
     if alpha0 is not None:
@@ -51,10 +55,15 @@ def main(argv=None):
     ap.add_argument("--dissipation", type=json.loads, help="a [scene.dissipation] table as JSON")
     ap.add_argument("--alpha0", type=float, help="the switch's alpha at t = 0 (default alpha_max)")
     ap.add_argument("--n", type=int, nargs="+", help="these resolutions (default: the mode's)")
+    dep = ap.add_mutually_exclusive_group()
+    dep.add_argument("--deposit-scale", type=float, help="E spread with the kernel of S x the lattice h")
+    dep.add_argument("--deposit-radius", type=float, help="E spread over this fixed radius")
     ap.add_argument("--peer-json", type=Path, default=REPO / "benchmarks/results/peer_report.json")
     args = ap.parse_args(argv)
-    sc = scene_with(args.dissipation, args.alpha0)
-    label = "sedov_2d (default)" if args.dissipation is None else "variant (default)"
+    deposit = {k: v for k, v in (("scale", args.deposit_scale), ("radius", args.deposit_radius))
+               if v is not None}
+    sc = scene_with(args.dissipation, args.alpha0, deposit)
+    label = "sedov_2d (default)" if args.dissipation is None and not deposit else "variant (default)"
     ns, t_end = args.n or COMPARE["sedov_2d"].ns[args.mode], t_end_of("sedov_2d", args.mode)
     report.plan = lambda mode: [("sedov_2d", label, lambda: sc, ns, t_end, "rho_l1", lambda n: 1 / n)]
     ours = report.ours_default(report.sweep(args.mode))

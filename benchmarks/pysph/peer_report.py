@@ -38,6 +38,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parents[1]
 sys.path.insert(0, str(REPO))
+from lagrange2c.simulate.scenes import get, sedov  # noqa: E402
 from lagrange2c.studies.peer import COMPARE, initial_for_peer, snapshot_norms, t_end_of  # noqa: E402
 
 VENV_PYTHON = REPO / "benchmarks" / ".venv-pysph" / "bin" / "python"
@@ -59,14 +60,14 @@ def _child(argv, env):
     return row, None
 
 
-def run_one(scene, scheme, n, t_end, env, work):
+def run_one(scene, scheme, n, t_end, env, work, variant=None):
     if scene == "sod":
         row, err = _child([VENV_PYTHON, HERE / "sod_peer.py", scheme, n, t_end], env)
         if row:
             row["scene"] = "sod"
         return row, err
     ic_path, out_path = work / f"ic_{scene}_{n}.npz", work / f"out_{scene}_{scheme}_{n}.npz"
-    np.savez(ic_path, **initial_for_peer(scene, n))
+    np.savez(ic_path, **initial_for_peer(scene, n, variant))
     row, err = _child([VENV_PYTHON, HERE / "peer_run.py", scene, scheme, t_end, ic_path, out_path],
                       env)
     if row:
@@ -86,6 +87,11 @@ def main(argv=None):
                          "(Sedov 2D at 48 64: the mode's end time, rows kept beside the others)")
     ap.add_argument("--out", type=Path, default=OUT)
     ap.add_argument("--keep", type=Path, help="copy each run's initial and final state (npz) here")
+    ap.add_argument("--deposit-scale", type=float,
+                    help="Sedov 2D: spread E with the kernel of this many times the lattice h "
+                         "(sedov.with_deposit; write the rows to another --out)")
+    ap.add_argument("--deposit-radius", type=float,
+                    help="Sedov 2D: spread E over this fixed radius instead")
     ap.add_argument("--import-sod-accuracy", action="store_true",
                     help="first merge the PySPH Sod rows of benchmarks/results/sod_accuracy.json "
                          "(the same sod_peer.py runs, measured by sod_accuracy.py) at this "
@@ -105,6 +111,13 @@ def main(argv=None):
                 r = dict(r, scene="sod", source="sod_accuracy.json: " + acc["command"])
                 r["seconds"] = {k: v for k, v in r["seconds"].items() if k != "imports"}
                 rows[("sod", r["scheme"], r["n"])] = r
+    deposit = {k: v for k, v in (("scale", args.deposit_scale), ("radius", args.deposit_radius))
+               if v is not None}
+    if deposit and (args.scenes != ["sedov_2d"] or args.out == OUT):
+        print("--deposit-scale/--deposit-radius: --scenes sedov_2d alone, and another --out "
+              "(the report's rows start from the scene's own deposit)", file=sys.stderr)
+        return 2
+    variant = sedov.with_deposit(get("sedov_2d"), **deposit) if deposit else None
     env1 = dict(os.environ, OMP_NUM_THREADS="1")
     with tempfile.TemporaryDirectory(prefix="peer_report_") as work:
         for scene in args.scenes:
@@ -120,7 +133,9 @@ def main(argv=None):
                 home.mkdir()
                 for k, n in enumerate(ns):
                     row, err = run_one(scene, scheme, n, t_end, dict(env1, HOME=str(home)),
-                                       Path(work))
+                                       Path(work), variant)
+                    if row and deposit:
+                        row["deposit"] = deposit
                     if row and args.keep and scene != "sod":
                         args.keep.mkdir(parents=True, exist_ok=True)
                         for f in (f"ic_{scene}_{n}.npz", f"out_{scene}_{scheme}_{n}.npz"):

@@ -90,10 +90,11 @@ def our_norms(scene, summary):
     return snapshot_norms(scene, summary["_snapshots"][-1])
 
 
-def initial_for_peer(scene, n):
+def initial_for_peer(scene, n, sc=None):
     """lagrange2c's initial state of the scene as arrays for PySPH: x, v, m, h, the kernel
-    name and (gas scenes) the specific internal energy e of the entropy A at rho = 1."""
-    sc = get(scene)
+    name and (gas scenes) the specific internal energy e of the entropy A at rho = 1.
+    ``sc``: a variant of the scene (Sedov's `with_deposit`) to take it from instead."""
+    sc = sc or get(scene)
     st = sc.initial(n)
     out = {k: np.asarray(st[k], float) for k in ("x", "v", "m", "h")}
     if "A" in st:

@@ -4,6 +4,9 @@ shock position, against the similarity solution."""
 
 from __future__ import annotations
 
+import dataclasses
+import numbers
+
 import numpy as np
 
 from lagrange2c.front.builder import SpecBuilder
@@ -38,7 +41,7 @@ def model(d):
                        box=([-0.5] * d, [1.0] * d, True))
 
 
-def initial(n, d, deposit="kernel", lattice=None):
+def initial(n, d, deposit="kernel", lattice=None, deposit_scale=None, deposit_radius=None):
     """n^d equal masses in the periodic box [-0.5, 0.5)^d.
 
     lattice="glass" (the default): a relaxed glass (`_util.glass`; in 3D a tile of
@@ -48,7 +51,9 @@ def initial(n, d, deposit="kernel", lattice=None):
     as jets (the reason for the glass; kept as the control).
     deposit="kernel": E spread with weights W(r_i, h) of the lattice h (the
     ~neighbours within 2h of the origin); "particle": all of E in the particle
-    nearest the origin."""
+    nearest the origin.  The kernel deposit's h (`deposit_h`): the lattice h times
+    ``deposit_scale`` (a fixed multiple of h), or ``deposit_radius`` (a fixed
+    physical radius, as a convergence study holds the initial state fixed); one or neither."""
     n += n % 2
     dx = 1.0 / n
     eta = ETA[d]
@@ -67,13 +72,44 @@ def initial(n, d, deposit="kernel", lattice=None):
     r = np.sqrt((x**2).sum(axis=1))
     if deposit == "kernel":
         f, _, _ = U.kernel(KERNEL, d)
-        w = f(r / (U.lattice_q(KERNEL, d, eta=eta) * dx))
+        w = f(r / deposit_h(n, d, deposit_scale, deposit_radius))
     elif deposit == "particle":
+        if deposit_scale is not None or deposit_radius is not None:
+            raise ValueError("deposit_scale and deposit_radius need deposit='kernel'")
         w = (r == r.min()).astype(float)
     else:
         raise ValueError(f"deposit must be 'kernel' or 'particle', got {deposit!r}")
     u = P_AMBIENT / ((GAMMA - 1) * RHO0) + E * w / (w * m).sum()
     return U.state(x, np.zeros_like(x), m, h, A=(GAMMA - 1) * u / RHO0 ** (GAMMA - 1))
+
+
+def deposit_h(n, d, scale=None, radius=None):
+    """h of the kernel that weights the deposit at n per side (its radius: the kernel's
+    support, 2, times this): the lattice h (2 h = 2.46 dx in 2D, eta 1.5) times ``scale``,
+    or ``radius`` / 2.  A wider deposit has more, cooler interior particles (docs/scenes.md:
+    their summed density reaches into the shell and over-pressures a hot interior of a few)."""
+    if scale is not None and radius is not None:
+        raise ValueError("give deposit_scale or deposit_radius, not both")
+    for name, value in (("deposit_scale", scale), ("deposit_radius", radius)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)
+                                  or not 0 < value < np.inf):
+            raise ValueError(f"{name} must be a positive number, got {value!r}")
+    if radius is not None:
+        return float(radius) / U.kernel(KERNEL, d)[1]
+    n += n % 2
+    h = U.lattice_q(KERNEL, d, eta=ETA[d]) * (1.0 / n)
+    return h if scale is None else h * float(scale)
+
+
+def with_deposit(scene, scale=None, radius=None):
+    """The scene with its energy deposited with the kernel of `deposit_h(n, d, scale, radius)`
+    (the same scheme and name; None, None: the scene unchanged)."""
+    if scale is None and radius is None:
+        return scene
+    d = scene.dimension
+    deposit_h(scene.default_n, d, scale, radius)  # (bad values fail here, not at the run)
+    return dataclasses.replace(scene, initial=lambda n: initial(n, d, deposit_scale=scale,
+                                                                deposit_radius=radius))
 
 
 def exact(snap, d):
