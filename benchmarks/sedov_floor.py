@@ -2,6 +2,7 @@
 
     python benchmarks/sedov_floor.py [--mode quick] [--n 48 64] [--lag 0.9 0.95 1 1.05 1.1]
     python benchmarks/sedov_floor.py --n 48 64 --lag 1 --run [--states DIR] [--pressure-entropy]
+                                     [--deposit-scale S | --deposit-radius R]
 
 The scene's initial particles are moved to their radii in the similarity solution
 (`sedov.exact_placement`) and their SPH density is summed with the scene's kernel and
@@ -16,16 +17,18 @@ PySPH's final states (``peer_report.py --keep DIR``), and measures each like the
 solution: rho L1 split by radial band (its parts, in units of R_exact; they sum to rho L1)
 and the lead of the swept gas, the mean of r - r_exact over the particles that started at
 0.85-1 R (r_exact: the same particle's exact placement), in dx (`sedov.band_errors`,
-`sedov.swept_lead`).  ``--pressure-entropy``
-also runs the scene with the pressure-entropy Lagrangian (`pressure_entropy`: the weight
-A^(1/gamma) of square_pressure_entropy, the scene's dissipation), measured by the mass
-density summed at its final positions (its own output rho is the weighted sum y).
+`sedov.swept_lead`).  ``--weight-power S``
+also runs the scene with its interpolant weighted by A^S (`sedov.entropy_weighted`, the
+scene's dissipation; ``--pressure-entropy``: S = 1/gamma, the weight of square_pressure_entropy),
+measured by the mass density summed at its final positions (its own output rho is the
+weighted sum y).
+``--deposit-scale`` / ``--deposit-radius`` run the scene with E spread wider
+(`sedov.with_deposit`; give ``--states`` PySPH's runs from the same deposit).
 """
 
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -60,15 +63,7 @@ def measured(label, n, x0, x, rho, t):
           + " | ".join(f"{v:.4f}" for v in sedov.band_errors(snap, 2).values()) + " |")
 
 
-def pressure_entropy(scene):
-    """The scene with the pressure-entropy Lagrangian (Saitoh & Makino 2013, Hopkins 2013):
-    rho_i = sum_j m_j A_j^(1/gamma) W_ij, u = A^(1/gamma) rho^(gamma - 1)/(gamma - 1)."""
-    model = dataclasses.replace(scene.model, name=f"{scene.model.name}_pe", weight="A**(1/gamma)",
-                                definitions={"u": "A**(1/gamma)*rho**(gamma - 1)/(gamma - 1)"})
-    return dataclasses.replace(scene, model=model)
-
-
-def runs(ns, t_end, states, with_pe=False):
+def runs(ns, t_end, states, powers=(), deposit=None):
     from lagrange2c.simulate.driver import run_scene
 
     print("| n | state | rho L1 | R_shock | lead (dx) | "
@@ -80,17 +75,17 @@ def runs(ns, t_end, states, with_pe=False):
         xe = sedov.exact_placement(st["x"], t_end, 2)
         out = model.evaluate(xe, np.zeros_like(xe), st["m"], st["h"], fields={"A": st["A"]}, threads=1)
         measured("exact, placed", n, st["x"], xe, out["rho"], t_end)
-        for label, scene in [("sedov_2d", get("sedov_2d"))] + (
-                [("pressure-entropy", pressure_entropy(get("sedov_2d")))] if with_pe else []):
-            s = run_scene(scene, n=n, write_files=False, threads=1, progress=False, t_end=t_end)
+        base = sedov.with_deposit(get("sedov_2d"), **(deposit or {}))
+        for power in (0.0, *powers):
+            label = "sedov_2d" if power == 0 else f"A^{power:g}-weighted"
+            s = run_scene(sedov.entropy_weighted(base, power), n=n, write_files=False, threads=1,
+                          progress=False, t_end=t_end)
             first, last = s["_snapshots"][0], s["_snapshots"][-1]
-            x = np.asarray(last["x"])
-            rho = np.asarray(last["rho"]) if label == "sedov_2d" else model.evaluate(
-                x, np.zeros_like(x), np.asarray(last["m"]), np.asarray(last["h"]),
-                fields={"A": np.asarray(last["A"])}, threads=1)["rho"]
+            # (a weighted run's rho is its weighted sum: the mass density is summed again)
+            rho = np.asarray(last["rho"]) if power == 0 else sedov.mass_density(last, 2)
             if s.get("failed"):  # (measured at the last snapshot it reached)
                 label += f" (failed at t = {float(last['t']):.3g}: {str(s['failed'])[:60]})"
-            measured(label, n, np.asarray(first["x"]), x, rho, float(last["t"]))
+            measured(label, n, np.asarray(first["x"]), np.asarray(last["x"]), rho, float(last["t"]))
         for path in sorted(Path(states).glob(f"out_sedov_2d_*_{n}.npz")) if states else []:
             ic, fin = np.load(Path(states) / f"ic_sedov_2d_{n}.npz"), np.load(path)
             measured(f"PySPH {path.stem.split('_')[3]}", n, ic["x"], fin["x"], fin["rho"],
@@ -105,12 +100,20 @@ def main(argv=None):
     ap.add_argument("--run", action="store_true", help="also measure the scene's run (see above)")
     ap.add_argument("--states", type=Path, help="and PySPH's final states kept here")
     ap.add_argument("--pressure-entropy", action="store_true",
-                    help="and the scene with the pressure-entropy Lagrangian")
+                    help="and the scene with the pressure-entropy Lagrangian (--weight-power 0.6)")
+    ap.add_argument("--weight-power", type=float, nargs="+", default=[],
+                    help="and the scene with the interpolant weighted by A^S (sedov.entropy_weighted)")
+    dep = ap.add_mutually_exclusive_group()
+    dep.add_argument("--deposit-scale", type=float, help="--run: E spread with the kernel of S x the lattice h")
+    dep.add_argument("--deposit-radius", type=float, help="--run: E spread over this fixed radius")
     ap.add_argument("--peer-json", type=Path, default=REPO / "benchmarks/results/peer_report.json")
     args = ap.parse_args(argv)
     ns, t_end = args.n or COMPARE["sedov_2d"].ns[args.mode], t_end_of("sedov_2d", args.mode)
     if args.run:
-        runs(ns, t_end, args.states, args.pressure_entropy)
+        deposit = {k: v for k, v in (("scale", args.deposit_scale), ("radius", args.deposit_radius))
+                   if v is not None}
+        powers = args.weight_power + ([1 / sedov.GAMMA] if args.pressure_entropy else [])
+        runs(ns, t_end, args.states, powers, deposit)
         return 0
     model = lagrange2c.Model(sedov.model(2).spec(source="<sedov_2d density>"))
     best = best_peer(args.peer_json, ns)

@@ -5,6 +5,8 @@ shock position, against the similarity solution."""
 from __future__ import annotations
 
 import dataclasses
+import fractions
+import math
 import numbers
 
 import numpy as np
@@ -110,6 +112,44 @@ def with_deposit(scene, scale=None, radius=None):
     deposit_h(scene.default_n, d, scale, radius)  # (bad values fail here, not at the run)
     return dataclasses.replace(scene, initial=lambda n: initial(n, d, deposit_scale=scale,
                                                                 deposit_radius=radius))
+
+
+def entropy_weighted(scene, power):
+    """The scene with the interpolant weighted by A^power: y_i = sum_j m_j A_j^power W_ij, the
+    mass density rho = y/A^power and u = A rho^(gamma-1)/(gamma-1) = A^(1 - power (gamma-1))
+    y^(gamma-1)/(gamma-1), the forces derived from it (grad-h terms, the heat into A) as for
+    any weight.  power = 0 is the scene (the density formulation), 1/gamma the pressure-entropy
+    Lagrangian (Saitoh & Makino 2013, Hopkins 2013); in between a blend of the two, whose
+    smoothed pressure weights the cold gas less than the density formulation and more than
+    pressure-entropy (docs/scenes.md: the one leads, the other lags).  The run's output rho is
+    y; `mass_density` sums the mass density at its positions.  power: an exact fraction."""
+    if isinstance(power, bool) or not isinstance(power, numbers.Real) or not math.isfinite(power):
+        raise ValueError(f"power must be a number in [0, 1/gamma], got {power!r}")
+    p, top = (fractions.Fraction(v).limit_denominator(1000) for v in (power, 1 / GAMMA))
+    if not 0 <= p <= top:
+        raise ValueError(f"power must be a number in [0, 1/gamma], got {power!r}")
+    if p == 0:
+        return scene
+    tag = f"{p.numerator}_{p.denominator}"
+    model = dataclasses.replace(scene.model, name=f"{scene.model.name}_weighted_{tag}", weight=f"A**({p})",
+                                definitions={"u": f"A**(1 - ({p})*(gamma - 1))*rho**(gamma - 1)/(gamma - 1)"})
+    return dataclasses.replace(scene, name=f"{scene.name}_weighted_{tag}", model=model, warnings=(
+        *scene.warnings, f"the output rho is the weighted sum y = sum m A^{p} W, not the mass density "
+        "(its rho_l1 too): sedov.mass_density sums that"))
+
+
+def mass_density(snap, d, threads=1):
+    """The summed mass density sum_j m_j W_ij(h_i) of the scene's own model (no dissipation)
+    at a snapshot's positions and h: an entropy-weighted run's rho is its weighted sum y."""
+    from lagrange2c.run.jit import BuildOptions
+    from lagrange2c.simulate.scenemodel import SceneModel  # (the model cache: warm, no SymPy)
+
+    plain = dataclasses.replace(make(d), dissipation={})
+    x = np.asarray(snap["x"])
+    out = SceneModel(plain, False, BuildOptions()).compiled.evaluate(
+        x, np.zeros_like(x), np.asarray(snap["m"]), np.asarray(snap["h"]),
+        fields={"A": np.asarray(snap["A"])}, threads=threads)
+    return np.asarray(out["rho"])
 
 
 def exact(snap, d):

@@ -1,0 +1,59 @@
+"""`sedov.entropy_weighted`: the Sedov scene with its interpolant weighted by A^s (s = 0: the
+density formulation, 1/gamma: pressure-entropy; docs/scenes.md, issue 20).  Oracle: with A
+the same everywhere the weight is a constant factor, which cancels from h, rho = y/A^s and u,
+so the weighted model's forces are the density formulation's to round-off (algebra, not the
+derivation); with a hot centre they are not (the negative control), and `mass_density` of
+the weighted state is the density model's rho."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from lagrange2c.simulate.driver import scene_model
+from lagrange2c.simulate.scenes import get, sedov
+
+N, D = 12, 2
+
+
+def forces(scene, st):
+    """The scene's model without dissipation (as `mass_density` compiles it: one model fewer)."""
+    out = scene_model(dataclasses.replace(scene, dissipation={}), st).compiled.evaluate(st["x"], st["v"], st["m"], st["h"],
+                                                   fields={"A": st["A"]}, threads=1)
+    return {k: np.asarray(out[k]) for k in ("a", "h", "rho")}
+
+
+@pytest.fixture(scope="module")
+def states():
+    """The square lattice (no glass to relax: fast) jittered by 0.15 dx, so that the forces
+    are not zero by symmetry; with A uniform, and with the blast's hot centre."""
+    hot = sedov.initial(N, D, lattice="square")
+    hot["x"] = hot["x"] + np.random.default_rng(7).uniform(-0.15, 0.15, hot["x"].shape) / N
+    return dict(hot, A=np.full(len(hot["m"]), 0.5)), hot
+
+
+def test_a_uniform_entropy_makes_the_weighted_forces_the_density_formulations(states):
+    cold, hot = states
+    base = get("sedov_2d")
+    weighted = sedov.entropy_weighted(base, 0.2)
+    assert weighted.model.weight == "A**(1/5)" and weighted.name == "sedov_2d_weighted_1_5"
+    ref, w = forces(base, cold), forces(weighted, cold)
+    scale = np.abs(ref["a"]).max()
+    assert scale > 1e-3  # (the jitter: a test of the whole force)
+    assert np.allclose(w["a"], ref["a"], rtol=0, atol=1e-9 * scale)
+    assert np.allclose(w["h"], ref["h"], rtol=1e-10)
+    assert np.allclose(w["rho"], 0.5 ** 0.2 * ref["rho"], rtol=1e-10)  # (y = A^s rho)
+    # negative control: with the hot centre the weight is not constant and the forces differ
+    ref_hot, w_hot = forces(base, hot), forces(weighted, hot)
+    assert np.abs(w_hot["a"] - ref_hot["a"]).max() > 1e-3 * np.abs(ref_hot["a"]).max()
+    # the mass density summed at the weighted state's positions and h is the density model's rho
+    assert np.allclose(sedov.mass_density({**hot, "h": ref_hot["h"]}, D), ref_hot["rho"], rtol=1e-10)
+
+
+def test_power_zero_is_the_scene_and_a_power_outside_zero_to_one_over_gamma_is_refused():
+    base = get("sedov_2d")
+    assert sedov.entropy_weighted(base, 0) is base
+    assert sedov.entropy_weighted(base, 0.6).model.weight == "A**(3/5)"  # (pressure-entropy)
+    for bad in (-0.1, 0.61, float("nan"), True, "0.2"):
+        with pytest.raises(ValueError, match=r"\[0, 1/gamma\]"):
+            sedov.entropy_weighted(base, bad)
