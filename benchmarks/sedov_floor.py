@@ -2,6 +2,7 @@
 
     python benchmarks/sedov_floor.py [--mode quick] [--n 48 64] [--lag 0.9 0.95 1 1.05 1.1]
     python benchmarks/sedov_floor.py --n 48 64 --lag 1 --run [--states DIR] [--pressure-entropy]
+                                     [--weight-power S ...] [--dissipation JSON]
                                      [--deposit-scale S | --deposit-radius R]
 
 The scene's initial particles are moved to their radii in the similarity solution
@@ -29,6 +30,7 @@ weighted sum y).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -63,7 +65,7 @@ def measured(label, n, x0, x, rho, t):
           + " | ".join(f"{v:.4f}" for v in sedov.band_errors(snap, 2).values()) + " |")
 
 
-def runs(ns, t_end, states, powers=(), deposit=None):
+def runs(ns, t_end, states, powers=(), deposit=None, dissipation=None):
     from lagrange2c.simulate.driver import run_scene
 
     print("| n | state | rho L1 | R_shock | lead (dx) | "
@@ -76,6 +78,8 @@ def runs(ns, t_end, states, powers=(), deposit=None):
         out = model.evaluate(xe, np.zeros_like(xe), st["m"], st["h"], fields={"A": st["A"]}, threads=1)
         measured("exact, placed", n, st["x"], xe, out["rho"], t_end)
         base = sedov.with_deposit(get("sedov_2d"), **(deposit or {}))
+        if dissipation is not None:
+            base = dataclasses.replace(base, dissipation=dissipation)
         for power in (0.0, *powers):
             label = "sedov_2d" if power == 0 else f"A^{power:g}-weighted"
             s = run_scene(sedov.entropy_weighted(base, power), n=n, write_files=False, threads=1,
@@ -103,6 +107,7 @@ def main(argv=None):
                     help="and the scene with the pressure-entropy Lagrangian (--weight-power 0.6)")
     ap.add_argument("--weight-power", type=float, nargs="+", default=[],
                     help="and the scene with the interpolant weighted by A^S (sedov.entropy_weighted)")
+    ap.add_argument("--dissipation", type=json.loads, help="--run: this [scene.dissipation] (JSON)")
     dep = ap.add_mutually_exclusive_group()
     dep.add_argument("--deposit-scale", type=float, help="--run: E spread with the kernel of S x the lattice h")
     dep.add_argument("--deposit-radius", type=float, help="--run: E spread over this fixed radius")
@@ -113,7 +118,7 @@ def main(argv=None):
         deposit = {k: v for k, v in (("scale", args.deposit_scale), ("radius", args.deposit_radius))
                    if v is not None}
         powers = args.weight_power + ([1 / sedov.GAMMA] if args.pressure_entropy else [])
-        runs(ns, t_end, args.states, powers, deposit)
+        runs(ns, t_end, args.states, powers, deposit, args.dissipation)
         return 0
     model = lagrange2c.Model(sedov.model(2).spec(source="<sedov_2d density>"))
     best = best_peer(args.peer_json, ns)

@@ -57,3 +57,28 @@ def test_power_zero_is_the_scene_and_a_power_outside_zero_to_one_over_gamma_is_r
     for bad in (-0.1, 0.61, float("nan"), True, "0.2"):
         with pytest.raises(ValueError, match=r"\[0, 1/gamma\]"):
             sedov.entropy_weighted(base, bad)
+
+
+@pytest.mark.slow  # three Sedov runs (n = 32, 48 and 64) and a compile: 27 s CPU, 61 s at load 4
+def test_the_A_to_the_0_15_blend_converges_at_n_32_to_64_without_the_swept_gas_leading():
+    """The report's Sedov 2D norms (t = 0.05) with the interpolant weighted by A^0.15 (the
+    scene's viscosity), rho the summed mass density: rho L1 falls from n = 32 to 48 to 64
+    (measured 0.147 -> 0.116 -> 0.096; the scene's own stalls at 0.142 / 0.141 / 0.143), and the
+    swept gas's lead on its exact placement is under 0.2 dx at n = 64 (measured +0.11; the
+    scene's +0.39: docs/scenes.md), its peak within 10 % of R."""
+    from lagrange2c.simulate.driver import run_scene
+    from lagrange2c.studies.peer import snapshot_norms
+
+    scene = sedov.entropy_weighted(get("sedov_2d"), 0.15)
+    rho, lead, R = {}, {}, {}
+    for n in (32, 48, 64):
+        s = run_scene(scene, n=n, write_files=False, threads=1, progress=False, t_end=0.05)
+        first, last = s["_snapshots"][0], s["_snapshots"][-1]
+        assert float(last["t"]) == pytest.approx(0.05) and not s.get("failed")
+        norms = snapshot_norms("sedov_2d", {**last, "rho": sedov.mass_density(last, D)})
+        rho[n], R[n] = norms["rho"], norms["R_shock"]
+        lead[n] = sedov.swept_lead(first["x"], last["x"], 0.05, D) * n
+    assert rho[48] < 0.9 * rho[32] and rho[64] < 0.9 * rho[48], rho
+    assert rho[64] < 0.11, rho  # (below PySPH's best at n = 64, psph's 0.1125)
+    assert abs(lead[64]) < 0.2, lead
+    assert R[64] < 0.1, R
