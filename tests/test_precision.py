@@ -20,6 +20,7 @@ from lagrange2c.api import Model
 from lagrange2c.errors import SpecError
 from lagrange2c.front.spec import loads_spec
 from lagrange2c.run import modelcache
+from lagrange2c.run.jit import BuildOptions
 from lagrange2c.run.precision import PrecisionError, check_state, state_problem
 from lagrange2c.run.runtime import particle_state
 from lagrange2c.verify.check import random_state
@@ -52,10 +53,11 @@ class AtPrecision(Model):
     """A golden model at another precision: the double model's derivation (the
     equations do not depend on the precision), emitted at this one."""
 
-    def __init__(self, stem: str, precision: str, base: Model | None = None) -> None:
+    def __init__(self, stem: str, precision: str, base: Model | None = None, defines: tuple[str, ...] = ()) -> None:
         self.base = base or double_model(stem)
         vector = self.base.spec.vector or precision == "single"  # ("single" needs the vector loops)
-        super().__init__(dataclasses.replace(self.base.spec, precision=precision, vector=vector))
+        opts = BuildOptions(extra_flags=tuple(f"-D{d}" for d in defines))
+        super().__init__(dataclasses.replace(self.base.spec, precision=precision, vector=vector), opts)
 
     @cached_property
     def equations(self):
@@ -162,6 +164,57 @@ def test_the_scan_check_knows_the_vector_cells_and_refuses_h_varying_by_thousand
         why = scan_problem(pos, h, 2.0)
         assert (why is not None) == refused, (spread, why)
     assert scan_problem(pos, h, 2.0).startswith("the float32 scan would place candidates to")
+
+
+def test_a_3d_float32_build_evaluates_each_group_of_cells_from_its_tile():
+    """docs/precision.md, "Tiles": both passes read the tiles (their pair functions
+    called at the flush and at the end), within the bound of the double build; the
+    tiles do not depend on the threads (a group's tile is the same whichever thread
+    makes it): 1 and 2 threads agree bit for bit."""
+    mixed, double = AtPrecision("polytrope_3d", "mixed"), double_model("polytrope_3d")
+    for stage in ("density", "force"):
+        assert mixed.source.source.count(f"polytrope_3d_{stage}_pass_tile_pair(j_k,") == 2
+    cols = _state(double, 1000)
+    tiled = mixed.compiled.evaluate_columns(cols, threads=1)
+    err, where = norm_error(tiled, double.compiled.evaluate_columns(cols))
+    assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+    two = mixed.compiled.evaluate_columns(cols, threads=2)
+    for name, values in tiled.items():
+        assert np.array_equal(two[name], values), name
+
+
+@pytest.mark.slow
+def test_the_tiles_change_the_round_off_of_the_per_particle_scan_not_the_bound():
+    """A build whose tiles never hold (TILE_TOL 0: every particle scans its rows as
+    before the tiles) gives other round-off than the tiled one, both within the bound:
+    the tiles are used, and they are what changed."""
+    double = double_model("polytrope_3d")
+    cols = _state(double, 1000)
+    ref = double.compiled.evaluate_columns(cols)
+    tiled = AtPrecision("polytrope_3d", "mixed").compiled.evaluate_columns(cols)
+    scanned = AtPrecision("polytrope_3d", "mixed", defines=("POLYTROPE_3D_TILE_TOL=0.0",)).compiled \
+        .evaluate_columns(cols)
+    for got in (tiled, scanned):
+        err, where = norm_error(got, ref)
+        assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+    assert not np.array_equal(tiled["ax"], scanned["ax"])
+
+
+@pytest.mark.slow
+def test_a_tile_whose_offsets_float32_cannot_hold_is_scanned_per_particle():
+    """One particle 1e5 below 300 others: the cells grow ~80 wide, and a tile's offsets
+    from its centre with them (float32 holds them to ~5e-6, against a reach of ~0.2).
+    The tile steps aside there (TILE_TOL: those groups scan per particle, their
+    separations formed in double) and the result is within the bound; with the guard
+    off (TILE_TOL huge) it is far outside it (the negative control)."""
+    double = double_model("polytrope_3d")
+    near = _far_flung(_state(double, 300), 1e5)
+    ref = double.compiled.evaluate_columns(near)
+    err, where = norm_error(AtPrecision("polytrope_3d", "mixed").compiled.evaluate_columns(near), ref)
+    assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+    unguarded = AtPrecision("polytrope_3d", "mixed", defines=("POLYTROPE_3D_TILE_TOL=1e30",))
+    err, where = norm_error(unguarded.compiled.evaluate_columns(near), ref)
+    assert err > 10 * BOUND, f"{err:.2e} at {where}"
 
 
 def test_a_subset_evaluation_of_a_mixed_build_is_its_full_evaluation_bit_for_bit():
@@ -290,7 +343,9 @@ def test_every_pair_loop_of_a_float32_build_is_reported_vectorised(precision, tm
     model = AtPrecision("polytrope_3d", precision)
     model.write_c(tmp_path)
     c_file = tmp_path / "polytrope_3d.c"
-    assert len(vectorise.expected(c_file)) == 18  # (as the double build: 6 pair loops, 4 scans, tiles)
+    # (18 as the double build: 6 pair loops, 4 scans, tiles; and the cell tiles' 8, per pass
+    # the copy into the tile, its scan, its pair loop at the flush and at the end)
+    assert len(vectorise.expected(c_file)) == 26
     if shutil.which("gcc"):
         vectorise.assert_gcc_vectorises_every_pair_loop(c_file)
     if shutil.which("clang"):

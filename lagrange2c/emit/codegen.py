@@ -21,7 +21,7 @@ import jinja2
 import sympy as sp
 
 from lagrange2c import __version__
-from lagrange2c.emit import cprint, driver, integrator, precision, tiles, vector
+from lagrange2c.emit import cprint, driver, integrator, precision, tiles, vector, vector_tiles
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, check_parameter_names, comment_text
 from lagrange2c.emit.ghosts import header_lists
@@ -870,9 +870,9 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         # block's largest h and reach, the unconverged flags, the pair-once sums, a
         # subset's three (its indices in cell order, the passive flags, the ranks), and
         # the copies and work arrays
-        scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")) + relative,
+        scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")) + 2 * relative,
         relative_copies=precision.RELATIVE if relative else (),
-        relative_pack=precision.pack_table(eqs.name) if relative else "",
+        relative_pack=precision.pack_table(eqs.name) + _tile_defs(eqs, passes) if relative else "",
         **passes,
         **tiles.context(eqs, passes["pass_ir"], passes["geometry"]),  # (entry points for task-based hosts)
         evaluate_with=driver.evaluate_with(
@@ -895,6 +895,12 @@ def render_context(eqs: Equations) -> dict[str, Any]:
             )
         ),
     )
+
+
+def _tile_defs(eqs: Equations, passes: dict[str, Any]) -> str:
+    """The tiles' type of a float32 3D build (emit/vector_tiles.py), after the scan's tables."""
+    fields = vector.tile_fields(passes["pass_ir"], passes["geometry"])
+    return "\n\n" + vector_tiles.tile_defs(eqs.name, max(fields, 1))
 
 
 def _fuse_passes(eqs: Equations, pass_printer: _PassPrinter, printed: list[_Printed]) -> list[_Printed]:

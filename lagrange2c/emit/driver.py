@@ -164,11 +164,41 @@ def _relative_copies(d: Driver) -> list[Node]:
         *(Stmt(f"ctx.{r} = {r};") for r in precision.RELATIVE),
     ]
     body.append(If("rel", tuple(fill)))
+    body += _tiles(d)
     return [
         If(
             f"status == {N}_OK && !nb",
             tuple(body),
             comment="float32 copies for the scan of the cells (docs/precision.md)",
+        )
+    ]
+
+
+def _tiles(d: Driver) -> list[Node]:
+    """One tile a thread (emit/vector_tiles.py): its header, then its float arrays at a
+    64-byte offset.  A subset's particles use them too (in cell order, those of a group
+    share its tile): its results are then the full evaluation's bit for bit."""
+    N, name = d.NAME, d.name
+    size = f"(size_t){N}_TILE_FIELDS * {N}_TILE_STRIDE * sizeof(float)"
+    head = f"((size_t)num_threads * sizeof({name}_cell_tile) + 63) / 64 * 64"
+    fill = [
+        Stmt(f"float *const tile_f = (float *)(void *)((char *)ctx.tiles + {head});"),
+        Stmt(
+            "for (int t = 0; t < num_threads; ++t)\n"
+            f"    ctx.tiles[t].f = tile_f + (size_t)t * {N}_TILE_FIELDS * {N}_TILE_STRIDE;"
+        ),
+    ]
+    return [
+        If(
+            f"status == {N}_OK",
+            (
+                Stmt(
+                    f"ctx.tiles = ({name}_cell_tile *)l2c_scratch(&pool,\n"
+                    f"    {head} + (size_t)num_threads * {size});"
+                ),
+                Stmt(f"if (!ctx.tiles) status = {N}_ERR_NOMEM;"),
+                If("ctx.tiles", tuple(fill)),
+            ),
         )
     ]
 
@@ -217,6 +247,13 @@ def _run_passes(d: Driver) -> list[Node]:
                 ),
                 Stmt(f"ctx.fuse_{ps.fused} = {stage} && (stages & {N}_STAGE_FORCES) && !active;"),
             ]
+        if d.relative:
+            out.append(
+                Stmt(
+                    "if (ctx.tiles) /* (each pass fills its own tiles) */\n"
+                    "    for (int t = 0; t < num_threads; ++t) ctx.tiles[t].group = (size_t)-1;"
+                )
+            )
         call = f"{d.name}_{ps.name}(&ctx)"
         if ps.once:
             call = f"nb || active ? {call} : {d.name}_{ps.name}_once(&ctx)"

@@ -24,7 +24,7 @@ from __future__ import annotations
 from dataclasses import replace
 from typing import Sequence, cast
 
-from lagrange2c.emit import cprint, precision
+from lagrange2c.emit import cprint, precision, vector_tiles
 from lagrange2c.emit.loopir import (
     CONTINUE,
     Accumulators,
@@ -327,8 +327,38 @@ def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
     if loop.body.cutoff2 is None:
         return _rewrite(nodes, fn, None, simd_macro(g))
     buffer = _Buffer(fn, g)
-    body = buffer.declarations() + _rewrite(nodes, fn, buffer, simd_macro(g)) + buffer.flush()[:-1]
+    rewritten = _rewrite(nodes, fn, buffer, simd_macro(g))
+    tile = _tile(loop, g)
+    if tile:  # (the cell list's rows: the tile of i's group where there is one)
+        rewritten = [_tiled(n, tile) for n in rewritten]
+    body = buffer.declarations() + rewritten + buffer.flush()[:-1]
     return [Block(tuple(body), "the candidates within reach, buffered for the vector loop")]
+
+
+def _tile(loop: CandidateLoop, g: Geometry) -> vector_tiles.Tile | None:
+    """The tile of a float32 3D build's candidate loop over the cell list (emit/vector_tiles.py),
+    or None where its scan stays per particle (no float scan, or an array read otherwise)."""
+    fn, body = loop.body.function, loop.body
+    names = {p.name for p in fn.params}
+    narrowed = any(p.name in ("r2", *(f"d{a}" for a in g.axes)) and "float" in p.ctype for p in fn.params)
+    if not (precision.relative_copies(narrowed, len(g.axes), g.periodic, g.adaptive, True) and body.cutoff2):
+        return None
+    lines = [precision.float_cutoff_line(line) for line in body.cutoff_lines]
+    arrays = vector_tiles.tile_arrays(fn)
+    if arrays is None or any(line is None for line in lines) or not {"dx", "dy", "dz"} & names:
+        return None
+    conds = (["j == i"] if body.skip_self else []) + [f"r2 >= {body.cutoff2}"]
+    kept = [line for line in lines if line is not None]
+    return vector_tiles.Tile(fn, g, arrays, kept, conds, _accumulated, _clause(fn.reductions))
+
+
+def _tiled(node: Node, tile: vector_tiles.Tile) -> Node:
+    """The cell list's branch of a candidate loop with the tile before it."""
+    if isinstance(node, If) and node.cond == "ctx->nb":
+        return replace(node, orelse=tuple(tile.branch(node.orelse)))
+    if isinstance(node, Block) and node.comment and node.comment.startswith("the cell list only"):
+        return replace(node, body=tuple(tile.branch(node.body)))
+    return node
 
 
 def _statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statement, ...]:
@@ -369,4 +399,15 @@ def pass_function(fn: PassFunction, g: Geometry) -> PassFunction:
         )
     else:
         loop = _particle_loop(fn.loop, g)
-    return replace(fn, loop=loop)
+    tiles = [t.variant for t in (_tile(c, g) for c in _candidate_loops(fn)) if t]
+    return replace(fn, loop=loop, pair_functions=fn.pair_functions + tuple(dict.fromkeys(tiles)))
+
+
+def _candidate_loops(fn: PassFunction) -> list[CandidateLoop]:
+    loops = [fn.loop] if isinstance(fn.loop, ParticleLoop) else []
+    return [n for lp in loops for n in lp.body if isinstance(n, CandidateLoop) and vectorisable(n)]
+
+
+def tile_fields(fns: Sequence[PassFunction], g: Geometry) -> int:
+    """The most float arrays a tile of these passes holds (0: no tiles)."""
+    return max((t.size for fn in fns for t in (_tile(c, g) for c in _candidate_loops(fn)) if t), default=0)

@@ -1,0 +1,366 @@
+"""Cell tiles for the 3D float32 vector build (docs/precision.md, "Tiles").
+
+A float32 build's scan of the cell list (emit/vector.py, relative_scan) decides per
+particle i, row by row, which candidates are within reach, and its pair loop gathers
+every value at j from the double copies in cell order.  Here, instead, a *tile* is
+made once per group of TILE_CELLS consecutive cells along x (they share most of their
+candidates): the candidates of the group's 3 x 3 rows, each a contiguous range of the
+cell order, are copied into contiguous float32 arrays per thread, the positions
+relative to the group's centre (SWIFT's layout), every other value the pair function
+reads at j narrowed, and each difference of a field between i and j (``vx_i - vx_j``)
+taken relative to one particle of the tile (so a bulk flow costs no digits).  Then
+for each i of the group: the reach test over the whole tile in blocks of 16 (8 float
+lanes, no row set-up), the compaction into a small buffer of tile indices, and the
+pair loop over it, whose loads are from the tile (32-bit indices, cache-resident), by
+a variant of the pair function that reads float arrays (``NAME_..._pair_tile``).
+
+The separation of a pair is then float32 of cell-relative offsets, as in SWIFT
+(run/precision.py refuses a state whose offsets float32 cannot hold to its bound).
+A group whose tile would exceed NAME_TILE_CAP candidates, host lists and subsets
+keep the per-particle scan.  The sums stay those of the precision (double in mixed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, replace
+from itertools import groupby
+
+from lagrange2c.emit import cprint
+from lagrange2c.emit.loopir import For, Geometry, If, Node, PairFunction, Param, Stmt
+
+#: consecutive cells along x (an eighth of the reach each) whose particles share a tile
+TILE_CELLS = 4
+#: the candidates a tile holds at most (more: the group's particles scan as before)
+TILE_CAP = 2048
+#: the blocks of the tile's scan (as emit/vector.py's SCAN)
+BLOCK = 16
+#: the largest error float32 may make on a separation in a tile, relative to the smallest
+#: reach among its candidates: 2^-24 of each of two offsets from the group's centre, at
+#: most the tile's half-width.  A group whose tile would lose more (h varying by more
+#: than ~5 within a reach, or cells stretched far wider than the reach: far-flung
+#: particles) scans per particle, its separations formed in double (docs/precision.md)
+TILE_TOL = 1e-6
+
+
+def _tokens(text: str) -> list[str]:
+    return ["".join(run) for _, run in groupby(text, key=lambda ch: ch.isalnum() or ch == "_")]
+
+
+@dataclass(frozen=True)
+class TileArray:
+    """A pointer parameter of the pair function (an array read at j) and, where the
+    pair only reads it in differences with particle i's value (``vx_i - vx_j``), the
+    name of that i-value (the tile holds it relative to a reference particle)."""
+
+    pointer: str
+    load: str  # the local of its value at j (``vx_j``)
+    relative_to: str | None
+
+    @property
+    def copy(self) -> str:
+        return f"tile_{self.pointer}"
+
+
+def tile_arrays(fn: PairFunction) -> list[TileArray] | None:
+    """The arrays at j of the pair function, each loaded once by a line ``const
+    double X_j = P[j];`` (None if one is read otherwise: no tile)."""
+    names = {p.name for p in fn.params}
+    out = []
+    for p in fn.params:
+        if p.reduction or "*" not in p.ctype:
+            continue
+        load = [ln for ln in fn.body if ln.startswith("const double ") and ln.endswith(f"= {p.name}[j];")]
+        uses = sum(_tokens(line).count(p.name) for line in fn.body)
+        if len(load) != 1 or uses != 1:
+            return None
+        local = load[0][len("const double ") :].split(" ")[0]
+        other = [line for line in fn.body if line is not load[0]]
+        counted = sum(_tokens(line).count(local) for line in other)
+        mine = local[:-2] + "_i" if local.endswith("_j") else ""
+        pairs = sum(line.count(f"({mine} - {local})") for line in other) if mine in names else 0
+        out.append(TileArray(p.name, local, mine if counted and pairs == counted else None))
+    return out
+
+
+def tile_function(fn: PairFunction, arrays: Sequence[TileArray]) -> PairFunction:
+    """The pair function reading the tile: its arrays float, the i-values of relative
+    arrays float (relative too); j is a tile index."""
+    pointers = {a.pointer for a in arrays}
+    relative = {a.relative_to for a in arrays if a.relative_to}
+    params = []
+    for p in fn.params:
+        if p.name in pointers:
+            params.append(Param("const float *const", p.name))
+        elif p.name in relative:
+            params.append(Param("const float", p.name))
+        elif p.name == "j":
+            params.append(Param("const unsigned int", "j"))
+        else:
+            params.append(p)
+    loads = {f"const double {a.load} = {a.pointer}[j];" for a in arrays}
+    body = tuple("const float " + line[len("const double ") :] if line in loads else line for line in fn.body)
+    name = fn.name[: -len("_pair")] if fn.name.endswith("_pair") else fn.name
+    return replace(fn, name=f"{name}_tile_pair", params=tuple(params), body=body)
+
+
+def fields(arrays: Sequence[TileArray], with_h: bool) -> list[str]:
+    """The tile's float arrays, in order: the positions, h (the symmetric cutoff), the arrays."""
+    return ["tile_x", "tile_y", "tile_z", *(["tile_h"] if with_h else []), *(a.copy for a in arrays)]
+
+
+def tile_defs(name: str, nfields: int) -> str:
+    """The tile type, its sizes, and NAME_tile_rows (the model's C, float32 3D builds)."""
+    N = name.upper()
+    return f"""\
+/* Tiles (emit/vector_tiles.py): the candidates of a group of NAME_TILE_CELLS cells along
+ * x, copied once into float32 arrays relative to the group's centre, for all its particles. */
+#ifndef {N}_TILE_CELLS
+#define {N}_TILE_CELLS {TILE_CELLS}
+#endif
+#define {N}_TILE_CAP {TILE_CAP} /* candidates; more: that group scans per particle */
+#define {N}_TILE_FIELDS {nfields}
+#define {N}_TILE_STRIDE ({N}_TILE_CAP + {BLOCK}) /* (padded: the scan reads whole blocks) */
+#ifndef {N}_TILE_TOL /* (emit/vector_tiles.py, TILE_TOL; 0: no tiles, the per-particle scan) */
+#define {N}_TILE_TOL {TILE_TOL!r}
+#endif
+#ifdef _OPENMP
+#define {N}_THREAD omp_get_thread_num()
+#else
+#define {N}_THREAD 0
+#endif
+#ifdef __clang__ /* (clang 14 unrolled the density scan's 16 lanes whole, and vectorised only part) */
+#define {N}_NO_UNROLL _Pragma("clang loop unroll(disable)")
+#else
+#define {N}_NO_UNROLL
+#endif
+typedef struct {{
+    size_t group; /* the first cell of the group it holds (SIZE_MAX: none yet) */
+    long n;       /* its candidates (-1: too many, the per-particle scan) */
+    long self;    /* particle i of the group's own row is candidate i - self */
+    double centre[3]; /* the group's centre: the positions are relative to it */
+    double ref[{N}_TILE_FIELDS]; /* the reference of each relative array */
+    float *f;     /* {N}_TILE_FIELDS arrays of {N}_TILE_STRIDE floats */
+}} {name}_cell_tile;
+
+/* The rows of the tile of the group that holds cell `cell`: for each row of cells
+ * (y, z) within the reach, the cells along x within the reach of the group, one range
+ * [begin[r], end[r]) of the cell order; *self: the group's own row.  The group's
+ * centre into centre, the largest offset from it of the tile's cells into *offset.
+ * Returns the number of rows, -1 if more than 9. */
+static int {name}_cell_tile_rows(const l2c_cells *c, size_t cell, double *centre, size_t *begin,
+{' ' * (len(name) + 26)}size_t *end, int *self, double *offset)
+{{
+    long ci[3], span[3];
+    ci[0] = (long)(cell % (size_t)c->n[0]);
+    ci[1] = (long)(cell / (size_t)c->n[0] % (size_t)c->n[1]);
+    ci[2] = (long)(cell / (size_t)c->n[0] / (size_t)c->n[1]);
+    ci[0] -= ci[0] % {N}_TILE_CELLS;
+    for (int a = 0; a < 3; ++a) {{ /* (as l2c_cell_range) */
+        const double cells = c->reach * c->inv_width[a];
+        span[a] = cells < (double)c->n[a] ? (long)cells : c->n[a];
+        if ((double)span[a] * c->width[a] < c->reach && span[a] < c->n[a]) ++span[a];
+    }}
+    const long last = ci[0] + {N}_TILE_CELLS - 1 < c->n[0] - 1 ? ci[0] + {N}_TILE_CELLS - 1 : c->n[0] - 1;
+    const long x0 = ci[0] - span[0] > 0 ? ci[0] - span[0] : 0;
+    const long x1 = last + span[0] < c->n[0] - 1 ? last + span[0] : c->n[0] - 1;
+    centre[0] = c->lo[0] + 0.5 * (double)(ci[0] + last + 1) * c->width[0];
+    centre[1] = c->lo[1] + ((double)ci[1] + 0.5) * c->width[1];
+    centre[2] = c->lo[2] + ((double)ci[2] + 0.5) * c->width[2];
+    const double across = ((double)span[1] + 0.5) * c->width[1] > ((double)span[2] + 0.5) * c->width[2]
+                              ? ((double)span[1] + 0.5) * c->width[1] : ((double)span[2] + 0.5) * c->width[2];
+    const double below = centre[0] - (c->lo[0] + (double)x0 * c->width[0]);
+    const double above = c->lo[0] + (double)(x1 + 1) * c->width[0] - centre[0];
+    const double along = below > above ? below : above;
+    *offset = across > along ? across : along;
+    int rows = 0;
+    const long y0 = ci[1] - span[1] > 0 ? ci[1] - span[1] : 0, z0 = ci[2] - span[2] > 0 ? ci[2] - span[2] : 0;
+    for (long oy = y0; oy <= ci[1] + span[1] && oy < c->n[1]; ++oy)
+        for (long oz = z0; oz <= ci[2] + span[2] && oz < c->n[2]; ++oz) {{
+            if (rows == 9) return -1;
+            const size_t base = ((size_t)oz * (size_t)c->n[1] + (size_t)oy) * (size_t)c->n[0];
+            begin[rows] = c->start[base + (size_t)x0];
+            end[rows] = c->start[base + (size_t)x1 + 1];
+            if (oy == ci[1] && oz == ci[2]) *self = rows;
+            ++rows;
+        }}
+    return rows;
+}}"""
+
+
+#: emit/vector.py's call of a pair function adding into per-pair locals, then into the sums
+Accumulated = Callable[[PairFunction, Sequence[str], "str | None"], list[Node]]
+
+
+class Tile:
+    """The tile branch of one candidate loop (its pair function ``fn``, the float
+    scan's cutoff ``lines`` and skip conditions ``conds``; ``accumulated`` and the
+    reductions' ``clause`` as emit/vector.py prints them)."""
+
+    def __init__(self, fn: PairFunction, g: Geometry, arrays: Sequence[TileArray], lines: Sequence[str],
+                 conds: Sequence[str], accumulated: Accumulated, clause: str) -> None:
+        self.fn, self.g, self.arrays = fn, g, list(arrays)
+        self.accumulated, self.clause = accumulated, clause
+        self.N = g.name.upper()
+        self.with_h = any("rel_h" in _tokens(line) for line in lines)
+        self.lines = [_swap(line) for line in lines]
+        self.conds = list(conds)
+        self.variant = tile_function(fn, arrays)
+        self.fields = fields(arrays, self.with_h)
+        #: the tile's size in arrays of NAME_TILE_STRIDE floats
+        self.size = len(self.fields)
+
+    def _views(self, const: bool) -> list[Node]:
+        q = "const float *const" if const else "float *const"
+        return [Stmt(f"{q} {f} = tile->f + {k} * {self.N}_TILE_STRIDE;") for k, f in enumerate(self.fields)]
+
+    def build(self) -> list[Node]:
+        """The tile of particle i's group, when the thread's tile holds another."""
+        N, axes = self.N, self.g.axes
+        copy = [Stmt("const size_t u = t + (j - b);")]
+        copy += [Stmt(f"tile_{a}[u] = (float)(p_{a}[j] - centre_{a});") for a in axes]
+        if self.with_h:
+            copy.append(Stmt("tile_h[u] = (float)p_h[j];"))
+        refs: list[Node] = []
+        for k, a in enumerate(self.arrays):
+            if a.relative_to:
+                first = f"{a.pointer}[tile_begin[tile_self]]"
+                refs.append(Stmt(f"const double ref_{k} = tile->ref[{k}] = {first};"))
+                copy.append(Stmt(f"{a.copy}[u] = (float)({a.pointer}[j] - ref_{k});"))
+            else:
+                copy.append(Stmt(f"{a.copy}[u] = (float){a.pointer}[j];"))
+        pad = " = ".join(f"{f}[u]" for f in self.fields)
+        fill: list[Node] = [
+            *self._views(False),
+            *(Stmt(f"const double centre_{a} = tile->centre[{k}];") for k, a in enumerate(axes)),
+            *refs,
+            Stmt("size_t t = 0;"),
+            For("int r = 0", "r < tile_rows", "++r", (
+                Stmt("const size_t b = tile_begin[r], e = tile_end[r];"),
+                Stmt("if (r == tile_self) tile->self = (long)b - (long)t;"),
+                Stmt(f'{N}_SIMD("omp simd")'),
+                For("size_t j = b", "j < e", "++j", tuple(copy)),
+                Stmt("t += e - b;"),
+            )),
+            Stmt(f"for (size_t u = t; u < t + {BLOCK}; ++u)\n{cprint.INDENT}{pad} = 0.0F;"),
+        ]
+        return [
+            Stmt("size_t tile_begin[9], tile_end[9], tile_n = 0;"),
+            Stmt("int tile_self = 0;"),
+            Stmt("double tile_offset = 0.0, tile_hmin = HUGE_VAL;"),
+            Stmt(f"const int tile_rows = {self.g.name}_cell_tile_rows(&ctx->cells, tile_cell, tile->centre, "
+                 "tile_begin, tile_end, &tile_self, &tile_offset);"),
+            For("int r = 0", "r < tile_rows", "++r", (
+                Stmt("tile_n += tile_end[r] - tile_begin[r];"),
+                Stmt("for (size_t j = tile_begin[r]; j < tile_end[r]; ++j)\n"
+                     f"{cprint.INDENT}tile_hmin = p_h[j] < tile_hmin ? p_h[j] : tile_hmin;"),
+            )),
+            Stmt("tile->group = tile_group;"),
+            Stmt("/* 2^-24 of two offsets from the centre, against the smallest reach (TILE_TOL) */"),
+            Stmt(f"const int tile_holds = 0x1p-23 * tile_offset\n{cprint.INDENT}"
+                 f"<= {N}_TILE_TOL * {N}_KERNEL_SUPPORT * tile_hmin;"),
+            Stmt(f"tile->n = tile_rows < 0 || tile_n > {N}_TILE_CAP || !tile_holds ? -1 : (long)tile_n;"),
+            If("tile->n >= 0", tuple(fill)),
+        ]
+
+    def _flush(self) -> list[Node]:
+        body: list[Node] = [Stmt("const unsigned int j_k = tile_j[kh];")]
+        names = {p.name for p in self.fn.params}
+        for a in self.g.axes:
+            body.append(Stmt(f"const float d{a}_k = tile_{a}_i - tile_{a}[j_k];"))
+        if "r2" in names:
+            body.append(Stmt(f"const float r2_k = {' + '.join(f'd{a}_k * d{a}_k' for a in self.g.axes)};"))
+        local = {"j", "r2", *(f"d{a}" for a in self.g.axes)}
+        copies = {a.pointer: a.copy for a in self.arrays}
+        relative = {a.relative_to for a in self.arrays if a.relative_to}
+        args = []
+        for p in self.variant.params:
+            if p.name in local:
+                args.append(f"{p.name}_k")
+            elif p.name in copies:
+                args.append(copies[p.name])
+            elif p.name in relative:
+                args.append(f"{p.name}_tile")
+            else:
+                args.append(p.name)
+        # (padded to whole vectors, the padding masked, it measured no faster: gcc then
+        # also reported the loop's unconverted copy "couldn't vectorize")
+        body += self.accumulated(self.variant, args, None)
+        clause = self.clause
+        return [
+            Stmt(f'{self.N}_SIMD("omp simd {clause}")'),
+            For("int kh = 0", "kh < tile_held", "++kh", tuple(body)),
+            Stmt("tile_held = 0;"),
+        ]
+
+    def scan(self) -> list[Node]:
+        """For particle i: every candidate of the tile tested in blocks, those within
+        reach compacted into tile_j (8 at a time), the pair loop over them."""
+        N, axes = self.N, self.g.axes
+        mask = ["ks >= scan_n"] + ["ks == scan_self" if c == "j == i" else f"r2 >= (float)({c[6:]})"
+                                   for c in self.conds]
+        test = [
+            Stmt("const size_t j = (size_t)scan_0 + (size_t)ks;"),
+            *(Stmt(f"const float d{a} = tile_{a}_i - tile_{a}[j];") for a in axes),
+            Stmt(f"const float r2 = {' + '.join(f'd{a} * d{a}' for a in axes)};"),
+            *map(Stmt, self.lines),
+            Stmt(f"scan_mask |= -(unsigned int)!({' | '.join(f'({m})' for m in mask)}) & {N}_BIT[ks];"),
+        ]
+        store = "tile_j[tile_held + q] = (unsigned int)scan_0 + (unsigned int)(k8 + pack[q]);"
+        compact = (
+            Stmt(f"const unsigned char *const pack = {N}_PACK[(scan_mask >> k8) & 255u];"),
+            Stmt(f"for (int q = 0; q < 8; ++q)\n{cprint.INDENT}{store}"),
+            Stmt("tile_held += pack[8];"),
+        )
+        block: list[Node] = [
+            Stmt(f"const int scan_n = (int)(tile->n - scan_0 < {BLOCK} ? tile->n - scan_0 : {BLOCK});"),
+        ]
+        if "j == i" in self.conds:
+            # (no condition: one on scan_0 let gcc split the loop at i's block, the copy unvectorised;
+            # |tile_i - scan_0| < 2 NAME_TILE_CAP)
+            block.append(Stmt("const int scan_self = (int)(tile_i - scan_0);"))
+        block += [
+            Stmt("unsigned int scan_mask = 0; /* bit ks: candidate scan_0 + ks is within reach */"),
+            If(f"tile_held > {N}_PAIR_CHUNK - {BLOCK}", tuple(self._flush())),
+            Stmt(f'{N}_SIMD("omp simd reduction(|:scan_mask)")'),
+            Stmt(f"{N}_NO_UNROLL"),
+            For("int ks = 0", f"ks < {BLOCK}", "++ks", tuple(test)),
+            For("int k8 = 0", f"k8 < {BLOCK}", "k8 += 8", compact),
+        ]
+        out: list[Node] = [
+            *self._views(True),
+            *(Stmt(f"const float tile_{a}_i = (float)({a}_i - tile->centre[{k}]);")
+              for k, a in enumerate(axes)),
+        ]
+        for k, a in enumerate(self.arrays):
+            if a.relative_to:
+                mine = a.relative_to
+                out.append(Stmt(f"const float {mine}_tile = (float)({mine} - tile->ref[{k}]);"))
+        if "j == i" in self.conds:
+            out.append(Stmt("const long tile_i = (long)i - tile->self; /* i's candidate in the tile */"))
+        out += [
+            Stmt("int tile_held = 0;"),
+            # (unsigned: gcc 12's znver3 tuning gathers signed 32-bit indices with vgatherdps,
+            # measured 10 % slower than its scalar loads; 64-bit ones slower still)
+            Stmt(f"unsigned int tile_j[{N}_PAIR_CHUNK]; /* the candidates within reach */"),
+            For("long scan_0 = 0", "scan_0 < tile->n", f"scan_0 += {BLOCK}", tuple(block), "the whole tile"),
+            *self._flush()[:-1],
+        ]
+        return out
+
+    def branch(self, per_particle: Sequence[Node]) -> list[Node]:
+        """The cell list's candidate loop: the tile where the thread has one, else ``per_particle``."""
+        N = self.N
+        return [
+            Stmt(f"{self.g.name}_cell_tile *const tile = ctx->tiles ? ctx->tiles + {N}_THREAD : NULL;"),
+            Stmt("const size_t tile_cell = ctx->cells.cell[i];"),
+            Stmt("const size_t tile_group = tile_cell - tile_cell % (size_t)ctx->cells.n[0] "
+                 f"% {N}_TILE_CELLS; /* its first cell */"),
+            If("tile && tile->group != tile_group", tuple(self.build()), comment="a new group: its tile"),
+            If("tile && tile->n >= 0", tuple(self.scan()), tuple(per_particle)),
+        ]
+
+
+def _swap(line: str) -> str:
+    """A line of the float scan's cutoff reading the tile's h instead of rel_h."""
+    return "".join("tile_h" if t == "rel_h" else t for t in _tokens(line))
