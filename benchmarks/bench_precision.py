@@ -19,6 +19,13 @@
    double build's (|E_end - E_end,double| / |E_0|: float32's own share of the drift), and
    how far its positions end from the double one's (max |x - x_double| / h).
 
+4. (--c-driver) The steadier measure: a C driver calling polytrope_3d_evaluate on the
+   state of 1. (its own workspace, one thread), linked against each build, timed by the
+   process's CPU time (so that time-slicing on a shared machine does not count), best
+   of 3 calls, the builds in alternating rounds (--rounds), the median of the per-round
+   ratios: double, mixed, mixed with the cell tiles off (-DPOLYTROPE_3D_TILE_TOL=0: the
+   per-particle float32 scan of before, docs/precision.md "Tiles"), single.
+
 Writes benchmarks/results/precision.json.
 """
 
@@ -31,6 +38,9 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse
 import dataclasses
 import json
+import statistics
+import subprocess
+import tempfile
 from functools import cached_property
 
 import common
@@ -168,6 +178,81 @@ def energy(steps: int) -> list[dict]:
     return rows
 
 
+_DRIVER_C = r"""
+#include "polytrope_3d.h"
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+int main(int argc, char **argv)  /* state.bin calls: the best CPU time of `calls` evaluations */
+{
+    FILE *f = fopen(argv[1], "rb");
+    size_t n = 0;
+    if (!f || fread(&n, sizeof n, 1, f) != 1) return 2;
+    double *a[16];
+    for (int k = 0; k < 16; ++k) {
+        a[k] = (double *)calloc(n, sizeof(double));
+        if (!a[k] || (k < 8 && fread(a[k], sizeof(double), n, f) != n)) return 2;
+    }
+    fclose(f);
+    polytrope_3d_particles p = { n, a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7],
+                                 a[8], a[9], a[10], a[11], a[12], a[13], a[14], a[15] };
+    polytrope_3d_options opt = { 1, polytrope_3d_workspace_new() };
+    double best = 1e300;
+    for (int r = 0; r < atoi(argv[2]); ++r) {
+        const clock_t t0 = clock();
+        if (polytrope_3d_evaluate(&p, &opt, NULL) != 0) return 3;
+        const double t = (double)(clock() - t0) / CLOCKS_PER_SEC;
+        best = t < best ? t : best;
+    }
+    printf("%.6f\n", best);
+    return 0;
+}
+"""
+
+
+def c_driver(n_target: int, rounds: int) -> dict:
+    """Section 4: the builds' polytrope_3d_evaluate from C, CPU time (see the docstring)."""
+    from lagrange2c.run.jit import VECTOR_FLAGS
+
+    models = builds(golden("polytrope_3d"))
+    x, v, m, h = make_state(3, n_target, seed=3)
+    variants = {"double": ("double", ()), "mixed": ("mixed", ()),
+                "mixed, no tiles": ("mixed", ("-DPOLYTROPE_3D_TILE_TOL=0.0",)), "single": ("single", ())}
+    flags = ["-std=c99", "-O3", *(["-march=native"] if OPTS.march_native else []), *VECTOR_FLAGS, "-fopenmp"]
+    with tempfile.TemporaryDirectory(prefix="l2c-precision-") as tmp:
+        state = os.path.join(tmp, "state.bin")
+        with open(state, "wb") as f:
+            np.array([len(m)], dtype=np.uint64).tofile(f)
+            for col in (x[:, 0], x[:, 1], x[:, 2], v[:, 0], v[:, 1], v[:, 2], m, h):
+                np.ascontiguousarray(col, dtype=np.float64).tofile(f)
+        with open(os.path.join(tmp, "driver.c"), "w") as f:
+            f.write(_DRIVER_C)
+        exes = {}
+        for name, (precision, defines) in variants.items():
+            src = os.path.join(tmp, precision)
+            if not os.path.isdir(src):
+                models[precision].write_c(src)
+            exe = os.path.join(tmp, "run_" + name.replace(", ", "_").replace(" ", "_"))
+            subprocess.run([*common._cc(), *flags, *defines, f"-I{src}", os.path.join(tmp, "driver.c"),
+                            os.path.join(src, "polytrope_3d.c"), "-o", exe, "-lm"], check=True)
+            exes[name] = exe
+        times = {name: [] for name in exes}
+        for r in range(rounds):
+            names = list(exes)[r % len(exes):] + list(exes)[:r % len(exes)]
+            for name in names:
+                out = subprocess.run([exes[name], state, "3"], capture_output=True, text=True, check=True)
+                times[name].append(float(out.stdout))
+    ratio = {name: statistics.median(a / b for a, b in zip(t, times["double"])) for name, t in times.items()}
+    print(f"\n4. C driver, polytrope_3d_evaluate, N = {len(m)}, one thread, CPU time, best of 3, "
+          f"{rounds} alternating rounds (load average {os.getloadavg()[0]:.1f})")
+    print(f"{'build':>16} {'best ms':>8} {'median ms':>10} {'/double':>8} {'speed-up':>9} {'/mixed, no tiles':>17}")
+    for name, t in times.items():
+        print(f"{name:>16} {min(t) * 1e3:>8.1f} {statistics.median(t) * 1e3:>10.1f} {ratio[name]:>8.3f} "
+              f"{1 / ratio[name]:>9.2f} "
+              f"{statistics.median(a / b for a, b in zip(t, times['mixed, no tiles'])):>17.3f}", flush=True)
+    return {"n": len(m), "rounds": rounds, "times_s": times, "ratio_to_double": ratio}
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="N = 2e4 in 3D")
@@ -177,6 +262,8 @@ def main(argv=None):
     ap.add_argument("--repeat", type=int, default=7)
     ap.add_argument("--portable", action="store_true", help="the JIT's default flags (SSE2), not -march=native")
     ap.add_argument("--skip", nargs="*", default=[], choices=["time", "errors", "energy"])
+    ap.add_argument("--c-driver", action="store_true", help="also section 4 (the C driver, CPU time)")
+    ap.add_argument("--rounds", type=int, default=9, help="rounds of section 4")
     ap.add_argument("--out", default=str(common.RESULTS_DIR / "precision.json"))
     args = ap.parse_args(argv)
     global OPTS
@@ -191,6 +278,8 @@ def main(argv=None):
         out["errors"] = errors(int(args.n_err))
     if "energy" not in args.skip:
         out["energy"] = energy(args.steps)
+    if args.c_driver:
+        out["c_driver"] = c_driver(int(args.n3 or (2e4 if args.quick else 1e5)), args.rounds)
     with open(args.out, "w") as f:
         json.dump(out, f, indent=1, default=str)
     print(f"\nwrote {args.out}")

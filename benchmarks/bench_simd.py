@@ -10,6 +10,8 @@ For each of examples/polytrope_{1,2,3}d.toml (fixed h) and N, one state
 * vec:  the spec with [codegen] vector = true, built with -march=native
 * sca:  the same spec with vector = false, the same flags (the loops before this lowering)
 * old:  vector = false without -fno-math-errno -fno-trapping-math: the code and flags of before
+* mix:  (3D) vector = true with [codegen] precision = "mixed" (float32 pairs and cell tiles,
+  docs/precision.md), checked against sca to the documented bound (MIXED_BOUND), not TOL
 * base: benchmarks/baseline/sph_baseline.c (common.Baseline, its own flags)
 * tile: the tile entry points (NAME_tile_blocks, docs/embedding.md "Tiles for task-based
   hosts") driven by examples/tile_host/tile_host.c (its own cells, 1/2 of the reach,
@@ -55,6 +57,7 @@ from bench_eval import timeit_rounds
 from common import Baseline, make_state, rel_err
 
 TOL = 1e-13
+MIXED_BOUND = 1e-5  # (docs/precision.md: a mixed build's outputs against the double build's)
 SWIFT = (3e8, 5e8)
 
 _FMA_C = r"""
@@ -142,9 +145,13 @@ def models(d):
 
     text = common.SPECS[d].read_text()
     out = {}
-    for tag, flag, flags in (("vec", "true", True), ("sca", "false", True), ("old", "false", False)):
+    builds = [("vec", "true", True, ""), ("sca", "false", True, ""), ("old", "false", False, "")]
+    if d == 3:
+        builds.append(("mix", "true", True, 'precision = "mixed"\n'))
+    for tag, flag, flags, more in builds:
         opts = BuildOptions(march_native=True, vector_flags=flags)
-        model = loads(text + f"\n[codegen]\nvector = {flag}\n", source=str(common.SPECS[d]), build_options=opts)
+        model = loads(text + f"\n[codegen]\nvector = {flag}\n{more}", source=str(common.SPECS[d]),
+                      build_options=opts)
         model.compile()
         out[tag] = model
     return out
@@ -214,6 +221,10 @@ def main(argv=None):
                 ok &= worst <= TOL
                 print(f"  N={n} threads={thr}: vec vs sca max rel err {worst:.2e}"
                       + ("" if worst <= TOL else f"  !! above {TOL}: {errs}"))
+                if "mix" in got:
+                    mixed = max(rel_err(got["sca"][f], got["mix"][f]) for f in got["sca"])
+                    ok &= mixed <= MIXED_BOUND
+                    print(f"  N={n} threads={thr}: mix vs sca max rel err {mixed:.2e} (bound {MIXED_BOUND})")
             outs = {k: mod.compiled.evaluate_columns(cols, threads=1) for k, mod in built.items()}
             base_call = base.prepare(x, v, m, h)
             for thr in args.threads:
@@ -223,8 +234,9 @@ def main(argv=None):
                 def forces(k):
                     return lambda: built[k].compiled.evaluate_columns(cols, threads=thr, stage="forces",
                                                                       outputs=outs[k])
-                res = timeit_rounds({"sca": whole("sca"), "vec": whole("vec"), "old": whole("old"),
-                                     "base": lambda: base_call(thr)}, args.repeat)
+                timed = {"sca": whole("sca"), "vec": whole("vec"), "old": whole("old"),
+                         **({"mix": whole("mix")} if "mix" in built else {}), "base": lambda: base_call(thr)}
+                res = timeit_rounds(timed, args.repeat)
                 res_f = timeit_rounds({"sca_f": forces("sca"), "vec_f": forces("vec")}, args.repeat)
                 res.update(res_f)
                 for impl, t in res.items():
@@ -267,6 +279,10 @@ def main(argv=None):
                       f", force stage "
                       f"{res_f['vec_f']['ratio']:.3f}; vec {pairs / res['vec']['median'] / thr:.2e} "
                       f"interactions/s per core (SWIFT: {SWIFT[0]:.0e}-{SWIFT[1]:.0e}, float32)")
+                if "mix" in res:
+                    m1 = res["mix"]["ratio"]
+                    print(f"    mix (precision = \"mixed\"): mix/sca {m1:.3f}, mix/old {m1 / res['old']['ratio']:.3f}, "
+                          f"mix/vec {m1 / v1:.3f}; {pairs / res['mix']['median'] / thr:.2e} interactions/s per core")
                 save(rows)
     print(f"\nagreement vec vs sca (<= {TOL}): {'OK' if ok else 'FAILED'}")
     print(f"wrote {save(rows)}")

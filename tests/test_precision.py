@@ -183,6 +183,18 @@ def test_a_3d_float32_build_evaluates_each_group_of_cells_from_its_tile():
         assert np.array_equal(two[name], values), name
 
 
+def test_a_bulk_flow_costs_the_tiles_no_digits_of_the_velocity_differences():
+    """A tile holds the velocities relative to one particle of it (docs/precision.md,
+    "Tiles"): with a bulk flow 1e4 times the velocity differences (float32 alone would
+    keep ~1e-3 of each difference), drho/dt is still within the bound of the double
+    build's."""
+    mixed, double = AtPrecision("polytrope_3d", "mixed"), double_model("polytrope_3d")
+    cols = _state(double, 1000)
+    cols["vx"] = cols["vx"] + 1e4 * float(np.max(np.abs(cols["vx"])))
+    err, where = norm_error(mixed.compiled.evaluate_columns(cols), double.compiled.evaluate_columns(cols))
+    assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+
+
 @pytest.mark.slow
 def test_the_tiles_change_the_round_off_of_the_per_particle_scan_not_the_bound():
     """A build whose tiles never hold (TILE_TOL 0: every particle scans its rows as

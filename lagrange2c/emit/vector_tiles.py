@@ -289,7 +289,7 @@ class Tile:
         clause = self.clause
         return [
             Stmt(f'{self.N}_SIMD("omp simd {clause}")'),
-            For("int kh = 0", "kh < tile_held", "++kh", tuple(body)),
+            For("size_t kh = 0", "kh < tile_held", "++kh", tuple(body)),
             Stmt("tile_held = 0;"),
         ]
 
@@ -300,25 +300,25 @@ class Tile:
         mask = ["ks >= scan_n"] + ["ks == scan_self" if c == "j == i" else f"r2 >= (float)({c[6:]})"
                                    for c in self.conds]
         test = [
-            Stmt("const size_t j = (size_t)scan_0 + (size_t)ks;"),
+            Stmt("const size_t j = scan_0 + (size_t)ks;"),
             *(Stmt(f"const float d{a} = tile_{a}_i - tile_{a}[j];") for a in axes),
             Stmt(f"const float r2 = {' + '.join(f'd{a} * d{a}' for a in axes)};"),
             *map(Stmt, self.lines),
             Stmt(f"scan_mask |= -(unsigned int)!({' | '.join(f'({m})' for m in mask)}) & {N}_BIT[ks];"),
         ]
-        store = "tile_j[tile_held + q] = (unsigned int)scan_0 + (unsigned int)(k8 + pack[q]);"
+        store = "tile_j[tile_held + (size_t)q] = (unsigned int)scan_0 + (unsigned int)(k8 + pack[q]);"
         compact = (
             Stmt(f"const unsigned char *const pack = {N}_PACK[(scan_mask >> k8) & 255u];"),
             Stmt(f"for (int q = 0; q < 8; ++q)\n{cprint.INDENT}{store}"),
             Stmt("tile_held += pack[8];"),
         )
         block: list[Node] = [
-            Stmt(f"const int scan_n = (int)(tile->n - scan_0 < {BLOCK} ? tile->n - scan_0 : {BLOCK});"),
+            Stmt(f"const int scan_n = (int)(tile_n - scan_0 < {BLOCK} ? tile_n - scan_0 : {BLOCK});"),
         ]
         if "j == i" in self.conds:
             # (no condition: one on scan_0 let gcc split the loop at i's block, the copy unvectorised;
             # |tile_i - scan_0| < 2 NAME_TILE_CAP)
-            block.append(Stmt("const int scan_self = (int)(tile_i - scan_0);"))
+            block.append(Stmt("const int scan_self = (int)(tile_i - (long)scan_0);"))
         block += [
             Stmt("unsigned int scan_mask = 0; /* bit ks: candidate scan_0 + ks is within reach */"),
             If(f"tile_held > {N}_PAIR_CHUNK - {BLOCK}", tuple(self._flush())),
@@ -339,11 +339,12 @@ class Tile:
         if "j == i" in self.conds:
             out.append(Stmt("const long tile_i = (long)i - tile->self; /* i's candidate in the tile */"))
         out += [
-            Stmt("int tile_held = 0;"),
+            Stmt("const size_t tile_n = (size_t)tile->n;"),
+            Stmt("size_t tile_held = 0; /* (size_t: under -fwrapv, the JIT's flags, int indices cost) */"),
             # (unsigned: gcc 12's znver3 tuning gathers signed 32-bit indices with vgatherdps,
             # measured 10 % slower than its scalar loads; 64-bit ones slower still)
             Stmt(f"unsigned int tile_j[{N}_PAIR_CHUNK]; /* the candidates within reach */"),
-            For("long scan_0 = 0", "scan_0 < tile->n", f"scan_0 += {BLOCK}", tuple(block), "the whole tile"),
+            For("size_t scan_0 = 0", "scan_0 < tile_n", f"scan_0 += {BLOCK}", tuple(block), "the whole tile"),
             *self._flush()[:-1],
         ]
         return out
