@@ -237,7 +237,8 @@ def main(argv=None):
                 timed = {"sca": whole("sca"), "vec": whole("vec"), "old": whole("old"),
                          **({"mix": whole("mix")} if "mix" in built else {}), "base": lambda: base_call(thr)}
                 res = timeit_rounds(timed, args.repeat)
-                res_f = timeit_rounds({"sca_f": forces("sca"), "vec_f": forces("vec")}, args.repeat)
+                res_f = timeit_rounds({"sca_f": forces("sca"), "vec_f": forces("vec"),
+                                       **({"mix_f": forces("mix")} if "mix" in built else {})}, args.repeat)
                 res.update(res_f)
                 for impl, t in res.items():
                     f = force_flops if impl.endswith("_f") else flops
@@ -282,7 +283,8 @@ def main(argv=None):
                 if "mix" in res:
                     m1 = res["mix"]["ratio"]
                     print(f"    mix (precision = \"mixed\"): mix/sca {m1:.3f}, mix/old {m1 / res['old']['ratio']:.3f}, "
-                          f"mix/vec {m1 / v1:.3f}; {pairs / res['mix']['median'] / thr:.2e} interactions/s per core")
+                          f"mix/vec {m1 / v1:.3f}, force stage mix/sca {res_f['mix_f']['ratio']:.3f}; "
+                          f"{pairs / res['mix']['median'] / thr:.2e} interactions/s per core")
                 save(rows)
     print(f"\nagreement vec vs sca (<= {TOL}): {'OK' if ok else 'FAILED'}")
     print(f"wrote {save(rows)}")

@@ -109,10 +109,22 @@ def fields(arrays: Sequence[TileArray], with_h: bool) -> list[str]:
     return ["tile_x", "tile_y", "tile_z", *(["tile_h"] if with_h else []), *(a.copy for a in arrays)]
 
 
+def _pack32(N: str) -> str:
+    """``NAME_TILE_PACK``: for each 8-bit mask, the positions of its set bits (then
+    zeros) as 32-bit values, so that the compaction stores 8 tile indices with one vector
+    add and store (emit/precision.py's NAME_PACK, bytes, gives the count)."""
+    rows = []
+    for bits in range(256):
+        at = [k for k in range(8) if bits >> k & 1]
+        rows.append("{" + ", ".join(f"{k}u" for k in at + [0] * (8 - len(at))) + "}")
+    lines = ",\n    ".join(", ".join(rows[k : k + 4]) for k in range(0, 256, 4))
+    return f"static const unsigned int {N}_TILE_PACK[256][8] = {{\n    {lines}\n}};"
+
+
 def tile_defs(name: str, nfields: int) -> str:
     """The tile type, its sizes, and NAME_tile_rows (the model's C, float32 3D builds)."""
     N = name.upper()
-    return f"""\
+    return _pack32(N) + "\n" + f"""\
 /* Tiles (emit/vector_tiles.py): the candidates of a group of NAME_TILE_CELLS cells along
  * x, copied once into float32 arrays relative to the group's centre, for all its particles. */
 #ifndef {N}_TILE_CELLS
@@ -306,11 +318,13 @@ class Tile:
             *map(Stmt, self.lines),
             Stmt(f"scan_mask |= -(unsigned int)!({' | '.join(f'({m})' for m in mask)}) & {N}_BIT[ks];"),
         ]
-        store = "tile_j[tile_held + (size_t)q] = (unsigned int)scan_0 + (unsigned int)(k8 + pack[q]);"
-        compact = (
-            Stmt(f"const unsigned char *const pack = {N}_PACK[(scan_mask >> k8) & 255u];"),
+        store = "tile_j[tile_held + (size_t)q] = base + pack[q];"
+        compact = (  # (32-bit positions: the 8 stores one vector; 0.94 of the time of bytes)
+            Stmt("const unsigned int m8 = (scan_mask >> k8) & 255u;"),
+            Stmt(f"const unsigned int *const pack = {N}_TILE_PACK[m8];"),
+            Stmt("const unsigned int base = (unsigned int)scan_0 + (unsigned int)k8;"),
             Stmt(f"for (int q = 0; q < 8; ++q)\n{cprint.INDENT}{store}"),
-            Stmt("tile_held += pack[8];"),
+            Stmt(f"tile_held += {N}_PACK[m8][8];"),
         )
         block: list[Node] = [
             Stmt(f"const int scan_n = (int)(tile_n - scan_0 < {BLOCK} ? tile_n - scan_0 : {BLOCK});"),
