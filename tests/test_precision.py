@@ -195,6 +195,48 @@ def test_a_bulk_flow_costs_the_tiles_no_digits_of_the_velocity_differences():
     assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
 
 
+def test_a_tile_holds_an_array_relative_only_where_the_pair_reads_it_in_differences_alone():
+    """emit/vector_tiles.py: v_j relative to the tile's reference only if v_i and v_j
+    appear in (v_i - v_j) alone; an array read otherwise is copied as it is, and one
+    read other than by one load line makes no tile."""
+    from lagrange2c.emit.loopir import PairFunction, Param
+    from lagrange2c.emit.vector_tiles import tile_arrays
+
+    def fn(*body):
+        params = (Param("const size_t", "j"), Param("const double", "vx_i"),
+                  Param("const double *const", "p_vx"), Param("const double *const", "p_m"),
+                  Param("double *const", "s", True))
+        return PairFunction("f_pair", params, ("const double vx_j = p_vx[j];", "const double m_j = p_m[j];",
+                                               *body), ())
+
+    diffs = tile_arrays(fn("*s += ((float)m_j)*((float)(vx_i - vx_j));"))
+    assert [(a.pointer, a.relative_to) for a in diffs] == [("p_vx", "vx_i"), ("p_m", None)]
+    alone = tile_arrays(fn("*s += ((float)m_j)*((float)(vx_i - vx_j))*((float)vx_i);"))
+    assert [a.relative_to for a in alone] == [None, None]  # (vx_i also alone: absolute copies)
+    assert tile_arrays(fn("*s += ((float)m_j)*((float)p_vx[j]);")) is None
+
+
+@pytest.mark.slow
+def test_a_3d_mixed_build_with_the_integrator_and_dissipation_tiles_every_pass_within_the_bound():
+    """Viscosity and conductivity add a pass whose pairs read velocities, sound speeds
+    and densities at j (and a max reduction): its loops run by tiles too, within the
+    bound of the double build, 1 and 2 threads bit for bit."""
+    from lagrange2c.simulate.driver import with_integrator
+
+    dissipation = {"viscosity": {"alpha": 1.0, "beta": 2.0}, "conductivity": {"alpha": 1.0}}
+    spec = double_model("polytrope_3d").spec
+    double, mixed = (with_integrator(Model(dataclasses.replace(spec, precision=p, vector=True)), dissipation)
+                     for p in ("double", "mixed"))
+    assert mixed.source.source.count("_tile_pair(j_k,") == 6  # (3 passes: flush, end)
+    st = random_state(double.spec, 1500, seed=2)
+    cols = particle_state(double.equations, st["x"], st["v"], st["m"], st["h"], st["fields"] or None)
+    one = mixed.compiled.evaluate_columns(cols, threads=1)
+    err, where = norm_error(one, double.compiled.evaluate_columns(cols))
+    assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+    two = mixed.compiled.evaluate_columns(cols, threads=2)
+    assert all(np.array_equal(two[k], v) for k, v in one.items())
+
+
 @pytest.mark.slow
 def test_the_tiles_change_the_round_off_of_the_per_particle_scan_not_the_bound():
     """A build whose tiles never hold (TILE_TOL 0: every particle scans its rows as

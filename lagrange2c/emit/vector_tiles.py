@@ -79,7 +79,9 @@ def tile_arrays(fn: PairFunction) -> list[TileArray] | None:
         counted = sum(_tokens(line).count(local) for line in other)
         mine = local[:-2] + "_i" if local.endswith("_j") else ""
         pairs = sum(line.count(f"({mine} - {local})") for line in other) if mine in names else 0
-        out.append(TileArray(p.name, local, mine if counted and pairs == counted else None))
+        alone = sum(_tokens(line).count(mine) for line in other) if mine in names else 0
+        # (relative only where both values appear in those differences alone)
+        out.append(TileArray(p.name, local, mine if counted and pairs == counted == alone else None))
     return out
 
 
