@@ -1,23 +1,25 @@
-"""Cell tiles for the 3D float32 vector build (docs/precision.md, "Tiles").
+"""Cell tiles for the 3D float32 vector build (docs/precision.md, "Cell tiles").
 
 A float32 build's scan of the cell list (emit/vector.py, relative_scan) decides per
-particle i, row by row, which candidates are within reach, and its pair loop gathers
+particle i, row by row, which candidates are within reach, and its pair loop loads
 every value at j from the double copies in cell order.  Here, instead, a *tile* is
 made once per group of TILE_CELLS consecutive cells along x (they share most of their
 candidates): the candidates of the group's 3 x 3 rows, each a contiguous range of the
 cell order, are copied into contiguous float32 arrays per thread, the positions
 relative to the group's centre (SWIFT's layout), every other value the pair function
-reads at j narrowed, and each difference of a field between i and j (``vx_i - vx_j``)
-taken relative to one particle of the tile (so a bulk flow costs no digits).  Then
+reads at j narrowed, those it reads only in differences with i's value (``vx_i -
+vx_j``) relative to one particle of the tile (so a bulk flow costs no digits).  Then
 for each i of the group: the reach test over the whole tile in blocks of 16 (8 float
-lanes, no row set-up), the compaction into a small buffer of tile indices, and the
-pair loop over it, whose loads are from the tile (32-bit indices, cache-resident), by
-a variant of the pair function that reads float arrays (``NAME_..._pair_tile``).
+lanes, no row set-up), the compaction into a small buffer of 32-bit tile indices, and
+the pair loop over it, whose loads are from the cache-resident tile, by a variant of
+the pair function that reads the float arrays (``NAME_PASS_tile_pair``).
 
-The separation of a pair is then float32 of cell-relative offsets, as in SWIFT
-(run/precision.py refuses a state whose offsets float32 cannot hold to its bound).
-A group whose tile would exceed NAME_TILE_CAP candidates, host lists and subsets
-keep the per-particle scan.  The sums stay those of the precision (double in mixed).
+A pair's separation is then float32 of offsets from the tile's centre, as in SWIFT.
+The C checks per group that float32 holds them (TILE_TOL); a group that fails, or
+whose tile would exceed NAME_TILE_CAP candidates, scans per particle as before (its
+separations formed in double), and so do host lists.  Subsets use the tiles (their
+results are then the full evaluation's bit for bit).  The sums are those of the
+precision (double in mixed).
 """
 
 from __future__ import annotations
