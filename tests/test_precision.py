@@ -255,6 +255,24 @@ def test_the_tiles_change_the_round_off_of_the_per_particle_scan_not_the_bound()
 
 
 @pytest.mark.slow
+def test_a_group_whose_tile_would_exceed_its_capacity_scans_per_particle():
+    """Particles all within reach of each other: at 3000 every tile would hold them all,
+    more than NAME_TILE_CAP (2048), so every group scans per particle: the result is the
+    tiles-off build's (TILE_TOL 0) bit for bit, and within the bound of the double
+    build; at 1000 (within the capacity: the control) the tiles are used, and it is not."""
+    double = double_model("polytrope_3d")
+    mixed = AtPrecision("polytrope_3d", "mixed")
+    off = AtPrecision("polytrope_3d", "mixed", defines=("POLYTROPE_3D_TILE_TOL=0.0",))
+    for n, scanned in ((3000, True), (1000, False)):
+        cols = _state(double, n)
+        cols["h"] = np.full_like(cols["h"], 2.0 * float(np.ptp(cols["x"])))
+        got, without = mixed.compiled.evaluate_columns(cols), off.compiled.evaluate_columns(cols)
+        assert all(np.array_equal(got[k], without[k]) for k in got) == scanned, n
+        err, where = norm_error(got, double.compiled.evaluate_columns(cols))
+        assert 0.0 < err <= BOUND, f"{n}: {err:.2e} at {where}"
+
+
+@pytest.mark.slow
 def test_a_tile_whose_offsets_float32_cannot_hold_is_scanned_per_particle():
     """One particle 1e5 below 300 others: the cells grow ~80 wide, and a tile's offsets
     from its centre with them (float32 holds them to ~5e-6, against a reach of ~0.2).
