@@ -20,6 +20,7 @@ from lagrange2c.api import Model
 from lagrange2c.errors import SpecError
 from lagrange2c.front.spec import loads_spec
 from lagrange2c.run import modelcache
+from lagrange2c.run.jit import BuildOptions
 from lagrange2c.run.precision import PrecisionError, check_state, state_problem
 from lagrange2c.run.runtime import particle_state
 from lagrange2c.verify.check import random_state
@@ -52,10 +53,11 @@ class AtPrecision(Model):
     """A golden model at another precision: the double model's derivation (the
     equations do not depend on the precision), emitted at this one."""
 
-    def __init__(self, stem: str, precision: str, base: Model | None = None) -> None:
+    def __init__(self, stem: str, precision: str, base: Model | None = None, defines: tuple[str, ...] = ()) -> None:
         self.base = base or double_model(stem)
         vector = self.base.spec.vector or precision == "single"  # ("single" needs the vector loops)
-        super().__init__(dataclasses.replace(self.base.spec, precision=precision, vector=vector))
+        opts = BuildOptions(extra_flags=tuple(f"-D{d}" for d in defines))
+        super().__init__(dataclasses.replace(self.base.spec, precision=precision, vector=vector), opts)
 
     @cached_property
     def equations(self):
@@ -162,6 +164,129 @@ def test_the_scan_check_knows_the_vector_cells_and_refuses_h_varying_by_thousand
         why = scan_problem(pos, h, 2.0)
         assert (why is not None) == refused, (spread, why)
     assert scan_problem(pos, h, 2.0).startswith("the float32 scan would place candidates to")
+
+
+def test_a_3d_float32_build_evaluates_each_group_of_cells_from_its_tile():
+    """docs/precision.md, "Tiles": both passes read the tiles (their pair functions
+    called at the flush and at the end), within the bound of the double build; the
+    tiles do not depend on the threads (a group's tile is the same whichever thread
+    makes it): 1 and 2 threads agree bit for bit."""
+    mixed, double = AtPrecision("polytrope_3d", "mixed"), double_model("polytrope_3d")
+    for stage in ("density", "force"):
+        assert mixed.source.source.count(f"polytrope_3d_{stage}_pass_tile_pair(j_k,") == 2
+    cols = _state(double, 1000)
+    tiled = mixed.compiled.evaluate_columns(cols, threads=1)
+    err, where = norm_error(tiled, double.compiled.evaluate_columns(cols))
+    assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+    two = mixed.compiled.evaluate_columns(cols, threads=2)
+    for name, values in tiled.items():
+        assert np.array_equal(two[name], values), name
+
+
+def test_a_bulk_flow_costs_the_tiles_no_digits_of_the_velocity_differences():
+    """A tile holds the velocities relative to one particle of it (docs/precision.md,
+    "Tiles"): with a bulk flow 1e4 times the velocity differences (float32 alone would
+    keep ~1e-3 of each difference), drho/dt is still within the bound of the double
+    build's."""
+    mixed, double = AtPrecision("polytrope_3d", "mixed"), double_model("polytrope_3d")
+    cols = _state(double, 1000)
+    cols["vx"] = cols["vx"] + 1e4 * float(np.max(np.abs(cols["vx"])))
+    err, where = norm_error(mixed.compiled.evaluate_columns(cols), double.compiled.evaluate_columns(cols))
+    assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+
+
+def test_a_tile_holds_an_array_relative_only_where_the_pair_reads_it_in_differences_alone():
+    """emit/vector_tiles.py: v_j relative to the tile's reference only if v_i and v_j
+    appear in (v_i - v_j) alone; an array read otherwise is copied as it is, and one
+    read other than by one load line makes no tile."""
+    from lagrange2c.emit.loopir import PairFunction, Param
+    from lagrange2c.emit.vector_tiles import tile_arrays
+
+    def fn(*body):
+        params = (Param("const size_t", "j"), Param("const double", "vx_i"),
+                  Param("const double *const", "p_vx"), Param("const double *const", "p_m"),
+                  Param("double *const", "s", True))
+        return PairFunction("f_pair", params, ("const double vx_j = p_vx[j];", "const double m_j = p_m[j];",
+                                               *body), ())
+
+    diffs = tile_arrays(fn("*s += ((float)m_j)*((float)(vx_i - vx_j));"))
+    assert [(a.pointer, a.relative_to) for a in diffs] == [("p_vx", "vx_i"), ("p_m", None)]
+    alone = tile_arrays(fn("*s += ((float)m_j)*((float)(vx_i - vx_j))*((float)vx_i);"))
+    assert [a.relative_to for a in alone] == [None, None]  # (vx_i also alone: absolute copies)
+    assert tile_arrays(fn("*s += ((float)m_j)*((float)p_vx[j]);")) is None
+
+
+@pytest.mark.slow
+def test_a_3d_mixed_build_with_the_integrator_and_dissipation_tiles_every_pass_within_the_bound():
+    """Viscosity and conductivity add a pass whose pairs read velocities, sound speeds
+    and densities at j (and a max reduction): its loops run by tiles too, within the
+    bound of the double build, 1 and 2 threads bit for bit."""
+    from lagrange2c.simulate.driver import with_integrator
+
+    dissipation = {"viscosity": {"alpha": 1.0, "beta": 2.0}, "conductivity": {"alpha": 1.0}}
+    spec = double_model("polytrope_3d").spec
+    double, mixed = (with_integrator(Model(dataclasses.replace(spec, precision=p, vector=True)), dissipation)
+                     for p in ("double", "mixed"))
+    assert mixed.source.source.count("_tile_pair(j_k,") == 6  # (3 passes: flush, end)
+    st = random_state(double.spec, 1500, seed=2)
+    cols = particle_state(double.equations, st["x"], st["v"], st["m"], st["h"], st["fields"] or None)
+    one = mixed.compiled.evaluate_columns(cols, threads=1)
+    err, where = norm_error(one, double.compiled.evaluate_columns(cols))
+    assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+    two = mixed.compiled.evaluate_columns(cols, threads=2)
+    assert all(np.array_equal(two[k], v) for k, v in one.items())
+
+
+@pytest.mark.slow
+def test_the_tiles_change_the_round_off_of_the_per_particle_scan_not_the_bound():
+    """A build whose tiles never hold (TILE_TOL 0: every particle scans its rows as
+    before the tiles) gives other round-off than the tiled one, both within the bound:
+    the tiles are used, and they are what changed."""
+    double = double_model("polytrope_3d")
+    cols = _state(double, 1000)
+    ref = double.compiled.evaluate_columns(cols)
+    tiled = AtPrecision("polytrope_3d", "mixed").compiled.evaluate_columns(cols)
+    scanned = AtPrecision("polytrope_3d", "mixed", defines=("POLYTROPE_3D_TILE_TOL=0.0",)).compiled \
+        .evaluate_columns(cols)
+    for got in (tiled, scanned):
+        err, where = norm_error(got, ref)
+        assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+    assert not np.array_equal(tiled["ax"], scanned["ax"])
+
+
+@pytest.mark.slow
+def test_a_group_whose_tile_would_exceed_its_capacity_scans_per_particle():
+    """Particles all within reach of each other: at 3000 every tile would hold them all,
+    more than NAME_TILE_CAP (2048), so every group scans per particle: the result is the
+    tiles-off build's (TILE_TOL 0) bit for bit, and within the bound of the double
+    build; at 1000 (within the capacity: the control) the tiles are used, and it is not."""
+    double = double_model("polytrope_3d")
+    mixed = AtPrecision("polytrope_3d", "mixed")
+    off = AtPrecision("polytrope_3d", "mixed", defines=("POLYTROPE_3D_TILE_TOL=0.0",))
+    for n, scanned in ((3000, True), (1000, False)):
+        cols = _state(double, n)
+        cols["h"] = np.full_like(cols["h"], 2.0 * float(np.ptp(cols["x"])))
+        got, without = mixed.compiled.evaluate_columns(cols), off.compiled.evaluate_columns(cols)
+        assert all(np.array_equal(got[k], without[k]) for k in got) == scanned, n
+        err, where = norm_error(got, double.compiled.evaluate_columns(cols))
+        assert 0.0 < err <= BOUND, f"{n}: {err:.2e} at {where}"
+
+
+@pytest.mark.slow
+def test_a_tile_whose_offsets_float32_cannot_hold_is_scanned_per_particle():
+    """One particle 1e5 below 300 others: the cells grow ~80 wide, and a tile's offsets
+    from its centre with them (float32 holds them to ~5e-6, against a reach of ~0.2).
+    The tile steps aside there (TILE_TOL: those groups scan per particle, their
+    separations formed in double) and the result is within the bound; with the guard
+    off (TILE_TOL huge) it is far outside it (the negative control)."""
+    double = double_model("polytrope_3d")
+    near = _far_flung(_state(double, 300), 1e5)
+    ref = double.compiled.evaluate_columns(near)
+    err, where = norm_error(AtPrecision("polytrope_3d", "mixed").compiled.evaluate_columns(near), ref)
+    assert 0.0 < err <= BOUND, f"{err:.2e} at {where}"
+    unguarded = AtPrecision("polytrope_3d", "mixed", defines=("POLYTROPE_3D_TILE_TOL=1e30",))
+    err, where = norm_error(unguarded.compiled.evaluate_columns(near), ref)
+    assert err > 10 * BOUND, f"{err:.2e} at {where}"
 
 
 def test_a_subset_evaluation_of_a_mixed_build_is_its_full_evaluation_bit_for_bit():
@@ -290,7 +415,9 @@ def test_every_pair_loop_of_a_float32_build_is_reported_vectorised(precision, tm
     model = AtPrecision("polytrope_3d", precision)
     model.write_c(tmp_path)
     c_file = tmp_path / "polytrope_3d.c"
-    assert len(vectorise.expected(c_file)) == 18  # (as the double build: 6 pair loops, 4 scans, tiles)
+    # (18 as the double build: 6 pair loops, 4 scans, tiles; and the cell tiles' 8, per pass
+    # the copy into the tile, its scan, its pair loop at the flush and at the end)
+    assert len(vectorise.expected(c_file)) == 26
     if shutil.which("gcc"):
         vectorise.assert_gcc_vectorises_every_pair_loop(c_file)
     if shutil.which("clang"):
