@@ -291,3 +291,58 @@ def test_the_cell_search_beside_a_blast_finds_every_pair_the_complete_host_lists
     lists = (np.concatenate([[0], np.cumsum([len(o) for o in own])]), np.concatenate(own))
     partial = compiled.evaluate_columns(cols, threads=1, neighbours=lists)
     assert np.abs(partial["ax"] - brute["ax"]).max() > 1e-3 * np.abs(brute["ax"]).max()
+
+
+def _brute_block_min(near, idx, values):
+    """The limiter's neighbourhoods by their definition, pair by pair: receiver p and
+    source a meet on the grid of the larger of their levels, where their cells are
+    within its radius along every axis (around a periodic axis the shorter way)."""
+    out = np.full(near.n, np.iinfo(np.int64).max)
+    grids = {int(lev): (grid, radius) for lev, grid, radius in near.grids}
+    for k, a in enumerate(idx):
+        on = np.maximum(near.level, near.level[a])
+        for lev, (grid, radius) in grids.items():
+            meet = on == lev
+            for axis, cells in enumerate(grid.shape):
+                gap = np.abs(grid.coords[axis].astype(np.int64) - int(grid.coords[axis][a]))
+                if grid.periodic[axis]:
+                    gap = np.minimum(gap, cells - gap)
+                meet &= gap <= radius
+            out[meet] = np.minimum(out[meet], values[k])
+    return out
+
+
+@pytest.mark.parametrize("periodic", [(True, True), (False, True), (False, False, True)])
+def test_the_limiters_block_minimum_over_boxes_equals_its_definition_pair_by_pair(periodic):
+    """The block minimum is taken on the box of cells the sources cover, not the whole
+    grid (a wrapped box, a box as wide as the axis, an open edge): against every pair
+    tested one by one it is equal; negative control: the sources' own cells alone (the
+    radius dropped) give a larger minimum somewhere."""
+    from lagrange2c.simulate.blocksteps import _Geometry, _Grid, _Neighbourhoods
+
+    rng = np.random.default_rng(7)
+    d = len(periodic)
+    geometry = _Geometry([-0.5] * d, [1.0] * d, list(periodic), 2.0)
+    x = rng.uniform(-0.5, 0.5, (500 if d == 2 else 300, d))
+    x[:40, 0] = rng.uniform(0.45, 0.5, 40)  # (a cluster at the edge: its box wraps when periodic)
+    r = np.linalg.norm(x, axis=1)
+    reach = np.where(r < 0.15, 0.25, 0.04) * rng.uniform(0.9, 1.1, len(x))  # a hot centre, as a blast's
+    near = _Neighbourhoods(geometry, x, reach)
+    assert len(near.grids) >= 3
+    for active in (np.flatnonzero(r < 0.2), np.arange(40), rng.choice(len(x), 60, replace=False)):
+        values = rng.integers(1, 1000, len(active)).astype(np.int64)
+        want = _brute_block_min(near, active, values)
+        np.testing.assert_array_equal(near.block_min(active, values), want)
+    # one grid (a single level), the box the whole axis wide where a source sits at each end
+    grid = geometry.grid(x, 0.1)
+    ends = np.array([int(np.argmin(x[:, 0])), int(np.argmax(x[:, 0]))])
+    got = grid.block_min(ends, np.array([5, 3]), 2)
+    want = np.full(len(x), _Grid.BIG)
+    for k, a in enumerate(ends):
+        meet = np.ones(len(x), bool)
+        for axis, cells in enumerate(grid.shape):
+            gap = np.abs(grid.coords[axis].astype(np.int64) - int(grid.coords[axis][a]))
+            meet &= (np.minimum(gap, cells - gap) if periodic[axis] else gap) <= 2
+        want[meet] = np.minimum(want[meet], [5, 3][k])
+    np.testing.assert_array_equal(got, want)
+    assert np.any(grid.block_min(ends, np.array([5, 3]), 0) > want)

@@ -173,7 +173,7 @@ class BlockIntegrator(Integrator):
         if self.eqs.adaptive:
             grow = 1.0 - dt * arr["drho_dt"] / (float(len(self.axes)) * arr["rho"])
             ok = (grow > 0.5) & (grow < 2.0)
-            arr["h"][ok] *= grow[ok]
+            np.multiply(arr["h"], grow, out=arr["h"], where=ok)
             if predict:
                 arr["rho"] += dt * arr["drho_dt"]
         m = self._moving
@@ -183,7 +183,7 @@ class BlockIntegrator(Integrator):
             x = arr[a]
             if all_moving:
                 x += dt * arr["v" + a]
-                if g.periodic[k]:
+                if g.periodic[k] and not _inside(x, g.lower[k], g.size[k]):
                     x -= g.size[k] * np.floor((x - g.lower[k]) / g.size[k])
             else:
                 x[m] += dt * arr["v" + a][m]
@@ -204,17 +204,19 @@ class BlockIntegrator(Integrator):
     def _evaluate_predicted(self, active, idle, s, start, end, tick):
         """The active particles' evaluation with the idle ones' velocities and evolved
         fields predicted to tick s (GADGET's VelPred): each holds its value kicked to
-        the middle of its step, here moved by its rate to s, and restored after."""
-        idle = idle[self._moving[idle]]
-        shift = ((s - start[idle]) - 0.5 * (end[idle] - start[idle])) * tick
-        saved = [self.arrays[f][idle] for f, _ in self.kicked]  # (copies: fancy indexing)
+        the middle of its step, here moved by its rate to s, and restored after.  (Whole
+        arrays under a mask of the idle: contiguous, where gathers and scatters by index
+        over most of the particles cost more; the same arithmetic per particle.)"""
+        mask = idle & self._moving
+        shift = ((s - start) - 0.5 * (end - start)) * tick
+        saved = [self.arrays[f].copy() for f, _ in self.kicked]
         for f, rate in self.kicked:
-            self.arrays[f][idle] += shift * self.arrays[rate][idle]
+            np.add(self.arrays[f], shift * self.arrays[rate], out=self.arrays[f], where=mask)
         try:
             self._evaluate(active)
         finally:
             for (f, _), value in zip(self.kicked, saved, strict=True):
-                self.arrays[f][idle] = value
+                np.copyto(self.arrays[f], value, where=mask)
 
     def _raise(self, code, bad):
         if code and bad[0] < len(self.ids):
@@ -281,7 +283,7 @@ class BlockIntegrator(Integrator):
             s = s_next
             active = np.flatnonzero(end == s)
             if self.predict_velocities and len(active) < n:
-                self._evaluate_predicted(active, np.flatnonzero(end != s), s, start, end, tick)
+                self._evaluate_predicted(active, end != s, s, start, end, tick)
             else:
                 self._evaluate(active)
             self._kick_lengths(active, 0.5 * tick * (end[active] - start[active]))
@@ -388,56 +390,120 @@ class BlockIntegrator(Integrator):
 
 
 class _Grid:
-    """Particles in cells at least ``width`` wide (periodic axes wrap)."""
+    """Particles in cells at least ``width`` wide (periodic axes wrap): ``coords``, each
+    particle's cell along each axis; ``shape``, the cells along each."""
 
     BIG = np.iinfo(np.int64).max
+    BIG32 = np.iinfo(np.int32).max
 
-    def __init__(self, cell, shape, periodic):
-        self.cell, self.shape, self.periodic = cell, shape, periodic
+    def __init__(self, coords, shape, periodic):
+        self.coords, self.shape, self.periodic = coords, shape, periodic
 
-    def block_min(self, idx, values, radius=1):
-        """For every particle, the least of ``values`` (one per particle of idx) over
-        the particles of idx in the (2 radius + 1)^d block of cells around its own."""
-        return self.spread([(idx, values)], radius)[0]
+    def block_min(self, idx, values, radius=1, at=None):
+        """For every particle (those of ``at``, if given), the least of ``values`` (one per
+        particle of idx) over the particles of idx in the (2 radius + 1)^d block of cells
+        around its own (BIG where none).
 
-    def spread(self, sources, radius):
-        """block_min of each (idx, values) of ``sources``, the window run once over all."""
-        per = np.full((len(sources), int(np.prod(self.shape))), self.BIG, np.int64)
-        for k, (idx, values) in enumerate(sources):
-            np.minimum.at(per[k], self.cell[idx], values)
-        out = per.reshape((len(sources), *self.shape))
-        for axis, wraps in enumerate(self.periodic, start=1):
-            count = out.shape[axis]
-            if count == 1:
-                continue
-            if wraps and 2 * radius + 1 >= count:  # (the block spans the axis)
-                out = np.broadcast_to(out.min(axis=axis, keepdims=True), out.shape)
-                continue
-            # the window: 2 r + 1 slices of the axis padded by r cells each side (wrapped,
-            # or BIG), minimised in place (no copy per slice, as np.roll or np.pad make)
-            r = min(radius, count)
-            shape = list(out.shape)
-            shape[axis] = count + 2 * r
-            wide = np.empty(shape, np.int64)
-            core = [slice(None)] * out.ndim
+        Computed on the box of cells the sources' blocks cover, not the whole grid: at a
+        sync point the active particles of a level are often a few cells (the grid of the
+        smallest reach holds one particle in a blast), and the window over every cell of
+        every grid was most of the limiter's time.  The box along an axis is the sources'
+        span widened by ``radius`` each way; a periodic axis it would wrap onto itself is
+        taken whole.  Along a periodic axis a box narrower than the axis holds every cell
+        within ``radius`` of a source, and two of its cells are as far apart across it as
+        around the axis, or more than ``radius`` both ways: the minimum is the same."""
+        if len(idx) == 0:
+            return np.full(len(self.coords[0]) if at is None else len(at), self.BIG, np.int64)
+        r = int(radius)
+        lows, sizes, whole = [], [], []
+        for axis, cells in enumerate(self.shape):
+            c = self.coords[axis][idx]
+            lo, hi = int(c.min()) - r, int(c.max()) + r
+            if self.periodic[axis] and hi - lo + 1 >= cells:
+                lo, hi = 0, cells - 1
+            elif not self.periodic[axis]:
+                lo, hi = max(lo, 0), min(hi, cells - 1)
+            lows.append(lo)
+            sizes.append(hi - lo + 1)
+            whole.append(bool(self.periodic[axis]) and hi - lo + 1 == cells)
+        # (values within int32, as the ticks of 8 bins are: the window in half the bytes)
+        small = int(values.max()) < self.BIG32
+        kind = np.int32 if small else np.int64
+        box = np.full(int(np.prod(sizes)), self.BIG32 if small else self.BIG, kind)
+        flat = 0
+        for axis in range(len(self.shape)):
+            flat = flat * sizes[axis] + self._along(axis, idx, lows[axis], sizes[axis])
+        np.minimum.at(box, flat, values.astype(kind, copy=False))  # (one dtype: ufunc.at's fast path)
+        box = _window(box.reshape(sizes), r, whole)
+        # the box padded by one cell of BIG each way: a receiver outside it reads a pad cell
+        padded = np.full([k + 2 for k in sizes], self.BIG, np.int64)
+        padded[tuple(slice(1, -1) for _ in sizes)] = box
+        if small:
+            padded[padded == self.BIG32] = self.BIG
+        flat = 0
+        for axis in range(len(self.shape)):
+            k = self._along(axis, at, lows[axis] - 1, sizes[axis] + 2, wraps=not whole[axis])
+            np.maximum(k, 0, out=k)  # (two ufuncs in place: np.clip's checks cost more)
+            flat = flat * (sizes[axis] + 2) + np.minimum(k, sizes[axis] + 1, out=k)
+        return padded.reshape(-1)[flat]
 
-            def at(lo, hi, core=core, axis=axis):
-                core[axis] = slice(lo, hi)
-                return tuple(core)
+    def _along(self, axis, idx, lo, size, wraps=True):
+        """The cells of particles idx (None: all) along an axis counted from ``lo`` (a
+        periodic one: the box's, within [0, cells) where the box wraps around the axis;
+        ``wraps=False``: a box the whole axis wide, padded, that does not)."""
+        c = self.coords[axis] if idx is None else self.coords[axis][idx]
+        cells = self.shape[axis]
+        k = c - lo
+        if wraps and self.periodic[axis] and (lo < 0 or lo + size > cells):
+            k = np.mod(k, cells, out=k)
+        return k
 
-            wide[at(r, r + count)] = out
-            if wraps:
-                wide[at(0, r)] = out[at(count - r, count)]
-                wide[at(r + count, count + 2 * r)] = out[at(0, r)]
-            else:
-                wide[at(0, r)] = self.BIG
-                wide[at(r + count, count + 2 * r)] = self.BIG
-            acc = wide[at(0, count)].copy()
-            for k in range(1, 2 * r + 1):
-                np.minimum(acc, wide[at(k, k + count)], out=acc)
+
+def _window(out, r, whole):
+    """The least over the (2 r + 1)^d block of each cell of ``out``: along a ``whole``
+    periodic axis the block wraps, along the others it ends at the box's edge (which
+    is at least r from every source, or the grid's edge)."""
+    for axis, wraps in enumerate(whole):
+        count = out.shape[axis]
+        if count == 1:
+            continue
+        if wraps and 2 * r + 1 >= count:  # (the block spans the axis)
+            out = np.broadcast_to(out.min(axis=axis, keepdims=True), out.shape)
+            continue
+        core = [slice(None)] * out.ndim
+
+        def at(lo, hi, core=core, axis=axis):
+            core[axis] = slice(lo, hi)
+            return tuple(core)
+
+        if not wraps:  # (in place: each cell against its neighbours k cells either way)
+            acc = out.copy()
+            for k in range(1, min(r, count - 1) + 1):
+                up, down = at(k, count), at(0, count - k)
+                np.minimum(acc[up], out[down], out=acc[up])
+                np.minimum(acc[down], out[up], out=acc[down])
             out = acc
-        flat = out.reshape(len(sources), -1)
-        return [flat[k][self.cell] for k in range(len(sources))]
+            continue
+        # wrapped: 2 r + 1 slices of the axis padded by r cells each side from its other end
+        shape = list(out.shape)
+        shape[axis] = count + 2 * r
+        wide = np.empty(shape, out.dtype)
+        wide[at(r, r + count)] = out
+        wide[at(0, r)] = out[at(count - r, count)]
+        wide[at(r + count, count + 2 * r)] = out[at(0, r)]
+        acc = wide[at(0, count)].copy()
+        for k in range(1, 2 * r + 1):
+            np.minimum(acc, wide[at(k, k + count)], out=acc)
+        out = acc
+    return out
+
+
+def _inside(x, lower, size):
+    """Whether every x is in [lower, lower + size) as the drift's wrap computes it (floor
+    of (x - lower) / size is 0 for all; it is monotonic in x, so the two ends decide):
+    then the wrap subtracts nothing and is skipped."""
+    return len(x) == 0 or (np.floor((float(x.min()) - lower) / size) == 0.0
+                           and np.floor((float(x.max()) - lower) / size) == 0.0)
 
 
 def _pow2_floor(k: int) -> int:
@@ -466,10 +532,19 @@ class _Neighbourhoods:
         unit = geometry.unit(x)
         floor_width = float(np.prod(np.maximum(unit[1], 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / d)
         self.n, self.grids = n, []
-        for lev in np.unique(self.level):
-            width = max(float(reach[self.level == lev].max()) / self.SPLIT, floor_width)
-            radius = int(np.ceil(float(reach[self.level == lev].max()) / width - 1e-12))
+        # the particles by level (a stable sort): those of a level and those below it
+        order = np.argsort(self.level, kind="stable")
+        counts = np.bincount(self.level) if n else np.zeros(0, np.int64)
+        levels = np.flatnonzero(counts)
+        ends = np.cumsum(counts)[levels]
+        first = ends - counts[levels]
+        self._here, self._lower = {}, {}
+        for lev, lo, hi in zip(levels, first, ends, strict=True):
+            top = float(reach[order[lo:hi]].max())
+            width = max(top / self.SPLIT, floor_width)
+            radius = int(np.ceil(top / width - 1e-12))
             self.grids.append((lev, geometry.grid(x, width, unit), max(radius, 1)))
+            self._here[lev], self._lower[lev] = order[lo:hi], order[:lo]
 
     def block_min(self, idx, values):
         """For every particle, the least of ``values`` (one per particle of idx) over the
@@ -480,15 +555,16 @@ class _Neighbourhoods:
         out = np.full(self.n, _Grid.BIG, np.int64)
         at = self.level[idx]
         for lev, grid, radius in self.grids:
-            top, below = at == lev, at <= lev
+            below = at <= lev
             if not below.any():
                 continue
-            # a particle below this level meets the active of this level; one of it, every
-            # active particle up to it (the more sources: the lesser cap)
-            scatter, gather = grid.spread([(idx[top], values[top]), (idx[below], values[below])], radius)
-            here = self.level == lev
-            cap = np.where(here, gather, np.where(self.level < lev, scatter, _Grid.BIG))
-            np.minimum(out, cap, out=out)
+            # a particle of this level meets every active particle up to it; one below it,
+            # the active of this level (each level's particles, its own grid's box)
+            here = self._here[lev]
+            out[here] = np.minimum(out[here], grid.block_min(idx[below], values[below], radius, at=here))
+            top, lower = at == lev, self._lower[lev]
+            if len(lower) and top.any():
+                out[lower] = np.minimum(out[lower], grid.block_min(idx[top], values[top], radius, at=lower))
         return out
 
 
@@ -503,19 +579,24 @@ class _Geometry:
         """The particles in cells at least ``width`` wide (a periodic axis: a whole
         number of them across the box); ``unit``: ``self.unit(x)``, if already made."""
         t, extent = self.unit(x) if unit is None else unit
-        index, shape = np.zeros(len(x), np.int64), []
+        counts, scales = [], []
         for a in range(x.shape[1]):
             if self.periodic[a]:
-                count = max(1, int(extent[a] // width))
-                scale = float(count)  # (cells of size / count: at least width)
+                counts.append(max(1, int(extent[a] // width)))
+                scales.append(float(counts[-1]))  # (cells of size / count: at least width)
             else:
-                count = max(1, int(extent[a] // width) + 1)
-                scale = extent[a] / width if extent[a] > 0 else 0.0
-            k = (t[a] * scale).astype(np.int64)  # (t >= 0: the cast is the floor)
+                counts.append(max(1, int(extent[a] // width) + 1))
+                scales.append(extent[a] / width if extent[a] > 0 else 0.0)
+        # (int32 where every flat index of the grid, padded, fits: half the bytes to move)
+        kind = np.int32 if float(np.prod([c + 2.0 for c in counts])) < 2.0**31 else np.int64
+        coords = []
+        for a, count in enumerate(counts):
+            # (t >= 0: the cast is the floor; t * scale <= count, within int32 where chosen)
+            k = (t[a] * scales[a]).astype(kind)
             np.minimum(k, count - 1, out=k)
-            index = index * count + k
-            shape.append(count)
-        return _Grid(index, tuple(shape), tuple(bool(p) for p in self.periodic))
+            coords.append(k)
+        shape = counts
+        return _Grid(coords, tuple(shape), tuple(bool(p) for p in self.periodic))
 
     def unit(self, x):
         """Each axis's coordinates as fractions of its extent, in [0, 1] (a periodic
@@ -525,7 +606,10 @@ class _Geometry:
         for a in range(x.shape[1]):
             if self.periodic[a]:
                 size = float(self.size[a])
-                t.append(np.mod(x[:, a] - self.lower[a], size) / size)
+                y = x[:, a] - self.lower[a]
+                if len(y) and not (float(y.min()) >= 0.0 and float(y.max()) < size):
+                    y = np.mod(y, size)  # (the drift keeps them in the box: mod is then y)
+                t.append(y / size)
                 extent.append(size)
             else:
                 low = float(x[:, a].min()) if len(x) else 0.0
