@@ -8,10 +8,12 @@
     python benchmarks/bench_block_steps.py --case sedov_3d:24 --case sedov_2d:96   # other resolutions
     python benchmarks/bench_block_steps.py --case sedov_2d:128 --hot 0.05  # another hot fraction
     python benchmarks/bench_block_steps.py --profile  # where a subset evaluation's time goes (~1 min)
+    python benchmarks/bench_block_steps.py --case sedov_2d:192 --skip-own --repeats 2  # (~20 min)
 
 Each case runs the scene (run_scene, one thread, no files) with the global step at
-the scene's Courant number, and at 0.5 and 0.4 (the global step's own cheapest
-setting at that error: the largest Courant number whose run is at equal error), then
+the scene's Courant number, and at 0.4 and 0.5 until one is not at equal error (the
+global step's own cheapest setting at that error: the largest Courant number whose run
+is at equal error; upward, as its error grows with the Courant number), then
 block steps (8 bins, the limiter on) in two settings, each at Courant numbers from
 0.5 down until one is at equal error: the default (the hot gas, signal speed above
 0.05 of the largest (--hot), at the smallest criterion) and h2's (every particle on its own
@@ -47,11 +49,12 @@ if str(ROOT) not in sys.path:
 
 COURANTS = (0.5, 0.4, 0.3, 0.2, 0.15, 0.1)
 OWN_COURANTS = (0.5, 0.4, 0.3)  # (h2's setting: 14 % off in 2D at 0.3, so no lower)
-GLOBAL_COURANTS = (0.5, 0.4)  # (the global step's, above the scene's 0.3)
+GLOBAL_COURANTS = (0.4, 0.5)  # (the global step's, above the scene's 0.3: upward until one is not equal)
 BINS = 8
 RHO_TOLERANCE = 0.01
 RADIUS_TOLERANCE = 0.01  # (the shock radius is interpolated, no longer a bin's centre)
 HOT = [None]  # the hot fraction of the default setting in this run (--hot; None: blocksteps')
+SKIP_OWN = [False]  # --skip-own: h2's setting left out (in 2D it reached equal error at no N)
 
 
 def _run(scene, n, block_steps, courant, repeats, hot=True):
@@ -117,21 +120,26 @@ def case(name, n, repeats, n_outputs=None):
     scene.initial(n)  # (the glass, built once and held: not in any timed run)
     glob = _run(scene, n, None, scene.courant, 1)
     rows = [glob]
-    print(f"{name} n = {n} (N = {glob['n_particles']}), t_end = {scene.t_end}, {scene.n_outputs} outputs")
+    load = os.getloadavg()
+    print(f"{name} n = {n} (N = {glob['n_particles']}), t_end = {scene.t_end}, {scene.n_outputs} outputs; "
+          f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}")
     _print(glob)
     # the global step's own cheapest setting at that error: a larger Courant number may keep it
+    # (upward from the scene's: the error grows with the Courant number, so the first that
+    # is not at equal error ends the search, and in 2D the dearest run, 0.5, is then skipped)
     cheapest = glob
     for courant in GLOBAL_COURANTS:
         row = _run(scene, n, None, courant, 1)
         rows.append(row)
         _print(row, glob)
-        if _equal(row, glob):  # (the largest such Courant number: the fewest evaluations)
-            cheapest = row
+        if not _equal(row, glob):
             break
+        cheapest = row  # (the largest such Courant number so far: the fewest evaluations)
     result = {"scene": name, "n": n, "n_outputs": scene.n_outputs, "runs": rows, "equal_error": None,
               "settings": {}, "cheapest_global_courant": cheapest["courant"]}
     found = {}
-    for setting, hot, courants in ((f"hot {_hot():g}", True, COURANTS), ("own criteria", False, OWN_COURANTS)):
+    settings = [(f"hot {_hot():g}", True, COURANTS)] + ([] if SKIP_OWN[0] else [("own criteria", False, OWN_COURANTS)])
+    for setting, hot, courants in settings:
         equal = None
         for courant in courants:
             row = _run(scene, n, BINS, courant, 1, hot=hot)
@@ -287,11 +295,15 @@ def main(argv=None):
     ap.add_argument("--case", action="append", type=_case, metavar="SCENE:N",
                     help="a scene at a resolution instead of the default cases (repeatable)")
     ap.add_argument("--profile", action="store_true", help="only the subset evaluation's split (see profile)")
+    ap.add_argument("--skip-own", action="store_true",
+                    help="leave out h2's setting (every particle on its own criterion): in 2D it reached "
+                         "equal error at no resolution measured, and at n >= 128 its runs cost minutes")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
     if args.hot is not None and not 0.0 < args.hot <= 1.0:
         ap.error(f"--hot must be in (0, 1], got {args.hot}")
     HOT[0] = args.hot
+    SKIP_OWN[0] = args.skip_own
     if args.profile:
         profile()
         return
