@@ -9,6 +9,7 @@
     python benchmarks/bench_block_steps.py --case sedov_2d:128 --hot 0.05  # another hot fraction
     python benchmarks/bench_block_steps.py --profile  # where a subset evaluation's time goes (~1 min)
     python benchmarks/bench_block_steps.py --case sedov_2d:192 --skip-own --repeats 2  # (~20 min)
+    python benchmarks/bench_block_steps.py --split --case sedov_2d:128  # where a block run's CPU goes
 
 Each case runs the scene (run_scene, one thread, no files) with the global step at
 the scene's Courant number, and at 0.4 and 0.5 until one is not at equal error (the
@@ -240,6 +241,59 @@ def profile(n=64, t=0.05, repeats=5):
     return rows
 
 
+def split(name="sedov_2d", n=128, courant=0.5):
+    """Where a block run's CPU time goes: the C's subset and full evaluations, the
+    limiter, the drift and the next steps, each timed around its calls (process CPU
+    time; not cProfile, whose cost per Python call doubled the limiter's share), the
+    rest (the bookkeeping of the sync points, the kicks, the predictions) as the
+    remainder of the run's CPU time."""
+    import collections
+    import functools
+
+    from lagrange2c.simulate.blocksteps import BlockIntegrator
+    from lagrange2c.simulate.driver import run_scene
+    from lagrange2c.simulate.scenes import get
+
+    spent, calls = collections.Counter(), collections.Counter()
+
+    class Timed(BlockIntegrator):
+        def _timed(self, key, fn, *args, **kwargs):
+            start = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[key] += time.process_time() - start
+                calls[key] += 1
+
+        def _evaluate(self, active):
+            key = "C full evaluation" if len(active) == len(self.ids) else "C subset evaluation"
+            return self._timed(key, super()._evaluate, active)
+
+        def _limited(self, *args):
+            return self._timed("limiter", super()._limited, *args)
+
+        def _drift(self, *args, **kwargs):
+            return self._timed("drift", super()._drift, *args, **kwargs)
+
+        def _next_lengths(self, *args):
+            return self._timed("next steps", super()._next_lengths, *args)
+
+    scene = get(name)
+    scene.initial(n)  # (the glass: not in the timed run)
+    cpu = time.process_time()
+    summary = run_scene(scene, n=n, threads=1, write_files=False, courant=courant,
+                        integrator=functools.partial(Timed, max_bins=BINS))
+    total = time.process_time() - cpu
+    load = os.getloadavg()
+    print(f"{name} n = {n} (N = {summary['n']}), 8 bins, C = {courant}: cpu {total:.2f} s, wall "
+          f"{summary['wall_seconds']:.2f} s, load average {load[0]:.1f}")
+    for key, seconds in spent.most_common():
+        print(f"  {key:22s} {seconds:7.2f} s  {100 * seconds / total:5.1f} %  ({calls[key]} calls)")
+    rest = total - sum(spent.values())
+    print(f"  {'rest':22s} {rest:7.2f} s  {100 * rest / total:5.1f} %")
+    return dict(spent, rest=rest, total=total)
+
+
 def _equal(row, glob):
     """Equal error: rho_l1 within RHO_TOLERANCE of the global run's (or below), the shock
     radius within RADIUS_TOLERANCE of its."""
@@ -295,6 +349,8 @@ def main(argv=None):
     ap.add_argument("--case", action="append", type=_case, metavar="SCENE:N",
                     help="a scene at a resolution instead of the default cases (repeatable)")
     ap.add_argument("--profile", action="store_true", help="only the subset evaluation's split (see profile)")
+    ap.add_argument("--split", action="store_true",
+                    help="only where a block run's CPU goes (C = 0.5; --case, default sedov_2d:128)")
     ap.add_argument("--skip-own", action="store_true",
                     help="leave out h2's setting (every particle on its own criterion): in 2D it reached "
                          "equal error at no resolution measured, and at n >= 128 its runs cost minutes")
@@ -306,6 +362,10 @@ def main(argv=None):
     SKIP_OWN[0] = args.skip_own
     if args.profile:
         profile()
+        return
+    if args.split:
+        for name, n in args.case or [("sedov_2d", 128)]:
+            split(name, n)
         return
     cases = [("sedov_2d", 32), ("sedov_3d", 12)] if args.quick else [("sedov_2d", 64), ("sedov_3d", 16)]
     cases = args.case or [c for c in cases if args.only in (None, c[0])]
