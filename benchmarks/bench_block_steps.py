@@ -56,6 +56,7 @@ RHO_TOLERANCE = 0.01
 RADIUS_TOLERANCE = 0.01  # (the shock radius is interpolated, no longer a bin's centre)
 HOT = [None]  # the hot fraction of the default setting in this run (--hot; None: blocksteps')
 SKIP_OWN = [False]  # --skip-own: h2's setting left out (in 2D it reached equal error at no N)
+SEARCH = {"block": COURANTS, "global": GLOBAL_COURANTS}  # (--block-courants, --global-courants)
 
 
 def _run(scene, n, block_steps, courant, repeats, hot=True):
@@ -129,7 +130,7 @@ def case(name, n, repeats, n_outputs=None):
     # (upward from the scene's: the error grows with the Courant number, so the first that
     # is not at equal error ends the search, and in 2D the dearest run, 0.5, is then skipped)
     cheapest = glob
-    for courant in GLOBAL_COURANTS:
+    for courant in SEARCH["global"]:
         row = _run(scene, n, None, courant, 1)
         rows.append(row)
         _print(row, glob)
@@ -139,7 +140,7 @@ def case(name, n, repeats, n_outputs=None):
     result = {"scene": name, "n": n, "n_outputs": scene.n_outputs, "runs": rows, "equal_error": None,
               "settings": {}, "cheapest_global_courant": cheapest["courant"]}
     found = {}
-    settings = [(f"hot {_hot():g}", True, COURANTS)] + ([] if SKIP_OWN[0] else [("own criteria", False, OWN_COURANTS)])
+    settings = [(f"hot {_hot():g}", True, SEARCH["block"])] + ([] if SKIP_OWN[0] else [("own criteria", False, OWN_COURANTS)])
     for setting, hot, courants in settings:
         equal = None
         for courant in courants:
@@ -339,6 +340,19 @@ def _case(text):
     return name, int(n)
 
 
+def _courants(text):
+    """A comma-separated list of Courant numbers in (0, 1], or 'none' (no run)."""
+    if text.strip().lower() == "none":
+        return ()
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected Courant numbers like 0.5,0.45, got {text[:40]!r}") from None
+    if not values or not all(0.0 < v <= 1.0 for v in values):
+        raise argparse.ArgumentTypeError(f"Courant numbers must be in (0, 1], got {text[:40]!r}")
+    return values
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -354,12 +368,19 @@ def main(argv=None):
     ap.add_argument("--skip-own", action="store_true",
                     help="leave out h2's setting (every particle on its own criterion): in 2D it reached "
                          "equal error at no resolution measured, and at n >= 128 its runs cost minutes")
+    ap.add_argument("--block-courants", type=_courants, metavar="C,C,...",
+                    help=f"the block runs' Courant numbers, searched in this order (default {COURANTS})")
+    ap.add_argument("--global-courants", type=_courants, metavar="C,C,...",
+                    help="the global step's beside the scene's, upward (default 0.4,0.5; 'none': the "
+                         "scene's alone, its cheapest setting where its 0.4 is known not at equal error)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
     if args.hot is not None and not 0.0 < args.hot <= 1.0:
         ap.error(f"--hot must be in (0, 1], got {args.hot}")
     HOT[0] = args.hot
     SKIP_OWN[0] = args.skip_own
+    SEARCH["block"] = args.block_courants if args.block_courants is not None else COURANTS
+    SEARCH["global"] = args.global_courants if args.global_courants is not None else GLOBAL_COURANTS
     if args.profile:
         profile()
         return
