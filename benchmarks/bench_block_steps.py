@@ -8,10 +8,13 @@
     python benchmarks/bench_block_steps.py --case sedov_3d:24 --case sedov_2d:96   # other resolutions
     python benchmarks/bench_block_steps.py --case sedov_2d:128 --hot 0.05  # another hot fraction
     python benchmarks/bench_block_steps.py --profile  # where a subset evaluation's time goes (~1 min)
+    python benchmarks/bench_block_steps.py --case sedov_2d:192 --skip-own --repeats 2  # (~20 min)
+    python benchmarks/bench_block_steps.py --split --case sedov_2d:128  # where a block run's CPU goes
 
 Each case runs the scene (run_scene, one thread, no files) with the global step at
-the scene's Courant number, and at 0.5 and 0.4 (the global step's own cheapest
-setting at that error: the largest Courant number whose run is at equal error), then
+the scene's Courant number, and at 0.4 and 0.5 until one is not at equal error (the
+global step's own cheapest setting at that error: the largest Courant number whose run
+is at equal error; upward, as its error grows with the Courant number), then
 block steps (8 bins, the limiter on) in two settings, each at Courant numbers from
 0.5 down until one is at equal error: the default (the hot gas, signal speed above
 0.05 of the largest (--hot), at the smallest criterion) and h2's (every particle on its own
@@ -47,11 +50,13 @@ if str(ROOT) not in sys.path:
 
 COURANTS = (0.5, 0.4, 0.3, 0.2, 0.15, 0.1)
 OWN_COURANTS = (0.5, 0.4, 0.3)  # (h2's setting: 14 % off in 2D at 0.3, so no lower)
-GLOBAL_COURANTS = (0.5, 0.4)  # (the global step's, above the scene's 0.3)
+GLOBAL_COURANTS = (0.4, 0.5)  # (the global step's, above the scene's 0.3: upward until one is not equal)
 BINS = 8
 RHO_TOLERANCE = 0.01
 RADIUS_TOLERANCE = 0.01  # (the shock radius is interpolated, no longer a bin's centre)
 HOT = [None]  # the hot fraction of the default setting in this run (--hot; None: blocksteps')
+SKIP_OWN = [False]  # --skip-own: h2's setting left out (in 2D it reached equal error at no N)
+SEARCH = {"block": COURANTS, "global": GLOBAL_COURANTS}  # (--block-courants, --global-courants)
 
 
 def _run(scene, n, block_steps, courant, repeats, hot=True):
@@ -117,21 +122,26 @@ def case(name, n, repeats, n_outputs=None):
     scene.initial(n)  # (the glass, built once and held: not in any timed run)
     glob = _run(scene, n, None, scene.courant, 1)
     rows = [glob]
-    print(f"{name} n = {n} (N = {glob['n_particles']}), t_end = {scene.t_end}, {scene.n_outputs} outputs")
+    load = os.getloadavg()
+    print(f"{name} n = {n} (N = {glob['n_particles']}), t_end = {scene.t_end}, {scene.n_outputs} outputs; "
+          f"load average {load[0]:.1f} {load[1]:.1f} {load[2]:.1f}")
     _print(glob)
     # the global step's own cheapest setting at that error: a larger Courant number may keep it
+    # (upward from the scene's: the error grows with the Courant number, so the first that
+    # is not at equal error ends the search, and in 2D the dearest run, 0.5, is then skipped)
     cheapest = glob
-    for courant in GLOBAL_COURANTS:
+    for courant in SEARCH["global"]:
         row = _run(scene, n, None, courant, 1)
         rows.append(row)
         _print(row, glob)
-        if _equal(row, glob):  # (the largest such Courant number: the fewest evaluations)
-            cheapest = row
+        if not _equal(row, glob):
             break
+        cheapest = row  # (the largest such Courant number so far: the fewest evaluations)
     result = {"scene": name, "n": n, "n_outputs": scene.n_outputs, "runs": rows, "equal_error": None,
               "settings": {}, "cheapest_global_courant": cheapest["courant"]}
     found = {}
-    for setting, hot, courants in ((f"hot {_hot():g}", True, COURANTS), ("own criteria", False, OWN_COURANTS)):
+    settings = [(f"hot {_hot():g}", True, SEARCH["block"])] + ([] if SKIP_OWN[0] else [("own criteria", False, OWN_COURANTS)])
+    for setting, hot, courants in settings:
         equal = None
         for courant in courants:
             row = _run(scene, n, BINS, courant, 1, hot=hot)
@@ -232,6 +242,59 @@ def profile(n=64, t=0.05, repeats=5):
     return rows
 
 
+def split(name="sedov_2d", n=128, courant=0.5):
+    """Where a block run's CPU time goes: the C's subset and full evaluations, the
+    limiter, the drift and the next steps, each timed around its calls (process CPU
+    time; not cProfile, whose cost per Python call doubled the limiter's share), the
+    rest (the bookkeeping of the sync points, the kicks, the predictions) as the
+    remainder of the run's CPU time."""
+    import collections
+    import functools
+
+    from lagrange2c.simulate.blocksteps import BlockIntegrator
+    from lagrange2c.simulate.driver import run_scene
+    from lagrange2c.simulate.scenes import get
+
+    spent, calls = collections.Counter(), collections.Counter()
+
+    class Timed(BlockIntegrator):
+        def _timed(self, key, fn, *args, **kwargs):
+            start = time.process_time()
+            try:
+                return fn(*args, **kwargs)
+            finally:
+                spent[key] += time.process_time() - start
+                calls[key] += 1
+
+        def _evaluate(self, active):
+            key = "C full evaluation" if len(active) == len(self.ids) else "C subset evaluation"
+            return self._timed(key, super()._evaluate, active)
+
+        def _limited(self, *args):
+            return self._timed("limiter", super()._limited, *args)
+
+        def _drift(self, *args, **kwargs):
+            return self._timed("drift", super()._drift, *args, **kwargs)
+
+        def _next_lengths(self, *args):
+            return self._timed("next steps", super()._next_lengths, *args)
+
+    scene = get(name)
+    scene.initial(n)  # (the glass: not in the timed run)
+    cpu = time.process_time()
+    summary = run_scene(scene, n=n, threads=1, write_files=False, courant=courant,
+                        integrator=functools.partial(Timed, max_bins=BINS))
+    total = time.process_time() - cpu
+    load = os.getloadavg()
+    print(f"{name} n = {n} (N = {summary['n']}), 8 bins, C = {courant}: cpu {total:.2f} s, wall "
+          f"{summary['wall_seconds']:.2f} s, load average {load[0]:.1f}")
+    for key, seconds in spent.most_common():
+        print(f"  {key:22s} {seconds:7.2f} s  {100 * seconds / total:5.1f} %  ({calls[key]} calls)")
+    rest = total - sum(spent.values())
+    print(f"  {'rest':22s} {rest:7.2f} s  {100 * rest / total:5.1f} %")
+    return dict(spent, rest=rest, total=total)
+
+
 def _equal(row, glob):
     """Equal error: rho_l1 within RHO_TOLERANCE of the global run's (or below), the shock
     radius within RADIUS_TOLERANCE of its."""
@@ -277,6 +340,19 @@ def _case(text):
     return name, int(n)
 
 
+def _courants(text):
+    """A comma-separated list of Courant numbers in (0, 1], or 'none' (no run)."""
+    if text.strip().lower() == "none":
+        return ()
+    try:
+        values = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected Courant numbers like 0.5,0.45, got {text[:40]!r}") from None
+    if not values or not all(0.0 < v <= 1.0 for v in values):
+        raise argparse.ArgumentTypeError(f"Courant numbers must be in (0, 1], got {text[:40]!r}")
+    return values
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -287,13 +363,30 @@ def main(argv=None):
     ap.add_argument("--case", action="append", type=_case, metavar="SCENE:N",
                     help="a scene at a resolution instead of the default cases (repeatable)")
     ap.add_argument("--profile", action="store_true", help="only the subset evaluation's split (see profile)")
+    ap.add_argument("--split", action="store_true",
+                    help="only where a block run's CPU goes (C = 0.5; --case, default sedov_2d:128)")
+    ap.add_argument("--skip-own", action="store_true",
+                    help="leave out h2's setting (every particle on its own criterion): in 2D it reached "
+                         "equal error at no resolution measured, and at n >= 128 its runs cost minutes")
+    ap.add_argument("--block-courants", type=_courants, metavar="C,C,...",
+                    help=f"the block runs' Courant numbers, searched in this order (default {COURANTS})")
+    ap.add_argument("--global-courants", type=_courants, metavar="C,C,...",
+                    help="the global step's beside the scene's, upward (default 0.4,0.5; 'none': the "
+                         "scene's alone, its cheapest setting where its 0.4 is known not at equal error)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
     if args.hot is not None and not 0.0 < args.hot <= 1.0:
         ap.error(f"--hot must be in (0, 1], got {args.hot}")
     HOT[0] = args.hot
+    SKIP_OWN[0] = args.skip_own
+    SEARCH["block"] = args.block_courants if args.block_courants is not None else COURANTS
+    SEARCH["global"] = args.global_courants if args.global_courants is not None else GLOBAL_COURANTS
     if args.profile:
         profile()
+        return
+    if args.split:
+        for name, n in args.case or [("sedov_2d", 128)]:
+            split(name, n)
         return
     cases = [("sedov_2d", 32), ("sedov_3d", 12)] if args.quick else [("sedov_2d", 64), ("sedov_3d", 16)]
     cases = args.case or [c for c in cases if args.only in (None, c[0])]
