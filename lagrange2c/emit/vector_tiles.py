@@ -128,7 +128,10 @@ def _pack32(N: str) -> str:
 def tile_defs(name: str, nfields: int) -> str:
     """The tile type, its sizes, and NAME_tile_rows (the model's C, float32 3D builds)."""
     N = name.upper()
-    return _pack32(N) + "\n" + f"""\
+    return (
+        _pack32(N)
+        + "\n"
+        + f"""\
 /* Tiles (emit/vector_tiles.py): the candidates of a group of NAME_TILE_CELLS cells along
  * x, copied once into float32 arrays relative to the group's centre, for all its particles. */
 #ifndef {N}_TILE_CELLS
@@ -165,7 +168,7 @@ typedef struct {{
  * centre into centre, the largest offset from it of the tile's cells into *offset.
  * Returns the number of rows, -1 if more than 9. */
 static int {name}_cell_tile_rows(const l2c_cells *c, size_t cell, double *centre, size_t *begin,
-{' ' * (len(name) + 26)}size_t *end, int *self, double *offset)
+{" " * (len(name) + 26)}size_t *end, int *self, double *offset)
 {{
     long ci[3], span[3];
     ci[0] = (long)(cell % (size_t)c->n[0]);
@@ -202,6 +205,7 @@ static int {name}_cell_tile_rows(const l2c_cells *c, size_t cell, double *centre
         }}
     return rows;
 }}"""
+    )
 
 
 #: emit/vector.py's call of a pair function adding into per-pair locals, then into the sums
@@ -213,8 +217,16 @@ class Tile:
     scan's cutoff ``lines`` and skip conditions ``conds``; ``accumulated`` and the
     reductions' ``clause`` as emit/vector.py prints them)."""
 
-    def __init__(self, fn: PairFunction, g: Geometry, arrays: Sequence[TileArray], lines: Sequence[str],
-                 conds: Sequence[str], accumulated: Accumulated, clause: str) -> None:
+    def __init__(
+        self,
+        fn: PairFunction,
+        g: Geometry,
+        arrays: Sequence[TileArray],
+        lines: Sequence[str],
+        conds: Sequence[str],
+        accumulated: Accumulated,
+        clause: str,
+    ) -> None:
         self.fn, self.g, self.arrays = fn, g, list(arrays)
         self.accumulated, self.clause = accumulated, clause
         self.N = g.name.upper()
@@ -251,30 +263,46 @@ class Tile:
             *(Stmt(f"const double centre_{a} = tile->centre[{k}];") for k, a in enumerate(axes)),
             *refs,
             Stmt("size_t t = 0;"),
-            For("int r = 0", "r < tile_rows", "++r", (
-                Stmt("const size_t b = tile_begin[r], e = tile_end[r];"),
-                Stmt("if (r == tile_self) tile->self = (long)b - (long)t;"),
-                Stmt(f'{N}_SIMD("omp simd")'),
-                For("size_t j = b", "j < e", "++j", tuple(copy)),
-                Stmt("t += e - b;"),
-            )),
+            For(
+                "int r = 0",
+                "r < tile_rows",
+                "++r",
+                (
+                    Stmt("const size_t b = tile_begin[r], e = tile_end[r];"),
+                    Stmt("if (r == tile_self) tile->self = (long)b - (long)t;"),
+                    Stmt(f'{N}_SIMD("omp simd")'),
+                    For("size_t j = b", "j < e", "++j", tuple(copy)),
+                    Stmt("t += e - b;"),
+                ),
+            ),
             Stmt(f"for (size_t u = t; u < t + {BLOCK}; ++u)\n{cprint.INDENT}{pad} = 0.0F;"),
         ]
         return [
             Stmt("size_t tile_begin[9], tile_end[9], tile_n = 0;"),
             Stmt("int tile_self = 0;"),
             Stmt("double tile_offset = 0.0, tile_hmin = HUGE_VAL;"),
-            Stmt(f"const int tile_rows = {self.g.name}_cell_tile_rows(&ctx->cells, tile_cell, tile->centre, "
-                 "tile_begin, tile_end, &tile_self, &tile_offset);"),
-            For("int r = 0", "r < tile_rows", "++r", (
-                Stmt("tile_n += tile_end[r] - tile_begin[r];"),
-                Stmt("for (size_t j = tile_begin[r]; j < tile_end[r]; ++j)\n"
-                     f"{cprint.INDENT}tile_hmin = p_h[j] < tile_hmin ? p_h[j] : tile_hmin;"),
-            )),
+            Stmt(
+                f"const int tile_rows = {self.g.name}_cell_tile_rows(&ctx->cells, tile_cell, tile->centre, "
+                "tile_begin, tile_end, &tile_self, &tile_offset);"
+            ),
+            For(
+                "int r = 0",
+                "r < tile_rows",
+                "++r",
+                (
+                    Stmt("tile_n += tile_end[r] - tile_begin[r];"),
+                    Stmt(
+                        "for (size_t j = tile_begin[r]; j < tile_end[r]; ++j)\n"
+                        f"{cprint.INDENT}tile_hmin = p_h[j] < tile_hmin ? p_h[j] : tile_hmin;"
+                    ),
+                ),
+            ),
             Stmt("tile->group = tile_group;"),
             Stmt("/* 2^-24 of two offsets from the centre, against the smallest reach (TILE_TOL) */"),
-            Stmt(f"const int tile_holds = 0x1p-23 * tile_offset\n{cprint.INDENT}"
-                 f"<= {N}_TILE_TOL * {N}_KERNEL_SUPPORT * tile_hmin;"),
+            Stmt(
+                f"const int tile_holds = 0x1p-23 * tile_offset\n{cprint.INDENT}"
+                f"<= {N}_TILE_TOL * {N}_KERNEL_SUPPORT * tile_hmin;"
+            ),
             Stmt(f"tile->n = tile_rows < 0 || tile_n > {N}_TILE_CAP || !tile_holds ? -1 : (long)tile_n;"),
             If("tile->n >= 0", tuple(fill)),
         ]
@@ -313,8 +341,9 @@ class Tile:
         """For particle i: every candidate of the tile tested in blocks, those within
         reach compacted into tile_j (8 at a time), the pair loop over them."""
         N, axes = self.N, self.g.axes
-        mask = ["ks >= scan_n"] + ["ks == scan_self" if c == "j == i" else f"r2 >= (float)({c[6:]})"
-                                   for c in self.conds]
+        mask = ["ks >= scan_n"] + [
+            "ks == scan_self" if c == "j == i" else f"r2 >= (float)({c[6:]})" for c in self.conds
+        ]
         test = [
             Stmt("const size_t j = scan_0 + (size_t)ks;"),
             *(Stmt(f"const float d{a} = tile_{a}_i - tile_{a}[j];") for a in axes),
@@ -347,8 +376,10 @@ class Tile:
         ]
         out: list[Node] = [
             *self._views(True),
-            *(Stmt(f"const float tile_{a}_i = (float)({a}_i - tile->centre[{k}]);")
-              for k, a in enumerate(axes)),
+            *(
+                Stmt(f"const float tile_{a}_i = (float)({a}_i - tile->centre[{k}]);")
+                for k, a in enumerate(axes)
+            ),
         ]
         for k, a in enumerate(self.arrays):
             if a.relative_to:
@@ -373,8 +404,10 @@ class Tile:
         return [
             Stmt(f"{self.g.name}_cell_tile *const tile = ctx->tiles ? ctx->tiles + {N}_THREAD : NULL;"),
             Stmt("const size_t tile_cell = ctx->cells.cell[i];"),
-            Stmt("const size_t tile_group = tile_cell - tile_cell % (size_t)ctx->cells.n[0] "
-                 f"% {N}_TILE_CELLS; /* its first cell */"),
+            Stmt(
+                "const size_t tile_group = tile_cell - tile_cell % (size_t)ctx->cells.n[0] "
+                f"% {N}_TILE_CELLS; /* its first cell */"
+            ),
             If("tile && tile->group != tile_group", tuple(self.build()), comment="a new group: its tile"),
             If("tile && tile->n >= 0", tuple(self.scan()), tuple(per_particle)),
         ]
