@@ -460,6 +460,17 @@ static inline size_t l2c_cell_count(const l2c_geometry *g, const l2c_cells *c)
     return ncells;
 }
 
+/* How many cells along axis a a reach of `radius` spans from a cell's edge: ceil(radius /
+ * width), without libm; no more than the axis has (the cast of a larger value would
+ * overflow).  (Also the float32 tiles' rows: emit/vector_tiles.py.) */
+static inline long l2c_cell_span(const l2c_cells *c, int a, double radius)
+{
+    const double cells = radius * c->inv_width[a];
+    long span = cells < (double)c->n[a] ? (long)cells : c->n[a];
+    if ((double)span * c->width[a] < radius && span < c->n[a]) ++span;
+    return span;
+}
+
 /* Cells within `radius` of particle k (in cell order), per axis: first[a] .. last[a]
  * (may wrap if periodic).  The particle's cell coordinates come from its cell index,
  * computed once when the cells were built. */
@@ -471,11 +482,7 @@ static inline void l2c_cell_range(const l2c_geometry *g, const l2c_cells *c, siz
     for (int a = 0; a < d; ++a) {
         const long ci = a == d - 1 ? (long)rest : (long)(rest % (size_t)c->n[a]);
         rest /= a == d - 1 ? 1 : (size_t)c->n[a];
-        /* ceil(radius / width), without libm; no more than the axis has (the cast of a
-         * larger value would overflow) */
-        const double cells = radius * c->inv_width[a];
-        long span = cells < (double)c->n[a] ? (long)cells : c->n[a];
-        if ((double)span * c->width[a] < radius && span < c->n[a]) ++span;
+        long span = l2c_cell_span(c, a, radius);
         if (g->periodic[a]) {
             /* unwrapped coordinates, each cell as the image nearest particle k: within
              * half a box (the reach is at most that) every pair is found once, at its

@@ -79,14 +79,19 @@ def pack_table(name: str) -> str:
     )
 
 
+def c_tokens(text: str) -> list[str]:
+    """A line of C as its runs of identifier characters and of the others, in order
+    (``"".join`` gives it back).  (Token by token: emit uses no regex.)"""
+    return ["".join(run) for _, run in groupby(text, key=lambda ch: ch.isalnum() or ch == "_")]
+
+
 def float_cutoff_line(line: str) -> str | None:
     """A line of the scan's cutoff (codegen's symmetric cutoff: ``const double h_j_cut =
     p_h[j];`` ...) in float32, reading the float32 copy of h: None if it reads any
-    other array (the scan then stays double).  (Token by token: emit uses no regex.)"""
+    other array (the scan then stays double)."""
     out = []
-    for word, run in groupby(line, key=lambda ch: ch.isalnum() or ch == "_"):
-        token = "".join(run)
-        if not word:
+    for token in c_tokens(line):
+        if not (token[0].isalnum() or token[0] == "_"):
             out.append(token)
         elif token.startswith("p_"):
             if token != "p_h":

@@ -26,10 +26,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
-from itertools import groupby
 
 from lagrange2c.emit import cprint
 from lagrange2c.emit.loopir import For, Geometry, If, Node, PairFunction, Param, Stmt
+from lagrange2c.emit.precision import c_tokens as _tokens
 
 #: consecutive cells along x (an eighth of the reach each) whose particles share a tile
 TILE_CELLS = 4
@@ -43,10 +43,6 @@ BLOCK = 16
 #: than ~5 within a reach, or cells stretched far wider than the reach: far-flung
 #: particles) scans per particle, its separations formed in double (docs/precision.md)
 TILE_TOL = 1e-6
-
-
-def _tokens(text: str) -> list[str]:
-    return ["".join(run) for _, run in groupby(text, key=lambda ch: ch.isalnum() or ch == "_")]
 
 
 @dataclass(frozen=True)
@@ -175,11 +171,7 @@ static int {name}_cell_tile_rows(const l2c_cells *c, size_t cell, double *centre
     ci[1] = (long)(cell / (size_t)c->n[0] % (size_t)c->n[1]);
     ci[2] = (long)(cell / (size_t)c->n[0] / (size_t)c->n[1]);
     ci[0] -= ci[0] % {N}_TILE_CELLS;
-    for (int a = 0; a < 3; ++a) {{ /* (as l2c_cell_range) */
-        const double cells = c->reach * c->inv_width[a];
-        span[a] = cells < (double)c->n[a] ? (long)cells : c->n[a];
-        if ((double)span[a] * c->width[a] < c->reach && span[a] < c->n[a]) ++span[a];
-    }}
+    for (int a = 0; a < 3; ++a) span[a] = l2c_cell_span(c, a, c->reach); /* (as l2c_cell_range) */
     const long last = ci[0] + {N}_TILE_CELLS - 1 < c->n[0] - 1 ? ci[0] + {N}_TILE_CELLS - 1 : c->n[0] - 1;
     const long x0 = ci[0] - span[0] > 0 ? ci[0] - span[0] : 0;
     const long x1 = last + span[0] < c->n[0] - 1 ? last + span[0] : c->n[0] - 1;
