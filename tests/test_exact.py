@@ -305,6 +305,7 @@ def test_kh_linear_rate_matches_an_independent_shooting_solution():
         assert abs(s_shoot - s_fourier) < 0.005 * abs(s_fourier), (s_shoot, s_fourier)
 
 
+@pytest.mark.slow  # (~15 s: an RK4 run of the operator; the rate tests above keep growth_rate in the default run)
 def test_kh_linear_initial_value_problem():
     # the seed vy = 0.01 sin(4 pi x) evolved exactly (eigendecomposition): at t = 0
     # it is the seed; the amplitude dips (sound waves, continuous spectrum) and then

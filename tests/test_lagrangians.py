@@ -46,7 +46,7 @@ def irregular_state(model, n, seed):
 ADAPTIVE = {1: adaptive(1), 2: adaptive(2), 3: adaptive(3, eta=1.0)}  # 3D: few particles
 
 
-@pytest.mark.parametrize("d", [1, 2, 3])
+@pytest.mark.parametrize("d", [1, 2, pytest.param(3, marks=pytest.mark.slow)])  # (3D: ~10 s, under -m slow)
 def test_adaptive_matches_explicit_lagrangian_with_h_resolved(d):
     model = ADAPTIVE[d]
     n = max(6, minimum_particles(model.spec) + 2)

@@ -36,7 +36,7 @@ def _evaluate(model, st, **kw):
 
 @pytest.mark.parametrize("name,extra", [("polytrope_1d", ""), ("polytrope_2d", ""),
                                         ("polytrope_2d", PERIODIC_2D),
-                                        ("adaptive_polytrope_3d", ""),
+                                        pytest.param("adaptive_polytrope_3d", "", marks=pytest.mark.slow),  # (~8 s; blob_3d stays)
                                         ("self_gravitating_blob_3d", "")])
 def test_pair_once_matches_the_gather_loop(name, extra):
     gather, once = _models(name, extra)
