@@ -667,8 +667,8 @@ static inline double l2c_reach_into(const l2c_geometry *g, const l2c_cells *c,
 
 /* Each block's reach_in, from each cell's largest h (c->hmax); without the memory
  * for it, reach_in stays NULL. */
-static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, l2c_pool *pool,
-                                     int num_threads)
+static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, const size_t *trip,
+                                     size_t ntrip, l2c_pool *pool, int num_threads)
 {
     const int d = g->dimension;
     size_t ncells = 1, nblocks = 1;
@@ -693,11 +693,19 @@ static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, l2c_po
         span[a] = blocks_reached < (double)c->blocks[a] ? (long)blocks_reached + 2 : c->blocks[a] + 1;
         if (g->periodic[a] && 2 * span[a] + 1 > c->blocks[a]) span[a] = c->blocks[a] / 2 + 1;
     }
+    /* A subset evaluation reads reach_in only at its trip's blocks (l2c_reach_at of the
+     * particle a pass visits): only those are computed, the others hold the largest reach
+     * (a bound for any block), each block's sweep over (2 span + 1)^d blocks being most
+     * of a small subset's cost in a blast, where span is the hot centre's reach.  -1
+     * marks a block to compute (a reach is never negative). */
+    for (size_t b = 0; b < nblocks; ++b) reach_in[b] = trip ? c->reach : -1.0;
+    for (size_t k = 0; trip && k < ntrip; ++k) reach_in[l2c_block_of(g, c, c->cell[trip[k]])] = -1.0;
     (void)num_threads;
 #ifdef _OPENMP
 #pragma omp parallel for schedule(static) num_threads(num_threads)
 #endif
     for (size_t b = 0; b < nblocks; ++b) {
+        if (reach_in[b] >= 0.0) continue;
         long at[L2C_MAX_DIMENSION];
         size_t rest = b;
         for (int a = 0; a < d; ++a) {
@@ -710,11 +718,12 @@ static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, l2c_po
     c->block_hmax = block_hmax;
 }
 
-/* Each cell's largest h (h in cell order), then each block's reach_in: symmetric
+/* Each cell's largest h (h in cell order), then each block's reach_in (trip: the
+ * particles a subset evaluation visits, in cell order, or NULL: all): symmetric
  * passes skip cells that no kernel reaches.  Without the memory for them, the
  * passes search the largest reach. */
 static inline void l2c_search_blocks(const l2c_geometry *g, l2c_cells *c, const double *h,
-                                     l2c_pool *pool, int num_threads)
+                                     const size_t *trip, size_t ntrip, l2c_pool *pool, int num_threads)
 {
     const size_t ncells = l2c_cell_count(g, c);
     c->hmax = (double *)l2c_scratch(pool, ncells * sizeof(double));
@@ -724,7 +733,7 @@ static inline void l2c_search_blocks(const l2c_geometry *g, l2c_cells *c, const 
         for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) hm = h[k] > hm ? h[k] : hm;
         c->hmax[cell] = hm;
     }
-    l2c_block_reaches(g, c, pool, num_threads);
+    l2c_block_reaches(g, c, trip, ntrip, pool, num_threads);
 }
 
 /* The search radius of a symmetric pass for particle k (in cell order). */

@@ -346,3 +346,40 @@ def test_the_limiters_block_minimum_over_boxes_equals_its_definition_pair_by_pai
         want[meet] = np.minimum(want[meet], [5, 3][k])
     np.testing.assert_array_equal(got, want)
     assert np.any(grid.block_min(ends, np.array([5, 3]), 0) > want)
+
+
+def test_a_subset_beside_the_blast_gets_the_full_evaluations_results_bit_for_bit(sedov):
+    """The subset evaluation computes the blocks' reach (l2c_block_reaches) only where
+    its active particles lie: on the blast's state, with h varying by more than 2.5
+    times, particles beside the large-h centre (whose search is that reach) get the
+    full evaluation's outputs bit for bit, with one thread and two."""
+    import types
+
+    from test_codegen_subset import _converged, _host_arrays, _subset
+
+    from lagrange2c.run.runtime import particle_state
+    from lagrange2c.simulate.driver import scene_model
+
+    scene = get("sedov_2d")
+    final = sedov[8]["_snapshots"][-1]
+    built = scene_model(scene, scene.initial(24))
+    eqs = built.interface
+    model = types.SimpleNamespace(compiled=built.compiled, name=eqs.name, equations=eqs)
+    names = {a.name for a in eqs.arrays if a.role == "input"}
+    fields = {k: np.asarray(final[k], float) for k in names if k in final and k not in ("x", "v", "m", "h")}
+    cols = particle_state(eqs, final["x"], final["v"], final["m"], final["h"], fields)
+    assert np.asarray(final["h"]).max() > 2.5 * np.asarray(final["h"]).min()
+    # (the particles nearest the largest h, around the periodic box: the centre and beside it)
+    x, h = np.asarray(final["x"]), np.asarray(final["h"])
+    gap = x - x[np.argmax(h)]
+    r = np.hypot(*(gap - np.round(gap)).T)
+    for threads in (1, 2):
+        full = _converged(model, cols, threads=threads)
+        active = np.sort(np.argsort(r)[:120:2])
+        out, _ = _host_arrays(model, full, active)
+        inout = {a.name: cols[a.name].copy() for a in eqs.arrays_with_role("inout")}
+        code, _ = _subset(model, {k: v for k, v in cols.items() if k not in inout}, {**out, **inout}, active,
+                          threads=threads, h_tolerance=1e-6)
+        assert code == 0
+        for name in ("ax", "ay", "rho", "vsig_max", "dA_dt", "h"):
+            assert np.array_equal({**out, **inout}[name][active], full[name][active]), name

@@ -895,7 +895,7 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
         status = l2c_grow_reach(&adaptive_polytrope_3d_geometry, &ctx.cells, ctx.p->h, p->n, ctx.num_threads);
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))
-        l2c_search_blocks(&adaptive_polytrope_3d_geometry, &ctx.cells, ctx.p->h, &pool, ctx.num_threads);
+        l2c_search_blocks(&adaptive_polytrope_3d_geometry, &ctx.cells, ctx.p->h, ctx.active, ctx.nactive, &pool, ctx.num_threads);
     if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += adaptive_polytrope_3d_particle_pass(&ctx);
     if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))

@@ -953,7 +953,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p,
         status = l2c_grow_reach(&entropy_gas_1d_geometry, &ctx.cells, ctx.p->h, p->n, ctx.num_threads);
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
-        l2c_search_blocks(&entropy_gas_1d_geometry, &ctx.cells, ctx.p->h, &pool, ctx.num_threads);
+        l2c_search_blocks(&entropy_gas_1d_geometry, &ctx.cells, ctx.p->h, ctx.active, ctx.nactive, &pool, ctx.num_threads);
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += entropy_gas_1d_particle_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))

@@ -656,7 +656,7 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
         status = l2c_grow_reach(&geometry, &ctx.cells, ctx.p->h, p->n, ctx.num_threads);
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == PERIODIC_POLYTROPE_2D_OK && !nb && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES))
-        l2c_search_blocks(&geometry, &ctx.cells, ctx.p->h, &pool, ctx.num_threads);
+        l2c_search_blocks(&geometry, &ctx.cells, ctx.p->h, ctx.active, ctx.nactive, &pool, ctx.num_threads);
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += periodic_polytrope_2d_particle_pass(&ctx);
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES))

@@ -996,7 +996,7 @@ static int self_gravitating_blob_3d_evaluate_with(const self_gravitating_blob_3d
         status = l2c_grow_reach(&self_gravitating_blob_3d_geometry, &ctx.cells, ctx.p->h, p->n, ctx.num_threads);
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == SELF_GRAVITATING_BLOB_3D_OK && !nb && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES))
-        l2c_search_blocks(&self_gravitating_blob_3d_geometry, &ctx.cells, ctx.p->h, &pool, ctx.num_threads);
+        l2c_search_blocks(&self_gravitating_blob_3d_geometry, &ctx.cells, ctx.p->h, ctx.active, ctx.nactive, &pool, ctx.num_threads);
     if (status == SELF_GRAVITATING_BLOB_3D_OK && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += self_gravitating_blob_3d_particle_pass(&ctx);
     if (status == SELF_GRAVITATING_BLOB_3D_OK && (stages & SELF_GRAVITATING_BLOB_3D_STAGE_FORCES))

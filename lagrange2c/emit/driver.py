@@ -274,8 +274,8 @@ def _run_passes(d: Driver) -> list[Node]:
                 Stmt("/* each cell's largest h lets the symmetric passes skip cells no kernel reaches */"),
                 Stmt(
                     f"if (status == {N}_OK && !nb && (stages & {N}_STAGE_FORCES))\n"
-                    f"    l2c_search_blocks({_geometry(d)}, &ctx.cells, ctx.p->h, &pool, "
-                    "ctx.num_threads);"
+                    f"    l2c_search_blocks({_geometry(d)}, &ctx.cells, ctx.p->h, ctx.active, ctx.nactive, "
+                    "&pool, ctx.num_threads);"
                 ),
             ]
     for a in d.with_role("inout"):  # (on failure the caller's h is left as it was)
