@@ -8,6 +8,7 @@
     python benchmarks/bench_block_steps.py --case sedov_3d:24 --case sedov_2d:96   # other resolutions
     python benchmarks/bench_block_steps.py --case sedov_2d:128 --hot 0.05  # another hot fraction
     python benchmarks/bench_block_steps.py --profile  # where a subset evaluation's time goes (~1 min)
+    python benchmarks/bench_block_steps.py --profile --case sedov_2d:128  # (at n = 128)
     python benchmarks/bench_block_steps.py --case sedov_2d:192 --skip-own --repeats 2  # (~20 min)
     python benchmarks/bench_block_steps.py --split --case sedov_2d:128  # where a block run's CPU goes
 
@@ -243,8 +244,9 @@ def profile(n=64, t=0.05, repeats=5):
 
 
 def split(name="sedov_2d", n=128, courant=0.5):
-    """Where a block run's CPU time goes: the C's subset and full evaluations, the
-    limiter, the drift and the next steps, each timed around its calls (process CPU
+    """Where a block run's CPU time goes: the C's subset and full evaluations (those
+    of advance itself, the initial state's and the outputs' at the final v, apart from
+    the cycles' ends where every particle is active), the limiter, the drift and the next steps, each timed around its calls (process CPU
     time; not cProfile, whose cost per Python call doubled the limiter's share), the
     rest (the bookkeeping of the sync points, the kicks, the predictions) as the
     remainder of the run's CPU time."""
@@ -267,7 +269,10 @@ def split(name="sedov_2d", n=128, courant=0.5):
                 calls[key] += 1
 
         def _evaluate(self, active):
-            key = "C full evaluation" if len(active) == len(self.ids) else "C subset evaluation"
+            key = "C subset evaluation"
+            if len(active) == len(self.ids):  # (advance's own: the initial state's and the outputs')
+                outputs = sys._getframe(1).f_code.co_name == "advance"
+                key = "C full evaluation, start+outputs" if outputs else "C full evaluation, sync"
             return self._timed(key, super()._evaluate, active)
 
         def _limited(self, *args):
@@ -289,9 +294,9 @@ def split(name="sedov_2d", n=128, courant=0.5):
     print(f"{name} n = {n} (N = {summary['n']}), 8 bins, C = {courant}: cpu {total:.2f} s, wall "
           f"{summary['wall_seconds']:.2f} s, load average {load[0]:.1f}")
     for key, seconds in spent.most_common():
-        print(f"  {key:22s} {seconds:7.2f} s  {100 * seconds / total:5.1f} %  ({calls[key]} calls)")
+        print(f"  {key:28s} {seconds:7.2f} s  {100 * seconds / total:5.1f} %  ({calls[key]} calls)")
     rest = total - sum(spent.values())
-    print(f"  {'rest':22s} {rest:7.2f} s  {100 * rest / total:5.1f} %")
+    print(f"  {'rest':28s} {rest:7.2f} s  {100 * rest / total:5.1f} %")
     return dict(spent, rest=rest, total=total)
 
 
@@ -381,8 +386,11 @@ def main(argv=None):
     SKIP_OWN[0] = args.skip_own
     SEARCH["block"] = args.block_courants if args.block_courants is not None else COURANTS
     SEARCH["global"] = args.global_courants if args.global_courants is not None else GLOBAL_COURANTS
-    if args.profile:
-        profile()
+    if args.profile:  # (--case sedov_2d:N: at another resolution)
+        for name, n in args.case or [("sedov_2d", 64)]:
+            if name != "sedov_2d":
+                ap.error("--profile runs Sedov 2D only")
+            profile(n=n)
         return
     if args.split:
         for name, n in args.case or [("sedov_2d", 128)]:
