@@ -498,6 +498,34 @@ static inline void l2c_cell_range(const l2c_geometry *g, const l2c_cells *c, siz
     }
 }
 
+/* l2c_cell_range narrowed to the cells that the interval pos[a] +- radius overlaps
+ * (pos: particle k's position, in the coordinates its cell was found from).  The span
+ * of l2c_cell_range is the same on both sides of the particle's cell: where the radius
+ * is a little more than a whole number of cells (adaptive h: cells of the mean h's
+ * reach, and h above the mean), it visits one layer of cells more on each side, 7^3
+ * cells of half a reach instead of 5^3 (2.7x the candidates; benchmarks/README.md,
+ * "Adaptive h, session 12").  The cells dropped lie beyond the radius; a position the
+ * rounding puts outside its own cell keeps the whole span. */
+static inline void l2c_cell_range_at(const l2c_geometry *g, const l2c_cells *c, size_t k, const double *pos,
+                                     double radius, long *first, long *last)
+{
+    const int d = g->dimension;
+    l2c_cell_range(g, c, k, radius, first, last);
+    size_t rest = c->cell[k];
+    for (int a = 0; a < d; ++a) {
+        const long ci = a == d - 1 ? (long)rest : (long)(rest % (size_t)c->n[a]);
+        rest /= a == d - 1 ? 1 : (size_t)c->n[a];
+        const double t = (pos[a] - c->lo[a]) * c->inv_width[a] - (double)ci; /* within the cell: 0 .. 1 */
+        const double r = radius * c->inv_width[a] + 1e-9; /* (the slack: t's rounding, in cells) */
+        const long span = ci - first[a] > last[a] - ci ? ci - first[a] : last[a] - ci;
+        if (!(t >= 0.0 && t <= 1.0 && r < (double)span)) continue;
+        /* floor without libm: the casts' arguments are positive (t - r > -span) */
+        const long below = (long)(t - r + (double)(span + 2)) - (span + 2), above = (long)(t + r);
+        if (ci + below > first[a]) first[a] = ci + below;
+        if (ci + above < last[a]) last[a] = ci + above;
+    }
+}
+
 /* The particles of a row of cells along x (o[0] from first0 to last0, the other
  * axes fixed by o) are contiguous in cell order.  The index of the first cell of
  * the row o (o[0] ignored), wrapped on periodic axes. */

@@ -219,8 +219,9 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
             } else {
                 const l2c_cells *c = &ctx->cells;
                 const l2c_geometry *geometry = &entropy_gas_1d_geometry;
+                const double pos_i[1] = { x_i };
                 long first[1], last[1], o[1];
-                l2c_cell_range(geometry, c, i, radius_i, first, last);
+                l2c_cell_range_at(geometry, c, i, pos_i, radius_i, first, last);
                 o[0] = 0;
                 const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
@@ -508,7 +509,7 @@ static double entropy_gas_1d_dissipation_pass(const entropy_gas_1d_context *ctx)
             const double pos_i[1] = { x_i };
             const double reach_i = l2c_reach_at(geometry, c, i);
             long first[1], last[1], o[1];
-            l2c_cell_range(geometry, c, i, reach_i, first, last);
+            l2c_cell_range_at(geometry, c, i, pos_i, reach_i, first, last);
             if (c->hmax && reach_i > 2.0 * ENTROPY_GAS_1D_KERNEL_SUPPORT * h_i) {
                 /* h varies strongly: visit only cells that some kernel of the pair can reach.
                  * The distance to a cell is a sum over axes, so each layer's share is added
@@ -661,7 +662,7 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
             const double pos_i[1] = { x_i };
             const double reach_i = l2c_reach_at(geometry, c, i);
             long first[1], last[1], o[1];
-            l2c_cell_range(geometry, c, i, reach_i, first, last);
+            l2c_cell_range_at(geometry, c, i, pos_i, reach_i, first, last);
             if (c->hmax && reach_i > 2.0 * ENTROPY_GAS_1D_KERNEL_SUPPORT * h_i) {
                 /* h varies strongly: visit only cells that some kernel of the pair can reach.
                  * The distance to a cell is a sum over axes, so each layer's share is added

@@ -209,8 +209,9 @@ static double periodic_polytrope_2d_density_pass(const periodic_polytrope_2d_con
                 const l2c_cells *c = &ctx->cells;
                 const l2c_geometry opened = l2c_opened(&periodic_polytrope_2d_geometry, ctx->open_axes);
                 const l2c_geometry *geometry = &opened;
+                const double pos_i[2] = { x_i, y_i };
                 long first[2], last[2], o[2];
-                l2c_cell_range(geometry, c, i, radius_i, first, last);
+                l2c_cell_range_at(geometry, c, i, pos_i, radius_i, first, last);
                 o[0] = 0;
                 for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                     const double y_img = y_i - l2c_image_shift(geometry, c, 1, o[1]);
@@ -408,7 +409,7 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
             const double pos_i[2] = { x_i, y_i };
             const double reach_i = l2c_reach_at(geometry, c, i);
             long first[2], last[2], o[2];
-            l2c_cell_range(geometry, c, i, reach_i, first, last);
+            l2c_cell_range_at(geometry, c, i, pos_i, reach_i, first, last);
             if (c->hmax && reach_i > 2.0 * PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_i) {
                 /* h varies strongly: visit only cells that some kernel of the pair can reach.
                  * The distance to a cell is a sum over axes, so each layer's share is added

@@ -256,8 +256,9 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
                 } else {
                     const l2c_cells *c = &ctx->cells;
                     const l2c_geometry *geometry = &self_gravitating_blob_3d_geometry;
+                    const double pos_i[3] = { x_i, y_i, z_i };
                     long first[3], last[3], o[3];
-                    l2c_cell_range(geometry, c, i, radius_i, first, last);
+                    l2c_cell_range_at(geometry, c, i, pos_i, radius_i, first, last);
                     o[0] = 0;
                     for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                         for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
@@ -638,7 +639,7 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                 const double pos_i[3] = { x_i, y_i, z_i };
                 const double reach_i = l2c_reach_at(geometry, c, i);
                 long first[3], last[3], o[3];
-                l2c_cell_range(geometry, c, i, reach_i, first, last);
+                l2c_cell_range_at(geometry, c, i, pos_i, reach_i, first, last);
                 if (c->hmax && reach_i > 2.0 * SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_i) {
                     /* h varies strongly: visit only cells that some kernel of the pair can reach.
                      * The distance to a cell is a sum over axes, so each layer's share is added

@@ -267,15 +267,16 @@ def _cells(loop: CandidateLoop, g: Geometry) -> list[Node]:
         ),
     ]
     layered = "cell_layers" in loop.sources
+    if layered or g.adaptive:  # (adaptive h: the cells about i's position, l2c_cell_range_at)
+        out.append(Stmt(f"const double pos_i[{d}] = {{ {', '.join(a + '_i' for a in g.axes)} }};"))
     if layered:
-        out += [
-            Stmt(f"const double pos_i[{d}] = {{ {', '.join(a + '_i' for a in g.axes)} }};"),
-            Stmt("const double reach_i = l2c_reach_at(geometry, c, i);"),
-        ]
-    out += [
-        Stmt(f"long first[{d}], last[{d}], o[{d}];"),
-        Stmt(f"l2c_cell_range(geometry, c, i, {loop.radius}, first, last);"),
-    ]
+        out.append(Stmt("const double reach_i = l2c_reach_at(geometry, c, i);"))
+    cell_range = (
+        f"l2c_cell_range_at(geometry, c, i, pos_i, {loop.radius}, first, last);"
+        if g.adaptive
+        else f"l2c_cell_range(geometry, c, i, {loop.radius}, first, last);"
+    )
+    out += [Stmt(f"long first[{d}], last[{d}], o[{d}];"), Stmt(cell_range)]
     if layered:
         return out + [
             If(
