@@ -91,6 +91,9 @@ def main(argv=None):
     ap.add_argument("--periodic", action="store_true",
                     help="the same state in a periodic unit box: no open boundary, whose free "
                          "surface spreads h (and so the adaptive h solve) at small N")
+    ap.add_argument("--h-tolerance", type=float, default=None,
+                    help="the adaptive h solve's relative tolerance in the steps and evaluations "
+                         "(default: the spec's 1e-8; SWIFT's and Phantom's default is 1e-4)")
     ap.add_argument("--out", default=str(common.RESULTS_DIR / "step.json"))
     args = ap.parse_args(argv)
     sizes = [int(s) for s in (args.sizes or ([1e3, 1e4, 1e5] + ([] if args.quick else [1e6])))]
@@ -113,11 +116,12 @@ def main(argv=None):
                 for mode, model in built.items():
                     compiled = model.compiled
                     cols = particle_state(model.equations, x, v, m, h)
+                    tol = args.h_tolerance if model.equations.adaptive else None
                     if model.equations.adaptive:  # start from converged h, as every step after the first
-                        cols["h"] = compiled.evaluate_columns(cols, threads=thr)["h"]
+                        cols["h"] = compiled.evaluate_columns(cols, threads=thr, h_tolerance=tol)["h"]
                     outs = {a.name: np.empty(n) for a in model.equations.arrays_with_role("output")}
                     t_eval = median_time(lambda: compiled.evaluate_columns(
-                        cols, threads=thr, outputs=dict(outs, **{a.name: cols[a.name].copy()
+                        cols, threads=thr, h_tolerance=tol, outputs=dict(outs, **{a.name: cols[a.name].copy()
                                                                  for a in model.equations.arrays_with_role("inout")})),
                         args.repeat)
                     k = min(20, max(2, int(0.5 / max(t_eval, 1e-6))))
@@ -125,7 +129,7 @@ def main(argv=None):
                     def step_time(keep_cell_order):
                         times = []
                         for _ in range(max(3, args.repeat // 2)):
-                            integ = Integrator(compiled, cols, threads=thr)
+                            integ = Integrator(compiled, cols, threads=thr, h_tolerance=tol)
                             integ.keep_cell_order = keep_cell_order
                             integ.advance(0.0)  # the first evaluation (and the sort)
                             t0 = time.perf_counter()
