@@ -2,7 +2,9 @@
 span of whole cells either side of its own cell: the range holds every cell the kernel
 reaches (an interval computed here in NumPy is the oracle), lies within the old one,
 and is narrower where the radius is a little above a whole number of cells; the
-evaluations it serves still find every pair (brute-force host lists)."""
+evaluations it serves still find every pair (brute-force host lists).  And the vector
+build's h solve keeps the first iteration's candidates for the later ones
+(emit/vector_newton.py): against the scalar build, which scans in every iteration."""
 
 from __future__ import annotations
 
@@ -175,3 +177,56 @@ def test_a_periodic_adaptive_evaluation_finds_every_pair_that_all_pairs_candidat
     host = model.evaluate(x, v, m, h, neighbours=everyone)
     for key in ("rho", "a", "h", "drho_dt"):
         assert np.abs(host[key] - cells[key]).max() <= 1e-12 * np.abs(cells[key]).max(), key
+
+
+def near_converged(seed: int = 6):
+    """A 3D periodic state whose h is the converged one moved by ~1e-3, as after a
+    step's drift: each particle's iterations stay within the scan's margin, so all
+    but the first reuse the candidates it kept."""
+    x, h = lattice(8, 3, 0.2, seed=seed)
+    n = len(x)
+    rng = np.random.default_rng(seed)
+    v = rng.normal(0, 0.1, (n, 3))
+    m = np.full(n, 1.0 / n) * (1.0 + 0.05 * rng.uniform(-1, 1, n))
+    return x, v, m, h, rng
+
+
+def kept_against_scalar(vector_model, scalar_model) -> float:
+    x, v, m, h, rng = near_converged()
+    h = scalar_model.evaluate(x, v, m, h, h_tolerance=1e-14)["h"] * (1.0 + 1e-3 * rng.uniform(-1, 1, len(m)))
+    got = vector_model.evaluate(x, v, m, h, h_tolerance=1e-14)
+    ref = scalar_model.evaluate(x, v, m, h, h_tolerance=1e-14)
+    return max(float(np.abs(got[k] - ref[k]).max() / np.abs(ref[k]).max()) for k in ("h", "rho", "a", "drho_dt"))
+
+
+def builds(vector: bool):
+    import dataclasses
+
+    from lagrange2c.api import Model
+    from lagrange2c.front.spec import loads_spec
+
+    return Model(dataclasses.replace(loads_spec(PERIODIC_ADAPTIVE_3D), vector=vector))
+
+
+def test_the_newton_iterations_over_kept_candidates_compute_what_the_scalar_build_computes():
+    """The vector build keeps each particle's candidates from its first iteration
+    (emit/vector_newton.py); the scalar build scans them in every iteration: with h
+    driven to 1e-14 both agree to round-off (the control below: a scan narrower than
+    the reach fails the same comparison)."""
+    vec, sca = builds(True), builds(False)
+    assert "kept && radius_i <= scan_radius" in vec.source.source
+    assert "scan_radius" not in sca.source.source
+    assert kept_against_scalar(vec.compiled, sca.compiled) <= 1e-13
+
+
+@pytest.mark.slow
+def test_kept_candidates_scanned_narrower_than_the_reach_fail_the_comparison(tmp_path, monkeypatch):
+    """Negative control of the test above: MARGIN 0.9 (built into a cache of its own,
+    so that no other build reads it) loses the pairs between 0.9 and 1 reach."""
+    from lagrange2c.emit import vector_newton
+
+    monkeypatch.setenv("LAGRANGE2C_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(vector_newton, "MARGIN", "0.9")
+    narrow = builds(True)
+    assert "0.9 * radius_i" in narrow.source.source
+    assert kept_against_scalar(narrow.compiled, builds(False).compiled) > 1e-9  # (10^4 x the bound)

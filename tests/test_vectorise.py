@@ -141,6 +141,21 @@ def test_gcc_reports_every_pair_loop_of_the_3d_golden_model_vectorised():
     assert_gcc_vectorises_every_pair_loop(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")
 
 
+@needs_gcc
+def test_gcc_reports_the_adaptive_golden_models_newton_loops_vectorised_the_kept_candidates_among_them():
+    """The h solve's density loops (emit/vector_newton.py): the scan, the pair loop after
+    it, and the pair loop of the later iterations over the candidates kept from it."""
+    c_file = ROOT / "generated" / "adaptive_polytrope_3d" / "adaptive_polytrope_3d.c"
+    lines = c_file.read_text().splitlines()
+    kept = next(k for k, line in enumerate(lines, 1) if line.lstrip().startswith("if (kept && radius_i"))
+    loops = expected(c_file)
+    assert any(a == kept + 1 for a, _ in loops), "no omp simd loop over the kept candidates"
+    report = gcc_report(c_file, *VECTOR_FLAGS)
+    first, last = next((a, b) for a, b in loops if a == kept + 1)
+    assert gcc_vectorised(report, first, last)
+    assert_gcc_vectorises_every_pair_loop(c_file)
+
+
 @needs_clang
 def test_clang_reports_every_pair_loop_of_the_3d_golden_model_vectorised():
     assert_clang_vectorises_every_pair_loop(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")

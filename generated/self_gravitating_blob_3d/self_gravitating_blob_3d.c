@@ -204,6 +204,10 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
         double drho_dh_i = 0.0;
         double h_residual = 0.0;
         double h_slope = 0.0;
+        size_t held = 0; /* candidates in the buffer */
+        size_t held_j[SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK];
+        double scan_radius = 0.0; /* the reach the kept candidates were scanned to */
+        int kept = 0, spilled = 0; /* the buffer holds them all / it overflowed in the scan */
         for (int iteration = 0; iteration < 100; ++iteration) {
             const double inv_h_i = 1.0/h_i;
             const double radius_i = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_i;
@@ -211,116 +215,144 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
             drho_dh_sum_1 = 0.0;
             drho_dt_sum_0 = 0.0;
             { /* the candidates within reach, buffered for the vector loop */
-                size_t held = 0; /* candidates in the buffer */
-                size_t held_j[SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK];
-                if (ctx->nb) { /* neighbour candidates given by the host */
-                    for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 16) {
-                        const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 16 ? ctx->nb->offsets[i + 1] - scan_0 : 16;
-                        size_t scan_j[16], scan_in[16];
-                        if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 16) {
-                            SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                            for (size_t kh = 0; kh < held; ++kh) {
-                                const size_t j_k = held_j[kh];
-                                const double dx_k = x_i - p_x[j_k];
-                                const double dy_k = y_i - p_y[j_k];
-                                const double dz_k = z_i - p_z[j_k];
-                                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                                double rho_sum_0_of_j = 0.0;
-                                double drho_dh_sum_1_of_j = 0.0;
-                                double drho_dt_sum_0_of_j = 0.0;
-                                self_gravitating_blob_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                                           p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                                           &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                                rho_sum_0 += rho_sum_0_of_j;
-                                drho_dh_sum_1 += drho_dh_sum_1_of_j;
-                                drho_dt_sum_0 += drho_dt_sum_0_of_j;
-                            }
-                            held = 0;
-                        }
-                        SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
-                        for (size_t ks = 0; ks < scan_n; ++ks) {
-                            const size_t kj = scan_0 + ks;
-                            const size_t j = ctx->nb->indices[kj];
-                            const double dx = x_i - p_x[j];
-                            const double dy = y_i - p_y[j];
-                            const double dz = z_i - p_z[j];
-                            const double r2 = dx * dx + dy * dy + dz * dz;
-                            scan_j[ks] = j;
-                            scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
-                        }
-                        for (size_t ks = 0; ks < scan_n; ++ks) {
-                            held_j[held] = scan_j[ks];
-                            held += scan_in[ks];
-                        }
+                if (kept && radius_i <= scan_radius) { /* the candidates of an earlier iteration, or a scan a little wider than the reach */
+                    SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
+                    for (size_t kh = 0; kh < held; ++kh) {
+                        const size_t j_k = held_j[kh];
+                        const double dx_k = x_i - p_x[j_k];
+                        const double dy_k = y_i - p_y[j_k];
+                        const double dz_k = z_i - p_z[j_k];
+                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                        const double keep_k = r2_k < radius_i * radius_i ? 1.0 : 0.0; /* within reach */
+                        double rho_sum_0_of_j = 0.0;
+                        double drho_dh_sum_1_of_j = 0.0;
+                        double drho_dt_sum_0_of_j = 0.0;
+                        self_gravitating_blob_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                                   p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                                   &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+                        rho_sum_0 += keep_k * rho_sum_0_of_j;
+                        drho_dh_sum_1 += keep_k * drho_dh_sum_1_of_j;
+                        drho_dt_sum_0 += keep_k * drho_dt_sum_0_of_j;
                     }
                 } else {
-                    const l2c_cells *c = &ctx->cells;
-                    const l2c_geometry *geometry = &self_gravitating_blob_3d_geometry;
-                    const double pos_i[3] = { x_i, y_i, z_i };
-                    long first[3], last[3], o[3];
-                    l2c_cell_range_at(geometry, c, i, pos_i, radius_i, first, last);
-                    o[0] = 0;
-                    for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                        for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                            const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                            const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                            for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
-                                const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                                size_t scan_j[16], scan_in[16];
-                                if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 16) {
-                                    SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                                    for (size_t kh = 0; kh < held; ++kh) {
-                                        const size_t j_k = held_j[kh];
-                                        const double dx_k = x_i - p_x[j_k];
-                                        const double dy_k = y_i - p_y[j_k];
-                                        const double dz_k = z_i - p_z[j_k];
-                                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                                        double rho_sum_0_of_j = 0.0;
-                                        double drho_dh_sum_1_of_j = 0.0;
-                                        double drho_dt_sum_0_of_j = 0.0;
-                                        self_gravitating_blob_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                                                   p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                                                   &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                                        rho_sum_0 += rho_sum_0_of_j;
-                                        drho_dh_sum_1 += drho_dh_sum_1_of_j;
-                                        drho_dt_sum_0 += drho_dt_sum_0_of_j;
+                    scan_radius = 1.02 * radius_i;
+                    held = 0;
+                    spilled = 0;
+                    if (ctx->nb) { /* neighbour candidates given by the host */
+                        for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 16) {
+                            const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 16 ? ctx->nb->offsets[i + 1] - scan_0 : 16;
+                            size_t scan_j[16], scan_in[16];
+                            if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 16) {
+                                SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
+                                for (size_t kh = 0; kh < held; ++kh) {
+                                    const size_t j_k = held_j[kh];
+                                    const double dx_k = x_i - p_x[j_k];
+                                    const double dy_k = y_i - p_y[j_k];
+                                    const double dz_k = z_i - p_z[j_k];
+                                    const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                    const double keep_k = r2_k < radius_i * radius_i ? 1.0 : 0.0; /* within reach */
+                                    double rho_sum_0_of_j = 0.0;
+                                    double drho_dh_sum_1_of_j = 0.0;
+                                    double drho_dt_sum_0_of_j = 0.0;
+                                    self_gravitating_blob_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                                               p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                                               &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+                                    rho_sum_0 += keep_k * rho_sum_0_of_j;
+                                    drho_dh_sum_1 += keep_k * drho_dh_sum_1_of_j;
+                                    drho_dt_sum_0 += keep_k * drho_dt_sum_0_of_j;
+                                }
+                                held = 0;
+                                spilled = 1;
+                            }
+                            SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
+                            for (size_t ks = 0; ks < scan_n; ++ks) {
+                                const size_t kj = scan_0 + ks;
+                                const size_t j = ctx->nb->indices[kj];
+                                const double dx = x_i - p_x[j];
+                                const double dy = y_i - p_y[j];
+                                const double dz = z_i - p_z[j];
+                                const double r2 = dx * dx + dy * dy + dz * dz;
+                                scan_j[ks] = j;
+                                scan_in[ks] = !((r2 >= scan_radius * scan_radius)); /* kept if within reach */
+                            }
+                            for (size_t ks = 0; ks < scan_n; ++ks) {
+                                held_j[held] = scan_j[ks];
+                                held += scan_in[ks];
+                            }
+                        }
+                    } else {
+                        const l2c_cells *c = &ctx->cells;
+                        const l2c_geometry *geometry = &self_gravitating_blob_3d_geometry;
+                        const double pos_i[3] = { x_i, y_i, z_i };
+                        long first[3], last[3], o[3];
+                        l2c_cell_range_at(geometry, c, i, pos_i, scan_radius, first, last);
+                        o[0] = 0;
+                        for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                            for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                                const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                                const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                                for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
+                                    const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
+                                    size_t scan_j[16], scan_in[16];
+                                    if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 16) {
+                                        SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
+                                        for (size_t kh = 0; kh < held; ++kh) {
+                                            const size_t j_k = held_j[kh];
+                                            const double dx_k = x_i - p_x[j_k];
+                                            const double dy_k = y_i - p_y[j_k];
+                                            const double dz_k = z_i - p_z[j_k];
+                                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                                            const double keep_k = r2_k < radius_i * radius_i ? 1.0 : 0.0; /* within reach */
+                                            double rho_sum_0_of_j = 0.0;
+                                            double drho_dh_sum_1_of_j = 0.0;
+                                            double drho_dt_sum_0_of_j = 0.0;
+                                            self_gravitating_blob_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                                                       p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                                                       &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+                                            rho_sum_0 += keep_k * rho_sum_0_of_j;
+                                            drho_dh_sum_1 += keep_k * drho_dh_sum_1_of_j;
+                                            drho_dt_sum_0 += keep_k * drho_dt_sum_0_of_j;
+                                        }
+                                        held = 0;
+                                        spilled = 1;
                                     }
-                                    held = 0;
-                                }
-                                SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
-                                for (size_t ks = 0; ks < scan_n; ++ks) {
-                                    const size_t j = scan_0 + ks;
-                                    const double dx = x_i - p_x[j];
-                                    const double dy = y_i - p_y[j];
-                                    const double dz = z_i - p_z[j];
-                                    const double r2 = dx * dx + dy * dy + dz * dz;
-                                    scan_j[ks] = j;
-                                    scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
-                                }
-                                for (size_t ks = 0; ks < scan_n; ++ks) {
-                                    held_j[held] = scan_j[ks];
-                                    held += scan_in[ks];
+                                    SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
+                                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                                        const size_t j = scan_0 + ks;
+                                        const double dx = x_i - p_x[j];
+                                        const double dy = y_i - p_y[j];
+                                        const double dz = z_i - p_z[j];
+                                        const double r2 = dx * dx + dy * dy + dz * dz;
+                                        scan_j[ks] = j;
+                                        scan_in[ks] = !((r2 >= scan_radius * scan_radius)); /* kept if within reach */
+                                    }
+                                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                                        held_j[held] = scan_j[ks];
+                                        held += scan_in[ks];
+                                    }
                                 }
                             }
                         }
                     }
-                }
-                SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                for (size_t kh = 0; kh < held; ++kh) {
-                    const size_t j_k = held_j[kh];
-                    const double dx_k = x_i - p_x[j_k];
-                    const double dy_k = y_i - p_y[j_k];
-                    const double dz_k = z_i - p_z[j_k];
-                    const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                    double rho_sum_0_of_j = 0.0;
-                    double drho_dh_sum_1_of_j = 0.0;
-                    double drho_dt_sum_0_of_j = 0.0;
-                    self_gravitating_blob_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                               p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                               &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                    rho_sum_0 += rho_sum_0_of_j;
-                    drho_dh_sum_1 += drho_dh_sum_1_of_j;
-                    drho_dt_sum_0 += drho_dt_sum_0_of_j;
+                    SELF_GRAVITATING_BLOB_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
+                    for (size_t kh = 0; kh < held; ++kh) {
+                        const size_t j_k = held_j[kh];
+                        const double dx_k = x_i - p_x[j_k];
+                        const double dy_k = y_i - p_y[j_k];
+                        const double dz_k = z_i - p_z[j_k];
+                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+                        const double keep_k = r2_k < radius_i * radius_i ? 1.0 : 0.0; /* within reach */
+                        double rho_sum_0_of_j = 0.0;
+                        double drho_dh_sum_1_of_j = 0.0;
+                        double drho_dt_sum_0_of_j = 0.0;
+                        self_gravitating_blob_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                                   p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                                   &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+                        rho_sum_0 += keep_k * rho_sum_0_of_j;
+                        drho_dh_sum_1 += keep_k * drho_dh_sum_1_of_j;
+                        drho_dt_sum_0 += keep_k * drho_dt_sum_0_of_j;
+                    }
+                    kept = !spilled;
                 }
             }
             h_i_powm3 = (1.0/(h_i*h_i*h_i));

@@ -361,6 +361,7 @@ def _newton(it: NewtonIteration, g: Geometry) -> list[Node]:
         Stmt("int converged = 0;"),
         *(Stmt(f"double {r.name} = {r.init};") for r in it.reductions),
         *(Stmt(f"double {name} = 0.0;") for name in it.state),
+        *statements(it.prelude, g),
         For(
             "int iteration = 0",
             f"iteration < {it.max_iterations}",

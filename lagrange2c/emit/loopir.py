@@ -244,6 +244,9 @@ class NewtonIteration:
     body: tuple["Statement", ...]
     inside: tuple["Statement", ...]
     stores: tuple["Statement", ...] = ()
+    #: declared before the iteration, after the reductions (the vector lowering's
+    #: buffer of candidates, kept from one iteration to the next: emit/vector_newton.py)
+    prelude: tuple["Statement", ...] = ()
 
 
 @dataclass(frozen=True)
