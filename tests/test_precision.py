@@ -20,7 +20,7 @@ from lagrange2c.api import Model
 from lagrange2c.errors import SpecError
 from lagrange2c.front.spec import loads_spec
 from lagrange2c.run import modelcache
-from lagrange2c.run.jit import BuildOptions
+from lagrange2c.run.jit import VECTOR_FLAGS, BuildOptions
 from lagrange2c.run.precision import PrecisionError, check_state, state_problem
 from lagrange2c.run.runtime import particle_state
 from lagrange2c.verify.check import random_state
@@ -422,6 +422,25 @@ def test_every_pair_loop_of_a_float32_build_is_reported_vectorised(precision, tm
         vectorise.assert_gcc_vectorises_every_pair_loop(c_file)
     if shutil.which("clang"):
         vectorise.assert_clang_vectorises_every_pair_loop(c_file)
+
+
+def _fused_multiply_adds(model: Model, tmp_path) -> int:
+    """The FMA instructions in the object gcc makes of ``model`` (AVX2 + FMA)."""
+    out = tmp_path / model.spec.precision
+    model.write_c(out)
+    flags = ["-std=c99", "-O2", "-march=x86-64-v3", *VECTOR_FLAGS, "-c"]  # (-O1 fuses nothing)
+    subprocess.run(["gcc", *flags, f"{model.name}.c", "-o", "m.o"], cwd=out, check=True)
+    asm = subprocess.run(["objdump", "-d", "m.o"], cwd=out, capture_output=True, text=True, check=True).stdout
+    return sum(asm.count(op) for op in ("vfmadd", "vfmsub", "vfnmadd", "vfnmsub"))
+
+
+@pytest.mark.slow  # (two -O2 builds: ~7 s)
+@pytest.mark.skipif(not (shutil.which("gcc") and shutil.which("objdump")), reason="needs gcc and objdump")
+def test_a_float32_build_fuses_its_multiply_adds_and_the_double_build_does_not(tmp_path):
+    """emit/precision.py's contract_pragma: gcc under -std=c99 contracts nothing, so the
+    double build (its C unchanged, the negative control) has no FMA at all."""
+    assert _fused_multiply_adds(double_model("polytrope_3d"), tmp_path) == 0
+    assert _fused_multiply_adds(AtPrecision("polytrope_3d", "mixed"), tmp_path) > 50
 
 
 def test_the_cuda_target_refuses_a_float32_model():

@@ -859,6 +859,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         box_size=_box(eqs)[1],
         kernel_functions=_kernel_functions(eqs, printer),
         vector=eqs.vector,
+        contract=precision.contract_pragma(eqs.precision),  # (FMA: float32 builds only)
         cell_split=cells[0],
         x_split=cells[1],
         **_simulation_context(eqs),

@@ -60,6 +60,23 @@ def relative_copies(
     return narrowed_pairs and vector and dimension == 3 and not any(periodic) and not adaptive
 
 
+def contract_pragma(precision: Precision) -> str:
+    """The C lines that let the compiler fuse a float32 build's multiply-adds (FMA), or ""
+    for double (its C unchanged).  Under -std=c99, gcc contracts nothing
+    (-ffp-contract=off, ISO C's rounding of each operation), which doubles the pair
+    arithmetic's multiplies and adds; a fused one rounds once instead of twice, well
+    within a float32 build's bound (docs/precision.md).  File-wide and first, so that the
+    kernel's float helpers inline into the pair loops (gcc does not inline across
+    different fp-contract settings)."""
+    if not narrowed(precision):
+        return ""
+    return (
+        "/* float32 build: multiply-adds fused (FMA), a pair's terms rounded once (emit/precision.py) */\n"
+        "#if defined(__clang__)\n#pragma clang fp contract(fast)\n"
+        "#elif defined(__GNUC__)\n#pragma GCC optimize(\"fp-contract=fast\")\n#endif"
+    )
+
+
 def pack_table(name: str) -> str:
     """``NAME_PACK``, ``NAME_BIT``: for each 8-bit mask of a float scan's candidates, the positions
     of its set bits (then zeros) and their count: the compaction writes 8 entries of

@@ -26,9 +26,10 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 from lagrange2c.emit import cprint
-from lagrange2c.emit.loopir import For, Geometry, If, Node, PairFunction, Param, Stmt
+from lagrange2c.emit.loopir import Block, For, Geometry, If, Node, PairFunction, Param, Stmt
 from lagrange2c.emit.precision import c_tokens as _tokens
 
 #: consecutive cells along x (an eighth of the reach each) whose particles share a tile
@@ -85,12 +86,14 @@ def tile_arrays(fn: PairFunction) -> list[TileArray] | None:
 
 def tile_function(fn: PairFunction, arrays: Sequence[TileArray]) -> PairFunction:
     """The pair function reading the tile: its arrays float, the i-values of relative
-    arrays float (relative too); j is a tile index."""
+    arrays float (relative too), its sums float; j is a tile index."""
     pointers = {a.pointer for a in arrays}
     relative = {a.relative_to for a in arrays if a.relative_to}
     params = []
     for p in fn.params:
-        if p.name in pointers:
+        if p.reduction:  # (float: the pair loop's partial sums, Tile.partial)
+            params.append(replace(p, ctype="float *const"))
+        elif p.name in pointers:
             params.append(Param("const float *const", p.name))
         elif p.name in relative:
             params.append(Param("const float", p.name))
@@ -321,13 +324,38 @@ class Tile:
                 args.append(p.name)
         # (padded to whole vectors, the padding masked, it measured no faster: gcc then
         # also reported the loop's unconverted copy "couldn't vectorize")
-        body += self.accumulated(self.variant, args, None)
-        clause = self.clause
-        return [
-            Stmt(f'{self.N}_SIMD("omp simd {clause}")'),
+        body += [self._partial(n) for n in self.accumulated(self.variant, args, None)]
+        partial: list[Node] = []
+        after: list[Node] = []
+        for r in self.fn.reductions:
+            mine = self._partial(r.name)
+            partial.append(Stmt(f"float {mine} = {'0.0F' if r.op == 'sum' else '-HUGE_VALF'};"))
+            after.append(
+                Stmt(f"{r.name} += {mine};")
+                if r.op == "sum"
+                else Stmt(f"{r.name} = {mine} > {r.name} ? {mine} : {r.name};")
+            )
+        loop = [
+            *partial,
+            Stmt(f'{self.N}_SIMD("omp simd {self._partial(self.clause)}")'),
             For("size_t kh = 0", "kh < tile_held", "++kh", tuple(body)),
-            Stmt("tile_held = 0;"),
+            *after,
         ]
+        return [Block(tuple(loop), "float partial sums (at most NAME_PAIR_CHUNK pairs), then the sums"),
+                Stmt("tile_held = 0;")]
+
+    def _partial(self, item: Any) -> Any:
+        """A line (or a node) with each sum of the pass renamed to the pair loop's float
+        partial sum of it: the pair terms are float32, and widening each of them into the
+        double sums cost a conversion and a double add (two vectors) per term and lane;
+        a float sum over at most NAME_PAIR_CHUNK pairs (spread over the lanes) loses
+        ~sqrt(its terms per lane) x 2^-24 of them, far within docs/precision.md's bound."""
+        if isinstance(item, Stmt):
+            return Stmt(self._partial(item.text))
+        if not isinstance(item, str):
+            return item
+        names = {r.name for r in self.fn.reductions}
+        return "".join(f"{t}_tile" if t in names else t for t in _tokens(item))
 
     def scan(self) -> list[Node]:
         """For particle i: every candidate of the tile tested in blocks, those within
