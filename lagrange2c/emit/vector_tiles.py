@@ -147,6 +147,11 @@ def tile_defs(name: str, nfields: int) -> str:
 #else
 #define {N}_THREAD 0
 #endif
+#if defined(__GNUC__) && !defined(__clang__) && (defined(_OPENMP) || defined(L2C_OPENMP_SIMD))
+#define {N}_GCC_SIMD _Pragma("omp simd") /* (the compaction's 8 stores: Tile.scan) */
+#else
+#define {N}_GCC_SIMD
+#endif
 #ifdef __clang__ /* (clang 14 unrolled the density scan's 16 lanes whole, and vectorised only part) */
 #define {N}_NO_UNROLL _Pragma("clang loop unroll(disable)")
 #else
@@ -376,7 +381,11 @@ class Tile:
             Stmt("const unsigned int m8 = (scan_mask >> k8) & 255u;"),
             Stmt(f"const unsigned int *const pack = {N}_TILE_PACK[m8];"),
             Stmt("const unsigned int base = (unsigned int)scan_0 + (unsigned int)k8;"),
-            Stmt(f"for (int q = 0; q < 8; ++q)\n{cprint.INDENT}{store}"),
+            # (omp simd for gcc: without it gcc 12 stored the first 8 of each block one by
+            # one, the second 8 as a vector; 0.92 of the mixed build's time with it.  clang
+            # 14 reports such a loop not vectorised, and needs no pragma: NAME_GCC_SIMD)
+            Stmt(f"{N}_GCC_SIMD"),
+            For("int q = 0", "q < 8", "++q", (Stmt(store),)),
             Stmt(f"tile_held += {N}_PACK[m8][8];"),
         )
         block: list[Node] = [
