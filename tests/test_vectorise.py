@@ -75,9 +75,11 @@ def pair_function_calls_libm(c_file: Path, first: int, last: int) -> bool:
 
 def expected(c_file: Path, clang: bool = False) -> list[tuple[int, int]]:
     """The omp simd loops a compiler must vectorise: all but those whose pair function
-    calls a scalar-only libm function, and (clang 14) those with a max reduction."""
+    calls a scalar-only libm function, and (clang 14) those with a max reduction and
+    those marked for gcc alone (NAME_GCC_SIMD: the float32 tiles' compaction and min)."""
     return [(a, b) for a, b, pragma in simd_loops(c_file)
-            if not pair_function_calls_libm(c_file, a, b) and not (clang and "reduction(max:" in pragma)]
+            if not pair_function_calls_libm(c_file, a, b)
+            and not (clang and ("reduction(max:" in pragma or "_GCC_SIMD(" in pragma))]
 
 
 def scalar_pair_loops(c_file: Path) -> list[int]:

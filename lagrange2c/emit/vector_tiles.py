@@ -148,9 +148,9 @@ def tile_defs(name: str, nfields: int) -> str:
 #define {N}_THREAD 0
 #endif
 #if defined(__GNUC__) && !defined(__clang__) && (defined(_OPENMP) || defined(L2C_OPENMP_SIMD))
-#define {N}_GCC_SIMD _Pragma("omp simd") /* (the compaction's 8 stores: Tile.scan) */
+#define {N}_GCC_SIMD(directive) _Pragma(directive) /* (loops clang 14 leaves scalar: Tile) */
 #else
-#define {N}_GCC_SIMD
+#define {N}_GCC_SIMD(directive)
 #endif
 #ifdef __clang__ /* (clang 14 unrolled the density scan's 16 lanes whole, and vectorised only part) */
 #define {N}_NO_UNROLL _Pragma("clang loop unroll(disable)")
@@ -291,9 +291,13 @@ class Tile:
                 "++r",
                 (
                     Stmt("tile_n += tile_end[r] - tile_begin[r];"),
-                    Stmt(
-                        "for (size_t j = tile_begin[r]; j < tile_end[r]; ++j)\n"
-                        f"{cprint.INDENT}tile_hmin = p_h[j] < tile_hmin ? p_h[j] : tile_hmin;"
+                    # (gcc: a vector min, as the reach test's; clang 14 vectorises no min of doubles)
+                    Stmt(f'{N}_GCC_SIMD("omp simd reduction(min:tile_hmin)")'),
+                    For(
+                        "size_t j = tile_begin[r]",
+                        "j < tile_end[r]",
+                        "++j",
+                        (Stmt("tile_hmin = p_h[j] < tile_hmin ? p_h[j] : tile_hmin;"),),
                     ),
                 ),
             ),
@@ -384,7 +388,7 @@ class Tile:
             # (omp simd for gcc: without it gcc 12 stored the first 8 of each block one by
             # one, the second 8 as a vector; 0.92 of the mixed build's time with it.  clang
             # 14 reports such a loop not vectorised, and needs no pragma: NAME_GCC_SIMD)
-            Stmt(f"{N}_GCC_SIMD"),
+            Stmt(f'{N}_GCC_SIMD("omp simd")'),
             For("int q = 0", "q < 8", "++q", (Stmt(store),)),
             Stmt(f"tile_held += {N}_PACK[m8][8];"),
         )
