@@ -24,7 +24,8 @@
    process's CPU time (so that time-slicing on a shared machine does not count), best
    of 3 calls, the builds in alternating rounds (--rounds), the median of the per-round
    ratios: double, mixed, mixed with the cell tiles off (-DPOLYTROPE_3D_TILE_TOL=0: the
-   per-particle float32 scan of before, docs/precision.md "Tiles"), single.
+   per-particle float32 scan of before, docs/precision.md "Tiles"), single, and double
+   built with -ffp-contract=fast (the FMA the float32 builds' C turns on for itself).
 
 Writes benchmarks/results/precision.json.
 """
@@ -216,8 +217,11 @@ def c_driver(n_target: int, rounds: int) -> dict:
 
     models = builds(golden("polytrope_3d"))
     x, v, m, h = make_state(3, n_target, seed=3)
+    # ("double, FMA": the double build with the contraction the float32 builds turn on in
+    # their C, emit/precision.py contract_pragma: how much of their gain it is not)
     variants = {"double": ("double", ()), "mixed": ("mixed", ()),
-                "mixed, no tiles": ("mixed", ("-DPOLYTROPE_3D_TILE_TOL=0.0",)), "single": ("single", ())}
+                "mixed, no tiles": ("mixed", ("-DPOLYTROPE_3D_TILE_TOL=0.0",)), "single": ("single", ()),
+                "double, FMA": ("double", ("-ffp-contract=fast",))}
     flags = ["-std=c99", "-O3", *(["-march=native"] if OPTS.march_native else []), *VECTOR_FLAGS, "-fopenmp"]
     with tempfile.TemporaryDirectory(prefix="l2c-precision-") as tmp:
         state = os.path.join(tmp, "state.bin")

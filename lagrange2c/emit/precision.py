@@ -1,7 +1,8 @@
 """``[codegen] precision``: the pair arithmetic in float32 (docs/precision.md).
 
 * "double" (the default): everything in double; the C is what it always was.
-* "mixed": each pair's contribution in float32, the sums over pairs in double.
+* "mixed": each pair's contribution in float32, the sums over pairs in double (in the
+  3D cell tiles, emit/vector_tiles.py: float32 over one pair loop, then double).
 * "single": the pair's contribution and the sums over pairs in float32.
 
 What stays double in both: the particles struct (the ABI: hosts and the Python side

@@ -18,8 +18,9 @@ A pair's separation is then float32 of offsets from the tile's centre, as in SWI
 The C checks per group that float32 holds them (TILE_TOL); a group that fails, or
 whose tile would exceed NAME_TILE_CAP candidates, scans per particle as before (its
 separations formed in double), and so do host lists.  Subsets use the tiles (their
-results are then the full evaluation's bit for bit).  The sums are those of the
-precision (double in mixed).
+results are then the full evaluation's bit for bit).  Each pair loop sums its (at
+most NAME_PAIR_CHUNK) pairs in float32 and adds that into the sums of the precision
+(double in mixed): widening every term cost as much as the pair's arithmetic.
 """
 
 from __future__ import annotations
