@@ -444,6 +444,24 @@ def test_a_float32_build_fuses_its_multiply_adds_and_the_double_build_does_not(t
     assert _fused_multiply_adds(AtPrecision("polytrope_3d", "mixed"), tmp_path) > 50
 
 
+def test_a_float32_build_raises_a_name_to_the_fifth_or_sixth_power_in_three_multiplies():
+    """emit/precision.py FloatPrinter._print_Pow: by squaring; the double printer (the
+    negative control: its C unchanged) keeps the chain, and a cube is a chain in both."""
+    import sympy as sp
+
+    from lagrange2c.emit.precision import FloatPrinter
+    from lagrange2c.emit.printer import SPHCodePrinter
+
+    s = sp.Symbol("s0")
+    f, d = FloatPrinter("m"), SPHCodePrinter("m")
+    for n in range(4, 9):  # (n factors of s0 in all, against the double printer's chain)
+        assert f.doprint(s**n).count("s0") == n and d.doprint(s**n) == "(" + "*".join(["s0"] * n) + ")"
+    # (the repeated (s0*s0) is one product: s0^2, s0^4, and the last)
+    assert f.doprint(s**5) == "(((s0*s0)*(s0*s0))*s0)" and f.doprint(s**6) == "(((s0*s0)*(s0*s0))*(s0*s0))"
+    assert f.doprint(s**3) == d.doprint(s**3) == "(s0*s0*s0)"
+    assert "(((s0*s0)*(s0*s0))*(s0*s0))" in AtPrecision("polytrope_3d", "mixed").source.source
+
+
 def test_the_cuda_target_refuses_a_float32_model():
     from lagrange2c.emit.cuda.printer import context
     from lagrange2c.errors import NotSupportedError

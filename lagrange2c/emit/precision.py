@@ -171,6 +171,20 @@ class FloatPrinter(SPHCodePrinter):
                 return f"((float)({a} - {b}))"
         return super()._print_Add(expr, order)
 
+    def _print_Pow(self, expr: sp.Pow) -> str:
+        # x**4 .. x**8 of a name by squaring, ((x*x)*(x*x))*x: 3 multiplies for x**5
+        # and x**6 (the kernel's (2 - q)**5, **6) instead of a chain of 4 or 5; the
+        # compiler forms the repeated x*x once (no reassociation: ISO C allows that).
+        # Rounded differently from the chain, by a few float32 ulps: float builds only.
+        n = int(expr.exp) if expr.exp.is_Integer else 0
+        if not (4 <= n <= 8 and expr.base.is_Symbol):
+            return super()._print_Pow(expr)
+        x = self._print(expr.base)
+        square = f"({x}*{x})"
+        fourth = f"({square}*{square})"
+        rest = {4: "", 5: f"*{x}", 6: f"*{square}", 7: f"*{square}*{x}", 8: f"*{fourth}"}[n]
+        return f"({fourth}{rest})"
+
     def _print_Float(self, expr: sp.Float) -> str:
         if not abs(float(expr)) <= FLT_MAX:  # (the literal would be inf in float32)
             raise SpecError(
