@@ -20,7 +20,7 @@ from lagrange2c.api import Model
 from lagrange2c.errors import SpecError
 from lagrange2c.front.spec import loads_spec
 from lagrange2c.run import modelcache
-from lagrange2c.run.jit import BuildOptions
+from lagrange2c.run.jit import VECTOR_FLAGS, BuildOptions
 from lagrange2c.run.precision import PrecisionError, check_state, state_problem
 from lagrange2c.run.runtime import particle_state
 from lagrange2c.verify.check import random_state
@@ -415,13 +415,51 @@ def test_every_pair_loop_of_a_float32_build_is_reported_vectorised(precision, tm
     model = AtPrecision("polytrope_3d", precision)
     model.write_c(tmp_path)
     c_file = tmp_path / "polytrope_3d.c"
-    # (18 as the double build: 6 pair loops, 4 scans, tiles; and the cell tiles' 8, per pass
-    # the copy into the tile, its scan, its pair loop at the flush and at the end)
-    assert len(vectorise.expected(c_file)) == 26
+    # (18 as the double build: 6 pair loops, 4 scans, tiles; and the cell tiles' 12, per pass
+    # the smallest h of the tile, the copy into it, its scan, its compaction (those two for
+    # gcc alone), its pair loop at the flush and at the end)
+    assert len(vectorise.expected(c_file)) == 30 and len(vectorise.expected(c_file, clang=True)) == 26
     if shutil.which("gcc"):
         vectorise.assert_gcc_vectorises_every_pair_loop(c_file)
     if shutil.which("clang"):
         vectorise.assert_clang_vectorises_every_pair_loop(c_file)
+
+
+def _fused_multiply_adds(model: Model, tmp_path) -> int:
+    """The FMA instructions in the object gcc makes of ``model`` (AVX2 + FMA)."""
+    out = tmp_path / model.spec.precision
+    model.write_c(out)
+    flags = ["-std=c99", "-O2", "-march=x86-64-v3", *VECTOR_FLAGS, "-c"]  # (-O1 fuses nothing)
+    subprocess.run(["gcc", *flags, f"{model.name}.c", "-o", "m.o"], cwd=out, check=True)
+    asm = subprocess.run(["objdump", "-d", "m.o"], cwd=out, capture_output=True, text=True, check=True).stdout
+    return sum(asm.count(op) for op in ("vfmadd", "vfmsub", "vfnmadd", "vfnmsub"))
+
+
+@pytest.mark.slow  # (two -O2 builds: ~7 s)
+@pytest.mark.skipif(not (shutil.which("gcc") and shutil.which("objdump")), reason="needs gcc and objdump")
+def test_a_float32_build_fuses_its_multiply_adds_and_the_double_build_does_not(tmp_path):
+    """emit/precision.py's contract_pragma: gcc under -std=c99 contracts nothing, so the
+    double build (its C unchanged, the negative control) has no FMA at all."""
+    assert _fused_multiply_adds(double_model("polytrope_3d"), tmp_path) == 0
+    assert _fused_multiply_adds(AtPrecision("polytrope_3d", "mixed"), tmp_path) > 50
+
+
+def test_a_float32_build_raises_a_name_to_the_fifth_or_sixth_power_in_three_multiplies():
+    """emit/precision.py FloatPrinter._print_Pow: by squaring; the double printer (the
+    negative control: its C unchanged) keeps the chain, and a cube is a chain in both."""
+    import sympy as sp
+
+    from lagrange2c.emit.precision import FloatPrinter
+    from lagrange2c.emit.printer import SPHCodePrinter
+
+    s = sp.Symbol("s0")
+    f, d = FloatPrinter("m"), SPHCodePrinter("m")
+    for n in range(4, 9):  # (n factors of s0 in all, against the double printer's chain)
+        assert f.doprint(s**n).count("s0") == n and d.doprint(s**n) == "(" + "*".join(["s0"] * n) + ")"
+    # (the repeated (s0*s0) is one product: s0^2, s0^4, and the last)
+    assert f.doprint(s**5) == "(((s0*s0)*(s0*s0))*s0)" and f.doprint(s**6) == "(((s0*s0)*(s0*s0))*(s0*s0))"
+    assert f.doprint(s**3) == d.doprint(s**3) == "(s0*s0*s0)"
+    assert "(((s0*s0)*(s0*s0))*(s0*s0))" in AtPrecision("polytrope_3d", "mixed").source.source
 
 
 def test_the_cuda_target_refuses_a_float32_model():

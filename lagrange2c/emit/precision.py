@@ -1,7 +1,8 @@
 """``[codegen] precision``: the pair arithmetic in float32 (docs/precision.md).
 
 * "double" (the default): everything in double; the C is what it always was.
-* "mixed": each pair's contribution in float32, the sums over pairs in double.
+* "mixed": each pair's contribution in float32, the sums over pairs in double (in the
+  3D cell tiles, emit/vector_tiles.py: float32 over one pair loop, then double).
 * "single": the pair's contribution and the sums over pairs in float32.
 
 What stays double in both: the particles struct (the ABI: hosts and the Python side
@@ -58,6 +59,23 @@ def relative_copies(
     Elsewhere (1D, 2D, scalar loops, periodic axes, host lists) it reads the double
     copies as before.  (Adaptive h is refused in float32 altogether.)"""
     return narrowed_pairs and vector and dimension == 3 and not any(periodic) and not adaptive
+
+
+def contract_pragma(precision: Precision) -> str:
+    """The C lines that let the compiler fuse a float32 build's multiply-adds (FMA), or ""
+    for double (its C unchanged).  Under -std=c99, gcc contracts nothing
+    (-ffp-contract=off, ISO C's rounding of each operation), which doubles the pair
+    arithmetic's multiplies and adds; a fused one rounds once instead of twice, well
+    within a float32 build's bound (docs/precision.md).  File-wide and first, so that the
+    kernel's float helpers inline into the pair loops (gcc does not inline across
+    different fp-contract settings)."""
+    if not narrowed(precision):
+        return ""
+    return (
+        "/* float32 build: multiply-adds fused (FMA), a pair's terms rounded once (emit/precision.py) */\n"
+        "#if defined(__clang__)\n#pragma clang fp contract(fast)\n"
+        "#elif defined(__GNUC__)\n#pragma GCC optimize(\"fp-contract=fast\")\n#endif"
+    )
 
 
 def pack_table(name: str) -> str:
@@ -152,6 +170,20 @@ class FloatPrinter(SPHCodePrinter):
                 a, b = (SPHCodePrinter._print_Symbol(self, s) for s in (terms[0], neg))
                 return f"((float)({a} - {b}))"
         return super()._print_Add(expr, order)
+
+    def _print_Pow(self, expr: sp.Pow) -> str:
+        # x**4 .. x**8 of a name by squaring, ((x*x)*(x*x))*x: 3 multiplies for x**5
+        # and x**6 (the kernel's (2 - q)**5, **6) instead of a chain of 4 or 5; the
+        # compiler forms the repeated x*x once (no reassociation: ISO C allows that).
+        # Rounded differently from the chain, by a few float32 ulps: float builds only.
+        n = int(expr.exp) if expr.exp.is_Integer else 0
+        if not (4 <= n <= 8 and expr.base.is_Symbol):
+            return super()._print_Pow(expr)
+        x = self._print(expr.base)
+        square = f"({x}*{x})"
+        fourth = f"({square}*{square})"
+        rest = {4: "", 5: f"*{x}", 6: f"*{square}", 7: f"*{square}*{x}", 8: f"*{fourth}"}[n]
+        return f"({fourth}{rest})"
 
     def _print_Float(self, expr: sp.Float) -> str:
         if not abs(float(expr)) <= FLT_MAX:  # (the literal would be inf in float32)

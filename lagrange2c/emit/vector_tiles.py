@@ -18,17 +18,19 @@ A pair's separation is then float32 of offsets from the tile's centre, as in SWI
 The C checks per group that float32 holds them (TILE_TOL); a group that fails, or
 whose tile would exceed NAME_TILE_CAP candidates, scans per particle as before (its
 separations formed in double), and so do host lists.  Subsets use the tiles (their
-results are then the full evaluation's bit for bit).  The sums are those of the
-precision (double in mixed).
+results are then the full evaluation's bit for bit).  Each pair loop sums its (at
+most NAME_PAIR_CHUNK) pairs in float32 and adds that into the sums of the precision
+(double in mixed): widening every term cost as much as the pair's arithmetic.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
+from typing import Any
 
 from lagrange2c.emit import cprint
-from lagrange2c.emit.loopir import For, Geometry, If, Node, PairFunction, Param, Stmt
+from lagrange2c.emit.loopir import Block, For, Geometry, If, Node, PairFunction, Param, Stmt
 from lagrange2c.emit.precision import c_tokens as _tokens
 
 #: consecutive cells along x (an eighth of the reach each) whose particles share a tile
@@ -85,12 +87,14 @@ def tile_arrays(fn: PairFunction) -> list[TileArray] | None:
 
 def tile_function(fn: PairFunction, arrays: Sequence[TileArray]) -> PairFunction:
     """The pair function reading the tile: its arrays float, the i-values of relative
-    arrays float (relative too); j is a tile index."""
+    arrays float (relative too), its sums float; j is a tile index."""
     pointers = {a.pointer for a in arrays}
     relative = {a.relative_to for a in arrays if a.relative_to}
     params = []
     for p in fn.params:
-        if p.name in pointers:
+        if p.reduction:  # (float: the pair loop's partial sums, Tile.partial)
+            params.append(replace(p, ctype="float *const"))
+        elif p.name in pointers:
             params.append(Param("const float *const", p.name))
         elif p.name in relative:
             params.append(Param("const float", p.name))
@@ -143,6 +147,11 @@ def tile_defs(name: str, nfields: int) -> str:
 #define {N}_THREAD omp_get_thread_num()
 #else
 #define {N}_THREAD 0
+#endif
+#if defined(__GNUC__) && !defined(__clang__) && (defined(_OPENMP) || defined(L2C_OPENMP_SIMD))
+#define {N}_GCC_SIMD(directive) _Pragma(directive) /* (loops clang 14 leaves scalar: Tile) */
+#else
+#define {N}_GCC_SIMD(directive)
 #endif
 #ifdef __clang__ /* (clang 14 unrolled the density scan's 16 lanes whole, and vectorised only part) */
 #define {N}_NO_UNROLL _Pragma("clang loop unroll(disable)")
@@ -283,9 +292,13 @@ class Tile:
                 "++r",
                 (
                     Stmt("tile_n += tile_end[r] - tile_begin[r];"),
-                    Stmt(
-                        "for (size_t j = tile_begin[r]; j < tile_end[r]; ++j)\n"
-                        f"{cprint.INDENT}tile_hmin = p_h[j] < tile_hmin ? p_h[j] : tile_hmin;"
+                    # (gcc: a vector min, as the reach test's; clang 14 vectorises no min of doubles)
+                    Stmt(f'{N}_GCC_SIMD("omp simd reduction(min:tile_hmin)")'),
+                    For(
+                        "size_t j = tile_begin[r]",
+                        "j < tile_end[r]",
+                        "++j",
+                        (Stmt("tile_hmin = p_h[j] < tile_hmin ? p_h[j] : tile_hmin;"),),
                     ),
                 ),
             ),
@@ -321,13 +334,38 @@ class Tile:
                 args.append(p.name)
         # (padded to whole vectors, the padding masked, it measured no faster: gcc then
         # also reported the loop's unconverted copy "couldn't vectorize")
-        body += self.accumulated(self.variant, args, None)
-        clause = self.clause
-        return [
-            Stmt(f'{self.N}_SIMD("omp simd {clause}")'),
+        body += [self._partial(n) for n in self.accumulated(self.variant, args, None)]
+        partial: list[Node] = []
+        after: list[Node] = []
+        for r in self.fn.reductions:
+            mine = self._partial(r.name)
+            partial.append(Stmt(f"float {mine} = {'0.0F' if r.op == 'sum' else '-HUGE_VALF'};"))
+            after.append(
+                Stmt(f"{r.name} += {mine};")
+                if r.op == "sum"
+                else Stmt(f"{r.name} = {mine} > {r.name} ? {mine} : {r.name};")
+            )
+        loop = [
+            *partial,
+            Stmt(f'{self.N}_SIMD("omp simd {self._partial(self.clause)}")'),
             For("size_t kh = 0", "kh < tile_held", "++kh", tuple(body)),
-            Stmt("tile_held = 0;"),
+            *after,
         ]
+        return [Block(tuple(loop), "float partial sums (at most NAME_PAIR_CHUNK pairs), then the sums"),
+                Stmt("tile_held = 0;")]
+
+    def _partial(self, item: Any) -> Any:
+        """A line (or a node) with each sum of the pass renamed to the pair loop's float
+        partial sum of it: the pair terms are float32, and widening each of them into the
+        double sums cost a conversion and a double add (two vectors) per term and lane;
+        a float sum over at most NAME_PAIR_CHUNK pairs (spread over the lanes) loses
+        ~sqrt(its terms per lane) x 2^-24 of them, far within docs/precision.md's bound."""
+        if isinstance(item, Stmt):
+            return Stmt(self._partial(item.text))
+        if not isinstance(item, str):
+            return item
+        names = {r.name for r in self.fn.reductions}
+        return "".join(f"{t}_tile" if t in names else t for t in _tokens(item))
 
     def scan(self) -> list[Node]:
         """For particle i: every candidate of the tile tested in blocks, those within
@@ -348,7 +386,11 @@ class Tile:
             Stmt("const unsigned int m8 = (scan_mask >> k8) & 255u;"),
             Stmt(f"const unsigned int *const pack = {N}_TILE_PACK[m8];"),
             Stmt("const unsigned int base = (unsigned int)scan_0 + (unsigned int)k8;"),
-            Stmt(f"for (int q = 0; q < 8; ++q)\n{cprint.INDENT}{store}"),
+            # (omp simd for gcc: without it gcc 12 stored the first 8 of each block one by
+            # one, the second 8 as a vector; 0.92 of the mixed build's time with it.  clang
+            # 14 reports such a loop not vectorised, and needs no pragma: NAME_GCC_SIMD)
+            Stmt(f'{N}_GCC_SIMD("omp simd")'),
+            For("int q = 0", "q < 8", "++q", (Stmt(store),)),
             Stmt(f"tile_held += {N}_PACK[m8][8];"),
         )
         block: list[Node] = [
