@@ -19,6 +19,7 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
+import dataclasses
 import json
 import statistics
 import sys
@@ -65,6 +66,8 @@ def main(argv=None):
     ap.add_argument("--steps", type=int, default=5, help="steps per timed call")
     ap.add_argument("--h-tolerance", type=float, default=None,
                     help="the adaptive solve's tolerance (default: the spec's 1e-8)")
+    ap.add_argument("--vector", action="store_true",
+                    help="the adaptive model with [codegen] vector = true (the default only in 3D)")
     ap.add_argument("--out", default=str(common.RESULTS_DIR / "adaptive_ratio.json"))
     args = ap.parse_args(argv)
     rows = []
@@ -72,6 +75,10 @@ def main(argv=None):
           f"{'fixed step':>10} {'adapt step':>10} {'ratio':>6}   (us per particle, medians of {args.rounds} rounds)")
     for d in args.dims:
         built = bench_step.models(d, periodic=True)
+        if args.vector:
+            from lagrange2c.api import Model
+
+            built["adaptive"] = Model(dataclasses.replace(built["adaptive"].spec, vector=True))
         for n_target in args.sizes:
             x, v, m, h = common.make_state(d, n_target, seed=d)
             n = len(m)
@@ -84,7 +91,8 @@ def main(argv=None):
                 for mode, (evaluation, steps) in fns.items():
                     t[mode]["eval"].append(evaluation())
                     t[mode]["step"].append(steps(args.steps))
-            row = dict(dim=d, n=n, h_tolerance=args.h_tolerance, rounds=args.rounds)
+            row = dict(dim=d, n=n, h_tolerance=args.h_tolerance, rounds=args.rounds,
+                       adaptive_vector=built["adaptive"].spec.vector)
             for q in ("eval", "step"):
                 for mode in fns:
                     row[f"{mode}_{q}_us_per_particle"] = statistics.median(t[mode][q]) / n * 1e6
