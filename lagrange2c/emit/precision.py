@@ -74,7 +74,7 @@ def contract_pragma(precision: Precision) -> str:
     return (
         "/* float32 build: multiply-adds fused (FMA), a pair's terms rounded once (emit/precision.py) */\n"
         "#if defined(__clang__)\n#pragma clang fp contract(fast)\n"
-        "#elif defined(__GNUC__)\n#pragma GCC optimize(\"fp-contract=fast\")\n#endif"
+        '#elif defined(__GNUC__)\n#pragma GCC optimize("fp-contract=fast")\n#endif'
     )
 
 

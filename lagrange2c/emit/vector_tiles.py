@@ -351,8 +351,10 @@ class Tile:
             For("size_t kh = 0", "kh < tile_held", "++kh", tuple(body)),
             *after,
         ]
-        return [Block(tuple(loop), "float partial sums (at most NAME_PAIR_CHUNK pairs), then the sums"),
-                Stmt("tile_held = 0;")]
+        return [
+            Block(tuple(loop), "float partial sums (at most NAME_PAIR_CHUNK pairs), then the sums"),
+            Stmt("tile_held = 0;"),
+        ]
 
     def _partial(self, item: Any) -> Any:
         """A line (or a node) with each sum of the pass renamed to the pair loop's float
