@@ -471,17 +471,27 @@ static inline long l2c_cell_span(const l2c_cells *c, int a, double radius)
     return span;
 }
 
+/* The coordinates of cell `cell` of the grid, per axis (a particle's: its cell index
+ * c->cell[k], computed once when the cells were built). */
+static inline void l2c_cell_coords(const l2c_geometry *g, const l2c_cells *c, size_t cell, long *ci)
+{
+    const int d = g->dimension;
+    size_t rest = cell;
+    for (int a = 0; a < d; ++a) {
+        ci[a] = a == d - 1 ? (long)rest : (long)(rest % (size_t)c->n[a]);
+        rest /= a == d - 1 ? 1 : (size_t)c->n[a];
+    }
+}
+
 /* Cells within `radius` of particle k (in cell order), per axis: first[a] .. last[a]
- * (may wrap if periodic).  The particle's cell coordinates come from its cell index,
- * computed once when the cells were built. */
+ * (may wrap if periodic). */
 static inline void l2c_cell_range(const l2c_geometry *g, const l2c_cells *c, size_t k,
                                   double radius, long *first, long *last)
 {
-    const int d = g->dimension;
-    size_t rest = c->cell[k];
-    for (int a = 0; a < d; ++a) {
-        const long ci = a == d - 1 ? (long)rest : (long)(rest % (size_t)c->n[a]);
-        rest /= a == d - 1 ? 1 : (size_t)c->n[a];
+    long at[L2C_MAX_DIMENSION];
+    l2c_cell_coords(g, c, c->cell[k], at);
+    for (int a = 0; a < g->dimension; ++a) {
+        const long ci = at[a];
         long span = l2c_cell_span(c, a, radius);
         if (g->periodic[a]) {
             /* unwrapped coordinates, each cell as the image nearest particle k: within
@@ -509,12 +519,11 @@ static inline void l2c_cell_range(const l2c_geometry *g, const l2c_cells *c, siz
 static inline void l2c_cell_range_at(const l2c_geometry *g, const l2c_cells *c, size_t k, const double *pos,
                                      double radius, long *first, long *last)
 {
-    const int d = g->dimension;
+    long at[L2C_MAX_DIMENSION];
     l2c_cell_range(g, c, k, radius, first, last);
-    size_t rest = c->cell[k];
-    for (int a = 0; a < d; ++a) {
-        const long ci = a == d - 1 ? (long)rest : (long)(rest % (size_t)c->n[a]);
-        rest /= a == d - 1 ? 1 : (size_t)c->n[a];
+    l2c_cell_coords(g, c, c->cell[k], at);
+    for (int a = 0; a < g->dimension; ++a) {
+        const long ci = at[a];
         const double t = (pos[a] - c->lo[a]) * c->inv_width[a] - (double)ci; /* within the cell: 0 .. 1 */
         const double r = radius * c->inv_width[a] + 1e-9; /* (the slack: t's rounding, in cells) */
         const long span = ci - first[a] > last[a] - ci ? ci - first[a] : last[a] - ci;
