@@ -85,9 +85,12 @@ def _sum_type(fn: PairFunction) -> str:
     return _ctype(fn, fn.reductions[0].name) if fn.reductions else "double"
 
 
-def _accumulated(fn: PairFunction, args: Sequence[str], out: str | None) -> list[Node]:
+def _accumulated(
+    fn: PairFunction, args: Sequence[str], out: str | None, weight: str | None = None
+) -> list[Node]:
     """A call of the pair function adding into fresh per-pair locals, then their
-    values added to the accumulators (nothing while the C condition ``out`` holds)."""
+    values added to the accumulators (nothing while the C condition ``out`` holds;
+    sums times ``weight``, a C expression of 1.0 or 0.0, where one is given)."""
     local = [
         Stmt(f"{_ctype(fn, r.name)} {r.name}{SUFFIX} = {'0.0' if r.op == 'sum' else '-HUGE_VAL'};")
         for r in fn.reductions
@@ -97,7 +100,9 @@ def _accumulated(fn: PairFunction, args: Sequence[str], out: str | None) -> list
     for r in fn.reductions:
         nothing = "0.0" if r.op == "sum" else "-HUGE_VAL"
         value = f"{out} ? {nothing} : {r.name}{SUFFIX}" if out else r.name + SUFFIX
-        if r.op == "sum":
+        if r.op == "sum" and weight:
+            nodes.append(Stmt(f"{r.name} += {weight} * {value};"))
+        elif r.op == "sum":
             nodes.append(Stmt(f"{r.name} += {value};"))
         else:  # (the form gcc recognises as a max reduction; clang 14 does not vectorise it)
             nodes += [
@@ -147,6 +152,11 @@ class _Buffer:
         return out + [Stmt(f"double held_d{a}[{self.size}];") for a in self.kept]
 
     def flush(self) -> list[Node]:
+        return [*self.pair_loop(), Stmt("held = 0;")]
+
+    def pair_loop(self, before: Sequence[Node] = (), weight: str | None = None) -> list[Node]:
+        """The vector pair loop over the buffer (``before``: lines after the separations,
+        before the call; ``weight``: see _accumulated)."""
         body: list[Node] = [Stmt("const size_t j_k = held_j[kh];")]
         names = {p.name for p in self.fn.params}
         for a in self.axes:  # (formed in double, narrowed by the declaration in a float build)
@@ -158,11 +168,10 @@ class _Buffer:
             body.append(Stmt(f"const {_ctype(self.fn, 'r2')} r2_k = {r2};"))
         local = {"j", "r2", *(f"d{a}" for a in self.g.axes)}
         args = [f"{p.name}_k" if p.name in local else p.name for p in self.fn.params]
-        body += _accumulated(self.fn, args, None)
+        body += [*before, *_accumulated(self.fn, args, None, weight)]
         return [
             Stmt(f'{self.macro}("omp simd {_clause(self.fn.reductions)}")'),
             For("size_t kh = 0", "kh < held", "++kh", tuple(body)),
-            Stmt("held = 0;"),
         ]
 
     def scan(self, body: tuple[Node, ...]) -> tuple[Node, ...]:

@@ -25,7 +25,6 @@ from lagrange2c.emit import cprint, vector
 from lagrange2c.emit.loopir import (
     Block,
     CandidateLoop,
-    For,
     Geometry,
     If,
     NewtonIteration,
@@ -60,20 +59,8 @@ class _Kept(vector._Buffer):
 
     def last(self) -> list[Node]:
         """The pair loop over the buffer after the scan, or in place of it: the buffer kept."""
-        pragma, loop, _ = super().flush()
-        assert isinstance(loop, For)
-        sums = {f"{r.name} += {r.name}{vector.SUFFIX};": r.name for r in self.fn.reductions}
         keep = Stmt(f"const double keep_k = {self.within} ? 1.0 : 0.0; /* within reach */")
-        body: list[Node] = []
-        for n in loop.body:
-            if isinstance(n, Stmt) and n.text.endswith(f"{vector.SUFFIX} = 0.0;") and keep not in body:
-                body.append(keep)  # (after the separations, before the pair's locals)
-            if isinstance(n, Stmt) and n.text in sums:
-                name = sums[n.text]
-                n = Stmt(f"{name} += keep_k * {name}{vector.SUFFIX};")
-            body.append(n)
-        assert keep in body
-        return [pragma, replace(loop, body=tuple(body))]
+        return self.pair_loop(before=[keep], weight="keep_k")
 
 
 def _within(loop: CandidateLoop, g: Geometry) -> str | None:
