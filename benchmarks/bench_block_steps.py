@@ -271,12 +271,17 @@ def split(name="sedov_2d", n=128, courant=0.5):
         def _evaluate(self, active):
             key = "C subset evaluation"
             if len(active) == len(self.ids):  # (advance's own: the initial state's and the outputs')
-                outputs = sys._getframe(1).f_code.co_name == "advance"
+                outputs = sys._getframe(1).f_code.co_name in ("advance", "_evaluate_outputs")
                 key = "C full evaluation, start+outputs" if outputs else "C full evaluation, sync"
             return self._timed(key, super()._evaluate, active)
 
         def _limited(self, *args):
             return self._timed("limiter", super()._limited, *args)
+
+        def _evaluate_outputs(self):  # (the per-particle pass alone; else a full evaluation, above)
+            if self._outputs is None:
+                return super()._evaluate_outputs()
+            return self._timed("C outputs pass", super()._evaluate_outputs)
 
         def _drift(self, *args, **kwargs):
             return self._timed("drift", super()._drift, *args, **kwargs)

@@ -383,3 +383,39 @@ def test_a_subset_beside_the_blast_gets_the_full_evaluations_results_bit_for_bit
         assert code == 0
         for name in ("ax", "ay", "rho", "vsig_max", "dA_dt", "h"):
             assert np.array_equal({**out, **inout}[name][active], full[name][active]), name
+
+
+def test_the_outputs_of_a_block_run_are_a_full_evaluations_at_the_final_state_without_one():
+    """advance ends with the per-particle pass alone (NAME_evaluate_outputs): the energies,
+    pressures and sound speeds of a full evaluation at the final x, v and A, to the h
+    solve's round-off (a tight tolerance), with no full evaluation for them.  Control:
+    the sync point's own values (before the pass, the kicked v) are far from them."""
+    from lagrange2c.run.runtime import particle_state, totals
+    from lagrange2c.simulate.driver import scene_model
+
+    scene = get("sedov_2d")
+    state = scene.initial(24)
+    model = scene_model(scene, state)
+    eqs, compiled = model.interface, model.compiled
+    fields = {k: np.asarray(state[k], float) for k in state if k in {a.name for a in eqs.arrays}
+              and k not in ("x", "v", "m", "h")}
+    cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"], fields)
+    integ = BlockIntegrator(compiled, cols, max_bins=8, threads=1, h_tolerance=1e-14)
+    seen, real = [], integ._evaluate_outputs
+
+    def spy():
+        seen.append(integ.arrays["energy"].copy())
+        real()
+
+    integ._evaluate_outputs = spy
+    integ.advance(2e-3)  # a blast under way
+    assert integ._outputs is not None and integ.outputs_evaluations == 0 and len(seen) == 1
+    got = {k: integ.arrays[k].copy() for k in ("energy", "pressure", "sound_speed", "u")}
+    total = float(totals(eqs, integ.arrays, integ.arrays)["total_energy"])
+    integ._evaluate(np.arange(len(integ.ids)))  # the truth: a full evaluation of the final state
+    for key, value in got.items():
+        np.testing.assert_allclose(value, integ.arrays[key], rtol=1e-12, atol=0, err_msg=key)
+    truth = float(totals(eqs, integ.arrays, integ.arrays)["total_energy"])
+    assert abs(total - truth) < 1e-13 * abs(truth)
+    stale = float(np.sum(seen[0]))
+    assert abs(stale - truth) > 1e-8 * abs(truth)  # (the sync point's energies: not the final state's)

@@ -114,6 +114,18 @@ int adaptive_polytrope_3d_evaluate_subset(const adaptive_polytrope_3d_particles 
                                const size_t *active, size_t nactive, const adaptive_polytrope_3d_options *opt,
                                size_t *error_index);
 
+/* The outputs of the per-particle pass alone, from p's arrays as they are, in p's
+ * order, with no neighbour search: rho, omega and h as the last evaluation left them,
+ * the velocities and fields as p holds them now.
+ * pressure, energy: those of a full evaluation whose density stage
+ * gives the same rho, omega and h (the positions unchanged since it), bit for bit.
+ * du_dt: from p's drho_dt (the velocities it was summed at).
+ * The pair passes' outputs (accelerations, rates) are left as they are.  Emitted only
+ * where the energies are of the first kind (ADAPTIVE_POLYTROPE_3D_HAS_EVALUATE_OUTPUTS): not where
+ * one needs a pair sum. */
+int adaptive_polytrope_3d_evaluate_outputs(const adaptive_polytrope_3d_particles *p, const adaptive_polytrope_3d_options *opt,
+                                          size_t *error_index);
+
 /* The two stages of an evaluation, for hosts that exchange halo data between
  * them (nb may be NULL: the built-in cell list):
  * density: rho, drho_dt, and h solved with rho, omega of every particle;
@@ -159,6 +171,7 @@ int adaptive_polytrope_3d_check_abi(int abi_version, const char *fields, size_t 
  * ADAPTIVE_POLYTROPE_3D_ABI_CHECK() once at run time against the library it links. */
 #define ADAPTIVE_POLYTROPE_3D_HAS_ADVANCE 0
 #define ADAPTIVE_POLYTROPE_3D_ADAPTIVE_H 1
+#define ADAPTIVE_POLYTROPE_3D_HAS_EVALUATE_OUTPUTS 1
 #define ADAPTIVE_POLYTROPE_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:inout rho:output drho_dt:output omega:output ax:output ay:output az:output pressure:output du_dt:output energy:output"
 
 /* What a distributed host exchanges of its ghost particles (docs/embedding.md,

@@ -115,6 +115,17 @@ int entropy_gas_1d_evaluate_subset(const entropy_gas_1d_particles *p, const entr
                                const size_t *active, size_t nactive, const entropy_gas_1d_options *opt,
                                size_t *error_index);
 
+/* The outputs of the per-particle pass alone, from p's arrays as they are, in p's
+ * order, with no neighbour search: rho, omega and h as the last evaluation left them,
+ * the velocities and fields as p holds them now.
+ * pressure, energy, sound_speed, u: those of a full evaluation whose density stage
+ * gives the same rho, omega and h (the positions unchanged since it), bit for bit.
+ * The pair passes' outputs (accelerations, rates) are left as they are.  Emitted only
+ * where the energies are of the first kind (ENTROPY_GAS_1D_HAS_EVALUATE_OUTPUTS): not where
+ * one needs a pair sum. */
+int entropy_gas_1d_evaluate_outputs(const entropy_gas_1d_particles *p, const entropy_gas_1d_options *opt,
+                                   size_t *error_index);
+
 /* The two stages of an evaluation, for hosts that exchange halo data between
  * them (nb may be NULL: the built-in cell list):
  * density: rho, drho_dt, and h solved with rho, omega of every particle;
@@ -185,6 +196,7 @@ int entropy_gas_1d_advance(const entropy_gas_1d_particles *p, const entropy_gas_
  * ENTROPY_GAS_1D_ABI_CHECK() once at run time against the library it links. */
 #define ENTROPY_GAS_1D_HAS_ADVANCE 1
 #define ENTROPY_GAS_1D_ADAPTIVE_H 1
+#define ENTROPY_GAS_1D_HAS_EVALUATE_OUTPUTS 1
 #define ENTROPY_GAS_1D_FIELDS "x:input vx:input m:input h:inout alpha:inout A:input rho:output drho_dt:output omega:output ax:output pressure:output du_dt:output energy:output dalpha_dt:output sound_speed:output u:output vsig_max:output dA_dt:output"
 
 /* What a distributed host exchanges of its ghost particles (docs/embedding.md,

@@ -1001,6 +1001,74 @@ int entropy_gas_1d_evaluate(const entropy_gas_1d_particles *p, const entropy_gas
                                          NULL, 0, error_index);
 }
 
+/* The outputs of particle_pass alone (see entropy_gas_1d.h), from p's arrays as they are. */
+int entropy_gas_1d_evaluate_outputs(const entropy_gas_1d_particles *p,
+                                    const entropy_gas_1d_options *opt, size_t *error_index)
+{
+    if (!p) return ENTROPY_GAS_1D_ERR_NULL;
+    if (p->n == 0) return ENTROPY_GAS_1D_OK;
+    if (!p->x || !p->vx || !p->m || !p->h || !p->alpha || !p->A || !p->rho || !p->drho_dt || !p->omega || !p->ax || !p->pressure || !p->du_dt || !p->energy || !p->dalpha_dt || !p->sound_speed || !p->u || !p->vsig_max || !p->dA_dt)
+        return ENTROPY_GAS_1D_ERR_NULL;
+    const int num_threads = l2c_threads(opt ? opt->num_threads : 0);
+    int valid = 1;
+#ifdef _OPENMP
+#pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(&:valid)
+#endif
+    for (size_t i = 0; i < p->n; ++i) {
+        valid &= ((p->x[i] + p->vx[i] + p->m[i] + p->h[i] + p->alpha[i] + p->A[i]) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0);
+    }
+    if (!valid) {
+        for (size_t i = 0; i < p->n; ++i) {
+            if (!(isfinite(p->x[i]) && isfinite(p->vx[i]) && isfinite(p->m[i]) && isfinite(p->h[i]) && isfinite(p->alpha[i]) && isfinite(p->A[i])))
+                return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_INPUT);
+            if (!(p->m[i] > 0.0))
+                return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_MASS);
+            if (!(p->h[i] > 0.0))
+                return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_BAD_SMOOTHING_LENGTH);
+        }
+    }
+    entropy_gas_1d_context ctx;
+    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: every particle, in p's order) */
+    ctx.p = p;
+    ctx.out = p;
+    ctx.nactive = p->n;
+    ctx.num_threads = num_threads;
+    ctx.parameters = opt && opt->parameters ? *opt->parameters : entropy_gas_1d_parameters_default();
+    /* its own scratch memory, not the host's workspace: what an evaluation keeps
+     * there between calls stays as it is */
+    entropy_gas_1d_workspace local;
+    memset(&local, 0, sizeof local);
+    l2c_pool pool = { local.slot, ENTROPY_GAS_1D_SCRATCH_SLOTS, 0 };
+    int status = ENTROPY_GAS_1D_OK;
+    ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.dL_drho) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.pair_factor0) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    ctx.pair_factor1 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.pair_factor1) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.inv_h) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    ctx.pair_factor2 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.pair_factor2) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    ctx.pair_factor3 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.pair_factor3) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    ctx.pair_factor4 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.pair_factor4) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    ctx.pair_factor5 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.pair_factor5) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    ctx.pair_factor6 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.pair_factor6) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    double finite_check = 0.0; /* NaN if some result is not */
+    if (status == ENTROPY_GAS_1D_OK) finite_check = entropy_gas_1d_particle_pass(&ctx);
+    l2c_release(local.slot, ENTROPY_GAS_1D_SCRATCH_SLOTS);
+    if (status != ENTROPY_GAS_1D_OK || finite_check == 0.0) return status;
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->pressure[i]) && isfinite(p->energy[i]) && isfinite(p->sound_speed[i]) && isfinite(p->u[i])))
+            return l2c_fail(error_index, i, ENTROPY_GAS_1D_ERR_NONFINITE_RESULT);
+    }
+    return ENTROPY_GAS_1D_OK;
+}
+
 static int entropy_gas_1d_check_neighbours(const entropy_gas_1d_particles *p, const entropy_gas_1d_neighbours *nb,
                                          size_t *error_index)
 {

@@ -1098,6 +1098,62 @@ int pair_once_polytrope_3d_evaluate(const pair_once_polytrope_3d_particles *p, c
                                                  NULL, 0, error_index);
 }
 
+/* The outputs of particle_pass alone (see pair_once_polytrope_3d.h), from p's arrays as they are. */
+int pair_once_polytrope_3d_evaluate_outputs(const pair_once_polytrope_3d_particles *p,
+                                            const pair_once_polytrope_3d_options *opt,
+                                            size_t *error_index)
+{
+    if (!p) return PAIR_ONCE_POLYTROPE_3D_ERR_NULL;
+    if (p->n == 0) return PAIR_ONCE_POLYTROPE_3D_OK;
+    if (!p->x || !p->y || !p->z || !p->vx || !p->vy || !p->vz || !p->m || !p->h || !p->rho || !p->drho_dt || !p->ax || !p->ay || !p->az || !p->pressure || !p->du_dt || !p->energy)
+        return PAIR_ONCE_POLYTROPE_3D_ERR_NULL;
+    const int num_threads = l2c_threads(opt ? opt->num_threads : 0);
+    int valid = 1;
+#ifdef _OPENMP
+#pragma omp parallel for simd schedule(static) num_threads(num_threads) reduction(&:valid)
+#endif
+    for (size_t i = 0; i < p->n; ++i) {
+        valid &= ((p->x[i] + p->y[i] + p->z[i] + p->vx[i] + p->vy[i] + p->vz[i] + p->m[i] + p->h[i]) * 0.0 == 0.0) & (p->h[i] > 0.0) & (p->m[i] > 0.0);
+    }
+    if (!valid) {
+        for (size_t i = 0; i < p->n; ++i) {
+            if (!(isfinite(p->x[i]) && isfinite(p->y[i]) && isfinite(p->z[i]) && isfinite(p->vx[i]) && isfinite(p->vy[i]) && isfinite(p->vz[i]) && isfinite(p->m[i]) && isfinite(p->h[i])))
+                return l2c_fail(error_index, i, PAIR_ONCE_POLYTROPE_3D_ERR_NONFINITE_INPUT);
+            if (!(p->m[i] > 0.0))
+                return l2c_fail(error_index, i, PAIR_ONCE_POLYTROPE_3D_ERR_BAD_MASS);
+            if (!(p->h[i] > 0.0))
+                return l2c_fail(error_index, i, PAIR_ONCE_POLYTROPE_3D_ERR_BAD_SMOOTHING_LENGTH);
+        }
+    }
+    pair_once_polytrope_3d_context ctx;
+    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: every particle, in p's order) */
+    ctx.p = p;
+    ctx.out = p;
+    ctx.nactive = p->n;
+    ctx.num_threads = num_threads;
+    /* its own scratch memory, not the host's workspace: what an evaluation keeps
+     * there between calls stays as it is */
+    pair_once_polytrope_3d_workspace local;
+    memset(&local, 0, sizeof local);
+    l2c_pool pool = { local.slot, PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS, 0 };
+    int status = PAIR_ONCE_POLYTROPE_3D_OK;
+    ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.dL_drho) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
+    ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.inv_h) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
+    ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+    if (!ctx.pair_factor0) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
+    double finite_check = 0.0; /* NaN if some result is not */
+    if (status == PAIR_ONCE_POLYTROPE_3D_OK) finite_check = pair_once_polytrope_3d_particle_pass(&ctx);
+    l2c_release(local.slot, PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS);
+    if (status != PAIR_ONCE_POLYTROPE_3D_OK || finite_check == 0.0) return status;
+    for (size_t i = 0; i < p->n; ++i) {
+        if (!(isfinite(p->pressure[i]) && isfinite(p->energy[i]) && isfinite(p->du_dt[i])))
+            return l2c_fail(error_index, i, PAIR_ONCE_POLYTROPE_3D_ERR_NONFINITE_RESULT);
+    }
+    return PAIR_ONCE_POLYTROPE_3D_OK;
+}
+
 static int pair_once_polytrope_3d_check_neighbours(const pair_once_polytrope_3d_particles *p, const pair_once_polytrope_3d_neighbours *nb,
                                                  size_t *error_index)
 {

@@ -111,6 +111,18 @@ int rotating_frame_2d_evaluate_subset(const rotating_frame_2d_particles *p, cons
                                const size_t *active, size_t nactive, const rotating_frame_2d_options *opt,
                                size_t *error_index);
 
+/* The outputs of the per-particle pass alone, from p's arrays as they are, in p's
+ * order, with no neighbour search: rho and h as the last evaluation left them,
+ * the velocities and fields as p holds them now.
+ * pressure, px, py, energy: those of a full evaluation whose density stage
+ * gives the same rho (the positions unchanged since it), bit for bit.
+ * du_dt: from p's drho_dt (the velocities it was summed at).
+ * The pair passes' outputs (accelerations, rates) are left as they are.  Emitted only
+ * where the energies are of the first kind (ROTATING_FRAME_2D_HAS_EVALUATE_OUTPUTS): not where
+ * one needs a pair sum. */
+int rotating_frame_2d_evaluate_outputs(const rotating_frame_2d_particles *p, const rotating_frame_2d_options *opt,
+                                      size_t *error_index);
+
 /* The two stages of an evaluation, for hosts that exchange halo data between
  * them (nb may be NULL: the built-in cell list):
  * density: rho, drho_dt of every particle;
@@ -181,6 +193,7 @@ int rotating_frame_2d_check_abi(int abi_version, const char *fields, size_t part
  * ROTATING_FRAME_2D_ABI_CHECK() once at run time against the library it links. */
 #define ROTATING_FRAME_2D_HAS_ADVANCE 0
 #define ROTATING_FRAME_2D_ADAPTIVE_H 0
+#define ROTATING_FRAME_2D_HAS_EVALUATE_OUTPUTS 1
 #define ROTATING_FRAME_2D_FIELDS "x:input y:input vx:input vy:input m:input h:input rho:output drho_dt:output ax:output ay:output pressure:output du_dt:output px:output py:output energy:output"
 
 /* What a distributed host exchanges of its ghost particles (docs/embedding.md,

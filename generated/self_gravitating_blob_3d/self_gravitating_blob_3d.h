@@ -160,6 +160,7 @@ int self_gravitating_blob_3d_check_abi(int abi_version, const char *fields, size
  * SELF_GRAVITATING_BLOB_3D_ABI_CHECK() once at run time against the library it links. */
 #define SELF_GRAVITATING_BLOB_3D_HAS_ADVANCE 0
 #define SELF_GRAVITATING_BLOB_3D_ADAPTIVE_H 1
+#define SELF_GRAVITATING_BLOB_3D_HAS_EVALUATE_OUTPUTS 0
 #define SELF_GRAVITATING_BLOB_3D_FIELDS "x:input y:input z:input vx:input vy:input vz:input m:input h:inout rho:output drho_dt:output omega:output ax:output ay:output az:output pressure:output du_dt:output energy:output gravity_energy:output"
 
 /* What a distributed host exchanges of its ghost particles (docs/embedding.md,

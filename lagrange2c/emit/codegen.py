@@ -833,6 +833,8 @@ def render_context(eqs: Equations) -> dict[str, Any]:
     relative = precision.relative_copies(  # (the float32 scan's copies: docs/precision.md)
         precision.narrowed(eqs.precision), d, tuple(eqs.periodic or ()), eqs.adaptive, eqs.vector
     )
+    the_driver = _driver(eqs, passes, sorted_arrays, density_outputs, relative)
+    outputs = driver.outputs_pass(eqs.passes, eqs.arrays, density_outputs)
     return dict(
         name=eqs.name,
         NAME=eqs.name.upper(),
@@ -876,25 +878,35 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         relative_pack=precision.pack_table(eqs.name) + _tile_defs(eqs, passes) if relative else "",
         **passes,
         **tiles.context(eqs, passes["pass_ir"], passes["geometry"]),  # (entry points for task-based hosts)
-        evaluate_with=driver.evaluate_with(
-            driver.Driver(
-                eqs.name,
-                passes["geometry"],
-                eqs.arrays,
-                tuple(sorted_arrays),
-                tuple(density_outputs),
-                tuple(
-                    driver.PassCall(
-                        ps["name"], k == 0, ps["fused"], ps["fused_into"], ps["once"], ps["iterate"]
-                    )
-                    for k, ps in enumerate(passes["passes"])
-                ),
-                passes["once_sums"],
-                repr(_tolerance(eqs)),
-                bool(eqs.runtime_parameters),
-                relative,
-            )
-        ),
+        outputs_pass=outputs,  # (NAME_evaluate_outputs: emitted where it is a full evaluation's)
+        evaluate_outputs=driver.evaluate_outputs(the_driver, outputs),
+        evaluate_with=driver.evaluate_with(the_driver),
+    )
+
+
+def _driver(
+    eqs: Equations,
+    passes: dict[str, Any],
+    sorted_arrays: list[str],
+    density_outputs: list[str],
+    relative: bool,
+) -> driver.Driver:
+    """What the driver functions (emit/driver.py) need of the model."""
+    calls = tuple(
+        driver.PassCall(ps["name"], k == 0, ps["fused"], ps["fused_into"], ps["once"], ps["iterate"])
+        for k, ps in enumerate(passes["passes"])
+    )
+    return driver.Driver(
+        eqs.name,
+        passes["geometry"],
+        eqs.arrays,
+        tuple(sorted_arrays),
+        tuple(density_outputs),
+        calls,
+        passes["once_sums"],
+        repr(_tolerance(eqs)),
+        bool(eqs.runtime_parameters),
+        relative,
     )
 
 

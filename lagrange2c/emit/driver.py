@@ -446,3 +446,113 @@ def evaluate_with(d: Driver) -> str:
     ]
     head = cprint.wrapped(f"static int {name}_evaluate_with(", params, ")")
     return "\n".join(cprint.comment(doc) + head + ["{"] + cprint.lines(body, 1) + ["}"])
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """The per-particle pass ``NAME_evaluate_outputs`` runs alone, and what it writes."""
+
+    pass_name: str
+    exact: tuple[str, ...]  # outputs of the arrays it is given: a full evaluation's there
+    from_rates: tuple[str, ...]  # outputs that read a density-stage rate (drho_dt) as p has it
+    work: tuple[str, ...]  # work arrays it stores (for the pair passes; allocated, not read)
+
+
+def outputs_pass(passes: Sequence, arrays: Sequence[Array], density_outputs: Sequence[str]) -> Outputs | None:
+    """The per-particle pass that ``NAME_evaluate_outputs`` runs alone, or None where it
+    would not give the energies of a full evaluation (then the function is not emitted).
+
+    It is the first pass of the force stage, without a pair loop, when it reads only the
+    inputs and the density stage's results (no work array another pass fills, no force
+    stage output) and writes every energy output (``energy`` and each ``*_energy``, what
+    the total energy sums), none of them from a density-stage rate: drho_dt is a pair
+    sum of the velocities, so an output that reads it (a polytrope's du_dt) is the rate
+    of the velocities p's drho_dt was summed at, not those given now (``from_rates``).
+    The others (``exact``), at the positions and h of the last full evaluation and from
+    the arrays as they are (another v, another heat field), are a full evaluation's there
+    bit for bit.  A model whose energy needs a pair sum (a gravity pass's
+    ``gravity_energy``) has none."""
+    if len(passes) < 2 or passes[1].neighbours is not None:
+        return None
+    ps = passes[1]
+    role = {a.name: a.role for a in arrays}
+    readable = {a for a, r in role.items() if r in ("input", "inout")} | set(density_outputs)
+    rates = {a for a in density_outputs if a.endswith("_dt")}
+    reads: dict[str, set[str]] = {}  # each target's array loads, through the pass's temporaries
+    for a in ps.before + ps.after:
+        deps: set[str] = set()
+        for sym in a.expr.free_symbols:
+            if sym.name in reads:
+                deps |= reads[sym.name]
+            elif sym.name.endswith("_i") and sym.name[:-2] in role:
+                deps.add(sym.name[:-2])
+        reads[a.target.name] = deps
+    loads = set().union(*reads.values()) if reads else set()
+    written = {t[:-2]: deps for t, deps in reads.items() if t.endswith("_i") and t[:-2] in role}
+    energies = [a for a, r in role.items() if r == "output" and (a == "energy" or a.endswith("_energy"))]
+    if not loads <= readable or any(e not in written or written[e] & rates for e in energies):
+        return None
+    outs = [a.name for a in arrays if a.role == "output" and a.name in written]
+    return Outputs(
+        str(ps.name),
+        tuple(a for a in outs if not written[a] & rates),
+        tuple(a for a in outs if written[a] & rates),
+        tuple(a.name for a in arrays if a.role == "work" and a.name in written),
+    )
+
+
+def evaluate_outputs(d: Driver, outputs: Outputs | None) -> str:
+    """``NAME_evaluate_outputs``: the per-particle pass of ``outputs`` (``outputs_pass``)
+    alone over p as it is, in its order (no cell list, no neighbour search), its work
+    arrays its own; "" where the model has no such pass."""
+    if outputs is None:
+        return ""
+    pass_name, written, work = outputs.pass_name, outputs.exact + outputs.from_rates, outputs.work
+    N, name = d.NAME, d.name
+    required = " || ".join(f"!p->{a.name}" for a in d.arrays if a.role != "work")
+    body: list[Node] = [
+        Stmt(f"if (!p) return {N}_ERR_NULL;"),
+        Stmt(f"if (p->n == 0) return {N}_OK;"),
+        Stmt(f"if ({required})\n    return {N}_ERR_NULL;"),
+        Stmt("const int num_threads = l2c_threads(opt ? opt->num_threads : 0);"),
+        *cprint.validate(_input_checks(d)),
+        Stmt(f"{name}_context ctx;"),
+        Stmt("memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: all, in p's order) */"),
+        Stmt("ctx.p = p;"),
+        Stmt("ctx.out = p;"),
+        Stmt("ctx.nactive = p->n;"),
+        Stmt("ctx.num_threads = num_threads;"),
+    ]
+    if d.parameters:
+        body.append(
+            Stmt(f"ctx.parameters = opt && opt->parameters ? *opt->parameters : {name}_parameters_default();")
+        )
+    body += [
+        Stmt(
+            "/* its own scratch memory, not the host's workspace: what an evaluation keeps\n"
+            " * there between calls stays as it is */"
+        ),
+        Stmt(f"{name}_workspace local;"),
+        Stmt("memset(&local, 0, sizeof local);"),
+        Stmt(f"l2c_pool pool = {{ local.slot, {N}_SCRATCH_SLOTS, 0 }};"),
+        Stmt(f"int status = {N}_OK;"),
+    ]
+    for a in work:  # (the pass stores its factors for the pair passes: written, not read)
+        body += [
+            Stmt(f"ctx.{a} = (double *)l2c_scratch(&pool, p->n * sizeof(double));"),
+            Stmt(f"if (!ctx.{a}) status = {N}_ERR_NOMEM;"),
+        ]
+    body += [
+        Stmt("double finite_check = 0.0; /* NaN if some result is not */"),
+        Stmt(f"if (status == {N}_OK) finite_check = {name}_{pass_name}(&ctx);"),
+        Stmt(f"l2c_release(local.slot, {N}_SCRATCH_SLOTS);"),
+        Stmt(f"if (status != {N}_OK || finite_check == 0.0) return status;"),
+    ]
+    check = Check(f"!({_finite(written)})", f"{N}_ERR_NONFINITE_RESULT")
+    body += [*cprint.validate(Validate(Particles(), (check,))), Stmt(f"return {N}_OK;")]
+    params = [f"const {name}_particles *p", f"const {name}_options *opt", "size_t *error_index"]
+    head = cprint.wrapped(f"int {name}_evaluate_outputs(", params, ")")
+    doc = [
+        f"The outputs of {pass_name} alone (see {name}.h), from p's arrays as they are.",
+    ]
+    return "\n".join(cprint.comment(doc) + head + ["{"] + cprint.lines(body, 1) + ["}"])

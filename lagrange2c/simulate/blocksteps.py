@@ -86,6 +86,11 @@ class BlockIntegrator(Integrator):
         self._moving = self.arrays["fixed"] == 0 if "fixed" in self.arrays else np.ones(n, bool)
         self._subset = getattr(compiled.lib, f"{self.eqs.name}_evaluate_subset")
         self._full = getattr(compiled.lib, f"{self.eqs.name}_evaluate")
+        # the outputs at the end of advance from the per-particle pass alone, where the model
+        # has it (NAME_evaluate_outputs; not where an energy needs a pair sum) and bins exist
+        # (with one, advance is the global step's, whose outputs are a full evaluation's)
+        self._outputs = getattr(compiled.lib, f"{self.eqs.name}_evaluate_outputs", None) if max_bins else None
+        self.outputs_evaluations = 0  # (full evaluations for the outputs: where _outputs is None)
         self._geometry = _geometry(compiled)
         self.evaluations = 0
         self.sync_points = 0
@@ -241,8 +246,23 @@ class BlockIntegrator(Integrator):
         while c.t < t_stop and taken < max_steps:
             taken += self._cycle(t_stop)
         if taken > 0:
+            self._evaluate_outputs()
+
+    def _evaluate_outputs(self):
+        """The outputs at the final x and v.  A cycle ends with every particle evaluated
+        at the final x (its last sync point), so the per-particle pass alone from rho, h
+        and the final v and fields gives the energies, pressures and sound speeds of a
+        full evaluation there bit for bit (NAME_evaluate_outputs; tested), with no pair
+        sums; the accelerations and rates stay the sync point's, those the next opening
+        kick takes (a full evaluation's would be at the final v, not the kicked one's).
+        Without that entry point: a full evaluation, as the global step's C does."""
+        if self._outputs is None:
             self._evaluate(np.arange(len(self.ids)))
             self.evaluations -= len(self.ids)  # (the outputs' evaluation: not a step's)
+            self.outputs_evaluations += 1
+            return
+        bad = self.ffi.new("size_t *", NO_PARTICLE)
+        self._raise(self._outputs(self.p, self.opt, bad), bad)
 
     def _cycle(self, t_stop):
         c, n = self.clock, len(self.ids)
