@@ -419,3 +419,35 @@ def test_the_outputs_of_a_block_run_are_a_full_evaluations_at_the_final_state_wi
     assert abs(total - truth) < 1e-13 * abs(truth)
     stale = float(np.sum(seen[0]))
     assert abs(stale - truth) > 1e-8 * abs(truth)  # (the sync point's energies: not the final state's)
+
+
+def test_the_limiters_caps_are_the_fixed_point_of_the_block_minimum_recomputed_whole():
+    """_limited recomputes the block minimum only from the sources whose step a cap
+    lowered; the oracle recomputes it from every source until nothing changes (the
+    definition).  A hot centre of short steps beside long ones: more than one round."""
+    from lagrange2c.simulate.blocksteps import LIMITER_RATIO, _Geometry, _Neighbourhoods
+
+    rng = np.random.default_rng(11)
+    geometry = _Geometry([-0.5, -0.5], [1.0, 1.0], [True, True], 2.0)
+    x = rng.uniform(-0.5, 0.5, (800, 2))
+    r = np.linalg.norm(x, axis=1)
+    h = np.where(r < 0.15, 0.06, 0.015) * rng.uniform(0.9, 1.1, len(x))
+    integ = BlockIntegrator.__new__(BlockIntegrator)  # (the limiter reads only these)
+    integ._geometry, integ.axes, integ.arrays = geometry, ("x", "y"), {"x": x[:, 0], "y": x[:, 1], "h": h}
+    rounds = 0
+    for active in (np.flatnonzero(r < 0.3), np.union1d(np.flatnonzero(r < 0.05), np.arange(0, 800, 3))):
+        new = np.where(r[active] < 0.05, 1, 256).astype(np.int64)
+        new[rng.random(len(active)) < 0.3] = 64
+        near = _Neighbourhoods(geometry, x, geometry.support * h)
+        want = new.copy()
+        while True:
+            cap_want = near.block_min(active, LIMITER_RATIO * want)
+            capped = np.minimum(want, cap_want[active])
+            if np.array_equal(capped, want):
+                break
+            want, rounds = capped, rounds + 1
+        got, cap = integ._limited(active, new)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(cap, cap_want)
+        assert not np.array_equal(got, new)  # (control: the caps did lower steps)
+    assert rounds >= 3  # (the chain of caps took more than one round)

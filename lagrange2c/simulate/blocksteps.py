@@ -351,13 +351,16 @@ class BlockIntegrator(Integrator):
         subset evaluation itself)."""
         x = np.stack([self.arrays[a] for a in self.axes], axis=1)
         near = _Neighbourhoods(self._geometry, x, self._geometry.support * self.arrays["h"])
-        new = new.copy()
+        cap = near.block_min(active, LIMITER_RATIO * new)
         for _ in range(MAX_BINS + 1):
-            cap = near.block_min(active, LIMITER_RATIO * new)
             capped = np.minimum(new, cap[active])
-            if np.array_equal(capped, new):
+            changed = np.flatnonzero(capped != new)
+            if len(changed) == 0:
                 break
             new = capped
+            # a cap only lowers a step: the least over every source of the new steps is the
+            # old least and the changed sources' new steps (the others' are as they were)
+            cap = np.minimum(cap, near.block_min(active[changed], LIMITER_RATIO * new[changed]))
         return new, cap
 
     def _wake(self, active, new, start, end, s, tick):
