@@ -995,7 +995,7 @@ int adaptive_polytrope_3d_evaluate_outputs(const adaptive_polytrope_3d_particles
         }
     }
     adaptive_polytrope_3d_context ctx;
-    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: every particle, in p's order) */
+    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: all, in p's order) */
     ctx.p = p;
     ctx.out = p;
     ctx.nactive = p->n;

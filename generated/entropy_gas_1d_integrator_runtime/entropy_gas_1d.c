@@ -1028,7 +1028,7 @@ int entropy_gas_1d_evaluate_outputs(const entropy_gas_1d_particles *p,
         }
     }
     entropy_gas_1d_context ctx;
-    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: every particle, in p's order) */
+    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: all, in p's order) */
     ctx.p = p;
     ctx.out = p;
     ctx.nactive = p->n;

@@ -570,7 +570,7 @@ int gravity_column_2d_evaluate_outputs(const gravity_column_2d_particles *p,
         }
     }
     gravity_column_2d_context ctx;
-    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: every particle, in p's order) */
+    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: all, in p's order) */
     ctx.p = p;
     ctx.out = p;
     ctx.nactive = p->n;

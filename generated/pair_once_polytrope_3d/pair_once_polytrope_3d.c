@@ -1126,7 +1126,7 @@ int pair_once_polytrope_3d_evaluate_outputs(const pair_once_polytrope_3d_particl
         }
     }
     pair_once_polytrope_3d_context ctx;
-    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: every particle, in p's order) */
+    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: all, in p's order) */
     ctx.p = p;
     ctx.out = p;
     ctx.nactive = p->n;

@@ -524,7 +524,7 @@ int polytrope_1d_evaluate_outputs(const polytrope_1d_particles *p, const polytro
         }
     }
     polytrope_1d_context ctx;
-    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: every particle, in p's order) */
+    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: all, in p's order) */
     ctx.p = p;
     ctx.out = p;
     ctx.nactive = p->n;

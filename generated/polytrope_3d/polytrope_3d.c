@@ -791,7 +791,7 @@ int polytrope_3d_evaluate_outputs(const polytrope_3d_particles *p, const polytro
         }
     }
     polytrope_3d_context ctx;
-    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: every particle, in p's order) */
+    memset(&ctx, 0, sizeof ctx); /* (order, active, passive NULL: all, in p's order) */
     ctx.p = p;
     ctx.out = p;
     ctx.nactive = p->n;
