@@ -410,6 +410,8 @@ def test_the_outputs_of_a_block_run_are_a_full_evaluations_at_the_final_state_wi
     integ._evaluate_outputs = spy
     integ.advance(2e-3)  # a blast under way
     assert integ._outputs is not None and integ.outputs_evaluations == 0 and len(seen) == 1
+    # (one bin: the global step's full evaluation for the outputs, as the bit-for-bit test needs)
+    assert BlockIntegrator(compiled, cols, max_bins=0, threads=1)._outputs is None
     got = {k: integ.arrays[k].copy() for k in ("energy", "pressure", "sound_speed", "u")}
     total = float(totals(eqs, integ.arrays, integ.arrays)["total_energy"])
     integ._evaluate(np.arange(len(integ.ids)))  # the truth: a full evaluation of the final state

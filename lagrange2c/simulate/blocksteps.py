@@ -233,7 +233,7 @@ class BlockIntegrator(Integrator):
 
     def advance(self, t_stop, max_steps=2**62):
         """Cycles until t_stop or max_steps sync points; as Integrator.advance, the
-        outputs at the end are a full evaluation at the final x and v."""
+        outputs at the end are those at the final x and v (``_evaluate_outputs``)."""
         if self.keep_cell_order and (self._sorted_at is None
                                      or self.clock.steps - self._sorted_at >= self.sort_interval):
             self._sort_into_cells()
