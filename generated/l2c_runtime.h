@@ -396,6 +396,18 @@ static inline int l2c_cells_build(const l2c_geometry *g, l2c_cells *c, const dou
     return L2C_OK;
 }
 
+/* dst[order[k]] = src[k] for every k < n: an array computed in cell order (order: the
+ * input index of each) stored at the input indices.  One array a loop: its random
+ * stores touch one array's pages, not every output's at once (fewer TLB misses). */
+static inline void l2c_scatter(double *dst, const double *src, const size_t *order, size_t n, int num_threads)
+{
+    (void)num_threads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(num_threads)
+#endif
+    for (size_t k = 0; k < n; ++k) dst[order[k]] = src[k];
+}
+
 /* The cell list of an evaluation, from the largest (and the sum of) h: cells as wide
  * as the typical (mean) kernel reach where h varies (cells sized by the largest h
  * would hold far more than the typical particle's neighbours), else the largest. */

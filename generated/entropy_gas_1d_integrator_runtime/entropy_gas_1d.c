@@ -41,7 +41,7 @@ static const l2c_geometry entropy_gas_1d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define ENTROPY_GAS_1D_SCRATCH_SLOTS 36
+#define ENTROPY_GAS_1D_SCRATCH_SLOTS 42
 struct entropy_gas_1d_workspace {
     l2c_slot slot[ENTROPY_GAS_1D_SCRATCH_SLOTS];
 };
@@ -98,8 +98,9 @@ static inline double entropy_gas_1d_kernel_dfdq(double q)
 typedef struct {
     const entropy_gas_1d_particles *p;
     const entropy_gas_1d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
-    const entropy_gas_1d_particles *out; /* the caller's arrays: outputs are stored there directly */
+    const entropy_gas_1d_particles *out; /* where outputs are stored: the caller's arrays, or staged in cell order */
     const size_t *order;            /* input index of each particle of p (NULL: the same order) */
+    const size_t *out_order;        /* the index in out of each particle of p (NULL: the same) */
     /* the trip space of the passes with a neighbour loop: the active particles (in
      * the order of p), or NULL and nactive = n: every particle; passive: 1 where a
      * subset evaluation leaves a particle's outputs as they are, or NULL */
@@ -182,7 +183,7 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
     ENTROPY_GAS_1D_PARALLEL_FOR
     for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
         const size_t i = ctx->active ? ctx->active[k] : k;
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double m_i = p_m[i];
         const double vx_i = p_vx[i];
         const double x_i = p_x[i];
@@ -342,7 +343,7 @@ static double entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
     double finite_check = 0.0;
     ENTROPY_GAS_1D_PARALLEL_FOR
     for (size_t i = 0; i < p->n; ++i) {
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double A_i = p_A[i];
         const double alpha_i = p_alpha[i];
         const double h_i = p_h[i];
@@ -469,7 +470,7 @@ static double entropy_gas_1d_dissipation_pass(const entropy_gas_1d_context *ctx)
     ENTROPY_GAS_1D_PARALLEL_FOR
     for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
         const size_t i = ctx->active ? ctx->active[k] : k;
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double alpha_i = p_alpha[i];
         const double h_i = p_h[i];
         const double inv_h_i = ctx_inv_h[i];
@@ -629,7 +630,7 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
     ENTROPY_GAS_1D_PARALLEL_FOR
     for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
         const size_t i = ctx->active ? ctx->active[k] : k;
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double A_i = p_A[i];
         const double alpha_i = p_alpha[i];
         const double dL_drho_i = ctx_dL_drho[i];
@@ -852,7 +853,8 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p,
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
-     * contiguous in memory.  Outputs are stored straight into p (at each particle's
+     * contiguous in memory.  Outputs are stored in cell order and copied back (the
+     * cell list, every particle active), else straight into p (at each particle's
      * input index); a copy in cell order is kept only of those a later pass reads.
      * A subset evaluation with host lists works on copies too (in p's order), so that
      * what it computes for every particle is stored in them, not in p. */
@@ -887,6 +889,30 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p,
         sorted.u = sorted_u = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         if (!sorted_x || !sorted_vx || !sorted_m || !sorted_h || !sorted_alpha || !sorted_A || !sorted_rho || !sorted_drho_dt || !sorted_omega || !sorted_pressure || !sorted_sound_speed || !sorted_u) status = ENTROPY_GAS_1D_ERR_NOMEM;
     }
+    /* With the cell list and every particle active, the passes store their outputs in
+     * cell order (into the cell-ordered copy where one is kept, else into a buffer of the
+     * workspace), and after the passes they are copied to the input indices, one array at
+     * a time (l2c_scatter).  A store at each particle's input index inside a pass was a
+     * random store per output and particle among the pair loops: 10-15 % of a shuffled
+     * evaluation at N = 1e6 (docs/vectorisation.md, "Session 13"). */
+    const int staged = !nb && !active;
+    entropy_gas_1d_particles staged_out = *p;
+    if (status == ENTROPY_GAS_1D_OK && staged) {
+        staged_out.rho = sorted_rho;
+        staged_out.drho_dt = sorted_drho_dt;
+        staged_out.omega = sorted_omega;
+        staged_out.ax = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.pressure = sorted_pressure;
+        staged_out.du_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.energy = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.dalpha_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.sound_speed = sorted_sound_speed;
+        staged_out.u = sorted_u;
+        staged_out.vsig_max = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.dA_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        if (!staged_out.ax || !staged_out.du_dt || !staged_out.energy || !staged_out.dalpha_dt || !staged_out.vsig_max || !staged_out.dA_dt) status = ENTROPY_GAS_1D_ERR_NOMEM;
+        ctx.out = &staged_out;
+    }
     if (status == ENTROPY_GAS_1D_OK && copies) {
         const size_t *order = nb ? NULL : ctx.cells.index;
 #ifdef _OPENMP
@@ -912,6 +938,7 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p,
     }
     ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
+    ctx.out_order = staged ? NULL : ctx.order;
     ctx.nactive = active ? nactive : p->n;
     size_t *trip = NULL;
     unsigned char *passive = NULL;
@@ -962,16 +989,38 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p,
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
         finite_check += entropy_gas_1d_force_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK && copies && (stages & ENTROPY_GAS_1D_STAGE_DENSITY)) {
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(num_threads)
+#endif
         for (size_t k = 0; k < p->n; ++k) {
             const size_t i = ctx.order ? ctx.order[k] : k;
             p->h[i] = sorted.h[k];
         }
     }
     if (status == ENTROPY_GAS_1D_OK && copies && (stages & ENTROPY_GAS_1D_STAGE_DENSITY)) {
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(num_threads)
+#endif
         for (size_t k = 0; k < p->n; ++k) {
             const size_t i = ctx.order ? ctx.order[k] : k;
             p->alpha[i] = sorted.alpha[k];
         }
+    }
+    if (status == ENTROPY_GAS_1D_OK && staged && (stages & ENTROPY_GAS_1D_STAGE_DENSITY)) {
+        l2c_scatter(p->rho, staged_out.rho, ctx.order, p->n, num_threads);
+        l2c_scatter(p->drho_dt, staged_out.drho_dt, ctx.order, p->n, num_threads);
+        l2c_scatter(p->omega, staged_out.omega, ctx.order, p->n, num_threads);
+    }
+    if (status == ENTROPY_GAS_1D_OK && staged && (stages & ENTROPY_GAS_1D_STAGE_FORCES)) {
+        l2c_scatter(p->ax, staged_out.ax, ctx.order, p->n, num_threads);
+        l2c_scatter(p->pressure, staged_out.pressure, ctx.order, p->n, num_threads);
+        l2c_scatter(p->du_dt, staged_out.du_dt, ctx.order, p->n, num_threads);
+        l2c_scatter(p->energy, staged_out.energy, ctx.order, p->n, num_threads);
+        l2c_scatter(p->dalpha_dt, staged_out.dalpha_dt, ctx.order, p->n, num_threads);
+        l2c_scatter(p->sound_speed, staged_out.sound_speed, ctx.order, p->n, num_threads);
+        l2c_scatter(p->u, staged_out.u, ctx.order, p->n, num_threads);
+        l2c_scatter(p->vsig_max, staged_out.vsig_max, ctx.order, p->n, num_threads);
+        l2c_scatter(p->dA_dt, staged_out.dA_dt, ctx.order, p->n, num_threads);
     }
     if (ws == &local) l2c_release(local.slot, ENTROPY_GAS_1D_SCRATCH_SLOTS);
     if (status == ENTROPY_GAS_1D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);

@@ -57,7 +57,7 @@ static const l2c_geometry pair_once_polytrope_3d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS 26
+#define PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS 32
 struct pair_once_polytrope_3d_workspace {
     l2c_slot slot[PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS];
 };
@@ -107,8 +107,9 @@ static inline double pair_once_polytrope_3d_kernel_dfdq(double q)
 typedef struct {
     const pair_once_polytrope_3d_particles *p;
     const pair_once_polytrope_3d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
-    const pair_once_polytrope_3d_particles *out; /* the caller's arrays: outputs are stored there directly */
+    const pair_once_polytrope_3d_particles *out; /* where outputs are stored: the caller's arrays, or staged in cell order */
     const size_t *order;            /* input index of each particle of p (NULL: the same order) */
+    const size_t *out_order;        /* the index in out of each particle of p (NULL: the same) */
     /* the trip space of the passes with a neighbour loop: the active particles (in
      * the order of p), or NULL and nactive = n: every particle; passive: 1 where a
      * subset evaluation leaves a particle's outputs as they are, or NULL */
@@ -177,7 +178,7 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
     PAIR_ONCE_POLYTROPE_3D_PARALLEL_FOR
     for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
         const size_t i = ctx->active ? ctx->active[k] : k;
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double h_i = p_h[i];
         const double vx_i = p_vx[i];
         const double vy_i = p_vy[i];
@@ -447,7 +448,7 @@ static double pair_once_polytrope_3d_density_pass_once(const pair_once_polytrope
     }
     PAIR_ONCE_POLYTROPE_3D_PARALLEL_FOR
     for (size_t i = 0; i < n; ++i) {
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double h_i = p_h[i];
         const double inv_h_i = 1.0/h_i;
         double rho_sum_0 = 0.0;
@@ -506,7 +507,7 @@ static double pair_once_polytrope_3d_particle_pass(const pair_once_polytrope_3d_
     double finite_check = 0.0;
     PAIR_ONCE_POLYTROPE_3D_PARALLEL_FOR
     for (size_t i = 0; i < p->n; ++i) {
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double drho_dt_i = p_drho_dt[i];
         const double h_i = p_h[i];
         const double m_i = p_m[i];
@@ -586,7 +587,7 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
     PAIR_ONCE_POLYTROPE_3D_PARALLEL_FOR
     for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
         const size_t i = ctx->active ? ctx->active[k] : k;
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double dL_drho_i = ctx_dL_drho[i];
         const double h_i = p_h[i];
         const double inv_h_i = ctx_inv_h[i];
@@ -880,7 +881,7 @@ static double pair_once_polytrope_3d_force_pass_once(const pair_once_polytrope_3
     }
     PAIR_ONCE_POLYTROPE_3D_PARALLEL_FOR
     for (size_t i = 0; i < n; ++i) {
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double dL_drho_i = ctx_dL_drho[i];
         const double inv_h_i = ctx_inv_h[i];
         const double m_i = p_m[i];
@@ -990,7 +991,8 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
-     * contiguous in memory.  Outputs are stored straight into p (at each particle's
+     * contiguous in memory.  Outputs are stored in cell order and copied back (the
+     * cell list, every particle active), else straight into p (at each particle's
      * input index); a copy in cell order is kept only of those a later pass reads.
      * A subset evaluation with host lists works on copies too (in p's order), so that
      * what it computes for every particle is stored in them, not in p. */
@@ -1021,6 +1023,26 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
         sorted.drho_dt = sorted_drho_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_z || !sorted_vx || !sorted_vy || !sorted_vz || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
     }
+    /* With the cell list and every particle active, the passes store their outputs in
+     * cell order (into the cell-ordered copy where one is kept, else into a buffer of the
+     * workspace), and after the passes they are copied to the input indices, one array at
+     * a time (l2c_scatter).  A store at each particle's input index inside a pass was a
+     * random store per output and particle among the pair loops: 10-15 % of a shuffled
+     * evaluation at N = 1e6 (docs/vectorisation.md, "Session 13"). */
+    const int staged = !nb && !active;
+    pair_once_polytrope_3d_particles staged_out = *p;
+    if (status == PAIR_ONCE_POLYTROPE_3D_OK && staged) {
+        staged_out.rho = sorted_rho;
+        staged_out.drho_dt = sorted_drho_dt;
+        staged_out.ax = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.ay = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.az = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.pressure = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.du_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.energy = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        if (!staged_out.ax || !staged_out.ay || !staged_out.az || !staged_out.pressure || !staged_out.du_dt || !staged_out.energy) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
+        ctx.out = &staged_out;
+    }
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && copies) {
         const size_t *order = nb ? NULL : ctx.cells.index;
 #ifdef _OPENMP
@@ -1047,6 +1069,7 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
     }
     ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
+    ctx.out_order = staged ? NULL : ctx.order;
     ctx.nactive = active ? nactive : p->n;
     size_t *trip = NULL;
     unsigned char *passive = NULL;
@@ -1070,6 +1093,18 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
         finite_check += pair_once_polytrope_3d_particle_pass(&ctx);
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES))
         finite_check += nb || active ? pair_once_polytrope_3d_force_pass(&ctx) : pair_once_polytrope_3d_force_pass_once(&ctx);
+    if (status == PAIR_ONCE_POLYTROPE_3D_OK && staged && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY)) {
+        l2c_scatter(p->rho, staged_out.rho, ctx.order, p->n, num_threads);
+        l2c_scatter(p->drho_dt, staged_out.drho_dt, ctx.order, p->n, num_threads);
+    }
+    if (status == PAIR_ONCE_POLYTROPE_3D_OK && staged && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES)) {
+        l2c_scatter(p->ax, staged_out.ax, ctx.order, p->n, num_threads);
+        l2c_scatter(p->ay, staged_out.ay, ctx.order, p->n, num_threads);
+        l2c_scatter(p->az, staged_out.az, ctx.order, p->n, num_threads);
+        l2c_scatter(p->pressure, staged_out.pressure, ctx.order, p->n, num_threads);
+        l2c_scatter(p->du_dt, staged_out.du_dt, ctx.order, p->n, num_threads);
+        l2c_scatter(p->energy, staged_out.energy, ctx.order, p->n, num_threads);
+    }
     if (ws == &local) l2c_release(local.slot, PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS);
     if (status == PAIR_ONCE_POLYTROPE_3D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel must end within it */

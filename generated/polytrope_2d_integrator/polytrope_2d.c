@@ -41,7 +41,7 @@ static const l2c_geometry polytrope_2d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define POLYTROPE_2D_SCRATCH_SLOTS 24
+#define POLYTROPE_2D_SCRATCH_SLOTS 31
 struct polytrope_2d_workspace {
     l2c_slot slot[POLYTROPE_2D_SCRATCH_SLOTS];
 };
@@ -81,8 +81,9 @@ static inline double polytrope_2d_kernel_dfdq(double q)
 typedef struct {
     const polytrope_2d_particles *p;
     const polytrope_2d_neighbours *nb; /* host neighbour lists, or NULL: the cell list */
-    const polytrope_2d_particles *out; /* the caller's arrays: outputs are stored there directly */
+    const polytrope_2d_particles *out; /* where outputs are stored: the caller's arrays, or staged in cell order */
     const size_t *order;            /* input index of each particle of p (NULL: the same order) */
+    const size_t *out_order;        /* the index in out of each particle of p (NULL: the same) */
     /* the trip space of the passes with a neighbour loop: the active particles (in
      * the order of p), or NULL and nactive = n: every particle; passive: 1 where a
      * subset evaluation leaves a particle's outputs as they are, or NULL */
@@ -144,7 +145,7 @@ static double polytrope_2d_density_pass(const polytrope_2d_context *ctx)
     POLYTROPE_2D_PARALLEL_FOR
     for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
         const size_t i = ctx->active ? ctx->active[k] : k;
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double h_i = p_h[i];
         const double vx_i = p_vx[i];
         const double vy_i = p_vy[i];
@@ -238,7 +239,7 @@ static double polytrope_2d_particle_pass(const polytrope_2d_context *ctx)
     double finite_check = 0.0;
     POLYTROPE_2D_PARALLEL_FOR
     for (size_t i = 0; i < p->n; ++i) {
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double drho_dt_i = p_drho_dt[i];
         const double h_i = p_h[i];
         const double m_i = p_m[i];
@@ -314,7 +315,7 @@ static double polytrope_2d_force_pass(const polytrope_2d_context *ctx)
     POLYTROPE_2D_PARALLEL_FOR
     for (size_t k = 0; k < ctx->nactive; ++k) { /* particles are in cell order here */
         const size_t i = ctx->active ? ctx->active[k] : k;
-        const size_t oi = ctx->order ? ctx->order[i] : i;
+        const size_t oi = ctx->out_order ? ctx->out_order[i] : i;
         const double dL_drho_i = ctx_dL_drho[i];
         const double h_i = p_h[i];
         const double inv_h_i = ctx_inv_h[i];
@@ -451,7 +452,8 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p,
     size_t bad = 0;
     double finite_check = 0.0; /* NaN if some result is not */
     /* Work on copies in cell order: the neighbours of a row of cells are then
-     * contiguous in memory.  Outputs are stored straight into p (at each particle's
+     * contiguous in memory.  Outputs are stored in cell order and copied back (the
+     * cell list, every particle active), else straight into p (at each particle's
      * input index); a copy in cell order is kept only of those a later pass reads.
      * A subset evaluation with host lists works on copies too (in p's order), so that
      * what it computes for every particle is stored in them, not in p. */
@@ -478,6 +480,27 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p,
         sorted.drho_dt = sorted_drho_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
         if (!sorted_x || !sorted_y || !sorted_vx || !sorted_vy || !sorted_m || !sorted_h || !sorted_rho || !sorted_drho_dt) status = POLYTROPE_2D_ERR_NOMEM;
     }
+    /* With the cell list and every particle active, the passes store their outputs in
+     * cell order (into the cell-ordered copy where one is kept, else into a buffer of the
+     * workspace), and after the passes they are copied to the input indices, one array at
+     * a time (l2c_scatter).  A store at each particle's input index inside a pass was a
+     * random store per output and particle among the pair loops: 10-15 % of a shuffled
+     * evaluation at N = 1e6 (docs/vectorisation.md, "Session 13"). */
+    const int staged = !nb && !active;
+    polytrope_2d_particles staged_out = *p;
+    if (status == POLYTROPE_2D_OK && staged) {
+        staged_out.rho = sorted_rho;
+        staged_out.drho_dt = sorted_drho_dt;
+        staged_out.ax = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.ay = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.pressure = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.du_dt = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.energy = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.sound_speed = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        staged_out.u = (double *)l2c_scratch(&pool, p->n * sizeof(double));
+        if (!staged_out.ax || !staged_out.ay || !staged_out.pressure || !staged_out.du_dt || !staged_out.energy || !staged_out.sound_speed || !staged_out.u) status = POLYTROPE_2D_ERR_NOMEM;
+        ctx.out = &staged_out;
+    }
     if (status == POLYTROPE_2D_OK && copies) {
         const size_t *order = nb ? NULL : ctx.cells.index;
 #ifdef _OPENMP
@@ -502,6 +525,7 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p,
     }
     ctx.p = copies ? &sorted : p;
     ctx.order = nb ? NULL : ctx.cells.index;
+    ctx.out_order = staged ? NULL : ctx.order;
     ctx.nactive = active ? nactive : p->n;
     size_t *trip = NULL;
     unsigned char *passive = NULL;
@@ -523,6 +547,19 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p,
         finite_check += polytrope_2d_particle_pass(&ctx);
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_FORCES))
         finite_check += polytrope_2d_force_pass(&ctx);
+    if (status == POLYTROPE_2D_OK && staged && (stages & POLYTROPE_2D_STAGE_DENSITY)) {
+        l2c_scatter(p->rho, staged_out.rho, ctx.order, p->n, num_threads);
+        l2c_scatter(p->drho_dt, staged_out.drho_dt, ctx.order, p->n, num_threads);
+    }
+    if (status == POLYTROPE_2D_OK && staged && (stages & POLYTROPE_2D_STAGE_FORCES)) {
+        l2c_scatter(p->ax, staged_out.ax, ctx.order, p->n, num_threads);
+        l2c_scatter(p->ay, staged_out.ay, ctx.order, p->n, num_threads);
+        l2c_scatter(p->pressure, staged_out.pressure, ctx.order, p->n, num_threads);
+        l2c_scatter(p->du_dt, staged_out.du_dt, ctx.order, p->n, num_threads);
+        l2c_scatter(p->energy, staged_out.energy, ctx.order, p->n, num_threads);
+        l2c_scatter(p->sound_speed, staged_out.sound_speed, ctx.order, p->n, num_threads);
+        l2c_scatter(p->u, staged_out.u, ctx.order, p->n, num_threads);
+    }
     if (ws == &local) l2c_release(local.slot, POLYTROPE_2D_SCRATCH_SLOTS);
     if (status == POLYTROPE_2D_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);
     /* lists complete only to nb->reach: every kernel must end within it */

@@ -765,6 +765,12 @@ def _sorted_arrays(eqs: Equations, reads: list[set[str]], density_outputs: list[
     ]
 
 
+def _staged_outputs(eqs: Equations, functions: Sequence[PassFunction]) -> tuple[str, ...]:
+    """The outputs some pass stores (into ctx->out): staged in cell order by the driver."""
+    stored = {ptr.member.removeprefix("ctx->out->") for fn in functions for ptr in fn.pointers if ptr.stored}
+    return tuple(a.name for a in eqs.arrays if a.role == "output" and a.name in stored)
+
+
 def _box(eqs: Equations) -> tuple[list[str], list[str]]:
     """The box's lower corner and size as C literals (zeros: open)."""
     zeros = (0.0,) * eqs.dimension
@@ -830,6 +836,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
     sorted_arrays = _sorted_arrays(eqs, pass_printer.reads, density_outputs)
     passes = _pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes]))
     cells = CELL_SHAPE[d] if eqs.vector and not eqs.adaptive else (CELL_SPLIT[d], 1)
+    staged = _staged_outputs(eqs, passes["pass_ir"])
     relative = precision.relative_copies(  # (the float32 scan's copies: docs/precision.md)
         precision.narrowed(eqs.precision), d, tuple(eqs.periodic or ()), eqs.adaptive, eqs.vector
     )
@@ -871,7 +878,11 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         # block's largest h and reach, the unconverged flags, the pair-once sums, a
         # subset's three (its indices in cell order, the passive flags, the ranks), and
         # the copies and work arrays
-        scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")) + 2 * relative,
+        scratch_slots=SCRATCH_FIXED
+        + len(sorted_arrays)
+        + len(eqs.arrays_with_role("work"))
+        + 2 * relative
+        + len(set(staged) - set(sorted_arrays)),
         relative_copies=precision.RELATIVE if relative else (),
         relative_pack=precision.pack_table(eqs.name) + _tile_defs(eqs, passes) if relative else "",
         **passes,
@@ -893,6 +904,7 @@ def render_context(eqs: Equations) -> dict[str, Any]:
                 repr(_tolerance(eqs)),
                 bool(eqs.runtime_parameters),
                 relative,
+                staged,
             )
         ),
     )

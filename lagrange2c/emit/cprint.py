@@ -479,7 +479,7 @@ def particle_loop(loop: ParticleLoop, g: Geometry | None) -> list[Node]:
             else _worksharing("#pragma omp for schedule(static)")
         )
     body: list[Node] = (
-        [Stmt("const size_t oi = ctx->order ? ctx->order[i] : i;")] if loop.output_index else []
+        [Stmt("const size_t oi = ctx->out_order ? ctx->out_order[i] : i;")] if loop.output_index else []
     )
     body += [load(node) for node in loop.loads] + statements(loop.body, g)
     return head + [_trip(loop.trip, body, loop.comment)]

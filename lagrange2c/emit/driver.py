@@ -54,6 +54,7 @@ class Driver:
     h_tolerance: str
     parameters: bool = False  # it has run-time parameters (NAME_parameters)
     relative: bool = False  # the scan reads float32 copies (emit/precision.py, RELATIVE)
+    staged_outputs: tuple[str, ...] = ()  # the outputs the passes store (staged in cell order)
 
     @property
     def NAME(self) -> str:
@@ -209,7 +210,8 @@ def _scratch(d: Driver) -> list[Node]:
     out: list[Node] = [
         Stmt(
             "/* Work on copies in cell order: the neighbours of a row of cells are then\n"
-            " * contiguous in memory.  Outputs are stored straight into p (at each particle's\n"
+            " * contiguous in memory.  Outputs are stored in cell order and copied back (the\n"
+            " * cell list, every particle active), else straight into p (at each particle's\n"
             " * input index); a copy in cell order is kept only of those a later pass reads.\n"
             " * A subset evaluation with host lists works on copies too (in p's order), so that\n"
             " * what it computes for every particle is stored in them, not in p. */"
@@ -226,6 +228,52 @@ def _scratch(d: Driver) -> list[Node]:
     ]
     missing = " || ".join(f"!sorted_{a}" for a in d.sorted_arrays)
     out.append(If(f"status == {N}_OK && copies", (*grab, Stmt(f"if ({missing}) status = {N}_ERR_NOMEM;"))))
+    return out
+
+
+def _staged_outputs(d: Driver) -> list[Node]:
+    """With the cell list and every particle active, the passes store their outputs in
+    cell order (into the cell-ordered copy where one is kept, else into a buffer of the
+    workspace), and after the passes they are copied to the input indices, one array at
+    a time (l2c_scatter).  A store at each particle's input index inside a pass was a
+    random store per output and particle among the pair loops: 10-15 % of a shuffled
+    evaluation at N = 1e6 (docs/vectorisation.md, "Session 13")."""
+    N = d.NAME
+    grab = [
+        Stmt(
+            f"staged_out.{a} = "
+            + (
+                f"sorted_{a};"
+                if a in d.sorted_arrays
+                else "(double *)l2c_scratch(&pool, p->n * sizeof(double));"
+            )
+        )
+        for a in d.staged_outputs
+    ]
+    missing = " || ".join(f"!staged_out.{a}" for a in d.staged_outputs if a not in d.sorted_arrays)
+    if missing:
+        grab.append(Stmt(f"if ({missing}) status = {N}_ERR_NOMEM;"))
+    return [
+        Stmt(cprint.comment_block(_staged_outputs.__doc__)),
+        Stmt("const int staged = !nb && !active;"),
+        Stmt(f"{d.name}_particles staged_out = *p;"),
+        If(f"status == {N}_OK && staged", (*grab, Stmt("ctx.out = &staged_out;"))),
+    ]
+
+
+def _copies_back(d: Driver) -> list[Node]:
+    """The staged outputs of the stages that ran, stored at the input indices."""
+    N = d.NAME
+    out: list[Node] = []
+    for stage, names in (
+        ("DENSITY", [a for a in d.staged_outputs if a in d.density_outputs]),
+        ("FORCES", [a for a in d.staged_outputs if a not in d.density_outputs]),
+    ):
+        if names:
+            calls = [
+                Stmt(f"l2c_scatter(p->{a}, staged_out.{a}, ctx.order, p->n, num_threads);") for a in names
+            ]
+            out.append(If(f"status == {N}_OK && staged && (stages & {N}_STAGE_{stage})", tuple(calls)))
     return out
 
 
@@ -279,7 +327,9 @@ def _run_passes(d: Driver) -> list[Node]:
                 ),
             ]
     for a in d.with_role("inout"):  # (on failure the caller's h is left as it was)
-        back = Sweep(Particles("p->n", "ctx.order"), (Store(f"p->{a}", "i", f"sorted.{a}[k]"),))
+        back = Sweep(
+            Particles("p->n", "ctx.order"), (Store(f"p->{a}", "i", f"sorted.{a}[k]"),), "num_threads"
+        )
         out.append(
             If(f"status == {N}_OK && copies && (stages & {N}_STAGE_DENSITY)", tuple(cprint.sweep(back, g)))
         )
@@ -376,10 +426,12 @@ def evaluate_with(d: Driver) -> str:
         Stmt("size_t bad = 0;"),
         Stmt("double finite_check = 0.0; /* NaN if some result is not */"),
         *_scratch(d),
+        *(_staged_outputs(d) if d.staged_outputs else []),
         *_copies_in(d),
         *(_relative_copies(d) if d.relative else []),
         Stmt("ctx.p = copies ? &sorted : p;"),
         Stmt("ctx.order = nb ? NULL : ctx.cells.index;"),
+        Stmt("ctx.out_order = " + ("staged ? NULL : ctx.order;" if d.staged_outputs else "ctx.order;")),
         Stmt("ctx.nactive = active ? nactive : p->n;"),
         Stmt("size_t *trip = NULL;"),
         Stmt("unsigned char *passive = NULL;"),
@@ -414,6 +466,7 @@ def evaluate_with(d: Driver) -> str:
             Stmt(f"if (status == {N}_OK && !nb && !ctx.once_sums) status = {N}_ERR_NOMEM;"),
         ]
     body += _run_passes(d)
+    body += _copies_back(d)
     body += [
         Stmt(f"if (ws == &local) l2c_release(local.slot, {N}_SCRATCH_SLOTS);"),
         Stmt(f"if (status == {N}_ERR_H_NOT_CONVERGED) return l2c_fail(error_index, bad, status);"),
