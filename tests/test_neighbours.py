@@ -216,3 +216,49 @@ def test_particles_on_the_seam_of_a_periodic_box(pair_loop):
     m = np.full(n, 1.0 / n)
     out = model.evaluate(x, v, m, np.full(n, 0.05))
     assert_cells_match_brute_force(model, x, v, m, np.full(n, 0.05), out)
+
+
+def _state(model, n, seed):
+    from lagrange2c.run.runtime import particle_state
+    st = random_state(model.spec, n, seed=seed)
+    return particle_state(model.equations, st["x"], st["v"], st["m"], st["h"], st["fields"] or None)
+
+
+@pytest.mark.parametrize("name", ["polytrope_3d", "entropy_gas_1d"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_every_output_of_a_shuffled_evaluation_is_the_cell_ordered_ones_at_its_input_index(name, threads):
+    """With the cell list the passes store their outputs in cell order and the driver
+    stores them at the input indices after the passes (emit/driver.py, staged outputs).
+    The same particles given in cell order, where every result is stored at the index
+    it was computed at, build the same cells with the same order within each: every
+    output must be the same bit for bit, moved by the permutation."""
+    model = load(example(name))
+    cols = _state(model, 600, seed=3)
+    order = model.compiled.cell_order(cols)
+    assert order is not None and not np.array_equal(order, np.arange(600))  # shuffled to begin with
+    permuted = {k: v[order] for k, v in cols.items()}
+    a = model.compiled.evaluate_columns(cols, threads=threads)
+    b = model.compiled.evaluate_columns(permuted, threads=threads)
+    assert len(a) >= 8
+    for k in a:
+        np.testing.assert_array_equal(b[k], a[k][order], err_msg=k)
+    assert not np.array_equal(a["rho"], a["rho"][order])  # (the comparison sees a misplaced store)
+
+
+def test_a_stage_run_alone_leaves_the_other_stages_outputs_as_the_host_had_them():
+    """Only the outputs of the stages that ran are stored back from the cell order: the
+    density stage leaves the force stage's arrays as given (a sentinel), and the force
+    stage the density stage's (the host's rho, which it reads)."""
+    model = load(example("polytrope_3d"))
+    c = model.compiled
+    cols = _state(model, 500, seed=4)
+    whole = c.evaluate_columns(cols)
+    density = {"rho", "drho_dt"}
+    sentinel = {k: np.full(500, 7.0) for k in whole}
+    got = c.evaluate_columns(cols, stage="density", outputs=sentinel)
+    for k in whole:
+        np.testing.assert_array_equal(got[k], whole[k] if k in density else 7.0, err_msg=k)
+    given = {k: whole[k].copy() if k in density else np.full(500, 7.0) for k in whole}
+    got = c.evaluate_columns(cols, stage="forces", outputs=given)
+    for k in whole:
+        np.testing.assert_array_equal(got[k], whole[k], err_msg=k)
