@@ -1,0 +1,198 @@
+#!/usr/bin/env python
+"""Where NAME_evaluate's time goes, phase by phase, with 1 and 2 threads (CPU time).
+
+    python benchmarks/profile_phases.py --dim 3 --sizes 1e4 1e5 1e6 --threads 1 2
+
+For examples/polytrope_{1,2,3}d.toml (the default build: vector in 3D) and each N, the
+state of bench_simd.py (common.make_state, shuffled) is evaluated by a C driver
+(-O3 -march=native -fopenmp and the vector flags, a workspace kept between calls):
+the best process CPU time of --reps calls, and, where ``perf`` runs, a cpu-clock
+profile (OMP_WAIT_POLICY=passive: a thread waiting at a barrier sleeps and is not
+sampled) split by function and thread.  The outlined OpenMP functions are the
+parallel phases (the passes, the copies into cell order, l2c_scatter: the copies
+back); l2c_cells_build, the driver's own body and the kernel's page faults run on one
+thread.  The serial share s of a one-thread profile predicts two threads' speed-up as
+1 / (s + (1 - s) / 2) (Amdahl), which on a machine shared with other jobs is a fairer
+figure than a two-thread wall time: two threads there are time-sliced onto one core.
+What the prediction leaves out is contention between the cores (memory bandwidth,
+shared cache), which only a quiet machine's wall time shows (bench_simd.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from collections import defaultdict
+from pathlib import Path
+
+import common
+import numpy as np
+
+DRIVER = r"""
+#define _POSIX_C_SOURCE 199309L
+#include "@NAME@.h"
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+static double cpu(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+int main(int argc, char **argv)
+{
+    FILE *f = fopen(argv[1], "rb");
+    const int reps = atoi(argv[2]), threads = atoi(argv[3]);
+    double count = 0.0;
+    if (!f || fread(&count, sizeof count, 1, f) != 1) return 2;
+    const size_t n = (size_t)count;
+    double *col[@COLUMNS@];
+    for (int a = 0; a < @COLUMNS@; ++a) {
+        col[a] = malloc(n * sizeof(double));
+        if (!col[a] || fread(col[a], sizeof(double), n, f) != n) return 2;
+    }
+    fclose(f);
+    double *out[@OUTPUTS@];
+    for (int a = 0; a < @OUTPUTS@; ++a) out[a] = calloc(n, sizeof(double));
+    @NAME@_particles p;
+    memset(&p, 0, sizeof p);
+    p.n = n;
+@ASSIGN@
+    @NAME@_options opt;
+    memset(&opt, 0, sizeof opt);
+    opt.num_threads = threads;
+    opt.workspace = @NAME@_workspace_new();
+    size_t bad = 0;
+    double best = 1e300;
+    for (int r = 0; r <= reps; ++r) { /* (the first call grows the workspace) */
+        const double t0 = cpu();
+        const int status = @NAME@_evaluate(&p, &opt, &bad);
+        const double t = cpu() - t0;
+        if (status) return 3;
+        if (r > 0 && t < best) best = t;
+    }
+    printf("cpu %.6e\n", best);
+    return 0;
+}
+"""
+
+SERIAL = ("l2c_cells_build", "l2c_h_sum", "l2c_search_blocks", "l2c_first_flagged")
+
+
+def phase(sym):
+    """A readable phase name of a profiled symbol, and whether it runs on one thread."""
+    if "_omp_fn" in sym:
+        base = sym.split("._omp_fn")[0]
+        for key, name in (("density_pass", "density pass"), ("force_pass", "force pass"),
+                          ("particle_pass", "per-particle pass"), ("l2c_scatter", "copies back (l2c_scatter)"),
+                          ("evaluate_with", "input checks, copies in"), ("l2c_h_max", "h max")):
+            if key in base:
+                return name, False
+        return base, False
+    if sym.startswith("[k]"):
+        return "kernel (page faults...)", None  # serial in the main thread, else parallel
+    if any(s in sym for s in SERIAL):
+        return "cell list build", True
+    if sym.endswith("_evaluate_with") or sym.endswith("_evaluate"):
+        return "driver body", True
+    return "libm and other calls from the passes", False
+
+
+def profile(exe, state, reps, threads):
+    """{(phase, thread rank): share}, serial share, or None without perf."""
+    if not shutil.which("perf"):
+        return None
+    with tempfile.TemporaryDirectory(prefix="l2c-perf-") as tmp:
+        data = Path(tmp, "perf.data")
+        env = dict(os.environ, OMP_WAIT_POLICY="passive")
+        rec = subprocess.run(["perf", "record", "-q", "-e", "cpu-clock", "-F", "999", "-o", str(data), "--",
+                              str(exe), str(state), str(reps), str(threads)], capture_output=True, env=env)
+        if rec.returncode != 0:
+            return None
+        rep = subprocess.run(["perf", "report", "-i", str(data), "--sort", "pid,sym", "--stdio"],
+                             capture_output=True, text=True)
+    rows = []
+    for line in rep.stdout.splitlines():
+        m = re.match(r"\s*([\d.]+)%\s+(\d+):\S+\s+(\[.\])\s+(.*)$", line)
+        if m:
+            share, tid, kind, sym = float(m[1]), int(m[2]), m[3], m[4].strip()
+            rows.append((share, tid, ("[k] " + sym) if kind == "[k]" else sym))
+    if not rows:
+        return None
+    main_tid = min(tid for _, tid, _ in rows)
+    tids = sorted({tid for _, tid, _ in rows})
+    shares, serial = defaultdict(float), 0.0
+    for share, tid, sym in rows:
+        name, one = phase(sym)
+        one = (tid == main_tid) if one is None else one
+        shares[name, tids.index(tid)] += share
+        serial += share if one else 0.0
+    return shares, serial
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dim", type=int, default=3)
+    ap.add_argument("--sizes", type=float, nargs="+", default=[1e4, 1e5, 1e6])
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--reps", type=int, default=3)
+    args = ap.parse_args(argv)
+    from lagrange2c.api import loads
+    from lagrange2c.run.jit import VECTOR_FLAGS
+
+    d = args.dim
+    model = loads(common.SPECS[d].read_text(), source=str(common.SPECS[d]))
+    name, arrays = model.name, model.equations.arrays
+    columns = [*"xyz"[:d], *("v" + a for a in "xyz"[:d]), "m", "h"]
+    outputs = [a.name for a in arrays if a.role in ("output", "inout") and a.name not in columns]
+    assign = [f"    p.{c} = col[{k}];" for k, c in enumerate(columns)]
+    assign += [f"    p.{o} = out[{k}];" for k, o in enumerate(outputs)]
+    src = (DRIVER.replace("@NAME@", name).replace("@COLUMNS@", str(len(columns)))
+           .replace("@OUTPUTS@", str(len(outputs))).replace("@ASSIGN@", "\n".join(assign)))
+    tmp = Path(tempfile.mkdtemp(prefix="l2c-phases-"))
+    model.write_c(tmp)
+    Path(tmp, "driver.c").write_text(src)
+    exe = tmp / "driver"
+    cmd = [*common._cc(), "-std=c99", "-O3", "-g", "-march=native", "-fopenmp", *VECTOR_FLAGS, f"-I{tmp}",
+           str(tmp / "driver.c"), str(tmp / f"{name}.c"), "-o", str(exe), "-lm"]
+    subprocess.run(cmd, check=True)
+    info = common.machine_info()
+    print(f"{d}D {common.SPECS[d].name} (vector = {model.equations.vector}); {info['cpu']}, "
+          f"{info['cores']} cores; load average {os.getloadavg()[0]:.1f}")
+    for n_target in args.sizes:
+        x, v, m, h = common.make_state(d, int(n_target), seed=d)
+        n = len(m)
+        state = tmp / f"state_{n}.bin"
+        np.concatenate([[n], *(x[:, k] for k in range(d)), *(v[:, k] for k in range(d)), m, h]).tofile(state)
+        for thr in args.threads:
+            run = subprocess.run([str(exe), str(state), str(args.reps), str(thr)], capture_output=True, text=True)
+            if run.returncode != 0:
+                print(f"  N={n} threads={thr}: the driver failed ({run.returncode})")
+                continue
+            t = float(run.stdout.split()[1])
+            print(f"\nN = {n}, {thr} thread(s): best CPU time {t * 1e3:.1f} ms, {t / n * 1e6:.3f} us per particle "
+                  f"(all threads' CPU)")
+            prof = profile(exe, state, args.reps, thr)
+            if prof is None:
+                print("  (no perf profile)")
+                continue
+            shares, serial = prof
+            for (ph, rank), share in sorted(shares.items(), key=lambda kv: -kv[1]):
+                if share >= 0.3:
+                    print(f"  {share:6.2f} %  thread {rank}  {ph}")
+            s = serial / 100.0
+            print(f"  on one thread: {serial:.2f} % of the samples"
+                  + (f"; Amdahl: 2 threads {1 / (s + (1 - s) / 2):.2f}x one" if thr == 1 else ""))
+    print(f"\n(C and driver in {tmp})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
