@@ -10,8 +10,9 @@ the best process CPU time of --reps calls, and, where ``perf`` runs, a cpu-clock
 profile (OMP_WAIT_POLICY=passive: a thread waiting at a barrier sleeps and is not
 sampled) split by function and thread.  The outlined OpenMP functions are the
 parallel phases (the passes, the copies into cell order, l2c_scatter: the copies
-back); l2c_cells_build, the driver's own body and the kernel's page faults run on one
-thread.  The serial share s of a one-thread profile predicts two threads' speed-up as
+back); l2c_cells_build and the driver's own body run on one thread.  The kernel's
+samples, mostly the driver reading the state and the first call faulting in the
+workspace, are listed but not counted as serial (the timed calls reuse the workspace).  The serial share s of a one-thread profile predicts two threads' speed-up as
 1 / (s + (1 - s) / 2) (Amdahl), which on a machine shared with other jobs is a fairer
 figure than a two-thread wall time: two threads there are time-sliced onto one core.
 What the prediction leaves out is contention between the cores (memory bandwidth,
@@ -96,8 +97,8 @@ def phase(sym):
             if key in base:
                 return name, False
         return base, False
-    if sym.startswith("[k]"):
-        return "kernel (page faults...)", None  # serial in the main thread, else parallel
+    if sym.startswith("[k]"):  # (mostly the driver's reading of the state and the first call's
+        return "kernel (setup: reading the state, page faults)", False  # page faults: not timed)
     if any(s in sym for s in SERIAL):
         return "cell list build", True
     if sym.endswith("_evaluate_with") or sym.endswith("_evaluate"):
@@ -126,12 +127,12 @@ def profile(exe, state, reps, threads):
             rows.append((share, tid, ("[k] " + sym) if kind == "[k]" else sym))
     if not rows:
         return None
-    main_tid = min(tid for _, tid, _ in rows)
+    main_tid = min(tid for _, tid, _ in rows)  # (the process's first thread: OpenMP's master)
     tids = sorted({tid for _, tid, _ in rows})
     shares, serial = defaultdict(float), 0.0
     for share, tid, sym in rows:
         name, one = phase(sym)
-        one = (tid == main_tid) if one is None else one
+        one = one and tid == main_tid
         shares[name, tids.index(tid)] += share
         serial += share if one else 0.0
     return shares, serial
