@@ -209,13 +209,14 @@ def builds(vector: bool):
 
 
 def test_the_newton_iterations_over_kept_candidates_compute_what_the_scalar_build_computes():
-    """The vector build keeps each particle's candidates from its first iteration
-    (emit/vector_newton.py); the scalar build scans them in every iteration: with h
-    driven to 1e-14 both agree to round-off (the control below: a scan narrower than
-    the reach fails the same comparison)."""
+    """The vector build keeps each particle's candidates from its first iteration in
+    its vector buffer (emit/vector_newton.py); the scalar build keeps them in arrays of
+    their own (emit/scalar_newton.py: bit for bit a scan in every iteration, see the
+    test after the next): with h driven to 1e-14 both agree to round-off (the control
+    below: a vector scan narrower than the reach fails the same comparison)."""
     vec, sca = builds(True), builds(False)
     assert "kept && radius_i <= scan_radius" in vec.source.source
-    assert "scan_radius" not in sca.source.source
+    assert "nkept" not in vec.source.source and "nkept" in sca.source.source
     assert kept_against_scalar(vec.compiled, sca.compiled) <= 1e-13
 
 
@@ -230,3 +231,40 @@ def test_kept_candidates_scanned_narrower_than_the_reach_fail_the_comparison(tmp
     narrow = builds(True)
     assert "0.9 * radius_i" in narrow.source.source
     assert kept_against_scalar(narrow.compiled, builds(False).compiled) > 1e-9  # (10^4 x the bound)
+
+
+def test_the_scalar_h_solve_over_kept_candidates_is_bit_for_bit_the_one_that_scans_every_iteration(
+    tmp_path, monkeypatch
+):
+    """emit/scalar_newton.py keeps the candidates of an iteration's scan (to 1.02 of the
+    reach) with the separations the scan computed, in its order: every later iteration
+    within that reach adds the same pairs in the same order as a scan would.  Against
+    the build without it (scalar_newton.cached disabled, built into a cache of its own),
+    every output is equal bit for bit, from h near the root, from h three times too large
+    (more candidates than the arrays hold: scanned again until the reach has shrunk) and
+    from h three times too small (a growing reach: scanned again)."""
+    import dataclasses
+
+    from lagrange2c.api import Model
+    from lagrange2c.emit import scalar_newton
+    from lagrange2c.front.spec import loads_spec
+
+    spec = loads_spec(PERIODIC_ADAPTIVE_3D.replace("dimension = 3", "dimension = 2")
+                      .replace("[1.0, 1.0, 1.0]", "[1.0, 1.0]").replace('"periodic_adaptive_3d"', '"periodic_adaptive_2d"'))
+    kept = Model(dataclasses.replace(spec, vector=False)).compiled
+    monkeypatch.setenv("LAGRANGE2C_CACHE_DIR", str(tmp_path))
+    monkeypatch.setattr(scalar_newton, "cached", lambda it, g: None)
+    scanned = Model(dataclasses.replace(spec, vector=False))
+    assert "nkept" not in scanned.source.source
+    scanned = scanned.compiled
+    rng = np.random.default_rng(5)
+    n = 900
+    x = rng.uniform(0, 1, (n, 2))
+    v = rng.normal(0, 0.1, (n, 2))
+    m = np.full(n, 1.0 / n) * rng.uniform(0.9, 1.1, n)
+    h = kept.evaluate(x, v, m, np.full(n, 0.04))["h"]
+    for start in (h * (1 + 1e-3 * rng.uniform(-1, 1, n)), 3.0 * h, h / 3.0):
+        a = kept.evaluate(x, v, m, start, threads=2)
+        b = scanned.evaluate(x, v, m, start, threads=2)
+        for k in a:
+            np.testing.assert_array_equal(a[k], b[k], err_msg=k)

@@ -200,36 +200,64 @@ static double entropy_gas_1d_density_pass(const entropy_gas_1d_context *ctx)
         double drho_dh_i = 0.0;
         double h_residual = 0.0;
         double h_slope = 0.0;
+        size_t kept_j[128], nkept = 0; /* the candidates within scan_radius, in scan order */
+        double kept_dx[128], kept_r2[128];
+        double scan_radius = 0.0; /* the reach the kept candidates were scanned to */
+        int kept = 0; /* the arrays hold them all */
         for (int iteration = 0; iteration < 100; ++iteration) {
             const double inv_h_i = 1.0/h_i;
             const double radius_i = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_i;
             rho_sum_0 = 0.0;
             drho_dh_sum_1 = 0.0;
             drho_dt_sum_0 = 0.0;
-            if (ctx->nb) { /* neighbour candidates given by the host */
-                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                    const size_t j = ctx->nb->indices[kj];
-                    const double dx = x_i - p_x[j];
-                    const double r2 = dx * dx;
-                    if (r2 >= radius_i * radius_i) continue;
-                    entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0, &drho_dh_sum_1,
-                                                     &drho_dt_sum_0);
-                }
-            } else {
-                const l2c_cells *c = &ctx->cells;
-                const l2c_geometry *geometry = &entropy_gas_1d_geometry;
-                const double pos_i[1] = { x_i };
-                long first[1], last[1], o[1];
-                l2c_cell_range_at(geometry, c, i, pos_i, radius_i, first, last);
-                o[0] = 0;
-                const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                for (size_t j = row_begin; j < row_end; ++j) {
-                    const double dx = x_i - p_x[j];
-                    const double r2 = dx * dx;
-                    if (r2 >= radius_i * radius_i) continue;
-                    entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0, &drho_dh_sum_1,
-                                                     &drho_dt_sum_0);
+            { /* the candidates within reach */
+                if (kept && radius_i <= scan_radius) { /* the candidates of an earlier iteration, or a scan a little wider than the reach */
+                    for (size_t kk = 0; kk < nkept; ++kk) {
+                        const size_t j = kept_j[kk];
+                        const double dx = kept_dx[kk];
+                        const double r2 = kept_r2[kk];
+                        if (r2 >= radius_i * radius_i) continue;
+                        entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0, &drho_dh_sum_1,
+                                                         &drho_dt_sum_0);
+                    }
+                } else {
+                    scan_radius = 1.02 * radius_i;
+                    nkept = 0;
+                    kept = 1;
+                    if (ctx->nb) { /* neighbour candidates given by the host */
+                        for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                            const size_t j = ctx->nb->indices[kj];
+                            const double dx = x_i - p_x[j];
+                            const double r2 = dx * dx;
+                            if (r2 < scan_radius * scan_radius) { /* kept for the later iterations */
+                                if (nkept < 128) { kept_j[nkept] = j; kept_dx[nkept] = dx; kept_r2[nkept] = r2; ++nkept; }
+                                else kept = 0;
+                            }
+                            if (r2 >= radius_i * radius_i) continue;
+                            entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0, &drho_dh_sum_1,
+                                                             &drho_dt_sum_0);
+                        }
+                    } else {
+                        const l2c_cells *c = &ctx->cells;
+                        const l2c_geometry *geometry = &entropy_gas_1d_geometry;
+                        const double pos_i[1] = { x_i };
+                        long first[1], last[1], o[1];
+                        l2c_cell_range_at(geometry, c, i, pos_i, scan_radius, first, last);
+                        o[0] = 0;
+                        const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                        const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                        for (size_t j = row_begin; j < row_end; ++j) {
+                            const double dx = x_i - p_x[j];
+                            const double r2 = dx * dx;
+                            if (r2 < scan_radius * scan_radius) { /* kept for the later iterations */
+                                if (nkept < 128) { kept_j[nkept] = j; kept_dx[nkept] = dx; kept_r2[nkept] = r2; ++nkept; }
+                                else kept = 0;
+                            }
+                            if (r2 >= radius_i * radius_i) continue;
+                            entropy_gas_1d_density_pass_pair(j, dx, inv_h_i, vx_i, p_m, p_vx, &rho_sum_0, &drho_dh_sum_1,
+                                                             &drho_dt_sum_0);
+                        }
+                    }
                 }
             }
             t0 = 1.0/h_i;

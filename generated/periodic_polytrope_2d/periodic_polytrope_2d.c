@@ -188,46 +188,75 @@ static double periodic_polytrope_2d_density_pass(const periodic_polytrope_2d_con
         double drho_dh_i = 0.0;
         double h_residual = 0.0;
         double h_slope = 0.0;
+        size_t kept_j[128], nkept = 0; /* the candidates within scan_radius, in scan order */
+        double kept_dx[128], kept_dy[128], kept_r2[128];
+        double scan_radius = 0.0; /* the reach the kept candidates were scanned to */
+        int kept = 0; /* the arrays hold them all */
         for (int iteration = 0; iteration < 100; ++iteration) {
             const double inv_h_i = 1.0/h_i;
             const double radius_i = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_i;
             rho_sum_0 = 0.0;
             drho_dh_sum_1 = 0.0;
             drho_dt_sum_0 = 0.0;
-            if (ctx->nb) { /* neighbour candidates given by the host */
-                for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
-                    const size_t j = ctx->nb->indices[kj];
-                    double dx = x_i - p_x[j];
-                    dx -= 1.0 * floor(dx / 1.0 + 0.5);
-                    double dy = y_i - p_y[j];
-                    dy -= 1.0 * floor(dy / 1.0 + 0.5);
-                    const double r2 = dx * dx + dy * dy;
-                    if (r2 >= radius_i * radius_i) continue;
-                    periodic_polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy,
-                                                            &rho_sum_0, &drho_dh_sum_1, &drho_dt_sum_0);
-                }
-            } else {
-                const l2c_cells *c = &ctx->cells;
-                const l2c_geometry opened = l2c_opened(&periodic_polytrope_2d_geometry, ctx->open_axes);
-                const l2c_geometry *geometry = &opened;
-                const double pos_i[2] = { x_i, y_i };
-                long first[2], last[2], o[2];
-                l2c_cell_range_at(geometry, c, i, pos_i, radius_i, first, last);
-                o[0] = 0;
-                for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                    const double y_img = y_i - l2c_image_shift(geometry, c, 1, o[1]);
-                    size_t seg_begin[3], seg_end[3];
-                    double seg_shift[3];
-                    const int nseg = l2c_row_images(geometry, c, o, first[0], last[0], seg_begin, seg_end, seg_shift);
-                    for (int s = 0; s < nseg; ++s) {
-                        const double x_img = x_i - seg_shift[s];
-                        for (size_t j = seg_begin[s]; j < seg_end[s]; ++j) {
-                            const double dx = x_img - p_x[j];
-                            const double dy = y_img - p_y[j];
+            { /* the candidates within reach */
+                if (kept && radius_i <= scan_radius) { /* the candidates of an earlier iteration, or a scan a little wider than the reach */
+                    for (size_t kk = 0; kk < nkept; ++kk) {
+                        const size_t j = kept_j[kk];
+                        const double dx = kept_dx[kk];
+                        const double dy = kept_dy[kk];
+                        const double r2 = kept_r2[kk];
+                        if (r2 >= radius_i * radius_i) continue;
+                        periodic_polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy,
+                                                                &rho_sum_0, &drho_dh_sum_1, &drho_dt_sum_0);
+                    }
+                } else {
+                    scan_radius = 1.02 * radius_i;
+                    nkept = 0;
+                    kept = 1;
+                    if (ctx->nb) { /* neighbour candidates given by the host */
+                        for (size_t kj = ctx->nb->offsets[i]; kj < ctx->nb->offsets[i + 1]; ++kj) {
+                            const size_t j = ctx->nb->indices[kj];
+                            double dx = x_i - p_x[j];
+                            dx -= 1.0 * floor(dx / 1.0 + 0.5);
+                            double dy = y_i - p_y[j];
+                            dy -= 1.0 * floor(dy / 1.0 + 0.5);
                             const double r2 = dx * dx + dy * dy;
+                            if (r2 < scan_radius * scan_radius) { /* kept for the later iterations */
+                                if (nkept < 128) { kept_j[nkept] = j; kept_dx[nkept] = dx; kept_dy[nkept] = dy; kept_r2[nkept] = r2; ++nkept; }
+                                else kept = 0;
+                            }
                             if (r2 >= radius_i * radius_i) continue;
                             periodic_polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy,
                                                                     &rho_sum_0, &drho_dh_sum_1, &drho_dt_sum_0);
+                        }
+                    } else {
+                        const l2c_cells *c = &ctx->cells;
+                        const l2c_geometry opened = l2c_opened(&periodic_polytrope_2d_geometry, ctx->open_axes);
+                        const l2c_geometry *geometry = &opened;
+                        const double pos_i[2] = { x_i, y_i };
+                        long first[2], last[2], o[2];
+                        l2c_cell_range_at(geometry, c, i, pos_i, scan_radius, first, last);
+                        o[0] = 0;
+                        for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                            const double y_img = y_i - l2c_image_shift(geometry, c, 1, o[1]);
+                            size_t seg_begin[3], seg_end[3];
+                            double seg_shift[3];
+                            const int nseg = l2c_row_images(geometry, c, o, first[0], last[0], seg_begin, seg_end, seg_shift);
+                            for (int s = 0; s < nseg; ++s) {
+                                const double x_img = x_i - seg_shift[s];
+                                for (size_t j = seg_begin[s]; j < seg_end[s]; ++j) {
+                                    const double dx = x_img - p_x[j];
+                                    const double dy = y_img - p_y[j];
+                                    const double r2 = dx * dx + dy * dy;
+                                    if (r2 < scan_radius * scan_radius) { /* kept for the later iterations */
+                                        if (nkept < 128) { kept_j[nkept] = j; kept_dx[nkept] = dx; kept_dy[nkept] = dy; kept_r2[nkept] = r2; ++nkept; }
+                                        else kept = 0;
+                                    }
+                                    if (r2 >= radius_i * radius_i) continue;
+                                    periodic_polytrope_2d_density_pass_pair(j, dx, dy, r2, inv_h_i, vx_i, vy_i, p_m, p_vx, p_vy,
+                                                                            &rho_sum_0, &drho_dh_sum_1, &drho_dt_sum_0);
+                                }
+                            }
                         }
                     }
                 }

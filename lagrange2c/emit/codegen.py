@@ -21,7 +21,17 @@ import jinja2
 import sympy as sp
 
 from lagrange2c import __version__
-from lagrange2c.emit import cprint, driver, integrator, precision, tiles, vector, vector_newton, vector_tiles
+from lagrange2c.emit import (
+    cprint,
+    driver,
+    integrator,
+    precision,
+    scalar_newton,
+    tiles,
+    vector,
+    vector_newton,
+    vector_tiles,
+)
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, check_parameter_names, comment_text
 from lagrange2c.emit.ghosts import header_lists
@@ -1040,7 +1050,9 @@ def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
     ]
     functions = tuple(_pass_functions(eqs, printed))
     lowered = [
-        vector.pass_function(vector_newton.pass_function(fn, geometry), geometry) if eqs.vector else fn
+        vector.pass_function(vector_newton.pass_function(fn, geometry), geometry)
+        if eqs.vector
+        else scalar_newton.pass_function(fn, geometry)
         for fn in functions
     ]
     return dict(
