@@ -21,7 +21,17 @@ import jinja2
 import sympy as sp
 
 from lagrange2c import __version__
-from lagrange2c.emit import cprint, driver, integrator, precision, tiles, vector, vector_newton, vector_tiles
+from lagrange2c.emit import (
+    cprint,
+    driver,
+    integrator,
+    precision,
+    scalar_newton,
+    tiles,
+    vector,
+    vector_newton,
+    vector_tiles,
+)
 from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, check_parameter_names, comment_text
 from lagrange2c.emit.ghosts import header_lists
@@ -765,6 +775,12 @@ def _sorted_arrays(eqs: Equations, reads: list[set[str]], density_outputs: list[
     ]
 
 
+def _staged_outputs(eqs: Equations, functions: Sequence[PassFunction]) -> tuple[str, ...]:
+    """The outputs some pass stores (into ctx->out): staged in cell order by the driver."""
+    stored = {ptr.member.removeprefix("ctx->out->") for fn in functions for ptr in fn.pointers if ptr.stored}
+    return tuple(a.name for a in eqs.arrays if a.role == "output" and a.name in stored)
+
+
 def _box(eqs: Equations) -> tuple[list[str], list[str]]:
     """The box's lower corner and size as C literals (zeros: open)."""
     zeros = (0.0,) * eqs.dimension
@@ -830,10 +846,11 @@ def render_context(eqs: Equations) -> dict[str, Any]:
     sorted_arrays = _sorted_arrays(eqs, pass_printer.reads, density_outputs)
     passes = _pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes]))
     cells = CELL_SHAPE[d] if eqs.vector and not eqs.adaptive else (CELL_SPLIT[d], 1)
+    staged = _staged_outputs(eqs, passes["pass_ir"])
     relative = precision.relative_copies(  # (the float32 scan's copies: docs/precision.md)
         precision.narrowed(eqs.precision), d, tuple(eqs.periodic or ()), eqs.adaptive, eqs.vector
     )
-    the_driver = _driver(eqs, passes, sorted_arrays, density_outputs, relative)
+    the_driver = _driver(eqs, passes, sorted_arrays, density_outputs, relative, staged)
     outputs = driver.outputs_pass(eqs.passes, eqs.arrays, density_outputs)
     return dict(
         name=eqs.name,
@@ -873,7 +890,11 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         # block's largest h and reach, the unconverged flags, the pair-once sums, a
         # subset's three (its indices in cell order, the passive flags, the ranks), and
         # the copies and work arrays
-        scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")) + 2 * relative,
+        scratch_slots=SCRATCH_FIXED
+        + len(sorted_arrays)
+        + len(eqs.arrays_with_role("work"))
+        + 2 * relative
+        + len(set(staged) - set(sorted_arrays)),
         relative_copies=precision.RELATIVE if relative else (),
         relative_pack=precision.pack_table(eqs.name) + _tile_defs(eqs, passes) if relative else "",
         **passes,
@@ -890,6 +911,7 @@ def _driver(
     sorted_arrays: list[str],
     density_outputs: list[str],
     relative: bool,
+    staged: tuple[str, ...],
 ) -> driver.Driver:
     """What the driver functions (emit/driver.py) need of the model."""
     calls = tuple(
@@ -907,6 +929,7 @@ def _driver(
         repr(_tolerance(eqs)),
         bool(eqs.runtime_parameters),
         relative,
+        staged,
     )
 
 
@@ -1040,7 +1063,9 @@ def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
     ]
     functions = tuple(_pass_functions(eqs, printed))
     lowered = [
-        vector.pass_function(vector_newton.pass_function(fn, geometry), geometry) if eqs.vector else fn
+        vector.pass_function(vector_newton.pass_function(fn, geometry), geometry)
+        if eqs.vector
+        else scalar_newton.pass_function(fn, geometry)
         for fn in functions
     ]
     return dict(
