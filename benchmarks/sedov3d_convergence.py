@@ -1,0 +1,189 @@
+#!/usr/bin/env python
+"""Sedov 3D with block time steps at n = 16 to 44 per side: does the per-particle
+rho_l1 converge once h in the shocked shell falls below the shell's width?
+
+    python benchmarks/sedov3d_convergence.py --n 16 24 32 40 44   # ~1 h on one core
+    python benchmarks/sedov3d_convergence.py --n 32 --t-end 0.005 --no-save  # a cost estimate
+    python benchmarks/sedov3d_convergence.py --plot               # the PNG from the JSON only
+
+Each n is one run of ``sedov_3d`` to its t_end (0.05) with the settings
+docs/block_steps.md found at equal error in 3D: 8 bins, the hot gas (the default
+fraction) on the smallest criterion, Courant 0.5 (the global step's own cheapest
+setting at equal error in 3D is also 0.5); the scene's default build (3D: the vector
+pair loops, double: adaptive h allows no other precision), one thread, no files.
+Each run's row is merged into benchmarks/results/sedov3d_convergence.json (keyed by
+n, so the big runs can be made one at a time) and its lines appended to the .log;
+the progress bar's lines go to stdout.  CPU is the process's around run_scene (one
+thread: the work itself, steadier than the wall on the shared machine).
+``--plot`` draws rho_l1, rho_l1_at_rest and rho_l1_volume against n from the JSON
+into docs/sedov3d_convergence.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+
+RESULTS = ROOT / "benchmarks" / "results" / "sedov3d_convergence.json"
+LOG = RESULTS.with_suffix(".log")
+PNG = ROOT / "docs" / "sedov3d_convergence.png"
+BINS, COURANT = 8, 0.5  # docs/block_steps.md: the 3D block runs at equal error
+
+
+def run(n, t_end=None, threads=1, quiet=False):
+    """One block-step run of sedov_3d at n per side: its row (the table's columns)."""
+    from lagrange2c.simulate.driver import run_scene
+    from lagrange2c.simulate.feedback import Feedback
+    from lagrange2c.simulate.scenes import get, sedov  # (the module: band_errors)
+
+    cpu0 = time.process_time()
+    s = run_scene(get("sedov_3d"), n=n, t_end=t_end, threads=threads, write_files=False,
+                  block_steps=BINS, courant=COURANT, feedback=Feedback(enabled=not quiet))
+    cpu = time.process_time() - cpu0
+    d, first, last = s["diagnostics"], s["_snapshots"][0], s["_snapshots"][-1]
+    return {"n": n, "n_particles": s["n"], "t_end": s.get("t_end", t_end), "threads": threads,
+            "block_steps": BINS, "courant": COURANT, "steps": s["steps"],
+            "evaluations": int(s["block_steps"]["particle_evaluations"]),
+            "wall_seconds": s["wall_seconds"], "cpu_seconds": cpu,
+            "rho_l1": s["errors"]["rho_l1"],
+            **{k: float(d[k]) for k in ("rho_l1_at_rest", "rho_l1_volume", "shell_resolution",
+                                        "shock_radius_rel_error", "front_radius_rel", "rho_max")
+               if k in d},
+            "energy_rel_error": s["energy_rel_error"], "momentum_abs_error": s["momentum_abs_error"],
+            # where rho_l1 sits: its parts by radius in units of the exact R (they sum to it),
+            # and how far the swept gas (started at 0.85-1 R) runs ahead of the exact solution, in dx
+            "bands": sedov.band_errors(last, 3),
+            "lead_dx": n * sedov.swept_lead(first["x"], last["x"], float(last["t"]), 3)}
+
+
+def floor(n, t=0.05):
+    """The kernel's error of the exact solution on these particles (no integration): the
+    scene's initial particles moved to their radii in the similarity solution at t
+    (`sedov.exact_placement`), their density summed (h solved) by the scene's model without
+    dissipation, measured as a run is.  A run at n cannot be expected below it."""
+    import dataclasses
+
+    import numpy as np
+
+    from lagrange2c.run.jit import BuildOptions
+    from lagrange2c.simulate.scenemodel import SceneModel
+    from lagrange2c.simulate.scenes import sedov
+
+    st = sedov.initial(n, 3)
+    x = sedov.exact_placement(st["x"], t, 3)
+    plain = dataclasses.replace(sedov.make(3), dissipation={})
+    out = SceneModel(plain, False, BuildOptions()).compiled.evaluate(
+        x, np.zeros_like(x), st["m"], st["h"], fields={"A": st["A"]}, threads=1)
+    snap = {"x": x, "rho": np.asarray(out["rho"]), "h": np.asarray(out["h"]), "m": st["m"], "t": t}
+    return {"n": n, "n_particles": len(st["m"]), "t": t,
+            "rho_l1": float(np.mean(np.abs(snap["rho"] - sedov.exact(snap, 3)["rho"]))),
+            "shell_resolution": sedov.shell_resolution(snap, 3), "rho_max": float(snap["rho"].max()),
+            "bands": sedov.band_errors(snap, 3)}
+
+
+def line(r):
+    ratio = r["rho_l1"] / r["rho_l1_at_rest"] if "rho_l1_at_rest" in r else float("nan")
+    return (f"n = {r['n']} (N = {r['n_particles']}, t = {r['t_end']}): {r['steps']} sync points, "
+            f"{r['evaluations']} evaluations, wall {r['wall_seconds']:.1f} s, CPU {r['cpu_seconds']:.1f} s; "
+            f"rho_l1 {r['rho_l1']:.4f}, at rest {r.get('rho_l1_at_rest', float('nan')):.4f} "
+            f"(ratio {ratio:.3f}), volume {r.get('rho_l1_volume', float('nan')):.4f}, "
+            f"shell_resolution {r.get('shell_resolution', float('nan')):.3f}, "
+            f"R error {100 * r.get('shock_radius_rel_error', float('nan')):+.2f} %, "
+            f"front {r.get('front_radius_rel', float('nan')):.3f}, rho_max {r.get('rho_max', float('nan')):.3f}, "
+            f"energy {r['energy_rel_error']:.2e}, |dp| {r['momentum_abs_error']:.1e}, "
+            f"lead {r['lead_dx']:+.2f} dx; bands "
+            + ", ".join(f"{k} {v:.4f}" for k, v in r["bands"].items()))
+
+
+def floor_line(f):
+    return (f"floor n = {f['n']} (N = {f['n_particles']}): exact solution placed, rho_l1 {f['rho_l1']:.4f}, "
+            f"shell_resolution {f['shell_resolution']:.3f}, rho_max {f['rho_max']:.3f}; bands "
+            + ", ".join(f"{k} {v:.4f}" for k, v in f["bands"].items()))
+
+
+def _save(key, row):
+    """Merge ``row`` into the JSON's ``key`` list (by n; re-read: runs may be made apart)."""
+    data = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    rows = {r["n"]: r for r in data.get(key, [])}
+    rows[row["n"]] = row
+    data[key] = [rows[k] for k in sorted(rows)]
+    RESULTS.write_text(json.dumps(data, indent=1) + "\n")
+
+
+def _log(text):
+    with LOG.open("a") as f:
+        f.write(time.strftime("%Y-%m-%dT%H:%M:%SZ ", time.gmtime()) + text + "\n")
+
+
+def plot(rows, floors=(), path=PNG):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rows = sorted(rows, key=lambda r: r["n"])
+    n = [r["n"] for r in rows]
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
+    ax.plot(n, [r["rho_l1"] for r in rows], "o-", label="rho_l1 (per particle)")
+    ax.plot(n, [r["rho_l1_at_rest"] for r in rows], "s--", label="rho_l1_at_rest (unmoved initial state)")
+    ax.plot(n, [r["rho_l1_volume"] for r in rows], "^-", label="rho_l1_volume")
+    floors = sorted(floors, key=lambda f: f["n"])
+    if floors:
+        ax.plot([f["n"] for f in floors], [f["rho_l1"] for f in floors], "x:",
+                label="rho_l1 of the exact solution placed on the particles")
+    ax.set_xlabel("n (particles per side)")
+    ax.set_ylabel("L1 density error, t = 0.05")
+    ax.set_title("Sedov 3D, block steps (8 bins, C = 0.5)")
+    ax.legend(fontsize=8)
+    bx.plot(n, [r["rho_l1"] / r["rho_l1_at_rest"] for r in rows], "o-", label="rho_l1 / rho_l1_at_rest")
+    bx.plot(n, [r["shell_resolution"] for r in rows], "s-", label="shell_resolution (h in shell / width)")
+    bx.axhline(1.0, color="grey", lw=0.8)
+    bx.set_xlabel("n (particles per side)")
+    bx.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--n", type=int, nargs="*", default=[])
+    p.add_argument("--t-end", type=float, default=None, help="(an estimate: not the scene's 0.05)")
+    p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--no-save", action="store_true", help="print only (with --t-end: always)")
+    p.add_argument("--floor", type=int, nargs="*", default=[],
+                   help="the exact solution placed on the particles of these n (no run)")
+    p.add_argument("--plot", action="store_true")
+    a = p.parse_args(argv)
+    save = not a.no_save and a.t_end is None
+    for n in a.n:
+        load = os.getloadavg()
+        r = run(n, a.t_end, a.threads)
+        r["load_before"], r["load_after"] = list(load), list(os.getloadavg())
+        text = line(r) + f"; load {load[0]:.1f} -> {r['load_after'][0]:.1f}"
+        print(text, flush=True)
+        if save:
+            _save("runs", r)
+            _log(text)
+    for n in a.floor:
+        f = floor(n)
+        print(floor_line(f), flush=True)
+        if not a.no_save:
+            _save("floors", f)
+            _log(floor_line(f))
+    if a.plot:
+        data = json.loads(RESULTS.read_text())
+        print("wrote", plot(data["runs"], data.get("floors", [])))
+
+
+if __name__ == "__main__":
+    main()
