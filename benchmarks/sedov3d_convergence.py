@@ -1,8 +1,9 @@
 #!/usr/bin/env python
-"""Sedov 3D with block time steps at n = 16 to 44 per side: does the per-particle
+"""Sedov 3D with block time steps at n = 16 to 64 per side: does the per-particle
 rho_l1 converge once h in the shocked shell falls below the shell's width?
 
-    python benchmarks/sedov3d_convergence.py --n 16 24 32 40 44   # ~1 h on one core
+    python benchmarks/sedov3d_convergence.py --n 16 24 32 40 44 48 56 --floor 16 24 32 40 44 48 56 64 96
+                                   # (~25 min on one core; docs/scenes.md "3D at n = 40-56")
     python benchmarks/sedov3d_convergence.py --n 32 --t-end 0.005 --no-save  # a cost estimate
     python benchmarks/sedov3d_convergence.py --plot               # the PNG from the JSON only
 
@@ -131,7 +132,7 @@ def plot(rows, floors=(), path=PNG):
 
     rows = sorted(rows, key=lambda r: r["n"])
     n = [r["n"] for r in rows]
-    fig, (ax, bx) = plt.subplots(1, 2, figsize=(10, 4))
+    fig, (ax, cx, bx) = plt.subplots(1, 3, figsize=(15, 4.2))
     ax.plot(n, [r["rho_l1"] for r in rows], "o-", label="rho_l1 (per particle)")
     ax.plot(n, [r["rho_l1_at_rest"] for r in rows], "s--", label="rho_l1_at_rest (unmoved initial state)")
     ax.plot(n, [r["rho_l1_volume"] for r in rows], "^-", label="rho_l1_volume")
@@ -143,6 +144,14 @@ def plot(rows, floors=(), path=PNG):
     ax.set_ylabel("L1 density error, t = 0.05")
     ax.set_title("Sedov 3D, block steps (8 bins, C = 0.5)")
     ax.legend(fontsize=8)
+    for band, style in (("0.95-1R", "o"), ("1-1.1R", "s")):
+        line = cx.plot(n, [r["bands"][band] for r in rows], style + "-", label=f"run, {band}")
+        if floors:
+            cx.plot([f["n"] for f in floors], [f["bands"][band] for f in floors], style + ":",
+                    color=line[0].get_color(), label=f"exact placed, {band}")
+    cx.set_xlabel("n (particles per side)")
+    cx.set_title("rho_l1's part by radius (R: exact shock)")
+    cx.legend(fontsize=8)
     bx.plot(n, [r["rho_l1"] / r["rho_l1_at_rest"] for r in rows], "o-", label="rho_l1 / rho_l1_at_rest")
     bx.plot(n, [r["shell_resolution"] for r in rows], "s-", label="shell_resolution (h in shell / width)")
     bx.axhline(1.0, color="grey", lw=0.8)
