@@ -39,7 +39,7 @@ PNG = ROOT / "docs" / "sedov3d_convergence.png"
 BINS, COURANT = 8, 0.5  # docs/block_steps.md: the 3D block runs at equal error
 
 
-def run(n, t_end=None, threads=1, quiet=False):
+def run(n, t_end=None, threads=1, quiet=False, courant=COURANT):
     """One block-step run of sedov_3d at n per side: its row (the table's columns)."""
     from lagrange2c.simulate.driver import run_scene
     from lagrange2c.simulate.feedback import Feedback
@@ -47,11 +47,11 @@ def run(n, t_end=None, threads=1, quiet=False):
 
     cpu0 = time.process_time()
     s = run_scene(get("sedov_3d"), n=n, t_end=t_end, threads=threads, write_files=False,
-                  block_steps=BINS, courant=COURANT, feedback=Feedback(enabled=not quiet))
+                  block_steps=BINS, courant=courant, feedback=Feedback(enabled=not quiet))
     cpu = time.process_time() - cpu0
     d, first, last = s["diagnostics"], s["_snapshots"][0], s["_snapshots"][-1]
     return {"n": n, "n_particles": s["n"], "t_end": s.get("t_end", t_end), "threads": threads,
-            "block_steps": BINS, "courant": COURANT, "steps": s["steps"],
+            "block_steps": BINS, "courant": courant, "steps": s["steps"],
             "evaluations": int(s["block_steps"]["particle_evaluations"]),
             "wall_seconds": s["wall_seconds"], "cpu_seconds": cpu,
             "rho_l1": s["errors"]["rho_l1"],
@@ -92,7 +92,7 @@ def floor(n, t=0.05):
 
 def line(r):
     ratio = r["rho_l1"] / r["rho_l1_at_rest"] if "rho_l1_at_rest" in r else float("nan")
-    return (f"n = {r['n']} (N = {r['n_particles']}, t = {r['t_end']}): {r['steps']} sync points, "
+    return (f"n = {r['n']} (N = {r['n_particles']}, t = {r['t_end']}, C = {r['courant']:g}): {r['steps']} sync points, "
             f"{r['evaluations']} evaluations, wall {r['wall_seconds']:.1f} s, CPU {r['cpu_seconds']:.1f} s; "
             f"rho_l1 {r['rho_l1']:.4f}, at rest {r.get('rho_l1_at_rest', float('nan')):.4f} "
             f"(ratio {ratio:.3f}), volume {r.get('rho_l1_volume', float('nan')):.4f}, "
@@ -168,6 +168,8 @@ def main(argv=None):
     p.add_argument("--n", type=int, nargs="*", default=[])
     p.add_argument("--t-end", type=float, default=None, help="(an estimate: not the scene's 0.05)")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--courant", type=float, default=COURANT,
+                   help="(another: its rows kept apart, under runs_courant_C, as a check of the step)")
     p.add_argument("--no-save", action="store_true", help="print only (with --t-end: always)")
     p.add_argument("--floor", type=int, nargs="*", default=[],
                    help="the exact solution placed on the particles of these n (no run)")
@@ -176,12 +178,12 @@ def main(argv=None):
     save = not a.no_save and a.t_end is None
     for n in a.n:
         load = os.getloadavg()
-        r = run(n, a.t_end, a.threads)
+        r = run(n, a.t_end, a.threads, courant=a.courant)
         r["load_before"], r["load_after"] = list(load), list(os.getloadavg())
         text = line(r) + f"; load {load[0]:.1f} -> {r['load_after'][0]:.1f}"
         print(text, flush=True)
         if save:
-            _save("runs", r)
+            _save("runs" if a.courant == COURANT else f"runs_courant_{a.courant:g}", r)
             _log(text)
     for n in a.floor:
         f = floor(n)

@@ -8,7 +8,7 @@ import pytest
 from conftest import run_cli
 
 from lagrange2c.simulate.driver import run_scene
-from lagrange2c.simulate.scenes import SCENES, get
+from lagrange2c.simulate.scenes import SCENES, get, sedov
 
 
 def test_sound_wave_error_decreases_with_resolution():
@@ -61,11 +61,20 @@ def test_sedov_3d_volume_error_decreases_with_resolution():
         assert abs(s["diagnostics"]["shock_radius_rel_error"]) < 0.05, s["diagnostics"]
 
 
-def _resolved_blast_failures(summary, ratio=0.97):
+def _resolved_blast_failures(summary):
     """The checks of a resolved 3D blast that a sedov_3d run fails (their names)."""
-    d = summary["diagnostics"]
+    d, last = summary["diagnostics"], summary["_snapshots"][-1]
+    t, n = float(last["t"]), round(len(last["m"]) ** (1 / 3))
+    # the kernel's own error in the shell: the exact solution placed on the scene's
+    # particles of this n, its density summed (no integration; benchmarks/sedov3d_convergence.py --floor)
+    st = sedov.initial(n, 3)
+    x = sedov.exact_placement(st["x"], t, 3)
+    placed = sedov.band_errors({"x": x, "t": t, "rho": sedov.mass_density(
+        {"x": x, "m": st["m"], "h": st["h"], "A": st["A"]}, 3)}, 3)["0.95-1R"]
+    shell = sedov.band_errors(last, 3)["0.95-1R"]
     checks = {"shell_resolution < 1": d["shell_resolution"] < 1.0,
-              f"rho_l1 < {ratio} rho_l1_at_rest": summary["errors"]["rho_l1"] < ratio * d["rho_l1_at_rest"],
+              "shell band within 5 % of the placed solution's": abs(shell / placed - 1) < 0.05,
+              "rho_l1 < rho_l1_at_rest": summary["errors"]["rho_l1"] < d["rho_l1_at_rest"],
               "|R error| < 2 %": abs(d["shock_radius_rel_error"]) < 0.02,
               "energy error < 2.5 %": summary["energy_rel_error"] < 0.025,
               "|dp| < 2e-5": summary["momentum_abs_error"] < 2e-5}
@@ -73,28 +82,26 @@ def _resolved_blast_failures(summary, ratio=0.97):
 
 
 @pytest.mark.slow
-def test_sedov_3d_block_steps_converge_per_particle_once_h_is_below_the_shell_width():
-    # ~10 min on one core: block steps at docs/block_steps.md's 3D equal-error setting (8 bins,
-    # C = 0.5), n = 24, 48, 56 (benchmarks/sedov3d_convergence.py, docs/scenes.md "3D at
-    # n = 40-56"). rho_l1 / rho_l1_at_rest (the error of doing nothing) is 1.016 / 1.011 /
-    # 0.993 / 0.990 / 0.953 at n = 24 / 32 / 40 / 48 / 56, shell_resolution (h in the shell
-    # over its width) 1.84 / 1.34 / 1.05 / 0.87 / 0.74: it leaves the at-rest level only once
-    # h is well below the width, as in 2D (0.83 / 0.82 / 0.71 at 2.1 / 0.94 / 0.45). What
-    # holds it there: the shell itself (0.95-1 R) is at the error of the exact solution summed
-    # on the same particles from n = 44 on, but the swept gas runs ~2 % of R ahead, so the gas
-    # at 1-1.1 R (exact rho = 1) is compressed: 0.078 of rho_l1 (the placed solution's 0.016),
-    # growing with the peak up to n = 48 and flat from 48 to 56, where rho_l1 starts to fall.
+def test_sedov_3d_block_steps_resolve_the_shell_once_h_is_below_its_width():
+    # ~8 min on one core: block steps at docs/block_steps.md's 3D equal-error setting (8 bins,
+    # C = 0.5), n = 24 and 56 (benchmarks/sedov3d_convergence.py, docs/scenes.md "3D at
+    # n = 40-64"). At n = 56 h in the shell is 0.74 of its width and the shell (0.95-1 R)
+    # carries the error of the exact solution summed on the same particles (0.0473 / 0.0460;
+    # n = 24: 0.068 / 0.091). rho_l1 is below the error of doing nothing but only just:
+    # rho_l1 / rho_l1_at_rest 1.016 / 0.993 / 0.990 / 0.953 / 0.995 at n = 24 / 40 / 48 / 56 / 64
+    # (shell_resolution 1.84 / 1.05 / 0.87 / 0.74 / 0.65), so the bound is 1, not a fall: as in
+    # 2D (0.83 / 0.82 at shell_resolution 2.1 / 0.94) the swept gas runs 2-2.4 % of R ahead at
+    # every n and compresses the gas at 1-1.1 R (exact rho = 1): 0.078-0.085 of rho_l1 at
+    # n = 48-64, against the placed solution's 0.016-0.012.
     runs = {n: run_scene(get("sedov_3d"), n=n, write_files=False, threads=1, block_steps=8,
-                         courant=0.5) for n in (24, 48, 56)}
+                         courant=0.5) for n in (24, 56)}
     assert _resolved_blast_failures(runs[56]) == [], runs[56]["diagnostics"]
-    # negative controls: n = 48 is not yet below 0.97 of rest (0.990), n = 24 has h in the
-    # shell 1.8 of its width
-    assert _resolved_blast_failures(runs[48]) == ["rho_l1 < 0.97 rho_l1_at_rest"], runs[48]["diagnostics"]
-    assert {"shell_resolution < 1", "rho_l1 < 0.97 rho_l1_at_rest"} <= set(_resolved_blast_failures(runs[24]))
-    l1 = [runs[n]["errors"]["rho_l1"] for n in (24, 48, 56)]
-    assert l1[0] > l1[1] > 1.03 * l1[2], l1  # (0.1541 / 0.1490 / 0.1435)
-    vol = [runs[n]["diagnostics"]["rho_l1_volume"] for n in (24, 48, 56)]
-    assert vol[2] < 0.95 * vol[1] < 0.95 * 0.9 * vol[0], vol  # (0.1044 / 0.0821 / 0.0762)
+    # the negative control: at n = 24 h in the shell is 1.8 of its width
+    assert {"shell_resolution < 1", "shell band within 5 % of the placed solution's",
+            "rho_l1 < rho_l1_at_rest"} <= set(_resolved_blast_failures(runs[24]))
+    l1 = [runs[n]["errors"]["rho_l1"] for n in (24, 56)]
+    vol = [runs[n]["diagnostics"]["rho_l1_volume"] for n in (24, 56)]
+    assert l1[1] < l1[0] and vol[1] < 0.8 * vol[0], (l1, vol)  # (0.1541 / 0.1435, 0.1044 / 0.0762)
 
 
 def test_square_pressure_entropy_keeps_the_corners():
