@@ -149,3 +149,23 @@ def test_the_command_line_and_the_scene_registry_load_without_sympy():
     proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
 
+
+
+def test_progress_lines_take_the_eta_from_the_last_tenth_and_count_the_particles_evaluated(monkeypatch):
+    """A run that slows down (a blast's shrinking steps): the mean rate since the start
+    would promise the end too early; the last tenth's rate does not. Block steps count
+    the particles they evaluated, not sync points x n."""
+    import lagrange2c.simulate.feedback as feedback
+
+    clock = [0.0]
+    monkeypatch.setattr(feedback.time, "perf_counter", lambda: clock[0])
+    stream = io.StringIO()
+    bar = Progress(0.0, 1.0, 1000, stream, tty=False)
+    for k in range(1, 10):  # t = 0.1 .. 0.9; each tenth takes k seconds: 45 s to t = 0.9
+        clock[0] += k
+        bar.update(k / 10, k, particle_steps=250 * k)
+    last = stream.getvalue().splitlines()[-1]
+    # the last tenth took 9 s, so 9 s remain ("00:09"); the mean rate (0.9 in 45 s) would say 5 s
+    assert "ETA 00:09" in last, last
+    # 250 * 9 particles evaluated in 45 s, not 9 steps x 1000 particles
+    assert "50 particle-steps/s" in last, last

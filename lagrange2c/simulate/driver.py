@@ -277,7 +277,7 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
         for k, t_out in enumerate(times[1:], start=first + 1):
             while integ.t < t_out:
                 integ.advance(t_out, CHUNK_STEPS)
-                bar.update(integ.t, integ.steps)
+                bar.update(integ.t, integ.steps, integ.evaluations if block_steps is not None else None)
             snaps.append(_snapshot(integ))
             save(snaps[-1], k)
     except (EvaluationError, OutputError) as exc:

@@ -53,7 +53,13 @@ class Feedback:
 
 
 class Progress:
-    """Progress in simulated time from t0 to t_end, with particle-steps/s and an ETA."""
+    """Progress in simulated time from t0 to t_end, with particle-steps/s and an ETA.
+
+    The ETA divides what is left by the rate of the last tenth (the terminal bar's
+    tqdm smooths the same way): a blast's steps shrink as it runs, so the mean rate
+    since the start promises too early an end.  ``particle_steps`` (block steps: the
+    particles evaluated) replaces steps x n where not every particle takes each step.
+    """
 
     def __init__(self, t0, t_end, n, stream, enabled=True, tty=None, steps0=0):
         self.t0, self.t_end, self.n, self.stream = float(t0), float(t_end), n, stream
@@ -62,6 +68,7 @@ class Progress:
         self.start = time.perf_counter()
         self.steps0 = steps0  # (a restart starts at its snapshot's step count)
         self.next_line = 1
+        self.last = (self.start, self.t0)  # (wall, t) at the last line: its rate is the ETA's
         self.bar = None
         if self.enabled and self.tty:
             from tqdm import tqdm
@@ -69,24 +76,28 @@ class Progress:
             self.bar = tqdm(total=self.t_end, initial=self.t0, file=stream, bar_format=_FORMAT,
                             dynamic_ncols=True, leave=True)
 
-    def _postfix(self, steps):
+    def _postfix(self, steps, particle_steps=None):
         elapsed = time.perf_counter() - self.start
-        return f"{(steps - self.steps0) * self.n / elapsed:.3g} particle-steps/s" if elapsed > 0 else ""
+        done = (steps - self.steps0) * self.n if particle_steps is None else particle_steps
+        return f"{done / elapsed:.3g} particle-steps/s" if elapsed > 0 else ""
 
-    def update(self, t, steps):
+    def update(self, t, steps, particle_steps=None):
         if not self.enabled:
             return
         if self.bar is not None:
-            self.bar.set_postfix_str(self._postfix(steps), refresh=False)
+            self.bar.set_postfix_str(self._postfix(steps, particle_steps), refresh=False)
             self.bar.update(min(t, self.t_end) - self.bar.n)
             return
         frac = (t - self.t0) / (self.t_end - self.t0)
         if frac >= self.next_line / LINES - 1e-12 or t >= self.t_end:
             from tqdm import tqdm
 
-            line = tqdm.format_meter(min(t, self.t_end), self.t_end,
-                                     time.perf_counter() - self.start, initial=self.t0,
-                                     bar_format=_LINE_FORMAT, postfix=self._postfix(steps))
+            now = time.perf_counter()
+            rate = (t - self.last[1]) / (now - self.last[0]) if now > self.last[0] else None
+            self.last = (now, t)
+            line = tqdm.format_meter(min(t, self.t_end), self.t_end, now - self.start,
+                                     initial=self.t0, bar_format=_LINE_FORMAT, rate=rate,
+                                     postfix=self._postfix(steps, particle_steps))
             self.stream.write(line.rstrip() + "\n")
             self.stream.flush()
             while self.next_line / LINES <= frac + 1e-12:
