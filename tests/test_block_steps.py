@@ -7,6 +7,8 @@ inactive particle's h and rho), and the limiter's own bound with a negative cont
 """
 
 import dataclasses
+import pathlib
+import tempfile
 
 import numpy as np
 import pytest
@@ -333,6 +335,10 @@ def test_the_limiters_block_minimum_over_boxes_equals_its_definition_pair_by_pai
         values = rng.integers(1, 1000, len(active)).astype(np.int64)
         want = _brute_block_min(near, active, values)
         np.testing.assert_array_equal(near.block_min(active, values), want)
+        # the C's (limiter_c; no rounds: the block minimum of the steps as given, ratio 1)
+        steps, cap = near.caps(active, values, 1, 0)
+        np.testing.assert_array_equal(cap, want)
+        np.testing.assert_array_equal(steps, values)
     # one grid (a single level), the box the whole axis wide where a source sits at each end
     grid = geometry.grid(x, 0.1)
     ends = np.array([int(np.argmin(x[:, 0])), int(np.argmax(x[:, 0]))])
@@ -453,3 +459,34 @@ def test_the_limiters_caps_are_the_fixed_point_of_the_block_minimum_recomputed_w
         np.testing.assert_array_equal(cap, cap_want)
         assert not np.array_equal(got, new)  # (control: the caps did lower steps)
     assert rounds >= 3  # (the chain of caps took more than one round)
+
+
+def test_the_limiters_c_source_is_c99_and_warning_free_alone():
+    """The C of limiter_c, compiled alone as the project's C must be (cffi's glue, which
+    its module adds, is not -pedantic clean, so the module itself is built without)."""
+    import shutil
+    import subprocess
+
+    from lagrange2c.simulate import limiter_c
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.skip("no C compiler")
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, text in limiter_c.SOURCES.items():
+            pathlib.Path(tmp, name).write_text(text)
+        done = subprocess.run([cc, "-std=c99", "-Wall", "-Wextra", "-Wshadow", "-Werror", "-pedantic", "-O2",
+                               "-c", "l2c_limiter.c", "-o", "l2c_limiter.o"], cwd=tmp, capture_output=True,
+                              text=True)
+    assert done.returncode == 0, done.stderr
+
+
+def test_the_limiters_c_refuses_a_grid_index_out_of_range():
+    from lagrange2c.simulate import limiter_c
+
+    t = [np.array([0.1, 0.5]), np.array([0.2, 0.7])]
+    grids = [((4, 4), (4.0, 4.0), 1)]
+    with pytest.raises(ValueError, match="bad arguments"):
+        limiter_c.caps(t, (True, True), np.array([0, 1]), grids, np.array([0]), np.array([1]), 4, 1)
+    steps, cap = limiter_c.caps(t, (True, True), np.array([0, 0]), grids, np.array([0]), np.array([2]), 4, 1)
+    assert list(cap) == [8, np.iinfo(np.int64).max]  # (control: one grid index in range runs)

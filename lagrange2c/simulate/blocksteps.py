@@ -348,9 +348,17 @@ class BlockIntegrator(Integrator):
         ones.  Neighbours are found on grids of cells (``_Neighbourhoods``): a superset
         of the pairs within the larger kernel reach of the two, so the bound holds for
         every pair, in O(N) array operations (a k-d tree's pair lists cost more than the
-        subset evaluation itself)."""
-        x = np.stack([self.arrays[a] for a in self.axes], axis=1)
-        near = _Neighbourhoods(self._geometry, x, self._geometry.support * self.arrays["h"])
+        subset evaluation itself).  The rounds and block minima run in C (limiter_c:
+        the same caps as ``_limited_numpy``, tested, in ~1/6 of its time)."""
+        return self._near().caps(active, new, LIMITER_RATIO, MAX_BINS + 1)
+
+    def _near(self):
+        x = [self.arrays[a] for a in self.axes]
+        return _Neighbourhoods(self._geometry, x, self._geometry.support * self.arrays["h"])
+
+    def _limited_numpy(self, active, new):
+        """``_limited`` in NumPy (the reference its C is tested against)."""
+        near = self._near()
         cap = near.block_min(active, LIMITER_RATIO * new)
         for _ in range(MAX_BINS + 1):
             capped = np.minimum(new, cap[active])
@@ -547,27 +555,51 @@ class _Neighbourhoods:
     SPLIT = 3  # cells 1/3 of the level's reach, blocks 3 cells each way: within 4/3 of it
 
     def __init__(self, geometry, x, reach):
-        n, d = x.shape
+        """``x``: (N, d), or one array per axis."""
+        d, n = len(_columns(x)), len(reach)
         low = float(reach.min()) if n else 1.0
         level = np.ceil(np.log2(np.maximum(reach / low, 1.0)) - 1e-9)
         self.level = np.maximum(level, 0).astype(np.int64)
         # (no grid of more cells than ~4N: wider cells still hold every pair)
-        unit = geometry.unit(x)
-        floor_width = float(np.prod(np.maximum(unit[1], 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / d)
-        self.n, self.grids = n, []
-        # the particles by level (a stable sort): those of a level and those below it
-        order = np.argsort(self.level, kind="stable")
+        self._geometry, self._unit = geometry, geometry.unit(x)
+        floor_width = float(np.prod(np.maximum(self._unit[1], 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / d)
+        self.n = n
         counts = np.bincount(self.level) if n else np.zeros(0, np.int64)
-        levels = np.flatnonzero(counts)
-        ends = np.cumsum(counts)[levels]
-        first = ends - counts[levels]
-        self._here, self._lower = {}, {}
-        for lev, lo, hi in zip(levels, first, ends, strict=True):
-            top = float(reach[order[lo:hi]].max())
-            width = max(top / self.SPLIT, floor_width)
-            radius = int(np.ceil(top / width - 1e-12))
-            self.grids.append((lev, geometry.grid(x, width, unit), max(radius, 1)))
-            self._here[lev], self._lower[lev] = order[lo:hi], order[:lo]
+        self._levels = np.flatnonzero(counts)
+        # each particle's grid, counted from 0 (the C's, limiter_c.caps), and its level's largest reach
+        self.grid_of = np.searchsorted(self._levels, self.level)
+        top = np.full(len(self._levels), -np.inf)
+        np.maximum.at(top, self.grid_of, reach)
+        self.widths, self.shapes = [], []  # (each grid's cell width; its cells, scales and radius)
+        for reach_top in top:
+            width = max(float(reach_top) / self.SPLIT, floor_width)
+            radius = max(int(np.ceil(float(reach_top) / width - 1e-12)), 1)
+            self.widths.append(width)
+            self.shapes.append((*geometry.grid_shape(width, self._unit[1]), radius))
+        self._grids = None
+
+    @property
+    def grids(self):
+        """(level, its _Grid of every particle's cells, radius) of each level: NumPy's,
+        made on first use (the C's caps compute the cells themselves)."""
+        if self._grids is None:
+            self._grids = [(int(lev), self._geometry.grid(None, width, self._unit), shape[2])
+                           for lev, width, shape in zip(self._levels, self.widths, self.shapes, strict=True)]
+            # the particles by level (a stable sort): those of a level and those below it
+            order = np.argsort(self.level, kind="stable")
+            ends = np.cumsum(np.bincount(self.grid_of))
+            self._here, self._lower = {}, {}
+            for lev, lo, hi in zip(self._levels, ends - np.bincount(self.grid_of), ends, strict=True):
+                self._here[int(lev)], self._lower[int(lev)] = order[lo:hi], order[:lo]
+        return self._grids
+
+    def caps(self, active, steps, ratio, rounds):
+        """``BlockIntegrator._limited``'s fixed point in C (limiter_c.caps): the same
+        block minima as ``block_min`` on the same grids, so the same caps."""
+        from lagrange2c.simulate import limiter_c
+
+        return limiter_c.caps(self._unit[0], self._geometry.periodic, self.grid_of, self.shapes, active,
+                              steps, ratio, rounds)
 
     def block_min(self, idx, values):
         """For every particle, the least of ``values`` (one per particle of idx) over the
@@ -602,14 +634,7 @@ class _Geometry:
         """The particles in cells at least ``width`` wide (a periodic axis: a whole
         number of them across the box); ``unit``: ``self.unit(x)``, if already made."""
         t, extent = self.unit(x) if unit is None else unit
-        counts, scales = [], []
-        for a in range(x.shape[1]):
-            if self.periodic[a]:
-                counts.append(max(1, int(extent[a] // width)))
-                scales.append(float(counts[-1]))  # (cells of size / count: at least width)
-            else:
-                counts.append(max(1, int(extent[a] // width) + 1))
-                scales.append(extent[a] / width if extent[a] > 0 else 0.0)
+        counts, scales = self.grid_shape(width, extent)
         # (int32 where every flat index of the grid, padded, fits: half the bytes to move)
         kind = np.int32 if float(np.prod([c + 2.0 for c in counts])) < 2.0**31 else np.int64
         coords = []
@@ -621,23 +646,36 @@ class _Geometry:
         shape = counts
         return _Grid(coords, tuple(shape), tuple(bool(p) for p in self.periodic))
 
+    def grid_shape(self, width, extent):
+        """(the cells along each axis, the scale of a unit coordinate to its cell) of a
+        grid of cells at least ``width`` wide over ``extent``."""
+        counts, scales = [], []
+        for a in range(len(extent)):
+            if self.periodic[a]:
+                counts.append(max(1, int(extent[a] // width)))
+                scales.append(float(counts[-1]))  # (cells of size / count: at least width)
+            else:
+                counts.append(max(1, int(extent[a] // width) + 1))
+                scales.append(extent[a] / width if extent[a] > 0 else 0.0)
+        return counts, scales
+
     def unit(self, x):
         """Each axis's coordinates as fractions of its extent, in [0, 1] (a periodic
         axis: of the box, wrapped into it; an open one: of the particles' span), and
-        the extents."""
+        the extents.  ``x``: (N, d), or one array per axis (no copy into one)."""
         t, extent = [], []
-        for a in range(x.shape[1]):
+        for a, col in enumerate(_columns(x)):
             if self.periodic[a]:
                 size = float(self.size[a])
-                y = x[:, a] - self.lower[a]
+                y = col - self.lower[a]
                 if len(y) and not (float(y.min()) >= 0.0 and float(y.max()) < size):
                     y = np.mod(y, size)  # (the drift keeps them in the box: mod is then y)
                 t.append(y / size)
                 extent.append(size)
             else:
-                low = float(x[:, a].min()) if len(x) else 0.0
-                span = float(x[:, a].max()) - low if len(x) else 0.0
-                t.append((x[:, a] - low) / span if span > 0 else np.zeros(len(x)))
+                low = float(col.min()) if len(col) else 0.0
+                span = float(col.max()) - low if len(col) else 0.0
+                t.append((col - low) / span if span > 0 else np.zeros(len(col)))
                 extent.append(span)
         return t, extent
 
@@ -670,6 +708,11 @@ class _Geometry:
             firsts.append(i[keep])
             seconds.append(found["j"][keep].astype(np.int64))
         return np.concatenate(firsts), np.concatenate(seconds)
+
+
+def _columns(x):
+    """The coordinates of each axis: x's columns (x (N, d)), or x itself (one array per axis)."""
+    return [x[:, a] for a in range(x.shape[1])] if isinstance(x, np.ndarray) else list(x)
 
 
 def _geometry(compiled):
