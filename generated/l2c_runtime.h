@@ -779,4 +779,75 @@ static inline double l2c_reach_at(const l2c_geometry *g, const l2c_cells *c, siz
     return c->reach_in ? c->reach_in[l2c_block_of(g, c, c->cell[k])] : c->reach;
 }
 
+/* The particles a subset evaluation's per-particle passes of the force stage run for,
+ * in cell order (*needed, *nneeded of them): each particle of a cell within
+ * l2c_cell_range at l2c_reach_at of an active particle's cell (trip: in cell order),
+ * the window of every force-stage pair pass's cell walk (a symmetric pass searches
+ * l2c_reach_at, a gather one its own reach, within it), so every candidate j their pair
+ * loops read.  The boxes' union is taken axis by axis: a cell carries the largest span
+ * along the later axes of the boxes that reach it (a superset where two boxes differ
+ * in more than one axis: still every candidate).  *needed stays NULL (every particle)
+ * where that would cost more writes than ~8 a particle (the pass over all is then
+ * about as cheap) or where memory lacks: the same results, only slower. */
+static inline void l2c_subset_window(const l2c_geometry *g, const l2c_cells *c, const size_t *trip,
+                                     size_t ntrip, size_t n, l2c_pool *pool, size_t **needed, size_t *nneeded)
+{
+    const int d = g->dimension;
+    const size_t ncells = l2c_cell_count(g, c), budget = 8 * n + 64;
+    *needed = NULL;
+    *nneeded = n;
+    long *span = (long *)l2c_scratch(pool, 2 * ncells * (size_t)d * sizeof(long));
+    size_t *list = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
+    if (!span || !list) return;
+    long *from = span, *to = span + ncells * (size_t)d;
+    for (size_t q = 0; q < ncells * (size_t)d; ++q) from[q] = -1;
+    for (size_t t = 0; t < ntrip; ++t) { /* each active cell's box, as spans about it */
+        const size_t k = trip[t], cell = c->cell[k];
+        if (from[cell * (size_t)d] >= 0) continue; /* (its cell's block: the same reach) */
+        long first[L2C_MAX_DIMENSION], last[L2C_MAX_DIMENSION], at[L2C_MAX_DIMENSION];
+        l2c_cell_range(g, c, k, l2c_reach_at(g, c, k), first, last);
+        l2c_cell_coords(g, c, cell, at);
+        for (int a = 0; a < d; ++a)
+            from[cell * (size_t)d + (size_t)a] = at[a] - first[a] > last[a] - at[a] ? at[a] - first[a] : last[a] - at[a];
+    }
+    size_t work = 0;
+    for (int a = 0; a < d; ++a) { /* spread along axis a: component a is the span, the later ones carried */
+        for (size_t q = 0; q < ncells * (size_t)d; ++q) to[q] = -1;
+        for (size_t cell = 0; cell < ncells; ++cell) {
+            const long s = from[cell * (size_t)d + (size_t)a];
+            if (s < 0) continue;
+            work += (size_t)(2 * s + 1);
+            if (work > budget) return;
+            long at[L2C_MAX_DIMENSION];
+            l2c_cell_coords(g, c, cell, at);
+            const long ci = at[a];
+            for (long o = ci - s; o <= ci + s; ++o) {
+                long k = o;
+                if (g->periodic[a]) k = k < 0 ? k + c->n[a] * (1 + (-k - 1) / c->n[a]) : k % c->n[a];
+                else if (k < 0 || k >= c->n[a]) continue;
+                at[a] = k;
+                size_t other = 0;
+                for (int b = d - 1; b >= 0; --b) other = other * (size_t)c->n[b] + (size_t)at[b];
+                long *dst = to + other * (size_t)d;
+                if (a == d - 1) dst[a] = 0; /* (the last axis: reached) */
+                for (int b = a + 1; b < d; ++b) {
+                    const long carried = from[cell * (size_t)d + (size_t)b];
+                    if (carried > dst[b]) dst[b] = carried;
+                }
+            }
+        }
+        long *swap = from;
+        from = to;
+        to = swap;
+    }
+    size_t m = 0;
+    for (size_t cell = 0; cell < ncells; ++cell)
+        if (from[cell * (size_t)d + (size_t)(d - 1)] >= 0)
+            for (size_t k = c->start[cell]; k < c->start[cell + 1]; ++k) list[m++] = k;
+    if (m < n) {
+        *needed = list;
+        *nneeded = m;
+    }
+}
+
 #endif /* L2C_RUNTIME_H */

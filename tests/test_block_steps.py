@@ -490,3 +490,52 @@ def test_the_limiters_c_refuses_a_grid_index_out_of_range():
         limiter_c.caps(t, (True, True), np.array([0, 1]), grids, np.array([0]), np.array([1]), 4, 1)
     steps, cap = limiter_c.caps(t, (True, True), np.array([0, 0]), grids, np.array([0]), np.array([2]), 4, 1)
     assert list(cap) == [8, np.iinfo(np.int64).max]  # (control: one grid index in range runs)
+
+
+def test_a_subsets_per_particle_pass_over_its_windows_alone_reads_no_stale_neighbour():
+    """A subset runs the per-particle pass only over its active particles' windows
+    (l2c_subset_window), not every particle: on a workspace whose per-particle results
+    are another state's (a full evaluation with other v and A before it), the active
+    particles' outputs are the full evaluation's at this state bit for bit, for cold
+    particles far from the blast (small windows) and hot ones beside it.  Control: the
+    other state's A given to the subset changes those outputs (what is compared is
+    sensitive to the per-particle pass)."""
+    made = []
+
+    def keep(compiled, cols, **kw):
+        made.append(BlockIntegrator(compiled, cols, max_bins=8, **kw))
+        return made[-1]
+
+    run_scene(get("sedov_2d"), n=32, t_end=0.02, threads=1, write_files=False, integrator=keep)
+    integ = made[-1]
+    arr, n = integ.arrays, len(integ.ids)
+    everyone = np.arange(n)
+    integ.opt.h_tolerance = 1e-6  # (Newton from the converged h then keeps it: test_codegen_subset)
+    for _ in range(4):
+        h0 = arr["h"].copy()
+        integ._evaluate(everyone)
+        if np.array_equal(arr["h"], h0):
+            break
+    assert np.array_equal(arr["h"], h0)
+    ref = {k: v.copy() for k, v in arr.items()}
+    r = np.hypot(arr["x"], arr["y"])
+    outputs = ("ax", "ay", "dA_dt", "vsig_max", "pressure", "rho", "h")
+
+    def subset(active, stale_A=None):
+        for k in ("vx", "vy"):  # another state's per-particle results in the workspace
+            arr[k] *= 1.7
+        arr["A"] *= 1.3
+        integ._evaluate(everyone)
+        for k, v in ref.items():
+            np.copyto(arr[k], v)
+        if stale_A is not None:
+            arr["A"][:] = stale_A
+        integ._evaluate(active)
+        return {k: arr[k][active].copy() for k in outputs}
+
+    for active in (np.sort(np.argsort(-r)[:40]), np.sort(np.argsort(r)[:30])):
+        got = subset(active)
+        for k in outputs:
+            np.testing.assert_array_equal(got[k], ref[k][active], err_msg=k)
+    other = subset(active, stale_A=1.3 * ref["A"])
+    assert not np.array_equal(other["ax"], ref["ax"][active])

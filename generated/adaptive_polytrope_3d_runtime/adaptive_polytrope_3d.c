@@ -57,7 +57,7 @@ static const l2c_geometry adaptive_polytrope_3d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS 27
+#define ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS 29
 struct adaptive_polytrope_3d_workspace {
     l2c_slot slot[ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS];
 };
@@ -115,6 +115,10 @@ typedef struct {
     const size_t *active;
     size_t nactive;
     const unsigned char *passive;
+    /* the trip space of the force stage's per-particle passes: NULL, every particle;
+     * a subset's, the nneeded particles of its active ones' windows (l2c_subset_window) */
+    const size_t *needed;
+    size_t nneeded;
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -435,7 +439,8 @@ static double adaptive_polytrope_3d_particle_pass(const adaptive_polytrope_3d_co
     const double param_gamma = ctx->parameters.gamma;
     double finite_check = 0.0;
     ADAPTIVE_POLYTROPE_3D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) {
+    for (size_t k = 0; k < (ctx->needed ? ctx->nneeded : p->n); ++k) {
+        const size_t i = ctx->needed ? ctx->needed[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double drho_dt_i = p_drho_dt[i];
         const double h_i = p_h[i];
@@ -959,7 +964,8 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.pair_factor0) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.unconverged) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && active) memset(ctx.unconverged, 0, p->n); /* (the passive are not solved) */
-    /* (a subset: the per-particle pass runs for every particle, the loop it would join only for the active) */
+    size_t *needed = NULL;
+    /* (a subset: the per-particle pass runs for the active particles' windows, the loop it would join only for the active) */
     ctx.fuse_particle_pass = (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY) && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) && !active;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_DENSITY))
         finite_check += adaptive_polytrope_3d_density_pass(&ctx);
@@ -971,6 +977,10 @@ static int adaptive_polytrope_3d_evaluate_with(const adaptive_polytrope_3d_parti
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == ADAPTIVE_POLYTROPE_3D_OK && !nb && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))
         l2c_search_blocks(&adaptive_polytrope_3d_geometry, &ctx.cells, ctx.p->h, ctx.active, ctx.nactive, &pool, ctx.num_threads);
+    /* a subset: the per-particle passes run for the active particles' windows alone */
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && active && !nb && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))
+        l2c_subset_window(&adaptive_polytrope_3d_geometry, &ctx.cells, ctx.active, ctx.nactive, p->n, &pool, &needed, &ctx.nneeded);
+    ctx.needed = needed;
     if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += adaptive_polytrope_3d_particle_pass(&ctx);
     if (status == ADAPTIVE_POLYTROPE_3D_OK && (stages & ADAPTIVE_POLYTROPE_3D_STAGE_FORCES))

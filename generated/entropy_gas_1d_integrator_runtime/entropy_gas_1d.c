@@ -41,7 +41,7 @@ static const l2c_geometry entropy_gas_1d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define ENTROPY_GAS_1D_SCRATCH_SLOTS 36
+#define ENTROPY_GAS_1D_SCRATCH_SLOTS 38
 struct entropy_gas_1d_workspace {
     l2c_slot slot[ENTROPY_GAS_1D_SCRATCH_SLOTS];
 };
@@ -106,6 +106,10 @@ typedef struct {
     const size_t *active;
     size_t nactive;
     const unsigned char *passive;
+    /* the trip space of the force stage's per-particle passes: NULL, every particle;
+     * a subset's, the nneeded particles of its active ones' windows (l2c_subset_window) */
+    const size_t *needed;
+    size_t nneeded;
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *viscosity_force_x; /* work: artificial viscosity force */
@@ -341,7 +345,8 @@ static double entropy_gas_1d_particle_pass(const entropy_gas_1d_context *ctx)
     const double param_gamma = ctx->parameters.gamma;
     double finite_check = 0.0;
     ENTROPY_GAS_1D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) {
+    for (size_t k = 0; k < (ctx->needed ? ctx->nneeded : p->n); ++k) {
+        const size_t i = ctx->needed ? ctx->needed[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double A_i = p_A[i];
         const double alpha_i = p_alpha[i];
@@ -943,7 +948,8 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p,
     if (status == ENTROPY_GAS_1D_OK && !ctx.pair_factor6) status = ENTROPY_GAS_1D_ERR_NOMEM;
     if (status == ENTROPY_GAS_1D_OK && !ctx.unconverged) status = ENTROPY_GAS_1D_ERR_NOMEM;
     if (status == ENTROPY_GAS_1D_OK && active) memset(ctx.unconverged, 0, p->n); /* (the passive are not solved) */
-    /* (a subset: the per-particle pass runs for every particle, the loop it would join only for the active) */
+    size_t *needed = NULL;
+    /* (a subset: the per-particle pass runs for the active particles' windows, the loop it would join only for the active) */
     ctx.fuse_particle_pass = (stages & ENTROPY_GAS_1D_STAGE_DENSITY) && (stages & ENTROPY_GAS_1D_STAGE_FORCES) && !active;
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_DENSITY))
         finite_check += entropy_gas_1d_density_pass(&ctx);
@@ -955,6 +961,10 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p,
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == ENTROPY_GAS_1D_OK && !nb && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
         l2c_search_blocks(&entropy_gas_1d_geometry, &ctx.cells, ctx.p->h, ctx.active, ctx.nactive, &pool, ctx.num_threads);
+    /* a subset: the per-particle passes run for the active particles' windows alone */
+    if (status == ENTROPY_GAS_1D_OK && active && !nb && (stages & ENTROPY_GAS_1D_STAGE_FORCES))
+        l2c_subset_window(&entropy_gas_1d_geometry, &ctx.cells, ctx.active, ctx.nactive, p->n, &pool, &needed, &ctx.nneeded);
+    ctx.needed = needed;
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += entropy_gas_1d_particle_pass(&ctx);
     if (status == ENTROPY_GAS_1D_OK && (stages & ENTROPY_GAS_1D_STAGE_FORCES))

@@ -57,7 +57,7 @@ static const l2c_geometry pair_once_polytrope_3d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS 26
+#define PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS 28
 struct pair_once_polytrope_3d_workspace {
     l2c_slot slot[PAIR_ONCE_POLYTROPE_3D_SCRATCH_SLOTS];
 };
@@ -115,6 +115,10 @@ typedef struct {
     const size_t *active;
     size_t nactive;
     const unsigned char *passive;
+    /* the trip space of the force stage's per-particle passes: NULL, every particle;
+     * a subset's, the nneeded particles of its active ones' windows (l2c_subset_window) */
+    const size_t *needed;
+    size_t nneeded;
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -505,7 +509,8 @@ static double pair_once_polytrope_3d_particle_pass(const pair_once_polytrope_3d_
     const double *const p_vz = p->vz;
     double finite_check = 0.0;
     PAIR_ONCE_POLYTROPE_3D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) {
+    for (size_t k = 0; k < (ctx->needed ? ctx->nneeded : p->n); ++k) {
+        const size_t i = ctx->needed ? ctx->needed[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double drho_dt_i = p_drho_dt[i];
         const double h_i = p_h[i];
@@ -1062,10 +1067,15 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && !ctx.pair_factor0) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
     ctx.once_sums = nb ? NULL : (double *)l2c_scratch(&pool, (size_t)ctx.num_threads * 6 * p->n * sizeof(double));
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && !nb && !ctx.once_sums) status = PAIR_ONCE_POLYTROPE_3D_ERR_NOMEM;
-    /* (a subset: the per-particle pass runs for every particle, the loop it would join only for the active) */
+    size_t *needed = NULL;
+    /* (a subset: the per-particle pass runs for the active particles' windows, the loop it would join only for the active) */
     ctx.fuse_particle_pass = (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY) && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES) && !active;
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY))
         finite_check += nb || active ? pair_once_polytrope_3d_density_pass(&ctx) : pair_once_polytrope_3d_density_pass_once(&ctx);
+    /* a subset: the per-particle passes run for the active particles' windows alone */
+    if (status == PAIR_ONCE_POLYTROPE_3D_OK && active && !nb && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES))
+        l2c_subset_window(&pair_once_polytrope_3d_geometry, &ctx.cells, ctx.active, ctx.nactive, p->n, &pool, &needed, &ctx.nneeded);
+    ctx.needed = needed;
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += pair_once_polytrope_3d_particle_pass(&ctx);
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && (stages & PAIR_ONCE_POLYTROPE_3D_STAGE_FORCES))

@@ -41,7 +41,7 @@ static const l2c_geometry periodic_polytrope_2d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS 25
+#define PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS 27
 struct periodic_polytrope_2d_workspace {
     l2c_slot slot[PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS];
 };
@@ -106,6 +106,10 @@ typedef struct {
     const size_t *active;
     size_t nactive;
     const unsigned char *passive;
+    /* the trip space of the force stage's per-particle passes: NULL, every particle;
+     * a subset's, the nneeded particles of its active ones' windows (l2c_subset_window) */
+    const size_t *needed;
+    size_t nneeded;
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -302,7 +306,8 @@ static double periodic_polytrope_2d_particle_pass(const periodic_polytrope_2d_co
     const double *const p_vy = p->vy;
     double finite_check = 0.0;
     PERIODIC_POLYTROPE_2D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) {
+    for (size_t k = 0; k < (ctx->needed ? ctx->nneeded : p->n); ++k) {
+        const size_t i = ctx->needed ? ctx->needed[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double drho_dt_i = p_drho_dt[i];
         const double h_i = p_h[i];
@@ -646,7 +651,8 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
     if (status == PERIODIC_POLYTROPE_2D_OK && !ctx.pair_factor0) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
     if (status == PERIODIC_POLYTROPE_2D_OK && !ctx.unconverged) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
     if (status == PERIODIC_POLYTROPE_2D_OK && active) memset(ctx.unconverged, 0, p->n); /* (the passive are not solved) */
-    /* (a subset: the per-particle pass runs for every particle, the loop it would join only for the active) */
+    size_t *needed = NULL;
+    /* (a subset: the per-particle pass runs for the active particles' windows, the loop it would join only for the active) */
     ctx.fuse_particle_pass = (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES) && !active;
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY))
         finite_check += periodic_polytrope_2d_density_pass(&ctx);
@@ -658,6 +664,10 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
     /* each cell's largest h lets the symmetric passes skip cells no kernel reaches */
     if (status == PERIODIC_POLYTROPE_2D_OK && !nb && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES))
         l2c_search_blocks(&geometry, &ctx.cells, ctx.p->h, ctx.active, ctx.nactive, &pool, ctx.num_threads);
+    /* a subset: the per-particle passes run for the active particles' windows alone */
+    if (status == PERIODIC_POLYTROPE_2D_OK && active && !nb && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES))
+        l2c_subset_window(&geometry, &ctx.cells, ctx.active, ctx.nactive, p->n, &pool, &needed, &ctx.nneeded);
+    ctx.needed = needed;
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += periodic_polytrope_2d_particle_pass(&ctx);
     if (status == PERIODIC_POLYTROPE_2D_OK && (stages & PERIODIC_POLYTROPE_2D_STAGE_FORCES))

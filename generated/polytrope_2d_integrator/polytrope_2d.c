@@ -41,7 +41,7 @@ static const l2c_geometry polytrope_2d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define POLYTROPE_2D_SCRATCH_SLOTS 24
+#define POLYTROPE_2D_SCRATCH_SLOTS 26
 struct polytrope_2d_workspace {
     l2c_slot slot[POLYTROPE_2D_SCRATCH_SLOTS];
 };
@@ -89,6 +89,10 @@ typedef struct {
     const size_t *active;
     size_t nactive;
     const unsigned char *passive;
+    /* the trip space of the force stage's per-particle passes: NULL, every particle;
+     * a subset's, the nneeded particles of its active ones' windows (l2c_subset_window) */
+    const size_t *needed;
+    size_t nneeded;
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -237,7 +241,8 @@ static double polytrope_2d_particle_pass(const polytrope_2d_context *ctx)
     const double *const p_vy = p->vy;
     double finite_check = 0.0;
     POLYTROPE_2D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) {
+    for (size_t k = 0; k < (ctx->needed ? ctx->nneeded : p->n); ++k) {
+        const size_t i = ctx->needed ? ctx->needed[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double drho_dt_i = p_drho_dt[i];
         const double h_i = p_h[i];
@@ -515,10 +520,15 @@ static int polytrope_2d_evaluate_with(const polytrope_2d_particles *p,
     if (status == POLYTROPE_2D_OK && !ctx.inv_h) status = POLYTROPE_2D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == POLYTROPE_2D_OK && !ctx.pair_factor0) status = POLYTROPE_2D_ERR_NOMEM;
-    /* (a subset: the per-particle pass runs for every particle, the loop it would join only for the active) */
+    size_t *needed = NULL;
+    /* (a subset: the per-particle pass runs for the active particles' windows, the loop it would join only for the active) */
     ctx.fuse_particle_pass = (stages & POLYTROPE_2D_STAGE_DENSITY) && (stages & POLYTROPE_2D_STAGE_FORCES) && !active;
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_DENSITY))
         finite_check += polytrope_2d_density_pass(&ctx);
+    /* a subset: the per-particle passes run for the active particles' windows alone */
+    if (status == POLYTROPE_2D_OK && active && !nb && (stages & POLYTROPE_2D_STAGE_FORCES))
+        l2c_subset_window(&polytrope_2d_geometry, &ctx.cells, ctx.active, ctx.nactive, p->n, &pool, &needed, &ctx.nneeded);
+    ctx.needed = needed;
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += polytrope_2d_particle_pass(&ctx);
     if (status == POLYTROPE_2D_OK && (stages & POLYTROPE_2D_STAGE_FORCES))

@@ -57,7 +57,7 @@ static const l2c_geometry polytrope_3d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define POLYTROPE_3D_SCRATCH_SLOTS 26
+#define POLYTROPE_3D_SCRATCH_SLOTS 28
 struct polytrope_3d_workspace {
     l2c_slot slot[POLYTROPE_3D_SCRATCH_SLOTS];
 };
@@ -113,6 +113,10 @@ typedef struct {
     const size_t *active;
     size_t nactive;
     const unsigned char *passive;
+    /* the trip space of the force stage's per-particle passes: NULL, every particle;
+     * a subset's, the nneeded particles of its active ones' windows (l2c_subset_window) */
+    const size_t *needed;
+    size_t nneeded;
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
@@ -334,7 +338,8 @@ static double polytrope_3d_particle_pass(const polytrope_3d_context *ctx)
     const double *const p_vz = p->vz;
     double finite_check = 0.0;
     POLYTROPE_3D_PARALLEL_FOR
-    for (size_t i = 0; i < p->n; ++i) {
+    for (size_t k = 0; k < (ctx->needed ? ctx->nneeded : p->n); ++k) {
+        const size_t i = ctx->needed ? ctx->needed[k] : k;
         const size_t oi = ctx->order ? ctx->order[i] : i;
         const double drho_dt_i = p_drho_dt[i];
         const double h_i = p_h[i];
@@ -728,10 +733,15 @@ static int polytrope_3d_evaluate_with(const polytrope_3d_particles *p,
     if (status == POLYTROPE_3D_OK && !ctx.inv_h) status = POLYTROPE_3D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == POLYTROPE_3D_OK && !ctx.pair_factor0) status = POLYTROPE_3D_ERR_NOMEM;
-    /* (a subset: the per-particle pass runs for every particle, the loop it would join only for the active) */
+    size_t *needed = NULL;
+    /* (a subset: the per-particle pass runs for the active particles' windows, the loop it would join only for the active) */
     ctx.fuse_particle_pass = (stages & POLYTROPE_3D_STAGE_DENSITY) && (stages & POLYTROPE_3D_STAGE_FORCES) && !active;
     if (status == POLYTROPE_3D_OK && (stages & POLYTROPE_3D_STAGE_DENSITY))
         finite_check += polytrope_3d_density_pass(&ctx);
+    /* a subset: the per-particle passes run for the active particles' windows alone */
+    if (status == POLYTROPE_3D_OK && active && !nb && (stages & POLYTROPE_3D_STAGE_FORCES))
+        l2c_subset_window(&polytrope_3d_geometry, &ctx.cells, ctx.active, ctx.nactive, p->n, &pool, &needed, &ctx.nneeded);
+    ctx.needed = needed;
     if (status == POLYTROPE_3D_OK && (stages & POLYTROPE_3D_STAGE_FORCES) && !ctx.fuse_particle_pass)
         finite_check += polytrope_3d_particle_pass(&ctx);
     if (status == POLYTROPE_3D_OK && (stages & POLYTROPE_3D_STAGE_FORCES))

@@ -26,6 +26,7 @@ from lagrange2c.emit.csafe import c_double as _c_double
 from lagrange2c.emit.csafe import check_field_names, check_model_name, check_parameter_names, comment_text
 from lagrange2c.emit.ghosts import header_lists
 from lagrange2c.emit.loopir import (
+    NEEDED,
     PASSIVE,
     SUBSET,
     Accumulate,
@@ -828,12 +829,14 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         f"size {list(eqs.box_size)}"
     )
     sorted_arrays = _sorted_arrays(eqs, pass_printer.reads, density_outputs)
-    passes = _pass_context(eqs, _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes]))
-    cells = CELL_SHAPE[d] if eqs.vector and not eqs.adaptive else (CELL_SPLIT[d], 1)
     relative = precision.relative_copies(  # (the float32 scan's copies: docs/precision.md)
         precision.narrowed(eqs.precision), d, tuple(eqs.periodic or ()), eqs.adaptive, eqs.vector
     )
-    the_driver = _driver(eqs, passes, sorted_arrays, density_outputs, relative)
+    printed = _fuse_passes(eqs, pass_printer, [pass_printer(ps) for ps in eqs.passes])
+    window = driver.subset_window([(ps.neighbours, ps.every) for ps in printed], relative)
+    passes = _pass_context(eqs, printed, window)
+    cells = CELL_SHAPE[d] if eqs.vector and not eqs.adaptive else (CELL_SPLIT[d], 1)
+    the_driver = _driver(eqs, passes, sorted_arrays, density_outputs, relative, window)
     outputs = driver.outputs_pass(eqs.passes, eqs.arrays, density_outputs)
     return dict(
         name=eqs.name,
@@ -873,7 +876,10 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         # block's largest h and reach, the unconverged flags, the pair-once sums, a
         # subset's three (its indices in cell order, the passive flags, the ranks), and
         # the copies and work arrays
-        scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")) + 2 * relative,
+        # (and a subset's window: its cells' spans, its particles; driver.subset_window)
+        scratch_slots=SCRATCH_FIXED + len(sorted_arrays) + len(eqs.arrays_with_role("work")) + 2 * relative
+        + 2 * window,
+        subset_window=window,
         relative_copies=precision.RELATIVE if relative else (),
         relative_pack=precision.pack_table(eqs.name) + _tile_defs(eqs, passes) if relative else "",
         **passes,
@@ -890,6 +896,7 @@ def _driver(
     sorted_arrays: list[str],
     density_outputs: list[str],
     relative: bool,
+    window: bool = False,
 ) -> driver.Driver:
     """What the driver functions (emit/driver.py) need of the model."""
     calls = tuple(
@@ -907,6 +914,7 @@ def _driver(
         repr(_tolerance(eqs)),
         bool(eqs.runtime_parameters),
         relative,
+        window,
     )
 
 
@@ -943,15 +951,18 @@ def _with_fused(
     return (tuple(body) + (fused[0],), fused[1]) if fused else (tuple(body), {})
 
 
-def _pass_functions(eqs: Equations, printed: list[_Printed]) -> list[PassFunction]:
-    """The function of each pass (and of its pair-once variant), its fused pass in its loop."""
+def _pass_functions(eqs: Equations, printed: list[_Printed], window: bool = False) -> list[PassFunction]:
+    """The function of each pass (and of its pair-once variant), its fused pass in its loop;
+    ``window``: a subset evaluation runs the force stage's per-particle passes over the
+    active particles' windows (driver.subset_window), not every particle."""
     context, particles = f"{eqs.name}_context", f"{eqs.name}_particles"
     in_cells = "particles are in cell order here"
     out = []
-    for ps in printed:
+    for k, ps in enumerate(printed):
         body, fused_touched = _with_fused(ps.body, ps.fused)
+        trip = (NEEDED if window and k > 0 and not ps.neighbours else Particles()) if ps.every else SUBSET
         loop = ParticleLoop(
-            Particles() if ps.every else SUBSET,
+            trip,
             tuple(ps.loads),
             body,
             output_index=_stores_out(ps.touched, fused_touched),
@@ -1024,7 +1035,7 @@ def _parameter_context(eqs: Equations) -> dict[str, Any]:
     return dict(parameters=[(n, _c_double(v)) for n, v in eqs.runtime_parameters])
 
 
-def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
+def _pass_context(eqs: Equations, printed: list[_Printed], window: bool = False) -> dict[str, Any]:
     """What the template's skeleton needs of the passes: their names and flags for the
     context struct and the calls, and the printed pass functions."""
     geometry = _PassPrinter.geometry_of(eqs)
@@ -1038,7 +1049,7 @@ def _pass_context(eqs: Equations, printed: list[_Printed]) -> dict[str, Any]:
         )
         for ps, out in zip(eqs.passes, printed)
     ]
-    functions = tuple(_pass_functions(eqs, printed))
+    functions = tuple(_pass_functions(eqs, printed, window))
     lowered = [
         vector.pass_function(vector_newton.pass_function(fn, geometry), geometry) if eqs.vector else fn
         for fn in functions

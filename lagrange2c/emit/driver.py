@@ -54,6 +54,7 @@ class Driver:
     h_tolerance: str
     parameters: bool = False  # it has run-time parameters (NAME_parameters)
     relative: bool = False  # the scan reads float32 copies (emit/precision.py, RELATIVE)
+    window: bool = False  # a subset's force-stage per-particle passes: its windows (subset_window)
 
     @property
     def NAME(self) -> str:
@@ -234,16 +235,56 @@ def _geometry(d: Driver) -> str:
     return "&geometry" if any(d.geometry.periodic) else f"&{d.name}_geometry"
 
 
+def subset_window(passes: Sequence[tuple[str | None, bool]], relative: bool) -> bool:
+    """Whether a subset evaluation runs the force stage's per-particle passes over the
+    particles of the active ones' windows (l2c_subset_window: every candidate of their
+    cell walks) instead of every particle: where each pass after the first that has a
+    pair loop walks the cells within l2c_reach_at (a symmetric or gather pass) for the
+    active particles alone (no force-stage pair pass runs for every particle, whose
+    pairs would read the per-particle results beyond those windows), and the scan is
+    not the float32 tiles' (they span the largest reach).  ``passes``: (neighbours,
+    runs for every particle of a subset) of each pass, in order.  Why: that pass over
+    every particle was most of a small subset's fixed cost (docs/block_steps.md)."""
+    force = passes[1:]
+    return (
+        not relative
+        and any(not nb for nb, _ in force)
+        and all(nb in ("gather", "symmetric") and not every for nb, every in force if nb)
+    )
+
+
+def _window(d: Driver) -> list[Node]:
+    """The subset's window (l2c_subset_window), before the force stage's first
+    per-particle pass: after the h solve and the search blocks, whose reaches it reads."""
+    N = d.NAME
+    return [
+        Stmt("/* a subset: the per-particle passes run for the active particles' windows alone */"),
+        Stmt(
+            f"if (status == {N}_OK && active && !nb && (stages & {N}_STAGE_FORCES))\n"
+            f"    l2c_subset_window({_geometry(d)}, &ctx.cells, ctx.active, ctx.nactive, p->n, &pool, "
+            "&needed, &ctx.nneeded);"
+        ),
+        Stmt("ctx.needed = needed;"),
+    ]
+
+
 def _run_passes(d: Driver) -> list[Node]:
     N, g = d.NAME, d.geometry
     out: list[Node] = []
+    if d.window:
+        out.append(Stmt("size_t *needed = NULL;"))
+    windowed = not d.window
     for ps in d.passes:
+        if not windowed and not ps.density:  # (the force stage's first pass)
+            out += _window(d)
+            windowed = True
         stage = f"(stages & {N}_STAGE_{'DENSITY' if ps.density else 'FORCES'})"
         if ps.fused:
             out += [
                 Stmt(
-                    "/* (a subset: the per-particle pass runs for every particle, the loop it would join "
-                    "only for the active) */"
+                    "/* (a subset: the per-particle pass runs for "
+                    + ("the active particles' windows" if d.window else "every particle")
+                    + ", the loop it would join only for the active) */"
                 ),
                 Stmt(f"ctx.fuse_{ps.fused} = {stage} && (stages & {N}_STAGE_FORCES) && !active;"),
             ]

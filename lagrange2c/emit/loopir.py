@@ -284,6 +284,9 @@ class Particles:
 #: The trip space of the passes with a neighbour loop: the particles of a subset
 #: evaluation (NAME_evaluate_subset), else all (ctx->active NULL, ctx->nactive n).
 SUBSET = Particles("ctx->nactive", "ctx->active")
+#: The trip space of a force-stage per-particle pass where the driver restricts a subset
+#: evaluation's to the active particles' windows (l2c_subset_window), else all.
+NEEDED = Particles("(ctx->needed ? ctx->nneeded : p->n)", "ctx->needed")
 #: Where a subset evaluation leaves a particle's outputs as they are (NULL: nowhere).
 PASSIVE = "ctx->passive && ctx->passive[i]"
 
