@@ -787,15 +787,18 @@ static inline double l2c_reach_at(const l2c_geometry *g, const l2c_cells *c, siz
  * loops read.  The boxes' union is taken axis by axis: a cell carries the largest span
  * along the later axes of the boxes that reach it (a superset where two boxes differ
  * in more than one axis: still every candidate).  *needed stays NULL (every particle)
- * where that would cost more writes than ~8 a particle (the pass over all is then
- * about as cheap) or where memory lacks: the same results, only slower. */
+ * where more than a quarter of the particles are active or the spans would cost more
+ * writes than ~2 a particle (the windows then cover most of the particles, and the
+ * pass over all costs ~20 writes' time a particle: at most a tenth more where it does
+ * not pay), or where memory lacks: the same results, only slower. */
 static inline void l2c_subset_window(const l2c_geometry *g, const l2c_cells *c, const size_t *trip,
                                      size_t ntrip, size_t n, l2c_pool *pool, size_t **needed, size_t *nneeded)
 {
     const int d = g->dimension;
-    const size_t ncells = l2c_cell_count(g, c), budget = 8 * n + 64;
+    const size_t ncells = l2c_cell_count(g, c), budget = 2 * n + 64;
     *needed = NULL;
     *nneeded = n;
+    if (ntrip > n / 4) return;
     long *span = (long *)l2c_scratch(pool, 2 * ncells * (size_t)d * sizeof(long));
     size_t *list = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
     if (!span || !list) return;
