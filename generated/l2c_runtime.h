@@ -837,13 +837,9 @@ static inline void l2c_subset_window(const l2c_geometry *g, const l2c_cells *c, 
             l2c_cell_coords(g, c, cell, at);
             const long ci = at[a];
             for (long o = ci - s; o <= ci + s; ++o) {
-                long k = o;
-                if (g->periodic[a]) k = k < 0 ? k + c->n[a] * (1 + (-k - 1) / c->n[a]) : k % c->n[a];
-                else if (k < 0 || k >= c->n[a]) continue;
-                at[a] = k;
-                size_t other = 0;
-                for (int b = d - 1; b >= 0; --b) other = other * (size_t)c->n[b] + (size_t)at[b];
-                long *dst = to + other * (size_t)d;
+                if (!g->periodic[a] && (o < 0 || o >= c->n[a])) continue;
+                at[a] = o; /* (l2c_cell_at wraps a periodic axis) */
+                long *dst = to + l2c_cell_at(g, c, at) * (size_t)d;
                 if (a == d - 1) dst[a] = 0; /* (the last axis: reached) */
                 for (int b = a + 1; b < d; ++b) {
                     const long carried = from[cell * (size_t)d + (size_t)b];

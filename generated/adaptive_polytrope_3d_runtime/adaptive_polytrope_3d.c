@@ -1100,11 +1100,11 @@ int adaptive_polytrope_3d_evaluate_outputs(const adaptive_polytrope_3d_particles
     l2c_pool pool = { local.slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS, 0 };
     int status = ADAPTIVE_POLYTROPE_3D_OK;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.dL_drho) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.dL_drho) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.inv_h) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.inv_h) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.pair_factor0) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
+    if (status == ADAPTIVE_POLYTROPE_3D_OK && !ctx.pair_factor0) status = ADAPTIVE_POLYTROPE_3D_ERR_NOMEM;
     double finite_check = 0.0; /* NaN if some result is not */
     if (status == ADAPTIVE_POLYTROPE_3D_OK) finite_check = adaptive_polytrope_3d_particle_pass(&ctx);
     l2c_release(local.slot, ADAPTIVE_POLYTROPE_3D_SCRATCH_SLOTS);

@@ -749,11 +749,11 @@ int entropy_gas_1d_evaluate_outputs(const entropy_gas_1d_particles *p,
     l2c_pool pool = { local.slot, ENTROPY_GAS_1D_SCRATCH_SLOTS, 0 };
     int status = ENTROPY_GAS_1D_OK;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.dL_drho) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    if (status == ENTROPY_GAS_1D_OK && !ctx.dL_drho) status = ENTROPY_GAS_1D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.inv_h) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    if (status == ENTROPY_GAS_1D_OK && !ctx.inv_h) status = ENTROPY_GAS_1D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.pair_factor0) status = ENTROPY_GAS_1D_ERR_NOMEM;
+    if (status == ENTROPY_GAS_1D_OK && !ctx.pair_factor0) status = ENTROPY_GAS_1D_ERR_NOMEM;
     double finite_check = 0.0; /* NaN if some result is not */
     if (status == ENTROPY_GAS_1D_OK) finite_check = entropy_gas_1d_particle_pass(&ctx);
     l2c_release(local.slot, ENTROPY_GAS_1D_SCRATCH_SLOTS);

@@ -625,11 +625,11 @@ int gravity_column_2d_evaluate_outputs(const gravity_column_2d_particles *p,
     l2c_pool pool = { local.slot, GRAVITY_COLUMN_2D_SCRATCH_SLOTS, 0 };
     int status = GRAVITY_COLUMN_2D_OK;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.dL_drho) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
+    if (status == GRAVITY_COLUMN_2D_OK && !ctx.dL_drho) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.inv_h) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
+    if (status == GRAVITY_COLUMN_2D_OK && !ctx.inv_h) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.pair_factor0) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
+    if (status == GRAVITY_COLUMN_2D_OK && !ctx.pair_factor0) status = GRAVITY_COLUMN_2D_ERR_NOMEM;
     double finite_check = 0.0; /* NaN if some result is not */
     if (status == GRAVITY_COLUMN_2D_OK) finite_check = gravity_column_2d_particle_pass(&ctx);
     l2c_release(local.slot, GRAVITY_COLUMN_2D_SCRATCH_SLOTS);

@@ -813,11 +813,11 @@ int periodic_polytrope_2d_evaluate_outputs(const periodic_polytrope_2d_particles
     l2c_pool pool = { local.slot, PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS, 0 };
     int status = PERIODIC_POLYTROPE_2D_OK;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.dL_drho) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
+    if (status == PERIODIC_POLYTROPE_2D_OK && !ctx.dL_drho) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.inv_h) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
+    if (status == PERIODIC_POLYTROPE_2D_OK && !ctx.inv_h) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.pair_factor0) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
+    if (status == PERIODIC_POLYTROPE_2D_OK && !ctx.pair_factor0) status = PERIODIC_POLYTROPE_2D_ERR_NOMEM;
     double finite_check = 0.0; /* NaN if some result is not */
     if (status == PERIODIC_POLYTROPE_2D_OK) finite_check = periodic_polytrope_2d_particle_pass(&ctx);
     l2c_release(local.slot, PERIODIC_POLYTROPE_2D_SCRATCH_SLOTS);

@@ -577,11 +577,11 @@ int polytrope_1d_evaluate_outputs(const polytrope_1d_particles *p, const polytro
     l2c_pool pool = { local.slot, POLYTROPE_1D_SCRATCH_SLOTS, 0 };
     int status = POLYTROPE_1D_OK;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.dL_drho) status = POLYTROPE_1D_ERR_NOMEM;
+    if (status == POLYTROPE_1D_OK && !ctx.dL_drho) status = POLYTROPE_1D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.inv_h) status = POLYTROPE_1D_ERR_NOMEM;
+    if (status == POLYTROPE_1D_OK && !ctx.inv_h) status = POLYTROPE_1D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.pair_factor0) status = POLYTROPE_1D_ERR_NOMEM;
+    if (status == POLYTROPE_1D_OK && !ctx.pair_factor0) status = POLYTROPE_1D_ERR_NOMEM;
     double finite_check = 0.0; /* NaN if some result is not */
     if (status == POLYTROPE_1D_OK) finite_check = polytrope_1d_particle_pass(&ctx);
     l2c_release(local.slot, POLYTROPE_1D_SCRATCH_SLOTS);

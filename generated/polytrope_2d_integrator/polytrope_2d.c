@@ -637,11 +637,11 @@ int polytrope_2d_evaluate_outputs(const polytrope_2d_particles *p, const polytro
     l2c_pool pool = { local.slot, POLYTROPE_2D_SCRATCH_SLOTS, 0 };
     int status = POLYTROPE_2D_OK;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.dL_drho) status = POLYTROPE_2D_ERR_NOMEM;
+    if (status == POLYTROPE_2D_OK && !ctx.dL_drho) status = POLYTROPE_2D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.inv_h) status = POLYTROPE_2D_ERR_NOMEM;
+    if (status == POLYTROPE_2D_OK && !ctx.inv_h) status = POLYTROPE_2D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.pair_factor0) status = POLYTROPE_2D_ERR_NOMEM;
+    if (status == POLYTROPE_2D_OK && !ctx.pair_factor0) status = POLYTROPE_2D_ERR_NOMEM;
     double finite_check = 0.0; /* NaN if some result is not */
     if (status == POLYTROPE_2D_OK) finite_check = polytrope_2d_particle_pass(&ctx);
     l2c_release(local.slot, POLYTROPE_2D_SCRATCH_SLOTS);

@@ -656,13 +656,13 @@ int pressure_entropy_2d_evaluate_outputs(const pressure_entropy_2d_particles *p,
     l2c_pool pool = { local.slot, PRESSURE_ENTROPY_2D_SCRATCH_SLOTS, 0 };
     int status = PRESSURE_ENTROPY_2D_OK;
     ctx.dL_drho = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.dL_drho) status = PRESSURE_ENTROPY_2D_ERR_NOMEM;
+    if (status == PRESSURE_ENTROPY_2D_OK && !ctx.dL_drho) status = PRESSURE_ENTROPY_2D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.pair_factor0) status = PRESSURE_ENTROPY_2D_ERR_NOMEM;
+    if (status == PRESSURE_ENTROPY_2D_OK && !ctx.pair_factor0) status = PRESSURE_ENTROPY_2D_ERR_NOMEM;
     ctx.inv_h = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.inv_h) status = PRESSURE_ENTROPY_2D_ERR_NOMEM;
+    if (status == PRESSURE_ENTROPY_2D_OK && !ctx.inv_h) status = PRESSURE_ENTROPY_2D_ERR_NOMEM;
     ctx.pair_factor1 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
-    if (!ctx.pair_factor1) status = PRESSURE_ENTROPY_2D_ERR_NOMEM;
+    if (status == PRESSURE_ENTROPY_2D_OK && !ctx.pair_factor1) status = PRESSURE_ENTROPY_2D_ERR_NOMEM;
     double finite_check = 0.0; /* NaN if some result is not */
     if (status == PRESSURE_ENTROPY_2D_OK) finite_check = pressure_entropy_2d_particle_pass(&ctx);
     l2c_release(local.slot, PRESSURE_ENTROPY_2D_SCRATCH_SLOTS);

@@ -232,6 +232,17 @@ def _scratch(d: Driver) -> list[Node]:
     return out
 
 
+def _work_arrays(d: Driver, names: Sequence[str]) -> list[Node]:
+    """The context's work arrays ``names``, from the pool (NOMEM where one is missing)."""
+    out: list[Node] = []
+    for a in names:
+        out += [
+            Stmt(f"ctx.{a} = (double *)l2c_scratch(&pool, p->n * sizeof(double));"),
+            Stmt(f"if (status == {d.NAME}_OK && !ctx.{a}) status = {d.NAME}_ERR_NOMEM;"),
+        ]
+    return out
+
+
 def _staged_outputs(d: Driver) -> list[Node]:
     """With the cell list and every particle active, the passes store their outputs in
     cell order (into the cell-ordered copy where one is kept, else into a buffer of the
@@ -483,12 +494,7 @@ def evaluate_with(d: Driver) -> str:
         Stmt("ctx.active = trip;"),
         Stmt("ctx.passive = passive;"),
     ]
-    for a in d.arrays:
-        if a.role == "work":
-            body += [
-                Stmt(f"ctx.{a.name} = (double *)l2c_scratch(&pool, p->n * sizeof(double));"),
-                Stmt(f"if (status == {N}_OK && !ctx.{a.name}) status = {N}_ERR_NOMEM;"),
-            ]
+    body += _work_arrays(d, d.with_role("work"))
     if adaptive:
         body += [
             Stmt(f"if (status == {N}_OK && !ctx.unconverged) status = {N}_ERR_NOMEM;"),
@@ -631,11 +637,7 @@ def evaluate_outputs(d: Driver, outputs: Outputs | None) -> str:
         Stmt(f"l2c_pool pool = {{ local.slot, {N}_SCRATCH_SLOTS, 0 }};"),
         Stmt(f"int status = {N}_OK;"),
     ]
-    for a in work:  # (the pass stores its factors for the pair passes: written, not read)
-        body += [
-            Stmt(f"ctx.{a} = (double *)l2c_scratch(&pool, p->n * sizeof(double));"),
-            Stmt(f"if (!ctx.{a}) status = {N}_ERR_NOMEM;"),
-        ]
+    body += _work_arrays(d, work)  # (the pass stores its factors for the pair passes: written, not read)
     body += [
         Stmt("double finite_check = 0.0; /* NaN if some result is not */"),
         Stmt(f"if (status == {N}_OK) finite_check = {name}_{pass_name}(&ctx);"),
