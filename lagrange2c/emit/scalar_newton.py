@@ -21,18 +21,16 @@ from lagrange2c.emit import cprint
 from lagrange2c.emit.loopir import (
     CONTINUE,
     Block,
-    CandidateLoop,
     Geometry,
     If,
     NewtonIteration,
     Node,
-    ParticleLoop,
     PassFunction,
     Statement,
     Stmt,
     counted,
 )
-from lagrange2c.emit.vector_newton import MARGIN
+from lagrange2c.emit.vector_newton import MARGIN, kept_or_scan, lowered, radius_loop
 
 #: the candidates one particle keeps: in 2D with cells a third of the reach, ~1.6x the
 #: neighbours are within MARGIN reaches (a lattice at h = 1.3 dx: ~22 of them)
@@ -46,19 +44,10 @@ def _kept_names(g: Geometry) -> list[str]:
 def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
     """The iteration with its candidates kept between iterations, or None where it does
     not apply (not one loop over candidates with a cutoff of the radius alone)."""
-    loops = [n for n in it.body if isinstance(n, CandidateLoop)]
-    if len(loops) != 1:
+    loop = radius_loop(it)
+    if loop is None or loop.pair_once or loop.sources == ("all_pairs",):
         return None
-    (loop,) = loops
     body = loop.body
-    if (
-        loop.radius is None
-        or loop.pair_once
-        or loop.sources == ("all_pairs",)
-        or body.cutoff_lines
-        or body.cutoff2 != f"{loop.radius} * {loop.radius}"
-    ):
-        return None
     names = _kept_names(g)
     store = " ".join(f"kept_{v}[nkept] = {v};" for v in names)
     keep = (
@@ -80,12 +69,7 @@ def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
         Stmt("kept = 1;"),
         *cprint.candidate_loop(wide, g),
     ]
-    node = If(
-        f"kept && {loop.radius} <= scan_radius",
-        (counted("kk", "0", "nkept", tuple(again)),),
-        tuple(rescan),
-        comment="the candidates of an earlier iteration, or a scan a little wider than the reach",
-    )
+    node = kept_or_scan(loop, (counted("kk", "0", "nkept", tuple(again)),), tuple(rescan))
     prelude: list[Statement] = [
         Stmt(f"size_t kept_j[{KEPT}], nkept = 0; /* the candidates within scan_radius, in scan order */"),
         Stmt(f"double {', '.join(f'kept_{v}[{KEPT}]' for v in names)};"),
@@ -101,7 +85,4 @@ def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
 def pass_function(fn: PassFunction, g: Geometry) -> PassFunction:
     """The pass with its Newton iteration's candidate loop lowered as above, where it
     applies."""
-    if not isinstance(fn.loop, ParticleLoop):
-        return fn
-    body = tuple(cached(n, g) or n if isinstance(n, NewtonIteration) else n for n in fn.loop.body)
-    return replace(fn, loop=replace(fn.loop, body=body))
+    return lowered(fn, g, cached)

@@ -18,6 +18,7 @@ each sum adds the same terms; only the lanes they fall in may differ (round-off)
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from typing import cast
 
@@ -63,6 +64,41 @@ class _Kept(vector._Buffer):
         return self.pair_loop(before=[keep], weight="keep_k")
 
 
+def radius_loop(it: NewtonIteration) -> CandidateLoop | None:
+    """The iteration's candidate loop where it has exactly one, with a radius and a
+    cutoff of that radius alone (what a scan wider than the reach can keep), else None.
+    Shared with emit/scalar_newton.py."""
+    loops = [n for n in it.body if isinstance(n, CandidateLoop)]
+    if len(loops) != 1:
+        return None
+    (loop,) = loops
+    if loop.radius is None or loop.body.cutoff_lines or loop.body.cutoff2 != f"{loop.radius} * {loop.radius}":
+        return None
+    return loop
+
+
+def kept_or_scan(loop: CandidateLoop, kept: tuple[Node, ...], rescan: tuple[Node, ...]) -> If:
+    """The kept candidates where the reach is still within the last scan's, else a new
+    scan (``kept``: its flag; ``scan_radius``: the reach it scanned to)."""
+    return If(
+        f"kept && {loop.radius} <= scan_radius",
+        kept,
+        rescan,
+        comment="the candidates of an earlier iteration, or a scan a little wider than the reach",
+    )
+
+
+def lowered(
+    fn: PassFunction, g: Geometry, cached: Callable[[NewtonIteration, Geometry], NewtonIteration | None]
+) -> PassFunction:
+    """The pass with each Newton iteration of its particle loop replaced by
+    ``cached(it, g)`` where that applies (not None)."""
+    if not isinstance(fn.loop, ParticleLoop):
+        return fn
+    body = tuple(cached(n, g) or n if isinstance(n, NewtonIteration) else n for n in fn.loop.body)
+    return replace(fn, loop=replace(fn.loop, body=body))
+
+
 def _within(loop: CandidateLoop, g: Geometry) -> str | None:
     """The C condition, in the pair loop over the buffer, of a candidate within the
     iteration's reach (None where the loop cannot tell: no separation it holds)."""
@@ -76,16 +112,12 @@ def _within(loop: CandidateLoop, g: Geometry) -> str | None:
 def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
     """The iteration with its candidate loop kept between iterations, or None where it
     does not apply (not one gather loop with a cutoff of the radius alone, in double)."""
-    loops = [n for n in it.body if isinstance(n, CandidateLoop)]
-    if len(loops) != 1:
+    loop = radius_loop(it)
+    if loop is None:
         return None
-    (loop,) = loops
     fn = loop.body.function
     if (
         not vector.vectorisable(loop)
-        or loop.radius is None
-        or loop.body.cutoff2 != f"{loop.radius} * {loop.radius}"
-        or loop.body.cutoff_lines
         or any("float" in p.ctype for p in fn.params)
         or any(r.op != "sum" for r in fn.reductions)
     ):
@@ -104,12 +136,7 @@ def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
         *buffer.last(),
         Stmt("kept = !spilled;"),
     ]
-    node = If(
-        f"kept && {loop.radius} <= scan_radius",
-        tuple(buffer.last()),
-        tuple(rescan),
-        comment="the candidates of an earlier iteration, or a scan a little wider than the reach",
-    )
+    node = kept_or_scan(loop, tuple(buffer.last()), tuple(rescan))
     prelude: list[Statement] = [
         *cast(list[Statement], buffer.declarations()),  # (Stmt lines)
         Stmt("double scan_radius = 0.0; /* the reach the kept candidates were scanned to */"),
@@ -128,7 +155,4 @@ def pass_function(fn: PassFunction, g: Geometry) -> PassFunction:
     """The pass with its Newton iteration's candidate loop lowered as above, where it
     applies (before vector.pass_function, which lowers the rest and passes these nodes
     through as they are)."""
-    if not isinstance(fn.loop, ParticleLoop):
-        return fn
-    body = tuple(cached(n, g) or n if isinstance(n, NewtonIteration) else n for n in fn.loop.body)
-    return replace(fn, loop=replace(fn.loop, body=body))
+    return lowered(fn, g, cached)
