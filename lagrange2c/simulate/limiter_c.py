@@ -13,6 +13,8 @@ not close.  Model-independent: compiled once through the JIT cache (run/jit.py).
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 
 from lagrange2c.run import jit
@@ -265,14 +267,16 @@ int l2c_limiter_caps(int d, size_t n, const double *const *t, const int *periodi
 #endif
 """
 
-_CDEF = """
-typedef struct { int64_t count[3]; double scale[3]; int64_t radius; } l2c_limiter_grid;
-int l2c_limiter_caps(int d, size_t n, const double *const *t, const int *periodic,
-                     const int32_t *grid_of, const l2c_limiter_grid *grids, int ngrids,
-                     const size_t *active, size_t nactive, int64_t ratio, int max_rounds,
-                     int64_t *steps, int64_t *cap);
-"""
 
+def _cdef(header: str) -> str:
+    """cffi's declarations from the header itself (one text to keep): its integer
+    #defines and declarations, without the include guard and #includes, which cffi's
+    parser does not take."""
+    keep = [ln for ln in header.splitlines() if not ln.startswith("#") or re.match(r"#define \w+ \d+$", ln)]
+    return "\n".join(keep)
+
+
+_CDEF = _cdef(_HEADER)
 SOURCES = {"l2c_limiter.h": _HEADER, "l2c_limiter.c": _SOURCE}
 _built: list = []
 
@@ -310,7 +314,7 @@ def caps(t, periodic, grid_of, grids, active, steps, ratio, max_rounds):
                               ffi.from_buffer("int32_t[]", g32), gs, len(grids),
                               ffi.from_buffer("size_t[]", act), len(act), int(ratio), int(max_rounds),
                               ffi.from_buffer("int64_t[]", out), ffi.from_buffer("int64_t[]", cap))
-    if code == 1:
+    if code == c.L2C_LIMITER_ERR_NOMEM:
         raise MemoryError("the limiter's caps: out of memory")
     if code:
         raise ValueError(f"the limiter's caps: bad arguments (code {code})")
