@@ -11,6 +11,7 @@ import json
 import math
 import os
 import re
+import warnings
 import zipfile
 
 import numpy as np
@@ -227,7 +228,9 @@ def write_state(path, fmt, arrays, rng_bytes=b"\x93NUMPY garbage"):
         header = "{'descr': '<f8', 'fortran_order': False, 'shape': (1000000000000, 1), }"
         member = b"\x93NUMPY\x01\x00" + len(header + "\n").to_bytes(2, "little") + \
             (header + "\n").encode() + b"\0" * 64
-        with zipfile.ZipFile(path, "a") as z:
+        # a second x.npy on purpose: the zip's last member of a name is the one read
+        with warnings.catch_warnings(), zipfile.ZipFile(path, "a") as z:
+            warnings.filterwarnings("ignore", "Duplicate name", UserWarning)
             z.writestr("x.npy", member)
     # "missing": nothing is written
 
