@@ -581,7 +581,8 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                         const double dz = z_i - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
                         const double h_j_cut = p_h[j];
-                        const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                        const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                         scan_j[ks] = j;
                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     }
@@ -667,7 +668,8 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                         const double dz = z_i - p_z[j];
                                         const double r2 = dx * dx + dy * dy + dz * dz;
                                         const double h_j_cut = p_h[j];
-                                        const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                        const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                                         scan_j[ks] = j;
                                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                     }
@@ -723,7 +725,8 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                     const double dz = z_i - p_z[j];
                                     const double r2 = dx * dx + dy * dy + dz * dz;
                                     const double h_j_cut = p_h[j];
-                                    const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                    const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                    const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                                     scan_j[ks] = j;
                                     scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                 }

@@ -515,7 +515,8 @@ static double entropy_gas_1d_dissipation_pass(const entropy_gas_1d_context *ctx)
                 const double dx = x_i - p_x[j];
                 const double r2 = dx * dx;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 entropy_gas_1d_dissipation_pass_pair(j, dx, factor0_i, factor1_i, factor2_i, inv_h_i, pressure_i,
                                                      sound_speed_i, u_i, vx_i, ctx_inv_h, p_m, ctx_pair_factor0,
@@ -561,7 +562,8 @@ static double entropy_gas_1d_dissipation_pass(const entropy_gas_1d_context *ctx)
                         const double dx = x_i - p_x[j];
                         const double r2 = dx * dx;
                         const double h_j_cut = p_h[j];
-                        const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                        const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_ij_cut;
                         if (r2 >= reach_ij * reach_ij) continue;
                         entropy_gas_1d_dissipation_pass_pair(j, dx, factor0_i, factor1_i, factor2_i, inv_h_i, pressure_i,
                                                              sound_speed_i, u_i, vx_i, ctx_inv_h, p_m, ctx_pair_factor0,
@@ -579,7 +581,8 @@ static double entropy_gas_1d_dissipation_pass(const entropy_gas_1d_context *ctx)
                     const double dx = x_i - p_x[j];
                     const double r2 = dx * dx;
                     const double h_j_cut = p_h[j];
-                    const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                    const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                    const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_ij_cut;
                     if (r2 >= reach_ij * reach_ij) continue;
                     entropy_gas_1d_dissipation_pass_pair(j, dx, factor0_i, factor1_i, factor2_i, inv_h_i, pressure_i,
                                                          sound_speed_i, u_i, vx_i, ctx_inv_h, p_m, ctx_pair_factor0,
@@ -666,7 +669,8 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                 const double dx = x_i - p_x[j];
                 const double r2 = dx * dx;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 entropy_gas_1d_force_pass_pair(j, dx, inv_h_i, p_m, ctx_pair_factor5, ctx_pair_factor6,
                                                &force_x_sum_0, &force_x_sum_1);
@@ -709,7 +713,8 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                         const double dx = x_i - p_x[j];
                         const double r2 = dx * dx;
                         const double h_j_cut = p_h[j];
-                        const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                        const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_ij_cut;
                         if (r2 >= reach_ij * reach_ij) continue;
                         entropy_gas_1d_force_pass_pair(j, dx, inv_h_i, p_m, ctx_pair_factor5, ctx_pair_factor6,
                                                        &force_x_sum_0, &force_x_sum_1);
@@ -724,7 +729,8 @@ static double entropy_gas_1d_force_pass(const entropy_gas_1d_context *ctx)
                     const double dx = x_i - p_x[j];
                     const double r2 = dx * dx;
                     const double h_j_cut = p_h[j];
-                    const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                    const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                    const double reach_ij = ENTROPY_GAS_1D_KERNEL_SUPPORT * h_ij_cut;
                     if (r2 >= reach_ij * reach_ij) continue;
                     entropy_gas_1d_force_pass_pair(j, dx, inv_h_i, p_m, ctx_pair_factor5, ctx_pair_factor6,
                                                    &force_x_sum_0, &force_x_sum_1);

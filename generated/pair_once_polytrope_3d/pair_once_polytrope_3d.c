@@ -437,7 +437,8 @@ static double pair_once_polytrope_3d_density_pass_once(const pair_once_polytrope
                             const double dz = z_i - p_z[j];
                             const double r2 = dx * dx + dy * dy + dz * dz;
                             const double h_j_cut = p_h[j];
-                            const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                            const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                            const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                             if (r2 >= reach_ij * reach_ij) continue;
                             pair_once_polytrope_3d_density_pass_once_pair(j, dx, dy, dz, r2, factor0_i, factor1_i, factor2_i,
                                                                           inv_h_i, m_i, vx_i, vy_i, vz_i, p_h, p_m, p_vx, p_vy,
@@ -649,7 +650,8 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                         const double dz = z_i - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
                         const double h_j_cut = p_h[j];
-                        const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                        const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                         scan_j[ks] = j;
                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     }
@@ -706,7 +708,8 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                                 const double dz = z_i - p_z[j];
                                 const double r2 = dx * dx + dy * dy + dz * dz;
                                 const double h_j_cut = p_h[j];
-                                const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                                 scan_j[ks] = j;
                                 scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                             }
@@ -866,7 +869,8 @@ static double pair_once_polytrope_3d_force_pass_once(const pair_once_polytrope_3
                             const double dz = z_i - p_z[j];
                             const double r2 = dx * dx + dy * dy + dz * dz;
                             const double h_j_cut = p_h[j];
-                            const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                            const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                            const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                             if (r2 >= reach_ij * reach_ij) continue;
                             pair_once_polytrope_3d_force_pass_once_pair(j, dx, dy, dz, r2, factor0_i, inv_h_i, m_i, ctx_inv_h,
                                                                         p_m, ctx_pair_factor0, mine, &force_x_sum_0,
@@ -1589,7 +1593,8 @@ static void pair_once_polytrope_3d_force_pass_tile(const pair_once_polytrope_3d_
                         const double dz = z_img - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
                         const double h_j_cut = p_h[j];
-                        const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                        const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                         scan_j[ks] = j;
                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     }

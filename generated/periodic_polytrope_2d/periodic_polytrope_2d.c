@@ -431,7 +431,8 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
                 dy -= 1.0 * floor(dy / 1.0 + 0.5);
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                       &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
@@ -482,7 +483,8 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
                             const double dy = y_img - p_y[j];
                             const double r2 = dx * dx + dy * dy;
                             const double h_j_cut = p_h[j];
-                            const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                            const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                            const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_ij_cut;
                             if (r2 >= reach_ij * reach_ij) continue;
                             periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                                   &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
@@ -505,7 +507,8 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
                             const double dy = y_img - p_y[j];
                             const double r2 = dx * dx + dy * dy;
                             const double h_j_cut = p_h[j];
-                            const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                            const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                            const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_ij_cut;
                             if (r2 >= reach_ij * reach_ij) continue;
                             periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                                   &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,

@@ -297,7 +297,8 @@ static double polytrope_1d_force_pass(const polytrope_1d_context *ctx)
                 const double dx = x_i - p_x[j];
                 const double r2 = dx * dx;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 polytrope_1d_force_pass_pair(j, dx, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
                                              &force_x_sum_1);
@@ -315,7 +316,8 @@ static double polytrope_1d_force_pass(const polytrope_1d_context *ctx)
                 const double dx = x_i - p_x[j];
                 const double r2 = dx * dx;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 polytrope_1d_force_pass_pair(j, dx, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
                                              &force_x_sum_1);
@@ -803,7 +805,8 @@ static void polytrope_1d_force_pass_tile(const polytrope_1d_context *ctx, double
                 const double dx = x_img - p_x[j];
                 const double r2 = dx * dx;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = POLYTROPE_1D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 polytrope_1d_force_pass_pair(j, dx, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
                                              &force_x_sum_1);

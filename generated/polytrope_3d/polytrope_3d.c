@@ -477,7 +477,8 @@ static double polytrope_3d_force_pass(const polytrope_3d_context *ctx)
                         const double dz = z_i - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
                         const double h_j_cut = p_h[j];
-                        const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                        const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                         scan_j[ks] = j;
                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     }
@@ -534,7 +535,8 @@ static double polytrope_3d_force_pass(const polytrope_3d_context *ctx)
                                 const double dz = z_i - p_z[j];
                                 const double r2 = dx * dx + dy * dy + dz * dz;
                                 const double h_j_cut = p_h[j];
-                                const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                                 scan_j[ks] = j;
                                 scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                             }
@@ -1249,7 +1251,8 @@ static void polytrope_3d_force_pass_tile(const polytrope_3d_context *ctx, double
                         const double dz = z_img - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
                         const double h_j_cut = p_h[j];
-                        const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                        const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                         scan_j[ks] = j;
                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     }

@@ -351,7 +351,8 @@ static double pressure_entropy_2d_force_pass(const pressure_entropy_2d_context *
                 const double dy = y_i - p_y[j];
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = PRESSURE_ENTROPY_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = PRESSURE_ENTROPY_2D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 pressure_entropy_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, ctx_pair_factor0,
                                                     ctx_pair_factor1, &force_x_sum_0, &force_x_sum_1,
@@ -372,7 +373,8 @@ static double pressure_entropy_2d_force_pass(const pressure_entropy_2d_context *
                     const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
                     const double h_j_cut = p_h[j];
-                    const double reach_ij = PRESSURE_ENTROPY_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                    const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                    const double reach_ij = PRESSURE_ENTROPY_2D_KERNEL_SUPPORT * h_ij_cut;
                     if (r2 >= reach_ij * reach_ij) continue;
                     pressure_entropy_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, ctx_pair_factor0,
                                                         ctx_pair_factor1, &force_x_sum_0, &force_x_sum_1,
@@ -916,7 +918,8 @@ static void pressure_entropy_2d_force_pass_tile(const pressure_entropy_2d_contex
                 const double dy = y_img - p_y[j];
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = PRESSURE_ENTROPY_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = PRESSURE_ENTROPY_2D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 pressure_entropy_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, ctx_pair_factor0,
                                                     ctx_pair_factor1, &force_x_sum_0, &force_x_sum_1,

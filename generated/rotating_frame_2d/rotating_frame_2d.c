@@ -348,7 +348,8 @@ static double rotating_frame_2d_force_pass(const rotating_frame_2d_context *ctx)
                 const double dy = y_i - p_y[j];
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = ROTATING_FRAME_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = ROTATING_FRAME_2D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 rotating_frame_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                   &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);
@@ -368,7 +369,8 @@ static double rotating_frame_2d_force_pass(const rotating_frame_2d_context *ctx)
                     const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
                     const double h_j_cut = p_h[j];
-                    const double reach_ij = ROTATING_FRAME_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                    const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                    const double reach_ij = ROTATING_FRAME_2D_KERNEL_SUPPORT * h_ij_cut;
                     if (r2 >= reach_ij * reach_ij) continue;
                     rotating_frame_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                       &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);
@@ -905,7 +907,8 @@ static void rotating_frame_2d_force_pass_tile(const rotating_frame_2d_context *c
                 const double dy = y_img - p_y[j];
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = ROTATING_FRAME_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = ROTATING_FRAME_2D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 rotating_frame_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                   &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);

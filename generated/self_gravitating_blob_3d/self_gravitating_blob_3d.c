@@ -657,7 +657,8 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                         const double dz = z_i - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
                         const double h_j_cut = p_h[j];
-                        const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                        const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_ij_cut;
                         scan_j[ks] = j;
                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     }
@@ -744,7 +745,8 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                         const double dz = z_i - p_z[j];
                                         const double r2 = dx * dx + dy * dy + dz * dz;
                                         const double h_j_cut = p_h[j];
-                                        const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                        const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_ij_cut;
                                         scan_j[ks] = j;
                                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                     }
@@ -801,7 +803,8 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                     const double dz = z_i - p_z[j];
                                     const double r2 = dx * dx + dy * dy + dz * dz;
                                     const double h_j_cut = p_h[j];
-                                    const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                                    const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                    const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_ij_cut;
                                     scan_j[ks] = j;
                                     scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                 }

@@ -360,12 +360,17 @@ class _PassPrinter:
 
     def symmetric_cutoff(self) -> _Cutoff:
         """A pair interacts within the larger of the two kernels' reaches."""
-        # (a ternary, not fmax: fmax is a libm call in the innermost loop)
+        # (a ternary, not fmax: fmax is a libm call in the innermost loop.  The larger h
+        # is its own temporary: written inside the product, gcc 12 folds the product into
+        # both arms and keeps a branch, which in a scalar loop with h varying (adaptive h)
+        # mispredicts half the candidates; as a temporary it is one maxsd.  The same
+        # arithmetic: bit for bit the same cutoff.)
         return _Cutoff(
             "reach_i" if self.eqs.adaptive else "c->reach",
             (
                 "const double h_j_cut = p_h[j];",
-                f"const double reach_ij = {self.geometry.support} * (h_i > h_j_cut ? h_i : h_j_cut);",
+                "const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;",
+                f"const double reach_ij = {self.geometry.support} * h_ij_cut;",
             ),
             "reach_ij * reach_ij",
             frozenset({"h_i", "p_h"}),

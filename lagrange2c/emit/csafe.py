@@ -45,7 +45,7 @@ TEMPLATE_LOCALS = frozenset(
     """
     p c o i j k s t n oi kj ctx mine first last cell row row_begin row_end seg_begin seg_end
     seg_shift nseg r2 r rinv sign_dx dx dy dz finite_check pos_i reach_i radius_i reach_ij
-    h_j_cut bound2 h_cell reach_cell d2_0 d2_1 d2_2 x_img y_img z_img lo hi next converged
+    h_j_cut h_ij_cut bound2 h_cell reach_cell d2_0 d2_1 d2_2 x_img y_img z_img lo hi next converged
     iteration geometry pool
 """.split()
 )
