@@ -2,6 +2,10 @@
 """Where NAME_evaluate's time goes, phase by phase, with 1 and 2 threads (CPU time).
 
     python benchmarks/profile_phases.py --dim 3 --sizes 1e4 1e5 1e6 --threads 1 2
+    python benchmarks/profile_phases.py --dim 3 --sizes 1e4 1e6 --threads 1 2 --ref main --rounds 5
+
+(The second: no profile; this tree's C against the C that commit REF emits for the same
+spec, timed in alternating rounds, medians and the rounds' median ratio.)
 
 For examples/polytrope_{1,2,3}d.toml (the default build: vector in 3D) and each N, the
 state of bench_simd.py (common.make_state, shuffled) is evaluated by a C driver
@@ -22,11 +26,15 @@ shared cache), which only a quiet machine's wall time shows (bench_simd.py).
 from __future__ import annotations
 
 import argparse
+import io
+import json
 import os
 import re
 import shutil
+import statistics
 import subprocess
 import sys
+import tarfile
 import tempfile
 from collections import defaultdict
 from pathlib import Path
@@ -93,7 +101,8 @@ def phase(sym):
         base = sym.split("._omp_fn")[0]
         for key, name in (("density_pass", "density pass"), ("force_pass", "force pass"),
                           ("particle_pass", "per-particle pass"), ("l2c_scatter", "copies back (l2c_scatter)"),
-                          ("evaluate_with", "input checks, copies in"), ("l2c_h_max", "h max")):
+                          ("l2c_gather", "copies in (l2c_gather)"),
+                          ("evaluate_with", "input checks (and copies in, before l2c_gather)"), ("l2c_h_max", "h max")):
             if key in base:
                 return name, False
         return base, False
@@ -138,18 +147,18 @@ def profile(exe, state, reps, threads):
     return shares, serial
 
 
-def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--dim", type=int, default=3)
-    ap.add_argument("--sizes", type=float, nargs="+", default=[1e4, 1e5, 1e6])
-    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
-    ap.add_argument("--reps", type=int, default=3)
-    args = ap.parse_args(argv)
-    from lagrange2c.api import loads
+EMIT_AT_REF = """
+import sys
+from lagrange2c.api import loads
+loads(open(sys.argv[1]).read(), source=sys.argv[1]).write_c(sys.argv[2])
+"""
+
+
+def build(d, model, tmp, ref=None):
+    """The C driver of the spec's model, emitted by this tree (ref None) or by the
+    package at commit ``ref`` (git archive, as compare_emitted.py), compiled in tmp."""
     from lagrange2c.run.jit import VECTOR_FLAGS
 
-    d = args.dim
-    model = loads(common.SPECS[d].read_text(), source=str(common.SPECS[d]))
     name, arrays = model.name, model.equations.arrays
     columns = [*"xyz"[:d], *("v" + a for a in "xyz"[:d]), "m", "h"]
     outputs = [a.name for a in arrays if a.role in ("output", "inout") and a.name not in columns]
@@ -157,27 +166,95 @@ def main(argv=None):
     assign += [f"    p.{o} = out[{k}];" for k, o in enumerate(outputs)]
     src = (DRIVER.replace("@NAME@", name).replace("@COLUMNS@", str(len(columns)))
            .replace("@OUTPUTS@", str(len(outputs))).replace("@ASSIGN@", "\n".join(assign)))
-    tmp = Path(tempfile.mkdtemp(prefix="l2c-phases-"))
-    model.write_c(tmp)
+    tmp.mkdir(parents=True, exist_ok=True)
+    if ref is None:
+        model.write_c(tmp)
+    else:
+        tree = tmp / "tree"
+        tree.mkdir()
+        archive = subprocess.run(["git", "archive", ref, "lagrange2c", "templates", "pyproject.toml"],
+                                 cwd=common.HERE.parent, capture_output=True, check=True).stdout
+        with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
+            tar.extractall(tree, filter="data")
+        subprocess.run([sys.executable, "-c", EMIT_AT_REF, str(common.SPECS[d]), str(tmp)], cwd=tree, check=True)
     Path(tmp, "driver.c").write_text(src)
     exe = tmp / "driver"
     cmd = [*common._cc(), "-std=c99", "-O3", "-g", "-march=native", "-fopenmp", *VECTOR_FLAGS, f"-I{tmp}",
            str(tmp / "driver.c"), str(tmp / f"{name}.c"), "-o", str(exe), "-lm"]
     subprocess.run(cmd, check=True)
+    return exe
+
+
+def best_cpu(exe, state, reps, thr):
+    """The best CPU time of reps calls (seconds), or None if the driver failed."""
+    run = subprocess.run([str(exe), str(state), str(reps), str(thr)], capture_output=True, text=True)
+    return float(run.stdout.split()[1]) if run.returncode == 0 else None
+
+
+def compare(exes, states, args):
+    """This tree's C against REF's, alternating in each round (a slow spell hits both):
+    per N and thread count, the median of the rounds' best-of CPU times, per particle."""
+    print(f"{'N':>8} {'thr':>3} {'this us/p':>9} {'ref us/p':>9} {'this/ref':>8}   (medians of {args.rounds} "
+          f"rounds of best-of-{args.reps} CPU times; rounds' ratios: median)")
+    rows = []
+    for n, state in states:
+        for thr in args.threads:
+            t = {"this": [], "ref": []}
+            for _ in range(args.rounds):
+                for key, exe in exes.items():
+                    t[key].append(best_cpu(exe, state, args.reps, thr))
+            ratio = statistics.median(a / b for a, b in zip(t["this"], t["ref"]))
+            this, ref = (statistics.median(t[k]) / n * 1e6 for k in ("this", "ref"))
+            rows.append(dict(n=n, threads=thr, this_us=this, ref_us=ref, ratio=ratio, times=t))
+            print(f"{n:>8} {thr:>3} {this:>9.3f} {ref:>9.3f} {ratio:>8.3f}", flush=True)
+    for thr in args.threads:  # time per particle, largest N over smallest, each build
+        mine = [r for r in rows if r["threads"] == thr]
+        if len(mine) > 1:
+            print(f"  {thr} thread(s): time per particle N = {mine[-1]['n']} over N = {mine[0]['n']}: this "
+                  f"{mine[-1]['this_us'] / mine[0]['this_us']:.3f}x, ref {mine[-1]['ref_us'] / mine[0]['ref_us']:.3f}x")
+    return rows
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--dim", type=int, default=3)
+    ap.add_argument("--sizes", type=float, nargs="+", default=[1e4, 1e5, 1e6])
+    ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--ref", default=None,
+                    help="no profile: time this tree's C against the C emitted at commit REF (e.g. main)")
+    ap.add_argument("--rounds", type=int, default=5, help="with --ref: alternating rounds")
+    ap.add_argument("--out", default=None, help="with --ref: a JSON file of the rounds")
+    args = ap.parse_args(argv)
+    from lagrange2c.api import loads
+
+    d = args.dim
+    model = loads(common.SPECS[d].read_text(), source=str(common.SPECS[d]))
+    tmp = Path(tempfile.mkdtemp(prefix="l2c-phases-"))
+    exe = build(d, model, tmp)
     info = common.machine_info()
     print(f"{d}D {common.SPECS[d].name} (vector = {model.equations.vector}); {info['cpu']}, "
           f"{info['cores']} cores; load average {os.getloadavg()[0]:.1f}")
+    states = []
     for n_target in args.sizes:
         x, v, m, h = common.make_state(d, int(n_target), seed=d)
         n = len(m)
         state = tmp / f"state_{n}.bin"
         np.concatenate([[n], *(x[:, k] for k in range(d)), *(v[:, k] for k in range(d)), m, h]).tofile(state)
+        states.append((n, state))
+    if args.ref:
+        exes = {"this": exe, "ref": build(d, model, tmp / "ref", args.ref)}
+        rows = compare(exes, states, args)
+        print(f"load average {os.getloadavg()[0]:.1f}; C in {tmp}")
+        if args.out:
+            Path(args.out).write_text(json.dumps({"machine": info, "args": vars(args), "rows": rows}, indent=1))
+        return 0
+    for n, state in states:
         for thr in args.threads:
-            run = subprocess.run([str(exe), str(state), str(args.reps), str(thr)], capture_output=True, text=True)
-            if run.returncode != 0:
-                print(f"  N={n} threads={thr}: the driver failed ({run.returncode})")
+            t = best_cpu(exe, state, args.reps, thr)
+            if t is None:
+                print(f"  N={n} threads={thr}: the driver failed")
                 continue
-            t = float(run.stdout.split()[1])
             print(f"\nN = {n}, {thr} thread(s): best CPU time {t * 1e3:.1f} ms, {t / n * 1e6:.3f} us per particle "
                   f"(all threads' CPU)")
             prof = profile(exe, state, args.reps, thr)

@@ -396,6 +396,17 @@ static inline int l2c_cells_build(const l2c_geometry *g, l2c_cells *c, const dou
     return L2C_OK;
 }
 
+/* dst[k] = src[order[k]] for every k < n (order NULL: src[k]): an array copied into
+ * cell order.  One array a loop, as l2c_scatter. */
+static inline void l2c_gather(double *dst, const double *src, const size_t *order, size_t n, int num_threads)
+{
+    (void)num_threads;
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(num_threads)
+#endif
+    for (size_t k = 0; k < n; ++k) dst[k] = src[order ? order[k] : k];
+}
+
 /* dst[order[k]] = src[k] for every k < n: an array computed in cell order (order: the
  * input index of each) stored at the input indices.  One array a loop: its random
  * stores touch one array's pages, not every output's at once (fewer TLB misses). */

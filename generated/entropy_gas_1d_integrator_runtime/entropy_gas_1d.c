@@ -954,18 +954,12 @@ static int entropy_gas_1d_evaluate_with(const entropy_gas_1d_particles *p,
     }
     if (status == ENTROPY_GAS_1D_OK && copies) {
         const size_t *order = nb ? NULL : ctx.cells.index;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
-#endif
-        for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
-            const size_t i = order ? order[k] : k;
-            sorted_x[k] = p->x[i];
-            sorted_vx[k] = p->vx[i];
-            sorted_m[k] = p->m[i];
-            sorted_h[k] = p->h[i];
-            sorted_alpha[k] = p->alpha[i];
-            sorted_A[k] = p->A[i];
-        }
+        l2c_gather(sorted_x, p->x, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_vx, p->vx, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_m, p->m, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_h, p->h, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_alpha, p->alpha, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_A, p->A, order, p->n, ctx.num_threads);
         if (!(stages & ENTROPY_GAS_1D_STAGE_DENSITY) || active) { /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
                 const size_t i = order ? order[k] : k;

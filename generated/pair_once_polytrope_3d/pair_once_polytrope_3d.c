@@ -1054,20 +1054,14 @@ static int pair_once_polytrope_3d_evaluate_with(const pair_once_polytrope_3d_par
     }
     if (status == PAIR_ONCE_POLYTROPE_3D_OK && copies) {
         const size_t *order = nb ? NULL : ctx.cells.index;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
-#endif
-        for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
-            const size_t i = order ? order[k] : k;
-            sorted_x[k] = p->x[i];
-            sorted_y[k] = p->y[i];
-            sorted_z[k] = p->z[i];
-            sorted_vx[k] = p->vx[i];
-            sorted_vy[k] = p->vy[i];
-            sorted_vz[k] = p->vz[i];
-            sorted_m[k] = p->m[i];
-            sorted_h[k] = p->h[i];
-        }
+        l2c_gather(sorted_x, p->x, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_y, p->y, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_z, p->z, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_vx, p->vx, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_vy, p->vy, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_vz, p->vz, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_m, p->m, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_h, p->h, order, p->n, ctx.num_threads);
         if (!(stages & PAIR_ONCE_POLYTROPE_3D_STAGE_DENSITY) || active) { /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
                 const size_t i = order ? order[k] : k;

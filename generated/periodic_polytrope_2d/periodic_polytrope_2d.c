@@ -670,15 +670,21 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
 #ifdef _OPENMP
 #pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
 #endif
-        for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap; periodic axes into the box */
+        for (size_t k = 0; k < p->n; ++k) { /* periodic axis: into the box */
             const size_t i = order ? order[k] : k;
             sorted_x[k] = order && geometry.periodic[0] ? l2c_wrap(&geometry, p->x[i], 0) : p->x[i];
-            sorted_y[k] = order && geometry.periodic[1] ? l2c_wrap(&geometry, p->y[i], 1) : p->y[i];
-            sorted_vx[k] = p->vx[i];
-            sorted_vy[k] = p->vy[i];
-            sorted_m[k] = p->m[i];
-            sorted_h[k] = p->h[i];
         }
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
+#endif
+        for (size_t k = 0; k < p->n; ++k) { /* periodic axis: into the box */
+            const size_t i = order ? order[k] : k;
+            sorted_y[k] = order && geometry.periodic[1] ? l2c_wrap(&geometry, p->y[i], 1) : p->y[i];
+        }
+        l2c_gather(sorted_vx, p->vx, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_vy, p->vy, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_m, p->m, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_h, p->h, order, p->n, ctx.num_threads);
         if (!(stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) || active) { /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
                 const size_t i = order ? order[k] : k;

@@ -19,7 +19,6 @@ from lagrange2c.emit.loopir import (
     If,
     Node,
     Particles,
-    Statement,
     Stmt,
     Store,
     Sweep,
@@ -93,21 +92,21 @@ def _copies_in(d: Driver) -> list[Node]:
     cells are then contiguous in memory); the density stage's results from the host
     where that stage does not run or runs for a subset alone."""
     g, N = d.geometry, d.NAME
-    inputs: list[Statement] = []
-    for a in d.with_role("input", "inout"):
-        value = f"p->{a}[i]"
-        if (
-            a in g.axes and g.periodic[g.axes.index(a)]
-        ):  # (host lists: as given, their pairs take the minimum image)
-            k = g.axes.index(a)  # (not where the host opened the axis: given unwrapped)
-            value = f"order && geometry.periodic[{k}] ? l2c_wrap(&geometry, p->{a}[i], {k}) : p->{a}[i]"
-        inputs.append(Store(f"sorted_{a}", "k", value))
     order = Particles("p->n", "order")
     out: list[Node] = [Stmt("const size_t *order = nb ? NULL : ctx.cells.index;")]
-    why = "one loop: its independent loads overlap" + (
-        "; periodic axes into the box" if any(g.periodic) else ""
-    )
-    out += cprint.sweep(Sweep(order, tuple(inputs), "ctx.num_threads", why), g)
+    # One array a loop (l2c_gather): at N = 1e6 one loop gathering every array (8 of
+    # 8 MB read at random) took 2.5x as long, each load a TLB and cache miss; one
+    # array's pages at a time mostly hit (docs/vectorisation.md, "Session 14").
+    for a in d.with_role("input", "inout"):
+        if a in g.axes and g.periodic[g.axes.index(a)]:
+            # (host lists: as given, their pairs take the minimum image; not where the
+            # host opened the axis: given unwrapped)
+            k = g.axes.index(a)
+            value = f"order && geometry.periodic[{k}] ? l2c_wrap(&geometry, p->{a}[i], {k}) : p->{a}[i]"
+            wrap = (Store(f"sorted_{a}", "k", value),)
+            out += cprint.sweep(Sweep(order, wrap, "ctx.num_threads", "periodic axis: into the box"), g)
+        else:
+            out.append(Stmt(f"l2c_gather(sorted_{a}, p->{a}, order, p->n, ctx.num_threads);"))
     host = [Store(f"sorted_{a}", "k", f"p->{a}[i]") for a in d.with_role("output") if a in d.density_outputs]
     if host:
         out.append(
