@@ -154,7 +154,7 @@ loads(open(sys.argv[1]).read(), source=sys.argv[1]).write_c(sys.argv[2])
 """
 
 
-def build(d, model, tmp, ref=None):
+def build(d, model, spec, tmp, ref=None):
     """The C driver of the spec's model, emitted by this tree (ref None) or by the
     package at commit ``ref`` (git archive, as compare_emitted.py), compiled in tmp."""
     from lagrange2c.run.jit import VECTOR_FLAGS
@@ -176,7 +176,7 @@ def build(d, model, tmp, ref=None):
                                  cwd=common.HERE.parent, capture_output=True, check=True).stdout
         with tarfile.open(fileobj=io.BytesIO(archive)) as tar:
             tar.extractall(tree, filter="data")
-        subprocess.run([sys.executable, "-c", EMIT_AT_REF, str(common.SPECS[d]), str(tmp)], cwd=tree, check=True)
+        subprocess.run([sys.executable, "-c", EMIT_AT_REF, str(spec), str(tmp)], cwd=tree, check=True)
     Path(tmp, "driver.c").write_text(src)
     exe = tmp / "driver"
     cmd = [*common._cc(), "-std=c99", "-O3", "-g", "-march=native", "-fopenmp", *VECTOR_FLAGS, f"-I{tmp}",
@@ -225,15 +225,26 @@ def main(argv=None):
                     help="no profile: time this tree's C against the C emitted at commit REF (e.g. main)")
     ap.add_argument("--rounds", type=int, default=5, help="with --ref: alternating rounds")
     ap.add_argument("--out", default=None, help="with --ref: a JSON file of the rounds")
+    ap.add_argument("--periodic", action="store_true",
+                    help="the state's unit cube as a periodic box: every particle has a full neighbourhood, so "
+                         "the work per particle is the same at every N (in the open cube the surface's "
+                         "particles, a larger share at small N, have fewer candidates)")
     args = ap.parse_args(argv)
     from lagrange2c.api import loads
 
     d = args.dim
-    model = loads(common.SPECS[d].read_text(), source=str(common.SPECS[d]))
+    text = common.SPECS[d].read_text()
+    if args.periodic:
+        assert "[box]" not in text
+        text += f"\n[box]\nsize = {[1.0] * d}\nperiodic = true\n"
     tmp = Path(tempfile.mkdtemp(prefix="l2c-phases-"))
-    exe = build(d, model, tmp)
+    spec = tmp / common.SPECS[d].name
+    spec.write_text(text)
+    model = loads(text, source=str(spec))
+    exe = build(d, model, spec, tmp)
     info = common.machine_info()
-    print(f"{d}D {common.SPECS[d].name} (vector = {model.equations.vector}); {info['cpu']}, "
+    print(f"{d}D {common.SPECS[d].name}{' in a periodic box' if args.periodic else ''} "
+          f"(vector = {model.equations.vector}); {info['cpu']}, "
           f"{info['cores']} cores; load average {os.getloadavg()[0]:.1f}")
     states = []
     for n_target in args.sizes:
@@ -243,7 +254,7 @@ def main(argv=None):
         np.concatenate([[n], *(x[:, k] for k in range(d)), *(v[:, k] for k in range(d)), m, h]).tofile(state)
         states.append((n, state))
     if args.ref:
-        exes = {"this": exe, "ref": build(d, model, tmp / "ref", args.ref)}
+        exes = {"this": exe, "ref": build(d, model, spec, tmp / "ref", args.ref)}
         rows = compare(exes, states, args)
         print(f"load average {os.getloadavg()[0]:.1f}; C in {tmp}")
         if args.out:

@@ -248,7 +248,7 @@ def _pruned(g: Geometry) -> list[Node]:
     return out
 
 
-class _ImageBuffer(vector._Buffer):
+class _ImageBuffer(vector.Buffer):
     """emit/vector.py's buffer, the blocks' image x_cur in place of x_i: it holds the
     pairs of one image at a time (flushed when the image changes), so it keeps no
     separation, only j, and the pair loop recomputes them bit for bit as the scan

@@ -17,6 +17,11 @@ Inside the reach every pair's contribution is the scalar path's, bit for bit; on
 the order of the sums' additions differs (round-off, see docs/vectorisation.md).
 The pair-once loop (each pair adding to particle j's row of a buffer too) is left
 scalar: its stores at j would be a scatter.
+
+What the other lowerings build on (emit/vector_newton.py's kept candidates, emit/tiles.py's
+image buffers): :class:`Buffer` (the compacted candidates and their pair loop),
+:func:`rewrite` (a candidate loop's C nodes as a scan into a buffer, or masked) and
+:func:`vector_statements` (a pass's statements with each candidate loop lowered).
 """
 
 from __future__ import annotations
@@ -127,7 +132,7 @@ def _masked(body: tuple[Node, ...], fn: PairFunction) -> tuple[Node, ...]:
     return tuple(out)
 
 
-class _Buffer:
+class Buffer:
     """The candidates within reach of particle i, compacted into a local array of
     their j (and their separation on periodic axes, where it depends on the image),
     up to NAME_PAIR_CHUNK of them; then the pair loop over them, vectorised, with no
@@ -297,7 +302,7 @@ SCAN = 16
 assert precision.RELATIVE_PAD >= SCAN and SCAN <= 32 and SCAN % 8 == 0
 
 
-def _rewrite(nodes: Sequence[Node], fn: PairFunction, buffer: _Buffer | None, macro: str) -> list[Node]:
+def rewrite(nodes: Sequence[Node], fn: PairFunction, buffer: Buffer | None, macro: str) -> list[Node]:
     """``nodes`` with every loop that calls ``fn`` rewritten: a scan into ``buffer``,
     or (None) masked and marked ``omp simd``."""
     call = cprint.pair_call(fn)
@@ -310,9 +315,9 @@ def _rewrite(nodes: Sequence[Node], fn: PairFunction, buffer: _Buffer | None, ma
                 pragma = Stmt(f'{macro}("omp simd {_clause(fn.reductions)}")')
                 out += [pragma, replace(n, body=_masked(n.body, fn))]
         elif isinstance(n, (For, Block)):
-            out.append(replace(n, body=tuple(_rewrite(n.body, fn, buffer, macro))))
+            out.append(replace(n, body=tuple(rewrite(n.body, fn, buffer, macro))))
         elif isinstance(n, If):
-            body, orelse = _rewrite(n.body, fn, buffer, macro), _rewrite(n.orelse, fn, buffer, macro)
+            body, orelse = rewrite(n.body, fn, buffer, macro), rewrite(n.orelse, fn, buffer, macro)
             out.append(replace(n, body=tuple(body), orelse=tuple(orelse)))
         else:
             out.append(n)
@@ -334,9 +339,9 @@ def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
         return nodes
     fn = loop.body.function
     if loop.body.cutoff2 is None:
-        return _rewrite(nodes, fn, None, simd_macro(g))
-    buffer = _Buffer(fn, g)
-    rewritten = _rewrite(nodes, fn, buffer, simd_macro(g))
+        return rewrite(nodes, fn, None, simd_macro(g))
+    buffer = Buffer(fn, g)
+    rewritten = rewrite(nodes, fn, buffer, simd_macro(g))
     tile = _tile(loop, g)
     if tile:  # (the cell list's rows: the tile of i's group where there is one)
         rewritten = [_tiled(n, tile) for n in rewritten]
@@ -370,7 +375,7 @@ def _tiled(node: Node, tile: vector_tiles.Tile) -> Node:
     return node
 
 
-def _statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statement, ...]:
+def vector_statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statement, ...]:
     """The statements with each candidate loop replaced by its vector C nodes (which
     cprint.statements passes through as they are)."""
     out: list[Statement] = []
@@ -387,16 +392,16 @@ def _statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statement, ...
         elif isinstance(n, CandidateLoop):
             out += cast(list[Statement], candidate_loop(n, g))  # (no Directive among them)
         elif isinstance(n, NewtonIteration):
-            out.append(replace(n, body=_statements(n.body, g)))
+            out.append(replace(n, body=vector_statements(n.body, g)))
         elif isinstance(n, FusedPass) and n.nodes:
-            out.append(replace(n, nodes=_statements(n.nodes, g)))
+            out.append(replace(n, nodes=vector_statements(n.nodes, g)))
         else:
             out.append(n)
     return tuple(out)
 
 
 def _particle_loop(loop: ParticleLoop, g: Geometry) -> ParticleLoop:
-    return replace(loop, body=_statements(loop.body, g))
+    return replace(loop, body=vector_statements(loop.body, g))
 
 
 def pass_function(fn: PassFunction, g: Geometry) -> PassFunction:

@@ -42,7 +42,7 @@ from lagrange2c.emit.loopir import (
 MARGIN = "1.02"
 
 
-class _Kept(vector._Buffer):
+class _Kept(vector.Buffer):
     """The buffer of emit/vector.py whose pair loop weighs each candidate by whether
     it is within the iteration's reach (``within``, a C condition), and which notes a
     flush in mid-scan (the buffer then is not the whole candidate set).  A product,
@@ -127,7 +127,7 @@ def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
         return None
     wide = replace(loop, radius="scan_radius", body=replace(loop.body, cutoff2="scan_radius * scan_radius"))
     buffer = _Kept(wide, g, within)
-    scan = vector._rewrite(cprint.candidate_loop(wide, g), fn, buffer, vector.simd_macro(g))
+    scan = vector.rewrite(cprint.candidate_loop(wide, g), fn, buffer, vector.simd_macro(g))
     rescan: list[Node] = [
         Stmt(f"scan_radius = {MARGIN} * {loop.radius};"),
         Stmt("held = 0;"),
@@ -147,7 +147,7 @@ def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
         if n is loop:
             body.append(Block((node,), "the candidates within reach, buffered for the vector loop"))
         else:
-            body += vector._statements((n,), g)  # (no Directive among them)
+            body += vector.vector_statements((n,), g)  # (no Directive among them)
     return replace(it, body=tuple(body), prelude=tuple(prelude))
 
 
