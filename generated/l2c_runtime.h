@@ -693,23 +693,20 @@ static inline double l2c_reach_into(const l2c_geometry *g, const l2c_cells *c,
 {
     const int d = g->dimension;
     long o[L2C_MAX_DIMENSION];
-    size_t offsets = 1;
-    for (int a = 0; a < d; ++a) offsets *= (size_t)(2 * span[a] + 1);
+    for (int a = 0; a < d; ++a) o[a] = -span[a];
     double best = 0.0;
-    for (size_t m = 0; m < offsets; ++m) { /* every offset o in [-span, span]^d */
-        size_t rest = m, other = 0, stride = 1;
+    for (;;) { /* every offset o in [-span, span]^d, axis 0 fastest: an odometer, no division */
+        size_t other = 0, stride = 1;
         double gap2 = 0.0;
         int outside = 0;
         for (int a = 0; a < d; ++a) {
-            o[a] = (long)(rest % (size_t)(2 * span[a] + 1)) - span[a];
-            rest /= (size_t)(2 * span[a] + 1);
             long k = at[a] + o[a];
             /* the blocks' cells are |o| - 1 blocks apart; across a periodic wrap the
              * last block may be partial, so there one block less counts */
             const long apart = (o[a] < 0 ? -o[a] : o[a]) - (g->periodic[a] ? 2 : 1);
-            if (g->periodic[a]) {
-                k %= c->blocks[a];
-                if (k < 0) k += c->blocks[a];
+            if (g->periodic[a]) { /* (|o| <= blocks / 2 + 1: one turn at most) */
+                while (k < 0) k += c->blocks[a];
+                while (k >= c->blocks[a]) k -= c->blocks[a];
             } else if (k < 0 || k >= c->blocks[a]) {
                 outside = 1;
             }
@@ -718,11 +715,18 @@ static inline double l2c_reach_into(const l2c_geometry *g, const l2c_cells *c,
             other += (size_t)k * stride;
             stride *= (size_t)c->blocks[a];
         }
-        if (outside) continue;
-        const double reach = g->support * block_hmax[other];
-        if (reach > best && gap2 < reach * reach) best = reach; /* (a max: the order is free) */
+        if (!outside) {
+            const double reach = g->support * block_hmax[other];
+            if (reach > best && gap2 < reach * reach) best = reach; /* (a max: the order is free) */
+        }
+        int a = 0;
+        while (a < d && o[a] == span[a]) {
+            o[a] = -span[a];
+            ++a;
+        }
+        if (a == d) return best;
+        ++o[a];
     }
-    return best;
 }
 
 /* Each block's reach_in, from each cell's largest h (c->hmax); without the memory
@@ -741,9 +745,15 @@ static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, const 
     double *reach_in = (double *)l2c_scratch(pool, nblocks * sizeof(double));
     if (!block_hmax || !reach_in) return;
     for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
+    long coord[L2C_MAX_DIMENSION] = { 0 }; /* the cell's coordinates, counted along (no division) */
     for (size_t cell = 0; cell < ncells; ++cell) {
-        const size_t b = l2c_block_of(g, c, cell);
+        size_t b = 0, stride = 1;
+        for (int a = 0; a < d; ++a) {
+            b += (size_t)(coord[a] / L2C_BLOCK) * stride; /* (l2c_block_of) */
+            stride *= (size_t)c->blocks[a];
+        }
         block_hmax[b] = c->hmax[cell] > block_hmax[b] ? c->hmax[cell] : block_hmax[b];
+        for (int a = 0; a < d && ++coord[a] == c->n[a]; ++a) coord[a] = 0;
     }
     long span[L2C_MAX_DIMENSION]; /* blocks within the largest reach; blocks between the pair are free */
     double block_width[L2C_MAX_DIMENSION];
