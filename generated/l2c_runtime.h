@@ -646,9 +646,10 @@ static inline double l2c_layer_distance2(const l2c_geometry *g, const l2c_cells 
 static inline size_t l2c_block_of(const l2c_geometry *g, const l2c_cells *c, size_t cell)
 {
     size_t b = 0, stride = 1;
-    for (int a = 0; a < g->dimension; ++a) {
-        b += (cell % (size_t)c->n[a]) / L2C_BLOCK * stride;
-        cell /= (size_t)c->n[a];
+    for (int a = 0; a < g->dimension; ++a) { /* (the last axis's coordinate is what is left: no division) */
+        const int last = a == g->dimension - 1;
+        b += (last ? cell : cell % (size_t)c->n[a]) / L2C_BLOCK * stride;
+        cell = last ? 0 : cell / (size_t)c->n[a];
         stride *= (size_t)c->blocks[a];
     }
     return b;
