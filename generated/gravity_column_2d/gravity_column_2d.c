@@ -330,7 +330,8 @@ static double gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
                 const double dy = y_i - p_y[j];
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 gravity_column_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                   &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);
@@ -350,7 +351,8 @@ static double gravity_column_2d_force_pass(const gravity_column_2d_context *ctx)
                     const double dy = y_i - p_y[j];
                     const double r2 = dx * dx + dy * dy;
                     const double h_j_cut = p_h[j];
-                    const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                    const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                    const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_ij_cut;
                     if (r2 >= reach_ij * reach_ij) continue;
                     gravity_column_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                       &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);
@@ -498,18 +500,12 @@ static int gravity_column_2d_evaluate_with(const gravity_column_2d_particles *p,
     }
     if (status == GRAVITY_COLUMN_2D_OK && copies) {
         const size_t *order = nb ? NULL : ctx.cells.index;
-#ifdef _OPENMP
-#pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
-#endif
-        for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap */
-            const size_t i = order ? order[k] : k;
-            sorted_x[k] = p->x[i];
-            sorted_y[k] = p->y[i];
-            sorted_vx[k] = p->vx[i];
-            sorted_vy[k] = p->vy[i];
-            sorted_m[k] = p->m[i];
-            sorted_h[k] = p->h[i];
-        }
+        l2c_gather(sorted_x, p->x, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_y, p->y, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_vx, p->vx, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_vy, p->vy, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_m, p->m, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_h, p->h, order, p->n, ctx.num_threads);
         if (!(stages & GRAVITY_COLUMN_2D_STAGE_DENSITY) || active) { /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
                 const size_t i = order ? order[k] : k;
@@ -874,7 +870,8 @@ static void gravity_column_2d_force_pass_tile(const gravity_column_2d_context *c
                 const double dy = y_img - p_y[j];
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = GRAVITY_COLUMN_2D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 gravity_column_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                   &force_x_sum_0, &force_x_sum_1, &force_y_sum_0, &force_y_sum_1);

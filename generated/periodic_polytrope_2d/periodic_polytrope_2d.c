@@ -431,7 +431,8 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
                 dy -= 1.0 * floor(dy / 1.0 + 0.5);
                 const double r2 = dx * dx + dy * dy;
                 const double h_j_cut = p_h[j];
-                const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_ij_cut;
                 if (r2 >= reach_ij * reach_ij) continue;
                 periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                       &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
@@ -482,7 +483,8 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
                             const double dy = y_img - p_y[j];
                             const double r2 = dx * dx + dy * dy;
                             const double h_j_cut = p_h[j];
-                            const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                            const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                            const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_ij_cut;
                             if (r2 >= reach_ij * reach_ij) continue;
                             periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                                   &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
@@ -505,7 +507,8 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
                             const double dy = y_img - p_y[j];
                             const double r2 = dx * dx + dy * dy;
                             const double h_j_cut = p_h[j];
-                            const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * (h_i > h_j_cut ? h_i : h_j_cut);
+                            const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                            const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_ij_cut;
                             if (r2 >= reach_ij * reach_ij) continue;
                             periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
                                                                   &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
@@ -667,15 +670,21 @@ static int periodic_polytrope_2d_evaluate_with(const periodic_polytrope_2d_parti
 #ifdef _OPENMP
 #pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
 #endif
-        for (size_t k = 0; k < p->n; ++k) { /* one loop: its independent loads overlap; periodic axes into the box */
+        for (size_t k = 0; k < p->n; ++k) { /* periodic axis: into the box */
             const size_t i = order ? order[k] : k;
             sorted_x[k] = order && geometry.periodic[0] ? l2c_wrap(&geometry, p->x[i], 0) : p->x[i];
-            sorted_y[k] = order && geometry.periodic[1] ? l2c_wrap(&geometry, p->y[i], 1) : p->y[i];
-            sorted_vx[k] = p->vx[i];
-            sorted_vy[k] = p->vy[i];
-            sorted_m[k] = p->m[i];
-            sorted_h[k] = p->h[i];
         }
+#ifdef _OPENMP
+#pragma omp parallel for schedule(static) num_threads(ctx.num_threads)
+#endif
+        for (size_t k = 0; k < p->n; ++k) { /* periodic axis: into the box */
+            const size_t i = order ? order[k] : k;
+            sorted_y[k] = order && geometry.periodic[1] ? l2c_wrap(&geometry, p->y[i], 1) : p->y[i];
+        }
+        l2c_gather(sorted_vx, p->vx, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_vy, p->vy, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_m, p->m, order, p->n, ctx.num_threads);
+        l2c_gather(sorted_h, p->h, order, p->n, ctx.num_threads);
         if (!(stages & PERIODIC_POLYTROPE_2D_STAGE_DENSITY) || active) { /* the density stage's results, from the host */
             for (size_t k = 0; k < p->n; ++k) {
                 const size_t i = order ? order[k] : k;
