@@ -36,25 +36,38 @@ if str(ROOT) not in sys.path:
 RESULTS = ROOT / "benchmarks" / "results" / "sedov3d_convergence.json"
 LOG = RESULTS.with_suffix(".log")
 PNG = ROOT / "docs" / "sedov3d_convergence.png"
+WEIGHTED = ROOT / "benchmarks" / "results" / "sedov3d_weighted_s14.json"  # (session 14's blend)
 BINS, COURANT = 8, 0.5  # docs/block_steps.md: the 3D block runs at equal error
 
 
-def run(n, t_end=None, threads=1, quiet=False, courant=COURANT):
-    """One block-step run of sedov_3d at n per side: its row (the table's columns)."""
+def run(n, t_end=None, threads=1, quiet=False, courant=COURANT, power=0.0):
+    """One block-step run of sedov_3d at n per side: its row (the table's columns).
+
+    ``power`` > 0: the scene with its interpolant weighted by A^power
+    (`sedov.entropy_weighted`); its output rho is the weighted sum y, so every density norm
+    of the row (rho_l1, its at-rest value, bands, volume L1, R, rho_max) is taken from the
+    mass density summed again at the snapshot's positions and h (`sedov.mass_density`),
+    as benchmarks/sedov_floor.py does in 2D."""
     from lagrange2c.simulate.driver import run_scene
     from lagrange2c.simulate.feedback import Feedback
     from lagrange2c.simulate.scenes import get, sedov  # (the module: band_errors)
 
+    scene = sedov.entropy_weighted(get("sedov_3d"), power)
     cpu0 = time.process_time()
-    s = run_scene(get("sedov_3d"), n=n, t_end=t_end, threads=threads, write_files=False,
+    s = run_scene(scene, n=n, t_end=t_end, threads=threads, write_files=False,
                   block_steps=BINS, courant=courant, feedback=Feedback(enabled=not quiet))
     cpu = time.process_time() - cpu0
-    d, first, last = s["diagnostics"], s["_snapshots"][0], s["_snapshots"][-1]
+    first, last, d = s["_snapshots"][0], s["_snapshots"][-1], s["diagnostics"]
+    # (a weighted run's rho is y = sum m A^s W: its scene's diagnostics, rho_l1 too, are of the
+    # mass density summed again, and so are the bands here)
+    rho_l1 = d["rho_l1"] if power else s["errors"]["rho_l1"]
+    last = sedov.resummed(last, 3) if power else last
     return {"n": n, "n_particles": s["n"], "t_end": s.get("t_end", t_end), "threads": threads,
-            "block_steps": BINS, "courant": courant, "steps": s["steps"],
-            "evaluations": int(s["block_steps"]["particle_evaluations"]),
+            "block_steps": BINS, "courant": courant, "weight_power": power, "scene": scene.name,
+            "failed": str(s["failed"]) if s.get("failed") else None, "t_reached": float(last["t"]),
+            "steps": s["steps"], "evaluations": int(s["block_steps"]["particle_evaluations"]),
             "wall_seconds": s["wall_seconds"], "cpu_seconds": cpu,
-            "rho_l1": s["errors"]["rho_l1"],
+            "rho_l1": rho_l1,
             **{k: float(d[k]) for k in ("rho_l1_at_rest", "rho_l1_volume", "shell_resolution",
                                         "shock_radius_rel_error", "front_radius_rel", "rho_max")
                if k in d},
@@ -92,7 +105,10 @@ def floor(n, t=0.05):
 
 def line(r):
     ratio = r["rho_l1"] / r["rho_l1_at_rest"] if "rho_l1_at_rest" in r else float("nan")
-    return (f"n = {r['n']} (N = {r['n_particles']}, t = {r['t_end']}, C = {r['courant']:g}): {r['steps']} sync points, "
+    scheme = f", A^{r['weight_power']:g}-weighted" if r.get("weight_power") else ""
+    failed = f" FAILED at t = {r['t_reached']:.4g} ({r['failed'][:80]})" if r.get("failed") else ""
+    return (f"n = {r['n']} (N = {r['n_particles']}, t = {r['t_end']}, C = {r['courant']:g}{scheme}){failed}: "
+            f"{r['steps']} sync points, "
             f"{r['evaluations']} evaluations, wall {r['wall_seconds']:.1f} s, CPU {r['cpu_seconds']:.1f} s; "
             f"rho_l1 {r['rho_l1']:.4f}, at rest {r.get('rho_l1_at_rest', float('nan')):.4f} "
             f"(ratio {ratio:.3f}), volume {r.get('rho_l1_volume', float('nan')):.4f}, "
@@ -110,17 +126,24 @@ def floor_line(f):
             + ", ".join(f"{k} {v:.4f}" for k, v in f["bands"].items()))
 
 
-def _save(key, row):
+def run_key(courant=COURANT, power=0.0):
+    """The JSON list a run's row goes in: "runs" (the scene at C = 0.5), else kept apart by
+    its Courant number and weight power ("runs_courant_0.4", "runs_weighted_0.15", ...)."""
+    return ("runs" + (f"_weighted_{power:g}" if power else "")
+            + (f"_courant_{courant:g}" if courant != COURANT else ""))
+
+
+def _save(key, row, path=RESULTS):
     """Merge ``row`` into the JSON's ``key`` list (by n; re-read: runs may be made apart)."""
-    data = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    data = json.loads(path.read_text()) if path.exists() else {}
     rows = {r["n"]: r for r in data.get(key, [])}
     rows[row["n"]] = row
     data[key] = [rows[k] for k in sorted(rows)]
-    RESULTS.write_text(json.dumps(data, indent=1) + "\n")
+    path.write_text(json.dumps(data, indent=1) + "\n")
 
 
-def _log(text):
-    with LOG.open("a") as f:
+def _log(text, path=LOG):
+    with path.open("a") as f:
         f.write(time.strftime("%Y-%m-%dT%H:%M:%SZ ", time.gmtime()) + text + "\n")
 
 
@@ -170,21 +193,28 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=1)
     p.add_argument("--courant", type=float, default=COURANT,
                    help="(another: its rows kept apart, under runs_courant_C, as a check of the step)")
+    p.add_argument("--weight-power", type=float, default=0.0,
+                   help="the interpolant weighted by A^S (sedov.entropy_weighted; rho re-summed as the "
+                        "mass density; its rows kept apart, under runs_weighted_S, in --out)")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"the JSON (and .log beside it) rows go to (default {RESULTS.relative_to(ROOT)}, "
+                        f"weighted runs {WEIGHTED.relative_to(ROOT)})")
     p.add_argument("--no-save", action="store_true", help="print only (with --t-end: always)")
     p.add_argument("--floor", type=int, nargs="*", default=[],
                    help="the exact solution placed on the particles of these n (no run)")
     p.add_argument("--plot", action="store_true")
     a = p.parse_args(argv)
     save = not a.no_save and a.t_end is None
+    out = a.out or (WEIGHTED if a.weight_power else RESULTS)
     for n in a.n:
         load = os.getloadavg()
-        r = run(n, a.t_end, a.threads, courant=a.courant)
+        r = run(n, a.t_end, a.threads, courant=a.courant, power=a.weight_power)
         r["load_before"], r["load_after"] = list(load), list(os.getloadavg())
         text = line(r) + f"; load {load[0]:.1f} -> {r['load_after'][0]:.1f}"
         print(text, flush=True)
         if save:
-            _save("runs" if a.courant == COURANT else f"runs_courant_{a.courant:g}", r)
-            _log(text)
+            _save(run_key(a.courant, a.weight_power), r, out)
+            _log(text, out.with_suffix(".log"))
     for n in a.floor:
         f = floor(n)
         print(floor_line(f), flush=True)

@@ -114,15 +114,19 @@ def with_deposit(scene, scale=None, radius=None):
                                                                 deposit_radius=radius))
 
 
-def entropy_weighted(scene, power):
+def entropy_weighted(scene, power, name=None):
     """The scene with the interpolant weighted by A^power: y_i = sum_j m_j A_j^power W_ij, the
     mass density rho = y/A^power and u = A rho^(gamma-1)/(gamma-1) = A^(1 - power (gamma-1))
     y^(gamma-1)/(gamma-1), the forces derived from it (grad-h terms, the heat into A) as for
     any weight.  power = 0 is the scene (the density formulation), 1/gamma the pressure-entropy
     Lagrangian (Saitoh & Makino 2013, Hopkins 2013); in between a blend of the two, whose
     smoothed pressure weights the cold gas less than the density formulation and more than
-    pressure-entropy (docs/scenes.md: the one leads, the other lags).  The run's output rho is
-    y; `mass_density` sums the mass density at its positions.  power: an exact fraction."""
+    pressure-entropy (docs/scenes.md: the one leads, the other lags).  power: an exact fraction.
+
+    The run's output rho is y, not the mass density, so the scene measures the mass density
+    summed again at its positions and h (`mass_density`): its diagnostics (rho_l1 among them,
+    the at-rest error, R, rho_max...) and plot are of that; the runner's own errors (of y) are
+    left out (no ``exact``).  ``name``: the scene's name (default ``<scene>_weighted_<p>``)."""
     if isinstance(power, bool) or not isinstance(power, numbers.Real) or not math.isfinite(power):
         raise ValueError(f"power must be a number in [0, 1/gamma], got {power!r}")
     p, top = (fractions.Fraction(v).limit_denominator(1000) for v in (power, 1 / GAMMA))
@@ -130,12 +134,31 @@ def entropy_weighted(scene, power):
         raise ValueError(f"power must be a number in [0, 1/gamma], got {power!r}")
     if p == 0:
         return scene
-    tag = f"{p.numerator}_{p.denominator}"
+    tag, d = f"{p.numerator}_{p.denominator}", scene.dimension
     model = dataclasses.replace(scene.model, name=f"{scene.model.name}_weighted_{tag}", weight=f"A**({p})",
                                 definitions={"u": f"A**(1 - ({p})*(gamma - 1))*rho**(gamma - 1)/(gamma - 1)"})
-    return dataclasses.replace(scene, name=f"{scene.name}_weighted_{tag}", model=model, warnings=(
-        *scene.warnings, f"the output rho is the weighted sum y = sum m A^{p} W, not the mass density "
-        "(its rho_l1 too): sedov.mass_density sums that"))
+    return dataclasses.replace(
+        scene, name=name or f"{scene.name}_weighted_{tag}", model=model, exact=None,
+        description=f"{scene.description}, interpolant weighted by A^{p} (rho re-summed)",
+        diagnostics=lambda snaps: resummed_diagnostics(snaps, d),
+        plot=lambda snap, path, valid=True: plot(resummed(snap, d), path, d, valid),
+        warnings=(*scene.warnings, f"the snapshots' rho is the weighted sum y = sum m A^{p} W, not the "
+                  "mass density; the diagnostics (rho_l1 too) and the plot sum the mass density again"))
+
+
+def resummed(snap, d):
+    """The snapshot with its rho the summed mass density (`mass_density`), for a weighted run."""
+    return {**snap, "rho": mass_density(snap, d)}
+
+
+def resummed_diagnostics(snaps, d):
+    """`diagnostics` of an `entropy_weighted` run, of the mass density summed again at the
+    first and last snapshots' positions (its rho is y), with rho_l1 (the runner's mean
+    |rho - exact| over particles) of that density too."""
+    last = resummed(snaps[-1], d)
+    first = resummed(snaps[0], d) if len(snaps) > 1 else last
+    rho_l1 = float(np.mean(np.abs(last["rho"] - exact(last, d)["rho"])))
+    return {"rho_l1": rho_l1, **diagnostics([first, last] if len(snaps) > 1 else [last], d)}
 
 
 def mass_density(snap, d, threads=1):
