@@ -6,6 +6,8 @@ rho_l1 converge once h in the shocked shell falls below the shell's width?
                                    # (~25 min on one core; docs/scenes.md "3D at n = 40-56")
     python benchmarks/sedov3d_convergence.py --n 32 --t-end 0.005 --no-save  # a cost estimate
     python benchmarks/sedov3d_convergence.py --plot               # the PNG from the JSON only
+    python benchmarks/sedov3d_convergence.py --n 24 32 40 48 56 --weight-power 0.15
+                                   # sedov_3d_weighted's blend (session 14; rows in sedov3d_weighted_s14.json)
 
 Each n is one run of ``sedov_3d`` to its t_end (0.05) with the settings
 docs/block_steps.md found at equal error in 3D: 8 bins, the hot gas (the default
@@ -16,8 +18,13 @@ Each run's row is merged into benchmarks/results/sedov3d_convergence.json (keyed
 n, so the big runs can be made one at a time) and its lines appended to the .log;
 the progress bar's lines go to stdout.  CPU is the process's around run_scene (one
 thread: the work itself, steadier than the wall on the shared machine).
+``--weight-power S``: the scene with its interpolant weighted by A^S (`sedov.entropy_weighted`;
+S = 0.15 is the registered ``sedov_3d_weighted``), the same block steps; its rho is the weighted
+sum y, so its rho_l1, at-rest error, bands, R and rho_max are of the mass density summed again
+at the final positions and h (`sedov.mass_density`); rows under ``runs_weighted_S`` of
+benchmarks/results/sedov3d_weighted_s14.json (``--out``).
 ``--plot`` draws rho_l1, rho_l1_at_rest and rho_l1_volume against n from the JSON
-into docs/sedov3d_convergence.png.
+into docs/sedov3d_convergence.png, with the S = 0.15 blend's rho_l1, bands and ratio beside them.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ LOG = RESULTS.with_suffix(".log")
 PNG = ROOT / "docs" / "sedov3d_convergence.png"
 WEIGHTED = ROOT / "benchmarks" / "results" / "sedov3d_weighted_s14.json"  # (session 14's blend)
 BINS, COURANT = 8, 0.5  # docs/block_steps.md: the 3D block runs at equal error
+WEIGHT_POWER = 0.15  # sedov_3d_weighted's blend: its rows drawn by --plot
 
 
 def run(n, t_end=None, threads=1, quiet=False, courant=COURANT, power=0.0):
@@ -88,6 +96,7 @@ def floor(n, t=0.05):
     import numpy as np
 
     from lagrange2c.run.jit import BuildOptions
+    from lagrange2c.simulate.exact import sedov as S
     from lagrange2c.simulate.scenemodel import SceneModel
     from lagrange2c.simulate.scenes import sedov
 
@@ -97,9 +106,12 @@ def floor(n, t=0.05):
     out = SceneModel(plain, False, BuildOptions()).compiled.evaluate(
         x, np.zeros_like(x), st["m"], st["h"], fields={"A": st["A"]}, threads=1)
     snap = {"x": x, "rho": np.asarray(out["rho"]), "h": np.asarray(out["h"]), "m": st["m"], "t": t}
+    R = S.shock_radius(sedov.E, sedov.RHO0, t, sedov.GAMMA, 3)
     return {"n": n, "n_particles": len(st["m"]), "t": t,
             "rho_l1": float(np.mean(np.abs(snap["rho"] - sedov.exact(snap, 3)["rho"]))),
             "shell_resolution": sedov.shell_resolution(snap, 3), "rho_max": float(snap["rho"].max()),
+            # (the binned peak's radius: the kernel alone puts it behind R at these n)
+            "shock_radius_rel_error": sedov.shock_radius(snap) / R - 1,
             "bands": sedov.band_errors(snap, 3)}
 
 
@@ -122,7 +134,8 @@ def line(r):
 
 def floor_line(f):
     return (f"floor n = {f['n']} (N = {f['n_particles']}): exact solution placed, rho_l1 {f['rho_l1']:.4f}, "
-            f"shell_resolution {f['shell_resolution']:.3f}, rho_max {f['rho_max']:.3f}; bands "
+            f"shell_resolution {f['shell_resolution']:.3f}, rho_max {f['rho_max']:.3f}, "
+            f"R error {100 * f.get('shock_radius_rel_error', float('nan')):+.2f} %; bands "
             + ", ".join(f"{k} {v:.4f}" for k, v in f["bands"].items()))
 
 
@@ -147,7 +160,8 @@ def _log(text, path=LOG):
         f.write(time.strftime("%Y-%m-%dT%H:%M:%SZ ", time.gmtime()) + text + "\n")
 
 
-def plot(rows, floors=(), path=PNG):
+def plot(rows, floors=(), path=PNG, weighted=None):
+    """rows: the scene's runs; weighted: (label, rows) of a blend's, drawn beside them."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -156,13 +170,18 @@ def plot(rows, floors=(), path=PNG):
     rows = sorted(rows, key=lambda r: r["n"])
     n = [r["n"] for r in rows]
     fig, (ax, cx, bx) = plt.subplots(1, 3, figsize=(15, 4.2))
-    ax.plot(n, [r["rho_l1"] for r in rows], "o-", label="rho_l1 (per particle)")
+    ax.plot(n, [r["rho_l1"] for r in rows], "o-", label="rho_l1, sedov_3d (per particle)")
     ax.plot(n, [r["rho_l1_at_rest"] for r in rows], "s--", label="rho_l1_at_rest (unmoved initial state)")
     ax.plot(n, [r["rho_l1_volume"] for r in rows], "^-", label="rho_l1_volume")
     floors = sorted(floors, key=lambda f: f["n"])
     if floors:
         ax.plot([f["n"] for f in floors], [f["rho_l1"] for f in floors], "x:",
                 label="rho_l1 of the exact solution placed on the particles")
+    label, wrows = weighted or ("", [])
+    wrows = sorted(wrows, key=lambda r: r["n"])
+    wn = [r["n"] for r in wrows]
+    if wrows:
+        ax.plot(wn, [r["rho_l1"] for r in wrows], "D-", label=f"rho_l1, {label}")
     ax.set_xlabel("n (particles per side)")
     ax.set_ylabel("L1 density error, t = 0.05")
     ax.set_title("Sedov 3D, block steps (8 bins, C = 0.5)")
@@ -172,11 +191,16 @@ def plot(rows, floors=(), path=PNG):
         if floors:
             cx.plot([f["n"] for f in floors], [f["bands"][band] for f in floors], style + ":",
                     color=line[0].get_color(), label=f"exact placed, {band}")
+    if wrows:
+        for band, style in (("0.95-1R", "D--"), ("1-1.1R", "D-")):
+            cx.plot(wn, [r["bands"][band] for r in wrows], style, label=f"weighted, {band}")
     cx.set_xlabel("n (particles per side)")
     cx.set_title("rho_l1's part by radius (R: exact shock)")
     cx.legend(fontsize=8)
-    bx.plot(n, [r["rho_l1"] / r["rho_l1_at_rest"] for r in rows], "o-", label="rho_l1 / rho_l1_at_rest")
+    bx.plot(n, [r["rho_l1"] / r["rho_l1_at_rest"] for r in rows], "o-", label="rho_l1 / rho_l1_at_rest, sedov_3d")
     bx.plot(n, [r["shell_resolution"] for r in rows], "s-", label="shell_resolution (h in shell / width)")
+    if wrows:
+        bx.plot(wn, [r["rho_l1"] / r["rho_l1_at_rest"] for r in wrows], "D-", label=f"ratio, {label}")
     bx.axhline(1.0, color="grey", lw=0.8)
     bx.set_xlabel("n (particles per side)")
     bx.legend(fontsize=8)
@@ -223,7 +247,9 @@ def main(argv=None):
             _log(floor_line(f))
     if a.plot:
         data = json.loads(RESULTS.read_text())
-        print("wrote", plot(data["runs"], data.get("floors", [])))
+        blend = json.loads(WEIGHTED.read_text()).get(run_key(power=WEIGHT_POWER), []) if WEIGHTED.exists() else []
+        print("wrote", plot(data["runs"], data.get("floors", []),
+                            weighted=(f"A^{WEIGHT_POWER:g}-weighted (sedov_3d_weighted)", blend)))
 
 
 if __name__ == "__main__":

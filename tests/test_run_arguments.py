@@ -83,7 +83,7 @@ def _fits_the_box(scene, state):
 
 def _initial(name, n):
     if name.startswith("sedov"):  # the lattice control: the glass's h to 1e-2, no compile
-        return SEDOV.initial(n, int(name[-2]), lattice="square")
+        return SEDOV.initial(n, get(name).dimension, lattice="square")
     return get(name).initial(n)
 
 

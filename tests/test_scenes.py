@@ -15,7 +15,7 @@ from lagrange2c.simulate import scenes
 NAMES = list(scenes.SCENES)
 # small resolutions keep the evaluations fast
 SMALL = {"sound_wave_1d": 128, "sound_wave_2d": 32, "sound_wave_3d": 12, "sod": 100, "sod_classic": 100,
-         "gresho": 24, "gresho_classic": 24, "sedov_2d": 16, "sedov_3d": 8, "square": 16, "square_pressure_entropy": 16,
+         "gresho": 24, "gresho_classic": 24, "sedov_2d": 16, "sedov_3d": 8, "sedov_3d_weighted": 8, "square": 16, "square_pressure_entropy": 16,
          "dam_break": 12,
          "hydrostatic": 16, "kelvin_helmholtz": 16}
 _MODELS = {}
@@ -45,7 +45,9 @@ def snapshot(scene, n, with_model=False):
         snap.update(rho=out["rho"], pressure=out.get("pressure", np.zeros(len(st["m"]))))
     else:
         mod = module(scene)
-        ref = mod.intended(n) if hasattr(mod, "intended") else scene.exact(snap)
+        # (sedov_3d_weighted has no runner's exact, as its rho is a weighted sum: its module's)
+        reference = scene.exact or (lambda s: mod.exact(s, scene.dimension))
+        ref = mod.intended(n) if hasattr(mod, "intended") else reference(snap)
         snap.update(rho=ref["rho"], pressure=ref.get("pressure", np.ones(len(st["m"]))))
     snap["u"] = np.zeros(len(st["m"]))
     return snap
@@ -53,7 +55,7 @@ def snapshot(scene, n, with_model=False):
 
 def test_registry():
     assert set(NAMES) == {"sound_wave_1d", "sound_wave_2d", "sound_wave_3d", "sod", "sod_classic", "gresho",
-                          "gresho_classic", "sedov_2d", "sedov_3d", "square", "square_pressure_entropy",
+                          "gresho_classic", "sedov_2d", "sedov_3d", "sedov_3d_weighted", "square", "square_pressure_entropy",
                           "dam_break", "hydrostatic",
                           "kelvin_helmholtz"}
     assert scenes.get("sod") is scenes.SCENES["sod"]
@@ -315,7 +317,7 @@ def test_diagnostics_run():
 @pytest.mark.parametrize("name", NAMES)
 def test_plot_writes_png(name, tmp_path):
     scene = scenes.get(name)
-    n = {"sedov_3d": 8, "sound_wave_3d": 8}.get(name, SMALL[name])
+    n = {"sedov_3d": 8, "sedov_3d_weighted": 8, "sound_wave_3d": 8}.get(name, SMALL[name])
     path = tmp_path / f"{name}.png"
     scene.plot(snapshot(scene, n), str(path))
     data = path.read_bytes()

@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 import pytest
+from conftest import run_cli
 
 from lagrange2c.simulate.driver import scene_model
 from lagrange2c.simulate.scenes import get, sedov
@@ -58,6 +59,37 @@ def test_power_zero_is_the_scene_and_a_power_outside_zero_to_one_over_gamma_is_r
         with pytest.raises(ValueError, match=r"\[0, 1/gamma\]"):
             sedov.entropy_weighted(base, bad)
 
+
+
+def test_sedov_3d_weighted_is_the_blend_and_measures_the_mass_density_summed_again(tmp_path):
+    """The registered `sedov_3d_weighted` is sedov_3d weighted by A^0.15 (docs/scenes.md, "3D
+    with the entropy-weighted blend"): the same state, dissipation and duration.  Its rho is
+    the weighted sum y, so its diagnostics (rho_l1 among them) are of the mass density summed
+    again: oracle, the density formulation's own compiled model (sedov_3d's, with its
+    viscosity) at the same positions; they do not see the snapshot's rho, which sedov_3d's
+    diagnostics do (the control).  `lagrange2c run` reaches it with block steps."""
+    base, scene = get("sedov_3d"), get("sedov_3d_weighted")
+    assert scene.model.weight == "A**(3/20)" and scene.exact is None
+    assert (scene.dissipation, scene.t_end, scene.default_n) == (base.dissipation, base.t_end, base.default_n)
+    st = scene.initial(8)
+    assert all(np.array_equal(st[k], base.initial(8)[k]) for k in ("x", "m", "h", "A"))
+    x = sedov.exact_placement(st["x"], 0.05, 3)
+    rho = np.asarray(scene_model(base, st).compiled.evaluate(x, 0 * x, st["m"], st["h"],
+                                                             fields={"A": st["A"]}, threads=1)["rho"])
+    first = {**st, "t": 0.0, "rho": np.full(len(x), 5.0)}
+    last = {**first, "x": x, "t": 0.05}
+    d = scene.diagnostics([first, last])
+    exact = sedov.exact({"x": x, "t": 0.05}, 3)["rho"]
+    assert d["rho_l1"] == pytest.approx(np.mean(np.abs(rho - exact)), rel=1e-9)
+    assert d["rho_max"] == pytest.approx(rho.max(), rel=1e-9)
+    assert scene.diagnostics([first, {**last, "rho": 2 * rho}]) == d
+    assert base.diagnostics([first, last])["rho_max"] == 5.0  # (the control: the snapshot's rho)
+    code, out, err = run_cli("scenes")
+    assert code == 0 and "sedov_3d_weighted" in out
+    code, out, err = run_cli("run", "sedov_3d_weighted", "--particles", "8", "--t-end", "0.002",
+                             "--block-steps", "8", "--snapshots", "1", "--out", tmp_path / "run")
+    assert code == 0, err
+    assert "rho_l1 = " in out and "rho_l1_at_rest = " in out and "weighted sum y" in err
 
 @pytest.mark.slow  # three Sedov runs (n = 32, 48 and 64) and a compile: 27 s CPU, 61 s at load 4
 def test_the_A_to_the_0_15_blend_converges_at_n_32_to_64_without_the_swept_gas_leading():

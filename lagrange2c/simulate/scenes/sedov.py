@@ -33,6 +33,9 @@ def glass_tile(n, d):
         return n
     return next(t for t in range(8, n + 1) if n % t == 0)
 T_END = {2: 0.1, 3: 0.05}
+# the blend of `sedov_3d_weighted` (docs/scenes.md "3D with the entropy-weighted blend"): the
+# swept gas no longer leads (2D: s = 0.15 chosen at n = 32-64, fifth pass of issue 20)
+WEIGHT_POWER = 0.15
 DEFAULT_N = {2: 64, 3: 24}
 
 
@@ -342,4 +345,11 @@ def make(d):
                  exact_until_why="the blast wave reaches the faces of the periodic box (r = 0.5)")
 
 
-SCENES = [make(2), make(3)]
+def make_weighted(power=WEIGHT_POWER):
+    """`sedov_3d_weighted`: sedov_3d with its interpolant weighted by A^power (`entropy_weighted`),
+    the 3D scene whose per-particle rho_l1 converges (docs/scenes.md, "3D with the
+    entropy-weighted blend (session 14)"); rho_l1 and the diagnostics of the re-summed mass density."""
+    return entropy_weighted(make(3), power, name="sedov_3d_weighted")
+
+
+SCENES = [make(2), make(3), make_weighted()]
