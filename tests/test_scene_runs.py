@@ -104,6 +104,45 @@ def test_sedov_3d_block_steps_resolve_the_shell_once_h_is_below_its_width():
     assert l1[1] < l1[0] and vol[1] < 0.8 * vol[0], (l1, vol)  # (0.1541 / 0.1435, 0.1044 / 0.0762)
 
 
+
+def _converges_per_particle(runs):
+    """Which of the checks of a per-particle convergence from n = 24 to 40 the runs {n: summary}
+    fail: rho_l1 (a weighted scene's own, of the re-summed mass density) falls by > 15 %, is
+    below 0.8 of the error of doing nothing at n = 40, the swept gas's lead on its exact
+    placement is under 0.15 dx there, and the gas just ahead of R (1-1.1 R, exact rho = 1) carries
+    under 1.5 times the exact solution placed on the same particles' error."""
+    l1 = {n: s["diagnostics"].get("rho_l1", s["errors"].get("rho_l1")) for n, s in runs.items()}
+    s40 = runs[40]
+    first, last = s40["_snapshots"][0], s40["_snapshots"][-1]
+    if s40["diagnostics"].get("rho_l1") is not None:  # (a weighted run: its rho is y)
+        last = sedov.resummed(last, 3)
+    st = sedov.initial(40, 3)
+    x = sedov.exact_placement(st["x"], 0.05, 3)
+    placed = sedov.band_errors({"x": x, "t": 0.05, "rho": sedov.mass_density(
+        {"x": x, "m": st["m"], "h": st["h"], "A": st["A"]}, 3)}, 3)["1-1.1R"]
+    checks = {"rho_l1 falls by > 15 %": l1[40] < 0.85 * l1[24],
+              "rho_l1 < 0.8 rho_l1_at_rest": l1[40] < 0.8 * s40["diagnostics"]["rho_l1_at_rest"],
+              "|lead| < 0.15 dx": abs(40 * sedov.swept_lead(first["x"], last["x"], 0.05, 3)) < 0.15,
+              "1-1.1 R band < 1.5 x the placed solution's": sedov.band_errors(last, 3)["1-1.1R"] < 1.5 * placed}
+    return [name for name, ok in checks.items() if not ok]
+
+
+@pytest.mark.slow
+def test_sedov_3d_weighted_converges_per_particle_where_the_density_formulation_stalls():
+    # ~4 min CPU (docs/scenes.md "3D with the entropy-weighted blend (session 14)"): block steps
+    # as above (8 bins, C = 0.5), n = 24 and 40. sedov_3d_weighted (A^0.15): rho_l1 0.1413 ->
+    # 0.1053, ratio to at rest 0.693, lead -0.04 dx, 1-1.1 R 0.0227 (placed 0.0175); sedov_3d, the
+    # negative control, fails every check: 0.1541 -> 0.1508, ratio 0.993, lead +0.31 dx, 1-1.1 R 0.0746.
+    runs = {name: {n: run_scene(get(name), n=n, write_files=False, threads=1, block_steps=8,
+                                courant=0.5) for n in (24, 40)}
+            for name in ("sedov_3d_weighted", "sedov_3d")}
+    assert _converges_per_particle(runs["sedov_3d_weighted"]) == [], runs["sedov_3d_weighted"][40]["diagnostics"]
+    assert len(_converges_per_particle(runs["sedov_3d"])) == 4, runs["sedov_3d"][40]["diagnostics"]
+    for s in runs["sedov_3d_weighted"].values():
+        assert not s.get("failed") and s["energy_rel_error"] < 0.03 and s["momentum_abs_error"] < 2e-5
+    # (the peak lags R as the exact placement's does, less with n: -7.2 / -4.65 % at n = 24 / 40)
+    assert abs(runs["sedov_3d_weighted"][40]["diagnostics"]["shock_radius_rel_error"]) < 0.06
+
 def test_square_pressure_entropy_keeps_the_corners():
     # standard SPH rounds the square off (spurious surface tension at the contact);
     # pressure-entropy SPH, derived from its own Lagrangian, does not (t = 0.3, n = 16)
