@@ -187,7 +187,7 @@ def plot(rows, floors=(), path=PNG, weighted=None):
     ax.set_title("Sedov 3D, block steps (8 bins, C = 0.5)")
     ax.legend(fontsize=8)
     for band, style in (("0.95-1R", "o"), ("1-1.1R", "s")):
-        line = cx.plot(n, [r["bands"][band] for r in rows], style + "-", label=f"run, {band}")
+        line = cx.plot(n, [r["bands"][band] for r in rows], style + "-", label=f"sedov_3d, {band}")
         if floors:
             cx.plot([f["n"] for f in floors], [f["bands"][band] for f in floors], style + ":",
                     color=line[0].get_color(), label=f"exact placed, {band}")
