@@ -243,8 +243,8 @@ def main(argv=None):
         f = floor(n)
         print(floor_line(f), flush=True)
         if not a.no_save:
-            _save("floors", f)
-            _log(floor_line(f))
+            _save("floors", f, a.out or RESULTS)  # (--out: there too; not the weighted default)
+            _log(floor_line(f), (a.out or RESULTS).with_suffix(".log"))
     if a.plot:
         data = json.loads(RESULTS.read_text())
         blend = json.loads(WEIGHTED.read_text()).get(run_key(power=WEIGHT_POWER), []) if WEIGHTED.exists() else []
