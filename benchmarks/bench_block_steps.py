@@ -57,6 +57,7 @@ RHO_TOLERANCE = 0.01
 RADIUS_TOLERANCE = 0.01  # (the shock radius is interpolated, no longer a bin's centre)
 HOT = [None]  # the hot fraction of the default setting in this run (--hot; None: blocksteps')
 SKIP_OWN = [False]  # --skip-own: h2's setting left out (in 2D it reached equal error at no N)
+SYNC = [False]  # --sync-outputs: every output time a full sync point (the cycles cut there)
 SEARCH = {"block": COURANTS, "global": GLOBAL_COURANTS}  # (--block-courants, --global-courants)
 
 
@@ -70,7 +71,8 @@ def _run(scene, n, block_steps, courant, repeats, hot=True):
 
     def block(compiled, cols, **kw):
         fraction = _hot() if hot else None
-        made.append(BlockIntegrator(compiled, cols, max_bins=block_steps, hot_fraction=fraction, **kw))
+        made.append(BlockIntegrator(compiled, cols, max_bins=block_steps, hot_fraction=fraction,
+                                    horizon=scene.t_end, sync_outputs=SYNC[0], **kw))
         return made[-1]
 
     walls, cpus, summary = [], [], None
@@ -78,7 +80,7 @@ def _run(scene, n, block_steps, courant, repeats, hot=True):
         cpu0 = time.process_time()
         if block_steps is None or (hot and HOT[0] is None):
             summary = run_scene(scene, n=n, threads=1, write_files=False, block_steps=block_steps,
-                                courant=courant)
+                                courant=courant, block_sync_outputs=SYNC[0])
         else:
             summary = run_scene(scene, n=n, threads=1, write_files=False, courant=courant,
                                 integrator=block)
@@ -251,13 +253,13 @@ def split(name="sedov_2d", n=128, courant=0.5):
     rest (the bookkeeping of the sync points, the kicks, the predictions) as the
     remainder of the run's CPU time."""
     import collections
-    import functools
 
     from lagrange2c.simulate.blocksteps import BlockIntegrator
     from lagrange2c.simulate.driver import run_scene
     from lagrange2c.simulate.scenes import get
 
     spent, calls = collections.Counter(), collections.Counter()
+    made = []
 
     class Timed(BlockIntegrator):
         def _timed(self, key, fn, *args, **kwargs):
@@ -293,11 +295,15 @@ def split(name="sedov_2d", n=128, courant=0.5):
     scene.initial(n)  # (the glass: not in the timed run)
     cpu = time.process_time()
     summary = run_scene(scene, n=n, threads=1, write_files=False, courant=courant,
-                        integrator=functools.partial(Timed, max_bins=BINS))
+                        integrator=lambda compiled, cols, **kw: made.append(
+                            Timed(compiled, cols, max_bins=BINS, horizon=scene.t_end, sync_outputs=SYNC[0],
+                                  **kw)) or made[-1])
     total = time.process_time() - cpu
     load = os.getloadavg()
-    print(f"{name} n = {n} (N = {summary['n']}), 8 bins, C = {courant}: cpu {total:.2f} s, wall "
-          f"{summary['wall_seconds']:.2f} s, load average {load[0]:.1f}")
+    stats = made[-1].stats()
+    print(f"{name} n = {n} (N = {summary['n']}), 8 bins, C = {courant}, "
+          f"{'outputs synced' if SYNC[0] else 'cycles through the outputs'}: cpu {total:.2f} s, wall "
+          f"{summary['wall_seconds']:.2f} s, load average {load[0]:.1f}; {stats}")
     for key, seconds in spent.most_common():
         print(f"  {key:28s} {seconds:7.2f} s  {100 * seconds / total:5.1f} %  ({calls[key]} calls)")
     rest = total - sum(spent.values())
@@ -383,12 +389,16 @@ def main(argv=None):
     ap.add_argument("--global-courants", type=_courants, metavar="C,C,...",
                     help="the global step's beside the scene's, upward (default 0.4,0.5; 'none': the "
                          "scene's alone, its cheapest setting where its 0.4 is known not at equal error)")
+    ap.add_argument("--sync-outputs", action="store_true",
+                    help="block runs with every output time a full sync point (the cycles cut there, "
+                         "session 13's); default: the cycles run through the output times")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
     if args.hot is not None and not 0.0 < args.hot <= 1.0:
         ap.error(f"--hot must be in (0, 1], got {args.hot}")
     HOT[0] = args.hot
     SKIP_OWN[0] = args.skip_own
+    SYNC[0] = args.sync_outputs
     SEARCH["block"] = args.block_courants if args.block_courants is not None else COURANTS
     SEARCH["global"] = args.global_courants if args.global_courants is not None else GLOBAL_COURANTS
     if args.profile:  # (--case sedov_2d:N: at another resolution)

@@ -162,7 +162,7 @@ def test_the_cli_refuses_a_bad_bin_count_with_one_line_and_exit_2(capsys):
     assert "--block-steps" in err[-1] and "from 0 to 40" in err[-1]
 
 
-def _sedov_integrator(n, max_bins=8):
+def _sedov_integrator(n, max_bins=8, **kwargs):
     from lagrange2c.run.runtime import particle_state
     from lagrange2c.simulate.driver import scene_model
 
@@ -173,7 +173,7 @@ def _sedov_integrator(n, max_bins=8):
     fields = {k: np.asarray(state[k], float) for k in state if k in {a.name for a in eqs.arrays}
               and k not in ("x", "v", "m", "h")}
     cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"], fields)
-    return BlockIntegrator(model.compiled, cols, max_bins=max_bins, threads=1)
+    return BlockIntegrator(model.compiled, cols, max_bins=max_bins, threads=1, **kwargs)
 
 
 def test_the_signal_velocity_criterion_shortens_a_cold_particle_beside_a_hot_one():
@@ -539,3 +539,102 @@ def test_a_subsets_per_particle_pass_over_its_windows_alone_reads_no_stale_neigh
             np.testing.assert_array_equal(got[k], ref[k][active], err_msg=k)
     other = subset(active, stale_A=1.3 * ref["A"])
     assert not np.array_equal(other["ax"], ref["ax"][active])
+
+
+# -- outputs inside a cycle (session 14) ---------------------------------------------------
+
+
+def _final(summary):
+    return summary["_snapshots"][-1]
+
+
+def test_more_output_times_leave_the_final_state_bit_for_bit_and_forced_syncs_do_not():
+    """The cycles run through the output times (each snapshot the state drifted and
+    predicted, the integration's arrays put back after it): a run with 7 snapshot
+    intervals ends in the state of one with a single interval, bit for bit.  Control:
+    with every output time a forced sync point the trajectory differs."""
+    one = _run("sedov_2d", 24, 0.05, block_steps=8, snapshots=1)
+    seven = _run("sedov_2d", 24, 0.05, block_steps=8, snapshots=7)
+    scene = dataclasses.replace(get("sedov_2d"), n_outputs=7)
+    synced = run_scene(scene, n=24, t_end=0.05, threads=1, write_files=False, block_steps=8,
+                       block_sync_outputs=True)
+    assert seven["block_steps"]["outputs"] == "predicted" and synced["block_steps"]["outputs"] == "synced"
+    assert len(seven["_snapshots"]) == 8 and seven["t_end"] == one["t_end"] == 0.05
+    assert seven["block_steps"]["particle_evaluations"] == one["block_steps"]["particle_evaluations"]
+    keys = [k for k in _final(one) if isinstance(_final(one)[k], np.ndarray)]
+    assert {"x", "v", "h", "rho", "A", "energy", "pressure"} <= set(keys)
+    for key in keys:
+        np.testing.assert_array_equal(_final(seven)[key], _final(one)[key], err_msg=key)
+    assert not np.array_equal(_final(synced)["x"], _final(one)["x"])
+    assert synced["block_steps"]["particle_evaluations"] != one["block_steps"]["particle_evaluations"]
+
+
+def test_a_snapshot_inside_a_cycle_is_the_predicted_state_near_a_fresh_evaluation_of_it():
+    """A snapshot time inside a cycle: the state drifted to it, v and fields predicted,
+    rho and h predicted by the density rate, energies from the per-particle pass.  Its
+    total energy against a full evaluation of the same x, v, A (the oracle): within
+    2e-3 relative (Sedov 2D n = 24 measured 4e-5 to 8e-4 over its snapshots, the run's
+    own energy error 7e-3), its rho closer to that evaluation's than the last sync
+    point's (unpredicted) rho.  Control: with forced syncs the snapshot is a sync point
+    and agrees with the fresh evaluation to the h solve's round-off (h_tolerance 1e-14).  Then the run goes on from the
+    arrays put back, the fresh evaluation on the snapshot's arrays notwithstanding, to
+    the final state of a run never stopped there, bit for bit."""
+    from lagrange2c.run.runtime import totals
+
+    t_out, t_end = 0.0123, 0.03
+    integ = _sedov_integrator(24, horizon=t_end)
+    eqs = integ.eqs
+    integ.advance(t_out)
+    assert integ._cyc is not None and integ.clock.t == t_out  # (inside a cycle, at the output time)
+    saved, t_sync = integ._parked
+    assert t_sync < t_out
+    energy = float(totals(eqs, integ.arrays, integ.arrays)["total_energy"])
+    predicted_rho = integ.arrays["rho"].copy()
+    integ._evaluate(np.arange(len(integ.ids)))  # the oracle: a full evaluation of the snapshot's state
+    fresh = float(totals(eqs, integ.arrays, integ.arrays)["total_energy"])
+    off = abs(energy - fresh) / abs(fresh)
+    assert 1e-6 < off < 2e-3
+    moved = np.abs(saved["rho"] - integ.arrays["rho"]) > 1e-6
+    assert moved.sum() >= 10
+    assert np.median(np.abs(predicted_rho - integ.arrays["rho"])[moved]) \
+        < 0.5 * np.median(np.abs(saved["rho"] - integ.arrays["rho"])[moved])
+    integ.advance(t_end)
+    straight = _sedov_integrator(24, horizon=t_end)
+    straight.advance(t_end)
+    for key in ("x", "v", "h", "rho", "A"):
+        np.testing.assert_array_equal(integ.state()[key], straight.state()[key], err_msg=key)
+
+    synced = _sedov_integrator(24, horizon=t_end, sync_outputs=True, h_tolerance=1e-14)
+    synced.advance(t_out)
+    assert synced._cyc is None and synced.clock.t == pytest.approx(t_out, rel=1e-12)
+    energy = float(totals(eqs, synced.arrays, synced.arrays)["total_energy"])
+    synced._evaluate(np.arange(len(synced.ids)))
+    assert abs(energy - float(totals(eqs, synced.arrays, synced.arrays)["total_energy"])) < 1e-12 * abs(energy)
+
+
+def test_a_cycle_ends_early_where_the_hot_gass_criterion_has_doubled(monkeypatch):
+    """In a long cycle the hot gas would keep the step of the cycle's start while the blast
+    cools (its criterion grows): the cycle ends, re-planned, once the smallest fresh
+    criterion is twice that step.  Control: without that rule (RENEW infinite) the same
+    run takes over 1.3 times the evaluations (Sedov 2D n = 48 to t = 0.04, 120 940
+    against 88 657 measured)."""
+    from lagrange2c.simulate import blocksteps
+
+    renewed = _run("sedov_2d", 48, 0.04, block_steps=8)["block_steps"]
+    monkeypatch.setattr(blocksteps, "RENEW", np.inf)
+    stale = _run("sedov_2d", 48, 0.04, block_steps=8)["block_steps"]
+    assert renewed["renewed"] >= 1 and stale["renewed"] == 0
+    assert stale["particle_evaluations"] > 1.3 * renewed["particle_evaluations"]
+    assert renewed["unresolved"] == stale["unresolved"] == 0
+
+
+def test_the_cli_flag_syncs_the_block_runs_outputs(tmp_path):
+    import json
+
+    from lagrange2c.cli import main
+
+    for flag, outputs in (([], "predicted"), (["--block-sync-outputs"], "synced")):
+        out = tmp_path / outputs
+        assert main(["run", "sound_wave_1d", "--particles", "16", "--t-end", "0.02", "--block-steps", "4",
+                     "--threads", "1", "--out", str(out), *flag]) == 0
+        assert json.loads((out / "summary.json").read_text())["block_steps"]["outputs"] == outputs

@@ -53,6 +53,8 @@ LIMITER_RATIO = 4  # a neighbour's step at most this many times an active partic
 # speed depends on the resolution (the centre gets hotter): at n = 32, 0.2 was enough; at
 # n = 128, 0.1 is 19 % off at C = 0.4 and 0.05 is not: docs/block_steps.md)
 HOT_FRACTION = 0.05
+RENEW = 2.0  # a cycle ends once the smallest fresh criterion is this many times the cycle's
+SPARE = 1  # ticks a cycle's smallest criterion spans: 2^SPARE
 MAX_BINS = 40  # 2^40 ticks: far within int64, and DT / 2^40 still far above round-off
 
 
@@ -65,7 +67,8 @@ class BlockIntegrator(Integrator):
     counts particles whose criterion was below the smallest bin's step (they took
     that step: the cycle's DT was set at its start)."""
 
-    def __init__(self, compiled, cols, max_bins=8, limiter=True, hot_fraction=HOT_FRACTION, **kwargs):
+    def __init__(self, compiled, cols, max_bins=8, limiter=True, hot_fraction=HOT_FRACTION,
+                 horizon=None, sync_outputs=False, **kwargs):
         if not 0 <= int(max_bins) <= MAX_BINS:
             raise ValueError(f"max_bins must be in [0, {MAX_BINS}], got {max_bins}")
         if hot_fraction is not None and not 0.0 < float(hot_fraction) <= 1.0:
@@ -90,12 +93,20 @@ class BlockIntegrator(Integrator):
         # has it (NAME_evaluate_outputs; not where an energy needs a pair sum) and bins exist
         # (with one, advance is the global step's, whose outputs are a full evaluation's)
         self._outputs = getattr(compiled.lib, f"{self.eqs.name}_evaluate_outputs", None) if max_bins else None
+        # the run's end (run_scene's t_end): with it the cycles land on it alone and run
+        # through the output times (SWIFT's snapshots, drifted and predicted) unless
+        # sync_outputs (each output time ends a cycle: a full sync, the state of a sync point)
+        self.horizon = None if horizon is None else float(horizon)
+        self.sync_outputs = bool(sync_outputs)
+        self._cyc, self._parked = None, None  # (the cycle in progress; the state saved under a park)
         self.outputs_evaluations = 0  # (full evaluations for the outputs: where _outputs is None)
         self._geometry = _geometry(compiled)
         self.evaluations = 0
         self.sync_points = 0
         self.unresolved = 0
         self.woken = 0
+        self.renewed = 0  # (cycles ended early for the hot gas's step: _close_at)
+        self._lowest = np.inf
         self.check_ratio, self.max_ratio = False, 0.0  # (tests: see _measure_ratio)
         self.predict_velocities = True  # (False: the idle read as kicked, for comparison)
         self.bins = np.zeros(n, np.int64)  # the bin of each particle's last step (original order)
@@ -213,15 +224,19 @@ class BlockIntegrator(Integrator):
         arrays under a mask of the idle: contiguous, where gathers and scatters by index
         over most of the particles cost more; the same arithmetic per particle.)"""
         mask = idle & self._moving
-        shift = ((s - start) - 0.5 * (end - start)) * tick
         saved = [self.arrays[f].copy() for f, _ in self.kicked]
-        for f, rate in self.kicked:
-            np.add(self.arrays[f], shift * self.arrays[rate], out=self.arrays[f], where=mask)
+        self._predict(mask, ((s - start) - 0.5 * (end - start)) * tick)
         try:
             self._evaluate(active)
         finally:
             for (f, _), value in zip(self.kicked, saved, strict=True):
                 np.copyto(self.arrays[f], value, where=mask)
+
+    def _predict(self, mask, shift):
+        """The velocities and evolved fields of the particles of ``mask`` moved by their
+        rates over ``shift`` (per particle), in place."""
+        for f, rate in self.kicked:
+            np.add(self.arrays[f], shift * self.arrays[rate], out=self.arrays[f], where=mask)
 
     def _raise(self, code, bad):
         if code and bad[0] < len(self.ids):
@@ -233,20 +248,76 @@ class BlockIntegrator(Integrator):
 
     def advance(self, t_stop, max_steps=2**62):
         """Cycles until t_stop or max_steps sync points; as Integrator.advance, the
-        outputs at the end are those at the final x and v (``_evaluate_outputs``)."""
-        if self.keep_cell_order and (self._sorted_at is None
-                                     or self.clock.steps - self._sorted_at >= self.sort_interval):
-            self._sort_into_cells()
-            self._sorted_at = self.clock.steps
+        outputs at the end are those at the final x and v (``_evaluate_outputs``).
+
+        Through the outputs (``through``: a horizon, no ``sync_outputs``, bins and
+        ``NAME_evaluate_outputs``), the cycles land on the horizon alone and t_stop may
+        fall inside one: the state returned is the one drifted and predicted to t_stop
+        (``_park``), and the next call goes on from the sync point before it, as if
+        it had not stopped (bit for bit)."""
+        self._unpark()
+        if not self.through and self._cyc is None:
+            self._sort_check()
         c = self.clock
         if not c.initialised:
             self._evaluate(np.arange(len(self.ids)))
             c.initialised = 1
-        taken = 0
+        # a through run's cycles land on the horizon, a forced-sync run's on t_stop
+        target = max(t_stop, self.horizon) if self.through else t_stop
+        taken, inside = 0, False
         while c.t < t_stop and taken < max_steps:
-            taken += self._cycle(t_stop)
-        if taken > 0:
+            if self._cyc is None:
+                if self.through:  # (at cycle starts alone: not where a call happens to begin)
+                    self._sort_check()
+                self._cyc = self._open(target)
+            taken += self._sync_points(t_stop)
+            inside = self._cyc is not None
+            if inside:  # (t_stop is before its next sync point)
+                break
+        if self.through:
+            self._park(t_stop if inside else c.t)
+        elif taken > 0:
             self._evaluate_outputs()
+
+    @property
+    def through(self):
+        """Whether the cycles run through the output times (to the horizon alone)."""
+        return self.horizon is not None and not self.sync_outputs and self._outputs is not None
+
+    def _sort_check(self):
+        """The particles into cell order every sort_interval sync points (as Integrator)."""
+        if self.keep_cell_order and (self._sorted_at is None
+                                     or self.clock.steps - self._sorted_at >= self.sort_interval):
+            self._sort_into_cells()
+            self._sorted_at = self.clock.steps
+
+    def _park(self, t):
+        """The state at t (inside the open cycle, at or after its last sync point; or
+        the end of the last cycle) for the caller, without touching the integration:
+        every array saved, then every particle drifted to t (h and rho moved with the
+        density rate, as an inactive neighbour's are at a sync point), its velocity and
+        evolved fields predicted to t (the values kicked to the middle of its step moved
+        by their rates, as an idle neighbour's are), and the energies, pressures, u and
+        sound speeds from the per-particle pass on that state (NAME_evaluate_outputs).
+        ``_unpark`` puts every array back: the next sync point sees what it would have."""
+        c = self.clock
+        self._parked = ({k: v.copy() for k, v in self.arrays.items()}, c.t)
+        cyc = self._cyc
+        if cyc is not None:  # (at a cycle's end every value is its end's: nothing to predict)
+            if t > c.t:
+                self._drift(t - c.t, predict=True)
+            # each value was kicked to the middle of its particle's step: moved to t
+            self._predict(self._moving, (t - cyc.t0) - cyc.tick * (0.5 * (cyc.start + cyc.end)))
+        self._evaluate_outputs()
+        c.t = t
+
+    def _unpark(self):
+        if self._parked is None:
+            return
+        saved, t = self._parked
+        for k, value in saved.items():
+            np.copyto(self.arrays[k], value)
+        self.clock.t, self._parked = t, None
 
     def _evaluate_outputs(self):
         """The outputs at the final x and v.  A cycle ends with every particle evaluated
@@ -264,18 +335,23 @@ class BlockIntegrator(Integrator):
         bad = self.ffi.new("size_t *", NO_PARTICLE)
         self._raise(self._outputs(self.p, self.opt, bad), bad)
 
-    def _cycle(self, t_stop):
+    def _open(self, target):
+        """A new cycle from the synchronised state, landing on ``target``: its DT and
+        ticks, each particle's first step (limited), the opening half-kicks."""
         c, n = self.clock, len(self.ids)
         if c.dt_fixed > 0:
             big, worst, dt = c.dt_fixed, 0, None
         else:
             big, worst, dt = self._cycle_step()
-        span = landed_step(c.t, big, t_stop, c.dt_min)  # (land on t_stop, as the C does)
-        # the ticks: 2^max_bins of them span DT; a cycle cut short to land on t_stop keeps
-        # (about) that tick and ends after as many, then no power of two: a particle whose
-        # criterion allows the whole cycle takes it in one step, the others steps of powers
-        # of two that end on their bins' grid and, shortened, at the cycle's end
-        top = 2 ** self.max_bins if dt is not None else 1
+        span = landed_step(c.t, big, target, c.dt_min)  # (land on the target, as the C does)
+        # the ticks: 2^max_bins of them span DT; a cycle cut short to land on the target
+        # keeps (about) that tick and ends after as many, then no power of two: a particle
+        # whose criterion allows the whole cycle takes it in one step, the others steps of
+        # powers of two that end on their bins' grid and, shortened, at the cycle's end
+        # (with bins, SPARE bins of ticks below the smallest criterion's: a criterion that
+        # falls within the cycle, as the blast's does as it starts, halves its step instead
+        # of going unresolved; the cold gas keeps its 2^max_bins times the smallest)
+        top = 1 if dt is None else 2 ** (self.max_bins + (SPARE if self.max_bins else 0))
         if span < big:
             top = max(1, min(top, int(np.ceil(span / (big / top)))))
         tick = span / top
@@ -293,37 +369,77 @@ class BlockIntegrator(Integrator):
         length = np.minimum(length, np.maximum(2 * last, 1))
         if self.limiter and len(np.unique(length)) > 1:
             length = self._limited(everyone, length)[0]
-        start, end = np.zeros(n, np.int64), length.copy()
         self._kick_lengths(everyone, 0.5 * tick * length)
-        s, t0, steps = 0, c.t, 0
-        while s < top:
+        # (its end: the target where it landed on it, so that a call to exactly the target
+        # takes the last sync point whatever the round-off of t0 + span)
+        return _Cycle(c.t, span, big, tick, top, np.zeros(n, np.int64), length.copy(),
+                      target if span == target - c.t else c.t + span)
+
+    def _sync_points(self, t_stop):
+        """The open cycle's sync points up to t_stop (all, to its end, where t_stop is
+        at or past it: then the cycle is closed); the number taken."""
+        c, cyc, n = self.clock, self._cyc, len(self.ids)
+        start, end, tick, top = cyc.start, cyc.end, cyc.tick, cyc.top
+        steps, closed = 0, False
+        while cyc.s < top:
             s_next = int(end.min())
+            if t_stop < cyc.t_end and not (s_next < top and cyc.t0 + s_next * tick <= t_stop):
+                break  # (t_stop falls before the next sync point: the caller parks there)
             # rho predicted only where some particle stays inactive (else all are solved)
-            self._drift((s_next - s) * tick, predict=bool((end != s_next).any()))
-            s = s_next
+            self._drift((s_next - cyc.s) * tick, predict=bool((end != s_next).any()))
+            s = cyc.s = s_next
             active = np.flatnonzero(end == s)
             if self.predict_velocities and len(active) < n:
                 self._evaluate_predicted(active, end != s, s, start, end, tick)
             else:
                 self._evaluate(active)
             self._kick_lengths(active, 0.5 * tick * (end[active] - start[active]))
-            c.t = t0 + s * tick if s < top else t0 + span
+            # (a through run's last cycle ends on the horizon exactly: t0 + span may round
+            # off below it, which would leave a sliver of a cycle to collapse)
+            c.t = cyc.t0 + s * tick if s < top else (cyc.t_end if self.through else cyc.t0 + cyc.span)
             steps += 1
+            c.steps += 1
             self.sync_points += 1
-            if s >= top:
+            if s >= top or len(active) == n:
+                closed = True
                 break
             new = self._next_lengths(active, s, end[active] - start[active], tick)
             start[active], end[active] = s, s + new
             if self.limiter:
                 self._wake(active, new, start, end, s, tick)
+            if self._renewing(tick):
+                self._close_at(int(end.min()), active, start, end, tick)
             if self.check_ratio:
                 self._measure_ratio(active, s, end)
             self._kick_lengths(active, 0.5 * tick * (end[active] - start[active]))
-        c.dt = span
-        c.steps += steps
-        if span == big:  # (a cycle cut short to land on t_stop limits no later step)
-            self._record(start, end, tick)
+        if closed:
+            early = cyc.s < top
+            if early:  # (every particle active before the end: the cycle ends here, re-planned)
+                c.t = cyc.t0 + cyc.s * tick
+            c.dt = cyc.s * tick if early else cyc.span
+            if early or cyc.span == cyc.big:  # (one cut short to land on its target limits no later step)
+                self._record(start, end, tick)
+            self._cyc = None
         return steps
+
+    def _renewing(self, tick):
+        """Whether the cycle ends at the next sync point, re-planned: where the smallest
+        fresh criterion (the active particles') has grown RENEW times the hot gas's step
+        (in a long cycle the hot gas would keep its start's step: Sedov 2D n = 64, twice
+        the evaluations), or fallen below one tick (the smallest step no longer
+        resolves it: the next cycle's ticks are finer)."""
+        lowest = self._lowest
+        return lowest < tick or (self._hot is not None and lowest >= RENEW * self._hot[1])
+
+    def _close_at(self, s_close, active, start, end, tick):
+        """Every step cut to end at tick ``s_close`` (the next sync point): there every
+        particle is active and the cycle ends, re-planned.  The idle particles' opening
+        half-kicks corrected to the shortened steps (the active ones' are still to come)."""
+        cut = np.flatnonzero(end > s_close)
+        idle = cut[~np.isin(cut, active)]
+        self._kick_lengths(idle, 0.5 * tick * (s_close - end[idle]))
+        end[cut] = s_close
+        self.renewed += 1
 
     def _kick_lengths(self, idx, dt):
         idx = np.asarray(idx)
@@ -336,7 +452,13 @@ class BlockIntegrator(Integrator):
         """The next step of the active particles at tick s (0 < s < the cycle's ticks):
         within their criterion, at most double the current one, aligned (s a multiple
         of it, so that it ends on the grid of its bin) and not past the cycle's end."""
-        want = self._ticks_within(self.criteria(active), tick, _pow2_floor(self._top - s))
+        hot, self._hot = self._hot, None  # (their own criteria first: the smallest of them)
+        dt = self.criteria(active)
+        self._hot = hot
+        self._lowest = float(np.min(dt, initial=np.inf))
+        if hot is not None:
+            dt = np.where(self._signal_speed(active) > hot[0], np.fmin(dt, hot[1]), dt)
+        want = self._ticks_within(dt, tick, _pow2_floor(self._top - s))
         # (a woken particle's step is no power of two: its largest power of two within)
         doubled = 2 * np.left_shift(np.int64(1), np.floor(np.log2(current)).astype(np.int64))
         return np.minimum(np.minimum(want, doubled), s & -s)  # s & -s: the longest step aligned at s
@@ -410,14 +532,28 @@ class BlockIntegrator(Integrator):
     def _record(self, start, end, tick):
         self._last_dt[self.ids] = (end - start) * tick
         length = np.maximum(end - start, 1)
-        self.bins[self.ids] = self.max_bins - np.floor(np.log2(length)).astype(np.int64)
+        spare = SPARE if self.max_bins else 0  # (bin max_bins: 2^SPARE ticks; the spare below it)
+        self.bins[self.ids] = self.max_bins + spare - np.floor(np.log2(length)).astype(np.int64)
 
     def stats(self):
         """What the block steps did: particle evaluations, sync points, woken
         particles, and steps that the cycle's smallest bin could not resolve."""
         return {"particle_evaluations": int(self.evaluations), "sync_points": int(self.sync_points),
-                "woken": int(self.woken), "unresolved": int(self.unresolved),
+                "woken": int(self.woken), "unresolved": int(self.unresolved), "renewed": int(self.renewed),
+                "outputs": "synced" if not self.through else "predicted",
                 "max_bins": self.max_bins, "limiter": self.limiter, "hot_fraction": self.hot_fraction}
+
+
+class _Cycle:
+    """A cycle in progress: its start t0, length ``span`` (``big``: the DT it was planned
+    with; less where it landed on its target), tick and ticks ``top``, each particle's
+    current step [start, end) in ticks, the last sync point ``s`` and the end's time."""
+
+    __slots__ = ("t0", "span", "big", "tick", "top", "start", "end", "t_end", "s")
+
+    def __init__(self, t0, span, big, tick, top, start, end, t_end):
+        self.t0, self.span, self.big, self.tick, self.top = t0, span, big, tick, top
+        self.start, self.end, self.t_end, self.s = start, end, t_end, 0
 
 
 class _Grid:
@@ -724,9 +860,10 @@ def _geometry(compiled):
                      getattr(lib, f"{name}_kernel_reach")(1.0))
 
 
-def block_integrator(max_bins, integrator, device, fail):
-    """The integrator class run_scene builds for ``block_steps = max_bins``; ``fail``
-    (a message -> exception) for what block steps cannot run with."""
+def block_integrator(max_bins, integrator, device, fail, horizon=None, sync_outputs=False):
+    """The integrator class run_scene builds for ``block_steps = max_bins`` (cycles landing
+    on ``horizon``, through the output times unless ``sync_outputs``); ``fail`` (a message
+    -> exception) for what block steps cannot run with."""
     import functools
 
     if integrator is not None:
@@ -738,4 +875,5 @@ def block_integrator(max_bins, integrator, device, fail):
             or not 0 <= max_bins <= MAX_BINS:
         raise fail(f"block_steps must be a whole number of bins in [0, {MAX_BINS}], got "
                    f"{str(max_bins)[:40]}")
-    return functools.partial(BlockIntegrator, max_bins=int(max_bins))
+    return functools.partial(BlockIntegrator, max_bins=int(max_bins), horizon=horizon,
+                             sync_outputs=bool(sync_outputs))

@@ -181,7 +181,7 @@ def _diagnostics(scene, snaps, reference, per_snapshot=True):
 def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, courant=None,
               dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None,
               feedback=None, overwrite=False, device="cpu", integrator=None, parameters=None,
-              block_steps=None):
+              block_steps=None, block_sync_outputs=False):
     """Run a scene; returns the summary dict (also written to out/summary.json).
 
     From a snapshot the tool wrote (the scene's ``initial`` returns its t and clock)
@@ -199,18 +199,20 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     of the scene's model, set on the compiled model (a ParameterError before anything
     is compiled or written for a name it does not have).  ``block_steps``: individual
     time steps in that many power-of-two bins below the largest (simulate/blocksteps.py;
-    None: one global step)."""
+    None: one global step); their cycles run through the output times (each snapshot the
+    state drifted and predicted to its time, SWIFT's) unless ``block_sync_outputs`` (each
+    output time a full sync point, docs/block_steps.md)."""
     def fail(problem):
         return SpecError(problem, key=f"scene {scene.name}")
-
-    if block_steps is not None:
-        from lagrange2c.simulate.blocksteps import block_integrator
-
-        integrator = block_integrator(block_steps, integrator, device, fail)
 
     say = feedback or Feedback(enabled=False)
     n, t_end = check_run(scene, scene.default_n if n is None else n,
                          scene.t_end if t_end is None else t_end, fail, courant)
+    if block_steps is not None:  # (the cycles land on t_end, the run's horizon)
+        from lagrange2c.simulate.blocksteps import block_integrator
+
+        integrator = block_integrator(block_steps, integrator, device, fail, horizon=t_end,
+                                      sync_outputs=block_sync_outputs)
     out = Path(out or f"lagrange2c-run/{scene.name}")
     previous = _check_out(out, scene, overwrite, lambda p: OutputError(p)) if write_files else []
     with say.stage("initial conditions"):
