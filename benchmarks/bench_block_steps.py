@@ -57,6 +57,7 @@ RHO_TOLERANCE = 0.01
 RADIUS_TOLERANCE = 0.01  # (the shock radius is interpolated, no longer a bin's centre)
 HOT = [None]  # the hot fraction of the default setting in this run (--hot; None: blocksteps')
 SKIP_OWN = [False]  # --skip-own: h2's setting left out (in 2D it reached equal error at no N)
+PAIRS = [False]  # --pair-limiter: the limiter over the pairs themselves (limiter_c.pairs)
 SYNC = [False]  # --sync-outputs: every output time a full sync point (the cycles cut there)
 SEARCH = {"block": COURANTS, "global": GLOBAL_COURANTS}  # (--block-courants, --global-courants)
 
@@ -72,13 +73,13 @@ def _run(scene, n, block_steps, courant, repeats, hot=True):
     def block(compiled, cols, **kw):
         fraction = _hot() if hot else None
         made.append(BlockIntegrator(compiled, cols, max_bins=block_steps, hot_fraction=fraction,
-                                    horizon=scene.t_end, sync_outputs=SYNC[0], **kw))
+                                    horizon=scene.t_end, sync_outputs=SYNC[0], limiter_pairs=PAIRS[0], **kw))
         return made[-1]
 
     walls, cpus, summary = [], [], None
     for _ in range(repeats):
         cpu0 = time.process_time()
-        if block_steps is None or (hot and HOT[0] is None):
+        if block_steps is None or (hot and HOT[0] is None and not PAIRS[0]):
             summary = run_scene(scene, n=n, threads=1, write_files=False, block_steps=block_steps,
                                 courant=courant, block_sync_outputs=SYNC[0])
         else:
@@ -297,7 +298,7 @@ def split(name="sedov_2d", n=128, courant=0.5):
     summary = run_scene(scene, n=n, threads=1, write_files=False, courant=courant,
                         integrator=lambda compiled, cols, **kw: made.append(
                             Timed(compiled, cols, max_bins=BINS, horizon=scene.t_end, sync_outputs=SYNC[0],
-                                  **kw)) or made[-1])
+                                  limiter_pairs=PAIRS[0], **kw)) or made[-1])
     total = time.process_time() - cpu
     load = os.getloadavg()
     stats = made[-1].stats()
@@ -392,6 +393,9 @@ def main(argv=None):
     ap.add_argument("--sync-outputs", action="store_true",
                     help="block runs with every output time a full sync point (the cycles cut there, "
                          "session 13's); default: the cycles run through the output times")
+    ap.add_argument("--pair-limiter", action="store_true",
+                    help="block runs with the limiter over the pairs themselves (BlockIntegrator "
+                         "limiter_pairs=True) instead of the levels' blocks of cells")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
     if args.hot is not None and not 0.0 < args.hot <= 1.0:
@@ -399,6 +403,7 @@ def main(argv=None):
     HOT[0] = args.hot
     SKIP_OWN[0] = args.skip_own
     SYNC[0] = args.sync_outputs
+    PAIRS[0] = args.pair_limiter
     SEARCH["block"] = args.block_courants if args.block_courants is not None else COURANTS
     SEARCH["global"] = args.global_courants if args.global_courants is not None else GLOBAL_COURANTS
     if args.profile:  # (--case sedov_2d:N: at another resolution)

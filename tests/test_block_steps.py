@@ -442,6 +442,7 @@ def test_the_limiters_caps_are_the_fixed_point_of_the_block_minimum_recomputed_w
     h = np.where(r < 0.15, 0.06, 0.015) * rng.uniform(0.9, 1.1, len(x))
     integ = BlockIntegrator.__new__(BlockIntegrator)  # (the limiter reads only these)
     integ._geometry, integ.axes, integ.arrays = geometry, ("x", "y"), {"x": x[:, 0], "y": x[:, 1], "h": h}
+    integ.limiter_pairs = False  # (the levels' blocks of cells: the superset kept as an option)
     rounds = 0
     for active in (np.flatnonzero(r < 0.3), np.union1d(np.flatnonzero(r < 0.05), np.arange(0, 800, 3))):
         new = np.where(r[active] < 0.05, 1, 256).astype(np.int64)
@@ -459,6 +460,58 @@ def test_the_limiters_caps_are_the_fixed_point_of_the_block_minimum_recomputed_w
         np.testing.assert_array_equal(cap, cap_want)
         assert not np.array_equal(got, new)  # (control: the caps did lower steps)
     assert rounds >= 3  # (the chain of caps took more than one round)
+
+
+@pytest.mark.parametrize("periodic", [(True, True), (True, False)])
+def test_the_pair_limiters_caps_are_the_fixed_point_over_the_pairs_within_the_larger_reach(periodic):
+    """The default limiter (limiter_c.pairs): the oracle is the definition, the pairs within
+    the larger kernel reach of the two from a k-d tree (_Geometry.pairs, each particle's
+    own reach, both ways), its least recomputed from every source until nothing changes.
+    With a bound (each particle's step, or ticks to its step's end) the steps are the
+    same and the caps the same wherever one could bind.  Control: the levels' blocks of
+    cells (the superset) cap more particles."""
+    from lagrange2c.simulate.blocksteps import LIMITER_RATIO, _Geometry
+
+    big = np.iinfo(np.int64).max
+    rng = np.random.default_rng(5)
+    geometry = _Geometry([-0.5, -0.5], [1.0, 1.0], list(periodic), 2.0)
+    x = rng.uniform(-0.5, 0.5, (900, 2))
+    r = np.linalg.norm(x, axis=1)
+    h = np.where(r < 0.15, 0.06, 0.015) * rng.uniform(0.9, 1.1, len(x))
+    integ = BlockIntegrator.__new__(BlockIntegrator)
+    integ._geometry, integ.axes, integ.arrays = geometry, ("x", "y"), {"x": x[:, 0], "y": x[:, 1], "h": h}
+    i, j = geometry.pairs(x, h, np.arange(len(x)))
+    src, dst = np.concatenate([i, j]), np.concatenate([j, i])
+    for active in (np.flatnonzero(r < 0.3), np.union1d(np.flatnonzero(r < 0.05), np.arange(0, 900, 3))):
+        new = np.where(r[active] < 0.05, 1, 256).astype(np.int64)
+        new[rng.random(len(active)) < 0.3] = 64
+        on = np.zeros(len(x), bool)
+        on[active] = True
+        keep = on[src]
+        want, value = new.copy(), np.full(len(x), big, np.int64)
+        while True:
+            value[active] = LIMITER_RATIO * want
+            cap_want = np.full(len(x), big, np.int64)
+            np.minimum.at(cap_want, dst[keep], value[src[keep]])
+            capped = np.minimum(want, cap_want[active])
+            if np.array_equal(capped, want):
+                break
+            want = capped
+        integ.limiter_pairs = True
+        got, cap = integ._limited(active, new)
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(cap, cap_want)
+        assert not np.array_equal(got, new)  # (the caps did lower steps)
+        bound = rng.integers(1, 300, len(x))
+        bound[active] = new
+        got_b, cap_b = integ._limited(active, new, bound)
+        np.testing.assert_array_equal(got_b, want)
+        could = bound > LIMITER_RATIO * new.min()
+        np.testing.assert_array_equal(cap_b[could], cap_want[could])
+        assert np.all(cap_b[~could] == big) and (~could).sum() > 0
+        integ.limiter_pairs = False  # control: the superset
+        got_cells, cap_cells = integ._limited(active, new)
+        assert np.all(cap_cells <= cap_want) and np.count_nonzero(cap_cells < cap_want) > 10
 
 
 def test_the_limiters_c_source_is_c99_and_warning_free_alone():

@@ -68,7 +68,7 @@ class BlockIntegrator(Integrator):
     that step: the cycle's DT was set at its start)."""
 
     def __init__(self, compiled, cols, max_bins=8, limiter=True, hot_fraction=HOT_FRACTION,
-                 horizon=None, sync_outputs=False, **kwargs):
+                 horizon=None, sync_outputs=False, limiter_pairs=False, **kwargs):
         if not 0 <= int(max_bins) <= MAX_BINS:
             raise ValueError(f"max_bins must be in [0, {MAX_BINS}], got {max_bins}")
         if hot_fraction is not None and not 0.0 < float(hot_fraction) <= 1.0:
@@ -106,6 +106,11 @@ class BlockIntegrator(Integrator):
         self.unresolved = 0
         self.woken = 0
         self.renewed = 0  # (cycles ended early for the hot gas's step: _close_at)
+        # the limiter over the pairs themselves (limiter_c.pairs) instead of the levels' blocks
+        # of cells (a superset: _near): Sedov 3D n = 24 25 % fewer evaluations, 2D n = 64 7 %,
+        # rho_l1 the same, but 2D n = 24 to t = 0.05 36 % more (one long cycle, no natural
+        # sync): not the default until that is understood (docs/block_steps.md, session 14)
+        self.limiter_pairs = bool(limiter_pairs)
         self._lowest = np.inf
         self.check_ratio, self.max_ratio = False, 0.0  # (tests: see _measure_ratio)
         self.predict_velocities = True  # (False: the idle read as kicked, for comparison)
@@ -368,7 +373,7 @@ class BlockIntegrator(Integrator):
         last = self._last_length(tick)
         length = np.minimum(length, np.maximum(2 * last, 1))
         if self.limiter and len(np.unique(length)) > 1:
-            length = self._limited(everyone, length)[0]
+            length = self._limited(everyone, length, length)[0]
         self._kick_lengths(everyone, 0.5 * tick * length)
         # (its end: the target where it landed on it, so that a call to exactly the target
         # takes the last sync point whatever the round-off of t0 + span)
@@ -463,7 +468,7 @@ class BlockIntegrator(Integrator):
         doubled = 2 * np.left_shift(np.int64(1), np.floor(np.log2(current)).astype(np.int64))
         return np.minimum(np.minimum(want, doubled), s & -s)  # s & -s: the longest step aligned at s
 
-    def _limited(self, active, new):
+    def _limited(self, active, new, bound=None):
         """The active particles' new steps ``new`` capped so that none is over
         LIMITER_RATIO times an active neighbour's (repeated until none changes: a cap
         shortens a step that caps others), and each particle's cap from the active
@@ -472,7 +477,30 @@ class BlockIntegrator(Integrator):
         every pair, in O(N) array operations (a k-d tree's pair lists cost more than the
         subset evaluation itself).  The rounds and block minima run in C (limiter_c:
         the same caps as ``_limited_numpy``, tested, in ~1/6 of its time)."""
+        if self.limiter_pairs:
+            return self._pair_caps(active, new, bound)
         return self._near().caps(active, new, LIMITER_RATIO, MAX_BINS + 1)
+
+    def _pair_caps(self, active, new, bound=None):
+        """``_limited`` over the pairs themselves (limiter_c.pairs): an active particle and
+        every particle within the larger kernel reach of the two, as Saitoh & Makino's
+        neighbours, where the levels' blocks of cells hold a superset up to several times
+        their volume in 3D (Sedov 3D n = 24: 25 % fewer evaluations, rho_l1 the same to
+        1e-5).  One grid, cells the median reach wide (no more than ~4N of them).  ``bound``
+        (each particle's step, or the ticks to its step's end: ``_wake``): where no cap can
+        bind, the cap is left BIG (None: every cap the definition's)."""
+        from lagrange2c.simulate import limiter_c
+
+        g, x, h = self._geometry, [self.arrays[a] for a in self.axes], self.arrays["h"]
+        reach = g.support * h
+        n = len(reach)
+        unit = g.unit(x)[1]
+        floor_width = float(np.prod(np.maximum(unit, 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / len(x))
+        width = max(float(np.median(reach)), floor_width)
+        if bound is None:
+            bound = np.full(n, _Grid.BIG, np.int64)
+        return limiter_c.pairs(x, g.lower, g.size, g.periodic, reach, width, active, new, LIMITER_RATIO,
+                               MAX_BINS + 1, bound)
 
     def _near(self):
         x = [self.arrays[a] for a in self.axes]
@@ -497,7 +525,7 @@ class BlockIntegrator(Integrator):
         """Limit the active particles' new steps (``_limited``); an inactive neighbour
         due later than LIMITER_RATIO times an active particle's step is woken: its step
         ends at the next tick of that capped step, its opening half-kick corrected."""
-        new, cap = self._limited(active, new)
+        new, cap = self._limited(active, new, end - s)
         end[active] = s + new
         # (what binds is when j is next evaluated: its step's end, not its length)
         idle = np.flatnonzero(end - s > cap)

@@ -23,6 +23,7 @@ _SOURCE = r"""
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <math.h>
 #include "l2c_limiter.h"
 
 #define BIG INT64_MAX
@@ -242,6 +243,265 @@ int l2c_limiter_caps(int d, size_t n, const double *const *t, const int *periodi
     free(w.line);
     return status;
 }
+
+/* ---- the caps over the pairs themselves (l2c_limiter_pairs): every pair of an active
+ * particle i and a particle j at most max(reach_i, reach_j) apart, on one grid of cells
+ * (a particle's block: the cells within its reach), instead of the levels' blocks of
+ * cells, a superset up to several times the pairs' volume in 3D ---- */
+
+typedef struct {
+    int d;
+    double lo[3], len[3], width[3];
+    int64_t count[3];
+    int periodic[3];
+} pgrid;
+
+static int64_t pcell(const pgrid *g, int a, double x)
+{
+    double u = x - g->lo[a];
+    if (g->periodic[a]) u -= g->len[a] * floor(u / g->len[a]);
+    int64_t k = (int64_t)(u / g->width[a]);
+    return k < 0 ? 0 : (k >= g->count[a] ? g->count[a] - 1 : k);
+}
+
+static double pdist2(const pgrid *g, const double *const *x, size_t i, size_t j)
+{
+    double r2 = 0.0;
+    for (int a = 0; a < g->d; ++a) {
+        double dx = x[a][j] - x[a][i];
+        if (g->periodic[a]) dx -= g->len[a] * floor(dx / g->len[a] + 0.5);
+        r2 += dx * dx;
+    }
+    return r2;
+}
+
+/* the cells of a list (members: positions into ids), a counting sort: first[c]..first[c+1] */
+static void pbin(const pgrid *g, const double *const *x, const size_t *ids, size_t nids, size_t ncells,
+                 size_t *first, size_t *members, size_t *cellof)
+{
+    for (size_t c = 0; c <= ncells; ++c) first[c] = 0;
+    for (size_t k = 0; k < nids; ++k) {
+        size_t flat = 0;
+        for (int a = 0; a < g->d; ++a) flat = flat * (size_t)g->count[a] + (size_t)pcell(g, a, x[a][ids[k]]);
+        cellof[k] = flat;
+        ++first[flat + 1];
+    }
+    for (size_t c = 0; c < ncells; ++c) first[c + 1] += first[c];
+    for (size_t k = 0; k < nids; ++k) members[first[cellof[k]]++] = k;
+    for (size_t c = ncells; c > 0; --c) first[c] = first[c - 1];
+    first[0] = 0;
+}
+
+/* a cell list: the members of cell c are members[first[c]] .. members[first[c + 1] - 1] */
+typedef struct {
+    const size_t *first, *members;
+} plist;
+
+/* the first cell and the count of cells along each axis within reach of p (a cell once) */
+static void cells_around(const pgrid *g, const double *const *x, size_t p, double reach, int64_t *from,
+                         int64_t *span)
+{
+    for (int a = 0; a < 3; ++a) { from[a] = 0; span[a] = 1; }
+    for (int a = 0; a < g->d; ++a) {
+        const int64_t r = (int64_t)ceil(reach / g->width[a]);
+        const int64_t c = pcell(g, a, x[a][p]);
+        if (2 * r + 1 >= g->count[a]) { from[a] = 0; span[a] = g->count[a]; }
+        else { from[a] = c - r; span[a] = 2 * r + 1; }
+    }
+}
+
+static size_t wrap(const pgrid *g, int a, int64_t c)
+{
+    if (c < 0) return g->periodic[a] ? (size_t)(c + g->count[a]) : (size_t)-1;
+    if (c >= g->count[a]) return g->periodic[a] ? (size_t)(c - g->count[a]) : (size_t)-1;
+    return (size_t)c;
+}
+
+/* the runs of the cell list within reach of p: the cells of one row along the last axis
+ * are contiguous, so each row is at most two runs of members (two where it wraps) */
+typedef struct {
+    size_t begin[2], end[2];
+    int runs;
+} prow;
+
+static int rows_around(const pgrid *g, const double *const *x, const plist *list, size_t p, double reach,
+                       prow *rows, int max_rows)
+{
+    int64_t from[3], span[3];
+    cells_around(g, x, p, reach, from, span);
+    const int last = g->d - 1;
+    int nrows = 0;
+    const int64_t outer0 = last >= 1 ? span[0] : 1, outer1 = last >= 2 ? span[1] : 1;
+    for (int64_t o0 = 0; o0 < outer0; ++o0) {
+        const size_t c0 = last >= 1 ? wrap(g, 0, from[0] + o0) : 0;
+        if (c0 == (size_t)-1) continue;
+        for (int64_t o1 = 0; o1 < outer1; ++o1) {
+            const size_t c1 = last >= 2 ? wrap(g, 1, from[1] + o1) : 0;
+            if (c1 == (size_t)-1) continue;
+            size_t base = 0;
+            if (last >= 1) base = c0;
+            if (last >= 2) base = base * (size_t)g->count[1] + c1;
+            base *= (size_t)g->count[last];
+            /* the row's cells from[last] .. from[last] + span[last] - 1, clipped or wrapped */
+            int64_t lo = from[last], hi = from[last] + span[last] - 1;
+            prow row;
+            row.runs = 0;
+            if (!g->periodic[last]) {
+                lo = lo < 0 ? 0 : lo;
+                hi = hi >= g->count[last] ? g->count[last] - 1 : hi;
+            }
+            if (lo < 0) { /* (periodic: the part before 0 wraps to the row's end) */
+                row.begin[row.runs] = list->first[base + (size_t)(lo + g->count[last])];
+                row.end[row.runs++] = list->first[base + (size_t)g->count[last]];
+                lo = 0;
+            }
+            if (hi >= g->count[last]) {
+                row.begin[row.runs] = list->first[base];
+                row.end[row.runs++] = list->first[base + (size_t)(hi - g->count[last]) + 1];
+                hi = g->count[last] - 1;
+            }
+            if (lo <= hi) {
+                row.begin[row.runs] = list->first[base + (size_t)lo];
+                row.end[row.runs++] = list->first[base + (size_t)hi + 1];
+            }
+            if (nrows >= max_rows) return -1;
+            rows[nrows++] = row;
+        }
+    }
+    return nrows;
+}
+
+/* cap[j] = min(cap[j], val) over the receivers j within reach of source particle i (the
+ * source's reach ``rad``; use_max: each pair's larger reach, within rad) */
+static int scatter(const pgrid *g, const double *const *x, const double *reach, const plist *recv,
+                   const size_t *rid, size_t i, double rad, int use_max, int64_t val, int64_t *cap,
+                   prow *rows, int max_rows)
+{
+    const int nrows = rows_around(g, x, recv, i, rad, rows, max_rows);
+    if (nrows < 0) return L2C_LIMITER_ERR_ARGS;
+    for (int r = 0; r < nrows; ++r)
+        for (int u = 0; u < rows[r].runs; ++u)
+            for (size_t m = rows[r].begin[u]; m < rows[r].end[u]; ++m) {
+                const size_t j = rid[recv->members[m]];
+                const double rj = use_max && reach[j] > reach[i] ? reach[j] : reach[i];
+                if (val < cap[j] && pdist2(g, x, i, j) <= rj * rj) cap[j] = val;
+            }
+    return 0;
+}
+
+/* the least over the active sources within receiver j's own reach (the pairs where j's
+ * reach is the larger): over the sources' cell list */
+static int gather(const pgrid *g, const double *const *x, const double *reach, const plist *src,
+                  const size_t *active, const int64_t *val, size_t j, int64_t *cap, prow *rows, int max_rows)
+{
+    const int nrows = rows_around(g, x, src, j, reach[j], rows, max_rows);
+    if (nrows < 0) return L2C_LIMITER_ERR_ARGS;
+    for (int r = 0; r < nrows; ++r)
+        for (int u = 0; u < rows[r].runs; ++u)
+            for (size_t m = rows[r].begin[u]; m < rows[r].end[u]; ++m) {
+                const size_t k = src->members[m];
+                if (val[k] < cap[j] && pdist2(g, x, active[k], j) <= reach[j] * reach[j]) cap[j] = val[k];
+            }
+    return 0;
+}
+
+int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *lower, const double *size,
+                      const int *periodic, const double *reach, double width, const size_t *active,
+                      size_t nactive, int64_t ratio, int max_rounds, const int64_t *bound, int64_t *steps,
+                      int64_t *cap)
+{
+    if (d < 1 || d > 3 || !(width > 0.0)
+        || (n && (!x || !lower || !size || !periodic || !reach || !cap || !bound))
+        || (nactive && (!active || !steps)))
+        return L2C_LIMITER_ERR_ARGS;
+    for (size_t i = 0; i < n; ++i) cap[i] = BIG;
+    for (size_t k = 0; k < nactive; ++k)
+        if (active[k] >= n) return L2C_LIMITER_ERR_ARGS;
+    if (nactive == 0) return L2C_LIMITER_OK;
+    pgrid g;
+    g.d = d;
+    double top = 0.0;
+    for (size_t i = 0; i < n; ++i) if (reach[i] > top) top = reach[i];
+    size_t ncells = 1;
+    for (int a = 0; a < 3; ++a) {
+        g.lo[a] = 0.0;
+        g.len[a] = g.width[a] = 1.0;
+        g.count[a] = 1;
+        g.periodic[a] = 0;
+    }
+    for (int a = 0; a < d; ++a) {
+        g.periodic[a] = periodic[a] != 0;
+        if (g.periodic[a]) {
+            g.lo[a] = lower[a];
+            g.len[a] = size[a];
+        } else {
+            double lo = x[a][0], hi = x[a][0];
+            for (size_t i = 1; i < n; ++i) {
+                if (x[a][i] < lo) lo = x[a][i];
+                if (x[a][i] > hi) hi = x[a][i];
+            }
+            g.lo[a] = lo;
+            g.len[a] = hi - lo;
+        }
+        g.count[a] = (int64_t)(g.len[a] / width);
+        if (!g.periodic[a]) g.count[a] += 1;
+        if (g.count[a] < 1) g.count[a] = 1;
+        /* (a periodic axis: a whole number of cells at least width wide) */
+        g.width[a] = g.periodic[a] ? g.len[a] / (double)g.count[a] : width;
+        ncells *= (size_t)g.count[a];
+    }
+    size_t nrowmax = 1;
+    for (int a = 0; a < d - 1; ++a) nrowmax *= (size_t)g.count[a];
+    size_t *const all = (size_t *)malloc((3 * n + 3 * nactive + 2 * (ncells + 1)) * sizeof(size_t));
+    int64_t *const val = (int64_t *)malloc(nactive * sizeof(int64_t));
+    prow *const rows = (prow *)malloc(nrowmax * sizeof(prow));
+    int status = all && val && rows ? L2C_LIMITER_OK : L2C_LIMITER_ERR_NOMEM;
+    const int max_rows = nrowmax < (size_t)INT32_MAX ? (int)nrowmax : INT32_MAX;
+    if (!status) {
+        size_t *const ids = all, *const rmembers = ids + n, *const rfirst = rmembers + n;
+        size_t *const sfirst = rfirst + ncells + 1, *const smembers = sfirst + ncells + 1;
+        size_t *const scratch = smembers + nactive, *const changed = scratch + nactive;
+        size_t *const rcell = changed + nactive;
+        /* the receivers: the particles whose bound (its step, or the ticks to its step's
+         * end) is above the least source value, ratio times the least step: no cap can bind
+         * the others (a capped step is ratio times a source's, so it never falls below the
+         * least step, and the least stays what it was), whose cap stays BIG */
+        int64_t least = BIG;
+        for (size_t k = 0; k < nactive; ++k) if (steps[k] < least) least = steps[k];
+        const int64_t floor_value = ratio * least;
+        size_t nrecv = 0;
+        for (size_t i = 0; i < n; ++i) if (bound[i] > floor_value) ids[nrecv++] = i;
+        pbin(&g, x, ids, nrecv, ncells, rfirst, rmembers, rcell);
+        pbin(&g, x, active, nactive, ncells, sfirst, smembers, scratch);
+        const plist recv = { rfirst, rmembers }, src = { sfirst, smembers };
+        for (size_t k = 0; k < nactive; ++k) val[k] = ratio * steps[k];
+        /* the pairs within the source's reach, then those within the receiver's */
+        for (size_t k = 0; k < nactive && !status; ++k)
+            status = scatter(&g, x, reach, &recv, ids, active[k], reach[active[k]], 0, val[k], cap, rows,
+                             max_rows);
+        for (size_t q = 0; q < nrecv && !status; ++q)
+            status = gather(&g, x, reach, &src, active, val, ids[q], cap, rows, max_rows);
+        /* rounds: a cap lowers steps, which cap others (the lowered sources alone: a cap
+         * only lowers a step), within the larger reach of each pair */
+        for (int round = 0; round < max_rounds && !status; ++round) {
+            size_t nchanged = 0;
+            for (size_t k = 0; k < nactive; ++k)
+                if (cap[active[k]] < steps[k]) {
+                    steps[k] = cap[active[k]];
+                    val[k] = ratio * steps[k];
+                    changed[nchanged++] = k;
+                }
+            if (nchanged == 0) break;
+            for (size_t c = 0; c < nchanged && !status; ++c)
+                status = scatter(&g, x, reach, &recv, ids, active[changed[c]], top, 1, val[changed[c]], cap,
+                                 rows, max_rows);
+        }
+    }
+    free(rows);
+    free(all);
+    free(val);
+    return status;
+}
 """
 
 _HEADER = r"""
@@ -262,6 +522,10 @@ int l2c_limiter_caps(int d, size_t n, const double *const *t, const int *periodi
                      const int32_t *grid_of, const l2c_limiter_grid *grids, int ngrids,
                      const size_t *active, size_t nactive, int64_t ratio, int max_rounds,
                      int64_t *steps, int64_t *cap);
+int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *lower, const double *size,
+                      const int *periodic, const double *reach, double width, const size_t *active,
+                      size_t nactive, int64_t ratio, int max_rounds, const int64_t *bound, int64_t *steps,
+                      int64_t *cap);
 #endif
 """
 
@@ -271,6 +535,10 @@ int l2c_limiter_caps(int d, size_t n, const double *const *t, const int *periodi
                      const int32_t *grid_of, const l2c_limiter_grid *grids, int ngrids,
                      const size_t *active, size_t nactive, int64_t ratio, int max_rounds,
                      int64_t *steps, int64_t *cap);
+int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *lower, const double *size,
+                      const int *periodic, const double *reach, double width, const size_t *active,
+                      size_t nactive, int64_t ratio, int max_rounds, const int64_t *bound, int64_t *steps,
+                      int64_t *cap);
 """
 
 SOURCES = {"l2c_limiter.h": _HEADER, "l2c_limiter.c": _SOURCE}
@@ -315,4 +583,37 @@ def caps(t, periodic, grid_of, grids, active, steps, ratio, max_rounds):
     if code:
         raise ValueError(f"the limiter's caps: bad arguments (code {code})")
     del ts, g32, act
+    return out, cap
+
+
+def pairs(x, lower, size, periodic, reach, width, active, steps, ratio, max_rounds, bound):
+    """``caps`` over the pairs themselves: every active particle i and particle j at most
+    max(reach_i, reach_j) apart (periodic axes: the nearest image), on one grid of cells
+    at least ``width`` wide.  ``x``: one array per axis; ``lower``, ``size``, ``periodic``:
+    the box (an open axis: the particles' span).  ``bound``: each particle's step where
+    active, the ticks to its step's end where not: where it is at most ratio times the
+    least step no cap can bind, and its cap is BIG (the caps are the definition's where
+    they bind: the same steps and the same woken particles)."""
+    lib = _library()
+    ffi, c = lib.ffi, lib.lib
+    n, d = len(reach), len(x)
+    xs = [np.ascontiguousarray(a, dtype=np.float64) for a in x]
+    xp = ffi.new("const double *[]", [ffi.cast("const double *", ffi.from_buffer(a)) for a in xs])
+    r = np.ascontiguousarray(reach, dtype=np.float64)
+    act = np.ascontiguousarray(active, dtype=np.uintp)
+    out = np.ascontiguousarray(steps, dtype=np.int64).copy()
+    lim = np.ascontiguousarray(bound, dtype=np.int64)
+    cap = np.empty(n, np.int64)
+    code = c.l2c_limiter_pairs(d, n, xp, ffi.new("double[]", [float(v) for v in lower]),
+                               ffi.new("double[]", [float(v) for v in size]),
+                               ffi.new("int[]", [int(bool(p)) for p in periodic]),
+                               ffi.from_buffer("double[]", r),
+                               float(width), ffi.from_buffer("size_t[]", act), len(act), int(ratio),
+                               int(max_rounds), ffi.from_buffer("int64_t[]", lim),
+                               ffi.from_buffer("int64_t[]", out), ffi.from_buffer("int64_t[]", cap))
+    if code == 1:
+        raise MemoryError("the limiter's caps: out of memory")
+    if code:
+        raise ValueError(f"the limiter's caps: bad arguments (code {code})")
+    del xs, r, act, lim
     return out, cap
