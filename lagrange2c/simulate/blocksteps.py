@@ -434,7 +434,9 @@ class BlockIntegrator(Integrator):
         the evaluations), or fallen below one tick (the smallest step no longer
         resolves it: the next cycle's ticks are finer)."""
         lowest = self._lowest
-        return lowest < tick or (self._hot is not None and lowest >= RENEW * self._hot[1])
+        # (through the outputs only: with forced syncs every output time re-plans, and the
+        # early end there costs Sedov 2D n = 128 its equal error at C = 0.5, rho_l1 +7 %)
+        return lowest < tick or (self.through and self._hot is not None and lowest >= RENEW * self._hot[1])
 
     def _close_at(self, s_close, active, start, end, tick):
         """Every step cut to end at tick ``s_close`` (the next sync point): there every
