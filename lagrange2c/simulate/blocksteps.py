@@ -9,9 +9,11 @@ cells, `_Neighbourhoods`) needs no new C.
 
 The scheme.  A *cycle* starts with every particle synchronised and spans DT, the
 largest step the criteria allow (and at most 2^max_bins times the smallest, at most
-dt_growth times the last cycle's, at most dt_max, landing on t_stop), cut into
-2^max_bins ticks.  Particle i has a step of L_i ticks (a power of two; bin k has
-L = 2^(max_bins - k)), the largest whose length is within its Courant/force
+dt_growth times the last cycle's, at most dt_max, landing on the run's end, or on each
+output time with forced syncs), cut into 2^(max_bins + SPARE) ticks; it ends early where
+every particle is active, or once the hot gas's criterion has grown RENEW times.
+Particle i has a step of L_i ticks (a power of two; bin k has L = 2^(max_bins +
+SPARE - k)), the largest whose length is within its Courant/force
 criterion (the C's NAME_time_step criterion, per particle: C h / v_sig with the C's
 largest pair signal speed vsig_max, and the force criterion); the hot gas (v_sig above
 hot_fraction of the largest) takes the cycle's smallest criterion.  Each step of a
@@ -62,9 +64,12 @@ class BlockIntegrator(Integrator):
     """``Integrator`` with individual time steps in ``max_bins + 1`` power-of-two bins.
 
     ``limiter=False`` turns the neighbour limiter off (only for tests: the negative
-    control of a cold particle next to a blast).  ``evaluations`` counts particle
-    evaluations (active particles summed over the sync points); ``unresolved``
-    counts particles whose criterion was below the smallest bin's step (they took
+    control of a cold particle next to a blast).  ``horizon``: the run's end, on which the
+    cycles land; with it (and bins, and NAME_evaluate_outputs) the cycles run through the
+    output times (``advance``), unless ``sync_outputs``.  ``limiter_pairs``: the limiter
+    over the pairs themselves (``_pair_caps``) instead of the levels' blocks of cells.
+    ``evaluations`` counts particle evaluations (active particles summed over the sync
+    points); ``unresolved`` counts particles whose criterion was below the smallest bin's step (they took
     that step: the cycle's DT was set at its start)."""
 
     def __init__(self, compiled, cols, max_bins=8, limiter=True, hot_fraction=HOT_FRACTION,
