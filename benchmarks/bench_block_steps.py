@@ -58,7 +58,7 @@ RADIUS_TOLERANCE = 0.01  # (the shock radius is interpolated, no longer a bin's 
 HOT = [None]  # the hot fraction of the default setting in this run (--hot; None: blocksteps')
 SKIP_OWN = [False]  # --skip-own: h2's setting left out (in 2D it reached equal error at no N)
 PAIRS = [False]  # --pair-limiter: the limiter over the pairs themselves (limiter_c.pairs)
-SYNC = [False]  # --sync-outputs: every output time a full sync point (the cycles cut there)
+SYNC = [True]  # every output time a full sync point (the cycles cut there); --through-outputs: not
 SEARCH = {"block": COURANTS, "global": GLOBAL_COURANTS}  # (--block-courants, --global-courants)
 
 
@@ -390,9 +390,9 @@ def main(argv=None):
     ap.add_argument("--global-courants", type=_courants, metavar="C,C,...",
                     help="the global step's beside the scene's, upward (default 0.4,0.5; 'none': the "
                          "scene's alone, its cheapest setting where its 0.4 is known not at equal error)")
-    ap.add_argument("--sync-outputs", action="store_true",
-                    help="block runs with every output time a full sync point (the cycles cut there, "
-                         "session 13's); default: the cycles run through the output times")
+    ap.add_argument("--through-outputs", action="store_true",
+                    help="block runs whose cycles run through the output times (snapshots predicted); "
+                         "default: every output time a full sync point (the cycles cut there)")
     ap.add_argument("--pair-limiter", action="store_true",
                     help="block runs with the limiter over the pairs themselves (BlockIntegrator "
                          "limiter_pairs=True) instead of the levels' blocks of cells")
@@ -402,7 +402,7 @@ def main(argv=None):
         ap.error(f"--hot must be in (0, 1], got {args.hot}")
     HOT[0] = args.hot
     SKIP_OWN[0] = args.skip_own
-    SYNC[0] = args.sync_outputs
+    SYNC[0] = not args.through_outputs
     PAIRS[0] = args.pair_limiter
     SEARCH["block"] = args.block_courants if args.block_courants is not None else COURANTS
     SEARCH["global"] = args.global_courants if args.global_courants is not None else GLOBAL_COURANTS

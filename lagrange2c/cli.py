@@ -203,7 +203,7 @@ def cmd_run(args):
                                       t_end=args.t_end, build_options=_build_options(args),
                                       feedback=say, device=args.device, parameters=dict(args.set),
                                       **({"block_steps": args.block_steps,
-                                          "block_sync_outputs": args.block_sync_outputs}
+                                          "block_sync_outputs": not args.block_through_outputs}
                                          if args.block_steps is not None else {}),
                                       # the default directory is the tool's own: a rerun replaces it
                                       overwrite=args.overwrite or args.out is None)
@@ -488,10 +488,11 @@ def parser(scene_help=False):
     s.add_argument("--block-steps", type=_count(0, 40), metavar="BINS",
                    help="individual time steps in BINS power-of-two bins below the largest, "
                         "with a neighbour limiter (docs/block_steps.md); absent: one global step")
-    s.add_argument("--block-sync-outputs", action="store_true",
-                   help="with --block-steps: every snapshot time a full sync point (each snapshot "
-                        "the state of a full evaluation); default: snapshots drifted and predicted "
-                        "inside the cycles, as SWIFT writes them (docs/block_steps.md)")
+    s.add_argument("--block-through-outputs", action="store_true",
+                   help="with --block-steps: the cycles run through the snapshot times, each snapshot "
+                        "drifted and predicted as SWIFT writes them (the trajectory independent of "
+                        "the snapshot times); default: every snapshot time a full sync point, the "
+                        "state of a full evaluation (docs/block_steps.md)")
     s.add_argument("--set", type=_assignment, action="append", default=[], metavar="NAME=VALUE",
                    help="a run-time parameter of the scene's model ([codegen] runtime_parameters, "
                         "or a dissipation coefficient of its runtime_parameters): no recompilation "

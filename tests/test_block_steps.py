@@ -21,10 +21,10 @@ from lagrange2c.simulate.scenes import get
 pytestmark = pytest.mark.xdist_group("test_block_steps")  # one worker builds the Sedov glass and runs once
 
 
-def _run(scene, n, t_end, block_steps=None, integrator=None, snapshots=None):
+def _run(scene, n, t_end, block_steps=None, integrator=None, snapshots=None, **kwargs):
     scene = get(scene) if snapshots is None else dataclasses.replace(get(scene), n_outputs=snapshots)
     return run_scene(scene, n=n, t_end=t_end, threads=1, write_files=False,
-                     block_steps=block_steps, integrator=integrator)
+                     block_steps=block_steps, integrator=integrator, **kwargs)
 
 
 @pytest.fixture(scope="module")
@@ -606,8 +606,8 @@ def test_more_output_times_leave_the_final_state_bit_for_bit_and_forced_syncs_do
     predicted, the integration's arrays put back after it): a run with 7 snapshot
     intervals ends in the state of one with a single interval, bit for bit.  Control:
     with every output time a forced sync point the trajectory differs."""
-    one = _run("sedov_2d", 24, 0.05, block_steps=8, snapshots=1)
-    seven = _run("sedov_2d", 24, 0.05, block_steps=8, snapshots=7)
+    one = _run("sedov_2d", 24, 0.05, block_steps=8, snapshots=1, block_sync_outputs=False)
+    seven = _run("sedov_2d", 24, 0.05, block_steps=8, snapshots=7, block_sync_outputs=False)
     scene = dataclasses.replace(get("sedov_2d"), n_outputs=7)
     synced = run_scene(scene, n=24, t_end=0.05, threads=1, write_files=False, block_steps=8,
                        block_sync_outputs=True)
@@ -635,7 +635,7 @@ def test_a_snapshot_inside_a_cycle_is_the_predicted_state_near_a_fresh_evaluatio
     from lagrange2c.run.runtime import totals
 
     t_out, t_end = 0.0123, 0.03
-    integ = _sedov_integrator(24, horizon=t_end)
+    integ = _sedov_integrator(24, horizon=t_end, sync_outputs=False)
     eqs = integ.eqs
     integ.advance(t_out)
     assert integ._cyc is not None and integ.clock.t == t_out  # (inside a cycle, at the output time)
@@ -652,7 +652,7 @@ def test_a_snapshot_inside_a_cycle_is_the_predicted_state_near_a_fresh_evaluatio
     assert np.median(np.abs(predicted_rho - integ.arrays["rho"])[moved]) \
         < 0.5 * np.median(np.abs(saved["rho"] - integ.arrays["rho"])[moved])
     integ.advance(t_end)
-    straight = _sedov_integrator(24, horizon=t_end)
+    straight = _sedov_integrator(24, horizon=t_end, sync_outputs=False)
     straight.advance(t_end)
     for key in ("x", "v", "h", "rho", "A"):
         np.testing.assert_array_equal(integ.state()[key], straight.state()[key], err_msg=key)
@@ -673,9 +673,9 @@ def test_a_cycle_ends_early_where_the_hot_gass_criterion_has_doubled(monkeypatch
     against 88 657 measured)."""
     from lagrange2c.simulate import blocksteps
 
-    renewed = _run("sedov_2d", 48, 0.04, block_steps=8)["block_steps"]
+    renewed = _run("sedov_2d", 48, 0.04, block_steps=8, block_sync_outputs=False)["block_steps"]
     monkeypatch.setattr(blocksteps, "RENEW", np.inf)
-    stale = _run("sedov_2d", 48, 0.04, block_steps=8)["block_steps"]
+    stale = _run("sedov_2d", 48, 0.04, block_steps=8, block_sync_outputs=False)["block_steps"]
     assert renewed["renewed"] >= 1 and stale["renewed"] == 0
     assert stale["particle_evaluations"] > 1.3 * renewed["particle_evaluations"]
     assert renewed["unresolved"] == stale["unresolved"] == 0
@@ -686,7 +686,7 @@ def test_the_cli_flag_syncs_the_block_runs_outputs(tmp_path):
 
     from lagrange2c.cli import main
 
-    for flag, outputs in (([], "predicted"), (["--block-sync-outputs"], "synced")):
+    for flag, outputs in (([], "synced"), (["--block-through-outputs"], "predicted")):
         out = tmp_path / outputs
         assert main(["run", "sound_wave_1d", "--particles", "16", "--t-end", "0.02", "--block-steps", "4",
                      "--threads", "1", "--out", str(out), *flag]) == 0

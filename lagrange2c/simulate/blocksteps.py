@@ -65,15 +65,16 @@ class BlockIntegrator(Integrator):
 
     ``limiter=False`` turns the neighbour limiter off (only for tests: the negative
     control of a cold particle next to a blast).  ``horizon``: the run's end, on which the
-    cycles land; with it (and bins, and NAME_evaluate_outputs) the cycles run through the
-    output times (``advance``), unless ``sync_outputs``.  ``limiter_pairs``: the limiter
+    cycles land; with it (and bins, and NAME_evaluate_outputs) and ``sync_outputs=False`` the
+    cycles run through the output times (``advance``); by default every output time is a
+    full sync (at equal error that is cheaper in 2D: Sedov n = 192, docs/block_steps.md).  ``limiter_pairs``: the limiter
     over the pairs themselves (``_pair_caps``) instead of the levels' blocks of cells.
     ``evaluations`` counts particle evaluations (active particles summed over the sync
     points); ``unresolved`` counts particles whose criterion was below the smallest bin's step (they took
     that step: the cycle's DT was set at its start)."""
 
     def __init__(self, compiled, cols, max_bins=8, limiter=True, hot_fraction=HOT_FRACTION,
-                 horizon=None, sync_outputs=False, limiter_pairs=False, **kwargs):
+                 horizon=None, sync_outputs=True, limiter_pairs=False, **kwargs):
         if not 0 <= int(max_bins) <= MAX_BINS:
             raise ValueError(f"max_bins must be in [0, {MAX_BINS}], got {max_bins}")
         if hot_fraction is not None and not 0.0 < float(hot_fraction) <= 1.0:
@@ -895,7 +896,7 @@ def _geometry(compiled):
                      getattr(lib, f"{name}_kernel_reach")(1.0))
 
 
-def block_integrator(max_bins, integrator, device, fail, horizon=None, sync_outputs=False):
+def block_integrator(max_bins, integrator, device, fail, horizon=None, sync_outputs=True):
     """The integrator class run_scene builds for ``block_steps = max_bins`` (cycles landing
     on ``horizon``, through the output times unless ``sync_outputs``); ``fail`` (a message
     -> exception) for what block steps cannot run with."""

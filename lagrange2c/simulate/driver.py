@@ -181,7 +181,7 @@ def _diagnostics(scene, snaps, reference, per_snapshot=True):
 def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, courant=None,
               dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None,
               feedback=None, overwrite=False, device="cpu", integrator=None, parameters=None,
-              block_steps=None, block_sync_outputs=False):
+              block_steps=None, block_sync_outputs=True):
     """Run a scene; returns the summary dict (also written to out/summary.json).
 
     From a snapshot the tool wrote (the scene's ``initial`` returns its t and clock)
@@ -199,9 +199,9 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     of the scene's model, set on the compiled model (a ParameterError before anything
     is compiled or written for a name it does not have).  ``block_steps``: individual
     time steps in that many power-of-two bins below the largest (simulate/blocksteps.py;
-    None: one global step); their cycles run through the output times (each snapshot the
-    state drifted and predicted to its time, SWIFT's) unless ``block_sync_outputs`` (each
-    output time a full sync point, docs/block_steps.md)."""
+    None: one global step); each output time a full sync point unless
+    ``block_sync_outputs=False``: then the cycles run through the output times (each
+    snapshot the state drifted and predicted to its time, SWIFT's; docs/block_steps.md)."""
     def fail(problem):
         return SpecError(problem, key=f"scene {scene.name}")
 
