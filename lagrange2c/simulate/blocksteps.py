@@ -67,8 +67,9 @@ class BlockIntegrator(Integrator):
     control of a cold particle next to a blast).  ``horizon``: the run's end, on which the
     cycles land; with it (and bins, and NAME_evaluate_outputs) and ``sync_outputs=False`` the
     cycles run through the output times (``advance``); by default every output time is a
-    full sync (at equal error that is cheaper in 2D: Sedov n = 192, docs/block_steps.md).  ``limiter_pairs``: the limiter
-    over the pairs themselves (``_pair_caps``) instead of the levels' blocks of cells.
+    full sync (at equal error that is cheaper in 2D: Sedov n = 192, docs/block_steps.md).
+    ``limiter_pairs``: the limiter over the pairs themselves (``_pair_caps``) instead of
+    the levels' blocks of cells.
     ``evaluations`` counts particle evaluations (active particles summed over the sync
     points); ``unresolved`` counts particles whose criterion was below the smallest bin's step (they took
     that step: the cycle's DT was set at its start)."""
