@@ -554,6 +554,20 @@ def _library():
     return _built[0]
 
 
+def _axes(ffi, arrays):
+    """(the float64 arrays, kept alive by the caller, and the C array of their pointers)."""
+    kept = [np.ascontiguousarray(a, dtype=np.float64) for a in arrays]
+    return kept, ffi.new("const double *[]", [ffi.cast("const double *", ffi.from_buffer(a)) for a in kept])
+
+
+def _check(code, c):
+    """The C's return code as the exception a caller sees."""
+    if code == c.L2C_LIMITER_ERR_NOMEM:
+        raise MemoryError("the limiter's caps: out of memory")
+    if code:
+        raise ValueError(f"the limiter's caps: bad arguments (code {code})")
+
+
 def caps(t, periodic, grid_of, grids, active, steps, ratio, max_rounds):
     """(the active particles' steps capped to the fixed point, every particle's cap).
 
@@ -563,8 +577,7 @@ def caps(t, periodic, grid_of, grids, active, steps, ratio, max_rounds):
     lib = _library()
     ffi, c = lib.ffi, lib.lib
     n, d = len(grid_of), len(t)
-    ts = [np.ascontiguousarray(a, dtype=np.float64) for a in t]
-    tp = ffi.new("const double *[]", [ffi.cast("const double *", ffi.from_buffer(a)) for a in ts])
+    ts, tp = _axes(ffi, t)
     gs = ffi.new("l2c_limiter_grid[]", len(grids))
     for q, (counts, scales, radius) in enumerate(grids):
         for a in range(d):
@@ -578,10 +591,7 @@ def caps(t, periodic, grid_of, grids, active, steps, ratio, max_rounds):
                               ffi.from_buffer("int32_t[]", g32), gs, len(grids),
                               ffi.from_buffer("size_t[]", act), len(act), int(ratio), int(max_rounds),
                               ffi.from_buffer("int64_t[]", out), ffi.from_buffer("int64_t[]", cap))
-    if code == c.L2C_LIMITER_ERR_NOMEM:
-        raise MemoryError("the limiter's caps: out of memory")
-    if code:
-        raise ValueError(f"the limiter's caps: bad arguments (code {code})")
+    _check(code, c)
     del ts, g32, act
     return out, cap
 
@@ -597,8 +607,7 @@ def pairs(x, lower, size, periodic, reach, width, active, steps, ratio, max_roun
     lib = _library()
     ffi, c = lib.ffi, lib.lib
     n, d = len(reach), len(x)
-    xs = [np.ascontiguousarray(a, dtype=np.float64) for a in x]
-    xp = ffi.new("const double *[]", [ffi.cast("const double *", ffi.from_buffer(a)) for a in xs])
+    xs, xp = _axes(ffi, x)
     r = np.ascontiguousarray(reach, dtype=np.float64)
     act = np.ascontiguousarray(active, dtype=np.uintp)
     out = np.ascontiguousarray(steps, dtype=np.int64).copy()
@@ -611,9 +620,6 @@ def pairs(x, lower, size, periodic, reach, width, active, steps, ratio, max_roun
                                float(width), ffi.from_buffer("size_t[]", act), len(act), int(ratio),
                                int(max_rounds), ffi.from_buffer("int64_t[]", lim),
                                ffi.from_buffer("int64_t[]", out), ffi.from_buffer("int64_t[]", cap))
-    if code == c.L2C_LIMITER_ERR_NOMEM:
-        raise MemoryError("the limiter's caps: out of memory")
-    if code:
-        raise ValueError(f"the limiter's caps: bad arguments (code {code})")
+    _check(code, c)
     del xs, r, act, lim
     return out, cap
