@@ -87,9 +87,11 @@ def test_a_peer_json_without_the_wall_split_is_refused(tmp_path):
 
 
 def test_report_tiny(tmp_path):
-    # a synthetic PySPH curve for the tiny sweep's sound_wave_1d n = 32, 64
+    # a synthetic PySPH curve for the tiny sweep's sound_wave_1d n = 32, 64, and a control
+    # (fixed_h) far below it that the comparison must not take as the best PySPH scheme
     peer = tmp_path / "peer.json"
-    rows = [dict(_row("pysph", "fixed_h", n, e, w), particles=n)
+    rows = [dict(_row("pysph", scheme, n, e * f, w), particles=n)
+            for scheme, f in (("tsph", 1.0), ("fixed_h", 1e-3))
             for n, e, w in ((32, 2e-6, 1.0), (64, 1e-7, 3.0))]
     peer.write_text(json.dumps({"pysph_version": "test", "machine": "m", "commands": ["c"],
                                 "rows": rows, "failures": []}))
@@ -107,6 +109,7 @@ def test_report_tiny(tmp_path):
     mine = {r["n"]: r["norms"]["rho"] for r in res["runs"] if r.get("norms")}
     eq_n = {r["n"]: r["ratio"] for r in res["comparison"]["sound_wave_1d"]["equal_n"]}
     assert eq_n == pytest.approx({32: mine[32] / 2e-6, 64: mine[64] / 1e-7})
+    assert "| PySPH fixed_h (control) | PySPH tsph |" in text
     assert (tmp_path / "peer_sound_wave_1d.png").stat().st_size > 0
     assert res["energy_vs_dt"]["fitted_order"] > 1.5
     assert "lagrange2c report" in path.read_text() or "run_report" in path.read_text()
@@ -198,3 +201,50 @@ def test_equal_errors_within_one_percent_are_named_ties_not_losses():
     peers = [_row("pysph", "p", n, e, 1.0) for n, e in ((8, 1e-3), (16, 1e-4), (32, 1.2e-4))]
     text = RC.verdict("sound_wave_1d", RC.compare(ours, peers, ("rho",)))
     assert "lower at rho n=32 and higher at rho n=16, and the same within 1% at rho n=8" in text
+
+
+def test_a_control_scheme_is_never_the_best_pysph_scheme_even_where_its_error_is_lowest():
+    # fixed_h (our equations in PySPH) equals ours; tsph, a shipped scheme, has twice the error
+    ours = [_row("lagrange2c", "us", n, 1e-3 / n, 0.1 * n) for n in (8, 16, 32)]
+    control = [_row("pysph", "fixed_h", n, 1e-3 / n, 0.1 * n) for n in (8, 16, 32)]
+    tsph = [_row("pysph", "tsph", n, 2e-3 / n, 0.1 * n) for n in (8, 16, 32)]
+    cmp = RC.compare(ours, control + tsph, ("rho",), controls=("fixed_h",))
+    for table in ("equal_n", "equal_wall", "equal_error"):
+        assert cmp[table] and {r["scheme"] for r in cmp[table]} == {"tsph"}, table
+    assert all(r["ratio"] == pytest.approx(0.5) for r in cmp["equal_n"])
+    assert all(r["all"] == pytest.approx({"fixed_h": 1e-3 / r["n"], "tsph": 2e-3 / r["n"]})
+               for r in cmp["equal_n"])  # the control is still shown beside it
+    assert "lower at rho n=8, rho n=16, rho n=32" in RC.verdict("sound_wave_1d", cmp)
+    # negative control: not marked as a control, fixed_h is the lowest and so the "best"
+    plain = RC.compare(ours, control + tsph, ("rho",))
+    assert {r["scheme"] for r in plain["equal_n"]} == {"fixed_h"}
+    assert all(r["ratio"] == pytest.approx(1.0) for r in plain["equal_n"])
+
+
+def test_where_only_a_control_ran_there_is_no_best_pysph_scheme_and_no_verdict():
+    ours = [_row("lagrange2c", "us", n, 1e-3 / n, 0.1 * n) for n in (8, 16)]
+    peers = [_row("pysph", "fixed_h", n, 1e-3 / n, 0.1 * n) for n in (8, 16)]
+    peers.append(_row("pysph", "mpm", 16, 1e-3 / 8, 1.0))
+    cmp = RC.compare(ours, peers, ("rho",), controls=("fixed_h",))
+    at = {r["n"]: r for r in cmp["equal_n"]}
+    assert at[8]["scheme"] is None and math.isnan(at[8]["ratio"]) and at[8]["all"] == {
+        "fixed_h": pytest.approx(1e-3 / 8)}
+    assert at[16]["scheme"] == "mpm" and at[16]["ratio"] == pytest.approx(0.5)
+    assert RC._cell(cmp["equal_n"], "sound_wave_1d", "rho", 8) == "–"
+    assert {r["n"] for r in cmp["equal_error"]} == {16}
+    assert "lower at rho n=16 and higher nowhere" in RC.verdict("sound_wave_1d", cmp)
+
+
+def test_the_sound_waves_compare_with_pysphs_shipped_schemes_and_mark_fixed_h_as_the_control():
+    from lagrange2c.studies.peer import COMPARE
+
+    # the gas schemes PySPH 1.0b2 ships (pysph.sph.scheme and pysph.sph.gas_dynamics)
+    shipped = {"adke", "mpm", "gsph", "tsph", "psph", "magma2", "crksph"}
+    for scene in ("sound_wave_1d", "sound_wave_2d"):
+        c = COMPARE[scene]
+        assert c.controls == ("fixed_h",)
+        assert set(c.peer_schemes) - set(c.controls) <= shipped
+        assert len(set(c.peer_schemes) - set(c.controls)) >= 3
+    assert RC.scheme_label("sound_wave_2d", "fixed_h") == "fixed_h (control)"
+    assert RC.scheme_label("sound_wave_2d", "tsph") == "tsph"
+    assert all(not c.controls for s, c in COMPARE.items() if not s.startswith("sound_wave"))

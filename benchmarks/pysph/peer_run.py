@@ -13,12 +13,19 @@ measures lagrange2c's runs.
 
 Schemes, each configured as the PySPH 1.0b2 example that runs such a gas configures it:
 
-* sound waves, scheme ``fixed_h``: the fixed-h SPH equations lagrange2c derives for this
-  scene (SummationDensity, polytrope P = K rho^gamma, symmetric pressure gradient; the
-  Equations of bench_pysph.py), the scene's kernel and h, LeapFrogIntegrator (DKD,
-  symplectic) at a fixed dt = 0.3 h / c_s, the periodic ghosts given their particle's rho
-  and p before the pressure gradient (``fixed_h_stale_ghosts``: without that copy, the
-  runner before issue 20, for sound_wave_ghosts.py).
+* sound waves, PySPH's shipped gas schemes, each as the example of its dimension configures
+  it, on our lattice in the periodic box [0, 1)^d with periodic ghosts (has_ghosts), the
+  scene's gamma = 5/3 and e = K rho^(gamma-1)/(gamma-1) of the exact initial density (the
+  isentropic wave; IC.npz's e): 1D the schemes of sod_shocktube (adke, gsph, mpm, tsph,
+  magma2; hdx 1.2 as kernel_factor / hfact, fixed dt 1e-4, the example's kernels; ADKE's
+  pilot h0 = 1.2 dx / k, so that its adapted h = k h0 (g/rho)^eps is 1.2 dx on the uniform
+  state as the others'), 2D those of kelvin_helmholtz_instability as for Gresho below.
+* sound waves, scheme ``fixed_h`` (the CONTROL, not a scheme PySPH ships): the fixed-h SPH
+  equations lagrange2c derives for this scene (SummationDensity, polytrope P = K rho^gamma,
+  symmetric pressure gradient; the Equations of bench_pysph.py), the scene's kernel and h,
+  LeapFrogIntegrator (DKD, symplectic) at a fixed dt = 0.3 h / c_s, the periodic ghosts
+  given their particle's rho and p before the pressure gradient (``fixed_h_stale_ghosts``:
+  without that copy, the runner before issue 20, for sound_wave_ghosts.py).
 * gresho (PySPH ships no Gresho example): the schemes of its periodic 2D gas example
   kelvin_helmholtz_instability with that example's constants and time steps (mpm:
   adaptive dt from 1e-3; tsph and gsph: fixed dt 1e-3), periodic ghosts.
@@ -50,8 +57,10 @@ from pysph.sph.equation import Equation, Group  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 GAMMA = 5.0 / 3.0
-SOUND_SCHEMES = ("fixed_h",)
+CONTROL_SCHEMES = ("fixed_h",)  # our equations in PySPH, not a scheme PySPH ships
+SOUND_1D_SCHEMES = ("adke", "gsph", "mpm", "tsph", "magma2")  # sod_shocktube's
 GRESHO_SCHEMES = ("mpm", "tsph", "gsph")
+KH_SCHEMES = GRESHO_SCHEMES + ("magma2",)  # the 2D sound wave's
 SEDOV_SCHEMES = ("mpm", "psph", "tsph", "magma2")
 
 
@@ -132,14 +141,16 @@ def sound_app(ic, d, t_end, kernel, ghost_copy=True):
     return Sound
 
 
-def gas_app(ex, example, ic, lo, t_end):
+def gas_app(ex, example, ic, lo, t_end, d=2, h0=None):
     """The example's Application with lagrange2c's particles in a periodic box; the
-    example's configure_scheme (dt, adaptive or not) kept, its module-level tf replaced."""
+    example's configure_scheme (dt, adaptive or not) kept, its module-level tf replaced.
+    h0: the particles' h0 (ADKE's pilot h; the others' reference h), else left as the
+    scheme's setup_properties leaves it (the Gresho and Sedov rows)."""
     ex.tf = t_end
 
     class Gas(example):
         def create_domain(self):
-            return _domain(2, lo, lo + 1.0)
+            return _domain(d, lo, lo + 1.0)
 
         def create_particles(self):
             rho = np.ones(len(ic["m"]))
@@ -151,6 +162,8 @@ def gas_app(ex, example, ic, lo, t_end):
             # (PySPH 1.0b2: "missing properties {'psumdh'}" with has_ghosts)
             if "psumdh" not in fl.properties:
                 fl.add_property("psumdh")
+            if h0 is not None:
+                fl.h0[:] = h0
             return [fl]
 
         def configure_scheme(self):
@@ -162,24 +175,47 @@ def gas_app(ex, example, ic, lo, t_end):
     return Gas
 
 
+def _checked(scheme, allowed):
+    if scheme not in allowed:
+        raise SystemExit(f"scheme {scheme!r} not in {allowed}")
+    return ["--scheme", scheme]
+
+
+def sound_gas_app(scheme, ic, d, t_end):
+    """PySPH's shipped scheme on the sound wave: 1D as sod_shocktube configures it, 2D as
+    kelvin_helmholtz_instability does (see the module docstring)."""
+    if d == 1:
+        from pysph.examples.gas_dynamics import sod_shocktube as ex
+
+        argv = _checked(scheme, SOUND_1D_SCHEMES)
+        # the example's schemes are built from its module-level gamma (1.4 for Sod) when the
+        # Application is made: the scene's gas instead
+        ex.gamma = GAMMA
+        dx = 1.0 / len(ic["m"])
+        hdx, k = 1.2, 0.3  # the example's --hdx default and its ADKE k
+        return gas_app(ex, ex.SodShockTube, ic, 0.0, t_end, 1,
+                       h0=hdx * dx / k if scheme == "adke" else ic["h"]), argv
+    from pysph.examples.gas_dynamics import kelvin_helmholtz_instability as ex
+
+    argv = _checked(scheme, KH_SCHEMES)
+    return gas_app(ex, ex.KHInstability, ic, 0.0, t_end, 2, h0=ic["h"]), argv
+
+
 def build(scene, scheme, ic, t_end):
     if scene.startswith("sound_wave_"):
-        if scheme not in SOUND_SCHEMES + ("fixed_h_stale_ghosts",):
-            raise SystemExit(f"scheme {scheme!r} not in {SOUND_SCHEMES}")
         d = int(scene[-2])
-        return sound_app(ic, d, t_end, str(ic["kernel"]), scheme == "fixed_h"), []
+        if scheme in CONTROL_SCHEMES + ("fixed_h_stale_ghosts",):
+            return sound_app(ic, d, t_end, str(ic["kernel"]), scheme == "fixed_h"), []
+        return sound_gas_app(scheme, ic, d, t_end)
     if scene == "gresho":
-        if scheme not in GRESHO_SCHEMES:
-            raise SystemExit(f"scheme {scheme!r} not in {GRESHO_SCHEMES}")
         from pysph.examples.gas_dynamics import kelvin_helmholtz_instability as ex
 
-        return gas_app(ex, ex.KHInstability, ic, 0.0, t_end), ["--scheme", scheme]
+        return gas_app(ex, ex.KHInstability, ic, 0.0, t_end), _checked(scheme, GRESHO_SCHEMES)
     if scene == "sedov_2d":
-        if scheme not in SEDOV_SCHEMES:
-            raise SystemExit(f"scheme {scheme!r} not in {SEDOV_SCHEMES}")
         from pysph.examples.gas_dynamics import sedov as ex
 
-        return gas_app(ex, ex.SedovPointExplosion, ic, -0.5, t_end), ["--scheme", scheme]
+        return (gas_app(ex, ex.SedovPointExplosion, ic, -0.5, t_end),
+                _checked(scheme, SEDOV_SCHEMES))
     raise SystemExit(f"unknown scene {scene!r}")
 
 
@@ -195,8 +231,10 @@ def run(scene, scheme, t_end, ic_path, out_path):
         app.solver.solve(show_progress=False)
         t2 = time.perf_counter()
         if scene.startswith("sound_wave_"):
-            # DKD leapfrog: the last density sum was at the half-step positions; sum again
-            # at the final ones (lagrange2c's snapshot holds rho(x(t_end)) too)
+            # the last density sum was at an earlier stage's positions (DKD leapfrog: the
+            # half step; the gas schemes' predictor-corrector: the predicted ones), and a
+            # step moves rho by ~A k c_s dt, near the error itself: sum again at the final
+            # positions (lagrange2c's snapshot holds rho(x(t_end)) too)
             app.solver.integrator.compute_accelerations()
     pa = app.particles[0]
     d = ic["x"].shape[1]

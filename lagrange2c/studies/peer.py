@@ -25,6 +25,10 @@ class Compared:
     t_end: dict           # mode -> end time (None: the scene's own)
     peer_schemes: tuple   # PySPH schemes (benchmarks/pysph/peer_run.py, sod_peer.py)
     what: str             # one line: what each norm measures
+    # of peer_schemes, the controls: not schemes PySPH ships (fixed_h: our own equations
+    # written as PySPH Equations, equal errors by construction), shown beside the shipped
+    # ones and never picked as the best PySPH scheme
+    controls: tuple = ()
 
 
 COMPARE = {
@@ -44,14 +48,20 @@ COMPARE = {
                          ("mpm", "psph", "tsph", "magma2"),
                          "rho: mean |rho - exact| over the particles; R_shock: |R - R_exact|/R_exact,"
                          " R the peak radius of the radially binned density (a parabola's vertex)"),
+    # sound waves: the schemes of PySPH's sod_shocktube (1D) and kelvin_helmholtz_instability
+    # (2D) examples, and the fixed_h control
     "sound_wave_1d": Compared(("rho",), {"tiny": [32, 64], "quick": [32, 64, 128],
                                          "full": [32, 64, 128, 256, 512]},
-                              {"tiny": None, "quick": None, "full": None}, ("fixed_h",),
-                              "rho: mean |rho - exact| over the particles after one period"),
+                              {"tiny": None, "quick": None, "full": None},
+                              ("adke", "gsph", "mpm", "tsph", "magma2", "fixed_h"),
+                              "rho: mean |rho - exact| over the particles after one period",
+                              controls=("fixed_h",)),
     "sound_wave_2d": Compared(("rho",), {"tiny": [], "quick": [12, 16, 24],
                                          "full": [16, 24, 32, 48]},
-                              {"tiny": None, "quick": None, "full": None}, ("fixed_h",),
-                              "rho: mean |rho - exact| over the particles after one period"),
+                              {"tiny": None, "quick": None, "full": None},
+                              ("mpm", "tsph", "gsph", "magma2", "fixed_h"),
+                              "rho: mean |rho - exact| over the particles after one period",
+                              controls=("fixed_h",)),
 }
 
 
@@ -92,13 +102,21 @@ def our_norms(scene, summary):
 
 def initial_for_peer(scene, n, sc=None):
     """lagrange2c's initial state of the scene as arrays for PySPH: x, v, m, h, the kernel
-    name and (gas scenes) the specific internal energy e of the entropy A at rho = 1.
+    name and the specific internal energy e (gas scenes: of the entropy A at rho = 1; sound
+    waves: of the polytrope at the exact initial density).
     ``sc``: a variant of the scene (Sedov's `with_deposit`) to take it from instead."""
     sc = sc or get(scene)
     st = sc.initial(n)
     out = {k: np.asarray(st[k], float) for k in ("x", "v", "m", "h")}
+    par = dict(sc.model.parameters)
     if "A" in st:
-        gamma = float(dict(sc.model.parameters)["gamma"])
+        gamma = float(par["gamma"])
         out["e"] = np.asarray(st["A"], float) / (gamma - 1.0)  # u = A rho^(gamma-1)/(gamma-1)
+    elif sc.name.startswith("sound_wave_"):
+        # our polytrope u = K rho^(gamma-1)/(gamma-1) has no energy variable; PySPH's gas
+        # schemes evolve e: the isentropic e of the exact initial density (the wave itself)
+        gamma, K = float(par["gamma"]), float(par["K"])
+        rho = sc.exact({"x": out["x"], "t": 0.0})["rho"]
+        out["e"] = K * rho ** (gamma - 1.0) / (gamma - 1.0)
     out["kernel"] = np.array(sc.model.kernel)
     return out

@@ -379,7 +379,8 @@ def _peer_curves(prows):
     for r in sorted(prows, key=lambda r: r["n"]):
         norm = COMPARE[r["scene"]].norms[0]
         dx = DX.get(r["scene"], lambda n: 1.0 / n)(r["n"])
-        out.setdefault(r["scene"], {}).setdefault(f"PySPH {r['scheme']}", []).append(
+        label = f"PySPH {RC.scheme_label(r['scene'], r['scheme'])}"
+        out.setdefault(r["scene"], {}).setdefault(label, []).append(
             (dx, r["errors"][norm], r["seconds"]["integration"], r["n"]))
     return out
 
@@ -405,7 +406,8 @@ def peer_figures(out, ours, prows):
                         continue
                     xs, ys = RC._points(rs, norm, kind, wc)
                     ax.loglog(xs, ys, "o-" if code == "lagrange2c" else "s--",
-                              label=f"{code} {scheme}", lw=2.2 if code == "lagrange2c" else 1)
+                              label=f"{code} {RC.scheme_label(scene, scheme)}",
+                              lw=2.2 if code == "lagrange2c" else 1)
                 ax.set_xlabel("integration wall [s]" if kind == "integration"
                               else "end-to-end wall, warm [s]")
                 ax.set_ylabel(f"L1 {norm}")
@@ -591,7 +593,8 @@ def run_report(out="lagrange2c-report", quick=False, *, tiny=False, peer=None, p
                "energy_vs_dt": energy, "pysph_rows": prows, "pysph_note": note,
                "comparison": {sc: RC.compare([r for r in ours_default(rows) if r["scene"] == sc],
                                              [r for r in prows if r["scene"] == sc],
-                                             COMPARE[sc].norms) for sc in COMPARE},
+                                             COMPARE[sc].norms, COMPARE[sc].controls)
+                              for sc in COMPARE},
                "wall_seconds_total": time.perf_counter() - t0}
     write_text(out / "results.json", json.dumps(_clean(results), indent=1, default=float) + "\n")
     path = write_markdown(out, mode, rows, energy, doc, prows, note, files,

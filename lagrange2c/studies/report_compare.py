@@ -110,22 +110,30 @@ def best_of(cands):
     return min(cands, key=lambda c: c[0])
 
 
-def compare(ours, peers, norms):
-    """ours: our default scheme's rows of one scene; peers: every PySPH row of that scene.
+def _lowest(rs, norm):
+    return min(rs, key=lambda r: r["errors"][norm]) if rs else None
+
+
+def compare(ours, peers, norms, controls=()):
+    """ours: our default scheme's rows of one scene; peers: every PySPH row of that scene;
+    controls: peer schemes that PySPH does not ship (COMPARE's controls): shown at equal n
+    ("all") but never the best PySPH scheme, so the ratios are against what PySPH ships.
     Returns lists of dict rows for the three tables (see the module docstring)."""
     wc = compile_charges(ours + peers)
+    shipped = [r for r in peers if r["scheme"] not in controls]
     by_scheme = {}
-    for r in sorted(peers, key=lambda r: r["n"]):
+    for r in sorted(shipped, key=lambda r: r["n"]):
         by_scheme.setdefault(r["scheme"], []).append(r)
     eq_n, eq_wall, eq_err = [], [], []
     for mine in ours:
         for norm in norms:
             e = mine["errors"][norm]
             same = [r for r in peers if r["n"] == mine["n"] and norm in r["errors"]]
+            best = _lowest([r for r in same if r["scheme"] not in controls], norm)
             if same:
-                best = min(same, key=lambda r: r["errors"][norm])
-                eq_n.append({"n": mine["n"], "norm": norm, "ours": e, "peer": best["errors"][norm],
-                             "scheme": best["scheme"], "ratio": e / best["errors"][norm],
+                y = best["errors"][norm] if best else float("nan")
+                eq_n.append({"n": mine["n"], "norm": norm, "ours": e, "peer": y,
+                             "scheme": best["scheme"] if best else None, "ratio": e / y,
                              "all": {r["scheme"]: r["errors"][norm] for r in same}})
             for kind in COSTS:
                 w = cost(mine, kind, wc.get(("lagrange2c", mine["scene"], mine["scheme"])))
@@ -140,12 +148,11 @@ def compare(ours, peers, norms):
                 eq_wall.append({"n": mine["n"], "norm": norm, "cost": kind, "wall": w, "ours": e,
                                 "peer": y, "peer_op": op, "scheme": scheme,
                                 "ratio": e / y, "ratio_op": _flip(op)})
-    for n in sorted({r["n"] for r in peers}):
+    for n in sorted({r["n"] for r in shipped}):
         for norm in norms:
-            same = [r for r in peers if r["n"] == n and norm in r["errors"]]
-            if not same:
+            best = _lowest([r for r in shipped if r["n"] == n and norm in r["errors"]], norm)
+            if best is None:
                 continue
-            best = min(same, key=lambda r: r["errors"][norm])
             for kind in COSTS:
                 wp = cost(best, kind, wc.get(("pysph", best["scene"], best["scheme"])))
                 walls, errs = _points(ours, norm, kind, wc)
@@ -218,8 +225,18 @@ def _r(x, op=""):
 def _cell(rows, scene, norm, n, cost_kind=None, key="ratio"):
     for r in rows:
         if r["n"] == n and r["norm"] == norm and (cost_kind is None or r["cost"] == cost_kind):
+            if r["scheme"] is None:  # only a control at this n
+                return "–"
             return f"{_r(r[key], r.get('ratio_op', ''))} ({r['scheme']})"
     return "–"
+
+
+def scheme_label(scene, scheme):
+    """The scheme's name in tables and legends, a control marked as one."""
+    from lagrange2c.studies.peer import COMPARE
+
+    c = COMPARE.get(scene)
+    return f"{scheme} (control)" if c is not None and scheme in c.controls else scheme
 
 
 def markdown(ours, prows, peer, mode):
@@ -246,8 +263,11 @@ def markdown(ours, prows, peer, mode):
          "pays it: PySPH's median warm compile; ours the compile of a fresh process with a "
          "warm cache (the row marked warm, charged to every n, since each `lagrange2c run` "
          "loads the model again; the report's later runs reuse the model in memory).", "",
-         "**Ratios** are ours / best PySPH scheme (below 1: ours is better). *Equal n*: the "
-         "lowest PySPH error of any scheme at that n. *Equal wall*: each PySPH scheme's error at "
+         "**Ratios** are ours / best PySPH scheme (below 1: ours is better), the best among "
+         "the schemes PySPH ships: a control (the sound waves' `fixed_h`, our own equations "
+         "written as PySPH Equations, equal to ours by construction) is shown in its scene's "
+         "table but never counted as the best. *Equal n*: the "
+         "lowest PySPH error of any shipped scheme at that n. *Equal wall*: each PySPH scheme's error at "
          "our run's wall time, interpolated linearly in log error against log wall time between "
          "its two neighbouring runs, the lowest of them; where our wall time lies outside a "
          "scheme's runs nothing is extrapolated: assuming its error falls with wall time, its "
@@ -265,7 +285,7 @@ def markdown(ours, prows, peer, mode):
         theirs = [r for r in prows if r["scene"] == scene]
         if not mine or not theirs:
             continue
-        cmp = cmps[scene] = compare(mine, theirs, c.norms)
+        cmp = cmps[scene] = compare(mine, theirs, c.norms, c.controls)
         verdicts.append(verdict(scene, cmp))
         for norm in c.norms:
             for n in c.ns[mode]:
@@ -287,12 +307,14 @@ def markdown(ours, prows, peer, mode):
               f"PySPH: {SCHEMES_TEXT[scene]}"
               + (f" Rows {', '.join(srcs)} come from an earlier measurement with the same runner "
                  f"({'; '.join(sorted(src))})." if srcs else ""), "",
-              "| n | norm | lagrange2c | " + " | ".join(f"PySPH {s}" for s in schemes)
-              + " | ours / best |", "|---:|---|---:|" + "---:|" * len(schemes) + "---:|"]
+              "| n | norm | lagrange2c | "
+              + " | ".join(f"PySPH {scheme_label(scene, s)}" for s in schemes)
+              + " | ours / best shipped | best shipped |",
+              "|---:|---|---:|" + "---:|" * len(schemes) + "---:|---|"]
         for r in cmp["equal_n"]:
             L.append(f"| {r['n']} | {r['norm']} | {r['ours']:.3e} | "
                      + " | ".join(f"{r['all'][s]:.3e}" if s in r["all"] else "–" for s in schemes)
-                     + f" | {r['ratio']:.2f} |")
+                     + f" | {r['ratio']:.2f} | {r['scheme'] or '–'} |".replace("nan", "–"))
         L += ["", "| code | scheme | n | particles | t_end | steps | start-up s | compile s | "
               "integration s | end to end s |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
         allr = [r for r in ours if r["scene"] == scene] + [r for r in prows if r["scene"] == scene]
@@ -303,7 +325,8 @@ def markdown(ours, prows, peer, mode):
                 if r.get(key) and not r[key].get("failed"):
                     L.append(cold_row(r, key))
             cold = r.get("cold") and r["code"] != "lagrange2c"  # (ours: the row above)
-            L.append(f"| {r['code']} | {r['scheme']} | {r['n']} | {r.get('particles', '–')} | "
+            L.append(f"| {r['code']} | {scheme_label(scene, r['scheme'])} | {r['n']} | "
+                     f"{r.get('particles', '–')} | "
                      f"{r['t_end']:.4g} | {r['steps']} | {s['start_up']:.2f} | "
                      f"{s['compile']:.2f}{' (cold)' if cold else ''} | "
                      f"{s['integration']:.3g} | "
