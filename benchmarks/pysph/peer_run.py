@@ -155,8 +155,9 @@ def gas_app(ex, example, ic, lo, t_end, d=2, h0=None):
         def create_particles(self):
             rho = np.ones(len(ic["m"]))
             e = ic["e"]
-            fl = gpa(name="fluid", rho=rho, p=(GAMMA - 1) * rho * e, e=e, m=ic["m"], h=ic["h"],
-                     **_columns(ic))
+            # with h0, h starts as h0, as in the examples (the ghost layers are sized from it)
+            fl = gpa(name="fluid", rho=rho, p=(GAMMA - 1) * rho * e, e=e, m=ic["m"],
+                     h=ic["h"] if h0 is None else h0 + 0 * ic["h"], **_columns(ic))
             self.scheme.setup_properties([fl])
             # TSPH/PSPH's setup_properties omit psumdh, which their ghost update copies
             # (PySPH 1.0b2: "missing properties {'psumdh'}" with has_ghosts)

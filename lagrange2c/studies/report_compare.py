@@ -204,15 +204,25 @@ SCHEMES_TEXT = {
                 "edges replaced). R_shock is the peak of the radially binned density, binned "
                 "as the scene does (bins of 0.5 / max(20, n/2)), located between bins by the "
                 "parabola through the largest bin and its neighbours.",
-    "sound_wave_1d": "`fixed_h`: the fixed-h equations we derive for this scene (summation "
-                     "density, P = K rho^gamma, symmetric pressure gradient) written as PySPH "
-                     "Equations, the same kernel, h and lattice (the cubic at h = dx), DKD "
-                     "leapfrog at dt = 0.3 h/c_s, the periodic ghosts given their particle's rho "
-                     "and p before the pressure gradient (without that copy, before this report, "
-                     "PySPH's wave grew ~1.7 % per period). With our scheme on our particles, "
-                     "the two codes differ only in the integrator (DKD against our KDK, their "
-                     "steps): equal errors at equal n are the expected result.",
-    "sound_wave_2d": "`fixed_h` as in 1D (the cubic at h = dx, our lattice).",
+    "sound_wave_1d": "the schemes PySPH ships in its 1D gas example `sod_shocktube` (adke, gsph, "
+                     "mpm, tsph, magma2), each as that example configures it (hdx 1.2 as mpm's and "
+                     "gsph's kernel_factor and tsph's hfact, magma2's ndes 7, its kernels, fixed dt "
+                     "1e-4: 10 000 steps to t = 1; ADKE's pilot h0 = 1.2 dx / k, so that its adapted "
+                     "h is 1.2 dx on the uniform state), at the scene's gamma 5/3, on our lattice in "
+                     "the periodic box with periodic ghosts, e the isentropic energy of the exact "
+                     "initial density; the density summed again at the final positions, as ours. "
+                     "`fixed_h (control)` is NOT a PySPH scheme: the fixed-h equations we derive for "
+                     "this scene (summation density, P = K rho^gamma, symmetric pressure gradient) "
+                     "written as PySPH Equations, our kernel, h and lattice (the cubic at h = dx), "
+                     "DKD leapfrog at dt = 0.3 h/c_s, the periodic ghosts given their particle's rho "
+                     "and p before the pressure gradient; with our scheme on our particles the two "
+                     "codes differ only in the integrator, so its equal error at equal n is the "
+                     "expected result, a check of the comparison, never counted as the best.",
+    "sound_wave_2d": "the schemes of PySPH's periodic 2D gas example "
+                     "`kelvin_helmholtz_instability` (mpm: kernel_factor 1.2, adaptive dt from "
+                     "1e-3; tsph: hfact 1.2, gsph: kernel_factor 1.5, magma2: ndes 50, fixed dt "
+                     "1e-3), its kernels, starting from our h, otherwise as in 1D; `fixed_h "
+                     "(control)` as in 1D with our 2D kernel and h (Wendland C4 at h = 1.3 dx).",
 }
 
 
