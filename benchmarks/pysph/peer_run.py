@@ -16,7 +16,8 @@ Schemes, each configured as the PySPH 1.0b2 example that runs such a gas configu
 * sound waves, PySPH's shipped gas schemes, each as the example of its dimension configures
   it, on our lattice in the periodic box [0, 1)^d with periodic ghosts (has_ghosts), the
   scene's gamma = 5/3 and e = K rho^(gamma-1)/(gamma-1) of the exact initial density (the
-  isentropic wave; IC.npz's e): 1D the schemes of sod_shocktube (adke, gsph, mpm, tsph,
+  isentropic wave; IC.npz's e) and the equal masses rho0 V / N of PySPH's examples (IC.npz's
+  m_standard; ours are divided by our kernel's lattice sum, 1 - 0.84 % in 2D): 1D the schemes of sod_shocktube (adke, gsph, mpm, tsph,
   magma2; hdx 1.2 as kernel_factor / hfact, fixed dt 1e-4, the example's kernels; ADKE's
   pilot h0 = 1.2 dx / k, so that its adapted h = k h0 (g/rho)^eps is 1.2 dx on the uniform
   state as the others'), 2D those of kelvin_helmholtz_instability as for Gresho below.
@@ -184,7 +185,9 @@ def _checked(scheme, allowed):
 
 def sound_gas_app(scheme, ic, d, t_end):
     """PySPH's shipped scheme on the sound wave: 1D as sod_shocktube configures it, 2D as
-    kelvin_helmholtz_instability does (see the module docstring)."""
+    kelvin_helmholtz_instability does (see the module docstring), with the equal masses
+    rho0 V / N (IC's m_standard) its examples use instead of ours."""
+    ic = dict(ic, m=ic["m_standard"])
     if d == 1:
         from pysph.examples.gas_dynamics import sod_shocktube as ex
 

@@ -16,6 +16,7 @@ import numpy as np
 from lagrange2c.simulate.exact import sedov as S
 from lagrange2c.simulate.scenes import get
 from lagrange2c.simulate.scenes import sedov as sedov_scene
+from lagrange2c.simulate.scenes import sound_wave as sw_scene
 
 
 @dataclass(frozen=True)
@@ -118,5 +119,10 @@ def initial_for_peer(scene, n, sc=None):
         gamma, K = float(par["gamma"]), float(par["K"])
         rho = sc.exact({"x": out["x"], "t": 0.0})["rho"]
         out["e"] = K * rho ** (gamma - 1.0) / (gamma - 1.0)
+        # our masses are divided by OUR kernel's lattice sum (2D: Wendland C4 at 1.3 dx, 1 -
+        # 0.84 %), which would put another kernel's density 0.84 % low (PySPH mpm, tsph: rho
+        # L1 8.6e-3 at every n, 86x the amplitude): PySPH's schemes get the equal masses
+        # rho0 V / N of its examples (1D: the same as ours, the cubic at h = dx sums to 1)
+        out["m_standard"] = np.full(len(rho), sw_scene.RHO0 / len(rho))  # V = 1
     out["kernel"] = np.array(sc.model.kernel)
     return out

@@ -210,7 +210,12 @@ SCHEMES_TEXT = {
                      "1e-4: 10 000 steps to t = 1; ADKE's pilot h0 = 1.2 dx / k, so that its adapted "
                      "h is 1.2 dx on the uniform state), at the scene's gamma 5/3, on our lattice in "
                      "the periodic box with periodic ghosts, e the isentropic energy of the exact "
-                     "initial density; the density summed again at the final positions, as ours. "
+                     "initial density, masses rho0 / n (as ours in 1D); the density summed again "
+                     "at the final positions, as ours. Their errors are a constant density "
+                     "offset, the same at every n: the lattice sum of PySPH's Gaussian (truncated "
+                     "at 3h) at h = 1.2 dx is 1 - 1.2735e-5, tsph's error at every n. ADKE's "
+                     "density goes wrong at the periodic boundary (1.13 at the first particle at "
+                     "t = 0; not found why), so its row measures that, not its dissipation. "
                      "`fixed_h (control)` is NOT a PySPH scheme: the fixed-h equations we derive for "
                      "this scene (summation density, P = K rho^gamma, symmetric pressure gradient) "
                      "written as PySPH Equations, our kernel, h and lattice (the cubic at h = dx), "
@@ -221,8 +226,11 @@ SCHEMES_TEXT = {
     "sound_wave_2d": "the schemes of PySPH's periodic 2D gas example "
                      "`kelvin_helmholtz_instability` (mpm: kernel_factor 1.2, adaptive dt from "
                      "1e-3; tsph: hfact 1.2, gsph: kernel_factor 1.5, magma2: ndes 50, fixed dt "
-                     "1e-3), its kernels, starting from our h, otherwise as in 1D; `fixed_h "
-                     "(control)` as in 1D with our 2D kernel and h (Wendland C4 at h = 1.3 dx).",
+                     "1e-3), its kernels, starting from our h, otherwise as in 1D, with the "
+                     "equal masses rho0 / n^2 its examples use: ours are divided by our kernel's "
+                     "lattice sum (1 - 0.84 %), which put PySPH's density 0.86 % low (mpm, tsph: "
+                     "rho L1 8.6e-3 at every n, a first run, discarded). `fixed_h (control)` as in "
+                     "1D with our 2D kernel, h and masses (Wendland C4 at h = 1.3 dx).",
 }
 
 
