@@ -213,7 +213,12 @@ SCHEMES_TEXT = {
                      "initial density, masses rho0 / n (as ours in 1D); the density summed again "
                      "at the final positions, as ours. Their errors are a constant density "
                      "offset, the same at every n: the lattice sum of PySPH's Gaussian (truncated "
-                     "at 3h) at h = 1.2 dx is 1 - 1.2735e-5, tsph's error at every n. ADKE's "
+                     "at 3h) at h = 1.2 dx is 1 - 1.2735e-5, tsph's error at every n. With the "
+                     "offset removed (the density scaled by a constant, which is what masses "
+                     "divided by that sum give: these equations are invariant under a constant "
+                     "mass factor; `benchmarks/pysph/sound_wave_offset.py`, "
+                     "`benchmarks/results/sound_wave_offset_s15.json`) tsph's error is 3.9e-6 / "
+                     "1.1e-6 / 3.2e-7 at n = 32 / 64 / 128, still 8.7 to 10x ours. ADKE's "
                      "density goes wrong at the periodic boundary (1.13 at the first particle at "
                      "t = 0; not found why), so its row measures that, not its dissipation. "
                      "`fixed_h (control)` is NOT a PySPH scheme: the fixed-h equations we derive for "
@@ -229,7 +234,11 @@ SCHEMES_TEXT = {
                      "1e-3), its kernels, starting from our h, otherwise as in 1D, with the "
                      "equal masses rho0 / n^2 its examples use: ours are divided by our kernel's "
                      "lattice sum (1 - 0.84 %), which put PySPH's density 0.86 % low (mpm, tsph: "
-                     "rho L1 8.6e-3 at every n, a first run, discarded). `fixed_h (control)` as in "
+                     "rho L1 8.6e-3 at every n, a first run, discarded). Here too the errors "
+                     "are the constant offset of the Gaussian's lattice sum (1 - 2.41e-4 at 1.2 "
+                     "dx, 1 - 4.0e-5 at gsph's 1.5 dx); with it removed as in 1D the best is tsph, "
+                     "1.26e-5 / 8.0e-6 / 4.4e-6 at n = 12 / 16 / 24, 1.85 to 2.1x ours. "
+                     "`fixed_h (control)` as in "
                      "1D with our 2D kernel, h and masses (Wendland C4 at h = 1.3 dx).",
 }
 
@@ -332,7 +341,7 @@ def markdown(ours, prows, peer, mode):
         for r in cmp["equal_n"]:
             L.append(f"| {r['n']} | {r['norm']} | {r['ours']:.3e} | "
                      + " | ".join(f"{r['all'][s]:.3e}" if s in r["all"] else "–" for s in schemes)
-                     + f" | {r['ratio']:.2f} | {r['scheme'] or '–'} |".replace("nan", "–"))
+                     + f" | {_r(r['ratio'])} | {r['scheme'] or '–'} |")
         L += ["", "| code | scheme | n | particles | t_end | steps | start-up s | compile s | "
               "integration s | end to end s |", "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
         allr = [r for r in ours if r["scene"] == scene] + [r for r in prows if r["scene"] == scene]
