@@ -140,7 +140,8 @@ def test_emit_target_cuda_writes_the_cu_and_its_header_with_the_c_targets_pair_f
     cu = (tmp_path / f"{FAST}.cu").read_text()
     c = golden(FAST).source.source
     # the pair functions are the C target's, printed once from the loop IR (not re-derived)
-    pairs = re.findall(r"L2C_PAIR_FUNCTION void .*?\n}\n", c, flags=re.S)
+    # (the C's loops over a pass's buffered pairs, L2C_PAIR_FUNCTION too, are not the .cu's)
+    pairs = re.findall(r"L2C_PAIR_FUNCTION void \w+_pair\(.*?\n}\n", c, flags=re.S)
     assert len(pairs) == 2 and all(pair in cu for pair in pairs)
     assert f'#include "{FAST}_cuda.h"' in cu and "atomicAdd" in cu
     assert "__global__" in cu and not re.search(r"\bsum_\w+\s*\+=.*atomic", cu)  # (gather: no atomic sums)

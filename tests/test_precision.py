@@ -415,10 +415,10 @@ def test_every_pair_loop_of_a_float32_build_is_reported_vectorised(precision, tm
     model = AtPrecision("polytrope_3d", precision)
     model.write_c(tmp_path)
     c_file = tmp_path / "polytrope_3d.c"
-    # (18 as the double build: 6 pair loops, 4 scans, tiles; and the cell tiles' 12, per pass
-    # the smallest h of the tile, the copy into it, its scan, its compaction (those two for
-    # gcc alone), its pair loop at the flush and at the end)
-    assert len(vectorise.expected(c_file)) == 30 and len(vectorise.expected(c_file, clang=True)) == 26
+    # (8 as the double build: 2 pair loops, one function a pass, 4 scans, the tiles' 2; and the
+    # cell tiles' 12, per pass the smallest h of the tile, the copy into it, its scan, its
+    # compaction (those two for gcc alone), its pair loop at the flush and at the end)
+    assert len(vectorise.expected(c_file)) == 20 and len(vectorise.expected(c_file, clang=True)) == 16
     if shutil.which("gcc"):
         vectorise.assert_gcc_vectorises_every_pair_loop(c_file)
     if shutil.which("clang"):

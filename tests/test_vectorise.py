@@ -138,8 +138,9 @@ POLYTROPE_3D = ROOT / "examples" / "polytrope_3d.toml"
 
 @needs_gcc
 def test_gcc_reports_every_pair_loop_of_the_3d_golden_model_vectorised():
-    # (6 pair loops, 4 scans; the 2 tile kernels' 6 pair loops, 2 scans)
-    assert len(expected(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")) == 18
+    # (2 pair loops, one function a pass that its passes and tile kernels call; 4 scans;
+    # the 2 tile kernels' 2 scans.  Before session 15: 6 + 6 pair loops printed in place)
+    assert len(expected(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")) == 8
     assert_gcc_vectorises_every_pair_loop(ROOT / "generated" / "polytrope_3d" / "polytrope_3d.c")
 
 
@@ -150,10 +151,14 @@ def test_gcc_reports_the_adaptive_golden_models_newton_loops_vectorised_the_kept
     c_file = ROOT / "generated" / "adaptive_polytrope_3d" / "adaptive_polytrope_3d.c"
     lines = c_file.read_text().splitlines()
     kept = next(k for k, line in enumerate(lines, 1) if line.lstrip().startswith("if (kept && radius_i"))
+    # (the kept branch calls the pass's loop over the kept candidates, printed once above)
+    called = re.match(r"\s*(\w+_pairs_kept)\(", lines[kept])
+    assert called, "the kept branch does not call the loop over the kept candidates"
+    start = next(k for k, line in enumerate(lines, 1) if f"void {called[1]}(" in line)
     loops = expected(c_file)
-    assert any(a == kept + 1 for a, _ in loops), "no omp simd loop over the kept candidates"
+    first, last = next(((a, b) for a, b in loops if a > start), (0, 0))
+    assert first and "{" in "".join(lines[start - 1:first]) and "}" not in "".join(lines[start:first - 1])
     report = gcc_report(c_file, *VECTOR_FLAGS)
-    first, last = next((a, b) for a, b in loops if a == kept + 1)
     assert gcc_vectorised(report, first, last)
     assert_gcc_vectorises_every_pair_loop(c_file)
 
@@ -187,7 +192,7 @@ def test_the_criterion_fails_a_vector_build_without_the_flags_gcc_needs():
     report = gcc_report(c_file, "-fno-math-errno")
     lines = c_file.read_text().splitlines()
     loops = [(a, b, p) for a, b, p in simd_loops(c_file) if any("_pair(" in t for t in lines[a - 1:b])]
-    assert len(loops) == 12  # (6 pair loops, the tile kernels' 6)
+    assert len(loops) == 2  # (one pair loop a pass, which the tile kernels call too)
     assert not any(gcc_vectorised(report, a, b) for a, b, _ in loops)
     assert any(line == a and text.startswith("optimized: loop vectorized") for a, _, _ in loops
                for line, text in report)

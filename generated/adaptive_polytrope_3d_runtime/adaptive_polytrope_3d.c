@@ -160,6 +160,56 @@ L2C_PAIR_FUNCTION void adaptive_polytrope_3d_density_pass_pair(const size_t j, c
     *drho_dt_sum_0 += rinv*t0*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j));
 }
 
+/* The kept candidates (held of them), each weighed by whether it is within the
+ * iteration's reach (r2 < reach2): the h solve's vector loop, called after a scan,
+ * in place of one, and where the scan fills the buffer. */
+L2C_PAIR_FUNCTION void adaptive_polytrope_3d_density_pass_pairs_kept(const size_t held,
+                                                                     const size_t *const held_j,
+                                                                     const double x_i,
+                                                                     const double y_i,
+                                                                     const double z_i,
+                                                                     const double *const p_x,
+                                                                     const double *const p_y,
+                                                                     const double *const p_z,
+                                                                     const double inv_h_i,
+                                                                     const double vx_i,
+                                                                     const double vy_i,
+                                                                     const double vz_i,
+                                                                     const double *const p_m,
+                                                                     const double *const p_vx,
+                                                                     const double *const p_vy,
+                                                                     const double *const p_vz,
+                                                                     const double reach2,
+                                                                     double *const total_rho_sum_0,
+                                                                     double *const total_drho_dh_sum_1,
+                                                                     double *const total_drho_dt_sum_0)
+{
+    double rho_sum_0 = *total_rho_sum_0;
+    double drho_dh_sum_1 = *total_drho_dh_sum_1;
+    double drho_dt_sum_0 = *total_drho_dt_sum_0;
+    ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
+    for (size_t kh = 0; kh < held; ++kh) {
+        const size_t j_k = held_j[kh];
+        const double dx_k = x_i - p_x[j_k];
+        const double dy_k = y_i - p_y[j_k];
+        const double dz_k = z_i - p_z[j_k];
+        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+        const double keep_k = r2_k < reach2 ? 1.0 : 0.0; /* within reach */
+        double rho_sum_0_of_j = 0.0;
+        double drho_dh_sum_1_of_j = 0.0;
+        double drho_dt_sum_0_of_j = 0.0;
+        adaptive_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
+        rho_sum_0 += keep_k * rho_sum_0_of_j;
+        drho_dh_sum_1 += keep_k * drho_dh_sum_1_of_j;
+        drho_dt_sum_0 += keep_k * drho_dt_sum_0_of_j;
+    }
+    *total_rho_sum_0 = rho_sum_0;
+    *total_drho_dh_sum_1 = drho_dh_sum_1;
+    *total_drho_dt_sum_0 = drho_dt_sum_0;
+}
+
 /* density_pass: solve h_i = 6*m_i**(1/3)/(5*rho_i**(1/3)) with rho_i = sum_j S(i,j; h_i) (safeguarded Newton); Omega_i and drho_i/dt = sum_j [dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j] / Omega_i
  * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
 static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_context *ctx)
@@ -223,24 +273,10 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
             drho_dt_sum_0 = 0.0;
             { /* the candidates within reach, buffered for the vector loop */
                 if (kept && radius_i <= scan_radius) { /* the candidates of an earlier iteration, or a scan a little wider than the reach */
-                    ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                    for (size_t kh = 0; kh < held; ++kh) {
-                        const size_t j_k = held_j[kh];
-                        const double dx_k = x_i - p_x[j_k];
-                        const double dy_k = y_i - p_y[j_k];
-                        const double dz_k = z_i - p_z[j_k];
-                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                        const double keep_k = r2_k < radius_i * radius_i ? 1.0 : 0.0; /* within reach */
-                        double rho_sum_0_of_j = 0.0;
-                        double drho_dh_sum_1_of_j = 0.0;
-                        double drho_dt_sum_0_of_j = 0.0;
-                        adaptive_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                                p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                                &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                        rho_sum_0 += keep_k * rho_sum_0_of_j;
-                        drho_dh_sum_1 += keep_k * drho_dh_sum_1_of_j;
-                        drho_dt_sum_0 += keep_k * drho_dt_sum_0_of_j;
-                    }
+                    adaptive_polytrope_3d_density_pass_pairs_kept(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                  vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
+                                                                  radius_i * radius_i, &rho_sum_0, &drho_dh_sum_1,
+                                                                  &drho_dt_sum_0);
                 } else {
                     scan_radius = 1.02 * radius_i;
                     held = 0;
@@ -250,24 +286,10 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                             const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 16 ? ctx->nb->offsets[i + 1] - scan_0 : 16;
                             size_t scan_j[16], scan_in[16];
                             if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                                ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                                for (size_t kh = 0; kh < held; ++kh) {
-                                    const size_t j_k = held_j[kh];
-                                    const double dx_k = x_i - p_x[j_k];
-                                    const double dy_k = y_i - p_y[j_k];
-                                    const double dz_k = z_i - p_z[j_k];
-                                    const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                                    const double keep_k = r2_k < radius_i * radius_i ? 1.0 : 0.0; /* within reach */
-                                    double rho_sum_0_of_j = 0.0;
-                                    double drho_dh_sum_1_of_j = 0.0;
-                                    double drho_dt_sum_0_of_j = 0.0;
-                                    adaptive_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                                            p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                                            &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                                    rho_sum_0 += keep_k * rho_sum_0_of_j;
-                                    drho_dh_sum_1 += keep_k * drho_dh_sum_1_of_j;
-                                    drho_dt_sum_0 += keep_k * drho_dt_sum_0_of_j;
-                                }
+                                adaptive_polytrope_3d_density_pass_pairs_kept(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                              vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
+                                                                              radius_i * radius_i, &rho_sum_0, &drho_dh_sum_1,
+                                                                              &drho_dt_sum_0);
                                 held = 0;
                                 spilled = 1;
                             }
@@ -302,24 +324,10 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                                     const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
                                     size_t scan_j[16], scan_in[16];
                                     if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                                        ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                                        for (size_t kh = 0; kh < held; ++kh) {
-                                            const size_t j_k = held_j[kh];
-                                            const double dx_k = x_i - p_x[j_k];
-                                            const double dy_k = y_i - p_y[j_k];
-                                            const double dz_k = z_i - p_z[j_k];
-                                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                                            const double keep_k = r2_k < radius_i * radius_i ? 1.0 : 0.0; /* within reach */
-                                            double rho_sum_0_of_j = 0.0;
-                                            double drho_dh_sum_1_of_j = 0.0;
-                                            double drho_dt_sum_0_of_j = 0.0;
-                                            adaptive_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                                                    p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                                                    &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                                            rho_sum_0 += keep_k * rho_sum_0_of_j;
-                                            drho_dh_sum_1 += keep_k * drho_dh_sum_1_of_j;
-                                            drho_dt_sum_0 += keep_k * drho_dt_sum_0_of_j;
-                                        }
+                                        adaptive_polytrope_3d_density_pass_pairs_kept(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                                      vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
+                                                                                      radius_i * radius_i, &rho_sum_0, &drho_dh_sum_1,
+                                                                                      &drho_dt_sum_0);
                                         held = 0;
                                         spilled = 1;
                                     }
@@ -341,24 +349,10 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                             }
                         }
                     }
-                    ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dh_sum_1,drho_dt_sum_0)")
-                    for (size_t kh = 0; kh < held; ++kh) {
-                        const size_t j_k = held_j[kh];
-                        const double dx_k = x_i - p_x[j_k];
-                        const double dy_k = y_i - p_y[j_k];
-                        const double dz_k = z_i - p_z[j_k];
-                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                        const double keep_k = r2_k < radius_i * radius_i ? 1.0 : 0.0; /* within reach */
-                        double rho_sum_0_of_j = 0.0;
-                        double drho_dh_sum_1_of_j = 0.0;
-                        double drho_dt_sum_0_of_j = 0.0;
-                        adaptive_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                                p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                                &drho_dh_sum_1_of_j, &drho_dt_sum_0_of_j);
-                        rho_sum_0 += keep_k * rho_sum_0_of_j;
-                        drho_dh_sum_1 += keep_k * drho_dh_sum_1_of_j;
-                        drho_dt_sum_0 += keep_k * drho_dt_sum_0_of_j;
-                    }
+                    adaptive_polytrope_3d_density_pass_pairs_kept(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                  vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
+                                                                  radius_i * radius_i, &rho_sum_0, &drho_dh_sum_1,
+                                                                  &drho_dt_sum_0);
                     kept = !spilled;
                 }
             }
@@ -504,6 +498,64 @@ L2C_PAIR_FUNCTION void adaptive_polytrope_3d_force_pass_pair(const size_t j, con
     *force_z_sum_1 += t2*t4;
 }
 
+/* The pairs in the buffer (held of them): the pass's vector loop over them,
+ * called where the scan has filled the buffer and after the scan. */
+L2C_PAIR_FUNCTION void adaptive_polytrope_3d_force_pass_pairs(const size_t held,
+                                                              const size_t *const held_j,
+                                                              const double x_i, const double y_i,
+                                                              const double z_i,
+                                                              const double *const p_x,
+                                                              const double *const p_y,
+                                                              const double *const p_z,
+                                                              const double inv_h_i,
+                                                              const double *const ctx_inv_h,
+                                                              const double *const p_m,
+                                                              const double *const ctx_pair_factor0,
+                                                              double *const total_force_x_sum_0,
+                                                              double *const total_force_x_sum_1,
+                                                              double *const total_force_y_sum_0,
+                                                              double *const total_force_y_sum_1,
+                                                              double *const total_force_z_sum_0,
+                                                              double *const total_force_z_sum_1)
+{
+    double force_x_sum_0 = *total_force_x_sum_0;
+    double force_x_sum_1 = *total_force_x_sum_1;
+    double force_y_sum_0 = *total_force_y_sum_0;
+    double force_y_sum_1 = *total_force_y_sum_1;
+    double force_z_sum_0 = *total_force_z_sum_0;
+    double force_z_sum_1 = *total_force_z_sum_1;
+    ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+    for (size_t kh = 0; kh < held; ++kh) {
+        const size_t j_k = held_j[kh];
+        const double dx_k = x_i - p_x[j_k];
+        const double dy_k = y_i - p_y[j_k];
+        const double dz_k = z_i - p_z[j_k];
+        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+        double force_x_sum_0_of_j = 0.0;
+        double force_x_sum_1_of_j = 0.0;
+        double force_y_sum_0_of_j = 0.0;
+        double force_y_sum_1_of_j = 0.0;
+        double force_z_sum_0_of_j = 0.0;
+        double force_z_sum_1_of_j = 0.0;
+        adaptive_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                              ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                              &force_y_sum_0_of_j, &force_y_sum_1_of_j,
+                                              &force_z_sum_0_of_j, &force_z_sum_1_of_j);
+        force_x_sum_0 += force_x_sum_0_of_j;
+        force_x_sum_1 += force_x_sum_1_of_j;
+        force_y_sum_0 += force_y_sum_0_of_j;
+        force_y_sum_1 += force_y_sum_1_of_j;
+        force_z_sum_0 += force_z_sum_0_of_j;
+        force_z_sum_1 += force_z_sum_1_of_j;
+    }
+    *total_force_x_sum_0 = force_x_sum_0;
+    *total_force_x_sum_1 = force_x_sum_1;
+    *total_force_y_sum_0 = force_y_sum_0;
+    *total_force_y_sum_1 = force_y_sum_1;
+    *total_force_z_sum_0 = force_z_sum_0;
+    *total_force_z_sum_1 = force_z_sum_1;
+}
+
 /* force_pass: dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; solve M_i a_i = dL/dr_i - dp_i/dt|(a=0)
  * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
 static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_context *ctx)
@@ -546,30 +598,10 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                     const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 16 ? ctx->nb->offsets[i + 1] - scan_0 : 16;
                     size_t scan_j[16], scan_in[16];
                     if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                        ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                        for (size_t kh = 0; kh < held; ++kh) {
-                            const size_t j_k = held_j[kh];
-                            const double dx_k = x_i - p_x[j_k];
-                            const double dy_k = y_i - p_y[j_k];
-                            const double dz_k = z_i - p_z[j_k];
-                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                            double force_x_sum_0_of_j = 0.0;
-                            double force_x_sum_1_of_j = 0.0;
-                            double force_y_sum_0_of_j = 0.0;
-                            double force_y_sum_1_of_j = 0.0;
-                            double force_z_sum_0_of_j = 0.0;
-                            double force_z_sum_1_of_j = 0.0;
-                            adaptive_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
-                                                                  ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                                  &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                                  &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                            force_x_sum_0 += force_x_sum_0_of_j;
-                            force_x_sum_1 += force_x_sum_1_of_j;
-                            force_y_sum_0 += force_y_sum_0_of_j;
-                            force_y_sum_1 += force_y_sum_1_of_j;
-                            force_z_sum_0 += force_z_sum_0_of_j;
-                            force_z_sum_1 += force_z_sum_1_of_j;
-                        }
+                        adaptive_polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                               ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                               &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                               &force_z_sum_0, &force_z_sum_1);
                         held = 0;
                     }
                     ADAPTIVE_POLYTROPE_3D_SIMD("omp simd")
@@ -634,30 +666,10 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                     const size_t scan_n = c->start[cell + 1] - scan_0 < 16 ? c->start[cell + 1] - scan_0 : 16;
                                     size_t scan_j[16], scan_in[16];
                                     if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                                        ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                                        for (size_t kh = 0; kh < held; ++kh) {
-                                            const size_t j_k = held_j[kh];
-                                            const double dx_k = x_i - p_x[j_k];
-                                            const double dy_k = y_i - p_y[j_k];
-                                            const double dz_k = z_i - p_z[j_k];
-                                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                                            double force_x_sum_0_of_j = 0.0;
-                                            double force_x_sum_1_of_j = 0.0;
-                                            double force_y_sum_0_of_j = 0.0;
-                                            double force_y_sum_1_of_j = 0.0;
-                                            double force_z_sum_0_of_j = 0.0;
-                                            double force_z_sum_1_of_j = 0.0;
-                                            adaptive_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
-                                                                                  ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                                                  &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                                                  &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                                            force_x_sum_0 += force_x_sum_0_of_j;
-                                            force_x_sum_1 += force_x_sum_1_of_j;
-                                            force_y_sum_0 += force_y_sum_0_of_j;
-                                            force_y_sum_1 += force_y_sum_1_of_j;
-                                            force_z_sum_0 += force_z_sum_0_of_j;
-                                            force_z_sum_1 += force_z_sum_1_of_j;
-                                        }
+                                        adaptive_polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                               ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                                               &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                                               &force_z_sum_0, &force_z_sum_1);
                                         held = 0;
                                     }
                                     ADAPTIVE_POLYTROPE_3D_SIMD("omp simd")
@@ -691,30 +703,10 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                 const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
                                 size_t scan_j[16], scan_in[16];
                                 if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                                    ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                                    for (size_t kh = 0; kh < held; ++kh) {
-                                        const size_t j_k = held_j[kh];
-                                        const double dx_k = x_i - p_x[j_k];
-                                        const double dy_k = y_i - p_y[j_k];
-                                        const double dz_k = z_i - p_z[j_k];
-                                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                                        double force_x_sum_0_of_j = 0.0;
-                                        double force_x_sum_1_of_j = 0.0;
-                                        double force_y_sum_0_of_j = 0.0;
-                                        double force_y_sum_1_of_j = 0.0;
-                                        double force_z_sum_0_of_j = 0.0;
-                                        double force_z_sum_1_of_j = 0.0;
-                                        adaptive_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
-                                                                              ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                                              &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                                              &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                                        force_x_sum_0 += force_x_sum_0_of_j;
-                                        force_x_sum_1 += force_x_sum_1_of_j;
-                                        force_y_sum_0 += force_y_sum_0_of_j;
-                                        force_y_sum_1 += force_y_sum_1_of_j;
-                                        force_z_sum_0 += force_z_sum_0_of_j;
-                                        force_z_sum_1 += force_z_sum_1_of_j;
-                                    }
+                                    adaptive_polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                           ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                                           &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                                           &force_z_sum_0, &force_z_sum_1);
                                     held = 0;
                                 }
                                 ADAPTIVE_POLYTROPE_3D_SIMD("omp simd")
@@ -739,30 +731,10 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                     }
                 }
             }
-            ADAPTIVE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-            for (size_t kh = 0; kh < held; ++kh) {
-                const size_t j_k = held_j[kh];
-                const double dx_k = x_i - p_x[j_k];
-                const double dy_k = y_i - p_y[j_k];
-                const double dz_k = z_i - p_z[j_k];
-                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                double force_x_sum_0_of_j = 0.0;
-                double force_x_sum_1_of_j = 0.0;
-                double force_y_sum_0_of_j = 0.0;
-                double force_y_sum_1_of_j = 0.0;
-                double force_z_sum_0_of_j = 0.0;
-                double force_z_sum_1_of_j = 0.0;
-                adaptive_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
-                                                      ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                      &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                      &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                force_x_sum_0 += force_x_sum_0_of_j;
-                force_x_sum_1 += force_x_sum_1_of_j;
-                force_y_sum_0 += force_y_sum_0_of_j;
-                force_y_sum_1 += force_y_sum_1_of_j;
-                force_z_sum_0 += force_z_sum_0_of_j;
-                force_z_sum_1 += force_z_sum_1_of_j;
-            }
+            adaptive_polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                   ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                   &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                   &force_z_sum_0, &force_z_sum_1);
         }
         const double t5 = 0.31830988618379067*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i)/m_i;
         const double ax_i = force_x_sum_0*t5 + 0.31830988618379067*force_x_sum_1;

@@ -155,6 +155,48 @@ L2C_PAIR_FUNCTION void pair_once_polytrope_3d_density_pass_pair(const size_t j, 
     *drho_dt_sum_0 += m_j*rinv*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j))*pair_once_polytrope_3d_kernel_dfdq(q_i);
 }
 
+/* The pairs in the buffer (held of them): the pass's vector loop over them,
+ * called where the scan has filled the buffer and after the scan. */
+L2C_PAIR_FUNCTION void pair_once_polytrope_3d_density_pass_pairs(const size_t held,
+                                                                 const size_t *const held_j,
+                                                                 const double x_i,
+                                                                 const double y_i,
+                                                                 const double z_i,
+                                                                 const double *const p_x,
+                                                                 const double *const p_y,
+                                                                 const double *const p_z,
+                                                                 const double inv_h_i,
+                                                                 const double vx_i,
+                                                                 const double vy_i,
+                                                                 const double vz_i,
+                                                                 const double *const p_m,
+                                                                 const double *const p_vx,
+                                                                 const double *const p_vy,
+                                                                 const double *const p_vz,
+                                                                 double *const total_rho_sum_0,
+                                                                 double *const total_drho_dt_sum_0)
+{
+    double rho_sum_0 = *total_rho_sum_0;
+    double drho_dt_sum_0 = *total_drho_dt_sum_0;
+    PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
+    for (size_t kh = 0; kh < held; ++kh) {
+        const size_t j_k = held_j[kh];
+        const double dx_k = x_i - p_x[j_k];
+        const double dy_k = y_i - p_y[j_k];
+        const double dz_k = z_i - p_z[j_k];
+        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+        double rho_sum_0_of_j = 0.0;
+        double drho_dt_sum_0_of_j = 0.0;
+        pair_once_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
+                                                 p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
+                                                 &drho_dt_sum_0_of_j);
+        rho_sum_0 += rho_sum_0_of_j;
+        drho_dt_sum_0 += drho_dt_sum_0_of_j;
+    }
+    *total_rho_sum_0 = rho_sum_0;
+    *total_drho_dt_sum_0 = drho_dt_sum_0;
+}
+
 /* density_pass: rho_i = sum_j S(i,j) and drho_i/dt = sum_j dS(i,j)/dr_i.v_i + dS(i,j)/dr_j.v_j
  * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
 static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_context *ctx)
@@ -202,21 +244,9 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                     const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 16 ? ctx->nb->offsets[i + 1] - scan_0 : 16;
                     size_t scan_j[16], scan_in[16];
                     if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                        PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-                        for (size_t kh = 0; kh < held; ++kh) {
-                            const size_t j_k = held_j[kh];
-                            const double dx_k = x_i - p_x[j_k];
-                            const double dy_k = y_i - p_y[j_k];
-                            const double dz_k = z_i - p_z[j_k];
-                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                            double rho_sum_0_of_j = 0.0;
-                            double drho_dt_sum_0_of_j = 0.0;
-                            pair_once_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                                     p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                                     &drho_dt_sum_0_of_j);
-                            rho_sum_0 += rho_sum_0_of_j;
-                            drho_dt_sum_0 += drho_dt_sum_0_of_j;
-                        }
+                        pair_once_polytrope_3d_density_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                  vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz, &rho_sum_0,
+                                                                  &drho_dt_sum_0);
                         held = 0;
                     }
                     PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd")
@@ -249,21 +279,9 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                             const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
                             size_t scan_j[16], scan_in[16];
                             if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                                PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-                                for (size_t kh = 0; kh < held; ++kh) {
-                                    const size_t j_k = held_j[kh];
-                                    const double dx_k = x_i - p_x[j_k];
-                                    const double dy_k = y_i - p_y[j_k];
-                                    const double dz_k = z_i - p_z[j_k];
-                                    const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                                    double rho_sum_0_of_j = 0.0;
-                                    double drho_dt_sum_0_of_j = 0.0;
-                                    pair_once_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                                             p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                                             &drho_dt_sum_0_of_j);
-                                    rho_sum_0 += rho_sum_0_of_j;
-                                    drho_dt_sum_0 += drho_dt_sum_0_of_j;
-                                }
+                                pair_once_polytrope_3d_density_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                          vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz, &rho_sum_0,
+                                                                          &drho_dt_sum_0);
                                 held = 0;
                             }
                             PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd")
@@ -284,21 +302,9 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                     }
                 }
             }
-            PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-            for (size_t kh = 0; kh < held; ++kh) {
-                const size_t j_k = held_j[kh];
-                const double dx_k = x_i - p_x[j_k];
-                const double dy_k = y_i - p_y[j_k];
-                const double dz_k = z_i - p_z[j_k];
-                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                double rho_sum_0_of_j = 0.0;
-                double drho_dt_sum_0_of_j = 0.0;
-                pair_once_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                         p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                         &drho_dt_sum_0_of_j);
-                rho_sum_0 += rho_sum_0_of_j;
-                drho_dt_sum_0 += drho_dt_sum_0_of_j;
-            }
+            pair_once_polytrope_3d_density_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                      vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz, &rho_sum_0,
+                                                      &drho_dt_sum_0);
         }
         const double rho_i = 0.31830988618379067*(inv_h_i*inv_h_i*inv_h_i)*rho_sum_0;
         if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
@@ -573,6 +579,64 @@ L2C_PAIR_FUNCTION void pair_once_polytrope_3d_force_pass_pair(const size_t j, co
     *force_z_sum_1 += t2*t4;
 }
 
+/* The pairs in the buffer (held of them): the pass's vector loop over them,
+ * called where the scan has filled the buffer and after the scan. */
+L2C_PAIR_FUNCTION void pair_once_polytrope_3d_force_pass_pairs(const size_t held,
+                                                               const size_t *const held_j,
+                                                               const double x_i, const double y_i,
+                                                               const double z_i,
+                                                               const double *const p_x,
+                                                               const double *const p_y,
+                                                               const double *const p_z,
+                                                               const double inv_h_i,
+                                                               const double *const ctx_inv_h,
+                                                               const double *const p_m,
+                                                               const double *const ctx_pair_factor0,
+                                                               double *const total_force_x_sum_0,
+                                                               double *const total_force_x_sum_1,
+                                                               double *const total_force_y_sum_0,
+                                                               double *const total_force_y_sum_1,
+                                                               double *const total_force_z_sum_0,
+                                                               double *const total_force_z_sum_1)
+{
+    double force_x_sum_0 = *total_force_x_sum_0;
+    double force_x_sum_1 = *total_force_x_sum_1;
+    double force_y_sum_0 = *total_force_y_sum_0;
+    double force_y_sum_1 = *total_force_y_sum_1;
+    double force_z_sum_0 = *total_force_z_sum_0;
+    double force_z_sum_1 = *total_force_z_sum_1;
+    PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
+    for (size_t kh = 0; kh < held; ++kh) {
+        const size_t j_k = held_j[kh];
+        const double dx_k = x_i - p_x[j_k];
+        const double dy_k = y_i - p_y[j_k];
+        const double dz_k = z_i - p_z[j_k];
+        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
+        double force_x_sum_0_of_j = 0.0;
+        double force_x_sum_1_of_j = 0.0;
+        double force_y_sum_0_of_j = 0.0;
+        double force_y_sum_1_of_j = 0.0;
+        double force_z_sum_0_of_j = 0.0;
+        double force_z_sum_1_of_j = 0.0;
+        pair_once_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
+                                               ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
+                                               &force_y_sum_0_of_j, &force_y_sum_1_of_j,
+                                               &force_z_sum_0_of_j, &force_z_sum_1_of_j);
+        force_x_sum_0 += force_x_sum_0_of_j;
+        force_x_sum_1 += force_x_sum_1_of_j;
+        force_y_sum_0 += force_y_sum_0_of_j;
+        force_y_sum_1 += force_y_sum_1_of_j;
+        force_z_sum_0 += force_z_sum_0_of_j;
+        force_z_sum_1 += force_z_sum_1_of_j;
+    }
+    *total_force_x_sum_0 = force_x_sum_0;
+    *total_force_x_sum_1 = force_x_sum_1;
+    *total_force_y_sum_0 = force_y_sum_0;
+    *total_force_y_sum_1 = force_y_sum_1;
+    *total_force_z_sum_0 = force_z_sum_0;
+    *total_force_z_sum_1 = force_z_sum_1;
+}
+
 /* force_pass: dL/dr_i = sum_j [dL/drho_i dS(i,j)/dr_i + dL/drho_j dS(j,i)/dr_i] + dLambda_i/dr_i; solve M_i a_i = dL/dr_i - dp_i/dt|(a=0)
  * Returns the sum of 0 * (each result): 0 if all are finite, NaN otherwise. */
 static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_context *ctx)
@@ -615,30 +679,10 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                     const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 16 ? ctx->nb->offsets[i + 1] - scan_0 : 16;
                     size_t scan_j[16], scan_in[16];
                     if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                        PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                        for (size_t kh = 0; kh < held; ++kh) {
-                            const size_t j_k = held_j[kh];
-                            const double dx_k = x_i - p_x[j_k];
-                            const double dy_k = y_i - p_y[j_k];
-                            const double dz_k = z_i - p_z[j_k];
-                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                            double force_x_sum_0_of_j = 0.0;
-                            double force_x_sum_1_of_j = 0.0;
-                            double force_y_sum_0_of_j = 0.0;
-                            double force_y_sum_1_of_j = 0.0;
-                            double force_z_sum_0_of_j = 0.0;
-                            double force_z_sum_1_of_j = 0.0;
-                            pair_once_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
-                                                                   ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                                   &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                                   &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                            force_x_sum_0 += force_x_sum_0_of_j;
-                            force_x_sum_1 += force_x_sum_1_of_j;
-                            force_y_sum_0 += force_y_sum_0_of_j;
-                            force_y_sum_1 += force_y_sum_1_of_j;
-                            force_z_sum_0 += force_z_sum_0_of_j;
-                            force_z_sum_1 += force_z_sum_1_of_j;
-                        }
+                        pair_once_polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                                &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                                &force_z_sum_0, &force_z_sum_1);
                         held = 0;
                     }
                     PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd")
@@ -674,30 +718,10 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                             const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
                             size_t scan_j[16], scan_in[16];
                             if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                                PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                                for (size_t kh = 0; kh < held; ++kh) {
-                                    const size_t j_k = held_j[kh];
-                                    const double dx_k = x_i - p_x[j_k];
-                                    const double dy_k = y_i - p_y[j_k];
-                                    const double dz_k = z_i - p_z[j_k];
-                                    const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                                    double force_x_sum_0_of_j = 0.0;
-                                    double force_x_sum_1_of_j = 0.0;
-                                    double force_y_sum_0_of_j = 0.0;
-                                    double force_y_sum_1_of_j = 0.0;
-                                    double force_z_sum_0_of_j = 0.0;
-                                    double force_z_sum_1_of_j = 0.0;
-                                    pair_once_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
-                                                                           ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                                           &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                                           &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                                    force_x_sum_0 += force_x_sum_0_of_j;
-                                    force_x_sum_1 += force_x_sum_1_of_j;
-                                    force_y_sum_0 += force_y_sum_0_of_j;
-                                    force_y_sum_1 += force_y_sum_1_of_j;
-                                    force_z_sum_0 += force_z_sum_0_of_j;
-                                    force_z_sum_1 += force_z_sum_1_of_j;
-                                }
+                                pair_once_polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                        ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                                        &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                                        &force_z_sum_0, &force_z_sum_1);
                                 held = 0;
                             }
                             PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd")
@@ -721,30 +745,10 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                     }
                 }
             }
-            PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-            for (size_t kh = 0; kh < held; ++kh) {
-                const size_t j_k = held_j[kh];
-                const double dx_k = x_i - p_x[j_k];
-                const double dy_k = y_i - p_y[j_k];
-                const double dz_k = z_i - p_z[j_k];
-                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                double force_x_sum_0_of_j = 0.0;
-                double force_x_sum_1_of_j = 0.0;
-                double force_y_sum_0_of_j = 0.0;
-                double force_y_sum_1_of_j = 0.0;
-                double force_z_sum_0_of_j = 0.0;
-                double force_z_sum_1_of_j = 0.0;
-                pair_once_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
-                                                       ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                       &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                       &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                force_x_sum_0 += force_x_sum_0_of_j;
-                force_x_sum_1 += force_x_sum_1_of_j;
-                force_y_sum_0 += force_y_sum_0_of_j;
-                force_y_sum_1 += force_y_sum_1_of_j;
-                force_z_sum_0 += force_z_sum_0_of_j;
-                force_z_sum_1 += force_z_sum_1_of_j;
-            }
+            pair_once_polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                    ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                    &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                    &force_z_sum_0, &force_z_sum_1);
         }
         const double t5 = 0.31830988618379067*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i)/m_i;
         const double ax_i = force_x_sum_0*t5 + 0.31830988618379067*force_x_sum_1;
@@ -1324,21 +1328,9 @@ static void pair_once_polytrope_3d_density_pass_tile(const pair_once_polytrope_3
                 const double reach_tile = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h_tile;
                 if (gap2 >= reach_tile * reach_tile) continue;
                 if (x_img != x_cur || y_img != y_cur || z_img != z_cur) { /* another image: the buffer's pairs are the last one's */
-                    PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-                    for (size_t kh = 0; kh < held; ++kh) {
-                        const size_t j_k = held_j[kh];
-                        const double dx_k = x_cur - p_x[j_k];
-                        const double dy_k = y_cur - p_y[j_k];
-                        const double dz_k = z_cur - p_z[j_k];
-                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                        double rho_sum_0_of_j = 0.0;
-                        double drho_dt_sum_0_of_j = 0.0;
-                        pair_once_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                                 p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                                 &drho_dt_sum_0_of_j);
-                        rho_sum_0 += rho_sum_0_of_j;
-                        drho_dt_sum_0 += drho_dt_sum_0_of_j;
-                    }
+                    pair_once_polytrope_3d_density_pass_pairs(held, held_j, x_cur, y_cur, z_cur, p_x, p_y, p_z,
+                                                              inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
+                                                              &rho_sum_0, &drho_dt_sum_0);
                     held = 0;
                     x_cur = x_img;
                     y_cur = y_img;
@@ -1348,21 +1340,9 @@ static void pair_once_polytrope_3d_density_pass_tile(const pair_once_polytrope_3
                     const size_t scan_n = b_end - scan_0 < 16 ? b_end - scan_0 : 16;
                     size_t scan_j[16], scan_in[16];
                     if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                        PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-                        for (size_t kh = 0; kh < held; ++kh) {
-                            const size_t j_k = held_j[kh];
-                            const double dx_k = x_cur - p_x[j_k];
-                            const double dy_k = y_cur - p_y[j_k];
-                            const double dz_k = z_cur - p_z[j_k];
-                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                            double rho_sum_0_of_j = 0.0;
-                            double drho_dt_sum_0_of_j = 0.0;
-                            pair_once_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                                     p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                                     &drho_dt_sum_0_of_j);
-                            rho_sum_0 += rho_sum_0_of_j;
-                            drho_dt_sum_0 += drho_dt_sum_0_of_j;
-                        }
+                        pair_once_polytrope_3d_density_pass_pairs(held, held_j, x_cur, y_cur, z_cur, p_x, p_y, p_z,
+                                                                  inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
+                                                                  &rho_sum_0, &drho_dt_sum_0);
                         held = 0;
                     }
                     PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd")
@@ -1381,21 +1361,9 @@ static void pair_once_polytrope_3d_density_pass_tile(const pair_once_polytrope_3
                     }
                 }
             }
-            PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:rho_sum_0,drho_dt_sum_0)")
-            for (size_t kh = 0; kh < held; ++kh) {
-                const size_t j_k = held_j[kh];
-                const double dx_k = x_cur - p_x[j_k];
-                const double dy_k = y_cur - p_y[j_k];
-                const double dz_k = z_cur - p_z[j_k];
-                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                double rho_sum_0_of_j = 0.0;
-                double drho_dt_sum_0_of_j = 0.0;
-                pair_once_polytrope_3d_density_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, vx_i, vy_i, vz_i,
-                                                         p_m, p_vx, p_vy, p_vz, &rho_sum_0_of_j,
-                                                         &drho_dt_sum_0_of_j);
-                rho_sum_0 += rho_sum_0_of_j;
-                drho_dt_sum_0 += drho_dt_sum_0_of_j;
-            }
+            pair_once_polytrope_3d_density_pass_pairs(held, held_j, x_cur, y_cur, z_cur, p_x, p_y, p_z,
+                                                      inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
+                                                      &rho_sum_0, &drho_dt_sum_0);
         }
         sums[i * 2 + 0] = rho_sum_0;
         sums[i * 2 + 1] = drho_dt_sum_0;
@@ -1520,30 +1488,10 @@ static void pair_once_polytrope_3d_force_pass_tile(const pair_once_polytrope_3d_
                 const double reach_tile = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h_tile;
                 if (gap2 >= reach_tile * reach_tile) continue;
                 if (x_img != x_cur || y_img != y_cur || z_img != z_cur) { /* another image: the buffer's pairs are the last one's */
-                    PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                    for (size_t kh = 0; kh < held; ++kh) {
-                        const size_t j_k = held_j[kh];
-                        const double dx_k = x_cur - p_x[j_k];
-                        const double dy_k = y_cur - p_y[j_k];
-                        const double dz_k = z_cur - p_z[j_k];
-                        const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                        double force_x_sum_0_of_j = 0.0;
-                        double force_x_sum_1_of_j = 0.0;
-                        double force_y_sum_0_of_j = 0.0;
-                        double force_y_sum_1_of_j = 0.0;
-                        double force_z_sum_0_of_j = 0.0;
-                        double force_z_sum_1_of_j = 0.0;
-                        pair_once_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
-                                                               ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                               &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                               &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                        force_x_sum_0 += force_x_sum_0_of_j;
-                        force_x_sum_1 += force_x_sum_1_of_j;
-                        force_y_sum_0 += force_y_sum_0_of_j;
-                        force_y_sum_1 += force_y_sum_1_of_j;
-                        force_z_sum_0 += force_z_sum_0_of_j;
-                        force_z_sum_1 += force_z_sum_1_of_j;
-                    }
+                    pair_once_polytrope_3d_force_pass_pairs(held, held_j, x_cur, y_cur, z_cur, p_x, p_y, p_z, inv_h_i,
+                                                            ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                            &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                            &force_z_sum_0, &force_z_sum_1);
                     held = 0;
                     x_cur = x_img;
                     y_cur = y_img;
@@ -1553,30 +1501,10 @@ static void pair_once_polytrope_3d_force_pass_tile(const pair_once_polytrope_3d_
                     const size_t scan_n = b_end - scan_0 < 16 ? b_end - scan_0 : 16;
                     size_t scan_j[16], scan_in[16];
                     if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 16) {
-                        PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-                        for (size_t kh = 0; kh < held; ++kh) {
-                            const size_t j_k = held_j[kh];
-                            const double dx_k = x_cur - p_x[j_k];
-                            const double dy_k = y_cur - p_y[j_k];
-                            const double dz_k = z_cur - p_z[j_k];
-                            const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                            double force_x_sum_0_of_j = 0.0;
-                            double force_x_sum_1_of_j = 0.0;
-                            double force_y_sum_0_of_j = 0.0;
-                            double force_y_sum_1_of_j = 0.0;
-                            double force_z_sum_0_of_j = 0.0;
-                            double force_z_sum_1_of_j = 0.0;
-                            pair_once_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
-                                                                   ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                                   &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                                   &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                            force_x_sum_0 += force_x_sum_0_of_j;
-                            force_x_sum_1 += force_x_sum_1_of_j;
-                            force_y_sum_0 += force_y_sum_0_of_j;
-                            force_y_sum_1 += force_y_sum_1_of_j;
-                            force_z_sum_0 += force_z_sum_0_of_j;
-                            force_z_sum_1 += force_z_sum_1_of_j;
-                        }
+                        pair_once_polytrope_3d_force_pass_pairs(held, held_j, x_cur, y_cur, z_cur, p_x, p_y, p_z, inv_h_i,
+                                                                ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                                &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                                &force_z_sum_0, &force_z_sum_1);
                         held = 0;
                     }
                     PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd")
@@ -1598,30 +1526,10 @@ static void pair_once_polytrope_3d_force_pass_tile(const pair_once_polytrope_3d_
                     }
                 }
             }
-            PAIR_ONCE_POLYTROPE_3D_SIMD("omp simd reduction(+:force_x_sum_0,force_x_sum_1,force_y_sum_0,force_y_sum_1,force_z_sum_0,force_z_sum_1)")
-            for (size_t kh = 0; kh < held; ++kh) {
-                const size_t j_k = held_j[kh];
-                const double dx_k = x_cur - p_x[j_k];
-                const double dy_k = y_cur - p_y[j_k];
-                const double dz_k = z_cur - p_z[j_k];
-                const double r2_k = dx_k * dx_k + dy_k * dy_k + dz_k * dz_k;
-                double force_x_sum_0_of_j = 0.0;
-                double force_x_sum_1_of_j = 0.0;
-                double force_y_sum_0_of_j = 0.0;
-                double force_y_sum_1_of_j = 0.0;
-                double force_z_sum_0_of_j = 0.0;
-                double force_z_sum_1_of_j = 0.0;
-                pair_once_polytrope_3d_force_pass_pair(j_k, dx_k, dy_k, dz_k, r2_k, inv_h_i, ctx_inv_h, p_m,
-                                                       ctx_pair_factor0, &force_x_sum_0_of_j, &force_x_sum_1_of_j,
-                                                       &force_y_sum_0_of_j, &force_y_sum_1_of_j,
-                                                       &force_z_sum_0_of_j, &force_z_sum_1_of_j);
-                force_x_sum_0 += force_x_sum_0_of_j;
-                force_x_sum_1 += force_x_sum_1_of_j;
-                force_y_sum_0 += force_y_sum_0_of_j;
-                force_y_sum_1 += force_y_sum_1_of_j;
-                force_z_sum_0 += force_z_sum_0_of_j;
-                force_z_sum_1 += force_z_sum_1_of_j;
-            }
+            pair_once_polytrope_3d_force_pass_pairs(held, held_j, x_cur, y_cur, z_cur, p_x, p_y, p_z, inv_h_i,
+                                                    ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                    &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                    &force_z_sum_0, &force_z_sum_1);
         }
         sums[i * 6 + 0] = force_x_sum_0;
         sums[i * 6 + 1] = force_x_sum_1;

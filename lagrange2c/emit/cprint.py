@@ -86,8 +86,12 @@ def wrapped(head: str, items: list[str], tail: str, width: int = 100) -> list[st
 
 def pair_function(fn: PairFunction) -> list[str]:
     params = [f"{p.ctype} {p.name}" for p in fn.params]
+    doc = (
+        fn.comment
+        or "One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls."
+    )
     return (
-        ["/* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */"]
+        comment(doc.splitlines())
         + wrapped(f"L2C_PAIR_FUNCTION void {fn.name}(", params, ")")
         + ["{"]
         + [INDENT + line for line in fn.body]

@@ -119,6 +119,8 @@ class PairFunction:
     params: tuple[Param, ...]
     body: tuple[str, ...]  # its statements (the reductions through their pointers)
     reductions: tuple[Reduction, ...]
+    #: the C comment above it (None: a pair's; emit/vector.py's buffered pair loops say theirs)
+    comment: str | None = None
 
 
 @dataclass(frozen=True)

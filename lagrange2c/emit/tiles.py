@@ -217,7 +217,10 @@ def _tile(stage: Stage, g: Geometry, simd: bool) -> list[str]:
         ],
         ")",
     )
-    return _function("\n".join(head), fn, [loop], [], read)
+    # (the pair loop over the buffer: the pass's function where it is the same, else its own)
+    printed = vector.pass_function(fn, g).pair_functions
+    own = [line for f in vector.called(inner) if f not in printed for line in [*cprint.pair_function(f), ""]]
+    return own + _function("\n".join(head), fn, [loop], [], read)
 
 
 #: what a block's box holds: its particles' lower corner, upper corner and largest h
@@ -252,24 +255,14 @@ class _ImageBuffer(vector.Buffer):
     """emit/vector.py's buffer, the blocks' image x_cur in place of x_i: it holds the
     pairs of one image at a time (flushed when the image changes), so it keeps no
     separation, only j, and the pair loop recomputes them bit for bit as the scan
-    did (x_img - x_j)."""
+    did (x_img - x_j).  Its pair loop is the pass's where the pass keeps no
+    separation either (no periodic axis): one function for both."""
 
     def __init__(self, fn: PairFunction, g: Geometry) -> None:
         super().__init__(fn, replace(g, periodic=(False,) * len(g.axes)))
 
-    def flush(self) -> list[Node]:
-        return [_imaged(n, self.g.axes) for n in super().flush()]
-
-
-def _imaged(node: Node, axes: Sequence[str]) -> Node:
-    if isinstance(node, Stmt):
-        text = node.text
-        for a in axes:
-            text = text.replace(f"= {a}_i - p_{a}[j_k];", f"= {a}_cur - p_{a}[j_k];")
-        return Stmt(text)
-    if isinstance(node, For):
-        return replace(node, body=tuple(_imaged(n, axes) for n in node.body))
-    return node
+    def origin(self, a: str) -> str:
+        return f"{a}_cur"
 
 
 def _finished(

@@ -26,7 +26,7 @@ image buffers): :class:`Buffer` (the compacted candidates and their pair loop),
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, field, fields, is_dataclass, replace
 from typing import Sequence, cast
 
 from lagrange2c.emit import cprint, precision, vector_tiles
@@ -43,6 +43,7 @@ from lagrange2c.emit.loopir import (
     Node,
     PairFunction,
     PairOnce,
+    Param,
     ParticleLoop,
     PassFunction,
     Reduction,
@@ -132,6 +133,30 @@ def _masked(body: tuple[Node, ...], fn: PairFunction) -> tuple[Node, ...]:
     return tuple(out)
 
 
+@dataclass(frozen=True)
+class PairsCall(Stmt):
+    """A call of a buffer's pair loop, the function printed once per pass
+    (:func:`pass_function` collects them from the lowered nodes)."""
+
+    function: PairFunction | None = field(default=None, compare=False)
+
+
+def called(nodes: object) -> list[PairFunction]:
+    """The functions of the :class:`PairsCall` in ``nodes`` (any IR node or tuple of
+    them, at any depth), each once, in order."""
+    found: dict[PairFunction, None] = {}
+    stack = [nodes]
+    while stack:
+        node = stack.pop()
+        if isinstance(node, PairsCall) and node.function:
+            found[node.function] = None
+        elif isinstance(node, (tuple, list)):
+            stack += reversed(node)
+        elif is_dataclass(node) and not isinstance(node, (Stmt, PairFunction)):
+            stack += reversed([getattr(node, f.name) for f in fields(node)])
+    return list(found)
+
+
 class Buffer:
     """The candidates within reach of particle i, compacted into a local array of
     their j (and their separation on periodic axes, where it depends on the image),
@@ -139,7 +164,15 @@ class Buffer:
     lane spent on a candidate out of reach.  The scan stores as little as it can (its
     reach test is a vector loop, its compaction a scalar one, see :meth:`scan_loop`);
     the pair loop recomputes the rest from gathered loads, bit for bit as the scan
-    computed it."""
+    computed it.  The pair loop is one function of the pass (:meth:`function`), called
+    where the buffer is full and after the scan: the body is printed once."""
+
+    #: what the pair loop's function says of itself, and how its name ends
+    what = (
+        "The pairs in the buffer (held of them): the pass's vector loop over them,\n"
+        "called where the scan has filled the buffer and after the scan."
+    )
+    suffix = "s"
 
     def __init__(self, fn: PairFunction, g: Geometry) -> None:
         self.fn, self.g, self.macro, self.size = fn, g, simd_macro(g), f"{g.name.upper()}_PAIR_CHUNK"
@@ -157,11 +190,67 @@ class Buffer:
         return out + [Stmt(f"double held_d{a}[{self.size}];") for a in self.kept]
 
     def flush(self) -> list[Node]:
-        return [*self.pair_loop(), Stmt("held = 0;")]
+        return [self.call(), Stmt("held = 0;")]
 
-    def pair_loop(self, before: Sequence[Node] = (), weight: str | None = None) -> list[Node]:
-        """The vector pair loop over the buffer (``before``: lines after the separations,
-        before the call; ``weight``: see _accumulated)."""
+    def origin(self, a: str) -> str:
+        """What the pair loop subtracts p_A[j] from on axis A (particle i's position)."""
+        return f"{a}_i"
+
+    def extra(self) -> list[tuple[Param, str]]:
+        """Parameters of the pair loop's function beyond the buffer and the pair's, with
+        their argument at the call (none here)."""
+        return []
+
+    def _params(self) -> list[tuple[Param, str]]:
+        """The pair loop's parameters, each with its argument at the call: the buffer,
+        the positions of i and at j (axes not held), the pair function's (less the
+        pair's own), :meth:`extra`, the accumulators by pointer."""
+        fn = self.fn
+        out = [(Param("const size_t", "held"), "held"), (Param("const size_t *const", "held_j"), "held_j")]
+        out += [(Param("const double *const", f"held_d{a}"), f"held_d{a}") for a in self.kept]
+        gathered = [a for a in self.axes if a not in self.kept]
+        out += [(Param("const double", f"{a}_i"), self.origin(a)) for a in gathered]
+        out += [(Param("const double *const", f"p_{a}"), f"p_{a}") for a in gathered]
+        local = {"j", "r2", *(f"d{a}" for a in self.g.axes)}
+        out += [(p, p.name) for p in fn.params if not p.reduction and p.name not in local]
+        out += self.extra()
+        out += [
+            (Param(f"{_ctype(fn, r.name)} *const", f"total_{r.name}", True), f"&{r.name}")
+            for r in fn.reductions
+        ]
+        unique: dict[str, tuple[Param, str]] = {}
+        for p, arg in out:  # (x_i or p_x may be a parameter of the pair function too)
+            unique.setdefault(p.name, (p, arg))
+        return list(unique.values())
+
+    def function(self) -> PairFunction:
+        """``NAME_PASS_pairs``: the pair loop over the buffer, the accumulators read
+        from their pointers and written back around it (inlined like the pair function:
+        the additions and their order are those of the loop printed in place)."""
+        fn = self.fn
+        loads = [f"{_ctype(fn, r.name)} {r.name} = *total_{r.name};" for r in fn.reductions]
+        stores = [f"*total_{r.name} = {r.name};" for r in fn.reductions]
+        body = [*loads, *cprint.lines(self.pair_loop()), *stores]
+        params = tuple(p for p, _ in self._params())
+        name = fn.name + self.suffix + ("_held" if self.kept else "")  # (a tile's buffer holds none)
+        return PairFunction(name, params, tuple(body), fn.reductions, self.what)
+
+    def call(self) -> PairsCall:
+        pairs = self.function()
+        args = [arg for _, arg in self._params()]
+        return PairsCall("\n".join(cprint.wrapped(f"{pairs.name}(", args, ");")), function=pairs)
+
+    def before(self) -> list[Node]:
+        """Lines of the pair loop after the separations, before the call."""
+        return []
+
+    def weight(self) -> str | None:
+        """A C expression of 1.0 or 0.0 that weighs each pair's sums (see _accumulated)."""
+        return None
+
+    def pair_loop(self) -> list[Node]:
+        """The vector pair loop over the buffer (:meth:`before`, :meth:`weight`)."""
+        before, weight = self.before(), self.weight()
         body: list[Node] = [Stmt("const size_t j_k = held_j[kh];")]
         names = {p.name for p in self.fn.params}
         for a in self.axes:  # (formed in double, narrowed by the declaration in a float build)
@@ -414,7 +503,8 @@ def pass_function(fn: PassFunction, g: Geometry) -> PassFunction:
     else:
         loop = _particle_loop(fn.loop, g)
     tiles = [t.variant for t in (_tile(c, g) for c in _candidate_loops(fn)) if t]
-    return replace(fn, loop=loop, pair_functions=fn.pair_functions + tuple(dict.fromkeys(tiles)))
+    pairs = fn.pair_functions + tuple(dict.fromkeys(tiles))
+    return replace(fn, loop=loop, pair_functions=pairs + tuple(f for f in called(loop) if f not in pairs))
 
 
 def _candidate_loops(fn: PassFunction) -> list[CandidateLoop]:

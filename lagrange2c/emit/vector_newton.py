@@ -30,6 +30,7 @@ from lagrange2c.emit.loopir import (
     If,
     NewtonIteration,
     Node,
+    Param,
     ParticleLoop,
     PassFunction,
     Statement,
@@ -44,24 +45,39 @@ MARGIN = "1.02"
 
 class _Kept(vector.Buffer):
     """The buffer of emit/vector.py whose pair loop weighs each candidate by whether
-    it is within the iteration's reach (``within``, a C condition), and which notes a
+    it is within the iteration's reach (``r2 < reach2``, the reach an argument), and which notes a
     flush in mid-scan (the buffer then is not the whole candidate set).  A product,
     not vector.py's select: gcc leaves the select's loop here scalar.  The weight is
     1.0 or 0.0, so a term within reach is added unchanged; a candidate kept is within
     MARGIN reaches, where a pair's terms are finite (were one not, the NaN it leaves
     in the sum fails the evaluation's finite check: never a wrong number)."""
 
-    def __init__(self, loop: CandidateLoop, g: Geometry, within: str) -> None:
+    what = (
+        "The kept candidates (held of them), each weighed by whether it is within the\n"
+        "iteration's reach (r2 < reach2): the h solve's vector loop, called after a scan,\n"
+        "in place of one, and where the scan fills the buffer."
+    )
+    suffix = "s_kept"
+
+    def __init__(self, loop: CandidateLoop, g: Geometry, r2: str, reach2: str) -> None:
         super().__init__(loop.body.function, g)
-        self.within = within
+        self.r2, self.reach2 = r2, reach2
 
     def flush(self) -> list[Node]:
         return self.last() + [Stmt("held = 0;"), Stmt("spilled = 1;")]
 
     def last(self) -> list[Node]:
         """The pair loop over the buffer after the scan, or in place of it: the buffer kept."""
-        keep = Stmt(f"const double keep_k = {self.within} ? 1.0 : 0.0; /* within reach */")
-        return self.pair_loop(before=[keep], weight="keep_k")
+        return [self.call()]
+
+    def extra(self) -> list[tuple[Param, str]]:
+        return [(Param("const double", "reach2"), self.reach2)]
+
+    def before(self) -> list[Node]:
+        return [Stmt(f"const double keep_k = {self.r2} < reach2 ? 1.0 : 0.0; /* within reach */")]
+
+    def weight(self) -> str | None:
+        return "keep_k"
 
 
 def radius_loop(it: NewtonIteration) -> CandidateLoop | None:
@@ -99,14 +115,14 @@ def lowered(
     return replace(fn, loop=replace(fn.loop, body=body))
 
 
-def _within(loop: CandidateLoop, g: Geometry) -> str | None:
-    """The C condition, in the pair loop over the buffer, of a candidate within the
-    iteration's reach (None where the loop cannot tell: no separation it holds)."""
+def _r2(loop: CandidateLoop, g: Geometry) -> str | None:
+    """The squared separation, in the pair loop over the buffer, that decides whether a
+    candidate is within the iteration's reach (None where the loop cannot tell: no
+    separation it holds)."""
     names = {p.name for p in loop.body.function.params}
-    r2 = "r2_k" if "r2" in names else " + ".join(f"d{a}_k * d{a}_k" for a in g.axes)
     if "r2" not in names and not all(f"d{a}" in names for a in g.axes):
         return None
-    return f"{r2} < {loop.body.cutoff2}"
+    return "r2_k" if "r2" in names else " + ".join(f"d{a}_k * d{a}_k" for a in g.axes)
 
 
 def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
@@ -122,11 +138,11 @@ def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
         or any(r.op != "sum" for r in fn.reductions)
     ):
         return None
-    within = _within(loop, g)
-    if within is None:
+    r2 = _r2(loop, g)
+    if r2 is None or loop.body.cutoff2 is None:
         return None
     wide = replace(loop, radius="scan_radius", body=replace(loop.body, cutoff2="scan_radius * scan_radius"))
-    buffer = _Kept(wide, g, within)
+    buffer = _Kept(wide, g, r2, loop.body.cutoff2)
     scan = vector.rewrite(cprint.candidate_loop(wide, g), fn, buffer, vector.simd_macro(g))
     rescan: list[Node] = [
         Stmt(f"scan_radius = {MARGIN} * {loop.radius};"),
