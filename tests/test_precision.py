@@ -168,12 +168,14 @@ def test_the_scan_check_knows_the_vector_cells_and_refuses_h_varying_by_thousand
 
 def test_a_3d_float32_build_evaluates_each_group_of_cells_from_its_tile():
     """docs/precision.md, "Tiles": both passes read the tiles (their pair functions
-    called at the flush and at the end), within the bound of the double build; the
+    called by their loop over the tile's buffer, one function a pass, which runs at the
+    flush and at the end), within the bound of the double build; the
     tiles do not depend on the threads (a group's tile is the same whichever thread
     makes it): 1 and 2 threads agree bit for bit."""
     mixed, double = AtPrecision("polytrope_3d", "mixed"), double_model("polytrope_3d")
     for stage in ("density", "force"):
-        assert mixed.source.source.count(f"polytrope_3d_{stage}_pass_tile_pair(j_k,") == 2
+        assert mixed.source.source.count(f"polytrope_3d_{stage}_pass_tile_pair(j_k,") == 1
+        assert mixed.source.source.count(f"polytrope_3d_{stage}_pass_tile_pairs(tile_held,") == 2
     cols = _state(double, 1000)
     tiled = mixed.compiled.evaluate_columns(cols, threads=1)
     err, where = norm_error(tiled, double.compiled.evaluate_columns(cols))
@@ -416,9 +418,10 @@ def test_every_pair_loop_of_a_float32_build_is_reported_vectorised(precision, tm
     model.write_c(tmp_path)
     c_file = tmp_path / "polytrope_3d.c"
     # (8 as the double build: 2 pair loops, one function a pass, 4 scans, the tiles' 2; and the
-    # cell tiles' 12, per pass the smallest h of the tile, the copy into it, its scan, its
-    # compaction (those two for gcc alone), its pair loop at the flush and at the end)
-    assert len(vectorise.expected(c_file)) == 20 and len(vectorise.expected(c_file, clang=True)) == 16
+    # cell tiles' 10, per pass the smallest h of the tile, the copy into it, its scan, its
+    # compaction (those two for gcc alone), its pair loop (one function, called at the flush
+    # and at the end).  Before session 15: 18 + 12, each pair loop printed where it ran)
+    assert len(vectorise.expected(c_file)) == 18 and len(vectorise.expected(c_file, clang=True)) == 14
     if shutil.which("gcc"):
         vectorise.assert_gcc_vectorises_every_pair_loop(c_file)
     if shutil.which("clang"):

@@ -41,7 +41,12 @@ def emitted(tmp_path: Path, spec_path: Path, vector: bool) -> Path:
 def simd_loops(c_file: Path) -> list[tuple[int, int, str]]:
     """(first, last line, pragma) of each loop marked NAME_SIMD("omp simd ..."): the
     macro's line to the closing brace of the for below it."""
-    lines = c_file.read_text().splitlines()
+    return simd_loops_of(c_file.read_text())
+
+
+def simd_loops_of(text: str) -> list[tuple[int, int, str]]:
+    """simd_loops of the C text."""
+    lines = text.splitlines()
     out = []
     for k, line in enumerate(lines):
         if '_SIMD("omp simd' not in line:

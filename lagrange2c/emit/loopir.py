@@ -91,6 +91,14 @@ CONTINUE = Stmt("continue;")
 Node = Union[Stmt, Block, For, If, Directive]
 
 
+@dataclass(frozen=True)
+class PairsCall(Stmt):
+    """A call of the function of a buffered pair loop (emit/vector.py), printed once per
+    pass with its pair functions: the lowering collects them from the calls."""
+
+    function: "PairFunction | None" = field(default=None, compare=False)
+
+
 # ------------------------------------------------------------------ domain nodes
 @dataclass(frozen=True)
 class Reduction:

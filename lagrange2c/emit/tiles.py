@@ -264,6 +264,9 @@ class _ImageBuffer(vector.Buffer):
     def origin(self, a: str) -> str:
         return f"{a}_cur"
 
+    def sum_type(self, r: Reduction) -> str:
+        return "double"  # (the tiles' sums, _sum: double at every precision)
+
 
 def _finished(
     fn: PassFunction, body: Sequence[Statement], g: Geometry, code: str

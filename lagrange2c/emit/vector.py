@@ -26,7 +26,7 @@ image buffers): :class:`Buffer` (the compacted candidates and their pair loop),
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields, is_dataclass, replace
+from dataclasses import fields, is_dataclass, replace
 from typing import Sequence, cast
 
 from lagrange2c.emit import cprint, precision, vector_tiles
@@ -43,6 +43,7 @@ from lagrange2c.emit.loopir import (
     Node,
     PairFunction,
     PairOnce,
+    PairsCall,
     Param,
     ParticleLoop,
     PassFunction,
@@ -133,14 +134,6 @@ def _masked(body: tuple[Node, ...], fn: PairFunction) -> tuple[Node, ...]:
     return tuple(out)
 
 
-@dataclass(frozen=True)
-class PairsCall(Stmt):
-    """A call of a buffer's pair loop, the function printed once per pass
-    (:func:`pass_function` collects them from the lowered nodes)."""
-
-    function: PairFunction | None = field(default=None, compare=False)
-
-
 def called(nodes: object) -> list[PairFunction]:
     """The functions of the :class:`PairsCall` in ``nodes`` (any IR node or tuple of
     them, at any depth), each once, in order."""
@@ -192,6 +185,10 @@ class Buffer:
     def flush(self) -> list[Node]:
         return [self.call(), Stmt("held = 0;")]
 
+    def sum_type(self, r: Reduction) -> str:
+        """The C type of the accumulator the pair loop adds into (the caller's)."""
+        return _ctype(self.fn, r.name)
+
     def origin(self, a: str) -> str:
         """What the pair loop subtracts p_A[j] from on axis A (particle i's position)."""
         return f"{a}_i"
@@ -215,7 +212,7 @@ class Buffer:
         out += [(p, p.name) for p in fn.params if not p.reduction and p.name not in local]
         out += self.extra()
         out += [
-            (Param(f"{_ctype(fn, r.name)} *const", f"total_{r.name}", True), f"&{r.name}")
+            (Param(f"{self.sum_type(r)} *const", f"total_{r.name}", True), f"&{r.name}")
             for r in fn.reductions
         ]
         unique: dict[str, tuple[Param, str]] = {}
@@ -228,11 +225,13 @@ class Buffer:
         from their pointers and written back around it (inlined like the pair function:
         the additions and their order are those of the loop printed in place)."""
         fn = self.fn
-        loads = [f"{_ctype(fn, r.name)} {r.name} = *total_{r.name};" for r in fn.reductions]
+        loads = [f"{self.sum_type(r)} {r.name} = *total_{r.name};" for r in fn.reductions]
         stores = [f"*total_{r.name} = {r.name};" for r in fn.reductions]
         body = [*loads, *cprint.lines(self.pair_loop()), *stores]
         params = tuple(p for p, _ in self._params())
         name = fn.name + self.suffix + ("_held" if self.kept else "")  # (a tile's buffer holds none)
+        if any(self.sum_type(r) != _ctype(fn, r.name) for r in fn.reductions):
+            name += "_double"  # (a tile's sums, in a float build)
         return PairFunction(name, params, tuple(body), fn.reductions, self.what)
 
     def call(self) -> PairsCall:

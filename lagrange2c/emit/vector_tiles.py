@@ -30,7 +30,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from lagrange2c.emit import cprint
-from lagrange2c.emit.loopir import Block, For, Geometry, If, Node, PairFunction, Param, Stmt
+from lagrange2c.emit.loopir import Block, For, Geometry, If, Node, PairFunction, PairsCall, Param, Stmt
 from lagrange2c.emit.precision import c_tokens as _tokens
 
 #: consecutive cells along x (an eighth of the reach each) whose particles share a tile
@@ -313,25 +313,62 @@ class Tile:
         ]
 
     def _flush(self) -> list[Node]:
+        """The call of the tile's pair loop (:meth:`function`), the buffer emptied."""
+        pairs = self.function()
+        args = [f"&{p.name[len('total_') :]}" if p.reduction else p.name for p in pairs.params]
+        call = PairsCall("\n".join(cprint.wrapped(f"{pairs.name}(", args, ");")), function=pairs)
+        return [call, Stmt("tile_held = 0;")]
+
+    def _args(self) -> list[tuple[Param, str]]:
+        """The tile pair function's parameters, each with the name the pair loop passes:
+        its own for a pair's (j, r2, dx: the loop's _k), a copy in the tile for an array,
+        ``X_tile`` for a relative i-value, the name itself otherwise."""
+        local = {"j", "r2", *(f"d{a}" for a in self.g.axes)}
+        copies = {a.pointer: a.copy for a in self.arrays}
+        relative = {a.relative_to for a in self.arrays if a.relative_to}
+        out = []
+        for p in self.variant.params:
+            if p.name in local:
+                out.append((p, f"{p.name}_k"))
+            elif p.name in copies:
+                out.append((Param("const float *const", copies[p.name]), copies[p.name]))
+            elif p.name in relative:
+                out.append((Param("const float", f"{p.name}_tile"), f"{p.name}_tile"))
+            else:
+                out.append((p, p.name))
+        return out
+
+    def function(self) -> PairFunction:
+        """``NAME_PASS_tile_pairs``: the pair loop over the tile's buffer, the sums read
+        from their pointers and written back around it (inlined: the additions those of
+        the loop printed in place), printed once per pass."""
+        axes = self.g.axes
+        params = [Param("const size_t", "tile_held"), Param("const unsigned int *const", "tile_j")]
+        params += [Param("const float", f"tile_{a}_i") for a in axes]
+        params += [Param("const float *const", f"tile_{a}") for a in axes]
+        params += [p for p, arg in self._args() if not p.reduction and arg == p.name]
+        sums = [(r, _pointee(self.fn, r.name)) for r in self.fn.reductions]
+        params += [Param(f"{t} *const", f"total_{r.name}", True) for r, t in sums]
+        unique = list({p.name: p for p in params}.values())
+        body = [
+            *(f"{t} {r.name} = *total_{r.name};" for r, t in sums),
+            *cprint.lines(self._loop()),
+            *(f"*total_{r.name} = {r.name};" for r, _ in sums),
+        ]
+        what = (
+            "The pairs in the tile's buffer (tile_held of them): the float32 vector loop over\n"
+            "them, called where the tile's scan fills the buffer and after it."
+        )
+        return PairFunction(self.variant.name + "s", tuple(unique), tuple(body), self.fn.reductions, what)
+
+    def _loop(self) -> list[Node]:
         body: list[Node] = [Stmt("const unsigned int j_k = tile_j[kh];")]
         names = {p.name for p in self.fn.params}
         for a in self.g.axes:
             body.append(Stmt(f"const float d{a}_k = tile_{a}_i - tile_{a}[j_k];"))
         if "r2" in names:
             body.append(Stmt(f"const float r2_k = {' + '.join(f'd{a}_k * d{a}_k' for a in self.g.axes)};"))
-        local = {"j", "r2", *(f"d{a}" for a in self.g.axes)}
-        copies = {a.pointer: a.copy for a in self.arrays}
-        relative = {a.relative_to for a in self.arrays if a.relative_to}
-        args = []
-        for p in self.variant.params:
-            if p.name in local:
-                args.append(f"{p.name}_k")
-            elif p.name in copies:
-                args.append(copies[p.name])
-            elif p.name in relative:
-                args.append(f"{p.name}_tile")
-            else:
-                args.append(p.name)
+        args = [arg for _, arg in self._args()]
         # (padded to whole vectors, the padding masked, it measured no faster: gcc then
         # also reported the loop's unconverted copy "couldn't vectorize")
         body += [self._partial(n) for n in self.accumulated(self.variant, args, None)]
@@ -351,10 +388,7 @@ class Tile:
             For("size_t kh = 0", "kh < tile_held", "++kh", tuple(body)),
             *after,
         ]
-        return [
-            Block(tuple(loop), "float partial sums (at most NAME_PAIR_CHUNK pairs), then the sums"),
-            Stmt("tile_held = 0;"),
-        ]
+        return [Block(tuple(loop), "float partial sums (at most NAME_PAIR_CHUNK pairs), then the sums")]
 
     def _partial(self, item: Any) -> Any:
         """A line (or a node) with each sum of the pass renamed to the pair loop's float
@@ -447,6 +481,12 @@ class Tile:
             If("tile && tile->group != tile_group", tuple(self.build()), comment="a new group: its tile"),
             If("tile && tile->n >= 0", tuple(self.scan()), tuple(per_particle)),
         ]
+
+
+def _pointee(fn: PairFunction, name: str) -> str:
+    """The C type that the pair function's pointer parameter ``name`` points to."""
+    ctype = next(p.ctype for p in fn.params if p.name == name)
+    return " ".join(w for w in ctype.replace("*", " ").split() if w != "const")
 
 
 def _swap(line: str) -> str:
