@@ -92,3 +92,22 @@ def test_the_scalar_build_has_no_vector_pair_loop_to_count():
     text = Model(dataclasses.replace(spec, vector=False)).source.source
     assert not loops_per_pair(text)
     assert calls(text, "polytrope_3d_density_pass_pair") >= 2  # (its scalar loops call the pair itself)
+
+
+def test_a_tile_buffer_passes_its_image_and_x_i_apart_to_a_pair_function_that_reads_x_i():
+    """The tile kernels' buffer subtracts x_j from the block's image x_cur; a pair function
+    with a parameter x_i of its own must still get x_i (no example has one: a synthetic
+    one).  The pass's buffer, whose origin is x_i, passes it once (the control)."""
+    from lagrange2c.emit.loopir import Geometry, PairFunction, Param, Reduction
+    from lagrange2c.emit.tiles import _ImageBuffer
+    from lagrange2c.emit.vector import Buffer
+
+    params = (Param("const size_t", "j"), Param("const double", "dx"), Param("const double", "x_i"),
+              Param("double *const", "s", True))
+    fn = PairFunction("m_p_pair", params, ("*s += x_i * dx;",), (Reduction("s", "sum"),))
+    g = Geometry("m", ("x",), (False,), ("1.0",), False)
+    tile, own = _ImageBuffer(fn, g), Buffer(fn, g)
+    assert "const double dx_k = x_origin - p_x[j_k];" in map(str.strip, tile.function().body)
+    assert tile.call().text.startswith("m_p_pairs_images(held, held_j, x_cur, p_x, x_i, &s);")
+    assert "const double dx_k = x_i - p_x[j_k];" in map(str.strip, own.function().body)
+    assert own.call().text == "m_p_pairs(held, held_j, x_i, p_x, &s);"

@@ -193,6 +193,12 @@ class Buffer:
         """What the pair loop subtracts p_A[j] from on axis A (particle i's position)."""
         return f"{a}_i"
 
+    def _from(self, a: str) -> str:
+        """The pair loop's name of :meth:`origin`: x_i, unless the pair function reads an
+        x_i of its own while the origin is another (then x_origin)."""
+        own = any(p.name == f"{a}_i" for p in self.fn.params)
+        return f"{a}_origin" if own and self.origin(a) != f"{a}_i" else f"{a}_i"
+
     def extra(self) -> list[tuple[Param, str]]:
         """Parameters of the pair loop's function beyond the buffer and the pair's, with
         their argument at the call (none here)."""
@@ -206,7 +212,7 @@ class Buffer:
         out = [(Param("const size_t", "held"), "held"), (Param("const size_t *const", "held_j"), "held_j")]
         out += [(Param("const double *const", f"held_d{a}"), f"held_d{a}") for a in self.kept]
         gathered = [a for a in self.axes if a not in self.kept]
-        out += [(Param("const double", f"{a}_i"), self.origin(a)) for a in gathered]
+        out += [(Param("const double", self._from(a)), self.origin(a)) for a in gathered]
         out += [(Param("const double *const", f"p_{a}"), f"p_{a}") for a in gathered]
         local = {"j", "r2", *(f"d{a}" for a in self.g.axes)}
         out += [(p, p.name) for p in fn.params if not p.reduction and p.name not in local]
@@ -216,7 +222,7 @@ class Buffer:
             for r in fn.reductions
         ]
         unique: dict[str, tuple[Param, str]] = {}
-        for p, arg in out:  # (x_i or p_x may be a parameter of the pair function too)
+        for p, arg in out:  # (p_x, or x_i where it is the origin, may be the pair function's too)
             unique.setdefault(p.name, (p, arg))
         return list(unique.values())
 
@@ -232,6 +238,8 @@ class Buffer:
         name = fn.name + self.suffix + ("_held" if self.kept else "")  # (a tile's buffer holds none)
         if any(self.sum_type(r) != _ctype(fn, r.name) for r in fn.reductions):
             name += "_double"  # (a tile's sums, in a float build)
+        if any(self._from(a) != f"{a}_i" for a in self.axes):
+            name += "_images"  # (a tile's, whose pair function reads x_i too)
         return PairFunction(name, params, tuple(body), fn.reductions, self.what)
 
     def call(self) -> PairsCall:
@@ -253,7 +261,7 @@ class Buffer:
         body: list[Node] = [Stmt("const size_t j_k = held_j[kh];")]
         names = {p.name for p in self.fn.params}
         for a in self.axes:  # (formed in double, narrowed by the declaration in a float build)
-            value = f"held_d{a}[kh]" if a in self.kept else f"{a}_i - p_{a}[j_k]"
+            value = f"held_d{a}[kh]" if a in self.kept else f"{self._from(a)} - p_{a}[j_k]"
             ctype = _ctype(self.fn, f"d{a}") if f"d{a}" in names else "double"
             body.append(Stmt(f"const {ctype} d{a}_k = {value};"))
         if "r2" in names:
