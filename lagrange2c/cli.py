@@ -203,7 +203,8 @@ def cmd_run(args):
                                       t_end=args.t_end, build_options=_build_options(args),
                                       feedback=say, device=args.device, parameters=dict(args.set),
                                       **({"block_steps": args.block_steps,
-                                          "block_sync_outputs": not args.block_through_outputs}
+                                          "block_sync_outputs": not args.block_through_outputs,
+                                          "block_pair_limiter": args.block_pair_limiter}
                                          if args.block_steps is not None else {}),
                                       # the default directory is the tool's own: a rerun replaces it
                                       overwrite=args.overwrite or args.out is None)
@@ -493,6 +494,10 @@ def parser(scene_help=False):
                         "drifted and predicted as SWIFT writes them (the trajectory independent of "
                         "the snapshot times); default: every snapshot time a full sync point, the "
                         "state of a full evaluation (docs/block_steps.md)")
+    s.add_argument("--block-pair-limiter", action=argparse.BooleanOptionalAction, default=None,
+                   help="with --block-steps: the neighbour limiter over the pairs within the larger "
+                        "kernel reach themselves (--no-block-pair-limiter: over the levels' blocks of "
+                        "cells, a superset); absent: the library's default (docs/block_steps.md)")
     s.add_argument("--set", type=_assignment, action="append", default=[], metavar="NAME=VALUE",
                    help="a run-time parameter of the scene's model ([codegen] runtime_parameters, "
                         "or a dissipation coefficient of its runtime_parameters): no recompilation "

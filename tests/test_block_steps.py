@@ -162,7 +162,9 @@ def test_the_cli_refuses_a_bad_bin_count_with_one_line_and_exit_2(capsys):
     assert "--block-steps" in err[-1] and "from 0 to 40" in err[-1]
 
 
-def _sedov_integrator(n, max_bins=8, **kwargs):
+def _sedov_integrator(n, max_bins=8, make=None, **kwargs):
+    """A Sedov 2D integrator at n a side: a BlockIntegrator, or ``make``'s (a factory
+    run_scene would use, its bins its own)."""
     from lagrange2c.run.runtime import particle_state
     from lagrange2c.simulate.driver import scene_model
 
@@ -173,6 +175,8 @@ def _sedov_integrator(n, max_bins=8, **kwargs):
     fields = {k: np.asarray(state[k], float) for k in state if k in {a.name for a in eqs.arrays}
               and k not in ("x", "v", "m", "h")}
     cols = particle_state(eqs, state["x"], state["v"], state["m"], state["h"], fields)
+    if make is not None:
+        return make(model.compiled, cols, threads=1, **kwargs)
     return BlockIntegrator(model.compiled, cols, max_bins=max_bins, threads=1, **kwargs)
 
 
@@ -462,9 +466,33 @@ def test_the_limiters_caps_are_the_fixed_point_of_the_block_minimum_recomputed_w
     assert rounds >= 3  # (the chain of caps took more than one round)
 
 
+def _pair_fixed_point(geometry, x, h, active, new):
+    """The pair limiter's definition: the active particles' steps ``new`` capped at
+    LIMITER_RATIO times the least step of an active particle within the larger kernel reach
+    of the two (k-d tree pairs, _Geometry.pairs, both ways), the least recomputed from every
+    source until nothing changes; returns those steps and each particle's cap."""
+    from lagrange2c.simulate.blocksteps import LIMITER_RATIO
+
+    big = np.iinfo(np.int64).max
+    i, j = geometry.pairs(x, h, np.arange(len(x)))
+    src, dst = np.concatenate([i, j]), np.concatenate([j, i])
+    on = np.zeros(len(x), bool)
+    on[active] = True
+    keep = on[src]
+    want, value = new.copy(), np.full(len(x), big, np.int64)
+    while True:
+        value[active] = LIMITER_RATIO * want
+        cap = np.full(len(x), big, np.int64)
+        np.minimum.at(cap, dst[keep], value[src[keep]])
+        capped = np.minimum(want, cap[active])
+        if np.array_equal(capped, want):
+            return want, cap
+        want = capped
+
+
 @pytest.mark.parametrize("periodic", [(True, True), (True, False)])
 def test_the_pair_limiters_caps_are_the_fixed_point_over_the_pairs_within_the_larger_reach(periodic):
-    """The default limiter (limiter_c.pairs): the oracle is the definition, the pairs within
+    """The pair limiter (limiter_c.pairs): the oracle is the definition, the pairs within
     the larger kernel reach of the two from a k-d tree (_Geometry.pairs, each particle's
     own reach, both ways), its least recomputed from every source until nothing changes.
     With a bound (each particle's step, or ticks to its step's end) the steps are the
@@ -480,23 +508,10 @@ def test_the_pair_limiters_caps_are_the_fixed_point_over_the_pairs_within_the_la
     h = np.where(r < 0.15, 0.06, 0.015) * rng.uniform(0.9, 1.1, len(x))
     integ = BlockIntegrator.__new__(BlockIntegrator)
     integ._geometry, integ.axes, integ.arrays = geometry, ("x", "y"), {"x": x[:, 0], "y": x[:, 1], "h": h}
-    i, j = geometry.pairs(x, h, np.arange(len(x)))
-    src, dst = np.concatenate([i, j]), np.concatenate([j, i])
     for active in (np.flatnonzero(r < 0.3), np.union1d(np.flatnonzero(r < 0.05), np.arange(0, 900, 3))):
         new = np.where(r[active] < 0.05, 1, 256).astype(np.int64)
         new[rng.random(len(active)) < 0.3] = 64
-        on = np.zeros(len(x), bool)
-        on[active] = True
-        keep = on[src]
-        want, value = new.copy(), np.full(len(x), big, np.int64)
-        while True:
-            value[active] = LIMITER_RATIO * want
-            cap_want = np.full(len(x), big, np.int64)
-            np.minimum.at(cap_want, dst[keep], value[src[keep]])
-            capped = np.minimum(want, cap_want[active])
-            if np.array_equal(capped, want):
-                break
-            want = capped
+        want, cap_want = _pair_fixed_point(geometry, x, h, active, new)
         integ.limiter_pairs = True
         got, cap = integ._limited(active, new)
         np.testing.assert_array_equal(got, want)
@@ -691,3 +706,84 @@ def test_the_cli_flag_syncs_the_block_runs_outputs(tmp_path):
         assert main(["run", "sound_wave_1d", "--particles", "16", "--t-end", "0.02", "--block-steps", "4",
                      "--threads", "1", "--out", str(out), *flag]) == 0
         assert json.loads((out / "summary.json").read_text())["block_steps"]["outputs"] == outputs
+
+
+# -- the pair limiter as a run option (session 15) -----------------------------------------
+
+
+def _block(made, **kwargs):
+    """An integrator factory for run_scene's ``integrator`` that keeps what it made."""
+    def make(compiled, cols, **kw):
+        made.append(BlockIntegrator(compiled, cols, max_bins=8, **kwargs, **kw))
+        return made[-1]
+    return make
+
+
+def test_run_scenes_pair_limiter_option_gives_the_integrators_own_trajectory_bit_for_bit(sedov):
+    """``run_scene(block_pair_limiter=...)`` against a BlockIntegrator built by hand with
+    ``limiter_pairs`` (the oracle: the class the option must reach), every array of the
+    final state and the evaluations the same; the option absent is the default's run
+    (the module's fixture: blocksteps.LIMITER_PAIRS).  Control: the two limiters'
+    trajectories differ (the pairs cap fewer cold particles)."""
+    from lagrange2c.simulate.blocksteps import LIMITER_PAIRS
+
+    finals = {}
+    for pairs in (True, False):
+        made = []
+        option = _run("sedov_2d", 24, 0.05, block_steps=8, block_pair_limiter=pairs)
+        by_hand = _run("sedov_2d", 24, 0.05, integrator=_block(made, horizon=0.05, limiter_pairs=pairs))
+        assert option["block_steps"]["limiter_pairs"] is pairs and made[-1].limiter_pairs is pairs
+        assert option["block_steps"]["particle_evaluations"] == made[-1].evaluations
+        for key in ("x", "v", "h", "rho", "A"):
+            np.testing.assert_array_equal(_final(option)[key], _final(by_hand)[key], err_msg=key)
+        finals[pairs] = option
+    default = sedov[8]
+    assert default["block_steps"]["limiter_pairs"] is LIMITER_PAIRS
+    for key in ("x", "v", "h", "rho", "A"):
+        np.testing.assert_array_equal(_final(default)[key], _final(finals[LIMITER_PAIRS])[key], err_msg=key)
+    assert not np.array_equal(_final(finals[True])["x"], _final(finals[False])["x"])
+    assert finals[True]["block_steps"]["particle_evaluations"] != finals[False]["block_steps"]["particle_evaluations"]
+
+
+def test_the_pair_limiter_option_gives_a_blast_states_caps_of_the_pairs_definition():
+    """On a Sedov 2D n = 16 state under way (a hot centre, cold gas around), the
+    integrator run_scene builds with the option on (blocksteps.block_integrator) caps
+    the steps as the definition over the k-d tree's pairs does (_pair_fixed_point), steps
+    and caps alike.  Control: with the option off the levels' blocks of cells cap more."""
+    from lagrange2c.simulate.blocksteps import block_integrator
+
+    def fail(problem):
+        return SpecError(problem)
+
+    caps = {}
+    for pairs in (True, False):
+        integ = _sedov_integrator(16, make=block_integrator(8, None, "cpu", fail, horizon=0.01,
+                                                            limiter_pairs=pairs))
+        assert integ.limiter_pairs is pairs
+        integ.advance(2e-3)  # (the blast under way)
+        vsig = integ._signal_speed()
+        hot = vsig > 0.05 * vsig.max()
+        active = np.union1d(np.flatnonzero(hot), np.arange(0, len(vsig), 5))
+        new = np.where(hot[active], 1, 256).astype(np.int64)
+        new[active % 3 == 0] = 64
+        x = np.column_stack([integ.arrays[a] for a in integ.axes])
+        want, cap_want = _pair_fixed_point(integ._geometry, x, integ.arrays["h"], active, new)
+        got, caps[pairs] = integ._limited(active, new)
+        if pairs:
+            np.testing.assert_array_equal(got, want)
+            np.testing.assert_array_equal(caps[pairs], cap_want)
+            assert not np.array_equal(got, new) and 4 <= hot.sum() < len(vsig) // 2
+    assert np.all(caps[False] <= caps[True]) and np.count_nonzero(caps[False] < caps[True]) > 10
+
+
+def test_the_cli_flags_choose_the_block_runs_limiter(tmp_path):
+    import json
+
+    from lagrange2c.cli import main
+    from lagrange2c.simulate.blocksteps import LIMITER_PAIRS
+
+    for flag, pairs in (([], LIMITER_PAIRS), (["--block-pair-limiter"], True), (["--no-block-pair-limiter"], False)):
+        out = tmp_path / (flag[0][2:] if flag else "absent")
+        assert main(["run", "sound_wave_1d", "--particles", "16", "--t-end", "0.02", "--block-steps", "4",
+                     "--threads", "1", "--out", str(out), *flag]) == 0
+        assert json.loads((out / "summary.json").read_text())["block_steps"]["limiter_pairs"] is pairs

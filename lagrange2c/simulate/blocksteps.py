@@ -57,6 +57,10 @@ LIMITER_RATIO = 4  # a neighbour's step at most this many times an active partic
 HOT_FRACTION = 0.05
 RENEW = 2.0  # a cycle ends once the smallest fresh criterion is this many times the cycle's
 SPARE = 1  # ticks a cycle's smallest criterion spans: 2^SPARE
+# the default limiter: True, over the pairs themselves (limiter_c.pairs); False, over the
+# levels' blocks of cells (a superset of the pairs); run_scene's block_pair_limiter and the
+# CLI's --block-pair-limiter override it (the measurements behind the choice: docs/block_steps.md, session 15)
+LIMITER_PAIRS = False
 MAX_BINS = 40  # 2^40 ticks: far within int64, and DT / 2^40 still far above round-off
 
 
@@ -69,13 +73,13 @@ class BlockIntegrator(Integrator):
     cycles run through the output times (``advance``); by default every output time is a
     full sync (at equal error that is cheaper in 2D: Sedov n = 192, docs/block_steps.md).
     ``limiter_pairs``: the limiter over the pairs themselves (``_pair_caps``) instead of
-    the levels' blocks of cells.
+    the levels' blocks of cells (None: LIMITER_PAIRS).
     ``evaluations`` counts particle evaluations (active particles summed over the sync
     points); ``unresolved`` counts particles whose criterion was below the smallest bin's step (they took
     that step: the cycle's DT was set at its start)."""
 
     def __init__(self, compiled, cols, max_bins=8, limiter=True, hot_fraction=HOT_FRACTION,
-                 horizon=None, sync_outputs=True, limiter_pairs=False, **kwargs):
+                 horizon=None, sync_outputs=True, limiter_pairs=None, **kwargs):
         if not 0 <= int(max_bins) <= MAX_BINS:
             raise ValueError(f"max_bins must be in [0, {MAX_BINS}], got {max_bins}")
         if hot_fraction is not None and not 0.0 < float(hot_fraction) <= 1.0:
@@ -117,7 +121,7 @@ class BlockIntegrator(Integrator):
         # of cells (a superset: _near): Sedov 3D n = 24 25 % fewer evaluations, 2D n = 64 7 %,
         # rho_l1 the same, but 2D n = 24 to t = 0.05 36 % more (one long cycle, no natural
         # sync): not the default until that is understood (docs/block_steps.md, session 14)
-        self.limiter_pairs = bool(limiter_pairs)
+        self.limiter_pairs = LIMITER_PAIRS if limiter_pairs is None else bool(limiter_pairs)
         self._lowest = np.inf
         self.check_ratio, self.max_ratio = False, 0.0  # (tests: see _measure_ratio)
         self.predict_velocities = True  # (False: the idle read as kicked, for comparison)
@@ -578,7 +582,8 @@ class BlockIntegrator(Integrator):
         return {"particle_evaluations": int(self.evaluations), "sync_points": int(self.sync_points),
                 "woken": int(self.woken), "unresolved": int(self.unresolved), "renewed": int(self.renewed),
                 "outputs": "synced" if not self.through else "predicted",
-                "max_bins": self.max_bins, "limiter": self.limiter, "hot_fraction": self.hot_fraction}
+                "max_bins": self.max_bins, "limiter": self.limiter, "limiter_pairs": self.limiter_pairs,
+                "hot_fraction": self.hot_fraction}
 
 
 class _Cycle:
@@ -897,10 +902,11 @@ def _geometry(compiled):
                      getattr(lib, f"{name}_kernel_reach")(1.0))
 
 
-def block_integrator(max_bins, integrator, device, fail, horizon=None, sync_outputs=True):
+def block_integrator(max_bins, integrator, device, fail, horizon=None, sync_outputs=True, limiter_pairs=None):
     """The integrator class run_scene builds for ``block_steps = max_bins`` (cycles landing
-    on ``horizon``, through the output times unless ``sync_outputs``); ``fail`` (a message
-    -> exception) for what block steps cannot run with."""
+    on ``horizon``, through the output times unless ``sync_outputs``; the limiter over the
+    pairs where ``limiter_pairs``, None: LIMITER_PAIRS); ``fail`` (a message -> exception)
+    for what block steps cannot run with."""
     import functools
 
     if integrator is not None:
@@ -913,4 +919,4 @@ def block_integrator(max_bins, integrator, device, fail, horizon=None, sync_outp
         raise fail(f"block_steps must be a whole number of bins in [0, {MAX_BINS}], got "
                    f"{str(max_bins)[:40]}")
     return functools.partial(BlockIntegrator, max_bins=int(max_bins), horizon=horizon,
-                             sync_outputs=bool(sync_outputs))
+                             sync_outputs=bool(sync_outputs), limiter_pairs=limiter_pairs)

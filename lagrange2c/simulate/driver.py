@@ -181,7 +181,7 @@ def _diagnostics(scene, snaps, reference, per_snapshot=True):
 def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, courant=None,
               dt_fixed=0.0, t_end=None, write_files=True, build_options=None, h_tolerance=None,
               feedback=None, overwrite=False, device="cpu", integrator=None, parameters=None,
-              block_steps=None, block_sync_outputs=True):
+              block_steps=None, block_sync_outputs=True, block_pair_limiter=None):
     """Run a scene; returns the summary dict (also written to out/summary.json).
 
     From a snapshot the tool wrote (the scene's ``initial`` returns its t and clock)
@@ -201,7 +201,9 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
     time steps in that many power-of-two bins below the largest (simulate/blocksteps.py;
     None: one global step); each output time a full sync point unless
     ``block_sync_outputs=False``: then the cycles run through the output times (each
-    snapshot the state drifted and predicted to its time, SWIFT's; docs/block_steps.md)."""
+    snapshot the state drifted and predicted to its time, SWIFT's; docs/block_steps.md);
+    ``block_pair_limiter``: the neighbour limiter over the pairs themselves instead of the
+    levels' blocks of cells (None: blocksteps.LIMITER_PAIRS; docs/block_steps.md, session 15)."""
     def fail(problem):
         return SpecError(problem, key=f"scene {scene.name}")
 
@@ -212,7 +214,7 @@ def run_scene(scene, n=None, out=None, threads=DEFAULT_THREADS, progress=None, c
         from lagrange2c.simulate.blocksteps import block_integrator
 
         integrator = block_integrator(block_steps, integrator, device, fail, horizon=t_end,
-                                      sync_outputs=block_sync_outputs)
+                                      sync_outputs=block_sync_outputs, limiter_pairs=block_pair_limiter)
     out = Path(out or f"lagrange2c-run/{scene.name}")
     previous = _check_out(out, scene, overwrite, lambda p: OutputError(p)) if write_files else []
     with say.stage("initial conditions"):
