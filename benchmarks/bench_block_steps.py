@@ -11,6 +11,7 @@
     python benchmarks/bench_block_steps.py --profile --case sedov_2d:128  # (at n = 128)
     python benchmarks/bench_block_steps.py --case sedov_2d:192 --skip-own --repeats 2  # (~20 min)
     python benchmarks/bench_block_steps.py --split --case sedov_2d:128  # where a block run's CPU goes
+    python benchmarks/bench_block_steps.py --case sedov_3d:24 --skip-own --both-limiters  # pairs and cells
 
 Each case runs the scene (run_scene, one thread, no files) with the global step at
 the scene's Courant number, and at 0.4 and 0.5 until one is not at equal error (the
@@ -57,14 +58,17 @@ RHO_TOLERANCE = 0.01
 RADIUS_TOLERANCE = 0.01  # (the shock radius is interpolated, no longer a bin's centre)
 HOT = [None]  # the hot fraction of the default setting in this run (--hot; None: blocksteps')
 SKIP_OWN = [False]  # --skip-own: h2's setting left out (in 2D it reached equal error at no N)
-PAIRS = [False]  # --pair-limiter: the limiter over the pairs themselves (limiter_c.pairs)
+BOTH = [False]  # --both-limiters: the default setting with each limiter, one global search
+PAIRS = [None]  # --pair-limiter / --no-pair-limiter: over the pairs / the cells (None: blocksteps')
 SYNC = [True]  # every output time a full sync point (the cycles cut there); --through-outputs: not
 SEARCH = {"block": COURANTS, "global": GLOBAL_COURANTS}  # (--block-courants, --global-courants)
 
 
-def _run(scene, n, block_steps, courant, repeats, hot=True):
+def _run(scene, n, block_steps, courant, repeats, hot=True, pairs=None):
     """``hot``: True, the default block steps (``--hot``'s fraction, 0.1 unless set);
-    False, every particle on its own criterion (h2's: ``hot_fraction=None``)."""
+    False, every particle on its own criterion (h2's: ``hot_fraction=None``).  ``pairs``:
+    the limiter over the pairs (True) or the cells (False); None: --pair-limiter's."""
+    pairs = PAIRS[0] if pairs is None else pairs
     from lagrange2c.simulate.blocksteps import BlockIntegrator
     from lagrange2c.simulate.driver import run_scene
 
@@ -73,15 +77,15 @@ def _run(scene, n, block_steps, courant, repeats, hot=True):
     def block(compiled, cols, **kw):
         fraction = _hot() if hot else None
         made.append(BlockIntegrator(compiled, cols, max_bins=block_steps, hot_fraction=fraction,
-                                    horizon=scene.t_end, sync_outputs=SYNC[0], limiter_pairs=PAIRS[0], **kw))
+                                    horizon=scene.t_end, sync_outputs=SYNC[0], limiter_pairs=pairs, **kw))
         return made[-1]
 
     walls, cpus, summary = [], [], None
     for _ in range(repeats):
         cpu0 = time.process_time()
-        if block_steps is None or (hot and HOT[0] is None and not PAIRS[0]):
+        if block_steps is None or (hot and HOT[0] is None):  # (run_scene's own options)
             summary = run_scene(scene, n=n, threads=1, write_files=False, block_steps=block_steps,
-                                courant=courant, block_sync_outputs=SYNC[0])
+                                courant=courant, block_sync_outputs=SYNC[0], block_pair_limiter=pairs)
         else:
             summary = run_scene(scene, n=n, threads=1, write_files=False, courant=courant,
                                 integrator=block)
@@ -92,7 +96,7 @@ def _run(scene, n, block_steps, courant, repeats, hot=True):
     diag = summary["diagnostics"]
     evaluations = (summary["block_steps"]["particle_evaluations"] if block_steps is not None
                    else summary["steps"] * summary["n"])
-    return {"courant": courant, "block_steps": block_steps, "hot": hot, "n_particles": summary["n"],
+    return {"courant": courant, "block_steps": block_steps, "hot": hot, "pairs": pairs, "n_particles": summary["n"],
             "steps": summary["steps"], "wall_median": statistics.median(walls), "walls": walls,
             "cpu_median": statistics.median(cpus), "cpus": cpus,
             "evaluations": int(evaluations), "rho_l1": summary["errors"]["rho_l1"],
@@ -108,7 +112,7 @@ def _again(scene, n, rows, rounds):
     and CPU times added to each row's and the medians taken over all."""
     for _ in range(rounds):
         for row in rows:
-            more = _run(scene, n, row["block_steps"], row["courant"], 1, hot=row["hot"])
+            more = _run(scene, n, row["block_steps"], row["courant"], 1, hot=row["hot"], pairs=row.get("pairs"))
             row["walls"] += more["walls"]
             row["cpus"] += more["cpus"]
     for row in rows:
@@ -144,11 +148,15 @@ def case(name, n, repeats, n_outputs=None):
     result = {"scene": name, "n": n, "n_outputs": scene.n_outputs, "runs": rows, "equal_error": None,
               "settings": {}, "cheapest_global_courant": cheapest["courant"]}
     found = {}
-    settings = [(f"hot {_hot():g}", True, SEARCH["block"])] + ([] if SKIP_OWN[0] else [("own criteria", False, OWN_COURANTS)])
-    for setting, hot, courants in settings:
+    # (--both-limiters: the default setting with the limiter over the pairs and over the cells,
+    # against the same global runs, which cost most of a 3D run)
+    limiters = [(" pairs", True), (" cells", False)] if BOTH[0] else [("", None)]
+    settings = [(f"hot {_hot():g}{label}", True, SEARCH["block"], pairs) for label, pairs in limiters]
+    settings += [] if SKIP_OWN[0] else [("own criteria", False, OWN_COURANTS, None)]
+    for setting, hot, courants, pairs in settings:
         equal = None
         for courant in courants:
-            row = _run(scene, n, BINS, courant, 1, hot=hot)
+            row = _run(scene, n, BINS, courant, 1, hot=hot, pairs=pairs)
             rows.append(row)
             _print(row, glob)
             if _equal(row, glob):
@@ -178,7 +186,7 @@ def case(name, n, repeats, n_outputs=None):
               f"cpu {e['cpu_ratio_cheapest_global_over_block']:.2f}x, evaluations "
               f"{e['evaluation_ratio_cheapest_global_over_block']:.2f}x", flush=True)
     if result["settings"]:  # (the default's, else the other's)
-        result["equal_error"] = result["settings"].get(f"hot {_hot():g}") or result["settings"]["own criteria"]
+        result["equal_error"] = next(iter(result["settings"].values()))
     return result
 
 
@@ -325,6 +333,8 @@ def _print(row, glob=None):
         label += " own"
     elif row["stats"] is not None and row["stats"]["hot_fraction"] != _default_hot():
         label += f" hot {row['stats']['hot_fraction']:g}"
+    if row["stats"] is not None and row["stats"].get("limiter_pairs"):
+        label += " pairs"  # (the limiter over the pairs themselves)
     line = (f"  {label:12s} C = {row['courant']:<4} steps {row['steps']:5d}  wall {row['wall_median']:7.2f} s"
             f"  cpu {row['cpu_median']:7.2f} s"
             f"  evaluations {row['evaluations']:9d}  rho_l1 {row['rho_l1']:.4f}  R {row['shock_radius']:.4f}"
@@ -393,9 +403,13 @@ def main(argv=None):
     ap.add_argument("--through-outputs", action="store_true",
                     help="block runs whose cycles run through the output times (snapshots predicted); "
                          "default: every output time a full sync point (the cycles cut there)")
-    ap.add_argument("--pair-limiter", action="store_true",
-                    help="block runs with the limiter over the pairs themselves (BlockIntegrator "
-                         "limiter_pairs=True) instead of the levels' blocks of cells")
+    ap.add_argument("--pair-limiter", action=argparse.BooleanOptionalAction, default=None,
+                    help="block runs with the limiter over the pairs themselves (run_scene's "
+                         "block_pair_limiter=True; --no-pair-limiter: over the levels' blocks of "
+                         "cells); absent: blocksteps.LIMITER_PAIRS")
+    ap.add_argument("--both-limiters", action="store_true",
+                    help="the default block setting twice, with the limiter over the pairs and over "
+                         "the cells, against the same global runs (the ratios of one run)")
     ap.add_argument("--out", default=str(ROOT / "benchmarks/results/block_steps.json"))
     args = ap.parse_args(argv)
     if args.hot is not None and not 0.0 < args.hot <= 1.0:
@@ -404,6 +418,7 @@ def main(argv=None):
     SKIP_OWN[0] = args.skip_own
     SYNC[0] = not args.through_outputs
     PAIRS[0] = args.pair_limiter
+    BOTH[0] = args.both_limiters
     SEARCH["block"] = args.block_courants if args.block_courants is not None else COURANTS
     SEARCH["global"] = args.global_courants if args.global_courants is not None else GLOBAL_COURANTS
     if args.profile:  # (--case sedov_2d:N: at another resolution)
