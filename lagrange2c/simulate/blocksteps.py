@@ -60,7 +60,7 @@ SPARE = 1  # ticks a cycle's smallest criterion spans: 2^SPARE
 # the default limiter: True, over the pairs themselves (limiter_c.pairs); False, over the
 # levels' blocks of cells (a superset of the pairs); run_scene's block_pair_limiter and the
 # CLI's --block-pair-limiter override it (the measurements behind the choice: docs/block_steps.md, session 15)
-LIMITER_PAIRS = False
+LIMITER_PAIRS = True
 MAX_BINS = 40  # 2^40 ticks: far within int64, and DT / 2^40 still far above round-off
 
 
@@ -118,9 +118,9 @@ class BlockIntegrator(Integrator):
         self.woken = 0
         self.renewed = 0  # (cycles ended early for the hot gas's step: _close_at)
         # the limiter over the pairs themselves (limiter_c.pairs) instead of the levels' blocks
-        # of cells (a superset: _near): Sedov 3D n = 24 25 % fewer evaluations, 2D n = 64 7 %,
-        # rho_l1 the same, but 2D n = 24 to t = 0.05 36 % more (one long cycle, no natural
-        # sync): not the default until that is understood (docs/block_steps.md, session 14)
+        # of cells (a superset: _near); with the forced syncs at the output times Sedov 3D n = 24
+        # 23 % fewer evaluations, 2D n = 128 5 %, n = 24 4 %, rho_l1 the same (session 15); through
+        # the outputs 2D n = 24 to t = 0.05 takes 36 % more (one long cycle, session 14)
         self.limiter_pairs = LIMITER_PAIRS if limiter_pairs is None else bool(limiter_pairs)
         self._lowest = np.inf
         self.check_ratio, self.max_ratio = False, 0.0  # (tests: see _measure_ratio)
