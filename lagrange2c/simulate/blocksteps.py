@@ -60,7 +60,7 @@ SPARE = 1  # ticks a cycle's smallest criterion spans: 2^SPARE
 # the default limiter: True, over the pairs themselves (limiter_c.pairs); False, over the
 # levels' blocks of cells (a superset of the pairs); run_scene's block_pair_limiter and the
 # CLI's --block-pair-limiter override it (the measurements behind the choice: docs/block_steps.md, session 15)
-LIMITER_PAIRS = True
+LIMITER_PAIRS = False  # (2D n = 192: 6 % more CPU than the cells', 3D n = 32 10 % less: session 15)
 MAX_BINS = 40  # 2^40 ticks: far within int64, and DT / 2^40 still far above round-off
 
 
