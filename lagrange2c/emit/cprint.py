@@ -99,9 +99,21 @@ def pair_function(fn: PairFunction) -> list[str]:
     )
 
 
-def pair_call(fn: PairFunction) -> str:
-    args = [("&" if p.reduction else "") + p.name for p in fn.params]
+def pair_call(fn: PairFunction, args: list[str] | None = None) -> str:
+    """The call of ``fn``: its parameters' names (reductions by address), or ``args``."""
+    if args is None:
+        args = [("&" if p.reduction else "") + p.name for p in fn.params]
     return "\n".join(wrapped(f"{fn.name}(", args, ");"))
+
+
+def through_pointers(sums: Sequence[tuple[str, str]], body: Sequence[str]) -> list[str]:
+    """``body`` between reading each sum (name, C type) from its pointer ``total_NAME``
+    into a local and writing it back: a buffered pair loop's function (emit/vector.py)."""
+    return [
+        *(f"{ctype} {name} = *total_{name};" for name, ctype in sums),
+        *body,
+        *(f"*total_{name} = {name};" for name, _ in sums),
+    ]
 
 
 def pair_body(body: PairBody, g: Geometry, images: bool) -> list[Node]:

@@ -130,6 +130,12 @@ class PairFunction:
     #: the C comment above it (None: a pair's; emit/vector.py's buffered pair loops say theirs)
     comment: str | None = None
 
+    def value_type(self, name: str) -> str:
+        """The C type of parameter ``name`` (or of its pointee), as codegen chose it for
+        the precision (emit/precision.py): what a loop over pairs declares."""
+        ctype = next(p.ctype for p in self.params if p.name == name)
+        return " ".join(w for w in ctype.replace("*", " ").split() if w != "const")
+
 
 @dataclass(frozen=True)
 class PairBody:

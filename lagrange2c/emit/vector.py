@@ -81,15 +81,8 @@ def _mask(conds: Sequence[str]) -> str:
     return " | ".join(f"({c})" for c in conds) or "0"  # (|, not ||: no branch)
 
 
-def _ctype(fn: PairFunction, name: str) -> str:
-    """The C type of the pair function's parameter ``name`` (or of its pointee), as
-    codegen chose it for the precision (emit/precision.py): what the loop declares."""
-    ctype = next(p.ctype for p in fn.params if p.name == name)
-    return " ".join(w for w in ctype.replace("*", " ").split() if w != "const")
-
-
 def _sum_type(fn: PairFunction) -> str:
-    return _ctype(fn, fn.reductions[0].name) if fn.reductions else "double"
+    return fn.value_type(fn.reductions[0].name) if fn.reductions else "double"
 
 
 def _accumulated(
@@ -99,7 +92,7 @@ def _accumulated(
     values added to the accumulators (nothing while the C condition ``out`` holds;
     sums times ``weight``, a C expression of 1.0 or 0.0, where one is given)."""
     local = [
-        Stmt(f"{_ctype(fn, r.name)} {r.name}{SUFFIX} = {'0.0' if r.op == 'sum' else '-HUGE_VAL'};")
+        Stmt(f"{fn.value_type(r.name)} {r.name}{SUFFIX} = {'0.0' if r.op == 'sum' else '-HUGE_VAL'};")
         for r in fn.reductions
     ]
     call = [f"&{p.name}{SUFFIX}" if p.reduction else a for p, a in zip(fn.params, args)]
@@ -113,7 +106,7 @@ def _accumulated(
             nodes.append(Stmt(f"{r.name} += {value};"))
         else:  # (the form gcc recognises as a max reduction; clang 14 does not vectorise it)
             nodes += [
-                Stmt(f"const {_ctype(fn, r.name)} {r.name}_in = {value};"),
+                Stmt(f"const {fn.value_type(r.name)} {r.name}_in = {value};"),
                 Stmt(f"{r.name} = {r.name}_in > {r.name} ? {r.name}_in : {r.name};"),
             ]
     return nodes
@@ -187,7 +180,7 @@ class Buffer:
 
     def sum_type(self, r: Reduction) -> str:
         """The C type of the accumulator the pair loop adds into (the caller's)."""
-        return _ctype(self.fn, r.name)
+        return self.fn.value_type(r.name)
 
     def origin(self, a: str) -> str:
         """What the pair loop subtracts p_A[j] from on axis A (particle i's position)."""
@@ -231,12 +224,11 @@ class Buffer:
         from their pointers and written back around it (inlined like the pair function:
         the additions and their order are those of the loop printed in place)."""
         fn = self.fn
-        loads = [f"{self.sum_type(r)} {r.name} = *total_{r.name};" for r in fn.reductions]
-        stores = [f"*total_{r.name} = {r.name};" for r in fn.reductions]
-        body = [*loads, *cprint.lines(self.pair_loop()), *stores]
+        sums = [(r.name, self.sum_type(r)) for r in fn.reductions]
+        body = cprint.through_pointers(sums, cprint.lines(self.pair_loop()))
         params = tuple(p for p, _ in self._params())
         name = fn.name + self.suffix + ("_held" if self.kept else "")  # (a tile's buffer holds none)
-        if any(self.sum_type(r) != _ctype(fn, r.name) for r in fn.reductions):
+        if any(self.sum_type(r) != fn.value_type(r.name) for r in fn.reductions):
             name += "_double"  # (a tile's sums, in a float build)
         if any(self._from(a) != f"{a}_i" for a in self.axes):
             name += "_images"  # (a tile's, whose pair function reads x_i too)
@@ -244,8 +236,7 @@ class Buffer:
 
     def call(self) -> PairsCall:
         pairs = self.function()
-        args = [arg for _, arg in self._params()]
-        return PairsCall("\n".join(cprint.wrapped(f"{pairs.name}(", args, ");")), function=pairs)
+        return PairsCall(cprint.pair_call(pairs, [arg for _, arg in self._params()]), function=pairs)
 
     def before(self) -> list[Node]:
         """Lines of the pair loop after the separations, before the call."""
@@ -262,11 +253,11 @@ class Buffer:
         names = {p.name for p in self.fn.params}
         for a in self.axes:  # (formed in double, narrowed by the declaration in a float build)
             value = f"held_d{a}[kh]" if a in self.kept else f"{self._from(a)} - p_{a}[j_k]"
-            ctype = _ctype(self.fn, f"d{a}") if f"d{a}" in names else "double"
+            ctype = self.fn.value_type(f"d{a}") if f"d{a}" in names else "double"
             body.append(Stmt(f"const {ctype} d{a}_k = {value};"))
         if "r2" in names:
             r2 = " + ".join(f"d{a}_k * d{a}_k" for a in self.g.axes)
-            body.append(Stmt(f"const {_ctype(self.fn, 'r2')} r2_k = {r2};"))
+            body.append(Stmt(f"const {self.fn.value_type('r2')} r2_k = {r2};"))
         local = {"j", "r2", *(f"d{a}" for a in self.g.axes)}
         args = [f"{p.name}_k" if p.name in local else p.name for p in self.fn.params]
         body += [*before, *_accumulated(self.fn, args, None, weight)]

@@ -316,7 +316,7 @@ class Tile:
         """The call of the tile's pair loop (:meth:`function`), the buffer emptied."""
         pairs = self.function()
         args = [f"&{p.name[len('total_') :]}" if p.reduction else p.name for p in pairs.params]
-        call = PairsCall("\n".join(cprint.wrapped(f"{pairs.name}(", args, ");")), function=pairs)
+        call = PairsCall(cprint.pair_call(pairs, args), function=pairs)
         return [call, Stmt("tile_held = 0;")]
 
     def _args(self) -> list[tuple[Param, str]]:
@@ -347,14 +347,10 @@ class Tile:
         params += [Param("const float", f"tile_{a}_i") for a in axes]
         params += [Param("const float *const", f"tile_{a}") for a in axes]
         params += [p for p, arg in self._args() if not p.reduction and arg == p.name]
-        sums = [(r, _pointee(self.fn, r.name)) for r in self.fn.reductions]
+        sums = [(r, self.fn.value_type(r.name)) for r in self.fn.reductions]
         params += [Param(f"{t} *const", f"total_{r.name}", True) for r, t in sums]
         unique = list({p.name: p for p in params}.values())
-        body = [
-            *(f"{t} {r.name} = *total_{r.name};" for r, t in sums),
-            *cprint.lines(self._loop()),
-            *(f"*total_{r.name} = {r.name};" for r, _ in sums),
-        ]
+        body = cprint.through_pointers([(r.name, t) for r, t in sums], cprint.lines(self._loop()))
         what = (
             "The pairs in the tile's buffer (tile_held of them): the float32 vector loop over\n"
             "them, called where the tile's scan fills the buffer and after it."
@@ -481,12 +477,6 @@ class Tile:
             If("tile && tile->group != tile_group", tuple(self.build()), comment="a new group: its tile"),
             If("tile && tile->n >= 0", tuple(self.scan()), tuple(per_particle)),
         ]
-
-
-def _pointee(fn: PairFunction, name: str) -> str:
-    """The C type that the pair function's pointer parameter ``name`` points to."""
-    ctype = next(p.ctype for p in fn.params if p.name == name)
-    return " ".join(w for w in ctype.replace("*", " ").split() if w != "const")
 
 
 def _swap(line: str) -> str:
