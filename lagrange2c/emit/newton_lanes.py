@@ -42,6 +42,11 @@ from lagrange2c.emit.loopir import (
 FIRST = "lanes_first"
 
 
+def all_converged(flags: Sequence[str]) -> str:
+    """When the shared loop stops: every lane's flag set (the others still iterate)."""
+    return " && ".join(flags)
+
+
 def _exits(nodes: Sequence[Node]) -> bool:
     """Whether a statement among ``nodes`` (outside their own loops) can leave the
     enclosing loop or function: what a lane, one block of the shared loop, cannot hold."""
@@ -108,7 +113,7 @@ def interleaved(loop: ParticleLoop, g: Geometry, lanes: int, prelude: Sequence[s
             head.append(Stmt(f"converged_l{lane} = !({live}); /* no particle: nothing to solve */"))
         iterations.append(If(f"!converged_l{lane}", (s,)))
         ends.append(Block((a,)) if lane == 0 else If(live, (a,)))
-    done = " && ".join(f"converged_l{lane}" for lane in range(lanes))
+    done = all_converged([f"converged_l{lane}" for lane in range(lanes)])
     shared = For(
         "int iteration = 0",
         f"iteration < {it.max_iterations} && !({done})",
