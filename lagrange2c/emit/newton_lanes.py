@@ -35,6 +35,7 @@ from lagrange2c.emit.loopir import (
     Node,
     ParticleLoop,
     Particles,
+    Statement,
     Stmt,
 )
 
@@ -96,11 +97,11 @@ def interleaved(loop: ParticleLoop, g: Geometry, lanes: int, prelude: Sequence[s
     names = ["k", "i", "oi", *(n.target for n in loop.loads), it.unknown, "lo", "hi", "converged"]
     names += [r.name for r in it.reductions] + list(it.state) + (list(prelude) if it.prelude else [])
     parts = [[_lane(nodes, names, lane) for nodes in (before, step, after)] for lane in range(lanes)]
-    head: list[Node] = [
+    head: list[Statement] = [
         Stmt(f"const size_t {FIRST} = {lanes} * i; /* i: the particles {FIRST} .. + {lanes - 1} */")
     ]
     iterations: list[Node] = []
-    ends: list[Node] = []
+    ends: list[Statement] = []
     for lane, (b, s, a) in enumerate(parts):
         if b is None or s is None or a is None:
             return None
