@@ -370,7 +370,7 @@ def newton_step(it: NewtonIteration, g: Geometry, breaks: bool = True) -> list[N
     """One iteration: the body, the residual and slope, then the safeguarded step.
     Converged, it sets ``converged`` and keeps the unknown; ``breaks``: it also leaves
     the loop (else the loop is one that several particles' solves share:
-    emit/scalar_newton.py's lanes, and the caller tests the flag)."""
+    emit/newton_lanes.py, whose caller tests the flag)."""
     u, res = it.unknown, it.residual
     body = statements(it.body, g, declared=frozenset(r.name for r in it.reductions))
     done = Stmt("converged = 1; /* keep this iterate: the sums above belong to it */")

@@ -14,8 +14,9 @@ particle and is converged from the start (nothing solved, nothing stored).
 Why: an iteration ends in a chain of divisions that the next one waits on; the other
 lanes' iterations are independent of it.  Measured on the 2 cores of session 16 (AMD
 EPYC, Zen 3), 1D, the step no faster with 2 or 4 lanes (docs/vectorisation.md,
-"Session 16: the 1D h solve"): the solve there runs at ~3.5 instructions a cycle, not
-on the chain's latency.  Kept for a machine where it does.
+"Session 16: the 1D h solve"): an iteration there is bound by its instruction count
+(~350 in ~65 cycles), not by the chain's latency.  Kept, off, for a machine where the
+chain is what it waits on.
 """
 
 from __future__ import annotations
