@@ -2,7 +2,6 @@
 """Adaptive h over fixed h per step, the two timed in alternating rounds.
 
     python benchmarks/adaptive_ratio.py --dims 1 2 3 --sizes 1e4 1e5 [--h-tolerance 1e-4]
-    python benchmarks/adaptive_ratio.py --dims 1 --newton-lanes 2   # emit/newton_lanes.py on
 
 bench_step.py times the fixed-h rows, then the adaptive ones: on a shared machine a
 slow spell that hits one and not the other moves their ratio by 1.5x (two runs of it
@@ -69,20 +68,8 @@ def main(argv=None):
                     help="the adaptive solve's tolerance (default: the spec's 1e-8)")
     ap.add_argument("--vector", action="store_true",
                     help="the adaptive model with [codegen] vector = true (the default only in 3D)")
-    ap.add_argument("--newton-lanes", type=int, default=1,
-                    help="the scalar h solve's lanes (emit/scalar_newton.LANES; 1: the default build)")
     ap.add_argument("--out", default=str(common.RESULTS_DIR / "adaptive_ratio.json"))
     args = ap.parse_args(argv)
-    if args.newton_lanes != 1:  # (the model cache's key does not hold LANES: a cache of its own)
-        import atexit
-        import shutil
-        import tempfile
-
-        from lagrange2c.emit import scalar_newton
-
-        scalar_newton.LANES = args.newton_lanes
-        os.environ["LAGRANGE2C_CACHE_DIR"] = cache = tempfile.mkdtemp(prefix="adaptive_ratio_lanes")
-        atexit.register(shutil.rmtree, cache, ignore_errors=True)
     rows = []
     print(f"{'dim':>3} {'N':>8} {'fixed eval':>10} {'adapt eval':>10} {'ratio':>6} "
           f"{'fixed step':>10} {'adapt step':>10} {'ratio':>6}   (us per particle, medians of {args.rounds} rounds)")
@@ -92,8 +79,6 @@ def main(argv=None):
             from lagrange2c.api import Model
 
             built["adaptive"] = Model(dataclasses.replace(built["adaptive"].spec, vector=True))
-        if args.newton_lanes > 1 and not args.vector:
-            assert f"converged_l{args.newton_lanes - 1}" in built["adaptive"].source.source
         for n_target in args.sizes:
             x, v, m, h = common.make_state(d, n_target, seed=d)
             n = len(m)

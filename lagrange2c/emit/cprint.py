@@ -352,55 +352,41 @@ def accumulate(node: Accumulate) -> Node:
     return If(moves, (Stmt(f"{node.name} = {node.value};"), Stmt(f"{node.argument} = i;")))
 
 
-def newton_declarations(it: NewtonIteration, g: Geometry) -> list[Node]:
-    """The Newton iteration's variables, declared before its loop: the unknown from its
-    initial value, the bracket, the flag, the sums and state, the prelude."""
-    return [
-        Stmt(f"/* safeguarded Newton on {it.residual}({it.unknown}) = 0, bracketed by [lo, hi] */"),
-        Stmt(f"double {it.unknown} = {it.initial};"),
-        Stmt("double lo = 0.0, hi = HUGE_VAL;"),
-        Stmt("int converged = 0;"),
-        *(Stmt(f"double {r.name} = {r.init};") for r in it.reductions),
-        *(Stmt(f"double {name} = 0.0;") for name in it.state),
-        *statements(it.prelude, g),
-    ]
-
-
-def newton_step(it: NewtonIteration, g: Geometry, breaks: bool = True) -> list[Node]:
-    """One iteration: the body, the residual and slope, then the safeguarded step.
-    Converged, it sets ``converged`` and keeps the unknown; ``breaks``: it also leaves
-    the loop (else the loop is one that several particles' solves share:
-    emit/newton_lanes.py, whose caller tests the flag)."""
+def _newton(it: NewtonIteration, g: Geometry) -> list[Node]:
+    """Safeguarded Newton: a step that leaves the bracket [lo, hi] of the root
+    bisects it (or doubles the unknown while no upper bound is known)."""
     u, res = it.unknown, it.residual
     body = statements(it.body, g, declared=frozenset(r.name for r in it.reductions))
-    done = Stmt("converged = 1; /* keep this iterate: the sums above belong to it */")
-    move = Stmt(f"{u} = next;")
-    test = f"fabs(next - {u}) <= {it.tolerance} * {u}"
-    return [
-        *body,
-        *statements(it.inside, g),
+    step = (
         Stmt(f"if ({res} < 0.0) lo = {u};\nelse hi = {u};"),
         Stmt(f"double next = {u} - {res} / {it.slope};"),
         Stmt(
             "if (!(next > lo && next < hi)) /* outside the bracket: bisect, or expand */\n"
             f"{INDENT}next = hi < HUGE_VAL ? 0.5 * (lo + hi) : 2.0 * {u};"
         ),
-        *((If(test, (done, Stmt("break;"))), move) if breaks else (If(test, (done,), (move,)),)),
-    ]
-
-
-def newton_after(it: NewtonIteration, g: Geometry) -> list[Node]:
-    """After the iteration: the flag of a failed solve, then the stores."""
-    return [Stmt(f"{it.unconverged}[i] = (unsigned char)!converged;"), *statements(it.stores, g)]
-
-
-def _newton(it: NewtonIteration, g: Geometry) -> list[Node]:
-    """Safeguarded Newton: a step that leaves the bracket [lo, hi] of the root
-    bisects it (or doubles the unknown while no upper bound is known)."""
-    loop = For(
-        "int iteration = 0", f"iteration < {it.max_iterations}", "++iteration", tuple(newton_step(it, g))
+        If(
+            f"fabs(next - {u}) <= {it.tolerance} * {u}",
+            (Stmt("converged = 1; /* keep this iterate: the sums above belong to it */"), Stmt("break;")),
+        ),
+        Stmt(f"{u} = next;"),
     )
-    return [*newton_declarations(it, g), loop, *newton_after(it, g)]
+    return [
+        Stmt(f"/* safeguarded Newton on {res}({u}) = 0, bracketed by [lo, hi] */"),
+        Stmt(f"double {u} = {it.initial};"),
+        Stmt("double lo = 0.0, hi = HUGE_VAL;"),
+        Stmt("int converged = 0;"),
+        *(Stmt(f"double {r.name} = {r.init};") for r in it.reductions),
+        *(Stmt(f"double {name} = 0.0;") for name in it.state),
+        *statements(it.prelude, g),
+        For(
+            "int iteration = 0",
+            f"iteration < {it.max_iterations}",
+            "++iteration",
+            (*body, *statements(it.inside, g), *step),
+        ),
+        Stmt(f"{it.unconverged}[i] = (unsigned char)!converged;"),
+        *statements(it.stores, g),
+    ]
 
 
 def statements(

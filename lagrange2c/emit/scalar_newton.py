@@ -11,16 +11,13 @@ candidates out of reach.  The kept candidates are in the order of the scan and t
 separations are the scan's, so the pairs within the reach and the order they are
 added in are those of a scan at the current reach: every sum is the same bit for bit.
 A reach beyond ``scan_radius``, or more candidates than the array holds, scans again.
-
-
-With LANES > 1 the pass then solves that many particles' h together (emit/newton_lanes.py).
 """
 
 from __future__ import annotations
 
 from dataclasses import replace
 
-from lagrange2c.emit import cprint, newton_lanes
+from lagrange2c.emit import cprint
 from lagrange2c.emit.loopir import (
     CONTINUE,
     Block,
@@ -28,7 +25,6 @@ from lagrange2c.emit.loopir import (
     If,
     NewtonIteration,
     Node,
-    ParticleLoop,
     PassFunction,
     Statement,
     Stmt,
@@ -40,18 +36,9 @@ from lagrange2c.emit.vector_newton import MARGIN, kept_or_scan, lowered, radius_
 #: neighbours are within MARGIN reaches (a lattice at h = 1.3 dx: ~22 of them)
 KEPT = 128
 
-#: the particles whose h solves share one loop of iterations (emit/newton_lanes.py);
-#: 1, each alone: 2 and 4 measured no faster (docs/vectorisation.md, session 16)
-LANES = 1
-
 
 def _kept_names(g: Geometry) -> list[str]:
     return [f"d{a}" for a in g.axes] + ["r2"]
-
-
-def prelude_names(g: Geometry) -> list[str]:
-    """The locals that ``cached``'s prelude declares."""
-    return ["kept_j", "nkept", *(f"kept_{v}" for v in _kept_names(g)), "scan_radius", "kept"]
 
 
 def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
@@ -96,11 +83,6 @@ def cached(it: NewtonIteration, g: Geometry) -> NewtonIteration | None:
 
 
 def pass_function(fn: PassFunction, g: Geometry) -> PassFunction:
-    """The pass with its Newton iteration's candidate loop lowered as above, and its
-    particles' solves interleaved, where these apply."""
-    out = lowered(fn, g, cached)
-    if LANES > 1 and isinstance(out.loop, ParticleLoop):
-        loop = newton_lanes.interleaved(out.loop, g, LANES, prelude_names(g))
-        if loop is not None:
-            return replace(out, loop=loop)
-    return out
+    """The pass with its Newton iteration's candidate loop lowered as above, where it
+    applies."""
+    return lowered(fn, g, cached)
