@@ -14,6 +14,7 @@
 #define L2C_RUNTIME_H
 
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #ifdef _OPENMP
@@ -529,6 +530,107 @@ static inline void l2c_cell_range(const l2c_geometry *g, const l2c_cells *c, siz
             last[a] = ci + span >= c->n[a] ? c->n[a] - 1 : ci + span;
         }
     }
+}
+
+/* The force stage's candidates, kept by the density pass (a fixed-h 3D vector build,
+ * the cell list, every particle: docs/vectorisation.md, "Session 16").  While the
+ * density pass scans particle i's rows it also tests each candidate against the
+ * force pass's cutoff and appends those within it to its thread's region of j: chunks
+ * [count, j_1 .. j_count], split where the force pass's own scan would have emptied its
+ * buffer, so that the force pass, looping over them, sums the same pairs in the same
+ * calls and order (bit-identical).  A thread's region is capacity / threads entries;
+ * a particle whose candidates do not fit (or whose force cells differ from its
+ * density cells) gets n = L2C_KEPT_NONE and the force pass scans for it. */
+#define L2C_KEPT_NONE UINT32_MAX
+#define L2C_KEPT_STRIDE 8 /* (each thread's cursor on a cache line of its own) */
+typedef struct {
+    uint32_t *j;       /* the threads' regions of chunks */
+    size_t *at;        /* per particle: where its chunks begin in j */
+    uint32_t *n;       /* per particle: its entries (the counts included), or L2C_KEPT_NONE */
+    size_t *next;      /* per thread t, at t * L2C_KEPT_STRIDE: the first free entry of its region */
+    size_t capacity;   /* entries of j */
+    size_t threads;
+    int on;            /* the density pass keeps them and the force pass reads them */
+} l2c_kept;
+
+/* What the density pass holds of particle i's list while it scans. */
+typedef struct {
+    size_t t, start, head, pos, end;
+    int on;
+} l2c_keeping;
+
+/* The buffers for n particles, `per` entries a particle on average (a thread's
+ * particles share its region); the pool's slots keep them between calls. */
+static inline int l2c_kept_alloc(l2c_kept *k, size_t n, size_t per, int threads, l2c_pool *pool)
+{
+    k->threads = threads > 0 ? (size_t)threads : 1;
+    k->capacity = n * per;
+    k->j = (uint32_t *)l2c_scratch(pool, k->capacity * sizeof(uint32_t));
+    k->at = (size_t *)l2c_scratch(pool, n * sizeof(size_t));
+    k->n = (uint32_t *)l2c_scratch(pool, n * sizeof(uint32_t));
+    k->next = (size_t *)l2c_scratch(pool, k->threads * L2C_KEPT_STRIDE * sizeof(size_t));
+    if (!k->j || !k->at || !k->n || !k->next) return L2C_ERR_NOMEM;
+    for (size_t t = 0; t < k->threads; ++t) k->next[t * L2C_KEPT_STRIDE] = t * k->capacity / k->threads;
+    return L2C_OK;
+}
+
+/* The calling thread's rank in its team (0 without OpenMP). */
+static inline size_t l2c_thread_rank(void)
+{
+#ifdef _OPENMP
+    return (size_t)omp_get_thread_num();
+#else
+    return 0;
+#endif
+}
+
+/* Particle i's list begins; `same`: its force cells are its density cells (else the
+ * force pass scans for it). */
+static inline void l2c_keep_begin(const l2c_kept *k, l2c_keeping *s, int same)
+{
+    s->t = l2c_thread_rank();
+    s->start = s->head = s->pos = s->end = 0;
+    s->on = 0;
+    if (s->t >= k->threads) return; /* (a team larger than the regions) */
+    s->start = s->head = k->next[s->t * L2C_KEPT_STRIDE];
+    s->pos = s->head + 1; /* (the first chunk's count) */
+    s->end = (s->t + 1) * k->capacity / k->threads;
+    s->on = same && s->end > s->pos;
+}
+
+/* Before a block of at most `block` candidates: a new chunk where the force pass's
+ * buffer of `chunk` would have been emptied; off where the block may not fit. */
+static inline void l2c_keep_block(const l2c_kept *k, l2c_keeping *s, size_t chunk, size_t block)
+{
+    if (s->pos - s->head - 1 > chunk - block) {
+        k->j[s->head] = (uint32_t)(s->pos - s->head - 1);
+        s->head = s->pos++;
+    }
+    if (s->end - s->pos < block) s->on = 0;
+}
+
+/* After particle i's scan: its list recorded, or L2C_KEPT_NONE. */
+static inline void l2c_keep_end(const l2c_kept *k, l2c_keeping *s, size_t i)
+{
+    if (!s->on) {
+        k->n[i] = L2C_KEPT_NONE;
+        return;
+    }
+    k->j[s->head] = (uint32_t)(s->pos - s->head - 1);
+    k->at[i] = s->start;
+    k->n[i] = (uint32_t)(s->pos - s->start);
+    k->next[s->t * L2C_KEPT_STRIDE] = s->pos;
+}
+
+/* Whether l2c_cell_range gives particle k the same cells for `radius` as first, last. */
+static inline int l2c_same_range(const l2c_geometry *g, const l2c_cells *c, size_t k, double radius,
+                                 const long *first, const long *last)
+{
+    long f[L2C_MAX_DIMENSION], l[L2C_MAX_DIMENSION];
+    int same = 1;
+    l2c_cell_range(g, c, k, radius, f, l);
+    for (int a = 0; a < g->dimension; ++a) same &= f[a] == first[a] && l[a] == last[a];
+    return same;
 }
 
 /* l2c_cell_range narrowed to the cells that the interval pos[a] +- radius overlaps

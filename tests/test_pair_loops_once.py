@@ -56,8 +56,9 @@ def test_the_3d_golden_prints_one_loop_a_pass_which_the_passes_and_the_tile_kern
     for p in passes:
         # the pair loop's function: called where the scan fills the buffer (host lists,
         # rows of cells) and after it; in the tile kernel, at a change of image, where
-        # the buffer is full and at the end
-        assert calls(text, f"{p}_pairs") == 6
+        # the buffer is full and at the end; the force pass's kept lists (emit/kept.py)
+        # one more, per chunk of the density pass's list
+        assert calls(text, f"{p}_pairs") == (7 if p.endswith("force_pass") else 6)
         assert calls(text, f"{p}_pair") == 1  # (from the loop, printed once)
 
 

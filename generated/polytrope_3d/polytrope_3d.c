@@ -38,6 +38,12 @@
 #endif
 /* The candidates within reach a buffer holds before the vector loop over them runs. */
 #define POLYTROPE_3D_PAIR_CHUNK 128
+/* The force stage's candidates the density pass keeps (l2c_kept), entries a particle
+ * on average over a thread's particles: 4 bytes each, allocated, touched only as used;
+ * a particle whose list does not fit is scanned by the force pass (defined before: a bound of the host's). */
+#ifndef POLYTROPE_3D_KEPT_PER
+#define POLYTROPE_3D_KEPT_PER 160
+#endif
 #ifdef __clang__
 /* a loop clang leaves scalar (a max reduction, or sqrt built without -fno-math-errno)
  * stays correct; -Werror builds must not fail over it */
@@ -57,7 +63,7 @@ static const l2c_geometry polytrope_3d_geometry = {
 };
 
 /* The slots of scratch memory an evaluation uses (see l2c_pool), kept between calls. */
-#define POLYTROPE_3D_SCRATCH_SLOTS 34
+#define POLYTROPE_3D_SCRATCH_SLOTS 38
 struct polytrope_3d_workspace {
     l2c_slot slot[POLYTROPE_3D_SCRATCH_SLOTS];
 };
@@ -124,6 +130,7 @@ typedef struct {
     double *pair_factor0; /* work: per-particle factor dL_drho_i/h_i**4 */
     int fuse_particle_pass; /* run particle_pass inside density_pass */
     int num_threads;
+    l2c_kept kept; /* the force stage's candidates, kept by the density pass (kept.on: in use) */
 } polytrope_3d_context;
 
 /* One pair (i, j) within the cutoff: the body that every candidate loop of the pass calls. */
@@ -228,6 +235,7 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
         { /* the candidates within reach, buffered for the vector loop */
             size_t held = 0; /* candidates in the buffer */
             size_t held_j[POLYTROPE_3D_PAIR_CHUNK];
+            l2c_keeping keeping = { 0, 0, 0, 0, 0, 0 }; /* i's force candidates, kept (ctx->kept) */
             if (ctx->nb) { /* neighbour candidates given by the host */
                 for (size_t scan_0 = ctx->nb->offsets[i]; scan_0 < ctx->nb->offsets[i + 1]; scan_0 += 16) {
                     const size_t scan_n = ctx->nb->offsets[i + 1] - scan_0 < 16 ? ctx->nb->offsets[i + 1] - scan_0 : 16;
@@ -258,6 +266,9 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
                 const l2c_geometry *geometry = &polytrope_3d_geometry;
                 long first[3], last[3], o[3];
                 l2c_cell_range(geometry, c, i, radius_i, first, last);
+                if (ctx->kept.on) {
+                    l2c_keep_begin(&ctx->kept, &keeping, l2c_same_range(geometry, c, i, c->reach, first, last));
+                }
                 o[0] = 0;
                 for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                     for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
@@ -266,10 +277,14 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
                         for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
                             const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
                             size_t scan_j[16], scan_in[16];
+                            size_t scan_kf[16];
                             if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
                                 polytrope_3d_density_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i, vx_i, vy_i,
                                                                 vz_i, p_m, p_vx, p_vy, p_vz, &rho_sum_0, &drho_dt_sum_0);
                                 held = 0;
+                            }
+                            if (keeping.on) {
+                                l2c_keep_block(&ctx->kept, &keeping, POLYTROPE_3D_PAIR_CHUNK, 16);
                             }
                             POLYTROPE_3D_SIMD("omp simd")
                             for (size_t ks = 0; ks < scan_n; ++ks) {
@@ -278,6 +293,10 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
                                 const double dy = y_i - p_y[j];
                                 const double dz = z_i - p_z[j];
                                 const double r2 = dx * dx + dy * dy + dz * dz;
+                                const double h_j_cut = p_h[j];
+                                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
+                                scan_kf[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* in the force pass's set */
                                 scan_j[ks] = j;
                                 scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
                             }
@@ -285,12 +304,22 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
                                 held_j[held] = scan_j[ks];
                                 held += scan_in[ks];
                             }
+                            if (keeping.on) {
+                                uint32_t *const kept_j = ctx->kept.j;
+                                for (size_t ks = 0; ks < scan_n; ++ks) {
+                                    kept_j[keeping.pos] = (uint32_t)scan_j[ks];
+                                    keeping.pos += scan_kf[ks];
+                                }
+                            }
                         }
                     }
                 }
             }
             polytrope_3d_density_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i, vx_i, vy_i,
                                             vz_i, p_m, p_vx, p_vy, p_vz, &rho_sum_0, &drho_dt_sum_0);
+            if (ctx->kept.on) {
+                l2c_keep_end(&ctx->kept, &keeping, i);
+            }
         }
         const double rho_i = 0.61548200648818899*(inv_h_i*inv_h_i*inv_h_i)*rho_sum_0;
         if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
@@ -523,40 +552,57 @@ static double polytrope_3d_force_pass(const polytrope_3d_context *ctx)
                     }
                 }
             } else {
-                const l2c_cells *c = &ctx->cells;
-                const l2c_geometry *geometry = &polytrope_3d_geometry;
-                long first[3], last[3], o[3];
-                l2c_cell_range(geometry, c, i, c->reach, first, last);
-                o[0] = 0;
-                for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
-                    for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
-                        const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
-                        const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
-                        for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
-                            const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                            size_t scan_j[16], scan_in[16];
-                            if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
-                                polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i, ctx_inv_h, p_m,
-                                                              ctx_pair_factor0, &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
-                                                              &force_y_sum_1, &force_z_sum_0, &force_z_sum_1);
-                                held = 0;
-                            }
-                            POLYTROPE_3D_SIMD("omp simd")
-                            for (size_t ks = 0; ks < scan_n; ++ks) {
-                                const size_t j = scan_0 + ks;
-                                const double dx = x_i - p_x[j];
-                                const double dy = y_i - p_y[j];
-                                const double dz = z_i - p_z[j];
-                                const double r2 = dx * dx + dy * dy + dz * dz;
-                                const double h_j_cut = p_h[j];
-                                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
-                                const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
-                                scan_j[ks] = j;
-                                scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
-                            }
-                            for (size_t ks = 0; ks < scan_n; ++ks) {
-                                held_j[held] = scan_j[ks];
-                                held += scan_in[ks];
+                if (ctx->kept.on && ctx->kept.n[i] != L2C_KEPT_NONE) { /* kept by the density pass (emit/kept.py) */
+                    const uint32_t *const kept_j = ctx->kept.j + ctx->kept.at[i];
+                    const size_t kept_n = ctx->kept.n[i];
+                    for (size_t kept_k = 0; kept_k < kept_n; kept_k += 1 + held) { /* each chunk, as the scan would have filled the buffer */
+                        if (held) {
+                            polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i, ctx_inv_h, p_m,
+                                                          ctx_pair_factor0, &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
+                                                          &force_y_sum_1, &force_z_sum_0, &force_z_sum_1);
+                            held = 0;
+                        }
+                        held = kept_j[kept_k];
+                        for (size_t kh = 0; kh < held; ++kh) {
+                            held_j[kh] = kept_j[kept_k + 1 + kh];
+                        }
+                    }
+                } else {
+                    const l2c_cells *c = &ctx->cells;
+                    const l2c_geometry *geometry = &polytrope_3d_geometry;
+                    long first[3], last[3], o[3];
+                    l2c_cell_range(geometry, c, i, c->reach, first, last);
+                    o[0] = 0;
+                    for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
+                        for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
+                            const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */
+                            const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
+                            for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
+                                const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
+                                size_t scan_j[16], scan_in[16];
+                                if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
+                                    polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i, ctx_inv_h, p_m,
+                                                                  ctx_pair_factor0, &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
+                                                                  &force_y_sum_1, &force_z_sum_0, &force_z_sum_1);
+                                    held = 0;
+                                }
+                                POLYTROPE_3D_SIMD("omp simd")
+                                for (size_t ks = 0; ks < scan_n; ++ks) {
+                                    const size_t j = scan_0 + ks;
+                                    const double dx = x_i - p_x[j];
+                                    const double dy = y_i - p_y[j];
+                                    const double dz = z_i - p_z[j];
+                                    const double r2 = dx * dx + dy * dy + dz * dz;
+                                    const double h_j_cut = p_h[j];
+                                    const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                    const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
+                                    scan_j[ks] = j;
+                                    scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                                }
+                                for (size_t ks = 0; ks < scan_n; ++ks) {
+                                    held_j[held] = scan_j[ks];
+                                    held += scan_in[ks];
+                                }
                             }
                         }
                     }
@@ -745,6 +791,11 @@ static int polytrope_3d_evaluate_with(const polytrope_3d_particles *p,
     if (status == POLYTROPE_3D_OK && !ctx.inv_h) status = POLYTROPE_3D_ERR_NOMEM;
     ctx.pair_factor0 = (double *)l2c_scratch(&pool, p->n * sizeof(double));
     if (status == POLYTROPE_3D_OK && !ctx.pair_factor0) status = POLYTROPE_3D_ERR_NOMEM;
+    /* the force stage's candidates, kept by the density pass (else the force pass scans) */
+    if (status == POLYTROPE_3D_OK && !nb && !active && (stages & POLYTROPE_3D_STAGE_DENSITY) && (stages & POLYTROPE_3D_STAGE_FORCES) && p->n < L2C_KEPT_NONE) {
+        status = l2c_kept_alloc(&ctx.kept, p->n, POLYTROPE_3D_KEPT_PER, ctx.num_threads, &pool);
+        ctx.kept.on = status == POLYTROPE_3D_OK;
+    }
     size_t *needed = NULL;
     /* (a subset: the per-particle pass runs for the active particles' windows, the loop it would join only for the active) */
     ctx.fuse_particle_pass = (stages & POLYTROPE_3D_STAGE_DENSITY) && (stages & POLYTROPE_3D_STAGE_FORCES) && !active;

@@ -25,6 +25,7 @@ from lagrange2c.emit import (
     cprint,
     driver,
     integrator,
+    kept,
     precision,
     scalar_newton,
     tiles,
@@ -904,7 +905,8 @@ def render_context(eqs: Equations) -> dict[str, Any]:
         + len(eqs.arrays_with_role("work"))
         + 2 * relative
         + len(set(staged) - set(sorted_arrays))
-        + 2 * window,
+        + 2 * window
+        + kept.SLOTS * passes["kept_lists"],
         subset_window=window,
         relative_copies=precision.RELATIVE if relative else (),
         relative_pack=precision.pack_table(eqs.name) + _tile_defs(eqs, passes) if relative else "",
@@ -943,6 +945,7 @@ def _driver(
         relative,
         staged,
         window,
+        passes["kept_lists"],
     )
 
 
@@ -1078,8 +1081,10 @@ def _pass_context(eqs: Equations, printed: list[_Printed], window: bool = False)
         for ps, out in zip(eqs.passes, printed)
     ]
     functions = tuple(_pass_functions(eqs, printed, window))
+    # (fixed h, 3D, open, double: the density pass keeps the force pass's candidates)
+    plan = kept.plan(functions, geometry, precision.narrowed(eqs.precision)) if eqs.vector else None
     lowered = [
-        vector.pass_function(vector_newton.pass_function(fn, geometry), geometry)
+        vector.pass_function(vector_newton.pass_function(fn, geometry), geometry, plan)
         if eqs.vector
         else scalar_newton.pass_function(fn, geometry)
         for fn in functions
@@ -1088,6 +1093,8 @@ def _pass_context(eqs: Equations, printed: list[_Printed], window: bool = False)
         passes=passes,
         once_sums=max((len(out.once.sums) for out in printed if out.once), default=0),
         pass_functions=["\n".join(cprint.pass_function(fn, geometry)) for fn in lowered],
+        kept_lists=plan is not None,
+        kept_per=kept.KEPT_PER,
         # the nodes themselves and the geometry, for the other printers of the loop IR (emit.cuda)
         pass_ir=functions,
         geometry=geometry,

@@ -11,7 +11,8 @@ print the one body of a pass and its calls.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 from lagrange2c.emit.loopir import (
     CONTINUE,
@@ -322,6 +323,20 @@ def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
         (Stmt("const size_t j = ctx->nb->indices[kj];"), *pair_body(loop.body, g, images=False)),
     )
     return [If("ctx->nb", (host,), cells, comment="neighbour candidates given by the host")]
+
+
+def cells_branch(nodes: Sequence[Node], change: Callable[[list[Node]], list[Node]]) -> list[Node]:
+    """``nodes`` (a candidate loop's C) with the cell list's branch, ``change(its nodes)``:
+    the else of ``if (ctx->nb)``, or the block of a loop with no host lists."""
+    out: list[Node] = []
+    for n in nodes:
+        if isinstance(n, If) and n.cond == "ctx->nb":
+            out.append(replace(n, orelse=tuple(change(list(n.orelse)))))
+        elif isinstance(n, Block) and n.comment and n.comment.startswith("the cell list only"):
+            out.append(replace(n, body=tuple(change(list(n.body)))))
+        else:
+            out.append(n)
+    return out
 
 
 def fused_pass(fused: FusedPass, g: Geometry | None = None) -> list[Node]:

@@ -55,6 +55,7 @@ class Driver:
     relative: bool = False  # the scan reads float32 copies (emit/precision.py, RELATIVE)
     staged_outputs: tuple[str, ...] = ()  # the outputs the passes store (staged in cell order)
     window: bool = False  # a subset's force-stage per-particle passes: its windows (subset_window)
+    kept: bool = False  # the density pass keeps the force stage's candidates (emit/kept.py)
 
     @property
     def NAME(self) -> str:
@@ -326,6 +327,21 @@ def _window(d: Driver) -> list[Node]:
     ]
 
 
+def _kept_lists(d: Driver) -> list[Node]:
+    """The kept lists' buffers (emit/kept.py), where the density pass can keep them: the
+    cell list, every particle, both stages in this call, j in a uint32."""
+    N = d.NAME
+    both = f"(stages & {N}_STAGE_DENSITY) && (stages & {N}_STAGE_FORCES)"
+    alloc = f"status = l2c_kept_alloc(&ctx.kept, p->n, {N}_KEPT_PER, ctx.num_threads, &pool);"
+    return [
+        Stmt("/* the force stage's candidates, kept by the density pass (else the force pass scans) */"),
+        If(
+            f"status == {N}_OK && !nb && !active && {both} && p->n < L2C_KEPT_NONE",
+            (Stmt(alloc), Stmt(f"ctx.kept.on = status == {N}_OK;")),
+        ),
+    ]
+
+
 def _run_passes(d: Driver) -> list[Node]:
     N, g = d.NAME, d.geometry
     out: list[Node] = []
@@ -511,6 +527,7 @@ def evaluate_with(d: Driver) -> str:
             ),
             Stmt(f"if (status == {N}_OK && !nb && !ctx.once_sums) status = {N}_ERR_NOMEM;"),
         ]
+    body += _kept_lists(d) if d.kept else []
     body += _run_passes(d)
     body += _copies_back(d)
     body += [

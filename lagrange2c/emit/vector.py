@@ -29,7 +29,7 @@ from __future__ import annotations
 from dataclasses import fields, is_dataclass, replace
 from typing import Sequence, cast
 
-from lagrange2c.emit import cprint, precision, vector_tiles
+from lagrange2c.emit import cprint, kept, precision, vector_tiles
 from lagrange2c.emit.loopir import (
     CONTINUE,
     Accumulators,
@@ -160,8 +160,9 @@ class Buffer:
     )
     suffix = "s"
 
-    def __init__(self, fn: PairFunction, g: Geometry) -> None:
+    def __init__(self, fn: PairFunction, g: Geometry, keeping: kept.Kept | None = None) -> None:
         self.fn, self.g, self.macro, self.size = fn, g, simd_macro(g), f"{g.name.upper()}_PAIR_CHUNK"
+        self.keeping = keeping  # (the density pass: the force pass's candidates kept too, emit/kept.py)
         names = {p.name for p in fn.params}
         self.axes = [a for a in g.axes if "r2" in names or f"d{a}" in names]
         self.kept = [a for a, periodic in zip(g.axes, g.periodic) if periodic and a in self.axes]
@@ -300,6 +301,10 @@ class Buffer:
         keep = [Stmt("scan_j[ks] = j;"), Stmt(f"scan_in[ks] = !({_mask(conds)}); /* kept if within reach */")]
         keep += [Stmt(f"scan_d{a}[ks] = d{a};") for a in self.kept]
         reach = [n for n in rest if not (isinstance(n, Stmt) and n.text == call)]
+        keep_before: list[Node] = []
+        keep_after: list[Node] = []
+        if self.keeping and (var, begin) == ("j", "row_begin"):  # (the cell list's rows)
+            keep_before, reach, keep_after = kept.record_block(self.keeping, self.g, self.size, SCAN, reach)
         compact = [Stmt("held_j[held] = scan_j[ks];")]
         compact += [Stmt(f"held_d{a}[held] = scan_d{a}[ks];") for a in self.kept]
         first = Stmt(f"const size_t {var} = scan_0 + ks;")
@@ -307,10 +312,13 @@ class Buffer:
             Stmt(f"const size_t scan_n = {end} - scan_0 < {SCAN} ? {end} - scan_0 : {SCAN};"),
             Stmt(f"size_t scan_j[{SCAN}], scan_in[{SCAN}];"),
             *(Stmt(f"double scan_d{a}[{SCAN}];") for a in self.kept),
+            *([Stmt(f"size_t scan_kf[{SCAN}];")] if keep_before else []),
             If(f"held > {self.size} - {SCAN}", tuple(self.flush())),
+            *keep_before,
             Stmt(f'{self.macro}("omp simd")'),
             For("size_t ks = 0", "ks < scan_n", "++ks", (first, *reach, *keep)),
             For("size_t ks = 0", "ks < scan_n", "++ks", (*compact, Stmt("held += scan_in[ks];"))),
+            *keep_after,
         ]
         step = f"scan_0 += {SCAN}"
         return [For(f"size_t scan_0 = {begin}", f"scan_0 < {end}", step, tuple(block), loop.comment)]
@@ -417,22 +425,30 @@ def vectorisable(loop: CandidateLoop) -> bool:
     return not loop.pair_once and not any(p.name == "mine" for p in loop.body.function.params)
 
 
-def candidate_loop(loop: CandidateLoop, g: Geometry) -> list[Node]:
+def candidate_loop(loop: CandidateLoop, g: Geometry, keep: kept.Role | None = None) -> list[Node]:
     """The C of a candidate loop for the vectoriser: with a cutoff, a scan of the
     candidates into a buffer and a vector loop over those within reach; without (all
-    pairs), one vector loop, masked."""
+    pairs), one vector loop, masked.  ``keep``: the pass's part in the kept lists
+    (emit/kept.py), if it has one."""
     nodes = cprint.candidate_loop(loop, g)
     if not vectorisable(loop):
         return nodes
     fn = loop.body.function
     if loop.body.cutoff2 is None:
         return rewrite(nodes, fn, None, simd_macro(g))
-    buffer = Buffer(fn, g)
+    records = keep is not None and keep.records(loop)
+    buffer = Buffer(fn, g, keep.plan if keep and records else None)
     rewritten = rewrite(nodes, fn, buffer, simd_macro(g))
     tile = _tile(loop, g)
     if tile:  # (the cell list's rows: the tile of i's group where there is one)
-        rewritten = [_tiled(n, tile) for n in rewritten]
+        rewritten = cprint.cells_branch(rewritten, tile.branch)
+    if keep and records:
+        rewritten = kept.recording(keep.plan, rewritten)
+    elif keep and keep.reads(loop):
+        rewritten = kept.reading(rewritten, buffer)
     body = buffer.declarations() + rewritten + buffer.flush()[:-1]
+    if keep and records:
+        body += kept.recorded()
     return [Block(tuple(body), "the candidates within reach, buffered for the vector loop")]
 
 
@@ -453,16 +469,9 @@ def _tile(loop: CandidateLoop, g: Geometry) -> vector_tiles.Tile | None:
     return vector_tiles.Tile(fn, g, arrays, kept, conds, _accumulated, _clause(fn.reductions))
 
 
-def _tiled(node: Node, tile: vector_tiles.Tile) -> Node:
-    """The cell list's branch of a candidate loop with the tile before it."""
-    if isinstance(node, If) and node.cond == "ctx->nb":
-        return replace(node, orelse=tuple(tile.branch(node.orelse)))
-    if isinstance(node, Block) and node.comment and node.comment.startswith("the cell list only"):
-        return replace(node, body=tuple(tile.branch(node.body)))
-    return node
-
-
-def vector_statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statement, ...]:
+def vector_statements(
+    nodes: Sequence[Statement], g: Geometry, keep: kept.Role | None = None
+) -> tuple[Statement, ...]:
     """The statements with each candidate loop replaced by its vector C nodes (which
     cprint.statements passes through as they are)."""
     out: list[Statement] = []
@@ -477,7 +486,7 @@ def vector_statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statemen
             # (precision = "single": the sums over pairs in float32 too)
             out += [Stmt(f"float {r.name} = {r.init};") for r in n.reductions]
         elif isinstance(n, CandidateLoop):
-            out += cast(list[Statement], candidate_loop(n, g))  # (no Directive among them)
+            out += cast(list[Statement], candidate_loop(n, g, keep))  # (no Directive among them)
         elif isinstance(n, NewtonIteration):
             out.append(replace(n, body=vector_statements(n.body, g)))
         elif isinstance(n, FusedPass) and n.nodes:
@@ -487,19 +496,19 @@ def vector_statements(nodes: Sequence[Statement], g: Geometry) -> tuple[Statemen
     return tuple(out)
 
 
-def _particle_loop(loop: ParticleLoop, g: Geometry) -> ParticleLoop:
-    return replace(loop, body=vector_statements(loop.body, g))
+def _particle_loop(loop: ParticleLoop, g: Geometry, keep: kept.Role | None = None) -> ParticleLoop:
+    return replace(loop, body=vector_statements(loop.body, g, keep))
 
 
-def pass_function(fn: PassFunction, g: Geometry) -> PassFunction:
+def pass_function(fn: PassFunction, g: Geometry, plan: kept.Kept | None = None) -> PassFunction:
     """The pass with its candidate loops lowered for the vectoriser (print it with
-    cprint.pass_function)."""
+    cprint.pass_function); ``plan``: the build's kept lists (emit/kept.py), if any."""
     if isinstance(fn.loop, PairOnce):
         loop: ParticleLoop | PairOnce = replace(
             fn.loop, scatter=_particle_loop(fn.loop.scatter, g), combine=_particle_loop(fn.loop.combine, g)
         )
     else:
-        loop = _particle_loop(fn.loop, g)
+        loop = _particle_loop(fn.loop, g, kept.Role(plan, fn.name) if plan else None)
     tiles = [t.variant for t in (_tile(c, g) for c in _candidate_loops(fn)) if t]
     pairs = fn.pair_functions + tuple(dict.fromkeys(tiles))
     return replace(fn, loop=loop, pair_functions=pairs + tuple(f for f in called(loop) if f not in pairs))

@@ -1,0 +1,193 @@
+"""The force stage's candidates kept by the density pass (``[codegen] vector``, 3D, fixed h).
+
+Both pair passes of a fixed-h 3D vector build scan the same rows of cells for each
+particle (~280 candidates, a vector reach test 16 at a time and a scalar compaction)
+to keep ~75.  Here the density pass, while it scans, also tests every candidate
+against the force pass's cutoff (``j != i``, ``r < support * max(h_i, h_j)``: with
+fixed h, h_j is an input) and appends those within it to a list (uint32 indices,
+l2c_runtime.h's ``l2c_kept``); the force pass, and every later pass with the same
+cutoff, loops over the list instead of scanning.  The list is split into chunks where
+the force pass's own scan would have emptied its buffer (``l2c_keep_block``): each
+chunk is copied into the pass's local buffer and handed to the same pair loop, so the
+sums see the same pairs in the same calls and order: bit-identical to the scan.
+
+Only where the runtime says so (``ctx->kept.on``: the cell list, every particle,
+both stages, N < 2^32), and per particle only where its force cells are its density
+cells (uniform h; else the force pass scans for it) and the list fits its thread's
+region (``KEPT_PER`` entries a particle on average; else it scans too).  Not for
+periodic builds (their buffer holds each candidate's image separation), float32
+builds (their scan is the float one) or adaptive h.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Sequence
+
+from lagrange2c.emit import cprint
+from lagrange2c.emit.loopir import (
+    CandidateLoop,
+    For,
+    Geometry,
+    If,
+    Node,
+    PairBody,
+    PairOnce,
+    ParticleLoop,
+    PassFunction,
+    Stmt,
+)
+
+if TYPE_CHECKING:
+    from lagrange2c.emit.vector import Buffer
+
+#: the entries of the kept lists a particle on average (uint32: 4 bytes each); the
+#: regions are allocated, not touched, beyond what the lists use
+KEPT_PER = 160
+#: the workspace's slots l2c_kept_alloc takes
+SLOTS = 4
+
+
+@dataclass(frozen=True)
+class Kept:
+    """Which pass keeps the candidates (``density``), against which cutoff (``force``,
+    the force pass's pair body, its loop's ``radius``), and which passes read them."""
+
+    density: str
+    force: PairBody
+    radius: str
+    users: frozenset[str]
+
+
+@dataclass(frozen=True)
+class Role:
+    """One pass's part in the kept lists: it records them, reads them, or neither."""
+
+    plan: Kept
+    pass_name: str
+
+    def records(self, loop: CandidateLoop) -> bool:
+        return self.pass_name == self.plan.density and "cell_rows" in loop.sources
+
+    def reads(self, loop: CandidateLoop) -> bool:
+        plan = self.plan
+        return self.pass_name in plan.users and loop.body == plan.force and loop.radius == plan.radius
+
+
+def _loops(fn: PassFunction) -> list[CandidateLoop]:
+    if not isinstance(fn.loop, ParticleLoop):
+        return []
+    return [n for n in fn.loop.body if isinstance(n, CandidateLoop)]
+
+
+def _declared(lines: Sequence[str]) -> set[str]:
+    return {m[1] for line in lines for m in re.finditer(r"\b(?:double|float|size_t|int) (\w+) =", line)}
+
+
+def plan(functions: Sequence[PassFunction], g: Geometry, narrowed: bool) -> Kept | None:
+    """The kept lists of a vector build's passes, or None where they do not apply."""
+    if len(g.axes) != 3 or g.adaptive or any(g.periodic) or narrowed or not functions:
+        return None
+    density = _loops(functions[0])
+    if len(density) != 1 or density[0].cutoff != "gather" or density[0].pair_once:
+        return None
+    force = [(fn, lp) for fn in functions[1:] for lp in _loops(fn) if lp.cutoff == "symmetric"]
+    if not force or force[0][1].pair_once or not force[0][1].body.cutoff2:
+        return None
+    body, radius = force[0][1].body, force[0][1].radius
+    if radius is None or _declared(body.cutoff_lines) & _declared(density[0].body.cutoff_lines):
+        return None
+    loads = (
+        {ld.target for ld in functions[0].loop.loads}
+        if isinstance(functions[0].loop, ParticleLoop)
+        else set()
+    )
+    pointers = {p.name for p in functions[0].pointers}
+    if not body.cutoff_reads <= loads | pointers | {"c"}:
+        return None  # (the density pass must hold what the force cutoff reads)
+    once = {fn.name for fn in functions if isinstance(fn.loop, PairOnce)}  # (NAME_PASS_once: the cell list's)
+    users = frozenset(
+        fn.name
+        for fn, lp in force
+        if lp.body == body and lp.radius == radius and not lp.pair_once and fn.name + "_once" not in once
+    )
+    return Kept(functions[0].name, body, radius, users) if users else None
+
+
+def force_mask(kept: Kept, g: Geometry) -> tuple[list[Node], str]:
+    """The force cutoff's lines and its mask (1: out of the force set), as the force
+    pass's scan computes them, for a candidate j of the density pass's scan."""
+    nodes = cprint.pair_body(kept.force, g, images=True)
+    conds = [n.cond for n in nodes if isinstance(n, If)]
+    lines: list[Node] = [Stmt(line) for line in kept.force.cutoff_lines]
+    return lines, " | ".join(f"({c})" for c in conds)
+
+
+def record_block(
+    kept: Kept, g: Geometry, chunk: str, block: int, loop_body: list[Node]
+) -> tuple[list[Node], list[Node], list[Node]]:
+    """What a block (of at most ``block`` candidates, into a buffer of ``chunk``) of
+    the density scan adds: before its vector loop (a new chunk, the bound), in it (the
+    force mask into scan_kf: ``loop_body`` with it), after its compaction (the kept
+    candidates appended)."""
+    lines, mask = force_mask(kept, g)
+    before: list[Node] = [
+        If("keeping.on", (Stmt(f"l2c_keep_block(&ctx->kept, &keeping, {chunk}, {block});"),))
+    ]
+    inside = [*lines, Stmt(f"scan_kf[ks] = !({mask}); /* in the force pass's set */")]
+    append = For(
+        "size_t ks = 0",
+        "ks < scan_n",
+        "++ks",
+        (Stmt("kept_j[keeping.pos] = (uint32_t)scan_j[ks];"), Stmt("keeping.pos += scan_kf[ks];")),
+    )
+    after: list[Node] = [If("keeping.on", (Stmt("uint32_t *const kept_j = ctx->kept.j;"), append))]
+    return before, [*loop_body, *inside], after
+
+
+def recording(kept: Kept, nodes: Sequence[Node]) -> list[Node]:
+    """The density pass's candidate loop (its C nodes after the buffer's declarations):
+    particle i's list begun in the cells' branch, once its cells are known."""
+
+    def begin(cells: list[Node]) -> list[Node]:
+        out: list[Node] = []
+        for n in cells:
+            out.append(n)
+            if isinstance(n, Stmt) and n.text.startswith("l2c_cell_range("):
+                same = f"l2c_same_range(geometry, c, i, {kept.radius}, first, last)"
+                out.append(If("ctx->kept.on", (Stmt(f"l2c_keep_begin(&ctx->kept, &keeping, {same});"),)))
+        return out
+
+    declare = Stmt("l2c_keeping keeping = { 0, 0, 0, 0, 0, 0 }; /* i's force candidates, kept (ctx->kept) */")
+    return [declare, *cprint.cells_branch(nodes, begin)]
+
+
+def recorded() -> list[Node]:
+    """After the density pass's scan of particle i: its list recorded (or marked scanned)."""
+    return [If("ctx->kept.on", (Stmt("l2c_keep_end(&ctx->kept, &keeping, i);"),))]
+
+
+def reading(nodes: Sequence[Node], buffer: "Buffer") -> list[Node]:
+    """The force pass's candidate loop: in the cells' branch, particle i's kept list
+    where there is one (each chunk copied into the buffer and its pair loop run where
+    the scan would have run it), else the scan."""
+    copy = For("size_t kh = 0", "kh < held", "++kh", (Stmt("held_j[kh] = kept_j[kept_k + 1 + kh];"),))
+    chunks = For(
+        "size_t kept_k = 0",
+        "kept_k < kept_n",
+        "kept_k += 1 + held",
+        (If("held", tuple(buffer.flush())), Stmt("held = kept_j[kept_k];"), copy),
+        "each chunk, as the scan would have filled the buffer",
+    )
+    listed = (
+        Stmt("const uint32_t *const kept_j = ctx->kept.j + ctx->kept.at[i];"),
+        Stmt("const size_t kept_n = ctx->kept.n[i];"),
+        chunks,
+    )
+
+    def use(cells: list[Node]) -> list[Node]:
+        cond = "ctx->kept.on && ctx->kept.n[i] != L2C_KEPT_NONE"
+        return [If(cond, listed, tuple(cells), "kept by the density pass (emit/kept.py)")]
+
+    return cprint.cells_branch(nodes, use)
