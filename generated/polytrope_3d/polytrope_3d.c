@@ -300,15 +300,20 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
                                 scan_j[ks] = j;
                                 scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
                             }
-                            for (size_t ks = 0; ks < scan_n; ++ks) {
-                                held_j[held] = scan_j[ks];
-                                held += scan_in[ks];
-                            }
                             if (keeping.on) {
                                 uint32_t *const kept_j = ctx->kept.j;
+                                size_t kept_pos = keeping.pos;
                                 for (size_t ks = 0; ks < scan_n; ++ks) {
-                                    kept_j[keeping.pos] = (uint32_t)scan_j[ks];
-                                    keeping.pos += scan_kf[ks];
+                                    held_j[held] = scan_j[ks];
+                                    held += scan_in[ks];
+                                    kept_j[kept_pos] = (uint32_t)scan_j[ks];
+                                    kept_pos += scan_kf[ks];
+                                }
+                                keeping.pos = kept_pos;
+                            } else {
+                                for (size_t ks = 0; ks < scan_n; ++ks) {
+                                    held_j[held] = scan_j[ks];
+                                    held += scan_in[ks];
                                 }
                             }
                         }

@@ -22,7 +22,7 @@ builds (their scan is the float one) or adaptive h.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Sequence
 
 from lagrange2c.emit import cprint
@@ -125,25 +125,26 @@ def force_mask(kept: Kept, g: Geometry) -> tuple[list[Node], str]:
 
 
 def record_block(
-    kept: Kept, g: Geometry, chunk: str, block: int, loop_body: list[Node]
+    kept: Kept, g: Geometry, chunk: str, block: int, loop_body: list[Node], compact: For
 ) -> tuple[list[Node], list[Node], list[Node]]:
     """What a block (of at most ``block`` candidates, into a buffer of ``chunk``) of
-    the density scan adds: before its vector loop (a new chunk, the bound), in it (the
-    force mask into scan_kf: ``loop_body`` with it), after its compaction (the kept
-    candidates appended)."""
+    the density scan becomes: before its vector loop (a new chunk, the bound), its
+    vector loop's body (``loop_body`` and the force mask into scan_kf), and its
+    compaction (``compact``, the density's; while keeping, with the kept candidates
+    appended in the same loop: two independent chains, measured 0.93x the time of two
+    loops at N = 1e4 and 1e5)."""
     lines, mask = force_mask(kept, g)
-    before: list[Node] = [
-        If("keeping.on", (Stmt(f"l2c_keep_block(&ctx->kept, &keeping, {chunk}, {block});"),))
-    ]
+    begin = Stmt(f"l2c_keep_block(&ctx->kept, &keeping, {chunk}, {block});")
+    before: list[Node] = [If("keeping.on", (begin,))]
     inside = [*lines, Stmt(f"scan_kf[ks] = !({mask}); /* in the force pass's set */")]
-    append = For(
-        "size_t ks = 0",
-        "ks < scan_n",
-        "++ks",
-        (Stmt("kept_j[keeping.pos] = (uint32_t)scan_j[ks];"), Stmt("keeping.pos += scan_kf[ks];")),
+    append = (Stmt("kept_j[kept_pos] = (uint32_t)scan_j[ks];"), Stmt("kept_pos += scan_kf[ks];"))
+    both = (
+        Stmt("uint32_t *const kept_j = ctx->kept.j;"),
+        Stmt("size_t kept_pos = keeping.pos;"),
+        replace(compact, body=compact.body + append),
+        Stmt("keeping.pos = kept_pos;"),
     )
-    after: list[Node] = [If("keeping.on", (Stmt("uint32_t *const kept_j = ctx->kept.j;"), append))]
-    return before, [*loop_body, *inside], after
+    return before, [*loop_body, *inside], [If("keeping.on", both, (compact,))]
 
 
 def recording(kept: Kept, nodes: Sequence[Node]) -> list[Node]:

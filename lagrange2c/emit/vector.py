@@ -301,12 +301,14 @@ class Buffer:
         keep = [Stmt("scan_j[ks] = j;"), Stmt(f"scan_in[ks] = !({_mask(conds)}); /* kept if within reach */")]
         keep += [Stmt(f"scan_d{a}[ks] = d{a};") for a in self.kept]
         reach = [n for n in rest if not (isinstance(n, Stmt) and n.text == call)]
-        keep_before: list[Node] = []
-        keep_after: list[Node] = []
-        if self.keeping and (var, begin) == ("j", "row_begin"):  # (the cell list's rows)
-            keep_before, reach, keep_after = kept.record_block(self.keeping, self.g, self.size, SCAN, reach)
         compact = [Stmt("held_j[held] = scan_j[ks];")]
         compact += [Stmt(f"held_d{a}[held] = scan_d{a}[ks];") for a in self.kept]
+        loop_k = For("size_t ks = 0", "ks < scan_n", "++ks", (*compact, Stmt("held += scan_in[ks];")))
+        compaction: list[Node] = [loop_k]
+        keep_before: list[Node] = []
+        if self.keeping and (var, begin) == ("j", "row_begin"):  # (the cell list's rows)
+            keeping = self.keeping, self.g, self.size, SCAN
+            keep_before, reach, compaction = kept.record_block(*keeping, reach, loop_k)
         first = Stmt(f"const size_t {var} = scan_0 + ks;")
         block: list[Node] = [
             Stmt(f"const size_t scan_n = {end} - scan_0 < {SCAN} ? {end} - scan_0 : {SCAN};"),
@@ -317,8 +319,7 @@ class Buffer:
             *keep_before,
             Stmt(f'{self.macro}("omp simd")'),
             For("size_t ks = 0", "ks < scan_n", "++ks", (first, *reach, *keep)),
-            For("size_t ks = 0", "ks < scan_n", "++ks", (*compact, Stmt("held += scan_in[ks];"))),
-            *keep_after,
+            *compaction,
         ]
         step = f"scan_0 += {SCAN}"
         return [For(f"size_t scan_0 = {begin}", f"scan_0 < {end}", step, tuple(block), loop.comment)]
