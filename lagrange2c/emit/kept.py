@@ -21,9 +21,8 @@ builds (their scan is the float one) or adaptive h.
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Sequence
+from typing import Sequence
 
 from lagrange2c.emit import cprint
 from lagrange2c.emit.loopir import (
@@ -38,9 +37,6 @@ from lagrange2c.emit.loopir import (
     PassFunction,
     Stmt,
 )
-
-if TYPE_CHECKING:
-    from lagrange2c.emit.vector import Buffer
 
 #: the entries of the kept lists a particle on average (uint32: 4 bytes each); the
 #: regions are allocated, not touched, beyond what the lists use
@@ -82,7 +78,8 @@ def _loops(fn: PassFunction) -> list[CandidateLoop]:
 
 
 def _declared(lines: Sequence[str]) -> set[str]:
-    return {m[1] for line in lines for m in re.finditer(r"\b(?:double|float|size_t|int) (\w+) =", line)}
+    """The locals the cutoff lines declare (each ``const TYPE NAME = ...;``)."""
+    return {line.split("=")[0].split()[-1] for line in lines if "=" in line}
 
 
 def plan(functions: Sequence[PassFunction], g: Geometry, narrowed: bool) -> Kept | None:
@@ -169,16 +166,16 @@ def recorded() -> list[Node]:
     return [If("ctx->kept.on", (Stmt("l2c_keep_end(&ctx->kept, &keeping, i);"),))]
 
 
-def reading(nodes: Sequence[Node], buffer: "Buffer") -> list[Node]:
+def reading(nodes: Sequence[Node], flush: Sequence[Node]) -> list[Node]:
     """The force pass's candidate loop: in the cells' branch, particle i's kept list
-    where there is one (each chunk copied into the buffer and its pair loop run where
-    the scan would have run it), else the scan."""
+    where there is one (each chunk copied into the buffer and its pair loop run, the
+    buffer's ``flush``, where the scan would have run it), else the scan."""
     copy = For("size_t kh = 0", "kh < held", "++kh", (Stmt("held_j[kh] = kept_j[kept_k + 1 + kh];"),))
     chunks = For(
         "size_t kept_k = 0",
         "kept_k < kept_n",
         "kept_k += 1 + held",
-        (If("held", tuple(buffer.flush())), Stmt("held = kept_j[kept_k];"), copy),
+        (If("held", tuple(flush)), Stmt("held = kept_j[kept_k];"), copy),
         "each chunk, as the scan would have filled the buffer",
     )
     listed = (

@@ -446,7 +446,7 @@ def candidate_loop(loop: CandidateLoop, g: Geometry, keep: kept.Role | None = No
     if keep and records:
         rewritten = kept.recording(keep.plan, rewritten)
     elif keep and keep.reads(loop):
-        rewritten = kept.reading(rewritten, buffer)
+        rewritten = kept.reading(rewritten, buffer.flush())
     body = buffer.declarations() + rewritten + buffer.flush()[:-1]
     if keep and records:
         body += kept.recorded()
