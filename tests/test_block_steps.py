@@ -496,7 +496,8 @@ def test_the_pair_limiters_caps_are_the_fixed_point_over_the_pairs_within_the_la
     the larger kernel reach of the two from a k-d tree (_Geometry.pairs, each particle's
     own reach, both ways), its least recomputed from every source until nothing changes.
     With a bound (each particle's step, or ticks to its step's end) the steps are the
-    same and the caps the same wherever one could bind.  Control: the levels' blocks of
+    same and the caps the same wherever one binds (below the bound: what lowers a step or
+    wakes a particle), at least the bound elsewhere.  Control: the levels' blocks of
     cells (the superset) cap more particles."""
     from lagrange2c.simulate.blocksteps import LIMITER_RATIO, _Geometry
 
@@ -521,8 +522,14 @@ def test_the_pair_limiters_caps_are_the_fixed_point_over_the_pairs_within_the_la
         bound[active] = new
         got_b, cap_b = integ._limited(active, new, bound)
         np.testing.assert_array_equal(got_b, want)
+        # a cap binds where it is below the bound (a step lowered, an idle particle woken):
+        # there it is the definition's; elsewhere at least the bound (a source whose value
+        # is at or above every receiver's bound is skipped: 4 * 256 here)
+        binds = cap_want < bound
+        np.testing.assert_array_equal(cap_b[binds], cap_want[binds])
+        assert np.all(cap_b[~binds] >= bound[~binds]) and binds.sum() > 10
+        assert np.count_nonzero(cap_b != cap_want) > 0  # (the skipped sources' caps: none binds)
         could = bound > LIMITER_RATIO * new.min()
-        np.testing.assert_array_equal(cap_b[could], cap_want[could])
         assert np.all(cap_b[~could] == big) and (~could).sum() > 0
         integ.limiter_pairs = False  # control: the superset
         got_cells, cap_cells = integ._limited(active, new)
@@ -787,3 +794,42 @@ def test_the_cli_flags_choose_the_block_runs_limiter(tmp_path):
         assert main(["run", "sound_wave_1d", "--particles", "16", "--t-end", "0.02", "--block-steps", "4",
                      "--threads", "1", "--out", str(out), *flag]) == 0
         assert json.loads((out / "summary.json").read_text())["block_steps"]["limiter_pairs"] is pairs
+
+
+class _DefinitionLimiter(BlockIntegrator):
+    """The pair limiter's caps from its definition over the k-d tree's pairs
+    (_pair_fixed_point: every source, every cap exact), in place of limiter_c.pairs."""
+
+    def _pair_caps(self, active, new, bound=None):
+        x = np.column_stack([self.arrays[a] for a in self.axes])
+        return _pair_fixed_point(self._geometry, x, self.arrays["h"], np.asarray(active), np.asarray(new))
+
+
+def test_the_pair_limiters_run_is_its_definitions_run_bit_for_bit(monkeypatch):
+    """A Sedov 2D block run with the pair limiter in C (which skips the sources that bind
+    no receiver, and leaves a cap that binds nothing as it falls) against the same run with
+    every cap from the definition over the k-d tree's pairs: every final array, the
+    evaluations and the woken particles the same, bit for bit (the woken: a cap binds an
+    idle particle where it is below the ticks to its step's end).  Control: a limiter
+    ratio of 2 changes the run (so the comparison sees the caps)."""
+    from lagrange2c.simulate import blocksteps
+
+    runs = {}
+    for label, cls in (("c", BlockIntegrator), ("definition", _DefinitionLimiter)):
+        made = []
+
+        def make(compiled, cols, cls=cls, made=made, **kw):
+            made.append(cls(compiled, cols, max_bins=8, horizon=0.05, limiter_pairs=True, **kw))
+            return made[-1]
+
+        runs[label] = (_run("sedov_2d", 32, 0.05, integrator=make), made[-1])
+    (c_run, c_integ), (d_run, d_integ) = runs["c"], runs["definition"]
+    assert c_integ.woken > 10 and c_integ.woken == d_integ.woken
+    assert c_integ.evaluations == d_integ.evaluations
+    for key in ("x", "v", "h", "rho", "A"):
+        np.testing.assert_array_equal(_final(c_run)[key], _final(d_run)[key], err_msg=key)
+    made = []
+    monkeypatch.setattr(blocksteps, "LIMITER_RATIO", 2)  # control: a tighter limiter changes the run
+    control = _run("sedov_2d", 32, 0.05, integrator=_block(made, horizon=0.05, limiter_pairs=True))
+    assert made[-1].evaluations != c_integ.evaluations
+    assert not np.array_equal(_final(control)["x"], _final(c_run)["x"])

@@ -373,20 +373,19 @@ static int rows_around(const pgrid *g, const double *const *x, const plist *list
     return nrows;
 }
 
-/* cap[j] = min(cap[j], val) over the receivers j within reach of source particle i (the
- * source's reach ``rad``; use_max: each pair's larger reach, within rad) */
+/* cap[j] = min(cap[j], val) over the receivers j within the reach of source particle i
+ * (the pairs where i's reach is the larger; gather takes those where j's is) */
 static int scatter(const pgrid *g, const double *const *x, const double *reach, const plist *recv,
-                   const size_t *rid, size_t i, double rad, int use_max, int64_t val, int64_t *cap,
-                   prow *rows, int max_rows)
+                   const size_t *rid, size_t i, int64_t val, int64_t *cap, prow *rows, int max_rows)
 {
-    const int nrows = rows_around(g, x, recv, i, rad, rows, max_rows);
+    const int nrows = rows_around(g, x, recv, i, reach[i], rows, max_rows);
     if (nrows < 0) return L2C_LIMITER_ERR_ARGS;
+    const double r2 = reach[i] * reach[i];
     for (int r = 0; r < nrows; ++r)
         for (int u = 0; u < rows[r].runs; ++u)
             for (size_t m = rows[r].begin[u]; m < rows[r].end[u]; ++m) {
                 const size_t j = rid[recv->members[m]];
-                const double rj = use_max && reach[j] > reach[i] ? reach[j] : reach[i];
-                if (val < cap[j] && pdist2(g, x, i, j) <= rj * rj) cap[j] = val;
+                if (val < cap[j] && pdist2(g, x, i, j) <= r2) cap[j] = val;
             }
     return 0;
 }
@@ -454,8 +453,8 @@ int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *low
     }
     size_t nrowmax = 1;
     for (int a = 0; a < d - 1; ++a) nrowmax *= (size_t)g.count[a];
-    size_t *const all = (size_t *)malloc((3 * n + 3 * nactive + 2 * (ncells + 1)) * sizeof(size_t));
-    int64_t *const val = (int64_t *)malloc(nactive * sizeof(int64_t));
+    size_t *const all = (size_t *)malloc((3 * n + 4 * nactive + 2 * (ncells + 1)) * sizeof(size_t));
+    int64_t *const val = (int64_t *)malloc(2 * nactive * sizeof(int64_t));
     prow *const rows = (prow *)malloc(nrowmax * sizeof(prow));
     int status = all && val && rows ? L2C_LIMITER_OK : L2C_LIMITER_ERR_NOMEM;
     const int max_rows = nrowmax < (size_t)INT32_MAX ? (int)nrowmax : INT32_MAX;
@@ -463,7 +462,8 @@ int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *low
         size_t *const ids = all, *const rmembers = ids + n, *const rfirst = rmembers + n;
         size_t *const sfirst = rfirst + ncells + 1, *const smembers = sfirst + ncells + 1;
         size_t *const scratch = smembers + nactive, *const changed = scratch + nactive;
-        size_t *const rcell = changed + nactive;
+        size_t *const rcell = changed + nactive, *const sidx = rcell + n;
+        int64_t *const sval = val + nactive;
         /* the receivers: the particles whose bound (its step, or the ticks to its step's
          * end) is above the least source value, ratio times the least step: no cap can bind
          * the others (a capped step is ratio times a source's, so it never falls below the
@@ -472,31 +472,47 @@ int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *low
         for (size_t k = 0; k < nactive; ++k) if (steps[k] < least) least = steps[k];
         const int64_t floor_value = ratio * least;
         size_t nrecv = 0;
-        for (size_t i = 0; i < n; ++i) if (bound[i] > floor_value) ids[nrecv++] = i;
+        int64_t most = 0; /* the receivers' largest bound */
+        for (size_t i = 0; i < n; ++i)
+            if (bound[i] > floor_value) {
+                ids[nrecv++] = i;
+                if (bound[i] > most) most = bound[i];
+            }
         pbin(&g, x, ids, nrecv, ncells, rfirst, rmembers, rcell);
-        pbin(&g, x, active, nactive, ncells, sfirst, smembers, scratch);
         const plist recv = { rfirst, rmembers }, src = { sfirst, smembers };
         for (size_t k = 0; k < nactive; ++k) val[k] = ratio * steps[k];
-        /* the pairs within the source's reach, then those within the receiver's */
-        for (size_t k = 0; k < nactive && !status; ++k)
-            status = scatter(&g, x, reach, &recv, ids, active[k], reach[active[k]], 0, val[k], cap, rows,
-                             max_rows);
-        for (size_t q = 0; q < nrecv && !status; ++q)
-            status = gather(&g, x, reach, &src, active, val, ids[q], cap, rows, max_rows);
-        /* rounds: a cap lowers steps, which cap others (the lowered sources alone: a cap
-         * only lowers a step), within the larger reach of each pair */
-        for (int round = 0; round < max_rounds && !status; ++round) {
-            size_t nchanged = 0;
-            for (size_t k = 0; k < nactive; ++k)
-                if (cap[active[k]] < steps[k]) {
-                    steps[k] = cap[active[k]];
-                    val[k] = ratio * steps[k];
-                    changed[nchanged++] = k;
+        /* the sources: the active particles whose value is below the receivers' largest
+         * bound (one at or above it binds no receiver: where the least over a receiver's
+         * sources is below its bound, that least is a kept source's, so each cap that
+         * binds is the definition's; a cycle's opening call, every particle active, then
+         * scatters the few short steps instead of every particle); each pass and round
+         * over the pairs within the source's reach, then those within the receiver's */
+        for (int round = 0; round <= max_rounds && !status; ++round) {
+            size_t nsrc = 0;
+            if (round == 0) {
+                for (size_t k = 0; k < nactive; ++k) changed[k] = k;
+                nsrc = nactive;
+            } else { /* a cap lowers steps, which cap others: the lowered sources alone */
+                for (size_t k = 0; k < nactive; ++k)
+                    if (cap[active[k]] < steps[k]) {
+                        steps[k] = cap[active[k]];
+                        val[k] = ratio * steps[k];
+                        changed[nsrc++] = k;
+                    }
+                if (nsrc == 0) break;
+            }
+            size_t nkept = 0;
+            for (size_t c = 0; c < nsrc; ++c)
+                if (val[changed[c]] < most) {
+                    sidx[nkept] = active[changed[c]];
+                    sval[nkept++] = val[changed[c]];
                 }
-            if (nchanged == 0) break;
-            for (size_t c = 0; c < nchanged && !status; ++c)
-                status = scatter(&g, x, reach, &recv, ids, active[changed[c]], top, 1, val[changed[c]], cap,
-                                 rows, max_rows);
+            if (nkept == 0 || nrecv == 0) continue; /* (no cap to lower: the next round finds none changed) */
+            for (size_t k = 0; k < nkept && !status; ++k)
+                status = scatter(&g, x, reach, &recv, ids, sidx[k], sval[k], cap, rows, max_rows);
+            pbin(&g, x, sidx, nkept, ncells, sfirst, smembers, scratch);
+            for (size_t q = 0; q < nrecv && !status; ++q)
+                status = gather(&g, x, reach, &src, sidx, sval, ids[q], cap, rows, max_rows);
         }
     }
     free(rows);
@@ -602,8 +618,13 @@ def pairs(x, lower, size, periodic, reach, width, active, steps, ratio, max_roun
     at least ``width`` wide.  ``x``: one array per axis; ``lower``, ``size``, ``periodic``:
     the box (an open axis: the particles' span).  ``bound``: each particle's step where
     active, the ticks to its step's end where not: where it is at most ratio times the
-    least step no cap can bind, and its cap is BIG (the caps are the definition's where
-    they bind: the same steps and the same woken particles)."""
+    least step no cap can bind, and its cap is BIG; a source whose value is at or above
+    every other particle's bound binds none and is skipped.  So the steps are the
+    definition's, and so is every cap below its particle's bound (the caps that lower a
+    step or wake a particle: the same woken particles); a cap at or above its bound may
+    differ from the definition's (BIG).  Why the skip: at a cycle's opening call every
+    particle is active, and scattering every one cost ~80 % of the limiter's time
+    (Sedov 3D n = 24: 1.06 -> 0.26 s a run, docs/block_steps.md, session 16)."""
     lib = _library()
     ffi, c = lib.ffi, lib.lib
     n, d = len(reach), len(x)
