@@ -190,8 +190,8 @@ def case(name, n, repeats, n_outputs=None):
     return result
 
 
-def profile(n=64, t=0.05, repeats=5):
-    """Where a subset evaluation's time goes: Sedov 2D n to t with block steps, then
+def profile(n=64, t=0.05, repeats=5, name="sedov_2d"):
+    """Where a subset evaluation's time goes: Sedov 2D (or ``name``'s) n to t with block steps, then
     the C's full evaluation, a subset of one particle (its O(N) part: the checks, the
     cell list, the copies, the per-particle pass over every particle), of the hot
     particles (signal speed above 0.1 of the largest: among those the block steps
@@ -210,7 +210,7 @@ def profile(n=64, t=0.05, repeats=5):
         made.append(BlockIntegrator(compiled, cols, max_bins=BINS, **kw))
         return made[-1]
 
-    scene = get("sedov_2d")
+    scene = get(name)
     scene.initial(n)
     run_scene(scene, n=n, threads=1, write_files=False, courant=0.4, t_end=t, integrator=keep)
     integ = made[-1]
@@ -237,7 +237,7 @@ def profile(n=64, t=0.05, repeats=5):
     rng = np.random.default_rng(1)
     cold = rng.choice(np.setdiff1d(np.arange(count), hot), min(len(hot), count - len(hot)), replace=False)
     full = timed(lambda: getattr(lib, f"{name}_evaluate")(integ.p, integ.opt, bad))
-    print(f"sedov_2d n = {n} (N = {count}) at t = {t}, {len(hot)} hot; medians of {repeats}, one thread")
+    print(f"{name} n = {n} (N = {count}) at t = {t}, {len(hot)} hot; medians of {repeats}, one thread")
     print(f"  full evaluation            {full * 1e3:8.2f} ms  {full / count * 1e6:6.1f} us a particle")
     rows = {"full": full}
     for label, idx in (("subset of one", [count // 2]), ("subset of the hot", hot),
@@ -389,7 +389,8 @@ def main(argv=None):
                     help="the hot fraction of the default block setting (default: blocksteps.HOT_FRACTION)")
     ap.add_argument("--case", action="append", type=_case, metavar="SCENE:N",
                     help="a scene at a resolution instead of the default cases (repeatable)")
-    ap.add_argument("--profile", action="store_true", help="only the subset evaluation's split (see profile)")
+    ap.add_argument("--profile", action="store_true",
+                    help="only the subset evaluation's split (see profile; --case sedov_2d:N or sedov_3d:N)")
     ap.add_argument("--split", action="store_true",
                     help="only where a block run's CPU goes (C = 0.5; --case, default sedov_2d:128)")
     ap.add_argument("--skip-own", action="store_true",
@@ -421,11 +422,9 @@ def main(argv=None):
     BOTH[0] = args.both_limiters
     SEARCH["block"] = args.block_courants if args.block_courants is not None else COURANTS
     SEARCH["global"] = args.global_courants if args.global_courants is not None else GLOBAL_COURANTS
-    if args.profile:  # (--case sedov_2d:N: at another resolution)
+    if args.profile:  # (--case SCENE:N: another scene or resolution; 3D to half its t_end)
         for name, n in args.case or [("sedov_2d", 64)]:
-            if name != "sedov_2d":
-                ap.error("--profile runs Sedov 2D only")
-            profile(n=n)
+            profile(n=n, name=name, t=0.05 if name == "sedov_2d" else 0.025)
         return
     if args.split:
         for name, n in args.case or [("sedov_2d", 128)]:

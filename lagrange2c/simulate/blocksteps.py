@@ -507,8 +507,8 @@ class BlockIntegrator(Integrator):
         g, x, h = self._geometry, [self.arrays[a] for a in self.axes], self.arrays["h"]
         reach = g.support * h
         n = len(reach)
-        unit = g.unit(x)[1]
-        floor_width = float(np.prod(np.maximum(unit, 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / len(x))
+        extent = g.extent(x)  # (as unit's, without the unit coordinates: only the cell width needs it)
+        floor_width = float(np.prod(np.maximum(extent, 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / len(x))
         width = max(float(np.median(reach)), floor_width)
         if bound is None:
             bound = np.full(n, _Grid.BIG, np.int64)
@@ -856,6 +856,17 @@ class _Geometry:
                 t.append((col - low) / span if span > 0 else np.zeros(len(col)))
                 extent.append(span)
         return t, extent
+
+    def extent(self, x):
+        """``unit(x)``'s extents alone (a periodic axis: the box's size; an open one: the
+        particles' span), without the unit coordinates."""
+        out = []
+        for a, col in enumerate(_columns(x)):
+            if self.periodic[a]:
+                out.append(float(self.size[a]))
+            else:
+                out.append(float(col.max()) - float(col.min()) if len(col) else 0.0)
+        return out
 
     def pairs(self, x, h, idx):
         """(i, j): j within support * h of particle idx[i] (periodic images included)."""

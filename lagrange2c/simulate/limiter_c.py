@@ -406,6 +406,44 @@ static int gather(const pgrid *g, const double *const *x, const double *reach, c
     return 0;
 }
 
+/* near[c]: whether a member of the cell list lies within rad of cell c along every axis
+ * (its cell within ceil(rad / width) cells: a superset of the cells within rad of one),
+ * the list's occupied cells widened axis by axis; line: scratch, the longest axis long */
+static void widened(const pgrid *g, const size_t *first, size_t ncells, double rad, unsigned char *near,
+                    unsigned char *line)
+{
+    for (size_t c = 0; c < ncells; ++c) near[c] = first[c + 1] > first[c];
+    for (int a = 0; a < g->d; ++a) {
+        const int64_t count = g->count[a];
+        const double cells = ceil(rad / g->width[a]);
+        const int64_t r = cells < (double)count ? (int64_t)cells : count; /* (no wider than the axis) */
+        int64_t inner = 1;
+        for (int b = a + 1; b < g->d; ++b) inner *= g->count[b];
+        const int64_t outer = (int64_t)ncells / (count * inner);
+        for (int64_t o = 0; o < outer; ++o)
+            for (int64_t in = 0; in < inner; ++in) {
+                unsigned char *const base = near + (size_t)(o * count * inner + in);
+                unsigned char any = 0;
+                for (int64_t k = 0; k < count; ++k) {
+                    line[k] = base[k * inner];
+                    any |= line[k];
+                }
+                if (!any) continue;
+                for (int64_t k = 0; k < count; ++k) {
+                    unsigned char hit = 0;
+                    if (2 * r + 1 >= count) hit = any; /* (cells_around: then the whole axis) */
+                    for (int64_t s = -r; s <= r && !hit; ++s) {
+                        int64_t j = k + s;
+                        if (g->periodic[a]) j = ((j % count) + count) % count;
+                        else if (j < 0 || j >= count) continue;
+                        hit = line[j];
+                    }
+                    base[k * inner] = hit;
+                }
+            }
+    }
+}
+
 int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *lower, const double *size,
                       const int *periodic, const double *reach, double width, const size_t *active,
                       size_t nactive, int64_t ratio, int max_rounds, const int64_t *bound, int64_t *steps,
@@ -456,7 +494,10 @@ int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *low
     size_t *const all = (size_t *)malloc((3 * n + 4 * nactive + 2 * (ncells + 1)) * sizeof(size_t));
     int64_t *const val = (int64_t *)malloc(2 * nactive * sizeof(int64_t));
     prow *const rows = (prow *)malloc(nrowmax * sizeof(prow));
-    int status = all && val && rows ? L2C_LIMITER_OK : L2C_LIMITER_ERR_NOMEM;
+    size_t longest = 1;
+    for (int a = 0; a < d; ++a) if ((size_t)g.count[a] > longest) longest = (size_t)g.count[a];
+    unsigned char *const near = (unsigned char *)malloc(ncells + longest);
+    int status = all && val && rows && near ? L2C_LIMITER_OK : L2C_LIMITER_ERR_NOMEM;
     const int max_rows = nrowmax < (size_t)INT32_MAX ? (int)nrowmax : INT32_MAX;
     if (!status) {
         size_t *const ids = all, *const rmembers = ids + n, *const rfirst = rmembers + n;
@@ -473,10 +514,12 @@ int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *low
         const int64_t floor_value = ratio * least;
         size_t nrecv = 0;
         int64_t most = 0; /* the receivers' largest bound */
+        double wide = 0.0; /* and their largest reach */
         for (size_t i = 0; i < n; ++i)
             if (bound[i] > floor_value) {
                 ids[nrecv++] = i;
                 if (bound[i] > most) most = bound[i];
+                if (reach[i] > wide) wide = reach[i];
             }
         pbin(&g, x, ids, nrecv, ncells, rfirst, rmembers, rcell);
         const plist recv = { rfirst, rmembers }, src = { sfirst, smembers };
@@ -511,10 +554,15 @@ int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *low
             for (size_t k = 0; k < nkept && !status; ++k)
                 status = scatter(&g, x, reach, &recv, ids, sidx[k], sval[k], cap, rows, max_rows);
             pbin(&g, x, sidx, nkept, ncells, sfirst, smembers, scratch);
+            /* (a receiver whose cell has no source within the receivers' largest reach
+             * finds none in its own: most of them, far from a blast's active gas) */
+            widened(&g, sfirst, ncells, wide, near, near + ncells);
             for (size_t q = 0; q < nrecv && !status; ++q)
-                status = gather(&g, x, reach, &src, sidx, sval, ids[q], cap, rows, max_rows);
+                if (near[rcell[q]])
+                    status = gather(&g, x, reach, &src, sidx, sval, ids[q], cap, rows, max_rows);
         }
     }
+    free(near);
     free(rows);
     free(all);
     free(val);
