@@ -496,8 +496,8 @@ def parser(scene_help=False):
                         "state of a full evaluation (docs/block_steps.md)")
     s.add_argument("--block-pair-limiter", action=argparse.BooleanOptionalAction, default=None,
                    help="with --block-steps: the neighbour limiter over the pairs within the larger "
-                        "kernel reach themselves (--no-block-pair-limiter: over the levels' blocks of "
-                        "cells, a superset, the default: docs/block_steps.md)")
+                        "kernel reach themselves, the default (--no-block-pair-limiter: over the levels' "
+                        "blocks of cells, a superset: docs/block_steps.md)")
     s.add_argument("--set", type=_assignment, action="append", default=[], metavar="NAME=VALUE",
                    help="a run-time parameter of the scene's model ([codegen] runtime_parameters, "
                         "or a dissipation coefficient of its runtime_parameters): no recompilation "

@@ -490,7 +490,7 @@ def _pair_fixed_point(geometry, x, h, active, new):
         want = capped
 
 
-@pytest.mark.parametrize("periodic", [(True, True), (True, False)])
+@pytest.mark.parametrize("periodic", [(True, True), (True, False), (False, True, True)])
 def test_the_pair_limiters_caps_are_the_fixed_point_over_the_pairs_within_the_larger_reach(periodic):
     """The pair limiter (limiter_c.pairs): the oracle is the definition, the pairs within
     the larger kernel reach of the two from a k-d tree (_Geometry.pairs, each particle's
@@ -503,12 +503,15 @@ def test_the_pair_limiters_caps_are_the_fixed_point_over_the_pairs_within_the_la
 
     big = np.iinfo(np.int64).max
     rng = np.random.default_rng(5)
-    geometry = _Geometry([-0.5, -0.5], [1.0, 1.0], list(periodic), 2.0)
-    x = rng.uniform(-0.5, 0.5, (900, 2))
+    d = len(periodic)
+    geometry = _Geometry([-0.5] * d, [1.0] * d, list(periodic), 2.0)
+    x = rng.uniform(-0.5, 0.5, (900, d))
     r = np.linalg.norm(x, axis=1)
-    h = np.where(r < 0.15, 0.06, 0.015) * rng.uniform(0.9, 1.1, len(x))
+    # (3D: h three times the 2D one, as many neighbours at 900 particles)
+    h = np.where(r < 0.15, 0.06, 0.015) * rng.uniform(0.9, 1.1, len(x)) * (3.0 if d == 3 else 1.0)
     integ = BlockIntegrator.__new__(BlockIntegrator)
-    integ._geometry, integ.axes, integ.arrays = geometry, ("x", "y"), {"x": x[:, 0], "y": x[:, 1], "h": h}
+    integ._geometry, integ.axes = geometry, ("x", "y", "z")[:d]
+    integ.arrays = {**{a: x[:, k] for k, a in enumerate(integ.axes)}, "h": h}
     for active in (np.flatnonzero(r < 0.3), np.union1d(np.flatnonzero(r < 0.05), np.arange(0, 900, 3))):
         new = np.where(r[active] < 0.05, 1, 256).astype(np.int64)
         new[rng.random(len(active)) < 0.3] = 64

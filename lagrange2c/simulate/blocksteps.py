@@ -59,8 +59,11 @@ RENEW = 2.0  # a cycle ends once the smallest fresh criterion is this many times
 SPARE = 1  # ticks a cycle's smallest criterion spans: 2^SPARE
 # the default limiter: True, over the pairs themselves (limiter_c.pairs); False, over the
 # levels' blocks of cells (a superset of the pairs); run_scene's block_pair_limiter and the
-# CLI's --block-pair-limiter override it (the measurements behind the choice: docs/block_steps.md, session 15)
-LIMITER_PAIRS = False  # (2D n = 192: 6 % more CPU than the cells', 3D n = 32 10 % less: session 15)
+# CLI's --block-pair-limiter override it (the measurements behind the choice: docs/block_steps.md, sessions
+# 15-16: with its cost cut in session 16, less CPU than the cells' at 2D n = 128 and 192 and 3D n = 24, the
+# same rho_l1 and shock radius to 4 digits and fewer evaluations; in session 15, before the cut, 2D n = 192
+# took 6 % more CPU with it)
+LIMITER_PAIRS = True
 MAX_BINS = 40  # 2^40 ticks: far within int64, and DT / 2^40 still far above round-off
 
 
