@@ -59,8 +59,11 @@ RENEW = 2.0  # a cycle ends once the smallest fresh criterion is this many times
 SPARE = 1  # ticks a cycle's smallest criterion spans: 2^SPARE
 # the default limiter: True, over the pairs themselves (limiter_c.pairs); False, over the
 # levels' blocks of cells (a superset of the pairs); run_scene's block_pair_limiter and the
-# CLI's --block-pair-limiter override it (the measurements behind the choice: docs/block_steps.md, session 15)
-LIMITER_PAIRS = False  # (2D n = 192: 6 % more CPU than the cells', 3D n = 32 10 % less: session 15)
+# CLI's --block-pair-limiter override it (the measurements behind the choice: docs/block_steps.md, sessions
+# 15-16: with its cost cut in session 16, less CPU than the cells' at 2D n = 128 and 192 and 3D n = 24, the
+# same rho_l1 and shock radius to 4 digits and fewer evaluations; in session 15, before the cut, 2D n = 192
+# took 6 % more CPU with it)
+LIMITER_PAIRS = True
 MAX_BINS = 40  # 2^40 ticks: far within int64, and DT / 2^40 still far above round-off
 
 
@@ -507,8 +510,8 @@ class BlockIntegrator(Integrator):
         g, x, h = self._geometry, [self.arrays[a] for a in self.axes], self.arrays["h"]
         reach = g.support * h
         n = len(reach)
-        unit = g.unit(x)[1]
-        floor_width = float(np.prod(np.maximum(unit, 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / len(x))
+        extent = g.extent(x)  # (as unit's, without the unit coordinates: only the cell width needs it)
+        floor_width = float(np.prod(np.maximum(extent, 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / len(x))
         width = max(float(np.median(reach)), floor_width)
         if bound is None:
             bound = np.full(n, _Grid.BIG, np.int64)
@@ -856,6 +859,17 @@ class _Geometry:
                 t.append((col - low) / span if span > 0 else np.zeros(len(col)))
                 extent.append(span)
         return t, extent
+
+    def extent(self, x):
+        """``unit(x)``'s extents alone (a periodic axis: the box's size; an open one: the
+        particles' span), without the unit coordinates."""
+        out = []
+        for a, col in enumerate(_columns(x)):
+            if self.periodic[a]:
+                out.append(float(self.size[a]))
+            else:
+                out.append(float(col.max()) - float(col.min()) if len(col) else 0.0)
+        return out
 
     def pairs(self, x, h, idx):
         """(i, j): j within support * h of particle idx[i] (periodic images included)."""
