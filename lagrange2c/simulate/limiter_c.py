@@ -459,8 +459,6 @@ int l2c_limiter_pairs(int d, size_t n, const double *const *x, const double *low
     if (nactive == 0) return L2C_LIMITER_OK;
     pgrid g;
     g.d = d;
-    double top = 0.0;
-    for (size_t i = 0; i < n; ++i) if (reach[i] > top) top = reach[i];
     size_t ncells = 1;
     for (int a = 0; a < 3; ++a) {
         g.lo[a] = 0.0;
