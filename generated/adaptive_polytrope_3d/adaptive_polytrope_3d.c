@@ -319,7 +319,7 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                                 for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
                                     const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                                    size_t scan_j[16], scan_in[16];
+                                    size_t scan_in[16];
                                     if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                                         adaptive_polytrope_3d_density_pass_pairs_kept(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
                                                                                       vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
@@ -335,11 +335,10 @@ static double adaptive_polytrope_3d_density_pass(const adaptive_polytrope_3d_con
                                         const double dy = y_i - p_y[j];
                                         const double dz = z_i - p_z[j];
                                         const double r2 = dx * dx + dy * dy + dz * dz;
-                                        scan_j[ks] = j;
                                         scan_in[ks] = !((r2 >= scan_radius * scan_radius)); /* kept if within reach */
                                     }
                                     for (size_t ks = 0; ks < scan_n; ++ks) {
-                                        held_j[held] = scan_j[ks];
+                                        held_j[held] = scan_0 + ks;
                                         held += scan_in[ks];
                                     }
                                 }
@@ -654,7 +653,7 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                 if (d2_0 >= reach_cell * reach_cell) continue;
                                 for (size_t scan_0 = c->start[cell]; scan_0 < c->start[cell + 1]; scan_0 += 16) {
                                     const size_t scan_n = c->start[cell + 1] - scan_0 < 16 ? c->start[cell + 1] - scan_0 : 16;
-                                    size_t scan_j[16], scan_in[16];
+                                    size_t scan_in[16];
                                     if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                                         adaptive_polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
                                                                                ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
@@ -672,11 +671,10 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                         const double h_j_cut = p_h[j];
                                         const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
                                         const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
-                                        scan_j[ks] = j;
                                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                     }
                                     for (size_t ks = 0; ks < scan_n; ++ks) {
-                                        held_j[held] = scan_j[ks];
+                                        held_j[held] = scan_0 + ks;
                                         held += scan_in[ks];
                                     }
                                 }
@@ -691,7 +689,7 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                             const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                             for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
                                 const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                                size_t scan_j[16], scan_in[16];
+                                size_t scan_in[16];
                                 if (held > ADAPTIVE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                                     adaptive_polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
                                                                            ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
@@ -709,11 +707,10 @@ static double adaptive_polytrope_3d_force_pass(const adaptive_polytrope_3d_conte
                                     const double h_j_cut = p_h[j];
                                     const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
                                     const double reach_ij = ADAPTIVE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
-                                    scan_j[ks] = j;
                                     scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                 }
                                 for (size_t ks = 0; ks < scan_n; ++ks) {
-                                    held_j[held] = scan_j[ks];
+                                    held_j[held] = scan_0 + ks;
                                     held += scan_in[ks];
                                 }
                             }

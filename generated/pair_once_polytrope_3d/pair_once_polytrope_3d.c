@@ -277,7 +277,7 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                         const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                         for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
                             const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                            size_t scan_j[16], scan_in[16];
+                            size_t scan_in[16];
                             if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                                 pair_once_polytrope_3d_density_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
                                                                           vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz, &rho_sum_0,
@@ -291,11 +291,10 @@ static double pair_once_polytrope_3d_density_pass(const pair_once_polytrope_3d_c
                                 const double dy = y_i - p_y[j];
                                 const double dz = z_i - p_z[j];
                                 const double r2 = dx * dx + dy * dy + dz * dz;
-                                scan_j[ks] = j;
                                 scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
                             }
                             for (size_t ks = 0; ks < scan_n; ++ks) {
-                                held_j[held] = scan_j[ks];
+                                held_j[held] = scan_0 + ks;
                                 held += scan_in[ks];
                             }
                         }
@@ -716,7 +715,7 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                         const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                         for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
                             const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                            size_t scan_j[16], scan_in[16];
+                            size_t scan_in[16];
                             if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                                 pair_once_polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
                                                                         ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
@@ -734,11 +733,10 @@ static double pair_once_polytrope_3d_force_pass(const pair_once_polytrope_3d_con
                                 const double h_j_cut = p_h[j];
                                 const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
                                 const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
-                                scan_j[ks] = j;
                                 scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                             }
                             for (size_t ks = 0; ks < scan_n; ++ks) {
-                                held_j[held] = scan_j[ks];
+                                held_j[held] = scan_0 + ks;
                                 held += scan_in[ks];
                             }
                         }
@@ -1338,7 +1336,7 @@ static void pair_once_polytrope_3d_density_pass_tile(const pair_once_polytrope_3
                 }
                 for (size_t scan_0 = b_begin; scan_0 < b_end; scan_0 += 16) {
                     const size_t scan_n = b_end - scan_0 < 16 ? b_end - scan_0 : 16;
-                    size_t scan_j[16], scan_in[16];
+                    size_t scan_in[16];
                     if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                         pair_once_polytrope_3d_density_pass_pairs(held, held_j, x_cur, y_cur, z_cur, p_x, p_y, p_z,
                                                                   inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
@@ -1352,11 +1350,10 @@ static void pair_once_polytrope_3d_density_pass_tile(const pair_once_polytrope_3
                         const double dy = y_img - p_y[j];
                         const double dz = z_img - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
-                        scan_j[ks] = j;
                         scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
                     }
                     for (size_t ks = 0; ks < scan_n; ++ks) {
-                        held_j[held] = scan_j[ks];
+                        held_j[held] = scan_0 + ks;
                         held += scan_in[ks];
                     }
                 }
@@ -1499,7 +1496,7 @@ static void pair_once_polytrope_3d_force_pass_tile(const pair_once_polytrope_3d_
                 }
                 for (size_t scan_0 = b_begin; scan_0 < b_end; scan_0 += 16) {
                     const size_t scan_n = b_end - scan_0 < 16 ? b_end - scan_0 : 16;
-                    size_t scan_j[16], scan_in[16];
+                    size_t scan_in[16];
                     if (held > PAIR_ONCE_POLYTROPE_3D_PAIR_CHUNK - 16) {
                         pair_once_polytrope_3d_force_pass_pairs(held, held_j, x_cur, y_cur, z_cur, p_x, p_y, p_z, inv_h_i,
                                                                 ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
@@ -1517,11 +1514,10 @@ static void pair_once_polytrope_3d_force_pass_tile(const pair_once_polytrope_3d_
                         const double h_j_cut = p_h[j];
                         const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
                         const double reach_ij = PAIR_ONCE_POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
-                        scan_j[ks] = j;
                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     }
                     for (size_t ks = 0; ks < scan_n; ++ks) {
-                        held_j[held] = scan_j[ks];
+                        held_j[held] = scan_0 + ks;
                         held += scan_in[ks];
                     }
                 }

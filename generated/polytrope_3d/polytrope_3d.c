@@ -94,7 +94,7 @@ static inline double polytrope_3d_kernel_f(double q)
     return q < 2.0 ? piece0 : 0.0;
 }
 
-static inline double polytrope_3d_kernel_dfdq(double q)
+static inline double polytrope_3d_kernel_dfdq_q(double q)
 {
     /* branch-free, for the vectorised pair loops: q clamped to the support, every
      * piece evaluated, the one that applies selected (bit for bit the branchy value) */
@@ -102,7 +102,7 @@ static inline double polytrope_3d_kernel_dfdq(double q)
     double piece0;
     {
         const double s0 = q - 2;
-        piece0 = (7.0/96.0)*q*(s0*s0*s0*s0*s0)*(5*q + 2);
+        piece0 = (7.0/96.0)*(s0*s0*s0*s0*s0)*(5*q + 2);
     }
     return q < 2.0 ? piece0 : 0.0;
 }
@@ -127,7 +127,7 @@ typedef struct {
     l2c_cells cells;
     double *dL_drho; /* work: dL/drho_i including 1/Omega_i */
     double *inv_h; /* work: per-particle factor 1/h_i */
-    double *pair_factor0; /* work: per-particle factor dL_drho_i/h_i**4 */
+    double *pair_factor0; /* work: per-particle factor dL_drho_i/h_i**5 */
     int fuse_particle_pass; /* run particle_pass inside density_pass */
     int num_threads;
     l2c_kept kept; /* the force stage's candidates, kept by the density pass (kept.on: in use) */
@@ -146,14 +146,13 @@ L2C_PAIR_FUNCTION void polytrope_3d_density_pass_pair(const size_t j, const doub
                                                       double *const drho_dt_sum_0)
 {
     const double r = sqrt(r2);
-    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
     const double m_j = p_m[j];
     const double vx_j = p_vx[j];
     const double vy_j = p_vy[j];
     const double vz_j = p_vz[j];
     const double q_i = inv_h_i*r;
     *rho_sum_0 += m_j*polytrope_3d_kernel_f(q_i);
-    *drho_dt_sum_0 += m_j*rinv*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j))*polytrope_3d_kernel_dfdq(q_i);
+    *drho_dt_sum_0 += m_j*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j))*polytrope_3d_kernel_dfdq_q(q_i);
 }
 
 /* The pairs in the buffer (held of them): the pass's vector loop over them,
@@ -276,7 +275,7 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
                         const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                         for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
                             const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                            size_t scan_j[16], scan_in[16];
+                            size_t scan_in[16];
                             size_t scan_kf[16];
                             if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
                                 polytrope_3d_density_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i, vx_i, vy_i,
@@ -297,22 +296,21 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
                                 const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
                                 const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
                                 scan_kf[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* in the force pass's set */
-                                scan_j[ks] = j;
                                 scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
                             }
                             if (keeping.on) {
                                 uint32_t *const kept_j = ctx->kept.j;
                                 size_t kept_pos = keeping.pos;
                                 for (size_t ks = 0; ks < scan_n; ++ks) {
-                                    held_j[held] = scan_j[ks];
+                                    held_j[held] = scan_0 + ks;
                                     held += scan_in[ks];
-                                    kept_j[kept_pos] = (uint32_t)scan_j[ks];
+                                    kept_j[kept_pos] = (uint32_t)(scan_0 + ks);
                                     kept_pos += scan_kf[ks];
                                 }
                                 keeping.pos = kept_pos;
                             } else {
                                 for (size_t ks = 0; ks < scan_n; ++ks) {
-                                    held_j[held] = scan_j[ks];
+                                    held_j[held] = scan_0 + ks;
                                     held += scan_in[ks];
                                 }
                             }
@@ -329,7 +327,7 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
         const double rho_i = 0.61548200648818899*(inv_h_i*inv_h_i*inv_h_i)*rho_sum_0;
         if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
-        const double drho_dt_i = 0.61548200648818899*drho_dt_sum_0*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
+        const double drho_dt_i = 0.61548200648818899*drho_dt_sum_0*(inv_h_i*inv_h_i*inv_h_i*inv_h_i*inv_h_i);
         if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (rho_i + drho_dt_i) * 0.0;
@@ -346,7 +344,7 @@ static double polytrope_3d_density_pass(const polytrope_3d_context *ctx)
             out_du_dt[oi] = du_dt_i;
             const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
             out_energy[oi] = energy_i;
-            const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
+            const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i*inv_h_i);
             ctx_pair_factor0[i] = pair_factor0_i;
             finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
         }
@@ -396,7 +394,7 @@ static double polytrope_3d_particle_pass(const polytrope_3d_context *ctx)
         if (!(ctx->passive && ctx->passive[i])) out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
         if (!(ctx->passive && ctx->passive[i])) out_energy[oi] = energy_i;
-        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
+        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
     }
@@ -418,21 +416,17 @@ L2C_PAIR_FUNCTION void polytrope_3d_force_pass_pair(const size_t j, const double
                                                     double *const force_z_sum_1)
 {
     const double r = sqrt(r2);
-    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
     const double inv_h_j = ctx_inv_h[j];
     const double m_j = p_m[j];
     const double pair_factor0_j = ctx_pair_factor0[j];
-    const double t0 = dx*rinv;
-    const double t1 = m_j*polytrope_3d_kernel_dfdq(inv_h_i*r);
-    const double t2 = pair_factor0_j*polytrope_3d_kernel_dfdq(inv_h_j*r);
-    const double t3 = dy*rinv;
-    const double t4 = dz*rinv;
-    *force_x_sum_0 += t0*t1;
-    *force_x_sum_1 += t0*t2;
-    *force_y_sum_0 += t1*t3;
-    *force_y_sum_1 += t2*t3;
-    *force_z_sum_0 += t1*t4;
-    *force_z_sum_1 += t2*t4;
+    const double t0 = m_j*polytrope_3d_kernel_dfdq_q(inv_h_i*r);
+    const double t1 = pair_factor0_j*polytrope_3d_kernel_dfdq_q(inv_h_j*r);
+    *force_x_sum_0 += dx*t0;
+    *force_x_sum_1 += dx*t1;
+    *force_y_sum_0 += dy*t0;
+    *force_y_sum_1 += dy*t1;
+    *force_z_sum_0 += dz*t0;
+    *force_z_sum_1 += dz*t1;
 }
 
 /* The pairs in the buffer (held of them): the pass's vector loop over them,
@@ -584,7 +578,7 @@ static double polytrope_3d_force_pass(const polytrope_3d_context *ctx)
                             const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                             for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
                                 const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                                size_t scan_j[16], scan_in[16];
+                                size_t scan_in[16];
                                 if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
                                     polytrope_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i, ctx_inv_h, p_m,
                                                                   ctx_pair_factor0, &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
@@ -601,11 +595,10 @@ static double polytrope_3d_force_pass(const polytrope_3d_context *ctx)
                                     const double h_j_cut = p_h[j];
                                     const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
                                     const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
-                                    scan_j[ks] = j;
                                     scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                 }
                                 for (size_t ks = 0; ks < scan_n; ++ks) {
-                                    held_j[held] = scan_j[ks];
+                                    held_j[held] = scan_0 + ks;
                                     held += scan_in[ks];
                                 }
                             }
@@ -617,12 +610,12 @@ static double polytrope_3d_force_pass(const polytrope_3d_context *ctx)
                                           ctx_pair_factor0, &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
                                           &force_y_sum_1, &force_z_sum_0, &force_z_sum_1);
         }
-        const double t5 = 0.61548200648818899*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i)/m_i;
-        const double ax_i = force_x_sum_0*t5 + 0.61548200648818899*force_x_sum_1;
+        const double t2 = 0.61548200648818899*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i*inv_h_i)/m_i;
+        const double ax_i = force_x_sum_0*t2 + 0.61548200648818899*force_x_sum_1;
         out_ax[oi] = ax_i;
-        const double ay_i = force_y_sum_0*t5 + 0.61548200648818899*force_y_sum_1;
+        const double ay_i = force_y_sum_0*t2 + 0.61548200648818899*force_y_sum_1;
         out_ay[oi] = ay_i;
-        const double az_i = force_z_sum_0*t5 + 0.61548200648818899*force_z_sum_1;
+        const double az_i = force_z_sum_0*t2 + 0.61548200648818899*force_z_sum_1;
         out_az[oi] = az_i;
         finite_check += (ax_i + ay_i + az_i) * 0.0;
     }
@@ -1044,7 +1037,7 @@ static void polytrope_3d_density_pass_tile(const polytrope_3d_context *ctx, doub
                 }
                 for (size_t scan_0 = b_begin; scan_0 < b_end; scan_0 += 16) {
                     const size_t scan_n = b_end - scan_0 < 16 ? b_end - scan_0 : 16;
-                    size_t scan_j[16], scan_in[16];
+                    size_t scan_in[16];
                     if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
                         polytrope_3d_density_pass_pairs(held, held_j, x_cur, y_cur, z_cur, p_x, p_y, p_z, inv_h_i, vx_i,
                                                         vy_i, vz_i, p_m, p_vx, p_vy, p_vz, &rho_sum_0, &drho_dt_sum_0);
@@ -1057,11 +1050,10 @@ static void polytrope_3d_density_pass_tile(const polytrope_3d_context *ctx, doub
                         const double dy = y_img - p_y[j];
                         const double dz = z_img - p_z[j];
                         const double r2 = dx * dx + dy * dy + dz * dz;
-                        scan_j[ks] = j;
                         scan_in[ks] = !((r2 >= radius_i * radius_i)); /* kept if within reach */
                     }
                     for (size_t ks = 0; ks < scan_n; ++ks) {
-                        held_j[held] = scan_j[ks];
+                        held_j[held] = scan_0 + ks;
                         held += scan_in[ks];
                     }
                 }
@@ -1104,7 +1096,7 @@ static int polytrope_3d_density_pass_finish(const polytrope_3d_context *ctx, con
         const double rho_i = 0.61548200648818899*(inv_h_i*inv_h_i*inv_h_i)*rho_sum_0;
         if (!ctx->fuse_particle_pass) p_rho[i] = rho_i;
         out_rho[oi] = rho_i;
-        const double drho_dt_i = 0.61548200648818899*drho_dt_sum_0*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
+        const double drho_dt_i = 0.61548200648818899*drho_dt_sum_0*(inv_h_i*inv_h_i*inv_h_i*inv_h_i*inv_h_i);
         if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (rho_i + drho_dt_i) * 0.0;
@@ -1132,7 +1124,7 @@ static int polytrope_3d_density_pass_finish(const polytrope_3d_context *ctx, con
         if (!(ctx->passive && ctx->passive[i])) out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(5*rho_i_pow2_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
         if (!(ctx->passive && ctx->passive[i])) out_energy[oi] = energy_i;
-        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
+        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
         if (!(finite_check == 0.0)) return l2c_fail(error_index, i, POLYTROPE_3D_ERR_NONFINITE_RESULT);
@@ -1201,7 +1193,7 @@ static void polytrope_3d_force_pass_tile(const polytrope_3d_context *ctx, double
                 }
                 for (size_t scan_0 = b_begin; scan_0 < b_end; scan_0 += 16) {
                     const size_t scan_n = b_end - scan_0 < 16 ? b_end - scan_0 : 16;
-                    size_t scan_j[16], scan_in[16];
+                    size_t scan_in[16];
                     if (held > POLYTROPE_3D_PAIR_CHUNK - 16) {
                         polytrope_3d_force_pass_pairs(held, held_j, x_cur, y_cur, z_cur, p_x, p_y, p_z, inv_h_i, ctx_inv_h,
                                                       p_m, ctx_pair_factor0, &force_x_sum_0, &force_x_sum_1,
@@ -1218,11 +1210,10 @@ static void polytrope_3d_force_pass_tile(const polytrope_3d_context *ctx, double
                         const double h_j_cut = p_h[j];
                         const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
                         const double reach_ij = POLYTROPE_3D_KERNEL_SUPPORT * h_ij_cut;
-                        scan_j[ks] = j;
                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                     }
                     for (size_t ks = 0; ks < scan_n; ++ks) {
-                        held_j[held] = scan_j[ks];
+                        held_j[held] = scan_0 + ks;
                         held += scan_in[ks];
                     }
                 }
@@ -1263,12 +1254,12 @@ static int polytrope_3d_force_pass_finish(const polytrope_3d_context *ctx, const
         const double force_y_sum_1 = sums[i * 6 + 3];
         const double force_z_sum_0 = sums[i * 6 + 4];
         const double force_z_sum_1 = sums[i * 6 + 5];
-        const double t5 = 0.61548200648818899*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i)/m_i;
-        const double ax_i = force_x_sum_0*t5 + 0.61548200648818899*force_x_sum_1;
+        const double t2 = 0.61548200648818899*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i*inv_h_i)/m_i;
+        const double ax_i = force_x_sum_0*t2 + 0.61548200648818899*force_x_sum_1;
         out_ax[oi] = ax_i;
-        const double ay_i = force_y_sum_0*t5 + 0.61548200648818899*force_y_sum_1;
+        const double ay_i = force_y_sum_0*t2 + 0.61548200648818899*force_y_sum_1;
         out_ay[oi] = ay_i;
-        const double az_i = force_z_sum_0*t5 + 0.61548200648818899*force_z_sum_1;
+        const double az_i = force_z_sum_0*t2 + 0.61548200648818899*force_z_sum_1;
         out_az[oi] = az_i;
         finite_check += (ax_i + ay_i + az_i) * 0.0;
         if (!(finite_check == 0.0)) return l2c_fail(error_index, i, POLYTROPE_3D_ERR_NONFINITE_RESULT);

@@ -101,6 +101,19 @@ static inline double self_gravitating_blob_3d_kernel_dfdq(double q)
     return q < 2.0 ? piece0 : 0.0;
 }
 
+static inline double self_gravitating_blob_3d_kernel_dfdq_q(double q)
+{
+    /* branch-free, for the vectorised pair loops: q clamped to the support, every
+     * piece evaluated, the one that applies selected (bit for bit the branchy value) */
+    q = q < 2.0 ? q : 2.0;
+    double piece0;
+    {
+        const double s0 = q - 2;
+        piece0 = (5.0/8.0)*(s0*s0*s0);
+    }
+    return q < 2.0 ? piece0 : 0.0;
+}
+
 /* Everything one evaluation shares between its passes. */
 typedef struct {
     const self_gravitating_blob_3d_particles *p;
@@ -120,7 +133,7 @@ typedef struct {
     double *gravity_force_y; /* work: force of pair potential gravity */
     double *gravity_force_z; /* work: force of pair potential gravity */
     double *inv_h; /* work: per-particle factor 1/h_i */
-    double *pair_factor0; /* work: per-particle factor dL_drho_i/h_i**4 */
+    double *pair_factor0; /* work: per-particle factor dL_drho_i/h_i**5 */
     unsigned char *unconverged; /* 1 where the smoothing-length solve failed */
     double h_tolerance;         /* relative tolerance on h */
     int fuse_particle_pass; /* run particle_pass inside density_pass */
@@ -144,16 +157,14 @@ L2C_PAIR_FUNCTION void self_gravitating_blob_3d_density_pass_pair(const size_t j
                                                                   double *const drho_dt_sum_0)
 {
     const double r = sqrt(r2);
-    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
     const double m_j = p_m[j];
     const double vx_j = p_vx[j];
     const double vy_j = p_vy[j];
     const double vz_j = p_vz[j];
     const double q_i = inv_h_i*r;
-    const double t0 = m_j*self_gravitating_blob_3d_kernel_dfdq(q_i);
     *rho_sum_0 += m_j*self_gravitating_blob_3d_kernel_f(q_i);
-    *drho_dh_sum_1 += r*t0;
-    *drho_dt_sum_0 += rinv*t0*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j));
+    *drho_dh_sum_1 += m_j*r*self_gravitating_blob_3d_kernel_dfdq(q_i);
+    *drho_dt_sum_0 += m_j*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j))*self_gravitating_blob_3d_kernel_dfdq_q(q_i);
 }
 
 /* The kept candidates (held of them), each weighed by whether it is within the
@@ -316,7 +327,7 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
                                 const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                                 for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
                                     const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                                    size_t scan_j[16], scan_in[16];
+                                    size_t scan_in[16];
                                     if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 16) {
                                         self_gravitating_blob_3d_density_pass_pairs_kept(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z,
                                                                                          inv_h_i, vx_i, vy_i, vz_i, p_m, p_vx, p_vy, p_vz,
@@ -332,11 +343,10 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
                                         const double dy = y_i - p_y[j];
                                         const double dz = z_i - p_z[j];
                                         const double r2 = dx * dx + dy * dy + dz * dz;
-                                        scan_j[ks] = j;
                                         scan_in[ks] = !((r2 >= scan_radius * scan_radius)); /* kept if within reach */
                                     }
                                     for (size_t ks = 0; ks < scan_n; ++ks) {
-                                        held_j[held] = scan_j[ks];
+                                        held_j[held] = scan_0 + ks;
                                         held += scan_in[ks];
                                     }
                                 }
@@ -378,7 +388,7 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
         const double omega_i = (13.0/30.0)*drho_dh_i*m_i_pow1_3*rho_i_pow2_3/(rho_i*rho_i) + 1;
         if (!ctx->fuse_particle_pass) p_omega[i] = omega_i;
         out_omega[oi] = omega_i;
-        const double drho_dt_i = 0.41778172561622526*drho_dt_sum_0/((h_i*h_i*h_i*h_i)*omega_i);
+        const double drho_dt_i = 0.41778172561622526*drho_dt_sum_0/((h_i*h_i*h_i*h_i*h_i)*omega_i);
         if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (omega_i + drho_dt_i) * 0.0;
@@ -396,7 +406,7 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
             out_du_dt[oi] = du_dt_i;
             const double energy_i = (1.0/2.0)*m_i*(rho_i_pow1_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
             out_energy[oi] = energy_i;
-            const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
+            const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i*inv_h_i);
             ctx_pair_factor0[i] = pair_factor0_i;
             finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
         }
@@ -448,7 +458,7 @@ static double self_gravitating_blob_3d_particle_pass(const self_gravitating_blob
         if (!(ctx->passive && ctx->passive[i])) out_du_dt[oi] = du_dt_i;
         const double energy_i = (1.0/2.0)*m_i*(rho_i_pow1_5 + (vx_i*vx_i) + (vy_i*vy_i) + (vz_i*vz_i));
         if (!(ctx->passive && ctx->passive[i])) out_energy[oi] = energy_i;
-        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i);
+        const double pair_factor0_i = dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i*inv_h_i);
         ctx_pair_factor0[i] = pair_factor0_i;
         finite_check += (pressure_i + du_dt_i + energy_i) * 0.0;
     }
@@ -550,21 +560,17 @@ L2C_PAIR_FUNCTION void self_gravitating_blob_3d_force_pass_pair(const size_t j, 
                                                                 double *const force_z_sum_1)
 {
     const double r = sqrt(r2);
-    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
     const double inv_h_j = ctx_inv_h[j];
     const double m_j = p_m[j];
     const double pair_factor0_j = ctx_pair_factor0[j];
-    const double t0 = dx*rinv;
-    const double t1 = m_j*self_gravitating_blob_3d_kernel_dfdq(inv_h_i*r);
-    const double t2 = pair_factor0_j*self_gravitating_blob_3d_kernel_dfdq(inv_h_j*r);
-    const double t3 = dy*rinv;
-    const double t4 = dz*rinv;
-    *force_x_sum_0 += t0*t1;
-    *force_x_sum_1 += t0*t2;
-    *force_y_sum_0 += t1*t3;
-    *force_y_sum_1 += t2*t3;
-    *force_z_sum_0 += t1*t4;
-    *force_z_sum_1 += t2*t4;
+    const double t0 = m_j*self_gravitating_blob_3d_kernel_dfdq_q(inv_h_i*r);
+    const double t1 = pair_factor0_j*self_gravitating_blob_3d_kernel_dfdq_q(inv_h_j*r);
+    *force_x_sum_0 += dx*t0;
+    *force_x_sum_1 += dx*t1;
+    *force_y_sum_0 += dy*t0;
+    *force_y_sum_1 += dy*t1;
+    *force_z_sum_0 += dz*t0;
+    *force_z_sum_1 += dz*t1;
 }
 
 /* The pairs in the buffer (held of them): the pass's vector loop over them,
@@ -741,7 +747,7 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                 if (d2_0 >= reach_cell * reach_cell) continue;
                                 for (size_t scan_0 = c->start[cell]; scan_0 < c->start[cell + 1]; scan_0 += 16) {
                                     const size_t scan_n = c->start[cell + 1] - scan_0 < 16 ? c->start[cell + 1] - scan_0 : 16;
-                                    size_t scan_j[16], scan_in[16];
+                                    size_t scan_in[16];
                                     if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 16) {
                                         self_gravitating_blob_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
                                                                                   ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
@@ -759,11 +765,10 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                         const double h_j_cut = p_h[j];
                                         const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
                                         const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_ij_cut;
-                                        scan_j[ks] = j;
                                         scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                     }
                                     for (size_t ks = 0; ks < scan_n; ++ks) {
-                                        held_j[held] = scan_j[ks];
+                                        held_j[held] = scan_0 + ks;
                                         held += scan_in[ks];
                                     }
                                 }
@@ -778,7 +783,7 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                             const size_t row_begin = c->start[row + (size_t)first[0]], row_end = c->start[row + (size_t)last[0] + 1];
                             for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
                                 const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                                size_t scan_j[16], scan_in[16];
+                                size_t scan_in[16];
                                 if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 16) {
                                     self_gravitating_blob_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
                                                                               ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
@@ -796,11 +801,10 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                     const double h_j_cut = p_h[j];
                                     const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
                                     const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_ij_cut;
-                                    scan_j[ks] = j;
                                     scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
                                 }
                                 for (size_t ks = 0; ks < scan_n; ++ks) {
-                                    held_j[held] = scan_j[ks];
+                                    held_j[held] = scan_0 + ks;
                                     held += scan_in[ks];
                                 }
                             }
@@ -814,12 +818,12 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                                                       &force_z_sum_0, &force_z_sum_1);
         }
         const double inv_m_i = 1.0/m_i;
-        const double t5 = 0.41778172561622526*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i)*inv_m_i;
-        const double ax_i = force_x_sum_0*t5 + 0.41778172561622526*force_x_sum_1 + gravity_force_x_i*inv_m_i;
+        const double t2 = 0.41778172561622526*dL_drho_i*(inv_h_i*inv_h_i*inv_h_i*inv_h_i*inv_h_i)*inv_m_i;
+        const double ax_i = force_x_sum_0*t2 + 0.41778172561622526*force_x_sum_1 + gravity_force_x_i*inv_m_i;
         out_ax[oi] = ax_i;
-        const double ay_i = force_y_sum_0*t5 + 0.41778172561622526*force_y_sum_1 + gravity_force_y_i*inv_m_i;
+        const double ay_i = force_y_sum_0*t2 + 0.41778172561622526*force_y_sum_1 + gravity_force_y_i*inv_m_i;
         out_ay[oi] = ay_i;
-        const double az_i = force_z_sum_0*t5 + 0.41778172561622526*force_z_sum_1 + gravity_force_z_i*inv_m_i;
+        const double az_i = force_z_sum_0*t2 + 0.41778172561622526*force_z_sum_1 + gravity_force_z_i*inv_m_i;
         out_az[oi] = az_i;
         finite_check += (ax_i + ay_i + az_i) * 0.0;
     }

@@ -70,8 +70,9 @@ from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Array, Assignment, Equations, Pass
 from lagrange2c.ir.kinds import Neighbours, Side, precision_refusal
 from lagrange2c.ir.layout import CELL_BUDGET, CELL_SHAPE
-from lagrange2c.ir.pairs import RINV, SIGN_DX, KernelD2F, KernelDF, KernelF, R
+from lagrange2c.ir.pairs import RINV, SIGN_DX, R
 from lagrange2c.ir.symbols import Q
+from lagrange2c.optimise import gradient_over_r
 from lagrange2c.optimise.fold import fold_constants
 
 #: (code, label, message) of every return code of the generated functions.
@@ -731,9 +732,9 @@ def _kernel_variant(
     used: set[type] = set()
     for ps in eqs.passes:
         for a in where(ps):
-            used |= {type(f) for f in a.expr.atoms(KernelF, KernelDF, KernelD2F)}
+            used |= {type(f) for f in a.expr.atoms(*(cls for cls, _ in gradient_over_r.SHAPES))}
     out = []
-    for cls, suffix, order in ((KernelF, "f", 0), (KernelDF, "dfdq", 1), (KernelD2F, "d2fdq2", 2)):
+    for cls, suffix in gradient_over_r.SHAPES:
         if cls not in used:
             continue
         pieces = []
@@ -741,7 +742,7 @@ def _kernel_variant(
             # Factored forms as written ((2 - q)**3, not its expansion): an expanded
             # polynomial loses all its digits near the support edge, where f -> 0.
             names = sp.numbered_symbols("s")
-            e = sp.diff(expr, Q, order)
+            e = gradient_over_r.shape(cls, expr)
             if e.is_polynomial(Q):  # a product of factors is cheaper and as accurate near q -> support
                 factored = sp.factor(e)
                 e = factored if sp.count_ops(factored) < sp.count_ops(e) else e

@@ -12,11 +12,10 @@ import sympy as sp
 from lagrange2c.emit.codegen import EmittedSource
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Equations
-from lagrange2c.ir.pairs import KernelD2F, KernelDF, KernelF
-from lagrange2c.ir.symbols import Q
 from lagrange2c.optimise.fold import fold_constants
+from lagrange2c.optimise.gradient_over_r import SHAPES, shape
 
-KERNEL_CLASSES = (KernelF, KernelDF, KernelD2F)
+KERNEL_CLASSES = tuple(cls for cls, _ in SHAPES)  # f, f', f'', f'/q
 
 
 def _ops(expr: sp.Expr) -> tuple[int, int]:
@@ -40,9 +39,10 @@ def _ops(expr: sp.Expr) -> tuple[int, int]:
 
 
 def kernel_flops(eqs: Equations, order: int) -> int:
+    """Flops of the costliest piece of shape function ``KERNEL_CLASSES[order]``."""
     worst = 0
     for expr, _ in eqs.kernel_pieces:
-        worst = max(worst, _ops(sp.diff(expr, Q, order))[0] + 1)  # + the range test
+        worst = max(worst, _ops(shape(KERNEL_CLASSES[order], expr))[0] + 1)  # + the range test
     return worst
 
 

@@ -134,7 +134,10 @@ def record_block(
     begin = Stmt(f"l2c_keep_block(&ctx->kept, &keeping, {chunk}, {block});")
     before: list[Node] = [If("keeping.on", (begin,))]
     inside = [*lines, Stmt(f"scan_kf[ks] = !({mask}); /* in the force pass's set */")]
-    append = (Stmt("kept_j[kept_pos] = (uint32_t)scan_j[ks];"), Stmt("kept_pos += scan_kf[ks];"))
+    append = (
+        Stmt("kept_j[kept_pos] = (uint32_t)(scan_0 + ks);"),
+        Stmt("kept_pos += scan_kf[ks];"),
+    )  # (rows: j ranges)
     both = (
         Stmt("uint32_t *const kept_j = ctx->kept.j;"),
         Stmt("size_t kept_pos = keeping.pos;"),

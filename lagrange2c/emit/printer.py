@@ -54,6 +54,9 @@ class SPHCodePrinter(C99CodePrinter):
     def _print_KernelDF(self, expr: sp.Expr) -> str:
         return f"{self.prefix}_kernel_dfdq{self.KERNEL}({self._print(expr.args[0])})"
 
+    def _print_KernelDFQ(self, expr: sp.Expr) -> str:
+        return f"{self.prefix}_kernel_dfdq_q{self.KERNEL}({self._print(expr.args[0])})"
+
     def _print_KernelD2F(self, expr: sp.Expr) -> str:
         return f"{self.prefix}_kernel_d2fdq2{self.KERNEL}({self._print(expr.args[0])})"
 

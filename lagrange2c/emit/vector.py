@@ -298,10 +298,16 @@ class Buffer:
                 return relative
         conds, rest = _skips(loop.body)
         call = cprint.pair_call(self.fn)
-        keep = [Stmt("scan_j[ks] = j;"), Stmt(f"scan_in[ks] = !({_mask(conds)}); /* kept if within reach */")]
+        # (a range of j: the compaction forms j again, rather than storing it in the vector
+        # loop and loading it back, one store and one load a candidate fewer; host lists
+        # load j from theirs)
+        ranged = var == "j"
+        j_of_ks = "scan_0 + ks" if ranged else "scan_j[ks]"
+        keep = [] if ranged else [Stmt("scan_j[ks] = j;")]
+        keep += [Stmt(f"scan_in[ks] = !({_mask(conds)}); /* kept if within reach */")]
         keep += [Stmt(f"scan_d{a}[ks] = d{a};") for a in self.kept]
         reach = [n for n in rest if not (isinstance(n, Stmt) and n.text == call)]
-        compact = [Stmt("held_j[held] = scan_j[ks];")]
+        compact = [Stmt(f"held_j[held] = {j_of_ks};")]
         compact += [Stmt(f"held_d{a}[held] = scan_d{a}[ks];") for a in self.kept]
         loop_k = For("size_t ks = 0", "ks < scan_n", "++ks", (*compact, Stmt("held += scan_in[ks];")))
         compaction: list[Node] = [loop_k]
@@ -312,7 +318,7 @@ class Buffer:
         first = Stmt(f"const size_t {var} = scan_0 + ks;")
         block: list[Node] = [
             Stmt(f"const size_t scan_n = {end} - scan_0 < {SCAN} ? {end} - scan_0 : {SCAN};"),
-            Stmt(f"size_t scan_j[{SCAN}], scan_in[{SCAN}];"),
+            Stmt(f"size_t scan_in[{SCAN}];" if ranged else f"size_t scan_j[{SCAN}], scan_in[{SCAN}];"),
             *(Stmt(f"double scan_d{a}[{SCAN}];") for a in self.kept),
             *([Stmt(f"size_t scan_kf[{SCAN}];")] if keep_before else []),
             If(f"held > {self.size} - {SCAN}", tuple(self.flush())),

@@ -39,6 +39,17 @@ class KernelD2F(sp.Function):
         return rf"f''\left({printer._print(self.args[0])}\right)"
 
 
+class KernelDFQ(sp.Function):
+    """f'(q) / q, for a kernel whose f' vanishes at q = 0 on every piece (Wendland's):
+    a polynomial, so that (1/r) f'(r/h) is (1/h) KernelDFQ(r/h), with no division
+    (optimise/gradient_over_r.py)."""
+
+    nargs = 1
+
+    def _latex(self, printer: Printer) -> str:
+        return rf"\frac{{f'\left({printer._print(self.args[0])}\right)}}{{{printer._print(self.args[0])}}}"
+
+
 class PairDistance(sp.Function):
     """|r_i - r_j| as a function of the separation components (dx, dy, dz)."""
 

@@ -6,6 +6,8 @@
 * common-subexpression elimination on every pass (SymPy ``cse``);
 * hoist temporaries that depend only on particle i out of the neighbour loop;
 * give temporaries names that say what they are (``inv_h_i``, ``dfdq_j``);
+* in vector builds, (1/r) f'(r/h) as (1/h) (f'/q)(r/h) where f'/q is a polynomial
+  (gradient_over_r: no division per pair);
 * in 1D, write dx/r as the sign of dx and r as |dx| (no sqrt or division per pair);
 * run a per-particle pass inside the loop of the pair pass before it (one loop less).
 """
@@ -25,6 +27,7 @@ from lagrange2c.ir.pairs import (
     SIGN_DX,
     KernelD2F,
     KernelDF,
+    KernelDFQ,
     KernelF,
     R,
     particle,
@@ -33,6 +36,7 @@ from lagrange2c.ir.pairs import (
     swap_particles,
 )
 from lagrange2c.optimise.fold import fold_constants
+from lagrange2c.optimise.gradient_over_r import gradient_over_r
 
 
 def _side(sym: sp.Symbol) -> Side | None:
@@ -248,8 +252,8 @@ def _name_temporaries(
     for sym, expr in pairs:
         expr = expr.xreplace(mapping)
         name = None
-        if isinstance(expr, (KernelF, KernelDF, KernelD2F)):
-            stem = {KernelF: "f", KernelDF: "dfdq", KernelD2F: "d2fdq2"}[type(expr)]
+        if isinstance(expr, (KernelF, KernelDF, KernelD2F, KernelDFQ)):
+            stem = {KernelF: "f", KernelDF: "dfdq", KernelD2F: "d2fdq2", KernelDFQ: "dfdq_q"}[type(expr)]
             sides = {side for s in expr.free_symbols if (side := _side(s)) is not None}
             name = stem + ("_" + sides.pop() if len(sides) == 1 else "")
         elif expr.is_Pow and expr.exp == -1 and expr.base.is_Symbol:
@@ -527,6 +531,7 @@ def optimise(eqs: Equations) -> Equations:
 
 
 def _optimise(eqs: Equations) -> Equations:
+    eqs = gradient_over_r(eqs)  # (first: its 1/h is then factored out of the sums as i's or j's)
     eqs = replace(eqs, passes=tuple(_fold(factor_sums(p)) for p in eqs.passes))
     if eqs.pair_loop == "once":
         eqs = replace(eqs, passes=tuple(visit_pairs_once(p) for p in eqs.passes))
