@@ -157,14 +157,16 @@ L2C_PAIR_FUNCTION void self_gravitating_blob_3d_density_pass_pair(const size_t j
                                                                   double *const drho_dt_sum_0)
 {
     const double r = sqrt(r2);
+    const double rinv = r > 0.0 ? 1.0 / r : 0.0;
     const double m_j = p_m[j];
     const double vx_j = p_vx[j];
     const double vy_j = p_vy[j];
     const double vz_j = p_vz[j];
     const double q_i = inv_h_i*r;
+    const double t0 = m_j*self_gravitating_blob_3d_kernel_dfdq(q_i);
     *rho_sum_0 += m_j*self_gravitating_blob_3d_kernel_f(q_i);
-    *drho_dh_sum_1 += m_j*r*self_gravitating_blob_3d_kernel_dfdq(q_i);
-    *drho_dt_sum_0 += m_j*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j))*self_gravitating_blob_3d_kernel_dfdq_q(q_i);
+    *drho_dh_sum_1 += r*t0;
+    *drho_dt_sum_0 += rinv*t0*(dx*(vx_i - vx_j) + dy*(vy_i - vy_j) + dz*(vz_i - vz_j));
 }
 
 /* The kept candidates (held of them), each weighed by whether it is within the
@@ -388,7 +390,7 @@ static double self_gravitating_blob_3d_density_pass(const self_gravitating_blob_
         const double omega_i = (13.0/30.0)*drho_dh_i*m_i_pow1_3*rho_i_pow2_3/(rho_i*rho_i) + 1;
         if (!ctx->fuse_particle_pass) p_omega[i] = omega_i;
         out_omega[oi] = omega_i;
-        const double drho_dt_i = 0.41778172561622526*drho_dt_sum_0/((h_i*h_i*h_i*h_i*h_i)*omega_i);
+        const double drho_dt_i = 0.41778172561622526*drho_dt_sum_0/((h_i*h_i*h_i*h_i)*omega_i);
         if (!ctx->fuse_particle_pass) p_drho_dt[i] = drho_dt_i;
         out_drho_dt[oi] = drho_dt_i;
         finite_check += (omega_i + drho_dt_i) * 0.0;

@@ -12,6 +12,7 @@ import sympy as sp
 from lagrange2c.emit.codegen import EmittedSource
 from lagrange2c.ir import symbols as S
 from lagrange2c.ir.equations import Equations
+from lagrange2c.ir.pairs import KernelDF, KernelDFQ
 from lagrange2c.optimise.fold import fold_constants
 from lagrange2c.optimise.gradient_over_r import SHAPES, shape
 
@@ -39,7 +40,11 @@ def _ops(expr: sp.Expr) -> tuple[int, int]:
 
 
 def kernel_flops(eqs: Equations, order: int) -> int:
-    """Flops of the costliest piece of shape function ``KERNEL_CLASSES[order]``."""
+    """Flops of the costliest piece of shape function ``KERNEL_CLASSES[order]``; f'/q as
+    f' less its factor q (the C prints both factored, f'/q without the q: counting it
+    from its expanded polynomial would count more than f', the other way round)."""
+    if KERNEL_CLASSES[order] is KernelDFQ:
+        return kernel_flops(eqs, KERNEL_CLASSES.index(KernelDF)) - 1
     worst = 0
     for expr, _ in eqs.kernel_pieces:
         worst = max(worst, _ops(shape(KERNEL_CLASSES[order], expr))[0] + 1)  # + the range test

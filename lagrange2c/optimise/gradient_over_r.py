@@ -64,10 +64,11 @@ def applies(eqs: Equations) -> bool:
     )
 
 
-def _rewrite_product(e: sp.Mul) -> sp.Expr:
-    """rinv * f'(c r) * rest -> c * g(c r) * rest, where rest vanishes at zero separation."""
+def _rewrite_product(e: sp.Mul, blocked: frozenset[sp.Expr] = frozenset()) -> sp.Expr:
+    """rinv * f'(c r) * rest -> c * g(c r) * rest, where rest vanishes at zero separation
+    (and f'(c r) is not ``blocked``: computed for another term anyway)."""
     slopes = [a for a in e.args if isinstance(a, KernelDF)]
-    if RINV not in e.args or len(slopes) != 1:
+    if RINV not in e.args or len(slopes) != 1 or slopes[0].args[0] in blocked:
         return e
     (slope,) = slopes
     c, rest_r = slope.args[0].as_independent(R, as_Add=False)
@@ -79,19 +80,26 @@ def _rewrite_product(e: sp.Mul) -> sp.Expr:
     return rest * c * KernelDFQ(slope.args[0])
 
 
-def rewrite_expr(expr: sp.Expr) -> sp.Expr:
+def rewrite_expr(expr: sp.Expr, blocked: frozenset[sp.Expr] = frozenset()) -> sp.Expr:
     """Every product of ``expr`` that qualifies (see _rewrite_product), rewritten."""
-    return expr.replace(lambda e: e.is_Mul and RINV in e.args, _rewrite_product)
+    return expr.replace(lambda e: e.is_Mul and RINV in e.args, lambda e: _rewrite_product(e, blocked))
 
 
 def rewrite_pass(p: Pass) -> Pass:
+    """The pass's pair expressions rewritten, except where f'(c r) stays for another term
+    (adaptive h's dh sums, r f'(r/h)): a second kernel polynomial would replace the
+    division there, not remove work."""
     if p.gather_variant is not None:
         p = replace(p, gather_variant=rewrite_pass(p.gather_variant))
+    groups = (p.pair, p.sums, p.sums_j, p.maxima)
 
-    def sub(items: Iterable[Assignment]) -> tuple[Assignment, ...]:
-        return tuple(Assignment(a.target, rewrite_expr(a.expr)) for a in items)
+    def sub(items: Iterable[Assignment], blocked: frozenset[sp.Expr]) -> tuple[Assignment, ...]:
+        return tuple(Assignment(a.target, rewrite_expr(a.expr, blocked)) for a in items)
 
-    return replace(p, pair=sub(p.pair), sums=sub(p.sums), sums_j=sub(p.sums_j), maxima=sub(p.maxima))
+    first = [sub(g, frozenset()) for g in groups]
+    blocked = frozenset(f.args[0] for g in first for a in g for f in a.expr.atoms(KernelDF))
+    pair, sums, sums_j, maxima = (sub(g, blocked) for g in groups) if blocked else first
+    return replace(p, pair=pair, sums=sums, sums_j=sums_j, maxima=maxima)
 
 
 def gradient_over_r(eqs: Equations) -> Equations:
