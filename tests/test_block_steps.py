@@ -512,6 +512,7 @@ def test_the_pair_limiters_caps_are_the_fixed_point_over_the_pairs_within_the_la
     integ = BlockIntegrator.__new__(BlockIntegrator)
     integ._geometry, integ.axes = geometry, ("x", "y", "z")[:d]
     integ.arrays = {**{a: x[:, k] for k, a in enumerate(integ.axes)}, "h": h}
+    integ._median_reach = None  # (the cell width: taken at the first call, as at a cycle's opening)
     for active in (np.flatnonzero(r < 0.3), np.union1d(np.flatnonzero(r < 0.05), np.arange(0, 900, 3))):
         new = np.where(r[active] < 0.05, 1, 256).astype(np.int64)
         new[rng.random(len(active)) < 0.3] = 64
@@ -836,3 +837,95 @@ def test_the_pair_limiters_run_is_its_definitions_run_bit_for_bit(monkeypatch):
     control = _run("sedov_2d", 32, 0.05, integrator=_block(made, horizon=0.05, limiter_pairs=True))
     assert made[-1].evaluations != c_integ.evaluations
     assert not np.array_equal(_final(control)["x"], _final(c_run)["x"])
+
+
+def test_the_idle_particles_are_evaluated_predicted_and_put_back_the_active_ones_as_they_were():
+    """At a sync point of a Sedov 2D n = 16 blast, the evaluation sees each idle particle's
+    velocity and heat field moved by its rate to the sync point (value + shift * rate, the
+    oracle written here from GADGET's VelPred), every active one's exactly as it was (-0.0
+    included: what x + -0.0 leaves), and afterwards every idle value is back bit for bit.
+    Control: the shift is not zero for the idle (so the comparison sees the prediction)."""
+    integ = _sedov_integrator(16, max_bins=8, horizon=0.01)
+    integ.advance(2e-3)  # (the blast under way: the rates are not zero)
+    n = len(integ.ids)
+    active = np.arange(0, n, 7)
+    idle = np.ones(n, bool)
+    idle[active] = False
+    integ.arrays["vx"][active[:3]] = -0.0  # (a signed zero at an active particle must stay one)
+    start, end, s = np.zeros(n, np.int64), np.full(n, 8, np.int64), 3
+    end[active] = s
+    tick = 1e-4
+    before = {f: integ.arrays[f].copy() for f, _ in integ.kicked}
+    shift = ((s - start) - 0.5 * (end - start)) * tick
+    want = {f: np.where(idle, before[f] + shift * integ.arrays[rate], before[f]) for f, rate in integ.kicked}
+    seen = {}
+
+    def spy(act):
+        seen.update({f: integ.arrays[f].copy() for f, _ in integ.kicked})
+        seen["active"] = np.array(act)
+
+    integ._evaluate = spy  # (the C left out: only what it would read)
+    integ._evaluate_predicted(active, idle, s, start, end, tick)
+    np.testing.assert_array_equal(seen["active"], active)
+    for f, _ in integ.kicked:
+        np.testing.assert_array_equal(seen[f], want[f], err_msg=f)
+        np.testing.assert_array_equal(integ.arrays[f], before[f], err_msg=f)
+        assert np.count_nonzero(seen[f][idle] != before[f][idle]) > n // 4, f  # control
+    assert np.all(np.signbit(seen["vx"][active[:3]]))
+
+
+def test_the_drift_moves_h_by_its_growth_and_leaves_it_where_the_growth_is_out_of_bounds():
+    """h *= 1 - dt drho_dt / (d rho) for every particle whose factor is within (0.5, 2), h
+    unchanged elsewhere (oracle: the factor computed here).  Control: some factors are out
+    of bounds and some h move, so both branches are seen."""
+    integ = _sedov_integrator(16, max_bins=8, horizon=0.01)
+    integ.advance(2e-3)
+    arr = integ.arrays
+    arr["drho_dt"][:5] = arr["rho"][:5] * 1e6  # (factors far below 0.5)
+    arr["drho_dt"][5:8] = np.nan  # (a NaN factor: no move either)
+    h, dt = arr["h"].copy(), 1e-4
+    grow = 1.0 - dt * arr["drho_dt"] / (2.0 * arr["rho"])
+    with np.errstate(invalid="ignore"):
+        inside = (grow > 0.5) & (grow < 2.0)
+    want = np.where(inside, h * grow, h)
+    integ._drift(dt, predict=False)
+    np.testing.assert_array_equal(arr["h"], want)
+    assert np.count_nonzero(~inside) >= 8 and np.count_nonzero(arr["h"] != h) > 10
+
+
+def test_the_pair_limiters_binding_caps_do_not_depend_on_its_cell_width():
+    """Why the pair limiter's cell width is taken once a cycle (at its opening call) and
+    not at each call: on a Sedov 2D n = 16 blast state the steps and every cap below its
+    bound are the same on grids of cells 0.3, 1 and 3 times the median reach (the oracle:
+    the pairs' definition, _pair_fixed_point, for the steps).  Control: a limiter ratio of 2
+    gives other steps."""
+    from lagrange2c.simulate import limiter_c
+    from lagrange2c.simulate.blocksteps import LIMITER_RATIO, MAX_BINS
+
+    integ = _sedov_integrator(16, max_bins=8, horizon=0.01)
+    integ.advance(2e-3)
+    g, x = integ._geometry, [integ.arrays[a] for a in integ.axes]
+    reach = g.support * integ.arrays["h"]
+    vsig = integ._signal_speed()
+    hot = vsig > 0.05 * vsig.max()
+    active = np.union1d(np.flatnonzero(hot), np.arange(0, len(vsig), 5))
+    new = np.where(hot[active], 1, 256).astype(np.int64)
+    bound = np.full(len(reach), 512, np.int64)
+    bound[active] = new
+
+    def caps(width, ratio=LIMITER_RATIO):
+        return limiter_c.pairs(x, g.lower, g.size, g.periodic, reach, width, active, new, ratio,
+                               MAX_BINS + 1, bound)
+
+    median = float(np.median(reach))
+    steps, cap = caps(median)
+    want, _ = _pair_fixed_point(g, np.column_stack(x), integ.arrays["h"], active, new)
+    np.testing.assert_array_equal(steps, want)
+    binding = cap < bound
+    assert 10 < np.count_nonzero(binding) < len(reach)
+    for factor in (0.3, 3.0):
+        other_steps, other_cap = caps(factor * median)
+        np.testing.assert_array_equal(other_steps, steps)
+        np.testing.assert_array_equal(other_cap < bound, binding)
+        np.testing.assert_array_equal(other_cap[binding], cap[binding])
+    assert not np.array_equal(caps(median, ratio=2)[0], steps)  # control

@@ -126,6 +126,7 @@ class BlockIntegrator(Integrator):
         # the outputs 2D n = 24 to t = 0.05 takes 36 % more (one long cycle, session 14)
         self.limiter_pairs = LIMITER_PAIRS if limiter_pairs is None else bool(limiter_pairs)
         self._lowest = np.inf
+        self._median_reach = None  # (the pair limiter's cell width, taken at a cycle's opening: _pair_caps)
         self.check_ratio, self.max_ratio = False, 0.0  # (tests: see _measure_ratio)
         self.predict_velocities = True  # (False: the idle read as kicked, for comparison)
         self.bins = np.zeros(n, np.int64)  # the bin of each particle's last step (original order)
@@ -207,8 +208,9 @@ class BlockIntegrator(Integrator):
         arr = self.arrays
         if self.eqs.adaptive:
             grow = 1.0 - dt * arr["drho_dt"] / (float(len(self.axes)) * arr["rho"])
-            ok = (grow > 0.5) & (grow < 2.0)
-            np.multiply(arr["h"], grow, out=arr["h"], where=ok)
+            # (h * 1.0 is h: the factor 1 where the growth is out of bounds, not a multiply under
+            # a mask of nearly every particle, ~4 times a plain one)
+            np.multiply(arr["h"], np.where((grow > 0.5) & (grow < 2.0), grow, 1.0), out=arr["h"])
             if predict:
                 arr["rho"] += dt * arr["drho_dt"]
         m = self._moving
@@ -243,13 +245,24 @@ class BlockIntegrator(Integrator):
         arrays under a mask of the idle: contiguous, where gathers and scatters by index
         over most of the particles cost more; the same arithmetic per particle.)"""
         mask = idle & self._moving
+        # (the others: the active and the fixed particles, a few; a masked add and copy over
+        # most of the particles cost ~5 times a plain one, 0.3 s of a Sedov 2D n = 192 run)
+        others = np.flatnonzero(~mask)
         saved = [self.arrays[f].copy() for f, _ in self.kicked]
-        self._predict(mask, ((s - start) - 0.5 * (end - start)) * tick)
+        shift = ((s - start) - 0.5 * (end - start)) * tick
+        for f, rate in self.kicked:
+            moved = shift * self.arrays[rate]
+            moved[others] = -0.0  # (x + -0.0 is x for every x, -0.0 and NaN included: the others unchanged)
+            self.arrays[f] += moved
         try:
             self._evaluate(active)
         finally:
             for (f, _), value in zip(self.kicked, saved, strict=True):
-                np.copyto(self.arrays[f], value, where=mask)
+                # the predicted values put back, what the evaluation left at the others kept
+                # (as a copy under the mask would)
+                kept = self.arrays[f][others]
+                np.copyto(self.arrays[f], value)
+                self.arrays[f][others] = kept
 
     def _predict(self, mask, shift):
         """The velocities and evolved fields of the particles of ``mask`` moved by their
@@ -380,6 +393,7 @@ class BlockIntegrator(Integrator):
             self.compiled.raise_for(TIMESTEP_COLLAPSE, bad, f"{self.eqs.name} block steps failed at "
                                                             f"t = {c.t:.6g}, step {c.steps}")
         everyone = np.arange(n)
+        self._median_reach = None  # (the pair limiter's grid: from this cycle's h)
         length = self._ticks_within(dt, tick, _pow2_floor(top)) if dt is not None else np.ones(n, np.int64)
         if top & (top - 1) and dt is not None:
             length = np.where(dt / tick * (1.0 + 1e-12) >= top, top, length)
@@ -512,7 +526,12 @@ class BlockIntegrator(Integrator):
         n = len(reach)
         extent = g.extent(x)  # (as unit's, without the unit coordinates: only the cell width needs it)
         floor_width = float(np.prod(np.maximum(extent, 1e-300)) / (4.0 * n + 16.0)) ** (1.0 / len(x))
-        width = max(float(np.median(reach)), floor_width)
+        if self._median_reach is None:
+            # (once a cycle, at its opening call: the grid is the search's alone, the caps
+            # that bind are the definition's on any grid, and np.median each call was 0.44 s
+            # of a Sedov 2D n = 192 run's 1.7 s in the limiter; h moves little within a cycle)
+            self._median_reach = float(np.median(reach))
+        width = max(self._median_reach, floor_width)
         if bound is None:
             bound = np.full(n, _Grid.BIG, np.int64)
         return limiter_c.pairs(x, g.lower, g.size, g.periodic, reach, width, active, new, LIMITER_RATIO,

@@ -261,7 +261,9 @@ typedef struct {
 static int64_t pcell(const pgrid *g, int a, double x)
 {
     double u = x - g->lo[a];
-    if (g->periodic[a]) u -= g->len[a] * floor(u / g->len[a]);
+    /* (the drift keeps a periodic axis's particles in the box: the wrap only where one is not,
+     * a division and a floor per axis fewer for each of the ~N receivers binned a call) */
+    if (g->periodic[a] && !(u >= 0.0 && u < g->len[a])) u -= g->len[a] * floor(u / g->len[a]);
     int64_t k = (int64_t)(u / g->width[a]);
     return k < 0 ? 0 : (k >= g->count[a] ? g->count[a] - 1 : k);
 }
