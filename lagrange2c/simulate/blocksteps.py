@@ -101,6 +101,7 @@ class BlockIntegrator(Integrator):
         self.vsig = "vsig_max" if "vsig_max" in names else None
         n = len(self.ids)
         self._moving = self.arrays["fixed"] == 0 if "fixed" in self.arrays else np.ones(n, bool)
+        self._all_moving = bool(self._moving.all())
         self._subset = getattr(compiled.lib, f"{self.eqs.name}_evaluate_subset")
         self._full = getattr(compiled.lib, f"{self.eqs.name}_evaluate")
         # the outputs at the end of advance from the per-particle pass alone, where the model
@@ -136,6 +137,7 @@ class BlockIntegrator(Integrator):
         super()._sort_into_cells()
         if "fixed" in self.arrays:  # (the mask in the new order)
             self._moving = self.arrays["fixed"] == 0
+            self._all_moving = bool(self._moving.all())
 
     # -- the per-particle criterion --------------------------------------------
 
@@ -244,12 +246,14 @@ class BlockIntegrator(Integrator):
         the middle of its step, here moved by its rate to s, and restored after.  (Whole
         arrays under a mask of the idle: contiguous, where gathers and scatters by index
         over most of the particles cost more; the same arithmetic per particle.)"""
-        mask = idle & self._moving
-        # (the others: the active and the fixed particles, a few; a masked add and copy over
-        # most of the particles cost ~5 times a plain one, 0.3 s of a Sedov 2D n = 192 run)
-        others = np.flatnonzero(~mask)
+        # (the others: the active and the fixed particles, a few; an add and a copy under a
+        # mask of most of the particles cost more than plain ones and a few by index: 0.39 ->
+        # 0.29 ms a call, Sedov 2D n = 192's calls replayed)
+        others = active if self._all_moving else np.flatnonzero(~(idle & self._moving))
         saved = [self.arrays[f].copy() for f, _ in self.kicked]
-        shift = ((s - start) - 0.5 * (end - start)) * tick
+        # (s - (start + end) / 2 ticks, a half-integer, exact either way: in integers first, one
+        # cast, not three float temporaries)
+        shift = (2 * s - start - end) * (0.5 * tick)
         for f, rate in self.kicked:
             moved = shift * self.arrays[rate]
             moved[others] = -0.0  # (x + -0.0 is x for every x, -0.0 and NaN included: the others unchanged)
