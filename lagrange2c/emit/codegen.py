@@ -946,12 +946,13 @@ def _driver(
         staged,
         window,
         passes["kept_lists"],
+        passes["kept_plan"] is not None and passes["kept_plan"].tiles,
     )
 
 
 def _tile_defs(eqs: Equations, passes: dict[str, Any]) -> str:
     """The tiles' type of a float32 3D build (emit/vector_tiles.py), after the scan's tables."""
-    fields = vector.tile_fields(passes["pass_ir"], passes["geometry"])
+    fields = vector.tile_fields(passes["pass_ir"], passes["geometry"], passes["kept_plan"])
     return "\n\n" + vector_tiles.tile_defs(eqs.name, max(fields, 1))
 
 
@@ -1094,6 +1095,7 @@ def _pass_context(eqs: Equations, printed: list[_Printed], window: bool = False)
         once_sums=max((len(out.once.sums) for out in printed if out.once), default=0),
         pass_functions=["\n".join(cprint.pass_function(fn, geometry)) for fn in lowered],
         kept_lists=plan is not None,
+        kept_plan=plan,
         kept_per=kept.KEPT_PER,
         # the nodes themselves and the geometry, for the other printers of the loop IR (emit.cuda)
         pass_ir=functions,

@@ -56,6 +56,9 @@ class Driver:
     staged_outputs: tuple[str, ...] = ()  # the outputs the passes store (staged in cell order)
     window: bool = False  # a subset's force-stage per-particle passes: its windows (subset_window)
     kept: bool = False  # the density pass keeps the force stage's candidates (emit/kept.py)
+    #: the lists for a subset too (the float32 tiles': both pair passes visit the same
+    #: active particles, so that a subset's results are the full evaluation's bit for bit)
+    kept_active: bool = False
 
     @property
     def NAME(self) -> str:
@@ -329,14 +332,16 @@ def _window(d: Driver) -> list[Node]:
 
 def _kept_lists(d: Driver) -> list[Node]:
     """The kept lists' buffers (emit/kept.py), where the density pass can keep them: the
-    cell list, every particle, both stages in this call, j in a uint32."""
+    cell list, every particle (or a subset, ``kept_active``), both stages in this call,
+    j in a uint32."""
     N = d.NAME
     both = f"(stages & {N}_STAGE_DENSITY) && (stages & {N}_STAGE_FORCES)"
     alloc = f"status = l2c_kept_alloc(&ctx.kept, p->n, {N}_KEPT_PER, ctx.num_threads, &pool);"
+    every = "" if d.kept_active else "!active && "
     return [
         Stmt("/* the force stage's candidates, kept by the density pass (else the force pass scans) */"),
         If(
-            f"status == {N}_OK && !nb && !active && {both} && p->n < L2C_KEPT_NONE",
+            f"status == {N}_OK && !nb && {every}{both} && p->n < L2C_KEPT_NONE",
             (Stmt(alloc), Stmt(f"ctx.kept.on = status == {N}_OK;")),
         ),
     ]

@@ -15,8 +15,16 @@ Only where the runtime says so (``ctx->kept.on``: the cell list, every particle,
 both stages, N < 2^32), and per particle only where its force cells are its density
 cells (uniform h; else the force pass scans for it) and the list fits its thread's
 region (``KEPT_PER`` entries a particle on average; else it scans too).  Not for
-periodic builds (their buffer holds each candidate's image separation), float32
-builds (their scan is the float one) or adaptive h.
+periodic builds (their buffer holds each candidate's image separation) or adaptive h.
+
+**Float32 builds** (``tiles``: the 3D cell tiles of emit/vector_tiles.py, session 17)
+keep tile indices instead, in one chunk: the density tile's scan tests each candidate
+against the union of its cutoff and the force pass's (one mask, one compaction, i
+itself first), its pair loop runs over the list with each pair weighed by its own
+cutoff, and the force tile's (the same group: the same tile, the same indices) over
+the list less i, weighed by the force cutoff.  Not the scan's pairs in its order, so
+not bit-identical to the scan: the same pairs (within each pass's own float32 cutoff,
+as its scan decides it) summed in another order, within float32's round-off.
 """
 
 from __future__ import annotations
@@ -24,7 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from typing import Sequence
 
-from lagrange2c.emit import cprint
+from lagrange2c.emit import cprint, precision, vector_tiles
 from lagrange2c.emit.loopir import (
     CandidateLoop,
     For,
@@ -54,6 +62,8 @@ class Kept:
     force: PairBody
     radius: str
     users: frozenset[str]
+    #: a float32 build: the cell tiles keep tile indices (vector_tiles.TileKeep)
+    tiles: bool = False
 
 
 @dataclass(frozen=True)
@@ -84,7 +94,7 @@ def _declared(lines: Sequence[str]) -> set[str]:
 
 def plan(functions: Sequence[PassFunction], g: Geometry, narrowed: bool) -> Kept | None:
     """The kept lists of a vector build's passes, or None where they do not apply."""
-    if len(g.axes) != 3 or g.adaptive or any(g.periodic) or narrowed or not functions:
+    if len(g.axes) != 3 or g.adaptive or any(g.periodic) or not functions:
         return None
     density = _loops(functions[0])
     if len(density) != 1 or density[0].cutoff != "gather" or density[0].pair_once:
@@ -109,7 +119,37 @@ def plan(functions: Sequence[PassFunction], g: Geometry, narrowed: bool) -> Kept
         for fn, lp in force
         if lp.body == body and lp.radius == radius and not lp.pair_once and fn.name + "_once" not in once
     )
-    return Kept(functions[0].name, body, radius, users) if users else None
+    if narrowed and not _tiled(density[0].body, body):
+        return None
+    return Kept(functions[0].name, body, radius, users, narrowed) if users else None
+
+
+def _tiled(density: PairBody, force: PairBody) -> bool:
+    """Whether both passes' candidate loops run by float32 cell tiles that can share a
+    list: i in the density pass's set and not in the force pass's (it goes first in the
+    list), sums only (a pair beyond a pass's cutoff is weighed 0), every value at j read
+    from the tile, the cutoffs in float32."""
+    for body in (density, force):
+        fn = body.function
+        if vector_tiles.tile_arrays(fn) is None or not {"dx", "dy", "dz"} & {p.name for p in fn.params}:
+            return False
+        if any(precision.float_cutoff_line(line) is None for line in body.cutoff_lines):
+            return False
+        if any(r.op != "sum" for r in fn.reductions) or not body.cutoff2:
+            return False
+    return not density.skip_self and force.skip_self
+
+
+def tile_keep(role: Role | None, loop: CandidateLoop) -> vector_tiles.TileKeep | None:
+    """A float32 build's tile's part in the kept lists (None: it keeps none, scans)."""
+    if role is None or not role.plan.tiles:
+        return None
+    if role.records(loop):
+        force = role.plan.force
+        lines = tuple(line for line in map(precision.float_cutoff_line, force.cutoff_lines) if line)
+        conds = (("j == i",) if force.skip_self else ()) + (f"r2 >= {force.cutoff2}",)
+        return vector_tiles.TileKeep(True, lines, conds)
+    return vector_tiles.TileKeep(False) if role.reads(loop) else None
 
 
 def force_mask(kept: Kept, g: Geometry) -> tuple[list[Node], str]:
@@ -158,6 +198,8 @@ def recording(kept: Kept, nodes: Sequence[Node]) -> list[Node]:
         return out
 
     declare = Stmt("l2c_keeping keeping = { 0, 0, 0, 0, 0, 0 }; /* i's force candidates, kept (ctx->kept) */")
+    if kept.tiles:  # (the density tile begins the list: vector_tiles.Tile)
+        return [declare, *nodes]
     return [declare, *cprint.cells_branch(nodes, begin)]
 
 
@@ -166,10 +208,13 @@ def recorded() -> list[Node]:
     return [If("ctx->kept.on", (Stmt("l2c_keep_end(&ctx->kept, &keeping, i);"),))]
 
 
-def reading(nodes: Sequence[Node], flush: Sequence[Node]) -> list[Node]:
+def reading(kept: Kept, nodes: Sequence[Node], flush: Sequence[Node]) -> list[Node]:
     """The force pass's candidate loop: in the cells' branch, particle i's kept list
     where there is one (each chunk copied into the buffer and its pair loop run, the
-    buffer's ``flush``, where the scan would have run it), else the scan."""
+    buffer's ``flush``, where the scan would have run it), else the scan.  (A float32
+    build's force tile reads its list itself: vector_tiles.Tile.)"""
+    if kept.tiles:
+        return list(nodes)
     copy = For("size_t kh = 0", "kh < held", "++kh", (Stmt("held_j[kh] = kept_j[kept_k + 1 + kh];"),))
     chunks = For(
         "size_t kept_k = 0",

@@ -438,22 +438,25 @@ def candidate_loop(loop: CandidateLoop, g: Geometry, keep: kept.Role | None = No
     if loop.body.cutoff2 is None:
         return rewrite(nodes, fn, None, simd_macro(g))
     records = keep is not None and keep.records(loop)
-    buffer = Buffer(fn, g, keep.plan if keep and records else None)
+    # (a float32 build's lists are its tiles', emit/kept.py: its scans keep none)
+    buffer = Buffer(fn, g, keep.plan if keep and records and not keep.plan.tiles else None)
     rewritten = rewrite(nodes, fn, buffer, simd_macro(g))
-    tile = _tile(loop, g)
+    tile = _tile(loop, g, kept.tile_keep(keep, loop))
     if tile:  # (the cell list's rows: the tile of i's group where there is one)
         rewritten = cprint.cells_branch(rewritten, tile.branch)
     if keep and records:
         rewritten = kept.recording(keep.plan, rewritten)
     elif keep and keep.reads(loop):
-        rewritten = kept.reading(rewritten, buffer.flush())
+        rewritten = kept.reading(keep.plan, rewritten, buffer.flush())
     body = buffer.declarations() + rewritten + buffer.flush()[:-1]
     if keep and records:
         body += kept.recorded()
     return [Block(tuple(body), "the candidates within reach, buffered for the vector loop")]
 
 
-def _tile(loop: CandidateLoop, g: Geometry) -> vector_tiles.Tile | None:
+def _tile(
+    loop: CandidateLoop, g: Geometry, keep: vector_tiles.TileKeep | None = None
+) -> vector_tiles.Tile | None:
     """The tile of a float32 3D build's candidate loop over the cell list (emit/vector_tiles.py),
     or None where its scan stays per particle (no float scan, or an array read otherwise)."""
     fn, body = loop.body.function, loop.body
@@ -467,7 +470,7 @@ def _tile(loop: CandidateLoop, g: Geometry) -> vector_tiles.Tile | None:
         return None
     conds = (["j == i"] if body.skip_self else []) + [f"r2 >= {body.cutoff2}"]
     kept = [line for line in lines if line is not None]
-    return vector_tiles.Tile(fn, g, arrays, kept, conds, _accumulated, _clause(fn.reductions))
+    return vector_tiles.Tile(fn, g, arrays, kept, conds, _accumulated, _clause(fn.reductions), keep)
 
 
 def vector_statements(
@@ -520,6 +523,12 @@ def _candidate_loops(fn: PassFunction) -> list[CandidateLoop]:
     return [n for lp in loops for n in lp.body if isinstance(n, CandidateLoop) and vectorisable(n)]
 
 
-def tile_fields(fns: Sequence[PassFunction], g: Geometry) -> int:
-    """The most float arrays a tile of these passes holds (0: no tiles)."""
-    return max((t.size for fn in fns for t in (_tile(c, g) for c in _candidate_loops(fn)) if t), default=0)
+def tile_fields(fns: Sequence[PassFunction], g: Geometry, plan: kept.Kept | None = None) -> int:
+    """The most float arrays a tile of these passes holds (0: no tiles; ``plan``: the kept
+    lists, whose density tile holds h for the force cutoff)."""
+    tiles = (
+        _tile(c, g, kept.tile_keep(kept.Role(plan, fn.name) if plan else None, c))
+        for fn in fns
+        for c in _candidate_loops(fn)
+    )
+    return max((t.size for t in tiles if t), default=0)

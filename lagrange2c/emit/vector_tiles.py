@@ -48,6 +48,18 @@ TILE_TOL = 1e-6
 
 
 @dataclass(frozen=True)
+class TileKeep:
+    """A tile's part in the kept lists of a float32 build (emit/kept.py, "tiles"): the
+    density tile ``records`` (its scan tests the union of its cutoff and the force
+    pass's, ``lines`` and ``conds``, as the force tile's scan prints them), the force
+    tile reads."""
+
+    records: bool
+    lines: tuple[str, ...] = ()
+    conds: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
 class TileArray:
     """A pointer parameter of the pair function (an array read at j) and, where the
     pair only reads it in differences with particle i's value (``vx_i - vx_j``), the
@@ -143,11 +155,6 @@ def tile_defs(name: str, nfields: int) -> str:
 #ifndef {N}_TILE_TOL /* (emit/vector_tiles.py, TILE_TOL; 0: no tiles, the per-particle scan) */
 #define {N}_TILE_TOL {TILE_TOL!r}
 #endif
-#ifdef _OPENMP
-#define {N}_THREAD omp_get_thread_num()
-#else
-#define {N}_THREAD 0
-#endif
 #if defined(__GNUC__) && !defined(__clang__) && (defined(_OPENMP) || defined(L2C_OPENMP_SIMD))
 #define {N}_GCC_SIMD(directive) _Pragma(directive) /* (loops clang 14 leaves scalar: Tile) */
 #else
@@ -210,7 +217,7 @@ static int {name}_cell_tile_rows(const l2c_cells *c, size_t cell, double *centre
 
 
 #: emit/vector.py's call of a pair function adding into per-pair locals, then into the sums
-Accumulated = Callable[[PairFunction, Sequence[str], "str | None"], list[Node]]
+Accumulated = Callable[[PairFunction, Sequence[str], "str | None", "str | None"], list[Node]]
 
 
 class Tile:
@@ -227,12 +234,16 @@ class Tile:
         conds: Sequence[str],
         accumulated: Accumulated,
         clause: str,
+        keep: TileKeep | None = None,
     ) -> None:
         self.fn, self.g, self.arrays = fn, g, list(arrays)
         self.accumulated, self.clause = accumulated, clause
+        self.keep = keep
         self.N = g.name.upper()
-        self.with_h = any("rel_h" in _tokens(line) for line in lines)
+        force = list(keep.lines) if keep else []
+        self.with_h = any("rel_h" in _tokens(line) for line in [*lines, *force])
         self.lines = [_swap(line) for line in lines]
+        self.force_lines = [_swap(line) for line in force]
         self.conds = list(conds)
         self.variant = tile_function(fn, arrays)
         self.fields = fields(arrays, self.with_h)
@@ -312,10 +323,13 @@ class Tile:
             If("tile->n >= 0", tuple(fill)),
         ]
 
-    def _flush(self) -> list[Node]:
-        """The call of the tile's pair loop (:meth:`function`), the buffer emptied."""
+    def _flush(self, buffer: str = "tile_j") -> list[Node]:
+        """The call of the tile's pair loop (:meth:`function`) over ``buffer``, emptied."""
         pairs = self.function()
-        args = [f"&{p.name[len('total_') :]}" if p.reduction else p.name for p in pairs.params]
+        names = {"tile_j": buffer}
+        args = [
+            f"&{p.name[len('total_') :]}" if p.reduction else names.get(p.name, p.name) for p in pairs.params
+        ]
         call = PairsCall(cprint.pair_call(pairs, args), function=pairs)
         return [call, Stmt("tile_held = 0;")]
 
@@ -341,33 +355,66 @@ class Tile:
     def function(self) -> PairFunction:
         """``NAME_PASS_tile_pairs``: the pair loop over the tile's buffer, the sums read
         from their pointers and written back around it (inlined: the additions those of
-        the loop printed in place), printed once per pass."""
+        the loop printed in place), printed once per pass.  In a build with kept lists
+        (``self.keep``) it also runs over them, each pair weighed by the pass's own
+        cutoff (:meth:`_weight`: 1 for every pair of the tile's buffer, whose scan
+        decided that cutoff on the same float32 r2; a product by 1.0 changes no sum)."""
+        kept = self.keep is not None
         axes = self.g.axes
-        params = [Param("const size_t", "tile_held"), Param("const unsigned int *const", "tile_j")]
+        params = [Param("const size_t", "tile_held"), Param("const uint32_t *const", "tile_j")]
         params += [Param("const float", f"tile_{a}_i") for a in axes]
         params += [Param("const float *const", f"tile_{a}") for a in axes]
+        if kept:
+            params += self._weight()[1]
         params += [p for p, arg in self._args() if not p.reduction and arg == p.name]
         sums = [(r, self.fn.value_type(r.name)) for r in self.fn.reductions]
         params += [Param(f"{t} *const", f"total_{r.name}", True) for r, t in sums]
         unique = list({p.name: p for p in params}.values())
-        body = cprint.through_pointers([(r.name, t) for r, t in sums], cprint.lines(self._loop()))
+        body = cprint.through_pointers([(r.name, t) for r, t in sums], cprint.lines(self._loop(kept)))
         what = (
             "The pairs in the tile's buffer (tile_held of them): the float32 vector loop over\n"
             "them, called where the tile's scan fills the buffer and after it."
         )
+        if kept:
+            what += (
+                "\nAnd over each chunk of a kept list (emit/kept.py), each pair weighed 1 or 0 by\n"
+                "the pass's own cutoff (the list holds both passes' pairs)."
+            )
         return PairFunction(self.variant.name + "s", tuple(unique), tuple(body), self.fn.reductions, what)
 
-    def _loop(self) -> list[Node]:
-        body: list[Node] = [Stmt("const unsigned int j_k = tile_j[kh];")]
+    def _weight(self) -> tuple[list[Node], list[Param]]:
+        """The pass's own cutoff for pair kh of a kept list (the union of both passes'
+        cutoffs, less i itself): the cutoff lines and ``pair_w``, 1.0F within it, 0.0F
+        beyond, as the tile's scan decides it (the same float32 r2 and lines); and the
+        parameters they read (the tile's h, particle i's values).  A product, not a
+        select: gcc 12 left the loop scalar with a select; the pairs beyond one cutoff
+        are within the other, where each pair term is finite (the kernel clamped)."""
+        swap = {"j": "j_k", "r2": "r2_k"}
+        lines = [_rename(line, swap) for line in self.lines]
+        outs = [f"(r2_k >= (float)({c[6:]}))" for c in self.conds if c != "j == i"]
+        nodes: list[Node] = [Stmt(line) for line in lines]
+        nodes.append(Stmt(f"const float pair_w = {' | '.join(outs) or '0'} ? 0.0F : 1.0F;"))
+        names = [t for line in [*lines, *outs] for t in _tokens(line) if t.endswith("_i") or t == "tile_h"]
+        params = [
+            Param("const float *const" if t == "tile_h" else "const double", t) for t in dict.fromkeys(names)
+        ]
+        return nodes, params
+
+    def _loop(self, kept: bool) -> list[Node]:
+        body: list[Node] = [Stmt("const uint32_t j_k = tile_j[kh];")]
         names = {p.name for p in self.fn.params}
         for a in self.g.axes:
             body.append(Stmt(f"const float d{a}_k = tile_{a}_i - tile_{a}[j_k];"))
         if "r2" in names:
             body.append(Stmt(f"const float r2_k = {' + '.join(f'd{a}_k * d{a}_k' for a in self.g.axes)};"))
         args = [arg for _, arg in self._args()]
+        weight = None
+        if kept:
+            body += self._weight()[0]
+            weight = "pair_w"
         # (padded to whole vectors, the padding masked, it measured no faster: gcc then
         # also reported the loop's unconverted copy "couldn't vectorize")
-        body += [self._partial(n) for n in self.accumulated(self.variant, args, None)]
+        body += [self._partial(n) for n in self.accumulated(self.variant, args, None, weight)]
         partial: list[Node] = []
         after: list[Node] = []
         for r in self.fn.reductions:
@@ -399,21 +446,28 @@ class Tile:
         names = {r.name for r in self.fn.reductions}
         return "".join(f"{t}_tile" if t in names else t for t in _tokens(item))
 
-    def scan(self) -> list[Node]:
-        """For particle i: every candidate of the tile tested in blocks, those within
-        reach compacted into tile_j (8 at a time), the pair loop over them."""
+    def _test(self, mask: str, lines: Sequence[str]) -> list[Node]:
+        """The vector loop of a block of the tile's scan: bit ks of scan_mask set where
+        candidate scan_0 + ks is not ``mask`` (out of reach, a C expression of r2 and
+        the cutoff ``lines``)."""
         N, axes = self.N, self.g.axes
-        mask = ["ks >= scan_n"] + [
-            "ks == scan_self" if c == "j == i" else f"r2 >= (float)({c[6:]})" for c in self.conds
-        ]
         test = [
             Stmt("const size_t j = scan_0 + (size_t)ks;"),
             *(Stmt(f"const float d{a} = tile_{a}_i - tile_{a}[j];") for a in axes),
             Stmt(f"const float r2 = {' + '.join(f'd{a} * d{a}' for a in axes)};"),
-            *map(Stmt, self.lines),
-            Stmt(f"scan_mask |= -(unsigned int)!({' | '.join(f'({m})' for m in mask)}) & {N}_BIT[ks];"),
+            *map(Stmt, lines),
+            Stmt(f"scan_mask |= -(unsigned int)!({mask}) & {N}_BIT[ks];"),
         ]
-        store = "tile_j[tile_held + (size_t)q] = base + pack[q];"
+        return [
+            Stmt(f'{N}_SIMD("omp simd reduction(|:scan_mask)")'),
+            Stmt(f"{N}_NO_UNROLL"),
+            For("int ks = 0", f"ks < {BLOCK}", "++ks", tuple(test)),
+        ]
+
+    def _compact(self, into: str, at: str) -> For:
+        """The candidates of scan_mask appended to ``into`` at ``at``, 8 at a time."""
+        N = self.N
+        store = f"{into}[{at} + (size_t)q] = base + pack[q];"
         compact = (  # (32-bit positions: the 8 stores one vector; 0.94 of the time of bytes)
             Stmt("const unsigned int m8 = (scan_mask >> k8) & 255u;"),
             Stmt(f"const unsigned int *const pack = {N}_TILE_PACK[m8];"),
@@ -423,23 +477,31 @@ class Tile:
             # 14 reports such a loop not vectorised, and needs no pragma: NAME_GCC_SIMD)
             Stmt(f'{N}_GCC_SIMD("omp simd")'),
             For("int q = 0", "q < 8", "++q", (Stmt(store),)),
-            Stmt(f"tile_held += {N}_PACK[m8][8];"),
+            Stmt(f"{at} += {N}_PACK[m8][8];"),
         )
-        block: list[Node] = [
+        return For("int k8 = 0", f"k8 < {BLOCK}", "k8 += 8", compact)
+
+    def _block_head(self, self_too: bool, keeping: bool = False) -> list[Node]:
+        head: list[Node] = [
             Stmt(f"const int scan_n = (int)(tile_n - scan_0 < {BLOCK} ? tile_n - scan_0 : {BLOCK});"),
         ]
-        if "j == i" in self.conds:
+        if keeping:  # (i is the list's first; a particle that does not keep has its own in its set)
+            head.append(Stmt("const int scan_self = tile_keeps ? (int)(tile_i - (long)scan_0) : -1;"))
+        elif self_too:
             # (no condition: one on scan_0 let gcc split the loop at i's block, the copy unvectorised;
             # |tile_i - scan_0| < 2 NAME_TILE_CAP)
-            block.append(Stmt("const int scan_self = (int)(tile_i - (long)scan_0);"))
-        block += [
-            Stmt("unsigned int scan_mask = 0; /* bit ks: candidate scan_0 + ks is within reach */"),
-            If(f"tile_held > {N}_PAIR_CHUNK - {BLOCK}", tuple(self._flush())),
-            Stmt(f'{N}_SIMD("omp simd reduction(|:scan_mask)")'),
-            Stmt(f"{N}_NO_UNROLL"),
-            For("int ks = 0", f"ks < {BLOCK}", "++ks", tuple(test)),
-            For("int k8 = 0", f"k8 < {BLOCK}", "k8 += 8", compact),
+            head.append(Stmt("const int scan_self = (int)(tile_i - (long)scan_0);"))
+        return head + [
+            Stmt("unsigned int scan_mask = 0; /* bit ks: candidate scan_0 + ks is within reach */")
         ]
+
+    @staticmethod
+    def _outs(conds: Sequence[str]) -> list[str]:
+        return ["ks == scan_self" if c == "j == i" else f"r2 >= (float)({c[6:]})" for c in conds]
+
+    def _prelude(self) -> list[Node]:
+        """Particle i's values relative to its tile (and the tile's views)."""
+        axes = self.g.axes
         out: list[Node] = [
             *self._views(True),
             *(
@@ -451,34 +513,127 @@ class Tile:
             if a.relative_to:
                 mine = a.relative_to
                 out.append(Stmt(f"const float {mine}_tile = (float)({mine} - tile->ref[{k}]);"))
-        if "j == i" in self.conds:
+        if "j == i" in self.conds or self.keep:
             out.append(Stmt("const long tile_i = (long)i - tile->self; /* i's candidate in the tile */"))
-        out += [
-            Stmt("const size_t tile_n = (size_t)tile->n;"),
+        return out + [Stmt("const size_t tile_n = (size_t)tile->n;")]
+
+    def scan(self, keeping: bool = False) -> list[Node]:
+        """For particle i: every candidate of the tile tested in blocks, those within
+        reach compacted into tile_j (8 at a time), the pair loop over them.
+        ``keeping``: the density tile of a build with kept lists (emit/kept.py), where
+        particle i's list has room (``tile_keeps``): i itself first, then each candidate
+        within the union of its cutoff and the force pass's, and each buffer appended to
+        i's list before its pair loop runs (weighed by its own cutoff: :meth:`_weight`)."""
+        N = self.N
+        outs = ["ks >= scan_n", *self._outs(self.conds)]
+        mask = " | ".join(f"({m})" for m in outs)
+        lines = self.lines
+        flush: list[Node] = self._flush()
+        declare: list[Node] = []
+        if keeping:
+            assert self.keep
+            mine = " | ".join(f"({m})" for m in self._outs(self.conds))
+            conds = [c for c in self.keep.conds if c != "j == i"]
+            force = " | ".join(f"(r2 >= tile_open * (float)({c[6:]}))" for c in conds)
+            # (one loop, its mask the particle's: the union where it keeps, else its own: the
+            # force cutoff's part then r2 >= 0, all out, and no candidate is i; a loop more
+            # would be a vector loop more per pass; terms of tile_keeps measured slower)
+            mask = f"(ks >= scan_n) | (ks == scan_self) | (({mine}) & ({force}))"
+            lines = [*self.lines, *self.force_lines]
+            flush = [*self._flush("tile_to")[:-1], If("tile_keeps", tuple(self._advance())), flush[-1]]
+            declare = [
+                If("ctx->kept.on", (Stmt("l2c_keep_begin(&ctx->kept, &keeping, 1);"),)),
+                Stmt(
+                    "/* (room for i, every candidate of the tile and a block's padding: no half-made list) */"
+                ),
+                Stmt(
+                    f"const int tile_keeps = keeping.on && keeping.end - keeping.pos >= tile_n + 1 + {BLOCK};"
+                ),
+                Stmt("keeping.on = tile_keeps;"),
+                Stmt(
+                    "const float tile_open = tile_keeps ? 1.0F : 0.0F; /* (0: the force cutoff left out) */"
+                ),
+            ]
+        block: list[Node] = [
+            *self._block_head("j == i" in self.conds, keeping),
+            If(f"tile_held > {N}_PAIR_CHUNK - {BLOCK}", tuple(flush)),
+            *self._test(mask, lines),
+            self._compact("tile_to" if keeping else "tile_j", "tile_held"),
+        ]
+        first: list[Node] = [
+            # (a keeping particle's buffer is its list: the pair loop reads the chunks in place)
+            Stmt("uint32_t *tile_to = tile_keeps ? ctx->kept.j + keeping.pos : tile_j;"),
+            If("tile_keeps", (Stmt("tile_to[tile_held++] = (uint32_t)tile_i; /* (i: not a force pair) */"),)),
+        ]
+        return [
+            *declare,
             Stmt("size_t tile_held = 0; /* (size_t: under -fwrapv, the JIT's flags, int indices cost) */"),
             # (unsigned: gcc 12's znver3 tuning gathers signed 32-bit indices with vgatherdps,
             # measured 10 % slower than its scalar loads; 64-bit ones slower still)
-            Stmt(f"unsigned int tile_j[{N}_PAIR_CHUNK]; /* the candidates within reach */"),
+            Stmt(f"uint32_t tile_j[{N}_PAIR_CHUNK]; /* the candidates within reach */"),
+            *(first if keeping else []),
             For("size_t scan_0 = 0", "scan_0 < tile_n", f"scan_0 += {BLOCK}", tuple(block), "the whole tile"),
-            *self._flush()[:-1],
+            *flush[:-1],
         ]
-        return out
+
+    @staticmethod
+    def _advance() -> list[Node]:
+        """Past the chunk of particle i's kept list its pair loop has run over."""
+        return [Stmt("keeping.pos += tile_held;"), Stmt("tile_to = ctx->kept.j + keeping.pos;")]
+
+    def _kept_pairs(self, list_at: str, count: str) -> list[Node]:
+        """The pair loop over a kept list (``count`` tile indices at ``list_at``), in place,
+        NAME_PAIR_CHUNK at a time (the float partial sums' bound)."""
+        N = self.N
+        pairs = self.function()
+        names = {"tile_held": "kept_held", "tile_j": f"{list_at} + kept_k"}
+        left = f"{count} - kept_k"
+        args = [
+            f"&{p.name[len('total_') :]}" if p.reduction else names.get(p.name, p.name) for p in pairs.params
+        ]
+        chunk = (
+            Stmt(f"const size_t kept_held = {left} < {N}_PAIR_CHUNK ? {left} : {N}_PAIR_CHUNK;"),
+            PairsCall(cprint.pair_call(pairs, args), function=pairs),
+        )
+        return [For("size_t kept_k = 0", f"kept_k < {count}", f"kept_k += {N}_PAIR_CHUNK", chunk)]
+
+    def _kept_read(self) -> list[Node]:
+        """The force tile: particle i's kept list where it has one (less its count and i
+        itself), else the scan."""
+        listed = (
+            Stmt("const uint32_t *const kept_list = ctx->kept.j + ctx->kept.at[i] + 2; /* (its count, i) */"),
+            Stmt("const size_t kept_n = ctx->kept.n[i] - 2;"),
+            *self._kept_pairs("kept_list", "kept_n"),
+        )
+        cond = "ctx->kept.on && ctx->kept.n[i] != L2C_KEPT_NONE"
+        return [If(cond, listed, tuple(self.scan()), "kept by the density tile (emit/kept.py)")]
 
     def branch(self, per_particle: Sequence[Node]) -> list[Node]:
         """The cell list's candidate loop: the tile where the thread has one, else ``per_particle``."""
         N = self.N
         return [
-            Stmt(f"{self.g.name}_cell_tile *const tile = ctx->tiles ? ctx->tiles + {N}_THREAD : NULL;"),
+            Stmt(
+                f"{self.g.name}_cell_tile *const tile = ctx->tiles ? ctx->tiles + l2c_thread_rank() : NULL;"
+            ),
             Stmt("const size_t tile_cell = ctx->cells.cell[i];"),
             Stmt(
                 "const size_t tile_group = tile_cell - tile_cell % (size_t)ctx->cells.n[0] "
                 f"% {N}_TILE_CELLS; /* its first cell */"
             ),
             If("tile && tile->group != tile_group", tuple(self.build()), comment="a new group: its tile"),
-            If("tile && tile->n >= 0", tuple(self.scan()), tuple(per_particle)),
+            If("tile && tile->n >= 0", tuple(self._prelude() + self._particle()), tuple(per_particle)),
         ]
+
+    def _particle(self) -> list[Node]:
+        if self.keep is None:
+            return self.scan()
+        return self.scan(keeping=True) if self.keep.records else self._kept_read()
 
 
 def _swap(line: str) -> str:
     """A line of the float scan's cutoff reading the tile's h instead of rel_h."""
-    return "".join("tile_h" if t == "rel_h" else t for t in _tokens(line))
+    return _rename(line, {"rel_h": "tile_h"})
+
+
+def _rename(line: str, names: dict[str, str]) -> str:
+    return "".join(names.get(t, t) for t in _tokens(line))
