@@ -36,9 +36,11 @@ SPLIT = "if (s->pos - s->head - 1 > chunk - block) {"
 EARLY = "if (s->pos - s->head - 1 > chunk - block - 8) {"
 
 
-def compiled(tag: str, per: int | None = None, sabotage: tuple[str, str, str] | None = None) -> CompiledModel:
+def compiled(
+    tag: str, per: int | None = None, sabotage: tuple[str, str, str] | None = None, spec: str = SPEC
+) -> CompiledModel:
     """The golden spec's C (-D NAME_KEPT_PER=per), with ``sabotage`` = (file, text, by)."""
-    em = loads(SPEC, source="examples/polytrope_3d.toml").emitted
+    em = loads(spec, source="examples/polytrope_3d.toml").emitted
     files = dict(em.files)
     if sabotage:
         name = next(f for f in files if f.startswith(sabotage[0]))

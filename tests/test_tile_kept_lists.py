@@ -18,10 +18,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import test_kept_lists as kept_lists
 from test_kept_lists import columns, lattice
 
 from lagrange2c.api import loads
-from lagrange2c.run.jit import BuildOptions, build
 from lagrange2c.run.runtime import CompiledModel
 from lagrange2c.verify.check import random_state
 from lagrange2c.verify.golden import ROOT
@@ -37,28 +37,30 @@ ALONE = "((r2 >= 0.0F))"
 ROUND_OFF = 2e-6
 #: docs/precision.md: every output of a mixed build within this of the double build
 BOUND = 1e-5
+#: the tests of the five builds (~40 s unloaded; the default run covers the lists through
+#: tests/test_precision.py, whose mixed builds keep them: the bound, subsets, threads)
+SLOW = pytest.mark.slow
 
 
-def compiled(tag: str, per: int | None = None, spec: str = SPEC, swap: tuple[str, str] | None = None) -> CompiledModel:
-    em = loads(spec, source="examples/polytrope_3d.toml").emitted
-    files = dict(em.files)
-    if swap:
-        assert files["polytrope_3d.c"].count(swap[0]) == 1
-        files["polytrope_3d.c"] = files["polytrope_3d.c"].replace(swap[0], swap[1])
-    flags = (f"-D{PER}={per}",) if per is not None else ()
-    lib = build(f"polytrope_3d_tile_kept_{tag}", files, em.cdef, BuildOptions(extra_flags=flags), main=em.main)
-    return CompiledModel(em.interface, lib)
+def compiled(tag: str, per: int | None = None, swap: tuple[str, str] | None = None) -> CompiledModel:
+    """test_kept_lists' builds, of the mixed spec (``swap``: a text of its C replaced)."""
+    return kept_lists.compiled(f"tile_{tag}", per, ("polytrope_3d.c", *swap) if swap else None, SPEC)
+
+
+#: the mixed builds: their -D NAME_KEPT_PER or swapped text (test_kept_lists.compiled)
+BUILDS: dict[str, dict] = {
+    "kept": {},
+    "scanned": {"per": 0},
+    "bounded": {"per": 40},
+    "no union": {"swap": (UNION, ALONE)},
+}
 
 
 @pytest.fixture(scope="module")
 def builds() -> dict[str, CompiledModel]:
-    return {
-        "kept": compiled("default"),
-        "scanned": compiled("scanned", per=0),
-        "bounded": compiled("bounded", per=40),
-        "no union": compiled("no_union", swap=(UNION, ALONE)),
-        "double": compiled("double", spec=DOUBLE),
-    }
+    out = {name: compiled(name.replace(" ", "_"), **how) for name, how in BUILDS.items()}
+    out["double"] = kept_lists.compiled("default")  # (test_kept_lists' own: the JIT's cache holds it)
+    return out
 
 
 STATES = {
@@ -71,6 +73,7 @@ def norm_error(got: dict, ref: dict) -> float:
     return max(float(np.max(np.abs(got[k] - ref[k]))) / float(np.max(np.abs(ref[k]))) for k in ref)
 
 
+@SLOW
 @pytest.mark.parametrize("threads", [1, 2])
 @pytest.mark.parametrize("state", sorted(STATES))
 def test_the_tiles_over_kept_lists_equal_their_scan_to_float32_round_off(builds, state, threads):
@@ -87,6 +90,7 @@ def test_the_tiles_over_kept_lists_equal_their_scan_to_float32_round_off(builds,
         assert all(np.array_equal(one[k], kept[k]) for k in kept)
 
 
+@SLOW
 def test_the_build_with_no_lists_is_the_path_of_before_bit_for_bit(builds):
     """NAME_KEPT_PER=0 against the C with the kept lists cut out (the allocation's
     condition made false: ctx.kept.on stays 0), the tiles' scan alone."""
@@ -101,6 +105,7 @@ def test_the_build_with_no_lists_is_the_path_of_before_bit_for_bit(builds):
     assert all(np.array_equal(got[k], ref[k]) for k in ref)
 
 
+@SLOW
 @pytest.mark.parametrize("threads", [1, 2])
 def test_particles_whose_lists_do_not_fit_are_scanned_and_the_others_read_their_lists(builds, threads):
     cols = columns(builds["kept"], lattice(12, 1.6))  # (~140 candidates within reach: over 40)
@@ -114,6 +119,7 @@ def test_particles_whose_lists_do_not_fit_are_scanned_and_the_others_read_their_
     assert norm_error(bounded, scanned) <= ROUND_OFF
 
 
+@SLOW
 def test_the_paths_without_lists_are_unchanged(builds):
     """The stages one at a time keep no lists (both tiles scan), bit for bit."""
     cols = columns(builds["kept"], STATES["h varying"]())
@@ -125,6 +131,7 @@ def test_the_paths_without_lists_are_unchanged(builds):
     assert all(np.array_equal(got[k], forces[k]) for k in forces)
 
 
+@SLOW
 def test_a_union_without_the_force_cutoff_changes_the_forces_where_h_varies(builds):
     """Negative control: the force pass reads the lists; kept to the density's cutoff
     alone, they miss the pairs within reach of h_j > h_i."""
