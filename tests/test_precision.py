@@ -229,7 +229,7 @@ def test_a_3d_mixed_build_with_the_integrator_and_dissipation_tiles_every_pass_w
     spec = double_model("polytrope_3d").spec
     double, mixed = (with_integrator(Model(dataclasses.replace(spec, precision=p, vector=True)), dissipation)
                      for p in ("double", "mixed"))
-    assert mixed.source.source.count("_tile_pair(j_k,") == 6  # (3 passes: flush, end)
+    assert mixed.source.source.count("_tile_pair(j_k,") == 3  # (3 passes, each pair loop printed once)
     st = random_state(double.spec, 1500, seed=2)
     cols = particle_state(double.equations, st["x"], st["v"], st["m"], st["h"], st["fields"] or None)
     one = mixed.compiled.evaluate_columns(cols, threads=1)
