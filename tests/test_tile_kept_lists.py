@@ -152,7 +152,7 @@ def test_the_emitted_force_tile_scans_only_for_particles_without_a_list():
     listed = force.index("if (ctx->kept.on && ctx->kept.n[i] != L2C_KEPT_NONE) { /* kept by the density tile")
     otherwise = force.index("} else {", listed)
     assert "scan_mask" not in force[listed:otherwise]
-    assert force.index("for (size_t scan_0 = 0; scan_0 < tile_n; scan_0 += 16)") > otherwise
+    assert force.index("for (size_t scan_0 = tile_lo; scan_0 < tile_hi; scan_0 += 16)") > otherwise
     assert UNION in text and "l2c_keep_begin(&ctx->kept, &keeping, 1);" in text
     double = loads(DOUBLE, source="examples/polytrope_3d.toml").source.source
-    assert "kept by the density tile" not in double and "scan_0 < tile_n" not in double
+    assert "kept by the density tile" not in double and "scan_0 < tile_hi" not in double

@@ -33,8 +33,13 @@ from lagrange2c.emit import cprint
 from lagrange2c.emit.loopir import Block, For, Geometry, If, Node, PairFunction, PairsCall, Param, Stmt
 from lagrange2c.emit.precision import c_tokens as _tokens
 
-#: consecutive cells along x (an eighth of the reach each) whose particles share a tile
-TILE_CELLS = 4
+#: consecutive cells along x (an eighth of the reach each) whose particles share a tile: a
+#: long group, since each particle scans only its own window of the tile (Tile.window), so
+#: the tile's length costs copies alone (4 cells a group: 0.89 of the time of 64 with the
+#: window at N = 1e4, hand-edited; 32 keeps TILE_TOL's margin for h varying ~2.8x in a tile)
+TILE_CELLS = 32
+#: a reach in cells along x at most (the cells are at least an eighth of it: ir/layout.py)
+REACH_COLUMNS = 8
 #: the candidates a tile holds at most (more: the group's particles scan as before)
 TILE_CAP = 2048
 #: the blocks of the tile's scan (as emit/vector.py's SCAN)
@@ -150,6 +155,7 @@ def tile_defs(name: str, nfields: int) -> str:
 #define {N}_TILE_CELLS {TILE_CELLS}
 #endif
 #define {N}_TILE_CAP {TILE_CAP} /* candidates; more: that group scans per particle */
+#define {N}_TILE_COLS ({N}_TILE_CELLS + {2 * REACH_COLUMNS}) /* columns of cells (x) a tile holds at most */
 #define {N}_TILE_FIELDS {nfields}
 #define {N}_TILE_STRIDE ({N}_TILE_CAP + {BLOCK}) /* (padded: the scan reads whole blocks) */
 #ifndef {N}_TILE_TOL /* (emit/vector_tiles.py, TILE_TOL; 0: no tiles, the per-particle scan) */
@@ -160,6 +166,11 @@ def tile_defs(name: str, nfields: int) -> str:
 #else
 #define {N}_GCC_SIMD(directive)
 #endif
+#ifdef __GNUC__ /* (a popcount: no table load between a block's mask and the next block's stores) */
+#define {N}_COUNT8(m8) ((size_t)__builtin_popcount(m8))
+#else
+#define {N}_COUNT8(m8) ((size_t){N}_PACK[m8][8])
+#endif
 #ifdef __clang__ /* (clang 14 unrolled the density scan's 16 lanes whole, and vectorised only part) */
 #define {N}_NO_UNROLL _Pragma("clang loop unroll(disable)")
 #else
@@ -168,7 +179,9 @@ def tile_defs(name: str, nfields: int) -> str:
 typedef struct {{
     size_t group; /* the first cell of the group it holds (SIZE_MAX: none yet) */
     long n;       /* its candidates (-1: too many, the per-particle scan) */
-    long self;    /* particle i of the group's own row is candidate i - self */
+    long x0, span, cols; /* its first column of cells along x, a reach in columns, its columns */
+    size_t col[{N}_TILE_COLS + 1]; /* the first candidate of each column, then the end */
+    long shift[{N}_TILE_COLS]; /* in the group's columns of its own row: particle i is candidate i - shift */
     double centre[3]; /* the group's centre: the positions are relative to it */
     double ref[{N}_TILE_FIELDS]; /* the reference of each relative array */
     float *f;     /* {N}_TILE_FIELDS arrays of {N}_TILE_STRIDE floats */
@@ -176,11 +189,12 @@ typedef struct {{
 
 /* The rows of the tile of the group that holds cell `cell`: for each row of cells
  * (y, z) within the reach, the cells along x within the reach of the group, one range
- * [begin[r], end[r]) of the cell order; *self: the group's own row.  The group's
+ * [begin[r], end[r]) of the cell order, the row's first cell row[r]; *self: the group's
+ * own row; columns: the first and last cell along x, a reach in cells.  The group's
  * centre into centre, the largest offset from it of the tile's cells into *offset.
  * Returns the number of rows, -1 if more than 9. */
 static int {name}_cell_tile_rows(const l2c_cells *c, size_t cell, double *centre, size_t *begin,
-{" " * (len(name) + 26)}size_t *end, int *self, double *offset)
+{" " * (len(name) + 26)}size_t *end, size_t *row, long *columns, int *self, double *offset)
 {{
     long ci[3], span[3];
     ci[0] = (long)(cell % (size_t)c->n[0]);
@@ -200,12 +214,16 @@ static int {name}_cell_tile_rows(const l2c_cells *c, size_t cell, double *centre
     const double above = c->lo[0] + (double)(x1 + 1) * c->width[0] - centre[0];
     const double along = below > above ? below : above;
     *offset = across > along ? across : along;
+    columns[0] = x0;
+    columns[1] = x1;
+    columns[2] = span[0];
     int rows = 0;
     const long y0 = ci[1] - span[1] > 0 ? ci[1] - span[1] : 0, z0 = ci[2] - span[2] > 0 ? ci[2] - span[2] : 0;
     for (long oy = y0; oy <= ci[1] + span[1] && oy < c->n[1]; ++oy)
         for (long oz = z0; oz <= ci[2] + span[2] && oz < c->n[2]; ++oz) {{
             if (rows == 9) return -1;
             const size_t base = ((size_t)oz * (size_t)c->n[1] + (size_t)oy) * (size_t)c->n[0];
+            row[rows] = base;
             begin[rows] = c->start[base + (size_t)x0];
             end[rows] = c->start[base + (size_t)x1 + 1];
             if (oy == ci[1] && oz == ci[2]) *self = rows;
@@ -270,32 +288,44 @@ class Tile:
             else:
                 copy.append(Stmt(f"{a.copy}[u] = (float){a.pointer}[j];"))
         pad = " = ".join(f"{f}[u]" for f in self.fields)
+        # (column by column, each column's cells of the 9 rows: a particle's window of
+        # columns, Tile.window, is then one range of the tile)
+        column = (
+            Stmt("const size_t at = (size_t)cx + tile_row[r];"),
+            Stmt("const size_t b = ctx->cells.start[at], e = ctx->cells.start[at + 1];"),
+            Stmt("if (r == tile_self) tile->shift[cx - tile_columns[0]] = (long)b - (long)t;"),
+            Stmt(f'{N}_SIMD("omp simd")'),
+            For("size_t j = b", "j < e", "++j", tuple(copy)),
+            Stmt("t += e - b;"),
+        )
         fill: list[Node] = [
             *self._views(False),
             *(Stmt(f"const double centre_{a} = tile->centre[{k}];") for k, a in enumerate(axes)),
             *refs,
             Stmt("size_t t = 0;"),
+            Stmt("tile->x0 = tile_columns[0];"),
+            Stmt("tile->span = tile_columns[2];"),
+            Stmt("tile->cols = tile_columns[1] - tile_columns[0] + 1;"),
             For(
-                "int r = 0",
-                "r < tile_rows",
-                "++r",
+                "long cx = tile_columns[0]",
+                "cx <= tile_columns[1]",
+                "++cx",
                 (
-                    Stmt("const size_t b = tile_begin[r], e = tile_end[r];"),
-                    Stmt("if (r == tile_self) tile->self = (long)b - (long)t;"),
-                    Stmt(f'{N}_SIMD("omp simd")'),
-                    For("size_t j = b", "j < e", "++j", tuple(copy)),
-                    Stmt("t += e - b;"),
+                    Stmt("tile->col[cx - tile_columns[0]] = t;"),
+                    For("int r = 0", "r < tile_rows", "++r", column),
                 ),
             ),
+            Stmt("tile->col[tile->cols] = t;"),
             Stmt(f"for (size_t u = t; u < t + {BLOCK}; ++u)\n{cprint.INDENT}{pad} = 0.0F;"),
         ]
         return [
-            Stmt("size_t tile_begin[9], tile_end[9], tile_n = 0;"),
+            Stmt("size_t tile_begin[9], tile_end[9], tile_row[9], tile_n = 0;"),
+            Stmt("long tile_columns[3] = { 0, -1, 0 };"),
             Stmt("int tile_self = 0;"),
             Stmt("double tile_offset = 0.0, tile_hmin = HUGE_VAL;"),
             Stmt(
                 f"const int tile_rows = {self.g.name}_cell_tile_rows(&ctx->cells, tile_cell, tile->centre, "
-                "tile_begin, tile_end, &tile_self, &tile_offset);"
+                "tile_begin, tile_end, tile_row, tile_columns, &tile_self, &tile_offset);"
             ),
             For(
                 "int r = 0",
@@ -319,7 +349,10 @@ class Tile:
                 f"const int tile_holds = 0x1p-23 * tile_offset\n{cprint.INDENT}"
                 f"<= {N}_TILE_TOL * {N}_KERNEL_SUPPORT * tile_hmin;"
             ),
-            Stmt(f"tile->n = tile_rows < 0 || tile_n > {N}_TILE_CAP || !tile_holds ? -1 : (long)tile_n;"),
+            Stmt(
+                f"tile->n = tile_rows < 0 || tile_n > {N}_TILE_CAP || !tile_holds\n{cprint.INDENT}"
+                f"|| tile_columns[1] - tile_columns[0] >= {N}_TILE_COLS ? -1 : (long)tile_n;"
+            ),
             If("tile->n >= 0", tuple(fill)),
         ]
 
@@ -477,13 +510,13 @@ class Tile:
             # 14 reports such a loop not vectorised, and needs no pragma: NAME_GCC_SIMD)
             Stmt(f'{N}_GCC_SIMD("omp simd")'),
             For("int q = 0", "q < 8", "++q", (Stmt(store),)),
-            Stmt(f"{at} += {N}_PACK[m8][8];"),
+            Stmt(f"{at} += {N}_COUNT8(m8);"),
         )
         return For("int k8 = 0", f"k8 < {BLOCK}", "k8 += 8", compact)
 
     def _block_head(self, self_too: bool, keeping: bool = False) -> list[Node]:
         head: list[Node] = [
-            Stmt(f"const int scan_n = (int)(tile_n - scan_0 < {BLOCK} ? tile_n - scan_0 : {BLOCK});"),
+            Stmt(f"const int scan_n = (int)(tile_hi - scan_0 < {BLOCK} ? tile_hi - scan_0 : {BLOCK});"),
         ]
         if keeping:  # (i is the list's first; a particle that does not keep has its own in its set)
             head.append(Stmt("const int scan_self = tile_keeps ? (int)(tile_i - (long)scan_0) : -1;"))
@@ -513,9 +546,28 @@ class Tile:
             if a.relative_to:
                 mine = a.relative_to
                 out.append(Stmt(f"const float {mine}_tile = (float)({mine} - tile->ref[{k}]);"))
-        if "j == i" in self.conds or self.keep:
-            out.append(Stmt("const long tile_i = (long)i - tile->self; /* i's candidate in the tile */"))
-        return out + [Stmt("const size_t tile_n = (size_t)tile->n;")]
+        return out + self.window("j == i" in self.conds or self.keep is not None)
+
+    @staticmethod
+    def window(self_too: bool) -> list[Node]:
+        """Particle i's window of the tile, [tile_lo, tile_hi): the columns of cells
+        within a reach of its own, every candidate within its reach (the tile's rows
+        are those of its group, whose columns reach as far); the window of a group of
+        TILE_CELLS columns is ~2 reaches + an eighth of the tile's ~2 + TILE_CELLS / 8.
+        And, where the scan skips i, i's candidate in the tile (``self_too``)."""
+        out: list[Node] = [
+            Stmt(
+                "const long tile_c = (long)(tile_cell % (size_t)ctx->cells.n[0]) - tile->x0; /* i's column */"
+            ),
+            Stmt("const long tile_c0 = tile_c - tile->span, tile_c1 = tile_c + tile->span + 1;"),
+            Stmt("const size_t tile_lo = tile->col[tile_c0 > 0 ? tile_c0 : 0];"),
+            Stmt("const size_t tile_hi = tile->col[tile_c1 < tile->cols ? tile_c1 : tile->cols];"),
+        ]
+        if self_too:
+            out.append(
+                Stmt("const long tile_i = (long)i - tile->shift[tile_c]; /* i's candidate in the tile */")
+            )
+        return out
 
     def scan(self, keeping: bool = False) -> list[Node]:
         """For particle i: every candidate of the tile tested in blocks, those within
@@ -547,7 +599,8 @@ class Tile:
                     "/* (room for i, every candidate of the tile and a block's padding: no half-made list) */"
                 ),
                 Stmt(
-                    f"const int tile_keeps = keeping.on && keeping.end - keeping.pos >= tile_n + 1 + {BLOCK};"
+                    "const int tile_keeps = keeping.on\n"
+                    f"{cprint.INDENT}&& keeping.end - keeping.pos >= tile_hi - tile_lo + 1 + {BLOCK};"
                 ),
                 Stmt("keeping.on = tile_keeps;"),
                 Stmt(
@@ -572,7 +625,14 @@ class Tile:
             # measured 10 % slower than its scalar loads; 64-bit ones slower still)
             Stmt(f"uint32_t tile_j[{N}_PAIR_CHUNK]; /* the candidates within reach */"),
             *(first if keeping else []),
-            For("size_t scan_0 = 0", "scan_0 < tile_n", f"scan_0 += {BLOCK}", tuple(block), "the whole tile"),
+            # (the window's own indices: relative to tile_lo, 1.04x the time at N = 1e4)
+            For(
+                "size_t scan_0 = tile_lo",
+                "scan_0 < tile_hi",
+                f"scan_0 += {BLOCK}",
+                tuple(block),
+                "i's window",
+            ),
             *flush[:-1],
         ]
 
