@@ -11,7 +11,8 @@ agree to float32 round-off.  Negative control: a window one column short at each
 misses pairs within the reach.  The compaction counts a block's candidates by popcount
 where the compiler has it (gcc, clang), else from the byte table: the two counts are
 the same, so the table's path (the popcount's #ifdef made false) is bit for bit the
-default.
+default.  Groups shorten where a tile of NAME_TILE_CELLS columns would hold more than
+NAME_TILE_CAP candidates at the cells' mean density (h of many spacings).
 """
 
 from __future__ import annotations
@@ -32,6 +33,9 @@ SPEC = (ROOT / "examples" / "polytrope_3d.toml").read_text() + '\n[codegen]\npre
 #: the window's ends as emitted (the density and the force tile), and one column short at each
 WINDOW = "const long tile_c0 = tile_c - tile->span, tile_c1 = tile_c + tile->span + 1;"
 SHORT = "const long tile_c0 = tile_c - tile->span + 1, tile_c1 = tile_c + tile->span;"
+#: the groups' length as emitted (NAME_tile_cells), and the fixed length NAME_TILE_CELLS
+SHORTENED = "    const size_t cells = (size_t)c->n[0] * (size_t)c->n[1] * (size_t)c->n[2];"
+FIXED = "    if (c) return POLYTROPE_3D_TILE_CELLS;\n" + SHORTENED
 #: the popcount's condition, and one that takes the table's count
 POPCOUNT = "#ifdef __GNUC__ /* (a popcount"
 TABLE = "#if 0 /* (a popcount"
@@ -59,6 +63,7 @@ BUILDS = {
     "no tiles": ("no_tiles", ("POLYTROPE_3D_TILE_TOL=0.0",)),
     "short": ("short", (), (WINDOW, SHORT, 2)),
     "table": ("table", (), (POPCOUNT, TABLE, 1)),
+    "fixed": ("fixed", (), (SHORTENED, FIXED, 1)),
 }
 
 
@@ -86,6 +91,22 @@ def test_each_particles_window_of_its_tile_finds_the_pairs_of_the_scan_without_t
     # (the control, pairs missed: measured 2.0e-4 on the lattice, 2.1e-5 where h varies, since
     # there the columns are cut to the largest reach and most particles' own reach is shorter)
     assert norm_error(short, ref) > 5 * ROUND_OFF
+
+
+@pytest.mark.slow  # (a build of its own: ~10 s)
+def test_groups_shorten_where_h_of_two_spacings_would_overflow_their_tiles():
+    """h = 2 spacings, 20^3 particles: a group of NAME_TILE_CELLS (32) columns of the 9
+    rows around an inner row would hold ~2900 candidates, more than NAME_TILE_CAP; the
+    groups shortened to fit (NAME_tile_cells: 5 columns here) keep their tiles.  With
+    the fixed length (the control) those groups' particles scan per particle, each
+    density bit for bit the tiles-off build's; shortened, (almost) none is."""
+    cols = columns(built("window"), lattice(20, 2.0))
+    ref = built("no tiles").evaluate_columns(cols, threads=1)
+    got = built("window").evaluate_columns(cols, threads=1)
+    fixed = built("fixed").evaluate_columns(cols, threads=1)
+    assert norm_error(got, ref) <= ROUND_OFF and norm_error(fixed, ref) <= ROUND_OFF
+    assert np.mean(got["rho"] == ref["rho"]) < 0.02
+    assert np.mean(fixed["rho"] == ref["rho"]) > 0.2  # (the inner rows' first groups: ~29 %)
 
 
 @pytest.mark.slow  # (a build of its own: ~10 s)

@@ -33,11 +33,14 @@ from lagrange2c.emit import cprint
 from lagrange2c.emit.loopir import Block, For, Geometry, If, Node, PairFunction, PairsCall, Param, Stmt
 from lagrange2c.emit.precision import c_tokens as _tokens
 
-#: consecutive cells along x (an eighth of the reach each) whose particles share a tile: a
-#: long group, since each particle scans only its own window of the tile (Tile.window), so
-#: the tile's length costs copies alone (4 cells a group: 0.89 of the time of 64 with the
-#: window at N = 1e4, hand-edited; 32 keeps TILE_TOL's margin for h varying ~2.8x in a tile)
+#: consecutive cells along x (an eighth of the reach each) whose particles share a tile, at
+#: most: a long group, since each particle scans only its own window of the tile
+#: (Tile.window), so the tile's length costs copies alone (4 cells a group: 0.89 of the
+#: time of 64 with the window at N = 1e4, hand-edited; 32 keeps TILE_TOL's margin for h
+#: varying ~2.8x in a tile).  Fewer where the tile would not fit (NAME_tile_cells)
 TILE_CELLS = 32
+#: the share of NAME_TILE_CAP a tile holds at the mean density (NAME_tile_cells)
+TILE_FILL = 0.75
 #: a reach in cells along x at most (the cells are at least an eighth of it: ir/layout.py)
 REACH_COLUMNS = 8
 #: the candidates a tile holds at most (more: the group's particles scan as before)
@@ -179,6 +182,7 @@ def tile_defs(name: str, nfields: int) -> str:
 typedef struct {{
     size_t group; /* the first cell of the group it holds (SIZE_MAX: none yet) */
     long n;       /* its candidates (-1: too many, the per-particle scan) */
+    long cells;   /* the group's cells along x in this pass ({name}_tile_cells) */
     long x0, span, cols; /* its first column of cells along x, a reach in columns, its columns */
     size_t col[{N}_TILE_COLS + 1]; /* the first candidate of each column, then the end */
     long shift[{N}_TILE_COLS]; /* in the group's columns of its own row: particle i is candidate i - shift */
@@ -187,22 +191,35 @@ typedef struct {{
     float *f;     /* {N}_TILE_FIELDS arrays of {N}_TILE_STRIDE floats */
 }} {name}_cell_tile;
 
+/* The cells along x of a group in this evaluation: at most NAME_TILE_CELLS, as many as
+ * make a tile (the group's columns of cells and a reach's each side, of 3 x 3 rows) of
+ * {TILE_FILL!r} NAME_TILE_CAP candidates at the mean density of the cells, at least 1: a
+ * tile that would hold more than NAME_TILE_CAP scans per particle (h of many spacings). */
+static long {name}_tile_cells(const l2c_cells *c)
+{{
+    const size_t cells = (size_t)c->n[0] * (size_t)c->n[1] * (size_t)c->n[2];
+    const double column = 9.0 * (double)c->start[cells] / (double)cells; /* (candidates a column) */
+    const double reach = (double)l2c_cell_span(c, 0, c->reach);
+    const double fit = {TILE_FILL!r} * {N}_TILE_CAP / (column > 1.0 ? column : 1.0) - 2.0 * reach;
+    return fit >= (double){N}_TILE_CELLS ? {N}_TILE_CELLS : fit >= 1.0 ? (long)fit : 1;
+}}
+
 /* The rows of the tile of the group that holds cell `cell`: for each row of cells
  * (y, z) within the reach, the cells along x within the reach of the group, one range
  * [begin[r], end[r]) of the cell order, the row's first cell row[r]; *self: the group's
  * own row; columns: the first and last cell along x, a reach in cells.  The group's
  * centre into centre, the largest offset from it of the tile's cells into *offset.
  * Returns the number of rows, -1 if more than 9. */
-static int {name}_cell_tile_rows(const l2c_cells *c, size_t cell, double *centre, size_t *begin,
+static int {name}_cell_tile_rows(const l2c_cells *c, size_t cell, long cells, double *centre, size_t *begin,
 {" " * (len(name) + 26)}size_t *end, size_t *row, long *columns, int *self, double *offset)
 {{
     long ci[3], span[3];
     ci[0] = (long)(cell % (size_t)c->n[0]);
     ci[1] = (long)(cell / (size_t)c->n[0] % (size_t)c->n[1]);
     ci[2] = (long)(cell / (size_t)c->n[0] / (size_t)c->n[1]);
-    ci[0] -= ci[0] % {N}_TILE_CELLS;
+    ci[0] -= ci[0] % cells;
     for (int a = 0; a < 3; ++a) span[a] = l2c_cell_span(c, a, c->reach); /* (as l2c_cell_range) */
-    const long last = ci[0] + {N}_TILE_CELLS - 1 < c->n[0] - 1 ? ci[0] + {N}_TILE_CELLS - 1 : c->n[0] - 1;
+    const long last = ci[0] + cells - 1 < c->n[0] - 1 ? ci[0] + cells - 1 : c->n[0] - 1;
     const long x0 = ci[0] - span[0] > 0 ? ci[0] - span[0] : 0;
     const long x1 = last + span[0] < c->n[0] - 1 ? last + span[0] : c->n[0] - 1;
     centre[0] = c->lo[0] + 0.5 * (double)(ci[0] + last + 1) * c->width[0];
@@ -324,8 +341,8 @@ class Tile:
             Stmt("int tile_self = 0;"),
             Stmt("double tile_offset = 0.0, tile_hmin = HUGE_VAL;"),
             Stmt(
-                f"const int tile_rows = {self.g.name}_cell_tile_rows(&ctx->cells, tile_cell, tile->centre, "
-                "tile_begin, tile_end, tile_row, tile_columns, &tile_self, &tile_offset);"
+                f"const int tile_rows = {self.g.name}_cell_tile_rows(&ctx->cells, tile_cell, tile->cells, "
+                "tile->centre, tile_begin, tile_end, tile_row, tile_columns, &tile_self, &tile_offset);"
             ),
             For(
                 "int r = 0",
@@ -670,15 +687,19 @@ class Tile:
 
     def branch(self, per_particle: Sequence[Node]) -> list[Node]:
         """The cell list's candidate loop: the tile where the thread has one, else ``per_particle``."""
-        N = self.N
         return [
             Stmt(
                 f"{self.g.name}_cell_tile *const tile = ctx->tiles ? ctx->tiles + l2c_thread_rank() : NULL;"
             ),
             Stmt("const size_t tile_cell = ctx->cells.cell[i];"),
+            # (each pass starts with no group in its tiles: the groups' length, once a pass)
+            If(
+                "tile && tile->group == (size_t)-1",
+                (Stmt(f"tile->cells = {self.g.name}_tile_cells(&ctx->cells);"),),
+            ),
             Stmt(
                 "const size_t tile_group = tile_cell - tile_cell % (size_t)ctx->cells.n[0] "
-                f"% {N}_TILE_CELLS; /* its first cell */"
+                "% (size_t)(tile ? tile->cells : 1); /* its first cell */"
             ),
             If("tile && tile->group != tile_group", tuple(self.build()), comment="a new group: its tile"),
             If("tile && tile->n >= 0", tuple(self._prelude() + self._particle()), tuple(per_particle)),
