@@ -4,13 +4,15 @@ A float32 build's scan of the cell list (emit/vector.py, relative_scan) decides 
 particle i, row by row, which candidates are within reach, and its pair loop loads
 every value at j from the double copies in cell order.  Here, instead, a *tile* is
 made once per group of TILE_CELLS consecutive cells along x (they share most of their
-candidates): the candidates of the group's 3 x 3 rows, each a contiguous range of the
-cell order, are copied into contiguous float32 arrays per thread, the positions
+candidates): the candidates of the group's 3 x 3 rows are copied column by column
+(each column of cells along x, its cells of the 9 rows) into contiguous float32 arrays
+per thread, the positions
 relative to the group's centre (SWIFT's layout), every other value the pair function
 reads at j narrowed, those it reads only in differences with i's value (``vx_i -
 vx_j``) relative to one particle of the tile (so a bulk flow costs no digits).  Then
-for each i of the group: the reach test over the whole tile in blocks of 16 (8 float
-lanes, no row set-up), the compaction into a small buffer of 32-bit tile indices, and
+for each i of the group: the reach test over its window of the tile (the columns
+within a reach of its own: one range of the tile) in blocks of 16 (8 float lanes, no
+row set-up), the compaction into a small buffer of 32-bit tile indices, and
 the pair loop over it, whose loads are from the cache-resident tile, by a variant of
 the pair function that reads the float arrays (``NAME_PASS_tile_pair``).
 
@@ -35,9 +37,10 @@ from lagrange2c.emit.precision import c_tokens as _tokens
 
 #: consecutive cells along x (an eighth of the reach each) whose particles share a tile, at
 #: most: a long group, since each particle scans only its own window of the tile
-#: (Tile.window), so the tile's length costs copies alone (4 cells a group: 0.89 of the
-#: time of 64 with the window at N = 1e4, hand-edited; 32 keeps TILE_TOL's margin for h
-#: varying ~2.8x in a tile).  Fewer where the tile would not fit (NAME_tile_cells)
+#: (Tile.window), so the tile's length costs copies alone (with the window, groups of 4
+#: cells took ~1.4x the time of 32 at N = 1e4, hand-edited; 64 ~0.97x, but 32 keeps
+#: TILE_TOL's margin for h varying ~2.8x in a tile).  Fewer where the tile would not
+#: fit (NAME_tile_cells)
 TILE_CELLS = 32
 #: the share of NAME_TILE_CAP a tile holds at the mean density (NAME_tile_cells)
 TILE_FILL = 0.75
@@ -569,9 +572,9 @@ class Tile:
     def window(self_too: bool) -> list[Node]:
         """Particle i's window of the tile, [tile_lo, tile_hi): the columns of cells
         within a reach of its own, every candidate within its reach (the tile's rows
-        are those of its group, whose columns reach as far); the window of a group of
-        TILE_CELLS columns is ~2 reaches + an eighth of the tile's ~2 + TILE_CELLS / 8.
-        And, where the scan skips i, i's candidate in the tile (``self_too``)."""
+        are those of its group, whose columns reach as far): ~2 reaches and an eighth
+        along x, of the tile's ~2 + TILE_CELLS / 8.  And, where the scan skips i, i's
+        candidate in the tile (``self_too``)."""
         out: list[Node] = [
             Stmt(
                 "const long tile_c = (long)(tile_cell % (size_t)ctx->cells.n[0]) - tile->x0; /* i's column */"
@@ -587,7 +590,7 @@ class Tile:
         return out
 
     def scan(self, keeping: bool = False) -> list[Node]:
-        """For particle i: every candidate of the tile tested in blocks, those within
+        """For particle i: every candidate of its window tested in blocks, those within
         reach compacted into tile_j (8 at a time), the pair loop over them.
         ``keeping``: the density tile of a build with kept lists (emit/kept.py), where
         particle i's list has room (``tile_keeps``): i itself first, then each candidate
@@ -612,9 +615,7 @@ class Tile:
             flush = [*self._flush("tile_to")[:-1], If("tile_keeps", tuple(self._advance())), flush[-1]]
             declare = [
                 If("ctx->kept.on", (Stmt("l2c_keep_begin(&ctx->kept, &keeping, 1);"),)),
-                Stmt(
-                    "/* (room for i, every candidate of the tile and a block's padding: no half-made list) */"
-                ),
+                Stmt("/* (room for i, its window and a block's padding: no half-made list) */"),
                 Stmt(
                     "const int tile_keeps = keeping.on\n"
                     f"{cprint.INDENT}&& keeping.end - keeping.pos >= tile_hi - tile_lo + 1 + {BLOCK};"
@@ -642,7 +643,7 @@ class Tile:
             # measured 10 % slower than its scalar loads; 64-bit ones slower still)
             Stmt(f"uint32_t tile_j[{N}_PAIR_CHUNK]; /* the candidates within reach */"),
             *(first if keeping else []),
-            # (the window's own indices: relative to tile_lo, 1.04x the time at N = 1e4)
+            # (the tile's own indices: a loop over the window's, from 0, took 1.04x the time at N = 1e4)
             For(
                 "size_t scan_0 = tile_lo",
                 "scan_0 < tile_hi",
