@@ -420,8 +420,12 @@ def test_every_pair_loop_of_a_float32_build_is_reported_vectorised(precision, tm
     # (8 as the double build: 2 pair loops, one function a pass, 4 scans, the tiles' 2; and the
     # cell tiles' 10, per pass the smallest h of the tile, the copy into it, its scan, its
     # compaction (those two for gcc alone), its pair loop (one function, called at the flush
-    # and at the end).  Before session 15: 18 + 12, each pair loop printed where it ran)
-    assert len(vectorise.expected(c_file)) == 18 and len(vectorise.expected(c_file, clang=True)) == 14
+    # and at the end).  Before session 15: 18 + 12, each pair loop printed where it ran.  A
+    # single build's public tile kernels (emit/tiles.py, docs/embedding.md) print their own pair
+    # loop a pass, float pairs into double sums (NAME_PASS_pairs_double): 2 more for both)
+    gcc_loops, clang_loops = (18, 14) if precision == "mixed" else (20, 16)
+    assert len(vectorise.expected(c_file)) == gcc_loops
+    assert len(vectorise.expected(c_file, clang=True)) == clang_loops
     if shutil.which("gcc"):
         vectorise.assert_gcc_vectorises_every_pair_loop(c_file)
     if shutil.which("clang"):
