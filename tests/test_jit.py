@@ -73,6 +73,23 @@ def test_source_or_flags_change_gives_new_module(cache):
     assert len(jit.cache_entries()) == 3
 
 
+WRAP_PROBE = textwrap.dedent("""\
+    #include <limits.h>
+    #include "add.h"
+    /* a + 1 > a: folded to 1 where signed overflow is undefined (the JIT's -fno-wrapv),
+     * 0 at INT_MAX where it wraps (-fwrapv, in Python's own CFLAGS that cffi puts first) */
+    int l2c_add(int a, int b) { return b ? a + b : (a + 1 > a); }
+    """)
+
+
+def test_the_jit_compiles_without_pythons_fwrapv(cache):
+    """Python's CFLAGS carry -fwrapv, which cffi passes before the JIT's own flags; the JIT's
+    -fno-wrapv comes later and wins (session 18: the wrap cost the pair loops 2-5 %)."""
+    assert build(WRAP_PROBE).lib.l2c_add(2**31 - 1, 0) == 1
+    wrapping = build(WRAP_PROBE, options=jit.BuildOptions(extra_flags=("-fwrapv",)))
+    assert wrapping.lib.l2c_add(2**31 - 1, 0) == 0  # (the control: the probe sees the wrap)
+
+
 def test_compile_args():
     args = jit.BuildOptions(openmp=False).compile_args()
     assert "-std=c99" in args and "-O3" in args and "-march=native" not in args

@@ -159,7 +159,10 @@ class BuildOptions:
         # if-converts the comparisons of the pair loops (the cutoff, the kernel's
         # pieces).  Neither changes a value: without them gcc leaves the loops scalar.
         # Without OpenMP, -fopenmp-simd still honours their `omp simd` (docs/vectorisation.md).
-        args = ["-std=c99", *self.opt_flags, *(VECTOR_FLAGS if self.vector_flags else ())]
+        # -fno-wrapv: cffi puts Python's own CFLAGS first, -fwrapv among them; defined signed
+        # overflow made the C driver's mixed build 1.049x slower at N = 1e4, double 1.025x
+        # (docs/vectorisation.md, session 18); the emitted C never relies on it (UBSan-clean).
+        args = ["-std=c99", *self.opt_flags, *(VECTOR_FLAGS if self.vector_flags else ()), "-fno-wrapv"]
         if self.march_native:
             args.append("-march=native")
         args += ["-fopenmp"] if self._use_openmp() else ["-fopenmp-simd", "-DL2C_OPENMP_SIMD"]
