@@ -789,6 +789,115 @@ static inline double l2c_run_distance2(const l2c_geometry *g, const l2c_cells *c
     return dist * dist;
 }
 
+/* The cells a layered walk visits along x in one row of blocks (the L2C_BLOCK^(d-1)
+ * rows of cells along x that lie in the same blocks): the runs of the walk's range
+ * (first0 .. last0, a run ending at each block's end along x) that some kernel of
+ * their block reaches within bound2 (support times the larger of h_i and the block's
+ * largest h, c->block_hmax), as from[q] .. to[q], adjacent runs merged, in x's order.
+ * Beside a blast's centre the walk spans the centre's reach and few blocks of it
+ * reach the particle: a test per run in every row of cells was ~240 tests a pass to
+ * enter ~50 cells (Sedov 2D n = 192; docs/block_steps.md, session 18); once for the
+ * row of blocks, at its rows' nearest distance, it is a quarter of that in 2D, a
+ * sixteenth in 3D.  A run left out holds no cell the walk's test per cell accepts in
+ * any row of it (a nearer bound, a larger h), so the pairs and their order are the
+ * same.  key: the row of blocks they are for (its first cells after x, unwrapped: a
+ * periodic image is another row); count -1 before the first.  Without the blocks'
+ * h, more runs than L2C_ROW_RUNS, or -DL2C_WALK_EVERY_CELL: one run, every cell. */
+#define L2C_ROW_RUNS 32
+typedef struct {
+    int count;
+    long key[L2C_MAX_DIMENSION];
+    long from[L2C_ROW_RUNS], to[L2C_ROW_RUNS];
+} l2c_row_runs;
+
+/* The runs of the row of blocks of cell row o (o[0] ignored) for a particle at pos,
+ * computed where o enters another row of blocks; returns their count (0: the row of
+ * cells is skipped whole). */
+static inline int l2c_row_runs_at(const l2c_geometry *g, const l2c_cells *c, const double *pos,
+                                  const long *o, long first0, long last0, double support, double h_i,
+                                  double bound2, l2c_row_runs *runs)
+{
+    const int d = g->dimension;
+    long lo[L2C_MAX_DIMENSION], hi[L2C_MAX_DIMENSION];
+    int same = runs->count >= 0;
+    for (int a = 1; a < d; ++a) {
+        long k = o[a];
+        if (g->periodic[a]) k = k < 0 ? k + c->n[a] : (k >= c->n[a] ? k - c->n[a] : k);
+        const long rest = c->n[a] - (k - k % L2C_BLOCK); /* (the last block may be partial) */
+        lo[a] = o[a] - k % L2C_BLOCK;
+        hi[a] = lo[a] + (rest < L2C_BLOCK ? rest : L2C_BLOCK) - 1;
+        same &= runs->key[a] == lo[a];
+    }
+    if (same) return runs->count;
+    for (int a = 1; a < d; ++a) runs->key[a] = lo[a];
+    runs->count = 1;
+    runs->from[0] = first0;
+    runs->to[0] = last0;
+#ifndef L2C_WALK_EVERY_CELL
+    if (!c->block_hmax) return 1;
+    const size_t block_row = l2c_block_row(g, c, o);
+    /* (summed from the last axis, as the walk sums a cell's: never more than a cell's) */
+    double outer2 = 0.0;
+    for (int a = d - 1; a >= 1; --a) outer2 += l2c_run_distance2(g, c, a, pos[a], lo[a], hi[a]);
+    int count = 0;
+    for (long o0 = first0; o0 <= last0;) {
+        const long k0 = g->periodic[0] ? (o0 < 0 ? o0 + c->n[0] : (o0 >= c->n[0] ? o0 - c->n[0] : o0)) : o0;
+        const long block_end = (k0 / L2C_BLOCK + 1) * L2C_BLOCK;
+        long run_last = o0 + (block_end < c->n[0] ? block_end : c->n[0]) - k0 - 1;
+        if (run_last > last0) run_last = last0;
+        const double h_block = c->block_hmax[block_row + (size_t)(k0 / L2C_BLOCK)];
+        const double reach_block = support * (h_block > h_i ? h_block : h_i);
+        const double d2 = outer2 + l2c_run_distance2(g, c, 0, pos[0], o0, run_last);
+        if (d2 < bound2 && d2 < reach_block * reach_block) {
+            if (count > 0 && runs->to[count - 1] == o0 - 1) {
+                runs->to[count - 1] = run_last;
+            } else if (count == L2C_ROW_RUNS) {
+                return 1; /* (too many: every cell, as set above) */
+            } else {
+                runs->from[count] = o0;
+                runs->to[count++] = run_last;
+            }
+        }
+        o0 = run_last + 1;
+    }
+    runs->count = count;
+#else
+    (void)pos, (void)support, (void)h_i, (void)bound2;
+#endif
+    return runs->count;
+}
+
+/* Along x in a row of cells whose distance from the particle's position (x along x)
+ * is d2_outer along the other axes: cells *first .. *last of first0 .. last0, each
+ * within own2 as the walk's test computes a cell's distance (d2_outer plus
+ * l2c_layer_distance2; own2 is at most its bound and the particle's own reach, so the
+ * test accepts each of them).  They are one interval (the distance falls, then rises
+ * along the row), whose candidates are walked as one range of j: beside a blast's
+ * centre a particle of its own large h walked ~500 cells a pass there, most of them
+ * empty.  An estimate from the square root, narrowed until both ends pass the test;
+ * *first > *last: none (-DL2C_WALK_EVERY_CELL: always). */
+static inline void l2c_row_within(const l2c_geometry *g, const l2c_cells *c, double x, double d2_outer,
+                                  double own2, long first0, long last0, long *first, long *last)
+{
+    *first = last0 + 1;
+    *last = last0;
+#ifndef L2C_WALK_EVERY_CELL
+    if (!(d2_outer < own2)) return;
+    const double r = sqrt(own2 - d2_outer);
+    double t0 = floor((x - r - c->lo[0]) * c->inv_width[0]), t1 = floor((x + r - c->lo[0]) * c->inv_width[0]);
+    t0 = t0 > (double)first0 ? t0 : (double)first0; /* (clamped before the casts) */
+    t1 = t1 < (double)last0 ? t1 : (double)last0;
+    long a = (long)t0, b = (long)t1;
+    while (a <= b && !(d2_outer + l2c_layer_distance2(g, c, 0, x, a) < own2)) ++a;
+    while (b >= a && !(d2_outer + l2c_layer_distance2(g, c, 0, x, b) < own2)) --b;
+    if (a > b) return;
+    *first = a;
+    *last = b;
+#else
+    (void)g, (void)c, (void)x, (void)d2_outer, (void)own2, (void)first0;
+#endif
+}
+
 /* The largest reach from a block within `span` blocks of block `at` into it. */
 static inline double l2c_reach_into(const l2c_geometry *g, const l2c_cells *c,
                                     const double *block_hmax, const long *at, const long *span,

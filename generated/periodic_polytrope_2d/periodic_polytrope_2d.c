@@ -451,44 +451,64 @@ static double periodic_polytrope_2d_force_pass(const periodic_polytrope_2d_conte
                  * The distance to a cell is a sum over axes, so each layer's share is added
                  * once, and a layer already out of reach is skipped whole. */
                 const double bound2 = reach_i * reach_i;
+                const double reach_own = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_i;
+                const double own2 = reach_own * reach_own < bound2 ? reach_own * reach_own : bound2;
+                l2c_row_runs row_runs = { -1, { 0 }, { 0 }, { 0 } }; /* (none yet) */
                 for (o[1] = first[1]; o[1] <= last[1]; ++o[1]) {
                     const double d2_1 = l2c_layer_distance2(geometry, c, 1, pos_i[1], o[1]);
                     if (d2_1 >= bound2) continue;
                     const double y_img = y_i - l2c_image_shift(geometry, c, 1, o[1]);
                     const size_t row_first = l2c_row_offset(geometry, c, o); /* the row's cell 0 */
-                    const size_t block_row = c->block_hmax ? l2c_block_row(geometry, c, o) : 0;
-                    for (o[0] = first[0]; o[0] <= last[0]; ++o[0]) {
-                        const long k0 = o[0] < 0 ? o[0] + c->n[0] : (o[0] >= c->n[0] ? o[0] - c->n[0] : o[0]); /* the real cell along x */
-                        if (c->block_hmax && (o[0] == first[0] || k0 % L2C_BLOCK == 0)) { /* a block's run of this row that no kernel of the block reaches: skipped */
-                            const long block_end = (k0 / L2C_BLOCK + 1) * L2C_BLOCK;
-                            long run_last = o[0] + (block_end < c->n[0] ? block_end : c->n[0]) - k0 - 1;
-                            if (run_last > last[0]) run_last = last[0];
-                            const double h_block = c->block_hmax[block_row + (size_t)(k0 / L2C_BLOCK)];
-                            const double reach_block = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * (h_block > h_i ? h_block : h_i);
-                            if (d2_1 + l2c_run_distance2(geometry, c, 0, pos_i[0], o[0], run_last) >= reach_block * reach_block) {
-                                o[0] = run_last;
+                    const int runs = l2c_row_runs_at(geometry, c, pos_i, o, first[0], last[0], PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT, h_i, bound2, &row_runs);
+                    if (runs == 0) continue;
+                    long within_first, within_last;
+                    l2c_row_within(geometry, c, pos_i[0], d2_1, own2, first[0], last[0], &within_first, &within_last);
+                    for (int q = 0; q < runs; ++q) {
+                        for (o[0] = row_runs.from[q]; o[0] <= row_runs.to[q]; ++o[0]) {
+                            if (o[0] >= within_first && o[0] <= within_last) { /* the cells within the particle's own reach: one range */
+                                size_t seg_begin[3], seg_end[3];
+                                double seg_shift[3];
+                                const int nseg = l2c_row_images(geometry, c, o, o[0], within_last, seg_begin, seg_end, seg_shift);
+                                for (int s = 0; s < nseg; ++s) {
+                                    const double x_img = x_i - seg_shift[s];
+                                    for (size_t j = seg_begin[s]; j < seg_end[s]; ++j) {
+                                        if (j == i) continue;
+                                        const double dx = x_img - p_x[j];
+                                        const double dy = y_img - p_y[j];
+                                        const double r2 = dx * dx + dy * dy;
+                                        const double h_j_cut = p_h[j];
+                                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                        const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_ij_cut;
+                                        if (r2 >= reach_ij * reach_ij) continue;
+                                        periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
+                                                                              &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
+                                                                              &force_y_sum_1);
+                                    }
+                                }
+                                o[0] = within_last;
                                 continue;
                             }
-                        }
-                        const double d2_0 = d2_1 + l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);
-                        if (d2_0 >= bound2) continue;
-                        const double x_img = x_i - l2c_image_shift(geometry, c, 0, o[0]);
-                        const size_t cell = row_first + (size_t)k0; /* (no division per cell) */
-                        const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
-                        const double reach_cell = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_cell;
-                        if (d2_0 >= reach_cell * reach_cell) continue;
-                        for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
-                            if (j == i) continue;
-                            const double dx = x_img - p_x[j];
-                            const double dy = y_img - p_y[j];
-                            const double r2 = dx * dx + dy * dy;
-                            const double h_j_cut = p_h[j];
-                            const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
-                            const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_ij_cut;
-                            if (r2 >= reach_ij * reach_ij) continue;
-                            periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
-                                                                  &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
-                                                                  &force_y_sum_1);
+                            const long k0 = o[0] < 0 ? o[0] + c->n[0] : (o[0] >= c->n[0] ? o[0] - c->n[0] : o[0]); /* the real cell along x */
+                            const double d2_0 = d2_1 + l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);
+                            if (d2_0 >= bound2) continue;
+                            const double x_img = x_i - l2c_image_shift(geometry, c, 0, o[0]);
+                            const size_t cell = row_first + (size_t)k0; /* (no division per cell) */
+                            const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
+                            const double reach_cell = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_cell;
+                            if (d2_0 >= reach_cell * reach_cell) continue;
+                            for (size_t j = c->start[cell]; j < c->start[cell + 1]; ++j) {
+                                if (j == i) continue;
+                                const double dx = x_img - p_x[j];
+                                const double dy = y_img - p_y[j];
+                                const double r2 = dx * dx + dy * dy;
+                                const double h_j_cut = p_h[j];
+                                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                const double reach_ij = PERIODIC_POLYTROPE_2D_KERNEL_SUPPORT * h_ij_cut;
+                                if (r2 >= reach_ij * reach_ij) continue;
+                                periodic_polytrope_2d_force_pass_pair(j, dx, dy, r2, inv_h_i, ctx_inv_h, p_m, ctx_pair_factor0,
+                                                                      &force_x_sum_0, &force_x_sum_1, &force_y_sum_0,
+                                                                      &force_y_sum_1);
+                            }
                         }
                     }
                 }

@@ -151,16 +151,17 @@ def _first_j(begin: str, once: bool) -> str:
     return f"{begin} > i ? {begin} : i + 1" if once else begin
 
 
-def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
-    """The rows of cells along x within the range, each one contiguous range of j (or
-    one per image of the box it passes through, x periodic)."""
+def _row_range(loop: CandidateLoop, g: Geometry, first: str, last: str, row: str | None) -> tuple[Node, ...]:
+    """The candidates of the cells ``first`` .. ``last`` along x of the row of cells o:
+    one contiguous range of j (or one per image of the box they pass through, x
+    periodic).  ``row``: the index of the row's cell 0 (x open), or None to declare it."""
     pair = tuple(pair_body(loop.body, g, images=True))
     if g.periodic[0]:
-        inner: tuple[Node, ...] = (
+        return (
             Stmt("size_t seg_begin[3], seg_end[3];"),
             Stmt("double seg_shift[3];"),
             Stmt(
-                "const int nseg = l2c_row_images(geometry, c, o, first[0], last[0], "
+                f"const int nseg = l2c_row_images(geometry, c, o, {first}, {last}, "
                 "seg_begin, seg_end, seg_shift);"
             ),
             For(
@@ -173,15 +174,23 @@ def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
                 ),
             ),
         )
-    else:
-        inner = (
-            Stmt("const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */"),
-            Stmt(
-                "const size_t row_begin = c->start[row + (size_t)first[0]], "
-                "row_end = c->start[row + (size_t)last[0] + 1];"
-            ),
-            counted("j", _first_j("row_begin", loop.pair_once), "row_end", pair),
-        )
+    open_row = "const size_t row = l2c_row_offset(geometry, c, o); /* x open: the row is one range */"
+    declare = () if row else (Stmt(open_row),)
+    row = row or "row"
+    return (
+        *declare,
+        Stmt(
+            f"const size_t row_begin = c->start[{row} + (size_t){first}], "
+            f"row_end = c->start[{row} + (size_t){last} + 1];"
+        ),
+        counted("j", _first_j("row_begin", loop.pair_once), "row_end", pair),
+    )
+
+
+def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
+    """The rows of cells along x within the range, each one contiguous range of j (or
+    one per image of the box it passes through, x periodic)."""
+    inner = _row_range(loop, g, "first[0]", "last[0]", None)
     for k in range(len(g.axes) - 1, 0, -1):
         inner = (
             For(f"o[{k}] = first[{k}]", f"o[{k}] <= last[{k}]", f"++o[{k}]", tuple(_image(g, k)) + inner),
@@ -189,75 +198,84 @@ def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
     return [Stmt("o[0] = 0;"), *inner]
 
 
-def _block_skip(g: Geometry, outer: str) -> list[Node]:
-    """The innermost layer's cells, L2C_BLOCK at a time: where no kernel of their block
-    (its largest h, c->block_hmax) reaches the run of them in this row, the run is
-    skipped whole.  In a blast a particle beside the hot centre has the centre's reach
-    (l2c_reach_at): Sedov 2D visited ~700 cells a particle this way to pair in ~40.
-    What it skips the test per cell would skip too (a nearer bound, a larger h), so
-    the pairs and their order are the same."""
+def _row_cells(loop: CandidateLoop, g: Geometry, outer: str) -> tuple[Node, ...]:
+    """A row of cells along x in the layered walk: only the runs of cells that some
+    kernel of their block reaches (l2c_row_runs_at, taken once for the row of blocks),
+    and of those the cells within the particle's own reach as one range of j
+    (l2c_row_within: every one of them passes the test per cell); each other cell
+    tested.  What is skipped the test per cell would skip too (a nearer bound, a
+    larger h), and the cells are visited in the same order, so the pairs and their
+    order are those of the test per cell alone.  ``outer``: "d2_1 + " (the rows' share
+    of the distance) or "" (one axis)."""
     wrap = (
         "o[0] < 0 ? o[0] + c->n[0] : (o[0] >= c->n[0] ? o[0] - c->n[0] : o[0])" if g.periodic[0] else "o[0]"
     )
-    return [
-        Stmt(f"const long k0 = {wrap}; /* the real cell along x */"),
+    cell = (
         If(
-            "c->block_hmax && (o[0] == first[0] || k0 % L2C_BLOCK == 0)",
+            "o[0] >= within_first && o[0] <= within_last",
             (
-                Stmt("const long block_end = (k0 / L2C_BLOCK + 1) * L2C_BLOCK;"),
-                Stmt("long run_last = o[0] + (block_end < c->n[0] ? block_end : c->n[0]) - k0 - 1;"),
-                Stmt("if (run_last > last[0]) run_last = last[0];"),
-                Stmt("const double h_block = c->block_hmax[block_row + (size_t)(k0 / L2C_BLOCK)];"),
-                Stmt(f"const double reach_block = {g.support} * (h_block > h_i ? h_block : h_i);"),
-                If(
-                    f"{outer}l2c_run_distance2(geometry, c, 0, pos_i[0], o[0], run_last) "
-                    ">= reach_block * reach_block",
-                    (Stmt("o[0] = run_last;"), CONTINUE),
-                ),
+                *_row_range(loop, g, "o[0]", "within_last", "row_first"),
+                Stmt("o[0] = within_last;"),
+                CONTINUE,
             ),
-            comment="a block's run of this row that no kernel of the block reaches: skipped",
+            comment="the cells within the particle's own reach: one range",
         ),
-    ]
-
-
-def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
-    """Cells visited layer by layer, a layer out of reach skipped whole, and along x
-    a block's run of cells out of reach of its largest h (``_block_skip``)."""
-    d = len(g.axes)
-    begin = "c->start[cell]"
-    inner: tuple[Node, ...] = (
+        Stmt(f"const long k0 = {wrap}; /* the real cell along x */"),
+        Stmt(f"const double d2_0 = {outer}l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);"),
+        If("d2_0 >= bound2", (CONTINUE,)),
+        *_image(g, 0),
         Stmt("const size_t cell = row_first + (size_t)k0; /* (no division per cell) */"),
         Stmt("const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;"),
         Stmt(f"const double reach_cell = {g.support} * h_cell;"),
         If("d2_0 >= reach_cell * reach_cell", (CONTINUE,)),
         counted(
-            "j", _first_j(begin, loop.pair_once), "c->start[cell + 1]", tuple(pair_body(loop.body, g, True))
+            "j",
+            _first_j("c->start[cell]", loop.pair_once),
+            "c->start[cell + 1]",
+            tuple(pair_body(loop.body, g, True)),
         ),
     )
-    for k in range(d):
+    return (
+        Stmt("const size_t row_first = l2c_row_offset(geometry, c, o); /* the row's cell 0 */"),
+        Stmt(
+            "const int runs = l2c_row_runs_at(geometry, c, pos_i, o, first[0], last[0], "
+            f"{g.support}, h_i, bound2, &row_runs);"
+        ),
+        *((If("runs == 0", (CONTINUE,)),) if outer else ()),
+        Stmt("long within_first, within_last;"),
+        Stmt(
+            f"l2c_row_within(geometry, c, pos_i[0], {outer[:-3] if outer else '0.0'}, own2, "
+            "first[0], last[0], &within_first, &within_last);"
+        ),
+        For(
+            "int q = 0",
+            "q < runs",
+            "++q",
+            (For("o[0] = row_runs.from[q]", "o[0] <= row_runs.to[q]", "++o[0]", cell),),
+        ),
+    )
+
+
+def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
+    """Cells visited layer by layer, a layer out of reach skipped whole, each row of
+    cells along x as ``_row_cells`` walks it."""
+    d = len(g.axes)
+    inner = _row_cells(loop, g, "d2_1 + " if d > 1 else "")
+    for k in range(1, d):
         outer = f"d2_{k + 1} + " if k < d - 1 else ""
-        loop_k = For(
-            f"o[{k}] = first[{k}]",
-            f"o[{k}] <= last[{k}]",
-            f"++o[{k}]",
-            (
-                *(_block_skip(g, outer) if k == 0 else ()),
-                Stmt(
-                    f"const double d2_{k} = {outer}l2c_layer_distance2(geometry, c, {k}, pos_i[{k}], o[{k}]);"
-                ),
-                If(f"d2_{k} >= bound2", (CONTINUE,)),
-                *_image(g, k),
-                *inner,
-            ),
-        )
+        share = f"const double d2_{k} = {outer}l2c_layer_distance2(geometry, c, {k}, pos_i[{k}], o[{k}]);"
         inner = (
-            (
-                Stmt("const size_t row_first = l2c_row_offset(geometry, c, o); /* the row's cell 0 */"),
-                Stmt("const size_t block_row = c->block_hmax ? l2c_block_row(geometry, c, o) : 0;"),
-                loop_k,
-            )
-            if k == 0
-            else (loop_k,)
+            For(
+                f"o[{k}] = first[{k}]",
+                f"o[{k}] <= last[{k}]",
+                f"++o[{k}]",
+                (
+                    Stmt(share),
+                    If(f"d2_{k} >= bound2", (CONTINUE,)),
+                    *_image(g, k),
+                    *inner,
+                ),
+            ),
         )
     return [
         Stmt(
@@ -266,6 +284,9 @@ def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
             " * once, and a layer already out of reach is skipped whole. */"
         ),
         Stmt("const double bound2 = reach_i * reach_i;"),
+        Stmt(f"const double reach_own = {g.support} * h_i;"),
+        Stmt("const double own2 = reach_own * reach_own < bound2 ? reach_own * reach_own : bound2;"),
+        Stmt("l2c_row_runs row_runs = { -1, { 0 }, { 0 }, { 0 } }; /* (none yet) */"),
         *inner,
     ]
 
