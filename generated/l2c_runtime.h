@@ -28,8 +28,10 @@
  * per pair would cost more than many pair bodies. */
 #if defined(__GNUC__) || defined(__clang__)
 #define L2C_PAIR_FUNCTION static inline __attribute__((always_inline))
+#define L2C_WALK_INLINE __attribute__((always_inline))
 #else
 #define L2C_PAIR_FUNCTION static inline
+#define L2C_WALK_INLINE
 #endif
 
 /* The return codes every model's header repeats as NAME_OK, NAME_ERR_... */
@@ -300,6 +302,8 @@ typedef struct {
     long blocks[L2C_MAX_DIMENSION];      /* blocks of L2C_BLOCK cells per axis (adaptive h) */
     double *reach_in;                   /* per block, the largest reach into it (adaptive h; or NULL) */
     double *block_hmax;                 /* per block, the largest h of its cells (with reach_in) */
+    double *column_hmax;                /* per row of blocks (the blocks after x) and cell along x, the
+                                         * largest h of its cells (with reach_in) */
     size_t *start;                      /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                      /* particle indices sorted by cell */
     size_t *cell;                       /* the cell of each particle, in cell order */
@@ -790,20 +794,24 @@ static inline double l2c_run_distance2(const l2c_geometry *g, const l2c_cells *c
 }
 
 /* The cells a layered walk visits along x in one row of blocks (the L2C_BLOCK^(d-1)
- * rows of cells along x that lie in the same blocks): the runs of the walk's range
- * (first0 .. last0, a run ending at each block's end along x) that some kernel of
- * their block reaches within bound2 (support times the larger of h_i and the block's
- * largest h, c->block_hmax), as from[q] .. to[q], adjacent runs merged, in x's order.
- * Beside a blast's centre the walk spans the centre's reach and few blocks of it
- * reach the particle: a test per run in every row of cells was ~240 tests a pass to
- * enter ~50 cells (Sedov 2D n = 192; docs/block_steps.md, session 18); once for the
- * row of blocks, at its rows' nearest distance, it is a quarter of that in 2D, a
- * sixteenth in 3D.  A run left out holds no cell the walk's test per cell accepts in
- * any row of it (a nearer bound, a larger h), so the pairs and their order are the
- * same.  key: the row of blocks they are for (its first cells after x, unwrapped: a
- * periodic image is another row); count -1 before the first.  Without the blocks'
- * h, more runs than L2C_ROW_RUNS, or -DL2C_WALK_EVERY_CELL: one run, every cell. */
-#define L2C_ROW_RUNS 32
+ * rows of cells along x that lie in the same blocks), as runs from[q] .. to[q] in x's
+ * order: of the walk's range (first0 .. last0), the columns of cells (along x, one
+ * cell of each row of cells) within bound2 and a kernel's reach of the particle at
+ * their rows' nearest distance (support times the larger of h_i and the column's
+ * largest h, c->column_hmax), each block's columns looked at only where the block's
+ * largest h (c->block_hmax) reaches the block.  Beside a blast's centre the walk spans
+ * the centre's reach and few cells of it reach the particle: a test per 4-cell run in
+ * every row of cells, then per cell, was ~440 tests a particle to enter ~110 cells
+ * (Sedov 2D n = 192; docs/block_steps.md, session 18); taken once for a row of blocks
+ * they are a quarter of that in 2D, a sixteenth in 3D.  A column left out holds no cell
+ * the walk's test per cell accepts in any row of it (a nearer bound, a larger h), so
+ * the pairs and their order are the same.  key: the row of blocks they are for (its
+ * first cells after x, unwrapped: a periodic image is another row); count -1 before
+ * the first.  Without the blocks' h, with more runs than L2C_ROW_RUNS, or built with
+ * -DL2C_WALK_EVERY_CELL: one run, every cell (the test per cell alone). */
+#ifndef L2C_ROW_RUNS
+#define L2C_ROW_RUNS 64
+#endif
 typedef struct {
     int count;
     long key[L2C_MAX_DIMENSION];
@@ -811,24 +819,13 @@ typedef struct {
 } l2c_row_runs;
 
 /* The runs of the row of blocks of cell row o (o[0] ignored) for a particle at pos,
- * computed where o enters another row of blocks; returns their count (0: the row of
- * cells is skipped whole). */
-static inline int l2c_row_runs_at(const l2c_geometry *g, const l2c_cells *c, const double *pos,
-                                  const long *o, long first0, long last0, double support, double h_i,
-                                  double bound2, l2c_row_runs *runs)
+ * computed where o enters another row of blocks (lo, hi: its first and last rows of
+ * cells after x, unwrapped); returns their count. */
+static inline int l2c_row_runs_new(const l2c_geometry *g, const l2c_cells *c, const double *pos, const long *o,
+                                   const long *lo, const long *hi, long first0, long last0, double support,
+                                   double h_i, double bound2, l2c_row_runs *runs)
 {
     const int d = g->dimension;
-    long lo[L2C_MAX_DIMENSION], hi[L2C_MAX_DIMENSION];
-    int same = runs->count >= 0;
-    for (int a = 1; a < d; ++a) {
-        long k = o[a];
-        if (g->periodic[a]) k = k < 0 ? k + c->n[a] : (k >= c->n[a] ? k - c->n[a] : k);
-        const long rest = c->n[a] - (k - k % L2C_BLOCK); /* (the last block may be partial) */
-        lo[a] = o[a] - k % L2C_BLOCK;
-        hi[a] = lo[a] + (rest < L2C_BLOCK ? rest : L2C_BLOCK) - 1;
-        same &= runs->key[a] == lo[a];
-    }
-    if (same) return runs->count;
     for (int a = 1; a < d; ++a) runs->key[a] = lo[a];
     runs->count = 1;
     runs->from[0] = first0;
@@ -836,6 +833,7 @@ static inline int l2c_row_runs_at(const l2c_geometry *g, const l2c_cells *c, con
 #ifndef L2C_WALK_EVERY_CELL
     if (!c->block_hmax) return 1;
     const size_t block_row = l2c_block_row(g, c, o);
+    const double *column_hmax = c->column_hmax + block_row / (size_t)c->blocks[0] * (size_t)c->n[0];
     /* (summed from the last axis, as the walk sums a cell's: never more than a cell's) */
     double outer2 = 0.0;
     for (int a = d - 1; a >= 1; --a) outer2 += l2c_run_distance2(g, c, a, pos[a], lo[a], hi[a]);
@@ -848,23 +846,52 @@ static inline int l2c_row_runs_at(const l2c_geometry *g, const l2c_cells *c, con
         const double h_block = c->block_hmax[block_row + (size_t)(k0 / L2C_BLOCK)];
         const double reach_block = support * (h_block > h_i ? h_block : h_i);
         const double d2 = outer2 + l2c_run_distance2(g, c, 0, pos[0], o0, run_last);
-        if (d2 < bound2 && d2 < reach_block * reach_block) {
-            if (count > 0 && runs->to[count - 1] == o0 - 1) {
-                runs->to[count - 1] = run_last;
+        /* a run some kernel of its block reaches: each column of its cells (their largest h) */
+        for (long o1 = o0; d2 < bound2 && d2 < reach_block * reach_block && o1 <= run_last; ++o1) {
+            const double h_column = column_hmax[k0 + (o1 - o0)];
+            const double reach_column = support * (h_column > h_i ? h_column : h_i);
+            const double d2_column = outer2 + l2c_layer_distance2(g, c, 0, pos[0], o1);
+            if (!(d2_column < bound2 && d2_column < reach_column * reach_column)) continue;
+            if (count > 0 && runs->to[count - 1] == o1 - 1) {
+                runs->to[count - 1] = o1;
             } else if (count == L2C_ROW_RUNS) {
-                return 1; /* (too many: every cell, as set above) */
+                runs->count = 1; /* (too many: every cell) */
+                runs->from[0] = first0;
+                runs->to[0] = last0;
+                return 1;
             } else {
-                runs->from[count] = o0;
-                runs->to[count++] = run_last;
+                runs->from[count] = o1;
+                runs->to[count++] = o1;
             }
         }
         o0 = run_last + 1;
     }
     runs->count = count;
 #else
-    (void)pos, (void)support, (void)h_i, (void)bound2;
+    (void)c, (void)pos, (void)o, (void)hi, (void)support, (void)h_i, (void)bound2;
 #endif
     return runs->count;
+}
+
+/* The runs of the row of blocks of cell row o (o[0] ignored) for a particle at pos:
+ * those kept while o stays in the same row of blocks (a comparison a row: inlined), else
+ * l2c_row_runs_new's.  Returns their count (0: the row of cells is skipped whole). */
+static inline L2C_WALK_INLINE int l2c_row_runs_at(const l2c_geometry *g, const l2c_cells *c, const double *pos,
+                                                  const long *o, long first0, long last0, double support,
+                                                  double h_i, double bound2, l2c_row_runs *runs)
+{
+    const int d = g->dimension;
+    long lo[L2C_MAX_DIMENSION], hi[L2C_MAX_DIMENSION];
+    int same = runs->count >= 0;
+    for (int a = 1; a < d; ++a) {
+        long k = o[a];
+        if (g->periodic[a]) k = k < 0 ? k + c->n[a] : (k >= c->n[a] ? k - c->n[a] : k);
+        const long rest = c->n[a] - (k - k % L2C_BLOCK); /* (the last block may be partial) */
+        lo[a] = o[a] - k % L2C_BLOCK;
+        hi[a] = lo[a] + (rest < L2C_BLOCK ? rest : L2C_BLOCK) - 1;
+        same &= runs->key[a] == lo[a];
+    }
+    return same ? runs->count : l2c_row_runs_new(g, c, pos, o, lo, hi, first0, last0, support, h_i, bound2, runs);
 }
 
 /* Along x in a row of cells whose distance from the particle's position (x along x)
@@ -953,18 +980,27 @@ static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, const 
         ncells *= (size_t)c->n[a];
         nblocks *= (size_t)c->blocks[a];
     }
+    const size_t ncolumns = (size_t)c->n[0] * (nblocks / (size_t)c->blocks[0]);
     double *block_hmax = (double *)l2c_scratch(pool, nblocks * sizeof(double));
     double *reach_in = (double *)l2c_scratch(pool, nblocks * sizeof(double));
-    if (!block_hmax || !reach_in) return;
+    double *column_hmax = (double *)l2c_scratch(pool, ncolumns * sizeof(double));
+    if (!block_hmax || !reach_in || !column_hmax) return;
     for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
+    for (size_t q = 0; q < ncolumns; ++q) column_hmax[q] = 0.0;
     long coord[L2C_MAX_DIMENSION] = { 0 }; /* the cell's coordinates, counted along (no division) */
     for (size_t cell = 0; cell < ncells; ++cell) {
-        size_t b = 0, stride = 1;
+        size_t b = 0, stride = 1, outer = 0, outer_stride = 1; /* (outer: the row of blocks) */
         for (int a = 0; a < d; ++a) {
             b += (size_t)(coord[a] / L2C_BLOCK) * stride; /* (l2c_block_of) */
             stride *= (size_t)c->blocks[a];
+            if (a == 0) continue;
+            outer += (size_t)(coord[a] / L2C_BLOCK) * outer_stride;
+            outer_stride *= (size_t)c->blocks[a];
         }
-        block_hmax[b] = c->hmax[cell] > block_hmax[b] ? c->hmax[cell] : block_hmax[b];
+        const double hm = c->hmax[cell];
+        block_hmax[b] = hm > block_hmax[b] ? hm : block_hmax[b];
+        double *column = column_hmax + outer * (size_t)c->n[0] + (size_t)coord[0];
+        *column = hm > *column ? hm : *column;
         for (int a = 0; a < d && ++coord[a] == c->n[a]; ++a) coord[a] = 0;
     }
     long span[L2C_MAX_DIMENSION]; /* blocks within the largest reach; blocks between the pair are free */
@@ -998,6 +1034,7 @@ static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, const 
     }
     c->reach_in = reach_in;
     c->block_hmax = block_hmax;
+    c->column_hmax = column_hmax;
 }
 
 /* Each cell's largest h (h in cell order), then each block's reach_in (trip: the
