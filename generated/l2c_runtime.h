@@ -303,7 +303,7 @@ typedef struct {
     double *reach_in;                   /* per block, the largest reach into it (adaptive h; or NULL) */
     double *block_hmax;                 /* per block, the largest h of its cells (with reach_in) */
     double *column_hmax;                /* per row of blocks (the blocks after x) and cell along x, the
-                                         * largest h of its cells (with reach_in) */
+                                         * largest h of its cells (with reach_in, 1D and 2D) */
     size_t *start;                      /* particles of cell c: index[start[c] .. start[c + 1]) */
     size_t *index;                      /* particle indices sorted by cell */
     size_t *cell;                       /* the cell of each particle, in cell order */
@@ -830,7 +830,6 @@ static inline int l2c_row_runs_new(const l2c_geometry *g, const l2c_cells *c, co
     runs->count = 1;
     runs->from[0] = first0;
     runs->to[0] = last0;
-#ifndef L2C_WALK_EVERY_CELL
     if (!c->block_hmax) return 1;
     const size_t block_row = l2c_block_row(g, c, o);
     const double *column_hmax = c->column_hmax + block_row / (size_t)c->blocks[0] * (size_t)c->n[0];
@@ -867,9 +866,6 @@ static inline int l2c_row_runs_new(const l2c_geometry *g, const l2c_cells *c, co
         o0 = run_last + 1;
     }
     runs->count = count;
-#else
-    (void)c, (void)pos, (void)o, (void)hi, (void)support, (void)h_i, (void)bound2;
-#endif
     return runs->count;
 }
 
@@ -983,10 +979,11 @@ static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, const 
     const size_t ncolumns = (size_t)c->n[0] * (nblocks / (size_t)c->blocks[0]);
     double *block_hmax = (double *)l2c_scratch(pool, nblocks * sizeof(double));
     double *reach_in = (double *)l2c_scratch(pool, nblocks * sizeof(double));
-    double *column_hmax = (double *)l2c_scratch(pool, ncolumns * sizeof(double));
-    if (!block_hmax || !reach_in || !column_hmax) return;
+    /* (the columns: for the layered walk of 1D and 2D, l2c_row_runs_at; 3D tests its runs per row) */
+    double *column_hmax = d < 3 ? (double *)l2c_scratch(pool, ncolumns * sizeof(double)) : NULL;
+    if (!block_hmax || !reach_in || (d < 3 && !column_hmax)) return;
     for (size_t b = 0; b < nblocks; ++b) block_hmax[b] = 0.0;
-    for (size_t q = 0; q < ncolumns; ++q) column_hmax[q] = 0.0;
+    for (size_t q = 0; column_hmax && q < ncolumns; ++q) column_hmax[q] = 0.0;
     long coord[L2C_MAX_DIMENSION] = { 0 }; /* the cell's coordinates, counted along (no division) */
     for (size_t cell = 0; cell < ncells; ++cell) {
         size_t b = 0, stride = 1, outer = 0, outer_stride = 1; /* (outer: the row of blocks) */
@@ -999,8 +996,8 @@ static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, const 
         }
         const double hm = c->hmax[cell];
         block_hmax[b] = hm > block_hmax[b] ? hm : block_hmax[b];
-        double *column = column_hmax + outer * (size_t)c->n[0] + (size_t)coord[0];
-        *column = hm > *column ? hm : *column;
+        double *column = column_hmax ? column_hmax + outer * (size_t)c->n[0] + (size_t)coord[0] : NULL;
+        if (column) *column = hm > *column ? hm : *column;
         for (int a = 0; a < d && ++coord[a] == c->n[a]; ++a) coord[a] = 0;
     }
     long span[L2C_MAX_DIMENSION]; /* blocks within the largest reach; blocks between the pair are free */
@@ -1033,8 +1030,10 @@ static inline void l2c_block_reaches(const l2c_geometry *g, l2c_cells *c, const 
         reach_in[b] = l2c_reach_into(g, c, block_hmax, at, span, block_width);
     }
     c->reach_in = reach_in;
+#ifndef L2C_WALK_EVERY_CELL /* (without them the walks test every cell of their range: l2c_row_runs_at) */
     c->block_hmax = block_hmax;
     c->column_hmax = column_hmax;
+#endif
 }
 
 /* Each cell's largest h (h in cell order), then each block's reach_in (trip: the

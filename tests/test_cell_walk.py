@@ -8,7 +8,8 @@ tested), whose outputs must be equal bit for bit, on blast-like states (a sparse
 large-h centre in a dense gas) in 2D and 3D, periodic and open boxes, through the full
 and the subset evaluation, the scalar and the vector builds.  The cells it visits are
 counted in a build of the same C with a counter at the test per cell and at each
-range (a test-only copy of the source); the walk must visit fewer.
+range (a test-only copy of the source); the walk must visit fewer.  (3D keeps the walk
+of before, a test per run in each row, ``_layers_by_rows``: the same oracle holds.)
 """
 
 from __future__ import annotations
@@ -82,7 +83,7 @@ def counting(text: str) -> str:
         s = line.strip()
         if s.startswith("const double d2_0 = ") or s.startswith("if (o[0] >= within_first"):
             out.append(f"{COUNT}[0] += 1;")
-    assert sum(COUNT in line for line in out) >= 2, "the walk's lines were not found"
+    assert any(COUNT in line for line in out), "the walk's lines were not found"
     return f"long {COUNT}[1];\n" + "\n".join(out) + "\n"
 
 
@@ -167,12 +168,14 @@ def test_a_row_of_blocks_with_more_runs_than_its_room_falls_back_to_every_cell()
     assert visits(counted(model), state) < visits(counted(model, one), state)
 
 
-def test_the_vector_build_of_the_walk_gives_its_every_cell_builds_outputs_bit_for_bit():
-    """The vector build (emit/vector.py rewrites each loop over j, the range's too, into a
-    scan and a vector loop) adds the same pairs in the same order through the walk as
-    through the test per cell."""
-    state = blast(3, 14)
-    model = Model(spec(3, True, vector=True))
+@pytest.mark.parametrize("d,side", [(2, 40), (3, 14)], ids=["2d", "3d"])
+def test_the_vector_build_of_the_walk_gives_its_every_cell_builds_outputs_bit_for_bit(d, side):
+    """The vector build (emit/vector.py rewrites each loop over j, the own reach's range
+    too, into a scan and a vector loop) adds the same pairs in the same order through the
+    walk as through the test per cell."""
+    state = blast(d, side)
+    model = Model(spec(d, True, vector=True))
     assert layered(model) and re.search(r'_SIMD\("omp simd', model.source.source)
-    every = Model(spec(3, True, vector=True), BuildOptions(extra_flags=EVERY_CELL)).compiled
+    assert d == 3 or "within_first" in model.source.source
+    every = Model(spec(d, True, vector=True), BuildOptions(extra_flags=EVERY_CELL)).compiled
     assert outputs_equal(model.compiled.evaluate(*state), every.evaluate(*state))

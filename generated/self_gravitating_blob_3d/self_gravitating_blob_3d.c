@@ -720,9 +720,6 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                      * The distance to a cell is a sum over axes, so each layer's share is added
                      * once, and a layer already out of reach is skipped whole. */
                     const double bound2 = reach_i * reach_i;
-                    const double reach_own = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_i;
-                    const double own2 = reach_own * reach_own < bound2 ? reach_own * reach_own : bound2;
-                    l2c_row_runs row_runs = { -1, { 0 }, { 0 }, { 0 } }; /* (none yet) */
                     for (o[2] = first[2]; o[2] <= last[2]; ++o[2]) {
                         const double d2_2 = l2c_layer_distance2(geometry, c, 2, pos_i[2], o[2]);
                         if (d2_2 >= bound2) continue;
@@ -730,77 +727,51 @@ static double self_gravitating_blob_3d_force_pass(const self_gravitating_blob_3d
                             const double d2_1 = d2_2 + l2c_layer_distance2(geometry, c, 1, pos_i[1], o[1]);
                             if (d2_1 >= bound2) continue;
                             const size_t row_first = l2c_row_offset(geometry, c, o); /* the row's cell 0 */
-                            const int runs = l2c_row_runs_at(geometry, c, pos_i, o, first[0], last[0], SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT, h_i, bound2, &row_runs);
-                            if (runs == 0) continue;
-                            long within_first, within_last;
-                            l2c_row_within(geometry, c, pos_i[0], d2_1, own2, first[0], last[0], &within_first, &within_last);
-                            for (int q = 0; q < runs; ++q) {
-                                for (o[0] = row_runs.from[q]; o[0] <= row_runs.to[q]; ++o[0]) {
-                                    if (o[0] >= within_first && o[0] <= within_last) { /* the cells within the particle's own reach: one range */
-                                        const size_t row_begin = c->start[row_first + (size_t)o[0]], row_end = c->start[row_first + (size_t)within_last + 1];
-                                        for (size_t scan_0 = row_begin; scan_0 < row_end; scan_0 += 16) {
-                                            const size_t scan_n = row_end - scan_0 < 16 ? row_end - scan_0 : 16;
-                                            size_t scan_in[16];
-                                            if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 16) {
-                                                self_gravitating_blob_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
-                                                                                          ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
-                                                                                          &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
-                                                                                          &force_z_sum_0, &force_z_sum_1);
-                                                held = 0;
-                                            }
-                                            SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
-                                            for (size_t ks = 0; ks < scan_n; ++ks) {
-                                                const size_t j = scan_0 + ks;
-                                                const double dx = x_i - p_x[j];
-                                                const double dy = y_i - p_y[j];
-                                                const double dz = z_i - p_z[j];
-                                                const double r2 = dx * dx + dy * dy + dz * dz;
-                                                const double h_j_cut = p_h[j];
-                                                const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
-                                                const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_ij_cut;
-                                                scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
-                                            }
-                                            for (size_t ks = 0; ks < scan_n; ++ks) {
-                                                held_j[held] = scan_0 + ks;
-                                                held += scan_in[ks];
-                                            }
-                                        }
-                                        o[0] = within_last;
+                            const size_t block_row = c->block_hmax ? l2c_block_row(geometry, c, o) : 0;
+                            for (o[0] = first[0]; o[0] <= last[0]; ++o[0]) {
+                                const long k0 = o[0]; /* the real cell along x */
+                                if (c->block_hmax && (o[0] == first[0] || k0 % L2C_BLOCK == 0)) { /* a block's run of this row that no kernel of the block reaches: skipped */
+                                    const long block_end = (k0 / L2C_BLOCK + 1) * L2C_BLOCK;
+                                    long run_last = o[0] + (block_end < c->n[0] ? block_end : c->n[0]) - k0 - 1;
+                                    if (run_last > last[0]) run_last = last[0];
+                                    const double h_block = c->block_hmax[block_row + (size_t)(k0 / L2C_BLOCK)];
+                                    const double reach_block = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * (h_block > h_i ? h_block : h_i);
+                                    if (d2_1 + l2c_run_distance2(geometry, c, 0, pos_i[0], o[0], run_last) >= reach_block * reach_block) {
+                                        o[0] = run_last;
                                         continue;
                                     }
-                                    const long k0 = o[0]; /* the real cell along x */
-                                    const double d2_0 = d2_1 + l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);
-                                    if (d2_0 >= bound2) continue;
-                                    const size_t cell = row_first + (size_t)k0; /* (no division per cell) */
-                                    const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
-                                    const double reach_cell = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_cell;
-                                    if (d2_0 >= reach_cell * reach_cell) continue;
-                                    for (size_t scan_0 = c->start[cell]; scan_0 < c->start[cell + 1]; scan_0 += 16) {
-                                        const size_t scan_n = c->start[cell + 1] - scan_0 < 16 ? c->start[cell + 1] - scan_0 : 16;
-                                        size_t scan_in[16];
-                                        if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 16) {
-                                            self_gravitating_blob_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
-                                                                                      ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
-                                                                                      &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
-                                                                                      &force_z_sum_0, &force_z_sum_1);
-                                            held = 0;
-                                        }
-                                        SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
-                                        for (size_t ks = 0; ks < scan_n; ++ks) {
-                                            const size_t j = scan_0 + ks;
-                                            const double dx = x_i - p_x[j];
-                                            const double dy = y_i - p_y[j];
-                                            const double dz = z_i - p_z[j];
-                                            const double r2 = dx * dx + dy * dy + dz * dz;
-                                            const double h_j_cut = p_h[j];
-                                            const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
-                                            const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_ij_cut;
-                                            scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
-                                        }
-                                        for (size_t ks = 0; ks < scan_n; ++ks) {
-                                            held_j[held] = scan_0 + ks;
-                                            held += scan_in[ks];
-                                        }
+                                }
+                                const double d2_0 = d2_1 + l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);
+                                if (d2_0 >= bound2) continue;
+                                const size_t cell = row_first + (size_t)k0; /* (no division per cell) */
+                                const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;
+                                const double reach_cell = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_cell;
+                                if (d2_0 >= reach_cell * reach_cell) continue;
+                                for (size_t scan_0 = c->start[cell]; scan_0 < c->start[cell + 1]; scan_0 += 16) {
+                                    const size_t scan_n = c->start[cell + 1] - scan_0 < 16 ? c->start[cell + 1] - scan_0 : 16;
+                                    size_t scan_in[16];
+                                    if (held > SELF_GRAVITATING_BLOB_3D_PAIR_CHUNK - 16) {
+                                        self_gravitating_blob_3d_force_pass_pairs(held, held_j, x_i, y_i, z_i, p_x, p_y, p_z, inv_h_i,
+                                                                                  ctx_inv_h, p_m, ctx_pair_factor0, &force_x_sum_0,
+                                                                                  &force_x_sum_1, &force_y_sum_0, &force_y_sum_1,
+                                                                                  &force_z_sum_0, &force_z_sum_1);
+                                        held = 0;
+                                    }
+                                    SELF_GRAVITATING_BLOB_3D_SIMD("omp simd")
+                                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                                        const size_t j = scan_0 + ks;
+                                        const double dx = x_i - p_x[j];
+                                        const double dy = y_i - p_y[j];
+                                        const double dz = z_i - p_z[j];
+                                        const double r2 = dx * dx + dy * dy + dz * dz;
+                                        const double h_j_cut = p_h[j];
+                                        const double h_ij_cut = h_i > h_j_cut ? h_i : h_j_cut;
+                                        const double reach_ij = SELF_GRAVITATING_BLOB_3D_KERNEL_SUPPORT * h_ij_cut;
+                                        scan_in[ks] = !((j == i) | (r2 >= reach_ij * reach_ij)); /* kept if within reach */
+                                    }
+                                    for (size_t ks = 0; ks < scan_n; ++ks) {
+                                        held_j[held] = scan_0 + ks;
+                                        held += scan_in[ks];
                                     }
                                 }
                             }

@@ -198,6 +198,23 @@ def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
     return [Stmt("o[0] = 0;"), *inner]
 
 
+def _cell_test(loop: CandidateLoop, g: Geometry) -> tuple[Node, ...]:
+    """The layered walk's test of cell k0 of the row (d2_0: its distance) against the
+    larger of h_i and its largest h, then its candidates."""
+    return (
+        Stmt("const size_t cell = row_first + (size_t)k0; /* (no division per cell) */"),
+        Stmt("const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;"),
+        Stmt(f"const double reach_cell = {g.support} * h_cell;"),
+        If("d2_0 >= reach_cell * reach_cell", (CONTINUE,)),
+        counted(
+            "j",
+            _first_j("c->start[cell]", loop.pair_once),
+            "c->start[cell + 1]",
+            tuple(pair_body(loop.body, g, True)),
+        ),
+    )
+
+
 def _row_cells(loop: CandidateLoop, g: Geometry, outer: str) -> tuple[Node, ...]:
     """A row of cells along x in the layered walk: only the runs of cells that some
     kernel of their block reaches (l2c_row_runs_at, taken once for the row of blocks),
@@ -224,16 +241,7 @@ def _row_cells(loop: CandidateLoop, g: Geometry, outer: str) -> tuple[Node, ...]
         Stmt(f"const double d2_0 = {outer}l2c_layer_distance2(geometry, c, 0, pos_i[0], o[0]);"),
         If("d2_0 >= bound2", (CONTINUE,)),
         *_image(g, 0),
-        Stmt("const size_t cell = row_first + (size_t)k0; /* (no division per cell) */"),
-        Stmt("const double h_cell = c->hmax[cell] > h_i ? c->hmax[cell] : h_i;"),
-        Stmt(f"const double reach_cell = {g.support} * h_cell;"),
-        If("d2_0 >= reach_cell * reach_cell", (CONTINUE,)),
-        counted(
-            "j",
-            _first_j("c->start[cell]", loop.pair_once),
-            "c->start[cell + 1]",
-            tuple(pair_body(loop.body, g, True)),
-        ),
+        *_cell_test(loop, g),
     )
     return (
         Stmt("const size_t row_first = l2c_row_offset(geometry, c, o); /* the row's cell 0 */"),
@@ -258,8 +266,14 @@ def _row_cells(loop: CandidateLoop, g: Geometry, outer: str) -> tuple[Node, ...]
 
 def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
     """Cells visited layer by layer, a layer out of reach skipped whole, each row of
-    cells along x as ``_row_cells`` walks it."""
+    cells along x as ``_row_cells`` walks it.  In 3D the rows along x are a few cells
+    long and a row's fixed work (its row of blocks' runs, its range within the own
+    reach) cost more than the tests it saves (Sedov 3D n = 24: the forces stage 12 %
+    slower; docs/block_steps.md, session 18): there each run is tested in each row
+    (``_layers_by_rows``)."""
     d = len(g.axes)
+    if d == 3:
+        return _layers_by_rows(loop, g)
     inner = _row_cells(loop, g, "d2_1 + " if d > 1 else "")
     for k in range(1, d):
         outer = f"d2_{k + 1} + " if k < d - 1 else ""
@@ -287,6 +301,79 @@ def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
         Stmt(f"const double reach_own = {g.support} * h_i;"),
         Stmt("const double own2 = reach_own * reach_own < bound2 ? reach_own * reach_own : bound2;"),
         Stmt("l2c_row_runs row_runs = { -1, { 0 }, { 0 }, { 0 } }; /* (none yet) */"),
+        *inner,
+    ]
+
+
+def _block_skip(g: Geometry, outer: str) -> list[Node]:
+    """The innermost layer's cells, L2C_BLOCK at a time: where no kernel of their block
+    (its largest h, c->block_hmax) reaches the run of them in this row, the run is
+    skipped whole.  In a blast a particle beside the hot centre has the centre's reach
+    (l2c_reach_at): Sedov 2D visited ~700 cells a particle this way to pair in ~40.
+    What it skips the test per cell would skip too (a nearer bound, a larger h), so
+    the pairs and their order are the same."""
+    wrap = (
+        "o[0] < 0 ? o[0] + c->n[0] : (o[0] >= c->n[0] ? o[0] - c->n[0] : o[0])" if g.periodic[0] else "o[0]"
+    )
+    return [
+        Stmt(f"const long k0 = {wrap}; /* the real cell along x */"),
+        If(
+            "c->block_hmax && (o[0] == first[0] || k0 % L2C_BLOCK == 0)",
+            (
+                Stmt("const long block_end = (k0 / L2C_BLOCK + 1) * L2C_BLOCK;"),
+                Stmt("long run_last = o[0] + (block_end < c->n[0] ? block_end : c->n[0]) - k0 - 1;"),
+                Stmt("if (run_last > last[0]) run_last = last[0];"),
+                Stmt("const double h_block = c->block_hmax[block_row + (size_t)(k0 / L2C_BLOCK)];"),
+                Stmt(f"const double reach_block = {g.support} * (h_block > h_i ? h_block : h_i);"),
+                If(
+                    f"{outer}l2c_run_distance2(geometry, c, 0, pos_i[0], o[0], run_last) "
+                    ">= reach_block * reach_block",
+                    (Stmt("o[0] = run_last;"), CONTINUE),
+                ),
+            ),
+            comment="a block's run of this row that no kernel of the block reaches: skipped",
+        ),
+    ]
+
+
+def _layers_by_rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
+    """Cells visited layer by layer, a layer out of reach skipped whole, and along x
+    a block's run of cells out of reach of its largest h (``_block_skip``): the walk
+    of 3D, whose rows of cells are short (``_layers``)."""
+    d = len(g.axes)
+    inner: tuple[Node, ...] = _cell_test(loop, g)
+    for k in range(d):
+        outer = f"d2_{k + 1} + " if k < d - 1 else ""
+        loop_k = For(
+            f"o[{k}] = first[{k}]",
+            f"o[{k}] <= last[{k}]",
+            f"++o[{k}]",
+            (
+                *(_block_skip(g, outer) if k == 0 else ()),
+                Stmt(
+                    f"const double d2_{k} = {outer}l2c_layer_distance2(geometry, c, {k}, pos_i[{k}], o[{k}]);"
+                ),
+                If(f"d2_{k} >= bound2", (CONTINUE,)),
+                *_image(g, k),
+                *inner,
+            ),
+        )
+        inner = (
+            (
+                Stmt("const size_t row_first = l2c_row_offset(geometry, c, o); /* the row's cell 0 */"),
+                Stmt("const size_t block_row = c->block_hmax ? l2c_block_row(geometry, c, o) : 0;"),
+                loop_k,
+            )
+            if k == 0
+            else (loop_k,)
+        )
+    return [
+        Stmt(
+            "/* h varies strongly: visit only cells that some kernel of the pair can reach.\n"
+            " * The distance to a cell is a sum over axes, so each layer's share is added\n"
+            " * once, and a layer already out of reach is skipped whole. */"
+        ),
+        Stmt("const double bound2 = reach_i * reach_i;"),
         *inner,
     ]
 
