@@ -19,35 +19,24 @@ import re
 
 import numpy as np
 import pytest
+from test_adaptive_cells import PERIODIC_ADAPTIVE_3D
 
 from lagrange2c.api import Model
 from lagrange2c.front.spec import loads_spec
 from lagrange2c.run.jit import BuildOptions, build
 from lagrange2c.run.runtime import CompiledModel
 
-SPEC = """
-name = "walk_{d}d_{box}"
-dimension = {d}
-[lagrangian]
-density = "rho*v2/2 - rho*u"
-[lagrangian.definitions]
-u = "rho**(2/3)/(2/3)"
-[kernel]
-name = "wendland_c4"
-[smoothing]
-mode = "adaptive"
-eta = 1.3
-tolerance = 1e-12
-"""
-PERIODIC_BOX = "[box]\nsize = [{sizes}]\nperiodic = true\n"
-
 EVERY_CELL = ("-DL2C_WALK_EVERY_CELL",)
 
 
 def spec(d: int, periodic: bool, vector: bool = False):
-    text = SPEC.format(d=d, box="periodic" if periodic else "open")
-    if periodic:
-        text += PERIODIC_BOX.format(sizes=", ".join(["1.0"] * d))
+    """test_adaptive_cells's periodic adaptive model (grad-h SPH, Wendland C4), in d
+    dimensions, periodic or open (no box)."""
+    text = PERIODIC_ADAPTIVE_3D.replace("dimension = 3", f"dimension = {d}")
+    kind = "periodic" if periodic else "open"
+    text = text.replace('"periodic_adaptive_3d"', f'"walk_{d}d_{kind}"')
+    box = text[text.index("[box]"):]
+    text = text.replace(box, "") if not periodic else text.replace(box, box.replace("[1.0, 1.0, 1.0]", str([1.0] * d)))
     return dataclasses.replace(loads_spec(text), vector=vector)
 
 

@@ -198,6 +198,17 @@ def _rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
     return [Stmt("o[0] = 0;"), *inner]
 
 
+#: the head of either layered walk
+_LAYERED = (
+    Stmt(
+        "/* h varies strongly: visit only cells that some kernel of the pair can reach.\n"
+        " * The distance to a cell is a sum over axes, so each layer's share is added\n"
+        " * once, and a layer already out of reach is skipped whole. */"
+    ),
+    Stmt("const double bound2 = reach_i * reach_i;"),
+)
+
+
 def _cell_test(loop: CandidateLoop, g: Geometry) -> tuple[Node, ...]:
     """The layered walk's test of cell k0 of the row (d2_0: its distance) against the
     larger of h_i and its largest h, then its candidates."""
@@ -292,12 +303,7 @@ def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
             ),
         )
     return [
-        Stmt(
-            "/* h varies strongly: visit only cells that some kernel of the pair can reach.\n"
-            " * The distance to a cell is a sum over axes, so each layer's share is added\n"
-            " * once, and a layer already out of reach is skipped whole. */"
-        ),
-        Stmt("const double bound2 = reach_i * reach_i;"),
+        *_LAYERED,
         Stmt(f"const double reach_own = {g.support} * h_i;"),
         Stmt("const double own2 = reach_own * reach_own < bound2 ? reach_own * reach_own : bound2;"),
         Stmt("l2c_row_runs row_runs = { -1, { 0 }, { 0 }, { 0 } }; /* (none yet) */"),
@@ -368,12 +374,7 @@ def _layers_by_rows(loop: CandidateLoop, g: Geometry) -> list[Node]:
             else (loop_k,)
         )
     return [
-        Stmt(
-            "/* h varies strongly: visit only cells that some kernel of the pair can reach.\n"
-            " * The distance to a cell is a sum over axes, so each layer's share is added\n"
-            " * once, and a layer already out of reach is skipped whole. */"
-        ),
-        Stmt("const double bound2 = reach_i * reach_i;"),
+        *_LAYERED,
         *inner,
     ]
 
