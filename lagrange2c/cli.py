@@ -147,14 +147,20 @@ def cmd_eval(args):
 def cmd_check(args):
     from lagrange2c.verify.check import run_check
 
-    report = run_check(_model(args.spec), particles=args.particles, seed=args.seed,
+    model = _model(args.spec)
+    report = run_check(model, particles=args.particles, seed=args.seed,
                        explicit_particles=args.explicit_particles)
     worst = max(report.values())
     for name, value in report.items():
         print(f"{name:<40s} {value:.3e}")
-    ok = worst <= args.tolerance
+    tolerance = args.tolerance
+    if tolerance is None:  # (a float32 build is held to its documented bound, not round-off)
+        from lagrange2c.run.precision import check_tolerance
+
+        tolerance = check_tolerance(model.spec.precision)
+    ok = worst <= tolerance
     print(f"largest relative difference {worst:.3e} "
-          f"({'within' if ok else 'ABOVE'} tolerance {args.tolerance:g})")
+          f"({'within' if ok else 'ABOVE'} tolerance {tolerance:g})")
     return 0 if ok else 1
 
 
@@ -453,7 +459,9 @@ def parser(scene_help=False):
     s.add_argument("--explicit-particles", type=_count(0), default=5,
                    help="particles of the written-out N-particle Lagrangian (0: skip)")
     s.add_argument("--seed", type=int, default=0)
-    s.add_argument("--tolerance", type=_positive_number, default=1e-12)
+    s.add_argument("--tolerance", type=_positive_number, default=None,
+                   help="largest relative difference accepted (default 1e-12; a float32 build, "
+                        "[codegen] precision = \"mixed\" or \"single\": its bound 1e-5)")
     s.set_defaults(func=cmd_check)
 
     s = _command(sub, "cache", "show or clear the cache of compiled models",

@@ -2,6 +2,7 @@
 
 import json
 import os
+import pathlib
 import re
 
 import numpy as np
@@ -71,6 +72,22 @@ def test_check_fails_above_tolerance():
     code, out, _ = run_cli("check", example("polytrope_1d"), "--particles", "10",
                            "--explicit-particles", "0", "--tolerance", "1e-30")
     assert code == 1 and "ABOVE" in out
+
+
+def test_check_holds_a_float32_build_to_its_documented_bound_by_default(tmp_path):
+    """A mixed build differs from SymPy by float32 round-off (~1e-7): the default
+    tolerance is its bound 1e-5 (docs/precision.md), double's stays 1e-12."""
+    text = pathlib.Path(example("polytrope_1d")).read_text()
+    spec = tmp_path / "mixed.toml"
+    spec.write_text(text.replace("[codegen]", '[codegen]\nprecision = "mixed"', 1) if "[codegen]" in text
+                    else text + '\n[codegen]\nprecision = "mixed"\n')
+    args = ("--particles", "10", "--explicit-particles", "0")
+    code, out, err = run_cli("check", str(spec), *args)
+    assert code == 0 and "within tolerance 1e-05" in out, out + err
+    code, out, _ = run_cli("check", str(spec), *args, "--tolerance", "1e-12")
+    assert code == 1 and "ABOVE" in out  # (the control: float32's error is above double's tolerance)
+    code, out, _ = run_cli("check", example("polytrope_1d"), *args)
+    assert code == 0 and "within tolerance 1e-12" in out
 
 
 def test_cache_show_and_clear(tmp_path):

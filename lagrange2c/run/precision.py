@@ -33,6 +33,15 @@ from lagrange2c.ir.layout import CELL_BUDGET, CELL_SHAPE
 #: the window of magnitudes a float32 build accepts (2^-40 .. 2^40: about 9e-13 .. 1.1e12)
 SAFE_MIN, SAFE_MAX = 2.0**-40, 2.0**40
 
+#: a float32 build's documented bound: every output within it of double's, norm-wise
+FLOAT32_BOUND = 1e-5
+
+
+def check_tolerance(precision: str) -> float:
+    """The default tolerance of ``lagrange2c check`` against SymPy: double's round-off,
+    or a float32 build's documented bound (docs/precision.md)."""
+    return 1e-12 if precision == "double" else FLOAT32_BOUND
+
 
 class PrecisionError(StateError):
     """A state that a float32 build ([codegen] precision = "mixed" or "single") cannot
