@@ -56,8 +56,10 @@ import common
 from bench_eval import timeit_rounds
 from common import Baseline, make_state, rel_err
 
+from lagrange2c.run.precision import FLOAT32_BOUND  # (common put the checkout first on the path)
+
 TOL = 1e-13
-MIXED_BOUND = 1e-5  # (docs/precision.md: a mixed build's outputs against the double build's)
+MIXED_BOUND = FLOAT32_BOUND  # (docs/precision.md: a mixed build's outputs against the double build's)
 SWIFT = (3e8, 5e8)
 
 _FMA_C = r"""

@@ -226,15 +226,16 @@ def _cell_test(loop: CandidateLoop, g: Geometry) -> tuple[Node, ...]:
     )
 
 
-def _row_cells(loop: CandidateLoop, g: Geometry, outer: str) -> tuple[Node, ...]:
+def _row_cells(loop: CandidateLoop, g: Geometry, outer2: str | None) -> tuple[Node, ...]:
     """A row of cells along x in the layered walk: only the runs of cells that some
     kernel of their block reaches (l2c_row_runs_at, taken once for the row of blocks),
     and of those the cells within the particle's own reach as one range of j
     (l2c_row_within: every one of them passes the test per cell); each other cell
     tested.  What is skipped the test per cell would skip too (a nearer bound, a
     larger h), and the cells are visited in the same order, so the pairs and their
-    order are those of the test per cell alone.  ``outer``: "d2_1 + " (the rows' share
-    of the distance) or "" (one axis)."""
+    order are those of the test per cell alone.  ``outer2``: "d2_1" (the rows' share
+    of the distance) or None (one axis)."""
+    outer = f"{outer2} + " if outer2 else ""
     wrap = (
         "o[0] < 0 ? o[0] + c->n[0] : (o[0] >= c->n[0] ? o[0] - c->n[0] : o[0])" if g.periodic[0] else "o[0]"
     )
@@ -260,10 +261,10 @@ def _row_cells(loop: CandidateLoop, g: Geometry, outer: str) -> tuple[Node, ...]
             "const int runs = l2c_row_runs_at(geometry, c, pos_i, o, first[0], last[0], "
             f"{g.support}, h_i, bound2, &row_runs);"
         ),
-        *((If("runs == 0", (CONTINUE,)),) if outer else ()),
+        *((If("runs == 0", (CONTINUE,)),) if outer2 else ()),
         Stmt("long within_first, within_last;"),
         Stmt(
-            f"l2c_row_within(geometry, c, pos_i[0], {outer[:-3] if outer else '0.0'}, own2, "
+            f"l2c_row_within(geometry, c, pos_i[0], {outer2 or '0.0'}, own2, "
             "first[0], last[0], &within_first, &within_last);"
         ),
         For(
@@ -285,7 +286,7 @@ def _layers(loop: CandidateLoop, g: Geometry) -> list[Node]:
     d = len(g.axes)
     if d == 3:
         return _layers_by_rows(loop, g)
-    inner = _row_cells(loop, g, "d2_1 + " if d > 1 else "")
+    inner = _row_cells(loop, g, "d2_1" if d > 1 else None)
     for k in range(1, d):
         outer = f"d2_{k + 1} + " if k < d - 1 else ""
         share = f"const double d2_{k} = {outer}l2c_layer_distance2(geometry, c, {k}, pos_i[{k}], o[{k}]);"
